@@ -1,0 +1,38 @@
+"""blendsynth: synthesize new blendshape characters from earlier ones.
+
+Python API (numerics only; the USD layer lives in ``blendsynth.stage``)::
+
+    from blendsynth import CharacterSet, Expression, SynthOptions, Topology, compose, Synthesizer
+
+    topo = Topology.from_faces(face_counts, face_indices, n_points)
+    chars = CharacterSet.build(names, neutrals, topo)
+    comp = compose(chars, sculpt, SynthOptions(set_size=3))
+    synth = Synthesizer(chars, comp, sculpt)
+    neutral = synth.neutral()
+    for shape in synth.expressions(expressions):   # streamed
+        ...
+"""
+
+from .compose import compose
+from .errors import BlendsynthError, InputError, OutputError, StageError
+from .geometry.topology import Topology
+from .model import (
+    CharacterSet,
+    Composition,
+    Expression,
+    Inbetween,
+    SolverReport,
+    SynthesizedExpression,
+    SynthesizedInbetween,
+    SynthResult,
+)
+from .options import SynthOptions, TRANSFER_MODES
+from .synthesize import Synthesizer, synthesize
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "BlendsynthError", "CharacterSet", "Composition", "Expression", "Inbetween", "InputError",
+    "OutputError", "SolverReport", "StageError", "SynthOptions", "SynthResult", "SynthesizedExpression",
+    "SynthesizedInbetween", "Synthesizer", "TRANSFER_MODES", "Topology", "compose", "synthesize",
+]

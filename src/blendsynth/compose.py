@@ -1,0 +1,158 @@
+"""Composition on the neutral (paper eq. 1-4): which characters, with which weights, where.
+
+1. (optional) rigidly align every character to the target;
+2. per-vertex quadratic forms of the chosen local descriptor;
+3. resample the target into about ``samples`` surface regions and sum the
+   forms over each region;
+4. for every sample and every n_k-subset of characters, the exact simplex
+   least squares (eq. 3) gives the unary cost;
+5. loopy min-sum BP with the Hamming pairwise cost picks one subset per sample;
+6. the sample weights of the chosen subsets are interpolated harmonically back
+   to every vertex.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from .errors import InputError
+from .geometry.align import apply_rigid, rigid_fit
+from .geometry.bp import LabelSpace, min_sum_bp
+from .geometry.descriptors import aggregate_forms, descriptor_terms, vertex_residuals
+from .geometry.interpolate import interpolate_weights
+from .geometry.sampling import sample_surface
+from .geometry.simplex import simplex_lstsq
+from .model import CharacterSet, Composition, SolverReport, check_points
+from .options import SynthOptions
+
+Progress = Callable[[str, float], None]
+
+#: Bytes of temporaries allowed per chunk of candidate sets in the unary step.
+_UNARY_CHUNK_BYTES = 100_000_000
+
+
+def _silent(stage: str, fraction: float) -> None:
+    pass
+
+
+def align_characters(characters: CharacterSet, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rigidly fit every neutral to the target.
+
+    Returns aligned neutrals (K, n, 3), rotations (K, 3, 3), translations (K, 3).
+    """
+    rots, trans, out = [], [], []
+    for neutral in characters.neutrals:
+        r, t = rigid_fit(neutral, target)
+        rots.append(r)
+        trans.append(t)
+        out.append(apply_rigid(neutral, r, t))
+    return np.stack(out), np.stack(rots), np.stack(trans)
+
+
+def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace) -> np.ndarray:
+    """(S, L) eq. 3 minimum of every sample's form over every candidate set (>= 0)."""
+    n_samples = gram.shape[0]
+    nk = space.set_size
+    subsets = space.subsets
+    per_label = n_samples * nk * nk * 8 * 12
+    chunk = max(1, _UNARY_CHUNK_BYTES // per_label)
+    out = np.empty((n_samples, space.n_labels))
+    for s in range(0, space.n_labels, chunk):
+        idx = subsets[s : s + chunk]
+        g = gram[:, idx[:, :, None], idx[:, None, :]]
+        b = linear[:, idx]
+        _, f = simplex_lstsq(g, b, constant[:, None])
+        out[:, s : s + chunk] = np.maximum(f, 0.0)
+    return out
+
+
+def compose(
+    characters: CharacterSet,
+    target,
+    options: SynthOptions = SynthOptions(),
+    progress: Progress = _silent,
+) -> Composition:
+    """Compose the target from the training characters.
+
+    characters : the training set (K characters on one topology)
+    target : (n, 3) the artist's sculpt
+    """
+    timings: dict[str, float] = {}
+    clock = time.perf_counter()
+
+    def lap(name: str):
+        nonlocal clock
+        now = time.perf_counter()
+        timings[name] = now - clock
+        clock = now
+
+    topo = characters.topology
+    target = check_points(target, topo.n_points, "target")
+    k = characters.n_characters
+    if options.set_size > k:
+        raise InputError(f"set_size (n_k) is {options.set_size} but there are only {k} training characters")
+    report = SolverReport(n_vertices=topo.n_points, n_components=topo.n_components)
+
+    if options.align:
+        neutrals, rots, trans = align_characters(characters, target)
+    else:
+        neutrals = characters.neutrals
+        rots, trans = np.repeat(np.eye(3)[None], k, axis=0), np.zeros((k, 3))
+    lap("align")
+    progress("compose", 0.05)
+
+    terms = descriptor_terms(options.descriptor, neutrals, target, topo)
+    lap("descriptors")
+    sampling = sample_surface(target, topo, options.samples)
+    forms = aggregate_forms(terms, sampling.mean_operator())
+    lap("sampling")
+    progress("compose", 0.2)
+
+    space = LabelSpace(k, options.set_size)
+    unary = unary_costs(forms.gram, forms.linear, forms.constant, space)
+    lap("unary")
+    progress("compose", 0.4)
+
+    bp = min_sum_bp(
+        unary, sampling.edges, space, options.alpha,
+        max_iterations=options.bp_iterations, damping=options.bp_damping,
+    )
+    lap("belief_propagation")
+    progress("compose", 0.85)
+    if not bp.converged:
+        report.warnings.append(
+            f"belief propagation did not converge in {bp.iterations} iterations; "
+            "using the lowest-energy labelling seen (raise bp_iterations or lower alpha)"
+        )
+
+    idx = space.subsets[bp.labels]  # (S, n_k)
+    g = forms.gram[np.arange(len(idx))[:, None, None], idx[:, :, None], idx[:, None, :]]
+    w_sub, _ = simplex_lstsq(g, forms.linear[np.arange(len(idx))[:, None], idx], forms.constant)
+    sample_weights = np.zeros((sampling.n_samples, k))
+    np.put_along_axis(sample_weights, idx, w_sub, axis=1)
+    weights = interpolate_weights(topo, sampling.seeds, sample_weights)
+    labels = bp.labels[sampling.region]
+    residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
+    lap("interpolate")
+    progress("compose", 1.0)
+
+    report.n_samples = sampling.n_samples
+    report.n_labels = space.n_labels
+    report.bp_iterations = bp.iterations
+    report.bp_converged = bp.converged
+    report.energies = bp.energies
+    report.timings = timings
+    return Composition(
+        characters=characters.names,
+        subsets=space.subsets,
+        labels=labels,
+        weights=weights,
+        residual=residual,
+        sampling=sampling,
+        rotations=rots,
+        translations=trans,
+        report=report,
+    )

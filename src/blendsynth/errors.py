@@ -1,0 +1,23 @@
+"""The exceptions blendsynth raises.
+
+Every error that can reach a user carries one line that says what is wrong and
+what to do about it; the command line prints exactly that line and exits 1.
+"""
+
+from __future__ import annotations
+
+
+class BlendsynthError(Exception):
+    """Base class: a problem with the inputs or the environment, explained in one line."""
+
+
+class InputError(BlendsynthError, ValueError):
+    """The data handed to blendsynth is inconsistent or unusable (shapes, NaNs, topology)."""
+
+
+class StageError(BlendsynthError):
+    """A USD stage could not be read or does not hold what blendsynth needs."""
+
+
+class OutputError(BlendsynthError):
+    """The result could not be written where it was asked to go."""

@@ -1,0 +1,197 @@
+"""Translation-invariant local descriptors as per-vertex quadratic forms.
+
+The composition step asks, at every vertex i, which convex weights w make the
+training characters' local shape reproduce the target's:
+
+    Q_i(w) = sum_m A[i, m] * || sum_k w_k F_k[m] - F_target[m] ||^2
+
+where each descriptor *term* has "sites" m (vertices for Laplacian
+coordinates, edges for the 1-ring edge vectors), per-character 3-vectors
+``F_k[m]`` and a sparse site-to-vertex matrix ``A`` (n, m). Q_i is a quadratic
+form ``w^T G_i w - 2 b_i^T w + c_i``; sums of them over a region are the same
+kind of form, which is what makes resampling and candidate sets cheap.
+
+Kinds (``DESCRIPTORS``):
+- ``uniform``: the paper's graph Laplacian, x_i minus the mean of its neighbours;
+- ``cotangent``: the cotangent Laplacian of each character's own geometry
+  (polygons averaged over their fan triangulations, see ``Topology.triangles``);
+- ``edges``: the 1-ring edge vectors x_j - x_i (both endpoints of an edge see it);
+- ``edges+uniform``, ``edges+cotangent``: both terms, each normalised by its
+  mean target energy so neither dominates by units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..errors import InputError
+from .topology import Topology
+
+DESCRIPTORS = ("edges", "uniform", "cotangent", "edges+uniform", "edges+cotangent")
+
+#: Triangles whose doubled area is below this fraction of their squared longest
+#: edge are degenerate: their cotangents are meaningless and they are skipped.
+DEGENERATE_TRIANGLE_RATIO = 1e-12
+
+#: Sites per chunk when forming Gram matrices, keeping temporaries near 50 MB.
+_CHUNK_BYTES = 50_000_000
+
+
+def uniform_laplacian(topology: Topology) -> sp.csr_matrix:
+    """(n, n) graph Laplacian D^T D: symmetric, rows sum to zero, PSD."""
+    return topology.graph_laplacian
+
+
+def cotangent_laplacian(points: np.ndarray, topology: Topology) -> sp.csr_matrix:
+    """(n, n) cotangent Laplacian L with ``L[i, j] = -(cot a + cot b) / 2``.
+
+    Polygons are averaged over their fan triangulations; degenerate triangles
+    are skipped. L is symmetric, its rows sum to zero and it is PSD (it is the
+    stiffness matrix of linear finite elements, whatever the triangle angles).
+
+    points : (n, 3) float array
+    """
+    tris, tw = topology.triangles()
+    n = topology.n_points
+    if len(tris) == 0:
+        return sp.csr_matrix((n, n))
+    p = np.asarray(points, dtype=np.float64)[tris]  # (T, 3 corners, 3)
+    rows, cols, vals = [], [], []
+    for c in range(3):
+        i, j = (c + 1) % 3, (c + 2) % 3  # the edge opposite corner c
+        u = p[:, i] - p[:, c]
+        v = p[:, j] - p[:, c]
+        cross = np.linalg.norm(np.cross(u, v), axis=1)
+        dot = np.einsum("ij,ij->i", u, v)
+        longest = np.maximum(np.einsum("ij,ij->i", u, u), np.einsum("ij,ij->i", v, v))
+        ok = cross > DEGENERATE_TRIANGLE_RATIO * np.maximum(longest, np.finfo(float).tiny)
+        cot = np.where(ok, dot / np.where(ok, cross, 1.0), 0.0)
+        w = 0.5 * cot * tw
+        rows += [tris[:, i], tris[:, j]]
+        cols += [tris[:, j], tris[:, i]]
+        vals += [-w, -w]
+    rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+    off = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    diag = -np.asarray(off.sum(axis=1)).ravel()
+    return (off + sp.diags(diag)).tocsr()
+
+
+@dataclass(frozen=True)
+class DescriptorTerm:
+    """One term of the per-vertex quadratic form (see the module docstring).
+
+    features : (K, m, 3) per character and site
+    target : (m, 3)
+    sites_to_vertices : (n, m) sparse, non-negative
+    weight : float, the term's factor in the sum
+    """
+
+    features: np.ndarray
+    target: np.ndarray
+    sites_to_vertices: sp.csr_matrix
+    weight: float
+
+    def constant_per_vertex(self) -> np.ndarray:
+        """(n,) the target's own energy ``c_i`` of this term (unweighted)."""
+        return self.sites_to_vertices @ np.einsum("mc,mc->m", self.target, self.target)
+
+
+@dataclass(frozen=True)
+class QuadraticForms:
+    """A batch of quadratic forms ``w^T G w - 2 b^T w + c``.
+
+    gram : (B, K, K), linear : (B, K), constant : (B,)
+    """
+
+    gram: np.ndarray
+    linear: np.ndarray
+    constant: np.ndarray
+
+
+def descriptor_terms(
+    kind: str, characters: np.ndarray, target: np.ndarray, topology: Topology
+) -> list[DescriptorTerm]:
+    """The terms of descriptor ``kind``, normalised so the mean target energy is 1.
+
+    characters : (K, n, 3) training neutrals (already aligned if asked)
+    target : (n, 3) the sculpt
+
+    Normalising by the target's own mean energy makes every cost dimensionless:
+    scaling all inputs by a constant leaves the costs unchanged.
+    """
+    if kind not in DESCRIPTORS:
+        raise ValueError(f"descriptor kind must be one of {DESCRIPTORS}, got {kind!r}")
+    terms = []
+    for part in kind.split("+"):
+        if part == "edges":
+            d = topology.incidence
+            feats = np.stack([d @ c for c in characters])
+            term = DescriptorTerm(feats, d @ target, abs(d).T.tocsr(), 1.0)
+        elif part == "uniform":
+            deg = topology.degree.astype(np.float64)
+            inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
+            mean_nb = sp.diags(inv) @ topology.adjacency
+            op = (sp.identity(topology.n_points) - mean_nb).tocsr()
+            op = op.multiply((deg > 0)[:, None]).tocsr()  # isolated vertices: no descriptor
+            feats = np.stack([op @ c for c in characters])
+            term = DescriptorTerm(feats, op @ target, sp.identity(topology.n_points, format="csr"), 1.0)
+        else:  # cotangent
+            feats = np.stack([cotangent_laplacian(c, topology) @ c for c in characters])
+            tgt = cotangent_laplacian(target, topology) @ target
+            term = DescriptorTerm(feats, tgt, sp.identity(topology.n_points, format="csr"), 1.0)
+        scale = float(term.constant_per_vertex().mean())
+        if not np.isfinite(scale) or scale <= 0.0:
+            raise InputError(
+                f"the target has no {part} detail to match (it is flat or collapsed to a point)"
+            )
+        terms.append(DescriptorTerm(term.features, term.target, term.sites_to_vertices, 1.0 / scale))
+    return terms
+
+
+def aggregate_forms(terms: list[DescriptorTerm], regions: sp.csr_matrix) -> QuadraticForms:
+    """Sum every vertex's quadratic form over regions.
+
+    regions : (R, n) sparse; row r holds the factor of each vertex in region r
+    (e.g. 1/|r| for a mean over its vertices, or the identity for per-vertex forms).
+    """
+    n_regions = regions.shape[0]
+    k = terms[0].features.shape[0]
+    gram = np.zeros((n_regions, k * k))
+    linear = np.zeros((n_regions, k))
+    constant = np.zeros(n_regions)
+    for term in terms:
+        a = (regions @ term.sites_to_vertices).tocsc() * term.weight  # (R, m)
+        m = term.target.shape[0]
+        chunk = max(1, _CHUNK_BYTES // (8 * k * k))
+        for s in range(0, m, chunk):
+            f = term.features[:, s : s + chunk]
+            block = a[:, s : s + chunk]
+            g = np.einsum("kmc,lmc->mkl", f, f).reshape(-1, k * k)
+            gram += block @ g
+            linear += block @ np.einsum("kmc,mc->mk", f, term.target[s : s + chunk])
+        constant += a @ np.einsum("mc,mc->m", term.target, term.target)
+    return QuadraticForms(gram.reshape(n_regions, k, k), linear, constant)
+
+
+def vertex_residuals(terms: list[DescriptorTerm], weights: np.ndarray) -> np.ndarray:
+    """(n,) Q_i(W_i): each vertex's descriptor misfit with its own weight row.
+
+    weights : (n, K) convex rows.
+    """
+    n = weights.shape[0]
+    out = np.zeros(n)
+    k = weights.shape[1]
+    for term in terms:
+        a = term.sites_to_vertices.tocoo()
+        chunk = max(1, _CHUNK_BYTES // (8 * 3 * k))
+        for s in range(0, a.nnz, chunk):
+            rows, cols, vals = a.row[s : s + chunk], a.col[s : s + chunk], a.data[s : s + chunk]
+            blend = np.einsum("ek,kec->ec", weights[rows], term.features[:, cols])
+            r = blend - term.target[cols]
+            out += np.bincount(
+                rows, weights=term.weight * vals * np.einsum("ec,ec->e", r, r), minlength=n
+            )
+    return out

@@ -1,0 +1,124 @@
+"""Exact least squares on the probability simplex, vectorized over a batch.
+
+    minimize  f(w) = w^T G w - 2 b^T w + c   subject to  w >= 0,  sum(w) = 1
+
+for a batch of symmetric PSD ``G`` (..., m, m). This is the paper's eq. 3 for
+one vertex (or sample) and one candidate set of m characters.
+
+The minimum of a convex quadratic over the simplex lies in the relative
+interior of some face (a support set). On a face's affine hull the problem is
+an unconstrained quadratic in m_s - 1 variables; its minimiser, when it lies
+inside the face, is a candidate. Enumerating all 2^m - 1 faces and keeping the
+best feasible candidate is exact (faces on which the reduced Hessian is
+singular are skipped: a minimiser there is also attained on a smaller face).
+Small faces are tried first and a larger one must beat them by more than a
+rounding tolerance, so exact ties resolve to the sparsest weights.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+
+#: A candidate may undershoot zero by this fraction (of 1) and still count as feasible.
+FEASIBILITY_TOL = 1e-10
+#: A face's reduced Hessian is singular below this fraction of its scale.
+SINGULAR_TOL = 1e-12
+#: A larger face must improve the objective by this fraction of the problem's scale.
+TIE_TOL = 1e-12
+
+
+def simplex_lstsq(
+    gram: np.ndarray, linear: np.ndarray, constant: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Solve a batch of simplex-constrained least-squares problems exactly.
+
+    Parameters
+    ----------
+    gram : (..., m, m) float array, symmetric PSD
+    linear : (..., m) float array
+    constant : (...) float array, optional (default 0)
+
+    Returns
+    -------
+    weights : (..., m) the minimisers, rows >= 0 summing to 1
+    objective : (...) ``w^T G w - 2 b^T w + c`` at the minimiser
+    """
+    gram = np.asarray(gram, dtype=np.float64)
+    linear = np.asarray(linear, dtype=np.float64)
+    m = gram.shape[-1]
+    batch = gram.shape[:-2]
+    c = np.zeros(batch) if constant is None else np.asarray(constant, dtype=np.float64)
+    diag = np.diagonal(gram, axis1=-2, axis2=-1)
+    scale = np.maximum(np.abs(c), diag.max(axis=-1)) + np.abs(linear).max(axis=-1)
+    scale = np.where(scale > 0, scale, 1.0)
+
+    best_w = np.zeros(batch + (m,))
+    best_f = np.full(batch, np.inf)
+    for size in range(1, m + 1):
+        for support in combinations(range(m), size):
+            w, ok = _face_minimiser(gram, linear, support, scale)
+            f = _objective(gram, linear, c, w)
+            better = ok & (f < best_f - TIE_TOL * scale)
+            best_f = np.where(better, f, best_f)
+            best_w = np.where(better[..., None], w, best_w)
+    return best_w, best_f
+
+
+def _objective(gram, linear, constant, w):
+    return np.einsum("...i,...ij,...j->...", w, gram, w) - 2 * np.einsum("...i,...i->...", linear, w) + constant
+
+
+def _face_minimiser(gram, linear, support, scale):
+    """Minimiser of f on the affine hull of a face, and whether it lies in the face."""
+    m = gram.shape[-1]
+    batch = gram.shape[:-2]
+    s0, rest = support[0], list(support[1:])
+    w = np.zeros(batch + (m,))
+    if not rest:
+        w[..., s0] = 1.0
+        return w, np.ones(batch, dtype=bool)
+    # w = e_s0 + sum_a t_a (e_a - e_s0):  H t = -g
+    g00 = gram[..., s0, s0]
+    ga0 = gram[..., rest, s0]
+    h = gram[..., rest, :][..., :, rest] - ga0[..., :, None] - ga0[..., None, :] + g00[..., None, None]
+    g = ga0 - g00[..., None] - linear[..., rest] + linear[..., s0, None]
+    r = len(rest)
+    if r == 1:
+        det = h[..., 0, 0]
+        ok = det > SINGULAR_TOL * scale
+        t = (-g[..., 0] / np.where(ok, det, 1.0))[..., None]
+    elif r == 2:
+        a, bb, d = h[..., 0, 0], h[..., 0, 1], h[..., 1, 1]
+        det = a * d - bb * bb
+        ok = det > SINGULAR_TOL * scale * scale
+        inv = 1.0 / np.where(ok, det, 1.0)
+        t = np.stack(
+            [(-d * g[..., 0] + bb * g[..., 1]) * inv, (bb * g[..., 0] - a * g[..., 1]) * inv], axis=-1
+        )
+    else:
+        det = np.linalg.det(h)
+        ok = det > SINGULAR_TOL * scale**r
+        safe = np.where(ok[..., None, None], h, np.eye(r))
+        t = np.linalg.solve(safe, -g[..., None])[..., 0]
+    w[..., rest] = t
+    w[..., s0] = 1.0 - t.sum(axis=-1)
+    ok &= np.all(w[..., list(support)] >= -FEASIBILITY_TOL, axis=-1)
+    w = np.clip(w, 0.0, None)
+    total = w.sum(axis=-1, keepdims=True)
+    w /= np.where(total > 0, total, 1.0)
+    return w, ok
+
+
+def project_rows_to_simplex(rows: np.ndarray) -> np.ndarray:
+    """Euclidean projection of every row of ``rows`` (n, K) onto the simplex."""
+    rows = np.asarray(rows, dtype=np.float64)
+    k = rows.shape[1]
+    u = -np.sort(-rows, axis=1)
+    css = np.cumsum(u, axis=1) - 1.0
+    idx = np.arange(1, k + 1)
+    cond = u - css / idx > 0
+    rho = k - 1 - np.argmax(cond[:, ::-1], axis=1)
+    theta = css[np.arange(len(rows)), rho] / (rho + 1)
+    return np.maximum(rows - theta[:, None], 0.0)

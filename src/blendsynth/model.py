@@ -1,0 +1,203 @@
+"""Plain data that flows through blendsynth (no USD objects inside).
+
+read → ``CharacterSet`` + target points → compose → ``Composition`` →
+synthesize → neutral + ``SynthesizedExpression``s → author.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+from .geometry.sampling import Sampling
+from .geometry.topology import Topology, first_topology_difference
+
+
+def check_points(points, n_points: int, what: str) -> np.ndarray:
+    """(n, 3) finite float64 copy of ``points`` or an InputError naming ``what``."""
+    arr = np.asarray(points, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise InputError(f"{what}: points should have shape ({n_points}, 3), shape is {arr.shape}")
+    if arr.shape[0] != n_points:
+        raise InputError(f"{what}: has {arr.shape[0]} points, the topology has {n_points}")
+    bad = ~np.isfinite(arr).all(axis=1)
+    if bad.any():
+        raise InputError(f"{what}: point {int(np.argmax(bad))} is not finite ({int(bad.sum())} such points)")
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class CharacterSet:
+    """Training characters on one shared topology.
+
+    names : K unique names, neutrals : (K, n, 3) float64
+    """
+
+    names: tuple[str, ...]
+    neutrals: np.ndarray
+    topology: Topology
+
+    @classmethod
+    def build(cls, names: Sequence[str], neutrals, topology: Topology | Sequence[Topology]) -> "CharacterSet":
+        """Validate and assemble. ``topology`` may be one per character; they must agree."""
+        names = tuple(str(n) for n in names)
+        if len(names) < 2:
+            raise InputError(f"need at least 2 training characters, got {len(names)}")
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise InputError(f"training character names must be unique; repeated: {', '.join(dup)}")
+        if any(not n for n in names):
+            raise InputError("a training character has an empty name")
+        if isinstance(topology, Topology):
+            topo = topology
+        else:
+            topos = list(topology)
+            if len(topos) != len(names):
+                raise InputError(f"got {len(topos)} topologies for {len(names)} characters")
+            topo = topos[0]
+            for name, t in zip(names[1:], topos[1:]):
+                diff = first_topology_difference(topo, t)
+                if diff:
+                    raise InputError(f"character {name!r} does not share the topology of {names[0]!r}: {diff}")
+        if len(neutrals) != len(names):
+            raise InputError(f"got {len(neutrals)} neutrals for {len(names)} characters")
+        pts = np.stack([check_points(p, topo.n_points, f"character {n!r} neutral") for n, p in zip(names, neutrals)])
+        return cls(names, pts, topo)
+
+    @property
+    def n_characters(self) -> int:
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise InputError(f"unknown character {name!r}; the characters are {', '.join(self.names)}") from None
+
+
+@dataclass(frozen=True, eq=False)
+class Inbetween:
+    """An inbetween of an expression: its offsets at ``weight`` of the shape.
+
+    offsets : {character name: (n, 3)} for the characters that have it
+    """
+
+    name: str
+    weight: float
+    offsets: Mapping[str, np.ndarray]
+
+
+@dataclass(frozen=True, eq=False)
+class Expression:
+    """One blendshape across the training characters (those lacking it are left out).
+
+    offsets : {character name: (n, 3) offsets from that character's neutral}
+    """
+
+    name: str
+    offsets: Mapping[str, np.ndarray]
+    inbetweens: tuple[Inbetween, ...] = ()
+
+    @classmethod
+    def from_points(
+        cls,
+        name: str,
+        points: Mapping[str, np.ndarray],
+        characters: CharacterSet,
+        inbetweens: Sequence[tuple[str, float, Mapping[str, np.ndarray]]] = (),
+    ) -> "Expression":
+        """Build from absolute shapes (and absolute inbetween shapes)."""
+
+        def offsets(shapes):
+            return {c: np.asarray(p, dtype=np.float64) - characters.neutrals[characters.index(c)] for c, p in shapes.items()}
+
+        return cls(name, offsets(points), tuple(Inbetween(n, float(w), offsets(s)) for n, w, s in inbetweens))
+
+
+@dataclass
+class SolverReport:
+    """What the composition solver did, for logs and for the result's provenance."""
+
+    n_vertices: int = 0
+    n_components: int = 0
+    n_samples: int = 0
+    n_labels: int = 0
+    bp_iterations: int = 0
+    bp_converged: bool = False
+    energies: list[float] = field(default_factory=list)
+    timings: dict[str, float] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict:
+        return {
+            "n_vertices": self.n_vertices,
+            "n_components": self.n_components,
+            "n_samples": self.n_samples,
+            "n_labels": self.n_labels,
+            "bp_iterations": self.bp_iterations,
+            "bp_converged": self.bp_converged,
+            "energies": [float(e) for e in self.energies],
+            "timings": {k: float(v) for k, v in self.timings.items()},
+            "warnings": list(self.warnings),
+        }
+
+
+@dataclass(eq=False)
+class Composition:
+    """Which characters make up the new one, where.
+
+    subsets : (L, n_k) the label table (character indices of each candidate set)
+    labels : (n,) label of every vertex (that of its sample)
+    weights : (n, K) convex rows
+    residual : (n,) descriptor misfit at each vertex with its weights (units of
+        the descriptor: a length for ``edges``)
+    rotations, translations : (K, 3, 3), (K, 3) the rigid alignment applied to
+        each character (identity when alignment is off)
+    """
+
+    characters: tuple[str, ...]
+    subsets: np.ndarray
+    labels: np.ndarray
+    weights: np.ndarray
+    residual: np.ndarray
+    sampling: Sampling
+    rotations: np.ndarray
+    translations: np.ndarray
+    report: SolverReport
+
+    def dominant(self) -> np.ndarray:
+        """(n,) index of the character with the largest weight at each vertex."""
+        return np.argmax(self.weights, axis=1)
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesizedInbetween:
+    name: str
+    weight: float
+    offsets: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesizedExpression:
+    """A synthesized blendshape: offsets (n, 3) from the synthesized neutral."""
+
+    name: str
+    offsets: np.ndarray
+    inbetweens: tuple[SynthesizedInbetween, ...] = ()
+    warnings: tuple[str, ...] = ()
+
+
+@dataclass(eq=False)
+class SynthResult:
+    """Everything synthesized, held in memory (use ``Synthesizer`` to stream instead)."""
+
+    composition: Composition
+    neutral: np.ndarray
+    expressions: list[SynthesizedExpression]
+
+    @property
+    def warnings(self) -> list[str]:
+        return list(self.composition.report.warnings) + [w for e in self.expressions for w in e.warnings]

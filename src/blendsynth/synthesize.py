@@ -1,0 +1,154 @@
+"""Synthesis (paper eq. 5): the new neutral and its expressions from the composition.
+
+Neutral: the training characters' edge vectors blended with per-edge weights
+(the mean of the two vertices' rows) and integrated by least squares; every
+connected component is placed where the target's component is (or pulled
+toward the sculpt with ``fidelity``).
+
+Expressions and inbetweens, per ``transfer`` mode, from the characters' offsets
+d_k and the (renormalised) weights W:
+- ``direct``: d = sum_k W_k d_k at every vertex;
+- ``edges``: the paper's integration of blended edge deltas, each component
+  moved so its mean offset is the direct blend's;
+- ``screened``: min ||D d - blended edge deltas||^2 + mu ||d - direct blend||^2.
+All three reproduce offsets that every character shares exactly and translate
+each component consistently (its mean offset is the direct blend's). Vertices
+that no training character moves for that shape are held exactly at zero.
+
+One ``Integrator`` (one factorization) per distinct system serves the neutral
+and every expression and inbetween; expressions are processed one at a time so
+memory does not grow with their number.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+
+import numpy as np
+
+from .compose import compose
+from .errors import InputError
+from .geometry.align import apply_rigid
+from .geometry.integrate import Integrator
+from .model import (
+    CharacterSet,
+    Composition,
+    Expression,
+    SynthesizedExpression,
+    SynthesizedInbetween,
+    SynthResult,
+    check_points,
+)
+from .options import SynthOptions
+
+#: An offset shorter than this fraction of the neutral's bounding-box diagonal
+#: counts as "does not move" (exported float32 shapes carry ~1e-7 relative noise).
+STATIC_OFFSET_TOL = 1e-9
+
+
+class Synthesizer:
+    """Synthesize the neutral and any number of expressions from one composition."""
+
+    def __init__(self, characters: CharacterSet, composition: Composition, target, options: SynthOptions = SynthOptions()):
+        self.characters = characters
+        self.composition = composition
+        self.options = options
+        topo = characters.topology
+        self.topology = topo
+        self.target = check_points(target, topo.n_points, "target")
+        self._rotations = composition.rotations
+        self._aligned = np.stack(
+            [apply_rigid(p, r, t) for p, r, t in zip(characters.neutrals, composition.rotations, composition.translations)]
+        )
+        self._rotated = not np.allclose(composition.rotations, np.eye(3))
+        self._integrators: dict[float, Integrator] = {}
+        diag = float(np.linalg.norm(self.target.max(axis=0) - self.target.min(axis=0)))
+        self._static_tol = STATIC_OFFSET_TOL * (diag or 1.0)
+        self._edges = topo.edges
+
+    def _integrator(self, screen: float) -> Integrator:
+        if screen not in self._integrators:
+            self._integrators[screen] = Integrator(self.topology, screen)
+        return self._integrators[screen]
+
+    def _edge_blend(self, weights: np.ndarray, fields: np.ndarray) -> np.ndarray:
+        """(E, 3) sum_k w_e,k (f_k[j] - f_k[i]) with w_e the mean of the endpoints' rows."""
+        i, j = self._edges[:, 0], self._edges[:, 1]
+        we = 0.5 * (weights[i] + weights[j])
+        return np.einsum("ek,kec->ec", we, fields[:, j] - fields[:, i])
+
+    def neutral(self) -> np.ndarray:
+        """(n, 3) the synthesized neutral."""
+        w = self.composition.weights
+        edges = self._edge_blend(w, self._aligned)
+        lam = self.options.fidelity
+        if lam > 0:
+            return self._integrator(lam).solve(edges, guide=self.target)
+        integ = self._integrator(0.0)
+        return integ.solve(edges, means=integ.component_means(self.target))
+
+    def _offsets(self, name: str, offsets: dict) -> tuple[np.ndarray, list[str]]:
+        """Synthesized (n, 3) offsets of one shape given {character: offsets}."""
+        chars = self.characters
+        n = self.topology.n_points
+        if not offsets:
+            raise InputError(f"expression {name!r}: no training character has it")
+        idx = np.array([chars.index(c) for c in offsets])
+        d = np.stack([check_points(v, n, f"expression {name!r} of character {c!r}") for c, v in offsets.items()])
+        if self._rotated:
+            d = np.einsum("knc,kdc->knd", d, self._rotations[idx])
+        warnings = []
+        w = self.composition.weights[:, idx]
+        if len(idx) < chars.n_characters:
+            missing = [c for c in chars.names if c not in offsets]
+            warnings.append(f"expression {name!r}: synthesized from {len(idx)} of {chars.n_characters} characters; missing from {', '.join(missing)}")
+        total = w.sum(axis=1, keepdims=True)
+        empty = total[:, 0] <= 0
+        if empty.any():
+            warnings.append(
+                f"expression {name!r}: at {int(empty.sum())} vertices no character that has it has any weight; "
+                "they use the plain mean of those characters"
+            )
+        w = np.where(empty[:, None], 1.0 / len(idx), w / np.where(total > 0, total, 1.0))
+        direct = np.einsum("nk,knc->nc", w, d)
+        mode = self.options.transfer
+        if mode == "direct":
+            return direct, warnings
+        edges = self._edge_blend(w, d)
+        if mode == "screened":
+            out = self._integrator(self.options.screen).solve(edges, guide=direct)
+        else:
+            integ = self._integrator(0.0)
+            out = integ.solve(edges, means=integ.component_means(direct))
+        static = np.all(np.abs(d).max(axis=2) <= self._static_tol, axis=0)
+        out[static] = 0.0
+        return out, warnings
+
+    def expression(self, expression: Expression) -> SynthesizedExpression:
+        """Synthesize one expression and its inbetweens."""
+        offsets, warnings = self._offsets(expression.name, dict(expression.offsets))
+        inbetweens = []
+        for ib in expression.inbetweens:
+            off, w = self._offsets(f"{expression.name}/{ib.name}", dict(ib.offsets))
+            inbetweens.append(SynthesizedInbetween(ib.name, float(ib.weight), off))
+            warnings += w
+        return SynthesizedExpression(expression.name, offsets, tuple(inbetweens), tuple(warnings))
+
+    def expressions(self, expressions: Iterable[Expression]) -> Iterator[SynthesizedExpression]:
+        """Stream: synthesize each expression as it is drawn from ``expressions``."""
+        for e in expressions:
+            yield self.expression(e)
+
+
+def synthesize(
+    characters: CharacterSet,
+    target,
+    expressions: Iterable[Expression] = (),
+    options: SynthOptions = SynthOptions(),
+    progress=None,
+) -> SynthResult:
+    """Compose and synthesize in one call, keeping every result in memory."""
+    kwargs = {} if progress is None else {"progress": progress}
+    composition = compose(characters, target, options, **kwargs)
+    synth = Synthesizer(characters, composition, target, options)
+    return SynthResult(composition, synth.neutral(), list(synth.expressions(expressions)))
