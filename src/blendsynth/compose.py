@@ -31,7 +31,7 @@ from .options import SynthOptions
 Progress = Callable[[str, float], None]
 
 #: Bytes of temporaries allowed per chunk of candidate sets in the unary step.
-_UNARY_CHUNK_BYTES = 100_000_000
+_UNARY_CHUNK_BYTES = 16_000_000
 
 
 def _silent(stage: str, fraction: float) -> None:
@@ -122,7 +122,7 @@ def compose(
     )
     lap("belief_propagation")
     progress("compose", 0.85)
-    if not bp.converged:
+    if bp.stop_reason == "max_iterations":
         report.warnings.append(
             f"belief propagation did not converge in {bp.iterations} iterations; "
             "using the lowest-energy labelling seen (raise bp_iterations or lower alpha)"
@@ -143,6 +143,7 @@ def compose(
     report.n_labels = space.n_labels
     report.bp_iterations = bp.iterations
     report.bp_converged = bp.converged
+    report.bp_stop_reason = bp.stop_reason
     report.energies = bp.energies
     report.timings = timings
     return Composition(

@@ -23,8 +23,8 @@ def check_points(points, n_points: int, what: str) -> np.ndarray:
         raise InputError(f"{what}: points should have shape ({n_points}, 3), shape is {arr.shape}")
     if arr.shape[0] != n_points:
         raise InputError(f"{what}: has {arr.shape[0]} points, the topology has {n_points}")
-    bad = ~np.isfinite(arr).all(axis=1)
-    if bad.any():
+    if not np.isfinite(arr).all():
+        bad = ~np.isfinite(arr).all(axis=1)
         raise InputError(f"{what}: point {int(np.argmax(bad))} is not finite ({int(bad.sum())} such points)")
     return arr
 
@@ -127,6 +127,7 @@ class SolverReport:
     n_labels: int = 0
     bp_iterations: int = 0
     bp_converged: bool = False
+    bp_stop_reason: str = ""
     energies: list[float] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
@@ -139,6 +140,7 @@ class SolverReport:
             "n_labels": self.n_labels,
             "bp_iterations": self.bp_iterations,
             "bp_converged": self.bp_converged,
+            "bp_stop_reason": self.bp_stop_reason,
             "energies": [float(e) for e in self.energies],
             "timings": {k: float(v) for k, v in self.timings.items()},
             "warnings": list(self.warnings),

@@ -39,7 +39,7 @@ class SynthOptions:
     transfer: str = "screened"
     screen: float = 1.0
     bp_iterations: int = 60
-    bp_damping: float = 0.5
+    bp_damping: float = 0.3
 
     def __post_init__(self):
         def need(ok: bool, what: str):

@@ -71,21 +71,27 @@ class Synthesizer:
             self._integrators[screen] = Integrator(self.topology, screen)
         return self._integrators[screen]
 
-    def _edge_blend(self, weights: np.ndarray, fields: np.ndarray) -> np.ndarray:
-        """(E, 3) sum_k w_e,k (f_k[j] - f_k[i]) with w_e the mean of the endpoints' rows."""
-        i, j = self._edges[:, 0], self._edges[:, 1]
+    def _divergence(self, weights: np.ndarray, fields: np.ndarray, edges: np.ndarray) -> np.ndarray:
+        """(n, 3) ``D^T e`` of the blended edge vectors e on ``edges`` (the others are zero).
+
+        weights : (n, K) rows; fields : (n, K, 3) vertex-major per-character vectors.
+        e = sum_k w_e,k (f_k[j] - f_k[i]), w_e the mean of the endpoints' rows.
+        """
+        i, j = edges[:, 0], edges[:, 1]
         we = 0.5 * (weights[i] + weights[j])
-        return np.einsum("ek,kec->ec", we, fields[:, j] - fields[:, i])
+        e = np.matmul(we[:, None, :], fields[j] - fields[i])[:, 0]
+        n = self.topology.n_points
+        return np.stack([np.bincount(j, e[:, c], n) - np.bincount(i, e[:, c], n) for c in range(3)], axis=1)
 
     def neutral(self) -> np.ndarray:
         """(n, 3) the synthesized neutral."""
-        w = self.composition.weights
-        edges = self._edge_blend(w, self._aligned)
+        fields = np.ascontiguousarray(self._aligned.transpose(1, 0, 2))
+        rhs = self._divergence(self.composition.weights, fields, self._edges)
         lam = self.options.fidelity
         if lam > 0:
-            return self._integrator(lam).solve(edges, guide=self.target)
+            return self._integrator(lam).solve_divergence(rhs, guide=self.target)
         integ = self._integrator(0.0)
-        return integ.solve(edges, means=integ.component_means(self.target))
+        return integ.solve_divergence(rhs, means=integ.component_means(self.target))
 
     def _offsets(self, name: str, offsets: dict) -> tuple[np.ndarray, list[str]]:
         """Synthesized (n, 3) offsets of one shape given {character: offsets}."""
@@ -94,34 +100,53 @@ class Synthesizer:
         if not offsets:
             raise InputError(f"expression {name!r}: no training character has it")
         idx = np.array([chars.index(c) for c in offsets])
-        d = np.stack([check_points(v, n, f"expression {name!r} of character {c!r}") for c, v in offsets.items()])
+        d = np.empty((n, len(idx), 3))  # vertex-major: row gathers below copy contiguous blocks
+        moving = np.zeros(n, dtype=bool)
+        for col, (c, v) in enumerate(offsets.items()):
+            v = np.asarray(v, dtype=np.float64)
+            if v.shape != (n, 3):
+                raise InputError(f"expression {name!r} of character {c!r}: offsets should have shape ({n}, 3), shape is {v.shape}")
+            sq = np.einsum("ij,ij->i", v, v)  # one pass: finiteness and motion
+            if not np.isfinite(sq).all():
+                check_points(v, n, f"expression {name!r} of character {c!r}")
+            moving |= sq > self._static_tol**2
+            d[:, col] = v
         if self._rotated:
-            d = np.einsum("knc,kdc->knd", d, self._rotations[idx])
+            d = np.einsum("nkc,kdc->nkd", d, self._rotations[idx])
         warnings = []
-        w = self.composition.weights[:, idx]
-        if len(idx) < chars.n_characters:
+        if len(idx) == chars.n_characters and np.array_equal(idx, np.arange(len(idx))):
+            w = self.composition.weights  # every character has it: rows already convex
+        else:
             missing = [c for c in chars.names if c not in offsets]
-            warnings.append(f"expression {name!r}: synthesized from {len(idx)} of {chars.n_characters} characters; missing from {', '.join(missing)}")
-        total = w.sum(axis=1, keepdims=True)
-        empty = total[:, 0] <= 0
-        if empty.any():
-            warnings.append(
-                f"expression {name!r}: at {int(empty.sum())} vertices no character that has it has any weight; "
-                "they use the plain mean of those characters"
-            )
-        w = np.where(empty[:, None], 1.0 / len(idx), w / np.where(total > 0, total, 1.0))
-        direct = np.einsum("nk,knc->nc", w, d)
+            if missing:
+                warnings.append(
+                    f"expression {name!r}: synthesized from {len(idx)} of {chars.n_characters} characters; "
+                    f"missing from {', '.join(missing)}"
+                )
+            w = self.composition.weights[:, idx]
+            total = w.sum(axis=1, keepdims=True)
+            empty = total[:, 0] <= 0
+            if empty.any():
+                warnings.append(
+                    f"expression {name!r}: at {int(empty.sum())} vertices no character that has it has any weight; "
+                    "they use the plain mean of those characters"
+                )
+            w = np.where(empty[:, None], 1.0 / len(idx), w / np.where(total > 0, total, 1.0))
+        # only vertices that some character moves, and edges touching them, carry anything
+        mv = np.flatnonzero(moving)
+        direct = np.zeros((n, 3))
+        direct[mv] = np.matmul(w[mv][:, None, :], d[mv])[:, 0]
         mode = self.options.transfer
         if mode == "direct":
             return direct, warnings
-        edges = self._edge_blend(w, d)
+        edges = self._edges[moving[self._edges[:, 0]] | moving[self._edges[:, 1]]]
+        rhs = self._divergence(w, d, edges)
         if mode == "screened":
-            out = self._integrator(self.options.screen).solve(edges, guide=direct)
+            out = self._integrator(self.options.screen).solve_divergence(rhs, guide=direct)
         else:
             integ = self._integrator(0.0)
-            out = integ.solve(edges, means=integ.component_means(direct))
-        static = np.all(np.abs(d).max(axis=2) <= self._static_tol, axis=0)
-        out[static] = 0.0
+            out = integ.solve_divergence(rhs, means=integ.component_means(direct))
+        out[~moving] = 0.0
         return out, warnings
 
     def expression(self, expression: Expression) -> SynthesizedExpression:

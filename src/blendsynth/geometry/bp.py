@@ -27,12 +27,18 @@ from itertools import combinations
 from math import comb
 
 import numpy as np
-import scipy.sparse as sp
 
 #: Relative change of the labelling energy that counts as "no change".
 ENERGY_RTOL = 1e-7
-#: Rows of messages processed at once, to bound temporaries (rows x L x 2^n_k).
-_EDGE_CHUNK_BYTES = 64_000_000
+#: BP stops as "stalled" when the best energy found improved by less than this
+#: fraction over the last ``patience`` iterations (measured on a 25k-vertex
+#: face: after ~20 iterations each further 10 bought < 0.3% energy and no
+#: visible change of labels).
+STALL_RTOL = 2e-3
+#: Messages are updated in column blocks of about this many bytes per (L, block)
+#: array: small enough that a block's gathers stay in cache (measured: 2x faster
+#: than whole arrays at 120 labels), large enough to amortise Python overhead.
+_EDGE_CHUNK_BYTES = 1_500_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,19 +67,29 @@ class LabelSpace:
         return m
 
     @cached_property
-    def _tables(self) -> dict[int, tuple[np.ndarray, np.ndarray]]:
-        """For overlap o: (labels containing each o-subset, o-subsets of each label)."""
-        tables = {}
-        labels = [tuple(s) for s in self.subsets.tolist()]
-        for o in range(1, self.set_size):
-            ids = {t: i for i, t in enumerate(combinations(range(self.n_characters), o))}
-            sub_of_label = np.array([[ids[t] for t in combinations(p, o)] for p in labels], dtype=np.int64)
-            containing = [[] for _ in ids]
-            for lab, subs in enumerate(sub_of_label):
-                for t in subs:
-                    containing[t].append(lab)
-            tables[o] = (np.array(containing, dtype=np.int64), sub_of_label)
-        return tables
+    def _tables(self):
+        """Index tables of the message (see ``min_convolve``).
+
+        For o = 1..n_k-1, with the o-subsets T of the K characters:
+        ``parents[o]`` (C(K,o), K-o): the (o+1)-subsets containing each T
+        (for o = n_k-1: the labels containing it); ``children[o]`` (C(K,o), o):
+        the (o-1)-subsets of T (for o >= 2); ``label_faces`` (L, n_k): the
+        (n_k-1)-subsets of every label.
+        """
+        nk, k = self.set_size, self.n_characters
+        ids = {o: {t: i for i, t in enumerate(combinations(range(k), o))} for o in range(1, nk + 1)}
+        parents, children = {}, {}
+        for o in range(1, nk):
+            up = ids[o + 1]
+            parents[o] = np.array(
+                [[up[tuple(sorted(t + (c,)))] for c in range(k) if c not in t] for t in ids[o]], dtype=np.int64
+            )
+            if o >= 2:
+                children[o] = np.array([[ids[o - 1][s] for s in combinations(t, o - 1)] for t in ids[o]], dtype=np.int64)
+        label_faces = None
+        if nk >= 2:
+            label_faces = np.array([[ids[nk - 1][s] for s in combinations(t, nk - 1)] for t in ids[nk]], dtype=np.int64)
+        return parents, children, label_faces
 
     def hamming(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Elementwise h(p, q) for arrays of label ids."""
@@ -81,13 +97,34 @@ class LabelSpace:
         return 2 * (self.set_size - overlap)
 
     def min_convolve(self, a: np.ndarray, alpha: float) -> np.ndarray:
-        """``m[:, q] = min_p a[:, p] + alpha h(p, q)`` for a (B, L) array."""
+        """``m[q] = min_p a[p] + alpha h(p, q)`` for a label-major (L, B) array.
+
+        With M_o(T) = min of a over the labels containing the o-subset T
+        (computed top-down: M_o(T) = min over the (o+1)-subsets containing T),
+        and P_o(T) = min(M_o(T) + 2 alpha (n_k - o), P_{o-1} of T's subsets)
+        (bottom-up), the message is min(a(q), P_{n_k-1} over q's (n_k-1)-subsets,
+        min(a) + 2 alpha n_k). Label-major so that every gather copies whole
+        contiguous rows.
+        """
         nk = self.set_size
-        out = np.minimum(a, a.min(axis=1, keepdims=True) + 2.0 * alpha * nk)
-        for o, (containing, sub_of_label) in self._tables.items():
-            best_t = a[:, containing].min(axis=2)
-            level = best_t[:, sub_of_label].min(axis=2)
-            np.minimum(out, level + 2.0 * alpha * (nk - o), out=out)
+        out = np.minimum(a, a.min(axis=0) + 2.0 * alpha * nk)
+        if nk == 1:
+            return out
+        parents, children, label_faces = self._tables
+
+        def gather_min(src, table):
+            acc = src[table[:, 0]]
+            for j in range(1, table.shape[1]):
+                np.minimum(acc, src[table[:, j]], out=acc)
+            return acc
+
+        best = {nk - 1: gather_min(a, parents[nk - 1])}
+        for o in range(nk - 2, 0, -1):
+            best[o] = gather_min(best[o + 1], parents[o])
+        p = best[1] + 2.0 * alpha * (nk - 1)
+        for o in range(2, nk):
+            p = np.minimum(best[o] + 2.0 * alpha * (nk - o), gather_min(p, children[o]))
+        np.minimum(out, gather_min(p, label_faces), out=out)
         return out
 
 
@@ -104,6 +141,9 @@ def labelling_energy(unary: np.ndarray, edges: np.ndarray, space: LabelSpace, al
 class BPResult:
     """What belief propagation did.
 
+    converged : messages settled, or the labelling energy stopped changing
+    stop_reason : "converged", "stalled" (best energy improving by less than
+        ``STALL_RTOL`` per ``patience`` iterations) or "max_iterations"
     labels : (S,) the lowest-energy labelling seen (never worse than the
         independent per-node minima, which are the iteration-0 labelling)
     energies : energy of the argmin-belief labelling after each iteration
@@ -115,6 +155,7 @@ class BPResult:
     energies: list[float] = field(default_factory=list)
     iterations: int = 0
     converged: bool = False
+    stop_reason: str = ""
     seconds: float = 0.0
 
 
@@ -152,12 +193,24 @@ def min_sum_bp(
     n_nodes, n_labels = unary.shape
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     ne = len(edges)
+    # directed edges sorted by receiving node, so a node's incoming messages are
+    # one contiguous run of columns (summed with reduceat)
     src = np.concatenate([edges[:, 0], edges[:, 1]])
     dst = np.concatenate([edges[:, 1], edges[:, 0]])
-    rev = np.concatenate([np.arange(ne) + ne, np.arange(ne)])
-    inbox = sp.csr_matrix((np.ones(2 * ne, dtype=dtype), (dst, np.arange(2 * ne))), shape=(n_nodes, 2 * ne))
-    u = unary.astype(dtype)
-    messages = np.zeros((2 * ne, n_labels), dtype=dtype)
+    order = np.argsort(dst, kind="stable")
+    src, dst = src[order], dst[order]
+    position = np.empty(2 * ne, dtype=np.int64)
+    position[order] = np.arange(2 * ne)
+    rev = position[(order + ne) % (2 * ne)]  # column of the opposite message
+    receivers, starts = np.unique(dst, return_index=True)
+    u = np.ascontiguousarray(unary.T, dtype=dtype)  # (L, S) label-major
+    messages = np.zeros((n_labels, 2 * ne), dtype=dtype)
+
+    def beliefs():
+        b = u.copy()
+        if ne:
+            b[:, receivers] += np.add.reduceat(messages, starts, axis=1)
+        return b
 
     def energy(lab):
         return labelling_energy(unary, edges, space, alpha, lab)
@@ -167,33 +220,43 @@ def min_sum_bp(
     energies = [best_energy]
     converged = ne == 0 or alpha == 0.0
     threshold = tolerance * 2.0 * alpha * space.set_size
-    chunk = max(1, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels * (2 ** space.set_size)))
+    chunk = max(64, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels))
     iterations = 0
     stable = 0
+    best_history = [best_energy]
+    stalled = False
+    belief = beliefs()
     while not converged and iterations < max_iterations:
         iterations += 1
-        belief = u + inbox @ messages
         new = np.empty_like(messages)
         for s in range(0, 2 * ne, chunk):
             sl = slice(s, s + chunk)
-            a = belief[src[sl]] - messages[rev[sl]]
-            m = space.min_convolve(a, alpha)
-            m -= m.min(axis=1, keepdims=True)
-            new[sl] = m
-        change = float(np.abs(new - messages).max())
-        messages = damping * messages + (1.0 - damping) * new
-        labels = np.argmin(u + inbox @ messages, axis=1)
+            m = space.min_convolve(np.take(belief, src[sl], axis=1) - np.take(messages, rev[sl], axis=1), alpha)
+            m -= m.min(axis=0)
+            new[:, sl] = m
+        new -= messages
+        change = float(np.abs(new).max())
+        messages += (1.0 - damping) * new
+        belief = beliefs()
+        labels = np.argmin(belief, axis=0)
         e = energy(labels)
         stable = stable + 1 if abs(e - energies[-1]) <= ENERGY_RTOL * max(abs(e), 1e-30) else 0
         energies.append(e)
         if e < best_energy:
             best_labels, best_energy = labels, e
+        best_history.append(best_energy)
         converged = change <= threshold or stable >= patience
+        if not converged and len(best_history) > patience:
+            gain = best_history[-patience - 1] - best_energy
+            if gain <= STALL_RTOL * abs(best_energy):
+                stalled = True
+                break
     return BPResult(
         labels=best_labels,
         energy=best_energy,
         energies=energies,
         iterations=iterations,
         converged=bool(converged),
+        stop_reason="converged" if converged else ("stalled" if stalled else "max_iterations"),
         seconds=time.perf_counter() - start,
     )

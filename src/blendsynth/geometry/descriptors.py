@@ -36,8 +36,10 @@ DESCRIPTORS = ("edges", "uniform", "cotangent", "edges+uniform", "edges+cotangen
 #: edge are degenerate: their cotangents are meaningless and they are skipped.
 DEGENERATE_TRIANGLE_RATIO = 1e-12
 
-#: Sites per chunk when forming Gram matrices, keeping temporaries near 50 MB.
-_CHUNK_BYTES = 50_000_000
+#: Bytes of temporaries per chunk of sites when forming Gram matrices: small
+#: blocks are reused by the allocator instead of page-faulting fresh memory
+#: (measured 3-10x faster than one 40 MB block on this VM).
+_CHUNK_BYTES = 4_000_000
 
 
 def uniform_laplacian(topology: Topology) -> sp.csr_matrix:
@@ -167,11 +169,10 @@ def aggregate_forms(terms: list[DescriptorTerm], regions: sp.csr_matrix) -> Quad
         m = term.target.shape[0]
         chunk = max(1, _CHUNK_BYTES // (8 * k * k))
         for s in range(0, m, chunk):
-            f = term.features[:, s : s + chunk]
+            f = np.ascontiguousarray(term.features[:, s : s + chunk].transpose(1, 0, 2))  # (sites, K, 3)
             block = a[:, s : s + chunk]
-            g = np.einsum("kmc,lmc->mkl", f, f).reshape(-1, k * k)
-            gram += block @ g
-            linear += block @ np.einsum("kmc,mc->mk", f, term.target[s : s + chunk])
+            gram += block @ np.matmul(f, f.transpose(0, 2, 1)).reshape(-1, k * k)
+            linear += block @ np.matmul(f, term.target[s : s + chunk, :, None])[:, :, 0]
         constant += a @ np.einsum("mc,mc->m", term.target, term.target)
     return QuadraticForms(gram.reshape(n_regions, k, k), linear, constant)
 

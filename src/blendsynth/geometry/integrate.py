@@ -57,10 +57,13 @@ class Integrator:
         means : (C, k) mean of each component's result, required when mu = 0
         returns : (n, k)
         """
-        rhs = self.topology.incidence.T @ edge_vectors
+        return self.solve_divergence(self.topology.incidence.T @ edge_vectors, guide, means)
+
+    def solve_divergence(self, rhs: np.ndarray, guide: np.ndarray | None = None, means: np.ndarray | None = None) -> np.ndarray:
+        """As ``solve``, given ``D^T e`` (n, k) directly (callers with sparse e build it cheaply)."""
         if self.screen > 0:
             return self._factor.solve(rhs + self.screen * guide)
-        u = np.zeros((self.topology.n_points, edge_vectors.shape[1]))
+        u = np.zeros(rhs.shape)
         u[self._free] = self._factor.solve(rhs[self._free])
         shift = means - self.component_means(u)
         return u + shift[self.topology.component]

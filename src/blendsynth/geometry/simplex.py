@@ -49,7 +49,7 @@ def simplex_lstsq(
     linear = np.asarray(linear, dtype=np.float64)
     m = gram.shape[-1]
     batch = gram.shape[:-2]
-    c = np.zeros(batch) if constant is None else np.asarray(constant, dtype=np.float64)
+    c = np.zeros(batch) if constant is None else np.broadcast_to(np.asarray(constant, dtype=np.float64), batch)
     diag = np.diagonal(gram, axis1=-2, axis2=-1)
     scale = np.maximum(np.abs(c), diag.max(axis=-1)) + np.abs(linear).max(axis=-1)
     scale = np.where(scale > 0, scale, 1.0)
@@ -59,15 +59,24 @@ def simplex_lstsq(
     for size in range(1, m + 1):
         for support in combinations(range(m), size):
             w, ok = _face_minimiser(gram, linear, support, scale)
-            f = _objective(gram, linear, c, w)
+            f = _objective(gram, linear, c, w, support)
             better = ok & (f < best_f - TIE_TOL * scale)
             best_f = np.where(better, f, best_f)
             best_w = np.where(better[..., None], w, best_w)
     return best_w, best_f
 
 
-def _objective(gram, linear, constant, w):
-    return np.einsum("...i,...ij,...j->...", w, gram, w) - 2 * np.einsum("...i,...i->...", linear, w) + constant
+def _objective(gram, linear, constant, w, support):
+    """f(w) for w supported on ``support`` (explicit sums: the batch is large, m is tiny)."""
+    f = np.array(constant, dtype=np.float64, copy=True)
+    for i in support:
+        wi = w[..., i]
+        f -= 2.0 * linear[..., i] * wi
+        f += gram[..., i, i] * wi * wi
+        for j in support:
+            if j > i:
+                f += 2.0 * gram[..., i, j] * wi * w[..., j]
+    return f
 
 
 def _face_minimiser(gram, linear, support, scale):
