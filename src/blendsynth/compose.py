@@ -30,6 +30,12 @@ from .options import SynthOptions
 
 Progress = Callable[[str, float], None]
 
+#: Among candidate sets that fit equally well (to rounding), prefer the one whose
+#: weights are purest: this much (relative to the unit mean target energy) times
+#: the Gini impurity 1 - sum w^2 is added to each unary cost. Exact ties are
+#: real: a sphere of radius r2 is exactly a blend of spheres of radii r1 < r2 < r3.
+PURITY_TIE_BREAK = 1e-9
+
 #: Bytes of temporaries allowed per chunk of candidate sets in the unary step.
 _UNARY_CHUNK_BYTES = 16_000_000
 
@@ -53,7 +59,8 @@ def align_characters(characters: CharacterSet, target: np.ndarray) -> tuple[np.n
 
 
 def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace) -> np.ndarray:
-    """(S, L) eq. 3 minimum of every sample's form over every candidate set (>= 0)."""
+    """(S, L) eq. 3 minimum of every sample's form over every candidate set (>= 0),
+    plus the purity tie-break."""
     n_samples = gram.shape[0]
     nk = space.set_size
     subsets = space.subsets
@@ -64,8 +71,8 @@ def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
         idx = subsets[s : s + chunk]
         g = gram[:, idx[:, :, None], idx[:, None, :]]
         b = linear[:, idx]
-        _, f = simplex_lstsq(g, b, constant[:, None])
-        out[:, s : s + chunk] = np.maximum(f, 0.0)
+        w, f = simplex_lstsq(g, b, constant[:, None])
+        out[:, s : s + chunk] = np.maximum(f, 0.0) + PURITY_TIE_BREAK * (1.0 - np.einsum("...i,...i->...", w, w))
     return out
 
 

@@ -74,14 +74,15 @@ class Synthesizer:
     def _divergence(self, weights: np.ndarray, fields: np.ndarray, edges: np.ndarray) -> np.ndarray:
         """(n, 3) ``D^T e`` of the blended edge vectors e on ``edges`` (the others are zero).
 
-        weights : (n, K) rows; fields : (n, K, 3) vertex-major per-character vectors.
+        weights : (m, K) rows and fields : (m, K, 3) vertex-major per-character
+        vectors, for the m vertices that ``edges`` (in those rows' numbering) use.
         e = sum_k w_e,k (f_k[j] - f_k[i]), w_e the mean of the endpoints' rows.
         """
         i, j = edges[:, 0], edges[:, 1]
         we = 0.5 * (weights[i] + weights[j])
         e = np.matmul(we[:, None, :], fields[j] - fields[i])[:, 0]
-        n = self.topology.n_points
-        return np.stack([np.bincount(j, e[:, c], n) - np.bincount(i, e[:, c], n) for c in range(3)], axis=1)
+        m = fields.shape[0]
+        return np.stack([np.bincount(j, e[:, c], m) - np.bincount(i, e[:, c], m) for c in range(3)], axis=1)
 
     def neutral(self) -> np.ndarray:
         """(n, 3) the synthesized neutral."""
@@ -100,9 +101,9 @@ class Synthesizer:
         if not offsets:
             raise InputError(f"expression {name!r}: no training character has it")
         idx = np.array([chars.index(c) for c in offsets])
-        d = np.empty((n, len(idx), 3))  # vertex-major: row gathers below copy contiguous blocks
+        arrays = []
         moving = np.zeros(n, dtype=bool)
-        for col, (c, v) in enumerate(offsets.items()):
+        for c, v in offsets.items():
             v = np.asarray(v, dtype=np.float64)
             if v.shape != (n, 3):
                 raise InputError(f"expression {name!r} of character {c!r}: offsets should have shape ({n}, 3), shape is {v.shape}")
@@ -110,7 +111,18 @@ class Synthesizer:
             if not np.isfinite(sq).all():
                 check_points(v, n, f"expression {name!r} of character {c!r}")
             moving |= sq > self._static_tol**2
-            d[:, col] = v
+            arrays.append(v)
+        # only vertices that some character moves, and edges touching them, carry
+        # anything: work on those ("touched") vertices alone, vertex-major
+        active = self._edges[moving[self._edges[:, 0]] | moving[self._edges[:, 1]]]
+        touched = moving.copy()
+        touched[active.ravel()] = True
+        tv = np.flatnonzero(touched)
+        local = np.full(n, -1, dtype=np.int64)
+        local[tv] = np.arange(tv.size)
+        d = np.empty((tv.size, len(idx), 3))
+        for col, v in enumerate(arrays):
+            d[:, col] = v[tv]
         if self._rotated:
             d = np.einsum("nkc,kdc->nkd", d, self._rotations[idx])
         warnings = []
@@ -132,15 +144,15 @@ class Synthesizer:
                     "they use the plain mean of those characters"
                 )
             w = np.where(empty[:, None], 1.0 / len(idx), w / np.where(total > 0, total, 1.0))
-        # only vertices that some character moves, and edges touching them, carry anything
-        mv = np.flatnonzero(moving)
+        w = w[tv]
+        lm = local[np.flatnonzero(moving)]
         direct = np.zeros((n, 3))
-        direct[mv] = np.matmul(w[mv][:, None, :], d[mv])[:, 0]
+        direct[tv[lm]] = np.matmul(w[lm][:, None, :], d[lm])[:, 0]
         mode = self.options.transfer
         if mode == "direct":
             return direct, warnings
-        edges = self._edges[moving[self._edges[:, 0]] | moving[self._edges[:, 1]]]
-        rhs = self._divergence(w, d, edges)
+        rhs = np.zeros((n, 3))
+        rhs[tv] = self._divergence(w, d, local[active])
         if mode == "screened":
             out = self._integrator(self.options.screen).solve_divergence(rhs, guide=direct)
         else:

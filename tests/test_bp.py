@@ -1,0 +1,108 @@
+import numpy as np
+import pytest
+
+from blendsynth.geometry.bp import LabelSpace, labelling_energy, min_sum_bp
+
+
+def pairwise(space, alpha):
+    lab = np.arange(space.n_labels)
+    return alpha * space.hamming(lab[:, None], lab[None, :])
+
+
+@pytest.mark.parametrize("k,nk", [(4, 1), (5, 2), (6, 3), (7, 4), (4, 4), (9, 3)])
+def test_fast_message_equals_the_quadratic_one(k, nk):
+    space = LabelSpace(k, nk)
+    a = np.random.default_rng(k * 10 + nk).random((space.n_labels, 6))
+    brute = (a[:, None, :] + pairwise(space, 0.3)[:, :, None]).min(axis=0)
+    assert np.allclose(space.min_convolve(a, 0.3), brute)
+
+
+def test_hamming_counts_characters_in_one_set_and_not_the_other():
+    space = LabelSpace(5, 3)
+    s = [tuple(x) for x in space.subsets.tolist()]
+    p, q = s.index((0, 1, 2)), s.index((0, 3, 4))
+    assert space.hamming(np.array(p), np.array(q)) == 4
+    assert space.hamming(np.array(p), np.array(p)) == 0
+
+
+def tree_dp(unary, edges, pw):
+    """Exact min-sum by dynamic programming on a tree rooted at node 0."""
+    n = len(unary)
+    nbrs = [[] for _ in range(n)]
+    for a, b in edges:
+        nbrs[a].append(b)
+        nbrs[b].append(a)
+    order, parent, seen = [0], {0: -1}, {0}
+    for node in order:
+        for c in nbrs[node]:
+            if c not in seen:
+                seen.add(c)
+                parent[c] = node
+                order.append(c)
+    cost = unary.astype(float).copy()
+    choice = {}
+    for node in reversed(order[1:]):
+        tot = cost[node][:, None] + pw  # child label x parent label
+        choice[node] = tot.argmin(axis=0)
+        cost[parent[node]] += tot.min(axis=0)
+    labels = np.zeros(n, dtype=int)
+    labels[0] = cost[0].argmin()
+    for node in order[1:]:
+        labels[node] = choice[node][labels[parent[node]]]
+    return labels, cost[0].min()
+
+
+@pytest.mark.parametrize("shape", ["chain", "tree"])
+def test_bp_is_exact_on_trees(shape):
+    rng = np.random.default_rng(5)
+    space = LabelSpace(5, 2)
+    n = 25
+    if shape == "chain":
+        edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    else:
+        edges = np.stack([np.arange(1, n), rng.integers(0, np.arange(1, n))], axis=1)
+    for trial in range(5):
+        unary = rng.random((n, space.n_labels))
+        alpha = 0.05 + 0.1 * trial
+        dp_labels, dp_energy = tree_dp(unary, edges, pairwise(space, alpha))
+        res = min_sum_bp(unary, edges, space, alpha, max_iterations=200, damping=0.0, dtype=np.float64)
+        assert res.energy == pytest.approx(dp_energy, rel=1e-12)
+        assert np.array_equal(res.labels, dp_labels)
+        assert res.converged
+
+
+def test_damped_bp_is_exact_on_a_tree_too():
+    rng = np.random.default_rng(6)
+    space = LabelSpace(6, 3)
+    n = 30
+    edges = np.stack([np.arange(1, n), rng.integers(0, np.arange(1, n))], axis=1)
+    unary = rng.random((n, space.n_labels))
+    _, dp_energy = tree_dp(unary, edges, pairwise(space, 0.1))
+    res = min_sum_bp(unary, edges, space, 0.1, max_iterations=300, damping=0.5, dtype=np.float64)
+    assert res.energy == pytest.approx(dp_energy, rel=1e-12)
+
+
+def test_on_a_loopy_grid_bp_never_does_worse_than_independent_minima():
+    rng = np.random.default_rng(8)
+    space = LabelSpace(6, 3)
+    side = 12
+    g = np.arange(side * side).reshape(side, side)
+    edges = np.concatenate([np.stack([g[:, :-1].ravel(), g[:, 1:].ravel()], 1), np.stack([g[:-1].ravel(), g[1:].ravel()], 1)])
+    unary = rng.random((side * side, space.n_labels))
+    independent = labelling_energy(unary, edges, space, 0.2, unary.argmin(axis=1))
+    res = min_sum_bp(unary, edges, space, 0.2)
+    assert res.energy <= independent
+    assert res.energy < 0.9 * independent  # smoothing must actually pay off here
+    assert res.energies[0] == pytest.approx(independent)
+    assert res.stop_reason in ("converged", "stalled", "max_iterations")
+    assert res.iterations == len(res.energies) - 1
+
+
+def test_alpha_zero_gives_independent_minima_at_once():
+    rng = np.random.default_rng(9)
+    space = LabelSpace(4, 2)
+    unary = rng.random((10, space.n_labels))
+    edges = np.stack([np.arange(9), np.arange(1, 10)], axis=1)
+    res = min_sum_bp(unary, edges, space, 0.0)
+    assert np.array_equal(res.labels, unary.argmin(axis=1))
+    assert res.iterations == 0 and res.converged
