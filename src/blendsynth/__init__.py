@@ -29,7 +29,7 @@ from .model import (
 from .options import SynthOptions, TRANSFER_MODES
 from .synthesize import Synthesizer, synthesize
 
-__version__ = "0.1.0"
+from .version import __version__
 
 __all__ = [
     "BlendsynthError", "CharacterSet", "Composition", "Expression", "Inbetween", "InputError",

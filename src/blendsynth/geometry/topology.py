@@ -190,3 +190,21 @@ def first_topology_difference(a: Topology, b: Topology) -> str | None:
             f"uses {int(a.face_indices[k])} (faceVertexIndices[{k}])"
         )
     return None
+
+
+def vertex_normals(points: np.ndarray, topology: Topology) -> np.ndarray:
+    """(n, 3) unit area-weighted vertex normals (zero where a vertex has no area).
+
+    Polygons use their fan triangulations (see ``Topology.triangles``), so the
+    result does not depend on where a face's corner list starts.
+    """
+    tris, w = topology.triangles()
+    p = np.asarray(points, dtype=np.float64)
+    out = np.zeros_like(p)
+    if len(tris):
+        fn = np.cross(p[tris[:, 1]] - p[tris[:, 0]], p[tris[:, 2]] - p[tris[:, 0]]) * w[:, None]
+        for c in range(3):
+            for d in range(3):
+                out[:, d] += np.bincount(tris[:, c], fn[:, d], len(p))
+    length = np.linalg.norm(out, axis=1, keepdims=True)
+    return np.divide(out, length, out=np.zeros_like(out), where=length > 0)

@@ -1,0 +1,5 @@
+"""``python -m blendsynth`` runs the command line."""
+
+from .cli import run
+
+run()

@@ -1,0 +1,154 @@
+"""The ``blendsynth`` command line.
+
+    blendsynth synth --target SCULPT.usd --training A.usd B.usd ... --output NEW.usdc [options]
+
+Exit codes: 0 success, 1 failure (one line on stderr, nothing written),
+2 bad usage. ``python -m blendsynth`` is the same program.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+import traceback
+
+from .errors import BlendsynthError
+from .geometry.descriptors import DESCRIPTORS
+from .options import TRANSFER_MODES, SynthOptions
+from .version import __version__
+
+PROG = "blendsynth"
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # bad usage: exit 2 with one line plus the usage
+        self.print_usage(sys.stderr)
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    defaults = SynthOptions()
+    p = _Parser(prog=PROG, description="Synthesize new blendshape characters from earlier ones (Ma & Lewis).")
+    p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    s = sub.add_parser("synth", help="compose a sculpt from training characters and write the new character")
+    s.add_argument("--target", required=True, metavar="SCULPT.usd[:/Prim]", help="the artist's rough neutral (file, optionally :/prim/path; default its defaultPrim)")
+    s.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, same topology as the target")
+    s.add_argument("--output", required=True, metavar="NEW.usdc", help="the result stage (.usdc, or .usda for text); never an input")
+    s.add_argument("--name", help="root prim name of the result (default: the output file's name)")
+    s.add_argument("--set-size", type=int, default=defaults.set_size, metavar="N_K", help=f"characters per candidate set, n_k (default {defaults.set_size})")
+    s.add_argument("--alpha", type=float, default=defaults.alpha, help=f"smoothness: cost of neighbours using different characters (dimensionless, default {defaults.alpha})")
+    s.add_argument("--samples", type=int, default=defaults.samples, help=f"size of the resampled graph the labelling is solved on (default {defaults.samples})")
+    s.add_argument("--laplacian", "--descriptor", dest="descriptor", choices=DESCRIPTORS, default=defaults.descriptor, help=f"local shape descriptor matched per vertex; uniform/cotangent are the paper's Laplacians (default {defaults.descriptor})")
+    s.add_argument("--align", action="store_true", help="rigidly pre-align each character to the target (only for characters authored in other orientations)")
+    s.add_argument("--fidelity", type=float, default=defaults.fidelity, help="pull of the synthesized neutral toward the sculpt (0 = the paper, default)")
+    s.add_argument("--transfer", choices=TRANSFER_MODES, default=defaults.transfer, help=f"how expressions are synthesized (default {defaults.transfer})")
+    s.add_argument("--screen", type=float, default=defaults.screen, help=f"weight of the direct blend in the screened transfer (default {defaults.screen})")
+    s.add_argument("--expressions", nargs="+", metavar="NAME", help="synthesize only these expressions (default: all that any character has)")
+    s.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
+    s.add_argument("--convert-units", action="store_true", help="convert characters in other metersPerUnit/upAxis to the target's instead of refusing them")
+    s.add_argument("--report", metavar="FILE.json", help="write a machine-readable summary (inputs, parameters, timings, energies, warnings)")
+    s.add_argument("--strict", action="store_true", help="treat warnings as failures (exit 1, nothing written)")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    g.add_argument("--verbose", action="store_true", help="print every step and, on an internal error, the traceback")
+    return p
+
+
+class _ProgressLine:
+    """Progress on stderr: one line per step, with elapsed time; silent when quiet."""
+
+    def __init__(self, quiet: bool, verbose: bool):
+        self.quiet, self.verbose = quiet, verbose
+        self.start = time.perf_counter()
+        self.last = None
+        self.last_print = 0.0
+
+    def __call__(self, stage: str, fraction: float):
+        if self.quiet:
+            return
+        now = time.perf_counter() - self.start
+        if stage != self.last or self.verbose or now - self.last_print > 1.0:
+            sys.stderr.write(f"{PROG}: [{now:6.2f} s] {stage} {fraction * 100:3.0f}%\n")
+            self.last, self.last_print = stage, now
+
+
+def _write_json_atomically(path: str, data: dict) -> None:
+    folder = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".json", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=2)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _cmd_synth(args) -> int:
+    from .pipeline import SynthRequest, synth_stages
+
+    if args.report and os.path.realpath(args.report) == os.path.realpath(args.output):
+        raise BlendsynthError(f"{args.report}: the report and the output cannot be the same file")
+    if args.report and not os.access(os.path.dirname(os.path.abspath(args.report)), os.W_OK):
+        raise BlendsynthError(f"{args.report}: its folder does not exist or is not writable")
+    options = SynthOptions(
+        set_size=args.set_size, alpha=args.alpha, samples=args.samples, descriptor=args.descriptor,
+        align=args.align, fidelity=args.fidelity, transfer=args.transfer, screen=args.screen,
+    )
+    req = SynthRequest(
+        target=args.target, training=args.training, output=args.output, options=options,
+        expressions=args.expressions, time=args.time, convert_units=args.convert_units,
+        name=args.name, strict=args.strict,
+    )
+    report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))
+    if args.report:
+        try:
+            _write_json_atomically(args.report, report)
+        except OSError as e:
+            os.unlink(args.output)  # all or nothing
+            raise BlendsynthError(f"{args.report}: cannot write the report ({e.strerror}); nothing written") from None
+    if not args.quiet:
+        for w in report["warnings"]:
+            sys.stderr.write(f"{PROG}: warning: {w}\n")
+        s = report["solver"]
+        sys.stderr.write(
+            f"{PROG}: wrote {args.output}: {len(report['characters'])} characters, {report['points']} points, "
+            f"{report['written']['blend_shapes']} blend shapes ({report['written']['inbetweens']} inbetweens); "
+            f"BP {s['bp_iterations']} iterations ({s['bp_stop_reason']}); {report['timings']['total']:.2f} s\n"
+        )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    verbose = getattr(args, "verbose", False)
+    try:
+        if args.command == "synth":
+            return _cmd_synth(args)
+    except BlendsynthError as e:
+        sys.stderr.write(f"{PROG}: error: {e}\n")
+        return 1
+    except KeyboardInterrupt:
+        sys.stderr.write(f"{PROG}: interrupted; nothing written\n")
+        return 1
+    except Exception as e:  # never a bare traceback for a user
+        if verbose:
+            traceback.print_exc()
+        sys.stderr.write(f"{PROG}: internal error: {type(e).__name__}: {e} (rerun with --verbose for details; please report it)\n")
+        return 1
+    return 2
+
+
+def run() -> None:
+    """Console-script entry point."""
+    raise SystemExit(main())

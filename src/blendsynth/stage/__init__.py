@@ -1,0 +1,1 @@
+"""The USD edge of blendsynth: the only package that imports ``pxr``."""

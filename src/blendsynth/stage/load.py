@@ -1,0 +1,145 @@
+"""Gather a target and training characters from stages into the core's data.
+
+Meshes are matched by their path relative to each character's root and
+concatenated (in sorted path order) into one topology, so that a head, its
+eyes and its teeth are composed together as separate connected components.
+Expressions are streamed: ``Inputs.expressions()`` reads one expression across
+all characters at a time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from pxr import Usd
+
+from ..errors import InputError, StageError
+from ..geometry.topology import Topology, first_topology_difference
+from ..model import CharacterSet, Expression, Inbetween
+from .read import CharacterSource, ShapeSource, StageRef
+
+
+@dataclass
+class Inputs:
+    """Everything read from the input stages."""
+
+    target: CharacterSource
+    training: list[CharacterSource]
+    mesh_paths: list[str]
+    starts: np.ndarray  # (M + 1,) point offset of each mesh in the concatenation
+    characters: CharacterSet
+    target_points: np.ndarray
+    plan: dict[str, dict[str, dict[str, ShapeSource]]]  # expression -> character -> mesh -> source
+    inbetween_weights: dict[str, dict[str, float]]  # expression -> inbetween -> weight
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def expression_names(self) -> list[str]:
+        return list(self.plan)
+
+    def mesh_slice(self, i: int) -> slice:
+        return slice(int(self.starts[i]), int(self.starts[i + 1]))
+
+    def expressions(self, names: Sequence[str] | None = None) -> Iterator[Expression]:
+        """Yield each expression across the characters that have it, one at a time."""
+        n = self.characters.topology.n_points
+        for name in names if names is not None else self.plan:
+            per_char = self.plan[name]
+            offsets: dict[str, np.ndarray] = {}
+            ib_offsets: dict[str, dict[str, np.ndarray]] = {ib: {} for ib in self.inbetween_weights.get(name, {})}
+            for char in self.training:
+                meshes = per_char.get(char.name)
+                if meshes is None:
+                    continue
+                dense = np.zeros((n, 3))
+                ib_dense: dict[str, np.ndarray] = {}
+                for i, ms in enumerate(char.meshes):
+                    src = meshes.get(ms.rel_path)
+                    if src is None:
+                        continue
+                    off, ibs = char.read_shape(ms, src, name)
+                    dense[self.mesh_slice(i)] = off
+                    for ib, o in ibs.items():
+                        ib_dense.setdefault(ib, np.zeros((n, 3)))[self.mesh_slice(i)] = o
+                offsets[char.name] = dense
+                for ib, o in ib_dense.items():
+                    ib_offsets[ib][char.name] = o
+            inbetweens = tuple(
+                Inbetween(ib, w, ib_offsets[ib]) for ib, w in sorted(self.inbetween_weights.get(name, {}).items(), key=lambda kv: kv[1])
+            )
+            yield Expression(name, offsets, inbetweens)
+
+
+def load_inputs(
+    target: str,
+    training: Sequence[str],
+    *,
+    time: float | None = None,
+    convert_units: bool = False,
+    expressions: Sequence[str] | None = None,
+) -> Inputs:
+    """Open, check and assemble the stages (see the module docstring)."""
+    tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+    if len(training) < 2:
+        raise InputError(f"need at least 2 training characters, got {len(training)}")
+    tgt = CharacterSource(StageRef.parse(target), tc, "target")
+    chars = [CharacterSource(StageRef.parse(t), tc, "character") for t in training]
+    seen: dict[str, CharacterSource] = {}
+    for c in chars:
+        if c.name in seen:
+            raise StageError(
+                f"two training characters are named {c.name!r} ({seen[c.name].where()} and {c.where()}); "
+                "character names are their root prim names and must be unique: rename one"
+            )
+        seen[c.name] = c
+    for src in [tgt, *chars]:
+        src.set_conversion(tgt, convert_units)
+        src.find_meshes()
+
+    first = chars[0]
+    paths = [m.rel_path for m in first.meshes]
+    for src in [*chars[1:], tgt]:
+        mine = [m.rel_path for m in src.meshes]
+        missing = sorted(set(paths) - set(mine))
+        extra = sorted(set(mine) - set(paths))
+        who = "the target" if src is tgt else f"character {src.name!r}"
+        if missing:
+            raise StageError(f"{src.where()}: {who} has no Mesh {missing[0]!r} that {first.name!r} has ({first.where()})")
+        if extra:
+            raise StageError(f"{src.where()}: {who} has a Mesh {extra[0]!r} with no counterpart in {first.name!r}")
+        for a, b in zip(first.meshes, src.meshes):
+            diff = first_topology_difference(a.topology, b.topology)
+            if diff:
+                raise StageError(f"{src.where(b.prim_path)}: {who} does not share the topology of {first.name!r}: {diff}")
+
+    starts = np.concatenate([[0], np.cumsum([m.topology.n_points for m in first.meshes])]).astype(np.int64)
+    counts = np.concatenate([m.topology.face_counts for m in first.meshes])
+    indices = np.concatenate([m.topology.face_indices + s for m, s in zip(first.meshes, starts[:-1])])
+    topo = Topology.from_faces(counts, indices, int(starts[-1]))
+    characters = CharacterSet.build([c.name for c in chars], [np.concatenate([m.points for m in c.meshes]) for c in chars], topo)
+    target_points = np.concatenate([m.points for m in tgt.meshes])
+
+    plan: dict[str, dict[str, dict[str, ShapeSource]]] = {}
+    weights: dict[str, dict[str, float]] = {}
+    warnings: list[str] = []
+    for c in chars:
+        for name, meshes in c.find_expressions().items():
+            plan.setdefault(name, {})[c.name] = meshes
+            for src in meshes.values():
+                for ib, w in src.inbetweens.items():
+                    known = weights.setdefault(name, {}).setdefault(ib, w)
+                    if abs(known - w) > 1e-6:
+                        warnings.append(
+                            f"{c.where(src.prim_path)}: inbetween {ib!r} of {name!r} has weight {w:g} where another "
+                            f"character uses {known:g}; using {known:g}"
+                        )
+    if expressions is not None:
+        unknown = [e for e in expressions if e not in plan]
+        if unknown:
+            raise InputError(
+                f"no training character has expression {unknown[0]!r}; they have: {', '.join(plan) or 'none'}"
+            )
+        plan = {e: plan[e] for e in expressions}
+    return Inputs(tgt, chars, paths, starts, characters, target_points, plan, weights, warnings)

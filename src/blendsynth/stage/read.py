@@ -1,0 +1,294 @@
+"""Read training characters and the target sculpt from USD stages.
+
+A stage argument is ``file.usd`` (the stage's defaultPrim is the character)
+or ``file.usd:/Prim/Path``. Under the character root every ``Mesh`` is part of
+the character (matched across characters by its path relative to the root),
+except those under the root's ``Expressions`` scope, which hold expressions
+authored as plain Meshes.
+
+Expressions are found two ways:
+- UsdSkel: ``skel:blendShapes`` + ``skel:blendShapeTargets`` on the Mesh to
+  ``BlendShape`` prims with dense or sparse (``pointIndices``) offsets and
+  inbetweens (names and weights kept);
+- plain Meshes: ``<root>/Expressions/<name>`` (a one-mesh character) or
+  ``<root>/Expressions/<name>/<mesh path relative to the root>``, with the
+  topology of the neutral mesh.
+
+Points are taken into the character root's space (the mesh's local-to-root
+transform is applied; offsets get its linear part) and into the target's units
+and up axis when ``convert_units`` is set; otherwise a character whose
+metersPerUnit or upAxis differ from the target's is refused.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel
+
+from ..errors import StageError
+from ..geometry.topology import Topology, first_topology_difference
+from . import tokens
+
+#: Two metersPerUnit values closer than this (relative) are the same unit.
+UNIT_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class StageRef:
+    """A stage argument as the user wrote it: ``file`` plus an optional prim path."""
+
+    text: str
+    file: str
+    prim: str | None
+
+    @classmethod
+    def parse(cls, text: str) -> "StageRef":
+        cut = text.find(":/")
+        if cut > 0 and not os.path.exists(text):
+            return cls(text, text[:cut], text[cut + 1 :])
+        return cls(text, text, None)
+
+
+def usd_error_text(err: Exception) -> str:
+    """The human part of a Tf.ErrorException (the quoted message of its first error)."""
+    text = str(err).strip()
+    for line in text.splitlines():
+        if " : '" in line:
+            return line.split(" : '", 1)[1].rstrip("'").strip()
+    return text.splitlines()[0] if text else type(err).__name__
+
+
+def open_stage(path: str) -> Usd.Stage:
+    """Open a stage read-only in spirit (we never save it), or raise StageError."""
+    if not os.path.exists(path):
+        raise StageError(f"{path}: no such file")
+    if not os.access(path, os.R_OK):
+        raise StageError(f"{path}: cannot be read (check its permissions)")
+    try:
+        stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
+    except Tf.ErrorException as e:
+        raise StageError(f"{path}: USD cannot open it: {usd_error_text(e)}") from None
+    if stage is None:
+        raise StageError(f"{path}: USD cannot open it")
+    return stage
+
+
+@dataclass
+class MeshSource:
+    """One Mesh of a character, its points in the character root's space."""
+
+    rel_path: str
+    prim_path: str
+    topology: Topology
+    points: np.ndarray
+    linear: np.ndarray  # (3, 3) applied to offsets: root-space transform times unit conversion
+
+
+@dataclass
+class ShapeSource:
+    """Where one expression of one mesh lives: a BlendShape prim or a plain Mesh."""
+
+    prim_path: str
+    kind: str  # "blendshape" or "mesh"
+    inbetweens: dict[str, float] = field(default_factory=dict)
+    has_normal_offsets: bool = False
+
+
+class CharacterSource:
+    """A character (or the target) found on a stage."""
+
+    def __init__(self, ref: StageRef, time: Usd.TimeCode, role: str):
+        self.ref = ref
+        self.role = role
+        self.time = time
+        self.stage = open_stage(ref.file)
+        if ref.prim:
+            if not Sdf.Path.IsValidPathString(ref.prim):
+                raise StageError(f"{ref.file}: {ref.prim!r} is not a valid prim path")
+            root = self.stage.GetPrimAtPath(ref.prim)
+            if not root or not root.IsValid():
+                raise StageError(f"{ref.file}: no prim at {ref.prim}")
+        else:
+            root = self.stage.GetDefaultPrim()
+            if not root:
+                raise StageError(
+                    f"{ref.file}: the stage has no defaultPrim; set one or name the character as {ref.file}:/Path/To/Character"
+                )
+        self.root = root
+        self.name = root.GetName()
+        self.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(self.stage))
+        self.up_axis = str(UsdGeom.GetStageUpAxis(self.stage))
+        self.meshes: list[MeshSource] = []
+        self._conversion = np.eye(3)
+
+    def where(self, prim_path: str | None = None) -> str:
+        return f"{self.ref.file}:{prim_path or self.root.GetPath()}"
+
+    # -- units -------------------------------------------------------------------------
+    def set_conversion(self, target: "CharacterSource", convert: bool) -> None:
+        """Match the target's units and up axis, or refuse."""
+        scale = 1.0
+        if abs(self.meters_per_unit - target.meters_per_unit) > UNIT_RTOL * target.meters_per_unit:
+            if not convert:
+                raise StageError(
+                    f"{self.ref.file}: metersPerUnit is {self.meters_per_unit:g} but the target {target.ref.file} uses "
+                    f"{target.meters_per_unit:g}; re-export in the same units or pass --convert-units"
+                )
+            scale = self.meters_per_unit / target.meters_per_unit
+        rot = np.eye(3)
+        if self.up_axis != target.up_axis:
+            if not convert:
+                raise StageError(
+                    f"{self.ref.file}: upAxis is {self.up_axis} but the target {target.ref.file} uses {target.up_axis}; "
+                    "re-export with the same up axis or pass --convert-units"
+                )
+            # Y-up to Z-up: (x, y, z) -> (x, -z, y); Z-up to Y-up: the inverse
+            yz = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])
+            rot = yz if self.up_axis == "Y" else yz.T
+        self._conversion = scale * rot
+
+    # -- meshes ------------------------------------------------------------------------
+    def find_meshes(self) -> None:
+        root_path = self.root.GetPath()
+        scope = root_path.AppendChild(tokens.EXPRESSIONS_SCOPE)
+        cache = UsdGeom.XformCache(self.time)
+        found = []
+        for prim in Usd.PrimRange(self.root):
+            if prim.GetPath().HasPrefix(scope):
+                continue
+            if prim.IsA(UsdGeom.Mesh):
+                found.append(prim)
+        if not found:
+            raise StageError(f"{self.where()}: no Mesh under the {self.role} prim; point at the prim that holds the character's meshes")
+        for prim in found:
+            rel = prim.GetPath().MakeRelativePath(root_path).pathString
+            mesh = UsdGeom.Mesh(prim)
+            matrix, _ = cache.ComputeRelativeTransform(prim, self.root)
+            m = np.array(matrix, dtype=np.float64)  # row-vector convention: p' = p @ m[:3,:3] + m[3,:3]
+            pts = self._read_points(mesh.GetPointsAttr(), prim.GetPath().pathString)
+            counts = mesh.GetFaceVertexCountsAttr().Get(self.time)
+            indices = mesh.GetFaceVertexIndicesAttr().Get(self.time)
+            if counts is None or indices is None:
+                raise StageError(f"{self.where(prim.GetPath().pathString)}: the Mesh has no faceVertexCounts/faceVertexIndices")
+            try:
+                topo = Topology.from_faces(np.asarray(counts), np.asarray(indices), len(pts))
+            except Exception as e:
+                raise StageError(f"{self.where(prim.GetPath().pathString)}: {e}") from None
+            linear = m[:3, :3] @ self._conversion.T
+            root_pts = (pts @ m[:3, :3] + m[3, :3]) @ self._conversion.T
+            self.meshes.append(MeshSource(rel, prim.GetPath().pathString, topo, root_pts, linear))
+        self.meshes.sort(key=lambda s: s.rel_path)
+
+    def _read_points(self, attr, prim_path: str) -> np.ndarray:
+        value = attr.Get(self.time)
+        if value is None:
+            samples = attr.GetTimeSamples()
+            if samples and self.time.IsDefault():
+                raise StageError(
+                    f"{self.where(prim_path)}: points are only time-sampled (frames {samples[0]:g} to {samples[-1]:g}); "
+                    "pass --time FRAME"
+                )
+            raise StageError(f"{self.where(prim_path)}: the Mesh has no points")
+        pts = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+        bad = ~np.isfinite(pts).all(axis=1)
+        if bad.any():
+            raise StageError(
+                f"{self.where(prim_path)}: point {int(np.argmax(bad))} is not finite ({int(bad.sum())} such points); fix the asset"
+            )
+        return pts
+
+    # -- expressions -----------------------------------------------------------------
+    def find_expressions(self) -> dict[str, dict[str, ShapeSource]]:
+        """{expression: {mesh rel path: ShapeSource}} in authored order."""
+        out: dict[str, dict[str, ShapeSource]] = {}
+        for ms in self.meshes:
+            prim = self.stage.GetPrimAtPath(ms.prim_path)
+            binding = UsdSkel.BindingAPI(prim)
+            names_attr = binding.GetBlendShapesAttr()
+            if not names_attr.HasAuthoredValue():
+                continue
+            names = names_attr.Get()
+            targets = binding.GetBlendShapeTargetsRel().GetTargets()
+            if len(names) != len(targets):
+                raise StageError(
+                    f"{self.where(ms.prim_path)}: skel:blendShapes has {len(names)} names but skel:blendShapeTargets "
+                    f"has {len(targets)} targets; they must pair up one to one"
+                )
+            for name, target in zip(names, targets):
+                bs_prim = self.stage.GetPrimAtPath(target)
+                if not bs_prim or not bs_prim.IsA(UsdSkel.BlendShape):
+                    raise StageError(f"{self.where(ms.prim_path)}: blend shape {name!r} targets {target}, which is not a BlendShape prim")
+                bs = UsdSkel.BlendShape(bs_prim)
+                ibs = {ib.GetAttr().GetBaseName(): float(ib.GetWeight()) for ib in bs.GetInbetweens()}
+                src = ShapeSource(str(target), "blendshape", ibs, bs.GetNormalOffsetsAttr().HasAuthoredValue())
+                if ms.rel_path in out.setdefault(str(name), {}):
+                    raise StageError(f"{self.where(ms.prim_path)}: blend shape {name!r} is bound twice")
+                out[str(name)][ms.rel_path] = src
+        scope = self.root.GetChild(tokens.EXPRESSIONS_SCOPE)
+        if scope:
+            single = len(self.meshes) == 1
+            for child in scope.GetChildren():
+                name = child.GetName()
+                for ms in self.meshes:
+                    prim = child if single else self.stage.GetPrimAtPath(child.GetPath().AppendPath(Sdf.Path(ms.rel_path)))
+                    if not prim or not prim.IsA(UsdGeom.Mesh):
+                        continue
+                    if ms.rel_path in out.get(name, {}):
+                        raise StageError(
+                            f"{self.where(prim.GetPath().pathString)}: expression {name!r} is both a blend shape and a Mesh "
+                            f"under {tokens.EXPRESSIONS_SCOPE}; keep one"
+                        )
+                    out.setdefault(name, {})[ms.rel_path] = ShapeSource(prim.GetPath().pathString, "mesh")
+        return out
+
+    def read_shape(self, ms: MeshSource, src: ShapeSource, expression: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Offsets (n, 3) in root space of one expression on one mesh, and its inbetweens' offsets."""
+        n = ms.topology.n_points
+        where = self.where(src.prim_path)
+        if src.kind == "mesh":
+            mesh = UsdGeom.Mesh(self.stage.GetPrimAtPath(src.prim_path))
+            pts = self._read_points(mesh.GetPointsAttr(), src.prim_path)
+            counts = mesh.GetFaceVertexCountsAttr().Get(self.time)
+            indices = mesh.GetFaceVertexIndicesAttr().Get(self.time)
+            try:
+                topo = Topology.from_faces(np.asarray(counts), np.asarray(indices), len(pts))
+            except Exception as e:
+                raise StageError(f"{where}: {e}") from None
+            diff = first_topology_difference(ms.topology, topo)
+            if diff:
+                raise StageError(f"{where}: expression {expression!r} does not have the topology of {ms.rel_path}: {diff}")
+            cache = UsdGeom.XformCache(self.time)
+            m = np.array(cache.ComputeRelativeTransform(mesh.GetPrim(), self.root)[0], dtype=np.float64)
+            root_pts = (pts @ m[:3, :3] + m[3, :3]) @ self._conversion.T
+            return root_pts - ms.points, {}
+        bs = UsdSkel.BlendShape(self.stage.GetPrimAtPath(src.prim_path))
+        idx_value = bs.GetPointIndicesAttr().Get()
+        indices = None if idx_value is None or len(idx_value) == 0 else np.asarray(idx_value, dtype=np.int64)
+        if indices is not None and (indices.min() < 0 or indices.max() >= n):
+            bad = int(indices[(indices < 0) | (indices >= n)][0])
+            raise StageError(f"{where}: pointIndices holds {bad}, outside 0..{n - 1} of {ms.rel_path}")
+
+        def expand(value, what):
+            if value is None:
+                raise StageError(f"{where}: {what} has no offsets")
+            off = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+            want = n if indices is None else len(indices)
+            if len(off) != want:
+                has = "pointIndices" if indices is not None else "points in the mesh"
+                raise StageError(f"{where}: {what} has {len(off)} offsets but there are {want} {has}")
+            if not np.isfinite(off).all():
+                raise StageError(f"{where}: {what} has offsets that are not finite")
+            dense = off if indices is None else np.zeros((n, 3))
+            if indices is not None:
+                dense[indices] = off
+            return dense @ ms.linear
+
+        offsets = expand(bs.GetOffsetsAttr().Get(), f"blend shape {expression!r}")
+        inbetweens = {}
+        for ib in bs.GetInbetweens():
+            name = ib.GetAttr().GetBaseName()
+            inbetweens[name] = expand(ib.GetOffsets(), f"inbetween {name!r} of {expression!r}")
+        return offsets, inbetweens

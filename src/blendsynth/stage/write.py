@@ -1,0 +1,350 @@
+"""Author the synthesized character as a UsdSkel asset, written atomically.
+
+Layout (``<Name>`` is the output's root, its defaultPrim)::
+
+    /<Name>                      SkelRoot, kind = component
+        /<mesh path>             Mesh, as in the training characters (points in root space)
+            /<shape>             BlendShape per expression (sparse pointIndices when
+                                 fewer than half the points move), inbetweens kept
+        /Skel                    Skeleton (no joints) bound to every Mesh
+            /Anim                SkelAnimation: each expression ramps 0 -> 1 -> 0 in turn
+
+Each Mesh also carries the composition: ``primvars:blendsynth:weights``
+(vertex, elementSize = number of characters, columns in the order of the
+``blendsynth:characters`` attribute), one ``primvars:blendsynth:weight:<name>``
+per character, ``primvars:blendsynth:label`` (row of ``blendsynth:labelSets``),
+``primvars:blendsynth:residual`` and a ``primvars:displayColor`` of the
+weights mixed over a fixed palette (pure regions show their character's colour).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+from pxr import Kind, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+
+from ..errors import OutputError
+from ..geometry.topology import vertex_normals
+from ..model import Composition, SynthesizedExpression
+from ..palette import blended_colours
+from . import tokens
+from .load import Inputs
+from .read import usd_error_text
+
+#: A shape is written sparse (pointIndices) when fewer than this share of points move.
+SPARSE_FRACTION = 0.5
+
+#: Mesh attributes copied from the first training character as they are.
+_COPIED_ATTRIBUTES = (
+    "faceVertexCounts", "faceVertexIndices", "holeIndices", "orientation", "doubleSided",
+    "subdivisionScheme", "interpolateBoundary", "faceVaryingLinearInterpolation",
+    "triangleSubdivisionRule", "cornerIndices", "cornerSharpnesses", "creaseIndices",
+    "creaseLengths", "creaseSharpnesses",
+)
+#: Primvars not copied: we author our own colours, and normals of the training
+#: character would be wrong on the new shape (renderers recompute them).
+_SKIPPED_PRIMVARS = {"primvars:displayColor", "primvars:displayOpacity", "primvars:normals"}
+
+
+@dataclass
+class WriteSummary:
+    path: str
+    meshes: int = 0
+    blend_shapes: int = 0
+    inbetweens: int = 0
+    sparse_shapes: int = 0
+    frames: int = 0
+    notes: list[str] = field(default_factory=list)
+
+
+def input_layer_paths(inputs: Inputs) -> set[str]:
+    """Real paths of every layer the input stages use (a result must never overwrite one)."""
+    paths = set()
+    for src in [inputs.target, *inputs.training]:
+        for layer in src.stage.GetUsedLayers():
+            if layer.realPath:
+                paths.add(os.path.realpath(layer.realPath))
+        paths.add(os.path.realpath(src.ref.file))
+    return paths
+
+
+def check_output_path(path: str, inputs: Inputs) -> None:
+    """Refuse an output that would overwrite an input or cannot be written."""
+    real = os.path.realpath(path)
+    if real in input_layer_paths(inputs):
+        raise OutputError(f"{path}: the output would overwrite an input stage; choose another --output")
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in (".usd", ".usda", ".usdc"):
+        raise OutputError(f"{path}: the output must end in .usdc, .usda or .usd")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise OutputError(f"{path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise OutputError(f"{path}: the folder {folder} is not writable")
+
+
+def save_atomically(stage: Usd.Stage, path: str) -> None:
+    """Export to a temporary file beside ``path`` and rename it into place."""
+    folder = os.path.dirname(os.path.abspath(path))
+    ext = os.path.splitext(path)[1]
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=ext, dir=folder)
+    os.close(fd)
+    try:
+        try:
+            ok = stage.GetRootLayer().Export(tmp)
+        except Tf.ErrorException as e:
+            raise OutputError(f"{path}: USD could not write it: {usd_error_text(e)}") from None
+        if not ok:
+            raise OutputError(f"{path}: USD could not write it")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a published asset follows the umask
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _vt(value: np.ndarray, kind):
+    return kind.FromNumpy(np.ascontiguousarray(value))
+
+
+def _to_vt_dict(value):
+    """Python data -> what a VtDictionary holds (homogeneous lists become typed arrays)."""
+    if isinstance(value, dict):
+        return {str(k): _to_vt_dict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        if all(isinstance(v, str) for v in value):
+            return Vt.StringArray(list(value))
+        if all(isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) for v in value):
+            return Vt.DoubleArray([float(v) for v in value])
+        return Vt.StringArray([str(v) for v in value])
+    if isinstance(value, (np.floating,)):
+        return float(value)
+    if isinstance(value, (np.integer,)):
+        return int(value)
+    if value is None:
+        return ""
+    return value
+
+
+def _identifier(name: str, used: set[str]) -> str:
+    ident = Tf.MakeValidIdentifier(name)
+    base, k = ident, 1
+    while ident in used:
+        k += 1
+        ident = f"{base}_{k}"
+    used.add(ident)
+    return ident
+
+
+class AssetWriter:
+    """Builds the result stage in memory; ``save`` writes it atomically."""
+
+    def __init__(self, inputs: Inputs, composition: Composition, neutral: np.ndarray, name: str):
+        self.inputs = inputs
+        self.composition = composition
+        self.neutral = neutral
+        self.stage = Usd.Stage.CreateInMemory()
+        tgt = inputs.target
+        UsdGeom.SetStageUpAxis(self.stage, tgt.up_axis)
+        UsdGeom.SetStageMetersPerUnit(self.stage, tgt.meters_per_unit)
+        self.root_path = Sdf.Path.absoluteRootPath.AppendChild(Tf.MakeValidIdentifier(name))
+        root = UsdSkel.Root.Define(self.stage, self.root_path)
+        Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
+        self.stage.SetDefaultPrim(root.GetPrim())
+        self.skel = UsdSkel.Skeleton.Define(self.stage, self.root_path.AppendChild(tokens.SKELETON_NAME))
+        self.skel.CreateJointsAttr(Vt.TokenArray([]))
+        self.meshes: list[UsdGeom.Mesh] = []
+        self._shape_names: list[list[str]] = []
+        self._shape_targets: list[list[Sdf.Path]] = []
+        self._used_names: list[set[str]] = []
+        self._expressions: list[tuple[str, list[float]]] = []
+        self.summary = WriteSummary(path="")
+        self._normal_cache: dict[int, np.ndarray] = {}
+        self._author_meshes()
+
+    # -- meshes ----------------------------------------------------------------------
+    def _author_meshes(self) -> None:
+        template = self.inputs.training[0]
+        comp = self.composition
+        names = list(comp.characters)
+        used_ids: set[str] = set()
+        char_ids = [_identifier(n, used_ids) for n in names]
+        for i, ms in enumerate(template.meshes):
+            path = self.root_path.AppendPath(Sdf.Path(ms.rel_path))
+            for anc in reversed(path.GetParentPath().GetPrefixes()):
+                if anc.HasPrefix(self.root_path) and anc != self.root_path and not self.stage.GetPrimAtPath(anc):
+                    UsdGeom.Xform.Define(self.stage, anc)
+            mesh = UsdGeom.Mesh.Define(self.stage, path)
+            src = template.stage.GetPrimAtPath(ms.prim_path)
+            for attr_name in _COPIED_ATTRIBUTES:
+                attr = src.GetAttribute(attr_name)
+                if attr and attr.HasValue():
+                    mesh.GetPrim().GetAttribute(attr_name).Set(attr.Get(template.time))
+            for attr_name in ("subdivisionScheme", "orientation"):  # fallbacks differ by renderer: author them
+                attr = mesh.GetPrim().GetAttribute(attr_name)
+                if not attr.HasAuthoredValue():
+                    attr.Set(attr.Get())
+            self._copy_primvars(src, mesh, template.time)
+            sl = self.inputs.mesh_slice(i)
+            pts = self.neutral[sl].astype(np.float32)
+            mesh.GetPointsAttr().Set(_vt(pts, Vt.Vec3fArray))
+            mesh.GetExtentAttr().Set(UsdGeom.Mesh.ComputeExtent(mesh.GetPointsAttr().Get()))
+            self._author_composition(mesh, sl, names, char_ids)
+            binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+            binding.CreateSkeletonRel().SetTargets([self.skel.GetPath()])
+            self.meshes.append(mesh)
+            self._shape_names.append([])
+            self._shape_targets.append([])
+            self._used_names.append(set())
+        self.summary.meshes = len(self.meshes)
+
+    def _copy_primvars(self, src: Usd.Prim, mesh: UsdGeom.Mesh, time) -> None:
+        out = UsdGeom.PrimvarsAPI(mesh.GetPrim())
+        for pv in UsdGeom.PrimvarsAPI(src).GetPrimvarsWithAuthoredValues():
+            name = pv.GetName()
+            if name in _SKIPPED_PRIMVARS or name.startswith(f"primvars:{tokens.NAMESPACE}:"):
+                continue
+            new = out.CreatePrimvar(pv.GetPrimvarName(), pv.GetTypeName(), pv.GetInterpolation(), pv.GetElementSize())
+            new.Set(pv.Get(time))
+            if pv.IsIndexed():
+                new.SetIndices(pv.GetIndices(time))
+
+    def _author_composition(self, mesh: UsdGeom.Mesh, sl: slice, names: list[str], char_ids: list[str]) -> None:
+        comp = self.composition
+        prim = mesh.GetPrim()
+        pvs = UsdGeom.PrimvarsAPI(prim)
+        w = comp.weights[sl].astype(np.float32)
+        k = w.shape[1]
+        vertex = UsdGeom.Tokens.vertex
+        pvs.CreatePrimvar(tokens.WEIGHTS_PRIMVAR, Sdf.ValueTypeNames.FloatArray, vertex, k).Set(_vt(w.ravel(), Vt.FloatArray))
+        for j, ident in enumerate(char_ids):
+            pvs.CreatePrimvar(tokens.WEIGHT_PRIMVAR_PREFIX + ident, Sdf.ValueTypeNames.FloatArray, vertex).Set(
+                _vt(w[:, j], Vt.FloatArray)
+            )
+        pvs.CreatePrimvar(tokens.LABEL_PRIMVAR, Sdf.ValueTypeNames.IntArray, vertex).Set(
+            _vt(comp.labels[sl].astype(np.int32), Vt.IntArray)
+        )
+        pvs.CreatePrimvar(tokens.RESIDUAL_PRIMVAR, Sdf.ValueTypeNames.FloatArray, vertex).Set(
+            _vt(comp.residual[sl].astype(np.float32), Vt.FloatArray)
+        )
+        colours = blended_colours(comp.weights[sl]).astype(np.float32)
+        mesh.CreateDisplayColorPrimvar(vertex).Set(_vt(colours, Vt.Vec3fArray))
+        prim.CreateAttribute(tokens.CHARACTERS_ATTR, Sdf.ValueTypeNames.TokenArray, custom=True, variability=Sdf.VariabilityUniform).Set(
+            Vt.TokenArray(names)
+        )
+        prim.CreateAttribute(tokens.LABEL_SETS_ATTR, Sdf.ValueTypeNames.IntArray, custom=True, variability=Sdf.VariabilityUniform).Set(
+            _vt(comp.subsets.astype(np.int32).ravel(), Vt.IntArray)
+        )
+        prim.CreateAttribute(tokens.SET_SIZE_ATTR, Sdf.ValueTypeNames.Int, custom=True, variability=Sdf.VariabilityUniform).Set(
+            int(comp.subsets.shape[1])
+        )
+
+    # -- expressions -----------------------------------------------------------------
+    def _normals(self, i: int, offsets: np.ndarray) -> np.ndarray:
+        ms = self.inputs.training[0].meshes[i]
+        sl = self.inputs.mesh_slice(i)
+        if i not in self._normal_cache:
+            self._normal_cache[i] = vertex_normals(self.neutral[sl], ms.topology)
+        return vertex_normals(self.neutral[sl] + offsets, ms.topology) - self._normal_cache[i]
+
+    def add_expression(self, shape: SynthesizedExpression, normal_offsets: bool = False) -> None:
+        """Author one synthesized expression on every mesh it moves."""
+        wrote = False
+        for i, mesh in enumerate(self.meshes):
+            sl = self.inputs.mesh_slice(i)
+            fields = [shape.offsets[sl]] + [ib.offsets[sl] for ib in shape.inbetweens]
+            moving = np.zeros(sl.stop - sl.start, dtype=bool)
+            for f in fields:
+                moving |= np.any(f != 0, axis=1)
+            if not moving.any() and (wrote or i < len(self.meshes) - 1):
+                continue
+            wrote = True
+            ident = _identifier(shape.name, self._used_names[i])
+            bs = UsdSkel.BlendShape.Define(self.stage, mesh.GetPath().AppendChild(ident))
+            n = len(moving)
+            sparse = moving.sum() < SPARSE_FRACTION * n
+            idx = np.flatnonzero(moving) if moving.any() else np.array([0])
+            pick = (lambda a: a[idx]) if sparse else (lambda a: a)
+            if sparse:
+                bs.CreatePointIndicesAttr().Set(_vt(idx.astype(np.int32), Vt.IntArray))
+                self.summary.sparse_shapes += 1
+            bs.CreateOffsetsAttr().Set(_vt(pick(shape.offsets[sl]).astype(np.float32), Vt.Vec3fArray))
+            if normal_offsets:
+                bs.CreateNormalOffsetsAttr().Set(_vt(pick(self._normals(i, shape.offsets[sl])).astype(np.float32), Vt.Vec3fArray))
+            for ib in shape.inbetweens:
+                inb = bs.CreateInbetween(Tf.MakeValidIdentifier(ib.name))
+                inb.SetWeight(float(ib.weight))
+                inb.SetOffsets(_vt(pick(ib.offsets[sl]).astype(np.float32), Vt.Vec3fArray))
+                if normal_offsets:
+                    inb.SetNormalOffsets(_vt(pick(self._normals(i, ib.offsets[sl])).astype(np.float32), Vt.Vec3fArray))
+                self.summary.inbetweens += 1
+            self._shape_names[i].append(shape.name)
+            self._shape_targets[i].append(bs.GetPath())
+            self.summary.blend_shapes += 1
+        self._expressions.append((shape.name, sorted(ib.weight for ib in shape.inbetweens)))
+
+    # -- animation, provenance, save ---------------------------------------------------
+    def _author_bindings_and_animation(self) -> None:
+        for mesh, names, targets in zip(self.meshes, self._shape_names, self._shape_targets):
+            binding = UsdSkel.BindingAPI(mesh.GetPrim())
+            binding.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
+            binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+        anim = UsdSkel.Animation.Define(self.stage, self.skel.GetPath().AppendChild(tokens.ANIMATION_NAME))
+        anim.CreateJointsAttr(Vt.TokenArray([]))
+        all_names = [n for n, _ in self._expressions]
+        anim.CreateBlendShapesAttr().Set(Vt.TokenArray(all_names))
+        UsdSkel.BindingAPI.Apply(self.skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
+        attr = anim.CreateBlendShapeWeightsAttr()
+        f = tokens.FRAMES_PER_EXPRESSION
+        k = len(all_names)
+        attr.Set(Vt.FloatArray.FromNumpy(np.zeros(k, np.float32)), 0.0)
+        for j, (_, ib_weights) in enumerate(self._expressions):
+            start = j * f
+            peak = max([1.0, *ib_weights])
+            low = min([0.0, *ib_weights])
+            keys = [(start, 0.0), (start + f * 0.5, peak)]
+            keys += [(start + f * 0.8, low)] if low < 0 else []
+            keys += [(start + f, 0.0)]
+            for t, v in keys:
+                w = np.zeros(k, np.float32)
+                w[j] = v
+                attr.Set(Vt.FloatArray.FromNumpy(w), float(t))
+        end = max(1, k * f)
+        self.stage.SetStartTimeCode(0)
+        self.stage.SetEndTimeCode(end)
+        self.stage.SetTimeCodesPerSecond(tokens.TIME_CODES_PER_SECOND)
+        self.stage.SetFramesPerSecond(tokens.TIME_CODES_PER_SECOND)
+        self.summary.frames = end
+
+    def save(self, path: str, provenance: dict) -> WriteSummary:
+        self._author_bindings_and_animation()
+        layer = self.stage.GetRootLayer()
+        data = dict(layer.customLayerData)
+        data[tokens.PROVENANCE_KEY] = _to_vt_dict(provenance)
+        layer.customLayerData = data
+        save_atomically(self.stage, path)
+        self.summary.path = path
+        return self.summary
+
+
+def write_asset(
+    path: str,
+    inputs: Inputs,
+    composition: Composition,
+    neutral: np.ndarray,
+    shapes: Iterable[SynthesizedExpression],
+    provenance: dict,
+    name: str,
+    normal_offsets_for: set[str] = frozenset(),
+) -> WriteSummary:
+    """Author and save the result (see the module docstring); shapes are consumed as they come."""
+    writer = AssetWriter(inputs, composition, neutral, name)
+    for shape in shapes:
+        writer.add_expression(shape, normal_offsets=shape.name in normal_offsets_for)
+    return writer.save(path, provenance)
