@@ -1,0 +1,96 @@
+"""Every broken input: exit 1, one line naming the problem, no output, inputs untouched."""
+
+import hashlib
+import re
+import os
+
+import pytest
+
+from usd_helpers import SAMPLES, run_cli
+
+BAD = os.path.join(SAMPLES, "bad")
+GOOD = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo")]
+SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
+
+
+def digest(paths):
+    return {p: hashlib.sha256(open(p, "rb").read()).hexdigest() for p in paths}
+
+
+CASES = [
+    ("mismatched_topology.usdc", "training", r"character 'Twisted' does not share the topology of 'Ada': face 10 uses vertex"),
+    ("no_default_prim.usda", "target", "the stage has no defaultPrim; set one or name the character as"),
+    ("no_mesh.usda", "training", "no Mesh under the character prim"),
+    ("nan_points.usdc", "training", "point 1234 is not finite"),
+    ("units_metres.usda", "training", "metersPerUnit is 1 but the target"),
+    ("duplicate_name.usda", "training", "two training characters are named 'Ada'"),
+    ("unreadable.usda", "training", "USD cannot open it"),
+    ("does_not_exist.usda", "target", "no such file"),
+]
+
+
+@pytest.mark.parametrize("fname,role,message", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_fails_with_one_clear_line_and_writes_nothing(tmp_path, fname, role, message):
+    bad = os.path.join(BAD, fname)
+    target, training = (bad, GOOD) if role == "target" else (SCULPT, GOOD + [bad])
+    out = tmp_path / "out.usdc"
+    inputs = [p for p in [target, *training] if os.path.exists(p)]
+    before = digest(inputs)
+    res = run_cli("synth", "--target", target, "--training", *training, "--output", str(out), "--report", str(tmp_path / "r.json"), "--quiet")
+    assert res.returncode == 1
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert lines[0].startswith("blendsynth: error: ")
+    assert message in lines[0]
+    assert fname in lines[0] or role == "training" and fname == "duplicate_name.usda" or "Ada" in lines[0]
+    assert "Traceback" not in res.stderr
+    assert list(tmp_path.iterdir()) == []  # no output, no report, no temporary file
+    assert digest(inputs) == before
+
+
+def test_output_equal_to_an_input_is_refused(tmp_path):
+    target = tmp_path / "mine.usdc"
+    target.write_bytes(open(SCULPT, "rb").read())
+    before = digest([str(target)])
+    res = run_cli("synth", "--target", str(target), "--training", *GOOD, "--output", str(target), "--quiet")
+    assert res.returncode == 1
+    assert "the output would overwrite an input stage" in res.stderr
+    assert digest([str(target)]) == before
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", GOOD[1], "--quiet")
+    assert res.returncode == 1 and "would overwrite an input" in res.stderr
+
+
+def test_an_output_folder_that_does_not_exist_is_named(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "no" / "x.usdc"), "--quiet")
+    assert res.returncode == 1 and "does not exist" in res.stderr
+
+
+def test_units_can_be_converted_when_asked(tmp_path):
+    out = tmp_path / "out.usdc"
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, os.path.join(BAD, "units_metres.usda"), "--output", str(out), "--convert-units", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert out.exists()
+
+
+def test_strict_turns_warnings_into_failure(tmp_path):
+    # Dov has no jawOpen inbetween: a warning, so --strict fails and writes nothing
+    training = GOOD + [os.path.join(SAMPLES, "Dov.usdc")]
+    res = run_cli("synth", "--target", SCULPT, "--training", *training, "--output", str(tmp_path / "o.usdc"), "--strict", "--quiet")
+    assert res.returncode == 1
+    assert re.search(r"--strict: \d+ warning\(s\), nothing written; first: expression 'jawOpen/half'", res.stderr)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args", [[], ["synth"], ["synth", "--target", SCULPT], ["frobnicate"], ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--alpha", "abc"]])
+def test_bad_usage_exits_2(args):
+    res = run_cli(*args)
+    assert res.returncode == 2
+    assert "usage:" in res.stderr
+
+
+def test_bad_option_values_are_one_line_errors(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--set-size", "4", "--quiet")
+    assert res.returncode == 1
+    assert res.stderr.strip() == "blendsynth: error: set_size (n_k) is 4 but there are only 3 training characters"
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--expressions", "sneeze", "--quiet")
+    assert res.returncode == 1 and "no training character has expression 'sneeze'" in res.stderr

@@ -1,0 +1,170 @@
+"""Reading and writing USD: the real command end to end, round trips, readers on real assets."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdGeom, UsdSkel, UsdValidation, Vt
+
+from blendsynth import procedural
+from blendsynth.stage.read import CharacterSource, StageRef
+
+from usd_helpers import SAMPLES, SHARED, deformed, run_cli, write_character
+
+TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo", "Dov", "Esme")]
+SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
+
+
+def validation_errors(stage):
+    ctx = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    return [e.GetMessage() for e in ctx.Validate(stage)]
+
+
+@pytest.fixture(scope="module")
+def sample_result(tmp_path_factory):
+    out = tmp_path_factory.mktemp("synth")
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(out / "New.usdc"), "--report", str(out / "report.json"))
+    return res, out
+
+
+def test_synth_on_the_sample_stages_writes_a_clean_usdskel_asset(sample_result):
+    res, out = sample_result
+    assert res.returncode == 0, res.stderr
+    stage = Usd.Stage.Open(str(out / "New.usdc"))
+    assert validation_errors(stage) == []
+    root = stage.GetDefaultPrim()
+    assert root.GetName() == "New" and root.IsA(UsdSkel.Root) and Usd.ModelAPI(root).GetKind() == "component"
+    assert UsdGeom.GetStageUpAxis(stage) == "Y" and stage.HasAuthoredMetadata("metersPerUnit")
+    mesh = stage.GetPrimAtPath("/New/Face")
+    binding = UsdSkel.BindingAPI(mesh)
+    names = list(binding.GetBlendShapesAttr().Get())
+    assert names == ["jawOpen", "eyeBlink_L", "eyeBlink_R", "mouthSmile_L", "browInnerUp_L"]
+    jaw = UsdSkel.BlendShape(stage.GetPrimAtPath("/New/Face/jawOpen"))
+    assert [(ib.GetAttr().GetBaseName(), ib.GetWeight()) for ib in jaw.GetInbetweens()] == [("half", 0.5)]
+    anim = UsdSkel.Animation(stage.GetPrimAtPath("/New/Skel/Anim"))
+    assert list(anim.GetBlendShapesAttr().Get()) == names
+    assert stage.GetEndTimeCode() == 10 * len(names)
+    peak = np.asarray(anim.GetBlendShapeWeightsAttr().Get(5.0))
+    assert peak[0] == 1.0 and np.all(peak[1:] == 0)
+
+
+def test_result_primvars_have_the_right_sizes_and_convex_weights(sample_result):
+    _, out = sample_result
+    stage = Usd.Stage.Open(str(out / "New.usdc"))
+    mesh = stage.GetPrimAtPath("/New/Face")
+    n = len(UsdGeom.Mesh(mesh).GetPointsAttr().Get())
+    pvs = UsdGeom.PrimvarsAPI(mesh)
+    chars = list(mesh.GetAttribute("blendsynth:characters").Get())
+    assert chars == ["Ada", "Bram", "Cleo", "Dov", "Esme"]
+    w_pv = pvs.GetPrimvar("blendsynth:weights")
+    assert w_pv.GetInterpolation() == "vertex" and w_pv.GetElementSize() == 5
+    w = np.asarray(w_pv.Get()).reshape(n, 5)
+    assert np.all(w >= 0) and np.allclose(w.sum(axis=1), 1, atol=1e-5)
+    for j, c in enumerate(chars):
+        assert np.allclose(np.asarray(pvs.GetPrimvar(f"blendsynth:weight:{c}").Get()), w[:, j])
+    labels = np.asarray(pvs.GetPrimvar("blendsynth:label").Get())
+    sets = np.asarray(mesh.GetAttribute("blendsynth:labelSets").Get()).reshape(-1, mesh.GetAttribute("blendsynth:setSize").Get())
+    assert labels.shape == (n,) and labels.max() < len(sets) and sets.shape == (10, 3)
+    assert len(pvs.GetPrimvar("blendsynth:residual").Get()) == n
+    assert len(pvs.GetPrimvar("displayColor").Get()) == n
+    assert pvs.GetPrimvar("st").GetInterpolation() == "vertex"  # carried from the training character
+    data = stage.GetRootLayer().customLayerData["blendsynth"]
+    assert data["parameters"]["set_size"] == 3 and list(data["inputs"]["training"]) == TRAINING
+
+
+def test_report_json_says_what_happened(sample_result):
+    res, out = sample_result
+    report = json.loads((out / "report.json").read_text())
+    assert report["output"].endswith("New.usdc")
+    assert set(report["timings"]) >= {"read", "compose", "synthesize", "write", "total"}
+    assert report["solver"]["energies"] and report["parameters"]["descriptor"] == "edges"
+    assert any("missing from Dov" in w for w in report["warnings"])  # Dov has no jawOpen inbetween
+    assert "missing from Dov" in res.stderr
+
+
+def test_target_equal_to_a_training_character_round_trips(tmp_path):
+    out = tmp_path / "AdaAgain.usda"
+    res = run_cli("synth", "--target", TRAINING[0], "--training", *TRAINING, "--output", str(out), "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert res.stderr == ""
+    got = Usd.Stage.Open(str(out))
+    ada = Usd.Stage.Open(TRAINING[0])
+    names = list(UsdSkel.BindingAPI(ada.GetPrimAtPath("/Ada/Face")).GetBlendShapesAttr().Get())
+    base = np.asarray(UsdGeom.Mesh(ada.GetPrimAtPath("/Ada/Face")).GetPointsAttr().Get(), dtype=np.float64)
+    mine = np.asarray(UsdGeom.Mesh(got.GetPrimAtPath("/AdaAgain/Face")).GetPointsAttr().Get(), dtype=np.float64)
+    scale = np.ptp(base, axis=0).max()
+    assert np.abs(mine - base).max() < 1e-5 * scale
+    for name in names:
+        for w in (1.0, 0.5, 0.25):
+            want = deformed(ada, "/Ada/Face", {name: w})
+            have = deformed(got, "/AdaAgain/Face", {name: w})
+            assert np.abs(want - have).max() < 1e-5 * scale, (name, w)
+
+
+def test_multi_mesh_characters_with_transforms_and_plain_mesh_expressions(tmp_path):
+    layout = procedural.face_layout(14, 14, eyeballs=True, sphere_res=5)
+    params = procedural.random_params(3, seed=5)
+    chars, expressions = procedural.character_family(layout, params)
+    paths = []
+    for k, name in enumerate(chars.names):
+        p = str(tmp_path / f"{name}.usda")
+        write_character(p, name, layout, chars.neutrals[k], expressions, plain=(k == 1), translate_eyes=(0.0, 0.5, 0.2) if k == 2 else None)
+        paths.append(p)
+    out = tmp_path / "New.usda"
+    res = run_cli("synth", "--target", paths[2], "--training", *paths, "--output", str(out), "--set-size", "2")
+    assert res.returncode == 0, res.stderr
+    stage = Usd.Stage.Open(str(out))
+    assert validation_errors(stage) == []
+    face = np.asarray(UsdGeom.Mesh(stage.GetPrimAtPath("/New/Geo/Face")).GetPointsAttr().Get())
+    eyes = np.asarray(UsdGeom.Mesh(stage.GetPrimAtPath("/New/Geo/Eyes")).GetPointsAttr().Get())
+    n_face = len(layout.uv)
+    assert np.allclose(face, chars.neutrals[2][:n_face], atol=1e-4)
+    assert np.allclose(eyes, chars.neutrals[2][n_face:], atol=1e-4)  # eyes in root space, transform applied
+    # lookLeft only moves the eyes, so only the Eyes mesh carries it
+    assert "lookLeft" in UsdSkel.BindingAPI(stage.GetPrimAtPath("/New/Geo/Eyes")).GetBlendShapesAttr().Get()
+    assert "lookLeft" not in UsdSkel.BindingAPI(stage.GetPrimAtPath("/New/Geo/Face")).GetBlendShapesAttr().Get()
+    smile = chars.neutrals[2][:n_face] + next(e for e in expressions if e.name == "smile").offsets["char2"][:n_face]
+    assert np.allclose(deformed(stage, "/New/Geo/Face", {"smile": 1.0}), smile, atol=1e-4)
+
+
+def test_reader_matches_usdskel_on_openusds_own_blend_shape_asset():
+    """The plane of OpenUSD's test asset, as a character: offsets, sparse indices and
+    inbetweens (weights 0.5, 1.5, -0.499) must be what UsdSkel itself computes."""
+    path = os.path.join(SHARED, "data", "openusd_skel", "blendshapes.usda")
+    src = CharacterSource(StageRef.parse(path), Usd.TimeCode.Default(), "character")
+    src.find_meshes()
+    assert [m.rel_path for m in src.meshes] == ["Mesh"]
+    assert src.up_axis == "Z" and src.meters_per_unit == 0.01  # unauthored: the fallback
+    found = src.find_expressions()
+    assert list(found) == ["targetA", "targetB", "targetC", "targetD", "targetE", "targetF"]
+    assert found["targetF"]["Mesh"].inbetweens == {"targetF_negative0point499": pytest.approx(-0.499)}
+    stage = Usd.Stage.Open(path)
+    base = src.meshes[0].points
+    for name, per_mesh in found.items():
+        offsets, ibs = src.read_shape(src.meshes[0], per_mesh["Mesh"], name)
+        assert np.allclose(base + offsets, deformed(stage, "/TestPlane/Mesh", {name: 1.0}), atol=1e-5)
+        for ib, w in per_mesh["Mesh"].inbetweens.items():
+            assert np.allclose(base + ibs[ib], deformed(stage, "/TestPlane/Mesh", {name: w}), atol=1e-4)
+
+
+def test_time_sampled_points_need_a_time(tmp_path):
+    layout = procedural.face_layout(8, 8, eyeballs=False)
+    params = procedural.random_params(2, seed=1)
+    chars, _ = procedural.character_family(layout, params)
+    stage = Usd.Stage.CreateNew(str(tmp_path / "anim.usda"))
+    root = UsdGeom.Xform.Define(stage, "/Anim")
+    stage.SetDefaultPrim(root.GetPrim())
+    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    mesh = UsdGeom.Mesh.Define(stage, "/Anim/Geo/Face")
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(layout.topology.face_counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(layout.topology.face_indices.astype(np.int32)))
+    for f in (1.0, 2.0):
+        mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(chars.neutrals[0].astype(np.float32) * f), f)
+    stage.GetRootLayer().Save()
+    b = write_character(str(tmp_path / "b.usda"), "B", layout, chars.neutrals[1], [])
+    c = write_character(str(tmp_path / "c.usda"), "C", layout, chars.neutrals[0], [])
+    res = run_cli("synth", "--target", str(tmp_path / "anim.usda"), "--training", b, c, "--output", str(tmp_path / "o.usdc"))
+    assert res.returncode == 1
+    assert "points are only time-sampled (frames 1 to 2); pass --time FRAME" in res.stderr

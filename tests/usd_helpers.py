@@ -1,0 +1,111 @@
+"""Write small procedural characters as USD stages for the tests."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdSkel, Vt
+
+from blendsynth import procedural
+from blendsynth.geometry.topology import Topology
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SAMPLES = os.path.join(ROOT, "sample_stages")
+#: ../shared beside the checkout (read-only data: ICT face, OpenUSD's UsdSkel asset)
+SHARED = os.path.join(os.path.dirname(ROOT), "shared")
+
+
+def run_cli(*args, cwd=None):
+    """Run the real command in a subprocess; returns CompletedProcess (text)."""
+    return subprocess.run([sys.executable, "-m", "blendsynth", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def _mesh(stage, path, points, topo, translate=None):
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    local = points if translate is None else points - np.asarray(translate)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(local.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(topo.face_counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(topo.face_indices.astype(np.int32)))
+    if translate is not None:
+        mesh.AddTranslateOp().Set(Gf.Vec3d(*map(float, translate)))
+    return mesh
+
+
+def split_face(layout):
+    """The procedural face split into two meshes: 'Geo/Face' and 'Geo/Eyes' (index ranges)."""
+    n_face = len(layout.uv)
+    topo = layout.topology
+    starts = topo.face_starts
+    face_mask = np.array([topo.face_indices[s] < n_face for s in starts])
+    parts = {}
+    for name, mask, lo, hi in (("Geo/Face", face_mask, 0, n_face), ("Geo/Eyes", ~face_mask, n_face, topo.n_points)):
+        if hi <= lo:
+            continue
+        counts = topo.face_counts[mask]
+        idx = np.concatenate([topo.face_indices[s : s + c] for s, c in zip(starts[mask], counts)]) - lo
+        parts[name] = (lo, hi, Topology.from_faces(counts, idx, hi - lo))
+    return parts
+
+
+def write_character(path, name, layout, neutral, expressions, *, plain=False, mpu=0.01, up="Y", translate_eyes=None):
+    """A two-mesh character (face + eyes) with its expressions as BlendShapes or plain Meshes."""
+    stage = Usd.Stage.CreateNew(path)
+    UsdGeom.SetStageUpAxis(stage, up)
+    UsdGeom.SetStageMetersPerUnit(stage, mpu)
+    root = UsdGeom.Xform.Define(stage, f"/{name}")
+    stage.SetDefaultPrim(root.GetPrim())
+    parts = split_face(layout)
+    meshes = {}
+    for rel, (lo, hi, topo) in parts.items():
+        t = translate_eyes if rel.endswith("Eyes") else None
+        meshes[rel] = _mesh(stage, f"/{name}/{rel}", neutral[lo:hi], topo, t)
+        if rel.endswith("Face"):
+            st = UsdGeom.PrimvarsAPI(meshes[rel]).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
+            st.Set(Vt.Vec2fArray.FromNumpy(((layout.uv + 1) / 2).astype(np.float32)))
+    for rel, (lo, hi, topo) in parts.items():
+        mesh = meshes[rel]
+        t = translate_eyes if rel.endswith("Eyes") else None
+        if plain:
+            for e in expressions:
+                _mesh(stage, f"/{name}/Expressions/{e.name}/{rel}", neutral[lo:hi] + e.offsets[name][lo:hi], topo, t)
+            continue
+        names, targets = [], []
+        for e in expressions:
+            off = e.offsets[name][lo:hi]
+            moving = np.flatnonzero(np.any(off != 0, axis=1))
+            if not len(moving):
+                continue
+            bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(e.name))
+            bs.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moving.astype(np.int32)))
+            bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(off[moving].astype(np.float32)))
+            for ib in e.inbetweens:
+                inb = bs.CreateInbetween(ib.name)
+                inb.SetWeight(ib.weight)
+                inb.SetOffsets(Vt.Vec3fArray.FromNumpy(ib.offsets[name][lo:hi][moving].astype(np.float32)))
+            names.append(e.name)
+            targets.append(bs.GetPath())
+        if names:
+            binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+            binding.CreateBlendShapesAttr(Vt.TokenArray(names))
+            binding.CreateBlendShapeTargetsRel().SetTargets(targets)
+    stage.GetRootLayer().Save()
+    return path
+
+
+def deformed(stage, mesh_path, weights: dict[str, float]) -> np.ndarray:
+    """Points of a Mesh with blend shape weights applied, computed by UsdSkel itself."""
+    prim = stage.GetPrimAtPath(mesh_path)
+    binding = UsdSkel.BindingAPI(prim)
+    query = UsdSkel.BlendShapeQuery(binding)
+    order = list(binding.GetBlendShapesAttr().Get() or [])
+    w = Vt.FloatArray([float(weights.get(n, 0.0)) for n in order])
+    sub_w, shape_idx, sub_idx = query.ComputeSubShapeWeights(w)
+    pts = UsdGeom.Mesh(prim).GetPointsAttr().Get()
+    ok = query.ComputeDeformedPoints(
+        sub_w, shape_idx, sub_idx, query.ComputeBlendShapePointIndices(), query.ComputeSubShapePointOffsets(), pts
+    )
+    assert ok
+    return np.asarray(pts, dtype=np.float64)
