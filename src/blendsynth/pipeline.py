@@ -43,6 +43,20 @@ class SynthRequest:
     strict: bool = False
 
 
+def _timed(iterable, totals: dict, key: str):
+    """Yield from ``iterable``, adding the time spent producing items to ``totals[key]``."""
+    it = iter(iterable)
+    while True:
+        t = time.perf_counter()
+        try:
+            item = next(it)
+        except StopIteration:
+            totals[key] = totals.get(key, 0.0) + time.perf_counter() - t
+            return
+        totals[key] = totals.get(key, 0.0) + time.perf_counter() - t
+        yield item
+
+
 def _name_from_output(path: str) -> str:
     return os.path.splitext(os.path.basename(path))[0] or "Character"
 
@@ -77,11 +91,17 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     with_normals = {
         e for e, per_char in inputs.plan.items() if any(s.has_normal_offsets for m in per_char.values() for s in m.values())
     }
-    for j, shape in enumerate(synth.expressions(inputs.expressions(names))):
+    authoring: dict[str, float] = {}
+    for j, shape in enumerate(synth.expressions(_timed(inputs.expressions(names), timings, "read_expressions"))):
         warnings += list(shape.warnings)
+        t = time.perf_counter()
         writer.add_expression(shape, normal_offsets=shape.name in with_normals)
+        authoring["author"] = authoring.get("author", 0.0) + time.perf_counter() - t
         progress("synthesize", (j + 1) / max(1, len(names)))
     lap("synthesize")
+    # the loop interleaves reading, synthesis and authoring: report them apart
+    timings["synthesize"] -= timings.get("read_expressions", 0.0) + authoring.get("author", 0.0)
+    timings["author_expressions"] = authoring.get("author", 0.0)
 
     report = {
         "blendsynth": __version__,
