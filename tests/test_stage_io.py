@@ -128,6 +128,7 @@ def test_multi_mesh_characters_with_transforms_and_plain_mesh_expressions(tmp_pa
     assert np.allclose(deformed(stage, "/New/Geo/Face", {"smile": 1.0}), smile, atol=1e-4)
 
 
+@pytest.mark.skipif(not os.path.isdir(SHARED), reason="needs ../shared/data/openusd_skel beside the checkout")
 def test_reader_matches_usdskel_on_openusds_own_blend_shape_asset():
     """The plane of OpenUSD's test asset, as a character: offsets, sparse indices and
     inbetweens (weights 0.5, 1.5, -0.499) must be what UsdSkel itself computes."""
