@@ -20,7 +20,7 @@ import numpy as np
 
 from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
-from .geometry.bp import LabelSpace, min_sum_bp
+from .geometry.bp import BPResult, LabelSpace, labelling_energy, min_sum_bp
 from .geometry.descriptors import aggregate_forms, descriptor_terms, vertex_residuals
 from .geometry.interpolate import interpolate_weights
 from .geometry.sampling import sample_surface
@@ -76,16 +76,31 @@ def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     return out
 
 
+def _imposed_labels(vertex_labels, region, unary, edges, space, alpha) -> BPResult:
+    if vertex_labels.shape != region.shape or vertex_labels.min() < 0 or vertex_labels.max() >= space.n_labels:
+        raise InputError(f"vertex_labels must be {region.shape[0]} label indices in 0..{space.n_labels - 1}")
+    n_samples = int(region.max()) + 1
+    counts = np.zeros((n_samples, space.n_labels), dtype=np.int64)
+    np.add.at(counts, (region, vertex_labels), 1)
+    labels = counts.argmax(axis=1)
+    e = labelling_energy(unary, edges, space, alpha, labels)
+    return BPResult(labels=labels, energy=e, energies=[e], converged=True, stop_reason="imposed")
+
+
 def compose(
     characters: CharacterSet,
     target,
     options: SynthOptions = SynthOptions(),
     progress: Progress = _silent,
+    vertex_labels: np.ndarray | None = None,
 ) -> Composition:
     """Compose the target from the training characters.
 
     characters : the training set (K characters on one topology)
     target : (n, 3) the artist's sculpt
+    vertex_labels : (n,) optional candidate-set index (row of the label table)
+        for every vertex, imposed instead of solving the MRF: each sample takes
+        the most common label of its vertices; only the weights are fitted.
     """
     timings: dict[str, float] = {}
     clock = time.perf_counter()
@@ -123,10 +138,13 @@ def compose(
     lap("unary")
     progress("compose", 0.4)
 
-    bp = min_sum_bp(
-        unary, sampling.edges, space, options.alpha,
-        max_iterations=options.bp_iterations, damping=options.bp_damping,
-    )
+    if vertex_labels is None:
+        bp = min_sum_bp(
+            unary, sampling.edges, space, options.alpha,
+            max_iterations=options.bp_iterations, damping=options.bp_damping,
+        )
+    else:
+        bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, unary, sampling.edges, space, options.alpha)
     lap("belief_propagation")
     progress("compose", 0.85)
     if bp.stop_reason == "max_iterations":

@@ -37,7 +37,7 @@ class SynthOptions:
     align: bool = False
     fidelity: float = 0.0
     transfer: str = "screened"
-    screen: float = 1.0
+    screen: float = 0.1
     bp_iterations: int = 60
     bp_damping: float = 0.3
 

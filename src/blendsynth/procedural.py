@@ -126,9 +126,16 @@ def random_params(count: int, seed: int = 0) -> np.ndarray:
     return base * (1 + spread * rng.uniform(-1, 1, size=(count, 6)))
 
 
+def _per_vertex(layout: FaceLayout, p: np.ndarray) -> np.ndarray:
+    """(n, 6) proportions at every vertex: one character (p of shape (6,)) or a
+    blend of characters' proportions varying over the surface (p of shape (n, 6))."""
+    p = np.asarray(p, dtype=np.float64)
+    return np.broadcast_to(p, (layout.topology.n_points, len(PARAMS))) if p.ndim == 1 else p
+
+
 def _face_points(layout: FaceLayout, p: np.ndarray) -> np.ndarray:
     u, v = layout.uv[:, 0], layout.uv[:, 1]
-    width, height, depth, nose, chin, eyes = p
+    width, height, depth, nose, chin, eyes = p[: len(u)].T
     x = 0.5 * width * u * (1 + 0.15 * v)
     y = 0.5 * height * v
     z = depth * np.sqrt(np.clip(1 - 0.45 * u**2 - 0.25 * v**2, 0, None))
@@ -138,22 +145,22 @@ def _face_points(layout: FaceLayout, p: np.ndarray) -> np.ndarray:
     return np.stack([x, y, z], axis=1)
 
 
-def _eye_centres(p: np.ndarray) -> np.ndarray:
-    width, height, depth, _, _, eyes = p
-    ex = 0.5 * width * 0.4 * (1 + 0.15 * EYE_V)
-    return np.array([[-ex, 0.5 * height * EYE_V, depth * 0.75 - eyes], [ex, 0.5 * height * EYE_V, depth * 0.75 - eyes]])
+def _eye_centres(p: np.ndarray, side: np.ndarray) -> np.ndarray:
+    """(m, 3) centre of the eyeball (side 0 left, 1 right) for proportions p (m, 6)."""
+    width, height, depth, _, _, eyes = p.T
+    ex = 0.5 * width * 0.4 * (1 + 0.15 * EYE_V) * np.where(side == 0, -1.0, 1.0)
+    return np.stack([ex, 0.5 * height * EYE_V, depth * 0.75 - eyes], axis=1)
 
 
 def character_points(layout: FaceLayout, p: np.ndarray) -> np.ndarray:
-    """(n, 3) neutral of the character with proportions ``p``."""
+    """(n, 3) neutral of the character with proportions ``p`` ((6,), or (n, 6) per vertex)."""
+    p = _per_vertex(layout, p)
     n_face = layout.uv.shape[0]
     out = np.zeros((layout.topology.n_points, 3))
     out[:n_face] = _face_points(layout, p)
-    centres = _eye_centres(p)
-    radius = 0.09 * p[0]
-    for side in (0, 1):
-        m = layout.eyeball == side
-        out[m] = centres[side] + radius * layout.sphere[m]
+    eye = np.flatnonzero(layout.eyeball >= 0)
+    radius = 0.09 * p[eye, 0]
+    out[eye] = _eye_centres(p[eye], layout.eyeball[eye]) + radius[:, None] * layout.sphere[eye]
     return out
 
 
@@ -175,17 +182,18 @@ def _rotate_y(points, centre, angle):
 
 
 def expression_points(layout: FaceLayout, p: np.ndarray, name: str, amount: float = 1.0) -> np.ndarray:
-    """(n, 3) the character ``p`` making expression ``name`` at ``amount`` (0..1)."""
+    """(n, 3) the character ``p`` ((6,), or (n, 6) per vertex) making ``name`` at ``amount`` (0..1)."""
+    p = _per_vertex(layout, p)
     neutral = character_points(layout, p)
     out = neutral.copy()
     n_face = layout.uv.shape[0]
     u, v = layout.uv[:, 0], layout.uv[:, 1]
     face = out[:n_face]
-    width, height, depth = p[:3]
+    width, height, depth = p[:n_face, :3].T
     if name == "jawOpen":
         below = (v < layout.mouth_v - 1e-9) | layout.lower_lip
         fall = np.where(below, _bump(np.abs(u) / 0.95), 0.0)
-        hinge = np.array([0.0, 0.5 * height * MOUTH_V + 0.05 * height, 0.2 * depth])
+        hinge = np.stack([np.zeros_like(height), 0.5 * height * MOUTH_V + 0.05 * height, 0.2 * depth], axis=1)
         moved = _rotate_x(face, hinge, amount * 0.25 * (height / 9.0))
         face[:] = face + fall[:, None] * (moved - face)
     elif name == "smile":
@@ -199,10 +207,8 @@ def expression_points(layout: FaceLayout, p: np.ndarray, name: str, amount: floa
         r = np.hypot(u / 0.9, (v - 0.65) / 0.3)
         face[:, 1] += _bump(r) * amount * 0.04 * height
     elif name == "lookLeft":
-        centres = _eye_centres(p)
-        for side in (0, 1):
-            m = layout.eyeball == side
-            out[m] = _rotate_y(out[m], centres[side], amount * 0.35)
+        eye = np.flatnonzero(layout.eyeball >= 0)
+        out[eye] = _rotate_y(out[eye], _eye_centres(p[eye], layout.eyeball[eye]), amount * 0.35)
     else:
         raise ValueError(f"unknown procedural expression {name!r}")
     out[:n_face] = face

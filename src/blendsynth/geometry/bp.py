@@ -91,6 +91,11 @@ class LabelSpace:
             label_faces = np.array([[ids[nk - 1][s] for s in combinations(t, nk - 1)] for t in ids[nk]], dtype=np.int64)
         return parents, children, label_faces
 
+    def label_of(self, sets: np.ndarray) -> np.ndarray:
+        """Label ids of (m, n_k) character-index sets (in any order within a row)."""
+        ids = {tuple(t): i for i, t in enumerate(self.subsets.tolist())}
+        return np.array([ids[tuple(sorted(r))] for r in np.asarray(sets).tolist()], dtype=np.int64)
+
     def hamming(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Elementwise h(p, q) for arrays of label ids."""
         overlap = (self.membership[p] & self.membership[q]).sum(axis=-1)

@@ -1,0 +1,314 @@
+"""Quality benchmark: blendsynth against ground truth and against the alternatives.
+
+Ground truth (deterministic from seeds, see ``blendsynth.procedural``): a family
+of procedural faces whose expressions depend on each face's own proportions
+(a jaw hinge placed by the face's height and depth, mouth corners moving with
+the mouth's width, eyeballs as separate components rotating about their own
+centres). A *new* character blends the training characters' **proportions**
+vertex by vertex with a known weight field W, so its true neutral and its
+true expressions (and the jawOpen inbetween at 0.5, which is the half-angle
+rotation, not half the offsets) are known. Its sculpt = true neutral + smooth
+low-frequency noise + an offset in space.
+
+Cases:
+- ``patchwork``: W piecewise constant (forehead/eyes, nose/cheeks, mouth, chin,
+  eyeballs each from one character): the composite-editor use;
+- ``mixed``: W smooth, regions blending two or three characters;
+- ``ict``: the ICT face region: characters are identities from the PCA modes,
+  the target another identity; expressions are ICT's generic deltas, so the
+  true offsets are those deltas exactly.
+
+Methods: blendsynth with its defaults and variants (to choose the defaults),
+the true-label bound (true candidate sets imposed, weights fitted), and the
+baselines of ``baselines.py``.
+
+    python bench/quality.py [--json bench/results/quality.json] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import baselines as bl  # noqa: E402
+
+from blendsynth import Expression, Inbetween, SynthOptions, Synthesizer, compose  # noqa: E402
+from blendsynth.geometry.bp import LabelSpace  # noqa: E402
+from blendsynth.model import CharacterSet  # noqa: E402
+from blendsynth.procedural import (  # noqa: E402
+    EXPRESSIONS,
+    character_points,
+    expression_points,
+    face_layout,
+    random_params,
+)
+
+K = 8
+GRID = 80
+
+
+# ----------------------------------------------------------------------------- cases
+def smooth_noise(points, amplitude, seed):
+    rng = np.random.default_rng(seed)
+    p = (points - points.mean(axis=0)) / np.ptp(points, axis=0).max()
+    out = np.zeros_like(points)
+    for _ in range(4):
+        f = rng.normal(size=3) * 2.5
+        out += np.sin(p @ f + rng.uniform(0, 6.3))[:, None] * rng.normal(size=3)
+    return amplitude * out / 4
+
+
+def band_smooth(layout, w, rings):
+    """Average weight rows over the face's 1-rings ``rings`` times (graph diffusion)."""
+    import scipy.sparse as sp
+
+    n_face = len(layout.uv)
+    adj = layout.topology.adjacency[:n_face][:, :n_face]
+    op = sp.diags(1.0 / (np.asarray(adj.sum(axis=1)).ravel() + 1.0)) @ (adj + sp.identity(n_face))
+    for _ in range(rings):
+        w = op @ w
+    return w
+
+
+def procedural_case(kind: str, seed: int = 0):
+    layout = face_layout(GRID, GRID, eyeballs=True, sphere_res=10)
+    params = random_params(K, seed=17)
+    n = layout.topology.n_points
+    n_face = len(layout.uv)
+    u, v = layout.uv[:, 0], layout.uv[:, 1]
+    w = np.zeros((n, K))
+    if kind == "patchwork":
+        region = np.select(
+            [v > 0.15, (v > -0.25) & (np.abs(u) < 0.45), v > -0.25, v > -0.65], [0, 1, 2, 3], default=4
+        )
+        region_face = np.array([6, 2, 5, 3, 1])[region]
+        w[np.arange(n_face), region_face] = 1
+        # a narrow blend band between regions (a few edges wide), so the true
+        # face is continuous: pure inside every region, mixed only at seams
+        w[:n_face] = band_smooth(layout, w[:n_face], rings=3)
+    else:
+        centres = np.array([[0, 0.6], [-0.5, 0.0], [0.5, 0.0], [0, -0.6]])
+        which = np.array([[6, 2], [5, 3], [1, 7], [3, 0]])
+        for c, (a, b) in zip(centres, which):
+            g = np.exp(-((u - c[0]) ** 2 + (v - c[1]) ** 2) / 0.15)
+            t = 0.5 + 0.5 * np.tanh(3 * u + v)
+            w[:n_face, a] += g * t
+            w[:n_face, b] += g * (1 - t)
+        w[:n_face] /= w[:n_face].sum(axis=1, keepdims=True)
+    w[layout.eyeball == 0, 4] = 1  # eyeballs: each from one character (they stay spheres)
+    w[layout.eyeball == 1, 4] = 1
+    per_vertex = w @ params
+    names = [f"char{k}" for k in range(K)]
+    neutrals = [character_points(layout, p) for p in params]
+    chars = CharacterSet.build(names, neutrals, layout.topology)
+    true_neutral = character_points(layout, per_vertex)
+    truth = {e: expression_points(layout, per_vertex, e) - true_neutral for e in EXPRESSIONS}
+    truth["jawOpen/half"] = expression_points(layout, per_vertex, "jawOpen", 0.5) - true_neutral
+    exprs = []
+    for e in EXPRESSIONS:
+        off = {nm: expression_points(layout, p, e) - c for nm, p, c in zip(names, params, neutrals)}
+        ibs = ()
+        if e == "jawOpen":
+            half = {nm: expression_points(layout, p, e, 0.5) - c for nm, p, c in zip(names, params, neutrals)}
+            ibs = (Inbetween("half", 0.5, half),)
+        exprs.append(Expression(e, off, ibs))
+    diag = float(np.linalg.norm(np.ptp(true_neutral, axis=0)))
+    sculpt = true_neutral + smooth_noise(true_neutral, 0.004 * diag, seed) + np.array([3.0, -2.0, 1.0])
+    pure = w.max(axis=1) > 1 - 1e-12
+    return dict(chars=chars, exprs=exprs, sculpt=sculpt, true_neutral=true_neutral, truth=truth, weights=w, pure=pure, diag=diag)
+
+
+def ict_case(path: str, seed: int = 0):
+    d = np.load(path)
+    from blendsynth.geometry.topology import Topology
+
+    faces = d["faces"]
+    topo = Topology.from_faces(np.full(len(faces), 4), faces.ravel(), len(d["neutral"]))
+    rng = np.random.default_rng(seed)
+    modes = d["identity_modes"][:30].astype(np.float64)
+    base = d["neutral"].astype(np.float64)
+    neutrals = [base + np.einsum("m,mnc->nc", rng.normal(size=30), modes) + rng.normal(size=3) * 20 for _ in range(K)]
+    chars = CharacterSet.build([f"id{k}" for k in range(K)], neutrals, topo)
+    true_neutral = base + np.einsum("m,mnc->nc", rng.normal(size=30), modes)
+    names = [str(x) for x in d["expression_names"]][:12]
+    deltas = d["expression_deltas"][:12].astype(np.float64)
+    exprs = [Expression(nm, {c: dl for c in chars.names}) for nm, dl in zip(names, deltas)]
+    truth = dict(zip(names, deltas))
+    diag = float(np.linalg.norm(np.ptp(true_neutral, axis=0)))
+    sculpt = true_neutral + smooth_noise(true_neutral, 0.002 * diag, seed)
+    return dict(chars=chars, exprs=exprs, sculpt=sculpt, true_neutral=true_neutral, truth=truth, weights=None, pure=None, diag=diag)
+
+
+# ----------------------------------------------------------------------------- metrics
+def interior(topo, pure, dominant, rings=2):
+    ok = pure.copy()
+    e = topo.edges
+    for _ in range(rings):
+        bad = ~ok[e[:, 0]] | ~ok[e[:, 1]] | (dominant[e[:, 0]] != dominant[e[:, 1]])
+        nxt = ok.copy()
+        nxt[e[bad].ravel()] = False
+        ok = nxt
+    return ok
+
+
+def metrics(case, neutral, shapes, weights=None, seconds=0.0):
+    t = case["true_neutral"]
+    a = neutral - neutral.mean(axis=0)
+    b = t - t.mean(axis=0)
+    out = {"neutral": float(np.sqrt(((a - b) ** 2).sum(axis=1).mean()) / case["diag"]), "seconds": seconds}
+    errs = {}
+    static_leak = 0.0
+    for name, true in case["truth"].items():
+        got = shapes[name]
+        errs[name] = float(np.sqrt(((got - true) ** 2).sum()) / max(np.sqrt((true**2).sum()), 1e-300))
+        base, _, ib = name.partition("/")
+        expr = next(e for e in case["exprs"] if e.name == base)
+        src = expr.offsets if not ib else next(x for x in expr.inbetweens if x.name == ib).offsets
+        static = np.all([np.all(o == 0, axis=1) for o in src.values()], axis=0)
+        if static.any():
+            static_leak = max(static_leak, float(np.abs(got[static]).max()) / case["diag"])
+    main = [v for k, v in errs.items() if "/" not in k]
+    out["expressions"] = float(np.mean(main))
+    out["inbetweens"] = float(np.mean([v for k, v in errs.items() if "/" in k])) if any("/" in k for k in errs) else None
+    out["per_expression"] = errs
+    out["static_leak"] = static_leak
+    if weights is not None and case["weights"] is not None:
+        w = case["weights"]
+        out["weights_l1"] = float(np.abs(weights - w).sum(axis=1).mean())
+        inside = interior(case["chars"].topology, case["pure"], w.argmax(axis=1))
+        out["dominant_accuracy"] = float((weights.argmax(axis=1)[inside] == w.argmax(axis=1)[inside]).mean())
+    return out
+
+
+# ----------------------------------------------------------------------------- methods
+def run_blendsynth(case, options, vertex_labels=None):
+    t = time.perf_counter()
+    comp = compose(case["chars"], case["sculpt"], options, vertex_labels=vertex_labels)
+    synth = Synthesizer(case["chars"], comp, case["sculpt"], options)
+    neutral = synth.neutral()
+    shapes = {}
+    for s in synth.expressions(case["exprs"]):
+        shapes[s.name] = s.offsets
+        for ib in s.inbetweens:
+            shapes[f"{s.name}/{ib.name}"] = ib.offsets
+    return metrics(case, neutral, shapes, comp.weights, time.perf_counter() - t), comp
+
+
+def true_labels(case, set_size):
+    w = case["weights"]
+    top = np.argsort(-w, axis=1, kind="stable")[:, :set_size]
+    return LabelSpace(case["chars"].n_characters, set_size).label_of(top)
+
+
+def blended_offsets(case, weights):
+    shapes = {}
+    for e in case["exprs"]:
+        names = list(e.offsets)
+        idx = [case["chars"].index(c) for c in names]
+        w = weights[:, idx] if weights.ndim == 2 else np.broadcast_to(weights[idx], (len(case["sculpt"]), len(idx)))
+        w = w / np.maximum(w.sum(axis=1, keepdims=True), 1e-300)
+        shapes[e.name] = np.einsum("nk,knc->nc", w, np.stack([e.offsets[c] for c in names]))
+        for ib in e.inbetweens:
+            shapes[f"{e.name}/{ib.name}"] = np.einsum("nk,knc->nc", w, np.stack([ib.offsets[c] for c in names]))
+    return shapes
+
+
+def run_baselines(case, our_weights):
+    chars, sculpt = case["chars"], case["sculpt"]
+    out = {}
+    t = time.perf_counter()
+    k = bl.nearest_character(chars, sculpt)
+    near = chars.names[k]
+    shapes = {}
+    for e in case["exprs"]:
+        shapes[e.name] = e.offsets[near]
+        for ib in e.inbetweens:
+            shapes[f"{e.name}/{ib.name}"] = ib.offsets[near]
+    out["nearest character"] = metrics(case, sculpt, shapes, None, time.perf_counter() - t)
+
+    t = time.perf_counter()
+    gw = bl.global_weights(chars, sculpt)
+    neutral = bl.global_blend_neutral(chars, sculpt, gw)
+    out["global blend"] = metrics(case, neutral, blended_offsets(case, gw), np.broadcast_to(gw, our_weights.shape), time.perf_counter() - t)
+
+    t = time.perf_counter()
+    neutral = bl.position_blend_neutral(chars, sculpt, our_weights)
+    out["position blend (our weights)"] = metrics(case, neutral, blended_offsets(case, our_weights), our_weights, time.perf_counter() - t)
+
+    t = time.perf_counter()
+    dt = bl.DeformationTransfer(chars.topology, chars.neutrals[k], sculpt)
+    shapes = {}
+    for e in case["exprs"]:
+        shapes[e.name] = dt.transfer(e.offsets[near])
+        for ib in e.inbetweens:
+            shapes[f"{e.name}/{ib.name}"] = dt.transfer(ib.offsets[near])
+    out["deformation transfer (nearest)"] = metrics(case, sculpt, shapes, None, time.perf_counter() - t)
+    return out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="blendsynth quality benchmark")
+    ap.add_argument("--json", default=os.path.join(os.path.dirname(__file__), "results", "quality.json"))
+    ap.add_argument("--ict", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "ict_face_light", "ict_face_region.npz"))
+    ap.add_argument("--quick", action="store_true", help="defaults and baselines only (no variant sweep)")
+    args = ap.parse_args(argv)
+    defaults = SynthOptions()
+    variants = {
+        "blendsynth (defaults)": defaults,
+    }
+    if not args.quick:
+        variants.update({
+            "descriptor=uniform": replace(defaults, descriptor="uniform"),
+            "descriptor=cotangent": replace(defaults, descriptor="cotangent"),
+            "descriptor=edges+cotangent": replace(defaults, descriptor="edges+cotangent"),
+            "transfer=direct": replace(defaults, transfer="direct"),
+            "transfer=edges (paper)": replace(defaults, transfer="edges"),
+            "screen=0.03": replace(defaults, screen=0.03),
+            "screen=0.3": replace(defaults, screen=0.3),
+            "screen=1": replace(defaults, screen=1.0),
+            "alpha=0.0005": replace(defaults, alpha=0.0005),
+            "alpha=0.01": replace(defaults, alpha=0.01),
+            "set_size=2": replace(defaults, set_size=2),
+            "samples=1000": replace(defaults, samples=1000),
+            "fidelity=0.01": replace(defaults, fidelity=0.01),
+            "fidelity=0.1": replace(defaults, fidelity=0.1),
+            "alpha=0, no resampling": replace(defaults, alpha=0.0, samples=10**9),
+        })
+    results = {}
+    cases = {"patchwork": lambda: procedural_case("patchwork"), "mixed": lambda: procedural_case("mixed")}
+    if os.path.exists(args.ict):
+        cases["ict"] = lambda: ict_case(args.ict)
+    for cname, make in cases.items():
+        case = make()
+        rows = {}
+        for vname, opts in variants.items():
+            rows[vname], comp = run_blendsynth(case, opts)
+            if vname == "blendsynth (defaults)":
+                ours = comp.weights
+        if case["weights"] is not None:
+            rows["true-label bound"], _ = run_blendsynth(case, defaults, vertex_labels=true_labels(case, defaults.set_size))
+        rows.update(run_baselines(case, ours))
+        results[cname] = rows
+        print(f"\n== {cname}: {case['chars'].topology.n_points} vertices, {case['chars'].n_characters} characters, "
+              f"{len(case['truth'])} shapes (incl. inbetweens)")
+        print(f"{'method':34s} {'neutral':>9s} {'expr':>8s} {'inbetw':>8s} {'W L1':>7s} {'dom.acc':>7s} {'leak':>8s} {'s':>6s}")
+        for m, r in rows.items():
+            f = lambda x, p=4: "-" if x is None else f"{x:.{p}f}"  # noqa: E731
+            print(f"{m:34s} {r['neutral']:9.2e} {r['expressions']:8.2e} {f(r['inbetweens']):>8s} "
+                  f"{f(r.get('weights_l1'), 3):>7s} {f(r.get('dominant_accuracy'), 3):>7s} {r['static_leak']:8.1e} {r['seconds']:6.2f}")
+    os.makedirs(os.path.dirname(args.json), exist_ok=True)
+    with open(args.json, "w") as fjs:
+        json.dump({"date": time.strftime("%Y-%m-%d"), "results": results}, fjs, indent=1)
+    print(f"\nwrote {args.json}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
