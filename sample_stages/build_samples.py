@@ -144,8 +144,10 @@ def build_bad(data, faces, st) -> None:
         stage.GetPrimAtPath(f"/{root}").GetReferences().AddReference(f"../{target}.usdc", f"/{target}")
         return stage
 
-    # a character in metres beside centimetre ones
-    stage = referencing("units_metres.usda", "Metric", mpu=1.0)
+    # a character authored in metres beside centimetre ones (a reference would not
+    # do: referenced geometry keeps the units of the asset it comes from)
+    stage = new_stage(os.path.join(bad, "units_metres.usdc"), "Metric", mpu=1.0)
+    define_mesh(stage, "/Metric/Face", identity(data, seed=8) * 0.01, faces)
     stage.GetRootLayer().Save()
     # a second character whose root is also called Ada
     stage = referencing("duplicate_name.usda", "Ada", target="Bram")

@@ -22,7 +22,7 @@ CASES = [
     ("no_default_prim.usda", "target", "the stage has no defaultPrim; set one or name the character as"),
     ("no_mesh.usda", "training", "no Mesh under the character prim"),
     ("nan_points.usdc", "training", "point 1234 is not finite"),
-    ("units_metres.usda", "training", "metersPerUnit is 1 but the target"),
+    ("units_metres.usdc", "training", "metersPerUnit is 1 but the target"),
     ("duplicate_name.usda", "training", "two training characters are named 'Ada'"),
     ("unreadable.usda", "training", "USD cannot open it"),
     ("does_not_exist.usda", "target", "no such file"),
@@ -67,7 +67,7 @@ def test_an_output_folder_that_does_not_exist_is_named(tmp_path):
 
 def test_units_can_be_converted_when_asked(tmp_path):
     out = tmp_path / "out.usdc"
-    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, os.path.join(BAD, "units_metres.usda"), "--output", str(out), "--convert-units", "--quiet")
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, os.path.join(BAD, "units_metres.usdc"), "--output", str(out), "--convert-units", "--quiet")
     assert res.returncode == 0, res.stderr
     assert out.exists()
 

@@ -13,7 +13,11 @@ Python API (numerics only; the USD layer lives in ``blendsynth.stage``)::
         ...
 """
 
-from .compose import compose
+from ._plugin import register_schemas
+
+SCHEMAS_REGISTERED = register_schemas()  # before any stage is opened
+
+from .compose import compose  # noqa: E402
 from .errors import BlendsynthError, InputError, OutputError, StageError
 from .geometry.topology import Topology
 from .model import (

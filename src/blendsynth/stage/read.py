@@ -26,7 +26,7 @@ import os
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel
+from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdSkel
 
 from ..errors import StageError
 from ..geometry.topology import Topology, first_topology_difference
@@ -76,6 +76,24 @@ def open_stage(path: str) -> Usd.Stage:
     return stage
 
 
+def _units(stage: Usd.Stage, prim: Usd.Prim) -> tuple[float, str]:
+    """metersPerUnit and upAxis that apply to a character prim.
+
+    Layer metadata does not travel through references: a character brought
+    into a stage by a reference or payload is in the units of the asset it
+    comes from (its root layer's, or USD's fallbacks when it authors none),
+    whatever the referencing stage says.
+    """
+    query = Usd.PrimCompositionQuery(prim)
+    for arc in query.GetCompositionArcs():
+        if arc.GetArcType() in (Pcp.ArcTypeReference, Pcp.ArcTypePayload):
+            info = arc.GetTargetNode().layerStack.identifier.rootLayer.pseudoRoot
+            mpu = float(info.GetInfo("metersPerUnit")) if info.HasInfo("metersPerUnit") else UsdGeom.LinearUnits.centimeters
+            up = str(info.GetInfo("upAxis")) if info.HasInfo("upAxis") else str(UsdGeom.GetFallbackUpAxis())
+            return mpu, up
+    return float(UsdGeom.GetStageMetersPerUnit(stage)), str(UsdGeom.GetStageUpAxis(stage))
+
+
 @dataclass
 class MeshSource:
     """One Mesh of a character, its points in the character root's space."""
@@ -100,14 +118,15 @@ class ShapeSource:
 class CharacterSource:
     """A character (or the target) found on a stage."""
 
-    def __init__(self, ref: StageRef, time: Usd.TimeCode, role: str):
+    def __init__(self, ref: StageRef, time: Usd.TimeCode, role: str, stage: Usd.Stage | None = None):
+        """Open ``ref`` (or use ``stage``, already open, for prims composed on it)."""
         self.ref = ref
         self.role = role
         self.time = time
-        self.stage = open_stage(ref.file)
+        self.stage = open_stage(ref.file) if stage is None else stage
         if ref.prim:
-            if not Sdf.Path.IsValidPathString(ref.prim):
-                raise StageError(f"{ref.file}: {ref.prim!r} is not a valid prim path")
+            if not Sdf.Path.IsValidPathString(ref.prim) or not Sdf.Path(ref.prim).IsAbsolutePath():
+                raise StageError(f"{ref.file}: {ref.prim!r} is not a valid absolute prim path")
             root = self.stage.GetPrimAtPath(ref.prim)
             if not root or not root.IsValid():
                 raise StageError(f"{ref.file}: no prim at {ref.prim}")
@@ -119,8 +138,7 @@ class CharacterSource:
                 )
         self.root = root
         self.name = root.GetName()
-        self.meters_per_unit = float(UsdGeom.GetStageMetersPerUnit(self.stage))
-        self.up_axis = str(UsdGeom.GetStageUpAxis(self.stage))
+        self.meters_per_unit, self.up_axis = _units(self.stage, root)
         self.meshes: list[MeshSource] = []
         self._conversion = np.eye(3)
 
