@@ -49,13 +49,17 @@ def uv_projection(neutral: np.ndarray) -> np.ndarray:
     return ((neutral[:, :2] - lo) / (hi - lo)).astype(np.float32)
 
 
-def new_stage(path: str, root: str, mpu: float = 0.01, up: str = "Y", default_prim: bool = True):
+def new_stage(path: str, root: str, mpu: float = 0.01, up: str = "Y", default_prim: bool = True, kind: str = "Xform"):
+    """A stage whose root prim is an Xform, a SkelRoot (characters with blend
+    shapes: UsdSkel wants bound meshes under one) or typeless (for references)."""
     if os.path.exists(path):
         os.unlink(path)
     stage = Usd.Stage.CreateNew(path)
     UsdGeom.SetStageUpAxis(stage, up)
     UsdGeom.SetStageMetersPerUnit(stage, mpu)
-    prim = UsdGeom.Xform.Define(stage, f"/{root}").GetPrim()
+    prim = {"Xform": lambda: UsdGeom.Xform.Define(stage, f"/{root}").GetPrim(),
+            "SkelRoot": lambda: UsdSkel.Root.Define(stage, f"/{root}").GetPrim(),
+            "": lambda: stage.DefinePrim(f"/{root}")}[kind]()
     Usd.ModelAPI(prim).SetKind(Kind.Tokens.component)
     if default_prim:
         stage.SetDefaultPrim(prim)
@@ -91,7 +95,7 @@ def add_blendshape(stage, mesh, name: str, offsets: np.ndarray, inbetweens=()):
 
 
 def write_character(path, name, neutral, faces, st, expressions, plain_meshes=False):
-    stage = new_stage(path, name)
+    stage = new_stage(path, name, kind="Xform" if plain_meshes else "SkelRoot")
     mesh = define_mesh(stage, f"/{name}/Face", neutral, faces, st)
     if plain_meshes:
         UsdGeom.Scope.Define(stage, f"/{name}/Expressions")
@@ -140,7 +144,7 @@ def build_bad(data, faces, st) -> None:
     os.makedirs(bad, exist_ok=True)
 
     def referencing(fname, root, target="Ada", mpu=0.01, up="Y"):
-        stage = new_stage(os.path.join(bad, fname), root, mpu=mpu, up=up)
+        stage = new_stage(os.path.join(bad, fname), root, mpu=mpu, up=up, kind="")
         stage.GetPrimAtPath(f"/{root}").GetReferences().AddReference(f"../{target}.usdc", f"/{target}")
         return stage
 

@@ -54,10 +54,10 @@ def test_output_equal_to_an_input_is_refused(tmp_path):
     before = digest([str(target)])
     res = run_cli("synth", "--target", str(target), "--training", *GOOD, "--output", str(target), "--quiet")
     assert res.returncode == 1
-    assert "the output would overwrite an input stage" in res.stderr
+    assert "the --output file would overwrite an input stage" in res.stderr
     assert digest([str(target)]) == before
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", GOOD[1], "--quiet")
-    assert res.returncode == 1 and "would overwrite an input" in res.stderr
+    assert res.returncode == 1 and "would overwrite an input stage" in res.stderr
 
 
 def test_an_output_folder_that_does_not_exist_is_named(tmp_path):

@@ -56,10 +56,36 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--convert-units", action="store_true", help="convert characters in other metersPerUnit/upAxis to the target's instead of refusing them")
     s.add_argument("--report", metavar="FILE.json", help="write a machine-readable summary (inputs, parameters, timings, energies, warnings)")
     s.add_argument("--strict", action="store_true", help="treat warnings as failures (exit 1, nothing written)")
-    g = s.add_mutually_exclusive_group()
+    s.add_argument("--overlay", metavar="LAYER.usda", help="also write only the results as overs on the target's meshes, a layer to sublayer over the sculpt's stage")
+    s.add_argument("--save-recipe", metavar="RECIPE.usda", help="also write a recipe stage equivalent to this command line, for `blendsynth convert`")
+    _quiet_verbose(s)
+
+    c = sub.add_parser("convert", help="synthesize every recipe (BlendsynthRecipeAPI prim) on a stage")
+    c.add_argument("stage", metavar="RECIPE.usda", help="a stage with one or more recipes")
+    c.add_argument("--output", metavar="NEW.usdc", help="the result, overriding blendsynth:recipe:output (one recipe only)")
+    c.add_argument("--overlay", metavar="LAYER.usda", help="also write the results as overs (one recipe only)")
+    c.add_argument("--time", type=float, help="read time-sampled points at this frame")
+    c.add_argument("--strict", action="store_true", help="treat warnings as failures")
+    c.add_argument("--report", metavar="FILE.json", help="write the reports of every recipe and the failures as JSON")
+    _quiet_verbose(c)
+
+    i = sub.add_parser("inspect", help="print what blendsynth sees on a stage (characters, meshes, expressions, units, recipes, results)")
+    i.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
+    i.add_argument("--json", action="store_true", help="print JSON instead of text")
+    i.add_argument("--check", action="store_true", help="also run the checks of `blendsynth validate` (exit 1 if any fails)")
+    _quiet_verbose(i)
+
+    v = sub.add_parser("validate", help="run UsdValidation and blendsynth's own checks; exit 1 if anything fails")
+    v.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
+    v.add_argument("--json", action="store_true", help="print the findings as JSON")
+    _quiet_verbose(v)
+    return p
+
+
+def _quiet_verbose(parser) -> None:
+    g = parser.add_mutually_exclusive_group()
     g.add_argument("--quiet", action="store_true", help="print nothing but errors")
     g.add_argument("--verbose", action="store_true", help="print every step and, on an internal error, the traceback")
-    return p
 
 
 class _ProgressLine:
@@ -106,7 +132,7 @@ def _cmd_synth(args) -> int:
     req = SynthRequest(
         target=args.target, training=args.training, output=args.output, options=options,
         expressions=args.expressions, time=args.time, convert_units=args.convert_units,
-        name=args.name, strict=args.strict,
+        name=args.name, strict=args.strict, overlay=args.overlay, save_recipe=args.save_recipe,
     )
     report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))
     if args.report:
@@ -127,14 +153,55 @@ def _cmd_synth(args) -> int:
     return 0
 
 
+def _cmd_convert(args) -> int:
+    from .pipeline import convert_recipes
+
+    result = convert_recipes(
+        args.stage, output=args.output, overlay=args.overlay, strict=args.strict, time_code=args.time,
+        progress=_ProgressLine(args.quiet, args.verbose),
+    )
+    if args.report:
+        _write_json_atomically(args.report, {"reports": result.reports, "failures": result.failures})
+    for rep in result.reports:
+        if not args.quiet:
+            for w in rep["warnings"]:
+                sys.stderr.write(f"{PROG}: warning: {w}\n")
+            sys.stderr.write(f"{PROG}: {rep['inputs']['target']}: wrote {rep['output']}\n")
+    for f in result.failures:
+        sys.stderr.write(f"{PROG}: error: {f}\n")
+    return 1 if result.failures else 0
+
+
+def _cmd_inspect(args) -> int:
+    from .stage.inspect import format_text, inspect_stage
+    from .stage.validate import validate_stage
+
+    info = inspect_stage(args.stage)
+    findings = validate_stage(args.stage) if args.check else None
+    if findings is not None:
+        info["findings"] = findings
+    sys.stdout.write(json.dumps(info, indent=2) + "\n" if args.json else format_text(info))
+    return 1 if findings and any(f["severity"] == "error" for f in findings) else 0
+
+
+def _cmd_validate(args) -> int:
+    from .stage.validate import format_findings, validate_stage
+
+    findings = validate_stage(args.stage)
+    sys.stdout.write(json.dumps(findings, indent=2) + "\n" if args.json else format_findings(args.stage, findings))
+    return 1 if any(f["severity"] == "error" for f in findings) else 0
+
+
+COMMANDS = {"synth": _cmd_synth, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
     verbose = getattr(args, "verbose", False)
     try:
-        if args.command == "synth":
-            return _cmd_synth(args)
+        return COMMANDS[args.command](args)
     except BlendsynthError as e:
         sys.stderr.write(f"{PROG}: error: {e}\n")
         return 1
@@ -146,7 +213,6 @@ def main(argv: list[str] | None = None) -> int:
             traceback.print_exc()
         sys.stderr.write(f"{PROG}: internal error: {type(e).__name__}: {e} (rerun with --verbose for details; please report it)\n")
         return 1
-    return 2
 
 
 def run() -> None:

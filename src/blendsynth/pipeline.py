@@ -17,8 +17,9 @@ from .version import __version__
 from .compose import compose
 from .errors import BlendsynthError
 from .options import SynthOptions
-from .stage.load import load_inputs
-from .stage.write import AssetWriter, check_output_path
+from .stage.load import Inputs, load_inputs
+from .stage.recipe import write_recipe
+from .stage.write import AssetWriter, check_output_path, write_overlay
 from .synthesize import Synthesizer
 
 Progress = Callable[[str, float], None]
@@ -41,6 +42,8 @@ class SynthRequest:
     convert_units: bool = False
     name: str | None = None
     strict: bool = False
+    overlay: str | None = None
+    save_recipe: str | None = None
 
 
 def _timed(iterable, totals: dict, key: str):
@@ -62,8 +65,16 @@ def _name_from_output(path: str) -> str:
 
 
 def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction: None) -> dict:
-    """Run one job; returns the report (see README, "--report")."""
-    timings: dict[str, float] = {}
+    """Run one job from stage arguments; returns the report (see README, "--report")."""
+    t = time.perf_counter()
+    progress("read", 0.0)
+    inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.convert_units, expressions=req.expressions)
+    return synth_inputs(inputs, req, progress, read_seconds=time.perf_counter() - t)
+
+
+def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0) -> dict:
+    """Compose, synthesize and write, from inputs already read."""
+    timings: dict[str, float] = {"read": read_seconds}
     t0 = clock = time.perf_counter()
 
     def lap(name: str):
@@ -72,11 +83,11 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
         timings[name] = now - clock
         clock = now
 
-    progress("read", 0.0)
-    inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.convert_units, expressions=req.expressions)
     check_output_path(req.output, inputs)
+    for extra in (req.overlay, req.save_recipe):
+        if extra:
+            check_output_path(extra, inputs, what="--overlay" if extra == req.overlay else "--save-recipe")
     warnings = list(inputs.warnings)
-    lap("read")
 
     progress("compose", 0.0)
     comp = compose(inputs.characters, inputs.target_points, req.options, progress)
@@ -105,7 +116,7 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
 
     report = {
         "blendsynth": __version__,
-        "inputs": {"target": req.target, "training": list(req.training)},
+        "inputs": {"target": inputs.target.ref.text, "training": [c.ref.text for c in inputs.training]},
         "characters": list(inputs.characters.names),
         "meshes": inputs.mesh_paths,
         "points": int(inputs.characters.topology.n_points),
@@ -119,9 +130,26 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
         raise StrictWarningsError(f"--strict: {len(warnings)} warning(s), nothing written; first: {warnings[0]}")
     progress("write", 0.0)
     provenance = {k: report[k] for k in ("blendsynth", "inputs", "characters", "parameters", "solver", "warnings")}
-    summary = writer.save(req.output, provenance)
+    written: list[str] = []
+    try:
+        summary = writer.save(req.output, provenance)
+        written.append(req.output)
+        if req.overlay:
+            write_overlay(req.overlay, inputs, comp, provenance)
+            written.append(req.overlay)
+        if req.save_recipe:
+            write_recipe(
+                req.save_recipe, req.target, list(req.training), req.output, req.options,
+                expressions=req.expressions, convert_units=req.convert_units,
+            )
+            written.append(req.save_recipe)
+    except BaseException:
+        for path in written:  # all or nothing
+            if os.path.exists(path):
+                os.unlink(path)
+        raise
     lap("write")
-    timings["total"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t0 + read_seconds
     report["timings"] = timings
     report["written"] = {
         "meshes": summary.meshes,
@@ -130,5 +158,67 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
         "sparse_shapes": summary.sparse_shapes,
         "frames": summary.frames,
         "normal_offsets_recomputed_for": sorted(with_normals),
+        "files": written,
     }
     return report
+
+
+@dataclass
+class ConvertResult:
+    """What ``convert_recipes`` did: a report per converted recipe, a line per failed one."""
+
+    reports: list[dict] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)
+
+
+def convert_recipes(
+    path: str,
+    *,
+    output: str | None = None,
+    overlay: str | None = None,
+    strict: bool = False,
+    time_code: float | None = None,
+    progress: Progress = lambda stage, fraction: None,
+) -> ConvertResult:
+    """Convert every BlendsynthRecipeAPI prim on the stage at ``path``.
+
+    Training characters are prims of that stage, so references, payloads,
+    variant selections and relative asset paths resolve as the stage composes
+    them. A broken recipe is reported and the others still convert.
+    """
+    from pxr import Usd
+
+    from .stage.load import assemble_inputs
+    from .stage.read import CharacterSource, StageRef, open_stage
+    from .stage.recipe import find_recipes, read_recipe
+
+    stage = open_stage(path)
+    prims = find_recipes(stage)
+    if not prims:
+        raise BlendsynthError(f"{path}: no prim has the BlendsynthRecipeAPI applied; nothing to convert")
+    if (output or overlay) and len(prims) > 1:
+        raise BlendsynthError(
+            f"{path}: --output/--overlay name one file but the stage has {len(prims)} recipes; "
+            "author blendsynth:recipe:output on each recipe instead"
+        )
+    tc = Usd.TimeCode.Default() if time_code is None else Usd.TimeCode(time_code)
+    result = ConvertResult()
+    for prim in prims:
+        where = f"{path}:{prim.GetPath()}"
+        try:
+            recipe = read_recipe(stage, prim, path)
+            out = output or recipe.output
+            if not out:
+                raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
+            tgt = CharacterSource(StageRef(where, path, recipe.prim_path), tc, "target", stage=stage)
+            chars = [CharacterSource(StageRef(f"{path}:{t}", path, t), tc, "character", stage=stage) for t in recipe.training]
+            inputs = assemble_inputs(tgt, chars, convert_units=recipe.convert_units, expressions=recipe.expressions)
+            req = SynthRequest(
+                target=where, training=[c.ref.text for c in chars], output=out, options=recipe.options,
+                expressions=recipe.expressions, convert_units=recipe.convert_units, strict=strict, overlay=overlay,
+            )
+            result.reports.append(synth_inputs(inputs, req, progress))
+        except BlendsynthError as e:
+            text = str(e)
+            result.failures.append(text if text.startswith(path) else f"{where}: {text}")
+    return result

@@ -86,6 +86,17 @@ def load_inputs(
         raise InputError(f"need at least 2 training characters, got {len(training)}")
     tgt = CharacterSource(StageRef.parse(target), tc, "target")
     chars = [CharacterSource(StageRef.parse(t), tc, "character") for t in training]
+    return assemble_inputs(tgt, chars, convert_units=convert_units, expressions=expressions)
+
+
+def assemble_inputs(
+    tgt: CharacterSource,
+    chars: list[CharacterSource],
+    *,
+    convert_units: bool = False,
+    expressions: Sequence[str] | None = None,
+) -> Inputs:
+    """Check a target and characters already found (on their own or a shared stage) and assemble them."""
     seen: dict[str, CharacterSource] = {}
     for c in chars:
         if c.name in seen:

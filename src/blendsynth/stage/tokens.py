@@ -29,3 +29,38 @@ INBETWEEN_PREFIX = "inbetweens:"
 #: Frames the preview animation spends on each expression (ramp up, then down).
 FRAMES_PER_EXPRESSION = 10
 TIME_CODES_PER_SECOND = 24.0
+
+# --- schemas (schemas/schema.usda) ---------------------------------------------------
+RECIPE_API = "BlendsynthRecipeAPI"
+RESULT_API = "BlendsynthResultAPI"
+RECIPE_TRAINING = "blendsynth:recipe:training"
+RECIPE_OUTPUT = "blendsynth:recipe:output"
+RECIPE_EXPRESSIONS = "blendsynth:recipe:expressions"
+RECIPE_CONVERT_UNITS = "blendsynth:recipe:convertUnits"
+#: SynthOptions field -> recipe attribute
+RECIPE_OPTIONS = {
+    "set_size": "blendsynth:recipe:setSize",
+    "alpha": "blendsynth:recipe:alpha",
+    "samples": "blendsynth:recipe:samples",
+    "descriptor": "blendsynth:recipe:descriptor",
+    "align": "blendsynth:recipe:align",
+    "fidelity": "blendsynth:recipe:fidelity",
+    "transfer": "blendsynth:recipe:transfer",
+    "screen": "blendsynth:recipe:screen",
+}
+RESULT_VERSION = "blendsynth:version"
+RESULT_ITERATIONS = "blendsynth:solver:iterations"
+RESULT_STOP_REASON = "blendsynth:solver:stopReason"
+RESULT_ENERGY = "blendsynth:solver:energy"
+RESULT_MEAN_RESIDUAL = "blendsynth:solver:meanResidual"
+
+#: Recipe stages written by --save-recipe: the sculpt and the training characters
+RECIPE_TARGET_PRIM = "Sculpt"
+RECIPE_TRAINING_SCOPE = "Training"
+
+# --- the look variants on result meshes ------------------------------------------
+VIEW_VARIANT_SET = "blendsynthView"
+VIEW_PLAIN = "plain"
+VIEW_DOMINANT = "dominant"
+VIEW_RESIDUAL = "residual"
+VIEW_WEIGHT_PREFIX = "weight_"  # + character identifier

@@ -30,7 +30,8 @@ from pxr import Kind, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 from ..errors import OutputError
 from ..geometry.topology import vertex_normals
 from ..model import Composition, SynthesizedExpression
-from ..palette import blended_colours
+from ..palette import blended_colours, heat
+from ..version import __version__
 from . import tokens
 from .load import Inputs
 from .read import usd_error_text
@@ -72,11 +73,11 @@ def input_layer_paths(inputs: Inputs) -> set[str]:
     return paths
 
 
-def check_output_path(path: str, inputs: Inputs) -> None:
+def check_output_path(path: str, inputs: Inputs, what: str = "--output") -> None:
     """Refuse an output that would overwrite an input or cannot be written."""
     real = os.path.realpath(path)
     if real in input_layer_paths(inputs):
-        raise OutputError(f"{path}: the output would overwrite an input stage; choose another --output")
+        raise OutputError(f"{path}: the {what} file would overwrite an input stage; choose another {what}")
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".usd", ".usda", ".usdc"):
         raise OutputError(f"{path}: the output must end in .usdc, .usda or .usd")
@@ -142,6 +143,76 @@ def _identifier(name: str, used: set[str]) -> str:
     return ident
 
 
+def _primvar(pvs, name, type_name, values, element_size=1):
+    pv = pvs.CreatePrimvar(name, type_name, UsdGeom.Tokens.vertex, element_size)
+    pv.Set(values)
+    return pv
+
+
+def author_composition(prim: Usd.Prim, comp: Composition, sl: slice, char_ids: list[str]) -> None:
+    """The per-vertex composition on one Mesh (a def or an over): primvars, the
+    ResultAPI and its attributes, and the ``blendsynthView`` look variants."""
+    pvs = UsdGeom.PrimvarsAPI(prim)
+    w = comp.weights[sl]
+    k = w.shape[1]
+    w32 = w.astype(np.float32)
+    _primvar(pvs, tokens.WEIGHTS_PRIMVAR, Sdf.ValueTypeNames.FloatArray, _vt(w32.ravel(), Vt.FloatArray), k)
+    for j, ident in enumerate(char_ids):
+        _primvar(pvs, tokens.WEIGHT_PRIMVAR_PREFIX + ident, Sdf.ValueTypeNames.FloatArray, _vt(w32[:, j], Vt.FloatArray))
+    _primvar(pvs, tokens.LABEL_PRIMVAR, Sdf.ValueTypeNames.IntArray, _vt(comp.labels[sl].astype(np.int32), Vt.IntArray))
+    residual = comp.residual[sl]
+    _primvar(pvs, tokens.RESIDUAL_PRIMVAR, Sdf.ValueTypeNames.FloatArray, _vt(residual.astype(np.float32), Vt.FloatArray))
+    prim.ApplyAPI(tokens.RESULT_API)
+    r = comp.report
+    prim.GetAttribute(tokens.CHARACTERS_ATTR).Set(Vt.TokenArray(list(comp.characters)))
+    prim.GetAttribute(tokens.LABEL_SETS_ATTR).Set(_vt(comp.subsets.astype(np.int32).ravel(), Vt.IntArray))
+    prim.GetAttribute(tokens.SET_SIZE_ATTR).Set(int(comp.subsets.shape[1]))
+    prim.GetAttribute(tokens.RESULT_VERSION).Set(__version__)
+    prim.GetAttribute(tokens.RESULT_ITERATIONS).Set(int(r.bp_iterations))
+    prim.GetAttribute(tokens.RESULT_STOP_REASON).Set(r.bp_stop_reason)
+    prim.GetAttribute(tokens.RESULT_ENERGY).Set(float(min(r.energies)) if r.energies else 0.0)
+    prim.GetAttribute(tokens.RESULT_MEAN_RESIDUAL).Set(float(comp.residual.mean()))
+    # displayColor only inside the variants: a base opinion would hide them all
+    looks = {tokens.VIEW_DOMINANT: blended_colours(w), tokens.VIEW_PLAIN: None}
+    for j, ident in enumerate(char_ids):
+        looks[tokens.VIEW_WEIGHT_PREFIX + ident] = heat(w[:, j], 1.0)
+    top = float(np.percentile(comp.residual, 99)) if comp.residual.size else 1.0
+    looks[tokens.VIEW_RESIDUAL] = heat(residual, top or 1.0)
+    vset = prim.GetVariantSets().AddVariantSet(tokens.VIEW_VARIANT_SET)
+    mesh = UsdGeom.Mesh(prim)
+    for name, colours in looks.items():
+        vset.AddVariant(name)
+        vset.SetVariantSelection(name)
+        with vset.GetVariantEditContext():
+            if colours is None:
+                mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.constant).Set(Vt.Vec3fArray([(0.72, 0.72, 0.72)]))
+            else:
+                mesh.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex).Set(_vt(colours.astype(np.float32), Vt.Vec3fArray))
+    vset.SetVariantSelection(tokens.VIEW_DOMINANT)
+
+
+def character_identifiers(names) -> list[str]:
+    used: set[str] = set()
+    return [_identifier(n, used) for n in names]
+
+
+def write_overlay(path: str, inputs: Inputs, comp: Composition, provenance: dict) -> None:
+    """Only the results, as ``over``s on the target's own mesh paths: a layer to
+    sublayer over the sculptor's stage, which is never rewritten."""
+    stage = Usd.Stage.CreateInMemory()
+    tgt = inputs.target
+    UsdGeom.SetStageUpAxis(stage, tgt.up_axis)
+    UsdGeom.SetStageMetersPerUnit(stage, tgt.meters_per_unit)
+    ids = character_identifiers(comp.characters)
+    for i, ms in enumerate(tgt.meshes):
+        prim = stage.OverridePrim(ms.prim_path)
+        author_composition(prim, comp, inputs.mesh_slice(i), ids)
+    stage.SetDefaultPrim(stage.GetPrimAtPath(tgt.root.GetPath()))
+    layer = stage.GetRootLayer()
+    layer.customLayerData = {tokens.PROVENANCE_KEY: _to_vt_dict(provenance)}
+    save_atomically(stage, path)
+
+
 class AssetWriter:
     """Builds the result stage in memory; ``save`` writes it atomically."""
 
@@ -172,9 +243,7 @@ class AssetWriter:
     def _author_meshes(self) -> None:
         template = self.inputs.training[0]
         comp = self.composition
-        names = list(comp.characters)
-        used_ids: set[str] = set()
-        char_ids = [_identifier(n, used_ids) for n in names]
+        char_ids = character_identifiers(comp.characters)
         for i, ms in enumerate(template.meshes):
             path = self.root_path.AppendPath(Sdf.Path(ms.rel_path))
             for anc in reversed(path.GetParentPath().GetPrefixes()):
@@ -195,7 +264,7 @@ class AssetWriter:
             pts = self.neutral[sl].astype(np.float32)
             mesh.GetPointsAttr().Set(_vt(pts, Vt.Vec3fArray))
             mesh.GetExtentAttr().Set(UsdGeom.Mesh.ComputeExtent(mesh.GetPointsAttr().Get()))
-            self._author_composition(mesh, sl, names, char_ids)
+            author_composition(mesh.GetPrim(), comp, sl, char_ids)
             binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
             binding.CreateSkeletonRel().SetTargets([self.skel.GetPath()])
             self.meshes.append(mesh)
@@ -214,36 +283,6 @@ class AssetWriter:
             new.Set(pv.Get(time))
             if pv.IsIndexed():
                 new.SetIndices(pv.GetIndices(time))
-
-    def _author_composition(self, mesh: UsdGeom.Mesh, sl: slice, names: list[str], char_ids: list[str]) -> None:
-        comp = self.composition
-        prim = mesh.GetPrim()
-        pvs = UsdGeom.PrimvarsAPI(prim)
-        w = comp.weights[sl].astype(np.float32)
-        k = w.shape[1]
-        vertex = UsdGeom.Tokens.vertex
-        pvs.CreatePrimvar(tokens.WEIGHTS_PRIMVAR, Sdf.ValueTypeNames.FloatArray, vertex, k).Set(_vt(w.ravel(), Vt.FloatArray))
-        for j, ident in enumerate(char_ids):
-            pvs.CreatePrimvar(tokens.WEIGHT_PRIMVAR_PREFIX + ident, Sdf.ValueTypeNames.FloatArray, vertex).Set(
-                _vt(w[:, j], Vt.FloatArray)
-            )
-        pvs.CreatePrimvar(tokens.LABEL_PRIMVAR, Sdf.ValueTypeNames.IntArray, vertex).Set(
-            _vt(comp.labels[sl].astype(np.int32), Vt.IntArray)
-        )
-        pvs.CreatePrimvar(tokens.RESIDUAL_PRIMVAR, Sdf.ValueTypeNames.FloatArray, vertex).Set(
-            _vt(comp.residual[sl].astype(np.float32), Vt.FloatArray)
-        )
-        colours = blended_colours(comp.weights[sl]).astype(np.float32)
-        mesh.CreateDisplayColorPrimvar(vertex).Set(_vt(colours, Vt.Vec3fArray))
-        prim.CreateAttribute(tokens.CHARACTERS_ATTR, Sdf.ValueTypeNames.TokenArray, custom=True, variability=Sdf.VariabilityUniform).Set(
-            Vt.TokenArray(names)
-        )
-        prim.CreateAttribute(tokens.LABEL_SETS_ATTR, Sdf.ValueTypeNames.IntArray, custom=True, variability=Sdf.VariabilityUniform).Set(
-            _vt(comp.subsets.astype(np.int32).ravel(), Vt.IntArray)
-        )
-        prim.CreateAttribute(tokens.SET_SIZE_ATTR, Sdf.ValueTypeNames.Int, custom=True, variability=Sdf.VariabilityUniform).Set(
-            int(comp.subsets.shape[1])
-        )
 
     # -- expressions -----------------------------------------------------------------
     def _normals(self, i: int, offsets: np.ndarray) -> np.ndarray:

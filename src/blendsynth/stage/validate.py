@@ -1,0 +1,210 @@
+"""``blendsynth validate``: UsdValidation's validators plus blendsynth's own checks.
+
+UsdValidation catches missing stage metadata and UsdSkel binding misuse, but
+not wrong primvar lengths or inconsistent blend shape data, so blendsynth
+checks those itself:
+
+- every Mesh: a valid topology, finite points, every primvar as long as its
+  interpolation requires (and its indices in range);
+- every bound blend shape: names and targets pair up, targets are BlendShape
+  prims, pointIndices in range, offsets (and inbetween offsets) as long as
+  the points or pointIndices;
+- every result Mesh (BlendsynthResultAPI): weights of n x K values with K the
+  number of characters, rows convex, labels naming rows of labelSets;
+- every recipe: at least two training characters that exist, whose meshes
+  and topologies agree with the target's.
+
+Each finding is a dict: severity ("error"/"warning"), check, where, message.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pxr import Usd, UsdGeom, UsdSkel, UsdValidation
+
+from ..errors import BlendsynthError
+from ..geometry.topology import Topology
+from . import tokens
+from .read import CharacterSource, StageRef, open_stage
+from .recipe import find_recipes, read_recipe
+
+#: A weight row is convex when no entry is below -WEIGHT_TOL and it sums to 1 within WEIGHT_TOL
+#: (float32 storage rounds each entry by ~6e-8).
+WEIGHT_TOL = 1e-4
+
+
+def _finding(severity, check, where, message):
+    return {"severity": severity, "check": check, "where": where, "message": message}
+
+
+def usd_validators(stage: Usd.Stage, file: str) -> list[dict]:
+    ctx = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    out = []
+    for err in ctx.Validate(stage):
+        sites = [str(s.GetPrim().GetPath()) for s in err.GetSites() if s.GetPrim()]
+        sev = "warning" if err.GetType() == UsdValidation.ValidationErrorType.Warn else "error"
+        if err.GetType() == UsdValidation.ValidationErrorType.None_:
+            continue
+        out.append(_finding(sev, f"UsdValidation:{err.GetName()}", f"{file}:{sites[0] if sites else '/'}", err.GetMessage()))
+    return out
+
+
+def _expected_length(interp: str, n_points: int, counts: np.ndarray) -> int | None:
+    return {
+        "constant": 1,
+        "uniform": len(counts),
+        "vertex": n_points,
+        "varying": n_points,
+        "faceVarying": int(counts.sum()),
+    }.get(interp)
+
+
+def check_mesh(prim: Usd.Prim, file: str) -> list[dict]:
+    where = f"{file}:{prim.GetPath()}"
+    out = []
+    mesh = UsdGeom.Mesh(prim)
+    pts = mesh.GetPointsAttr().Get()
+    counts = mesh.GetFaceVertexCountsAttr().Get()
+    indices = mesh.GetFaceVertexIndicesAttr().Get()
+    if pts is None or counts is None or indices is None:
+        return [_finding("error", "mesh", where, "the Mesh lacks points, faceVertexCounts or faceVertexIndices (at the default time)")]
+    pts = np.asarray(pts, dtype=np.float64)
+    n = len(pts)
+    counts = np.asarray(counts)
+    try:
+        Topology.from_faces(counts, np.asarray(indices), n)
+    except BlendsynthError as e:
+        out.append(_finding("error", "topology", where, str(e)))
+    if not np.isfinite(pts).all():
+        bad = int(np.argmax(~np.isfinite(pts).all(axis=1)))
+        out.append(_finding("error", "points", where, f"point {bad} is not finite"))
+    for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvarsWithValues():
+        value = pv.Get()
+        if value is None:
+            continue
+        want = _expected_length(pv.GetInterpolation(), n, counts)
+        if want is None:
+            continue
+        size = max(1, pv.GetElementSize())
+        if pv.IsIndexed():
+            idx = np.asarray(pv.GetIndices())
+            if len(idx) != want:
+                out.append(_finding("error", "primvar", where, f"{pv.GetName()} ({pv.GetInterpolation()}) has {len(idx)} indices, expected {want}"))
+            if len(idx) and (idx.min() < 0 or idx.max() * size >= len(value)):
+                out.append(_finding("error", "primvar", where, f"{pv.GetName()} has indices outside its {len(value)} values"))
+        elif len(value) != want * size:
+            out.append(_finding("error", "primvar", where, f"{pv.GetName()} ({pv.GetInterpolation()}, elementSize {size}) has {len(value)} values, expected {want * size}"))
+    out += _check_blend_shapes(prim, n, file)
+    if prim.HasAPI(tokens.RESULT_API):
+        out += _check_result(prim, n, file)
+    return out
+
+
+def _check_blend_shapes(prim, n, file) -> list[dict]:
+    where = f"{file}:{prim.GetPath()}"
+    binding = UsdSkel.BindingAPI(prim)
+    names_attr = binding.GetBlendShapesAttr()
+    if not names_attr.HasAuthoredValue():
+        return []
+    out = []
+    names = list(names_attr.Get() or [])
+    targets = binding.GetBlendShapeTargetsRel().GetTargets()
+    if len(names) != len(targets):
+        out.append(_finding("error", "blendshapes", where, f"skel:blendShapes has {len(names)} names but skel:blendShapeTargets has {len(targets)} targets"))
+    stage = prim.GetStage()
+    for name, target in zip(names, targets):
+        bp = stage.GetPrimAtPath(target)
+        if not bp or not bp.IsA(UsdSkel.BlendShape):
+            out.append(_finding("error", "blendshapes", where, f"blend shape {name!r} targets {target}, which is not a BlendShape prim"))
+            continue
+        bs = UsdSkel.BlendShape(bp)
+        bwhere = f"{file}:{target}"
+        idx = bs.GetPointIndicesAttr().Get()
+        idx = np.asarray(idx) if idx is not None and len(idx) else None
+        if idx is not None and (idx.min() < 0 or idx.max() >= n):
+            out.append(_finding("error", "blendshapes", bwhere, f"pointIndices holds {int(idx.max() if idx.max() >= n else idx.min())}, outside 0..{n - 1}"))
+        want = n if idx is None else len(idx)
+        offsets = bs.GetOffsetsAttr().Get()
+        if offsets is None or len(offsets) != want:
+            out.append(_finding("error", "blendshapes", bwhere, f"offsets has {0 if offsets is None else len(offsets)} entries, expected {want}"))
+        for ib in bs.GetInbetweens():
+            off = ib.GetOffsets()
+            if off is None or len(off) != want:
+                out.append(_finding("error", "blendshapes", bwhere, f"inbetween {ib.GetAttr().GetBaseName()!r} has {0 if off is None else len(off)} offsets, expected {want}"))
+    return out
+
+
+def _check_result(prim, n, file) -> list[dict]:
+    where = f"{file}:{prim.GetPath()}"
+    out = []
+    chars = list(prim.GetAttribute(tokens.CHARACTERS_ATTR).Get() or [])
+    k = len(chars)
+    pvs = UsdGeom.PrimvarsAPI(prim)
+    w = pvs.GetPrimvar(tokens.WEIGHTS_PRIMVAR).Get() if pvs.HasPrimvar(tokens.WEIGHTS_PRIMVAR) else None
+    if not k:
+        return [_finding("error", "result", where, f"{tokens.CHARACTERS_ATTR} is empty")]
+    if w is None or len(w) != n * k:
+        return [_finding("error", "result", where, f"{tokens.WEIGHTS_PRIMVAR} has {0 if w is None else len(w)} values, expected {n} points x {k} characters")]
+    w = np.asarray(w, dtype=np.float64).reshape(n, k)
+    bad = (w.min(axis=1) < -WEIGHT_TOL) | (np.abs(w.sum(axis=1) - 1) > WEIGHT_TOL)
+    if bad.any():
+        i = int(np.argmax(bad))
+        out.append(_finding("error", "result", where, f"weights are not convex at {int(bad.sum())} points (first: point {i}, sum {w[i].sum():.6g}, min {w[i].min():.6g})"))
+    sets = np.asarray(prim.GetAttribute(tokens.LABEL_SETS_ATTR).Get() or [], dtype=np.int64)
+    size = prim.GetAttribute(tokens.SET_SIZE_ATTR).Get() or 0
+    if size <= 0 or sets.size % size:
+        out.append(_finding("error", "result", where, f"{tokens.LABEL_SETS_ATTR} has {sets.size} values, not a multiple of setSize {size}"))
+    elif sets.size and (sets.min() < 0 or sets.max() >= k):
+        out.append(_finding("error", "result", where, f"{tokens.LABEL_SETS_ATTR} names character {int(sets.max())} of {k}"))
+    labels = pvs.GetPrimvar(tokens.LABEL_PRIMVAR).Get() if pvs.HasPrimvar(tokens.LABEL_PRIMVAR) else None
+    if labels is not None and size > 0 and len(labels):
+        lab = np.asarray(labels)
+        if lab.min() < 0 or lab.max() >= sets.size // size:
+            out.append(_finding("error", "result", where, f"{tokens.LABEL_PRIMVAR} names set {int(lab.max())}, but there are {sets.size // size}"))
+    return out
+
+
+def _check_recipes(stage, file) -> list[dict]:
+    from .load import assemble_inputs
+
+    out = []
+    for prim in find_recipes(stage):
+        where = f"{file}:{prim.GetPath()}"
+        try:
+            r = read_recipe(stage, prim, file)
+            tc = Usd.TimeCode.Default()
+            tgt = CharacterSource(StageRef(where, file, r.prim_path), tc, "target", stage=stage)
+            chars = [CharacterSource(StageRef(f"{file}:{t}", file, t), tc, "character", stage=stage) for t in r.training]
+            assemble_inputs(tgt, chars, convert_units=r.convert_units, expressions=r.expressions)
+        except BlendsynthError as e:
+            text = str(e)
+            out.append(_finding("error", "recipe", where, text))
+    return out
+
+
+def validate_stage(arg: str) -> list[dict]:
+    """All findings for the stage ``arg`` (file, optionally :/prim to restrict the mesh checks)."""
+    ref = StageRef.parse(arg)
+    stage = open_stage(ref.file)
+    findings = usd_validators(stage, ref.file)
+    root = stage.GetPrimAtPath(ref.prim) if ref.prim else stage.GetPseudoRoot()
+    if not root:
+        raise BlendsynthError(f"{ref.file}: no prim at {ref.prim}")
+    meshes = 0
+    for prim in Usd.PrimRange(root):
+        if prim.IsA(UsdGeom.Mesh):
+            meshes += 1
+            findings += check_mesh(prim, ref.file)
+    if not meshes:
+        findings.append(_finding("warning", "mesh", f"{ref.file}:{root.GetPath()}", "no Mesh here: nothing blendsynth can use as a character"))
+    findings += _check_recipes(stage, ref.file)
+    return findings
+
+
+def format_findings(arg: str, findings: list[dict]) -> str:
+    if not findings:
+        return f"{arg}: no problems found\n"
+    errors = sum(f["severity"] == "error" for f in findings)
+    lines = [f"{f['severity']}: {f['where']}: {f['message']} [{f['check']}]" for f in findings]
+    lines.append(f"{arg}: {errors} error(s), {len(findings) - errors} warning(s)")
+    return "\n".join(lines) + "\n"
