@@ -58,6 +58,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--strict", action="store_true", help="treat warnings as failures (exit 1, nothing written)")
     s.add_argument("--overlay", metavar="LAYER.usda", help="also write only the results as overs on the target's meshes, a layer to sublayer over the sculpt's stage")
     s.add_argument("--save-recipe", metavar="RECIPE.usda", help="also write a recipe stage equivalent to this command line, for `blendsynth convert`")
+    s.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of the result into DIR (see `blendsynth bake`)")
+    s.add_argument("--resolution", type=int, default=1024, help="size of the baked maps in pixels (default 1024)")
+    s.add_argument("--preview", metavar="DIR", help="also write preview sheets of the result into DIR (see `blendsynth preview`)")
+    s.add_argument("--region-mask", metavar="IMAGE", help="a mask painted in UV space saying which characters may be used where (see README)")
+    s.add_argument("--region-character", metavar="NAME", help="with a greyscale --region-mask: the character its white regions must come from")
     _quiet_verbose(s)
 
     c = sub.add_parser("convert", help="synthesize every recipe (BlendsynthRecipeAPI prim) on a stage")
@@ -74,6 +79,19 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", action="store_true", help="print JSON instead of text")
     i.add_argument("--check", action="store_true", help="also run the checks of `blendsynth validate` (exit 1 if any fails)")
     _quiet_verbose(i)
+
+    b = sub.add_parser("bake", help="bake a result's weights, dominant character and residual into UV-space images")
+    b.add_argument("stage", metavar="RESULT.usd", help="a stage written by blendsynth synth/convert")
+    b.add_argument("--out", required=True, metavar="DIR", help="folder for <mesh>_maps.exr, <mesh>_dominant.png, <mesh>_residual.png")
+    b.add_argument("--resolution", type=int, default=1024, help="map size in pixels (default 1024)")
+    _quiet_verbose(b)
+
+    pr = sub.add_parser("preview", help="render preview sheets: contact sheet, composition, expressions, residual")
+    pr.add_argument("stage", metavar="STAGE.usd", help="a result (its sculpt and training characters are found from its provenance) or a character")
+    pr.add_argument("--out", required=True, metavar="DIR", help="folder for the PNG sheets")
+    pr.add_argument("--size", type=int, default=256, help="pixels per cell (default 256)")
+    pr.add_argument("--no-compare", action="store_true", help="do not show the nearest training character's expressions beside the result's")
+    _quiet_verbose(pr)
 
     v = sub.add_parser("validate", help="run UsdValidation and blendsynth's own checks; exit 1 if anything fails")
     v.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
@@ -133,6 +151,8 @@ def _cmd_synth(args) -> int:
         target=args.target, training=args.training, output=args.output, options=options,
         expressions=args.expressions, time=args.time, convert_units=args.convert_units,
         name=args.name, strict=args.strict, overlay=args.overlay, save_recipe=args.save_recipe,
+        bake=args.bake, bake_resolution=args.resolution, preview=args.preview,
+        region_mask=args.region_mask, region_character=args.region_character,
     )
     report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))
     if args.report:
@@ -192,7 +212,33 @@ def _cmd_validate(args) -> int:
     return 1 if any(f["severity"] == "error" for f in findings) else 0
 
 
-COMMANDS = {"synth": _cmd_synth, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
+def _cmd_bake(args) -> int:
+    from .stage.pictures import bake_stage
+
+    if args.resolution < 8 or args.resolution > 16384:
+        raise BlendsynthError(f"--resolution must be between 8 and 16384, got {args.resolution}")
+    files = bake_stage(args.stage, args.out, args.resolution)
+    if not args.quiet:
+        for f in files:
+            sys.stderr.write(f"{PROG}: wrote {f}\n")
+    return 0
+
+
+def _cmd_preview(args) -> int:
+    from .stage.pictures import preview_stage
+
+    if args.size < 32 or args.size > 4096:
+        raise BlendsynthError(f"--size must be between 32 and 4096, got {args.size}")
+    files, notes = preview_stage(args.stage, args.out, args.size, compare=not args.no_compare)
+    if not args.quiet:
+        for n in notes:
+            sys.stderr.write(f"{PROG}: note: {n}\n")
+        for f in files:
+            sys.stderr.write(f"{PROG}: wrote {f}\n")
+    return 0
+
+
+COMMANDS = {"synth": _cmd_synth, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
 
 
 def main(argv: list[str] | None = None) -> int:

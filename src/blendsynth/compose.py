@@ -36,6 +36,11 @@ Progress = Callable[[str, float], None]
 #: real: a sphere of radius r2 is exactly a blend of spheres of radii r1 < r2 < r3.
 PURITY_TIE_BREAK = 1e-9
 
+#: Cost (in units of the target's mean detail energy) of putting all the weight
+#: on a character a region mask forbids: w_k^2 * MASK_PENALTY * (1 - allowance)^2
+#: is added to each sample's form, so forbidden weights end up ~1e-5 or below.
+MASK_PENALTY = 1e4
+
 #: Bytes of temporaries allowed per chunk of candidate sets in the unary step.
 _UNARY_CHUNK_BYTES = 16_000_000
 
@@ -93,6 +98,7 @@ def compose(
     options: SynthOptions = SynthOptions(),
     progress: Progress = _silent,
     vertex_labels: np.ndarray | None = None,
+    allowed: np.ndarray | None = None,
 ) -> Composition:
     """Compose the target from the training characters.
 
@@ -101,6 +107,8 @@ def compose(
     vertex_labels : (n,) optional candidate-set index (row of the label table)
         for every vertex, imposed instead of solving the MRF: each sample takes
         the most common label of its vertices; only the weights are fitted.
+    allowed : (n, K) optional, in [0, 1]: how much each character may be used
+        at each vertex (a region mask); 0 forbids it there.
     """
     timings: dict[str, float] = {}
     clock = time.perf_counter()
@@ -130,6 +138,13 @@ def compose(
     lap("descriptors")
     sampling = sample_surface(target, topo, options.samples)
     forms = aggregate_forms(terms, sampling.mean_operator())
+    if allowed is not None:
+        allowed = np.asarray(allowed, dtype=np.float64)
+        if allowed.shape != (topo.n_points, k) or not np.isfinite(allowed).all():
+            raise InputError(f"allowed should have shape ({topo.n_points}, {k}) with finite values, shape is {allowed.shape}")
+        forbid = (1.0 - np.clip(sampling.mean_operator() @ allowed, 0.0, 1.0)) ** 2
+        idx = np.arange(k)
+        forms.gram[:, idx, idx] += MASK_PENALTY * forbid
     lap("sampling")
     progress("compose", 0.2)
 

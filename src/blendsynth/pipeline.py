@@ -17,7 +17,9 @@ from .version import __version__
 from .compose import compose
 from .errors import BlendsynthError
 from .options import SynthOptions
+from .images.maps import allowances_from_mask
 from .stage.load import Inputs, load_inputs
+from .stage.pictures import bake_stage, preview_stage, uv_layout
 from .stage.recipe import write_recipe
 from .stage.write import AssetWriter, check_output_path, write_overlay
 from .synthesize import Synthesizer
@@ -44,6 +46,12 @@ class SynthRequest:
     strict: bool = False
     overlay: str | None = None
     save_recipe: str | None = None
+    bake: str | None = None  # folder for UV maps
+    bake_resolution: int = 1024
+    preview: str | None = None  # folder for preview sheets
+    preview_size: int = 256
+    region_mask: str | None = None
+    region_character: str | None = None
 
 
 def _timed(iterable, totals: dict, key: str):
@@ -58,6 +66,27 @@ def _timed(iterable, totals: dict, key: str):
             return
         totals[key] = totals.get(key, 0.0) + time.perf_counter() - t
         yield item
+
+
+def _vertex_uv(inputs: Inputs):
+    """(N, 2) a UV per vertex of the concatenated meshes (the target's UVs, else the
+    first training character's; NaN where a mesh has none)."""
+    import numpy as np
+
+    from .errors import StageError
+
+    rows = []
+    for i, ms in enumerate(inputs.target.meshes):
+        uv = None
+        for src in (inputs.target, inputs.training[0]):
+            m = src.meshes[i]
+            try:
+                uv = uv_layout(src.stage.GetPrimAtPath(m.prim_path), m.topology, src.where(m.prim_path)).vertex_uv(m.topology.n_points)
+                break
+            except StageError:
+                continue
+        rows.append(uv if uv is not None else np.full((ms.topology.n_points, 2), np.nan))
+    return np.concatenate(rows)
 
 
 def _name_from_output(path: str) -> str:
@@ -87,10 +116,19 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
     for extra in (req.overlay, req.save_recipe):
         if extra:
             check_output_path(extra, inputs, what="--overlay" if extra == req.overlay else "--save-recipe")
+    for folder, flag in ((req.bake, "--bake"), (req.preview, "--preview")):
+        if folder and (not os.path.isdir(folder) or not os.access(folder, os.W_OK)):
+            raise BlendsynthError(f"{folder}: the {flag} folder does not exist or is not writable")
+    if req.bake:  # fail before any work when a mesh has no UVs
+        for ms in inputs.training[0].meshes:
+            uv_layout(inputs.training[0].stage.GetPrimAtPath(ms.prim_path), ms.topology, inputs.training[0].where(ms.prim_path))
     warnings = list(inputs.warnings)
+    allowed = None
+    if req.region_mask:
+        allowed = allowances_from_mask(req.region_mask, list(inputs.characters.names), _vertex_uv(inputs), req.region_character)
 
     progress("compose", 0.0)
-    comp = compose(inputs.characters, inputs.target_points, req.options, progress)
+    comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=allowed)
     warnings += comp.report.warnings
     lap("compose")
 
@@ -143,6 +181,14 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
                 expressions=req.expressions, convert_units=req.convert_units,
             )
             written.append(req.save_recipe)
+        if req.bake:
+            progress("bake", 0.0)
+            written += bake_stage(req.output, req.bake, req.bake_resolution)
+        if req.preview:
+            progress("preview", 0.0)
+            files, notes = preview_stage(req.output, req.preview, req.preview_size)
+            written += files
+            warnings += notes
     except BaseException:
         for path in written:  # all or nothing
             if os.path.exists(path):

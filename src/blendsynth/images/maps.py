@@ -1,0 +1,144 @@
+"""Per-vertex data in UV space: baked maps, and region masks painted there.
+
+UVs arrive as "UV points" with the triangles between them: for vertex UVs a
+UV point per vertex; for faceVarying UVs (indexed or not) a UV point per face
+corner, so a vertex on a UV seam has a point on each side and nothing is
+interpolated across the seam. Pixels that no triangle covers get alpha 0 and
+zero values (no dilation): nothing bleeds across seams.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+from ..palette import blended_colours, heat
+from . import oiio
+from .raster import rasterize
+
+#: Reserved EXR channel names; a character with one of these names gets a "char_" prefix.
+RESERVED_CHANNELS = ("A", "dominant", "residual")
+#: Smallest region mask accepted (pixels per side).
+MIN_MASK_SIZE = 16
+
+
+@dataclass(frozen=True)
+class UVLayout:
+    """uv : (m, 2) UV points; tris : (T, 3) indices into them; vertex : (m,) the mesh vertex of each point."""
+
+    uv: np.ndarray
+    tris: np.ndarray
+    vertex: np.ndarray
+
+    def vertex_uv(self, n_points: int) -> np.ndarray:
+        """(n, 2) one UV per vertex (its first UV point; NaN for vertices with none)."""
+        out = np.full((n_points, 2), np.nan)
+        verts, first = np.unique(self.vertex, return_index=True)
+        out[verts] = self.uv[first]
+        return out
+
+
+def channel_names(characters: list[str]) -> list[str]:
+    out = []
+    for c in characters:
+        name = c.replace(".", "_")
+        out.append(f"char_{name}" if name in RESERVED_CHANNELS or name in "RGB" else name)
+    return out
+
+
+def bake(layout: UVLayout, weights: np.ndarray, residual: np.ndarray, characters: list[str], resolution: int):
+    """Rasterize per-vertex weights and residual into UV space.
+
+    Returns (exr pixels (r, r, K + 3), exr channel names, dominant RGBA, residual RGBA).
+    """
+    r = int(resolution)
+    xy = np.stack([layout.uv[:, 0] * r, (1.0 - layout.uv[:, 1]) * r], axis=1)
+    frags = rasterize(xy, layout.tris, r, r)
+    point_w = weights[layout.vertex]
+    point_r = residual[layout.vertex][:, None]
+    w_img = frags.interpolate(layout.tris, point_w)
+    r_img = frags.interpolate(layout.tris, point_r)[..., 0]
+    alpha = frags.covered.astype(np.float64)
+    dominant = np.where(frags.covered, np.argmax(w_img, axis=2), 0).astype(np.float64)
+    exr = np.concatenate([w_img, dominant[..., None], r_img[..., None], alpha[..., None]], axis=2)
+    names = channel_names(characters) + ["dominant", "residual", "A"]
+    flat_w = w_img.reshape(-1, w_img.shape[2])
+    dom_rgb = blended_colours(flat_w).reshape(r, r, 3)
+    top = float(np.percentile(residual, 99)) if residual.size else 1.0
+    res_rgb = heat(r_img.ravel(), top or 1.0).reshape(r, r, 3)
+    dom = np.concatenate([dom_rgb * alpha[..., None], alpha[..., None]], axis=2)
+    res = np.concatenate([res_rgb * alpha[..., None], alpha[..., None]], axis=2)
+    return exr, names, dom, res
+
+
+def write_maps(out_dir: str, stem: str, layout: UVLayout, weights, residual, characters, resolution: int) -> list[str]:
+    """Write ``<stem>_maps.exr``, ``<stem>_dominant.png`` and ``<stem>_residual.png``."""
+    exr, names, dom, res = bake(layout, weights, residual, characters, resolution)
+    paths = [os.path.join(out_dir, f"{stem}_{k}") for k in ("maps.exr", "dominant.png", "residual.png")]
+    oiio.write_image(paths[0], exr, names)
+    oiio.write_image(paths[1], dom, ["R", "G", "B", "A"], bits="uint8")
+    oiio.write_image(paths[2], res, ["R", "G", "B", "A"], bits="uint8")
+    return paths
+
+
+def sample_bilinear(pixels: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """(n, c) values of an (h, w, c) image at UV points (v up; rows top to bottom)."""
+    h, w, c = pixels.shape
+    x = np.clip(uv[:, 0] * w - 0.5, 0, w - 1)
+    y = np.clip((1.0 - uv[:, 1]) * h - 0.5, 0, h - 1)
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    top = pixels[y0, x0] * (1 - fx) + pixels[y0, x1] * fx
+    bottom = pixels[y1, x0] * (1 - fx) + pixels[y1, x1] * fx
+    return top * (1 - fy) + bottom * fy
+
+
+def allowances_from_mask(path: str, characters: list[str], vertex_uv: np.ndarray, region_character: str | None = None) -> np.ndarray:
+    """(n, K) how much each character may be used at each vertex, from a mask image.
+
+    Two formats (see the README):
+    - channels named after characters (EXR, any subset, optional "A"): the
+      channel's value in [0, 1] is how much that character is allowed there;
+      characters without a channel stay allowed; where "A" is 0 nothing is constrained;
+    - a greyscale image with ``region_character``: grey g means "this region
+      must come from that character" with strength g (the others get 1 - g).
+    Vertices without UVs are unconstrained.
+    """
+    px, chans = oiio.read_image(path)
+    h, w, _ = px.shape
+    if h != w or h < MIN_MASK_SIZE:
+        raise InputError(f"{path}: a region mask must be square and at least {MIN_MASK_SIZE} pixels (UV space is the unit square); it is {w}x{h}")
+    n, k = len(vertex_uv), len(characters)
+    has_uv = np.isfinite(vertex_uv).all(axis=1)
+    allowed = np.ones((n, k))
+    if region_character is not None:
+        if region_character not in characters:
+            raise InputError(f"{path}: --region-character {region_character!r} is not a training character ({', '.join(characters)})")
+        grey = px[..., :3].mean(axis=2, keepdims=True) if px.shape[2] >= 3 else px[..., :1]
+        g = np.clip(sample_bilinear(grey, np.nan_to_num(vertex_uv))[:, 0], 0, 1)
+        j = characters.index(region_character)
+        allowed[:] = (1 - g)[:, None]
+        allowed[:, j] = 1.0
+    else:
+        names = channel_names(characters)
+        hits = {c: names.index(c) for c in chans if c in names}
+        if not hits:
+            raise InputError(
+                f"{path}: no channel is named after a training character (channels: {', '.join(chans)}; "
+                f"characters: {', '.join(characters)}); rename the channels or pass --region-character NAME for a greyscale mask"
+            )
+        vals = np.clip(sample_bilinear(px, np.nan_to_num(vertex_uv)), 0, 1)
+        for c, j in hits.items():
+            allowed[:, j] = vals[:, chans.index(c)]
+        if "A" in chans:
+            a = vals[:, chans.index("A")][:, None]
+            allowed = a * allowed + (1 - a)
+    allowed[~has_uv] = 1.0
+    if np.any(allowed.max(axis=1) <= 0):
+        bad = int(np.argmax(allowed.max(axis=1) <= 0))
+        raise InputError(f"{path}: the mask forbids every character at vertex {bad}; allow at least one everywhere")
+    return allowed

@@ -1,0 +1,167 @@
+"""Preview sheets a TD can look at: contact sheet, composition, expressions, residual.
+
+Everything is drawn with the rasterizer of ``render``; labels are drawn with
+OpenImageIO's text rendering and simply left out (with a note) on a machine
+without fonts.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..geometry.topology import Topology
+from ..palette import blended_colours, character_colour, heat
+from . import oiio
+from .render import Framing, render, to_y_up, view_points
+
+LABEL_HEIGHT = 24
+FONT_SIZE = 15
+SHEET_BACKGROUND = np.array([0.93, 0.93, 0.92])
+TEXT = (0.1, 0.1, 0.1)
+CLAY = np.array([0.78, 0.74, 0.70])
+
+
+@dataclass
+class PreviewData:
+    """What the previews show (plain arrays; the stage layer fills it in)."""
+
+    topology: Topology
+    tris: np.ndarray
+    neutral: np.ndarray
+    up_axis: str = "Y"
+    characters: list[str] = field(default_factory=list)
+    weights: np.ndarray | None = None
+    residual: np.ndarray | None = None
+    sculpt: np.ndarray | None = None
+    training: dict[str, np.ndarray] = field(default_factory=dict)
+    expressions: dict[str, np.ndarray] = field(default_factory=dict)  # name -> offsets
+    compare: dict[str, np.ndarray] = field(default_factory=dict)  # name -> a training character's shape (points)
+    compare_name: str = ""
+
+
+class Sheet:
+    """A grid of labelled cells."""
+
+    def __init__(self, cells: list[tuple[np.ndarray, str]], columns: int, title: str = ""):
+        self.cells, self.columns, self.title = cells, max(1, columns), title
+
+    def image(self) -> tuple[np.ndarray, bool]:
+        size = self.cells[0][0].shape[0]
+        rows = (len(self.cells) + self.columns - 1) // self.columns
+        top = LABEL_HEIGHT if self.title else 0
+        out = np.ones((top + rows * (size + LABEL_HEIGHT), self.columns * size, 3)) * SHEET_BACKGROUND
+        texts = []
+        if self.title:
+            texts.append((6, FONT_SIZE + 3, self.title, FONT_SIZE, TEXT))
+        for i, (img, label) in enumerate(self.cells):
+            r, c = divmod(i, self.columns)
+            y, x = top + r * (size + LABEL_HEIGHT), c * size
+            out[y : y + size, x : x + size] = img[..., :3] * img[..., 3:4] + (1 - img[..., 3:4]) * img[..., :3]
+            texts.append((x + 6, y + size + FONT_SIZE + 3, label, FONT_SIZE, TEXT))
+        labelled = oiio.draw_text(out, texts)
+        return out, labelled
+
+
+def _cells(data, shapes, colours, view, size, shade=True, recentre=True):
+    """Render shapes with one shared framing; ``recentre`` puts each at the first's centre
+    (characters may stand anywhere in space; expressions should not be moved)."""
+    centre = to_y_up(shapes[0], data.up_axis).mean(axis=0)
+    if recentre:
+        shapes = [p - p.mean(axis=0) + shapes[0].mean(axis=0) for p in shapes]
+    vps = [view_points(p, data.up_axis, view, centre) for p in shapes]
+    framing = Framing.fit(vps, size)
+    return [render(vp, data.topology, data.tris, col, framing, shade) for vp, col in zip(vps, colours)]
+
+
+def legend(names: list[str], size: int) -> np.ndarray:
+    """A cell listing each character's palette colour (the text is drawn by the sheet's caller)."""
+    img = np.ones((size, size, 4))
+    img[..., :3] = SHEET_BACKGROUND
+    row = max(18, min(28, size // max(1, len(names) + 1)))
+    for j in range(len(names)):
+        y = 8 + j * row
+        img[y : y + row - 6, 8 : 8 + row - 6, :3] = character_colour(j)
+    return img
+
+
+def colour_bar(size: int, width: int = 28) -> np.ndarray:
+    img = np.ones((size, size, 4))
+    img[..., :3] = SHEET_BACKGROUND
+    t = np.linspace(1, 0, size - 40)
+    img[20 : size - 20, 20 : 20 + width, :3] = heat(t, 1.0)[:, None, :]
+    return img
+
+
+def write_previews(data: PreviewData, out_dir: str, size: int = 256) -> tuple[list[str], list[str]]:
+    """Write the sheets into ``out_dir``; returns (files, notes)."""
+    files, notes = [], []
+    labelled_all = True
+
+    def save(name, sheet_img, labelled):
+        nonlocal labelled_all
+        labelled_all &= labelled
+        path = os.path.join(out_dir, name)
+        oiio.write_image(path, sheet_img, ["R", "G", "B"], bits="uint8")
+        files.append(path)
+
+    # 1. contact sheet: sculpt, synthesized neutral, training characters; front and three-quarter
+    shapes, labels = [], []
+    if data.sculpt is not None:
+        shapes.append(data.sculpt), labels.append("sculpt")
+    shapes.append(data.neutral), labels.append("synthesized")
+    for name, pts in data.training.items():
+        shapes.append(pts), labels.append(name)
+    cells = []
+    for view in ("front", "three_quarter"):
+        imgs = _cells(data, shapes, [CLAY] * len(shapes), view, size)
+        cells += list(zip(imgs, [f"{lab} ({'front' if view == 'front' else '3/4'})" for lab in labels]))
+    save("contact_sheet.png", *Sheet(cells, len(shapes), "sculpt, result and training characters").image())
+
+    # 2. composition: the neutral coloured by character, with a legend
+    if data.weights is not None:
+        col = blended_colours(data.weights)
+        imgs = [_cells(data, [data.neutral], [col], v, size)[0] for v in ("front", "three_quarter")]
+        leg = legend(data.characters, size)
+        sheet = Sheet([(imgs[0], "front"), (imgs[1], "3/4"), (leg, "characters")], 3, "which character is where")
+        img, ok = sheet.image()
+        row = max(18, min(28, size // max(1, len(data.characters) + 1)))
+        ok &= oiio.draw_text(img, [(2 * size + 14 + row, LABEL_HEIGHT + 8 + j * row + row - 10, n, FONT_SIZE, TEXT) for j, n in enumerate(data.characters)])
+        save("composition.png", img, ok)
+
+    # 3. expressions, each (optionally) beside the same expression of a training character
+    if data.expressions:
+        names = list(data.expressions)
+        shapes = [data.neutral + data.expressions[n] for n in names]
+        labels = list(names)
+        if data.compare:
+            both, both_labels = [], []
+            for n, s in zip(names, shapes):
+                both.append(s), both_labels.append(n)
+                if n in data.compare:
+                    both.append(data.compare[n]), both_labels.append(f"{n} ({data.compare_name})")
+            shapes, labels = both, both_labels
+        imgs = _cells(data, shapes, [CLAY] * len(shapes), "front", size, recentre=False)
+        columns = int(np.ceil(np.sqrt(len(imgs) * 1.5)))
+        if data.compare:
+            columns += columns % 2
+        title = "expressions" + (f" (beside {data.compare_name}'s)" if data.compare else "")
+        save("expressions.png", *Sheet(list(zip(imgs, labels)), columns, title).image())
+
+    # 4. residual of the fit on the neutral, with a colour bar
+    if data.residual is not None:
+        top = float(np.percentile(data.residual, 99)) or 1.0
+        col = heat(data.residual, top)
+        imgs = [_cells(data, [data.neutral], [col], v, size, shade=False)[0] for v in ("front", "three_quarter")]
+        bar = colour_bar(size)
+        img, ok = Sheet([(imgs[0], "front"), (imgs[1], "3/4"), (bar, "residual")], 3, "residual of the fit (scene units)").image()
+        ok &= oiio.draw_text(img, [
+            (2 * size + 56, LABEL_HEIGHT + 30, f"{top:.3g} (99th pct)", FONT_SIZE, TEXT),
+            (2 * size + 56, LABEL_HEIGHT + size - 20, "0", FONT_SIZE, TEXT),
+        ])
+        save("residual.png", img, ok)
+    if not labelled_all:
+        notes.append("no font available to OpenImageIO: the preview images carry no text labels")
+    return files, notes

@@ -1,0 +1,165 @@
+"""Read what the pictures need from stages (the images package never sees pxr)."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+from pxr import Usd, UsdGeom
+
+from ..errors import InputError, StageError
+from ..geometry.topology import Topology
+from ..images.maps import UVLayout, write_maps
+from ..images.preview import PreviewData, write_previews
+from ..images.raster import fan_triangles
+from . import tokens
+from .read import CharacterSource, StageRef
+
+
+def uv_layout(prim: Usd.Prim, topology: Topology, where: str) -> UVLayout:
+    """The mesh's ``primvars:st`` as UV points and triangles (vertex or faceVarying, indexed or not)."""
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("st")
+    if not pv or not pv.HasValue():
+        raise StageError(f"{where}: the Mesh has no primvars:st; baking maps needs UVs (add them, or leave out --bake)")
+    values = np.asarray(pv.Get(), dtype=np.float64).reshape(-1, 2)
+    indices = np.asarray(pv.GetIndices(), dtype=np.int64) if pv.IsIndexed() else None
+    corner_tris, _ = fan_triangles(topology.face_counts)
+    interp = pv.GetInterpolation()
+    uv = values if indices is None else values[indices]
+    if interp in ("vertex", "varying"):
+        if len(uv) != topology.n_points:
+            raise StageError(f"{where}: primvars:st ({interp}) has {len(uv)} values for {topology.n_points} points")
+        return UVLayout(uv, topology.face_indices[corner_tris], np.arange(topology.n_points))
+    if interp == "faceVarying":
+        if len(uv) != topology.face_indices.size:
+            raise StageError(f"{where}: primvars:st (faceVarying) has {len(uv)} values for {topology.face_indices.size} face corners")
+        return UVLayout(uv, corner_tris, topology.face_indices)
+    raise StageError(f"{where}: primvars:st has {interp} interpolation; baking needs vertex or faceVarying UVs")
+
+
+def _stem(rel_path: str) -> str:
+    return rel_path.replace("/", "_")
+
+
+class ResultView:
+    """A result stage's meshes with their composition primvars."""
+
+    def __init__(self, path: str):
+        self.src = CharacterSource(StageRef.parse(path), Usd.TimeCode.Default(), "result")
+        self.src.find_meshes()
+        self.path = path
+        self.meshes = []
+        for ms in self.src.meshes:
+            prim = self.src.stage.GetPrimAtPath(ms.prim_path)
+            if not prim.HasAPI(tokens.RESULT_API):
+                raise StageError(f"{self.src.where(ms.prim_path)}: not a blendsynth result (no BlendsynthResultAPI); run blendsynth synth first")
+            pvs = UsdGeom.PrimvarsAPI(prim)
+            chars = list(prim.GetAttribute(tokens.CHARACTERS_ATTR).Get())
+            n = ms.topology.n_points
+            w = np.asarray(pvs.GetPrimvar(tokens.WEIGHTS_PRIMVAR).Get(), dtype=np.float64).reshape(n, len(chars))
+            r = np.asarray(pvs.GetPrimvar(tokens.RESIDUAL_PRIMVAR).Get(), dtype=np.float64)
+            self.meshes.append((ms, prim, chars, w, r))
+
+
+def bake_stage(path: str, out_dir: str, resolution: int = 1024) -> list[str]:
+    """UV maps of every result mesh; nothing is written unless every mesh has UVs."""
+    view = ResultView(path)
+    if not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
+        raise StageError(f"{out_dir}: the --out folder does not exist or is not writable")
+    layouts = [uv_layout(prim, ms.topology, view.src.where(ms.prim_path)) for ms, prim, *_ in view.meshes]
+    files = []
+    for (ms, _prim, chars, w, r), layout in zip(view.meshes, layouts):
+        files += write_maps(out_dir, _stem(ms.rel_path), layout, w, r, chars, resolution)
+    return files
+
+
+def _find_input(text: str, result_path: str) -> str | None:
+    ref = StageRef.parse(text)
+    for cand in (ref.file, os.path.join(os.path.dirname(os.path.abspath(result_path)), ref.file)):
+        if os.path.exists(cand):
+            return cand + (f":{ref.prim}" if ref.prim else "")
+    return None
+
+
+def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True) -> tuple[list[str], list[str]]:
+    """Preview sheets of a result stage (its sculpt and training characters found
+    through the provenance it records) or of any character stage."""
+    if not os.path.isdir(out_dir) or not os.access(out_dir, os.W_OK):
+        raise StageError(f"{out_dir}: the --out folder does not exist or is not writable")
+    src = CharacterSource(StageRef.parse(path), Usd.TimeCode.Default(), "character")
+    src.find_meshes()
+    notes: list[str] = []
+    topo, starts = _concatenate(src.meshes)
+    corner_tris, _ = fan_triangles(topo.face_counts)
+    tris = topo.face_indices[corner_tris]
+    neutral = np.concatenate([m.points for m in src.meshes])
+    data = PreviewData(topo, tris, neutral, up_axis=src.up_axis)
+    exprs = src.find_expressions()
+    for name, per_mesh in exprs.items():
+        off = np.zeros_like(neutral)
+        for i, ms in enumerate(src.meshes):
+            if ms.rel_path in per_mesh:
+                off[starts[i] : starts[i + 1]] = src.read_shape(ms, per_mesh[ms.rel_path], name)[0]
+        data.expressions[name] = off
+    prims = [src.stage.GetPrimAtPath(m.prim_path) for m in src.meshes]
+    if all(p.HasAPI(tokens.RESULT_API) for p in prims):
+        view = ResultView(path)
+        data.characters = view.meshes[0][2]
+        data.weights = np.concatenate([m[3] for m in view.meshes])
+        data.residual = np.concatenate([m[4] for m in view.meshes])
+        prov = src.stage.GetRootLayer().customLayerData.get(tokens.PROVENANCE_KEY, {})
+        inputs = prov.get("inputs", {})
+        data.sculpt = _load_shape(inputs.get("target"), path, "sculpt", len(neutral), notes)
+        nearest = data.characters[int(np.argmax(data.weights.mean(axis=0)))] if data.characters else None
+        for text in list(inputs.get("training", [])):
+            char = _open_character(text, path, notes)
+            if char is None:
+                continue
+            pts = np.concatenate([m.points for m in char.meshes])
+            if len(pts) != len(neutral):
+                notes.append(f"{text}: not the result's topology; left out of the previews")
+                continue
+            data.training[char.name] = pts
+            if compare and char.name == nearest:
+                data.compare_name = char.name
+                for name, per_mesh in char.find_expressions().items():
+                    if name in data.expressions:
+                        off = np.zeros_like(pts)
+                        for i, ms in enumerate(char.meshes):
+                            if ms.rel_path in per_mesh:
+                                off[starts[i] : starts[i + 1]] = char.read_shape(ms, per_mesh[ms.rel_path], name)[0]
+                        data.compare[name] = pts + off
+    files, more = write_previews(data, out_dir, size)
+    return files, notes + more
+
+
+def _concatenate(meshes):
+    starts = np.concatenate([[0], np.cumsum([m.topology.n_points for m in meshes])]).astype(np.int64)
+    counts = np.concatenate([m.topology.face_counts for m in meshes])
+    indices = np.concatenate([m.topology.face_indices + s for m, s in zip(meshes, starts[:-1])])
+    return Topology.from_faces(counts, indices, int(starts[-1])), starts
+
+
+def _open_character(text, result_path, notes):
+    found = _find_input(text, result_path) if text else None
+    if found is None:
+        notes.append(f"{text}: not found (relative to here or to the result); left out of the previews")
+        return None
+    try:
+        char = CharacterSource(StageRef.parse(found), Usd.TimeCode.Default(), "character")
+        char.find_meshes()
+        return char
+    except (StageError, InputError) as e:
+        notes.append(f"{text}: {e}; left out of the previews")
+        return None
+
+
+def _load_shape(text, result_path, what, n, notes):
+    char = _open_character(text, result_path, notes) if text else None
+    if char is None:
+        return None
+    pts = np.concatenate([m.points for m in char.meshes])
+    if len(pts) != n:
+        notes.append(f"{text}: the {what} does not have the result's {n} points; left out")
+        return None
+    return pts
