@@ -27,6 +27,8 @@ def write_image(path: str, pixels: np.ndarray, channels: list[str] | None = None
         spec.channelnames = tuple(channels)
         if "A" in channels:
             spec.alpha_channel = channels.index("A")
+    if path.lower().endswith(".exr"):
+        spec.attribute("compression", "zip")  # lossless; float maps compress ~5x
     buf = oiio.ImageBuf(spec)
     if not buf.set_pixels(oiio.ROI(0, w, 0, h, 0, 1, 0, c), pixels):
         raise OutputError(f"{path}: could not fill the image: {buf.geterror()}")

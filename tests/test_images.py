@@ -1,0 +1,216 @@
+"""Rasterizer, UV maps, masks and previews."""
+
+import os
+
+import numpy as np
+import pytest
+
+from blendsynth import SynthOptions, compose, procedural
+from blendsynth.errors import InputError, OutputError
+from blendsynth.geometry.topology import Topology
+from blendsynth.images import oiio
+from blendsynth.images.maps import UVLayout, allowances_from_mask, bake, sample_bilinear
+from blendsynth.images.preview import PreviewData, write_previews
+from blendsynth.images.raster import fan_triangles, rasterize
+from blendsynth.images.render import Framing, render
+
+from usd_helpers import SAMPLES, run_cli
+
+
+def test_rasterizer_covers_exactly_the_pixel_centres_inside_a_hand_computed_triangle():
+    f = rasterize(np.array([[0, 0], [4, 0], [0, 4.0]]), np.array([[0, 1, 2]]), 5, 5)
+    i, j = np.meshgrid(np.arange(5), np.arange(5))
+    assert np.array_equal(f.covered, (i + 0.5) + (j + 0.5) <= 4)
+    # barycentrics reproduce the pixel centre
+    pts = np.array([[0, 0], [4, 0], [0, 4.0]])
+    centre = np.einsum("hwk,kc->hwc", f.bary, pts)
+    assert np.allclose(centre[f.covered], np.stack([i + 0.5, j + 0.5], -1)[f.covered])
+
+
+def test_two_triangles_of_a_quad_interpolate_a_linear_function_exactly_and_cover_once():
+    xy = np.array([[1.0, 1.0], [9.0, 1.0], [9.0, 7.0], [1.0, 7.0]])
+    tris = np.array([[0, 1, 2], [0, 2, 3]])
+    vals = xy[:, 0] + 2 * xy[:, 1]
+    f = rasterize(xy, tris, 10, 8)
+    i, j = np.meshgrid(np.arange(10) + 0.5, np.arange(8) + 0.5)
+    inside = (i > 1) & (i < 9) & (j > 1) & (j < 7)
+    assert np.array_equal(f.covered, inside)
+    img = f.interpolate(tris, vals)[..., 0]
+    assert np.allclose(img[inside], (i + 2 * j)[inside])
+
+
+def test_nearer_triangle_wins_the_depth_test():
+    xy = np.array([[0, 0], [8, 0], [0, 8], [0, 0], [8, 0], [0, 8.0]])
+    tris = np.array([[0, 1, 2], [3, 4, 5]])
+    depth = np.array([5, 5, 5, 1, 1, 1.0])
+    f = rasterize(xy, tris, 8, 8, depth)
+    assert set(np.unique(f.triangle[f.covered])) == {1}
+
+
+def test_exr_channels_round_trip_by_name(tmp_path):
+    px = np.random.default_rng(0).random((6, 5, 4)).astype(np.float32)
+    names = ["Zed", "Ada", "dominant", "A"]
+    oiio.write_image(str(tmp_path / "m.exr"), px, names)
+    back, chans = oiio.read_image(str(tmp_path / "m.exr"))
+    assert sorted(chans) == sorted(names)
+    for j, n in enumerate(names):
+        assert np.allclose(back[..., chans.index(n)], px[..., j])
+
+
+def test_writing_into_a_missing_folder_is_a_clear_error(tmp_path):
+    with pytest.raises(OutputError, match="does not exist or is not writable"):
+        oiio.write_image(str(tmp_path / "no" / "x.png"), np.zeros((2, 2, 3)), bits="uint8")
+
+
+def seam_layout():
+    """Two quads sharing an edge, whose faceVarying UVs are two separate islands."""
+    topo = Topology.from_faces([4, 4], [0, 1, 4, 3, 1, 2, 5, 4], 6)
+    uv = np.array([[0.05, 0.05], [0.45, 0.05], [0.45, 0.95], [0.05, 0.95], [0.55, 0.05], [0.95, 0.05], [0.95, 0.95], [0.55, 0.95]])
+    corner_tris, _ = fan_triangles(topo.face_counts)
+    return topo, UVLayout(uv, corner_tris, topo.face_indices)
+
+
+def test_baked_maps_interpolate_inside_faces_and_leave_gaps_transparent():
+    topo, layout = seam_layout()
+    w = np.zeros((6, 2))
+    w[[0, 1, 3, 4], 0] = 1  # left face on character 0 ...
+    w[[2, 5], 1] = 1  # ... right edge on character 1
+    residual = np.arange(6, dtype=float)
+    exr, names, dom, res = bake(layout, w, residual, ["Ada", "A"], 64)
+    assert names == ["Ada", "char_A", "dominant", "residual", "A"]
+    alpha = exr[..., 4]
+    assert alpha[:, 30:34].max() == 0  # the gap between the islands: transparent
+    assert dom[..., 3][:, 30:34].max() == 0 and exr[..., :4][:, 30:34].max() == 0
+    left = exr[32, 5:28, 0]
+    assert np.allclose(left, 1)  # vertices 0,1,3,4 all weigh Ada fully on the left face
+    right = exr[32, 36:60, 1]
+    assert np.all(np.diff(right) > 0)  # interpolates from vertex 1/4 (0) to 2/5 (1)
+
+
+def test_preview_images_have_the_right_size_and_cover_the_projected_mesh(tmp_path):
+    # a flat square facing the camera: its image covers (fraction of the frame)^2
+    topo = Topology.from_faces([4], [0, 1, 2, 3], 4)
+    pts = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])
+    tris = np.array([[0, 1, 2], [0, 2, 3]])
+    framing = Framing.fit([pts], 100, margin=0.1)
+    img = render(pts, topo, tris, np.array([1.0, 0.5, 0.2]), framing)
+    assert img.shape == (100, 100, 4)
+    assert img[..., 3].mean() == pytest.approx(0.8**2, abs=0.02)
+    layout = procedural.face_layout(20, 20, eyeballs=True, sphere_res=6)
+    params = procedural.random_params(3, seed=2)
+    chars, exprs = procedural.character_family(layout, params)
+    corner_tris, _ = fan_triangles(layout.topology.face_counts)
+    comp = compose(chars, chars.neutrals[1], SynthOptions(set_size=2))
+    data = PreviewData(
+        layout.topology, layout.topology.face_indices[corner_tris], chars.neutrals[1],
+        characters=list(chars.names), weights=comp.weights, residual=comp.residual, sculpt=chars.neutrals[1],
+        training=dict(zip(chars.names, chars.neutrals)), expressions={e.name: e.offsets["char1"] for e in exprs},
+    )
+    files, notes = write_previews(data, str(tmp_path), size=64)
+    assert [os.path.basename(f) for f in files] == ["contact_sheet.png", "composition.png", "expressions.png", "residual.png"]
+    sheet, _ = oiio.read_image(files[0])
+    assert sheet.shape[1] == 64 * 5 and sheet.shape[0] == 24 + 2 * (64 + 24)
+    exprs_img, _ = oiio.read_image(files[2])
+    assert exprs_img.shape[1] % 64 == 0
+
+
+def test_a_mask_forcing_one_character_in_a_region_is_obeyed_there(tmp_path):
+    layout = procedural.face_layout(30, 30, eyeballs=False)
+    params = procedural.random_params(4, seed=9)
+    chars, _ = procedural.character_family(layout, params)
+    target = chars.neutrals[0] * 0.5 + chars.neutrals[1] * 0.5
+    uv = (layout.uv + 1) / 2
+    # paint "left half must come from char3" as a greyscale mask
+    size = 64
+    mask = np.zeros((size, size, 1), np.float32)
+    mask[:, : size // 2] = 1.0
+    oiio.write_image(str(tmp_path / "mask.png"), mask, ["Y"], bits="uint8")
+    allowed = allowances_from_mask(str(tmp_path / "mask.png"), list(chars.names), uv, region_character="char3")
+    free = compose(chars, target)
+    forced = compose(chars, target, allowed=allowed)
+    inside = uv[:, 0] < 0.4
+    outside = uv[:, 0] > 0.6
+    assert free.weights[inside, 3].mean() < 0.2
+    assert np.all(forced.weights[inside, 3] > 0.99)
+    assert np.allclose(forced.weights[outside], free.weights[outside], atol=0.05)
+
+
+def test_a_per_character_mask_with_channel_names(tmp_path):
+    layout = procedural.face_layout(20, 20, eyeballs=False)
+    chars, _ = procedural.character_family(layout, procedural.random_params(3, seed=4))
+    uv = (layout.uv + 1) / 2
+    px = np.ones((32, 32, 2), np.float32)
+    px[:, :16, 0] = 0.0  # char0 forbidden on the left
+    oiio.write_image(str(tmp_path / "m.exr"), px, ["char0", "other"])
+    allowed = allowances_from_mask(str(tmp_path / "m.exr"), list(chars.names), uv)
+    comp = compose(chars, chars.neutrals[0], allowed=allowed)
+    assert comp.weights[uv[:, 0] < 0.4, 0].max() < 1e-3
+    assert comp.weights[uv[:, 0] > 0.6, 0].min() > 0.99
+
+
+def test_bad_masks_are_refused_with_a_clear_message(tmp_path):
+    uv = np.full((10, 2), 0.5)
+    oiio.write_image(str(tmp_path / "wide.png"), np.zeros((32, 64, 1)), ["Y"], bits="uint8")
+    with pytest.raises(InputError, match="must be square and at least 16 pixels.*64x32"):
+        allowances_from_mask(str(tmp_path / "wide.png"), ["a", "b"], uv, region_character="a")
+    oiio.write_image(str(tmp_path / "rgb.exr"), np.zeros((32, 32, 3)), ["R", "G", "B"])
+    with pytest.raises(InputError, match="no channel is named after a training character \\(channels: .*R.*; characters: a, b\\)"):
+        allowances_from_mask(str(tmp_path / "rgb.exr"), ["a", "b"], uv)
+    with pytest.raises(InputError, match="--region-character 'zed' is not a training character"):
+        allowances_from_mask(str(tmp_path / "rgb.exr"), ["a", "b"], uv, region_character="zed")
+    with pytest.raises(InputError, match="no such file"):
+        allowances_from_mask(str(tmp_path / "none.png"), ["a", "b"], uv, region_character="a")
+
+
+def test_sample_bilinear_reads_texel_centres_exactly():
+    img = np.arange(16, dtype=float).reshape(4, 4, 1)
+    uv = np.array([[0.125, 0.875], [0.625, 0.375]])  # texel (0,0) and (2,2) centres (v up)
+    assert np.allclose(sample_bilinear(img, uv)[:, 0], [0, 10])
+
+
+# --- through the command line ---------------------------------------------------------------
+
+TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo")]
+SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
+
+
+def test_synth_with_bake_and_preview_writes_maps_and_sheets(tmp_path):
+    maps, prev = tmp_path / "maps", tmp_path / "prev"
+    maps.mkdir()
+    prev.mkdir()
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "new.usdc"),
+                  "--bake", str(maps), "--resolution", "128", "--preview", str(prev), "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert sorted(os.listdir(maps)) == ["Face_dominant.png", "Face_maps.exr", "Face_residual.png"]
+    px, chans = oiio.read_image(str(maps / "Face_maps.exr"))
+    assert px.shape[:2] == (128, 128)
+    w = np.stack([px[..., chans.index(c)] for c in ("Ada", "Bram", "Cleo")], -1)
+    a = px[..., chans.index("A")]
+    assert np.allclose(w.sum(-1)[a > 0], 1, atol=1e-4) and np.all(w[a == 0] == 0)
+    assert sorted(os.listdir(prev)) == ["composition.png", "contact_sheet.png", "expressions.png", "residual.png"]
+
+
+def test_bake_of_a_mesh_without_uvs_fails_and_writes_nothing(tmp_path):
+    # the procedural helper characters have UVs on the face only, not on the eyes
+    from usd_helpers import write_character
+
+    layout = procedural.face_layout(10, 10, eyeballs=True, sphere_res=4)
+    chars, exprs = procedural.character_family(layout, procedural.random_params(2, seed=1))
+    paths = [write_character(str(tmp_path / f"{n}.usda"), n, layout, chars.neutrals[k], exprs) for k, n in enumerate(chars.names)]
+    out = tmp_path / "maps"
+    out.mkdir()
+    res = run_cli("synth", "--target", paths[0], "--training", *paths, "--output", str(tmp_path / "o.usdc"), "--set-size", "1", "--bake", str(out), "--quiet")
+    assert res.returncode == 1
+    assert "Geo/Eyes: the Mesh has no primvars:st; baking maps needs UVs" in res.stderr
+    assert not (tmp_path / "o.usdc").exists() and os.listdir(out) == []
+
+
+def test_bake_into_a_missing_folder_is_refused(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"), "--bake", str(tmp_path / "nope"), "--quiet")
+    assert res.returncode == 1 and "the --bake folder does not exist or is not writable" in res.stderr
+    assert not (tmp_path / "o.usdc").exists()
+
+
+def test_bake_of_a_stage_that_is_not_a_result_is_refused(tmp_path):
+    res = run_cli("bake", TRAINING[0], "--out", str(tmp_path), "--quiet")
+    assert res.returncode == 1 and "not a blendsynth result (no BlendsynthResultAPI)" in res.stderr
