@@ -94,3 +94,14 @@ def test_bad_option_values_are_one_line_errors(tmp_path):
     assert res.stderr.strip() == "blendsynth: error: set_size (n_k) is 4 but there are only 3 training characters"
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--expressions", "sneeze", "--quiet")
     assert res.returncode == 1 and "no training character has expression 'sneeze'" in res.stderr
+
+
+def test_every_file_written_must_be_distinct_and_not_an_input(tmp_path):
+    out = str(tmp_path / "o.usda")
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", out, "--overlay", out, "--quiet")
+    assert res.returncode == 1 and "--output and --overlay name the same file" in res.stderr
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", out, "--report", GOOD[0], "--quiet")
+    assert res.returncode == 1 and "the --report file would overwrite an input stage" in res.stderr
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", out, "--save-recipe", SCULPT, "--quiet")
+    assert res.returncode == 1 and "the --save-recipe file would overwrite an input stage" in res.stderr
+    assert list(tmp_path.iterdir()) == []

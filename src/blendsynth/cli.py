@@ -139,8 +139,6 @@ def _write_json_atomically(path: str, data: dict) -> None:
 def _cmd_synth(args) -> int:
     from .pipeline import SynthRequest, synth_stages
 
-    if args.report and os.path.realpath(args.report) == os.path.realpath(args.output):
-        raise BlendsynthError(f"{args.report}: the report and the output cannot be the same file")
     if args.report and not os.access(os.path.dirname(os.path.abspath(args.report)), os.W_OK):
         raise BlendsynthError(f"{args.report}: its folder does not exist or is not writable")
     options = SynthOptions(
@@ -152,7 +150,7 @@ def _cmd_synth(args) -> int:
         expressions=args.expressions, time=args.time, convert_units=args.convert_units,
         name=args.name, strict=args.strict, overlay=args.overlay, save_recipe=args.save_recipe,
         bake=args.bake, bake_resolution=args.resolution, preview=args.preview,
-        region_mask=args.region_mask, region_character=args.region_character,
+        region_mask=args.region_mask, region_character=args.region_character, report=args.report,
     )
     report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))
     if args.report:

@@ -21,7 +21,7 @@ from .images.maps import allowances_from_mask
 from .stage.load import Inputs, load_inputs
 from .stage.pictures import bake_stage, preview_stage, uv_layout
 from .stage.recipe import write_recipe
-from .stage.write import AssetWriter, check_output_path, write_overlay
+from .stage.write import AssetWriter, check_output_path, input_layer_paths, write_overlay
 from .synthesize import Synthesizer
 
 Progress = Callable[[str, float], None]
@@ -52,6 +52,7 @@ class SynthRequest:
     preview_size: int = 256
     region_mask: str | None = None
     region_character: str | None = None
+    report: str | None = None  # checked here (distinct from every other file); written by the caller
 
 
 def _timed(iterable, totals: dict, key: str):
@@ -113,9 +114,16 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         clock = now
 
     check_output_path(req.output, inputs)
-    for extra in (req.overlay, req.save_recipe):
+    for extra, flag in ((req.overlay, "--overlay"), (req.save_recipe, "--save-recipe")):
         if extra:
-            check_output_path(extra, inputs, what="--overlay" if extra == req.overlay else "--save-recipe")
+            check_output_path(extra, inputs, what=flag)
+    named = [(p, f) for p, f in ((req.output, "--output"), (req.overlay, "--overlay"), (req.save_recipe, "--save-recipe"), (req.report, "--report")) if p]
+    for i, (p, f) in enumerate(named):
+        for q, g in named[i + 1 :]:
+            if os.path.realpath(p) == os.path.realpath(q):
+                raise BlendsynthError(f"{p}: {f} and {g} name the same file; give each its own")
+    if req.report and os.path.realpath(req.report) in input_layer_paths(inputs):
+        raise BlendsynthError(f"{req.report}: the --report file would overwrite an input stage; choose another --report")
     for folder, flag in ((req.bake, "--bake"), (req.preview, "--preview")):
         if folder and (not os.path.isdir(folder) or not os.access(folder, os.W_OK)):
             raise BlendsynthError(f"{folder}: the {flag} folder does not exist or is not writable")
@@ -234,9 +242,8 @@ def convert_recipes(
     """
     from pxr import Usd
 
-    from .stage.load import assemble_inputs
-    from .stage.read import CharacterSource, StageRef, open_stage
-    from .stage.recipe import find_recipes, read_recipe
+    from .stage.read import open_stage
+    from .stage.recipe import find_recipes
 
     stage = open_stage(path)
     prims = find_recipes(stage)
@@ -252,19 +259,33 @@ def convert_recipes(
     for prim in prims:
         where = f"{path}:{prim.GetPath()}"
         try:
-            recipe = read_recipe(stage, prim, path)
+            recipe, inputs = recipe_inputs(stage, prim, path, tc)
             out = output or recipe.output
             if not out:
                 raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
-            tgt = CharacterSource(StageRef(where, path, recipe.prim_path), tc, "target", stage=stage)
-            chars = [CharacterSource(StageRef(f"{path}:{t}", path, t), tc, "character", stage=stage) for t in recipe.training]
-            inputs = assemble_inputs(tgt, chars, convert_units=recipe.convert_units, expressions=recipe.expressions)
-            req = SynthRequest(
-                target=where, training=[c.ref.text for c in chars], output=out, options=recipe.options,
-                expressions=recipe.expressions, convert_units=recipe.convert_units, strict=strict, overlay=overlay,
-            )
-            result.reports.append(synth_inputs(inputs, req, progress))
+            result.reports.append(synth_inputs(inputs, recipe_request(recipe, inputs, out, strict, overlay), progress))
         except BlendsynthError as e:
             text = str(e)
             result.failures.append(text if text.startswith(path) else f"{where}: {text}")
     return result
+
+
+def recipe_inputs(stage, prim, path: str, time_code):
+    """Read one recipe prim and gather its target and training characters from the stage."""
+    from .stage.load import assemble_inputs
+    from .stage.read import CharacterSource, StageRef
+    from .stage.recipe import read_recipe
+
+    recipe = read_recipe(stage, prim, path)
+    where = f"{path}:{prim.GetPath()}"
+    tgt = CharacterSource(StageRef(where, path, recipe.prim_path), time_code, "target", stage=stage)
+    chars = [CharacterSource(StageRef(f"{path}:{t}", path, t), time_code, "character", stage=stage) for t in recipe.training]
+    return recipe, assemble_inputs(tgt, chars, convert_units=recipe.convert_units, expressions=recipe.expressions)
+
+
+def recipe_request(recipe, inputs: Inputs, output: str, strict: bool = False, overlay: str | None = None) -> SynthRequest:
+    return SynthRequest(
+        target=inputs.target.ref.text, training=[c.ref.text for c in inputs.training], output=output,
+        options=recipe.options, expressions=recipe.expressions, convert_units=recipe.convert_units,
+        strict=strict, overlay=overlay,
+    )

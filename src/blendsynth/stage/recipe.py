@@ -59,6 +59,12 @@ def _authored_asset_path(attr) -> str | None:
     return value.path
 
 
+def recipe_output(prim: Usd.Prim) -> str | None:
+    """The recipe's output path (absolute), even when the rest of the recipe is broken."""
+    attr = prim.GetAttribute(tokens.RECIPE_OUTPUT)
+    return _authored_asset_path(attr) if attr else None
+
+
 def read_recipe(stage: Usd.Stage, prim: Usd.Prim, file: str) -> Recipe:
     where = f"{file}:{prim.GetPath()}"
     values = {}
@@ -82,8 +88,7 @@ def read_recipe(stage: Usd.Stage, prim: Usd.Prim, file: str) -> Recipe:
     ex_attr = prim.GetAttribute(tokens.RECIPE_EXPRESSIONS)
     expressions = list(ex_attr.Get()) if ex_attr and ex_attr.Get() else None
     cu = prim.GetAttribute(tokens.RECIPE_CONVERT_UNITS)
-    out_attr = prim.GetAttribute(tokens.RECIPE_OUTPUT)
-    output = _authored_asset_path(out_attr) if out_attr else None
+    output = recipe_output(prim)
     return Recipe(where, str(prim.GetPath()), targets, options, expressions, bool(cu.Get()) if cu else False, output)
 
 

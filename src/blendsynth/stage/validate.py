@@ -19,6 +19,10 @@ Each finding is a dict: severity ("error"/"warning"), check, where, message.
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+
 import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel, UsdValidation
 
@@ -26,7 +30,7 @@ from ..errors import BlendsynthError
 from ..geometry.topology import Topology
 from . import tokens
 from .read import CharacterSource, StageRef, open_stage
-from .recipe import find_recipes, read_recipe
+from .recipe import find_recipes, read_recipe, recipe_output
 
 #: A weight row is convex when no entry is below -WEIGHT_TOL and it sums to 1 within WEIGHT_TOL
 #: (float32 storage rounds each entry by ~6e-8).
@@ -37,10 +41,31 @@ def _finding(severity, check, where, message):
     return {"severity": severity, "check": check, "where": where, "message": message}
 
 
-def usd_validators(stage: Usd.Stage, file: str) -> list[dict]:
+@contextlib.contextmanager
+def _quiet_native_stderr():
+    """USD's C++ diagnostics go straight to file descriptor 2; what they say is in the
+    validation errors anyway, so keep them off the user's terminal."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+
+
+def usd_validators(stage: Usd.Stage, file: str, expected_missing: set[str] = frozenset()) -> list[dict]:
+    """UsdValidation's findings; ``expected_missing`` are asset paths that may not exist
+    yet (a recipe's output), so an "unresolvable dependency" on them is not a problem."""
     ctx = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
     out = []
-    for err in ctx.Validate(stage):
+    with _quiet_native_stderr():
+        errors = ctx.Validate(stage)
+    for err in errors:
+        if any(m in err.GetMessage() for m in expected_missing):
+            continue
         sites = [str(s.GetPrim().GetPath()) for s in err.GetSites() if s.GetPrim()]
         sev = "warning" if err.GetType() == UsdValidation.ValidationErrorType.Warn else "error"
         if err.GetType() == UsdValidation.ValidationErrorType.None_:
@@ -164,11 +189,13 @@ def _check_result(prim, n, file) -> list[dict]:
     return out
 
 
-def _check_recipes(stage, file) -> list[dict]:
+def _check_recipes(stage, file, root) -> list[dict]:
     from .load import assemble_inputs
 
     out = []
     for prim in find_recipes(stage):
+        if not prim.GetPath().HasPrefix(root.GetPath()):
+            continue
         where = f"{file}:{prim.GetPath()}"
         try:
             r = read_recipe(stage, prim, file)
@@ -186,10 +213,14 @@ def validate_stage(arg: str) -> list[dict]:
     """All findings for the stage ``arg`` (file, optionally :/prim to restrict the mesh checks)."""
     ref = StageRef.parse(arg)
     stage = open_stage(ref.file)
-    findings = usd_validators(stage, ref.file)
+    outputs = {o for o in (recipe_output(p) for p in find_recipes(stage)) if o}
     root = stage.GetPrimAtPath(ref.prim) if ref.prim else stage.GetPseudoRoot()
     if not root:
         raise BlendsynthError(f"{ref.file}: no prim at {ref.prim}")
+    findings = usd_validators(stage, ref.file, outputs)
+    if ref.prim:  # findings about other prims are not this prim's (stage-wide ones are)
+        keep = (f"{ref.file}:/", f"{ref.file}:{ref.prim}")
+        findings = [f for f in findings if f["where"] == keep[0] or f["where"].startswith(keep[1])]
     meshes = 0
     for prim in Usd.PrimRange(root):
         if prim.IsA(UsdGeom.Mesh):
@@ -197,7 +228,7 @@ def validate_stage(arg: str) -> list[dict]:
             findings += check_mesh(prim, ref.file)
     if not meshes:
         findings.append(_finding("warning", "mesh", f"{ref.file}:{root.GetPath()}", "no Mesh here: nothing blendsynth can use as a character"))
-    findings += _check_recipes(stage, ref.file)
+    findings += _check_recipes(stage, ref.file, root)
     return findings
 
 
