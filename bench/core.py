@@ -53,7 +53,7 @@ def _expressions(layout, chars, params, count, seed=7):
 def run(name: str) -> dict:
     from blendsynth import SynthOptions, Synthesizer, compose
     from blendsynth.geometry.integrate import Integrator
-    from blendsynth.procedural import character_family, character_points, face_layout, random_params
+    from blendsynth.procedural import character_family, face_layout, random_params
 
     cfg = WORKLOADS[name]
     t0 = time.perf_counter()
@@ -108,6 +108,7 @@ def run(name: str) -> dict:
         "samples": r.n_samples,
         "bp_iterations": r.bp_iterations,
         "bp_converged": r.bp_converged,
+        "bp_stop_reason": r.bp_stop_reason,
         "setup_s": setup,
         "compose_s": t_compose,
         "compose_stages_s": r.timings,
@@ -135,7 +136,7 @@ def main(argv: list[str]) -> int:
         print(
             f"{name}: {res['vertices']} vertices ({res['components']} components), {res['characters']} characters, "
             f"{res['expressions']} expressions, {res['labels']} labels on {res['samples']} samples\n"
-            f"  compose    {res['compose_s']:.3f} s  ({stages}; BP {res['bp_iterations']} it, converged {res['bp_converged']})\n"
+            f"  compose    {res['compose_s']:.3f} s  ({stages}; BP {res['bp_iterations']} it, {res['bp_stop_reason']})\n"
             f"  synthesis  {res['synthesis_s']:.3f} s  (floor {res['synthesis_floor_s']:.3f} s, ratio {res['synthesis_over_floor']:.2f}x; "
             f"input generation {res['expression_generation_s']:.3f} s excluded)\n"
             f"  total      {res['compose_s'] + res['synthesis_s']:.3f} s, peak RSS {res['peak_rss_mb']:.0f} MB"

@@ -19,7 +19,7 @@ import tempfile
 import time
 
 import numpy as np
-from pxr import Gf, Kind, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Kind, Usd, UsdGeom, UsdSkel, Vt
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from core import WORKLOADS, _expressions  # noqa: E402

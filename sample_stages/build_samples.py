@@ -28,7 +28,7 @@ import os
 import sys
 
 import numpy as np
-from pxr import Gf, Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 DEFAULT_ICT = os.path.join(HERE, "..", "..", "shared", "data", "ict_face_light", "ict_face_region.npz")

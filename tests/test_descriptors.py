@@ -52,12 +52,17 @@ def test_cotangent_laplacian_skips_degenerate_triangles():
     assert np.allclose(lap[:3, :3], [[1.0, -0.5, -0.5], [-0.5, 0.5, 0.0], [-0.5, 0.0, 0.5]])
 
 
+def noisy_characters(seed):
+    """The mixed mesh, three characters and a target near it."""
+    topo, pts = mixed_mesh()
+    rng = np.random.default_rng(seed)
+    chars = pts[None] + 0.05 * rng.normal(size=(3, *pts.shape))
+    return topo, chars, pts + 0.05 * rng.normal(size=pts.shape), rng
+
+
 @pytest.mark.parametrize("kind", DESCRIPTORS)
 def test_quadratic_forms_equal_the_direct_misfit(kind):
-    topo, pts = mixed_mesh()
-    rng = np.random.default_rng(1)
-    chars = pts[None] + 0.05 * rng.normal(size=(3, *pts.shape))
-    target = pts + 0.05 * rng.normal(size=pts.shape)
+    topo, chars, target, rng = noisy_characters(1)
     terms = descriptor_terms(kind, chars, target, topo)
     forms = aggregate_forms(terms, sp.identity(topo.n_points, format="csr"))
     w = rng.dirichlet(np.ones(3), size=topo.n_points)
@@ -68,10 +73,7 @@ def test_quadratic_forms_equal_the_direct_misfit(kind):
 
 @pytest.mark.parametrize("kind", DESCRIPTORS)
 def test_forms_ignore_where_characters_stand_and_how_big_everything_is(kind):
-    topo, pts = mixed_mesh()
-    rng = np.random.default_rng(2)
-    chars = pts[None] + 0.05 * rng.normal(size=(3, *pts.shape))
-    target = pts + 0.05 * rng.normal(size=pts.shape)
+    topo, chars, target, _ = noisy_characters(2)
     ident = sp.identity(topo.n_points, format="csr")
     base = aggregate_forms(descriptor_terms(kind, chars, target, topo), ident)
     moved = chars + np.array([[[5.0, 0, 0]], [[0, -3.0, 1]], [[2, 2, 2]]])

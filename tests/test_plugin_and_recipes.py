@@ -90,7 +90,7 @@ def write_recipe_stage(path, recipes, extra=None):
     stage = Usd.Stage.CreateNew(str(path))
     UsdGeom.SetStageUpAxis(stage, "Y")
     UsdGeom.SetStageMetersPerUnit(stage, 0.01)
-    chars = stage.DefinePrim("/Chars")
+    stage.DefinePrim("/Chars")
     for name in ("Ada", "Bram"):
         p = stage.DefinePrim(f"/Chars/{name}")
         p.GetPayloads().AddPayload(os.path.relpath(os.path.join(SAMPLES, f"{name}.usdc"), os.path.dirname(str(path))), f"/{name}")

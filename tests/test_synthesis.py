@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from blendsynth import CharacterSet, Expression, Inbetween, InputError, SynthOptions, Synthesizer, compose, synthesize
+from blendsynth import CharacterSet, Expression, InputError, SynthOptions, Synthesizer, compose, synthesize
 from blendsynth.geometry.align import apply_rigid
 from blendsynth.procedural import character_points
 
@@ -55,7 +55,6 @@ def patchwork(face, params, regions):
 
 def interior(topo, regions, rings=2):
     inside = np.ones(topo.n_points, dtype=bool)
-    adj = topo.adjacency
     for _ in range(rings):
         e = topo.edges
         border = regions[e[:, 0]] != regions[e[:, 1]]

@@ -38,5 +38,5 @@ from .version import __version__
 __all__ = [
     "BlendsynthError", "CharacterSet", "Composition", "Expression", "Inbetween", "InputError",
     "OutputError", "SolverReport", "StageError", "SynthOptions", "SynthResult", "SynthesizedExpression",
-    "SynthesizedInbetween", "Synthesizer", "TRANSFER_MODES", "Topology", "compose", "synthesize",
+    "SynthesizedInbetween", "Synthesizer", "TRANSFER_MODES", "Topology", "__version__", "compose", "synthesize",
 ]

@@ -9,7 +9,7 @@ Broken assets raise the same one-line StageError the other commands give.
 from __future__ import annotations
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdSkel, Vt
+from pxr import Usd, UsdGeom, UsdSkel
 
 from ..errors import BlendsynthError
 from . import tokens
