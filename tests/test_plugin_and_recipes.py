@@ -327,3 +327,17 @@ def test_validate_flags_a_recipe_whose_characters_disagree(tmp_path):
     res = run_cli("validate", str(recipe))
     assert res.returncode == 1
     assert "character 'Twisted' does not share the topology of 'Ada'" in res.stdout
+
+
+def test_convert_bakes_and_previews_each_recipe_into_its_own_folder(tmp_path):
+    recipe = tmp_path / "recipes.usda"
+    write_recipe_stage(recipe, [
+        ("One", ["/Chars/Ada", "/Chars/Bram"], "./one.usdc"),
+        ("Two", ["/Chars/Bram", "/Chars/Third/Esme"], "./two.usdc"),
+    ])
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    res = run_cli("convert", str(recipe), "--bake", str(maps), "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert sorted(os.listdir(maps)) == ["one", "two"]
+    assert "Face_maps.exr" in os.listdir(maps / "one")

@@ -5,7 +5,7 @@ import os
 
 import numpy as np
 import pytest
-from pxr import Usd, UsdGeom, UsdSkel, UsdValidation, Vt
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation, Vt
 
 from blendsynth import procedural
 from blendsynth.stage.read import CharacterSource, StageRef
@@ -169,3 +169,68 @@ def test_time_sampled_points_need_a_time(tmp_path):
     res = run_cli("synth", "--target", str(tmp_path / "anim.usda"), "--training", b, c, "--output", str(tmp_path / "o.usdc"))
     assert res.returncode == 1
     assert "points are only time-sampled (frames 1 to 2); pass --time FRAME" in res.stderr
+
+
+def test_time_sampled_points_are_read_at_the_time_asked(tmp_path):
+    layout = procedural.face_layout(8, 8, eyeballs=False)
+    chars, _ = procedural.character_family(layout, procedural.random_params(2, seed=1))
+    stage = Usd.Stage.CreateNew(str(tmp_path / "anim.usda"))
+    root = UsdGeom.Xform.Define(stage, "/Anim")
+    stage.SetDefaultPrim(root.GetPrim())
+    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    mesh = UsdGeom.Mesh.Define(stage, "/Anim/Face")
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(layout.topology.face_counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(layout.topology.face_indices.astype(np.int32)))
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(chars.neutrals[1].astype(np.float32)), 1.0)
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(chars.neutrals[0].astype(np.float32)), 2.0)
+    stage.GetRootLayer().Save()
+    paths = []
+    for k, name in enumerate(("B", "C")):
+        s = Usd.Stage.CreateNew(str(tmp_path / f"{name}.usda"))
+        UsdGeom.SetStageMetersPerUnit(s, 0.01)
+        UsdGeom.SetStageUpAxis(s, "Y")
+        s.SetDefaultPrim(UsdGeom.Xform.Define(s, f"/{name}").GetPrim())
+        m = UsdGeom.Mesh.Define(s, f"/{name}/Face")
+        m.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(layout.topology.face_counts.astype(np.int32)))
+        m.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(layout.topology.face_indices.astype(np.int32)))
+        m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(chars.neutrals[k].astype(np.float32)))
+        s.GetRootLayer().Save()
+        paths.append(str(tmp_path / f"{name}.usda"))
+    out = tmp_path / "o.usda"
+    res = run_cli("synth", "--target", str(tmp_path / "anim.usda"), "--training", *paths, "--output", str(out), "--time", "2", "--set-size", "1", "--quiet")
+    assert res.returncode == 0, res.stderr
+    got = Usd.Stage.Open(str(out))
+    w = np.asarray(UsdGeom.PrimvarsAPI(got.GetPrimAtPath("/o/Face")).GetPrimvar("blendsynth:weights").Get()).reshape(-1, 2)
+    assert np.allclose(w[:, 0], 1)  # frame 2 is character B's shape
+
+
+def test_a_target_mesh_without_counterpart_is_named(tmp_path):
+    layout = procedural.face_layout(10, 10, eyeballs=True, sphere_res=4)
+    chars, exprs = procedural.character_family(layout, procedural.random_params(2, seed=3))
+    paths = [write_character(str(tmp_path / f"{n}.usda"), n, layout, chars.neutrals[k], exprs) for k, n in enumerate(chars.names)]
+    stage = Usd.Stage.Open(paths[0])
+    extra = UsdGeom.Mesh.Define(stage, "/char0/Geo/Teeth")
+    extra.CreatePointsAttr(Vt.Vec3fArray([(0, 0, 0), (1, 0, 0), (0, 1, 0)]))
+    extra.CreateFaceVertexCountsAttr(Vt.IntArray([3]))
+    extra.CreateFaceVertexIndicesAttr(Vt.IntArray([0, 1, 2]))
+    stage.GetRootLayer().Export(str(tmp_path / "target.usda"))
+    res = run_cli("synth", "--target", str(tmp_path / "target.usda"), "--training", *paths, "--output", str(tmp_path / "o.usdc"), "--quiet")
+    assert res.returncode == 1
+    assert "the target has a Mesh 'Geo/Teeth' with no counterpart in 'char0'" in res.stderr
+
+
+def test_indexed_face_varying_uvs_bake_per_corner(tmp_path):
+    from blendsynth.stage.pictures import uv_layout
+    from blendsynth.geometry.topology import Topology
+
+    stage = Usd.Stage.CreateInMemory()
+    mesh = UsdGeom.Mesh.Define(stage, "/M")
+    topo = Topology.from_faces([4, 4], [0, 1, 4, 3, 1, 2, 5, 4], 6)
+    pv = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.faceVarying)
+    pv.Set(Vt.Vec2fArray([(0, 0), (0.4, 0), (0.4, 1), (0, 1), (0.6, 0), (1, 0), (1, 1), (0.6, 1)]))
+    pv.SetIndices(Vt.IntArray([0, 1, 2, 3, 4, 5, 6, 7]))
+    layout = uv_layout(mesh.GetPrim(), topo, "test:/M")
+    assert layout.uv.shape == (8, 2) and list(layout.vertex) == [0, 1, 4, 3, 1, 2, 5, 4]
+    # vertex 1 sits on the seam: a UV point on each side (corners 1 and 4)
+    assert np.allclose(layout.uv[[1, 4]], [[0.4, 0], [0.6, 0]])

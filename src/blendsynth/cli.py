@@ -72,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--time", type=float, help="read time-sampled points at this frame")
     c.add_argument("--strict", action="store_true", help="treat warnings as failures")
     c.add_argument("--report", metavar="FILE.json", help="write the reports of every recipe and the failures as JSON")
+    c.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of each result (a subfolder per recipe when there are several)")
+    c.add_argument("--preview", metavar="DIR", help="also write preview sheets of each result (a subfolder per recipe when there are several)")
     _quiet_verbose(c)
 
     i = sub.add_parser("inspect", help="print what blendsynth sees on a stage (characters, meshes, expressions, units, recipes, results)")
@@ -176,7 +178,7 @@ def _cmd_convert(args) -> int:
 
     result = convert_recipes(
         args.stage, output=args.output, overlay=args.overlay, strict=args.strict, time_code=args.time,
-        progress=_ProgressLine(args.quiet, args.verbose),
+        bake=args.bake, preview=args.preview, progress=_ProgressLine(args.quiet, args.verbose),
     )
     if args.report:
         _write_json_atomically(args.report, {"reports": result.reports, "failures": result.failures})

@@ -232,13 +232,17 @@ def convert_recipes(
     overlay: str | None = None,
     strict: bool = False,
     time_code: float | None = None,
+    bake: str | None = None,
+    preview: str | None = None,
     progress: Progress = lambda stage, fraction: None,
 ) -> ConvertResult:
     """Convert every BlendsynthRecipeAPI prim on the stage at ``path``.
 
     Training characters are prims of that stage, so references, payloads,
     variant selections and relative asset paths resolve as the stage composes
-    them. A broken recipe is reported and the others still convert.
+    them. A broken recipe is reported and the others still convert. With
+    several recipes, ``bake``/``preview`` folders get one subfolder per recipe
+    (named after its output).
     """
     from pxr import Usd
 
@@ -263,11 +267,21 @@ def convert_recipes(
             out = output or recipe.output
             if not out:
                 raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
-            result.reports.append(synth_inputs(inputs, recipe_request(recipe, inputs, out, strict, overlay), progress))
+            req = recipe_request(recipe, inputs, out, strict, overlay)
+            req.bake, req.preview = _per_recipe_folder(bake, out, len(prims)), _per_recipe_folder(preview, out, len(prims))
+            result.reports.append(synth_inputs(inputs, req, progress))
         except BlendsynthError as e:
             text = str(e)
             result.failures.append(text if text.startswith(path) else f"{where}: {text}")
     return result
+
+
+def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str | None:
+    if folder is None or n_recipes == 1:
+        return folder
+    sub = os.path.join(folder, os.path.splitext(os.path.basename(output))[0])
+    os.makedirs(sub, exist_ok=True)
+    return sub
 
 
 def recipe_inputs(stage, prim, path: str, time_code):
