@@ -234,3 +234,25 @@ def test_indexed_face_varying_uvs_bake_per_corner(tmp_path):
     assert layout.uv.shape == (8, 2) and list(layout.vertex) == [0, 1, 4, 3, 1, 2, 5, 4]
     # vertex 1 sits on the seam: a UV point on each side (corners 1 and 4)
     assert np.allclose(layout.uv[[1, 4]], [[0.4, 0], [0.6, 0]])
+
+
+def test_usdskel_itself_plays_every_expression_in_turn(sample_result):
+    """UsdSkel.BakeSkinning (what renderers and usdview's skinning do) on the result:
+    frame 0 is the neutral, each expression peaks at 5 + 10 j, the inbetween shows on the way."""
+    from pxr import Gf
+
+    _, out = sample_result
+    src = Usd.Stage.Open(str(out / "New.usdc"))
+    stage = Usd.Stage.CreateInMemory()
+    stage.GetRootLayer().TransferContent(src.GetRootLayer())
+    assert UsdSkel.BakeSkinning(Usd.PrimRange(stage.GetDefaultPrim()), Gf.Interval(0, 50))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/New/Face"))
+    base = np.asarray(UsdGeom.Mesh(src.GetPrimAtPath("/New/Face")).GetPointsAttr().Get(), dtype=np.float64)
+    assert np.abs(np.asarray(mesh.GetPointsAttr().Get(0)) - base).max() < 1e-5
+    names = list(UsdSkel.BindingAPI(src.GetPrimAtPath("/New/Face")).GetBlendShapesAttr().Get())
+    for j, name in enumerate(names):
+        want = deformed(src, "/New/Face", {name: 1.0})
+        assert np.abs(np.asarray(mesh.GetPointsAttr().Get(5 + 10 * j)) - want).max() < 1e-4, name
+    ramp = deformed(src, "/New/Face", {"jawOpen": 0.4})  # frame 2 of the 0 -> 1 ramp: through the inbetween
+    assert np.abs(np.asarray(mesh.GetPointsAttr().Get(2)) - ramp).max() < 1e-4
+    assert not np.allclose(ramp, 0.6 * base + 0.4 * deformed(src, "/New/Face", {"jawOpen": 1.0}), atol=1e-3)

@@ -5,8 +5,7 @@ from __future__ import annotations
 import os
 import warnings
 
-RECIPE_API = "BlendsynthRecipeAPI"
-RESULT_API = "BlendsynthResultAPI"
+from .stage.tokens import RECIPE_API
 
 
 def schema_dir() -> str:

@@ -18,7 +18,7 @@ from .read import CharacterSource, StageRef
 
 def uv_layout(prim: Usd.Prim, topology: Topology, where: str) -> UVLayout:
     """The mesh's ``primvars:st`` as UV points and triangles (vertex or faceVarying, indexed or not)."""
-    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar("st")
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(tokens.UV_PRIMVAR)
     if not pv or not pv.HasValue():
         raise StageError(f"{where}: the Mesh has no primvars:st; baking maps needs UVs (add them, or leave out --bake)")
     values = np.asarray(pv.Get(), dtype=np.float64).reshape(-1, 2)

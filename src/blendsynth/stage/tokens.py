@@ -17,6 +17,10 @@ CHARACTERS_ATTR = "blendsynth:characters"  # token[]: column order of the weight
 LABEL_SETS_ATTR = "blendsynth:labelSets"  # int[] (L * setSize): character indices of each label
 SET_SIZE_ATTR = "blendsynth:setSize"  # int
 DISPLAY_COLOR = "displayColor"
+UV_PRIMVAR = "st"  # read: the UVs that maps are baked in and masks are painted in
+#: Primvars of the first training character that are not copied to the result:
+#: we author our own colours, and its normals would be wrong on the new shape.
+NOT_COPIED_PRIMVARS = frozenset({"primvars:displayColor", "primvars:displayOpacity", "primvars:normals"})
 
 # --- layer metadata -------------------------------------------------------------------
 PROVENANCE_KEY = "blendsynth"  # key in customLayerData

@@ -46,9 +46,6 @@ _COPIED_ATTRIBUTES = (
     "triangleSubdivisionRule", "cornerIndices", "cornerSharpnesses", "creaseIndices",
     "creaseLengths", "creaseSharpnesses",
 )
-#: Primvars not copied: we author our own colours, and normals of the training
-#: character would be wrong on the new shape (renderers recompute them).
-_SKIPPED_PRIMVARS = {"primvars:displayColor", "primvars:displayOpacity", "primvars:normals"}
 
 
 @dataclass
@@ -277,7 +274,7 @@ class AssetWriter:
         out = UsdGeom.PrimvarsAPI(mesh.GetPrim())
         for pv in UsdGeom.PrimvarsAPI(src).GetPrimvarsWithAuthoredValues():
             name = pv.GetName()
-            if name in _SKIPPED_PRIMVARS or name.startswith(f"primvars:{tokens.NAMESPACE}:"):
+            if name in tokens.NOT_COPIED_PRIMVARS or name.startswith(f"primvars:{tokens.NAMESPACE}:"):
                 continue
             new = out.CreatePrimvar(pv.GetPrimvarName(), pv.GetTypeName(), pv.GetInterpolation(), pv.GetElementSize())
             new.Set(pv.Get(time))
