@@ -306,7 +306,9 @@ class AssetWriter:
             n = len(moving)
             sparse = moving.sum() < SPARSE_FRACTION * n
             idx = np.flatnonzero(moving) if moving.any() else np.array([0])
-            pick = (lambda a: a[idx]) if sparse else (lambda a: a)
+            def pick(a, idx=idx, sparse=sparse):
+                return a[idx] if sparse else a
+
             if sparse:
                 bs.CreatePointIndicesAttr().Set(_vt(idx.astype(np.int32), Vt.IntArray))
                 self.summary.sparse_shapes += 1
