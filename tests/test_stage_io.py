@@ -256,3 +256,15 @@ def test_usdskel_itself_plays_every_expression_in_turn(sample_result):
     ramp = deformed(src, "/New/Face", {"jawOpen": 0.4})  # frame 2 of the 0 -> 1 ramp: through the inbetween
     assert np.abs(np.asarray(mesh.GetPointsAttr().Get(2)) - ramp).max() < 1e-4
     assert not np.allclose(ramp, 0.6 * base + 0.4 * deformed(src, "/New/Face", {"jawOpen": 1.0}), atol=1e-3)
+
+
+def test_a_target_given_as_its_mesh_prim_matches_one_mesh_characters(tmp_path):
+    out = tmp_path / "o.usdc"
+    overlay = tmp_path / "over.usda"
+    res = run_cli("synth", "--target", f"{SCULPT}:/Sculpt/Face", "--training", *TRAINING[:3], "--output", str(out),
+                  "--overlay", str(overlay), "--quiet")
+    assert res.returncode == 0, res.stderr
+    stage = Usd.Stage.Open(str(out))
+    assert stage.GetPrimAtPath("/o/Face").IsA(UsdGeom.Mesh)  # the training characters' layout
+    over = Usd.Stage.Open(str(overlay))
+    assert over.GetDefaultPrim().GetPath() == "/Sculpt" and over.GetPrimAtPath("/Sculpt/Face").HasAPI("BlendsynthResultAPI")

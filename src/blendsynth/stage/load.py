@@ -1,6 +1,7 @@
 """Gather a target and training characters from stages into the core's data.
 
-Meshes are matched by their path relative to each character's root and
+Meshes are matched by their path relative to each character's root (a
+character with a single Mesh matches any other single-Mesh character) and
 concatenated (in sorted path order) into one topology, so that a head, its
 eyes and its teeth are composed together as separate connected components.
 Expressions are streamed: ``Inputs.expressions()`` reads one expression across
@@ -113,8 +114,11 @@ def assemble_inputs(
     paths = [m.rel_path for m in first.meshes]
     for src in [*chars[1:], tgt]:
         mine = [m.rel_path for m in src.meshes]
-        missing = sorted(set(paths) - set(mine))
-        extra = sorted(set(mine) - set(paths))
+        # one-mesh characters match whatever the mesh is called (e.g. a target
+        # given as its Mesh prim, or a recipe applied to the Mesh itself)
+        single = len(mine) == 1 and len(paths) == 1
+        missing = [] if single else sorted(set(paths) - set(mine))
+        extra = [] if single else sorted(set(mine) - set(paths))
         who = "the target" if src is tgt else f"character {src.name!r}"
         if missing:
             raise StageError(f"{src.where()}: {who} has no Mesh {missing[0]!r} that {first.name!r} has ({first.where()})")

@@ -204,7 +204,7 @@ def write_overlay(path: str, inputs: Inputs, comp: Composition, provenance: dict
     for i, ms in enumerate(tgt.meshes):
         prim = stage.OverridePrim(ms.prim_path)
         author_composition(prim, comp, inputs.mesh_slice(i), ids)
-    stage.SetDefaultPrim(stage.GetPrimAtPath(tgt.root.GetPath()))
+    stage.SetDefaultPrim(stage.GetPrimAtPath(tgt.root.GetPath().GetPrefixes()[0]))  # a root prim, even for a Mesh target
     layer = stage.GetRootLayer()
     layer.customLayerData = {tokens.PROVENANCE_KEY: _to_vt_dict(provenance)}
     save_atomically(stage, path)
