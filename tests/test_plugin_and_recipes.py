@@ -341,3 +341,20 @@ def test_convert_bakes_and_previews_each_recipe_into_its_own_folder(tmp_path):
     assert res.returncode == 0, res.stderr
     assert sorted(os.listdir(maps)) == ["one", "two"]
     assert "Face_maps.exr" in os.listdir(maps / "one")
+
+
+def test_a_recipe_applied_to_the_sculpts_mesh_converts(tmp_path):
+    recipe = tmp_path / "mesh_recipe.usda"
+
+    def on_mesh(stage):
+        face = stage.GetPrimAtPath("/Sculpt2/Face")
+        face.ApplyAPI("BlendsynthRecipeAPI")
+        face.CreateRelationship("blendsynth:recipe:training").SetTargets([Sdf.Path("/Chars/Ada"), Sdf.Path("/Chars/Bram")])
+        face.GetAttribute("blendsynth:recipe:output").Set(Sdf.AssetPath("./from_mesh.usdc"))
+        face.GetAttribute("blendsynth:recipe:setSize").Set(2)
+
+    stage_extra = lambda stage: (stage.DefinePrim("/Sculpt2").GetReferences().AddReference(SCULPT, "/Sculpt"), on_mesh(stage))  # noqa: E731
+    write_recipe_stage(recipe, [("Good", ["/Chars/Ada", "/Chars/Bram"], "./good.usdc")], extra=stage_extra)
+    res = run_cli("convert", str(recipe), "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "from_mesh.usdc").exists() and (tmp_path / "good.usdc").exists()
