@@ -358,3 +358,18 @@ def test_a_recipe_applied_to_the_sculpts_mesh_converts(tmp_path):
     res = run_cli("convert", str(recipe), "--quiet")
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "from_mesh.usdc").exists() and (tmp_path / "good.usdc").exists()
+
+
+def test_a_training_reference_to_a_missing_file_is_named_in_one_line(tmp_path):
+    recipe = tmp_path / "r.usda"
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING[:2], "--set-size", "2",
+                  "--output", str(tmp_path / "o.usdc"), "--save-recipe", str(recipe), "--quiet")
+    assert res.returncode == 0, res.stderr
+    text = recipe.read_text().replace("Ada.usdc", "Gone.usdc")
+    recipe.write_text(text)
+    res = run_cli("convert", str(recipe), "--output", str(tmp_path / "x.usdc"), "--quiet")
+    assert res.returncode == 1
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr  # no USD warnings around it
+    assert "Could not open asset" in lines[0] and "Gone.usdc" in lines[0] and "/Training/Ada" in lines[0]
+    assert not (tmp_path / "x.usdc").exists()

@@ -22,7 +22,9 @@ metersPerUnit or upAxis differ from the target's is refused.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,6 +63,22 @@ def usd_error_text(err: Exception) -> str:
     return text.splitlines()[0] if text else type(err).__name__
 
 
+@contextlib.contextmanager
+def quiet_native_stderr():
+    """USD's C++ diagnostics go straight to file descriptor 2. What matters in them
+    (composition errors, validation findings) blendsynth reports itself, in one
+    line, so keep them off the user's terminal while USD works."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 2)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+
+
 def open_stage(path: str) -> Usd.Stage:
     """Open a stage read-only in spirit (we never save it), or raise StageError."""
     if not os.path.exists(path):
@@ -68,12 +86,26 @@ def open_stage(path: str) -> Usd.Stage:
     if not os.access(path, os.R_OK):
         raise StageError(f"{path}: cannot be read (check its permissions)")
     try:
-        stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
+        with quiet_native_stderr():
+            stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
     except Tf.ErrorException as e:
         raise StageError(f"{path}: USD cannot open it: {usd_error_text(e)}") from None
     if stage is None:
         raise StageError(f"{path}: USD cannot open it")
     return stage
+
+
+def composition_errors(stage: Usd.Stage, prim_path: Sdf.Path) -> list[str]:
+    """Composition errors (unresolvable references, payloads, sublayers) at or below a prim."""
+    out = []
+    with quiet_native_stderr():
+        errors = stage.GetCompositionErrors()
+    for err in errors:
+        site = getattr(err, "rootSite", None)
+        path = getattr(site, "path", None)
+        if path is None or path.HasPrefix(prim_path) or prim_path.HasPrefix(path):
+            out.append(str(err).strip())
+    return out
 
 
 def _units(stage: Usd.Stage, prim: Usd.Prim) -> tuple[float, str]:
@@ -138,7 +170,8 @@ class CharacterSource:
                 )
         self.root = root
         self.name = root.GetName()
-        self.meters_per_unit, self.up_axis = _units(self.stage, root)
+        with quiet_native_stderr():  # composition queries re-report broken arcs
+            self.meters_per_unit, self.up_axis = _units(self.stage, root)
         self.meshes: list[MeshSource] = []
         self._conversion = np.eye(3)
 
@@ -180,6 +213,9 @@ class CharacterSource:
             if prim.IsA(UsdGeom.Mesh):
                 found.append(prim)
         if not found:
+            broken = composition_errors(self.stage, root_path)
+            if broken:
+                raise StageError(f"{self.where()}: {broken[0]} (fix the path; the prim has no Mesh without it)")
             raise StageError(f"{self.where()}: no Mesh under the {self.role} prim; point at the prim that holds the character's meshes")
         for prim in found:
             rel = prim.GetPath().MakeRelativePath(root_path).pathString

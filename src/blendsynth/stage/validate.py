@@ -19,17 +19,13 @@ Each finding is a dict: severity ("error"/"warning"), check, where, message.
 
 from __future__ import annotations
 
-import contextlib
-import os
-import sys
-
 import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel, UsdValidation
 
 from ..errors import BlendsynthError
 from ..geometry.topology import Topology
 from . import tokens
-from .read import CharacterSource, StageRef, open_stage
+from .read import CharacterSource, StageRef, open_stage, quiet_native_stderr
 from .recipe import find_recipes, read_recipe, recipe_output
 
 #: A weight row is convex when no entry is below -WEIGHT_TOL and it sums to 1 within WEIGHT_TOL
@@ -41,27 +37,12 @@ def _finding(severity, check, where, message):
     return {"severity": severity, "check": check, "where": where, "message": message}
 
 
-@contextlib.contextmanager
-def _quiet_native_stderr():
-    """USD's C++ diagnostics go straight to file descriptor 2; what they say is in the
-    validation errors anyway, so keep them off the user's terminal."""
-    sys.stderr.flush()
-    saved = os.dup(2)
-    with open(os.devnull, "w") as null:
-        os.dup2(null.fileno(), 2)
-        try:
-            yield
-        finally:
-            os.dup2(saved, 2)
-            os.close(saved)
-
-
 def usd_validators(stage: Usd.Stage, file: str, expected_missing: set[str] = frozenset()) -> list[dict]:
     """UsdValidation's findings; ``expected_missing`` are asset paths that may not exist
     yet (a recipe's output), so an "unresolvable dependency" on them is not a problem."""
     ctx = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
     out = []
-    with _quiet_native_stderr():
+    with quiet_native_stderr():
         errors = ctx.Validate(stage)
     for err in errors:
         if any(m in err.GetMessage() for m in expected_missing):
