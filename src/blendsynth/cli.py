@@ -177,7 +177,7 @@ def _cmd_convert(args) -> int:
     from .pipeline import convert_recipes
 
     result = convert_recipes(
-        args.stage, output=args.output, overlay=args.overlay, strict=args.strict, time_code=args.time,
+        args.stage, output=args.output, overlay=args.overlay, strict=args.strict, frame=args.time,
         bake=args.bake, preview=args.preview, progress=_ProgressLine(args.quiet, args.verbose),
     )
     if args.report:

@@ -63,15 +63,13 @@ def collect(stage_path: str) -> tuple[list[Instance], HookResult]:
 
 
 def validate(instance: Instance) -> HookResult:
-    from pxr import Usd
-
     from .pipeline import recipe_inputs
     from .stage.read import open_stage
     from .stage.validate import validate_stage
 
     try:
         stage = open_stage(instance.stage_path)
-        recipe, inputs = recipe_inputs(stage, stage.GetPrimAtPath(instance.prim_path), instance.stage_path, Usd.TimeCode.Default())
+        recipe, inputs = recipe_inputs(stage, stage.GetPrimAtPath(instance.prim_path), instance.stage_path)
         instance.output = recipe.output
         errors = []
         if not recipe.output:
@@ -84,14 +82,12 @@ def validate(instance: Instance) -> HookResult:
 
 
 def extract(instance: Instance, staging_dir: str) -> HookResult:
-    from pxr import Usd
-
     from .pipeline import recipe_inputs, recipe_request, synth_inputs
     from .stage.read import open_stage
 
     try:
         stage = open_stage(instance.stage_path)
-        recipe, inputs = recipe_inputs(stage, stage.GetPrimAtPath(instance.prim_path), instance.stage_path, Usd.TimeCode.Default())
+        recipe, inputs = recipe_inputs(stage, stage.GetPrimAtPath(instance.prim_path), instance.stage_path)
         staged = os.path.join(staging_dir, os.path.basename(recipe.output))
         instance.report = synth_inputs(inputs, recipe_request(recipe, inputs, staged))
         instance.staged = staged

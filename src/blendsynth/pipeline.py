@@ -231,7 +231,7 @@ def convert_recipes(
     output: str | None = None,
     overlay: str | None = None,
     strict: bool = False,
-    time_code: float | None = None,
+    frame: float | None = None,
     bake: str | None = None,
     preview: str | None = None,
     progress: Progress = lambda stage, fraction: None,
@@ -244,8 +244,6 @@ def convert_recipes(
     several recipes, ``bake``/``preview`` folders get one subfolder per recipe
     (named after its output).
     """
-    from pxr import Usd
-
     from .stage.read import open_stage
     from .stage.recipe import find_recipes
 
@@ -258,12 +256,11 @@ def convert_recipes(
             f"{path}: --output/--overlay name one file but the stage has {len(prims)} recipes; "
             "author blendsynth:recipe:output on each recipe instead"
         )
-    tc = Usd.TimeCode.Default() if time_code is None else Usd.TimeCode(time_code)
     result = ConvertResult()
     for prim in prims:
         where = f"{path}:{prim.GetPath()}"
         try:
-            recipe, inputs = recipe_inputs(stage, prim, path, tc)
+            recipe, inputs = recipe_inputs(stage, prim, path, frame)
             out = output or recipe.output
             if not out:
                 raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
@@ -284,16 +281,17 @@ def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str |
     return sub
 
 
-def recipe_inputs(stage, prim, path: str, time_code):
+def recipe_inputs(stage, prim, path: str, frame: float | None = None):
     """Read one recipe prim and gather its target and training characters from the stage."""
     from .stage.load import assemble_inputs
-    from .stage.read import CharacterSource, StageRef
+    from .stage.read import CharacterSource, StageRef, time_code
     from .stage.recipe import read_recipe
 
+    tc = time_code(frame)
     recipe = read_recipe(stage, prim, path)
     where = f"{path}:{prim.GetPath()}"
-    tgt = CharacterSource(StageRef(where, path, recipe.prim_path), time_code, "target", stage=stage)
-    chars = [CharacterSource(StageRef(f"{path}:{t}", path, t), time_code, "character", stage=stage) for t in recipe.training]
+    tgt = CharacterSource(StageRef(where, path, recipe.prim_path), tc, "target", stage=stage)
+    chars = [CharacterSource(StageRef(f"{path}:{t}", path, t), tc, "character", stage=stage) for t in recipe.training]
     return recipe, assemble_inputs(tgt, chars, convert_units=recipe.convert_units, expressions=recipe.expressions)
 
 

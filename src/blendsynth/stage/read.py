@@ -54,6 +54,11 @@ class StageRef:
         return cls(text, text, None)
 
 
+def time_code(frame: float | None) -> Usd.TimeCode:
+    """USD's default time for None, else that frame."""
+    return Usd.TimeCode.Default() if frame is None else Usd.TimeCode(frame)
+
+
 def usd_error_text(err: Exception) -> str:
     """The human part of a Tf.ErrorException (the quoted message of its first error)."""
     text = str(err).strip()
