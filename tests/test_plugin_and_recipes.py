@@ -373,3 +373,19 @@ def test_a_training_reference_to_a_missing_file_is_named_in_one_line(tmp_path):
     assert len(lines) == 1, res.stderr  # no USD warnings around it
     assert "Could not open asset" in lines[0] and "Gone.usdc" in lines[0] and "/Training/Ada" in lines[0]
     assert not (tmp_path / "x.usdc").exists()
+
+
+def test_blendsynth_checks_are_registered_usdvalidation_validators():
+    code = (
+        "import blendsynth\n"
+        "from pxr import Usd, UsdValidation\n"
+        "reg = UsdValidation.ValidationRegistry()\n"
+        "names = sorted(m.name for m in reg.GetValidatorMetadataForKeyword('blendsynth'))\n"
+        "assert names == ['blendsynth:MeshData', 'blendsynth:Recipes'], names\n"
+        "ctx = UsdValidation.ValidationContext(reg.GetOrLoadValidatorsByName(names))\n"
+        f"errs = ctx.Validate(Usd.Stage.Open({os.path.join(SAMPLES, 'bad', 'nan_points.usdc')!r}))\n"
+        "assert [e.GetMessage() for e in errs] == ['point 1234 is not finite'], [e.GetMessage() for e in errs]\n"
+        "print('ok')\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/")
+    assert res.returncode == 0, res.stderr

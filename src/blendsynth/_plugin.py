@@ -1,4 +1,4 @@
-"""Register blendsynth's codeless USD schemas (runs once, at ``import blendsynth``)."""
+"""Register blendsynth's codeless USD schemas and its UsdValidation validators (once, at ``import blendsynth``)."""
 
 from __future__ import annotations
 
@@ -26,6 +26,9 @@ def register_schemas() -> bool:
 
     Plug.Registry().RegisterPlugins(os.path.join(schema_dir(), "plugInfo.json"))
     ok = Usd.SchemaRegistry().IsAppliedAPISchema(RECIPE_API)
+    from .stage.validate import register_validators
+
+    register_validators()
     if not ok:
         warnings.warn(
             "blendsynth's USD schemas could not be registered because USD had already loaded its schemas; "

@@ -20,7 +20,7 @@ Each finding is a dict: severity ("error"/"warning"), check, where, message.
 from __future__ import annotations
 
 import numpy as np
-from pxr import Usd, UsdGeom, UsdSkel, UsdValidation
+from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation
 
 from ..errors import BlendsynthError
 from ..geometry.topology import Topology
@@ -40,7 +40,8 @@ def _finding(severity, check, where, message):
 def usd_validators(stage: Usd.Stage, file: str, expected_missing: set[str] = frozenset()) -> list[dict]:
     """UsdValidation's findings; ``expected_missing`` are asset paths that may not exist
     yet (a recipe's output), so an "unresolvable dependency" on them is not a problem."""
-    ctx = UsdValidation.ValidationContext(UsdValidation.ValidationRegistry().GetOrLoadAllValidators())
+    theirs = [v for v in UsdValidation.ValidationRegistry().GetOrLoadAllValidators() if not v.GetMetadata().name.startswith(VALIDATOR_PREFIX)]
+    ctx = UsdValidation.ValidationContext(theirs)
     out = []
     with quiet_native_stderr():
         errors = ctx.Validate(stage)
@@ -211,6 +212,58 @@ def validate_stage(arg: str) -> list[dict]:
         findings.append(_finding("warning", "mesh", f"{ref.file}:{root.GetPath()}", "no Mesh here: nothing blendsynth can use as a character"))
     findings += _check_recipes(stage, ref.file, root)
     return findings
+
+
+VALIDATOR_PREFIX = "blendsynth:"
+VALIDATOR_KEYWORD = "blendsynth"
+_registered = False
+
+
+def _as_errors(stage, findings):
+    out = []
+    for f in findings:
+        path = f["where"].rsplit(":", 1)[-1] if ":/" in f["where"] else "/"
+        kind = UsdValidation.ValidationErrorType.Error if f["severity"] == "error" else UsdValidation.ValidationErrorType.Warn
+        site = UsdValidation.ValidationErrorSite(stage, Sdf.Path(path))
+        out.append(UsdValidation.ValidationError(f["check"], kind, [site], f["message"]))
+    return out
+
+
+def _mesh_task(prim, time_range):
+    if not prim.IsA(UsdGeom.Mesh):
+        return []
+    stage = prim.GetStage()
+    return _as_errors(stage, check_mesh(prim, stage.GetRootLayer().identifier))
+
+
+def _recipe_task(stage, time_range):
+    return _as_errors(stage, _check_recipes(stage, stage.GetRootLayer().identifier, stage.GetPseudoRoot()))
+
+
+def register_validators() -> None:
+    """Register blendsynth's checks with UsdValidation (keyword "blendsynth"), so any
+    tool in the process can run them: ``GetOrLoadValidatorsByName`` or by keyword."""
+    global _registered
+    if _registered:
+        return
+    reg = UsdValidation.ValidationRegistry()
+    if not reg.HasValidator(f"{VALIDATOR_PREFIX}MeshData"):
+        reg.RegisterPrimValidator(
+            UsdValidation.ValidatorMetadata(
+                name=f"{VALIDATOR_PREFIX}MeshData", keywords=[VALIDATOR_KEYWORD], schemaTypes=["UsdGeomMesh"],
+                doc="Topology, finite points, primvar lengths, blend shape data and blendsynth result primvars of a Mesh.",
+            ),
+            _mesh_task,
+        )
+    if not reg.HasValidator(f"{VALIDATOR_PREFIX}Recipes"):
+        reg.RegisterStageValidator(
+            UsdValidation.ValidatorMetadata(
+                name=f"{VALIDATOR_PREFIX}Recipes", keywords=[VALIDATOR_KEYWORD],
+                doc="Every BlendsynthRecipeAPI prim names >= 2 existing training characters whose meshes and topology agree with the target's.",
+            ),
+            _recipe_task,
+        )
+    _registered = True
 
 
 def format_findings(arg: str, findings: list[dict]) -> str:
