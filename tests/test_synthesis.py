@@ -305,3 +305,28 @@ def test_degenerate_faces_and_isolated_vertices_are_handled():
     assert np.isfinite(res.neutral).all()
     assert np.allclose(res.neutral[36:], target[36:])  # isolated vertices stay where the target has them
     assert np.allclose(res.expressions[0].offsets, 0.1)
+
+
+def test_many_tiny_components_and_isolated_vertices_reproduce_the_character(face, family):
+    """A head has dozens of small components (teeth, lashes); stray vertices follow their neighbours."""
+    from blendsynth.geometry.topology import Topology
+
+    _, chars, expressions = family
+    t = chars.topology
+    n0, tiny = t.n_points, 40
+    counts = np.concatenate([t.face_counts, np.full(tiny, 3)])
+    indices = np.concatenate([t.face_indices, n0 + np.arange(3 * tiny)])
+    n = n0 + 3 * tiny + 2  # and two vertices on no face
+    topo = Topology.from_faces(counts, indices, n)
+    assert topo.n_components == t.n_components + tiny + 2
+    rng = np.random.default_rng(0)
+    neutrals = [np.vstack([c, rng.normal(size=(n - n0, 3)) * 0.2 + rng.normal(size=3) * 4]) for c in chars.neutrals]
+    big = CharacterSet.build(chars.names, neutrals, topo)
+    moves = Expression("tiny", {c: np.vstack([np.zeros((n0, 3)), np.full((n - n0, 3), k + 1.0)]) for k, c in enumerate(big.names)})
+    shapes = [Expression(e.name, {c: np.vstack([o, np.zeros((n - n0, 3))]) for c, o in e.offsets.items()}) for e in expressions]
+    target = neutrals[2] + 7.0
+    res = synthesize(big, target, shapes + [moves], SynthOptions(samples=300))
+    assert res.composition.report.n_samples < n
+    assert rel_err(res.neutral, target) < 1e-5
+    assert np.allclose(res.expressions[-1].offsets[n0:], 3.0)
+    assert any("belong to no face" in w for w in res.composition.report.warnings)

@@ -81,6 +81,24 @@ def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     return out
 
 
+def _borrow_for_isolated_vertices(topo, target, weights, labels, report) -> None:
+    """Vertices on no edge have no local shape to fit: they take the weights and
+    label of the nearest vertex (in the sculpt) that has, in place."""
+    lonely = np.flatnonzero(topo.degree == 0)
+    informed = np.flatnonzero(topo.degree > 0)
+    if not lonely.size or not informed.size:
+        return
+    from scipy.spatial import cKDTree
+
+    _, nearest = cKDTree(target[informed]).query(target[lonely])
+    src = informed[nearest]
+    weights[lonely] = weights[src]
+    labels[lonely] = labels[src]
+    report.warnings.append(
+        f"{lonely.size} vertices belong to no face; they follow the weights of the nearest vertex that does"
+    )
+
+
 def _imposed_labels(vertex_labels, region, unary, edges, space, alpha) -> BPResult:
     if vertex_labels.shape != region.shape or vertex_labels.min() < 0 or vertex_labels.max() >= space.n_labels:
         raise InputError(f"vertex_labels must be {region.shape[0]} label indices in 0..{space.n_labels - 1}")
@@ -175,6 +193,7 @@ def compose(
     np.put_along_axis(sample_weights, idx, w_sub, axis=1)
     weights = interpolate_weights(topo, sampling.seeds, sample_weights)
     labels = bp.labels[sampling.region]
+    _borrow_for_isolated_vertices(topo, target, weights, labels, report)
     residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
     lap("interpolate")
     progress("compose", 1.0)
