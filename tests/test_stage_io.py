@@ -10,7 +10,7 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation, Vt
 from blendsynth import procedural
 from blendsynth.stage.read import CharacterSource, StageRef
 
-from usd_helpers import SAMPLES, SHARED, deformed, run_cli, write_character
+from usd_helpers import SAMPLES, SHARED, deformed, one_mesh_stage, run_cli, write_character
 
 TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo", "Dov", "Esme")]
 SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
@@ -149,56 +149,26 @@ def test_reader_matches_usdskel_on_openusds_own_blend_shape_asset():
             assert np.allclose(base + ibs[ib], deformed(stage, "/TestPlane/Mesh", {name: w}), atol=1e-4)
 
 
-def test_time_sampled_points_need_a_time(tmp_path):
+def time_sampled_case(tmp_path):
     layout = procedural.face_layout(8, 8, eyeballs=False)
-    params = procedural.random_params(2, seed=1)
-    chars, _ = procedural.character_family(layout, params)
-    stage = Usd.Stage.CreateNew(str(tmp_path / "anim.usda"))
-    root = UsdGeom.Xform.Define(stage, "/Anim")
-    stage.SetDefaultPrim(root.GetPrim())
-    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
-    UsdGeom.SetStageUpAxis(stage, "Y")
-    mesh = UsdGeom.Mesh.Define(stage, "/Anim/Geo/Face")
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(layout.topology.face_counts.astype(np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(layout.topology.face_indices.astype(np.int32)))
-    for f in (1.0, 2.0):
-        mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(chars.neutrals[0].astype(np.float32) * f), f)
-    stage.GetRootLayer().Save()
-    b = write_character(str(tmp_path / "b.usda"), "B", layout, chars.neutrals[1], [])
-    c = write_character(str(tmp_path / "c.usda"), "C", layout, chars.neutrals[0], [])
-    res = run_cli("synth", "--target", str(tmp_path / "anim.usda"), "--training", b, c, "--output", str(tmp_path / "o.usdc"))
+    chars, _ = procedural.character_family(layout, procedural.random_params(2, seed=1))
+    topo = layout.topology
+    target = one_mesh_stage(tmp_path / "anim.usda", "Anim", topo, {1.0: chars.neutrals[1], 2.0: chars.neutrals[0]})
+    training = [one_mesh_stage(tmp_path / f"{n}.usda", n, topo, {None: chars.neutrals[k]}) for k, n in enumerate("BC")]
+    return target, training
+
+
+def test_time_sampled_points_need_a_time(tmp_path):
+    target, training = time_sampled_case(tmp_path)
+    res = run_cli("synth", "--target", target, "--training", *training, "--output", str(tmp_path / "o.usdc"))
     assert res.returncode == 1
     assert "points are only time-sampled (frames 1 to 2); pass --time FRAME" in res.stderr
 
 
 def test_time_sampled_points_are_read_at_the_time_asked(tmp_path):
-    layout = procedural.face_layout(8, 8, eyeballs=False)
-    chars, _ = procedural.character_family(layout, procedural.random_params(2, seed=1))
-    stage = Usd.Stage.CreateNew(str(tmp_path / "anim.usda"))
-    root = UsdGeom.Xform.Define(stage, "/Anim")
-    stage.SetDefaultPrim(root.GetPrim())
-    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
-    UsdGeom.SetStageUpAxis(stage, "Y")
-    mesh = UsdGeom.Mesh.Define(stage, "/Anim/Face")
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(layout.topology.face_counts.astype(np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(layout.topology.face_indices.astype(np.int32)))
-    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(chars.neutrals[1].astype(np.float32)), 1.0)
-    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(chars.neutrals[0].astype(np.float32)), 2.0)
-    stage.GetRootLayer().Save()
-    paths = []
-    for k, name in enumerate(("B", "C")):
-        s = Usd.Stage.CreateNew(str(tmp_path / f"{name}.usda"))
-        UsdGeom.SetStageMetersPerUnit(s, 0.01)
-        UsdGeom.SetStageUpAxis(s, "Y")
-        s.SetDefaultPrim(UsdGeom.Xform.Define(s, f"/{name}").GetPrim())
-        m = UsdGeom.Mesh.Define(s, f"/{name}/Face")
-        m.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(layout.topology.face_counts.astype(np.int32)))
-        m.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(layout.topology.face_indices.astype(np.int32)))
-        m.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(chars.neutrals[k].astype(np.float32)))
-        s.GetRootLayer().Save()
-        paths.append(str(tmp_path / f"{name}.usda"))
+    target, training = time_sampled_case(tmp_path)
     out = tmp_path / "o.usda"
-    res = run_cli("synth", "--target", str(tmp_path / "anim.usda"), "--training", *paths, "--output", str(out), "--time", "2", "--set-size", "1", "--quiet")
+    res = run_cli("synth", "--target", target, "--training", *training, "--output", str(out), "--time", "2", "--set-size", "1", "--quiet")
     assert res.returncode == 0, res.stderr
     got = Usd.Stage.Open(str(out))
     w = np.asarray(UsdGeom.PrimvarsAPI(got.GetPrimAtPath("/o/Face")).GetPrimvar("blendsynth:weights").Get()).reshape(-1, 2)

@@ -33,6 +33,23 @@ def _mesh(stage, path, points, topo, translate=None):
     return mesh
 
 
+def one_mesh_stage(path, root, topo, points_at):
+    """A stage whose defaultPrim ``root`` holds one Mesh ``Face``; ``points_at`` maps a
+    frame (None for the default time) to its points."""
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, f"/{root}").GetPrim())
+    mesh = UsdGeom.Mesh.Define(stage, f"/{root}/Face")
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(topo.face_counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(topo.face_indices.astype(np.int32)))
+    for frame, pts in points_at.items():
+        value = Vt.Vec3fArray.FromNumpy(np.asarray(pts, dtype=np.float32))
+        mesh.GetPointsAttr().Set(value) if frame is None else mesh.GetPointsAttr().Set(value, frame)
+    stage.GetRootLayer().Save()
+    return str(path)
+
+
 def split_face(layout):
     """The procedural face split into two meshes: 'Geo/Face' and 'Geo/Eyes' (index ranges)."""
     n_face = len(layout.uv)
