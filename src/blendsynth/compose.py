@@ -175,6 +175,7 @@ def compose(
         bp = min_sum_bp(
             unary, sampling.edges, space, options.alpha,
             max_iterations=options.bp_iterations, damping=options.bp_damping,
+            on_iteration=lambda it, most, e: progress("compose", 0.4 + 0.45 * it / max(1, most)),
         )
     else:
         bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, unary, sampling.edges, space, options.alpha)

@@ -176,6 +176,7 @@ def min_sum_bp(
     tolerance: float = 1e-3,
     patience: int = 10,
     dtype=np.float32,
+    on_iteration=None,
 ) -> BPResult:
     """Loopy min-sum BP with damping on an undirected graph.
 
@@ -193,6 +194,7 @@ def min_sum_bp(
         labelling's energy no longer changes)
     dtype : message precision (float32 halves memory and time; use float64 for
         exactness tests)
+    on_iteration : optional callback(iteration, max_iterations, energy), for progress
     """
     start = time.perf_counter()
     unary = np.asarray(unary, dtype=np.float64)
@@ -240,6 +242,8 @@ def min_sum_bp(
         e = energy(labels)
         stable = stable + 1 if abs(e - energies[-1]) <= ENERGY_RTOL * max(abs(e), 1e-30) else 0
         energies.append(e)
+        if on_iteration is not None:
+            on_iteration(iterations, max_iterations, e)
         if e < best_energy:
             best_labels, best_energy = labels, e
         best_history.append(best_energy)
