@@ -389,3 +389,22 @@ def test_blendsynth_checks_are_registered_usdvalidation_validators():
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd="/")
     assert res.returncode == 0, res.stderr
+
+
+def test_a_region_mask_travels_through_the_recipe(tmp_path):
+    from blendsynth.images import oiio
+
+    mask = tmp_path / "mask.png"
+    px = np.zeros((64, 64, 1), np.float32)
+    px[:, :32] = 1.0
+    oiio.write_image(str(mask), px, ["Y"], bits="uint8")
+    recipe = tmp_path / "r.usda"
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "direct.usdc"),
+                  "--region-mask", str(mask), "--region-character", "Bram", "--save-recipe", str(recipe), "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert "blendsynth:recipe:regionMask = @./mask.png@" in recipe.read_text()
+    res = run_cli("convert", str(recipe), "--output", str(tmp_path / "conv.usdc"), "--quiet")
+    assert res.returncode == 0, res.stderr
+    _, w1, _ = read_result(tmp_path / "direct.usdc", "direct")
+    _, w2, _ = read_result(tmp_path / "conv.usdc", "conv")
+    assert np.allclose(w1, w2)

@@ -187,6 +187,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
             write_recipe(
                 req.save_recipe, req.target, list(req.training), req.output, req.options,
                 expressions=req.expressions, convert_units=req.convert_units,
+                region_mask=req.region_mask, region_character=req.region_character,
             )
             written.append(req.save_recipe)
         if req.bake:
@@ -299,5 +300,5 @@ def recipe_request(recipe, inputs: Inputs, output: str, strict: bool = False, ov
     return SynthRequest(
         target=inputs.target.ref.text, training=[c.ref.text for c in inputs.training], output=output,
         options=recipe.options, expressions=recipe.expressions, convert_units=recipe.convert_units,
-        strict=strict, overlay=overlay,
+        strict=strict, overlay=overlay, region_mask=recipe.region_mask, region_character=recipe.region_character,
     )

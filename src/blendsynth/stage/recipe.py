@@ -39,6 +39,8 @@ class Recipe:
     expressions: list[str] | None
     convert_units: bool
     output: str | None  # absolute path, or None when unauthored
+    region_mask: str | None = None  # absolute path
+    region_character: str | None = None
 
 
 def find_recipes(stage: Usd.Stage) -> list[Usd.Prim]:
@@ -59,9 +61,9 @@ def _authored_asset_path(attr) -> str | None:
     return value.path
 
 
-def recipe_output(prim: Usd.Prim) -> str | None:
+def recipe_output(prim: Usd.Prim, name: str = tokens.RECIPE_OUTPUT) -> str | None:
     """The recipe's output path (absolute), even when the rest of the recipe is broken."""
-    attr = prim.GetAttribute(tokens.RECIPE_OUTPUT)
+    attr = prim.GetAttribute(name)
     return _authored_asset_path(attr) if attr else None
 
 
@@ -89,7 +91,11 @@ def read_recipe(stage: Usd.Stage, prim: Usd.Prim, file: str) -> Recipe:
     expressions = list(ex_attr.Get()) if ex_attr and ex_attr.Get() else None
     cu = prim.GetAttribute(tokens.RECIPE_CONVERT_UNITS)
     output = recipe_output(prim)
-    return Recipe(where, str(prim.GetPath()), targets, options, expressions, bool(cu.Get()) if cu else False, output)
+    mask = recipe_output(prim, tokens.RECIPE_REGION_MASK)
+    rc = prim.GetAttribute(tokens.RECIPE_REGION_CHARACTER)
+    region_character = (rc.Get() or None) if rc else None
+    return Recipe(where, str(prim.GetPath()), targets, options, expressions, bool(cu.Get()) if cu else False, output,
+                  mask, region_character)
 
 
 def _relative(path: str, folder: str) -> str:
@@ -105,6 +111,8 @@ def write_recipe(
     options: SynthOptions,
     expressions=None,
     convert_units: bool = False,
+    region_mask: str | None = None,
+    region_character: str | None = None,
 ) -> None:
     """Write the recipe stage equivalent to a ``synth`` command line (atomically)."""
     folder = os.path.dirname(os.path.abspath(path))
@@ -143,4 +151,8 @@ def write_recipe(
         root.GetAttribute(tokens.RECIPE_EXPRESSIONS).Set(Vt.StringArray(list(expressions)))
     root.GetAttribute(tokens.RECIPE_CONVERT_UNITS).Set(bool(convert_units))
     root.GetAttribute(tokens.RECIPE_OUTPUT).Set(Sdf.AssetPath(_relative(output, folder)))
+    if region_mask:
+        root.GetAttribute(tokens.RECIPE_REGION_MASK).Set(Sdf.AssetPath(_relative(region_mask, folder)))
+    if region_character:
+        root.GetAttribute(tokens.RECIPE_REGION_CHARACTER).Set(region_character)
     save_atomically(stage, path)

@@ -41,6 +41,8 @@ RECIPE_TRAINING = "blendsynth:recipe:training"
 RECIPE_OUTPUT = "blendsynth:recipe:output"
 RECIPE_EXPRESSIONS = "blendsynth:recipe:expressions"
 RECIPE_CONVERT_UNITS = "blendsynth:recipe:convertUnits"
+RECIPE_REGION_MASK = "blendsynth:recipe:regionMask"
+RECIPE_REGION_CHARACTER = "blendsynth:recipe:regionCharacter"
 #: SynthOptions field -> recipe attribute
 RECIPE_OPTIONS = {
     "set_size": "blendsynth:recipe:setSize",
