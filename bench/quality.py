@@ -277,9 +277,13 @@ def main(argv=None) -> int:
             "alpha=0.01": replace(defaults, alpha=0.01),
             "set_size=2": replace(defaults, set_size=2),
             "samples=1000": replace(defaults, samples=1000),
+            "confidence=0 (every sample's own fit)": replace(defaults, confidence=0.0),
+            "confidence=4": replace(defaults, confidence=4.0),
+            "confidence=8": replace(defaults, confidence=8.0),
             "fidelity=0.01": replace(defaults, fidelity=0.01),
             "fidelity=0.1": replace(defaults, fidelity=0.1),
-            "alpha=0, no resampling": replace(defaults, alpha=0.0, samples=10**9),
+            "alpha=0, no resampling": replace(defaults, alpha=0.0, samples=10**9, confidence=0.0),
+            "alpha=0, no resampling, confidence=2": replace(defaults, alpha=0.0, samples=10**9),
         })
     results = {}
     cases = {"patchwork": lambda: procedural_case("patchwork"), "mixed": lambda: procedural_case("mixed")}
@@ -298,10 +302,10 @@ def main(argv=None) -> int:
         results[cname] = rows
         print(f"\n== {cname}: {case['chars'].topology.n_points} vertices, {case['chars'].n_characters} characters, "
               f"{len(case['truth'])} shapes (incl. inbetweens)")
-        print(f"{'method':34s} {'neutral':>9s} {'expr':>8s} {'inbetw':>8s} {'W L1':>7s} {'dom.acc':>7s} {'leak':>8s} {'s':>6s}")
+        print(f"{'method':40s} {'neutral':>9s} {'expr':>8s} {'inbetw':>8s} {'W L1':>7s} {'dom.acc':>7s} {'leak':>8s} {'s':>6s}")
         for m, r in rows.items():
             f = lambda x, p=4: "-" if x is None else f"{x:.{p}f}"  # noqa: E731
-            print(f"{m:34s} {r['neutral']:9.2e} {r['expressions']:8.2e} {f(r['inbetweens']):>8s} "
+            print(f"{m:40s} {r['neutral']:9.2e} {r['expressions']:8.2e} {f(r['inbetweens']):>8s} "
                   f"{f(r.get('weights_l1'), 3):>7s} {f(r.get('dominant_accuracy'), 3):>7s} {r['static_leak']:8.1e} {r['seconds']:6.2f}")
     os.makedirs(os.path.dirname(args.json), exist_ok=True)
     with open(args.json, "w") as fjs:

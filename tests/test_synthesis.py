@@ -330,3 +330,37 @@ def test_many_tiny_components_and_isolated_vertices_reproduce_the_character(face
     assert rel_err(res.neutral, target) < 1e-5
     assert np.allclose(res.expressions[-1].offsets[n0:], 3.0)
     assert any("belong to no face" in w for w in res.composition.report.warnings)
+
+
+def test_confident_samples_keep_good_fits_every_component_and_masked_samples():
+    from blendsynth.compose import CONFIDENT_MISFIT, confident_samples
+
+    misfit = np.array([0.1, 0.1, 0.1, 5.0, 9.0, 7.0, 8.0])
+    comp = np.array([0, 0, 0, 0, 1, 1, 2])
+    assert confident_samples(misfit, comp, 2.0).all()  # all within 2 x the median (7)
+    keep = confident_samples(misfit, comp, 1.0)
+    assert keep.tolist() == [True, True, True, True, False, True, True]  # 9 > 7; component 1 keeps its best (7)
+    assert confident_samples(misfit, comp, 1.0, constrained=np.array([0, 0, 0, 0, 1, 0, 0], bool))[4]
+    exact = np.full(5, CONFIDENT_MISFIT / 10)
+    exact[2] = CONFIDENT_MISFIT / 2
+    assert confident_samples(exact, np.zeros(5, int), 2.0).all()  # exact fits are never second-guessed
+    assert confident_samples(misfit, comp, 0.0).all()
+
+
+def test_seams_take_their_weights_from_confident_neighbours(face, family):
+    """Across a blend band between two characters no candidate set fits the sculpt
+    well; weights there come from the pure regions on either side, which is closer
+    to the truth than the local fit."""
+    params, chars, _ = family
+    n = chars.topology.n_points
+    u = np.zeros(n)
+    u[: len(face.uv)] = face.uv[:, 0]
+    t = np.clip((u + 0.3) / 0.6, 0, 1)  # pure char1 left, pure char3 right, a band between
+    truth = np.zeros((n, chars.n_characters))
+    truth[:, 1], truth[:, 3] = 1 - t, t
+    target = character_points(face, truth @ params)
+    own = compose(chars, target, SynthOptions(confidence=0.0))
+    borrowed = compose(chars, target, SynthOptions(confidence=2.0))
+    assert borrowed.report.n_confident_samples < own.report.n_confident_samples == own.report.n_samples
+    err = lambda c: np.abs(c.weights - truth).sum(axis=1).mean()  # noqa: E731
+    assert err(borrowed) < err(own)

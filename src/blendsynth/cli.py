@@ -51,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fidelity", type=float, default=defaults.fidelity, help="pull of the synthesized neutral toward the sculpt (0 = the paper, default)")
     s.add_argument("--transfer", choices=TRANSFER_MODES, default=defaults.transfer, help=f"how expressions are synthesized (default {defaults.transfer})")
     s.add_argument("--screen", type=float, default=defaults.screen, help=f"weight of the direct blend in the screened transfer (default {defaults.screen})")
+    s.add_argument("--confidence", type=float, default=defaults.confidence, metavar="TAU", help=f"samples fitting worse than TAU x the median take their weights from better-fitting neighbours; 0 = off, the paper (default {defaults.confidence:g})")
     s.add_argument("--expressions", nargs="+", metavar="NAME", help="synthesize only these expressions (default: all that any character has)")
     s.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
     s.add_argument("--convert-units", action="store_true", help="convert characters in other metersPerUnit/upAxis to the target's instead of refusing them")
@@ -146,6 +147,7 @@ def _cmd_synth(args) -> int:
     options = SynthOptions(
         set_size=args.set_size, alpha=args.alpha, samples=args.samples, descriptor=args.descriptor,
         align=args.align, fidelity=args.fidelity, transfer=args.transfer, screen=args.screen,
+        confidence=args.confidence,
     )
     req = SynthRequest(
         target=args.target, training=args.training, output=args.output, options=options,

@@ -81,6 +81,33 @@ def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     return out
 
 
+#: Below this misfit (relative to the target's mean detail energy) a sample is
+#: confident whatever the median: exact fits must not be second-guessed.
+CONFIDENT_MISFIT = 1e-6
+
+
+def confident_samples(misfit: np.ndarray, component: np.ndarray, tau: float, constrained=None) -> np.ndarray:
+    """(S,) bool: samples whose own fit is trusted as a seed of the interpolation.
+
+    Where no candidate set reproduces the sculpt locally (a seam between
+    characters, a detail no character has), the fitted weights are the least
+    reliable; such samples (misfit > tau x the median, and above
+    ``CONFIDENT_MISFIT``) take their weights from better-fitting neighbours
+    along the surface instead. Every component keeps its best sample, and
+    samples a region mask constrains always keep theirs.
+    """
+    keep = np.ones(len(misfit), dtype=bool)
+    if tau <= 0 or len(misfit) == 0:
+        return keep
+    keep = misfit <= max(tau * float(np.median(misfit)), CONFIDENT_MISFIT)
+    if constrained is not None:
+        keep |= constrained
+    order = np.lexsort((misfit, component))
+    first = order[np.concatenate([[True], component[order][1:] != component[order][:-1]])]
+    keep[first] = True
+    return keep
+
+
 def _borrow_for_isolated_vertices(topo, target, weights, labels, report) -> None:
     """Vertices on no edge have no local shape to fit: they take the weights and
     label of the nearest vertex (in the sculpt) that has, in place."""
@@ -192,8 +219,13 @@ def compose(
     w_sub, _ = simplex_lstsq(g, forms.linear[np.arange(len(idx))[:, None], idx], forms.constant)
     sample_weights = np.zeros((sampling.n_samples, k))
     np.put_along_axis(sample_weights, idx, w_sub, axis=1)
-    weights = interpolate_weights(topo, sampling.seeds, sample_weights)
+    keep = confident_samples(
+        unary[np.arange(len(idx)), bp.labels], topo.component[sampling.seeds], options.confidence,
+        constrained=None if allowed is None else (sampling.mean_operator() @ allowed).min(axis=1) < 1.0,
+    )
+    weights = interpolate_weights(topo, sampling.seeds[keep], sample_weights[keep])
     labels = bp.labels[sampling.region]
+    report.n_confident_samples = int(keep.sum())
     _borrow_for_isolated_vertices(topo, target, weights, labels, report)
     residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
     lap("interpolate")

@@ -124,6 +124,7 @@ class SolverReport:
     n_vertices: int = 0
     n_components: int = 0
     n_samples: int = 0
+    n_confident_samples: int = 0
     n_labels: int = 0
     bp_iterations: int = 0
     bp_converged: bool = False
@@ -137,6 +138,7 @@ class SolverReport:
             "n_vertices": self.n_vertices,
             "n_components": self.n_components,
             "n_samples": self.n_samples,
+            "n_confident_samples": self.n_confident_samples,
             "n_labels": self.n_labels,
             "bp_iterations": self.bp_iterations,
             "bp_converged": self.bp_converged,

@@ -27,6 +27,9 @@ class SynthOptions:
         pulled toward the direct blend with weight ``screen``), ``direct``
         (blend of offsets) or ``edges`` (the paper's pure edge integration)
     screen : mu of the screened transfer, relative to the graph Laplacian
+    confidence : tau; samples whose best fit is worse than tau times the median
+        sample's take their weights from better-fitting neighbours along the
+        surface (0 = every sample keeps its own fit, as in the paper)
     bp_iterations, bp_damping : belief propagation limits
     """
 
@@ -38,6 +41,7 @@ class SynthOptions:
     fidelity: float = 0.0
     transfer: str = "screened"
     screen: float = 0.1
+    confidence: float = 2.0
     bp_iterations: int = 60
     bp_damping: float = 0.3
 
@@ -53,6 +57,7 @@ class SynthOptions:
         need(self.fidelity >= 0, f"fidelity must be >= 0, got {self.fidelity}")
         need(self.transfer in TRANSFER_MODES, f"transfer must be one of {', '.join(TRANSFER_MODES)}; got {self.transfer!r}")
         need(self.screen > 0, f"screen must be > 0, got {self.screen}")
+        need(self.confidence == 0 or self.confidence >= 1, f"confidence must be 0 (off) or >= 1, got {self.confidence}")
         need(isinstance(self.bp_iterations, int) and self.bp_iterations >= 0, f"bp_iterations must be an integer >= 0, got {self.bp_iterations!r}")
         need(0 <= self.bp_damping < 1, f"bp_damping must be in [0, 1), got {self.bp_damping}")
 

@@ -53,6 +53,7 @@ RECIPE_OPTIONS = {
     "fidelity": "blendsynth:recipe:fidelity",
     "transfer": "blendsynth:recipe:transfer",
     "screen": "blendsynth:recipe:screen",
+    "confidence": "blendsynth:recipe:confidence",
 }
 RESULT_VERSION = "blendsynth:version"
 RESULT_ITERATIONS = "blendsynth:solver:iterations"
