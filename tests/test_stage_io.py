@@ -238,3 +238,26 @@ def test_a_target_given_as_its_mesh_prim_matches_one_mesh_characters(tmp_path):
     assert stage.GetPrimAtPath("/o/Face").IsA(UsdGeom.Mesh)  # the training characters' layout
     over = Usd.Stage.Open(str(overlay))
     assert over.GetDefaultPrim().GetPath() == "/Sculpt" and over.GetPrimAtPath("/Sculpt/Face").HasAPI("BlendsynthResultAPI")
+
+
+def test_inbetweens_outside_zero_one_are_kept_and_played(tmp_path):
+    from blendsynth import Expression, Inbetween
+
+    layout = procedural.face_layout(10, 10, eyeballs=False)
+    chars, exprs = procedural.character_family(layout, procedural.random_params(2, seed=6))
+    jaw = exprs[0]
+    over = Inbetween("over", 1.5, {c: 1.5 * o for c, o in jaw.offsets.items()})
+    under = Inbetween("under", -0.5, {c: -0.5 * o for c, o in jaw.offsets.items()})
+    shapes = [Expression("jawOpen", jaw.offsets, (under, over))]
+    paths = [write_character(str(tmp_path / f"{n}.usda"), n, layout, chars.neutrals[k], shapes) for k, n in enumerate(chars.names)]
+    out = tmp_path / "o.usda"
+    res = run_cli("synth", "--target", paths[1], "--training", *paths, "--output", str(out), "--set-size", "1", "--quiet")
+    assert res.returncode == 0, res.stderr
+    stage = Usd.Stage.Open(str(out))
+    bs = UsdSkel.BlendShape(stage.GetPrimAtPath("/o/Geo/Face/jawOpen"))
+    assert sorted(ib.GetWeight() for ib in bs.GetInbetweens()) == [-0.5, 1.5]
+    anim = UsdSkel.Animation(stage.GetPrimAtPath("/o/Skel/Anim")).GetBlendShapeWeightsAttr()
+    values = [float(anim.Get(t)[0]) for t in anim.GetTimeSamples()]
+    assert max(values) == 1.5 and min(values) == -0.5  # the timeline reaches both inbetweens
+    base = chars.neutrals[1][: len(layout.uv)]
+    assert np.allclose(deformed(stage, "/o/Geo/Face", {"jawOpen": 1.5}), base + 1.5 * jaw.offsets["char1"][: len(layout.uv)], atol=1e-4)
