@@ -63,7 +63,7 @@ def collect(stage_path: str) -> tuple[list[Instance], HookResult]:
 
 
 def validate(instance: Instance) -> HookResult:
-    from .pipeline import recipe_inputs
+    from .stage.recipe import recipe_inputs
     from .stage.read import open_stage
     from .stage.validate import validate_stage
 
@@ -82,7 +82,8 @@ def validate(instance: Instance) -> HookResult:
 
 
 def extract(instance: Instance, staging_dir: str) -> HookResult:
-    from .pipeline import recipe_inputs, recipe_request, synth_inputs
+    from .pipeline import recipe_request, synth_inputs
+    from .stage.recipe import recipe_inputs
     from .stage.read import open_stage
 
     try:

@@ -20,7 +20,7 @@ from .options import SynthOptions
 from .images.maps import allowances_from_mask
 from .stage.load import Inputs, load_inputs
 from .stage.pictures import bake_stage, preview_stage, uv_layout
-from .stage.recipe import write_recipe
+from .stage.recipe import recipe_inputs, write_recipe
 from .stage.write import AssetWriter, check_output_path, input_layer_paths, write_overlay
 from .synthesize import Synthesizer
 
@@ -280,20 +280,6 @@ def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str |
     sub = os.path.join(folder, os.path.splitext(os.path.basename(output))[0])
     os.makedirs(sub, exist_ok=True)
     return sub
-
-
-def recipe_inputs(stage, prim, path: str, frame: float | None = None):
-    """Read one recipe prim and gather its target and training characters from the stage."""
-    from .stage.load import assemble_inputs
-    from .stage.read import CharacterSource, StageRef, time_code
-    from .stage.recipe import read_recipe
-
-    tc = time_code(frame)
-    recipe = read_recipe(stage, prim, path)
-    where = f"{path}:{prim.GetPath()}"
-    tgt = CharacterSource(StageRef(where, path, recipe.prim_path), tc, "target", stage=stage)
-    chars = [CharacterSource(StageRef(f"{path}:{t}", path, t), tc, "character", stage=stage) for t in recipe.training]
-    return recipe, assemble_inputs(tgt, chars, convert_units=recipe.convert_units, expressions=recipe.expressions)
 
 
 def recipe_request(recipe, inputs: Inputs, output: str, strict: bool = False, overlay: str | None = None) -> SynthRequest:

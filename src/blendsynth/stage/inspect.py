@@ -14,7 +14,7 @@ from pxr import Usd, UsdGeom, UsdSkel
 from ..errors import BlendsynthError
 from . import tokens
 from .read import CharacterSource, StageRef
-from .recipe import find_recipes, read_recipe
+from .recipe import find_recipes, read_recipe, recipe_characters
 
 
 def _plain(value):
@@ -106,7 +106,7 @@ def inspect_stage(arg: str) -> dict:
                 r = read_recipe(stage, prim, ref.file)
                 entry.update(parameters=r.options.to_dict(), training=r.training, output=r.output,
                              expressions=r.expressions, convert_units=r.convert_units)
-                chars = [describe_character(CharacterSource(StageRef(f"{ref.file}:{t}", ref.file, t), Usd.TimeCode.Default(), "character", stage=stage)) for t in r.training]
+                chars = [describe_character(c) for c in recipe_characters(stage, ref.file, r)[1]]
                 entry["characters"] = chars
                 union = list(dict.fromkeys(e["name"] for c in chars for e in c["expressions"]))
                 entry["missing_expressions"] = {c["name"]: [e for e in union if e not in {x["name"] for x in c["expressions"]}] for c in chars}

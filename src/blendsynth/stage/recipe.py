@@ -24,7 +24,7 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 from ..errors import StageError
 from ..options import SynthOptions
 from . import tokens
-from .read import StageRef, open_stage
+from .read import CharacterSource, StageRef, open_stage, time_code
 from .write import save_atomically
 
 
@@ -96,6 +96,23 @@ def read_recipe(stage: Usd.Stage, prim: Usd.Prim, file: str) -> Recipe:
     region_character = (rc.Get() or None) if rc else None
     return Recipe(where, str(prim.GetPath()), targets, options, expressions, bool(cu.Get()) if cu else False, output,
                   mask, region_character)
+
+
+def recipe_characters(stage: Usd.Stage, file: str, recipe: Recipe, time_code=None):
+    """The recipe's target (its own prim) and training characters, as sources on ``stage``."""
+    tc = Usd.TimeCode.Default() if time_code is None else time_code
+    tgt = CharacterSource(StageRef(recipe.where, file, recipe.prim_path), tc, "target", stage=stage)
+    chars = [CharacterSource(StageRef(f"{file}:{t}", file, t), tc, "character", stage=stage) for t in recipe.training]
+    return tgt, chars
+
+
+def recipe_inputs(stage: Usd.Stage, prim: Usd.Prim, file: str, frame: float | None = None):
+    """Read one recipe prim and gather its target and training characters: (Recipe, Inputs)."""
+    from .load import assemble_inputs
+
+    recipe = read_recipe(stage, prim, file)
+    tgt, chars = recipe_characters(stage, file, recipe, time_code(frame))
+    return recipe, assemble_inputs(tgt, chars, convert_units=recipe.convert_units, expressions=recipe.expressions)
 
 
 def _relative(path: str, folder: str) -> str:

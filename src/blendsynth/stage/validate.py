@@ -25,8 +25,8 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation
 from ..errors import BlendsynthError
 from ..geometry.topology import Topology
 from . import tokens
-from .read import CharacterSource, StageRef, open_stage, quiet_native_stderr
-from .recipe import find_recipes, read_recipe, recipe_output
+from .read import StageRef, open_stage, quiet_native_stderr
+from .recipe import find_recipes, recipe_inputs, recipe_output
 
 #: A weight row is convex when no entry is below -WEIGHT_TOL and it sums to 1 within WEIGHT_TOL
 #: (float32 storage rounds each entry by ~6e-8).
@@ -172,22 +172,14 @@ def _check_result(prim, n, file) -> list[dict]:
 
 
 def _check_recipes(stage, file, root) -> list[dict]:
-    from .load import assemble_inputs
-
     out = []
     for prim in find_recipes(stage):
         if not prim.GetPath().HasPrefix(root.GetPath()):
             continue
-        where = f"{file}:{prim.GetPath()}"
         try:
-            r = read_recipe(stage, prim, file)
-            tc = Usd.TimeCode.Default()
-            tgt = CharacterSource(StageRef(where, file, r.prim_path), tc, "target", stage=stage)
-            chars = [CharacterSource(StageRef(f"{file}:{t}", file, t), tc, "character", stage=stage) for t in r.training]
-            assemble_inputs(tgt, chars, convert_units=r.convert_units, expressions=r.expressions)
+            recipe_inputs(stage, prim, file)
         except BlendsynthError as e:
-            text = str(e)
-            out.append(_finding("error", "recipe", where, text))
+            out.append(_finding("error", "recipe", f"{file}:{prim.GetPath()}", str(e)))
     return out
 
 
