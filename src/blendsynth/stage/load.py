@@ -73,6 +73,14 @@ class Inputs:
             yield Expression(name, offsets, inbetweens)
 
 
+def concatenate_meshes(meshes) -> tuple[Topology, np.ndarray]:
+    """One topology for several meshes (in order), and (M + 1,) the point offset of each."""
+    starts = np.concatenate([[0], np.cumsum([m.topology.n_points for m in meshes])]).astype(np.int64)
+    counts = np.concatenate([m.topology.face_counts for m in meshes])
+    indices = np.concatenate([m.topology.face_indices + s for m, s in zip(meshes, starts[:-1])])
+    return Topology.from_faces(counts, indices, int(starts[-1])), starts
+
+
 def load_inputs(
     target: str,
     training: Sequence[str],
@@ -129,10 +137,7 @@ def assemble_inputs(
             if diff:
                 raise StageError(f"{src.where(b.prim_path)}: {who} does not share the topology of {first.name!r}: {diff}")
 
-    starts = np.concatenate([[0], np.cumsum([m.topology.n_points for m in first.meshes])]).astype(np.int64)
-    counts = np.concatenate([m.topology.face_counts for m in first.meshes])
-    indices = np.concatenate([m.topology.face_indices + s for m, s in zip(first.meshes, starts[:-1])])
-    topo = Topology.from_faces(counts, indices, int(starts[-1]))
+    topo, starts = concatenate_meshes(first.meshes)
     characters = CharacterSet.build([c.name for c in chars], [np.concatenate([m.points for m in c.meshes]) for c in chars], topo)
     target_points = np.concatenate([m.points for m in tgt.meshes])
 

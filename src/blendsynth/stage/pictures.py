@@ -13,6 +13,7 @@ from ..images.maps import UVLayout, write_maps
 from ..images.preview import PreviewData, write_previews
 from ..images.raster import fan_triangles
 from . import tokens
+from .load import concatenate_meshes
 from .read import CharacterSource, StageRef
 
 
@@ -89,18 +90,13 @@ def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True
     src = CharacterSource(StageRef.parse(path), Usd.TimeCode.Default(), "character")
     src.find_meshes()
     notes: list[str] = []
-    topo, starts = _concatenate(src.meshes)
+    topo, starts = concatenate_meshes(src.meshes)
     corner_tris, _ = fan_triangles(topo.face_counts)
     tris = topo.face_indices[corner_tris]
     neutral = np.concatenate([m.points for m in src.meshes])
     data = PreviewData(topo, tris, neutral, up_axis=src.up_axis)
-    exprs = src.find_expressions()
-    for name, per_mesh in exprs.items():
-        off = np.zeros_like(neutral)
-        for i, ms in enumerate(src.meshes):
-            if ms.rel_path in per_mesh:
-                off[starts[i] : starts[i + 1]] = src.read_shape(ms, per_mesh[ms.rel_path], name)[0]
-        data.expressions[name] = off
+    for name, per_mesh in src.find_expressions().items():
+        data.expressions[name] = _offsets(src, starts, name, per_mesh)
     prims = [src.stage.GetPrimAtPath(m.prim_path) for m in src.meshes]
     if all(p.HasAPI(tokens.RESULT_API) for p in prims):
         view = ResultView(path)
@@ -124,20 +120,18 @@ def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True
                 data.compare_name = char.name
                 for name, per_mesh in char.find_expressions().items():
                     if name in data.expressions:
-                        off = np.zeros_like(pts)
-                        for i, ms in enumerate(char.meshes):
-                            if ms.rel_path in per_mesh:
-                                off[starts[i] : starts[i + 1]] = char.read_shape(ms, per_mesh[ms.rel_path], name)[0]
-                        data.compare[name] = pts + off
+                        data.compare[name] = pts + _offsets(char, starts, name, per_mesh)
     files, more = write_previews(data, out_dir, size)
     return files, notes + more
 
 
-def _concatenate(meshes):
-    starts = np.concatenate([[0], np.cumsum([m.topology.n_points for m in meshes])]).astype(np.int64)
-    counts = np.concatenate([m.topology.face_counts for m in meshes])
-    indices = np.concatenate([m.topology.face_indices + s for m, s in zip(meshes, starts[:-1])])
-    return Topology.from_faces(counts, indices, int(starts[-1])), starts
+def _offsets(src: CharacterSource, starts: np.ndarray, name: str, per_mesh: dict) -> np.ndarray:
+    """(N, 3) one expression's offsets over all of a character's meshes (zero where absent)."""
+    off = np.zeros((int(starts[-1]), 3))
+    for i, ms in enumerate(src.meshes):
+        if ms.rel_path in per_mesh:
+            off[starts[i] : starts[i + 1]] = src.read_shape(ms, per_mesh[ms.rel_path], name)[0]
+    return off
 
 
 def _open_character(text, result_path, notes):

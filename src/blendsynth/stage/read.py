@@ -210,7 +210,6 @@ class CharacterSource:
     def find_meshes(self) -> None:
         root_path = self.root.GetPath()
         scope = root_path.AppendChild(tokens.EXPRESSIONS_SCOPE)
-        cache = UsdGeom.XformCache(self.time)
         found = []
         for prim in Usd.PrimRange(self.root):
             if prim.GetPath().HasPrefix(scope):
@@ -222,24 +221,30 @@ class CharacterSource:
             if broken:
                 raise StageError(f"{self.where()}: {broken[0]} (fix the path; the prim has no Mesh without it)")
             raise StageError(f"{self.where()}: no Mesh under the {self.role} prim; point at the prim that holds the character's meshes")
+        cache = UsdGeom.XformCache(self.time)
         for prim in found:
             rel = prim.GetPath().MakeRelativePath(root_path).pathString
-            mesh = UsdGeom.Mesh(prim)
-            matrix, _ = cache.ComputeRelativeTransform(prim, self.root)
-            m = np.array(matrix, dtype=np.float64)  # row-vector convention: p' = p @ m[:3,:3] + m[3,:3]
-            pts = self._read_points(mesh.GetPointsAttr(), prim.GetPath().pathString)
-            counts = mesh.GetFaceVertexCountsAttr().Get(self.time)
-            indices = mesh.GetFaceVertexIndicesAttr().Get(self.time)
-            if counts is None or indices is None:
-                raise StageError(f"{self.where(prim.GetPath().pathString)}: the Mesh has no faceVertexCounts/faceVertexIndices")
-            try:
-                topo = Topology.from_faces(np.asarray(counts), np.asarray(indices), len(pts))
-            except Exception as e:
-                raise StageError(f"{self.where(prim.GetPath().pathString)}: {e}") from None
-            linear = m[:3, :3] @ self._conversion.T
-            root_pts = (pts @ m[:3, :3] + m[3, :3]) @ self._conversion.T
+            root_pts, topo, linear = self._read_mesh(prim, cache)
             self.meshes.append(MeshSource(rel, prim.GetPath().pathString, topo, root_pts, linear))
         self.meshes.sort(key=lambda s: s.rel_path)
+
+    def _read_mesh(self, prim: Usd.Prim, cache: UsdGeom.XformCache):
+        """A Mesh's points in the root's space (and target units), its topology, and the
+        linear map that takes its offsets there."""
+        path = prim.GetPath().pathString
+        mesh = UsdGeom.Mesh(prim)
+        m = np.array(cache.ComputeRelativeTransform(prim, self.root)[0], dtype=np.float64)  # p' = p @ m[:3,:3] + m[3,:3]
+        pts = self._read_points(mesh.GetPointsAttr(), path)
+        counts = mesh.GetFaceVertexCountsAttr().Get(self.time)
+        indices = mesh.GetFaceVertexIndicesAttr().Get(self.time)
+        if counts is None or indices is None:
+            raise StageError(f"{self.where(path)}: the Mesh has no faceVertexCounts/faceVertexIndices")
+        try:
+            topo = Topology.from_faces(np.asarray(counts), np.asarray(indices), len(pts))
+        except Exception as e:
+            raise StageError(f"{self.where(path)}: {e}") from None
+        linear = m[:3, :3] @ self._conversion.T
+        return (pts @ m[:3, :3] + m[3, :3]) @ self._conversion.T, topo, linear
 
     def _read_points(self, attr, prim_path: str) -> np.ndarray:
         value = attr.Get(self.time)
@@ -308,20 +313,10 @@ class CharacterSource:
         n = ms.topology.n_points
         where = self.where(src.prim_path)
         if src.kind == "mesh":
-            mesh = UsdGeom.Mesh(self.stage.GetPrimAtPath(src.prim_path))
-            pts = self._read_points(mesh.GetPointsAttr(), src.prim_path)
-            counts = mesh.GetFaceVertexCountsAttr().Get(self.time)
-            indices = mesh.GetFaceVertexIndicesAttr().Get(self.time)
-            try:
-                topo = Topology.from_faces(np.asarray(counts), np.asarray(indices), len(pts))
-            except Exception as e:
-                raise StageError(f"{where}: {e}") from None
+            root_pts, topo, _ = self._read_mesh(self.stage.GetPrimAtPath(src.prim_path), UsdGeom.XformCache(self.time))
             diff = first_topology_difference(ms.topology, topo)
             if diff:
                 raise StageError(f"{where}: expression {expression!r} does not have the topology of {ms.rel_path}: {diff}")
-            cache = UsdGeom.XformCache(self.time)
-            m = np.array(cache.ComputeRelativeTransform(mesh.GetPrim(), self.root)[0], dtype=np.float64)
-            root_pts = (pts @ m[:3, :3] + m[3, :3]) @ self._conversion.T
             return root_pts - ms.points, {}
         bs = UsdSkel.BlendShape(self.stage.GetPrimAtPath(src.prim_path))
         idx_value = bs.GetPointIndicesAttr().Get()
