@@ -182,12 +182,13 @@ def compose(
     terms = descriptor_terms(options.descriptor, neutrals, target, topo)
     lap("descriptors")
     sampling = sample_surface(target, topo, options.samples)
-    forms = aggregate_forms(terms, sampling.mean_operator())
+    mean = sampling.mean_operator()  # (S, n): a sample's value is the mean of its vertices'
+    forms = aggregate_forms(terms, mean)
     if allowed is not None:
         allowed = np.asarray(allowed, dtype=np.float64)
         if allowed.shape != (topo.n_points, k) or not np.isfinite(allowed).all():
             raise InputError(f"allowed should have shape ({topo.n_points}, {k}) with finite values, shape is {allowed.shape}")
-        forbid = (1.0 - np.clip(sampling.mean_operator() @ allowed, 0.0, 1.0)) ** 2
+        forbid = (1.0 - np.clip(mean @ allowed, 0.0, 1.0)) ** 2
         idx = np.arange(k)
         forms.gram[:, idx, idx] += MASK_PENALTY * forbid
     lap("sampling")
@@ -221,7 +222,7 @@ def compose(
     np.put_along_axis(sample_weights, idx, w_sub, axis=1)
     keep = confident_samples(
         unary[np.arange(len(idx)), bp.labels], topo.component[sampling.seeds], options.confidence,
-        constrained=None if allowed is None else (sampling.mean_operator() @ allowed).min(axis=1) < 1.0,
+        constrained=None if allowed is None else (mean @ allowed).min(axis=1) < 1.0,
     )
     weights = interpolate_weights(topo, sampling.seeds[keep], sample_weights[keep])
     labels = bp.labels[sampling.region]

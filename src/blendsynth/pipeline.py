@@ -113,16 +113,17 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         timings[name] = now - clock
         clock = now
 
-    check_output_path(req.output, inputs)
+    protected = input_layer_paths(inputs)
+    check_output_path(req.output, inputs, protected=protected)
     for extra, flag in ((req.overlay, "--overlay"), (req.save_recipe, "--save-recipe")):
         if extra:
-            check_output_path(extra, inputs, what=flag)
+            check_output_path(extra, inputs, what=flag, protected=protected)
     named = [(p, f) for p, f in ((req.output, "--output"), (req.overlay, "--overlay"), (req.save_recipe, "--save-recipe"), (req.report, "--report")) if p]
     for i, (p, f) in enumerate(named):
         for q, g in named[i + 1 :]:
             if os.path.realpath(p) == os.path.realpath(q):
                 raise BlendsynthError(f"{p}: {f} and {g} name the same file; give each its own")
-    if req.report and os.path.realpath(req.report) in input_layer_paths(inputs):
+    if req.report and os.path.realpath(req.report) in protected:
         raise BlendsynthError(f"{req.report}: the --report file would overwrite an input stage; choose another --report")
     for folder, flag in ((req.bake, "--bake"), (req.preview, "--preview")):
         if folder and (not os.path.isdir(folder) or not os.access(folder, os.W_OK)):

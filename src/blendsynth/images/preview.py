@@ -76,11 +76,16 @@ def _cells(data, shapes, colours, view, size, shade=True, recentre=True):
     return [render(vp, data.topology, data.tris, col, framing, shade) for vp, col in zip(vps, colours)]
 
 
+def _legend_row(size: int, count: int) -> int:
+    """Pixels per legend entry: 18 to 28, fitting ``count`` entries in a cell."""
+    return max(18, min(28, size // max(1, count + 1)))
+
+
 def legend(names: list[str], size: int) -> np.ndarray:
     """A cell listing each character's palette colour (the text is drawn by the sheet's caller)."""
     img = np.ones((size, size, 4))
     img[..., :3] = SHEET_BACKGROUND
-    row = max(18, min(28, size // max(1, len(names) + 1)))
+    row = _legend_row(size, len(names))
     for j in range(len(names)):
         y = 8 + j * row
         img[y : y + row - 6, 8 : 8 + row - 6, :3] = character_colour(j)
@@ -127,7 +132,7 @@ def write_previews(data: PreviewData, out_dir: str, size: int = 256) -> tuple[li
         leg = legend(data.characters, size)
         sheet = Sheet([(imgs[0], "front"), (imgs[1], "3/4"), (leg, "characters")], 3, "which character is where")
         img, ok = sheet.image()
-        row = max(18, min(28, size // max(1, len(data.characters) + 1)))
+        row = _legend_row(size, len(data.characters))
         ok &= oiio.draw_text(img, [(2 * size + 14 + row, LABEL_HEIGHT + 8 + j * row + row - 10, n, FONT_SIZE, TEXT) for j, n in enumerate(data.characters)])
         save("composition.png", img, ok)
 

@@ -70,10 +70,13 @@ def input_layer_paths(inputs: Inputs) -> set[str]:
     return paths
 
 
-def check_output_path(path: str, inputs: Inputs, what: str = "--output") -> None:
-    """Refuse an output that would overwrite an input or cannot be written."""
+def check_output_path(path: str, inputs: Inputs, what: str = "--output", protected: set[str] | None = None) -> None:
+    """Refuse an output that would overwrite an input or cannot be written.
+
+    protected : ``input_layer_paths(inputs)``, when the caller checks several outputs
+    """
     real = os.path.realpath(path)
-    if real in input_layer_paths(inputs):
+    if real in (protected if protected is not None else input_layer_paths(inputs)):
         raise OutputError(f"{path}: the {what} file would overwrite an input stage; choose another {what}")
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".usd", ".usda", ".usdc"):
