@@ -16,7 +16,6 @@ RESIDUAL_PRIMVAR = "blendsynth:residual"  # float[], vertex
 CHARACTERS_ATTR = "blendsynth:characters"  # token[]: column order of the weights
 LABEL_SETS_ATTR = "blendsynth:labelSets"  # int[] (L * setSize): character indices of each label
 SET_SIZE_ATTR = "blendsynth:setSize"  # int
-DISPLAY_COLOR = "displayColor"
 UV_PRIMVAR = "st"  # read: the UVs that maps are baked in and masks are painted in
 #: Primvars of the first training character that are not copied to the result:
 #: we author our own colours, and its normals would be wrong on the new shape.
@@ -28,7 +27,6 @@ PROVENANCE_KEY = "blendsynth"  # key in customLayerData
 # --- prim names of the output asset ------------------------------------------------
 SKELETON_NAME = "Skel"
 ANIMATION_NAME = "Anim"
-INBETWEEN_PREFIX = "inbetweens:"
 
 #: Frames the preview animation spends on each expression (ramp up, then down).
 FRAMES_PER_EXPRESSION = 10

@@ -22,7 +22,7 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pxr import Kind, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
@@ -56,7 +56,6 @@ class WriteSummary:
     inbetweens: int = 0
     sparse_shapes: int = 0
     frames: int = 0
-    notes: list[str] = field(default_factory=list)
 
 
 def input_layer_paths(inputs: Inputs) -> set[str]:
