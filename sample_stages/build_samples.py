@@ -153,9 +153,6 @@ def build_bad(data, faces, st) -> None:
     stage = new_stage(os.path.join(bad, "units_metres.usdc"), "Metric", mpu=1.0)
     define_mesh(stage, "/Metric/Face", identity(data, seed=8) * 0.01, faces)
     stage.GetRootLayer().Save()
-    # a second character whose root is also called Ada
-    stage = referencing("duplicate_name.usda", "Ada", target="Bram")
-    stage.GetRootLayer().Save()
     # faces wired differently
     stage = referencing("mismatched_topology.usdc", "Twisted")
     idx = faces.astype(np.int32).ravel().copy()

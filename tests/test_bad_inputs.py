@@ -2,6 +2,7 @@
 
 import hashlib
 import re
+import json
 import os
 
 import pytest
@@ -23,7 +24,6 @@ CASES = [
     ("no_mesh.usda", "training", "no Mesh under the character prim"),
     ("nan_points.usdc", "training", "point 1234 is not finite"),
     ("units_metres.usdc", "training", "metersPerUnit is 1 but the target"),
-    ("duplicate_name.usda", "training", "two training characters are named 'Ada'"),
     ("unreadable.usda", "training", "USD cannot open it"),
     ("does_not_exist.usda", "target", "no such file"),
 ]
@@ -42,7 +42,7 @@ def test_bad_input_fails_with_one_clear_line_and_writes_nothing(tmp_path, fname,
     assert len(lines) == 1, res.stderr
     assert lines[0].startswith("blendsynth: error: ")
     assert message in lines[0]
-    assert fname in lines[0] or role == "training" and fname == "duplicate_name.usda" or "Ada" in lines[0]
+    assert fname in lines[0]
     assert "Traceback" not in res.stderr
     assert list(tmp_path.iterdir()) == []  # no output, no report, no temporary file
     assert digest(inputs) == before
@@ -88,10 +88,17 @@ def test_bad_usage_exits_2(args):
     assert "usage:" in res.stderr
 
 
-def test_bad_option_values_are_one_line_errors(tmp_path):
-    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--set-size", "4", "--quiet")
-    assert res.returncode == 1
-    assert res.stderr.strip() == "blendsynth: error: set_size (n_k) is 4 but there are only 3 training characters"
+def test_a_set_size_above_the_number_of_characters_uses_them_all_with_a_note(tmp_path):
+    report = tmp_path / "r.json"
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--set-size", "4", "--report", str(report))
+    assert res.returncode == 0, res.stderr
+    rep = json.loads(report.read_text())
+    assert rep["notes"] == ["set size 4 is more than the 3 training characters: every set holds all 3"]
+    assert rep["warnings"] == [] and rep["solver"]["n_labels"] == 1
+    assert "note: set size 4" in res.stderr
+
+
+def test_an_unknown_expression_is_a_one_line_error(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--expressions", "sneeze", "--quiet")
     assert res.returncode == 1 and "no training character has expression 'sneeze'" in res.stderr
 

@@ -205,10 +205,28 @@ def test_bake_of_a_mesh_without_uvs_fails_and_writes_nothing(tmp_path):
     assert not (tmp_path / "o.usdc").exists() and os.listdir(out) == []
 
 
-def test_bake_into_a_missing_folder_is_refused(tmp_path):
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"), "--bake", str(tmp_path / "nope"), "--quiet")
-    assert res.returncode == 1 and "the --bake folder does not exist or is not writable" in res.stderr
-    assert not (tmp_path / "o.usdc").exists()
+def test_missing_picture_folders_are_created_and_a_file_in_their_place_is_refused(tmp_path):
+    out = tmp_path / "o.usdc"
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(out),
+                  "--bake", str(tmp_path / "new" / "maps"), "--preview", str(tmp_path / "new" / "sheets"), "--resolution", "64", "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert os.listdir(tmp_path / "new" / "maps") and os.listdir(tmp_path / "new" / "sheets")
+    assert run_cli("bake", str(out), "--out", str(tmp_path / "b" / "c"), "--resolution", "64", "--quiet").returncode == 0
+    assert os.listdir(tmp_path / "b" / "c")
+    assert run_cli("preview", str(out), "--out", str(tmp_path / "p" / "q"), "--size", "32", "--quiet").returncode == 0
+    assert os.listdir(tmp_path / "p" / "q")
+    (tmp_path / "afile").write_text("x")
+    res = run_cli("bake", str(out), "--out", str(tmp_path / "afile"), "--quiet")
+    assert res.returncode == 1 and "the --out folder is a file; choose a folder" in res.stderr
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "x.usdc"),
+                  "--bake", str(tmp_path / "afile" / "sub"), "--quiet")
+    assert res.returncode == 1 and "cannot create the --bake folder" in res.stderr and not (tmp_path / "x.usdc").exists()
+
+
+def test_a_failed_job_creates_no_picture_folder(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"),
+                  "--expressions", "sneeze", "--bake", str(tmp_path / "maps"), "--quiet")
+    assert res.returncode == 1 and not (tmp_path / "maps").exists()
 
 
 def test_bake_of_a_stage_that_is_not_a_result_is_refused(tmp_path):

@@ -39,13 +39,25 @@ def test_committed_generated_schema_files_are_not_stale():
     assert res.returncode == 0, res.stderr
 
 
+def _generate_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("generate", os.path.join(ROOT, "schemas", "generate.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def test_a_stale_schema_is_detected(tmp_path):
-    copy = tmp_path / "schemas"
-    shutil.copytree(os.path.join(ROOT, "schemas"), copy)
-    text = (copy / "schema.usda").read_text().replace("uniform int blendsynth:recipe:samples = 2000", "uniform int blendsynth:recipe:samples = 1000")
-    (copy / "schema.usda").write_text(text)
-    res = subprocess.run([sys.executable, str(copy / "generate.py"), "--check"], capture_output=True, text=True)
-    assert res.returncode == 1 and "stale: generatedSchema.usda" in res.stderr
+    gen = _generate_module()
+    text = open(gen.SCHEMA).read()
+    edited = tmp_path / "schema.usda"
+    # an option's fallback edited by hand disagrees with the option table
+    edited.write_text(text.replace("uniform int blendsynth:recipe:samples = 2000", "uniform int blendsynth:recipe:samples = 1000"))
+    assert gen.stale_files(str(edited)) == ["schema.usda"]
+    # a hand-written part edited without regenerating the plugin files
+    edited.write_text(text.replace('doc = "Belief-propagation iterations run."', 'doc = "Iterations."'))
+    assert gen.stale_files(str(edited)) == ["generatedSchema.usda"]
 
 
 def read_result(path, root):
@@ -207,7 +219,6 @@ BAD = {
     "no_mesh.usda": (1, "no Mesh under the character prim"),
     "nan_points.usdc": (1, "point 1234 is not finite"),
     "units_metres.usdc": (0, "metersPerUnit 1"),
-    "duplicate_name.usda": (0, "character Ada"),
     "unreadable.usda": (1, "USD cannot open it"),
 }
 

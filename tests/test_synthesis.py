@@ -225,10 +225,12 @@ def test_fewer_than_two_characters_is_refused(family):
         CharacterSet.build(["a"], chars.neutrals[:1], chars.topology)
 
 
-def test_set_size_larger_than_the_cast_is_refused(family):
+def test_set_size_larger_than_the_cast_uses_every_character_with_a_note(family):
     _, chars, _ = family
-    with pytest.raises(InputError, match="set_size .* is 6 but there are only 5"):
-        compose(chars, chars.neutrals[0], SynthOptions(set_size=6))
+    wide = compose(chars, chars.neutrals[0], SynthOptions(set_size=6))
+    exact = compose(chars, chars.neutrals[0], SynthOptions(set_size=5))
+    assert wide.report.notes == ["set size 6 is more than the 5 training characters: every set holds all 5"]
+    assert np.array_equal(wide.weights, exact.weights) and np.array_equal(wide.labels, exact.labels)
 
 
 def test_a_character_with_the_wrong_point_count_is_named(family):
@@ -283,7 +285,7 @@ def test_bad_options_are_refused():
         SynthOptions(transfer="magic")
     with pytest.raises(InputError, match="descriptor must be one of"):
         SynthOptions(descriptor="curvature")
-    with pytest.raises(InputError, match="alpha must be >= 0"):
+    with pytest.raises(InputError, match="alpha must be a number >= 0"):
         SynthOptions(alpha=-1)
 
 

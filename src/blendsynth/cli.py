@@ -17,8 +17,7 @@ import time
 import traceback
 
 from .errors import BlendsynthError
-from .geometry.descriptors import DESCRIPTORS
-from .options import TRANSFER_MODES, SynthOptions
+from .options import JobOptions, SynthOptions, check_value, shown_default, specs
 from .version import __version__
 
 PROG = "blendsynth"
@@ -32,7 +31,6 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    defaults = SynthOptions()
     p = _Parser(prog=PROG, description="Synthesize new blendshape characters from earlier ones (Ma & Lewis).")
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -40,30 +38,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("synth", help="compose a sculpt from training characters and write the new character")
     s.add_argument("--target", required=True, metavar="SCULPT.usd[:/Prim]", help="the artist's rough neutral (file, optionally :/prim/path; default its defaultPrim)")
-    s.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, same topology as the target")
+    s.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, same topology as the target; NAME=CHAR.usd names one (default: its root prim, or its file's stem where root prims share a name)")
     s.add_argument("--output", required=True, metavar="NEW.usdc", help="the result stage (.usdc, or .usda for text); never an input")
     s.add_argument("--name", help="root prim name of the result (default: the output file's name)")
-    s.add_argument("--set-size", type=int, default=defaults.set_size, metavar="N_K", help=f"characters per candidate set, n_k (default {defaults.set_size})")
-    s.add_argument("--alpha", type=float, default=defaults.alpha, help=f"smoothness: cost of neighbours using different characters (dimensionless, default {defaults.alpha})")
-    s.add_argument("--samples", type=int, default=defaults.samples, help=f"size of the resampled graph the labelling is solved on (default {defaults.samples})")
-    s.add_argument("--laplacian", "--descriptor", dest="descriptor", choices=DESCRIPTORS, default=defaults.descriptor, help=f"local shape descriptor matched per vertex; uniform/cotangent are the paper's Laplacians (default {defaults.descriptor})")
-    s.add_argument("--align", action="store_true", help="rigidly pre-align each character to the target (only for characters authored in other orientations)")
-    s.add_argument("--fidelity", type=float, default=defaults.fidelity, help="pull of the synthesized neutral toward the sculpt (0 = the paper, default)")
-    s.add_argument("--transfer", choices=TRANSFER_MODES, default=defaults.transfer, help=f"how expressions are synthesized (default {defaults.transfer})")
-    s.add_argument("--screen", type=float, default=defaults.screen, help=f"weight of the direct blend in the screened transfer (default {defaults.screen})")
-    s.add_argument("--confidence", type=float, default=defaults.confidence, metavar="TAU", help=f"samples fitting worse than TAU x the median take their weights from better-fitting neighbours; 0 = off, the paper (default {defaults.confidence:g})")
-    s.add_argument("--expressions", nargs="+", metavar="NAME", help="synthesize only these expressions (default: all that any character has)")
+    add_option_flags(s)
     s.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
-    s.add_argument("--convert-units", action="store_true", help="convert characters in other metersPerUnit/upAxis to the target's instead of refusing them")
     s.add_argument("--report", metavar="FILE.json", help="write a machine-readable summary (inputs, parameters, timings, energies, warnings)")
     s.add_argument("--strict", action="store_true", help="treat warnings as failures (exit 1, nothing written)")
     s.add_argument("--overlay", metavar="LAYER.usda", help="also write only the results as overs on the target's meshes, a layer to sublayer over the sculpt's stage")
     s.add_argument("--save-recipe", metavar="RECIPE.usda", help="also write a recipe stage equivalent to this command line, for `blendsynth convert`")
     s.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of the result into DIR (see `blendsynth bake`)")
-    s.add_argument("--resolution", type=int, default=1024, help="size of the baked maps in pixels (default 1024)")
+    s.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, help="size of the baked maps in pixels (default 1024)")
     s.add_argument("--preview", metavar="DIR", help="also write preview sheets of the result into DIR (see `blendsynth preview`)")
-    s.add_argument("--region-mask", metavar="IMAGE", help="a mask painted in UV space saying which characters may be used where (see README)")
-    s.add_argument("--region-character", metavar="NAME", help="with a greyscale --region-mask: the character its white regions must come from")
     _quiet_verbose(s)
 
     c = sub.add_parser("convert", help="synthesize every recipe (BlendsynthRecipeAPI prim) on a stage")
@@ -86,13 +72,13 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bake", help="bake a result's weights, dominant character and residual into UV-space images")
     b.add_argument("stage", metavar="RESULT.usd", help="a stage written by blendsynth synth/convert")
     b.add_argument("--out", required=True, metavar="DIR", help="folder for <mesh>_maps.exr, <mesh>_dominant.png, <mesh>_residual.png")
-    b.add_argument("--resolution", type=int, default=1024, help="map size in pixels (default 1024)")
+    b.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, help="map size in pixels (default 1024)")
     _quiet_verbose(b)
 
     pr = sub.add_parser("preview", help="render preview sheets: contact sheet, composition, expressions, residual")
     pr.add_argument("stage", metavar="STAGE.usd", help="a result (its sculpt and training characters are found from its provenance) or a character")
     pr.add_argument("--out", required=True, metavar="DIR", help="folder for the PNG sheets")
-    pr.add_argument("--size", type=int, default=256, help="pixels per cell (default 256)")
+    pr.add_argument("--size", type=_ranged_int(*PREVIEW_SIZE_RANGE), default=256, help="pixels per cell (default 256)")
     pr.add_argument("--no-compare", action="store_true", help="do not show the nearest training character's expressions beside the result's")
     _quiet_verbose(pr)
 
@@ -101,6 +87,65 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--json", action="store_true", help="print the findings as JSON")
     _quiet_verbose(v)
     return p
+
+
+#: Baked maps: below 8 pixels nothing is legible; above 16384 one float EXR is over 10 GB.
+RESOLUTION_RANGE = (8, 16384)
+#: Preview cells: below 32 pixels a face is a blot; above 4096 a 50-expression sheet is gigapixels.
+PREVIEW_SIZE_RANGE = (32, 4096)
+
+
+def _ranged_int(lo: int, hi: int):
+    def convert(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a whole number from {lo} to {hi}, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be a whole number from {lo} to {hi}, got {value}")
+        return value
+
+    return convert
+
+
+def _checked(py_type, name, spec):
+    """argparse type: parse, then the option's own check (a bad value is bad usage: exit 2)."""
+
+    def convert(text: str):
+        try:
+            value = py_type(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a {'whole number' if py_type is int else 'number'}, got {text!r}") from None
+        bad = check_value(name, spec, value)
+        if bad:
+            raise argparse.ArgumentTypeError(bad)
+        return value
+
+    convert.__name__ = py_type.__name__
+    return convert
+
+
+def add_option_flags(parser) -> None:
+    """One flag per option of the table in ``blendsynth.options``."""
+    for _, name, default, spec in specs():
+        if not spec.flag:
+            continue
+        shown = shown_default(default, spec).strip("`")
+        kw = dict(dest=name, default=default, help=f"{spec.help} (default {shown})")
+        if isinstance(default, bool):
+            kw["action"] = "store_true"
+        elif spec.list_of:
+            kw.update(nargs="+", metavar=spec.metavar)
+        elif spec.choices:
+            kw.update(choices=spec.choices, metavar=spec.metavar)
+        else:
+            kw.update(type=_checked(type(default), name, spec) if default is not None else str, metavar=spec.metavar)
+        parser.add_argument(spec.flag, *spec.aliases, **kw)
+
+
+def options_from_args(args) -> tuple[SynthOptions, JobOptions]:
+    """The two option sets of a parsed ``synth`` command line."""
+    return tuple(cls(**{name: getattr(args, name) for c, name, _, spec in specs(cls) if spec.flag}) for cls in (SynthOptions, JobOptions))
 
 
 def _quiet_verbose(parser) -> None:
@@ -139,22 +184,23 @@ def _write_json_atomically(path: str, data: dict) -> None:
             os.unlink(tmp)
 
 
+def _notes_and_warnings(report: dict) -> None:
+    for n in report.get("notes", []):
+        sys.stderr.write(f"{PROG}: note: {n}\n")
+    for w in report["warnings"]:
+        sys.stderr.write(f"{PROG}: warning: {w}\n")
+
+
 def _cmd_synth(args) -> int:
     from .pipeline import SynthRequest, synth_stages
 
     if args.report and not os.access(os.path.dirname(os.path.abspath(args.report)), os.W_OK):
         raise BlendsynthError(f"{args.report}: its folder does not exist or is not writable")
-    options = SynthOptions(
-        set_size=args.set_size, alpha=args.alpha, samples=args.samples, descriptor=args.descriptor,
-        align=args.align, fidelity=args.fidelity, transfer=args.transfer, screen=args.screen,
-        confidence=args.confidence,
-    )
+    options, job = options_from_args(args)
     req = SynthRequest(
-        target=args.target, training=args.training, output=args.output, options=options,
-        expressions=args.expressions, time=args.time, convert_units=args.convert_units,
-        name=args.name, strict=args.strict, overlay=args.overlay, save_recipe=args.save_recipe,
-        bake=args.bake, bake_resolution=args.resolution, preview=args.preview,
-        region_mask=args.region_mask, region_character=args.region_character, report=args.report,
+        target=args.target, training=args.training, output=args.output, options=options, job=job,
+        time=args.time, name=args.name, strict=args.strict, overlay=args.overlay, save_recipe=args.save_recipe,
+        bake=args.bake, bake_resolution=args.resolution, preview=args.preview, report=args.report,
     )
     report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))
     if args.report:
@@ -164,8 +210,7 @@ def _cmd_synth(args) -> int:
             os.unlink(args.output)  # all or nothing
             raise BlendsynthError(f"{args.report}: cannot write the report ({e.strerror}); nothing written") from None
     if not args.quiet:
-        for w in report["warnings"]:
-            sys.stderr.write(f"{PROG}: warning: {w}\n")
+        _notes_and_warnings(report)
         s = report["solver"]
         sys.stderr.write(
             f"{PROG}: wrote {args.output}: {len(report['characters'])} characters, {report['points']} points, "
@@ -186,8 +231,7 @@ def _cmd_convert(args) -> int:
         _write_json_atomically(args.report, {"reports": result.reports, "failures": result.failures})
     for rep in result.reports:
         if not args.quiet:
-            for w in rep["warnings"]:
-                sys.stderr.write(f"{PROG}: warning: {w}\n")
+            _notes_and_warnings(rep)
             sys.stderr.write(f"{PROG}: {rep['inputs']['target']}: wrote {rep['output']}\n")
     for f in result.failures:
         sys.stderr.write(f"{PROG}: error: {f}\n")
@@ -217,8 +261,6 @@ def _cmd_validate(args) -> int:
 def _cmd_bake(args) -> int:
     from .stage.pictures import bake_stage
 
-    if args.resolution < 8 or args.resolution > 16384:
-        raise BlendsynthError(f"--resolution must be between 8 and 16384, got {args.resolution}")
     files = bake_stage(args.stage, args.out, args.resolution)
     if not args.quiet:
         for f in files:
@@ -229,8 +271,6 @@ def _cmd_bake(args) -> int:
 def _cmd_preview(args) -> int:
     from .stage.pictures import preview_stage
 
-    if args.size < 32 or args.size > 4096:
-        raise BlendsynthError(f"--size must be between 32 and 4096, got {args.size}")
     files, notes = preview_stage(args.stage, args.out, args.size, compare=not args.no_compare)
     if not args.quiet:
         for n in notes:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -167,9 +168,10 @@ def compose(
     topo = characters.topology
     target = check_points(target, topo.n_points, "target")
     k = characters.n_characters
-    if options.set_size > k:
-        raise InputError(f"set_size (n_k) is {options.set_size} but there are only {k} training characters")
     report = SolverReport(n_vertices=topo.n_points, n_components=topo.n_components)
+    if options.set_size > k:
+        report.notes.append(f"set size {options.set_size} is more than the {k} training characters: every set holds all {k}")
+        options = replace(options, set_size=k)
 
     if options.align:
         neutrals, rots, trans = align_characters(characters, target)

@@ -132,6 +132,7 @@ class SolverReport:
     energies: list[float] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # worth knowing, never a failure
 
     def to_dict(self) -> dict:
         return {
@@ -146,6 +147,7 @@ class SolverReport:
             "energies": [float(e) for e in self.energies],
             "timings": {k: float(v) for k, v in self.timings.items()},
             "warnings": list(self.warnings),
+            "notes": list(self.notes),
         }
 
 

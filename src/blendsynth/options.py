@@ -1,65 +1,257 @@
-"""The one set of options shared by the Python API, the command line and (later) the recipe schema."""
+"""Every option of blendsynth, declared once.
+
+Each option is one field with an :class:`OptionSpec` in its metadata: its
+default, its check, its command-line flag and help, its recipe attribute on
+the stage and its USD type. From this one table come
+
+- the ``synth`` command-line flags and their help (``add_option_flags``),
+- the recipe attributes that ``convert`` reads and ``--save-recipe`` writes
+  (``recipe_attribute``),
+- the option properties of ``schemas/schema.usda`` (``schema_properties``,
+  written by ``schemas/generate.py``),
+- the option table of the README (``readme_table``; a test compares them).
+
+:class:`SynthOptions` are the numerics' options (the Python API takes them);
+:class:`JobOptions` are what a job reads (which expressions, units, region
+masks): both are recipe properties and ``synth`` flags.
+"""
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+import math
+from collections.abc import Callable, Iterator
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from typing import Any
 
 from .errors import InputError
 from .geometry.descriptors import DESCRIPTORS
 
 TRANSFER_MODES = ("screened", "direct", "edges")
+RECIPE_PREFIX = "blendsynth:recipe:"
+
+
+@dataclass(frozen=True)
+class OptionSpec:
+    """How one option is offered: flag, help, recipe attribute, USD type and its check."""
+
+    flag: str | None  # command-line flag; None = Python API only
+    help: str  # one sentence; the README and the schema's doc use it too
+    recipe: str | None = None  # attribute name after blendsynth:recipe:; None = not on recipes
+    usd_type: str | None = None  # the schema's type; None = from the Python type of the default
+    metavar: str | None = None
+    choices: tuple[str, ...] | None = None
+    aliases: tuple[str, ...] = ()
+    check: Callable[[Any], str | None] | None = None  # returns what is wrong, or None
+    list_of: type | None = None  # a list-valued option (nargs="+")
+    shown_default: str | None = None  # the README's default column when not the value itself
+
+
+def option(default, **spec) -> Any:
+    return field(default=default, metadata={"spec": OptionSpec(**spec)})
+
+
+def _at_least(lo, integer=False):
+    def check(v):
+        if integer and (isinstance(v, bool) or not isinstance(v, int)):
+            return f"must be a whole number >= {lo}, got {v!r}"
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < lo:
+            return f"must be a number >= {lo:g}, got {v!r}"
+        return None
+
+    return check
+
+
+def _positive(v):
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0:
+        return f"must be a number > 0, got {v!r}"
+    return None
+
+
+def _confidence(v):
+    bad = _at_least(0)(v)
+    if bad or (v != 0 and v < 1):
+        return f"must be 0 (off) or a number >= 1, got {v!r}"
+    return None
+
+
+def _in_unit_interval_open_right(v):
+    if not isinstance(v, (int, float)) or not (0 <= v < 1):
+        return f"must be in [0, 1), got {v!r}"
+    return None
 
 
 @dataclass(frozen=True)
 class SynthOptions:
-    """How a character is composed and synthesized.
+    """How a character is composed and synthesized (see each field's spec for its meaning)."""
 
-    set_size : n_k, characters per candidate set (1 <= n_k <= number of characters)
-    alpha : weight of the Hamming smoothness between neighbouring samples,
-        dimensionless (costs are normalised by the target's own detail energy)
-    samples : size of the resampled graph the MRF is solved on (all vertices
-        when the mesh is smaller)
-    descriptor : local shape descriptor matched per vertex, one of ``DESCRIPTORS``
-        (``uniform``/``cotangent`` are the paper's Laplacian coordinates)
-    align : rigidly pre-align each training character to the target
-    fidelity : lambda, pull of the synthesized neutral toward the sculpt (0 = the paper)
-    transfer : how expressions are synthesized: ``screened`` (edge integration
-        pulled toward the direct blend with weight ``screen``), ``direct``
-        (blend of offsets) or ``edges`` (the paper's pure edge integration)
-    screen : mu of the screened transfer, relative to the graph Laplacian
-    confidence : tau; samples whose best fit is worse than tau times the median
-        sample's take their weights from better-fitting neighbours along the
-        surface (0 = every sample keeps its own fit, as in the paper)
-    bp_iterations, bp_damping : belief propagation limits
-    """
-
-    set_size: int = 3
-    alpha: float = 0.002
-    samples: int = 2000
-    descriptor: str = "edges"
-    align: bool = False
-    fidelity: float = 0.0
-    transfer: str = "screened"
-    screen: float = 0.1
-    confidence: float = 2.0
-    bp_iterations: int = 60
-    bp_damping: float = 0.3
+    set_size: int = option(
+        3, flag="--set-size", recipe="setSize", metavar="N_K", check=_at_least(1, integer=True),
+        help="characters per candidate set, n_k (more than there are characters: all of them, with a note)",
+    )
+    alpha: float = option(
+        0.002, flag="--alpha", recipe="alpha", metavar="A", check=_at_least(0),
+        help="smoothness: cost of neighbouring samples using different characters (dimensionless: "
+        "costs are relative to the sculpt's own detail, so scaling every input changes nothing)",
+    )
+    samples: int = option(
+        2000, flag="--samples", recipe="samples", metavar="S", check=_at_least(1, integer=True),
+        help="size of the resampled graph the labelling is solved on (all vertices if the mesh is smaller)",
+    )
+    descriptor: str = option(
+        "edges", flag="--descriptor", aliases=("--laplacian",), recipe="descriptor", metavar="K", choices=DESCRIPTORS,
+        help="local shape matched per vertex: uniform or cotangent (the paper's Laplacian coordinates), "
+        "edges (1-ring edge vectors), edges+uniform, edges+cotangent",
+    )
+    align: bool = option(
+        False, flag="--align", recipe="align",
+        help="rigidly pre-align each character to the sculpt (only for characters authored in other "
+        "orientations: it rotates their expression deltas too)",
+    )
+    fidelity: float = option(
+        0.0, flag="--fidelity", recipe="fidelity", metavar="L", check=_at_least(0),
+        help="pull of the synthesized neutral toward the sculpt (0 = the paper)",
+    )
+    transfer: str = option(
+        "screened", flag="--transfer", recipe="transfer", metavar="M", choices=TRANSFER_MODES,
+        help="expressions: screened (edge integration pulled toward the direct blend), direct (blend of "
+        "offsets), edges (the paper's pure edge integration)",
+    )
+    screen: float = option(
+        0.1, flag="--screen", recipe="screen", metavar="MU", check=_positive,
+        help="weight of the direct blend in the screened transfer",
+    )
+    confidence: float = option(
+        2.0, flag="--confidence", recipe="confidence", metavar="TAU", check=_confidence,
+        help="samples fitting worse than TAU x the median take their weights from better-fitting "
+        "neighbours (seams between characters); 0 = off, as the paper",
+    )
+    bp_iterations: int = option(60, flag=None, check=_at_least(0, integer=True), help="belief propagation: most iterations")
+    bp_damping: float = option(0.3, flag=None, check=_in_unit_interval_open_right, help="belief propagation: message damping")
 
     def __post_init__(self):
-        def need(ok: bool, what: str):
-            if not ok:
-                raise InputError(what)
-
-        need(isinstance(self.set_size, int) and self.set_size >= 1, f"set_size must be an integer >= 1, got {self.set_size!r}")
-        need(self.alpha >= 0, f"alpha must be >= 0, got {self.alpha}")
-        need(isinstance(self.samples, int) and self.samples >= 1, f"samples must be an integer >= 1, got {self.samples!r}")
-        need(self.descriptor in DESCRIPTORS, f"descriptor must be one of {', '.join(DESCRIPTORS)}; got {self.descriptor!r}")
-        need(self.fidelity >= 0, f"fidelity must be >= 0, got {self.fidelity}")
-        need(self.transfer in TRANSFER_MODES, f"transfer must be one of {', '.join(TRANSFER_MODES)}; got {self.transfer!r}")
-        need(self.screen > 0, f"screen must be > 0, got {self.screen}")
-        need(self.confidence == 0 or self.confidence >= 1, f"confidence must be 0 (off) or >= 1, got {self.confidence}")
-        need(isinstance(self.bp_iterations, int) and self.bp_iterations >= 0, f"bp_iterations must be an integer >= 0, got {self.bp_iterations!r}")
-        need(0 <= self.bp_damping < 1, f"bp_damping must be in [0, 1), got {self.bp_damping}")
+        check_values(self)
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def _expressions_check(v):
+    if v is None:
+        return None
+    if not isinstance(v, (list, tuple)) or not all(isinstance(e, str) and e for e in v):
+        return f"must be a list of expression names, got {v!r}"
+    return None
+
+
+@dataclass(frozen=True)
+class JobOptions:
+    """What a job reads besides the numerics' options: expressions, units, region masks."""
+
+    expressions: tuple[str, ...] | None = option(
+        None, flag="--expressions", recipe="expressions", usd_type="string[]", metavar="NAME", list_of=str,
+        check=_expressions_check, shown_default="all",
+        help="synthesize only these expressions (default: all that any character has)",
+    )
+    convert_units: bool = option(
+        False, flag="--convert-units", recipe="convertUnits",
+        help="convert characters in another metersPerUnit / upAxis to the sculpt's instead of refusing them",
+    )
+    region_mask: str | None = option(
+        None, flag="--region-mask", recipe="regionMask", usd_type="asset", metavar="IMAGE", shown_default="none",
+        help="constrain which characters may be used where, painted in UV space (see Pictures)",
+    )
+    region_character: str | None = option(
+        None, flag="--region-character", recipe="regionCharacter", usd_type="string", metavar="NAME", shown_default="none",
+        help="with a greyscale --region-mask: the character its white regions must come from",
+    )
+
+    def __post_init__(self):
+        check_values(self)
+
+
+OPTION_CLASSES = (SynthOptions, JobOptions)
+
+
+def specs(cls=None) -> Iterator[tuple[Any, str, Any, OptionSpec]]:
+    """(class, field name, default, spec) of every option, in declaration order."""
+    for c in (cls,) if cls else OPTION_CLASSES:
+        for f in fields(c):
+            yield c, f.name, (None if f.default is MISSING else f.default), f.metadata["spec"]
+
+
+def check_value(name: str, spec: OptionSpec, value) -> str | None:
+    """What is wrong with ``value`` for this option, or None."""
+    if spec.choices is not None and value not in spec.choices:
+        return f"must be one of {', '.join(spec.choices)}; got {value!r}"
+    return spec.check(value) if spec.check else None
+
+
+def check_values(obj) -> None:
+    for _, name, _, spec in specs(type(obj)):
+        bad = check_value(name, spec, getattr(obj, name))
+        if bad:
+            raise InputError(f"{name} {bad}")
+
+
+def recipe_attribute(spec: OptionSpec) -> str | None:
+    return RECIPE_PREFIX + spec.recipe if spec.recipe else None
+
+
+def usd_type(default, spec: OptionSpec) -> str:
+    """The schema type: double for floats, so values round-trip exactly."""
+    if spec.usd_type:
+        return spec.usd_type
+    return {bool: "bool", int: "int", float: "double", str: "token"}[type(default)]
+
+
+def shown_default(default, spec: OptionSpec) -> str:
+    if spec.shown_default is not None:
+        return spec.shown_default
+    if isinstance(default, bool):
+        return "off" if not default else "on"
+    if isinstance(default, str):
+        return f"`{default}`"
+    return f"{default:g}" if isinstance(default, float) else str(default)
+
+
+def readme_table() -> str:
+    """The README's option table (rows for every option offered on the command line)."""
+    rows = ["| option | default | recipe attribute | meaning |", "| --- | --- | --- | --- |"]
+    for _, name, default, spec in specs():
+        if not spec.flag:
+            continue
+        flag = ", ".join(f"`{f}`" for f in (spec.flag, *spec.aliases))
+        if spec.metavar and not isinstance(default, bool):
+            flag = ", ".join(f"`{f} {spec.metavar}{' ...' if spec.list_of else ''}`" for f in (spec.flag, *spec.aliases))
+        attr = f"`{recipe_attribute(spec)}`" if spec.recipe else "-"
+        rows.append(f"| {flag} | {shown_default(default, spec)} | {attr} | {spec.help} |")
+    return "\n".join(rows) + "\n"
+
+
+def _usda_value(default, kind: str) -> str | None:
+    if default is None:
+        return None
+    if kind == "bool":
+        return "true" if default else "false"
+    if kind in ("token", "string"):
+        return f'"{default}"'
+    return repr(default)
+
+
+def schema_properties(indent: str = "    ") -> str:
+    """The recipe option properties of schema.usda, in declaration order."""
+    out = []
+    for _, name, default, spec in specs():
+        if not spec.recipe:
+            continue
+        kind = usd_type(default, spec)
+        value = _usda_value(default, kind)
+        head = f"{indent}uniform {kind} {recipe_attribute(spec)}" + (f" = {value}" if value is not None else "") + " ("
+        lines = [head]
+        if spec.choices:
+            lines.append(f"{indent}    allowedTokens = [{', '.join(repr(c).replace(chr(39), chr(34)) for c in spec.choices)}]")
+        doc = spec.help[0].upper() + spec.help[1:] + "."
+        lines.append(f'{indent}    doc = """{doc}"""')
+        lines.append(f"{indent})")
+        out.append("\n".join(lines))
+    return "\n".join(out) + "\n"

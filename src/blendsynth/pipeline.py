@@ -16,12 +16,12 @@ from dataclasses import dataclass, field
 from .version import __version__
 from .compose import compose
 from .errors import BlendsynthError
-from .options import SynthOptions
+from .options import JobOptions, SynthOptions
 from .images.maps import allowances_from_mask
 from .stage.load import Inputs, load_inputs
 from .stage.pictures import bake_stage, preview_stage, uv_layout
 from .stage.recipe import recipe_inputs, write_recipe
-from .stage.write import AssetWriter, check_output_path, input_layer_paths, write_overlay
+from .stage.write import AssetWriter, check_output_folder, check_output_path, input_layer_paths, write_overlay
 from .synthesize import Synthesizer
 
 Progress = Callable[[str, float], None]
@@ -39,9 +39,8 @@ class SynthRequest:
     training: Sequence[str]
     output: str
     options: SynthOptions = field(default_factory=SynthOptions)
-    expressions: Sequence[str] | None = None
+    job: JobOptions = field(default_factory=JobOptions)  # expressions, units, region masks
     time: float | None = None
-    convert_units: bool = False
     name: str | None = None
     strict: bool = False
     overlay: str | None = None
@@ -50,8 +49,6 @@ class SynthRequest:
     bake_resolution: int = 1024
     preview: str | None = None  # folder for preview sheets
     preview_size: int = 256
-    region_mask: str | None = None
-    region_character: str | None = None
     report: str | None = None  # checked here (distinct from every other file); written by the caller
 
 
@@ -98,7 +95,7 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     """Run one job from stage arguments; returns the report (see README, "--report")."""
     t = time.perf_counter()
     progress("read", 0.0)
-    inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.convert_units, expressions=req.expressions)
+    inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.job.convert_units, expressions=req.job.expressions)
     return synth_inputs(inputs, req, progress, read_seconds=time.perf_counter() - t)
 
 
@@ -126,15 +123,15 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
     if req.report and os.path.realpath(req.report) in protected:
         raise BlendsynthError(f"{req.report}: the --report file would overwrite an input stage; choose another --report")
     for folder, flag in ((req.bake, "--bake"), (req.preview, "--preview")):
-        if folder and (not os.path.isdir(folder) or not os.access(folder, os.W_OK)):
-            raise BlendsynthError(f"{folder}: the {flag} folder does not exist or is not writable")
+        if folder:
+            check_output_folder(folder, flag, protected)
     if req.bake:  # fail before any work when a mesh has no UVs
         for ms in inputs.training[0].meshes:
             uv_layout(inputs.training[0].stage.GetPrimAtPath(ms.prim_path), ms.topology, inputs.training[0].where(ms.prim_path))
     warnings = list(inputs.warnings)
     allowed = None
-    if req.region_mask:
-        allowed = allowances_from_mask(req.region_mask, list(inputs.characters.names), _vertex_uv(inputs), req.region_character)
+    if req.job.region_mask:
+        allowed = allowances_from_mask(req.job.region_mask, list(inputs.characters.names), _vertex_uv(inputs), req.job.region_character)
 
     progress("compose", 0.0)
     comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=allowed)
@@ -171,6 +168,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         "parameters": req.options.to_dict(),
         "solver": comp.report.to_dict(),
         "warnings": warnings,
+        "notes": list(inputs.notes) + list(comp.report.notes),
         "output": req.output,
     }
     if req.strict and warnings:
@@ -185,11 +183,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
             write_overlay(req.overlay, inputs, comp, provenance)
             written.append(req.overlay)
         if req.save_recipe:
-            write_recipe(
-                req.save_recipe, req.target, list(req.training), req.output, req.options,
-                expressions=req.expressions, convert_units=req.convert_units,
-                region_mask=req.region_mask, region_character=req.region_character,
-            )
+            write_recipe(req.save_recipe, inputs, req.output, req.options, req.job)
             written.append(req.save_recipe)
         if req.bake:
             progress("bake", 0.0)
@@ -286,6 +280,5 @@ def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str |
 def recipe_request(recipe, inputs: Inputs, output: str, strict: bool = False, overlay: str | None = None) -> SynthRequest:
     return SynthRequest(
         target=inputs.target.ref.text, training=[c.ref.text for c in inputs.training], output=output,
-        options=recipe.options, expressions=recipe.expressions, convert_units=recipe.convert_units,
-        strict=strict, overlay=overlay, region_mask=recipe.region_mask, region_character=recipe.region_character,
+        options=recipe.options, job=recipe.job, strict=strict, overlay=overlay,
     )

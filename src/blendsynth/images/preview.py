@@ -95,8 +95,10 @@ def legend(names: list[str], size: int) -> np.ndarray:
 def colour_bar(size: int, width: int = 28) -> np.ndarray:
     img = np.ones((size, size, 4))
     img[..., :3] = SHEET_BACKGROUND
-    t = np.linspace(1, 0, size - 40)
-    img[20 : size - 20, 20 : 20 + width, :3] = heat(t, 1.0)[:, None, :]
+    margin = max(2, min(20, size // 8))  # small cells (the 32-pixel minimum) keep a bar
+    width = min(width, size - 2 * margin)
+    t = np.linspace(1, 0, size - 2 * margin)
+    img[margin : size - margin, margin : margin + width, :3] = heat(t, 1.0)[:, None, :]
     return img
 
 

@@ -8,6 +8,8 @@ Broken assets raise the same one-line StageError the other commands give.
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import numpy as np
 from pxr import Usd, UsdGeom, UsdSkel
 
@@ -105,7 +107,7 @@ def inspect_stage(arg: str) -> dict:
             try:
                 r = read_recipe(stage, prim, ref.file)
                 entry.update(parameters=r.options.to_dict(), training=r.training, output=r.output,
-                             expressions=r.expressions, convert_units=r.convert_units)
+                             **{k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(r.job).items()})
                 chars = [describe_character(c) for c in recipe_characters(stage, ref.file, r)[1]]
                 entry["characters"] = chars
                 union = list(dict.fromkeys(e["name"] for c in chars for e in c["expressions"]))

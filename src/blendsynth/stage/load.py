@@ -10,11 +10,13 @@ all characters at a time.
 
 from __future__ import annotations
 
+import os
+from collections import Counter
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Usd
+from pxr import Tf, Usd
 
 from ..errors import InputError, StageError
 from ..geometry.topology import Topology, first_topology_difference
@@ -35,6 +37,7 @@ class Inputs:
     plan: dict[str, dict[str, dict[str, ShapeSource]]]  # expression -> character -> mesh -> source
     inbetween_weights: dict[str, dict[str, float]]  # expression -> inbetween -> weight
     warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)  # worth knowing, never a failure (not --strict's business)
 
     @property
     def expression_names(self) -> list[str]:
@@ -73,6 +76,41 @@ class Inputs:
             yield Expression(name, offsets, inbetweens)
 
 
+def assign_names(chars: list[CharacterSource]) -> list[str]:
+    """Give every training character a unique name, in place; returns notes on the renames.
+
+    A character is named NAME when given as ``NAME=file.usd``, else after its
+    root prim. Where root prims share a name (Blender exports every file
+    under ``/root``; published heads sit at ``/Head``), each of those takes
+    its file's stem, and a counter where stems collide too.
+    """
+    explicit = [c for c in chars if c.ref.name]
+    seen: dict[str, CharacterSource] = {}
+    for c in explicit:
+        if c.name in seen:
+            raise InputError(f"two training characters are given the name {c.name!r} ({seen[c.name].ref.text} and {c.ref.text}); name each once")
+        seen[c.name] = c
+    implicit = [c for c in chars if not c.ref.name]
+    counts = Counter(c.name for c in implicit)
+    notes = []
+    for c in implicit:
+        if counts[c.name] > 1 or c.name in seen:
+            stem = Tf.MakeValidIdentifier(os.path.splitext(os.path.basename(c.ref.file))[0])
+            if stem != c.name:
+                notes.append(f"{c.where()}: named {stem!r} after its file (root prims share the name {c.name!r})")
+            c.name = stem
+    used: set[str] = set()
+    for c in [*explicit, *implicit]:
+        base, i = c.name, 2
+        while c.name in used:
+            c.name = f"{base}_{i}"
+            i += 1
+        if c.name != base:
+            notes.append(f"{c.where()}: named {c.name!r} ({base!r} is taken)")
+        used.add(c.name)
+    return notes
+
+
 def concatenate_meshes(meshes) -> tuple[Topology, np.ndarray]:
     """One topology for several meshes (in order), and (M + 1,) the point offset of each."""
     starts = np.concatenate([[0], np.cumsum([m.topology.n_points for m in meshes])]).astype(np.int64)
@@ -106,14 +144,7 @@ def assemble_inputs(
     expressions: Sequence[str] | None = None,
 ) -> Inputs:
     """Check a target and characters already found (on their own or a shared stage) and assemble them."""
-    seen: dict[str, CharacterSource] = {}
-    for c in chars:
-        if c.name in seen:
-            raise StageError(
-                f"two training characters are named {c.name!r} ({seen[c.name].where()} and {c.where()}); "
-                "character names are their root prim names and must be unique: rename one"
-            )
-        seen[c.name] = c
+    notes = assign_names(chars)
     for src in [tgt, *chars]:
         src.set_conversion(tgt, convert_units)
         src.find_meshes()
@@ -162,4 +193,4 @@ def assemble_inputs(
                 f"no training character has expression {unknown[0]!r}; they have: {', '.join(plan) or 'none'}"
             )
         plan = {e: plan[e] for e in expressions}
-    return Inputs(tgt, chars, paths, starts, characters, target_points, plan, weights, warnings)
+    return Inputs(tgt, chars, paths, starts, characters, target_points, plan, weights, warnings, notes)

@@ -40,18 +40,27 @@ UNIT_RTOL = 1e-9
 
 @dataclass(frozen=True)
 class StageRef:
-    """A stage argument as the user wrote it: ``file`` plus an optional prim path."""
+    """A stage argument as the user wrote it: ``[NAME=]file`` plus an optional prim path."""
 
     text: str
     file: str
     prim: str | None
+    name: str | None = None  # the character's name, when given as NAME=file
 
     @classmethod
     def parse(cls, text: str) -> "StageRef":
-        cut = text.find(":/")
-        if cut > 0 and not os.path.exists(text):
-            return cls(text, text[:cut], text[cut + 1 :])
-        return cls(text, text, None)
+        name = None
+        eq = text.find("=")
+        if eq > 0 and not os.path.exists(text) and "/" not in text[:eq] and os.sep not in text[:eq]:
+            name, rest = text[:eq], text[eq + 1 :]
+            if not Tf.IsValidIdentifier(name):
+                raise StageError(f"{text}: {name!r} is not a valid character name (letters, digits and _, not starting with a digit)")
+        else:
+            rest = text
+        cut = rest.find(":/")
+        if cut > 0 and not os.path.exists(rest):
+            return cls(text, rest[:cut], rest[cut + 1 :], name)
+        return cls(text, rest, None, name)
 
 
 def time_code(frame: float | None) -> Usd.TimeCode:
@@ -174,7 +183,7 @@ class CharacterSource:
                     f"{ref.file}: the stage has no defaultPrim; set one or name the character as {ref.file}:/Path/To/Character"
                 )
         self.root = root
-        self.name = root.GetName()
+        self.name = ref.name or root.GetName()
         with quiet_native_stderr():  # composition queries re-report broken arcs
             self.meters_per_unit, self.up_axis = _units(self.stage, root)
         self.meshes: list[MeshSource] = []

@@ -2,29 +2,32 @@
 
 A recipe stage written by ``--save-recipe`` looks like::
 
-    def Xform "Sculpt" (references = @sculpt.usdc@</Sculpt>, apiSchemas = ["BlendsynthRecipeAPI"])
+    def "Sculpt" (references = @./sculpt.usdc@</Sculpt>, apiSchemas = ["BlendsynthRecipeAPI"])
         rel blendsynth:recipe:training = [</Training/Ada>, </Training/Bram>, ...]
-        uniform asset blendsynth:recipe:output = @out/New.usdc@
-        (and every option that differs from... all options, explicitly)
+        uniform asset blendsynth:recipe:output = @./out/New.usdc@
+        (every option of the table in blendsynth.options, explicitly)
     def Scope "Training" (invisible)
-        def Xform "Ada" (references = @Ada.usdc@</Ada>)
+        def "Ada" (references = @./Ada.usdc@</Ada>)
         ...
 
-Asset paths are written relative to the recipe's folder, so a recipe moves
-with its assets.
+The sculpt and training prims are typeless ``def``s, so the referenced
+prims' own types (SkelRoot, Mesh) compose through. Asset paths are written
+relative to the recipe's folder, so a recipe moves with its assets. The
+training prims are named after the characters' names (``load.assign_names``),
+which are what the result's weight primvars show.
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 from pxr import Sdf, Usd, UsdGeom, Vt
 
 from ..errors import StageError
-from ..options import SynthOptions
+from ..options import JobOptions, SynthOptions, check_value, recipe_attribute, specs, usd_type
 from . import tokens
-from .read import CharacterSource, StageRef, open_stage, time_code
+from .read import CharacterSource, StageRef, time_code
 from .write import save_atomically
 
 
@@ -36,11 +39,8 @@ class Recipe:
     prim_path: str
     training: list[str]  # prim paths on the same stage
     options: SynthOptions
-    expressions: list[str] | None
-    convert_units: bool
+    job: JobOptions
     output: str | None  # absolute path, or None when unauthored
-    region_mask: str | None = None  # absolute path
-    region_character: str | None = None
 
 
 def find_recipes(stage: Usd.Stage) -> list[Usd.Prim]:
@@ -67,18 +67,44 @@ def recipe_output(prim: Usd.Prim, name: str = tokens.RECIPE_OUTPUT) -> str | Non
     return _authored_asset_path(attr) if attr else None
 
 
+def _option_value(prim: Usd.Prim, default, spec):
+    """The authored value of one option attribute in the option's Python type, or None."""
+    attr = prim.GetAttribute(recipe_attribute(spec))
+    if not attr or not attr.HasAuthoredValue():
+        return None
+    kind = usd_type(default, spec)
+    if kind == "asset":
+        return _authored_asset_path(attr)
+    value = attr.Get()
+    if kind == "string[]":
+        return tuple(value) or None
+    if kind == "string":
+        return value or None
+    return type(default)(value) if default is not None else value
+
+
+def read_options(prim: Usd.Prim, where: str) -> tuple[SynthOptions, JobOptions]:
+    """Both option sets of a recipe prim (unauthored = the default); bad values name the attribute."""
+    built = []
+    for cls in (SynthOptions, JobOptions):
+        values = {}
+        for _, name, default, spec in specs(cls):
+            if not spec.recipe:
+                continue
+            value = _option_value(prim, default, spec)
+            if value is None:
+                continue
+            bad = check_value(name, spec, value)
+            if bad:
+                raise StageError(f"{where}: {recipe_attribute(spec)} {bad}")
+            values[name] = value
+        built.append(cls(**values))
+    return built[0], built[1]
+
+
 def read_recipe(stage: Usd.Stage, prim: Usd.Prim, file: str) -> Recipe:
     where = f"{file}:{prim.GetPath()}"
-    values = {}
-    for name, attr_name in tokens.RECIPE_OPTIONS.items():
-        attr = prim.GetAttribute(attr_name)
-        value = attr.Get() if attr else None
-        if value is not None:
-            values[name] = value
-    try:
-        options = SynthOptions(**{k: (type(getattr(SynthOptions(), k))(v)) for k, v in values.items()})
-    except Exception as e:
-        raise StageError(f"{where}: {e}") from None
+    options, job = read_options(prim, where)
     rel = prim.GetRelationship(tokens.RECIPE_TRAINING)
     targets = [str(t) for t in rel.GetForwardedTargets()] if rel else []
     if len(targets) < 2:
@@ -87,15 +113,7 @@ def read_recipe(stage: Usd.Stage, prim: Usd.Prim, file: str) -> Recipe:
         p = stage.GetPrimAtPath(t)
         if not p or not p.IsValid():
             raise StageError(f"{where}: training character {t} does not exist on the stage (check the relationship and the references)")
-    ex_attr = prim.GetAttribute(tokens.RECIPE_EXPRESSIONS)
-    expressions = list(ex_attr.Get()) if ex_attr and ex_attr.Get() else None
-    cu = prim.GetAttribute(tokens.RECIPE_CONVERT_UNITS)
-    output = recipe_output(prim)
-    mask = recipe_output(prim, tokens.RECIPE_REGION_MASK)
-    rc = prim.GetAttribute(tokens.RECIPE_REGION_CHARACTER)
-    region_character = (rc.Get() or None) if rc else None
-    return Recipe(where, str(prim.GetPath()), targets, options, expressions, bool(cu.Get()) if cu else False, output,
-                  mask, region_character)
+    return Recipe(where, str(prim.GetPath()), targets, options, job, recipe_output(prim))
 
 
 def recipe_characters(stage: Usd.Stage, file: str, recipe: Recipe, time_code=None):
@@ -112,7 +130,7 @@ def recipe_inputs(stage: Usd.Stage, prim: Usd.Prim, file: str, frame: float | No
 
     recipe = read_recipe(stage, prim, file)
     tgt, chars = recipe_characters(stage, file, recipe, time_code(frame))
-    return recipe, assemble_inputs(tgt, chars, convert_units=recipe.convert_units, expressions=recipe.expressions)
+    return recipe, assemble_inputs(tgt, chars, convert_units=recipe.job.convert_units, expressions=recipe.job.expressions)
 
 
 def _relative(path: str, folder: str) -> str:
@@ -120,56 +138,60 @@ def _relative(path: str, folder: str) -> str:
     return rel if rel.startswith("..") else f"./{rel}"
 
 
-def write_recipe(
-    path: str,
-    target: str,
-    training: list[str],
-    output: str,
-    options: SynthOptions,
-    expressions=None,
-    convert_units: bool = False,
-    region_mask: str | None = None,
-    region_character: str | None = None,
-) -> None:
-    """Write the recipe stage equivalent to a ``synth`` command line (atomically)."""
+def _referencing_prim(layer: Sdf.Layer, path: str, asset: str, prim_path: str, type_name: str = "") -> Sdf.PrimSpec:
+    spec = Sdf.CreatePrimInLayer(layer, path)
+    spec.specifier = Sdf.SpecifierDef
+    if type_name:
+        spec.typeName = type_name
+    spec.referenceList.Prepend(Sdf.Reference(asset, prim_path))
+    return spec
+
+
+def _set(prim: Sdf.PrimSpec, name: str, kind: str, value) -> None:
+    type_name = Sdf.ValueTypeNames.Find(kind)
+    attr = Sdf.AttributeSpec(prim, name, type_name, Sdf.VariabilityUniform)
+    attr.default = value
+
+
+def _usd_value(kind: str, value, folder: str):
+    if kind == "asset":
+        return Sdf.AssetPath(_relative(value, folder))
+    if kind == "string[]":
+        return Vt.StringArray(list(value))
+    return value
+
+
+def write_recipe(path: str, inputs, output: str, options: SynthOptions, job: JobOptions) -> None:
+    """Write the recipe stage equivalent to a ``synth`` command line (atomically).
+
+    inputs : the ``load.Inputs`` of that command line (their files, prims and character names)
+
+    Authored with Sdf alone: nothing composes (or warns about relative paths)
+    while it is written.
+    """
     folder = os.path.dirname(os.path.abspath(path))
-    tref = StageRef.parse(target)
-    tstage = open_stage(tref.file)
-    stage = Usd.Stage.CreateInMemory()
-    UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(tstage))
-    UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.GetStageMetersPerUnit(tstage))
-    root = UsdGeom.Xform.Define(stage, f"/{tokens.RECIPE_TARGET_PRIM}").GetPrim()
-    src_prim = tref.prim or (tstage.GetDefaultPrim().GetPath().pathString if tstage.GetDefaultPrim() else None)
-    if src_prim is None:
-        raise StageError(f"{tref.file}: the stage has no defaultPrim; name the target as {tref.file}:/Path")
-    root.GetReferences().AddReference(_relative(tref.file, folder), src_prim)
-    stage.SetDefaultPrim(root)
-    scope = UsdGeom.Scope.Define(stage, f"/{tokens.RECIPE_TRAINING_SCOPE}")
-    scope.CreateVisibilityAttr(UsdGeom.Tokens.invisible)
+    tgt = inputs.target
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, tgt.up_axis)
+    layer.pseudoRoot.SetInfo(UsdGeom.Tokens.metersPerUnit, float(tgt.meters_per_unit))
+    root = _referencing_prim(layer, f"/{tokens.RECIPE_TARGET_PRIM}", _relative(tgt.ref.file, folder), str(tgt.root.GetPath()))
+    layer.defaultPrim = tokens.RECIPE_TARGET_PRIM
+    scope = Sdf.CreatePrimInLayer(layer, f"/{tokens.RECIPE_TRAINING_SCOPE}")
+    scope.specifier, scope.typeName = Sdf.SpecifierDef, "Scope"
+    _set(scope, UsdGeom.Tokens.visibility, "token", UsdGeom.Tokens.invisible)
     paths = []
-    for t in training:
-        ref = StageRef.parse(t)
-        st = open_stage(ref.file)
-        prim_path = ref.prim or (st.GetDefaultPrim().GetPath().pathString if st.GetDefaultPrim() else None)
-        if prim_path is None:
-            raise StageError(f"{ref.file}: the stage has no defaultPrim; set one or name the character as {ref.file}:/Path")
-        name = Sdf.Path(prim_path).name
-        p = UsdGeom.Xform.Define(stage, scope.GetPath().AppendChild(name)).GetPrim()
-        if p.HasAuthoredReferences():
-            raise StageError(f"two training characters are named {name!r}; character names are their root prim names and must be unique")
-        p.GetReferences().AddReference(_relative(ref.file, folder), prim_path)
-        paths.append(p.GetPath())
-    root.ApplyAPI(tokens.RECIPE_API)
-    root.CreateRelationship(tokens.RECIPE_TRAINING).SetTargets(paths)
-    for f in fields(SynthOptions):
-        if f.name in tokens.RECIPE_OPTIONS:
-            root.GetAttribute(tokens.RECIPE_OPTIONS[f.name]).Set(getattr(options, f.name))
-    if expressions:
-        root.GetAttribute(tokens.RECIPE_EXPRESSIONS).Set(Vt.StringArray(list(expressions)))
-    root.GetAttribute(tokens.RECIPE_CONVERT_UNITS).Set(bool(convert_units))
-    root.GetAttribute(tokens.RECIPE_OUTPUT).Set(Sdf.AssetPath(_relative(output, folder)))
-    if region_mask:
-        root.GetAttribute(tokens.RECIPE_REGION_MASK).Set(Sdf.AssetPath(_relative(region_mask, folder)))
-    if region_character:
-        root.GetAttribute(tokens.RECIPE_REGION_CHARACTER).Set(region_character)
-    save_atomically(stage, path)
+    for c in inputs.training:
+        p = f"/{tokens.RECIPE_TRAINING_SCOPE}/{c.name}"
+        _referencing_prim(layer, p, _relative(c.ref.file, folder), str(c.root.GetPath()))
+        paths.append(Sdf.Path(p))
+    root.SetInfo("apiSchemas", Sdf.TokenListOp.Create(prependedItems=[tokens.RECIPE_API]))
+    rel = Sdf.RelationshipSpec(root, tokens.RECIPE_TRAINING, custom=False)
+    rel.targetPathList.explicitItems = paths
+    for obj in (options, job):
+        for _, name, default, spec in specs(type(obj)):
+            value = getattr(obj, name)
+            if spec.recipe and value is not None:
+                kind = usd_type(default, spec)
+                _set(root, recipe_attribute(spec), kind, _usd_value(kind, value, folder))
+    _set(root, tokens.RECIPE_OUTPUT, "asset", Sdf.AssetPath(_relative(output, folder)))
+    save_atomically(layer, path)

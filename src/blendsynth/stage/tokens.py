@@ -37,22 +37,8 @@ RECIPE_API = "BlendsynthRecipeAPI"
 RESULT_API = "BlendsynthResultAPI"
 RECIPE_TRAINING = "blendsynth:recipe:training"
 RECIPE_OUTPUT = "blendsynth:recipe:output"
-RECIPE_EXPRESSIONS = "blendsynth:recipe:expressions"
-RECIPE_CONVERT_UNITS = "blendsynth:recipe:convertUnits"
-RECIPE_REGION_MASK = "blendsynth:recipe:regionMask"
-RECIPE_REGION_CHARACTER = "blendsynth:recipe:regionCharacter"
-#: SynthOptions field -> recipe attribute
-RECIPE_OPTIONS = {
-    "set_size": "blendsynth:recipe:setSize",
-    "alpha": "blendsynth:recipe:alpha",
-    "samples": "blendsynth:recipe:samples",
-    "descriptor": "blendsynth:recipe:descriptor",
-    "align": "blendsynth:recipe:align",
-    "fidelity": "blendsynth:recipe:fidelity",
-    "transfer": "blendsynth:recipe:transfer",
-    "screen": "blendsynth:recipe:screen",
-    "confidence": "blendsynth:recipe:confidence",
-}
+#: The option attributes (blendsynth:recipe:<name>) come from the option table:
+#: blendsynth.options.recipe_attribute.
 RESULT_VERSION = "blendsynth:version"
 RESULT_ITERATIONS = "blendsynth:solver:iterations"
 RESULT_STOP_REASON = "blendsynth:solver:stopReason"

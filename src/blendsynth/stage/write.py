@@ -87,15 +87,39 @@ def check_output_path(path: str, inputs: Inputs, what: str = "--output", protect
         raise OutputError(f"{path}: the folder {folder} is not writable")
 
 
-def save_atomically(stage: Usd.Stage, path: str) -> None:
-    """Export to a temporary file beside ``path`` and rename it into place."""
+def check_output_folder(folder: str, what: str, protected: set[str] = frozenset(), create: bool = False) -> str:
+    """Refuse a folder that cannot be written or created; with ``create``, make it (and its parents).
+
+    Checked before any work without creating anything, so a job that fails
+    later leaves no empty folder behind.
+    """
+    if os.path.realpath(folder) in protected or (os.path.exists(folder) and not os.path.isdir(folder)):
+        raise OutputError(f"{folder}: the {what} folder is a file; choose a folder")
+    probe = os.path.abspath(folder)
+    while not os.path.exists(probe):
+        probe = os.path.dirname(probe)
+    if not os.path.isdir(probe):
+        raise OutputError(f"{folder}: cannot create the {what} folder ({probe} is a file)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputError(f"{folder}: the {what} folder {'is' if probe == os.path.abspath(folder) else 'cannot be created: ' + probe + ' is'} not writable")
+    if create:
+        try:
+            os.makedirs(folder, exist_ok=True)
+        except OSError as e:
+            raise OutputError(f"{folder}: cannot create the {what} folder ({e.strerror})") from None
+    return folder
+
+
+def save_atomically(stage, path: str) -> None:
+    """Export a stage's root layer (or an ``Sdf.Layer``) to a temporary file beside ``path`` and rename it into place."""
+    layer = stage if isinstance(stage, Sdf.Layer) else stage.GetRootLayer()
     folder = os.path.dirname(os.path.abspath(path))
     ext = os.path.splitext(path)[1]
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=ext, dir=folder)
     os.close(fd)
     try:
         try:
-            ok = stage.GetRootLayer().Export(tmp)
+            ok = layer.Export(tmp)
         except Tf.ErrorException as e:
             raise OutputError(f"{path}: USD could not write it: {usd_error_text(e)}") from None
         if not ok:
