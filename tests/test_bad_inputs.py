@@ -60,9 +60,16 @@ def test_output_equal_to_an_input_is_refused(tmp_path):
     assert res.returncode == 1 and "would overwrite an input stage" in res.stderr
 
 
-def test_an_output_folder_that_does_not_exist_is_named(tmp_path):
-    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "no" / "x.usdc"), "--quiet")
-    assert res.returncode == 1 and "does not exist" in res.stderr
+def test_a_missing_output_folder_is_created_and_one_that_cannot_be_is_named(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "no" / "x.usdc"),
+                  "--report", str(tmp_path / "rep" / "r.json"), "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "no" / "x.usdc").exists() and (tmp_path / "rep" / "r.json").exists()
+    (tmp_path / "plain").write_text("")
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "plain" / "x.usdc"), "--quiet")
+    assert res.returncode == 1 and "plain: the --output file's folder is a file; choose a folder" in res.stderr
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "no"), "--quiet")
+    assert res.returncode == 1 and "the --output is a folder; name a file" in res.stderr
 
 
 def test_units_can_be_converted_when_asked(tmp_path):

@@ -174,6 +174,7 @@ class _ProgressLine:
 
 def _write_json_atomically(path: str, data: dict) -> None:
     folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".json", dir=folder)
     try:
         with os.fdopen(fd, "w") as f:
@@ -193,9 +194,10 @@ def _notes_and_warnings(report: dict) -> None:
 
 def _cmd_synth(args) -> int:
     from .pipeline import SynthRequest, synth_stages
+    from .stage.write import check_output_folder
 
-    if args.report and not os.access(os.path.dirname(os.path.abspath(args.report)), os.W_OK):
-        raise BlendsynthError(f"{args.report}: its folder does not exist or is not writable")
+    if args.report:
+        check_output_folder(os.path.dirname(os.path.abspath(args.report)), "--report file's")
     options, job = options_from_args(args)
     req = SynthRequest(
         target=args.target, training=args.training, output=args.output, options=options, job=job,

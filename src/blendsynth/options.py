@@ -55,7 +55,7 @@ def _at_least(lo, integer=False):
         if integer and (isinstance(v, bool) or not isinstance(v, int)):
             return f"must be a whole number >= {lo}, got {v!r}"
         if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < lo:
-            return f"must be a number >= {lo:g}, got {v!r}"
+            return f"must be a {'whole number' if integer else 'number'} >= {lo:g}, got {v!r}"
         return None
 
     return check

@@ -14,7 +14,7 @@ from ..images.preview import PreviewData, write_previews
 from ..images.raster import fan_triangles
 from . import tokens
 from .load import concatenate_meshes
-from .read import CharacterSource, StageRef
+from .read import CharacterSource, StageRef, find_recorded_input
 from .write import check_output_folder
 
 
@@ -75,14 +75,6 @@ def bake_stage(path: str, out_dir: str, resolution: int = 1024) -> list[str]:
     return files
 
 
-def _find_input(text: str, result_path: str) -> str | None:
-    ref = StageRef.parse(text)
-    for cand in (ref.file, os.path.join(os.path.dirname(os.path.abspath(result_path)), ref.file)):
-        if os.path.exists(cand):
-            return cand + (f":{ref.prim}" if ref.prim else "")
-    return None
-
-
 def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True) -> tuple[list[str], list[str]]:
     """Preview sheets of a result stage (its sculpt and training characters found
     through the provenance it records) or of any character stage."""
@@ -136,7 +128,7 @@ def _offsets(src: CharacterSource, starts: np.ndarray, name: str, per_mesh: dict
 
 
 def _open_character(text, result_path, notes):
-    found = _find_input(text, result_path) if text else None
+    found = find_recorded_input(text, result_path) if text else None
     if found is None:
         notes.append(f"{text}: not found (relative to here or to the result); left out of the previews")
         return None

@@ -63,6 +63,16 @@ class StageRef:
         return cls(text, rest, None, name)
 
 
+def find_recorded_input(text: str, result_path: str) -> str | None:
+    """An input recorded in a result's provenance (as given then), found as given
+    or relative to the result's folder; None when it has moved."""
+    ref = StageRef.parse(text)
+    for cand in (ref.file, os.path.join(os.path.dirname(os.path.abspath(result_path)), ref.file)):
+        if os.path.exists(cand):
+            return cand + (f":{ref.prim}" if ref.prim else "")
+    return None
+
+
 def time_code(frame: float | None) -> Usd.TimeCode:
     """USD's default time for None, else that frame."""
     return Usd.TimeCode.Default() if frame is None else Usd.TimeCode(frame)

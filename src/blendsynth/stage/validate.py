@@ -19,13 +19,15 @@ Each finding is a dict: severity ("error"/"warning"), check, where, message.
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation
+from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, UsdValidation
 
 from ..errors import BlendsynthError
 from ..geometry.topology import Topology
 from . import tokens
-from .read import StageRef, open_stage, quiet_native_stderr
+from .read import StageRef, find_recorded_input, open_stage, quiet_native_stderr, usd_error_text
 from .recipe import find_recipes, recipe_inputs, recipe_output
 
 #: A weight row is convex when no entry is below -WEIGHT_TOL and it sums to 1 within WEIGHT_TOL
@@ -43,8 +45,11 @@ def usd_validators(stage: Usd.Stage, file: str, expected_missing: set[str] = fro
     theirs = [v for v in UsdValidation.ValidationRegistry().GetOrLoadAllValidators() if not v.GetMetadata().name.startswith(VALIDATOR_PREFIX)]
     ctx = UsdValidation.ValidationContext(theirs)
     out = []
-    with quiet_native_stderr():
-        errors = ctx.Validate(stage)
+    try:
+        with quiet_native_stderr():
+            errors = ctx.Validate(stage)
+    except Tf.ErrorException as e:  # e.g. an asset the stage points at is a folder or a corrupt file
+        return [_finding("error", "UsdValidation", f"{file}:/", f"UsdValidation could not run: {usd_error_text(e)}")]
     for err in errors:
         if any(m in err.GetMessage() for m in expected_missing):
             continue
@@ -183,10 +188,41 @@ def _check_recipes(stage, file, root) -> list[dict]:
     return out
 
 
+def _overlay_target(stage: Usd.Stage, file: str) -> str | None:
+    """For an overlay blendsynth wrote (only ``over``s, with provenance): the sculpt's file it goes over."""
+    layer = stage.GetRootLayer()
+    prims = layer.rootPrims
+    data = layer.customLayerData.get(tokens.PROVENANCE_KEY)
+    if not prims or any(p.specifier != Sdf.SpecifierOver for p in prims) or not data:
+        return None
+    target = dict(data).get("inputs", {}).get("target")
+    found = find_recorded_input(target, file) if target else None
+    return StageRef.parse(found).file if found else None
+
+
+def _composed_over(overlay: Usd.Stage, file: str, target: str) -> Usd.Stage:
+    """The overlay sublayered over its sculpt, as a user composes it (root metadata from the overlay)."""
+    layer = Sdf.Layer.CreateAnonymous(".usda")
+    layer.subLayerPaths = [os.path.abspath(file), os.path.abspath(target)]
+    src = overlay.GetRootLayer()
+    for key in ("defaultPrim", UsdGeom.Tokens.upAxis, UsdGeom.Tokens.metersPerUnit):
+        if src.pseudoRoot.HasInfo(key):
+            layer.pseudoRoot.SetInfo(key, src.pseudoRoot.GetInfo(key))
+    with quiet_native_stderr():
+        return Usd.Stage.Open(layer)
+
+
 def validate_stage(arg: str) -> list[dict]:
-    """All findings for the stage ``arg`` (file, optionally :/prim to restrict the mesh checks)."""
+    """All findings for the stage ``arg`` (file, optionally :/prim to restrict the mesh checks).
+
+    An overlay blendsynth wrote is checked as it is used: composed over the
+    sculpt its provenance names.
+    """
     ref = StageRef.parse(arg)
     stage = open_stage(ref.file)
+    target = _overlay_target(stage, ref.file)
+    if target:
+        stage = _composed_over(stage, ref.file, target)
     outputs = {o for o in (recipe_output(p) for p in find_recipes(stage)) if o}
     root = stage.GetPrimAtPath(ref.prim) if ref.prim else stage.GetPseudoRoot()
     if not root:

@@ -77,14 +77,12 @@ def check_output_path(path: str, inputs: Inputs, what: str = "--output", protect
     real = os.path.realpath(path)
     if real in (protected if protected is not None else input_layer_paths(inputs)):
         raise OutputError(f"{path}: the {what} file would overwrite an input stage; choose another {what}")
+    if os.path.isdir(path):
+        raise OutputError(f"{path}: the {what} is a folder; name a file")
     ext = os.path.splitext(path)[1].lower()
     if ext not in (".usd", ".usda", ".usdc"):
         raise OutputError(f"{path}: the output must end in .usdc, .usda or .usd")
-    folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise OutputError(f"{path}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise OutputError(f"{path}: the folder {folder} is not writable")
+    check_output_folder(os.path.dirname(os.path.abspath(path)), f"{what} file's", protected or frozenset())
 
 
 def check_output_folder(folder: str, what: str, protected: set[str] = frozenset(), create: bool = False) -> str:
@@ -114,6 +112,7 @@ def save_atomically(stage, path: str) -> None:
     """Export a stage's root layer (or an ``Sdf.Layer``) to a temporary file beside ``path`` and rename it into place."""
     layer = stage if isinstance(stage, Sdf.Layer) else stage.GetRootLayer()
     folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)  # checked before any work by check_output_path
     ext = os.path.splitext(path)[1]
     fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=ext, dir=folder)
     os.close(fd)

@@ -1,0 +1,153 @@
+"""Publishing recipes, one step at a time: collect -> validate -> extract -> integrate.
+
+The one implementation of each step, shared by the pyblish plugins
+(``blendsynth.pyblish``) and the plain hooks (``blendsynth.hooks``):
+
+- ``collect(stage_path)``: one :class:`Instance` per recipe prim on the stage;
+- ``validate(instance)``: the recipe reads (characters, topology, units, names),
+  blendsynth's checks pass on it, and its output is a place we may write (never
+  an input stage, never a layer of the recipe stage, not a folder);
+- ``extract(instance, staging_dir)``: synthesize into the staging folder;
+- ``integrate(instance)``: the staged result into the recipe's output, through
+  a uniquely named temporary file in the destination folder (created
+  exclusively, so a planted link is never followed) renamed into place.
+
+Each step raises :class:`~blendsynth.errors.BlendsynthError` with one line on a
+bad asset; the callers turn that into their own records.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+
+from .errors import BlendsynthError, OutputError
+
+#: pyblish family of a recipe instance
+FAMILY = "blendsynth.recipe"
+
+
+@dataclass
+class Instance:
+    """One recipe to publish."""
+
+    name: str  # file:/prim
+    stage_path: str
+    prim_path: str
+    output: str | None = None
+    staged: str | None = None
+    characters: list[str] = field(default_factory=list)
+    report: dict = field(default_factory=dict)
+
+
+def collect(stage_path: str) -> list[Instance]:
+    """Every recipe prim of the stage, in traversal order."""
+    from .stage.read import open_stage
+    from .stage.recipe import find_recipes
+
+    stage = open_stage(stage_path)
+    found = [Instance(f"{stage_path}:{p.GetPath()}", stage_path, str(p.GetPath())) for p in find_recipes(stage)]
+    if not found:
+        raise BlendsynthError(f"{stage_path}: no prim has the BlendsynthRecipeAPI applied")
+    return found
+
+
+def _read(instance: Instance):
+    from .stage.read import open_stage
+    from .stage.recipe import recipe_inputs
+
+    stage = open_stage(instance.stage_path)
+    prim = stage.GetPrimAtPath(instance.prim_path)
+    if not prim:
+        raise BlendsynthError(f"{instance.name}: no such prim (the stage changed since it was collected)")
+    recipe, inputs = recipe_inputs(stage, prim, instance.stage_path)
+    return stage, recipe, inputs
+
+
+def protected_paths(stage, inputs) -> set[str]:
+    """Real paths no publish may write: every layer of the inputs and of the recipe stage."""
+    from .stage.write import input_layer_paths
+
+    paths = input_layer_paths(inputs)
+    paths |= {os.path.realpath(layer.realPath) for layer in stage.GetUsedLayers() if layer.realPath}
+    return paths
+
+
+def check_destination(output: str, protected: set[str], where: str) -> None:
+    """Refuse an output that is an input, a layer of the recipe stage, or a folder."""
+    real = os.path.realpath(output)
+    if real in protected:
+        raise OutputError(f"{where}: blendsynth:recipe:output {output} is an input or the recipe stage itself; choose another output")
+    if os.path.isdir(output):
+        raise OutputError(f"{where}: blendsynth:recipe:output {output} is a folder; name a .usdc or .usda file")
+    if os.path.splitext(output)[1].lower() not in (".usd", ".usda", ".usdc"):
+        raise OutputError(f"{where}: blendsynth:recipe:output {output} must end in .usdc, .usda or .usd")
+
+
+def validate(instance: Instance) -> list[str]:
+    """What is wrong with the recipe (one line each); empty when it may be extracted."""
+    from .stage.validate import validate_stage
+
+    stage, recipe, inputs = _read(instance)
+    instance.output = recipe.output
+    instance.characters = list(inputs.characters.names)
+    errors = []
+    if not recipe.output:
+        errors.append(f"{instance.name}: the recipe authors no blendsynth:recipe:output")
+    else:
+        try:
+            check_destination(recipe.output, protected_paths(stage, inputs), instance.name)
+        except OutputError as e:
+            return [str(e)]  # the stage's own checks would read the bad output as one of its assets
+    findings = validate_stage(f"{instance.stage_path}:{instance.prim_path}")
+    errors += [f"{f['where']}: {f['message']}" for f in findings if f["severity"] == "error"]
+    return errors
+
+
+def extract(instance: Instance, staging_dir: str) -> str:
+    """Synthesize the recipe into ``staging_dir``; returns the staged file."""
+    from .pipeline import recipe_request, synth_inputs
+
+    _, recipe, inputs = _read(instance)
+    if not recipe.output:
+        raise BlendsynthError(f"{instance.name}: the recipe authors no blendsynth:recipe:output")
+    os.makedirs(staging_dir, exist_ok=True)
+    staged = os.path.join(staging_dir, os.path.basename(recipe.output))
+    instance.report = synth_inputs(inputs, recipe_request(recipe, inputs, staged))
+    instance.output, instance.staged = recipe.output, staged
+    return staged
+
+
+def place_file(source: str, destination: str) -> None:
+    """Copy ``source`` to ``destination`` atomically: a fresh, exclusively created
+    temporary file in the destination's folder, renamed into place; removed on any failure."""
+    folder = os.path.dirname(os.path.abspath(destination))
+    if not os.path.isdir(folder):
+        raise OutputError(f"{destination}: the folder {folder} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(destination)}.", suffix=".integrating", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as out, open(source, "rb") as src:
+            shutil.copyfileobj(src, out)
+            out.flush()
+            os.fsync(out.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, destination)
+    except OSError as e:
+        raise OutputError(f"{destination}: cannot write it ({e.strerror or e})") from None
+    finally:
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+
+
+def integrate(instance: Instance) -> str:
+    """Move the staged result into the recipe's output (checked again: the stage may have changed)."""
+    if not instance.staged or not instance.output or not os.path.exists(instance.staged):
+        raise BlendsynthError(f"{instance.name}: nothing was extracted")
+    stage, _, inputs = _read(instance)
+    check_destination(instance.output, protected_paths(stage, inputs), instance.name)
+    place_file(instance.staged, instance.output)
+    return instance.output

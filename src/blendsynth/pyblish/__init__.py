@@ -1,0 +1,47 @@
+"""pyblish plugins for blendsynth recipes (the ``blendsynth[pyblish]`` extra).
+
+    import pyblish.util, blendsynth.pyblish
+    blendsynth.pyblish.register()
+    context = pyblish.api.Context()
+    context.data["currentFile"] = "shots/sq010/recipes.usda"   # the host's file, pyblish's convention
+    pyblish.util.publish(context)
+
+or let pyblish discover them: ``pyblish.api.register_plugin_path(blendsynth.pyblish.PLUGIN_PATH)``
+(or add that folder to ``PYBLISHPLUGINPATH``).
+
+The plugins (``plugins/blendsynth_recipes.py``) run the steps of
+``blendsynth.publish``: a ContextPlugin collects every recipe prim of the
+stage as an instance of family ``blendsynth.recipe``; InstancePlugins
+validate it (blendsynth's checks and the output path), extract it into a
+staging folder and integrate it by atomic rename. pyblish stops after a
+failed validation, so nothing is extracted for a broken recipe; its records
+say why.
+"""
+
+from __future__ import annotations
+
+import os
+
+PLUGIN_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "plugins")
+
+
+def plugin_classes() -> list[type]:
+    """The plugin classes, in publishing order."""
+    from .plugins.blendsynth_recipes import PLUGINS
+
+    return list(PLUGINS)
+
+
+def register() -> None:
+    """Register blendsynth's plugins with pyblish (idempotent)."""
+    import pyblish.api
+
+    for plugin in plugin_classes():
+        pyblish.api.register_plugin(plugin)
+
+
+def deregister() -> None:
+    import pyblish.api
+
+    for plugin in plugin_classes():
+        pyblish.api.deregister_plugin(plugin)

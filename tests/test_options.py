@@ -1,0 +1,120 @@
+"""Options are declared once: the table drives the CLI, the recipe attributes, the schema and the README."""
+
+from __future__ import annotations
+
+import os
+import re
+
+import numpy as np
+import pytest
+from pxr import Sdf, Usd
+
+from blendsynth.cli import build_parser
+from blendsynth.options import JobOptions, SynthOptions, readme_table, recipe_attribute, specs, usd_type
+
+from usd_helpers import ROOT, SAMPLES, run_cli
+
+SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
+TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo")]
+
+
+def test_the_readme_option_table_is_the_generated_one():
+    text = open(os.path.join(ROOT, "README.md")).read()
+    block = re.search(r"<!-- options:begin[^\n]*-->\n(.*?)<!-- options:end -->", text, re.S)
+    assert block, "README.md lost its options:begin/options:end markers"
+    assert block.group(1) == readme_table()
+
+
+def test_every_option_with_a_flag_is_on_synth_with_its_default_and_help():
+    synth = next(a for a in build_parser()._subparsers._group_actions[0].choices.items() if a[0] == "synth")[1]
+    by_dest = {a.dest: a for a in synth._actions}
+    for _, name, default, spec in specs():
+        if spec.flag is None:
+            assert name not in by_dest
+            continue
+        action = by_dest[name]
+        assert spec.flag in action.option_strings and all(a in action.option_strings for a in spec.aliases)
+        assert action.default == default and action.help.startswith(spec.help)
+
+
+def test_the_registered_schema_fallbacks_are_the_defaults_exactly():
+    defs = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition("BlendsynthRecipeAPI")
+    assert defs is not None
+    for _, name, default, spec in specs():
+        if not spec.recipe:
+            continue
+        prop = defs.GetSchemaAttributeSpec(recipe_attribute(spec))
+        assert prop is not None, recipe_attribute(spec)
+        assert str(prop.typeName) == usd_type(default, spec)
+        fallback = prop.default
+        if default is None:
+            assert fallback is None or fallback == "" or len(fallback) == 0
+        else:
+            assert fallback == default and type(default)(fallback) == default, (name, fallback, default)
+        if isinstance(default, float):
+            assert prop.typeName == Sdf.ValueTypeNames.Double  # carries 0.002 exactly, not 0.0020000000949949026
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--confidence", "0.5"], "argument --confidence: must be 0 (off) or a number >= 1, got 0.5"),
+    (["--alpha", "-1"], "argument --alpha: must be a number >= 0, got -1.0"),
+    (["--alpha", "nan"], "argument --alpha: must be a number >= 0, got nan"),
+    (["--set-size", "0"], "argument --set-size: must be a whole number >= 1, got 0"),
+    (["--set-size", "two"], "argument --set-size: must be a whole number, got 'two'"),
+    (["--samples", "1.5"], "argument --samples: must be a whole number, got '1.5'"),
+    (["--screen", "0"], "argument --screen: must be a number > 0, got 0.0"),
+    (["--fidelity", "-0.1"], "argument --fidelity: must be a number >= 0, got -0.1"),
+    (["--transfer", "magic"], "argument --transfer: invalid choice: 'magic'"),
+    (["--resolution", "4"], "argument --resolution: must be a whole number from 8 to 16384, got 4"),
+])
+def test_every_bad_option_value_is_bad_usage_with_one_line(tmp_path, args, message):
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"), *args)
+    assert res.returncode == 2
+    errors = [l for l in res.stderr.splitlines() if "error:" in l]
+    assert len(errors) == 1 and message in errors[0], res.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("command", [["bake", "x.usdc", "--out", "d", "--resolution", "99999"], ["preview", "x.usdc", "--out", "d", "--size", "8"]])
+def test_picture_sizes_are_checked_as_usage(tmp_path, command):
+    res = run_cli(*command, cwd=tmp_path)
+    assert res.returncode == 2 and "must be a whole number from" in res.stderr
+
+
+def test_a_recipe_with_nothing_authored_runs_with_the_same_options_as_synth_without_flags(tmp_path):
+    import json
+
+    recipe = tmp_path / "r.usda"
+    layer = Sdf.Layer.CreateNew(str(recipe))
+    stage = Usd.Stage.Open(layer)
+    prim = stage.DefinePrim("/Sculpt")
+    prim.GetReferences().AddReference(SCULPT, "/Sculpt")
+    stage.DefinePrim("/T")
+    for path in TRAINING:
+        name = os.path.splitext(os.path.basename(path))[0]
+        stage.DefinePrim(f"/T/{name}").GetReferences().AddReference(path, f"/{name}")
+    prim.ApplyAPI("BlendsynthRecipeAPI")
+    prim.CreateRelationship("blendsynth:recipe:training").SetTargets([Sdf.Path(f"/T/{os.path.splitext(os.path.basename(p))[0]}") for p in TRAINING])
+    prim.GetAttribute("blendsynth:recipe:output").Set(Sdf.AssetPath("./c.usdc"))
+    stage.SetDefaultPrim(prim)
+    layer.Save()
+    assert run_cli("convert", str(recipe), "--report", str(tmp_path / "c.json"), "--quiet").returncode == 0
+    assert run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "s.usdc"),
+                   "--report", str(tmp_path / "s.json"), "--quiet").returncode == 0
+    conv = json.loads((tmp_path / "c.json").read_text())["reports"][0]["parameters"]
+    synth = json.loads((tmp_path / "s.json").read_text())["parameters"]
+    assert conv == synth == SynthOptions().to_dict()
+    points = []
+    for name in ("c", "s"):
+        stage = Usd.Stage.Open(str(tmp_path / f"{name}.usdc"))
+        points.append(np.asarray(stage.GetPrimAtPath(f"/{name}/Face").GetAttribute("points").Get()))
+    assert np.array_equal(points[0], points[1])
+
+
+def test_options_check_their_values_in_the_python_api_too():
+    from blendsynth import InputError
+
+    with pytest.raises(InputError, match="confidence must be 0 \\(off\\) or a number >= 1"):
+        SynthOptions(confidence=0.5)
+    with pytest.raises(InputError, match="expressions must be a list of expression names"):
+        JobOptions(expressions=("smile", ""))

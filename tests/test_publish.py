@@ -1,0 +1,156 @@
+"""Publishing recipes: real pyblish plugins, the plain hooks over the same steps, and safe integration."""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import pyblish.api
+import pyblish.util
+import pytest
+
+import blendsynth.pyblish
+from blendsynth import hooks, publish
+
+from test_plugin_and_recipes import write_recipe_stage
+
+GOOD = ("Good", ["/Chars/Ada", "/Chars/Bram"], "./good.usdc")
+BROKEN = ("Broken", ["/Chars/Ada", "/Chars/Ghost"], "./broken.usdc")
+
+
+@pytest.fixture
+def registered():
+    pyblish.api.deregister_all_plugins()
+    pyblish.api.deregister_all_paths()
+    blendsynth.pyblish.register()
+    yield
+    pyblish.api.deregister_all_plugins()
+
+
+def run_pyblish(stage_path):
+    context = pyblish.api.Context()
+    context.data["currentFile"] = str(stage_path)
+    return pyblish.util.publish(context)
+
+
+def records(context):
+    """(plugin class name, instance name or None, success, error text) per result."""
+    return [(r["plugin"].__name__, r["instance"].name if r["instance"] is not None else None, r["success"],
+             str(r["error"]) if r["error"] else None) for r in context.data["results"]]
+
+
+def test_pyblish_publishes_a_good_recipe_through_all_four_plugins(tmp_path, registered):
+    recipe = tmp_path / "recipes.usda"
+    write_recipe_stage(recipe, [GOOD])
+    context = run_pyblish(recipe)
+    got = records(context)
+    assert [(p, ok) for p, _, ok, _ in got] == [
+        ("CollectBlendsynthRecipes", True), ("ValidateBlendsynthRecipe", True),
+        ("ExtractBlendsynthCharacter", True), ("IntegrateBlendsynthCharacter", True),
+    ]
+    (instance,) = list(context)
+    assert instance.data["family"] == "blendsynth.recipe"
+    assert instance.data["published"] == str(tmp_path / "good.usdc")
+    assert (tmp_path / "good.usdc").exists()
+    assert [f for f in os.listdir(tmp_path) if f.startswith(".")] == []
+
+
+def test_pyblish_stops_after_a_failed_validation_and_extracts_nothing(tmp_path, registered):
+    recipe = tmp_path / "recipes.usda"
+    write_recipe_stage(recipe, [GOOD, BROKEN])
+    context = run_pyblish(recipe)
+    got = records(context)
+    plugins = [p for p, *_ in got]
+    assert "ExtractBlendsynthCharacter" not in plugins and "IntegrateBlendsynthCharacter" not in plugins
+    failed = [(inst, err) for p, inst, ok, err in got if not ok]
+    assert failed == [(f"{recipe}:/Broken", f"{recipe}:/Broken: training character /Chars/Ghost does not exist on the stage "
+                       "(check the relationship and the references)")]
+    assert not (tmp_path / "good.usdc").exists() and not (tmp_path / "broken.usdc").exists()
+
+
+def test_pyblish_discovers_the_plugins_from_their_folder(tmp_path):
+    pyblish.api.deregister_all_plugins()
+    pyblish.api.deregister_all_paths()
+    pyblish.api.register_plugin_path(blendsynth.pyblish.PLUGIN_PATH)
+    try:
+        names = sorted(p.__name__ for p in pyblish.api.discover())
+        assert names == sorted(p.__name__ for p in blendsynth.pyblish.plugin_classes())
+        recipe = tmp_path / "recipes.usda"
+        write_recipe_stage(recipe, [GOOD])
+        context = run_pyblish(recipe)
+        assert all(ok for _, _, ok, _ in records(context)) and (tmp_path / "good.usdc").exists()
+    finally:
+        pyblish.api.deregister_all_paths()
+
+
+@pytest.mark.parametrize("target", ["recipe", "input", "folder"])
+def test_an_output_on_the_recipe_stage_an_input_or_a_folder_is_refused_before_extraction(tmp_path, registered, target):
+    recipe = tmp_path / "recipes.usda"
+    (tmp_path / "adir.usdc").mkdir()
+    output = {"recipe": "./recipes.usda", "input": os.path.relpath(
+        os.path.join(os.path.dirname(__file__), "..", "sample_stages", "Ada.usdc"), tmp_path), "folder": "./adir.usdc"}[target]
+    write_recipe_stage(recipe, [("Bad", ["/Chars/Ada", "/Chars/Bram"], output)])
+    before = recipe.read_bytes()
+    got = records(run_pyblish(recipe))
+    errors = [err for _, _, ok, err in got if not ok]
+    assert len(errors) == 1 and ("is an input or the recipe stage itself" in errors[0] or "is a folder" in errors[0])
+    assert recipe.read_bytes() == before
+    results = hooks.publish(str(recipe))  # the plain hooks refuse it the same way
+    assert [(r.step, r.success) for r in results] == [("collect", True), ("validate", False)]
+
+
+def test_the_hooks_record_every_step(tmp_path):
+    recipe = tmp_path / "recipes.usda"
+    write_recipe_stage(recipe, [GOOD, BROKEN])
+    results = hooks.publish(str(recipe))
+    assert [(r.step, r.instance.rsplit(":", 1)[-1], r.success) for r in results] == [
+        ("collect", str(recipe).rsplit(":", 1)[-1], True),
+        ("validate", "/Good", True), ("extract", "/Good", True), ("integrate", "/Good", True),
+        ("validate", "/Broken", False),
+    ]
+    assert (tmp_path / "good.usdc").exists() and not (tmp_path / "broken.usdc").exists()
+
+
+def test_integration_never_follows_a_planted_link_and_leaves_no_temporary_file(tmp_path):
+    victim = tmp_path / "victim.usda"
+    victim.write_text("#usda 1.0\n")
+    staged = tmp_path / "staged.usdc"
+    staged.write_bytes(b"new result")
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    # the temporary name of the old code, planted as a link to another file
+    os.symlink(victim, out_dir / ".result.usdc.integrating")
+    publish.place_file(str(staged), str(out_dir / "result.usdc"))
+    assert (out_dir / "result.usdc").read_bytes() == b"new result"
+    assert victim.read_text() == "#usda 1.0\n"
+    assert sorted(os.listdir(out_dir)) == [".result.usdc.integrating", "result.usdc"]
+
+
+def test_a_failed_copy_leaves_the_previous_output_and_no_temporary_file(tmp_path, monkeypatch):
+    out = tmp_path / "result.usdc"
+    out.write_bytes(b"previous")
+    staged = tmp_path / "staged.usdc"
+    staged.write_bytes(b"new")
+
+    def full_disk(src, dst, *a):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(publish.shutil, "copyfileobj", full_disk)
+    with pytest.raises(publish.OutputError, match="No space left on device"):
+        publish.place_file(str(staged), str(out))
+    assert out.read_bytes() == b"previous" and sorted(os.listdir(tmp_path)) == ["result.usdc", "staged.usdc"]
+
+
+def test_two_concurrent_placements_of_one_output_give_one_whole_file(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.write_bytes(b"A" * 4_000_000)
+    b.write_bytes(b"B" * 4_000_000)
+    out = tmp_path / "result.usdc"
+    threads = [threading.Thread(target=publish.place_file, args=(str(s), str(out))) for s in (a, b) * 3]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    data = out.read_bytes()
+    assert data in (a.read_bytes(), b.read_bytes())
+    assert sorted(os.listdir(tmp_path)) == ["a", "b", "result.usdc"]
