@@ -1,0 +1,42 @@
+"""Start-up cost of the command: ``blendsynth --version`` against importing pxr, numpy and scipy alone.
+
+Both are whole processes, interleaved and repeated (median of N pairs), so
+the machine's noise hits both alike. Target (issue 11): blendsynth's own
+imports add at most 0.2 s; optional extras (pyblish, images) are imported
+only when used.
+
+    python bench/startup.py [N]
+"""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+import time
+
+FLOOR = "import pxr.Usd, pxr.UsdGeom, pxr.UsdSkel, pxr.Sdf, numpy, scipy.sparse, scipy.sparse.linalg"
+EXTRAS = ("pyblish", "OpenImageIO", "blendsynth.images", "blendsynth.pyblish")
+PROBE = "import sys; import blendsynth.cli; print(' '.join(m for m in %r if m in sys.modules))" % (EXTRAS,)
+
+
+def wall(cmd: list[str]) -> float:
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, capture_output=True)
+    return time.perf_counter() - t
+
+
+def main(n: int = 7) -> None:
+    floor, ours = [], []
+    for _ in range(n):
+        floor.append(wall([sys.executable, "-c", FLOOR]))
+        ours.append(wall([sys.executable, "-m", "blendsynth", "--version"]))
+    f, o = statistics.median(floor), statistics.median(ours)
+    loaded = subprocess.run([sys.executable, "-c", PROBE], capture_output=True, text=True, check=True).stdout.split()
+    print(f"median of {n} pairs: import pxr+numpy+scipy {f:.3f} s; blendsynth --version {o:.3f} s")
+    print(f"blendsynth's own start-up: {o - f:+.3f} s (target <= 0.2 s), ratio {o / f:.2f}x")
+    print(f"optional modules loaded by the command line at start-up: {', '.join(loaded) or 'none'}")
+
+
+if __name__ == "__main__":
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 7)
