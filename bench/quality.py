@@ -94,13 +94,19 @@ def procedural_case(kind: str, seed: int = 0):
         # face is continuous: pure inside every region, mixed only at seams
         w[:n_face] = band_smooth(layout, w[:n_face], rings=3)
     else:
+        # four regions blending two characters each, with compact support, over
+        # a base character: pure where no region reaches (the face's rim), so
+        # the dominant character can be scored here too
         centres = np.array([[0, 0.6], [-0.5, 0.0], [0.5, 0.0], [0, -0.6]])
         which = np.array([[6, 2], [5, 3], [1, 7], [3, 0]])
+        total = np.zeros(n_face)
         for c, (a, b) in zip(centres, which):
-            g = np.exp(-((u - c[0]) ** 2 + (v - c[1]) ** 2) / 0.15)
+            g = np.clip(1 - ((u - c[0]) ** 2 + (v - c[1]) ** 2) / 0.3, 0, 1) ** 2
             t = 0.5 + 0.5 * np.tanh(3 * u + v)
             w[:n_face, a] += g * t
             w[:n_face, b] += g * (1 - t)
+            total += g
+        w[:n_face, 4] += np.clip(1 - total, 0, None)
         w[:n_face] /= w[:n_face].sum(axis=1, keepdims=True)
     w[layout.eyeball == 0, 4] = 1  # eyeballs: each from one character (they stay spheres)
     w[layout.eyeball == 1, 4] = 1
@@ -253,11 +259,101 @@ def run_baselines(case, our_weights):
     return out
 
 
+# ----------------------------------------------------------------------------- rough sculpts
+#: Sculpt roughness: smooth deviations from the true face of these RMS amplitudes
+#: (fractions of the diagonal) at these wavelengths (whole head .. one feature).
+AMPLITUDES = (0.005, 0.01, 0.02)
+WAVELENGTHS = (1.0, 0.5, 0.25)
+#: keep_sculpt_above values compared (inf = the paper's pure integration)
+KEEPS = (np.inf, 1.0, 0.5, 0.3, 0.2)
+
+
+def rough_sculpt(case, amplitude, wavelength, seed=0):
+    """The true neutral plus a sum of plane waves of one wavelength, RMS ``amplitude`` x diag, plus an offset."""
+    t, diag = case["true_neutral"], case["diag"]
+    rng = np.random.default_rng(seed)
+    out = np.zeros_like(t)
+    for _ in range(6):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        out += np.sin(2 * np.pi * (t @ d) / (wavelength * diag) + rng.uniform(0, 2 * np.pi))[:, None] * rng.normal(size=3)
+    out *= amplitude * diag / np.sqrt((out**2).sum(axis=1).mean())
+    return t + out + np.array([3.0, -2.0, 1.0])
+
+
+def locality(chars, weights, result, sculpt):
+    """RMS of the result's edge vectors minus the blend of the training edges under
+    the result's own weights, over the same for the sculpt (the sculpt scores 1)."""
+    topo = chars.topology
+    d = topo.incidence
+    e = topo.edges
+    we = 0.5 * (weights[e[:, 0]] + weights[e[:, 1]])
+    blend = np.einsum("ek,kec->ec", we, np.stack([d @ c for c in chars.neutrals]))
+    rms = lambda x: np.sqrt((x**2).sum(axis=1).mean())  # noqa: E731
+    return float(rms(d @ result - blend) / max(rms(d @ sculpt - blend), 1e-300))
+
+
+def rough_rows(case, defaults):
+    """Every roughness of the sculpt: neutral (per keep size), locality, expressions, dominant accuracy."""
+    rows = {}
+    comp_variants = {"defaults": defaults, "set_size=2": replace(defaults, set_size=2), "confidence=0": replace(defaults, confidence=0.0)}
+    for amp in AMPLITUDES:
+        for wl in WAVELENGTHS:
+            c = dict(case, sculpt=rough_sculpt(case, amp, wl, seed=int(amp * 1000 + wl * 10)))
+            row = {}
+            gw = bl.global_weights(c["chars"], c["sculpt"])
+            g_neutral = bl.global_blend_neutral(c["chars"], c["sculpt"], gw)
+            row["global_blend"] = metrics(c, g_neutral, blended_offsets(c, gw))
+            near = c["chars"].names[bl.nearest_character(c["chars"], c["sculpt"])]
+            row["nearest"] = metrics(c, c["sculpt"], {**{e.name: e.offsets[near] for e in c["exprs"]},
+                                                     **{f"{e.name}/{ib.name}": ib.offsets[near] for e in c["exprs"] for ib in e.inbetweens}})
+            k = c["chars"].index(near)
+            dt = bl.DeformationTransfer(c["chars"].topology, c["chars"].neutrals[k], c["sculpt"])
+            row["deformation transfer"] = metrics(c, c["sculpt"], {**{e.name: dt.transfer(e.offsets[near]) for e in c["exprs"]},
+                                                                  **{f"{e.name}/{ib.name}": dt.transfer(ib.offsets[near]) for e in c["exprs"] for ib in e.inbetweens}})
+            for vname, opts in comp_variants.items():
+                comp = compose(c["chars"], c["sculpt"], opts)
+                keeps = KEEPS if vname == "defaults" else (opts.keep_sculpt_above,)
+                for keep in keeps:
+                    o = replace(opts, keep_sculpt_above=keep)
+                    synth = Synthesizer(c["chars"], comp, c["sculpt"], o)
+                    neutral = synth.neutral()
+                    if keep == keeps[0]:
+                        shapes = {}
+                        for sh in synth.expressions(c["exprs"]):
+                            shapes[sh.name] = sh.offsets
+                            for ib in sh.inbetweens:
+                                shapes[f"{sh.name}/{ib.name}"] = ib.offsets
+                    r = metrics(c, neutral, shapes, comp.weights)
+                    r["locality"] = locality(c["chars"], comp.weights, neutral, c["sculpt"])
+                    r["neutral_vs_global"] = r["neutral"] / row["global_blend"]["neutral"]
+                    row[f"{vname} keep={keep:g}" if vname == "defaults" else vname] = r
+            rows[f"amp {amp * 100:g}% wl {wl:g}"] = row
+    return rows
+
+
+def print_rough(cname, rows, defaults):
+    keep_d = defaults.keep_sculpt_above
+    print(f"\n== {cname}, rough sculpts: neutral error / global blend's (locality ratio) per keep_sculpt_above; "
+          f"expressions vs the best baseline; dominant accuracy (defaults / set 2 / confidence 0)")
+    head = " ".join(f"{'keep=' + format(k, 'g'):>14s}" for k in KEEPS)
+    print(f"{'sculpt':18s} {head} {'expr':>7s} {'best bl':>7s} {'ratio':>5s} {'dominant':>17s}")
+    for label, row in rows.items():
+        cells = " ".join(f"{row[f'defaults keep={k:g}']['neutral_vs_global']:6.2f} ({row[f'defaults keep={k:g}']['locality']:4.2f})" for k in KEEPS)
+        d = row[f"defaults keep={keep_d:g}"]
+        best = min(row[b]["expressions"] for b in ("global_blend", "nearest", "deformation transfer"))
+        dom = "/".join("-" if row[v].get("dominant_accuracy") is None else f"{row[v]['dominant_accuracy'] * 100:.1f}"
+                       for v in (f"defaults keep={keep_d:g}", "set_size=2", "confidence=0"))
+        ratio = f"{d['expressions'] / best:5.2f}" if best > 1e-9 else "    -"
+        print(f"{label:18s} {cells} {d['expressions']:7.4f} {best:7.4f} {ratio} {dom:>17s}")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="blendsynth quality benchmark")
     ap.add_argument("--json", default=os.path.join(os.path.dirname(__file__), "results", "quality.json"))
     ap.add_argument("--ict", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "ict_face_light", "ict_face_region.npz"))
     ap.add_argument("--quick", action="store_true", help="defaults and baselines only (no variant sweep)")
+    ap.add_argument("--no-rough", action="store_true", help="skip the rough-sculpt table")
     args = ap.parse_args(argv)
     defaults = SynthOptions()
     variants = {
@@ -280,8 +376,8 @@ def main(argv=None) -> int:
             "confidence=0 (every sample's own fit)": replace(defaults, confidence=0.0),
             "confidence=4": replace(defaults, confidence=4.0),
             "confidence=8": replace(defaults, confidence=8.0),
-            "fidelity=0.01": replace(defaults, fidelity=0.01),
-            "fidelity=0.1": replace(defaults, fidelity=0.1),
+            "keep_sculpt_above=inf (the paper's integration)": replace(defaults, keep_sculpt_above=np.inf),
+            "keep_sculpt_above=0.2": replace(defaults, keep_sculpt_above=0.2),
             "alpha=0, no resampling": replace(defaults, alpha=0.0, samples=10**9, confidence=0.0),
             "alpha=0, no resampling, confidence=2": replace(defaults, alpha=0.0, samples=10**9),
         })
@@ -300,6 +396,9 @@ def main(argv=None) -> int:
             rows["true-label bound"], _ = run_blendsynth(case, defaults, vertex_labels=true_labels(case, defaults.set_size))
         rows.update(run_baselines(case, ours))
         results[cname] = rows
+        if not args.no_rough:
+            results[f"{cname} (rough sculpts)"] = rough = rough_rows(case, defaults)
+            print_rough(cname, rough, defaults)
         print(f"\n== {cname}: {case['chars'].topology.n_points} vertices, {case['chars'].n_characters} characters, "
               f"{len(case['truth'])} shapes (incl. inbetweens)")
         print(f"{'method':40s} {'neutral':>9s} {'expr':>8s} {'inbetw':>8s} {'W L1':>7s} {'dom.acc':>7s} {'leak':>8s} {'s':>6s}")

@@ -168,15 +168,6 @@ def test_scaling_every_input_by_100_gives_the_same_labels_and_weights(family):
     assert np.allclose(100 * sa, sb, rtol=1e-8, atol=1e-9)
 
 
-def test_fidelity_pulls_the_neutral_toward_the_sculpt(family):
-    _, chars, _ = family
-    target = mixed_target(chars, seed=4) + 0.3 * np.random.default_rng(0).normal(size=chars.neutrals.shape[1:])
-    comp = compose(chars, target)
-    plain = Synthesizer(chars, comp, target).neutral()
-    pulled = Synthesizer(chars, comp, target, SynthOptions(fidelity=1.0)).neutral()
-    assert np.linalg.norm(pulled - target) < np.linalg.norm(plain - target)
-
-
 def test_expression_missing_from_some_characters_uses_the_others_and_says_so(family):
     _, chars, expressions = family
     target = chars.neutrals[0]

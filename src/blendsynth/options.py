@@ -74,6 +74,12 @@ def _confidence(v):
     return None
 
 
+def _length_fraction(v):
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or v <= 0:
+        return f"must be a size > 0 (a fraction of the bounding-box diagonal; inf = the paper's integration), got {v!r}"
+    return None
+
+
 def _in_unit_interval_open_right(v):
     if not isinstance(v, (int, float)) or not (0 <= v < 1):
         return f"must be in [0, 1), got {v!r}"
@@ -107,9 +113,11 @@ class SynthOptions:
         help="rigidly pre-align each character to the sculpt (only for characters authored in other "
         "orientations: it rotates their expression deltas too)",
     )
-    fidelity: float = option(
-        0.0, flag="--fidelity", recipe="fidelity", metavar="L", check=_at_least(0),
-        help="pull of the synthesized neutral toward the sculpt (0 = the paper)",
+    keep_sculpt_above: float = option(
+        0.5, flag="--keep-sculpt-above", recipe="keepSculptAbove", metavar="SIZE", check=_length_fraction,
+        help="the neutral keeps the sculpt's proportions at sizes above SIZE (a fraction of the sculpt's "
+        "bounding-box diagonal) and takes the training characters' local shape below it; inf = the paper's "
+        "pure integration (only each part's position comes from the sculpt)",
     )
     transfer: str = option(
         "screened", flag="--transfer", recipe="transfer", metavar="M", choices=TRANSFER_MODES,

@@ -1,9 +1,12 @@
 """Synthesis (paper eq. 5): the new neutral and its expressions from the composition.
 
 Neutral: the training characters' edge vectors blended with per-edge weights
-(the mean of the two vertices' rows) and integrated by least squares; every
-connected component is placed where the target's component is (or pulled
-toward the sculpt with ``fidelity``).
+(the mean of the two vertices' rows) and integrated by least squares with a
+proximity term that keeps the sculpt's shape at sizes above
+``keep_sculpt_above`` (a fraction of its bounding-box diagonal; a screened
+Poisson problem whose crossover wavelength is that size on any mesh
+resolution: ``geometry.integrate.sculpt_screen``). With ``inf``, the paper's
+pure integration: every connected component placed where the target's is.
 
 Expressions and inbetweens, per ``transfer`` mode, from the characters' offsets
 d_k and the (renormalised) weights W:
@@ -29,7 +32,7 @@ import numpy as np
 from .compose import compose
 from .errors import InputError
 from .geometry.align import apply_rigid
-from .geometry.integrate import Integrator
+from .geometry.integrate import Integrator, sculpt_screen
 from .model import (
     CharacterSet,
     Composition,
@@ -63,7 +66,8 @@ class Synthesizer:
         self._rotated = not np.allclose(composition.rotations, np.eye(3))
         self._integrators: dict[float, Integrator] = {}
         diag = float(np.linalg.norm(self.target.max(axis=0) - self.target.min(axis=0)))
-        self._static_tol = STATIC_OFFSET_TOL * (diag or 1.0)
+        self._diag = diag or 1.0
+        self._static_tol = STATIC_OFFSET_TOL * self._diag
         self._edges = topo.edges
 
     def _integrator(self, screen: float) -> Integrator:
@@ -88,9 +92,10 @@ class Synthesizer:
         """(n, 3) the synthesized neutral."""
         fields = np.ascontiguousarray(self._aligned.transpose(1, 0, 2))
         rhs = self._divergence(self.composition.weights, fields, self._edges)
-        lam = self.options.fidelity
-        if lam > 0:
-            return self._integrator(lam).solve_divergence(rhs, guide=self.target)
+        keep = self.options.keep_sculpt_above
+        if np.isfinite(keep):
+            screen = sculpt_screen(self.topology, self.target, keep * self._diag)
+            return Integrator(self.topology, screen).solve_divergence(rhs, guide=self.target)
         integ = self._integrator(0.0)
         return integ.solve_divergence(rhs, means=integ.component_means(self.target))
 
