@@ -11,7 +11,7 @@ WANT="$(sha256sum "$ROOT/pyproject.toml" | cut -d' ' -f1)"
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
     LOG="$VENV/install.log"
     if ! { "$VENV/bin/python" -m pip install --upgrade pip \
-           && "$VENV/bin/python" -m pip install -e "$ROOT[test,pyblish]"; } >"$LOG" 2>&1; then
+           && "$VENV/bin/python" -m pip install -e "$ROOT[test,pyblish,batch]"; } >"$LOG" 2>&1; then
         cat "$LOG" >&2
         echo "blendsynth: installing the project failed (log above, also in $LOG)" >&2
         exit 1

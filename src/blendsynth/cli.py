@@ -63,6 +63,17 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--preview", metavar="DIR", help="also write preview sheets of each result (a subfolder per recipe when there are several)")
     _quiet_verbose(c)
 
+    bt = sub.add_parser("batch", help="convert every recipe of one or more stages as tasks on Dask distributed (a local cluster or a farm's scheduler)")
+    bt.add_argument("stages", nargs="+", metavar="RECIPES.usda", help="stages with one or more recipes (as `convert` reads them)")
+    where = bt.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_ranged_int(1, 1024), metavar="N", help="start a local cluster of N worker processes for the run (default: the machine's cores)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="send the tasks to this running Dask scheduler (a farm's) instead")
+    bt.add_argument("--retries", type=_ranged_int(0, 100), default=1, metavar="K", help="attempts after a failure before a recipe is reported failed (default 1)")
+    bt.add_argument("--report", metavar="R.json", help="write every recipe's output, time, worker and outcome as JSON")
+    bt.add_argument("--time", type=float, help="read time-sampled points at this frame")
+    bt.add_argument("--strict", action="store_true", help="treat warnings as failures")
+    _quiet_verbose(bt)
+
     i = sub.add_parser("inspect", help="print what blendsynth sees on a stage (characters, meshes, expressions, units, recipes, results)")
     i.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
     i.add_argument("--json", action="store_true", help="print JSON instead of text")
@@ -240,6 +251,36 @@ def _cmd_convert(args) -> int:
     return 1 if result.failures else 0
 
 
+def _cmd_batch(args) -> int:
+    from .batch import run_batch
+
+    if args.report:
+        from .stage.write import check_output_folder
+
+        check_output_folder(os.path.dirname(os.path.abspath(args.report)), "--report file's")
+
+    def started(dashboard):
+        if dashboard and not args.quiet:
+            sys.stderr.write(f"{PROG}: dashboard: {dashboard}\n")
+
+    def finished(rec, done, total):
+        if rec["outcome"] == "ok":
+            if not args.quiet:
+                cached = ", training set reused" if rec.get("cached_training") else ""
+                sys.stderr.write(f"{PROG}: [{done}/{total}] {rec['recipe']}: wrote {rec['output']} ({rec['seconds']:.1f} s on {rec['worker']}{cached})\n")
+        else:
+            sys.stderr.write(f"{PROG}: error: [{done}/{total}] {rec['reason']}\n")
+
+    result = run_batch(args.stages, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
+                       frame=args.time, strict=args.strict, on_record=finished, on_start=started)
+    if args.report:
+        _write_json_atomically(args.report, {"recipes": result.records, "workers": result.workers, "dashboard": result.dashboard})
+    if not args.quiet:
+        ok = len(result.records) - len(result.failed)
+        sys.stderr.write(f"{PROG}: {ok} of {len(result.records)} recipes converted" + (f", {len(result.failed)} failed\n" if result.failed else "\n"))
+    return 1 if result.failed else 0
+
+
 def _cmd_inspect(args) -> int:
     from .stage.inspect import format_text, inspect_stage
     from .stage.validate import validate_stage
@@ -282,7 +323,7 @@ def _cmd_preview(args) -> int:
     return 0
 
 
-COMMANDS = {"synth": _cmd_synth, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
+COMMANDS = {"batch": _cmd_batch, "synth": _cmd_synth, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
 
 
 def main(argv: list[str] | None = None) -> int:

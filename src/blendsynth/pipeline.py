@@ -160,7 +160,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
 
     report = {
         "blendsynth": __version__,
-        "inputs": {"target": inputs.target.ref.text, "training": [c.ref.text for c in inputs.training]},
+        "inputs": {"target": inputs.target.ref.text, "training": inputs.training_texts},
         "characters": list(inputs.characters.names),
         "meshes": inputs.mesh_paths,
         "points": int(inputs.characters.topology.n_points),
@@ -279,6 +279,6 @@ def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str |
 
 def recipe_request(recipe, inputs: Inputs, output: str, strict: bool = False, overlay: str | None = None) -> SynthRequest:
     return SynthRequest(
-        target=inputs.target.ref.text, training=[c.ref.text for c in inputs.training], output=output,
+        target=inputs.target.ref.text, training=inputs.training_texts, output=output,
         options=recipe.options, job=recipe.job, strict=strict, overlay=overlay,
     )

@@ -38,6 +38,12 @@ class Inputs:
     inbetween_weights: dict[str, dict[str, float]]  # expression -> inbetween -> weight
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure (not --strict's business)
+    training_set: "TrainingSet | None" = None
+    training_refs: list[str] | None = None  # as the job names its characters (default: their sources' refs)
+
+    @property
+    def training_texts(self) -> list[str]:
+        return self.training_refs if self.training_refs is not None else [c.ref.text for c in self.training]
 
     @property
     def expression_names(self) -> list[str]:
@@ -48,32 +54,38 @@ class Inputs:
 
     def expressions(self, names: Sequence[str] | None = None) -> Iterator[Expression]:
         """Yield each expression across the characters that have it, one at a time."""
-        n = self.characters.topology.n_points
         for name in names if names is not None else self.plan:
-            per_char = self.plan[name]
-            offsets: dict[str, np.ndarray] = {}
-            ib_offsets: dict[str, dict[str, np.ndarray]] = {ib: {} for ib in self.inbetween_weights.get(name, {})}
-            for char in self.training:
-                meshes = per_char.get(char.name)
-                if meshes is None:
+            if self.training_set is not None:
+                yield self.training_set.read_expression(name, self._read_expression)
+            else:
+                yield self._read_expression(name)
+
+    def _read_expression(self, name: str) -> Expression:
+        n = self.characters.topology.n_points
+        per_char = self.plan[name]
+        offsets: dict[str, np.ndarray] = {}
+        ib_offsets: dict[str, dict[str, np.ndarray]] = {ib: {} for ib in self.inbetween_weights.get(name, {})}
+        for char in self.training:
+            meshes = per_char.get(char.name)
+            if meshes is None:
+                continue
+            dense = np.zeros((n, 3))
+            ib_dense: dict[str, np.ndarray] = {}
+            for i, ms in enumerate(char.meshes):
+                src = meshes.get(ms.rel_path)
+                if src is None:
                     continue
-                dense = np.zeros((n, 3))
-                ib_dense: dict[str, np.ndarray] = {}
-                for i, ms in enumerate(char.meshes):
-                    src = meshes.get(ms.rel_path)
-                    if src is None:
-                        continue
-                    off, ibs = char.read_shape(ms, src, name)
-                    dense[self.mesh_slice(i)] = off
-                    for ib, o in ibs.items():
-                        ib_dense.setdefault(ib, np.zeros((n, 3)))[self.mesh_slice(i)] = o
-                offsets[char.name] = dense
-                for ib, o in ib_dense.items():
-                    ib_offsets[ib][char.name] = o
-            inbetweens = tuple(
-                Inbetween(ib, w, ib_offsets[ib]) for ib, w in sorted(self.inbetween_weights.get(name, {}).items(), key=lambda kv: kv[1])
-            )
-            yield Expression(name, offsets, inbetweens)
+                off, ibs = char.read_shape(ms, src, name)
+                dense[self.mesh_slice(i)] = off
+                for ib, o in ibs.items():
+                    ib_dense.setdefault(ib, np.zeros((n, 3)))[self.mesh_slice(i)] = o
+            offsets[char.name] = dense
+            for ib, o in ib_dense.items():
+                ib_offsets[ib][char.name] = o
+        inbetweens = tuple(
+            Inbetween(ib, w, ib_offsets[ib]) for ib, w in sorted(self.inbetween_weights.get(name, {}).items(), key=lambda kv: kv[1])
+        )
+        return Expression(name, offsets, inbetweens)
 
 
 def assign_names(chars: list[CharacterSource]) -> list[str]:
@@ -136,42 +148,53 @@ def load_inputs(
     return assemble_inputs(tgt, chars, convert_units=convert_units, expressions=expressions)
 
 
-def assemble_inputs(
-    tgt: CharacterSource,
-    chars: list[CharacterSource],
-    *,
-    convert_units: bool = False,
-    expressions: Sequence[str] | None = None,
-) -> Inputs:
-    """Check a target and characters already found (on their own or a shared stage) and assemble them."""
-    notes = assign_names(chars)
-    for src in [tgt, *chars]:
-        src.set_conversion(tgt, convert_units)
-        src.find_meshes()
+@dataclass
+class TrainingSet:
+    """The training characters read and checked once, reusable by every target in the same units.
 
+    ``batch`` keeps one per worker for all the recipes that share it; ``convert``
+    and ``synth`` build one per job. Expressions read once are memoized (up to
+    ``memo_budget`` bytes), so later targets do not read them from USD again.
+    """
+
+    characters_src: list[CharacterSource]
+    paths: list[str]  # the first character's mesh paths, relative to its root
+    starts: np.ndarray
+    characters: CharacterSet
+    plan: dict[str, dict[str, dict[str, ShapeSource]]]
+    inbetween_weights: dict[str, dict[str, float]]
+    warnings: list[str]
+    notes: list[str]
+    units: tuple[float, str]  # the target units the characters were converted to
+    memo_budget: int = 0  # bytes of expression offsets kept in memory (0 = stream from USD every time)
+    _memo: dict = field(default_factory=dict)
+    _memo_bytes: int = 0
+
+    def read_expression(self, name: str, reader) -> "Expression":
+        hit = self._memo.get(name)
+        if hit is not None:
+            return hit
+        expr = reader(name)
+        size = sum(o.nbytes for o in expr.offsets.values()) + sum(o.nbytes for ib in expr.inbetweens for o in ib.offsets.values())
+        if self._memo_bytes + size <= self.memo_budget:
+            self._memo[name] = expr
+            self._memo_bytes += size
+        return expr
+
+
+def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *, convert_units: bool = False,
+                     memo_budget: int = 0) -> TrainingSet:
+    """Name, convert (to ``reference``'s units), read and cross-check the training characters."""
+    notes = assign_names(chars)
+    for src in chars:
+        src.set_conversion(reference, convert_units)
+        src.find_meshes()
     first = chars[0]
     paths = [m.rel_path for m in first.meshes]
-    for src in [*chars[1:], tgt]:
-        mine = [m.rel_path for m in src.meshes]
-        # one-mesh characters match whatever the mesh is called (e.g. a target
-        # given as its Mesh prim, or a recipe applied to the Mesh itself)
-        single = len(mine) == 1 and len(paths) == 1
-        missing = [] if single else sorted(set(paths) - set(mine))
-        extra = [] if single else sorted(set(mine) - set(paths))
-        who = "the target" if src is tgt else f"character {src.name!r}"
-        if missing:
-            raise StageError(f"{src.where()}: {who} has no Mesh {missing[0]!r} that {first.name!r} has ({first.where()})")
-        if extra:
-            raise StageError(f"{src.where()}: {who} has a Mesh {extra[0]!r} with no counterpart in {first.name!r}")
-        for a, b in zip(first.meshes, src.meshes):
-            diff = first_topology_difference(a.topology, b.topology)
-            if diff:
-                raise StageError(f"{src.where(b.prim_path)}: {who} does not share the topology of {first.name!r}: {diff}")
-
+    for src in chars[1:]:
+        _check_meshes(first, paths, src, f"character {src.name!r}")
     topo, starts = concatenate_meshes(first.meshes)
     characters = CharacterSet.build([c.name for c in chars], [np.concatenate([m.points for m in c.meshes]) for c in chars], topo)
-    target_points = np.concatenate([m.points for m in tgt.meshes])
-
     plan: dict[str, dict[str, dict[str, ShapeSource]]] = {}
     weights: dict[str, dict[str, float]] = {}
     warnings: list[str] = []
@@ -186,6 +209,34 @@ def assemble_inputs(
                             f"{c.where(src.prim_path)}: inbetween {ib!r} of {name!r} has weight {w:g} where another "
                             f"character uses {known:g}; using {known:g}"
                         )
+    return TrainingSet(chars, paths, starts, characters, plan, weights, warnings, notes,
+                       (reference.meters_per_unit, reference.up_axis), memo_budget)
+
+
+def _check_meshes(first: CharacterSource, paths: list[str], src: CharacterSource, who: str) -> None:
+    mine = [m.rel_path for m in src.meshes]
+    # one-mesh characters match whatever the mesh is called (e.g. a target
+    # given as its Mesh prim, or a recipe applied to the Mesh itself)
+    single = len(mine) == 1 and len(paths) == 1
+    missing = [] if single else sorted(set(paths) - set(mine))
+    extra = [] if single else sorted(set(mine) - set(paths))
+    if missing:
+        raise StageError(f"{src.where()}: {who} has no Mesh {missing[0]!r} that {first.name!r} has ({first.where()})")
+    if extra:
+        raise StageError(f"{src.where()}: {who} has a Mesh {extra[0]!r} with no counterpart in {first.name!r}")
+    for a, b in zip(first.meshes, src.meshes):
+        diff = first_topology_difference(a.topology, b.topology)
+        if diff:
+            raise StageError(f"{src.where(b.prim_path)}: {who} does not share the topology of {first.name!r}: {diff}")
+
+
+def attach_target(training: TrainingSet, tgt: CharacterSource, *, expressions: Sequence[str] | None = None) -> Inputs:
+    """The Inputs of one job: a target sculpt over a prepared training set."""
+    tgt.set_conversion(tgt, False)
+    tgt.find_meshes()
+    _check_meshes(training.characters_src[0], training.paths, tgt, "the target")
+    target_points = np.concatenate([m.points for m in tgt.meshes])
+    plan = training.plan
     if expressions is not None:
         unknown = [e for e in expressions if e not in plan]
         if unknown:
@@ -193,4 +244,16 @@ def assemble_inputs(
                 f"no training character has expression {unknown[0]!r}; they have: {', '.join(plan) or 'none'}"
             )
         plan = {e: plan[e] for e in expressions}
-    return Inputs(tgt, chars, paths, starts, characters, target_points, plan, weights, warnings, notes)
+    return Inputs(tgt, training.characters_src, training.paths, training.starts, training.characters, target_points, plan,
+                  training.inbetween_weights, list(training.warnings), list(training.notes), training)
+
+
+def assemble_inputs(
+    tgt: CharacterSource,
+    chars: list[CharacterSource],
+    *,
+    convert_units: bool = False,
+    expressions: Sequence[str] | None = None,
+) -> Inputs:
+    """Check a target and characters already found (on their own or a shared stage) and assemble them."""
+    return attach_target(prepare_training(chars, tgt, convert_units=convert_units), tgt, expressions=expressions)

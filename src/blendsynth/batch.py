@@ -1,0 +1,291 @@
+"""Recipes as tasks on Dask distributed: ``blendsynth batch`` and ``submit`` for pipelines.
+
+    from dask.distributed import Client
+    from blendsynth import batch
+    futures = batch.submit(client, ["crowd/recipes.usda"])        # one future per recipe prim
+    for f in futures: f.result()                                 # a dict per recipe, or RecipeFailed
+
+Every recipe prim of every stage given (as ``convert`` reads them) is one task.
+Shared work is done once per worker: a training set that several recipes use
+is read, converted, checked and its expressions memoized once per worker
+process (``TrainingSet``), keyed by what composes it (the asset layers behind
+the training prims with their modification times and sizes, and the text of
+the recipe stage's own opinions on them), and reused by every later task on
+that worker. The result of a task is the same as ``convert`` on that recipe
+alone: the same code reads, composes, synthesizes and writes (atomically) it.
+
+dask and distributed are the ``blendsynth[batch]`` extra (the README's set-up
+installs it); they are imported only here, so the rest of the command line
+starts without them.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+
+from .errors import BlendsynthError
+
+#: Training sets kept per worker process (least recently used dropped first):
+#: a farm task list usually shares one or two training sets.
+CACHE_SIZE = 2
+#: Expression offsets memoized per training set (bytes, float64 as read). W1 (25k
+#: points, 10 characters, 50 expressions) is ~0.3 GB; larger sets stream the rest.
+EXPRESSION_MEMO_BYTES = 2 << 30
+
+_CACHE: OrderedDict = OrderedDict()
+
+
+class RecipeFailed(Exception):
+    """A recipe that could not be converted: args = (one-line reason, worker address, seconds, recipe, output)."""
+
+    @property
+    def reason(self) -> str:
+        return self.args[0]
+
+
+@dataclass(frozen=True)
+class RecipeTask:
+    """One recipe prim to convert."""
+
+    stage_path: str  # absolute
+    prim_path: str
+    output: str  # absolute
+    frame: float | None = None
+    strict: bool = False
+
+    @property
+    def where(self) -> str:
+        return f"{self.stage_path}:{self.prim_path}"
+
+
+def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False) -> tuple[list[RecipeTask], list[str]]:
+    """Every recipe prim of the stages: (tasks, one-line failures of recipes that cannot even be scheduled)."""
+    from .stage.read import open_stage
+    from .stage.recipe import find_recipes, recipe_output
+
+    tasks, failures = [], []
+    for path in stage_paths:
+        path = os.path.abspath(path)
+        try:
+            stage = open_stage(path)
+        except BlendsynthError as e:
+            failures.append(str(e))
+            continue
+        prims = find_recipes(stage)
+        if not prims:
+            failures.append(f"{path}: no prim has the BlendsynthRecipeAPI applied; nothing to convert")
+        for prim in prims:
+            out = recipe_output(prim)
+            if not out:
+                failures.append(f"{path}:{prim.GetPath()}: the recipe authors no blendsynth:recipe:output")
+                continue
+            tasks.append(RecipeTask(path, str(prim.GetPath()), os.path.abspath(out), frame, strict))
+    by_output: dict[str, list[RecipeTask]] = {}
+    for t in tasks:
+        by_output.setdefault(os.path.realpath(t.output), []).append(t)
+    clashes = {k for k, v in by_output.items() if len(v) > 1}
+    for k in sorted(clashes):
+        names = ", ".join(t.where for t in by_output[k])
+        failures.append(f"{by_output[k][0].output}: written by {len(by_output[k])} recipes ({names}); give each its own output")
+    return [t for t in tasks if os.path.realpath(t.output) not in clashes], failures
+
+
+def _layer_signature(layer) -> tuple:
+    path = layer.realPath
+    if path and os.path.exists(path):
+        st = os.stat(path)
+        return (path, st.st_mtime_ns, st.st_size)
+    return (layer.identifier,)
+
+
+def _spec_text(spec) -> str:
+    """The text of one prim spec (with its children and variants), to key a recipe stage's own opinions."""
+    from pxr import Sdf
+
+    anon = Sdf.Layer.CreateAnonymous()
+    Sdf.CreatePrimInLayer(anon, spec.path.StripAllVariantSelections())
+    Sdf.CopySpec(spec.layer, spec.path, anon, spec.path.StripAllVariantSelections())
+    return anon.ExportToString()
+
+
+def training_key(stage, recipe, target, frame) -> tuple:
+    """What composes a recipe's training characters, as a hashable key."""
+    from pxr import Usd
+
+    local = set(stage.GetLayerStack(includeSessionLayers=True))
+    parts = []
+    for path in recipe.training:
+        prim = stage.GetPrimAtPath(path)
+        assets, opinions = set(), []
+        for p in Usd.PrimRange(prim):
+            for spec in p.GetPrimStack():
+                if spec.layer in local:
+                    opinions.append(_spec_text(spec))
+                else:
+                    assets.add(_layer_signature(spec.layer))
+        parts.append((prim.GetName(), tuple(sorted(assets)), tuple(opinions)))
+    units = (target.meters_per_unit, target.up_axis)
+    return (tuple(parts), frame, bool(recipe.job.convert_units), units)
+
+
+def _training_set(stage, recipe, target, chars, frame):
+    """The worker's prepared training set for this recipe, and whether it was already there."""
+    from .stage.load import prepare_training
+
+    key = training_key(stage, recipe, target, frame)
+    hit = _CACHE.get(key)
+    if hit is not None:
+        _CACHE.move_to_end(key)
+        return hit, True
+    ts = prepare_training(chars, target, convert_units=recipe.job.convert_units, memo_budget=EXPRESSION_MEMO_BYTES)
+    _CACHE[key] = ts
+    while len(_CACHE) > CACHE_SIZE:
+        _CACHE.popitem(last=False)
+    return ts, False
+
+
+def convert_one(task: RecipeTask, use_cache: bool = True) -> dict:
+    """Convert one recipe in this process (a task body); raises BlendsynthError with one line."""
+    from .pipeline import recipe_request, synth_inputs
+    from .stage.load import attach_target
+    from .stage.read import open_stage, time_code
+    from .stage.recipe import read_recipe, recipe_characters
+
+    stage = open_stage(task.stage_path)
+    prim = stage.GetPrimAtPath(task.prim_path)
+    if not prim:
+        raise BlendsynthError(f"{task.where}: no such prim (the stage changed since the batch was scheduled)")
+    recipe = read_recipe(stage, prim, task.stage_path)
+    tgt, chars = recipe_characters(stage, task.stage_path, recipe, time_code(task.frame))
+    if use_cache:
+        ts, cached = _training_set(stage, recipe, tgt, chars, task.frame)
+    else:
+        from .stage.load import prepare_training
+
+        ts, cached = prepare_training(chars, tgt, convert_units=recipe.job.convert_units), False
+    inputs = attach_target(ts, tgt, expressions=recipe.job.expressions)
+    inputs.training_refs = [c.ref.text for c in chars]
+    report = synth_inputs(inputs, recipe_request(recipe, inputs, task.output, task.strict))
+    report["cached_training"] = cached
+    return report
+
+
+def run_task(task: RecipeTask) -> dict:
+    """The Dask task: convert one recipe; RecipeFailed (one line) when it cannot."""
+    t = time.perf_counter()
+    worker = _worker_address()
+    try:
+        report = convert_one(task)
+    except BlendsynthError as e:
+        text = str(e)
+        raise RecipeFailed(text if text.startswith(task.stage_path) else f"{task.where}: {text}", worker, time.perf_counter() - t, task.where, task.output) from None
+    except Exception as e:  # never a traceback in the batch's report
+        raise RecipeFailed(f"{task.where}: internal error: {type(e).__name__}: {e}", worker, time.perf_counter() - t, task.where, task.output) from None
+    return {"recipe": task.where, "output": task.output, "outcome": "ok", "seconds": time.perf_counter() - t,
+            "worker": worker, "cached_training": report["cached_training"], "warnings": report["warnings"],
+            "notes": report.get("notes", [])}
+
+
+def _worker_address() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return "local"
+
+
+def peak_memory_mb() -> float:
+    """Peak resident memory of this process (MB): run on every worker for the report."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _fail(message: str):
+    raise RecipeFailed(message, "scheduler", 0.0, message.split(": ", 1)[0])
+
+
+def submit(client, recipe_paths, *, retries: int = 1, frame: float | None = None, strict: bool = False) -> list:
+    """Schedule every recipe prim of the stages on ``client``; one future per recipe.
+
+    Each future resolves to the recipe's record (a dict: recipe, output,
+    outcome, seconds, worker, cached_training, warnings) or raises
+    RecipeFailed (its one-line reason) after ``retries`` further attempts. A
+    recipe that cannot even be scheduled (unreadable stage, no output, two
+    recipes with one output) is a future that fails at once with its reason.
+    """
+    import uuid
+
+    tasks, failures = collect_tasks(recipe_paths, frame, strict)
+    futures = [client.submit(run_task, t, key=f"blendsynth-{t.prim_path.strip('/')}-{uuid.uuid4().hex[:12]}",
+                             retries=retries, pure=False) for t in tasks]
+    futures += [client.submit(_fail, f, key=f"blendsynth-unscheduled-{uuid.uuid4().hex[:12]}", pure=False) for f in failures]
+    return futures
+
+
+@dataclass
+class BatchResult:
+    records: list[dict]
+    workers: dict
+    dashboard: str | None
+
+    @property
+    def failed(self) -> list[dict]:
+        return [r for r in self.records if r["outcome"] != "ok"]
+
+
+#: Environment of the local cluster's worker processes. Dask's default also sets
+#: MALLOC_TRIM_THRESHOLD_=65536, which fixes glibc's mmap threshold so every large
+#: numpy temporary is mmapped and unmapped again: measured 2.0x slower per W1
+#: recipe (2.5 s against 1.25 s). One BLAS thread per worker: the workers are the parallelism.
+WORKER_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
+
+
+def _local_cluster(workers: int):
+    import logging
+
+    import dask
+    from distributed import LocalCluster
+
+    try:
+        import bokeh  # noqa: F401  (the dashboard needs it)
+
+        dashboard = "127.0.0.1:0"
+    except ImportError:
+        dashboard = None
+    with dask.config.set({"distributed.nanny.pre-spawn-environ": dict(WORKER_ENV)}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=dashboard, silence_logs=logging.CRITICAL)  # failures are reported by us, in one line
+    return cluster, (cluster.dashboard_link if dashboard else None)
+
+
+def run_batch(stage_paths, *, workers: int | None = None, scheduler: str | None = None, retries: int = 1,
+              frame: float | None = None, strict: bool = False, on_record=lambda record, done, total: None,
+              on_start=lambda dashboard: None) -> BatchResult:
+    """Run every recipe of the stages on a LocalCluster of ``workers`` processes, or on ``scheduler``."""
+    from distributed import Client, as_completed
+
+    cluster, dashboard = (None, None) if scheduler else _local_cluster(workers or os.cpu_count() or 1)
+    try:
+        with Client(scheduler or cluster) as client:  # the default client: as_completed needs one
+            on_start(dashboard)
+            futures = submit(client, stage_paths, retries=retries, frame=frame, strict=strict)
+            records = []
+            for fut in as_completed(futures):
+                try:
+                    rec = fut.result()
+                except RecipeFailed as e:
+                    reason, worker, seconds, where, output = (list(e.args) + [None] * 5)[:5]
+                    rec = {"recipe": where, "output": output, "outcome": "failed", "reason": reason,
+                           "seconds": seconds, "worker": worker}
+                records.append(rec)
+                on_record(rec, len(records), len(futures))
+            workers_info = client.run(peak_memory_mb) if cluster is not None else {}
+    finally:
+        if cluster is not None:
+            cluster.close()
+    return BatchResult(records, {k: {"peak_rss_mb": v} for k, v in workers_info.items()}, dashboard)
