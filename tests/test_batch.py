@@ -123,3 +123,74 @@ def test_the_training_key_follows_the_assets_and_the_recipe_stages_own_opinions(
     assert 'who = "Esme"' in text
     stage_path.write_text(text.replace('who = "Esme"', 'who = "Cleo"'))
     assert keys(stage_path)[0] != a
+
+
+def test_batch_sends_the_tasks_to_a_running_scheduler(recipes, tmp_path):
+    from distributed import LocalCluster
+
+    folder, stages = recipes
+    stage = tmp_path / "r.usda"
+    write_recipe_stage(stage, [("Solo", CHARS[:2], "./solo.usdc")])
+    with LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cluster:
+        res = run_cli("batch", str(stage), "--scheduler", cluster.scheduler_address, "--report", str(tmp_path / "r.json"))
+        assert res.returncode == 0, res.stderr
+        workers = set(cluster.scheduler_info["workers"])
+    rec = json.loads((tmp_path / "r.json").read_text())["recipes"][0]
+    assert rec["outcome"] == "ok" and rec["worker"] in workers and (tmp_path / "solo.usdc").exists()
+
+
+def test_a_changed_asset_is_another_training_set(tmp_path):
+    import shutil
+
+    from pxr import Sdf
+
+    from blendsynth.stage.read import open_stage
+    from blendsynth.stage.recipe import find_recipes, read_recipe, recipe_characters
+    from usd_helpers import SAMPLES
+
+    for n in ("Ada", "Bram", "sculpt"):
+        shutil.copy(os.path.join(SAMPLES, f"{n}.usdc"), tmp_path)
+    path = tmp_path / "r.usda"
+    layer = Sdf.Layer.CreateNew(str(path))
+    stage = Usd.Stage.Open(layer)
+    prim = stage.DefinePrim("/Sculpt")
+    prim.GetReferences().AddReference("./sculpt.usdc", "/Sculpt")
+    for n in ("Ada", "Bram"):
+        stage.DefinePrim(f"/T/{n}").GetReferences().AddReference(f"./{n}.usdc", f"/{n}")
+    prim.ApplyAPI("BlendsynthRecipeAPI")
+    prim.CreateRelationship("blendsynth:recipe:training").SetTargets(["/T/Ada", "/T/Bram"])
+    prim.GetAttribute("blendsynth:recipe:output").Set(Sdf.AssetPath("./o.usdc"))
+    layer.Save()
+    del stage
+
+    def key():
+        st = open_stage(str(path))
+        recipe = read_recipe(st, find_recipes(st)[0], str(path))
+        return batch.training_key(st, recipe, recipe_characters(st, str(path), recipe)[0], None)
+
+    before = key()
+    assert key() == before
+    later = time.time() + 5
+    os.utime(tmp_path / "Bram.usdc", (later, later))
+    assert key() != before
+
+
+def test_a_worker_picks_up_an_asset_changed_on_disk(tmp_path):
+    """The cached training set keeps its layers open in the worker; a changed file must still be read anew."""
+    from pxr import Sdf
+
+    stage_path = tmp_path / "r.usda"
+    write_recipe_stage(stage_path, [("A", CHARS[:2], "./a.usdc")])
+    tasks, failures = batch.collect_tasks([str(stage_path)])
+    assert not failures
+    batch._CACHE.clear()
+    first = batch.convert_one(tasks[0])
+    assert not first["cached_training"] and batch.convert_one(tasks[0])["cached_training"]
+    # the recipe stage now selects another character for /Chars/Third and uses it
+    text = stage_path.read_text().replace("/Chars/Bram>", "/Chars/Third>")
+    stage_path.write_text(text)
+    later = time.time() + 5
+    os.utime(stage_path, (later, later))
+    again = batch.convert_one(batch.collect_tasks([str(stage_path)])[0][0])
+    assert not again["cached_training"] and again["characters"][1] == "Third"
+    batch._CACHE.clear()
