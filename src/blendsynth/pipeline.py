@@ -22,6 +22,7 @@ from .stage.load import Inputs, load_inputs
 from .stage.pictures import bake_stage, preview_stage, uv_layout
 from .stage.recipe import recipe_inputs, write_recipe
 from .stage.write import AssetWriter, check_output_folder, check_output_path, input_layer_paths, write_overlay
+from .rig import synthesize_rig
 from .synthesize import Synthesizer
 
 Progress = Callable[[str, float], None]
@@ -141,7 +142,8 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
     progress("synthesize", 0.0)
     synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options)
     neutral = synth.neutral()
-    writer = AssetWriter(inputs, comp, neutral, req.name or _name_from_output(req.output))
+    rig = synthesize_rig(inputs.skins, inputs.characters.neutrals, comp.weights, neutral) if inputs.skins else None
+    writer = AssetWriter(inputs, comp, neutral, req.name or _name_from_output(req.output), rig=rig)
     names = inputs.expression_names
     with_normals = {
         e for e, per_char in inputs.plan.items() if any(s.has_normal_offsets for m in per_char.values() for s in m.values())
@@ -171,6 +173,8 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         "notes": list(inputs.notes) + list(comp.report.notes),
         "output": req.output,
     }
+    if rig is not None:
+        report["rig"] = rig.report(list(inputs.characters.names))
     if req.strict and warnings:
         raise StrictWarningsError(f"--strict: {len(warnings)} warning(s), nothing written; first: {warnings[0]}")
     progress("write", 0.0)

@@ -42,6 +42,10 @@ class Inputs:
     training_refs: list[str] | None = None  # as the job names its characters (default: their sources' refs)
 
     @property
+    def skins(self):
+        return self.training_set.skins if self.training_set is not None else None
+
+    @property
     def training_texts(self) -> list[str]:
         return self.training_refs if self.training_refs is not None else [c.ref.text for c in self.training]
 
@@ -166,6 +170,7 @@ class TrainingSet:
     warnings: list[str]
     notes: list[str]
     units: tuple[float, str]  # the target units the characters were converted to
+    skins: list | None = None  # one read.SkinSource per character when they are skinned
     memo_budget: int = 0  # bytes of expression offsets kept in memory (0 = stream from USD every time)
     _memo: dict = field(default_factory=dict)
     _memo_bytes: int = 0
@@ -209,8 +214,39 @@ def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *
                             f"{c.where(src.prim_path)}: inbetween {ib!r} of {name!r} has weight {w:g} where another "
                             f"character uses {known:g}; using {known:g}"
                         )
+    skins = check_skeletons(chars, [c.read_skin() for c in chars])
+    if skins and len({s.influences for s in skins}) > 1:
+        notes.append(f"characters skin with up to {', '.join(str(s.influences) for s in skins)} joints per point; "
+                     f"the result keeps up to {max(s.influences for s in skins)}")
     return TrainingSet(chars, paths, starts, characters, plan, weights, warnings, notes,
-                       (reference.meters_per_unit, reference.up_axis), memo_budget)
+                       (reference.meters_per_unit, reference.up_axis), skins=skins, memo_budget=memo_budget)
+
+
+def check_skeletons(chars: list[CharacterSource], skins: list) -> list | None:
+    """The characters' skins when all are skinned alike; None when none is; else one clear error.
+
+    Joints must have the same names in the same order and one skinning method;
+    influence counts may differ (the result keeps the largest).
+    """
+    if all(s is None for s in skins):
+        return None
+    first = next(i for i, s in enumerate(skins) if s is not None)
+    a, sa = chars[first], skins[first]
+    for c, s in zip(chars, skins):
+        if s is None:
+            raise StageError(f"{c.where()}: character {c.name!r} has no Skeleton but {a.name!r} has one ({a.where(sa.skeleton_path)}); "
+                             "skin every training character or none")
+        if s.joints != sa.joints:
+            k = next((i for i, (x, y) in enumerate(zip(s.joints, sa.joints)) if x != y), min(len(s.joints), len(sa.joints)))
+            mine = s.joints[k] if k < len(s.joints) else "nothing"
+            theirs = sa.joints[k] if k < len(sa.joints) else "nothing"
+            raise StageError(f"{c.where(s.skeleton_path)}: the skeletons of {a.name!r} and {c.name!r} differ: joint {k} is "
+                             f"{theirs!r} in {a.name!r} but {mine!r} in {c.name!r} ({len(sa.joints)} vs {len(s.joints)} joints); "
+                             "give the training characters one skeleton")
+        if s.method != sa.method:
+            raise StageError(f"{c.where(s.skeleton_path)}: {a.name!r} skins with {sa.method} but {c.name!r} with {s.method}")
+    return skins
+
 
 
 def _check_meshes(first: CharacterSource, paths: list[str], src: CharacterSource, who: str) -> None:

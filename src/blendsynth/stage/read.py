@@ -28,7 +28,7 @@ import sys
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdSkel
+from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import StageError
 from ..geometry.topology import Topology, first_topology_difference
@@ -162,6 +162,28 @@ class MeshSource:
 
 
 @dataclass
+class SkinSource:
+    """A character's skeleton and skin, in its root's space and the target's units.
+
+    bind : (J, 4, 4) joint transforms in root space (USD row-vector matrices);
+    rest : (J, 4, 4) relative to the parent; indices/weights : (n, I) per point
+    of the concatenated meshes, in the skeleton's joint order (a Mesh that is
+    not skinned has weight 0 everywhere); skinned : which meshes carried skin.
+    """
+
+    skeleton_path: str
+    joints: list[str]
+    parents: np.ndarray
+    bind: np.ndarray
+    rest: np.ndarray
+    method: str
+    influences: int
+    indices: np.ndarray
+    weights: np.ndarray
+    skinned: list[bool]
+
+
+@dataclass
 class ShapeSource:
     """Where one expression of one mesh lives: a BlendShape prim or a plain Mesh."""
 
@@ -282,6 +304,104 @@ class CharacterSource:
                 f"{self.where(prim_path)}: point {int(np.argmax(bad))} is not finite ({int(bad.sum())} such points); fix the asset"
             )
         return pts
+
+    # -- skeleton ----------------------------------------------------------------------
+    def _convert_matrices(self, m: np.ndarray) -> np.ndarray:
+        """Root-space joint transforms (J, 4, 4) into the target's units and up axis."""
+        c = self._conversion
+        scale = np.cbrt(abs(np.linalg.det(c))) or 1.0
+        out = m.copy()
+        out[:, :3, :3] = m[:, :3, :3] @ (c / scale).T
+        out[:, 3, :3] = m[:, 3, :3] @ c.T
+        return out
+
+    def read_skin(self) -> SkinSource | None:
+        """The Skeleton the character's Meshes are bound to and their skin weights, or None if none is."""
+        found = []
+        for ms in self.meshes:
+            binding = UsdSkel.BindingAPI(self.stage.GetPrimAtPath(ms.prim_path))
+            skel = binding.GetInheritedSkeleton()
+            found.append((ms, binding, skel if skel and skel.GetPrim().IsValid() else None))
+        skels = {str(s.GetPath()) for _, _, s in found if s is not None}
+        if not skels:
+            return None
+        if len(skels) > 1:
+            raise StageError(f"{self.where()}: the meshes are bound to {len(skels)} Skeletons ({', '.join(sorted(skels))}); "
+                             "blendsynth needs one Skeleton per character")
+        skel = next(s for _, _, s in found if s is not None)
+        where = self.where(str(skel.GetPath()))
+        joints = [str(j) for j in (skel.GetJointsAttr().Get() or [])]
+        if not joints:
+            raise StageError(f"{where}: the Skeleton has no joints")
+        bind = skel.GetBindTransformsAttr().Get()
+        rest = skel.GetRestTransformsAttr().Get()
+        if bind is None or len(bind) != len(joints):
+            raise StageError(f"{where}: bindTransforms has {0 if bind is None else len(bind)} matrices for {len(joints)} joints")
+        topo = UsdSkel.Topology(Vt.TokenArray(joints))
+        ok, why = topo.Validate()
+        if not ok:
+            raise StageError(f"{where}: the joint hierarchy is invalid: {why}")
+        parents = np.asarray(topo.GetParentIndices(), dtype=np.int64)
+        to_root = np.array(UsdGeom.XformCache(self.time).ComputeRelativeTransform(skel.GetPrim(), self.root)[0], dtype=np.float64)
+        bind = np.asarray(bind, dtype=np.float64).reshape(-1, 4, 4) @ to_root
+        if rest is None or len(rest) != len(joints):
+            from ..geometry.skeleton import local_from_bind
+
+            rest = local_from_bind(bind, parents)
+        else:
+            rest = np.asarray(rest, dtype=np.float64).reshape(-1, 4, 4).copy()
+            roots = parents < 0
+            rest[roots] = rest[roots] @ to_root
+        methods, per_mesh, influences = set(), [], 1
+        for ms, binding, s in found:
+            if s is None or not binding.GetJointIndicesPrimvar() or not binding.GetJointIndicesPrimvar().HasValue():
+                per_mesh.append(None)
+                continue
+            methods.add(str(binding.GetSkinningMethodAttr().Get() or "classicLinear"))
+            per_mesh.append(self._read_influences(ms, binding, joints))
+            influences = max(influences, per_mesh[-1][0].shape[1])
+        if len(methods) > 1:
+            raise StageError(f"{where}: the meshes use different skinning methods ({', '.join(sorted(methods))})")
+        n = sum(ms.topology.n_points for ms in self.meshes)
+        indices = np.zeros((n, influences), dtype=np.int64)
+        weights = np.zeros((n, influences))
+        start = 0
+        for ms, inf in zip(self.meshes, per_mesh):
+            stop = start + ms.topology.n_points
+            if inf is not None:
+                indices[start:stop, : inf[0].shape[1]] = inf[0]
+                weights[start:stop, : inf[1].shape[1]] = inf[1]
+            start = stop
+        return SkinSource(str(skel.GetPath()), joints, parents, self._convert_matrices(bind), self._convert_matrices(rest),
+                          methods.pop() if methods else "classicLinear", influences, indices, weights,
+                          [inf is not None for inf in per_mesh])
+
+    def _read_influences(self, ms: MeshSource, binding, joints: list[str]):
+        """(n, I) skeleton joint indices and weights of one Mesh (constant influences broadcast to every point)."""
+        where = self.where(ms.prim_path)
+        ipv, wpv = binding.GetJointIndicesPrimvar(), binding.GetJointWeightsPrimvar()
+        size = ipv.GetElementSize()
+        idx = np.asarray(ipv.Get(self.time), dtype=np.int64)
+        w = np.asarray(wpv.Get(self.time), dtype=np.float64) if wpv and wpv.HasValue() else None
+        if w is None or len(w) != len(idx) or wpv.GetElementSize() != size:
+            raise StageError(f"{where}: primvars:skel:jointWeights does not match primvars:skel:jointIndices (elementSize {size})")
+        n = ms.topology.n_points
+        rows = 1 if ipv.GetInterpolation() == UsdGeom.Tokens.constant else n
+        if len(idx) != rows * size:
+            raise StageError(f"{where}: primvars:skel:jointIndices has {len(idx)} values, expected {rows * size} "
+                             f"({ipv.GetInterpolation()}, elementSize {size})")
+        subset = binding.GetJointsAttr().Get()
+        order = np.arange(len(joints))
+        if subset:
+            lookup = {j: i for i, j in enumerate(joints)}
+            missing = [str(j) for j in subset if str(j) not in lookup]
+            if missing:
+                raise StageError(f"{where}: skel:joints names {missing[0]!r}, which the Skeleton does not have")
+            order = np.array([lookup[str(j)] for j in subset], dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= len(order)):
+            raise StageError(f"{where}: primvars:skel:jointIndices has indices outside the {len(order)} joints it binds")
+        idx, w = order[idx].reshape(rows, size), w.reshape(rows, size)
+        return np.broadcast_to(idx, (n, size)).copy(), np.broadcast_to(w, (n, size)).copy()
 
     # -- expressions -----------------------------------------------------------------
     def find_expressions(self) -> dict[str, dict[str, ShapeSource]]:

@@ -92,7 +92,7 @@ def check_mesh(prim: Usd.Prim, file: str) -> list[dict]:
         out.append(_finding("error", "points", where, f"point {bad} is not finite"))
     for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvarsWithValues():
         value = pv.Get()
-        if value is None:
+        if value is None or not pv.GetTypeName().isArray:  # a matrix or scalar primvar holds one value, whatever its size
             continue
         want = _expected_length(pv.GetInterpolation(), n, counts)
         if want is None:

@@ -25,7 +25,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Kind, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Gf, Kind, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import OutputError
 from ..geometry.topology import vertex_normals
@@ -130,6 +130,10 @@ def save_atomically(stage, path: str) -> None:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _matrices(m: np.ndarray) -> Vt.Matrix4dArray:
+    return Vt.Matrix4dArray([Gf.Matrix4d(*map(float, x.ravel())) for x in m])
 
 
 def _vt(value: np.ndarray, kind):
@@ -238,8 +242,9 @@ def write_overlay(path: str, inputs: Inputs, comp: Composition, provenance: dict
 class AssetWriter:
     """Builds the result stage in memory; ``save`` writes it atomically."""
 
-    def __init__(self, inputs: Inputs, composition: Composition, neutral: np.ndarray, name: str):
+    def __init__(self, inputs: Inputs, composition: Composition, neutral: np.ndarray, name: str, rig=None):
         self.inputs = inputs
+        self.rig = rig
         self.composition = composition
         self.neutral = neutral
         self.stage = Usd.Stage.CreateInMemory()
@@ -251,7 +256,10 @@ class AssetWriter:
         Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
         self.stage.SetDefaultPrim(root.GetPrim())
         self.skel = UsdSkel.Skeleton.Define(self.stage, self.root_path.AppendChild(tokens.SKELETON_NAME))
-        self.skel.CreateJointsAttr(Vt.TokenArray([]))
+        self.skel.CreateJointsAttr(Vt.TokenArray(rig.joints if rig is not None else []))
+        if rig is not None:
+            self.skel.CreateBindTransformsAttr().Set(_matrices(rig.bind))
+            self.skel.CreateRestTransformsAttr().Set(_matrices(rig.rest))
         self.meshes: list[UsdGeom.Mesh] = []
         self._shape_names: list[list[str]] = []
         self._shape_targets: list[list[Sdf.Path]] = []
@@ -289,17 +297,29 @@ class AssetWriter:
             author_composition(mesh.GetPrim(), comp, sl, char_ids)
             binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
             binding.CreateSkeletonRel().SetTargets([self.skel.GetPath()])
+            if self.rig is not None and self.rig.skinned[i]:
+                self._author_skin(binding, sl)
             self.meshes.append(mesh)
             self._shape_names.append([])
             self._shape_targets.append([])
             self._used_names.append(set())
         self.summary.meshes = len(self.meshes)
 
+    def _author_skin(self, binding, sl: slice) -> None:
+        """Skin weights (vertex, elementSize = influences) in the Skeleton's joint order; the
+        points are the bind pose in the Skeleton's space (geomBindTransform identity)."""
+        rig = self.rig
+        size = rig.indices.shape[1]
+        binding.CreateJointIndicesPrimvar(False, size).Set(_vt(rig.indices[sl].astype(np.int32).ravel(), Vt.IntArray))
+        binding.CreateJointWeightsPrimvar(False, size).Set(_vt(rig.weights[sl].astype(np.float32).ravel(), Vt.FloatArray))
+        binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1.0))
+        binding.CreateSkinningMethodAttr().Set(rig.method)
+
     def _copy_primvars(self, src: Usd.Prim, mesh: UsdGeom.Mesh, time) -> None:
         out = UsdGeom.PrimvarsAPI(mesh.GetPrim())
         for pv in UsdGeom.PrimvarsAPI(src).GetPrimvarsWithAuthoredValues():
             name = pv.GetName()
-            if name in tokens.NOT_COPIED_PRIMVARS or name.startswith(f"primvars:{tokens.NAMESPACE}:"):
+            if name in tokens.NOT_COPIED_PRIMVARS or name.startswith((f"primvars:{tokens.NAMESPACE}:", "primvars:skel:")):
                 continue
             new = out.CreatePrimvar(pv.GetPrimvarName(), pv.GetTypeName(), pv.GetInterpolation(), pv.GetElementSize())
             new.Set(pv.Get(time))
@@ -359,7 +379,9 @@ class AssetWriter:
             binding.CreateBlendShapesAttr().Set(Vt.TokenArray(names))
             binding.CreateBlendShapeTargetsRel().SetTargets(targets)
         anim = UsdSkel.Animation.Define(self.stage, self.skel.GetPath().AppendChild(tokens.ANIMATION_NAME))
-        anim.CreateJointsAttr(Vt.TokenArray([]))
+        anim.CreateJointsAttr(Vt.TokenArray(self.rig.joints if self.rig is not None else []))
+        if self.rig is not None:  # the joints stay at rest while the expressions play
+            anim.SetTransforms(_matrices(self.rig.rest), Usd.TimeCode.Default())
         all_names = [n for n, _ in self._expressions]
         anim.CreateBlendShapesAttr().Set(Vt.TokenArray(all_names))
         UsdSkel.BindingAPI.Apply(self.skel.GetPrim()).CreateAnimationSourceRel().SetTargets([anim.GetPath()])
