@@ -178,7 +178,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
     if req.strict and warnings:
         raise StrictWarningsError(f"--strict: {len(warnings)} warning(s), nothing written; first: {warnings[0]}")
     progress("write", 0.0)
-    provenance = {k: report[k] for k in ("blendsynth", "inputs", "characters", "parameters", "solver", "warnings")}
+    provenance = {k: report[k] for k in ("blendsynth", "inputs", "characters", "parameters", "solver", "warnings", "rig") if k in report}
     written: list[str] = []
     try:
         summary = writer.save(req.output, provenance)

@@ -34,12 +34,12 @@ class Rig:
         return {
             "skin": self.skin_rule,
             "influences": int(self.indices.shape[1]),
-            "joints": [
-                {"joint": j, "position": [float(x) for x in self.bind[i, 3, :3]],
-                 "from": {c: round(float(self.omega[i, k]), 4) for k, c in enumerate(characters) if self.omega[i, k] > 0},
-                 "moved": {c: float(self.moved[i, k]) for k, c in enumerate(characters)}}
+            "joints": {  # in the Skeleton's order
+                j: {"position": [float(x) for x in self.bind[i, 3, :3]],
+                    "from": {c: round(float(self.omega[i, k]), 4) for k, c in enumerate(characters) if self.omega[i, k] > 0},
+                    "moved": {c: float(self.moved[i, k]) for k, c in enumerate(characters)}}
                 for i, j in enumerate(self.joints)
-            ],
+            },
         }
 
 

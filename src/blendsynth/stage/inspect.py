@@ -174,4 +174,10 @@ def format_text(info: dict) -> str:
                      f"{len(prov.get('inputs', {}).get('training', []))} training characters")
         for w in prov.get("warnings", []):
             lines.append(f"    warning then: {w}")
+        rig = prov.get("rig")
+        if rig:
+            lines.append(f"  skeleton: {len(rig['joints'])} joints, skin {rig['skin']} (up to {rig['influences']} joints per point)")
+            for name, j in rig["joints"].items():
+                moved = ", ".join(f"{c} {d:.3g}" for c, d in j["moved"].items())
+                lines.append(f"    joint {name}: at ({', '.join(f'{x:.3g}' for x in j['position'])}); moved from {moved}")
     return "\n".join(lines) + "\n"
