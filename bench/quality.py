@@ -128,7 +128,8 @@ def procedural_case(kind: str, seed: int = 0):
     diag = float(np.linalg.norm(np.ptp(true_neutral, axis=0)))
     sculpt = true_neutral + smooth_noise(true_neutral, 0.004 * diag, seed) + np.array([3.0, -2.0, 1.0])
     pure = w.max(axis=1) > 1 - 1e-12
-    return dict(chars=chars, exprs=exprs, sculpt=sculpt, true_neutral=true_neutral, truth=truth, weights=w, pure=pure, diag=diag)
+    return dict(chars=chars, exprs=exprs, sculpt=sculpt, true_neutral=true_neutral, truth=truth, weights=w, pure=pure, diag=diag,
+                layout=layout, params=params, per_vertex=per_vertex)
 
 
 def ict_case(path: str, seed: int = 0):
@@ -257,6 +258,59 @@ def run_baselines(case, our_weights):
             shapes[f"{e.name}/{ib.name}"] = dt.transfer(ib.offsets[near])
     out["deformation transfer (nearest)"] = metrics(case, sculpt, shapes, None, time.perf_counter() - t)
     return out
+
+
+# ----------------------------------------------------------------------------- skeletons
+RIG_PARENTS = np.array([-1, 0, 0, 0])  # Head > Jaw, LeftEye, RightEye
+
+
+def procedural_rig(layout, p):
+    """The joint rule of the procedural faces: (4, 3) positions and (n, 4) skin, for
+    proportions ``p`` ((6,) or (n, 6) per vertex, as the true new face's).
+
+    Jaw: the jawOpen hinge (``procedural.expression_points``) averaged over the
+    points it moves, weighted as it moves them; eyes: the eyeball centres; head:
+    10% of the depth in front of the origin. Skin: the jaw weights the points
+    jawOpen rotates by how much it rotates them, each eye its eyeball, the head the rest.
+    """
+    from blendsynth import procedural as pr
+
+    p = pr._per_vertex(layout, p)
+    n_face = len(layout.uv)
+    u, v = layout.uv[:, 0], layout.uv[:, 1]
+    height, depth = p[:n_face, 1], p[:n_face, 2]
+    below = (v < layout.mouth_v - 1e-9) | layout.lower_lip
+    fall = np.where(below, pr._bump(np.abs(u) / 0.95), 0.0)
+    hinge = np.stack([np.zeros_like(height), 0.5 * height * pr.MOUTH_V + 0.05 * height, 0.2 * depth], axis=1)
+    joints = [np.array([0.0, 0.0, 0.1 * depth.mean()]), (fall[:, None] * hinge).sum(axis=0) / fall.sum()]
+    for side in (0, 1):
+        idx = np.flatnonzero(layout.eyeball == side)
+        joints.append(pr._eye_centres(p[idx], layout.eyeball[idx]).mean(axis=0))
+    skin = np.zeros((layout.topology.n_points, 4))
+    skin[:n_face, 0], skin[:n_face, 1] = 1 - fall, fall
+    skin[layout.eyeball == 0, 2] = 1
+    skin[layout.eyeball == 1, 3] = 1
+    return np.stack(joints), skin
+
+
+def joint_rows(case, comp, neutral):
+    """Joint placement error (RMS over joints / diag): ours against moving the nearest or the mean skeleton."""
+    from blendsynth.geometry.skeleton import place_joints
+
+    chars, layout = case["chars"], case["layout"]
+    rigs = [procedural_rig(layout, p) for p in case["params"]]
+    binds = np.repeat(np.repeat(np.eye(4)[None, None], 4, axis=1), len(rigs), axis=0)
+    for c, (pos, _) in enumerate(rigs):
+        binds[c, :, 3, :3] = pos
+    skins = np.stack([sk for _, sk in rigs])
+    truth, _ = procedural_rig(layout, case["per_vertex"])
+    truth = truth + (neutral.mean(axis=0) - case["true_neutral"].mean(axis=0))  # the sculpt stands elsewhere
+    placed = place_joints(chars.neutrals, binds, RIG_PARENTS, skins, comp.weights, neutral)
+    err = lambda pos: float(np.sqrt(((pos - truth) ** 2).sum(axis=1).mean()) / case["diag"])  # noqa: E731
+    k = bl.nearest_character(chars, case["sculpt"])
+    near = rigs[k][0] + (neutral.mean(axis=0) - chars.neutrals[k].mean(axis=0))
+    mean = np.mean([pos for pos, _ in rigs], axis=0) + (neutral.mean(axis=0) - chars.neutrals.mean(axis=(0, 1)))
+    return {"blendsynth": err(placed.bind[:, 3, :3]), "nearest skeleton moved": err(near), "mean skeleton moved": err(mean)}
 
 
 # ----------------------------------------------------------------------------- rough sculpts
@@ -394,6 +448,10 @@ def main(argv=None) -> int:
                 ours = comp.weights
         if case["weights"] is not None:
             rows["true-label bound"], _ = run_blendsynth(case, defaults, vertex_labels=true_labels(case, defaults.set_size))
+            comp = compose(case["chars"], case["sculpt"], defaults)
+            neutral = Synthesizer(case["chars"], comp, case["sculpt"], defaults).neutral()
+            results[f"{cname} (joints)"] = joints = joint_rows(case, comp, neutral)
+            print(f"\n== {cname}, joint placement (RMS error / diagonal): " + ", ".join(f"{m} {e:.4f}" for m, e in joints.items()))
         rows.update(run_baselines(case, ours))
         results[cname] = rows
         if not args.no_rough:

@@ -94,9 +94,10 @@ def test_a_sculpt_equal_to_a_training_character_gets_its_skeleton_exactly():
     placed = place_joints(neutrals, bind, np.array([-1, 0, 0]), skin, weights, neutrals[2])
     assert np.allclose(placed.bind, bind[2], atol=1e-9)
     assert np.allclose(placed.moved[:, 2], 0, atol=1e-9) and (placed.moved[:, [0, 1, 3]] > 0.01).all()
-    # a translated, uniformly scaled character moves and scales its joints with it
-    scaled = place_joints(neutrals, bind, np.array([-1, 0, 0]), skin, weights, 2.0 * neutrals[2] + 5.0)
-    assert np.allclose(scaled.bind[:, 3, :3], 2.0 * bind[2, :, 3, :3] + 5.0, atol=1e-6)
+    # a translated character translates its joints; orientations stay
+    moved = place_joints(neutrals, bind, np.array([-1, 0, 0]), skin, weights, neutrals[2] + np.array([5.0, -1.0, 2.0]))
+    assert np.allclose(moved.bind[:, 3, :3], bind[2, :, 3, :3] + np.array([5.0, -1.0, 2.0]), atol=1e-9)
+    assert np.allclose(moved.bind[:, :3, :3], bind[2, :, :3, :3], atol=1e-12)
 
 
 # ----------------------------------------------------------------------------- stages

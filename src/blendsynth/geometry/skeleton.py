@@ -4,15 +4,17 @@ numpy only. Matrices follow USD's row-vector convention (``p' = p @ M``, the
 translation in the last row); ``bind`` holds each joint's transform in the
 character root's space, ``rest`` each joint's transform relative to its parent.
 
-Joint placement: a joint sits relative to the surface it drives. Its
-*anchors* are the vertices it influences (mean skin weight over the characters
-above ``ANCHOR_MIN_WEIGHT``), or, for a joint that influences none, the
-``NEAREST_ANCHORS`` vertices nearest to it. For every character k the anchors'
-weighted centroid c_k and a regularised linear map M_k from that character's
-anchors to the new neutral's (centred) anchors place the joint at
-``c_new + (p_k - c_k) M_k``; these are blended with the composition's weights
-averaged over the anchors (omega_k). A sculpt equal to a training character
-reproduces its skeleton exactly.
+Joint placement: a joint moves with the surface it drives. Its *anchors* are
+the vertices it influences (mean skin weight over the characters above
+``ANCHOR_MIN_WEIGHT``, weighted by it), or, for a joint that influences none,
+the ``NEAREST_ANCHORS`` vertices nearest to it. Character k's joint, carried
+by the weighted mean displacement of the anchors from that character to the
+new neutral, is one estimate; the estimates are blended with the
+composition's weights averaged over the anchors (omega_k). A sculpt equal to
+a training character reproduces its skeleton exactly, and a translated one
+translates it. (Measured on the procedural faces, bench/quality.py: fitting a
+local affine or scale map per character instead amplified the anchors' noise
+through the joint's lever arm, 4-5x worse.)
 
 Orientations are kept from the training skeletons: the omega-weighted average
 of the characters' joint rotations (quaternions, sign-aligned, normalised), so
@@ -29,9 +31,6 @@ import numpy as np
 ANCHOR_MIN_WEIGHT = 0.1
 #: Joints that skin no vertex (roots, end joints) are anchored by this many nearest vertices.
 NEAREST_ANCHORS = 32
-#: Ridge weight, relative to the anchors' spread, pulling each anchor map toward a
-#: uniform scale: keeps it defined for flat or thin anchor sets (a jaw's skin patch).
-MAP_REGULARISATION = 0.05
 
 
 @dataclass
@@ -124,6 +123,10 @@ def place_joints(
 
     neutrals : (K, n, 3) training neutrals; bind : (K, J, 4, 4) their joints in root space
     skin : (K, n, J) dense skin weights; weights : (n, K) composition; new_points : (n, 3)
+
+    p_j = sum_k omega_jk (p_jk + sum_a beta_a (x_a_new - x_a_k)): every character's
+    joint carried by the (anchor-weighted) mean displacement of the surface it
+    drives from that character to the new neutral, blended by omega.
     """
     k, j_count = bind.shape[:2]
     out = np.repeat(np.eye(4)[None], j_count, axis=0)
@@ -131,24 +134,10 @@ def place_joints(
     moved = np.zeros((j_count, k))
     for j, (idx, w) in enumerate(anchors(neutrals, bind, skin)):
         w = w / w.sum()
-        om = w @ weights[idx]
-        om = np.clip(om, 0, None)
+        om = np.clip(w @ weights[idx], 0, None)
         om = om / om.sum() if om.sum() > 0 else np.full(k, 1.0 / k)
-        new_anchor = new_points[idx]
-        c_new = w @ new_anchor
-        y = new_anchor - c_new
-        pos = np.zeros(3)
-        for c in range(k):
-            if om[c] == 0:
-                continue
-            x = neutrals[c, idx] - w @ neutrals[c, idx]
-            xtx = (x * w[:, None]).T @ x
-            xty = (x * w[:, None]).T @ y
-            spread = np.trace(xtx) / 3
-            lam = MAP_REGULARISATION * spread
-            s = np.sqrt(np.trace((y * w[:, None]).T @ y) / max(np.trace(xtx), 1e-300))
-            m = np.linalg.solve(xtx + lam * np.eye(3), xty + lam * s * np.eye(3)) if spread > 0 else np.eye(3)
-            pos += om[c] * (c_new + (bind[c, j, 3, :3] - w @ neutrals[c, idx]) @ m)
+        shift = np.einsum("a,kac->kc", w, new_points[idx][None] - neutrals[:, idx])  # (K, 3)
+        pos = om @ (bind[:, j, 3, :3] + shift)
         out[j, :3, :3] = _mean_rotation(bind[:, j, :3, :3], om)
         out[j, 3, :3] = pos
         omega[j] = om
