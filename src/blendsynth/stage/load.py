@@ -198,6 +198,11 @@ def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *
     paths = [m.rel_path for m in first.meshes]
     for src in chars[1:]:
         _check_meshes(first, paths, src, f"character {src.name!r}")
+    skins = check_skeletons(chars, [c.read_skin() for c in chars])  # may move skinned meshes to their bind pose
+    notes += [n for c in chars for n in getattr(c, "skin_notes", [])]
+    if skins and len({s.influences for s in skins}) > 1:
+        notes.append(f"characters skin with up to {', '.join(str(s.influences) for s in skins)} joints per point; "
+                     f"the result keeps up to {max(s.influences for s in skins)}")
     topo, starts = concatenate_meshes(first.meshes)
     characters = CharacterSet.build([c.name for c in chars], [np.concatenate([m.points for m in c.meshes]) for c in chars], topo)
     plan: dict[str, dict[str, dict[str, ShapeSource]]] = {}
@@ -214,10 +219,6 @@ def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *
                             f"{c.where(src.prim_path)}: inbetween {ib!r} of {name!r} has weight {w:g} where another "
                             f"character uses {known:g}; using {known:g}"
                         )
-    skins = check_skeletons(chars, [c.read_skin() for c in chars])
-    if skins and len({s.influences for s in skins}) > 1:
-        notes.append(f"characters skin with up to {', '.join(str(s.influences) for s in skins)} joints per point; "
-                     f"the result keeps up to {max(s.influences for s in skins)}")
     return TrainingSet(chars, paths, starts, characters, plan, weights, warnings, notes,
                        (reference.meters_per_unit, reference.up_axis), skins=skins, memo_budget=memo_budget)
 

@@ -353,10 +353,12 @@ class CharacterSource:
             roots = parents < 0
             rest[roots] = rest[roots] @ to_root
         methods, per_mesh, influences = set(), [], 1
+        self.skin_notes = []
         for ms, binding, s in found:
             if s is None or not binding.GetJointIndicesPrimvar() or not binding.GetJointIndicesPrimvar().HasValue():
                 per_mesh.append(None)
                 continue
+            self._bind_pose(ms, binding, to_root)
             methods.add(str(binding.GetSkinningMethodAttr().Get() or "classicLinear"))
             per_mesh.append(self._read_influences(ms, binding, joints))
             influences = max(influences, per_mesh[-1][0].shape[1])
@@ -375,6 +377,24 @@ class CharacterSource:
         return SkinSource(str(skel.GetPath()), joints, parents, self._convert_matrices(bind), self._convert_matrices(rest),
                           methods.pop() if methods else "classicLinear", influences, indices, weights,
                           [inf is not None for inf in per_mesh])
+
+    def _bind_pose(self, ms: MeshSource, binding, skel_to_root: np.ndarray) -> None:
+        """A skinned Mesh's points as UsdSkel poses them at rest: through its
+        geomBindTransform into the Skeleton's space (UsdSkel ignores the Mesh's
+        own transform), then to the root. Where that differs from the Mesh's
+        transform, the skinned pose wins (it is what renderers show), with a note."""
+        g = binding.GetGeomBindTransformAttr().Get(self.time) if binding.GetGeomBindTransformAttr().HasAuthoredValue() else None
+        if g is None:
+            return
+        m = np.asarray(g, dtype=np.float64).reshape(4, 4) @ skel_to_root
+        raw = self._read_points(UsdGeom.Mesh(self.stage.GetPrimAtPath(ms.prim_path)).GetPointsAttr(), ms.prim_path)
+        posed = (raw @ m[:3, :3] + m[3, :3]) @ self._conversion.T
+        size = float(np.linalg.norm(np.ptp(ms.points, axis=0))) or 1.0
+        if np.abs(posed - ms.points).max() > 1e-6 * size:
+            self.skin_notes.append(f"{self.where(ms.prim_path)}: its geomBindTransform poses it elsewhere than its transform; "
+                                   "using the skinned rest pose (what UsdSkel shows)")
+            ms.points = posed
+            ms.linear = m[:3, :3] @ self._conversion.T
 
     def _read_influences(self, ms: MeshSource, binding, joints: list[str]):
         """(n, I) skeleton joint indices and weights of one Mesh (constant influences broadcast to every point)."""
