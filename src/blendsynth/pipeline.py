@@ -178,7 +178,10 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
     if req.strict and warnings:
         raise StrictWarningsError(f"--strict: {len(warnings)} warning(s), nothing written; first: {warnings[0]}")
     progress("write", 0.0)
+    # what the file records is what made it, never when or how fast: the same job
+    # writes the same bytes (timings and host details stay in the --report JSON)
     provenance = {k: report[k] for k in ("blendsynth", "inputs", "characters", "parameters", "solver", "warnings", "rig") if k in report}
+    provenance["solver"] = {k: v for k, v in provenance["solver"].items() if k != "timings"}
     written: list[str] = []
     try:
         summary = writer.save(req.output, provenance)

@@ -1,0 +1,33 @@
+"""The same inputs and options give byte-identical files, so pipelines can cache and version results by content."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+
+from usd_helpers import SAMPLES, run_cli
+
+SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
+TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo")]
+
+
+@pytest.mark.parametrize("ext", ["usdc", "usda"])
+def test_two_runs_of_one_job_write_the_same_bytes(tmp_path, ext):
+    outs = []
+    for run in ("a", "b"):
+        folder = tmp_path / run
+        folder.mkdir()
+        out = folder / f"New.{ext}"
+        res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(out),
+                      "--overlay", str(folder / "over.usda"), "--save-recipe", str(folder / "recipe.usda"),
+                      "--report", str(folder / "r.json"), "--quiet", cwd=str(tmp_path))
+        assert res.returncode == 0, res.stderr
+        outs.append(folder)
+    for name in (f"New.{ext}", "over.usda", "recipe.usda"):
+        assert (outs[0] / name).read_bytes() == (outs[1] / name).read_bytes(), name
+    # timings live in the report only
+    import json
+
+    assert json.loads((outs[0] / "r.json").read_text())["timings"]["total"] > 0
+    assert b"timings" not in (outs[0] / "over.usda").read_bytes()
