@@ -11,12 +11,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import tempfile
 import time
 import traceback
 
 from .errors import BlendsynthError
+from .outputs import Terminated, signals_as_exceptions
 from .options import JobOptions, SynthOptions, check_value, shown_default, specs
 from .version import __version__
 
@@ -205,23 +207,14 @@ def _notes_and_warnings(report: dict) -> None:
 
 def _cmd_synth(args) -> int:
     from .pipeline import SynthRequest, synth_stages
-    from .stage.write import check_output_folder
 
-    if args.report:
-        check_output_folder(os.path.dirname(os.path.abspath(args.report)), "--report file's")
     options, job = options_from_args(args)
     req = SynthRequest(
         target=args.target, training=args.training, output=args.output, options=options, job=job,
         time=args.time, name=args.name, strict=args.strict, overlay=args.overlay, save_recipe=args.save_recipe,
         bake=args.bake, bake_resolution=args.resolution, preview=args.preview, report=args.report,
     )
-    report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))
-    if args.report:
-        try:
-            _write_json_atomically(args.report, report)
-        except OSError as e:
-            os.unlink(args.output)  # all or nothing
-            raise BlendsynthError(f"{args.report}: cannot write the report ({e.strerror}); nothing written") from None
+    report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))  # writes --report with the rest, all or nothing
     if not args.quiet:
         _notes_and_warnings(report)
         s = report["solver"]
@@ -238,10 +231,8 @@ def _cmd_convert(args) -> int:
 
     result = convert_recipes(
         args.stage, output=args.output, overlay=args.overlay, strict=args.strict, frame=args.time,
-        bake=args.bake, preview=args.preview, progress=_ProgressLine(args.quiet, args.verbose),
+        bake=args.bake, preview=args.preview, report=args.report, progress=_ProgressLine(args.quiet, args.verbose),
     )
-    if args.report:
-        _write_json_atomically(args.report, {"reports": result.reports, "failures": result.failures})
     for rep in result.reports:
         if not args.quiet:
             _notes_and_warnings(rep)
@@ -301,10 +292,22 @@ def _cmd_validate(args) -> int:
     return 1 if any(f["severity"] == "error" for f in findings) else 0
 
 
+def _into_folder(folder: str, source: str, make) -> list[str]:
+    """Run ``make(staging_folder)`` and move what it wrote into ``folder``, all or nothing."""
+    from .outputs import OutputSet
+    from .stage.read import StageRef
+
+    with OutputSet(protected={StageRef.parse(source).file}) as out:
+        out.add_folder(folder, "--out")
+        made = make(out.staging_for(folder))
+        out.commit()
+    return [os.path.join(folder, os.path.basename(f)) for f in made]
+
+
 def _cmd_bake(args) -> int:
     from .stage.pictures import bake_stage
 
-    files = bake_stage(args.stage, args.out, args.resolution)
+    files = _into_folder(args.out, args.stage, lambda staging: bake_stage(args.stage, staging, args.resolution))
     if not args.quiet:
         for f in files:
             sys.stderr.write(f"{PROG}: wrote {f}\n")
@@ -314,7 +317,14 @@ def _cmd_bake(args) -> int:
 def _cmd_preview(args) -> int:
     from .stage.pictures import preview_stage
 
-    files, notes = preview_stage(args.stage, args.out, args.size, compare=not args.no_compare)
+    notes: list[str] = []
+
+    def render(staging):
+        made, more = preview_stage(args.stage, staging, args.size, compare=not args.no_compare)
+        notes.extend(more)
+        return made
+
+    files = _into_folder(args.out, args.stage, render)
     if not args.quiet:
         for n in notes:
             sys.stderr.write(f"{PROG}: note: {n}\n")
@@ -332,13 +342,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     verbose = getattr(args, "verbose", False)
     try:
-        return COMMANDS[args.command](args)
+        with signals_as_exceptions():
+            return COMMANDS[args.command](args)
     except BlendsynthError as e:
         sys.stderr.write(f"{PROG}: error: {e}\n")
         return 1
-    except KeyboardInterrupt:
-        sys.stderr.write(f"{PROG}: interrupted; nothing written\n")
-        return 1
+    except (KeyboardInterrupt, Terminated) as e:
+        name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
+        sys.stderr.write(f"{PROG}: interrupted ({name}); nothing written, previous outputs kept\n")
+        return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     except Exception as e:  # never a bare traceback for a user
         if verbose:
             traceback.print_exc()

@@ -8,6 +8,7 @@ its say.
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -21,7 +22,8 @@ from .images.maps import allowances_from_mask
 from .stage.load import Inputs, load_inputs
 from .stage.pictures import bake_stage, preview_stage, uv_layout
 from .stage.recipe import recipe_inputs, write_recipe
-from .stage.write import AssetWriter, check_output_folder, check_output_path, input_layer_paths, write_overlay
+from .outputs import OutputSet
+from .stage.write import AssetWriter, input_layer_paths, write_overlay
 from .rig import synthesize_rig
 from .synthesize import Synthesizer
 
@@ -100,45 +102,57 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     return synth_inputs(inputs, req, progress, read_seconds=time.perf_counter() - t)
 
 
-def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0) -> dict:
-    """Compose, synthesize and write, from inputs already read."""
-    timings: dict[str, float] = {"read": read_seconds}
-    t0 = clock = time.perf_counter()
-
-    def lap(name: str):
-        nonlocal clock
-        now = time.perf_counter()
-        timings[name] = now - clock
-        clock = now
-
-    protected = input_layer_paths(inputs)
-    check_output_path(req.output, inputs, protected=protected)
-    for extra, flag in ((req.overlay, "--overlay"), (req.save_recipe, "--save-recipe")):
-        if extra:
-            check_output_path(extra, inputs, what=flag, protected=protected)
-    named = [(p, f) for p, f in ((req.output, "--output"), (req.overlay, "--overlay"), (req.save_recipe, "--save-recipe"), (req.report, "--report")) if p]
-    for i, (p, f) in enumerate(named):
-        for q, g in named[i + 1 :]:
-            if os.path.realpath(p) == os.path.realpath(q):
-                raise BlendsynthError(f"{p}: {f} and {g} name the same file; give each its own")
-    if req.report and os.path.realpath(req.report) in protected:
-        raise BlendsynthError(f"{req.report}: the --report file would overwrite an input stage; choose another --report")
+def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
+    """Every file and folder the job will write, checked before any work (see ``outputs``)."""
+    out = OutputSet(protected=input_layer_paths(inputs))
+    for path, flag in ((req.output, "--output"), (req.overlay, "--overlay"), (req.save_recipe, "--save-recipe")):
+        if path:
+            out.add_file(path, flag)
+            if os.path.splitext(path)[1].lower() not in (".usd", ".usda", ".usdc"):
+                raise BlendsynthError(f"{path}: the {flag} file must end in .usdc, .usda or .usd")
+    if req.report:
+        out.add_file(req.report, "--report")
     for folder, flag in ((req.bake, "--bake"), (req.preview, "--preview")):
         if folder:
-            check_output_folder(folder, flag, protected)
-    if req.bake:  # fail before any work when a mesh has no UVs
-        for ms in inputs.training[0].meshes:
-            uv_layout(inputs.training[0].stage.GetPrimAtPath(ms.prim_path), ms.topology, inputs.training[0].where(ms.prim_path))
-    warnings = list(inputs.warnings)
+            out.add_folder(folder, flag)
+    return out
+
+
+def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0) -> dict:
+    """Compose, synthesize and write, from inputs already read; every output appears together or not at all."""
+    t0 = time.perf_counter()
+    outputs = declare_outputs(req, inputs)
+    with outputs:
+        if req.bake:  # fail before any work when a mesh has no UVs
+            for ms in inputs.training[0].meshes:
+                uv_layout(inputs.training[0].stage.GetPrimAtPath(ms.prim_path), ms.topology, inputs.training[0].where(ms.prim_path))
+        report, writer, comp = _compose_and_synthesize(inputs, req, progress)
+        report["timings"]["read"] = read_seconds
+        if req.strict and report["warnings"]:
+            w = report["warnings"]
+            raise StrictWarningsError(f"--strict: {len(w)} warning(s), nothing written; first: {w[0]}")
+        progress("write", 0.0)
+        t = time.perf_counter()
+        _write(inputs, req, report, writer, comp, outputs, progress)
+        report["timings"]["write"] = time.perf_counter() - t
+        report["timings"]["total"] = time.perf_counter() - t0 + read_seconds
+        if req.report:
+            write_json(outputs.temp_for(req.report), report)
+        outputs.commit()
+    return report
+
+
+def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progress):
+    """The paper's two halves; returns the report, the asset writer holding every shape, and the composition."""
+    timings: dict[str, float] = {}
+    clock = time.perf_counter()
     allowed = None
     if req.job.region_mask:
         allowed = allowances_from_mask(req.job.region_mask, list(inputs.characters.names), _vertex_uv(inputs), req.job.region_character)
-
     progress("compose", 0.0)
     comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=allowed)
-    warnings += comp.report.warnings
-    lap("compose")
-
+    timings["compose"] = time.perf_counter() - clock
+    clock = time.perf_counter()
     progress("synthesize", 0.0)
     synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options)
     neutral = synth.neutral()
@@ -148,18 +162,17 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
     with_normals = {
         e for e, per_char in inputs.plan.items() if any(s.has_normal_offsets for m in per_char.values() for s in m.values())
     }
-    authoring: dict[str, float] = {}
+    warnings = list(inputs.warnings) + list(comp.report.warnings)
+    authoring = 0.0
     for j, shape in enumerate(synth.expressions(_timed(inputs.expressions(names), timings, "read_expressions"))):
         warnings += list(shape.warnings)
         t = time.perf_counter()
         writer.add_expression(shape, normal_offsets=shape.name in with_normals)
-        authoring["author"] = authoring.get("author", 0.0) + time.perf_counter() - t
+        authoring += time.perf_counter() - t
         progress("synthesize", (j + 1) / max(1, len(names)))
-    lap("synthesize")
     # the loop interleaves reading, synthesis and authoring: report them apart
-    timings["synthesize"] -= timings.get("read_expressions", 0.0) + authoring.get("author", 0.0)
-    timings["author_expressions"] = authoring.get("author", 0.0)
-
+    timings["synthesize"] = time.perf_counter() - clock - timings.get("read_expressions", 0.0) - authoring
+    timings["author_expressions"] = authoring
     report = {
         "blendsynth": __version__,
         "inputs": {"target": inputs.target.ref.text, "training": inputs.training_texts},
@@ -172,52 +185,44 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         "warnings": warnings,
         "notes": list(inputs.notes) + list(comp.report.notes),
         "output": req.output,
+        "timings": timings,
+        "written": {"normal_offsets_recomputed_for": sorted(with_normals)},
     }
     if rig is not None:
         report["rig"] = rig.report(list(inputs.characters.names))
-    if req.strict and warnings:
-        raise StrictWarningsError(f"--strict: {len(warnings)} warning(s), nothing written; first: {warnings[0]}")
-    progress("write", 0.0)
+    return report, writer, comp
+
+
+def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, outputs: OutputSet, progress: Progress) -> None:
+    """Every output into its temporary place (committed by the caller)."""
     # what the file records is what made it, never when or how fast: the same job
     # writes the same bytes (timings and host details stay in the --report JSON)
     provenance = {k: report[k] for k in ("blendsynth", "inputs", "characters", "parameters", "solver", "warnings", "rig") if k in report}
     provenance["solver"] = {k: v for k, v in provenance["solver"].items() if k != "timings"}
-    written: list[str] = []
-    try:
-        summary = writer.save(req.output, provenance)
-        written.append(req.output)
-        if req.overlay:
-            write_overlay(req.overlay, inputs, comp, provenance)
-            written.append(req.overlay)
-        if req.save_recipe:
-            write_recipe(req.save_recipe, inputs, req.output, req.options, req.job)
-            written.append(req.save_recipe)
-        if req.bake:
-            progress("bake", 0.0)
-            written += bake_stage(req.output, req.bake, req.bake_resolution)
-        if req.preview:
-            progress("preview", 0.0)
-            files, notes = preview_stage(req.output, req.preview, req.preview_size)
-            written += files
-            warnings += notes
-    except BaseException:
-        for path in written:  # all or nothing
-            if os.path.exists(path):
-                os.unlink(path)
-        raise
-    lap("write")
-    timings["total"] = time.perf_counter() - t0 + read_seconds
-    report["timings"] = timings
-    report["written"] = {
-        "meshes": summary.meshes,
-        "blend_shapes": summary.blend_shapes,
-        "inbetweens": summary.inbetweens,
-        "sparse_shapes": summary.sparse_shapes,
-        "frames": summary.frames,
-        "normal_offsets_recomputed_for": sorted(with_normals),
-        "files": written,
-    }
-    return report
+    result = outputs.temp_for(req.output)
+    summary = writer.save(result, provenance)
+    files = [req.output]
+    if req.overlay:
+        write_overlay(outputs.temp_for(req.overlay), inputs, comp, provenance)
+        files.append(req.overlay)
+    if req.save_recipe:
+        write_recipe(outputs.temp_for(req.save_recipe), inputs, req.output, req.options, req.job)
+        files.append(req.save_recipe)
+    if req.bake:
+        progress("bake", 0.0)
+        files += [os.path.join(req.bake, os.path.basename(f)) for f in bake_stage(result, outputs.staging_for(req.bake), req.bake_resolution)]
+    if req.preview:
+        progress("preview", 0.0)
+        made, notes = preview_stage(result, outputs.staging_for(req.preview), req.preview_size)
+        files += [os.path.join(req.preview, os.path.basename(f)) for f in made]
+        report["warnings"] += notes
+    report["written"].update(meshes=summary.meshes, blend_shapes=summary.blend_shapes, inbetweens=summary.inbetweens,
+                             sparse_shapes=summary.sparse_shapes, frames=summary.frames, files=files)
+
+
+def write_json(path: str, data: dict) -> None:
+    with open(path, "w") as f:
+        json.dump(data, f, indent=2)
 
 
 @dataclass
@@ -237,6 +242,7 @@ def convert_recipes(
     frame: float | None = None,
     bake: str | None = None,
     preview: str | None = None,
+    report: str | None = None,
     progress: Progress = lambda stage, fraction: None,
 ) -> ConvertResult:
     """Convert every BlendsynthRecipeAPI prim on the stage at ``path``.
@@ -248,7 +254,7 @@ def convert_recipes(
     (named after its output).
     """
     from .stage.read import open_stage
-    from .stage.recipe import find_recipes
+    from .stage.recipe import find_recipes, recipe_output
 
     stage = open_stage(path)
     prims = find_recipes(stage)
@@ -259,6 +265,10 @@ def convert_recipes(
             f"{path}: --output/--overlay name one file but the stage has {len(prims)} recipes; "
             "author blendsynth:recipe:output on each recipe instead"
         )
+    report_out = OutputSet(protected={layer.realPath for layer in stage.GetUsedLayers() if layer.realPath}
+                           | {o for o in (recipe_output(p) for p in prims) if o} | ({output} if output else set()))
+    if report:  # checked before any recipe runs: never the recipe stage, an input or an output
+        report_out.add_file(report, "--report")
     result = ConvertResult()
     for prim in prims:
         where = f"{path}:{prim.GetPath()}"
@@ -273,15 +283,17 @@ def convert_recipes(
         except BlendsynthError as e:
             text = str(e)
             result.failures.append(text if text.startswith(path) else f"{where}: {text}")
+    if report:
+        with report_out:
+            write_json(report_out.temp_for(report), {"reports": result.reports, "failures": result.failures})
+            report_out.commit()
     return result
 
 
 def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str | None:
     if folder is None or n_recipes == 1:
         return folder
-    sub = os.path.join(folder, os.path.splitext(os.path.basename(output))[0])
-    os.makedirs(sub, exist_ok=True)
-    return sub
+    return os.path.join(folder, os.path.splitext(os.path.basename(output))[0])  # made when the recipe's outputs commit
 
 
 def recipe_request(recipe, inputs: Inputs, output: str, strict: bool = False, overlay: str | None = None) -> SynthRequest:
