@@ -132,10 +132,12 @@ def test_a_failed_copy_leaves_the_previous_output_and_no_temporary_file(tmp_path
     staged = tmp_path / "staged.usdc"
     staged.write_bytes(b"new")
 
-    def full_disk(src, dst, *a):
+    from blendsynth import outputs
+
+    def full_disk(fd):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(publish.shutil, "copyfileobj", full_disk)
+    monkeypatch.setattr(outputs.os, "fsync", full_disk)  # the disk fills while the copy lands beside its destination
     with pytest.raises(publish.OutputError, match="No space left on device"):
         publish.place_file(str(staged), str(out))
     assert out.read_bytes() == b"previous" and sorted(os.listdir(tmp_path)) == ["result.usdc", "staged.usdc"]

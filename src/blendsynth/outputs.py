@@ -11,12 +11,17 @@
 Every destination is checked before any work: not an input or a layer of the
 recipe stage (``protected``), not another destination of the same run, not a
 folder where a file is meant (nor a file where a folder is), and its folder
-creatable and writable. Temporary files are created exclusively, with unique
-names, in the destination's own folder (so the final rename is atomic and a
-pre-planted link is never followed); pictures go to a unique staging folder.
-Nothing reaches a destination until ``commit``, which renames everything in
-one go with SIGINT/SIGTERM held off; on any failure before that, or a signal,
-every temporary file goes and every destination is exactly as it was.
+creatable and writable. Everything is first written into a private folder
+of the run (under the system's temporary folder), never into a destination.
+``commit`` then copies each file into an *unnamed* file in its destination's
+folder (``O_TMPFILE``: it vanishes by itself if the process is killed, even
+by SIGKILL), and only when all are copied gives each a fresh unique name and
+renames it over its destination, one file after the other in a few
+microseconds, with SIGINT/SIGTERM held off. On any failure before that, or a
+signal, the private folder goes and every destination is exactly as it was.
+(The one window left: a SIGKILL between two of those final renames.) Where the
+filesystem has no unnamed files, the copies get unique exclusive names beside
+their destinations instead.
 
 ``signals_as_exceptions`` turns SIGTERM (what ``timeout`` and farm schedulers
 send) into an exception, so the same clean-up runs as for Ctrl-C.
@@ -71,6 +76,50 @@ def _check_creatable(folder: str, what: str) -> None:
         raise OutputError(f"{folder}: the {what} folder {'is' if probe == os.path.abspath(folder) else 'cannot be created: ' + probe + ' is'} not writable")
 
 
+def _unique_name(dest: str) -> str:
+    """A name beside ``dest`` that nothing has (never followed: it does not exist)."""
+    folder, base = os.path.split(os.path.abspath(dest))
+    while True:
+        name = os.path.join(folder, f".{base}.{os.urandom(6).hex()}.blendsynth")
+        if not os.path.lexists(name):
+            return name
+
+
+def _copy_beside(src: str, folder: str, base: str, mode: int) -> tuple[int, str | None]:
+    """Copy ``src`` into a new file in ``folder``: unnamed (O_TMPFILE) where the filesystem
+    allows, else exclusively created under a unique name. Returns (fd, name or None)."""
+    named = None
+    try:
+        fd = os.open(folder, os.O_TMPFILE | os.O_WRONLY, mode)
+    except (OSError, AttributeError):
+        named = _unique_name(os.path.join(folder, base))
+        fd = os.open(named, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), mode)
+    try:
+        with open(src, "rb") as f:
+            while chunk := f.read(1 << 20):
+                view = memoryview(chunk)
+                while view:
+                    view = view[os.write(fd, view):]
+        os.fsync(fd)
+        os.fchmod(fd, mode)
+    except BaseException:
+        os.close(fd)
+        if named:
+            os.unlink(named)
+        raise
+    return fd, named
+
+
+def _link_unnamed(fd: int, name: str) -> None:
+    """Give an O_TMPFILE file a name: linkat(/proc/self/fd/N, AT_SYMLINK_FOLLOW), no privileges needed.
+    (os.link follows the /proc link only when given a directory fd.)"""
+    proc = os.open("/proc", os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.link(f"self/fd/{fd}", name, src_dir_fd=proc, follow_symlinks=True)
+    finally:
+        os.close(proc)
+
+
 class OutputSet:
     """The files and folders one run writes (see the module docstring)."""
 
@@ -80,6 +129,7 @@ class OutputSet:
         self._folders: dict[str, str] = {}
         self._temps: dict[str, str] = {}  # destination -> temporary file
         self._staging: dict[str, str] = {}  # destination folder -> staging folder
+        self._private_dir: str | None = None
         self.committed: list[str] = []
 
     # -- declaring -------------------------------------------------------------------
@@ -109,60 +159,72 @@ class OutputSet:
         return folder
 
     # -- writing -----------------------------------------------------------------------
+    def _private(self) -> str:
+        if self._private_dir is None:
+            self._private_dir = tempfile.mkdtemp(prefix="blendsynth-run-")
+        return self._private_dir
+
     def temp_for(self, path: str) -> str:
-        """A fresh, exclusively created, uniquely named file beside ``path`` to write it into."""
-        real = os.path.realpath(path)
-        if real not in self._files:
+        """Where to write ``path`` for now (in the run's private folder; same file extension)."""
+        if os.path.realpath(path) not in self._files:
             raise OutputError(f"{path}: not a declared output of this run")
-        if path in self._temps:
-            return self._temps[path]
-        folder = os.path.dirname(os.path.abspath(path))
-        os.makedirs(folder, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".tmp" + os.path.splitext(path)[1], dir=folder)
-        os.close(fd)
-        self._temps[path] = tmp
-        return tmp
+        if path not in self._temps:
+            self._temps[path] = os.path.join(self._private(), f"{len(self._temps)}-{os.path.basename(path)}")
+        return self._temps[path]
 
     def staging_for(self, folder: str) -> str:
-        """A fresh staging folder whose files will be moved into ``folder`` on commit."""
+        """A private folder whose files will be moved into ``folder`` on commit."""
         if os.path.realpath(folder) not in self._folders:
             raise OutputError(f"{folder}: not a declared output folder of this run")
         if folder not in self._staging:
-            self._staging[folder] = tempfile.mkdtemp(prefix=".blendsynth-staging-", dir=_nearest_existing(folder))
+            self._staging[folder] = tempfile.mkdtemp(prefix="pictures-", dir=self._private())
         return self._staging[folder]
 
     # -- ending ------------------------------------------------------------------------
+    def _pairs(self) -> list[tuple[str, str]]:
+        pairs = [(tmp, path) for path, tmp in self._temps.items() if os.path.exists(tmp)]
+        for folder, staging in self._staging.items():
+            pairs += [(os.path.join(staging, name), os.path.join(folder, name)) for name in sorted(os.listdir(staging))]
+        return pairs
+
     def commit(self) -> list[str]:
-        """Move everything written into place (signals held off until done); returns the paths."""
-        mask = {signal.SIGINT, signal.SIGTERM}
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, mask)
+        """Copy everything beside its destination unnamed, then name and rename each into place."""
+        umask = os.umask(0)
+        os.umask(umask)
+        prepared = []
         try:
-            umask = os.umask(0)
-            os.umask(umask)
-            for path, tmp in self._temps.items():
-                os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a published asset follows the umask
-                os.replace(tmp, path)
-                self.committed.append(path)
-            self._temps.clear()
-            for folder, staging in self._staging.items():
+            for src, dest in self._pairs():
+                folder = os.path.dirname(os.path.abspath(dest))
                 os.makedirs(folder, exist_ok=True)
-                for name in sorted(os.listdir(staging)):
-                    os.replace(os.path.join(staging, name), os.path.join(folder, name))
-                    self.committed.append(os.path.join(folder, name))
-                os.rmdir(staging)
-            self._staging.clear()
+                prepared.append((_copy_beside(src, folder, os.path.basename(dest), 0o666 & ~umask), dest))
+            mask = {signal.SIGINT, signal.SIGTERM}
+            old = signal.pthread_sigmask(signal.SIG_BLOCK, mask)
+            try:
+                for (fd, named), dest in prepared:
+                    if named is None:  # unnamed: give it a unique name, then the destination's
+                        named = _unique_name(dest)
+                        _link_unnamed(fd, named)
+                    os.replace(named, dest)
+                    self.committed.append(dest)
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        except OSError as e:
+            raise OutputError(f"{getattr(e, 'filename', None) or 'an output'}: cannot be written ({e.strerror or e}); "
+                              "previous outputs kept") from None
         finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+            for (fd, named), _ in prepared:
+                os.close(fd)
+                if named is not None and os.path.lexists(named):
+                    os.unlink(named)
+        self.abort()
         return list(self.committed)
 
     def abort(self) -> None:
-        """Remove every temporary file and staging folder; destinations are never touched."""
-        for tmp in self._temps.values():
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(tmp)
+        """Remove the run's private folder; destinations are never touched."""
+        if self._private_dir is not None:
+            shutil.rmtree(self._private_dir, ignore_errors=True)
+            self._private_dir = None
         self._temps.clear()
-        for staging in self._staging.values():
-            shutil.rmtree(staging, ignore_errors=True)
         self._staging.clear()
 
     def __enter__(self) -> "OutputSet":

@@ -206,7 +206,7 @@ def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, output
         write_overlay(outputs.temp_for(req.overlay), inputs, comp, provenance)
         files.append(req.overlay)
     if req.save_recipe:
-        write_recipe(outputs.temp_for(req.save_recipe), inputs, req.output, req.options, req.job)
+        write_recipe(outputs.temp_for(req.save_recipe), inputs, req.output, req.options, req.job, at=req.save_recipe)
         files.append(req.save_recipe)
     if req.bake:
         progress("bake", 0.0)

@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import os
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 
 from .errors import BlendsynthError, OutputError
+from .outputs import OutputSet
 
 #: pyblish family of a recipe instance
 FAMILY = "blendsynth.recipe"
@@ -121,26 +121,15 @@ def extract(instance: Instance, staging_dir: str) -> str:
 
 
 def place_file(source: str, destination: str) -> None:
-    """Copy ``source`` to ``destination`` atomically: a fresh, exclusively created
-    temporary file in the destination's folder, renamed into place; removed on any failure."""
-    folder = os.path.dirname(os.path.abspath(destination))
-    if not os.path.isdir(folder):
-        raise OutputError(f"{destination}: the folder {folder} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(destination)}.", suffix=".integrating", dir=folder)
-    try:
-        with os.fdopen(fd, "wb") as out, open(source, "rb") as src:
-            shutil.copyfileobj(src, out)
-            out.flush()
-            os.fsync(out.fileno())
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, destination)
-    except OSError as e:
-        raise OutputError(f"{destination}: cannot write it ({e.strerror or e})") from None
-    finally:
-        if os.path.lexists(tmp):
-            os.unlink(tmp)
+    """Copy ``source`` to ``destination`` through the one output mechanism (``outputs.OutputSet``):
+    an unnamed or uniquely named file beside it, renamed into place; nothing left on failure."""
+    with OutputSet() as out:
+        out.add_file(destination, "blendsynth:recipe:output")
+        try:
+            shutil.copyfile(source, out.temp_for(destination))
+        except OSError as e:
+            raise OutputError(f"{destination}: cannot write it ({e.strerror or e})") from None
+        out.commit()
 
 
 def integrate(instance: Instance) -> str:

@@ -161,15 +161,17 @@ def _usd_value(kind: str, value, folder: str):
     return value
 
 
-def write_recipe(path: str, inputs, output: str, options: SynthOptions, job: JobOptions) -> None:
+def write_recipe(path: str, inputs, output: str, options: SynthOptions, job: JobOptions, at: str | None = None) -> None:
     """Write the recipe stage equivalent to a ``synth`` command line (atomically).
 
     inputs : the ``load.Inputs`` of that command line (their files, prims and character names)
+    at : where the recipe will finally live, when ``path`` is a temporary file
+        elsewhere (asset paths are written relative to it)
 
     Authored with Sdf alone: nothing composes (or warns about relative paths)
     while it is written.
     """
-    folder = os.path.dirname(os.path.abspath(path))
+    folder = os.path.dirname(os.path.abspath(at or path))
     tgt = inputs.target
     layer = Sdf.Layer.CreateAnonymous(".usda")
     layer.pseudoRoot.SetInfo(UsdGeom.Tokens.upAxis, tgt.up_axis)
