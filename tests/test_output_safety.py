@@ -1,0 +1,159 @@
+"""Safe on a farm: nothing written outside its place, nothing lost on failure or signal."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from usd_helpers import SAMPLES, run_cli
+
+SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
+TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo")]
+
+
+def synth_args(folder, *extra):
+    return ["synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(folder / "New.usdc"), *extra]
+
+
+def snapshot(folder):
+    """{relative path: bytes} of everything under ``folder`` (hidden files included)."""
+    out = {}
+    for root, _, files in os.walk(folder):
+        for f in files:
+            p = os.path.join(root, f)
+            out[os.path.relpath(p, folder)] = open(p, "rb").read()
+    return out
+
+
+@pytest.fixture
+def previous(tmp_path):
+    """A folder holding a previous good result (and its report)."""
+    res = run_cli(*synth_args(tmp_path, "--report", str(tmp_path / "r.json"), "--quiet"))
+    assert res.returncode == 0, res.stderr
+    return tmp_path, snapshot(tmp_path)
+
+
+@pytest.mark.parametrize("flag", ["--overlay", "--save-recipe", "--report"])
+def test_a_bad_extra_destination_is_refused_before_any_work_and_the_previous_result_stays(previous, flag):
+    folder, before = previous
+    (folder / "adir.usda").mkdir()
+    res = run_cli(*synth_args(folder, flag, str(folder / "adir.usda"), "--quiet"))
+    assert res.returncode == 1 and "is a folder; name a file" in res.stderr, res.stderr
+    (folder / "adir.usda").rmdir()
+    assert snapshot(folder) == before
+
+
+def test_an_unwritable_report_folder_keeps_the_previous_result(previous):
+    folder, before = previous
+    locked = folder / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        if os.access(locked, os.W_OK):
+            pytest.skip("running as a user who can write anywhere")
+        res = run_cli(*synth_args(folder, "--report", str(locked / "r.json"), "--quiet"))
+        assert res.returncode == 1 and "not writable" in res.stderr
+    finally:
+        locked.chmod(0o700)
+        locked.rmdir()
+    assert snapshot(folder) == before
+
+
+def test_a_link_at_the_output_is_replaced_never_written_through(tmp_path):
+    victim = tmp_path / "elsewhere.usda"
+    victim.write_text("#usda 1.0\n")
+    os.symlink(victim, tmp_path / "New.usdc")
+    res = run_cli(*synth_args(tmp_path, "--quiet"))
+    assert res.returncode == 0, res.stderr
+    assert victim.read_text() == "#usda 1.0\n" and not os.path.islink(tmp_path / "New.usdc")
+    # a link pointing at an input is an input
+    os.unlink(tmp_path / "New.usdc")
+    os.symlink(TRAINING[0], tmp_path / "New.usdc")
+    res = run_cli(*synth_args(tmp_path, "--quiet"))
+    assert res.returncode == 1 and "would overwrite an input stage" in res.stderr
+
+
+def test_two_concurrent_jobs_on_one_output_leave_one_whole_result(tmp_path):
+    procs = [subprocess.Popen([sys.executable, "-m", "blendsynth", *synth_args(tmp_path, "--quiet", "--alpha", a)],
+                              stderr=subprocess.PIPE) for a in ("0.002", "0.004")]
+    for p in procs:
+        assert p.wait() == 0, p.stderr.read()
+    assert sorted(os.listdir(tmp_path)) == ["New.usdc"]
+    v = run_cli("validate", str(tmp_path / "New.usdc"))
+    assert v.returncode == 0, v.stdout
+
+
+def test_convert_refuses_a_report_over_the_recipe_an_input_or_an_output(tmp_path):
+    recipe = tmp_path / "recipe.usda"
+    assert run_cli(*synth_args(tmp_path, "--save-recipe", str(recipe), "--quiet")).returncode == 0
+    for target, words in ((recipe, "would overwrite an input stage"), (TRAINING[0], "would overwrite an input stage"),
+                          (tmp_path / "New.usdc", "would overwrite an input stage")):
+        before = open(target, "rb").read()
+        res = run_cli("convert", str(recipe), "--report", str(target), "--quiet")
+        assert res.returncode == 1 and words in res.stderr, (target, res.stderr)
+        assert open(target, "rb").read() == before
+
+
+def test_a_full_disk_while_outputs_land_keeps_everything_as_it_was(previous, monkeypatch):
+    from blendsynth import outputs
+    from blendsynth.pipeline import SynthRequest, synth_stages
+
+    folder, before = previous
+
+    def full(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(outputs.os, "fsync", full)
+    req = SynthRequest(target=SCULPT, training=TRAINING, output=str(folder / "New.usdc"), overlay=str(folder / "over.usda"))
+    with pytest.raises(outputs.OutputError, match="No space left on device"):
+        synth_stages(req)
+    assert snapshot(folder) == before
+
+
+def _kill_at(folder, sig, delay, extra):
+    proc = subprocess.Popen([sys.executable, "-m", "blendsynth", *synth_args(folder, *extra, "--quiet")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    time.sleep(delay)
+    proc.send_signal(sig)
+    code = proc.wait()
+    return code, proc.stderr.read().decode()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_a_signal_at_any_point_leaves_the_previous_set_or_the_complete_new_one(previous, sig):
+    """20 kills spread over reading, solving and writing (and past the end)."""
+    folder, before = previous
+    extra = ["--overlay", str(folder / "over.usda"), "--save-recipe", str(folder / "recipe.usda"),
+             "--preview", str(folder / "previews"), "--report", str(folder / "r.json")]
+    t = time.perf_counter()
+    assert run_cli(*synth_args(folder, *extra, "--quiet")).returncode == 0
+    full = time.perf_counter() - t
+    complete = snapshot(folder)
+    new_names = set(complete)
+    for name in new_names - set(before):  # back to the previous set for the first kill
+        os.unlink(folder / name)
+    for name, data in before.items():
+        (folder / name).write_bytes(data)
+    seen = {"previous": 0, "new": 0}
+    for i in range(20):
+        state = snapshot(folder)
+        code, err = _kill_at(folder, sig, full * (0.05 + 1.1 * i / 19), extra)
+        after = snapshot(folder)
+        hidden = [n for n in after if os.path.basename(n).startswith(".")]
+        assert not hidden, (i, hidden)
+        if after == state:
+            seen["previous"] += 1
+        else:
+            assert set(after) == new_names, (i, sorted(set(after) ^ new_names))
+            assert all(after[n] == complete[n] for n in ("New.usdc", "over.usda", "recipe.usda")), i
+            seen["new"] += 1
+        if sig == signal.SIGTERM and code > 0:  # (< 0: killed while Python was still starting, before any work)
+            assert code == 128 + signal.SIGTERM and "interrupted (SIGTERM); nothing written" in err, (code, err)
+            assert "Traceback" not in err
+    assert seen["previous"] > 0  # the kills did land mid-run
