@@ -64,7 +64,7 @@ def test_batch_gives_what_convert_gives_and_reuses_the_training_set(recipes, tmp
         text = stage.read_text().replace("@./out", f"@{copy}/out")
         moved = folder / f"conv_{s}.usda"
         moved.write_text(text)
-        assert run_cli("convert", str(moved), "--quiet").returncode == 0
+        assert run_cli("convert", str(moved), "--allow-any-output", "--quiet").returncode == 0  # outputs elsewhere on purpose
         for i in range(3):
             assert_same(folder / f"out{s}{i}.usdc", copy / f"out{s}{i}.usdc")
 

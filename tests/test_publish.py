@@ -27,9 +27,10 @@ def registered():
     pyblish.api.deregister_all_plugins()
 
 
-def run_pyblish(stage_path):
+def run_pyblish(stage_path, **data):
     context = pyblish.api.Context()
     context.data["currentFile"] = str(stage_path)
+    context.data.update(data)
     return pyblish.util.publish(context)
 
 
@@ -91,11 +92,12 @@ def test_an_output_on_the_recipe_stage_an_input_or_a_folder_is_refused_before_ex
         os.path.join(os.path.dirname(__file__), "..", "sample_stages", "Ada.usdc"), tmp_path), "folder": "./adir.usdc"}[target]
     write_recipe_stage(recipe, [("Bad", ["/Chars/Ada", "/Chars/Bram"], output)])
     before = recipe.read_bytes()
-    got = records(run_pyblish(recipe))
+    # (an input lies outside the recipe's folder: let it out, to see the input check itself)
+    got = records(run_pyblish(recipe, blendsynthAllowAnyOutput=target == "input"))
     errors = [err for _, _, ok, err in got if not ok]
-    assert len(errors) == 1 and ("is an input or the recipe stage itself" in errors[0] or "is a folder" in errors[0])
+    assert len(errors) == 1 and ("is an input or the recipe stage itself" in errors[0] or "is a folder" in errors[0]), errors
     assert recipe.read_bytes() == before
-    results = hooks.publish(str(recipe))  # the plain hooks refuse it the same way
+    results = hooks.publish(str(recipe), allow_any_output=target == "input")  # the plain hooks refuse it the same way
     assert [(r.step, r.success) for r in results] == [("collect", True), ("validate", False)]
 
 
@@ -156,3 +158,55 @@ def test_two_concurrent_placements_of_one_output_give_one_whole_file(tmp_path):
     data = out.read_bytes()
     assert data in (a.read_bytes(), b.read_bytes())
     assert sorted(os.listdir(tmp_path)) == ["a", "b", "result.usdc"]
+
+
+def test_recipe_outputs_stay_inside_their_layers_folder_unless_allowed(tmp_path, registered):
+    inside = tmp_path / "shot"
+    inside.mkdir()
+    recipe = inside / "recipes.usda"
+    write_recipe_stage(recipe, [("Up", ["/Chars/Ada", "/Chars/Bram"], "../escaped.usdc"),
+                                ("Abs", ["/Chars/Ada", "/Chars/Bram"], str(tmp_path / "abs.usdc")),
+                                ("Fine", ["/Chars/Ada", "/Chars/Bram"], "./sub/fine.usdc")])
+    os.symlink(tmp_path, inside / "link")
+    got = records(run_pyblish(recipe))
+    errors = sorted(err for _, _, ok, err in got if not ok)
+    assert len(errors) == 2 and all("where this recipe may write; pass --output-root DIR or --allow-any-output" in e for e in errors)
+    assert not (tmp_path / "escaped.usdc").exists() and not (tmp_path / "abs.usdc").exists()
+    # convert: the same rule, one line per refused recipe, the others still convert
+    from usd_helpers import run_cli
+
+    res = run_cli("convert", str(recipe), "--quiet")
+    assert res.returncode == 1 and res.stderr.count("where this recipe may write") == 2
+    assert (inside / "sub" / "fine.usdc").exists() and not (tmp_path / "escaped.usdc").exists()
+    res = run_cli("convert", str(recipe), "--output-root", str(tmp_path), "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert (tmp_path / "escaped.usdc").exists() and (tmp_path / "abs.usdc").exists()
+
+
+def test_a_link_leading_out_of_the_recipes_folder_is_refused(tmp_path):
+    from usd_helpers import run_cli
+
+    inside = tmp_path / "shot"
+    inside.mkdir()
+    (tmp_path / "outside").mkdir()
+    os.symlink(tmp_path / "outside", inside / "out")
+    recipe = inside / "recipes.usda"
+    write_recipe_stage(recipe, [("Linked", ["/Chars/Ada", "/Chars/Bram"], "./out/x.usdc")])
+    res = run_cli("convert", str(recipe), "--quiet")
+    assert res.returncode == 1 and "is outside" in res.stderr and not (tmp_path / "outside" / "x.usdc").exists()
+    assert run_cli("convert", str(recipe), "--allow-any-output", "--quiet").returncode == 0
+    assert (tmp_path / "outside" / "x.usdc").exists()
+
+
+def test_two_recipes_with_one_output_both_fail_and_a_folder_output_fails_alone(tmp_path):
+    from usd_helpers import run_cli
+
+    recipe = tmp_path / "recipes.usda"
+    (tmp_path / "dir.usdc").mkdir()
+    write_recipe_stage(recipe, [("A", ["/Chars/Ada", "/Chars/Bram"], "./same.usdc"), ("B", ["/Chars/Ada", "/Chars/Bram"], "./same.usdc"),
+                                ("D", ["/Chars/Ada", "/Chars/Bram"], "./dir.usdc"), ("Ok", ["/Chars/Ada", "/Chars/Bram"], "./ok.usdc")])
+    res = run_cli("convert", str(recipe), "--quiet")
+    assert res.returncode == 1
+    lines = res.stderr.strip().splitlines()
+    assert sum("is written by 2 recipes" in l for l in lines) == 2 and sum("is a folder" in l for l in lines) == 1, lines
+    assert "internal error" not in res.stderr and (tmp_path / "ok.usdc").exists() and not (tmp_path / "same.usdc").exists()

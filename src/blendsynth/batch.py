@@ -61,10 +61,11 @@ class RecipeTask:
         return f"{self.stage_path}:{self.prim_path}"
 
 
-def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False) -> tuple[list[RecipeTask], list[str]]:
+def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False, output_root: str | None = None,
+                  allow_any_output: bool = False) -> tuple[list[RecipeTask], list[str]]:
     """Every recipe prim of the stages: (tasks, one-line failures of recipes that cannot even be scheduled)."""
     from .stage.read import open_stage
-    from .stage.recipe import find_recipes, recipe_output
+    from .stage.recipe import confined_output, find_recipes
 
     tasks, failures = [], []
     for path in stage_paths:
@@ -78,7 +79,11 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False)
         if not prims:
             failures.append(f"{path}: no prim has the BlendsynthRecipeAPI applied; nothing to convert")
         for prim in prims:
-            out = recipe_output(prim)
+            try:
+                out = confined_output(prim, f"{path}:{prim.GetPath()}", output_root, allow_any_output)
+            except BlendsynthError as e:
+                failures.append(str(e))
+                continue
             if not out:
                 failures.append(f"{path}:{prim.GetPath()}: the recipe authors no blendsynth:recipe:output")
                 continue
@@ -214,7 +219,8 @@ def _fail(message: str):
     raise RecipeFailed(message, "scheduler", 0.0, message.split(": ", 1)[0])
 
 
-def submit(client, recipe_paths, *, retries: int = 1, frame: float | None = None, strict: bool = False) -> list:
+def submit(client, recipe_paths, *, retries: int = 1, frame: float | None = None, strict: bool = False,
+           output_root: str | None = None, allow_any_output: bool = False) -> list:
     """Schedule every recipe prim of the stages on ``client``; one future per recipe.
 
     Each future resolves to the recipe's record (a dict: recipe, output,
@@ -225,7 +231,7 @@ def submit(client, recipe_paths, *, retries: int = 1, frame: float | None = None
     """
     import uuid
 
-    tasks, failures = collect_tasks(recipe_paths, frame, strict)
+    tasks, failures = collect_tasks(recipe_paths, frame, strict, output_root, allow_any_output)
     futures = [client.submit(run_task, t, key=f"blendsynth-{t.prim_path.strip('/')}-{uuid.uuid4().hex[:12]}",
                              retries=retries, pure=False) for t in tasks]
     futures += [client.submit(_fail, f, key=f"blendsynth-unscheduled-{uuid.uuid4().hex[:12]}", pure=False) for f in failures]
@@ -269,7 +275,8 @@ def _local_cluster(workers: int):
 
 
 def run_batch(stage_paths, *, workers: int | None = None, scheduler: str | None = None, retries: int = 1,
-              frame: float | None = None, strict: bool = False, on_record=lambda record, done, total: None,
+              frame: float | None = None, strict: bool = False, output_root: str | None = None,
+              allow_any_output: bool = False, on_record=lambda record, done, total: None,
               on_start=lambda dashboard: None) -> BatchResult:
     """Run every recipe of the stages on a LocalCluster of ``workers`` processes, or on ``scheduler``."""
     from distributed import Client, as_completed
@@ -278,7 +285,8 @@ def run_batch(stage_paths, *, workers: int | None = None, scheduler: str | None 
     try:
         with Client(scheduler or cluster) as client:  # the default client: as_completed needs one
             on_start(dashboard)
-            futures = submit(client, stage_paths, retries=retries, frame=frame, strict=strict)
+            futures = submit(client, stage_paths, retries=retries, frame=frame, strict=strict,
+                             output_root=output_root, allow_any_output=allow_any_output)
             records = []
             for fut in as_completed(futures):
                 try:

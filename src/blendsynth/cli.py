@@ -58,6 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("stage", metavar="RECIPE.usda", help="a stage with one or more recipes")
     c.add_argument("--output", metavar="NEW.usdc", help="the result, overriding blendsynth:recipe:output (one recipe only)")
     c.add_argument("--overlay", metavar="LAYER.usda", help="also write the results as overs (one recipe only)")
+    _confinement(c)
     c.add_argument("--time", type=float, help="read time-sampled points at this frame")
     c.add_argument("--strict", action="store_true", help="treat warnings as failures")
     c.add_argument("--report", metavar="FILE.json", help="write the reports of every recipe and the failures as JSON")
@@ -72,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="send the tasks to this running Dask scheduler (a farm's) instead")
     bt.add_argument("--retries", type=_ranged_int(0, 100), default=1, metavar="K", help="attempts after a failure before a recipe is reported failed (default 1)")
     bt.add_argument("--report", metavar="R.json", help="write every recipe's output, time, worker and outcome as JSON")
+    _confinement(bt)
     bt.add_argument("--time", type=float, help="read time-sampled points at this frame")
     bt.add_argument("--strict", action="store_true", help="treat warnings as failures")
     _quiet_verbose(bt)
@@ -161,6 +163,12 @@ def options_from_args(args) -> tuple[SynthOptions, JobOptions]:
     return tuple(cls(**{name: getattr(args, name) for c, name, _, spec in specs(cls) if spec.flag}) for cls in (SynthOptions, JobOptions))
 
 
+def _confinement(parser) -> None:
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--output-root", metavar="DIR", help="recipes may write only inside DIR (default: each inside the folder of the layer that authors its output)")
+    g.add_argument("--allow-any-output", action="store_true", help="let recipes write wherever their outputs point (trusted stages only)")
+
+
 def _quiet_verbose(parser) -> None:
     g = parser.add_mutually_exclusive_group()
     g.add_argument("--quiet", action="store_true", help="print nothing but errors")
@@ -231,7 +239,8 @@ def _cmd_convert(args) -> int:
 
     result = convert_recipes(
         args.stage, output=args.output, overlay=args.overlay, strict=args.strict, frame=args.time,
-        bake=args.bake, preview=args.preview, report=args.report, progress=_ProgressLine(args.quiet, args.verbose),
+        bake=args.bake, preview=args.preview, report=args.report, output_root=args.output_root,
+        allow_any_output=args.allow_any_output, progress=_ProgressLine(args.quiet, args.verbose),
     )
     for rep in result.reports:
         if not args.quiet:
@@ -263,7 +272,8 @@ def _cmd_batch(args) -> int:
             sys.stderr.write(f"{PROG}: error: [{done}/{total}] {rec['reason']}\n")
 
     result = run_batch(args.stages, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
-                       frame=args.time, strict=args.strict, on_record=finished, on_start=started)
+                       frame=args.time, strict=args.strict, output_root=args.output_root,
+                       allow_any_output=args.allow_any_output, on_record=finished, on_start=started)
     if args.report:
         _write_json_atomically(args.report, {"recipes": result.records, "workers": result.workers, "dashboard": result.dashboard})
     if not args.quiet:

@@ -32,9 +32,9 @@ class HookResult:
     data: dict = field(default_factory=dict)
 
 
-def collect(stage_path: str) -> tuple[list[Instance], HookResult]:
+def collect(stage_path: str, output_root: str | None = None, allow_any_output: bool = False) -> tuple[list[Instance], HookResult]:
     try:
-        found = steps.collect(stage_path)
+        found = steps.collect(stage_path, output_root, allow_any_output)
     except BlendsynthError as e:
         return [], HookResult("collect", stage_path, False, [str(e)])
     return found, HookResult("collect", stage_path, True, [], {"instances": [i.name for i in found]})
@@ -64,9 +64,10 @@ def integrate(instance: Instance) -> HookResult:
     return HookResult("integrate", instance.name, True, [], {"output": output})
 
 
-def publish(stage_path: str, staging_dir: str | None = None) -> list[HookResult]:
+def publish(stage_path: str, staging_dir: str | None = None, output_root: str | None = None,
+            allow_any_output: bool = False) -> list[HookResult]:
     """Run every step for every recipe on the stage; returns all the records."""
-    instances, record = collect(stage_path)
+    instances, record = collect(stage_path, output_root, allow_any_output)
     results = [record]
     with tempfile.TemporaryDirectory() as tmp:
         for inst in instances:

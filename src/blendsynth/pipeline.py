@@ -243,6 +243,8 @@ def convert_recipes(
     bake: str | None = None,
     preview: str | None = None,
     report: str | None = None,
+    output_root: str | None = None,
+    allow_any_output: bool = False,
     progress: Progress = lambda stage, fraction: None,
 ) -> ConvertResult:
     """Convert every BlendsynthRecipeAPI prim on the stage at ``path``.
@@ -254,7 +256,7 @@ def convert_recipes(
     (named after its output).
     """
     from .stage.read import open_stage
-    from .stage.recipe import find_recipes, recipe_output
+    from .stage.recipe import confined_output, find_recipes, recipe_output
 
     stage = open_stage(path)
     prims = find_recipes(stage)
@@ -270,11 +272,14 @@ def convert_recipes(
     if report:  # checked before any recipe runs: never the recipe stage, an input or an output
         report_out.add_file(report, "--report")
     result = ConvertResult()
+    shared = _shared_outputs(prims, path)
     for prim in prims:
         where = f"{path}:{prim.GetPath()}"
         try:
+            if str(prim.GetPath()) in shared:
+                raise BlendsynthError(shared[str(prim.GetPath())])
+            out = output or confined_output(prim, where, output_root, allow_any_output)
             recipe, inputs = recipe_inputs(stage, prim, path, frame)
-            out = output or recipe.output
             if not out:
                 raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
             req = recipe_request(recipe, inputs, out, strict, overlay)
@@ -288,6 +293,23 @@ def convert_recipes(
             write_json(report_out.temp_for(report), {"reports": result.reports, "failures": result.failures})
             report_out.commit()
     return result
+
+
+def _shared_outputs(prims, path: str) -> dict[str, str]:
+    """{recipe prim: reason} for recipes whose output another recipe of the stage also writes."""
+    from .stage.recipe import recipe_output
+
+    by_output: dict[str, list[str]] = {}
+    for p in prims:
+        o = recipe_output(p)
+        if o:
+            by_output.setdefault(os.path.realpath(o), []).append(str(p.GetPath()))
+    out = {}
+    for real, names in by_output.items():
+        if len(names) > 1:
+            for n in names:
+                out[n] = f"blendsynth:recipe:output {real} is written by {len(names)} recipes ({', '.join(names)}); give each its own"
+    return out
 
 
 def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str | None:

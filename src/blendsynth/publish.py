@@ -40,15 +40,18 @@ class Instance:
     staged: str | None = None
     characters: list[str] = field(default_factory=list)
     report: dict = field(default_factory=dict)
+    output_root: str | None = None  # recipes write only inside it (default: the folder of the layer authoring the output)
+    allow_any_output: bool = False
 
 
-def collect(stage_path: str) -> list[Instance]:
+def collect(stage_path: str, output_root: str | None = None, allow_any_output: bool = False) -> list[Instance]:
     """Every recipe prim of the stage, in traversal order."""
     from .stage.read import open_stage
     from .stage.recipe import find_recipes
 
     stage = open_stage(stage_path)
-    found = [Instance(f"{stage_path}:{p.GetPath()}", stage_path, str(p.GetPath())) for p in find_recipes(stage)]
+    found = [Instance(f"{stage_path}:{p.GetPath()}", stage_path, str(p.GetPath()), output_root=output_root,
+                      allow_any_output=allow_any_output) for p in find_recipes(stage)]
     if not found:
         raise BlendsynthError(f"{stage_path}: no prim has the BlendsynthRecipeAPI applied")
     return found
@@ -86,12 +89,18 @@ def check_destination(output: str, protected: set[str], where: str) -> None:
         raise OutputError(f"{where}: blendsynth:recipe:output {output} must end in .usdc, .usda or .usd")
 
 
+def _confined(stage, instance: Instance) -> str | None:
+    from .stage.recipe import confined_output
+
+    return confined_output(stage.GetPrimAtPath(instance.prim_path), instance.name, instance.output_root, instance.allow_any_output)
+
+
 def validate(instance: Instance) -> list[str]:
     """What is wrong with the recipe (one line each); empty when it may be extracted."""
     from .stage.validate import validate_stage
 
     stage, recipe, inputs = _read(instance)
-    instance.output = recipe.output
+    instance.output = _confined(stage, instance)
     instance.characters = list(inputs.characters.names)
     errors = []
     if not recipe.output:
@@ -110,13 +119,14 @@ def extract(instance: Instance, staging_dir: str) -> str:
     """Synthesize the recipe into ``staging_dir``; returns the staged file."""
     from .pipeline import recipe_request, synth_inputs
 
-    _, recipe, inputs = _read(instance)
-    if not recipe.output:
+    stage, recipe, inputs = _read(instance)
+    output = _confined(stage, instance)
+    if not output:
         raise BlendsynthError(f"{instance.name}: the recipe authors no blendsynth:recipe:output")
     os.makedirs(staging_dir, exist_ok=True)
-    staged = os.path.join(staging_dir, os.path.basename(recipe.output))
+    staged = os.path.join(staging_dir, os.path.basename(output))
     instance.report = synth_inputs(inputs, recipe_request(recipe, inputs, staged))
-    instance.output, instance.staged = recipe.output, staged
+    instance.output, instance.staged = output, staged
     return staged
 
 
@@ -137,6 +147,8 @@ def integrate(instance: Instance) -> str:
     if not instance.staged or not instance.output or not os.path.exists(instance.staged):
         raise BlendsynthError(f"{instance.name}: nothing was extracted")
     stage, _, inputs = _read(instance)
+    if _confined(stage, instance) != instance.output:
+        raise BlendsynthError(f"{instance.name}: the recipe's output changed since it was extracted; publish it again")
     check_destination(instance.output, protected_paths(stage, inputs), instance.name)
     place_file(instance.staged, instance.output)
     return instance.output

@@ -61,6 +61,32 @@ def _authored_asset_path(attr) -> str | None:
     return value.path
 
 
+def _authoring_folder(attr) -> str | None:
+    for spec in attr.GetPropertyStack(Usd.TimeCode.Default()):
+        if spec.HasDefaultValue() and spec.layer.realPath:
+            return os.path.dirname(spec.layer.realPath)
+    return None
+
+
+def confined_output(prim: Usd.Prim, where: str, output_root: str | None = None, allow_any: bool = False) -> str | None:
+    """The recipe's output, refused unless it lies inside the folder of the layer that
+    authored it (or ``output_root``), after links are followed; ``allow_any`` lifts that."""
+    attr = prim.GetAttribute(tokens.RECIPE_OUTPUT)
+    path = _authored_asset_path(attr) if attr else None
+    if path is None or allow_any:
+        return path
+    root = output_root or _authoring_folder(attr)
+    if root is None:
+        raise StageError(f"{where}: blendsynth:recipe:output {path} comes from a layer with no folder; "
+                         "pass --output-root DIR or --allow-any-output")
+    real, allowed = os.path.realpath(path), os.path.realpath(root)
+    if real != allowed and not real.startswith(allowed.rstrip(os.sep) + os.sep):
+        flag = "--output-root DIR" if output_root is None else "another --output-root"
+        raise StageError(f"{where}: blendsynth:recipe:output {path} is outside {allowed}, where this recipe may write; "
+                         f"pass {flag} or --allow-any-output for a trusted stage")
+    return path
+
+
 def recipe_output(prim: Usd.Prim, name: str = tokens.RECIPE_OUTPUT) -> str | None:
     """The recipe's output path (absolute), even when the rest of the recipe is broken."""
     attr = prim.GetAttribute(name)

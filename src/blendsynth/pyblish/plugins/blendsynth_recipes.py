@@ -15,7 +15,12 @@ FAMILY = steps.FAMILY
 
 
 class CollectBlendsynthRecipes(pyblish.api.ContextPlugin):
-    """Every recipe prim (BlendsynthRecipeAPI) of the stage in context.data["currentFile"] becomes an instance."""
+    """Every recipe prim (BlendsynthRecipeAPI) of the stage in context.data["currentFile"] becomes an instance.
+
+    Outputs are confined to the folder of the layer that authors them unless
+    context.data["blendsynthOutputRoot"] names another root or
+    context.data["blendsynthAllowAnyOutput"] is true.
+    """
 
     label = "blendsynth recipes"
     order = pyblish.api.CollectorOrder
@@ -24,7 +29,8 @@ class CollectBlendsynthRecipes(pyblish.api.ContextPlugin):
         path = context.data.get("currentFile")
         if not path:
             raise ValueError('context.data["currentFile"] names no stage to collect blendsynth recipes from')
-        for found in steps.collect(path):
+        root, anywhere = context.data.get("blendsynthOutputRoot"), bool(context.data.get("blendsynthAllowAnyOutput"))
+        for found in steps.collect(path, root, anywhere):
             instance = context.create_instance(found.name, family=FAMILY)
             instance.data["blendsynth"] = found
             instance.data["label"] = found.prim_path
