@@ -207,7 +207,7 @@ def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *
     characters = CharacterSet.build([c.name for c in chars], [np.concatenate([m.points for m in c.meshes]) for c in chars], topo)
     plan: dict[str, dict[str, dict[str, ShapeSource]]] = {}
     weights: dict[str, dict[str, float]] = {}
-    warnings: list[str] = []
+    warnings: list[str] = [w for c in chars for w in c.warnings]
     for c in chars:
         for name, meshes in c.find_expressions().items():
             plan.setdefault(name, {})[c.name] = meshes
@@ -270,6 +270,8 @@ def _check_meshes(first: CharacterSource, paths: list[str], src: CharacterSource
 def attach_target(training: TrainingSet, tgt: CharacterSource, *, expressions: Sequence[str] | None = None) -> Inputs:
     """The Inputs of one job: a target sculpt over a prepared training set."""
     tgt.set_conversion(tgt, False)
+    same = [c.name for c in training.characters_src
+            if c.root.GetPath() == tgt.root.GetPath() and os.path.realpath(c.ref.file) == os.path.realpath(tgt.ref.file)]
     tgt.find_meshes()
     _check_meshes(training.characters_src[0], training.paths, tgt, "the target")
     target_points = np.concatenate([m.points for m in tgt.meshes])
@@ -281,8 +283,12 @@ def attach_target(training: TrainingSet, tgt: CharacterSource, *, expressions: S
                 f"no training character has expression {unknown[0]!r}; they have: {', '.join(plan) or 'none'}"
             )
         plan = {e: plan[e] for e in expressions}
+    warnings = list(tgt.warnings) + list(training.warnings)
+    if same:  # allowed (the result then reproduces it), but never silently
+        warnings.append(f"{tgt.where()}: the target is also training character {same[0]!r}, so the result reproduces it; "
+                        "leave it out of --training to synthesize from the others")
     return Inputs(tgt, training.characters_src, training.paths, training.starts, training.characters, target_points, plan,
-                  training.inbetween_weights, list(training.warnings), list(training.notes), training)
+                  training.inbetween_weights, warnings, list(training.notes), training)
 
 
 def assemble_inputs(

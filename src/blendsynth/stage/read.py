@@ -73,6 +73,38 @@ def find_recorded_input(text: str, result_path: str) -> str | None:
     return None
 
 
+# --- checks shared by reading and ``blendsynth validate`` (one set of rules) ---------------
+def units_problem(meters_per_unit, up_axis) -> str | None:
+    """What is wrong with a layer's metersPerUnit / upAxis, or None."""
+    try:
+        mpu = float(meters_per_unit)
+    except (TypeError, ValueError):
+        return f"metersPerUnit is {meters_per_unit!r}, not a number"
+    if not np.isfinite(mpu) or mpu <= 0:
+        return f"metersPerUnit is {mpu:g}; it must be a positive number (0.01 for centimetres)"
+    if str(up_axis) not in ("Y", "Z"):
+        return f"upAxis is {up_axis!r}; USD allows only \"Y\" or \"Z\""
+    return None
+
+
+def inbetween_weight_problem(name: str, weight) -> str | None:
+    if weight is None:
+        return f"inbetween {name!r} has no weight; UsdSkel needs one"
+    w = float(weight)
+    if not np.isfinite(w) or w in (0.0, 1.0):
+        return f"inbetween {name!r} has weight {w:g}; UsdSkel needs a finite weight other than 0 and 1"
+    return None
+
+
+def repeated_index(indices: np.ndarray) -> int | None:
+    """The first point index listed twice in a BlendShape's pointIndices (UsdSkel adds their offsets), or None."""
+    if indices is None or len(indices) < 2:
+        return None
+    srt = np.sort(indices)
+    dup = srt[1:][srt[1:] == srt[:-1]]
+    return int(dup[0]) if dup.size else None
+
+
 def time_code(frame: float | None) -> Usd.TimeCode:
     """USD's default time for None, else that frame."""
     return Usd.TimeCode.Default() if frame is None else Usd.TimeCode(frame)
@@ -107,6 +139,8 @@ def open_stage(path: str) -> Usd.Stage:
     """Open a stage read-only in spirit (we never save it), or raise StageError."""
     if not os.path.exists(path):
         raise StageError(f"{path}: no such file")
+    if not os.path.isfile(path):
+        raise StageError(f"{path}: not a regular file (a folder, a pipe or a device); name a USD file")
     if not os.access(path, os.R_OK):
         raise StageError(f"{path}: cannot be read (check its permissions)")
     try:
@@ -144,10 +178,17 @@ def _units(stage: Usd.Stage, prim: Usd.Prim) -> tuple[float, str]:
     for arc in query.GetCompositionArcs():
         if arc.GetArcType() in (Pcp.ArcTypeReference, Pcp.ArcTypePayload):
             info = arc.GetTargetNode().layerStack.identifier.rootLayer.pseudoRoot
-            mpu = float(info.GetInfo("metersPerUnit")) if info.HasInfo("metersPerUnit") else UsdGeom.LinearUnits.centimeters
+            mpu = info.GetInfo("metersPerUnit") if info.HasInfo("metersPerUnit") else UsdGeom.LinearUnits.centimeters
             up = str(info.GetInfo("upAxis")) if info.HasInfo("upAxis") else str(UsdGeom.GetFallbackUpAxis())
-            return mpu, up
-    return float(UsdGeom.GetStageMetersPerUnit(stage)), str(UsdGeom.GetStageUpAxis(stage))
+            return _checked_units(mpu, up, arc.GetTargetNode().layerStack.identifier.rootLayer.identifier)
+    return _checked_units(UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage), stage.GetRootLayer().identifier)
+
+
+def _checked_units(mpu, up, layer: str) -> tuple[float, str]:
+    bad = units_problem(mpu, up)
+    if bad:
+        raise StageError(f"{layer}: {bad}; fix the layer's metadata")
+    return float(mpu), str(up)
 
 
 @dataclass
@@ -216,6 +257,9 @@ class CharacterSource:
                 )
         self.root = root
         self.name = ref.name or root.GetName()
+        #: composition errors under the character (a missing sublayer, a cycle): a Mesh may
+        #: still be found, but not the asset as authored; warnings, so --strict refuses them
+        self.warnings = [f"{self.where()}: {e}" for e in composition_errors(self.stage, root.GetPath())]
         with quiet_native_stderr():  # composition queries re-report broken arcs
             self.meters_per_unit, self.up_axis = _units(self.stage, root)
         self.meshes: list[MeshSource] = []
@@ -445,7 +489,13 @@ class CharacterSource:
                 if not bs_prim or not bs_prim.IsA(UsdSkel.BlendShape):
                     raise StageError(f"{self.where(ms.prim_path)}: blend shape {name!r} targets {target}, which is not a BlendShape prim")
                 bs = UsdSkel.BlendShape(bs_prim)
-                ibs = {ib.GetAttr().GetBaseName(): float(ib.GetWeight()) for ib in bs.GetInbetweens()}
+                ibs = {}
+                for ib in bs.GetInbetweens():
+                    ib_name, w = ib.GetAttr().GetBaseName(), ib.GetWeight()
+                    bad = inbetween_weight_problem(ib_name, w)
+                    if bad:
+                        raise StageError(f"{self.where(str(target))}: {bad} (fix the asset)")
+                    ibs[ib_name] = float(w)
                 src = ShapeSource(str(target), "blendshape", ibs, bs.GetNormalOffsetsAttr().HasAuthoredValue())
                 if ms.rel_path in out.setdefault(str(name), {}):
                     raise StageError(f"{self.where(ms.prim_path)}: blend shape {name!r} is bound twice")
@@ -483,6 +533,9 @@ class CharacterSource:
         if indices is not None and (indices.min() < 0 or indices.max() >= n):
             bad = int(indices[(indices < 0) | (indices >= n)][0])
             raise StageError(f"{where}: pointIndices holds {bad}, outside 0..{n - 1} of {ms.rel_path}")
+        twice = repeated_index(indices)
+        if twice is not None:
+            raise StageError(f"{where}: pointIndices lists point {twice} more than once (UsdSkel would add its offsets); list each point once")
 
         def expand(value, what):
             if value is None:

@@ -27,7 +27,10 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, UsdValidation
 from ..errors import BlendsynthError
 from ..geometry.topology import Topology
 from . import tokens
-from .read import StageRef, find_recorded_input, open_stage, quiet_native_stderr, usd_error_text
+from .read import (
+    StageRef, composition_errors, find_recorded_input, inbetween_weight_problem, open_stage, quiet_native_stderr,
+    repeated_index, units_problem, usd_error_text,
+)
 from .recipe import find_recipes, recipe_inputs, recipe_output
 
 #: A weight row is convex when no entry is below -WEIGHT_TOL and it sums to 1 within WEIGHT_TOL
@@ -135,14 +138,25 @@ def _check_blend_shapes(prim, n, file) -> list[dict]:
         idx = np.asarray(idx) if idx is not None and len(idx) else None
         if idx is not None and (idx.min() < 0 or idx.max() >= n):
             out.append(_finding("error", "blendshapes", bwhere, f"pointIndices holds {int(idx.max() if idx.max() >= n else idx.min())}, outside 0..{n - 1}"))
+        twice = repeated_index(idx)
+        if twice is not None:
+            out.append(_finding("error", "blendshapes", bwhere, f"pointIndices lists point {twice} more than once (UsdSkel would add its offsets); list each point once"))
         want = n if idx is None else len(idx)
         offsets = bs.GetOffsetsAttr().Get()
         if offsets is None or len(offsets) != want:
             out.append(_finding("error", "blendshapes", bwhere, f"offsets has {0 if offsets is None else len(offsets)} entries, expected {want}"))
+        elif not np.isfinite(np.asarray(offsets, dtype=np.float64)).all():
+            out.append(_finding("error", "blendshapes", bwhere, f"blend shape {name!r} has offsets that are not finite"))
         for ib in bs.GetInbetweens():
+            ib_name = ib.GetAttr().GetBaseName()
+            bad = inbetween_weight_problem(ib_name, ib.GetWeight())
+            if bad:
+                out.append(_finding("error", "blendshapes", bwhere, bad))
             off = ib.GetOffsets()
             if off is None or len(off) != want:
-                out.append(_finding("error", "blendshapes", bwhere, f"inbetween {ib.GetAttr().GetBaseName()!r} has {0 if off is None else len(off)} offsets, expected {want}"))
+                out.append(_finding("error", "blendshapes", bwhere, f"inbetween {ib_name!r} has {0 if off is None else len(off)} offsets, expected {want}"))
+            elif not np.isfinite(np.asarray(off, dtype=np.float64)).all():
+                out.append(_finding("error", "blendshapes", bwhere, f"inbetween {ib_name!r} of {name!r} has offsets that are not finite"))
     return out
 
 
@@ -228,6 +242,10 @@ def validate_stage(arg: str) -> list[dict]:
     if not root:
         raise BlendsynthError(f"{ref.file}: no prim at {ref.prim}")
     findings = usd_validators(stage, ref.file, outputs)
+    bad_units = units_problem(UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage))
+    if bad_units:
+        findings.append(_finding("error", "units", f"{ref.file}:/", bad_units))
+    findings += [_finding("error", "composition", f"{ref.file}:{root.GetPath()}", e) for e in composition_errors(stage, root.GetPath())]
     if ref.prim:  # findings about other prims are not this prim's (stage-wide ones are)
         keep = (f"{ref.file}:/", f"{ref.file}:{ref.prim}")
         findings = [f for f in findings if f["where"] == keep[0] or f["where"].startswith(keep[1])]

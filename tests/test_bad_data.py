@@ -1,0 +1,79 @@
+"""Bad data is refused with one line naming file, prim and value; validate finds the same problems."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from usd_helpers import SAMPLES, run_cli
+
+BAD = os.path.join(SAMPLES, "bad")
+SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
+GOOD = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Bram", "Cleo")]
+
+REFUSED = {
+    "inbetween_weight_zero.usda": "/Ada/Face/jawOpen: inbetween 'half' has weight 0; UsdSkel needs a finite weight other than 0 and 1",
+    "inbetween_weight_one.usda": "inbetween 'half' has weight 1;",
+    "inbetween_weight_inf.usda": "inbetween 'half' has weight inf;",
+    "inbetween_weight_nan.usda": "inbetween 'half' has weight nan;",
+    "meters_per_unit_zero.usda": "metersPerUnit is 0; it must be a positive number",
+    "meters_per_unit_negative.usda": "metersPerUnit is -0.01; it must be a positive number",
+    "up_axis_x.usda": "upAxis is 'X'; USD allows only \"Y\" or \"Z\"",
+    "repeated_point_indices.usda": "/Ada/Face/eyeBlink_L: pointIndices lists point 17 more than once",
+    "nan_offsets.usda": "/Ada/Face/eyeBlink_L: blend shape 'eyeBlink_L' has offsets that are not finite",
+}
+
+
+@pytest.mark.parametrize("fname", sorted(REFUSED))
+def test_synth_refuses_it_and_validate_finds_it(tmp_path, fname):
+    bad = os.path.join(BAD, fname)
+    before = open(bad, "rb").read()
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, bad, "--output", str(tmp_path / "o.usdc"), "--quiet")
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 1 and len(lines) == 1, res.stderr
+    assert fname in lines[0] and REFUSED[fname] in lines[0], lines[0]
+    assert list(tmp_path.iterdir()) == [] and open(bad, "rb").read() == before
+    v = run_cli("validate", bad)
+    assert v.returncode == 1 and REFUSED[fname].split(": ", 1)[-1] in v.stdout, v.stdout
+
+
+@pytest.mark.parametrize("fname", ["missing_sublayer.usda", "sublayer_cycle.usda"])
+def test_composition_errors_are_warnings_and_strict_refuses_them(tmp_path, fname):
+    bad = os.path.join(BAD, fname)
+    args = ["synth", "--target", SCULPT, "--training", *GOOD, bad, "--output", str(tmp_path / "o.usdc")]
+    res = run_cli(*args, "--strict", "--quiet")
+    assert res.returncode == 1 and "--strict: " in res.stderr and fname in res.stderr
+    assert list(tmp_path.iterdir()) == []
+    res = run_cli(*args)
+    assert res.returncode == 0 and "warning:" in res.stderr and ("sublayer" in res.stderr.lower())
+    v = run_cli("validate", bad)
+    assert v.returncode == 1 and "[composition]" in v.stdout
+
+
+def test_the_target_given_again_as_training_is_said(tmp_path):
+    target = os.path.join(SAMPLES, "Ada.usdc")
+    res = run_cli("synth", "--target", target, "--training", target, *GOOD, "--output", str(tmp_path / "o.usdc"))
+    assert res.returncode == 0 and "the target is also training character 'Ada', so the result reproduces it" in res.stderr
+    res = run_cli("synth", "--target", target, "--training", target, *GOOD, "--output", str(tmp_path / "p.usdc"), "--strict", "--quiet")
+    assert res.returncode == 1 and not (tmp_path / "p.usdc").exists()
+
+
+def test_a_pipe_as_the_target_is_refused_at_once(tmp_path):
+    fifo = tmp_path / "sculpt.usda"
+    os.mkfifo(fifo)
+    res = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", str(fifo), "--training", *GOOD,
+                          "--output", str(tmp_path / "o.usdc"), "--quiet"], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 1 and "not a regular file" in res.stderr
+
+
+def test_validate_on_a_corrupt_file_at_a_recipe_output_is_one_finding(tmp_path):
+    from test_plugin_and_recipes import write_recipe_stage
+
+    recipe = tmp_path / "r.usda"
+    write_recipe_stage(recipe, [("A", ["/Chars/Ada", "/Chars/Bram"], "./a.usdc")])
+    (tmp_path / "a.usdc").write_bytes(b"not a crate file")
+    res = run_cli("validate", str(recipe))
+    assert "internal error" not in res.stderr and "Traceback" not in res.stderr
