@@ -77,3 +77,39 @@ def test_validate_on_a_corrupt_file_at_a_recipe_output_is_one_finding(tmp_path):
     (tmp_path / "a.usdc").write_bytes(b"not a crate file")
     res = run_cli("validate", str(recipe))
     assert "internal error" not in res.stderr and "Traceback" not in res.stderr
+
+
+def test_a_job_larger_than_max_memory_is_refused_before_any_work(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--max-memory", "100M", "--quiet")
+    assert res.returncode == 1 and "this job needs about 0.2 GB (9,409 points x 2 characters), more than the 0.1 GB allowed" in res.stderr
+    assert list(tmp_path.iterdir()) == []
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--max-memory", "lots")
+    assert res.returncode == 2 and "must be a size such as 8G or 512M" in res.stderr
+
+
+def test_the_memory_estimate_refuses_ten_million_points_on_this_machine():
+    from blendsynth.pipeline import MEMORY_FRACTION, machine_memory, memory_estimate
+
+    assert memory_estimate(10**7, 3) > 9e9
+    assert memory_estimate(25_160, 10) == pytest.approx(308e6, rel=0.1)  # W1 as measured
+    assert memory_estimate(97_404, 20) == pytest.approx(821e6, rel=0.1)  # W2
+    assert MEMORY_FRACTION * machine_memory() > memory_estimate(97_404, 20)
+
+
+def test_a_two_thousand_corner_polygon_costs_linear_time():
+    import numpy as np
+
+    from blendsynth import CharacterSet, SynthOptions, compose
+    from blendsynth.geometry.topology import Topology, vertex_normals
+
+    c = 2000
+    t = np.linspace(0, 2 * np.pi, c, endpoint=False)
+    pts = np.stack([np.cos(t), np.sin(t), 0.1 * np.sin(3 * t)], axis=1)
+    topo = Topology.from_faces(np.array([c]), np.arange(c), c)
+    tris, w = topo.triangles()
+    assert len(tris) == c - 2 and np.allclose(w, 1.0)
+    quad = Topology.from_faces(np.array([4]), np.arange(4), 4)
+    assert len(quad.triangles()[0]) == 8  # small faces still average every fan (4 apexes x 2)
+    chars = CharacterSet.build(["a", "b"], [pts, pts * 1.1], topo)
+    compose(chars, pts * 1.05, SynthOptions(descriptor="cotangent"))
+    assert np.isfinite(vertex_normals(pts, topo)).all()

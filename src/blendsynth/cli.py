@@ -47,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
     s.add_argument("--report", metavar="FILE.json", help="write a machine-readable summary (inputs, parameters, timings, energies, warnings)")
     s.add_argument("--strict", action="store_true", help="treat warnings as failures (exit 1, nothing written)")
+    _max_memory(s)
     s.add_argument("--overlay", metavar="LAYER.usda", help="also write only the results as overs on the target's meshes, a layer to sublayer over the sculpt's stage")
     s.add_argument("--save-recipe", metavar="RECIPE.usda", help="also write a recipe stage equivalent to this command line, for `blendsynth convert`")
     s.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of the result into DIR (see `blendsynth bake`)")
@@ -61,6 +62,7 @@ def build_parser() -> argparse.ArgumentParser:
     _confinement(c)
     c.add_argument("--time", type=float, help="read time-sampled points at this frame")
     c.add_argument("--strict", action="store_true", help="treat warnings as failures")
+    _max_memory(c)
     c.add_argument("--report", metavar="FILE.json", help="write the reports of every recipe and the failures as JSON")
     c.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of each result (a subfolder per recipe when there are several)")
     c.add_argument("--preview", metavar="DIR", help="also write preview sheets of each result (a subfolder per recipe when there are several)")
@@ -108,6 +110,24 @@ def build_parser() -> argparse.ArgumentParser:
 RESOLUTION_RANGE = (8, 16384)
 #: Preview cells: below 32 pixels a face is a blot; above 4096 a 50-expression sheet is gigapixels.
 PREVIEW_SIZE_RANGE = (32, 4096)
+
+
+def _memory_size(text: str) -> float:
+    """'8G', '512M', '1.5GB', '2000000000' -> bytes (argparse type)."""
+    t = text.strip().upper().removesuffix("B")
+    scale = {"K": 1e3, "M": 1e6, "G": 1e9, "T": 1e12}.get(t[-1:], 1.0)
+    try:
+        value = float(t[:-1] if t[-1:] in "KMGT" else t) * scale
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a size such as 8G or 512M, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a size > 0 such as 8G or 512M, got {text!r}")
+    return value
+
+
+def _max_memory(parser) -> None:
+    parser.add_argument("--max-memory", type=_memory_size, metavar="SIZE",
+                        help="refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75%% of this machine's)")
 
 
 def _ranged_int(lo: int, hi: int):
@@ -221,6 +241,7 @@ def _cmd_synth(args) -> int:
         target=args.target, training=args.training, output=args.output, options=options, job=job,
         time=args.time, name=args.name, strict=args.strict, overlay=args.overlay, save_recipe=args.save_recipe,
         bake=args.bake, bake_resolution=args.resolution, preview=args.preview, report=args.report,
+        max_memory=args.max_memory,
     )
     report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))  # writes --report with the rest, all or nothing
     if not args.quiet:
@@ -240,7 +261,7 @@ def _cmd_convert(args) -> int:
     result = convert_recipes(
         args.stage, output=args.output, overlay=args.overlay, strict=args.strict, frame=args.time,
         bake=args.bake, preview=args.preview, report=args.report, output_root=args.output_root,
-        allow_any_output=args.allow_any_output, progress=_ProgressLine(args.quiet, args.verbose),
+        allow_any_output=args.allow_any_output, max_memory=args.max_memory, progress=_ProgressLine(args.quiet, args.verbose),
     )
     for rep in result.reports:
         if not args.quiet:

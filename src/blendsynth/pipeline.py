@@ -52,7 +52,8 @@ class SynthRequest:
     bake_resolution: int = 1024
     preview: str | None = None  # folder for preview sheets
     preview_size: int = 256
-    report: str | None = None  # checked here (distinct from every other file); written by the caller
+    report: str | None = None  # written with the other outputs, all or nothing
+    max_memory: float | None = None  # bytes a job may need (None: MEMORY_FRACTION of this machine's memory)
 
 
 def _timed(iterable, totals: dict, key: str):
@@ -102,6 +103,35 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     return synth_inputs(inputs, req, progress, read_seconds=time.perf_counter() - t)
 
 
+#: Peak memory of a job ~ MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * points * characters,
+#: fitted to bench/core.py's peak RSS (W1: 25k points x 10 characters, 308 MB; W2: 97k x 20, 821 MB).
+MEMORY_BASE = 230e6
+MEMORY_PER_POINT_CHARACTER = 300.0
+#: Without --max-memory a job may plan to use this share of the machine's memory.
+MEMORY_FRACTION = 0.75
+
+
+def memory_estimate(n_points: int, n_characters: int) -> float:
+    """Bytes a job of this size needs at its peak (see MEMORY_BASE)."""
+    return MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * n_points * n_characters
+
+
+def machine_memory() -> float:
+    return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def check_memory(inputs: Inputs, limit: float | None) -> None:
+    """Refuse, before allocating, a job that would need more memory than allowed."""
+    limit = MEMORY_FRACTION * machine_memory() if limit is None else limit
+    n, k = inputs.characters.topology.n_points, inputs.characters.n_characters
+    need = memory_estimate(n, k)
+    if need > limit:
+        raise BlendsynthError(
+            f"{inputs.target.where()}: this job needs about {need / 1e9:.1f} GB ({n:,} points x {k} characters), "
+            f"more than the {limit / 1e9:.1f} GB allowed; use fewer characters or points, or raise --max-memory"
+        )
+
+
 def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
     """Every file and folder the job will write, checked before any work (see ``outputs``)."""
     out = OutputSet(protected=input_layer_paths(inputs))
@@ -121,6 +151,7 @@ def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
 def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0) -> dict:
     """Compose, synthesize and write, from inputs already read; every output appears together or not at all."""
     t0 = time.perf_counter()
+    check_memory(inputs, req.max_memory)
     outputs = declare_outputs(req, inputs)
     with outputs:
         if req.bake:  # fail before any work when a mesh has no UVs
@@ -245,6 +276,7 @@ def convert_recipes(
     report: str | None = None,
     output_root: str | None = None,
     allow_any_output: bool = False,
+    max_memory: float | None = None,
     progress: Progress = lambda stage, fraction: None,
 ) -> ConvertResult:
     """Convert every BlendsynthRecipeAPI prim on the stage at ``path``.
@@ -283,6 +315,7 @@ def convert_recipes(
             if not out:
                 raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
             req = recipe_request(recipe, inputs, out, strict, overlay)
+            req.max_memory = max_memory
             req.bake, req.preview = _per_recipe_folder(bake, out, len(prims)), _per_recipe_folder(preview, out, len(prims))
             result.reports.append(synth_inputs(inputs, req, progress))
         except BlendsynthError as e:
