@@ -177,8 +177,6 @@ def test_a_changed_asset_is_another_training_set(tmp_path):
 
 def test_a_worker_picks_up_an_asset_changed_on_disk(tmp_path):
     """The cached training set keeps its layers open in the worker; a changed file must still be read anew."""
-    from pxr import Sdf
-
     stage_path = tmp_path / "r.usda"
     write_recipe_stage(stage_path, [("A", CHARS[:2], "./a.usdc")])
     tasks, failures = batch.collect_tasks([str(stage_path)])
@@ -194,3 +192,13 @@ def test_a_worker_picks_up_an_asset_changed_on_disk(tmp_path):
     again = batch.convert_one(batch.collect_tasks([str(stage_path)])[0][0])
     assert not again["cached_training"] and again["characters"][1] == "Third"
     batch._CACHE.clear()
+
+
+def test_a_batch_report_over_a_recipe_stage_is_refused_before_any_task(tmp_path):
+    stage = tmp_path / "r.usda"
+    write_recipe_stage(stage, [("A", CHARS[:2], "./a.usdc")])
+    before = stage.read_bytes()
+    for target in (stage, tmp_path / "a.usdc"):
+        res = run_cli("batch", str(stage), "--workers", "1", "--report", str(target), "--quiet")
+        assert res.returncode == 1 and "would overwrite an input stage" in res.stderr, res.stderr
+    assert stage.read_bytes() == before and not (tmp_path / "a.usdc").exists()

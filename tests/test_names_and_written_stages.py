@@ -6,7 +6,6 @@ import json
 import os
 
 import numpy as np
-import pytest
 from pxr import Sdf, Usd, UsdGeom
 
 from usd_helpers import SAMPLES, run_cli

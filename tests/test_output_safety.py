@@ -6,7 +6,6 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
@@ -49,20 +48,32 @@ def test_a_bad_extra_destination_is_refused_before_any_work_and_the_previous_res
     assert snapshot(folder) == before
 
 
-def test_an_unwritable_report_folder_keeps_the_previous_result(previous):
-    folder, before = previous
-    locked = folder / "locked"
+@pytest.fixture
+def read_only_folder(tmp_path):
+    """A folder nobody can write into, root included (chmod, else the immutable attribute)."""
+    locked = tmp_path / "locked"
     locked.mkdir()
     locked.chmod(0o500)
-    try:
-        if os.access(locked, os.W_OK):
-            pytest.skip("running as a user who can write anywhere")
-        res = run_cli(*synth_args(folder, "--report", str(locked / "r.json"), "--quiet"))
-        assert res.returncode == 1 and "not writable" in res.stderr
-    finally:
-        locked.chmod(0o700)
-        locked.rmdir()
-    assert snapshot(folder) == before
+    immutable = False
+    if os.access(locked, os.W_OK):  # root: permissions do not bind
+        immutable = subprocess.run(["chattr", "+i", str(locked)], capture_output=True).returncode == 0
+        if not immutable or os.access(locked, os.W_OK):
+            pytest.skip("no way to make a folder read-only here")
+    yield locked
+    if immutable:
+        subprocess.run(["chattr", "-i", str(locked)], check=True)
+    locked.chmod(0o700)
+
+
+def test_a_read_only_folder_is_one_line_and_keeps_the_previous_result(previous, read_only_folder):
+    folder, before = previous
+    for args in (["--report", str(read_only_folder / "r.json")], ["--output", str(read_only_folder / "New.usdc")],
+                 ["--preview", str(read_only_folder / "previews")]):
+        res = run_cli(*synth_args(folder, "--quiet"), *args)
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 1 and len(lines) == 1 and "not writable" in lines[0], (args, res.stderr)
+    assert os.listdir(read_only_folder) == []
+    assert {k: v for k, v in snapshot(folder).items() if not k.startswith("locked")} == before
 
 
 def test_a_link_at_the_output_is_replaced_never_written_through(tmp_path):

@@ -262,12 +262,9 @@ def _local_cluster(workers: int):
     import dask
     from distributed import LocalCluster
 
-    try:
-        import bokeh  # noqa: F401  (the dashboard needs it)
+    import importlib.util
 
-        dashboard = "127.0.0.1:0"
-    except ImportError:
-        dashboard = None
+    dashboard = "127.0.0.1:0" if importlib.util.find_spec("bokeh") else None  # the dashboard needs bokeh
     with dask.config.set({"distributed.nanny.pre-spawn-environ": dict(WORKER_ENV)}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=dashboard, silence_logs=logging.CRITICAL)  # failures are reported by us, in one line

@@ -13,7 +13,6 @@ import json
 import os
 import signal
 import sys
-import tempfile
 import time
 import traceback
 
@@ -213,19 +212,6 @@ class _ProgressLine:
             self.last, self.last_print = stage, now
 
 
-def _write_json_atomically(path: str, data: dict) -> None:
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=".json", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=2)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def _notes_and_warnings(report: dict) -> None:
     for n in report.get("notes", []):
         sys.stderr.write(f"{PROG}: note: {n}\n")
@@ -273,12 +259,23 @@ def _cmd_convert(args) -> int:
 
 
 def _cmd_batch(args) -> int:
-    from .batch import run_batch
+    from .batch import collect_tasks, run_batch
+    from .outputs import OutputSet
 
-    if args.report:
-        from .stage.write import check_output_folder
+    report_out = None
+    if args.report:  # checked before any task runs: never a recipe stage, an input or an output
+        from .stage.read import open_stage
 
-        check_output_folder(os.path.dirname(os.path.abspath(args.report)), "--report file's")
+        protected = set()
+        for path in args.stages:
+            try:
+                stage = open_stage(path)  # held while its layers are read
+                protected |= {layer.realPath for layer in stage.GetUsedLayers() if layer.realPath}
+            except BlendsynthError:
+                pass  # reported as that stage's failure
+        protected |= {t.output for t in collect_tasks(args.stages, allow_any_output=True)[0]}
+        report_out = OutputSet(protected=protected)
+        report_out.add_file(args.report, "--report")
 
     def started(dashboard):
         if dashboard and not args.quiet:
@@ -295,8 +292,12 @@ def _cmd_batch(args) -> int:
     result = run_batch(args.stages, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
                        frame=args.time, strict=args.strict, output_root=args.output_root,
                        allow_any_output=args.allow_any_output, on_record=finished, on_start=started)
-    if args.report:
-        _write_json_atomically(args.report, {"recipes": result.records, "workers": result.workers, "dashboard": result.dashboard})
+    if report_out is not None:
+        from .pipeline import write_json
+
+        with report_out:
+            write_json(report_out.temp_for(args.report), {"recipes": result.records, "workers": result.workers, "dashboard": result.dashboard})
+            report_out.commit()
     if not args.quiet:
         ok = len(result.records) - len(result.failed)
         sys.stderr.write(f"{PROG}: {ok} of {len(result.records)} recipes converted" + (f", {len(result.failed)} failed\n" if result.failed else "\n"))
