@@ -6,9 +6,9 @@ import json
 import os
 
 import numpy as np
-from pxr import Sdf, Usd, UsdGeom
+from pxr import Usd, UsdGeom
 
-from usd_helpers import SAMPLES, run_cli
+from usd_helpers import SAMPLES, referencing_stage, run_cli
 
 SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
 NAMES = ("Ada", "Bram", "Cleo")
@@ -16,19 +16,8 @@ NAMES = ("Ada", "Bram", "Cleo")
 
 def blender_like_exports(folder, root="root"):
     """Three heads exported the way Blender does it: every file's content under /root."""
-    paths = []
-    for name in NAMES:
-        path = folder / f"{name.lower()}_head.usda"
-        layer = Sdf.Layer.CreateNew(str(path))
-        stage = Usd.Stage.Open(layer)
-        UsdGeom.SetStageMetersPerUnit(stage, 0.01)
-        UsdGeom.SetStageUpAxis(stage, "Y")
-        prim = stage.DefinePrim(f"/{root}")
-        prim.GetReferences().AddReference(os.path.join(SAMPLES, f"{name}.usdc"), f"/{name}")
-        stage.SetDefaultPrim(prim)
-        layer.Save()
-        paths.append(str(path))
-    return paths
+    return [referencing_stage(folder / f"{name.lower()}_head.usda", f"/{root}", os.path.join(SAMPLES, f"{name}.usdc"), f"/{name}")
+            for name in NAMES]
 
 
 def weight_names(result):

@@ -200,23 +200,14 @@ def test_inspect_reports_the_joints_of_a_result(skinned_result):
 
 def test_a_geom_bind_transform_that_poses_the_mesh_elsewhere_is_used_with_a_note(tmp_path):
     """UsdSkel poses a skinned Mesh through geomBindTransform, not through the Mesh's own transform."""
-    from pxr import Sdf
+    from usd_helpers import referencing_stage
 
-    paths = []
-    for name in ("Ada", "Bram", "Cleo"):
-        path = tmp_path / f"{name}.usda"
-        layer = Sdf.Layer.CreateNew(str(path))
-        stage = Usd.Stage.Open(layer)
-        UsdGeom.SetStageMetersPerUnit(stage, 0.01)
-        UsdGeom.SetStageUpAxis(stage, "Y")
-        root = stage.DefinePrim(f"/{name}")
-        root.GetReferences().AddReference(os.path.join(SAMPLES, "skinned", f"{name}.usdc"), f"/{name}")
-        stage.SetDefaultPrim(root)
-        if name == "Bram":
-            UsdSkel.BindingAPI(stage.GetPrimAtPath("/Bram/Face")).GetGeomBindTransformAttr().Set(
-                Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(0, 0.5, 0)))
-        layer.Save()
-        paths.append(str(path))
+    def moved_bind(stage):
+        UsdSkel.BindingAPI(stage.GetPrimAtPath("/Bram/Face")).GetGeomBindTransformAttr().Set(
+            Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(0, 0.5, 0)))
+
+    paths = [referencing_stage(tmp_path / f"{name}.usda", f"/{name}", os.path.join(SAMPLES, "skinned", f"{name}.usdc"),
+                               f"/{name}", moved_bind if name == "Bram" else None) for name in ("Ada", "Bram", "Cleo")]
     out = tmp_path / "o.usdc"
     report = tmp_path / "r.json"
     res = run_cli("synth", "--target", SCULPT, "--training", *paths, "--output", str(out), "--report", str(report))

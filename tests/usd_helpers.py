@@ -22,6 +22,22 @@ def run_cli(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "blendsynth", *args], capture_output=True, text=True, cwd=cwd)
 
 
+def referencing_stage(path, root: str, asset: str, asset_prim: str, edit=None) -> str:
+    """A centimetre, Y-up stage whose defaultPrim ``root`` references ``asset``'s ``asset_prim``;
+    ``edit(stage)`` may add opinions before it is saved. Returns the path."""
+    layer = Sdf.Layer.CreateNew(str(path))
+    stage = Usd.Stage.Open(layer)
+    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    prim = stage.DefinePrim(root)
+    prim.GetReferences().AddReference(asset, asset_prim)
+    stage.SetDefaultPrim(prim)
+    if edit is not None:
+        edit(stage)
+    layer.Save()
+    return str(path)
+
+
 def _mesh(stage, path, points, topo, translate=None):
     mesh = UsdGeom.Mesh.Define(stage, path)
     local = points if translate is None else points - np.asarray(translate)
