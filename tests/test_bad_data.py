@@ -90,7 +90,7 @@ def test_a_job_larger_than_max_memory_is_refused_before_any_work(tmp_path):
 def test_the_memory_estimate_refuses_ten_million_points_on_this_machine():
     from blendsynth.pipeline import MEMORY_FRACTION, machine_memory, memory_estimate
 
-    assert memory_estimate(10**7, 3) > 9e9
+    assert memory_estimate(10**7, 3) > MEMORY_FRACTION * 24 * 2**30  # refused on a 24 GiB machine (it died inside SuperLU)
     assert memory_estimate(25_160, 10) == pytest.approx(308e6, rel=0.1)  # W1 as measured
     assert memory_estimate(97_404, 20) == pytest.approx(821e6, rel=0.1)  # W2
     assert MEMORY_FRACTION * machine_memory() > memory_estimate(97_404, 20)

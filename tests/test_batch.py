@@ -202,3 +202,15 @@ def test_a_batch_report_over_a_recipe_stage_is_refused_before_any_task(tmp_path)
         res = run_cli("batch", str(stage), "--workers", "1", "--report", str(target), "--quiet")
         assert res.returncode == 1 and "would overwrite an input stage" in res.stderr, res.stderr
     assert stage.read_bytes() == before and not (tmp_path / "a.usdc").exists()
+
+
+def test_batch_confines_recipe_outputs_like_convert(tmp_path):
+    inside = tmp_path / "shot"
+    inside.mkdir()
+    stage = inside / "r.usda"
+    write_recipe_stage(stage, [("Out", CHARS[:2], "../out.usdc"), ("In", CHARS[:2], "./in.usdc")])
+    tasks, failures = batch.collect_tasks([str(stage)])
+    assert [t.prim_path for t in tasks] == ["/In"]
+    assert len(failures) == 1 and "/Out: blendsynth:recipe:output" in failures[0] and "--output-root DIR or --allow-any-output" in failures[0]
+    tasks, failures = batch.collect_tasks([str(stage)], output_root=str(tmp_path))
+    assert not failures and len(tasks) == 2

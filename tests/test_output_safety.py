@@ -136,9 +136,10 @@ def _kill_at(folder, sig, delay, extra):
     return code, proc.stderr.read().decode()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
-def test_a_signal_at_any_point_leaves_the_previous_set_or_the_complete_new_one(previous, sig):
-    """20 kills spread over reading, solving and writing (and past the end)."""
+@pytest.mark.parametrize("sig,kills", [(signal.SIGTERM, 20), (signal.SIGKILL, 20), (signal.SIGINT, 8)],
+                         ids=["SIGTERM", "SIGKILL", "SIGINT"])
+def test_a_signal_at_any_point_leaves_the_previous_set_or_the_complete_new_one(previous, sig, kills):
+    """Kills spread over reading, solving and writing --preview and the rest (and past the end)."""
     folder, before = previous
     extra = ["--overlay", str(folder / "over.usda"), "--save-recipe", str(folder / "recipe.usda"),
              "--preview", str(folder / "previews"), "--report", str(folder / "r.json")]
@@ -152,9 +153,9 @@ def test_a_signal_at_any_point_leaves_the_previous_set_or_the_complete_new_one(p
     for name, data in before.items():
         (folder / name).write_bytes(data)
     seen = {"previous": 0, "new": 0}
-    for i in range(20):
+    for i in range(kills):
         state = snapshot(folder)
-        code, err = _kill_at(folder, sig, full * (0.05 + 1.1 * i / 19), extra)
+        code, err = _kill_at(folder, sig, full * (0.05 + 1.1 * i / (kills - 1)), extra)
         after = snapshot(folder)
         hidden = [n for n in after if os.path.basename(n).startswith(".")]
         assert not hidden, (i, hidden)
@@ -164,7 +165,10 @@ def test_a_signal_at_any_point_leaves_the_previous_set_or_the_complete_new_one(p
             assert set(after) == new_names, (i, sorted(set(after) ^ new_names))
             assert all(after[n] == complete[n] for n in ("New.usdc", "over.usda", "recipe.usda")), i
             seen["new"] += 1
-        if sig == signal.SIGTERM and code > 0:  # (< 0: killed while Python was still starting, before any work)
-            assert code == 128 + signal.SIGTERM and "interrupted (SIGTERM); nothing written" in err, (code, err)
-            assert "Traceback" not in err
+        if sig != signal.SIGKILL and code > 0:  # (< 0 or a bare KeyboardInterrupt: killed while Python was still starting)
+            if "interrupted" in err or sig == signal.SIGTERM:
+                name = "SIGTERM" if sig == signal.SIGTERM else "SIGINT"
+                said = "nothing written" if after == state else "they are complete"
+                assert code == 128 + sig and f"interrupted ({name})" in err and said in err, (code, err)
+                assert "Traceback" not in err
     assert seen["previous"] > 0  # the kills did land mid-run

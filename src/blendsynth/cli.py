@@ -17,7 +17,7 @@ import time
 import traceback
 
 from .errors import BlendsynthError
-from .outputs import Terminated, signals_as_exceptions
+from .outputs import LAST_COMMITTED, Terminated, signals_as_exceptions
 from .options import JobOptions, SynthOptions, check_value, shown_default, specs
 from .version import __version__
 
@@ -381,7 +381,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except (KeyboardInterrupt, Terminated) as e:
         name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
-        sys.stderr.write(f"{PROG}: interrupted ({name}); nothing written, previous outputs kept\n")
+        if LAST_COMMITTED:  # it came while the last files were being renamed into place
+            sys.stderr.write(f"{PROG}: interrupted ({name}) just after writing {len(LAST_COMMITTED)} file(s); they are complete\n")
+        else:
+            sys.stderr.write(f"{PROG}: interrupted ({name}); nothing written, previous outputs kept\n")
         return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     except Exception as e:  # never a bare traceback for a user
         if verbose:

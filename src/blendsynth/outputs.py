@@ -42,6 +42,11 @@ class Terminated(BaseException):
     """SIGTERM arrived: unwind (cleaning up) like KeyboardInterrupt does."""
 
 
+#: Paths committed by the last OutputSet to finish, in this process: a signal held off
+#: during a commit arrives just after it, when the new set is already complete.
+LAST_COMMITTED: list[str] = []
+
+
 @contextlib.contextmanager
 def signals_as_exceptions():
     """Within the block, SIGTERM raises Terminated (SIGINT already raises KeyboardInterrupt)."""
@@ -206,6 +211,7 @@ class OutputSet:
                         _link_unnamed(fd, named)
                     os.replace(named, dest)
                     self.committed.append(dest)
+                LAST_COMMITTED[:] = self.committed
             finally:
                 signal.pthread_sigmask(signal.SIG_SETMASK, old)
         except OSError as e:

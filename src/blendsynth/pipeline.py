@@ -103,17 +103,23 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     return synth_inputs(inputs, req, progress, read_seconds=time.perf_counter() - t)
 
 
-#: Peak memory of a job ~ MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * points * characters,
-#: fitted to bench/core.py's peak RSS (W1: 25k points x 10 characters, 308 MB; W2: 97k x 20, 821 MB).
-MEMORY_BASE = 230e6
-MEMORY_PER_POINT_CHARACTER = 300.0
+#: Peak memory of a job ~ MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * points * characters
+#: + 2 factorizations of FACTOR_BYTES * n log2 n each (SuperLU's fill on mesh Laplacians:
+#: nnz(L+U) measured 3.1-3.7 n log2 n on 25k-400k-point grids, ~12 bytes each, x2 for its
+#: work space); fitted to bench/core.py's peak RSS (W1: 25k points x 10 characters,
+#: 308 MB; W2: 97k x 20, 821 MB). 10^7 points: ~43 GB, which is why such a job died inside SuperLU.
+MEMORY_BASE = 204e6
+MEMORY_PER_POINT_CHARACTER = 184.0
+FACTOR_BYTES = 80.0
 #: Without --max-memory a job may plan to use this share of the machine's memory.
 MEMORY_FRACTION = 0.75
 
 
 def memory_estimate(n_points: int, n_characters: int) -> float:
     """Bytes a job of this size needs at its peak (see MEMORY_BASE)."""
-    return MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * n_points * n_characters
+    import math
+
+    return MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * n_points * n_characters + 2 * FACTOR_BYTES * n_points * math.log2(max(n_points, 2))
 
 
 def machine_memory() -> float:
