@@ -14,7 +14,7 @@ composition's weights averaged over the anchors (omega_k). A sculpt equal to
 a training character reproduces its skeleton exactly, and a translated one
 translates it. (Measured on the procedural faces, bench/quality.py: fitting a
 local affine or scale map per character instead amplified the anchors' noise
-through the joint's lever arm, 4-5x worse.)
+through the joint's lever arm, 1.3-5x worse: decision record 008.)
 
 Orientations are kept from the training skeletons: the omega-weighted average
 of the characters' joint rotations (quaternions, sign-aligned, normalised), so
