@@ -65,7 +65,7 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False,
                   allow_any_output: bool = False) -> tuple[list[RecipeTask], list[str]]:
     """Every recipe prim of the stages: (tasks, one-line failures of recipes that cannot even be scheduled)."""
     from .stage.read import open_stage
-    from .stage.recipe import confined_output, find_recipes
+    from .stage.recipe import confined_output, find_recipes, shared_outputs
 
     tasks, failures = [], []
     for path in stage_paths:
@@ -88,13 +88,10 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False,
                 failures.append(f"{path}:{prim.GetPath()}: the recipe authors no blendsynth:recipe:output")
                 continue
             tasks.append(RecipeTask(path, str(prim.GetPath()), os.path.abspath(out), frame, strict))
-    by_output: dict[str, list[RecipeTask]] = {}
-    for t in tasks:
-        by_output.setdefault(os.path.realpath(t.output), []).append(t)
-    clashes = {k for k, v in by_output.items() if len(v) > 1}
-    for k in sorted(clashes):
-        names = ", ".join(t.where for t in by_output[k])
-        failures.append(f"{by_output[k][0].output}: written by {len(by_output[k])} recipes ({names}); give each its own output")
+    clashes = shared_outputs((t, t.output) for t in tasks)
+    for real in sorted(clashes):
+        group = clashes[real]
+        failures.append(f"{group[0].output}: written by {len(group)} recipes ({', '.join(t.where for t in group)}); give each its own output")
     return [t for t in tasks if os.path.realpath(t.output) not in clashes], failures
 
 
@@ -152,7 +149,7 @@ def _training_set(stage, recipe, target, chars, frame):
     return ts, False
 
 
-def convert_one(task: RecipeTask, use_cache: bool = True) -> dict:
+def convert_one(task: RecipeTask) -> dict:
     """Convert one recipe in this process (a task body); raises BlendsynthError with one line."""
     from .pipeline import recipe_request, synth_inputs
     from .stage.load import attach_target
@@ -170,12 +167,7 @@ def convert_one(task: RecipeTask, use_cache: bool = True) -> dict:
         raise BlendsynthError(f"{task.where}: no such prim (the stage changed since the batch was scheduled)")
     recipe = read_recipe(stage, prim, task.stage_path)
     tgt, chars = recipe_characters(stage, task.stage_path, recipe, time_code(task.frame))
-    if use_cache:
-        ts, cached = _training_set(stage, recipe, tgt, chars, task.frame)
-    else:
-        from .stage.load import prepare_training
-
-        ts, cached = prepare_training(chars, tgt, convert_units=recipe.job.convert_units), False
+    ts, cached = _training_set(stage, recipe, tgt, chars, task.frame)
     inputs = attach_target(ts, tgt, expressions=recipe.job.expressions)
     inputs.training_refs = [c.ref.text for c in chars]
     report = synth_inputs(inputs, recipe_request(recipe, inputs, task.output, task.strict))

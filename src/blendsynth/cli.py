@@ -265,12 +265,12 @@ def _cmd_batch(args) -> int:
     report_out = None
     if args.report:  # checked before any task runs: never a recipe stage, an input or an output
         from .stage.read import open_stage
+        from .stage.write import used_layer_paths
 
         protected = set()
         for path in args.stages:
             try:
-                stage = open_stage(path)  # held while its layers are read
-                protected |= {layer.realPath for layer in stage.GetUsedLayers() if layer.realPath}
+                protected |= used_layer_paths(open_stage(path))
             except BlendsynthError:
                 pass  # reported as that stage's failure
         protected |= {t.output for t in collect_tasks(args.stages, allow_any_output=True)[0]}

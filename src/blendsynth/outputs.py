@@ -71,7 +71,8 @@ def _nearest_existing(path: str) -> str:
     return probe
 
 
-def _check_creatable(folder: str, what: str) -> None:
+def check_folder(folder: str, what: str) -> None:
+    """Refuse a folder that is a file or cannot be written or created (nothing is created)."""
     if os.path.exists(folder) and not os.path.isdir(folder):
         raise OutputError(f"{folder}: the {what} folder is a file; choose a folder")
     probe = _nearest_existing(folder)
@@ -125,6 +126,16 @@ def _link_unnamed(fd: int, name: str) -> None:
         os.close(proc)
 
 
+def ensure_folder(folder: str, what: str) -> str:
+    """``check_folder``, then make it (and its parents)."""
+    check_folder(folder, what)
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{folder}: cannot create the {what} folder ({e.strerror})") from None
+    return folder
+
+
 class OutputSet:
     """The files and folders one run writes (see the module docstring)."""
 
@@ -153,13 +164,13 @@ class OutputSet:
             raise OutputError(f"{path}: the {what} is a folder; name a file")
         if os.path.islink(path) and not os.path.exists(path):
             raise OutputError(f"{path}: the {what} is a dangling link; remove it or choose another {what}")
-        _check_creatable(os.path.dirname(os.path.abspath(path)), f"{what} file's")
+        check_folder(os.path.dirname(os.path.abspath(path)), f"{what} file's")
         self._files[real] = what
         return path
 
     def add_folder(self, folder: str, what: str) -> str:
         real = self._claim(folder, what)
-        _check_creatable(folder, what)
+        check_folder(folder, what)
         self._folders[real] = what
         return folder
 

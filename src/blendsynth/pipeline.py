@@ -23,7 +23,7 @@ from .stage.load import Inputs, load_inputs
 from .stage.pictures import bake_stage, preview_stage, uv_layout
 from .stage.recipe import recipe_inputs, write_recipe
 from .outputs import OutputSet
-from .stage.write import AssetWriter, input_layer_paths, write_overlay
+from .stage.write import AssetWriter, input_layer_paths, used_layer_paths, write_overlay
 from .rig import synthesize_rig
 from .synthesize import Synthesizer
 
@@ -305,12 +305,12 @@ def convert_recipes(
             f"{path}: --output/--overlay name one file but the stage has {len(prims)} recipes; "
             "author blendsynth:recipe:output on each recipe instead"
         )
-    report_out = OutputSet(protected={layer.realPath for layer in stage.GetUsedLayers() if layer.realPath}
-                           | {o for o in (recipe_output(p) for p in prims) if o} | ({output} if output else set()))
+    report_out = OutputSet(protected=used_layer_paths(stage) | {o for o in (recipe_output(p) for p in prims) if o}
+                           | ({output} if output else set()))
     if report:  # checked before any recipe runs: never the recipe stage, an input or an output
         report_out.add_file(report, "--report")
     result = ConvertResult()
-    shared = _shared_outputs(prims, path)
+    shared = _shared_outputs(prims)
     for prim in prims:
         where = f"{path}:{prim.GetPath()}"
         try:
@@ -334,20 +334,14 @@ def convert_recipes(
     return result
 
 
-def _shared_outputs(prims, path: str) -> dict[str, str]:
+def _shared_outputs(prims) -> dict[str, str]:
     """{recipe prim: reason} for recipes whose output another recipe of the stage also writes."""
-    from .stage.recipe import recipe_output
+    from .stage.recipe import recipe_output, shared_outputs
 
-    by_output: dict[str, list[str]] = {}
-    for p in prims:
-        o = recipe_output(p)
-        if o:
-            by_output.setdefault(os.path.realpath(o), []).append(str(p.GetPath()))
     out = {}
-    for real, names in by_output.items():
-        if len(names) > 1:
-            for n in names:
-                out[n] = f"blendsynth:recipe:output {real} is written by {len(names)} recipes ({', '.join(names)}); give each its own"
+    for real, group in shared_outputs((str(p.GetPath()), recipe_output(p)) for p in prims).items():
+        for n in group:
+            out[n] = f"blendsynth:recipe:output {real} is written by {len(group)} recipes ({', '.join(group)}); give each its own"
     return out
 
 

@@ -69,13 +69,11 @@ def _read(instance: Instance):
     return stage, recipe, inputs
 
 
-def protected_paths(stage, inputs) -> set[str]:
-    """Real paths no publish may write: every layer of the inputs and of the recipe stage."""
+def _protected(inputs) -> set[str]:
+    """Every layer of the inputs, the recipe stage's among them (it is the target's stage)."""
     from .stage.write import input_layer_paths
 
-    paths = input_layer_paths(inputs)
-    paths |= {os.path.realpath(layer.realPath) for layer in stage.GetUsedLayers() if layer.realPath}
-    return paths
+    return input_layer_paths(inputs)
 
 
 def check_destination(output: str, protected: set[str], where: str) -> None:
@@ -107,7 +105,7 @@ def validate(instance: Instance) -> list[str]:
         errors.append(f"{instance.name}: the recipe authors no blendsynth:recipe:output")
     else:
         try:
-            check_destination(recipe.output, protected_paths(stage, inputs), instance.name)
+            check_destination(recipe.output, _protected(inputs), instance.name)
         except OutputError as e:
             return [str(e)]  # the stage's own checks would read the bad output as one of its assets
     findings = validate_stage(f"{instance.stage_path}:{instance.prim_path}")
@@ -149,6 +147,6 @@ def integrate(instance: Instance) -> str:
     stage, _, inputs = _read(instance)
     if _confined(stage, instance) != instance.output:
         raise BlendsynthError(f"{instance.name}: the recipe's output changed since it was extracted; publish it again")
-    check_destination(instance.output, protected_paths(stage, inputs), instance.name)
+    check_destination(instance.output, _protected(inputs), instance.name)
     place_file(instance.staged, instance.output)
     return instance.output

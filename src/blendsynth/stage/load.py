@@ -38,12 +38,12 @@ class Inputs:
     inbetween_weights: dict[str, dict[str, float]]  # expression -> inbetween -> weight
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure (not --strict's business)
-    training_set: "TrainingSet | None" = None
+    training_set: "TrainingSet | None" = None  # what attach_target built the inputs from (always set there)
     training_refs: list[str] | None = None  # as the job names its characters (default: their sources' refs)
 
     @property
     def skins(self):
-        return self.training_set.skins if self.training_set is not None else None
+        return self.training_set.skins
 
     @property
     def training_texts(self) -> list[str]:
@@ -59,10 +59,7 @@ class Inputs:
     def expressions(self, names: Sequence[str] | None = None) -> Iterator[Expression]:
         """Yield each expression across the characters that have it, one at a time."""
         for name in names if names is not None else self.plan:
-            if self.training_set is not None:
-                yield self.training_set.read_expression(name, self._read_expression)
-            else:
-                yield self._read_expression(name)
+            yield self.training_set.read_expression(name, self._read_expression)
 
     def _read_expression(self, name: str) -> Expression:
         n = self.characters.topology.n_points
@@ -199,7 +196,7 @@ def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *
     for src in chars[1:]:
         _check_meshes(first, paths, src, f"character {src.name!r}")
     skins = check_skeletons(chars, [c.read_skin() for c in chars])  # may move skinned meshes to their bind pose
-    notes += [n for c in chars for n in getattr(c, "skin_notes", [])]
+    notes += [n for c in chars for n in c.skin_notes]
     if skins and len({s.influences for s in skins}) > 1:
         notes.append(f"characters skin with up to {', '.join(str(s.influences) for s in skins)} joints per point; "
                      f"the result keeps up to {max(s.influences for s in skins)}")

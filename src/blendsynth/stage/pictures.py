@@ -13,7 +13,7 @@ from ..images.raster import fan_triangles
 from . import tokens
 from .load import concatenate_meshes
 from .read import CharacterSource, StageRef, find_recorded_input
-from .write import check_output_folder
+from ..outputs import check_folder, ensure_folder
 
 
 def uv_layout(prim: Usd.Prim, topology: Topology, where: str) -> UVLayout:
@@ -64,9 +64,9 @@ class ResultView:
 def bake_stage(path: str, out_dir: str, resolution: int = 1024) -> list[str]:
     """UV maps of every result mesh; nothing is written unless every mesh has UVs."""
     view = ResultView(path)
-    check_output_folder(out_dir, "--out")
+    check_folder(out_dir, "--out")
     layouts = [uv_layout(prim, ms.topology, view.src.where(ms.prim_path)) for ms, prim, *_ in view.meshes]
-    check_output_folder(out_dir, "--out", create=True)
+    ensure_folder(out_dir, "--out")
     files = []
     for (ms, _prim, chars, w, r), layout in zip(view.meshes, layouts):
         files += write_maps(out_dir, _stem(ms.rel_path), layout, w, r, chars, resolution)
@@ -76,7 +76,7 @@ def bake_stage(path: str, out_dir: str, resolution: int = 1024) -> list[str]:
 def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True) -> tuple[list[str], list[str]]:
     """Preview sheets of a result stage (its sculpt and training characters found
     through the provenance it records) or of any character stage."""
-    check_output_folder(out_dir, "--out")
+    check_folder(out_dir, "--out")
     src = CharacterSource(StageRef.parse(path), Usd.TimeCode.Default(), "character")
     src.find_meshes()
     notes: list[str] = []
@@ -111,7 +111,7 @@ def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True
                 for name, per_mesh in char.find_expressions().items():
                     if name in data.expressions:
                         data.compare[name] = pts + _offsets(char, starts, name, per_mesh)
-    check_output_folder(out_dir, "--out", create=True)
+    ensure_folder(out_dir, "--out")
     files, more = write_previews(data, out_dir, size)
     return files, notes + more
 

@@ -263,6 +263,7 @@ class CharacterSource:
         with quiet_native_stderr():  # composition queries re-report broken arcs
             self.meters_per_unit, self.up_axis = _units(self.stage, root)
         self.meshes: list[MeshSource] = []
+        self.skin_notes: list[str] = []  # read_skin's, on skinned meshes posed by geomBindTransform
         self._conversion = np.eye(3)
 
     def where(self, prim_path: str | None = None) -> str:
@@ -397,7 +398,6 @@ class CharacterSource:
             roots = parents < 0
             rest[roots] = rest[roots] @ to_root
         methods, per_mesh, influences = set(), [], 1
-        self.skin_notes = []
         for ms, binding, s in found:
             if s is None or not binding.GetJointIndicesPrimvar() or not binding.GetJointIndicesPrimvar().HasValue():
                 per_mesh.append(None)

@@ -28,7 +28,7 @@ from ..errors import StageError
 from ..options import JobOptions, SynthOptions, check_value, recipe_attribute, specs, usd_type
 from . import tokens
 from .read import CharacterSource, StageRef, time_code
-from .write import save_atomically
+from .write import export_layer
 
 
 @dataclass
@@ -85,6 +85,18 @@ def confined_output(prim: Usd.Prim, where: str, output_root: str | None = None, 
         raise StageError(f"{where}: blendsynth:recipe:output {path} is outside {allowed}, where this recipe may write; "
                          f"pass {flag} or --allow-any-output for a trusted stage")
     return path
+
+
+def shared_outputs(items) -> dict[str, list]:
+    """{real output path: [items]} for the outputs that more than one of ``items`` writes.
+
+    items : (item, output path) pairs (recipe prims, tasks, ...); paths compare after links.
+    """
+    by_output: dict[str, list] = {}
+    for item, output in items:
+        if output:
+            by_output.setdefault(os.path.realpath(output), []).append(item)
+    return {real: group for real, group in by_output.items() if len(group) > 1}
 
 
 def recipe_output(prim: Usd.Prim, name: str = tokens.RECIPE_OUTPUT) -> str | None:
@@ -188,7 +200,7 @@ def _usd_value(kind: str, value, folder: str):
 
 
 def write_recipe(path: str, inputs, output: str, options: SynthOptions, job: JobOptions, at: str | None = None) -> None:
-    """Write the recipe stage equivalent to a ``synth`` command line (atomically).
+    """Write the recipe stage equivalent to a ``synth`` command line.
 
     inputs : the ``load.Inputs`` of that command line (their files, prims and character names)
     at : where the recipe will finally live, when ``path`` is a temporary file
@@ -222,4 +234,4 @@ def write_recipe(path: str, inputs, output: str, options: SynthOptions, job: Job
                 kind = usd_type(default, spec)
                 _set(root, recipe_attribute(spec), kind, _usd_value(kind, value, folder))
     _set(root, tokens.RECIPE_OUTPUT, "asset", Sdf.AssetPath(_relative(output, folder)))
-    save_atomically(layer, path)
+    export_layer(layer, path)

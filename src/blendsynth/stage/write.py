@@ -1,4 +1,4 @@
-"""Author the synthesized character as a UsdSkel asset, written atomically.
+"""Author the synthesized character as a UsdSkel asset (``outputs.OutputSet`` puts it in place).
 
 Layout (``<Name>`` is the output's root, its defaultPrim)::
 
@@ -6,7 +6,7 @@ Layout (``<Name>`` is the output's root, its defaultPrim)::
         /<mesh path>             Mesh, as in the training characters (points in root space)
             /<shape>             BlendShape per expression (sparse pointIndices when
                                  fewer than half the points move), inbetweens kept
-        /Skel                    Skeleton (no joints) bound to every Mesh
+        /Skel                    Skeleton (the training rigs' joints, placed; none without rigs) bound to every Mesh
             /Anim                SkelAnimation: each expression ramps 0 -> 1 -> 0 in turn
 
 Each Mesh also carries the composition: ``primvars:blendsynth:weights``
@@ -20,7 +20,6 @@ weights mixed over a fixed palette (pure regions show their character's colour).
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -58,78 +57,34 @@ class WriteSummary:
     frames: int = 0
 
 
+def used_layer_paths(stage: Usd.Stage) -> set[str]:
+    """Real paths of every layer a stage uses (its root layer, sublayers, references, payloads)."""
+    return {os.path.realpath(layer.realPath) for layer in stage.GetUsedLayers() if layer.realPath}
+
+
 def input_layer_paths(inputs: Inputs) -> set[str]:
-    """Real paths of every layer the input stages use (a result must never overwrite one)."""
+    """Real paths of every layer the input stages use (a result must never overwrite one);
+    for a recipe the target's stage is the recipe stage, so its layers are among them."""
     paths = set()
     for src in [inputs.target, *inputs.training]:
-        for layer in src.stage.GetUsedLayers():
-            if layer.realPath:
-                paths.add(os.path.realpath(layer.realPath))
+        paths |= used_layer_paths(src.stage)
         paths.add(os.path.realpath(src.ref.file))
     return paths
 
 
-def check_output_path(path: str, inputs: Inputs, what: str = "--output", protected: set[str] | None = None) -> None:
-    """Refuse an output that would overwrite an input or cannot be written.
+def export_layer(stage, path: str) -> None:
+    """Export a stage's root layer (or an ``Sdf.Layer``) to ``path``, or raise OutputError.
 
-    protected : ``input_layer_paths(inputs)``, when the caller checks several outputs
+    Writes ``path`` directly: callers hand it a file of ``outputs.OutputSet``,
+    which checks destinations first and moves every output into place together.
     """
-    real = os.path.realpath(path)
-    if real in (protected if protected is not None else input_layer_paths(inputs)):
-        raise OutputError(f"{path}: the {what} file would overwrite an input stage; choose another {what}")
-    if os.path.isdir(path):
-        raise OutputError(f"{path}: the {what} is a folder; name a file")
-    ext = os.path.splitext(path)[1].lower()
-    if ext not in (".usd", ".usda", ".usdc"):
-        raise OutputError(f"{path}: the output must end in .usdc, .usda or .usd")
-    check_output_folder(os.path.dirname(os.path.abspath(path)), f"{what} file's", protected or frozenset())
-
-
-def check_output_folder(folder: str, what: str, protected: set[str] = frozenset(), create: bool = False) -> str:
-    """Refuse a folder that cannot be written or created; with ``create``, make it (and its parents).
-
-    Checked before any work without creating anything, so a job that fails
-    later leaves no empty folder behind.
-    """
-    if os.path.realpath(folder) in protected or (os.path.exists(folder) and not os.path.isdir(folder)):
-        raise OutputError(f"{folder}: the {what} folder is a file; choose a folder")
-    probe = os.path.abspath(folder)
-    while not os.path.exists(probe):
-        probe = os.path.dirname(probe)
-    if not os.path.isdir(probe):
-        raise OutputError(f"{folder}: cannot create the {what} folder ({probe} is a file)")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise OutputError(f"{folder}: the {what} folder {'is' if probe == os.path.abspath(folder) else 'cannot be created: ' + probe + ' is'} not writable")
-    if create:
-        try:
-            os.makedirs(folder, exist_ok=True)
-        except OSError as e:
-            raise OutputError(f"{folder}: cannot create the {what} folder ({e.strerror})") from None
-    return folder
-
-
-def save_atomically(stage, path: str) -> None:
-    """Export a stage's root layer (or an ``Sdf.Layer``) to a temporary file beside ``path`` and rename it into place."""
     layer = stage if isinstance(stage, Sdf.Layer) else stage.GetRootLayer()
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)  # checked before any work by check_output_path
-    ext = os.path.splitext(path)[1]
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.", suffix=ext, dir=folder)
-    os.close(fd)
     try:
-        try:
-            ok = layer.Export(tmp)
-        except Tf.ErrorException as e:
-            raise OutputError(f"{path}: USD could not write it: {usd_error_text(e)}") from None
-        if not ok:
-            raise OutputError(f"{path}: USD could not write it")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a published asset follows the umask
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        ok = layer.Export(path)
+    except Tf.ErrorException as e:
+        raise OutputError(f"{path}: USD could not write it: {usd_error_text(e)}") from None
+    if not ok:
+        raise OutputError(f"{path}: USD could not write it")
 
 
 def _matrices(m: np.ndarray) -> Vt.Matrix4dArray:
@@ -236,11 +191,11 @@ def write_overlay(path: str, inputs: Inputs, comp: Composition, provenance: dict
     stage.SetDefaultPrim(stage.GetPrimAtPath(tgt.root.GetPath().GetPrefixes()[0]))  # a root prim, even for a Mesh target
     layer = stage.GetRootLayer()
     layer.customLayerData = {tokens.PROVENANCE_KEY: _to_vt_dict(provenance)}
-    save_atomically(stage, path)
+    export_layer(stage, path)
 
 
 class AssetWriter:
-    """Builds the result stage in memory; ``save`` writes it atomically."""
+    """Builds the result stage in memory; ``save`` exports it (into an OutputSet file)."""
 
     def __init__(self, inputs: Inputs, composition: Composition, neutral: np.ndarray, name: str, rig=None):
         self.inputs = inputs
@@ -413,7 +368,7 @@ class AssetWriter:
         data = dict(layer.customLayerData)
         data[tokens.PROVENANCE_KEY] = _to_vt_dict(provenance)
         layer.customLayerData = data
-        save_atomically(self.stage, path)
+        export_layer(self.stage, path)
         self.summary.path = path
         return self.summary
 
