@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from blendsynth.geometry.bp import LabelSpace, labelling_energy, min_sum_bp
+from blendsynth.geometry.bp import LabelSpace, greedy_coloring, labelling_energy, min_sum_bp, sequential_bp
 
 
 def pairwise(space, alpha):
@@ -106,3 +106,70 @@ def test_alpha_zero_gives_independent_minima_at_once():
     res = min_sum_bp(unary, edges, space, 0.0)
     assert np.array_equal(res.labels, unary.argmin(axis=1))
     assert res.iterations == 0 and res.converged
+
+
+def grid_edges(side):
+    g = np.arange(side * side).reshape(side, side)
+    return np.concatenate([np.stack([g[:, :-1].ravel(), g[:, 1:].ravel()], 1), np.stack([g[:-1].ravel(), g[1:].ravel()], 1)])
+
+
+def test_greedy_colouring_never_joins_two_nodes_of_one_colour():
+    rng = np.random.default_rng(1)
+    edges = np.unique(np.sort(rng.integers(0, 300, size=(1500, 2)), axis=1), axis=0)
+    edges = edges[edges[:, 0] != edges[:, 1]]
+    colour = greedy_coloring(300, edges)
+    assert (colour >= 0).all()
+    assert (colour[edges[:, 0]] != colour[edges[:, 1]]).all()
+    degree = np.bincount(edges.ravel(), minlength=300)
+    assert colour.max() <= degree.max()
+
+
+@pytest.mark.parametrize("shape", ["chain", "tree"])
+def test_sequential_schedule_is_exact_on_trees(shape):
+    rng = np.random.default_rng(15)
+    space = LabelSpace(6, 3)
+    n = 30
+    if shape == "chain":
+        edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    else:
+        edges = np.stack([np.arange(1, n), rng.integers(0, np.arange(1, n))], axis=1)
+    for trial in range(4):
+        unary = rng.random((n, space.n_labels))
+        alpha = 0.05 + 0.1 * trial
+        dp_labels, dp_energy = tree_dp(unary, edges, pairwise(space, alpha))
+        res = sequential_bp(unary, edges, space, alpha, max_iterations=200, tolerance=0.0, patience=200, dtype=np.float64)
+        assert res.energy == pytest.approx(dp_energy, rel=1e-12)
+        assert np.array_equal(res.labels, dp_labels)
+        assert res.converged and res.stop_reason == "converged"
+
+
+def test_sequential_schedule_matches_synchronous_energy_on_a_loopy_grid_in_fewer_sweeps():
+    rng = np.random.default_rng(8)
+    space = LabelSpace(6, 3)
+    edges = grid_edges(16)
+    unary = rng.random((256, space.n_labels))
+    independent = labelling_energy(unary, edges, space, 0.2, unary.argmin(axis=1))
+    sync = min_sum_bp(unary, edges, space, 0.2)
+    seq = sequential_bp(unary, edges, space, 0.2)
+    assert seq.energy == pytest.approx(labelling_energy(unary, edges, space, 0.2, seq.labels))
+    assert seq.energy < 0.9 * independent
+    assert seq.energy <= sync.energy * 1.01
+    assert seq.message_updates < sync.message_updates
+
+
+def test_warm_started_sequential_schedule_recomputes_only_what_changed():
+    rng = np.random.default_rng(3)
+    space = LabelSpace(5, 2)
+    edges = grid_edges(10)
+    unary = rng.random((100, space.n_labels))
+    cold = sequential_bp(unary, edges, space, 0.15)
+    warm = sequential_bp(unary, edges, space, 0.15, messages=cold.messages)
+    assert warm.message_updates <= cold.message_updates / 2
+    assert warm.energy <= cold.energy + 1e-9
+    # a change at one node: only messages downstream of it are recomputed
+    bumped = unary.copy()
+    bumped[0] += rng.random(space.n_labels)
+    local = sequential_bp(bumped, edges, space, 0.15, messages=cold.messages, dirty_nodes=np.array([0]))
+    fresh = sequential_bp(bumped, edges, space, 0.15)
+    assert local.message_updates < fresh.message_updates / 2
+    assert local.energy <= fresh.energy * 1.01

@@ -21,7 +21,7 @@ import numpy as np
 
 from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
-from .geometry.bp import BPResult, LabelSpace, labelling_energy, min_sum_bp
+from .geometry.bp import BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
 from .geometry.descriptors import aggregate_forms, descriptor_terms, vertex_residuals
 from .geometry.interpolate import interpolate_weights
 from .geometry.sampling import sample_surface
@@ -202,11 +202,13 @@ def compose(
     progress("compose", 0.4)
 
     if vertex_labels is None:
-        bp = min_sum_bp(
-            unary, sampling.edges, space, options.alpha,
-            max_iterations=options.bp_iterations, damping=options.bp_damping,
-            on_iteration=lambda it, most, e: progress("compose", 0.4 + 0.45 * it / max(1, most)),
-        )
+        on_iteration = lambda it, most, e: progress("compose", 0.4 + 0.45 * it / max(1, most))  # noqa: E731
+        if options.bp_schedule == "synchronous":
+            bp = min_sum_bp(unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
+                            damping=options.bp_damping, on_iteration=on_iteration)
+        else:
+            bp = sequential_bp(unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
+                      on_iteration=on_iteration)
     else:
         bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, unary, sampling.edges, space, options.alpha)
     lap("belief_propagation")
@@ -239,6 +241,8 @@ def compose(
     report.bp_iterations = bp.iterations
     report.bp_converged = bp.converged
     report.bp_stop_reason = bp.stop_reason
+    report.bp_energy = bp.energy
+    report.bp_message_updates = bp.message_updates
     report.energies = bp.energies
     report.timings = timings
     return Composition(

@@ -129,6 +129,8 @@ class SolverReport:
     bp_iterations: int = 0
     bp_converged: bool = False
     bp_stop_reason: str = ""
+    bp_energy: float = 0.0
+    bp_message_updates: int = 0
     energies: list[float] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
@@ -144,6 +146,8 @@ class SolverReport:
             "bp_iterations": self.bp_iterations,
             "bp_converged": self.bp_converged,
             "bp_stop_reason": self.bp_stop_reason,
+            "bp_energy": float(self.bp_energy),
+            "bp_message_updates": int(self.bp_message_updates),
             "energies": [float(e) for e in self.energies],
             "timings": {k: float(v) for k, v in self.timings.items()},
             "warnings": list(self.warnings),

@@ -26,6 +26,7 @@ from typing import Any
 from .errors import InputError
 from .geometry.descriptors import DESCRIPTORS
 
+BP_SCHEDULES = ("sequential", "synchronous")
 TRANSFER_MODES = ("screened", "direct", "edges")
 RECIPE_PREFIX = "blendsynth:recipe:"
 
@@ -134,7 +135,15 @@ class SynthOptions:
         "neighbours (seams between characters); 0 = off, as the paper",
     )
     bp_iterations: int = option(60, flag=None, check=_at_least(0, integer=True), help="belief propagation: most iterations")
-    bp_damping: float = option(0.3, flag=None, check=_in_unit_interval_open_right, help="belief propagation: message damping")
+    bp_damping: float = option(
+        0.3, flag=None, check=_in_unit_interval_open_right,
+        help="belief propagation: message damping (synchronous schedule only)",
+    )
+    bp_schedule: str = option(
+        "sequential", flag=None, choices=BP_SCHEDULES,
+        help="belief propagation: sequential (colour-ordered forward/backward passes, only senders whose "
+        "inputs moved) or synchronous (every message each iteration, damped)",
+    )
 
     def __post_init__(self):
         check_values(self)

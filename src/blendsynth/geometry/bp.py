@@ -1,5 +1,12 @@
 """MAP labelling of the composition MRF by loopy min-sum belief propagation.
 
+Two schedules: ``sequential_bp`` (the default: colour-ordered forward and
+backward passes that recompute only the messages whose inputs moved; about a
+quarter of the message updates of the synchronous schedule for the same or a
+lower energy, bench/bp_schedules.py) and ``min_sum_bp`` (synchronous and
+damped, as 0.1 did; kept as ``bp_schedule = "synchronous"`` and as the
+reference of the tests).
+
 Labels are the n_k-subsets of the K training characters. The energy is
 
     E(l) = sum_s U[s, l_s] + alpha * sum_(s,t) h(l_s, l_t)
@@ -36,6 +43,11 @@ ENERGY_RTOL = 1e-7
 #: face: after ~20 iterations each further 10 bought < 0.3% energy and no
 #: visible change of labels).
 STALL_RTOL = 2e-3
+#: The sequential schedule's iterations cost only the messages whose inputs
+#: moved, so it can afford a 10x tighter stall test (measured on the quality
+#: benchmark's cases, bench/bp_schedules.py: 2e-3 stopped 0.1-2.5% above the
+#: energy the messages reach; 2e-4 is within 0.05% of 0 at the same cost).
+SEQUENTIAL_STALL_RTOL = 2e-4
 #: Messages are updated in column blocks of about this many bytes per (L, block)
 #: array: small enough that a block's gathers stay in cache (measured: 2x faster
 #: than whole arrays at 120 labels), large enough to amortise Python overhead.
@@ -163,6 +175,8 @@ class BPResult:
     converged: bool = False
     stop_reason: str = ""
     seconds: float = 0.0
+    messages: np.ndarray | None = field(default=None, repr=False)
+    message_updates: int = 0
 
 
 def min_sum_bp(
@@ -261,4 +275,225 @@ def min_sum_bp(
         converged=bool(converged),
         stop_reason="converged" if converged else ("stalled" if stalled else "max_iterations"),
         seconds=time.perf_counter() - start,
+        message_updates=2 * ne * iterations,
     )
+
+
+def greedy_coloring(n_nodes: int, edges: np.ndarray) -> np.ndarray:
+    """(n_nodes,) colours 0..C-1 with no edge joining two nodes of one colour.
+
+    Largest-degree-first greedy: at most max degree + 1 colours (a resampled
+    surface, degree ~6, takes 5-8).
+    """
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    adj = sp.csr_matrix((np.ones(2 * len(edges), dtype=np.int8), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
+                        shape=(n_nodes, n_nodes))
+    indptr, indices = adj.indptr, adj.indices
+    colour = np.full(n_nodes, -1, dtype=np.int64)
+    for s in np.argsort(-np.diff(indptr), kind="stable").tolist():
+        used = set(colour[indices[indptr[s]:indptr[s + 1]]].tolist())
+        c = 0
+        while c in used:
+            c += 1
+        colour[s] = c
+    return colour
+
+
+def sequential_bp(
+    unary: np.ndarray,
+    edges: np.ndarray,
+    space: LabelSpace,
+    alpha: float,
+    *,
+    max_iterations: int = 60,
+    tolerance: float = 1e-3,
+    patience: int = 6,
+    dtype=np.float32,
+    colouring: np.ndarray | None = None,
+    messages: np.ndarray | None = None,
+    stall_rtol: float = SEQUENTIAL_STALL_RTOL,
+    dirty_nodes: np.ndarray | None = None,
+    on_iteration=None,
+) -> BPResult:
+    """Loopy min-sum BP with a sequential schedule in colour order (BP-S).
+
+    Nodes are ordered by colour (``greedy_coloring``); nodes of one colour
+    share no edge, so each colour's messages are computed together and the
+    result is exactly sequential BP under that node order (as in Kolmogorov's
+    TRW-S, without its reweighting: measured, the reweighted version stopped
+    at 1-2% higher energies on our labellings). One iteration is a forward
+    pass (colours ascending: messages to later colours) and a backward pass
+    (descending); each message sees its sender's newest belief, so no damping
+    is needed. Only *dirty* senders recompute: a node is dirty when one of
+    its incoming messages moved by more than ``tolerance * 2 alpha n_k`` since
+    it last sent, so late iterations cost only where the labelling still moves.
+
+    Labels: after each iteration the argmin of the beliefs; at the end the
+    messages are also decoded in the forward order (each node choosing its
+    best label given its earlier neighbours' choices and its later
+    neighbours' messages), both candidates are polished by iterated
+    conditional modes, and the lowest-energy labelling seen is returned.
+
+    Stops as "converged" when no node is dirty, or as "stalled" when the best
+    energy improved by less than ``stall_rtol`` over the last ``patience``
+    iterations. ``messages`` (returned in ``BPResult.messages``) warm-starts
+    a re-solve on the same graph; with ``dirty_nodes`` (the nodes whose unary
+    changed) only messages downstream of those are recomputed.
+    """
+    start = time.perf_counter()
+    unary = np.asarray(unary, dtype=np.float64)
+    n_nodes, n_labels = unary.shape
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    ne = len(edges)
+
+    def energy(lab):
+        return labelling_energy(unary, edges, space, alpha, lab)
+
+    labels = np.argmin(unary, axis=1)
+    best_labels, best_energy = labels, energy(labels)
+    energies = [best_energy]
+    if ne == 0 or alpha == 0.0 or n_nodes == 0:
+        return BPResult(best_labels, best_energy, energies, 0, True, "converged", time.perf_counter() - start)
+    colour = greedy_coloring(n_nodes, edges) if colouring is None else np.asarray(colouring)
+    src = np.concatenate([edges[:, 0], edges[:, 1]])
+    dst = np.concatenate([edges[:, 1], edges[:, 0]])
+    forward = colour[src] < colour[dst]
+    # message columns grouped by (pass, colour of the sender) so each group is one slice
+    key = np.where(forward, colour[src], colour.max() + 1 + (colour.max() - colour[src]))
+    order = np.argsort(key, kind="stable")
+    src, dst, forward, key = src[order], dst[order], forward[order], key[order]
+    position = np.empty(2 * ne, dtype=np.int64)
+    position[order] = np.arange(2 * ne)
+    rev = position[(order + ne) % (2 * ne)]  # column of the opposite message
+    bounds = np.flatnonzero(np.diff(key)) + 1
+    groups = [slice(a, b) for a, b in zip(np.r_[0, bounds], np.r_[bounds, 2 * ne])]
+    chunk = max(64, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels))
+    u = np.ascontiguousarray(unary.T, dtype=dtype)  # (L, S) label-major
+    if messages is None or messages.shape != (n_labels, 2 * ne):
+        m_all = np.zeros((n_labels, 2 * ne), dtype=dtype)
+    else:
+        m_all = np.ascontiguousarray(messages[:, order], dtype=dtype)
+    inbox = sp.csr_matrix((np.ones(2 * ne, dtype=dtype), (np.arange(2 * ne), dst)), shape=(2 * ne, n_nodes))
+    belief = u + np.asarray(m_all @ inbox)
+    # adding a group's message changes to its receivers' beliefs: (messages, S) incidence,
+    # a full-width sparse product (measured 4x faster than reduceat or add.at on column subsets)
+    inboxes = [inbox[g] for g in groups]
+    # decoding: nodes by colour; a node's later-neighbour messages and earlier neighbours
+    hamming_rows = (alpha * space.hamming(np.arange(n_labels)[:, None], np.arange(n_labels)[None, :])).astype(dtype)
+    local = np.empty(n_nodes, dtype=np.int64)
+    steps = []
+    for c in np.unique(colour):
+        nodes = np.flatnonzero(colour == c)
+        local[nodes] = np.arange(len(nodes))
+
+        def into(cols, nodes=nodes):
+            return sp.csr_matrix((np.ones(len(cols), dtype=dtype), (np.arange(len(cols)), local[dst[cols]])), shape=(len(cols), len(nodes)))
+
+        ein = np.flatnonzero((colour[dst] == c) & (colour[src] < c))
+        lin = np.flatnonzero((colour[dst] == c) & (colour[src] > c))
+        allin = np.flatnonzero(colour[dst] == c)
+        steps.append((nodes, ein, into(ein), lin, into(lin), allin, into(allin)))
+
+    def decode():
+        """Labels in the forward order given earlier choices and later messages."""
+        lab = np.empty(n_nodes, dtype=np.int64)
+        for nodes, ein, e_add, lin, l_add, _, _ in steps:
+            cost = u[:, nodes] + np.asarray(m_all[:, lin] @ l_add) if len(lin) else u[:, nodes].copy()
+            if len(ein):
+                cost += np.asarray(hamming_rows[:, lab[src[ein]]] @ e_add)
+            lab[nodes] = np.argmin(cost, axis=0)
+        return lab
+
+    def polish(lab, sweeps=10):
+        """Iterated conditional modes by colour: each node takes its best label given
+        all its neighbours' (exact coordinate descent; the energy never rises)."""
+        lab = lab.copy()
+        for _ in range(sweeps):
+            changed = 0
+            for nodes, _, _, _, _, allin, a_add in steps:
+                cost = u[:, nodes] + np.asarray(hamming_rows[:, lab[src[allin]]] @ a_add)
+                best = np.argmin(cost, axis=0)
+                keep = cost[lab[nodes], np.arange(len(nodes))] <= cost[best, np.arange(len(nodes))]
+                best = np.where(keep, lab[nodes], best)
+                changed += int((best != lab[nodes]).sum())
+                lab[nodes] = best
+            if not changed:
+                break
+        return lab
+
+    # messages lie in [0, 2 alpha n_k]: below a few ulps of that, a change is rounding
+    threshold = max(tolerance, 16 * float(np.finfo(dtype).eps)) * 2.0 * alpha * space.set_size
+    iterations, stalled, converged = 0, False, False
+    best_history = [best_energy]
+    # a node whose incoming messages (or unary) moved by more than the threshold
+    # since it last sent is "dirty"; only dirty senders recompute their messages
+    dirty = np.ones((2, n_nodes), dtype=bool)  # [forward, backward]
+    if messages is not None and dirty_nodes is not None and messages.shape == m_all.shape:
+        dirty[:] = False
+        dirty[:, np.asarray(dirty_nodes, dtype=np.int64)] = True
+    group_pass = [int(not forward[g.start]) for g in groups]
+    sends = np.zeros((2, n_nodes), dtype=bool)  # has messages in that pass
+    sends[0, src[forward]] = True
+    sends[1, src[~forward]] = True
+    updates = 0
+    while iterations < max_iterations:
+        iterations += 1
+        change = 0.0
+        for g, p, add in zip(groups, group_pass, inboxes):
+            pick = np.flatnonzero(dirty[p, src[g]])
+            if not len(pick):
+                continue
+            whole = 2 * len(pick) > g.stop - g.start  # most of the group: work on the slice itself
+            if whole:
+                pick = np.arange(g.stop - g.start)
+            cols = g.start + pick
+            dirty[p, src[cols]] = False
+            updates += len(cols)
+            delta = np.empty((n_labels, len(cols)), dtype=dtype)
+            for s in range(0, len(cols), chunk):
+                c = slice(cols[s], cols[min(s + chunk, len(cols)) - 1] + 1) if whole else cols[s : s + chunk]
+                a = np.take(belief, src[c], axis=1) - np.take(m_all, rev[c], axis=1)
+                m = space.min_convolve(a, alpha)
+                m -= m.min(axis=0)
+                d = delta[:, s : s + m.shape[1]]
+                np.subtract(m, m_all[:, c], out=d)
+                m_all[:, c] = m
+            moved = np.abs(delta).max(axis=0)
+            change = max(change, float(moved.max()))
+            dirty[:, dst[cols[moved > threshold]]] = True
+            belief += np.asarray(delta @ (add if whole else add[pick]))
+        labels = np.argmin(belief, axis=0)
+        e = energy(labels)
+        energies.append(e)
+        if on_iteration is not None:
+            on_iteration(iterations, max_iterations, e)
+        if e < best_energy:
+            best_labels, best_energy = labels, e
+        best_history.append(best_energy)
+        if not (dirty & sends).any():
+            converged = True
+            break
+        if len(best_history) > patience and best_history[-patience - 1] - best_energy <= stall_rtol * abs(best_energy):
+            stalled = True
+            break
+    # the last messages decoded in the forward order (each node given its earlier
+    # neighbours' choices), then both candidates polished; the lowest energy wins
+    for candidate in (decode(), best_labels):
+        candidate = polish(candidate)
+        e = energy(candidate)
+        if e < best_energy:
+            best_labels, best_energy = candidate, e
+    result = BPResult(
+        labels=best_labels,
+        energy=best_energy,
+        energies=energies,
+        iterations=iterations,
+        converged=converged,
+        stop_reason="converged" if converged else ("stalled" if stalled else "max_iterations"),
+        seconds=time.perf_counter() - start,
+    )
+    out = np.empty_like(m_all)
+    out[:, order] = m_all
+    result.messages = out
+    result.message_updates = updates
+    return result
