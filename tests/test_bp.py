@@ -163,13 +163,13 @@ def test_warm_started_sequential_schedule_recomputes_only_what_changed():
     edges = grid_edges(10)
     unary = rng.random((100, space.n_labels))
     cold = sequential_bp(unary, edges, space, 0.15)
-    warm = sequential_bp(unary, edges, space, 0.15, messages=cold.messages)
+    warm = sequential_bp(unary, edges, space, 0.15, warm=cold)
     assert warm.message_updates <= cold.message_updates / 2
     assert warm.energy <= cold.energy + 1e-9
     # a change at one node: only messages downstream of it are recomputed
     bumped = unary.copy()
     bumped[0] += rng.random(space.n_labels)
-    local = sequential_bp(bumped, edges, space, 0.15, messages=cold.messages, dirty_nodes=np.array([0]))
+    local = sequential_bp(bumped, edges, space, 0.15, warm=cold)
     fresh = sequential_bp(bumped, edges, space, 0.15)
     assert local.message_updates < fresh.message_updates / 2
     assert local.energy <= fresh.energy * 1.01

@@ -68,7 +68,10 @@ def test_quadratic_forms_equal_the_direct_misfit(kind):
     w = rng.dirichlet(np.ones(3), size=topo.n_points)
     q = np.einsum("ni,nij,nj->n", w, forms.gram, w) - 2 * np.einsum("ni,ni->n", forms.linear, w) + forms.constant
     assert np.allclose(q, vertex_residuals(terms, w))
-    assert np.isclose(sum(t.constant_per_vertex().mean() * t.weight for t in terms), len(terms))
+    # every term's unit is the characters' mean detail energy
+    for t in terms:
+        own = np.mean([(t.sites_to_vertices @ np.einsum("mc,mc->m", f, f)).mean() for f in t.features])
+        assert np.isclose(own * t.weight, 1.0)
 
 
 @pytest.mark.parametrize("kind", DESCRIPTORS)

@@ -35,8 +35,17 @@ from .synthesize import Synthesizer, synthesize
 
 from .version import __version__
 
+
+def __getattr__(name):
+    # the session pulls in the USD pipeline: imported on first use, not by every `import blendsynth`
+    if name in ("Session", "SolveResult"):
+        from . import session
+
+        return getattr(session, name)
+    raise AttributeError(f"module 'blendsynth' has no attribute {name!r}")
+
 __all__ = [
     "BlendsynthError", "CharacterSet", "Composition", "Expression", "Inbetween", "InputError",
-    "OutputError", "SolverReport", "StageError", "SynthOptions", "SynthResult", "SynthesizedExpression",
+    "OutputError", "Session", "SolveResult", "SolverReport", "StageError", "SynthOptions", "SynthResult", "SynthesizedExpression",
     "SynthesizedInbetween", "Synthesizer", "TRANSFER_MODES", "Topology", "__version__", "compose", "synthesize",
 ]

@@ -15,15 +15,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
-from .geometry.bp import BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
-from .geometry.descriptors import aggregate_forms, descriptor_terms, vertex_residuals
-from .geometry.interpolate import interpolate_weights
+from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
+from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals
+from .geometry.interpolate import HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import simplex_lstsq
 from .model import CharacterSet, Composition, SolverReport, check_points
@@ -64,22 +64,34 @@ def align_characters(characters: CharacterSet, target: np.ndarray) -> tuple[np.n
     return np.stack(out), np.stack(rots), np.stack(trans)
 
 
-def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace) -> np.ndarray:
-    """(S, L) eq. 3 minimum of every sample's form over every candidate set (>= 0),
-    plus the purity tie-break."""
+def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace,
+                rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(S, L) eq. 3 minimum (>= 0) of every sample's form over every candidate set, and
+    the purity tie-break of its minimiser; only ``rows`` of the samples if given."""
+    if rows is not None:
+        gram, linear, constant = gram[rows], linear[rows], constant[rows]
     n_samples = gram.shape[0]
     nk = space.set_size
     subsets = space.subsets
     per_label = n_samples * nk * nk * 8 * 12
-    chunk = max(1, _UNARY_CHUNK_BYTES // per_label)
-    out = np.empty((n_samples, space.n_labels))
+    chunk = max(1, _UNARY_CHUNK_BYTES // max(per_label, 1))
+    misfit = np.empty((n_samples, space.n_labels))
+    purity = np.empty((n_samples, space.n_labels))
     for s in range(0, space.n_labels, chunk):
         idx = subsets[s : s + chunk]
         g = gram[:, idx[:, :, None], idx[:, None, :]]
         b = linear[:, idx]
         w, f = simplex_lstsq(g, b, constant[:, None])
-        out[:, s : s + chunk] = np.maximum(f, 0.0) + PURITY_TIE_BREAK * (1.0 - np.einsum("...i,...i->...", w, w))
-    return out
+        misfit[:, s : s + chunk] = np.maximum(f, 0.0)
+        purity[:, s : s + chunk] = PURITY_TIE_BREAK * (1.0 - np.einsum("...i,...i->...", w, w))
+    return misfit, purity
+
+
+def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace) -> np.ndarray:
+    """(S, L) eq. 3 minimum of every sample's form over every candidate set (>= 0),
+    plus the purity tie-break."""
+    misfit, purity = unary_parts(gram, linear, constant, space)
+    return misfit + purity
 
 
 #: Below this misfit (relative to the target's mean detail energy) a sample is
@@ -138,6 +150,199 @@ def _imposed_labels(vertex_labels, region, unary, edges, space, alpha) -> BPResu
     return BPResult(labels=labels, energy=e, energies=[e], converged=True, stop_reason="imposed")
 
 
+@dataclass
+class _Warm:
+    """What one solve leaves for the next (same training set, same sampling)."""
+
+    linear: np.ndarray  # (S, K) the samples' forms
+    constant: np.ndarray  # (S,)
+    unary: np.ndarray  # (S, L)
+    bp: BPResult | None  # the sequential schedule's last state
+    interpolator: HarmonicInterpolator | None
+
+
+class Composer:
+    """Composition of any number of sculpts against one training set.
+
+    Everything that depends on the characters alone is computed once: the
+    descriptor features, the resampling of the surface (made on the mean of
+    the training neutrals, so it does not move while a sculpt is edited), the
+    regions' Gram matrices and the BP graph's colouring. ``compose(target)``
+    then does the target's half. With ``warm=True`` it reuses the previous
+    solve: unary costs of samples whose forms did not change, the BP messages
+    (only messages downstream of changed samples are recomputed) and the
+    interpolation's factorization when the same samples are trusted.
+    ``compose()`` (the function) is a cold Composer used once.
+
+    allowed : (n, K) optional, in [0, 1]: how much each character may be used
+        at each vertex (a region mask); 0 forbids it there.
+    """
+
+    def __init__(self, characters: CharacterSet, options: SynthOptions = SynthOptions(), allowed: np.ndarray | None = None):
+        self.characters = characters
+        self.topology = topo = characters.topology
+        k = characters.n_characters
+        self.notes: list[str] = []
+        if options.set_size > k:
+            self.notes.append(f"set size {options.set_size} is more than the {k} training characters: every set holds all {k}")
+            options = replace(options, set_size=k)
+        self.options = options
+        self.space = LabelSpace(k, options.set_size)
+        if allowed is not None:
+            allowed = np.asarray(allowed, dtype=np.float64)
+            if allowed.shape != (topo.n_points, k) or not np.isfinite(allowed).all():
+                raise InputError(f"allowed should have shape ({topo.n_points}, {k}) with finite values, shape is {allowed.shape}")
+        self.allowed = allowed
+        t = time.perf_counter()
+        self._fixed = None if options.align else self._layout(characters.neutrals)
+        self.layout_seconds = time.perf_counter() - t
+        self._warm: _Warm | None = None
+
+    def _layout(self, neutrals: np.ndarray) -> dict:
+        """The target-independent state: bases, sampling, region operators, Gram matrices."""
+        topo = self.topology
+        bases = descriptor_bases(self.options.descriptor, neutrals, topo)
+        sampling = sample_surface(neutrals.mean(axis=0), topo, self.options.samples)
+        mean = sampling.mean_operator()
+        ops = region_operators(bases, mean)
+        scales = [b.scale for b in bases]
+        # the terms' weights are 1 / scale (see target_terms): the samples' Gram matrices are fixed
+        gram = sum(aggregate_gram(b, op) / sc for b, op, sc in zip(bases, ops, scales))
+        constrained = None
+        if self.allowed is not None:
+            share = mean @ self.allowed
+            idx = np.arange(self.characters.n_characters)
+            gram[:, idx, idx] += MASK_PENALTY * (1.0 - np.clip(share, 0.0, 1.0)) ** 2
+            constrained = share.min(axis=1) < 1.0
+        graph = BPGraph(sampling.n_samples, sampling.edges, self.space, self.options.alpha)
+        return dict(bases=bases, scales=scales, sampling=sampling, mean=mean, ops=ops, gram=gram,
+                    constrained=constrained, graph=graph)
+
+    def compose(
+        self, target, progress: Progress = _silent, vertex_labels: np.ndarray | None = None, warm: bool = False,
+    ) -> Composition:
+        """Compose the target (n, 3) from the training characters.
+
+        vertex_labels : (n,) optional candidate-set index (row of the label table)
+            for every vertex, imposed instead of solving the MRF: each sample takes
+            the most common label of its vertices; only the weights are fitted.
+        warm : start from the previous call's state (see the class docstring)
+        """
+        timings: dict[str, float] = {}
+        clock = time.perf_counter()
+
+        def lap(name: str):
+            nonlocal clock
+            now = time.perf_counter()
+            timings[name] = now - clock
+            clock = now
+
+        characters, options, space, topo = self.characters, self.options, self.space, self.topology
+        target = check_points(target, topo.n_points, "target")
+        k = characters.n_characters
+        report = SolverReport(n_vertices=topo.n_points, n_components=topo.n_components, notes=list(self.notes))
+        if options.align:
+            neutrals, rots, trans = align_characters(characters, target)
+        else:
+            neutrals = characters.neutrals
+            rots, trans = np.repeat(np.eye(3)[None], k, axis=0), np.zeros((k, 3))
+        lap("align")
+        progress("compose", 0.05)
+
+        fixed = self._fixed
+        if fixed is None:
+            fixed = self._layout(neutrals)
+            lap("layout")
+        sampling, mean = fixed["sampling"], fixed["mean"]
+        prev = self._warm if warm and self._fixed is not None else None
+        terms = target_terms(fixed["bases"], target, topo, fixed["scales"])
+        lap("descriptors")
+        raw = [aggregate_target(t, op) for t, op in zip(terms, fixed["ops"])]
+        gram = fixed["gram"]
+        linear = sum(t.weight * r[0] for t, r in zip(terms, raw))
+        constant = sum(t.weight * r[1] for t, r in zip(terms, raw))
+        lap("sampling")
+        progress("compose", 0.2)
+
+        # the costs' unit is the characters' (fixed): samples whose forms did not change
+        # keep their unary exactly, so a warm solve fits only the samples an edit touched
+        if prev is not None:
+            rows = np.flatnonzero((prev.linear != linear).any(axis=1) | (prev.constant != constant))
+            unary = prev.unary.copy()
+            if rows.size:
+                misfit, purity = unary_parts(gram, linear, constant, space, rows)
+                unary[rows] = misfit + purity
+        else:
+            rows = np.arange(sampling.n_samples)
+            unary = unary_costs(gram, linear, constant, space)
+        report.n_unary_solved = int(rows.size)
+        lap("unary")
+        progress("compose", 0.4)
+
+        if vertex_labels is None:
+            on_iteration = lambda it, most, e: progress("compose", 0.4 + 0.45 * it / max(1, most))  # noqa: E731
+            if options.bp_schedule == "synchronous":
+                bp = min_sum_bp(unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
+                                damping=options.bp_damping, on_iteration=on_iteration)
+            else:
+                bp = sequential_bp(unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
+                                   graph=fixed["graph"], on_iteration=on_iteration,
+                                   warm=None if prev is None else prev.bp)
+        else:
+            bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, unary, sampling.edges, space, options.alpha)
+        lap("belief_propagation")
+        progress("compose", 0.85)
+        if bp.stop_reason == "max_iterations":
+            report.warnings.append(
+                f"belief propagation did not converge in {bp.iterations} iterations; "
+                "using the lowest-energy labelling seen (raise bp_iterations or lower alpha)"
+            )
+
+        idx = space.subsets[bp.labels]  # (S, n_k)
+        g = gram[np.arange(len(idx))[:, None, None], idx[:, :, None], idx[:, None, :]]
+        w_sub, _ = simplex_lstsq(g, linear[np.arange(len(idx))[:, None], idx], constant)
+        sample_weights = np.zeros((sampling.n_samples, k))
+        np.put_along_axis(sample_weights, idx, w_sub, axis=1)
+        keep = confident_samples(
+            unary[np.arange(len(idx)), bp.labels], topo.component[sampling.seeds], options.confidence,
+            constrained=fixed["constrained"],
+        )
+        seeds = sampling.seeds[keep]
+        interpolator = prev.interpolator if prev is not None and prev.interpolator is not None else None
+        if interpolator is None or not interpolator.same_seeds(seeds):
+            interpolator = HarmonicInterpolator(topo, seeds)
+        weights = interpolator.weights(sample_weights[keep])
+        labels = bp.labels[sampling.region]
+        report.n_confident_samples = int(keep.sum())
+        _borrow_for_isolated_vertices(topo, target, weights, labels, report)
+        residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
+        lap("interpolate")
+        progress("compose", 1.0)
+        if self._fixed is not None:
+            self._warm = _Warm(linear, constant, unary, bp if bp.state is not None else None, interpolator)
+
+        report.n_samples = sampling.n_samples
+        report.n_labels = space.n_labels
+        report.bp_iterations = bp.iterations
+        report.bp_converged = bp.converged
+        report.bp_stop_reason = bp.stop_reason
+        report.bp_energy = bp.energy
+        report.bp_message_updates = bp.message_updates
+        report.energies = bp.energies
+        report.timings = timings
+        return Composition(
+            characters=characters.names,
+            subsets=space.subsets,
+            labels=labels,
+            weights=weights,
+            residual=residual,
+            sampling=sampling,
+            rotations=rots,
+            translations=trans,
+            report=report,
+        )
+
+
 def compose(
     characters: CharacterSet,
     target,
@@ -146,7 +351,7 @@ def compose(
     vertex_labels: np.ndarray | None = None,
     allowed: np.ndarray | None = None,
 ) -> Composition:
-    """Compose the target from the training characters.
+    """Compose the target from the training characters (a cold ``Composer`` used once).
 
     characters : the training set (K characters on one topology)
     target : (n, 3) the artist's sculpt
@@ -156,103 +361,8 @@ def compose(
     allowed : (n, K) optional, in [0, 1]: how much each character may be used
         at each vertex (a region mask); 0 forbids it there.
     """
-    timings: dict[str, float] = {}
-    clock = time.perf_counter()
-
-    def lap(name: str):
-        nonlocal clock
-        now = time.perf_counter()
-        timings[name] = now - clock
-        clock = now
-
-    topo = characters.topology
-    target = check_points(target, topo.n_points, "target")
-    k = characters.n_characters
-    report = SolverReport(n_vertices=topo.n_points, n_components=topo.n_components)
-    if options.set_size > k:
-        report.notes.append(f"set size {options.set_size} is more than the {k} training characters: every set holds all {k}")
-        options = replace(options, set_size=k)
-
-    if options.align:
-        neutrals, rots, trans = align_characters(characters, target)
-    else:
-        neutrals = characters.neutrals
-        rots, trans = np.repeat(np.eye(3)[None], k, axis=0), np.zeros((k, 3))
-    lap("align")
-    progress("compose", 0.05)
-
-    terms = descriptor_terms(options.descriptor, neutrals, target, topo)
-    lap("descriptors")
-    sampling = sample_surface(target, topo, options.samples)
-    mean = sampling.mean_operator()  # (S, n): a sample's value is the mean of its vertices'
-    forms = aggregate_forms(terms, mean)
-    if allowed is not None:
-        allowed = np.asarray(allowed, dtype=np.float64)
-        if allowed.shape != (topo.n_points, k) or not np.isfinite(allowed).all():
-            raise InputError(f"allowed should have shape ({topo.n_points}, {k}) with finite values, shape is {allowed.shape}")
-        forbid = (1.0 - np.clip(mean @ allowed, 0.0, 1.0)) ** 2
-        idx = np.arange(k)
-        forms.gram[:, idx, idx] += MASK_PENALTY * forbid
-    lap("sampling")
-    progress("compose", 0.2)
-
-    space = LabelSpace(k, options.set_size)
-    unary = unary_costs(forms.gram, forms.linear, forms.constant, space)
-    lap("unary")
-    progress("compose", 0.4)
-
-    if vertex_labels is None:
-        on_iteration = lambda it, most, e: progress("compose", 0.4 + 0.45 * it / max(1, most))  # noqa: E731
-        if options.bp_schedule == "synchronous":
-            bp = min_sum_bp(unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
-                            damping=options.bp_damping, on_iteration=on_iteration)
-        else:
-            bp = sequential_bp(unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
-                      on_iteration=on_iteration)
-    else:
-        bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, unary, sampling.edges, space, options.alpha)
-    lap("belief_propagation")
-    progress("compose", 0.85)
-    if bp.stop_reason == "max_iterations":
-        report.warnings.append(
-            f"belief propagation did not converge in {bp.iterations} iterations; "
-            "using the lowest-energy labelling seen (raise bp_iterations or lower alpha)"
-        )
-
-    idx = space.subsets[bp.labels]  # (S, n_k)
-    g = forms.gram[np.arange(len(idx))[:, None, None], idx[:, :, None], idx[:, None, :]]
-    w_sub, _ = simplex_lstsq(g, forms.linear[np.arange(len(idx))[:, None], idx], forms.constant)
-    sample_weights = np.zeros((sampling.n_samples, k))
-    np.put_along_axis(sample_weights, idx, w_sub, axis=1)
-    keep = confident_samples(
-        unary[np.arange(len(idx)), bp.labels], topo.component[sampling.seeds], options.confidence,
-        constrained=None if allowed is None else (mean @ allowed).min(axis=1) < 1.0,
-    )
-    weights = interpolate_weights(topo, sampling.seeds[keep], sample_weights[keep])
-    labels = bp.labels[sampling.region]
-    report.n_confident_samples = int(keep.sum())
-    _borrow_for_isolated_vertices(topo, target, weights, labels, report)
-    residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
-    lap("interpolate")
-    progress("compose", 1.0)
-
-    report.n_samples = sampling.n_samples
-    report.n_labels = space.n_labels
-    report.bp_iterations = bp.iterations
-    report.bp_converged = bp.converged
-    report.bp_stop_reason = bp.stop_reason
-    report.bp_energy = bp.energy
-    report.bp_message_updates = bp.message_updates
-    report.energies = bp.energies
-    report.timings = timings
-    return Composition(
-        characters=characters.names,
-        subsets=space.subsets,
-        labels=labels,
-        weights=weights,
-        residual=residual,
-        sampling=sampling,
-        rotations=rots,
-        translations=trans,
-        report=report,
-    )
+    composer = Composer(characters, options, allowed)
+    comp = composer.compose(target, progress, vertex_labels)
+    # the training set's half (descriptors, resampling, Gram matrices, BP schedule), done once here
+    comp.report.timings = {"layout": composer.layout_seconds, **comp.report.timings}
+    return comp

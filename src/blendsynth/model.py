@@ -125,6 +125,7 @@ class SolverReport:
     n_components: int = 0
     n_samples: int = 0
     n_confident_samples: int = 0
+    n_unary_solved: int = 0  # samples whose candidate sets were fitted (all, unless warm-started)
     n_labels: int = 0
     bp_iterations: int = 0
     bp_converged: bool = False
@@ -142,6 +143,7 @@ class SolverReport:
             "n_components": self.n_components,
             "n_samples": self.n_samples,
             "n_confident_samples": self.n_confident_samples,
+            "n_unary_solved": self.n_unary_solved,
             "n_labels": self.n_labels,
             "bp_iterations": self.bp_iterations,
             "bp_converged": self.bp_converged,

@@ -154,8 +154,13 @@ def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
     return out
 
 
-def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0) -> dict:
-    """Compose, synthesize and write, from inputs already read; every output appears together or not at all."""
+def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0,
+                 solved=None) -> dict:
+    """Compose, synthesize and write, from inputs already read; every output appears together or not at all.
+
+    solved : optional ``Solved`` (a session's composition and neutral, with the
+        factorizations it keeps), used instead of composing afresh.
+    """
     t0 = time.perf_counter()
     check_memory(inputs, req.max_memory)
     outputs = declare_outputs(req, inputs)
@@ -163,7 +168,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         if req.bake:  # fail before any work when a mesh has no UVs
             for ms in inputs.training[0].meshes:
                 uv_layout(inputs.training[0].stage.GetPrimAtPath(ms.prim_path), ms.topology, inputs.training[0].where(ms.prim_path))
-        report, writer, comp = _compose_and_synthesize(inputs, req, progress)
+        report, writer, comp = _compose_and_synthesize(inputs, req, progress, solved)
         report["timings"]["read"] = read_seconds
         if req.strict and report["warnings"]:
             w = report["warnings"]
@@ -179,20 +184,41 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
     return report
 
 
-def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progress):
+@dataclass
+class Solved:
+    """A composition and neutral made already (by a ``Session``), and the cache of its factorizations."""
+
+    composition: object
+    neutral: object
+    compose_seconds: float
+    synthesize_seconds: float
+    cache: dict
+
+
+def region_allowances(inputs: Inputs, job: JobOptions):
+    """(n, K) the region mask's allowance of every character at every vertex, or None."""
+    if not job.region_mask:
+        return None
+    return allowances_from_mask(job.region_mask, list(inputs.characters.names), _vertex_uv(inputs), job.region_character)
+
+
+def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progress, solved: Solved | None = None):
     """The paper's two halves; returns the report, the asset writer holding every shape, and the composition."""
     timings: dict[str, float] = {}
     clock = time.perf_counter()
-    allowed = None
-    if req.job.region_mask:
-        allowed = allowances_from_mask(req.job.region_mask, list(inputs.characters.names), _vertex_uv(inputs), req.job.region_character)
-    progress("compose", 0.0)
-    comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=allowed)
-    timings["compose"] = time.perf_counter() - clock
-    clock = time.perf_counter()
-    progress("synthesize", 0.0)
-    synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options)
-    neutral = synth.neutral()
+    if solved is None:
+        progress("compose", 0.0)
+        comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=region_allowances(inputs, req.job))
+        timings["compose"] = time.perf_counter() - clock
+        clock = time.perf_counter()
+        progress("synthesize", 0.0)
+        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options)
+        neutral = synth.neutral()
+    else:
+        comp, neutral = solved.composition, solved.neutral
+        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options, cache=solved.cache)
+        timings["compose"] = solved.compose_seconds
+        clock -= solved.synthesize_seconds
     rig = synthesize_rig(inputs.skins, inputs.characters.neutrals, comp.weights, neutral) if inputs.skins else None
     writer = AssetWriter(inputs, comp, neutral, req.name or _name_from_output(req.output), rig=rig)
     names = inputs.expression_names

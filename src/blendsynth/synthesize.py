@@ -50,9 +50,15 @@ STATIC_OFFSET_TOL = 1e-9
 
 
 class Synthesizer:
-    """Synthesize the neutral and any number of expressions from one composition."""
+    """Synthesize the neutral and any number of expressions from one composition.
 
-    def __init__(self, characters: CharacterSet, composition: Composition, target, options: SynthOptions = SynthOptions()):
+    cache : optional dict shared by the Synthesizers of one training set (a
+        session's): the factorizations, which depend on the topology and the
+        training characters alone, are then made once for every sculpt.
+    """
+
+    def __init__(self, characters: CharacterSet, composition: Composition, target, options: SynthOptions = SynthOptions(),
+                 cache: dict | None = None):
         self.characters = characters
         self.composition = composition
         self.options = options
@@ -64,7 +70,7 @@ class Synthesizer:
             [apply_rigid(p, r, t) for p, r, t in zip(characters.neutrals, composition.rotations, composition.translations)]
         )
         self._rotated = not np.allclose(composition.rotations, np.eye(3))
-        self._integrators: dict[float, Integrator] = {}
+        self._integrators: dict = {} if cache is None else cache
         diag = float(np.linalg.norm(self.target.max(axis=0) - self.target.min(axis=0)))
         self._diag = diag or 1.0
         self._static_tol = STATIC_OFFSET_TOL * self._diag
@@ -74,6 +80,23 @@ class Synthesizer:
         if screen not in self._integrators:
             self._integrators[screen] = Integrator(self.topology, screen)
         return self._integrators[screen]
+
+    def _neutral_integrator(self, keep: float) -> Integrator:
+        """The proximity term keeping the sculpt above ``keep`` x its diagonal.
+
+        Its per-vertex weights mu_i = a_i (2 pi / lambda)^2 are dimensionless
+        (a_i is a squared edge length, lambda a length), so they are taken from
+        the training characters' mean neutral with lambda = ``keep`` x *its*
+        diagonal: the same for every sculpt of this topology (a sculpt at
+        another scale or with other proportions has the same mu to the extent
+        its spacing follows the characters'), factorized once per session.
+        """
+        key = ("neutral", keep)
+        if key not in self._integrators:
+            mean = self.characters.neutrals.mean(axis=0)
+            ref = float(np.linalg.norm(mean.max(axis=0) - mean.min(axis=0))) or 1.0
+            self._integrators[key] = Integrator(self.topology, sculpt_screen(self.topology, mean, keep * ref))
+        return self._integrators[key]
 
     def _divergence(self, weights: np.ndarray, fields: np.ndarray, edges: np.ndarray) -> np.ndarray:
         """(n, 3) ``D^T e`` of the blended edge vectors e on ``edges`` (the others are zero).
@@ -94,8 +117,7 @@ class Synthesizer:
         rhs = self._divergence(self.composition.weights, fields, self._edges)
         keep = self.options.keep_sculpt_above
         if np.isfinite(keep):
-            screen = sculpt_screen(self.topology, self.target, keep * self._diag)
-            return Integrator(self.topology, screen).solve_divergence(rhs, guide=self.target)
+            return self._neutral_integrator(keep).solve_divergence(rhs, guide=self.target)
         integ = self._integrator(0.0)
         return integ.solve_divergence(rhs, means=integ.component_means(self.target))
 

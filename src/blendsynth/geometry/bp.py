@@ -175,7 +175,7 @@ class BPResult:
     converged: bool = False
     stop_reason: str = ""
     seconds: float = 0.0
-    messages: np.ndarray | None = field(default=None, repr=False)
+    state: dict | None = field(default=None, repr=False)  # sequential_bp's messages and beliefs, for a warm start
     message_updates: int = 0
 
 
@@ -299,6 +299,58 @@ def greedy_coloring(n_nodes: int, edges: np.ndarray) -> np.ndarray:
     return colour
 
 
+class BPGraph:
+    """The sequential schedule of one graph (built once, reused by every solve on it).
+
+    Nodes are coloured (``greedy_coloring``); directed messages are grouped by
+    (pass, colour of the sender) so each group is one slice of the message
+    array; per colour, the incidences that decode and polish labels.
+    """
+
+    def __init__(self, n_nodes: int, edges: np.ndarray, space: LabelSpace, alpha: float, dtype=np.float32,
+                 colouring: np.ndarray | None = None):
+        edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+        ne = len(edges)
+        colour = greedy_coloring(n_nodes, edges) if colouring is None else np.asarray(colouring)
+        src = np.concatenate([edges[:, 0], edges[:, 1]])
+        dst = np.concatenate([edges[:, 1], edges[:, 0]])
+        forward = colour[src] < colour[dst]
+        top = colour.max() if n_nodes else 0
+        key = np.where(forward, colour[src], top + 1 + (top - colour[src]))
+        order = np.argsort(key, kind="stable")
+        src, dst, forward, key = src[order], dst[order], forward[order], key[order]
+        position = np.empty(2 * ne, dtype=np.int64)
+        position[order] = np.arange(2 * ne)
+        self.src, self.dst = src, dst
+        self.rev = position[(order + ne) % (2 * ne)]  # column of the opposite message
+        bounds = np.flatnonzero(np.diff(key)) + 1
+        self.groups = [slice(a, b) for a, b in zip(np.r_[0, bounds], np.r_[bounds, 2 * ne])] if ne else []
+        self.group_pass = [int(not forward[g.start]) for g in self.groups]
+        self.inbox = sp.csr_matrix((np.ones(2 * ne, dtype=dtype), (np.arange(2 * ne), dst)), shape=(2 * ne, n_nodes))
+        # adding a group's message changes to its receivers' beliefs: (messages, S) incidence,
+        # a full-width sparse product (measured 4x faster than reduceat or add.at on column subsets)
+        self.inboxes = [self.inbox[g] for g in self.groups]
+        self.sends = np.zeros((2, n_nodes), dtype=bool)  # has messages in that pass
+        self.sends[0, src[forward]] = True
+        self.sends[1, src[~forward]] = True
+        n_labels = space.n_labels
+        self.hamming_rows = (alpha * space.hamming(np.arange(n_labels)[:, None], np.arange(n_labels)[None, :])).astype(dtype)
+        local = np.empty(n_nodes, dtype=np.int64)
+        self.steps = []
+        for c in np.unique(colour):
+            nodes = np.flatnonzero(colour == c)
+            local[nodes] = np.arange(len(nodes))
+
+            def into(cols, nodes=nodes):
+                return sp.csr_matrix((np.ones(len(cols), dtype=dtype), (np.arange(len(cols)), local[dst[cols]])),
+                                     shape=(len(cols), len(nodes)))
+
+            ein = np.flatnonzero((colour[dst] == c) & (colour[src] < c))
+            lin = np.flatnonzero((colour[dst] == c) & (colour[src] > c))
+            allin = np.flatnonzero(colour[dst] == c)
+            self.steps.append((nodes, ein, into(ein), lin, into(lin), allin, into(allin)))
+
+
 def sequential_bp(
     unary: np.ndarray,
     edges: np.ndarray,
@@ -309,10 +361,9 @@ def sequential_bp(
     tolerance: float = 1e-3,
     patience: int = 6,
     dtype=np.float32,
-    colouring: np.ndarray | None = None,
-    messages: np.ndarray | None = None,
     stall_rtol: float = SEQUENTIAL_STALL_RTOL,
-    dirty_nodes: np.ndarray | None = None,
+    graph: "BPGraph | None" = None,
+    warm: "BPResult | None" = None,
     on_iteration=None,
 ) -> BPResult:
     """Loopy min-sum BP with a sequential schedule in colour order (BP-S).
@@ -336,9 +387,11 @@ def sequential_bp(
 
     Stops as "converged" when no node is dirty, or as "stalled" when the best
     energy improved by less than ``stall_rtol`` over the last ``patience``
-    iterations. ``messages`` (returned in ``BPResult.messages``) warm-starts
-    a re-solve on the same graph; with ``dirty_nodes`` (the nodes whose unary
-    changed) only messages downstream of those are recomputed.
+    iterations. ``graph`` (a ``BPGraph`` of these edges, dtype and alpha)
+    saves building the schedule again; ``warm`` (a previous result on the same
+    graph) starts from its messages, and only nodes whose unary moved by more
+    than the threshold start dirty, so only messages downstream of them are
+    recomputed.
     """
     start = time.perf_counter()
     unary = np.asarray(unary, dtype=np.float64)
@@ -354,45 +407,25 @@ def sequential_bp(
     energies = [best_energy]
     if ne == 0 or alpha == 0.0 or n_nodes == 0:
         return BPResult(best_labels, best_energy, energies, 0, True, "converged", time.perf_counter() - start)
-    colour = greedy_coloring(n_nodes, edges) if colouring is None else np.asarray(colouring)
-    src = np.concatenate([edges[:, 0], edges[:, 1]])
-    dst = np.concatenate([edges[:, 1], edges[:, 0]])
-    forward = colour[src] < colour[dst]
-    # message columns grouped by (pass, colour of the sender) so each group is one slice
-    key = np.where(forward, colour[src], colour.max() + 1 + (colour.max() - colour[src]))
-    order = np.argsort(key, kind="stable")
-    src, dst, forward, key = src[order], dst[order], forward[order], key[order]
-    position = np.empty(2 * ne, dtype=np.int64)
-    position[order] = np.arange(2 * ne)
-    rev = position[(order + ne) % (2 * ne)]  # column of the opposite message
-    bounds = np.flatnonzero(np.diff(key)) + 1
-    groups = [slice(a, b) for a, b in zip(np.r_[0, bounds], np.r_[bounds, 2 * ne])]
+    gr = BPGraph(n_nodes, edges, space, alpha, dtype) if graph is None else graph
+    src, dst, rev, groups, group_pass, inboxes, steps, hamming_rows, sends = (
+        gr.src, gr.dst, gr.rev, gr.groups, gr.group_pass, gr.inboxes, gr.steps, gr.hamming_rows, gr.sends)
     chunk = max(64, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels))
     u = np.ascontiguousarray(unary.T, dtype=dtype)  # (L, S) label-major
-    if messages is None or messages.shape != (n_labels, 2 * ne):
-        m_all = np.zeros((n_labels, 2 * ne), dtype=dtype)
+    # messages lie in [0, 2 alpha n_k]: below a few ulps of that, a change is rounding
+    threshold = max(tolerance, 16 * float(np.finfo(dtype).eps)) * 2.0 * alpha * space.set_size
+    # a node whose incoming messages (or unary) moved by more than the threshold
+    # since it last sent is "dirty"; only dirty senders recompute their messages
+    state = None if warm is None else warm.state
+    if state is not None and state["messages"].shape == (n_labels, 2 * ne) and state["unary"].shape == unary.shape:
+        m_all = state["messages"].copy()
+        moved = np.abs(unary - state["unary"]).max(axis=1) > threshold
+        belief = state["belief"] + (u - state["u"])
+        dirty = np.repeat(moved[None, :], 2, axis=0)
     else:
-        m_all = np.ascontiguousarray(messages[:, order], dtype=dtype)
-    inbox = sp.csr_matrix((np.ones(2 * ne, dtype=dtype), (np.arange(2 * ne), dst)), shape=(2 * ne, n_nodes))
-    belief = u + np.asarray(m_all @ inbox)
-    # adding a group's message changes to its receivers' beliefs: (messages, S) incidence,
-    # a full-width sparse product (measured 4x faster than reduceat or add.at on column subsets)
-    inboxes = [inbox[g] for g in groups]
-    # decoding: nodes by colour; a node's later-neighbour messages and earlier neighbours
-    hamming_rows = (alpha * space.hamming(np.arange(n_labels)[:, None], np.arange(n_labels)[None, :])).astype(dtype)
-    local = np.empty(n_nodes, dtype=np.int64)
-    steps = []
-    for c in np.unique(colour):
-        nodes = np.flatnonzero(colour == c)
-        local[nodes] = np.arange(len(nodes))
-
-        def into(cols, nodes=nodes):
-            return sp.csr_matrix((np.ones(len(cols), dtype=dtype), (np.arange(len(cols)), local[dst[cols]])), shape=(len(cols), len(nodes)))
-
-        ein = np.flatnonzero((colour[dst] == c) & (colour[src] < c))
-        lin = np.flatnonzero((colour[dst] == c) & (colour[src] > c))
-        allin = np.flatnonzero(colour[dst] == c)
-        steps.append((nodes, ein, into(ein), lin, into(lin), allin, into(allin)))
+        m_all = np.zeros((n_labels, 2 * ne), dtype=dtype)
+        belief = u.copy()
+        dirty = np.ones((2, n_nodes), dtype=bool)  # [forward, backward]
 
     def decode():
         """Labels in the forward order given earlier choices and later messages."""
@@ -421,20 +454,8 @@ def sequential_bp(
                 break
         return lab
 
-    # messages lie in [0, 2 alpha n_k]: below a few ulps of that, a change is rounding
-    threshold = max(tolerance, 16 * float(np.finfo(dtype).eps)) * 2.0 * alpha * space.set_size
     iterations, stalled, converged = 0, False, False
     best_history = [best_energy]
-    # a node whose incoming messages (or unary) moved by more than the threshold
-    # since it last sent is "dirty"; only dirty senders recompute their messages
-    dirty = np.ones((2, n_nodes), dtype=bool)  # [forward, backward]
-    if messages is not None and dirty_nodes is not None and messages.shape == m_all.shape:
-        dirty[:] = False
-        dirty[:, np.asarray(dirty_nodes, dtype=np.int64)] = True
-    group_pass = [int(not forward[g.start]) for g in groups]
-    sends = np.zeros((2, n_nodes), dtype=bool)  # has messages in that pass
-    sends[0, src[forward]] = True
-    sends[1, src[~forward]] = True
     updates = 0
     while iterations < max_iterations:
         iterations += 1
@@ -461,7 +482,10 @@ def sequential_bp(
             moved = np.abs(delta).max(axis=0)
             change = max(change, float(moved.max()))
             dirty[:, dst[cols[moved > threshold]]] = True
-            belief += np.asarray(delta @ (add if whole else add[pick]))
+            if whole:
+                belief += np.asarray(delta @ add)
+            else:  # a few senders (a warm start, late iterations): scatter their columns alone
+                np.add.at(belief, (slice(None), dst[cols]), delta)
         labels = np.argmin(belief, axis=0)
         e = energy(labels)
         energies.append(e)
@@ -492,8 +516,6 @@ def sequential_bp(
         stop_reason="converged" if converged else ("stalled" if stalled else "max_iterations"),
         seconds=time.perf_counter() - start,
     )
-    out = np.empty_like(m_all)
-    out[:, order] = m_all
-    result.messages = out
+    result.state = {"messages": m_all, "belief": belief, "u": u, "unary": unary}
     result.message_updates = updates
     return result

@@ -17,7 +17,7 @@ Kinds (``DESCRIPTORS``):
   (polygons averaged over their fan triangulations, see ``Topology.triangles``);
 - ``edges``: the 1-ring edge vectors x_j - x_i (both endpoints of an edge see it);
 - ``edges+uniform``, ``edges+cotangent``: both terms, each normalised by its
-  mean target energy so neither dominates by units.
+  mean energy over the training characters so neither dominates by units.
 """
 
 from __future__ import annotations
@@ -113,68 +113,128 @@ class QuadraticForms:
     constant: np.ndarray
 
 
-def descriptor_terms(
-    kind: str, characters: np.ndarray, target: np.ndarray, topology: Topology
-) -> list[DescriptorTerm]:
-    """The terms of descriptor ``kind``, normalised so the mean target energy is 1.
+@dataclass(frozen=True)
+class DescriptorBasis:
+    """The target-independent half of one descriptor term: the characters' features.
 
-    characters : (K, n, 3) training neutrals (already aligned if asked)
-    target : (n, 3) the sculpt
-
-    Normalising by the target's own mean energy makes every cost dimensionless:
-    scaling all inputs by a constant leaves the costs unchanged.
+    part : "edges", "uniform" or "cotangent"
+    features : (K, m, 3) per character and site
+    sites_to_vertices : (n, m) sparse, non-negative
+    operator : (m, n) sparse, the part's linear map from points to site values
+        (None for cotangent, whose operator depends on the points themselves)
     """
+
+    part: str
+    features: np.ndarray
+    sites_to_vertices: sp.csr_matrix
+    operator: sp.csr_matrix | None
+
+    @property
+    def scale(self) -> float:
+        """The characters' mean detail energy per vertex (the unit of this term's costs)."""
+        return float(np.mean([(self.sites_to_vertices @ np.einsum("mc,mc->m", f, f)).mean() for f in self.features]))
+
+    def target_features(self, target: np.ndarray, topology: Topology) -> np.ndarray:
+        if self.operator is not None:
+            return self.operator @ target
+        return cotangent_laplacian(target, topology) @ target
+
+
+def descriptor_bases(kind: str, characters: np.ndarray, topology: Topology) -> list[DescriptorBasis]:
+    """The characters' side of descriptor ``kind`` (computed once per training set)."""
     if kind not in DESCRIPTORS:
         raise ValueError(f"descriptor kind must be one of {DESCRIPTORS}, got {kind!r}")
-    terms = []
+    bases = []
     for part in kind.split("+"):
         if part == "edges":
-            d = topology.incidence
-            feats = np.stack([d @ c for c in characters])
-            term = DescriptorTerm(feats, d @ target, abs(d).T.tocsr(), 1.0)
+            d = topology.incidence.tocsr()
+            bases.append(DescriptorBasis(part, np.stack([d @ c for c in characters]), abs(d).T.tocsr(), d))
         elif part == "uniform":
             deg = topology.degree.astype(np.float64)
             inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
             mean_nb = sp.diags(inv) @ topology.adjacency
             op = (sp.identity(topology.n_points) - mean_nb).tocsr()
             op = op.multiply((deg > 0)[:, None]).tocsr()  # isolated vertices: no descriptor
-            feats = np.stack([op @ c for c in characters])
-            term = DescriptorTerm(feats, op @ target, sp.identity(topology.n_points, format="csr"), 1.0)
+            bases.append(DescriptorBasis(part, np.stack([op @ c for c in characters]), sp.identity(topology.n_points, format="csr"), op))
         else:  # cotangent
             feats = np.stack([cotangent_laplacian(c, topology) @ c for c in characters])
-            tgt = cotangent_laplacian(target, topology) @ target
-            term = DescriptorTerm(feats, tgt, sp.identity(topology.n_points, format="csr"), 1.0)
-        scale = float(term.constant_per_vertex().mean())
+            bases.append(DescriptorBasis(part, feats, sp.identity(topology.n_points, format="csr"), None))
+    return bases
+
+
+def target_terms(bases: list[DescriptorBasis], target: np.ndarray, topology: Topology,
+                 scales: list[float] | None = None) -> list[DescriptorTerm]:
+    """The terms for one target over precomputed bases, each normalised so the
+    training characters' mean energy is 1: costs are dimensionless (scaling every
+    input by a constant changes none) and, unlike a normalisation by the target,
+    editing one part of the sculpt leaves every other part's costs exactly as
+    they were (what lets a session re-solve only what an edit touched).
+
+    scales : the bases' ``scale`` (computed once by a caller that keeps them)
+    """
+    terms = []
+    for i, b in enumerate(bases):
+        tgt = b.target_features(target, topology)
+        term = DescriptorTerm(b.features, tgt, b.sites_to_vertices, 1.0)
+        own = float(term.constant_per_vertex().mean())
+        if not np.isfinite(own) or own <= 0.0:
+            raise InputError(f"the target has no {b.part} detail to match (it is flat or collapsed to a point)")
+        scale = b.scale if scales is None else scales[i]
         if not np.isfinite(scale) or scale <= 0.0:
-            raise InputError(
-                f"the target has no {part} detail to match (it is flat or collapsed to a point)"
-            )
-        terms.append(DescriptorTerm(term.features, term.target, term.sites_to_vertices, 1.0 / scale))
+            raise InputError(f"the training characters have no {b.part} detail (they are flat or collapsed to a point)")
+        terms.append(DescriptorTerm(b.features, tgt, b.sites_to_vertices, 1.0 / scale))
     return terms
 
 
-def aggregate_forms(terms: list[DescriptorTerm], regions: sp.csr_matrix) -> QuadraticForms:
+def descriptor_terms(
+    kind: str, characters: np.ndarray, target: np.ndarray, topology: Topology
+) -> list[DescriptorTerm]:
+    """The terms of descriptor ``kind``, normalised so the characters' mean energy is 1.
+
+    characters : (K, n, 3) training neutrals (already aligned if asked)
+    target : (n, 3) the sculpt
+    """
+    return target_terms(descriptor_bases(kind, characters, topology), target, topology)
+
+
+def region_operators(terms, regions: sp.csr_matrix) -> list[sp.csc_matrix]:
+    """Per term, the (R, m) map from its sites to the regions (unweighted)."""
+    return [(regions @ t.sites_to_vertices).tocsc() for t in terms]
+
+
+def aggregate_gram(term, op: sp.csc_matrix) -> np.ndarray:
+    """(R, K, K) unweighted sum over each region of the term's Gram matrices F^T F
+    (depends on the characters only: a session computes it once)."""
+    k, m = term.features.shape[:2]
+    gram = np.zeros((op.shape[0], k * k))
+    chunk = max(1, _CHUNK_BYTES // (8 * k * k))
+    for s in range(0, m, chunk):
+        f = np.ascontiguousarray(term.features[:, s : s + chunk].transpose(1, 0, 2))  # (sites, K, 3)
+        gram += op[:, s : s + chunk] @ np.matmul(f, f.transpose(0, 2, 1)).reshape(-1, k * k)
+    return gram.reshape(-1, k, k)
+
+
+def aggregate_target(term: DescriptorTerm, op: sp.csc_matrix) -> tuple[np.ndarray, np.ndarray]:
+    """(R, K) and (R,) unweighted sums over each region of F^T t and |t|^2."""
+    linear = op @ np.einsum("kmc,mc->mk", term.features, term.target, optimize=False)
+    return linear, op @ np.einsum("mc,mc->m", term.target, term.target)
+
+
+def aggregate_forms(terms: list[DescriptorTerm], regions: sp.csr_matrix, grams: list[np.ndarray] | None = None) -> QuadraticForms:
     """Sum every vertex's quadratic form over regions.
 
     regions : (R, n) sparse; row r holds the factor of each vertex in region r
     (e.g. 1/|r| for a mean over its vertices, or the identity for per-vertex forms).
+    grams : optional precomputed ``aggregate_gram`` of every term.
     """
-    n_regions = regions.shape[0]
-    k = terms[0].features.shape[0]
-    gram = np.zeros((n_regions, k * k))
-    linear = np.zeros((n_regions, k))
-    constant = np.zeros(n_regions)
-    for term in terms:
-        a = (regions @ term.sites_to_vertices).tocsc() * term.weight  # (R, m)
-        m = term.target.shape[0]
-        chunk = max(1, _CHUNK_BYTES // (8 * k * k))
-        for s in range(0, m, chunk):
-            f = np.ascontiguousarray(term.features[:, s : s + chunk].transpose(1, 0, 2))  # (sites, K, 3)
-            block = a[:, s : s + chunk]
-            gram += block @ np.matmul(f, f.transpose(0, 2, 1)).reshape(-1, k * k)
-            linear += block @ np.matmul(f, term.target[s : s + chunk, :, None])[:, :, 0]
-        constant += a @ np.einsum("mc,mc->m", term.target, term.target)
-    return QuadraticForms(gram.reshape(n_regions, k, k), linear, constant)
+    gram = linear = constant = 0.0
+    for i, (term, op) in enumerate(zip(terms, region_operators(terms, regions))):
+        g = aggregate_gram(term, op) if grams is None else grams[i]
+        lin, const = aggregate_target(term, op)
+        gram = gram + term.weight * g
+        linear = linear + term.weight * lin
+        constant = constant + term.weight * const
+    return QuadraticForms(gram, linear, constant)
 
 
 def vertex_residuals(terms: list[DescriptorTerm], weights: np.ndarray) -> np.ndarray:

@@ -17,29 +17,47 @@ from .sparse_solve import SPDFactor
 from .topology import Topology
 
 
-def harmonic_interpolate(topology: Topology, seeds: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Extend per-seed values to all vertices.
+class HarmonicInterpolator:
+    """The harmonic extension from one set of seeds, factorized once for any number of value sets.
 
     seeds : (S,) vertex ids, at least one in every connected component
-    values : (S, K) values at the seeds
-    returns : (n, K)
     """
-    n = topology.n_points
-    values = np.asarray(values, dtype=np.float64)
-    out = np.zeros((n, values.shape[1]))
-    out[seeds] = values
-    free = np.ones(n, dtype=bool)
-    free[seeds] = False
-    if free.any():
-        lap = topology.graph_laplacian
-        fi = np.flatnonzero(free)
-        lff = lap[fi][:, fi]
-        lfs = lap[fi][:, seeds]
-        out[fi] = SPDFactor(lff).solve(-(lfs @ values))
-    return out
+
+    def __init__(self, topology: Topology, seeds: np.ndarray):
+        self.topology = topology
+        self.seeds = np.asarray(seeds, dtype=np.int64)
+        n = topology.n_points
+        free = np.ones(n, dtype=bool)
+        free[self.seeds] = False
+        self._free = np.flatnonzero(free)
+        if self._free.size:
+            lap = topology.graph_laplacian
+            self._lfs = lap[self._free][:, self.seeds]
+            self._factor = SPDFactor(lap[self._free][:, self._free])
+
+    def same_seeds(self, seeds: np.ndarray) -> bool:
+        return np.array_equal(self.seeds, seeds)
+
+    def extend(self, values: np.ndarray) -> np.ndarray:
+        """(n, K) the harmonic function equal to ``values`` (S, K) at the seeds."""
+        values = np.asarray(values, dtype=np.float64)
+        out = np.zeros((self.topology.n_points, values.shape[1]))
+        out[self.seeds] = values
+        if self._free.size:
+            out[self._free] = self._factor.solve(-(self._lfs @ values))
+        return out
+
+    def weights(self, weights: np.ndarray) -> np.ndarray:
+        """Harmonic extension of convex weight rows, projected back onto the simplex
+        (which only removes rounding)."""
+        return project_rows_to_simplex(self.extend(weights))
+
+
+def harmonic_interpolate(topology: Topology, seeds: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """Extend per-seed values (S, K) at ``seeds`` to all vertices: (n, K)."""
+    return HarmonicInterpolator(topology, seeds).extend(values)
 
 
 def interpolate_weights(topology: Topology, seeds: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Harmonic extension of convex weight rows, projected back onto the simplex
-    (which only removes rounding)."""
-    return project_rows_to_simplex(harmonic_interpolate(topology, seeds, weights))
+    """Harmonic extension of convex weight rows, projected back onto the simplex."""
+    return HarmonicInterpolator(topology, seeds).weights(weights)

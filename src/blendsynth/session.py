@@ -1,0 +1,182 @@
+"""A warm session: the training characters read once, any number of sculpts solved against them.
+
+    session = Session("sculpt.usd", ["a.usd", "b.usd", "c.usd"], SynthOptions())
+    result = session.solve()                # reads the sculpt, composes, synthesizes the neutral
+    result = session.solve(edited_points)   # warm: only what the edit touched is recomputed
+    for shape in session.expressions(): ...
+    session.write("out/New.usdc")            # the asset, as `blendsynth synth` writes it
+
+What a session keeps between solves (``compose.Composer``, ``Synthesizer``'s
+cache): the training characters and their expressions (read from USD once),
+the descriptor features, the resampling of the surface (made on the mean of
+the training neutrals, so it does not move while the sculpt is edited), the
+regions' Gram matrices, the BP messages, the interpolation's factorization
+while the same samples are trusted, and the integration factorizations (the
+neutral's proximity term and the expressions' systems depend on the topology
+and the characters only). A warm solve gives the composition a cold ``synth``
+of the same sculpt gives, except where BP can reach labellings of equal
+energy from its previous state (exact ties: e.g. spheres of several radii,
+any blend of which is a sphere); the energy is then the same to rounding.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pxr import Tf, Usd
+
+from .compose import Composer
+from .errors import InputError, StageError
+from .model import Composition, SynthesizedExpression
+from .options import JobOptions, SynthOptions
+from .pipeline import Solved, SynthRequest, region_allowances, synth_inputs
+from .stage.load import attach_target, prepare_training
+from .stage.read import CharacterSource, StageRef, quiet_native_stderr, usd_error_text
+from .synthesize import Synthesizer
+
+#: Bytes of expression offsets a session keeps in memory (as batch workers do),
+#: so writing the asset again does not read the training stages again.
+EXPRESSION_MEMO_BYTES = 2 << 30
+#: A character's weight must move by more than this somewhere to be reported as changed.
+CHANGE_REPORT_THRESHOLD = 0.05
+
+
+@dataclass
+class SolveResult:
+    """One solve of a session."""
+
+    composition: Composition
+    neutral: np.ndarray
+    sculpt: np.ndarray
+    seconds: float
+    timings: dict[str, float] = field(default_factory=dict)
+    changes: list[str] = field(default_factory=list)  # which characters gained or lost weight where
+
+
+def weight_changes(names: Sequence[str], before: np.ndarray, after: np.ndarray, points: np.ndarray,
+                   threshold: float = CHANGE_REPORT_THRESHOLD) -> list[str]:
+    """One phrase per character whose weight moved by more than ``threshold`` somewhere:
+    its largest gain or loss, on how many vertices, around where (the centroid of
+    those vertices in the sculpt)."""
+    out = []
+    delta = after - before
+    for k, name in enumerate(names):
+        moved = np.abs(delta[:, k]) > threshold
+        if not moved.any():
+            continue
+        d = delta[moved, k]
+        peak = d[np.argmax(np.abs(d))]
+        centre = points[moved].mean(axis=0)
+        out.append(f"{name} {'+' if peak > 0 else ''}{peak:.2f} on {int(moved.sum()):,} vertices "
+                   f"around ({centre[0]:.3g}, {centre[1]:.3g}, {centre[2]:.3g})")
+    return out
+
+
+class Session:
+    """The training characters of one job, read once; the sculpt solved as often as it changes.
+
+    target : the sculpt's stage (``file.usd`` or ``file.usd:/Prim``): its units
+        are the session's, its layout the result's
+    training : the training characters, as ``blendsynth synth --training`` takes them
+    """
+
+    def __init__(self, target: str, training: Sequence[str], options: SynthOptions = SynthOptions(),
+                 job: JobOptions = JobOptions(), *, time: float | None = None, name: str | None = None):
+        if len(training) < 2:
+            raise InputError(f"need at least 2 training characters, got {len(training)}")
+        self.options, self.job, self.name = options, job, name
+        self._time = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+        self._ref = StageRef.parse(target)
+        self._target = CharacterSource(self._ref, self._time, "target")
+        chars = [CharacterSource(StageRef.parse(t), self._time, "character") for t in training]
+        self.training = prepare_training(chars, self._target, convert_units=job.convert_units, memo_budget=EXPRESSION_MEMO_BYTES)
+        self.inputs = attach_target(self.training, self._target, expressions=job.expressions)
+        self.characters = self.inputs.characters
+        self._composer = Composer(self.characters, options, region_allowances(self.inputs, job))
+        self._cache: dict = {}
+        self.result: SolveResult | None = None
+
+    # -- the sculpt ------------------------------------------------------------------------
+    def watched_files(self) -> list[str]:
+        """The files whose saving changes the sculpt (its stage's layers on disk)."""
+        layers = self._target.stage.GetUsedLayers()
+        return sorted({os.path.realpath(layer.realPath) for layer in layers if layer.realPath})
+
+    def read_sculpt(self) -> np.ndarray:
+        """Re-read the target stage from disk (every layer it uses) and return its points."""
+        stage = self._target.stage
+        with quiet_native_stderr():
+            for layer in stage.GetUsedLayers():
+                if not layer.realPath:  # the session layer, anonymous layers: nothing on disk
+                    continue
+                if not os.path.exists(layer.realPath):
+                    raise StageError(f"{layer.realPath}: the sculpt's layer is gone")
+                try:
+                    ok = layer.Reload(force=True)
+                except Tf.ErrorException as e:  # the file does not parse (saved half-way)
+                    raise StageError(f"{layer.realPath}: USD cannot read it now: {usd_error_text(e)}") from None
+                if not ok:
+                    raise StageError(f"{layer.realPath}: USD cannot read it now (saved half-way?)")
+        src = CharacterSource(self._ref, self._time, "target", stage=stage)
+        inputs = attach_target(self.training, src, expressions=self.job.expressions)
+        self._target = src
+        self.inputs = inputs
+        return inputs.target_points
+
+    def solve(self, sculpt=None, *, warm: bool = True) -> SolveResult:
+        """Compose and synthesize the neutral for ``sculpt``: None re-reads the target
+        stage (every layer it uses) from disk, an (n, 3) array is used as it is.
+
+        warm : start from the previous solve (the default). ``warm=False`` gives
+            exactly what ``blendsynth synth`` gives for this sculpt (only the
+            training set's half is reused), at the cost of a full labelling.
+        """
+        t0 = time.perf_counter()
+        points = self.read_sculpt() if sculpt is None else sculpt
+        t_read = time.perf_counter() - t0
+        n = self.characters.topology.n_points
+        points = np.asarray(points, dtype=np.float64)
+        if points.shape != (n, 3):
+            raise InputError(f"the sculpt should have {n} points like the training characters, it has "
+                             f"{points.shape[0] if points.ndim else 0}")
+        if not np.isfinite(points).all():
+            raise InputError("the sculpt has non-finite points (NaN or inf)")
+        t = time.perf_counter()
+        comp = self._composer.compose(points, warm=warm and self.result is not None)
+        t_compose = time.perf_counter() - t
+        t = time.perf_counter()
+        neutral = Synthesizer(self.characters, comp, points, self.options, cache=self._cache).neutral()
+        t_neutral = time.perf_counter() - t
+        changes = [] if self.result is None else weight_changes(self.characters.names, self.result.composition.weights,
+                                                                comp.weights, points)
+        self.result = SolveResult(comp, neutral, points, time.perf_counter() - t0,
+                                  {"read": t_read, "compose": t_compose,
+                                   "neutral": t_neutral, **{f"compose/{k}": v for k, v in comp.report.timings.items()}},
+                                  changes)
+        return self.result
+
+    # -- the rest of the character ---------------------------------------------------------
+    def _solved(self) -> SolveResult:
+        if self.result is None:
+            raise InputError("nothing solved yet: call session.solve() first")
+        return self.result
+
+    def expressions(self, names: Sequence[str] | None = None) -> Iterator[SynthesizedExpression]:
+        """Stream the last solve's expressions (and inbetweens), as ``Synthesizer.expressions``."""
+        r = self._solved()
+        synth = Synthesizer(self.characters, r.composition, r.sculpt, self.options, cache=self._cache)
+        return synth.expressions(self.inputs.expressions(names))
+
+    def write(self, output: str, *, overlay: str | None = None, report: str | None = None,
+              save_recipe: str | None = None, strict: bool = False) -> dict:
+        """Author the last solve as ``blendsynth synth`` does (every file or none); returns the report."""
+        r = self._solved()
+        req = SynthRequest(target=self._ref.text, training=self.inputs.training_texts, output=output, options=self.options,
+                           job=self.job, name=self.name, strict=strict, overlay=overlay, report=report, save_recipe=save_recipe)
+        inputs = replace(self.inputs, target_points=r.sculpt)
+        solved = Solved(r.composition, r.neutral, r.timings.get("compose", 0.0), r.timings.get("neutral", 0.0), self._cache)
+        return synth_inputs(inputs, req, solved=solved)

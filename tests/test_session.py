@@ -1,0 +1,119 @@
+"""blendsynth.Session: the training set read once, sculpts re-solved warm, the asset written as synth writes it."""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdGeom, Vt
+
+from blendsynth import Session, SynthOptions, Synthesizer, compose
+from blendsynth.errors import BlendsynthError
+from usd_helpers import SAMPLES, run_cli
+
+TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo", "Dov", "Esme")]
+SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
+
+
+def mesh_points(path):
+    stage = Usd.Stage.Open(path)
+    mesh = next(UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
+    return np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64)
+
+
+def set_points(path, points):
+    stage = Usd.Stage.Open(path)
+    mesh = next(UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+    stage.GetRootLayer().Save()
+
+
+def nose_edit(points, amount=0.02):
+    diag = np.linalg.norm(np.ptp(points, axis=0))
+    front = points[:, 2] > np.quantile(points[:, 2], 0.97)
+    centre = points[front].mean(axis=0)
+    r = np.linalg.norm(points - centre, axis=1) / (0.08 * diag)
+    bump = amount * diag * np.clip(1 - r**2, 0, None) ** 2
+    return points + bump[:, None] * np.array([0.0, 0.0, 1.0]), r < 1
+
+
+@pytest.fixture(scope="module")
+def session():
+    return Session(SCULPT, TRAINING)
+
+
+def test_a_cold_solve_is_what_synth_gives(session, tmp_path):
+    res = session.solve(warm=False)
+    chars = session.characters
+    cold = compose(chars, res.sculpt, session.options)
+    assert np.array_equal(res.composition.labels, cold.labels)
+    assert np.array_equal(res.composition.weights, cold.weights)
+    neutral = Synthesizer(chars, cold, res.sculpt, session.options).neutral()
+    diag = np.linalg.norm(np.ptp(res.sculpt, axis=0))
+    assert np.abs(res.neutral - neutral).max() <= 1e-9 * diag
+    # and the asset it writes is the command's
+    out = tmp_path / "Session.usdc"
+    session.write(str(out))
+    ref = tmp_path / "Synth.usdc"
+    r = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(ref), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert np.abs(mesh_points(str(out)) - mesh_points(str(ref))).max() <= 1e-6 * diag
+    v = run_cli("validate", str(out))
+    assert v.returncode == 0, v.stdout + v.stderr
+
+
+def test_a_warm_local_edit_recomputes_only_what_it_touched(session):
+    base = session.solve(warm=False)
+    edited, near = nose_edit(base.sculpt)
+    warm = session.solve(edited)
+    rep = warm.composition.report
+    assert rep.n_unary_solved < 0.5 * rep.n_samples  # only the samples the edit reached
+    cold = compose(session.characters, edited, session.options)
+    assert rep.bp_message_updates < cold.report.bp_message_updates
+    # the labelling is as good as a cold one's (BP may reach another of equal energy)
+    assert rep.bp_energy <= cold.report.bp_energy * (1 + 1e-3)
+    # away from the edit the composition stays what it was
+    far = ~near
+    changed = (warm.composition.labels != base.composition.labels) & far
+    assert changed.mean() < 0.02
+    assert warm.changes, "the solve reports which characters gained or lost weight"
+    # the neutral follows the edit: it moved where the sculpt moved, not elsewhere
+    moved = np.linalg.norm(warm.neutral - base.neutral, axis=1)
+    assert moved[near].max() > 10 * np.median(moved[far])
+
+
+def test_warm_expressions_and_asset_are_complete(session, tmp_path):
+    res = session.solve()
+    shapes = list(session.expressions())
+    assert [s.name for s in shapes] == session.inputs.expression_names
+    assert all(np.isfinite(s.offsets).all() for s in shapes)
+    out = tmp_path / "Warm.usdc"
+    report = session.write(str(out))
+    assert report["written"]["blend_shapes"] == len(shapes)
+    diag = np.linalg.norm(np.ptp(res.sculpt, axis=0))
+    assert np.abs(mesh_points(str(out)) - res.neutral).max() < 1e-5 * diag
+
+
+def test_session_rereads_the_sculpt_from_disk_and_refuses_a_broken_one(tmp_path):
+    sculpt = tmp_path / "sculpt.usdc"
+    shutil.copy(SCULPT, sculpt)
+    s = Session(str(sculpt), TRAINING)
+    first = s.solve()
+    edited, _ = nose_edit(first.sculpt)
+    set_points(str(sculpt), edited)
+    second = s.solve()
+    assert np.abs(second.sculpt - edited.astype(np.float32)).max() == 0
+    sculpt.write_bytes(b"PXR-USDC garbage, saved half-way")
+    with pytest.raises(BlendsynthError, match="sculpt.usdc"):
+        s.solve()
+    with pytest.raises(BlendsynthError, match="points"):
+        s.solve(np.zeros((10, 3)))
+    assert s.result is second  # a failed solve leaves the last result
+
+
+def test_session_needs_a_solve_before_expressions():
+    s = Session(SCULPT, TRAINING[:2], SynthOptions(set_size=2))
+    with pytest.raises(BlendsynthError, match="solve"):
+        next(s.expressions())
