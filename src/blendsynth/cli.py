@@ -54,6 +54,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--preview", metavar="DIR", help="also write preview sheets of the result into DIR (see `blendsynth preview`)")
     _quiet_verbose(s)
 
+    w = sub.add_parser("watch", help="synthesize, then re-synthesize each time the sculpt (or a layer it uses) is saved")
+    w.add_argument("--target", required=True, metavar="SCULPT.usd[:/Prim]", help="the sculpt you are editing (file, optionally :/prim/path)")
+    w.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, as for synth")
+    w.add_argument("--output", required=True, metavar="NEW.usdc", help="the result, replaced atomically after every save (a viewer reloading it never sees half a file)")
+    w.add_argument("--name", help="root prim name of the result (default: the output file's name)")
+    add_option_flags(w)
+    w.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
+    w.add_argument("--overlay", metavar="LAYER.usda", help="also rewrite the results as overs on the sculpt's meshes after every save")
+    w.add_argument("--debounce", type=_ranged_int(10, 60000), default=250, metavar="MS",
+                   help="wait until the sculpt's files have been quiet this long before re-solving (default 250 ms)")
+    w.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
     c = sub.add_parser("convert", help="synthesize every recipe (BlendsynthRecipeAPI prim) on a stage")
     c.add_argument("stage", metavar="RECIPE.usda", help="a stage with one or more recipes")
     c.add_argument("--output", metavar="NEW.usdc", help="the result, overriding blendsynth:recipe:output (one recipe only)")
@@ -241,6 +253,20 @@ def _cmd_synth(args) -> int:
     return 0
 
 
+def _cmd_watch(args) -> int:
+    from .watch import watch_and_resolve
+
+    options, job = options_from_args(args)
+
+    def say(line: str) -> None:
+        if not args.quiet or line.startswith("error"):
+            sys.stderr.write(f"{PROG}: {line}\n")
+            sys.stderr.flush()
+
+    return watch_and_resolve(args.target, args.training, args.output, options, job, say=say, name=args.name, time=args.time,
+                             overlay=args.overlay, debounce_ms=args.debounce)
+
+
 def _cmd_convert(args) -> int:
     from .pipeline import convert_recipes
 
@@ -365,7 +391,7 @@ def _cmd_preview(args) -> int:
     return 0
 
 
-COMMANDS = {"batch": _cmd_batch, "synth": _cmd_synth, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
+COMMANDS = {"batch": _cmd_batch, "synth": _cmd_synth, "watch": _cmd_watch, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
 
 
 def main(argv: list[str] | None = None) -> int:
