@@ -26,6 +26,7 @@ from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_b
 from .geometry.interpolate import HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import simplex_lstsq
+from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
 from .options import SynthOptions
 
@@ -239,6 +240,10 @@ class Composer:
 
         characters, options, space, topo = self.characters, self.options, self.space, self.topology
         target = check_points(target, topo.n_points, "target")
+        mirror = None
+        if options.symmetry != "none":
+            mirror = self._mirror_of(target)
+            target = mirror.symmetrize(target)  # the composition of the sculpt's symmetric part
         k = characters.n_characters
         report = SolverReport(n_vertices=topo.n_points, n_components=topo.n_components, notes=list(self.notes))
         if options.align:
@@ -316,6 +321,9 @@ class Composer:
         report.n_confident_samples = int(keep.sum())
         _borrow_for_isolated_vertices(topo, target, weights, labels, report)
         residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
+        if mirror is not None:
+            labels, weights = symmetric_composition(mirror, topo, labels, weights, residual)
+            residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
         lap("interpolate")
         progress("compose", 1.0)
         if self._fixed is not None:
@@ -340,7 +348,18 @@ class Composer:
             rotations=rots,
             translations=trans,
             report=report,
+            mirror=mirror,
         )
+
+    def _mirror_of(self, target: np.ndarray) -> Mirror:
+        """The sculpt's mirror map (kept while later sculpts still fit it)."""
+        known = getattr(self, "_mirror", None)
+        if known is not None:
+            diag = float(np.linalg.norm(np.ptp(target, axis=0))) or 1.0
+            if np.abs(known.reflect(target) - target).max() <= MIRROR_TOLERANCE * diag:
+                return known
+        self._mirror = mirror_map(target, self.topology, self.options.symmetry)
+        return self._mirror
 
 
 def compose(

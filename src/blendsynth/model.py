@@ -168,6 +168,8 @@ class Composition:
         the descriptor: a length for ``edges``)
     rotations, translations : (K, 3, 3), (K, 3) the rigid alignment applied to
         each character (identity when alignment is off)
+    mirror : the sculpt's ``geometry.symmetry.Mirror`` when the composition was
+        made symmetric (``symmetry`` option), else None
     """
 
     characters: tuple[str, ...]
@@ -179,6 +181,7 @@ class Composition:
     rotations: np.ndarray
     translations: np.ndarray
     report: SolverReport
+    mirror: object | None = None
 
     def dominant(self) -> np.ndarray:
         """(n,) index of the character with the largest weight at each vertex."""

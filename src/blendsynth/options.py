@@ -26,6 +26,7 @@ from typing import Any
 from .errors import InputError
 from .geometry.descriptors import DESCRIPTORS
 
+SYMMETRY_AXES = ("none", "x", "y", "z")
 BP_SCHEDULES = ("sequential", "synchronous")
 TRANSFER_MODES = ("screened", "direct", "edges")
 RECIPE_PREFIX = "blendsynth:recipe:"
@@ -98,7 +99,7 @@ class SynthOptions:
     alpha: float = option(
         0.002, flag="--alpha", recipe="alpha", metavar="A", check=_at_least(0),
         help="smoothness: cost of neighbouring samples using different characters (dimensionless: "
-        "costs are relative to the sculpt's own detail, so scaling every input changes nothing)",
+        "costs are relative to the training characters' own detail, so scaling every input changes nothing)",
     )
     samples: int = option(
         2000, flag="--samples", recipe="samples", metavar="S", check=_at_least(1, integer=True),
@@ -133,6 +134,12 @@ class SynthOptions:
         2.0, flag="--confidence", recipe="confidence", metavar="TAU", check=_confidence,
         help="samples fitting worse than TAU x the median take their weights from better-fitting "
         "neighbours (seams between characters); 0 = off, as the paper",
+    )
+    symmetry: str = option(
+        "none", flag="--symmetry", recipe="symmetry", metavar="AXIS", choices=SYMMETRY_AXES,
+        help="make the result mirror-symmetric across the plane normal to AXIS through the sculpt's centre: "
+        "weights and labels equal on mirrored vertices, a symmetric neutral (the training characters' own "
+        "asymmetries averaged out); expressions keep their sides; the sculpt's mesh must be symmetric",
     )
     bp_iterations: int = option(60, flag=None, check=_at_least(0, integer=True), help="belief propagation: most iterations")
     bp_damping: float = option(

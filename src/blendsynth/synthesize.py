@@ -91,11 +91,15 @@ class Synthesizer:
         another scale or with other proportions has the same mu to the extent
         its spacing follows the characters'), factorized once per session.
         """
-        key = ("neutral", keep)
+        mirror = self.composition.mirror
+        key = ("neutral", keep, None if mirror is None else mirror.pairs.tobytes())
         if key not in self._integrators:
             mean = self.characters.neutrals.mean(axis=0)
             ref = float(np.linalg.norm(mean.max(axis=0) - mean.min(axis=0))) or 1.0
-            self._integrators[key] = Integrator(self.topology, sculpt_screen(self.topology, mean, keep * ref))
+            mu = sculpt_screen(self.topology, mean, keep * ref)
+            if mirror is not None:  # a symmetric system for a symmetric neutral
+                mu = 0.5 * (mu + mu[mirror.pairs])
+            self._integrators[key] = Integrator(self.topology, mu)
         return self._integrators[key]
 
     def _divergence(self, weights: np.ndarray, fields: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -112,14 +116,25 @@ class Synthesizer:
         return np.stack([np.bincount(j, e[:, c], m) - np.bincount(i, e[:, c], m) for c in range(3)], axis=1)
 
     def neutral(self) -> np.ndarray:
-        """(n, 3) the synthesized neutral."""
-        fields = np.ascontiguousarray(self._aligned.transpose(1, 0, 2))
+        """(n, 3) the synthesized neutral.
+
+        With a symmetric composition (``symmetry``), each training character's
+        edges are replaced by the mean of its edges and its mirror image's
+        (its own asymmetries averaged out) and the sculpt by its symmetric
+        part: the integration then gives a symmetric neutral.
+        """
+        aligned, guide = self._aligned, self.target
+        mirror = self.composition.mirror
+        if mirror is not None:
+            aligned = np.stack([mirror.symmetrize(c) for c in aligned])
+            guide = mirror.symmetrize(guide)
+        fields = np.ascontiguousarray(aligned.transpose(1, 0, 2))
         rhs = self._divergence(self.composition.weights, fields, self._edges)
         keep = self.options.keep_sculpt_above
         if np.isfinite(keep):
-            return self._neutral_integrator(keep).solve_divergence(rhs, guide=self.target)
+            return self._neutral_integrator(keep).solve_divergence(rhs, guide=guide)
         integ = self._integrator(0.0)
-        return integ.solve_divergence(rhs, means=integ.component_means(self.target))
+        return integ.solve_divergence(rhs, means=integ.component_means(guide))
 
     def _offsets(self, name: str, offsets: dict) -> tuple[np.ndarray, list[str]]:
         """Synthesized (n, 3) offsets of one shape given {character: offsets}."""

@@ -1,0 +1,118 @@
+"""--symmetry: the mirror map, symmetric weights and labels, a symmetric neutral from asymmetric characters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdGeom
+
+from blendsynth import CharacterSet, Expression, SynthOptions, Synthesizer, compose
+from blendsynth.errors import InputError
+from blendsynth.geometry.symmetry import mirror_map
+from usd_helpers import run_cli, write_character
+
+
+def lopsided(chars, amount=0.05):
+    """Each character with a bump of its own size on one cheek (their own asymmetries)."""
+    out = []
+    for k, c in enumerate(chars.neutrals):
+        x, y = c[:, 0] - c[:, 0].mean(), c[:, 1] - c[:, 1].mean()
+        bump = np.exp(-((x - 0.3) ** 2 + y**2) / 0.05) * amount * (k + 1)
+        out.append(c + bump[:, None] * np.array([0.0, 0.0, 1.0]))
+    return CharacterSet.build(chars.names, out, chars.topology)
+
+
+@pytest.fixture(scope="module")
+def case(family):
+    _, chars, _ = family
+    m = mirror_map(chars.neutrals[0], chars.topology, "x", what="character 0")
+    centred = chars.neutrals - chars.neutrals.mean(axis=1, keepdims=True)
+    sculpt = m.symmetrize(np.einsum("k,knc->nc", [0.3, 0.3, 0.2, 0.1, 0.1], centred)) + np.array([4.0, 1.0, -2.0])
+    return lopsided(chars), sculpt
+
+
+def test_mirror_map_pairs_coincident_lips_by_their_neighbours(family):
+    _, chars, _ = family
+    topo = chars.topology
+    m = mirror_map(chars.neutrals[0], topo, "x")
+    assert np.array_equal(m.pairs[m.pairs], np.arange(topo.n_points))
+    e = topo.edges
+    known = {tuple(sorted(x)) for x in e.tolist()}
+    assert all(tuple(sorted((m.pairs[i], m.pairs[j]))) in known for i, j in e.tolist())
+    assert np.abs(m.reflect(chars.neutrals[0]) - chars.neutrals[0]).max() < 1e-12
+
+
+def test_an_asymmetric_mesh_is_refused_with_the_vertex(family):
+    _, chars, _ = family
+    p = chars.neutrals[0].copy()
+    diag = np.linalg.norm(np.ptp(p, axis=0))
+    twin = int(mirror_map(p, chars.topology, "x").pairs[100])
+    p[100] += 0.05 * diag
+    with pytest.raises(InputError, match="not symmetric across x within 1%") as err:
+        mirror_map(p, chars.topology, "x")
+    assert f"vertex 100 " in str(err.value) or f"vertex {twin} " in str(err.value)
+    with pytest.raises(InputError, match="symmetric"):
+        mirror_map(chars.neutrals[0], chars.topology, "y")
+
+
+def test_symmetric_weights_labels_and_neutral_from_asymmetric_characters(case):
+    chars, sculpt = case
+    topo = chars.topology
+    m = mirror_map(sculpt, topo, "x")
+    diag = np.linalg.norm(np.ptp(sculpt, axis=0))
+    own = max(np.abs(m.reflect(c) - c).max() for c in chars.neutrals) / diag
+    assert own > 1e-3  # the training characters are not symmetric
+    plain = compose(chars, sculpt, SynthOptions())
+    n_plain = Synthesizer(chars, plain, sculpt, SynthOptions()).neutral()
+    assert np.abs(m.reflect(n_plain) - n_plain).max() > 1e-3 * diag  # without the option, their asymmetry shows
+    for keep in (0.5, np.inf):
+        opts = SynthOptions(symmetry="x", keep_sculpt_above=keep)
+        comp = compose(chars, sculpt, opts)
+        assert np.array_equal(comp.weights, comp.weights[m.pairs])
+        assert np.array_equal(comp.labels, comp.labels[m.pairs])
+        assert np.allclose(comp.weights.sum(axis=1), 1) and (comp.weights >= 0).all()
+        neutral = Synthesizer(chars, comp, sculpt, opts).neutral()
+        assert np.abs(m.reflect(neutral) - neutral).max() <= 1e-5 * diag
+        assert np.abs(neutral - sculpt).max() < 0.05 * diag  # and it still looks like the sculpt
+
+
+def test_expressions_keep_their_sides(case):
+    chars, sculpt = case
+    opts = SynthOptions(symmetry="x")
+    comp = compose(chars, sculpt, opts)
+    left = {}
+    for k, c in enumerate(chars.neutrals):
+        x = c[:, 0] - c[:, 0].mean()
+        off = np.zeros_like(c)
+        off[:, 2] = np.clip(x - 0.1, 0, None) * (0.5 + 0.1 * k)  # a puff of the +x cheek only
+        left[chars.names[k]] = off
+    shape = Synthesizer(chars, comp, sculpt, opts).expression(Expression("puffLeft", left))
+    x = sculpt[:, 0] - sculpt[:, 0].mean()
+    assert np.abs(shape.offsets[x < -0.05]).max() == 0.0
+    assert np.abs(shape.offsets[x > 0.3]).max() > 0.05
+
+
+def test_symmetry_on_the_command_line_and_refused_on_an_asymmetric_sculpt(tmp_path, face, family):
+    _, chars, exprs = family
+    paths = [write_character(str(tmp_path / f"{n}.usdc"), n, face, chars.neutrals[k], exprs) for k, n in enumerate(chars.names)]
+    m = mirror_map(chars.neutrals[0], chars.topology, "x")
+    sculpt = m.symmetrize(chars.neutrals[:3].mean(axis=0))
+    target = write_character(str(tmp_path / "sculpt.usdc"), "Sculpt", face, sculpt, [])
+    out = tmp_path / "Sym.usdc"
+    r = run_cli("synth", "--target", target, "--training", *paths, "--output", str(out), "--symmetry", "x", "--quiet")
+    assert r.returncode == 0, r.stderr
+    stage = Usd.Stage.Open(str(out))
+    pts = np.concatenate([np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get(), dtype=np.float64)
+                          for p in stage.Traverse() if p.IsA(UsdGeom.Mesh) and "Expressions" not in str(p.GetPath())])
+    diag = np.linalg.norm(np.ptp(pts, axis=0))
+    from scipy.spatial import cKDTree
+
+    reflected = pts.copy()
+    reflected[:, 0] = 2 * pts[:, 0].mean() - pts[:, 0]
+    assert cKDTree(pts).query(reflected)[0].max() <= 2e-5 * diag  # every point's mirror is a point (float32 on disk)
+    bad = sculpt.copy()
+    bad[10] += 0.1 * diag
+    target = write_character(str(tmp_path / "lopsided.usdc"), "Sculpt", face, bad, [])
+    r = run_cli("synth", "--target", target, "--training", *paths, "--output", str(tmp_path / "No.usdc"), "--symmetry", "x")
+    assert r.returncode == 1 and "not symmetric across x" in r.stderr and r.stderr.count("error") == 1
+    assert not (tmp_path / "No.usdc").exists()
