@@ -151,6 +151,41 @@ def _imposed_labels(vertex_labels, region, unary, edges, space, alpha) -> BPResu
     return BPResult(labels=labels, energy=e, energies=[e], converged=True, stop_reason="imposed")
 
 
+#: Cost added to every other label of a sample wholly inside a lock mask (in units of
+#: the characters' mean detail energy: far above any unary or smoothness cost).
+LOCK_COST = 1e6
+
+
+@dataclass(frozen=True)
+class Lock:
+    """A previous result to keep inside a mask.
+
+    mask : (n,) bool, the vertices kept
+    weights : (n, K) the previous result's weights (as read back from its stage)
+    labels : (n,) its labels (rows of the label table)
+    where : names the previous result in messages
+    characters : its characters, in column order
+    subsets : its label table
+    """
+
+    mask: np.ndarray
+    weights: np.ndarray
+    labels: np.ndarray
+    where: str
+    characters: tuple[str, ...]
+    subsets: np.ndarray
+
+    def check(self, n_points: int, characters, subsets: np.ndarray) -> None:
+        if tuple(self.characters) != tuple(characters):
+            raise InputError(f"{self.where}: the locked result was made from characters {', '.join(self.characters)}; "
+                             f"this job's are {', '.join(characters)}; lock a result of the same training set")
+        if self.subsets.shape != subsets.shape or not np.array_equal(self.subsets, subsets):
+            raise InputError(f"{self.where}: the locked result used candidate sets of {self.subsets.shape[1]} characters; "
+                             f"this job uses {subsets.shape[1]} (--set-size must match)")
+        if self.mask.shape != (n_points,) or self.weights.shape[0] != n_points:
+            raise InputError(f"{self.where}: the locked result has {self.weights.shape[0]} points; this job has {n_points}")
+
+
 @dataclass
 class _Warm:
     """What one solve leaves for the next (same training set, same sampling)."""
@@ -221,6 +256,7 @@ class Composer:
 
     def compose(
         self, target, progress: Progress = _silent, vertex_labels: np.ndarray | None = None, warm: bool = False,
+        locked: "Lock | None" = None,
     ) -> Composition:
         """Compose the target (n, 3) from the training characters.
 
@@ -228,6 +264,10 @@ class Composer:
             for every vertex, imposed instead of solving the MRF: each sample takes
             the most common label of its vertices; only the weights are fitted.
         warm : start from the previous call's state (see the class docstring)
+        locked : a ``Lock``: inside its mask the previous result's weights and
+            labels are kept bit for bit; samples wholly inside it keep their label
+            in the labelling, and its vertices seed the interpolation, so the
+            re-solved rest meets them without a seam of its own
         """
         timings: dict[str, float] = {}
         clock = time.perf_counter()
@@ -284,17 +324,30 @@ class Composer:
         lap("unary")
         progress("compose", 0.4)
 
+        bp_unary = unary
+        if locked is not None:
+            locked.check(topo.n_points, characters.names, space.subsets)
+            inside = np.bincount(sampling.region, weights=locked.mask.astype(np.float64), minlength=sampling.n_samples)
+            whole = np.flatnonzero(inside == np.bincount(sampling.region, minlength=sampling.n_samples))
+            if whole.size:
+                counts = np.zeros((sampling.n_samples, space.n_labels))
+                lm = locked.mask
+                np.add.at(counts, (sampling.region[lm], locked.labels[lm]), 1.0)
+                keep_label = counts[whole].argmax(axis=1)
+                bp_unary = unary.copy()
+                bp_unary[whole] += LOCK_COST
+                bp_unary[whole, keep_label] -= LOCK_COST
         if vertex_labels is None:
             on_iteration = lambda it, most, e: progress("compose", 0.4 + 0.45 * it / max(1, most))  # noqa: E731
             if options.bp_schedule == "synchronous":
-                bp = min_sum_bp(unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
+                bp = min_sum_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
                                 damping=options.bp_damping, on_iteration=on_iteration)
             else:
-                bp = sequential_bp(unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
+                bp = sequential_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
                                    graph=fixed["graph"], on_iteration=on_iteration,
                                    warm=None if prev is None else prev.bp)
         else:
-            bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, unary, sampling.edges, space, options.alpha)
+            bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, bp_unary, sampling.edges, space, options.alpha)
         lap("belief_propagation")
         progress("compose", 0.85)
         if bp.stop_reason == "max_iterations":
@@ -312,17 +365,29 @@ class Composer:
             unary[np.arange(len(idx)), bp.labels], topo.component[sampling.seeds], options.confidence,
             constrained=fixed["constrained"],
         )
-        seeds = sampling.seeds[keep]
+        seeds, seed_weights = sampling.seeds[keep], sample_weights[keep]
+        if locked is not None:  # the kept region's vertices are seeds too, with their previous weights
+            free_seed = ~locked.mask[seeds]
+            held = np.flatnonzero(locked.mask)
+            seeds = np.concatenate([seeds[free_seed], held])
+            seed_weights = np.concatenate([seed_weights[free_seed], locked.weights[held]])
+            order = np.argsort(seeds, kind="stable")
+            seeds, seed_weights = seeds[order], seed_weights[order]
         interpolator = prev.interpolator if prev is not None and prev.interpolator is not None else None
         if interpolator is None or not interpolator.same_seeds(seeds):
             interpolator = HarmonicInterpolator(topo, seeds)
-        weights = interpolator.weights(sample_weights[keep])
+        weights = interpolator.weights(seed_weights)
         labels = bp.labels[sampling.region]
         report.n_confident_samples = int(keep.sum())
         _borrow_for_isolated_vertices(topo, target, weights, labels, report)
         residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
         if mirror is not None:
             labels, weights = symmetric_composition(mirror, topo, labels, weights, residual)
+        if locked is not None:  # bit for bit (the projection onto the simplex only touched rounding)
+            weights[locked.mask] = locked.weights[locked.mask]
+            labels[locked.mask] = locked.labels[locked.mask]
+            report.n_locked_vertices = int(locked.mask.sum())
+        if mirror is not None or locked is not None:
             residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
         lap("interpolate")
         progress("compose", 1.0)
@@ -369,6 +434,7 @@ def compose(
     progress: Progress = _silent,
     vertex_labels: np.ndarray | None = None,
     allowed: np.ndarray | None = None,
+    locked: Lock | None = None,
 ) -> Composition:
     """Compose the target from the training characters (a cold ``Composer`` used once).
 
@@ -379,9 +445,10 @@ def compose(
         the most common label of its vertices; only the weights are fitted.
     allowed : (n, K) optional, in [0, 1]: how much each character may be used
         at each vertex (a region mask); 0 forbids it there.
+    locked : optional ``Lock`` (see ``Composer.compose``)
     """
     composer = Composer(characters, options, allowed)
-    comp = composer.compose(target, progress, vertex_labels)
+    comp = composer.compose(target, progress, vertex_labels, locked=locked)
     # the training set's half (descriptors, resampling, Gram matrices, BP schedule), done once here
     comp.report.timings = {"layout": composer.layout_seconds, **comp.report.timings}
     return comp

@@ -126,6 +126,7 @@ class SolverReport:
     n_samples: int = 0
     n_confident_samples: int = 0
     n_unary_solved: int = 0  # samples whose candidate sets were fitted (all, unless warm-started)
+    n_locked_vertices: int = 0  # vertices whose weights and labels a --lock kept
     n_labels: int = 0
     bp_iterations: int = 0
     bp_converged: bool = False
@@ -144,6 +145,7 @@ class SolverReport:
             "n_samples": self.n_samples,
             "n_confident_samples": self.n_confident_samples,
             "n_unary_solved": self.n_unary_solved,
+            "n_locked_vertices": self.n_locked_vertices,
             "n_labels": self.n_labels,
             "bp_iterations": self.bp_iterations,
             "bp_converged": self.bp_converged,

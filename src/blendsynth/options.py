@@ -188,9 +188,19 @@ class JobOptions:
         None, flag="--region-character", recipe="regionCharacter", usd_type="string", metavar="NAME", shown_default="none",
         help="with a greyscale --region-mask: the character its white regions must come from",
     )
+    lock: str | None = option(
+        None, flag="--lock", recipe="lock", usd_type="asset", metavar="PREVIOUS.usd", shown_default="none",
+        help="a previous result whose weights and labels are kept inside --lock-mask (re-solve only the rest)",
+    )
+    lock_mask: str | None = option(
+        None, flag="--lock-mask", recipe="lockMask", usd_type="asset", metavar="IMAGE", shown_default="none",
+        help="with --lock: the region to keep, painted white in UV space (greyscale, as the region masks)",
+    )
 
     def __post_init__(self):
         check_values(self)
+        if (self.lock is None) != (self.lock_mask is None):
+            raise InputError("--lock and --lock-mask go together: the previous result, and the region of it to keep")
 
 
 OPTION_CLASSES = (SynthOptions, JobOptions)

@@ -140,7 +140,7 @@ def check_memory(inputs: Inputs, limit: float | None) -> None:
 
 def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
     """Every file and folder the job will write, checked before any work (see ``outputs``)."""
-    out = OutputSet(protected=input_layer_paths(inputs))
+    out = OutputSet(protected=input_layer_paths(inputs) | {os.path.realpath(p) for p in (req.job.lock, req.job.lock_mask) if p})
     for path, flag in ((req.output, "--output"), (req.overlay, "--overlay"), (req.save_recipe, "--save-recipe")):
         if path:
             out.add_file(path, flag)
@@ -202,13 +202,57 @@ def region_allowances(inputs: Inputs, job: JobOptions):
     return allowances_from_mask(job.region_mask, list(inputs.characters.names), _vertex_uv(inputs), job.region_character)
 
 
+def read_lock(inputs: Inputs, job: JobOptions):
+    """The ``compose.Lock`` of ``--lock PREVIOUS --lock-mask IMAGE``, or None.
+
+    The previous result's weights and labels are read back from its stage, mesh
+    by mesh in this job's mesh order; the mask is sampled at this job's UVs.
+    """
+    if not job.lock:
+        return None
+    import numpy as np
+    from pxr import UsdGeom
+
+    from .compose import Lock
+    from .errors import StageError
+    from .images.maps import locked_from_mask
+    from .stage import tokens
+    from .stage.pictures import ResultView
+
+    view = ResultView(job.lock)
+    by_rel = {m[0].rel_path: m for m in view.meshes}
+    single = len(view.meshes) == 1 and len(inputs.mesh_paths) == 1
+    weights, labels, chars, subsets = [], [], None, None
+    for i, rel in enumerate(inputs.mesh_paths):
+        hit = view.meshes[0] if single else by_rel.get(rel)
+        if hit is None:
+            raise StageError(f"{job.lock}: the locked result has no Mesh {rel!r}; lock a result of this sculpt's layout")
+        ms, prim, mesh_chars, w, _ = hit
+        n = inputs.mesh_slice(i).stop - inputs.mesh_slice(i).start
+        if ms.topology.n_points != n:
+            raise StageError(f"{view.src.where(ms.prim_path)}: the locked result's mesh has {ms.topology.n_points} points; "
+                             f"this job's {rel!r} has {n}")
+        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(tokens.LABEL_PRIMVAR)
+        lab = np.asarray(pv.Get(), dtype=np.int64) if pv else np.zeros(0, dtype=np.int64)
+        if lab.shape != (n,):
+            raise StageError(f"{view.src.where(ms.prim_path)}: {tokens.LABEL_PRIMVAR} has {lab.size} values, expected {n}")
+        size = int(prim.GetAttribute(tokens.SET_SIZE_ATTR).Get() or 1)
+        table = np.asarray(prim.GetAttribute(tokens.LABEL_SETS_ATTR).Get(), dtype=np.int64).reshape(-1, size)
+        chars, subsets = tuple(mesh_chars), table
+        weights.append(w)
+        labels.append(lab)
+    mask = locked_from_mask(job.lock_mask, _vertex_uv(inputs))
+    return Lock(mask, np.concatenate(weights), np.concatenate(labels), job.lock, chars, subsets)
+
+
 def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progress, solved: Solved | None = None):
     """The paper's two halves; returns the report, the asset writer holding every shape, and the composition."""
     timings: dict[str, float] = {}
     clock = time.perf_counter()
     if solved is None:
         progress("compose", 0.0)
-        comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=region_allowances(inputs, req.job))
+        comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=region_allowances(inputs, req.job),
+                       locked=read_lock(inputs, req.job))
         timings["compose"] = time.perf_counter() - clock
         clock = time.perf_counter()
         progress("synthesize", 0.0)

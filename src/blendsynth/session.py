@@ -33,7 +33,7 @@ from .compose import Composer
 from .errors import InputError, StageError
 from .model import Composition, SynthesizedExpression
 from .options import JobOptions, SynthOptions
-from .pipeline import Solved, SynthRequest, region_allowances, synth_inputs
+from .pipeline import Solved, SynthRequest, read_lock, region_allowances, synth_inputs
 from .stage.load import attach_target, prepare_training
 from .stage.read import CharacterSource, StageRef, quiet_native_stderr, usd_error_text
 from .synthesize import Synthesizer
@@ -97,6 +97,7 @@ class Session:
         self.inputs = attach_target(self.training, self._target, expressions=job.expressions)
         self.characters = self.inputs.characters
         self._composer = Composer(self.characters, options, region_allowances(self.inputs, job))
+        self._lock = read_lock(self.inputs, job)  # read once: the previous result and its mask do not change
         self._cache: dict = {}
         self.result: SolveResult | None = None
 
@@ -146,7 +147,7 @@ class Session:
         if not np.isfinite(points).all():
             raise InputError("the sculpt has non-finite points (NaN or inf)")
         t = time.perf_counter()
-        comp = self._composer.compose(points, warm=warm and self.result is not None)
+        comp = self._composer.compose(points, warm=warm and self.result is not None, locked=self._lock)
         t_compose = time.perf_counter() - t
         t = time.perf_counter()
         neutral = Synthesizer(self.characters, comp, points, self.options, cache=self._cache).neutral()

@@ -142,3 +142,17 @@ def allowances_from_mask(path: str, characters: list[str], vertex_uv: np.ndarray
         bad = int(np.argmax(allowed.max(axis=1) <= 0))
         raise InputError(f"{path}: the mask forbids every character at vertex {bad}; allow at least one everywhere")
     return allowed
+
+
+def locked_from_mask(path: str, vertex_uv: np.ndarray) -> np.ndarray:
+    """(n,) bool: the vertices a --lock-mask keeps (greyscale, painted in UV space like
+    the region masks; locked where the mask is at least half white). Vertices
+    without UVs are never locked."""
+    px, _ = oiio.read_image(path)
+    h, w, _ = px.shape
+    if h != w or h < MIN_MASK_SIZE:
+        raise InputError(f"{path}: a lock mask must be square and at least {MIN_MASK_SIZE} pixels (UV space is the unit square); it is {w}x{h}")
+    grey = px[..., :3].mean(axis=2, keepdims=True) if px.shape[2] >= 3 else px[..., :1]
+    has_uv = np.isfinite(vertex_uv).all(axis=1)
+    g = sample_bilinear(grey, np.nan_to_num(vertex_uv))[:, 0]
+    return (g >= 0.5) & has_uv

@@ -1,0 +1,125 @@
+"""--lock PREVIOUS --lock-mask IMAGE: the previous result kept bit for bit inside the mask, the rest re-solved without a seam."""
+
+from __future__ import annotations
+
+import glob
+import os
+import shutil
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdGeom
+
+from blendsynth.images.oiio import write_image
+from test_session import SCULPT, TRAINING, nose_edit, set_points
+from usd_helpers import run_cli
+
+
+def result_arrays(path):
+    stage = Usd.Stage.Open(path)
+    mesh = next(p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh) and p.HasAttribute("blendsynth:characters"))
+    pvs = UsdGeom.PrimvarsAPI(mesh)
+    k = len(mesh.GetAttribute("blendsynth:characters").Get())
+    w = np.asarray(pvs.GetPrimvar("blendsynth:weights").Get(), dtype=np.float32).reshape(-1, k)
+    lab = np.asarray(pvs.GetPrimvar("blendsynth:label").Get())
+    m = UsdGeom.Mesh(mesh)
+    pts = np.asarray(m.GetPointsAttr().Get(), dtype=np.float64)
+    faces = (np.asarray(m.GetFaceVertexCountsAttr().Get()), np.asarray(m.GetFaceVertexIndicesAttr().Get()))
+    return w, lab, pts, (vertex_uv(mesh), faces)
+
+
+def vertex_uv(mesh_prim):
+    pv = UsdGeom.PrimvarsAPI(mesh_prim).GetPrimvar("st")
+    uv = np.asarray(pv.Get(), dtype=np.float64)
+    idx = pv.GetIndices()
+    if pv.GetInterpolation() == "faceVarying":
+        fvi = np.asarray(UsdGeom.Mesh(mesh_prim).GetFaceVertexIndicesAttr().Get())
+        per_corner = uv[np.asarray(idx)] if idx else uv
+        out = np.zeros((len(UsdGeom.Mesh(mesh_prim).GetPointsAttr().Get()), 2))
+        out[fvi] = per_corner
+        return out
+    return uv[np.asarray(idx)] if idx else uv
+
+
+def disc_mask(path, centre, radius, size=256):
+    """White inside a disc of UV space (v up, rows top to bottom, as the masks are read)."""
+    y, x = np.mgrid[0:size, 0:size]
+    u, v = (x + 0.5) / size, 1.0 - (y + 0.5) / size
+    inside = np.hypot(u - centre[0], v - centre[1]) < radius
+    write_image(path, np.repeat(inside[..., None].astype(np.float32), 3, axis=2))
+    return path
+
+
+@pytest.fixture(scope="module")
+def previous(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("lock")
+    out = str(folder / "Previous.usdc")
+    r = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", out, "--quiet")
+    assert r.returncode == 0, r.stderr
+    sculpt = str(folder / "edited.usdc")
+    shutil.copy(SCULPT, sculpt)
+    w, lab, pts, mesh = result_arrays(out)
+    edited, _ = nose_edit(pts, 0.03)
+    edited[:, 1] += 0.02 * np.linalg.norm(np.ptp(pts, axis=0)) * np.sin(pts[:, 0])  # and a change all over
+    set_points(sculpt, edited)
+    return folder, out, sculpt
+
+
+def test_locking_everything_reproduces_the_previous_composition(previous, tmp_path):
+    folder, prev, sculpt = previous
+    mask = disc_mask(str(tmp_path / "all.png"), (0.5, 0.5), 2.0)
+    out = str(tmp_path / "Locked.usdc")
+    r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", out, "--lock", prev, "--lock-mask", mask, "--quiet")
+    assert r.returncode == 0, r.stderr
+    w0, l0, _, _ = result_arrays(prev)
+    w1, l1, _, _ = result_arrays(out)
+    assert np.array_equal(w0, w1) and np.array_equal(l0, l1)  # bit for bit
+    v = run_cli("validate", out)
+    assert v.returncode == 0, v.stdout + v.stderr
+
+
+def test_locking_the_nose_keeps_it_and_resolves_the_rest_without_a_seam(previous, tmp_path):
+    folder, prev, sculpt = previous
+    w0, l0, pts, (uv, faces) = result_arrays(prev)
+    front = pts[:, 2] > np.quantile(pts[:, 2], 0.99)
+    mask = disc_mask(str(tmp_path / "nose.png"), uv[front].mean(axis=0), 0.08)
+    out = str(tmp_path / "Nose.usdc")
+    r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", out, "--lock", prev, "--lock-mask", mask, "--quiet")
+    assert r.returncode == 0, r.stderr
+    free = str(tmp_path / "Free.usdc")
+    assert run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", free, "--quiet").returncode == 0
+    w1, l1, _, _ = result_arrays(out)
+    wf, _, _, _ = result_arrays(free)
+    from blendsynth.images.maps import locked_from_mask
+
+    nose = locked_from_mask(mask, uv)
+    assert 0.01 < nose.mean() < 0.2
+    assert np.array_equal(w1[nose], w0[nose]) and np.array_equal(l1[nose], l0[nose])
+    assert np.abs(wf[nose] - w0[nose]).max() > 0.05  # unlocked, the edit would have changed the nose
+    far = ~nose
+    assert np.abs(w1[far] - w0[far]).max() > 0.05  # the rest was re-solved
+    # no seam: the largest weight jump across an edge at the mask's border is no larger than inside the free region
+    from blendsynth.geometry.topology import Topology
+
+    topo = Topology.from_faces(faces[0], faces[1], len(pts))
+    e = topo.edges
+    jump = np.abs(w1[e[:, 0]] - w1[e[:, 1]]).max(axis=1)
+    border = nose[e[:, 0]] != nose[e[:, 1]]
+    inside_free = far[e[:, 0]] & far[e[:, 1]]
+    assert jump[border].max() <= jump[inside_free].max()
+
+
+def test_lock_needs_its_mask_and_a_result_of_the_same_characters(previous, tmp_path):
+    folder, prev, sculpt = previous
+    mask = disc_mask(str(tmp_path / "all.png"), (0.5, 0.5), 2.0)
+    r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", str(tmp_path / "A.usdc"), "--lock", prev)
+    assert r.returncode in (1, 2) and "--lock-mask" in r.stderr
+    r = run_cli("synth", "--target", sculpt, "--training", *TRAINING[:4], "--output", str(tmp_path / "B.usdc"),
+                "--lock", prev, "--lock-mask", mask, "--quiet")
+    assert r.returncode == 1 and "same training set" in r.stderr and r.stderr.count("\n") == 1
+    r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", str(tmp_path / "C.usdc"),
+                "--lock", SCULPT, "--lock-mask", mask)
+    assert r.returncode == 1 and "not a blendsynth result" in r.stderr
+    r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", prev, "--lock", prev, "--lock-mask", mask)
+    assert r.returncode == 1  # the locked result is an input: never overwritten
+    assert not any(os.path.exists(tmp_path / f) for f in ("A.usdc", "B.usdc", "C.usdc"))
