@@ -326,10 +326,6 @@ class BPGraph:
         bounds = np.flatnonzero(np.diff(key)) + 1
         self.groups = [slice(a, b) for a, b in zip(np.r_[0, bounds], np.r_[bounds, 2 * ne])] if ne else []
         self.group_pass = [int(not forward[g.start]) for g in self.groups]
-        self.inbox = sp.csr_matrix((np.ones(2 * ne, dtype=dtype), (np.arange(2 * ne), dst)), shape=(2 * ne, n_nodes))
-        # adding a group's message changes to its receivers' beliefs: (messages, S) incidence,
-        # a full-width sparse product (measured 4x faster than reduceat or add.at on column subsets)
-        self.inboxes = [self.inbox[g] for g in self.groups]
         self.sends = np.zeros((2, n_nodes), dtype=bool)  # has messages in that pass
         self.sends[0, src[forward]] = True
         self.sends[1, src[~forward]] = True
@@ -408,33 +404,42 @@ def sequential_bp(
     if ne == 0 or alpha == 0.0 or n_nodes == 0:
         return BPResult(best_labels, best_energy, energies, 0, True, "converged", time.perf_counter() - start)
     gr = BPGraph(n_nodes, edges, space, alpha, dtype) if graph is None else graph
-    src, dst, rev, groups, group_pass, inboxes, steps, hamming_rows, sends = (
-        gr.src, gr.dst, gr.rev, gr.groups, gr.group_pass, gr.inboxes, gr.steps, gr.hamming_rows, gr.sends)
+    src, dst, rev, groups, group_pass, steps, hamming_rows, sends = (
+        gr.src, gr.dst, gr.rev, gr.groups, gr.group_pass, gr.steps, gr.hamming_rows, gr.sends)
     chunk = max(64, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels))
-    u = np.ascontiguousarray(unary.T, dtype=dtype)  # (L, S) label-major
+    # node-major storage (rows of L labels): gathers and scatters of whole rows are
+    # contiguous; each chunk is transposed to label-major only for the message's
+    # own gathers over labels (measured at 1,140 labels: 3x faster gathers, and
+    # row scatters instead of column add.at, which cost as much as the messages)
+    u = np.ascontiguousarray(unary, dtype=dtype)  # (S, L)
     # messages lie in [0, 2 alpha n_k]: below a few ulps of that, a change is rounding
     threshold = max(tolerance, 16 * float(np.finfo(dtype).eps)) * 2.0 * alpha * space.set_size
     # a node whose incoming messages (or unary) moved by more than the threshold
     # since it last sent is "dirty"; only dirty senders recompute their messages
     state = None if warm is None else warm.state
-    if state is not None and state["messages"].shape == (n_labels, 2 * ne) and state["unary"].shape == unary.shape:
+    if state is not None and state["messages"].shape == (2 * ne, n_labels) and state["unary"].shape == unary.shape:
         m_all = state["messages"].copy()
         moved = np.abs(unary - state["unary"]).max(axis=1) > threshold
         belief = state["belief"] + (u - state["u"])
         dirty = np.repeat(moved[None, :], 2, axis=0)
     else:
-        m_all = np.zeros((n_labels, 2 * ne), dtype=dtype)
+        m_all = np.zeros((2 * ne, n_labels), dtype=dtype)
         belief = u.copy()
         dirty = np.ones((2, n_nodes), dtype=bool)  # [forward, backward]
+
+    def into(cols, receivers):
+        """(receivers, cols) incidence: which of ``cols``' messages each receiver gets."""
+        local = np.searchsorted(receivers, dst[cols])
+        return sp.csr_matrix((np.ones(len(cols), dtype=dtype), (local, np.arange(len(cols)))), shape=(len(receivers), len(cols)))
 
     def decode():
         """Labels in the forward order given earlier choices and later messages."""
         lab = np.empty(n_nodes, dtype=np.int64)
         for nodes, ein, e_add, lin, l_add, _, _ in steps:
-            cost = u[:, nodes] + np.asarray(m_all[:, lin] @ l_add) if len(lin) else u[:, nodes].copy()
+            cost = u[nodes] + np.asarray(l_add.T @ m_all[lin]) if len(lin) else u[nodes].copy()
             if len(ein):
-                cost += np.asarray(hamming_rows[:, lab[src[ein]]] @ e_add)
-            lab[nodes] = np.argmin(cost, axis=0)
+                cost += np.asarray(e_add.T @ hamming_rows[lab[src[ein]]])
+            lab[nodes] = np.argmin(cost, axis=1)
         return lab
 
     def polish(lab, sweeps=10):
@@ -444,9 +449,10 @@ def sequential_bp(
         for _ in range(sweeps):
             changed = 0
             for nodes, _, _, _, _, allin, a_add in steps:
-                cost = u[:, nodes] + np.asarray(hamming_rows[:, lab[src[allin]]] @ a_add)
-                best = np.argmin(cost, axis=0)
-                keep = cost[lab[nodes], np.arange(len(nodes))] <= cost[best, np.arange(len(nodes))]
+                cost = u[nodes] + np.asarray(a_add.T @ hamming_rows[lab[src[allin]]])
+                best = np.argmin(cost, axis=1)
+                rows = np.arange(len(nodes))
+                keep = cost[rows, lab[nodes]] <= cost[rows, best]
                 best = np.where(keep, lab[nodes], best)
                 changed += int((best != lab[nodes]).sum())
                 lab[nodes] = best
@@ -460,33 +466,28 @@ def sequential_bp(
     while iterations < max_iterations:
         iterations += 1
         change = 0.0
-        for g, p, add in zip(groups, group_pass, inboxes):
+        for g, p in zip(groups, group_pass):
             pick = np.flatnonzero(dirty[p, src[g]])
             if not len(pick):
                 continue
-            whole = 2 * len(pick) > g.stop - g.start  # most of the group: work on the slice itself
-            if whole:
-                pick = np.arange(g.stop - g.start)
             cols = g.start + pick
             dirty[p, src[cols]] = False
             updates += len(cols)
-            delta = np.empty((n_labels, len(cols)), dtype=dtype)
+            delta = np.empty((len(cols), n_labels), dtype=dtype)
             for s in range(0, len(cols), chunk):
-                c = slice(cols[s], cols[min(s + chunk, len(cols)) - 1] + 1) if whole else cols[s : s + chunk]
-                a = np.take(belief, src[c], axis=1) - np.take(m_all, rev[c], axis=1)
+                c = cols[s : s + chunk]
+                a = np.ascontiguousarray((belief[src[c]] - m_all[rev[c]]).T)  # (L, B) for the label gathers
                 m = space.min_convolve(a, alpha)
                 m -= m.min(axis=0)
-                d = delta[:, s : s + m.shape[1]]
-                np.subtract(m, m_all[:, c], out=d)
-                m_all[:, c] = m
-            moved = np.abs(delta).max(axis=0)
+                m = m.T
+                np.subtract(m, m_all[c], out=delta[s : s + len(c)])
+                m_all[c] = m
+            moved = np.abs(delta).max(axis=1)
             change = max(change, float(moved.max()))
             dirty[:, dst[cols[moved > threshold]]] = True
-            if whole:
-                belief += np.asarray(delta @ add)
-            else:  # a few senders (a warm start, late iterations): scatter their columns alone
-                np.add.at(belief, (slice(None), dst[cols]), delta)
-        labels = np.argmin(belief, axis=0)
+            receivers = np.unique(dst[cols])
+            belief[receivers] += np.asarray(into(cols, receivers) @ delta)
+        labels = np.argmin(belief, axis=1)
         e = energy(labels)
         energies.append(e)
         if on_iteration is not None:
