@@ -106,3 +106,26 @@ def test_rigid_fit_recovers_a_rotation_and_translation():
     rr, t = rigid_fit(pts, moved)
     assert np.allclose(rr, r) and np.allclose(apply_rigid(pts, rr, t), moved)
     assert np.isclose(np.linalg.det(rr), 1)
+
+
+def test_reseeded_interpolation_is_the_fresh_one():
+    from conftest import grid_topology
+    from blendsynth.geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
+
+    topo = grid_topology(25, 25)
+    rng = np.random.default_rng(4)
+    seeds = np.sort(rng.choice(topo.n_points, 50, replace=False))
+    base = HarmonicInterpolator(topo, seeds)
+    assert base.reseeded(seeds) is base
+    others = np.setdiff1d(np.arange(topo.n_points), seeds)
+    for removed, added in ((0, 1), (1, 0), (3, 4), (5, 0), (0, 6)):
+        new = set(seeds.tolist()) - set(rng.choice(seeds, removed, replace=False).tolist())
+        new = np.array(sorted(new | set(rng.choice(others, added, replace=False).tolist())))
+        values = rng.random((len(new), 3))
+        fast = base.reseeded(new)
+        assert fast is not None and fast is not base
+        assert np.abs(fast.extend(values) - HarmonicInterpolator(topo, new).extend(values)).max() < 1e-12
+        assert np.array_equal(fast.extend(values)[new], values)
+        assert fast.reseeded(seeds) is base  # updates are always relative to the factorized seeds
+    many = np.sort(rng.choice(topo.n_points, 50 + RESEED_MAX_CHANGE + 1, replace=False))
+    assert base.reseeded(many) is None

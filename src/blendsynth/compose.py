@@ -122,6 +122,11 @@ def confident_samples(misfit: np.ndarray, component: np.ndarray, tau: float, con
     return keep
 
 
+def _residual(terms, weights: np.ndarray) -> np.ndarray:
+    """(n,) each vertex's descriptor misfit with its weights, in the descriptor's units."""
+    return np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
+
+
 def _borrow_for_isolated_vertices(topo, target, weights, labels, report) -> None:
     """Vertices on no edge have no local shape to fit: they take the weights and
     label of the nearest vertex (in the sculpt) that has, in place."""
@@ -256,7 +261,7 @@ class Composer:
 
     def compose(
         self, target, progress: Progress = _silent, vertex_labels: np.ndarray | None = None, warm: bool = False,
-        locked: "Lock | None" = None,
+        locked: "Lock | None" = None, residual: bool = True,
     ) -> Composition:
         """Compose the target (n, 3) from the training characters.
 
@@ -268,6 +273,8 @@ class Composer:
             labels are kept bit for bit; samples wholly inside it keep their label
             in the labelling, and its vertices seed the interpolation, so the
             re-solved rest meets them without a seam of its own
+        residual : compute the per-vertex residual now (False: ``Composition.residual``
+            is None until ``residual_of`` fills it; a live session does so when it writes)
         """
         timings: dict[str, float] = {}
         clock = time.perf_counter()
@@ -373,22 +380,25 @@ class Composer:
             seed_weights = np.concatenate([seed_weights[free_seed], locked.weights[held]])
             order = np.argsort(seeds, kind="stable")
             seeds, seed_weights = seeds[order], seed_weights[order]
-        interpolator = prev.interpolator if prev is not None and prev.interpolator is not None else None
-        if interpolator is None or not interpolator.same_seeds(seeds):
+        interpolator = None
+        if prev is not None and prev.interpolator is not None:  # the last factorization, updated if few seeds moved
+            interpolator = prev.interpolator.reseeded(seeds)
+        if interpolator is None:
             interpolator = HarmonicInterpolator(topo, seeds)
         weights = interpolator.weights(seed_weights)
         labels = bp.labels[sampling.region]
         report.n_confident_samples = int(keep.sum())
         _borrow_for_isolated_vertices(topo, target, weights, labels, report)
-        residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
+        # before symmetry and locks: symmetric_composition weighs each side by its fit
+        fit = _residual(terms, weights) if mirror is not None else None
         if mirror is not None:
-            labels, weights = symmetric_composition(mirror, topo, labels, weights, residual)
+            labels, weights = symmetric_composition(mirror, topo, labels, weights, fit)
         if locked is not None:  # bit for bit (the projection onto the simplex only touched rounding)
             weights[locked.mask] = locked.weights[locked.mask]
             labels[locked.mask] = locked.labels[locked.mask]
             report.n_locked_vertices = int(locked.mask.sum())
-        if mirror is not None or locked is not None:
-            residual = np.sqrt(np.maximum(vertex_residuals(terms, weights), 0.0) / sum(t.weight for t in terms))
+        residual = _residual(terms, weights) if residual else None
+        self._terms = terms  # for residual_of
         lap("interpolate")
         progress("compose", 1.0)
         if self._fixed is not None:
@@ -415,6 +425,12 @@ class Composer:
             report=report,
             mirror=mirror,
         )
+
+    def residual_of(self, composition: Composition) -> np.ndarray:
+        """Fill in (and return) the residual of the last composition made with ``residual=False``."""
+        if composition.residual is None:
+            composition.residual = _residual(self._terms, composition.weights)
+        return composition.residual
 
     def _mirror_of(self, target: np.ndarray) -> Mirror:
         """The sculpt's mirror map (kept while later sculpts still fit it)."""

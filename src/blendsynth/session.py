@@ -147,7 +147,8 @@ class Session:
         if not np.isfinite(points).all():
             raise InputError("the sculpt has non-finite points (NaN or inf)")
         t = time.perf_counter()
-        comp = self._composer.compose(points, warm=warm and self.result is not None, locked=self._lock)
+        # the per-vertex residual (a primvar of the asset) is computed when written
+        comp = self._composer.compose(points, warm=warm and self.result is not None, locked=self._lock, residual=False)
         t_compose = time.perf_counter() - t
         t = time.perf_counter()
         neutral = Synthesizer(self.characters, comp, points, self.options, cache=self._cache).neutral()
@@ -176,6 +177,7 @@ class Session:
               save_recipe: str | None = None, strict: bool = False) -> dict:
         """Author the last solve as ``blendsynth synth`` does (every file or none); returns the report."""
         r = self._solved()
+        self._composer.residual_of(r.composition)
         req = SynthRequest(target=self._ref.text, training=self.inputs.training_texts, output=output, options=self.options,
                            job=self.job, name=self.name, strict=strict, overlay=overlay, report=report, save_recipe=save_recipe)
         inputs = replace(self.inputs, target_points=r.sculpt)

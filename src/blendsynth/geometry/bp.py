@@ -48,6 +48,9 @@ STALL_RTOL = 2e-3
 #: benchmark's cases, bench/bp_schedules.py: 2e-3 stopped 0.1-2.5% above the
 #: energy the messages reach; 2e-4 is within 0.05% of 0 at the same cost).
 SEQUENTIAL_STALL_RTOL = 2e-4
+#: Below this many changed messages, their beliefs are updated by ``np.add.at``
+#: (measured on W1's warm re-solves: 4x faster than building the incidence).
+_FEW_MESSAGES = 64
 #: Messages are updated in column blocks of about this many bytes per (L, block)
 #: array: small enough that a block's gathers stay in cache (measured: 2x faster
 #: than whole arrays at 120 labels), large enough to amortise Python overhead.
@@ -485,8 +488,11 @@ def sequential_bp(
             moved = np.abs(delta).max(axis=1)
             change = max(change, float(moved.max()))
             dirty[:, dst[cols[moved > threshold]]] = True
-            receivers = np.unique(dst[cols])
-            belief[receivers] += np.asarray(into(cols, receivers) @ delta)
+            if len(cols) <= _FEW_MESSAGES:  # a warm start's trickle: building an incidence costs more
+                np.add.at(belief, dst[cols], delta)
+            else:
+                receivers = np.unique(dst[cols])
+                belief[receivers] += np.asarray(into(cols, receivers) @ delta)
         labels = np.argmin(belief, axis=1)
         e = energy(labels)
         energies.append(e)
