@@ -99,12 +99,22 @@ def test_symmetry_on_the_command_line_and_refused_on_an_asymmetric_sculpt(tmp_pa
     sculpt = m.symmetrize(chars.neutrals[:3].mean(axis=0))
     target = write_character(str(tmp_path / "sculpt.usdc"), "Sculpt", face, sculpt, [])
     out = tmp_path / "Sym.usdc"
-    r = run_cli("synth", "--target", target, "--training", *paths, "--output", str(out), "--symmetry", "x", "--quiet")
+    recipe = tmp_path / "recipe.usda"
+    r = run_cli("synth", "--target", target, "--training", *paths, "--output", str(out), "--symmetry", "x", "--quiet",
+                "--save-recipe", str(recipe))
+    assert r.returncode == 0, r.stderr
+    assert 'blendsynth:recipe:symmetry = "x"' in recipe.read_text()  # a recipe property too
+    again = tmp_path / "again.usdc"
+    r = run_cli("convert", str(recipe), "--output", str(again), "--quiet")
     assert r.returncode == 0, r.stderr
     stage = Usd.Stage.Open(str(out))
     pts = np.concatenate([np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get(), dtype=np.float64)
                           for p in stage.Traverse() if p.IsA(UsdGeom.Mesh) and "Expressions" not in str(p.GetPath())])
     diag = np.linalg.norm(np.ptp(pts, axis=0))
+    again_stage = Usd.Stage.Open(str(again))
+    again_pts = np.concatenate([np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get(), dtype=np.float64)
+                                for p in again_stage.Traverse() if p.IsA(UsdGeom.Mesh) and "Expressions" not in str(p.GetPath())])
+    assert np.array_equal(pts, again_pts)
     from scipy.spatial import cKDTree
 
     reflected = pts.copy()
