@@ -12,6 +12,7 @@ import threading
 import time
 
 import numpy as np
+from pxr import Usd, UsdGeom
 
 from test_session import TRAINING, SCULPT, mesh_points, nose_edit, set_points
 
@@ -73,6 +74,19 @@ def test_watch_resolves_on_each_save_and_keeps_the_last_good_result(tmp_path):
         assert "sculpt.usdc" in line and "unchanged" in line
         time.sleep(0.3)
         assert out.read_bytes() == good  # the last good result stays
+        # a readable sculpt of another topology: refused the same way
+        stage = Usd.Stage.CreateNew(str(tmp_path / "other.usdc"))
+        mesh = UsdGeom.Mesh.Define(stage, "/Sculpt/Face")
+        mesh.CreatePointsAttr([(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)])
+        mesh.CreateFaceVertexCountsAttr([4])
+        mesh.CreateFaceVertexIndicesAttr([0, 1, 2, 3])
+        stage.SetDefaultPrim(stage.GetPrimAtPath("/Sculpt"))
+        stage.GetRootLayer().Save()
+        os.replace(tmp_path / "other.usdc", sculpt)  # saved as DCCs do: a new file renamed over the old
+        line = w.wait_for("error:")
+        assert "unchanged" in line
+        time.sleep(0.3)
+        assert out.read_bytes() == good
         assert not [p for p in os.listdir(out.parent) if p != "New.usdc"]  # no temporary left beside it
         w.proc.send_signal(signal.SIGINT)
         assert w.proc.wait(timeout=TIMEOUT) == 0
