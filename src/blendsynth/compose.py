@@ -33,12 +33,12 @@ from .options import SynthOptions
 Progress = Callable[[str, float], None]
 
 #: Among candidate sets that fit equally well (to rounding), prefer the one whose
-#: weights are purest: this much (relative to the unit mean target energy) times
+#: weights are purest: this much (relative to the characters' unit mean detail energy) times
 #: the Gini impurity 1 - sum w^2 is added to each unary cost. Exact ties are
 #: real: a sphere of radius r2 is exactly a blend of spheres of radii r1 < r2 < r3.
 PURITY_TIE_BREAK = 1e-9
 
-#: Cost (in units of the target's mean detail energy) of putting all the weight
+#: Cost (in units of the characters' mean detail energy) of putting all the weight
 #: on a character a region mask forbids: w_k^2 * MASK_PENALTY * (1 - allowance)^2
 #: is added to each sample's form, so forbidden weights end up ~1e-5 or below.
 MASK_PENALTY = 1e4
@@ -95,7 +95,7 @@ def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     return misfit + purity
 
 
-#: Below this misfit (relative to the target's mean detail energy) a sample is
+#: Below this misfit (relative to the characters' mean detail energy) a sample is
 #: confident whatever the median: exact fits must not be second-guessed.
 CONFIDENT_MISFIT = 1e-6
 
@@ -208,11 +208,12 @@ class Composer:
     Everything that depends on the characters alone is computed once: the
     descriptor features, the resampling of the surface (made on the mean of
     the training neutrals, so it does not move while a sculpt is edited), the
-    regions' Gram matrices and the BP graph's colouring. ``compose(target)``
+    regions' Gram matrices and the BP schedule (``BPGraph``). ``compose(target)``
     then does the target's half. With ``warm=True`` it reuses the previous
     solve: unary costs of samples whose forms did not change, the BP messages
     (only messages downstream of changed samples are recomputed) and the
-    interpolation's factorization when the same samples are trusted.
+    interpolation's factorization (reused as it is when the same samples are
+    trusted, updated exactly when a few of them changed).
     ``compose()`` (the function) is a cold Composer used once.
 
     allowed : (n, K) optional, in [0, 1]: how much each character may be used
@@ -238,6 +239,8 @@ class Composer:
         self._fixed = None if options.align else self._layout(characters.neutrals)
         self.layout_seconds = time.perf_counter() - t
         self._warm: _Warm | None = None
+        self._mirror: Mirror | None = None
+        self._terms = None
 
     def _layout(self, neutrals: np.ndarray) -> dict:
         """The target-independent state: bases, sampling, region operators, Gram matrices."""
@@ -434,7 +437,7 @@ class Composer:
 
     def _mirror_of(self, target: np.ndarray) -> Mirror:
         """The sculpt's mirror map (kept while later sculpts still fit it)."""
-        known = getattr(self, "_mirror", None)
+        known = self._mirror
         if known is not None:
             diag = float(np.linalg.norm(np.ptp(target, axis=0))) or 1.0
             if np.abs(known.reflect(target) - target).max() <= MIRROR_TOLERANCE * diag:
