@@ -12,7 +12,7 @@ import threading
 import time
 
 import numpy as np
-from pxr import Usd, UsdGeom
+from pxr import Usd, UsdGeom, Vt
 
 from test_session import TRAINING, SCULPT, mesh_points, nose_edit, set_points
 
@@ -102,3 +102,39 @@ def test_watch_refuses_bad_inputs_before_watching(tmp_path):
     assert r.returncode == 1
     assert r.stderr.count("\n") == 1 and "nope.usdc" in r.stderr
     assert not (tmp_path / "New.usdc").exists()
+
+
+def test_watch_follows_a_layer_the_sculpt_uses(tmp_path):
+    """The sculpt's points live in a sublayer (a modeller's edit layer): saving that layer re-solves."""
+    from pxr import Sdf
+
+    base = tmp_path / "base.usdc"
+    shutil.copy(SCULPT, base)
+    edits = tmp_path / "edits.usda"
+    Sdf.Layer.CreateNew(str(edits)).Save()
+    root = tmp_path / "sculpt.usda"
+    layer = Sdf.Layer.CreateNew(str(root))
+    layer.subLayerPaths = ["./edits.usda", "./base.usdc"]
+    src = Usd.Stage.Open(str(base))
+    layer.defaultPrim = src.GetDefaultPrim().GetName()
+    layer.Save()
+    out = tmp_path / "New.usdc"
+    w = Watcher("--target", str(root), "--training", *TRAINING, "--output", str(out), "--debounce", "100", cwd=tmp_path)
+    try:
+        line = w.wait_for("watching")
+        assert "edits.usda" in line and "base.usdc" in line and "sculpt.usda" in line
+        first = mesh_points(str(out))
+        stage = Usd.Stage.Open(str(root))
+        stage.SetEditTarget(Sdf.Layer.FindOrOpen(str(edits)))
+        mesh = next(UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
+        edited, near = nose_edit(np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64), 0.03)
+        mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(edited.astype(np.float32)))
+        Sdf.Layer.FindOrOpen(str(edits)).Save()
+        line = w.wait_for("re-solved")
+        assert "edits.usda saved" in line
+        assert np.abs(mesh_points(str(out)) - first)[near].max() > 0
+        w.proc.send_signal(signal.SIGINT)
+        assert w.proc.wait(timeout=TIMEOUT) == 0
+    finally:
+        if w.proc.poll() is None:
+            w.proc.kill()
