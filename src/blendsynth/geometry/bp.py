@@ -182,6 +182,51 @@ class BPResult:
     message_updates: int = 0
 
 
+class _Trace:
+    """The labellings a BP run tried: their energies, the best one, and the stall test."""
+
+    def __init__(self, energy, labels: np.ndarray, on_iteration=None):
+        self._energy = energy
+        self._on_iteration = on_iteration
+        self.best_energy = energy(labels)
+        self.best_labels = labels
+        self.energies = [self.best_energy]
+        self._best_history = [self.best_energy]
+
+    def consider(self, labels: np.ndarray) -> float:
+        """Keep ``labels`` if they are the lowest-energy labelling yet; returns their energy."""
+        e = self._energy(labels)
+        if e < self.best_energy:
+            self.best_labels, self.best_energy = labels, e
+        return e
+
+    def add(self, labels: np.ndarray, iteration: int, most: int) -> float:
+        """One iteration's labelling: recorded, reported, kept if best."""
+        e = self.consider(labels)
+        self.energies.append(e)
+        self._best_history.append(self.best_energy)
+        if self._on_iteration is not None:
+            self._on_iteration(iteration, most, e)
+        return e
+
+    def stalled(self, patience: int, rtol: float) -> bool:
+        """The best energy improved by less than ``rtol`` over the last ``patience`` iterations."""
+        h = self._best_history
+        return len(h) > patience and h[-patience - 1] - self.best_energy <= rtol * abs(self.best_energy)
+
+    def result(self, iterations: int, converged: bool, stalled: bool, start: float, message_updates: int) -> BPResult:
+        return BPResult(
+            labels=self.best_labels,
+            energy=self.best_energy,
+            energies=self.energies,
+            iterations=iterations,
+            converged=bool(converged),
+            stop_reason="converged" if converged else ("stalled" if stalled else "max_iterations"),
+            seconds=time.perf_counter() - start,
+            message_updates=message_updates,
+        )
+
+
 def min_sum_bp(
     unary: np.ndarray,
     edges: np.ndarray,
@@ -232,15 +277,12 @@ def min_sum_bp(
     def energy(lab):
         return labelling_energy(unary, edges, space, alpha, lab)
 
-    labels = np.argmin(unary, axis=1)
-    best_labels, best_energy = labels, energy(labels)
-    energies = [best_energy]
+    trace = _Trace(energy, np.argmin(unary, axis=1), on_iteration)
     converged = ne == 0 or alpha == 0.0
     threshold = tolerance * 2.0 * alpha * space.set_size
     chunk = max(64, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels))
     iterations = 0
     stable = 0
-    best_history = [best_energy]
     stalled = False
     belief = beliefs()
     while not converged and iterations < max_iterations:
@@ -255,31 +297,14 @@ def min_sum_bp(
         change = float(np.abs(new).max())
         messages += (1.0 - damping) * new
         belief = beliefs()
-        labels = np.argmin(belief, axis=0)
-        e = energy(labels)
-        stable = stable + 1 if abs(e - energies[-1]) <= ENERGY_RTOL * max(abs(e), 1e-30) else 0
-        energies.append(e)
-        if on_iteration is not None:
-            on_iteration(iterations, max_iterations, e)
-        if e < best_energy:
-            best_labels, best_energy = labels, e
-        best_history.append(best_energy)
+        previous = trace.energies[-1]
+        e = trace.add(np.argmin(belief, axis=0), iterations, max_iterations)
+        stable = stable + 1 if abs(e - previous) <= ENERGY_RTOL * max(abs(e), 1e-30) else 0
         converged = change <= threshold or stable >= patience
-        if not converged and len(best_history) > patience:
-            gain = best_history[-patience - 1] - best_energy
-            if gain <= STALL_RTOL * abs(best_energy):
-                stalled = True
-                break
-    return BPResult(
-        labels=best_labels,
-        energy=best_energy,
-        energies=energies,
-        iterations=iterations,
-        converged=bool(converged),
-        stop_reason="converged" if converged else ("stalled" if stalled else "max_iterations"),
-        seconds=time.perf_counter() - start,
-        message_updates=2 * ne * iterations,
-    )
+        if not converged and trace.stalled(patience, STALL_RTOL):
+            stalled = True
+            break
+    return trace.result(iterations, converged, stalled, start, 2 * ne * iterations)
 
 
 def greedy_coloring(n_nodes: int, edges: np.ndarray) -> np.ndarray:
@@ -401,11 +426,9 @@ def sequential_bp(
     def energy(lab):
         return labelling_energy(unary, edges, space, alpha, lab)
 
-    labels = np.argmin(unary, axis=1)
-    best_labels, best_energy = labels, energy(labels)
-    energies = [best_energy]
+    trace = _Trace(energy, np.argmin(unary, axis=1), on_iteration)
     if ne == 0 or alpha == 0.0 or n_nodes == 0:
-        return BPResult(best_labels, best_energy, energies, 0, True, "converged", time.perf_counter() - start)
+        return trace.result(0, True, False, start, 0)
     gr = BPGraph(n_nodes, edges, space, alpha, dtype) if graph is None else graph
     src, dst, rev, groups, group_pass, steps, hamming_rows, sends = (
         gr.src, gr.dst, gr.rev, gr.groups, gr.group_pass, gr.steps, gr.hamming_rows, gr.sends)
@@ -464,11 +487,9 @@ def sequential_bp(
         return lab
 
     iterations, stalled, converged = 0, False, False
-    best_history = [best_energy]
     updates = 0
     while iterations < max_iterations:
         iterations += 1
-        change = 0.0
         for g, p in zip(groups, group_pass):
             pick = np.flatnonzero(dirty[p, src[g]])
             if not len(pick):
@@ -486,43 +507,23 @@ def sequential_bp(
                 np.subtract(m, m_all[c], out=delta[s : s + len(c)])
                 m_all[c] = m
             moved = np.abs(delta).max(axis=1)
-            change = max(change, float(moved.max()))
             dirty[:, dst[cols[moved > threshold]]] = True
             if len(cols) <= _FEW_MESSAGES:  # a warm start's trickle: building an incidence costs more
                 np.add.at(belief, dst[cols], delta)
             else:
                 receivers = np.unique(dst[cols])
                 belief[receivers] += np.asarray(into(cols, receivers) @ delta)
-        labels = np.argmin(belief, axis=1)
-        e = energy(labels)
-        energies.append(e)
-        if on_iteration is not None:
-            on_iteration(iterations, max_iterations, e)
-        if e < best_energy:
-            best_labels, best_energy = labels, e
-        best_history.append(best_energy)
+        trace.add(np.argmin(belief, axis=1), iterations, max_iterations)
         if not (dirty & sends).any():
             converged = True
             break
-        if len(best_history) > patience and best_history[-patience - 1] - best_energy <= stall_rtol * abs(best_energy):
+        if trace.stalled(patience, stall_rtol):
             stalled = True
             break
     # the last messages decoded in the forward order (each node given its earlier
     # neighbours' choices), then both candidates polished; the lowest energy wins
-    for candidate in (decode(), best_labels):
-        candidate = polish(candidate)
-        e = energy(candidate)
-        if e < best_energy:
-            best_labels, best_energy = candidate, e
-    result = BPResult(
-        labels=best_labels,
-        energy=best_energy,
-        energies=energies,
-        iterations=iterations,
-        converged=converged,
-        stop_reason="converged" if converged else ("stalled" if stalled else "max_iterations"),
-        seconds=time.perf_counter() - start,
-    )
+    for candidate in (decode(), trace.best_labels):
+        trace.consider(polish(candidate))
+    result = trace.result(iterations, converged, stalled, start, updates)
     result.state = {"messages": m_all, "belief": belief, "u": u, "unary": unary}
-    result.message_updates = updates
     return result
