@@ -359,20 +359,21 @@ class BPGraph:
         self.sends[1, src[~forward]] = True
         n_labels = space.n_labels
         self.hamming_rows = (alpha * space.hamming(np.arange(n_labels)[:, None], np.arange(n_labels)[None, :])).astype(dtype)
-        local = np.empty(n_nodes, dtype=np.int64)
+        self.dtype = dtype
         self.steps = []
         for c in np.unique(colour):
             nodes = np.flatnonzero(colour == c)
-            local[nodes] = np.arange(len(nodes))
-
-            def into(cols, nodes=nodes):
-                return sp.csr_matrix((np.ones(len(cols), dtype=dtype), (np.arange(len(cols)), local[dst[cols]])),
-                                     shape=(len(cols), len(nodes)))
-
             ein = np.flatnonzero((colour[dst] == c) & (colour[src] < c))
             lin = np.flatnonzero((colour[dst] == c) & (colour[src] > c))
             allin = np.flatnonzero(colour[dst] == c)
-            self.steps.append((nodes, ein, into(ein), lin, into(lin), allin, into(allin)))
+            self.steps.append((nodes, ein, self.incidence(ein, nodes), lin, self.incidence(lin, nodes),
+                               allin, self.incidence(allin, nodes)))
+
+    def incidence(self, cols: np.ndarray, receivers: np.ndarray) -> sp.csr_matrix:
+        """(receivers, cols): which of the messages ``cols`` each of the sorted ``receivers`` gets."""
+        rows = np.searchsorted(receivers, self.dst[cols])
+        return sp.csr_matrix((np.ones(len(cols), dtype=self.dtype), (rows, np.arange(len(cols)))),
+                             shape=(len(receivers), len(cols)))
 
 
 def sequential_bp(
@@ -453,18 +454,13 @@ def sequential_bp(
         belief = u.copy()
         dirty = np.ones((2, n_nodes), dtype=bool)  # [forward, backward]
 
-    def into(cols, receivers):
-        """(receivers, cols) incidence: which of ``cols``' messages each receiver gets."""
-        local = np.searchsorted(receivers, dst[cols])
-        return sp.csr_matrix((np.ones(len(cols), dtype=dtype), (local, np.arange(len(cols)))), shape=(len(receivers), len(cols)))
-
     def decode():
         """Labels in the forward order given earlier choices and later messages."""
         lab = np.empty(n_nodes, dtype=np.int64)
         for nodes, ein, e_add, lin, l_add, _, _ in steps:
-            cost = u[nodes] + np.asarray(l_add.T @ m_all[lin]) if len(lin) else u[nodes].copy()
+            cost = u[nodes] + np.asarray(l_add @ m_all[lin]) if len(lin) else u[nodes].copy()
             if len(ein):
-                cost += np.asarray(e_add.T @ hamming_rows[lab[src[ein]]])
+                cost += np.asarray(e_add @ hamming_rows[lab[src[ein]]])
             lab[nodes] = np.argmin(cost, axis=1)
         return lab
 
@@ -475,7 +471,7 @@ def sequential_bp(
         for _ in range(sweeps):
             changed = 0
             for nodes, _, _, _, _, allin, a_add in steps:
-                cost = u[nodes] + np.asarray(a_add.T @ hamming_rows[lab[src[allin]]])
+                cost = u[nodes] + np.asarray(a_add @ hamming_rows[lab[src[allin]]])
                 best = np.argmin(cost, axis=1)
                 rows = np.arange(len(nodes))
                 keep = cost[rows, lab[nodes]] <= cost[rows, best]
@@ -512,7 +508,7 @@ def sequential_bp(
                 np.add.at(belief, dst[cols], delta)
             else:
                 receivers = np.unique(dst[cols])
-                belief[receivers] += np.asarray(into(cols, receivers) @ delta)
+                belief[receivers] += np.asarray(gr.incidence(cols, receivers) @ delta)
         trace.add(np.argmin(belief, axis=1), iterations, max_iterations)
         if not (dirty & sends).any():
             converged = True
