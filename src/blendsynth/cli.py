@@ -38,12 +38,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
 
     s = sub.add_parser("synth", help="compose a sculpt from training characters and write the new character")
-    s.add_argument("--target", required=True, metavar="SCULPT.usd[:/Prim]", help="the artist's rough neutral (file, optionally :/prim/path; default its defaultPrim)")
-    s.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, same topology as the target; NAME=CHAR.usd names one (default: its root prim, or its file's stem where root prims share a name)")
-    s.add_argument("--output", required=True, metavar="NEW.usdc", help="the result stage (.usdc, or .usda for text); never an input")
-    s.add_argument("--name", help="root prim name of the result (default: the output file's name)")
-    add_option_flags(s)
-    s.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
+    _job_arguments(s, target="the artist's rough neutral (file, optionally :/prim/path; default its defaultPrim)",
+                   output="the result stage (.usdc, or .usda for text); never an input")
     s.add_argument("--report", metavar="FILE.json", help="write a machine-readable summary (inputs, parameters, timings, energies, warnings)")
     s.add_argument("--strict", action="store_true", help="treat warnings as failures (exit 1, nothing written)")
     _max_memory(s)
@@ -55,12 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     _quiet_verbose(s)
 
     w = sub.add_parser("watch", help="synthesize, then re-synthesize each time the sculpt (or a layer it uses) is saved")
-    w.add_argument("--target", required=True, metavar="SCULPT.usd[:/Prim]", help="the sculpt you are editing (file, optionally :/prim/path)")
-    w.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, as for synth")
-    w.add_argument("--output", required=True, metavar="NEW.usdc", help="the result, replaced atomically after every save (a viewer reloading it never sees half a file)")
-    w.add_argument("--name", help="root prim name of the result (default: the output file's name)")
-    add_option_flags(w)
-    w.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
+    _job_arguments(w, target="the sculpt you are editing (file, optionally :/prim/path)",
+                   output="the result, replaced atomically after every save (a viewer reloading it never sees half a file)")
     w.add_argument("--overlay", metavar="LAYER.usda", help="also rewrite the results as overs on the sculpt's meshes after every save")
     w.add_argument("--debounce", type=_ranged_int(10, 60000), default=250, metavar="MS",
                    help="wait until the sculpt's files have been quiet this long before re-solving (default 250 ms)")
@@ -121,6 +113,16 @@ def build_parser() -> argparse.ArgumentParser:
 RESOLUTION_RANGE = (8, 16384)
 #: Preview cells: below 32 pixels a face is a blot; above 4096 a 50-expression sheet is gigapixels.
 PREVIEW_SIZE_RANGE = (32, 4096)
+
+
+def _job_arguments(parser, *, target: str, output: str) -> None:
+    """What synth and watch both take: the sculpt, the training characters, the result, the options."""
+    parser.add_argument("--target", required=True, metavar="SCULPT.usd[:/Prim]", help=target)
+    parser.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, same topology as the target; NAME=CHAR.usd names one (default: its root prim, or its file's stem where root prims share a name)")
+    parser.add_argument("--output", required=True, metavar="NEW.usdc", help=output)
+    parser.add_argument("--name", help="root prim name of the result (default: the output file's name)")
+    add_option_flags(parser)
+    parser.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
 
 
 def _memory_size(text: str) -> float:
