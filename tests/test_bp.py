@@ -52,20 +52,25 @@ def tree_dp(unary, edges, pw):
     return labels, cost[0].min()
 
 
-@pytest.mark.parametrize("shape", ["chain", "tree"])
-def test_bp_is_exact_on_trees(shape):
-    rng = np.random.default_rng(5)
-    space = LabelSpace(5, 2)
-    n = 25
+def results_on_trees(shape, space, n, trials, seed, solve):
+    """Each trial's (result, DP labels, DP energy) of ``solve(unary, edges, alpha)`` on a chain or a random tree."""
+    rng = np.random.default_rng(seed)
     if shape == "chain":
         edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
     else:
         edges = np.stack([np.arange(1, n), rng.integers(0, np.arange(1, n))], axis=1)
-    for trial in range(5):
+    for trial in range(trials):
         unary = rng.random((n, space.n_labels))
         alpha = 0.05 + 0.1 * trial
         dp_labels, dp_energy = tree_dp(unary, edges, pairwise(space, alpha))
-        res = min_sum_bp(unary, edges, space, alpha, max_iterations=200, damping=0.0, dtype=np.float64)
+        yield solve(unary, edges, alpha), dp_labels, dp_energy
+
+
+@pytest.mark.parametrize("shape", ["chain", "tree"])
+def test_bp_is_exact_on_trees(shape):
+    space = LabelSpace(5, 2)
+    solve = lambda u, e, a: min_sum_bp(u, e, space, a, max_iterations=200, damping=0.0, dtype=np.float64)  # noqa: E731
+    for res, dp_labels, dp_energy in results_on_trees(shape, space, 25, 5, 5, solve):
         assert res.energy == pytest.approx(dp_energy, rel=1e-12)
         assert np.array_equal(res.labels, dp_labels)
         assert res.converged
@@ -126,18 +131,10 @@ def test_greedy_colouring_never_joins_two_nodes_of_one_colour():
 
 @pytest.mark.parametrize("shape", ["chain", "tree"])
 def test_sequential_schedule_is_exact_on_trees(shape):
-    rng = np.random.default_rng(15)
     space = LabelSpace(6, 3)
-    n = 30
-    if shape == "chain":
-        edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
-    else:
-        edges = np.stack([np.arange(1, n), rng.integers(0, np.arange(1, n))], axis=1)
-    for trial in range(4):
-        unary = rng.random((n, space.n_labels))
-        alpha = 0.05 + 0.1 * trial
-        dp_labels, dp_energy = tree_dp(unary, edges, pairwise(space, alpha))
-        res = sequential_bp(unary, edges, space, alpha, max_iterations=200, tolerance=0.0, patience=200, dtype=np.float64)
+    solve = lambda u, e, a: sequential_bp(u, e, space, a, max_iterations=200, tolerance=0.0, patience=200,  # noqa: E731
+                                          dtype=np.float64)
+    for res, dp_labels, dp_energy in results_on_trees(shape, space, 30, 4, 15, solve):
         assert res.energy == pytest.approx(dp_energy, rel=1e-12)
         assert np.array_equal(res.labels, dp_labels)
         assert res.converged and res.stop_reason == "converged"
