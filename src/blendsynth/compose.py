@@ -259,7 +259,7 @@ class Composer:
             gram[:, idx, idx] += MASK_PENALTY * (1.0 - np.clip(share, 0.0, 1.0)) ** 2
             constrained = share.min(axis=1) < 1.0
         graph = BPGraph(sampling.n_samples, sampling.edges, self.space, self.options.alpha)
-        return dict(bases=bases, scales=scales, sampling=sampling, mean=mean, ops=ops, gram=gram,
+        return dict(bases=bases, scales=scales, sampling=sampling, ops=ops, gram=gram,
                     constrained=constrained, graph=graph)
 
     def compose(
@@ -308,7 +308,7 @@ class Composer:
         if fixed is None:
             fixed = self._layout(neutrals)
             lap("layout")
-        sampling, mean = fixed["sampling"], fixed["mean"]
+        sampling = fixed["sampling"]
         prev = self._warm if warm and self._fixed is not None else None
         terms = target_terms(fixed["bases"], target, topo, fixed["scales"])
         lap("descriptors")
@@ -392,10 +392,8 @@ class Composer:
         labels = bp.labels[sampling.region]
         report.n_confident_samples = int(keep.sum())
         _borrow_for_isolated_vertices(topo, target, weights, labels, report)
-        # before symmetry and locks: symmetric_composition weighs each side by its fit
-        fit = _residual(terms, weights) if mirror is not None else None
-        if mirror is not None:
-            labels, weights = symmetric_composition(mirror, topo, labels, weights, fit)
+        if mirror is not None:  # each disagreeing patch takes the side that fits better (before any lock)
+            labels, weights = symmetric_composition(mirror, topo, labels, weights, _residual(terms, weights))
         if locked is not None:  # bit for bit (the projection onto the simplex only touched rounding)
             weights[locked.mask] = locked.weights[locked.mask]
             labels[locked.mask] = locked.labels[locked.mask]

@@ -211,34 +211,27 @@ def read_lock(inputs: Inputs, job: JobOptions):
     if not job.lock:
         return None
     import numpy as np
-    from pxr import UsdGeom
 
     from .compose import Lock
     from .errors import StageError
     from .images.maps import locked_from_mask
-    from .stage import tokens
     from .stage.pictures import ResultView
 
     view = ResultView(job.lock)
-    by_rel = {m[0].rel_path: m for m in view.meshes}
+    by_rel = {m[0].rel_path: i for i, m in enumerate(view.meshes)}
     single = len(view.meshes) == 1 and len(inputs.mesh_paths) == 1
     weights, labels, chars, subsets = [], [], None, None
     for i, rel in enumerate(inputs.mesh_paths):
-        hit = view.meshes[0] if single else by_rel.get(rel)
-        if hit is None:
+        at = 0 if single else by_rel.get(rel)
+        if at is None:
             raise StageError(f"{job.lock}: the locked result has no Mesh {rel!r}; lock a result of this sculpt's layout")
-        ms, prim, mesh_chars, w, _ = hit
+        ms, _, mesh_chars, w, _ = view.meshes[at]
         n = inputs.mesh_slice(i).stop - inputs.mesh_slice(i).start
         if ms.topology.n_points != n:
             raise StageError(f"{view.src.where(ms.prim_path)}: the locked result's mesh has {ms.topology.n_points} points; "
                              f"this job's {rel!r} has {n}")
-        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(tokens.LABEL_PRIMVAR)
-        lab = np.asarray(pv.Get(), dtype=np.int64) if pv else np.zeros(0, dtype=np.int64)
-        if lab.shape != (n,):
-            raise StageError(f"{view.src.where(ms.prim_path)}: {tokens.LABEL_PRIMVAR} has {lab.size} values, expected {n}")
-        size = int(prim.GetAttribute(tokens.SET_SIZE_ATTR).Get() or 1)
-        table = np.asarray(prim.GetAttribute(tokens.LABEL_SETS_ATTR).Get(), dtype=np.int64).reshape(-1, size)
-        chars, subsets = tuple(mesh_chars), table
+        lab, subsets = view.labels(at)
+        chars = tuple(mesh_chars)
         weights.append(w)
         labels.append(lab)
     mask = locked_from_mask(job.lock_mask, _vertex_uv(inputs))

@@ -60,6 +60,17 @@ class ResultView:
             r = np.asarray(pvs.GetPrimvar(tokens.RESIDUAL_PRIMVAR).Get(), dtype=np.float64)
             self.meshes.append((ms, prim, chars, w, r))
 
+    def labels(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Mesh ``i``'s per-vertex labels and its label table (rows: the characters of each set)."""
+        ms, prim = self.meshes[i][:2]
+        n = ms.topology.n_points
+        pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(tokens.LABEL_PRIMVAR)
+        lab = np.asarray(pv.Get(), dtype=np.int64) if pv else np.zeros(0, dtype=np.int64)
+        if lab.shape != (n,):
+            raise StageError(f"{self.src.where(ms.prim_path)}: {tokens.LABEL_PRIMVAR} has {lab.size} values, expected {n}")
+        size = int(prim.GetAttribute(tokens.SET_SIZE_ATTR).Get() or 1)
+        return lab, np.asarray(prim.GetAttribute(tokens.LABEL_SETS_ATTR).Get(), dtype=np.int64).reshape(-1, size)
+
 
 def bake_stage(path: str, out_dir: str, resolution: int = 1024) -> list[str]:
     """UV maps of every result mesh; nothing is written unless every mesh has UVs."""
