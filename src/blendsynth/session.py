@@ -31,10 +31,10 @@ from pxr import Tf, Usd
 
 from .compose import Composer
 from .errors import InputError, StageError
-from .model import Composition, SynthesizedExpression
+from .model import Composition, SynthesizedExpression, check_points
 from .options import JobOptions, SynthOptions
 from .pipeline import Solved, SynthRequest, read_lock, region_allowances, synth_inputs
-from .stage.load import attach_target, prepare_training
+from .stage.load import attach_target, check_training_count, prepare_training
 from .stage.read import CharacterSource, StageRef, quiet_native_stderr, usd_error_text
 from .synthesize import Synthesizer
 
@@ -86,8 +86,7 @@ class Session:
 
     def __init__(self, target: str, training: Sequence[str], options: SynthOptions = SynthOptions(),
                  job: JobOptions = JobOptions(), *, time: float | None = None, name: str | None = None):
-        if len(training) < 2:
-            raise InputError(f"need at least 2 training characters, got {len(training)}")
+        check_training_count(training)
         self.options, self.job, self.name = options, job, name
         self._time = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
         self._ref = StageRef.parse(target)
@@ -139,13 +138,7 @@ class Session:
         t0 = time.perf_counter()
         points = self.read_sculpt() if sculpt is None else sculpt
         t_read = time.perf_counter() - t0
-        n = self.characters.topology.n_points
-        points = np.asarray(points, dtype=np.float64)
-        if points.shape != (n, 3):
-            raise InputError(f"the sculpt should have {n} points like the training characters, it has "
-                             f"{points.shape[0] if points.ndim else 0}")
-        if not np.isfinite(points).all():
-            raise InputError("the sculpt has non-finite points (NaN or inf)")
+        points = check_points(points, self.characters.topology.n_points, "the sculpt")
         t = time.perf_counter()
         # the per-vertex residual (a primvar of the asset) is computed when written
         comp = self._composer.compose(points, warm=warm and self.result is not None, locked=self._lock, residual=False)

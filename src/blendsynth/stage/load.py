@@ -132,6 +132,11 @@ def concatenate_meshes(meshes) -> tuple[Topology, np.ndarray]:
     return Topology.from_faces(counts, indices, int(starts[-1])), starts
 
 
+def check_training_count(training: Sequence[str]) -> None:
+    if len(training) < 2:
+        raise InputError(f"need at least 2 training characters, got {len(training)}")
+
+
 def load_inputs(
     target: str,
     training: Sequence[str],
@@ -142,8 +147,7 @@ def load_inputs(
 ) -> Inputs:
     """Open, check and assemble the stages (see the module docstring)."""
     tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
-    if len(training) < 2:
-        raise InputError(f"need at least 2 training characters, got {len(training)}")
+    check_training_count(training)
     tgt = CharacterSource(StageRef.parse(target), tc, "target")
     chars = [CharacterSource(StageRef.parse(t), tc, "character") for t in training]
     return assemble_inputs(tgt, chars, convert_units=convert_units, expressions=expressions)
