@@ -40,41 +40,44 @@ def watch_and_resolve(target: str, training: Sequence[str], output: str, options
         signal.signal(signal.SIGINT, signal.default_int_handler)
     clock = _clock()
     session = Session(target, training, options, job, time=time, name=name)
-    first = session.solve(warm=False)
+    session.solve(warm=False)
     session.write(output, overlay=overlay)
-    files = session.watched_files()
+    wanted = set(session.watched_files())
     say(f"wrote {output} in {clock():.2f} s ({session.characters.n_characters} characters, "
         f"{session.characters.topology.n_points:,} points, {len(session.inputs.expression_names)} expressions); "
-        f"watching {', '.join(os.path.basename(f) for f in files)} (Ctrl-C to stop)")
-    del first
+        f"watching {', '.join(sorted(os.path.basename(f) for f in wanted))} (Ctrl-C to stop)")
     stop = stop or threading.Event()
+
+    def only_the_sculpt(change, path: str) -> bool:
+        return os.path.realpath(path) in wanted
+
     try:
         while not stop.is_set():
-            folders = sorted({os.path.dirname(f) for f in files})
-            wanted = set(files)
-
-            def only_the_sculpt(change, path: str) -> bool:
-                return os.path.realpath(path) in wanted
-
-            saved = None
+            folders = sorted({os.path.dirname(f) for f in wanted})
+            # one watcher for as long as the folders stay the same: saves made while a
+            # re-solve runs are queued by it and handled next, never missed
             for changes in watchfiles.watch(*folders, watch_filter=only_the_sculpt, debounce=MAX_GROUPING_MS,
                                             step=debounce_ms, stop_event=stop, raise_interrupt=True, rust_timeout=500,
                                             yield_on_timeout=False):
                 saved = sorted({os.path.basename(p) for _, p in changes})
-                break
-            if saved is None:  # stopped
-                break
-            t = _clock()
-            try:
-                res = session.solve()
-                session.write(output, overlay=overlay)
-            except BlendsynthError as e:
-                say(f"error: {e}; {output} is unchanged (the last good result)")
-                continue
-            files = session.watched_files()  # the sculpt may have gained or lost a sublayer
-            what = "; ".join(res.changes) if res.changes else "no character's weight moved by more than 0.05"
-            say(f"{', '.join(saved)} saved: re-solved and wrote {output} in {t():.2f} s "
-                f"(compose {res.timings['compose']:.2f}, neutral {res.timings['neutral']:.2f}): {what}")
+                t = _clock()
+                try:
+                    res = session.solve()
+                    session.write(output, overlay=overlay)
+                except BlendsynthError as e:
+                    say(f"error: {e}; {output} is unchanged (the last good result)")
+                    continue
+                what = "; ".join(res.changes) if res.changes else "no character's weight moved by more than 0.05"
+                say(f"{', '.join(saved)} saved: re-solved and wrote {output} in {t():.2f} s "
+                    f"(compose {res.timings['compose']:.2f}, neutral {res.timings['neutral']:.2f}): {what}")
+                files = set(session.watched_files())  # the sculpt may have gained or lost a sublayer
+                if files != wanted:
+                    wanted.clear()
+                    wanted.update(files)
+                    if sorted({os.path.dirname(f) for f in files}) != folders:
+                        break  # watch the new folders
+            else:
+                break  # stopped
     except KeyboardInterrupt:
         pass
     except Terminated:
