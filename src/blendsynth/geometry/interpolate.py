@@ -23,7 +23,21 @@ from .topology import Topology
 RESEED_MAX_CHANGE = 32
 
 
-class HarmonicInterpolator:
+class _Extension:
+    """What every harmonic extension offers over its ``extend``."""
+
+    seeds: np.ndarray
+
+    def same_seeds(self, seeds: np.ndarray) -> bool:
+        return np.array_equal(self.seeds, seeds)
+
+    def weights(self, weights: np.ndarray) -> np.ndarray:
+        """Harmonic extension of convex weight rows, projected back onto the simplex
+        (which only removes rounding)."""
+        return project_rows_to_simplex(self.extend(weights))
+
+
+class HarmonicInterpolator(_Extension):
     """The harmonic extension from one set of seeds, factorized once for any number of value sets.
 
     seeds : (S,) vertex ids, at least one in every connected component
@@ -40,9 +54,6 @@ class HarmonicInterpolator:
             lap = topology.graph_laplacian
             self._lfs = lap[self._free][:, self.seeds]
             self._factor = SPDFactor(lap[self._free][:, self._free])
-
-    def same_seeds(self, seeds: np.ndarray) -> bool:
-        return np.array_equal(self.seeds, seeds)
 
     def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE) -> "HarmonicInterpolator | Reseeded | None":
         """An interpolator for another seed set that reuses this factorization: itself
@@ -64,13 +75,7 @@ class HarmonicInterpolator:
             out[self._free] = self._factor.solve(-(self._lfs @ values))
         return out
 
-    def weights(self, weights: np.ndarray) -> np.ndarray:
-        """Harmonic extension of convex weight rows, projected back onto the simplex
-        (which only removes rounding)."""
-        return project_rows_to_simplex(self.extend(weights))
-
-
-class Reseeded:
+class Reseeded(_Extension):
     """The harmonic extension from seeds S' through the factorization of L_FF for other seeds S.
 
     With A = S' \\ S (newly fixed vertices, inside F) and R = S \\ S' (newly
@@ -94,9 +99,6 @@ class Reseeded:
         self._kept = np.flatnonzero(new & old)
         self._free_index = np.full(n, -1, dtype=np.int64)
         self._free_index[base._free] = np.arange(base._free.size)
-
-    def same_seeds(self, seeds: np.ndarray) -> bool:
-        return np.array_equal(self.seeds, seeds)
 
     def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE):
         return self.base.reseeded(seeds, max_change)
@@ -134,14 +136,6 @@ class Reseeded:
         out[R] = x_r
         out[self.seeds] = values  # the new seeds exactly (A's rows came out equal to rounding)
         return out
-
-    def weights(self, weights: np.ndarray) -> np.ndarray:
-        return project_rows_to_simplex(self.extend(weights))
-
-
-def harmonic_interpolate(topology: Topology, seeds: np.ndarray, values: np.ndarray) -> np.ndarray:
-    """Extend per-seed values (S, K) at ``seeds`` to all vertices: (n, K)."""
-    return HarmonicInterpolator(topology, seeds).extend(values)
 
 
 def interpolate_weights(topology: Topology, seeds: np.ndarray, weights: np.ndarray) -> np.ndarray:
