@@ -97,6 +97,21 @@ def sample_bilinear(pixels: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return top * (1 - fy) + bottom * fy
 
 
+def read_mask(path: str, what: str) -> tuple[np.ndarray, list[str]]:
+    """A mask image's pixels and channel names, refused unless it is square and large enough."""
+    px, chans = oiio.read_image(path)
+    h, w, _ = px.shape
+    if h != w or h < MIN_MASK_SIZE:
+        raise InputError(f"{path}: a {what} must be square and at least {MIN_MASK_SIZE} pixels (UV space is the unit square); it is {w}x{h}")
+    return px, chans
+
+
+def grey_at(px: np.ndarray, vertex_uv: np.ndarray) -> np.ndarray:
+    """(n,) the mask's grey (mean of RGB, or its one channel) at each vertex's UV."""
+    grey = px[..., :3].mean(axis=2, keepdims=True) if px.shape[2] >= 3 else px[..., :1]
+    return sample_bilinear(grey, np.nan_to_num(vertex_uv))[:, 0]
+
+
 def allowances_from_mask(path: str, characters: list[str], vertex_uv: np.ndarray, region_character: str | None = None) -> np.ndarray:
     """(n, K) how much each character may be used at each vertex, from a mask image.
 
@@ -108,18 +123,14 @@ def allowances_from_mask(path: str, characters: list[str], vertex_uv: np.ndarray
       must come from that character" with strength g (the others get 1 - g).
     Vertices without UVs are unconstrained.
     """
-    px, chans = oiio.read_image(path)
-    h, w, _ = px.shape
-    if h != w or h < MIN_MASK_SIZE:
-        raise InputError(f"{path}: a region mask must be square and at least {MIN_MASK_SIZE} pixels (UV space is the unit square); it is {w}x{h}")
+    px, chans = read_mask(path, "region mask")
     n, k = len(vertex_uv), len(characters)
     has_uv = np.isfinite(vertex_uv).all(axis=1)
     allowed = np.ones((n, k))
     if region_character is not None:
         if region_character not in characters:
             raise InputError(f"{path}: --region-character {region_character!r} is not a training character ({', '.join(characters)})")
-        grey = px[..., :3].mean(axis=2, keepdims=True) if px.shape[2] >= 3 else px[..., :1]
-        g = np.clip(sample_bilinear(grey, np.nan_to_num(vertex_uv))[:, 0], 0, 1)
+        g = np.clip(grey_at(px, vertex_uv), 0, 1)
         j = characters.index(region_character)
         allowed[:] = (1 - g)[:, None]
         allowed[:, j] = 1.0
@@ -148,11 +159,5 @@ def locked_from_mask(path: str, vertex_uv: np.ndarray) -> np.ndarray:
     """(n,) bool: the vertices a --lock-mask keeps (greyscale, painted in UV space like
     the region masks; locked where the mask is at least half white). Vertices
     without UVs are never locked."""
-    px, _ = oiio.read_image(path)
-    h, w, _ = px.shape
-    if h != w or h < MIN_MASK_SIZE:
-        raise InputError(f"{path}: a lock mask must be square and at least {MIN_MASK_SIZE} pixels (UV space is the unit square); it is {w}x{h}")
-    grey = px[..., :3].mean(axis=2, keepdims=True) if px.shape[2] >= 3 else px[..., :1]
-    has_uv = np.isfinite(vertex_uv).all(axis=1)
-    g = sample_bilinear(grey, np.nan_to_num(vertex_uv))[:, 0]
-    return (g >= 0.5) & has_uv
+    px, _ = read_mask(path, "lock mask")
+    return (grey_at(px, vertex_uv) >= 0.5) & np.isfinite(vertex_uv).all(axis=1)
