@@ -118,6 +118,7 @@ def test_vertices_no_character_moves_stay_exactly_static(family, transfer):
         static = np.all([np.all(o == 0, axis=1) for o in expr.offsets.values()], axis=0)
         assert static.any()
         assert np.all(out[static] == 0)
+        assert not np.signbit(out[static]).any()  # +0.0, never -0.0: the same job writes the same bytes
         assert np.abs(out[~static]).max() > 0
 
 

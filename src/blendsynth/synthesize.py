@@ -75,6 +75,24 @@ class Synthesizer:
         self._diag = diag or 1.0
         self._static_tol = STATIC_OFFSET_TOL * self._diag
         self._edges = topo.edges
+        self._edge_ends = (np.ascontiguousarray(topo.edges[:, 0]), np.ascontiguousarray(topo.edges[:, 1]))
+
+    def _moving_rows(self, v: np.ndarray, what: str) -> np.ndarray:
+        """Indices of the rows of (n, 3) offsets ``v`` longer than the static tolerance;
+        an InputError naming ``what`` if any row is not finite.
+
+        A row that moves has a nonzero component, so the exact test runs only on
+        those rows (a byte-wise OR of ``v != 0``: a few times cheaper than a
+        squared norm of every row, when shapes move a part of the mesh; NaN
+        compares unequal to 0, so non-finite rows are among the candidates).
+        """
+        nz = (v != 0).view(np.uint8)
+        rows = np.flatnonzero(nz[:, 0] | nz[:, 1] | nz[:, 2])
+        part = v[rows]
+        sq = np.einsum("ij,ij->i", part, part)
+        if not np.isfinite(sq).all():
+            check_points(v, v.shape[0], what)
+        return rows[sq > self._static_tol**2]
 
     def _integrator(self, screen: float) -> Integrator:
         if screen not in self._integrators:
@@ -149,14 +167,14 @@ class Synthesizer:
             v = np.asarray(v, dtype=np.float64)
             if v.shape != (n, 3):
                 raise InputError(f"expression {name!r} of character {c!r}: offsets should have shape ({n}, 3), shape is {v.shape}")
-            sq = np.einsum("ij,ij->i", v, v)  # one pass: finiteness and motion
-            if not np.isfinite(sq).all():
-                check_points(v, n, f"expression {name!r} of character {c!r}")
-            moving |= sq > self._static_tol**2
+            moving[self._moving_rows(v, f"expression {name!r} of character {c!r}")] = True
             arrays.append(v)
         # only vertices that some character moves, and edges touching them, carry
         # anything: work on those ("touched") vertices alone, vertex-major
-        active = self._edges[moving[self._edges[:, 0]] | moving[self._edges[:, 1]]]
+        e0, e1 = self._edge_ends
+        on = moving[e0]
+        on |= moving[e1]
+        active = self._edges[on]
         touched = moving.copy()
         touched[active.ravel()] = True
         tv = np.flatnonzero(touched)
@@ -200,7 +218,8 @@ class Synthesizer:
         else:
             integ = self._integrator(0.0)
             out = integ.solve_divergence(rhs, means=integ.component_means(direct))
-        out[~moving] = 0.0
+        out *= moving[:, None]  # a multiply is 2x faster than a masked assignment at 100k vertices;
+        out += 0.0  # and -0.0 (a negative value times 0) becomes 0.0, as the assignment wrote it
         return out, warnings
 
     def expression(self, expression: Expression) -> SynthesizedExpression:
