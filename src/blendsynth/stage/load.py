@@ -70,6 +70,12 @@ class Inputs:
             meshes = per_char.get(char.name)
             if meshes is None:
                 continue
+            if len(char.meshes) == 1:  # one mesh: its (n, 3) offsets are the character's, no copy
+                off, ibs = char.read_shape(char.meshes[0], meshes[char.meshes[0].rel_path], name)
+                offsets[char.name] = off
+                for ib, o in ibs.items():
+                    ib_offsets[ib][char.name] = o
+                continue
             dense = np.zeros((n, 3))
             ib_dense: dict[str, np.ndarray] = {}
             for i, ms in enumerate(char.meshes):

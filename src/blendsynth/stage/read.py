@@ -36,6 +36,7 @@ from . import tokens
 
 #: Two metersPerUnit values closer than this (relative) are the same unit.
 UNIT_RTOL = 1e-9
+_IDENTITY3 = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -540,21 +541,24 @@ class CharacterSource:
         def expand(value, what):
             if value is None:
                 raise StageError(f"{where}: {what} has no offsets")
-            off = np.asarray(value, dtype=np.float64).reshape(-1, 3)
+            off = np.array(value, dtype=np.float64).reshape(-1, 3)  # owned: never a view of the Vt array
             want = n if indices is None else len(indices)
             if len(off) != want:
                 has = "pointIndices" if indices is not None else "points in the mesh"
                 raise StageError(f"{where}: {what} has {len(off)} offsets but there are {want} {has}")
             if not np.isfinite(off).all():
                 raise StageError(f"{where}: {what} has offsets that are not finite")
-            dense = off if indices is None else np.zeros((n, 3))
-            if indices is not None:
-                dense[indices] = off
-            return dense @ ms.linear
+            if not identity:  # on the listed points only (x @ I is x: skipping it changes no bit)
+                off = off @ ms.linear
+            if indices is None:
+                return off
+            dense = np.zeros((n, 3))
+            dense[indices] = off
+            return dense
 
+        identity = np.array_equal(ms.linear, _IDENTITY3)
         offsets = expand(bs.GetOffsetsAttr().Get(), f"blend shape {expression!r}")
         inbetweens = {}
-        for ib in bs.GetInbetweens():
-            name = ib.GetAttr().GetBaseName()
-            inbetweens[name] = expand(ib.GetOffsets(), f"inbetween {name!r} of {expression!r}")
+        for name in src.inbetweens:  # found (and checked) by find_expressions; GetInbetweens() lists every property again
+            inbetweens[name] = expand(bs.GetInbetween(name).GetOffsets(), f"inbetween {name!r} of {expression!r}")
         return offsets, inbetweens
