@@ -170,7 +170,9 @@ def convert_one(task: RecipeTask) -> dict:
     ts, cached = _training_set(stage, recipe, tgt, chars, task.frame)
     inputs = attach_target(ts, tgt, expressions=recipe.job.expressions)
     inputs.training_refs = [c.ref.text for c in chars]
-    report = synth_inputs(inputs, recipe_request(recipe, inputs, task.output, task.strict))
+    req = recipe_request(recipe, inputs, task.output, task.strict)
+    req.threads = 1  # Dask runs tasks side by side, one per worker thread: a task takes its one CPU
+    report = synth_inputs(inputs, req)
     report["cached_training"] = cached
     return report
 

@@ -66,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--time", type=float, help="read time-sampled points at this frame")
     c.add_argument("--strict", action="store_true", help="treat warnings as failures")
     _max_memory(c)
+    _threads(c)
     c.add_argument("--report", metavar="FILE.json", help="write the reports of every recipe and the failures as JSON")
     c.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of each result (a subfolder per recipe when there are several)")
     c.add_argument("--preview", metavar="DIR", help="also write preview sheets of each result (a subfolder per recipe when there are several)")
@@ -123,6 +124,13 @@ def _job_arguments(parser, *, target: str, output: str) -> None:
     parser.add_argument("--name", help="root prim name of the result (default: the output file's name)")
     add_option_flags(parser)
     parser.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
+    _threads(parser)
+
+
+def _threads(parser) -> None:
+    parser.add_argument("--threads", type=_ranged_int(1, 256), metavar="N",
+                        help="synthesize up to N shapes at once (default: the CPUs this process may use, up to 8; "
+                             "the result is the same for any N)")
 
 
 def _memory_size(text: str) -> float:
@@ -241,7 +249,7 @@ def _cmd_synth(args) -> int:
         target=args.target, training=args.training, output=args.output, options=options, job=job,
         time=args.time, name=args.name, strict=args.strict, overlay=args.overlay, save_recipe=args.save_recipe,
         bake=args.bake, bake_resolution=args.resolution, preview=args.preview, report=args.report,
-        max_memory=args.max_memory,
+        max_memory=args.max_memory, threads=args.threads,
     )
     report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))  # writes --report with the rest, all or nothing
     if not args.quiet:
@@ -266,7 +274,7 @@ def _cmd_watch(args) -> int:
             sys.stderr.flush()
 
     return watch_and_resolve(args.target, args.training, args.output, options, job, say=say, name=args.name, time=args.time,
-                             overlay=args.overlay, debounce_ms=args.debounce)
+                             overlay=args.overlay, debounce_ms=args.debounce, threads=args.threads)
 
 
 def _cmd_convert(args) -> int:
@@ -275,7 +283,8 @@ def _cmd_convert(args) -> int:
     result = convert_recipes(
         args.stage, output=args.output, overlay=args.overlay, strict=args.strict, frame=args.time,
         bake=args.bake, preview=args.preview, report=args.report, output_root=args.output_root,
-        allow_any_output=args.allow_any_output, max_memory=args.max_memory, progress=_ProgressLine(args.quiet, args.verbose),
+        allow_any_output=args.allow_any_output, max_memory=args.max_memory, threads=args.threads,
+        progress=_ProgressLine(args.quiet, args.verbose),
     )
     for rep in result.reports:
         if not args.quiet:

@@ -25,7 +25,7 @@ from .stage.recipe import recipe_inputs, write_recipe
 from .outputs import OutputSet
 from .stage.write import AssetWriter, input_layer_paths, used_layer_paths, write_overlay
 from .rig import synthesize_rig
-from .synthesize import Synthesizer
+from .synthesize import Factorizations, Synthesizer, thread_count, transfer_system
 
 Progress = Callable[[str, float], None]
 
@@ -54,6 +54,7 @@ class SynthRequest:
     preview_size: int = 256
     report: str | None = None  # written with the other outputs, all or nothing
     max_memory: float | None = None  # bytes a job may need (None: MEMORY_FRACTION of this machine's memory)
+    threads: int | None = None  # shapes synthesized at once (None: the CPUs this process may use; the result is the same)
 
 
 def _timed(iterable, totals: dict, key: str):
@@ -192,7 +193,7 @@ class Solved:
     neutral: object
     compose_seconds: float
     synthesize_seconds: float
-    cache: dict
+    cache: Factorizations
 
 
 def region_allowances(inputs: Inputs, job: JobOptions):
@@ -243,17 +244,21 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
     timings: dict[str, float] = {}
     clock = time.perf_counter()
     if solved is None:
+        cache = Factorizations()
+        system = transfer_system(inputs.characters.topology, req.options)
+        if system is not None and thread_count(req.threads) > 1:  # the expressions' system, made while composing
+            cache.start(*system)
         progress("compose", 0.0)
         comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=region_allowances(inputs, req.job),
                        locked=read_lock(inputs, req.job))
         timings["compose"] = time.perf_counter() - clock
         clock = time.perf_counter()
         progress("synthesize", 0.0)
-        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options)
+        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options, cache=cache, threads=req.threads)
         neutral = synth.neutral()
     else:
         comp, neutral = solved.composition, solved.neutral
-        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options, cache=solved.cache)
+        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options, cache=solved.cache, threads=req.threads)
         timings["compose"] = solved.compose_seconds
         clock -= solved.synthesize_seconds
     rig = synthesize_rig(inputs.skins, inputs.characters.neutrals, comp.weights, neutral) if inputs.skins else None
@@ -346,6 +351,7 @@ def convert_recipes(
     output_root: str | None = None,
     allow_any_output: bool = False,
     max_memory: float | None = None,
+    threads: int | None = None,
     progress: Progress = lambda stage, fraction: None,
 ) -> ConvertResult:
     """Convert every BlendsynthRecipeAPI prim on the stage at ``path``.
@@ -384,7 +390,7 @@ def convert_recipes(
             if not out:
                 raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
             req = recipe_request(recipe, inputs, out, strict, overlay)
-            req.max_memory = max_memory
+            req.max_memory, req.threads = max_memory, threads
             req.bake, req.preview = _per_recipe_folder(bake, out, len(prims)), _per_recipe_folder(preview, out, len(prims))
             result.reports.append(synth_inputs(inputs, req, progress))
         except BlendsynthError as e:

@@ -36,7 +36,7 @@ from .options import JobOptions, SynthOptions
 from .pipeline import Solved, SynthRequest, read_lock, region_allowances, synth_inputs
 from .stage.load import attach_target, check_training_count, prepare_training
 from .stage.read import CharacterSource, StageRef, quiet_native_stderr, usd_error_text
-from .synthesize import Synthesizer
+from .synthesize import Factorizations, Synthesizer, thread_count
 
 #: Bytes of expression offsets a session keeps in memory (as batch workers do),
 #: so writing the asset again does not read the training stages again.
@@ -82,12 +82,16 @@ class Session:
     target : the sculpt's stage (``file.usd`` or ``file.usd:/Prim``): its units
         are the session's, its layout the result's
     training : the training characters, as ``blendsynth synth --training`` takes them
+    threads : shapes synthesized at once when expressions are streamed or
+        written (None: the CPUs this process may use; the results do not depend on it)
     """
 
     def __init__(self, target: str, training: Sequence[str], options: SynthOptions = SynthOptions(),
-                 job: JobOptions = JobOptions(), *, time: float | None = None, name: str | None = None):
+                 job: JobOptions = JobOptions(), *, time: float | None = None, name: str | None = None,
+                 threads: int | None = None):
         check_training_count(training)
         self.options, self.job, self.name = options, job, name
+        self.threads = thread_count(threads)
         self._time = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
         self._ref = StageRef.parse(target)
         self._target = CharacterSource(self._ref, self._time, "target")
@@ -97,7 +101,7 @@ class Session:
         self.characters = self.inputs.characters
         self._composer = Composer(self.characters, options, region_allowances(self.inputs, job))
         self._lock = read_lock(self.inputs, job)  # read once: the previous result and its mask do not change
-        self._cache: dict = {}
+        self._cache = Factorizations()
         self.result: SolveResult | None = None
 
     # -- the sculpt ------------------------------------------------------------------------
@@ -163,7 +167,7 @@ class Session:
     def expressions(self, names: Sequence[str] | None = None) -> Iterator[SynthesizedExpression]:
         """Stream the last solve's expressions (and inbetweens), as ``Synthesizer.expressions``."""
         r = self._solved()
-        synth = Synthesizer(self.characters, r.composition, r.sculpt, self.options, cache=self._cache)
+        synth = Synthesizer(self.characters, r.composition, r.sculpt, self.options, cache=self._cache, threads=self.threads)
         return synth.expressions(self.inputs.expressions(names))
 
     def write(self, output: str, *, overlay: str | None = None, report: str | None = None,
@@ -172,7 +176,8 @@ class Session:
         r = self._solved()
         self._composer.residual_of(r.composition)
         req = SynthRequest(target=self._ref.text, training=self.inputs.training_texts, output=output, options=self.options,
-                           job=self.job, name=self.name, strict=strict, overlay=overlay, report=report, save_recipe=save_recipe)
+                           job=self.job, name=self.name, strict=strict, overlay=overlay, report=report, save_recipe=save_recipe,
+                           threads=self.threads)
         inputs = replace(self.inputs, target_points=r.sculpt)
         solved = Solved(r.composition, r.neutral, r.timings.get("compose", 0.0), r.timings.get("neutral", 0.0), self._cache)
         return synth_inputs(inputs, req, solved=solved)

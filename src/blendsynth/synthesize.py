@@ -19,13 +19,20 @@ each component consistently (its mean offset is the direct blend's). Vertices
 that no training character moves for that shape are held exactly at zero.
 
 One ``Integrator`` (one factorization) per distinct system serves the neutral
-and every expression and inbetween; expressions are processed one at a time so
-memory does not grow with their number.
+and every expression and inbetween. Expressions are streamed: a few are in
+flight at a time (``threads``; SuperLU's factorizations and solves, and numpy's
+array loops, release the GIL, so the shapes of one job run on several cores),
+memory does not grow with their number, and the results are the same, bit for
+bit, for any number of threads.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import os
+import threading
+from collections import deque
+from collections.abc import Callable, Hashable, Iterable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
@@ -47,18 +54,98 @@ from .options import SynthOptions
 #: An offset shorter than this fraction of the neutral's bounding-box diagonal
 #: counts as "does not move" (exported float32 shapes carry ~1e-7 relative noise).
 STATIC_OFFSET_TOL = 1e-9
+#: More threads than this gain nothing measurable (the shapes in flight share
+#: the memory bandwidth of the triangular solves).
+MAX_THREADS = 8
+
+
+def available_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask: a farm slot's cores), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # no affinity API (macOS, Windows)
+        return max(1, os.cpu_count() or 1)
+
+
+def thread_count(threads: int | None) -> int:
+    """``threads`` as given (>= 1), or for None the CPUs this process may use, up to MAX_THREADS."""
+    if threads is None:
+        return min(MAX_THREADS, available_cpus())
+    if int(threads) != threads or threads < 1:
+        raise ValueError(f"threads must be a whole number >= 1, got {threads!r}")
+    return int(threads)
+
+
+class Factorizations:
+    """The integration systems of one topology, each factorized once, safe to share between threads.
+
+    ``get`` returns the system under ``key``, factorizing it with ``make`` in the
+    calling thread if no one has yet (a second caller waits for the first
+    instead of factorizing again); ``start`` begins factorizing in a background
+    thread, so the work overlaps whatever the caller does next (the composition,
+    while the expressions' system is made).
+    """
+
+    def __init__(self):
+        self._lock = threading.Lock()
+        self._items: dict[Hashable, Future] = {}
+
+    def _claim(self, key) -> tuple[Future, bool]:
+        with self._lock:
+            fut = self._items.get(key)
+            if fut is not None:
+                return fut, False
+            fut = self._items[key] = Future()
+            return fut, True
+
+    @staticmethod
+    def _fill(fut: Future, make: Callable[[], Integrator]) -> None:
+        try:
+            fut.set_result(make())
+        except BaseException as e:  # handed to whoever asks for it
+            fut.set_exception(e)
+
+    def get(self, key, make: Callable[[], Integrator]) -> Integrator:
+        fut, mine = self._claim(key)
+        if mine:
+            self._fill(fut, make)
+        return fut.result()
+
+    def start(self, key, make: Callable[[], Integrator]) -> None:
+        fut, mine = self._claim(key)
+        if mine:
+            threading.Thread(target=self._fill, args=(fut, make), name="blendsynth-factorize", daemon=True).start()
+
+    def __contains__(self, key) -> bool:
+        with self._lock:
+            return key in self._items
+
+
+def transfer_system(topology, options: SynthOptions) -> tuple[float, Callable[[], Integrator]] | None:
+    """(key, maker) of the system the expressions integrate with (None for ``direct``).
+
+    It depends on the topology and the options alone, so a caller may
+    ``Factorizations.start`` it before the composition is known.
+    """
+    if options.transfer == "direct":
+        return None
+    screen = options.screen if options.transfer == "screened" else 0.0
+    return screen, lambda: Integrator(topology, screen)
 
 
 class Synthesizer:
     """Synthesize the neutral and any number of expressions from one composition.
 
-    cache : optional dict shared by the Synthesizers of one training set (a
-        session's): the factorizations, which depend on the topology and the
-        training characters alone, are then made once for every sculpt.
+    cache : optional ``Factorizations`` shared by the Synthesizers of one
+        training set (a session's): the factorizations, which depend on the
+        topology and the training characters alone, are then made once for
+        every sculpt.
+    threads : shapes synthesized at once by ``expressions`` (None: the CPUs
+        this process may use, up to MAX_THREADS; 1: one after the other).
     """
 
     def __init__(self, characters: CharacterSet, composition: Composition, target, options: SynthOptions = SynthOptions(),
-                 cache: dict | None = None):
+                 cache: Factorizations | None = None, threads: int | None = None):
         self.characters = characters
         self.composition = composition
         self.options = options
@@ -70,7 +157,8 @@ class Synthesizer:
             [apply_rigid(p, r, t) for p, r, t in zip(characters.neutrals, composition.rotations, composition.translations)]
         )
         self._rotated = not np.allclose(composition.rotations, np.eye(3))
-        self._integrators: dict = {} if cache is None else cache
+        self._integrators = Factorizations() if cache is None else cache
+        self.threads = thread_count(threads)
         diag = float(np.linalg.norm(self.target.max(axis=0) - self.target.min(axis=0)))
         self._diag = diag or 1.0
         self._static_tol = STATIC_OFFSET_TOL * self._diag
@@ -95,9 +183,8 @@ class Synthesizer:
         return rows[sq > self._static_tol**2]
 
     def _integrator(self, screen: float) -> Integrator:
-        if screen not in self._integrators:
-            self._integrators[screen] = Integrator(self.topology, screen)
-        return self._integrators[screen]
+        return self._integrators.get(screen, lambda: Integrator(self.topology, screen))
+
 
     def _neutral_integrator(self, keep: float) -> Integrator:
         """The proximity term keeping the sculpt above ``keep`` x its diagonal.
@@ -111,14 +198,16 @@ class Synthesizer:
         """
         mirror = self.composition.mirror
         key = ("neutral", keep, None if mirror is None else mirror.pairs.tobytes())
-        if key not in self._integrators:
+
+        def make() -> Integrator:
             mean = self.characters.neutrals.mean(axis=0)
             ref = float(np.linalg.norm(mean.max(axis=0) - mean.min(axis=0))) or 1.0
             mu = sculpt_screen(self.topology, mean, keep * ref)
             if mirror is not None:  # a symmetric system for a symmetric neutral
                 mu = 0.5 * (mu + mu[mirror.pairs])
-            self._integrators[key] = Integrator(self.topology, mu)
-        return self._integrators[key]
+            return Integrator(self.topology, mu)
+
+        return self._integrators.get(key, make)
 
     def _divergence(self, weights: np.ndarray, fields: np.ndarray, edges: np.ndarray) -> np.ndarray:
         """(n, 3) ``D^T e`` of the blended edge vectors e on ``edges`` (the others are zero).
@@ -233,9 +322,33 @@ class Synthesizer:
         return SynthesizedExpression(expression.name, offsets, tuple(inbetweens), tuple(warnings))
 
     def expressions(self, expressions: Iterable[Expression]) -> Iterator[SynthesizedExpression]:
-        """Stream: synthesize each expression as it is drawn from ``expressions``."""
-        for e in expressions:
-            yield self.expression(e)
+        """Stream: synthesize each expression as it is drawn from ``expressions``, results in order.
+
+        With ``threads`` > 1, up to ``threads`` + 1 expressions are in flight:
+        ``expressions`` is drawn from in the calling thread (a reader of USD
+        stages stays on it) while workers synthesize the ones before. An
+        error in a shape is raised when that shape's turn comes, as it
+        would be one after the other.
+        """
+        if self.threads == 1:
+            for e in expressions:
+                yield self.expression(e)
+            return
+        system = transfer_system(self.topology, self.options)
+        if system is not None:  # made once, before any worker needs it
+            self._integrators.get(*system)
+        window: deque[Future] = deque()
+        with ThreadPoolExecutor(self.threads, thread_name_prefix="blendsynth-shape") as pool:
+            try:
+                for e in expressions:
+                    window.append(pool.submit(self.expression, e))
+                    if len(window) > self.threads:
+                        yield window.popleft().result()
+                while window:
+                    yield window.popleft().result()
+            finally:  # abandoned or failed: the shapes not yet started are dropped
+                for fut in window:
+                    fut.cancel()
 
 
 def synthesize(

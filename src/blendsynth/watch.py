@@ -29,7 +29,8 @@ MAX_GROUPING_MS = 5000
 
 def watch_and_resolve(target: str, training: Sequence[str], output: str, options: SynthOptions, job: JobOptions, *,
                       say: Callable[[str], None], name: str | None = None, time: float | None = None,
-                      overlay: str | None = None, debounce_ms: int = 250, stop: threading.Event | None = None) -> int:
+                      overlay: str | None = None, debounce_ms: int = 250, stop: threading.Event | None = None,
+                      threads: int | None = None) -> int:
     """Run the watch loop until Ctrl-C (or ``stop`` is set); returns the exit code (0)."""
     import watchfiles
 
@@ -39,7 +40,7 @@ def watch_and_resolve(target: str, training: Sequence[str], output: str, options
         # Ctrl-C stops the loop even where the shell started us with SIGINT ignored (a `&` job)
         signal.signal(signal.SIGINT, signal.default_int_handler)
     clock = _clock()
-    session = Session(target, training, options, job, time=time, name=name)
+    session = Session(target, training, options, job, time=time, name=name, threads=threads)
     session.solve(warm=False)
     session.write(output, overlay=overlay)
     wanted = set(session.watched_files())
