@@ -7,7 +7,7 @@ import pytest
 
 from blendsynth import Expression, InputError, SynthOptions, Synthesizer, compose
 from blendsynth.geometry.integrate import Integrator
-from blendsynth.synthesize import MAX_THREADS, Factorizations, available_cpus, thread_count
+from blendsynth.threads import MAX_THREADS, Factorizations, available_cpus, thread_count
 
 
 def many(expressions, copies=4):
@@ -88,3 +88,18 @@ def test_thread_counts():
     for bad in (0, -1, 1.5):
         with pytest.raises(ValueError, match="whole number >= 1"):
             thread_count(bad)
+
+
+def test_the_composition_is_the_same_for_any_number_of_threads(family):
+    """With threads the interpolation from every sample is factorized in the background and updated
+    for the samples left out; without, the same factorization is made when needed: equal results."""
+    _, chars, _ = family
+    base = 0.5 * (chars.neutrals[1] + chars.neutrals[3])
+    target = base + 0.001 * np.ptp(base) * np.random.default_rng(0).normal(size=base.shape)
+    opts = SynthOptions(confidence=4.0)  # a few samples are not trusted: the factorization is updated for them
+    one = compose(chars, target, opts, threads=1)
+    assert 0 < one.report.n_samples - one.report.n_confident_samples <= 32
+    for threads in (2, 4):
+        got = compose(chars, target, opts, threads=threads)
+        assert np.array_equal(got.weights, one.weights)
+        assert np.array_equal(got.labels, one.labels)

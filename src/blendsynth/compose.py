@@ -23,12 +23,13 @@ from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
 from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
 from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals
-from .geometry.interpolate import HarmonicInterpolator
+from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import simplex_lstsq
 from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
 from .options import SynthOptions
+from .threads import Factorizations, thread_count
 
 Progress = Callable[[str, float], None]
 
@@ -218,10 +219,16 @@ class Composer:
 
     allowed : (n, K) optional, in [0, 1]: how much each character may be used
         at each vertex (a region mask); 0 forbids it there.
+    threads : with more than one (None: the CPUs this process may use), the
+        interpolation from every sample is factorized in the background while
+        the sculpt's half runs; a solve that trusts all but a few samples
+        updates it (``Reseeded``). The result does not depend on the count.
     """
 
-    def __init__(self, characters: CharacterSet, options: SynthOptions = SynthOptions(), allowed: np.ndarray | None = None):
+    def __init__(self, characters: CharacterSet, options: SynthOptions = SynthOptions(), allowed: np.ndarray | None = None,
+                 threads: int | None = None):
         self.characters = characters
+        self.threads = thread_count(threads)
         self.topology = topo = characters.topology
         k = characters.n_characters
         self.notes: list[str] = []
@@ -259,8 +266,11 @@ class Composer:
             gram[:, idx, idx] += MASK_PENALTY * (1.0 - np.clip(share, 0.0, 1.0)) ** 2
             constrained = share.min(axis=1) < 1.0
         graph = BPGraph(sampling.n_samples, sampling.edges, self.space, self.options.alpha)
+        interpolation = Factorizations()  # the harmonic extension from every sample: most solves trust all but a few
+        if self.threads > 1:
+            interpolation.start("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
         return dict(bases=bases, scales=scales, sampling=sampling, ops=ops, gram=gram,
-                    constrained=constrained, graph=graph)
+                    constrained=constrained, graph=graph, interpolation=interpolation)
 
     def compose(
         self, target, progress: Progress = _silent, vertex_labels: np.ndarray | None = None, warm: bool = False,
@@ -386,6 +396,9 @@ class Composer:
         interpolator = None
         if prev is not None and prev.interpolator is not None:  # the last factorization, updated if few seeds moved
             interpolator = prev.interpolator.reseeded(seeds)
+        if interpolator is None and len(np.setxor1d(sampling.seeds, seeds)) <= RESEED_MAX_CHANGE:
+            # the extension from every sample (made in the background when threads allow), updated
+            interpolator = fixed["interpolation"].get("all", lambda: HarmonicInterpolator(topo, sampling.seeds)).reseeded(seeds)
         if interpolator is None:
             interpolator = HarmonicInterpolator(topo, seeds)
         weights = interpolator.weights(seed_weights)
@@ -452,6 +465,7 @@ def compose(
     vertex_labels: np.ndarray | None = None,
     allowed: np.ndarray | None = None,
     locked: Lock | None = None,
+    threads: int | None = None,
 ) -> Composition:
     """Compose the target from the training characters (a cold ``Composer`` used once).
 
@@ -463,8 +477,9 @@ def compose(
     allowed : (n, K) optional, in [0, 1]: how much each character may be used
         at each vertex (a region mask); 0 forbids it there.
     locked : optional ``Lock`` (see ``Composer.compose``)
+    threads : see ``Composer`` (the result does not depend on it)
     """
-    composer = Composer(characters, options, allowed)
+    composer = Composer(characters, options, allowed, threads=threads)
     comp = composer.compose(target, progress, vertex_labels, locked=locked)
     # the training set's half (descriptors, resampling, Gram matrices, BP schedule), done once here
     comp.report.timings = {"layout": composer.layout_seconds, **comp.report.timings}

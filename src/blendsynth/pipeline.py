@@ -25,7 +25,8 @@ from .stage.recipe import recipe_inputs, write_recipe
 from .outputs import OutputSet
 from .stage.write import AssetWriter, input_layer_paths, used_layer_paths, write_overlay
 from .rig import synthesize_rig
-from .synthesize import Factorizations, Synthesizer, thread_count, transfer_system
+from .synthesize import Synthesizer, transfer_system
+from .threads import Factorizations, thread_count
 
 Progress = Callable[[str, float], None]
 
@@ -244,13 +245,14 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
     timings: dict[str, float] = {}
     clock = time.perf_counter()
     if solved is None:
+        allowed, locked = region_allowances(inputs, req.job), read_lock(inputs, req.job)  # (their errors first)
         cache = Factorizations()
         system = transfer_system(inputs.characters.topology, req.options)
         if system is not None and thread_count(req.threads) > 1:  # the expressions' system, made while composing
             cache.start(*system)
         progress("compose", 0.0)
-        comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=region_allowances(inputs, req.job),
-                       locked=read_lock(inputs, req.job))
+        comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=allowed, locked=locked,
+                       threads=req.threads)
         timings["compose"] = time.perf_counter() - clock
         clock = time.perf_counter()
         progress("synthesize", 0.0)

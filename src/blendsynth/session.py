@@ -36,7 +36,8 @@ from .options import JobOptions, SynthOptions
 from .pipeline import Solved, SynthRequest, read_lock, region_allowances, synth_inputs
 from .stage.load import attach_target, check_training_count, prepare_training
 from .stage.read import CharacterSource, StageRef, quiet_native_stderr, usd_error_text
-from .synthesize import Factorizations, Synthesizer, thread_count
+from .synthesize import Synthesizer
+from .threads import Factorizations, thread_count
 
 #: Bytes of expression offsets a session keeps in memory (as batch workers do),
 #: so writing the asset again does not read the training stages again.
@@ -99,7 +100,7 @@ class Session:
         self.training = prepare_training(chars, self._target, convert_units=job.convert_units, memo_budget=EXPRESSION_MEMO_BYTES)
         self.inputs = attach_target(self.training, self._target, expressions=job.expressions)
         self.characters = self.inputs.characters
-        self._composer = Composer(self.characters, options, region_allowances(self.inputs, job))
+        self._composer = Composer(self.characters, options, region_allowances(self.inputs, job), threads=self.threads)
         self._lock = read_lock(self.inputs, job)  # read once: the previous result and its mask do not change
         self._cache = Factorizations()
         self.result: SolveResult | None = None

@@ -28,10 +28,8 @@ bit, for any number of threads.
 
 from __future__ import annotations
 
-import os
-import threading
 from collections import deque
-from collections.abc import Callable, Hashable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
@@ -50,77 +48,11 @@ from .model import (
     check_points,
 )
 from .options import SynthOptions
+from .threads import Factorizations, thread_count
 
 #: An offset shorter than this fraction of the neutral's bounding-box diagonal
 #: counts as "does not move" (exported float32 shapes carry ~1e-7 relative noise).
 STATIC_OFFSET_TOL = 1e-9
-#: More threads than this gain nothing measurable (the shapes in flight share
-#: the memory bandwidth of the triangular solves).
-MAX_THREADS = 8
-
-
-def available_cpus() -> int:
-    """The CPUs this process may run on (its affinity mask: a farm slot's cores), at least 1."""
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except (AttributeError, OSError):  # no affinity API (macOS, Windows)
-        return max(1, os.cpu_count() or 1)
-
-
-def thread_count(threads: int | None) -> int:
-    """``threads`` as given (>= 1), or for None the CPUs this process may use, up to MAX_THREADS."""
-    if threads is None:
-        return min(MAX_THREADS, available_cpus())
-    if int(threads) != threads or threads < 1:
-        raise ValueError(f"threads must be a whole number >= 1, got {threads!r}")
-    return int(threads)
-
-
-class Factorizations:
-    """The integration systems of one topology, each factorized once, safe to share between threads.
-
-    ``get`` returns the system under ``key``, factorizing it with ``make`` in the
-    calling thread if no one has yet (a second caller waits for the first
-    instead of factorizing again); ``start`` begins factorizing in a background
-    thread, so the work overlaps whatever the caller does next (the composition,
-    while the expressions' system is made).
-    """
-
-    def __init__(self):
-        self._lock = threading.Lock()
-        self._items: dict[Hashable, Future] = {}
-
-    def _claim(self, key) -> tuple[Future, bool]:
-        with self._lock:
-            fut = self._items.get(key)
-            if fut is not None:
-                return fut, False
-            fut = self._items[key] = Future()
-            return fut, True
-
-    @staticmethod
-    def _fill(fut: Future, make: Callable[[], Integrator]) -> None:
-        try:
-            fut.set_result(make())
-        except BaseException as e:  # handed to whoever asks for it
-            fut.set_exception(e)
-
-    def get(self, key, make: Callable[[], Integrator]) -> Integrator:
-        fut, mine = self._claim(key)
-        if mine:
-            self._fill(fut, make)
-        return fut.result()
-
-    def start(self, key, make: Callable[[], Integrator]) -> None:
-        fut, mine = self._claim(key)
-        if mine:
-            threading.Thread(target=self._fill, args=(fut, make), name="blendsynth-factorize", daemon=True).start()
-
-    def __contains__(self, key) -> bool:
-        with self._lock:
-            return key in self._items
-
-
 def transfer_system(topology, options: SynthOptions) -> tuple[float, Callable[[], Integrator]] | None:
     """(key, maker) of the system the expressions integrate with (None for ``direct``).
 
