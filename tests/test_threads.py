@@ -7,7 +7,7 @@ import pytest
 
 from blendsynth import Expression, InputError, SynthOptions, Synthesizer, compose
 from blendsynth.geometry.integrate import Integrator
-from blendsynth.threads import MAX_THREADS, Factorizations, available_cpus, thread_count
+from blendsynth.threads import MAX_THREADS, THREADS_MIN_POINTS, Factorizations, available_cpus, thread_count
 
 
 def many(expressions, copies=4):
@@ -84,7 +84,9 @@ def test_a_failed_factorization_is_raised_to_whoever_asks():
 
 def test_thread_counts():
     assert thread_count(None) == min(MAX_THREADS, available_cpus()) >= 1
-    assert thread_count(3) == 3
+    assert thread_count(None, THREADS_MIN_POINTS) == thread_count(None)
+    assert thread_count(None, THREADS_MIN_POINTS - 1) == 1  # small meshes: one thread unless told
+    assert thread_count(3) == 3 == thread_count(3, 100)
     for bad in (0, -1, 1.5):
         with pytest.raises(ValueError, match="whole number >= 1"):
             thread_count(bad)

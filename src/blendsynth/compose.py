@@ -219,7 +219,7 @@ class Composer:
 
     allowed : (n, K) optional, in [0, 1]: how much each character may be used
         at each vertex (a region mask); 0 forbids it there.
-    threads : with more than one (None: the CPUs this process may use), the
+    threads : with more than one (None: ``threads.thread_count``'s default), the
         interpolation from every sample is factorized in the background while
         the sculpt's half runs; a solve that trusts all but a few samples
         updates it (``Reseeded``). The result does not depend on the count.
@@ -228,7 +228,7 @@ class Composer:
     def __init__(self, characters: CharacterSet, options: SynthOptions = SynthOptions(), allowed: np.ndarray | None = None,
                  threads: int | None = None):
         self.characters = characters
-        self.threads = thread_count(threads)
+        self.threads = thread_count(threads, characters.topology.n_points)
         self.topology = topo = characters.topology
         k = characters.n_characters
         self.notes: list[str] = []

@@ -248,7 +248,8 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
         allowed, locked = region_allowances(inputs, req.job), read_lock(inputs, req.job)  # (their errors first)
         cache = Factorizations()
         system = transfer_system(inputs.characters.topology, req.options)
-        if system is not None and thread_count(req.threads) > 1:  # the expressions' system, made while composing
+        if system is not None and thread_count(req.threads, inputs.characters.topology.n_points) > 1:
+            # the expressions' system, made while composing
             cache.start(*system)
         progress("compose", 0.0)
         comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=allowed, locked=locked,

@@ -84,7 +84,7 @@ class Session:
         are the session's, its layout the result's
     training : the training characters, as ``blendsynth synth --training`` takes them
     threads : shapes synthesized at once when expressions are streamed or
-        written (None: the CPUs this process may use; the results do not depend on it)
+        written (None: ``threads.thread_count``'s default; the results do not depend on it)
     """
 
     def __init__(self, target: str, training: Sequence[str], options: SynthOptions = SynthOptions(),
@@ -92,7 +92,6 @@ class Session:
                  threads: int | None = None):
         check_training_count(training)
         self.options, self.job, self.name = options, job, name
-        self.threads = thread_count(threads)
         self._time = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
         self._ref = StageRef.parse(target)
         self._target = CharacterSource(self._ref, self._time, "target")
@@ -100,6 +99,7 @@ class Session:
         self.training = prepare_training(chars, self._target, convert_units=job.convert_units, memo_budget=EXPRESSION_MEMO_BYTES)
         self.inputs = attach_target(self.training, self._target, expressions=job.expressions)
         self.characters = self.inputs.characters
+        self.threads = thread_count(threads, self.characters.topology.n_points)
         self._composer = Composer(self.characters, options, region_allowances(self.inputs, job), threads=self.threads)
         self._lock = read_lock(self.inputs, job)  # read once: the previous result and its mask do not change
         self._cache = Factorizations()

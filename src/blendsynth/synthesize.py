@@ -73,7 +73,8 @@ class Synthesizer:
         topology and the training characters alone, are then made once for
         every sculpt.
     threads : shapes synthesized at once by ``expressions`` (None: the CPUs
-        this process may use, up to MAX_THREADS; 1: one after the other).
+        this process may use, up to MAX_THREADS, for meshes of at least
+        THREADS_MIN_POINTS points, else 1; 1: one after the other).
     """
 
     def __init__(self, characters: CharacterSet, composition: Composition, target, options: SynthOptions = SynthOptions(),
@@ -90,7 +91,7 @@ class Synthesizer:
         )
         self._rotated = not np.allclose(composition.rotations, np.eye(3))
         self._integrators = Factorizations() if cache is None else cache
-        self.threads = thread_count(threads)
+        self.threads = thread_count(threads, topo.n_points)
         diag = float(np.linalg.norm(self.target.max(axis=0) - self.target.min(axis=0)))
         self._diag = diag or 1.0
         self._static_tol = STATIC_OFFSET_TOL * self._diag

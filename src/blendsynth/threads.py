@@ -23,9 +23,20 @@ def available_cpus() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def thread_count(threads: int | None) -> int:
-    """``threads`` as given (>= 1), or for None the CPUs this process may use, up to MAX_THREADS."""
+#: Below this many points a job runs on one thread unless told otherwise. Measured
+#: on the project's 2-core VM (decision 010): at W1 (25k points) a second thread
+#: cost the whole command 0.2 s (the main thread's reading, authoring and numpy
+#: steps contend with the workers for the GIL and the cores, and the composition
+#: with the background factorizations); at W2 (97k) it halved the synthesis.
+THREADS_MIN_POINTS = 50_000
+
+
+def thread_count(threads: int | None, n_points: int | None = None) -> int:
+    """``threads`` as given (>= 1); for None the CPUs this process may use, up to
+    MAX_THREADS, or 1 for a mesh of fewer than THREADS_MIN_POINTS points."""
     if threads is None:
+        if n_points is not None and n_points < THREADS_MIN_POINTS:
+            return 1
         return min(MAX_THREADS, available_cpus())
     if int(threads) != threads or threads < 1:
         raise ValueError(f"threads must be a whole number >= 1, got {threads!r}")
