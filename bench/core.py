@@ -6,8 +6,11 @@ W2: ~100,000 vertices, 20 characters, 200 expressions (1,140 candidate sets).
 Each workload runs in its own process so its peak RSS is its own. Expressions
 are generated on the fly, one at a time, and dropped after synthesis, as a
 streaming caller would. Prints per-stage seconds, peak memory and the ratio of
-synthesis time to its floor (one factorization plus the solves it needs,
-timed in the same run).
+synthesis time to its floor (one factorization plus the solves it needs, on
+one thread, timed in the same run). The synthesis runs with the default
+thread count (blendsynth.threads: one below 50,000 points) and again on one
+thread, so the threads' gain is measured in the same run; with threads the
+input generator overlaps the workers, as a job's USD reading does.
 
     python bench/core.py            # W1 and W2
     python bench/core.py W1         # one of them
@@ -79,6 +82,14 @@ def run(name: str) -> dict:
         del shape
     t_synth = time.perf_counter() - t
 
+    # the same shapes on one thread (with threads the input generator, on the calling
+    # thread, overlaps the workers' synthesis, as a job's USD reading does)
+    t = time.perf_counter()
+    one = Synthesizer(chars, comp, target, opts, threads=1, cache=synth._integrators)
+    for shape in one.expressions(_expressions(layout, chars, params, cfg["expressions"])):
+        del shape
+    t_synth_one = time.perf_counter() - t
+
     # floor: one factorization per system used + one (n, 3) solve per shape
     topo = chars.topology
     t = time.perf_counter()
@@ -113,6 +124,8 @@ def run(name: str) -> dict:
         "compose_s": t_compose,
         "compose_stages_s": r.timings,
         "synthesis_s": t_synth - t_gen,
+        "synthesis_one_thread_s": t_synth_one - t_gen,
+        "threads": synth.threads,
         "expression_generation_s": t_gen,
         "synthesis_floor_s": t_floor,
         "synthesis_over_floor": (t_synth - t_gen) / t_floor,
@@ -138,7 +151,8 @@ def main(argv: list[str]) -> int:
             f"{res['expressions']} expressions, {res['labels']} labels on {res['samples']} samples\n"
             f"  compose    {res['compose_s']:.3f} s  ({stages}; BP {res['bp_iterations']} it, {res['bp_stop_reason']})\n"
             f"  synthesis  {res['synthesis_s']:.3f} s  (floor {res['synthesis_floor_s']:.3f} s, ratio {res['synthesis_over_floor']:.2f}x; "
-            f"input generation {res['expression_generation_s']:.3f} s excluded)\n"
+            f"input generation {res['expression_generation_s']:.3f} s excluded; {res['threads']} threads, "
+            f"on one thread {res['synthesis_one_thread_s']:.3f} s)\n"
             f"  total      {res['compose_s'] + res['synthesis_s']:.3f} s, peak RSS {res['peak_rss_mb']:.0f} MB"
         )
     return 0

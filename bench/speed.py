@@ -85,12 +85,13 @@ def main(argv=None) -> int:
                               "--output", os.path.join(folder, f"new{i}.usdc"), "--quiet"]))
     o, f = statistics.median(ours), statistics.median(floor)
     print(f"speed table, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores")
-    print(f"{'workload':9s} {'points':>8s} {'chars':>5s} {'exprs':>5s} {'compose':>8s} {'BP it':>5s} {'synth':>7s} {'floor':>7s} {'ratio':>6s} {'total':>7s} {'peak MB':>8s}")
+    print(f"{'workload':9s} {'points':>8s} {'chars':>5s} {'exprs':>5s} {'compose':>8s} {'BP it':>5s} {'synth':>7s} {'thr':>3s} "
+          f"{'1 thr':>7s} {'floor':>7s} {'ratio':>6s} {'total':>7s} {'peak MB':>8s}")
     for r in rows:
         total = r["compose_s"] + r["synthesis_s"]
         print(f"{r['workload']:9s} {r['vertices']:8d} {r['characters']:5d} {r['expressions']:5d} {r['compose_s']:8.2f} "
-              f"{r['bp_iterations']:5d} {r['synthesis_s']:7.2f} {r['synthesis_floor_s']:7.2f} {r['synthesis_over_floor']:5.2f}x "
-              f"{total:7.2f} {r['peak_rss_mb']:8.0f}")
+              f"{r['bp_iterations']:5d} {r['synthesis_s']:7.2f} {r['threads']:3d} {r['synthesis_one_thread_s']:7.2f} "
+              f"{r['synthesis_floor_s']:7.2f} {r['synthesis_over_floor']:5.2f}x {total:7.2f} {r['peak_rss_mb']:8.0f}")
     print(f"W1 whole command: blendsynth synth {o:.2f} s, I/O floor {f:.2f} s (median of {args.pairs} interleaved pairs): "
           f"{o / f:.2f}x (target <= 2x)")
     return 0
