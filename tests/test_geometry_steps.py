@@ -127,5 +127,10 @@ def test_reseeded_interpolation_is_the_fresh_one():
         assert np.abs(fast.extend(values) - HarmonicInterpolator(topo, new).extend(values)).max() < 1e-12
         assert np.array_equal(fast.extend(values)[new], values)
         assert fast.reseeded(seeds) is base  # updates are always relative to the factorized seeds
+        again = base.reseeded(new)  # a second update of the same seeds takes its columns from the memo
+        assert np.abs(again.extend(values) - fast.extend(values)).max() < 1e-12
+        cold = base.reseeded(new, memo=False)
+        assert np.abs(cold.extend(values) - HarmonicInterpolator(topo, new).extend(values)).max() < 1e-12
+    assert base._responses  # the warm updates kept their columns
     many = np.sort(rng.choice(topo.n_points, 50 + RESEED_MAX_CHANGE + 1, replace=False))
     assert base.reseeded(many) is None

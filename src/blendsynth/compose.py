@@ -398,7 +398,8 @@ class Composer:
             interpolator = prev.interpolator.reseeded(seeds)
         if interpolator is None and len(np.setxor1d(sampling.seeds, seeds)) <= RESEED_MAX_CHANGE:
             # the extension from every sample (made in the background when threads allow), updated
-            interpolator = fixed["interpolation"].get("all", lambda: HarmonicInterpolator(topo, sampling.seeds)).reseeded(seeds)
+            full = fixed["interpolation"].get("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
+            interpolator = full.reseeded(seeds, memo=prev is not None)  # a cold solve depends on its seeds alone
         if interpolator is None:
             interpolator = HarmonicInterpolator(topo, seeds)
         weights = interpolator.weights(seed_weights)

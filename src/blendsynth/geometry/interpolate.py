@@ -21,6 +21,9 @@ from .topology import Topology
 #: interpolation's factorization instead of making a new one (one solve with this
 #: many extra columns costs less than a factorization; W1's nose edit changes one).
 RESEED_MAX_CHANGE = 32
+#: Columns L_FF^-1 L_Fr (one per seed a warm update frees or fixes) kept by a
+#: factorization for later warm updates; past this many the memo is cleared.
+RESPONSE_MEMO_COLUMNS = 4 * RESEED_MAX_CHANGE
 
 
 class _Extension:
@@ -50,21 +53,33 @@ class HarmonicInterpolator(_Extension):
         free = np.ones(n, dtype=bool)
         free[self.seeds] = False
         self._free = np.flatnonzero(free)
+        self._responses: dict[tuple[str, int], np.ndarray] = {}  # see Reseeded (memo=True)
+        self._lap_f = None
         if self._free.size:
             lap = topology.graph_laplacian
             self._lfs = lap[self._free][:, self.seeds]
             self._factor = SPDFactor(lap[self._free][:, self._free])
 
-    def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE) -> "HarmonicInterpolator | Reseeded | None":
+    def free_rows(self):
+        """L_F (the free vertices' rows of the Laplacian), made once for the updates."""
+        if self._lap_f is None:
+            self._lap_f = self.topology.graph_laplacian[self._free]
+        return self._lap_f
+
+    def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE,
+                 memo: bool = True) -> "HarmonicInterpolator | Reseeded | None":
         """An interpolator for another seed set that reuses this factorization: itself
         when the seeds are the same, a ``Reseeded`` when at most ``max_change``
-        seeds were added or removed, else None (factorize afresh)."""
+        seeds were added or removed, else None (factorize afresh). With ``memo``
+        the update's per-seed columns are kept for the next update (a warm
+        session's edits free or fix mostly the same few seeds); without, the
+        result depends on ``seeds`` alone (a cold solve)."""
         seeds = np.asarray(seeds, dtype=np.int64)
         if self.same_seeds(seeds):
             return self
         if len(np.setxor1d(self.seeds, seeds)) > max_change or not self._free.size:
             return None
-        return Reseeded(self, seeds)
+        return Reseeded(self, seeds, memo)
 
     def extend(self, values: np.ndarray) -> np.ndarray:
         """(n, K) the harmonic function equal to ``values`` (S, K) at the seeds."""
@@ -85,8 +100,9 @@ class Reseeded(_Extension):
     rows R and the constraints x_A = v_A. The same Dirichlet problem, solved exactly.
     """
 
-    def __init__(self, base: HarmonicInterpolator, seeds: np.ndarray):
+    def __init__(self, base: HarmonicInterpolator, seeds: np.ndarray, memo: bool = True):
         self.base = base
+        self.memo = memo
         self.topology = base.topology
         self.seeds = np.asarray(seeds, dtype=np.int64)
         n = self.topology.n_points
@@ -99,9 +115,40 @@ class Reseeded(_Extension):
         self._kept = np.flatnonzero(new & old)
         self._free_index = np.full(n, -1, dtype=np.int64)
         self._free_index[base._free] = np.arange(base._free.size)
+        in_base = np.full(n, -1, dtype=np.int64)
+        in_base[base.seeds] = np.arange(base.seeds.size)
+        self._kept_in_base = in_base[self._kept]  # the kept seeds' columns of the base's L_FS
 
-    def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE):
-        return self.base.reseeded(seeds, max_change)
+    def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE, memo: bool = True):
+        return self.base.reseeded(seeds, max_change, memo)
+
+    def _columns(self, c_f: np.ndarray, lap_f) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """y = L_FF^-1 c_F, W = L_FF^-1 L_FR and G = L_FF^-1 E_A in one solve; with
+        ``memo`` the columns of W and G a previous update solved are reused."""
+        base, F, A, R = self.base, self.base._free, self._added, self._removed
+        memo = base._responses if self.memo else {}
+        want = [("R", int(r)) for r in R] + [("A", int(a)) for a in A]
+        todo = [key for key in want if key not in memo]
+        rhs = [c_f]
+        r_new = [v for kind, v in todo if kind == "R"]
+        a_new = [v for kind, v in todo if kind == "A"]
+        if r_new:
+            rhs.append(lap_f[:, r_new].toarray())
+        if a_new:
+            ea = np.zeros((F.size, len(a_new)))
+            ea[self._free_index[a_new], np.arange(len(a_new))] = 1.0
+            rhs.append(ea)
+        sol = base._factor.solve(np.hstack(rhs))
+        k = c_f.shape[1]
+        solved = {key: sol[:, k + i].copy() for i, key in enumerate([("R", v) for v in r_new] + [("A", v) for v in a_new])}
+        if self.memo:
+            if len(memo) + len(solved) > RESPONSE_MEMO_COLUMNS:
+                memo.clear()
+            memo.update(solved)
+        col = lambda key: solved[key] if key in solved else memo[key]  # noqa: E731
+        w = np.stack([col(("R", int(r))) for r in R], axis=1) if R.size else np.zeros((F.size, 0))
+        g = np.stack([col(("A", int(a))) for a in A], axis=1) if A.size else np.zeros((F.size, 0))
+        return sol[:, :k], w, g
 
     def extend(self, values: np.ndarray) -> np.ndarray:
         values = np.asarray(values, dtype=np.float64)
@@ -110,29 +157,30 @@ class Reseeded(_Extension):
         v = np.zeros((n, k))
         v[self.seeds] = values
         F, A, R, kept = base._free, self._added, self._removed, self._kept
-        lap_f = lap[F]
-        c_f = -(lap_f[:, kept] @ v[kept])
-        rhs = [c_f]
-        if R.size:
-            rhs.append(lap_f[:, R].toarray())
-        ea = np.zeros((F.size, A.size))
-        ea[self._free_index[A], np.arange(A.size)] = 1.0
-        rhs.append(ea)
-        sol = base._factor.solve(np.hstack(rhs))
-        y, w, g = sol[:, :k], sol[:, k : k + R.size], sol[:, k + R.size :]
+        at_kept = np.zeros((base.seeds.size, k))  # the kept seeds' values in the base's seed order
+        at_kept[self._kept_in_base] = v[kept]
+        c_f = -(base._lfs @ at_kept)  # L_F,kept v_kept through the base's own L_FS (no column slicing)
+        lap_f = base.free_rows()
+        y, w, g = self._columns(c_f, lap_f)
         ai = self._free_index[A]
         # rows R: (L_RR - L_RF W) x_R + (L_RF G) lam = c_R - L_RF y; constraints: -W_A x_R + G_A lam = v_A - y_A
         lap_r = lap[R]
         l_rf = lap_r[:, F]
-        c_r = -(lap_r[:, kept] @ v[kept])
+        v_kept = np.zeros((n, k))
+        v_kept[kept] = v[kept]
+        c_r = -(lap_r @ v_kept)
         top = np.hstack([lap_r[:, R].toarray() - l_rf @ w, l_rf @ g]) if R.size else np.zeros((0, A.size))
         bottom = np.hstack([-w[ai], g[ai]])
         system = np.vstack([top, bottom])
         right = np.vstack([c_r - l_rf @ y, v[A] - y[ai]]) if R.size else v[A] - y[ai]
         unknown = np.linalg.solve(system, right) if system.size else np.zeros((0, k))
         x_r, lam = unknown[: R.size], unknown[R.size :]
-        out = v.copy()
-        out[F] = y - w @ x_r + g @ lam
+        if R.size:
+            y -= w @ x_r
+        if A.size:
+            y += g @ lam
+        out = v  # (the seeds' rows hold their values already)
+        out[F] = y
         out[R] = x_r
         out[self.seeds] = values  # the new seeds exactly (A's rows came out equal to rounding)
         return out
