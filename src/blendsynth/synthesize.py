@@ -53,6 +53,31 @@ from .threads import Factorizations, thread_count
 #: An offset shorter than this fraction of the neutral's bounding-box diagonal
 #: counts as "does not move" (exported float32 shapes carry ~1e-7 relative noise).
 STATIC_OFFSET_TOL = 1e-9
+def neutral_system(characters: CharacterSet, keep: float, mirror=None) -> tuple[tuple, Callable[[], Integrator]]:
+    """(key, maker) of the neutral's system: the proximity term keeping the sculpt above
+    ``keep`` x its diagonal (``mirror``: a symmetric composition's ``Mirror``).
+
+    Its per-vertex weights mu_i = a_i (2 pi / lambda)^2 are dimensionless (a_i
+    is a squared edge length, lambda a length), so they are taken from the
+    training characters' mean neutral with lambda = ``keep`` x *its* diagonal:
+    the same for every sculpt of this topology (a sculpt at another scale or
+    with other proportions has the same mu to the extent its spacing follows
+    the characters'), factorized once per session, and, depending on no
+    sculpt, startable before the composition.
+    """
+    key = ("neutral", keep, None if mirror is None else mirror.pairs.tobytes())
+
+    def make() -> Integrator:
+        mean = characters.neutrals.mean(axis=0)
+        ref = float(np.linalg.norm(mean.max(axis=0) - mean.min(axis=0))) or 1.0
+        mu = sculpt_screen(characters.topology, mean, keep * ref)
+        if mirror is not None:  # a symmetric system for a symmetric neutral
+            mu = 0.5 * (mu + mu[mirror.pairs])
+        return Integrator(characters.topology, mu)
+
+    return key, make
+
+
 def transfer_system(topology, options: SynthOptions) -> tuple[float, Callable[[], Integrator]] | None:
     """(key, maker) of the system the expressions integrate with (None for ``direct``).
 
@@ -120,27 +145,8 @@ class Synthesizer:
 
 
     def _neutral_integrator(self, keep: float) -> Integrator:
-        """The proximity term keeping the sculpt above ``keep`` x its diagonal.
-
-        Its per-vertex weights mu_i = a_i (2 pi / lambda)^2 are dimensionless
-        (a_i is a squared edge length, lambda a length), so they are taken from
-        the training characters' mean neutral with lambda = ``keep`` x *its*
-        diagonal: the same for every sculpt of this topology (a sculpt at
-        another scale or with other proportions has the same mu to the extent
-        its spacing follows the characters'), factorized once per session.
-        """
-        mirror = self.composition.mirror
-        key = ("neutral", keep, None if mirror is None else mirror.pairs.tobytes())
-
-        def make() -> Integrator:
-            mean = self.characters.neutrals.mean(axis=0)
-            ref = float(np.linalg.norm(mean.max(axis=0) - mean.min(axis=0))) or 1.0
-            mu = sculpt_screen(self.topology, mean, keep * ref)
-            if mirror is not None:  # a symmetric system for a symmetric neutral
-                mu = 0.5 * (mu + mu[mirror.pairs])
-            return Integrator(self.topology, mu)
-
-        return self._integrators.get(key, make)
+        """The proximity term keeping the sculpt above ``keep`` x its diagonal (``neutral_system``)."""
+        return self._integrators.get(*neutral_system(self.characters, keep, self.composition.mirror))
 
     def _divergence(self, weights: np.ndarray, fields: np.ndarray, edges: np.ndarray) -> np.ndarray:
         """(n, 3) ``D^T e`` of the blended edge vectors e on ``edges`` (the others are zero).
