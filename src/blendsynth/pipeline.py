@@ -56,7 +56,7 @@ class SynthRequest:
     preview_size: int = 256
     report: str | None = None  # written with the other outputs, all or nothing
     max_memory: float | None = None  # bytes a job may need (None: MEMORY_FRACTION of this machine's memory)
-    threads: int | None = None  # shapes synthesized at once (None: the CPUs this process may use; the result is the same)
+    threads: int | None = None  # shapes at once, background factorizations (None: threads.thread_count; same result)
 
 
 def _timed(iterable, totals: dict, key: str):

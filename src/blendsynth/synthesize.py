@@ -53,6 +53,8 @@ from .threads import Factorizations, thread_count
 #: An offset shorter than this fraction of the neutral's bounding-box diagonal
 #: counts as "does not move" (exported float32 shapes carry ~1e-7 relative noise).
 STATIC_OFFSET_TOL = 1e-9
+
+
 def neutral_system(characters: CharacterSet, keep: float, mirror=None) -> tuple[tuple, Callable[[], Integrator]]:
     """(key, maker) of the neutral's system: the proximity term keeping the sculpt above
     ``keep`` x its diagonal (``mirror``: a symmetric composition's ``Mirror``).
@@ -142,7 +144,6 @@ class Synthesizer:
 
     def _integrator(self, screen: float) -> Integrator:
         return self._integrators.get(screen, lambda: Integrator(self.topology, screen))
-
 
     def _neutral_integrator(self, keep: float) -> Integrator:
         """The proximity term keeping the sculpt above ``keep`` x its diagonal (``neutral_system``)."""
