@@ -54,17 +54,10 @@ class HarmonicInterpolator(_Extension):
         free[self.seeds] = False
         self._free = np.flatnonzero(free)
         self._responses: dict[tuple[str, int], np.ndarray] = {}  # see Reseeded (memo=True)
-        self._lap_f = None
         if self._free.size:
-            lap = topology.graph_laplacian
-            self._lfs = lap[self._free][:, self.seeds]
-            self._factor = SPDFactor(lap[self._free][:, self._free])
-
-    def free_rows(self):
-        """L_F (the free vertices' rows of the Laplacian), made once for the updates."""
-        if self._lap_f is None:
-            self._lap_f = self.topology.graph_laplacian[self._free]
-        return self._lap_f
+            self._lap_f = topology.graph_laplacian[self._free]  # L_F: the free rows (Reseeded uses them too)
+            self._lfs = self._lap_f[:, self.seeds]
+            self._factor = SPDFactor(self._lap_f[:, self._free])
 
     def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE,
                  memo: bool = True) -> "HarmonicInterpolator | Reseeded | None":
@@ -122,7 +115,7 @@ class Reseeded(_Extension):
     def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE, memo: bool = True):
         return self.base.reseeded(seeds, max_change, memo)
 
-    def _columns(self, c_f: np.ndarray, lap_f) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _columns(self, c_f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """y = L_FF^-1 c_F, W = L_FF^-1 L_FR and G = L_FF^-1 E_A in one solve; with
         ``memo`` the columns of W and G a previous update solved are reused."""
         base, F, A, R = self.base, self.base._free, self._added, self._removed
@@ -133,7 +126,7 @@ class Reseeded(_Extension):
         r_new = [v for kind, v in todo if kind == "R"]
         a_new = [v for kind, v in todo if kind == "A"]
         if r_new:
-            rhs.append(lap_f[:, r_new].toarray())
+            rhs.append(base._lap_f[:, r_new].toarray())
         if a_new:
             ea = np.zeros((F.size, len(a_new)))
             ea[self._free_index[a_new], np.arange(len(a_new))] = 1.0
@@ -160,8 +153,7 @@ class Reseeded(_Extension):
         at_kept = np.zeros((base.seeds.size, k))  # the kept seeds' values in the base's seed order
         at_kept[self._kept_in_base] = v[kept]
         c_f = -(base._lfs @ at_kept)  # L_F,kept v_kept through the base's own L_FS (no column slicing)
-        lap_f = base.free_rows()
-        y, w, g = self._columns(c_f, lap_f)
+        y, w, g = self._columns(c_f)
         ai = self._free_index[A]
         # rows R: (L_RR - L_RF W) x_R + (L_RF G) lam = c_R - L_RF y; constraints: -W_A x_R + G_A lam = v_A - y_A
         lap_r = lap[R]
