@@ -231,18 +231,16 @@ def aggregate_target(term: DescriptorTerm, op: sp.csc_matrix) -> tuple[np.ndarra
     return linear, op @ np.einsum("mc,mc->m", term.target, term.target)
 
 
-def aggregate_forms(terms: list[DescriptorTerm], regions: sp.csr_matrix, grams: list[np.ndarray] | None = None) -> QuadraticForms:
+def aggregate_forms(terms: list[DescriptorTerm], regions: sp.csr_matrix) -> QuadraticForms:
     """Sum every vertex's quadratic form over regions.
 
     regions : (R, n) sparse; row r holds the factor of each vertex in region r
     (e.g. 1/|r| for a mean over its vertices, or the identity for per-vertex forms).
-    grams : optional precomputed ``aggregate_gram`` of every term.
     """
     gram = linear = constant = 0.0
-    for i, (term, op) in enumerate(zip(terms, region_operators(terms, regions))):
-        g = aggregate_gram(term, op) if grams is None else grams[i]
+    for term, op in zip(terms, region_operators(terms, regions)):
         lin, const = aggregate_target(term, op)
-        gram = gram + term.weight * g
+        gram = gram + term.weight * aggregate_gram(term, op)
         linear = linear + term.weight * lin
         constant = constant + term.weight * const
     return QuadraticForms(gram, linear, constant)
