@@ -9,7 +9,6 @@ its say.
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -26,7 +25,7 @@ from .stage.recipe import recipe_inputs, write_recipe
 from .outputs import OutputSet
 from .stage.write import AssetWriter, input_layer_paths, used_layer_paths, write_overlay
 from .rig import synthesize_rig
-from .synthesize import Synthesizer, neutral_system, transfer_system
+from .synthesize import Synthesizer, sculpt_free_systems
 from .threads import Factorizations, thread_count
 
 Progress = Callable[[str, float], None]
@@ -249,14 +248,8 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
         allowed, locked = region_allowances(inputs, req.job), read_lock(inputs, req.job)  # (their errors first)
         cache = Factorizations()
         if thread_count(req.threads, inputs.characters.topology.n_points) > 1:
-            # the systems that depend on no sculpt, made while composing: the expressions'
-            # and (without symmetry, whose mirror the composition finds) the neutral's
-            system = transfer_system(inputs.characters.topology, req.options)
-            if system is not None:
+            for system in sculpt_free_systems(inputs.characters, req.options):  # made while composing
                 cache.start(*system)
-            keep = req.options.keep_sculpt_above
-            if math.isfinite(keep) and req.options.symmetry == "none":
-                cache.start(*neutral_system(inputs.characters, keep))
         progress("compose", 0.0)
         comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=allowed, locked=locked,
                        threads=req.threads)

@@ -29,7 +29,7 @@ bit, for any number of threads.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Hashable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
@@ -78,6 +78,23 @@ def neutral_system(characters: CharacterSet, keep: float, mirror=None) -> tuple[
         return Integrator(characters.topology, mu)
 
     return key, make
+
+
+def sculpt_free_systems(characters: CharacterSet, options: SynthOptions) -> list[tuple[Hashable, Callable[[], Integrator]]]:
+    """(key, maker) of every system a Synthesizer of these options will integrate with
+    that depends on no sculpt, so a caller can ``Factorizations.start`` them before the
+    composition: the expressions' and the neutral's (but for a symmetric job, whose
+    mirror only the composition finds)."""
+    systems = []
+    transfer = transfer_system(characters.topology, options)
+    if transfer is not None:
+        systems.append(transfer)
+    keep = options.keep_sculpt_above
+    if not np.isfinite(keep):  # the paper's integration: the anchored system
+        systems.append((0.0, lambda: Integrator(characters.topology, 0.0)))
+    elif options.symmetry == "none":
+        systems.append(neutral_system(characters, keep))
+    return systems
 
 
 def transfer_system(topology, options: SynthOptions) -> tuple[float, Callable[[], Integrator]] | None:
