@@ -5,7 +5,9 @@ W2: ~100,000 vertices, 20 characters, 200 expressions (1,140 candidate sets).
 
 Each workload runs in its own process so its peak RSS is its own. Expressions
 are generated on the fly, one at a time, and dropped after synthesis, as a
-streaming caller would. Prints per-stage seconds, peak memory and the ratio of
+streaming caller would; as ``SparseOffsets`` of the points they move, as the
+USD reader gives a BlendShape with pointIndices (and once more as dense
+arrays on one thread, for comparison). Prints per-stage seconds, peak memory and the ratio of
 synthesis time to its floor (one factorization plus the solves it needs, on
 one thread, timed in the same run). The synthesis runs with the default
 thread count (blendsynth.threads: one below 50,000 points) and again on one
@@ -32,9 +34,13 @@ WORKLOADS = {
 }
 
 
-def _expressions(layout, chars, params, count, seed=7):
-    """Random compact bumps whose size and direction depend on each character."""
-    from blendsynth import Expression
+def _expressions(layout, chars, params, count, seed=7, sparse=False):
+    """Random compact bumps whose size and direction depend on each character.
+
+    sparse: offsets as ``SparseOffsets`` of the bump's points, as the USD
+    reader gives a BlendShape with pointIndices (else dense (n, 3) arrays).
+    """
+    from blendsynth import Expression, SparseOffsets
     from blendsynth.procedural import _bump
 
     rng = np.random.default_rng(seed)
@@ -45,8 +51,12 @@ def _expressions(layout, chars, params, count, seed=7):
         radius = rng.uniform(0.15, 0.4)
         direction = rng.normal(size=3)
         f = _bump(np.hypot(u - cu, v - cv) / radius)
+        support = np.flatnonzero(f)
         offsets = {}
         for name, p in zip(chars.names, params):
+            if sparse:
+                offsets[name] = SparseOffsets(chars.topology.n_points, support, f[support, None] * direction * (0.05 * p[0]))
+                continue
             d = np.zeros((chars.topology.n_points, 3))
             d[:n_face] = f[:, None] * direction * (0.05 * p[0])
             offsets[name] = d
@@ -77,7 +87,7 @@ def run(name: str) -> dict:
     synth = Synthesizer(chars, comp, target, opts)
     neutral = synth.neutral()
     count = 0
-    for shape in synth.expressions(_expressions(layout, chars, params, cfg["expressions"])):
+    for shape in synth.expressions(_expressions(layout, chars, params, cfg["expressions"], sparse=True)):
         count += 1
         del shape
     t_synth = time.perf_counter() - t
@@ -86,9 +96,15 @@ def run(name: str) -> dict:
     # thread, overlaps the workers' synthesis, as a job's USD reading does)
     t = time.perf_counter()
     one = Synthesizer(chars, comp, target, opts, threads=1, cache=synth._integrators)
-    for shape in one.expressions(_expressions(layout, chars, params, cfg["expressions"])):
+    for shape in one.expressions(_expressions(layout, chars, params, cfg["expressions"], sparse=True)):
         del shape
     t_synth_one = time.perf_counter() - t
+
+    # the same shapes given as dense (n, 3) arrays, on one thread (as before SparseOffsets)
+    t = time.perf_counter()
+    for shape in one.expressions(_expressions(layout, chars, params, cfg["expressions"])):
+        del shape
+    t_synth_dense = time.perf_counter() - t
 
     # floor: one factorization per system used + one (n, 3) solve per shape
     topo = chars.topology
@@ -103,9 +119,13 @@ def run(name: str) -> dict:
 
     # time to generate the expressions alone (not ours: subtract from synthesis)
     t = time.perf_counter()
-    for _ in _expressions(layout, chars, params, cfg["expressions"]):
+    for _ in _expressions(layout, chars, params, cfg["expressions"], sparse=True):
         pass
     t_gen = time.perf_counter() - t
+    t = time.perf_counter()
+    for _ in _expressions(layout, chars, params, cfg["expressions"]):
+        pass
+    t_gen_dense = time.perf_counter() - t
 
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     r = comp.report
@@ -125,6 +145,7 @@ def run(name: str) -> dict:
         "compose_stages_s": r.timings,
         "synthesis_s": t_synth - t_gen,
         "synthesis_one_thread_s": t_synth_one - t_gen,
+        "synthesis_dense_one_thread_s": t_synth_dense - t_gen_dense,
         "threads": synth.threads,
         "expression_generation_s": t_gen,
         "synthesis_floor_s": t_floor,
@@ -152,7 +173,7 @@ def main(argv: list[str]) -> int:
             f"  compose    {res['compose_s']:.3f} s  ({stages}; BP {res['bp_iterations']} it, {res['bp_stop_reason']})\n"
             f"  synthesis  {res['synthesis_s']:.3f} s  (floor {res['synthesis_floor_s']:.3f} s, ratio {res['synthesis_over_floor']:.2f}x; "
             f"input generation {res['expression_generation_s']:.3f} s excluded; {res['threads']} threads, "
-            f"on one thread {res['synthesis_one_thread_s']:.3f} s)\n"
+            f"on one thread {res['synthesis_one_thread_s']:.3f} s; dense input, one thread {res['synthesis_dense_one_thread_s']:.3f} s)\n"
             f"  total      {res['compose_s'] + res['synthesis_s']:.3f} s, peak RSS {res['peak_rss_mb']:.0f} MB"
         )
     return 0

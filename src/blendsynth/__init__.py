@@ -26,6 +26,7 @@ from .model import (
     Expression,
     Inbetween,
     SolverReport,
+    SparseOffsets,
     SynthesizedExpression,
     SynthesizedInbetween,
     SynthResult,
@@ -46,6 +47,6 @@ def __getattr__(name):
 
 __all__ = [
     "BlendsynthError", "CharacterSet", "Composition", "Expression", "Inbetween", "InputError",
-    "OutputError", "Session", "SolveResult", "SolverReport", "StageError", "SynthOptions", "SynthResult", "SynthesizedExpression",
+    "OutputError", "Session", "SolveResult", "SolverReport", "SparseOffsets", "StageError", "SynthOptions", "SynthResult", "SynthesizedExpression",
     "SynthesizedInbetween", "Synthesizer", "TRANSFER_MODES", "Topology", "__version__", "compose", "synthesize",
 ]

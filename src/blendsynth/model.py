@@ -79,10 +79,75 @@ class CharacterSet:
 
 
 @dataclass(frozen=True, eq=False)
+class SparseOffsets:
+    """(n, 3) offsets that are zero but at ``indices``: what a UsdSkel BlendShape
+    with ``pointIndices`` holds, without the dense array.
+
+    Accepted wherever an expression's (n, 3) offsets are; ``np.asarray(s)``
+    (or ``s.dense()``) gives the dense array. The Synthesizer works on the
+    listed rows alone, and its result is the dense array's, bit for bit.
+
+    n_points : the mesh's point count; indices : (m,) distinct point indices in
+    [0, n_points); values : (m, 3) the offsets at those points.
+    """
+
+    n_points: int
+    indices: np.ndarray
+    values: np.ndarray
+
+    def __post_init__(self):
+        idx = np.asarray(self.indices)
+        if idx.ndim != 1 or (idx.size and not np.issubdtype(idx.dtype, np.integer)):
+            raise InputError(f"sparse offsets: indices should be a 1-D integer array, got shape {idx.shape} of {idx.dtype}")
+        idx = idx.astype(np.int64, copy=False)
+        val = np.asarray(self.values, dtype=np.float64)
+        if val.shape != (idx.size, 3):
+            raise InputError(f"sparse offsets: values should have shape ({idx.size}, 3) for {idx.size} indices, shape is {val.shape}")
+        if idx.size and (idx.min() < 0 or idx.max() >= self.n_points):
+            bad = int(idx[(idx < 0) | (idx >= self.n_points)][0])
+            raise InputError(f"sparse offsets: index {bad} is outside 0..{self.n_points - 1}")
+        if idx.size > 1:
+            srt = np.sort(idx)
+            twice = srt[1:][srt[1:] == srt[:-1]]
+            if twice.size:
+                raise InputError(f"sparse offsets: point {int(twice[0])} is listed more than once")
+        object.__setattr__(self, "n_points", int(self.n_points))
+        object.__setattr__(self, "indices", idx)
+        object.__setattr__(self, "values", val)
+
+    @classmethod
+    def checked_by_caller(cls, n_points: int, indices: np.ndarray, values: np.ndarray) -> "SparseOffsets":
+        """Without the checks, for a reader that made them itself (int64 indices, in range,
+        distinct; (m, 3) float64 values): they cost a sort per shape."""
+        out = object.__new__(cls)
+        for name, value in (("n_points", int(n_points)), ("indices", indices), ("values", values)):
+            object.__setattr__(out, name, value)
+        return out
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (self.n_points, 3)
+
+    @property
+    def nbytes(self) -> int:
+        return self.indices.nbytes + self.values.nbytes
+
+    def dense(self) -> np.ndarray:
+        """The (n, 3) float64 array (zero at the points not listed)."""
+        out = np.zeros((self.n_points, 3))
+        out[self.indices] = self.values
+        return out
+
+    def __array__(self, dtype=None, copy=None):
+        out = self.dense()
+        return out if dtype is None else out.astype(dtype, copy=False)
+
+
+@dataclass(frozen=True, eq=False)
 class Inbetween:
     """An inbetween of an expression: its offsets at ``weight`` of the shape.
 
-    offsets : {character name: (n, 3)} for the characters that have it
+    offsets : {character name: (n, 3) array or ``SparseOffsets``} for the characters that have it
     """
 
     name: str
@@ -94,7 +159,8 @@ class Inbetween:
 class Expression:
     """One blendshape across the training characters (those lacking it are left out).
 
-    offsets : {character name: (n, 3) offsets from that character's neutral}
+    offsets : {character name: (n, 3) offsets from that character's neutral, an
+        array or ``SparseOffsets``}
     """
 
     name: str

@@ -42,6 +42,7 @@ from .model import (
     CharacterSet,
     Composition,
     Expression,
+    SparseOffsets,
     SynthesizedExpression,
     SynthesizedInbetween,
     SynthResult,
@@ -159,6 +160,15 @@ class Synthesizer:
             check_points(v, v.shape[0], what)
         return rows[sq > self._static_tol**2]
 
+    def _moving_points(self, v, what: str) -> np.ndarray:
+        """``_moving_rows`` of dense offsets, or of a ``SparseOffsets``' listed rows (as point indices)."""
+        if not isinstance(v, SparseOffsets):
+            return self._moving_rows(v, what)
+        bad = ~np.isfinite(v.values).all(axis=1)
+        if bad.any():
+            raise InputError(f"{what}: point {int(v.indices[np.argmax(bad)])} is not finite ({int(bad.sum())} such points)")
+        return v.indices[self._moving_rows(v.values, what)]
+
     def _integrator(self, screen: float) -> Integrator:
         return self._integrators.get(screen, lambda: Integrator(self.topology, screen))
 
@@ -210,10 +220,11 @@ class Synthesizer:
         arrays = []
         moving = np.zeros(n, dtype=bool)
         for c, v in offsets.items():
-            v = np.asarray(v, dtype=np.float64)
+            if not isinstance(v, SparseOffsets):
+                v = np.asarray(v, dtype=np.float64)
             if v.shape != (n, 3):
                 raise InputError(f"expression {name!r} of character {c!r}: offsets should have shape ({n}, 3), shape is {v.shape}")
-            moving[self._moving_rows(v, f"expression {name!r} of character {c!r}")] = True
+            moving[self._moving_points(v, f"expression {name!r} of character {c!r}")] = True
             arrays.append(v)
         # only vertices that some character moves, and edges touching them, carry
         # anything: work on those ("touched") vertices alone, vertex-major
@@ -228,7 +239,13 @@ class Synthesizer:
         local[tv] = np.arange(tv.size)
         d = np.empty((tv.size, len(idx), 3))
         for col, v in enumerate(arrays):
-            d[:, col] = v[tv]
+            if isinstance(v, SparseOffsets):  # the listed rows among the touched ones; the rest are 0, as dense
+                d[:, col] = 0.0
+                at = local[v.indices]
+                on_tv = at >= 0
+                d[at[on_tv], col] = v.values[on_tv]
+            else:
+                d[:, col] = v[tv]
         if self._rotated:
             d = np.einsum("nkc,kdc->nkd", d, self._rotations[idx])
         warnings = []

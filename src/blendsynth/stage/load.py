@@ -20,7 +20,7 @@ from pxr import Tf, Usd
 
 from ..errors import InputError, StageError
 from ..geometry.topology import Topology, first_topology_difference
-from ..model import CharacterSet, Expression, Inbetween
+from ..model import CharacterSet, Expression, Inbetween, SparseOffsets
 from .read import CharacterSource, ShapeSource, StageRef
 
 
@@ -76,23 +76,36 @@ class Inputs:
                 for ib, o in ibs.items():
                     ib_offsets[ib][char.name] = o
                 continue
-            dense = np.zeros((n, 3))
-            ib_dense: dict[str, np.ndarray] = {}
+            pieces: list = []
+            ib_pieces: dict[str, list] = {}
             for i, ms in enumerate(char.meshes):
                 src = meshes.get(ms.rel_path)
                 if src is None:
                     continue
                 off, ibs = char.read_shape(ms, src, name)
-                dense[self.mesh_slice(i)] = off
+                start = self.mesh_slice(i).start
+                pieces.append((start, off))
                 for ib, o in ibs.items():
-                    ib_dense.setdefault(ib, np.zeros((n, 3)))[self.mesh_slice(i)] = o
-            offsets[char.name] = dense
-            for ib, o in ib_dense.items():
-                ib_offsets[ib][char.name] = o
+                    ib_pieces.setdefault(ib, []).append((start, o))
+            offsets[char.name] = _joined(pieces, n)
+            for ib, parts in ib_pieces.items():
+                ib_offsets[ib][char.name] = _joined(parts, n)
         inbetweens = tuple(
             Inbetween(ib, w, ib_offsets[ib]) for ib, w in sorted(self.inbetween_weights.get(name, {}).items(), key=lambda kv: kv[1])
         )
         return Expression(name, offsets, inbetweens)
+
+
+def _joined(pieces: list, n: int):
+    """One character's offsets over all its meshes from (first point, mesh offsets) pieces:
+    sparse if every piece is (the points of the other meshes are not listed), else dense."""
+    if pieces and all(isinstance(off, SparseOffsets) for _, off in pieces):
+        return SparseOffsets.checked_by_caller(  # each piece checked by its reader; the meshes do not overlap
+            n, np.concatenate([start + off.indices for start, off in pieces]), np.concatenate([off.values for _, off in pieces]))
+    dense = np.zeros((n, 3))
+    for start, off in pieces:
+        dense[start : start + off.shape[0]] = np.asarray(off)
+    return dense
 
 
 def assign_names(chars: list[CharacterSource]) -> list[str]:

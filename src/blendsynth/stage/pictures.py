@@ -132,7 +132,7 @@ def _offsets(src: CharacterSource, starts: np.ndarray, name: str, per_mesh: dict
     off = np.zeros((int(starts[-1]), 3))
     for i, ms in enumerate(src.meshes):
         if ms.rel_path in per_mesh:
-            off[starts[i] : starts[i + 1]] = src.read_shape(ms, per_mesh[ms.rel_path], name)[0]
+            off[starts[i] : starts[i + 1]] = np.asarray(src.read_shape(ms, per_mesh[ms.rel_path], name)[0])
     return off
 
 

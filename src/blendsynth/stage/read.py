@@ -31,6 +31,7 @@ import numpy as np
 from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import StageError
+from ..model import SparseOffsets
 from ..geometry.topology import Topology, first_topology_difference
 from . import tokens
 
@@ -519,7 +520,8 @@ class CharacterSource:
         return out
 
     def read_shape(self, ms: MeshSource, src: ShapeSource, expression: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Offsets (n, 3) in root space of one expression on one mesh, and its inbetweens' offsets."""
+        """Offsets (n, 3) in root space of one expression on one mesh, and its inbetweens' offsets
+        (``SparseOffsets`` for a blend shape with pointIndices, else arrays)."""
         n = ms.topology.n_points
         where = self.where(src.prim_path)
         if src.kind == "mesh":
@@ -550,11 +552,8 @@ class CharacterSource:
                 raise StageError(f"{where}: {what} has offsets that are not finite")
             if not identity:  # on the listed points only (x @ I is x: skipping it changes no bit)
                 off = off @ ms.linear
-            if indices is None:
-                return off
-            dense = np.zeros((n, 3))
-            dense[indices] = off
-            return dense
+            # with pointIndices, only the listed points: no (n, 3) array of zeros per shape
+            return off if indices is None else SparseOffsets.checked_by_caller(n, indices, off)  # checked above
 
         identity = np.array_equal(ms.linear, _IDENTITY3)
         offsets = expand(bs.GetOffsetsAttr().Get(), f"blend shape {expression!r}")
