@@ -143,9 +143,10 @@ class Synthesizer:
         self._edges = topo.edges
         self._edge_ends = (np.ascontiguousarray(topo.edges[:, 0]), np.ascontiguousarray(topo.edges[:, 1]))
 
-    def _moving_rows(self, v: np.ndarray, what: str) -> np.ndarray:
-        """Indices of the rows of (n, 3) offsets ``v`` longer than the static tolerance;
-        an InputError naming ``what`` if any row is not finite.
+    def _moving_rows(self, v: np.ndarray, what: str, points: np.ndarray | None = None) -> np.ndarray:
+        """Indices of the rows of (m, 3) offsets ``v`` longer than the static tolerance;
+        an InputError naming ``what`` if any row is not finite. ``points``: the
+        point index of each row (a ``SparseOffsets``' indices), for the result and the error.
 
         A row that moves has a nonzero component, so the exact test runs only on
         those rows (a byte-wise OR of ``v != 0``: a few times cheaper than a
@@ -157,17 +158,12 @@ class Synthesizer:
         part = v[rows]
         sq = np.einsum("ij,ij->i", part, part)
         if not np.isfinite(sq).all():
-            check_points(v, v.shape[0], what)
-        return rows[sq > self._static_tol**2]
-
-    def _moving_points(self, v, what: str) -> np.ndarray:
-        """``_moving_rows`` of dense offsets, or of a ``SparseOffsets``' listed rows (as point indices)."""
-        if not isinstance(v, SparseOffsets):
-            return self._moving_rows(v, what)
-        bad = ~np.isfinite(v.values).all(axis=1)
-        if bad.any():
-            raise InputError(f"{what}: point {int(v.indices[np.argmax(bad)])} is not finite ({int(bad.sum())} such points)")
-        return v.indices[self._moving_rows(v.values, what)]
+            bad = ~np.isfinite(v).all(axis=1)
+            if bad.any():  # (else finite offsets too large to square: they move)
+                at = int(np.argmax(bad))
+                raise InputError(f"{what}: point {at if points is None else int(points[at])} is not finite ({int(bad.sum())} such points)")
+        rows = rows[sq > self._static_tol**2]
+        return rows if points is None else points[rows]
 
     def _integrator(self, screen: float) -> Integrator:
         return self._integrators.get(screen, lambda: Integrator(self.topology, screen))
@@ -224,7 +220,8 @@ class Synthesizer:
                 v = np.asarray(v, dtype=np.float64)
             if v.shape != (n, 3):
                 raise InputError(f"expression {name!r} of character {c!r}: offsets should have shape ({n}, 3), shape is {v.shape}")
-            moving[self._moving_points(v, f"expression {name!r} of character {c!r}")] = True
+            what = f"expression {name!r} of character {c!r}"
+            moving[self._moving_rows(v.values, what, v.indices) if isinstance(v, SparseOffsets) else self._moving_rows(v, what)] = True
             arrays.append(v)
         # only vertices that some character moves, and edges touching them, carry
         # anything: work on those ("touched") vertices alone, vertex-major
