@@ -25,6 +25,21 @@ def test_hamming_counts_characters_in_one_set_and_not_the_other():
     assert space.hamming(np.array(p), np.array(p)) == 0
 
 
+@pytest.mark.parametrize("k,nk", [(5, 1), (6, 3), (20, 3)])
+def test_the_hamming_table_and_the_set_intersection_agree(k, nk, monkeypatch):
+    import blendsynth.geometry.bp as bp
+
+    space = LabelSpace(k, nk)
+    p, q = np.random.default_rng(k).integers(0, space.n_labels, (2, 3000))
+    sets = [set(r) for r in space.subsets.tolist()]
+    want = np.array([len(sets[a] ^ sets[b]) for a, b in zip(p, q)])
+    assert space.hamming_table is not None
+    assert np.array_equal(space.hamming(p, q), want)
+    monkeypatch.setattr(bp, "_HAMMING_TABLE_LABELS", 0)  # past the table's size: the intersections
+    big = LabelSpace(k, nk)
+    assert big.hamming_table is None and np.array_equal(big.hamming(p, q), want)
+
+
 def tree_dp(unary, edges, pw):
     """Exact min-sum by dynamic programming on a tree rooted at node 0."""
     n = len(unary)

@@ -55,6 +55,10 @@ _FEW_MESSAGES = 64
 #: array: small enough that a block's gathers stay in cache (measured: 2x faster
 #: than whole arrays at 120 labels), large enough to amortise Python overhead.
 _EDGE_CHUNK_BYTES = 1_500_000
+#: Up to this many labels the Hamming distances of every pair are one (L, L)
+#: int8 table (25 MB at most; 1.3 MB for W2's 1,140 labels), looked up instead
+#: of intersecting two (m, K) membership rows per pair (W2: BPGraph 0.14 s -> ms).
+_HAMMING_TABLE_LABELS = 5000
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,8 +116,20 @@ class LabelSpace:
         ids = {tuple(t): i for i, t in enumerate(self.subsets.tolist())}
         return np.array([ids[tuple(sorted(r))] for r in np.asarray(sets).tolist()], dtype=np.int64)
 
+    @cached_property
+    def hamming_table(self) -> np.ndarray | None:
+        """(L, L) int8 h(p, q) of every pair (2 (n_k - |p & q|), the overlaps one matrix product),
+        or None above ``_HAMMING_TABLE_LABELS`` labels."""
+        if self.n_labels > _HAMMING_TABLE_LABELS:
+            return None
+        m = self.membership.astype(np.float32)
+        return (2 * (self.set_size - np.rint(m @ m.T))).astype(np.int8)
+
     def hamming(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """Elementwise h(p, q) for arrays of label ids."""
+        table = self.hamming_table
+        if table is not None:
+            return table[p, q].astype(np.int64)
         overlap = (self.membership[p] & self.membership[q]).sum(axis=-1)
         return 2 * (self.set_size - overlap)
 
@@ -358,7 +374,10 @@ class BPGraph:
         self.sends[0, src[forward]] = True
         self.sends[1, src[~forward]] = True
         n_labels = space.n_labels
-        self.hamming_rows = (alpha * space.hamming(np.arange(n_labels)[:, None], np.arange(n_labels)[None, :])).astype(dtype)
+        table = space.hamming_table
+        if table is None:
+            table = space.hamming(np.arange(n_labels)[:, None], np.arange(n_labels)[None, :])
+        self.hamming_rows = (alpha * table).astype(dtype)
         self.dtype = dtype
         self.steps = []
         for c in np.unique(colour):
