@@ -185,3 +185,36 @@ def test_warm_started_sequential_schedule_recomputes_only_what_changed():
     fresh = sequential_bp(bumped, edges, space, 0.15)
     assert local.message_updates < fresh.message_updates / 2
     assert local.energy <= fresh.energy * 1.01
+
+
+def test_the_compiled_message_updates_are_built():
+    # the README's set-up builds them (a C compiler is part of it); without them BP runs the numpy path
+    import blendsynth.geometry.bp as bp
+
+    assert bp._bp_kernel is not None, "blendsynth.geometry._bp_kernel was not built: run the README's set-up"
+
+
+@pytest.mark.parametrize("k,nk", [(7, 1), (6, 2), (6, 3), (11, 3)])
+def test_compiled_and_numpy_message_updates_give_the_same_bits(k, nk, monkeypatch):
+    import blendsynth.geometry.bp as bp
+
+    rng = np.random.default_rng(10 * k + nk)
+    space = LabelSpace(k, nk)
+    edges = grid_edges(18)  # groups above and below _FEW_MESSAGES: both belief updates
+    unary = rng.random((324, space.n_labels))
+    bumped = unary.copy()
+    bumped[[5, 200]] += rng.random((2, space.n_labels))  # a warm re-solve: a trickle of messages
+    runs = {}
+    for use in (True, False):
+        monkeypatch.setattr(bp, "USE_KERNEL", use)
+        assert (bp.compiled_messages(space, 0.2, np.float32) is not None) == use
+        cold = sequential_bp(unary, edges, space, 0.2, max_iterations=12)
+        warm = sequential_bp(bumped, edges, space, 0.2, warm=cold)
+        runs[use] = (cold, warm)
+    for a, b in zip(runs[True], runs[False]):
+        assert np.array_equal(a.state["messages"], b.state["messages"])
+        assert np.array_equal(a.state["belief"], b.state["belief"])
+        assert np.array_equal(a.labels, b.labels) and a.energies == b.energies and a.message_updates == b.message_updates
+    assert runs[True][1].message_updates < runs[True][0].message_updates  # the warm run took the trickle path
+    assert bp.compiled_messages(LabelSpace(6, 4), 0.2, np.float32) is None  # set size 4: numpy
+    assert bp.compiled_messages(space, 0.2, np.float64) is None  # float64 messages: numpy

@@ -28,6 +28,8 @@ for name in names:
     importlib.import_module(name)
 from pxr import Usd
 assert blendsynth.SCHEMAS_REGISTERED and Usd.SchemaRegistry().IsAppliedAPISchema("BlendsynthRecipeAPI")
+from blendsynth.geometry import bp
+assert bp._bp_kernel is not None and bp._bp_kernel.__file__.startswith(sys.prefix)  # the compiled BP kernel is in the wheel
 print(len(names))
 """
 

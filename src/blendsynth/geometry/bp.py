@@ -36,6 +36,11 @@ from math import comb
 import numpy as np
 import scipy.sparse as sp
 
+try:  # the compiled message updates (_bp_kernel.c), when the install could build them
+    from . import _bp_kernel
+except ImportError:  # pragma: no cover - a machine without a C compiler: the numpy path, same bits
+    _bp_kernel = None
+
 #: Relative change of the labelling energy that counts as "no change".
 ENERGY_RTOL = 1e-7
 #: BP stops as "stalled" when the best energy found improved by less than this
@@ -395,6 +400,34 @@ class BPGraph:
                              shape=(len(receivers), len(cols)))
 
 
+#: Use the compiled message updates when they are built (set False to time or test the numpy path).
+USE_KERNEL = True
+
+
+def compiled_messages(space: LabelSpace, alpha: float, dtype):
+    """``f(cols, src, rev, belief, m_all, delta, moved)``: the compiled message updates of
+    ``sequential_bp`` for this label space (bit for bit its numpy path's), or None where
+    they do not apply (not built, float64 messages, set size above 3)."""
+    if _bp_kernel is None or not USE_KERNEL or np.dtype(dtype) != np.float32 or not 1 <= space.set_size <= 3:
+        return None
+    nk, k = space.set_size, space.n_characters
+    parents, children, faces = space._tables
+    empty = np.zeros(0, dtype=np.int64)
+    tables = [np.ascontiguousarray(t, dtype=np.int64) if t is not None else empty
+              for t in (parents.get(2), parents.get(1), children.get(2), faces)]
+    # the constants as numpy's float32 loops see them: 2 alpha (n_k - o) rounded to float32 once
+    c_top, c_mid, c_low = (float(np.float32(2.0 * alpha * (nk - o))) for o in (0, 1, 2))
+    n_labels = space.n_labels
+
+    def run(cols, src, rev, belief, m_all, delta, moved):
+        for arr in (belief, m_all, delta, moved):
+            assert arr.dtype == np.float32 and arr.flags.c_contiguous
+        _bp_kernel.messages(np.ascontiguousarray(cols, dtype=np.int64), src, rev, belief, m_all, delta, moved,
+                            *tables, n_labels, k, nk, c_top, c_mid, c_low)
+
+    return run
+
+
 def sequential_bp(
     unary: np.ndarray,
     edges: np.ndarray,
@@ -501,6 +534,7 @@ def sequential_bp(
                 break
         return lab
 
+    kernel = compiled_messages(space, alpha, dtype)
     iterations, stalled, converged = 0, False, False
     updates = 0
     while iterations < max_iterations:
@@ -513,20 +547,34 @@ def sequential_bp(
             dirty[p, src[cols]] = False
             updates += len(cols)
             delta = np.empty((len(cols), n_labels), dtype=dtype)
-            for s in range(0, len(cols), chunk):
-                c = cols[s : s + chunk]
-                a = np.ascontiguousarray((belief[src[c]] - m_all[rev[c]]).T)  # (L, B) for the label gathers
-                m = space.min_convolve(a, alpha)
-                m -= m.min(axis=0)
-                m = m.T
-                np.subtract(m, m_all[c], out=delta[s : s + len(c)])
-                m_all[c] = m
-            moved = np.abs(delta).max(axis=1)
-            dirty[:, dst[cols[moved > threshold]]] = True
-            if len(cols) <= _FEW_MESSAGES:  # a warm start's trickle: building an incidence costs more
-                np.add.at(belief, dst[cols], delta)
+            if kernel is not None:
+                moved = np.empty(len(cols), dtype=dtype)
+                kernel(cols, src, rev, belief, m_all, delta, moved)
             else:
-                receivers = np.unique(dst[cols])
+                for s in range(0, len(cols), chunk):
+                    c = cols[s : s + chunk]
+                    a = np.ascontiguousarray((belief[src[c]] - m_all[rev[c]]).T)  # (L, B) for the label gathers
+                    m = space.min_convolve(a, alpha)
+                    m -= m.min(axis=0)
+                    m = m.T
+                    np.subtract(m, m_all[c], out=delta[s : s + len(c)])
+                    m_all[c] = m
+                moved = np.abs(delta).max(axis=1)
+            dirty[:, dst[cols[moved > threshold]]] = True
+            receivers_of = dst[cols]
+            if len(cols) <= _FEW_MESSAGES:  # a warm start's trickle: building an incidence costs more
+                if kernel is not None:
+                    _bp_kernel.add_each(belief, delta, receivers_of, n_labels)
+                else:
+                    np.add.at(belief, receivers_of, delta)
+            elif kernel is not None:  # the incidence product's sums, in its order, without building it
+                receivers, rows = np.unique(receivers_of, return_inverse=True)
+                order = np.argsort(rows, kind="stable")
+                start = np.zeros(len(receivers) + 1, dtype=np.int64)
+                np.cumsum(np.bincount(rows, minlength=len(receivers)), out=start[1:])
+                _bp_kernel.accumulate(belief, delta, receivers, order, start, n_labels)
+            else:
+                receivers = np.unique(receivers_of)
                 belief[receivers] += np.asarray(gr.incidence(cols, receivers) @ delta)
         trace.add(np.argmin(belief, axis=1), iterations, max_iterations)
         if not (dirty & sends).any():
