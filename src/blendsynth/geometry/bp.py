@@ -375,6 +375,9 @@ class BPGraph:
         bounds = np.flatnonzero(np.diff(key)) + 1
         self.groups = [slice(a, b) for a, b in zip(np.r_[0, bounds], np.r_[bounds, 2 * ne])] if ne else []
         self.group_pass = [int(not forward[g.start]) for g in self.groups]
+        # each group's messages by receiver (stable: a receiver's in message order), so the
+        # compiled path sums a receiver's deltas in the incidence product's order without a sort
+        self.by_receiver = [np.argsort(dst[g], kind="stable") for g in self.groups]
         self.sends = np.zeros((2, n_nodes), dtype=bool)  # has messages in that pass
         self.sends[0, src[forward]] = True
         self.sends[1, src[~forward]] = True
@@ -539,7 +542,7 @@ def sequential_bp(
     updates = 0
     while iterations < max_iterations:
         iterations += 1
-        for g, p in zip(groups, group_pass):
+        for gi, (g, p) in enumerate(zip(groups, group_pass)):
             pick = np.flatnonzero(dirty[p, src[g]])
             if not len(pick):
                 continue
@@ -568,11 +571,17 @@ def sequential_bp(
                 else:
                     np.add.at(belief, receivers_of, delta)
             elif kernel is not None:  # the incidence product's sums, in its order, without building it
-                receivers, rows = np.unique(receivers_of, return_inverse=True)
-                order = np.argsort(rows, kind="stable")
-                start = np.zeros(len(receivers) + 1, dtype=np.int64)
-                np.cumsum(np.bincount(rows, minlength=len(receivers)), out=start[1:])
-                _bp_kernel.accumulate(belief, delta, receivers, order, start, n_labels)
+                size = g.stop - g.start
+                by_receiver = gr.by_receiver[gi]
+                if len(pick) < size:  # the picked messages, still by receiver
+                    picked = np.zeros(size, dtype=bool)
+                    picked[pick] = True
+                    by_receiver = by_receiver[picked[by_receiver]]
+                row_of = np.empty(size, dtype=np.int64)  # position in the group -> row of delta
+                row_of[pick] = np.arange(len(pick))
+                r = dst[g.start + by_receiver]
+                first = np.flatnonzero(np.concatenate(([True], r[1:] != r[:-1])))
+                _bp_kernel.accumulate(belief, delta, r[first], row_of[by_receiver], np.append(first, len(r)), n_labels)
             else:
                 receivers = np.unique(receivers_of)
                 belief[receivers] += np.asarray(gr.incidence(cols, receivers) @ delta)
