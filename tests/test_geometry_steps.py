@@ -134,3 +134,22 @@ def test_reseeded_interpolation_is_the_fresh_one():
     assert base._responses  # the warm updates kept their columns
     many = np.sort(rng.choice(topo.n_points, 50 + RESEED_MAX_CHANGE + 1, replace=False))
     assert base.reseeded(many) is None
+
+
+def test_a_far_outlier_point_still_samples_the_surface(face, monkeypatch):
+    # voxel ids come from one int64 key per voxel; a point 1e15 away would overflow it,
+    # so there the rows themselves are sorted (np.unique over axis 0)
+    import blendsynth.geometry.sampling as sampling
+
+    pts = character_points(face, random_params(1, seed=4)[0])
+    far = pts.copy()
+    far[0] += 1e15
+    by_rows = []
+    unique = np.unique
+    monkeypatch.setattr(sampling.np, "unique", lambda a, *args, **kw: (by_rows.append(kw.get("axis")), unique(a, *args, **kw))[1])
+    s = sample_surface(far, face.topology, 150)
+    assert 0 in by_rows
+    assert s.n_samples > 0 and (s.region >= 0).all() and s.region.max() < s.n_samples
+    by_rows.clear()
+    sample_surface(pts, face.topology, 150)
+    assert 0 not in by_rows  # the usual case: the one-integer key

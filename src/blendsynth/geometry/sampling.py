@@ -87,7 +87,13 @@ def _voxel_seeds(points: np.ndarray, topology: Topology, size: float) -> np.ndar
     """One seed per surface piece inside each voxel, at least one per component."""
     n = topology.n_points
     cell = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
-    _, voxel = np.unique(cell, axis=0, return_inverse=True)
+    # one integer per voxel, ordered as the rows (x, y, z) sort: the ids np.unique(cell, axis=0)
+    # gives, 15-20x faster than its row sort (W1: 26 -> 1.6 ms a call)
+    dims = cell.max(axis=0) + 1
+    if float(np.prod(dims.astype(np.float64))) < 2.0**62:
+        _, voxel = np.unique((cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2], return_inverse=True)
+    else:  # a far outlier point: more voxels than an int64 key can number
+        _, voxel = np.unique(cell, axis=0, return_inverse=True)
     voxel = voxel.ravel()
     e = topology.edges
     inside = voxel[e[:, 0]] == voxel[e[:, 1]]
