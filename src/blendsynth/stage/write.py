@@ -20,7 +20,6 @@ weights mixed over a fixed palette (pure regions show their character's colour).
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -372,19 +371,3 @@ class AssetWriter:
         self.summary.path = path
         return self.summary
 
-
-def write_asset(
-    path: str,
-    inputs: Inputs,
-    composition: Composition,
-    neutral: np.ndarray,
-    shapes: Iterable[SynthesizedExpression],
-    provenance: dict,
-    name: str,
-    normal_offsets_for: set[str] = frozenset(),
-) -> WriteSummary:
-    """Author and save the result (see the module docstring); shapes are consumed as they come."""
-    writer = AssetWriter(inputs, composition, neutral, name)
-    for shape in shapes:
-        writer.add_expression(shape, normal_offsets=shape.name in normal_offsets_for)
-    return writer.save(path, provenance)
