@@ -38,6 +38,16 @@ static int rows_of(Py_buffer *b, Py_ssize_t row_bytes, const char *name)
     return 1;
 }
 
+/* Release the buffers and return None on success (ok), NULL with the error set otherwise. */
+static PyObject *finish(Py_buffer **buffers, size_t n, int ok)
+{
+    for (size_t i = 0; i < n; i++) PyBuffer_Release(buffers[i]);
+    if (!ok) return NULL;
+    Py_RETURN_NONE;
+}
+
+#define FINISH(buffers, ok) finish(buffers, sizeof(buffers) / sizeof(buffers[0]), ok)
+
 static float gather_min(const float *src, const int64_t *row, Py_ssize_t n)
 {
     float v = src[row[0]];
@@ -58,7 +68,7 @@ static PyObject *messages(PyObject *self, PyObject *args)
                           &par2, &par1, &ch2, &faces, &L, &k, &nk, &c_top, &c_mid, &c_low))
         return NULL;
     Py_buffer *all[] = {&cols, &src, &rev, &belief, &m_all, &delta, &moved, &par2, &par1, &ch2, &faces};
-    PyObject *result = NULL;
+    int done = 0;
     int ok = rows_of(&belief, 4 * L, "belief") && rows_of(&m_all, 4 * L, "m_all") && rows_of(&delta, 4 * L, "delta");
     if (ok && (nk < 1 || nk > 3 || k < nk || delta.len / (4 * L) < cols.len / 8 || moved.len / 4 < cols.len / 8)) {
         PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3 and at most the characters; delta and moved one row per column");
@@ -121,12 +131,10 @@ static PyObject *messages(PyObject *self, PyObject *args)
             }
             Py_END_ALLOW_THREADS
             free(a);
-            Py_INCREF(Py_None);
-            result = Py_None;
+            done = 1;
         }
     }
-    for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
-    return result;
+    return FINISH(all, done);
 }
 
 static PyObject *accumulate(PyObject *self, PyObject *args)
@@ -136,7 +144,7 @@ static PyObject *accumulate(PyObject *self, PyObject *args)
     Py_ssize_t L;
     if (!PyArg_ParseTuple(args, "w*y*y*y*y*n", &belief, &delta, &receivers, &order, &start, &L)) return NULL;
     Py_buffer *all[] = {&belief, &delta, &receivers, &order, &start};
-    PyObject *result = NULL;
+    int done = 0;
     if (rows_of(&belief, 4 * L, "belief") && rows_of(&delta, 4 * L, "delta")) {
         const Py_ssize_t nr = receivers.len / 8;
         const int64_t *rc = receivers.buf, *od = order.buf, *st = start.buf;
@@ -158,12 +166,10 @@ static PyObject *accumulate(PyObject *self, PyObject *args)
             }
             Py_END_ALLOW_THREADS
             free(sum);
-            Py_INCREF(Py_None);
-            result = Py_None;
+            done = 1;
         }
     }
-    for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
-    return result;
+    return FINISH(all, done);
 }
 
 static PyObject *add_each(PyObject *self, PyObject *args)
@@ -173,7 +179,7 @@ static PyObject *add_each(PyObject *self, PyObject *args)
     Py_ssize_t L;
     if (!PyArg_ParseTuple(args, "w*y*y*n", &belief, &delta, &rows, &L)) return NULL;
     Py_buffer *all[] = {&belief, &delta, &rows};
-    PyObject *result = NULL;
+    int done = 0;
     if (rows_of(&belief, 4 * L, "belief") && rows_of(&delta, 4 * L, "delta")) {
         const Py_ssize_t n = rows.len / 8;
         const int64_t *rw = rows.buf;
@@ -184,11 +190,9 @@ static PyObject *add_each(PyObject *self, PyObject *args)
             const float *d = de + i * L;
             for (Py_ssize_t l = 0; l < L; l++) b[l] += d[l];
         }
-        Py_INCREF(Py_None);
-        result = Py_None;
+        done = 1;
     }
-    for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
-    return result;
+    return FINISH(all, done);
 }
 
 static PyMethodDef methods[] = {
