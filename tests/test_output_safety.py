@@ -127,9 +127,15 @@ def test_a_full_disk_while_outputs_land_keeps_everything_as_it_was(previous, mon
     assert snapshot(folder) == before
 
 
+def _default_sigint():
+    # a suite started in the background (`cmd &` in a script) inherits SIGINT ignored, and
+    # Python then keeps it ignored; the child is given the default, as a terminal's job has
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _kill_at(folder, sig, delay, extra):
     proc = subprocess.Popen([sys.executable, "-m", "blendsynth", *synth_args(folder, *extra, "--quiet")],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=_default_sigint)
     time.sleep(delay)
     proc.send_signal(sig)
     code = proc.wait()
