@@ -92,10 +92,15 @@ def sculpt_free_systems(characters: CharacterSet, options: SynthOptions) -> list
         systems.append(transfer)
     keep = options.keep_sculpt_above
     if not np.isfinite(keep):  # the paper's integration: the anchored system
-        systems.append((0.0, lambda: Integrator(characters.topology, 0.0)))
+        systems.append(screened_system(characters.topology, 0.0))
     elif options.symmetry == "none":
         systems.append(neutral_system(characters, keep))
     return systems
+
+
+def screened_system(topology, screen: float) -> tuple[float, Callable[[], Integrator]]:
+    """(key, maker) of the integration with one constant screening weight (0: anchored)."""
+    return screen, lambda: Integrator(topology, screen)
 
 
 def transfer_system(topology, options: SynthOptions) -> tuple[float, Callable[[], Integrator]] | None:
@@ -106,8 +111,7 @@ def transfer_system(topology, options: SynthOptions) -> tuple[float, Callable[[]
     """
     if options.transfer == "direct":
         return None
-    screen = options.screen if options.transfer == "screened" else 0.0
-    return screen, lambda: Integrator(topology, screen)
+    return screened_system(topology, options.screen if options.transfer == "screened" else 0.0)
 
 
 class Synthesizer:
@@ -166,7 +170,7 @@ class Synthesizer:
         return rows if points is None else points[rows]
 
     def _integrator(self, screen: float) -> Integrator:
-        return self._integrators.get(screen, lambda: Integrator(self.topology, screen))
+        return self._integrators.get(*screened_system(self.topology, screen))
 
     def _neutral_integrator(self, keep: float) -> Integrator:
         """The proximity term keeping the sculpt above ``keep`` x its diagonal (``neutral_system``)."""
@@ -216,12 +220,13 @@ class Synthesizer:
         arrays = []
         moving = np.zeros(n, dtype=bool)
         for c, v in offsets.items():
-            if not isinstance(v, SparseOffsets):
+            what = f"expression {name!r} of character {c!r}"
+            sparse = isinstance(v, SparseOffsets)
+            if not sparse:
                 v = np.asarray(v, dtype=np.float64)
             if v.shape != (n, 3):
-                raise InputError(f"expression {name!r} of character {c!r}: offsets should have shape ({n}, 3), shape is {v.shape}")
-            what = f"expression {name!r} of character {c!r}"
-            moving[self._moving_rows(v.values, what, v.indices) if isinstance(v, SparseOffsets) else self._moving_rows(v, what)] = True
+                raise InputError(f"{what}: offsets should have shape ({n}, 3), shape is {v.shape}")
+            moving[self._moving_rows(v.values, what, v.indices) if sparse else self._moving_rows(v, what)] = True
             arrays.append(v)
         # only vertices that some character moves, and edges touching them, carry
         # anything: work on those ("touched") vertices alone, vertex-major
