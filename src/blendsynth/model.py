@@ -78,6 +78,15 @@ class CharacterSet:
             raise InputError(f"unknown character {name!r}; the characters are {', '.join(self.names)}") from None
 
 
+def repeated_index(indices: np.ndarray | None) -> int | None:
+    """The smallest point index listed twice (in a BlendShape's pointIndices UsdSkel would add their offsets), or None."""
+    if indices is None or len(indices) < 2:
+        return None
+    srt = np.sort(indices)
+    dup = srt[1:][srt[1:] == srt[:-1]]
+    return int(dup[0]) if dup.size else None
+
+
 @dataclass(frozen=True, eq=False)
 class SparseOffsets:
     """(n, 3) offsets that are zero but at ``indices``: what a UsdSkel BlendShape
@@ -106,11 +115,9 @@ class SparseOffsets:
         if idx.size and (idx.min() < 0 or idx.max() >= self.n_points):
             bad = int(idx[(idx < 0) | (idx >= self.n_points)][0])
             raise InputError(f"sparse offsets: index {bad} is outside 0..{self.n_points - 1}")
-        if idx.size > 1:
-            srt = np.sort(idx)
-            twice = srt[1:][srt[1:] == srt[:-1]]
-            if twice.size:
-                raise InputError(f"sparse offsets: point {int(twice[0])} is listed more than once")
+        twice = repeated_index(idx)
+        if twice is not None:
+            raise InputError(f"sparse offsets: point {twice} is listed more than once")
         object.__setattr__(self, "n_points", int(self.n_points))
         object.__setattr__(self, "indices", idx)
         object.__setattr__(self, "values", val)

@@ -31,7 +31,7 @@ import numpy as np
 from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
 from ..errors import StageError
-from ..model import SparseOffsets
+from ..model import SparseOffsets, repeated_index
 from ..geometry.topology import Topology, first_topology_difference
 from . import tokens
 
@@ -96,15 +96,6 @@ def inbetween_weight_problem(name: str, weight) -> str | None:
     if not np.isfinite(w) or w in (0.0, 1.0):
         return f"inbetween {name!r} has weight {w:g}; UsdSkel needs a finite weight other than 0 and 1"
     return None
-
-
-def repeated_index(indices: np.ndarray) -> int | None:
-    """The first point index listed twice in a BlendShape's pointIndices (UsdSkel adds their offsets), or None."""
-    if indices is None or len(indices) < 2:
-        return None
-    srt = np.sort(indices)
-    dup = srt[1:][srt[1:] == srt[:-1]]
-    return int(dup[0]) if dup.size else None
 
 
 def time_code(frame: float | None) -> Usd.TimeCode:

@@ -26,10 +26,11 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, UsdValidation
 
 from ..errors import BlendsynthError
 from ..geometry.topology import Topology
+from ..model import repeated_index
 from . import tokens
 from .read import (
     StageRef, composition_errors, find_recorded_input, inbetween_weight_problem, open_stage, quiet_native_stderr,
-    repeated_index, units_problem, usd_error_text,
+    units_problem, usd_error_text,
 )
 from .recipe import find_recipes, recipe_inputs, recipe_output
 
