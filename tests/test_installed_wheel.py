@@ -30,6 +30,8 @@ from pxr import Usd
 assert blendsynth.SCHEMAS_REGISTERED and Usd.SchemaRegistry().IsAppliedAPISchema("BlendsynthRecipeAPI")
 from blendsynth.geometry import bp
 assert bp._bp_kernel is not None and bp._bp_kernel.__file__.startswith(sys.prefix)  # the compiled BP kernel is in the wheel
+from blendsynth.geometry import shape_blend
+assert shape_blend._shape_kernel is not None and shape_blend._shape_kernel.__file__.startswith(sys.prefix)  # and the shapes'
 print(len(names))
 """
 

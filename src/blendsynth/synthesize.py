@@ -38,6 +38,7 @@ from .compose import compose
 from .errors import InputError
 from .geometry.align import apply_rigid
 from .geometry.integrate import Integrator, sculpt_screen
+from .geometry.shape_blend import blend, moving_rows, put_dense, put_sparse
 from .model import (
     CharacterSet,
     Composition,
@@ -54,6 +55,9 @@ from .threads import Factorizations, thread_count
 #: An offset shorter than this fraction of the neutral's bounding-box diagonal
 #: counts as "does not move" (exported float32 shapes carry ~1e-7 relative noise).
 STATIC_OFFSET_TOL = 1e-9
+
+_NO_ROWS = np.zeros(0, dtype=np.int64)
+_NO_EDGES = np.zeros((0, 2), dtype=np.int64)
 
 
 def neutral_system(characters: CharacterSet, keep: float, mirror=None) -> tuple[tuple, Callable[[], Integrator]]:
@@ -151,22 +155,11 @@ class Synthesizer:
         """Indices of the rows of (m, 3) offsets ``v`` longer than the static tolerance;
         an InputError naming ``what`` if any row is not finite. ``points``: the
         point index of each row (a ``SparseOffsets``' indices), for the result and the error.
-
-        A row that moves has a nonzero component, so the exact test runs only on
-        those rows (a byte-wise OR of ``v != 0``: a few times cheaper than a
-        squared norm of every row, when shapes move a part of the mesh; NaN
-        compares unequal to 0, so non-finite rows are among the candidates).
         """
-        nz = (v != 0).view(np.uint8)
-        rows = np.flatnonzero(nz[:, 0] | nz[:, 1] | nz[:, 2])
-        part = v[rows]
-        sq = np.einsum("ij,ij->i", part, part)
-        if not np.isfinite(sq).all():
-            bad = ~np.isfinite(v).all(axis=1)
-            if bad.any():  # (else finite offsets too large to square: they move)
-                at = int(np.argmax(bad))
-                raise InputError(f"{what}: point {at if points is None else int(points[at])} is not finite ({int(bad.sum())} such points)")
-        rows = rows[sq > self._static_tol**2]
+        rows, bad = moving_rows(np.ascontiguousarray(v, dtype=np.float64), self._static_tol)
+        if bad >= 0:
+            count = int((~np.isfinite(v).all(axis=1)).sum())
+            raise InputError(f"{what}: point {bad if points is None else int(points[bad])} is not finite ({count} such points)")
         return rows if points is None else points[rows]
 
     def _integrator(self, screen: float) -> Integrator:
@@ -175,19 +168,6 @@ class Synthesizer:
     def _neutral_integrator(self, keep: float) -> Integrator:
         """The proximity term keeping the sculpt above ``keep`` x its diagonal (``neutral_system``)."""
         return self._integrators.get(*neutral_system(self.characters, keep, self.composition.mirror))
-
-    def _divergence(self, weights: np.ndarray, fields: np.ndarray, edges: np.ndarray) -> np.ndarray:
-        """(n, 3) ``D^T e`` of the blended edge vectors e on ``edges`` (the others are zero).
-
-        weights : (m, K) rows and fields : (m, K, 3) vertex-major per-character
-        vectors, for the m vertices that ``edges`` (in those rows' numbering) use.
-        e = sum_k w_e,k (f_k[j] - f_k[i]), w_e the mean of the endpoints' rows.
-        """
-        i, j = edges[:, 0], edges[:, 1]
-        we = 0.5 * (weights[i] + weights[j])
-        e = np.matmul(we[:, None, :], fields[j] - fields[i])[:, 0]
-        m = fields.shape[0]
-        return np.stack([np.bincount(j, e[:, c], m) - np.bincount(i, e[:, c], m) for c in range(3)], axis=1)
 
     def neutral(self) -> np.ndarray:
         """(n, 3) the synthesized neutral.
@@ -203,7 +183,7 @@ class Synthesizer:
             aligned = np.stack([mirror.symmetrize(c) for c in aligned])
             guide = mirror.symmetrize(guide)
         fields = np.ascontiguousarray(aligned.transpose(1, 0, 2))
-        rhs = self._divergence(self.composition.weights, fields, self._edges)
+        _, rhs = blend(fields, np.ascontiguousarray(self.composition.weights, dtype=np.float64), self._edges, _NO_ROWS)
         keep = self.options.keep_sculpt_above
         if np.isfinite(keep):
             return self._neutral_integrator(keep).solve_divergence(rhs, guide=guide)
@@ -239,17 +219,14 @@ class Synthesizer:
         tv = np.flatnonzero(touched)
         local = np.full(n, -1, dtype=np.int64)
         local[tv] = np.arange(tv.size)
-        d = np.empty((tv.size, len(idx), 3))
+        d = np.zeros((tv.size, len(idx), 3))
         for col, v in enumerate(arrays):
             if isinstance(v, SparseOffsets):  # the listed rows among the touched ones; the rest are 0, as dense
-                d[:, col] = 0.0
-                at = local[v.indices]
-                on_tv = at >= 0
-                d[at[on_tv], col] = v.values[on_tv]
+                put_sparse(d, col, local, v.indices, np.ascontiguousarray(v.values, dtype=np.float64))
             else:
-                d[:, col] = v[tv]
+                put_dense(d, col, tv, np.ascontiguousarray(v))
         if self._rotated:
-            d = np.einsum("nkc,kdc->nkd", d, self._rotations[idx])
+            d = np.ascontiguousarray(np.einsum("nkc,kdc->nkd", d, self._rotations[idx]))
         warnings = []
         if len(idx) == chars.n_characters and np.array_equal(idx, np.arange(len(idx))):
             w = self.composition.weights  # every character has it: rows already convex
@@ -269,15 +246,15 @@ class Synthesizer:
                     "they use the plain mean of those characters"
                 )
             w = np.where(empty[:, None], 1.0 / len(idx), w / np.where(total > 0, total, 1.0))
-        w = w[tv]
-        lm = local[np.flatnonzero(moving)]
-        direct = np.zeros((n, 3))
-        direct[tv[lm]] = np.matmul(w[lm][:, None, :], d[lm])[:, 0]
         mode = self.options.transfer
+        lm = local[np.flatnonzero(moving)]
+        blended, divergence = blend(d, np.ascontiguousarray(w[tv]), local[active] if mode != "direct" else _NO_EDGES, lm)
+        direct = np.zeros((n, 3))
+        direct[tv[lm]] = blended
         if mode == "direct":
             return direct, warnings
         rhs = np.zeros((n, 3))
-        rhs[tv] = self._divergence(w, d, local[active])
+        rhs[tv] = divergence
         if mode == "screened":
             out = self._integrator(self.options.screen).solve_divergence(rhs, guide=direct)
         else:
