@@ -100,15 +100,15 @@ def blend(d: np.ndarray, w: np.ndarray, edges: np.ndarray, rows: np.ndarray) -> 
         rhs = np.empty((t, 3))
         kernel.blend(d, w, edges, rows, direct, rhs, k)
         return direct, rhs
-    wr, dr = w[rows], d[rows]
-    direct = wr[:, 0, None] * dr[:, 0]
+    prod = d[rows] * w[rows][:, :, None]  # w_k d_k, then summed k = 0, 1, ... as the kernel does
+    direct = prod[:, 0].copy()
     for c in range(1, k):
-        direct += wr[:, c, None] * dr[:, c]
+        direct += prod[:, c]
     i, j = edges[:, 0], edges[:, 1]
-    we = 0.5 * (w[i] + w[j])
-    di, dj = d[i], d[j]
-    e = we[:, 0, None] * (dj[:, 0] - di[:, 0])
+    prod = d[j] - d[i]
+    prod *= 0.5 * (w[i] + w[j])[:, :, None]
+    e = prod[:, 0].copy()
     for c in range(1, k):
-        e += we[:, c, None] * (dj[:, c] - di[:, c])
+        e += prod[:, c]
     rhs = np.stack([np.bincount(j, e[:, c], t) - np.bincount(i, e[:, c], t) for c in range(3)], axis=1)
     return direct, rhs
