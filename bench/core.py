@@ -10,7 +10,7 @@ USD reader gives a BlendShape with pointIndices (and once more as dense
 arrays on one thread, for comparison). Prints per-stage seconds, peak memory and the ratio of
 synthesis time to its floor (one factorization plus the solves it needs, on
 one thread, timed in the same run). The synthesis runs with the default
-thread count (blendsynth.threads: one below 50,000 points) and again on one
+thread count (blendsynth.threads: one below 20,000 points) and again on one
 thread, so the threads' gain is measured in the same run; with threads the
 input generator overlaps the workers, as a job's USD reading does.
 

@@ -24,11 +24,13 @@ def available_cpus() -> int:
 
 
 #: Below this many points a job runs on one thread unless told otherwise. Measured
-#: on the project's 2-core VM (decision 010): at W1 (25k points) a second thread
-#: cost the whole command 0.2 s (the main thread's reading, authoring and numpy
-#: steps contend with the workers for the GIL and the cores, and the composition
-#: with the background factorizations); at W2 (97k) it halved the synthesis.
-THREADS_MIN_POINTS = 50_000
+#: on the project's 2-core VM: decision 010 set 50,000 (at W1, 25k points, a
+#: second thread cost the command 0.2 s: the main thread's reading, authoring and
+#: numpy steps contended with the workers for the GIL); since the per-shape blend
+#: runs without the GIL (decision 012) two threads pay at W1 (job 1.16 -> 1.00 s,
+#: median of 8 pairs: the factorizations in the background, two shapes in flight)
+#: and are even on the 9,409-point sample stages (wall 1.02 vs 1.08 s, min 0.85 both).
+THREADS_MIN_POINTS = 20_000
 
 
 def thread_count(threads: int | None, n_points: int | None = None) -> int:
