@@ -119,3 +119,24 @@ def test_synthesis_is_the_same_on_both_paths(family, transfer, monkeypatch):
     for a, b in zip(exprs, exprs_np):
         assert np.array_equal(a.offsets, b.offsets) and a.warnings == b.warnings
         assert all(np.array_equal(x.offsets, y.offsets) for x, y in zip(a.inbetweens, b.inbetweens))
+
+
+@pytest.mark.parametrize("chunk_bytes", [None, 5_000])
+def test_vertex_residuals_are_the_definition_on_both_paths(family, chunk_bytes, monkeypatch):
+    from blendsynth.geometry import descriptors
+
+    _, chars, _ = family
+    rng = np.random.default_rng(6)
+    target = chars.neutrals[2] + 0.003 * rng.normal(size=chars.neutrals.shape[1:])
+    terms = descriptors.descriptor_terms(SynthOptions().descriptor, chars.neutrals, target, chars.topology)
+    weights = rng.dirichlet(np.ones(chars.n_characters), size=chars.topology.n_points)
+    if chunk_bytes is not None:  # several chunks: their sums are added as the numpy path adds them
+        monkeypatch.setattr(descriptors, "_CHUNK_BYTES", chunk_bytes)
+    compiled, numpy = both_paths(monkeypatch, descriptors.vertex_residuals, terms, weights)
+    assert np.array_equal(compiled, numpy)
+    expected = np.zeros(chars.topology.n_points)
+    for t in terms:  # Q_i(W_i) = sum over i's sites of their factor times |sum_k w_ik f_k - t|^2
+        a = t.sites_to_vertices.tocoo()
+        r = np.einsum("ek,kec->ec", weights[a.row], t.features[:, a.col]) - t.target[a.col]
+        expected += np.bincount(a.row, t.weight * a.data * (r * r).sum(axis=1), minlength=len(expected))
+    assert np.allclose(compiled, expected, rtol=1e-12, atol=0)

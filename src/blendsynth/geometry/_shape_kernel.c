@@ -1,4 +1,6 @@
-/* The per-shape blend of the synthesis (blendsynth.geometry.shape_blend), compiled.
+/* Blends of the characters' per-vertex fields, compiled: the per-shape blend of
+ * the synthesis (blendsynth.geometry.shape_blend) and each vertex's descriptor
+ * misfit under its weights (blendsynth.geometry.descriptors.vertex_residuals).
  *
  * The same float64 operations, in the same order, as the numpy path of
  * ``shape_blend`` (sums over the characters taken k = 0, 1, ... from the first
@@ -26,6 +28,13 @@
  *   rhs (T, 3) = D^T e with e = sum_k w_e,k (d[j, k] - d[i, k]), w_e the mean
  *   of the endpoints' rows: the sum of e over the edges ending at a vertex
  *   minus the sum over those starting there.
+ *
+ * misfit(features, target, rows, cols, vals, weights, factor, out, chunk)
+ *   features (K, m, 3), target (m, 3), weights (n, K) float64; (rows, cols, vals)
+ *   the entries of the (n, m) sites-to-vertices map. For each entry
+ *   r = sum_k weights[row, k] features[k, col] - target[col] and
+ *   out[row] += (factor * val) * |r|^2, summed per chunk of ``chunk`` entries
+ *   from zero and then added to out, as the numpy path's np.bincount per chunk.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -237,10 +246,80 @@ static PyObject *blend(PyObject *self, PyObject *args)
     return FINISH(all, ok);
 }
 
+static PyObject *misfit(PyObject *self, PyObject *args)
+{
+    (void)self;
+    Py_buffer features, target, rows, cols, vals, weights, out;
+    double factor;
+    Py_ssize_t chunk;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*dw*n", &features, &target, &rows, &cols, &vals, &weights, &factor, &out, &chunk))
+        return NULL;
+    Py_buffer *all[] = {&features, &target, &rows, &cols, &vals, &weights, &out};
+    Py_ssize_t m, nnz, nc, nv, n, kf;
+    int ok = whole(&target, 24, &m, "target") && whole(&rows, 8, &nnz, "rows") && whole(&cols, 8, &nc, "cols")
+             && whole(&vals, 8, &nv, "vals") && whole(&out, 8, &n, "out");
+    Py_ssize_t k = ok && n > 0 ? weights.len / 8 / n : 0;
+    ok = ok && k > 0 && weights.len == 8 * n * k && whole(&features, 24 * m > 0 ? 24 * m : 1, &kf, "features") && kf == k;
+    if (ok && (nc != nnz || nv != nnz || chunk < 1)) ok = 0;
+    if (!ok) {
+        if (!PyErr_Occurred()) PyErr_SetString(PyExc_ValueError, "misfit: inconsistent sizes");
+        return FINISH(all, 0);
+    }
+    double *tmp = calloc((size_t)n + 1, sizeof(double));
+    int64_t *seen = malloc(sizeof(int64_t) * ((size_t)(chunk < nnz ? chunk : nnz) + 1));
+    uint8_t *flag = calloc((size_t)n + 1, 1);
+    if (!tmp || !seen || !flag) {
+        free(tmp); free(seen); free(flag);
+        PyErr_NoMemory();
+        return FINISH(all, 0);
+    }
+    const double *f = features.buf, *t = target.buf, *v = vals.buf, *w = weights.buf;
+    const int64_t *rw = rows.buf, *cl = cols.buf;
+    double *o = out.buf;
+    Py_ssize_t bad = -1;
+    Py_BEGIN_ALLOW_THREADS
+    for (Py_ssize_t s0 = 0; s0 < nnz && bad < 0; s0 += chunk) {
+        Py_ssize_t s1 = s0 + chunk < nnz ? s0 + chunk : nnz, count = 0;
+        for (Py_ssize_t e = s0; e < s1; e++) {
+            int64_t i = rw[e], c = cl[e];
+            if (i < 0 || i >= n || c < 0 || c >= m) { bad = e; break; }
+            const double *wi = w + i * k;
+            double x = f[3 * c] * wi[0], y = f[3 * c + 1] * wi[0], z = f[3 * c + 2] * wi[0];
+            for (Py_ssize_t q = 1; q < k; q++) {
+                const double *fq = f + (q * m + c) * 3;
+                x = x + fq[0] * wi[q];
+                y = y + fq[1] * wi[q];
+                z = z + fq[2] * wi[q];
+            }
+            x = x - t[3 * c];
+            y = y - t[3 * c + 1];
+            z = z - t[3 * c + 2];
+            double rr = x * x + y * y;
+            rr = rr + z * z;
+            if (!flag[i]) { flag[i] = 1; seen[count++] = i; }
+            tmp[i] += (factor * v[e]) * rr;
+        }
+        for (Py_ssize_t q = 0; q < count; q++) {
+            int64_t i = seen[q];
+            o[i] += tmp[i];
+            tmp[i] = 0.0;
+            flag[i] = 0;
+        }
+    }
+    Py_END_ALLOW_THREADS
+    free(tmp); free(seen); free(flag);
+    if (bad >= 0) {
+        PyErr_Format(PyExc_IndexError, "entry %zd: vertex or site out of range", bad);
+        return FINISH(all, 0);
+    }
+    return FINISH(all, 1);
+}
+
 static PyMethodDef methods[] = {
     {"moving", moving, METH_VARARGS, "Rows longer than a tolerance; the first row that is not finite."},
     {"scatter", scatter, METH_VARARGS, "d[local[indices[r]], col] = values[r] where local >= 0."},
     {"gather", gather, METH_VARARGS, "d[a, col] = values[rows[a]]."},
+    {"misfit", misfit, METH_VARARGS, "Each vertex's descriptor misfit under its weights."},
     {"blend", blend, METH_VARARGS, "The direct blend on rows and the divergence of the blended edge vectors."},
     {NULL, NULL, 0, NULL},
 };

@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..errors import InputError
+from . import shape_blend
 from .topology import Topology
 
 DESCRIPTORS = ("edges", "uniform", "cotangent", "edges+uniform", "edges+cotangent")
@@ -249,19 +250,34 @@ def aggregate_forms(terms: list[DescriptorTerm], regions: sp.csr_matrix) -> Quad
 def vertex_residuals(terms: list[DescriptorTerm], weights: np.ndarray) -> np.ndarray:
     """(n,) Q_i(W_i): each vertex's descriptor misfit with its own weight row.
 
-    weights : (n, K) convex rows.
+    weights : (n, K) convex rows. Compiled in ``_shape_kernel.c`` (same bits:
+    the blend summed k = 0, 1, ..., |r|^2 as (x^2 + y^2) + z^2, each chunk's
+    sums from zero).
     """
     n = weights.shape[0]
     out = np.zeros(n)
     k = weights.shape[1]
+    weights = np.ascontiguousarray(weights, dtype=np.float64)
+    kernel = shape_blend.kernel()
+    chunk = max(1, _CHUNK_BYTES // (8 * 3 * k))
     for term in terms:
         a = term.sites_to_vertices.tocoo()
-        chunk = max(1, _CHUNK_BYTES // (8 * 3 * k))
+        rows, cols = a.row.astype(np.int64), a.col.astype(np.int64)
+        vals = np.ascontiguousarray(a.data, dtype=np.float64)
+        if kernel is not None and a.nnz:
+            kernel.misfit(np.ascontiguousarray(term.features, dtype=np.float64),
+                          np.ascontiguousarray(term.target, dtype=np.float64), rows, cols, vals, weights,
+                          float(term.weight), out, chunk)
+            continue
         for s in range(0, a.nnz, chunk):
-            rows, cols, vals = a.row[s : s + chunk], a.col[s : s + chunk], a.data[s : s + chunk]
-            blend = np.einsum("ek,kec->ec", weights[rows], term.features[:, cols])
-            r = blend - term.target[cols]
-            out += np.bincount(
-                rows, weights=term.weight * vals * np.einsum("ec,ec->e", r, r), minlength=n
-            )
+            r_, c_, v_ = rows[s : s + chunk], cols[s : s + chunk], vals[s : s + chunk]
+            wr = weights[r_]
+            f = term.features[:, c_]  # (K, e, 3)
+            blend = f[0] * wr[:, 0, None]
+            for q in range(1, k):
+                blend += f[q] * wr[:, q, None]
+            r = blend - term.target[c_]
+            rr = r[:, 0] * r[:, 0] + r[:, 1] * r[:, 1]
+            rr += r[:, 2] * r[:, 2]
+            out += np.bincount(r_, weights=(term.weight * v_) * rr, minlength=n)
     return out

@@ -1,6 +1,6 @@
 """The per-shape arithmetic of the synthesis: the characters' offsets gathered on the
 vertices a shape touches, their direct blend, and the divergence of their blended
-edge vectors.
+edge vectors (and, for ``descriptors.vertex_residuals``, the compiled module).
 
 numpy only, with the same steps compiled (``_shape_kernel.c``, an optional
 extension: without a C compiler at install time the numpy path runs). Both
@@ -24,7 +24,7 @@ except ImportError:  # built without a C compiler: the numpy path
 USE_KERNEL = True
 
 
-def _kernel(*arrays):
+def kernel(*arrays):
     """The compiled module, after checking what it reads and writes is C-contiguous
     (float64 or int64, as it assumes); None for the numpy path."""
     if _shape_kernel is None or not USE_KERNEL:
@@ -44,10 +44,10 @@ def moving_rows(v: np.ndarray, tol: float) -> tuple[np.ndarray, int]:
     than a squared norm of every row, when shapes move a part of the mesh; NaN
     compares unequal to 0, so non-finite rows are among the candidates).
     """
-    kernel = _kernel((v, np.float64))
-    if kernel is not None:
+    compiled = kernel((v, np.float64))
+    if compiled is not None:
         mask = np.empty(len(v), dtype=np.uint8)
-        bad = kernel.moving(v, float(tol) ** 2, mask)
+        bad = compiled.moving(v, float(tol) ** 2, mask)
         return np.flatnonzero(mask), bad
     nz = (v != 0).view(np.uint8)
     rows = np.flatnonzero(nz[:, 0] | nz[:, 1] | nz[:, 2])
@@ -66,9 +66,9 @@ def put_sparse(d: np.ndarray, col: int, local: np.ndarray, indices: np.ndarray, 
 
     local : (n,) int64, -1 where a point is not touched; indices (m,) int64, values (m, 3) float64.
     """
-    kernel = _kernel((d, np.float64), (local, np.int64), (indices, np.int64), (values, np.float64))
-    if kernel is not None:
-        kernel.scatter(d, col, d.shape[1], local, indices, values)
+    compiled = kernel((d, np.float64), (local, np.int64), (indices, np.int64), (values, np.float64))
+    if compiled is not None:
+        compiled.scatter(d, col, d.shape[1], local, indices, values)
         return
     at = local[indices]
     on = at >= 0
@@ -77,9 +77,9 @@ def put_sparse(d: np.ndarray, col: int, local: np.ndarray, indices: np.ndarray, 
 
 def put_dense(d: np.ndarray, col: int, rows: np.ndarray, values: np.ndarray) -> None:
     """d[a, col] = values[rows[a]] for every touched vertex a (``rows``: their point indices)."""
-    kernel = _kernel((d, np.float64), (rows, np.int64), (values, np.float64))
-    if kernel is not None:
-        kernel.gather(d, col, d.shape[1], rows, values)
+    compiled = kernel((d, np.float64), (rows, np.int64), (values, np.float64))
+    if compiled is not None:
+        compiled.gather(d, col, d.shape[1], rows, values)
         return
     d[:, col] = values[rows]
 
@@ -94,11 +94,11 @@ def blend(d: np.ndarray, w: np.ndarray, edges: np.ndarray, rows: np.ndarray) -> 
     t, k = w.shape
     edges = np.ascontiguousarray(edges, dtype=np.int64)
     rows = np.ascontiguousarray(rows, dtype=np.int64)
-    kernel = _kernel((d, np.float64), (w, np.float64))
-    if kernel is not None:
+    compiled = kernel((d, np.float64), (w, np.float64))
+    if compiled is not None:
         direct = np.empty((len(rows), 3))
         rhs = np.empty((t, 3))
-        kernel.blend(d, w, edges, rows, direct, rhs, k)
+        compiled.blend(d, w, edges, rows, direct, rhs, k)
         return direct, rhs
     prod = d[rows] * w[rows][:, :, None]  # w_k d_k, then summed k = 0, 1, ... as the kernel does
     direct = prod[:, 0].copy()
