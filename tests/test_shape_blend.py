@@ -51,8 +51,8 @@ def test_offsets_are_put_where_they_belong_by_both_paths(monkeypatch):
     dense = rng.normal(size=(n, 3))
 
     def put(d):
-        shape_blend.put_sparse(d, 1, local, indices, values)
-        shape_blend.put_dense(d, 3, tv, dense)
+        shape_blend.put(d, 1, local, indices, values)
+        shape_blend.put(d, 3, local, tv, dense[tv])  # dense offsets: every touched point
         return d
 
     compiled, numpy = both_paths(monkeypatch, put, np.zeros((t, k, 3)))
@@ -88,7 +88,7 @@ def test_the_kernel_refuses_bad_indices_and_layouts():
     with pytest.raises(IndexError, match="row 0"):
         shape_blend.blend(d, w, np.zeros((0, 2), dtype=np.int64), np.array([-1]))
     with pytest.raises(IndexError):
-        shape_blend.put_sparse(d, 0, np.zeros(5, dtype=np.int64), np.array([5]), np.zeros((1, 3)))
+        shape_blend.put(d, 0, np.zeros(5, dtype=np.int64), np.array([5]), np.zeros((1, 3)))
     with pytest.raises(ValueError, match="C-contiguous float64"):
         shape_blend.blend(d.astype(np.float32), w, np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64))
     with pytest.raises(ValueError):

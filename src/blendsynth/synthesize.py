@@ -38,7 +38,7 @@ from .compose import compose
 from .errors import InputError
 from .geometry.align import apply_rigid
 from .geometry.integrate import Integrator, sculpt_screen
-from .geometry.shape_blend import blend, moving_rows, put_dense, put_sparse
+from .geometry.shape_blend import blend, moving_rows, put
 from .model import (
     CharacterSet,
     Composition,
@@ -222,9 +222,9 @@ class Synthesizer:
         d = np.zeros((tv.size, len(idx), 3))
         for col, v in enumerate(arrays):
             if isinstance(v, SparseOffsets):  # the listed rows among the touched ones; the rest are 0, as dense
-                put_sparse(d, col, local, v.indices, np.ascontiguousarray(v.values, dtype=np.float64))
+                put(d, col, local, v.indices, np.ascontiguousarray(v.values, dtype=np.float64))
             else:
-                put_dense(d, col, tv, np.ascontiguousarray(v))
+                put(d, col, local, tv, v[tv])
         if self._rotated:
             d = np.ascontiguousarray(np.einsum("nkc,kdc->nkd", d, self._rotations[idx]))
         warnings = []

@@ -19,9 +19,6 @@
  *   d : (T, K, 3) float64; for every row r of values (m, 3) whose point
  *   indices[r] has local[indices[r]] = a >= 0: d[a, col] = values[r].
  *
- * gather(d, col, rows, values)
- *   d[a, col] = values[rows[a]] for a = 0 .. T-1 (values (n, 3), rows (T,)).
- *
  * blend(d, w, edges, rows, direct, rhs)
  *   d : (T, K, 3), w : (T, K) float64; edges : (E, 2) int64 local (i, j);
  *   rows : (M,) int64. direct (M, 3) = sum_k w[rows, k] d[rows, k];
@@ -132,41 +129,6 @@ static PyObject *scatter(PyObject *self, PyObject *args)
         Py_END_ALLOW_THREADS
         if (bad >= 0) {
             PyErr_Format(PyExc_IndexError, "row %zd: point or local index out of range", bad);
-            ok = 0;
-        }
-    }
-    return FINISH(all, ok);
-}
-
-static PyObject *gather(PyObject *self, PyObject *args)
-{
-    (void)self;
-    Py_buffer d, rows, values;
-    Py_ssize_t col, k;
-    if (!PyArg_ParseTuple(args, "w*nny*y*", &d, &col, &k, &rows, &values)) return NULL;
-    Py_buffer *all[] = {&d, &rows, &values};
-    Py_ssize_t t, tr, n;
-    int ok = k > 0 && col >= 0 && col < k;
-    if (!ok) PyErr_SetString(PyExc_ValueError, "column outside 0..K-1");
-    ok = ok && whole(&d, 24 * k, &t, "d") && whole(&rows, 8, &tr, "rows") && whole(&values, 24, &n, "values");
-    if (ok && tr != t) {
-        PyErr_SetString(PyExc_ValueError, "rows: one per row of d");
-        ok = 0;
-    }
-    if (ok) {
-        double *out = d.buf;
-        const int64_t *rw = rows.buf;
-        const double *v = values.buf;
-        Py_ssize_t bad = -1;
-        Py_BEGIN_ALLOW_THREADS
-        for (Py_ssize_t a = 0; a < t; a++) {
-            int64_t p = rw[a];
-            if (p < 0 || p >= n) { bad = a; break; }
-            memcpy(out + (a * k + col) * 3, v + p * 3, 3 * sizeof(double));
-        }
-        Py_END_ALLOW_THREADS
-        if (bad >= 0) {
-            PyErr_Format(PyExc_IndexError, "row %zd: point index out of range", bad);
             ok = 0;
         }
     }
@@ -318,7 +280,6 @@ static PyObject *misfit(PyObject *self, PyObject *args)
 static PyMethodDef methods[] = {
     {"moving", moving, METH_VARARGS, "Rows longer than a tolerance; the first row that is not finite."},
     {"scatter", scatter, METH_VARARGS, "d[local[indices[r]], col] = values[r] where local >= 0."},
-    {"gather", gather, METH_VARARGS, "d[a, col] = values[rows[a]]."},
     {"misfit", misfit, METH_VARARGS, "Each vertex's descriptor misfit under its weights."},
     {"blend", blend, METH_VARARGS, "The direct blend on rows and the divergence of the blended edge vectors."},
     {NULL, NULL, 0, NULL},

@@ -61,8 +61,9 @@ def moving_rows(v: np.ndarray, tol: float) -> tuple[np.ndarray, int]:
     return rows[sq > tol**2], bad
 
 
-def put_sparse(d: np.ndarray, col: int, local: np.ndarray, indices: np.ndarray, values: np.ndarray) -> None:
-    """d[local[p], col] = the offsets listed at point p, for the listed points with local[p] >= 0.
+def put(d: np.ndarray, col: int, local: np.ndarray, indices: np.ndarray, values: np.ndarray) -> None:
+    """d[local[p], col] = the offsets listed at point p, for the listed points with local[p] >= 0
+    (dense offsets: ``indices`` the touched points, ``values`` their rows).
 
     local : (n,) int64, -1 where a point is not touched; indices (m,) int64, values (m, 3) float64.
     """
@@ -73,15 +74,6 @@ def put_sparse(d: np.ndarray, col: int, local: np.ndarray, indices: np.ndarray, 
     at = local[indices]
     on = at >= 0
     d[at[on], col] = values[on]
-
-
-def put_dense(d: np.ndarray, col: int, rows: np.ndarray, values: np.ndarray) -> None:
-    """d[a, col] = values[rows[a]] for every touched vertex a (``rows``: their point indices)."""
-    compiled = kernel((d, np.float64), (rows, np.int64), (values, np.float64))
-    if compiled is not None:
-        compiled.gather(d, col, d.shape[1], rows, values)
-        return
-    d[:, col] = values[rows]
 
 
 def blend(d: np.ndarray, w: np.ndarray, edges: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
