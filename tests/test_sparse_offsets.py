@@ -35,6 +35,24 @@ def test_sparse_offsets_give_the_dense_arrays_shapes_bit_for_bit(family, transfe
         assert a.warnings == b.warnings
 
 
+def test_strided_indices_and_values_are_accepted(family):
+    # a Python API caller may hand views (every other row of a larger table): the same shape
+    _, chars, expressions = family
+    comp = compose(chars, chars.neutrals[2])
+    n = chars.topology.n_points
+    e = expressions[0]
+    offsets = {}
+    for c, o in e.offsets.items():
+        moved = np.flatnonzero(np.abs(o).max(axis=1) > 0)
+        table = np.zeros((2 * moved.size, 3))
+        table[::2] = o[moved]
+        idx = np.repeat(moved, 2)[::2]  # a strided int64 view
+        assert not idx.flags.c_contiguous
+        offsets[c] = SparseOffsets(n, idx, table[::2])
+    synth = Synthesizer(chars, comp, chars.neutrals[2])
+    assert np.array_equal(synth.expression(Expression(e.name, offsets)).offsets, synth.expression(e).offsets)
+
+
 def test_a_sparse_shape_that_moves_nothing_gives_zeros(family):
     _, chars, _ = family
     comp = compose(chars, chars.neutrals[1])

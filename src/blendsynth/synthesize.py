@@ -222,7 +222,7 @@ class Synthesizer:
         d = np.zeros((tv.size, len(idx), 3))
         for col, v in enumerate(arrays):
             if isinstance(v, SparseOffsets):  # the listed rows among the touched ones; the rest are 0, as dense
-                put(d, col, local, v.indices, np.ascontiguousarray(v.values, dtype=np.float64))
+                put(d, col, local, np.ascontiguousarray(v.indices, dtype=np.int64), np.ascontiguousarray(v.values, dtype=np.float64))
             else:
                 put(d, col, local, tv, v[tv])
         if self._rotated:
