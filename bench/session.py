@@ -55,11 +55,13 @@ def main(argv=None) -> int:
         other += 0.01 * rng.normal(size=other.shape)
         rows = []
         for label, sculpt in (("local edit", local), ("new sculpt", other)):
-            times = []
+            times, res = [], None
             for _ in range(args.repeats):
                 session.solve(base)
-                res = session.solve(sculpt)
-                times.append(res.seconds)
+                run = session.solve(sculpt)
+                times.append(run.seconds)
+                if res is None or run.seconds < res.seconds:  # its stages are printed with the best time
+                    res = run
             cold = compose(chars, sculpt, session.options)
             cold_neutral = Synthesizer(chars, cold, sculpt, session.options).neutral()
             rows.append((label, min(times), res, cold, float(np.abs(res.neutral - cold_neutral).max() / diag)))
