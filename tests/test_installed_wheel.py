@@ -32,6 +32,8 @@ from blendsynth.geometry import bp
 assert bp._bp_kernel is not None and bp._bp_kernel.__file__.startswith(sys.prefix)  # the compiled BP kernel is in the wheel
 from blendsynth.geometry import shape_blend
 assert shape_blend._shape_kernel is not None and shape_blend._shape_kernel.__file__.startswith(sys.prefix)  # and the shapes'
+from blendsynth.geometry import simplex
+assert simplex._simplex_kernel is not None and simplex._simplex_kernel.__file__.startswith(sys.prefix)  # and the unary's
 print(len(names))
 """
 

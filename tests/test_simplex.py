@@ -97,3 +97,58 @@ def test_projection_onto_the_simplex():
     eye = np.broadcast_to(np.eye(4), (100, 4, 4))
     w, _ = simplex_lstsq(eye, x)
     assert np.allclose(p, w, atol=1e-9)
+
+
+def test_the_compiled_set_costs_are_built():
+    # the README's set-up builds them (a C compiler is part of it); without them the numpy path runs
+    from blendsynth.geometry import simplex
+
+    assert simplex._simplex_kernel is not None, "blendsynth.geometry._simplex_kernel was not built: run the README's set-up"
+
+
+@pytest.mark.parametrize("k,m", [(5, 1), (6, 2), (7, 3), (3, 3)])
+def test_compiled_and_numpy_set_costs_give_the_same_bits(k, m, monkeypatch):
+    import importlib
+
+    composition = importlib.import_module("blendsynth.compose")
+    from blendsynth.geometry import simplex
+    from blendsynth.geometry.bp import LabelSpace
+
+    rng = np.random.default_rng(k * 10 + m)
+    s = 600
+    f = rng.normal(size=(s, 4, k)) * rng.choice([1.0, 0.0, 1e-9], size=(s, 1, k))  # rank-deficient, tiny, zero columns
+    gram = np.einsum("sik,sil->skl", f, f)
+    gram[::5, 1], gram[::5, :, 1] = gram[::5, 0], gram[::5, :, 0]  # a character twice: exact ties
+    gram[::5, 1, 1] = gram[::5, 0, 0]
+    linear = np.einsum("sik,si->sk", f, rng.normal(size=(s, 4)))
+    linear[::11] = np.einsum("skl,l->sk", gram[::11], rng.dirichlet(np.ones(k)))  # exactly representable targets
+    constant = rng.random(s) * 2
+    space = LabelSpace(k, m)
+    out = []
+    for use in (True, False):
+        monkeypatch.setattr(simplex, "USE_KERNEL", use)
+        out.append(composition.unary_parts(gram, linear, constant, space))
+        out.append(composition.unary_parts(gram, linear, constant, space, rows=np.arange(0, s, 3)))
+    (misfit, purity), (m_rows, p_rows), (misfit_np, purity_np), (m_rows_np, p_rows_np) = out
+    assert np.array_equal(misfit, misfit_np) and np.array_equal(purity, purity_np)
+    assert np.array_equal(m_rows, m_rows_np) and np.array_equal(p_rows, p_rows_np)
+    assert np.array_equal(m_rows, misfit[::3])
+    # and the costs are the simplex minima: brute force over a fine grid never beats them
+    if m == 3:
+        grid = np.array([(a, b, 1 - a - b) for a in np.linspace(0, 1, 41) for b in np.linspace(0, 1, 41) if a + b <= 1 + 1e-12])
+        grid = np.clip(grid, 0, None)
+        for i in range(0, s, 50):
+            sub = space.subsets[i % len(space.subsets)]
+            g, b = gram[i][np.ix_(sub, sub)], linear[i][sub]
+            brute = np.einsum("ni,ij,nj->n", grid, g, grid) - 2 * grid @ b + constant[i]
+            assert misfit[i, i % len(space.subsets)] <= max(brute.min(), 0.0) + 1e-9
+
+
+def test_the_compiled_set_costs_refuse_a_set_outside_the_characters():
+    from blendsynth.geometry import simplex
+
+    costs = simplex.compiled_set_costs(2)
+    if costs is None:
+        pytest.skip("not built")
+    with pytest.raises(IndexError, match="outside"):
+        costs(np.eye(3)[None], np.zeros((1, 3)), np.zeros(1), np.array([[0, 3]]), 1e-9)

@@ -25,7 +25,7 @@ from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_su
 from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals
 from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
-from .geometry.simplex import simplex_lstsq
+from .geometry.simplex import compiled_set_costs, simplex_lstsq, squared_norm
 from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
 from .options import SynthOptions
@@ -75,6 +75,9 @@ def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     n_samples = gram.shape[0]
     nk = space.set_size
     subsets = space.subsets
+    compiled = compiled_set_costs(nk)
+    if compiled is not None:  # the same bits, 4-5x faster at W1
+        return compiled(gram, linear, constant, subsets, PURITY_TIE_BREAK)
     per_label = n_samples * nk * nk * 8 * 12
     chunk = max(1, _UNARY_CHUNK_BYTES // max(per_label, 1))
     misfit = np.empty((n_samples, space.n_labels))
@@ -85,7 +88,7 @@ def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
         b = linear[:, idx]
         w, f = simplex_lstsq(g, b, constant[:, None])
         misfit[:, s : s + chunk] = np.maximum(f, 0.0)
-        purity[:, s : s + chunk] = PURITY_TIE_BREAK * (1.0 - np.einsum("...i,...i->...", w, w))
+        purity[:, s : s + chunk] = PURITY_TIE_BREAK * (1.0 - squared_norm(w))
     return misfit, purity
 
 

@@ -21,6 +21,14 @@ from itertools import combinations
 
 import numpy as np
 
+try:
+    from . import _simplex_kernel
+except ImportError:  # built without a C compiler: the numpy path
+    _simplex_kernel = None
+
+#: Use the compiled set costs when they are built (set False to time or test the numpy path).
+USE_KERNEL = True
+
 #: A candidate may undershoot zero by this fraction (of 1) and still count as feasible.
 FEASIBILITY_TOL = 1e-10
 #: A face's reduced Hessian is singular below this fraction of its scale.
@@ -64,6 +72,37 @@ def simplex_lstsq(
             best_f = np.where(better, f, best_f)
             best_w = np.where(better[..., None], w, best_w)
     return best_w, best_f
+
+
+def squared_norm(w: np.ndarray) -> np.ndarray:
+    """(...) |w|^2 of (..., m) rows, summed left to right (as the compiled set costs do)."""
+    out = w[..., 0] * w[..., 0]
+    for i in range(1, w.shape[-1]):
+        out = out + w[..., i] * w[..., i]
+    return out
+
+
+def compiled_set_costs(set_size: int):
+    """``f(gram, linear, constant, subsets, purity_weight) -> (misfit, purity)``: every
+    sample's ``simplex_lstsq`` over every candidate set, compiled (the numpy path's
+    bits), or None where it does not apply (not built, set size above 3).
+
+    gram (S, K, K), linear (S, K), constant (S,); subsets (L, m); misfit (S, L) the
+    minimum (>= 0), purity (S, L) purity_weight x (1 - |w*|^2) of the minimiser.
+    """
+    if _simplex_kernel is None or not USE_KERNEL or not 1 <= set_size <= 3:
+        return None
+
+    def run(gram, linear, constant, subsets, purity_weight):
+        n_samples, n_labels = len(constant), len(subsets)
+        misfit, purity = np.empty((n_samples, n_labels)), np.empty((n_samples, n_labels))
+        if n_samples and n_labels:
+            _simplex_kernel.costs(np.ascontiguousarray(gram, dtype=np.float64), np.ascontiguousarray(linear, dtype=np.float64),
+                                  np.ascontiguousarray(constant, dtype=np.float64), np.ascontiguousarray(subsets, dtype=np.int64),
+                                  set_size, misfit, purity, FEASIBILITY_TOL, SINGULAR_TOL, TIE_TOL, float(purity_weight))
+        return misfit, purity
+
+    return run
 
 
 def _objective(gram, linear, constant, w, support):
