@@ -152,3 +152,21 @@ def test_the_compiled_set_costs_refuse_a_set_outside_the_characters():
         pytest.skip("not built")
     with pytest.raises(IndexError, match="outside"):
         costs(np.eye(3)[None], np.zeros((1, 3)), np.zeros(1), np.array([[0, 3]]), 1e-9)
+
+
+def test_the_set_costs_split_over_threads_give_the_same_bits():
+    from blendsynth.geometry import simplex
+    from blendsynth.geometry.bp import LabelSpace
+
+    costs = simplex.compiled_set_costs(3)
+    if costs is None:
+        pytest.skip("not built")
+    rng = np.random.default_rng(9)
+    s, k = 3000, 10
+    f = rng.normal(size=(s, 4, k))
+    gram = np.einsum("sik,sil->skl", f, f)
+    linear = np.einsum("sik,si->sk", f, rng.normal(size=(s, 4)))
+    subsets = LabelSpace(k, 3).subsets  # 120 sets: 360,000 problems, three threads' worth
+    one = costs(gram, linear, np.ones(s), subsets, 1e-9, threads=1)
+    three = costs(gram, linear, np.ones(s), subsets, 1e-9, threads=3)
+    assert all(np.array_equal(a, b) for a, b in zip(one, three))

@@ -67,7 +67,7 @@ def align_characters(characters: CharacterSet, target: np.ndarray) -> tuple[np.n
 
 
 def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace,
-                rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                rows: np.ndarray | None = None, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(S, L) eq. 3 minimum (>= 0) of every sample's form over every candidate set, and
     the purity tie-break of its minimiser; only ``rows`` of the samples if given."""
     if rows is not None:
@@ -76,8 +76,8 @@ def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     nk = space.set_size
     subsets = space.subsets
     compiled = compiled_set_costs(nk)
-    if compiled is not None:  # the same bits, 4-5x faster at W1
-        return compiled(gram, linear, constant, subsets, PURITY_TIE_BREAK)
+    if compiled is not None:  # the same bits, 3x faster on one thread (W1, W2)
+        return compiled(gram, linear, constant, subsets, PURITY_TIE_BREAK, threads)
     per_label = n_samples * nk * nk * 8 * 12
     chunk = max(1, _UNARY_CHUNK_BYTES // max(per_label, 1))
     misfit = np.empty((n_samples, space.n_labels))
@@ -92,10 +92,10 @@ def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     return misfit, purity
 
 
-def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace) -> np.ndarray:
+def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace, threads: int = 1) -> np.ndarray:
     """(S, L) eq. 3 minimum of every sample's form over every candidate set (>= 0),
     plus the purity tie-break."""
-    misfit, purity = unary_parts(gram, linear, constant, space)
+    misfit, purity = unary_parts(gram, linear, constant, space, threads=threads)
     return misfit + purity
 
 
@@ -338,11 +338,11 @@ class Composer:
             rows = np.flatnonzero((prev.linear != linear).any(axis=1) | (prev.constant != constant))
             unary = prev.unary.copy()
             if rows.size:
-                misfit, purity = unary_parts(gram, linear, constant, space, rows)
+                misfit, purity = unary_parts(gram, linear, constant, space, rows, threads=self.threads)
                 unary[rows] = misfit + purity
         else:
             rows = np.arange(sampling.n_samples)
-            unary = unary_costs(gram, linear, constant, space)
+            unary = unary_costs(gram, linear, constant, space, threads=self.threads)
         report.n_unary_solved = int(rows.size)
         lap("unary")
         progress("compose", 0.4)

@@ -17,6 +17,7 @@ rounding tolerance, so exact ties resolve to the sparsest weights.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from itertools import combinations
 
 import numpy as np
@@ -28,6 +29,9 @@ except ImportError:  # built without a C compiler: the numpy path
 
 #: Use the compiled set costs when they are built (set False to time or test the numpy path).
 USE_KERNEL = True
+#: The compiled set costs split over threads only with at least this many (sample, set)
+#: problems a thread (~0.1 us each: below it a thread costs more than it saves).
+_PROBLEMS_PER_THREAD = 100_000
 
 #: A candidate may undershoot zero by this fraction (of 1) and still count as feasible.
 FEASIBILITY_TOL = 1e-10
@@ -83,7 +87,7 @@ def squared_norm(w: np.ndarray) -> np.ndarray:
 
 
 def compiled_set_costs(set_size: int):
-    """``f(gram, linear, constant, subsets, purity_weight) -> (misfit, purity)``: every
+    """``f(gram, linear, constant, subsets, purity_weight, threads=1) -> (misfit, purity)``: every
     sample's ``simplex_lstsq`` over every candidate set, compiled (the numpy path's
     bits), or None where it does not apply (not built, set size above 3).
 
@@ -93,13 +97,27 @@ def compiled_set_costs(set_size: int):
     if _simplex_kernel is None or not USE_KERNEL or not 1 <= set_size <= 3:
         return None
 
-    def run(gram, linear, constant, subsets, purity_weight):
+    def run(gram, linear, constant, subsets, purity_weight, threads=1):
         n_samples, n_labels = len(constant), len(subsets)
         misfit, purity = np.empty((n_samples, n_labels)), np.empty((n_samples, n_labels))
-        if n_samples and n_labels:
-            _simplex_kernel.costs(np.ascontiguousarray(gram, dtype=np.float64), np.ascontiguousarray(linear, dtype=np.float64),
-                                  np.ascontiguousarray(constant, dtype=np.float64), np.ascontiguousarray(subsets, dtype=np.int64),
-                                  set_size, misfit, purity, FEASIBILITY_TOL, SINGULAR_TOL, TIE_TOL, float(purity_weight))
+        gram, linear = np.ascontiguousarray(gram, dtype=np.float64), np.ascontiguousarray(linear, dtype=np.float64)
+        constant, subsets = np.ascontiguousarray(constant, dtype=np.float64), np.ascontiguousarray(subsets, dtype=np.int64)
+
+        def part(a, b):
+            _simplex_kernel.costs(gram[a:b], linear[a:b], constant[a:b], subsets, set_size, misfit[a:b], purity[a:b],
+                                  FEASIBILITY_TOL, SINGULAR_TOL, TIE_TOL, float(purity_weight))
+
+        # each sample's costs are its own: any split gives the same bits (the kernel releases the GIL)
+        parts = max(1, min(int(threads), n_samples * n_labels // _PROBLEMS_PER_THREAD))
+        bounds = np.linspace(0, n_samples, parts + 1).astype(int)
+        if not n_labels:
+            pass
+        elif parts == 1:
+            part(0, n_samples)
+        else:
+            with ThreadPoolExecutor(parts, thread_name_prefix="blendsynth-unary") as pool:
+                for fut in [pool.submit(part, a, b) for a, b in zip(bounds[:-1], bounds[1:])]:
+                    fut.result()
         return misfit, purity
 
     return run
