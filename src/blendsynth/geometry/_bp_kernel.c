@@ -27,26 +27,10 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "_kernel.h"
+
 /* The caller (bp.py) passes C-contiguous int64 / float32 arrays of consistent
- * sizes and the row length L; only whole rows are checked here. */
-static int rows_of(Py_buffer *b, Py_ssize_t row_bytes, const char *name)
-{
-    if (row_bytes <= 0 || b->len % row_bytes != 0) {
-        PyErr_Format(PyExc_ValueError, "%s: not whole rows", name);
-        return 0;
-    }
-    return 1;
-}
-
-/* Release the buffers and return None on success (ok), NULL with the error set otherwise. */
-static PyObject *finish(Py_buffer **buffers, size_t n, int ok)
-{
-    for (size_t i = 0; i < n; i++) PyBuffer_Release(buffers[i]);
-    if (!ok) return NULL;
-    Py_RETURN_NONE;
-}
-
-#define FINISH(buffers, ok) finish(buffers, sizeof(buffers) / sizeof(buffers[0]), ok)
+ * sizes and the row length L; only whole rows are checked here (_kernel.h). */
 
 static float gather_min(const float *src, const int64_t *row, Py_ssize_t n)
 {
@@ -69,7 +53,7 @@ static PyObject *messages(PyObject *self, PyObject *args)
         return NULL;
     Py_buffer *all[] = {&cols, &src, &rev, &belief, &m_all, &delta, &moved, &par2, &par1, &ch2, &faces};
     int done = 0;
-    int ok = rows_of(&belief, 4 * L, "belief") && rows_of(&m_all, 4 * L, "m_all") && rows_of(&delta, 4 * L, "delta");
+    int ok = whole(&belief, 4 * L, NULL, "belief") && whole(&m_all, 4 * L, NULL, "m_all") && whole(&delta, 4 * L, NULL, "delta");
     if (ok && (nk < 1 || nk > 3 || k < nk || delta.len / (4 * L) < cols.len / 8 || moved.len / 4 < cols.len / 8)) {
         PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3 and at most the characters; delta and moved one row per column");
         ok = 0;
@@ -145,7 +129,7 @@ static PyObject *accumulate(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "w*y*y*y*y*n", &belief, &delta, &receivers, &order, &start, &L)) return NULL;
     Py_buffer *all[] = {&belief, &delta, &receivers, &order, &start};
     int done = 0;
-    if (rows_of(&belief, 4 * L, "belief") && rows_of(&delta, 4 * L, "delta")) {
+    if (whole(&belief, 4 * L, NULL, "belief") && whole(&delta, 4 * L, NULL, "delta")) {
         const Py_ssize_t nr = receivers.len / 8;
         const int64_t *rc = receivers.buf, *od = order.buf, *st = start.buf;
         float *bl = belief.buf;
@@ -180,7 +164,7 @@ static PyObject *add_each(PyObject *self, PyObject *args)
     if (!PyArg_ParseTuple(args, "w*y*y*n", &belief, &delta, &rows, &L)) return NULL;
     Py_buffer *all[] = {&belief, &delta, &rows};
     int done = 0;
-    if (rows_of(&belief, 4 * L, "belief") && rows_of(&delta, 4 * L, "delta")) {
+    if (whole(&belief, 4 * L, NULL, "belief") && whole(&delta, 4 * L, NULL, "delta")) {
         const Py_ssize_t n = rows.len / 8;
         const int64_t *rw = rows.buf;
         float *bl = belief.buf;

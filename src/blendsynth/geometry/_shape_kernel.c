@@ -40,24 +40,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-static PyObject *finish(Py_buffer **buffers, size_t n, int ok)
-{
-    for (size_t i = 0; i < n; i++) PyBuffer_Release(buffers[i]);
-    if (!ok) return NULL;
-    Py_RETURN_NONE;
-}
-
-#define FINISH(buffers, ok) finish(buffers, sizeof(buffers) / sizeof(buffers[0]), ok)
-
-static int whole(Py_buffer *b, Py_ssize_t item, Py_ssize_t *count, const char *name)
-{
-    if (item <= 0 || b->len % item != 0) {
-        PyErr_Format(PyExc_ValueError, "%s: not whole rows", name);
-        return 0;
-    }
-    *count = b->len / item;
-    return 1;
-}
+#include "_kernel.h"
 
 static PyObject *moving(PyObject *self, PyObject *args)
 {
@@ -91,7 +74,7 @@ static PyObject *moving(PyObject *self, PyObject *args)
         }
         Py_END_ALLOW_THREADS
     }
-    for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
+    RELEASE(all);
     if (!ok) return NULL;
     return PyLong_FromSsize_t(bad);
 }

@@ -19,6 +19,8 @@
 #include <math.h>
 #include <stdint.h>
 
+#include "_kernel.h"
+
 typedef struct {
     double feasibility, singular, tie;
 } Tolerances;
@@ -171,9 +173,7 @@ static PyObject *costs(PyObject *self, PyObject *args)
         }
         Py_END_ALLOW_THREADS
     }
-    for (size_t i = 0; i < sizeof(all) / sizeof(all[0]); i++) PyBuffer_Release(all[i]);
-    if (!ok) return NULL;
-    Py_RETURN_NONE;
+    return FINISH(all, ok);
 }
 
 static PyMethodDef methods[] = {
