@@ -152,11 +152,11 @@ class Synthesizer:
         self._edge_ends = (np.ascontiguousarray(topo.edges[:, 0]), np.ascontiguousarray(topo.edges[:, 1]))
 
     def _moving_rows(self, v: np.ndarray, what: str, points: np.ndarray | None = None) -> np.ndarray:
-        """Indices of the rows of (m, 3) offsets ``v`` longer than the static tolerance;
+        """Indices of the rows of (m, 3) C-contiguous float64 offsets ``v`` longer than the static tolerance;
         an InputError naming ``what`` if any row is not finite. ``points``: the
         point index of each row (a ``SparseOffsets``' indices), for the result and the error.
         """
-        rows, bad = moving_rows(np.ascontiguousarray(v, dtype=np.float64), self._static_tol)
+        rows, bad = moving_rows(v, self._static_tol)
         if bad >= 0:
             count = int((~np.isfinite(v).all(axis=1)).sum())
             raise InputError(f"{what}: point {bad if points is None else int(points[bad])} is not finite ({count} such points)")
@@ -203,10 +203,14 @@ class Synthesizer:
             what = f"expression {name!r} of character {c!r}"
             sparse = isinstance(v, SparseOffsets)
             if not sparse:
-                v = np.asarray(v, dtype=np.float64)
+                v = np.ascontiguousarray(v, dtype=np.float64)  # C-contiguous once, for the kernels
             if v.shape != (n, 3):
                 raise InputError(f"{what}: offsets should have shape ({n}, 3), shape is {v.shape}")
-            moving[self._moving_rows(v.values, what, v.indices) if sparse else self._moving_rows(v, what)] = True
+            if sparse:  # as (points, values), C-contiguous once
+                v = (np.ascontiguousarray(v.indices, dtype=np.int64), np.ascontiguousarray(v.values, dtype=np.float64))
+                moving[self._moving_rows(v[1], what, v[0])] = True
+            else:
+                moving[self._moving_rows(v, what)] = True
             arrays.append(v)
         # only vertices that some character moves, and edges touching them, carry
         # anything: work on those ("touched") vertices alone, vertex-major
@@ -221,8 +225,8 @@ class Synthesizer:
         local[tv] = np.arange(tv.size)
         d = np.zeros((tv.size, len(idx), 3))
         for col, v in enumerate(arrays):
-            if isinstance(v, SparseOffsets):  # the listed rows among the touched ones; the rest are 0, as dense
-                put(d, col, local, np.ascontiguousarray(v.indices, dtype=np.int64), np.ascontiguousarray(v.values, dtype=np.float64))
+            if isinstance(v, tuple):  # the listed rows among the touched ones; the rest are 0, as dense
+                put(d, col, local, *v)
             else:
                 put(d, col, local, tv, v[tv])
         if self._rotated:

@@ -109,12 +109,12 @@ def compiled_set_costs(set_size: int):
 
         # each sample's costs are its own: any split gives the same bits (the kernel releases the GIL)
         parts = max(1, min(int(threads), n_samples * n_labels // _PROBLEMS_PER_THREAD))
-        bounds = np.linspace(0, n_samples, parts + 1).astype(int)
-        if not n_labels:
-            pass
+        if not (n_samples and n_labels):
+            pass  # nothing to fill (the kernel refuses empty inputs)
         elif parts == 1:
             part(0, n_samples)
         else:
+            bounds = np.linspace(0, n_samples, parts + 1).astype(int)
             with ThreadPoolExecutor(parts, thread_name_prefix="blendsynth-unary") as pool:
                 for fut in [pool.submit(part, a, b) for a, b in zip(bounds[:-1], bounds[1:])]:
                     fut.result()
