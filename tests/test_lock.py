@@ -98,7 +98,8 @@ def test_locking_the_nose_keeps_it_and_resolves_the_rest_without_a_seam(previous
     assert np.abs(wf[nose] - w0[nose]).max() > 0.05  # unlocked, the edit would have changed the nose
     far = ~nose
     assert np.abs(w1[far] - w0[far]).max() > 0.05  # the rest was re-solved
-    # no seam: the largest weight jump across an edge at the mask's border is no larger than inside the free region
+    # no seam: the largest weight jump across an edge at the mask's border is at most half the largest inside the
+    # free region (samples reaching into the mask leave the border to the interpolation)
     from blendsynth.geometry.topology import Topology
 
     topo = Topology.from_faces(faces[0], faces[1], len(pts))
@@ -106,7 +107,7 @@ def test_locking_the_nose_keeps_it_and_resolves_the_rest_without_a_seam(previous
     jump = np.abs(w1[e[:, 0]] - w1[e[:, 1]]).max(axis=1)
     border = nose[e[:, 0]] != nose[e[:, 1]]
     inside_free = far[e[:, 0]] & far[e[:, 1]]
-    assert jump[border].max() <= jump[inside_free].max()
+    assert jump[border].max() <= 0.5 * jump[inside_free].max()
 
 
 def test_lock_needs_its_mask_and_a_result_of_the_same_characters(previous, tmp_path):

@@ -390,7 +390,9 @@ class Composer:
         )
         seeds, seed_weights = sampling.seeds[keep], sample_weights[keep]
         if locked is not None:  # the kept region's vertices are seeds too, with their previous weights
-            free_seed = ~locked.mask[seeds]
+            # samples reaching into it leave their seeds to the interpolation, so the re-solved rest
+            # meets the kept weights over a sample's width instead of across one edge
+            free_seed = inside[np.flatnonzero(keep)] == 0
             held = np.flatnonzero(locked.mask)
             seeds = np.concatenate([seeds[free_seed], held])
             seed_weights = np.concatenate([seed_weights[free_seed], locked.weights[held]])
