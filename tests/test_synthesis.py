@@ -221,7 +221,9 @@ def test_set_size_larger_than_the_cast_uses_every_character_with_a_note(family):
     _, chars, _ = family
     wide = compose(chars, chars.neutrals[0], SynthOptions(set_size=6))
     exact = compose(chars, chars.neutrals[0], SynthOptions(set_size=5))
-    assert wide.report.notes == ["set size 6 is more than the 5 training characters: every set holds all 5"]
+    # (this family's characters stand apart: the transition term's note says it is off for them)
+    assert [n for n in wide.report.notes if "one frame" not in n] == [
+        "set size 6 is more than the 5 training characters: every set holds all 5"]
     assert np.array_equal(wide.weights, exact.weights) and np.array_equal(wide.labels, exact.labels)
 
 

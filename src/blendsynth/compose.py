@@ -26,6 +26,7 @@ from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_b
 from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import compiled_set_costs, simplex_lstsq, squared_norm
+from .geometry.transitions import FRAME_APART, frame_spread, levers, moments, reduce_forms, regions_touched
 from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
 from .options import SynthOptions
@@ -66,19 +67,50 @@ def align_characters(characters: CharacterSet, target: np.ndarray) -> tuple[np.n
     return np.stack(out), np.stack(rots), np.stack(trans)
 
 
+@dataclass(frozen=True)
+class Transitions:
+    """The transition term of every sample (``geometry.transitions``): moments (S, K, 3, 3),
+    T (S, 3, 3), levers (S, K, 3) and the cost (> 0, finite)."""
+
+    moments: np.ndarray
+    t: np.ndarray
+    levers: np.ndarray
+    cost: float
+
+    def rows(self, rows: np.ndarray) -> "Transitions":
+        return Transitions(self.moments[rows], self.t[rows], self.levers[rows], self.cost)
+
+    def reduce(self, gram, linear, constant, idx):
+        """The reduced forms of each sample's set ``idx`` ((S, m) or (S, L, m)), broadcast like ``gram``."""
+        lead = idx.shape[:-1]
+        rows = np.arange(len(self.t)).reshape((-1,) + (1,) * len(lead))
+        mk = self.moments[rows, idx]  # (..., m, 3, 3)
+        x = self.levers[rows, idx]
+        t = np.broadcast_to(self.t.reshape((-1,) + (1,) * (len(lead) - 1) + (3, 3)), lead + (3, 3))
+        m = idx.shape[-1]
+        c = np.broadcast_to(constant, lead)
+        g, b, c = reduce_forms(gram.reshape(-1, m, m), linear.reshape(-1, m), c.reshape(-1), mk.reshape(-1, m, 3, 3),
+                               t.reshape(-1, 3, 3), x.reshape(-1, m, 3), self.cost)
+        return g.reshape(lead + (m, m)), b.reshape(lead + (m,)), c.reshape(lead)
+
+
 def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace,
-                rows: np.ndarray | None = None, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
+                rows: np.ndarray | None = None, threads: int = 1,
+                transitions: Transitions | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(S, L) eq. 3 minimum (>= 0) of every sample's form over every candidate set, and
-    the purity tie-break of its minimiser; only ``rows`` of the samples if given."""
+    the purity tie-break of its minimiser; only ``rows`` of the samples if given.
+    With ``transitions``, each set's form is first reduced by the transition term."""
     if rows is not None:
         gram, linear, constant = gram[rows], linear[rows], constant[rows]
+        transitions = None if transitions is None else transitions.rows(rows)
     n_samples = gram.shape[0]
     nk = space.set_size
     subsets = space.subsets
     compiled = compiled_set_costs(nk)
     if compiled is not None:  # the same bits, 3x faster on one thread (W1, W2)
-        return compiled(gram, linear, constant, subsets, PURITY_TIE_BREAK, threads)
-    per_label = n_samples * nk * nk * 8 * 12
+        extra = None if transitions is None else (transitions.moments, transitions.t, transitions.levers, transitions.cost)
+        return compiled(gram, linear, constant, subsets, PURITY_TIE_BREAK, threads, transitions=extra)
+    per_label = n_samples * nk * nk * 8 * 12 * (1 if transitions is None else 12)
     chunk = max(1, _UNARY_CHUNK_BYTES // max(per_label, 1))
     misfit = np.empty((n_samples, space.n_labels))
     purity = np.empty((n_samples, space.n_labels))
@@ -86,16 +118,20 @@ def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
         idx = subsets[s : s + chunk]
         g = gram[:, idx[:, :, None], idx[:, None, :]]
         b = linear[:, idx]
-        w, f = simplex_lstsq(g, b, constant[:, None])
+        c = constant[:, None]
+        if transitions is not None:
+            g, b, c = transitions.reduce(g, b, c, np.broadcast_to(idx, (n_samples,) + idx.shape))
+        w, f = simplex_lstsq(g, b, c)
         misfit[:, s : s + chunk] = np.maximum(f, 0.0)
         purity[:, s : s + chunk] = PURITY_TIE_BREAK * (1.0 - squared_norm(w))
     return misfit, purity
 
 
-def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace, threads: int = 1) -> np.ndarray:
+def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace, threads: int = 1,
+                transitions: Transitions | None = None) -> np.ndarray:
     """(S, L) eq. 3 minimum of every sample's form over every candidate set (>= 0),
     plus the purity tie-break."""
-    misfit, purity = unary_parts(gram, linear, constant, space, threads=threads)
+    misfit, purity = unary_parts(gram, linear, constant, space, threads=threads, transitions=transitions)
     return misfit + purity
 
 
@@ -202,6 +238,8 @@ class _Warm:
     linear: np.ndarray  # (S, K) the samples' forms
     constant: np.ndarray  # (S,)
     unary: np.ndarray  # (S, L)
+    transitions: "Transitions | None"
+    edge_target: np.ndarray | None  # (m, 3) the target's edge vectors when the transition term is on
     bp: BPResult | None  # the sequential schedule's last state
     interpolator: HarmonicInterpolator | None
 
@@ -240,6 +278,15 @@ class Composer:
             options = replace(options, set_size=k)
         self.options = options
         self.space = LabelSpace(k, options.set_size)
+        self.transitions = bool(np.isfinite(options.transition_cost) and options.set_size > 1)
+        if self.transitions and not options.align:  # aligned characters share the sculpt's frame
+            apart = frame_spread(characters.neutrals)
+            if apart > FRAME_APART:
+                self.transitions = False
+                self.notes.append(
+                    f"the training characters do not share one frame (their centres are up to {apart:.2f} of their size "
+                    "from their mean), so the transition term is off: it reads how the mix changes in the characters' "
+                    "common frame; move them together to use it")
         if allowed is not None:
             allowed = np.asarray(allowed, dtype=np.float64)
             if allowed.shape != (topo.n_points, k) or not np.isfinite(allowed).all():
@@ -269,11 +316,17 @@ class Composer:
             gram[:, idx, idx] += MASK_PENALTY * (1.0 - np.clip(share, 0.0, 1.0)) ** 2
             constrained = share.min(axis=1) < 1.0
         graph = BPGraph(sampling.n_samples, sampling.edges, self.space, self.options.alpha)
+        edges_term = next((i for i, b in enumerate(bases) if b.part == "edges"), None)
+        lever = moments_op = None
+        if self.transitions and edges_term is not None:
+            lever = levers(neutrals, sampling.seeds)
+            moments_op = ops[edges_term].tocsr()
         interpolation = Factorizations()  # the harmonic extension from every sample: most solves trust all but a few
         if self.threads > 1:
             interpolation.start("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
-        return dict(bases=bases, scales=scales, sampling=sampling, ops=ops, gram=gram,
-                    constrained=constrained, graph=graph, interpolation=interpolation)
+        return dict(bases=bases, scales=scales, sampling=sampling, ops=ops, gram=gram, constrained=constrained,
+                    graph=graph, interpolation=interpolation, edges_term=edges_term, levers=lever,
+                    moments_op=moments_op)
 
     def compose(
         self, target, progress: Progress = _silent, vertex_labels: np.ndarray | None = None, warm: bool = False,
@@ -329,20 +382,36 @@ class Composer:
         gram = fixed["gram"]
         linear = sum(t.weight * r[0] for t, r in zip(terms, raw))
         constant = sum(t.weight * r[1] for t, r in zip(terms, raw))
+        moving = None
+        if fixed["levers"] is not None:
+            i = fixed["edges_term"]
+            edge_term = terms[i]
+            if prev is not None:  # only the regions reading an edge the edit moved (the same bits as all of them)
+                rows = regions_touched(fixed["ops"][i], (prev.edge_target != edge_term.target).any(axis=1))
+                mom, tm = prev.transitions.moments.copy(), prev.transitions.t.copy()
+                if rows.size:
+                    mom[rows], tm[rows] = moments(edge_term.features, edge_term.target, fixed["moments_op"], edge_term.weight, rows)
+            else:
+                mom, tm = moments(edge_term.features, edge_term.target, fixed["moments_op"], edge_term.weight)
+            moving = Transitions(mom, tm, fixed["levers"], float(options.transition_cost))
         lap("sampling")
         progress("compose", 0.2)
 
         # the costs' unit is the characters' (fixed): samples whose forms did not change
         # keep their unary exactly, so a warm solve fits only the samples an edit touched
         if prev is not None:
-            rows = np.flatnonzero((prev.linear != linear).any(axis=1) | (prev.constant != constant))
+            changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
+            if moving is not None:
+                changed |= (prev.transitions.moments != moving.moments).any(axis=(1, 2, 3))
+                changed |= (prev.transitions.t != moving.t).any(axis=(1, 2))
+            rows = np.flatnonzero(changed)
             unary = prev.unary.copy()
             if rows.size:
-                misfit, purity = unary_parts(gram, linear, constant, space, rows, threads=self.threads)
+                misfit, purity = unary_parts(gram, linear, constant, space, rows, threads=self.threads, transitions=moving)
                 unary[rows] = misfit + purity
         else:
             rows = np.arange(sampling.n_samples)
-            unary = unary_costs(gram, linear, constant, space, threads=self.threads)
+            unary = unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving)
         report.n_unary_solved = int(rows.size)
         lap("unary")
         progress("compose", 0.4)
@@ -381,7 +450,11 @@ class Composer:
 
         idx = space.subsets[bp.labels]  # (S, n_k)
         g = gram[np.arange(len(idx))[:, None, None], idx[:, :, None], idx[:, None, :]]
-        w_sub, _ = simplex_lstsq(g, linear[np.arange(len(idx))[:, None], idx], constant)
+        b = linear[np.arange(len(idx))[:, None], idx]
+        if moving is None:
+            w_sub, _ = simplex_lstsq(g, b, constant)
+        else:
+            w_sub, _ = simplex_lstsq(*moving.reduce(g, b, constant, idx))
         sample_weights = np.zeros((sampling.n_samples, k))
         np.put_along_axis(sample_weights, idx, w_sub, axis=1)
         keep = confident_samples(
@@ -422,7 +495,7 @@ class Composer:
         lap("interpolate")
         progress("compose", 1.0)
         if self._fixed is not None:
-            self._warm = _Warm(linear, constant, unary, bp if bp.state is not None else None, interpolator)
+            self._warm = _Warm(linear, constant, unary, moving, None if moving is None else edge_term.target, bp if bp.state is not None else None, interpolator)
 
         report.n_samples = sampling.n_samples
         report.n_labels = space.n_labels

@@ -82,6 +82,12 @@ def _length_fraction(v):
     return None
 
 
+def _cost_or_off(v):
+    if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or v <= 0:
+        return f"must be a number > 0 (inf = off, the paper's model), got {v!r}"
+    return None
+
+
 def _in_unit_interval_open_right(v):
     if not isinstance(v, (int, float)) or not (0 <= v < 1):
         return f"must be in [0, 1), got {v!r}"
@@ -109,6 +115,12 @@ class SynthOptions:
         "edges", flag="--descriptor", aliases=("--laplacian",), recipe="descriptor", metavar="K", choices=DESCRIPTORS,
         help="local shape matched per vertex: uniform or cotangent (the paper's Laplacian coordinates), "
         "edges (1-ring edge vectors), edges+uniform, edges+cotangent",
+    )
+    transition_cost: float = option(
+        1.0, flag="--transition-cost", recipe="transitionCost", metavar="C", check=_cost_or_off,
+        help="how readily the composition explains the sculpt by a mix that changes across a region, as painting "
+        "masks between characters does: the cost of that change relative to the sculpt's own detail; inf = the "
+        "paper's model (a mix constant over each region); off, with a note, for characters that do not share one frame",
     )
     align: bool = option(
         False, flag="--align", recipe="align",

@@ -22,6 +22,8 @@ from itertools import combinations
 
 import numpy as np
 
+from .transitions import DEGENERATE_PLANE
+
 try:
     from . import _simplex_kernel
 except ImportError:  # built without a C compiler: the numpy path
@@ -87,25 +89,34 @@ def squared_norm(w: np.ndarray) -> np.ndarray:
 
 
 def compiled_set_costs(set_size: int):
-    """``f(gram, linear, constant, subsets, purity_weight, threads=1) -> (misfit, purity)``: every
-    sample's ``simplex_lstsq`` over every candidate set, compiled (the numpy path's
+    """``f(gram, linear, constant, subsets, purity_weight, threads=1, transitions=None) -> (misfit, purity)``:
+    every sample's ``simplex_lstsq`` over every candidate set, compiled (the numpy path's
     bits), or None where it does not apply (not built, set size above 3).
 
     gram (S, K, K), linear (S, K), constant (S,); subsets (L, m); misfit (S, L) the
     minimum (>= 0), purity (S, L) purity_weight x (1 - |w*|^2) of the minimiser.
+    transitions : optional (moments (S, K, 3, 3), T (S, 3, 3), levers (S, K, 3), cost):
+    each set's form reduced first (``transitions.reduce_forms``, the same bits).
     """
     if _simplex_kernel is None or not USE_KERNEL or not 1 <= set_size <= 3:
         return None
 
-    def run(gram, linear, constant, subsets, purity_weight, threads=1):
+    def run(gram, linear, constant, subsets, purity_weight, threads=1, transitions=None):
         n_samples, n_labels = len(constant), len(subsets)
         misfit, purity = np.empty((n_samples, n_labels)), np.empty((n_samples, n_labels))
         gram, linear = np.ascontiguousarray(gram, dtype=np.float64), np.ascontiguousarray(linear, dtype=np.float64)
         constant, subsets = np.ascontiguousarray(constant, dtype=np.float64), np.ascontiguousarray(subsets, dtype=np.int64)
+        if transitions is not None:
+            mom, tm, lev, cost = transitions
+            mom, tm, lev = (np.ascontiguousarray(a, dtype=np.float64) for a in (mom, tm, lev))
 
         def part(a, b):
-            _simplex_kernel.costs(gram[a:b], linear[a:b], constant[a:b], subsets, set_size, misfit[a:b], purity[a:b],
-                                  FEASIBILITY_TOL, SINGULAR_TOL, TIE_TOL, float(purity_weight))
+            args = (gram[a:b], linear[a:b], constant[a:b], subsets, set_size, misfit[a:b], purity[a:b],
+                    FEASIBILITY_TOL, SINGULAR_TOL, TIE_TOL, float(purity_weight))
+            if transitions is None:
+                _simplex_kernel.costs(*args)
+            else:
+                _simplex_kernel.transition_costs(*args, mom[a:b], tm[a:b], lev[a:b], float(cost), DEGENERATE_PLANE)
 
         # each sample's costs are its own: any split gives the same bits (the kernel releases the GIL)
         parts = max(1, min(int(threads), n_samples * n_labels // _PROBLEMS_PER_THREAD))
