@@ -347,14 +347,25 @@ def locality(chars, weights, result, sculpt):
     return float(rms(d @ result - blend) / max(rms(d @ sculpt - blend), 1e-300))
 
 
+def edge_deviation_over_spread(case):
+    """RMS of the sculpt's edge vectors minus the true face's, over the RMS spread of the training
+    characters' edges about their mean: above 1, the sculpt's local shape is further from the truth
+    than the characters are from each other, and no local-shape fit can tell them apart."""
+    d = case["chars"].topology.incidence
+    rms = lambda x: float(np.sqrt((x**2).sum(axis=-1).mean()))  # noqa: E731
+    edges = np.stack([d @ c for c in case["chars"].neutrals])
+    return rms(d @ case["sculpt"] - d @ case["true_neutral"]) / rms(edges - edges.mean(axis=0))
+
+
 def rough_rows(case, defaults):
     """Every roughness of the sculpt: neutral (per keep size), locality, expressions, dominant accuracy."""
     rows = {}
-    comp_variants = {"defaults": defaults, "set_size=2": replace(defaults, set_size=2), "confidence=0": replace(defaults, confidence=0.0)}
+    comp_variants = {"defaults": defaults, "set_size=2": replace(defaults, set_size=2), "confidence=0": replace(defaults, confidence=0.0),
+                     "transition_cost=inf": replace(defaults, transition_cost=np.inf)}
     for amp in AMPLITUDES:
         for wl in WAVELENGTHS:
             c = dict(case, sculpt=rough_sculpt(case, amp, wl, seed=int(amp * 1000 + wl * 10)))
-            row = {}
+            row = {"edge_deviation_over_spread": edge_deviation_over_spread(c)}
             gw = bl.global_weights(c["chars"], c["sculpt"])
             g_neutral = bl.global_blend_neutral(c["chars"], c["sculpt"], gw)
             row["global_blend"] = metrics(c, g_neutral, blended_offsets(c, gw))
@@ -389,17 +400,19 @@ def rough_rows(case, defaults):
 def print_rough(cname, rows, defaults):
     keep_d = defaults.keep_sculpt_above
     print(f"\n== {cname}, rough sculpts: neutral error / global blend's (locality ratio) per keep_sculpt_above; "
-          f"expressions vs the best baseline; dominant accuracy (defaults / set 2 / confidence 0)")
+          f"expressions vs the best baseline; dominant accuracy (defaults / set 2 / confidence 0 / transitions off); "
+          f"expressions with transitions off; sculpt edge deviation / the characters' spread")
     head = " ".join(f"{'keep=' + format(k, 'g'):>14s}" for k in KEEPS)
-    print(f"{'sculpt':18s} {head} {'expr':>7s} {'best bl':>7s} {'ratio':>5s} {'dominant':>17s}")
+    print(f"{'sculpt':18s} {head} {'expr':>7s} {'best bl':>7s} {'ratio':>5s} {'dominant':>23s} {'expr off':>8s} {'dev/spr':>7s}")
     for label, row in rows.items():
         cells = " ".join(f"{row[f'defaults keep={k:g}']['neutral_vs_global']:6.2f} ({row[f'defaults keep={k:g}']['locality']:4.2f})" for k in KEEPS)
         d = row[f"defaults keep={keep_d:g}"]
         best = min(row[b]["expressions"] for b in ("global_blend", "nearest", "deformation transfer"))
         dom = "/".join("-" if row[v].get("dominant_accuracy") is None else f"{row[v]['dominant_accuracy'] * 100:.1f}"
-                       for v in (f"defaults keep={keep_d:g}", "set_size=2", "confidence=0"))
+                       for v in (f"defaults keep={keep_d:g}", "set_size=2", "confidence=0", "transition_cost=inf"))
         ratio = f"{d['expressions'] / best:5.2f}" if best > 1e-9 else "    -"
-        print(f"{label:18s} {cells} {d['expressions']:7.4f} {best:7.4f} {ratio} {dom:>17s}")
+        print(f"{label:18s} {cells} {d['expressions']:7.4f} {best:7.4f} {ratio} {dom:>23s} "
+              f"{row['transition_cost=inf']['expressions']:8.4f} {row['edge_deviation_over_spread']:7.2f}")
 
 
 def main(argv=None) -> int:
@@ -431,6 +444,9 @@ def main(argv=None) -> int:
             "confidence=4": replace(defaults, confidence=4.0),
             "confidence=8": replace(defaults, confidence=8.0),
             "keep_sculpt_above=inf (the paper's integration)": replace(defaults, keep_sculpt_above=np.inf),
+            "transition_cost=inf (the paper's constant mix)": replace(defaults, transition_cost=np.inf),
+            "transition_cost=0.3": replace(defaults, transition_cost=0.3),
+            "transition_cost=3": replace(defaults, transition_cost=3.0),
             "keep_sculpt_above=0.2": replace(defaults, keep_sculpt_above=0.2),
             "alpha=0, no resampling": replace(defaults, alpha=0.0, samples=10**9, confidence=0.0),
             "alpha=0, no resampling, confidence=2": replace(defaults, alpha=0.0, samples=10**9),
@@ -448,10 +464,11 @@ def main(argv=None) -> int:
                 ours = comp.weights
         if case["weights"] is not None:
             rows["true-label bound"], _ = run_blendsynth(case, defaults, vertex_labels=true_labels(case, defaults.set_size))
-            comp = compose(case["chars"], case["sculpt"], defaults)
-            neutral = Synthesizer(case["chars"], comp, case["sculpt"], defaults).neutral()
-            results[f"{cname} (joints)"] = joints = joint_rows(case, comp, neutral)
-            print(f"\n== {cname}, joint placement (RMS error / diagonal): " + ", ".join(f"{m} {e:.4f}" for m, e in joints.items()))
+            for label, opts in (("", defaults), (", transition_cost=inf", replace(defaults, transition_cost=np.inf))):
+                comp = compose(case["chars"], case["sculpt"], opts)
+                neutral = Synthesizer(case["chars"], comp, case["sculpt"], opts).neutral()
+                results[f"{cname} (joints{label})"] = joints = joint_rows(case, comp, neutral)
+                print(f"\n== {cname}, joint placement{label} (RMS error / diagonal): " + ", ".join(f"{m} {e:.4f}" for m, e in joints.items()))
         rows.update(run_baselines(case, ours))
         results[cname] = rows
         if not args.no_rough:
