@@ -390,7 +390,8 @@ class Composer:
                 rows = regions_touched(fixed["ops"][i], (prev.edge_target != edge_term.target).any(axis=1))
                 mom, tm = prev.transitions.moments.copy(), prev.transitions.t.copy()
                 if rows.size:
-                    mom[rows], tm[rows] = moments(edge_term.features, edge_term.target, fixed["moments_op"], edge_term.weight, rows)
+                    mom[rows], tm[rows] = moments(edge_term.features, edge_term.target, fixed["moments_op"],
+                                                  edge_term.weight, rows)
             else:
                 mom, tm = moments(edge_term.features, edge_term.target, fixed["moments_op"], edge_term.weight)
             moving = Transitions(mom, tm, fixed["levers"], float(options.transition_cost))
@@ -495,7 +496,8 @@ class Composer:
         lap("interpolate")
         progress("compose", 1.0)
         if self._fixed is not None:
-            self._warm = _Warm(linear, constant, unary, moving, None if moving is None else edge_term.target, bp if bp.state is not None else None, interpolator)
+            edge_target = None if moving is None else edge_term.target
+            self._warm = _Warm(linear, constant, unary, moving, edge_target, bp if bp.state is not None else None, interpolator)
 
         report.n_samples = sampling.n_samples
         report.n_labels = space.n_labels
