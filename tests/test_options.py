@@ -65,6 +65,8 @@ def test_the_registered_schema_fallbacks_are_the_defaults_exactly():
     (["--screen", "0"], "argument --screen: must be a number > 0, got 0.0"),
     (["--keep-sculpt-above", "0"], "argument --keep-sculpt-above: must be a size > 0 (a fraction of the bounding-box diagonal; inf = the paper's integration), got 0.0"),
     (["--keep-sculpt-above", "nan"], "argument --keep-sculpt-above: must be a size > 0"),
+    (["--transition-cost", "0"], "argument --transition-cost: must be a number > 0 (inf = off, the paper's model), got 0.0"),
+    (["--transition-cost", "nan"], "argument --transition-cost: must be a number > 0"),
     (["--transfer", "magic"], "argument --transfer: invalid choice: 'magic'"),
     (["--resolution", "4"], "argument --resolution: must be a whole number from 8 to 16384, got 4"),
 ])
