@@ -393,6 +393,13 @@ def rough_rows(case, defaults):
                     r["locality"] = locality(c["chars"], comp.weights, neutral, c["sculpt"])
                     r["neutral_vs_global"] = r["neutral"] / row["global_blend"]["neutral"]
                     row[f"{vname} keep={keep:g}" if vname == "defaults" else vname] = r
+                if vname == "defaults":  # the neutral with its transitions (the same composition)
+                    o = replace(opts, neutral_transitions=True)
+                    neutral = Synthesizer(c["chars"], comp, c["sculpt"], o).neutral()
+                    r = metrics(c, neutral, shapes, comp.weights)
+                    r["locality"] = locality(c["chars"], comp.weights, neutral, c["sculpt"])
+                    r["neutral_vs_global"] = r["neutral"] / row["global_blend"]["neutral"]
+                    row["neutral_transitions"] = r
             rows[f"amp {amp * 100:g}% wl {wl:g}"] = row
     return rows
 
@@ -401,9 +408,11 @@ def print_rough(cname, rows, defaults):
     keep_d = defaults.keep_sculpt_above
     print(f"\n== {cname}, rough sculpts: neutral error / global blend's (locality ratio) per keep_sculpt_above; "
           f"expressions vs the best baseline; dominant accuracy (defaults / set 2 / confidence 0 / transitions off); "
-          f"expressions with transitions off; sculpt edge deviation / the characters' spread")
+          f"expressions with transitions off; sculpt edge deviation / the characters' spread; "
+          f"with --neutral-transitions: neutral / global blend's (locality)")
     head = " ".join(f"{'keep=' + format(k, 'g'):>14s}" for k in KEEPS)
-    print(f"{'sculpt':18s} {head} {'expr':>7s} {'best bl':>7s} {'ratio':>5s} {'dominant':>23s} {'expr off':>8s} {'dev/spr':>7s}")
+    print(f"{'sculpt':18s} {head} {'expr':>7s} {'best bl':>7s} {'ratio':>5s} {'dominant':>23s} {'expr off':>8s} {'dev/spr':>7s} "
+          f"{'neutral tr.':>13s}")
     for label, row in rows.items():
         cells = " ".join(f"{row[f'defaults keep={k:g}']['neutral_vs_global']:6.2f} ({row[f'defaults keep={k:g}']['locality']:4.2f})" for k in KEEPS)
         d = row[f"defaults keep={keep_d:g}"]
@@ -412,7 +421,8 @@ def print_rough(cname, rows, defaults):
                        for v in (f"defaults keep={keep_d:g}", "set_size=2", "confidence=0", "transition_cost=inf"))
         ratio = f"{d['expressions'] / best:5.2f}" if best > 1e-9 else "    -"
         print(f"{label:18s} {cells} {d['expressions']:7.4f} {best:7.4f} {ratio} {dom:>23s} "
-              f"{row['transition_cost=inf']['expressions']:8.4f} {row['edge_deviation_over_spread']:7.2f}")
+              f"{row['transition_cost=inf']['expressions']:8.4f} {row['edge_deviation_over_spread']:7.2f} "
+              f"{row['neutral_transitions']['neutral_vs_global']:6.2f} ({row['neutral_transitions']['locality']:4.2f})")
 
 
 def main(argv=None) -> int:
@@ -447,6 +457,7 @@ def main(argv=None) -> int:
             "transition_cost=inf (the paper's constant mix)": replace(defaults, transition_cost=np.inf),
             "transition_cost=0.3": replace(defaults, transition_cost=0.3),
             "transition_cost=3": replace(defaults, transition_cost=3.0),
+            "neutral_transitions": replace(defaults, neutral_transitions=True),
             "keep_sculpt_above=0.2": replace(defaults, keep_sculpt_above=0.2),
             "alpha=0, no resampling": replace(defaults, alpha=0.0, samples=10**9, confidence=0.0),
             "alpha=0, no resampling, confidence=2": replace(defaults, alpha=0.0, samples=10**9),
@@ -469,6 +480,9 @@ def main(argv=None) -> int:
                 neutral = Synthesizer(case["chars"], comp, case["sculpt"], opts).neutral()
                 results[f"{cname} (joints{label})"] = joints = joint_rows(case, comp, neutral)
                 print(f"\n== {cname}, joint placement{label} (RMS error / diagonal): " + ", ".join(f"{m} {e:.4f}" for m, e in joints.items()))
+        if case["weights"] is not None:  # the locality measure on the truth itself (a blend of positions)
+            results[f"{cname} (locality of the true face)"] = truth_loc = locality(case["chars"], case["weights"], case["true_neutral"], case["sculpt"])
+            print(f"\n== {cname}: locality of the true face under the true weights {truth_loc:.2f}")
         rows.update(run_baselines(case, ours))
         results[cname] = rows
         if not args.no_rough:

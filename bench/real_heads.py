@@ -13,7 +13,8 @@ weights, neutral and expressions are known; the sculpt is that face plus
 
 Per seed and ``--transition-cost``: the weights' L1 error, the expressions'
 error (RMS of the offsets' error over the true offsets' RMS, averaged over
-the shapes) and the neutral's (RMS distance / diagonal, centred).
+the shapes) and the neutral's (RMS distance / diagonal, centred), also with
+``--neutral-transitions``.
 
     python bench/real_heads.py [--seeds 3]
 """
@@ -27,6 +28,8 @@ import os
 import subprocess
 import sys
 import zipfile
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -126,9 +129,14 @@ def measure(cs, cost):
     for shape in synth.expressions(cs["exprs"]):
         t = cs["true_offsets"][shape.name]
         errs.append(np.sqrt(((shape.offsets - t) ** 2).sum()) / max(np.sqrt((t**2).sum()), 1e-300))
-    a, b = neutral - neutral.mean(axis=0), cs["truth"] - cs["truth"].mean(axis=0)
+    with_tr = Synthesizer(cs["chars"], comp, cs["sculpt"], replace(opts, neutral_transitions=True)).neutral()
+
+    def err(n):
+        a, b = n - n.mean(axis=0), cs["truth"] - cs["truth"].mean(axis=0)
+        return float(np.sqrt(((a - b) ** 2).sum(axis=1).mean()) / cs["diag"])
+
     return dict(weights_l1=float(np.abs(comp.weights - cs["weights"]).sum(axis=1).mean()), expressions=float(np.mean(errs)),
-                neutral=float(np.sqrt(((a - b) ** 2).sum(axis=1).mean()) / cs["diag"]), notes=comp.report.notes)
+                neutral=err(neutral), neutral_transitions=err(with_tr), notes=comp.report.notes)
 
 
 def main(argv=None) -> int:
@@ -139,12 +147,14 @@ def main(argv=None) -> int:
     head = read_head(root)
     print(f"MakeHuman head (anny 0.6.2, CC0): {len(head[0])} vertices, {len(head[1])} faces; "
           f"{N_CHARACTERS} characters, {N_UNITS} expression units")
-    print(f"{'seed':>4s} {'transition cost':>15s} {'weights L1':>10s} {'expressions':>11s} {'neutral':>8s}")
+    print(f"{'seed':>4s} {'transition cost':>15s} {'weights L1':>10s} {'expressions':>11s} {'neutral':>8s} "
+          f"{'neutral with --neutral-transitions':>34s}")
     for seed in range(args.seeds):
         cs = case(root, head, seed)
         for cost in COSTS:
             r = measure(cs, cost)
-            print(f"{seed:4d} {cost:15g} {r['weights_l1']:10.3f} {r['expressions']:11.4f} {r['neutral']:8.5f}"
+            print(f"{seed:4d} {cost:15g} {r['weights_l1']:10.3f} {r['expressions']:11.4f} {r['neutral']:8.5f} "
+                  f"{r['neutral_transitions']:34.5f}"
                   + (f"  notes: {r['notes']}" if r["notes"] else ""))
     return 0
 

@@ -187,3 +187,74 @@ def test_a_warm_solve_updates_only_the_moments_an_edit_touched_to_the_same_bits(
     assert np.array_equal(warm._warm.transitions.t, cold._warm.transitions.t)
     moved = (before != cold._warm.transitions.moments).any(axis=(1, 2, 3))
     assert 0 < moved.sum() < 0.5 * len(moved)
+
+
+@pytest.mark.parametrize("s", [2, 3])
+def test_the_transition_map_attains_the_reduced_form(s):
+    from blendsynth.geometry.transitions import transition_maps
+
+    rng = np.random.default_rng(40 + s)
+    f, t, a = _sample(rng, s, 9)
+    x = rng.normal(size=(s, 3))
+    g, b, c, mk, tt = _forms(f, t, a, np.arange(s))
+    cost = 0.6
+    gr, br, cr = reduce_forms(g[None], b[None], np.array([c]), mk[None], tt[None], x[None], cost)
+    w = rng.dirichlet(np.ones(s))
+    amap = transition_maps(mk[None], tt[None], x[None], w[None], cost)[0]
+    y = np.einsum("k,kmc->mc", w, f) - t + t @ amap.T  # each site's residual with A t added
+    tau = cost * np.trace(tt) / 3
+    value = float(np.sum(a * np.einsum("mc,mc->m", y, y)) + tau * np.sum(amap * amap))
+    assert value == pytest.approx(w @ gr[0] @ w - 2 * br[0] @ w + cr[0], rel=1e-9)
+    # its columns lie in the span of the levers' differences
+    diffs = (x[:-1] - x[-1]).T
+    proj = diffs @ np.linalg.pinv(diffs)
+    assert np.allclose(proj @ amap, amap)
+
+
+def test_the_neutral_with_its_transitions_is_closer_to_a_painted_face():
+    from blendsynth import Synthesizer
+
+    chars, target, truth = _painted_family()
+    painted = np.einsum("nk,knc->nc", truth, chars.neutrals)
+    opts = SynthOptions(samples=300)
+    comp = compose(chars, target, opts)
+    assert comp.transition_maps is not None and comp.transition_maps.shape == (comp.sampling.n_samples, 3, 3)
+
+    def err(options):
+        n = Synthesizer(chars, comp, target, options).neutral()
+        return float(np.sqrt((((n - n.mean(0)) - (painted - painted.mean(0))) ** 2).sum(axis=1).mean()))
+
+    assert err(replace(opts, neutral_transitions=True)) < 0.8 * err(opts)
+    off = compose(chars, target, replace(opts, transition_cost=np.inf))
+    assert off.transition_maps is None
+
+
+def test_a_symmetric_neutral_stays_symmetric_with_its_transitions():
+    from blendsynth import Synthesizer
+
+    chars, _, _ = _painted_family()
+    v = chars.neutrals[0][:, 1]
+    ramp = np.clip((v - v.min()) / np.ptp(v), 0, 1)[:, None]  # a mask from brow to chin: the painted face is symmetric
+    target = ramp * chars.neutrals[0] + (1 - ramp) * chars.neutrals[1]
+    opts = SynthOptions(samples=300, symmetry="x", neutral_transitions=True)
+    comp = compose(chars, target, opts)
+    neutral = Synthesizer(chars, comp, target, opts).neutral()
+    assert np.abs(comp.mirror.symmetrize(neutral) - neutral).max() < 1e-9 * np.abs(neutral).max()
+
+
+@pytest.mark.parametrize("s", [4, 5])
+def test_sets_of_more_than_three_characters(s):
+    rng = np.random.default_rng(50 + s)
+    f, t, a = _sample(rng, s, 12)
+    x = rng.normal(size=(s, 3))
+    g, b, c, mk, tt = _forms(f, t, a, np.arange(s))
+    gr, br, cr = reduce_forms(g[None], b[None], np.array([c]), mk[None], tt[None], x[None], 0.8)
+    w = rng.dirichlet(np.ones(s))
+    assert w @ gr[0] @ w - 2 * br[0] @ w + cr[0] == pytest.approx(_direct(f, t, a, x, w, 0.8), rel=1e-9)
+    # and a whole composition of five co-registered faces with sets of four (the numpy path)
+    layout = face_layout(16, 16, eyeballs=False)
+    neutrals = [character_points(layout, p) for p in random_params(5, seed=2)]
+    chars = CharacterSet.build([f"c{i}" for i in range(5)], neutrals, layout.topology)
+    target = 0.5 * (neutrals[1] + neutrals[3])
+    comp = compose(chars, target, SynthOptions(samples=100, set_size=s))
+    assert comp.transition_maps is not None and np.allclose(comp.weights.sum(axis=1), 1.0)

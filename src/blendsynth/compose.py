@@ -26,7 +26,7 @@ from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_b
 from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import compiled_set_costs, simplex_lstsq, squared_norm
-from .geometry.transitions import FRAME_APART, frame_spread, levers, moments, reduce_forms, regions_touched
+from .geometry.transitions import FRAME_APART, frame_spread, levers, moments, reduce_forms, regions_touched, transition_maps
 from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
 from .options import SynthOptions
@@ -92,6 +92,11 @@ class Transitions:
         g, b, c = reduce_forms(gram.reshape(-1, m, m), linear.reshape(-1, m), c.reshape(-1), mk.reshape(-1, m, 3, 3),
                                t.reshape(-1, 3, 3), x.reshape(-1, m, 3), self.cost)
         return g.reshape(lead + (m, m)), b.reshape(lead + (m,)), c.reshape(lead)
+
+    def maps(self, idx: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """(S, 3, 3) each sample's fitted transition map for its set ``idx`` (S, m) at weights ``w`` (S, m)."""
+        rows = np.arange(len(self.t))[:, None]
+        return transition_maps(self.moments[rows, idx], self.t, self.levers[rows, idx], w, self.cost)
 
 
 def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace,
@@ -458,6 +463,7 @@ class Composer:
             w_sub, _ = simplex_lstsq(*moving.reduce(g, b, constant, idx))
         sample_weights = np.zeros((sampling.n_samples, k))
         np.put_along_axis(sample_weights, idx, w_sub, axis=1)
+        maps = None if moving is None else moving.maps(idx, w_sub)
         keep = confident_samples(
             unary[np.arange(len(idx)), bp.labels], topo.component[sampling.seeds], options.confidence,
             constrained=fixed["constrained"],
@@ -519,6 +525,7 @@ class Composer:
             translations=trans,
             report=report,
             mirror=mirror,
+            transition_maps=maps,
         )
 
     def residual_of(self, composition: Composition) -> np.ndarray:

@@ -245,6 +245,9 @@ class Composition:
         each character (identity when alignment is off)
     mirror : the sculpt's ``geometry.symmetry.Mirror`` when the composition was
         made symmetric (``symmetry`` option), else None
+    transition_maps : (S, 3, 3) each sample's fitted transition map A (its fit's edges are
+        the blend of the characters' plus A times the sculpt's; ``geometry.transitions``),
+        or None when the transition term is off
     """
 
     characters: tuple[str, ...]
@@ -257,6 +260,7 @@ class Composition:
     translations: np.ndarray
     report: SolverReport
     mirror: object | None = None
+    transition_maps: np.ndarray | None = None
 
     def dominant(self) -> np.ndarray:
         """(n,) index of the character with the largest weight at each vertex."""

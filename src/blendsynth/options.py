@@ -122,6 +122,12 @@ class SynthOptions:
         "masks between characters does: the cost of that change relative to the sculpt's own detail; inf = the "
         "paper's model (a mix constant over each region); off, with a note, for characters that do not share one frame",
     )
+    neutral_transitions: bool = option(
+        False, flag="--neutral-transitions", recipe="neutralTransitions",
+        help="the neutral also takes the shape that changing mixes add where the composition found them "
+        "(--transition-cost): closer to a sculpt painted between characters, further from a plain blend of "
+        "their edges",
+    )
     align: bool = option(
         False, flag="--align", recipe="align",
         help="rigidly pre-align each character to the sculpt (only for characters authored in other "

@@ -39,6 +39,7 @@ from .errors import InputError
 from .geometry.align import apply_rigid
 from .geometry.integrate import Integrator, sculpt_screen
 from .geometry.shape_blend import blend, moving_rows, put
+from .geometry.transitions import transition_divergence
 from .model import (
     CharacterSet,
     Composition,
@@ -184,6 +185,12 @@ class Synthesizer:
             guide = mirror.symmetrize(guide)
         fields = np.ascontiguousarray(aligned.transpose(1, 0, 2))
         _, rhs = blend(fields, np.ascontiguousarray(self.composition.weights, dtype=np.float64), self._edges, _NO_ROWS)
+        maps = self.composition.transition_maps
+        if self.options.neutral_transitions and maps is not None:
+            extra = transition_divergence(self.topology, self.composition.sampling.region, maps, guide)
+            if mirror is not None:  # the samples' maps are not mirrored: their divergence is made symmetric
+                extra = 0.5 * (extra + mirror.reflect_vectors(extra)[mirror.pairs])
+            rhs = rhs + extra
         keep = self.options.keep_sculpt_above
         if np.isfinite(keep):
             return self._neutral_integrator(keep).solve_divergence(rhs, guide=guide)

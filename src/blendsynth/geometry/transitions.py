@@ -123,8 +123,12 @@ def _projector(x: np.ndarray):
     n11 = dot(d1, d1)
     if s == 2:
         return rank_one(d1, n11)
-    if s != 3:
-        raise ValueError("transitions: candidate sets of 1 to 3 characters")
+    if s > 3:  # (no compiled path for these sets) the projector onto the differences' span, by SVD
+        diffs = (x[:, :-1] - x[:, -1:]).transpose(0, 2, 1)  # (B, 3, s-1)
+        u, sv, _ = np.linalg.svd(diffs, full_matrices=False)
+        keep = sv > np.sqrt(DEGENERATE_PLANE) * sv[:, :1]
+        pi = np.einsum("bcr,bdr->bcd", u * keep[:, None, :], u)
+        return [[pi[:, c, d] for d in range(3)] for c in range(3)]
     d2 = [x[:, 1, c] - x[:, 2, c] for c in range(3)]
     n12, n22 = dot(d1, d2), dot(d2, d2)
     det = n11 * n22 - n12 * n12
@@ -135,6 +139,41 @@ def _projector(x: np.ndarray):
     one = rank_one(u, np.where(longer, n11, n22))
     return [[np.where(full, (((n22 * (d1[c] * d1[d]) - n12 * (d1[c] * d2[d] + d2[c] * d1[d])) + n11 * (d2[c] * d2[d])) * inv),
                       one[c][d]) for d in range(3)] for c in range(3)]
+
+
+def transition_maps(m_k: np.ndarray, t: np.ndarray, x: np.ndarray, w: np.ndarray, cost: float) -> np.ndarray:
+    """(B, 3, 3) the minimising map A of each (sample, set) at weights w: ``A = -Pi Y T'^-1``,
+    ``Y = sum_k w_k M_k - T`` (the fitted edges are ``sum_k w_k F_k + A t``).
+
+    m_k (B, s, 3, 3), t (B, 3, 3), x (B, s, 3), w (B, s); cost > 0, finite.
+    """
+    pi = _projector(x)
+    if pi is None:
+        return np.zeros((len(t), 3, 3))
+    pi = np.array([[pi[c][d] for d in range(3)] for c in range(3)]).transpose(2, 0, 1)
+    trace = np.trace(t, axis1=1, axis2=2)
+    live = trace > 0
+    tp = t + ((cost * trace) / 3.0)[:, None, None] * np.eye(3)
+    tp[~live] = np.eye(3)
+    y = np.einsum("bk,bkcd->bcd", w, m_k) - t
+    out = -pi @ y @ np.linalg.inv(tp)
+    out[~live] = 0.0
+    return out
+
+
+def transition_divergence(topology, region: np.ndarray, maps: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(n, 3) ``D^T e`` of the edges the fitted transitions add to a neutral: on each edge (i, j),
+    the mean of its endpoints' samples' maps times the points' own edge vector (the
+    convention of ``shape_blend.blend``'s right-hand side).
+
+    region : (n,) each vertex's sample; maps : (S, 3, 3); points : (n, 3) (the sculpt)
+    """
+    e = topology.edges
+    i, j = e[:, 0], e[:, 1]
+    a = 0.5 * (maps[region[i]] + maps[region[j]])
+    extra = np.einsum("mcd,md->mc", a, points[j] - points[i])
+    n = topology.n_points
+    return np.stack([np.bincount(j, extra[:, c], n) - np.bincount(i, extra[:, c], n) for c in range(3)], axis=1)
 
 
 #: Two position differences span a plane only if sin^2 of their angle exceeds this;
