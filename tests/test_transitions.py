@@ -59,18 +59,24 @@ def _forms(f, t, a, members):
     return g, b, c, mk, tt
 
 
+def _reduced(seed, s, sites, cost, x=None):
+    """A random region of s characters: its data, its levers and its reduced form."""
+    rng = np.random.default_rng(seed)
+    f, t, a = _sample(rng, s, sites)
+    x = rng.normal(size=(s, 3)) if x is None else x
+    g, b, c, mk, tt = _forms(f, t, a, np.arange(s))
+    gr, br, cr = reduce_forms(g[None], b[None], np.array([c]), mk[None], tt[None], x[None], cost)
+    return rng, (f, t, a, x), (g, b, c, mk, tt), (gr[0], br[0], cr[0])
+
+
 @pytest.mark.parametrize("s", [1, 2, 3])
 @pytest.mark.parametrize("cost", [0.05, 1.0, 20.0])
 def test_reduced_form_is_the_minimum_over_the_transition(s, cost):
-    rng = np.random.default_rng(s * 10 + int(cost))
-    f, t, a = _sample(rng, s, 9)
-    x = rng.normal(size=(s, 3))
-    g, b, c, mk, tt = _forms(f, t, a, np.arange(s))
-    gr, br, cr = reduce_forms(g[None], b[None], np.array([c]), mk[None], tt[None], x[None], cost)
-    assert np.array_equal(gr[0], gr[0].T)
+    rng, (f, t, a, x), _, (gr, br, cr) = _reduced(s * 10 + int(cost), s, 9, cost)
+    assert np.array_equal(gr, gr.T)
     for _ in range(4):
         w = rng.dirichlet(np.ones(s))
-        got = w @ gr[0] @ w - 2 * br[0] @ w + cr[0]
+        got = w @ gr @ w - 2 * br @ w + cr
         assert got == pytest.approx(_direct(f, t, a, x, w, cost), rel=1e-9, abs=1e-9)
 
 
@@ -193,18 +199,14 @@ def test_a_warm_solve_updates_only_the_moments_an_edit_touched_to_the_same_bits(
 def test_the_transition_map_attains_the_reduced_form(s):
     from blendsynth.geometry.transitions import transition_maps
 
-    rng = np.random.default_rng(40 + s)
-    f, t, a = _sample(rng, s, 9)
-    x = rng.normal(size=(s, 3))
-    g, b, c, mk, tt = _forms(f, t, a, np.arange(s))
     cost = 0.6
-    gr, br, cr = reduce_forms(g[None], b[None], np.array([c]), mk[None], tt[None], x[None], cost)
+    rng, (f, t, a, x), (_, _, _, mk, tt), (gr, br, cr) = _reduced(40 + s, s, 9, cost)
     w = rng.dirichlet(np.ones(s))
     amap = transition_maps(mk[None], tt[None], x[None], w[None], cost)[0]
     y = np.einsum("k,kmc->mc", w, f) - t + t @ amap.T  # each site's residual with A t added
     tau = cost * np.trace(tt) / 3
     value = float(np.sum(a * np.einsum("mc,mc->m", y, y)) + tau * np.sum(amap * amap))
-    assert value == pytest.approx(w @ gr[0] @ w - 2 * br[0] @ w + cr[0], rel=1e-9)
+    assert value == pytest.approx(w @ gr @ w - 2 * br @ w + cr, rel=1e-9)
     # its columns lie in the span of the levers' differences
     diffs = (x[:-1] - x[-1]).T
     proj = diffs @ np.linalg.pinv(diffs)
@@ -244,13 +246,9 @@ def test_a_symmetric_neutral_stays_symmetric_with_its_transitions():
 
 @pytest.mark.parametrize("s", [4, 5])
 def test_sets_of_more_than_three_characters(s):
-    rng = np.random.default_rng(50 + s)
-    f, t, a = _sample(rng, s, 12)
-    x = rng.normal(size=(s, 3))
-    g, b, c, mk, tt = _forms(f, t, a, np.arange(s))
-    gr, br, cr = reduce_forms(g[None], b[None], np.array([c]), mk[None], tt[None], x[None], 0.8)
+    rng, (f, t, a, x), _, (gr, br, cr) = _reduced(50 + s, s, 12, 0.8)
     w = rng.dirichlet(np.ones(s))
-    assert w @ gr[0] @ w - 2 * br[0] @ w + cr[0] == pytest.approx(_direct(f, t, a, x, w, 0.8), rel=1e-9)
+    assert w @ gr @ w - 2 * br @ w + cr == pytest.approx(_direct(f, t, a, x, w, 0.8), rel=1e-9)
     # and a whole composition of five co-registered faces with sets of four (the numpy path)
     layout = face_layout(16, 16, eyeballs=False)
     neutrals = [character_points(layout, p) for p in random_params(5, seed=2)]
