@@ -227,8 +227,9 @@ def test_the_neutral_with_its_transitions_is_closer_to_a_painted_face():
         return float(np.sqrt((((n - n.mean(0)) - (painted - painted.mean(0))) ** 2).sum(axis=1).mean()))
 
     assert err(replace(opts, neutral_transitions=True)) < 0.8 * err(opts)
-    off = compose(chars, target, replace(opts, transition_cost=np.inf))
+    off = compose(chars, target, replace(opts, transition_cost=np.inf, neutral_transitions=True))
     assert off.transition_maps is None
+    assert any("--neutral-transitions changes nothing" in n for n in off.report.notes)
 
 
 def test_a_symmetric_neutral_stays_symmetric_with_its_transitions():

@@ -400,6 +400,9 @@ class Composer:
             else:
                 mom, tm = moments(edge_term.features, edge_term.target, fixed["moments_op"], edge_term.weight)
             moving = Transitions(mom, tm, fixed["levers"], float(options.transition_cost))
+        elif options.neutral_transitions:
+            report.notes.append("--neutral-transitions changes nothing here: the transition term is off "
+                                "(--transition-cost inf, sets of one character, a descriptor without edges, or characters apart)")
         lap("sampling")
         progress("compose", 0.2)
 

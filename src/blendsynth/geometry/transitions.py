@@ -33,13 +33,18 @@ numpy unary costs are the same bits.
 
 The lever X_k is absolute: the term assumes the characters share one frame
 (as a library's heads do). A translation of every character together changes
-nothing; moving one alone changes its lever.
+nothing; moving one alone changes its lever (``frame_spread``).
+
+The fitted map of each sample's chosen set (``transition_maps``) is what the
+neutral adds with ``--neutral-transitions`` (``transition_divergence``): the
+cross term that the blend of the characters' edges leaves out.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
+
 
 def moments(features: np.ndarray, target: np.ndarray, op: sp.csr_matrix, weight: float,
             rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -76,7 +81,8 @@ def levers(neutrals: np.ndarray, seeds: np.ndarray) -> np.ndarray:
 
 
 #: Characters whose centres sit further apart than this fraction of their size do not share
-#: one frame (the composition notes it: their levers are then mostly where they were placed).
+#: one frame: their levers would mostly say where they were placed, so the composition turns
+#: the term off for them, with a note.
 FRAME_APART = 0.5
 
 
