@@ -93,10 +93,6 @@ def frame_spread(neutrals: np.ndarray) -> float:
     return float(np.linalg.norm(centres - centres.mean(axis=0), axis=1).max() / size) if size > 0 else 0.0
 
 
-def _mat(rows):
-    return [[rows[c][d] for d in range(3)] for c in range(3)]
-
-
 def _product(a, b):
     """3x3 product of nested lists of arrays, each entry summed left to right."""
     return [[(a[c][0] * b[0][e] + a[c][1] * b[1][e]) + a[c][2] * b[2][e] for e in range(3)] for c in range(3)]
@@ -200,7 +196,7 @@ def reduce_forms(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, m_k
     pi = _projector(x)
     if pi is None:
         return gram, linear, constant
-    tm = _mat([[t[:, c, d] for d in range(3)] for c in range(3)])
+    tm = [[t[:, c, d] for d in range(3)] for c in range(3)]
     trace = (tm[0][0] + tm[1][1]) + tm[2][2]
     live = trace > 0
     tau = (cost * trace) / 3.0
@@ -215,7 +211,7 @@ def reduce_forms(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, m_k
     det = np.where(live, det, 1.0)
     zero = np.zeros_like(det)
     ti = [[np.where(live, v / det, zero) for v in row] for row in ((c00, c01, c02), (c01, c11, c12), (c02, c12, c22))]
-    mats = [_mat([[m_k[:, i, p, q] for q in range(3)] for p in range(3)]) for i in range(s)]
+    mats = [[[m_k[:, i, p, q] for q in range(3)] for p in range(3)] for i in range(s)]
     p_k = [_product(pi, _product(mk, ti)) for mk in mats]  # Pi (M_k T'^-1): M_k T'^-1 is the sample's, whatever the set
     for i in range(s):
         for j in range(i, s):
