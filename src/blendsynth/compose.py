@@ -388,15 +388,16 @@ class Composer:
         linear = sum(t.weight * r[0] for t, r in zip(terms, raw))
         constant = sum(t.weight * r[1] for t, r in zip(terms, raw))
         moving = None
+        touched = None  # the samples whose transition moments a warm solve recomputed
         if fixed["levers"] is not None:
             i = fixed["edges_term"]
             edge_term = terms[i]
             if prev is not None:  # only the regions reading an edge the edit moved (the same bits as all of them)
-                rows = regions_touched(fixed["ops"][i], (prev.edge_target != edge_term.target).any(axis=1))
+                touched = regions_touched(fixed["ops"][i], (prev.edge_target != edge_term.target).any(axis=1))
                 mom, tm = prev.transitions.moments.copy(), prev.transitions.t.copy()
-                if rows.size:
-                    mom[rows], tm[rows] = moments(edge_term.features, edge_term.target, fixed["moments_op"],
-                                                  edge_term.weight, rows)
+                if touched.size:
+                    mom[touched], tm[touched] = moments(edge_term.features, edge_term.target, fixed["moments_op"],
+                                                        edge_term.weight, touched)
             else:
                 mom, tm = moments(edge_term.features, edge_term.target, fixed["moments_op"], edge_term.weight)
             moving = Transitions(mom, tm, fixed["levers"], float(options.transition_cost))
@@ -410,9 +411,8 @@ class Composer:
         # keep their unary exactly, so a warm solve fits only the samples an edit touched
         if prev is not None:
             changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
-            if moving is not None:
-                changed |= (prev.transitions.moments != moving.moments).any(axis=(1, 2, 3))
-                changed |= (prev.transitions.t != moving.t).any(axis=(1, 2))
+            if touched is not None:
+                changed[touched] = True
             rows = np.flatnonzero(changed)
             unary = prev.unary.copy()
             if rows.size:
