@@ -86,15 +86,25 @@ def read_target(path: str, ids: np.ndarray, n_obj: int) -> np.ndarray:
     return d[ids]
 
 
-def case(root, head, seed):
+def read_targets(root, head):
+    """The head's identity targets (T, n, 3), its expression unit names and each variant's units (read once)."""
+    _, _, _, ids, n_obj = head
+    identity = np.array([read_target(f, ids, n_obj) for part in PARTS
+                         for f in sorted(glob.glob(os.path.join(root, "targets", part, "*.target.gz")))])
+    units = sorted(os.path.basename(f) for f in glob.glob(os.path.join(root, "targets", "expression", "units", "caucasian", "*.target.gz")))
+    units = units[:N_UNITS]
+    moves = {v: {u: read_target(os.path.join(root, "targets", "expression", "units", v, u), ids, n_obj) for u in units} for v in VARIANTS}
+    return identity, units, moves
+
+
+def case(head, targets, seed):
     from blendsynth import Expression
     from blendsynth.geometry.topology import Topology
     from blendsynth.model import CharacterSet
 
-    points, counts, indices, ids, n_obj = head
+    points, counts, indices, _, _ = head
+    identity, units, moves = targets
     topo = Topology.from_faces(counts, indices, len(points))
-    identity = np.array([read_target(f, ids, n_obj) for part in PARTS
-                         for f in sorted(glob.glob(os.path.join(root, "targets", part, "*.target.gz")))])
     rng = np.random.default_rng(seed)
     coef = rng.uniform(0, 1, size=(N_CHARACTERS, len(identity))) * (rng.uniform(size=(N_CHARACTERS, len(identity))) < 0.3)
     neutrals = points[None] + np.einsum("kt,tnc->knc", coef, identity)
@@ -109,9 +119,6 @@ def case(root, head, seed):
     truth = np.einsum("nk,knc->nc", w, neutrals)
     noise = np.sin(2 * np.pi * c @ rng.normal(size=3))[:, None] * rng.normal(size=3) * 0.002 * diag
     sculpt = truth + noise + np.array([0.3, -0.2, 0.1])
-    units = sorted(os.path.basename(f) for f in glob.glob(os.path.join(root, "targets", "expression", "units", "caucasian", "*.target.gz")))
-    units = units[:N_UNITS]
-    moves = {v: {u: read_target(os.path.join(root, "targets", "expression", "units", v, u), ids, n_obj) for u in units} for v in VARIANTS}
     scale = rng.uniform(0.8, 1.25, size=N_CHARACTERS)
     exprs = [Expression(u.split(".")[0], {nm: scale[k] * moves[VARIANTS[k % 3]][u] for k, nm in enumerate(names)}) for u in units]
     true_offsets = {e.name: np.einsum("nk,knc->nc", w, np.stack([e.offsets[nm] for nm in names])) for e in exprs}
@@ -145,12 +152,13 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     root = data_root()
     head = read_head(root)
+    targets = read_targets(root, head)
     print(f"MakeHuman head (anny 0.6.2, CC0): {len(head[0])} vertices, {len(head[1])} faces; "
           f"{N_CHARACTERS} characters, {N_UNITS} expression units")
     print(f"{'seed':>4s} {'transition cost':>15s} {'weights L1':>10s} {'expressions':>11s} {'neutral':>8s} "
           f"{'neutral with --neutral-transitions':>34s}")
     for seed in range(args.seeds):
-        cs = case(root, head, seed)
+        cs = case(head, targets, seed)
         for cost in COSTS:
             r = measure(cs, cost)
             print(f"{seed:4d} {cost:15g} {r['weights_l1']:10.3f} {r['expressions']:11.4f} {r['neutral']:8.5f} "
