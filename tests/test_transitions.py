@@ -148,7 +148,7 @@ def _painted_family():
 
 def test_painted_mask_blend_is_read_better_with_the_transition_term():
     chars, target, truth = _painted_family()
-    opts = SynthOptions(samples=300)
+    opts = SynthOptions(samples=300, compare_positions_above=np.inf)  # the edges alone (the position term: test_frame)
     err = {}
     for cost in (np.inf, 1.0):
         comp = compose(chars, target, replace(opts, transition_cost=cost))
@@ -171,7 +171,7 @@ def test_characters_placed_apart_turn_the_term_off_with_a_note():
     # the term is off for them (as with --transition-cost inf), and the report says why
     on = compose(moved, target, SynthOptions(samples=300))
     assert any("one frame" in n for n in on.report.notes)
-    off = compose(moved, target, SynthOptions(samples=300, transition_cost=np.inf))
+    off = compose(moved, target, SynthOptions(samples=300, transition_cost=np.inf, compare_positions_above=np.inf))
     assert not any("one frame" in n for n in off.report.notes)
     assert np.array_equal(on.weights, off.weights)
 

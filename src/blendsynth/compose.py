@@ -18,11 +18,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.sparse as sp
 
 from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
 from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
-from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals
+from .geometry.descriptors import (
+    DescriptorTerm, aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals,
+)
+from .geometry.frame import frame_shift
+from .geometry.integrate import sculpt_screen
 from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import compiled_set_costs, simplex_lstsq, squared_norm
@@ -44,6 +49,12 @@ PURITY_TIE_BREAK = 1e-9
 #: on a character a region mask forbids: w_k^2 * MASK_PENALTY * (1 - allowance)^2
 #: is added to each sample's form, so forbidden weights end up ~1e-5 or below.
 MASK_PENALTY = 1e4
+
+#: A warm solve keeps the last solve's frame translation (the position term's, see
+#: ``geometry/frame.py``) while the sculpt's own moves it by at most this fraction of the
+#: characters' diagonal: a local edit then leaves every form it did not reach as it was.
+#: The frame's estimate is itself good to about 0.04-0.4% of the diagonal.
+FRAME_HOLD = 2e-3
 
 #: Bytes of temporaries allowed per chunk of candidate sets in the unary step.
 _UNARY_CHUNK_BYTES = 16_000_000
@@ -247,6 +258,7 @@ class _Warm:
     edge_target: np.ndarray | None  # (m, 3) the target's edge vectors when the transition term is on
     bp: BPResult | None  # the sequential schedule's last state
     interpolator: HarmonicInterpolator | None
+    shift: np.ndarray | None  # the frame translation of the position term
 
 
 class Composer:
@@ -284,14 +296,21 @@ class Composer:
         self.options = options
         self.space = LabelSpace(k, options.set_size)
         self.transitions = bool(np.isfinite(options.transition_cost) and options.set_size > 1)
-        if self.transitions and not options.align:  # aligned characters share the sculpt's frame
+        self.positions = bool(np.isfinite(options.compare_positions_above))
+        if (self.transitions or self.positions) and not options.align:  # aligned characters share the sculpt's frame
             apart = frame_spread(characters.neutrals)
             if apart > FRAME_APART:
-                self.transitions = False
+                terms = " and ".join(t for t, on in (("transition", self.transitions), ("position", self.positions)) if on)
+                self.transitions = self.positions = False
                 self.notes.append(
                     f"the training characters do not share one frame (their centres are up to {apart:.2f} of their size "
-                    "from their mean), so the transition term is off: it reads how the mix changes in the characters' "
-                    "common frame; move them together to use it")
+                    f"from their mean), so the {terms} term{'s are' if ' and ' in terms else ' is'} off: "
+                    f"{'they read' if ' and ' in terms else 'it reads'} the sculpt in the characters' common frame; "
+                    "move them together to use it")
+        if self.positions and "edges" not in options.descriptor.split("+"):
+            self.positions = False
+            self.notes.append(f"--compare-positions-above is off with the {options.descriptor} descriptor: its sizes are "
+                              "measured against the edges term")
         if allowed is not None:
             allowed = np.asarray(allowed, dtype=np.float64)
             if allowed.shape != (topo.n_points, k) or not np.isfinite(allowed).all():
@@ -326,12 +345,21 @@ class Composer:
         if self.transitions and edges_term is not None:
             lever = levers(neutrals, sampling.seeds)
             moments_op = ops[edges_term].tocsr()
+        positions = None
+        if self.positions:  # the position term (geometry/frame.py), in the edges term's unit
+            centre = neutrals.mean(axis=0)
+            ref = float(np.linalg.norm(centre.max(axis=0) - centre.min(axis=0))) or 1.0
+            screen = 2.0 * sculpt_screen(topo, centre, self.options.compare_positions_above * ref) / scales[edges_term]
+            features = neutrals - centre
+            op = (mean @ sp.diags(screen)).tocsc()
+            gram = gram + aggregate_gram(DescriptorTerm(features, centre, op, 1.0), op)
+            positions = dict(features=features, centre=centre, op=op, hold=FRAME_HOLD * ref)
         interpolation = Factorizations()  # the harmonic extension from every sample: most solves trust all but a few
         if self.threads > 1:
             interpolation.start("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
         return dict(bases=bases, scales=scales, sampling=sampling, ops=ops, gram=gram, constrained=constrained,
                     graph=graph, interpolation=interpolation, edges_term=edges_term, levers=lever,
-                    moments_op=moments_op)
+                    moments_op=moments_op, positions=positions)
 
     def compose(
         self, target, progress: Progress = _silent, vertex_labels: np.ndarray | None = None, warm: bool = False,
@@ -409,6 +437,19 @@ class Composer:
 
         # the costs' unit is the characters' (fixed): samples whose forms did not change
         # keep their unary exactly, so a warm solve fits only the samples an edit touched
+        pos = fixed["positions"]
+        shift = None
+        if pos is not None:  # where the sculpt lies among the characters
+            held = None if prev is None else prev.shift
+            if held is not None:  # refined from the last frame, which it keeps unless the sculpt moved it
+                shift = frame_shift(target, neutrals, start=held)
+                if np.abs(shift - held).max() <= pos["hold"]:
+                    shift = held
+                else:
+                    shift = frame_shift(target, neutrals)  # as a cold solve finds it
+            else:
+                shift = frame_shift(target, neutrals)
+            linear, constant = self._with_frame(pos, linear, constant, target, shift)
         if prev is not None:
             changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
             if touched is not None:
@@ -506,7 +547,8 @@ class Composer:
         progress("compose", 1.0)
         if self._fixed is not None:
             edge_target = None if moving is None else edge_term.target
-            self._warm = _Warm(linear, constant, unary, moving, edge_target, bp if bp.state is not None else None, interpolator)
+            self._warm = _Warm(linear, constant, unary, moving, edge_target, bp if bp.state is not None else None, interpolator,
+                               shift)
 
         report.n_samples = sampling.n_samples
         report.n_labels = space.n_labels
@@ -529,7 +571,15 @@ class Composer:
             report=report,
             mirror=mirror,
             transition_maps=maps,
+            frame_shift=shift,
         )
+
+    @staticmethod
+    def _with_frame(pos: dict, linear: np.ndarray, constant: np.ndarray, target: np.ndarray, shift: np.ndarray):
+        """The samples' forms with the position term of the sculpt moved by -shift into the characters' frame."""
+        lin, const = aggregate_target(DescriptorTerm(pos["features"], target - shift - pos["centre"], pos["op"], 1.0),
+                                      pos["op"])
+        return linear + lin, constant + const
 
     def residual_of(self, composition: Composition) -> np.ndarray:
         """Fill in (and return) the residual of the last composition made with ``residual=False``."""

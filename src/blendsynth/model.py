@@ -248,6 +248,9 @@ class Composition:
     transition_maps : (S, 3, 3) each sample's fitted transition map A (its fit's edges are
         the blend of the characters' plus A times the sculpt's; ``geometry.transitions``),
         or None when the transition term is off
+    frame_shift : (3,) the translation that put the sculpt in the characters' frame for the
+        position term (``geometry.frame``; the sculpt minus it lies among them), or None when
+        the term is off
     """
 
     characters: tuple[str, ...]
@@ -261,6 +264,7 @@ class Composition:
     report: SolverReport
     mirror: object | None = None
     transition_maps: np.ndarray | None = None
+    frame_shift: np.ndarray | None = None
 
     def dominant(self) -> np.ndarray:
         """(n,) index of the character with the largest weight at each vertex."""

@@ -78,7 +78,7 @@ def _confidence(v):
 
 def _length_fraction(v):
     if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or v <= 0:
-        return f"must be a size > 0 (a fraction of the bounding-box diagonal; inf = the paper's integration), got {v!r}"
+        return f"must be a size > 0 (a fraction of the bounding-box diagonal; inf = the paper's method), got {v!r}"
     return None
 
 
@@ -121,6 +121,13 @@ class SynthOptions:
         help="how readily the composition explains the sculpt by a mix that changes across a region, as painting "
         "masks between characters does: the cost of that change relative to the sculpt's own detail; inf = the "
         "paper's model (a mix constant over each region); off, with a note, for characters that do not share one frame",
+    )
+    compare_positions_above: float = option(
+        0.5, flag="--compare-positions-above", recipe="comparePositionsAbove", metavar="SIZE", check=_length_fraction,
+        help="the composition tells the characters apart by where the sculpt's surface lies at sizes above SIZE (a "
+        "fraction of the bounding-box diagonal) and by its local shape below it, so a rough sculpt's broad bumps do not "
+        "read as another character; inf = local shape only (the paper); off, with a note, for characters that do "
+        "not share one frame",
     )
     neutral_transitions: bool = option(
         False, flag="--neutral-transitions", recipe="neutralTransitions",

@@ -1,0 +1,129 @@
+"""Where the sculpt's surface lies among the characters': the composition's position term.
+
+Edge vectors (the paper's descriptor) see a rough sculpt's smooth deviations
+as shape: a bump of amplitude a and wavelength w tilts its edges by about
+``2 pi a / w``, which at a few percent of the model's size is more than the
+training characters' edges differ from each other. Where the characters
+share one frame (as a library's heads do) *where* the sculpt's surface lies
+tells them apart better: a deviation moves it by ``a`` only, against the
+characters' own position spread. The composition therefore adds, per vertex,
+
+    2 mu_i |sum_k w_k x_k(i) - (s_i - t)|^2,   mu_i = a_i (2 pi / lambda)^2,
+
+to its edge misfit (both in the edge term's unit): the same screening the
+neutral uses (``integrate.sculpt_screen``; the 2 because every edge is read
+from both its ends), so the fit reads the sculpt's shape above the wavelength
+lambda from its positions and below it from its edges, on any resolution and
+at any scale. ``t`` is the translation that puts the sculpt in the
+characters' frame (``frame_shift``): it is the one quantity the term needs
+that the paper's translation-invariant descriptor did not.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: A refinement stops when its segments repeat (a fixed point), when a round moves t by at
+#: most ``FRAME_TOLERANCE`` x the characters' size, or after ``FRAME_ROUNDS`` rounds.
+FRAME_ROUNDS = 30
+FRAME_TOLERANCE = 1e-5
+
+#: Vertices ``frame_shift`` reads at most: every n-th vertex of a larger mesh, and of at
+#: most ``FRAME_START_SAMPLE`` when ranking where to start (t is one 3-vector of smooth
+#: residuals: 1,000 vertices give it within 0.05% of the diagonal of 4,000's on the
+#: benchmark's sculpts); the best ``FRAME_STARTS`` starts are refined.
+FRAME_SAMPLE = 1_000
+FRAME_START_SAMPLE = 250
+FRAME_STARTS = 3
+
+
+class _Segments:
+    """The model points of one stride of vertices: every segment between two characters."""
+
+    def __init__(self, x: np.ndarray):
+        self.a, self.b = np.triu_indices(x.shape[0], 1)
+        self.x = x
+        self.d = x[self.a] - x[self.b]  # (P, m, 3)
+        self.dd = np.maximum(np.einsum("pmc,pmc->pm", self.d, self.d), np.finfo(float).tiny)
+        self.rows = np.arange(x.shape[1])
+
+    def nearest(self, s: np.ndarray, t: np.ndarray):
+        """Each vertex of ``s - t``: its nearest segment, where on it (in [0, 1]) and the residual."""
+        rb = (s - t)[None] - self.x[self.b]
+        lam = np.clip(np.einsum("pmc,pmc->pm", rb, self.d) / self.dd, 0.0, 1.0)
+        r = rb - lam[:, :, None] * self.d
+        best = np.einsum("pmc,pmc->pm", r, r).argmin(axis=0)
+        return best, lam[best, self.rows], r[best, self.rows]
+
+    def fit(self, s: np.ndarray, t: np.ndarray, tolerance: float) -> tuple[np.ndarray, float]:
+        """Gauss-Newton from t: each vertex's nearest segment fixed, t and the places on the
+        segments are solved together (the residual of a vertex inside a segment is its part
+        across it), until the segments and which vertices sit at their ends repeat or a
+        round moves t by at most ``tolerance``.
+        Returns (t, the mean squared distance there)."""
+        last = None
+        for _ in range(FRAME_ROUNDS):
+            best, lam, r = self.nearest(s, t)
+            inside = (lam > 0.0) & (lam < 1.0)
+            key = np.concatenate([best, inside])
+            if last is not None and np.array_equal(key, last):
+                break
+            last = key
+            d = self.d[best, self.rows] / np.sqrt(self.dd[best, self.rows])[:, None]
+            proj = np.eye(3)[None] - inside[:, None, None] * d[:, :, None] * d[:, None, :]  # (m, 3, 3)
+            # r = (s - t) - p: the same r with t free is (s - p) - t, across the segment for inside vertices
+            z = r + t
+            step = np.linalg.solve(proj.sum(axis=0), np.einsum("mcd,md->c", proj, z)) - t
+            t = t + step
+            if np.abs(step).max() <= tolerance:
+                break
+        best, lam, r = self.nearest(s, t)
+        return t, float(np.einsum("mc,mc->m", r, r).mean())
+
+
+def _stride(n: int, most: int) -> slice:
+    return slice(None, None, max(1, -(-n // most)))
+
+
+def frame_shift(target: np.ndarray, neutrals: np.ndarray, start: np.ndarray | None = None) -> np.ndarray:
+    """(3,) the translation t for which ``target - t`` lies closest to the segments between
+    any two training characters (each character included, as their ends).
+
+    A sculpt painted or sculpted between characters lies on none of them, so the model
+    is the segments, not the characters (the nearest character misses a 50/50 blend by
+    up to half the two characters' difference). ``sum_i min |target_i - t - p|^2`` over
+    the segments' points p has local minima (a wrong t lets vertices pick segments of
+    other characters), so it is started from the centroids' difference, from each
+    character's own fit ``mean(target - x_k)`` and from each pair's midpoint fit; the
+    best ``FRAME_STARTS`` of those (ranked on a coarse stride of the vertices) are refined
+    on a finer one (each vertex's nearest segment, then t and the places on the segments
+    together) and the best result kept.
+
+    On the benchmark's rough sculpts t lands within 0.04-0.7% of the diagonal of the
+    best translation (the sculpt's own mean deviation included; the centroids'
+    difference misses it by 1.1-1.4%, ``bench/quality.py``). A training character or a
+    blend of two moved by d gives d; ``frame_shift(s + d) = frame_shift(s) + d`` up to rounding.
+
+    target : (n, 3); neutrals : (K, n, 3)
+    start : refine from this t alone (a live session's last frame)
+    """
+    k, n = neutrals.shape[:2]
+    fine = _stride(n, FRAME_SAMPLE)
+    s = np.ascontiguousarray(target[fine], dtype=np.float64)
+    x = np.ascontiguousarray(neutrals[:, fine], dtype=np.float64)
+    if k < 2:
+        return s.mean(axis=0) - x[0].mean(axis=0)
+    model = _Segments(x)
+    tolerance = FRAME_TOLERANCE * (float(np.linalg.norm(np.ptp(x.reshape(-1, 3), axis=0))) or 1.0)
+    if start is not None:
+        return model.fit(s, np.asarray(start, dtype=np.float64), tolerance)[0]
+    coarse = _stride(n, FRAME_START_SAMPLE)
+    sc = np.ascontiguousarray(target[coarse], dtype=np.float64)
+    xc = np.ascontiguousarray(neutrals[:, coarse], dtype=np.float64)
+    centres = xc.mean(axis=1)
+    a, b = np.triu_indices(k, 1)
+    starts = sc.mean(axis=0) - np.concatenate([centres.mean(axis=0)[None], centres, 0.5 * (centres[a] + centres[b])])
+    ranking = _Segments(xc)
+    score = [float(np.einsum("mc,mc->m", r, r).mean()) for r in (ranking.nearest(sc, t0)[2] for t0 in starts)]
+    best = [starts[i] for i in np.argsort(score, kind="stable")[:FRAME_STARTS]]
+    return min((model.fit(s, t0, tolerance) for t0 in best), key=lambda r: r[1])[0]
