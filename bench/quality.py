@@ -190,7 +190,8 @@ def metrics(case, neutral, shapes, weights=None, seconds=0.0):
         w = case["weights"]
         out["weights_l1"] = float(np.abs(weights - w).sum(axis=1).mean())
         inside = interior(case["chars"].topology, case["pure"], w.argmax(axis=1))
-        out["dominant_accuracy"] = float((weights.argmax(axis=1)[inside] == w.argmax(axis=1)[inside]).mean())
+        if inside.any():
+            out["dominant_accuracy"] = float((weights.argmax(axis=1)[inside] == w.argmax(axis=1)[inside]).mean())
     return out
 
 
@@ -361,7 +362,10 @@ def rough_rows(case, defaults):
     """Every roughness of the sculpt: neutral (per keep size), locality, expressions, dominant accuracy."""
     rows = {}
     comp_variants = {"defaults": defaults, "set_size=2": replace(defaults, set_size=2), "confidence=0": replace(defaults, confidence=0.0),
-                     "transition_cost=inf": replace(defaults, transition_cost=np.inf)}
+                     "transition_cost=inf": replace(defaults, transition_cost=np.inf),
+                     "compare_positions_above=inf": replace(defaults, compare_positions_above=np.inf),
+                     "compare_positions_above=2": replace(defaults, compare_positions_above=2.0),
+                     "compare_positions_above=0.5": replace(defaults, compare_positions_above=0.5)}
     for amp in AMPLITUDES:
         for wl in WAVELENGTHS:
             c = dict(case, sculpt=rough_sculpt(case, amp, wl, seed=int(amp * 1000 + wl * 10)))
@@ -404,25 +408,66 @@ def rough_rows(case, defaults):
     return rows
 
 
+def global_mix_rows(case, defaults, seed=1):
+    """Sculpts that are one global blend of 2, 3 and all the characters (0.4% noise): where the
+    frame of the position term is hardest to find (a blend of many lies near no segment
+    between two), against the composition without the term."""
+    from blendsynth.geometry.frame import frame_shift
+    from blendsynth.procedural import character_points, expression_points
+
+    layout, params, chars = case["layout"], case["params"], case["chars"]
+    rng = np.random.default_rng(seed)
+    n, k = chars.topology.n_points, chars.n_characters
+    two = np.zeros(k)
+    two[[2, 5]] = 0.5
+    three = np.zeros(k)
+    three[[1, 3, 6]] = rng.dirichlet(np.ones(3))
+    rows = {}
+    for label, mix in (("50/50 of two", two), ("three", three), (f"all {k}", rng.dirichlet(np.ones(k)))):
+        w = np.broadcast_to(mix, (n, k)).copy()
+        per_vertex = w @ params
+        true_neutral = character_points(layout, per_vertex)
+        truth = {e.name: expression_points(layout, per_vertex, e.name) - true_neutral for e in case["exprs"]}
+        truth["jawOpen/half"] = expression_points(layout, per_vertex, "jawOpen", 0.5) - true_neutral
+        diag = float(np.linalg.norm(np.ptp(true_neutral, axis=0)))
+        offset = np.array([3.0, -2.0, 1.0])
+        sculpt = true_neutral + smooth_noise(true_neutral, 0.004 * diag, 0) + offset
+        c = dict(case, sculpt=sculpt, true_neutral=true_neutral, truth=truth, weights=w, pure=np.zeros(n, bool), diag=diag)
+        best = offset + (sculpt - true_neutral - offset).mean(axis=0)
+        row = {"frame_error": float(np.linalg.norm(frame_shift(sculpt, chars.neutrals) - best) / diag)}
+        for vname, opts in (("defaults", defaults), ("compare_positions_above=inf", replace(defaults, compare_positions_above=np.inf))):
+            row[vname], _ = run_blendsynth(c, opts)
+        rows[label] = row
+    return rows
+
+
 def print_rough(cname, rows, defaults):
     keep_d = defaults.keep_sculpt_above
     print(f"\n== {cname}, rough sculpts: neutral error / global blend's (locality ratio) per keep_sculpt_above; "
-          f"expressions vs the best baseline; dominant accuracy (defaults / set 2 / confidence 0 / transitions off); "
-          f"expressions with transitions off; sculpt edge deviation / the characters' spread; "
-          f"with --neutral-transitions: neutral / global blend's (locality)")
+          f"expressions (inbetween) vs the best baseline; dominant accuracy (defaults / set 2 / confidence 0 / transitions off / "
+          f"positions off); expressions (inbetween) with transitions off, with positions off (the previous defaults); "
+          f"sculpt edge deviation / the characters' spread; with --neutral-transitions: neutral / global blend's (locality)")
     head = " ".join(f"{'keep=' + format(k, 'g'):>14s}" for k in KEEPS)
-    print(f"{'sculpt':18s} {head} {'expr':>7s} {'best bl':>7s} {'ratio':>5s} {'dominant':>23s} {'expr off':>8s} {'dev/spr':>7s} "
-          f"{'neutral tr.':>13s}")
+    print(f"{'sculpt':18s} {head} {'expr (inb)':>16s} {'best bl':>15s} {'ratio':>5s} {'dominant':>29s} {'tr. off':>16s} "
+          f"{'pos. off':>16s} {'dev/spr':>7s} {'neutral tr.':>13s}")
     for label, row in rows.items():
         cells = " ".join(f"{row[f'defaults keep={k:g}']['neutral_vs_global']:6.2f} ({row[f'defaults keep={k:g}']['locality']:4.2f})" for k in KEEPS)
         d = row[f"defaults keep={keep_d:g}"]
         best = min(row[b]["expressions"] for b in ("global_blend", "nearest", "deformation transfer"))
+        best_ib = min(row[b]["inbetweens"] or 0.0 for b in ("global_blend", "nearest", "deformation transfer"))
         dom = "/".join("-" if row[v].get("dominant_accuracy") is None else f"{row[v]['dominant_accuracy'] * 100:.1f}"
-                       for v in (f"defaults keep={keep_d:g}", "set_size=2", "confidence=0", "transition_cost=inf"))
+                       for v in (f"defaults keep={keep_d:g}", "set_size=2", "confidence=0", "transition_cost=inf",
+                                 "compare_positions_above=inf"))
         ratio = f"{d['expressions'] / best:5.2f}" if best > 1e-9 else "    -"
-        print(f"{label:18s} {cells} {d['expressions']:7.4f} {best:7.4f} {ratio} {dom:>23s} "
-              f"{row['transition_cost=inf']['expressions']:8.4f} {row['edge_deviation_over_spread']:7.2f} "
+        pair = lambda r: f"{r['expressions']:7.4f} ({r['inbetweens'] or 0.0:6.4f})"  # noqa: E731
+        print(f"{label:18s} {cells} {pair(d)} {best:7.4f} ({best_ib:5.4f}) {ratio} {dom:>29s} "
+              f"{pair(row['transition_cost=inf'])} {pair(row['compare_positions_above=inf'])} {row['edge_deviation_over_spread']:7.2f} "
               f"{row['neutral_transitions']['neutral_vs_global']:6.2f} ({row['neutral_transitions']['locality']:4.2f})")
+    print(f"{'':18s} dominant accuracy per --compare-positions-above (inf / 2 / 1 default / 0.5) and expressions:")
+    for label, row in rows.items():
+        vs = ("compare_positions_above=inf", "compare_positions_above=2", f"defaults keep={keep_d:g}", "compare_positions_above=0.5")
+        print(f"{label:18s} " + "  ".join(("    -" if row[v].get("dominant_accuracy") is None else f"{row[v]['dominant_accuracy'] * 100:5.1f}")
+                                          + f" {row[v]['expressions']:.4f}" for v in vs))
 
 
 def main(argv=None) -> int:
@@ -454,6 +499,9 @@ def main(argv=None) -> int:
             "confidence=4": replace(defaults, confidence=4.0),
             "confidence=8": replace(defaults, confidence=8.0),
             "keep_sculpt_above=inf (the paper's integration)": replace(defaults, keep_sculpt_above=np.inf),
+            "compare_positions_above=inf (local shape only, the paper)": replace(defaults, compare_positions_above=np.inf),
+            "compare_positions_above=2": replace(defaults, compare_positions_above=2.0),
+            "compare_positions_above=0.5": replace(defaults, compare_positions_above=0.5),
             "transition_cost=inf (the paper's constant mix)": replace(defaults, transition_cost=np.inf),
             "transition_cost=0.3": replace(defaults, transition_cost=0.3),
             "transition_cost=3": replace(defaults, transition_cost=3.0),
@@ -480,6 +528,14 @@ def main(argv=None) -> int:
                 neutral = Synthesizer(case["chars"], comp, case["sculpt"], opts).neutral()
                 results[f"{cname} (joints{label})"] = joints = joint_rows(case, comp, neutral)
                 print(f"\n== {cname}, joint placement{label} (RMS error / diagonal): " + ", ".join(f"{m} {e:.4f}" for m, e in joints.items()))
+        if cname == "patchwork":
+            results["global mixes"] = mixes = global_mix_rows(case, defaults)
+            print("\n== global mixes (the sculpt one blend of characters everywhere): frame error / diagonal; weights L1, "
+                  "expressions, inbetween with the defaults and with --compare-positions-above inf")
+            for label, row in mixes.items():
+                print(f"{label:14s} frame {row['frame_error'] * 100:.2f}%  " + "  |  ".join(
+                    f"{v}: {row[v]['weights_l1']:.3f} {row[v]['expressions']:.4f} {row[v]['inbetweens']:.4f}"
+                    for v in ("defaults", "compare_positions_above=inf")))
         if case["weights"] is not None:  # the locality measure on the truth itself (a blend of positions)
             results[f"{cname} (locality of the true face)"] = truth_loc = locality(case["chars"], case["weights"], case["true_neutral"], case["sculpt"])
             print(f"\n== {cname}: locality of the true face under the true weights {truth_loc:.2f}")

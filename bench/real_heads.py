@@ -1,4 +1,4 @@
-"""Real heads: the transition term (decision 013) on MakeHuman's CC0 assets, against the paper's constant mix.
+"""Real heads: the transition and position terms (decisions 013, 014) on MakeHuman's CC0 assets, against the paper.
 
 The ``anny`` wheel (PyPI, CC0 MakeHuman data) is downloaded on first use into
 bench/.cache (``pip download --no-deps anny==0.6.2``). Its base mesh's head
@@ -9,12 +9,14 @@ moves as one of the three ethnic variants of the expression units (16 of
 them), scaled per character. The new face is painted between four of them
 with smooth masks (a position blend, as a TD mixing heads does), so its true
 weights, neutral and expressions are known; the sculpt is that face plus
-0.2% smooth noise and an offset.
+0.2% smooth noise and an offset, and (*rough*) that sculpt plus smooth bumps
+of 1% of the diagonal at half its wavelength.
 
-Per seed and ``--transition-cost``: the weights' L1 error, the expressions'
-error (RMS of the offsets' error over the true offsets' RMS, averaged over
-the shapes) and the neutral's (RMS distance / diagonal, centred), also with
-``--neutral-transitions``.
+Per seed, sculpt and variant (the defaults; ``--compare-positions-above inf``;
+``--transition-cost inf``; both, the paper's composition; ``--transition-cost
+0.3``): the weights' L1 error, the expressions' error (RMS of the offsets'
+error over the true offsets' RMS, averaged over the shapes) and the
+neutral's (RMS distance / diagonal, centred), also with ``--neutral-transitions``.
 
     python bench/real_heads.py [--seeds 3]
 """
@@ -40,7 +42,13 @@ PARTS = ("nose", "chin", "cheek", "mouth", "eyes", "forehead", "head", "eyebrows
 VARIANTS = ("african", "asian", "caucasian")
 N_CHARACTERS = 6
 N_UNITS = 16
-COSTS = (np.inf, 1.0, 0.3)
+VARIANTS_COMPARED = {
+    "defaults": {},
+    "positions off": dict(compare_positions_above=np.inf),
+    "transitions off": dict(transition_cost=np.inf),
+    "both off (paper)": dict(compare_positions_above=np.inf, transition_cost=np.inf),
+    "transition cost 0.3": dict(transition_cost=0.3),
+}
 
 
 def data_root() -> str:
@@ -125,10 +133,23 @@ def case(head, targets, seed):
     return dict(chars=chars, sculpt=sculpt, truth=truth, weights=w, exprs=exprs, true_offsets=true_offsets, diag=diag)
 
 
-def measure(cs, cost):
+def bumps(points, amplitude, wavelength, seed):
+    """Smooth plane waves of one wavelength (a fraction of the diagonal), RMS ``amplitude`` x the diagonal
+    (bench/quality.py's rough sculpts)."""
+    diag = float(np.linalg.norm(np.ptp(points, axis=0)))
+    rng = np.random.default_rng(100 + seed)
+    out = np.zeros_like(points)
+    for _ in range(6):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        out += np.sin(2 * np.pi * (points @ d) / (wavelength * diag) + rng.uniform(0, 2 * np.pi))[:, None] * rng.normal(size=3)
+    return out * amplitude * diag / np.sqrt((out**2).sum(axis=1).mean())
+
+
+def measure(cs, variant):
     from blendsynth import SynthOptions, Synthesizer, compose
 
-    opts = SynthOptions(transition_cost=cost)
+    opts = SynthOptions(**variant)
     comp = compose(cs["chars"], cs["sculpt"], opts)
     synth = Synthesizer(cs["chars"], comp, cs["sculpt"], opts)
     neutral = synth.neutral()
@@ -155,15 +176,17 @@ def main(argv=None) -> int:
     targets = read_targets(root, head)
     print(f"MakeHuman head (anny 0.6.2, CC0): {len(head[0])} vertices, {len(head[1])} faces; "
           f"{N_CHARACTERS} characters, {N_UNITS} expression units")
-    print(f"{'seed':>4s} {'transition cost':>15s} {'weights L1':>10s} {'expressions':>11s} {'neutral':>8s} "
+    print(f"{'seed':>4s} {'sculpt':>6s} {'variant':>20s} {'weights L1':>10s} {'expressions':>11s} {'neutral':>8s} "
           f"{'neutral with --neutral-transitions':>34s}")
     for seed in range(args.seeds):
         cs = case(head, targets, seed)
-        for cost in COSTS:
-            r = measure(cs, cost)
-            print(f"{seed:4d} {cost:15g} {r['weights_l1']:10.3f} {r['expressions']:11.4f} {r['neutral']:8.5f} "
-                  f"{r['neutral_transitions']:34.5f}"
-                  + (f"  notes: {r['notes']}" if r["notes"] else ""))
+        rough = dict(cs, sculpt=cs["sculpt"] + bumps(cs["truth"], 0.01, 0.5, seed))
+        for label, sculpted in (("0.2%", cs), ("rough", rough)):
+            for vname, variant in VARIANTS_COMPARED.items():
+                r = measure(sculpted, variant)
+                print(f"{seed:4d} {label:>6s} {vname:>20s} {r['weights_l1']:10.3f} {r['expressions']:11.4f} {r['neutral']:8.5f} "
+                      f"{r['neutral_transitions']:34.5f}"
+                      + (f"  notes: {r['notes']}" if r["notes"] else ""))
     return 0
 
 

@@ -123,7 +123,7 @@ class SynthOptions:
         "paper's model (a mix constant over each region); off, with a note, for characters that do not share one frame",
     )
     compare_positions_above: float = option(
-        0.5, flag="--compare-positions-above", recipe="comparePositionsAbove", metavar="SIZE", check=_length_fraction,
+        1.0, flag="--compare-positions-above", recipe="comparePositionsAbove", metavar="SIZE", check=_length_fraction,
         help="the composition tells the characters apart by where the sculpt's surface lies at sizes above SIZE (a "
         "fraction of the bounding-box diagonal) and by its local shape below it, so a rough sculpt's broad bumps do not "
         "read as another character; inf = local shape only (the paper); off, with a note, for characters that do "
