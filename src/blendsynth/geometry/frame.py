@@ -30,11 +30,11 @@ FRAME_TOLERANCE = 1e-5
 
 #: Vertices ``frame_shift`` reads at most: every n-th vertex of a larger mesh, and of at
 #: most ``FRAME_START_SAMPLE`` when ranking where to start (t is one 3-vector of smooth
-#: residuals: 1,000 vertices give it within 0.05% of the diagonal of 4,000's on the
-#: benchmark's sculpts); the best ``FRAME_STARTS`` starts are refined.
-FRAME_SAMPLE = 1_000
-FRAME_START_SAMPLE = 250
-FRAME_STARTS = 3
+#: residuals: 500 vertices give it within 0.1% of the diagonal of 4,000's on the
+#: benchmark's sculpts, in 10 ms instead of 200); the best ``FRAME_STARTS`` starts are refined.
+FRAME_SAMPLE = 500
+FRAME_START_SAMPLE = 150
+FRAME_STARTS = 2
 
 
 class _Segments:
@@ -45,15 +45,34 @@ class _Segments:
         self.x = x
         self.d = x[self.a] - x[self.b]  # (P, m, 3)
         self.dd = np.maximum(np.einsum("pmc,pmc->pm", self.d, self.d), np.finfo(float).tiny)
+        self.xd = np.einsum("pmc,pmc->pm", x[self.b], self.d)
         self.rows = np.arange(x.shape[1])
+
+    def _distances(self, yd: np.ndarray, yy: np.ndarray):
+        """Where on each segment (clipped to it) and the squared distance, from ``(y - x_b) . d`` and ``|y - x_b|^2``."""
+        lam = np.clip(yd / self.dd, 0.0, 1.0)
+        return lam, yy - lam * (2.0 * yd - lam * self.dd)
 
     def nearest(self, s: np.ndarray, t: np.ndarray):
         """Each vertex of ``s - t``: its nearest segment, where on it (in [0, 1]) and the residual."""
-        rb = (s - t)[None] - self.x[self.b]
-        lam = np.clip(np.einsum("pmc,pmc->pm", rb, self.d) / self.dd, 0.0, 1.0)
-        r = rb - lam[:, :, None] * self.d
-        best = np.einsum("pmc,pmc->pm", r, r).argmin(axis=0)
-        return best, lam[best, self.rows], r[best, self.rows]
+        y = s - t
+        yk = y[None] - self.x  # (K, m, 3)
+        yy = np.einsum("kmc,kmc->km", yk, yk)[self.b]
+        yd = np.einsum("mc,pmc->pm", y, self.d) - self.xd
+        lam, dist = self._distances(yd, yy)
+        best = dist.argmin(axis=0)
+        lb = lam[best, self.rows]
+        return best, lb, yk[self.b[best], self.rows] - lb[:, None] * self.d[best, self.rows]
+
+    def scores(self, s: np.ndarray, starts: np.ndarray) -> np.ndarray:
+        """(S,) the mean squared distance of ``s - t`` to the segments for each start t, at once."""
+        sk = s[None] - self.x  # (K, m, 3)
+        ss = np.einsum("kmc,kmc->km", sk, sk)[self.b]  # |s - x_b|^2
+        sd = np.einsum("mc,pmc->pm", s, self.d) - self.xd  # (s - x_b) . d
+        yy = ss[None] - 2.0 * np.einsum("tc,pmc->tpm", starts, sk[self.b]) + np.einsum("tc,tc->t", starts, starts)[:, None, None]
+        yd = sd[None] - np.einsum("tc,pmc->tpm", starts, self.d)
+        _, dist = self._distances(yd, yy)
+        return dist.min(axis=1).mean(axis=1)
 
     def fit(self, s: np.ndarray, t: np.ndarray, tolerance: float) -> tuple[np.ndarray, float]:
         """Gauss-Newton from t: each vertex's nearest segment fixed, t and the places on the
@@ -123,7 +142,6 @@ def frame_shift(target: np.ndarray, neutrals: np.ndarray, start: np.ndarray | No
     centres = xc.mean(axis=1)
     a, b = np.triu_indices(k, 1)
     starts = sc.mean(axis=0) - np.concatenate([centres.mean(axis=0)[None], centres, 0.5 * (centres[a] + centres[b])])
-    ranking = _Segments(xc)
-    score = [float(np.einsum("mc,mc->m", r, r).mean()) for r in (ranking.nearest(sc, t0)[2] for t0 in starts)]
+    score = _Segments(xc).scores(sc, starts)
     best = [starts[i] for i in np.argsort(score, kind="stable")[:FRAME_STARTS]]
     return min((model.fit(s, t0, tolerance) for t0 in best), key=lambda r: r[1])[0]
