@@ -26,7 +26,7 @@ from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_su
 from .geometry.descriptors import (
     DescriptorTerm, aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals,
 )
-from .geometry.frame import frame_shift
+from .geometry.frame import extent, frame_shift
 from .geometry.integrate import sculpt_screen
 from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
@@ -348,11 +348,11 @@ class Composer:
         positions = None
         if self.positions:  # the position term (geometry/frame.py), in the edges term's unit
             centre = neutrals.mean(axis=0)
-            ref = float(np.linalg.norm(centre.max(axis=0) - centre.min(axis=0))) or 1.0
+            ref = float(np.linalg.norm(extent(centre))) or 1.0
             screen = 2.0 * sculpt_screen(topo, centre, self.options.compare_positions_above * ref) / scales[edges_term]
             features = neutrals - centre
             op = (mean @ sp.diags(screen)).tocsc()
-            gram = gram + aggregate_gram(DescriptorTerm(features, centre, op, 1.0), op)
+            gram += aggregate_gram(DescriptorTerm(features, centre, op, 1.0), op)
             positions = dict(features=features, centre=centre, op=op, hold=FRAME_HOLD * ref)
         interpolation = Factorizations()  # the harmonic extension from every sample: most solves trust all but a few
         if self.threads > 1:

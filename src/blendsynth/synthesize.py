@@ -37,6 +37,7 @@ import numpy as np
 from .compose import compose
 from .errors import InputError
 from .geometry.align import apply_rigid
+from .geometry.frame import extent
 from .geometry.integrate import Integrator, sculpt_screen
 from .geometry.shape_blend import blend, moving_rows, put
 from .geometry.transitions import transition_divergence
@@ -77,7 +78,7 @@ def neutral_system(characters: CharacterSet, keep: float, mirror=None) -> tuple[
 
     def make() -> Integrator:
         mean = characters.neutrals.mean(axis=0)
-        ref = float(np.linalg.norm(mean.max(axis=0) - mean.min(axis=0))) or 1.0
+        ref = float(np.linalg.norm(extent(mean))) or 1.0
         mu = sculpt_screen(characters.topology, mean, keep * ref)
         if mirror is not None:  # a symmetric system for a symmetric neutral
             mu = 0.5 * (mu + mu[mirror.pairs])
@@ -146,7 +147,7 @@ class Synthesizer:
         self._rotated = not np.allclose(composition.rotations, np.eye(3))
         self._integrators = Factorizations() if cache is None else cache
         self.threads = thread_count(threads, topo.n_points)
-        diag = float(np.linalg.norm(self.target.max(axis=0) - self.target.min(axis=0)))
+        diag = float(np.linalg.norm(extent(self.target)))
         self._diag = diag or 1.0
         self._static_tol = STATIC_OFFSET_TOL * self._diag
         self._edges = topo.edges

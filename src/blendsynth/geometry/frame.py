@@ -100,6 +100,15 @@ class _Segments:
         return t, float(np.einsum("mc,mc->m", r, r).mean())
 
 
+def extent(points: np.ndarray) -> np.ndarray:
+    """The bounding box's size along each axis: (3,) for (n, 3) points, (K, 3) for (K, n, 3).
+
+    Reduces one coordinate column at a time: numpy's reduction over the rows of an
+    (n, 3) array walks it with a stride of 3 and is 5x slower (W1: 10 ms for ten characters).
+    """
+    return np.stack([points[..., c].max(axis=-1) - points[..., c].min(axis=-1) for c in range(3)], axis=-1)
+
+
 def _stride(n: int, most: int) -> slice:
     return slice(None, None, max(1, -(-n // most)))
 
@@ -133,7 +142,7 @@ def frame_shift(target: np.ndarray, neutrals: np.ndarray, start: np.ndarray | No
     if k < 2:
         return s.mean(axis=0) - x[0].mean(axis=0)
     model = _Segments(x)
-    tolerance = FRAME_TOLERANCE * (float(np.linalg.norm(np.ptp(x.reshape(-1, 3), axis=0))) or 1.0)
+    tolerance = FRAME_TOLERANCE * (float(np.linalg.norm(extent(x.reshape(-1, 3)))) or 1.0)
     if start is not None:
         return model.fit(s, np.asarray(start, dtype=np.float64), tolerance)[0]
     coarse = _stride(n, FRAME_START_SAMPLE)

@@ -45,6 +45,8 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from .frame import extent
+
 
 def moments(features: np.ndarray, target: np.ndarray, op: sp.csr_matrix, weight: float,
             rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -88,8 +90,8 @@ FRAME_APART = 0.5
 
 def frame_spread(neutrals: np.ndarray) -> float:
     """How far the characters' centres are from their mean, at most, over their mean bounding-box diagonal."""
-    centres = neutrals.mean(axis=1)
-    size = float(np.mean([np.linalg.norm(np.ptp(n, axis=0)) for n in neutrals]))
+    centres = np.stack([neutrals[:, :, c].mean(axis=1) for c in range(3)], axis=1)  # (a column at a time: see extent)
+    size = float(np.linalg.norm(extent(neutrals), axis=1).mean())
     return float(np.linalg.norm(centres - centres.mean(axis=0), axis=1).max() / size) if size > 0 else 0.0
 
 
