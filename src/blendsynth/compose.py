@@ -23,9 +23,7 @@ import scipy.sparse as sp
 from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
 from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
-from .geometry.descriptors import (
-    DescriptorTerm, aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals,
-)
+from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals
 from .geometry.frame import extent, frame_shift
 from .geometry.integrate import sculpt_screen
 from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
@@ -350,10 +348,12 @@ class Composer:
             centre = neutrals.mean(axis=0)
             ref = float(np.linalg.norm(extent(centre))) or 1.0
             screen = 2.0 * sculpt_screen(topo, centre, self.options.compare_positions_above * ref) / scales[edges_term]
-            features = neutrals - centre
-            op = (mean @ sp.diags(screen)).tocsc()
-            gram += aggregate_gram(DescriptorTerm(features, centre, op, 1.0), op)
-            positions = dict(features=features, centre=centre, op=op, hold=FRAME_HOLD * ref)
+            op = (mean @ sp.diags(screen)).tocsr()  # (S, n): each region's vertices with their weights
+            mass = np.asarray(op.sum(axis=1)).ravel()
+            # on each region's weighted mean: what varies inside a region is the detail the edges read
+            means = np.stack([op @ (x - centre) for x in neutrals], axis=1) / mass[:, None, None]  # (S, K, 3)
+            gram += mass[:, None, None] * np.matmul(means, means.transpose(0, 2, 1))
+            positions = dict(means=means, mass=mass, centre=centre, op=op, hold=FRAME_HOLD * ref)
         interpolation = Factorizations()  # the harmonic extension from every sample: most solves trust all but a few
         if self.threads > 1:
             interpolation.start("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
@@ -577,9 +577,10 @@ class Composer:
     @staticmethod
     def _with_frame(pos: dict, linear: np.ndarray, constant: np.ndarray, target: np.ndarray, shift: np.ndarray):
         """The samples' forms with the position term of the sculpt moved by -shift into the characters' frame."""
-        lin, const = aggregate_target(DescriptorTerm(pos["features"], target - shift - pos["centre"], pos["op"], 1.0),
-                                      pos["op"])
-        return linear + lin, constant + const
+        mass = pos["mass"]
+        y = (pos["op"] @ (target - shift - pos["centre"])) / mass[:, None]  # (S, 3) the sculpt's region means
+        return (linear + mass[:, None] * np.einsum("skc,sc->sk", pos["means"], y),
+                constant + mass * np.einsum("sc,sc->s", y, y))
 
     def residual_of(self, composition: Composition) -> np.ndarray:
         """Fill in (and return) the residual of the last composition made with ``residual=False``."""

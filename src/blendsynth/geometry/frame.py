@@ -36,6 +36,10 @@ FRAME_SAMPLE = 500
 FRAME_START_SAMPLE = 150
 FRAME_STARTS = 2
 
+#: With more characters than this, the segments are those between the ones that fit the
+#: sculpt best (each moved onto it): 20 characters have 190 segments, 8 have 28.
+FRAME_CHARACTERS = 8
+
 
 class _Segments:
     """The model points of one stride of vertices: every segment between two characters."""
@@ -136,6 +140,12 @@ def frame_shift(target: np.ndarray, neutrals: np.ndarray, start: np.ndarray | No
     start : refine from this t alone (a live session's last frame)
     """
     k, n = neutrals.shape[:2]
+    if k > FRAME_CHARACTERS:  # the characters that fit the sculpt best, each moved onto it
+        coarse = _stride(n, FRAME_START_SAMPLE)
+        r = target[coarse][None] - neutrals[:, coarse]
+        r = r - r.mean(axis=1, keepdims=True)
+        keep = np.sort(np.argsort(np.einsum("kmc,kmc->k", r, r), kind="stable")[:FRAME_CHARACTERS])
+        neutrals, k = neutrals[keep], FRAME_CHARACTERS
     fine = _stride(n, FRAME_SAMPLE)
     s = np.ascontiguousarray(target[fine], dtype=np.float64)
     x = np.ascontiguousarray(neutrals[:, fine], dtype=np.float64)
