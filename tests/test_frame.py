@@ -152,3 +152,11 @@ def test_the_frame_of_a_blend_between_two_characters_is_its_offset():
     assert np.allclose(comp.weights[:, :2], 0.5, atol=1e-3)
     off = compose(chars, target, replace(OPTS, compare_positions_above=np.inf))
     assert np.allclose(comp.weights, off.weights, atol=1e-3)  # the edges alone read it exactly too
+
+
+def test_the_frame_is_in_the_solver_report():
+    _, chars = _family()
+    comp = compose(chars, chars.neutrals[1] + np.array([1.0, 2.0, 3.0]), OPTS)
+    assert comp.report.to_dict()["frame_shift"] == pytest.approx([1.0, 2.0, 3.0], abs=1e-9)
+    off = compose(chars, chars.neutrals[1], replace(OPTS, compare_positions_above=np.inf))
+    assert off.report.to_dict()["frame_shift"] is None

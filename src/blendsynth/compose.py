@@ -558,6 +558,7 @@ class Composer:
         report.bp_energy = bp.energy
         report.bp_message_updates = bp.message_updates
         report.energies = bp.energies
+        report.frame_shift = None if shift is None else [float(v) for v in shift]
         report.timings = timings
         return Composition(
             characters=characters.names,

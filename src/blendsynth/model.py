@@ -207,6 +207,7 @@ class SolverReport:
     bp_energy: float = 0.0
     bp_message_updates: int = 0
     energies: list[float] = field(default_factory=list)
+    frame_shift: list[float] | None = None  # the position term's frame translation (Composition.frame_shift)
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure
@@ -226,6 +227,7 @@ class SolverReport:
             "bp_energy": float(self.bp_energy),
             "bp_message_updates": int(self.bp_message_updates),
             "energies": [float(e) for e in self.energies],
+            "frame_shift": None if self.frame_shift is None else [float(v) for v in self.frame_shift],
             "timings": {k: float(v) for k, v in self.timings.items()},
             "warnings": list(self.warnings),
             "notes": list(self.notes),
