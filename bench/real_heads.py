@@ -14,7 +14,7 @@ of 1% of the diagonal at half its wavelength.
 
 Per seed, sculpt and variant (the defaults; ``--compare-positions-above inf``;
 ``--transition-cost inf``; both, the paper's composition; ``--transition-cost
-0.3``): the weights' L1 error, the expressions' error (RMS of the offsets'
+0.3``; ``--set-size 2``): the weights' L1 error, the expressions' error (RMS of the offsets'
 error over the true offsets' RMS, averaged over the shapes) and the
 neutral's (RMS distance / diagonal, centred), also with ``--neutral-transitions``.
 
@@ -48,6 +48,7 @@ VARIANTS_COMPARED = {
     "transitions off": dict(transition_cost=np.inf),
     "both off (paper)": dict(compare_positions_above=np.inf, transition_cost=np.inf),
     "transition cost 0.3": dict(transition_cost=0.3),
+    "set size 2": dict(set_size=2),
 }
 
 
