@@ -48,6 +48,7 @@ from blendsynth.procedural import (  # noqa: E402
     expression_points,
     face_layout,
     random_params,
+    rough_bumps,
 )
 
 K = 8
@@ -325,15 +326,8 @@ KEEPS = (np.inf, 1.0, 0.5, 0.3, 0.2)
 
 def rough_sculpt(case, amplitude, wavelength, seed=0):
     """The true neutral plus a sum of plane waves of one wavelength, RMS ``amplitude`` x diag, plus an offset."""
-    t, diag = case["true_neutral"], case["diag"]
-    rng = np.random.default_rng(seed)
-    out = np.zeros_like(t)
-    for _ in range(6):
-        d = rng.normal(size=3)
-        d /= np.linalg.norm(d)
-        out += np.sin(2 * np.pi * (t @ d) / (wavelength * diag) + rng.uniform(0, 2 * np.pi))[:, None] * rng.normal(size=3)
-    out *= amplitude * diag / np.sqrt((out**2).sum(axis=1).mean())
-    return t + out + np.array([3.0, -2.0, 1.0])
+    t = case["true_neutral"]
+    return t + rough_bumps(t, amplitude, wavelength, seed) + np.array([3.0, -2.0, 1.0])
 
 
 def locality(chars, weights, result, sculpt):

@@ -134,19 +134,6 @@ def case(head, targets, seed):
     return dict(chars=chars, sculpt=sculpt, truth=truth, weights=w, exprs=exprs, true_offsets=true_offsets, diag=diag)
 
 
-def bumps(points, amplitude, wavelength, seed):
-    """Smooth plane waves of one wavelength (a fraction of the diagonal), RMS ``amplitude`` x the diagonal
-    (bench/quality.py's rough sculpts)."""
-    diag = float(np.linalg.norm(np.ptp(points, axis=0)))
-    rng = np.random.default_rng(100 + seed)
-    out = np.zeros_like(points)
-    for _ in range(6):
-        d = rng.normal(size=3)
-        d /= np.linalg.norm(d)
-        out += np.sin(2 * np.pi * (points @ d) / (wavelength * diag) + rng.uniform(0, 2 * np.pi))[:, None] * rng.normal(size=3)
-    return out * amplitude * diag / np.sqrt((out**2).sum(axis=1).mean())
-
-
 def measure(cs, variant):
     from blendsynth import SynthOptions, Synthesizer, compose
 
@@ -169,6 +156,8 @@ def measure(cs, variant):
 
 
 def main(argv=None) -> int:
+    from blendsynth.procedural import rough_bumps
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
     args = ap.parse_args(argv)
@@ -181,7 +170,7 @@ def main(argv=None) -> int:
           f"{'neutral with --neutral-transitions':>34s}")
     for seed in range(args.seeds):
         cs = case(head, targets, seed)
-        rough = dict(cs, sculpt=cs["sculpt"] + bumps(cs["truth"], 0.01, 0.5, seed))
+        rough = dict(cs, sculpt=cs["sculpt"] + rough_bumps(cs["truth"], 0.01, 0.5, 100 + seed))
         for label, sculpted in (("0.2%", cs), ("rough", rough)):
             for vname, variant in VARIANTS_COMPARED.items():
                 r = measure(sculpted, variant)

@@ -10,7 +10,7 @@ from blendsynth import SynthOptions, compose
 from blendsynth.compose import FRAME_HOLD, Composer
 from blendsynth.geometry.frame import frame_shift
 from blendsynth.model import CharacterSet
-from blendsynth.procedural import character_points, face_layout, random_params
+from blendsynth.procedural import character_points, face_layout, random_params, rough_bumps
 
 OPTS = SynthOptions(samples=400)
 
@@ -32,15 +32,7 @@ def _patchwork(layout, chars, top=1, bottom=4):
 
 
 def _rough(points, amplitude, wavelength, seed=0):
-    """Plane waves of one wavelength, RMS ``amplitude`` x the diagonal (bench/quality.py's rough sculpts)."""
-    diag = float(np.linalg.norm(np.ptp(points, axis=0)))
-    rng = np.random.default_rng(seed)
-    out = np.zeros_like(points)
-    for _ in range(6):
-        d = rng.normal(size=3)
-        d /= np.linalg.norm(d)
-        out += np.sin(2 * np.pi * (points @ d) / (wavelength * diag) + rng.uniform(0, 2 * np.pi))[:, None] * rng.normal(size=3)
-    return points + out * amplitude * diag / np.sqrt((out**2).sum(axis=1).mean())
+    return points + rough_bumps(points, amplitude, wavelength, seed)
 
 
 def test_the_frame_of_a_moved_character_is_its_offset():

@@ -237,3 +237,17 @@ def character_family(layout: FaceLayout, params: np.ndarray, spacing: float = 0.
             inbetweens = (Inbetween("half", 0.5, half),)
         expressions.append(Expression(e, offsets, inbetweens))
     return chars, expressions
+
+
+def rough_bumps(points: np.ndarray, amplitude: float, wavelength: float, seed: int = 0) -> np.ndarray:
+    """(n, 3) a rough sculpt's deviation: six plane waves of one wavelength in random
+    directions, RMS ``amplitude`` x the diagonal of ``points`` (``wavelength`` is a fraction
+    of it too). What ``bench/quality.py`` and ``bench/real_heads.py`` add to a true face."""
+    diag = float(np.linalg.norm(np.ptp(points, axis=0)))
+    rng = np.random.default_rng(seed)
+    out = np.zeros_like(points)
+    for _ in range(6):
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        out += np.sin(2 * np.pi * (points @ d) / (wavelength * diag) + rng.uniform(0, 2 * np.pi))[:, None] * rng.normal(size=3)
+    return out * (amplitude * diag / np.sqrt((out**2).sum(axis=1).mean()))
