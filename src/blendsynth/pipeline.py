@@ -18,9 +18,7 @@ from .version import __version__
 from .compose import compose
 from .errors import BlendsynthError
 from .options import JobOptions, SynthOptions
-from .images.maps import allowances_from_mask
 from .stage.load import Inputs, load_inputs
-from .stage.pictures import bake_stage, preview_stage, uv_layout
 from .stage.recipe import recipe_inputs, write_recipe
 from .outputs import OutputSet
 from .stage.write import AssetWriter, input_layer_paths, used_layer_paths, write_overlay
@@ -78,6 +76,7 @@ def _vertex_uv(inputs: Inputs):
     import numpy as np
 
     from .errors import StageError
+    from .stage.pictures import uv_layout
 
     rows = []
     for i, ms in enumerate(inputs.target.meshes):
@@ -168,6 +167,8 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
     outputs = declare_outputs(req, inputs)
     with outputs:
         if req.bake:  # fail before any work when a mesh has no UVs
+            from .stage.pictures import uv_layout  # (pictures and OpenImageIO load only when asked for)
+
             for ms in inputs.training[0].meshes:
                 uv_layout(inputs.training[0].stage.GetPrimAtPath(ms.prim_path), ms.topology, inputs.training[0].where(ms.prim_path))
         report, writer, comp = _compose_and_synthesize(inputs, req, progress, solved)
@@ -201,6 +202,8 @@ def region_allowances(inputs: Inputs, job: JobOptions):
     """(n, K) the region mask's allowance of every character at every vertex, or None."""
     if not job.region_mask:
         return None
+    from .images.maps import allowances_from_mask  # (OpenImageIO loads only for a mask)
+
     return allowances_from_mask(job.region_mask, list(inputs.characters.names), _vertex_uv(inputs), job.region_character)
 
 
@@ -315,6 +318,8 @@ def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, output
     if req.save_recipe:
         write_recipe(outputs.temp_for(req.save_recipe), inputs, req.output, req.options, req.job, at=req.save_recipe)
         files.append(req.save_recipe)
+    if req.bake or req.preview:
+        from .stage.pictures import bake_stage, preview_stage
     if req.bake:
         progress("bake", 0.0)
         files += [os.path.join(req.bake, os.path.basename(f)) for f in bake_stage(result, outputs.staging_for(req.bake), req.bake_resolution)]
