@@ -152,3 +152,20 @@ def test_the_frame_is_in_the_solver_report():
     assert comp.report.to_dict()["frame_shift"] == pytest.approx([1.0, 2.0, 3.0], abs=1e-9)
     off = compose(chars, chars.neutrals[1], replace(OPTS, compare_positions_above=np.inf))
     assert off.report.to_dict()["frame_shift"] is None
+
+
+def test_characters_that_differ_by_a_translation_leave_the_frame_free_along_it():
+    """Every segment between them points the same way, so the frame's normal equations are
+    singular along it: the frame stays finite and the composition reads the blend."""
+    layout, chars = _family(k=2)
+    size = np.linalg.norm(np.ptp(chars.neutrals[0], axis=0))
+    moved = chars.neutrals[0] + np.array([0.01, 0.0, 0.0]) * size
+    pair = CharacterSet.build(["a", "a_moved"], [chars.neutrals[0], moved], chars.topology)
+    target = 0.5 * (pair.neutrals[0] + pair.neutrals[1]) + np.array([1.0, 2.0, 3.0])
+    for start in (None, np.array([1.0 + 0.004 * size, 2.0 + 0.002 * size, 3.0])):  # (a session refines from its last frame)
+        t = frame_shift(target, pair.neutrals, start=start)
+        assert np.isfinite(t).all()
+        assert np.abs(t[1:] - [2.0, 3.0]).max() < 1e-9 * size  # fixed across the translation's direction
+        assert abs(t[0] - 1.0) <= 0.005 * size  # and left where it was along it
+    comp = compose(pair, target, OPTS)
+    assert np.isfinite(comp.weights).all()

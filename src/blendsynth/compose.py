@@ -51,7 +51,7 @@ MASK_PENALTY = 1e4
 #: A warm solve keeps the last solve's frame translation (the position term's, see
 #: ``geometry/frame.py``) while the sculpt's own moves it by at most this fraction of the
 #: characters' diagonal: a local edit then leaves every form it did not reach as it was.
-#: The frame's estimate is itself good to about 0.04-0.4% of the diagonal.
+#: The frame's estimate is itself good to about 0.04-0.7% of the diagonal (decision 014).
 FRAME_HOLD = 2e-3
 
 #: Bytes of temporaries allowed per chunk of candidate sets in the unary step.

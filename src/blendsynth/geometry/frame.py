@@ -6,17 +6,20 @@ as shape: a bump of amplitude a and wavelength w tilts its edges by about
 training characters' edges differ from each other. Where the characters
 share one frame (as a library's heads do) *where* the sculpt's surface lies
 tells them apart better: a deviation moves it by ``a`` only, against the
-characters' own position spread. The composition therefore adds, per vertex,
+characters' own position spread. The composition (``compose.Composer``)
+therefore adds to each sample's edge misfit (in the edge term's unit)
 
-    2 mu_i |sum_k w_k x_k(i) - (s_i - t)|^2,   mu_i = a_i (2 pi / lambda)^2,
+    2 M_s |sum_k w_k xbar_k(s) - (sbar(s) - t)|^2,   M_s = sum_i r_si 2 mu_i,   mu_i = a_i (2 pi / lambda)^2,
 
-to its edge misfit (both in the edge term's unit): the same screening the
-neutral uses (``integrate.sculpt_screen``; the 2 because every edge is read
-from both its ends), so the fit reads the sculpt's shape above the wavelength
-lambda from its positions and below it from its edges, on any resolution and
-at any scale. ``t`` is the translation that puts the sculpt in the
-characters' frame (``frame_shift``): it is the one quantity the term needs
-that the paper's translation-invariant descriptor did not.
+on the region's means ``xbar_k``, ``sbar`` weighted by ``r_si 2 mu_i`` (r: the
+sample's region operator; what varies inside a region is the detail the edges
+read): the same screening the neutral uses (``integrate.sculpt_screen``; the
+2 because every edge is read from both its ends), so the fit reads the
+sculpt's shape above the wavelength lambda from its positions and below it
+from its edges, on any resolution and at any scale (decision 014). ``t`` is
+the translation that puts the sculpt in the characters' frame
+(``frame_shift``): the one quantity the term needs that the paper's
+translation-invariant descriptor did not.
 """
 
 from __future__ import annotations
@@ -96,7 +99,9 @@ class _Segments:
             proj = np.eye(3)[None] - inside[:, None, None] * d[:, :, None] * d[:, None, :]  # (m, 3, 3)
             # r = (s - t) - p: the same r with t free is (s - p) - t, across the segment for inside vertices
             z = r + t
-            step = np.linalg.solve(proj.sum(axis=0), np.einsum("mcd,md->c", proj, z)) - t
+            a = proj.sum(axis=0)
+            # least squares: characters that differ by a translation leave t free along it (the step keeps it)
+            step = np.linalg.lstsq(a, np.einsum("mcd,md->c", proj, z) - a @ t, rcond=1e-12)[0]
             t = t + step
             if np.abs(step).max() <= tolerance:
                 break
