@@ -428,9 +428,11 @@ def global_mix_rows(case, defaults, seed=1):
         sculpt = true_neutral + smooth_noise(true_neutral, 0.004 * diag, 0) + offset
         c = dict(case, sculpt=sculpt, true_neutral=true_neutral, truth=truth, weights=w, pure=np.zeros(n, bool), diag=diag)
         best = offset + (sculpt - true_neutral - offset).mean(axis=0)
-        row = {"frame_error": float(np.linalg.norm(frame_shift(sculpt, chars.neutrals) - best) / diag)}
+        row = {"frame_error_segments": float(np.linalg.norm(frame_shift(sculpt, chars.neutrals) - best) / diag)}
         for vname, opts in (("defaults", defaults), ("compare_positions_above=inf", replace(defaults, compare_positions_above=np.inf))):
-            row[vname], _ = run_blendsynth(c, opts)
+            row[vname], comp = run_blendsynth(c, opts)
+            if comp.frame_shift is not None:
+                row["frame_error"] = float(np.linalg.norm(comp.frame_shift - best) / diag)
         rows[label] = row
     return rows
 
@@ -524,10 +526,10 @@ def main(argv=None) -> int:
                 print(f"\n== {cname}, joint placement{label} (RMS error / diagonal): " + ", ".join(f"{m} {e:.4f}" for m, e in joints.items()))
         if cname == "patchwork":
             results["global mixes"] = mixes = global_mix_rows(case, defaults)
-            print("\n== global mixes (the sculpt one blend of characters everywhere): frame error / diagonal; weights L1, "
-                  "expressions, inbetween with the defaults and with --compare-positions-above inf")
+            print("\n== global mixes (the sculpt one blend of characters everywhere): frame error / diagonal (the segments' start, "
+                  "the composition's); weights L1, expressions, inbetween with the defaults and with --compare-positions-above inf")
             for label, row in mixes.items():
-                print(f"{label:14s} frame {row['frame_error'] * 100:.2f}%  " + "  |  ".join(
+                print(f"{label:14s} frame {row['frame_error_segments'] * 100:.2f}% -> {row['frame_error'] * 100:.2f}%  " + "  |  ".join(
                     f"{v}: {row[v]['weights_l1']:.3f} {row[v]['expressions']:.4f} {row[v]['inbetweens']:.4f}"
                     for v in ("defaults", "compare_positions_above=inf")))
         if case["weights"] is not None:  # the locality measure on the truth itself (a blend of positions)

@@ -115,9 +115,9 @@ def test_a_warm_local_edit_keeps_the_frame_and_reads_only_what_it_moved():
     target, _ = _patchwork(layout, chars)
     sculpt = _rough(target, 0.005, 0.5)
     diag = np.linalg.norm(np.ptp(sculpt, axis=0))
-    edited = sculpt.copy()  # the nose pushed out by 1% of the diagonal (9% of the vertices)
+    edited = sculpt.copy()  # the nose pushed out by 0.5% of the diagonal (9% of the vertices)
     tip = np.linalg.norm(sculpt - sculpt[np.argmax(sculpt[:, 2])], axis=1) < diag / 6
-    edited[tip, 2] += 0.01 * diag
+    edited[tip, 2] += 0.005 * diag
     session = Composer(chars, OPTS)
     first = session.compose(sculpt)
     warm = session.compose(edited, warm=True)

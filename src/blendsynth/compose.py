@@ -53,6 +53,9 @@ MASK_PENALTY = 1e4
 #: characters' diagonal: a local edit then leaves every form it did not reach as it was.
 #: The frame's estimate is itself good to about 0.04-0.7% of the diagonal (decision 014).
 FRAME_HOLD = 2e-3
+FRAME_TOLERANCE = 2e-4
+FRAME_ROUNDS = 6
+FRAME_ROUND_SAMPLES = 500
 
 #: Bytes of temporaries allowed per chunk of candidate sets in the unary step.
 _UNARY_CHUNK_BYTES = 16_000_000
@@ -353,7 +356,7 @@ class Composer:
             # on each region's weighted mean: what varies inside a region is the detail the edges read
             means = np.stack([op @ (x - centre) for x in neutrals], axis=1) / mass[:, None, None]  # (S, K, 3)
             gram += mass[:, None, None] * np.matmul(means, means.transpose(0, 2, 1))
-            positions = dict(means=means, mass=mass, centre=centre, op=op, hold=FRAME_HOLD * ref)
+            positions = dict(means=means, mass=mass, centre=centre, op=op, hold=FRAME_HOLD * ref, tolerance=FRAME_TOLERANCE * ref)
         interpolation = Factorizations()  # the harmonic extension from every sample: most solves trust all but a few
         if self.threads > 1:
             interpolation.start("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
@@ -441,14 +444,14 @@ class Composer:
         shift = None
         if pos is not None:  # where the sculpt lies among the characters
             held = None if prev is None else prev.shift
+            shift = None
             if held is not None:  # refined from the last frame, which it keeps unless the sculpt moved it
-                shift = frame_shift(target, neutrals, start=held)
-                if np.abs(shift - held).max() <= pos["hold"]:
+                refined = self._refined_frame(pos, gram, linear, constant, moving, target, held, fixed["constrained"])
+                if np.abs(refined - held).max() <= pos["hold"]:
                     shift = held
-                else:
-                    shift = frame_shift(target, neutrals)  # as a cold solve finds it
-            else:
-                shift = frame_shift(target, neutrals)
+            if shift is None:  # a cold solve's, or a warm one's whose sculpt moved the frame
+                shift = self._refined_frame(pos, gram, linear, constant, moving, target, frame_shift(target, neutrals),
+                                            fixed["constrained"])
             linear, constant = self._with_frame(pos, linear, constant, target, shift)
         if prev is not None:
             changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
@@ -574,6 +577,73 @@ class Composer:
             transition_maps=maps,
             frame_shift=shift,
         )
+
+    def _refined_frame(self, pos: dict, gram, linear, constant, moving, target, shift, constrained=None) -> np.ndarray:
+        """The frame refined jointly with the samples' own best fits (``_frame_step``), on a
+        stride of at most ``FRAME_ROUND_SAMPLES`` samples, until a round moves it by at most
+        ``FRAME_TOLERANCE`` of the diagonal or after ``FRAME_ROUNDS``. ``frame_shift``'s
+        segments between two characters miss a sculpt that blends more of them (2.2-2.5% of
+        the diagonal on two of six MakeHuman heads); the composition's own model does not.
+        Only samples the confidence step would trust, and no sample a region mask constrains,
+        move the frame: a sculpt no character fits there (a seam, a forbidden character)
+        would otherwise pull it off where they do fit."""
+        n = gram.shape[0]
+        sub = np.arange(0, n, max(1, -(-n // FRAME_ROUND_SAMPLES)))
+        for _ in range(FRAME_ROUNDS):
+            lin, const = self._with_frame(dict(pos, means=pos["means"][sub], mass=pos["mass"][sub], op=pos["op"][sub]),
+                                          linear[sub], constant[sub], target, shift)
+            part_moving = None if moving is None else moving.rows(sub)
+            misfit, purity = unary_parts(gram[sub], lin, const, self.space, threads=self.threads, transitions=part_moving)
+            tau = self.options.confidence
+            best = misfit.min(axis=1)
+            use = best <= max(tau * float(np.median(best)), CONFIDENT_MISFIT) if tau > 0 else np.ones(len(sub), dtype=bool)
+            if constrained is not None:
+                use &= ~constrained[sub]
+            if not use.any():
+                break
+            rows = sub[use]
+            part = dict(pos, means=pos["means"][rows], mass=pos["mass"][rows], op=pos["op"][rows])
+            better = self._frame_step(part, gram[rows], lin[use], const[use], (misfit + purity)[use],
+                                      None if moving is None else moving.rows(rows), target, shift)
+            done = np.abs(better - shift).max() <= pos["tolerance"]
+            shift = better
+            if done:
+                break
+        return shift
+
+    def _frame_step(self, pos: dict, gram, linear, constant, unary, moving, target, shift) -> np.ndarray:
+        """The frame translation that minimises the samples' energy jointly with their weights,
+        each sample keeping its best set and the face of the simplex its weights are on: the
+        weights are affine in t there and are eliminated, which leaves one 3x3 system."""
+        best = unary.argmin(axis=1)
+        idx = self.space.subsets[best]
+        n, nk = idx.shape
+        rows = np.arange(n)
+        g = gram[rows[:, None, None], idx[:, :, None], idx[:, None, :]]
+        b = linear[rows[:, None], idx]
+        c = constant
+        if moving is not None:
+            g, b, c = moving.reduce(g, b, c, idx)
+        w, _ = simplex_lstsq(g, b, c)
+        free = w > 0
+        u = free.astype(np.float64)
+        eye = np.eye(nk)
+        gm = np.where(free[:, :, None] & free[:, None, :], g, 0.0) + eye * (~free)[:, :, None]
+        gm = gm + eye * (1e-12 * np.trace(gm, axis1=1, axis2=2))[:, None, None]
+        mass = pos["mass"]
+        q = (mass[:, None, None] * pos["means"])[rows[:, None], idx] * u[:, :, None]  # -d b / d t
+        bm = b * u
+        hu = np.linalg.solve(gm, u[:, :, None])[:, :, 0]
+        hb = np.linalg.solve(gm, bm[:, :, None])[:, :, 0]
+        hq = np.linalg.solve(gm, q)
+        eta = np.einsum("sk,sk->s", u, hu)
+        beta = np.einsum("skc,sk->sc", q, hu)
+        alpha = np.einsum("sk,sk->s", hu, bm) - 1.0
+        y = (pos["op"] @ (target - shift - pos["centre"])) / mass[:, None]
+        r = mass[:, None] * y
+        lhs = mass.sum() * np.eye(3) - np.einsum("skc,skd->cd", q, hq) + np.einsum("sc,sd,s->cd", beta, beta, 1.0 / eta)
+        rhs = r.sum(axis=0) - np.einsum("skc,sk->c", q, hb) + np.einsum("s,sc,s->c", alpha, beta, 1.0 / eta)
+        return shift + np.linalg.lstsq(lhs, rhs, rcond=1e-12)[0]
 
     @staticmethod
     def _with_frame(pos: dict, linear: np.ndarray, constant: np.ndarray, target: np.ndarray, shift: np.ndarray):

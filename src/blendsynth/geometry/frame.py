@@ -19,7 +19,10 @@ sculpt's shape above the wavelength lambda from its positions and below it
 from its edges, on any resolution and at any scale (decision 014). ``t`` is
 the translation that puts the sculpt in the characters' frame
 (``frame_shift``): the one quantity the term needs that the paper's
-translation-invariant descriptor did not.
+translation-invariant descriptor did not. ``frame_shift`` models the sculpt
+as lying between two characters at every vertex; the composition then
+refines t jointly with its own per-sample fits (``Composer._refined_frame``),
+which also hold sculpts blended from more of them.
 """
 
 from __future__ import annotations
