@@ -166,6 +166,6 @@ def test_characters_that_differ_by_a_translation_leave_the_frame_free_along_it()
         t = frame_shift(target, pair.neutrals, start=start)
         assert np.isfinite(t).all()
         assert np.abs(t[1:] - [2.0, 3.0]).max() < 1e-9 * size  # fixed across the translation's direction
-        assert abs(t[0] - 1.0) <= 0.005 * size  # and left where it was along it
+        assert abs(t[0] - 1.0) <= 0.005 * size * (1 + 1e-9)  # and within the pair along it (either end is exact)
     comp = compose(pair, target, OPTS)
     assert np.isfinite(comp.weights).all()

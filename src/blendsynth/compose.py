@@ -53,9 +53,13 @@ MASK_PENALTY = 1e4
 #: characters' diagonal: a local edit then leaves every form it did not reach as it was.
 #: The frame's estimate is itself good to about 0.04-0.7% of the diagonal (decision 014).
 FRAME_HOLD = 2e-3
-FRAME_TOLERANCE = 2e-4
-FRAME_ROUNDS = 6
-FRAME_ROUND_SAMPLES = 500
+
+#: A cold solve refines the frame jointly with the samples' own fits (``_refined_frame``) on
+#: a stride of at most this many samples, for at most this many rounds, until a round moves
+#: it by at most this fraction of the diagonal (W1: about 25 ms).
+FRAME_ROUND_SAMPLES = 150
+FRAME_ROUNDS = 4
+FRAME_TOLERANCE = 5e-4
 
 #: Bytes of temporaries allowed per chunk of candidate sets in the unary step.
 _UNARY_CHUNK_BYTES = 16_000_000
@@ -445,9 +449,9 @@ class Composer:
         if pos is not None:  # where the sculpt lies among the characters
             held = None if prev is None else prev.shift
             shift = None
-            if held is not None:  # refined from the last frame, which it keeps unless the sculpt moved it
-                refined = self._refined_frame(pos, gram, linear, constant, moving, target, held, fixed["constrained"])
-                if np.abs(refined - held).max() <= pos["hold"]:
+            if held is not None:  # the last frame, kept unless one round from it moves it (the sculpt moved it)
+                step = self._refined_frame(pos, gram, linear, constant, moving, target, held, fixed["constrained"], rounds=1)
+                if np.abs(step - held).max() <= pos["hold"]:
                     shift = held
             if shift is None:  # a cold solve's, or a warm one's whose sculpt moved the frame
                 shift = self._refined_frame(pos, gram, linear, constant, moving, target, frame_shift(target, neutrals),
@@ -578,10 +582,11 @@ class Composer:
             frame_shift=shift,
         )
 
-    def _refined_frame(self, pos: dict, gram, linear, constant, moving, target, shift, constrained=None) -> np.ndarray:
+    def _refined_frame(self, pos: dict, gram, linear, constant, moving, target, shift, constrained=None,
+                       rounds: int = 0) -> np.ndarray:
         """The frame refined jointly with the samples' own best fits (``_frame_step``), on a
         stride of at most ``FRAME_ROUND_SAMPLES`` samples, until a round moves it by at most
-        ``FRAME_TOLERANCE`` of the diagonal or after ``FRAME_ROUNDS``. ``frame_shift``'s
+        ``FRAME_TOLERANCE`` of the diagonal or after ``rounds`` (default ``FRAME_ROUNDS``). ``frame_shift``'s
         segments between two characters miss a sculpt that blends more of them (2.2-2.5% of
         the diagonal on two of six MakeHuman heads); the composition's own model does not.
         Only samples the confidence step would trust, and no sample a region mask constrains,
@@ -589,7 +594,7 @@ class Composer:
         would otherwise pull it off where they do fit."""
         n = gram.shape[0]
         sub = np.arange(0, n, max(1, -(-n // FRAME_ROUND_SAMPLES)))
-        for _ in range(FRAME_ROUNDS):
+        for _ in range(rounds or FRAME_ROUNDS):
             lin, const = self._with_frame(dict(pos, means=pos["means"][sub], mass=pos["mass"][sub], op=pos["op"][sub]),
                                           linear[sub], constant[sub], target, shift)
             part_moving = None if moving is None else moving.rows(sub)

@@ -36,11 +36,12 @@ FRAME_TOLERANCE = 1e-5
 
 #: Vertices ``frame_shift`` reads at most: every n-th vertex of a larger mesh, and of at
 #: most ``FRAME_START_SAMPLE`` when ranking where to start (t is one 3-vector of smooth
-#: residuals: 500 vertices give it within 0.1% of the diagonal of 4,000's on the
-#: benchmark's sculpts, in 10 ms instead of 200); the best ``FRAME_STARTS`` starts are refined.
-FRAME_SAMPLE = 500
+#: residuals: 300 vertices give it within 0.1% of the diagonal of 4,000's on the
+#: benchmark's sculpts, in a few ms instead of 200; the composition refines it after,
+#: ``Composer._refined_frame``); the best ``FRAME_STARTS`` starts are refined.
+FRAME_SAMPLE = 300
 FRAME_START_SAMPLE = 150
-FRAME_STARTS = 2
+FRAME_STARTS = 1
 
 #: With more characters than this, the segments are those between the ones that fit the
 #: sculpt best (each moved onto it): 20 characters have 190 segments, 8 have 28.
