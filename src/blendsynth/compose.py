@@ -456,7 +456,7 @@ class Composer:
             if shift is None:  # a cold solve's, or a warm one's whose sculpt moved the frame
                 shift = self._refined_frame(pos, gram, linear, constant, moving, target, frame_shift(target, neutrals),
                                             fixed["constrained"])
-            linear, constant = self._with_frame(pos, linear, constant, target, shift)
+            linear, constant = self._with_frame(pos, linear, constant, self._sculpt_means(pos, target, shift))
         if prev is not None:
             changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
             if touched is not None:
@@ -594,32 +594,34 @@ class Composer:
         would otherwise pull it off where they do fit."""
         n = gram.shape[0]
         sub = np.arange(0, n, max(1, -(-n // FRAME_ROUND_SAMPLES)))
+        part = dict(pos, means=pos["means"][sub], mass=pos["mass"][sub], op=pos["op"][sub])
+        gram, linear, constant = gram[sub], linear[sub], constant[sub]
+        moving = None if moving is None else moving.rows(sub)
+        tau = self.options.confidence
         for _ in range(rounds or FRAME_ROUNDS):
-            lin, const = self._with_frame(dict(pos, means=pos["means"][sub], mass=pos["mass"][sub], op=pos["op"][sub]),
-                                          linear[sub], constant[sub], target, shift)
-            part_moving = None if moving is None else moving.rows(sub)
-            misfit, purity = unary_parts(gram[sub], lin, const, self.space, threads=self.threads, transitions=part_moving)
-            tau = self.options.confidence
+            y = self._sculpt_means(part, target, shift)
+            lin, const = self._with_frame(part, linear, constant, y)
+            misfit, purity = unary_parts(gram, lin, const, self.space, threads=self.threads, transitions=moving)
             best = misfit.min(axis=1)
             use = best <= max(tau * float(np.median(best)), CONFIDENT_MISFIT) if tau > 0 else np.ones(len(sub), dtype=bool)
             if constrained is not None:
                 use &= ~constrained[sub]
             if not use.any():
                 break
-            rows = sub[use]
-            part = dict(pos, means=pos["means"][rows], mass=pos["mass"][rows], op=pos["op"][rows])
-            better = self._frame_step(part, gram[rows], lin[use], const[use], (misfit + purity)[use],
-                                      None if moving is None else moving.rows(rows), target, shift)
+            kept = dict(part, means=part["means"][use], mass=part["mass"][use])
+            better = self._frame_step(kept, gram[use], lin[use], const[use], (misfit + purity)[use],
+                                      None if moving is None else moving.rows(use), y[use], shift)
             done = np.abs(better - shift).max() <= pos["tolerance"]
             shift = better
             if done:
                 break
         return shift
 
-    def _frame_step(self, pos: dict, gram, linear, constant, unary, moving, target, shift) -> np.ndarray:
+    def _frame_step(self, pos: dict, gram, linear, constant, unary, moving, y, shift) -> np.ndarray:
         """The frame translation that minimises the samples' energy jointly with their weights,
         each sample keeping its best set and the face of the simplex its weights are on: the
-        weights are affine in t there and are eliminated, which leaves one 3x3 system."""
+        weights are affine in t there and are eliminated, which leaves one 3x3 system.
+        y : (S, 3) the sculpt's region means in the frame ``shift`` (``_sculpt_means``)."""
         best = unary.argmin(axis=1)
         idx = self.space.subsets[best]
         n, nk = idx.shape
@@ -644,17 +646,20 @@ class Composer:
         eta = np.einsum("sk,sk->s", u, hu)
         beta = np.einsum("skc,sk->sc", q, hu)
         alpha = np.einsum("sk,sk->s", hu, bm) - 1.0
-        y = (pos["op"] @ (target - shift - pos["centre"])) / mass[:, None]
         r = mass[:, None] * y
         lhs = mass.sum() * np.eye(3) - np.einsum("skc,skd->cd", q, hq) + np.einsum("sc,sd,s->cd", beta, beta, 1.0 / eta)
         rhs = r.sum(axis=0) - np.einsum("skc,sk->c", q, hb) + np.einsum("s,sc,s->c", alpha, beta, 1.0 / eta)
         return shift + np.linalg.lstsq(lhs, rhs, rcond=1e-12)[0]
 
     @staticmethod
-    def _with_frame(pos: dict, linear: np.ndarray, constant: np.ndarray, target: np.ndarray, shift: np.ndarray):
-        """The samples' forms with the position term of the sculpt moved by -shift into the characters' frame."""
+    def _sculpt_means(pos: dict, target: np.ndarray, shift: np.ndarray) -> np.ndarray:
+        """(S, 3) the sculpt's region means, moved by -shift into the characters' frame."""
+        return (pos["op"] @ (target - shift - pos["centre"])) / pos["mass"][:, None]
+
+    @staticmethod
+    def _with_frame(pos: dict, linear: np.ndarray, constant: np.ndarray, y: np.ndarray):
+        """The samples' forms with the position term of the sculpt's region means y."""
         mass = pos["mass"]
-        y = (pos["op"] @ (target - shift - pos["centre"])) / mass[:, None]  # (S, 3) the sculpt's region means
         return (linear + mass[:, None] * np.einsum("skc,sc->sk", pos["means"], y),
                 constant + mass * np.einsum("sc,sc->s", y, y))
 
