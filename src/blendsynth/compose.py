@@ -24,12 +24,12 @@ from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
 from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
 from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals
-from .geometry.frame import extent, frame_shift
+from .geometry.frame import FRAME_APART, extent, frame_shift, frame_spread
 from .geometry.integrate import sculpt_screen
 from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import compiled_set_costs, simplex_lstsq, squared_norm
-from .geometry.transitions import FRAME_APART, frame_spread, levers, moments, reduce_forms, regions_touched, transition_maps
+from .geometry.transitions import levers, moments, reduce_forms, regions_touched, transition_maps
 from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
 from .options import SynthOptions
@@ -305,12 +305,13 @@ class Composer:
         if (self.transitions or self.positions) and not options.align:  # aligned characters share the sculpt's frame
             apart = frame_spread(characters.neutrals)
             if apart > FRAME_APART:
-                terms = " and ".join(t for t, on in (("transition", self.transitions), ("position", self.positions)) if on)
+                off = [t for t, on in (("transition", self.transitions), ("position", self.positions)) if on]
+                both = len(off) == 2
                 self.transitions = self.positions = False
                 self.notes.append(
                     f"the training characters do not share one frame (their centres are up to {apart:.2f} of their size "
-                    f"from their mean), so the {terms} term{'s are' if ' and ' in terms else ' is'} off: "
-                    f"{'they read' if ' and ' in terms else 'it reads'} the sculpt in the characters' common frame; "
+                    f"from their mean), so the {' and '.join(off)} term{'s are' if both else ' is'} off: "
+                    f"{'they read' if both else 'it reads'} the sculpt in the characters' common frame; "
                     "move them together to use it")
         if self.positions and "edges" not in options.descriptor.split("+"):
             self.positions = False

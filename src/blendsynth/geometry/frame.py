@@ -122,6 +122,19 @@ def extent(points: np.ndarray) -> np.ndarray:
     return np.stack([points[..., c].max(axis=-1) - points[..., c].min(axis=-1) for c in range(3)], axis=-1)
 
 
+#: Characters whose centres sit further apart than this fraction of their size do not share
+#: one frame: the transition term's levers and the position term would mostly read where
+#: they were placed, so the composition turns both off for them, with a note.
+FRAME_APART = 0.5
+
+
+def frame_spread(neutrals: np.ndarray) -> float:
+    """How far the characters' centres are from their mean, at most, over their mean bounding-box diagonal."""
+    centres = np.stack([neutrals[:, :, c].mean(axis=1) for c in range(3)], axis=1)  # (a column at a time: see extent)
+    size = float(np.linalg.norm(extent(neutrals), axis=1).mean())
+    return float(np.linalg.norm(centres - centres.mean(axis=0), axis=1).max() / size) if size > 0 else 0.0
+
+
 def _stride(n: int, most: int) -> slice:
     return slice(None, None, max(1, -(-n // most)))
 
@@ -146,7 +159,7 @@ def frame_shift(target: np.ndarray, neutrals: np.ndarray, start: np.ndarray | No
     blend of two moved by d gives d; ``frame_shift(s + d) = frame_shift(s) + d`` up to rounding.
 
     target : (n, 3); neutrals : (K, n, 3)
-    start : refine from this t alone (a live session's last frame)
+    start : refine from this t alone, without the multi-start
     """
     k, n = neutrals.shape[:2]
     if k > FRAME_CHARACTERS:  # the characters that fit the sculpt best, each moved onto it

@@ -33,7 +33,7 @@ numpy unary costs are the same bits.
 
 The lever X_k is absolute: the term assumes the characters share one frame
 (as a library's heads do). A translation of every character together changes
-nothing; moving one alone changes its lever (``frame_spread``).
+nothing; moving one alone changes its lever (``frame.frame_spread``, the check the position term shares).
 
 The fitted map of each sample's chosen set (``transition_maps``) is what the
 neutral adds with ``--neutral-transitions`` (``transition_divergence``): the
@@ -45,7 +45,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .frame import extent
+from .frame import FRAME_APART, frame_spread  # noqa: F401 (the frame check both terms share; here for callers of 013)
 
 
 def moments(features: np.ndarray, target: np.ndarray, op: sp.csr_matrix, weight: float,
@@ -80,19 +80,6 @@ def regions_touched(op: sp.csc_matrix, sites: np.ndarray) -> np.ndarray:
 def levers(neutrals: np.ndarray, seeds: np.ndarray) -> np.ndarray:
     """(S, K, 3) each character's position at each sample (its seed vertex)."""
     return np.ascontiguousarray(neutrals[:, seeds].transpose(1, 0, 2))
-
-
-#: Characters whose centres sit further apart than this fraction of their size do not share
-#: one frame: their levers would mostly say where they were placed, so the composition turns
-#: the term off for them, with a note.
-FRAME_APART = 0.5
-
-
-def frame_spread(neutrals: np.ndarray) -> float:
-    """How far the characters' centres are from their mean, at most, over their mean bounding-box diagonal."""
-    centres = np.stack([neutrals[:, :, c].mean(axis=1) for c in range(3)], axis=1)  # (a column at a time: see extent)
-    size = float(np.linalg.norm(extent(neutrals), axis=1).mean())
-    return float(np.linalg.norm(centres - centres.mean(axis=0), axis=1).max() / size) if size > 0 else 0.0
 
 
 def _product(a, b):
