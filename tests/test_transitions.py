@@ -11,7 +11,8 @@ from blendsynth import SynthOptions, compose
 from blendsynth.compose import Transitions, unary_parts
 from blendsynth.geometry import simplex
 from blendsynth.geometry.bp import LabelSpace
-from blendsynth.geometry.transitions import FRAME_APART, frame_spread, moments, reduce_forms
+from blendsynth.geometry.frame import FRAME_APART, frame_spread
+from blendsynth.geometry.transitions import moments, reduce_forms
 from blendsynth.model import CharacterSet
 from blendsynth.procedural import character_points, face_layout, random_params
 

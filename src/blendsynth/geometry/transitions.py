@@ -45,7 +45,6 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from .frame import FRAME_APART, frame_spread  # noqa: F401 (the frame check both terms share; here for callers of 013)
 
 
 def moments(features: np.ndarray, target: np.ndarray, op: sp.csr_matrix, weight: float,
