@@ -46,7 +46,6 @@ import numpy as np
 import scipy.sparse as sp
 
 
-
 def moments(features: np.ndarray, target: np.ndarray, op: sp.csr_matrix, weight: float,
             rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(R, K, 3, 3) ``M_k`` and (R, 3, 3) ``T`` of every region (see the module docstring).
