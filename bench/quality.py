@@ -78,6 +78,19 @@ def band_smooth(layout, w, rings):
     return w
 
 
+#: Where every benchmark sculpt stands relative to the characters (a translation test).
+SCULPT_OFFSET = np.array([3.0, -2.0, 1.0])
+
+
+def true_face(layout, per_vertex):
+    """The new face of per-vertex proportions: its neutral, true expression offsets
+    (and the jawOpen inbetween at 0.5, the half-angle rotation) and its diagonal."""
+    true_neutral = character_points(layout, per_vertex)
+    truth = {e: expression_points(layout, per_vertex, e) - true_neutral for e in EXPRESSIONS}
+    truth["jawOpen/half"] = expression_points(layout, per_vertex, "jawOpen", 0.5) - true_neutral
+    return true_neutral, truth, float(np.linalg.norm(np.ptp(true_neutral, axis=0)))
+
+
 def procedural_case(kind: str, seed: int = 0):
     layout = face_layout(GRID, GRID, eyeballs=True, sphere_res=10)
     params = random_params(K, seed=17)
@@ -115,9 +128,7 @@ def procedural_case(kind: str, seed: int = 0):
     names = [f"char{k}" for k in range(K)]
     neutrals = [character_points(layout, p) for p in params]
     chars = CharacterSet.build(names, neutrals, layout.topology)
-    true_neutral = character_points(layout, per_vertex)
-    truth = {e: expression_points(layout, per_vertex, e) - true_neutral for e in EXPRESSIONS}
-    truth["jawOpen/half"] = expression_points(layout, per_vertex, "jawOpen", 0.5) - true_neutral
+    true_neutral, truth, diag = true_face(layout, per_vertex)
     exprs = []
     for e in EXPRESSIONS:
         off = {nm: expression_points(layout, p, e) - c for nm, p, c in zip(names, params, neutrals)}
@@ -126,8 +137,7 @@ def procedural_case(kind: str, seed: int = 0):
             half = {nm: expression_points(layout, p, e, 0.5) - c for nm, p, c in zip(names, params, neutrals)}
             ibs = (Inbetween("half", 0.5, half),)
         exprs.append(Expression(e, off, ibs))
-    diag = float(np.linalg.norm(np.ptp(true_neutral, axis=0)))
-    sculpt = true_neutral + smooth_noise(true_neutral, 0.004 * diag, seed) + np.array([3.0, -2.0, 1.0])
+    sculpt = true_neutral + smooth_noise(true_neutral, 0.004 * diag, seed) + SCULPT_OFFSET
     pure = w.max(axis=1) > 1 - 1e-12
     return dict(chars=chars, exprs=exprs, sculpt=sculpt, true_neutral=true_neutral, truth=truth, weights=w, pure=pure, diag=diag,
                 layout=layout, params=params, per_vertex=per_vertex)
@@ -327,7 +337,7 @@ KEEPS = (np.inf, 1.0, 0.5, 0.3, 0.2)
 def rough_sculpt(case, amplitude, wavelength, seed=0):
     """The true neutral plus a sum of plane waves of one wavelength, RMS ``amplitude`` x diag, plus an offset."""
     t = case["true_neutral"]
-    return t + rough_bumps(t, amplitude, wavelength, seed) + np.array([3.0, -2.0, 1.0])
+    return t + rough_bumps(t, amplitude, wavelength, seed) + SCULPT_OFFSET
 
 
 def locality(chars, weights, result, sculpt):
@@ -407,7 +417,6 @@ def global_mix_rows(case, defaults, seed=1):
     frame of the position term is hardest to find (a blend of many lies near no segment
     between two), against the composition without the term."""
     from blendsynth.geometry.frame import frame_shift
-    from blendsynth.procedural import character_points, expression_points
 
     layout, params, chars = case["layout"], case["params"], case["chars"]
     rng = np.random.default_rng(seed)
@@ -419,15 +428,10 @@ def global_mix_rows(case, defaults, seed=1):
     rows = {}
     for label, mix in (("50/50 of two", two), ("three", three), (f"all {k}", rng.dirichlet(np.ones(k)))):
         w = np.broadcast_to(mix, (n, k)).copy()
-        per_vertex = w @ params
-        true_neutral = character_points(layout, per_vertex)
-        truth = {e.name: expression_points(layout, per_vertex, e.name) - true_neutral for e in case["exprs"]}
-        truth["jawOpen/half"] = expression_points(layout, per_vertex, "jawOpen", 0.5) - true_neutral
-        diag = float(np.linalg.norm(np.ptp(true_neutral, axis=0)))
-        offset = np.array([3.0, -2.0, 1.0])
-        sculpt = true_neutral + smooth_noise(true_neutral, 0.004 * diag, 0) + offset
+        true_neutral, truth, diag = true_face(layout, w @ params)
+        sculpt = true_neutral + smooth_noise(true_neutral, 0.004 * diag, 0) + SCULPT_OFFSET
         c = dict(case, sculpt=sculpt, true_neutral=true_neutral, truth=truth, weights=w, pure=np.zeros(n, bool), diag=diag)
-        best = offset + (sculpt - true_neutral - offset).mean(axis=0)
+        best = SCULPT_OFFSET + (sculpt - true_neutral - SCULPT_OFFSET).mean(axis=0)
         row = {"frame_error_segments": float(np.linalg.norm(frame_shift(sculpt, chars.neutrals) - best) / diag)}
         for vname, opts in (("defaults", defaults), ("compare_positions_above=inf", replace(defaults, compare_positions_above=np.inf))):
             row[vname], comp = run_blendsynth(c, opts)
