@@ -580,7 +580,6 @@ class Composer:
             report=report,
             mirror=mirror,
             transition_maps=maps,
-            frame_shift=shift,
         )
 
     def _refined_frame(self, pos: dict, gram, linear, constant, moving, target, shift, constrained=None,

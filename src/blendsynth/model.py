@@ -266,7 +266,11 @@ class Composition:
     report: SolverReport
     mirror: object | None = None
     transition_maps: np.ndarray | None = None
-    frame_shift: np.ndarray | None = None
+
+    @property
+    def frame_shift(self) -> np.ndarray | None:
+        """(3,) or None: the solver report's ``frame_shift`` as an array (see the class docstring)."""
+        return None if self.report.frame_shift is None else np.asarray(self.report.frame_shift)
 
     def dominant(self) -> np.ndarray:
         """(n,) index of the character with the largest weight at each vertex."""
