@@ -362,6 +362,28 @@ def edge_deviation_over_spread(case):
     return rms(d @ case["sculpt"] - d @ case["true_neutral"]) / rms(edges - edges.mean(axis=0))
 
 
+def truth_diagnostics(case, defaults):
+    """Is the truth this model's optimum? The labelling energy of the true sets (their weights
+    fitted) over that of the labelling found, and the true sets' expressions: above 1, a better
+    solver would not find the truth, the energy prefers another labelling. And the share of
+    pure-region vertices whose whole region's positions (the sculpt's offset removed) are
+    nearest the true character: what a choice made per region, not per sample, could read."""
+    found = compose(case["chars"], case["sculpt"], defaults)
+    m, imposed = run_blendsynth(case, defaults, vertex_labels=true_labels(case, defaults.set_size))
+    dominant = case["weights"].argmax(axis=1)
+    inside = interior(case["chars"].topology, case["pure"], dominant)
+    x = np.stack(case["chars"].neutrals)
+    s = case["sculpt"] - SCULPT_OFFSET
+    right = 0
+    for k in np.unique(dominant[inside]):
+        region = inside & (dominant == k)
+        rms = np.sqrt(((x[:, region] - s[region]) ** 2).sum(axis=-1).mean(axis=-1))
+        right += region.sum() * (rms.argmin() == k)
+    return dict(energy_true_over_found=imposed.report.bp_energy / found.report.bp_energy,
+                true_labels=dict(expressions=m["expressions"], inbetweens=m["inbetweens"], weights_l1=m["weights_l1"]),
+                region_nearest_accuracy=float(right / max(inside.sum(), 1)))
+
+
 def rough_rows(case, defaults):
     """Every roughness of the sculpt: neutral (per keep size), locality, expressions, dominant accuracy."""
     rows = {}
@@ -408,6 +430,8 @@ def rough_rows(case, defaults):
                     r["locality"] = locality(c["chars"], comp.weights, neutral, c["sculpt"])
                     r["neutral_vs_global"] = r["neutral"] / row["global_blend"]["neutral"]
                     row["neutral_transitions"] = r
+            if c["weights"] is not None:
+                row["truth"] = truth_diagnostics(c, defaults)
             rows[f"amp {amp * 100:g}% wl {wl:g}"] = row
     return rows
 
@@ -463,6 +487,14 @@ def print_rough(cname, rows, defaults):
         print(f"{label:18s} {cells} {pair(d)} {best:7.4f} ({best_ib:5.4f}) {ratio} {dom:>29s} "
               f"{pair(row['transition_cost=inf'])} {pair(row['compare_positions_above=inf'])} {row['edge_deviation_over_spread']:7.2f} "
               f"{row['neutral_transitions']['neutral_vs_global']:6.2f} ({row['neutral_transitions']['locality']:4.2f})")
+    if all("truth" in row for row in rows.values()):
+        print(f"{'':18s} is the truth the model's optimum? energy of the true sets / of the labelling found; their expressions "
+              f"(inbetween) and weights L1; accuracy of the character nearest each whole pure region's positions")
+        for label, row in rows.items():
+            t = row["truth"]
+            print(f"{label:18s} {t['energy_true_over_found']:6.3f}  {t['true_labels']['expressions']:.4f} "
+                  f"({t['true_labels']['inbetweens'] or 0.0:.4f})  L1 {t['true_labels']['weights_l1']:.3f}  "
+                  f"{100 * t['region_nearest_accuracy']:5.1f}%")
     print(f"{'':18s} dominant accuracy per --compare-positions-above (inf / 2 / 1 default / 0.5) and expressions:")
     for label, row in rows.items():
         vs = ("compare_positions_above=inf", "compare_positions_above=2", f"defaults keep={keep_d:g}", "compare_positions_above=0.5")
