@@ -18,7 +18,7 @@ from dataclasses import replace
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-from quality import AMPLITUDES, WAVELENGTHS, ict_case, procedural_case, rough_sculpt  # noqa: E402
+from quality import AMPLITUDES, ict_case, procedural_case, rough_sculpts  # noqa: E402
 
 from blendsynth import SynthOptions, compose  # noqa: E402
 
@@ -35,8 +35,7 @@ def main() -> int:
     for cname, make in cases.items():
         case = make()
         sculpts = {"near-exact": case["sculpt"]}
-        sculpts.update({f"amp {a * 100:g}% wl {w:g}": rough_sculpt(case, a, w, seed=int(a * 1000 + w * 10))
-                        for a in AMPLITUDES[-1:] for w in WAVELENGTHS})
+        sculpts.update(rough_sculpts(case, AMPLITUDES[-1:]))
         for sname, sculpt in sculpts.items():
             for f in (1 / 3, 1.0, 3.0):
                 cells = []

@@ -67,8 +67,7 @@ def main(argv) -> int:
         base = dict(names=list(case["chars"].names), neutrals=list(case["chars"].neutrals), counts=topo.face_counts,
                     indices=topo.face_indices, n=topo.n_points,
                     exprs=[(e.name, e.offsets, [(ib.name, ib.weight, ib.offsets) for ib in e.inbetweens]) for e in case["exprs"]])
-        sculpts = {f"amp {a * 100:g}% wl {wl:g}": q.rough_sculpt(case, a, wl, seed=int(a * 1000 + wl * 10))
-                   for a in q.AMPLITUDES for wl in q.WAVELENGTHS}
+        sculpts = q.rough_sculpts(case)
         sculpts["near-exact"] = case["sculpt"]
         cases[kind], full[kind] = (base, sculpts), case
     with tempfile.TemporaryDirectory() as folder:

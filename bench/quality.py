@@ -207,16 +207,32 @@ def metrics(case, neutral, shapes, weights=None, seconds=0.0):
 
 
 # ----------------------------------------------------------------------------- methods
+def synthesized_shapes(synth, exprs):
+    """{expression or expression/inbetween: offsets} of every expression ``synth`` synthesizes."""
+    shapes = {}
+    for s in synth.expressions(exprs):
+        shapes[s.name] = s.offsets
+        for ib in s.inbetweens:
+            shapes[f"{s.name}/{ib.name}"] = ib.offsets
+    return shapes
+
+
+def character_shapes(exprs, name, transfer=lambda offsets: offsets):
+    """{expression or expression/inbetween: transfer(character ``name``'s offsets)} (the baselines' shapes)."""
+    shapes = {}
+    for e in exprs:
+        shapes[e.name] = transfer(e.offsets[name])
+        for ib in e.inbetweens:
+            shapes[f"{e.name}/{ib.name}"] = transfer(ib.offsets[name])
+    return shapes
+
+
 def run_blendsynth(case, options, vertex_labels=None):
     t = time.perf_counter()
     comp = compose(case["chars"], case["sculpt"], options, vertex_labels=vertex_labels)
     synth = Synthesizer(case["chars"], comp, case["sculpt"], options)
     neutral = synth.neutral()
-    shapes = {}
-    for s in synth.expressions(case["exprs"]):
-        shapes[s.name] = s.offsets
-        for ib in s.inbetweens:
-            shapes[f"{s.name}/{ib.name}"] = ib.offsets
+    shapes = synthesized_shapes(synth, case["exprs"])
     return metrics(case, neutral, shapes, comp.weights, time.perf_counter() - t), comp
 
 
@@ -245,12 +261,7 @@ def run_baselines(case, our_weights):
     t = time.perf_counter()
     k = bl.nearest_character(chars, sculpt)
     near = chars.names[k]
-    shapes = {}
-    for e in case["exprs"]:
-        shapes[e.name] = e.offsets[near]
-        for ib in e.inbetweens:
-            shapes[f"{e.name}/{ib.name}"] = ib.offsets[near]
-    out["nearest character"] = metrics(case, sculpt, shapes, None, time.perf_counter() - t)
+    out["nearest character"] = metrics(case, sculpt, character_shapes(case["exprs"], near), None, time.perf_counter() - t)
 
     t = time.perf_counter()
     gw = bl.global_weights(chars, sculpt)
@@ -263,12 +274,8 @@ def run_baselines(case, our_weights):
 
     t = time.perf_counter()
     dt = bl.DeformationTransfer(chars.topology, chars.neutrals[k], sculpt)
-    shapes = {}
-    for e in case["exprs"]:
-        shapes[e.name] = dt.transfer(e.offsets[near])
-        for ib in e.inbetweens:
-            shapes[f"{e.name}/{ib.name}"] = dt.transfer(ib.offsets[near])
-    out["deformation transfer (nearest)"] = metrics(case, sculpt, shapes, None, time.perf_counter() - t)
+    out["deformation transfer (nearest)"] = metrics(case, sculpt, character_shapes(case["exprs"], near, dt.transfer), None,
+                                                    time.perf_counter() - t)
     return out
 
 
@@ -340,6 +347,12 @@ def rough_sculpt(case, amplitude, wavelength, seed=0):
     return t + rough_bumps(t, amplitude, wavelength, seed) + SCULPT_OFFSET
 
 
+def rough_sculpts(case, amplitudes=AMPLITUDES):
+    """{row label: sculpt} at every roughness, each row with its own fixed seed (every script reads the same sculpts)."""
+    return {f"amp {a * 100:g}% wl {w:g}": rough_sculpt(case, a, w, seed=int(a * 1000 + w * 10))
+            for a in amplitudes for w in WAVELENGTHS}
+
+
 def locality(chars, weights, result, sculpt):
     """RMS of the result's edge vectors minus the blend of the training edges under
     the result's own weights, over the same for the sculpt (the sculpt scores 1)."""
@@ -392,47 +405,40 @@ def rough_rows(case, defaults):
                      "compare_positions_above=inf": replace(defaults, compare_positions_above=np.inf),
                      "compare_positions_above=2": replace(defaults, compare_positions_above=2.0),
                      "compare_positions_above=0.5": replace(defaults, compare_positions_above=0.5)}
-    for amp in AMPLITUDES:
-        for wl in WAVELENGTHS:
-            c = dict(case, sculpt=rough_sculpt(case, amp, wl, seed=int(amp * 1000 + wl * 10)))
-            row = {"edge_deviation_over_spread": edge_deviation_over_spread(c)}
-            gw = bl.global_weights(c["chars"], c["sculpt"])
-            g_neutral = bl.global_blend_neutral(c["chars"], c["sculpt"], gw)
-            row["global_blend"] = metrics(c, g_neutral, blended_offsets(c, gw))
-            near = c["chars"].names[bl.nearest_character(c["chars"], c["sculpt"])]
-            row["nearest"] = metrics(c, c["sculpt"], {**{e.name: e.offsets[near] for e in c["exprs"]},
-                                                     **{f"{e.name}/{ib.name}": ib.offsets[near] for e in c["exprs"] for ib in e.inbetweens}})
-            k = c["chars"].index(near)
-            dt = bl.DeformationTransfer(c["chars"].topology, c["chars"].neutrals[k], c["sculpt"])
-            row["deformation transfer"] = metrics(c, c["sculpt"], {**{e.name: dt.transfer(e.offsets[near]) for e in c["exprs"]},
-                                                                  **{f"{e.name}/{ib.name}": dt.transfer(ib.offsets[near]) for e in c["exprs"] for ib in e.inbetweens}})
-            for vname, opts in comp_variants.items():
-                comp = compose(c["chars"], c["sculpt"], opts)
-                keeps = KEEPS if vname == "defaults" else (opts.keep_sculpt_above,)
-                for keep in keeps:
-                    o = replace(opts, keep_sculpt_above=keep)
-                    synth = Synthesizer(c["chars"], comp, c["sculpt"], o)
-                    neutral = synth.neutral()
-                    if keep == keeps[0]:
-                        shapes = {}
-                        for sh in synth.expressions(c["exprs"]):
-                            shapes[sh.name] = sh.offsets
-                            for ib in sh.inbetweens:
-                                shapes[f"{sh.name}/{ib.name}"] = ib.offsets
-                    r = metrics(c, neutral, shapes, comp.weights)
-                    r["locality"] = locality(c["chars"], comp.weights, neutral, c["sculpt"])
-                    r["neutral_vs_global"] = r["neutral"] / row["global_blend"]["neutral"]
-                    row[f"{vname} keep={keep:g}" if vname == "defaults" else vname] = r
-                if vname == "defaults":  # the neutral with its transitions (the same composition)
-                    o = replace(opts, neutral_transitions=True)
-                    neutral = Synthesizer(c["chars"], comp, c["sculpt"], o).neutral()
-                    r = metrics(c, neutral, shapes, comp.weights)
-                    r["locality"] = locality(c["chars"], comp.weights, neutral, c["sculpt"])
-                    r["neutral_vs_global"] = r["neutral"] / row["global_blend"]["neutral"]
-                    row["neutral_transitions"] = r
-            if c["weights"] is not None:
-                row["truth"] = truth_diagnostics(c, defaults)
-            rows[f"amp {amp * 100:g}% wl {wl:g}"] = row
+    for label, sculpt in rough_sculpts(case).items():
+        c = dict(case, sculpt=sculpt)
+        row = {"edge_deviation_over_spread": edge_deviation_over_spread(c)}
+        gw = bl.global_weights(c["chars"], c["sculpt"])
+        g_neutral = bl.global_blend_neutral(c["chars"], c["sculpt"], gw)
+        row["global_blend"] = metrics(c, g_neutral, blended_offsets(c, gw))
+        near = c["chars"].names[bl.nearest_character(c["chars"], c["sculpt"])]
+        row["nearest"] = metrics(c, c["sculpt"], character_shapes(c["exprs"], near))
+        k = c["chars"].index(near)
+        dt = bl.DeformationTransfer(c["chars"].topology, c["chars"].neutrals[k], c["sculpt"])
+        row["deformation transfer"] = metrics(c, c["sculpt"], character_shapes(c["exprs"], near, dt.transfer))
+        for vname, opts in comp_variants.items():
+            comp = compose(c["chars"], c["sculpt"], opts)
+            keeps = KEEPS if vname == "defaults" else (opts.keep_sculpt_above,)
+            for keep in keeps:
+                o = replace(opts, keep_sculpt_above=keep)
+                synth = Synthesizer(c["chars"], comp, c["sculpt"], o)
+                neutral = synth.neutral()
+                if keep == keeps[0]:
+                    shapes = synthesized_shapes(synth, c["exprs"])
+                r = metrics(c, neutral, shapes, comp.weights)
+                r["locality"] = locality(c["chars"], comp.weights, neutral, c["sculpt"])
+                r["neutral_vs_global"] = r["neutral"] / row["global_blend"]["neutral"]
+                row[f"{vname} keep={keep:g}" if vname == "defaults" else vname] = r
+            if vname == "defaults":  # the neutral with its transitions (the same composition)
+                o = replace(opts, neutral_transitions=True)
+                neutral = Synthesizer(c["chars"], comp, c["sculpt"], o).neutral()
+                r = metrics(c, neutral, shapes, comp.weights)
+                r["locality"] = locality(c["chars"], comp.weights, neutral, c["sculpt"])
+                r["neutral_vs_global"] = r["neutral"] / row["global_blend"]["neutral"]
+                row["neutral_transitions"] = r
+        if c["weights"] is not None:
+            row["truth"] = truth_diagnostics(c, defaults)
+        rows[label] = row
     return rows
 
 
