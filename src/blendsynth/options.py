@@ -76,16 +76,18 @@ def _confidence(v):
     return None
 
 
-def _length_fraction(v):
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or v <= 0:
-        return f"must be a size > 0 (a fraction of the bounding-box diagonal; inf = the paper's method), got {v!r}"
-    return None
+def _above_zero_or_inf(what):
+    """A check for a number > 0 that may be inf (the option's paper setting); ``what`` names it."""
+    def check(v):
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or v <= 0:
+            return f"must be {what}, got {v!r}"
+        return None
+
+    return check
 
 
-def _cost_or_off(v):
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or v <= 0:
-        return f"must be a number > 0 (inf = off, the paper's model), got {v!r}"
-    return None
+_length_fraction = _above_zero_or_inf("a size > 0 (a fraction of the bounding-box diagonal; inf = the paper's method)")
+_cost_or_off = _above_zero_or_inf("a number > 0 (inf = off, the paper's model)")
 
 
 def _in_unit_interval_open_right(v):
