@@ -449,7 +449,6 @@ class Composer:
         shift = None
         if pos is not None:  # where the sculpt lies among the characters
             held = None if prev is None else prev.shift
-            shift = None
             if held is not None:  # the last frame, kept unless one round from it moves it (the sculpt moved it)
                 step = self._refined_frame(pos, gram, linear, constant, moving, target, held, fixed["constrained"], rounds=1)
                 if np.abs(step - held).max() <= pos["hold"]:

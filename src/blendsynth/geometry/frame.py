@@ -30,9 +30,9 @@ from __future__ import annotations
 import numpy as np
 
 #: A refinement stops when its segments repeat (a fixed point), when a round moves t by at
-#: most ``FRAME_TOLERANCE`` x the characters' size, or after ``FRAME_ROUNDS`` rounds.
-FRAME_ROUNDS = 30
-FRAME_TOLERANCE = 1e-5
+#: most ``SEGMENT_TOLERANCE`` x the characters' size, or after ``SEGMENT_ROUNDS`` rounds.
+SEGMENT_ROUNDS = 30
+SEGMENT_TOLERANCE = 1e-5
 
 #: Vertices ``frame_shift`` reads at most: every n-th vertex of a larger mesh, and of at
 #: most ``FRAME_START_SAMPLE`` when ranking where to start (t is one 3-vector of smooth
@@ -92,7 +92,7 @@ class _Segments:
         round moves t by at most ``tolerance``.
         Returns (t, the mean squared distance there)."""
         last = None
-        for _ in range(FRAME_ROUNDS):
+        for _ in range(SEGMENT_ROUNDS):
             best, lam, r = self.nearest(s, t)
             inside = (lam > 0.0) & (lam < 1.0)
             key = np.concatenate([best, inside])
@@ -174,7 +174,7 @@ def frame_shift(target: np.ndarray, neutrals: np.ndarray, start: np.ndarray | No
     if k < 2:
         return s.mean(axis=0) - x[0].mean(axis=0)
     model = _Segments(x)
-    tolerance = FRAME_TOLERANCE * (float(np.linalg.norm(extent(x.reshape(-1, 3)))) or 1.0)
+    tolerance = SEGMENT_TOLERANCE * (float(np.linalg.norm(extent(x.reshape(-1, 3)))) or 1.0)
     if start is not None:
         return model.fit(s, np.asarray(start, dtype=np.float64), tolerance)[0]
     coarse = _stride(n, FRAME_START_SAMPLE)
