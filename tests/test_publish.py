@@ -210,3 +210,41 @@ def test_two_recipes_with_one_output_both_fail_and_a_folder_output_fails_alone(t
     lines = res.stderr.strip().splitlines()
     assert sum("is written by 2 recipes" in l for l in lines) == 2 and sum("is a folder" in l for l in lines) == 1, lines
     assert "internal error" not in res.stderr and (tmp_path / "ok.usdc").exists() and not (tmp_path / "same.usdc").exists()
+
+
+def crowd_stage(tmp_path):
+    """Several recipes on one stage and no defaultPrim (a crowd file): a job file, not an asset."""
+    from pxr import Usd
+
+    recipe = tmp_path / "crowd.usda"
+    write_recipe_stage(recipe, [GOOD, ("Other", ["/Chars/Bram", "/Chars/Ada"], "./other.usdc")])
+    stage = Usd.Stage.Open(str(recipe))
+    stage.ClearDefaultPrim()
+    stage.GetRootLayer().Save()
+    return recipe
+
+
+def test_a_crowd_file_without_a_default_prim_validates_inspects_and_publishes(tmp_path, registered):
+    from usd_helpers import run_cli
+
+    recipe = crowd_stage(tmp_path)
+    v = run_cli("validate", str(recipe))
+    assert v.returncode == 0 and v.stdout == f"{recipe}: no problems found\n", (v.stdout, v.stderr)
+    i = run_cli("inspect", str(recipe), "--check")
+    assert i.returncode == 0, i.stderr
+    assert "recipe at /Good" in i.stdout and "recipe at /Other" in i.stdout and f"{recipe}: no problems found" in i.stdout
+    assert all(r.success for r in hooks.publish(str(recipe)))
+    context = run_pyblish(recipe)
+    assert all(ok for _, _, ok, _ in records(context)), records(context)
+    assert (tmp_path / "good.usdc").exists() and (tmp_path / "other.usdc").exists()
+
+
+def test_inspect_check_prints_its_findings_as_text(tmp_path):
+    from usd_helpers import run_cli
+
+    recipe = tmp_path / "recipes.usda"
+    write_recipe_stage(recipe, [GOOD, BROKEN])
+    i = run_cli("inspect", str(recipe), "--check")
+    assert i.returncode == 1
+    assert f"error: {recipe}:/Broken: training character /Chars/Ghost does not exist" in i.stdout
+    assert i.stdout.rstrip().endswith(f"{recipe}: 1 error(s), 0 warning(s)")

@@ -261,3 +261,52 @@ def test_inbetweens_outside_zero_one_are_kept_and_played(tmp_path):
     assert max(values) == 1.5 and min(values) == -0.5  # the timeline reaches both inbetweens
     base = chars.neutrals[1][: len(layout.uv)]
     assert np.allclose(deformed(stage, "/o/Geo/Face", {"jawOpen": 1.5}), base + 1.5 * jaw.offsets["char1"][: len(layout.uv)], atol=1e-4)
+
+
+def test_a_result_is_a_training_character_for_the_next_one(sample_result, tmp_path):
+    """A result's Skeleton has no joints (blend shapes only): valid UsdSkel, so it trains like any character."""
+    res, out = sample_result
+    assert res.returncode == 0, res.stderr
+    nxt = tmp_path / "Next.usdc"
+    res = run_cli("synth", "--target", SCULPT, "--training", str(out / "New.usdc"), *TRAINING[:2], "--output", str(nxt), "--quiet")
+    assert res.returncode == 0, res.stderr
+    stage = Usd.Stage.Open(str(nxt))
+    assert list(stage.GetPrimAtPath("/Next/Face").GetAttribute("blendsynth:characters").Get()) == ["New", "Ada", "Bram"]
+    names = UsdSkel.BindingAPI(stage.GetPrimAtPath("/Next/Face")).GetBlendShapesAttr().Get()
+    new = Usd.Stage.Open(str(out / "New.usdc"))
+    first = UsdSkel.BindingAPI(new.GetPrimAtPath("/New/Face")).GetBlendShapesAttr().Get()
+    assert list(names) == list(first)
+
+
+@pytest.mark.skipif(not os.path.isdir(SHARED), reason="needs ../shared/data/openusd_skel beside the checkout")
+def test_openusds_own_blend_shape_asset_trains_a_character(tmp_path):
+    """A jointless Skeleton, sparse shapes, inbetweens at 0.5, 1.5 and -0.499, upAxis Z: as a training
+    character beside a wider copy of itself; the result carries every shape and inbetween."""
+    asset = os.path.join(SHARED, "data", "openusd_skel", "blendshapes.usda")
+    source = Usd.Stage.Open(asset)
+    base = np.asarray(UsdGeom.Mesh(source.GetPrimAtPath("/TestPlane/Mesh")).GetPointsAttr().Get())
+
+    def wider(stage):
+        UsdGeom.SetStageUpAxis(stage, "Z")
+        mesh = stage.OverridePrim("/Wide/Mesh")
+        mesh.CreateAttribute("points", Sdf.ValueTypeNames.Point3fArray).Set(Vt.Vec3fArray.FromNumpy((base * [1.3, 1, 1]).astype(np.float32)))
+
+    from usd_helpers import referencing_stage
+
+    wide = referencing_stage(tmp_path / "Wide.usda", "/Wide", asset, "/TestPlane", edit=wider)
+    out = tmp_path / "Plane.usda"
+    res = run_cli("synth", "--target", asset, "--training", asset, wide, "--output", str(out), "--set-size", "2", "--quiet")
+    assert res.returncode == 0, res.stderr
+    stage = Usd.Stage.Open(str(out))
+    assert validation_errors(stage) == []
+    assert UsdGeom.GetStageUpAxis(stage) == "Z"
+    mesh = next(p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
+    names = list(UsdSkel.BindingAPI(mesh).GetBlendShapesAttr().Get())
+    assert names == ["targetA", "targetB", "targetC", "targetD", "targetE", "targetF"]
+    ibs = {ib.GetAttr().GetBaseName(): ib.GetWeight() for t in UsdSkel.BindingAPI(mesh).GetBlendShapeTargetsRel().GetTargets()
+           for ib in UsdSkel.BlendShape(stage.GetPrimAtPath(t)).GetInbetweens()}
+    assert ibs["targetF_negative0point499"] == pytest.approx(-0.499)
+    # the sculpt is the asset itself: its own character (weight 1) and its own shapes come back
+    w = np.asarray(UsdGeom.PrimvarsAPI(mesh).GetPrimvar("blendsynth:weights").Get()).reshape(-1, 2)
+    assert np.allclose(w[:, 0], 1, atol=1e-3)
+    assert np.allclose(deformed(stage, str(mesh.GetPath()), {"targetC": 1.0}), deformed(source, "/TestPlane/Mesh", {"targetC": 1.0}), atol=1e-3)

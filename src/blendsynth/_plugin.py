@@ -3,24 +3,20 @@
 from __future__ import annotations
 
 import os
-import warnings
 
+from .stage.schema import schema_dir
 from .stage.tokens import RECIPE_API
 
 
-def schema_dir() -> str:
-    """Folder holding plugInfo.json and generatedSchema.usda."""
-    from importlib.resources import files
-
-    return str(files("blendsynth._schemas"))
-
-
 def register_schemas() -> bool:
-    """Register the plugin; warn (once) if USD's schema registry was already built.
+    """Register the plugin; True when USD lists blendsynth's schemas.
 
     USD reads plugins when its schema registry first initializes (the first
-    stage opened or prim defined); a plugin registered later is silently
-    ignored, so blendsynth must be imported before any stage is opened.
+    stage that composes a typed prim); a plugin registered later is ignored.
+    That is what a host (usdview, a DCC) has always done before it imports
+    blendsynth, and it costs nothing: blendsynth reads and writes its schemas
+    without the registry (``stage.schema``), the same bytes either way. Only
+    the listing (``HasAPI``, usdview's property panel) needs the plugin path.
     """
     from pxr import Plug, Usd
 
@@ -29,11 +25,4 @@ def register_schemas() -> bool:
     from .stage.validate import register_validators
 
     register_validators()
-    if not ok:
-        warnings.warn(
-            "blendsynth's USD schemas could not be registered because USD had already loaded its schemas; "
-            "import blendsynth before opening any stage (or add its schemas folder to PXR_PLUGINPATH_NAME)",
-            RuntimeWarning,
-            stacklevel=3,
-        )
     return ok

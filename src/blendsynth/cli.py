@@ -107,6 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
     v.add_argument("--json", action="store_true", help="print the findings as JSON")
     _quiet_verbose(v)
+
+    sub.add_parser("plugin-path", help="print the folder of blendsynth's USD schema plugin, for a host's PXR_PLUGINPATH_NAME")
     return p
 
 
@@ -343,13 +345,14 @@ def _cmd_batch(args) -> int:
 
 def _cmd_inspect(args) -> int:
     from .stage.inspect import format_text, inspect_stage
-    from .stage.validate import validate_stage
+    from .stage.validate import format_findings, validate_stage
 
     info = inspect_stage(args.stage)
     findings = validate_stage(args.stage) if args.check else None
     if findings is not None:
         info["findings"] = findings
-    sys.stdout.write(json.dumps(info, indent=2) + "\n" if args.json else format_text(info))
+    text = format_text(info) + (format_findings(args.stage, findings) if findings is not None else "")
+    sys.stdout.write(json.dumps(info, indent=2) + "\n" if args.json else text)
     return 1 if findings and any(f["severity"] == "error" for f in findings) else 0
 
 
@@ -402,7 +405,14 @@ def _cmd_preview(args) -> int:
     return 0
 
 
-COMMANDS = {"batch": _cmd_batch, "synth": _cmd_synth, "watch": _cmd_watch, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
+def _cmd_plugin_path(args) -> int:
+    from .stage.schema import schema_dir
+
+    sys.stdout.write(schema_dir() + "\n")
+    return 0
+
+
+COMMANDS = {"plugin-path": _cmd_plugin_path, "batch": _cmd_batch, "synth": _cmd_synth, "watch": _cmd_watch, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
 
 
 def main(argv: list[str] | None = None) -> int:

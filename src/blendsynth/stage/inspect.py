@@ -15,7 +15,8 @@ from pxr import Usd, UsdGeom, UsdSkel
 
 from ..errors import BlendsynthError
 from . import tokens
-from .read import CharacterSource, StageRef
+from .schema import has_api
+from .read import CharacterSource, StageRef, open_stage
 from .recipe import find_recipes, read_recipe, recipe_characters
 
 
@@ -60,7 +61,7 @@ def describe_character(src: CharacterSource) -> dict:
 def _results(stage: Usd.Stage) -> list[dict]:
     out = []
     for prim in stage.Traverse():
-        if not prim.HasAPI(tokens.RESULT_API):
+        if not has_api(prim, tokens.RESULT_API):
             continue
         chars = list(prim.GetAttribute(tokens.CHARACTERS_ATTR).Get() or [])
         pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(tokens.WEIGHTS_PRIMVAR)
@@ -87,8 +88,9 @@ def _results(stage: Usd.Stage) -> list[dict]:
 
 def inspect_stage(arg: str) -> dict:
     ref = StageRef.parse(arg)
-    src = CharacterSource(ref, Usd.TimeCode.Default(), "character")
-    stage = src.stage
+    stage = open_stage(ref.file)
+    crowd = not ref.prim and not stage.GetDefaultPrim() and find_recipes(stage)  # recipes, no defaultPrim: a job file
+    src = None if crowd else CharacterSource(ref, Usd.TimeCode.Default(), "character", stage=stage)
     info: dict = {"file": ref.file, "defaultPrim": str(stage.GetDefaultPrim().GetPath()) if stage.GetDefaultPrim() else None}
     info["stage_units"] = {
         "metersPerUnit": float(UsdGeom.GetStageMetersPerUnit(stage)),
@@ -99,7 +101,8 @@ def inspect_stage(arg: str) -> dict:
     recipes = find_recipes(stage)
     results = _results(stage)
     info["kind"] = "result" if results else ("recipe" if recipes else "character")
-    info["character"] = describe_character(src)
+    if src is not None:
+        info["character"] = describe_character(src)
     if recipes:
         info["recipes"] = []
         for prim in recipes:
@@ -145,7 +148,8 @@ def format_text(info: dict) -> str:
             out.append(f"{indent}  no expressions")
         return out
 
-    lines += character(info["character"])
+    if "character" in info:
+        lines += character(info["character"])
     for r in info.get("recipes", []):
         lines.append(f"  recipe at {r['prim']}")
         if "error" in r:

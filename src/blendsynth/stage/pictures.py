@@ -11,6 +11,7 @@ from ..images.maps import UVLayout, write_maps
 from ..images.preview import PreviewData, write_previews
 from ..images.raster import fan_triangles
 from . import tokens
+from .schema import has_api
 from .load import concatenate_meshes
 from .read import CharacterSource, StageRef, find_recorded_input
 from ..outputs import check_folder, ensure_folder
@@ -51,7 +52,7 @@ class ResultView:
         self.meshes = []
         for ms in self.src.meshes:
             prim = self.src.stage.GetPrimAtPath(ms.prim_path)
-            if not prim.HasAPI(tokens.RESULT_API):
+            if not has_api(prim, tokens.RESULT_API):
                 raise StageError(f"{self.src.where(ms.prim_path)}: not a blendsynth result (no BlendsynthResultAPI); run blendsynth synth first")
             pvs = UsdGeom.PrimvarsAPI(prim)
             chars = list(prim.GetAttribute(tokens.CHARACTERS_ATTR).Get())
@@ -99,7 +100,7 @@ def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True
     for name, per_mesh in src.find_expressions().items():
         data.expressions[name] = _offsets(src, starts, name, per_mesh)
     prims = [src.stage.GetPrimAtPath(m.prim_path) for m in src.meshes]
-    if all(p.HasAPI(tokens.RESULT_API) for p in prims):
+    if all(has_api(p, tokens.RESULT_API) for p in prims):
         view = ResultView(path)
         data.characters = view.meshes[0][2]
         data.weights = np.concatenate([m[3] for m in view.meshes])

@@ -369,8 +369,12 @@ class CharacterSource:
         skel = next(s for _, _, s in found if s is not None)
         where = self.where(str(skel.GetPath()))
         joints = [str(j) for j in (skel.GetJointsAttr().Get() or [])]
-        if not joints:
-            raise StageError(f"{where}: the Skeleton has no joints")
+        if not joints:  # a blend-shape-only Skeleton (valid UsdSkel, and what blendsynth writes): no rig
+            skinned = [ms for ms, b, s in found if s is not None and b.GetJointIndicesPrimvar() and b.GetJointIndicesPrimvar().HasValue()]
+            if skinned:
+                raise StageError(f"{self.where(skinned[0].prim_path)}: the Mesh has skin weights but its Skeleton "
+                                 f"{skel.GetPath()} has no joints; author the joints or remove primvars:skel:jointIndices")
+            return None
         bind = skel.GetBindTransformsAttr().Get()
         rest = skel.GetRestTransformsAttr().Get()
         if bind is None or len(bind) != len(joints):

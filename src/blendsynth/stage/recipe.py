@@ -27,6 +27,7 @@ from pxr import Sdf, Usd, UsdGeom, Vt
 from ..errors import StageError
 from ..options import JobOptions, SynthOptions, check_value, recipe_attribute, specs, usd_type
 from . import tokens
+from .schema import has_api
 from .read import CharacterSource, StageRef, time_code
 from .write import export_layer
 
@@ -45,7 +46,7 @@ class Recipe:
 
 def find_recipes(stage: Usd.Stage) -> list[Usd.Prim]:
     """Every prim with the recipe API applied (in traversal order)."""
-    return [p for p in stage.Traverse() if p.HasAPI(tokens.RECIPE_API)]
+    return [p for p in stage.Traverse() if has_api(p, tokens.RECIPE_API)]
 
 
 def _authored_asset_path(attr) -> str | None:

@@ -28,6 +28,7 @@ from ..errors import BlendsynthError
 from ..geometry.topology import Topology
 from ..model import repeated_index
 from . import tokens
+from .schema import has_api
 from .read import (
     StageRef, composition_errors, find_recorded_input, inbetween_weight_problem, open_stage, quiet_native_stderr,
     units_problem, usd_error_text,
@@ -111,7 +112,7 @@ def check_mesh(prim: Usd.Prim, file: str) -> list[dict]:
         elif len(value) != want * size:
             out.append(_finding("error", "primvar", where, f"{pv.GetName()} ({pv.GetInterpolation()}, elementSize {size}) has {len(value)} values, expected {want * size}"))
     out += _check_blend_shapes(prim, n, file)
-    if prim.HasAPI(tokens.RESULT_API):
+    if has_api(prim, tokens.RESULT_API):
         out += _check_result(prim, n, file)
     return out
 
@@ -238,11 +239,14 @@ def validate_stage(arg: str) -> list[dict]:
     target = _overlay_target(stage, ref.file)
     if target:
         stage = _composed_over(stage, ref.file, target)
-    outputs = {o for o in (recipe_output(p) for p in find_recipes(stage)) if o}
+    recipes = find_recipes(stage)
+    outputs = {o for o in (recipe_output(p) for p in recipes) if o}
     root = stage.GetPrimAtPath(ref.prim) if ref.prim else stage.GetPseudoRoot()
     if not root:
         raise BlendsynthError(f"{ref.file}: no prim at {ref.prim}")
     findings = usd_validators(stage, ref.file, outputs)
+    if recipes:  # a recipe stage is a job file (a crowd of recipes), not an asset: no defaultPrim is needed
+        findings = [f for f in findings if f["check"] != "UsdValidation:MissingDefaultPrim"]
     bad_units = units_problem(UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage))
     if bad_units:
         findings.append(_finding("error", "units", f"{ref.file}:/", bad_units))

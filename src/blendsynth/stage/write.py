@@ -31,6 +31,7 @@ from ..model import Composition, SynthesizedExpression
 from ..palette import blended_colours, heat
 from ..version import __version__
 from . import tokens
+from .schema import apply_api, schema_attribute
 from .load import Inputs
 from .read import usd_error_text
 
@@ -142,16 +143,16 @@ def author_composition(prim: Usd.Prim, comp: Composition, sl: slice, char_ids: l
     _primvar(pvs, tokens.LABEL_PRIMVAR, Sdf.ValueTypeNames.IntArray, _vt(comp.labels[sl].astype(np.int32), Vt.IntArray))
     residual = comp.residual[sl]
     _primvar(pvs, tokens.RESIDUAL_PRIMVAR, Sdf.ValueTypeNames.FloatArray, _vt(residual.astype(np.float32), Vt.FloatArray))
-    prim.ApplyAPI(tokens.RESULT_API)
+    apply_api(prim, tokens.RESULT_API)
     r = comp.report
-    prim.GetAttribute(tokens.CHARACTERS_ATTR).Set(Vt.TokenArray(list(comp.characters)))
-    prim.GetAttribute(tokens.LABEL_SETS_ATTR).Set(_vt(comp.subsets.astype(np.int32).ravel(), Vt.IntArray))
-    prim.GetAttribute(tokens.SET_SIZE_ATTR).Set(int(comp.subsets.shape[1]))
-    prim.GetAttribute(tokens.RESULT_VERSION).Set(__version__)
-    prim.GetAttribute(tokens.RESULT_ITERATIONS).Set(int(r.bp_iterations))
-    prim.GetAttribute(tokens.RESULT_STOP_REASON).Set(r.bp_stop_reason)
-    prim.GetAttribute(tokens.RESULT_ENERGY).Set(float(min(r.energies)) if r.energies else 0.0)
-    prim.GetAttribute(tokens.RESULT_MEAN_RESIDUAL).Set(float(comp.residual.mean()))
+    schema_attribute(prim, tokens.CHARACTERS_ATTR).Set(Vt.TokenArray(list(comp.characters)))
+    schema_attribute(prim, tokens.LABEL_SETS_ATTR).Set(_vt(comp.subsets.astype(np.int32).ravel(), Vt.IntArray))
+    schema_attribute(prim, tokens.SET_SIZE_ATTR).Set(int(comp.subsets.shape[1]))
+    schema_attribute(prim, tokens.RESULT_VERSION).Set(__version__)
+    schema_attribute(prim, tokens.RESULT_ITERATIONS).Set(int(r.bp_iterations))
+    schema_attribute(prim, tokens.RESULT_STOP_REASON).Set(r.bp_stop_reason)
+    schema_attribute(prim, tokens.RESULT_ENERGY).Set(float(min(r.energies)) if r.energies else 0.0)
+    schema_attribute(prim, tokens.RESULT_MEAN_RESIDUAL).Set(float(comp.residual.mean()))
     # displayColor only inside the variants: a base opinion would hide them all
     looks = {tokens.VIEW_DOMINANT: blended_colours(w), tokens.VIEW_PLAIN: None}
     for j, ident in enumerate(char_ids):
