@@ -45,6 +45,9 @@ class RecipeFailed(Exception):
     def reason(self) -> str:
         return self.args[0]
 
+    def __str__(self) -> str:
+        return self.reason
+
 
 @dataclass(frozen=True)
 class RecipeTask:
@@ -223,13 +226,21 @@ def submit(client, recipe_paths, *, retries: int = 1, frame: float | None = None
     recipe that cannot even be scheduled (unreadable stage, no output, two
     recipes with one output) is a future that fails at once with its reason.
     """
+    return _submit(client, recipe_paths, retries, frame, strict, output_root, allow_any_output)[0]
+
+
+def _submit(client, recipe_paths, retries, frame, strict, output_root, allow_any_output):
+    """``submit``, and {future key: task} for the recipes scheduled."""
     import uuid
 
     tasks, failures = collect_tasks(recipe_paths, frame, strict, output_root, allow_any_output)
-    futures = [client.submit(run_task, t, key=f"blendsynth-{t.prim_path.strip('/')}-{uuid.uuid4().hex[:12]}",
-                             retries=retries, pure=False) for t in tasks]
+    futures, by_key = [], {}
+    for t in tasks:
+        key = f"blendsynth-{t.prim_path.strip('/')}-{uuid.uuid4().hex[:12]}"
+        futures.append(client.submit(run_task, t, key=key, retries=retries, pure=False))
+        by_key[key] = t
     futures += [client.submit(_fail, f, key=f"blendsynth-unscheduled-{uuid.uuid4().hex[:12]}", pure=False) for f in failures]
-    return futures
+    return futures, by_key
 
 
 @dataclass
@@ -265,30 +276,133 @@ def _local_cluster(workers: int):
     return cluster, (cluster.dashboard_link if dashboard else None)
 
 
+#: A scheduler that does not take a TCP connection within this many seconds is not there.
+SCHEDULER_CONNECT_SECONDS = 5.0
+#: A Dask scheduler speaks first: its handshake frame arrives as soon as a connection
+#: opens (measured: 8 bytes of length, 58, then the frame). A server silent this long
+#: (an HTTP server waits for a request) is not a Dask scheduler.
+SCHEDULER_GREETING_SECONDS = 3.0
+#: The handshake frame is tens of bytes; a first "length" above this is another protocol
+#: (an HTTP reply read as a length is exabytes: the allocation that used to fail).
+GREETING_MAX_BYTES = 1 << 20
+#: Schemes distributed speaks; only tcp:// is probed (tls:// waits for our hello).
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+
+
+def check_scheduler(address: str) -> str:
+    """The scheduler address, refused in one line unless a Dask scheduler answers there.
+
+    ``tcp://HOST:PORT`` (or ``HOST:PORT``): connect, then read the scheduler's
+    greeting and check it is Dask's protocol, before any Dask client code
+    touches the socket (which would hang, or allocate what a foreign reply says).
+    """
+    import socket
+    import struct
+
+    text = address.strip()
+    scheme, _, rest = text.rpartition("://")
+    scheme = scheme or "tcp"
+    host, _, port = rest.rpartition(":")
+    if scheme not in SCHEDULER_SCHEMES or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise BlendsynthError(f"--scheduler {address}: not a scheduler address; give tcp://HOST:PORT (what `dask scheduler` prints)")
+    host = host.strip("[]")
+    try:
+        sock = socket.create_connection((host, int(port)), timeout=SCHEDULER_CONNECT_SECONDS)
+    except socket.gaierror:
+        raise BlendsynthError(f"--scheduler {address}: no such host {host!r}; check the address") from None
+    except OSError as e:
+        why = "does not answer" if isinstance(e, TimeoutError) else (e.strerror or str(e)).lower()
+        raise BlendsynthError(f"--scheduler {address}: {why}; is the Dask scheduler running there?") from None
+    try:
+        if scheme == "tcp":
+            sock.settimeout(SCHEDULER_GREETING_SECONDS)
+            head = b""
+            try:
+                while len(head) < 8:
+                    chunk = sock.recv(8 - len(head))
+                    if not chunk:
+                        break
+                    head += chunk
+            except OSError:
+                pass
+            if len(head) < 8 or not 0 < struct.unpack("<Q", head)[0] <= GREETING_MAX_BYTES:
+                raise BlendsynthError(f"--scheduler {address}: something answers there, but not a Dask scheduler; "
+                                      "check the port (`dask scheduler` prints its tcp:// address)")
+    finally:
+        sock.close()
+    return text if "://" in text else f"tcp://{text}"
+
+
+def _failed_record(fut, err: BaseException, by_key: dict) -> dict:
+    if isinstance(err, RecipeFailed):
+        reason, worker, seconds, where, output = (list(err.args) + [None] * 5)[:5]
+        return {"recipe": where, "output": output, "outcome": "failed", "reason": reason, "seconds": seconds, "worker": worker}
+    task = by_key.get(fut.key)
+    where = task.where if task else str(fut.key)
+    return {"recipe": where, "output": task.output if task else None, "outcome": "failed",
+            "reason": f"{where}: the worker converting it died ({type(err).__name__}); nothing written for it "
+                      "(out of memory? check the worker's log, or rerun with fewer workers)",
+            "seconds": None, "worker": None}
+
+
+def written_since(tasks, started_ns: int) -> list[str]:
+    """The outputs of ``tasks`` written since ``started_ns`` (what an interrupted batch left, complete:
+    every result is renamed into place whole)."""
+    out = []
+    for t in tasks:
+        try:
+            if os.stat(t.output).st_mtime_ns >= started_ns:
+                out.append(t.output)
+        except OSError:
+            continue
+    return sorted(out)
+
+
 def run_batch(stage_paths, *, workers: int | None = None, scheduler: str | None = None, retries: int = 1,
               frame: float | None = None, strict: bool = False, output_root: str | None = None,
               allow_any_output: bool = False, on_record=lambda record, done, total: None,
               on_start=lambda dashboard: None) -> BatchResult:
-    """Run every recipe of the stages on a LocalCluster of ``workers`` processes, or on ``scheduler``."""
+    """Run every recipe of the stages on a LocalCluster of ``workers`` processes, or on ``scheduler``.
+
+    A recipe whose worker dies is a failed record like any other; the others go on.
+    """
+    from .extras import require_extra
+
+    require_extra("batch", "blendsynth batch")
     from distributed import Client, as_completed
 
+    if scheduler:
+        scheduler = check_scheduler(scheduler)
+    started_ns = time.time_ns()
+    by_key: dict = {}
     cluster, dashboard = (None, None) if scheduler else _local_cluster(workers or os.cpu_count() or 1)
     try:
-        with Client(scheduler or cluster) as client:  # the default client: as_completed needs one
+        try:
+            client = Client(scheduler or cluster, timeout=f"{SCHEDULER_CONNECT_SECONDS:g}s")
+        except (OSError, TimeoutError) as e:
+            raise BlendsynthError(f"--scheduler {scheduler}: the Dask client could not connect ({e}); is the scheduler running?") from None
+        with client:  # the default client: as_completed needs one
             on_start(dashboard)
-            futures = submit(client, stage_paths, retries=retries, frame=frame, strict=strict,
-                             output_root=output_root, allow_any_output=allow_any_output)
+            futures, by_key = _submit(client, stage_paths, retries, frame, strict, output_root, allow_any_output)
             records = []
             for fut in as_completed(futures):
                 try:
                     rec = fut.result()
-                except RecipeFailed as e:
-                    reason, worker, seconds, where, output = (list(e.args) + [None] * 5)[:5]
-                    rec = {"recipe": where, "output": output, "outcome": "failed", "reason": reason,
-                           "seconds": seconds, "worker": worker}
+                except Exception as e:  # RecipeFailed, or the worker died (KilledWorker)
+                    rec = _failed_record(fut, e, by_key)
                 records.append(rec)
                 on_record(rec, len(records), len(futures))
             workers_info = client.run(peak_memory_mb) if cluster is not None else {}
+    except BaseException as e:  # SIGINT/SIGTERM: stop the rest, then say which results are on disk
+        if isinstance(e, Exception):
+            raise
+        for fut in [f for f in locals().get("futures", []) if not f.done()]:
+            fut.cancel()
+        if cluster is not None:
+            cluster.close()
+            cluster = None
+        e.written = written_since(by_key.values(), started_ns)
+        raise
     finally:
         if cluster is not None:
             cluster.close()

@@ -320,17 +320,30 @@ def _cmd_batch(args) -> int:
         if dashboard and not args.quiet:
             sys.stderr.write(f"{PROG}: dashboard: {dashboard}\n")
 
+    written: list[str] = []
+
     def finished(rec, done, total):
         if rec["outcome"] == "ok":
+            written.append(rec["output"])
             if not args.quiet:
                 cached = ", training set reused" if rec.get("cached_training") else ""
                 sys.stderr.write(f"{PROG}: [{done}/{total}] {rec['recipe']}: wrote {rec['output']} ({rec['seconds']:.1f} s on {rec['worker']}{cached})\n")
         else:
             sys.stderr.write(f"{PROG}: error: [{done}/{total}] {rec['reason']}\n")
 
-    result = run_batch(args.stages, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
-                       frame=args.time, strict=args.strict, output_root=args.output_root,
-                       allow_any_output=args.allow_any_output, on_record=finished, on_start=started)
+    try:
+        result = run_batch(args.stages, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
+                           frame=args.time, strict=args.strict, output_root=args.output_root,
+                           allow_any_output=args.allow_any_output, on_record=finished, on_start=started)
+    except (KeyboardInterrupt, Terminated) as e:  # the results already written are complete: say which
+        name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
+        written = getattr(e, "written", written)  # what is on disk, counted once the workers stopped
+        if written:
+            sys.stderr.write(f"{PROG}: interrupted ({name}) after writing {len(written)} recipe result(s), each complete "
+                             f"({', '.join(written)}); the others were not written\n")
+        else:
+            sys.stderr.write(f"{PROG}: interrupted ({name}); no recipe result written, previous outputs kept\n")
+        return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     if report_out is not None:
         from .pipeline import write_json
 

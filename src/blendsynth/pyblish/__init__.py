@@ -26,7 +26,10 @@ PLUGIN_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "plugins"
 
 
 def plugin_classes() -> list[type]:
-    """The plugin classes, in publishing order."""
+    """The plugin classes, in publishing order (MissingExtraError without pyblish-base)."""
+    from ..extras import require_extra
+
+    require_extra("pyblish", "blendsynth.pyblish")
     from .plugins.blendsynth_recipes import PLUGINS
 
     return list(PLUGINS)
@@ -34,14 +37,16 @@ def plugin_classes() -> list[type]:
 
 def register() -> None:
     """Register blendsynth's plugins with pyblish (idempotent)."""
+    plugins = plugin_classes()
     import pyblish.api
 
-    for plugin in plugin_classes():
+    for plugin in plugins:
         pyblish.api.register_plugin(plugin)
 
 
 def deregister() -> None:
+    plugins = plugin_classes()
     import pyblish.api
 
-    for plugin in plugin_classes():
+    for plugin in plugins:
         pyblish.api.deregister_plugin(plugin)

@@ -1,0 +1,156 @@
+"""blendsynth batch when the farm misbehaves: missing extras, wrong scheduler addresses, dying workers, SIGTERM."""
+
+from __future__ import annotations
+
+import http.server
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+from test_plugin_and_recipes import write_recipe_stage
+from usd_helpers import ROOT
+
+CHARS = ["/Chars/Ada", "/Chars/Bram"]
+
+
+def run_without(module, *argv):
+    """The command line in a process where ``module`` cannot be imported (as without the extra)."""
+    code = (f"import sys; sys.modules[{module!r}] = None\n"
+            "from blendsynth.cli import main\n"
+            "sys.exit(main(sys.argv[1:]))")
+    return subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True)
+
+
+def one_line_error(res):
+    assert res.returncode == 1, (res.returncode, res.stderr)
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("blendsynth: error: "), res.stderr
+    assert "Traceback" not in res.stderr and "internal error" not in res.stderr
+    return lines[0]
+
+
+@pytest.fixture
+def solo(tmp_path):
+    stage = tmp_path / "r.usda"
+    write_recipe_stage(stage, [("Solo", CHARS, "./solo.usdc")])
+    return stage
+
+
+@pytest.mark.parametrize("module", ["distributed", "dask"])
+def test_batch_without_the_batch_extra_says_how_to_install_it(solo, module):
+    line = one_line_error(run_without(module, "batch", str(solo)))
+    assert f"blendsynth batch needs '{module}'" in line and "pip install 'blendsynth[batch]'" in line
+    assert not (solo.parent / "solo.usdc").exists()
+
+
+def test_pyblish_register_without_pyblish_raises_one_clear_error():
+    code = ("import sys; sys.modules['pyblish'] = None\n"
+            "import blendsynth.pyblish\n"
+            "from blendsynth.errors import BlendsynthError\n"
+            "try:\n    blendsynth.pyblish.register()\n"
+            "except BlendsynthError as e:\n    print(e); sys.exit(7)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 7, res.stderr
+    assert "blendsynth.pyblish needs 'pyblish'" in res.stdout and "pip install 'blendsynth[pyblish]'" in res.stdout
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_a_scheduler_address_that_is_not_one_is_refused_in_one_line(solo):
+    assert "not a scheduler address; give tcp://HOST:PORT" in one_line_error(run_without("nothing", "batch", str(solo), "--scheduler", "foo"))
+
+
+def test_a_scheduler_port_where_nothing_listens_is_refused_in_one_line(solo):
+    line = one_line_error(run_without("nothing", "batch", str(solo), "--scheduler", f"tcp://127.0.0.1:{free_port()}"))
+    assert "is the Dask scheduler running there?" in line
+
+
+def test_an_http_server_given_as_the_scheduler_is_refused_quickly(solo):
+    server = http.server.HTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        t = time.monotonic()
+        line = one_line_error(run_without("nothing", "batch", str(solo), "--scheduler", f"tcp://127.0.0.1:{server.server_port}"))
+        assert time.monotonic() - t < 30
+    finally:
+        server.shutdown()
+    assert "something answers there, but not a Dask scheduler" in line
+
+
+try:
+    from distributed import WorkerPlugin
+except ImportError:  # pragma: no cover - the test extra installs it
+    WorkerPlugin = object
+
+
+class CrashOn(WorkerPlugin):
+    """A worker plugin: converting recipe ``prim`` kills the worker process (as the OOM killer would)."""
+
+    def __init__(self, prim):
+        self.prim = prim
+
+    def setup(self, worker):
+        from blendsynth import batch
+
+        real = batch.convert_one
+
+        def convert(task):
+            if task.prim_path == self.prim:
+                os._exit(9)
+            return real(task)
+
+        batch.convert_one = convert
+
+
+def test_a_dying_worker_fails_its_recipe_and_the_others_are_written(tmp_path):
+    import dask
+    from distributed import Client, LocalCluster
+
+    stage = tmp_path / "r.usda"
+    write_recipe_stage(stage, [("Fine", CHARS, "./fine.usdc"), ("Doomed", CHARS, "./doomed.usdc")])
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        with LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cluster:
+            with Client(cluster) as client:
+                client.register_plugin(CrashOn("/Doomed"), name="crash")
+            res = subprocess.run([sys.executable, "-m", "blendsynth", "batch", str(stage), "--scheduler", cluster.scheduler_address,
+                                  "--retries", "0", "--report", str(tmp_path / "r.json")], capture_output=True, text=True)
+    assert res.returncode == 1
+    assert "Traceback" not in res.stderr and "internal error" not in res.stderr, res.stderr
+    assert f"{stage}:/Doomed: the worker converting it died (KilledWorker)" in res.stderr
+    assert "1 of 2 recipes converted, 1 failed" in res.stderr
+    recs = {r["recipe"]: r for r in json.loads((tmp_path / "r.json").read_text())["recipes"]}
+    assert recs[f"{stage}:/Fine"]["outcome"] == "ok" and recs[f"{stage}:/Doomed"]["outcome"] == "failed"
+    assert (tmp_path / "fine.usdc").exists() and not (tmp_path / "doomed.usdc").exists()
+
+
+def test_sigterm_during_a_batch_names_the_results_already_written(tmp_path):
+    stage = tmp_path / "r.usda"
+    write_recipe_stage(stage, [(f"R{i}", CHARS, f"./r{i}.usdc") for i in range(6)])
+    proc = subprocess.Popen([sys.executable, "-m", "blendsynth", "batch", str(stage), "--workers", "1"],
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    lines = []
+    for line in proc.stderr:  # wait for the first result on disk
+        lines.append(line)
+        if "wrote" in line:
+            break
+    proc.send_signal(signal.SIGTERM)
+    _, rest = proc.communicate(timeout=120)
+    text = "".join(lines) + rest
+    assert proc.returncode == 128 + signal.SIGTERM, text
+    assert "nothing written" not in text
+    last = text.strip().splitlines()[-1]
+    assert last.startswith("blendsynth: interrupted (SIGTERM) after writing ") and "each complete" in last, text
+    written = [f"r{i}.usdc" for i in range(6) if (tmp_path / f"r{i}.usdc").exists()]
+    assert written and all(str(tmp_path / w) in last for w in written)
