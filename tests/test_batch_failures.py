@@ -154,3 +154,29 @@ def test_sigterm_during_a_batch_names_the_results_already_written(tmp_path):
     assert last.startswith("blendsynth: interrupted (SIGTERM) after writing ") and "each complete" in last, text
     written = [f"r{i}.usdc" for i in range(6) if (tmp_path / f"r{i}.usdc").exists()]
     assert written and all(str(tmp_path / w) in last for w in written)
+
+
+def test_no_recipe_of_a_batch_may_write_what_another_recipe_of_it_reads(tmp_path):
+    import shutil
+
+    from usd_helpers import SAMPLES
+
+    for n in ("Ada", "Bram", "sculpt"):
+        shutil.copy(os.path.join(SAMPLES, f"{n}.usdc"), tmp_path)
+    second = tmp_path / "second.usda"
+    res = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", str(tmp_path / "sculpt.usdc"), "--training",
+                          str(tmp_path / "Ada.usdc"), str(tmp_path / "Bram.usdc"), "--output", str(tmp_path / "second_out.usdc"),
+                          "--save-recipe", str(second), "--quiet"], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    os.remove(tmp_path / "second_out.usdc")
+    first = tmp_path / "first.usda"
+    write_recipe_stage(first, [("Clobber", CHARS, "./Ada.usdc"), ("OverRecipe", CHARS, "./second.usda"), ("Fine", CHARS, "./fine.usdc")])
+    before = {n: (tmp_path / n).read_bytes() for n in ("Ada.usdc", "second.usda", "first.usda")}
+    res = subprocess.run([sys.executable, "-m", "blendsynth", "batch", str(first), str(second), "--workers", "1"],
+                         capture_output=True, text=True)
+    assert res.returncode == 1
+    assert f"{first}:/Clobber: blendsynth:recipe:output {tmp_path / 'Ada.usdc'} is an input of this batch (a layer {second} uses)" in res.stderr
+    assert f"{first}:/OverRecipe: blendsynth:recipe:output {second} is an input of this batch (a recipe stage)" in res.stderr
+    assert {n: (tmp_path / n).read_bytes() for n in before} == before
+    assert (tmp_path / "fine.usdc").exists() and (tmp_path / "second_out.usdc").exists()
+    assert "2 of 4 recipes converted, 2 failed" in res.stderr

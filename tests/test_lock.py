@@ -124,3 +124,65 @@ def test_lock_needs_its_mask_and_a_result_of_the_same_characters(previous, tmp_p
     r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", prev, "--lock", prev, "--lock-mask", mask)
     assert r.returncode == 1  # the locked result is an input: never overwritten
     assert not any(os.path.exists(tmp_path / f) for f in ("A.usdc", "B.usdc", "C.usdc"))
+
+
+def poisoned(prev, folder, name, edit):
+    """A copy of the previous result with its composition primvars edited by ``edit(weights, labels) -> (weights, labels)``."""
+    from pxr import Vt
+
+    path = str(folder / f"{name}.usda")
+    stage = Usd.Stage.Open(prev)
+    stage.Export(path)
+    stage = Usd.Stage.Open(path)
+    mesh = next(p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh) and p.HasAttribute("blendsynth:characters"))
+    pvs = UsdGeom.PrimvarsAPI(mesh)
+    w = np.asarray(pvs.GetPrimvar("blendsynth:weights").Get(), dtype=np.float32)
+    lab = np.asarray(pvs.GetPrimvar("blendsynth:label").Get(), dtype=np.int32)
+    w, lab = edit(w.copy(), lab.copy())
+    pvs.GetPrimvar("blendsynth:weights").Set(Vt.FloatArray.FromNumpy(np.asarray(w, dtype=np.float32)))
+    pvs.GetPrimvar("blendsynth:label").Set(Vt.IntArray.FromNumpy(np.asarray(lab, dtype=np.int32)))
+    stage.GetRootLayer().Save()
+    return path
+
+
+def _nan(w, lab):
+    w[::7] = np.nan
+    return w, lab
+
+
+def _negative(w, lab):
+    w[5] = -7.0
+    return w, lab
+
+
+def _doubled(w, lab):
+    return w * 2, lab
+
+
+def _bad_label(w, lab):
+    lab[3] = 10_000
+    return w, lab
+
+
+def _short(w, lab):
+    return w[:-5], lab
+
+
+@pytest.mark.parametrize("edit, says", [
+    (_nan, "blendsynth:weights is not finite at"),
+    (_negative, "weights are not convex at 1 points"),
+    (_doubled, "weights are not convex at"),
+    (_bad_label, "blendsynth:label names set 10000, but there are"),
+    (_short, "blendsynth:weights has"),
+])
+def test_a_poisoned_previous_result_is_refused_as_a_lock(previous, tmp_path, edit, says):
+    folder, prev, sculpt = previous
+    bad = poisoned(prev, tmp_path, edit.__name__, edit)
+    mask = disc_mask(str(tmp_path / "all.png"), (0.5, 0.5), 2.0)
+    out = tmp_path / "Locked.usdc"
+    r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", str(out), "--lock", bad, "--lock-mask", mask, "--quiet")
+    assert r.returncode == 1, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"blendsynth: error: {bad}:") and says in lines[0], r.stderr
+    assert "not a usable blendsynth result" in lines[0] and "internal error" not in lines[0]
+    assert not out.exists()

@@ -70,7 +70,10 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False,
     from .stage.read import open_stage
     from .stage.recipe import confined_output, find_recipes, shared_outputs
 
+    from .stage.write import used_layer_paths
+
     tasks, failures = [], []
+    inputs: dict[str, str] = {}  # real path of every layer any recipe stage of the batch uses -> that stage
     for path in stage_paths:
         path = os.path.abspath(path)
         try:
@@ -78,6 +81,8 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False,
         except BlendsynthError as e:
             failures.append(str(e))
             continue
+        for layer in sorted(used_layer_paths(stage) | {os.path.realpath(path)}):
+            inputs.setdefault(layer, path)
         prims = find_recipes(stage)
         if not prims:
             failures.append(f"{path}: no prim has the BlendsynthRecipeAPI applied; nothing to convert")
@@ -95,7 +100,18 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False,
     for real in sorted(clashes):
         group = clashes[real]
         failures.append(f"{group[0].output}: written by {len(group)} recipes ({', '.join(t.where for t in group)}); give each its own output")
-    return [t for t in tasks if os.path.realpath(t.output) not in clashes], failures
+    kept = []
+    for t in tasks:  # no recipe may write what any recipe of the batch reads (its characters, sculpts, recipe stages)
+        real = os.path.realpath(t.output)
+        if real in clashes:
+            continue
+        if real in inputs:
+            what = "a recipe stage" if real == os.path.realpath(inputs[real]) else f"a layer {inputs[real]} uses"
+            failures.append(f"{t.where}: blendsynth:recipe:output {t.output} is an input of this batch ({what}); "
+                            "choose another output")
+            continue
+        kept.append(t)
+    return kept, failures
 
 
 def _layer_signature(layer) -> tuple:

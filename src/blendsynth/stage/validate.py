@@ -113,7 +113,7 @@ def check_mesh(prim: Usd.Prim, file: str) -> list[dict]:
             out.append(_finding("error", "primvar", where, f"{pv.GetName()} ({pv.GetInterpolation()}, elementSize {size}) has {len(value)} values, expected {want * size}"))
     out += _check_blend_shapes(prim, n, file)
     if has_api(prim, tokens.RESULT_API):
-        out += _check_result(prim, n, file)
+        out += check_result(prim, n, file)
     return out
 
 
@@ -162,7 +162,7 @@ def _check_blend_shapes(prim, n, file) -> list[dict]:
     return out
 
 
-def _check_result(prim, n, file) -> list[dict]:
+def check_result(prim, n, file) -> list[dict]:
     where = f"{file}:{prim.GetPath()}"
     out = []
     chars = list(prim.GetAttribute(tokens.CHARACTERS_ATTR).Get() or [])
@@ -174,7 +174,11 @@ def _check_result(prim, n, file) -> list[dict]:
     if w is None or len(w) != n * k:
         return [_finding("error", "result", where, f"{tokens.WEIGHTS_PRIMVAR} has {0 if w is None else len(w)} values, expected {n} points x {k} characters")]
     w = np.asarray(w, dtype=np.float64).reshape(n, k)
-    bad = (w.min(axis=1) < -WEIGHT_TOL) | (np.abs(w.sum(axis=1) - 1) > WEIGHT_TOL)
+    finite = np.isfinite(w).all(axis=1)
+    if not finite.all():
+        i = int(np.argmin(finite))
+        out.append(_finding("error", "result", where, f"{tokens.WEIGHTS_PRIMVAR} is not finite at {int((~finite).sum())} points (first: point {i})"))
+    bad = finite & ((w.min(axis=1) < -WEIGHT_TOL) | (np.abs(w.sum(axis=1) - 1) > WEIGHT_TOL))
     if bad.any():
         i = int(np.argmax(bad))
         out.append(_finding("error", "result", where, f"weights are not convex at {int(bad.sum())} points (first: point {i}, sum {w[i].sum():.6g}, min {w[i].min():.6g})"))
@@ -185,10 +189,13 @@ def _check_result(prim, n, file) -> list[dict]:
     elif sets.size and (sets.min() < 0 or sets.max() >= k):
         out.append(_finding("error", "result", where, f"{tokens.LABEL_SETS_ATTR} names character {int(sets.max())} of {k}"))
     labels = pvs.GetPrimvar(tokens.LABEL_PRIMVAR).Get() if pvs.HasPrimvar(tokens.LABEL_PRIMVAR) else None
-    if labels is not None and size > 0 and len(labels):
+    if labels is None or len(labels) != n:
+        out.append(_finding("error", "result", where, f"{tokens.LABEL_PRIMVAR} has {0 if labels is None else len(labels)} values, expected {n}"))
+    elif size > 0 and len(labels):
         lab = np.asarray(labels)
         if lab.min() < 0 or lab.max() >= sets.size // size:
-            out.append(_finding("error", "result", where, f"{tokens.LABEL_PRIMVAR} names set {int(lab.max())}, but there are {sets.size // size}"))
+            wrong = int(lab.max()) if lab.max() >= sets.size // size else int(lab.min())
+            out.append(_finding("error", "result", where, f"{tokens.LABEL_PRIMVAR} names set {wrong}, but there are {sets.size // size}"))
     return out
 
 
