@@ -232,3 +232,41 @@ def test_a_failed_job_creates_no_picture_folder(tmp_path):
 def test_bake_of_a_stage_that_is_not_a_result_is_refused(tmp_path):
     res = run_cli("bake", TRAINING[0], "--out", str(tmp_path), "--quiet")
     assert res.returncode == 1 and "not a blendsynth result (no BlendsynthResultAPI)" in res.stderr
+
+
+def test_a_mask_with_nan_pixels_is_refused_for_regions_and_locks(tmp_path):
+    from blendsynth.images.maps import locked_from_mask
+
+    uv = np.full((10, 2), 0.5)
+    px = np.ones((32, 32, 1), np.float32)
+    px[3, 5] = np.nan
+    oiio.write_image(str(tmp_path / "nan.exr"), px, ["Y"])
+    for read in (lambda p: allowances_from_mask(p, ["a", "b"], uv, region_character="a"), lambda p: locked_from_mask(p, uv)):
+        with pytest.raises(InputError, match=r"has 1 pixels that are not finite \(NaN or inf; first at x=5, y=3\)"):
+            read(str(tmp_path / "nan.exr"))
+
+
+def test_a_fifo_as_a_mask_is_refused_at_once(tmp_path):
+    fifo = tmp_path / "mask.png"
+    os.mkfifo(fifo)
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"),
+                  "--region-mask", str(fifo), "--region-character", "Ada", "--quiet")
+    assert res.returncode == 1 and res.stderr.strip().splitlines() == [
+        f"blendsynth: error: {fifo}: not a regular file (a folder, a pipe or a device); name an image file"]
+
+
+def test_a_huge_mask_is_refused_from_its_header_and_counted_by_max_memory(tmp_path):
+    from blendsynth.images.maps import MAX_MASK_SIZE
+
+    big = tmp_path / "big.png"
+    oiio.write_image(str(big), np.zeros((MAX_MASK_SIZE * 2, MAX_MASK_SIZE * 2, 1), np.float32), ["Y"], bits="uint8")
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"),
+                  "--region-mask", str(big), "--region-character", "Ada", "--quiet")
+    assert res.returncode == 1 and f"larger than the {MAX_MASK_SIZE}x{MAX_MASK_SIZE} blendsynth reads" in res.stderr
+    assert res.stderr.count("\n") == 1
+    mask = tmp_path / "m.png"
+    oiio.write_image(str(mask), np.zeros((4096, 4096, 1), np.float32), ["Y"], bits="uint8")
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"),
+                  "--region-mask", str(mask), "--region-character", "Ada", "--max-memory", "300M", "--quiet")
+    assert res.returncode == 1 and "GB of masks), more than the 0.3 GB allowed" in res.stderr, res.stderr
+    assert not (tmp_path / "o.usdc").exists()

@@ -127,15 +127,28 @@ def machine_memory() -> float:
     return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
-def check_memory(inputs: Inputs, limit: float | None) -> None:
+def masks_memory(job: JobOptions) -> float:
+    """Bytes the job's mask images take while read (from their headers, which are checked here:
+    a mask too large, unreadable or not a file is refused before any work)."""
+    masks = [(p, what) for p, what in ((job.region_mask, "region mask"), (job.lock_mask, "lock mask")) if p]
+    if not masks:
+        return 0.0
+    from .images.maps import mask_bytes, mask_header  # (OpenImageIO loads only for a mask)
+
+    return float(sum(mask_bytes(*mask_header(p, what)) for p, what in masks))
+
+
+def check_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions()) -> None:
     """Refuse, before allocating, a job that would need more memory than allowed."""
     limit = MEMORY_FRACTION * machine_memory() if limit is None else limit
     n, k = inputs.characters.topology.n_points, inputs.characters.n_characters
-    need = memory_estimate(n, k)
+    masks = masks_memory(job)
+    need = memory_estimate(n, k) + masks
     if need > limit:
+        with_masks = f" and {masks / 1e9:.1f} GB of masks" if masks else ""
         raise BlendsynthError(
-            f"{inputs.target.where()}: this job needs about {need / 1e9:.1f} GB ({n:,} points x {k} characters), "
-            f"more than the {limit / 1e9:.1f} GB allowed; use fewer characters or points, or raise --max-memory"
+            f"{inputs.target.where()}: this job needs about {need / 1e9:.1f} GB ({n:,} points x {k} characters{with_masks}), "
+            f"more than the {limit / 1e9:.1f} GB allowed; use fewer characters or points, smaller masks, or raise --max-memory"
         )
 
 
@@ -163,7 +176,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         factorizations it keeps), used instead of composing afresh.
     """
     t0 = time.perf_counter()
-    check_memory(inputs, req.max_memory)
+    check_memory(inputs, req.max_memory, req.job)
     outputs = declare_outputs(req, inputs)
     with outputs:
         if req.bake:  # fail before any work when a mesh has no UVs

@@ -23,6 +23,9 @@ from .raster import rasterize
 RESERVED_CHANNELS = ("A", "dominant", "residual")
 #: Smallest region mask accepted (pixels per side).
 MIN_MASK_SIZE = 16
+#: Largest mask side read: a mask is sampled once per vertex, so 8192 pixels is finer than
+#: any mesh's UVs need, and 16384^2 float RGB took 9.7 GB to read.
+MAX_MASK_SIZE = 8192
 
 
 @dataclass(frozen=True)
@@ -97,12 +100,34 @@ def sample_bilinear(pixels: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return top * (1 - fy) + bottom * fy
 
 
-def read_mask(path: str, what: str) -> tuple[np.ndarray, list[str]]:
-    """A mask image's pixels and channel names, refused unless it is square and large enough."""
-    px, chans = oiio.read_image(path)
-    h, w, _ = px.shape
+def mask_header(path: str, what: str) -> tuple[int, int]:
+    """(side, channels) of a mask image, checked from its header before any pixel is read:
+    square, at least MIN_MASK_SIZE and at most MAX_MASK_SIZE pixels."""
+    w, h, c = oiio.image_header(path)
     if h != w or h < MIN_MASK_SIZE:
         raise InputError(f"{path}: a {what} must be square and at least {MIN_MASK_SIZE} pixels (UV space is the unit square); it is {w}x{h}")
+    if h > MAX_MASK_SIZE:
+        raise InputError(f"{path}: a {what} of {w}x{h} pixels is larger than the {MAX_MASK_SIZE}x{MAX_MASK_SIZE} blendsynth reads "
+                         f"(it would need {mask_bytes(w, c) / 1e9:.1f} GB); scale it down, it is sampled once per vertex")
+    return w, c
+
+
+def mask_bytes(side: int, channels: int) -> int:
+    """Memory a mask of side x side x channels takes while it is read and sampled (float32 pixels,
+    OpenImageIO's own buffer and the grey plane)."""
+    return side * side * (8 * channels + 8)
+
+
+def read_mask(path: str, what: str) -> tuple[np.ndarray, list[str]]:
+    """A mask image's pixels and channel names, refused unless its header passes ``mask_header``
+    and every pixel is finite (a NaN would silently read as "not painted")."""
+    mask_header(path, what)
+    px, chans = oiio.read_image(path)
+    finite = np.isfinite(px).all(axis=2)
+    if not finite.all():
+        y, x = np.unravel_index(int(np.argmin(finite)), finite.shape)
+        raise InputError(f"{path}: the {what} has {int((~finite).sum())} pixels that are not finite (NaN or inf; first at x={x}, "
+                         f"y={y}); paint values from 0 to 1")
     return px, chans
 
 

@@ -45,10 +45,32 @@ def write_image(path: str, pixels: np.ndarray, channels: list[str] | None = None
     os.replace(tmp, path)
 
 
-def read_image(path: str) -> tuple[np.ndarray, list[str]]:
-    """(h, w, c) float32 pixels and their channel names."""
+def _check_readable(path: str) -> None:
+    """A regular, readable file (a FIFO or a device would block OpenImageIO forever)."""
     if not os.path.exists(path):
         raise InputError(f"{path}: no such file")
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: not a regular file (a folder, a pipe or a device); name an image file")
+    if not os.access(path, os.R_OK):
+        raise InputError(f"{path}: cannot be read (check its permissions)")
+
+
+def image_header(path: str) -> tuple[int, int, int]:
+    """(width, height, channels) of an image file, from its header alone (no pixels read)."""
+    _check_readable(path)
+    inp = oiio.ImageInput.open(path)
+    if inp is None:
+        raise InputError(f"{path}: OpenImageIO cannot read it: {oiio.geterror()}")
+    try:
+        spec = inp.spec()
+        return int(spec.width), int(spec.height), int(spec.nchannels)
+    finally:
+        inp.close()
+
+
+def read_image(path: str) -> tuple[np.ndarray, list[str]]:
+    """(h, w, c) float32 pixels and their channel names."""
+    _check_readable(path)
     buf = oiio.ImageBuf(path)
     if buf.has_error:
         raise InputError(f"{path}: OpenImageIO cannot read it: {buf.geterror()}")
