@@ -56,18 +56,23 @@ def test_the_registered_schema_fallbacks_are_the_defaults_exactly():
 
 
 @pytest.mark.parametrize("args,message", [
-    (["--confidence", "0.5"], "argument --confidence: must be 0 (off) or a number >= 1, got 0.5"),
-    (["--alpha", "-1"], "argument --alpha: must be a number >= 0, got -1.0"),
-    (["--alpha", "nan"], "argument --alpha: must be a number >= 0, got nan"),
+    (["--confidence", "0.5"], "argument --confidence: must be 0 (off) or a number from 1 to 1e+06, got 0.5"),
+    (["--alpha", "-1"], "argument --alpha: must be a number from 0 to 1e+06, got -1.0"),
+    (["--alpha", "nan"], "argument --alpha: must be a number from 0 to 1e+06, got nan"),
+    (["--alpha", "1e300"], "argument --alpha: must be a number from 0 to 1e+06, got 1e+300"),
     (["--set-size", "0"], "argument --set-size: must be a whole number >= 1, got 0"),
     (["--set-size", "two"], "argument --set-size: must be a whole number, got 'two'"),
     (["--samples", "1.5"], "argument --samples: must be a whole number, got '1.5'"),
-    (["--screen", "0"], "argument --screen: must be a number > 0, got 0.0"),
-    (["--keep-sculpt-above", "0"], "argument --keep-sculpt-above: must be a size > 0 (a fraction of the bounding-box diagonal; inf = the paper's method), got 0.0"),
-    (["--keep-sculpt-above", "nan"], "argument --keep-sculpt-above: must be a size > 0"),
-    (["--compare-positions-above", "-1"], "argument --compare-positions-above: must be a size > 0 (a fraction of the bounding-box diagonal; inf = the paper's method), got -1.0"),
-    (["--transition-cost", "0"], "argument --transition-cost: must be a number > 0 (inf = off, the paper's model), got 0.0"),
-    (["--transition-cost", "nan"], "argument --transition-cost: must be a number > 0"),
+    (["--screen", "0"], "argument --screen: must be a number from 1e-06 to 1e+06, got 0.0"),
+    (["--keep-sculpt-above", "0"], "argument --keep-sculpt-above: must be a size (a fraction of the bounding-box diagonal; inf = the paper's method) from 0.0001 to 10000, or inf, got 0.0"),
+    (["--keep-sculpt-above", "nan"], "argument --keep-sculpt-above: must be a size"),
+    (["--keep-sculpt-above", "1e-300"], "argument --keep-sculpt-above: must be a size (a fraction of the bounding-box diagonal; inf = the paper's method) from 0.0001 to 10000, or inf, got 1e-300"),
+    (["--keep-sculpt-above", "1e300"], "from 0.0001 to 10000, or inf, got 1e+300"),
+    (["--compare-positions-above", "-1"], "argument --compare-positions-above: must be a size (a fraction of the bounding-box diagonal; inf = the paper's method) from 0.0001 to 10000, or inf, got -1.0"),
+    (["--compare-positions-above", "1e300"], "from 0.0001 to 10000, or inf, got 1e+300"),
+    (["--transition-cost", "0"], "argument --transition-cost: must be a cost (inf = off, the paper's model) from 1e-06 to 1e+06, or inf, got 0.0"),
+    (["--transition-cost", "nan"], "argument --transition-cost: must be a cost"),
+    (["--transition-cost", "1e300"], "from 1e-06 to 1e+06, or inf, got 1e+300"),
     (["--transfer", "magic"], "argument --transfer: invalid choice: 'magic'"),
     (["--resolution", "4"], "argument --resolution: must be a whole number from 8 to 16384, got 4"),
 ])
@@ -118,7 +123,20 @@ def test_a_recipe_with_nothing_authored_runs_with_the_same_options_as_synth_with
 def test_options_check_their_values_in_the_python_api_too():
     from blendsynth import InputError
 
-    with pytest.raises(InputError, match="confidence must be 0 \\(off\\) or a number >= 1"):
+    with pytest.raises(InputError, match="confidence must be 0 \\(off\\) or a number from 1 to"):
         SynthOptions(confidence=0.5)
     with pytest.raises(InputError, match="expressions must be a list of expression names"):
         JobOptions(expressions=("smile", ""))
+
+
+@pytest.mark.parametrize("flag, value", [
+    ("--keep-sculpt-above", "1e-4"), ("--keep-sculpt-above", "1e4"), ("--compare-positions-above", "1e-4"),
+    ("--compare-positions-above", "1e4"), ("--transition-cost", "1e-6"), ("--transition-cost", "1e6"),
+    ("--alpha", "1e6"), ("--screen", "1e-6"), ("--screen", "1e6"), ("--confidence", "1e6"),
+])
+def test_every_option_runs_cleanly_at_the_ends_of_its_range(tmp_path, flag, value):
+    out = tmp_path / "o.usdc"
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING[:3], "--output", str(out), flag, value, "--quiet")
+    assert res.returncode == 0 and res.stderr == "", res.stderr
+    v = run_cli("validate", str(out))
+    assert v.returncode == 0, v.stdout

@@ -419,3 +419,36 @@ def test_a_region_mask_travels_through_the_recipe(tmp_path):
     _, w1, _ = read_result(tmp_path / "direct.usdc", "direct")
     _, w2, _ = read_result(tmp_path / "conv.usdc", "conv")
     assert np.allclose(w1, w2)
+
+
+@pytest.mark.parametrize("attribute, usda, says", [
+    ("neutralTransitions", 'uniform string blendsynth:recipe:neutralTransitions = "false"', "is authored as string; the schema's type is bool"),
+    ("setSize", "uniform double blendsynth:recipe:setSize = 2.5", "is authored as double; the schema's type is int"),
+    ("alpha", 'uniform string blendsynth:recipe:alpha = "0.1"', "is authored as string; the schema's type is double"),
+    ("regionMask", "uniform int blendsynth:recipe:regionMask = 3", "is authored as int; the schema's type is asset"),
+    ("output", "uniform asset blendsynth:recipe:output = @http://example.com/x.usdc@", "is @http://example.com/x.usdc@, a http: URL; give a file path"),
+    ("output", 'uniform string blendsynth:recipe:output = "./x.usdc"', "is authored as string; the schema's type is asset"),
+])
+def test_a_recipe_attribute_of_the_wrong_type_is_refused_by_name(tmp_path, attribute, usda, says):
+    from pxr import Sdf
+
+    recipe = tmp_path / "recipes.usda"
+    write_recipe_stage(recipe, [("Good", ["/Chars/Ada", "/Chars/Bram"], "./good.usdc")])
+    layer = Sdf.Layer.FindOrOpen(str(recipe))
+    spec = layer.GetPrimAtPath("/Good")
+    name = f"blendsynth:recipe:{attribute}"
+    if name in spec.properties:
+        spec.RemoveProperty(spec.properties[name])
+    layer.Save()
+    text = recipe.read_text().replace('def "Good" (', 'def "Good" (', 1)
+    head, _, rest = text.partition('def "Good" (')
+    body_start = rest.index("{") + 1
+    recipe.write_text(head + 'def "Good" (' + rest[:body_start] + "\n    " + usda + rest[body_start:])
+    res = run_cli("convert", str(recipe), "--quiet")
+    assert res.returncode == 1, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"blendsynth: error: {recipe}:/Good: ") and says in lines[0], res.stderr
+    if attribute != "output":
+        assert lines[0].startswith(f"blendsynth: error: {recipe}:/Good: {name} ")
+    assert not (tmp_path / "good.usdc").exists() and not (tmp_path / "x.usdc").exists()
+    assert not any(p.name.startswith("http") for p in tmp_path.iterdir())

@@ -279,7 +279,7 @@ def test_bad_options_are_refused():
         SynthOptions(transfer="magic")
     with pytest.raises(InputError, match="descriptor must be one of"):
         SynthOptions(descriptor="curvature")
-    with pytest.raises(InputError, match="alpha must be a number >= 0"):
+    with pytest.raises(InputError, match="alpha must be a number from 0 to"):
         SynthOptions(alpha=-1)
 
 

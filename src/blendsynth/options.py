@@ -63,31 +63,41 @@ def _at_least(lo, integer=False):
     return check
 
 
-def _positive(v):
-    if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v <= 0:
-        return f"must be a number > 0, got {v!r}"
-    return None
-
-
 def _confidence(v):
-    bad = _at_least(0)(v)
+    bad = _between(0, COST_RANGE[1])(v)
     if bad or (v != 0 and v < 1):
-        return f"must be 0 (off) or a number >= 1, got {v!r}"
+        return f"must be 0 (off) or a number from 1 to {COST_RANGE[1]:g}, got {v!r}"
     return None
 
 
-def _above_zero_or_inf(what):
-    """A check for a number > 0 that may be inf (the option's paper setting); ``what`` names it."""
+def _in_range_or_inf(lo, hi, what):
+    """A check for a number in [lo, hi], or inf (the option's paper setting); ``what`` names it."""
     def check(v):
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or v <= 0:
-            return f"must be {what}, got {v!r}"
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or not (lo <= v <= hi or v == math.inf):
+            return f"must be {what} from {lo:g} to {hi:g}, or inf, got {v!r}"
         return None
 
     return check
 
 
-_length_fraction = _above_zero_or_inf("a size > 0 (a fraction of the bounding-box diagonal; inf = the paper's method)")
-_cost_or_off = _above_zero_or_inf("a number > 0 (inf = off, the paper's model)")
+#: Sizes are fractions of the bounding-box diagonal: below 1e-4 a size is under any mesh's
+#: edge length (the screening's weights overflow), above 1e4 it acts as inf does.
+SIZE_RANGE = (1e-4, 1e4)
+#: Costs are relative to the sculpt's own detail; outside 1e-6..1e6 they only overflow
+#: (the transition term's 2x2 systems go singular or infinite) without changing the labelling.
+COST_RANGE = (1e-6, 1e6)
+_length_fraction = _in_range_or_inf(*SIZE_RANGE, "a size (a fraction of the bounding-box diagonal; inf = the paper's method)")
+_cost_or_off = _in_range_or_inf(*COST_RANGE, "a cost (inf = off, the paper's model)")
+
+
+def _between(lo, hi):
+    """A check for a finite number in [lo, hi]."""
+    def check(v):
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or not lo <= v <= hi:
+            return f"must be a number from {lo:g} to {hi:g}, got {v!r}"
+        return None
+
+    return check
 
 
 def _in_unit_interval_open_right(v):
@@ -105,7 +115,7 @@ class SynthOptions:
         help="characters per candidate set, n_k (more than there are characters: all of them, with a note)",
     )
     alpha: float = option(
-        0.002, flag="--alpha", recipe="alpha", metavar="A", check=_at_least(0),
+        0.002, flag="--alpha", recipe="alpha", metavar="A", check=_between(0, COST_RANGE[1]),
         help="smoothness: cost of neighbouring samples using different characters (dimensionless: "
         "costs are relative to the training characters' own detail, so scaling every input changes nothing)",
     )
@@ -154,7 +164,7 @@ class SynthOptions:
         "offsets), edges (the paper's pure edge integration)",
     )
     screen: float = option(
-        0.1, flag="--screen", recipe="screen", metavar="MU", check=_positive,
+        0.1, flag="--screen", recipe="screen", metavar="MU", check=_between(COST_RANGE[0], COST_RANGE[1]),
         help="weight of the direct blend in the screened transfer",
     )
     confidence: float = option(

@@ -383,7 +383,7 @@ def convert_recipes(
     (named after its output).
     """
     from .stage.read import open_stage
-    from .stage.recipe import confined_output, find_recipes, recipe_output
+    from .stage.recipe import confined_output, declared_output, find_recipes
 
     stage = open_stage(path)
     prims = find_recipes(stage)
@@ -394,7 +394,7 @@ def convert_recipes(
             f"{path}: --output/--overlay name one file but the stage has {len(prims)} recipes; "
             "author blendsynth:recipe:output on each recipe instead"
         )
-    report_out = OutputSet(protected=used_layer_paths(stage) | {o for o in (recipe_output(p) for p in prims) if o}
+    report_out = OutputSet(protected=used_layer_paths(stage) | {o for o in (declared_output(p) for p in prims) if o}
                            | ({output} if output else set()))
     if report:  # checked before any recipe runs: never the recipe stage, an input or an output
         report_out.add_file(report, "--report")
@@ -425,10 +425,10 @@ def convert_recipes(
 
 def _shared_outputs(prims) -> dict[str, str]:
     """{recipe prim: reason} for recipes whose output another recipe of the stage also writes."""
-    from .stage.recipe import recipe_output, shared_outputs
+    from .stage.recipe import declared_output, shared_outputs
 
     out = {}
-    for real, group in shared_outputs((str(p.GetPath()), recipe_output(p)) for p in prims).items():
+    for real, group in shared_outputs((str(p.GetPath()), declared_output(p)) for p in prims).items():
         for n in group:
             out[n] = f"blendsynth:recipe:output {real} is written by {len(group)} recipes ({', '.join(group)}); give each its own"
     return out

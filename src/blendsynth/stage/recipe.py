@@ -73,7 +73,7 @@ def confined_output(prim: Usd.Prim, where: str, output_root: str | None = None, 
     """The recipe's output, refused unless it lies inside the folder of the layer that
     authored it (or ``output_root``), after links are followed; ``allow_any`` lifts that."""
     attr = prim.GetAttribute(tokens.RECIPE_OUTPUT)
-    path = _authored_asset_path(attr) if attr else None
+    path = recipe_output(prim)
     if path is None or allow_any:
         return path
     root = output_root or _authoring_folder(attr)
@@ -101,25 +101,83 @@ def shared_outputs(items) -> dict[str, list]:
 
 
 def recipe_output(prim: Usd.Prim, name: str = tokens.RECIPE_OUTPUT) -> str | None:
-    """The recipe's output path (absolute), even when the rest of the recipe is broken."""
+    """The recipe's output path (absolute), even when the rest of the recipe is broken
+    (StageError when it is not an asset path to a file)."""
     attr = prim.GetAttribute(name)
-    return _authored_asset_path(attr) if attr else None
+    if not attr or not attr.HasAuthoredValue():
+        return None
+    where = f"{prim.GetStage().GetRootLayer().identifier}:{prim.GetPath()}"
+    if _authored_type(attr) != "asset":
+        raise StageError(f"{where}: {name} is authored as {_authored_type(attr) or 'an untyped value'}; "
+                         f"the schema's type is asset (author `uniform asset {name} = @./result.usdc@`)")
+    return _asset_file(attr, where)
 
 
-def _option_value(prim: Usd.Prim, default, spec):
-    """The authored value of one option attribute in the option's Python type, or None."""
-    attr = prim.GetAttribute(recipe_attribute(spec))
+def _authored_type(attr) -> str:
+    """The type the strongest opinion authors (with the schema registered, ``GetTypeName``
+    gives the schema's type whatever was authored, and ``Get`` returns the authored value)."""
+    stack = attr.GetPropertyStack(Usd.TimeCode.Default())
+    return str(stack[0].typeName) if stack else str(attr.GetTypeName())
+
+
+def declared_output(prim: Usd.Prim) -> str | None:
+    """``recipe_output``, or None where it is unusable (that recipe's own check reports why):
+    for the checks over all of a stage's recipes (clashes, protected paths)."""
+    try:
+        return recipe_output(prim)
+    except StageError:
+        return None
+
+
+#: USD types a recipe attribute may be authored as, per the schema's type: the schema's own,
+#: and the few that convert without loss (a TD's ``float alpha`` or ``string regionCharacter``).
+#: Anything else is refused, never converted ("false" as a bool, 2.5 as a whole number).
+ACCEPTED_TYPES = {
+    "bool": ("bool",),
+    "int": ("int", "int64", "uint", "uchar"),
+    "double": ("double", "float", "half", "int"),
+    "token": ("token", "string"),
+    "string": ("string", "token"),
+    "string[]": ("string[]", "token[]"),
+    "asset": ("asset",),
+}
+
+
+def _asset_file(attr, where: str) -> str | None:
+    """An asset attribute's file, anchored to the layer that authored it; a URL or other
+    resolver scheme is refused (blendsynth reads and writes files)."""
+    value = attr.Get()
+    if value is None or not value.path:
+        return None
+    scheme = value.path.split(":", 1)[0] if "://" in value.path or value.path.startswith("file:") else None
+    if scheme:
+        raise StageError(f"{where}: {attr.GetName()} is @{value.path}@, a {scheme}: URL; give a file path "
+                         "(relative to the layer that authors it)")
+    return _authored_asset_path(attr)
+
+
+def _option_value(prim: Usd.Prim, default, spec, where: str):
+    """The authored value of one option attribute in the option's Python type, or None;
+    an attribute of the wrong USD type is refused in one line that names it."""
+    name = recipe_attribute(spec)
+    attr = prim.GetAttribute(name)
     if not attr or not attr.HasAuthoredValue():
         return None
     kind = usd_type(default, spec)
+    authored = _authored_type(attr)
+    if authored not in ACCEPTED_TYPES[kind]:
+        raise StageError(f"{where}: {name} is authored as {authored or 'an untyped value'}; "
+                         f"the schema's type is {kind} (author `uniform {kind} {name}`)")
     if kind == "asset":
-        return _authored_asset_path(attr)
+        return _asset_file(attr, where)
     value = attr.Get()
     if kind == "string[]":
         return tuple(value) or None
     if kind == "string":
         return value or None
-    return type(default)(value) if default is not None else value
+    if kind == "double":
+        return float(value)
+    return value
 
 
 def read_options(prim: Usd.Prim, where: str) -> tuple[SynthOptions, JobOptions]:
@@ -130,7 +188,7 @@ def read_options(prim: Usd.Prim, where: str) -> tuple[SynthOptions, JobOptions]:
         for _, name, default, spec in specs(cls):
             if not spec.recipe:
                 continue
-            value = _option_value(prim, default, spec)
+            value = _option_value(prim, default, spec, where)
             if value is None:
                 continue
             bad = check_value(name, spec, value)

@@ -33,7 +33,7 @@ from .read import (
     StageRef, composition_errors, find_recorded_input, inbetween_weight_problem, open_stage, quiet_native_stderr,
     units_problem, usd_error_text,
 )
-from .recipe import find_recipes, recipe_inputs, recipe_output
+from .recipe import declared_output, find_recipes, recipe_inputs
 
 #: A weight row is convex when no entry is below -WEIGHT_TOL and it sums to 1 within WEIGHT_TOL
 #: (float32 storage rounds each entry by ~6e-8).
@@ -247,7 +247,7 @@ def validate_stage(arg: str) -> list[dict]:
     if target:
         stage = _composed_over(stage, ref.file, target)
     recipes = find_recipes(stage)
-    outputs = {o for o in (recipe_output(p) for p in recipes) if o}
+    outputs = {o for o in (declared_output(p) for p in recipes) if o}
     root = stage.GetPrimAtPath(ref.prim) if ref.prim else stage.GetPseudoRoot()
     if not root:
         raise BlendsynthError(f"{ref.file}: no prim at {ref.prim}")
