@@ -178,3 +178,29 @@ def test_a_signal_at_any_point_leaves_the_previous_set_or_the_complete_new_one(p
                 assert code == 128 + sig and f"interrupted ({name})" in err and said in err, (code, err)
                 assert "Traceback" not in err
     assert seen["previous"] > 0  # the kills did land mid-run
+
+
+def test_an_output_that_can_never_be_written_is_refused_before_any_work(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", "/proc/blendsynth/new.usdc")
+    assert res.returncode == 1
+    assert res.stderr.strip().splitlines() == [
+        "blendsynth: [  0.00 s] read   0%",
+        "blendsynth: error: /proc/blendsynth: the --output file's folder cannot be created: /proc is not writable"]
+
+
+def test_the_private_folders_of_killed_runs_are_removed_by_the_next_run(tmp_path):
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    abandoned = tmp / f"blendsynth-run-{gone.pid}-abcd"
+    alive = tmp / f"blendsynth-run-{os.getpid()}-efgh"
+    for folder in (abandoned, alive):
+        folder.mkdir()
+        (folder / "0-new.usdc").write_bytes(b"x" * 1000)
+    env = dict(os.environ, TMPDIR=str(tmp))
+    res = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", SCULPT, "--training", *TRAINING,
+                          "--output", str(tmp_path / "o.usdc"), "--quiet"], capture_output=True, text=True, env=env)
+    assert res.returncode == 0, res.stderr
+    assert not abandoned.exists() and alive.exists()  # a live process's folder is never touched
+    assert sorted(p.name for p in tmp.iterdir()) == [alive.name]  # and the run removed its own

@@ -78,8 +78,25 @@ def check_folder(folder: str, what: str) -> None:
     probe = _nearest_existing(folder)
     if not os.path.isdir(probe):
         raise OutputError(f"{folder}: cannot create the {what} folder ({probe} is a file)")
-    if not os.access(probe, os.W_OK | os.X_OK):
+    if not os.access(probe, os.W_OK | os.X_OK) or not _can_create_in(probe):
         raise OutputError(f"{folder}: the {what} folder {'is' if probe == os.path.abspath(folder) else 'cannot be created: ' + probe + ' is'} not writable")
+
+
+def _can_create_in(folder: str) -> bool:
+    """Whether a file can really be made in ``folder`` (access() says yes to root everywhere,
+    /proc and read-only mounts included): an unnamed file, else a named one removed at once."""
+    try:
+        os.close(os.open(folder, os.O_TMPFILE | os.O_WRONLY, 0o600))
+        return True
+    except (OSError, AttributeError):
+        pass
+    try:
+        fd, name = tempfile.mkstemp(prefix=".blendsynth-probe-", dir=folder)
+    except OSError:
+        return False
+    os.close(fd)
+    os.unlink(name)
+    return True
 
 
 def _unique_name(dest: str) -> str:
@@ -136,6 +153,39 @@ def ensure_folder(folder: str, what: str) -> str:
     return folder
 
 
+#: Private folders of runs are ``<tmp>/blendsynth-run-<pid>-<random>``; a run killed by
+#: SIGKILL cannot remove its own, so the next run removes those whose process is gone.
+RUN_PREFIX = "blendsynth-run-"
+
+
+def remove_abandoned_runs(tmp: str | None = None) -> list[str]:
+    """Remove the private folders of runs whose process no longer exists; returns them."""
+    tmp = tmp or tempfile.gettempdir()
+    removed = []
+    try:
+        names = os.listdir(tmp)
+    except OSError:
+        return removed
+    for name in names:
+        if not name.startswith(RUN_PREFIX):
+            continue
+        pid = name[len(RUN_PREFIX):].split("-", 1)[0]
+        path = os.path.join(tmp, name)
+        if not pid.isdigit() or int(pid) == os.getpid() or not os.path.isdir(path) or os.path.islink(path):
+            continue
+        try:
+            os.kill(int(pid), 0)
+            continue  # alive (or not ours to signal): leave it
+        except ProcessLookupError:
+            pass
+        except PermissionError:
+            continue
+        if os.stat(path).st_uid == os.getuid():
+            shutil.rmtree(path, ignore_errors=True)
+            removed.append(path)
+    return removed
+
+
 class OutputSet:
     """The files and folders one run writes (see the module docstring)."""
 
@@ -177,7 +227,8 @@ class OutputSet:
     # -- writing -----------------------------------------------------------------------
     def _private(self) -> str:
         if self._private_dir is None:
-            self._private_dir = tempfile.mkdtemp(prefix="blendsynth-run-")
+            remove_abandoned_runs()
+            self._private_dir = tempfile.mkdtemp(prefix=f"{RUN_PREFIX}{os.getpid()}-")
         return self._private_dir
 
     def temp_for(self, path: str) -> str:
