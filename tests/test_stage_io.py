@@ -70,7 +70,9 @@ def test_result_primvars_have_the_right_sizes_and_convex_weights(sample_result):
     assert len(pvs.GetPrimvar("displayColor").Get()) == n
     assert pvs.GetPrimvar("st").GetInterpolation() == "vertex"  # carried from the training character
     data = stage.GetRootLayer().customLayerData["blendsynth"]
-    assert data["parameters"]["set_size"] == 3 and list(data["inputs"]["training"]) == TRAINING
+    assert data["parameters"]["set_size"] == 3
+    # anchored to the result's folder: resolved there, they are the training stages
+    assert [os.path.normpath(os.path.join(str(out), t)) for t in data["inputs"]["training"]] == TRAINING
 
 
 def test_report_json_says_what_happened(sample_result):
@@ -310,3 +312,27 @@ def test_openusds_own_blend_shape_asset_trains_a_character(tmp_path):
     w = np.asarray(UsdGeom.PrimvarsAPI(mesh).GetPrimvar("blendsynth:weights").Get()).reshape(-1, 2)
     assert np.allclose(w[:, 0], 1, atol=1e-3)
     assert np.allclose(deformed(stage, str(mesh.GetPath()), {"targetC": 1.0}), deformed(source, "/TestPlane/Mesh", {"targetC": 1.0}), atol=1e-3)
+
+
+def test_provenance_paths_are_anchored_to_the_file_that_holds_them(tmp_path):
+    """Inputs typed relative to one working folder are found from any other: previews and overlay checks."""
+    import shutil
+
+    src = tmp_path / "work"
+    src.mkdir()
+    for p in TRAINING[:3] + [SCULPT]:
+        shutil.copy(p, src)
+    names = [os.path.basename(p) for p in TRAINING[:3]]
+    res = run_cli("synth", "--target", "sculpt.usdc", "--training", *names, "--output", "out/New.usdc",
+                  "--overlay", "layers/New_overlay.usda", "--quiet", cwd=src)
+    assert res.returncode == 0, res.stderr
+    result = Usd.Stage.Open(str(src / "out" / "New.usdc"))
+    prov = dict(result.GetRootLayer().customLayerData["blendsynth"])
+    assert prov["inputs"]["target"] == "../sculpt.usdc" and prov["inputs"]["training"] == [f"../{n}" for n in names]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    pv = run_cli("preview", str(src / "out" / "New.usdc"), "--out", "pictures", cwd=elsewhere)
+    assert pv.returncode == 0 and "not found" not in pv.stderr and "left out" not in pv.stderr, pv.stderr
+    for cwd in (elsewhere, src, src / "out"):
+        v = run_cli("validate", str(src / "layers" / "New_overlay.usda"), cwd=cwd)
+        assert v.returncode == 0 and v.stdout.endswith("no problems found\n"), (cwd, v.stdout)

@@ -323,10 +323,10 @@ def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, output
     provenance = {k: report[k] for k in ("blendsynth", "inputs", "characters", "parameters", "solver", "warnings", "rig") if k in report}
     provenance["solver"] = {k: v for k, v in provenance["solver"].items() if k != "timings"}
     result = outputs.temp_for(req.output)
-    summary = writer.save(result, provenance)
+    summary = writer.save(result, _anchored(provenance, req.output))
     files = [req.output]
     if req.overlay:
-        write_overlay(outputs.temp_for(req.overlay), inputs, comp, provenance)
+        write_overlay(outputs.temp_for(req.overlay), inputs, comp, _anchored(provenance, req.overlay))
         files.append(req.overlay)
     if req.save_recipe:
         write_recipe(outputs.temp_for(req.save_recipe), inputs, req.output, req.options, req.job, at=req.save_recipe)
@@ -343,6 +343,16 @@ def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, output
         report["warnings"] += notes
     report["written"].update(meshes=summary.meshes, blend_shapes=summary.blend_shapes, inbetweens=summary.inbetweens,
                              sparse_shapes=summary.sparse_shapes, frames=summary.frames, files=files)
+
+
+def _anchored(provenance: dict, at: str) -> dict:
+    """The provenance of the file at ``at``: its inputs relative to that file's folder, so
+    previews and checks find them from any working folder, and they move with the file."""
+    from .stage.read import anchored_ref
+
+    inputs = provenance["inputs"]
+    return dict(provenance, inputs={"target": anchored_ref(inputs["target"], at),
+                                    "training": [anchored_ref(t, at) for t in inputs["training"]]})
 
 
 def write_json(path: str, data: dict) -> None:

@@ -65,11 +65,22 @@ class StageRef:
         return cls(text, rest, None, name)
 
 
-def find_recorded_input(text: str, result_path: str) -> str | None:
-    """An input recorded in a result's provenance (as given then), found as given
-    or relative to the result's folder; None when it has moved."""
+def anchored_ref(text: str, at: str) -> str:
+    """A stage argument rewritten for a file that will live at ``at``: its file relative
+    to that file's folder (as USD anchors asset paths to their layer), name and prim kept."""
     ref = StageRef.parse(text)
-    for cand in (ref.file, os.path.join(os.path.dirname(os.path.abspath(result_path)), ref.file)):
+    rel = os.path.relpath(os.path.abspath(ref.file), os.path.dirname(os.path.abspath(at)))
+    rel = rel if rel.startswith("..") else f"./{rel}"
+    return (f"{ref.name}=" if ref.name else "") + rel + (f":{ref.prim}" if ref.prim else "")
+
+
+def find_recorded_input(text: str, result_path: str) -> str | None:
+    """An input recorded in a result's provenance, found relative to the result's folder
+    (where ``anchored_ref`` put it); an absolute path, or one recorded as typed by an older
+    version, as given. None when it has moved."""
+    ref = StageRef.parse(text)
+    here = os.path.join(os.path.dirname(os.path.abspath(result_path)), ref.file)
+    for cand in (here, ref.file) if not os.path.isabs(ref.file) else (ref.file,):
         if os.path.exists(cand):
             return cand + (f":{ref.prim}" if ref.prim else "")
     return None
