@@ -13,7 +13,8 @@ Writes, next to this script:
   are static); ``Dov`` stores them as plain Meshes under ``/Dov/Expressions``
   (its jawOpen inbetween is then absent: it shows the partial-coverage rule).
 - ``sculpt.usdc``: the artist's rough neutral: another identity with a little
-  smooth noise, standing elsewhere in space.
+  smooth noise, standing elsewhere in space; ``sculpt_symmetric.usdc``: the same
+  sculpt made mirror-symmetric across x (for ``--symmetry x``).
 - ``bad/``: broken inputs for the tests (see ``bad/README.md``).
 
 Units: centimetres (metersPerUnit 0.01), +Y up, as ICT. UVs (``primvars:st``)
@@ -135,7 +136,23 @@ def build(ict_path: str) -> None:
     stage = new_stage(os.path.join(HERE, "sculpt.usdc"), "Sculpt")
     define_mesh(stage, "/Sculpt/Face", sculpt, faces, st)
     stage.GetRootLayer().Save()
+    build_symmetric(data, faces, st, sculpt)
     build_bad(data, faces, st)
+
+
+def build_symmetric(data, faces, st, sculpt) -> None:
+    """``sculpt_symmetric.usdc``: the sculpt made mirror-symmetric across x (the ICT
+    topology's own mirror, found by blendsynth's ``mirror_map`` on the generic neutral),
+    for the quick start's ``--symmetry x``."""
+    sys.path.insert(0, os.path.join(HERE, "..", "src"))
+    from blendsynth.geometry.symmetry import mirror_map
+    from blendsynth.geometry.topology import Topology
+
+    topo = Topology.from_faces(np.full(len(faces), 4), faces.ravel(), len(sculpt))
+    mirror = mirror_map(data["neutral"].astype(np.float64), topo, "x", what="the ICT neutral")
+    stage = new_stage(os.path.join(HERE, "sculpt_symmetric.usdc"), "Sculpt")
+    define_mesh(stage, "/Sculpt/Face", mirror.symmetrize(sculpt), faces, st)
+    stage.GetRootLayer().Save()
 
 
 def build_bad(data, faces, st) -> None:

@@ -403,6 +403,9 @@ class Composer:
             target = mirror.symmetrize(target)  # the composition of the sculpt's symmetric part
         k = characters.n_characters
         report = SolverReport(n_vertices=topo.n_points, n_components=topo.n_components, notes=list(self.notes))
+        if mirror is not None and mirror.unpaired:
+            report.notes.append(f"--symmetry {options.symmetry}: {mirror.unpaired} of {topo.n_points} vertices have no mirror "
+                                "(where parts meet off the mirror plane); they keep their own weights and shape")
         if options.align:
             neutrals, rots, trans = align_characters(characters, target)
         else:
@@ -673,7 +676,7 @@ class Composer:
         known = self._mirror
         if known is not None:
             diag = float(np.linalg.norm(np.ptp(target, axis=0))) or 1.0
-            if np.abs(known.reflect(target) - target).max() <= MIRROR_TOLERANCE * diag:
+            if known.asymmetry(target).max() <= MIRROR_TOLERANCE * diag:
                 return known
         self._mirror = mirror_map(target, self.topology, self.options.symmetry)
         return self._mirror

@@ -190,7 +190,7 @@ class Synthesizer:
         if self.options.neutral_transitions and maps is not None:
             extra = transition_divergence(self.topology, self.composition.sampling.region, maps, guide)
             if mirror is not None:  # the samples' maps are not mirrored: their divergence is made symmetric
-                extra = 0.5 * (extra + mirror.reflect_vectors(extra)[mirror.pairs])
+                extra = mirror.symmetrize_vectors(extra)
             rhs = rhs + extra
         keep = self.options.keep_sculpt_above
         if np.isfinite(keep):
