@@ -138,3 +138,126 @@ def test_watch_follows_a_layer_the_sculpt_uses(tmp_path):
     finally:
         if w.proc.poll() is None:
             w.proc.kill()
+
+
+def start_watch(tmp_path, sculpt, *extra, training=TRAINING):
+    out = tmp_path / "out" / "New.usdc"
+    w = Watcher("--target", str(sculpt), "--training", *training, "--output", str(out), "--debounce", "100", *extra, cwd=tmp_path)
+    w.wait_for("watching")
+    return w, out
+
+
+def stop_watch(w):
+    w.proc.send_signal(signal.SIGINT)
+    assert w.proc.wait(timeout=TIMEOUT) == 0
+    assert not any("Traceback" in l or "internal error" in l for l in w.seen), w.seen
+
+
+def test_watch_reads_a_training_character_again_when_its_file_changes_in_place(tmp_path):
+    """A crate file is memory-mapped: rewritten (cp) or truncated in place, it must never be read from again."""
+    training = []
+    for p in TRAINING:
+        shutil.copy(p, tmp_path)
+        training.append(str(tmp_path / os.path.basename(p)))
+    sculpt = tmp_path / "sculpt.usdc"
+    shutil.copy(SCULPT, sculpt)
+    w, out = start_watch(tmp_path, sculpt, training=training)
+    try:
+        with open(training[0], "r+b") as f:  # truncated in place: a Bus error if anything still read the old mapping
+            f.truncate(1000)
+        edited, _ = nose_edit(mesh_points(str(sculpt)), 0.02)
+        set_points(str(sculpt), edited)
+        line = w.wait_for("error:")
+        assert "Ada.usdc" in line and "unchanged" in line
+        with open(training[0], "wb") as f:  # cp over it: same inode, new contents
+            f.write(open(TRAINING[1], "rb").read())
+        set_points(str(sculpt), nose_edit(edited, 0.02)[0])
+        w.wait_for("changed on disk: reading the training characters again")
+        assert w.proc.poll() is None
+        stop_watch(w)
+    finally:
+        if w.proc.poll() is None:
+            w.proc.kill()
+
+
+def test_watch_refuses_a_sculpt_saved_in_other_units(tmp_path):
+    sculpt = tmp_path / "sculpt.usda"
+    Usd.Stage.Open(SCULPT).Export(str(sculpt))
+    w, out = start_watch(tmp_path, sculpt)
+    try:
+        good = out.read_bytes()
+        stage = Usd.Stage.Open(str(sculpt))
+        UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+        stage.GetRootLayer().Save()
+        line = w.wait_for("error:")
+        assert "metersPerUnit 1" in line and "training characters were read for metersPerUnit 0.01" in line
+        time.sleep(0.3)
+        assert out.read_bytes() == good
+        stop_watch(w)
+    finally:
+        if w.proc.poll() is None:
+            w.proc.kill()
+
+
+def test_watch_follows_a_sculpt_whose_folder_is_made_again_and_a_retargeted_link(tmp_path):
+    folder = tmp_path / "work"
+    folder.mkdir()
+    shutil.copy(SCULPT, folder / "a.usdc")
+    shutil.copy(SCULPT, folder / "b.usdc")
+    link = folder / "sculpt.usdc"
+    link.symlink_to("a.usdc")
+    w, out = start_watch(tmp_path, link)
+    try:
+        edited, _ = nose_edit(mesh_points(str(folder / "b.usdc")), 0.03)
+        set_points(str(folder / "b.usdc"), edited)
+        tmp_link = folder / "new_link"
+        tmp_link.symlink_to("b.usdc")
+        os.replace(tmp_link, link)  # `ln -sfn`: the link now names b.usdc
+        w.wait_for("re-solved")
+        assert np.allclose(mesh_points(str(out)), edited, atol=0.05 * np.ptp(edited))
+        first = out.read_bytes()
+        shutil.rmtree(folder)  # the folder removed and made again (a checkout, a sync)
+        time.sleep(0.3)
+        folder.mkdir()
+        shutil.copy(SCULPT, folder / "a.usdc")
+        set_points(str(folder / "a.usdc"), nose_edit(mesh_points(str(folder / "a.usdc")), -0.03)[0])
+        link.symlink_to("a.usdc")
+        w.wait_for("re-solved")
+        assert out.read_bytes() != first
+        stop_watch(w)
+    finally:
+        if w.proc.poll() is None:
+            w.proc.kill()
+
+
+def test_watch_keeps_writing_an_overlay_that_the_sculpt_sublayers(tmp_path):
+    """As the README suggests: the overlay sublayered over the sculptor's file to see the results there."""
+    from pxr import Sdf
+
+    base = tmp_path / "base.usdc"
+    shutil.copy(SCULPT, base)
+    overlay = tmp_path / "results.usda"
+    root = tmp_path / "sculpt.usda"
+    out = tmp_path / "out" / "New.usdc"
+    r = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", str(base), "--training", *TRAINING,
+                        "--output", str(out), "--overlay", str(overlay), "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    layer = Sdf.Layer.CreateNew(str(root))
+    layer.subLayerPaths = ["./results.usda", "./base.usdc"]
+    src = Usd.Stage.Open(str(base))
+    layer.defaultPrim = src.GetDefaultPrim().GetName()
+    layer.Save()
+    w, out = start_watch(tmp_path, root, "--overlay", str(overlay))
+    try:
+        before = overlay.read_bytes()
+        for amount in (0.02, -0.02):
+            set_points(str(base), nose_edit(mesh_points(str(base)), amount)[0])
+            line = w.wait_for("re-solved")
+            assert "base.usdc saved" in line
+        assert overlay.read_bytes() != before
+        time.sleep(1.0)  # writing the overlay is no save of the sculpt: no loop
+        assert not [l for l in w.seen if "results.usda saved" in l]
+        stop_watch(w)
+    finally:
+        if w.proc.poll() is None:
+            w.proc.kill()

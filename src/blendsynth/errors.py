@@ -19,5 +19,9 @@ class StageError(BlendsynthError):
     """A USD stage could not be read or does not hold what blendsynth needs."""
 
 
+class InputsChanged(StageError):
+    """A file read earlier changed on disk since (a session or a batch worker must read it again)."""
+
+
 class OutputError(BlendsynthError):
     """The result could not be written where it was asked to go."""

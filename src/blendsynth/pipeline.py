@@ -21,7 +21,7 @@ from .options import JobOptions, SynthOptions
 from .stage.load import Inputs, load_inputs
 from .stage.recipe import recipe_inputs, write_recipe
 from .outputs import OutputSet
-from .stage.write import AssetWriter, input_layer_paths, used_layer_paths, write_overlay
+from .stage.write import AssetWriter, input_layer_paths, is_our_overlay, used_layer_paths, write_overlay
 from .rig import synthesize_rig
 from .synthesize import Synthesizer, sculpt_free_systems
 from .threads import Factorizations, thread_count
@@ -154,7 +154,10 @@ def check_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptio
 
 def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
     """Every file and folder the job will write, checked before any work (see ``outputs``)."""
-    out = OutputSet(protected=input_layer_paths(inputs) | {os.path.realpath(p) for p in (req.job.lock, req.job.lock_mask) if p})
+    protected = input_layer_paths(inputs) | {os.path.realpath(p) for p in (req.job.lock, req.job.lock_mask) if p}
+    if req.overlay and os.path.realpath(req.overlay) in protected and is_our_overlay(req.overlay):
+        protected.discard(os.path.realpath(req.overlay))  # the sculpt's stage sublayers our own overlay to show it
+    out = OutputSet(protected=protected)
     for path, flag in ((req.output, "--output"), (req.overlay, "--overlay"), (req.save_recipe, "--save-recipe")):
         if path:
             out.add_file(path, flag)

@@ -106,10 +106,32 @@ class Session:
         self.result: SolveResult | None = None
 
     # -- the sculpt ------------------------------------------------------------------------
-    def watched_files(self) -> list[str]:
-        """The files whose saving changes the sculpt (its stage's layers on disk)."""
+    def watched_files(self, exclude=()) -> list[str]:
+        """The files whose saving changes the sculpt: its stage's layers on disk (their real
+        paths), and the target's file as named (a link that may be pointed elsewhere);
+        ``exclude``: files the session writes itself (an overlay the sculpt sublayers)."""
         layers = self._target.stage.GetUsedLayers()
-        return sorted({os.path.realpath(layer.realPath) for layer in layers if layer.realPath})
+        skip = {os.path.realpath(p) for p in exclude}
+        files = {os.path.realpath(layer.realPath) for layer in layers if layer.realPath} - skip
+        return sorted(files | {os.path.abspath(self._ref.file)})
+
+    def close(self) -> None:
+        """Let go of the stages (USD unmaps their files once nothing holds them): before the
+        same files are opened again after they changed on disk."""
+        import gc
+
+        self._target = self.inputs = self.training = self._composer = self.result = None
+        gc.collect()
+
+    def training_files(self) -> list[str]:
+        """The training characters' files on disk (a change to one means reading them again)."""
+        return sorted({p for c in self.inputs.training for p in c.files})
+
+    def training_changed(self) -> list[str]:
+        """The training characters' files changed on disk since the session read them."""
+        from .stage.read import file_signature
+
+        return sorted({p for c in self.inputs.training for p, sig in c.files.items() if file_signature(p) != sig})
 
     def read_sculpt(self) -> np.ndarray:
         """Re-read the target stage from disk (every layer it uses) and return its points."""

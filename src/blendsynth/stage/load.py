@@ -215,6 +215,7 @@ def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *
         src.set_conversion(reference, convert_units)
         src.find_meshes()
     first = chars[0]
+    first.read_templates()  # what the result copies from its meshes, now: never from its file later
     paths = [m.rel_path for m in first.meshes]
     for src in chars[1:]:
         _check_meshes(first, paths, src, f"character {src.name!r}")
@@ -289,6 +290,11 @@ def _check_meshes(first: CharacterSource, paths: list[str], src: CharacterSource
 
 def attach_target(training: TrainingSet, tgt: CharacterSource, *, expressions: Sequence[str] | None = None) -> Inputs:
     """The Inputs of one job: a target sculpt over a prepared training set."""
+    if (tgt.meters_per_unit, tgt.up_axis) != tuple(training.units):
+        mpu, up = training.units
+        raise StageError(f"{tgt.ref.file}: the target is now in metersPerUnit {tgt.meters_per_unit:g}, upAxis {tgt.up_axis}, "
+                         f"but the training characters were read for metersPerUnit {mpu:g}, upAxis {up}; "
+                         "save it in those units (or start again for new ones)")
     tgt.set_conversion(tgt, False)
     same = [c.name for c in training.characters_src
             if c.root.GetPath() == tgt.root.GetPath() and os.path.realpath(c.ref.file) == os.path.realpath(tgt.ref.file)]

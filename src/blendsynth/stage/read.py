@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
-from ..errors import StageError
+from ..errors import InputsChanged, StageError
 from ..model import SparseOffsets, repeated_index
 from ..geometry.topology import Topology, first_topology_difference
 from . import tokens
@@ -195,6 +195,35 @@ def _checked_units(mpu, up, layer: str) -> tuple[float, str]:
     return float(mpu), str(up)
 
 
+#: Mesh attributes a result copies from its template character (topology and how it subdivides).
+TEMPLATE_ATTRIBUTES = (
+    "faceVertexCounts", "faceVertexIndices", "holeIndices", "orientation", "doubleSided",
+    "subdivisionScheme", "interpolateBoundary", "faceVaryingLinearInterpolation",
+    "triangleSubdivisionRule", "cornerIndices", "cornerSharpnesses", "creaseIndices",
+    "creaseLengths", "creaseSharpnesses",
+)
+
+
+@dataclass
+class PrimvarValue:
+    """One primvar as read: name (without ``primvars:``), type, interpolation, element size, value, indices."""
+
+    name: str
+    type_name: object
+    interpolation: str
+    element_size: int
+    value: object
+    indices: object = None
+
+
+@dataclass
+class MeshTemplate:
+    """What a result copies from its template character's Mesh, read once (never later from its file)."""
+
+    attributes: dict
+    primvars: list
+
+
 @dataclass
 class MeshSource:
     """One Mesh of a character, its points in the character root's space."""
@@ -204,6 +233,32 @@ class MeshSource:
     topology: Topology
     points: np.ndarray
     linear: np.ndarray  # (3, 3) applied to offsets: root-space transform times unit conversion
+    template: MeshTemplate | None = None  # read by CharacterSource.read_templates (the template character only)
+
+
+def owned(value):
+    """A value read from a stage, copied out of the file: USD hands crate-file arrays out
+    zero-copy (views of the memory-mapped file), and a file changed or truncated in place
+    then turns into garbage or a Bus error under them."""
+    if hasattr(value, "FromNumpy"):
+        return type(value).FromNumpy(np.array(value))
+    if type(value).__name__.endswith("Array"):  # token and string arrays: element by element
+        return type(value)(list(value))
+    return value
+
+
+def file_signature(path: str):
+    """(device, inode, size, mtime) of a file, or None when it is gone."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def layer_signatures(stage: Usd.Stage) -> dict:
+    """{real path: file_signature} of every layer on disk a stage uses."""
+    return {os.path.realpath(layer.realPath): file_signature(layer.realPath) for layer in stage.GetUsedLayers() if layer.realPath}
 
 
 @dataclass
@@ -269,6 +324,31 @@ class CharacterSource:
         self.meshes: list[MeshSource] = []
         self.skin_notes: list[str] = []  # read_skin's, on skinned meshes posed by geomBindTransform
         self._conversion = np.eye(3)
+        #: the files read, as they were: a USD crate file is memory-mapped, so one changed
+        #: or truncated in place must never be read from again (a Bus error at worst)
+        self.files = layer_signatures(self.stage)
+
+    def check_unchanged(self) -> None:
+        """Raise InputsChanged when a file this character was read from changed on disk since."""
+        for path, sig in self.files.items():
+            if file_signature(path) != sig:
+                raise InputsChanged(f"{path}: {self.role} {self.name!r}'s file changed on disk since it was read; "
+                                    "it must be read again (restart the job)")
+
+    def read_templates(self) -> None:
+        """Read what a result copies from these meshes (attributes, primvars) now, once."""
+        for ms in self.meshes:
+            prim = self.stage.GetPrimAtPath(ms.prim_path)
+            attrs = {}
+            for name in TEMPLATE_ATTRIBUTES:
+                attr = prim.GetAttribute(name)
+                if attr and attr.HasValue():
+                    attrs[name] = owned(attr.Get(self.time))
+            primvars = []
+            for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvarsWithAuthoredValues():
+                primvars.append(PrimvarValue(pv.GetPrimvarName(), pv.GetTypeName(), pv.GetInterpolation(), pv.GetElementSize(),
+                                             owned(pv.Get(self.time)), owned(pv.GetIndices(self.time)) if pv.IsIndexed() else None))
+            ms.template = MeshTemplate(attrs, primvars)
 
     def where(self, prim_path: str | None = None) -> str:
         return f"{self.ref.file}:{prim_path or self.root.GetPath()}"
@@ -528,6 +608,7 @@ class CharacterSource:
     def read_shape(self, ms: MeshSource, src: ShapeSource, expression: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Offsets (n, 3) in root space of one expression on one mesh, and its inbetweens' offsets
         (``SparseOffsets`` for a blend shape with pointIndices, else arrays)."""
+        self.check_unchanged()
         n = ms.topology.n_points
         where = self.where(src.prim_path)
         if src.kind == "mesh":

@@ -39,12 +39,6 @@ from .read import usd_error_text
 SPARSE_FRACTION = 0.5
 
 #: Mesh attributes copied from the first training character as they are.
-_COPIED_ATTRIBUTES = (
-    "faceVertexCounts", "faceVertexIndices", "holeIndices", "orientation", "doubleSided",
-    "subdivisionScheme", "interpolateBoundary", "faceVaryingLinearInterpolation",
-    "triangleSubdivisionRule", "cornerIndices", "cornerSharpnesses", "creaseIndices",
-    "creaseLengths", "creaseSharpnesses",
-)
 
 
 @dataclass
@@ -67,7 +61,7 @@ def input_layer_paths(inputs: Inputs) -> set[str]:
     for a recipe the target's stage is the recipe stage, so its layers are among them."""
     paths = set()
     for src in [inputs.target, *inputs.training]:
-        paths |= used_layer_paths(src.stage)
+        paths |= set(src.files)  # the layers as read (never the stages again: their files may have changed)
         paths.add(os.path.realpath(src.ref.file))
     return paths
 
@@ -177,6 +171,19 @@ def character_identifiers(names) -> list[str]:
     return [_identifier(n, used) for n in names]
 
 
+def is_our_overlay(path: str) -> bool:
+    """Whether ``path`` is an overlay blendsynth wrote (only ``over``s, with our provenance):
+    the one kind of input layer a job may replace, as ``--overlay``, when the sculpt's
+    stage sublayers it to show the results (its opinions are the results, never the sculpt's)."""
+    if not os.path.isfile(path):
+        return False
+    layer = Sdf.Layer.FindOrOpen(path)
+    if layer is None:
+        return False
+    prims = layer.rootPrims
+    return bool(prims) and all(p.specifier == Sdf.SpecifierOver for p in prims) and tokens.PROVENANCE_KEY in layer.customLayerData
+
+
 def write_overlay(path: str, inputs: Inputs, comp: Composition, provenance: dict) -> None:
     """Only the results, as ``over``s on the target's own mesh paths: a layer to
     sublayer over the sculptor's stage, which is never rewritten."""
@@ -235,16 +242,15 @@ class AssetWriter:
                 if anc.HasPrefix(self.root_path) and anc != self.root_path and not self.stage.GetPrimAtPath(anc):
                     UsdGeom.Xform.Define(self.stage, anc)
             mesh = UsdGeom.Mesh.Define(self.stage, path)
-            src = template.stage.GetPrimAtPath(ms.prim_path)
-            for attr_name in _COPIED_ATTRIBUTES:
-                attr = src.GetAttribute(attr_name)
-                if attr and attr.HasValue():
-                    mesh.GetPrim().GetAttribute(attr_name).Set(attr.Get(template.time))
+            if ms.template is None:  # read once, when the inputs were gathered (load.prepare_training)
+                template.read_templates()
+            for attr_name, value in ms.template.attributes.items():
+                mesh.GetPrim().GetAttribute(attr_name).Set(value)
             for attr_name in ("subdivisionScheme", "orientation"):  # fallbacks differ by renderer: author them
                 attr = mesh.GetPrim().GetAttribute(attr_name)
                 if not attr.HasAuthoredValue():
                     attr.Set(attr.Get())
-            self._copy_primvars(src, mesh, template.time)
+            self._copy_primvars(ms.template, mesh)
             sl = self.inputs.mesh_slice(i)
             pts = self.neutral[sl].astype(np.float32)
             mesh.GetPointsAttr().Set(_vt(pts, Vt.Vec3fArray))
@@ -270,16 +276,16 @@ class AssetWriter:
         binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1.0))
         binding.CreateSkinningMethodAttr().Set(rig.method)
 
-    def _copy_primvars(self, src: Usd.Prim, mesh: UsdGeom.Mesh, time) -> None:
+    def _copy_primvars(self, template, mesh: UsdGeom.Mesh) -> None:
         out = UsdGeom.PrimvarsAPI(mesh.GetPrim())
-        for pv in UsdGeom.PrimvarsAPI(src).GetPrimvarsWithAuthoredValues():
-            name = pv.GetName()
+        for pv in template.primvars:
+            name = f"primvars:{pv.name}"
             if name in tokens.NOT_COPIED_PRIMVARS or name.startswith((f"primvars:{tokens.NAMESPACE}:", "primvars:skel:")):
                 continue
-            new = out.CreatePrimvar(pv.GetPrimvarName(), pv.GetTypeName(), pv.GetInterpolation(), pv.GetElementSize())
-            new.Set(pv.Get(time))
-            if pv.IsIndexed():
-                new.SetIndices(pv.GetIndices(time))
+            new = out.CreatePrimvar(pv.name, pv.type_name, pv.interpolation, pv.element_size)
+            new.Set(pv.value)
+            if pv.indices is not None:
+                new.SetIndices(pv.indices)
 
     # -- expressions -----------------------------------------------------------------
     def _normals(self, i: int, offsets: np.ndarray) -> np.ndarray:
