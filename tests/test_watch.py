@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import queue
 import shutil
@@ -140,11 +141,17 @@ def test_watch_follows_a_layer_the_sculpt_uses(tmp_path):
             w.proc.kill()
 
 
-def start_watch(tmp_path, sculpt, *extra, training=TRAINING):
+@contextlib.contextmanager
+def watching(tmp_path, sculpt, *extra, training=TRAINING):
+    """A running watch (killed on the way out if the test did not stop it) and its output."""
     out = tmp_path / "out" / "New.usdc"
     w = Watcher("--target", str(sculpt), "--training", *training, "--output", str(out), "--debounce", "100", *extra, cwd=tmp_path)
-    w.wait_for("watching")
-    return w, out
+    try:
+        w.wait_for("watching")
+        yield w, out
+    finally:
+        if w.proc.poll() is None:
+            w.proc.kill()
 
 
 def stop_watch(w):
@@ -161,8 +168,7 @@ def test_watch_reads_a_training_character_again_when_its_file_changes_in_place(t
         training.append(str(tmp_path / os.path.basename(p)))
     sculpt = tmp_path / "sculpt.usdc"
     shutil.copy(SCULPT, sculpt)
-    w, out = start_watch(tmp_path, sculpt, training=training)
-    try:
+    with watching(tmp_path, sculpt, training=training) as (w, out):
         with open(training[0], "r+b") as f:  # truncated in place: a Bus error if anything still read the old mapping
             f.truncate(1000)
         edited, _ = nose_edit(mesh_points(str(sculpt)), 0.02)
@@ -175,16 +181,12 @@ def test_watch_reads_a_training_character_again_when_its_file_changes_in_place(t
         w.wait_for("changed on disk: reading the training characters again")
         assert w.proc.poll() is None
         stop_watch(w)
-    finally:
-        if w.proc.poll() is None:
-            w.proc.kill()
 
 
 def test_watch_refuses_a_sculpt_saved_in_other_units(tmp_path):
     sculpt = tmp_path / "sculpt.usda"
     Usd.Stage.Open(SCULPT).Export(str(sculpt))
-    w, out = start_watch(tmp_path, sculpt)
-    try:
+    with watching(tmp_path, sculpt) as (w, out):
         good = out.read_bytes()
         stage = Usd.Stage.Open(str(sculpt))
         UsdGeom.SetStageMetersPerUnit(stage, 1.0)
@@ -194,9 +196,6 @@ def test_watch_refuses_a_sculpt_saved_in_other_units(tmp_path):
         time.sleep(0.3)
         assert out.read_bytes() == good
         stop_watch(w)
-    finally:
-        if w.proc.poll() is None:
-            w.proc.kill()
 
 
 def test_watch_follows_a_sculpt_whose_folder_is_made_again_and_a_retargeted_link(tmp_path):
@@ -206,8 +205,7 @@ def test_watch_follows_a_sculpt_whose_folder_is_made_again_and_a_retargeted_link
     shutil.copy(SCULPT, folder / "b.usdc")
     link = folder / "sculpt.usdc"
     link.symlink_to("a.usdc")
-    w, out = start_watch(tmp_path, link)
-    try:
+    with watching(tmp_path, link) as (w, out):
         edited, _ = nose_edit(mesh_points(str(folder / "b.usdc")), 0.03)
         set_points(str(folder / "b.usdc"), edited)
         tmp_link = folder / "new_link"
@@ -225,9 +223,6 @@ def test_watch_follows_a_sculpt_whose_folder_is_made_again_and_a_retargeted_link
         w.wait_for("re-solved")
         assert out.read_bytes() != first
         stop_watch(w)
-    finally:
-        if w.proc.poll() is None:
-            w.proc.kill()
 
 
 def test_watch_keeps_writing_an_overlay_that_the_sculpt_sublayers(tmp_path):
@@ -247,8 +242,7 @@ def test_watch_keeps_writing_an_overlay_that_the_sculpt_sublayers(tmp_path):
     src = Usd.Stage.Open(str(base))
     layer.defaultPrim = src.GetDefaultPrim().GetName()
     layer.Save()
-    w, out = start_watch(tmp_path, root, "--overlay", str(overlay))
-    try:
+    with watching(tmp_path, root, "--overlay", str(overlay)) as (w, out):
         before = overlay.read_bytes()
         for amount in (0.02, -0.02):
             set_points(str(base), nose_edit(mesh_points(str(base)), amount)[0])
@@ -258,6 +252,3 @@ def test_watch_keeps_writing_an_overlay_that_the_sculpt_sublayers(tmp_path):
         time.sleep(1.0)  # writing the overlay is no save of the sculpt: no loop
         assert not [l for l in w.seen if "results.usda saved" in l]
         stop_watch(w)
-    finally:
-        if w.proc.poll() is None:
-            w.proc.kill()
