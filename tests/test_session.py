@@ -117,3 +117,49 @@ def test_session_needs_a_solve_before_expressions():
     s = Session(SCULPT, TRAINING[:2], SynthOptions(set_size=2))
     with pytest.raises(BlendsynthError, match="solve"):
         next(s.expressions())
+
+
+def test_a_warm_solve_of_a_new_sculpt_never_ends_above_its_cold_solve():
+    """A warm start far from its sculpt reaches other local minima, some higher: for a new sculpt
+    (most costs changed, the frame found afresh) the better of it and a fresh start is kept."""
+    session = Session(SCULPT, TRAINING)
+    session.solve()
+    rng = np.random.default_rng(5)
+    chars = session.characters
+    for _ in range(4):  # new sculpts: other blends of the characters moved elsewhere, a little noise
+        mix = np.einsum("k,knc->nc", rng.dirichlet(np.ones(chars.n_characters)), chars.neutrals)
+        sculpt = mix + 0.002 * np.ptp(mix) * rng.normal(size=mix.shape) + rng.normal(size=3)
+        warm = session.solve(sculpt).composition.report
+        cold = compose(chars, sculpt, session.options).report
+        assert warm.n_unary_solved == warm.n_samples  # every cost re-fitted: the race ran
+        assert warm.bp_energy <= warm.bp_warm_energy
+        assert warm.bp_energy <= cold.bp_energy * (1 + 1e-12), (warm.bp_energy, warm.bp_warm_energy, cold.bp_energy)
+
+
+def test_solve_exact_writes_the_bytes_synth_writes(tmp_path):
+    sculpt = tmp_path / "sculpt.usdc"
+    shutil.copy(SCULPT, sculpt)
+    session = Session(str(sculpt), TRAINING)
+    base = session.solve().sculpt
+    session.solve(nose_edit(base, -0.03)[0])  # warm solves in between
+    set_points(str(sculpt), nose_edit(base, 0.03)[0])
+    session.solve()
+    exact = session.solve_exact()
+    assert exact.exact
+    rep = session.write(str(tmp_path / "a" / "New.usdc"))
+    assert rep["solve"] == "exact"
+    r = run_cli("synth", "--target", str(sculpt), "--training", *TRAINING, "--output", str(tmp_path / "b" / "New.usdc"), "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "a" / "New.usdc").read_bytes() == (tmp_path / "b" / "New.usdc").read_bytes()
+
+
+def test_a_deferred_residual_belongs_to_its_own_composition():
+    from blendsynth.compose import Composer
+
+    session = Session(SCULPT, TRAINING)
+    chars = session.characters
+    composer = Composer(chars, SynthOptions())
+    base = session.solve().sculpt
+    first = composer.compose(base, residual=False)
+    composer.compose(nose_edit(base, 0.05)[0], residual=False)  # another sculpt composed since
+    assert np.array_equal(composer.residual_of(first), compose(chars, base, SynthOptions()).residual)

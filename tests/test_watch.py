@@ -61,8 +61,9 @@ def test_watch_resolves_on_each_save_and_keeps_the_last_good_result(tmp_path):
         for amount in (0.02, -0.02):
             edited, near = nose_edit(mesh_points(str(sculpt)), amount)
             set_points(str(sculpt), edited)
-            line = w.wait_for("re-solved")
+            line = w.wait_for("quick result")
             assert "sculpt.usdc saved" in line and "s (compose" in line
+            w.wait_for("exact result")
             now = mesh_points(str(out))
             moved = np.linalg.norm(now - base, axis=1)
             assert moved[near].max() > 10 * np.median(moved[~near]) > 0 or moved[near].max() > 0
@@ -131,7 +132,7 @@ def test_watch_follows_a_layer_the_sculpt_uses(tmp_path):
         edited, near = nose_edit(np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64), 0.03)
         mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(edited.astype(np.float32)))
         Sdf.Layer.FindOrOpen(str(edits)).Save()
-        line = w.wait_for("re-solved")
+        line = w.wait_for("quick result")
         assert "edits.usda saved" in line
         assert np.abs(mesh_points(str(out)) - first)[near].max() > 0
         w.proc.send_signal(signal.SIGINT)
@@ -211,7 +212,7 @@ def test_watch_follows_a_sculpt_whose_folder_is_made_again_and_a_retargeted_link
         tmp_link = folder / "new_link"
         tmp_link.symlink_to("b.usdc")
         os.replace(tmp_link, link)  # `ln -sfn`: the link now names b.usdc
-        w.wait_for("re-solved")
+        w.wait_for("exact result")
         assert np.allclose(mesh_points(str(out)), edited, atol=0.05 * np.ptp(edited))
         first = out.read_bytes()
         shutil.rmtree(folder)  # the folder removed and made again (a checkout, a sync)
@@ -220,7 +221,7 @@ def test_watch_follows_a_sculpt_whose_folder_is_made_again_and_a_retargeted_link
         shutil.copy(SCULPT, folder / "a.usdc")
         set_points(str(folder / "a.usdc"), nose_edit(mesh_points(str(folder / "a.usdc")), -0.03)[0])
         link.symlink_to("a.usdc")
-        w.wait_for("re-solved")
+        w.wait_for("exact result")
         assert out.read_bytes() != first
         stop_watch(w)
 
@@ -246,9 +247,74 @@ def test_watch_keeps_writing_an_overlay_that_the_sculpt_sublayers(tmp_path):
         before = overlay.read_bytes()
         for amount in (0.02, -0.02):
             set_points(str(base), nose_edit(mesh_points(str(base)), amount)[0])
-            line = w.wait_for("re-solved")
+            line = w.wait_for("quick result")
             assert "base.usdc saved" in line
+            w.wait_for("exact result")
         assert overlay.read_bytes() != before
         time.sleep(1.0)  # writing the overlay is no save of the sculpt: no loop
         assert not [l for l in w.seen if "results.usda saved" in l]
         stop_watch(w)
+
+
+def broad_edit(points, amount=0.01):
+    """The whole face made a little wider at the cheeks (a change all over, not a local one)."""
+    diag = np.linalg.norm(np.ptp(points, axis=0))
+    x = (points[:, 0] - points[:, 0].mean()) / np.ptp(points[:, 0])
+    out = points.copy()
+    out[:, 0] += amount * diag * np.sin(np.pi * x)
+    return out
+
+
+def test_the_file_watch_leaves_is_what_synth_and_convert_of_its_recipe_write(tmp_path):
+    """After a local edit and then a broad one, once saves stop: the same bytes as the farm's job."""
+    sculpt = tmp_path / "sculpt.usdc"
+    shutil.copy(SCULPT, sculpt)
+    with watching(tmp_path, sculpt, "--set-size", "2") as (w, out):
+        set_points(str(sculpt), nose_edit(mesh_points(str(sculpt)), 0.03)[0])
+        w.wait_for("exact result")
+        set_points(str(sculpt), broad_edit(mesh_points(str(sculpt))))
+        quick_line = w.wait_for("quick result")
+        assert "sculpt.usdc saved" in quick_line
+        exact_line = w.wait_for("exact result")
+        assert "as blendsynth synth writes it" in exact_line
+        watched = out.read_bytes()
+        stop_watch(w)
+    farm = tmp_path / "farm" / "New.usdc"
+    recipe = tmp_path / "recipe.usda"
+    r = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", str(sculpt), "--training", *TRAINING,
+                        "--output", str(farm), "--set-size", "2", "--save-recipe", str(recipe), "--quiet"],
+                       capture_output=True, text=True, timeout=TIMEOUT)
+    assert r.returncode == 0, r.stderr
+    assert farm.read_bytes() == watched
+    converted = tmp_path / "conv" / "New.usdc"
+    r = subprocess.run([sys.executable, "-m", "blendsynth", "convert", str(recipe), "--output", str(converted), "--quiet"],
+                       capture_output=True, text=True, timeout=TIMEOUT)
+    assert r.returncode == 0, r.stderr
+    assert converted.read_bytes() == watched
+    v = subprocess.run([sys.executable, "-m", "blendsynth", "validate", "--strict", str(out)], capture_output=True, text=True)
+    assert v.returncode == 0, v.stdout
+
+
+def test_a_quick_result_is_marked_as_a_preview_and_validate_strict_refuses_it(tmp_path):
+    from blendsynth import Session
+
+    session = Session(SCULPT, TRAINING)
+    first = session.solve()
+    assert first.exact  # the first solve is cold
+    edited, _ = nose_edit(first.sculpt, 0.03)
+    quick = session.solve(edited)
+    assert not quick.exact
+    rep = session.write(str(tmp_path / "Quick.usdc"))
+    assert rep["solve"] == "quick"
+    stage = Usd.Stage.Open(str(tmp_path / "Quick.usdc"))
+    prov = dict(stage.GetRootLayer().customLayerData["blendsynth"])
+    assert "quick warm solve" in prov["preview"]
+    v = subprocess.run([sys.executable, "-m", "blendsynth", "validate", str(tmp_path / "Quick.usdc")], capture_output=True, text=True)
+    assert v.returncode == 0 and "warning:" in v.stdout and "a preview written by a quick warm solve" in v.stdout
+    v = subprocess.run([sys.executable, "-m", "blendsynth", "validate", "--strict", str(tmp_path / "Quick.usdc")],
+                       capture_output=True, text=True)
+    assert v.returncode == 1
+    exact = session.solve_exact(edited)
+    assert exact.exact and session.write(str(tmp_path / "Exact.usdc"))["solve"] == "exact"
+    stage = Usd.Stage.Open(str(tmp_path / "Exact.usdc"))
+    assert "preview" not in dict(stage.GetRootLayer().customLayerData["blendsynth"])

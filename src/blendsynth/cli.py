@@ -106,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="run UsdValidation and blendsynth's own checks; exit 1 if anything fails")
     v.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
     v.add_argument("--json", action="store_true", help="print the findings as JSON")
+    v.add_argument("--strict", action="store_true", help="fail (exit 1) on warnings too, e.g. a preview written by watch")
     _quiet_verbose(v)
 
     sub.add_parser("plugin-path", help="print the folder of blendsynth's USD schema plugin, for a host's PXR_PLUGINPATH_NAME")
@@ -291,7 +292,7 @@ def _cmd_convert(args) -> int:
     for rep in result.reports:
         if not args.quiet:
             _notes_and_warnings(rep)
-            sys.stderr.write(f"{PROG}: {rep['inputs']['target']}: wrote {rep['output']}\n")
+            sys.stderr.write(f"{PROG}: {rep['target']}: wrote {rep['output']}\n")
     for f in result.failures:
         sys.stderr.write(f"{PROG}: error: {f}\n")
     return 1 if result.failures else 0
@@ -374,7 +375,7 @@ def _cmd_validate(args) -> int:
 
     findings = validate_stage(args.stage)
     sys.stdout.write(json.dumps(findings, indent=2) + "\n" if args.json else format_findings(args.stage, findings))
-    return 1 if any(f["severity"] == "error" for f in findings) else 0
+    return 1 if any(f["severity"] == "error" or args.strict for f in findings) else 0
 
 
 def _into_folder(folder: str, source: str, make) -> list[str]:

@@ -211,6 +211,11 @@ class SolverReport:
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure
+    #: a warm solve's labelling: "warm" (from the last solve's messages) or "cold" (a fresh start
+    #: on the same costs, run beside it, ended lower); "cold" for a cold solve. Not in to_dict:
+    #: the provenance of an exact result is the same as ``synth``'s.
+    bp_start: str = "cold"
+    bp_warm_energy: float | None = None  # a warm solve's warm-started energy, kept or not
 
     def to_dict(self) -> dict:
         return {
@@ -266,6 +271,9 @@ class Composition:
     report: SolverReport
     mirror: object | None = None
     transition_maps: np.ndarray | None = None
+    #: what ``residual`` is computed from when it is deferred (``Composer.compose(residual=False)``):
+    #: this composition's own descriptor terms, never another sculpt's
+    residual_terms: object | None = field(default=None, repr=False, compare=False)
 
     @property
     def frame_shift(self) -> np.ndarray | None:

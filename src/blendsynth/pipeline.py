@@ -29,6 +29,11 @@ from .threads import Factorizations, thread_count
 Progress = Callable[[str, float], None]
 
 
+#: What a result written from a quick warm solve records (``provenance["preview"]``).
+PREVIEW_NOTE = ("a quick warm solve, written while the sculpt was changing; the exact result (what blendsynth synth "
+                "writes) replaces it once the sculpt stops changing")
+
+
 class StrictWarningsError(BlendsynthError):
     """--strict: warnings were raised, so nothing was written."""
 
@@ -212,6 +217,7 @@ class Solved:
     compose_seconds: float
     synthesize_seconds: float
     cache: Factorizations
+    exact: bool = True  # a cold solve (what synth composes); False: a warm one, written as a preview
 
 
 def region_allowances(inputs: Inputs, job: JobOptions):
@@ -301,7 +307,9 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
     timings["author_expressions"] = authoring
     report = {
         "blendsynth": __version__,
-        "inputs": {"target": inputs.target.ref.text, "training": inputs.training_texts},
+        # where the geometry comes from (the same for synth and convert of its --save-recipe)
+        "inputs": {"target": inputs.target.asset_ref(), "training": [c.asset_ref() for c in inputs.training]},
+        "target": inputs.target.ref.text,  # as the job named it (a recipe: its prim)
         "characters": list(inputs.characters.names),
         "meshes": inputs.mesh_paths,
         "points": int(inputs.characters.topology.n_points),
@@ -311,6 +319,7 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
         "warnings": warnings,
         "notes": list(inputs.notes) + list(comp.report.notes),
         "output": req.output,
+        "solve": "exact" if solved is None or solved.exact else "quick",
         "timings": timings,
         "written": {"normal_offsets_recomputed_for": sorted(with_normals)},
     }
@@ -325,6 +334,8 @@ def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, output
     # writes the same bytes (timings and host details stay in the --report JSON)
     provenance = {k: report[k] for k in ("blendsynth", "inputs", "characters", "parameters", "solver", "warnings", "rig") if k in report}
     provenance["solver"] = {k: v for k, v in provenance["solver"].items() if k != "timings"}
+    if report["solve"] != "exact":
+        provenance["preview"] = PREVIEW_NOTE
     result = outputs.temp_for(req.output)
     summary = writer.save(result, _anchored(provenance, req.output))
     files = [req.output]

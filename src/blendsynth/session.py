@@ -56,6 +56,9 @@ class SolveResult:
     seconds: float
     timings: dict[str, float] = field(default_factory=dict)
     changes: list[str] = field(default_factory=list)  # which characters gained or lost weight where
+    #: True for a cold solve (``solve_exact``, the first solve): exactly what ``blendsynth synth``
+    #: composes for this sculpt. False for a quick warm one (``solve()``), written as a preview.
+    exact: bool = False
 
 
 def weight_changes(names: Sequence[str], before: np.ndarray, after: np.ndarray, points: np.ndarray,
@@ -154,13 +157,22 @@ class Session:
         self.inputs = inputs
         return inputs.target_points
 
+    def solve_exact(self, sculpt=None) -> SolveResult:
+        """The exact solve: what ``blendsynth synth`` composes for this sculpt, bit for bit
+        (a cold labelling; everything that depends on the training set only is reused).
+        ``write`` then writes the same bytes as ``synth`` with the same options."""
+        return self.solve(sculpt, warm=False)
+
     def solve(self, sculpt=None, *, warm: bool = True) -> SolveResult:
         """Compose and synthesize the neutral for ``sculpt``: None re-reads the target
         stage (every layer it uses) from disk, an (n, 3) array is used as it is.
 
-        warm : start from the previous solve (the default). ``warm=False`` gives
-            exactly what ``blendsynth synth`` gives for this sculpt (only the
-            training set's half is reused), at the cost of a full labelling.
+        warm : start from the previous solve (the default): the quick answer, for the
+            moments while the sculpt changes. Its labelling is the better of belief
+            propagation from the last solve's messages and from a fresh start on the
+            same costs, so its energy is never above a cold start's; it can still be
+            another labelling than the exact one (``result.exact`` is False, and
+            ``write`` marks the file as a preview). ``warm=False`` is ``solve_exact``.
         """
         t0 = time.perf_counter()
         points = self.read_sculpt() if sculpt is None else sculpt
@@ -168,7 +180,8 @@ class Session:
         points = check_points(points, self.characters.topology.n_points, "the sculpt")
         t = time.perf_counter()
         # the per-vertex residual (a primvar of the asset) is computed when written
-        comp = self._composer.compose(points, warm=warm and self.result is not None, locked=self._lock, residual=False)
+        warm = warm and self.result is not None
+        comp = self._composer.compose(points, warm=warm, locked=self._lock, residual=False)
         t_compose = time.perf_counter() - t
         t = time.perf_counter()
         neutral = Synthesizer(self.characters, comp, points, self.options, cache=self._cache).neutral()
@@ -178,7 +191,7 @@ class Session:
         self.result = SolveResult(comp, neutral, points, time.perf_counter() - t0,
                                   {"read": t_read, "compose": t_compose,
                                    "neutral": t_neutral, **{f"compose/{k}": v for k, v in comp.report.timings.items()}},
-                                  changes)
+                                  changes, exact=not warm)
         return self.result
 
     # -- the rest of the character ---------------------------------------------------------
@@ -195,12 +208,15 @@ class Session:
 
     def write(self, output: str, *, overlay: str | None = None, report: str | None = None,
               save_recipe: str | None = None, strict: bool = False) -> dict:
-        """Author the last solve as ``blendsynth synth`` does (every file or none); returns the report."""
+        """Author the last solve as ``blendsynth synth`` does (every file or none); returns the
+        report, whose ``"solve"`` says what was written: ``"exact"`` (after ``solve_exact``: the
+        bytes ``synth`` writes) or ``"quick"`` (a warm solve: the file is marked as a preview)."""
         r = self._solved()
         self._composer.residual_of(r.composition)
         req = SynthRequest(target=self._ref.text, training=self.inputs.training_texts, output=output, options=self.options,
                            job=self.job, name=self.name, strict=strict, overlay=overlay, report=report, save_recipe=save_recipe,
                            threads=self.threads)
         inputs = replace(self.inputs, target_points=r.sculpt)
-        solved = Solved(r.composition, r.neutral, r.timings.get("compose", 0.0), r.timings.get("neutral", 0.0), self._cache)
+        solved = Solved(r.composition, r.neutral, r.timings.get("compose", 0.0), r.timings.get("neutral", 0.0), self._cache,
+                        exact=r.exact)
         return synth_inputs(inputs, req, solved=solved)

@@ -9,7 +9,11 @@ themselves: each one's identity, size and modification time, compared with
 what the last solve read; the watcher only says when to look, and every half
 second the loop looks anyway (a folder removed and made again, or a link
 retargeted, leaves an inotify watch blind; the folders are then watched
-afresh). A sculpt that cannot be read (saved half-way, wrong topology, other
+afresh). Each save gets two results: a quick one at once (a warm solve,
+marked as a preview in its provenance) and, when the files are still quiet
+after it, the exact one (a cold solve: the bytes ``blendsynth synth`` writes
+for that sculpt), so the file left when the artist stops is what the farm
+makes. A sculpt that cannot be read (saved half-way, wrong topology, other
 units) gets one line and leaves the previous output in place. A training
 character whose file changes on disk is read again (the session starts over)
 rather than read from a file that changed under it. Ctrl-C stops the loop with
@@ -23,6 +27,8 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Sequence
+
+import numpy as np
 
 from .errors import BlendsynthError, InputsChanged
 from .outputs import Terminated
@@ -50,69 +56,22 @@ def watch_and_resolve(target: str, training: Sequence[str], output: str, options
                       overlay: str | None = None, debounce_ms: int = 250, stop: threading.Event | None = None,
                       threads: int | None = None) -> int:
     """Run the watch loop until Ctrl-C (or ``stop`` is set); returns the exit code (0)."""
-    from .session import Session
-
     if threading.current_thread() is threading.main_thread():
         # Ctrl-C stops the loop even where the shell started us with SIGINT ignored (a `&` job)
         signal.signal(signal.SIGINT, signal.default_int_handler)
     clock = _clock()
-    own = [p for p in (output, overlay) if p]  # written here: never a reason to re-solve
-
-    def start(old: Session | None = None) -> Session:
-        if old is not None:
-            old.close()  # the files changed: nothing may read the old mappings again
-        s = Session(target, training, options, job, time=time, name=name, threads=threads)
-        s.solve(warm=False)
-        s.write(output, overlay=overlay)
-        return s
-
-    session = start()
-    sculpt_files = session.watched_files(exclude=own)
-    files = sculpt_files + session.training_files()
-    seen = _signatures(files)
-    say(f"wrote {output} in {clock():.2f} s ({session.characters.n_characters} characters, "
-        f"{session.characters.topology.n_points:,} points, {len(session.inputs.expression_names)} expressions); "
-        f"watching {', '.join(sorted({os.path.basename(f) for f in sculpt_files}))} and the training characters' "
+    loop = _Loop(lambda: _session(target, training, options, job, time, name, threads), output, overlay, say)
+    loop.start()
+    say(f"wrote {output} in {clock():.2f} s ({loop.session.characters.n_characters} characters, "
+        f"{loop.session.characters.topology.n_points:,} points, {len(loop.session.inputs.expression_names)} expressions); "
+        f"watching {', '.join(sorted({os.path.basename(f) for f in loop.sculpt_files}))} and the training characters' "
         "files (Ctrl-C to stop)")
     stop = stop or threading.Event()
     try:
         while not stop.is_set():
-            for changed in _changes(lambda: files, lambda: seen, stop, debounce_ms):
-                t = _clock()
-                now = _signatures(files)
-                try:
-                    changed_training = session.training_changed() if session is not None else ["the training set"]
-                    if changed_training:
-                        say(f"{', '.join(os.path.basename(p) for p in changed_training)} changed on disk: "
-                            "reading the training characters again")
-                        old, session = session, None
-                        session = start(old)
-                        res = session.result
-                    else:
-                        res = session.solve()
-                        session.write(output, overlay=overlay)
-                except InputsChanged as e:  # a training file changed while it was read: read them all again
-                    say(f"{e}; reading the training characters again")
-                    old, session = session, None
-                    try:
-                        session = start(old)
-                    except BlendsynthError as e2:
-                        say(f"error: {e2}; {output} is unchanged (the last good result)")
-                    seen = now
-                    continue
-                except BlendsynthError as e:
-                    seen = now  # this state of the files is refused: wait for the next save
-                    say(f"error: {e}; {output} is unchanged (the last good result)")
-                    continue
-                seen = now
-                what = "; ".join(res.changes) if res.changes else "no character's weight moved by more than 0.05"
-                say(f"{', '.join(changed)} saved: re-solved and wrote {output} in {t():.2f} s "
-                    f"(compose {res.timings['compose']:.2f}, neutral {res.timings['neutral']:.2f}): {what}")
-                new_files = session.watched_files(exclude=own) + session.training_files()  # a sublayer may come or go
-                if new_files != files:
-                    files = new_files
-                    seen = _signatures(files)
-                    break  # watch the new folders
+            for changed in _changes(lambda: loop.files, lambda: loop.seen, stop, debounce_ms):
+                if loop.saved(changed):
+                    break  # the sculpt gained or lost a layer: watch the new folders
     except KeyboardInterrupt:
         pass
     except Terminated:
@@ -120,6 +79,94 @@ def watch_and_resolve(target: str, training: Sequence[str], output: str, options
         return 0
     say("stopped watching")
     return 0
+
+
+def _session(target, training, options, job, time, name, threads):
+    from .session import Session
+
+    return Session(target, training, options, job, time=time, name=name, threads=threads)
+
+
+class _Loop:
+    """What happens on a save: a quick result at once, the exact one when the files are still."""
+
+    def __init__(self, make, output: str, overlay: str | None, say):
+        self.make, self.output, self.overlay, self.say = make, output, overlay, say
+        self.own = [p for p in (output, overlay) if p]  # written here: never a reason to re-solve
+        self.session = None
+        self.files: list[str] = []
+        self.sculpt_files: list[str] = []
+        self.seen: dict = {}
+
+    def start(self) -> None:
+        """(Re)read the training set and write the exact result (the first solve is cold)."""
+        old, self.session = self.session, None
+        if old is not None:
+            old.close()  # the files changed: nothing may read the old mappings again
+        session = self.make()
+        session.solve_exact()
+        session.write(self.output, overlay=self.overlay)
+        self.session = session
+        self._watch_files()
+
+    def _watch_files(self) -> bool:
+        """The files to follow now; True when they changed."""
+        sculpt = self.session.watched_files(exclude=self.own)
+        files = sculpt + self.session.training_files()
+        moved = files != self.files
+        self.sculpt_files, self.files = sculpt, files
+        if moved:
+            self.seen = _signatures(files)
+        return moved
+
+    def saved(self, changed: list[str]) -> bool:
+        """Re-solve after a save; True when the files to watch changed."""
+        t = _clock()
+        now = _signatures(self.files)
+        out = self.output
+        try:
+            stale = self.session.training_changed() if self.session is not None else ["the training set"]
+            if stale:
+                self.say(f"{', '.join(os.path.basename(p) for p in stale)} changed on disk: reading the training characters again")
+                self.start()
+                self.say(f"wrote {out} in {t():.2f} s: the exact result (as blendsynth synth writes it)")
+                return self._watch_files()
+            res = self.session.solve()
+            self.session.write(out, overlay=self.overlay)
+        except InputsChanged as e:  # a training file changed while it was read: read them all again
+            self.say(f"{e}; reading the training characters again")
+            try:
+                self.start()
+            except BlendsynthError as e2:
+                self.say(f"error: {e2}; {out} is unchanged (the last good result)")
+            self.seen = now
+            return False
+        except BlendsynthError as e:
+            self.seen = now  # this state of the files is refused: wait for the next save
+            self.say(f"error: {e}; {out} is unchanged (the last good result)")
+            return False
+        self.seen = now
+        what = "; ".join(res.changes) if res.changes else "no character's weight moved by more than 0.05"
+        self.say(f"{', '.join(changed)} saved: quick result written to {out} in {t():.2f} s "
+                 f"(compose {res.timings['compose']:.2f}, neutral {res.timings['neutral']:.2f}): {what}")
+        self._exact(now, t, res)
+        return self._watch_files()
+
+    def _exact(self, now: dict, t, quick) -> None:
+        """The exact result over the quick one, unless the sculpt changed meanwhile (then the next save's turn)."""
+        if _signatures(self.files) != now:
+            return
+        try:
+            res = self.session.solve_exact(quick.sculpt)
+            if _signatures(self.files) != now:
+                return
+            self.session.write(self.output, overlay=self.overlay)
+        except BlendsynthError as e:
+            self.say(f"error: {e}; {self.output} holds the quick result")
+            return
+        same = np.array_equal(res.composition.labels, quick.composition.labels)
+        self.say(f"exact result written to {self.output} in {t():.2f} s after the save (as blendsynth synth writes it; "
+                 f"{'the same labels as the quick one' if same else f'labels differ from the quick one on {(res.composition.labels != quick.composition.labels).mean() * 100:.1f}% of vertices'})")
 
 
 def _changes(files: Callable[[], list], seen: Callable[[], dict], stop: threading.Event, debounce_ms: int):
@@ -135,10 +182,15 @@ def _changes(files: Callable[[], list], seen: Callable[[], dict], stop: threadin
     identity = _folder_ids(folders)
     names = set(files())
     wanted = names | {os.path.realpath(f) for f in names}
+    watcher = watchfiles.watch(*present, watch_filter=lambda change, path: path in wanted or os.path.realpath(path) in wanted,
+                               debounce=MAX_GROUPING_MS, step=debounce_ms, stop_event=stop, raise_interrupt=True,
+                               rust_timeout=POLL_MS, yield_on_timeout=True)
     candidate = None  # a change found by looking, not by the watcher: yielded once it holds still
-    for events in watchfiles.watch(*present, watch_filter=lambda change, path: path in wanted or os.path.realpath(path) in wanted,
-                                   debounce=MAX_GROUPING_MS, step=debounce_ms, stop_event=stop, raise_interrupt=True,
-                                   rust_timeout=POLL_MS, yield_on_timeout=True):
+    while True:
+        try:
+            events = next(watcher)
+        except (StopIteration, OSError):  # stopped, or a folder vanished under the watcher ("No path was found")
+            return
         if _folder_ids(folders) != identity:
             return  # a folder was removed, made again or moved: watch afresh
         now = _signatures(files())

@@ -69,7 +69,7 @@ def anchored_ref(text: str, at: str) -> str:
     """A stage argument rewritten for a file that will live at ``at``: its file relative
     to that file's folder (as USD anchors asset paths to their layer), name and prim kept."""
     ref = StageRef.parse(text)
-    rel = os.path.relpath(os.path.abspath(ref.file), os.path.dirname(os.path.abspath(at)))
+    rel = os.path.relpath(os.path.realpath(ref.file), os.path.dirname(os.path.realpath(at)))
     rel = rel if rel.startswith("..") else f"./{rel}"
     return (f"{ref.name}=" if ref.name else "") + rel + (f":{ref.prim}" if ref.prim else "")
 
@@ -224,6 +224,26 @@ class MeshTemplate:
     primvars: list
 
 
+#: Opinions a recipe's own prim may add over the character it references without being
+#: another character: how it is brought in and shown, and blendsynth's own attributes.
+_INERT_INFO = frozenset({"specifier", "typeName", "references", "payload", "apiSchemas", "kind", "active",
+                         "documentation", "customData", "variantSetNames", "variantSelection"})
+
+
+def _only_inert_opinions(root: Usd.Prim, local: set) -> bool:
+    """Whether the local layer stack's opinions on ``root`` and below change nothing of its geometry."""
+    for prim in Usd.PrimRange(root):
+        for spec in prim.GetPrimStack():
+            if spec.layer not in local:
+                continue
+            allowed = _INERT_INFO if prim == root else {"specifier"}
+            if set(spec.ListInfoKeys()) - allowed:
+                return False
+            if any(not name.startswith(f"{tokens.NAMESPACE}:") and name != "visibility" for name in spec.properties.keys()):
+                return False
+    return True
+
+
 @dataclass
 class MeshSource:
     """One Mesh of a character, its points in the character root's space."""
@@ -349,6 +369,26 @@ class CharacterSource:
                 primvars.append(PrimvarValue(pv.GetPrimvarName(), pv.GetTypeName(), pv.GetInterpolation(), pv.GetElementSize(),
                                              owned(pv.Get(self.time)), owned(pv.GetIndices(self.time)) if pv.IsIndexed() else None))
             ms.template = MeshTemplate(attrs, primvars)
+
+    def asset_ref(self) -> str:
+        """Where this character's geometry comes from, as ``file[:/prim]`` (the prim left out
+        when it is the file's defaultPrim): the same for a character named on the command line
+        and for a recipe's prim that only references it (a reference or payload, with no
+        opinions of its own but blendsynth's, kind, visibility and apiSchemas), so ``synth``
+        and ``convert`` of its ``--save-recipe`` record the same inputs."""
+        root = self.root
+        local = set(self.stage.GetLayerStack(includeSessionLayers=True))
+        arcs = [a for a in Usd.PrimCompositionQuery(root).GetCompositionArcs()
+                if a.GetArcType() in (Pcp.ArcTypeReference, Pcp.ArcTypePayload) and a.GetIntroducingPrimPath() == root.GetPath()]
+        if len(arcs) == 1 and _only_inert_opinions(root, local):
+            node = arcs[0].GetTargetNode()
+            layer = node.layerStack.identifier.rootLayer
+            if layer.realPath:
+                prim = node.path.pathString
+                return layer.realPath + ("" if layer.defaultPrim == prim.lstrip("/") else f":{prim}")
+        default = self.stage.GetDefaultPrim()
+        same = self.ref.prim is None or (default and default.GetPath() == root.GetPath())
+        return os.path.realpath(self.ref.file) + ("" if same else f":{root.GetPath()}")
 
     def where(self, prim_path: str | None = None) -> str:
         return f"{self.ref.file}:{prim_path or self.root.GetPath()}"

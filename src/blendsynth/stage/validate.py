@@ -252,6 +252,11 @@ def validate_stage(arg: str) -> list[dict]:
     if not root:
         raise BlendsynthError(f"{ref.file}: no prim at {ref.prim}")
     findings = usd_validators(stage, ref.file, outputs)
+    provenance = stage.GetRootLayer().customLayerData.get(tokens.PROVENANCE_KEY)
+    if provenance is not None and "preview" in dict(provenance):
+        findings.append(_finding("warning", "preview", f"{ref.file}:/",
+                                 "a preview written by a quick warm solve (blendsynth watch, Session.solve), not the exact "
+                                 "result; wait for watch's exact result or run blendsynth synth before publishing it"))
     if recipes:  # a recipe stage is a job file (a crowd of recipes), not an asset: no defaultPrim is needed
         findings = [f for f in findings if f["check"] != "UsdValidation:MissingDefaultPrim"]
     bad_units = units_problem(UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage))
