@@ -30,8 +30,8 @@ Progress = Callable[[str, float], None]
 
 
 #: What a result written from a quick warm solve records (``provenance["preview"]``).
-PREVIEW_NOTE = ("a quick warm solve, written while the sculpt was changing; the exact result (what blendsynth synth "
-                "writes) replaces it once the sculpt stops changing")
+PREVIEW_NOTE = ("a quick warm solve, written while the sculpt was changing (its expressions blended directly); "
+                "the exact result (what blendsynth synth writes) replaces it once the sculpt stops changing")
 
 
 class StrictWarningsError(BlendsynthError):

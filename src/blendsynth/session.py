@@ -42,6 +42,9 @@ from .threads import Factorizations, thread_count
 #: Bytes of expression offsets a session keeps in memory (as batch workers do),
 #: so writing the asset again does not read the training stages again.
 EXPRESSION_MEMO_BYTES = 2 << 30
+#: How a quick (preview) result's expressions are made: blending the characters' offsets
+#: directly needs no solve (W1's 50 expressions: 0.08-0.10 s against 0.24-0.40 s screened).
+PREVIEW_TRANSFER = "direct"
 #: A character's weight must move by more than this somewhere to be reported as changed.
 CHANGE_REPORT_THRESHOLD = 0.05
 
@@ -210,10 +213,13 @@ class Session:
               save_recipe: str | None = None, strict: bool = False) -> dict:
         """Author the last solve as ``blendsynth synth`` does (every file or none); returns the
         report, whose ``"solve"`` says what was written: ``"exact"`` (after ``solve_exact``: the
-        bytes ``synth`` writes) or ``"quick"`` (a warm solve: the file is marked as a preview)."""
+        bytes ``synth`` writes) or ``"quick"`` (a warm solve: the file is marked as a preview,
+        and its expressions are blended directly, ``--transfer direct``, in a third of the time;
+        the exact result's use the job's transfer)."""
         r = self._solved()
         self._composer.residual_of(r.composition)
-        req = SynthRequest(target=self._ref.text, training=self.inputs.training_texts, output=output, options=self.options,
+        options = self.options if r.exact else replace(self.options, transfer=PREVIEW_TRANSFER)
+        req = SynthRequest(target=self._ref.text, training=self.inputs.training_texts, output=output, options=options,
                            job=self.job, name=self.name, strict=strict, overlay=overlay, report=report, save_recipe=save_recipe,
                            threads=self.threads)
         inputs = replace(self.inputs, target_points=r.sculpt)
