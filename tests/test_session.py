@@ -120,8 +120,8 @@ def test_session_needs_a_solve_before_expressions():
 
 
 def test_a_warm_solve_of_a_new_sculpt_never_ends_above_its_cold_solve():
-    """A warm start far from its sculpt reaches other local minima, some higher: for a new sculpt
-    (most costs changed, the frame found afresh) the better of it and a fresh start is kept."""
+    """A warm start far from its sculpt reaches other local minima, some higher: a new sculpt
+    (most costs changed, the frame found afresh) starts its labelling afresh."""
     session = Session(SCULPT, TRAINING)
     session.solve()
     rng = np.random.default_rng(5)
@@ -132,8 +132,8 @@ def test_a_warm_solve_of_a_new_sculpt_never_ends_above_its_cold_solve():
         warm = session.solve(sculpt).composition.report
         cold = compose(chars, sculpt, session.options).report
         assert warm.n_unary_solved == warm.n_samples  # every cost re-fitted: the race ran
-        assert warm.bp_energy <= warm.bp_warm_energy
-        assert warm.bp_energy <= cold.bp_energy * (1 + 1e-12), (warm.bp_energy, warm.bp_warm_energy, cold.bp_energy)
+        assert warm.bp_start == "cold"
+        assert warm.bp_energy <= cold.bp_energy * (1 + 1e-12), (warm.bp_energy, cold.bp_energy)
 
 
 def test_solve_exact_writes_the_bytes_synth_writes(tmp_path):

@@ -58,9 +58,10 @@ FRAME_HOLD = 2e-3
 #: a stride of at most this many samples, for at most this many rounds, until a round moves
 #: it by at most this fraction of the diagonal (W1: about 25 ms).
 #: A warm solve whose sculpt changed the costs of more than this share of the samples (a new
-#: sculpt, not an edit) also runs belief propagation from a fresh start and keeps the lower
-#: energy (measured on W1: an edit re-fits 9% of the samples, a new sculpt all of them).
-WARM_RACE_SHARE = 0.5
+#: sculpt, not an edit) starts belief propagation afresh (W1: an edit re-fits 9% of the
+#: samples, a new sculpt all of them; from that far a warm start ended 0.2% higher and
+#: took 1.5-3x the message updates of a fresh one).
+WARM_START_SHARE = 0.5
 FRAME_ROUND_SAMPLES = 150
 FRAME_ROUNDS = 4
 FRAME_TOLERANCE = 5e-4
@@ -497,12 +498,13 @@ class Composer:
             if options.bp_schedule == "synchronous":
                 bp = min_sum_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
                                 damping=options.bp_damping, on_iteration=on_iteration)
-            elif prev is None or prev.bp is None:
-                bp = sequential_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
-                                   graph=fixed["graph"], on_iteration=on_iteration)
             else:
-                bp = self._warm_or_cold_bp(bp_unary, fixed, prev.bp, report, on_iteration,
-                                           race=rows.size > WARM_RACE_SHARE * sampling.n_samples)
+                # an edit starts from the last solve's messages; a new sculpt (most costs changed)
+                # afresh: from far away a warm start ends higher (W1: 305.35 against 304.44) and slower
+                warm_bp = None if prev is None or rows.size > WARM_START_SHARE * sampling.n_samples else prev.bp
+                report.bp_start = "cold" if warm_bp is None else "warm"
+                bp = sequential_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
+                                   graph=fixed["graph"], on_iteration=on_iteration, warm=warm_bp)
         else:
             bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, bp_unary, sampling.edges, space, options.alpha)
         lap("belief_propagation")
@@ -589,39 +591,6 @@ class Composer:
             transition_maps=maps,
             residual_terms=terms if deferred else None,
         )
-
-    def _warm_or_cold_bp(self, unary, fixed, warm_start, report: SolverReport, on_iteration, race: bool):
-        """Belief propagation from the last solve's messages and, when ``race`` (most of the
-        samples' costs changed: a new sculpt rather than an edit), also from a fresh start on
-        the same costs (beside it, on another thread when the job has them); the lower energy
-        is kept. A warm start far from its sculpt often ends in a higher local minimum (a new
-        sculpt on W1: 305.35 against a fresh start's 304.22); for an edit it stays near, and a
-        second labelling would double the quick solve's time."""
-        sampling, options, space = fixed["sampling"], self.options, self.space
-
-        def run(warm):
-            return sequential_bp(unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
-                                 graph=fixed["graph"], on_iteration=on_iteration if warm is not None else None, warm=warm)
-
-        if not race:
-            warm = run(warm_start)
-            report.bp_start, report.bp_warm_energy = "warm", float(warm.energy)
-            return warm
-        if self.threads > 1:
-            from concurrent.futures import ThreadPoolExecutor
-
-            with ThreadPoolExecutor(max_workers=1) as pool:
-                fresh = pool.submit(run, None)
-                warm = run(warm_start)
-                cold = fresh.result()
-        else:
-            warm, cold = run(warm_start), run(None)
-        report.bp_warm_energy = float(warm.energy)
-        if cold.energy < warm.energy:
-            report.bp_start = "cold"
-            return cold
-        report.bp_start = "warm"
-        return warm
 
     def _refined_frame(self, pos: dict, gram, linear, constant, moving, target, shift, constrained=None,
                        rounds: int = 0) -> np.ndarray:

@@ -211,11 +211,10 @@ class SolverReport:
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure
-    #: a warm solve's labelling: "warm" (from the last solve's messages) or "cold" (a fresh start
-    #: on the same costs, run beside it, ended lower); "cold" for a cold solve. Not in to_dict:
-    #: the provenance of an exact result is the same as ``synth``'s.
+    #: where belief propagation started: "warm" (the last solve's messages: an edit) or "cold"
+    #: (afresh: a cold solve, or a warm one of a new sculpt). Not in to_dict: an exact
+    #: result's provenance is ``synth``'s.
     bp_start: str = "cold"
-    bp_warm_energy: float | None = None  # a warm solve's warm-started energy, kept or not
 
     def to_dict(self) -> dict:
         return {
