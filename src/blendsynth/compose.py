@@ -30,6 +30,7 @@ from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import compiled_set_costs, simplex_lstsq, squared_norm
 from .geometry.transitions import levers, moments, reduce_forms, regions_touched, transition_maps
+from .geometry.candidates import CANDIDATE_CHARACTERS, candidate_characters, candidate_sets, list_bp, use_pruned
 from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
 from .options import SynthOptions
@@ -161,6 +162,35 @@ def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     return misfit + purity
 
 
+def list_unary(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, sets: np.ndarray,
+               transitions: Transitions | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(S, M) eq. 3 minimum of every sample's form over its own candidate sets ``sets`` (S, M, n_k),
+    and the purity tie-break of its minimiser (the pruned search's ``unary_parts``)."""
+    n, m, nk = sets.shape
+    per_sample = m * nk * nk * 8 * 12 * (1 if transitions is None else 12)
+    chunk = max(1, _UNARY_CHUNK_BYTES // max(per_sample, 1))
+    misfit = np.empty((n, m))
+    purity = np.empty((n, m))
+    for a in range(0, n, chunk):
+        rows = np.arange(a, min(n, a + chunk))
+        idx = sets[rows]
+        r = np.arange(len(rows))[:, None, None]
+        g = gram[rows][r[..., None], idx[:, :, :, None], idx[:, :, None, :]]
+        b = linear[rows][r, idx]
+        c = np.broadcast_to(constant[rows][:, None], (len(rows), m))
+        if transitions is not None:
+            g, b, c = transitions.rows(rows).reduce(g, b, c, idx)
+        w, f = simplex_lstsq(g, b, c)
+        misfit[rows] = np.maximum(f, 0.0)
+        purity[rows] = PURITY_TIE_BREAK * (1.0 - squared_norm(w))
+    return misfit, purity
+
+
+def single_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray) -> np.ndarray:
+    """(S, K) each sample's misfit with all its weight on one character: G_kk - 2 b_k + c."""
+    return np.diagonal(gram, axis1=1, axis2=2) - 2.0 * linear + constant[:, None]
+
+
 #: Below this misfit (relative to the characters' mean detail energy) a sample is
 #: confident whatever the median: exact fits must not be second-guessed.
 CONFIDENT_MISFIT = 1e-6
@@ -269,6 +299,7 @@ class _Warm:
     bp: BPResult | None  # the sequential schedule's last state
     interpolator: HarmonicInterpolator | None
     shift: np.ndarray | None  # the frame translation of the position term
+    sets: np.ndarray | None = None  # (S, M, n_k) the pruned search's candidate sets
 
 
 class Composer:
@@ -305,6 +336,14 @@ class Composer:
             options = replace(options, set_size=k)
         self.options = options
         self.space = LabelSpace(k, options.set_size)
+        #: per-sample candidate sets (geometry/candidates.py) instead of every set of n_k characters
+        self.pruned = use_pruned(options.label_search, self.space.n_labels)
+        if self.pruned and options.bp_schedule != "sequential":
+            raise InputError("the pruned label search runs the sequential schedule only; use --label-search exhaustive")
+        if self.pruned and options.label_search == "auto":
+            self.notes.append(f"{k} characters make {self.space.n_labels:,} candidate sets of {options.set_size}: each sample "
+                              f"weighs the sets of its {min(CANDIDATE_CHARACTERS, k)} best-fitting characters "
+                              "(--label-search exhaustive weighs them all)")
         self.transitions = bool(np.isfinite(options.transition_cost) and options.set_size > 1)
         self.positions = bool(np.isfinite(options.compare_positions_above))
         if (self.transitions or self.positions) and not options.align:  # aligned characters share the sculpt's frame
@@ -349,7 +388,7 @@ class Composer:
             idx = np.arange(self.characters.n_characters)
             gram[:, idx, idx] += MASK_PENALTY * (1.0 - np.clip(share, 0.0, 1.0)) ** 2
             constrained = share.min(axis=1) < 1.0
-        graph = BPGraph(sampling.n_samples, sampling.edges, self.space, self.options.alpha)
+        graph = None if self.pruned else BPGraph(sampling.n_samples, sampling.edges, self.space, self.options.alpha)
         edges_term = next((i for i, b in enumerate(bases) if b.part == "edges"), None)
         lever = moments_op = None
         if self.transitions and edges_term is not None:
@@ -464,24 +503,31 @@ class Composer:
                 shift = self._refined_frame(pos, gram, linear, constant, moving, target, frame_shift(target, neutrals),
                                             fixed["constrained"])
             linear, constant = self._with_frame(pos, linear, constant, self._sculpt_means(pos, target, shift))
+        chars, sets = self._candidates(gram, linear, constant, sampling.edges) if self.pruned else (None, None)
         if prev is not None:
             changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
             if touched is not None:
                 changed[touched] = True
+            if sets is not None:  # a sample whose candidate sets changed is fitted again
+                changed |= (prev.sets != sets).any(axis=(1, 2))
             rows = np.flatnonzero(changed)
             unary = prev.unary.copy()
             if rows.size:
-                misfit, purity = unary_parts(gram, linear, constant, space, rows, threads=self.threads, transitions=moving)
+                misfit, purity = self._costs(gram, linear, constant, moving, rows, sets)
                 unary[rows] = misfit + purity
         else:
             rows = np.arange(sampling.n_samples)
-            unary = unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving)
+            misfit, purity = self._costs(gram, linear, constant, moving, None, sets)
+            unary = misfit + purity
         report.n_unary_solved = int(rows.size)
         lap("unary")
         progress("compose", 0.4)
 
         bp_unary = unary
         if locked is not None:
+            if self.pruned:
+                raise InputError(f"{locked.where}: --lock needs the exhaustive label search ({space.n_labels:,} sets here); "
+                                 "pass --label-search exhaustive")
             locked.check(topo.n_points, characters.names, space.subsets)
             inside = np.bincount(sampling.region, weights=locked.mask.astype(np.float64), minlength=sampling.n_samples)
             whole = np.flatnonzero(inside == np.bincount(sampling.region, minlength=sampling.n_samples))
@@ -495,7 +541,11 @@ class Composer:
                 bp_unary[whole, keep_label] -= LOCK_COST
         if vertex_labels is None:
             on_iteration = lambda it, most, e: progress("compose", 0.4 + 0.45 * it / max(1, most))  # noqa: E731
-            if options.bp_schedule == "synchronous":
+            if self.pruned:
+                report.bp_start = "cold"
+                bp = list_bp(bp_unary, sampling.edges, sets, chars, options.alpha,
+                             max_iterations=options.bp_iterations, on_iteration=on_iteration)
+            elif options.bp_schedule == "synchronous":
                 bp = min_sum_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
                                 damping=options.bp_damping, on_iteration=on_iteration)
             else:
@@ -505,6 +555,8 @@ class Composer:
                 report.bp_start = "cold" if warm_bp is None else "warm"
                 bp = sequential_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
                                    graph=fixed["graph"], on_iteration=on_iteration, warm=warm_bp)
+        elif self.pruned:
+            raise InputError("vertex_labels (imposed candidate sets) need the exhaustive label search")
         else:
             bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, bp_unary, sampling.edges, space, options.alpha)
         lap("belief_propagation")
@@ -515,7 +567,12 @@ class Composer:
                 "using the lowest-energy labelling seen (raise bp_iterations or lower alpha)"
             )
 
-        idx = space.subsets[bp.labels]  # (S, n_k)
+        idx = space.subsets[bp.labels] if sets is None else sets[np.arange(len(bp.labels)), bp.labels]  # (S, n_k)
+        if sets is None:
+            table, sample_label = space.subsets, bp.labels
+        else:  # the pruned search's label table: the sets the samples chose
+            table, sample_label = np.unique(idx, axis=0, return_inverse=True)
+            sample_label = sample_label.ravel()
         g = gram[np.arange(len(idx))[:, None, None], idx[:, :, None], idx[:, None, :]]
         b = linear[np.arange(len(idx))[:, None], idx]
         if moving is None:
@@ -549,7 +606,7 @@ class Composer:
         if interpolator is None:
             interpolator = HarmonicInterpolator(topo, seeds)
         weights = interpolator.weights(seed_weights)
-        labels = bp.labels[sampling.region]
+        labels = sample_label[sampling.region]
         report.n_confident_samples = int(keep.sum())
         _borrow_for_isolated_vertices(topo, target, weights, labels, report)
         if mirror is not None:  # each disagreeing patch takes the side that fits better (before any lock)
@@ -565,10 +622,10 @@ class Composer:
         if self._fixed is not None:
             edge_target = None if moving is None else edge_term.target
             self._warm = _Warm(linear, constant, unary, moving, edge_target, bp if bp.state is not None else None, interpolator,
-                               shift)
+                               shift, sets)
 
         report.n_samples = sampling.n_samples
-        report.n_labels = space.n_labels
+        report.n_labels = space.n_labels if sets is None else sets.shape[1]
         report.bp_iterations = bp.iterations
         report.bp_converged = bp.converged
         report.bp_stop_reason = bp.stop_reason
@@ -579,7 +636,7 @@ class Composer:
         report.timings = timings
         return Composition(
             characters=characters.names,
-            subsets=space.subsets,
+            subsets=table,
             labels=labels,
             weights=weights,
             residual=residual,
@@ -591,6 +648,21 @@ class Composer:
             transition_maps=maps,
             residual_terms=terms if deferred else None,
         )
+
+    def _candidates(self, gram, linear, constant, edges) -> tuple[np.ndarray, np.ndarray]:
+        """The pruned search's candidates: (S, T) each sample's best characters and (S, M, n_k)
+        their n_k-subsets, its candidate sets."""
+        chars = candidate_characters(single_costs(gram, linear, constant), edges, CANDIDATE_CHARACTERS)
+        return chars, candidate_sets(chars, self.options.set_size)
+
+    def _costs(self, gram, linear, constant, moving, rows=None, sets=None):
+        """(misfit, purity) of the samples ``rows`` (all: None) over every set, or over their
+        candidate ``sets`` in the pruned search."""
+        if sets is None:
+            return unary_parts(gram, linear, constant, self.space, rows, threads=self.threads, transitions=moving)
+        if rows is None:
+            return list_unary(gram, linear, constant, sets, moving)
+        return list_unary(gram[rows], linear[rows], constant[rows], sets[rows], None if moving is None else moving.rows(rows))
 
     def _refined_frame(self, pos: dict, gram, linear, constant, moving, target, shift, constrained=None,
                        rounds: int = 0) -> np.ndarray:
@@ -611,7 +683,8 @@ class Composer:
         for _ in range(rounds or FRAME_ROUNDS):
             y = self._sculpt_means(part, target, shift)
             lin, const = self._with_frame(part, linear, constant, y)
-            misfit, purity = unary_parts(gram, lin, const, self.space, threads=self.threads, transitions=moving)
+            sets = self._candidates(gram, lin, const, np.zeros((0, 2), dtype=np.int64))[1] if self.pruned else None
+            misfit, purity = self._costs(gram, lin, const, moving, None, sets)
             best = misfit.min(axis=1)
             use = best <= max(tau * float(np.median(best)), CONFIDENT_MISFIT) if tau > 0 else np.ones(len(sub), dtype=bool)
             if constrained is not None:
@@ -620,20 +693,21 @@ class Composer:
                 break
             kept = dict(part, means=part["means"][use], mass=part["mass"][use])
             better = self._frame_step(kept, gram[use], lin[use], const[use], (misfit + purity)[use],
-                                      None if moving is None else moving.rows(use), y[use], shift)
+                                      None if moving is None else moving.rows(use), y[use], shift,
+                                      None if sets is None else sets[use])
             done = np.abs(better - shift).max() <= pos["tolerance"]
             shift = better
             if done:
                 break
         return shift
 
-    def _frame_step(self, pos: dict, gram, linear, constant, unary, moving, y, shift) -> np.ndarray:
+    def _frame_step(self, pos: dict, gram, linear, constant, unary, moving, y, shift, sets=None) -> np.ndarray:
         """The frame translation that minimises the samples' energy jointly with their weights,
         each sample keeping its best set and the face of the simplex its weights are on: the
         weights are affine in t there and are eliminated, which leaves one 3x3 system.
         y : (S, 3) the sculpt's region means in the frame ``shift`` (``_sculpt_means``)."""
         best = unary.argmin(axis=1)
-        idx = self.space.subsets[best]
+        idx = self.space.subsets[best] if sets is None else sets[np.arange(len(best)), best]
         n, nk = idx.shape
         rows = np.arange(n)
         g = gram[rows[:, None, None], idx[:, :, None], idx[:, None, :]]

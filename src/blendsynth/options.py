@@ -29,6 +29,7 @@ from .geometry.descriptors import DESCRIPTORS
 SYMMETRY_AXES = ("none", "x", "y", "z")
 BP_SCHEDULES = ("sequential", "synchronous")
 TRANSFER_MODES = ("screened", "direct", "edges")
+LABEL_SEARCHES = ("auto", "exhaustive", "pruned")
 RECIPE_PREFIX = "blendsynth:recipe:"
 
 
@@ -177,6 +178,12 @@ class SynthOptions:
         help="make the result mirror-symmetric across the plane normal to AXIS through the sculpt's centre: "
         "weights and labels equal on mirrored vertices, a symmetric neutral (the training characters' own "
         "asymmetries averaged out); expressions keep their sides; the sculpt's mesh must be symmetric",
+    )
+    label_search: str = option(
+        "auto", flag="--label-search", recipe="labelSearch", metavar="MODE", choices=LABEL_SEARCHES,
+        help="which candidate sets each sample weighs: exhaustive (every set of n_k characters, as the paper), "
+        "pruned (the sets of its 8 best-fitting characters: time and memory about linear in the number of "
+        "characters), auto (exhaustive up to C(20, 3) = 1140 sets, pruned above)",
     )
     bp_iterations: int = option(60, flag=None, check=_at_least(0, integer=True), help="belief propagation: most iterations")
     bp_damping: float = option(

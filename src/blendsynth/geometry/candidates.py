@@ -1,0 +1,248 @@
+"""Per-sample candidate sets and belief propagation over them (studio libraries).
+
+With K training characters every n_k-subset is a label: C(K, 3) is 120 at
+K = 10 but 19,600 at K = 50 and 1.3 million at K = 200, and both the per-sample
+fits and belief propagation's label tables grow with it (K = 50 at 12k points:
+88 s and 22 GB). The model stays the paper's; only the search is pruned, as
+large-label MRFs are (per-node label lists):
+
+- ``candidate_characters``: each sample keeps the ``T`` characters that fit it
+  best alone, ranked on its costs added to its neighbours' (so neighbours
+  keep mostly the same characters and can agree on a set);
+- ``candidate_sets``: its labels are the n_k-subsets of those, C(T, n_k) of them
+  (56 for T = 8, n_k = 3), fitted exactly as the exhaustive search fits every set;
+- ``list_bp``: min-sum belief propagation with each node's own label list; the
+  cost between two neighbours' labels is the same set Hamming distance
+  (2 (n_k - |p & q|)), computed once per edge between the two lists (character
+  sets as bit masks), never as a labels x labels table.
+
+Memory and time are then linear in the number of samples and edges and in K
+only through the (S, K) single-character costs.
+"""
+
+from __future__ import annotations
+
+import time
+from itertools import combinations
+
+import numpy as np
+
+from .bp import BPResult, greedy_coloring
+
+#: Characters kept per sample: C(8, 3) = 56 candidate sets. Measured on the quality
+#: benchmark's cases (K <= 20): the exhaustive search's chosen set lies within the 8
+#: best-fitting characters of its sample at 97-100% of the samples.
+CANDIDATE_CHARACTERS = 8
+#: Above this many labels (C(K, n_k)) the search is pruned by default: C(20, 3) = 1140
+#: still runs exhaustively in about the time of the pruned search.
+EXHAUSTIVE_LABELS = 1140
+#: Message changes below this (times 2 alpha n_k) leave a node clean, as in ``sequential_bp``.
+MESSAGE_TOLERANCE = 1e-3
+#: Stop when the best energy improved by less than this (relative) over ``PATIENCE`` iterations.
+STALL_RTOL = 1e-6
+PATIENCE = 6
+
+
+def use_pruned(search: str, n_labels: int) -> bool:
+    """Whether the label search is pruned: "pruned", "exhaustive", or "auto" (above EXHAUSTIVE_LABELS)."""
+    return search == "pruned" or (search == "auto" and n_labels > EXHAUSTIVE_LABELS)
+
+
+def candidate_characters(single: np.ndarray, edges: np.ndarray, count: int) -> np.ndarray:
+    """(S, T) each sample's ``count`` best characters, best first.
+
+    single : (S, K) each sample's misfit with all its weight on one character
+    edges : (E, 2) the sample graph: a sample ranks on its cost plus its neighbours'
+    """
+    single = np.asarray(single, dtype=np.float64)
+    n, k = single.shape
+    count = min(count, k)
+    ranked = single.copy()
+    if len(edges):
+        np.add.at(ranked, edges[:, 0], single[edges[:, 1]])
+        np.add.at(ranked, edges[:, 1], single[edges[:, 0]])
+    part = np.argpartition(ranked, count - 1, axis=1)[:, :count] if count < k else np.tile(np.arange(k), (n, 1))
+    order = np.argsort(np.take_along_axis(ranked, part, axis=1), axis=1, kind="stable")
+    return np.take_along_axis(part, order, axis=1)
+
+
+def candidate_sets(chars: np.ndarray, set_size: int) -> np.ndarray:
+    """(S, M, n_k) every n_k-subset of each sample's candidate characters, as sorted
+    character indices (M = C(T, n_k), the same order of subsets for every sample)."""
+    t = chars.shape[1]
+    local = np.array(list(combinations(range(t), min(set_size, t))), dtype=np.int64)  # (M, n_k)
+    return np.sort(chars[:, local], axis=2)
+
+
+class _LocalLattice:
+    """The message's tables over one node's T candidate characters (the lattice of ``LabelSpace``,
+    local): for every o-subset of the T (o < n_k), the labels containing it; for n_k-subsets,
+    the label itself. Labels are the n_k-subsets of range(T) in ``combinations`` order."""
+
+    def __init__(self, t: int, set_size: int):
+        self.t, self.nk = t, set_size
+        labels = list(combinations(range(t), set_size))
+        self.index = {c: i for i, c in enumerate(labels)}
+        self.containing = {}  # o -> ({o-subset: id}, (C(T, o), C(T - o, n_k - o)) ids of the labels containing it)
+        for o in range(1, set_size):
+            subs = list(combinations(range(t), o))
+            table = np.array([[i for i, lab in enumerate(labels) if set(sub) <= set(lab)] for sub in subs], dtype=np.int64)
+            self.containing[o] = ({sub: j for j, sub in enumerate(subs)}, table)
+
+    def sub_id(self, local: np.ndarray, o: int) -> np.ndarray:
+        """Ids of the o-subsets ``local`` (..., o) of sorted local indices (-1: absent, the padding id)."""
+        ids = self.containing[o][0] if o < self.nk else self.index
+        lut = np.full((self.t + 1,) * o, len(ids), dtype=np.int64)
+        for sub, j in ids.items():
+            lut[sub] = j
+        safe = np.where(local < 0, self.t, local)
+        return lut[tuple(safe[..., q] for q in range(o))]
+
+
+def list_bp(unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.ndarray, alpha: float, *,
+            max_iterations: int = 60, on_iteration=None) -> BPResult:
+    """Min-sum belief propagation with a label list per node (sequential, in colour order).
+
+    unary : (S, M) each node's cost of each of its own labels
+    edges : (E, 2) the graph
+    sets : (S, M, n_k) each node's labels as character sets; chars : (S, T) its candidate
+        characters (its labels are the n_k-subsets of them, in ``candidate_sets`` order)
+
+    The message from s to t at t's label q is min over s's labels p of b_s(p) + alpha h(p, q),
+    h = 2 (n_k - |p & q|): with the minima of b_s over the labels containing each of s's
+    o-subsets of characters (the lattice trick of ``LabelSpace.min_convolve``, on s's own T
+    characters), it is the least of min b_s + 2 alpha n_k and, for each o-subset of q's
+    characters that s also has, that minimum + 2 alpha (n_k - o): O(M n_k^2) per message
+    instead of M^2. One iteration visits the colours forward then backward; a node of the
+    colour sends to all its neighbours, so each message sees its sender's newest belief;
+    nodes whose incoming messages all moved by less than the tolerance stay clean. After
+    every iteration the argmin-belief labelling is scored; at the end it is polished by
+    iterated conditional modes; the lowest-energy labelling seen is returned.
+    """
+    start = time.perf_counter()
+    unary = np.asarray(unary, dtype=np.float64)
+    n, m = unary.shape
+    nk, t = sets.shape[2], chars.shape[1]
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    n_chars = int(chars.max()) + 1 if chars.size else 1
+    energy = lambda lab: _energy(unary, edges, sets, alpha, lab, n_chars)  # noqa: E731
+    labels = np.argmin(unary, axis=1)
+    best, best_e = labels, energy(labels)
+    energies, history = [best_e], [best_e]
+    if not len(edges) or alpha == 0.0:
+        return BPResult(best, best_e, energies, 0, True, "converged", time.perf_counter() - start)
+    ne = len(edges)
+    src = np.r_[edges[:, 0], edges[:, 1]]
+    dst = np.r_[edges[:, 1], edges[:, 0]]
+    rev = np.r_[np.arange(ne, 2 * ne), np.arange(ne)]
+    lattice = _LocalLattice(t, nk)
+    # each receiver label's characters as the sender's local indices (-1: the sender lacks it)
+    rank = np.full((n, n_chars), -1, dtype=np.int64)
+    rank[np.arange(n)[:, None], chars] = np.arange(t)
+    # per directed message, per receiver label, per o: the ids of the o-subsets of its characters the sender has
+    sub_ids = {}
+    for o in range(1, nk + 1):
+        picks = np.array(list(combinations(range(nk), o)), dtype=np.int64)  # which of q's positions
+        local = rank[src[:, None, None], sets[dst][:, :, picks].reshape(2 * ne, m, -1)].reshape(2 * ne, m, len(picks), o)
+        local = np.where((local < 0).any(axis=-1, keepdims=True), -1, np.sort(local, axis=-1))
+        sub_ids[o] = lattice.sub_id(local, o).astype(np.int32)  # (2E, M, C(n_k, o))
+    step = np.float32(2.0 * alpha)
+    messages = np.zeros((2 * ne, m), dtype=np.float32)
+    belief = unary.astype(np.float32).copy()
+    colour = greedy_coloring(n, edges)
+    colours = np.unique(colour)
+    by_colour = {int(c): np.flatnonzero(colour[src] == c) for c in colours}
+    dirty = np.ones(n, dtype=bool)
+    tol = MESSAGE_TOLERANCE * 2.0 * alpha * nk
+    inf = np.float32(np.inf)
+    updates, it, converged = 0, 0, False
+
+    def send(d):
+        pre = belief[src[d]] - messages[rev[d]]  # (D, M): the sender's belief without the receiver's message
+        out = np.repeat((pre.min(axis=1) + step * nk)[:, None], m, axis=1)  # nothing shared
+        for o in range(1, nk + 1):
+            if o < nk:
+                _, table = lattice.containing[o]
+                mins = pre[:, table].min(axis=2)  # (D, C(T, o)): min over the labels containing each o-subset
+            else:
+                mins = pre
+            mins = np.concatenate([mins, np.full((len(d), 1), inf, np.float32)], axis=1)  # the padding id
+            flat = sub_ids[o][d] + (np.arange(len(d), dtype=np.int64) * mins.shape[1])[:, None, None]
+            got = mins.ravel()[flat].min(axis=2)  # (D, M)
+            np.minimum(out, got + step * (nk - o), out=out)
+        return out - out.min(axis=1, keepdims=True)
+
+    for it in range(1, max_iterations + 1):
+        for order in (colours, colours[::-1]):
+            for c in order:
+                d = by_colour[int(c)]
+                d = d[dirty[src[d]]]
+                if not d.size:
+                    continue
+                new = send(d)
+                change = new - messages[d]
+                moved = np.abs(change).max(axis=1)
+                cells = (dst[d][:, None] * m + np.arange(m)).ravel()
+                belief += np.bincount(cells, weights=change.ravel(), minlength=n * m).reshape(n, m).astype(np.float32)
+                messages[d] = new
+                dirty[src[d]] = False
+                dirty[dst[d[moved > tol]]] = True
+                updates += d.size
+        labels = np.argmin(belief, axis=1)
+        e = energy(labels)
+        energies.append(e)
+        if e < best_e:
+            best, best_e = labels, e
+        history.append(best_e)
+        if on_iteration is not None:
+            on_iteration(it, max_iterations, e)
+        if not dirty.any():
+            converged = True
+            break
+        if len(history) > PATIENCE and history[-PATIENCE - 1] - best_e <= STALL_RTOL * abs(best_e):
+            break
+    polished = _icm(best, unary, edges, sets, alpha, colours, colour, n_chars)
+    pe = energy(polished)
+    if pe < best_e:
+        best, best_e = polished, pe
+    stalled = not converged and it < max_iterations
+    return BPResult(best, best_e, energies, it, converged or stalled,
+                    "converged" if converged else ("stalled" if stalled else "max_iterations"),
+                    time.perf_counter() - start, message_updates=updates)
+
+
+def _energy(unary, edges, sets, alpha, labels, n_chars) -> float:
+    e = float(unary[np.arange(len(labels)), labels].sum())
+    if len(edges):
+        a = sets[edges[:, 0], labels[edges[:, 0]]]
+        b = sets[edges[:, 1], labels[edges[:, 1]]]
+        overlap = (a[:, :, None] == b[:, None, :]).sum(axis=(1, 2))
+        e += alpha * float((2 * (sets.shape[2] - overlap)).sum())
+    return e
+
+
+def _icm(labels: np.ndarray, unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, alpha: float, colours, colour,
+         n_chars: int, sweeps: int = 4) -> np.ndarray:
+    """Iterated conditional modes, one colour at a time (a colour's nodes share no edge)."""
+    labels = labels.copy()
+    n, m, nk = sets.shape
+    for _ in range(sweeps):
+        changed = False
+        for c in colours:
+            nodes = np.flatnonzero(colour == c)
+            local = unary[nodes].copy()
+            index = np.full(n, -1)
+            index[nodes] = np.arange(len(nodes))
+            for a, b in ((0, 1), (1, 0)):
+                e = np.flatnonzero(index[edges[:, a]] >= 0)
+                theirs = sets[edges[e, b], labels[edges[e, b]]]  # (E', n_k) the neighbour's set
+                mine = sets[edges[e, a]]  # (E', M, n_k) every label of the node
+                overlap = (mine[:, :, :, None] == theirs[:, None, None, :]).sum(axis=(2, 3))
+                np.add.at(local, index[edges[e, a]], alpha * 2.0 * (nk - overlap))
+            new = np.argmin(local, axis=1)
+            if (new != labels[nodes]).any():
+                changed = True
+                labels[nodes] = new
+        if not changed:
+            break
+    return labels
