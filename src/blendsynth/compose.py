@@ -30,7 +30,7 @@ from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import compiled_set_costs, simplex_lstsq, squared_norm
 from .geometry.transitions import levers, moments, reduce_forms, regions_touched, transition_maps
-from .geometry.candidates import CANDIDATE_CHARACTERS, candidate_characters, candidate_sets, list_bp, use_pruned
+from .geometry.candidates import CANDIDATE_CHARACTERS, SubGram, candidate_characters, candidate_sets, list_bp, use_pruned
 from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
 from .options import SynthOptions
@@ -162,35 +162,6 @@ def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     return misfit + purity
 
 
-def list_unary(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, sets: np.ndarray,
-               transitions: Transitions | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """(S, M) eq. 3 minimum of every sample's form over its own candidate sets ``sets`` (S, M, n_k),
-    and the purity tie-break of its minimiser (the pruned search's ``unary_parts``)."""
-    n, m, nk = sets.shape
-    per_sample = m * nk * nk * 8 * 12 * (1 if transitions is None else 12)
-    chunk = max(1, _UNARY_CHUNK_BYTES // max(per_sample, 1))
-    misfit = np.empty((n, m))
-    purity = np.empty((n, m))
-    for a in range(0, n, chunk):
-        rows = np.arange(a, min(n, a + chunk))
-        idx = sets[rows]
-        r = np.arange(len(rows))[:, None, None]
-        g = gram[rows][r[..., None], idx[:, :, :, None], idx[:, :, None, :]]
-        b = linear[rows][r, idx]
-        c = np.broadcast_to(constant[rows][:, None], (len(rows), m))
-        if transitions is not None:
-            g, b, c = transitions.rows(rows).reduce(g, b, c, idx)
-        w, f = simplex_lstsq(g, b, c)
-        misfit[rows] = np.maximum(f, 0.0)
-        purity[rows] = PURITY_TIE_BREAK * (1.0 - squared_norm(w))
-    return misfit, purity
-
-
-def single_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray) -> np.ndarray:
-    """(S, K) each sample's misfit with all its weight on one character: G_kk - 2 b_k + c."""
-    return np.diagonal(gram, axis1=1, axis2=2) - 2.0 * linear + constant[:, None]
-
-
 #: Below this misfit (relative to the characters' mean detail energy) a sample is
 #: confident whatever the median: exact fits must not be second-guessed.
 CONFIDENT_MISFIT = 1e-6
@@ -299,7 +270,7 @@ class _Warm:
     bp: BPResult | None  # the sequential schedule's last state
     interpolator: HarmonicInterpolator | None
     shift: np.ndarray | None  # the frame translation of the position term
-    sets: np.ndarray | None = None  # (S, M, n_k) the pruned search's candidate sets
+    sets: np.ndarray | None = None  # (S, T) the pruned search's candidate characters
 
 
 class Composer:
@@ -338,6 +309,7 @@ class Composer:
         self.space = LabelSpace(k, options.set_size)
         #: per-sample candidate sets (geometry/candidates.py) instead of every set of n_k characters
         self.pruned = use_pruned(options.label_search, self.space.n_labels)
+        self.local_space = LabelSpace(min(CANDIDATE_CHARACTERS, k), min(options.set_size, CANDIDATE_CHARACTERS, k))
         if self.pruned and options.bp_schedule != "sequential":
             raise InputError("the pruned label search runs the sequential schedule only; use --label-search exhaustive")
         if self.pruned and options.label_search == "auto":
@@ -380,13 +352,21 @@ class Composer:
         mean = sampling.mean_operator()
         ops = region_operators(bases, mean)
         scales = [b.scale for b in bases]
-        # the terms' weights are 1 / scale (see target_terms): the samples' Gram matrices are fixed
-        gram = sum(aggregate_gram(b, op) / sc for b, op, sc in zip(bases, ops, scales))
+        # the terms' weights are 1 / scale (see target_terms): the samples' Gram matrices are fixed.
+        # The pruned search never forms the (S, K, K) Gram matrices (640 MB at K = 200): only
+        # their diagonals, and each solve's (S, T, T) blocks of its candidate characters (SubGram)
+        sub = SubGram(bases, ops, scales) if self.pruned else None
+        gram = sub.diagonal() if self.pruned else sum(aggregate_gram(b, op) / sc for b, op, sc in zip(bases, ops, scales))
         constrained = None
         if self.allowed is not None:
             share = mean @ self.allowed
-            idx = np.arange(self.characters.n_characters)
-            gram[:, idx, idx] += MASK_PENALTY * (1.0 - np.clip(share, 0.0, 1.0)) ** 2
+            penalty = MASK_PENALTY * (1.0 - np.clip(share, 0.0, 1.0)) ** 2
+            if self.pruned:
+                gram += penalty
+                sub.penalty = penalty
+            else:
+                idx = np.arange(self.characters.n_characters)
+                gram[:, idx, idx] += penalty
             constrained = share.min(axis=1) < 1.0
         graph = None if self.pruned else BPGraph(sampling.n_samples, sampling.edges, self.space, self.options.alpha)
         edges_term = next((i for i, b in enumerate(bases) if b.part == "edges"), None)
@@ -403,12 +383,16 @@ class Composer:
             mass = np.asarray(op.sum(axis=1)).ravel()
             # on each region's weighted mean: what varies inside a region is the detail the edges read
             means = np.stack([op @ (x - centre) for x in neutrals], axis=1) / mass[:, None, None]  # (S, K, 3)
-            gram += mass[:, None, None] * np.matmul(means, means.transpose(0, 2, 1))
+            if self.pruned:
+                gram += mass[:, None] * np.einsum("skc,skc->sk", means, means)
+                sub.positions = (mass, means)
+            else:
+                gram += mass[:, None, None] * np.matmul(means, means.transpose(0, 2, 1))
             positions = dict(means=means, mass=mass, centre=centre, op=op, hold=FRAME_HOLD * ref, tolerance=FRAME_TOLERANCE * ref)
         interpolation = Factorizations()  # the harmonic extension from every sample: most solves trust all but a few
         if self.threads > 1:
             interpolation.start("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
-        return dict(bases=bases, scales=scales, sampling=sampling, ops=ops, gram=gram, constrained=constrained,
+        return dict(bases=bases, scales=scales, sampling=sampling, ops=ops, gram=gram, sub_gram=sub, constrained=constrained,
                     graph=graph, interpolation=interpolation, edges_term=edges_term, levers=lever,
                     moments_op=moments_op, positions=positions)
 
@@ -486,39 +470,46 @@ class Composer:
         elif options.neutral_transitions:
             report.notes.append("--neutral-transitions changes nothing here: the transition term is off "
                                 "(--transition-cost inf, sets of one character, a descriptor without edges, or characters apart)")
+        moving_all = moving  # over every character (what the next warm solve updates)
+        pos = fixed["positions"]
+        cand = None  # (S, T) the pruned search's candidate characters of each sample
+        if self.pruned:  # each sample's problem restricted to its candidate characters, in their local indices
+            start = None if pos is None else (prev.shift if prev is not None and prev.shift is not None
+                                              else frame_shift(target, neutrals))
+            cand = self._candidates(fixed, gram, linear, constant, target, start, sampling.edges)
+            gram, linear, moving, pos = self._restricted(fixed, cand, linear, moving, pos)
+            space = self.local_space
         lap("sampling")
         progress("compose", 0.2)
 
         # the costs' unit is the characters' (fixed): samples whose forms did not change
         # keep their unary exactly, so a warm solve fits only the samples an edit touched
-        pos = fixed["positions"]
         shift = None
         if pos is not None:  # where the sculpt lies among the characters
             held = None if prev is None else prev.shift
             if held is not None:  # the last frame, kept unless one round from it moves it (the sculpt moved it)
-                step = self._refined_frame(pos, gram, linear, constant, moving, target, held, fixed["constrained"], rounds=1)
+                step = self._refined_frame(pos, gram, linear, constant, moving, target, held, fixed["constrained"], rounds=1,
+                                           space=space)
                 if np.abs(step - held).max() <= pos["hold"]:
                     shift = held
             if shift is None:  # a cold solve's, or a warm one's whose sculpt moved the frame
                 shift = self._refined_frame(pos, gram, linear, constant, moving, target, frame_shift(target, neutrals),
-                                            fixed["constrained"])
+                                            fixed["constrained"], space=space)
             linear, constant = self._with_frame(pos, linear, constant, self._sculpt_means(pos, target, shift))
-        chars, sets = self._candidates(gram, linear, constant, sampling.edges) if self.pruned else (None, None)
         if prev is not None:
             changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
             if touched is not None:
                 changed[touched] = True
-            if sets is not None:  # a sample whose candidate sets changed is fitted again
-                changed |= (prev.sets != sets).any(axis=(1, 2))
+            if cand is not None:  # a sample whose candidates changed is fitted again
+                changed |= (prev.sets != cand).any(axis=1)
             rows = np.flatnonzero(changed)
             unary = prev.unary.copy()
             if rows.size:
-                misfit, purity = self._costs(gram, linear, constant, moving, rows, sets)
+                misfit, purity = unary_parts(gram, linear, constant, space, rows, threads=self.threads, transitions=moving)
                 unary[rows] = misfit + purity
         else:
             rows = np.arange(sampling.n_samples)
-            misfit, purity = self._costs(gram, linear, constant, moving, None, sets)
-            unary = misfit + purity
+            unary = unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving)
         report.n_unary_solved = int(rows.size)
         lap("unary")
         progress("compose", 0.4)
@@ -526,8 +517,8 @@ class Composer:
         bp_unary = unary
         if locked is not None:
             if self.pruned:
-                raise InputError(f"{locked.where}: --lock needs the exhaustive label search ({space.n_labels:,} sets here); "
-                                 "pass --label-search exhaustive")
+                raise InputError(f"{locked.where}: --lock needs the exhaustive label search ({self.space.n_labels:,} sets "
+                                 "here); pass --label-search exhaustive")
             locked.check(topo.n_points, characters.names, space.subsets)
             inside = np.bincount(sampling.region, weights=locked.mask.astype(np.float64), minlength=sampling.n_samples)
             whole = np.flatnonzero(inside == np.bincount(sampling.region, minlength=sampling.n_samples))
@@ -543,7 +534,7 @@ class Composer:
             on_iteration = lambda it, most, e: progress("compose", 0.4 + 0.45 * it / max(1, most))  # noqa: E731
             if self.pruned:
                 report.bp_start = "cold"
-                bp = list_bp(bp_unary, sampling.edges, sets, chars, options.alpha,
+                bp = list_bp(bp_unary, sampling.edges, candidate_sets(cand, options.set_size), cand, options.alpha,
                              max_iterations=options.bp_iterations, on_iteration=on_iteration)
             elif options.bp_schedule == "synchronous":
                 bp = min_sum_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
@@ -567,11 +558,12 @@ class Composer:
                 "using the lowest-energy labelling seen (raise bp_iterations or lower alpha)"
             )
 
-        idx = space.subsets[bp.labels] if sets is None else sets[np.arange(len(bp.labels)), bp.labels]  # (S, n_k)
-        if sets is None:
+        idx = space.subsets[bp.labels]  # (S, n_k) in the (local) indices of gram and linear
+        chosen = idx if cand is None else np.take_along_axis(cand, idx, axis=1)  # as character indices
+        if cand is None:
             table, sample_label = space.subsets, bp.labels
         else:  # the pruned search's label table: the sets the samples chose
-            table, sample_label = np.unique(idx, axis=0, return_inverse=True)
+            table, sample_label = np.unique(np.sort(chosen, axis=1), axis=0, return_inverse=True)
             sample_label = sample_label.ravel()
         g = gram[np.arange(len(idx))[:, None, None], idx[:, :, None], idx[:, None, :]]
         b = linear[np.arange(len(idx))[:, None], idx]
@@ -580,7 +572,7 @@ class Composer:
         else:
             w_sub, _ = simplex_lstsq(*moving.reduce(g, b, constant, idx))
         sample_weights = np.zeros((sampling.n_samples, k))
-        np.put_along_axis(sample_weights, idx, w_sub, axis=1)
+        np.put_along_axis(sample_weights, chosen, w_sub, axis=1)
         maps = None if moving is None else moving.maps(idx, w_sub)
         keep = confident_samples(
             unary[np.arange(len(idx)), bp.labels], topo.component[sampling.seeds], options.confidence,
@@ -621,11 +613,11 @@ class Composer:
         progress("compose", 1.0)
         if self._fixed is not None:
             edge_target = None if moving is None else edge_term.target
-            self._warm = _Warm(linear, constant, unary, moving, edge_target, bp if bp.state is not None else None, interpolator,
-                               shift, sets)
+            self._warm = _Warm(linear, constant, unary, moving_all, edge_target, bp if bp.state is not None else None,
+                               interpolator, shift, cand)
 
         report.n_samples = sampling.n_samples
-        report.n_labels = space.n_labels if sets is None else sets.shape[1]
+        report.n_labels = space.n_labels
         report.bp_iterations = bp.iterations
         report.bp_converged = bp.converged
         report.bp_stop_reason = bp.stop_reason
@@ -649,23 +641,29 @@ class Composer:
             residual_terms=terms if deferred else None,
         )
 
-    def _candidates(self, gram, linear, constant, edges) -> tuple[np.ndarray, np.ndarray]:
-        """The pruned search's candidates: (S, T) each sample's best characters and (S, M, n_k)
-        their n_k-subsets, its candidate sets."""
-        chars = candidate_characters(single_costs(gram, linear, constant), edges, CANDIDATE_CHARACTERS)
-        return chars, candidate_sets(chars, self.options.set_size)
+    def _candidates(self, fixed: dict, diagonal, linear, constant, target, shift, edges) -> np.ndarray:
+        """(S, T) each sample's best characters alone (the pruned search's candidates), with the
+        position term at the frame ``shift`` (the last solve's, or ``frame_shift``'s start)."""
+        pos = fixed["positions"]
+        if pos is not None:
+            linear, constant = self._with_frame(pos, linear, constant, self._sculpt_means(pos, target, shift))
+        return candidate_characters(diagonal - 2.0 * linear + constant[:, None], edges, CANDIDATE_CHARACTERS)
 
-    def _costs(self, gram, linear, constant, moving, rows=None, sets=None):
-        """(misfit, purity) of the samples ``rows`` (all: None) over every set, or over their
-        candidate ``sets`` in the pruned search."""
-        if sets is None:
-            return unary_parts(gram, linear, constant, self.space, rows, threads=self.threads, transitions=moving)
-        if rows is None:
-            return list_unary(gram, linear, constant, sets, moving)
-        return list_unary(gram[rows], linear[rows], constant[rows], sets[rows], None if moving is None else moving.rows(rows))
+    @staticmethod
+    def _restricted(fixed: dict, cand: np.ndarray, linear, moving, pos):
+        """Gram matrices, linear parts, transition terms and position means of each sample over
+        its candidate characters only (local indices 0..T-1)."""
+        rows = np.arange(len(cand))[:, None]
+        gram = fixed["sub_gram"].block(cand)
+        linear = linear[rows, cand]
+        if moving is not None:
+            moving = Transitions(moving.moments[rows, cand], moving.t, moving.levers[rows, cand], moving.cost)
+        if pos is not None:
+            pos = dict(pos, means=pos["means"][rows, cand])
+        return gram, linear, moving, pos
 
     def _refined_frame(self, pos: dict, gram, linear, constant, moving, target, shift, constrained=None,
-                       rounds: int = 0) -> np.ndarray:
+                       rounds: int = 0, space: LabelSpace | None = None) -> np.ndarray:
         """The frame refined jointly with the samples' own best fits (``_frame_step``), on a
         stride of at most ``FRAME_ROUND_SAMPLES`` samples, until a round moves it by at most
         ``FRAME_TOLERANCE`` of the diagonal or after ``rounds`` (default ``FRAME_ROUNDS``). ``frame_shift``'s
@@ -683,8 +681,7 @@ class Composer:
         for _ in range(rounds or FRAME_ROUNDS):
             y = self._sculpt_means(part, target, shift)
             lin, const = self._with_frame(part, linear, constant, y)
-            sets = self._candidates(gram, lin, const, np.zeros((0, 2), dtype=np.int64))[1] if self.pruned else None
-            misfit, purity = self._costs(gram, lin, const, moving, None, sets)
+            misfit, purity = unary_parts(gram, lin, const, space or self.space, threads=self.threads, transitions=moving)
             best = misfit.min(axis=1)
             use = best <= max(tau * float(np.median(best)), CONFIDENT_MISFIT) if tau > 0 else np.ones(len(sub), dtype=bool)
             if constrained is not None:
@@ -693,21 +690,20 @@ class Composer:
                 break
             kept = dict(part, means=part["means"][use], mass=part["mass"][use])
             better = self._frame_step(kept, gram[use], lin[use], const[use], (misfit + purity)[use],
-                                      None if moving is None else moving.rows(use), y[use], shift,
-                                      None if sets is None else sets[use])
+                                      None if moving is None else moving.rows(use), y[use], shift, space)
             done = np.abs(better - shift).max() <= pos["tolerance"]
             shift = better
             if done:
                 break
         return shift
 
-    def _frame_step(self, pos: dict, gram, linear, constant, unary, moving, y, shift, sets=None) -> np.ndarray:
+    def _frame_step(self, pos: dict, gram, linear, constant, unary, moving, y, shift, space=None) -> np.ndarray:
         """The frame translation that minimises the samples' energy jointly with their weights,
         each sample keeping its best set and the face of the simplex its weights are on: the
         weights are affine in t there and are eliminated, which leaves one 3x3 system.
         y : (S, 3) the sculpt's region means in the frame ``shift`` (``_sculpt_means``)."""
         best = unary.argmin(axis=1)
-        idx = self.space.subsets[best] if sets is None else sets[np.arange(len(best)), best]
+        idx = (space or self.space).subsets[best]
         n, nk = idx.shape
         rows = np.arange(n)
         g = gram[rows[:, None, None], idx[:, :, None], idx[:, None, :]]

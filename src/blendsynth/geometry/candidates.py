@@ -66,6 +66,59 @@ def candidate_characters(single: np.ndarray, edges: np.ndarray, count: int) -> n
     return np.take_along_axis(part, order, axis=1)
 
 
+#: Region-site entries whose (T, T) products are formed at once in ``SubGram.block``.
+_BLOCK_ENTRIES = 32768
+
+
+class SubGram:
+    """The samples' Gram matrices sum_terms (1 / scale) op F^T F without the (S, K, K) array:
+    their diagonals, and the (S, T, T) blocks of any T characters per sample.
+
+    bases, ops, scales : the descriptor terms' bases, their (S, m) region operators and scales;
+    ``positions`` = (mass (S,), means (S, K, 3)) and ``penalty`` (S, K) (a region mask's
+    diagonal) are added when set.
+    """
+
+    def __init__(self, bases, ops, scales):
+        self.terms = []
+        for b, op, sc in zip(bases, ops, scales):
+            coo = op.tocsr().tocoo()
+            order = np.lexsort((coo.col, coo.row))
+            self.terms.append((coo.row[order], coo.col[order], coo.data[order], b.features, 1.0 / sc))
+        self.n_samples = ops[0].shape[0]
+        self.positions = None
+        self.penalty = None
+
+    def diagonal(self) -> np.ndarray:
+        """(S, K) the diagonals (the position term and the penalty are added by their owners)."""
+        out = 0.0
+        for rows, cols, vals, feats, weight in self.terms:
+            sq = np.einsum("kmc,kmc->mk", feats, feats)  # (m, K)
+            out = out + weight * np.stack([np.bincount(rows, weights=vals * sq[cols, j], minlength=self.n_samples)
+                                           for j in range(feats.shape[0])], axis=1)
+        return out
+
+    def block(self, cand: np.ndarray) -> np.ndarray:
+        """(S, T, T) each sample's Gram matrix over its characters ``cand`` (S, T)."""
+        s, t = cand.shape
+        out = np.zeros((s, t, t))
+        for rows, cols, vals, feats, weight in self.terms:
+            for a in range(0, len(rows), _BLOCK_ENTRIES):
+                r, c, v = rows[a:a + _BLOCK_ENTRIES], cols[a:a + _BLOCK_ENTRIES], vals[a:a + _BLOCK_ENTRIES]
+                f = feats[cand[r], c[:, None]]  # (B, T, 3): the candidates' features at each entry's site
+                prod = np.einsum("btc,buc->btu", f, f) * (weight * v)[:, None, None]
+                first = np.r_[0, np.flatnonzero(np.diff(r)) + 1]  # rows are sorted: sum each run
+                out[r[first]] += np.add.reduceat(prod, first, axis=0)
+        if self.positions is not None:
+            mass, means = self.positions
+            m = means[np.arange(s)[:, None], cand]
+            out += mass[:, None, None] * np.matmul(m, m.transpose(0, 2, 1))
+        if self.penalty is not None:
+            d = np.arange(t)
+            out[:, d, d] += self.penalty[np.arange(s)[:, None], cand]
+        return out
+
+
 def candidate_sets(chars: np.ndarray, set_size: int) -> np.ndarray:
     """(S, M, n_k) every n_k-subset of each sample's candidate characters, as sorted
     character indices (M = C(T, n_k), the same order of subsets for every sample)."""
