@@ -131,3 +131,17 @@ def test_blend_shapes_are_read_sparse_across_meshes(tmp_path):
         expected = np.zeros((8, 3))
         expected[[1, 2, 4]] = wanted[k]
         assert np.allclose(np.asarray(off), expected, atol=1e-7)
+
+
+def test_repeated_index_finds_the_smallest_point_listed_twice_in_any_order():
+    from blendsynth.model import repeated_index
+
+    rng = np.random.default_rng(3)
+    assert repeated_index(np.arange(10)) is None and repeated_index(None) is None
+    for _ in range(50):
+        idx = rng.choice(40, size=rng.integers(2, 30), replace=bool(rng.integers(0, 2)))
+        if rng.integers(0, 2):
+            idx = np.sort(idx)
+        values, counts = np.unique(idx, return_counts=True)
+        want = int(values[counts > 1][0]) if (counts > 1).any() else None
+        assert repeated_index(idx) == want

@@ -31,9 +31,6 @@ from .errors import BlendsynthError
 #: Training sets kept per worker process (least recently used dropped first):
 #: a farm task list usually shares one or two training sets.
 CACHE_SIZE = 2
-#: Expression offsets memoized per training set (bytes, float64 as read). W1 (25k
-#: points, 10 characters, 50 expressions) is ~0.3 GB; larger sets stream the rest.
-EXPRESSION_MEMO_BYTES = 2 << 30
 
 _CACHE: OrderedDict = OrderedDict()
 
@@ -154,14 +151,15 @@ def training_key(stage, recipe, target, frame) -> tuple:
 
 def _training_set(stage, recipe, target, chars, frame):
     """The worker's prepared training set for this recipe, and whether it was already there."""
-    from .stage.load import prepare_training
+    from .stage.load import expression_memo_budget, prepare_training
 
     key = training_key(stage, recipe, target, frame)
     hit = _CACHE.get(key)
     if hit is not None:
         _CACHE.move_to_end(key)
         return hit, True
-    ts = prepare_training(chars, target, convert_units=recipe.job.convert_units, memo_budget=EXPRESSION_MEMO_BYTES)
+    ts = prepare_training(chars, target, convert_units=recipe.job.convert_units,
+                          memo_budget=expression_memo_budget(_worker_memory_limit()) // CACHE_SIZE)
     _CACHE[key] = ts
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -210,6 +208,17 @@ def run_task(task: RecipeTask) -> dict:
     return {"recipe": task.where, "output": task.output, "outcome": "ok", "seconds": time.perf_counter() - t,
             "worker": worker, "cached_training": report["cached_training"], "warnings": report["warnings"],
             "notes": report.get("notes", [])}
+
+
+def _worker_memory_limit() -> float | None:
+    """The Dask worker's memory limit (bytes), or None outside a worker or without a limit."""
+    try:
+        from distributed import get_worker
+
+        limit = get_worker().memory_manager.memory_limit
+    except (ImportError, ValueError, AttributeError):
+        return None
+    return float(limit) if limit else None
 
 
 def _worker_address() -> str:

@@ -82,8 +82,10 @@ def repeated_index(indices: np.ndarray | None) -> int | None:
     """The smallest point index listed twice (in a BlendShape's pointIndices UsdSkel would add their offsets), or None."""
     if indices is None or len(indices) < 2:
         return None
-    srt = np.sort(indices)
-    dup = srt[1:][srt[1:] == srt[:-1]]
+    if (np.diff(indices) > 0).all():  # increasing, as writers list them: no repeat, in one pass
+        return None
+    counts = np.bincount(indices)  # linear in the points too: no sort per shape (it was 2.8 of 3.9 s at 200k points)
+    dup = np.flatnonzero(counts > 1)
     return int(dup[0]) if dup.size else None
 
 

@@ -183,7 +183,7 @@ class SynthOptions:
         "auto", flag="--label-search", recipe="labelSearch", metavar="MODE", choices=LABEL_SEARCHES,
         help="which candidate sets each sample weighs: exhaustive (every set of n_k characters, as the paper), "
         "pruned (the sets of its 8 best-fitting characters: time and memory about linear in the number of "
-        "characters), auto (exhaustive up to C(20, 3) = 1140 sets, pruned above)",
+        "characters), auto (exhaustive up to 455 sets, 15 characters in sets of 3; pruned above)",
     )
     bp_iterations: int = option(60, flag=None, check=_at_least(0, integer=True), help="belief propagation: most iterations")
     bp_damping: float = option(

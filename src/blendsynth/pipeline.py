@@ -121,7 +121,7 @@ FACTOR_BYTES = 80.0
 MEMORY_FRACTION = 0.75
 
 
-def memory_estimate(n_points: int, n_characters: int) -> float:
+def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, sparse: bool = True) -> float:
     """Bytes a job of this size needs at its peak (see MEMORY_BASE)."""
     import math
 

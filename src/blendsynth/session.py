@@ -34,14 +34,11 @@ from .errors import InputError, StageError
 from .model import Composition, SynthesizedExpression, check_points
 from .options import JobOptions, SynthOptions
 from .pipeline import Solved, SynthRequest, read_lock, region_allowances, synth_inputs
-from .stage.load import attach_target, check_training_count, prepare_training
+from .stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
 from .stage.read import CharacterSource, StageRef, quiet_native_stderr, usd_error_text
 from .synthesize import Synthesizer
 from .threads import Factorizations, thread_count
 
-#: Bytes of expression offsets a session keeps in memory (as batch workers do),
-#: so writing the asset again does not read the training stages again.
-EXPRESSION_MEMO_BYTES = 2 << 30
 #: How a quick (preview) result's expressions are made: blending the characters' offsets
 #: directly needs no solve (W1's 50 expressions: 0.08-0.10 s against 0.24-0.40 s screened).
 PREVIEW_TRANSFER = "direct"
@@ -102,7 +99,7 @@ class Session:
         self._ref = StageRef.parse(target)
         self._target = CharacterSource(self._ref, self._time, "target")
         chars = [CharacterSource(StageRef.parse(t), self._time, "character") for t in training]
-        self.training = prepare_training(chars, self._target, convert_units=job.convert_units, memo_budget=EXPRESSION_MEMO_BYTES)
+        self.training = prepare_training(chars, self._target, convert_units=job.convert_units, memo_budget=expression_memo_budget())
         self.inputs = attach_target(self.training, self._target, expressions=job.expressions)
         self.characters = self.inputs.characters
         self.threads = thread_count(threads, self.characters.topology.n_points)

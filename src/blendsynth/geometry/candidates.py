@@ -29,13 +29,14 @@ import numpy as np
 
 from .bp import BPResult, greedy_coloring
 
-#: Characters kept per sample: C(8, 3) = 56 candidate sets. Measured on the quality
-#: benchmark's cases (K <= 20): the exhaustive search's chosen set lies within the 8
-#: best-fitting characters of its sample at 97-100% of the samples.
+#: Characters kept per sample: C(8, 3) = 56 candidate sets. Measured on procedural faces
+#: (12k points, K = 10-20, 2026-12-20): the labelling energy within -0.6% to +0.9% of the
+#: exhaustive search's (lower at K = 10, 12, 20), at 0.9-1.3 s whatever K.
 CANDIDATE_CHARACTERS = 8
-#: Above this many labels (C(K, n_k)) the search is pruned by default: C(20, 3) = 1140
-#: still runs exhaustively in about the time of the pruned search.
-EXHAUSTIVE_LABELS = 1140
+#: Above this many labels (C(K, n_k)) the search is pruned by default: C(15, 3) = 455. The
+#: exhaustive search was faster up to K = 14 (0.5-0.9 s against 1.1-1.3 s) and slower from
+#: K = 16 (1.2-2.4 s against 0.9-1.2 s), and it keeps K <= 15 results as they were.
+EXHAUSTIVE_LABELS = 455
 #: Message changes below this (times 2 alpha n_k) leave a node clean, as in ``sequential_bp``.
 MESSAGE_TOLERANCE = 1e-3
 #: Stop when the best energy improved by less than this (relative) over ``PATIENCE`` iterations.

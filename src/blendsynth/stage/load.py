@@ -172,6 +172,21 @@ def load_inputs(
     return assemble_inputs(tgt, chars, convert_units=convert_units, expressions=expressions)
 
 
+#: Expression offsets a long-lived process (a session, a batch worker) keeps in memory, at most:
+#: W1 (25k points, 10 characters, 50 expressions) is ~0.3 GB; larger sets stream the rest.
+EXPRESSION_MEMO_BYTES = 2 << 30
+#: ... and at most this share of the memory the process may use (a batch worker's Dask
+#: memory limit, else the machine's memory over its cores: one worker per core).
+EXPRESSION_MEMO_SHARE = 0.25
+
+
+def expression_memo_budget(memory_limit: float | None = None) -> int:
+    """Bytes of expression offsets to memoize in this process (see EXPRESSION_MEMO_BYTES)."""
+    if memory_limit is None:
+        memory_limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / max(1, os.cpu_count() or 1)
+    return int(min(EXPRESSION_MEMO_BYTES, EXPRESSION_MEMO_SHARE * memory_limit))
+
+
 @dataclass
 class TrainingSet:
     """The training characters read and checked once, reusable by every target in the same units.

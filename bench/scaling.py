@@ -1,0 +1,217 @@
+"""Studio libraries: how a `blendsynth synth` job grows with characters, points and expressions (issue 25).
+
+    python bench/scaling.py [--quick] [--only K|points|expressions|studio]
+
+Every job is the real command in a subprocess on procedural faces written as
+.usdc stages (as bench/e2e.py writes them): wall time, the child's peak
+memory (ru_maxrss), the report's per-stage split, the memory estimate the
+job was admitted with (and its ratio to the peak), and log-log growth slopes
+between consecutive rows. The I/O floor of each job is measured in the same
+run: a process that only opens every stage and reads every neutral and shape
+(what any tool must do), and its own peak memory.
+
+Grids: K 10/20/50/100/200 characters at ~12k points, 6 expressions; points
+10k-200k at 10 characters; expressions 50-500 sparse (bumps) and dense (the
+whole face moves) at 12k points and 10 characters; and the studio job: 60k
+points, 40 characters, 400 sparse expressions each with an inbetween.
+``--quick`` runs the smaller rows only (for a check, not for the table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+from pxr import Kind, Usd, UsdGeom, UsdSkel, Vt
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+#: grid side -> points (face grid plus two eyeballs)
+GRIDS = {"10k": 98, "12k": 110, "25k": 158, "50k": 224, "100k": 316, "200k": 447, "60k": 245}
+
+
+def write_character(path, name, points, topo, shapes, dense, inbetween):
+    """A SkelRoot with one Mesh and its shapes ((name, offsets) pairs) as BlendShapes."""
+    stage = Usd.Stage.CreateNew(path)
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
+    root = UsdSkel.Root.Define(stage, f"/{name}")
+    Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
+    stage.SetDefaultPrim(root.GetPrim())
+    mesh = UsdGeom.Mesh.Define(stage, f"/{name}/Face")
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(topo.face_counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(topo.face_indices.astype(np.int32)))
+    names, targets = [], []
+    for e_name, off in shapes:
+        bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(e_name))
+        if dense:
+            vals = off
+        else:
+            moving = np.flatnonzero(np.any(off != 0, axis=1))
+            bs.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moving.astype(np.int32)))
+            vals = off[moving]
+        bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(vals.astype(np.float32)))
+        if inbetween:
+            ib = bs.CreateInbetween("half")
+            ib.SetWeight(0.5)
+            ib.SetOffsets(Vt.Vec3fArray.FromNumpy((0.4 * vals).astype(np.float32)))
+        names.append(e_name)
+        targets.append(bs.GetPath())
+    if names:
+        b = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+        b.CreateBlendShapesAttr(Vt.TokenArray(names))
+        b.CreateBlendShapeTargetsRel().SetTargets(targets)
+    stage.GetRootLayer().Save()
+
+
+def build(folder, grid, characters, expressions, dense=False, inbetween=False):
+    from blendsynth.procedural import _bump, character_family, face_layout, random_params
+
+    layout = face_layout(grid, grid, eyeballs=True, sphere_res=16)
+    params = random_params(characters, seed=3)
+    chars, _ = character_family(layout, params)
+    n, n_face = chars.topology.n_points, layout.uv.shape[0]
+    u, v = layout.uv[:, 0], layout.uv[:, 1]
+    rng = np.random.default_rng(7)
+    fields = []
+    for _ in range(expressions):
+        if dense:  # the whole face moves: a smooth field over it
+            a, b, c = rng.normal(size=3)
+            f = np.zeros(n)
+            f[:n_face] = 0.5 + 0.5 * np.sin(a * u + b) * np.cos(c * v)
+        else:
+            cu, cv = rng.uniform(-0.8, 0.8, 2)
+            f = np.zeros(n)
+            f[:n_face] = _bump(np.hypot(u - cu, v - cv) / rng.uniform(0.15, 0.4))
+        fields.append((f, rng.normal(size=3)))
+    paths = []
+    for k, name in enumerate(chars.names):
+        shapes = [(f"shape{e:03d}", f[:, None] * d * (0.05 * params[k][0])) for e, (f, d) in enumerate(fields)]
+        path = os.path.join(folder, f"{name}.usdc")
+        write_character(path, name, chars.neutrals[k], chars.topology, shapes, dense, inbetween)
+        paths.append(path)
+    mix = np.random.default_rng(5).dirichlet(np.ones(characters))
+    sculpt = np.einsum("k,knc->nc", mix, chars.neutrals) + 0.01 * np.random.default_rng(6).normal(size=(n, 3))
+    target = os.path.join(folder, "sculpt.usdc")
+    write_character(target, "Sculpt", sculpt, chars.topology, [], False, False)
+    return target, paths, n
+
+
+FLOOR = """
+import resource, sys, time
+import numpy as np
+from pxr import Usd, UsdGeom, UsdSkel
+t = time.perf_counter()
+for path in sys.argv[1:]:
+    stage = Usd.Stage.Open(path)
+    for prim in stage.Traverse():
+        if prim.IsA(UsdGeom.Mesh):
+            np.array(UsdGeom.Mesh(prim).GetPointsAttr().Get())
+        elif prim.IsA(UsdSkel.BlendShape):
+            bs = UsdSkel.BlendShape(prim)
+            np.array(bs.GetOffsetsAttr().Get()); np.array(bs.GetPointIndicesAttr().Get() or [])
+            for ib in bs.GetInbetweens():
+                np.array(ib.GetOffsets())
+print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
+"""
+
+
+def child_peak(cmd) -> tuple[float, float, subprocess.CompletedProcess]:
+    """Wall time and peak RSS (bytes) of one child process."""
+    t = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _, _, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    out, err = proc.stdout.read(), proc.stderr.read()
+    proc.returncode = 0
+    return wall, usage.ru_maxrss * 1024.0, subprocess.CompletedProcess(cmd, 0, out, err)
+
+
+def run_job(label, grid, characters, expressions, dense=False, inbetween=False) -> dict:
+    from blendsynth.pipeline import memory_estimate
+
+    with tempfile.TemporaryDirectory() as folder:
+        t = time.perf_counter()
+        target, training, n = build(folder, grid, characters, expressions, dense, inbetween)
+        built = time.perf_counter() - t
+        out, report = os.path.join(folder, "New.usdc"), os.path.join(folder, "report.json")
+        wall, peak, res = child_peak([sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training,
+                                      "--output", out, "--report", report, "--quiet"])
+        if not os.path.exists(report):
+            return dict(label=label, error=res.stderr.strip().splitlines()[-1] if res.stderr else "failed")
+        rep = json.load(open(report))
+        floor_wall, floor_peak, fl = child_peak([sys.executable, "-c", FLOOR, target, *training])
+        io_seconds, io_peak = (float(x) for x in fl.stdout.split())
+        shapes = expressions * (2 if inbetween else 1)
+        est = memory_estimate(n, characters, shapes=shapes, sparse=not dense)
+        return dict(label=label, points=n, characters=characters, shapes=shapes, dense=dense, wall=wall, peak=peak,
+                    estimate=est, timings=rep["timings"], io_seconds=io_seconds, io_peak=io_peak, built=built)
+
+
+def slopes(rows, key):
+    out = [None]
+    for a, b in zip(rows, rows[1:]):
+        if "error" in a or "error" in b or a[key] == b[key]:
+            out.append(None)
+            continue
+        lx = math.log(b[key] / a[key])
+        out.append((math.log(b["wall"] / a["wall"]) / lx, math.log(b["peak"] / a["peak"]) / lx))
+    return out
+
+
+def print_rows(title, rows, key):
+    print(f"\n{title}")
+    print(f"  {'job':28s} {'wall':>7s} {'peak':>8s} {'estimate':>9s} {'est/peak':>8s}  {'read':>5s} {'compose':>7s} "
+          f"{'shapes':>6s} {'write':>5s}  {'I/O floor':>9s}  slope (time, memory)")
+    for row, sl in zip(rows, slopes(rows, key)):
+        if "error" in row:
+            print(f"  {row['label']:28s} {row['error']}")
+            continue
+        tm = row["timings"]
+        shapes = tm.get("read_expressions", 0) + tm.get("synthesize", 0) + tm.get("author_expressions", 0)
+        slope = "" if sl is None else f"{sl[0]:.2f}, {sl[1]:.2f}"
+        print(f"  {row['label']:28s} {row['wall']:6.2f}s {row['peak'] / 1e9:7.2f}G {row['estimate'] / 1e9:8.2f}G "
+              f"{row['estimate'] / row['peak']:8.2f}  {tm['read']:5.2f} {tm['compose']:7.2f} {shapes:6.2f} {tm['write']:5.2f}  "
+              f"{row['io_seconds']:8.2f}s  {slope}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the smaller rows only")
+    ap.add_argument("--only", choices=["K", "points", "expressions", "studio"], help="one grid")
+    args = ap.parse_args(argv)
+    print(f"scaling of `blendsynth synth` ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, "
+          f"{os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES') / 2**30:.0f} GiB)")
+    grids = {
+        "K": ("characters at ~12k points, 6 expressions", "characters",
+              [(f"K={k}", GRIDS["12k"], k, 6) for k in ((10, 20, 50) if args.quick else (10, 20, 50, 100, 200))]),
+        "points": ("points at 10 characters, 6 expressions", "points",
+                   [(f"{p} points", GRIDS[p], 10, 6) for p in (("10k", "25k") if args.quick else ("10k", "25k", "50k", "100k", "200k"))]),
+        "expressions": ("expressions at ~12k points, 10 characters", "shapes",
+                        [(f"{e} {'dense' if d else 'sparse'}", GRIDS["12k"], 10, e, d)
+                         for d in (False, True) for e in ((50,) if args.quick else (50, 200, 500))]),
+        "studio": ("the studio job", "points", [] if args.quick else [("60k, K=40, 400+400 sparse", GRIDS["60k"], 40, 400, False, True)]),
+    }
+    for name, (title, key, jobs) in grids.items():
+        if args.only and args.only != name or not jobs:
+            continue
+        rows = [run_job(*job) for job in jobs]
+        if name == "expressions":
+            for dense in (False, True):
+                print_rows(f"{title} ({'dense' if dense else 'sparse'})", [r for r in rows if r.get("dense") == dense], key)
+        else:
+            print_rows(title, rows, key)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
