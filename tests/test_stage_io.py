@@ -336,3 +336,29 @@ def test_provenance_paths_are_anchored_to_the_file_that_holds_them(tmp_path):
     for cwd in (elsewhere, src, src / "out"):
         v = run_cli("validate", str(src / "layers" / "New_overlay.usda"), cwd=cwd)
         assert v.returncode == 0 and v.stdout.endswith("no problems found\n"), (cwd, v.stdout)
+
+
+def test_blendsynth_reads_crate_files_without_mapping_them(tmp_path):
+    """Mapped, a crate file's pages count in the job's memory while it is open and a file changed in
+    place under the mapping is a Bus error; blendsynth's own opens read them (a host's keep its choice)."""
+    import shutil
+    import subprocess
+    import sys
+
+    a, b = tmp_path / "mapped.usdc", tmp_path / "ours.usdc"
+    shutil.copy(TRAINING[0], a)
+    shutil.copy(TRAINING[0], b)
+    code = (
+        "import sys\n"
+        "from pxr import Usd, UsdGeom\n"
+        "from blendsynth.stage.read import open_stage\n"
+        "host = Usd.Stage.Open(sys.argv[1])\n"
+        "ours = open_stage(sys.argv[2])\n"
+        "for s in (host, ours):\n"
+        "    [UsdGeom.Mesh(p).GetPointsAttr().Get() for p in s.Traverse() if p.IsA(UsdGeom.Mesh)]\n"
+        "maps = open('/proc/self/maps').read()\n"
+        "print(sys.argv[1] in maps, sys.argv[2] in maps)\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code, str(a), str(b)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["True", "False"]

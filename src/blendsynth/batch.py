@@ -170,14 +170,14 @@ def convert_one(task: RecipeTask) -> dict:
     """Convert one recipe in this process (a task body); raises BlendsynthError with one line."""
     from .pipeline import recipe_request, synth_inputs
     from .stage.load import attach_target
-    from .stage.read import open_stage, quiet_native_stderr, time_code
+    from .stage.read import crate_files_read_not_mapped, open_stage, quiet_native_stderr, time_code
     from .stage.recipe import read_recipe, recipe_characters
 
     stage = open_stage(task.stage_path)
     if _CACHE:
         # layers stay open in this process while cached training sets hold their
         # stages: pick up files changed on disk since (a stat each when nothing did)
-        with quiet_native_stderr():
+        with quiet_native_stderr(), crate_files_read_not_mapped():
             stage.Reload()
     prim = stage.GetPrimAtPath(task.prim_path)
     if not prim:

@@ -35,7 +35,7 @@ from .model import Composition, SynthesizedExpression, check_points
 from .options import JobOptions, SynthOptions
 from .pipeline import Solved, SynthRequest, read_lock, region_allowances, synth_inputs
 from .stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
-from .stage.read import CharacterSource, StageRef, quiet_native_stderr, usd_error_text
+from .stage.read import CharacterSource, StageRef, crate_files_read_not_mapped, quiet_native_stderr, usd_error_text
 from .synthesize import Synthesizer
 from .threads import Factorizations, thread_count
 
@@ -139,7 +139,7 @@ class Session:
     def read_sculpt(self) -> np.ndarray:
         """Re-read the target stage from disk (every layer it uses) and return its points."""
         stage = self._target.stage
-        with quiet_native_stderr():
+        with quiet_native_stderr(), crate_files_read_not_mapped():
             for layer in stage.GetUsedLayers():
                 if not layer.realPath:  # the session layer, anonymous layers: nothing on disk
                     continue

@@ -139,6 +139,31 @@ def quiet_native_stderr():
             os.close(saved)
 
 
+@contextlib.contextmanager
+def crate_files_read_not_mapped():
+    """Within the block, USD reads the .usdc files it opens with pread instead of mapping them.
+
+    A mapped crate file's pages count in the process's memory for as long as the layer is
+    open (a studio job touching 16,000 shapes: gigabytes), its arrays are views of the file
+    (zero-copy), and a file changed or truncated in place under the mapping reads garbage or
+    raises a Bus error. USD reads the setting at each crate file it opens, so it is set only
+    around blendsynth's own opens (a host's stages keep the host's choice).
+    """
+    old = os.environ.get(PREAD_SETTING)
+    os.environ[PREAD_SETTING] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(PREAD_SETTING, None)
+        else:
+            os.environ[PREAD_SETTING] = old
+
+
+#: USD's setting (read by ``CrateFile::CreateNew``) that reads .usdc files with pread.
+PREAD_SETTING = "USDC_USE_PREAD"
+
+
 def open_stage(path: str) -> Usd.Stage:
     """Open a stage read-only in spirit (we never save it), or raise StageError."""
     if not os.path.exists(path):
@@ -148,7 +173,7 @@ def open_stage(path: str) -> Usd.Stage:
     if not os.access(path, os.R_OK):
         raise StageError(f"{path}: cannot be read (check its permissions)")
     try:
-        with quiet_native_stderr():
+        with quiet_native_stderr(), crate_files_read_not_mapped():
             stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
     except Tf.ErrorException as e:
         raise StageError(f"{path}: USD cannot open it: {usd_error_text(e)}") from None

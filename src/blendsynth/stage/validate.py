@@ -30,7 +30,7 @@ from ..model import repeated_index
 from . import tokens
 from .schema import has_api
 from .read import (
-    StageRef, composition_errors, find_recorded_input, inbetween_weight_problem, open_stage, quiet_native_stderr,
+    StageRef, composition_errors, crate_files_read_not_mapped, find_recorded_input, inbetween_weight_problem, open_stage, quiet_native_stderr,
     units_problem, usd_error_text,
 )
 from .recipe import declared_output, find_recipes, recipe_inputs
@@ -231,7 +231,7 @@ def _composed_over(overlay: Usd.Stage, file: str, target: str) -> Usd.Stage:
     for key in ("defaultPrim", UsdGeom.Tokens.upAxis, UsdGeom.Tokens.metersPerUnit):
         if src.pseudoRoot.HasInfo(key):
             layer.pseudoRoot.SetInfo(key, src.pseudoRoot.GetInfo(key))
-    with quiet_native_stderr():
+    with quiet_native_stderr(), crate_files_read_not_mapped():
         return Usd.Stage.Open(layer)
 
 
