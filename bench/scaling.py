@@ -125,15 +125,27 @@ print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrs
 """
 
 
+#: Run in the child: its own high-water mark at exit. (ru_maxrss is no use here: Linux folds the
+#: forking parent's peak into the child's at exec, so a big benchmark process inflates it.)
+PEAK = ("import atexit, runpy, sys\n"
+        "def peak():\n"
+        "    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]\n"
+        "    sys.stderr.write(f'PEAK {int(hwm) * 1024}\\n')\n"
+        "atexit.register(peak)\n")
+
+
 def child_peak(cmd) -> tuple[float, float, subprocess.CompletedProcess]:
-    """Wall time and peak RSS (bytes) of one child process."""
+    """Wall time and peak RSS (bytes, the child's VmHWM at exit) of ``python ARGS``: cmd[1:] is
+    ``-m MODULE ...`` or ``-c CODE ...``."""
+    if cmd[1] == "-m":
+        code = PEAK + f"sys.argv = [{cmd[2]!r}] + sys.argv[1:]\nrunpy.run_module({cmd[2]!r}, run_name='__main__')\n"
+    else:
+        code = PEAK + cmd[2]
     t = time.perf_counter()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _, _, usage = os.wait4(proc.pid, 0)
+    res = subprocess.run([sys.executable, "-c", code, *cmd[3:]], capture_output=True, text=True)
     wall = time.perf_counter() - t
-    out, err = proc.stdout.read(), proc.stderr.read()
-    proc.returncode = 0
-    return wall, usage.ru_maxrss * 1024.0, subprocess.CompletedProcess(cmd, 0, out, err)
+    peaks = [int(l.split()[1]) for l in res.stderr.splitlines() if l.startswith("PEAK ")]
+    return wall, float(peaks[-1]) if peaks else float("nan"), res
 
 
 def run_job(label, grid, characters, expressions, dense=False, inbetween=False) -> dict:
