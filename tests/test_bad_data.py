@@ -113,3 +113,26 @@ def test_a_two_thousand_corner_polygon_costs_linear_time():
     chars = CharacterSet.build(["a", "b"], [pts, pts * 1.1], topo)
     compose(chars, pts * 1.05, SynthOptions(descriptor="cotangent"))
     assert np.isfinite(vertex_normals(pts, topo)).all()
+
+
+def test_running_out_of_memory_anyway_is_one_line_and_exit_1(monkeypatch, capsys, tmp_path):
+    """The estimate admitted the job but the machine could not give it (other processes, a ulimit)."""
+    import blendsynth.pipeline as pipeline
+    from blendsynth.cli import main
+
+    def no_memory(*args, **kwargs):
+        raise MemoryError("Unable to allocate 17.9 GiB for an array with shape (19600, 19600, 50)")
+
+    monkeypatch.setattr(pipeline, "compose", no_memory)
+    code = main(["synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1 and err.count("\n") == 1 and err.startswith("blendsynth: error: out of memory:")
+    assert "internal error" not in err and not (tmp_path / "o.usdc").exists()
+
+
+def test_the_expression_memo_is_bounded_by_the_memory_it_may_use():
+    from blendsynth.stage.load import EXPRESSION_MEMO_BYTES, EXPRESSION_MEMO_SHARE, expression_memo_budget
+
+    assert expression_memo_budget(1e9) == int(EXPRESSION_MEMO_SHARE * 1e9)
+    assert expression_memo_budget(1e12) == EXPRESSION_MEMO_BYTES
+    assert 0 < expression_memo_budget() <= EXPRESSION_MEMO_BYTES

@@ -447,6 +447,11 @@ def main(argv: list[str] | None = None) -> int:
         else:
             sys.stderr.write(f"{PROG}: interrupted ({name}); nothing written, previous outputs kept\n")
         return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
+    except MemoryError:  # the estimate admitted it, the machine did not have it (other processes, a lower ulimit)
+        sys.stderr.write(f"{PROG}: error: out of memory: this machine (or its limits) could not give the job what it needed; "
+                         "close other work, use fewer characters, points or expressions, or pass a lower --max-memory to be "
+                         "told before the work starts\n")
+        return 1
     except Exception as e:  # never a bare traceback for a user
         if verbose:
             traceback.print_exc()
