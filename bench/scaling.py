@@ -30,7 +30,7 @@ import tempfile
 import time
 
 import numpy as np
-from pxr import Kind, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -38,8 +38,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 GRIDS = {"10k": 98, "12k": 110, "25k": 158, "50k": 224, "100k": 316, "200k": 447, "60k": 245}
 
 
-def write_character(path, name, points, topo, shapes, dense, inbetween):
-    """A SkelRoot with one Mesh and its shapes ((name, offsets) pairs) as BlendShapes."""
+def write_character(path, name, points, topo, shapes, dense, inbetween, uv=None):
+    """A SkelRoot with one Mesh (UVs ``uv`` as primvars:st) and its shapes ((name, offsets) pairs) as BlendShapes."""
     stage = Usd.Stage.CreateNew(path)
     UsdGeom.SetStageUpAxis(stage, "Y")
     UsdGeom.SetStageMetersPerUnit(stage, 0.01)
@@ -50,6 +50,9 @@ def write_character(path, name, points, topo, shapes, dense, inbetween):
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(topo.face_counts.astype(np.int32)))
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(topo.face_indices.astype(np.int32)))
+    if uv is not None:
+        pv = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
+        pv.Set(Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
     names, targets = [], []
     for e_name, off in shapes:
         bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(e_name))
@@ -93,11 +96,13 @@ def build(folder, grid, characters, expressions, dense=False, inbetween=False):
             f = np.zeros(n)
             f[:n_face] = _bump(np.hypot(u - cu, v - cv) / rng.uniform(0.15, 0.4))
         fields.append((f, rng.normal(size=3)))
+    uv = np.full((n, 2), 0.5)
+    uv[:n_face] = (layout.uv + 1) / 2  # the face's UVs (the eyeballs sit at the centre)
     paths = []
     for k, name in enumerate(chars.names):
         shapes = [(f"shape{e:03d}", f[:, None] * d * (0.05 * params[k][0])) for e, (f, d) in enumerate(fields)]
         path = os.path.join(folder, f"{name}.usdc")
-        write_character(path, name, chars.neutrals[k], chars.topology, shapes, dense, inbetween)
+        write_character(path, name, chars.neutrals[k], chars.topology, shapes, dense, inbetween, uv)
         paths.append(path)
     mix = np.random.default_rng(5).dirichlet(np.ones(characters))
     sculpt = np.einsum("k,knc->nc", mix, chars.neutrals) + 0.01 * np.random.default_rng(6).normal(size=(n, 3))
@@ -148,23 +153,29 @@ def child_peak(cmd) -> tuple[float, float, subprocess.CompletedProcess]:
     return wall, float(peaks[-1]) if peaks else float("nan"), res
 
 
-def run_job(label, grid, characters, expressions, dense=False, inbetween=False) -> dict:
-    from blendsynth.pipeline import memory_estimate
-
+def run_job(label, grid, characters, expressions, dense=False, inbetween=False, mask=0) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         t = time.perf_counter()
         target, training, n = build(folder, grid, characters, expressions, dense, inbetween)
+        extra = []
+        if mask:  # a greyscale region mask of mask x mask pixels: the left half from the first character
+            from blendsynth.images.oiio import write_image
+
+            px = np.zeros((mask, mask, 1), np.float32)
+            px[:, : mask // 2] = 1.0
+            write_image(os.path.join(folder, "mask.png"), px, ["Y"], bits="uint8")
+            extra = ["--region-mask", os.path.join(folder, "mask.png"), "--region-character", "char0"]
         built = time.perf_counter() - t
         out, report = os.path.join(folder, "New.usdc"), os.path.join(folder, "report.json")
         wall, peak, res = child_peak([sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training,
-                                      "--output", out, "--report", report, "--quiet"])
+                                      "--output", out, "--report", report, "--quiet", *extra])
         if not os.path.exists(report):
             return dict(label=label, error=res.stderr.strip().splitlines()[-1] if res.stderr else "failed")
         rep = json.load(open(report))
         floor_wall, floor_peak, fl = child_peak([sys.executable, "-c", FLOOR, target, *training])
         io_seconds, io_peak = (float(x) for x in fl.stdout.split())
         shapes = expressions * (2 if inbetween else 1)
-        est = memory_estimate(n, characters, shapes=shapes, sparse=not dense)
+        est = rep["memory_estimate"]
         return dict(label=label, points=n, characters=characters, shapes=shapes, dense=dense, wall=wall, peak=peak,
                     estimate=est, timings=rep["timings"], io_seconds=io_seconds, io_peak=io_peak, built=built)
 
@@ -199,7 +210,7 @@ def print_rows(title, rows, key):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the smaller rows only")
-    ap.add_argument("--only", choices=["K", "points", "expressions", "studio"], help="one grid")
+    ap.add_argument("--only", choices=["K", "points", "expressions", "masks", "studio"], help="one grid")
     args = ap.parse_args(argv)
     print(f"scaling of `blendsynth synth` ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, "
           f"{os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES') / 2**30:.0f} GiB)")
@@ -211,6 +222,8 @@ def main(argv=None) -> int:
         "expressions": ("expressions at ~12k points, 10 characters", "shapes",
                         [(f"{e} {'dense' if d else 'sparse'}", GRIDS["12k"], 10, e, d)
                          for d in (False, True) for e in ((50,) if args.quick else (50, 200, 500))]),
+        "masks": ("region masks at ~12k points, 10 characters, 6 expressions", "points",
+                  [(f"mask {m}^2", GRIDS["12k"], 10, 6, False, False, m) for m in ((1024,) if args.quick else (1024, 4096, 8192))]),
         "studio": ("the studio job", "points", [] if args.quick else [("60k, K=40, 400+400 sparse", GRIDS["60k"], 40, 400, False, True)]),
     }
     for name, (title, key, jobs) in grids.items():

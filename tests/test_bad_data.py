@@ -81,7 +81,7 @@ def test_validate_on_a_corrupt_file_at_a_recipe_output_is_one_finding(tmp_path):
 
 def test_a_job_larger_than_max_memory_is_refused_before_any_work(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--max-memory", "100M", "--quiet")
-    assert res.returncode == 1 and "this job needs about 0.2 GB (9,409 points x 2 characters), more than the 0.1 GB allowed" in res.stderr
+    assert res.returncode == 1 and "this job needs about 228 MB (9,409 points x 2 characters, 6 shapes), more than the 100 MB allowed" in res.stderr
     assert list(tmp_path.iterdir()) == []
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--max-memory", "lots")
     assert res.returncode == 2 and "must be a size such as 8G or 512M" in res.stderr

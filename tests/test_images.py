@@ -268,5 +268,5 @@ def test_a_huge_mask_is_refused_from_its_header_and_counted_by_max_memory(tmp_pa
     oiio.write_image(str(mask), np.zeros((4096, 4096, 1), np.float32), ["Y"], bits="uint8")
     res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"),
                   "--region-mask", str(mask), "--region-character", "Ada", "--max-memory", "300M", "--quiet")
-    assert res.returncode == 1 and "GB of masks), more than the 0.3 GB allowed" in res.stderr, res.stderr
+    assert res.returncode == 1 and "MB of masks), more than the 300 MB allowed" in res.stderr, res.stderr
     assert not (tmp_path / "o.usdc").exists()

@@ -117,15 +117,24 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
 MEMORY_BASE = 204e6
 MEMORY_PER_POINT_CHARACTER = 184.0
 FACTOR_BYTES = 80.0
+#: ... + SHAPE_BYTES per moving point of every shape and inbetween written: the result stage is
+#: built in memory before it is saved (bench/scaling.py, 2026-12-20: 500 dense shapes at 12k
+#: points added 0.11 GB, 18 bytes a point-shape). Checked over that benchmark's grid (K 10-200,
+#: 10k-200k points, 50-500 shapes sparse and dense, masks, the studio job): within 0.75-1.12x.
+SHAPE_BYTES = 18.0
 #: Without --max-memory a job may plan to use this share of the machine's memory.
 MEMORY_FRACTION = 0.75
 
 
-def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, sparse: bool = True) -> float:
-    """Bytes a job of this size needs at its peak (see MEMORY_BASE)."""
+def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: float = 1.0) -> float:
+    """Bytes a job of this size needs at its peak (see MEMORY_BASE).
+
+    shapes : expressions and inbetweens written; support : the share of the points they move
+    """
     import math
 
-    return MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * n_points * n_characters + 2 * FACTOR_BYTES * n_points * math.log2(max(n_points, 2))
+    return (MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * n_points * n_characters
+            + 2 * FACTOR_BYTES * n_points * math.log2(max(n_points, 2)) + SHAPE_BYTES * shapes * n_points * support)
 
 
 def machine_memory() -> float:
@@ -143,18 +152,29 @@ def masks_memory(job: JobOptions) -> float:
     return float(sum(mask_bytes(*mask_header(p, what)) for p, what in masks))
 
 
-def check_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions()) -> None:
-    """Refuse, before allocating, a job that would need more memory than allowed."""
+def size_text(nbytes: float) -> str:
+    """'1.2 GB', '350 MB', '12 kB' (decimal units, as --max-memory takes them)."""
+    for unit, scale in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if nbytes >= scale:
+            return f"{nbytes / scale:.3g} {unit}"
+    return f"{nbytes:.0f} bytes"
+
+
+def check_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions()) -> float:
+    """Refuse, before allocating, a job that would need more memory than allowed; returns the estimate."""
     limit = MEMORY_FRACTION * machine_memory() if limit is None else limit
     n, k = inputs.characters.topology.n_points, inputs.characters.n_characters
     masks = masks_memory(job)
-    need = memory_estimate(n, k) + masks
+    shapes, support = inputs.shape_sizes()
+    need = memory_estimate(n, k, shapes, support) + masks
     if need > limit:
-        with_masks = f" and {masks / 1e9:.1f} GB of masks" if masks else ""
+        with_masks = f", {size_text(masks)} of masks" if masks else ""
         raise BlendsynthError(
-            f"{inputs.target.where()}: this job needs about {need / 1e9:.1f} GB ({n:,} points x {k} characters{with_masks}), "
-            f"more than the {limit / 1e9:.1f} GB allowed; use fewer characters or points, smaller masks, or raise --max-memory"
+            f"{inputs.target.where()}: this job needs about {size_text(need)} ({n:,} points x {k} characters, "
+            f"{shapes:,} shapes{with_masks}), more than the {size_text(limit)} allowed; use fewer characters, points or "
+            "expressions (--expressions), smaller masks, or raise --max-memory"
         )
+    return need
 
 
 def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
@@ -184,7 +204,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         factorizations it keeps), used instead of composing afresh.
     """
     t0 = time.perf_counter()
-    check_memory(inputs, req.max_memory, req.job)
+    estimate = check_memory(inputs, req.max_memory, req.job)
     outputs = declare_outputs(req, inputs)
     with outputs:
         if req.bake:  # fail before any work when a mesh has no UVs
@@ -194,6 +214,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
                 uv_layout(inputs.training[0].stage.GetPrimAtPath(ms.prim_path), ms.topology, inputs.training[0].where(ms.prim_path))
         report, writer, comp = _compose_and_synthesize(inputs, req, progress, solved)
         report["timings"]["read"] = read_seconds
+        report["memory_estimate"] = estimate
         if req.strict and report["warnings"]:
             w = report["warnings"]
             raise StrictWarningsError(f"--strict: {len(w)} warning(s), nothing written; first: {w[0]}")

@@ -16,7 +16,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Tf, Usd
+from pxr import Tf, Usd, UsdSkel
 
 from ..errors import InputError, StageError
 from ..geometry.topology import Topology, first_topology_difference
@@ -52,6 +52,21 @@ class Inputs:
     @property
     def expression_names(self) -> list[str]:
         return list(self.plan)
+
+    def shape_sizes(self, sample: int = 64) -> tuple[int, float]:
+        """(shapes and inbetweens the job writes, the share of the points they move): from the
+        plan, and the pointIndices of up to ``sample`` shapes of the first character (a cheap read)."""
+        shapes = sum(1 + len(self.inbetween_weights.get(e, {})) for e in self.plan)
+        first = self.training[0]
+        n = self.characters.topology.n_points
+        moved = []
+        for per_char in list(self.plan.values())[:sample]:
+            for src in per_char.get(first.name, {}).values():
+                idx = None
+                if src.kind == "blendshape":
+                    idx = UsdSkel.BlendShape(first.stage.GetPrimAtPath(src.prim_path)).GetPointIndicesAttr().Get()
+                moved.append(len(idx) if idx is not None and len(idx) else n / len(first.meshes))
+        return shapes, (min(1.0, float(np.mean(moved)) * len(first.meshes) / n) if moved else 1.0)
 
     def mesh_slice(self, i: int) -> slice:
         return slice(int(self.starts[i]), int(self.starts[i + 1]))
