@@ -19,35 +19,63 @@ import tempfile
 import time
 
 import numpy as np
-from pxr import Kind, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from core import WORKLOADS, _expressions  # noqa: E402
 
 
-def write_stage(path, name, points, topo, expressions=()):
+def write_stage(path, name, points, topo, expressions=(), *, dense=False, inbetween=False, uv=None, skel_root=False):
+    """A character stage: one Mesh ``/<name>/Face`` and its expressions ((name, offsets) pairs) as
+    BlendShapes, sparse (pointIndices of the moving points) unless ``dense``, each with an inbetween
+    "half" at 0.5 when ``inbetween``; ``uv``: (n, 2) written as primvars:st; a SkelRoot root if ``skel_root``."""
     stage = Usd.Stage.CreateNew(path)
     UsdGeom.SetStageUpAxis(stage, "Y")
     UsdGeom.SetStageMetersPerUnit(stage, 0.01)
-    root = UsdGeom.Xform.Define(stage, f"/{name}")
+    root = (UsdSkel.Root if skel_root else UsdGeom.Xform).Define(stage, f"/{name}")
     Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
     stage.SetDefaultPrim(root.GetPrim())
     mesh = UsdGeom.Mesh.Define(stage, f"/{name}/Face")
     mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
     mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(topo.face_counts.astype(np.int32)))
     mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(topo.face_indices.astype(np.int32)))
+    if uv is not None:
+        pv = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
+        pv.Set(Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
     names, targets = [], []
     for e_name, off in expressions:
-        moving = np.flatnonzero(np.any(off != 0, axis=1))
         bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(e_name))
-        bs.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moving.astype(np.int32)))
-        bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(off[moving].astype(np.float32)))
+        vals = off
+        if not dense:
+            moving = np.flatnonzero(np.any(off != 0, axis=1))
+            bs.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moving.astype(np.int32)))
+            vals = off[moving]
+        bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(vals.astype(np.float32)))
+        if inbetween:
+            ib = bs.CreateInbetween("half")
+            ib.SetWeight(0.5)
+            ib.SetOffsets(Vt.Vec3fArray.FromNumpy((0.4 * vals).astype(np.float32)))
         names.append(e_name)
         targets.append(bs.GetPath())
     if names:
         b = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
         b.CreateBlendShapesAttr(Vt.TokenArray(names))
         b.CreateBlendShapeTargetsRel().SetTargets(targets)
+    stage.GetRootLayer().Save()
+
+
+def mesh_points(path: str) -> np.ndarray:
+    """(n, 3) the first Mesh's points of a stage."""
+    stage = Usd.Stage.Open(path)
+    mesh = next(UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
+    return np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64)
+
+
+def save_points(path: str, points: np.ndarray) -> None:
+    """Save ``points`` as the first Mesh's points of the stage at ``path`` (a sculptor's save)."""
+    stage = Usd.Stage.Open(path)
+    mesh = next(UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
+    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
     stage.GetRootLayer().Save()
 
 

@@ -9,8 +9,8 @@ same family (other proportions, their own expressions) join the training set,
 so the composition must find the right ones among them. For each K and both
 searches (exhaustive where it can still run, K <= 20): the labelling energy,
 the neutral's error over the global blend's, the expressions' error over the
-best baseline's (nearest character, global blend, position blend with our
-weights, deformation transfer), the dominant character's accuracy, and the
+best baseline's (as bench/quality.py: nearest character, global blend,
+deformation transfer of the nearest), the dominant character's accuracy, and the
 compose time. One run, this machine.
 Targets: at K = 50, expressions <= 0.8x the best baseline, neutral <= 0.6x the global blend.
 """
@@ -29,6 +29,10 @@ import quality as q  # noqa: E402
 from blendsynth import Expression, Inbetween, SynthOptions  # noqa: E402
 from blendsynth.model import CharacterSet  # noqa: E402
 from blendsynth.procedural import EXPRESSIONS, character_points, expression_points, random_params  # noqa: E402
+
+
+#: The baselines quality.py's "best baseline" is the best of (the position blend uses our own weights).
+INDEPENDENT = ("nearest character", "global blend", "deformation transfer (nearest)")
 
 
 def in_library(case: dict, size: int, seed: int = 99) -> dict:
@@ -80,7 +84,7 @@ def main(argv=None) -> int:
             case = in_library(base, size)
             ours = {s: row(case, s) for s in (("exhaustive", "pruned") if size <= 20 else ("pruned",))}
             baselines = q.run_baselines(case, _weights(case, ours))
-            best = min(b["expressions"] for b in baselines.values())
+            best = min(baselines[b]["expressions"] for b in INDEPENDENT)
             glob = baselines["global blend"]["neutral"]
             for search, m in ours.items():
                 print(f"  K={size:3d} {search:10s}: neutral {m['neutral'] / glob:.2f}x, expressions {m['expressions'] / best:.2f}x, "

@@ -23,57 +23,19 @@ import argparse
 import json
 import math
 import os
-import resource
 import subprocess
 import sys
 import tempfile
 import time
 
 import numpy as np
-from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from e2e import write_stage  # noqa: E402
 
 #: grid side -> points (face grid plus two eyeballs)
 GRIDS = {"10k": 98, "12k": 110, "25k": 158, "50k": 224, "100k": 316, "200k": 447, "60k": 245}
-
-
-def write_character(path, name, points, topo, shapes, dense, inbetween, uv=None):
-    """A SkelRoot with one Mesh (UVs ``uv`` as primvars:st) and its shapes ((name, offsets) pairs) as BlendShapes."""
-    stage = Usd.Stage.CreateNew(path)
-    UsdGeom.SetStageUpAxis(stage, "Y")
-    UsdGeom.SetStageMetersPerUnit(stage, 0.01)
-    root = UsdSkel.Root.Define(stage, f"/{name}")
-    Usd.ModelAPI(root.GetPrim()).SetKind(Kind.Tokens.component)
-    stage.SetDefaultPrim(root.GetPrim())
-    mesh = UsdGeom.Mesh.Define(stage, f"/{name}/Face")
-    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
-    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(topo.face_counts.astype(np.int32)))
-    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(topo.face_indices.astype(np.int32)))
-    if uv is not None:
-        pv = UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("st", Sdf.ValueTypeNames.TexCoord2fArray, UsdGeom.Tokens.vertex)
-        pv.Set(Vt.Vec2fArray.FromNumpy(uv.astype(np.float32)))
-    names, targets = [], []
-    for e_name, off in shapes:
-        bs = UsdSkel.BlendShape.Define(stage, mesh.GetPath().AppendChild(e_name))
-        if dense:
-            vals = off
-        else:
-            moving = np.flatnonzero(np.any(off != 0, axis=1))
-            bs.CreatePointIndicesAttr(Vt.IntArray.FromNumpy(moving.astype(np.int32)))
-            vals = off[moving]
-        bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(vals.astype(np.float32)))
-        if inbetween:
-            ib = bs.CreateInbetween("half")
-            ib.SetWeight(0.5)
-            ib.SetOffsets(Vt.Vec3fArray.FromNumpy((0.4 * vals).astype(np.float32)))
-        names.append(e_name)
-        targets.append(bs.GetPath())
-    if names:
-        b = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
-        b.CreateBlendShapesAttr(Vt.TokenArray(names))
-        b.CreateBlendShapeTargetsRel().SetTargets(targets)
-    stage.GetRootLayer().Save()
 
 
 def build(folder, grid, characters, expressions, dense=False, inbetween=False):
@@ -102,12 +64,12 @@ def build(folder, grid, characters, expressions, dense=False, inbetween=False):
     for k, name in enumerate(chars.names):
         shapes = [(f"shape{e:03d}", f[:, None] * d * (0.05 * params[k][0])) for e, (f, d) in enumerate(fields)]
         path = os.path.join(folder, f"{name}.usdc")
-        write_character(path, name, chars.neutrals[k], chars.topology, shapes, dense, inbetween, uv)
+        write_stage(path, name, chars.neutrals[k], chars.topology, shapes, dense=dense, inbetween=inbetween, uv=uv, skel_root=True)
         paths.append(path)
     mix = np.random.default_rng(5).dirichlet(np.ones(characters))
     sculpt = np.einsum("k,knc->nc", mix, chars.neutrals) + 0.01 * np.random.default_rng(6).normal(size=(n, 3))
     target = os.path.join(folder, "sculpt.usdc")
-    write_character(target, "Sculpt", sculpt, chars.topology, [], False, False)
+    write_stage(target, "Sculpt", sculpt, chars.topology, skel_root=True)
     return target, paths, n
 
 

@@ -27,29 +27,15 @@ import threading
 import time
 
 import numpy as np
-from pxr import Usd, UsdGeom, Vt
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
-from e2e import build  # noqa: E402
+from e2e import build, mesh_points, save_points  # noqa: E402
 
 CASES = {
     "W1": dict(grid=158, characters=10, expressions=50),
     "hidden-size": dict(grid=110, characters=8, expressions=7),
 }
-
-
-def _points(path):
-    stage = Usd.Stage.Open(path)
-    mesh = next(UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
-    return np.asarray(mesh.GetPointsAttr().Get(), dtype=np.float64)
-
-
-def _save(path, points):
-    stage = Usd.Stage.Open(path)
-    mesh = next(UsdGeom.Mesh(p) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
-    mesh.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
-    stage.GetRootLayer().Save()
 
 
 def _edits(base):
@@ -90,17 +76,17 @@ def run_case(name: str, cfg: dict, repeats: int) -> dict:
                     return t
 
         wait("watching")
-        base = _points(target)
+        base = mesh_points(target)
         edits = _edits(base)
         quick, exact = {"local": [], "broad": []}, {"local": [], "broad": []}
         for _ in range(repeats):
             for kind in ("local", "broad"):
                 for pts in (edits[kind], base):  # the edit, then back (both timed as that kind)
                     t0 = time.perf_counter()
-                    _save(target, pts)
+                    save_points(target, pts)
                     quick[kind].append(wait("quick result") - t0)
                     exact[kind].append(wait("exact result") - t0)
-        _save(target, edits["broad"])
+        save_points(target, edits["broad"])
         wait("exact result")
         stop.set()
         thread.join(timeout=60)

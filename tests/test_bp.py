@@ -41,7 +41,8 @@ def test_the_hamming_table_and_the_set_intersection_agree(k, nk, monkeypatch):
 
 
 def tree_dp(unary, edges, pw):
-    """Exact min-sum by dynamic programming on a tree rooted at node 0."""
+    """Exact min-sum by dynamic programming on a tree rooted at node 0; ``pw`` is the (L, L)
+    pairwise cost, or ``pw(child, parent)`` giving each edge's (child labels, parent labels) one."""
     n = len(unary)
     nbrs = [[] for _ in range(n)]
     for a, b in edges:
@@ -57,7 +58,7 @@ def tree_dp(unary, edges, pw):
     cost = unary.astype(float).copy()
     choice = {}
     for node in reversed(order[1:]):
-        tot = cost[node][:, None] + pw  # child label x parent label
+        tot = cost[node][:, None] + (pw(node, parent[node]) if callable(pw) else pw)  # child label x parent label
         choice[node] = tot.argmin(axis=0)
         cost[parent[node]] += tot.min(axis=0)
     labels = np.zeros(n, dtype=int)

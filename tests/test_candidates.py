@@ -2,47 +2,22 @@
 
 from __future__ import annotations
 
-from itertools import combinations
-
 import numpy as np
 import pytest
 
 from blendsynth import SynthOptions, compose, procedural
 from blendsynth.errors import InputError
 from blendsynth.geometry.candidates import SubGram, candidate_characters, candidate_sets, list_bp
+from test_bp import tree_dp
 
 
 def list_tree_dp(unary, edges, sets, alpha):
-    """Exact min-sum on a tree by dynamic programming, each node with its own label list."""
-    n = len(unary)
-    nbrs = [[] for _ in range(n)]
-    for a, b in edges:
-        nbrs[a].append(b)
-        nbrs[b].append(a)
-    order, parent, seen = [0], {0: -1}, {0}
-    for node in order:
-        for c in nbrs[node]:
-            if c not in seen:
-                seen.add(c)
-                parent[c] = node
-                order.append(c)
+    """Exact min-sum on a tree (test_bp's dynamic programming), each node with its own label list."""
+    def pairwise(child, parent):
+        overlap = (sets[child][:, None, :, None] == sets[parent][None, :, None, :]).sum(axis=(2, 3))
+        return alpha * 2.0 * (sets.shape[2] - overlap)
 
-    def h(p, q):
-        return 2 * (len(p) - len(set(p) & set(q)))
-
-    cost = unary.astype(float).copy()
-    choice = {}
-    for node in reversed(order[1:]):
-        par = parent[node]
-        pw = np.array([[alpha * h(sets[node][a], sets[par][b]) for b in range(len(sets[par]))] for a in range(len(sets[node]))])
-        tot = cost[node][:, None] + pw
-        choice[node] = tot.argmin(axis=0)
-        cost[par] += tot.min(axis=0)
-    labels = np.zeros(n, dtype=int)
-    labels[0] = cost[0].argmin()
-    for node in order[1:]:
-        labels[node] = choice[node][labels[parent[node]]]
-    return labels, cost[0].min()
+    return tree_dp(unary, edges, pairwise)
 
 
 @pytest.mark.parametrize("shape, k, t, nk", [("chain", 9, 5, 3), ("tree", 12, 6, 2), ("tree", 7, 7, 3), ("chain", 10, 4, 1)])
@@ -59,7 +34,7 @@ def test_list_bp_is_exact_on_trees_with_each_node_its_own_characters(shape, k, t
         unary = rng.random((n, sets.shape[1]))
         alpha = 0.05 + 0.15 * trial
         res = list_bp(unary, edges, sets, chars, alpha, max_iterations=200)
-        want_labels, want = list_tree_dp(unary, edges, sets.tolist(), alpha)
+        _, want = list_tree_dp(unary, edges, sets, alpha)
         assert res.energy == pytest.approx(want, rel=1e-6)
         assert res.converged
 
