@@ -109,6 +109,15 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--strict", action="store_true", help="fail (exit 1) on warnings too, e.g. a preview written by watch")
     _quiet_verbose(v)
 
+    d = sub.add_parser("diff", help="compare two results (or two characters on one topology): weights, neutral, every expression; exit 1 if they differ")
+    d.add_argument("a", metavar="A.usd[:/Prim]", help="the first character (a result, usually the earlier one)")
+    d.add_argument("b", metavar="B.usd[:/Prim]", help="the second")
+    d.add_argument("--tolerance", type=_non_negative, default=0.0, metavar="D",
+                   help="points and offsets closer than D (the stages' units) are the same (default 0: exactly)")
+    d.add_argument("--weight-tolerance", type=_non_negative, default=0.0, metavar="W",
+                   help="weights closer than W are the same (default 0: exactly)")
+    d.add_argument("--json", action="store_true", help="print the comparison as JSON")
+
     sub.add_parser("plugin-path", help="print the folder of blendsynth's USD schema plugin, for a host's PXR_PLUGINPATH_NAME")
     return p
 
@@ -152,6 +161,16 @@ def _memory_size(text: str) -> float:
 def _max_memory(parser) -> None:
     parser.add_argument("--max-memory", type=_memory_size, metavar="SIZE",
                         help="refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75%% of this machine's)")
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return value
 
 
 def _ranged_int(lo: int, hi: int):
@@ -419,6 +438,14 @@ def _cmd_preview(args) -> int:
     return 0
 
 
+def _cmd_diff(args) -> int:
+    from .stage.diff import diff_stages, format_diff
+
+    d = diff_stages(args.a, args.b, args.tolerance, args.weight_tolerance)
+    sys.stdout.write(json.dumps(d, indent=2) + "\n" if args.json else format_diff(d))
+    return 1 if d["differ"] else 0
+
+
 def _cmd_plugin_path(args) -> int:
     from .stage.schema import schema_dir
 
@@ -426,7 +453,7 @@ def _cmd_plugin_path(args) -> int:
     return 0
 
 
-COMMANDS = {"plugin-path": _cmd_plugin_path, "batch": _cmd_batch, "synth": _cmd_synth, "watch": _cmd_watch, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
+COMMANDS = {"diff": _cmd_diff, "plugin-path": _cmd_plugin_path, "batch": _cmd_batch, "synth": _cmd_synth, "watch": _cmd_watch, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
 
 
 def main(argv: list[str] | None = None) -> int:
