@@ -140,3 +140,9 @@ def test_every_option_runs_cleanly_at_the_ends_of_its_range(tmp_path, flag, valu
     assert res.returncode == 0 and res.stderr == "", res.stderr
     v = run_cli("validate", str(out))
     assert v.returncode == 0, v.stdout
+
+
+def test_a_root_name_that_is_no_prim_name_is_bad_usage(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING[:2], "--output", str(tmp_path / "o.usdc"), "--name", "1 bad/name")
+    assert res.returncode == 2 and "argument --name: '1 bad/name' is not a prim name" in res.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -133,7 +133,8 @@ def _job_arguments(parser, *, target: str, output: str) -> None:
     parser.add_argument("--target", required=True, metavar="SCULPT.usd[:/Prim]", help=target)
     parser.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, same topology as the target; NAME=CHAR.usd names one (default: its root prim, or its file's stem where root prims share a name)")
     parser.add_argument("--output", required=True, metavar="NEW.usdc", help=output)
-    parser.add_argument("--name", help="root prim name of the result (default: the output file's name)")
+    parser.add_argument("--name", type=_prim_name, help="root prim name of the result: letters, digits and _, not starting "
+                                                          "with a digit (default: the output file's name)")
     add_option_flags(parser)
     parser.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
     _threads(parser)
@@ -161,6 +162,15 @@ def _memory_size(text: str) -> float:
 def _max_memory(parser) -> None:
     parser.add_argument("--max-memory", type=_memory_size, metavar="SIZE",
                         help="refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75%% of this machine's)")
+
+
+def _prim_name(text: str) -> str:
+    """A USD prim name (argparse type): refused, not silently rewritten ('1 bad/name' became '__bad_name')."""
+    import re
+
+    if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a prim name: use letters, digits and _, not starting with a digit")
+    return text
 
 
 def _non_negative(text: str) -> float:
