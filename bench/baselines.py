@@ -28,8 +28,26 @@ def global_weights(chars, target) -> np.ndarray:
     terms = descriptor_terms("uniform", chars.neutrals, target, chars.topology)
     n = chars.topology.n_points
     forms = aggregate_forms(terms, sp.csr_matrix(np.full((1, n), 1.0 / n)))
-    w, _ = simplex_lstsq(forms.gram, forms.linear, forms.constant)
-    return w[0]
+    if chars.n_characters <= EXACT_SIMPLEX_CHARACTERS:
+        w, _ = simplex_lstsq(forms.gram, forms.linear, forms.constant)
+        return w[0]
+    return _simplex_qp(forms.gram[0], forms.linear[0])
+
+
+#: simplex_lstsq tries every face of the simplex (2^K): past this many characters a QP solver instead
+EXACT_SIMPLEX_CHARACTERS = 12
+
+
+def _simplex_qp(g: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """argmin w^T G w - 2 b^T w over the simplex (a studio library's global blend), by SLSQP."""
+    from scipy.optimize import minimize
+
+    k = len(b)
+    res = minimize(lambda w: w @ g @ w - 2 * b @ w, np.full(k, 1.0 / k), jac=lambda w: 2 * (g @ w - b), method="SLSQP",
+                   bounds=[(0.0, 1.0)] * k, constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": lambda w: np.ones(k)}],
+                   options={"maxiter": 500, "ftol": 1e-14})
+    w = np.clip(res.x, 0.0, None)
+    return w / w.sum()
 
 
 def integrate_like_target(topology, edge_vectors, target):
