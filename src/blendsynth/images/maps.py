@@ -113,9 +113,9 @@ def mask_header(path: str, what: str) -> tuple[int, int]:
 
 
 def mask_bytes(side: int, channels: int) -> int:
-    """Memory a mask of side x side x channels takes while it is read and sampled (float32 pixels,
-    OpenImageIO's own buffer and the grey plane)."""
-    return side * side * (8 * channels + 8)
+    """Memory a mask of side x side x channels takes while it is read and sampled: its float32
+    pixels and the grey plane (bench/scaling.py: an 8192^2 greyscale PNG added 0.59 GB to a job)."""
+    return side * side * (4 * channels + 4)
 
 
 def read_mask(path: str, what: str) -> tuple[np.ndarray, list[str]]:
