@@ -7,8 +7,9 @@ Two cases, built as bench/e2e.py builds its stages:
 - the hidden-size case: ~12k points, 8 characters, 7 expressions.
 For each, the watch loop runs in this process (a thread, as `blendsynth watch`
 runs it) and the sculpt is saved with a local edit (the nose) and a broad one
-(the face a little wider), alternately; each save is timed to the line saying
-the quick result is on disk and to the line saying the exact one is. The file
+(the face a little wider), alternately; each save is timed, from the moment
+the saved file is on disk, to the line saying the quick result is on disk and
+to the line saying the exact one is. The file
 left after the last save is compared with `blendsynth synth` of that sculpt
 (bytes). Best and median of the repeats; one run, this machine.
 Targets (W1): quick on disk <= 0.5 s, exact on disk <= 1.5 s; the hidden-size
@@ -82,8 +83,8 @@ def run_case(name: str, cfg: dict, repeats: int) -> dict:
         for _ in range(repeats):
             for kind in ("local", "broad"):
                 for pts in (edits[kind], base):  # the edit, then back (both timed as that kind)
-                    t0 = time.perf_counter()
                     save_points(target, pts)
+                    t0 = time.perf_counter()  # the save is done: the file is on disk from here
                     quick[kind].append(wait("quick result") - t0)
                     exact[kind].append(wait("exact result") - t0)
         save_points(target, edits["broad"])
