@@ -92,7 +92,16 @@ def test_strict_turns_warnings_into_failure(tmp_path):
 def test_bad_usage_exits_2(args):
     res = run_cli(*args)
     assert res.returncode == 2
-    assert "usage:" in res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 2 and ": error: " in lines[0] and lines[1].startswith("see `blendsynth") and "--help" in lines[1], res.stderr
+
+
+def test_an_unknown_option_is_named_by_its_subcommand(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--bogus")
+    assert res.returncode == 2
+    assert res.stderr.splitlines() == ["blendsynth synth: error: unrecognized arguments: --bogus",
+                                       "see `blendsynth synth --help` for its usage"]
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_a_set_size_above_the_number_of_characters_uses_them_all_with_a_note(tmp_path):

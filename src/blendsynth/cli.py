@@ -25,9 +25,8 @@ PROG = "blendsynth"
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # bad usage: exit 2 with one line plus the usage
-        self.print_usage(sys.stderr)
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
+    def error(self, message):  # bad usage: exit 2, one line naming the (sub)command, and where the help is
+        sys.stderr.write(f"{self.prog}: error: {message}\nsee `{self.prog} --help` for its usage\n")
         raise SystemExit(2)
 
 
@@ -36,6 +35,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
+    p.subcommands = sub.choices  # {name: its parser}: unrecognized arguments are reported by it
 
     s = sub.add_parser("synth", help="compose a sculpt from training characters and write the new character")
     _job_arguments(s, target="the artist's rough neutral (file, optionally :/prim/path; default its defaultPrim)",
@@ -56,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--overlay", metavar="LAYER.usda", help="also rewrite the results as overs on the sculpt's meshes after every save")
     w.add_argument("--debounce", type=_ranged_int(10, 60000), default=250, metavar="MS",
                    help="wait until the sculpt's files have been quiet this long before re-solving (default 250 ms)")
-    w.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    _quiet_verbose(w)
 
     c = sub.add_parser("convert", help="synthesize every recipe (BlendsynthRecipeAPI prim) on a stage")
     c.add_argument("stage", metavar="RECIPE.usda", help="a stage with one or more recipes")
@@ -469,7 +469,9 @@ COMMANDS = {"diff": _cmd_diff, "plugin-path": _cmd_plugin_path, "batch": _cmd_ba
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # named by the subcommand they were given to, not the top-level usage
+        parser.subcommands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     verbose = getattr(args, "verbose", False)
     try:
         with signals_as_exceptions():
