@@ -136,3 +136,12 @@ def test_the_expression_memo_is_bounded_by_the_memory_it_may_use():
     assert expression_memo_budget(1e9) == int(EXPRESSION_MEMO_SHARE * 1e9)
     assert expression_memo_budget(1e12) == EXPRESSION_MEMO_BYTES
     assert 0 < expression_memo_budget() <= EXPRESSION_MEMO_BYTES
+
+
+def test_validate_names_a_missing_sublayer_once_and_usd_internals_never():
+    v = run_cli("validate", os.path.join(BAD, "missing_sublayer.usda"))
+    assert v.returncode == 1
+    assert sum("Could not load sublayer" in line for line in v.stdout.splitlines()) == 1, v.stdout
+    u = run_cli("synth", "--target", os.path.join(BAD, "unreadable.usda"), "--training", *GOOD, "--output", "never.usdc")
+    assert u.returncode == 1 and "USD cannot open it" in u.stderr and "parse error at 'this is not a stage {'" in u.stderr
+    assert "pxrInternal" not in u.stderr and "pegtl" not in u.stderr

@@ -115,12 +115,18 @@ def time_code(frame: float | None) -> Usd.TimeCode:
 
 
 def usd_error_text(err: Exception) -> str:
-    """The human part of a Tf.ErrorException (the quoted message of its first error)."""
+    """The human part of a Tf.ErrorException (the quoted message of its first error), without
+    USD's internal names (``parse error matching pxrInternal_v0_26_11__pxrReserved___pegtl::internal::eof``)."""
+    import re
+
     text = str(err).strip()
+    found = text.splitlines()[0] if text else type(err).__name__
     for line in text.splitlines():
         if " : '" in line:
-            return line.split(" : '", 1)[1].rstrip("'").strip()
-    return text.splitlines()[0] if text else type(err).__name__
+            found = line.split(" : '", 1)[1].rstrip("'").strip()
+            break
+    found = re.sub(r"parse error matching \S+ at", "parse error at", found)
+    return re.sub(r"pxrInternal_v[0-9_]+__pxrReserved__\w*?::", "", found)
 
 
 @contextlib.contextmanager

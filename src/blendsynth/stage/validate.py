@@ -262,7 +262,9 @@ def validate_stage(arg: str) -> list[dict]:
     bad_units = units_problem(UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage))
     if bad_units:
         findings.append(_finding("error", "units", f"{ref.file}:/", bad_units))
-    findings += [_finding("error", "composition", f"{ref.file}:{root.GetPath()}", e) for e in composition_errors(stage, root.GetPath())]
+    said = {f["message"].strip() for f in findings}  # UsdValidation reports most composition errors already
+    findings += [_finding("error", "composition", f"{ref.file}:{root.GetPath()}", e)
+                 for e in composition_errors(stage, root.GetPath()) if e.strip() not in said]
     if ref.prim:  # findings about other prims are not this prim's (stage-wide ones are)
         keep = (f"{ref.file}:/", f"{ref.file}:{ref.prim}")
         findings = [f for f in findings if f["where"] == keep[0] or f["where"].startswith(keep[1])]
