@@ -50,7 +50,8 @@ def test_composition_errors_are_warnings_and_strict_refuses_them(tmp_path, fname
     res = run_cli(*args)
     assert res.returncode == 0 and "warning:" in res.stderr and ("sublayer" in res.stderr.lower())
     v = run_cli("validate", bad)
-    assert v.returncode == 1 and "[composition]" in v.stdout
+    composition = [line for line in v.stdout.splitlines() if line.endswith(("[composition]", "[UsdValidation:CompositionError]"))]
+    assert v.returncode == 1 and len(composition) == 1, v.stdout  # said once, by UsdValidation or by blendsynth
 
 
 def test_the_target_given_again_as_training_is_said(tmp_path):
