@@ -48,6 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of the result into DIR (see `blendsynth bake`)")
     s.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, help="size of the baked maps in pixels (default 1024)")
     s.add_argument("--preview", metavar="DIR", help="also write preview sheets of the result into DIR (see `blendsynth preview`)")
+    s.add_argument("--plan", action="store_true", help="print the job (characters and their files, expressions and inbetweens "
+                                                       "with who has them, outputs, the memory estimate) and write nothing")
+    s.add_argument("--json", action="store_true", help="with --plan: print the plan as JSON")
     _quiet_verbose(s)
 
     w = sub.add_parser("watch", help="synthesize, then re-synthesize each time the sculpt (or a layer it uses) is saved")
@@ -283,6 +286,12 @@ def _cmd_synth(args) -> int:
         bake=args.bake, bake_resolution=args.resolution, preview=args.preview, report=args.report,
         max_memory=args.max_memory, threads=args.threads,
     )
+    if args.plan:
+        from .pipeline import format_plan, plan_stages
+
+        plan = plan_stages(req)
+        sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_plan(plan))
+        return 0
     report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))  # writes --report with the rest, all or nothing
     if not args.quiet:
         _notes_and_warnings(report)

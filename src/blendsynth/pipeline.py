@@ -109,6 +109,64 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     return synth_inputs(inputs, req, progress, read_seconds=time.perf_counter() - t)
 
 
+def plan_stages(req: SynthRequest) -> dict:
+    """What the job would do, read and checked as the job would (inputs, outputs, memory), writing nothing."""
+    inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.job.convert_units, expressions=req.job.expressions)
+    return plan_inputs(inputs, req)
+
+
+def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
+    """``plan_stages`` from inputs already read: characters and their files, every expression and
+    inbetween with the characters that have it, the outputs (checked), the memory estimate."""
+    from .geometry.bp import LabelSpace
+    from .geometry.candidates import CANDIDATE_CHARACTERS, use_pruned
+
+    names = list(inputs.characters.names)
+    outputs = declare_outputs(req, inputs)  # checked now, as the job checks them; nothing is written
+    limit = MEMORY_FRACTION * machine_memory() if req.max_memory is None else req.max_memory
+    shapes, support = inputs.shape_sizes()
+    need = memory_estimate(inputs.characters.topology.n_points, len(names), shapes, support) + masks_memory(req.job)
+    space = LabelSpace(len(names), min(req.options.set_size, len(names)))
+    pruned = use_pruned(req.options.label_search, space.n_labels)
+    return {
+        "target": inputs.target.where(),
+        "characters": [{"name": c.name, "from": c.asset_ref()} for c in inputs.training],
+        "points": int(inputs.characters.topology.n_points),
+        "meshes": inputs.mesh_paths,
+        "expressions": [{"name": e, "characters": [c for c in names if c in per_char],
+                         "inbetweens": sorted(inputs.inbetween_weights.get(e, {}), key=inputs.inbetween_weights.get(e, {}).get)}
+                        for e, per_char in inputs.plan.items()],
+        "candidate_sets": (f"{space.n_labels:,} sets of {space.set_size}, pruned to the sets of each sample's "
+                           f"{min(CANDIDATE_CHARACTERS, len(names))} best characters" if pruned else
+                           f"{space.n_labels:,} sets of {space.set_size}, all weighed"),
+        "outputs": sorted(set(outputs._files) | set(outputs._folders)),
+        "memory_estimate": need,
+        "memory_allowed": limit,
+        "fits": need <= limit,
+        "warnings": list(inputs.warnings),
+        "notes": list(inputs.notes),
+    }
+
+
+def format_plan(plan: dict) -> str:
+    """The words of a plan."""
+    lines = [f"plan for {plan['target']}: {plan['points']:,} points in {len(plan['meshes'])} mesh(es)"]
+    for c in plan["characters"]:
+        lines.append(f"  character {c['name']}: {c['from']}")
+    for e in plan["expressions"]:
+        who = "all" if len(e["characters"]) == len(plan["characters"]) else ", ".join(e["characters"])
+        ib = f"; inbetweens {', '.join(e['inbetweens'])}" if e["inbetweens"] else ""
+        lines.append(f"  expression {e['name']} (from {who}){ib}")
+    lines.append(f"  candidate sets: {plan['candidate_sets']}")
+    for o in plan["outputs"]:
+        lines.append(f"  writes {o}")
+    fits = "fits" if plan["fits"] else "does NOT fit: it would be refused"
+    lines.append(f"  memory: about {size_text(plan['memory_estimate'])} of the {size_text(plan['memory_allowed'])} allowed ({fits})")
+    lines += [f"  warning: {w}" for w in plan["warnings"]] + [f"  note: {n}" for n in plan["notes"]]
+    lines.append("  nothing written (--plan)")
+    return "\n".join(lines) + "\n"
+
+
 #: Peak memory of a job ~ MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * points * characters
 #: + 2 factorizations of FACTOR_BYTES * n log2 n each (SuperLU's fill on mesh Laplacians:
 #: nnz(L+U) measured 3.1-3.7 n log2 n on 25k-400k-point grids, ~12 bytes each, x2 for its
