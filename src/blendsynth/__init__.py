@@ -13,7 +13,7 @@ Python API (numerics only; the USD layer lives in ``blendsynth.stage``)::
         ...
 """
 
-from ._plugin import register_schemas
+from .stage.schema import register_schemas
 
 SCHEMAS_REGISTERED = register_schemas()  # before any stage is opened
 

@@ -27,6 +27,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 from .errors import BlendsynthError
+from .outputs import Terminated
 
 #: Training sets kept per worker process (least recently used dropped first):
 #: a farm task list usually shares one or two training sets.
@@ -399,7 +400,7 @@ def run_batch(stage_paths, *, workers: int | None = None, scheduler: str | None 
     if scheduler:
         scheduler = check_scheduler(scheduler)
     started_ns = time.time_ns()
-    by_key: dict = {}
+    futures, by_key = [], {}
     cluster, dashboard = (None, None) if scheduler else _local_cluster(workers or os.cpu_count() or 1)
     try:
         try:
@@ -418,11 +419,10 @@ def run_batch(stage_paths, *, workers: int | None = None, scheduler: str | None 
                 records.append(rec)
                 on_record(rec, len(records), len(futures))
             workers_info = client.run(peak_memory_mb) if cluster is not None else {}
-    except BaseException as e:  # SIGINT/SIGTERM: stop the rest, then say which results are on disk
-        if isinstance(e, Exception):
-            raise
-        for fut in [f for f in locals().get("futures", []) if not f.done()]:
-            fut.cancel()
+    except (KeyboardInterrupt, Terminated) as e:  # stop the rest, then say which results are on disk
+        for fut in futures:
+            if not fut.done():
+                fut.cancel()
         if cluster is not None:
             cluster.close()
             cluster = None

@@ -359,11 +359,8 @@ def _cmd_batch(args) -> int:
         if dashboard and not args.quiet:
             sys.stderr.write(f"{PROG}: dashboard: {dashboard}\n")
 
-    written: list[str] = []
-
     def finished(rec, done, total):
         if rec["outcome"] == "ok":
-            written.append(rec["output"])
             if not args.quiet:
                 cached = ", training set reused" if rec.get("cached_training") else ""
                 sys.stderr.write(f"{PROG}: [{done}/{total}] {rec['recipe']}: wrote {rec['output']} ({rec['seconds']:.1f} s on {rec['worker']}{cached})\n")
@@ -376,7 +373,7 @@ def _cmd_batch(args) -> int:
                            allow_any_output=args.allow_any_output, on_record=finished, on_start=started)
     except (KeyboardInterrupt, Terminated) as e:  # the results already written are complete: say which
         name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
-        written = getattr(e, "written", written)  # what is on disk, counted once the workers stopped
+        written = getattr(e, "written", [])  # what is on disk, counted by run_batch once the workers stopped
         if written:
             sys.stderr.write(f"{PROG}: interrupted ({name}) after writing {len(written)} recipe result(s), each complete "
                              f"({', '.join(written)}); the others were not written\n")

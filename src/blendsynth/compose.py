@@ -55,14 +55,14 @@ MASK_PENALTY = 1e4
 #: The frame's estimate is itself good to about 0.04-0.7% of the diagonal (decision 014).
 FRAME_HOLD = 2e-3
 
-#: A cold solve refines the frame jointly with the samples' own fits (``_refined_frame``) on
-#: a stride of at most this many samples, for at most this many rounds, until a round moves
-#: it by at most this fraction of the diagonal (W1: about 25 ms).
 #: A warm solve whose sculpt changed the costs of more than this share of the samples (a new
 #: sculpt, not an edit) starts belief propagation afresh (W1: an edit re-fits 9% of the
 #: samples, a new sculpt all of them; from that far a warm start ended 0.2% higher and
 #: took 1.5-3x the message updates of a fresh one).
 WARM_START_SHARE = 0.5
+#: A cold solve refines the frame jointly with the samples' own fits (``_refined_frame``) on
+#: a stride of at most this many samples, for at most this many rounds, until a round moves
+#: it by at most this fraction of the diagonal (W1: about 25 ms).
 FRAME_ROUND_SAMPLES = 150
 FRAME_ROUNDS = 4
 FRAME_TOLERANCE = 5e-4

@@ -224,6 +224,10 @@ class OutputSet:
         self._folders[real] = what
         return folder
 
+    def destinations(self) -> list[str]:
+        """Every file and folder declared (real paths, sorted)."""
+        return sorted({*self._files, *self._folders})
+
     # -- writing -----------------------------------------------------------------------
     def _private(self) -> str:
         if self._private_dir is None:

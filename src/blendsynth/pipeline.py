@@ -24,7 +24,7 @@ from .outputs import OutputSet
 from .stage.write import AssetWriter, input_layer_paths, is_our_overlay, used_layer_paths, write_overlay
 from .rig import synthesize_rig
 from .synthesize import Synthesizer, sculpt_free_systems
-from .threads import Factorizations, thread_count
+from .threads import Factorizations, machine_memory, thread_count
 
 Progress = Callable[[str, float], None]
 
@@ -123,9 +123,7 @@ def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
 
     names = list(inputs.characters.names)
     outputs = declare_outputs(req, inputs)  # checked now, as the job checks them; nothing is written
-    limit = MEMORY_FRACTION * machine_memory() if req.max_memory is None else req.max_memory
-    shapes, support = inputs.shape_sizes()
-    need = memory_estimate(inputs.characters.topology.n_points, len(names), shapes, support) + masks_memory(req.job)
+    memory = job_memory(inputs, req.max_memory, req.job)
     space = LabelSpace(len(names), min(req.options.set_size, len(names)))
     pruned = use_pruned(req.options.label_search, space.n_labels)
     return {
@@ -139,10 +137,10 @@ def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
         "candidate_sets": (f"{space.n_labels:,} sets of {space.set_size}, pruned to the sets of each sample's "
                            f"{min(CANDIDATE_CHARACTERS, len(names))} best characters" if pruned else
                            f"{space.n_labels:,} sets of {space.set_size}, all weighed"),
-        "outputs": sorted(set(outputs._files) | set(outputs._folders)),
-        "memory_estimate": need,
-        "memory_allowed": limit,
-        "fits": need <= limit,
+        "outputs": outputs.destinations(),
+        "memory_estimate": memory["need"],
+        "memory_allowed": memory["limit"],
+        "fits": memory["need"] <= memory["limit"],
         "warnings": list(inputs.warnings),
         "notes": list(inputs.notes),
     }
@@ -195,10 +193,6 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
             + 2 * FACTOR_BYTES * n_points * math.log2(max(n_points, 2)) + SHAPE_BYTES * shapes * n_points * support)
 
 
-def machine_memory() -> float:
-    return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-
-
 def masks_memory(job: JobOptions) -> float:
     """Bytes the job's mask images take while read (from their headers, which are checked here:
     a mask too large, unreadable or not a file is refused before any work)."""
@@ -218,13 +212,20 @@ def size_text(nbytes: float) -> str:
     return f"{nbytes:.0f} bytes"
 
 
-def check_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions()) -> float:
-    """Refuse, before allocating, a job that would need more memory than allowed; returns the estimate."""
-    limit = MEMORY_FRACTION * machine_memory() if limit is None else limit
-    n, k = inputs.characters.topology.n_points, inputs.characters.n_characters
+def job_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions()) -> dict:
+    """What the job needs (its estimate, shapes and masks) and may use (``limit``, else
+    MEMORY_FRACTION of this machine's memory), counted before any work."""
     masks = masks_memory(job)
     shapes, support = inputs.shape_sizes()
-    need = memory_estimate(n, k, shapes, support) + masks
+    need = memory_estimate(inputs.characters.topology.n_points, inputs.characters.n_characters, shapes, support) + masks
+    return dict(need=need, shapes=shapes, masks=masks, limit=MEMORY_FRACTION * machine_memory() if limit is None else limit)
+
+
+def check_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions()) -> float:
+    """Refuse, before allocating, a job that would need more memory than allowed; returns the estimate."""
+    m = job_memory(inputs, limit, job)
+    n, k = inputs.characters.topology.n_points, inputs.characters.n_characters
+    need, shapes, masks, limit = m["need"], m["shapes"], m["masks"], m["limit"]
     if need > limit:
         with_masks = f", {size_text(masks)} of masks" if masks else ""
         raise BlendsynthError(

@@ -132,9 +132,7 @@ class Session:
 
     def training_changed(self) -> list[str]:
         """The training characters' files changed on disk since the session read them."""
-        from .stage.read import file_signature
-
-        return sorted({p for c in self.inputs.training for p, sig in c.files.items() if file_signature(p) != sig})
+        return sorted({p for c in self.inputs.training for p in c.changed_files()})
 
     def read_sculpt(self) -> np.ndarray:
         """Re-read the target stage from disk (every layer it uses) and return its points."""
@@ -168,9 +166,8 @@ class Session:
         stage (every layer it uses) from disk, an (n, 3) array is used as it is.
 
         warm : start from the previous solve (the default): the quick answer, for the
-            moments while the sculpt changes. Its labelling is the better of belief
-            propagation from the last solve's messages and from a fresh start on the
-            same costs, so its energy is never above a cold start's; it can still be
+            moments while the sculpt changes. An edit's labelling starts from the last
+            solve's messages, a new sculpt's (most costs changed) afresh; either can be
             another labelling than the exact one (``result.exact`` is False, and
             ``write`` marks the file as a preview). ``warm=False`` is ``solve_exact``.
         """

@@ -1,4 +1,4 @@
-"""How many threads a job uses, and objects made once that several threads may ask for.
+"""How many threads a job uses (and the machine's memory), and objects made once that several threads may ask for.
 
 The standard library only: shared by the composition, the synthesis and the session.
 """
@@ -13,6 +13,11 @@ from concurrent.futures import Future
 #: More threads than this gain nothing measurable (the shapes in flight share
 #: the memory bandwidth of the triangular solves).
 MAX_THREADS = 8
+
+
+def machine_memory() -> float:
+    """Bytes of memory this machine has."""
+    return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
 def available_cpus() -> int:

@@ -98,8 +98,9 @@ class _Loop:
         self.sculpt_files: list[str] = []
         self.seen: dict = {}
 
-    def start(self) -> None:
-        """(Re)read the training set and write the exact result (the first solve is cold)."""
+    def start(self) -> bool:
+        """(Re)read the training set and write the exact result (the first solve is cold);
+        True when the files to watch changed."""
         old, self.session = self.session, None
         if old is not None:
             old.close()  # the files changed: nothing may read the old mappings again
@@ -107,7 +108,7 @@ class _Loop:
         session.solve_exact()
         session.write(self.output, overlay=self.overlay)
         self.session = session
-        self._watch_files()
+        return self._watch_files()
 
     def _watch_files(self) -> bool:
         """The files to follow now; True when they changed."""
@@ -128,9 +129,9 @@ class _Loop:
             stale = self.session.training_changed() if self.session is not None else ["the training set"]
             if stale:
                 self.say(f"{', '.join(os.path.basename(p) for p in stale)} changed on disk: reading the training characters again")
-                self.start()
+                moved = self.start()
                 self.say(f"wrote {out} in {t():.2f} s: the exact result (as blendsynth synth writes it)")
-                return self._watch_files()
+                return moved
             res = self.session.solve()
             self.session.write(out, overlay=self.overlay)
         except InputsChanged as e:  # a training file changed while it was read: read them all again

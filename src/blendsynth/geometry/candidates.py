@@ -179,7 +179,7 @@ def list_bp(unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.nd
     nk, t = sets.shape[2], chars.shape[1]
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     n_chars = int(chars.max()) + 1 if chars.size else 1
-    energy = lambda lab: _energy(unary, edges, sets, alpha, lab, n_chars)  # noqa: E731
+    energy = lambda lab: _energy(unary, edges, sets, alpha, lab)  # noqa: E731
     labels = np.argmin(unary, axis=1)
     best, best_e = labels, energy(labels)
     energies, history = [best_e], [best_e]
@@ -255,7 +255,7 @@ def list_bp(unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.nd
             break
         if len(history) > PATIENCE and history[-PATIENCE - 1] - best_e <= STALL_RTOL * abs(best_e):
             break
-    polished = _icm(best, unary, edges, sets, alpha, colours, colour, n_chars)
+    polished = _icm(best, unary, edges, sets, alpha, colours, colour)
     pe = energy(polished)
     if pe < best_e:
         best, best_e = polished, pe
@@ -265,7 +265,8 @@ def list_bp(unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.nd
                     time.perf_counter() - start, message_updates=updates)
 
 
-def _energy(unary, edges, sets, alpha, labels, n_chars) -> float:
+def _energy(unary, edges, sets, alpha, labels) -> float:
+    """E(labels) over the lists: the chosen labels' unary plus alpha times the set Hamming cost of every edge."""
     e = float(unary[np.arange(len(labels)), labels].sum())
     if len(edges):
         a = sets[edges[:, 0], labels[edges[:, 0]]]
@@ -276,7 +277,7 @@ def _energy(unary, edges, sets, alpha, labels, n_chars) -> float:
 
 
 def _icm(labels: np.ndarray, unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, alpha: float, colours, colour,
-         n_chars: int, sweeps: int = 4) -> np.ndarray:
+         sweeps: int = 4) -> np.ndarray:
     """Iterated conditional modes, one colour at a time (a colour's nodes share no edge)."""
     labels = labels.copy()
     n, m, nk = sets.shape

@@ -9,7 +9,7 @@ exit code: 1 when anything differs beyond the tolerances.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from pxr import Usd, UsdGeom
@@ -27,39 +27,31 @@ class _Side:
     src: CharacterSource
     points: np.ndarray
     starts: np.ndarray
-    shapes: dict = field(default_factory=dict)  # "expr" or "expr/inbetween" -> (n, 3) offsets
+    topology: object
+    plan: dict  # expression -> {mesh rel path: ShapeSource}
     weights: dict | None = None  # character -> (n,) weight, for results
-    topology: object = None
+
+    def shapes(self, name: str) -> dict:
+        """{"expr": (n, 3) offsets, "expr/inbetween": ...} of one expression (read when asked)."""
+        off, ibs = self.src.joined_shape(self.starts, name, self.plan[name])
+        return {name: off, **{f"{name}/{ib}": o for ib, o in ibs.items()}}
 
 
 def _read(arg: str) -> _Side:
     src = CharacterSource(StageRef.parse(arg), Usd.TimeCode.Default(), "character")
     src.find_meshes()
     topo, starts = concatenate_meshes(src.meshes)
-    side = _Side(src, np.concatenate([m.points for m in src.meshes]), starts, topology=topo)
-    n = topo.n_points
-    for name, per_mesh in src.find_expressions().items():
-        full = {name: np.zeros((n, 3))}
-        for i, ms in enumerate(src.meshes):
-            shape = per_mesh.get(ms.rel_path)
-            if shape is None:
-                continue
-            off, ibs = src.read_shape(ms, shape, name)
-            sl = slice(int(starts[i]), int(starts[i + 1]))
-            full[name][sl] = np.asarray(off)
-            for ib, o in ibs.items():
-                full.setdefault(f"{name}/{ib}", np.zeros((n, 3)))[sl] = np.asarray(o)
-        side.shapes.update(full)
+    side = _Side(src, np.concatenate([m.points for m in src.meshes]), starts, topo, src.find_expressions())
     prims = [src.stage.GetPrimAtPath(m.prim_path) for m in src.meshes]
     if all(has_api(p, tokens.RESULT_API) for p in prims):
         side.weights = {}
-        for p, ms, i in zip(prims, src.meshes, range(len(prims))):
+        for i, (p, ms) in enumerate(zip(prims, src.meshes)):
             chars = list(p.GetAttribute(tokens.CHARACTERS_ATTR).Get() or [])
             w = np.asarray(UsdGeom.PrimvarsAPI(p).GetPrimvar(tokens.WEIGHTS_PRIMVAR).Get(), dtype=np.float64)
             w = w.reshape(ms.topology.n_points, len(chars))
             sl = slice(int(starts[i]), int(starts[i + 1]))
             for j, c in enumerate(chars):
-                side.weights.setdefault(c, np.zeros(n))[sl] = w[:, j]
+                side.weights.setdefault(c, np.zeros(topo.n_points))[sl] = w[:, j]
     return side
 
 
@@ -78,13 +70,16 @@ def diff_stages(a: str, b: str, tolerance: float = 0.0, weight_tolerance: float 
         raise StageError(f"{b}: not the topology of {a} ({diff}); diff compares characters on one topology")
     out = {"a": a, "b": b, "tolerance": tolerance, "weight_tolerance": weight_tolerance,
            "neutral": _distance(A.points, B.points), "expressions": {}, "only_in_a": [], "only_in_b": []}
-    for name in list(dict.fromkeys([*A.shapes, *B.shapes])):
-        if name not in B.shapes:
-            out["only_in_a"].append(name)
-        elif name not in A.shapes:
-            out["only_in_b"].append(name)
-        else:
-            out["expressions"][name] = _distance(A.shapes[name], B.shapes[name])
+    for expr in dict.fromkeys([*A.plan, *B.plan]):  # one expression of each side in memory at a time
+        a_shapes = A.shapes(expr) if expr in A.plan else {}
+        b_shapes = B.shapes(expr) if expr in B.plan else {}
+        for name in dict.fromkeys([*a_shapes, *b_shapes]):
+            if name not in b_shapes:
+                out["only_in_a"].append(name)
+            elif name not in a_shapes:
+                out["only_in_b"].append(name)
+            else:
+                out["expressions"][name] = _distance(a_shapes[name], b_shapes[name])
     if A.weights is not None and B.weights is not None:
         out["weights"] = {}
         for c in dict.fromkeys([*A.weights, *B.weights]):

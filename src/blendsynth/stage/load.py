@@ -198,7 +198,9 @@ EXPRESSION_MEMO_SHARE = 0.25
 def expression_memo_budget(memory_limit: float | None = None) -> int:
     """Bytes of expression offsets to memoize in this process (see EXPRESSION_MEMO_BYTES)."""
     if memory_limit is None:
-        memory_limit = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / max(1, os.cpu_count() or 1)
+        from ..threads import machine_memory
+
+        memory_limit = machine_memory() / max(1, os.cpu_count() or 1)
     return int(min(EXPRESSION_MEMO_BYTES, EXPRESSION_MEMO_SHARE * memory_limit))
 
 

@@ -136,11 +136,7 @@ def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True
 
 def _offsets(src: CharacterSource, starts: np.ndarray, name: str, per_mesh: dict) -> np.ndarray:
     """(N, 3) one expression's offsets over all of a character's meshes (zero where absent)."""
-    off = np.zeros((int(starts[-1]), 3))
-    for i, ms in enumerate(src.meshes):
-        if ms.rel_path in per_mesh:
-            off[starts[i] : starts[i + 1]] = np.asarray(src.read_shape(ms, per_mesh[ms.rel_path], name)[0])
-    return off
+    return src.joined_shape(starts, name, per_mesh)[0]
 
 
 def _open_character(text, result_path, notes):

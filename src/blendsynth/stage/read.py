@@ -375,16 +375,20 @@ class CharacterSource:
         self.meshes: list[MeshSource] = []
         self.skin_notes: list[str] = []  # read_skin's, on skinned meshes posed by geomBindTransform
         self._conversion = np.eye(3)
-        #: the files read, as they were: a USD crate file is memory-mapped, so one changed
-        #: or truncated in place must never be read from again (a Bus error at worst)
+        #: the files read, as they were: one changed on disk since must not be read from again
+        #: (a crate file that a host opened is memory-mapped: changed in place, a Bus error)
         self.files = layer_signatures(self.stage)
+
+    def changed_files(self) -> list[str]:
+        """The files this character was read from that changed on disk since."""
+        return [path for path, sig in self.files.items() if file_signature(path) != sig]
 
     def check_unchanged(self) -> None:
         """Raise InputsChanged when a file this character was read from changed on disk since."""
-        for path, sig in self.files.items():
-            if file_signature(path) != sig:
-                raise InputsChanged(f"{path}: {self.role} {self.name!r}'s file changed on disk since it was read; "
-                                    "it must be read again (restart the job)")
+        changed = self.changed_files()
+        if changed:
+            raise InputsChanged(f"{changed[0]}: {self.role} {self.name!r}'s file changed on disk since it was read; "
+                                "it must be read again (restart the job)")
 
     def read_templates(self) -> None:
         """Read what a result copies from these meshes (attributes, primvars) now, once."""
@@ -675,6 +679,21 @@ class CharacterSource:
                         )
                     out.setdefault(name, {})[ms.rel_path] = ShapeSource(prim.GetPath().pathString, "mesh")
         return out
+
+    def joined_shape(self, starts: np.ndarray, expression: str, per_mesh: dict) -> tuple[np.ndarray, dict]:
+        """(N, 3) one expression's offsets over all the character's meshes (``starts``: each mesh's first
+        point in the concatenation; zero where a mesh lacks it), and {inbetween: (N, 3)} the same way."""
+        off = np.zeros((int(starts[-1]), 3))
+        inbetweens: dict[str, np.ndarray] = {}
+        for i, ms in enumerate(self.meshes):
+            if ms.rel_path not in per_mesh:
+                continue
+            shape, ibs = self.read_shape(ms, per_mesh[ms.rel_path], expression)
+            sl = slice(int(starts[i]), int(starts[i + 1]))
+            off[sl] = np.asarray(shape)
+            for name, o in ibs.items():
+                inbetweens.setdefault(name, np.zeros_like(off))[sl] = np.asarray(o)
+        return off, inbetweens
 
     def read_shape(self, ms: MeshSource, src: ShapeSource, expression: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Offsets (n, 3) in root space of one expression on one mesh, and its inbetweens' offsets

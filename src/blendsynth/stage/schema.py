@@ -64,3 +64,22 @@ def schema_attribute(prim: Usd.Prim, name: str) -> Usd.Attribute:
     except KeyError:
         raise KeyError(f"{name} is not a property of blendsynth's schemas") from None
     return prim.CreateAttribute(name, type_name, False, variability)
+
+
+def register_schemas() -> bool:
+    """Register the plugin and blendsynth's UsdValidation checks; True when USD lists the schemas.
+
+    USD reads plugins when its schema registry first initializes (the first stage that
+    composes a typed prim); a plugin registered later is ignored. That is what a host
+    (usdview, a DCC) has always done before it imports blendsynth, and it costs nothing:
+    blendsynth reads and writes its schemas without the registry (above), the same bytes
+    either way. Only the listing (``HasAPI``, usdview's property panel) needs the plugin path.
+    """
+    from pxr import Plug
+
+    from .tokens import RECIPE_API
+    from .validate import register_validators
+
+    Plug.Registry().RegisterPlugins(os.path.join(schema_dir(), "plugInfo.json"))
+    register_validators()
+    return Usd.SchemaRegistry().IsAppliedAPISchema(RECIPE_API)
