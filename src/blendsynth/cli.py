@@ -14,9 +14,10 @@ import os
 import signal
 import sys
 import time
-import traceback
 
+from . import log
 from .errors import BlendsynthError
+from .log import LOGGER
 from .outputs import LAST_COMMITTED, Terminated, signals_as_exceptions
 from .options import JobOptions, SynthOptions, check_value, shown_default, specs
 from .version import __version__
@@ -121,7 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="weights closer than W are the same (default 0: exactly)")
     d.add_argument("--json", action="store_true", help="print the comparison as JSON")
 
-    sub.add_parser("plugin-path", help="print the folder of blendsynth's USD schema plugin, for a host's PXR_PLUGINPATH_NAME")
+    pp = sub.add_parser("plugin-path", help="print the folder of blendsynth's USD schema plugin, for a host's PXR_PLUGINPATH_NAME")
+    _quiet_verbose(pp)
     return p
 
 
@@ -247,33 +249,42 @@ def _confinement(parser) -> None:
 
 def _quiet_verbose(parser) -> None:
     g = parser.add_mutually_exclusive_group()
-    g.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    g.add_argument("--verbose", action="store_true", help="print every step and, on an internal error, the traceback")
+    g.add_argument("--quiet", action="store_true", help="print nothing but errors (nothing from USD, numpy or Dask either)")
+    g.add_argument("--verbose", action="store_true", help="print every step and sub-step and, on an internal error, the traceback")
+    _log_file(parser)
 
 
-class _ProgressLine:
-    """Progress on stderr: one line per step, with elapsed time; silent when quiet."""
-
-    def __init__(self, quiet: bool, verbose: bool):
-        self.quiet, self.verbose = quiet, verbose
-        self.start = time.perf_counter()
-        self.last = None
-        self.last_print = 0.0
-
-    def __call__(self, stage: str, fraction: float):
-        if self.quiet:
-            return
-        now = time.perf_counter() - self.start
-        if stage != self.last or self.verbose or now - self.last_print > 1.0:
-            sys.stderr.write(f"{PROG}: [{now:6.2f} s] {stage} {fraction * 100:3.0f}%\n")
-            self.last, self.last_print = stage, now
+def _log_file(parser) -> None:
+    parser.add_argument("--log-file", metavar="PATH", help="also append every message, progress line and (on an internal error) "
+                                                           "traceback to PATH, with times and levels (a farm's log)")
 
 
-def _notes_and_warnings(report: dict) -> None:
-    for n in report.get("notes", []):
-        sys.stderr.write(f"{PROG}: note: {n}\n")
-    for w in report["warnings"]:
-        sys.stderr.write(f"{PROG}: warning: {w}\n")
+#: --log-file is appended to: never a file blendsynth reads or writes as an asset.
+_NOT_LOGS = (".usd", ".usda", ".usdc", ".usdz", ".json", ".png", ".exr", ".tif", ".tiff", ".jpg", ".jpeg")
+
+
+def _log_file_problem(args) -> str | None:
+    """Why ``--log-file`` cannot be appended to (a stage, an image, a report, one of the job's files), or None."""
+    path = getattr(args, "log_file", None)
+    if not path:
+        return None
+    if os.path.splitext(path)[1].lower() in _NOT_LOGS:
+        return f"argument --log-file: {path!r} looks like a stage, image or report, not a log; name a .log or .txt file"
+    named = []
+    for key in ("target", "output", "overlay", "report", "save_recipe", "stage", "a", "b"):
+        value = getattr(args, key, None)
+        if isinstance(value, str):
+            named.append(value)
+    for key in ("training", "stages"):
+        named += list(getattr(args, key, None) or [])
+    real = os.path.realpath(path)
+    for value in named:
+        file = value.split("=", 1)[-1].split(":/", 1)[0]
+        if file and os.path.realpath(file) == real:
+            return f"argument --log-file: {path!r} is one of this command's own files; name another"
+    if os.path.isdir(path):
+        return f"argument --log-file: {path!r} is a folder; name a file in it"
+    return None
 
 
 def _cmd_synth(args) -> int:
@@ -292,15 +303,12 @@ def _cmd_synth(args) -> int:
         plan = plan_stages(req)
         sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_plan(plan))
         return 0
-    report = synth_stages(req, _ProgressLine(args.quiet, args.verbose))  # writes --report with the rest, all or nothing
-    if not args.quiet:
-        _notes_and_warnings(report)
-        s = report["solver"]
-        sys.stderr.write(
-            f"{PROG}: wrote {args.output}: {len(report['characters'])} characters, {report['points']} points, "
-            f"{report['written']['blend_shapes']} blend shapes ({report['written']['inbetweens']} inbetweens); "
-            f"BP {s['bp_iterations']} iterations ({s['bp_stop_reason']}); {report['timings']['total']:.2f} s\n"
-        )
+    report = synth_stages(req, args.progress)  # writes --report with the rest, all or nothing
+    args.progress.end_line()
+    s = report["solver"]
+    LOGGER.info(f"wrote {args.output}: {len(report['characters'])} characters, {report['points']} points, "
+                f"{report['written']['blend_shapes']} blend shapes ({report['written']['inbetweens']} inbetweens); "
+                f"BP {s['bp_iterations']} iterations ({s['bp_stop_reason']}); {report['timings']['total']:.2f} s")
     return 0
 
 
@@ -310,12 +318,21 @@ def _cmd_watch(args) -> int:
     options, job = options_from_args(args)
 
     def say(line: str) -> None:
-        if not args.quiet or line.startswith("error"):
-            sys.stderr.write(f"{PROG}: {line}\n")
-            sys.stderr.flush()
+        if line.startswith("error: "):
+            LOGGER.error(line.removeprefix("error: "))
+        elif line.startswith("warning: "):
+            LOGGER.warning(line.removeprefix("warning: "))
+        elif line.startswith("internal error: "):
+            LOGGER.error(line.removeprefix("internal error: "), extra={"label": "internal error"})
+        else:
+            LOGGER.info(line, extra={"label": ""})
 
-    return watch_and_resolve(args.target, args.training, args.output, options, job, say=say, name=args.name, time=args.time,
-                             overlay=args.overlay, debounce_ms=args.debounce, threads=args.threads)
+    LOGGER.addFilter(_once := log.OnlyOnce())  # the same note or warning after every save: said the first time
+    try:
+        return watch_and_resolve(args.target, args.training, args.output, options, job, say=say, name=args.name, time=args.time,
+                                 overlay=args.overlay, debounce_ms=args.debounce, threads=args.threads)
+    finally:
+        LOGGER.removeFilter(_once)
 
 
 def _cmd_convert(args) -> int:
@@ -325,14 +342,13 @@ def _cmd_convert(args) -> int:
         args.stage, output=args.output, overlay=args.overlay, strict=args.strict, frame=args.time,
         bake=args.bake, preview=args.preview, report=args.report, output_root=args.output_root,
         allow_any_output=args.allow_any_output, max_memory=args.max_memory, threads=args.threads,
-        progress=_ProgressLine(args.quiet, args.verbose),
+        progress=args.progress,
     )
+    args.progress.end_line()
     for rep in result.reports:
-        if not args.quiet:
-            _notes_and_warnings(rep)
-            sys.stderr.write(f"{PROG}: {rep['target']}: wrote {rep['output']}\n")
+        LOGGER.info(f"{rep['target']}: wrote {rep['output']}")
     for f in result.failures:
-        sys.stderr.write(f"{PROG}: error: {f}\n")
+        LOGGER.error(f)
     return 1 if result.failures else 0
 
 
@@ -355,17 +371,21 @@ def _cmd_batch(args) -> int:
         report_out = OutputSet(protected=protected)
         report_out.add_file(args.report, "--report")
 
+    clock = {}
+
     def started(dashboard):
-        if dashboard and not args.quiet:
-            sys.stderr.write(f"{PROG}: dashboard: {dashboard}\n")
+        clock["start"] = time.perf_counter()
+        if dashboard:
+            LOGGER.info(f"dashboard: {dashboard}")
 
     def finished(rec, done, total):
+        elapsed = time.perf_counter() - clock.get("start", time.perf_counter())
+        left = f"; {log.eta_text(elapsed / done * (total - done))}" if done < total and elapsed >= log.ETA_AFTER_SECONDS else ""
         if rec["outcome"] == "ok":
-            if not args.quiet:
-                cached = ", training set reused" if rec.get("cached_training") else ""
-                sys.stderr.write(f"{PROG}: [{done}/{total}] {rec['recipe']}: wrote {rec['output']} ({rec['seconds']:.1f} s on {rec['worker']}{cached})\n")
+            cached = ", training set reused" if rec.get("cached_training") else ""
+            LOGGER.info(f"[{done}/{total}] {rec['recipe']}: wrote {rec['output']} ({rec['seconds']:.1f} s on {rec['worker']}{cached}){left}")
         else:
-            sys.stderr.write(f"{PROG}: error: [{done}/{total}] {rec['reason']}\n")
+            LOGGER.error(f"[{done}/{total}] {rec['reason']}{left}")
 
     try:
         result = run_batch(args.stages, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
@@ -375,10 +395,10 @@ def _cmd_batch(args) -> int:
         name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
         written = getattr(e, "written", [])  # what is on disk, counted by run_batch once the workers stopped
         if written:
-            sys.stderr.write(f"{PROG}: interrupted ({name}) after writing {len(written)} recipe result(s), each complete "
-                             f"({', '.join(written)}); the others were not written\n")
+            LOGGER.error(f"interrupted ({name}) after writing {len(written)} recipe result(s), each complete "
+                         f"({', '.join(written)}); the others were not written", extra={"label": ""})
         else:
-            sys.stderr.write(f"{PROG}: interrupted ({name}); no recipe result written, previous outputs kept\n")
+            LOGGER.error(f"interrupted ({name}); no recipe result written, previous outputs kept", extra={"label": ""})
         return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     if report_out is not None:
         from .pipeline import write_json
@@ -386,9 +406,8 @@ def _cmd_batch(args) -> int:
         with report_out:
             write_json(report_out.temp_for(args.report), {"recipes": result.records, "workers": result.workers, "dashboard": result.dashboard})
             report_out.commit()
-    if not args.quiet:
-        ok = len(result.records) - len(result.failed)
-        sys.stderr.write(f"{PROG}: {ok} of {len(result.records)} recipes converted" + (f", {len(result.failed)} failed\n" if result.failed else "\n"))
+    ok = len(result.records) - len(result.failed)
+    LOGGER.info(f"{ok} of {len(result.records)} recipes converted" + (f", {len(result.failed)} failed" if result.failed else ""))
     return 1 if result.failed else 0
 
 
@@ -428,10 +447,8 @@ def _into_folder(folder: str, source: str, make) -> list[str]:
 def _cmd_bake(args) -> int:
     from .stage.pictures import bake_stage
 
-    files = _into_folder(args.out, args.stage, lambda staging: bake_stage(args.stage, staging, args.resolution))
-    if not args.quiet:
-        for f in files:
-            sys.stderr.write(f"{PROG}: wrote {f}\n")
+    for f in _into_folder(args.out, args.stage, lambda staging: bake_stage(args.stage, staging, args.resolution)):
+        LOGGER.info(f"wrote {f}")
     return 0
 
 
@@ -446,11 +463,10 @@ def _cmd_preview(args) -> int:
         return made
 
     files = _into_folder(args.out, args.stage, render)
-    if not args.quiet:
-        for n in notes:
-            sys.stderr.write(f"{PROG}: note: {n}\n")
-        for f in files:
-            sys.stderr.write(f"{PROG}: wrote {f}\n")
+    for n in notes:
+        LOGGER.info(f"note: {n}")
+    for f in files:
+        LOGGER.info(f"wrote {f}")
     return 0
 
 
@@ -478,29 +494,45 @@ def main(argv: list[str] | None = None) -> int:
     args, extra = parser.parse_known_args(argv)
     if extra:  # named by the subcommand they were given to, not the top-level usage
         parser.subcommands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
+    bad_log = _log_file_problem(args)
+    if bad_log:
+        parser.subcommands[args.command].error(bad_log)
     verbose = getattr(args, "verbose", False)
+    log_file = None
+    if getattr(args, "log_file", None):
+        try:
+            log_file = log.open_log_file(args.log_file)
+        except OSError as e:
+            sys.stderr.write(f"{PROG}: error: --log-file {args.log_file}: cannot append to it ({e.strerror}); name a writable file\n")
+            return 1
+    with log.command_line(quiet=getattr(args, "quiet", False), verbose=verbose, log_file=log_file) as line:
+        args.progress = line
+        return _run(args, verbose)
+
+
+def _run(args, verbose: bool) -> int:
+    """The subcommand, its failures as one line each (through the ``blendsynth`` logger)."""
     try:
         with signals_as_exceptions():
             return COMMANDS[args.command](args)
     except BlendsynthError as e:
-        sys.stderr.write(f"{PROG}: error: {e}\n")
+        LOGGER.error(str(e))
         return 1
     except (KeyboardInterrupt, Terminated) as e:
         name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
         if LAST_COMMITTED:  # it came while the last files were being renamed into place
-            sys.stderr.write(f"{PROG}: interrupted ({name}) just after writing {len(LAST_COMMITTED)} file(s); they are complete\n")
+            LOGGER.error(f"interrupted ({name}) just after writing {len(LAST_COMMITTED)} file(s); they are complete", extra={"label": ""})
         else:
-            sys.stderr.write(f"{PROG}: interrupted ({name}); nothing written, previous outputs kept\n")
+            LOGGER.error(f"interrupted ({name}); nothing written, previous outputs kept", extra={"label": ""})
         return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     except MemoryError:  # the estimate admitted it, the machine did not have it (other processes, a lower ulimit)
-        sys.stderr.write(f"{PROG}: error: out of memory: this machine (or its limits) could not give the job what it needed; "
-                         "close other work, use fewer characters, points or expressions, or pass a lower --max-memory to be "
-                         "told before the work starts\n")
+        LOGGER.error("out of memory: this machine (or its limits) could not give the job what it needed; "
+                     "close other work, use fewer characters, points or expressions, or pass a lower --max-memory to be "
+                     "told before the work starts")
         return 1
     except Exception as e:  # never a bare traceback for a user
-        if verbose:
-            traceback.print_exc()
-        sys.stderr.write(f"{PROG}: internal error: {type(e).__name__}: {e} (rerun with --verbose for details; please report it)\n")
+        LOGGER.debug("internal error", exc_info=True)  # the traceback: in --log-file always, on the terminal with --verbose
+        LOGGER.error(f"{type(e).__name__}: {e} (rerun with --verbose for details; please report it)", extra={"label": "internal error"})
         return 1
 
 

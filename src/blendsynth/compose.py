@@ -14,7 +14,7 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -33,10 +33,10 @@ from .geometry.transitions import levers, moments, reduce_forms, regions_touched
 from .geometry.candidates import CANDIDATE_CHARACTERS, SubGram, candidate_characters, candidate_sets, list_bp, use_pruned
 from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
+from .log import Progress
 from .options import SynthOptions
 from .threads import Factorizations, thread_count
 
-Progress = Callable[[str, float], None]
 
 #: Among candidate sets that fit equally well (to rounding), prefer the one whose
 #: weights are purest: this much (relative to the characters' unit mean detail energy) times
@@ -439,7 +439,7 @@ class Composer:
             neutrals = characters.neutrals
             rots, trans = np.repeat(np.eye(3)[None], k, axis=0), np.zeros((k, 3))
         lap("align")
-        progress("compose", 0.05)
+        progress("compose: forms", 0.05)
 
         fixed = self._fixed
         if fixed is None:
@@ -480,7 +480,7 @@ class Composer:
             gram, linear, moving, pos = self._restricted(fixed, cand, linear, moving, pos)
             space = self.local_space
         lap("sampling")
-        progress("compose", 0.2)
+        progress("compose: fits of the candidate sets", 0.2)
 
         # the costs' unit is the characters' (fixed): samples whose forms did not change
         # keep their unary exactly, so a warm solve fits only the samples an edit touched
@@ -512,7 +512,7 @@ class Composer:
             unary = unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving)
         report.n_unary_solved = int(rows.size)
         lap("unary")
-        progress("compose", 0.4)
+        progress("compose: labelling", 0.4)
 
         bp_unary = unary
         if locked is not None:
@@ -531,7 +531,8 @@ class Composer:
                 bp_unary[whole] += LOCK_COST
                 bp_unary[whole, keep_label] -= LOCK_COST
         if vertex_labels is None:
-            on_iteration = lambda it, most, e: progress("compose", 0.4 + 0.45 * it / max(1, most))  # noqa: E731
+            on_iteration = lambda it, most, e: progress(f"compose: labelling, iteration {it} of at most {most}",  # noqa: E731
+                                                        0.4 + 0.45 * it / max(1, most))
             if self.pruned:
                 report.bp_start = "cold"
                 bp = list_bp(bp_unary, sampling.edges, candidate_sets(cand, options.set_size), cand, options.alpha,
@@ -551,7 +552,7 @@ class Composer:
         else:
             bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, bp_unary, sampling.edges, space, options.alpha)
         lap("belief_propagation")
-        progress("compose", 0.85)
+        progress("compose: interpolation", 0.85)
         if bp.stop_reason == "max_iterations":
             report.warnings.append(
                 f"belief propagation did not converge in {bp.iterations} iterations; "
@@ -610,7 +611,7 @@ class Composer:
         deferred = not residual
         residual = None if deferred else _residual(terms, weights)
         lap("interpolate")
-        progress("compose", 1.0)
+        progress("compose: done", 1.0)
         if self._fixed is not None:
             edge_target = None if moving is None else edge_term.target
             self._warm = _Warm(linear, constant, unary, moving_all, edge_target, bp if bp.state is not None else None,

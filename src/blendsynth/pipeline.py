@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from .version import __version__
@@ -25,8 +25,7 @@ from .stage.write import AssetWriter, input_layer_paths, is_our_overlay, used_la
 from .rig import synthesize_rig
 from .synthesize import Synthesizer, sculpt_free_systems
 from .threads import Factorizations, machine_memory, thread_count
-
-Progress = Callable[[str, float], None]
+from .log import Progress, ProgressLine, say_report
 
 
 #: What a result written from a quick warm solve records (``provenance["preview"]``).
@@ -105,7 +104,8 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     """Run one job from stage arguments; returns the report (see README, "--report")."""
     t = time.perf_counter()
     progress("read", 0.0)
-    inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.job.convert_units, expressions=req.job.expressions)
+    inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.job.convert_units, expressions=req.job.expressions,
+                         progress=progress)
     return synth_inputs(inputs, req, progress, read_seconds=time.perf_counter() - t)
 
 
@@ -285,6 +285,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         if req.report:
             write_json(outputs.temp_for(req.report), report)
         outputs.commit()
+    say_report(report)  # to the ``blendsynth`` logger: a host's logging, the command line's terminal and --log-file
     return report
 
 
@@ -360,7 +361,7 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
                        threads=req.threads)
         timings["compose"] = time.perf_counter() - clock
         clock = time.perf_counter()
-        progress("synthesize", 0.0)
+        progress("synthesize: neutral", 0.0)
         synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options, cache=cache, threads=req.threads)
         neutral = synth.neutral()
     else:
@@ -381,7 +382,7 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
         t = time.perf_counter()
         writer.add_expression(shape, normal_offsets=shape.name in with_normals)
         authoring += time.perf_counter() - t
-        progress("synthesize", (j + 1) / max(1, len(names)))
+        progress(f"synthesize: shape {j + 1} of {len(names)} ({shape.name})", (j + 1) / max(1, len(names)))
     # the loop interleaves reading, synthesis and authoring: report them apart
     timings["synthesize"] = time.perf_counter() - clock - timings.get("read_expressions", 0.0) - authoring
     timings["author_expressions"] = authoring
@@ -504,8 +505,13 @@ def convert_recipes(
         report_out.add_file(report, "--report")
     result = ConvertResult()
     shared = _shared_outputs(prims)
-    for prim in prims:
+    for n, prim in enumerate(prims, 1):
         where = f"{path}:{prim.GetPath()}"
+        named = progress
+        if len(prims) > 1:  # which recipe each line is about
+            label = f"recipe {n} of {len(prims)} ({prim.GetPath()})"
+            named = (progress.with_prefix(label) if isinstance(progress, ProgressLine)
+                     else (lambda stage, fraction, _label=label: progress(f"{_label}: {stage}", fraction)))
         try:
             if str(prim.GetPath()) in shared:
                 raise BlendsynthError(shared[str(prim.GetPath())])
@@ -516,7 +522,7 @@ def convert_recipes(
             req = recipe_request(recipe, inputs, out, strict, overlay)
             req.max_memory, req.threads = max_memory, threads
             req.bake, req.preview = _per_recipe_folder(bake, out, len(prims)), _per_recipe_folder(preview, out, len(prims))
-            result.reports.append(synth_inputs(inputs, req, progress))
+            result.reports.append(synth_inputs(inputs, req, named))
         except BlendsynthError as e:
             text = str(e)
             result.failures.append(text if text.startswith(path) else f"{where}: {text}")

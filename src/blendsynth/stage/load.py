@@ -178,12 +178,18 @@ def load_inputs(
     time: float | None = None,
     convert_units: bool = False,
     expressions: Sequence[str] | None = None,
+    progress=None,
 ) -> Inputs:
-    """Open, check and assemble the stages (see the module docstring)."""
+    """Open, check and assemble the stages (see the module docstring); ``progress(stage, fraction)``
+    hears of each character read."""
     tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
     check_training_count(training)
     tgt = CharacterSource(StageRef.parse(target), tc, "target")
-    chars = [CharacterSource(StageRef.parse(t), tc, "character") for t in training]
+    chars = []
+    for i, t in enumerate(training):
+        if progress is not None:
+            progress(f"read: character {i + 1} of {len(training)} ({t})", i / len(training))
+        chars.append(CharacterSource(StageRef.parse(t), tc, "character"))
     return assemble_inputs(tgt, chars, convert_units=convert_units, expressions=expressions)
 
 

@@ -1,0 +1,155 @@
+"""Messages (issue 30): progress with named sub-steps and time left, Python logging, --log-file, --quiet."""
+
+from __future__ import annotations
+
+import io
+import logging
+import os
+import warnings
+
+import pytest
+
+from blendsynth import cli, log
+from blendsynth.pipeline import SynthRequest, convert_recipes, synth_stages
+from usd_helpers import SAMPLES, run_cli
+
+from test_plugin_and_recipes import write_recipe_stage
+
+SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
+FIVE = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo", "Dov", "Esme")]
+
+
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_on_a_terminal_progress_is_one_line_redrawn_in_place_and_ended_before_a_message():
+    term = _Terminal()
+    line = log.ProgressLine(term)
+    handler = log._TerminalHandler(term, line)
+    logger = logging.getLogger("blendsynth.test_terminal")
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        line("read", 0.0)
+        line("compose: forms", 0.05)
+        line("compose: labelling, iteration 3 of at most 60", 0.45)
+        assert "\n" not in term.getvalue() and term.getvalue().count("\r\x1b[K") >= 2
+        logger.warning("something to say")
+        out = term.getvalue()
+        assert out.endswith("\nblendsynth: warning: something to say\n")  # the drawn line was ended first
+        line("synthesize: shape 1 of 2 (jawOpen)", 0.5)
+        line.end_line()
+        assert term.getvalue().endswith("synthesize: shape 1 of 2 (jawOpen) ·  50%\n")
+    finally:
+        logger.removeHandler(handler)
+
+
+def test_in_a_log_progress_is_plain_lines_one_per_step_and_sub_steps_at_debug(caplog):
+    line = log.ProgressLine(None)
+    with caplog.at_level(logging.DEBUG, logger="blendsynth.progress"):
+        line("read", 0.0)
+        for it in range(1, 6):
+            line(f"compose: labelling, iteration {it} of at most 60", it / 60)
+        line("synthesize: neutral", 0.0)
+    info = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
+    debug = [r.getMessage() for r in caplog.records if r.levelno == logging.DEBUG]
+    assert [m.split("] ", 1)[1].split(" ·")[0] for m in info] == [
+        "read", "compose: labelling, iteration 1 of at most 60", "synthesize: neutral"]
+    assert len(debug) == 4 and all("labelling, iteration" in m for m in debug)
+
+
+def test_the_time_left_is_said_once_a_step_has_run_a_while():
+    assert log.time_left(0.5, 0.5) is None  # too early to tell
+    assert log.time_left(10.0, 0.01) is None  # too little done
+    assert log.time_left(10.0, 0.25) == pytest.approx(30.0)
+    assert log.eta_text(30.0) == "about 30 s left" and log.eta_text(600) == "about 10 min left"
+    assert log.eta_text(7200) == "about 2.0 h left"
+
+
+def test_a_host_gets_the_messages_through_logging_and_nothing_on_its_terminal(tmp_path, caplog, capfd):
+    req = SynthRequest(target=SCULPT, training=FIVE, output=str(tmp_path / "new.usdc"))
+    with caplog.at_level(logging.INFO, logger="blendsynth"):
+        report = synth_stages(req)
+    said = [(r.name, r.levelname, r.getMessage()) for r in caplog.records]
+    assert report["warnings"] and all(("blendsynth", "WARNING", w) in said for w in report["warnings"])
+    assert all(("blendsynth", "INFO", f"note: {n}") in said for n in report["notes"])
+    out, err = capfd.readouterr()
+    assert out == "" and "missing from Dov" not in err  # the terminal lines are the command line's, not the library's
+
+
+def test_log_file_has_every_step_the_messages_and_the_result(tmp_path):
+    logf = tmp_path / "farm" / "job.log"  # its folder is made
+    res = run_cli("synth", "--target", SCULPT, "--training", *FIVE, "--output", str(tmp_path / "new.usdc"), "--log-file", str(logf))
+    assert res.returncode == 0, res.stderr
+    text = logf.read_text()
+    for part in ("read: character 5 of 5", "compose: forms", "compose: labelling, iteration 1 of at most",
+                 "compose: interpolation", "synthesize: shape 5 of 5", "WARNING blendsynth: expression 'jawOpen/half'",
+                 f"INFO    blendsynth: wrote {tmp_path / 'new.usdc'}"):
+        assert part in text, part
+    # the terminal (not a tty here) has plain lines, one per step, and the same warning once
+    assert res.stderr.count("missing from Dov") == 1 and "labelling, iteration" not in res.stderr
+    again = run_cli("synth", "--target", SCULPT, "--training", *FIVE[:2], "--output", str(tmp_path / "n2.usdc"), "--log-file", str(logf))
+    assert again.returncode == 0 and logf.read_text().startswith(text)  # appended to, as a farm's log is
+
+
+def test_quiet_prints_nothing_on_success_and_one_line_on_failure(tmp_path):
+    ok = run_cli("synth", "--target", SCULPT, "--training", *FIVE, "--output", str(tmp_path / "new.usdc"), "--quiet")
+    assert ok.returncode == 0 and ok.stderr == "" and ok.stdout == ""
+    bad = run_cli("synth", "--target", str(tmp_path / "none.usdc"), "--training", *FIVE, "--output", str(tmp_path / "b.usdc"), "--quiet")
+    assert bad.returncode == 1 and bad.stderr.splitlines() == [f"blendsynth: error: {tmp_path / 'none.usdc'}: no such file"]
+
+
+def test_quiet_keeps_what_libraries_print_off_the_terminal_and_an_internal_error_traceback_goes_to_the_log(tmp_path, monkeypatch, capfd):
+    def noisy(args):
+        os.write(2, b"Warning: in SdfPath at line 151 of sdf/path.cpp -- a C++ diagnostic\n")  # as USD writes them
+        with warnings.catch_warnings():
+            warnings.simplefilter("always")
+            warnings.warn("invalid value encountered in divide", RuntimeWarning)  # as numpy does
+        raise RuntimeError("boom")
+
+    monkeypatch.setitem(cli.COMMANDS, "plugin-path", noisy)
+    logf = tmp_path / "run.log"
+    assert cli.main(["plugin-path", "--quiet", "--log-file", str(logf)]) == 1
+    err = capfd.readouterr().err
+    assert err.splitlines() == ["blendsynth: internal error: RuntimeError: boom (rerun with --verbose for details; please report it)"]
+    text = logf.read_text()
+    assert "Traceback (most recent call last)" in text and "RuntimeError: boom" in text
+    assert "invalid value encountered in divide" in text  # Python warnings are logged too
+    # and without --quiet the terminal shows the warning (not the traceback: that is --verbose's)
+    assert cli.main(["plugin-path"]) == 1
+    err = capfd.readouterr().err
+    assert "invalid value encountered" in err and "Traceback" not in err and "C++ diagnostic" in err
+    assert cli.main(["plugin-path", "--verbose"]) == 1
+    assert "Traceback (most recent call last)" in capfd.readouterr().err
+
+
+@pytest.mark.parametrize("path,why", [("{out}", "one of this command's own files"), ("x.usda", "looks like a stage"),
+                                      ("{folder}", "is a folder")])
+def test_a_log_file_that_is_an_asset_or_one_of_the_jobs_files_is_bad_usage(tmp_path, path, why):
+    out = str(tmp_path / "new.usdc.log")
+    path = path.format(out=out, folder=tmp_path)
+    res = run_cli("synth", "--target", SCULPT, "--training", *FIVE[:2], "--output", out, "--log-file", path)
+    assert res.returncode == 2 and why in res.stderr.splitlines()[0] and "--log-file" in res.stderr
+    assert not os.path.exists(out)
+
+
+def test_a_training_character_is_never_a_log_file(tmp_path):
+    res = run_cli("synth", "--target", SCULPT, "--training", *FIVE[:2], "--output", str(tmp_path / "o.usdc"), "--log-file", FIVE[1])
+    assert res.returncode == 2 and "--log-file" in res.stderr.splitlines()[0]
+
+
+def test_convert_names_the_recipe_each_progress_line_is_about(tmp_path, caplog):
+    stage = tmp_path / "recipes.usda"
+    chars = ["/Chars/Ada", "/Chars/Bram", "/Chars/Third"]
+    write_recipe_stage(stage, [("First", chars[:2], "./first.usdc"), ("Second", chars, "./second.usdc")])
+    heard = []
+    result = convert_recipes(str(stage), progress=lambda s, f: heard.append(s))
+    assert not result.failures, result.failures
+    assert any(s.startswith("recipe 1 of 2 (/First): compose") for s in heard)
+    assert any(s.startswith("recipe 2 of 2 (/Second): synthesize: shape") for s in heard)
+    line = log.ProgressLine(None).with_prefix("recipe 2 of 2 (/Second)")  # what the command line passes
+    with caplog.at_level(logging.INFO, logger="blendsynth.progress"):
+        line("compose", 0.0)
+    assert "recipe 2 of 2 (/Second): compose" in caplog.records[0].getMessage()
