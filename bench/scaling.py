@@ -5,7 +5,8 @@
 Every job is the real command in a subprocess on procedural faces written as
 .usdc stages (as bench/e2e.py writes them): wall time, the child's peak
 memory (ru_maxrss), the report's per-stage split, the memory estimate the
-job was admitted with (and its ratio to the peak), and log-log growth slopes
+job was admitted with (and its ratio to the peak), the time estimate `--plan` gives
+(its ratio to the wall, est/wall), and log-log growth slopes
 between consecutive rows. The I/O floor of each job is measured in the same
 run: a process that only opens every stage and reads every neutral and shape
 (what any tool must do), and its own peak memory.
@@ -139,7 +140,7 @@ def run_job(label, grid, characters, expressions, dense=False, inbetween=False, 
         shapes = expressions * (2 if inbetween else 1)
         est = rep["memory_estimate"]
         return dict(label=label, points=n, characters=characters, shapes=shapes, dense=dense, wall=wall, peak=peak,
-                    estimate=est, timings=rep["timings"], io_seconds=io_seconds, io_peak=io_peak, built=built)
+                    estimate=est, time_estimate=rep["time_estimate"], timings=rep["timings"], io_seconds=io_seconds, io_peak=io_peak, built=built)
 
 
 def slopes(rows, key):
@@ -155,7 +156,7 @@ def slopes(rows, key):
 
 def print_rows(title, rows, key):
     print(f"\n{title}")
-    print(f"  {'job':28s} {'wall':>7s} {'peak':>8s} {'estimate':>9s} {'est/peak':>8s}  {'read':>5s} {'compose':>7s} "
+    print(f"  {'job':28s} {'wall':>7s} {'est/wall':>8s} {'peak':>8s} {'estimate':>9s} {'est/peak':>8s}  {'read':>5s} {'compose':>7s} "
           f"{'shapes':>6s} {'write':>5s}  {'I/O floor':>9s}  slope (time, memory)")
     for row, sl in zip(rows, slopes(rows, key)):
         if "error" in row:
@@ -164,7 +165,7 @@ def print_rows(title, rows, key):
         tm = row["timings"]
         shapes = tm.get("read_expressions", 0) + tm.get("synthesize", 0) + tm.get("author_expressions", 0)
         slope = "" if sl is None else f"{sl[0]:.2f}, {sl[1]:.2f}"
-        print(f"  {row['label']:28s} {row['wall']:6.2f}s {row['peak'] / 1e9:7.2f}G {row['estimate'] / 1e9:8.2f}G "
+        print(f"  {row['label']:28s} {row['wall']:6.2f}s {row['time_estimate'] / row['wall']:8.2f} {row['peak'] / 1e9:7.2f}G {row['estimate'] / 1e9:8.2f}G "
               f"{row['estimate'] / row['peak']:8.2f}  {tm['read']:5.2f} {tm['compose']:7.2f} {shapes:6.2f} {tm['write']:5.2f}  "
               f"{row['io_seconds']:8.2f}s  {slope}")
 

@@ -25,6 +25,21 @@ def test_the_readme_option_table_is_the_generated_one():
     assert block.group(1) == readme_table()
 
 
+def test_the_readme_command_line_tables_are_the_parsers_and_say_what_help_says():
+    from blendsynth.cli import readme_tables
+
+    text = open(os.path.join(ROOT, "README.md")).read()
+    block = re.search(r"<!-- cli:begin[^\n]*-->\n(.*?)<!-- cli:end -->", text, re.S)
+    assert block, "README.md lost its cli:begin/cli:end markers"
+    assert block.group(1) == readme_tables()
+    parser = build_parser()
+    for name, sub in parser.subcommands.items():  # every row's words are in that subcommand's --help
+        shown = "".join(sub.format_help().split())  # (argparse wraps lines, also after hyphens)
+        for action in sub._actions:
+            if action.help and action.help != "show this help message and exit":
+                assert "".join(action.help.replace("%%", "%").split()) in shown, (name, action.dest)
+
+
 def test_every_option_with_a_flag_is_on_synth_with_its_default_and_help():
     synth = next(a for a in build_parser()._subparsers._group_actions[0].choices.items() if a[0] == "synth")[1]
     by_dest = {a.dest: a for a in synth._actions}

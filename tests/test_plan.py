@@ -28,3 +28,40 @@ def test_a_plan_names_characters_expressions_outputs_and_memory_and_writes_nothi
 def test_a_plan_checks_the_outputs_as_the_job_would(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", TRAINING[0], "--plan")
     assert res.returncode == 1 and res.stderr.count("\n") == 1 and "would overwrite an input stage" in res.stderr
+
+
+def _recipes(tmp_path):
+    from test_plugin_and_recipes import write_recipe_stage
+
+    stage = tmp_path / "recipes.usda"
+    chars = ["/Chars/Ada", "/Chars/Bram", "/Chars/Third"]
+    write_recipe_stage(stage, [("First", chars[:2], "./first.usdc"), ("Second", chars, "./second.usdc"),
+                               ("Ghost", ["/Chars/Ada", "/Chars/Nobody"], "./ghost.usdc")])
+    return stage
+
+
+def test_convert_and_batch_plan_every_recipe_name_the_ones_that_would_fail_and_write_nothing(tmp_path):
+    stage = _recipes(tmp_path)
+    before = sorted(os.listdir(tmp_path))
+    for sub in (["convert", str(stage)], ["batch", str(stage), "--workers", "2"]):
+        res = run_cli(*sub, "--plan")
+        assert res.returncode == 1, res.stderr  # the Ghost recipe would fail, as the run would say
+        assert "plan for " in res.stdout and ":/First: " in res.stdout and ":/Second: " in res.stdout
+        assert f"writes {tmp_path / 'first.usdc'}" in res.stdout and "time: about" in res.stdout
+        assert "nothing written (--plan)" in res.stdout
+        errors = res.stderr.strip().splitlines()
+        assert len(errors) == 1 and "/Ghost" in errors[0] and errors[0].startswith("blendsynth: error: ")
+        plan = json.loads(run_cli(*sub, "--plan", "--json").stdout)
+        assert [p["target"].rsplit(":", 1)[1] for p in plan["recipes"]] == ["/First", "/Second"]
+        assert len(plan["failures"]) == 1 and all(p["time_estimate"] > 0 for p in plan["recipes"])
+        assert sorted(os.listdir(tmp_path)) == before
+
+
+def test_the_time_estimate_grows_with_the_job():
+    from blendsynth.pipeline import time_estimate
+
+    base = time_estimate(12_000, 10, 6, 0.3)
+    assert time_estimate(24_000, 10, 6, 0.3) > base and time_estimate(12_000, 50, 6, 0.3) > base
+    assert time_estimate(12_000, 10, 60, 0.3) > base and time_estimate(12_000, 10, 6, 1.0) > base
+    assert time_estimate(12_000, 10, 6, 0.3, labels=455) > base  # more candidate sets weighed
+    assert time_estimate(12_000, 10, 0) > 0.5  # a process starting and loading USD is never free

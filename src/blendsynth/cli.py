@@ -41,16 +41,16 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("synth", help="compose a sculpt from training characters and write the new character")
     _job_arguments(s, target="the artist's rough neutral (file, optionally :/prim/path; default its defaultPrim)",
                    output="the result stage (.usdc, or .usda for text); never an input")
-    s.add_argument("--report", metavar="FILE.json", help="write a machine-readable summary (inputs, parameters, timings, energies, warnings)")
+    s.add_argument("--report", metavar="FILE.json", help="also write a machine-readable summary: inputs, parameters, per-step timings, "
+                                                         "BP energies, warnings, output")
     s.add_argument("--strict", action="store_true", help="treat warnings as failures (exit 1, nothing written)")
     _max_memory(s)
-    s.add_argument("--overlay", metavar="LAYER.usda", help="also write only the results as overs on the target's meshes, a layer to sublayer over the sculpt's stage")
+    s.add_argument("--overlay", metavar="LAYER.usda", help="also write only the results as overs on the sculpt's meshes, a layer to sublayer over the sculpt's stage (the sculpt's file is never rewritten)")
     s.add_argument("--save-recipe", metavar="RECIPE.usda", help="also write a recipe stage equivalent to this command line, for `blendsynth convert`")
     s.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of the result into DIR (see `blendsynth bake`)")
-    s.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, help="size of the baked maps in pixels (default 1024)")
+    s.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, metavar="R", help="with --bake: size of the maps in pixels (default 1024)")
     s.add_argument("--preview", metavar="DIR", help="also write preview sheets of the result into DIR (see `blendsynth preview`)")
-    s.add_argument("--plan", action="store_true", help="print the job (characters and their files, expressions and inbetweens "
-                                                       "with who has them, outputs, the memory estimate) and write nothing")
+    s.add_argument("--plan", action="store_true", help=PLAN_HELP)
     s.add_argument("--json", action="store_true", help="with --plan: print the plan as JSON")
     _quiet_verbose(s)
 
@@ -67,7 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--output", metavar="NEW.usdc", help="the result, overriding blendsynth:recipe:output (one recipe only)")
     c.add_argument("--overlay", metavar="LAYER.usda", help="also write the results as overs (one recipe only)")
     _confinement(c)
-    c.add_argument("--time", type=float, help="read time-sampled points at this frame")
+    c.add_argument("--time", type=float, metavar="FRAME", help="read time-sampled points at this frame (default: the default time)")
+    c.add_argument("--plan", action="store_true", help=PLAN_HELP)
+    c.add_argument("--json", action="store_true", help="with --plan: print the plan as JSON")
     c.add_argument("--strict", action="store_true", help="treat warnings as failures")
     _max_memory(c)
     _threads(c)
@@ -84,7 +86,9 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--retries", type=_ranged_int(0, 100), default=1, metavar="K", help="attempts after a failure before a recipe is reported failed (default 1)")
     bt.add_argument("--report", metavar="R.json", help="write every recipe's output, time, worker and outcome as JSON")
     _confinement(bt)
-    bt.add_argument("--time", type=float, help="read time-sampled points at this frame")
+    bt.add_argument("--time", type=float, metavar="FRAME", help="read time-sampled points at this frame (default: the default time)")
+    bt.add_argument("--plan", action="store_true", help=PLAN_HELP)
+    bt.add_argument("--json", action="store_true", help="with --plan: print the plan as JSON")
     bt.add_argument("--strict", action="store_true", help="treat warnings as failures")
     _quiet_verbose(bt)
 
@@ -127,6 +131,9 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+PLAN_HELP = ("print the job as it would run and write nothing: characters and their files, expressions and inbetweens with "
+             "who has them, the candidate sets, the outputs (checked), the memory estimate against what is allowed, a rough time")
+
 #: Baked maps: below 8 pixels nothing is legible; above 16384 one float EXR is over 10 GB.
 RESOLUTION_RANGE = (8, 16384)
 #: Preview cells: below 32 pixels a face is a blot; above 4096 a 50-expression sheet is gigapixels.
@@ -141,14 +148,15 @@ def _job_arguments(parser, *, target: str, output: str) -> None:
     parser.add_argument("--name", type=_prim_name, help="root prim name of the result: letters, digits and _, not starting "
                                                           "with a digit (default: the output file's name)")
     add_option_flags(parser)
-    parser.add_argument("--time", type=float, help="read time-sampled points at this frame (default: the default time)")
+    parser.add_argument("--time", type=float, metavar="FRAME", help="read time-sampled points at this frame (default: the default time)")
     _threads(parser)
 
 
 def _threads(parser) -> None:
     parser.add_argument("--threads", type=_ranged_int(1, 256), metavar="N",
-                        help="synthesize up to N shapes at once (default: the CPUs this process may use, up to 8; "
-                             "the result is the same for any N)")
+                        help="synthesize up to N shapes at once and make the factorizations in the background (default: "
+                             "the CPUs this process may use, up to 8, for meshes of 20,000 points or more, else 1); the "
+                             "files written are byte-identical for any N")
 
 
 def _memory_size(text: str) -> float:
@@ -301,7 +309,7 @@ def _cmd_synth(args) -> int:
         from .pipeline import format_plan, plan_stages
 
         plan = plan_stages(req)
-        sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_plan(plan))
+        sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_plan(plan) + "  nothing written (--plan)\n")
         return 0
     report = synth_stages(req, args.progress)  # writes --report with the rest, all or nothing
     args.progress.end_line()
@@ -336,15 +344,26 @@ def _cmd_watch(args) -> int:
 
 
 def _cmd_convert(args) -> int:
-    from .pipeline import convert_recipes
+    from .pipeline import convert_recipes, format_plan, time_text
 
     result = convert_recipes(
         args.stage, output=args.output, overlay=args.overlay, strict=args.strict, frame=args.time,
         bake=args.bake, preview=args.preview, report=args.report, output_root=args.output_root,
         allow_any_output=args.allow_any_output, max_memory=args.max_memory, threads=args.threads,
-        progress=args.progress,
+        progress=args.progress, plan=args.plan,
     )
     args.progress.end_line()
+    if args.plan:  # each recipe's plan; the recipes that would fail, as errors (exit 1, as the run would)
+        if args.json:
+            sys.stdout.write(json.dumps({"recipes": result.reports, "failures": result.failures}, indent=2) + "\n")
+        else:
+            total = sum(p["time_estimate"] for p in result.reports)
+            sys.stdout.write("".join(format_plan(p) for p in result.reports)
+                             + f"convert: {len(result.reports)} recipe(s), about {time_text(total)} in all (rough); "
+                               "nothing written (--plan)\n")
+        for f in result.failures:
+            LOGGER.error(f)
+        return 1 if result.failures else 0
     for rep in result.reports:
         LOGGER.info(f"{rep['target']}: wrote {rep['output']}")
     for f in result.failures:
@@ -356,6 +375,14 @@ def _cmd_batch(args) -> int:
     from .batch import collect_tasks, run_batch
     from .outputs import OutputSet
 
+    if args.plan:
+        from .pipeline import format_batch_plan, plan_batch
+
+        plan = plan_batch(args.stages, args.time, args.output_root, args.allow_any_output, workers=args.workers)
+        sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_batch_plan(plan))
+        for f in plan["failures"]:
+            LOGGER.error(f)
+        return 1 if plan["failures"] else 0
     report_out = None
     if args.report:  # checked before any task runs: never a recipe stage, an input or an output
         from .stage.read import open_stage
@@ -486,6 +513,37 @@ def _cmd_plugin_path(args) -> int:
 
 
 COMMANDS = {"diff": _cmd_diff, "plugin-path": _cmd_plugin_path, "batch": _cmd_batch, "synth": _cmd_synth, "watch": _cmd_watch, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
+
+
+def readme_tables() -> str:
+    """The README's command-line tables: every subcommand's arguments, from the parser that
+    ``--help`` prints (the option table's flags are the table of ``options.readme_table``)."""
+    parser = build_parser()
+    options = {name for _, name, _, spec in specs() if spec.flag}
+    about = {a.dest: a.help for a in parser._subparsers._group_actions[0]._choices_actions}
+    out = []
+    for name, sub in parser.subcommands.items():
+        rows, with_options = [], False
+        for action in sub._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            if action.dest in options:
+                with_options = True
+                continue
+            rows.append(f"| {_argument_cell(action)} | {(action.help or '').replace('%%', '%')} |")
+        if with_options:
+            rows.append("| the options above | `--set-size` ... `--lock-mask`, as in the option table |")
+        out.append(f"`{PROG} {name}`: {about[name]}\n\n| argument | meaning |\n| --- | --- |\n" + "\n".join(rows) + "\n")
+    return "\n".join(out)
+
+
+def _argument_cell(action) -> str:
+    if not action.option_strings:  # a positional
+        return f"`{action.metavar}{' ...' if action.nargs == '+' else ''}`"
+    takes = action.nargs != 0
+    metavar = action.metavar or action.dest.upper()
+    flags = [f"`{f}{f' {metavar}' if takes else ''}{' ...' if action.nargs == '+' else ''}`" for f in action.option_strings]
+    return ", ".join(flags) + (" (required)" if action.required else "")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -140,6 +140,7 @@ def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
         "outputs": outputs.destinations(),
         "memory_estimate": memory["need"],
         "memory_allowed": memory["limit"],
+        "time_estimate": job_time(inputs, req.options),
         "fits": memory["need"] <= memory["limit"],
         "warnings": list(inputs.warnings),
         "notes": list(inputs.notes),
@@ -160,8 +161,8 @@ def format_plan(plan: dict) -> str:
         lines.append(f"  writes {o}")
     fits = "fits" if plan["fits"] else "does NOT fit: it would be refused"
     lines.append(f"  memory: about {size_text(plan['memory_estimate'])} of the {size_text(plan['memory_allowed'])} allowed ({fits})")
+    lines.append(f"  time: about {time_text(plan['time_estimate'])} (rough: from the benchmarks, on a 2-core machine)")
     lines += [f"  warning: {w}" for w in plan["warnings"]] + [f"  note: {n}" for n in plan["notes"]]
-    lines.append("  nothing written (--plan)")
     return "\n".join(lines) + "\n"
 
 
@@ -191,6 +192,52 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
 
     return (MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * n_points * n_characters
             + 2 * FACTOR_BYTES * n_points * math.log2(max(n_points, 2)) + SHAPE_BYTES * shapes * n_points * support)
+
+
+#: Wall seconds of a job ~ TIME_BASE (the process starting, USD and numpy loading) + TIME_PER_POINT * n
+#: + TIME_PER_POINT_CHARACTER * n * K (reading, the forms, the pruned fits) + TIME_PER_SAMPLE_LABEL
+#: per sample and candidate set weighed + TIME_PER_SHAPE_POINT_CHARACTER per moving point of every
+#: shape, for every character (reading and blending it). Fitted to bench/scaling.py on this
+#: project's 2-core VM (2026-12-21): a rough figure, within 0.5-2x of the wall there; a machine
+#: of another speed scales it.
+TIME_BASE = 0.7
+TIME_PER_POINT = 1.2e-5
+TIME_PER_POINT_CHARACTER = 8e-7
+TIME_PER_SAMPLE_LABEL = 5e-7
+TIME_PER_SHAPE_POINT_CHARACTER = 9e-8
+
+
+def time_estimate(n_points: int, n_characters: int, shapes: int = 0, support: float = 1.0, samples: int = 2000,
+                  labels: int = 120) -> float:
+    """Seconds a job of this size takes on this project's benchmark machine (see TIME_BASE).
+
+    labels : the candidate sets each sample weighs (C(K, n_k) exhaustive; C(T, n_k) pruned)
+    """
+    return (TIME_BASE + TIME_PER_POINT * n_points + TIME_PER_POINT_CHARACTER * n_points * n_characters
+            + TIME_PER_SAMPLE_LABEL * min(samples, n_points) * labels
+            + TIME_PER_SHAPE_POINT_CHARACTER * n_points * n_characters * shapes * support)
+
+
+def job_time(inputs: Inputs, options: SynthOptions) -> float:
+    """``time_estimate`` of this job, counted from what is known before any work."""
+    from math import comb
+
+    from .geometry.candidates import CANDIDATE_CHARACTERS, use_pruned
+
+    k = inputs.characters.n_characters
+    size = min(options.set_size, k)
+    labels = comb(k, size)
+    if use_pruned(options.label_search, labels):
+        labels = comb(min(CANDIDATE_CHARACTERS, k), size)
+    shapes, support = inputs.shape_sizes()
+    return time_estimate(inputs.characters.topology.n_points, k, shapes, support, options.samples, labels)
+
+
+def time_text(seconds: float) -> str:
+    """'12 s', '3.5 min', '1.2 h'."""
+    if seconds < 90:
+        return f"{max(1, round(seconds))} s"
+    return f"{seconds / 60:.1f} min" if seconds < 5400 else f"{seconds / 3600:.1f} h"
 
 
 def masks_memory(job: JobOptions) -> float:
@@ -274,6 +321,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         report, writer, comp = _compose_and_synthesize(inputs, req, progress, solved)
         report["timings"]["read"] = read_seconds
         report["memory_estimate"] = estimate
+        report["time_estimate"] = job_time(inputs, req.options)
         if req.strict and report["warnings"]:
             w = report["warnings"]
             raise StrictWarningsError(f"--strict: {len(w)} warning(s), nothing written; first: {w[0]}")
@@ -478,6 +526,7 @@ def convert_recipes(
     max_memory: float | None = None,
     threads: int | None = None,
     progress: Progress = lambda stage, fraction: None,
+    plan: bool = False,
 ) -> ConvertResult:
     """Convert every BlendsynthRecipeAPI prim on the stage at ``path``.
 
@@ -485,7 +534,8 @@ def convert_recipes(
     variant selections and relative asset paths resolve as the stage composes
     them. A broken recipe is reported and the others still convert. With
     several recipes, ``bake``/``preview`` folders get one subfolder per recipe
-    (named after its output).
+    (named after its output). With ``plan``, each recipe's report is its plan
+    (``plan_inputs``): read and checked as the conversion would, nothing written.
     """
     from .stage.read import open_stage
     from .stage.recipe import confined_output, declared_output, find_recipes
@@ -501,7 +551,7 @@ def convert_recipes(
         )
     report_out = OutputSet(protected=used_layer_paths(stage) | {o for o in (declared_output(p) for p in prims) if o}
                            | ({output} if output else set()))
-    if report:  # checked before any recipe runs: never the recipe stage, an input or an output
+    if report and not plan:  # checked before any recipe runs: never the recipe stage, an input or an output
         report_out.add_file(report, "--report")
     result = ConvertResult()
     shared = _shared_outputs(prims)
@@ -515,18 +565,14 @@ def convert_recipes(
         try:
             if str(prim.GetPath()) in shared:
                 raise BlendsynthError(shared[str(prim.GetPath())])
-            out = output or confined_output(prim, where, output_root, allow_any_output)
-            recipe, inputs = recipe_inputs(stage, prim, path, frame)
-            if not out:
-                raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
-            req = recipe_request(recipe, inputs, out, strict, overlay)
+            req, inputs = recipe_job(stage, prim, path, output or confined_output(prim, where, output_root, allow_any_output),
+                                     frame, strict, overlay)
             req.max_memory, req.threads = max_memory, threads
-            req.bake, req.preview = _per_recipe_folder(bake, out, len(prims)), _per_recipe_folder(preview, out, len(prims))
-            result.reports.append(synth_inputs(inputs, req, named))
+            req.bake, req.preview = _per_recipe_folder(bake, req.output, len(prims)), _per_recipe_folder(preview, req.output, len(prims))
+            result.reports.append(plan_inputs(inputs, req) if plan else synth_inputs(inputs, req, named))
         except BlendsynthError as e:
-            text = str(e)
-            result.failures.append(text if text.startswith(path) else f"{where}: {text}")
-    if report:
+            result.failures.append(_recipe_failure(path, where, e))
+    if report and not plan:
         with report_out:
             write_json(report_out.temp_for(report), {"reports": result.reports, "failures": result.failures})
             report_out.commit()
@@ -548,6 +594,52 @@ def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str |
     if folder is None or n_recipes == 1:
         return folder
     return os.path.join(folder, os.path.splitext(os.path.basename(output))[0])  # made when the recipe's outputs commit
+
+
+def recipe_job(stage, prim, path: str, output: str | None, frame: float | None = None, strict: bool = False,
+               overlay: str | None = None) -> tuple[SynthRequest, Inputs]:
+    """The job of one recipe prim of ``stage`` (opened from ``path``) writing ``output``: its request and inputs."""
+    recipe, inputs = recipe_inputs(stage, prim, path, frame)
+    if not output:
+        raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
+    return recipe_request(recipe, inputs, output, strict, overlay), inputs
+
+
+def _recipe_failure(path: str, where: str, error: BlendsynthError) -> str:
+    text = str(error)
+    return text if text.startswith(path) else f"{where}: {text}"
+
+
+def plan_batch(stage_paths, frame: float | None = None, output_root: str | None = None, allow_any_output: bool = False,
+               workers: int | None = None) -> dict:
+    """What ``batch`` would run, checked as it would be: every recipe's plan (``plan_inputs``), the recipes it
+    would refuse, and the time the whole batch would take on ``workers`` of this machine's kind."""
+    from .batch import collect_tasks
+    from .stage.read import open_stage
+
+    tasks, failures = collect_tasks(stage_paths, frame, output_root=output_root, allow_any_output=allow_any_output)
+    plans, stages = [], {}
+    for t in tasks:
+        try:
+            if t.stage_path not in stages:
+                stages[t.stage_path] = open_stage(t.stage_path)
+            stage = stages[t.stage_path]
+            req, inputs = recipe_job(stage, stage.GetPrimAtPath(t.prim_path), t.stage_path, t.output, frame)
+            plans.append(dict(plan_inputs(inputs, req), recipe=t.where))
+        except BlendsynthError as e:
+            failures.append(_recipe_failure(t.stage_path, t.where, e))
+    workers = workers or os.cpu_count() or 1
+    total = sum(p["time_estimate"] for p in plans)
+    return {"recipes": plans, "failures": failures, "workers": workers, "time_estimate": total / max(1, min(workers, len(plans) or 1))}
+
+
+def format_batch_plan(plan: dict) -> str:
+    """The words of ``plan_batch``."""
+    text = "".join(format_plan(p) for p in plan["recipes"])
+    text += "".join(f"  refused: {f}\n" for f in plan["failures"])
+    n = len(plan["recipes"])
+    return text + (f"batch: {n} recipe(s) to convert, {len(plan['failures'])} refused; about {time_text(plan['time_estimate'])} "
+                   f"on {plan['workers']} worker(s) of this machine's kind (rough); nothing written (--plan)\n")
 
 
 def recipe_request(recipe, inputs: Inputs, output: str, strict: bool = False, overlay: str | None = None) -> SynthRequest:
