@@ -69,7 +69,7 @@ def test_a_missing_output_folder_is_created_and_one_that_cannot_be_is_named(tmp_
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "plain" / "x.usdc"), "--quiet")
     assert res.returncode == 1 and "plain: the --output file's folder is a file; choose a folder" in res.stderr
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "no"), "--quiet")
-    assert res.returncode == 1 and "the --output is a folder; name a file" in res.stderr
+    assert res.returncode == 2 and "argument --output: " in res.stderr and "is a folder; name a file in it" in res.stderr
 
 
 def test_units_can_be_converted_when_asked(tmp_path):
@@ -88,12 +88,32 @@ def test_strict_turns_warnings_into_failure(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("args", [[], ["synth"], ["synth", "--target", SCULPT], ["frobnicate"], ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--alpha", "abc"]])
+@pytest.mark.parametrize("args", [
+    [], ["synth"], ["synth", "--target", SCULPT], ["frobnicate"],
+    ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--alpha", "abc"],
+    ["synth", "--target", SCULPT, "--training", GOOD[0], "--output", "x.usdc"],  # one training character
+    ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.png"],  # not a stage
+    ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--save-recipe", "r.json"],
+    ["watch", "--target", SCULPT, "--training", GOOD[0], "--output", "x.usdc"],
+    ["convert", "r.usda", "--output", "x.png"],
+    ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--log-file", "x.usda"],
+])
 def test_bad_usage_exits_2(args):
     res = run_cli(*args)
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 2 and ": error: " in lines[0] and lines[1].startswith("see `blendsynth") and "--help" in lines[1], res.stderr
+
+
+def test_output_on_a_stage_of_several_recipes_is_bad_usage_of_convert(tmp_path):
+    from test_plugin_and_recipes import write_recipe_stage
+
+    stage = tmp_path / "two.usda"
+    write_recipe_stage(stage, [("A", ["/Chars/Ada", "/Chars/Bram"], "./a.usdc"), ("B", ["/Chars/Ada", "/Chars/Bram"], "./b.usdc")])
+    res = run_cli("convert", str(stage), "--output", str(tmp_path / "z.usdc"))
+    assert res.returncode == 2 and res.stderr.splitlines()[0].startswith("blendsynth convert: error: ")
+    assert "has 2 recipes" in res.stderr and "see `blendsynth convert --help`" in res.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["two.usda"]
 
 
 def test_an_unknown_option_is_named_by_its_subcommand(tmp_path):

@@ -125,14 +125,21 @@ def test_quiet_keeps_what_libraries_print_off_the_terminal_and_an_internal_error
     assert "Traceback (most recent call last)" in capfd.readouterr().err
 
 
-@pytest.mark.parametrize("path,why", [("{out}", "one of this command's own files"), ("x.usda", "looks like a stage"),
-                                      ("{folder}", "is a folder")])
-def test_a_log_file_that_is_an_asset_or_one_of_the_jobs_files_is_bad_usage(tmp_path, path, why):
-    out = str(tmp_path / "new.usdc.log")
-    path = path.format(out=out, folder=tmp_path)
+@pytest.mark.parametrize("path,why", [("x.usda", "looks like a stage"), ("{folder}", "is a folder")])
+def test_a_log_file_that_is_an_asset_or_a_folder_is_bad_usage(tmp_path, path, why):
+    out = str(tmp_path / "new.usdc")
+    path = path.format(folder=tmp_path)
     res = run_cli("synth", "--target", SCULPT, "--training", *FIVE[:2], "--output", out, "--log-file", path)
     assert res.returncode == 2 and why in res.stderr.splitlines()[0] and "--log-file" in res.stderr
     assert not os.path.exists(out)
+
+
+def test_a_log_file_is_never_one_of_the_commands_own_files(tmp_path):
+    stage = tmp_path / "character.log"  # a stage under an odd name: still never appended to
+    stage.write_bytes(open(FIVE[0], "rb").read())
+    res = run_cli("inspect", str(stage), "--log-file", str(stage))
+    assert res.returncode == 2 and "one of this command's own files" in res.stderr
+    assert stage.read_bytes() == open(FIVE[0], "rb").read()
 
 
 def test_a_training_character_is_never_a_log_file(tmp_path):

@@ -16,7 +16,7 @@ import sys
 import time
 
 from . import log
-from .errors import BlendsynthError
+from .errors import BlendsynthError, UsageError
 from .log import LOGGER
 from .outputs import LAST_COMMITTED, Terminated, signals_as_exceptions
 from .options import JobOptions, SynthOptions, check_value, shown_default, specs
@@ -45,8 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                          "BP energies, warnings, output")
     s.add_argument("--strict", action="store_true", help="treat warnings as failures (exit 1, nothing written)")
     _max_memory(s)
-    s.add_argument("--overlay", metavar="LAYER.usda", help="also write only the results as overs on the sculpt's meshes, a layer to sublayer over the sculpt's stage (the sculpt's file is never rewritten)")
-    s.add_argument("--save-recipe", metavar="RECIPE.usda", help="also write a recipe stage equivalent to this command line, for `blendsynth convert`")
+    s.add_argument("--overlay", type=_stage_file, metavar="LAYER.usda", help="also write only the results as overs on the sculpt's meshes, a layer to sublayer over the sculpt's stage (the sculpt's file is never rewritten)")
+    s.add_argument("--save-recipe", type=_stage_file, metavar="RECIPE.usda", help="also write a recipe stage equivalent to this command line, for `blendsynth convert`")
     s.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of the result into DIR (see `blendsynth bake`)")
     s.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, metavar="R", help="with --bake: size of the maps in pixels (default 1024)")
     s.add_argument("--preview", metavar="DIR", help="also write preview sheets of the result into DIR (see `blendsynth preview`)")
@@ -57,15 +57,15 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser("watch", help="synthesize, then re-synthesize each time the sculpt (or a layer it uses) is saved")
     _job_arguments(w, target="the sculpt you are editing (file, optionally :/prim/path)",
                    output="the result, replaced atomically after every save (a viewer reloading it never sees half a file)")
-    w.add_argument("--overlay", metavar="LAYER.usda", help="also rewrite the results as overs on the sculpt's meshes after every save")
+    w.add_argument("--overlay", type=_stage_file, metavar="LAYER.usda", help="also rewrite the results as overs on the sculpt's meshes after every save")
     w.add_argument("--debounce", type=_ranged_int(10, 60000), default=250, metavar="MS",
                    help="wait until the sculpt's files have been quiet this long before re-solving (default 250 ms)")
     _quiet_verbose(w)
 
     c = sub.add_parser("convert", help="synthesize every recipe (BlendsynthRecipeAPI prim) on a stage")
     c.add_argument("stage", metavar="RECIPE.usda", help="a stage with one or more recipes")
-    c.add_argument("--output", metavar="NEW.usdc", help="the result, overriding blendsynth:recipe:output (one recipe only)")
-    c.add_argument("--overlay", metavar="LAYER.usda", help="also write the results as overs (one recipe only)")
+    c.add_argument("--output", type=_stage_file, metavar="NEW.usdc", help="the result, overriding blendsynth:recipe:output (one recipe only)")
+    c.add_argument("--overlay", type=_stage_file, metavar="LAYER.usda", help="also write the results as overs (one recipe only)")
     _confinement(c)
     c.add_argument("--time", type=float, metavar="FRAME", help="read time-sampled points at this frame (default: the default time)")
     c.add_argument("--plan", action="store_true", help=PLAN_HELP)
@@ -144,7 +144,7 @@ def _job_arguments(parser, *, target: str, output: str) -> None:
     """What synth and watch both take: the sculpt, the training characters, the result, the options."""
     parser.add_argument("--target", required=True, metavar="SCULPT.usd[:/Prim]", help=target)
     parser.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, same topology as the target; NAME=CHAR.usd names one (default: its root prim, or its file's stem where root prims share a name)")
-    parser.add_argument("--output", required=True, metavar="NEW.usdc", help=output)
+    parser.add_argument("--output", required=True, type=_stage_file, metavar="NEW.usdc", help=output)
     parser.add_argument("--name", type=_prim_name, help="root prim name of the result: letters, digits and _, not starting "
                                                           "with a digit (default: the output file's name)")
     add_option_flags(parser)
@@ -175,6 +175,17 @@ def _memory_size(text: str) -> float:
 def _max_memory(parser) -> None:
     parser.add_argument("--max-memory", type=_memory_size, metavar="SIZE",
                         help="refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75%% of this machine's)")
+
+
+def _stage_file(text: str) -> str:
+    """A stage blendsynth writes (argparse type): .usdc, .usda or .usd, known before any work."""
+    from .pipeline import STAGE_EXTENSIONS
+
+    if os.path.isdir(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder; name a file in it (NEW.usdc)")
+    if os.path.splitext(text)[1].lower() not in STAGE_EXTENSIONS:
+        raise argparse.ArgumentTypeError(f"{text!r} must end in .usdc, .usda or .usd")
+    return text
 
 
 def _prim_name(text: str) -> str:
@@ -265,6 +276,13 @@ def _quiet_verbose(parser) -> None:
 def _log_file(parser) -> None:
     parser.add_argument("--log-file", metavar="PATH", help="also append every message, progress line and (on an internal error) "
                                                            "traceback to PATH, with times and levels (a farm's log)")
+
+
+def _training_problem(args) -> str | None:
+    training = getattr(args, "training", None)
+    if training is not None and len(training) < 2:
+        return f"argument --training: needs at least 2 training characters, got {len(training)}"
+    return None
 
 
 #: --log-file is appended to: never a file blendsynth reads or writes as an asset.
@@ -552,9 +570,9 @@ def main(argv: list[str] | None = None) -> int:
     args, extra = parser.parse_known_args(argv)
     if extra:  # named by the subcommand they were given to, not the top-level usage
         parser.subcommands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
-    bad_log = _log_file_problem(args)
-    if bad_log:
-        parser.subcommands[args.command].error(bad_log)
+    bad = _log_file_problem(args) or _training_problem(args)
+    if bad:
+        parser.subcommands[args.command].error(bad)
     verbose = getattr(args, "verbose", False)
     log_file = None
     if getattr(args, "log_file", None):
@@ -563,9 +581,12 @@ def main(argv: list[str] | None = None) -> int:
         except OSError as e:
             sys.stderr.write(f"{PROG}: error: --log-file {args.log_file}: cannot append to it ({e.strerror}); name a writable file\n")
             return 1
-    with log.command_line(quiet=getattr(args, "quiet", False), verbose=verbose, log_file=log_file) as line:
-        args.progress = line
-        return _run(args, verbose)
+    try:
+        with log.command_line(quiet=getattr(args, "quiet", False), verbose=verbose, log_file=log_file) as line:
+            args.progress = line
+            return _run(args, verbose)
+    except UsageError as e:  # bad usage known once a stage was opened: as argparse's (exit 2), on the real stderr
+        parser.subcommands[args.command].error(str(e))
 
 
 def _run(args, verbose: bool) -> int:
@@ -573,6 +594,9 @@ def _run(args, verbose: bool) -> int:
     try:
         with signals_as_exceptions():
             return COMMANDS[args.command](args)
+    except UsageError as e:
+        LOGGER.debug(f"bad usage: {e}")  # (--log-file); main reports it once the terminal is the real one again
+        raise
     except BlendsynthError as e:
         LOGGER.error(str(e))
         return 1

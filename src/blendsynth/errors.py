@@ -25,3 +25,8 @@ class InputsChanged(StageError):
 
 class OutputError(BlendsynthError):
     """The result could not be written where it was asked to go."""
+
+
+class UsageError(BlendsynthError):
+    """The command was asked for something its inputs rule out, known before any work (the command
+    line reports it as bad usage of the subcommand, exit 2: ``--output`` on a stage of several recipes)."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from .version import __version__
 from .compose import compose
-from .errors import BlendsynthError
+from .errors import BlendsynthError, UsageError
 from .options import JobOptions, SynthOptions
 from .stage.load import Inputs, load_inputs
 from .stage.recipe import recipe_inputs, write_recipe
@@ -27,6 +27,9 @@ from .synthesize import Synthesizer, sculpt_free_systems
 from .threads import Factorizations, machine_memory, thread_count
 from .log import Progress, ProgressLine, say_report
 
+
+#: What a stage blendsynth writes may be called (--output, --overlay, --save-recipe, a recipe's output).
+STAGE_EXTENSIONS = (".usd", ".usda", ".usdc")
 
 #: What a result written from a quick warm solve records (``provenance["preview"]``).
 PREVIEW_NOTE = ("a quick warm solve, written while the sculpt was changing (its expressions blended directly); "
@@ -140,7 +143,7 @@ def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
         "outputs": outputs.destinations(),
         "memory_estimate": memory["need"],
         "memory_allowed": memory["limit"],
-        "time_estimate": job_time(inputs, req.options),
+        "time_estimate": job_time(inputs, req.options, req.job),
         "fits": memory["need"] <= memory["limit"],
         "warnings": list(inputs.warnings),
         "notes": list(inputs.notes),
@@ -195,30 +198,36 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
 
 
 #: Wall seconds of a job ~ TIME_BASE (the process starting, USD and numpy loading) + TIME_PER_POINT * n
-#: + TIME_PER_POINT_CHARACTER * n * K (reading, the forms, the pruned fits) + TIME_PER_SAMPLE_LABEL
-#: per sample and candidate set weighed + TIME_PER_SHAPE_POINT_CHARACTER per moving point of every
-#: shape, for every character (reading and blending it). Fitted to bench/scaling.py on this
-#: project's 2-core VM (2026-12-21): a rough figure, within 0.5-2x of the wall there; a machine
-#: of another speed scales it.
-TIME_BASE = 0.7
-TIME_PER_POINT = 1.2e-5
+#: + TIME_PER_POINT_CHARACTER * n * K (reading, the forms, the fits) + TIME_PER_SAMPLE_LABEL per
+#: sample and candidate set weighed + TIME_PRUNED_PER_SAMPLE per sample for the pruned search's
+#: own lists + TIME_PER_SHAPE_POINT per point of every shape (its integration over the mesh)
+#: + TIME_PER_SHAPE_POINT_CHARACTER per moving point of every shape, for every character (reading
+#: and blending it) + TIME_PER_MASK_BYTE of mask images read. Fitted to bench/scaling.py on this project's 2-core VM (2026-12-21):
+#: a rough figure (see the est/wall column there); a machine of another speed scales it.
+TIME_BASE = 0.75
+TIME_PER_POINT = 1.9e-5
 TIME_PER_POINT_CHARACTER = 8e-7
 TIME_PER_SAMPLE_LABEL = 5e-7
-TIME_PER_SHAPE_POINT_CHARACTER = 9e-8
+TIME_PRUNED_PER_SAMPLE = 2.7e-4
+TIME_PER_SHAPE_POINT = 3e-7
+TIME_PER_SHAPE_POINT_CHARACTER = 5.5e-8
+TIME_PER_MASK_BYTE = 1.5e-9
 
 
 def time_estimate(n_points: int, n_characters: int, shapes: int = 0, support: float = 1.0, samples: int = 2000,
-                  labels: int = 120) -> float:
+                  labels: int = 120, pruned: bool = False, mask_bytes: float = 0.0) -> float:
     """Seconds a job of this size takes on this project's benchmark machine (see TIME_BASE).
 
     labels : the candidate sets each sample weighs (C(K, n_k) exhaustive; C(T, n_k) pruned)
     """
+    samples = min(samples, n_points)
     return (TIME_BASE + TIME_PER_POINT * n_points + TIME_PER_POINT_CHARACTER * n_points * n_characters
-            + TIME_PER_SAMPLE_LABEL * min(samples, n_points) * labels
-            + TIME_PER_SHAPE_POINT_CHARACTER * n_points * n_characters * shapes * support)
+            + TIME_PER_SAMPLE_LABEL * samples * labels + (TIME_PRUNED_PER_SAMPLE * samples if pruned else 0.0)
+            + TIME_PER_SHAPE_POINT * n_points * shapes
+            + TIME_PER_SHAPE_POINT_CHARACTER * n_points * n_characters * shapes * support + TIME_PER_MASK_BYTE * mask_bytes)
 
 
-def job_time(inputs: Inputs, options: SynthOptions) -> float:
+def job_time(inputs: Inputs, options: SynthOptions, job: JobOptions = JobOptions()) -> float:
     """``time_estimate`` of this job, counted from what is known before any work."""
     from math import comb
 
@@ -227,10 +236,12 @@ def job_time(inputs: Inputs, options: SynthOptions) -> float:
     k = inputs.characters.n_characters
     size = min(options.set_size, k)
     labels = comb(k, size)
-    if use_pruned(options.label_search, labels):
+    pruned = use_pruned(options.label_search, labels)
+    if pruned:
         labels = comb(min(CANDIDATE_CHARACTERS, k), size)
     shapes, support = inputs.shape_sizes()
-    return time_estimate(inputs.characters.topology.n_points, k, shapes, support, options.samples, labels)
+    return time_estimate(inputs.characters.topology.n_points, k, shapes, support, options.samples, labels, pruned,
+                         masks_memory(job))
 
 
 def time_text(seconds: float) -> str:
@@ -292,7 +303,7 @@ def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
     for path, flag in ((req.output, "--output"), (req.overlay, "--overlay"), (req.save_recipe, "--save-recipe")):
         if path:
             out.add_file(path, flag)
-            if os.path.splitext(path)[1].lower() not in (".usd", ".usda", ".usdc"):
+            if os.path.splitext(path)[1].lower() not in STAGE_EXTENSIONS:
                 raise BlendsynthError(f"{path}: the {flag} file must end in .usdc, .usda or .usd")
     if req.report:
         out.add_file(req.report, "--report")
@@ -321,7 +332,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         report, writer, comp = _compose_and_synthesize(inputs, req, progress, solved)
         report["timings"]["read"] = read_seconds
         report["memory_estimate"] = estimate
-        report["time_estimate"] = job_time(inputs, req.options)
+        report["time_estimate"] = job_time(inputs, req.options, req.job)
         if req.strict and report["warnings"]:
             w = report["warnings"]
             raise StrictWarningsError(f"--strict: {len(w)} warning(s), nothing written; first: {w[0]}")
@@ -545,7 +556,7 @@ def convert_recipes(
     if not prims:
         raise BlendsynthError(f"{path}: no prim has the BlendsynthRecipeAPI applied; nothing to convert")
     if (output or overlay) and len(prims) > 1:
-        raise BlendsynthError(
+        raise UsageError(
             f"{path}: --output/--overlay name one file but the stage has {len(prims)} recipes; "
             "author blendsynth:recipe:output on each recipe instead"
         )
