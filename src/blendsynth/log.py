@@ -201,12 +201,13 @@ def command_line(*, quiet: bool = False, verbose: bool = False, log_file: loggin
     quiet: the terminal shows errors only, and file descriptor 2 (what USD, numpy and Dask
     write there) goes to the null device while the command runs.
     """
-    saved_fd = None
+    saved_fd = own_stream = None
     stream = sys.stderr
     if quiet:
         sys.stderr.flush()
         saved_fd = os.dup(2)
-        stream = os.fdopen(os.dup(saved_fd), "w", buffering=1)
+        if _fileno(sys.stderr) == 2:  # our lines keep the real stderr; what others write to 2 goes nowhere
+            stream = own_stream = os.fdopen(os.dup(saved_fd), "w", buffering=1)
         with open(os.devnull, "w") as null:
             os.dup2(null.fileno(), 2)
     line = ProgressLine(None if quiet else stream, verbose=verbose)
@@ -235,4 +236,13 @@ def command_line(*, quiet: bool = False, verbose: bool = False, log_file: loggin
             stream.flush()
             os.dup2(saved_fd, 2)
             os.close(saved_fd)
-            stream.close()
+            if own_stream is not None:
+                own_stream.close()
+
+
+def _fileno(stream) -> int | None:
+    """The file descriptor behind ``stream`` (None: a Python object, as a host's or pytest's capture)."""
+    try:
+        return stream.fileno()
+    except (AttributeError, OSError, ValueError):
+        return None
