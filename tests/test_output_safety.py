@@ -43,7 +43,8 @@ def test_a_bad_extra_destination_is_refused_before_any_work_and_the_previous_res
     folder, before = previous
     (folder / "adir.usda").mkdir()
     res = run_cli(*synth_args(folder, flag, str(folder / "adir.usda"), "--quiet"))
-    assert res.returncode == 1 and "is a folder; name a file" in res.stderr, res.stderr
+    # a stage path that is a folder is bad usage, known before anything is read (exit 2); a report's, exit 1
+    assert res.returncode == (1 if flag == "--report" else 2) and "is a folder; name a file" in res.stderr, res.stderr
     (folder / "adir.usda").rmdir()
     assert snapshot(folder) == before
 
