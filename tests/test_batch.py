@@ -11,6 +11,7 @@ import pytest
 from pxr import Usd, UsdGeom
 
 from blendsynth import batch
+from blendsynth.stage.recipe import training_key
 
 from test_plugin_and_recipes import write_recipe_stage
 from usd_helpers import run_cli
@@ -113,7 +114,7 @@ def test_the_training_key_follows_the_assets_and_the_recipe_stages_own_opinions(
         for prim in find_recipes(stage):
             recipe = read_recipe(stage, prim, str(path))
             tgt, _ = recipe_characters(stage, str(path), recipe)
-            out.append(batch.training_key(stage, recipe, tgt, None))
+            out.append(training_key(stage, recipe, tgt, None))
         return out
 
     a, b, c = keys(stage_path)
@@ -166,7 +167,7 @@ def test_a_changed_asset_is_another_training_set(tmp_path):
     def key():
         st = open_stage(str(path))
         recipe = read_recipe(st, find_recipes(st)[0], str(path))
-        return batch.training_key(st, recipe, recipe_characters(st, str(path), recipe)[0], None)
+        return training_key(st, recipe, recipe_characters(st, str(path), recipe)[0], None)
 
     before = key()
     assert key() == before

@@ -388,7 +388,7 @@ def test_a_training_reference_to_a_missing_file_is_named_in_one_line(tmp_path):
 
 def test_blendsynth_checks_are_registered_usdvalidation_validators():
     code = (
-        "import blendsynth\n"
+        "import blendsynth.stage\n"  # (what reads stages imports it; `import blendsynth` alone loads no USD)
         "from pxr import Usd, UsdValidation\n"
         "reg = UsdValidation.ValidationRegistry()\n"
         "names = sorted(m.name for m in reg.GetValidatorMetadataForKeyword('blendsynth'))\n"

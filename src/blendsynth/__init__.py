@@ -1,6 +1,7 @@
 """blendsynth: synthesize new blendshape characters from earlier ones.
 
-Python API (numerics only; the USD layer lives in ``blendsynth.stage``)::
+Python API (numerics only, no USD loaded; the USD layer lives in ``blendsynth.stage``,
+whose import registers the schemas)::
 
     from blendsynth import CharacterSet, Expression, SynthOptions, Topology, compose, Synthesizer
 
@@ -13,11 +14,7 @@ Python API (numerics only; the USD layer lives in ``blendsynth.stage``)::
         ...
 """
 
-from .stage.schema import register_schemas
-
-SCHEMAS_REGISTERED = register_schemas()  # before any stage is opened
-
-from .compose import compose  # noqa: E402
+from .compose import compose
 from .errors import BlendsynthError, InputError, OutputError, StageError
 from .geometry.topology import Topology
 from .model import (
@@ -43,6 +40,10 @@ def __getattr__(name):
         from . import session
 
         return getattr(session, name)
+    if name == "SCHEMAS_REGISTERED":  # (the stage layer's, registered when it is first imported)
+        from . import stage
+
+        return stage.SCHEMAS_REGISTERED
     raise AttributeError(f"module 'blendsynth' has no attribute {name!r}")
 
 __all__ = [

@@ -112,47 +112,10 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False,
     return kept, failures
 
 
-def _layer_signature(layer) -> tuple:
-    path = layer.realPath
-    if path and os.path.exists(path):
-        st = os.stat(path)
-        return (path, st.st_mtime_ns, st.st_size)
-    return (layer.identifier,)
-
-
-def _spec_text(spec) -> str:
-    """The text of one prim spec (with its children and variants), to key a recipe stage's own opinions."""
-    from pxr import Sdf
-
-    anon = Sdf.Layer.CreateAnonymous()
-    Sdf.CreatePrimInLayer(anon, spec.path.StripAllVariantSelections())
-    Sdf.CopySpec(spec.layer, spec.path, anon, spec.path.StripAllVariantSelections())
-    return anon.ExportToString()
-
-
-def training_key(stage, recipe, target, frame) -> tuple:
-    """What composes a recipe's training characters, as a hashable key."""
-    from pxr import Usd
-
-    local = set(stage.GetLayerStack(includeSessionLayers=True))
-    parts = []
-    for path in recipe.training:
-        prim = stage.GetPrimAtPath(path)
-        assets, opinions = set(), []
-        for p in Usd.PrimRange(prim):
-            for spec in p.GetPrimStack():
-                if spec.layer in local:
-                    opinions.append(_spec_text(spec))
-                else:
-                    assets.add(_layer_signature(spec.layer))
-        parts.append((prim.GetName(), tuple(sorted(assets)), tuple(opinions)))
-    units = (target.meters_per_unit, target.up_axis)
-    return (tuple(parts), frame, bool(recipe.job.convert_units), units)
-
-
 def _training_set(stage, recipe, target, chars, frame):
     """The worker's prepared training set for this recipe, and whether it was already there."""
     from .stage.load import expression_memo_budget, prepare_training
+    from .stage.recipe import training_key
 
     key = training_key(stage, recipe, target, frame)
     hit = _CACHE.get(key)

@@ -27,15 +27,14 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from pxr import Tf, Usd
 
 from .compose import Composer
-from .errors import InputError, StageError
+from .errors import InputError
 from .model import Composition, SynthesizedExpression, check_points
 from .options import JobOptions, SynthOptions
 from .pipeline import Solved, SynthRequest, read_lock, region_allowances, synth_inputs
 from .stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
-from .stage.read import CharacterSource, StageRef, crate_files_read_not_mapped, quiet_native_stderr, usd_error_text
+from .stage.read import CharacterSource, StageRef, reload_from_disk, stage_files, time_code
 from .synthesize import Synthesizer
 from .threads import Factorizations, thread_count
 
@@ -95,7 +94,7 @@ class Session:
                  threads: int | None = None):
         check_training_count(training)
         self.options, self.job, self.name = options, job, name
-        self._time = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+        self._time = time_code(time)
         self._ref = StageRef.parse(target)
         self._target = CharacterSource(self._ref, self._time, "target")
         chars = [CharacterSource(StageRef.parse(t), self._time, "character") for t in training]
@@ -113,10 +112,8 @@ class Session:
         """The files whose saving changes the sculpt: its stage's layers on disk (their real
         paths), and the target's file as named (a link that may be pointed elsewhere);
         ``exclude``: files the session writes itself (an overlay the sculpt sublayers)."""
-        layers = self._target.stage.GetUsedLayers()
         skip = {os.path.realpath(p) for p in exclude}
-        files = {os.path.realpath(layer.realPath) for layer in layers if layer.realPath} - skip
-        return sorted(files | {os.path.abspath(self._ref.file)})
+        return sorted((set(stage_files(self._target.stage)) - skip) | {os.path.abspath(self._ref.file)})
 
     def close(self) -> None:
         """Let go of the stages (USD unmaps their files once nothing holds them): before the
@@ -137,18 +134,7 @@ class Session:
     def read_sculpt(self) -> np.ndarray:
         """Re-read the target stage from disk (every layer it uses) and return its points."""
         stage = self._target.stage
-        with quiet_native_stderr(), crate_files_read_not_mapped():
-            for layer in stage.GetUsedLayers():
-                if not layer.realPath:  # the session layer, anonymous layers: nothing on disk
-                    continue
-                if not os.path.exists(layer.realPath):
-                    raise StageError(f"{layer.realPath}: the sculpt's layer is gone")
-                try:
-                    ok = layer.Reload(force=True)
-                except Tf.ErrorException as e:  # the file does not parse (saved half-way)
-                    raise StageError(f"{layer.realPath}: USD cannot read it now: {usd_error_text(e)}") from None
-                if not ok:
-                    raise StageError(f"{layer.realPath}: USD cannot read it now (saved half-way?)")
+        reload_from_disk(stage, "the sculpt's layer")
         src = CharacterSource(self._ref, self._time, "target", stage=stage)
         inputs = attach_target(self.training, src, expressions=self.job.expressions)
         self._target = src

@@ -114,6 +114,27 @@ def time_code(frame: float | None) -> Usd.TimeCode:
     return Usd.TimeCode.Default() if frame is None else Usd.TimeCode(frame)
 
 
+def stage_files(stage) -> list[str]:
+    """The real paths of the layers on disk a stage uses (not the session or anonymous layers)."""
+    return sorted({os.path.realpath(layer.realPath) for layer in stage.GetUsedLayers() if layer.realPath})
+
+
+def reload_from_disk(stage, what: str = "layer") -> None:
+    """Re-read every layer on disk ``stage`` uses; one StageError for a layer gone or not parsing now."""
+    with quiet_native_stderr(), crate_files_read_not_mapped():
+        for layer in stage.GetUsedLayers():
+            if not layer.realPath:  # the session layer, anonymous layers: nothing on disk
+                continue
+            if not os.path.exists(layer.realPath):
+                raise StageError(f"{layer.realPath}: {what} is gone")
+            try:
+                ok = layer.Reload(force=True)
+            except Tf.ErrorException as e:  # the file does not parse (saved half-way)
+                raise StageError(f"{layer.realPath}: USD cannot read it now: {usd_error_text(e)}") from None
+            if not ok:
+                raise StageError(f"{layer.realPath}: USD cannot read it now (saved half-way?)")
+
+
 def usd_error_text(err: Exception) -> str:
     """The human part of a Tf.ErrorException (the quoted message of its first error), without
     USD's internal names (``parse error matching pxrInternal_v0_26_11__pxrReserved___pegtl::internal::eof``)."""

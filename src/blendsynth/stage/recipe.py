@@ -294,3 +294,39 @@ def write_recipe(path: str, inputs, output: str, options: SynthOptions, job: Job
                 _set(root, recipe_attribute(spec), kind, _usd_value(kind, value, folder))
     _set(root, tokens.RECIPE_OUTPUT, "asset", Sdf.AssetPath(_relative(output, folder)))
     export_layer(layer, path)
+
+
+def _layer_signature(layer) -> tuple:
+    path = layer.realPath
+    if path and os.path.exists(path):
+        st = os.stat(path)
+        return (path, st.st_mtime_ns, st.st_size)
+    return (layer.identifier,)
+
+
+def _spec_text(spec) -> str:
+    """The text of one prim spec (with its children and variants), to key a recipe stage's own opinions."""
+    anon = Sdf.Layer.CreateAnonymous()
+    Sdf.CreatePrimInLayer(anon, spec.path.StripAllVariantSelections())
+    Sdf.CopySpec(spec.layer, spec.path, anon, spec.path.StripAllVariantSelections())
+    return anon.ExportToString()
+
+
+def training_key(stage, recipe, target, frame) -> tuple:
+    """What composes a recipe's training characters, as a hashable key (a batch worker keeps one
+    prepared training set per key: the assets' files as they are on disk, the recipe stage's own
+    opinions on the characters, the frame, the units)."""
+    local = set(stage.GetLayerStack(includeSessionLayers=True))
+    parts = []
+    for path in recipe.training:
+        prim = stage.GetPrimAtPath(path)
+        assets, opinions = set(), []
+        for p in Usd.PrimRange(prim):
+            for spec in p.GetPrimStack():
+                if spec.layer in local:
+                    opinions.append(_spec_text(spec))
+                else:
+                    assets.add(_layer_signature(spec.layer))
+        parts.append((prim.GetName(), tuple(sorted(assets)), tuple(opinions)))
+    units = (target.meters_per_unit, target.up_axis)
+    return (tuple(parts), frame, bool(recipe.job.convert_units), units)
