@@ -28,12 +28,10 @@ for name in names:
     importlib.import_module(name)
 from pxr import Usd
 assert blendsynth.SCHEMAS_REGISTERED and Usd.SchemaRegistry().IsAppliedAPISchema("BlendsynthRecipeAPI")
-from blendsynth.geometry import bp
-assert bp._bp_kernel is not None and bp._bp_kernel.__file__.startswith(sys.prefix)  # the compiled BP kernel is in the wheel
-from blendsynth.geometry import shape_blend
-assert shape_blend._shape_kernel is not None and shape_blend._shape_kernel.__file__.startswith(sys.prefix)  # and the shapes'
-from blendsynth.geometry import simplex
-assert simplex._simplex_kernel is not None and simplex._simplex_kernel.__file__.startswith(sys.prefix)  # and the unary's
+from blendsynth.geometry import kernels
+if kernels.compiler_available():  # the compiled kernels are in the wheel (without a compiler: the numpy path only)
+    for name in kernels.NAMES:
+        assert kernels.built(name) is not None and kernels.built(name).__file__.startswith(sys.prefix), name
 print(len(names))
 """
 

@@ -9,12 +9,12 @@ import scipy.sparse as sp
 
 from blendsynth import SynthOptions, compose
 from blendsynth.compose import Transitions, unary_parts
-from blendsynth.geometry import simplex
+from blendsynth.geometry import kernels
 from blendsynth.geometry.bp import LabelSpace
 from blendsynth.geometry.frame import FRAME_APART, frame_spread
 from blendsynth.geometry.transitions import moments, reduce_forms
 from blendsynth.model import CharacterSet
-from blendsynth.procedural import character_points, face_layout, random_params
+from procedural import character_points, face_layout, random_params
 
 
 def _sample(rng, k, m_sites):
@@ -108,7 +108,7 @@ def test_moments_are_the_region_sums():
     assert np.allclose(tt, 0.5 * np.einsum("rm,mc,md->rcd", dense, t, t))
 
 
-@pytest.mark.skipif(simplex._simplex_kernel is None, reason="built without a C compiler")
+@pytest.mark.skipif(kernels.built("_simplex_kernel") is None, reason="built without a C compiler")
 @pytest.mark.parametrize("set_size", [1, 2, 3])
 def test_compiled_transition_costs_are_the_numpy_bits(set_size, monkeypatch):
     rng = np.random.default_rng(set_size)
@@ -126,8 +126,9 @@ def test_compiled_transition_costs_are_the_numpy_bits(set_size, monkeypatch):
     lev[2, :, :] = np.outer(np.arange(k), [1.0, 2.0, 3.0])  # collinear levers
     moving = Transitions(mk, tt, lev, 0.7)
     space = LabelSpace(k, set_size)
+    monkeypatch.setattr(kernels, "ENABLED", True)
     fast = unary_parts(gram, linear, constant, space, transitions=moving, threads=2)
-    monkeypatch.setattr(simplex, "USE_KERNEL", False)
+    monkeypatch.setattr(kernels, "ENABLED", False)
     slow = unary_parts(gram, linear, constant, space, transitions=moving)
     assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
 

@@ -36,10 +36,7 @@ from math import comb
 import numpy as np
 import scipy.sparse as sp
 
-try:  # the compiled message updates (_bp_kernel.c), when the install could build them
-    from . import _bp_kernel
-except ImportError:  # pragma: no cover - a machine without a C compiler: the numpy path, same bits
-    _bp_kernel = None
+from . import kernels
 
 #: Relative change of the labelling energy that counts as "no change".
 ENERGY_RTOL = 1e-7
@@ -403,15 +400,12 @@ class BPGraph:
                              shape=(len(receivers), len(cols)))
 
 
-#: Use the compiled message updates when they are built (set False to time or test the numpy path).
-USE_KERNEL = True
-
-
 def compiled_messages(space: LabelSpace, alpha: float, dtype):
     """``f(cols, src, rev, belief, m_all, delta, moved)``: the compiled message updates of
     ``sequential_bp`` for this label space (bit for bit its numpy path's), or None where
     they do not apply (not built, float64 messages, set size above 3)."""
-    if _bp_kernel is None or not USE_KERNEL or np.dtype(dtype) != np.float32 or not 1 <= space.set_size <= 3:
+    _bp_kernel = kernels.get("_bp_kernel")  # (the compiled _bp_kernel.c; None: numpy, the same bits)
+    if _bp_kernel is None or np.dtype(dtype) != np.float32 or not 1 <= space.set_size <= 3:
         return None
     nk, k = space.set_size, space.n_characters
     parents, children, faces = space._tables
@@ -538,6 +532,7 @@ def sequential_bp(
         return lab
 
     kernel = compiled_messages(space, alpha, dtype)
+    _bp_kernel = kernels.get("_bp_kernel") if kernel is not None else None
     iterations, stalled, converged = 0, False, False
     updates = 0
     while iterations < max_iterations:

@@ -15,19 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 
-try:
-    from . import _shape_kernel
-except ImportError:  # built without a C compiler: the numpy path
-    _shape_kernel = None
-
-#: Use the compiled kernel when it is built (set False to time or test the numpy path).
-USE_KERNEL = True
+from . import kernels
 
 
 def kernel(*arrays):
     """The compiled module, after checking what it reads and writes is C-contiguous
     (float64 or int64, as it assumes); None for the numpy path."""
-    if _shape_kernel is None or not USE_KERNEL:
+    _shape_kernel = kernels.get("_shape_kernel")  # (the compiled _shape_kernel.c; None: numpy, the same bits)
+    if _shape_kernel is None:
         return None
     for a, kind in arrays:
         if a.dtype != kind or not a.flags.c_contiguous:

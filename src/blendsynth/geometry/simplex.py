@@ -24,13 +24,7 @@ import numpy as np
 
 from .transitions import DEGENERATE_PLANE
 
-try:
-    from . import _simplex_kernel
-except ImportError:  # built without a C compiler: the numpy path
-    _simplex_kernel = None
-
-#: Use the compiled set costs when they are built (set False to time or test the numpy path).
-USE_KERNEL = True
+from . import kernels
 #: The compiled set costs split over threads only with at least this many (sample, set)
 #: problems a thread (~0.1 us each: below it a thread costs more than it saves).
 _PROBLEMS_PER_THREAD = 100_000
@@ -98,7 +92,8 @@ def compiled_set_costs(set_size: int):
     transitions : optional (moments (S, K, 3, 3), T (S, 3, 3), levers (S, K, 3), cost):
     each set's form reduced first (``transitions.reduce_forms``, the same bits).
     """
-    if _simplex_kernel is None or not USE_KERNEL or not 1 <= set_size <= 3:
+    _simplex_kernel = kernels.get("_simplex_kernel")  # (the compiled _simplex_kernel.c; None: numpy, the same bits)
+    if _simplex_kernel is None or not 1 <= set_size <= 3:
         return None
 
     def run(gram, linear, constant, subsets, purity_weight, threads=1, transitions=None):

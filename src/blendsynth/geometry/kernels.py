@@ -1,0 +1,50 @@
+"""The optional compiled kernels: one loader and one switch.
+
+Three C extensions (``_bp_kernel.c``: belief propagation's message updates;
+``_simplex_kernel.c``: the candidate sets' fits; ``_shape_kernel.c``: the
+shapes' blends) compute what their numpy paths compute, bit for bit, faster.
+They are optional in ``pyproject.toml``: a machine without a C compiler
+installs the numpy path. ``get(name)`` is the module when it is built and the
+switch is on, else None (the caller runs numpy).
+
+The switch: ``BLENDSYNTH_KERNELS=0`` in the environment (or ``ENABLED =
+False`` at run time, as the tests that compare both paths do) runs the numpy
+path everywhere; CI runs the suite once that way.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import shutil
+import sysconfig
+
+NAMES = ("_bp_kernel", "_shape_kernel", "_simplex_kernel")
+#: False: the numpy path everywhere (the environment's BLENDSYNTH_KERNELS=0 at import).
+ENABLED = os.environ.get("BLENDSYNTH_KERNELS", "1").strip().lower() not in ("0", "off", "false", "no", "numpy")
+
+_loaded: dict[str, object] = {}
+
+
+def built(name: str):
+    """The compiled module ``blendsynth.geometry.<name>`` if the install built it, else None."""
+    if name not in NAMES:
+        raise ValueError(f"no kernel {name!r}; the kernels are {', '.join(NAMES)}")
+    if name not in _loaded:
+        try:
+            _loaded[name] = importlib.import_module(f"{__package__}.{name}")
+        except ImportError:  # built without a C compiler: the numpy path
+            _loaded[name] = None
+    return _loaded[name]
+
+
+def get(name: str):
+    """The kernel to use now: the built module when the switch is on, else None (numpy)."""
+    return built(name) if ENABLED else None
+
+
+def compiler_available() -> bool:
+    """Whether this machine has the C compiler Python's extensions are built with (else the
+    install could only make the numpy path, and "kernel is built" checks do not apply)."""
+    cc = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    return shutil.which(cc) is not None or shutil.which("cc") is not None
