@@ -20,6 +20,7 @@ input generator overlaps the workers, as a job's USD reading does.
 
 from __future__ import annotations
 
+import _fixtures  # noqa: F401  (tests/procedural.py on the path)
 import json
 import resource
 import subprocess
@@ -41,7 +42,7 @@ def _expressions(layout, chars, params, count, seed=7, sparse=False):
     reader gives a BlendShape with pointIndices (else dense (n, 3) arrays).
     """
     from blendsynth import Expression, SparseOffsets
-    from blendsynth.procedural import _bump
+    from procedural import _bump
 
     rng = np.random.default_rng(seed)
     n_face = layout.uv.shape[0]
@@ -66,7 +67,7 @@ def _expressions(layout, chars, params, count, seed=7, sparse=False):
 def run(name: str) -> dict:
     from blendsynth import SynthOptions, Synthesizer, compose
     from blendsynth.geometry.integrate import Integrator
-    from blendsynth.procedural import character_family, face_layout, random_params
+    from procedural import character_family, face_layout, random_params
 
     cfg = WORKLOADS[name]
     t0 = time.perf_counter()

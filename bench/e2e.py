@@ -11,6 +11,7 @@ the share spent reading and writing USD versus computing.
 
 from __future__ import annotations
 
+import _fixtures  # noqa: F401  (tests/procedural.py on the path)
 import json
 import os
 import subprocess
@@ -80,7 +81,7 @@ def save_points(path: str, points: np.ndarray) -> None:
 
 
 def build(folder: str, cfg: dict) -> tuple[str, list[str]]:
-    from blendsynth.procedural import character_family, face_layout, random_params
+    from procedural import character_family, face_layout, random_params
 
     layout = face_layout(cfg["grid"], cfg["grid"], eyeballs=True, sphere_res=16)
     params = random_params(cfg["characters"], seed=3)

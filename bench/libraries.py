@@ -17,6 +17,7 @@ Targets: at K = 50, expressions <= 0.8x the best baseline, neutral <= 0.6x the g
 
 from __future__ import annotations
 
+import _fixtures  # noqa: F401  (tests/procedural.py on the path)
 import argparse
 import os
 import sys
@@ -28,7 +29,7 @@ import quality as q  # noqa: E402
 
 from blendsynth import Expression, Inbetween, SynthOptions  # noqa: E402
 from blendsynth.model import CharacterSet  # noqa: E402
-from blendsynth.procedural import EXPRESSIONS, character_points, expression_points, random_params  # noqa: E402
+from procedural import EXPRESSIONS, character_points, expression_points, random_params  # noqa: E402
 
 
 #: The baselines quality.py's "best baseline" is the best of (the position blend uses our own weights).

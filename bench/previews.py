@@ -6,6 +6,7 @@ per cell, the other preview sheets, and 1024x1024 UV maps.
 
 from __future__ import annotations
 
+import _fixtures  # noqa: F401  (tests/procedural.py on the path)
 import os
 import sys
 import tempfile
@@ -20,7 +21,7 @@ from blendsynth import SynthOptions, compose  # noqa: E402
 from blendsynth.images.maps import UVLayout, write_maps  # noqa: E402
 from blendsynth.images.preview import PreviewData, write_previews  # noqa: E402
 from blendsynth.images.raster import fan_triangles  # noqa: E402
-from blendsynth.procedural import character_family, face_layout, random_params  # noqa: E402
+from procedural import character_family, face_layout, random_params  # noqa: E402
 
 
 def main() -> int:

@@ -1,6 +1,6 @@
 """Quality benchmark: blendsynth against ground truth and against the alternatives.
 
-Ground truth (deterministic from seeds, see ``blendsynth.procedural``): a family
+Ground truth (deterministic from seeds, see ``tests/procedural.py``): a family
 of procedural faces whose expressions depend on each face's own proportions
 (a jaw hinge placed by the face's height and depth, mouth corners moving with
 the mouth's width, eyeballs as separate components rotating about their own
@@ -27,6 +27,7 @@ baselines of ``baselines.py``.
 
 from __future__ import annotations
 
+import _fixtures  # noqa: F401  (tests/procedural.py on the path)
 import argparse
 import json
 import os
@@ -42,7 +43,7 @@ import baselines as bl  # noqa: E402
 from blendsynth import Expression, Inbetween, SynthOptions, Synthesizer, compose  # noqa: E402
 from blendsynth.geometry.bp import LabelSpace  # noqa: E402
 from blendsynth.model import CharacterSet  # noqa: E402
-from blendsynth.procedural import (  # noqa: E402
+from procedural import (  # noqa: E402
     EXPRESSIONS,
     character_points,
     expression_points,
@@ -292,7 +293,7 @@ def procedural_rig(layout, p):
     10% of the depth in front of the origin. Skin: the jaw weights the points
     jawOpen rotates by how much it rotates them, each eye its eyeball, the head the rest.
     """
-    from blendsynth import procedural as pr
+    import procedural as pr
 
     p = pr._per_vertex(layout, p)
     n_face = len(layout.uv)

@@ -23,6 +23,7 @@ neutral's (RMS distance / diagonal, centred), also with ``--neutral-transitions`
 
 from __future__ import annotations
 
+import _fixtures  # noqa: F401  (tests/procedural.py on the path)
 import argparse
 import glob
 import gzip
@@ -156,7 +157,7 @@ def measure(cs, variant):
 
 
 def main(argv=None) -> int:
-    from blendsynth.procedural import rough_bumps
+    from procedural import rough_bumps
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)

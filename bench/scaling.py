@@ -20,6 +20,7 @@ points, 40 characters, 400 sparse expressions each with an inbetween.
 
 from __future__ import annotations
 
+import _fixtures  # noqa: F401  (tests/procedural.py on the path)
 import argparse
 import json
 import math
@@ -40,7 +41,7 @@ GRIDS = {"10k": 98, "12k": 110, "25k": 158, "50k": 224, "100k": 316, "200k": 447
 
 
 def build(folder, grid, characters, expressions, dense=False, inbetween=False):
-    from blendsynth.procedural import _bump, character_family, face_layout, random_params
+    from procedural import _bump, character_family, face_layout, random_params
 
     layout = face_layout(grid, grid, eyeballs=True, sphere_res=16)
     params = random_params(characters, seed=3)

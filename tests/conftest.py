@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blendsynth import procedural
+import procedural
 from blendsynth.geometry.topology import Topology
 
 

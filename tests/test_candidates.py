@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from blendsynth import SynthOptions, compose, procedural
+import procedural
+from blendsynth import SynthOptions, compose
 from blendsynth.errors import InputError
 from blendsynth.geometry.candidates import SubGram, candidate_characters, candidate_sets, list_bp
 from test_bp import tree_dp

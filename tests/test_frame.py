@@ -10,7 +10,7 @@ from blendsynth import SynthOptions, compose
 from blendsynth.compose import FRAME_HOLD, Composer
 from blendsynth.geometry.frame import frame_shift
 from blendsynth.model import CharacterSet
-from blendsynth.procedural import character_points, face_layout, random_params, rough_bumps
+from procedural import character_points, face_layout, random_params, rough_bumps
 
 OPTS = SynthOptions(samples=400)
 

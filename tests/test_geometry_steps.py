@@ -7,7 +7,7 @@ from blendsynth.geometry.align import apply_rigid, rigid_fit
 from blendsynth.geometry.integrate import Integrator
 from blendsynth.geometry.interpolate import interpolate_weights
 from blendsynth.geometry.sampling import sample_surface
-from blendsynth.procedural import character_points, random_params
+from procedural import character_points, random_params
 
 from conftest import grid_points, grid_topology
 

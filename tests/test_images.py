@@ -5,7 +5,8 @@ import os
 import numpy as np
 import pytest
 
-from blendsynth import SynthOptions, compose, procedural
+import procedural
+from blendsynth import SynthOptions, compose
 from blendsynth.errors import InputError, OutputError
 from blendsynth.geometry.topology import Topology
 from blendsynth.images import oiio

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation, Vt
 
-from blendsynth import procedural
+import procedural
 from blendsynth.stage.read import CharacterSource, StageRef
 
 from usd_helpers import SAMPLES, SHARED, deformed, one_mesh_stage, run_cli, write_character

@@ -5,7 +5,7 @@ import pytest
 
 from blendsynth import CharacterSet, Expression, InputError, SynthOptions, Synthesizer, compose, synthesize
 from blendsynth.geometry.align import apply_rigid
-from blendsynth.procedural import character_points
+from procedural import character_points
 
 
 def rel_err(a, b):

@@ -24,8 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry.topology import Topology
-from .model import CharacterSet, Expression, Inbetween
+from blendsynth.geometry.topology import Topology
+from blendsynth.model import CharacterSet, Expression, Inbetween
 
 PARAMS = ("width", "height", "depth", "nose", "chin", "eyes")
 MOUTH_V = -0.35
