@@ -24,7 +24,8 @@ from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
 from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
 from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals
-from .geometry.frame import FRAME_APART, extent, frame_shift, frame_spread
+from .geometry.frame import (CONFIDENT_MISFIT, FRAME_APART, FRAME_HOLD, FRAME_TOLERANCE, PositionTerm, extent, frame_shift,  # noqa: F401
+                             frame_spread, refined_frame)
 from .geometry.integrate import sculpt_screen
 from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
@@ -49,24 +50,11 @@ PURITY_TIE_BREAK = 1e-9
 #: is added to each sample's form, so forbidden weights end up ~1e-5 or below.
 MASK_PENALTY = 1e4
 
-#: A warm solve keeps the last solve's frame translation (the position term's, see
-#: ``geometry/frame.py``) while the sculpt's own moves it by at most this fraction of the
-#: characters' diagonal: a local edit then leaves every form it did not reach as it was.
-#: The frame's estimate is itself good to about 0.04-0.7% of the diagonal (decision 014).
-FRAME_HOLD = 2e-3
-
 #: A warm solve whose sculpt changed the costs of more than this share of the samples (a new
 #: sculpt, not an edit) starts belief propagation afresh (W1: an edit re-fits 9% of the
 #: samples, a new sculpt all of them; from that far a warm start ended 0.2% higher and
 #: took 1.5-3x the message updates of a fresh one).
 WARM_START_SHARE = 0.5
-#: A cold solve refines the frame jointly with the samples' own fits (``_refined_frame``) on
-#: a stride of at most this many samples, for at most this many rounds, until a round moves
-#: it by at most this fraction of the diagonal (W1: about 25 ms).
-FRAME_ROUND_SAMPLES = 150
-FRAME_ROUNDS = 4
-FRAME_TOLERANCE = 5e-4
-
 #: Bytes of temporaries allowed per chunk of candidate sets in the unary step.
 _UNARY_CHUNK_BYTES = 16_000_000
 
@@ -162,11 +150,6 @@ def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     return misfit + purity
 
 
-#: Below this misfit (relative to the characters' mean detail energy) a sample is
-#: confident whatever the median: exact fits must not be second-guessed.
-CONFIDENT_MISFIT = 1e-6
-
-
 def confident_samples(misfit: np.ndarray, component: np.ndarray, tau: float, constrained=None) -> np.ndarray:
     """(S,) bool: samples whose own fit is trusted as a seed of the interpolation.
 
@@ -247,6 +230,10 @@ class Lock:
     characters: tuple[str, ...]
     subsets: np.ndarray
 
+    def inside(self, sampling) -> np.ndarray:
+        """(S,) how many of each sample's region's vertices the mask keeps."""
+        return np.bincount(sampling.region, weights=self.mask.astype(np.float64), minlength=sampling.n_samples)
+
     def check(self, n_points: int, characters, subsets: np.ndarray) -> None:
         if tuple(self.characters) != tuple(characters):
             raise InputError(f"{self.where}: the locked result was made from characters {', '.join(self.characters)}; "
@@ -271,6 +258,63 @@ class _Warm:
     interpolator: HarmonicInterpolator | None
     shift: np.ndarray | None  # the frame translation of the position term
     sets: np.ndarray | None = None  # (S, T) the pruned search's candidate characters
+
+
+@dataclass
+class Layout:
+    """What depends on the training characters alone (``Composer._layout``): made once per Composer."""
+
+    bases: list  # the descriptor's terms' bases (descriptors.DescriptorBasis)
+    scales: list  # their scales (each term's weight is 1 / scale)
+    sampling: object  # the resampled graph (sampling.Sampling)
+    ops: list  # (S, m) region operators, one per term
+    gram: np.ndarray  # (S, K, K) the samples' Gram matrices; (S, K) diagonals for the pruned search
+    sub_gram: SubGram | None  # the pruned search's Gram blocks
+    constrained: np.ndarray | None  # (S,) samples a region mask constrains
+    graph: BPGraph | None  # the sequential schedule's
+    interpolation: Factorizations  # the harmonic extension from every sample ("all")
+    edges_term: int | None  # which term is the edges'
+    levers: np.ndarray | None  # the transition term's (S, K, 3)
+    moments_op: sp.csr_matrix | None
+    positions: PositionTerm | None
+
+
+@dataclass
+class Forms:
+    """The sculpt's half of every sample's quadratic form (``Composer._forms``)."""
+
+    terms: list  # the target's descriptor terms (descriptors.DescriptorTerm)
+    linear: np.ndarray  # (S, K)
+    constant: np.ndarray  # (S,)
+    moving: Transitions | None  # the transition term, over every character
+    touched: np.ndarray | None  # the samples whose transition moments a warm solve recomputed
+    edge_term: object | None  # the edges term (when the transition term is on)
+
+
+@dataclass
+class Problem:
+    """The samples' problems as the labelling weighs them: over every character, or (pruned
+    search) over each sample's candidate characters ``cand`` in local indices, with the
+    position term at the frame ``shift``."""
+
+    gram: np.ndarray
+    linear: np.ndarray
+    constant: np.ndarray
+    moving: Transitions | None
+    space: LabelSpace
+    cand: np.ndarray | None = None  # (S, T)
+    shift: np.ndarray | None = None
+
+
+@dataclass
+class SampleFit:
+    """Each sample's chosen set and its weights (``Composer._sample_weights``)."""
+
+    table: np.ndarray  # the label table (every set, or the sets the pruned search chose)
+    sample_label: np.ndarray  # (S,) rows of the table
+    weights: np.ndarray  # (S, K)
+    maps: np.ndarray | None  # (S, 3, 3) the transition maps
+    keep: np.ndarray  # (S,) bool: trusted as seeds of the interpolation
 
 
 class Composer:
@@ -344,7 +388,7 @@ class Composer:
         self._warm: _Warm | None = None
         self._mirror: Mirror | None = None
 
-    def _layout(self, neutrals: np.ndarray) -> dict:
+    def _layout(self, neutrals: np.ndarray) -> Layout:
         """The target-independent state: bases, sampling, region operators, Gram matrices."""
         topo = self.topology
         bases = descriptor_bases(self.options.descriptor, neutrals, topo)
@@ -388,13 +432,12 @@ class Composer:
                 sub.positions = (mass, means)
             else:
                 gram += mass[:, None, None] * np.matmul(means, means.transpose(0, 2, 1))
-            positions = dict(means=means, mass=mass, centre=centre, op=op, hold=FRAME_HOLD * ref, tolerance=FRAME_TOLERANCE * ref)
+            positions = PositionTerm(means, mass, centre, op, FRAME_HOLD * ref, FRAME_TOLERANCE * ref)
         interpolation = Factorizations()  # the harmonic extension from every sample: most solves trust all but a few
         if self.threads > 1:
             interpolation.start("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
-        return dict(bases=bases, scales=scales, sampling=sampling, ops=ops, gram=gram, sub_gram=sub, constrained=constrained,
-                    graph=graph, interpolation=interpolation, edges_term=edges_term, levers=lever,
-                    moments_op=moments_op, positions=positions)
+        return Layout(bases, scales, sampling, ops, gram, sub, constrained, graph, interpolation, edges_term, lever,
+                      moments_op, positions)
 
     def compose(
         self, target, progress: Progress = _silent, vertex_labels: np.ndarray | None = None, warm: bool = False,
@@ -412,6 +455,11 @@ class Composer:
             re-solved rest meets them without a seam of its own
         residual : compute the per-vertex residual now (False: ``Composition.residual``
             is None until ``residual_of`` fills it; a live session does so when it writes)
+
+        The steps, each a method below: the sculpt's forms (``_forms``), the problems the
+        labelling weighs and the frame (``_problem``), the unary costs (``_unary``), the
+        labelling (``_labelling``), each sample's weights (``_sample_weights``), their
+        interpolation to every vertex (``_interpolation``), then symmetry and the lock.
         """
         timings: dict[str, float] = {}
         clock = time.perf_counter()
@@ -422,7 +470,7 @@ class Composer:
             timings[name] = now - clock
             clock = now
 
-        characters, options, space, topo = self.characters, self.options, self.space, self.topology
+        characters, options, topo = self.characters, self.options, self.topology
         target = check_points(target, topo.n_points, "target")
         mirror = None
         if options.symmetry != "none":
@@ -445,83 +493,169 @@ class Composer:
         if fixed is None:
             fixed = self._layout(neutrals)
             lap("layout")
-        sampling = fixed["sampling"]
+        sampling = fixed.sampling
         prev = self._warm if warm and self._fixed is not None else None
-        terms = target_terms(fixed["bases"], target, topo, fixed["scales"])
+        forms = self._forms(fixed, target, prev, lap, report)
+        problem = self._restrict(fixed, forms, target, neutrals, prev)
+        lap("sampling")
+        progress("compose: fits of the candidate sets", 0.2)
+        problem = self._frame(fixed, problem, target, neutrals, prev)
+        unary, rows = self._unary(problem, forms, prev)
+        report.n_unary_solved = int(rows.size)
+        lap("unary")
+        progress("compose: labelling", 0.4)
+        bp = self._labelling(fixed, problem, unary, rows, prev, locked, vertex_labels, report, progress)
+        lap("belief_propagation")
+        progress("compose: interpolation", 0.85)
+        fit = self._sample_weights(fixed, problem, unary, bp)
+        weights, interpolator = self._interpolation(fixed, fit, prev, locked)
+        labels = fit.sample_label[sampling.region]
+        report.n_confident_samples = int(fit.keep.sum())
+        _borrow_for_isolated_vertices(topo, target, weights, labels, report)
+        if mirror is not None:  # each disagreeing patch takes the side that fits better (before any lock)
+            labels, weights = symmetric_composition(mirror, topo, labels, weights, _residual(forms.terms, weights))
+        if locked is not None:  # bit for bit (the projection onto the simplex only touched rounding)
+            weights[locked.mask] = locked.weights[locked.mask]
+            labels[locked.mask] = locked.labels[locked.mask]
+            report.n_locked_vertices = int(locked.mask.sum())
+        deferred = not residual
+        residual = None if deferred else _residual(forms.terms, weights)
+        lap("interpolate")
+        progress("compose: done", 1.0)
+        if self._fixed is not None:
+            edge_target = None if forms.moving is None else forms.edge_term.target
+            self._warm = _Warm(problem.linear, problem.constant, unary, forms.moving, edge_target,
+                               bp if bp.state is not None else None, interpolator, problem.shift, problem.cand)
+
+        report.n_samples = sampling.n_samples
+        report.n_labels = problem.space.n_labels
+        report.bp_iterations = bp.iterations
+        report.bp_converged = bp.converged
+        report.bp_stop_reason = bp.stop_reason
+        report.bp_energy = bp.energy
+        report.bp_message_updates = bp.message_updates
+        report.energies = bp.energies
+        report.frame_shift = None if problem.shift is None else [float(v) for v in problem.shift]
+        report.timings = timings
+        return Composition(
+            characters=characters.names,
+            subsets=fit.table,
+            labels=labels,
+            weights=weights,
+            residual=residual,
+            sampling=sampling,
+            rotations=rots,
+            translations=trans,
+            report=report,
+            mirror=mirror,
+            transition_maps=fit.maps,
+            residual_terms=forms.terms if deferred else None,
+        )
+
+    # -- the steps -------------------------------------------------------------------------
+    def _forms(self, fixed: Layout, target: np.ndarray, prev: _Warm | None, lap, report: SolverReport) -> Forms:
+        """The sculpt's descriptor terms, its half of every sample's form (linear, constant) and the
+        transition term (a warm solve recomputes only the moments of regions an edit reached)."""
+        options = self.options
+        terms = target_terms(fixed.bases, target, self.topology, fixed.scales)
         lap("descriptors")
-        raw = [aggregate_target(t, op) for t, op in zip(terms, fixed["ops"])]
-        gram = fixed["gram"]
+        raw = [aggregate_target(t, op) for t, op in zip(terms, fixed.ops)]
         linear = sum(t.weight * r[0] for t, r in zip(terms, raw))
         constant = sum(t.weight * r[1] for t, r in zip(terms, raw))
-        moving = None
-        touched = None  # the samples whose transition moments a warm solve recomputed
-        if fixed["levers"] is not None:
-            i = fixed["edges_term"]
+        moving = touched = edge_term = None
+        if fixed.levers is not None:
+            i = fixed.edges_term
             edge_term = terms[i]
             if prev is not None:  # only the regions reading an edge the edit moved (the same bits as all of them)
-                touched = regions_touched(fixed["ops"][i], (prev.edge_target != edge_term.target).any(axis=1))
+                touched = regions_touched(fixed.ops[i], (prev.edge_target != edge_term.target).any(axis=1))
                 mom, tm = prev.transitions.moments.copy(), prev.transitions.t.copy()
                 if touched.size:
-                    mom[touched], tm[touched] = moments(edge_term.features, edge_term.target, fixed["moments_op"],
+                    mom[touched], tm[touched] = moments(edge_term.features, edge_term.target, fixed.moments_op,
                                                         edge_term.weight, touched)
             else:
-                mom, tm = moments(edge_term.features, edge_term.target, fixed["moments_op"], edge_term.weight)
-            moving = Transitions(mom, tm, fixed["levers"], float(options.transition_cost))
+                mom, tm = moments(edge_term.features, edge_term.target, fixed.moments_op, edge_term.weight)
+            moving = Transitions(mom, tm, fixed.levers, float(options.transition_cost))
         elif options.neutral_transitions:
             report.notes.append("--neutral-transitions changes nothing here: the transition term is off "
                                 "(--transition-cost inf, sets of one character, a descriptor without edges, or characters apart)")
-        moving_all = moving  # over every character (what the next warm solve updates)
-        pos = fixed["positions"]
-        cand = None  # (S, T) the pruned search's candidate characters of each sample
-        if self.pruned:  # each sample's problem restricted to its candidate characters, in their local indices
-            start = None if pos is None else (prev.shift if prev is not None and prev.shift is not None
-                                              else frame_shift(target, neutrals))
-            cand = self._candidates(fixed, gram, linear, constant, target, start, sampling.edges)
-            gram, linear, moving, pos = self._restricted(fixed, cand, linear, moving, pos)
-            space = self.local_space
-        lap("sampling")
-        progress("compose: fits of the candidate sets", 0.2)
+        return Forms(terms, linear, constant, moving, touched, edge_term)
+
+    def _restrict(self, fixed: Layout, forms: Forms, target: np.ndarray, neutrals: np.ndarray, prev: _Warm | None) -> Problem:
+        """The samples' problems as the labelling weighs them: over every character, or the
+        pruned search's over each sample's candidate characters."""
+        gram, linear, constant, moving = fixed.gram, forms.linear, forms.constant, forms.moving
+        if not self.pruned:
+            return Problem(gram, linear, constant, moving, self.space)
+        # each sample's problem restricted to its candidate characters, in their local indices
+        pos = fixed.positions
+        start = None if pos is None else (prev.shift if prev is not None and prev.shift is not None
+                                          else frame_shift(target, neutrals))
+        cand = self._candidates(fixed, gram, linear, constant, target, start, fixed.sampling.edges)
+        gram, linear, moving = self._restricted(fixed, cand, linear, moving)
+        return Problem(gram, linear, constant, moving, self.local_space, cand)
+
+    def _frame(self, fixed: Layout, problem: Problem, target: np.ndarray, neutrals: np.ndarray, prev: _Warm | None) -> Problem:
+        """The problems with the position term at the frame: where the sculpt lies among the
+        characters (the last solve's frame kept while the sculpt does not move it, else refined
+        afresh; geometry/frame.py)."""
+        pos = fixed.positions
+        if pos is None:
+            return problem
+        if problem.cand is not None:
+            pos = pos.over(problem.cand)
+        gram, linear, constant, moving, space = problem.gram, problem.linear, problem.constant, problem.moving, problem.space
+
+        def frame(start, rounds=0):
+            return refined_frame(pos, gram, linear, constant, moving, target, start, self._fits(space), space.subsets,
+                                 self.options.confidence, fixed.constrained, rounds=rounds)
 
         # the costs' unit is the characters' (fixed): samples whose forms did not change
         # keep their unary exactly, so a warm solve fits only the samples an edit touched
         shift = None
-        if pos is not None:  # where the sculpt lies among the characters
-            held = None if prev is None else prev.shift
-            if held is not None:  # the last frame, kept unless one round from it moves it (the sculpt moved it)
-                step = self._refined_frame(pos, gram, linear, constant, moving, target, held, fixed["constrained"], rounds=1,
-                                           space=space)
-                if np.abs(step - held).max() <= pos["hold"]:
-                    shift = held
-            if shift is None:  # a cold solve's, or a warm one's whose sculpt moved the frame
-                shift = self._refined_frame(pos, gram, linear, constant, moving, target, frame_shift(target, neutrals),
-                                            fixed["constrained"], space=space)
-            linear, constant = self._with_frame(pos, linear, constant, self._sculpt_means(pos, target, shift))
-        if prev is not None:
-            changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
-            if touched is not None:
-                changed[touched] = True
-            if cand is not None:  # a sample whose candidates changed is fitted again
-                changed |= (prev.sets != cand).any(axis=1)
-            rows = np.flatnonzero(changed)
-            unary = prev.unary.copy()
-            if rows.size:
-                misfit, purity = unary_parts(gram, linear, constant, space, rows, threads=self.threads, transitions=moving)
-                unary[rows] = misfit + purity
-        else:
-            rows = np.arange(sampling.n_samples)
-            unary = unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving)
-        report.n_unary_solved = int(rows.size)
-        lap("unary")
-        progress("compose: labelling", 0.4)
+        held = None if prev is None else prev.shift
+        if held is not None:  # the last frame, kept unless one round from it moves it (the sculpt moved it)
+            if np.abs(frame(held, rounds=1) - held).max() <= pos.hold:
+                shift = held
+        if shift is None:  # a cold solve's, or a warm one's whose sculpt moved the frame
+            shift = frame(frame_shift(target, neutrals))
+        linear, constant = pos.with_frame(linear, constant, pos.sculpt_means(target, shift))
+        return replace(problem, linear=linear, constant=constant, shift=shift)
 
+    def _fits(self, space: LabelSpace):
+        """``fits(gram, linear, constant, moving)``: every sample's misfit and purity over every set of ``space``."""
+        return lambda gram, linear, constant, moving: unary_parts(gram, linear, constant, space, threads=self.threads,
+                                                                  transitions=moving)
+
+    def _unary(self, problem: "Problem", forms: Forms, prev: _Warm | None) -> tuple[np.ndarray, np.ndarray]:
+        """(unary (S, L), the samples fitted now): a warm solve fits again only the samples whose forms
+        (or candidates, or transition moments) changed."""
+        gram, linear, constant, moving, space = problem.gram, problem.linear, problem.constant, problem.moving, problem.space
+        if prev is None:
+            return (unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving),
+                    np.arange(len(constant)))
+        changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
+        if forms.touched is not None:
+            changed[forms.touched] = True
+        if problem.cand is not None:  # a sample whose candidates changed is fitted again
+            changed |= (prev.sets != problem.cand).any(axis=1)
+        rows = np.flatnonzero(changed)
+        unary = prev.unary.copy()
+        if rows.size:
+            misfit, purity = unary_parts(gram, linear, constant, space, rows, threads=self.threads, transitions=moving)
+            unary[rows] = misfit + purity
+        return unary, rows
+
+    def _labelling(self, fixed: Layout, problem: "Problem", unary, rows, prev: _Warm | None, locked, vertex_labels,
+                   report: SolverReport, progress: Progress) -> BPResult:
+        """The MAP labelling of the samples' MRF (belief propagation; imposed labels; a lock's samples kept)."""
+        options, sampling, space, cand = self.options, fixed.sampling, problem.space, problem.cand
         bp_unary = unary
         if locked is not None:
             if self.pruned:
                 raise InputError(f"{locked.where}: --lock needs the exhaustive label search ({self.space.n_labels:,} sets "
                                  "here); pass --label-search exhaustive")
-            locked.check(topo.n_points, characters.names, space.subsets)
-            inside = np.bincount(sampling.region, weights=locked.mask.astype(np.float64), minlength=sampling.n_samples)
-            whole = np.flatnonzero(inside == np.bincount(sampling.region, minlength=sampling.n_samples))
+            locked.check(self.topology.n_points, self.characters.names, space.subsets)
+            whole = np.flatnonzero(locked.inside(sampling) == np.bincount(sampling.region, minlength=sampling.n_samples))
             if whole.size:
                 counts = np.zeros((sampling.n_samples, space.n_labels))
                 lm = locked.mask
@@ -546,19 +680,22 @@ class Composer:
                 warm_bp = None if prev is None or rows.size > WARM_START_SHARE * sampling.n_samples else prev.bp
                 report.bp_start = "cold" if warm_bp is None else "warm"
                 bp = sequential_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
-                                   graph=fixed["graph"], on_iteration=on_iteration, warm=warm_bp)
+                                   graph=fixed.graph, on_iteration=on_iteration, warm=warm_bp)
         elif self.pruned:
             raise InputError("vertex_labels (imposed candidate sets) need the exhaustive label search")
         else:
             bp = _imposed_labels(np.asarray(vertex_labels), sampling.region, bp_unary, sampling.edges, space, options.alpha)
-        lap("belief_propagation")
-        progress("compose: interpolation", 0.85)
         if bp.stop_reason == "max_iterations":
             report.warnings.append(
                 f"belief propagation did not converge in {bp.iterations} iterations; "
                 "using the lowest-energy labelling seen (raise bp_iterations or lower alpha)"
             )
+        return bp
 
+    def _sample_weights(self, fixed: Layout, problem: "Problem", unary, bp: BPResult) -> SampleFit:
+        """Each sample's chosen set, its convex weights (and transition map), and whether it is trusted."""
+        sampling, space, cand, gram, linear, constant, moving = (fixed.sampling, problem.space, problem.cand, problem.gram,
+                                                                 problem.linear, problem.constant, problem.moving)
         idx = space.subsets[bp.labels]  # (S, n_k) in the (local) indices of gram and linear
         chosen = idx if cand is None else np.take_along_axis(cand, idx, axis=1)  # as character indices
         if cand is None:
@@ -572,18 +709,24 @@ class Composer:
             w_sub, _ = simplex_lstsq(g, b, constant)
         else:
             w_sub, _ = simplex_lstsq(*moving.reduce(g, b, constant, idx))
-        sample_weights = np.zeros((sampling.n_samples, k))
+        sample_weights = np.zeros((sampling.n_samples, self.characters.n_characters))
         np.put_along_axis(sample_weights, chosen, w_sub, axis=1)
         maps = None if moving is None else moving.maps(idx, w_sub)
         keep = confident_samples(
-            unary[np.arange(len(idx)), bp.labels], topo.component[sampling.seeds], options.confidence,
-            constrained=fixed["constrained"],
+            unary[np.arange(len(idx)), bp.labels], self.topology.component[sampling.seeds], self.options.confidence,
+            constrained=fixed.constrained,
         )
-        seeds, seed_weights = sampling.seeds[keep], sample_weights[keep]
+        return SampleFit(table, sample_label, sample_weights, maps, keep)
+
+    def _interpolation(self, fixed: Layout, fit: SampleFit, prev: _Warm | None, locked) -> tuple[np.ndarray, object]:
+        """(every vertex's weights, the interpolator): the trusted samples' weights extended
+        harmonically (a lock's vertices seed it too), reusing the last factorization where it can."""
+        sampling, topo = fixed.sampling, self.topology
+        seeds, seed_weights = sampling.seeds[fit.keep], fit.weights[fit.keep]
         if locked is not None:  # the kept region's vertices are seeds too, with their previous weights
             # samples reaching into it leave their seeds to the interpolation, so the re-solved rest
             # meets the kept weights over a sample's width instead of across one edge
-            free_seed = inside[np.flatnonzero(keep)] == 0
+            free_seed = locked.inside(sampling)[np.flatnonzero(fit.keep)] == 0
             held = np.flatnonzero(locked.mask)
             seeds = np.concatenate([seeds[free_seed], held])
             seed_weights = np.concatenate([seed_weights[free_seed], locked.weights[held]])
@@ -594,155 +737,30 @@ class Composer:
             interpolator = prev.interpolator.reseeded(seeds)
         if interpolator is None and len(np.setxor1d(sampling.seeds, seeds)) <= RESEED_MAX_CHANGE:
             # the extension from every sample (made in the background when threads allow), updated
-            full = fixed["interpolation"].get("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
+            full = fixed.interpolation.get("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
             interpolator = full.reseeded(seeds, memo=prev is not None)  # a cold solve depends on its seeds alone
         if interpolator is None:
             interpolator = HarmonicInterpolator(topo, seeds)
-        weights = interpolator.weights(seed_weights)
-        labels = sample_label[sampling.region]
-        report.n_confident_samples = int(keep.sum())
-        _borrow_for_isolated_vertices(topo, target, weights, labels, report)
-        if mirror is not None:  # each disagreeing patch takes the side that fits better (before any lock)
-            labels, weights = symmetric_composition(mirror, topo, labels, weights, _residual(terms, weights))
-        if locked is not None:  # bit for bit (the projection onto the simplex only touched rounding)
-            weights[locked.mask] = locked.weights[locked.mask]
-            labels[locked.mask] = locked.labels[locked.mask]
-            report.n_locked_vertices = int(locked.mask.sum())
-        deferred = not residual
-        residual = None if deferred else _residual(terms, weights)
-        lap("interpolate")
-        progress("compose: done", 1.0)
-        if self._fixed is not None:
-            edge_target = None if moving is None else edge_term.target
-            self._warm = _Warm(linear, constant, unary, moving_all, edge_target, bp if bp.state is not None else None,
-                               interpolator, shift, cand)
+        return interpolator.weights(seed_weights), interpolator
 
-        report.n_samples = sampling.n_samples
-        report.n_labels = space.n_labels
-        report.bp_iterations = bp.iterations
-        report.bp_converged = bp.converged
-        report.bp_stop_reason = bp.stop_reason
-        report.bp_energy = bp.energy
-        report.bp_message_updates = bp.message_updates
-        report.energies = bp.energies
-        report.frame_shift = None if shift is None else [float(v) for v in shift]
-        report.timings = timings
-        return Composition(
-            characters=characters.names,
-            subsets=table,
-            labels=labels,
-            weights=weights,
-            residual=residual,
-            sampling=sampling,
-            rotations=rots,
-            translations=trans,
-            report=report,
-            mirror=mirror,
-            transition_maps=maps,
-            residual_terms=terms if deferred else None,
-        )
-
-    def _candidates(self, fixed: dict, diagonal, linear, constant, target, shift, edges) -> np.ndarray:
+    def _candidates(self, fixed: Layout, diagonal, linear, constant, target, shift, edges) -> np.ndarray:
         """(S, T) each sample's best characters alone (the pruned search's candidates), with the
         position term at the frame ``shift`` (the last solve's, or ``frame_shift``'s start)."""
-        pos = fixed["positions"]
+        pos = fixed.positions
         if pos is not None:
-            linear, constant = self._with_frame(pos, linear, constant, self._sculpt_means(pos, target, shift))
+            linear, constant = pos.with_frame(linear, constant, pos.sculpt_means(target, shift))
         return candidate_characters(diagonal - 2.0 * linear + constant[:, None], edges, CANDIDATE_CHARACTERS)
 
     @staticmethod
-    def _restricted(fixed: dict, cand: np.ndarray, linear, moving, pos):
-        """Gram matrices, linear parts, transition terms and position means of each sample over
-        its candidate characters only (local indices 0..T-1)."""
+    def _restricted(fixed: Layout, cand: np.ndarray, linear, moving):
+        """Gram matrices, linear parts and transition terms of each sample over its candidate
+        characters only (local indices 0..T-1; the position term's means: ``PositionTerm.over``)."""
         rows = np.arange(len(cand))[:, None]
-        gram = fixed["sub_gram"].block(cand)
+        gram = fixed.sub_gram.block(cand)
         linear = linear[rows, cand]
         if moving is not None:
             moving = Transitions(moving.moments[rows, cand], moving.t, moving.levers[rows, cand], moving.cost)
-        if pos is not None:
-            pos = dict(pos, means=pos["means"][rows, cand])
-        return gram, linear, moving, pos
-
-    def _refined_frame(self, pos: dict, gram, linear, constant, moving, target, shift, constrained=None,
-                       rounds: int = 0, space: LabelSpace | None = None) -> np.ndarray:
-        """The frame refined jointly with the samples' own best fits (``_frame_step``), on a
-        stride of at most ``FRAME_ROUND_SAMPLES`` samples, until a round moves it by at most
-        ``FRAME_TOLERANCE`` of the diagonal or after ``rounds`` (default ``FRAME_ROUNDS``). ``frame_shift``'s
-        segments between two characters miss a sculpt that blends more of them (2.2-2.5% of
-        the diagonal on two of six MakeHuman heads); the composition's own model does not.
-        Only samples the confidence step would trust, and no sample a region mask constrains,
-        move the frame: a sculpt no character fits there (a seam, a forbidden character)
-        would otherwise pull it off where they do fit."""
-        n = gram.shape[0]
-        sub = np.arange(0, n, max(1, -(-n // FRAME_ROUND_SAMPLES)))
-        part = dict(pos, means=pos["means"][sub], mass=pos["mass"][sub], op=pos["op"][sub])
-        gram, linear, constant = gram[sub], linear[sub], constant[sub]
-        moving = None if moving is None else moving.rows(sub)
-        tau = self.options.confidence
-        for _ in range(rounds or FRAME_ROUNDS):
-            y = self._sculpt_means(part, target, shift)
-            lin, const = self._with_frame(part, linear, constant, y)
-            misfit, purity = unary_parts(gram, lin, const, space or self.space, threads=self.threads, transitions=moving)
-            best = misfit.min(axis=1)
-            use = best <= max(tau * float(np.median(best)), CONFIDENT_MISFIT) if tau > 0 else np.ones(len(sub), dtype=bool)
-            if constrained is not None:
-                use &= ~constrained[sub]
-            if not use.any():
-                break
-            kept = dict(part, means=part["means"][use], mass=part["mass"][use])
-            better = self._frame_step(kept, gram[use], lin[use], const[use], (misfit + purity)[use],
-                                      None if moving is None else moving.rows(use), y[use], shift, space)
-            done = np.abs(better - shift).max() <= pos["tolerance"]
-            shift = better
-            if done:
-                break
-        return shift
-
-    def _frame_step(self, pos: dict, gram, linear, constant, unary, moving, y, shift, space=None) -> np.ndarray:
-        """The frame translation that minimises the samples' energy jointly with their weights,
-        each sample keeping its best set and the face of the simplex its weights are on: the
-        weights are affine in t there and are eliminated, which leaves one 3x3 system.
-        y : (S, 3) the sculpt's region means in the frame ``shift`` (``_sculpt_means``)."""
-        best = unary.argmin(axis=1)
-        idx = (space or self.space).subsets[best]
-        n, nk = idx.shape
-        rows = np.arange(n)
-        g = gram[rows[:, None, None], idx[:, :, None], idx[:, None, :]]
-        b = linear[rows[:, None], idx]
-        c = constant
-        if moving is not None:
-            g, b, c = moving.reduce(g, b, c, idx)
-        w, _ = simplex_lstsq(g, b, c)
-        free = w > 0
-        u = free.astype(np.float64)
-        eye = np.eye(nk)
-        gm = np.where(free[:, :, None] & free[:, None, :], g, 0.0) + eye * (~free)[:, :, None]
-        gm = gm + eye * (1e-12 * np.trace(gm, axis1=1, axis2=2))[:, None, None]
-        mass = pos["mass"]
-        q = (mass[:, None, None] * pos["means"])[rows[:, None], idx] * u[:, :, None]  # -d b / d t
-        bm = b * u
-        hu = np.linalg.solve(gm, u[:, :, None])[:, :, 0]
-        hb = np.linalg.solve(gm, bm[:, :, None])[:, :, 0]
-        hq = np.linalg.solve(gm, q)
-        eta = np.einsum("sk,sk->s", u, hu)
-        beta = np.einsum("skc,sk->sc", q, hu)
-        alpha = np.einsum("sk,sk->s", hu, bm) - 1.0
-        r = mass[:, None] * y
-        lhs = mass.sum() * np.eye(3) - np.einsum("skc,skd->cd", q, hq) + np.einsum("sc,sd,s->cd", beta, beta, 1.0 / eta)
-        rhs = r.sum(axis=0) - np.einsum("skc,sk->c", q, hb) + np.einsum("s,sc,s->c", alpha, beta, 1.0 / eta)
-        return shift + np.linalg.lstsq(lhs, rhs, rcond=1e-12)[0]
-
-    @staticmethod
-    def _sculpt_means(pos: dict, target: np.ndarray, shift: np.ndarray) -> np.ndarray:
-        """(S, 3) the sculpt's region means, moved by -shift into the characters' frame."""
-        return (pos["op"] @ (target - shift - pos["centre"])) / pos["mass"][:, None]
-
-    @staticmethod
-    def _with_frame(pos: dict, linear: np.ndarray, constant: np.ndarray, y: np.ndarray):
-        """The samples' forms with the position term of the sculpt's region means y."""
-        mass = pos["mass"]
-        return (linear + mass[:, None] * np.einsum("skc,sc->sk", pos["means"], y),
-                constant + mass * np.einsum("sc,sc->s", y, y))
+        return gram, linear, moving
 
     @staticmethod
     def residual_of(composition: Composition) -> np.ndarray:

@@ -30,6 +30,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 from itertools import combinations
 from math import comb
 
@@ -345,6 +346,19 @@ def greedy_coloring(n_nodes: int, edges: np.ndarray) -> np.ndarray:
     return colour
 
 
+class ColourStep(NamedTuple):
+    """One colour of the sequential schedule: its nodes, and the messages they receive from
+    earlier colours, from later ones and from all, each with its (nodes x messages) incidence."""
+
+    nodes: np.ndarray
+    earlier: np.ndarray
+    earlier_incidence: sp.csr_matrix
+    later: np.ndarray
+    later_incidence: sp.csr_matrix
+    all_in: np.ndarray
+    all_incidence: sp.csr_matrix
+
+
 class BPGraph:
     """The sequential schedule of one graph (built once, reused by every solve on it).
 
@@ -390,8 +404,8 @@ class BPGraph:
             ein = np.flatnonzero((colour[dst] == c) & (colour[src] < c))
             lin = np.flatnonzero((colour[dst] == c) & (colour[src] > c))
             allin = np.flatnonzero(colour[dst] == c)
-            self.steps.append((nodes, ein, self.incidence(ein, nodes), lin, self.incidence(lin, nodes),
-                               allin, self.incidence(allin, nodes)))
+            self.steps.append(ColourStep(nodes, ein, self.incidence(ein, nodes), lin, self.incidence(lin, nodes),
+                                         allin, self.incidence(allin, nodes)))
 
     def incidence(self, cols: np.ndarray, receivers: np.ndarray) -> sp.csr_matrix:
         """(receivers, cols): which of the messages ``cols`` each of the sorted ``receivers`` gets."""
@@ -506,10 +520,11 @@ def sequential_bp(
     def decode():
         """Labels in the forward order given earlier choices and later messages."""
         lab = np.empty(n_nodes, dtype=np.int64)
-        for nodes, ein, e_add, lin, l_add, _, _ in steps:
-            cost = u[nodes] + np.asarray(l_add @ m_all[lin]) if len(lin) else u[nodes].copy()
-            if len(ein):
-                cost += np.asarray(e_add @ hamming_rows[lab[src[ein]]])
+        for st in steps:
+            nodes = st.nodes
+            cost = u[nodes] + np.asarray(st.later_incidence @ m_all[st.later]) if len(st.later) else u[nodes].copy()
+            if len(st.earlier):
+                cost += np.asarray(st.earlier_incidence @ hamming_rows[lab[src[st.earlier]]])
             lab[nodes] = np.argmin(cost, axis=1)
         return lab
 
@@ -519,8 +534,9 @@ def sequential_bp(
         lab = lab.copy()
         for _ in range(sweeps):
             changed = 0
-            for nodes, _, _, _, _, allin, a_add in steps:
-                cost = u[nodes] + np.asarray(a_add @ hamming_rows[lab[src[allin]]])
+            for st in steps:
+                nodes = st.nodes
+                cost = u[nodes] + np.asarray(st.all_incidence @ hamming_rows[lab[src[st.all_in]]])
                 best = np.argmin(cost, axis=1)
                 rows = np.arange(len(nodes))
                 keep = cost[rows, lab[nodes]] <= cost[rows, best]

@@ -21,11 +21,13 @@ the translation that puts the sculpt in the characters' frame
 (``frame_shift``): the one quantity the term needs that the paper's
 translation-invariant descriptor did not. ``frame_shift`` models the sculpt
 as lying between two characters at every vertex; the composition then
-refines t jointly with its own per-sample fits (``Composer._refined_frame``),
+refines t jointly with its own per-sample fits (``refined_frame`` below),
 which also hold sculpts blended from more of them.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -38,7 +40,7 @@ SEGMENT_TOLERANCE = 1e-5
 #: most ``FRAME_START_SAMPLE`` when ranking where to start (t is one 3-vector of smooth
 #: residuals: 300 vertices give it within 0.1% of the diagonal of 4,000's on the
 #: benchmark's sculpts, in a few ms instead of 200; the composition refines it after,
-#: ``Composer._refined_frame``); the best ``FRAME_STARTS`` starts are refined.
+#: ``refined_frame``); the best ``FRAME_STARTS`` starts are refined.
 FRAME_SAMPLE = 300
 FRAME_START_SAMPLE = 150
 FRAME_STARTS = 1
@@ -186,3 +188,129 @@ def frame_shift(target: np.ndarray, neutrals: np.ndarray, start: np.ndarray | No
     score = _Segments(xc).scores(sc, starts)
     best = [starts[i] for i in np.argsort(score, kind="stable")[:FRAME_STARTS]]
     return min((model.fit(s, t0, tolerance) for t0 in best), key=lambda r: r[1])[0]
+
+
+# -- the frame refined with the composition's own fits -------------------------------------
+
+#: A warm solve keeps the last solve's frame translation while the sculpt's own moves it by at
+#: most this fraction of the characters' diagonal: a local edit then leaves every form it did not
+#: reach as it was. The frame's estimate is itself good to about 0.04-0.7% of the diagonal (decision 014).
+FRAME_HOLD = 2e-3
+#: A cold solve refines the frame jointly with the samples' own fits (``refined_frame``) on
+#: a stride of at most this many samples, for at most this many rounds, until a round moves
+#: it by at most this fraction of the diagonal (W1: about 25 ms).
+FRAME_ROUND_SAMPLES = 150
+FRAME_ROUNDS = 4
+FRAME_TOLERANCE = 5e-4
+#: Below this misfit (relative to the characters' mean detail energy) a sample is
+#: confident whatever the median: exact fits must not be second-guessed.
+CONFIDENT_MISFIT = 1e-6
+
+
+@dataclass(frozen=True)
+class PositionTerm:
+    """The position term of every sample (the module docstring): the characters' region means
+    ``means`` (S, K, 3) (relative to ``centre``), the regions' weights ``mass`` (S,), the (S, n)
+    weighted region operator ``op``; ``hold`` and ``tolerance`` are FRAME_HOLD and FRAME_TOLERANCE
+    times the characters' diagonal."""
+
+    means: np.ndarray
+    mass: np.ndarray
+    centre: np.ndarray
+    op: object
+    hold: float
+    tolerance: float
+
+    def rows(self, rows: np.ndarray) -> "PositionTerm":
+        return replace(self, means=self.means[rows], mass=self.mass[rows], op=self.op[rows])
+
+    def over(self, cand: np.ndarray) -> "PositionTerm":
+        """Each sample's means of its candidate characters ``cand`` (S, T) only."""
+        return replace(self, means=self.means[np.arange(len(cand))[:, None], cand])
+
+    def sculpt_means(self, target: np.ndarray, shift: np.ndarray) -> np.ndarray:
+        """(S, 3) the sculpt's region means, moved by -shift into the characters' frame."""
+        return (self.op @ (target - shift - self.centre)) / self.mass[:, None]
+
+    def with_frame(self, linear: np.ndarray, constant: np.ndarray, y: np.ndarray):
+        """The samples' forms with the position term of the sculpt's region means y."""
+        mass = self.mass
+        return (linear + mass[:, None] * np.einsum("skc,sc->sk", self.means, y),
+                constant + mass * np.einsum("sc,sc->s", y, y))
+
+
+def refined_frame(pos: PositionTerm, gram, linear, constant, moving, target, shift, fits, subsets, confidence: float,
+                  constrained=None, rounds: int = 0) -> np.ndarray:
+    """The frame refined jointly with the samples' own best fits (``frame_step``), on a stride
+    of at most ``FRAME_ROUND_SAMPLES`` samples, until a round moves it by at most the term's
+    tolerance or after ``rounds`` (default ``FRAME_ROUNDS``). ``frame_shift``'s segments
+    between two characters miss a sculpt that blends more of them (2.2-2.5% of the diagonal
+    on two of six MakeHuman heads); the composition's own model does not. Only samples the
+    confidence step would trust, and no sample a region mask constrains, move the frame: a
+    sculpt no character fits there (a seam, a forbidden character) would otherwise pull it
+    off where they do fit.
+
+    fits(gram, linear, constant, moving) : (misfit, purity) of every sample over every set
+        (``compose.unary_parts``); subsets : the sets' characters (the label table)
+    """
+    n = gram.shape[0]
+    sub = np.arange(0, n, max(1, -(-n // FRAME_ROUND_SAMPLES)))
+    part = pos.rows(sub)
+    gram, linear, constant = gram[sub], linear[sub], constant[sub]
+    moving = None if moving is None else moving.rows(sub)
+    for _ in range(rounds or FRAME_ROUNDS):
+        y = part.sculpt_means(target, shift)
+        lin, const = part.with_frame(linear, constant, y)
+        misfit, purity = fits(gram, lin, const, moving)
+        best = misfit.min(axis=1)
+        use = (best <= max(confidence * float(np.median(best)), CONFIDENT_MISFIT) if confidence > 0
+               else np.ones(len(sub), dtype=bool))
+        if constrained is not None:
+            use &= ~constrained[sub]
+        if not use.any():
+            break
+        kept = replace(part, means=part.means[use], mass=part.mass[use])
+        better = frame_step(kept, gram[use], lin[use], const[use], (misfit + purity)[use],
+                            None if moving is None else moving.rows(use), y[use], shift, subsets)
+        done = np.abs(better - shift).max() <= pos.tolerance
+        shift = better
+        if done:
+            break
+    return shift
+
+
+def frame_step(pos: PositionTerm, gram, linear, constant, unary, moving, y, shift, subsets) -> np.ndarray:
+    """The frame translation that minimises the samples' energy jointly with their weights,
+    each sample keeping its best set and the face of the simplex its weights are on: the
+    weights are affine in t there and are eliminated, which leaves one 3x3 system.
+    y : (S, 3) the sculpt's region means in the frame ``shift`` (``PositionTerm.sculpt_means``)."""
+    from .simplex import simplex_lstsq
+
+    best = unary.argmin(axis=1)
+    idx = subsets[best]
+    n, nk = idx.shape
+    rows = np.arange(n)
+    g = gram[rows[:, None, None], idx[:, :, None], idx[:, None, :]]
+    b = linear[rows[:, None], idx]
+    c = constant
+    if moving is not None:
+        g, b, c = moving.reduce(g, b, c, idx)
+    w, _ = simplex_lstsq(g, b, c)
+    free = w > 0
+    u = free.astype(np.float64)
+    eye = np.eye(nk)
+    gm = np.where(free[:, :, None] & free[:, None, :], g, 0.0) + eye * (~free)[:, :, None]
+    gm = gm + eye * (1e-12 * np.trace(gm, axis1=1, axis2=2))[:, None, None]
+    mass = pos.mass
+    q = (mass[:, None, None] * pos.means)[rows[:, None], idx] * u[:, :, None]  # -d b / d t
+    bm = b * u
+    hu = np.linalg.solve(gm, u[:, :, None])[:, :, 0]
+    hb = np.linalg.solve(gm, bm[:, :, None])[:, :, 0]
+    hq = np.linalg.solve(gm, q)
+    eta = np.einsum("sk,sk->s", u, hu)
+    beta = np.einsum("skc,sk->sc", q, hu)
+    alpha = np.einsum("sk,sk->s", hu, bm) - 1.0
+    r = mass[:, None] * y
+    lhs = mass.sum() * np.eye(3) - np.einsum("skc,skd->cd", q, hq) + np.einsum("sc,sd,s->cd", beta, beta, 1.0 / eta)
+    rhs = r.sum(axis=0) - np.einsum("skc,sk->c", q, hb) + np.einsum("s,sc,s->c", alpha, beta, 1.0 / eta)
+    return shift + np.linalg.lstsq(lhs, rhs, rcond=1e-12)[0]
