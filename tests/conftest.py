@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import blendsynth.stage  # noqa: F401  (registers the schemas, as a USD-side user does before prim.ApplyAPI)
 import procedural
 from blendsynth.geometry.topology import Topology
 

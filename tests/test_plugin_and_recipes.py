@@ -18,7 +18,7 @@ SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
 
 def test_a_fresh_interpreter_sees_the_schemas_and_can_apply_them():
     code = (
-        "import blendsynth\n"
+        "import blendsynth.stage\n"  # (`import blendsynth` alone, the numerics, loads no USD)
         "from pxr import Usd\n"
         "reg = Usd.SchemaRegistry()\n"
         "assert reg.IsAppliedAPISchema('BlendsynthRecipeAPI') and reg.IsAppliedAPISchema('BlendsynthResultAPI')\n"

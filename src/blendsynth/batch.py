@@ -27,7 +27,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 
 from .errors import BlendsynthError
-from .outputs import Terminated
+from .outputs import NO_RECIPE_OUTPUT, Terminated
 
 #: Training sets kept per worker process (least recently used dropped first):
 #: a farm task list usually shares one or two training sets.
@@ -91,7 +91,7 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False,
                 failures.append(str(e))
                 continue
             if not out:
-                failures.append(f"{path}:{prim.GetPath()}: the recipe authors no blendsynth:recipe:output")
+                failures.append(f"{path}:{prim.GetPath()}: {NO_RECIPE_OUTPUT}")
                 continue
             tasks.append(RecipeTask(path, str(prim.GetPath()), os.path.abspath(out), frame, strict))
     clashes = shared_outputs((t, t.output) for t in tasks)

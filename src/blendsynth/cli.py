@@ -179,11 +179,11 @@ def _max_memory(parser) -> None:
 
 def _stage_file(text: str) -> str:
     """A stage blendsynth writes (argparse type): .usdc, .usda or .usd, known before any work."""
-    from .pipeline import STAGE_EXTENSIONS
+    from .outputs import not_a_stage_name
 
     if os.path.isdir(text):
         raise argparse.ArgumentTypeError(f"{text!r} is a folder; name a file in it (NEW.usdc)")
-    if os.path.splitext(text)[1].lower() not in STAGE_EXTENSIONS:
+    if not_a_stage_name(text):
         raise argparse.ArgumentTypeError(f"{text!r} must end in .usdc, .usda or .usd")
     return text
 

@@ -37,6 +37,16 @@ import tempfile
 
 from .errors import OutputError
 
+#: What a stage blendsynth writes may be called (--output, --overlay, --save-recipe, a recipe's output).
+STAGE_EXTENSIONS = (".usd", ".usda", ".usdc")
+#: The words every refusal of a recipe without an output starts with.
+NO_RECIPE_OUTPUT = "the recipe authors no blendsynth:recipe:output"
+
+
+def not_a_stage_name(path: str) -> bool:
+    """True when ``path`` does not end in one of STAGE_EXTENSIONS (say so: "must end in .usdc, .usda or .usd")."""
+    return os.path.splitext(path)[1].lower() not in STAGE_EXTENSIONS
+
 
 class Terminated(BaseException):
     """SIGTERM arrived: unwind (cleaning up) like KeyboardInterrupt does."""

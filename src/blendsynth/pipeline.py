@@ -20,16 +20,13 @@ from .errors import BlendsynthError, UsageError
 from .options import JobOptions, SynthOptions
 from .stage.load import Inputs, load_inputs
 from .stage.recipe import recipe_inputs, write_recipe
-from .outputs import OutputSet
+from .outputs import NO_RECIPE_OUTPUT, OutputSet, not_a_stage_name
 from .stage.write import AssetWriter, input_layer_paths, is_our_overlay, used_layer_paths, write_overlay
 from .rig import synthesize_rig
 from .synthesize import Synthesizer, sculpt_free_systems
 from .threads import Factorizations, machine_memory, thread_count
 from .log import Progress, ProgressLine, say_report
 
-
-#: What a stage blendsynth writes may be called (--output, --overlay, --save-recipe, a recipe's output).
-STAGE_EXTENSIONS = (".usd", ".usda", ".usdc")
 
 #: What a result written from a quick warm solve records (``provenance["preview"]``).
 PREVIEW_NOTE = ("a quick warm solve, written while the sculpt was changing (its expressions blended directly); "
@@ -305,7 +302,7 @@ def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
     for path, flag in ((req.output, "--output"), (req.overlay, "--overlay"), (req.save_recipe, "--save-recipe")):
         if path:
             out.add_file(path, flag)
-            if os.path.splitext(path)[1].lower() not in STAGE_EXTENSIONS:
+            if not_a_stage_name(path):
                 raise BlendsynthError(f"{path}: the {flag} file must end in .usdc, .usda or .usd")
     if req.report:
         out.add_file(req.report, "--report")
@@ -614,7 +611,7 @@ def recipe_job(stage, prim, path: str, output: str | None, frame: float | None =
     """The job of one recipe prim of ``stage`` (opened from ``path``) writing ``output``: its request and inputs."""
     recipe, inputs = recipe_inputs(stage, prim, path, frame)
     if not output:
-        raise BlendsynthError("the recipe authors no blendsynth:recipe:output; author one or pass --output")
+        raise BlendsynthError(f"{NO_RECIPE_OUTPUT}; author one or pass --output")
     return recipe_request(recipe, inputs, output, strict, overlay), inputs
 
 

@@ -23,7 +23,7 @@ import shutil
 from dataclasses import dataclass, field
 
 from .errors import BlendsynthError, OutputError
-from .outputs import OutputSet
+from .outputs import NO_RECIPE_OUTPUT, OutputSet, not_a_stage_name
 
 #: pyblish family of a recipe instance
 FAMILY = "blendsynth.recipe"
@@ -83,7 +83,7 @@ def check_destination(output: str, protected: set[str], where: str) -> None:
         raise OutputError(f"{where}: blendsynth:recipe:output {output} is an input or the recipe stage itself; choose another output")
     if os.path.isdir(output):
         raise OutputError(f"{where}: blendsynth:recipe:output {output} is a folder; name a .usdc or .usda file")
-    if os.path.splitext(output)[1].lower() not in (".usd", ".usda", ".usdc"):
+    if not_a_stage_name(output):
         raise OutputError(f"{where}: blendsynth:recipe:output {output} must end in .usdc, .usda or .usd")
 
 
@@ -102,7 +102,7 @@ def validate(instance: Instance) -> list[str]:
     instance.characters = list(inputs.characters.names)
     errors = []
     if not recipe.output:
-        errors.append(f"{instance.name}: the recipe authors no blendsynth:recipe:output")
+        errors.append(f"{instance.name}: {NO_RECIPE_OUTPUT}")
     else:
         try:
             check_destination(recipe.output, _protected(inputs), instance.name)
@@ -120,7 +120,7 @@ def extract(instance: Instance, staging_dir: str) -> str:
     stage, recipe, inputs = _read(instance)
     output = _confined(stage, instance)
     if not output:
-        raise BlendsynthError(f"{instance.name}: the recipe authors no blendsynth:recipe:output")
+        raise BlendsynthError(f"{instance.name}: {NO_RECIPE_OUTPUT}")
     os.makedirs(staging_dir, exist_ok=True)
     staged = os.path.join(staging_dir, os.path.basename(output))
     instance.report = synth_inputs(inputs, recipe_request(recipe, inputs, staged))

@@ -16,12 +16,12 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Tf, Usd, UsdSkel
+from pxr import Tf, UsdSkel
 
 from ..errors import InputError, StageError
 from ..geometry.topology import Topology, first_topology_difference
 from ..model import CharacterSet, Expression, Inbetween, SparseOffsets
-from .read import CharacterSource, ShapeSource, StageRef
+from .read import CharacterSource, ShapeSource, StageRef, time_code
 
 
 @dataclass
@@ -182,7 +182,7 @@ def load_inputs(
 ) -> Inputs:
     """Open, check and assemble the stages (see the module docstring); ``progress(stage, fraction)``
     hears of each character read."""
-    tc = Usd.TimeCode.Default() if time is None else Usd.TimeCode(time)
+    tc = time_code(time)
     check_training_count(training)
     tgt = CharacterSource(StageRef.parse(target), tc, "target")
     chars = []
