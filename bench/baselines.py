@@ -9,29 +9,37 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from blendsynth.geometry.descriptors import aggregate_forms, cotangent_laplacian, descriptor_terms
+from blendsynth.geometry.descriptors import (aggregate_gram, aggregate_target, cotangent_laplacian, descriptor_bases,
+                                            region_operators, target_terms)
 from blendsynth.geometry.integrate import Integrator
 from blendsynth.geometry.simplex import simplex_lstsq
 from blendsynth.geometry.sparse_solve import SPDFactor
 
 
+def _uniform_terms(chars, target):
+    """The sculpt's uniform Laplacian terms (the paper's descriptor), as the composition makes them."""
+    return target_terms(descriptor_bases("uniform", chars.neutrals, chars.topology), target, chars.topology)
+
+
 def nearest_character(chars, target) -> int:
     """The character whose uniform Laplacian coordinates are closest to the sculpt's."""
-    terms = descriptor_terms("uniform", chars.neutrals, target, chars.topology)
-    t = terms[0]
+    t = _uniform_terms(chars, target)[0]
     err = [np.linalg.norm(t.features[k] - t.target) for k in range(chars.n_characters)]
     return int(np.argmin(err))
 
 
 def global_weights(chars, target) -> np.ndarray:
     """One convex weight vector for the whole face: constrained LS on the Laplacians."""
-    terms = descriptor_terms("uniform", chars.neutrals, target, chars.topology)
+    terms = _uniform_terms(chars, target)
     n = chars.topology.n_points
-    forms = aggregate_forms(terms, sp.csr_matrix(np.full((1, n), 1.0 / n)))
+    gram = linear = constant = 0.0  # the one form of the whole face: every vertex's summed with weight 1 / n
+    for term, op in zip(terms, region_operators(terms, sp.csr_matrix(np.full((1, n), 1.0 / n)))):
+        lin, const = aggregate_target(term, op)
+        gram, linear, constant = gram + term.weight * aggregate_gram(term, op), linear + term.weight * lin, constant + term.weight * const
     if chars.n_characters <= EXACT_SIMPLEX_CHARACTERS:
-        w, _ = simplex_lstsq(forms.gram, forms.linear, forms.constant)
+        w, _ = simplex_lstsq(gram, linear, constant)
         return w[0]
-    return _simplex_qp(forms.gram[0], forms.linear[0])
+    return _simplex_qp(gram[0], linear[0])
 
 
 #: simplex_lstsq tries every face of the simplex (2^K): past this many characters a QP solver instead

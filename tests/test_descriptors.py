@@ -1,13 +1,14 @@
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
+from blendsynth import CharacterSet, SynthOptions
+from blendsynth.compose import Composer
 from blendsynth.errors import InputError
 from blendsynth.geometry.descriptors import (
     DESCRIPTORS,
-    aggregate_forms,
     cotangent_laplacian,
-    descriptor_terms,
+    descriptor_bases,
+    target_terms,
     uniform_laplacian,
     vertex_residuals,
 )
@@ -60,11 +61,19 @@ def noisy_characters(seed):
     return topo, chars, pts + 0.05 * rng.normal(size=pts.shape), rng
 
 
+def vertex_forms(kind, chars, target, topo):
+    """Every vertex's form as the composition assembles it (``Composer.sample_forms``: one sample
+    per vertex here; the position and transition terms off, as they read the characters' frame)."""
+    characters = CharacterSet.build([f"c{i}" for i in range(len(chars))], list(chars), topo)
+    options = SynthOptions(descriptor=kind, samples=topo.n_points, compare_positions_above=float("inf"),
+                           transition_cost=float("inf"))
+    return Composer(characters, options, threads=1).sample_forms(target)
+
+
 @pytest.mark.parametrize("kind", DESCRIPTORS)
 def test_quadratic_forms_equal_the_direct_misfit(kind):
     topo, chars, target, rng = noisy_characters(1)
-    terms = descriptor_terms(kind, chars, target, topo)
-    forms = aggregate_forms(terms, sp.identity(topo.n_points, format="csr"))
+    forms, terms = vertex_forms(kind, chars, target, topo)
     w = rng.dirichlet(np.ones(3), size=topo.n_points)
     q = np.einsum("ni,nij,nj->n", w, forms.gram, w) - 2 * np.einsum("ni,ni->n", forms.linear, w) + forms.constant
     assert np.allclose(q, vertex_residuals(terms, w))
@@ -77,10 +86,9 @@ def test_quadratic_forms_equal_the_direct_misfit(kind):
 @pytest.mark.parametrize("kind", DESCRIPTORS)
 def test_forms_ignore_where_characters_stand_and_how_big_everything_is(kind):
     topo, chars, target, _ = noisy_characters(2)
-    ident = sp.identity(topo.n_points, format="csr")
-    base = aggregate_forms(descriptor_terms(kind, chars, target, topo), ident)
+    base, _ = vertex_forms(kind, chars, target, topo)
     moved = chars + np.array([[[5.0, 0, 0]], [[0, -3.0, 1]], [[2, 2, 2]]])
-    scaled = aggregate_forms(descriptor_terms(kind, 100 * moved, 100 * (target + 7), topo), ident)
+    scaled, _ = vertex_forms(kind, 100 * moved, 100 * (target + 7), topo)
     for a, b in ((base.gram, scaled.gram), (base.linear, scaled.linear), (base.constant, scaled.constant)):
         assert np.allclose(a, b, rtol=1e-8, atol=1e-10)
 
@@ -88,4 +96,4 @@ def test_forms_ignore_where_characters_stand_and_how_big_everything_is(kind):
 def test_flat_target_without_detail_is_refused():
     topo, pts = mixed_mesh()
     with pytest.raises(InputError, match="no edges detail"):
-        descriptor_terms("edges", pts[None].repeat(2, 0), np.zeros_like(pts), topo)
+        target_terms(descriptor_bases("edges", pts[None].repeat(2, 0), topo), np.zeros_like(pts), topo)

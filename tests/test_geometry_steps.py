@@ -5,7 +5,7 @@ import pytest
 
 from blendsynth.geometry.align import apply_rigid, rigid_fit
 from blendsynth.geometry.integrate import Integrator
-from blendsynth.geometry.interpolate import interpolate_weights
+from blendsynth.geometry.interpolate import HarmonicInterpolator
 from blendsynth.geometry.sampling import sample_surface
 from procedural import character_points, random_params
 
@@ -18,6 +18,11 @@ def slit_rows(face):
     uv = face.uv
     upper = np.flatnonzero(~face.lower_lip & (np.abs(uv[:, 1] - face.mouth_v) < 1e-9) & (np.abs(uv[:, 0]) < 0.3))
     return upper, lower
+
+
+def interpolate_weights(topology, seeds, weights):
+    """The harmonic extension of convex weight rows, projected back onto the simplex (as the composition makes it)."""
+    return HarmonicInterpolator(topology, seeds).weights(weights)
 
 
 def test_small_meshes_use_every_vertex_as_a_sample(face):

@@ -129,7 +129,8 @@ def test_vertex_residuals_are_the_definition_on_both_paths(family, chunk_bytes, 
     _, chars, _ = family
     rng = np.random.default_rng(6)
     target = chars.neutrals[2] + 0.003 * rng.normal(size=chars.neutrals.shape[1:])
-    terms = descriptors.descriptor_terms(SynthOptions().descriptor, chars.neutrals, target, chars.topology)
+    terms = descriptors.target_terms(descriptors.descriptor_bases(SynthOptions().descriptor, chars.neutrals, chars.topology),
+                                     target, chars.topology)
     weights = rng.dirichlet(np.ones(chars.n_characters), size=chars.topology.n_points)
     if chunk_bytes is not None:  # several chunks: their sums are added as the numpy path adds them
         monkeypatch.setattr(descriptors, "_CHUNK_BYTES", chunk_bytes)

@@ -13,7 +13,6 @@ from blendsynth.geometry.skeleton import (
     _mean_rotation,
     _quaternions,
     _rotation,
-    bind_from_local,
     blend_skin,
     dense_skin,
     local_from_bind,
@@ -31,6 +30,15 @@ JOINTS = ["Neck", "Neck/Head", "Neck/Head/Jaw", "Neck/Head/LeftEye", "Neck/Head/
 def random_rotation(rng):
     q = rng.normal(size=4)
     return _rotation(q / np.linalg.norm(q))
+
+
+def bind_from_local(rest: np.ndarray, parents: np.ndarray) -> np.ndarray:
+    """Inverse of ``local_from_bind`` (parents come before children, as UsdSkel orders joints)."""
+    bind = rest.copy()
+    for j, p in enumerate(parents):
+        if p >= 0:
+            bind[j] = rest[j] @ bind[p]
+    return bind
 
 
 def test_quaternions_round_trip_and_the_mean_of_equal_rotations_is_exact():

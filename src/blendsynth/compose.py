@@ -23,7 +23,8 @@ import scipy.sparse as sp
 from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
 from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
-from .geometry.descriptors import aggregate_gram, aggregate_target, descriptor_bases, region_operators, target_terms, vertex_residuals
+from .geometry.descriptors import (QuadraticForms, aggregate_gram, aggregate_target, descriptor_bases, region_operators,
+                                   target_terms, vertex_residuals)
 from .geometry.frame import (CONFIDENT_MISFIT, FRAME_APART, FRAME_HOLD, FRAME_TOLERANCE, PositionTerm, extent, frame_shift,  # noqa: F401
                              frame_spread, refined_frame)
 from .geometry.integrate import sculpt_screen
@@ -551,6 +552,16 @@ class Composer:
             transition_maps=fit.maps,
             residual_terms=forms.terms if deferred else None,
         )
+
+    def sample_forms(self, target) -> tuple[QuadraticForms, list]:
+        """(every sample's quadratic form for ``target``, the target's descriptor terms), assembled
+        as ``compose`` assembles them: the layout's Gram matrices with the sculpt's linear and
+        constant parts (before the position term's frame and the transition term's reduction)."""
+        target = check_points(target, self.topology.n_points, "target")
+        fixed = self._fixed if self._fixed is not None else self._layout(self.characters.neutrals)
+        report = SolverReport(n_vertices=self.topology.n_points, n_components=self.topology.n_components)
+        forms = self._forms(fixed, target, None, lambda name: None, report)
+        return QuadraticForms(fixed.gram, forms.linear, forms.constant), forms.terms
 
     # -- the steps -------------------------------------------------------------------------
     def _forms(self, fixed: Layout, target: np.ndarray, prev: _Warm | None, lap, report: SolverReport) -> Forms:

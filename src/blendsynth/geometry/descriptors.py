@@ -198,17 +198,6 @@ def target_terms(bases: list[DescriptorBasis], target: np.ndarray, topology: Top
     return terms
 
 
-def descriptor_terms(
-    kind: str, characters: np.ndarray, target: np.ndarray, topology: Topology
-) -> list[DescriptorTerm]:
-    """The terms of descriptor ``kind``, normalised so the characters' mean energy is 1.
-
-    characters : (K, n, 3) training neutrals (already aligned if asked)
-    target : (n, 3) the sculpt
-    """
-    return target_terms(descriptor_bases(kind, characters, topology), target, topology)
-
-
 def region_operators(terms, regions: sp.csr_matrix) -> list[sp.csc_matrix]:
     """Per term, the (R, m) map from its sites to the regions (unweighted)."""
     return [(regions @ t.sites_to_vertices).tocsc() for t in terms]
@@ -230,21 +219,6 @@ def aggregate_target(term: DescriptorTerm, op: sp.csc_matrix) -> tuple[np.ndarra
     """(R, K) and (R,) unweighted sums over each region of F^T t and |t|^2."""
     linear = op @ np.einsum("kmc,mc->mk", term.features, term.target, optimize=False)
     return linear, op @ np.einsum("mc,mc->m", term.target, term.target)
-
-
-def aggregate_forms(terms: list[DescriptorTerm], regions: sp.csr_matrix) -> QuadraticForms:
-    """Sum every vertex's quadratic form over regions.
-
-    regions : (R, n) sparse; row r holds the factor of each vertex in region r
-    (e.g. 1/|r| for a mean over its vertices, or the identity for per-vertex forms).
-    """
-    gram = linear = constant = 0.0
-    for term, op in zip(terms, region_operators(terms, regions)):
-        lin, const = aggregate_target(term, op)
-        gram = gram + term.weight * aggregate_gram(term, op)
-        linear = linear + term.weight * lin
-        constant = constant + term.weight * const
-    return QuadraticForms(gram, linear, constant)
 
 
 def vertex_residuals(terms: list[DescriptorTerm], weights: np.ndarray) -> np.ndarray:

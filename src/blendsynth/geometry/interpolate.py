@@ -176,8 +176,3 @@ class Reseeded(_Extension):
         out[R] = x_r
         out[self.seeds] = values  # the new seeds exactly (A's rows came out equal to rounding)
         return out
-
-
-def interpolate_weights(topology: Topology, seeds: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """Harmonic extension of convex weight rows, projected back onto the simplex."""
-    return HarmonicInterpolator(topology, seeds).weights(weights)

@@ -52,15 +52,6 @@ def local_from_bind(bind: np.ndarray, parents: np.ndarray) -> np.ndarray:
     return rest
 
 
-def bind_from_local(rest: np.ndarray, parents: np.ndarray) -> np.ndarray:
-    """Inverse of ``local_from_bind`` (parents come before children, as UsdSkel orders joints)."""
-    bind = rest.copy()
-    for j, p in enumerate(parents):
-        if p >= 0:
-            bind[j] = rest[j] @ bind[p]
-    return bind
-
-
 def _quaternions(r: np.ndarray) -> np.ndarray:
     """(m, 4) unit quaternions (w, x, y, z) of (m, 3, 3) rotation matrices (row-vector convention)."""
     m = np.transpose(r, (0, 2, 1))  # column-vector matrices
