@@ -50,6 +50,7 @@ def test_every_option_with_a_flag_is_on_synth_with_its_default_and_help():
         action = by_dest[name]
         assert spec.flag in action.option_strings and all(a in action.option_strings for a in spec.aliases)
         assert action.default == default and action.help.startswith(spec.help)
+        assert action.help.count("(default") == 1, action.help  # said once: "(default: all ...) (default all)" was twice
 
 
 def test_the_registered_schema_fallbacks_are_the_defaults_exactly():

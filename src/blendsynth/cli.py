@@ -243,7 +243,8 @@ def add_option_flags(parser) -> None:
         if not spec.flag:
             continue
         shown = shown_default(default, spec).strip("`")
-        kw = dict(dest=name, default=default, help=f"{spec.help} (default {shown})")
+        said = "(default" in spec.help  # the help says its default in its own words already
+        kw = dict(dest=name, default=default, help=spec.help if said else f"{spec.help} (default {shown})")
         if isinstance(default, bool):
             kw["action"] = "store_true"
         elif spec.list_of:
