@@ -160,3 +160,17 @@ def test_convert_names_the_recipe_each_progress_line_is_about(tmp_path, caplog):
     with caplog.at_level(logging.INFO, logger="blendsynth.progress"):
         line("compose", 0.0)
     assert "recipe 2 of 2 (/Second): compose" in caplog.records[0].getMessage()
+
+
+def test_every_subcommand_takes_log_file_quiet_and_verbose():
+    for name, sub in cli.build_parser().subcommands.items():
+        flags = {f for action in sub._actions for f in action.option_strings}
+        assert {"--log-file", "--quiet", "--verbose"} <= flags, name
+    # and the flags that mean the same everywhere say the same everywhere (declared once: cli.JOB_FLAGS)
+    helps = {}
+    for sub in cli.build_parser().subcommands.values():
+        for action in sub._actions:
+            for f in action.option_strings:
+                if f in ("--time", "--threads", "--max-memory", "--plan", "--log-file", "--quiet", "--verbose"):
+                    helps.setdefault(f, set()).add(action.help)
+    assert all(len(h) == 1 for h in helps.values()), helps

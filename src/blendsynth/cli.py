@@ -43,16 +43,13 @@ def build_parser() -> argparse.ArgumentParser:
                    output="the result stage (.usdc, or .usda for text); never an input")
     s.add_argument("--report", metavar="FILE.json", help="also write a machine-readable summary: inputs, parameters, per-step timings, "
                                                          "BP energies, warnings, output")
-    s.add_argument("--strict", action="store_true", help="treat warnings as failures (exit 1, nothing written)")
-    _max_memory(s)
+    _flags(s, "strict", "max_memory")
     s.add_argument("--overlay", type=_stage_file, metavar="LAYER.usda", help="also write only the results as overs on the sculpt's meshes, a layer to sublayer over the sculpt's stage (the sculpt's file is never rewritten)")
     s.add_argument("--save-recipe", type=_stage_file, metavar="RECIPE.usda", help="also write a recipe stage equivalent to this command line, for `blendsynth convert`")
     s.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of the result into DIR (see `blendsynth bake`)")
     s.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, metavar="R", help="with --bake: size of the maps in pixels (default 1024)")
     s.add_argument("--preview", metavar="DIR", help="also write preview sheets of the result into DIR (see `blendsynth preview`)")
-    s.add_argument("--plan", action="store_true", help=PLAN_HELP)
-    s.add_argument("--json", action="store_true", help="with --plan: print the plan as JSON")
-    _quiet_verbose(s)
+    _flags(s, "plan", "plan_json", "quiet_verbose")
 
     w = sub.add_parser("watch", help="synthesize, then re-synthesize each time the sculpt (or a layer it uses) is saved")
     _job_arguments(w, target="the sculpt you are editing (file, optionally :/prim/path)",
@@ -60,23 +57,18 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--overlay", type=_stage_file, metavar="LAYER.usda", help="also rewrite the results as overs on the sculpt's meshes after every save")
     w.add_argument("--debounce", type=_ranged_int(10, 60000), default=250, metavar="MS",
                    help="wait until the sculpt's files have been quiet this long before re-solving (default 250 ms)")
-    _quiet_verbose(w)
+    _flags(w, "quiet_verbose")
 
     c = sub.add_parser("convert", help="synthesize every recipe (BlendsynthRecipeAPI prim) on a stage")
     c.add_argument("stage", metavar="RECIPE.usda", help="a stage with one or more recipes")
     c.add_argument("--output", type=_stage_file, metavar="NEW.usdc", help="the result, overriding blendsynth:recipe:output (one recipe only)")
     c.add_argument("--overlay", type=_stage_file, metavar="LAYER.usda", help="also write the results as overs (one recipe only)")
     _confinement(c)
-    c.add_argument("--time", type=float, metavar="FRAME", help="read time-sampled points at this frame (default: the default time)")
-    c.add_argument("--plan", action="store_true", help=PLAN_HELP)
-    c.add_argument("--json", action="store_true", help="with --plan: print the plan as JSON")
-    c.add_argument("--strict", action="store_true", help="treat warnings as failures")
-    _max_memory(c)
-    _threads(c)
+    _flags(c, "time", "plan", "plan_json", "strict", "max_memory", "threads")
     c.add_argument("--report", metavar="FILE.json", help="write the reports of every recipe and the failures as JSON")
     c.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of each result (a subfolder per recipe when there are several)")
     c.add_argument("--preview", metavar="DIR", help="also write preview sheets of each result (a subfolder per recipe when there are several)")
-    _quiet_verbose(c)
+    _flags(c, "quiet_verbose")
 
     bt = sub.add_parser("batch", help="convert every recipe of one or more stages as tasks on Dask distributed (a local cluster or a farm's scheduler)")
     bt.add_argument("stages", nargs="+", metavar="RECIPES.usda", help="stages with one or more recipes (as `convert` reads them)")
@@ -86,36 +78,32 @@ def build_parser() -> argparse.ArgumentParser:
     bt.add_argument("--retries", type=_ranged_int(0, 100), default=1, metavar="K", help="attempts after a failure before a recipe is reported failed (default 1)")
     bt.add_argument("--report", metavar="R.json", help="write every recipe's output, time, worker and outcome as JSON")
     _confinement(bt)
-    bt.add_argument("--time", type=float, metavar="FRAME", help="read time-sampled points at this frame (default: the default time)")
-    bt.add_argument("--plan", action="store_true", help=PLAN_HELP)
-    bt.add_argument("--json", action="store_true", help="with --plan: print the plan as JSON")
-    bt.add_argument("--strict", action="store_true", help="treat warnings as failures")
-    _quiet_verbose(bt)
+    _flags(bt, "time", "plan", "plan_json", "strict", "quiet_verbose")
 
     i = sub.add_parser("inspect", help="print what blendsynth sees on a stage (characters, meshes, expressions, units, recipes, results)")
     i.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
     i.add_argument("--json", action="store_true", help="print JSON instead of text")
     i.add_argument("--check", action="store_true", help="also run the checks of `blendsynth validate` (exit 1 if any fails)")
-    _quiet_verbose(i)
+    _flags(i, "quiet_verbose")
 
     b = sub.add_parser("bake", help="bake a result's weights, dominant character and residual into UV-space images")
     b.add_argument("stage", metavar="RESULT.usd", help="a stage written by blendsynth synth/convert")
     b.add_argument("--out", required=True, metavar="DIR", help="folder for <mesh>_maps.exr, <mesh>_dominant.png, <mesh>_residual.png")
-    b.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, help="map size in pixels (default 1024)")
-    _quiet_verbose(b)
+    b.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, metavar="R", help="map size in pixels (default 1024)")
+    _flags(b, "quiet_verbose")
 
     pr = sub.add_parser("preview", help="render preview sheets: contact sheet, composition, expressions, residual")
     pr.add_argument("stage", metavar="STAGE.usd", help="a result (its sculpt and training characters are found from its provenance) or a character")
     pr.add_argument("--out", required=True, metavar="DIR", help="folder for the PNG sheets")
     pr.add_argument("--size", type=_ranged_int(*PREVIEW_SIZE_RANGE), default=256, help="pixels per cell (default 256)")
     pr.add_argument("--no-compare", action="store_true", help="do not show the nearest training character's expressions beside the result's")
-    _quiet_verbose(pr)
+    _flags(pr, "quiet_verbose")
 
     v = sub.add_parser("validate", help="run UsdValidation and blendsynth's own checks; exit 1 if anything fails")
     v.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
     v.add_argument("--json", action="store_true", help="print the findings as JSON")
     v.add_argument("--strict", action="store_true", help="fail (exit 1) on warnings too, e.g. a preview written by watch")
-    _quiet_verbose(v)
+    _flags(v, "quiet_verbose")
 
     d = sub.add_parser("diff", help="compare two results (or two characters on one topology): weights, neutral, every expression; exit 1 if they differ")
     d.add_argument("a", metavar="A.usd[:/Prim]", help="the first character (a result, usually the earlier one)")
@@ -125,14 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--weight-tolerance", type=_non_negative, default=0.0, metavar="W",
                    help="weights closer than W are the same (default 0: exactly)")
     d.add_argument("--json", action="store_true", help="print the comparison as JSON")
+    _flags(d, "quiet_verbose")
 
     pp = sub.add_parser("plugin-path", help="print the folder of blendsynth's USD schema plugin, for a host's PXR_PLUGINPATH_NAME")
-    _quiet_verbose(pp)
+    _flags(pp, "quiet_verbose")
     return p
 
-
-PLAN_HELP = ("print the job as it would run and write nothing: characters and their files, expressions and inbetweens with "
-             "who has them, the candidate sets, the outputs (checked), the memory estimate against what is allowed, a rough time")
 
 #: Baked maps: below 8 pixels nothing is legible; above 16384 one float EXR is over 10 GB.
 RESOLUTION_RANGE = (8, 16384)
@@ -148,15 +134,7 @@ def _job_arguments(parser, *, target: str, output: str) -> None:
     parser.add_argument("--name", type=_prim_name, help="root prim name of the result: letters, digits and _, not starting "
                                                           "with a digit (default: the output file's name)")
     add_option_flags(parser)
-    parser.add_argument("--time", type=float, metavar="FRAME", help="read time-sampled points at this frame (default: the default time)")
-    _threads(parser)
-
-
-def _threads(parser) -> None:
-    parser.add_argument("--threads", type=_ranged_int(1, 256), metavar="N",
-                        help="synthesize up to N shapes at once and make the factorizations in the background (default: "
-                             "the CPUs this process may use, up to 8, for meshes of 20,000 points or more, else 1); the "
-                             "files written are byte-identical for any N")
+    _flags(parser, "time", "threads")
 
 
 def _memory_size(text: str) -> float:
@@ -170,11 +148,6 @@ def _memory_size(text: str) -> float:
     if not value > 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"must be a size > 0 such as 8G or 512M, got {text!r}")
     return value
-
-
-def _max_memory(parser) -> None:
-    parser.add_argument("--max-memory", type=_memory_size, metavar="SIZE",
-                        help="refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75%% of this machine's)")
 
 
 def _stage_file(text: str) -> str:
@@ -267,16 +240,38 @@ def _confinement(parser) -> None:
     g.add_argument("--allow-any-output", action="store_true", help="let recipes write wherever their outputs point (trusted stages only)")
 
 
-def _quiet_verbose(parser) -> None:
-    g = parser.add_mutually_exclusive_group()
-    g.add_argument("--quiet", action="store_true", help="print nothing but errors (nothing from USD, numpy or Dask either)")
-    g.add_argument("--verbose", action="store_true", help="print every step and sub-step and, on an internal error, the traceback")
-    _log_file(parser)
+#: The flags that mean the same wherever they appear, declared once: {name: (option strings, add_argument
+#: keywords)}; each subcommand names the ones it takes (``_flags``). Names with a tuple value are groups.
+JOB_FLAGS = {
+    "time": (("--time",), dict(type=float, metavar="FRAME", help="read time-sampled points at this frame (default: the default time)")),
+    "threads": (("--threads",), dict(type=_ranged_int(1, 256), metavar="N", help=(
+        "synthesize up to N shapes at once and make the factorizations in the background (default: the CPUs this process "
+        "may use, up to 8, for meshes of 20,000 points or more, else 1); the files written are byte-identical for any N"))),
+    "strict": (("--strict",), dict(action="store_true", help="treat warnings as failures (exit 1, nothing written)")),
+    "max_memory": (("--max-memory",), dict(type=_memory_size, metavar="SIZE", help=(
+        "refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75%% of this machine's)"))),
+    "plan": (("--plan",), dict(action="store_true", help=(
+        "print the job as it would run and write nothing: characters and their files, expressions and inbetweens with "
+        "who has them, the candidate sets, the outputs (checked), the memory estimate against what is allowed, a rough time"))),
+    "plan_json": (("--json",), dict(action="store_true", help="with --plan: print the plan as JSON")),
+    "log_file": (("--log-file",), dict(metavar="PATH", help=(
+        "also append every message, progress line and (on an internal error) traceback to PATH, with times and levels "
+        "(a farm's log)"))),
+}
+_QUIET = ("--quiet", dict(action="store_true", help="print nothing but errors (nothing from USD, numpy or Dask either)"))
+_VERBOSE = ("--verbose", dict(action="store_true", help="print every step and sub-step and, on an internal error, the traceback"))
 
 
-def _log_file(parser) -> None:
-    parser.add_argument("--log-file", metavar="PATH", help="also append every message, progress line and (on an internal error) "
-                                                           "traceback to PATH, with times and levels (a farm's log)")
+def _flags(parser, *names: str) -> None:
+    """Add the JOB_FLAGS ``names`` to a subcommand ("quiet_verbose": --quiet | --verbose, and --log-file)."""
+    for name in names:
+        if name == "quiet_verbose":
+            g = parser.add_mutually_exclusive_group()
+            for flag, kw in (_QUIET, _VERBOSE):
+                g.add_argument(flag, **kw)
+            name = "log_file"
+        flags, kw = JOB_FLAGS[name]
+        parser.add_argument(*flags, **kw)
 
 
 def _training_problem(args) -> str | None:
