@@ -50,7 +50,7 @@ def test_an_asymmetric_mesh_is_refused_with_the_vertex(family):
     p[100] += 0.05 * diag
     with pytest.raises(InputError, match="not symmetric across x within 1%") as err:
         mirror_map(p, chars.topology, "x")
-    assert f"vertex 100 " in str(err.value) or f"vertex {twin} " in str(err.value)
+    assert "vertex 100 " in str(err.value) or f"vertex {twin} " in str(err.value)
     with pytest.raises(InputError, match="symmetric"):
         mirror_map(chars.neutrals[0], chars.topology, "y")
 
