@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import signal
 import sys
@@ -420,13 +421,8 @@ def _cmd_batch(args) -> int:
             LOGGER.info(f"dashboard: {dashboard}")
 
     def finished(rec, done, total):
-        elapsed = time.perf_counter() - clock.get("start", time.perf_counter())
-        left = f"; {log.eta_text(elapsed / done * (total - done))}" if done < total and elapsed >= log.ETA_AFTER_SECONDS else ""
-        if rec["outcome"] == "ok":
-            cached = ", training set reused" if rec.get("cached_training") else ""
-            LOGGER.info(f"[{done}/{total}] {rec['recipe']}: wrote {rec['output']} ({rec['seconds']:.1f} s on {rec['worker']}{cached}){left}")
-        else:
-            LOGGER.error(f"[{done}/{total}] {rec['reason']}{left}")
+        level, line = batch_record_line(rec, done, total, time.perf_counter() - clock.get("start", time.perf_counter()))
+        LOGGER.log(level, line)
 
     try:
         result = run_batch(args.stages, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
@@ -450,6 +446,16 @@ def _cmd_batch(args) -> int:
     ok = len(result.records) - len(result.failed)
     LOGGER.info(f"{ok} of {len(result.records)} recipes converted" + (f", {len(result.failed)} failed" if result.failed else ""))
     return 1 if result.failed else 0
+
+
+def batch_record_line(rec: dict, done: int, total: int, elapsed: float) -> tuple[int, str]:
+    """(logging level, line) for a batch record: what it wrote or why it failed, and the time the
+    batch has left (the recipes so far at their mean pace) once it has run a while."""
+    left = f"; {log.eta_text(elapsed / done * (total - done))}" if done < total and elapsed >= log.ETA_AFTER_SECONDS else ""
+    if rec["outcome"] == "ok":
+        cached = ", training set reused" if rec.get("cached_training") else ""
+        return logging.INFO, f"[{done}/{total}] {rec['recipe']}: wrote {rec['output']} ({rec['seconds']:.1f} s on {rec['worker']}{cached}){left}"
+    return logging.ERROR, f"[{done}/{total}] {rec['reason']}{left}"
 
 
 def _cmd_inspect(args) -> int:
