@@ -444,7 +444,7 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
     # the loop interleaves reading, synthesis and authoring: report them apart
     timings["synthesize"] = time.perf_counter() - clock - timings.get("read_expressions", 0.0) - authoring
     timings["author_expressions"] = authoring
-    report = {
+    report = JobReport({
         "blendsynth": __version__,
         # where the geometry comes from (the same for synth and convert of its --save-recipe)
         "inputs": {"target": inputs.target.asset_ref(), "training": [c.asset_ref() for c in inputs.training]},
@@ -461,7 +461,7 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
         "solve": "exact" if solved is None or solved.exact else "quick",
         "timings": timings,
         "written": {"normal_offsets_recomputed_for": sorted(with_normals)},
-    }
+    })
     if rig is not None:
         report["rig"] = rig.report(list(inputs.characters.names))
     return report, writer, comp
@@ -469,17 +469,11 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
 
 def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, outputs: OutputSet, progress: Progress) -> None:
     """Every output into its temporary place (committed by the caller)."""
-    # what the file records is what made it, never when or how fast: the same job
-    # writes the same bytes (timings and host details stay in the --report JSON)
-    provenance = {k: report[k] for k in ("blendsynth", "inputs", "characters", "parameters", "solver", "warnings", "rig") if k in report}
-    provenance["solver"] = {k: v for k, v in provenance["solver"].items() if k != "timings"}
-    if report["solve"] != "exact":
-        provenance["preview"] = PREVIEW_NOTE
     result = outputs.temp_for(req.output)
-    summary = writer.save(result, _anchored(provenance, req.output))
+    summary = writer.save(result, report.provenance(req.output))
     files = [req.output]
     if req.overlay:
-        write_overlay(outputs.temp_for(req.overlay), inputs, comp, _anchored(provenance, req.overlay))
+        write_overlay(outputs.temp_for(req.overlay), inputs, comp, report.provenance(req.overlay))
         files.append(req.overlay)
     if req.save_recipe:
         write_recipe(outputs.temp_for(req.save_recipe), inputs, req.output, req.options, req.job, at=req.save_recipe)
@@ -498,14 +492,29 @@ def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, output
                              sparse_shapes=summary.sparse_shapes, frames=summary.frames, files=files)
 
 
-def _anchored(provenance: dict, at: str) -> dict:
-    """The provenance of the file at ``at``: its inputs relative to that file's folder, so
-    previews and checks find them from any working folder, and they move with the file."""
-    from .stage.read import anchored_ref
+class JobReport(dict):
+    """A job's report: what ``--report`` writes as JSON (the dict itself: inputs, parameters, the
+    solver's report, warnings, notes, timings, estimates, what was written) and what the files it
+    wrote record of it (``provenance``). One type, so the two cannot drift apart; a dict, so hosts,
+    hooks and batch records read it as they always did."""
 
-    inputs = provenance["inputs"]
-    return dict(provenance, inputs={"target": anchored_ref(inputs["target"], at),
-                                    "training": [anchored_ref(t, at) for t in inputs["training"]]})
+    #: What a file records: what made it, never when or how fast (the same job writes the same
+    #: bytes; timings and host details stay in the --report JSON).
+    PROVENANCE_KEYS = ("blendsynth", "inputs", "characters", "parameters", "solver", "warnings", "rig")
+
+    def provenance(self, at: str) -> dict:
+        """The provenance of the file at ``at``: its inputs relative to that file's folder, so
+        previews and checks find them from any working folder, and they move with the file;
+        a result of a quick warm solve says it is a preview."""
+        from .stage.read import anchored_ref
+
+        out = {k: self[k] for k in self.PROVENANCE_KEYS if k in self}
+        out["solver"] = {k: v for k, v in out["solver"].items() if k != "timings"}
+        if self["solve"] != "exact":
+            out["preview"] = PREVIEW_NOTE
+        inputs = out["inputs"]
+        out["inputs"] = {"target": anchored_ref(inputs["target"], at), "training": [anchored_ref(t, at) for t in inputs["training"]]}
+        return out
 
 
 def write_json(path: str, data: dict) -> None:
