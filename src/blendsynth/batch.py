@@ -132,7 +132,7 @@ def _training_set(stage, recipe, target, chars, frame):
 
 def convert_one(task: RecipeTask) -> dict:
     """Convert one recipe in this process (a task body); raises BlendsynthError with one line."""
-    from .pipeline import recipe_request, synth_inputs
+    from .pipeline import recipe_request, run_job
     from .stage.load import attach_target
     from .stage.read import crate_files_read_not_mapped, open_stage, quiet_native_stderr, time_code
     from .stage.recipe import read_recipe, recipe_characters
@@ -153,7 +153,7 @@ def convert_one(task: RecipeTask) -> dict:
     inputs.training_refs = [c.ref.text for c in chars]
     req = recipe_request(recipe, inputs, task.output, task.strict)
     req.threads = 1  # Dask runs tasks side by side, one per worker thread: a task takes its one CPU
-    report = synth_inputs(inputs, req)
+    report = run_job(inputs, req)
     report["cached_training"] = cached
     return report
 

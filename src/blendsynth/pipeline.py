@@ -106,7 +106,7 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     progress("read", 0.0)
     inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.job.convert_units, expressions=req.job.expressions,
                          progress=progress)
-    return synth_inputs(inputs, req, progress, read_seconds=time.perf_counter() - t)
+    return run_job(inputs, req, progress, read_seconds=time.perf_counter() - t)
 
 
 def plan_stages(req: SynthRequest) -> dict:
@@ -122,8 +122,8 @@ def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
     from .geometry.candidates import CANDIDATE_CHARACTERS, use_pruned
 
     names = list(inputs.characters.names)
-    outputs = declare_outputs(req, inputs)  # checked now, as the job checks them; nothing is written
-    memory = job_memory(inputs, req.max_memory, req.job)
+    plan = plan_job(inputs, req)  # checked now, as the job checks them; nothing is written
+    memory = plan.memory
     space = LabelSpace(len(names), min(req.options.set_size, len(names)))
     pruned = use_pruned(req.options.label_search, space.n_labels)
     return {
@@ -137,11 +137,11 @@ def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
         "candidate_sets": (f"{space.n_labels:,} sets of {space.set_size}, pruned to the sets of each sample's "
                            f"{min(CANDIDATE_CHARACTERS, len(names))} best characters" if pruned else
                            f"{space.n_labels:,} sets of {space.set_size}, all weighed"),
-        "outputs": outputs.destinations(),
+        "outputs": plan.outputs.destinations(),
         "memory_estimate": memory["need"],
         "memory_allowed": memory["limit"],
-        "time_estimate": job_time(inputs, req.options, req.job),
-        "fits": memory["need"] <= memory["limit"],
+        "time_estimate": plan.time_estimate,
+        "fits": plan.fits,
         "warnings": list(inputs.warnings),
         "notes": list(inputs.notes),
     }
@@ -278,19 +278,38 @@ def job_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions
     return dict(need=need, shapes=shapes, masks=masks, limit=MEMORY_FRACTION * machine_memory() if limit is None else limit)
 
 
-def check_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions()) -> float:
-    """Refuse, before allocating, a job that would need more memory than allowed; returns the estimate."""
-    m = job_memory(inputs, limit, job)
-    n, k = inputs.characters.topology.n_points, inputs.characters.n_characters
-    need, shapes, masks, limit = m["need"], m["shapes"], m["masks"], m["limit"]
-    if need > limit:
-        with_masks = f", {size_text(masks)} of masks" if masks else ""
-        raise BlendsynthError(
-            f"{inputs.target.where()}: this job needs about {size_text(need)} ({n:,} points x {k} characters, "
-            f"{shapes:,} shapes{with_masks}), more than the {size_text(limit)} allowed; use fewer characters, points or "
-            "expressions (--expressions), smaller masks, or raise --max-memory"
-        )
-    return need
+@dataclass
+class JobPlan:
+    """What a job will write and need, counted and checked before any work (``plan_job``): the
+    one plan that ``--plan`` prints and ``run_job`` runs."""
+
+    outputs: OutputSet  # every destination, checked (nothing written yet)
+    memory: dict  # ``job_memory``'s: need, shapes, masks, limit
+    time_estimate: float  # seconds on the benchmark machine (``time_estimate``)
+
+    @property
+    def fits(self) -> bool:
+        return self.memory["need"] <= self.memory["limit"]
+
+    def check_memory(self, inputs: Inputs) -> float:
+        """Refuse, before allocating, a job that would need more memory than allowed; returns the estimate."""
+        n, k = inputs.characters.topology.n_points, inputs.characters.n_characters
+        need, shapes, masks, limit = (self.memory[key] for key in ("need", "shapes", "masks", "limit"))
+        if need > limit:
+            with_masks = f", {size_text(masks)} of masks" if masks else ""
+            raise BlendsynthError(
+                f"{inputs.target.where()}: this job needs about {size_text(need)} ({n:,} points x {k} characters, "
+                f"{shapes:,} shapes{with_masks}), more than the {size_text(limit)} allowed; use fewer characters, points or "
+                "expressions (--expressions), smaller masks, or raise --max-memory"
+            )
+        return need
+
+
+def plan_job(inputs: Inputs, req: SynthRequest) -> JobPlan:
+    """The job's plan: its memory (the masks' headers checked) and time, and its outputs (checked as
+    they will be written)."""
+    memory = job_memory(inputs, req.max_memory, req.job)
+    return JobPlan(declare_outputs(req, inputs), memory, job_time(inputs, req.options, req.job))
 
 
 def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
@@ -312,16 +331,19 @@ def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
     return out
 
 
-def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0,
-                 solved=None) -> dict:
-    """Compose, synthesize and write, from inputs already read; every output appears together or not at all.
+def run_job(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0,
+            solved=None) -> "JobReport":
+    """Plan, compose, synthesize and write one job, from inputs already read; every output appears
+    together or not at all. What ``synth``, ``convert``, ``batch``, publishing and ``Session.write``
+    (so ``watch``) all run.
 
     solved : optional ``Solved`` (a session's composition and neutral, with the
         factorizations it keeps), used instead of composing afresh.
     """
     t0 = time.perf_counter()
-    estimate = check_memory(inputs, req.max_memory, req.job)
-    outputs = declare_outputs(req, inputs)
+    plan = plan_job(inputs, req)
+    estimate = plan.check_memory(inputs)
+    outputs = plan.outputs
     with outputs:
         if req.bake:  # fail before any work when a mesh has no UVs
             from .stage.pictures import uv_layout  # (pictures and OpenImageIO load only when asked for)
@@ -331,7 +353,7 @@ def synth_inputs(inputs: Inputs, req: SynthRequest, progress: Progress = lambda 
         report, writer, comp = _compose_and_synthesize(inputs, req, progress, solved)
         report["timings"]["read"] = read_seconds
         report["memory_estimate"] = estimate
-        report["time_estimate"] = job_time(inputs, req.options, req.job)
+        report["time_estimate"] = plan.time_estimate
         if req.strict and report["warnings"]:
             w = report["warnings"]
             raise StrictWarningsError(f"--strict: {len(w)} warning(s), nothing written; first: {w[0]}")
@@ -588,7 +610,7 @@ def convert_recipes(
                                      frame, strict, overlay)
             req.max_memory, req.threads = max_memory, threads
             req.bake, req.preview = _per_recipe_folder(bake, req.output, len(prims)), _per_recipe_folder(preview, req.output, len(prims))
-            result.reports.append(plan_inputs(inputs, req) if plan else synth_inputs(inputs, req, named))
+            result.reports.append(plan_inputs(inputs, req) if plan else run_job(inputs, req, named))
         except BlendsynthError as e:
             result.failures.append(_recipe_failure(path, where, e))
     if report and not plan:

@@ -115,7 +115,7 @@ def validate(instance: Instance) -> list[str]:
 
 def extract(instance: Instance, staging_dir: str) -> str:
     """Synthesize the recipe into ``staging_dir``; returns the staged file."""
-    from .pipeline import recipe_request, synth_inputs
+    from .pipeline import recipe_request, run_job
 
     stage, recipe, inputs = _read(instance)
     output = _confined(stage, instance)
@@ -123,7 +123,7 @@ def extract(instance: Instance, staging_dir: str) -> str:
         raise BlendsynthError(f"{instance.name}: {NO_RECIPE_OUTPUT}")
     os.makedirs(staging_dir, exist_ok=True)
     staged = os.path.join(staging_dir, os.path.basename(output))
-    instance.report = synth_inputs(inputs, recipe_request(recipe, inputs, staged))
+    instance.report = run_job(inputs, recipe_request(recipe, inputs, staged))
     instance.output, instance.staged = output, staged
     return staged
 

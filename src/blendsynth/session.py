@@ -32,7 +32,7 @@ from .compose import Composer
 from .errors import InputError
 from .model import Composition, SynthesizedExpression, check_points
 from .options import JobOptions, SynthOptions
-from .pipeline import Solved, SynthRequest, read_lock, region_allowances, synth_inputs
+from .pipeline import Solved, SynthRequest, read_lock, region_allowances, run_job
 from .stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
 from .stage.read import CharacterSource, StageRef, reload_from_disk, stage_files, time_code
 from .synthesize import Synthesizer
@@ -205,4 +205,4 @@ class Session:
         inputs = replace(self.inputs, target_points=r.sculpt)
         solved = Solved(r.composition, r.neutral, r.timings.get("compose", 0.0), r.timings.get("neutral", 0.0), self._cache,
                         exact=r.exact)
-        return synth_inputs(inputs, req, solved=solved)
+        return run_job(inputs, req, solved=solved)
