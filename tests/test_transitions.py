@@ -187,13 +187,13 @@ def test_a_warm_solve_updates_only_the_moments_an_edit_touched_to_the_same_bits(
     edited[bump, 2] += 0.05
     warm = Composer(chars, SynthOptions(samples=300))
     warm.compose(target)
-    before = warm._warm.transitions.moments.copy()
+    before = warm._warm.forms.transitions.moments.copy()
     warm.compose(edited, warm=True)
     cold = Composer(chars, SynthOptions(samples=300))
     cold.compose(edited)
-    assert np.array_equal(warm._warm.transitions.moments, cold._warm.transitions.moments)
-    assert np.array_equal(warm._warm.transitions.t, cold._warm.transitions.t)
-    moved = (before != cold._warm.transitions.moments).any(axis=(1, 2, 3))
+    assert np.array_equal(warm._warm.forms.transitions.moments, cold._warm.forms.transitions.moments)
+    assert np.array_equal(warm._warm.forms.transitions.t, cold._warm.forms.transitions.t)
+    moved = (before != cold._warm.forms.transitions.moments).any(axis=(1, 2, 3))
     assert 0 < moved.sum() < 0.5 * len(moved)
 
 

@@ -247,18 +247,32 @@ class Lock:
 
 
 @dataclass
-class _Warm:
-    """What one solve leaves for the next (same training set, same sampling)."""
+class _FormsCache:
+    """The forms step's: the transition term and the target's edge vectors it was made from."""
 
-    linear: np.ndarray  # (S, K) the samples' forms
+    transitions: "Transitions"
+    edge_target: np.ndarray  # (m, 3)
+
+
+@dataclass
+class _UnaryCache:
+    """The unary step's: the forms (and pruned candidates) its costs were fitted to, and the costs."""
+
+    linear: np.ndarray  # (S, K) the samples' forms, as the labelling weighed them
     constant: np.ndarray  # (S,)
+    sets: np.ndarray | None  # (S, T) the pruned search's candidate characters
     unary: np.ndarray  # (S, L)
-    transitions: "Transitions | None"
-    edge_target: np.ndarray | None  # (m, 3) the target's edge vectors when the transition term is on
-    bp: BPResult | None  # the sequential schedule's last state
-    interpolator: HarmonicInterpolator | None
-    shift: np.ndarray | None  # the frame translation of the position term
-    sets: np.ndarray | None = None  # (S, T) the pruned search's candidate characters
+
+
+@dataclass
+class _Warm:
+    """What one solve leaves for the next (same training set, same sampling): each step's own part."""
+
+    forms: _FormsCache | None  # when the transition term is on
+    frame: np.ndarray | None  # the frame translation of the position term
+    unary: _UnaryCache
+    labelling: BPResult | None  # the sequential schedule's last state
+    interpolation: HarmonicInterpolator | None
 
 
 @dataclass
@@ -524,9 +538,13 @@ class Composer:
         lap("interpolate")
         progress("compose: done", 1.0)
         if self._fixed is not None:
-            edge_target = None if forms.moving is None else forms.edge_term.target
-            self._warm = _Warm(problem.linear, problem.constant, unary, forms.moving, edge_target,
-                               bp if bp.state is not None else None, interpolator, problem.shift, problem.cand)
+            self._warm = _Warm(
+                forms=None if forms.moving is None else _FormsCache(forms.moving, forms.edge_term.target),
+                frame=problem.shift,
+                unary=_UnaryCache(problem.linear, problem.constant, problem.cand, unary),
+                labelling=bp if bp.state is not None else None,
+                interpolation=interpolator,
+            )
 
         report.n_samples = sampling.n_samples
         report.n_labels = problem.space.n_labels
@@ -577,9 +595,10 @@ class Composer:
         if fixed.levers is not None:
             i = fixed.edges_term
             edge_term = terms[i]
-            if prev is not None:  # only the regions reading an edge the edit moved (the same bits as all of them)
-                touched = regions_touched(fixed.ops[i], (prev.edge_target != edge_term.target).any(axis=1))
-                mom, tm = prev.transitions.moments.copy(), prev.transitions.t.copy()
+            cache = None if prev is None else prev.forms
+            if cache is not None:  # only the regions reading an edge the edit moved (the same bits as all of them)
+                touched = regions_touched(fixed.ops[i], (cache.edge_target != edge_term.target).any(axis=1))
+                mom, tm = cache.transitions.moments.copy(), cache.transitions.t.copy()
                 if touched.size:
                     mom[touched], tm[touched] = moments(edge_term.features, edge_term.target, fixed.moments_op,
                                                         edge_term.weight, touched)
@@ -599,7 +618,7 @@ class Composer:
             return Problem(gram, linear, constant, moving, self.space)
         # each sample's problem restricted to its candidate characters, in their local indices
         pos = fixed.positions
-        start = None if pos is None else (prev.shift if prev is not None and prev.shift is not None
+        start = None if pos is None else (prev.frame if prev is not None and prev.frame is not None
                                           else frame_shift(target, neutrals))
         cand = self._candidates(fixed, gram, linear, constant, target, start, fixed.sampling.edges)
         gram, linear, moving = self._restricted(fixed, cand, linear, moving)
@@ -623,7 +642,7 @@ class Composer:
         # the costs' unit is the characters' (fixed): samples whose forms did not change
         # keep their unary exactly, so a warm solve fits only the samples an edit touched
         shift = None
-        held = None if prev is None else prev.shift
+        held = None if prev is None else prev.frame
         if held is not None:  # the last frame, kept unless one round from it moves it (the sculpt moved it)
             if np.abs(frame(held, rounds=1) - held).max() <= pos.hold:
                 shift = held
@@ -644,13 +663,14 @@ class Composer:
         if prev is None:
             return (unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving),
                     np.arange(len(constant)))
-        changed = (prev.linear != linear).any(axis=1) | (prev.constant != constant)
+        cache = prev.unary
+        changed = (cache.linear != linear).any(axis=1) | (cache.constant != constant)
         if forms.touched is not None:
             changed[forms.touched] = True
         if problem.cand is not None:  # a sample whose candidates changed is fitted again
-            changed |= (prev.sets != problem.cand).any(axis=1)
+            changed |= (cache.sets != problem.cand).any(axis=1)
         rows = np.flatnonzero(changed)
-        unary = prev.unary.copy()
+        unary = cache.unary.copy()
         if rows.size:
             misfit, purity = unary_parts(gram, linear, constant, space, rows, threads=self.threads, transitions=moving)
             unary[rows] = misfit + purity
@@ -688,7 +708,7 @@ class Composer:
             else:
                 # an edit starts from the last solve's messages; a new sculpt (most costs changed)
                 # afresh: from far away a warm start ends higher (W1: 305.35 against 304.44) and slower
-                warm_bp = None if prev is None or rows.size > WARM_START_SHARE * sampling.n_samples else prev.bp
+                warm_bp = None if prev is None or rows.size > WARM_START_SHARE * sampling.n_samples else prev.labelling
                 report.bp_start = "cold" if warm_bp is None else "warm"
                 bp = sequential_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
                                    graph=fixed.graph, on_iteration=on_iteration, warm=warm_bp)
@@ -744,8 +764,8 @@ class Composer:
             order = np.argsort(seeds, kind="stable")
             seeds, seed_weights = seeds[order], seed_weights[order]
         interpolator = None
-        if prev is not None and prev.interpolator is not None:  # the last factorization, updated if few seeds moved
-            interpolator = prev.interpolator.reseeded(seeds)
+        if prev is not None and prev.interpolation is not None:  # the last factorization, updated if few seeds moved
+            interpolator = prev.interpolation.reseeded(seeds)
         if interpolator is None and len(np.setxor1d(sampling.seeds, seeds)) <= RESEED_MAX_CHANGE:
             # the extension from every sample (made in the background when threads allow), updated
             full = fixed.interpolation.get("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
