@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import logging
 import os
+import signal
 import warnings
 
 import pytest
@@ -184,3 +185,19 @@ def test_a_batch_says_how_long_it_has_left_after_each_recipe():
     assert level == logging.ERROR and line.endswith("no such character; about 17 min left")
     assert not cli.batch_record_line(ok, 8, 8, elapsed=40.0)[1].endswith("left")  # the last: nothing left
     assert not cli.batch_record_line(ok, 1, 8, elapsed=0.5)[1].endswith("left")  # too early to tell
+
+
+def test_a_sigterm_that_comes_back_out_of_usd_as_another_error_is_an_interruption(monkeypatch, capfd):
+    from blendsynth import outputs
+
+    def landed_inside_usd(args):  # the handler ran (and raised) inside a USD call, which then failed otherwise
+        outputs.SIGNALLED.append(signal.SIGTERM)
+        raise TypeError("No to_python (by-value) converter found for C++ type: ArResolverContext")
+
+    monkeypatch.setitem(cli.COMMANDS, "plugin-path", landed_inside_usd)
+    try:
+        assert cli.main(["plugin-path", "--quiet"]) == 128 + signal.SIGTERM
+    finally:
+        outputs.SIGNALLED.clear()
+    lines = capfd.readouterr().err.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("blendsynth: interrupted (SIGTERM)") and "internal error" not in lines[0]

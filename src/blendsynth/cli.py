@@ -19,7 +19,7 @@ import time
 from . import log
 from .errors import BlendsynthError, UsageError
 from .log import LOGGER
-from .outputs import LAST_COMMITTED, Terminated, signals_as_exceptions
+from .outputs import LAST_COMMITTED, SIGNALLED, Terminated, signals_as_exceptions
 from .options import JobOptions, SynthOptions, check_value, shown_default, specs
 from .version import __version__
 
@@ -603,21 +603,29 @@ def _run(args, verbose: bool) -> int:
         LOGGER.error(str(e))
         return 1
     except (KeyboardInterrupt, Terminated) as e:
-        name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
-        if LAST_COMMITTED:  # it came while the last files were being renamed into place
-            LOGGER.error(f"interrupted ({name}) just after writing {len(LAST_COMMITTED)} file(s); they are complete", extra={"label": ""})
-        else:
-            LOGGER.error(f"interrupted ({name}); nothing written, previous outputs kept", extra={"label": ""})
-        return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
+        return _interrupted(signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     except MemoryError:  # the estimate admitted it, the machine did not have it (other processes, a lower ulimit)
         LOGGER.error("out of memory: this machine (or its limits) could not give the job what it needed; "
                      "close other work, use fewer characters, points or expressions, or pass a lower --max-memory to be "
                      "told before the work starts")
         return 1
     except Exception as e:  # never a bare traceback for a user
+        if SIGNALLED:  # SIGTERM landed inside a USD call and came back out as another error: interrupted
+            LOGGER.debug(f"after {signal.Signals(SIGNALLED[-1]).name}", exc_info=True)
+            return _interrupted(SIGNALLED[-1])
         LOGGER.debug("internal error", exc_info=True)  # the traceback: in --log-file always, on the terminal with --verbose
         LOGGER.error(f"{type(e).__name__}: {e} (rerun with --verbose for details; please report it)", extra={"label": "internal error"})
         return 1
+
+
+def _interrupted(signum: int) -> int:
+    """One line saying what an interrupted job left (OutputSet kept it all or nothing); 128 + the signal."""
+    name = signal.Signals(signum).name
+    if LAST_COMMITTED:  # it came while the last files were being renamed into place
+        LOGGER.error(f"interrupted ({name}) just after writing {len(LAST_COMMITTED)} file(s); they are complete", extra={"label": ""})
+    else:
+        LOGGER.error(f"interrupted ({name}); nothing written, previous outputs kept", extra={"label": ""})
+    return 128 + signum
 
 
 def run() -> None:

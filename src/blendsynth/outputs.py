@@ -55,12 +55,17 @@ class Terminated(BaseException):
 #: Paths committed by the last OutputSet to finish, in this process: a signal held off
 #: during a commit arrives just after it, when the new set is already complete.
 LAST_COMMITTED: list[str] = []
+#: The signals that arrived inside ``signals_as_exceptions``, in this process: one that lands inside
+#: a USD call can come back out of it as another error (seen: a TypeError about ArResolverContext);
+#: the job was interrupted all the same, and says so.
+SIGNALLED: list[int] = []
 
 
 @contextlib.contextmanager
 def signals_as_exceptions():
     """Within the block, SIGTERM raises Terminated (SIGINT already raises KeyboardInterrupt)."""
     def handler(signum, frame):
+        SIGNALLED.append(signum)
         raise Terminated(signum)
 
     try:
