@@ -226,8 +226,9 @@ def time_estimate(n_points: int, n_characters: int, shapes: int = 0, support: fl
             + TIME_PER_SHAPE_POINT_CHARACTER * n_points * n_characters * shapes * support + TIME_PER_MASK_BYTE * mask_bytes)
 
 
-def job_time(inputs: Inputs, options: SynthOptions, job: JobOptions = JobOptions()) -> float:
-    """``time_estimate`` of this job, counted from what is known before any work."""
+def job_time(inputs: Inputs, options: SynthOptions, memory: dict) -> float:
+    """``time_estimate`` of this job, from what is known before any work (``memory``: ``job_memory``'s
+    count of its shapes, their support and its masks, read once for both estimates)."""
     from math import comb
 
     from .geometry.candidates import CANDIDATE_CHARACTERS, use_pruned
@@ -238,9 +239,8 @@ def job_time(inputs: Inputs, options: SynthOptions, job: JobOptions = JobOptions
     pruned = use_pruned(options.label_search, labels)
     if pruned:
         labels = comb(min(CANDIDATE_CHARACTERS, k), size)
-    shapes, support = inputs.shape_sizes()
-    return time_estimate(inputs.characters.topology.n_points, k, shapes, support, options.samples, labels, pruned,
-                         masks_memory(job))
+    return time_estimate(inputs.characters.topology.n_points, k, memory["shapes"], memory["support"], options.samples,
+                         labels, pruned, memory["masks"])
 
 
 def time_text(seconds: float) -> str:
@@ -275,7 +275,7 @@ def job_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions
     masks = masks_memory(job)
     shapes, support = inputs.shape_sizes()
     need = memory_estimate(inputs.characters.topology.n_points, inputs.characters.n_characters, shapes, support) + masks
-    return dict(need=need, shapes=shapes, masks=masks, limit=MEMORY_FRACTION * machine_memory() if limit is None else limit)
+    return dict(need=need, shapes=shapes, support=support, masks=masks, limit=MEMORY_FRACTION * machine_memory() if limit is None else limit)
 
 
 @dataclass
@@ -284,7 +284,7 @@ class JobPlan:
     one plan that ``--plan`` prints and ``run_job`` runs."""
 
     outputs: OutputSet  # every destination, checked (nothing written yet)
-    memory: dict  # ``job_memory``'s: need, shapes, masks, limit
+    memory: dict  # ``job_memory``'s: need, shapes, support, masks, limit
     time_estimate: float  # seconds on the benchmark machine (``time_estimate``)
 
     @property
@@ -309,7 +309,7 @@ def plan_job(inputs: Inputs, req: SynthRequest) -> JobPlan:
     """The job's plan: its memory (the masks' headers checked) and time, and its outputs (checked as
     they will be written)."""
     memory = job_memory(inputs, req.max_memory, req.job)
-    return JobPlan(declare_outputs(req, inputs), memory, job_time(inputs, req.options, req.job))
+    return JobPlan(declare_outputs(req, inputs), memory, job_time(inputs, req.options, memory))
 
 
 def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
