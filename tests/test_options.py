@@ -145,6 +145,33 @@ def test_options_check_their_values_in_the_python_api_too():
         JobOptions(expressions=("smile", ""))
 
 
+def test_the_run_flags_are_declared_once_and_checked_in_the_python_api_too():
+    """--time, --strict, --max-memory and --threads come from RunFlags, for every subcommand
+    that takes them, with RunFlags' help; the Python API checks the same values."""
+    from blendsynth import InputError
+    from blendsynth.cli import run_flags
+    from blendsynth.options import RunFlags
+
+    parser = build_parser()
+    taken = {"synth": {"time", "strict", "max_memory", "threads"}, "watch": {"time", "threads"},
+             "convert": {"time", "strict", "max_memory", "threads"}, "batch": {"time", "strict"}}
+    for command, names in taken.items():
+        sub = parser.subcommands[command]
+        for _, name, default, spec in specs(RunFlags):
+            action = next((a for a in sub._actions if spec.flag in a.option_strings), None)
+            assert (action is not None) == (name in names), (command, spec.flag)
+            if action is not None:
+                assert action.help.replace("%%", "%") == spec.help and action.default == default
+    args = parser.parse_args(["convert", "r.usda", "--time", "12", "--max-memory", "2G", "--threads", "3", "--strict"])
+    assert run_flags(args) == RunFlags(time=12.0, strict=True, max_memory=2e9, threads=3)
+    assert run_flags(parser.parse_args(["batch", "r.usda"])) == RunFlags()
+    for bad, message in ((dict(threads=0), "threads must be a whole number from 1 to 256"),
+                         (dict(max_memory=0.5), "max_memory must be a number >= 1"),
+                         (dict(time=float("nan")), "time must be a finite frame number")):
+        with pytest.raises(InputError, match=message):
+            RunFlags(**bad)
+
+
 @pytest.mark.parametrize("flag, value", [
     ("--keep-sculpt-above", "1e-4"), ("--keep-sculpt-above", "1e4"), ("--compare-positions-above", "1e-4"),
     ("--compare-positions-above", "1e4"), ("--transition-cost", "1e-6"), ("--transition-cost", "1e6"),

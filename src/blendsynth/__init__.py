@@ -28,7 +28,7 @@ from .model import (
     SynthesizedInbetween,
     SynthResult,
 )
-from .options import SynthOptions, TRANSFER_MODES
+from .options import JobOptions, RunFlags, SynthOptions, TRANSFER_MODES
 from .synthesize import Synthesizer, synthesize
 
 from .version import __version__
@@ -47,7 +47,7 @@ def __getattr__(name):
     raise AttributeError(f"module 'blendsynth' has no attribute {name!r}")
 
 __all__ = [
-    "BlendsynthError", "CharacterSet", "Composition", "Expression", "Inbetween", "InputError",
+    "BlendsynthError", "CharacterSet", "Composition", "Expression", "Inbetween", "InputError", "JobOptions", "RunFlags",
     "OutputError", "Session", "SolveResult", "SolverReport", "SparseOffsets", "StageError", "SynthOptions", "SynthResult", "SynthesizedExpression",
     "SynthesizedInbetween", "Synthesizer", "TRANSFER_MODES", "Topology", "__version__", "compose", "synthesize",
 ]

@@ -24,10 +24,11 @@ from __future__ import annotations
 import os
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from .errors import BlendsynthError
 from .outputs import NO_RECIPE_OUTPUT, Terminated
+from .options import RunFlags
 
 #: Training sets kept per worker process (least recently used dropped first):
 #: a farm task list usually shares one or two training sets.
@@ -54,15 +55,14 @@ class RecipeTask:
     stage_path: str  # absolute
     prim_path: str
     output: str  # absolute
-    frame: float | None = None
-    strict: bool = False
+    run: RunFlags = RunFlags()  # the frame read, strict (a task's threads are always 1)
 
     @property
     def where(self) -> str:
         return f"{self.stage_path}:{self.prim_path}"
 
 
-def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False, output_root: str | None = None,
+def collect_tasks(stage_paths, run: RunFlags = RunFlags(), output_root: str | None = None,
                   allow_any_output: bool = False) -> tuple[list[RecipeTask], list[str]]:
     """Every recipe prim of the stages: (tasks, one-line failures of recipes that cannot even be scheduled)."""
     from .stage.read import open_stage
@@ -93,7 +93,7 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False,
             if not out:
                 failures.append(f"{path}:{prim.GetPath()}: {NO_RECIPE_OUTPUT}")
                 continue
-            tasks.append(RecipeTask(path, str(prim.GetPath()), os.path.abspath(out), frame, strict))
+            tasks.append(RecipeTask(path, str(prim.GetPath()), os.path.abspath(out), run))
     clashes = shared_outputs((t, t.output) for t in tasks)
     for real in sorted(clashes):
         group = clashes[real]
@@ -112,7 +112,7 @@ def collect_tasks(stage_paths, frame: float | None = None, strict: bool = False,
     return kept, failures
 
 
-def _training_set(stage, recipe, target, chars, frame):
+def _training_set(stage, recipe, target, chars, frame: float | None):
     """The worker's prepared training set for this recipe, and whether it was already there."""
     from .stage.load import expression_memo_budget, prepare_training
     from .stage.recipe import training_key
@@ -147,12 +147,12 @@ def convert_one(task: RecipeTask) -> dict:
     if not prim:
         raise BlendsynthError(f"{task.where}: no such prim (the stage changed since the batch was scheduled)")
     recipe = read_recipe(stage, prim, task.stage_path)
-    tgt, chars = recipe_characters(stage, task.stage_path, recipe, time_code(task.frame))
-    ts, cached = _training_set(stage, recipe, tgt, chars, task.frame)
+    tgt, chars = recipe_characters(stage, task.stage_path, recipe, time_code(task.run.time))
+    ts, cached = _training_set(stage, recipe, tgt, chars, task.run.time)
     inputs = attach_target(ts, tgt, expressions=recipe.job.expressions)
     inputs.training_refs = [c.ref.text for c in chars]
-    req = recipe_request(recipe, inputs, task.output, task.strict)
-    req.threads = 1  # Dask runs tasks side by side, one per worker thread: a task takes its one CPU
+    # Dask runs tasks side by side, one per worker thread: a task takes its one CPU
+    req = recipe_request(recipe, inputs, task.output, replace(task.run, threads=1))
     report = run_job(inputs, req)
     report["cached_training"] = cached
     return report
@@ -205,7 +205,7 @@ def _fail(message: str):
     raise RecipeFailed(message, "scheduler", 0.0, message.split(": ", 1)[0])
 
 
-def submit(client, recipe_paths, *, retries: int = 1, frame: float | None = None, strict: bool = False,
+def submit(client, recipe_paths, *, retries: int = 1, run: RunFlags = RunFlags(),
            output_root: str | None = None, allow_any_output: bool = False) -> list:
     """Schedule every recipe prim of the stages on ``client``; one future per recipe.
 
@@ -215,14 +215,14 @@ def submit(client, recipe_paths, *, retries: int = 1, frame: float | None = None
     recipe that cannot even be scheduled (unreadable stage, no output, two
     recipes with one output) is a future that fails at once with its reason.
     """
-    return _submit(client, recipe_paths, retries, frame, strict, output_root, allow_any_output)[0]
+    return _submit(client, recipe_paths, retries, run, output_root, allow_any_output)[0]
 
 
-def _submit(client, recipe_paths, retries, frame, strict, output_root, allow_any_output):
+def _submit(client, recipe_paths, retries, run, output_root, allow_any_output):
     """``submit``, and {future key: task} for the recipes scheduled."""
     import uuid
 
-    tasks, failures = collect_tasks(recipe_paths, frame, strict, output_root, allow_any_output)
+    tasks, failures = collect_tasks(recipe_paths, run, output_root, allow_any_output)
     futures, by_key = [], {}
     for t in tasks:
         key = f"blendsynth-{t.prim_path.strip('/')}-{uuid.uuid4().hex[:12]}"
@@ -348,7 +348,7 @@ def written_since(tasks, started_ns: int) -> list[str]:
 
 
 def run_batch(stage_paths, *, workers: int | None = None, scheduler: str | None = None, retries: int = 1,
-              frame: float | None = None, strict: bool = False, output_root: str | None = None,
+              run: RunFlags = RunFlags(), output_root: str | None = None,
               allow_any_output: bool = False, on_record=lambda record, done, total: None,
               on_start=lambda dashboard: None) -> BatchResult:
     """Run every recipe of the stages on a LocalCluster of ``workers`` processes, or on ``scheduler``.
@@ -372,7 +372,7 @@ def run_batch(stage_paths, *, workers: int | None = None, scheduler: str | None 
             raise BlendsynthError(f"--scheduler {scheduler}: the Dask client could not connect ({e}); is the scheduler running?") from None
         with client:  # the default client: as_completed needs one
             on_start(dashboard)
-            futures, by_key = _submit(client, stage_paths, retries, frame, strict, output_root, allow_any_output)
+            futures, by_key = _submit(client, stage_paths, retries, run, output_root, allow_any_output)
             records = []
             for fut in as_completed(futures):
                 try:

@@ -20,7 +20,7 @@ from . import log
 from .errors import BlendsynthError, UsageError
 from .log import LOGGER
 from .outputs import LAST_COMMITTED, SIGNALLED, Terminated, signals_as_exceptions
-from .options import JobOptions, SynthOptions, check_value, shown_default, specs
+from .options import JobOptions, RunFlags, SynthOptions, check_value, shown_default, specs, whole_number
 from .version import __version__
 
 PROG = "blendsynth"
@@ -138,19 +138,6 @@ def _job_arguments(parser, *, target: str, output: str) -> None:
     _flags(parser, "time", "threads")
 
 
-def _memory_size(text: str) -> float:
-    """'8G', '512M', '1.5GB', '2000000000' -> bytes (argparse type)."""
-    t = text.strip().upper().removesuffix("B")
-    scale = {"K": 1e3, "M": 1e6, "G": 1e9, "T": 1e12}.get(t[-1:], 1.0)
-    try:
-        value = float(t[:-1] if t[-1:] in "KMGT" else t) * scale
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a size such as 8G or 512M, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"must be a size > 0 such as 8G or 512M, got {text!r}")
-    return value
-
-
 def _stage_file(text: str) -> str:
     """A stage blendsynth writes (argparse type): .usdc, .usda or .usd, known before any work."""
     from .outputs import not_a_stage_name
@@ -182,15 +169,18 @@ def _non_negative(text: str) -> float:
 
 
 def _ranged_int(lo: int, hi: int):
-    def convert(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a whole number from {lo} to {hi}, got {text!r}") from None
-        if not lo <= value <= hi:
-            raise argparse.ArgumentTypeError(f"must be a whole number from {lo} to {hi}, got {value}")
-        return value
+    return _argparse_type(whole_number(lo, hi))
 
+
+def _argparse_type(parse):
+    """An argparse type from a parser of ``blendsynth.options`` (its ValueError is bad usage: exit 2)."""
+    def convert(text: str):
+        try:
+            return parse(text)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    convert.__name__ = getattr(parse, "__name__", "value")
     return convert
 
 
@@ -241,16 +231,17 @@ def _confinement(parser) -> None:
     g.add_argument("--allow-any-output", action="store_true", help="let recipes write wherever their outputs point (trusted stages only)")
 
 
+def _run_flag(name: str, default, spec) -> tuple[tuple[str, ...], dict]:
+    """The argparse declaration of one ``RunFlags`` field."""
+    if isinstance(default, bool):
+        return (spec.flag,), dict(action="store_true", help=spec.help)
+    return (spec.flag,), dict(type=_argparse_type(spec.parse), metavar=spec.metavar, help=spec.help.replace("%", "%%"))
+
+
 #: The flags that mean the same wherever they appear, declared once: {name: (option strings, add_argument
-#: keywords)}; each subcommand names the ones it takes (``_flags``). Names with a tuple value are groups.
-JOB_FLAGS = {
-    "time": (("--time",), dict(type=float, metavar="FRAME", help="read time-sampled points at this frame (default: the default time)")),
-    "threads": (("--threads",), dict(type=_ranged_int(1, 256), metavar="N", help=(
-        "synthesize up to N shapes at once and make the factorizations in the background (default: the CPUs this process "
-        "may use, up to 8, for meshes of 20,000 points or more, else 1); the files written are byte-identical for any N"))),
-    "strict": (("--strict",), dict(action="store_true", help="treat warnings as failures (exit 1, nothing written)")),
-    "max_memory": (("--max-memory",), dict(type=_memory_size, metavar="SIZE", help=(
-        "refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75%% of this machine's)"))),
+#: keywords)}; each subcommand names the ones it takes (``_flags``). The job's own (--time, --strict,
+#: --max-memory, --threads) come from ``RunFlags``, where the Python API gets them too.
+JOB_FLAGS = {name: _run_flag(name, default, spec) for _, name, default, spec in specs(RunFlags)} | {
     "plan": (("--plan",), dict(action="store_true", help=(
         "print the job as it would run and write nothing: characters and their files, expressions and inbetweens with "
         "who has them, the candidate sets, the outputs (checked), the memory estimate against what is allowed, a rough time"))),
@@ -259,6 +250,13 @@ JOB_FLAGS = {
         "also append every message, progress line and (on an internal error) traceback to PATH, with times and levels "
         "(a farm's log)"))),
 }
+
+
+def run_flags(args) -> RunFlags:
+    """The ``RunFlags`` of a parsed command line (a flag the subcommand does not take keeps its default)."""
+    return RunFlags(**{name: getattr(args, name) for _, name, _, _ in specs(RunFlags) if hasattr(args, name)})
+
+
 _QUIET = ("--quiet", dict(action="store_true", help="print nothing but errors (nothing from USD, numpy or Dask either)"))
 _VERBOSE = ("--verbose", dict(action="store_true", help="print every step and sub-step and, on an internal error, the traceback"))
 
@@ -316,9 +314,8 @@ def _cmd_synth(args) -> int:
     options, job = options_from_args(args)
     req = SynthRequest(
         target=args.target, training=args.training, output=args.output, options=options, job=job,
-        time=args.time, name=args.name, strict=args.strict, overlay=args.overlay, save_recipe=args.save_recipe,
+        run=run_flags(args), name=args.name, overlay=args.overlay, save_recipe=args.save_recipe,
         bake=args.bake, bake_resolution=args.resolution, preview=args.preview, report=args.report,
-        max_memory=args.max_memory, threads=args.threads,
     )
     if args.plan:
         from .pipeline import format_plan, plan_stages
@@ -352,8 +349,8 @@ def _cmd_watch(args) -> int:
 
     LOGGER.addFilter(_once := log.OnlyOnce())  # the same note or warning after every save: said the first time
     try:
-        return watch_and_resolve(args.target, args.training, args.output, options, job, say=say, name=args.name, time=args.time,
-                                 overlay=args.overlay, debounce_ms=args.debounce, threads=args.threads)
+        return watch_and_resolve(args.target, args.training, args.output, options, job, run_flags(args), say=say, name=args.name,
+                                 overlay=args.overlay, debounce_ms=args.debounce)
     finally:
         LOGGER.removeFilter(_once)
 
@@ -362,10 +359,9 @@ def _cmd_convert(args) -> int:
     from .pipeline import convert_recipes, format_plan, time_text
 
     result = convert_recipes(
-        args.stage, output=args.output, overlay=args.overlay, strict=args.strict, frame=args.time,
+        args.stage, output=args.output, overlay=args.overlay, run=run_flags(args),
         bake=args.bake, preview=args.preview, report=args.report, output_root=args.output_root,
-        allow_any_output=args.allow_any_output, max_memory=args.max_memory, threads=args.threads,
-        progress=args.progress, plan=args.plan,
+        allow_any_output=args.allow_any_output, progress=args.progress, plan=args.plan,
     )
     args.progress.end_line()
     if args.plan:  # each recipe's plan; the recipes that would fail, as errors (exit 1, as the run would)
@@ -393,7 +389,7 @@ def _cmd_batch(args) -> int:
     if args.plan:
         from .pipeline import format_batch_plan, plan_batch
 
-        plan = plan_batch(args.stages, args.time, args.output_root, args.allow_any_output, workers=args.workers)
+        plan = plan_batch(args.stages, run_flags(args), args.output_root, args.allow_any_output, workers=args.workers)
         sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_batch_plan(plan))
         for f in plan["failures"]:
             LOGGER.error(f)
@@ -426,7 +422,7 @@ def _cmd_batch(args) -> int:
 
     try:
         result = run_batch(args.stages, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
-                           frame=args.time, strict=args.strict, output_root=args.output_root,
+                           run=run_flags(args), output_root=args.output_root,
                            allow_any_output=args.allow_any_output, on_record=finished, on_start=started)
     except (KeyboardInterrupt, Terminated) as e:  # the results already written are complete: say which
         name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"

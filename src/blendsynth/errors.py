@@ -30,3 +30,17 @@ class OutputError(BlendsynthError):
 class UsageError(BlendsynthError):
     """The command was asked for something its inputs rule out, known before any work (the command
     line reports it as bad usage of the subcommand, exit 2: ``--output`` on a stage of several recipes)."""
+
+
+def unreadable_file(path: str, kind: str) -> str | None:
+    """Why ``path`` is not a regular readable file (a FIFO or a device would block a reader
+    forever), as the end of an error line naming ``kind`` ("a USD file", "an image file"), or None."""
+    import os
+
+    if not os.path.exists(path):
+        return f"{path}: no such file"
+    if not os.path.isfile(path):
+        return f"{path}: not a regular file (a folder, a pipe or a device); name {kind}"
+    if not os.access(path, os.R_OK):
+        return f"{path}: cannot be read (check its permissions)"
+    return None

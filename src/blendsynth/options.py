@@ -47,6 +47,7 @@ class OptionSpec:
     check: Callable[[Any], str | None] | None = None  # returns what is wrong, or None
     list_of: type | None = None  # a list-valued option (nargs="+")
     shown_default: str | None = None  # the README's default column when not the value itself
+    parse: Callable[[str], Any] | None = None  # command-line text -> value (ValueError says what is wrong)
 
 
 def option(default, **spec) -> Any:
@@ -245,6 +246,80 @@ class JobOptions:
         check_values(self)
         if (self.lock is None) != (self.lock_mask is None):
             raise InputError("--lock and --lock-mask go together: the previous result, and the region of it to keep")
+
+
+def whole_number(lo: int, hi: int) -> Callable[[str], int]:
+    """A parser of whole numbers from ``lo`` to ``hi`` (raises ValueError saying what is wrong)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise ValueError(f"must be a whole number from {lo} to {hi}, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise ValueError(f"must be a whole number from {lo} to {hi}, got {value}")
+        return value
+
+    return parse
+
+
+def memory_size(text: str) -> float:
+    """'8G', '512M', '1.5GB', '2000000000' -> bytes."""
+    t = text.strip().upper().removesuffix("B")
+    scale = {"K": 1e3, "M": 1e6, "G": 1e9, "T": 1e12}.get(t[-1:], 1.0)
+    try:
+        value = float(t[:-1] if t[-1:] in "KMGT" else t) * scale
+    except ValueError:
+        raise ValueError(f"must be a size such as 8G or 512M, got {text!r}") from None
+    if not value > 0 or value == math.inf:
+        raise ValueError(f"must be a size > 0 such as 8G or 512M, got {text!r}")
+    return value
+
+
+def _frame(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ValueError(f"must be a frame number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"must be a finite frame number, got {text!r}")
+    return value
+
+
+def _optional(check):
+    return lambda v: None if v is None else check(v)
+
+
+THREADS_RANGE = (1, 256)
+
+
+@dataclass(frozen=True)
+class RunFlags:
+    """How a job runs, whatever it composes: the flags that mean the same for ``synth``, ``watch``,
+    ``convert`` and ``batch`` (and ``SynthRequest``, ``convert_recipes``, ``run_batch``,
+    ``watch_and_resolve`` and ``Session`` in Python), declared here once. None of them changes
+    the bytes written for the same inputs (``time`` picks which inputs: the frame read)."""
+
+    time: float | None = option(
+        None, flag="--time", metavar="FRAME", parse=_frame,
+        check=_optional(lambda v: None if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                        else f"must be a finite frame number, got {v!r}"),
+        help="read time-sampled points at this frame (default: the default time)",
+    )
+    strict: bool = option(False, flag="--strict", help="treat warnings as failures (exit 1, nothing written)")
+    max_memory: float | None = option(
+        None, flag="--max-memory", metavar="SIZE", parse=memory_size, check=_optional(_at_least(1)),
+        help="refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75% of this machine's)",
+    )
+    threads: int | None = option(
+        None, flag="--threads", metavar="N", parse=whole_number(*THREADS_RANGE),
+        check=_optional(lambda v: None if isinstance(v, int) and not isinstance(v, bool) and THREADS_RANGE[0] <= v <= THREADS_RANGE[1]
+                        else f"must be a whole number from {THREADS_RANGE[0]} to {THREADS_RANGE[1]}, got {v!r}"),
+        help=("synthesize up to N shapes at once and make the factorizations in the background (default: the CPUs this process "
+              "may use, up to 8, for meshes of 20,000 points or more, else 1); the files written are byte-identical for any N"),
+    )
+
+    def __post_init__(self):
+        check_values(self)
 
 
 OPTION_CLASSES = (SynthOptions, JobOptions)

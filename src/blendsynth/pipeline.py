@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from .version import __version__
 from .compose import compose
 from .errors import BlendsynthError, UsageError
-from .options import JobOptions, SynthOptions
+from .options import JobOptions, RunFlags, SynthOptions
 from .stage.load import Inputs, load_inputs
 from .stage.recipe import recipe_inputs, write_recipe
 from .outputs import NO_RECIPE_OUTPUT, OutputSet, not_a_stage_name
@@ -46,9 +46,8 @@ class SynthRequest:
     output: str
     options: SynthOptions = field(default_factory=SynthOptions)
     job: JobOptions = field(default_factory=JobOptions)  # expressions, units, region masks
-    time: float | None = None
+    run: RunFlags = field(default_factory=RunFlags)  # frame, strict, memory allowed, threads
     name: str | None = None
-    strict: bool = False
     overlay: str | None = None
     save_recipe: str | None = None
     bake: str | None = None  # folder for UV maps
@@ -56,8 +55,6 @@ class SynthRequest:
     preview: str | None = None  # folder for preview sheets
     preview_size: int = 256
     report: str | None = None  # written with the other outputs, all or nothing
-    max_memory: float | None = None  # bytes a job may need (None: MEMORY_FRACTION of this machine's memory)
-    threads: int | None = None  # shapes at once, background factorizations (None: threads.thread_count; same result)
 
 
 def _timed(iterable, totals: dict, key: str):
@@ -104,14 +101,14 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     """Run one job from stage arguments; returns the report (see README, "--report")."""
     t = time.perf_counter()
     progress("read", 0.0)
-    inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.job.convert_units, expressions=req.job.expressions,
+    inputs = load_inputs(req.target, req.training, time=req.run.time, convert_units=req.job.convert_units, expressions=req.job.expressions,
                          progress=progress)
     return run_job(inputs, req, progress, read_seconds=time.perf_counter() - t)
 
 
 def plan_stages(req: SynthRequest) -> dict:
     """What the job would do, read and checked as the job would (inputs, outputs, memory), writing nothing."""
-    inputs = load_inputs(req.target, req.training, time=req.time, convert_units=req.job.convert_units, expressions=req.job.expressions)
+    inputs = load_inputs(req.target, req.training, time=req.run.time, convert_units=req.job.convert_units, expressions=req.job.expressions)
     return plan_inputs(inputs, req)
 
 
@@ -308,7 +305,7 @@ class JobPlan:
 def plan_job(inputs: Inputs, req: SynthRequest) -> JobPlan:
     """The job's plan: its memory (the masks' headers checked) and time, and its outputs (checked as
     they will be written)."""
-    memory = job_memory(inputs, req.max_memory, req.job)
+    memory = job_memory(inputs, req.run.max_memory, req.job)
     return JobPlan(declare_outputs(req, inputs), memory, job_time(inputs, req.options, memory))
 
 
@@ -354,7 +351,7 @@ def run_job(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage
         report["timings"]["read"] = read_seconds
         report["memory_estimate"] = estimate
         report["time_estimate"] = plan.time_estimate
-        if req.strict and report["warnings"]:
+        if req.run.strict and report["warnings"]:
             w = report["warnings"]
             raise StrictWarningsError(f"--strict: {len(w)} warning(s), nothing written; first: {w[0]}")
         progress("write", 0.0)
@@ -433,20 +430,20 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
     if solved is None:
         allowed, locked = region_allowances(inputs, req.job), read_lock(inputs, req.job)  # (their errors first)
         cache = Factorizations()
-        if thread_count(req.threads, inputs.characters.topology.n_points) > 1:
+        if thread_count(req.run.threads, inputs.characters.topology.n_points) > 1:
             for system in sculpt_free_systems(inputs.characters, req.options):  # made while composing
                 cache.start(*system)
         progress("compose", 0.0)
         comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=allowed, locked=locked,
-                       threads=req.threads)
+                       threads=req.run.threads)
         timings["compose"] = time.perf_counter() - clock
         clock = time.perf_counter()
         progress("synthesize: neutral", 0.0)
-        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options, cache=cache, threads=req.threads)
+        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options, cache=cache, threads=req.run.threads)
         neutral = synth.neutral()
     else:
         comp, neutral = solved.composition, solved.neutral
-        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options, cache=solved.cache, threads=req.threads)
+        synth = Synthesizer(inputs.characters, comp, inputs.target_points, req.options, cache=solved.cache, threads=req.run.threads)
         timings["compose"] = solved.compose_seconds
         clock -= solved.synthesize_seconds
     rig = synthesize_rig(inputs.skins, inputs.characters.neutrals, comp.weights, neutral) if inputs.skins else None
@@ -557,15 +554,12 @@ def convert_recipes(
     *,
     output: str | None = None,
     overlay: str | None = None,
-    strict: bool = False,
-    frame: float | None = None,
+    run: RunFlags = RunFlags(),
     bake: str | None = None,
     preview: str | None = None,
     report: str | None = None,
     output_root: str | None = None,
     allow_any_output: bool = False,
-    max_memory: float | None = None,
-    threads: int | None = None,
     progress: Progress = lambda stage, fraction: None,
     plan: bool = False,
 ) -> ConvertResult:
@@ -607,8 +601,7 @@ def convert_recipes(
             if str(prim.GetPath()) in shared:
                 raise BlendsynthError(shared[str(prim.GetPath())])
             req, inputs = recipe_job(stage, prim, path, output or confined_output(prim, where, output_root, allow_any_output),
-                                     frame, strict, overlay)
-            req.max_memory, req.threads = max_memory, threads
+                                     run, overlay)
             req.bake, req.preview = _per_recipe_folder(bake, req.output, len(prims)), _per_recipe_folder(preview, req.output, len(prims))
             result.reports.append(plan_inputs(inputs, req) if plan else run_job(inputs, req, named))
         except BlendsynthError as e:
@@ -637,13 +630,13 @@ def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str |
     return os.path.join(folder, os.path.splitext(os.path.basename(output))[0])  # made when the recipe's outputs commit
 
 
-def recipe_job(stage, prim, path: str, output: str | None, frame: float | None = None, strict: bool = False,
+def recipe_job(stage, prim, path: str, output: str | None, run: RunFlags = RunFlags(),
                overlay: str | None = None) -> tuple[SynthRequest, Inputs]:
     """The job of one recipe prim of ``stage`` (opened from ``path``) writing ``output``: its request and inputs."""
-    recipe, inputs = recipe_inputs(stage, prim, path, frame)
+    recipe, inputs = recipe_inputs(stage, prim, path, run.time)
     if not output:
         raise BlendsynthError(f"{NO_RECIPE_OUTPUT}; author one or pass --output")
-    return recipe_request(recipe, inputs, output, strict, overlay), inputs
+    return recipe_request(recipe, inputs, output, run, overlay), inputs
 
 
 def _recipe_failure(path: str, where: str, error: BlendsynthError) -> str:
@@ -651,21 +644,21 @@ def _recipe_failure(path: str, where: str, error: BlendsynthError) -> str:
     return text if text.startswith(path) else f"{where}: {text}"
 
 
-def plan_batch(stage_paths, frame: float | None = None, output_root: str | None = None, allow_any_output: bool = False,
+def plan_batch(stage_paths, run: RunFlags = RunFlags(), output_root: str | None = None, allow_any_output: bool = False,
                workers: int | None = None) -> dict:
     """What ``batch`` would run, checked as it would be: every recipe's plan (``plan_inputs``), the recipes it
     would refuse, and the time the whole batch would take on ``workers`` of this machine's kind."""
     from .batch import collect_tasks
     from .stage.read import open_stage
 
-    tasks, failures = collect_tasks(stage_paths, frame, output_root=output_root, allow_any_output=allow_any_output)
+    tasks, failures = collect_tasks(stage_paths, run, output_root=output_root, allow_any_output=allow_any_output)
     plans, stages = [], {}
     for t in tasks:
         try:
             if t.stage_path not in stages:
                 stages[t.stage_path] = open_stage(t.stage_path)
             stage = stages[t.stage_path]
-            req, inputs = recipe_job(stage, stage.GetPrimAtPath(t.prim_path), t.stage_path, t.output, frame)
+            req, inputs = recipe_job(stage, stage.GetPrimAtPath(t.prim_path), t.stage_path, t.output, t.run)
             plans.append(dict(plan_inputs(inputs, req), recipe=t.where))
         except BlendsynthError as e:
             failures.append(_recipe_failure(t.stage_path, t.where, e))
@@ -683,8 +676,8 @@ def format_batch_plan(plan: dict) -> str:
                    f"on {plan['workers']} worker(s) of this machine's kind (rough); nothing written (--plan)\n")
 
 
-def recipe_request(recipe, inputs: Inputs, output: str, strict: bool = False, overlay: str | None = None) -> SynthRequest:
+def recipe_request(recipe, inputs: Inputs, output: str, run: RunFlags = RunFlags(), overlay: str | None = None) -> SynthRequest:
     return SynthRequest(
         target=inputs.target.ref.text, training=inputs.training_texts, output=output,
-        options=recipe.options, job=recipe.job, strict=strict, overlay=overlay,
+        options=recipe.options, job=recipe.job, run=run, overlay=overlay,
     )

@@ -31,7 +31,7 @@ import numpy as np
 from .compose import Composer
 from .errors import InputError
 from .model import Composition, SynthesizedExpression, check_points
-from .options import JobOptions, SynthOptions
+from .options import JobOptions, RunFlags, SynthOptions
 from .pipeline import Solved, SynthRequest, read_lock, region_allowances, run_job
 from .stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
 from .stage.read import CharacterSource, StageRef, reload_from_disk, stage_files, time_code
@@ -85,23 +85,23 @@ class Session:
     target : the sculpt's stage (``file.usd`` or ``file.usd:/Prim``): its units
         are the session's, its layout the result's
     training : the training characters, as ``blendsynth synth --training`` takes them
-    threads : shapes synthesized at once when expressions are streamed or
-        written (None: ``threads.thread_count``'s default; the results do not depend on it)
+    run : how the job runs (``RunFlags``): the frame read (``time``), ``strict`` for ``write``,
+        ``max_memory`` and ``threads``, the shapes synthesized at once when expressions are
+        streamed or written (None: ``threads.thread_count``'s default; the results do not depend on it)
     """
 
     def __init__(self, target: str, training: Sequence[str], options: SynthOptions = SynthOptions(),
-                 job: JobOptions = JobOptions(), *, time: float | None = None, name: str | None = None,
-                 threads: int | None = None):
+                 job: JobOptions = JobOptions(), run: RunFlags = RunFlags(), *, name: str | None = None):
         check_training_count(training)
-        self.options, self.job, self.name = options, job, name
-        self._time = time_code(time)
+        self.options, self.job, self.run, self.name = options, job, run, name
+        self._time = time_code(run.time)
         self._ref = StageRef.parse(target)
         self._target = CharacterSource(self._ref, self._time, "target")
         chars = [CharacterSource(StageRef.parse(t), self._time, "character") for t in training]
         self.training = prepare_training(chars, self._target, convert_units=job.convert_units, memo_budget=expression_memo_budget())
         self.inputs = attach_target(self.training, self._target, expressions=job.expressions)
         self.characters = self.inputs.characters
-        self.threads = thread_count(threads, self.characters.topology.n_points)
+        self.threads = thread_count(run.threads, self.characters.topology.n_points)
         self._composer = Composer(self.characters, options, region_allowances(self.inputs, job), threads=self.threads)
         self._lock = read_lock(self.inputs, job)  # read once: the previous result and its mask do not change
         self._cache = Factorizations()
@@ -190,7 +190,7 @@ class Session:
         return synth.expressions(self.inputs.expressions(names))
 
     def write(self, output: str, *, overlay: str | None = None, report: str | None = None,
-              save_recipe: str | None = None, strict: bool = False) -> dict:
+              save_recipe: str | None = None, strict: bool | None = None) -> dict:
         """Author the last solve as ``blendsynth synth`` does (every file or none); returns the
         report, whose ``"solve"`` says what was written: ``"exact"`` (after ``solve_exact``: the
         bytes ``synth`` writes) or ``"quick"`` (a warm solve: the file is marked as a preview,
@@ -200,8 +200,8 @@ class Session:
         self._composer.residual_of(r.composition)
         options = self.options if r.exact else replace(self.options, transfer=PREVIEW_TRANSFER)
         req = SynthRequest(target=self._ref.text, training=self.inputs.training_texts, output=output, options=options,
-                           job=self.job, name=self.name, strict=strict, overlay=overlay, report=report, save_recipe=save_recipe,
-                           threads=self.threads)
+                           job=self.job, name=self.name, overlay=overlay, report=report, save_recipe=save_recipe,
+                           run=replace(self.run, threads=self.threads, strict=self.run.strict if strict is None else strict))
         inputs = replace(self.inputs, target_points=r.sculpt)
         solved = Solved(r.composition, r.neutral, r.timings.get("compose", 0.0), r.timings.get("neutral", 0.0), self._cache,
                         exact=r.exact)

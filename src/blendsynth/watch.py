@@ -32,7 +32,7 @@ import numpy as np
 
 from .errors import BlendsynthError, InputsChanged
 from .outputs import Terminated
-from .options import JobOptions, SynthOptions
+from .options import JobOptions, RunFlags, SynthOptions
 
 #: Longest time (ms) watchfiles groups changes for before yielding them, however busy the folder.
 MAX_GROUPING_MS = 5000
@@ -51,16 +51,15 @@ def _folder_ids(folders) -> dict:
     return {f: (sig[:2] if sig else None) for f, sig in _signatures(folders).items()}
 
 
-def watch_and_resolve(target: str, training: Sequence[str], output: str, options: SynthOptions, job: JobOptions, *,
-                      say: Callable[[str], None], name: str | None = None, time: float | None = None,
-                      overlay: str | None = None, debounce_ms: int = 250, stop: threading.Event | None = None,
-                      threads: int | None = None) -> int:
+def watch_and_resolve(target: str, training: Sequence[str], output: str, options: SynthOptions, job: JobOptions,
+                      run: RunFlags = RunFlags(), *, say: Callable[[str], None], name: str | None = None,
+                      overlay: str | None = None, debounce_ms: int = 250, stop: threading.Event | None = None) -> int:
     """Run the watch loop until Ctrl-C (or ``stop`` is set); returns the exit code (0)."""
     if threading.current_thread() is threading.main_thread():
         # Ctrl-C stops the loop even where the shell started us with SIGINT ignored (a `&` job)
         signal.signal(signal.SIGINT, signal.default_int_handler)
     clock = _clock()
-    loop = _Loop(lambda: _session(target, training, options, job, time, name, threads), output, overlay, say)
+    loop = _Loop(lambda: _session(target, training, options, job, run, name), output, overlay, say)
     loop.start()
     say(f"wrote {output} in {clock():.2f} s ({loop.session.characters.n_characters} characters, "
         f"{loop.session.characters.topology.n_points:,} points, {len(loop.session.inputs.expression_names)} expressions); "
@@ -81,10 +80,10 @@ def watch_and_resolve(target: str, training: Sequence[str], output: str, options
     return 0
 
 
-def _session(target, training, options, job, time, name, threads):
+def _session(target, training, options, job, run, name):
     from .session import Session
 
-    return Session(target, training, options, job, time=time, name=name, threads=threads)
+    return Session(target, training, options, job, run, name=name)
 
 
 class _Loop:

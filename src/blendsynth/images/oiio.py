@@ -13,7 +13,7 @@ import os
 import numpy as np
 import OpenImageIO as oiio
 
-from ..errors import InputError, OutputError
+from ..errors import InputError, OutputError, unreadable_file
 
 
 def write_image(path: str, pixels: np.ndarray, channels: list[str] | None = None, bits: str | None = None) -> None:
@@ -47,12 +47,9 @@ def write_image(path: str, pixels: np.ndarray, channels: list[str] | None = None
 
 def _check_readable(path: str) -> None:
     """A regular, readable file (a FIFO or a device would block OpenImageIO forever)."""
-    if not os.path.exists(path):
-        raise InputError(f"{path}: no such file")
-    if not os.path.isfile(path):
-        raise InputError(f"{path}: not a regular file (a folder, a pipe or a device); name an image file")
-    if not os.access(path, os.R_OK):
-        raise InputError(f"{path}: cannot be read (check its permissions)")
+    problem = unreadable_file(path, "an image file")
+    if problem:
+        raise InputError(problem)
 
 
 def image_header(path: str) -> tuple[int, int, int]:

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from pxr import Pcp, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
-from ..errors import InputsChanged, StageError
+from ..errors import InputsChanged, StageError, unreadable_file
 from ..model import SparseOffsets, repeated_index
 from ..geometry.topology import Topology, first_topology_difference
 from . import tokens
@@ -193,12 +193,9 @@ PREAD_SETTING = "USDC_USE_PREAD"
 
 def open_stage(path: str) -> Usd.Stage:
     """Open a stage read-only in spirit (we never save it), or raise StageError."""
-    if not os.path.exists(path):
-        raise StageError(f"{path}: no such file")
-    if not os.path.isfile(path):
-        raise StageError(f"{path}: not a regular file (a folder, a pipe or a device); name a USD file")
-    if not os.access(path, os.R_OK):
-        raise StageError(f"{path}: cannot be read (check its permissions)")
+    problem = unreadable_file(path, "a USD file")
+    if problem:
+        raise StageError(problem)
     try:
         with quiet_native_stderr(), crate_files_read_not_mapped():
             stage = Usd.Stage.Open(path, Usd.Stage.LoadAll)
