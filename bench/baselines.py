@@ -9,8 +9,14 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from blendsynth.geometry.descriptors import (aggregate_gram, aggregate_target, cotangent_laplacian, descriptor_bases,
-                                            region_operators, target_terms)
+from blendsynth.geometry.descriptors import (
+    aggregate_gram,
+    aggregate_target,
+    cotangent_laplacian,
+    descriptor_bases,
+    region_operators,
+    target_terms,
+)
 from blendsynth.geometry.integrate import Integrator
 from blendsynth.geometry.simplex import simplex_lstsq
 from blendsynth.geometry.sparse_solve import SPDFactor
@@ -51,9 +57,15 @@ def _simplex_qp(g: np.ndarray, b: np.ndarray) -> np.ndarray:
     from scipy.optimize import minimize
 
     k = len(b)
-    res = minimize(lambda w: w @ g @ w - 2 * b @ w, np.full(k, 1.0 / k), jac=lambda w: 2 * (g @ w - b), method="SLSQP",
-                   bounds=[(0.0, 1.0)] * k, constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": lambda w: np.ones(k)}],
-                   options={"maxiter": 500, "ftol": 1e-14})
+    res = minimize(
+        lambda w: w @ g @ w - 2 * b @ w,
+        np.full(k, 1.0 / k),
+        jac=lambda w: 2 * (g @ w - b),
+        method="SLSQP",
+        bounds=[(0.0, 1.0)] * k,
+        constraints=[{"type": "eq", "fun": lambda w: w.sum() - 1.0, "jac": lambda w: np.ones(k)}],
+        options={"maxiter": 500, "ftol": 1e-14},
+    )
     w = np.clip(res.x, 0.0, None)
     return w / w.sum()
 

@@ -102,8 +102,11 @@ def main(argv=None) -> int:
             open(rp, "w").write(text)
         report = os.path.join(folder, "batch.json")
         t = time.perf_counter()
-        res = subprocess.run([sys.executable, "-m", "blendsynth", "batch", *stages, "--workers", str(args.workers),
-                              "--report", report, "--quiet"], capture_output=True, text=True)
+        res = subprocess.run(
+            [sys.executable, "-m", "blendsynth", "batch", *stages, "--workers", str(args.workers), "--report", report, "--quiet"],
+            capture_output=True,
+            text=True,
+        )
         parallel = time.perf_counter() - t
         if res.returncode:
             print(res.stderr, file=sys.stderr)
@@ -111,13 +114,19 @@ def main(argv=None) -> int:
         rep = json.load(open(report))
         reused = sum(r["cached_training"] for r in rep["recipes"])
         per = sorted(r["seconds"] for r in rep["recipes"])
-        print(f"batch benchmark: {args.recipes} W1 recipes (25k points, 10 characters, 50 expressions), "
-              f"one training set; stages built in {build_s:.1f} s; {os.cpu_count()} cores")
+        print(
+            f"batch benchmark: {args.recipes} W1 recipes (25k points, 10 characters, 50 expressions), "
+            f"one training set; stages built in {build_s:.1f} s; {os.cpu_count()} cores"
+        )
         print(f"  serial convert, one process per recipe: {serial:6.1f} s ({serial / args.recipes:.2f} s per recipe)")
-        print(f"  batch --workers {args.workers}:                  {parallel:6.1f} s ({parallel / args.recipes:.2f} s per recipe, "
-              f"cluster start-up included); speed-up {serial / parallel:.2f}x (target >= 1.6x)")
-        print(f"  training set reused by {reused} of {args.recipes} tasks; task time median {per[len(per) // 2]:.2f} s "
-              f"(first on a worker {per[-1]:.2f} s)")
+        print(
+            f"  batch --workers {args.workers}:                  {parallel:6.1f} s ({parallel / args.recipes:.2f} s per recipe, "
+            f"cluster start-up included); speed-up {serial / parallel:.2f}x (target >= 1.6x)"
+        )
+        print(
+            f"  training set reused by {reused} of {args.recipes} tasks; task time median {per[len(per) // 2]:.2f} s "
+            f"(first on a worker {per[-1]:.2f} s)"
+        )
         for w, info in sorted(rep["workers"].items()):
             print(f"  worker {w}: peak RSS {info['peak_rss_mb']:.0f} MB")
     return 0

@@ -70,8 +70,24 @@ def main(argv=None) -> int:
         sculpt = os.path.join(folder, "sculpt_blender.usdc")
         blender(py, "export", os.path.join(SAMPLES, "sculpt.usdc"), sculpt)
         out = os.path.join(folder, "New.usdc")
-        res = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", sculpt, "--training", *exported,
-                              "--output", out, "--report", os.path.join(folder, "r.json")], capture_output=True, text=True)
+        res = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "blendsynth",
+                "synth",
+                "--target",
+                sculpt,
+                "--training",
+                *exported,
+                "--output",
+                out,
+                "--report",
+                os.path.join(folder, "r.json"),
+            ],
+            capture_output=True,
+            text=True,
+        )
         print(res.stderr.strip().splitlines()[-1] if res.stderr.strip() else "")
         if res.returncode:
             print(res.stderr, file=sys.stderr)
@@ -101,12 +117,16 @@ def main(argv=None) -> int:
             keys = [k for k in mesh["shape_keys"] if k != "Basis"]
             if sorted(keys) != sorted(want):
                 failures.append(f"shape keys {keys}, expected {want}")
-        print(f"training characters as Blender exported them: {', '.join(report['characters'])} "
-              f"(from {', '.join(os.path.basename(p) for p in exported)})")
-        print(f"result in Blender: armature bones {sorted(bones)}; mesh {mesh['vertices'] if mesh else 0} vertices, "
-              f"armature modifier -> {mesh['armature_modifiers'] if mesh else []}, "
-              f"weighted groups { {g: c for g, c in (mesh or {}).get('vertex_groups', {}).items() if c} }, "
-              f"shape keys {(mesh or {}).get('shape_keys')}")
+        print(
+            f"training characters as Blender exported them: {', '.join(report['characters'])} "
+            f"(from {', '.join(os.path.basename(p) for p in exported)})"
+        )
+        print(
+            f"result in Blender: armature bones {sorted(bones)}; mesh {mesh['vertices'] if mesh else 0} vertices, "
+            f"armature modifier -> {mesh['armature_modifiers'] if mesh else []}, "
+            f"weighted groups { {g: c for g, c in (mesh or {}).get('vertex_groups', {}).items() if c} }, "
+            f"shape keys {(mesh or {}).get('shape_keys')}"
+        )
         rig = report.get("rig", {})
         for joint, j in rig.get("joints", {}).items():
             print(f"  joint {joint}: moved from " + ", ".join(f"{c} {d:.4f}" for c, d in j["moved"].items()))

@@ -1,7 +1,7 @@
 """The Blender side of bench/blender_roundtrip.py (run with a Python that has the ``bpy`` wheel).
 
-    python blender_steps.py export SRC.usd DST.usdc     # import into Blender, export as Blender does
-    python blender_steps.py check RESULT.usd            # import a result; print what Blender sees (JSON)
+python blender_steps.py export SRC.usd DST.usdc     # import into Blender, export as Blender does
+python blender_steps.py check RESULT.usd            # import a result; print what Blender sees (JSON)
 """
 
 import json
@@ -26,8 +26,10 @@ def check(path):
     out = {"armatures": {}, "meshes": {}}
     for o in bpy.data.objects:
         if o.type == "ARMATURE":
-            out["armatures"][o.name] = {"bones": [b.name for b in o.data.bones],
-                                        "heads": {b.name: list(b.head_local) for b in o.data.bones}}
+            out["armatures"][o.name] = {
+                "bones": [b.name for b in o.data.bones],
+                "heads": {b.name: list(b.head_local) for b in o.data.bones},
+            }
         elif o.type == "MESH":
             keys = o.data.shape_keys.key_blocks if o.data.shape_keys else []
             weighted = {}

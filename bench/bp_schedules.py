@@ -48,8 +48,10 @@ def main() -> int:
                 d = (cells[1][0] - cells[0][0]) / abs(cells[0][0])
                 worst = max(worst, d)
                 print(f"{cname + ' ' + sname:28s} {base.alpha * f:8.2g} {txt[0]:>34s} {txt[1]:>34s} {d * 100:7.3f}%")
-    print(f"iterations: synchronous mean {sum(its[0]) / len(its[0]):.1f}, sequential mean {sum(its[1]) / len(its[1]):.1f}; "
-          f"worst relative energy change {worst * 100:+.3f}%")
+    print(
+        f"iterations: synchronous mean {sum(its[0]) / len(its[0]):.1f}, sequential mean {sum(its[1]) / len(its[1]):.1f}; "
+        f"worst relative energy change {worst * 100:+.3f}%"
+    )
     return 0
 
 

@@ -24,8 +24,11 @@ from e2e import build  # noqa: E402
 
 def run(env, target, training, out) -> float:
     t = time.perf_counter()
-    subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training,
-                    "--output", out, "--quiet"], check=True, env=env)
+    subprocess.run(
+        [sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training, "--output", out, "--quiet"],
+        check=True,
+        env=env,
+    )
     return time.perf_counter() - t
 
 

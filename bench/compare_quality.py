@@ -64,9 +64,14 @@ def main(argv) -> int:
     for kind in ("patchwork", "mixed"):
         case = q.procedural_case(kind)
         topo = case["chars"].topology
-        base = dict(names=list(case["chars"].names), neutrals=list(case["chars"].neutrals), counts=topo.face_counts,
-                    indices=topo.face_indices, n=topo.n_points,
-                    exprs=[(e.name, e.offsets, [(ib.name, ib.weight, ib.offsets) for ib in e.inbetweens]) for e in case["exprs"]])
+        base = dict(
+            names=list(case["chars"].names),
+            neutrals=list(case["chars"].neutrals),
+            counts=topo.face_counts,
+            indices=topo.face_indices,
+            n=topo.n_points,
+            exprs=[(e.name, e.offsets, [(ib.name, ib.weight, ib.offsets) for ib in e.inbetweens]) for e in case["exprs"]],
+        )
         sculpts = q.rough_sculpts(case)
         sculpts["near-exact"] = case["sculpt"]
         cases[kind], full[kind] = (base, sculpts), case
@@ -77,8 +82,7 @@ def main(argv) -> int:
         got = {}
         for name, env in (("other", dict(os.environ, PYTHONPATH=other)), ("this", dict(os.environ))):
             out = os.path.join(folder, f"{name}.pkl")
-            subprocess.run([sys.executable, os.path.abspath(__file__), "--side", path, out], check=True, env=env,
-                           cwd=folder)
+            subprocess.run([sys.executable, os.path.abspath(__file__), "--side", path, out], check=True, env=env, cwd=folder)
             with open(out, "rb") as f:
                 got[name] = pickle.load(f)
     print(f"other = {other}; this = this checkout. Columns: other -> this (this / other)")

@@ -113,9 +113,23 @@ def main() -> int:
         report = os.path.join(folder, "report.json")
         t = time.perf_counter()
         res = subprocess.run(
-            [sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training,
-             "--output", out, "--report", report, "--quiet"],
-            capture_output=True, text=True,
+            [
+                sys.executable,
+                "-m",
+                "blendsynth",
+                "synth",
+                "--target",
+                target,
+                "--training",
+                *training,
+                "--output",
+                out,
+                "--report",
+                report,
+                "--quiet",
+            ],
+            capture_output=True,
+            text=True,
         )
         wall = time.perf_counter() - t
         if res.returncode:

@@ -88,9 +88,11 @@ def main(argv=None) -> int:
             best = min(baselines[b]["expressions"] for b in INDEPENDENT)
             glob = baselines["global blend"]["neutral"]
             for search, m in ours.items():
-                print(f"  K={size:3d} {search:10s}: neutral {m['neutral'] / glob:.2f}x, expressions {m['expressions'] / best:.2f}x, "
-                      f"inbetweens {m['inbetweens']:.4f}, dominant {m.get('dominant_accuracy', float('nan')) * 100:.1f}%, "
-                      f"energy {m['energy']:.4f}, compose {m['compose_seconds']:.2f} s")
+                print(
+                    f"  K={size:3d} {search:10s}: neutral {m['neutral'] / glob:.2f}x, expressions {m['expressions'] / best:.2f}x, "
+                    f"inbetweens {m['inbetweens']:.4f}, dominant {m.get('dominant_accuracy', float('nan')) * 100:.1f}%, "
+                    f"energy {m['energy']:.4f}, compose {m['compose_seconds']:.2f} s"
+                )
     return 0
 
 

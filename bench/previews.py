@@ -40,8 +40,16 @@ def main() -> int:
         t = time.perf_counter()
         files, _ = write_previews(only_exprs, out, size=256)
         t_expr = time.perf_counter() - t
-        full = PreviewData(topo, tris, target, characters=list(chars.names), weights=comp.weights, residual=comp.residual,
-                           sculpt=target, training=dict(zip(chars.names, chars.neutrals)))
+        full = PreviewData(
+            topo,
+            tris,
+            target,
+            characters=list(chars.names),
+            weights=comp.weights,
+            residual=comp.residual,
+            sculpt=target,
+            training=dict(zip(chars.names, chars.neutrals)),
+        )
         t = time.perf_counter()
         write_previews(full, out, size=256)
         t_rest = time.perf_counter() - t

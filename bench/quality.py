@@ -100,9 +100,7 @@ def procedural_case(kind: str, seed: int = 0):
     u, v = layout.uv[:, 0], layout.uv[:, 1]
     w = np.zeros((n, K))
     if kind == "patchwork":
-        region = np.select(
-            [v > 0.15, (v > -0.25) & (np.abs(u) < 0.45), v > -0.25, v > -0.65], [0, 1, 2, 3], default=4
-        )
+        region = np.select([v > 0.15, (v > -0.25) & (np.abs(u) < 0.45), v > -0.25, v > -0.65], [0, 1, 2, 3], default=4)
         region_face = np.array([6, 2, 5, 3, 1])[region]
         w[np.arange(n_face), region_face] = 1
         # a narrow blend band between regions (a few edges wide), so the true
@@ -140,8 +138,19 @@ def procedural_case(kind: str, seed: int = 0):
         exprs.append(Expression(e, off, ibs))
     sculpt = true_neutral + smooth_noise(true_neutral, 0.004 * diag, seed) + SCULPT_OFFSET
     pure = w.max(axis=1) > 1 - 1e-12
-    return dict(chars=chars, exprs=exprs, sculpt=sculpt, true_neutral=true_neutral, truth=truth, weights=w, pure=pure, diag=diag,
-                layout=layout, params=params, per_vertex=per_vertex)
+    return dict(
+        chars=chars,
+        exprs=exprs,
+        sculpt=sculpt,
+        true_neutral=true_neutral,
+        truth=truth,
+        weights=w,
+        pure=pure,
+        diag=diag,
+        layout=layout,
+        params=params,
+        per_vertex=per_vertex,
+    )
 
 
 def ict_case(path: str, seed: int = 0):
@@ -275,8 +284,9 @@ def run_baselines(case, our_weights):
 
     t = time.perf_counter()
     dt = bl.DeformationTransfer(chars.topology, chars.neutrals[k], sculpt)
-    out["deformation transfer (nearest)"] = metrics(case, sculpt, character_shapes(case["exprs"], near, dt.transfer), None,
-                                                    time.perf_counter() - t)
+    out["deformation transfer (nearest)"] = metrics(
+        case, sculpt, character_shapes(case["exprs"], near, dt.transfer), None, time.perf_counter() - t
+    )
     return out
 
 
@@ -350,8 +360,7 @@ def rough_sculpt(case, amplitude, wavelength, seed=0):
 
 def rough_sculpts(case, amplitudes=AMPLITUDES):
     """{row label: sculpt} at every roughness, each row with its own fixed seed (every script reads the same sculpts)."""
-    return {f"amp {a * 100:g}% wl {w:g}": rough_sculpt(case, a, w, seed=int(a * 1000 + w * 10))
-            for a in amplitudes for w in WAVELENGTHS}
+    return {f"amp {a * 100:g}% wl {w:g}": rough_sculpt(case, a, w, seed=int(a * 1000 + w * 10)) for a in amplitudes for w in WAVELENGTHS}
 
 
 def locality(chars, weights, result, sculpt):
@@ -393,19 +402,25 @@ def truth_diagnostics(case, defaults):
         region = inside & (dominant == k)
         rms = np.sqrt(((x[:, region] - s[region]) ** 2).sum(axis=-1).mean(axis=-1))
         right += region.sum() * (rms.argmin() == k)
-    return dict(energy_true_over_found=imposed.report.bp_energy / found.report.bp_energy,
-                true_labels=dict(expressions=m["expressions"], inbetweens=m["inbetweens"], weights_l1=m["weights_l1"]),
-                region_nearest_accuracy=float(right / max(inside.sum(), 1)))
+    return dict(
+        energy_true_over_found=imposed.report.bp_energy / found.report.bp_energy,
+        true_labels=dict(expressions=m["expressions"], inbetweens=m["inbetweens"], weights_l1=m["weights_l1"]),
+        region_nearest_accuracy=float(right / max(inside.sum(), 1)),
+    )
 
 
 def rough_rows(case, defaults):
     """Every roughness of the sculpt: neutral (per keep size), locality, expressions, dominant accuracy."""
     rows = {}
-    comp_variants = {"defaults": defaults, "set_size=2": replace(defaults, set_size=2), "confidence=0": replace(defaults, confidence=0.0),
-                     "transition_cost=inf": replace(defaults, transition_cost=np.inf),
-                     "compare_positions_above=inf": replace(defaults, compare_positions_above=np.inf),
-                     "compare_positions_above=2": replace(defaults, compare_positions_above=2.0),
-                     "compare_positions_above=0.5": replace(defaults, compare_positions_above=0.5)}
+    comp_variants = {
+        "defaults": defaults,
+        "set_size=2": replace(defaults, set_size=2),
+        "confidence=0": replace(defaults, confidence=0.0),
+        "transition_cost=inf": replace(defaults, transition_cost=np.inf),
+        "compare_positions_above=inf": replace(defaults, compare_positions_above=np.inf),
+        "compare_positions_above=2": replace(defaults, compare_positions_above=2.0),
+        "compare_positions_above=0.5": replace(defaults, compare_positions_above=0.5),
+    }
     for label, sculpt in rough_sculpts(case).items():
         c = dict(case, sculpt=sculpt)
         row = {"edge_deviation_over_spread": edge_deviation_over_spread(c)}
@@ -474,45 +489,66 @@ def global_mix_rows(case, defaults, seed=1):
 
 def print_rough(cname, rows, defaults):
     keep_d = defaults.keep_sculpt_above
-    print(f"\n== {cname}, rough sculpts: neutral error / global blend's (locality ratio) per keep_sculpt_above; "
-          f"expressions (inbetween) vs the best baseline; dominant accuracy (defaults / set 2 / confidence 0 / transitions off / "
-          f"positions off); expressions (inbetween) with transitions off, with positions off (the previous defaults); "
-          f"sculpt edge deviation / the characters' spread; with --neutral-transitions: neutral / global blend's (locality)")
+    print(
+        f"\n== {cname}, rough sculpts: neutral error / global blend's (locality ratio) per keep_sculpt_above; "
+        f"expressions (inbetween) vs the best baseline; dominant accuracy (defaults / set 2 / confidence 0 / transitions off / "
+        f"positions off); expressions (inbetween) with transitions off, with positions off (the previous defaults); "
+        f"sculpt edge deviation / the characters' spread; with --neutral-transitions: neutral / global blend's (locality)"
+    )
     head = " ".join(f"{'keep=' + format(k, 'g'):>14s}" for k in KEEPS)
-    print(f"{'sculpt':18s} {head} {'expr (inb)':>16s} {'best bl':>15s} {'ratio':>5s} {'dominant':>29s} {'tr. off':>16s} "
-          f"{'pos. off':>16s} {'dev/spr':>7s} {'neutral tr.':>13s}")
+    print(
+        f"{'sculpt':18s} {head} {'expr (inb)':>16s} {'best bl':>15s} {'ratio':>5s} {'dominant':>29s} {'tr. off':>16s} "
+        f"{'pos. off':>16s} {'dev/spr':>7s} {'neutral tr.':>13s}"
+    )
     for label, row in rows.items():
-        cells = " ".join(f"{row[f'defaults keep={k:g}']['neutral_vs_global']:6.2f} ({row[f'defaults keep={k:g}']['locality']:4.2f})" for k in KEEPS)
+        cells = " ".join(
+            f"{row[f'defaults keep={k:g}']['neutral_vs_global']:6.2f} ({row[f'defaults keep={k:g}']['locality']:4.2f})" for k in KEEPS
+        )
         d = row[f"defaults keep={keep_d:g}"]
         best = min(row[b]["expressions"] for b in ("global_blend", "nearest", "deformation transfer"))
         best_ib = min(row[b]["inbetweens"] or 0.0 for b in ("global_blend", "nearest", "deformation transfer"))
-        dom = "/".join("-" if row[v].get("dominant_accuracy") is None else f"{row[v]['dominant_accuracy'] * 100:.1f}"
-                       for v in (f"defaults keep={keep_d:g}", "set_size=2", "confidence=0", "transition_cost=inf",
-                                 "compare_positions_above=inf"))
+        dom = "/".join(
+            "-" if row[v].get("dominant_accuracy") is None else f"{row[v]['dominant_accuracy'] * 100:.1f}"
+            for v in (f"defaults keep={keep_d:g}", "set_size=2", "confidence=0", "transition_cost=inf", "compare_positions_above=inf")
+        )
         ratio = f"{d['expressions'] / best:5.2f}" if best > 1e-9 else "    -"
         pair = lambda r: f"{r['expressions']:7.4f} ({r['inbetweens'] or 0.0:6.4f})"  # noqa: E731
-        print(f"{label:18s} {cells} {pair(d)} {best:7.4f} ({best_ib:5.4f}) {ratio} {dom:>29s} "
-              f"{pair(row['transition_cost=inf'])} {pair(row['compare_positions_above=inf'])} {row['edge_deviation_over_spread']:7.2f} "
-              f"{row['neutral_transitions']['neutral_vs_global']:6.2f} ({row['neutral_transitions']['locality']:4.2f})")
+        print(
+            f"{label:18s} {cells} {pair(d)} {best:7.4f} ({best_ib:5.4f}) {ratio} {dom:>29s} "
+            f"{pair(row['transition_cost=inf'])} {pair(row['compare_positions_above=inf'])} {row['edge_deviation_over_spread']:7.2f} "
+            f"{row['neutral_transitions']['neutral_vs_global']:6.2f} ({row['neutral_transitions']['locality']:4.2f})"
+        )
     if all("truth" in row for row in rows.values()):
-        print(f"{'':18s} is the truth the model's optimum? energy of the true sets / of the labelling found; their expressions "
-              f"(inbetween) and weights L1; accuracy of the character nearest each whole pure region's positions")
+        print(
+            f"{'':18s} is the truth the model's optimum? energy of the true sets / of the labelling found; their expressions "
+            f"(inbetween) and weights L1; accuracy of the character nearest each whole pure region's positions"
+        )
         for label, row in rows.items():
             t = row["truth"]
-            print(f"{label:18s} {t['energy_true_over_found']:6.3f}  {t['true_labels']['expressions']:.4f} "
-                  f"({t['true_labels']['inbetweens'] or 0.0:.4f})  L1 {t['true_labels']['weights_l1']:.3f}  "
-                  f"{100 * t['region_nearest_accuracy']:5.1f}%")
+            print(
+                f"{label:18s} {t['energy_true_over_found']:6.3f}  {t['true_labels']['expressions']:.4f} "
+                f"({t['true_labels']['inbetweens'] or 0.0:.4f})  L1 {t['true_labels']['weights_l1']:.3f}  "
+                f"{100 * t['region_nearest_accuracy']:5.1f}%"
+            )
     print(f"{'':18s} dominant accuracy per --compare-positions-above (inf / 2 / 1 default / 0.5) and expressions:")
     for label, row in rows.items():
         vs = ("compare_positions_above=inf", "compare_positions_above=2", f"defaults keep={keep_d:g}", "compare_positions_above=0.5")
-        print(f"{label:18s} " + "  ".join(("    -" if row[v].get("dominant_accuracy") is None else f"{row[v]['dominant_accuracy'] * 100:5.1f}")
-                                          + f" {row[v]['expressions']:.4f}" for v in vs))
+        print(
+            f"{label:18s} "
+            + "  ".join(
+                ("    -" if row[v].get("dominant_accuracy") is None else f"{row[v]['dominant_accuracy'] * 100:5.1f}")
+                + f" {row[v]['expressions']:.4f}"
+                for v in vs
+            )
+        )
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="blendsynth quality benchmark")
     ap.add_argument("--json", default=os.path.join(os.path.dirname(__file__), "results", "quality.json"))
-    ap.add_argument("--ict", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "ict_face_light", "ict_face_region.npz"))
+    ap.add_argument(
+        "--ict", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "ict_face_light", "ict_face_region.npz")
+    )
     ap.add_argument("--quick", action="store_true", help="defaults and baselines only (no variant sweep)")
     ap.add_argument("--no-rough", action="store_true", help="skip the rough-sculpt table")
     args = ap.parse_args(argv)
@@ -521,34 +557,36 @@ def main(argv=None) -> int:
         "blendsynth (defaults)": defaults,
     }
     if not args.quick:
-        variants.update({
-            "descriptor=uniform": replace(defaults, descriptor="uniform"),
-            "descriptor=cotangent": replace(defaults, descriptor="cotangent"),
-            "descriptor=edges+cotangent": replace(defaults, descriptor="edges+cotangent"),
-            "transfer=direct": replace(defaults, transfer="direct"),
-            "transfer=edges (paper)": replace(defaults, transfer="edges"),
-            "screen=0.03": replace(defaults, screen=0.03),
-            "screen=0.3": replace(defaults, screen=0.3),
-            "screen=1": replace(defaults, screen=1.0),
-            "alpha=0.0005": replace(defaults, alpha=0.0005),
-            "alpha=0.01": replace(defaults, alpha=0.01),
-            "set_size=2": replace(defaults, set_size=2),
-            "samples=1000": replace(defaults, samples=1000),
-            "confidence=0 (every sample's own fit)": replace(defaults, confidence=0.0),
-            "confidence=4": replace(defaults, confidence=4.0),
-            "confidence=8": replace(defaults, confidence=8.0),
-            "keep_sculpt_above=inf (the paper's integration)": replace(defaults, keep_sculpt_above=np.inf),
-            "compare_positions_above=inf (local shape only, the paper)": replace(defaults, compare_positions_above=np.inf),
-            "compare_positions_above=2": replace(defaults, compare_positions_above=2.0),
-            "compare_positions_above=0.5": replace(defaults, compare_positions_above=0.5),
-            "transition_cost=inf (the paper's constant mix)": replace(defaults, transition_cost=np.inf),
-            "transition_cost=0.3": replace(defaults, transition_cost=0.3),
-            "transition_cost=3": replace(defaults, transition_cost=3.0),
-            "neutral_transitions": replace(defaults, neutral_transitions=True),
-            "keep_sculpt_above=0.2": replace(defaults, keep_sculpt_above=0.2),
-            "alpha=0, no resampling": replace(defaults, alpha=0.0, samples=10**9, confidence=0.0),
-            "alpha=0, no resampling, confidence=2": replace(defaults, alpha=0.0, samples=10**9),
-        })
+        variants.update(
+            {
+                "descriptor=uniform": replace(defaults, descriptor="uniform"),
+                "descriptor=cotangent": replace(defaults, descriptor="cotangent"),
+                "descriptor=edges+cotangent": replace(defaults, descriptor="edges+cotangent"),
+                "transfer=direct": replace(defaults, transfer="direct"),
+                "transfer=edges (paper)": replace(defaults, transfer="edges"),
+                "screen=0.03": replace(defaults, screen=0.03),
+                "screen=0.3": replace(defaults, screen=0.3),
+                "screen=1": replace(defaults, screen=1.0),
+                "alpha=0.0005": replace(defaults, alpha=0.0005),
+                "alpha=0.01": replace(defaults, alpha=0.01),
+                "set_size=2": replace(defaults, set_size=2),
+                "samples=1000": replace(defaults, samples=1000),
+                "confidence=0 (every sample's own fit)": replace(defaults, confidence=0.0),
+                "confidence=4": replace(defaults, confidence=4.0),
+                "confidence=8": replace(defaults, confidence=8.0),
+                "keep_sculpt_above=inf (the paper's integration)": replace(defaults, keep_sculpt_above=np.inf),
+                "compare_positions_above=inf (local shape only, the paper)": replace(defaults, compare_positions_above=np.inf),
+                "compare_positions_above=2": replace(defaults, compare_positions_above=2.0),
+                "compare_positions_above=0.5": replace(defaults, compare_positions_above=0.5),
+                "transition_cost=inf (the paper's constant mix)": replace(defaults, transition_cost=np.inf),
+                "transition_cost=0.3": replace(defaults, transition_cost=0.3),
+                "transition_cost=3": replace(defaults, transition_cost=3.0),
+                "neutral_transitions": replace(defaults, neutral_transitions=True),
+                "keep_sculpt_above=0.2": replace(defaults, keep_sculpt_above=0.2),
+                "alpha=0, no resampling": replace(defaults, alpha=0.0, samples=10**9, confidence=0.0),
+                "alpha=0, no resampling, confidence=2": replace(defaults, alpha=0.0, samples=10**9),
+            }
+        )
     results = {}
     cases = {"patchwork": lambda: procedural_case("patchwork"), "mixed": lambda: procedural_case("mixed")}
     if os.path.exists(args.ict):
@@ -566,30 +604,44 @@ def main(argv=None) -> int:
                 comp = compose(case["chars"], case["sculpt"], opts)
                 neutral = Synthesizer(case["chars"], comp, case["sculpt"], opts).neutral()
                 results[f"{cname} (joints{label})"] = joints = joint_rows(case, comp, neutral)
-                print(f"\n== {cname}, joint placement{label} (RMS error / diagonal): " + ", ".join(f"{m} {e:.4f}" for m, e in joints.items()))
+                print(
+                    f"\n== {cname}, joint placement{label} (RMS error / diagonal): " + ", ".join(f"{m} {e:.4f}" for m, e in joints.items())
+                )
         if cname == "patchwork":
             results["global mixes"] = mixes = global_mix_rows(case, defaults)
-            print("\n== global mixes (the sculpt one blend of characters everywhere): frame error / diagonal (the segments' start, "
-                  "the composition's); weights L1, expressions, inbetween with the defaults and with --compare-positions-above inf")
+            print(
+                "\n== global mixes (the sculpt one blend of characters everywhere): frame error / diagonal (the segments' start, "
+                "the composition's); weights L1, expressions, inbetween with the defaults and with --compare-positions-above inf"
+            )
             for label, row in mixes.items():
-                print(f"{label:14s} frame {row['frame_error_segments'] * 100:.2f}% -> {row['frame_error'] * 100:.2f}%  " + "  |  ".join(
-                    f"{v}: {row[v]['weights_l1']:.3f} {row[v]['expressions']:.4f} {row[v]['inbetweens']:.4f}"
-                    for v in ("defaults", "compare_positions_above=inf")))
+                print(
+                    f"{label:14s} frame {row['frame_error_segments'] * 100:.2f}% -> {row['frame_error'] * 100:.2f}%  "
+                    + "  |  ".join(
+                        f"{v}: {row[v]['weights_l1']:.3f} {row[v]['expressions']:.4f} {row[v]['inbetweens']:.4f}"
+                        for v in ("defaults", "compare_positions_above=inf")
+                    )
+                )
         if case["weights"] is not None:  # the locality measure on the truth itself (a blend of positions)
-            results[f"{cname} (locality of the true face)"] = truth_loc = locality(case["chars"], case["weights"], case["true_neutral"], case["sculpt"])
+            results[f"{cname} (locality of the true face)"] = truth_loc = locality(
+                case["chars"], case["weights"], case["true_neutral"], case["sculpt"]
+            )
             print(f"\n== {cname}: locality of the true face under the true weights {truth_loc:.2f}")
         rows.update(run_baselines(case, ours))
         results[cname] = rows
         if not args.no_rough:
             results[f"{cname} (rough sculpts)"] = rough = rough_rows(case, defaults)
             print_rough(cname, rough, defaults)
-        print(f"\n== {cname}: {case['chars'].topology.n_points} vertices, {case['chars'].n_characters} characters, "
-              f"{len(case['truth'])} shapes (incl. inbetweens)")
+        print(
+            f"\n== {cname}: {case['chars'].topology.n_points} vertices, {case['chars'].n_characters} characters, "
+            f"{len(case['truth'])} shapes (incl. inbetweens)"
+        )
         print(f"{'method':40s} {'neutral':>9s} {'expr':>8s} {'inbetw':>8s} {'W L1':>7s} {'dom.acc':>7s} {'leak':>8s} {'s':>6s}")
         for m, r in rows.items():
             f = lambda x, p=4: "-" if x is None else f"{x:.{p}f}"  # noqa: E731
-            print(f"{m:40s} {r['neutral']:9.2e} {r['expressions']:8.2e} {f(r['inbetweens']):>8s} "
-                  f"{f(r.get('weights_l1'), 3):>7s} {f(r.get('dominant_accuracy'), 3):>7s} {r['static_leak']:8.1e} {r['seconds']:6.2f}")
+            print(
+                f"{m:40s} {r['neutral']:9.2e} {r['expressions']:8.2e} {f(r['inbetweens']):>8s} "
+                f"{f(r.get('weights_l1'), 3):>7s} {f(r.get('dominant_accuracy'), 3):>7s} {r['static_leak']:8.1e} {r['seconds']:6.2f}"
+            )
     os.makedirs(os.path.dirname(args.json), exist_ok=True)
     with open(args.json, "w") as fjs:
         json.dump({"date": time.strftime("%Y-%m-%d"), "results": results}, fjs, indent=1)

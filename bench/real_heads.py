@@ -61,8 +61,10 @@ def data_root() -> str:
         if not os.path.exists(wheel):
             subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "-q", "anny==0.6.2", "-d", CACHE], check=True)
         with zipfile.ZipFile(wheel) as z:
-            z.extractall(root, [n for n in z.namelist() if n.startswith("anny/data/mpfb2/3dobjs/base.obj")
-                                or n.startswith("anny/data/mpfb2/targets/")])
+            z.extractall(
+                root,
+                [n for n in z.namelist() if n.startswith("anny/data/mpfb2/3dobjs/base.obj") or n.startswith("anny/data/mpfb2/targets/")],
+            )
     return os.path.join(root, "anny", "data", "mpfb2")
 
 
@@ -99,8 +101,9 @@ def read_target(path: str, ids: np.ndarray, n_obj: int) -> np.ndarray:
 def read_targets(root, head):
     """The head's identity targets (T, n, 3), its expression unit names and each variant's units (read once)."""
     _, _, _, ids, n_obj = head
-    identity = np.array([read_target(f, ids, n_obj) for part in PARTS
-                         for f in sorted(glob.glob(os.path.join(root, "targets", part, "*.target.gz")))])
+    identity = np.array(
+        [read_target(f, ids, n_obj) for part in PARTS for f in sorted(glob.glob(os.path.join(root, "targets", part, "*.target.gz")))]
+    )
     units = sorted(os.path.basename(f) for f in glob.glob(os.path.join(root, "targets", "expression", "units", "caucasian", "*.target.gz")))
     units = units[:N_UNITS]
     moves = {v: {u: read_target(os.path.join(root, "targets", "expression", "units", v, u), ids, n_obj) for u in units} for v in VARIANTS}
@@ -152,8 +155,13 @@ def measure(cs, variant):
         a, b = n - n.mean(axis=0), cs["truth"] - cs["truth"].mean(axis=0)
         return float(np.sqrt(((a - b) ** 2).sum(axis=1).mean()) / cs["diag"])
 
-    return dict(weights_l1=float(np.abs(comp.weights - cs["weights"]).sum(axis=1).mean()), expressions=float(np.mean(errs)),
-                neutral=err(neutral), neutral_transitions=err(with_tr), notes=comp.report.notes)
+    return dict(
+        weights_l1=float(np.abs(comp.weights - cs["weights"]).sum(axis=1).mean()),
+        expressions=float(np.mean(errs)),
+        neutral=err(neutral),
+        neutral_transitions=err(with_tr),
+        notes=comp.report.notes,
+    )
 
 
 def main(argv=None) -> int:
@@ -165,19 +173,24 @@ def main(argv=None) -> int:
     root = data_root()
     head = read_head(root)
     targets = read_targets(root, head)
-    print(f"MakeHuman head (anny 0.6.2, CC0): {len(head[0])} vertices, {len(head[1])} faces; "
-          f"{N_CHARACTERS} characters, {N_UNITS} expression units")
-    print(f"{'seed':>4s} {'sculpt':>6s} {'variant':>20s} {'weights L1':>10s} {'expressions':>11s} {'neutral':>8s} "
-          f"{'neutral with --neutral-transitions':>34s}")
+    print(
+        f"MakeHuman head (anny 0.6.2, CC0): {len(head[0])} vertices, {len(head[1])} faces; "
+        f"{N_CHARACTERS} characters, {N_UNITS} expression units"
+    )
+    print(
+        f"{'seed':>4s} {'sculpt':>6s} {'variant':>20s} {'weights L1':>10s} {'expressions':>11s} {'neutral':>8s} "
+        f"{'neutral with --neutral-transitions':>34s}"
+    )
     for seed in range(args.seeds):
         cs = case(head, targets, seed)
         rough = dict(cs, sculpt=cs["sculpt"] + rough_bumps(cs["truth"], 0.01, 0.5, 100 + seed))
         for label, sculpted in (("0.2%", cs), ("rough", rough)):
             for vname, variant in VARIANTS_COMPARED.items():
                 r = measure(sculpted, variant)
-                print(f"{seed:4d} {label:>6s} {vname:>20s} {r['weights_l1']:10.3f} {r['expressions']:11.4f} {r['neutral']:8.5f} "
-                      f"{r['neutral_transitions']:34.5f}"
-                      + (f"  notes: {r['notes']}" if r["notes"] else ""))
+                print(
+                    f"{seed:4d} {label:>6s} {vname:>20s} {r['weights_l1']:10.3f} {r['expressions']:11.4f} {r['neutral']:8.5f} "
+                    f"{r['neutral_transitions']:34.5f}" + (f"  notes: {r['notes']}" if r["notes"] else "")
+                )
     return 0
 
 

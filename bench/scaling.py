@@ -96,11 +96,13 @@ print(time.perf_counter() - t, resource.getrusage(resource.RUSAGE_SELF).ru_maxrs
 
 #: Run in the child: its own high-water mark at exit. (ru_maxrss is no use here: Linux folds the
 #: forking parent's peak into the child's at exec, so a big benchmark process inflates it.)
-PEAK = ("import atexit, runpy, sys\n"
-        "def peak():\n"
-        "    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]\n"
-        "    sys.stderr.write(f'PEAK {int(hwm) * 1024}\\n')\n"
-        "atexit.register(peak)\n")
+PEAK = (
+    "import atexit, runpy, sys\n"
+    "def peak():\n"
+    "    hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0].split()[1]\n"
+    "    sys.stderr.write(f'PEAK {int(hwm) * 1024}\\n')\n"
+    "atexit.register(peak)\n"
+)
 
 
 def child_peak(cmd) -> tuple[float, float, subprocess.CompletedProcess]:
@@ -131,8 +133,24 @@ def run_job(label, grid, characters, expressions, dense=False, inbetween=False, 
             extra = ["--region-mask", os.path.join(folder, "mask.png"), "--region-character", "char0"]
         built = time.perf_counter() - t
         out, report = os.path.join(folder, "New.usdc"), os.path.join(folder, "report.json")
-        wall, peak, res = child_peak([sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training,
-                                      "--output", out, "--report", report, "--quiet", *extra])
+        wall, peak, res = child_peak(
+            [
+                sys.executable,
+                "-m",
+                "blendsynth",
+                "synth",
+                "--target",
+                target,
+                "--training",
+                *training,
+                "--output",
+                out,
+                "--report",
+                report,
+                "--quiet",
+                *extra,
+            ]
+        )
         if not os.path.exists(report):
             return dict(label=label, error=res.stderr.strip().splitlines()[-1] if res.stderr else "failed")
         rep = json.load(open(report))
@@ -140,8 +158,21 @@ def run_job(label, grid, characters, expressions, dense=False, inbetween=False, 
         io_seconds, io_peak = (float(x) for x in fl.stdout.split())
         shapes = expressions * (2 if inbetween else 1)
         est = rep["memory_estimate"]
-        return dict(label=label, points=n, characters=characters, shapes=shapes, dense=dense, wall=wall, peak=peak,
-                    estimate=est, time_estimate=rep["time_estimate"], timings=rep["timings"], io_seconds=io_seconds, io_peak=io_peak, built=built)
+        return dict(
+            label=label,
+            points=n,
+            characters=characters,
+            shapes=shapes,
+            dense=dense,
+            wall=wall,
+            peak=peak,
+            estimate=est,
+            time_estimate=rep["time_estimate"],
+            timings=rep["timings"],
+            io_seconds=io_seconds,
+            io_peak=io_peak,
+            built=built,
+        )
 
 
 def slopes(rows, key):
@@ -157,8 +188,10 @@ def slopes(rows, key):
 
 def print_rows(title, rows, key):
     print(f"\n{title}")
-    print(f"  {'job':28s} {'wall':>7s} {'est/wall':>8s} {'peak':>8s} {'estimate':>9s} {'est/peak':>8s}  {'read':>5s} {'compose':>7s} "
-          f"{'shapes':>6s} {'write':>5s}  {'I/O floor':>9s}  slope (time, memory)")
+    print(
+        f"  {'job':28s} {'wall':>7s} {'est/wall':>8s} {'peak':>8s} {'estimate':>9s} {'est/peak':>8s}  {'read':>5s} {'compose':>7s} "
+        f"{'shapes':>6s} {'write':>5s}  {'I/O floor':>9s}  slope (time, memory)"
+    )
     for row, sl in zip(rows, slopes(rows, key)):
         if "error" in row:
             print(f"  {row['label']:28s} {row['error']}")
@@ -166,9 +199,11 @@ def print_rows(title, rows, key):
         tm = row["timings"]
         shapes = tm.get("read_expressions", 0) + tm.get("synthesize", 0) + tm.get("author_expressions", 0)
         slope = "" if sl is None else f"{sl[0]:.2f}, {sl[1]:.2f}"
-        print(f"  {row['label']:28s} {row['wall']:6.2f}s {row['time_estimate'] / row['wall']:8.2f} {row['peak'] / 1e9:7.2f}G {row['estimate'] / 1e9:8.2f}G "
-              f"{row['estimate'] / row['peak']:8.2f}  {tm['read']:5.2f} {tm['compose']:7.2f} {shapes:6.2f} {tm['write']:5.2f}  "
-              f"{row['io_seconds']:8.2f}s  {slope}")
+        print(
+            f"  {row['label']:28s} {row['wall']:6.2f}s {row['time_estimate'] / row['wall']:8.2f} {row['peak'] / 1e9:7.2f}G {row['estimate'] / 1e9:8.2f}G "
+            f"{row['estimate'] / row['peak']:8.2f}  {tm['read']:5.2f} {tm['compose']:7.2f} {shapes:6.2f} {tm['write']:5.2f}  "
+            f"{row['io_seconds']:8.2f}s  {slope}"
+        )
 
 
 def main(argv=None) -> int:
@@ -176,18 +211,35 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="the smaller rows only")
     ap.add_argument("--only", choices=["K", "points", "expressions", "masks", "studio"], help="one grid")
     args = ap.parse_args(argv)
-    print(f"scaling of `blendsynth synth` ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, "
-          f"{os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES') / 2**30:.0f} GiB)")
+    print(
+        f"scaling of `blendsynth synth` ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores, "
+        f"{os.sysconf('SC_PAGE_SIZE') * os.sysconf('SC_PHYS_PAGES') / 2**30:.0f} GiB)"
+    )
     grids = {
-        "K": ("characters at ~12k points, 6 expressions", "characters",
-              [(f"K={k}", GRIDS["12k"], k, 6) for k in ((10, 20, 50) if args.quick else (10, 20, 50, 100, 200))]),
-        "points": ("points at 10 characters, 6 expressions", "points",
-                   [(f"{p} points", GRIDS[p], 10, 6) for p in (("10k", "25k") if args.quick else ("10k", "25k", "50k", "100k", "200k"))]),
-        "expressions": ("expressions at ~12k points, 10 characters", "shapes",
-                        [(f"{e} {'dense' if d else 'sparse'}", GRIDS["12k"], 10, e, d)
-                         for d in (False, True) for e in ((50,) if args.quick else (50, 200, 500))]),
-        "masks": ("region masks at ~12k points, 10 characters, 6 expressions", "points",
-                  [(f"mask {m}^2", GRIDS["12k"], 10, 6, False, False, m) for m in ((1024,) if args.quick else (1024, 4096, 8192))]),
+        "K": (
+            "characters at ~12k points, 6 expressions",
+            "characters",
+            [(f"K={k}", GRIDS["12k"], k, 6) for k in ((10, 20, 50) if args.quick else (10, 20, 50, 100, 200))],
+        ),
+        "points": (
+            "points at 10 characters, 6 expressions",
+            "points",
+            [(f"{p} points", GRIDS[p], 10, 6) for p in (("10k", "25k") if args.quick else ("10k", "25k", "50k", "100k", "200k"))],
+        ),
+        "expressions": (
+            "expressions at ~12k points, 10 characters",
+            "shapes",
+            [
+                (f"{e} {'dense' if d else 'sparse'}", GRIDS["12k"], 10, e, d)
+                for d in (False, True)
+                for e in ((50,) if args.quick else (50, 200, 500))
+            ],
+        ),
+        "masks": (
+            "region masks at ~12k points, 10 characters, 6 expressions",
+            "points",
+            [(f"mask {m}^2", GRIDS["12k"], 10, 6, False, False, m) for m in ((1024,) if args.quick else (1024, 4096, 8192))],
+        ),
         "studio": ("the studio job", "points", [] if args.quick else [("60k, K=40, 400+400 sparse", GRIDS["60k"], 40, 400, False, True)]),
     }
     for name, (title, key, jobs) in grids.items():

@@ -71,19 +71,25 @@ def main(argv=None) -> int:
             session.write(os.path.join(folder, f"New{i}.usdc"))
             writes.append(time.perf_counter() - t)
 
-    print(f"session on W1 ({chars.topology.n_points} vertices, {chars.n_characters} characters, "
-          f"{len(session.inputs.expression_names)} expressions), {time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores")
+    print(
+        f"session on W1 ({chars.topology.n_points} vertices, {chars.n_characters} characters, "
+        f"{len(session.inputs.expression_names)} expressions), {time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores"
+    )
     print(f"  build (read the training set once): {t_build:.2f} s; first solve {first.seconds:.2f} s")
     for label, best, res, cold, dn in rows:
         tm = res.timings
-        print(f"  {label:10s}: {best:.3f} s (compose {tm['compose']:.3f}, neutral {tm['neutral']:.3f}; unary re-solved on "
-              f"{res.composition.report.n_unary_solved} of {res.composition.report.n_samples} samples, "
-              f"{res.composition.report.bp_message_updates} message updates)")
+        print(
+            f"  {label:10s}: {best:.3f} s (compose {tm['compose']:.3f}, neutral {tm['neutral']:.3f}; unary re-solved on "
+            f"{res.composition.report.n_unary_solved} of {res.composition.report.n_samples} samples, "
+            f"{res.composition.report.bp_message_updates} message updates)"
+        )
         print(f"  {'':10s}  compose stages: " + ", ".join(f"{k} {v:.3f}" for k, v in res.composition.report.timings.items()))
         same = np.array_equal(res.composition.labels, cold.labels)
-        print(f"  {'':10s}  vs cold: labels {'equal' if same else f'differ on {(res.composition.labels != cold.labels).mean() * 100:.2f}% of vertices'}, "
-              f"weights max diff {np.abs(res.composition.weights - cold.weights).max():.1e}, neutral max diff {dn:.1e} x diag, "
-              f"energy {res.composition.report.bp_energy:.6g} vs {cold.report.bp_energy:.6g}")
+        print(
+            f"  {'':10s}  vs cold: labels {'equal' if same else f'differ on {(res.composition.labels != cold.labels).mean() * 100:.2f}% of vertices'}, "
+            f"weights max diff {np.abs(res.composition.weights - cold.weights).max():.1e}, neutral max diff {dn:.1e} x diag, "
+            f"energy {res.composition.report.bp_energy:.6g} vs {cold.report.bp_energy:.6g}"
+        )
     print(f"  asset with every expression written: {min(writes):.2f} s (best of {args.repeats})")
     print("  targets: local edit <= 0.1 s, new sculpt <= 0.3 s, asset <= 1 s")
     return 0

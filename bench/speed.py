@@ -30,7 +30,7 @@ sys.path.insert(0, HERE)
 from core import WORKLOADS  # noqa: E402
 from e2e import build  # noqa: E402
 
-FLOOR = r'''
+FLOOR = r"""
 import sys, numpy as np
 from pxr import Usd, UsdGeom, UsdSkel, Vt, Sdf
 out, inputs = sys.argv[1], sys.argv[2:]
@@ -56,7 +56,7 @@ for j in range(n_shapes):
     bs = UsdSkel.BlendShape.Define(stage, f"/New/Face/s{j}")
     bs.CreateOffsetsAttr(Vt.Vec3fArray.FromNumpy(np.zeros_like(pts, dtype=np.float32) + j))
 stage.GetRootLayer().Save()
-'''
+"""
 
 
 def core(name: str) -> dict:
@@ -81,19 +81,40 @@ def main(argv=None) -> int:
         ours, floor = [], []
         for i in range(args.pairs):
             floor.append(wall([sys.executable, "-c", FLOOR, os.path.join(folder, f"floor{i}.usdc"), target, *training]))
-            ours.append(wall([sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training,
-                              "--output", os.path.join(folder, f"new{i}.usdc"), "--quiet"]))
+            ours.append(
+                wall(
+                    [
+                        sys.executable,
+                        "-m",
+                        "blendsynth",
+                        "synth",
+                        "--target",
+                        target,
+                        "--training",
+                        *training,
+                        "--output",
+                        os.path.join(folder, f"new{i}.usdc"),
+                        "--quiet",
+                    ]
+                )
+            )
     o, f = statistics.median(ours), statistics.median(floor)
     print(f"speed table, {time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores")
-    print(f"{'workload':9s} {'points':>8s} {'chars':>5s} {'exprs':>5s} {'compose':>8s} {'BP it':>5s} {'synth':>7s} {'thr':>3s} "
-          f"{'1 thr':>7s} {'floor':>7s} {'ratio':>6s} {'total':>7s} {'peak MB':>8s}")
+    print(
+        f"{'workload':9s} {'points':>8s} {'chars':>5s} {'exprs':>5s} {'compose':>8s} {'BP it':>5s} {'synth':>7s} {'thr':>3s} "
+        f"{'1 thr':>7s} {'floor':>7s} {'ratio':>6s} {'total':>7s} {'peak MB':>8s}"
+    )
     for r in rows:
         total = r["compose_s"] + r["synthesis_s"]
-        print(f"{r['workload']:9s} {r['vertices']:8d} {r['characters']:5d} {r['expressions']:5d} {r['compose_s']:8.2f} "
-              f"{r['bp_iterations']:5d} {r['synthesis_s']:7.2f} {r['threads']:3d} {r['synthesis_one_thread_s']:7.2f} "
-              f"{r['synthesis_floor_s']:7.2f} {r['synthesis_over_floor']:5.2f}x {total:7.2f} {r['peak_rss_mb']:8.0f}")
-    print(f"W1 whole command: blendsynth synth {o:.2f} s, I/O floor {f:.2f} s (median of {args.pairs} interleaved pairs): "
-          f"{o / f:.2f}x (target <= 2x)")
+        print(
+            f"{r['workload']:9s} {r['vertices']:8d} {r['characters']:5d} {r['expressions']:5d} {r['compose_s']:8.2f} "
+            f"{r['bp_iterations']:5d} {r['synthesis_s']:7.2f} {r['threads']:3d} {r['synthesis_one_thread_s']:7.2f} "
+            f"{r['synthesis_floor_s']:7.2f} {r['synthesis_over_floor']:5.2f}x {total:7.2f} {r['peak_rss_mb']:8.0f}"
+        )
+    print(
+        f"W1 whole command: blendsynth synth {o:.2f} s, I/O floor {f:.2f} s (median of {args.pairs} interleaved pairs): "
+        f"{o / f:.2f}x (target <= 2x)"
+    )
     return 0
 
 

@@ -17,7 +17,7 @@ import time
 
 FLOOR = "import pxr.Usd, pxr.UsdGeom, pxr.UsdSkel, pxr.Sdf, numpy, scipy.sparse, scipy.sparse.linalg"
 EXTRAS = ("pyblish", "OpenImageIO", "blendsynth.images", "blendsynth.pyblish")
-PROBE = "import sys; import blendsynth.cli; print(' '.join(m for m in %r if m in sys.modules))" % (EXTRAS,)
+PROBE = f"import sys; import blendsynth.cli; print(' '.join(m for m in {EXTRAS!r} if m in sys.modules))"
 
 
 def wall(cmd: list[str]) -> float:

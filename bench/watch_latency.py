@@ -59,9 +59,12 @@ def run_case(name: str, cfg: dict, repeats: int) -> dict:
         out = os.path.join(folder, "out", "New.usdc")
         lines: queue.Queue = queue.Queue()
         stop = threading.Event()
-        thread = threading.Thread(target=watch_and_resolve, args=(target, training, out, SynthOptions(), JobOptions()),
-                                  kwargs=dict(say=lambda line: lines.put((time.perf_counter(), line)), debounce_ms=100, stop=stop),
-                                  daemon=True)
+        thread = threading.Thread(
+            target=watch_and_resolve,
+            args=(target, training, out, SynthOptions(), JobOptions()),
+            kwargs=dict(say=lambda line: lines.put((time.perf_counter(), line)), debounce_ms=100, stop=stop),
+            daemon=True,
+        )
         thread.start()
 
         inside = {"quick result": [], "exact result": []}  # the loop's own time, from noticing the save
@@ -93,8 +96,10 @@ def run_case(name: str, cfg: dict, repeats: int) -> dict:
         thread.join(timeout=60)
         watched = open(out, "rb").read()
         farm = os.path.join(folder, "farm", "New.usdc")
-        subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training,
-                        "--output", farm, "--quiet"], check=True)
+        subprocess.run(
+            [sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training, "--output", farm, "--quiet"],
+            check=True,
+        )
         same = open(farm, "rb").read() == watched
     return dict(quick=quick, exact=exact, same=same, inside=inside)
 
@@ -103,16 +108,22 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
-    print(f"watch, save -> file ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores; best / median of "
-          f"{2 * args.repeats} saves per kind)")
+    print(
+        f"watch, save -> file ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores; best / median of "
+        f"{2 * args.repeats} saves per kind)"
+    )
     for name, cfg in CASES.items():
         r = run_case(name, cfg, args.repeats)
         for kind in ("local", "broad"):
             q, e = np.array(r["quick"][kind]), np.array(r["exact"][kind])
-            print(f"  {name:12s} {kind:5s} edit: quick on disk {q.min():.2f} / {np.median(q):.2f} s, "
-                  f"exact on disk {e.min():.2f} / {np.median(e):.2f} s")
-        print(f"  {name:12s} of which the loop's own work (from noticing the save): quick "
-              f"{np.median(r['inside']['quick result']):.2f} s, exact {np.median(r['inside']['exact result']):.2f} s (medians)")
+            print(
+                f"  {name:12s} {kind:5s} edit: quick on disk {q.min():.2f} / {np.median(q):.2f} s, "
+                f"exact on disk {e.min():.2f} / {np.median(e):.2f} s"
+            )
+        print(
+            f"  {name:12s} of which the loop's own work (from noticing the save): quick "
+            f"{np.median(r['inside']['quick result']):.2f} s, exact {np.median(r['inside']['exact result']):.2f} s (medians)"
+        )
         print(f"  {name:12s} file left after the last save {'==' if r['same'] else '!='} blendsynth synth of that sculpt (bytes)")
     print("  targets (W1): quick <= 0.5 s, exact <= 1.5 s; hidden-size first new file no slower than 0.57-0.60 s")
     return 0

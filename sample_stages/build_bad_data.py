@@ -13,18 +13,18 @@ import os
 HERE = os.path.dirname(os.path.abspath(__file__))
 BAD = os.path.join(HERE, "bad")
 
-HEADER = '''#usda 1.0
+HEADER = """#usda 1.0
 (
     defaultPrim = "{root}"
     metersPerUnit = {mpu}
     upAxis = "{up}"{extra}
 )
-'''
+"""
 
 
 def character(name, body="", root="Ada", mpu="0.01", up="Y", extra=""):
     """Ada, sublayered (so this layer's own metadata is the character's), with ``body`` over her."""
-    sub = extra if "subLayers" in extra else '\n    subLayers = [@../Ada.usdc@]'
+    sub = extra if "subLayers" in extra else "\n    subLayers = [@../Ada.usdc@]"
     text = HEADER.format(root=root, mpu=mpu, up=up, extra=sub)
     if "subLayers" in extra:  # a broken sublayer list: Ada by reference instead
         text += f'\ndef SkelRoot "{root}" (\n    prepend references = @../Ada.usdc@</Ada>\n)\n{{\n{body}}}\n'
@@ -35,7 +35,7 @@ def character(name, body="", root="Ada", mpu="0.01", up="Y", extra=""):
 
 
 def inbetween(weight):
-    return f'''    over "Face"
+    return f"""    over "Face"
     {{
         over "jawOpen"
         {{
@@ -44,14 +44,14 @@ def inbetween(weight):
             )
         }}
     }}
-'''
+"""
 
 
 def main() -> int:
-    character("missing_sublayer.usda", extra='\n    subLayers = [@./no_such_layer.usda@]')
-    character("sublayer_cycle.usda", extra='\n    subLayers = [@./sublayer_cycle_b.usda@]')
+    character("missing_sublayer.usda", extra="\n    subLayers = [@./no_such_layer.usda@]")
+    character("sublayer_cycle.usda", extra="\n    subLayers = [@./sublayer_cycle_b.usda@]")
     with open(os.path.join(BAD, "sublayer_cycle_b.usda"), "w") as f:
-        f.write('#usda 1.0\n(\n    subLayers = [@./sublayer_cycle.usda@]\n)\n')
+        f.write("#usda 1.0\n(\n    subLayers = [@./sublayer_cycle.usda@]\n)\n")
     character("inbetween_weight_zero.usda", inbetween("0"))
     character("inbetween_weight_one.usda", inbetween("1"))
     character("inbetween_weight_inf.usda", inbetween("inf"))
@@ -59,7 +59,9 @@ def main() -> int:
     character("meters_per_unit_zero.usda", mpu="0")
     character("meters_per_unit_negative.usda", mpu="-0.01")
     character("up_axis_x.usda", up="X")
-    character("repeated_point_indices.usda", '''    over "Face"
+    character(
+        "repeated_point_indices.usda",
+        """    over "Face"
     {
         over "eyeBlink_L"
         {
@@ -67,8 +69,11 @@ def main() -> int:
             vector3f[] offsets = [(0, 0.1, 0), (0, 0.2, 0), (0, 0.3, 0)]
         }
     }
-''')
-    character("nan_offsets.usda", '''    over "Face"
+""",
+    )
+    character(
+        "nan_offsets.usda",
+        """    over "Face"
     {
         over "eyeBlink_L"
         {
@@ -76,7 +81,8 @@ def main() -> int:
             vector3f[] offsets = [(0, nan, 0), (0, 0.2, 0)]
         }
     }
-''')
+""",
+    )
     return 0
 
 

@@ -58,9 +58,11 @@ def new_stage(path: str, root: str, mpu: float = 0.01, up: str = "Y", default_pr
     stage = Usd.Stage.CreateNew(path)
     UsdGeom.SetStageUpAxis(stage, up)
     UsdGeom.SetStageMetersPerUnit(stage, mpu)
-    prim = {"Xform": lambda: UsdGeom.Xform.Define(stage, f"/{root}").GetPrim(),
-            "SkelRoot": lambda: UsdSkel.Root.Define(stage, f"/{root}").GetPrim(),
-            "": lambda: stage.DefinePrim(f"/{root}")}[kind]()
+    prim = {
+        "Xform": lambda: UsdGeom.Xform.Define(stage, f"/{root}").GetPrim(),
+        "SkelRoot": lambda: UsdSkel.Root.Define(stage, f"/{root}").GetPrim(),
+        "": lambda: stage.DefinePrim(f"/{root}"),
+    }[kind]()
     Usd.ModelAPI(prim).SetKind(Kind.Tokens.component)
     if default_prim:
         stage.SetDefaultPrim(prim)

@@ -101,7 +101,13 @@ def write(name, joints=JOINTS, path=None):
     skel.CreateJointsAttr(Vt.TokenArray(list(joints)))
     bind = [Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(*map(float, pos[j]))) for j in JOINTS]
     skel.CreateBindTransformsAttr(Vt.Matrix4dArray(bind))
-    parents = {"Neck": None, "Neck/Head": "Neck", "Neck/Head/Jaw": "Neck/Head", "Neck/Head/LeftEye": "Neck/Head", "Neck/Head/RightEye": "Neck/Head"}
+    parents = {
+        "Neck": None,
+        "Neck/Head": "Neck",
+        "Neck/Head/Jaw": "Neck/Head",
+        "Neck/Head/LeftEye": "Neck/Head",
+        "Neck/Head/RightEye": "Neck/Head",
+    }
     rest = [Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(*map(float, pos[j] - (pos[parents[j]] if parents[j] else 0)))) for j in JOINTS]
     skel.CreateRestTransformsAttr(Vt.Matrix4dArray(rest))
     face = stage.OverridePrim(f"/{name}/Face")

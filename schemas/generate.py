@@ -49,7 +49,7 @@ def generate(schema_text: str, out_dir: str) -> None:
         raise RuntimeError(f"usdGenSchema failed:\n{res.stdout}\n{res.stderr}")
     path = os.path.join(out_dir, "plugInfo.json")
     text = open(path).read()
-    header, body = text[: text.index("{")], text[text.index("{"):]
+    header, body = text[: text.index("{")], text[text.index("{") :]
     info = json.loads(body)
     for plugin in info["Plugins"]:
         plugin.pop("LibraryPath", None)

@@ -21,7 +21,7 @@ REFUSED = {
     "inbetween_weight_nan.usda": "inbetween 'half' has weight nan;",
     "meters_per_unit_zero.usda": "metersPerUnit is 0; it must be a positive number",
     "meters_per_unit_negative.usda": "metersPerUnit is -0.01; it must be a positive number",
-    "up_axis_x.usda": "upAxis is 'X'; USD allows only \"Y\" or \"Z\"",
+    "up_axis_x.usda": 'upAxis is \'X\'; USD allows only "Y" or "Z"',
     "repeated_point_indices.usda": "/Ada/Face/eyeBlink_L: pointIndices lists point 17 more than once",
     "nan_offsets.usda": "/Ada/Face/eyeBlink_L: blend shape 'eyeBlink_L' has offsets that are not finite",
 }
@@ -65,8 +65,24 @@ def test_the_target_given_again_as_training_is_said(tmp_path):
 def test_a_pipe_as_the_target_is_refused_at_once(tmp_path):
     fifo = tmp_path / "sculpt.usda"
     os.mkfifo(fifo)
-    res = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", str(fifo), "--training", *GOOD,
-                          "--output", str(tmp_path / "o.usdc"), "--quiet"], capture_output=True, text=True, timeout=60)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "blendsynth",
+            "synth",
+            "--target",
+            str(fifo),
+            "--training",
+            *GOOD,
+            "--output",
+            str(tmp_path / "o.usdc"),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert res.returncode == 1 and "not a regular file" in res.stderr
 
 
@@ -82,7 +98,10 @@ def test_validate_on_a_corrupt_file_at_a_recipe_output_is_one_finding(tmp_path):
 
 def test_a_job_larger_than_max_memory_is_refused_before_any_work(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--max-memory", "100M", "--quiet")
-    assert res.returncode == 1 and "this job needs about 228 MB (9,409 points x 2 characters, 6 shapes), more than the 100 MB allowed" in res.stderr
+    assert (
+        res.returncode == 1
+        and "this job needs about 228 MB (9,409 points x 2 characters, 6 shapes), more than the 100 MB allowed" in res.stderr
+    )
     assert list(tmp_path.iterdir()) == []
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--max-memory", "lots")
     assert res.returncode == 2 and "must be a size such as 8G or 512M" in res.stderr

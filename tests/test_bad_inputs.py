@@ -36,7 +36,9 @@ def test_bad_input_fails_with_one_clear_line_and_writes_nothing(tmp_path, fname,
     out = tmp_path / "out.usdc"
     inputs = [p for p in [target, *training] if os.path.exists(p)]
     before = digest(inputs)
-    res = run_cli("synth", "--target", target, "--training", *training, "--output", str(out), "--report", str(tmp_path / "r.json"), "--quiet")
+    res = run_cli(
+        "synth", "--target", target, "--training", *training, "--output", str(out), "--report", str(tmp_path / "r.json"), "--quiet"
+    )
     assert res.returncode == 1
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1, res.stderr
@@ -61,8 +63,18 @@ def test_output_equal_to_an_input_is_refused(tmp_path):
 
 
 def test_a_missing_output_folder_is_created_and_one_that_cannot_be_is_named(tmp_path):
-    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "no" / "x.usdc"),
-                  "--report", str(tmp_path / "rep" / "r.json"), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *GOOD,
+        "--output",
+        str(tmp_path / "no" / "x.usdc"),
+        "--report",
+        str(tmp_path / "rep" / "r.json"),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "no" / "x.usdc").exists() and (tmp_path / "rep" / "r.json").exists()
     (tmp_path / "plain").write_text("")
@@ -74,7 +86,18 @@ def test_a_missing_output_folder_is_created_and_one_that_cannot_be_is_named(tmp_
 
 def test_units_can_be_converted_when_asked(tmp_path):
     out = tmp_path / "out.usdc"
-    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, os.path.join(BAD, "units_metres.usdc"), "--output", str(out), "--convert-units", "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *GOOD,
+        os.path.join(BAD, "units_metres.usdc"),
+        "--output",
+        str(out),
+        "--convert-units",
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     assert out.exists()
 
@@ -88,16 +111,22 @@ def test_strict_turns_warnings_into_failure(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("args", [
-    [], ["synth"], ["synth", "--target", SCULPT], ["frobnicate"],
-    ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--alpha", "abc"],
-    ["synth", "--target", SCULPT, "--training", GOOD[0], "--output", "x.usdc"],  # one training character
-    ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.png"],  # not a stage
-    ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--save-recipe", "r.json"],
-    ["watch", "--target", SCULPT, "--training", GOOD[0], "--output", "x.usdc"],
-    ["convert", "r.usda", "--output", "x.png"],
-    ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--log-file", "x.usda"],
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        [],
+        ["synth"],
+        ["synth", "--target", SCULPT],
+        ["frobnicate"],
+        ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--alpha", "abc"],
+        ["synth", "--target", SCULPT, "--training", GOOD[0], "--output", "x.usdc"],  # one training character
+        ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.png"],  # not a stage
+        ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--save-recipe", "r.json"],
+        ["watch", "--target", SCULPT, "--training", GOOD[0], "--output", "x.usdc"],
+        ["convert", "r.usda", "--output", "x.png"],
+        ["synth", "--target", SCULPT, "--training", *GOOD, "--output", "x.usdc", "--log-file", "x.usda"],
+    ],
+)
 def test_bad_usage_exits_2(args):
     res = run_cli(*args)
     assert res.returncode == 2
@@ -119,14 +148,18 @@ def test_output_on_a_stage_of_several_recipes_is_bad_usage_of_convert(tmp_path):
 def test_an_unknown_option_is_named_by_its_subcommand(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--bogus")
     assert res.returncode == 2
-    assert res.stderr.splitlines() == ["blendsynth synth: error: unrecognized arguments: --bogus",
-                                       "see `blendsynth synth --help` for its usage"]
+    assert res.stderr.splitlines() == [
+        "blendsynth synth: error: unrecognized arguments: --bogus",
+        "see `blendsynth synth --help` for its usage",
+    ]
     assert list(tmp_path.iterdir()) == []
 
 
 def test_a_set_size_above_the_number_of_characters_uses_them_all_with_a_note(tmp_path):
     report = tmp_path / "r.json"
-    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--set-size", "4", "--report", str(report))
+    res = run_cli(
+        "synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--set-size", "4", "--report", str(report)
+    )
     assert res.returncode == 0, res.stderr
     rep = json.loads(report.read_text())
     assert rep["notes"] == ["set size 4 is more than the 3 training characters: every set holds all 3"]
@@ -135,7 +168,9 @@ def test_a_set_size_above_the_number_of_characters_uses_them_all_with_a_note(tmp
 
 
 def test_an_unknown_expression_is_a_one_line_error(tmp_path):
-    res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--expressions", "sneeze", "--quiet")
+    res = run_cli(
+        "synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--expressions", "sneeze", "--quiet"
+    )
     assert res.returncode == 1 and "no training character has expression 'sneeze'" in res.stderr
 
 

@@ -72,8 +72,15 @@ def test_batch_gives_what_convert_gives_and_reuses_the_training_set(recipes, tmp
 
 def test_a_failing_recipe_is_retried_then_reported_while_the_others_finish(tmp_path):
     stage = tmp_path / "r.usda"
-    write_recipe_stage(stage, [("Good", CHARS[:2], "./good.usdc"), ("Ghost", ["/Chars/Ada", "/Chars/Nobody"], "./ghost.usdc"),
-                               ("Twin1", CHARS[:2], "./twin.usdc"), ("Twin2", CHARS[:2], "./twin.usdc")])
+    write_recipe_stage(
+        stage,
+        [
+            ("Good", CHARS[:2], "./good.usdc"),
+            ("Ghost", ["/Chars/Ada", "/Chars/Nobody"], "./ghost.usdc"),
+            ("Twin1", CHARS[:2], "./twin.usdc"),
+            ("Twin2", CHARS[:2], "./twin.usdc"),
+        ],
+    )
     report = tmp_path / "rep.json"
     res = run_cli("batch", str(stage), "--workers", "1", "--retries", "2", "--report", str(report))
     assert res.returncode == 1
@@ -92,8 +99,7 @@ def test_submit_puts_recipes_on_a_pipelines_own_client(recipes):
 
     folder, stages = recipes
     # in-process: no network at all
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster, Client(cluster) as client:
         assert client.scheduler.address.startswith("inproc://")
         futures = batch.submit(client, [str(stages[0])])
         records = client.gather(futures)
@@ -212,6 +218,8 @@ def test_batch_confines_recipe_outputs_like_convert(tmp_path):
     write_recipe_stage(stage, [("Out", CHARS[:2], "../out.usdc"), ("In", CHARS[:2], "./in.usdc")])
     tasks, failures = batch.collect_tasks([str(stage)])
     assert [t.prim_path for t in tasks] == ["/In"]
-    assert len(failures) == 1 and "/Out: blendsynth:recipe:output" in failures[0] and "--output-root DIR or --allow-any-output" in failures[0]
+    assert (
+        len(failures) == 1 and "/Out: blendsynth:recipe:output" in failures[0] and "--output-root DIR or --allow-any-output" in failures[0]
+    )
     tasks, failures = batch.collect_tasks([str(stage)], output_root=str(tmp_path))
     assert not failures and len(tasks) == 2

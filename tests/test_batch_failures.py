@@ -22,9 +22,7 @@ CHARS = ["/Chars/Ada", "/Chars/Bram"]
 
 def run_without(module, *argv):
     """The command line in a process where ``module`` cannot be imported (as without the extra)."""
-    code = (f"import sys; sys.modules[{module!r}] = None\n"
-            "from blendsynth.cli import main\n"
-            "sys.exit(main(sys.argv[1:]))")
+    code = f"import sys; sys.modules[{module!r}] = None\nfrom blendsynth.cli import main\nsys.exit(main(sys.argv[1:]))"
     return subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True)
 
 
@@ -51,11 +49,13 @@ def test_batch_without_the_batch_extra_says_how_to_install_it(solo, module):
 
 
 def test_pyblish_register_without_pyblish_raises_one_clear_error():
-    code = ("import sys; sys.modules['pyblish'] = None\n"
-            "import blendsynth.pyblish\n"
-            "from blendsynth.errors import BlendsynthError\n"
-            "try:\n    blendsynth.pyblish.register()\n"
-            "except BlendsynthError as e:\n    print(e); sys.exit(7)\n")
+    code = (
+        "import sys; sys.modules['pyblish'] = None\n"
+        "import blendsynth.pyblish\n"
+        "from blendsynth.errors import BlendsynthError\n"
+        "try:\n    blendsynth.pyblish.register()\n"
+        "except BlendsynthError as e:\n    print(e); sys.exit(7)\n"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 7, res.stderr
     assert "blendsynth.pyblish needs 'pyblish'" in res.stdout and "pip install 'blendsynth[pyblish]'" in res.stdout
@@ -68,7 +68,9 @@ def free_port():
 
 
 def test_a_scheduler_address_that_is_not_one_is_refused_in_one_line(solo):
-    assert "not a scheduler address; give tcp://HOST:PORT" in one_line_error(run_without("nothing", "batch", str(solo), "--scheduler", "foo"))
+    assert "not a scheduler address; give tcp://HOST:PORT" in one_line_error(
+        run_without("nothing", "batch", str(solo), "--scheduler", "foo")
+    )
 
 
 def test_a_scheduler_port_where_nothing_listens_is_refused_in_one_line(solo):
@@ -124,8 +126,23 @@ def test_a_dying_worker_fails_its_recipe_and_the_others_are_written(tmp_path):
         with LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as cluster:
             with Client(cluster) as client:
                 client.register_plugin(CrashOn("/Doomed"), name="crash")
-            res = subprocess.run([sys.executable, "-m", "blendsynth", "batch", str(stage), "--scheduler", cluster.scheduler_address,
-                                  "--retries", "0", "--report", str(tmp_path / "r.json")], capture_output=True, text=True)
+            res = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "blendsynth",
+                    "batch",
+                    str(stage),
+                    "--scheduler",
+                    cluster.scheduler_address,
+                    "--retries",
+                    "0",
+                    "--report",
+                    str(tmp_path / "r.json"),
+                ],
+                capture_output=True,
+                text=True,
+            )
     assert res.returncode == 1
     assert "Traceback" not in res.stderr and "internal error" not in res.stderr, res.stderr
     assert f"{stage}:/Doomed: the worker converting it died (KilledWorker)" in res.stderr
@@ -138,8 +155,9 @@ def test_a_dying_worker_fails_its_recipe_and_the_others_are_written(tmp_path):
 def test_sigterm_during_a_batch_names_the_results_already_written(tmp_path):
     stage = tmp_path / "r.usda"
     write_recipe_stage(stage, [(f"R{i}", CHARS, f"./r{i}.usdc") for i in range(6)])
-    proc = subprocess.Popen([sys.executable, "-m", "blendsynth", "batch", str(stage), "--workers", "1"],
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "blendsynth", "batch", str(stage), "--workers", "1"], stderr=subprocess.PIPE, text=True, cwd=ROOT
+    )
     lines = []
     for line in proc.stderr:  # wait for the first result on disk
         lines.append(line)
@@ -164,18 +182,39 @@ def test_no_recipe_of_a_batch_may_write_what_another_recipe_of_it_reads(tmp_path
     for n in ("Ada", "Bram", "sculpt"):
         shutil.copy(os.path.join(SAMPLES, f"{n}.usdc"), tmp_path)
     second = tmp_path / "second.usda"
-    res = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", str(tmp_path / "sculpt.usdc"), "--training",
-                          str(tmp_path / "Ada.usdc"), str(tmp_path / "Bram.usdc"), "--output", str(tmp_path / "second_out.usdc"),
-                          "--save-recipe", str(second), "--quiet"], capture_output=True, text=True)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "blendsynth",
+            "synth",
+            "--target",
+            str(tmp_path / "sculpt.usdc"),
+            "--training",
+            str(tmp_path / "Ada.usdc"),
+            str(tmp_path / "Bram.usdc"),
+            "--output",
+            str(tmp_path / "second_out.usdc"),
+            "--save-recipe",
+            str(second),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 0, res.stderr
     os.remove(tmp_path / "second_out.usdc")
     first = tmp_path / "first.usda"
     write_recipe_stage(first, [("Clobber", CHARS, "./Ada.usdc"), ("OverRecipe", CHARS, "./second.usda"), ("Fine", CHARS, "./fine.usdc")])
     before = {n: (tmp_path / n).read_bytes() for n in ("Ada.usdc", "second.usda", "first.usda")}
-    res = subprocess.run([sys.executable, "-m", "blendsynth", "batch", str(first), str(second), "--workers", "1"],
-                         capture_output=True, text=True)
+    res = subprocess.run(
+        [sys.executable, "-m", "blendsynth", "batch", str(first), str(second), "--workers", "1"], capture_output=True, text=True
+    )
     assert res.returncode == 1
-    assert f"{first}:/Clobber: blendsynth:recipe:output {tmp_path / 'Ada.usdc'} is an input of this batch (a layer {second} uses)" in res.stderr
+    assert (
+        f"{first}:/Clobber: blendsynth:recipe:output {tmp_path / 'Ada.usdc'} is an input of this batch (a layer {second} uses)"
+        in res.stderr
+    )
     assert f"{first}:/OverRecipe: blendsynth:recipe:output {second} is an input of this batch (a recipe stage)" in res.stderr
     assert {n: (tmp_path / n).read_bytes() for n in before} == before
     assert (tmp_path / "fine.usdc").exists() and (tmp_path / "second_out.usdc").exists()

@@ -61,8 +61,13 @@ def test_no_module_outside_the_stage_package_imports_pxr():
                 continue
             path = os.path.join(folder, f)
             for node in ast.walk(ast.parse(open(path).read())):
-                names = ([a.name for a in node.names] if isinstance(node, ast.Import)
-                         else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else [])
+                names = (
+                    [a.name for a in node.names]
+                    if isinstance(node, ast.Import)
+                    else [node.module or ""]
+                    if isinstance(node, ast.ImportFrom) and not node.level
+                    else []
+                )
                 if any(n == "pxr" or n.startswith("pxr.") for n in names):
                     offenders.append(f"{os.path.relpath(path, PACKAGE)}:{node.lineno}")
     assert not offenders, offenders

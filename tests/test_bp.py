@@ -149,8 +149,10 @@ def test_greedy_colouring_never_joins_two_nodes_of_one_colour():
 @pytest.mark.parametrize("shape", ["chain", "tree"])
 def test_sequential_schedule_is_exact_on_trees(shape):
     space = LabelSpace(6, 3)
-    solve = lambda u, e, a: sequential_bp(u, e, space, a, max_iterations=200, tolerance=0.0, patience=200,  # noqa: E731
-                                          dtype=np.float64)
+
+    def solve(u, e, a):
+        return sequential_bp(u, e, space, a, max_iterations=200, tolerance=0.0, patience=200, dtype=np.float64)
+
     for res, dp_labels, dp_energy in results_on_trees(shape, space, 30, 4, 15, solve):
         assert res.energy == pytest.approx(dp_energy, rel=1e-12)
         assert np.array_equal(res.labels, dp_labels)

@@ -14,6 +14,7 @@ from test_bp import tree_dp
 
 def list_tree_dp(unary, edges, sets, alpha):
     """Exact min-sum on a tree (test_bp's dynamic programming), each node with its own label list."""
+
     def pairwise(child, parent):
         overlap = (sets[child][:, None, :, None] == sets[parent][None, :, None, :]).sum(axis=(2, 3))
         return alpha * 2.0 * (sets.shape[2] - overlap)

@@ -65,8 +65,7 @@ def vertex_forms(kind, chars, target, topo):
     """Every vertex's form as the composition assembles it (``Composer.sample_forms``: one sample
     per vertex here; the position and transition terms off, as they read the characters' frame)."""
     characters = CharacterSet.build([f"c{i}" for i in range(len(chars))], list(chars), topo)
-    options = SynthOptions(descriptor=kind, samples=topo.n_points, compare_positions_above=float("inf"),
-                           transition_cost=float("inf"))
+    options = SynthOptions(descriptor=kind, samples=topo.n_points, compare_positions_above=float("inf"), transition_cost=float("inf"))
     return Composer(characters, options, threads=1).sample_forms(target)
 
 

@@ -97,8 +97,7 @@ def test_the_composition_is_the_same_at_any_scale_and_place(scale):
 def test_off_with_a_note_for_characters_apart_and_for_descriptors_without_edges():
     layout, chars = _family()
     target, _ = _patchwork(layout, chars)
-    moved = CharacterSet.build(list(chars.names), [n + np.array([10.0 * i, 0, 0]) for i, n in enumerate(chars.neutrals)],
-                               chars.topology)
+    moved = CharacterSet.build(list(chars.names), [n + np.array([10.0 * i, 0, 0]) for i, n in enumerate(chars.neutrals)], chars.topology)
     apart = compose(moved, target, replace(OPTS, transition_cost=np.inf))
     assert apart.frame_shift is None
     assert any("the position term is off" in n for n in apart.report.notes)

@@ -68,8 +68,10 @@ def test_a_host_that_opened_stages_before_importing_blendsynth_writes_publishes_
     assert all(ok for _, ok, _ in got["hooks"]), got["hooks"]
     assert [s for s, _, _ in got["hooks"]] == ["collect", "validate", "extract", "integrate"]
     assert [(p, ok) for p, ok, _ in got["pyblish"] if "Blendsynth" in p] == [
-        ("CollectBlendsynthRecipes", True), ("ValidateBlendsynthRecipe", True),
-        ("ExtractBlendsynthCharacter", True), ("IntegrateBlendsynthCharacter", True),
+        ("CollectBlendsynthRecipes", True),
+        ("ValidateBlendsynthRecipe", True),
+        ("ExtractBlendsynthCharacter", True),
+        ("IntegrateBlendsynthCharacter", True),
     ], got["pyblish"]
     assert got["characters"] == ["Ada", "Bram", "Cleo"]
     assert (tmp_path / "good.usdc").exists()
@@ -107,7 +109,6 @@ def test_the_plugin_path_command_names_the_folder_hosts_add_to_pxr_pluginpath_na
     folder = res.stdout.strip()
     assert os.path.isfile(os.path.join(folder, "plugInfo.json"))
     # a host started with it lists the schemas even though its registry is built first
-    script = ("from pxr import Usd; import sys; r = Usd.SchemaRegistry(); "
-              "sys.exit(0 if r.IsAppliedAPISchema('BlendsynthRecipeAPI') else 3)")
+    script = "from pxr import Usd; import sys; r = Usd.SchemaRegistry(); sys.exit(0 if r.IsAppliedAPISchema('BlendsynthRecipeAPI') else 3)"
     env = dict(os.environ, PXR_PLUGINPATH_NAME=folder)
     assert subprocess.run([sys.executable, "-c", script], env=env).returncode == 0

@@ -103,9 +103,15 @@ def test_preview_images_have_the_right_size_and_cover_the_projected_mesh(tmp_pat
     corner_tris, _ = fan_triangles(layout.topology.face_counts)
     comp = compose(chars, chars.neutrals[1], SynthOptions(set_size=2))
     data = PreviewData(
-        layout.topology, layout.topology.face_indices[corner_tris], chars.neutrals[1],
-        characters=list(chars.names), weights=comp.weights, residual=comp.residual, sculpt=chars.neutrals[1],
-        training=dict(zip(chars.names, chars.neutrals)), expressions={e.name: e.offsets["char1"] for e in exprs},
+        layout.topology,
+        layout.topology.face_indices[corner_tris],
+        chars.neutrals[1],
+        characters=list(chars.names),
+        weights=comp.weights,
+        residual=comp.residual,
+        sculpt=chars.neutrals[1],
+        training=dict(zip(chars.names, chars.neutrals)),
+        expressions={e.name: e.offsets["char1"] for e in exprs},
     )
     files, notes = write_previews(data, str(tmp_path), size=64)
     assert [os.path.basename(f) for f in files] == ["contact_sheet.png", "composition.png", "expressions.png", "residual.png"]
@@ -179,8 +185,22 @@ def test_synth_with_bake_and_preview_writes_maps_and_sheets(tmp_path):
     maps, prev = tmp_path / "maps", tmp_path / "prev"
     maps.mkdir()
     prev.mkdir()
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "new.usdc"),
-                  "--bake", str(maps), "--resolution", "128", "--preview", str(prev), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        "--output",
+        str(tmp_path / "new.usdc"),
+        "--bake",
+        str(maps),
+        "--resolution",
+        "128",
+        "--preview",
+        str(prev),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     assert sorted(os.listdir(maps)) == ["Face_dominant.png", "Face_maps.exr", "Face_residual.png"]
     px, chans = oiio.read_image(str(maps / "Face_maps.exr"))
@@ -200,7 +220,20 @@ def test_bake_of_a_mesh_without_uvs_fails_and_writes_nothing(tmp_path):
     paths = [write_character(str(tmp_path / f"{n}.usda"), n, layout, chars.neutrals[k], exprs) for k, n in enumerate(chars.names)]
     out = tmp_path / "maps"
     out.mkdir()
-    res = run_cli("synth", "--target", paths[0], "--training", *paths, "--output", str(tmp_path / "o.usdc"), "--set-size", "1", "--bake", str(out), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        paths[0],
+        "--training",
+        *paths,
+        "--output",
+        str(tmp_path / "o.usdc"),
+        "--set-size",
+        "1",
+        "--bake",
+        str(out),
+        "--quiet",
+    )
     assert res.returncode == 1
     assert "Geo/Eyes: the Mesh has no primvars:st; baking maps needs UVs" in res.stderr
     assert not (tmp_path / "o.usdc").exists() and os.listdir(out) == []
@@ -208,8 +241,22 @@ def test_bake_of_a_mesh_without_uvs_fails_and_writes_nothing(tmp_path):
 
 def test_missing_picture_folders_are_created_and_a_file_in_their_place_is_refused(tmp_path):
     out = tmp_path / "o.usdc"
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(out),
-                  "--bake", str(tmp_path / "new" / "maps"), "--preview", str(tmp_path / "new" / "sheets"), "--resolution", "64", "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        "--output",
+        str(out),
+        "--bake",
+        str(tmp_path / "new" / "maps"),
+        "--preview",
+        str(tmp_path / "new" / "sheets"),
+        "--resolution",
+        "64",
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     assert os.listdir(tmp_path / "new" / "maps") and os.listdir(tmp_path / "new" / "sheets")
     assert run_cli("bake", str(out), "--out", str(tmp_path / "b" / "c"), "--resolution", "64", "--quiet").returncode == 0
@@ -219,14 +266,36 @@ def test_missing_picture_folders_are_created_and_a_file_in_their_place_is_refuse
     (tmp_path / "afile").write_text("x")
     res = run_cli("bake", str(out), "--out", str(tmp_path / "afile"), "--quiet")
     assert res.returncode == 1 and "the --out folder is a file; choose a folder" in res.stderr
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "x.usdc"),
-                  "--bake", str(tmp_path / "afile" / "sub"), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        "--output",
+        str(tmp_path / "x.usdc"),
+        "--bake",
+        str(tmp_path / "afile" / "sub"),
+        "--quiet",
+    )
     assert res.returncode == 1 and "cannot create the --bake folder" in res.stderr and not (tmp_path / "x.usdc").exists()
 
 
 def test_a_failed_job_creates_no_picture_folder(tmp_path):
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"),
-                  "--expressions", "sneeze", "--bake", str(tmp_path / "maps"), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        "--output",
+        str(tmp_path / "o.usdc"),
+        "--expressions",
+        "sneeze",
+        "--bake",
+        str(tmp_path / "maps"),
+        "--quiet",
+    )
     assert res.returncode == 1 and not (tmp_path / "maps").exists()
 
 
@@ -250,10 +319,23 @@ def test_a_mask_with_nan_pixels_is_refused_for_regions_and_locks(tmp_path):
 def test_a_fifo_as_a_mask_is_refused_at_once(tmp_path):
     fifo = tmp_path / "mask.png"
     os.mkfifo(fifo)
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"),
-                  "--region-mask", str(fifo), "--region-character", "Ada", "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        "--output",
+        str(tmp_path / "o.usdc"),
+        "--region-mask",
+        str(fifo),
+        "--region-character",
+        "Ada",
+        "--quiet",
+    )
     assert res.returncode == 1 and res.stderr.strip().splitlines() == [
-        f"blendsynth: error: {fifo}: not a regular file (a folder, a pipe or a device); name an image file"]
+        f"blendsynth: error: {fifo}: not a regular file (a folder, a pipe or a device); name an image file"
+    ]
 
 
 def test_a_huge_mask_is_refused_from_its_header_and_counted_by_max_memory(tmp_path):
@@ -261,13 +343,39 @@ def test_a_huge_mask_is_refused_from_its_header_and_counted_by_max_memory(tmp_pa
 
     big = tmp_path / "big.png"
     oiio.write_image(str(big), np.zeros((MAX_MASK_SIZE * 2, MAX_MASK_SIZE * 2, 1), np.float32), ["Y"], bits="uint8")
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"),
-                  "--region-mask", str(big), "--region-character", "Ada", "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        "--output",
+        str(tmp_path / "o.usdc"),
+        "--region-mask",
+        str(big),
+        "--region-character",
+        "Ada",
+        "--quiet",
+    )
     assert res.returncode == 1 and f"larger than the {MAX_MASK_SIZE}x{MAX_MASK_SIZE} blendsynth reads" in res.stderr
     assert res.stderr.count("\n") == 1
     mask = tmp_path / "m.png"
     oiio.write_image(str(mask), np.zeros((4096, 4096, 1), np.float32), ["Y"], bits="uint8")
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"),
-                  "--region-mask", str(mask), "--region-character", "Ada", "--max-memory", "300M", "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        "--output",
+        str(tmp_path / "o.usdc"),
+        "--region-mask",
+        str(mask),
+        "--region-character",
+        "Ada",
+        "--max-memory",
+        "300M",
+        "--quiet",
+    )
     assert res.returncode == 1 and "MB of masks), more than the 300 MB allowed" in res.stderr, res.stderr
     assert not (tmp_path / "o.usdc").exists()

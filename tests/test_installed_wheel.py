@@ -39,8 +39,9 @@ print(len(names))
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     work = tmp_path_factory.mktemp("wheel")
-    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(work / "dist"), ROOT],
-                           capture_output=True, text=True)
+    build = subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(work / "dist"), ROOT], capture_output=True, text=True
+    )
     assert build.returncode == 0, build.stderr
     (wheel,) = [f for f in os.listdir(work / "dist") if f.endswith(".whl")]
     venv.EnvBuilder(with_pip=True).create(work / "venv")
@@ -64,9 +65,26 @@ def test_the_quick_start_runs_from_outside_the_checkout(installed):
     exe = os.path.join(os.path.dirname(py), "blendsynth")
     training = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo", "Dov", "Esme")]
     env = {"PATH": os.environ["PATH"]}
-    res = subprocess.run([exe, "synth", "--target", os.path.join(SAMPLES, "sculpt.usdc"), "--training", *training,
-                          "--output", "out/NewCharacter.usdc", "--report", "out/NewCharacter.report.json",
-                          "--preview", "out/previews"], capture_output=True, text=True, cwd=outside, env=env)
+    res = subprocess.run(
+        [
+            exe,
+            "synth",
+            "--target",
+            os.path.join(SAMPLES, "sculpt.usdc"),
+            "--training",
+            *training,
+            "--output",
+            "out/NewCharacter.usdc",
+            "--report",
+            "out/NewCharacter.report.json",
+            "--preview",
+            "out/previews",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=outside,
+        env=env,
+    )
     assert res.returncode == 0, res.stderr
     assert (outside / "out" / "NewCharacter.usdc").exists() and os.listdir(outside / "out" / "previews")
     res = subprocess.run([exe, "validate", "out/NewCharacter.usdc"], capture_output=True, text=True, cwd=outside, env=env)

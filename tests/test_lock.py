@@ -114,11 +114,24 @@ def test_lock_needs_its_mask_and_a_result_of_the_same_characters(previous, tmp_p
     mask = disc_mask(str(tmp_path / "all.png"), (0.5, 0.5), 2.0)
     r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", str(tmp_path / "A.usdc"), "--lock", prev)
     assert r.returncode in (1, 2) and "--lock-mask" in r.stderr
-    r = run_cli("synth", "--target", sculpt, "--training", *TRAINING[:4], "--output", str(tmp_path / "B.usdc"),
-                "--lock", prev, "--lock-mask", mask, "--quiet")
+    r = run_cli(
+        "synth",
+        "--target",
+        sculpt,
+        "--training",
+        *TRAINING[:4],
+        "--output",
+        str(tmp_path / "B.usdc"),
+        "--lock",
+        prev,
+        "--lock-mask",
+        mask,
+        "--quiet",
+    )
     assert r.returncode == 1 and "same training set" in r.stderr and r.stderr.count("\n") == 1
-    r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", str(tmp_path / "C.usdc"),
-                "--lock", SCULPT, "--lock-mask", mask)
+    r = run_cli(
+        "synth", "--target", sculpt, "--training", *TRAINING, "--output", str(tmp_path / "C.usdc"), "--lock", SCULPT, "--lock-mask", mask
+    )
     assert r.returncode == 1 and "not a blendsynth result" in r.stderr
     r = run_cli("synth", "--target", sculpt, "--training", *TRAINING, "--output", prev, "--lock", prev, "--lock-mask", mask)
     assert r.returncode == 1  # the locked result is an input: never overwritten
@@ -167,13 +180,16 @@ def _short(w, lab):
     return w[:-5], lab
 
 
-@pytest.mark.parametrize("edit, says", [
-    (_nan, "blendsynth:weights is not finite at"),
-    (_negative, "weights are not convex at 1 points"),
-    (_doubled, "weights are not convex at"),
-    (_bad_label, "blendsynth:label names set 10000, but there are"),
-    (_short, "blendsynth:weights has"),
-])
+@pytest.mark.parametrize(
+    "edit, says",
+    [
+        (_nan, "blendsynth:weights is not finite at"),
+        (_negative, "weights are not convex at 1 points"),
+        (_doubled, "weights are not convex at"),
+        (_bad_label, "blendsynth:label names set 10000, but there are"),
+        (_short, "blendsynth:weights has"),
+    ],
+)
 def test_a_poisoned_previous_result_is_refused_as_a_lock(previous, tmp_path, edit, says):
     folder, prev, sculpt = previous
     bad = poisoned(prev, tmp_path, edit.__name__, edit)

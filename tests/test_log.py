@@ -57,7 +57,10 @@ def test_in_a_log_progress_is_plain_lines_one_per_step_and_sub_steps_at_debug(ca
     info = [r.getMessage() for r in caplog.records if r.levelno == logging.INFO]
     debug = [r.getMessage() for r in caplog.records if r.levelno == logging.DEBUG]
     assert [m.split("] ", 1)[1].split(" ·")[0] for m in info] == [
-        "read", "compose: labelling, iteration 1 of at most 60", "synthesize: neutral"]
+        "read",
+        "compose: labelling, iteration 1 of at most 60",
+        "synthesize: neutral",
+    ]
     assert len(debug) == 4 and all("labelling, iteration" in m for m in debug)
 
 
@@ -85,9 +88,15 @@ def test_log_file_has_every_step_the_messages_and_the_result(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *FIVE, "--output", str(tmp_path / "new.usdc"), "--log-file", str(logf))
     assert res.returncode == 0, res.stderr
     text = logf.read_text()
-    for part in ("read: character 5 of 5", "compose: forms", "compose: labelling, iteration 1 of at most",
-                 "compose: interpolation", "synthesize: shape 5 of 5", "WARNING blendsynth: expression 'jawOpen/half'",
-                 f"INFO    blendsynth: wrote {tmp_path / 'new.usdc'}"):
+    for part in (
+        "read: character 5 of 5",
+        "compose: forms",
+        "compose: labelling, iteration 1 of at most",
+        "compose: interpolation",
+        "synthesize: shape 5 of 5",
+        "WARNING blendsynth: expression 'jawOpen/half'",
+        f"INFO    blendsynth: wrote {tmp_path / 'new.usdc'}",
+    ):
         assert part in text, part
     # the terminal (not a tty here) has plain lines, one per step, and the same warning once
     assert res.stderr.count("missing from Dov") == 1 and "labelling, iteration" not in res.stderr
@@ -107,7 +116,7 @@ def test_quiet_keeps_what_libraries_print_off_the_terminal_and_an_internal_error
         os.write(2, b"Warning: in SdfPath at line 151 of sdf/path.cpp -- a C++ diagnostic\n")  # as USD writes them
         with warnings.catch_warnings():
             warnings.simplefilter("always")
-            warnings.warn("invalid value encountered in divide", RuntimeWarning)  # as numpy does
+            warnings.warn("invalid value encountered in divide", RuntimeWarning, stacklevel=1)  # as numpy does
         raise RuntimeError("boom")
 
     monkeypatch.setitem(cli.COMMANDS, "plugin-path", noisy)

@@ -16,8 +16,10 @@ NAMES = ("Ada", "Bram", "Cleo")
 
 def blender_like_exports(folder, root="root"):
     """Three heads exported the way Blender does it: every file's content under /root."""
-    return [referencing_stage(folder / f"{name.lower()}_head.usda", f"/{root}", os.path.join(SAMPLES, f"{name}.usdc"), f"/{name}")
-            for name in NAMES]
+    return [
+        referencing_stage(folder / f"{name.lower()}_head.usda", f"/{root}", os.path.join(SAMPLES, f"{name}.usdc"), f"/{name}")
+        for name in NAMES
+    ]
 
 
 def weight_names(result):
@@ -67,8 +69,9 @@ def test_every_stage_written_validates_and_nothing_usd_prints_reaches_the_termin
     paths = blender_like_exports(tmp_path)
     out, overlay, recipe = tmp_path / "out" / "new.usdc", tmp_path / "new_overlay.usda", tmp_path / "recipe.usda"
     (tmp_path / "out").mkdir()
-    res = run_cli("synth", "--target", SCULPT, "--training", *paths, "--output", str(out),
-                  "--overlay", str(overlay), "--save-recipe", str(recipe))
+    res = run_cli(
+        "synth", "--target", SCULPT, "--training", *paths, "--output", str(out), "--overlay", str(overlay), "--save-recipe", str(recipe)
+    )
     assert res.returncode == 0, res.stderr
     assert all(line.startswith("blendsynth: ") for line in res.stderr.splitlines()), res.stderr
     for written in (out, overlay, recipe):

@@ -71,27 +71,42 @@ def test_the_registered_schema_fallbacks_are_the_defaults_exactly():
             assert prop.typeName == Sdf.ValueTypeNames.Double  # carries 0.002 exactly, not 0.0020000000949949026
 
 
-@pytest.mark.parametrize("args,message", [
-    (["--confidence", "0.5"], "argument --confidence: must be 0 (off) or a number from 1 to 1e+06, got 0.5"),
-    (["--alpha", "-1"], "argument --alpha: must be a number from 0 to 1e+06, got -1.0"),
-    (["--alpha", "nan"], "argument --alpha: must be a number from 0 to 1e+06, got nan"),
-    (["--alpha", "1e300"], "argument --alpha: must be a number from 0 to 1e+06, got 1e+300"),
-    (["--set-size", "0"], "argument --set-size: must be a whole number >= 1, got 0"),
-    (["--set-size", "two"], "argument --set-size: must be a whole number, got 'two'"),
-    (["--samples", "1.5"], "argument --samples: must be a whole number, got '1.5'"),
-    (["--screen", "0"], "argument --screen: must be a number from 1e-06 to 1e+06, got 0.0"),
-    (["--keep-sculpt-above", "0"], "argument --keep-sculpt-above: must be a size (a fraction of the bounding-box diagonal; inf = the paper's method) from 0.0001 to 10000, or inf, got 0.0"),
-    (["--keep-sculpt-above", "nan"], "argument --keep-sculpt-above: must be a size"),
-    (["--keep-sculpt-above", "1e-300"], "argument --keep-sculpt-above: must be a size (a fraction of the bounding-box diagonal; inf = the paper's method) from 0.0001 to 10000, or inf, got 1e-300"),
-    (["--keep-sculpt-above", "1e300"], "from 0.0001 to 10000, or inf, got 1e+300"),
-    (["--compare-positions-above", "-1"], "argument --compare-positions-above: must be a size (a fraction of the bounding-box diagonal; inf = the paper's method) from 0.0001 to 10000, or inf, got -1.0"),
-    (["--compare-positions-above", "1e300"], "from 0.0001 to 10000, or inf, got 1e+300"),
-    (["--transition-cost", "0"], "argument --transition-cost: must be a cost (inf = off, the paper's model) from 1e-06 to 1e+06, or inf, got 0.0"),
-    (["--transition-cost", "nan"], "argument --transition-cost: must be a cost"),
-    (["--transition-cost", "1e300"], "from 1e-06 to 1e+06, or inf, got 1e+300"),
-    (["--transfer", "magic"], "argument --transfer: invalid choice: 'magic'"),
-    (["--resolution", "4"], "argument --resolution: must be a whole number from 8 to 16384, got 4"),
-])
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--confidence", "0.5"], "argument --confidence: must be 0 (off) or a number from 1 to 1e+06, got 0.5"),
+        (["--alpha", "-1"], "argument --alpha: must be a number from 0 to 1e+06, got -1.0"),
+        (["--alpha", "nan"], "argument --alpha: must be a number from 0 to 1e+06, got nan"),
+        (["--alpha", "1e300"], "argument --alpha: must be a number from 0 to 1e+06, got 1e+300"),
+        (["--set-size", "0"], "argument --set-size: must be a whole number >= 1, got 0"),
+        (["--set-size", "two"], "argument --set-size: must be a whole number, got 'two'"),
+        (["--samples", "1.5"], "argument --samples: must be a whole number, got '1.5'"),
+        (["--screen", "0"], "argument --screen: must be a number from 1e-06 to 1e+06, got 0.0"),
+        (
+            ["--keep-sculpt-above", "0"],
+            "argument --keep-sculpt-above: must be a size (a fraction of the bounding-box diagonal; inf = the paper's method) from 0.0001 to 10000, or inf, got 0.0",
+        ),
+        (["--keep-sculpt-above", "nan"], "argument --keep-sculpt-above: must be a size"),
+        (
+            ["--keep-sculpt-above", "1e-300"],
+            "argument --keep-sculpt-above: must be a size (a fraction of the bounding-box diagonal; inf = the paper's method) from 0.0001 to 10000, or inf, got 1e-300",
+        ),
+        (["--keep-sculpt-above", "1e300"], "from 0.0001 to 10000, or inf, got 1e+300"),
+        (
+            ["--compare-positions-above", "-1"],
+            "argument --compare-positions-above: must be a size (a fraction of the bounding-box diagonal; inf = the paper's method) from 0.0001 to 10000, or inf, got -1.0",
+        ),
+        (["--compare-positions-above", "1e300"], "from 0.0001 to 10000, or inf, got 1e+300"),
+        (
+            ["--transition-cost", "0"],
+            "argument --transition-cost: must be a cost (inf = off, the paper's model) from 1e-06 to 1e+06, or inf, got 0.0",
+        ),
+        (["--transition-cost", "nan"], "argument --transition-cost: must be a cost"),
+        (["--transition-cost", "1e300"], "from 1e-06 to 1e+06, or inf, got 1e+300"),
+        (["--transfer", "magic"], "argument --transfer: invalid choice: 'magic'"),
+        (["--resolution", "4"], "argument --resolution: must be a whole number from 8 to 16384, got 4"),
+    ],
+)
 def test_every_bad_option_value_is_bad_usage_with_one_line(tmp_path, args, message):
     res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "o.usdc"), *args)
     assert res.returncode == 2
@@ -100,7 +115,9 @@ def test_every_bad_option_value_is_bad_usage_with_one_line(tmp_path, args, messa
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("command", [["bake", "x.usdc", "--out", "d", "--resolution", "99999"], ["preview", "x.usdc", "--out", "d", "--size", "8"]])
+@pytest.mark.parametrize(
+    "command", [["bake", "x.usdc", "--out", "d", "--resolution", "99999"], ["preview", "x.usdc", "--out", "d", "--size", "8"]]
+)
 def test_picture_sizes_are_checked_as_usage(tmp_path, command):
     res = run_cli(*command, cwd=tmp_path)
     assert res.returncode == 2 and "must be a whole number from" in res.stderr
@@ -119,13 +136,28 @@ def test_a_recipe_with_nothing_authored_runs_with_the_same_options_as_synth_with
         name = os.path.splitext(os.path.basename(path))[0]
         stage.DefinePrim(f"/T/{name}").GetReferences().AddReference(path, f"/{name}")
     prim.ApplyAPI("BlendsynthRecipeAPI")
-    prim.CreateRelationship("blendsynth:recipe:training").SetTargets([Sdf.Path(f"/T/{os.path.splitext(os.path.basename(p))[0]}") for p in TRAINING])
+    prim.CreateRelationship("blendsynth:recipe:training").SetTargets(
+        [Sdf.Path(f"/T/{os.path.splitext(os.path.basename(p))[0]}") for p in TRAINING]
+    )
     prim.GetAttribute("blendsynth:recipe:output").Set(Sdf.AssetPath("./c.usdc"))
     stage.SetDefaultPrim(prim)
     layer.Save()
     assert run_cli("convert", str(recipe), "--report", str(tmp_path / "c.json"), "--quiet").returncode == 0
-    assert run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "s.usdc"),
-                   "--report", str(tmp_path / "s.json"), "--quiet").returncode == 0
+    assert (
+        run_cli(
+            "synth",
+            "--target",
+            SCULPT,
+            "--training",
+            *TRAINING,
+            "--output",
+            str(tmp_path / "s.usdc"),
+            "--report",
+            str(tmp_path / "s.json"),
+            "--quiet",
+        ).returncode
+        == 0
+    )
     conv = json.loads((tmp_path / "c.json").read_text())["reports"][0]["parameters"]
     synth = json.loads((tmp_path / "s.json").read_text())["parameters"]
     assert conv == synth == SynthOptions().to_dict()
@@ -153,8 +185,12 @@ def test_the_run_flags_are_declared_once_and_checked_in_the_python_api_too():
     from blendsynth.options import RunFlags
 
     parser = build_parser()
-    taken = {"synth": {"time", "strict", "max_memory", "threads"}, "watch": {"time", "threads"},
-             "convert": {"time", "strict", "max_memory", "threads"}, "batch": {"time", "strict"}}
+    taken = {
+        "synth": {"time", "strict", "max_memory", "threads"},
+        "watch": {"time", "threads"},
+        "convert": {"time", "strict", "max_memory", "threads"},
+        "batch": {"time", "strict"},
+    }
     for command, names in taken.items():
         sub = parser.subcommands[command]
         for _, name, default, spec in specs(RunFlags):
@@ -165,18 +201,30 @@ def test_the_run_flags_are_declared_once_and_checked_in_the_python_api_too():
     args = parser.parse_args(["convert", "r.usda", "--time", "12", "--max-memory", "2G", "--threads", "3", "--strict"])
     assert run_flags(args) == RunFlags(time=12.0, strict=True, max_memory=2e9, threads=3)
     assert run_flags(parser.parse_args(["batch", "r.usda"])) == RunFlags()
-    for bad, message in ((dict(threads=0), "threads must be a whole number from 1 to 256"),
-                         (dict(max_memory=0.5), "max_memory must be a number >= 1"),
-                         (dict(time=float("nan")), "time must be a finite frame number")):
+    for bad, message in (
+        (dict(threads=0), "threads must be a whole number from 1 to 256"),
+        (dict(max_memory=0.5), "max_memory must be a number >= 1"),
+        (dict(time=float("nan")), "time must be a finite frame number"),
+    ):
         with pytest.raises(InputError, match=message):
             RunFlags(**bad)
 
 
-@pytest.mark.parametrize("flag, value", [
-    ("--keep-sculpt-above", "1e-4"), ("--keep-sculpt-above", "1e4"), ("--compare-positions-above", "1e-4"),
-    ("--compare-positions-above", "1e4"), ("--transition-cost", "1e-6"), ("--transition-cost", "1e6"),
-    ("--alpha", "1e6"), ("--screen", "1e-6"), ("--screen", "1e6"), ("--confidence", "1e6"),
-])
+@pytest.mark.parametrize(
+    "flag, value",
+    [
+        ("--keep-sculpt-above", "1e-4"),
+        ("--keep-sculpt-above", "1e4"),
+        ("--compare-positions-above", "1e-4"),
+        ("--compare-positions-above", "1e4"),
+        ("--transition-cost", "1e-6"),
+        ("--transition-cost", "1e6"),
+        ("--alpha", "1e6"),
+        ("--screen", "1e-6"),
+        ("--screen", "1e6"),
+        ("--confidence", "1e6"),
+    ],
+)
 def test_every_option_runs_cleanly_at_the_ends_of_its_range(tmp_path, flag, value):
     out = tmp_path / "o.usdc"
     res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING[:3], "--output", str(out), flag, value, "--quiet")

@@ -68,8 +68,11 @@ def read_only_folder(tmp_path):
 
 def test_a_read_only_folder_is_one_line_and_keeps_the_previous_result(previous, read_only_folder):
     folder, before = previous
-    for args in (["--report", str(read_only_folder / "r.json")], ["--output", str(read_only_folder / "New.usdc")],
-                 ["--preview", str(read_only_folder / "previews")]):
+    for args in (
+        ["--report", str(read_only_folder / "r.json")],
+        ["--output", str(read_only_folder / "New.usdc")],
+        ["--preview", str(read_only_folder / "previews")],
+    ):
         res = run_cli(*synth_args(folder, "--quiet"), *args)
         lines = res.stderr.strip().splitlines()
         assert res.returncode == 1 and len(lines) == 1 and "not writable" in lines[0], (args, res.stderr)
@@ -92,8 +95,10 @@ def test_a_link_at_the_output_is_replaced_never_written_through(tmp_path):
 
 
 def test_two_concurrent_jobs_on_one_output_leave_one_whole_result(tmp_path):
-    procs = [subprocess.Popen([sys.executable, "-m", "blendsynth", *synth_args(tmp_path, "--quiet", "--alpha", a)],
-                              stderr=subprocess.PIPE) for a in ("0.002", "0.004")]
+    procs = [
+        subprocess.Popen([sys.executable, "-m", "blendsynth", *synth_args(tmp_path, "--quiet", "--alpha", a)], stderr=subprocess.PIPE)
+        for a in ("0.002", "0.004")
+    ]
     for p in procs:
         assert p.wait() == 0, p.stderr.read()
     assert sorted(os.listdir(tmp_path)) == ["New.usdc"]
@@ -104,8 +109,11 @@ def test_two_concurrent_jobs_on_one_output_leave_one_whole_result(tmp_path):
 def test_convert_refuses_a_report_over_the_recipe_an_input_or_an_output(tmp_path):
     recipe = tmp_path / "recipe.usda"
     assert run_cli(*synth_args(tmp_path, "--save-recipe", str(recipe), "--quiet")).returncode == 0
-    for target, words in ((recipe, "would overwrite an input stage"), (TRAINING[0], "would overwrite an input stage"),
-                          (tmp_path / "New.usdc", "would overwrite an input stage")):
+    for target, words in (
+        (recipe, "would overwrite an input stage"),
+        (TRAINING[0], "would overwrite an input stage"),
+        (tmp_path / "New.usdc", "would overwrite an input stage"),
+    ):
         before = open(target, "rb").read()
         res = run_cli("convert", str(recipe), "--report", str(target), "--quiet")
         assert res.returncode == 1 and words in res.stderr, (target, res.stderr)
@@ -135,21 +143,34 @@ def _default_sigint():
 
 
 def _kill_at(folder, sig, delay, extra):
-    proc = subprocess.Popen([sys.executable, "-m", "blendsynth", *synth_args(folder, *extra, "--quiet")],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, preexec_fn=_default_sigint)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "blendsynth", *synth_args(folder, *extra, "--quiet")],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        preexec_fn=_default_sigint,
+    )
     time.sleep(delay)
     proc.send_signal(sig)
     code = proc.wait()
     return code, proc.stderr.read().decode()
 
 
-@pytest.mark.parametrize("sig,kills", [(signal.SIGTERM, 20), (signal.SIGKILL, 20), (signal.SIGINT, 8)],
-                         ids=["SIGTERM", "SIGKILL", "SIGINT"])
+@pytest.mark.parametrize(
+    "sig,kills", [(signal.SIGTERM, 20), (signal.SIGKILL, 20), (signal.SIGINT, 8)], ids=["SIGTERM", "SIGKILL", "SIGINT"]
+)
 def test_a_signal_at_any_point_leaves_the_previous_set_or_the_complete_new_one(previous, sig, kills):
     """Kills spread over reading, solving and writing --preview and the rest (and past the end)."""
     folder, before = previous
-    extra = ["--overlay", str(folder / "over.usda"), "--save-recipe", str(folder / "recipe.usda"),
-             "--preview", str(folder / "previews"), "--report", str(folder / "r.json")]
+    extra = [
+        "--overlay",
+        str(folder / "over.usda"),
+        "--save-recipe",
+        str(folder / "recipe.usda"),
+        "--preview",
+        str(folder / "previews"),
+        "--report",
+        str(folder / "r.json"),
+    ]
     t = time.perf_counter()
     assert run_cli(*synth_args(folder, *extra, "--quiet")).returncode == 0
     full = time.perf_counter() - t
@@ -200,8 +221,24 @@ def test_the_private_folders_of_killed_runs_are_removed_by_the_next_run(tmp_path
         folder.mkdir()
         (folder / "0-new.usdc").write_bytes(b"x" * 1000)
     env = dict(os.environ, TMPDIR=str(tmp))
-    res = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", SCULPT, "--training", *TRAINING,
-                          "--output", str(tmp_path / "o.usdc"), "--quiet"], capture_output=True, text=True, env=env)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "blendsynth",
+            "synth",
+            "--target",
+            SCULPT,
+            "--training",
+            *TRAINING,
+            "--output",
+            str(tmp_path / "o.usdc"),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert res.returncode == 0, res.stderr
     assert not abandoned.exists() and alive.exists()  # a live process's folder is never touched
     assert sorted(p.name for p in tmp.iterdir()) == [alive.name]  # and the run removed its own

@@ -12,8 +12,18 @@ TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Dov")]
 
 
 def test_a_plan_names_characters_expressions_outputs_and_memory_and_writes_nothing(tmp_path):
-    args = ["synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "out" / "New.usdc"),
-            "--report", str(tmp_path / "r.json"), "--plan"]
+    args = [
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        "--output",
+        str(tmp_path / "out" / "New.usdc"),
+        "--report",
+        str(tmp_path / "r.json"),
+        "--plan",
+    ]
     res = run_cli(*args)
     assert res.returncode == 0, res.stderr
     assert "character Dov: " in res.stdout and "expression jawOpen (from all); inbetweens half" in res.stdout
@@ -35,8 +45,14 @@ def _recipes(tmp_path):
 
     stage = tmp_path / "recipes.usda"
     chars = ["/Chars/Ada", "/Chars/Bram", "/Chars/Third"]
-    write_recipe_stage(stage, [("First", chars[:2], "./first.usdc"), ("Second", chars, "./second.usdc"),
-                               ("Ghost", ["/Chars/Ada", "/Chars/Nobody"], "./ghost.usdc")])
+    write_recipe_stage(
+        stage,
+        [
+            ("First", chars[:2], "./first.usdc"),
+            ("Second", chars, "./second.usdc"),
+            ("Ghost", ["/Chars/Ada", "/Chars/Nobody"], "./ghost.usdc"),
+        ],
+    )
     return stage
 
 

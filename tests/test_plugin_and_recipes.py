@@ -78,8 +78,22 @@ def test_save_recipe_then_convert_equals_the_direct_synth(tmp_path):
     training = [str(work / "assets" / os.path.basename(f)) for f in TRAINING]
     direct = work / "direct.usdc"
     recipe = work / "recipe.usda"
-    res = run_cli("synth", "--target", str(work / "assets" / "sculpt.usdc"), "--training", *training, "--output", str(direct),
-                  "--set-size", "2", "--alpha", "0.004", "--save-recipe", str(recipe), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        str(work / "assets" / "sculpt.usdc"),
+        "--training",
+        *training,
+        "--output",
+        str(direct),
+        "--set-size",
+        "2",
+        "--alpha",
+        "0.004",
+        "--save-recipe",
+        str(recipe),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     text = recipe.read_text()
     assert "@./assets/Ada.usdc@" in text and "BlendsynthRecipeAPI" in text  # relative asset paths
@@ -130,15 +144,20 @@ def write_recipe_stage(path, recipes, extra=None):
 
 def test_convert_resolves_payloads_and_variants_and_reports_a_broken_recipe_alone(tmp_path):
     recipe = tmp_path / "recipes.usda"
-    write_recipe_stage(recipe, [
-        ("Good", ["/Chars/Ada", "/Chars/Bram", "/Chars/Third/Esme"], "./good.usdc"),
-        ("Broken", ["/Chars/Ada", "/Chars/Ghost"], "./broken.usdc"),
-        ("AlsoGood", ["/Chars/Bram", "/Chars/Third/Esme"], "./also.usdc"),
-    ])
+    write_recipe_stage(
+        recipe,
+        [
+            ("Good", ["/Chars/Ada", "/Chars/Bram", "/Chars/Third/Esme"], "./good.usdc"),
+            ("Broken", ["/Chars/Ada", "/Chars/Ghost"], "./broken.usdc"),
+            ("AlsoGood", ["/Chars/Bram", "/Chars/Third/Esme"], "./also.usdc"),
+        ],
+    )
     res = run_cli("convert", str(recipe), "--quiet", "--report", str(tmp_path / "r.json"))
     assert res.returncode == 1
     lines = res.stderr.strip().splitlines()
-    assert lines == [f"blendsynth: error: {recipe}:/Broken: training character /Chars/Ghost does not exist on the stage (check the relationship and the references)"]
+    assert lines == [
+        f"blendsynth: error: {recipe}:/Broken: training character /Chars/Ghost does not exist on the stage (check the relationship and the references)"
+    ]
     assert (tmp_path / "good.usdc").exists() and (tmp_path / "also.usdc").exists() and not (tmp_path / "broken.usdc").exists()
     good = Usd.Stage.Open(str(tmp_path / "good.usdc"))
     chars = list(good.GetPrimAtPath("/good/Face").GetAttribute("blendsynth:characters").Get())
@@ -157,7 +176,18 @@ def test_overlay_composes_over_the_target_without_rewriting_it(tmp_path):
     shutil.copy(SCULPT, sculpt)
     before = sculpt.read_bytes()
     overlay = tmp_path / "weights.usda"
-    res = run_cli("synth", "--target", str(sculpt), "--training", *TRAINING, "--output", str(tmp_path / "new.usdc"), "--overlay", str(overlay), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        str(sculpt),
+        "--training",
+        *TRAINING,
+        "--output",
+        str(tmp_path / "new.usdc"),
+        "--overlay",
+        str(overlay),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     assert sculpt.read_bytes() == before
     text = overlay.read_text()
@@ -198,9 +228,7 @@ def test_result_meshes_offer_look_variants(tmp_path):
     assert layer.GetPropertyAtPath("/new/Face.primvars:displayColor") is None
 
 
-@pytest.mark.parametrize("path", sorted(
-    [os.path.join(SAMPLES, f) for f in os.listdir(SAMPLES) if f.endswith(".usdc")]
-))
+@pytest.mark.parametrize("path", sorted([os.path.join(SAMPLES, f) for f in os.listdir(SAMPLES) if f.endswith(".usdc")]))
 def test_inspect_describes_every_sample_stage(path):
     res = run_cli("inspect", path, "--json")
     assert res.returncode == 0, res.stderr
@@ -234,8 +262,19 @@ def test_inspect_on_every_bad_stage_says_exactly_what_it_sees(fname):
 
 def test_inspect_a_recipe_lists_characters_and_what_they_lack(tmp_path):
     recipe = tmp_path / "r.usda"
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, os.path.join(SAMPLES, "Dov.usdc"),
-                  "--output", str(tmp_path / "o.usdc"), "--save-recipe", str(recipe), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        os.path.join(SAMPLES, "Dov.usdc"),
+        "--output",
+        str(tmp_path / "o.usdc"),
+        "--save-recipe",
+        str(recipe),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     info = json.loads(run_cli("inspect", str(recipe), "--json").stdout)
     assert info["kind"] == "recipe"
@@ -260,6 +299,7 @@ def test_inspect_a_result_reports_weights_and_the_solver(tmp_path):
 
 
 # --- validate flags each planted defect -------------------------------------------------
+
 
 def planted(tmp_path, name, edit):
     out = tmp_path / "new.usda"
@@ -342,10 +382,13 @@ def test_validate_flags_a_recipe_whose_characters_disagree(tmp_path):
 
 def test_convert_bakes_and_previews_each_recipe_into_its_own_folder(tmp_path):
     recipe = tmp_path / "recipes.usda"
-    write_recipe_stage(recipe, [
-        ("One", ["/Chars/Ada", "/Chars/Bram"], "./one.usdc"),
-        ("Two", ["/Chars/Bram", "/Chars/Third/Esme"], "./two.usdc"),
-    ])
+    write_recipe_stage(
+        recipe,
+        [
+            ("One", ["/Chars/Ada", "/Chars/Bram"], "./one.usdc"),
+            ("Two", ["/Chars/Bram", "/Chars/Third/Esme"], "./two.usdc"),
+        ],
+    )
     maps = tmp_path / "maps"
     maps.mkdir()
     res = run_cli("convert", str(recipe), "--bake", str(maps), "--quiet")
@@ -373,8 +416,20 @@ def test_a_recipe_applied_to_the_sculpts_mesh_converts(tmp_path):
 
 def test_a_training_reference_to_a_missing_file_is_named_in_one_line(tmp_path):
     recipe = tmp_path / "r.usda"
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING[:2], "--set-size", "2",
-                  "--output", str(tmp_path / "o.usdc"), "--save-recipe", str(recipe), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING[:2],
+        "--set-size",
+        "2",
+        "--output",
+        str(tmp_path / "o.usdc"),
+        "--save-recipe",
+        str(recipe),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     text = recipe.read_text().replace("Ada.usdc", "Gone.usdc")
     recipe.write_text(text)
@@ -410,8 +465,22 @@ def test_a_region_mask_travels_through_the_recipe(tmp_path):
     px[:, :32] = 1.0
     oiio.write_image(str(mask), px, ["Y"], bits="uint8")
     recipe = tmp_path / "r.usda"
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "direct.usdc"),
-                  "--region-mask", str(mask), "--region-character", "Bram", "--save-recipe", str(recipe), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *TRAINING,
+        "--output",
+        str(tmp_path / "direct.usdc"),
+        "--region-mask",
+        str(mask),
+        "--region-character",
+        "Bram",
+        "--save-recipe",
+        str(recipe),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     assert "blendsynth:recipe:regionMask = @./mask.png@" in recipe.read_text()
     res = run_cli("convert", str(recipe), "--output", str(tmp_path / "conv.usdc"), "--quiet")
@@ -421,14 +490,25 @@ def test_a_region_mask_travels_through_the_recipe(tmp_path):
     assert np.allclose(w1, w2)
 
 
-@pytest.mark.parametrize("attribute, usda, says", [
-    ("neutralTransitions", 'uniform string blendsynth:recipe:neutralTransitions = "false"', "is authored as string; the schema's type is bool"),
-    ("setSize", "uniform double blendsynth:recipe:setSize = 2.5", "is authored as double; the schema's type is int"),
-    ("alpha", 'uniform string blendsynth:recipe:alpha = "0.1"', "is authored as string; the schema's type is double"),
-    ("regionMask", "uniform int blendsynth:recipe:regionMask = 3", "is authored as int; the schema's type is asset"),
-    ("output", "uniform asset blendsynth:recipe:output = @http://example.com/x.usdc@", "is @http://example.com/x.usdc@, a http: URL; give a file path"),
-    ("output", 'uniform string blendsynth:recipe:output = "./x.usdc"', "is authored as string; the schema's type is asset"),
-])
+@pytest.mark.parametrize(
+    "attribute, usda, says",
+    [
+        (
+            "neutralTransitions",
+            'uniform string blendsynth:recipe:neutralTransitions = "false"',
+            "is authored as string; the schema's type is bool",
+        ),
+        ("setSize", "uniform double blendsynth:recipe:setSize = 2.5", "is authored as double; the schema's type is int"),
+        ("alpha", 'uniform string blendsynth:recipe:alpha = "0.1"', "is authored as string; the schema's type is double"),
+        ("regionMask", "uniform int blendsynth:recipe:regionMask = 3", "is authored as int; the schema's type is asset"),
+        (
+            "output",
+            "uniform asset blendsynth:recipe:output = @http://example.com/x.usdc@",
+            "is @http://example.com/x.usdc@, a http: URL; give a file path",
+        ),
+        ("output", 'uniform string blendsynth:recipe:output = "./x.usdc"', "is authored as string; the schema's type is asset"),
+    ],
+)
 def test_a_recipe_attribute_of_the_wrong_type_is_refused_by_name(tmp_path, attribute, usda, says):
     from pxr import Sdf
 

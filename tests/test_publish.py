@@ -36,8 +36,15 @@ def run_pyblish(stage_path, **data):
 
 def records(context):
     """(plugin class name, instance name or None, success, error text) per result."""
-    return [(r["plugin"].__name__, r["instance"].name if r["instance"] is not None else None, r["success"],
-             str(r["error"]) if r["error"] else None) for r in context.data["results"]]
+    return [
+        (
+            r["plugin"].__name__,
+            r["instance"].name if r["instance"] is not None else None,
+            r["success"],
+            str(r["error"]) if r["error"] else None,
+        )
+        for r in context.data["results"]
+    ]
 
 
 def test_pyblish_publishes_a_good_recipe_through_all_four_plugins(tmp_path, registered):
@@ -46,8 +53,10 @@ def test_pyblish_publishes_a_good_recipe_through_all_four_plugins(tmp_path, regi
     context = run_pyblish(recipe)
     got = records(context)
     assert [(p, ok) for p, _, ok, _ in got] == [
-        ("CollectBlendsynthRecipes", True), ("ValidateBlendsynthRecipe", True),
-        ("ExtractBlendsynthCharacter", True), ("IntegrateBlendsynthCharacter", True),
+        ("CollectBlendsynthRecipes", True),
+        ("ValidateBlendsynthRecipe", True),
+        ("ExtractBlendsynthCharacter", True),
+        ("IntegrateBlendsynthCharacter", True),
     ]
     (instance,) = list(context)
     assert instance.data["family"] == "blendsynth.recipe"
@@ -64,8 +73,12 @@ def test_pyblish_stops_after_a_failed_validation_and_extracts_nothing(tmp_path, 
     plugins = [p for p, *_ in got]
     assert "ExtractBlendsynthCharacter" not in plugins and "IntegrateBlendsynthCharacter" not in plugins
     failed = [(inst, err) for p, inst, ok, err in got if not ok]
-    assert failed == [(f"{recipe}:/Broken", f"{recipe}:/Broken: training character /Chars/Ghost does not exist on the stage "
-                       "(check the relationship and the references)")]
+    assert failed == [
+        (
+            f"{recipe}:/Broken",
+            f"{recipe}:/Broken: training character /Chars/Ghost does not exist on the stage (check the relationship and the references)",
+        )
+    ]
     assert not (tmp_path / "good.usdc").exists() and not (tmp_path / "broken.usdc").exists()
 
 
@@ -88,8 +101,11 @@ def test_pyblish_discovers_the_plugins_from_their_folder(tmp_path):
 def test_an_output_on_the_recipe_stage_an_input_or_a_folder_is_refused_before_extraction(tmp_path, registered, target):
     recipe = tmp_path / "recipes.usda"
     (tmp_path / "adir.usdc").mkdir()
-    output = {"recipe": "./recipes.usda", "input": os.path.relpath(
-        os.path.join(os.path.dirname(__file__), "..", "sample_stages", "Ada.usdc"), tmp_path), "folder": "./adir.usdc"}[target]
+    output = {
+        "recipe": "./recipes.usda",
+        "input": os.path.relpath(os.path.join(os.path.dirname(__file__), "..", "sample_stages", "Ada.usdc"), tmp_path),
+        "folder": "./adir.usdc",
+    }[target]
     write_recipe_stage(recipe, [("Bad", ["/Chars/Ada", "/Chars/Bram"], output)])
     before = recipe.read_bytes()
     # (an input lies outside the recipe's folder: let it out, to see the input check itself)
@@ -107,7 +123,9 @@ def test_the_hooks_record_every_step(tmp_path):
     results = hooks.publish(str(recipe))
     assert [(r.step, r.instance.rsplit(":", 1)[-1], r.success) for r in results] == [
         ("collect", str(recipe).rsplit(":", 1)[-1], True),
-        ("validate", "/Good", True), ("extract", "/Good", True), ("integrate", "/Good", True),
+        ("validate", "/Good", True),
+        ("extract", "/Good", True),
+        ("integrate", "/Good", True),
         ("validate", "/Broken", False),
     ]
     assert (tmp_path / "good.usdc").exists() and not (tmp_path / "broken.usdc").exists()
@@ -164,9 +182,14 @@ def test_recipe_outputs_stay_inside_their_layers_folder_unless_allowed(tmp_path,
     inside = tmp_path / "shot"
     inside.mkdir()
     recipe = inside / "recipes.usda"
-    write_recipe_stage(recipe, [("Up", ["/Chars/Ada", "/Chars/Bram"], "../escaped.usdc"),
-                                ("Abs", ["/Chars/Ada", "/Chars/Bram"], str(tmp_path / "abs.usdc")),
-                                ("Fine", ["/Chars/Ada", "/Chars/Bram"], "./sub/fine.usdc")])
+    write_recipe_stage(
+        recipe,
+        [
+            ("Up", ["/Chars/Ada", "/Chars/Bram"], "../escaped.usdc"),
+            ("Abs", ["/Chars/Ada", "/Chars/Bram"], str(tmp_path / "abs.usdc")),
+            ("Fine", ["/Chars/Ada", "/Chars/Bram"], "./sub/fine.usdc"),
+        ],
+    )
     os.symlink(tmp_path, inside / "link")
     got = records(run_pyblish(recipe))
     errors = sorted(err for _, _, ok, err in got if not ok)
@@ -203,8 +226,15 @@ def test_two_recipes_with_one_output_both_fail_and_a_folder_output_fails_alone(t
 
     recipe = tmp_path / "recipes.usda"
     (tmp_path / "dir.usdc").mkdir()
-    write_recipe_stage(recipe, [("A", ["/Chars/Ada", "/Chars/Bram"], "./same.usdc"), ("B", ["/Chars/Ada", "/Chars/Bram"], "./same.usdc"),
-                                ("D", ["/Chars/Ada", "/Chars/Bram"], "./dir.usdc"), ("Ok", ["/Chars/Ada", "/Chars/Bram"], "./ok.usdc")])
+    write_recipe_stage(
+        recipe,
+        [
+            ("A", ["/Chars/Ada", "/Chars/Bram"], "./same.usdc"),
+            ("B", ["/Chars/Ada", "/Chars/Bram"], "./same.usdc"),
+            ("D", ["/Chars/Ada", "/Chars/Bram"], "./dir.usdc"),
+            ("Ok", ["/Chars/Ada", "/Chars/Bram"], "./ok.usdc"),
+        ],
+    )
     res = run_cli("convert", str(recipe), "--quiet")
     assert res.returncode == 1
     lines = res.stderr.strip().splitlines()

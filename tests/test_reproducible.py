@@ -20,9 +20,25 @@ def test_two_runs_of_one_job_write_the_same_bytes(tmp_path, ext):
         folder = tmp_path / run
         folder.mkdir()
         out = folder / f"New.{ext}"
-        res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(out),
-                      "--overlay", str(folder / "over.usda"), "--save-recipe", str(folder / "recipe.usda"),
-                      "--report", str(folder / "r.json"), "--quiet", "--threads", threads, cwd=str(tmp_path))
+        res = run_cli(
+            "synth",
+            "--target",
+            SCULPT,
+            "--training",
+            *TRAINING,
+            "--output",
+            str(out),
+            "--overlay",
+            str(folder / "over.usda"),
+            "--save-recipe",
+            str(folder / "recipe.usda"),
+            "--report",
+            str(folder / "r.json"),
+            "--quiet",
+            "--threads",
+            threads,
+            cwd=str(tmp_path),
+        )
         assert res.returncode == 0, res.stderr
         outs.append(folder)
     for name in (f"New.{ext}", "over.usda", "recipe.usda"):
@@ -35,8 +51,9 @@ def test_two_runs_of_one_job_write_the_same_bytes(tmp_path, ext):
 
 
 def test_a_thread_count_below_one_is_bad_usage(tmp_path):
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "N.usdc"),
-                  "--threads", "0", cwd=str(tmp_path))
+    res = run_cli(
+        "synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "N.usdc"), "--threads", "0", cwd=str(tmp_path)
+    )
     assert res.returncode == 2
     assert "--threads: must be a whole number from 1 to 256, got 0" in res.stderr
     assert not (tmp_path / "N.usdc").exists()

@@ -138,8 +138,20 @@ def test_the_papers_integration_round_trips_through_a_recipe(tmp_path):
 
     training = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo")]
     direct, recipe = tmp_path / "direct.usdc", tmp_path / "recipe.usda"
-    res = run_cli("synth", "--target", os.path.join(SAMPLES, "sculpt.usdc"), "--training", *training, "--output", str(direct),
-                  "--keep-sculpt-above", "inf", "--save-recipe", str(recipe), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        os.path.join(SAMPLES, "sculpt.usdc"),
+        "--training",
+        *training,
+        "--output",
+        str(direct),
+        "--keep-sculpt-above",
+        "inf",
+        "--save-recipe",
+        str(recipe),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     assert "uniform double blendsynth:recipe:keepSculptAbove = inf" in recipe.read_text()
     res = run_cli("convert", str(recipe), "--output", str(tmp_path / "conv.usdc"), "--quiet")

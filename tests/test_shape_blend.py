@@ -67,8 +67,7 @@ def test_offsets_are_put_where_they_belong_by_both_paths(monkeypatch):
 
 def test_moving_rows_agree_on_both_paths(monkeypatch):
     tol = 1e-3
-    v = np.array([[0, 0, 0], [tol, 0, 0], [0, 0, 1.001 * tol], [-0.0, 0, 0], [1e200, 0, 0], [0.6e-3, 0.6e-3, 0.6e-3],
-                  [0.5e-3, 0, 0.5e-3]])
+    v = np.array([[0, 0, 0], [tol, 0, 0], [0, 0, 1.001 * tol], [-0.0, 0, 0], [1e200, 0, 0], [0.6e-3, 0.6e-3, 0.6e-3], [0.5e-3, 0, 0.5e-3]])
     (rows, bad), (rows_np, bad_np) = both_paths(monkeypatch, shape_blend.moving_rows, v, tol)
     assert np.array_equal(rows, rows_np) and bad == bad_np == -1
     assert rows.tolist() == [2, 4, 5]
@@ -129,8 +128,9 @@ def test_vertex_residuals_are_the_definition_on_both_paths(family, chunk_bytes, 
     _, chars, _ = family
     rng = np.random.default_rng(6)
     target = chars.neutrals[2] + 0.003 * rng.normal(size=chars.neutrals.shape[1:])
-    terms = descriptors.target_terms(descriptors.descriptor_bases(SynthOptions().descriptor, chars.neutrals, chars.topology),
-                                     target, chars.topology)
+    terms = descriptors.target_terms(
+        descriptors.descriptor_bases(SynthOptions().descriptor, chars.neutrals, chars.topology), target, chars.topology
+    )
     weights = rng.dirichlet(np.ones(chars.n_characters), size=chars.topology.n_points)
     if chunk_bytes is not None:  # several chunks: their sums are added as the numpy path adds them
         monkeypatch.setattr(descriptors, "_CHUNK_BYTES", chunk_bytes)

@@ -189,8 +189,13 @@ def test_skeletons_that_disagree_are_one_line_errors(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", SKINNED[0], bad, "--output", str(tmp_path / "o.usdc"), "--quiet")
     assert res.returncode == 1
     lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1 and "the skeletons of 'Ada' and 'Bram' differ: joint 2 is 'Neck/Head/Jaw' in 'Ada' but 'Neck/Head/jaw' in 'Bram'" in lines[0]
-    res = run_cli("synth", "--target", SCULPT, "--training", SKINNED[0], os.path.join(SAMPLES, "Bram.usdc"), "--output", str(tmp_path / "o.usdc"))
+    assert (
+        len(lines) == 1
+        and "the skeletons of 'Ada' and 'Bram' differ: joint 2 is 'Neck/Head/Jaw' in 'Ada' but 'Neck/Head/jaw' in 'Bram'" in lines[0]
+    )
+    res = run_cli(
+        "synth", "--target", SCULPT, "--training", SKINNED[0], os.path.join(SAMPLES, "Bram.usdc"), "--output", str(tmp_path / "o.usdc")
+    )
     assert res.returncode == 1 and "character 'Bram' has no Skeleton but 'Ada' has one" in res.stderr
     assert list(tmp_path.iterdir()) == []
 
@@ -212,10 +217,19 @@ def test_a_geom_bind_transform_that_poses_the_mesh_elsewhere_is_used_with_a_note
 
     def moved_bind(stage):
         UsdSkel.BindingAPI(stage.GetPrimAtPath("/Bram/Face")).GetGeomBindTransformAttr().Set(
-            Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(0, 0.5, 0)))
+            Gf.Matrix4d(1.0).SetTranslate(Gf.Vec3d(0, 0.5, 0))
+        )
 
-    paths = [referencing_stage(tmp_path / f"{name}.usda", f"/{name}", os.path.join(SAMPLES, "skinned", f"{name}.usdc"),
-                               f"/{name}", moved_bind if name == "Bram" else None) for name in ("Ada", "Bram", "Cleo")]
+    paths = [
+        referencing_stage(
+            tmp_path / f"{name}.usda",
+            f"/{name}",
+            os.path.join(SAMPLES, "skinned", f"{name}.usdc"),
+            f"/{name}",
+            moved_bind if name == "Bram" else None,
+        )
+        for name in ("Ada", "Bram", "Cleo")
+    ]
     out = tmp_path / "o.usdc"
     report = tmp_path / "r.json"
     res = run_cli("synth", "--target", SCULPT, "--training", *paths, "--output", str(out), "--report", str(report))

@@ -24,7 +24,9 @@ def validation_errors(stage):
 @pytest.fixture(scope="module")
 def sample_result(tmp_path_factory):
     out = tmp_path_factory.mktemp("synth")
-    res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(out / "New.usdc"), "--report", str(out / "report.json"))
+    res = run_cli(
+        "synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(out / "New.usdc"), "--report", str(out / "report.json")
+    )
     return res, out
 
 
@@ -233,8 +235,18 @@ def test_usdskel_itself_plays_every_expression_in_turn(sample_result):
 def test_a_target_given_as_its_mesh_prim_matches_one_mesh_characters(tmp_path):
     out = tmp_path / "o.usdc"
     overlay = tmp_path / "over.usda"
-    res = run_cli("synth", "--target", f"{SCULPT}:/Sculpt/Face", "--training", *TRAINING[:3], "--output", str(out),
-                  "--overlay", str(overlay), "--quiet")
+    res = run_cli(
+        "synth",
+        "--target",
+        f"{SCULPT}:/Sculpt/Face",
+        "--training",
+        *TRAINING[:3],
+        "--output",
+        str(out),
+        "--overlay",
+        str(overlay),
+        "--quiet",
+    )
     assert res.returncode == 0, res.stderr
     stage = Usd.Stage.Open(str(out))
     assert stage.GetPrimAtPath("/o/Face").IsA(UsdGeom.Mesh)  # the training characters' layout
@@ -291,7 +303,9 @@ def test_openusds_own_blend_shape_asset_trains_a_character(tmp_path):
     def wider(stage):
         UsdGeom.SetStageUpAxis(stage, "Z")
         mesh = stage.OverridePrim("/Wide/Mesh")
-        mesh.CreateAttribute("points", Sdf.ValueTypeNames.Point3fArray).Set(Vt.Vec3fArray.FromNumpy((base * [1.3, 1, 1]).astype(np.float32)))
+        mesh.CreateAttribute("points", Sdf.ValueTypeNames.Point3fArray).Set(
+            Vt.Vec3fArray.FromNumpy((base * [1.3, 1, 1]).astype(np.float32))
+        )
 
     from usd_helpers import referencing_stage
 
@@ -305,13 +319,18 @@ def test_openusds_own_blend_shape_asset_trains_a_character(tmp_path):
     mesh = next(p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh))
     names = list(UsdSkel.BindingAPI(mesh).GetBlendShapesAttr().Get())
     assert names == ["targetA", "targetB", "targetC", "targetD", "targetE", "targetF"]
-    ibs = {ib.GetAttr().GetBaseName(): ib.GetWeight() for t in UsdSkel.BindingAPI(mesh).GetBlendShapeTargetsRel().GetTargets()
-           for ib in UsdSkel.BlendShape(stage.GetPrimAtPath(t)).GetInbetweens()}
+    ibs = {
+        ib.GetAttr().GetBaseName(): ib.GetWeight()
+        for t in UsdSkel.BindingAPI(mesh).GetBlendShapeTargetsRel().GetTargets()
+        for ib in UsdSkel.BlendShape(stage.GetPrimAtPath(t)).GetInbetweens()
+    }
     assert ibs["targetF_negative0point499"] == pytest.approx(-0.499)
     # the sculpt is the asset itself: its own character (weight 1) and its own shapes come back
     w = np.asarray(UsdGeom.PrimvarsAPI(mesh).GetPrimvar("blendsynth:weights").Get()).reshape(-1, 2)
     assert np.allclose(w[:, 0], 1, atol=1e-3)
-    assert np.allclose(deformed(stage, str(mesh.GetPath()), {"targetC": 1.0}), deformed(source, "/TestPlane/Mesh", {"targetC": 1.0}), atol=1e-3)
+    assert np.allclose(
+        deformed(stage, str(mesh.GetPath()), {"targetC": 1.0}), deformed(source, "/TestPlane/Mesh", {"targetC": 1.0}), atol=1e-3
+    )
 
 
 def test_provenance_paths_are_anchored_to_the_file_that_holds_them(tmp_path):
@@ -323,8 +342,19 @@ def test_provenance_paths_are_anchored_to_the_file_that_holds_them(tmp_path):
     for p in TRAINING[:3] + [SCULPT]:
         shutil.copy(p, src)
     names = [os.path.basename(p) for p in TRAINING[:3]]
-    res = run_cli("synth", "--target", "sculpt.usdc", "--training", *names, "--output", "out/New.usdc",
-                  "--overlay", "layers/New_overlay.usda", "--quiet", cwd=src)
+    res = run_cli(
+        "synth",
+        "--target",
+        "sculpt.usdc",
+        "--training",
+        *names,
+        "--output",
+        "out/New.usdc",
+        "--overlay",
+        "layers/New_overlay.usda",
+        "--quiet",
+        cwd=src,
+    )
     assert res.returncode == 0, res.stderr
     result = Usd.Stage.Open(str(src / "out" / "New.usdc"))
     prov = dict(result.GetRootLayer().customLayerData["blendsynth"])

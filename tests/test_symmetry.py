@@ -100,20 +100,31 @@ def test_symmetry_on_the_command_line_and_refused_on_an_asymmetric_sculpt(tmp_pa
     target = write_character(str(tmp_path / "sculpt.usdc"), "Sculpt", face, sculpt, [])
     out = tmp_path / "Sym.usdc"
     recipe = tmp_path / "recipe.usda"
-    r = run_cli("synth", "--target", target, "--training", *paths, "--output", str(out), "--symmetry", "x", "--quiet",
-                "--save-recipe", str(recipe))
+    r = run_cli(
+        "synth", "--target", target, "--training", *paths, "--output", str(out), "--symmetry", "x", "--quiet", "--save-recipe", str(recipe)
+    )
     assert r.returncode == 0, r.stderr
     assert 'blendsynth:recipe:symmetry = "x"' in recipe.read_text()  # a recipe property too
     again = tmp_path / "again.usdc"
     r = run_cli("convert", str(recipe), "--output", str(again), "--quiet")
     assert r.returncode == 0, r.stderr
     stage = Usd.Stage.Open(str(out))
-    pts = np.concatenate([np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get(), dtype=np.float64)
-                          for p in stage.Traverse() if p.IsA(UsdGeom.Mesh) and "Expressions" not in str(p.GetPath())])
+    pts = np.concatenate(
+        [
+            np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get(), dtype=np.float64)
+            for p in stage.Traverse()
+            if p.IsA(UsdGeom.Mesh) and "Expressions" not in str(p.GetPath())
+        ]
+    )
     diag = np.linalg.norm(np.ptp(pts, axis=0))
     again_stage = Usd.Stage.Open(str(again))
-    again_pts = np.concatenate([np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get(), dtype=np.float64)
-                                for p in again_stage.Traverse() if p.IsA(UsdGeom.Mesh) and "Expressions" not in str(p.GetPath())])
+    again_pts = np.concatenate(
+        [
+            np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get(), dtype=np.float64)
+            for p in again_stage.Traverse()
+            if p.IsA(UsdGeom.Mesh) and "Expressions" not in str(p.GetPath())
+        ]
+    )
     assert np.array_equal(pts, again_pts)
     from scipy.spatial import cKDTree
 
@@ -138,7 +149,7 @@ def production_head(face, points):
     x = (points[:, 0] - points[:, 0].mean()) / np.ptp(points[:, 0])
     y = (points[:, 1] - np.median(points[:, 1])) / np.ptp(points[:, 1])
     counts, idx, starts = topo.face_counts, topo.face_indices, topo.face_starts
-    faces = [idx[s:s + c] for s, c in zip(starts, counts)]
+    faces = [idx[s : s + c] for s, c in zip(starts, counts)]
     patch = [f for f in faces if np.all(np.abs(x[f]) < 0.15) and np.all(np.abs(y[f]) < 0.15)]
     used = np.unique(np.concatenate(patch))
     pts, all_faces = [points], list(faces)
@@ -167,7 +178,7 @@ def test_a_production_head_pairs_its_shells_and_leaves_the_few_without_a_mirror(
     P, T, shared = production_head(face, sym)
     from scipy.spatial import cKDTree
 
-    assert shared > 20 and max(len(g) for g in cKDTree(P).query_ball_point(P[face.topology.n_points:][:1], 1e-9)) == 5
+    assert shared > 20 and max(len(g) for g in cKDTree(P).query_ball_point(P[face.topology.n_points :][:1], 1e-9)) == 5
     m = mirror_map(P, T, "x")
     assert m.unpaired == 16  # the wart
     assert not m.paired[-16:].any() and m.paired[:-16].all()
@@ -210,8 +221,18 @@ def test_the_bundled_symmetric_sculpt_shows_symmetry_on_the_sample_stages(tmp_pa
 
     training = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo", "Dov", "Esme")]
     out = tmp_path / "Sym.usdc"
-    r = run_cli("synth", "--target", os.path.join(SAMPLES, "sculpt_symmetric.usdc"), "--training", *training,
-                "--output", str(out), "--symmetry", "x", "--quiet")
+    r = run_cli(
+        "synth",
+        "--target",
+        os.path.join(SAMPLES, "sculpt_symmetric.usdc"),
+        "--training",
+        *training,
+        "--output",
+        str(out),
+        "--symmetry",
+        "x",
+        "--quiet",
+    )
     assert r.returncode == 0, r.stderr
     stage = Usd.Stage.Open(str(out))
     mesh = stage.GetPrimAtPath("/Sym/Face")
@@ -238,8 +259,10 @@ def test_vertices_without_a_mirror_are_kept_and_counted_in_a_note(face, family):
     sculpt = P.copy()
     comp = compose(big, sculpt, SynthOptions(symmetry="x"))
     notes = [n for n in comp.report.notes if "no mirror" in n]
-    assert notes == [f"--symmetry x: 16 of {len(P)} vertices have no mirror (where parts meet off the mirror plane); "
-                     "they keep their own weights and shape"]
+    assert notes == [
+        f"--symmetry x: 16 of {len(P)} vertices have no mirror (where parts meet off the mirror plane); "
+        "they keep their own weights and shape"
+    ]
     m = mirror_map(P, T, "x")
     assert np.array_equal(comp.weights, comp.weights[m.pairs])
     neutral = Synthesizer(big, comp, sculpt, SynthOptions(symmetry="x")).neutral()

@@ -211,6 +211,7 @@ def test_every_descriptor_reproduces_a_training_character(family, descriptor):
 
 # --- bad input: a clear exception naming what is wrong ---------------------------------
 
+
 def test_fewer_than_two_characters_is_refused(family):
     _, chars, _ = family
     with pytest.raises(InputError, match="at least 2 training characters"):
@@ -223,7 +224,8 @@ def test_set_size_larger_than_the_cast_uses_every_character_with_a_note(family):
     exact = compose(chars, chars.neutrals[0], SynthOptions(set_size=5))
     # (this family's characters stand apart: the transition term's note says it is off for them)
     assert [n for n in wide.report.notes if "one frame" not in n] == [
-        "set size 6 is more than the 5 training characters: every set holds all 5"]
+        "set size 6 is more than the 5 training characters: every set holds all 5"
+    ]
     assert np.array_equal(wide.weights, exact.weights) and np.array_equal(wide.labels, exact.labels)
 
 

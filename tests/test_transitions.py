@@ -167,8 +167,7 @@ def test_a_training_character_is_reproduced_with_the_term_on():
 def test_characters_placed_apart_turn_the_term_off_with_a_note():
     chars, target, _ = _painted_family()
     assert not any("one frame" in n for n in compose(chars, target, SynthOptions(samples=300)).report.notes)
-    moved = CharacterSet.build(list(chars.names), [n + np.array([10.0 * i, 0, 0]) for i, n in enumerate(chars.neutrals)],
-                               chars.topology)
+    moved = CharacterSet.build(list(chars.names), [n + np.array([10.0 * i, 0, 0]) for i, n in enumerate(chars.neutrals)], chars.topology)
     assert frame_spread(moved.neutrals) > FRAME_APART
     # the term is off for them (as with --transition-cost inf), and the report says why
     on = compose(moved, target, SynthOptions(samples=300))

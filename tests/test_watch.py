@@ -24,8 +24,14 @@ class Watcher:
     """`blendsynth watch` in a subprocess, its stderr lines in a queue."""
 
     def __init__(self, *args, cwd):
-        self.proc = subprocess.Popen([sys.executable, "-m", "blendsynth", "watch", *args], cwd=cwd, stderr=subprocess.PIPE,
-                                     stdout=subprocess.DEVNULL, text=True, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "blendsynth", "watch", *args],
+            cwd=cwd,
+            stderr=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
         self.lines: queue.Queue[str] = queue.Queue()
         self.seen: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()
@@ -99,8 +105,23 @@ def test_watch_resolves_on_each_save_and_keeps_the_last_good_result(tmp_path):
 
 
 def test_watch_refuses_bad_inputs_before_watching(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "blendsynth", "watch", "--target", str(tmp_path / "nope.usdc"), "--training",
-                        *TRAINING, "--output", str(tmp_path / "New.usdc")], capture_output=True, text=True, timeout=TIMEOUT)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "blendsynth",
+            "watch",
+            "--target",
+            str(tmp_path / "nope.usdc"),
+            "--training",
+            *TRAINING,
+            "--output",
+            str(tmp_path / "New.usdc"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+    )
     assert r.returncode == 1
     assert r.stderr.count("\n") == 1 and "nope.usdc" in r.stderr
     assert not (tmp_path / "New.usdc").exists()
@@ -235,8 +256,25 @@ def test_watch_keeps_writing_an_overlay_that_the_sculpt_sublayers(tmp_path):
     overlay = tmp_path / "results.usda"
     root = tmp_path / "sculpt.usda"
     out = tmp_path / "out" / "New.usdc"
-    r = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", str(base), "--training", *TRAINING,
-                        "--output", str(out), "--overlay", str(overlay), "--quiet"], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "blendsynth",
+            "synth",
+            "--target",
+            str(base),
+            "--training",
+            *TRAINING,
+            "--output",
+            str(out),
+            "--overlay",
+            str(overlay),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     layer = Sdf.Layer.CreateNew(str(root))
     layer.subLayerPaths = ["./results.usda", "./base.usdc"]
@@ -281,14 +319,37 @@ def test_the_file_watch_leaves_is_what_synth_and_convert_of_its_recipe_write(tmp
         stop_watch(w)
     farm = tmp_path / "farm" / "New.usdc"
     recipe = tmp_path / "recipe.usda"
-    r = subprocess.run([sys.executable, "-m", "blendsynth", "synth", "--target", str(sculpt), "--training", *TRAINING,
-                        "--output", str(farm), "--set-size", "2", "--save-recipe", str(recipe), "--quiet"],
-                       capture_output=True, text=True, timeout=TIMEOUT)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "blendsynth",
+            "synth",
+            "--target",
+            str(sculpt),
+            "--training",
+            *TRAINING,
+            "--output",
+            str(farm),
+            "--set-size",
+            "2",
+            "--save-recipe",
+            str(recipe),
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+    )
     assert r.returncode == 0, r.stderr
     assert farm.read_bytes() == watched
     converted = tmp_path / "conv" / "New.usdc"
-    r = subprocess.run([sys.executable, "-m", "blendsynth", "convert", str(recipe), "--output", str(converted), "--quiet"],
-                       capture_output=True, text=True, timeout=TIMEOUT)
+    r = subprocess.run(
+        [sys.executable, "-m", "blendsynth", "convert", str(recipe), "--output", str(converted), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT,
+    )
     assert r.returncode == 0, r.stderr
     assert converted.read_bytes() == watched
     v = subprocess.run([sys.executable, "-m", "blendsynth", "validate", "--strict", str(out)], capture_output=True, text=True)
@@ -311,8 +372,9 @@ def test_a_quick_result_is_marked_as_a_preview_and_validate_strict_refuses_it(tm
     assert "quick warm solve" in prov["preview"]
     v = subprocess.run([sys.executable, "-m", "blendsynth", "validate", str(tmp_path / "Quick.usdc")], capture_output=True, text=True)
     assert v.returncode == 0 and "warning:" in v.stdout and "a preview written by a quick warm solve" in v.stdout
-    v = subprocess.run([sys.executable, "-m", "blendsynth", "validate", "--strict", str(tmp_path / "Quick.usdc")],
-                       capture_output=True, text=True)
+    v = subprocess.run(
+        [sys.executable, "-m", "blendsynth", "validate", "--strict", str(tmp_path / "Quick.usdc")], capture_output=True, text=True
+    )
     assert v.returncode == 1
     exact = session.solve_exact(edited)
     assert exact.exact and session.write(str(tmp_path / "Exact.usdc"))["solve"] == "exact"

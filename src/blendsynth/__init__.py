@@ -46,8 +46,30 @@ def __getattr__(name):
         return stage.SCHEMAS_REGISTERED
     raise AttributeError(f"module 'blendsynth' has no attribute {name!r}")
 
+
 __all__ = [
-    "BlendsynthError", "CharacterSet", "Composition", "Expression", "Inbetween", "InputError", "JobOptions", "RunFlags",
-    "OutputError", "Session", "SolveResult", "SolverReport", "SparseOffsets", "StageError", "SynthOptions", "SynthResult", "SynthesizedExpression",
-    "SynthesizedInbetween", "Synthesizer", "TRANSFER_MODES", "Topology", "__version__", "compose", "synthesize",
+    "BlendsynthError",
+    "CharacterSet",
+    "Composition",
+    "Expression",
+    "Inbetween",
+    "InputError",
+    "JobOptions",
+    "RunFlags",
+    "OutputError",
+    "Session",
+    "SolveResult",
+    "SolverReport",
+    "SparseOffsets",
+    "StageError",
+    "SynthOptions",
+    "SynthResult",
+    "SynthesizedExpression",
+    "SynthesizedInbetween",
+    "Synthesizer",
+    "TRANSFER_MODES",
+    "Topology",
+    "__version__",
+    "compose",
+    "synthesize",
 ]

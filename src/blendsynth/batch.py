@@ -62,8 +62,9 @@ class RecipeTask:
         return f"{self.stage_path}:{self.prim_path}"
 
 
-def collect_tasks(stage_paths, run: RunFlags = RunFlags(), output_root: str | None = None,
-                  allow_any_output: bool = False) -> tuple[list[RecipeTask], list[str]]:
+def collect_tasks(
+    stage_paths, run: RunFlags = RunFlags(), output_root: str | None = None, allow_any_output: bool = False
+) -> tuple[list[RecipeTask], list[str]]:
     """Every recipe prim of the stages: (tasks, one-line failures of recipes that cannot even be scheduled)."""
     from .stage.read import open_stage
     from .stage.recipe import confined_output, find_recipes, shared_outputs
@@ -97,7 +98,9 @@ def collect_tasks(stage_paths, run: RunFlags = RunFlags(), output_root: str | No
     clashes = shared_outputs((t, t.output) for t in tasks)
     for real in sorted(clashes):
         group = clashes[real]
-        failures.append(f"{group[0].output}: written by {len(group)} recipes ({', '.join(t.where for t in group)}); give each its own output")
+        failures.append(
+            f"{group[0].output}: written by {len(group)} recipes ({', '.join(t.where for t in group)}); give each its own output"
+        )
     kept = []
     for t in tasks:  # no recipe may write what any recipe of the batch reads (its characters, sculpts, recipe stages)
         real = os.path.realpath(t.output)
@@ -105,8 +108,7 @@ def collect_tasks(stage_paths, run: RunFlags = RunFlags(), output_root: str | No
             continue
         if real in inputs:
             what = "a recipe stage" if real == os.path.realpath(inputs[real]) else f"a layer {inputs[real]} uses"
-            failures.append(f"{t.where}: blendsynth:recipe:output {t.output} is an input of this batch ({what}); "
-                            "choose another output")
+            failures.append(f"{t.where}: blendsynth:recipe:output {t.output} is an input of this batch ({what}); choose another output")
             continue
         kept.append(t)
     return kept, failures
@@ -122,8 +124,9 @@ def _training_set(stage, recipe, target, chars, frame: float | None):
     if hit is not None:
         _CACHE.move_to_end(key)
         return hit, True
-    ts = prepare_training(chars, target, convert_units=recipe.job.convert_units,
-                          memo_budget=expression_memo_budget(_worker_memory_limit()) // CACHE_SIZE)
+    ts = prepare_training(
+        chars, target, convert_units=recipe.job.convert_units, memo_budget=expression_memo_budget(_worker_memory_limit()) // CACHE_SIZE
+    )
     _CACHE[key] = ts
     while len(_CACHE) > CACHE_SIZE:
         _CACHE.popitem(last=False)
@@ -166,12 +169,23 @@ def run_task(task: RecipeTask) -> dict:
         report = convert_one(task)
     except BlendsynthError as e:
         text = str(e)
-        raise RecipeFailed(text if text.startswith(task.stage_path) else f"{task.where}: {text}", worker, time.perf_counter() - t, task.where, task.output) from None
+        raise RecipeFailed(
+            text if text.startswith(task.stage_path) else f"{task.where}: {text}", worker, time.perf_counter() - t, task.where, task.output
+        ) from None
     except Exception as e:  # never a traceback in the batch's report
-        raise RecipeFailed(f"{task.where}: internal error: {type(e).__name__}: {e}", worker, time.perf_counter() - t, task.where, task.output) from None
-    return {"recipe": task.where, "output": task.output, "outcome": "ok", "seconds": time.perf_counter() - t,
-            "worker": worker, "cached_training": report["cached_training"], "warnings": report["warnings"],
-            "notes": report.get("notes", [])}
+        raise RecipeFailed(
+            f"{task.where}: internal error: {type(e).__name__}: {e}", worker, time.perf_counter() - t, task.where, task.output
+        ) from None
+    return {
+        "recipe": task.where,
+        "output": task.output,
+        "outcome": "ok",
+        "seconds": time.perf_counter() - t,
+        "worker": worker,
+        "cached_training": report["cached_training"],
+        "warnings": report["warnings"],
+        "notes": report.get("notes", []),
+    }
 
 
 def _worker_memory_limit() -> float | None:
@@ -205,8 +219,9 @@ def _fail(message: str):
     raise RecipeFailed(message, "scheduler", 0.0, message.split(": ", 1)[0])
 
 
-def submit(client, recipe_paths, *, retries: int = 1, run: RunFlags = RunFlags(),
-           output_root: str | None = None, allow_any_output: bool = False) -> list:
+def submit(
+    client, recipe_paths, *, retries: int = 1, run: RunFlags = RunFlags(), output_root: str | None = None, allow_any_output: bool = False
+) -> list:
     """Schedule every recipe prim of the stages on ``client``; one future per recipe.
 
     Each future resolves to the recipe's record (a dict: recipe, output,
@@ -260,8 +275,14 @@ def _local_cluster(workers: int):
 
     dashboard = "127.0.0.1:0" if importlib.util.find_spec("bokeh") else None  # the dashboard needs bokeh
     with dask.config.set({"distributed.nanny.pre-spawn-environ": dict(WORKER_ENV)}):
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=dashboard, silence_logs=logging.CRITICAL)  # failures are reported by us, in one line
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=dashboard,
+            silence_logs=logging.CRITICAL,
+        )  # failures are reported by us, in one line
     return cluster, (cluster.dashboard_link if dashboard else None)
 
 
@@ -315,8 +336,10 @@ def check_scheduler(address: str) -> str:
             except OSError:
                 pass
             if len(head) < 8 or not 0 < struct.unpack("<Q", head)[0] <= GREETING_MAX_BYTES:
-                raise BlendsynthError(f"--scheduler {address}: something answers there, but not a Dask scheduler; "
-                                      "check the port (`dask scheduler` prints its tcp:// address)")
+                raise BlendsynthError(
+                    f"--scheduler {address}: something answers there, but not a Dask scheduler; "
+                    "check the port (`dask scheduler` prints its tcp:// address)"
+                )
     finally:
         sock.close()
     return text if "://" in text else f"tcp://{text}"
@@ -328,10 +351,15 @@ def _failed_record(fut, err: BaseException, by_key: dict) -> dict:
         return {"recipe": where, "output": output, "outcome": "failed", "reason": reason, "seconds": seconds, "worker": worker}
     task = by_key.get(fut.key)
     where = task.where if task else str(fut.key)
-    return {"recipe": where, "output": task.output if task else None, "outcome": "failed",
-            "reason": f"{where}: the worker converting it died ({type(err).__name__}); nothing written for it "
-                      "(out of memory? check the worker's log, or rerun with fewer workers)",
-            "seconds": None, "worker": None}
+    return {
+        "recipe": where,
+        "output": task.output if task else None,
+        "outcome": "failed",
+        "reason": f"{where}: the worker converting it died ({type(err).__name__}); nothing written for it "
+        "(out of memory? check the worker's log, or rerun with fewer workers)",
+        "seconds": None,
+        "worker": None,
+    }
 
 
 def written_since(tasks, started_ns: int) -> list[str]:
@@ -347,10 +375,18 @@ def written_since(tasks, started_ns: int) -> list[str]:
     return sorted(out)
 
 
-def run_batch(stage_paths, *, workers: int | None = None, scheduler: str | None = None, retries: int = 1,
-              run: RunFlags = RunFlags(), output_root: str | None = None,
-              allow_any_output: bool = False, on_record=lambda record, done, total: None,
-              on_start=lambda dashboard: None) -> BatchResult:
+def run_batch(
+    stage_paths,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    retries: int = 1,
+    run: RunFlags = RunFlags(),
+    output_root: str | None = None,
+    allow_any_output: bool = False,
+    on_record=lambda record, done, total: None,
+    on_start=lambda dashboard: None,
+) -> BatchResult:
     """Run every recipe of the stages on a LocalCluster of ``workers`` processes, or on ``scheduler``.
 
     A recipe whose worker dies is a failed record like any other; the others go on.

@@ -40,43 +40,95 @@ def build_parser() -> argparse.ArgumentParser:
     p.subcommands = sub.choices  # {name: its parser}: unrecognized arguments are reported by it
 
     s = sub.add_parser("synth", help="compose a sculpt from training characters and write the new character")
-    _job_arguments(s, target="the artist's rough neutral (file, optionally :/prim/path; default its defaultPrim)",
-                   output="the result stage (.usdc, or .usda for text); never an input")
-    s.add_argument("--report", metavar="FILE.json", help="also write a machine-readable summary: inputs, parameters, per-step timings, "
-                                                         "BP energies, warnings, output")
+    _job_arguments(
+        s,
+        target="the artist's rough neutral (file, optionally :/prim/path; default its defaultPrim)",
+        output="the result stage (.usdc, or .usda for text); never an input",
+    )
+    s.add_argument(
+        "--report",
+        metavar="FILE.json",
+        help="also write a machine-readable summary: inputs, parameters, per-step timings, BP energies, warnings, output",
+    )
     _flags(s, "strict", "max_memory")
-    s.add_argument("--overlay", type=_stage_file, metavar="LAYER.usda", help="also write only the results as overs on the sculpt's meshes, a layer to sublayer over the sculpt's stage (the sculpt's file is never rewritten)")
-    s.add_argument("--save-recipe", type=_stage_file, metavar="RECIPE.usda", help="also write a recipe stage equivalent to this command line, for `blendsynth convert`")
+    s.add_argument(
+        "--overlay",
+        type=_stage_file,
+        metavar="LAYER.usda",
+        help="also write only the results as overs on the sculpt's meshes, a layer to sublayer over the sculpt's stage (the sculpt's file is never rewritten)",
+    )
+    s.add_argument(
+        "--save-recipe",
+        type=_stage_file,
+        metavar="RECIPE.usda",
+        help="also write a recipe stage equivalent to this command line, for `blendsynth convert`",
+    )
     s.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of the result into DIR (see `blendsynth bake`)")
-    s.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, metavar="R", help="with --bake: size of the maps in pixels (default 1024)")
+    s.add_argument(
+        "--resolution",
+        type=_ranged_int(*RESOLUTION_RANGE),
+        default=1024,
+        metavar="R",
+        help="with --bake: size of the maps in pixels (default 1024)",
+    )
     s.add_argument("--preview", metavar="DIR", help="also write preview sheets of the result into DIR (see `blendsynth preview`)")
     _flags(s, "plan", "plan_json", "quiet_verbose")
 
     w = sub.add_parser("watch", help="synthesize, then re-synthesize each time the sculpt (or a layer it uses) is saved")
-    _job_arguments(w, target="the sculpt you are editing (file, optionally :/prim/path)",
-                   output="the result, replaced atomically after every save (a viewer reloading it never sees half a file)")
-    w.add_argument("--overlay", type=_stage_file, metavar="LAYER.usda", help="also rewrite the results as overs on the sculpt's meshes after every save")
-    w.add_argument("--debounce", type=_ranged_int(10, 60000), default=250, metavar="MS",
-                   help="wait until the sculpt's files have been quiet this long before re-solving (default 250 ms)")
+    _job_arguments(
+        w,
+        target="the sculpt you are editing (file, optionally :/prim/path)",
+        output="the result, replaced atomically after every save (a viewer reloading it never sees half a file)",
+    )
+    w.add_argument(
+        "--overlay",
+        type=_stage_file,
+        metavar="LAYER.usda",
+        help="also rewrite the results as overs on the sculpt's meshes after every save",
+    )
+    w.add_argument(
+        "--debounce",
+        type=_ranged_int(10, 60000),
+        default=250,
+        metavar="MS",
+        help="wait until the sculpt's files have been quiet this long before re-solving (default 250 ms)",
+    )
     _flags(w, "quiet_verbose")
 
     c = sub.add_parser("convert", help="synthesize every recipe (BlendsynthRecipeAPI prim) on a stage")
     c.add_argument("stage", metavar="RECIPE.usda", help="a stage with one or more recipes")
-    c.add_argument("--output", type=_stage_file, metavar="NEW.usdc", help="the result, overriding blendsynth:recipe:output (one recipe only)")
+    c.add_argument(
+        "--output", type=_stage_file, metavar="NEW.usdc", help="the result, overriding blendsynth:recipe:output (one recipe only)"
+    )
     c.add_argument("--overlay", type=_stage_file, metavar="LAYER.usda", help="also write the results as overs (one recipe only)")
     _confinement(c)
     _flags(c, "time", "plan", "plan_json", "strict", "max_memory", "threads")
     c.add_argument("--report", metavar="FILE.json", help="write the reports of every recipe and the failures as JSON")
     c.add_argument("--bake", metavar="DIR", help="also bake UV-space maps of each result (a subfolder per recipe when there are several)")
-    c.add_argument("--preview", metavar="DIR", help="also write preview sheets of each result (a subfolder per recipe when there are several)")
+    c.add_argument(
+        "--preview", metavar="DIR", help="also write preview sheets of each result (a subfolder per recipe when there are several)"
+    )
     _flags(c, "quiet_verbose")
 
-    bt = sub.add_parser("batch", help="convert every recipe of one or more stages as tasks on Dask distributed (a local cluster or a farm's scheduler)")
+    bt = sub.add_parser(
+        "batch", help="convert every recipe of one or more stages as tasks on Dask distributed (a local cluster or a farm's scheduler)"
+    )
     bt.add_argument("stages", nargs="+", metavar="RECIPES.usda", help="stages with one or more recipes (as `convert` reads them)")
     where = bt.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_ranged_int(1, 1024), metavar="N", help="start a local cluster of N worker processes for the run (default: the machine's cores)")
+    where.add_argument(
+        "--workers",
+        type=_ranged_int(1, 1024),
+        metavar="N",
+        help="start a local cluster of N worker processes for the run (default: the machine's cores)",
+    )
     where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="send the tasks to this running Dask scheduler (a farm's) instead")
-    bt.add_argument("--retries", type=_ranged_int(0, 100), default=1, metavar="K", help="attempts after a failure before a recipe is reported failed (default 1)")
+    bt.add_argument(
+        "--retries",
+        type=_ranged_int(0, 100),
+        default=1,
+        metavar="K",
+        help="attempts after a failure before a recipe is reported failed (default 1)",
+    )
     bt.add_argument("--report", metavar="R.json", help="write every recipe's output, time, worker and outcome as JSON")
     _confinement(bt)
     _flags(bt, "time", "plan", "plan_json", "strict", "quiet_verbose")
@@ -94,10 +146,14 @@ def build_parser() -> argparse.ArgumentParser:
     _flags(b, "quiet_verbose")
 
     pr = sub.add_parser("preview", help="render preview sheets: contact sheet, composition, expressions, residual")
-    pr.add_argument("stage", metavar="STAGE.usd", help="a result (its sculpt and training characters are found from its provenance) or a character")
+    pr.add_argument(
+        "stage", metavar="STAGE.usd", help="a result (its sculpt and training characters are found from its provenance) or a character"
+    )
     pr.add_argument("--out", required=True, metavar="DIR", help="folder for the PNG sheets")
     pr.add_argument("--size", type=_ranged_int(*PREVIEW_SIZE_RANGE), default=256, help="pixels per cell (default 256)")
-    pr.add_argument("--no-compare", action="store_true", help="do not show the nearest training character's expressions beside the result's")
+    pr.add_argument(
+        "--no-compare", action="store_true", help="do not show the nearest training character's expressions beside the result's"
+    )
     _flags(pr, "quiet_verbose")
 
     v = sub.add_parser("validate", help="run UsdValidation and blendsynth's own checks; exit 1 if anything fails")
@@ -106,13 +162,21 @@ def build_parser() -> argparse.ArgumentParser:
     v.add_argument("--strict", action="store_true", help="fail (exit 1) on warnings too, e.g. a preview written by watch")
     _flags(v, "quiet_verbose")
 
-    d = sub.add_parser("diff", help="compare two results (or two characters on one topology): weights, neutral, every expression; exit 1 if they differ")
+    d = sub.add_parser(
+        "diff", help="compare two results (or two characters on one topology): weights, neutral, every expression; exit 1 if they differ"
+    )
     d.add_argument("a", metavar="A.usd[:/Prim]", help="the first character (a result, usually the earlier one)")
     d.add_argument("b", metavar="B.usd[:/Prim]", help="the second")
-    d.add_argument("--tolerance", type=_non_negative, default=0.0, metavar="D",
-                   help="points and offsets closer than D (the stages' units) are the same (default 0: exactly)")
-    d.add_argument("--weight-tolerance", type=_non_negative, default=0.0, metavar="W",
-                   help="weights closer than W are the same (default 0: exactly)")
+    d.add_argument(
+        "--tolerance",
+        type=_non_negative,
+        default=0.0,
+        metavar="D",
+        help="points and offsets closer than D (the stages' units) are the same (default 0: exactly)",
+    )
+    d.add_argument(
+        "--weight-tolerance", type=_non_negative, default=0.0, metavar="W", help="weights closer than W are the same (default 0: exactly)"
+    )
     d.add_argument("--json", action="store_true", help="print the comparison as JSON")
     _flags(d, "quiet_verbose")
 
@@ -130,10 +194,19 @@ PREVIEW_SIZE_RANGE = (32, 4096)
 def _job_arguments(parser, *, target: str, output: str) -> None:
     """What synth and watch both take: the sculpt, the training characters, the result, the options."""
     parser.add_argument("--target", required=True, metavar="SCULPT.usd[:/Prim]", help=target)
-    parser.add_argument("--training", required=True, nargs="+", metavar="CHAR.usd[:/Prim]", help="two or more training characters, same topology as the target; NAME=CHAR.usd names one (default: its root prim, or its file's stem where root prims share a name)")
+    parser.add_argument(
+        "--training",
+        required=True,
+        nargs="+",
+        metavar="CHAR.usd[:/Prim]",
+        help="two or more training characters, same topology as the target; NAME=CHAR.usd names one (default: its root prim, or its file's stem where root prims share a name)",
+    )
     parser.add_argument("--output", required=True, type=_stage_file, metavar="NEW.usdc", help=output)
-    parser.add_argument("--name", type=_prim_name, help="root prim name of the result: letters, digits and _, not starting "
-                                                          "with a digit (default: the output file's name)")
+    parser.add_argument(
+        "--name",
+        type=_prim_name,
+        help="root prim name of the result: letters, digits and _, not starting with a digit (default: the output file's name)",
+    )
     add_option_flags(parser)
     _flags(parser, "time", "threads")
 
@@ -174,6 +247,7 @@ def _ranged_int(lo: int, hi: int):
 
 def _argparse_type(parse):
     """An argparse type from a parser of ``blendsynth.options`` (its ValueError is bad usage: exit 2)."""
+
     def convert(text: str):
         try:
             return parse(text)
@@ -227,7 +301,11 @@ def options_from_args(args) -> tuple[SynthOptions, JobOptions]:
 
 def _confinement(parser) -> None:
     g = parser.add_mutually_exclusive_group()
-    g.add_argument("--output-root", metavar="DIR", help="recipes may write only inside DIR (default: each inside the folder of the layer that authors its output)")
+    g.add_argument(
+        "--output-root",
+        metavar="DIR",
+        help="recipes may write only inside DIR (default: each inside the folder of the layer that authors its output)",
+    )
     g.add_argument("--allow-any-output", action="store_true", help="let recipes write wherever their outputs point (trusted stages only)")
 
 
@@ -242,13 +320,27 @@ def _run_flag(name: str, default, spec) -> tuple[tuple[str, ...], dict]:
 #: keywords)}; each subcommand names the ones it takes (``_flags``). The job's own (--time, --strict,
 #: --max-memory, --threads) come from ``RunFlags``, where the Python API gets them too.
 JOB_FLAGS = {name: _run_flag(name, default, spec) for _, name, default, spec in specs(RunFlags)} | {
-    "plan": (("--plan",), dict(action="store_true", help=(
-        "print the job as it would run and write nothing: characters and their files, expressions and inbetweens with "
-        "who has them, the candidate sets, the outputs (checked), the memory estimate against what is allowed, a rough time"))),
+    "plan": (
+        ("--plan",),
+        dict(
+            action="store_true",
+            help=(
+                "print the job as it would run and write nothing: characters and their files, expressions and inbetweens with "
+                "who has them, the candidate sets, the outputs (checked), the memory estimate against what is allowed, a rough time"
+            ),
+        ),
+    ),
     "plan_json": (("--json",), dict(action="store_true", help="with --plan: print the plan as JSON")),
-    "log_file": (("--log-file",), dict(metavar="PATH", help=(
-        "also append every message, progress line and (on an internal error) traceback to PATH, with times and levels "
-        "(a farm's log)"))),
+    "log_file": (
+        ("--log-file",),
+        dict(
+            metavar="PATH",
+            help=(
+                "also append every message, progress line and (on an internal error) traceback to PATH, with times and levels "
+                "(a farm's log)"
+            ),
+        ),
+    ),
 }
 
 
@@ -313,9 +405,19 @@ def _cmd_synth(args) -> int:
 
     options, job = options_from_args(args)
     req = SynthRequest(
-        target=args.target, training=args.training, output=args.output, options=options, job=job,
-        run=run_flags(args), name=args.name, overlay=args.overlay, save_recipe=args.save_recipe,
-        bake=args.bake, bake_resolution=args.resolution, preview=args.preview, report=args.report,
+        target=args.target,
+        training=args.training,
+        output=args.output,
+        options=options,
+        job=job,
+        run=run_flags(args),
+        name=args.name,
+        overlay=args.overlay,
+        save_recipe=args.save_recipe,
+        bake=args.bake,
+        bake_resolution=args.resolution,
+        preview=args.preview,
+        report=args.report,
     )
     if args.plan:
         from .pipeline import format_plan, plan_stages
@@ -326,9 +428,11 @@ def _cmd_synth(args) -> int:
     report = synth_stages(req, args.progress)  # writes --report with the rest, all or nothing
     args.progress.end_line()
     s = report["solver"]
-    LOGGER.info(f"wrote {args.output}: {len(report['characters'])} characters, {report['points']} points, "
-                f"{report['written']['blend_shapes']} blend shapes ({report['written']['inbetweens']} inbetweens); "
-                f"BP {s['bp_iterations']} iterations ({s['bp_stop_reason']}); {report['timings']['total']:.2f} s")
+    LOGGER.info(
+        f"wrote {args.output}: {len(report['characters'])} characters, {report['points']} points, "
+        f"{report['written']['blend_shapes']} blend shapes ({report['written']['inbetweens']} inbetweens); "
+        f"BP {s['bp_iterations']} iterations ({s['bp_stop_reason']}); {report['timings']['total']:.2f} s"
+    )
     return 0
 
 
@@ -349,8 +453,18 @@ def _cmd_watch(args) -> int:
 
     LOGGER.addFilter(_once := log.OnlyOnce())  # the same note or warning after every save: said the first time
     try:
-        return watch_and_resolve(args.target, args.training, args.output, options, job, run_flags(args), say=say, name=args.name,
-                                 overlay=args.overlay, debounce_ms=args.debounce)
+        return watch_and_resolve(
+            args.target,
+            args.training,
+            args.output,
+            options,
+            job,
+            run_flags(args),
+            say=say,
+            name=args.name,
+            overlay=args.overlay,
+            debounce_ms=args.debounce,
+        )
     finally:
         LOGGER.removeFilter(_once)
 
@@ -359,9 +473,17 @@ def _cmd_convert(args) -> int:
     from .pipeline import convert_recipes, format_plan, time_text
 
     result = convert_recipes(
-        args.stage, output=args.output, overlay=args.overlay, run=run_flags(args),
-        bake=args.bake, preview=args.preview, report=args.report, output_root=args.output_root,
-        allow_any_output=args.allow_any_output, progress=args.progress, plan=args.plan,
+        args.stage,
+        output=args.output,
+        overlay=args.overlay,
+        run=run_flags(args),
+        bake=args.bake,
+        preview=args.preview,
+        report=args.report,
+        output_root=args.output_root,
+        allow_any_output=args.allow_any_output,
+        progress=args.progress,
+        plan=args.plan,
     )
     args.progress.end_line()
     if args.plan:  # each recipe's plan; the recipes that would fail, as errors (exit 1, as the run would)
@@ -369,9 +491,11 @@ def _cmd_convert(args) -> int:
             sys.stdout.write(json.dumps({"recipes": result.reports, "failures": result.failures}, indent=2) + "\n")
         else:
             total = sum(p["time_estimate"] for p in result.reports)
-            sys.stdout.write("".join(format_plan(p) for p in result.reports)
-                             + f"convert: {len(result.reports)} recipe(s), about {time_text(total)} in all (rough); "
-                               "nothing written (--plan)\n")
+            sys.stdout.write(
+                "".join(format_plan(p) for p in result.reports)
+                + f"convert: {len(result.reports)} recipe(s), about {time_text(total)} in all (rough); "
+                "nothing written (--plan)\n"
+            )
         for f in result.failures:
             LOGGER.error(f)
         return 1 if result.failures else 0
@@ -421,15 +545,26 @@ def _cmd_batch(args) -> int:
         LOGGER.log(level, line)
 
     try:
-        result = run_batch(args.stages, workers=args.workers, scheduler=args.scheduler, retries=args.retries,
-                           run=run_flags(args), output_root=args.output_root,
-                           allow_any_output=args.allow_any_output, on_record=finished, on_start=started)
+        result = run_batch(
+            args.stages,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            retries=args.retries,
+            run=run_flags(args),
+            output_root=args.output_root,
+            allow_any_output=args.allow_any_output,
+            on_record=finished,
+            on_start=started,
+        )
     except (KeyboardInterrupt, Terminated) as e:  # the results already written are complete: say which
         name = "SIGTERM" if isinstance(e, Terminated) else "SIGINT"
         written = getattr(e, "written", [])  # what is on disk, counted by run_batch once the workers stopped
         if written:
-            LOGGER.error(f"interrupted ({name}) after writing {len(written)} recipe result(s), each complete "
-                         f"({', '.join(written)}); the others were not written", extra={"label": ""})
+            LOGGER.error(
+                f"interrupted ({name}) after writing {len(written)} recipe result(s), each complete "
+                f"({', '.join(written)}); the others were not written",
+                extra={"label": ""},
+            )
         else:
             LOGGER.error(f"interrupted ({name}); no recipe result written, previous outputs kept", extra={"label": ""})
         return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
@@ -437,7 +572,9 @@ def _cmd_batch(args) -> int:
         from .pipeline import write_json
 
         with report_out:
-            write_json(report_out.temp_for(args.report), {"recipes": result.records, "workers": result.workers, "dashboard": result.dashboard})
+            write_json(
+                report_out.temp_for(args.report), {"recipes": result.records, "workers": result.workers, "dashboard": result.dashboard}
+            )
             report_out.commit()
     ok = len(result.records) - len(result.failed)
     LOGGER.info(f"{ok} of {len(result.records)} recipes converted" + (f", {len(result.failed)} failed" if result.failed else ""))
@@ -450,7 +587,10 @@ def batch_record_line(rec: dict, done: int, total: int, elapsed: float) -> tuple
     left = f"; {log.eta_text(elapsed / done * (total - done))}" if done < total and elapsed >= log.ETA_AFTER_SECONDS else ""
     if rec["outcome"] == "ok":
         cached = ", training set reused" if rec.get("cached_training") else ""
-        return logging.INFO, f"[{done}/{total}] {rec['recipe']}: wrote {rec['output']} ({rec['seconds']:.1f} s on {rec['worker']}{cached}){left}"
+        return (
+            logging.INFO,
+            f"[{done}/{total}] {rec['recipe']}: wrote {rec['output']} ({rec['seconds']:.1f} s on {rec['worker']}{cached}){left}",
+        )
     return logging.ERROR, f"[{done}/{total}] {rec['reason']}{left}"
 
 
@@ -528,7 +668,18 @@ def _cmd_plugin_path(args) -> int:
     return 0
 
 
-COMMANDS = {"diff": _cmd_diff, "plugin-path": _cmd_plugin_path, "batch": _cmd_batch, "synth": _cmd_synth, "watch": _cmd_watch, "bake": _cmd_bake, "preview": _cmd_preview, "convert": _cmd_convert, "inspect": _cmd_inspect, "validate": _cmd_validate}
+COMMANDS = {
+    "diff": _cmd_diff,
+    "plugin-path": _cmd_plugin_path,
+    "batch": _cmd_batch,
+    "synth": _cmd_synth,
+    "watch": _cmd_watch,
+    "bake": _cmd_bake,
+    "preview": _cmd_preview,
+    "convert": _cmd_convert,
+    "inspect": _cmd_inspect,
+    "validate": _cmd_validate,
+}
 
 
 def readme_tables() -> str:
@@ -601,9 +752,11 @@ def _run(args, verbose: bool) -> int:
     except (KeyboardInterrupt, Terminated) as e:
         return _interrupted(signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     except MemoryError:  # the estimate admitted it, the machine did not have it (other processes, a lower ulimit)
-        LOGGER.error("out of memory: this machine (or its limits) could not give the job what it needed; "
-                     "close other work, use fewer characters, points or expressions, or pass a lower --max-memory to be "
-                     "told before the work starts")
+        LOGGER.error(
+            "out of memory: this machine (or its limits) could not give the job what it needed; "
+            "close other work, use fewer characters, points or expressions, or pass a lower --max-memory to be "
+            "told before the work starts"
+        )
         return 1
     except Exception as e:  # never a bare traceback for a user
         if SIGNALLED:  # SIGTERM landed inside a USD call and came back out as another error: interrupted

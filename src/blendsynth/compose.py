@@ -23,10 +23,26 @@ import scipy.sparse as sp
 from .errors import InputError
 from .geometry.align import apply_rigid, rigid_fit
 from .geometry.bp import BPGraph, BPResult, LabelSpace, labelling_energy, min_sum_bp, sequential_bp
-from .geometry.descriptors import (QuadraticForms, aggregate_gram, aggregate_target, descriptor_bases, region_operators,
-                                   target_terms, vertex_residuals)
-from .geometry.frame import (CONFIDENT_MISFIT, FRAME_APART, FRAME_HOLD, FRAME_TOLERANCE, PositionTerm, extent, frame_shift,  # noqa: F401
-                             frame_spread, refined_frame)
+from .geometry.descriptors import (
+    QuadraticForms,
+    aggregate_gram,
+    aggregate_target,
+    descriptor_bases,
+    region_operators,
+    target_terms,
+    vertex_residuals,
+)
+from .geometry.frame import (
+    CONFIDENT_MISFIT,
+    FRAME_APART,
+    FRAME_HOLD,
+    FRAME_TOLERANCE,
+    PositionTerm,
+    extent,
+    frame_shift,  # noqa: F401
+    frame_spread,
+    refined_frame,
+)
 from .geometry.integrate import sculpt_screen
 from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
@@ -88,7 +104,7 @@ class Transitions:
     levers: np.ndarray
     cost: float
 
-    def rows(self, rows: np.ndarray) -> "Transitions":
+    def rows(self, rows: np.ndarray) -> Transitions:
         return Transitions(self.moments[rows], self.t[rows], self.levers[rows], self.cost)
 
     def reduce(self, gram, linear, constant, idx):
@@ -100,8 +116,15 @@ class Transitions:
         t = np.broadcast_to(self.t.reshape((-1,) + (1,) * (len(lead) - 1) + (3, 3)), lead + (3, 3))
         m = idx.shape[-1]
         c = np.broadcast_to(constant, lead)
-        g, b, c = reduce_forms(gram.reshape(-1, m, m), linear.reshape(-1, m), c.reshape(-1), mk.reshape(-1, m, 3, 3),
-                               t.reshape(-1, 3, 3), x.reshape(-1, m, 3), self.cost)
+        g, b, c = reduce_forms(
+            gram.reshape(-1, m, m),
+            linear.reshape(-1, m),
+            c.reshape(-1),
+            mk.reshape(-1, m, 3, 3),
+            t.reshape(-1, 3, 3),
+            x.reshape(-1, m, 3),
+            self.cost,
+        )
         return g.reshape(lead + (m, m)), b.reshape(lead + (m,)), c.reshape(lead)
 
     def maps(self, idx: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -110,9 +133,15 @@ class Transitions:
         return transition_maps(self.moments[rows, idx], self.t, self.levers[rows, idx], w, self.cost)
 
 
-def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace,
-                rows: np.ndarray | None = None, threads: int = 1,
-                transitions: Transitions | None = None) -> tuple[np.ndarray, np.ndarray]:
+def unary_parts(
+    gram: np.ndarray,
+    linear: np.ndarray,
+    constant: np.ndarray,
+    space: LabelSpace,
+    rows: np.ndarray | None = None,
+    threads: int = 1,
+    transitions: Transitions | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """(S, L) eq. 3 minimum (>= 0) of every sample's form over every candidate set, and
     the purity tie-break of its minimiser; only ``rows`` of the samples if given.
     With ``transitions``, each set's form is first reduced by the transition term."""
@@ -143,8 +172,9 @@ def unary_parts(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, spac
     return misfit, purity
 
 
-def unary_costs(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace, threads: int = 1,
-                transitions: Transitions | None = None) -> np.ndarray:
+def unary_costs(
+    gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, space: LabelSpace, threads: int = 1, transitions: Transitions | None = None
+) -> np.ndarray:
     """(S, L) eq. 3 minimum of every sample's form over every candidate set (>= 0),
     plus the purity tie-break."""
     misfit, purity = unary_parts(gram, linear, constant, space, threads=threads, transitions=transitions)
@@ -191,9 +221,7 @@ def _borrow_for_isolated_vertices(topo, target, weights, labels, report) -> None
     src = informed[nearest]
     weights[lonely] = weights[src]
     labels[lonely] = labels[src]
-    report.warnings.append(
-        f"{lonely.size} vertices belong to no face; they follow the weights of the nearest vertex that does"
-    )
+    report.warnings.append(f"{lonely.size} vertices belong to no face; they follow the weights of the nearest vertex that does")
 
 
 def _imposed_labels(vertex_labels, region, unary, edges, space, alpha) -> BPResult:
@@ -237,11 +265,15 @@ class Lock:
 
     def check(self, n_points: int, characters, subsets: np.ndarray) -> None:
         if tuple(self.characters) != tuple(characters):
-            raise InputError(f"{self.where}: the locked result was made from characters {', '.join(self.characters)}; "
-                             f"this job's are {', '.join(characters)}; lock a result of the same training set")
+            raise InputError(
+                f"{self.where}: the locked result was made from characters {', '.join(self.characters)}; "
+                f"this job's are {', '.join(characters)}; lock a result of the same training set"
+            )
         if self.subsets.shape != subsets.shape or not np.array_equal(self.subsets, subsets):
-            raise InputError(f"{self.where}: the locked result used candidate sets of {self.subsets.shape[1]} characters; "
-                             f"this job uses {subsets.shape[1]} (--set-size must match)")
+            raise InputError(
+                f"{self.where}: the locked result used candidate sets of {self.subsets.shape[1]} characters; "
+                f"this job uses {subsets.shape[1]} (--set-size must match)"
+            )
         if self.mask.shape != (n_points,) or self.weights.shape[0] != n_points:
             raise InputError(f"{self.where}: the locked result has {self.weights.shape[0]} points; this job has {n_points}")
 
@@ -250,7 +282,7 @@ class Lock:
 class _FormsCache:
     """The forms step's: the transition term and the target's edge vectors it was made from."""
 
-    transitions: "Transitions"
+    transitions: Transitions
     edge_target: np.ndarray  # (m, 3)
 
 
@@ -354,8 +386,13 @@ class Composer:
         updates it (``Reseeded``). The result does not depend on the count.
     """
 
-    def __init__(self, characters: CharacterSet, options: SynthOptions = SynthOptions(), allowed: np.ndarray | None = None,
-                 threads: int | None = None):
+    def __init__(
+        self,
+        characters: CharacterSet,
+        options: SynthOptions = SynthOptions(),
+        allowed: np.ndarray | None = None,
+        threads: int | None = None,
+    ):
         self.characters = characters
         self.threads = thread_count(threads, characters.topology.n_points)
         self.topology = topo = characters.topology
@@ -372,9 +409,11 @@ class Composer:
         if self.pruned and options.bp_schedule != "sequential":
             raise InputError("the pruned label search runs the sequential schedule only; use --label-search exhaustive")
         if self.pruned and options.label_search == "auto":
-            self.notes.append(f"{k} characters make {self.space.n_labels:,} candidate sets of {options.set_size}: each sample "
-                              f"weighs the sets of its {min(CANDIDATE_CHARACTERS, k)} best-fitting characters "
-                              "(--label-search exhaustive weighs them all)")
+            self.notes.append(
+                f"{k} characters make {self.space.n_labels:,} candidate sets of {options.set_size}: each sample "
+                f"weighs the sets of its {min(CANDIDATE_CHARACTERS, k)} best-fitting characters "
+                "(--label-search exhaustive weighs them all)"
+            )
         self.transitions = bool(np.isfinite(options.transition_cost) and options.set_size > 1)
         self.positions = bool(np.isfinite(options.compare_positions_above))
         if (self.transitions or self.positions) and not options.align:  # aligned characters share the sculpt's frame
@@ -387,11 +426,13 @@ class Composer:
                     f"the training characters do not share one frame (their centres are up to {apart:.2f} of their size "
                     f"from their mean), so the {' and '.join(off)} term{'s are' if both else ' is'} off: "
                     f"{'they read' if both else 'it reads'} the sculpt in the characters' common frame; "
-                    "move them together to use it")
+                    "move them together to use it"
+                )
         if self.positions and "edges" not in options.descriptor.split("+"):
             self.positions = False
-            self.notes.append(f"--compare-positions-above is off with the {options.descriptor} descriptor: its sizes are "
-                              "measured against the edges term")
+            self.notes.append(
+                f"--compare-positions-above is off with the {options.descriptor} descriptor: its sizes are measured against the edges term"
+            )
         if allowed is not None:
             allowed = np.asarray(allowed, dtype=np.float64)
             if allowed.shape != (topo.n_points, k) or not np.isfinite(allowed).all():
@@ -451,12 +492,16 @@ class Composer:
         interpolation = Factorizations()  # the harmonic extension from every sample: most solves trust all but a few
         if self.threads > 1:
             interpolation.start("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
-        return Layout(bases, scales, sampling, ops, gram, sub, constrained, graph, interpolation, edges_term, lever,
-                      moments_op, positions)
+        return Layout(bases, scales, sampling, ops, gram, sub, constrained, graph, interpolation, edges_term, lever, moments_op, positions)
 
     def compose(
-        self, target, progress: Progress = _silent, vertex_labels: np.ndarray | None = None, warm: bool = False,
-        locked: "Lock | None" = None, residual: bool = True,
+        self,
+        target,
+        progress: Progress = _silent,
+        vertex_labels: np.ndarray | None = None,
+        warm: bool = False,
+        locked: Lock | None = None,
+        residual: bool = True,
     ) -> Composition:
         """Compose the target (n, 3) from the training characters.
 
@@ -494,8 +539,10 @@ class Composer:
         k = characters.n_characters
         report = SolverReport(n_vertices=topo.n_points, n_components=topo.n_components, notes=list(self.notes))
         if mirror is not None and mirror.unpaired:
-            report.notes.append(f"--symmetry {options.symmetry}: {mirror.unpaired} of {topo.n_points} vertices have no mirror "
-                                "(where parts meet off the mirror plane); they keep their own weights and shape")
+            report.notes.append(
+                f"--symmetry {options.symmetry}: {mirror.unpaired} of {topo.n_points} vertices have no mirror "
+                "(where parts meet off the mirror plane); they keep their own weights and shape"
+            )
         if options.align:
             neutrals, rots, trans = align_characters(characters, target)
         else:
@@ -600,14 +647,15 @@ class Composer:
                 touched = regions_touched(fixed.ops[i], (cache.edge_target != edge_term.target).any(axis=1))
                 mom, tm = cache.transitions.moments.copy(), cache.transitions.t.copy()
                 if touched.size:
-                    mom[touched], tm[touched] = moments(edge_term.features, edge_term.target, fixed.moments_op,
-                                                        edge_term.weight, touched)
+                    mom[touched], tm[touched] = moments(edge_term.features, edge_term.target, fixed.moments_op, edge_term.weight, touched)
             else:
                 mom, tm = moments(edge_term.features, edge_term.target, fixed.moments_op, edge_term.weight)
             moving = Transitions(mom, tm, fixed.levers, float(options.transition_cost))
         elif options.neutral_transitions:
-            report.notes.append("--neutral-transitions changes nothing here: the transition term is off "
-                                "(--transition-cost inf, sets of one character, a descriptor without edges, or characters apart)")
+            report.notes.append(
+                "--neutral-transitions changes nothing here: the transition term is off "
+                "(--transition-cost inf, sets of one character, a descriptor without edges, or characters apart)"
+            )
         return Forms(terms, linear, constant, moving, touched, edge_term)
 
     def _restrict(self, fixed: Layout, forms: Forms, target: np.ndarray, neutrals: np.ndarray, prev: _Warm | None) -> Problem:
@@ -618,8 +666,7 @@ class Composer:
             return Problem(gram, linear, constant, moving, self.space)
         # each sample's problem restricted to its candidate characters, in their local indices
         pos = fixed.positions
-        start = None if pos is None else (prev.frame if prev is not None and prev.frame is not None
-                                          else frame_shift(target, neutrals))
+        start = None if pos is None else (prev.frame if prev is not None and prev.frame is not None else frame_shift(target, neutrals))
         cand = self._candidates(fixed, gram, linear, constant, target, start, fixed.sampling.edges)
         gram, linear, moving = self._restricted(fixed, cand, linear, moving)
         return Problem(gram, linear, constant, moving, self.local_space, cand)
@@ -636,8 +683,20 @@ class Composer:
         gram, linear, constant, moving, space = problem.gram, problem.linear, problem.constant, problem.moving, problem.space
 
         def frame(start, rounds=0):
-            return refined_frame(pos, gram, linear, constant, moving, target, start, self._fits(space), space.subsets,
-                                 self.options.confidence, fixed.constrained, rounds=rounds)
+            return refined_frame(
+                pos,
+                gram,
+                linear,
+                constant,
+                moving,
+                target,
+                start,
+                self._fits(space),
+                space.subsets,
+                self.options.confidence,
+                fixed.constrained,
+                rounds=rounds,
+            )
 
         # the costs' unit is the characters' (fixed): samples whose forms did not change
         # keep their unary exactly, so a warm solve fits only the samples an edit touched
@@ -653,16 +712,14 @@ class Composer:
 
     def _fits(self, space: LabelSpace):
         """``fits(gram, linear, constant, moving)``: every sample's misfit and purity over every set of ``space``."""
-        return lambda gram, linear, constant, moving: unary_parts(gram, linear, constant, space, threads=self.threads,
-                                                                  transitions=moving)
+        return lambda gram, linear, constant, moving: unary_parts(gram, linear, constant, space, threads=self.threads, transitions=moving)
 
-    def _unary(self, problem: "Problem", forms: Forms, prev: _Warm | None) -> tuple[np.ndarray, np.ndarray]:
+    def _unary(self, problem: Problem, forms: Forms, prev: _Warm | None) -> tuple[np.ndarray, np.ndarray]:
         """(unary (S, L), the samples fitted now): a warm solve fits again only the samples whose forms
         (or candidates, or transition moments) changed."""
         gram, linear, constant, moving, space = problem.gram, problem.linear, problem.constant, problem.moving, problem.space
         if prev is None:
-            return (unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving),
-                    np.arange(len(constant)))
+            return (unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving), np.arange(len(constant)))
         cache = prev.unary
         changed = (cache.linear != linear).any(axis=1) | (cache.constant != constant)
         if forms.touched is not None:
@@ -676,15 +733,27 @@ class Composer:
             unary[rows] = misfit + purity
         return unary, rows
 
-    def _labelling(self, fixed: Layout, problem: "Problem", unary, rows, prev: _Warm | None, locked, vertex_labels,
-                   report: SolverReport, progress: Progress) -> BPResult:
+    def _labelling(
+        self,
+        fixed: Layout,
+        problem: Problem,
+        unary,
+        rows,
+        prev: _Warm | None,
+        locked,
+        vertex_labels,
+        report: SolverReport,
+        progress: Progress,
+    ) -> BPResult:
         """The MAP labelling of the samples' MRF (belief propagation; imposed labels; a lock's samples kept)."""
         options, sampling, space, cand = self.options, fixed.sampling, problem.space, problem.cand
         bp_unary = unary
         if locked is not None:
             if self.pruned:
-                raise InputError(f"{locked.where}: --lock needs the exhaustive label search ({self.space.n_labels:,} sets "
-                                 "here); pass --label-search exhaustive")
+                raise InputError(
+                    f"{locked.where}: --lock needs the exhaustive label search ({self.space.n_labels:,} sets "
+                    "here); pass --label-search exhaustive"
+                )
             locked.check(self.topology.n_points, self.characters.names, space.subsets)
             whole = np.flatnonzero(locked.inside(sampling) == np.bincount(sampling.region, minlength=sampling.n_samples))
             if whole.size:
@@ -696,22 +765,46 @@ class Composer:
                 bp_unary[whole] += LOCK_COST
                 bp_unary[whole, keep_label] -= LOCK_COST
         if vertex_labels is None:
-            on_iteration = lambda it, most, e: progress(f"compose: labelling, iteration {it} of at most {most}",  # noqa: E731
-                                                        0.4 + 0.45 * it / max(1, most))
+
+            def on_iteration(it, most, e):
+                progress(f"compose: labelling, iteration {it} of at most {most}", 0.4 + 0.45 * it / max(1, most))
+
             if self.pruned:
                 report.bp_start = "cold"
-                bp = list_bp(bp_unary, sampling.edges, candidate_sets(cand, options.set_size), cand, options.alpha,
-                             max_iterations=options.bp_iterations, on_iteration=on_iteration)
+                bp = list_bp(
+                    bp_unary,
+                    sampling.edges,
+                    candidate_sets(cand, options.set_size),
+                    cand,
+                    options.alpha,
+                    max_iterations=options.bp_iterations,
+                    on_iteration=on_iteration,
+                )
             elif options.bp_schedule == "synchronous":
-                bp = min_sum_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
-                                damping=options.bp_damping, on_iteration=on_iteration)
+                bp = min_sum_bp(
+                    bp_unary,
+                    sampling.edges,
+                    space,
+                    options.alpha,
+                    max_iterations=options.bp_iterations,
+                    damping=options.bp_damping,
+                    on_iteration=on_iteration,
+                )
             else:
                 # an edit starts from the last solve's messages; a new sculpt (most costs changed)
                 # afresh: from far away a warm start ends higher (W1: 305.35 against 304.44) and slower
                 warm_bp = None if prev is None or rows.size > WARM_START_SHARE * sampling.n_samples else prev.labelling
                 report.bp_start = "cold" if warm_bp is None else "warm"
-                bp = sequential_bp(bp_unary, sampling.edges, space, options.alpha, max_iterations=options.bp_iterations,
-                                   graph=fixed.graph, on_iteration=on_iteration, warm=warm_bp)
+                bp = sequential_bp(
+                    bp_unary,
+                    sampling.edges,
+                    space,
+                    options.alpha,
+                    max_iterations=options.bp_iterations,
+                    graph=fixed.graph,
+                    on_iteration=on_iteration,
+                    warm=warm_bp,
+                )
         elif self.pruned:
             raise InputError("vertex_labels (imposed candidate sets) need the exhaustive label search")
         else:
@@ -723,10 +816,17 @@ class Composer:
             )
         return bp
 
-    def _sample_weights(self, fixed: Layout, problem: "Problem", unary, bp: BPResult) -> SampleFit:
+    def _sample_weights(self, fixed: Layout, problem: Problem, unary, bp: BPResult) -> SampleFit:
         """Each sample's chosen set, its convex weights (and transition map), and whether it is trusted."""
-        sampling, space, cand, gram, linear, constant, moving = (fixed.sampling, problem.space, problem.cand, problem.gram,
-                                                                 problem.linear, problem.constant, problem.moving)
+        sampling, space, cand, gram, linear, constant, moving = (
+            fixed.sampling,
+            problem.space,
+            problem.cand,
+            problem.gram,
+            problem.linear,
+            problem.constant,
+            problem.moving,
+        )
         idx = space.subsets[bp.labels]  # (S, n_k) in the (local) indices of gram and linear
         chosen = idx if cand is None else np.take_along_axis(cand, idx, axis=1)  # as character indices
         if cand is None:
@@ -744,7 +844,9 @@ class Composer:
         np.put_along_axis(sample_weights, chosen, w_sub, axis=1)
         maps = None if moving is None else moving.maps(idx, w_sub)
         keep = confident_samples(
-            unary[np.arange(len(idx)), bp.labels], self.topology.component[sampling.seeds], self.options.confidence,
+            unary[np.arange(len(idx)), bp.labels],
+            self.topology.component[sampling.seeds],
+            self.options.confidence,
             constrained=fixed.constrained,
         )
         return SampleFit(table, sample_label, sample_weights, maps, keep)

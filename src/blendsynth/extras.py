@@ -29,8 +29,7 @@ def require(module: str, extra: str, feature: str):
     except ImportError as e:
         missing = getattr(e, "name", None) or module
         raise MissingExtraError(
-            f"{feature} needs {missing!r}, which is not installed; install the {extra!r} extra: "
-            f"pip install 'blendsynth[{extra}]'"
+            f"{feature} needs {missing!r}, which is not installed; install the {extra!r} extra: pip install 'blendsynth[{extra}]'"
         ) from None
 
 

@@ -64,8 +64,9 @@ def integrate(instance: Instance) -> HookResult:
     return HookResult("integrate", instance.name, True, [], {"output": output})
 
 
-def publish(stage_path: str, staging_dir: str | None = None, output_root: str | None = None,
-            allow_any_output: bool = False) -> list[HookResult]:
+def publish(
+    stage_path: str, staging_dir: str | None = None, output_root: str | None = None, allow_any_output: bool = False
+) -> list[HookResult]:
     """Run every step for every recipe on the stage; returns all the records."""
     instances, record = collect(stage_path, output_root, allow_any_output)
     results = [record]

@@ -25,7 +25,7 @@ import logging
 import os
 import sys
 import time
-from typing import Callable
+from collections.abc import Callable
 
 LOGGER = logging.getLogger("blendsynth")
 LOGGER.addHandler(logging.NullHandler())
@@ -102,14 +102,14 @@ class ProgressLine:
         self.step, self.step_start, self.last_plain, self.last_draw = None, self.start, -1e9, -1e9
         self.open = False  # a drawn line not yet ended
 
-    def with_prefix(self, prefix: str) -> "ProgressLine":
+    def with_prefix(self, prefix: str) -> ProgressLine:
         """The same line for one job among several (``convert``'s recipes): its name leads."""
         other = ProgressLine(self.stream, verbose=self.verbose, live=self.live, prefix=prefix)
         other.start = self.start
         other._shared = self
         return other
 
-    def _root(self) -> "ProgressLine":
+    def _root(self) -> ProgressLine:
         return getattr(self, "_shared", self)
 
     def __call__(self, stage: str, fraction: float) -> None:

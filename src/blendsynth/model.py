@@ -41,7 +41,7 @@ class CharacterSet:
     topology: Topology
 
     @classmethod
-    def build(cls, names: Sequence[str], neutrals, topology: Topology | Sequence[Topology]) -> "CharacterSet":
+    def build(cls, names: Sequence[str], neutrals, topology: Topology | Sequence[Topology]) -> CharacterSet:
         """Validate and assemble. ``topology`` may be one per character; they must agree."""
         names = tuple(str(n) for n in names)
         if len(names) < 2:
@@ -125,7 +125,7 @@ class SparseOffsets:
         object.__setattr__(self, "values", val)
 
     @classmethod
-    def checked_by_caller(cls, n_points: int, indices: np.ndarray, values: np.ndarray) -> "SparseOffsets":
+    def checked_by_caller(cls, n_points: int, indices: np.ndarray, values: np.ndarray) -> SparseOffsets:
         """Without the checks, for a reader that made them itself (int64 indices, in range,
         distinct; (m, 3) float64 values): they cost a sort per shape."""
         out = object.__new__(cls)
@@ -183,7 +183,7 @@ class Expression:
         points: Mapping[str, np.ndarray],
         characters: CharacterSet,
         inbetweens: Sequence[tuple[str, float, Mapping[str, np.ndarray]]] = (),
-    ) -> "Expression":
+    ) -> Expression:
         """Build from absolute shapes (and absolute inbetween shapes)."""
 
         def offsets(shapes):

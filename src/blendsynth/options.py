@@ -74,6 +74,7 @@ def _confidence(v):
 
 def _in_range_or_inf(lo, hi, what):
     """A check for a number in [lo, hi], or inf (the option's paper setting); ``what`` names it."""
+
     def check(v):
         if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or not (lo <= v <= hi or v == math.inf):
             return f"must be {what} from {lo:g} to {hi:g}, or inf, got {v!r}"
@@ -94,6 +95,7 @@ _cost_or_off = _in_range_or_inf(*COST_RANGE, "a cost (inf = off, the paper's mod
 
 def _between(lo, hi):
     """A check for a finite number in [lo, hi]."""
+
     def check(v):
         if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or not lo <= v <= hi:
             return f"must be a number from {lo:g} to {hi:g}, got {v!r}"
@@ -113,86 +115,143 @@ class SynthOptions:
     """How a character is composed and synthesized (see each field's spec for its meaning)."""
 
     set_size: int = option(
-        3, flag="--set-size", recipe="setSize", metavar="N_K", check=_at_least(1, integer=True),
+        3,
+        flag="--set-size",
+        recipe="setSize",
+        metavar="N_K",
+        check=_at_least(1, integer=True),
         help="characters per candidate set, n_k (more than there are characters: all of them, with a note)",
     )
     alpha: float = option(
-        0.002, flag="--alpha", recipe="alpha", metavar="A", check=_between(0, COST_RANGE[1]),
+        0.002,
+        flag="--alpha",
+        recipe="alpha",
+        metavar="A",
+        check=_between(0, COST_RANGE[1]),
         help="smoothness: cost of neighbouring samples using different characters (dimensionless: "
         "costs are relative to the training characters' own detail, so scaling every input changes nothing)",
     )
     samples: int = option(
-        2000, flag="--samples", recipe="samples", metavar="S", check=_at_least(1, integer=True),
+        2000,
+        flag="--samples",
+        recipe="samples",
+        metavar="S",
+        check=_at_least(1, integer=True),
         help="size of the resampled graph the labelling is solved on (all vertices if the mesh is smaller)",
     )
     descriptor: str = option(
-        "edges", flag="--descriptor", aliases=("--laplacian",), recipe="descriptor", metavar="K", choices=DESCRIPTORS,
+        "edges",
+        flag="--descriptor",
+        aliases=("--laplacian",),
+        recipe="descriptor",
+        metavar="K",
+        choices=DESCRIPTORS,
         help="local shape matched per vertex: uniform or cotangent (the paper's Laplacian coordinates), "
         "edges (1-ring edge vectors), edges+uniform, edges+cotangent",
     )
     transition_cost: float = option(
-        1.0, flag="--transition-cost", recipe="transitionCost", metavar="C", check=_cost_or_off,
+        1.0,
+        flag="--transition-cost",
+        recipe="transitionCost",
+        metavar="C",
+        check=_cost_or_off,
         help="how readily the composition explains the sculpt by a mix that changes across a region, as painting "
         "masks between characters does: the cost of that change relative to the sculpt's own detail; inf = the "
         "paper's model (a mix constant over each region); off, with a note, for characters that do not share one frame",
     )
     compare_positions_above: float = option(
-        1.0, flag="--compare-positions-above", recipe="comparePositionsAbove", metavar="SIZE", check=_length_fraction,
+        1.0,
+        flag="--compare-positions-above",
+        recipe="comparePositionsAbove",
+        metavar="SIZE",
+        check=_length_fraction,
         help="the composition tells the characters apart by where the sculpt's surface lies at sizes above SIZE (a "
         "fraction of the bounding-box diagonal) and by its local shape below it, so a rough sculpt's broad bumps do not "
         "read as another character; inf = local shape only (the paper); off, with a note, for characters that do "
         "not share one frame",
     )
     neutral_transitions: bool = option(
-        False, flag="--neutral-transitions", recipe="neutralTransitions",
+        False,
+        flag="--neutral-transitions",
+        recipe="neutralTransitions",
         help="the neutral also takes the shape that changing mixes add where the composition found them "
         "(--transition-cost): closer to a sculpt painted between characters, further from a plain blend of "
         "their edges",
     )
     align: bool = option(
-        False, flag="--align", recipe="align",
+        False,
+        flag="--align",
+        recipe="align",
         help="rigidly pre-align each character to the sculpt (only for characters authored in other "
         "orientations: it rotates their expression deltas too)",
     )
     keep_sculpt_above: float = option(
-        0.5, flag="--keep-sculpt-above", recipe="keepSculptAbove", metavar="SIZE", check=_length_fraction,
+        0.5,
+        flag="--keep-sculpt-above",
+        recipe="keepSculptAbove",
+        metavar="SIZE",
+        check=_length_fraction,
         help="the neutral keeps the sculpt's proportions at sizes above SIZE (a fraction of the sculpt's "
         "bounding-box diagonal) and takes the training characters' local shape below it; inf = the paper's "
         "pure integration (only each part's position comes from the sculpt)",
     )
     transfer: str = option(
-        "screened", flag="--transfer", recipe="transfer", metavar="M", choices=TRANSFER_MODES,
+        "screened",
+        flag="--transfer",
+        recipe="transfer",
+        metavar="M",
+        choices=TRANSFER_MODES,
         help="expressions: screened (edge integration pulled toward the direct blend), direct (blend of "
         "offsets), edges (the paper's pure edge integration)",
     )
     screen: float = option(
-        0.1, flag="--screen", recipe="screen", metavar="MU", check=_between(COST_RANGE[0], COST_RANGE[1]),
+        0.1,
+        flag="--screen",
+        recipe="screen",
+        metavar="MU",
+        check=_between(COST_RANGE[0], COST_RANGE[1]),
         help="weight of the direct blend in the screened transfer",
     )
     confidence: float = option(
-        2.0, flag="--confidence", recipe="confidence", metavar="TAU", check=_confidence,
+        2.0,
+        flag="--confidence",
+        recipe="confidence",
+        metavar="TAU",
+        check=_confidence,
         help="samples fitting worse than TAU x the median take their weights from better-fitting "
         "neighbours (seams between characters); 0 = off, as the paper",
     )
     symmetry: str = option(
-        "none", flag="--symmetry", recipe="symmetry", metavar="AXIS", choices=SYMMETRY_AXES,
+        "none",
+        flag="--symmetry",
+        recipe="symmetry",
+        metavar="AXIS",
+        choices=SYMMETRY_AXES,
         help="make the result mirror-symmetric across the plane normal to AXIS through the sculpt's centre: "
         "weights and labels equal on mirrored vertices, a symmetric neutral (the training characters' own "
         "asymmetries averaged out); expressions keep their sides; the sculpt's mesh must be symmetric",
     )
     label_search: str = option(
-        "auto", flag="--label-search", recipe="labelSearch", metavar="MODE", choices=LABEL_SEARCHES,
+        "auto",
+        flag="--label-search",
+        recipe="labelSearch",
+        metavar="MODE",
+        choices=LABEL_SEARCHES,
         help="which candidate sets each sample weighs: exhaustive (every set of n_k characters, as the paper), "
         "pruned (the sets of its 8 best-fitting characters: time and memory about linear in the number of "
         "characters), auto (exhaustive up to 455 sets, 15 characters in sets of 3; pruned above)",
     )
     bp_iterations: int = option(60, flag=None, check=_at_least(0, integer=True), help="belief propagation: most iterations")
     bp_damping: float = option(
-        0.3, flag=None, check=_in_unit_interval_open_right,
+        0.3,
+        flag=None,
+        check=_in_unit_interval_open_right,
         help="belief propagation: message damping (synchronous schedule only)",
     )
     bp_schedule: str = option(
-        "sequential", flag=None, choices=BP_SCHEDULES,
+        "sequential",
+        flag=None,
+        choices=BP_SCHEDULES,
         help="belief propagation: sequential (colour-ordered forward/backward passes, only senders whose "
         "inputs moved) or synchronous (every message each iteration, damped)",
     )
@@ -217,28 +276,56 @@ class JobOptions:
     """What a job reads besides the numerics' options: expressions, units, region masks."""
 
     expressions: tuple[str, ...] | None = option(
-        None, flag="--expressions", recipe="expressions", usd_type="string[]", metavar="NAME", list_of=str,
-        check=_expressions_check, shown_default="all",
+        None,
+        flag="--expressions",
+        recipe="expressions",
+        usd_type="string[]",
+        metavar="NAME",
+        list_of=str,
+        check=_expressions_check,
+        shown_default="all",
         help="synthesize only these expressions (default: all that any character has)",
     )
     convert_units: bool = option(
-        False, flag="--convert-units", recipe="convertUnits",
+        False,
+        flag="--convert-units",
+        recipe="convertUnits",
         help="convert characters in another metersPerUnit / upAxis to the sculpt's instead of refusing them",
     )
     region_mask: str | None = option(
-        None, flag="--region-mask", recipe="regionMask", usd_type="asset", metavar="IMAGE", shown_default="none",
+        None,
+        flag="--region-mask",
+        recipe="regionMask",
+        usd_type="asset",
+        metavar="IMAGE",
+        shown_default="none",
         help="constrain which characters may be used where, painted in UV space (see Pictures)",
     )
     region_character: str | None = option(
-        None, flag="--region-character", recipe="regionCharacter", usd_type="string", metavar="NAME", shown_default="none",
+        None,
+        flag="--region-character",
+        recipe="regionCharacter",
+        usd_type="string",
+        metavar="NAME",
+        shown_default="none",
         help="with a greyscale --region-mask: the character its white regions must come from",
     )
     lock: str | None = option(
-        None, flag="--lock", recipe="lock", usd_type="asset", metavar="PREVIOUS.usd", shown_default="none",
+        None,
+        flag="--lock",
+        recipe="lock",
+        usd_type="asset",
+        metavar="PREVIOUS.usd",
+        shown_default="none",
         help="a previous result whose weights and labels are kept inside --lock-mask (re-solve only the rest)",
     )
     lock_mask: str | None = option(
-        None, flag="--lock-mask", recipe="lockMask", usd_type="asset", metavar="IMAGE", shown_default="none",
+        None,
+        flag="--lock-mask",
+        recipe="lockMask",
+        usd_type="asset",
+        metavar="IMAGE",
+        shown_default="none",
         help="with --lock: the region to keep, painted white in UV space (greyscale, as the region masks)",
     )
 
@@ -250,6 +337,7 @@ class JobOptions:
 
 def whole_number(lo: int, hi: int) -> Callable[[str], int]:
     """A parser of whole numbers from ``lo`` to ``hi`` (raises ValueError saying what is wrong)."""
+
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -300,22 +388,44 @@ class RunFlags:
     the bytes written for the same inputs (``time`` picks which inputs: the frame read)."""
 
     time: float | None = option(
-        None, flag="--time", metavar="FRAME", parse=_frame,
-        check=_optional(lambda v: None if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                        else f"must be a finite frame number, got {v!r}"),
+        None,
+        flag="--time",
+        metavar="FRAME",
+        parse=_frame,
+        check=_optional(
+            lambda v: (
+                None
+                if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                else f"must be a finite frame number, got {v!r}"
+            )
+        ),
         help="read time-sampled points at this frame (default: the default time)",
     )
     strict: bool = option(False, flag="--strict", help="treat warnings as failures (exit 1, nothing written)")
     max_memory: float | None = option(
-        None, flag="--max-memory", metavar="SIZE", parse=memory_size, check=_optional(_at_least(1)),
+        None,
+        flag="--max-memory",
+        metavar="SIZE",
+        parse=memory_size,
+        check=_optional(_at_least(1)),
         help="refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75% of this machine's)",
     )
     threads: int | None = option(
-        None, flag="--threads", metavar="N", parse=whole_number(*THREADS_RANGE),
-        check=_optional(lambda v: None if isinstance(v, int) and not isinstance(v, bool) and THREADS_RANGE[0] <= v <= THREADS_RANGE[1]
-                        else f"must be a whole number from {THREADS_RANGE[0]} to {THREADS_RANGE[1]}, got {v!r}"),
-        help=("synthesize up to N shapes at once and make the factorizations in the background (default: the CPUs this process "
-              "may use, up to 8, for meshes of 20,000 points or more, else 1); the files written are byte-identical for any N"),
+        None,
+        flag="--threads",
+        metavar="N",
+        parse=whole_number(*THREADS_RANGE),
+        check=_optional(
+            lambda v: (
+                None
+                if isinstance(v, int) and not isinstance(v, bool) and THREADS_RANGE[0] <= v <= THREADS_RANGE[1]
+                else f"must be a whole number from {THREADS_RANGE[0]} to {THREADS_RANGE[1]}, got {v!r}"
+            )
+        ),
+        help=(
+            "synthesize up to N shapes at once and make the factorizations in the background (default: the CPUs this process "
+            "may use, up to 8, for meshes of 20,000 points or more, else 1); the files written are byte-identical for any N"
+        ),
     )
 
     def __post_init__(self):
@@ -370,7 +480,7 @@ def shown_default(default, spec: OptionSpec) -> str:
 def readme_table() -> str:
     """The README's option table (rows for every option offered on the command line)."""
     rows = ["| option | default | recipe attribute | meaning |", "| --- | --- | --- | --- |"]
-    for _, name, default, spec in specs():
+    for _, _name, default, spec in specs():
         if not spec.flag:
             continue
         flag = ", ".join(f"`{f}`" for f in (spec.flag, *spec.aliases))
@@ -394,7 +504,7 @@ def _usda_value(default, kind: str) -> str | None:
 def schema_properties(indent: str = "    ") -> str:
     """The recipe option properties of schema.usda, in declaration order."""
     out = []
-    for _, name, default, spec in specs():
+    for _, _name, default, spec in specs():
         if not spec.recipe:
             continue
         kind = usd_type(default, spec)

@@ -64,6 +64,7 @@ SIGNALLED: list[int] = []
 @contextlib.contextmanager
 def signals_as_exceptions():
     """Within the block, SIGTERM raises Terminated (SIGINT already raises KeyboardInterrupt)."""
+
     def handler(signum, frame):
         SIGNALLED.append(signum)
         raise Terminated(signum)
@@ -94,7 +95,9 @@ def check_folder(folder: str, what: str) -> None:
     if not os.path.isdir(probe):
         raise OutputError(f"{folder}: cannot create the {what} folder ({probe} is a file)")
     if not os.access(probe, os.W_OK | os.X_OK) or not _can_create_in(probe):
-        raise OutputError(f"{folder}: the {what} folder {'is' if probe == os.path.abspath(folder) else 'cannot be created: ' + probe + ' is'} not writable")
+        raise OutputError(
+            f"{folder}: the {what} folder {'is' if probe == os.path.abspath(folder) else 'cannot be created: ' + probe + ' is'} not writable"
+        )
 
 
 def _can_create_in(folder: str) -> bool:
@@ -137,7 +140,7 @@ def _copy_beside(src: str, folder: str, base: str, mode: int) -> tuple[int, str 
             while chunk := f.read(1 << 20):
                 view = memoryview(chunk)
                 while view:
-                    view = view[os.write(fd, view):]
+                    view = view[os.write(fd, view) :]
         os.fsync(fd)
         os.fchmod(fd, mode)
     except BaseException:
@@ -184,7 +187,7 @@ def remove_abandoned_runs(tmp: str | None = None) -> list[str]:
     for name in names:
         if not name.startswith(RUN_PREFIX):
             continue
-        pid = name[len(RUN_PREFIX):].split("-", 1)[0]
+        pid = name[len(RUN_PREFIX) :].split("-", 1)[0]
         path = os.path.join(tmp, name)
         if not pid.isdigit() or int(pid) == os.getpid() or not os.path.isdir(path) or os.path.islink(path):
             continue
@@ -296,8 +299,9 @@ class OutputSet:
             finally:
                 signal.pthread_sigmask(signal.SIG_SETMASK, old)
         except OSError as e:
-            raise OutputError(f"{getattr(e, 'filename', None) or 'an output'}: cannot be written ({e.strerror or e}); "
-                              "previous outputs kept") from None
+            raise OutputError(
+                f"{getattr(e, 'filename', None) or 'an output'}: cannot be written ({e.strerror or e}); previous outputs kept"
+            ) from None
         finally:
             for (fd, named), _ in prepared:
                 os.close(fd)
@@ -314,7 +318,7 @@ class OutputSet:
         self._temps.clear()
         self._staging.clear()
 
-    def __enter__(self) -> "OutputSet":
+    def __enter__(self) -> OutputSet:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:

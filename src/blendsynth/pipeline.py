@@ -29,8 +29,10 @@ from .log import Progress, ProgressLine, say_report
 
 
 #: What a result written from a quick warm solve records (``provenance["preview"]``).
-PREVIEW_NOTE = ("a quick warm solve, written while the sculpt was changing (its expressions blended directly); "
-                "the exact result (what blendsynth synth writes) replaces it once the sculpt stops changing")
+PREVIEW_NOTE = (
+    "a quick warm solve, written while the sculpt was changing (its expressions blended directly); "
+    "the exact result (what blendsynth synth writes) replaces it once the sculpt stops changing"
+)
 
 
 class StrictWarningsError(BlendsynthError):
@@ -101,8 +103,9 @@ def synth_stages(req: SynthRequest, progress: Progress = lambda stage, fraction:
     """Run one job from stage arguments; returns the report (see README, "--report")."""
     t = time.perf_counter()
     progress("read", 0.0)
-    inputs = load_inputs(req.target, req.training, time=req.run.time, convert_units=req.job.convert_units, expressions=req.job.expressions,
-                         progress=progress)
+    inputs = load_inputs(
+        req.target, req.training, time=req.run.time, convert_units=req.job.convert_units, expressions=req.job.expressions, progress=progress
+    )
     return run_job(inputs, req, progress, read_seconds=time.perf_counter() - t)
 
 
@@ -128,12 +131,20 @@ def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
         "characters": [{"name": c.name, "from": c.asset_ref()} for c in inputs.training],
         "points": int(inputs.characters.topology.n_points),
         "meshes": inputs.mesh_paths,
-        "expressions": [{"name": e, "characters": [c for c in names if c in per_char],
-                         "inbetweens": sorted(inputs.inbetween_weights.get(e, {}), key=inputs.inbetween_weights.get(e, {}).get)}
-                        for e, per_char in inputs.plan.items()],
-        "candidate_sets": (f"{space.n_labels:,} sets of {space.set_size}, pruned to the sets of each sample's "
-                           f"{min(CANDIDATE_CHARACTERS, len(names))} best characters" if pruned else
-                           f"{space.n_labels:,} sets of {space.set_size}, all weighed"),
+        "expressions": [
+            {
+                "name": e,
+                "characters": [c for c in names if c in per_char],
+                "inbetweens": sorted(inputs.inbetween_weights.get(e, {}), key=inputs.inbetween_weights.get(e, {}).get),
+            }
+            for e, per_char in inputs.plan.items()
+        ],
+        "candidate_sets": (
+            f"{space.n_labels:,} sets of {space.set_size}, pruned to the sets of each sample's "
+            f"{min(CANDIDATE_CHARACTERS, len(names))} best characters"
+            if pruned
+            else f"{space.n_labels:,} sets of {space.set_size}, all weighed"
+        ),
         "outputs": plan.outputs.destinations(),
         "memory_estimate": memory["need"],
         "memory_allowed": memory["limit"],
@@ -187,8 +198,12 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
     """
     import math
 
-    return (MEMORY_BASE + MEMORY_PER_POINT_CHARACTER * n_points * n_characters
-            + 2 * FACTOR_BYTES * n_points * math.log2(max(n_points, 2)) + SHAPE_BYTES * shapes * n_points * support)
+    return (
+        MEMORY_BASE
+        + MEMORY_PER_POINT_CHARACTER * n_points * n_characters
+        + 2 * FACTOR_BYTES * n_points * math.log2(max(n_points, 2))
+        + SHAPE_BYTES * shapes * n_points * support
+    )
 
 
 #: Wall seconds of a job ~ TIME_BASE (the process starting, USD and numpy loading) + TIME_PER_POINT * n
@@ -210,17 +225,31 @@ TIME_PER_SHAPE_POINT_CHARACTER = 5.5e-8
 TIME_PER_MASK_BYTE = 1.5e-9
 
 
-def time_estimate(n_points: int, n_characters: int, shapes: int = 0, support: float = 1.0, samples: int = 2000,
-                  labels: int = 120, pruned: bool = False, mask_bytes: float = 0.0) -> float:
+def time_estimate(
+    n_points: int,
+    n_characters: int,
+    shapes: int = 0,
+    support: float = 1.0,
+    samples: int = 2000,
+    labels: int = 120,
+    pruned: bool = False,
+    mask_bytes: float = 0.0,
+) -> float:
     """Seconds a job of this size takes on this project's benchmark machine (see TIME_BASE).
 
     labels : the candidate sets each sample weighs (C(K, n_k) exhaustive; C(T, n_k) pruned)
     """
     samples = min(samples, n_points)
-    return (TIME_BASE + TIME_PER_POINT * n_points + TIME_PER_POINT_CHARACTER * n_points * n_characters
-            + TIME_PER_SAMPLE_LABEL * samples * labels + (TIME_PRUNED_PER_SAMPLE * samples if pruned else 0.0)
-            + TIME_PER_SHAPE_POINT * n_points * shapes
-            + TIME_PER_SHAPE_POINT_CHARACTER * n_points * n_characters * shapes * support + TIME_PER_MASK_BYTE * mask_bytes)
+    return (
+        TIME_BASE
+        + TIME_PER_POINT * n_points
+        + TIME_PER_POINT_CHARACTER * n_points * n_characters
+        + TIME_PER_SAMPLE_LABEL * samples * labels
+        + (TIME_PRUNED_PER_SAMPLE * samples if pruned else 0.0)
+        + TIME_PER_SHAPE_POINT * n_points * shapes
+        + TIME_PER_SHAPE_POINT_CHARACTER * n_points * n_characters * shapes * support
+        + TIME_PER_MASK_BYTE * mask_bytes
+    )
 
 
 def job_time(inputs: Inputs, options: SynthOptions, memory: dict) -> float:
@@ -236,8 +265,9 @@ def job_time(inputs: Inputs, options: SynthOptions, memory: dict) -> float:
     pruned = use_pruned(options.label_search, labels)
     if pruned:
         labels = comb(min(CANDIDATE_CHARACTERS, k), size)
-    return time_estimate(inputs.characters.topology.n_points, k, memory["shapes"], memory["support"], options.samples,
-                         labels, pruned, memory["masks"])
+    return time_estimate(
+        inputs.characters.topology.n_points, k, memory["shapes"], memory["support"], options.samples, labels, pruned, memory["masks"]
+    )
 
 
 def time_text(seconds: float) -> str:
@@ -272,7 +302,9 @@ def job_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions
     masks = masks_memory(job)
     shapes, support = inputs.shape_sizes()
     need = memory_estimate(inputs.characters.topology.n_points, inputs.characters.n_characters, shapes, support) + masks
-    return dict(need=need, shapes=shapes, support=support, masks=masks, limit=MEMORY_FRACTION * machine_memory() if limit is None else limit)
+    return dict(
+        need=need, shapes=shapes, support=support, masks=masks, limit=MEMORY_FRACTION * machine_memory() if limit is None else limit
+    )
 
 
 @dataclass
@@ -328,8 +360,9 @@ def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
     return out
 
 
-def run_job(inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0,
-            solved=None) -> "JobReport":
+def run_job(
+    inputs: Inputs, req: SynthRequest, progress: Progress = lambda stage, fraction: None, read_seconds: float = 0.0, solved=None
+) -> JobReport:
     """Plan, compose, synthesize and write one job, from inputs already read; every output appears
     together or not at all. What ``synth``, ``convert``, ``batch``, publishing and ``Session.write``
     (so ``watch``) all run.
@@ -413,8 +446,9 @@ def read_lock(inputs: Inputs, job: JobOptions):
         ms, _, mesh_chars, w, _ = view.meshes[at]
         n = inputs.mesh_slice(i).stop - inputs.mesh_slice(i).start
         if ms.topology.n_points != n:
-            raise StageError(f"{view.src.where(ms.prim_path)}: the locked result's mesh has {ms.topology.n_points} points; "
-                             f"this job's {rel!r} has {n}")
+            raise StageError(
+                f"{view.src.where(ms.prim_path)}: the locked result's mesh has {ms.topology.n_points} points; this job's {rel!r} has {n}"
+            )
         lab, subsets = view.labels(at)
         chars = tuple(mesh_chars)
         weights.append(w)
@@ -434,8 +468,9 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
             for system in sculpt_free_systems(inputs.characters, req.options):  # made while composing
                 cache.start(*system)
         progress("compose", 0.0)
-        comp = compose(inputs.characters, inputs.target_points, req.options, progress, allowed=allowed, locked=locked,
-                       threads=req.run.threads)
+        comp = compose(
+            inputs.characters, inputs.target_points, req.options, progress, allowed=allowed, locked=locked, threads=req.run.threads
+        )
         timings["compose"] = time.perf_counter() - clock
         clock = time.perf_counter()
         progress("synthesize: neutral", 0.0)
@@ -449,9 +484,7 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
     rig = synthesize_rig(inputs.skins, inputs.characters.neutrals, comp.weights, neutral) if inputs.skins else None
     writer = AssetWriter(inputs, comp, neutral, req.name or _name_from_output(req.output), rig=rig)
     names = inputs.expression_names
-    with_normals = {
-        e for e, per_char in inputs.plan.items() if any(s.has_normal_offsets for m in per_char.values() for s in m.values())
-    }
+    with_normals = {e for e, per_char in inputs.plan.items() if any(s.has_normal_offsets for m in per_char.values() for s in m.values())}
     warnings = list(inputs.warnings) + list(comp.report.warnings)
     authoring = 0.0
     for j, shape in enumerate(synth.expressions(_timed(inputs.expressions(names), timings, "read_expressions"))):
@@ -463,24 +496,26 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
     # the loop interleaves reading, synthesis and authoring: report them apart
     timings["synthesize"] = time.perf_counter() - clock - timings.get("read_expressions", 0.0) - authoring
     timings["author_expressions"] = authoring
-    report = JobReport({
-        "blendsynth": __version__,
-        # where the geometry comes from (the same for synth and convert of its --save-recipe)
-        "inputs": {"target": inputs.target.asset_ref(), "training": [c.asset_ref() for c in inputs.training]},
-        "target": inputs.target.ref.text,  # as the job named it (a recipe: its prim)
-        "characters": list(inputs.characters.names),
-        "meshes": inputs.mesh_paths,
-        "points": int(inputs.characters.topology.n_points),
-        "expressions": names,
-        "parameters": req.options.to_dict(),
-        "solver": comp.report.to_dict(),
-        "warnings": warnings,
-        "notes": list(inputs.notes) + list(comp.report.notes),
-        "output": req.output,
-        "solve": "exact" if solved is None or solved.exact else "quick",
-        "timings": timings,
-        "written": {"normal_offsets_recomputed_for": sorted(with_normals)},
-    })
+    report = JobReport(
+        {
+            "blendsynth": __version__,
+            # where the geometry comes from (the same for synth and convert of its --save-recipe)
+            "inputs": {"target": inputs.target.asset_ref(), "training": [c.asset_ref() for c in inputs.training]},
+            "target": inputs.target.ref.text,  # as the job named it (a recipe: its prim)
+            "characters": list(inputs.characters.names),
+            "meshes": inputs.mesh_paths,
+            "points": int(inputs.characters.topology.n_points),
+            "expressions": names,
+            "parameters": req.options.to_dict(),
+            "solver": comp.report.to_dict(),
+            "warnings": warnings,
+            "notes": list(inputs.notes) + list(comp.report.notes),
+            "output": req.output,
+            "solve": "exact" if solved is None or solved.exact else "quick",
+            "timings": timings,
+            "written": {"normal_offsets_recomputed_for": sorted(with_normals)},
+        }
+    )
     if rig is not None:
         report["rig"] = rig.report(list(inputs.characters.names))
     return report, writer, comp
@@ -501,14 +536,22 @@ def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, output
         from .stage.pictures import bake_stage, preview_stage
     if req.bake:
         progress("bake", 0.0)
-        files += [os.path.join(req.bake, os.path.basename(f)) for f in bake_stage(result, outputs.staging_for(req.bake), req.bake_resolution)]
+        files += [
+            os.path.join(req.bake, os.path.basename(f)) for f in bake_stage(result, outputs.staging_for(req.bake), req.bake_resolution)
+        ]
     if req.preview:
         progress("preview", 0.0)
         made, notes = preview_stage(result, outputs.staging_for(req.preview), req.preview_size)
         files += [os.path.join(req.preview, os.path.basename(f)) for f in made]
         report["warnings"] += notes
-    report["written"].update(meshes=summary.meshes, blend_shapes=summary.blend_shapes, inbetweens=summary.inbetweens,
-                             sparse_shapes=summary.sparse_shapes, frames=summary.frames, files=files)
+    report["written"].update(
+        meshes=summary.meshes,
+        blend_shapes=summary.blend_shapes,
+        inbetweens=summary.inbetweens,
+        sparse_shapes=summary.sparse_shapes,
+        frames=summary.frames,
+        files=files,
+    )
 
 
 class JobReport(dict):
@@ -584,8 +627,9 @@ def convert_recipes(
             f"{path}: --output/--overlay name one file but the stage has {len(prims)} recipes; "
             "author blendsynth:recipe:output on each recipe instead"
         )
-    report_out = OutputSet(protected=used_layer_paths(stage) | {o for o in (declared_output(p) for p in prims) if o}
-                           | ({output} if output else set()))
+    report_out = OutputSet(
+        protected=used_layer_paths(stage) | {o for o in (declared_output(p) for p in prims) if o} | ({output} if output else set())
+    )
     if report and not plan:  # checked before any recipe runs: never the recipe stage, an input or an output
         report_out.add_file(report, "--report")
     result = ConvertResult()
@@ -595,13 +639,15 @@ def convert_recipes(
         named = progress
         if len(prims) > 1:  # which recipe each line is about
             label = f"recipe {n} of {len(prims)} ({prim.GetPath()})"
-            named = (progress.with_prefix(label) if isinstance(progress, ProgressLine)
-                     else (lambda stage, fraction, _label=label: progress(f"{_label}: {stage}", fraction)))
+            named = (
+                progress.with_prefix(label)
+                if isinstance(progress, ProgressLine)
+                else (lambda stage, fraction, _label=label: progress(f"{_label}: {stage}", fraction))
+            )
         try:
             if str(prim.GetPath()) in shared:
                 raise BlendsynthError(shared[str(prim.GetPath())])
-            req, inputs = recipe_job(stage, prim, path, output or confined_output(prim, where, output_root, allow_any_output),
-                                     run, overlay)
+            req, inputs = recipe_job(stage, prim, path, output or confined_output(prim, where, output_root, allow_any_output), run, overlay)
             req.bake, req.preview = _per_recipe_folder(bake, req.output, len(prims)), _per_recipe_folder(preview, req.output, len(prims))
             result.reports.append(plan_inputs(inputs, req) if plan else run_job(inputs, req, named))
         except BlendsynthError as e:
@@ -630,8 +676,9 @@ def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str |
     return os.path.join(folder, os.path.splitext(os.path.basename(output))[0])  # made when the recipe's outputs commit
 
 
-def recipe_job(stage, prim, path: str, output: str | None, run: RunFlags = RunFlags(),
-               overlay: str | None = None) -> tuple[SynthRequest, Inputs]:
+def recipe_job(
+    stage, prim, path: str, output: str | None, run: RunFlags = RunFlags(), overlay: str | None = None
+) -> tuple[SynthRequest, Inputs]:
     """The job of one recipe prim of ``stage`` (opened from ``path``) writing ``output``: its request and inputs."""
     recipe, inputs = recipe_inputs(stage, prim, path, run.time)
     if not output:
@@ -644,8 +691,9 @@ def _recipe_failure(path: str, where: str, error: BlendsynthError) -> str:
     return text if text.startswith(path) else f"{where}: {text}"
 
 
-def plan_batch(stage_paths, run: RunFlags = RunFlags(), output_root: str | None = None, allow_any_output: bool = False,
-               workers: int | None = None) -> dict:
+def plan_batch(
+    stage_paths, run: RunFlags = RunFlags(), output_root: str | None = None, allow_any_output: bool = False, workers: int | None = None
+) -> dict:
     """What ``batch`` would run, checked as it would be: every recipe's plan (``plan_inputs``), the recipes it
     would refuse, and the time the whole batch would take on ``workers`` of this machine's kind."""
     from .batch import collect_tasks
@@ -672,12 +720,19 @@ def format_batch_plan(plan: dict) -> str:
     text = "".join(format_plan(p) for p in plan["recipes"])
     text += "".join(f"  refused: {f}\n" for f in plan["failures"])
     n = len(plan["recipes"])
-    return text + (f"batch: {n} recipe(s) to convert, {len(plan['failures'])} refused; about {time_text(plan['time_estimate'])} "
-                   f"on {plan['workers']} worker(s) of this machine's kind (rough); nothing written (--plan)\n")
+    return text + (
+        f"batch: {n} recipe(s) to convert, {len(plan['failures'])} refused; about {time_text(plan['time_estimate'])} "
+        f"on {plan['workers']} worker(s) of this machine's kind (rough); nothing written (--plan)\n"
+    )
 
 
 def recipe_request(recipe, inputs: Inputs, output: str, run: RunFlags = RunFlags(), overlay: str | None = None) -> SynthRequest:
     return SynthRequest(
-        target=inputs.target.ref.text, training=inputs.training_texts, output=output,
-        options=recipe.options, job=recipe.job, run=run, overlay=overlay,
+        target=inputs.target.ref.text,
+        training=inputs.training_texts,
+        output=output,
+        options=recipe.options,
+        job=recipe.job,
+        run=run,
+        overlay=overlay,
     )

@@ -50,8 +50,10 @@ def collect(stage_path: str, output_root: str | None = None, allow_any_output: b
     from .stage.recipe import find_recipes
 
     stage = open_stage(stage_path)
-    found = [Instance(f"{stage_path}:{p.GetPath()}", stage_path, str(p.GetPath()), output_root=output_root,
-                      allow_any_output=allow_any_output) for p in find_recipes(stage)]
+    found = [
+        Instance(f"{stage_path}:{p.GetPath()}", stage_path, str(p.GetPath()), output_root=output_root, allow_any_output=allow_any_output)
+        for p in find_recipes(stage)
+    ]
     if not found:
         raise BlendsynthError(f"{stage_path}: no prim has the BlendsynthRecipeAPI applied")
     return found

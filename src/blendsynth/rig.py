@@ -35,9 +35,11 @@ class Rig:
             "skin": self.skin_rule,
             "influences": int(self.indices.shape[1]),
             "joints": {  # in the Skeleton's order
-                j: {"position": [float(x) for x in self.bind[i, 3, :3]],
+                j: {
+                    "position": [float(x) for x in self.bind[i, 3, :3]],
                     "from": {c: round(float(self.omega[i, k]), 4) for k, c in enumerate(characters) if self.omega[i, k] > 0},
-                    "moved": {c: float(self.moved[i, k]) for k, c in enumerate(characters)}}
+                    "moved": {c: float(self.moved[i, k]) for k, c in enumerate(characters)},
+                }
                 for i, j in enumerate(self.joints)
             },
         }
@@ -50,12 +52,25 @@ def synthesize_rig(skins: list, neutrals: np.ndarray, weights: np.ndarray, neutr
     dense = np.stack([dense_skin(s.indices, s.weights, n_joints) for s in skins])
     placed = place_joints(neutrals, np.stack([s.bind for s in skins]), first.parents, dense, weights, neutral)
     influences = max(s.influences for s in skins)
-    shared = all(s.indices.shape == first.indices.shape and np.array_equal(s.indices, first.indices)
-                 and np.array_equal(s.weights, first.weights) for s in skins)
+    shared = all(
+        s.indices.shape == first.indices.shape and np.array_equal(s.indices, first.indices) and np.array_equal(s.weights, first.weights)
+        for s in skins
+    )
     if shared:
         idx, w, rule = first.indices.astype(np.int32), first.weights, "shared"
     else:
         idx, w = blend_skin(dense, weights, influences)
         rule = "blended"
-    return Rig(list(first.joints), first.parents, placed.bind, placed.rest, idx, w, first.method, list(first.skinned),
-               rule, placed.omega, placed.moved)
+    return Rig(
+        list(first.joints),
+        first.parents,
+        placed.bind,
+        placed.rest,
+        idx,
+        w,
+        first.method,
+        list(first.skinned),
+        rule,
+        placed.omega,
+        placed.moved,
+    )

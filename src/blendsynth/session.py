@@ -60,8 +60,9 @@ class SolveResult:
     exact: bool = False
 
 
-def weight_changes(names: Sequence[str], before: np.ndarray, after: np.ndarray, points: np.ndarray,
-                   threshold: float = CHANGE_REPORT_THRESHOLD) -> list[str]:
+def weight_changes(
+    names: Sequence[str], before: np.ndarray, after: np.ndarray, points: np.ndarray, threshold: float = CHANGE_REPORT_THRESHOLD
+) -> list[str]:
     """One phrase per character whose weight moved by more than ``threshold`` somewhere:
     its largest gain or loss, on how many vertices, around where (the centroid of
     those vertices in the sculpt)."""
@@ -74,8 +75,10 @@ def weight_changes(names: Sequence[str], before: np.ndarray, after: np.ndarray, 
         d = delta[moved, k]
         peak = d[np.argmax(np.abs(d))]
         centre = points[moved].mean(axis=0)
-        out.append(f"{name} {'+' if peak > 0 else ''}{peak:.2f} on {int(moved.sum()):,} vertices "
-                   f"around ({centre[0]:.3g}, {centre[1]:.3g}, {centre[2]:.3g})")
+        out.append(
+            f"{name} {'+' if peak > 0 else ''}{peak:.2f} on {int(moved.sum()):,} vertices "
+            f"around ({centre[0]:.3g}, {centre[1]:.3g}, {centre[2]:.3g})"
+        )
     return out
 
 
@@ -90,8 +93,16 @@ class Session:
         streamed or written (None: ``threads.thread_count``'s default; the results do not depend on it)
     """
 
-    def __init__(self, target: str, training: Sequence[str], options: SynthOptions = SynthOptions(),
-                 job: JobOptions = JobOptions(), run: RunFlags = RunFlags(), *, name: str | None = None):
+    def __init__(
+        self,
+        target: str,
+        training: Sequence[str],
+        options: SynthOptions = SynthOptions(),
+        job: JobOptions = JobOptions(),
+        run: RunFlags = RunFlags(),
+        *,
+        name: str | None = None,
+    ):
         check_training_count(training)
         self.options, self.job, self.run, self.name = options, job, run, name
         self._time = time_code(run.time)
@@ -169,12 +180,18 @@ class Session:
         t = time.perf_counter()
         neutral = Synthesizer(self.characters, comp, points, self.options, cache=self._cache).neutral()
         t_neutral = time.perf_counter() - t
-        changes = [] if self.result is None else weight_changes(self.characters.names, self.result.composition.weights,
-                                                                comp.weights, points)
-        self.result = SolveResult(comp, neutral, points, time.perf_counter() - t0,
-                                  {"read": t_read, "compose": t_compose,
-                                   "neutral": t_neutral, **{f"compose/{k}": v for k, v in comp.report.timings.items()}},
-                                  changes, exact=not warm)
+        changes = (
+            [] if self.result is None else weight_changes(self.characters.names, self.result.composition.weights, comp.weights, points)
+        )
+        self.result = SolveResult(
+            comp,
+            neutral,
+            points,
+            time.perf_counter() - t0,
+            {"read": t_read, "compose": t_compose, "neutral": t_neutral, **{f"compose/{k}": v for k, v in comp.report.timings.items()}},
+            changes,
+            exact=not warm,
+        )
         return self.result
 
     # -- the rest of the character ---------------------------------------------------------
@@ -189,8 +206,15 @@ class Session:
         synth = Synthesizer(self.characters, r.composition, r.sculpt, self.options, cache=self._cache, threads=self.threads)
         return synth.expressions(self.inputs.expressions(names))
 
-    def write(self, output: str, *, overlay: str | None = None, report: str | None = None,
-              save_recipe: str | None = None, strict: bool | None = None) -> dict:
+    def write(
+        self,
+        output: str,
+        *,
+        overlay: str | None = None,
+        report: str | None = None,
+        save_recipe: str | None = None,
+        strict: bool | None = None,
+    ) -> dict:
         """Author the last solve as ``blendsynth synth`` does (every file or none); returns the
         report, whose ``"solve"`` says what was written: ``"exact"`` (after ``solve_exact``: the
         bytes ``synth`` writes) or ``"quick"`` (a warm solve: the file is marked as a preview,
@@ -199,10 +223,18 @@ class Session:
         r = self._solved()
         self._composer.residual_of(r.composition)
         options = self.options if r.exact else replace(self.options, transfer=PREVIEW_TRANSFER)
-        req = SynthRequest(target=self._ref.text, training=self.inputs.training_texts, output=output, options=options,
-                           job=self.job, name=self.name, overlay=overlay, report=report, save_recipe=save_recipe,
-                           run=replace(self.run, threads=self.threads, strict=self.run.strict if strict is None else strict))
+        req = SynthRequest(
+            target=self._ref.text,
+            training=self.inputs.training_texts,
+            output=output,
+            options=options,
+            job=self.job,
+            name=self.name,
+            overlay=overlay,
+            report=report,
+            save_recipe=save_recipe,
+            run=replace(self.run, threads=self.threads, strict=self.run.strict if strict is None else strict),
+        )
         inputs = replace(self.inputs, target_points=r.sculpt)
-        solved = Solved(r.composition, r.neutral, r.timings.get("compose", 0.0), r.timings.get("neutral", 0.0), self._cache,
-                        exact=r.exact)
+        solved = Solved(r.composition, r.neutral, r.timings.get("compose", 0.0), r.timings.get("neutral", 0.0), self._cache, exact=r.exact)
         return run_job(inputs, req, solved=solved)

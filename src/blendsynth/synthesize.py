@@ -132,8 +132,15 @@ class Synthesizer:
         THREADS_MIN_POINTS points, else 1; 1: one after the other).
     """
 
-    def __init__(self, characters: CharacterSet, composition: Composition, target, options: SynthOptions = SynthOptions(),
-                 cache: Factorizations | None = None, threads: int | None = None):
+    def __init__(
+        self,
+        characters: CharacterSet,
+        composition: Composition,
+        target,
+        options: SynthOptions = SynthOptions(),
+        cache: Factorizations | None = None,
+        threads: int | None = None,
+    ):
         self.characters = characters
         self.composition = composition
         self.options = options

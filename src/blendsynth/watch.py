@@ -51,9 +51,20 @@ def _folder_ids(folders) -> dict:
     return {f: (sig[:2] if sig else None) for f, sig in _signatures(folders).items()}
 
 
-def watch_and_resolve(target: str, training: Sequence[str], output: str, options: SynthOptions, job: JobOptions,
-                      run: RunFlags = RunFlags(), *, say: Callable[[str], None], name: str | None = None,
-                      overlay: str | None = None, debounce_ms: int = 250, stop: threading.Event | None = None) -> int:
+def watch_and_resolve(
+    target: str,
+    training: Sequence[str],
+    output: str,
+    options: SynthOptions,
+    job: JobOptions,
+    run: RunFlags = RunFlags(),
+    *,
+    say: Callable[[str], None],
+    name: str | None = None,
+    overlay: str | None = None,
+    debounce_ms: int = 250,
+    stop: threading.Event | None = None,
+) -> int:
     """Run the watch loop until Ctrl-C (or ``stop`` is set); returns the exit code (0)."""
     if threading.current_thread() is threading.main_thread():
         # Ctrl-C stops the loop even where the shell started us with SIGINT ignored (a `&` job)
@@ -61,10 +72,12 @@ def watch_and_resolve(target: str, training: Sequence[str], output: str, options
     clock = _clock()
     loop = _Loop(lambda: _session(target, training, options, job, run, name), output, overlay, say)
     loop.start()
-    say(f"wrote {output} in {clock():.2f} s ({loop.session.characters.n_characters} characters, "
+    say(
+        f"wrote {output} in {clock():.2f} s ({loop.session.characters.n_characters} characters, "
         f"{loop.session.characters.topology.n_points:,} points, {len(loop.session.inputs.expression_names)} expressions); "
         f"watching {', '.join(sorted({os.path.basename(f) for f in loop.sculpt_files}))} and the training characters' "
-        "files (Ctrl-C to stop)")
+        "files (Ctrl-C to stop)"
+    )
     stop = stop or threading.Event()
     try:
         while not stop.is_set():
@@ -147,8 +160,10 @@ class _Loop:
             return False
         self.seen = now
         what = "; ".join(res.changes) if res.changes else "no character's weight moved by more than 0.05"
-        self.say(f"{', '.join(changed)} saved: quick result written to {out} in {t():.2f} s "
-                 f"(compose {res.timings['compose']:.2f}, neutral {res.timings['neutral']:.2f}): {what}")
+        self.say(
+            f"{', '.join(changed)} saved: quick result written to {out} in {t():.2f} s "
+            f"(compose {res.timings['compose']:.2f}, neutral {res.timings['neutral']:.2f}): {what}"
+        )
         self._exact(now, t, res)
         return self._watch_files()
 
@@ -165,8 +180,10 @@ class _Loop:
             self.say(f"error: {e}; {self.output} holds the quick result")
             return
         same = np.array_equal(res.composition.labels, quick.composition.labels)
-        self.say(f"exact result written to {self.output} in {t():.2f} s after the save (as blendsynth synth writes it; "
-                 f"{'the same labels as the quick one' if same else f'labels differ from the quick one on {(res.composition.labels != quick.composition.labels).mean() * 100:.1f}% of vertices'})")
+        self.say(
+            f"exact result written to {self.output} in {t():.2f} s after the save (as blendsynth synth writes it; "
+            f"{'the same labels as the quick one' if same else f'labels differ from the quick one on {(res.composition.labels != quick.composition.labels).mean() * 100:.1f}% of vertices'})"
+        )
 
 
 def _changes(files: Callable[[], list], seen: Callable[[], dict], stop: threading.Event, debounce_ms: int):
@@ -182,9 +199,16 @@ def _changes(files: Callable[[], list], seen: Callable[[], dict], stop: threadin
     identity = _folder_ids(folders)
     names = set(files())
     wanted = names | {os.path.realpath(f) for f in names}
-    watcher = watchfiles.watch(*present, watch_filter=lambda change, path: path in wanted or os.path.realpath(path) in wanted,
-                               debounce=MAX_GROUPING_MS, step=debounce_ms, stop_event=stop, raise_interrupt=True,
-                               rust_timeout=POLL_MS, yield_on_timeout=True)
+    watcher = watchfiles.watch(
+        *present,
+        watch_filter=lambda change, path: path in wanted or os.path.realpath(path) in wanted,
+        debounce=MAX_GROUPING_MS,
+        step=debounce_ms,
+        stop_event=stop,
+        raise_interrupt=True,
+        rust_timeout=POLL_MS,
+        yield_on_timeout=True,
+    )
     candidate = None  # a change found by looking, not by the watcher: yielded once it holds still
     while True:
         try:

@@ -104,9 +104,7 @@ class LabelSpace:
         parents, children = {}, {}
         for o in range(1, nk):
             up = ids[o + 1]
-            parents[o] = np.array(
-                [[up[tuple(sorted(t + (c,)))] for c in range(k) if c not in t] for t in ids[o]], dtype=np.int64
-            )
+            parents[o] = np.array([[up[tuple(sorted(t + (c,)))] for c in range(k) if c not in t] for t in ids[o]], dtype=np.int64)
             if o >= 2:
                 children[o] = np.array([[ids[o - 1][s] for s in combinations(t, o - 1)] for t in ids[o]], dtype=np.int64)
         label_faces = None
@@ -333,12 +331,14 @@ def greedy_coloring(n_nodes: int, edges: np.ndarray) -> np.ndarray:
     surface, degree ~6, takes 5-8).
     """
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    adj = sp.csr_matrix((np.ones(2 * len(edges), dtype=np.int8), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
-                        shape=(n_nodes, n_nodes))
+    adj = sp.csr_matrix(
+        (np.ones(2 * len(edges), dtype=np.int8), (np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]])),
+        shape=(n_nodes, n_nodes),
+    )
     indptr, indices = adj.indptr, adj.indices
     colour = np.full(n_nodes, -1, dtype=np.int64)
     for s in np.argsort(-np.diff(indptr), kind="stable").tolist():
-        used = set(colour[indices[indptr[s]:indptr[s + 1]]].tolist())
+        used = set(colour[indices[indptr[s] : indptr[s + 1]]].tolist())
         c = 0
         while c in used:
             c += 1
@@ -367,8 +367,9 @@ class BPGraph:
     array; per colour, the incidences that decode and polish labels.
     """
 
-    def __init__(self, n_nodes: int, edges: np.ndarray, space: LabelSpace, alpha: float, dtype=np.float32,
-                 colouring: np.ndarray | None = None):
+    def __init__(
+        self, n_nodes: int, edges: np.ndarray, space: LabelSpace, alpha: float, dtype=np.float32, colouring: np.ndarray | None = None
+    ):
         edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
         ne = len(edges)
         colour = greedy_coloring(n_nodes, edges) if colouring is None else np.asarray(colouring)
@@ -404,14 +405,14 @@ class BPGraph:
             ein = np.flatnonzero((colour[dst] == c) & (colour[src] < c))
             lin = np.flatnonzero((colour[dst] == c) & (colour[src] > c))
             allin = np.flatnonzero(colour[dst] == c)
-            self.steps.append(ColourStep(nodes, ein, self.incidence(ein, nodes), lin, self.incidence(lin, nodes),
-                                         allin, self.incidence(allin, nodes)))
+            self.steps.append(
+                ColourStep(nodes, ein, self.incidence(ein, nodes), lin, self.incidence(lin, nodes), allin, self.incidence(allin, nodes))
+            )
 
     def incidence(self, cols: np.ndarray, receivers: np.ndarray) -> sp.csr_matrix:
         """(receivers, cols): which of the messages ``cols`` each of the sorted ``receivers`` gets."""
         rows = np.searchsorted(receivers, self.dst[cols])
-        return sp.csr_matrix((np.ones(len(cols), dtype=self.dtype), (rows, np.arange(len(cols)))),
-                             shape=(len(receivers), len(cols)))
+        return sp.csr_matrix((np.ones(len(cols), dtype=self.dtype), (rows, np.arange(len(cols)))), shape=(len(receivers), len(cols)))
 
 
 def compiled_messages(space: LabelSpace, alpha: float, dtype):
@@ -424,8 +425,10 @@ def compiled_messages(space: LabelSpace, alpha: float, dtype):
     nk, k = space.set_size, space.n_characters
     parents, children, faces = space._tables
     empty = np.zeros(0, dtype=np.int64)
-    tables = [np.ascontiguousarray(t, dtype=np.int64) if t is not None else empty
-              for t in (parents.get(2), parents.get(1), children.get(2), faces)]
+    tables = [
+        np.ascontiguousarray(t, dtype=np.int64) if t is not None else empty
+        for t in (parents.get(2), parents.get(1), children.get(2), faces)
+    ]
     # the constants as numpy's float32 loops see them: 2 alpha (n_k - o) rounded to float32 once
     c_top, c_mid, c_low = (float(np.float32(2.0 * alpha * (nk - o))) for o in (0, 1, 2))
     n_labels = space.n_labels
@@ -433,8 +436,9 @@ def compiled_messages(space: LabelSpace, alpha: float, dtype):
     def run(cols, src, rev, belief, m_all, delta, moved):
         for arr in (belief, m_all, delta, moved):
             assert arr.dtype == np.float32 and arr.flags.c_contiguous
-        _bp_kernel.messages(np.ascontiguousarray(cols, dtype=np.int64), src, rev, belief, m_all, delta, moved,
-                            *tables, n_labels, k, nk, c_top, c_mid, c_low)
+        _bp_kernel.messages(
+            np.ascontiguousarray(cols, dtype=np.int64), src, rev, belief, m_all, delta, moved, *tables, n_labels, k, nk, c_top, c_mid, c_low
+        )
 
     return run
 
@@ -450,8 +454,8 @@ def sequential_bp(
     patience: int = 6,
     dtype=np.float32,
     stall_rtol: float = SEQUENTIAL_STALL_RTOL,
-    graph: "BPGraph | None" = None,
-    warm: "BPResult | None" = None,
+    graph: BPGraph | None = None,
+    warm: BPResult | None = None,
     on_iteration=None,
 ) -> BPResult:
     """Loopy min-sum BP with a sequential schedule in colour order (BP-S).
@@ -495,7 +499,15 @@ def sequential_bp(
         return trace.result(0, True, False, start, 0)
     gr = BPGraph(n_nodes, edges, space, alpha, dtype) if graph is None else graph
     src, dst, rev, groups, group_pass, steps, hamming_rows, sends = (
-        gr.src, gr.dst, gr.rev, gr.groups, gr.group_pass, gr.steps, gr.hamming_rows, gr.sends)
+        gr.src,
+        gr.dst,
+        gr.rev,
+        gr.groups,
+        gr.group_pass,
+        gr.steps,
+        gr.hamming_rows,
+        gr.sends,
+    )
     chunk = max(64, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels))
     # node-major storage (rows of L labels): gathers and scatters of whole rows are
     # contiguous; each chunk is transposed to label-major only for the message's

@@ -95,8 +95,9 @@ class SubGram:
         out = 0.0
         for rows, cols, vals, feats, weight in self.terms:
             sq = np.einsum("kmc,kmc->mk", feats, feats)  # (m, K)
-            out = out + weight * np.stack([np.bincount(rows, weights=vals * sq[cols, j], minlength=self.n_samples)
-                                           for j in range(feats.shape[0])], axis=1)
+            out = out + weight * np.stack(
+                [np.bincount(rows, weights=vals * sq[cols, j], minlength=self.n_samples) for j in range(feats.shape[0])], axis=1
+            )
         return out
 
     def block(self, cand: np.ndarray) -> np.ndarray:
@@ -105,7 +106,7 @@ class SubGram:
         out = np.zeros((s, t, t))
         for rows, cols, vals, feats, weight in self.terms:
             for a in range(0, len(rows), _BLOCK_ENTRIES):
-                r, c, v = rows[a:a + _BLOCK_ENTRIES], cols[a:a + _BLOCK_ENTRIES], vals[a:a + _BLOCK_ENTRIES]
+                r, c, v = rows[a : a + _BLOCK_ENTRIES], cols[a : a + _BLOCK_ENTRIES], vals[a : a + _BLOCK_ENTRIES]
                 f = feats[cand[r], c[:, None]]  # (B, T, 3): the candidates' features at each entry's site
                 prod = np.einsum("btc,buc->btu", f, f) * (weight * v)[:, None, None]
                 first = np.r_[0, np.flatnonzero(np.diff(r)) + 1]  # rows are sorted: sum each run
@@ -153,8 +154,9 @@ class _LocalLattice:
         return lut[tuple(safe[..., q] for q in range(o))]
 
 
-def list_bp(unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.ndarray, alpha: float, *,
-            max_iterations: int = 60, on_iteration=None) -> BPResult:
+def list_bp(
+    unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.ndarray, alpha: float, *, max_iterations: int = 60, on_iteration=None
+) -> BPResult:
     """Min-sum belief propagation with a label list per node (sequential, in colour order).
 
     unary : (S, M) each node's cost of each of its own labels
@@ -260,9 +262,16 @@ def list_bp(unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.nd
     if pe < best_e:
         best, best_e = polished, pe
     stalled = not converged and it < max_iterations
-    return BPResult(best, best_e, energies, it, converged or stalled,
-                    "converged" if converged else ("stalled" if stalled else "max_iterations"),
-                    time.perf_counter() - start, message_updates=updates)
+    return BPResult(
+        best,
+        best_e,
+        energies,
+        it,
+        converged or stalled,
+        "converged" if converged else ("stalled" if stalled else "max_iterations"),
+        time.perf_counter() - start,
+        message_updates=updates,
+    )
 
 
 def _energy(unary, edges, sets, alpha, labels) -> float:
@@ -276,8 +285,9 @@ def _energy(unary, edges, sets, alpha, labels) -> float:
     return e
 
 
-def _icm(labels: np.ndarray, unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, alpha: float, colours, colour,
-         sweeps: int = 4) -> np.ndarray:
+def _icm(
+    labels: np.ndarray, unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, alpha: float, colours, colour, sweeps: int = 4
+) -> np.ndarray:
     """Iterated conditional modes, one colour at a time (a colour's nodes share no edge)."""
     labels = labels.copy()
     n, m, nk = sets.shape

@@ -159,23 +159,27 @@ def descriptor_bases(kind: str, characters: np.ndarray, topology: Topology) -> l
     for part in kind.split("+"):
         if part == "edges":
             d = topology.incidence.tocsr()
-            bases.append(DescriptorBasis(part, _per_character(lambda c: d @ c, characters, d.shape[0]), abs(d).T.tocsr(), d))
+            bases.append(DescriptorBasis(part, _per_character(lambda c, d=d: d @ c, characters, d.shape[0]), abs(d).T.tocsr(), d))
         elif part == "uniform":
             deg = topology.degree.astype(np.float64)
             inv = np.divide(1.0, deg, out=np.zeros_like(deg), where=deg > 0)
             mean_nb = sp.diags(inv) @ topology.adjacency
             op = (sp.identity(topology.n_points) - mean_nb).tocsr()
             op = op.multiply((deg > 0)[:, None]).tocsr()  # isolated vertices: no descriptor
-            bases.append(DescriptorBasis(part, _per_character(lambda c: op @ c, characters, op.shape[0]),
-                                         sp.identity(topology.n_points, format="csr"), op))
+            bases.append(
+                DescriptorBasis(
+                    part, _per_character(lambda c, op=op: op @ c, characters, op.shape[0]), sp.identity(topology.n_points, format="csr"), op
+                )
+            )
         else:  # cotangent
             feats = _per_character(lambda c: cotangent_laplacian(c, topology) @ c, characters, topology.n_points)
             bases.append(DescriptorBasis(part, feats, sp.identity(topology.n_points, format="csr"), None))
     return bases
 
 
-def target_terms(bases: list[DescriptorBasis], target: np.ndarray, topology: Topology,
-                 scales: list[float] | None = None) -> list[DescriptorTerm]:
+def target_terms(
+    bases: list[DescriptorBasis], target: np.ndarray, topology: Topology, scales: list[float] | None = None
+) -> list[DescriptorTerm]:
     """The terms for one target over precomputed bases, each normalised so the
     training characters' mean energy is 1: costs are dimensionless (scaling every
     input by a constant changes none) and, unlike a normalisation by the target,
@@ -239,9 +243,17 @@ def vertex_residuals(terms: list[DescriptorTerm], weights: np.ndarray) -> np.nda
         rows, cols = a.row.astype(np.int64), a.col.astype(np.int64)
         vals = np.ascontiguousarray(a.data, dtype=np.float64)
         if kernel is not None and a.nnz:
-            kernel.misfit(np.ascontiguousarray(term.features, dtype=np.float64),
-                          np.ascontiguousarray(term.target, dtype=np.float64), rows, cols, vals, weights,
-                          float(term.weight), out, chunk)
+            kernel.misfit(
+                np.ascontiguousarray(term.features, dtype=np.float64),
+                np.ascontiguousarray(term.target, dtype=np.float64),
+                rows,
+                cols,
+                vals,
+                weights,
+                float(term.weight),
+                out,
+                chunk,
+            )
             continue
         for s in range(0, a.nnz, chunk):
             r_, c_, v_ = rows[s : s + chunk], cols[s : s + chunk], vals[s : s + chunk]

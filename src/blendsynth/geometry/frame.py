@@ -221,10 +221,10 @@ class PositionTerm:
     hold: float
     tolerance: float
 
-    def rows(self, rows: np.ndarray) -> "PositionTerm":
+    def rows(self, rows: np.ndarray) -> PositionTerm:
         return replace(self, means=self.means[rows], mass=self.mass[rows], op=self.op[rows])
 
-    def over(self, cand: np.ndarray) -> "PositionTerm":
+    def over(self, cand: np.ndarray) -> PositionTerm:
         """Each sample's means of its candidate characters ``cand`` (S, T) only."""
         return replace(self, means=self.means[np.arange(len(cand))[:, None], cand])
 
@@ -235,12 +235,12 @@ class PositionTerm:
     def with_frame(self, linear: np.ndarray, constant: np.ndarray, y: np.ndarray):
         """The samples' forms with the position term of the sculpt's region means y."""
         mass = self.mass
-        return (linear + mass[:, None] * np.einsum("skc,sc->sk", self.means, y),
-                constant + mass * np.einsum("sc,sc->s", y, y))
+        return (linear + mass[:, None] * np.einsum("skc,sc->sk", self.means, y), constant + mass * np.einsum("sc,sc->s", y, y))
 
 
-def refined_frame(pos: PositionTerm, gram, linear, constant, moving, target, shift, fits, subsets, confidence: float,
-                  constrained=None, rounds: int = 0) -> np.ndarray:
+def refined_frame(
+    pos: PositionTerm, gram, linear, constant, moving, target, shift, fits, subsets, confidence: float, constrained=None, rounds: int = 0
+) -> np.ndarray:
     """The frame refined jointly with the samples' own best fits (``frame_step``), on a stride
     of at most ``FRAME_ROUND_SAMPLES`` samples, until a round moves it by at most the term's
     tolerance or after ``rounds`` (default ``FRAME_ROUNDS``). ``frame_shift``'s segments
@@ -263,15 +263,23 @@ def refined_frame(pos: PositionTerm, gram, linear, constant, moving, target, shi
         lin, const = part.with_frame(linear, constant, y)
         misfit, purity = fits(gram, lin, const, moving)
         best = misfit.min(axis=1)
-        use = (best <= max(confidence * float(np.median(best)), CONFIDENT_MISFIT) if confidence > 0
-               else np.ones(len(sub), dtype=bool))
+        use = best <= max(confidence * float(np.median(best)), CONFIDENT_MISFIT) if confidence > 0 else np.ones(len(sub), dtype=bool)
         if constrained is not None:
             use &= ~constrained[sub]
         if not use.any():
             break
         kept = replace(part, means=part.means[use], mass=part.mass[use])
-        better = frame_step(kept, gram[use], lin[use], const[use], (misfit + purity)[use],
-                            None if moving is None else moving.rows(use), y[use], shift, subsets)
+        better = frame_step(
+            kept,
+            gram[use],
+            lin[use],
+            const[use],
+            (misfit + purity)[use],
+            None if moving is None else moving.rows(use),
+            y[use],
+            shift,
+            subsets,
+        )
         done = np.abs(better - shift).max() <= pos.tolerance
         shift = better
         if done:

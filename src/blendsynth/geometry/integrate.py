@@ -51,10 +51,13 @@ class Integrator:
     def component_means(self, values: np.ndarray) -> np.ndarray:
         """(C, k) mean of ``values`` (n, k) over each connected component."""
         comp = self.topology.component
-        return np.stack(
-            [np.bincount(comp, weights=values[:, j], minlength=self.topology.n_components) for j in range(values.shape[1])],
-            axis=1,
-        ) / self._counts[:, None]
+        return (
+            np.stack(
+                [np.bincount(comp, weights=values[:, j], minlength=self.topology.n_components) for j in range(values.shape[1])],
+                axis=1,
+            )
+            / self._counts[:, None]
+        )
 
     def solve(self, edge_vectors: np.ndarray, guide: np.ndarray | None = None, means: np.ndarray | None = None) -> np.ndarray:
         """Integrate edge vectors.

@@ -59,8 +59,7 @@ class HarmonicInterpolator(_Extension):
             self._lfs = self._lap_f[:, self.seeds]
             self._factor = SPDFactor(self._lap_f[:, self._free])
 
-    def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE,
-                 memo: bool = True) -> "HarmonicInterpolator | Reseeded | None":
+    def reseeded(self, seeds: np.ndarray, max_change: int = RESEED_MAX_CHANGE, memo: bool = True) -> HarmonicInterpolator | Reseeded | None:
         """An interpolator for another seed set that reuses this factorization: itself
         when the seeds are the same, a ``Reseeded`` when at most ``max_change``
         seeds were added or removed, else None (factorize afresh). With ``memo``
@@ -82,6 +81,7 @@ class HarmonicInterpolator(_Extension):
         if self._free.size:
             out[self._free] = self._factor.solve(-(self._lfs @ values))
         return out
+
 
 class Reseeded(_Extension):
     """The harmonic extension from seeds S' through the factorization of L_FF for other seeds S.

@@ -25,6 +25,7 @@ import numpy as np
 from .transitions import DEGENERATE_PLANE
 
 from . import kernels
+
 #: The compiled set costs split over threads only with at least this many (sample, set)
 #: problems a thread (~0.1 us each: below it a thread costs more than it saves).
 _PROBLEMS_PER_THREAD = 100_000
@@ -37,9 +38,7 @@ SINGULAR_TOL = 1e-12
 TIE_TOL = 1e-12
 
 
-def simplex_lstsq(
-    gram: np.ndarray, linear: np.ndarray, constant: np.ndarray | None = None
-) -> tuple[np.ndarray, np.ndarray]:
+def simplex_lstsq(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Solve a batch of simplex-constrained least-squares problems exactly.
 
     Parameters
@@ -106,8 +105,19 @@ def compiled_set_costs(set_size: int):
             mom, tm, lev = (np.ascontiguousarray(a, dtype=np.float64) for a in (mom, tm, lev))
 
         def part(a, b):
-            args = (gram[a:b], linear[a:b], constant[a:b], subsets, set_size, misfit[a:b], purity[a:b],
-                    FEASIBILITY_TOL, SINGULAR_TOL, TIE_TOL, float(purity_weight))
+            args = (
+                gram[a:b],
+                linear[a:b],
+                constant[a:b],
+                subsets,
+                set_size,
+                misfit[a:b],
+                purity[a:b],
+                FEASIBILITY_TOL,
+                SINGULAR_TOL,
+                TIE_TOL,
+                float(purity_weight),
+            )
             if transitions is None:
                 _simplex_kernel.costs(*args)
             else:
@@ -166,9 +176,7 @@ def _face_minimiser(gram, linear, support, scale):
         det = a * d - bb * bb
         ok = det > SINGULAR_TOL * scale * scale
         inv = 1.0 / np.where(ok, det, 1.0)
-        t = np.stack(
-            [(-d * g[..., 0] + bb * g[..., 1]) * inv, (bb * g[..., 0] - a * g[..., 1]) * inv], axis=-1
-        )
+        t = np.stack([(-d * g[..., 0] + bb * g[..., 1]) * inv, (bb * g[..., 0] - a * g[..., 1]) * inv], axis=-1)
     else:
         det = np.linalg.det(h)
         ok = det > SINGULAR_TOL * scale**r

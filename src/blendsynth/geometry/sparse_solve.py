@@ -18,11 +18,7 @@ class SPDFactor:
     def __init__(self, matrix: sp.spmatrix):
         a = sp.csc_matrix(matrix, dtype=np.float64)
         self.size = a.shape[0]
-        self._lu = (
-            splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-            if self.size
-            else None
-        )
+        self._lu = splu(a, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True}) if self.size else None
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         """x with A x = rhs, for rhs (size,) or (size, k)."""

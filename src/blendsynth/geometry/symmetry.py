@@ -101,8 +101,8 @@ def _spread(pairs: np.ndarray, queue: deque, points: np.ndarray, a: int, adj) ->
     while queue:
         i = queue.popleft()
         j = pairs[i]
-        ri = indices[indptr[i]:indptr[i + 1]]
-        rj = indices[indptr[j]:indptr[j + 1]]
+        ri = indices[indptr[i] : indptr[i + 1]]
+        rj = indices[indptr[j] : indptr[j + 1]]
         ri = ri[pairs[ri] < 0]
         rj = rj[pairs[rj] < 0]
         if not ri.size or not rj.size:
@@ -130,7 +130,7 @@ def _complete_by_topology(pairs: np.ndarray, adj) -> None:
     unmatched vertex adjacent to all their partners (a vertex the sculpt moved far from
     its mirror's place is still its mirror; the tolerance check then judges it)."""
     indptr, indices = adj.indptr, adj.indices
-    ring = lambda v: indices[indptr[v]:indptr[v + 1]]  # noqa: E731
+    ring = lambda v: indices[indptr[v] : indptr[v + 1]]  # noqa: E731
     for _ in range(8):
         changed = False
         for v in np.flatnonzero(pairs < 0).tolist():
@@ -181,7 +181,7 @@ def _seed_clusters(seeds: np.ndarray, partner: np.ndarray, topology: Topology) -
     is_seed[seeds] = True
     e = topology.edges
     if not e.size or not seeds.size:
-        return [seeds[i:i + 1] for i in range(len(seeds))]
+        return [seeds[i : i + 1] for i in range(len(seeds))]
     ee = e[is_seed[e[:, 0]] & is_seed[e[:, 1]]]
     ee = ee[_are_edges(partner[ee[:, 0]], partner[ee[:, 1]], topology)]
     graph = csr_matrix((np.ones(len(ee)), (ee[:, 0], ee[:, 1])), shape=(n, n))
@@ -276,8 +276,7 @@ def _drop_broken_edges(pairs: np.ndarray, topology: Topology) -> None:
         pairs[partners] = -1
 
 
-def mirror_map(points: np.ndarray, topology: Topology, axis: str, tolerance: float = MIRROR_TOLERANCE,
-               what: str = "the sculpt") -> Mirror:
+def mirror_map(points: np.ndarray, topology: Topology, axis: str, tolerance: float = MIRROR_TOLERANCE, what: str = "the sculpt") -> Mirror:
     """The mirror pairing of ``points``' vertices across the plane normal to ``axis`` ("x", "y" or "z")."""
     if axis not in AXES:
         raise InputError(f"symmetry axis must be one of {', '.join(AXES)}, got {axis!r}")
@@ -314,8 +313,9 @@ def mirror_map(points: np.ndarray, topology: Topology, axis: str, tolerance: flo
     return mirror
 
 
-def symmetric_composition(mirror: Mirror, topology: Topology, labels: np.ndarray, weights: np.ndarray,
-                          residual: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def symmetric_composition(
+    mirror: Mirror, topology: Topology, labels: np.ndarray, weights: np.ndarray, residual: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Labels and weights made exactly symmetric (w[i] == w[mirror(i)]), one candidate set per pair.
 
     Where a vertex and its mirror have the same candidate set, both take the

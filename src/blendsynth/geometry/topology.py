@@ -35,7 +35,7 @@ class Topology:
     face_indices: np.ndarray
 
     @classmethod
-    def from_faces(cls, face_counts, face_indices, n_points: int) -> "Topology":
+    def from_faces(cls, face_counts, face_indices, n_points: int) -> Topology:
         """Build a topology, checking every index.
 
         Raises
@@ -50,21 +50,14 @@ class Topology:
             raise InputError(f"a mesh needs at least one point, got n_points={n_points}")
         if counts.size and counts.min() < 3:
             bad = int(np.argmax(counts < 3))
-            raise InputError(
-                f"face {bad} has {counts[bad]} corners; every face needs at least 3 "
-                "(faceVertexCounts)"
-            )
+            raise InputError(f"face {bad} has {counts[bad]} corners; every face needs at least 3 (faceVertexCounts)")
         if int(counts.sum()) != indices.size:
-            raise InputError(
-                f"faceVertexCounts add up to {int(counts.sum())} but there are "
-                f"{indices.size} faceVertexIndices"
-            )
+            raise InputError(f"faceVertexCounts add up to {int(counts.sum())} but there are {indices.size} faceVertexIndices")
         if indices.size and (indices.min() < 0 or indices.max() >= n_points):
             bad = int(np.argmax((indices < 0) | (indices >= n_points)))
             face = int(np.searchsorted(np.cumsum(counts), bad, side="right"))
             raise InputError(
-                f"face {face} uses vertex index {int(indices[bad])}, outside 0..{n_points - 1} "
-                f"(the mesh has {n_points} points)"
+                f"face {face} uses vertex index {int(indices[bad])}, outside 0..{n_points - 1} (the mesh has {n_points} points)"
             )
         counts.setflags(write=False)
         indices.setflags(write=False)

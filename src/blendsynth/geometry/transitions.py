@@ -46,8 +46,9 @@ import numpy as np
 import scipy.sparse as sp
 
 
-def moments(features: np.ndarray, target: np.ndarray, op: sp.csr_matrix, weight: float,
-            rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def moments(
+    features: np.ndarray, target: np.ndarray, op: sp.csr_matrix, weight: float, rows: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """(R, K, 3, 3) ``M_k`` and (R, 3, 3) ``T`` of every region (see the module docstring).
 
     features : (K, m, 3) the characters' edge vectors; target : (m, 3) the target's;
@@ -126,8 +127,13 @@ def _projector(x: np.ndarray):
     longer = n11 >= n22
     u = [np.where(longer, d1[c], d2[c]) for c in range(3)]
     one = rank_one(u, np.where(longer, n11, n22))
-    return [[np.where(full, (((n22 * (d1[c] * d1[d]) - n12 * (d1[c] * d2[d] + d2[c] * d1[d])) + n11 * (d2[c] * d2[d])) * inv),
-                      one[c][d]) for d in range(3)] for c in range(3)]
+    return [
+        [
+            np.where(full, (((n22 * (d1[c] * d1[d]) - n12 * (d1[c] * d2[d] + d2[c] * d1[d])) + n11 * (d2[c] * d2[d])) * inv), one[c][d])
+            for d in range(3)
+        ]
+        for c in range(3)
+    ]
 
 
 def transition_maps(m_k: np.ndarray, t: np.ndarray, x: np.ndarray, w: np.ndarray, cost: float) -> np.ndarray:
@@ -170,8 +176,9 @@ def transition_divergence(topology, region: np.ndarray, maps: np.ndarray, points
 DEGENERATE_PLANE = 1e-12
 
 
-def reduce_forms(gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, m_k: np.ndarray, t: np.ndarray,
-                 x: np.ndarray, cost: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def reduce_forms(
+    gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, m_k: np.ndarray, t: np.ndarray, x: np.ndarray, cost: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The reduced forms of a batch of (sample, set) problems (see the module docstring).
 
     gram (B, s, s), linear (B, s), constant (B,): the plain forms over the set;

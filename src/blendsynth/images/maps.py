@@ -105,10 +105,14 @@ def mask_header(path: str, what: str) -> tuple[int, int]:
     square, at least MIN_MASK_SIZE and at most MAX_MASK_SIZE pixels."""
     w, h, c = oiio.image_header(path)
     if h != w or h < MIN_MASK_SIZE:
-        raise InputError(f"{path}: a {what} must be square and at least {MIN_MASK_SIZE} pixels (UV space is the unit square); it is {w}x{h}")
+        raise InputError(
+            f"{path}: a {what} must be square and at least {MIN_MASK_SIZE} pixels (UV space is the unit square); it is {w}x{h}"
+        )
     if h > MAX_MASK_SIZE:
-        raise InputError(f"{path}: a {what} of {w}x{h} pixels is larger than the {MAX_MASK_SIZE}x{MAX_MASK_SIZE} blendsynth reads "
-                         f"(it would need {mask_bytes(w, c) / 1e9:.1f} GB); scale it down, it is sampled once per vertex")
+        raise InputError(
+            f"{path}: a {what} of {w}x{h} pixels is larger than the {MAX_MASK_SIZE}x{MAX_MASK_SIZE} blendsynth reads "
+            f"(it would need {mask_bytes(w, c) / 1e9:.1f} GB); scale it down, it is sampled once per vertex"
+        )
     return w, c
 
 
@@ -126,8 +130,10 @@ def read_mask(path: str, what: str) -> tuple[np.ndarray, list[str]]:
     finite = np.isfinite(px).all(axis=2)
     if not finite.all():
         y, x = np.unravel_index(int(np.argmin(finite)), finite.shape)
-        raise InputError(f"{path}: the {what} has {int((~finite).sum())} pixels that are not finite (NaN or inf; first at x={x}, "
-                         f"y={y}); paint values from 0 to 1")
+        raise InputError(
+            f"{path}: the {what} has {int((~finite).sum())} pixels that are not finite (NaN or inf; first at x={x}, "
+            f"y={y}); paint values from 0 to 1"
+        )
     return px, chans
 
 

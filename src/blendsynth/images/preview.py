@@ -135,7 +135,9 @@ def write_previews(data: PreviewData, out_dir: str, size: int = 256) -> tuple[li
         sheet = Sheet([(imgs[0], "front"), (imgs[1], "3/4"), (leg, "characters")], 3, "which character is where")
         img, ok = sheet.image()
         row = _legend_row(size, len(data.characters))
-        ok &= oiio.draw_text(img, [(2 * size + 14 + row, LABEL_HEIGHT + 8 + j * row + row - 10, n, FONT_SIZE, TEXT) for j, n in enumerate(data.characters)])
+        ok &= oiio.draw_text(
+            img, [(2 * size + 14 + row, LABEL_HEIGHT + 8 + j * row + row - 10, n, FONT_SIZE, TEXT) for j, n in enumerate(data.characters)]
+        )
         save("composition.png", img, ok)
 
     # 3. expressions, each (optionally) beside the same expression of a training character
@@ -164,10 +166,13 @@ def write_previews(data: PreviewData, out_dir: str, size: int = 256) -> tuple[li
         imgs = [_cells(data, [data.neutral], [col], v, size, shade=False)[0] for v in ("front", "three_quarter")]
         bar = colour_bar(size)
         img, ok = Sheet([(imgs[0], "front"), (imgs[1], "3/4"), (bar, "residual")], 3, "residual of the fit (scene units)").image()
-        ok &= oiio.draw_text(img, [
-            (2 * size + 56, LABEL_HEIGHT + 30, f"{top:.3g} (99th pct)", FONT_SIZE, TEXT),
-            (2 * size + 56, LABEL_HEIGHT + size - 20, "0", FONT_SIZE, TEXT),
-        ])
+        ok &= oiio.draw_text(
+            img,
+            [
+                (2 * size + 56, LABEL_HEIGHT + 30, f"{top:.3g} (99th pct)", FONT_SIZE, TEXT),
+                (2 * size + 56, LABEL_HEIGHT + size - 20, "0", FONT_SIZE, TEXT),
+            ],
+        )
         save("residual.png", img, ok)
     if not labelled_all:
         notes.append("no font available to OpenImageIO: the preview images carry no text labels")

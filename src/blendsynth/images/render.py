@@ -42,7 +42,7 @@ class Framing:
     size: int
 
     @classmethod
-    def fit(cls, view_points: list[np.ndarray], size: int, margin: float = 0.06) -> "Framing":
+    def fit(cls, view_points: list[np.ndarray], size: int, margin: float = 0.06) -> Framing:
         allp = np.concatenate([p[:, :2] for p in view_points])
         lo, hi = allp.min(axis=0), allp.max(axis=0)
         extent = float(max(hi - lo)) or 1.0

@@ -58,8 +58,7 @@ def _read(arg: str) -> _Side:
 def _distance(a: np.ndarray, b: np.ndarray) -> dict:
     d = np.linalg.norm(a - b, axis=1)
     worst = int(np.argmax(d)) if d.size else 0
-    return {"rms": float(np.sqrt((d**2).mean())) if d.size else 0.0, "largest": float(d.max()) if d.size else 0.0,
-            "at_point": worst}
+    return {"rms": float(np.sqrt((d**2).mean())) if d.size else 0.0, "largest": float(d.max()) if d.size else 0.0, "at_point": worst}
 
 
 def diff_stages(a: str, b: str, tolerance: float = 0.0, weight_tolerance: float = 0.0) -> dict:
@@ -68,8 +67,16 @@ def diff_stages(a: str, b: str, tolerance: float = 0.0, weight_tolerance: float 
     diff = first_topology_difference(A.topology, B.topology)
     if diff:
         raise StageError(f"{b}: not the topology of {a} ({diff}); diff compares characters on one topology")
-    out = {"a": a, "b": b, "tolerance": tolerance, "weight_tolerance": weight_tolerance,
-           "neutral": _distance(A.points, B.points), "expressions": {}, "only_in_a": [], "only_in_b": []}
+    out = {
+        "a": a,
+        "b": b,
+        "tolerance": tolerance,
+        "weight_tolerance": weight_tolerance,
+        "neutral": _distance(A.points, B.points),
+        "expressions": {},
+        "only_in_a": [],
+        "only_in_b": [],
+    }
     for expr in dict.fromkeys([*A.plan, *B.plan]):  # one expression of each side in memory at a time
         a_shapes = A.shapes(expr) if expr in A.plan else {}
         b_shapes = B.shapes(expr) if expr in B.plan else {}
@@ -102,8 +109,10 @@ def format_diff(d: dict) -> str:
     lines.append(f"  neutral: RMS {n['rms']:.4g}, largest {n['largest']:.4g} (point {n['at_point']})")
     for c, w in d.get("weights", {}).items():
         if w["vertices"]:
-            lines.append(f"  weight of {c}: {'+' if w['largest'] > 0 else ''}{w['largest']:.3f} at most (point {w['at_point']}), "
-                         f"moved on {w['vertices']:,} vertices")
+            lines.append(
+                f"  weight of {c}: {'+' if w['largest'] > 0 else ''}{w['largest']:.3f} at most (point {w['at_point']}), "
+                f"moved on {w['vertices']:,} vertices"
+            )
     for name, e in d["expressions"].items():
         if e["largest"] > d["tolerance"]:
             lines.append(f"  {name}: RMS {e['rms']:.4g}, largest {e['largest']:.4g} (point {e['at_point']})")
@@ -113,6 +122,8 @@ def format_diff(d: dict) -> str:
     for key, where in (("only_in_a", d["a"]), ("only_in_b", d["b"])):
         if d[key]:
             lines.append(f"  only in {where}: {', '.join(d[key])}")
-    lines.append(f"  {'they differ' if d['differ'] else 'no difference'} beyond the tolerances "
-                 f"(points {d['tolerance']:g}, weights {d['weight_tolerance']:g})")
+    lines.append(
+        f"  {'they differ' if d['differ'] else 'no difference'} beyond the tolerances "
+        f"(points {d['tolerance']:g}, weights {d['weight_tolerance']:g})"
+    )
     return "\n".join(lines) + "\n"

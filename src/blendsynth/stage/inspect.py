@@ -42,8 +42,12 @@ def describe_character(src: CharacterSource) -> dict:
         "prim": str(src.root.GetPath()),
         "units": {"metersPerUnit": src.meters_per_unit, "upAxis": src.up_axis},
         "meshes": [
-            {"path": m.rel_path, "points": m.topology.n_points, "faces": int(m.topology.face_counts.size),
-             "components": m.topology.n_components}
+            {
+                "path": m.rel_path,
+                "points": m.topology.n_points,
+                "faces": int(m.topology.face_counts.size),
+                "components": m.topology.n_components,
+            }
             for m in src.meshes
         ],
         "expressions": [
@@ -70,7 +74,10 @@ def _results(stage: Usd.Stage) -> list[dict]:
         if chars and w.size % len(chars) == 0 and w.size:
             w = w.reshape(-1, len(chars))
             dom = np.bincount(w.argmax(axis=1), minlength=len(chars)) / len(w)
-            entry["weights"] = {c: {"mean": float(w[:, j].mean()), "max": float(w[:, j].max()), "dominant_share": float(dom[j])} for j, c in enumerate(chars)}
+            entry["weights"] = {
+                c: {"mean": float(w[:, j].mean()), "max": float(w[:, j].max()), "dominant_share": float(dom[j])}
+                for j, c in enumerate(chars)
+            }
         res = UsdGeom.PrimvarsAPI(prim).GetPrimvar(tokens.RESIDUAL_PRIMVAR)
         if res and res.Get() is not None:
             r = np.asarray(res.Get(), dtype=np.float64)
@@ -109,12 +116,18 @@ def inspect_stage(arg: str) -> dict:
             entry = {"prim": str(prim.GetPath())}
             try:
                 r = read_recipe(stage, prim, ref.file)
-                entry.update(parameters=r.options.to_dict(), training=r.training, output=r.output,
-                             **{k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(r.job).items()})
+                entry.update(
+                    parameters=r.options.to_dict(),
+                    training=r.training,
+                    output=r.output,
+                    **{k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(r.job).items()},
+                )
                 chars = [describe_character(c) for c in recipe_characters(stage, ref.file, r)[1]]
                 entry["characters"] = chars
                 union = list(dict.fromkeys(e["name"] for c in chars for e in c["expressions"]))
-                entry["missing_expressions"] = {c["name"]: [e for e in union if e not in {x["name"] for x in c["expressions"]}] for c in chars}
+                entry["missing_expressions"] = {
+                    c["name"]: [e for e in union if e not in {x["name"] for x in c["expressions"]}] for c in chars
+                }
             except BlendsynthError as e:
                 entry["error"] = str(e)
             info["recipes"].append(entry)
@@ -143,7 +156,9 @@ def format_text(info: dict) -> str:
             out.append(f"{indent}  {len(c['expressions'])} expressions:")
             for e in c["expressions"]:
                 ib = ", ".join(f"{n} @ {w:g}" for n, w in e["inbetweens"])
-                out.append(f"{indent}    {e['name']} ({'/'.join(e['stored_as'])} on {', '.join(e['meshes'])}){'; inbetweens ' + ib if ib else ''}")
+                out.append(
+                    f"{indent}    {e['name']} ({'/'.join(e['stored_as'])} on {', '.join(e['meshes'])}){'; inbetweens ' + ib if ib else ''}"
+                )
         else:
             out.append(f"{indent}  no expressions")
         return out
@@ -168,14 +183,18 @@ def format_text(info: dict) -> str:
         s = res["solver"]
         lines.append(f"    solver: {s['iterations']} BP iterations ({s['stop_reason']}), energy {s['energy']:.4g}")
         for c, st in res.get("weights", {}).items():
-            lines.append(f"    {c:>12s}: mean weight {st['mean']:.3f}, max {st['max']:.3f}, dominant on {st['dominant_share'] * 100:.1f}% of vertices")
+            lines.append(
+                f"    {c:>12s}: mean weight {st['mean']:.3f}, max {st['max']:.3f}, dominant on {st['dominant_share'] * 100:.1f}% of vertices"
+            )
         if res.get("residual"):
             r = res["residual"]
             lines.append(f"    residual: mean {r['mean']:.4g}, 99th percentile {r['p99']:.4g}, max {r['max']:.4g}")
     prov = info.get("provenance")
     if prov:
-        lines.append(f"  made by blendsynth {prov.get('blendsynth')} from {prov.get('inputs', {}).get('target')} and "
-                     f"{len(prov.get('inputs', {}).get('training', []))} training characters")
+        lines.append(
+            f"  made by blendsynth {prov.get('blendsynth')} from {prov.get('inputs', {}).get('target')} and "
+            f"{len(prov.get('inputs', {}).get('training', []))} training characters"
+        )
         for w in prov.get("warnings", []):
             lines.append(f"    warning then: {w}")
         rig = prov.get("rig")

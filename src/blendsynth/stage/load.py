@@ -38,7 +38,7 @@ class Inputs:
     inbetween_weights: dict[str, dict[str, float]]  # expression -> inbetween -> weight
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure (not --strict's business)
-    training_set: "TrainingSet | None" = None  # what attach_target built the inputs from (always set there)
+    training_set: TrainingSet | None = None  # what attach_target built the inputs from (always set there)
     training_refs: list[str] | None = None  # as the job names its characters (default: their sources' refs)
 
     @property
@@ -116,7 +116,8 @@ def _joined(pieces: list, n: int):
     sparse if every piece is (the points of the other meshes are not listed), else dense."""
     if pieces and all(isinstance(off, SparseOffsets) for _, off in pieces):
         return SparseOffsets.checked_by_caller(  # each piece checked by its reader; the meshes do not overlap
-            n, np.concatenate([start + off.indices for start, off in pieces]), np.concatenate([off.values for _, off in pieces]))
+            n, np.concatenate([start + off.indices for start, off in pieces]), np.concatenate([off.values for _, off in pieces])
+        )
     dense = np.zeros((n, 3))
     for start, off in pieces:
         dense[start : start + off.shape[0]] = np.asarray(off)
@@ -135,7 +136,9 @@ def assign_names(chars: list[CharacterSource]) -> list[str]:
     seen: dict[str, CharacterSource] = {}
     for c in explicit:
         if c.name in seen:
-            raise InputError(f"two training characters are given the name {c.name!r} ({seen[c.name].ref.text} and {c.ref.text}); name each once")
+            raise InputError(
+                f"two training characters are given the name {c.name!r} ({seen[c.name].ref.text} and {c.ref.text}); name each once"
+            )
         seen[c.name] = c
     implicit = [c for c in chars if not c.ref.name]
     counts = Counter(c.name for c in implicit)
@@ -233,7 +236,7 @@ class TrainingSet:
     _memo: dict = field(default_factory=dict)
     _memo_bytes: int = 0
 
-    def read_expression(self, name: str, reader) -> "Expression":
+    def read_expression(self, name: str, reader) -> Expression:
         hit = self._memo.get(name)
         if hit is not None:
             return hit
@@ -245,8 +248,9 @@ class TrainingSet:
         return expr
 
 
-def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *, convert_units: bool = False,
-                     memo_budget: int = 0) -> TrainingSet:
+def prepare_training(
+    chars: list[CharacterSource], reference: CharacterSource, *, convert_units: bool = False, memo_budget: int = 0
+) -> TrainingSet:
     """Name, convert (to ``reference``'s units), read and cross-check the training characters."""
     notes = assign_names(chars)
     for src in chars:
@@ -260,8 +264,10 @@ def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *
     skins = check_skeletons(chars, [c.read_skin() for c in chars])  # may move skinned meshes to their bind pose
     notes += [n for c in chars for n in c.skin_notes]
     if skins and len({s.influences for s in skins}) > 1:
-        notes.append(f"characters skin with up to {', '.join(str(s.influences) for s in skins)} joints per point; "
-                     f"the result keeps up to {max(s.influences for s in skins)}")
+        notes.append(
+            f"characters skin with up to {', '.join(str(s.influences) for s in skins)} joints per point; "
+            f"the result keeps up to {max(s.influences for s in skins)}"
+        )
     topo, starts = concatenate_meshes(first.meshes)
     characters = CharacterSet.build([c.name for c in chars], [np.concatenate([m.points for m in c.meshes]) for c in chars], topo)
     plan: dict[str, dict[str, dict[str, ShapeSource]]] = {}
@@ -278,8 +284,19 @@ def prepare_training(chars: list[CharacterSource], reference: CharacterSource, *
                             f"{c.where(src.prim_path)}: inbetween {ib!r} of {name!r} has weight {w:g} where another "
                             f"character uses {known:g}; using {known:g}"
                         )
-    return TrainingSet(chars, paths, starts, characters, plan, weights, warnings, notes,
-                       (reference.meters_per_unit, reference.up_axis), skins=skins, memo_budget=memo_budget)
+    return TrainingSet(
+        chars,
+        paths,
+        starts,
+        characters,
+        plan,
+        weights,
+        warnings,
+        notes,
+        (reference.meters_per_unit, reference.up_axis),
+        skins=skins,
+        memo_budget=memo_budget,
+    )
 
 
 def check_skeletons(chars: list[CharacterSource], skins: list) -> list | None:
@@ -294,19 +311,22 @@ def check_skeletons(chars: list[CharacterSource], skins: list) -> list | None:
     a, sa = chars[first], skins[first]
     for c, s in zip(chars, skins):
         if s is None:
-            raise StageError(f"{c.where()}: character {c.name!r} has no Skeleton but {a.name!r} has one ({a.where(sa.skeleton_path)}); "
-                             "skin every training character or none")
+            raise StageError(
+                f"{c.where()}: character {c.name!r} has no Skeleton but {a.name!r} has one ({a.where(sa.skeleton_path)}); "
+                "skin every training character or none"
+            )
         if s.joints != sa.joints:
             k = next((i for i, (x, y) in enumerate(zip(s.joints, sa.joints)) if x != y), min(len(s.joints), len(sa.joints)))
             mine = s.joints[k] if k < len(s.joints) else "nothing"
             theirs = sa.joints[k] if k < len(sa.joints) else "nothing"
-            raise StageError(f"{c.where(s.skeleton_path)}: the skeletons of {a.name!r} and {c.name!r} differ: joint {k} is "
-                             f"{theirs!r} in {a.name!r} but {mine!r} in {c.name!r} ({len(sa.joints)} vs {len(s.joints)} joints); "
-                             "give the training characters one skeleton")
+            raise StageError(
+                f"{c.where(s.skeleton_path)}: the skeletons of {a.name!r} and {c.name!r} differ: joint {k} is "
+                f"{theirs!r} in {a.name!r} but {mine!r} in {c.name!r} ({len(sa.joints)} vs {len(s.joints)} joints); "
+                "give the training characters one skeleton"
+            )
         if s.method != sa.method:
             raise StageError(f"{c.where(s.skeleton_path)}: {a.name!r} skins with {sa.method} but {c.name!r} with {s.method}")
     return skins
-
 
 
 def _check_meshes(first: CharacterSource, paths: list[str], src: CharacterSource, who: str) -> None:
@@ -330,12 +350,17 @@ def attach_target(training: TrainingSet, tgt: CharacterSource, *, expressions: S
     """The Inputs of one job: a target sculpt over a prepared training set."""
     if (tgt.meters_per_unit, tgt.up_axis) != tuple(training.units):
         mpu, up = training.units
-        raise StageError(f"{tgt.ref.file}: the target is now in metersPerUnit {tgt.meters_per_unit:g}, upAxis {tgt.up_axis}, "
-                         f"but the training characters were read for metersPerUnit {mpu:g}, upAxis {up}; "
-                         "save it in those units (or start again for new ones)")
+        raise StageError(
+            f"{tgt.ref.file}: the target is now in metersPerUnit {tgt.meters_per_unit:g}, upAxis {tgt.up_axis}, "
+            f"but the training characters were read for metersPerUnit {mpu:g}, upAxis {up}; "
+            "save it in those units (or start again for new ones)"
+        )
     tgt.set_conversion(tgt, False)
-    same = [c.name for c in training.characters_src
-            if c.root.GetPath() == tgt.root.GetPath() and os.path.realpath(c.ref.file) == os.path.realpath(tgt.ref.file)]
+    same = [
+        c.name
+        for c in training.characters_src
+        if c.root.GetPath() == tgt.root.GetPath() and os.path.realpath(c.ref.file) == os.path.realpath(tgt.ref.file)
+    ]
     tgt.find_meshes()
     _check_meshes(training.characters_src[0], training.paths, tgt, "the target")
     target_points = np.concatenate([m.points for m in tgt.meshes])
@@ -343,16 +368,27 @@ def attach_target(training: TrainingSet, tgt: CharacterSource, *, expressions: S
     if expressions is not None:
         unknown = [e for e in expressions if e not in plan]
         if unknown:
-            raise InputError(
-                f"no training character has expression {unknown[0]!r}; they have: {', '.join(plan) or 'none'}"
-            )
+            raise InputError(f"no training character has expression {unknown[0]!r}; they have: {', '.join(plan) or 'none'}")
         plan = {e: plan[e] for e in expressions}
     warnings = list(tgt.warnings) + list(training.warnings)
     if same:  # allowed (the result then reproduces it), but never silently
-        warnings.append(f"{tgt.where()}: the target is also training character {same[0]!r}, so the result reproduces it; "
-                        "leave it out of --training to synthesize from the others")
-    return Inputs(tgt, training.characters_src, training.paths, training.starts, training.characters, target_points, plan,
-                  training.inbetween_weights, warnings, list(training.notes), training)
+        warnings.append(
+            f"{tgt.where()}: the target is also training character {same[0]!r}, so the result reproduces it; "
+            "leave it out of --training to synthesize from the others"
+        )
+    return Inputs(
+        tgt,
+        training.characters_src,
+        training.paths,
+        training.starts,
+        training.characters,
+        target_points,
+        plan,
+        training.inbetween_weights,
+        warnings,
+        list(training.notes),
+        training,
+    )
 
 
 def assemble_inputs(

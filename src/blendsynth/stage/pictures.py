@@ -53,13 +53,17 @@ class ResultView:
         for ms in self.src.meshes:
             prim = self.src.stage.GetPrimAtPath(ms.prim_path)
             if not has_api(prim, tokens.RESULT_API):
-                raise StageError(f"{self.src.where(ms.prim_path)}: not a blendsynth result (no BlendsynthResultAPI); run blendsynth synth first")
+                raise StageError(
+                    f"{self.src.where(ms.prim_path)}: not a blendsynth result (no BlendsynthResultAPI); run blendsynth synth first"
+                )
             from .validate import check_result  # one set of rules with `blendsynth validate`
 
             problems = [f for f in check_result(prim, ms.topology.n_points, self.src.ref.file) if f["severity"] == "error"]
             if problems:
-                raise StageError(f"{problems[0]['where']}: {problems[0]['message']}: not a usable blendsynth result "
-                                 "(`blendsynth validate` lists every problem); re-run synth for it")
+                raise StageError(
+                    f"{problems[0]['where']}: {problems[0]['message']}: not a usable blendsynth result "
+                    "(`blendsynth validate` lists every problem); re-run synth for it"
+                )
             pvs = UsdGeom.PrimvarsAPI(prim)
             chars = list(prim.GetAttribute(tokens.CHARACTERS_ATTR).Get())
             n = ms.topology.n_points

@@ -50,7 +50,7 @@ class StageRef:
     name: str | None = None  # the character's name, when given as NAME=file
 
     @classmethod
-    def parse(cls, text: str) -> "StageRef":
+    def parse(cls, text: str) -> StageRef:
         name = None
         eq = text.find("=")
         if eq > 0 and not os.path.exists(text) and "/" not in text[:eq] and os.sep not in text[:eq]:
@@ -96,7 +96,7 @@ def units_problem(meters_per_unit, up_axis) -> str | None:
     if not np.isfinite(mpu) or mpu <= 0:
         return f"metersPerUnit is {mpu:g}; it must be a positive number (0.01 for centimetres)"
     if str(up_axis) not in ("Y", "Z"):
-        return f"upAxis is {up_axis!r}; USD allows only \"Y\" or \"Z\""
+        return f'upAxis is {up_axis!r}; USD allows only "Y" or "Z"'
     return None
 
 
@@ -246,10 +246,20 @@ def _checked_units(mpu, up, layer: str) -> tuple[float, str]:
 
 #: Mesh attributes a result copies from its template character (topology and how it subdivides).
 TEMPLATE_ATTRIBUTES = (
-    "faceVertexCounts", "faceVertexIndices", "holeIndices", "orientation", "doubleSided",
-    "subdivisionScheme", "interpolateBoundary", "faceVaryingLinearInterpolation",
-    "triangleSubdivisionRule", "cornerIndices", "cornerSharpnesses", "creaseIndices",
-    "creaseLengths", "creaseSharpnesses",
+    "faceVertexCounts",
+    "faceVertexIndices",
+    "holeIndices",
+    "orientation",
+    "doubleSided",
+    "subdivisionScheme",
+    "interpolateBoundary",
+    "faceVaryingLinearInterpolation",
+    "triangleSubdivisionRule",
+    "cornerIndices",
+    "cornerSharpnesses",
+    "creaseIndices",
+    "creaseLengths",
+    "creaseSharpnesses",
 )
 
 
@@ -275,8 +285,21 @@ class MeshTemplate:
 
 #: Opinions a recipe's own prim may add over the character it references without being
 #: another character: how it is brought in and shown, and blendsynth's own attributes.
-_INERT_INFO = frozenset({"specifier", "typeName", "references", "payload", "apiSchemas", "kind", "active",
-                         "documentation", "customData", "variantSetNames", "variantSelection"})
+_INERT_INFO = frozenset(
+    {
+        "specifier",
+        "typeName",
+        "references",
+        "payload",
+        "apiSchemas",
+        "kind",
+        "active",
+        "documentation",
+        "customData",
+        "variantSetNames",
+        "variantSelection",
+    }
+)
 
 
 def _only_inert_opinions(root: Usd.Prim, local: set) -> bool:
@@ -405,8 +428,9 @@ class CharacterSource:
         """Raise InputsChanged when a file this character was read from changed on disk since."""
         changed = self.changed_files()
         if changed:
-            raise InputsChanged(f"{changed[0]}: {self.role} {self.name!r}'s file changed on disk since it was read; "
-                                "it must be read again (restart the job)")
+            raise InputsChanged(
+                f"{changed[0]}: {self.role} {self.name!r}'s file changed on disk since it was read; it must be read again (restart the job)"
+            )
 
     def read_templates(self) -> None:
         """Read what a result copies from these meshes (attributes, primvars) now, once."""
@@ -419,8 +443,16 @@ class CharacterSource:
                     attrs[name] = owned(attr.Get(self.time))
             primvars = []
             for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvarsWithAuthoredValues():
-                primvars.append(PrimvarValue(pv.GetPrimvarName(), pv.GetTypeName(), pv.GetInterpolation(), pv.GetElementSize(),
-                                             owned(pv.Get(self.time)), owned(pv.GetIndices(self.time)) if pv.IsIndexed() else None))
+                primvars.append(
+                    PrimvarValue(
+                        pv.GetPrimvarName(),
+                        pv.GetTypeName(),
+                        pv.GetInterpolation(),
+                        pv.GetElementSize(),
+                        owned(pv.Get(self.time)),
+                        owned(pv.GetIndices(self.time)) if pv.IsIndexed() else None,
+                    )
+                )
             ms.template = MeshTemplate(attrs, primvars)
 
     def asset_ref(self) -> str:
@@ -431,8 +463,11 @@ class CharacterSource:
         and ``convert`` of its ``--save-recipe`` record the same inputs."""
         root = self.root
         local = set(self.stage.GetLayerStack(includeSessionLayers=True))
-        arcs = [a for a in Usd.PrimCompositionQuery(root).GetCompositionArcs()
-                if a.GetArcType() in (Pcp.ArcTypeReference, Pcp.ArcTypePayload) and a.GetIntroducingPrimPath() == root.GetPath()]
+        arcs = [
+            a
+            for a in Usd.PrimCompositionQuery(root).GetCompositionArcs()
+            if a.GetArcType() in (Pcp.ArcTypeReference, Pcp.ArcTypePayload) and a.GetIntroducingPrimPath() == root.GetPath()
+        ]
         if len(arcs) == 1 and _only_inert_opinions(root, local):
             node = arcs[0].GetTargetNode()
             layer = node.layerStack.identifier.rootLayer
@@ -447,7 +482,7 @@ class CharacterSource:
         return f"{self.ref.file}:{prim_path or self.root.GetPath()}"
 
     # -- units -------------------------------------------------------------------------
-    def set_conversion(self, target: "CharacterSource", convert: bool) -> None:
+    def set_conversion(self, target: CharacterSource, convert: bool) -> None:
         """Match the target's units and up axis, or refuse."""
         scale = 1.0
         if abs(self.meters_per_unit - target.meters_per_unit) > UNIT_RTOL * target.meters_per_unit:
@@ -515,8 +550,7 @@ class CharacterSource:
             samples = attr.GetTimeSamples()
             if samples and self.time.IsDefault():
                 raise StageError(
-                    f"{self.where(prim_path)}: points are only time-sampled (frames {samples[0]:g} to {samples[-1]:g}); "
-                    "pass --time FRAME"
+                    f"{self.where(prim_path)}: points are only time-sampled (frames {samples[0]:g} to {samples[-1]:g}); pass --time FRAME"
                 )
             raise StageError(f"{self.where(prim_path)}: the Mesh has no points")
         pts = np.asarray(value, dtype=np.float64).reshape(-1, 3)
@@ -548,16 +582,20 @@ class CharacterSource:
         if not skels:
             return None
         if len(skels) > 1:
-            raise StageError(f"{self.where()}: the meshes are bound to {len(skels)} Skeletons ({', '.join(sorted(skels))}); "
-                             "blendsynth needs one Skeleton per character")
+            raise StageError(
+                f"{self.where()}: the meshes are bound to {len(skels)} Skeletons ({', '.join(sorted(skels))}); "
+                "blendsynth needs one Skeleton per character"
+            )
         skel = next(s for _, _, s in found if s is not None)
         where = self.where(str(skel.GetPath()))
         joints = [str(j) for j in (skel.GetJointsAttr().Get() or [])]
         if not joints:  # a blend-shape-only Skeleton (valid UsdSkel, and what blendsynth writes): no rig
             skinned = [ms for ms, b, s in found if s is not None and b.GetJointIndicesPrimvar() and b.GetJointIndicesPrimvar().HasValue()]
             if skinned:
-                raise StageError(f"{self.where(skinned[0].prim_path)}: the Mesh has skin weights but its Skeleton "
-                                 f"{skel.GetPath()} has no joints; author the joints or remove primvars:skel:jointIndices")
+                raise StageError(
+                    f"{self.where(skinned[0].prim_path)}: the Mesh has skin weights but its Skeleton "
+                    f"{skel.GetPath()} has no joints; author the joints or remove primvars:skel:jointIndices"
+                )
             return None
         bind = skel.GetBindTransformsAttr().Get()
         rest = skel.GetRestTransformsAttr().Get()
@@ -599,9 +637,18 @@ class CharacterSource:
                 indices[start:stop, : inf[0].shape[1]] = inf[0]
                 weights[start:stop, : inf[1].shape[1]] = inf[1]
             start = stop
-        return SkinSource(str(skel.GetPath()), joints, parents, self._convert_matrices(bind), self._convert_matrices(rest),
-                          methods.pop() if methods else "classicLinear", influences, indices, weights,
-                          [inf is not None for inf in per_mesh])
+        return SkinSource(
+            str(skel.GetPath()),
+            joints,
+            parents,
+            self._convert_matrices(bind),
+            self._convert_matrices(rest),
+            methods.pop() if methods else "classicLinear",
+            influences,
+            indices,
+            weights,
+            [inf is not None for inf in per_mesh],
+        )
 
     def _bind_pose(self, ms: MeshSource, binding, skel_to_root: np.ndarray) -> None:
         """A skinned Mesh's points as UsdSkel poses them at rest: through its
@@ -616,8 +663,10 @@ class CharacterSource:
         posed = (raw @ m[:3, :3] + m[3, :3]) @ self._conversion.T
         size = float(np.linalg.norm(np.ptp(ms.points, axis=0))) or 1.0
         if np.abs(posed - ms.points).max() > 1e-6 * size:
-            self.skin_notes.append(f"{self.where(ms.prim_path)}: its geomBindTransform poses it elsewhere than its transform; "
-                                   "using the skinned rest pose (what UsdSkel shows)")
+            self.skin_notes.append(
+                f"{self.where(ms.prim_path)}: its geomBindTransform poses it elsewhere than its transform; "
+                "using the skinned rest pose (what UsdSkel shows)"
+            )
             ms.points = posed
             ms.linear = m[:3, :3] @ self._conversion.T
 
@@ -633,8 +682,10 @@ class CharacterSource:
         n = ms.topology.n_points
         rows = 1 if ipv.GetInterpolation() == UsdGeom.Tokens.constant else n
         if len(idx) != rows * size:
-            raise StageError(f"{where}: primvars:skel:jointIndices has {len(idx)} values, expected {rows * size} "
-                             f"({ipv.GetInterpolation()}, elementSize {size})")
+            raise StageError(
+                f"{where}: primvars:skel:jointIndices has {len(idx)} values, expected {rows * size} "
+                f"({ipv.GetInterpolation()}, elementSize {size})"
+            )
         subset = binding.GetJointsAttr().Get()
         order = np.arange(len(joints))
         if subset:
@@ -733,7 +784,9 @@ class CharacterSource:
             raise StageError(f"{where}: pointIndices holds {bad}, outside 0..{n - 1} of {ms.rel_path}")
         twice = repeated_index(indices)
         if twice is not None:
-            raise StageError(f"{where}: pointIndices lists point {twice} more than once (UsdSkel would add its offsets); list each point once")
+            raise StageError(
+                f"{where}: pointIndices lists point {twice} more than once (UsdSkel would add its offsets); list each point once"
+            )
 
         def expand(value, what):
             if value is None:

@@ -78,13 +78,16 @@ def confined_output(prim: Usd.Prim, where: str, output_root: str | None = None, 
         return path
     root = output_root or _authoring_folder(attr)
     if root is None:
-        raise StageError(f"{where}: blendsynth:recipe:output {path} comes from a layer with no folder; "
-                         "pass --output-root DIR or --allow-any-output")
+        raise StageError(
+            f"{where}: blendsynth:recipe:output {path} comes from a layer with no folder; pass --output-root DIR or --allow-any-output"
+        )
     real, allowed = os.path.realpath(path), os.path.realpath(root)
     if real != allowed and not real.startswith(allowed.rstrip(os.sep) + os.sep):
         flag = "--output-root DIR" if output_root is None else "another --output-root"
-        raise StageError(f"{where}: blendsynth:recipe:output {path} is outside {allowed}, where this recipe may write; "
-                         f"pass {flag} or --allow-any-output for a trusted stage")
+        raise StageError(
+            f"{where}: blendsynth:recipe:output {path} is outside {allowed}, where this recipe may write; "
+            f"pass {flag} or --allow-any-output for a trusted stage"
+        )
     return path
 
 
@@ -108,8 +111,10 @@ def recipe_output(prim: Usd.Prim, name: str = tokens.RECIPE_OUTPUT) -> str | Non
         return None
     where = f"{prim.GetStage().GetRootLayer().identifier}:{prim.GetPath()}"
     if _authored_type(attr) != "asset":
-        raise StageError(f"{where}: {name} is authored as {_authored_type(attr) or 'an untyped value'}; "
-                         f"the schema's type is asset (author `uniform asset {name} = @./result.usdc@`)")
+        raise StageError(
+            f"{where}: {name} is authored as {_authored_type(attr) or 'an untyped value'}; "
+            f"the schema's type is asset (author `uniform asset {name} = @./result.usdc@`)"
+        )
     return _asset_file(attr, where)
 
 
@@ -151,8 +156,9 @@ def _asset_file(attr, where: str) -> str | None:
         return None
     scheme = value.path.split(":", 1)[0] if "://" in value.path or value.path.startswith("file:") else None
     if scheme:
-        raise StageError(f"{where}: {attr.GetName()} is @{value.path}@, a {scheme}: URL; give a file path "
-                         "(relative to the layer that authors it)")
+        raise StageError(
+            f"{where}: {attr.GetName()} is @{value.path}@, a {scheme}: URL; give a file path (relative to the layer that authors it)"
+        )
     return _authored_asset_path(attr)
 
 
@@ -166,8 +172,9 @@ def _option_value(prim: Usd.Prim, default, spec, where: str):
     kind = usd_type(default, spec)
     authored = _authored_type(attr)
     if authored not in ACCEPTED_TYPES[kind]:
-        raise StageError(f"{where}: {name} is authored as {authored or 'an untyped value'}; "
-                         f"the schema's type is {kind} (author `uniform {kind} {name}`)")
+        raise StageError(
+            f"{where}: {name} is authored as {authored or 'an untyped value'}; the schema's type is {kind} (author `uniform {kind} {name}`)"
+        )
     if kind == "asset":
         return _asset_file(attr, where)
     value = attr.Get()

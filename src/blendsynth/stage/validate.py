@@ -30,8 +30,15 @@ from ..model import repeated_index
 from . import tokens
 from .schema import has_api
 from .read import (
-    StageRef, composition_errors, crate_files_read_not_mapped, find_recorded_input, inbetween_weight_problem, open_stage, quiet_native_stderr,
-    units_problem, usd_error_text,
+    StageRef,
+    composition_errors,
+    crate_files_read_not_mapped,
+    find_recorded_input,
+    inbetween_weight_problem,
+    open_stage,
+    quiet_native_stderr,
+    units_problem,
+    usd_error_text,
 )
 from .recipe import declared_output, find_recipes, recipe_inputs
 
@@ -47,7 +54,9 @@ def _finding(severity, check, where, message):
 def usd_validators(stage: Usd.Stage, file: str, expected_missing: set[str] = frozenset()) -> list[dict]:
     """UsdValidation's findings; ``expected_missing`` are asset paths that may not exist
     yet (a recipe's output), so an "unresolvable dependency" on them is not a problem."""
-    theirs = [v for v in UsdValidation.ValidationRegistry().GetOrLoadAllValidators() if not v.GetMetadata().name.startswith(VALIDATOR_PREFIX)]
+    theirs = [
+        v for v in UsdValidation.ValidationRegistry().GetOrLoadAllValidators() if not v.GetMetadata().name.startswith(VALIDATOR_PREFIX)
+    ]
     ctx = UsdValidation.ValidationContext(theirs)
     out = []
     try:
@@ -106,11 +115,20 @@ def check_mesh(prim: Usd.Prim, file: str) -> list[dict]:
         if pv.IsIndexed():
             idx = np.asarray(pv.GetIndices())
             if len(idx) != want:
-                out.append(_finding("error", "primvar", where, f"{pv.GetName()} ({pv.GetInterpolation()}) has {len(idx)} indices, expected {want}"))
+                out.append(
+                    _finding("error", "primvar", where, f"{pv.GetName()} ({pv.GetInterpolation()}) has {len(idx)} indices, expected {want}")
+                )
             if len(idx) and (idx.min() < 0 or idx.max() * size >= len(value)):
                 out.append(_finding("error", "primvar", where, f"{pv.GetName()} has indices outside its {len(value)} values"))
         elif len(value) != want * size:
-            out.append(_finding("error", "primvar", where, f"{pv.GetName()} ({pv.GetInterpolation()}, elementSize {size}) has {len(value)} values, expected {want * size}"))
+            out.append(
+                _finding(
+                    "error",
+                    "primvar",
+                    where,
+                    f"{pv.GetName()} ({pv.GetInterpolation()}, elementSize {size}) has {len(value)} values, expected {want * size}",
+                )
+            )
     out += _check_blend_shapes(prim, n, file)
     if has_api(prim, tokens.RESULT_API):
         out += check_result(prim, n, file)
@@ -127,7 +145,14 @@ def _check_blend_shapes(prim, n, file) -> list[dict]:
     names = list(names_attr.Get() or [])
     targets = binding.GetBlendShapeTargetsRel().GetTargets()
     if len(names) != len(targets):
-        out.append(_finding("error", "blendshapes", where, f"skel:blendShapes has {len(names)} names but skel:blendShapeTargets has {len(targets)} targets"))
+        out.append(
+            _finding(
+                "error",
+                "blendshapes",
+                where,
+                f"skel:blendShapes has {len(names)} names but skel:blendShapeTargets has {len(targets)} targets",
+            )
+        )
     stage = prim.GetStage()
     for name, target in zip(names, targets):
         bp = stage.GetPrimAtPath(target)
@@ -139,14 +164,30 @@ def _check_blend_shapes(prim, n, file) -> list[dict]:
         idx = bs.GetPointIndicesAttr().Get()
         idx = np.asarray(idx) if idx is not None and len(idx) else None
         if idx is not None and (idx.min() < 0 or idx.max() >= n):
-            out.append(_finding("error", "blendshapes", bwhere, f"pointIndices holds {int(idx.max() if idx.max() >= n else idx.min())}, outside 0..{n - 1}"))
+            out.append(
+                _finding(
+                    "error",
+                    "blendshapes",
+                    bwhere,
+                    f"pointIndices holds {int(idx.max() if idx.max() >= n else idx.min())}, outside 0..{n - 1}",
+                )
+            )
         twice = repeated_index(idx)
         if twice is not None:
-            out.append(_finding("error", "blendshapes", bwhere, f"pointIndices lists point {twice} more than once (UsdSkel would add its offsets); list each point once"))
+            out.append(
+                _finding(
+                    "error",
+                    "blendshapes",
+                    bwhere,
+                    f"pointIndices lists point {twice} more than once (UsdSkel would add its offsets); list each point once",
+                )
+            )
         want = n if idx is None else len(idx)
         offsets = bs.GetOffsetsAttr().Get()
         if offsets is None or len(offsets) != want:
-            out.append(_finding("error", "blendshapes", bwhere, f"offsets has {0 if offsets is None else len(offsets)} entries, expected {want}"))
+            out.append(
+                _finding("error", "blendshapes", bwhere, f"offsets has {0 if offsets is None else len(offsets)} entries, expected {want}")
+            )
         elif not np.isfinite(np.asarray(offsets, dtype=np.float64)).all():
             out.append(_finding("error", "blendshapes", bwhere, f"blend shape {name!r} has offsets that are not finite"))
         for ib in bs.GetInbetweens():
@@ -156,7 +197,14 @@ def _check_blend_shapes(prim, n, file) -> list[dict]:
                 out.append(_finding("error", "blendshapes", bwhere, bad))
             off = ib.GetOffsets()
             if off is None or len(off) != want:
-                out.append(_finding("error", "blendshapes", bwhere, f"inbetween {ib_name!r} has {0 if off is None else len(off)} offsets, expected {want}"))
+                out.append(
+                    _finding(
+                        "error",
+                        "blendshapes",
+                        bwhere,
+                        f"inbetween {ib_name!r} has {0 if off is None else len(off)} offsets, expected {want}",
+                    )
+                )
             elif not np.isfinite(np.asarray(off, dtype=np.float64)).all():
                 out.append(_finding("error", "blendshapes", bwhere, f"inbetween {ib_name!r} of {name!r} has offsets that are not finite"))
     return out
@@ -172,16 +220,34 @@ def check_result(prim, n, file) -> list[dict]:
     if not k:
         return [_finding("error", "result", where, f"{tokens.CHARACTERS_ATTR} is empty")]
     if w is None or len(w) != n * k:
-        return [_finding("error", "result", where, f"{tokens.WEIGHTS_PRIMVAR} has {0 if w is None else len(w)} values, expected {n} points x {k} characters")]
+        return [
+            _finding(
+                "error",
+                "result",
+                where,
+                f"{tokens.WEIGHTS_PRIMVAR} has {0 if w is None else len(w)} values, expected {n} points x {k} characters",
+            )
+        ]
     w = np.asarray(w, dtype=np.float64).reshape(n, k)
     finite = np.isfinite(w).all(axis=1)
     if not finite.all():
         i = int(np.argmin(finite))
-        out.append(_finding("error", "result", where, f"{tokens.WEIGHTS_PRIMVAR} is not finite at {int((~finite).sum())} points (first: point {i})"))
+        out.append(
+            _finding(
+                "error", "result", where, f"{tokens.WEIGHTS_PRIMVAR} is not finite at {int((~finite).sum())} points (first: point {i})"
+            )
+        )
     bad = finite & ((w.min(axis=1) < -WEIGHT_TOL) | (np.abs(w.sum(axis=1) - 1) > WEIGHT_TOL))
     if bad.any():
         i = int(np.argmax(bad))
-        out.append(_finding("error", "result", where, f"weights are not convex at {int(bad.sum())} points (first: point {i}, sum {w[i].sum():.6g}, min {w[i].min():.6g})"))
+        out.append(
+            _finding(
+                "error",
+                "result",
+                where,
+                f"weights are not convex at {int(bad.sum())} points (first: point {i}, sum {w[i].sum():.6g}, min {w[i].min():.6g})",
+            )
+        )
     sets = np.asarray(prim.GetAttribute(tokens.LABEL_SETS_ATTR).Get() or [], dtype=np.int64)
     size = prim.GetAttribute(tokens.SET_SIZE_ATTR).Get() or 0
     if size <= 0 or sets.size % size:
@@ -190,7 +256,9 @@ def check_result(prim, n, file) -> list[dict]:
         out.append(_finding("error", "result", where, f"{tokens.LABEL_SETS_ATTR} names character {int(sets.max())} of {k}"))
     labels = pvs.GetPrimvar(tokens.LABEL_PRIMVAR).Get() if pvs.HasPrimvar(tokens.LABEL_PRIMVAR) else None
     if labels is None or len(labels) != n:
-        out.append(_finding("error", "result", where, f"{tokens.LABEL_PRIMVAR} has {0 if labels is None else len(labels)} values, expected {n}"))
+        out.append(
+            _finding("error", "result", where, f"{tokens.LABEL_PRIMVAR} has {0 if labels is None else len(labels)} values, expected {n}")
+        )
     elif size > 0 and len(labels):
         lab = np.asarray(labels)
         if lab.min() < 0 or lab.max() >= sets.size // size:
@@ -254,17 +322,26 @@ def validate_stage(arg: str) -> list[dict]:
     findings = usd_validators(stage, ref.file, outputs)
     provenance = stage.GetRootLayer().customLayerData.get(tokens.PROVENANCE_KEY)
     if provenance is not None and "preview" in dict(provenance):
-        findings.append(_finding("warning", "preview", f"{ref.file}:/",
-                                 "a preview written by a quick warm solve (blendsynth watch, Session.solve), not the exact "
-                                 "result; wait for watch's exact result or run blendsynth synth before publishing it"))
+        findings.append(
+            _finding(
+                "warning",
+                "preview",
+                f"{ref.file}:/",
+                "a preview written by a quick warm solve (blendsynth watch, Session.solve), not the exact "
+                "result; wait for watch's exact result or run blendsynth synth before publishing it",
+            )
+        )
     if recipes:  # a recipe stage is a job file (a crowd of recipes), not an asset: no defaultPrim is needed
         findings = [f for f in findings if f["check"] != "UsdValidation:MissingDefaultPrim"]
     bad_units = units_problem(UsdGeom.GetStageMetersPerUnit(stage), UsdGeom.GetStageUpAxis(stage))
     if bad_units:
         findings.append(_finding("error", "units", f"{ref.file}:/", bad_units))
     said = {f["message"].strip() for f in findings}  # UsdValidation reports most composition errors already
-    findings += [_finding("error", "composition", f"{ref.file}:{root.GetPath()}", e)
-                 for e in composition_errors(stage, root.GetPath()) if e.strip() not in said]
+    findings += [
+        _finding("error", "composition", f"{ref.file}:{root.GetPath()}", e)
+        for e in composition_errors(stage, root.GetPath())
+        if e.strip() not in said
+    ]
     if ref.prim:  # findings about other prims are not this prim's (stage-wide ones are)
         keep = (f"{ref.file}:/", f"{ref.file}:{ref.prim}")
         findings = [f for f in findings if f["where"] == keep[0] or f["where"].startswith(keep[1])]
@@ -274,7 +351,9 @@ def validate_stage(arg: str) -> list[dict]:
             meshes += 1
             findings += check_mesh(prim, ref.file)
     if not meshes:
-        findings.append(_finding("warning", "mesh", f"{ref.file}:{root.GetPath()}", "no Mesh here: nothing blendsynth can use as a character"))
+        findings.append(
+            _finding("warning", "mesh", f"{ref.file}:{root.GetPath()}", "no Mesh here: nothing blendsynth can use as a character")
+        )
     findings += _check_recipes(stage, ref.file, root)
     return findings
 
@@ -315,7 +394,9 @@ def register_validators() -> None:
     if not reg.HasValidator(f"{VALIDATOR_PREFIX}MeshData"):
         reg.RegisterPrimValidator(
             UsdValidation.ValidatorMetadata(
-                name=f"{VALIDATOR_PREFIX}MeshData", keywords=[VALIDATOR_KEYWORD], schemaTypes=["UsdGeomMesh"],
+                name=f"{VALIDATOR_PREFIX}MeshData",
+                keywords=[VALIDATOR_KEYWORD],
+                schemaTypes=["UsdGeomMesh"],
                 doc="Topology, finite points, primvar lengths, blend shape data and blendsynth result primvars of a Mesh.",
             ),
             _mesh_task,
@@ -323,7 +404,8 @@ def register_validators() -> None:
     if not reg.HasValidator(f"{VALIDATOR_PREFIX}Recipes"):
         reg.RegisterStageValidator(
             UsdValidation.ValidatorMetadata(
-                name=f"{VALIDATOR_PREFIX}Recipes", keywords=[VALIDATOR_KEYWORD],
+                name=f"{VALIDATOR_PREFIX}Recipes",
+                keywords=[VALIDATOR_KEYWORD],
                 doc="Every BlendsynthRecipeAPI prim names >= 2 existing training characters whose meshes and topology agree with the target's.",
             ),
             _recipe_task,

@@ -312,6 +312,7 @@ class AssetWriter:
             n = len(moving)
             sparse = moving.sum() < SPARSE_FRACTION * n
             idx = np.flatnonzero(moving) if moving.any() else np.array([0])
+
             def pick(a, idx=idx, sparse=sparse):
                 return a[idx] if sparse else a
 
@@ -377,4 +378,3 @@ class AssetWriter:
         export_layer(self.stage, path)
         self.summary.path = path
         return self.summary
-
