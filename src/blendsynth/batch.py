@@ -260,8 +260,8 @@ class BatchResult:
 
 #: Environment of the local cluster's worker processes. Dask's default also sets
 #: MALLOC_TRIM_THRESHOLD_=65536, which fixes glibc's mmap threshold so every large
-#: numpy temporary is mmapped and unmapped again: measured 2.0x slower per W1
-#: recipe (2.5 s against 1.25 s). One BLAS thread per worker: the workers are the parallelism.
+#: numpy temporary is mmapped and unmapped again, which doubles a recipe's time
+#: (decision 018). One BLAS thread per worker: the workers are the parallelism.
 WORKER_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
 
 

@@ -152,7 +152,7 @@ def unary_parts(
     nk = space.set_size
     subsets = space.subsets
     compiled = compiled_set_costs(nk)
-    if compiled is not None:  # the same bits, 3x faster on one thread (W1, W2)
+    if compiled is not None:  # the same bits, faster (decision 018)
         extra = None if transitions is None else (transitions.moments, transitions.t, transitions.levers, transitions.cost)
         return compiled(gram, linear, constant, subsets, PURITY_TIE_BREAK, threads, transitions=extra)
     per_label = n_samples * nk * nk * 8 * 12 * (1 if transitions is None else 12)
@@ -792,7 +792,7 @@ class Composer:
                 )
             else:
                 # an edit starts from the last solve's messages; a new sculpt (most costs changed)
-                # afresh: from far away a warm start ends higher (W1: 305.35 against 304.44) and slower
+                # afresh: from far away a warm start ends higher and slower (decision 018)
                 warm_bp = None if prev is None or rows.size > WARM_START_SHARE * sampling.n_samples else prev.labelling
                 report.bp_start = "cold" if warm_bp is None else "warm"
                 bp = sequential_bp(

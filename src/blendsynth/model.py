@@ -84,7 +84,7 @@ def repeated_index(indices: np.ndarray | None) -> int | None:
         return None
     if (np.diff(indices) > 0).all():  # increasing, as writers list them: no repeat, in one pass
         return None
-    counts = np.bincount(indices)  # linear in the points too: no sort per shape (it was 2.8 of 3.9 s at 200k points)
+    counts = np.bincount(indices)  # linear in the points too: no sort per shape (decision 018)
     dup = np.flatnonzero(counts > 1)
     return int(dup[0]) if dup.size else None
 

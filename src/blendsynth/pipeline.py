@@ -211,10 +211,9 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
 #: sample and candidate set weighed + TIME_PRUNED_PER_SAMPLE per sample for the pruned search's
 #: own lists + TIME_PER_SHAPE_POINT per point of every shape (its integration over the mesh)
 #: + TIME_PER_SHAPE_POINT_CHARACTER per moving point of every shape, for every character (reading
-#: and blending it) + TIME_PER_MASK_BYTE of mask images read. Fitted to bench/scaling.py on this
-#: project's 2-core VM (2026-12-21; its est/wall column): 0.87-1.31x of the wall over the K, points,
-#: expressions and masks grids, 1.54x on the studio job (whose sparse shapes and inbetweens are
-#: cheaper per point than the model's). A rough figure; a machine of another speed scales it.
+#: and blending it) + TIME_PER_MASK_BYTE of mask images read. Fitted to bench/scaling.py (its
+#: est/wall column; the machine and the fit's spread are in decision 018). A rough figure; a
+#: machine of another speed scales it.
 TIME_BASE = 0.75
 TIME_PER_POINT = 1.9e-5
 TIME_PER_POINT_CHARACTER = 8e-7

@@ -39,7 +39,7 @@ from .synthesize import Synthesizer
 from .threads import Factorizations, thread_count
 
 #: How a quick (preview) result's expressions are made: blending the characters' offsets
-#: directly needs no solve (W1's 50 expressions: 0.08-0.10 s against 0.24-0.40 s screened).
+#: directly needs no solve (about a third of the time of the screened transfer: decision 018).
 PREVIEW_TRANSFER = "direct"
 #: A character's weight must move by more than this somewhere to be reported as changed.
 CHANGE_REPORT_THRESHOLD = 0.05

@@ -279,7 +279,7 @@ class Synthesizer:
         else:
             integ = self._integrator(0.0)
             out = integ.solve_divergence(rhs, means=integ.component_means(direct))
-        out *= moving[:, None]  # a multiply is 2x faster than a masked assignment at 100k vertices;
+        out *= moving[:, None]  # a multiply, not a masked assignment (faster: decision 018);
         out += 0.0  # and -0.0 (a negative value times 0) becomes 0.0, as the assignment wrote it
         return out, warnings
 

@@ -28,13 +28,11 @@ def available_cpus() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-#: Below this many points a job runs on one thread unless told otherwise. Measured
-#: on the project's 2-core VM: decision 010 set 50,000 (at W1, 25k points, a
-#: second thread cost the command 0.2 s: the main thread's reading, authoring and
-#: numpy steps contended with the workers for the GIL); since the per-shape blend
-#: runs without the GIL (decision 012) two threads pay at W1 (job 1.16 -> 1.00 s,
-#: median of 8 pairs: the factorizations in the background, two shapes in flight)
-#: and are even on the 9,409-point sample stages (wall 1.02 vs 1.08 s, min 0.85 both).
+#: Below this many points a job runs on one thread unless told otherwise: below it the
+#: main thread's reading, authoring and numpy steps contend with a second thread for the
+#: GIL about as much as it gains; above it the factorizations in the background and two
+#: shapes in flight (the per-shape blend runs without the GIL, decision 012) pay
+#: (decisions 010 and 018).
 THREADS_MIN_POINTS = 20_000
 
 

@@ -52,15 +52,15 @@ STALL_RTOL = 2e-3
 #: energy the messages reach; 2e-4 is within 0.05% of 0 at the same cost).
 SEQUENTIAL_STALL_RTOL = 2e-4
 #: Below this many changed messages, their beliefs are updated by ``np.add.at``
-#: (measured on W1's warm re-solves: 4x faster than building the incidence).
+#: (on warm re-solves, cheaper than building the incidence: decision 018).
 _FEW_MESSAGES = 64
 #: Messages are updated in column blocks of about this many bytes per (L, block)
-#: array: small enough that a block's gathers stay in cache (measured: 2x faster
-#: than whole arrays at 120 labels), large enough to amortise Python overhead.
+#: array: small enough that a block's gathers stay in cache (decision 018), large
+#: enough to amortise Python overhead.
 _EDGE_CHUNK_BYTES = 1_500_000
 #: Up to this many labels the Hamming distances of every pair are one (L, L)
 #: int8 table (25 MB at most; 1.3 MB for W2's 1,140 labels), looked up instead
-#: of intersecting two (m, K) membership rows per pair (W2: BPGraph 0.14 s -> ms).
+#: of intersecting two (m, K) membership rows per pair (decision 018).
 _HAMMING_TABLE_LABELS = 5000
 
 
@@ -283,7 +283,7 @@ def min_sum_bp(
     src = np.concatenate([edges[:, 0], edges[:, 1]])
     dst = np.concatenate([edges[:, 1], edges[:, 0]])
     rev = np.concatenate([np.arange(ne) + ne, np.arange(ne)])  # column of the opposite message
-    # (2E, S) incidence of receivers: beliefs = unary + messages @ inbox (2x faster than reduceat)
+    # (2E, S) incidence of receivers: beliefs = unary + messages @ inbox (faster than reduceat)
     inbox = sp.csr_matrix((np.ones(2 * ne, dtype=dtype), (np.arange(2 * ne), dst)), shape=(2 * ne, n_nodes))
     u = np.ascontiguousarray(unary.T, dtype=dtype)  # (L, S) label-major
     messages = np.zeros((n_labels, 2 * ne), dtype=dtype)
@@ -511,8 +511,8 @@ def sequential_bp(
     chunk = max(64, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels))
     # node-major storage (rows of L labels): gathers and scatters of whole rows are
     # contiguous; each chunk is transposed to label-major only for the message's
-    # own gathers over labels (measured at 1,140 labels: 3x faster gathers, and
-    # row scatters instead of column add.at, which cost as much as the messages)
+    # own gathers over labels (faster gathers, and row scatters instead of column
+    # add.at, which cost as much as the messages: decision 018)
     u = np.ascontiguousarray(unary, dtype=dtype)  # (S, L)
     # messages lie in [0, 2 alpha n_k]: below a few ulps of that, a change is rounding
     threshold = max(tolerance, 16 * float(np.finfo(dtype).eps)) * 2.0 * alpha * space.set_size

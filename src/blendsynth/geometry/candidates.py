@@ -29,13 +29,13 @@ import numpy as np
 
 from .bp import BPResult, greedy_coloring
 
-#: Characters kept per sample: C(8, 3) = 56 candidate sets. Measured on procedural faces
-#: (12k points, K = 10-20, 2026-12-20): the labelling energy within -0.6% to +0.9% of the
-#: exhaustive search's (lower at K = 10, 12, 20), at 0.9-1.3 s whatever K.
+#: Characters kept per sample: C(8, 3) = 56 candidate sets, whatever K: on procedural faces
+#: (K = 10-20) the labelling energy stays within about 1% of the exhaustive search's, at a
+#: cost that does not grow with K (decision 018 has the figures).
 CANDIDATE_CHARACTERS = 8
 #: Above this many labels (C(K, n_k)) the search is pruned by default: C(15, 3) = 455. The
-#: exhaustive search was faster up to K = 14 (0.5-0.9 s against 1.1-1.3 s) and slower from
-#: K = 16 (1.2-2.4 s against 0.9-1.2 s), and it keeps K <= 15 results as they were.
+#: exhaustive search was the faster up to K = 14 and the slower from K = 16 (decision 018),
+#: and it keeps K <= 15 results as they were.
 EXHAUSTIVE_LABELS = 455
 #: Message changes below this (times 2 alpha n_k) leave a node clean, as in ``sequential_bp``.
 MESSAGE_TOLERANCE = 1e-3

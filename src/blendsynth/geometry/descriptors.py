@@ -39,7 +39,7 @@ DEGENERATE_TRIANGLE_RATIO = 1e-12
 
 #: Bytes of temporaries per chunk of sites when forming Gram matrices: small
 #: blocks are reused by the allocator instead of page-faulting fresh memory
-#: (measured 3-10x faster than one 40 MB block on this VM).
+#: (decision 018 has the measurement).
 _CHUNK_BYTES = 4_000_000
 
 

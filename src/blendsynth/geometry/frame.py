@@ -198,7 +198,7 @@ def frame_shift(target: np.ndarray, neutrals: np.ndarray, start: np.ndarray | No
 FRAME_HOLD = 2e-3
 #: A cold solve refines the frame jointly with the samples' own fits (``refined_frame``) on
 #: a stride of at most this many samples, for at most this many rounds, until a round moves
-#: it by at most this fraction of the diagonal (W1: about 25 ms).
+#: it by at most this fraction of the diagonal (a small part of a cold solve: decision 018).
 FRAME_ROUND_SAMPLES = 150
 FRAME_ROUNDS = 4
 FRAME_TOLERANCE = 5e-4

@@ -88,7 +88,7 @@ def _voxel_seeds(points: np.ndarray, topology: Topology, size: float) -> np.ndar
     n = topology.n_points
     cell = np.floor((points - points.min(axis=0)) / size).astype(np.int64)
     # one integer per voxel, ordered as the rows (x, y, z) sort: the ids np.unique(cell, axis=0)
-    # gives, 15-20x faster than its row sort (W1: 26 -> 1.6 ms a call)
+    # gives, without its row sort (decision 018)
     dims = cell.max(axis=0) + 1
     if float(np.prod(dims.astype(np.float64))) < 2.0**62:
         _, voxel = np.unique((cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2], return_inverse=True)

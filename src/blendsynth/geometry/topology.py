@@ -168,8 +168,8 @@ class Topology:
 
 
 #: Faces with at most this many corners average all their fan triangulations
-#: (m(m-2) triangles each); larger ones use a single fan. Measured: one
-#: 2,000-corner face took > 120 s and 2.4 GB averaged, 0.01 s as one fan.
+#: (m(m-2) triangles each); larger ones use a single fan: averaging grows as m^3, and a
+#: face of thousands of corners would take minutes and gigabytes (decision 018).
 AVERAGED_FAN_CORNERS = 8
 
 
