@@ -29,7 +29,6 @@ from pxr import Sdf, Usd, UsdGeom
 
 import blendsynth.stage  # noqa: F401,E402  (registers the schemas: ApplyAPI below needs them)
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from core import WORKLOADS  # noqa: E402
 from e2e import build, write_stage  # noqa: E402
 

@@ -17,7 +17,6 @@ import time
 from dataclasses import replace
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
 from quality import AMPLITUDES, ict_case, procedural_case, rough_sculpts  # noqa: E402
 
 from blendsynth import SynthOptions, compose  # noqa: E402

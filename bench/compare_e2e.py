@@ -17,7 +17,6 @@ import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from core import WORKLOADS  # noqa: E402
 from e2e import build  # noqa: E402
 

@@ -55,8 +55,6 @@ def main(argv) -> int:
         print(__doc__)
         return 2
     other = os.path.abspath(argv[0])
-    here = os.path.dirname(os.path.abspath(__file__))
-    sys.path.insert(0, here)
     import baselines as bl
     import quality as q
 

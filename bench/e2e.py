@@ -22,7 +22,6 @@ import time
 import numpy as np
 from pxr import Kind, Sdf, Usd, UsdGeom, UsdSkel, Vt
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from core import WORKLOADS, _expressions  # noqa: E402
 
 

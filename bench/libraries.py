@@ -24,7 +24,6 @@ import sys
 import time
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import quality as q  # noqa: E402
 
 from blendsynth import Expression, Inbetween, SynthOptions  # noqa: E402

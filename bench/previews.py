@@ -14,7 +14,6 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from core import WORKLOADS, _expressions  # noqa: E402
 
 from blendsynth import SynthOptions, compose  # noqa: E402

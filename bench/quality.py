@@ -22,7 +22,7 @@ Methods: blendsynth with its defaults and variants (to choose the defaults),
 the true-label bound (true candidate sets imposed, weights fitted), and the
 baselines of ``baselines.py``.
 
-    python bench/quality.py [--json bench/results/quality.json] [--quick]
+    python bench/quality.py [--json PATH] [--quick]    # the committed record: --json bench/results/quality.json
 """
 
 from __future__ import annotations
@@ -37,7 +37,6 @@ from dataclasses import replace
 
 import numpy as np
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import baselines as bl  # noqa: E402
 
 from blendsynth import Expression, Inbetween, SynthOptions, Synthesizer, compose  # noqa: E402
@@ -54,6 +53,8 @@ from procedural import (  # noqa: E402
 
 K = 8
 GRID = 80
+#: The full run's results, committed (``--json bench/results/quality.json`` rewrites them).
+COMMITTED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "results", "quality.json")
 
 
 # ----------------------------------------------------------------------------- cases
@@ -545,13 +546,20 @@ def print_rough(cname, rows, defaults):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="blendsynth quality benchmark")
-    ap.add_argument("--json", default=os.path.join(os.path.dirname(__file__), "results", "quality.json"))
+    ap.add_argument(
+        "--json",
+        metavar="PATH",
+        help="also write the results as JSON to PATH (default: print only; the committed bench/results/quality.json "
+        "is the full run's, so --quick or --no-rough may not write it)",
+    )
     ap.add_argument(
         "--ict", default=os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", "ict_face_light", "ict_face_region.npz")
     )
     ap.add_argument("--quick", action="store_true", help="defaults and baselines only (no variant sweep)")
     ap.add_argument("--no-rough", action="store_true", help="skip the rough-sculpt table")
     args = ap.parse_args(argv)
+    if args.json and (args.quick or args.no_rough) and os.path.realpath(args.json) == os.path.realpath(COMMITTED):
+        ap.error(f"{args.json} is the committed record of a full run: write a partial run (--quick, --no-rough) elsewhere")
     defaults = SynthOptions()
     variants = {
         "blendsynth (defaults)": defaults,
@@ -642,7 +650,9 @@ def main(argv=None) -> int:
                 f"{m:40s} {r['neutral']:9.2e} {r['expressions']:8.2e} {f(r['inbetweens']):>8s} "
                 f"{f(r.get('weights_l1'), 3):>7s} {f(r.get('dominant_accuracy'), 3):>7s} {r['static_leak']:8.1e} {r['seconds']:6.2f}"
             )
-    os.makedirs(os.path.dirname(args.json), exist_ok=True)
+    if not args.json:
+        return 0
+    os.makedirs(os.path.dirname(os.path.abspath(args.json)), exist_ok=True)
     with open(args.json, "w") as fjs:
         json.dump({"date": time.strftime("%Y-%m-%d"), "results": results}, fjs, indent=1)
     print(f"\nwrote {args.json}")

@@ -33,7 +33,6 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
 from e2e import write_stage  # noqa: E402
 
 #: grid side -> points (face grid plus two eyeballs)

@@ -25,7 +25,6 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
 from core import WORKLOADS  # noqa: E402
 from e2e import build  # noqa: E402
 

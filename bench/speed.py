@@ -26,7 +26,6 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
 from core import WORKLOADS  # noqa: E402
 from e2e import build  # noqa: E402
 

@@ -30,7 +30,6 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
 from e2e import build, mesh_points, save_points  # noqa: E402
 
 CASES = {
