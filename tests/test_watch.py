@@ -17,7 +17,11 @@ from pxr import Usd, UsdGeom, Vt
 
 from test_session import TRAINING, SCULPT, mesh_points, nose_edit, set_points
 
-TIMEOUT = 60.0
+#: How long a line of `watch` may take to come. Generous: one timed out at 60 s on a loaded
+#: machine (a save, a quick and an exact solve each waiting for a CPU); nothing here waits for
+#: time to pass, only for lines, so a loaded machine makes the test slower, never wrong.
+#: BLENDSYNTH_TEST_TIMEOUT overrides it.
+TIMEOUT = float(os.environ.get("BLENDSYNTH_TEST_TIMEOUT", "240"))
 
 
 class Watcher:
