@@ -38,7 +38,23 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     p.subcommands = sub.choices  # {name: its parser}: unrecognized arguments are reported by it
+    for add in (
+        _synth_parser,
+        _watch_parser,
+        _convert_parser,
+        _batch_parser,
+        _inspect_parser,
+        _bake_parser,
+        _preview_parser,
+        _validate_parser,
+        _diff_parser,
+        _plugin_path_parser,
+    ):
+        add(sub)
+    return p
 
+
+def _synth_parser(sub) -> None:
     s = sub.add_parser("synth", help="compose a sculpt from training characters and write the new character")
     _job_arguments(
         s,
@@ -74,6 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--preview", metavar="DIR", help="also write preview sheets of the result into DIR (see `blendsynth preview`)")
     _flags(s, "plan", "plan_json", "quiet_verbose")
 
+
+def _watch_parser(sub) -> None:
     w = sub.add_parser("watch", help="synthesize, then re-synthesize each time the sculpt (or a layer it uses) is saved")
     _job_arguments(
         w,
@@ -95,6 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _flags(w, "quiet_verbose")
 
+
+def _convert_parser(sub) -> None:
     c = sub.add_parser("convert", help="synthesize every recipe (BlendsynthRecipeAPI prim) on a stage")
     c.add_argument("stage", metavar="RECIPE.usda", help="a stage with one or more recipes")
     c.add_argument(
@@ -110,6 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _flags(c, "quiet_verbose")
 
+
+def _batch_parser(sub) -> None:
     bt = sub.add_parser(
         "batch", help="convert every recipe of one or more stages as tasks on Dask distributed (a local cluster or a farm's scheduler)"
     )
@@ -133,18 +155,24 @@ def build_parser() -> argparse.ArgumentParser:
     _confinement(bt)
     _flags(bt, "time", "plan", "plan_json", "strict", "quiet_verbose")
 
+
+def _inspect_parser(sub) -> None:
     i = sub.add_parser("inspect", help="print what blendsynth sees on a stage (characters, meshes, expressions, units, recipes, results)")
     i.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
     i.add_argument("--json", action="store_true", help="print JSON instead of text")
     i.add_argument("--check", action="store_true", help="also run the checks of `blendsynth validate` (exit 1 if any fails)")
     _flags(i, "quiet_verbose")
 
+
+def _bake_parser(sub) -> None:
     b = sub.add_parser("bake", help="bake a result's weights, dominant character and residual into UV-space images")
     b.add_argument("stage", metavar="RESULT.usd", help="a stage written by blendsynth synth/convert")
     b.add_argument("--out", required=True, metavar="DIR", help="folder for <mesh>_maps.exr, <mesh>_dominant.png, <mesh>_residual.png")
     b.add_argument("--resolution", type=_ranged_int(*RESOLUTION_RANGE), default=1024, metavar="R", help="map size in pixels (default 1024)")
     _flags(b, "quiet_verbose")
 
+
+def _preview_parser(sub) -> None:
     pr = sub.add_parser("preview", help="render preview sheets: contact sheet, composition, expressions, residual")
     pr.add_argument(
         "stage", metavar="STAGE.usd", help="a result (its sculpt and training characters are found from its provenance) or a character"
@@ -156,12 +184,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _flags(pr, "quiet_verbose")
 
+
+def _validate_parser(sub) -> None:
     v = sub.add_parser("validate", help="run UsdValidation and blendsynth's own checks; exit 1 if anything fails")
     v.add_argument("stage", metavar="STAGE.usd[:/Prim]", help="a training character, a sculpt, a recipe or a result")
     v.add_argument("--json", action="store_true", help="print the findings as JSON")
     v.add_argument("--strict", action="store_true", help="fail (exit 1) on warnings too, e.g. a preview written by watch")
     _flags(v, "quiet_verbose")
 
+
+def _diff_parser(sub) -> None:
     d = sub.add_parser(
         "diff", help="compare two results (or two characters on one topology): weights, neutral, every expression; exit 1 if they differ"
     )
@@ -180,9 +212,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--json", action="store_true", help="print the comparison as JSON")
     _flags(d, "quiet_verbose")
 
+
+def _plugin_path_parser(sub) -> None:
     pp = sub.add_parser("plugin-path", help="print the folder of blendsynth's USD schema plugin, for a host's PXR_PLUGINPATH_NAME")
     _flags(pp, "quiet_verbose")
-    return p
 
 
 #: Baked maps: below 8 pixels nothing is legible; above 16384 one float EXR is over 10 GB.

@@ -240,6 +240,19 @@ def _imposed_labels(vertex_labels, region, unary, edges, space, alpha) -> BPResu
 LOCK_COST = 1e6
 
 
+def _record_labelling(report: SolverReport, bp: BPResult, problem, n_samples: int) -> None:
+    """What the report says of the labelling: its size, how BP ran and ended, the frame."""
+    report.n_samples = n_samples
+    report.n_labels = problem.space.n_labels
+    report.bp_iterations = bp.iterations
+    report.bp_converged = bp.converged
+    report.bp_stop_reason = bp.stop_reason
+    report.bp_energy = bp.energy
+    report.bp_message_updates = bp.message_updates
+    report.energies = bp.energies
+    report.frame_shift = None if problem.shift is None else [float(v) for v in problem.shift]
+
+
 @dataclass(frozen=True)
 class Lock:
     """A previous result to keep inside a mask.
@@ -516,10 +529,12 @@ class Composer:
         residual : compute the per-vertex residual now (False: ``Composition.residual``
             is None until ``residual_of`` fills it; a live session does so when it writes)
 
-        The steps, each a method below: the sculpt's forms (``_forms``), the problems the
-        labelling weighs and the frame (``_problem``), the unary costs (``_unary``), the
-        labelling (``_labelling``), each sample's weights (``_sample_weights``), their
-        interpolation to every vertex (``_interpolation``), then symmetry and the lock.
+        The steps, each a method below: the sculpt's symmetric part (``_symmetric_sculpt``), the
+        characters as compared (``_aligned``), the sculpt's forms (``_forms``), the problems the
+        labelling weighs (``_restrict``) at the frame (``_frame``), the unary costs (``_unary``),
+        the labelling (``_labelling``), each sample's weights (``_sample_weights``), their
+        interpolation to every vertex (``_interpolation``), then symmetry and the lock
+        (``_symmetry_and_lock``).
         """
         timings: dict[str, float] = {}
         clock = time.perf_counter()
@@ -530,24 +545,11 @@ class Composer:
             timings[name] = now - clock
             clock = now
 
-        characters, options, topo = self.characters, self.options, self.topology
+        characters, topo = self.characters, self.topology
         target = check_points(target, topo.n_points, "target")
-        mirror = None
-        if options.symmetry != "none":
-            mirror = self._mirror_of(target)
-            target = mirror.symmetrize(target)  # the composition of the sculpt's symmetric part
-        k = characters.n_characters
         report = SolverReport(n_vertices=topo.n_points, n_components=topo.n_components, notes=list(self.notes))
-        if mirror is not None and mirror.unpaired:
-            report.notes.append(
-                f"--symmetry {options.symmetry}: {mirror.unpaired} of {topo.n_points} vertices have no mirror "
-                "(where parts meet off the mirror plane); they keep their own weights and shape"
-            )
-        if options.align:
-            neutrals, rots, trans = align_characters(characters, target)
-        else:
-            neutrals = characters.neutrals
-            rots, trans = np.repeat(np.eye(3)[None], k, axis=0), np.zeros((k, 3))
+        mirror, target = self._symmetric_sculpt(target, report)
+        neutrals, rots, trans = self._aligned(target)
         lap("align")
         progress("compose: forms", 0.05)
 
@@ -574,12 +576,7 @@ class Composer:
         labels = fit.sample_label[sampling.region]
         report.n_confident_samples = int(fit.keep.sum())
         _borrow_for_isolated_vertices(topo, target, weights, labels, report)
-        if mirror is not None:  # each disagreeing patch takes the side that fits better (before any lock)
-            labels, weights = symmetric_composition(mirror, topo, labels, weights, _residual(forms.terms, weights))
-        if locked is not None:  # bit for bit (the projection onto the simplex only touched rounding)
-            weights[locked.mask] = locked.weights[locked.mask]
-            labels[locked.mask] = locked.labels[locked.mask]
-            report.n_locked_vertices = int(locked.mask.sum())
+        labels, weights = self._symmetry_and_lock(mirror, locked, labels, weights, forms, report)
         deferred = not residual
         residual = None if deferred else _residual(forms.terms, weights)
         lap("interpolate")
@@ -592,16 +589,7 @@ class Composer:
                 labelling=bp if bp.state is not None else None,
                 interpolation=interpolator,
             )
-
-        report.n_samples = sampling.n_samples
-        report.n_labels = problem.space.n_labels
-        report.bp_iterations = bp.iterations
-        report.bp_converged = bp.converged
-        report.bp_stop_reason = bp.stop_reason
-        report.bp_energy = bp.energy
-        report.bp_message_updates = bp.message_updates
-        report.energies = bp.energies
-        report.frame_shift = None if problem.shift is None else [float(v) for v in problem.shift]
+        _record_labelling(report, bp, problem, sampling.n_samples)
         report.timings = timings
         return Composition(
             characters=characters.names,
@@ -617,6 +605,38 @@ class Composer:
             transition_maps=fit.maps,
             residual_terms=forms.terms if deferred else None,
         )
+
+    def _symmetric_sculpt(self, target: np.ndarray, report: SolverReport) -> tuple[Mirror | None, np.ndarray]:
+        """With --symmetry: the mirror and the sculpt's symmetric part (what is composed); else (None, target)."""
+        if self.options.symmetry == "none":
+            return None, target
+        mirror = self._mirror_of(target)
+        if mirror.unpaired:
+            report.notes.append(
+                f"--symmetry {self.options.symmetry}: {mirror.unpaired} of {self.topology.n_points} vertices have no mirror "
+                "(where parts meet off the mirror plane); they keep their own weights and shape"
+            )
+        return mirror, mirror.symmetrize(target)
+
+    def _aligned(self, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The characters' neutrals as the composition compares them, with their rotations and
+        translations (--align: each rigidly aligned to the sculpt; else as they are)."""
+        if self.options.align:
+            return align_characters(self.characters, target)
+        k = self.characters.n_characters
+        return self.characters.neutrals, np.repeat(np.eye(3)[None], k, axis=0), np.zeros((k, 3))
+
+    def _symmetry_and_lock(self, mirror, locked, labels, weights, forms: Forms, report: SolverReport):
+        """The last steps: with a mirror, each disagreeing patch takes the side that fits better
+        (before any lock); with a lock, its region keeps the previous result's weights and
+        labels bit for bit (the projection onto the simplex only touched rounding)."""
+        if mirror is not None:
+            labels, weights = symmetric_composition(mirror, self.topology, labels, weights, _residual(forms.terms, weights))
+        if locked is not None:
+            weights[locked.mask] = locked.weights[locked.mask]
+            labels[locked.mask] = locked.labels[locked.mask]
+            report.n_locked_vertices = int(locked.mask.sum())
+        return labels, weights
 
     def sample_forms(self, target) -> tuple[QuadraticForms, list]:
         """(every sample's quadratic form for ``target``, the target's descriptor terms), assembled

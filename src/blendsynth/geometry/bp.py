@@ -498,16 +498,7 @@ def sequential_bp(
     if ne == 0 or alpha == 0.0 or n_nodes == 0:
         return trace.result(0, True, False, start, 0)
     gr = BPGraph(n_nodes, edges, space, alpha, dtype) if graph is None else graph
-    src, dst, rev, groups, group_pass, steps, hamming_rows, sends = (
-        gr.src,
-        gr.dst,
-        gr.rev,
-        gr.groups,
-        gr.group_pass,
-        gr.steps,
-        gr.hamming_rows,
-        gr.sends,
-    )
+    src, groups, group_pass, sends = gr.src, gr.groups, gr.group_pass, gr.sends
     chunk = max(64, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels))
     # node-major storage (rows of L labels): gathers and scatters of whole rows are
     # contiguous; each chunk is transposed to label-major only for the message's
@@ -518,96 +509,16 @@ def sequential_bp(
     threshold = max(tolerance, 16 * float(np.finfo(dtype).eps)) * 2.0 * alpha * space.set_size
     # a node whose incoming messages (or unary) moved by more than the threshold
     # since it last sent is "dirty"; only dirty senders recompute their messages
-    state = None if warm is None else warm.state
-    if state is not None and state["messages"].shape == (2 * ne, n_labels) and state["unary"].shape == unary.shape:
-        m_all = state["messages"].copy()
-        moved = np.abs(unary - state["unary"]).max(axis=1) > threshold
-        belief = state["belief"] + (u - state["u"])
-        dirty = np.repeat(moved[None, :], 2, axis=0)
-    else:
-        m_all = np.zeros((2 * ne, n_labels), dtype=dtype)
-        belief = u.copy()
-        dirty = np.ones((2, n_nodes), dtype=bool)  # [forward, backward]
-
-    def decode():
-        """Labels in the forward order given earlier choices and later messages."""
-        lab = np.empty(n_nodes, dtype=np.int64)
-        for st in steps:
-            nodes = st.nodes
-            cost = u[nodes] + np.asarray(st.later_incidence @ m_all[st.later]) if len(st.later) else u[nodes].copy()
-            if len(st.earlier):
-                cost += np.asarray(st.earlier_incidence @ hamming_rows[lab[src[st.earlier]]])
-            lab[nodes] = np.argmin(cost, axis=1)
-        return lab
-
-    def polish(lab, sweeps=10):
-        """Iterated conditional modes by colour: each node takes its best label given
-        all its neighbours' (exact coordinate descent; the energy never rises)."""
-        lab = lab.copy()
-        for _ in range(sweeps):
-            changed = 0
-            for st in steps:
-                nodes = st.nodes
-                cost = u[nodes] + np.asarray(st.all_incidence @ hamming_rows[lab[src[st.all_in]]])
-                best = np.argmin(cost, axis=1)
-                rows = np.arange(len(nodes))
-                keep = cost[rows, lab[nodes]] <= cost[rows, best]
-                best = np.where(keep, lab[nodes], best)
-                changed += int((best != lab[nodes]).sum())
-                lab[nodes] = best
-            if not changed:
-                break
-        return lab
-
+    m_all, belief, dirty = _start(warm, unary, u, ne, threshold)
     kernel = compiled_messages(space, alpha, dtype)
-    _bp_kernel = kernels.get("_bp_kernel") if kernel is not None else None
     iterations, stalled, converged = 0, False, False
     updates = 0
     while iterations < max_iterations:
         iterations += 1
         for gi, (g, p) in enumerate(zip(groups, group_pass)):
             pick = np.flatnonzero(dirty[p, src[g]])
-            if not len(pick):
-                continue
-            cols = g.start + pick
-            dirty[p, src[cols]] = False
-            updates += len(cols)
-            delta = np.empty((len(cols), n_labels), dtype=dtype)
-            if kernel is not None:
-                moved = np.empty(len(cols), dtype=dtype)
-                kernel(cols, src, rev, belief, m_all, delta, moved)
-            else:
-                for s in range(0, len(cols), chunk):
-                    c = cols[s : s + chunk]
-                    a = np.ascontiguousarray((belief[src[c]] - m_all[rev[c]]).T)  # (L, B) for the label gathers
-                    m = space.min_convolve(a, alpha)
-                    m -= m.min(axis=0)
-                    m = m.T
-                    np.subtract(m, m_all[c], out=delta[s : s + len(c)])
-                    m_all[c] = m
-                moved = np.abs(delta).max(axis=1)
-            dirty[:, dst[cols[moved > threshold]]] = True
-            receivers_of = dst[cols]
-            if len(cols) <= _FEW_MESSAGES:  # a warm start's trickle: building an incidence costs more
-                if kernel is not None:
-                    _bp_kernel.add_each(belief, delta, receivers_of, n_labels)
-                else:
-                    np.add.at(belief, receivers_of, delta)
-            elif kernel is not None:  # the incidence product's sums, in its order, without building it
-                size = g.stop - g.start
-                by_receiver = gr.by_receiver[gi]
-                if len(pick) < size:  # the picked messages, still by receiver
-                    picked = np.zeros(size, dtype=bool)
-                    picked[pick] = True
-                    by_receiver = by_receiver[picked[by_receiver]]
-                row_of = np.empty(size, dtype=np.int64)  # position in the group -> row of delta
-                row_of[pick] = np.arange(len(pick))
-                r = dst[g.start + by_receiver]
-                first = np.flatnonzero(np.concatenate(([True], r[1:] != r[:-1])))
-                _bp_kernel.accumulate(belief, delta, r[first], row_of[by_receiver], np.append(first, len(r)), n_labels)
-            else:
-                receivers = np.unique(receivers_of)
-                belief[receivers] += np.asarray(gr.incidence(cols, receivers) @ delta)
+            if len(pick):
+                updates += _send(gr, gi, g, pick, dirty, belief, m_all, space, alpha, threshold, chunk, kernel)
         trace.add(np.argmin(belief, axis=1), iterations, max_iterations)
         if not (dirty & sends).any():
             converged = True
@@ -617,8 +528,101 @@ def sequential_bp(
             break
     # the last messages decoded in the forward order (each node given its earlier
     # neighbours' choices), then both candidates polished; the lowest energy wins
-    for candidate in (decode(), trace.best_labels):
-        trace.consider(polish(candidate))
+    for candidate in (_decode(gr, u, m_all), trace.best_labels):
+        trace.consider(_polish(gr, u, candidate))
     result = trace.result(iterations, converged, stalled, start, updates)
     result.state = {"messages": m_all, "belief": belief, "u": u, "unary": unary}
     return result
+
+
+def _start(warm: BPResult | None, unary: np.ndarray, u: np.ndarray, ne: int, threshold: float):
+    """(messages, beliefs, dirty) to start from: a warm result's, with only the nodes whose
+    unary moved by more than the threshold dirty, else zero messages and every node dirty.
+    A node is dirty when its incoming messages (or unary) moved by more than the threshold
+    since it last sent; only dirty senders recompute their messages."""
+    n_nodes, n_labels = unary.shape
+    state = None if warm is None else warm.state
+    if state is not None and state["messages"].shape == (2 * ne, n_labels) and state["unary"].shape == unary.shape:
+        moved = np.abs(unary - state["unary"]).max(axis=1) > threshold
+        return state["messages"].copy(), state["belief"] + (u - state["u"]), np.repeat(moved[None, :], 2, axis=0)
+    return np.zeros((2 * ne, n_labels), dtype=u.dtype), u.copy(), np.ones((2, n_nodes), dtype=bool)  # [forward, backward]
+
+
+def _send(gr: BPGraph, gi: int, g: slice, pick, dirty, belief, m_all, space, alpha, threshold, chunk, kernel) -> int:
+    """The messages ``pick`` of group ``gi`` (slice ``g`` of the message columns) sent again:
+    their new values, the senders cleaned, the receivers that moved marked dirty and their
+    beliefs updated in place. Returns how many messages were sent."""
+    src, dst, rev = gr.src, gr.dst, gr.rev
+    n_labels = belief.shape[1]
+    cols = g.start + pick
+    dirty[gr.group_pass[gi], src[cols]] = False
+    delta = np.empty((len(cols), n_labels), dtype=belief.dtype)
+    if kernel is not None:
+        moved = np.empty(len(cols), dtype=belief.dtype)
+        kernel(cols, src, rev, belief, m_all, delta, moved)
+    else:
+        for s in range(0, len(cols), chunk):
+            c = cols[s : s + chunk]
+            a = np.ascontiguousarray((belief[src[c]] - m_all[rev[c]]).T)  # (L, B) for the label gathers
+            m = space.min_convolve(a, alpha)
+            m -= m.min(axis=0)
+            m = m.T
+            np.subtract(m, m_all[c], out=delta[s : s + len(c)])
+            m_all[c] = m
+        moved = np.abs(delta).max(axis=1)
+    dirty[:, dst[cols[moved > threshold]]] = True
+    receivers_of = dst[cols]
+    _bp_kernel = kernels.get("_bp_kernel") if kernel is not None else None
+    if len(cols) <= _FEW_MESSAGES:  # a warm start's trickle: building an incidence costs more
+        if kernel is not None:
+            _bp_kernel.add_each(belief, delta, receivers_of, n_labels)
+        else:
+            np.add.at(belief, receivers_of, delta)
+    elif kernel is not None:  # the incidence product's sums, in its order, without building it
+        size = g.stop - g.start
+        by_receiver = gr.by_receiver[gi]
+        if len(pick) < size:  # the picked messages, still by receiver
+            picked = np.zeros(size, dtype=bool)
+            picked[pick] = True
+            by_receiver = by_receiver[picked[by_receiver]]
+        row_of = np.empty(size, dtype=np.int64)  # position in the group -> row of delta
+        row_of[pick] = np.arange(len(pick))
+        r = dst[g.start + by_receiver]
+        first = np.flatnonzero(np.concatenate(([True], r[1:] != r[:-1])))
+        _bp_kernel.accumulate(belief, delta, r[first], row_of[by_receiver], np.append(first, len(r)), n_labels)
+    else:
+        receivers = np.unique(receivers_of)
+        belief[receivers] += np.asarray(gr.incidence(cols, receivers) @ delta)
+    return len(cols)
+
+
+def _decode(gr: BPGraph, u: np.ndarray, m_all: np.ndarray) -> np.ndarray:
+    """Labels in the forward order given earlier choices and later messages."""
+    lab = np.empty(len(u), dtype=np.int64)
+    for st in gr.steps:
+        nodes = st.nodes
+        cost = u[nodes] + np.asarray(st.later_incidence @ m_all[st.later]) if len(st.later) else u[nodes].copy()
+        if len(st.earlier):
+            cost += np.asarray(st.earlier_incidence @ gr.hamming_rows[lab[gr.src[st.earlier]]])
+        lab[nodes] = np.argmin(cost, axis=1)
+    return lab
+
+
+def _polish(gr: BPGraph, u: np.ndarray, lab: np.ndarray, sweeps: int = 10) -> np.ndarray:
+    """Iterated conditional modes by colour: each node takes its best label given
+    all its neighbours' (exact coordinate descent; the energy never rises)."""
+    lab = lab.copy()
+    for _ in range(sweeps):
+        changed = 0
+        for st in gr.steps:
+            nodes = st.nodes
+            cost = u[nodes] + np.asarray(st.all_incidence @ gr.hamming_rows[lab[gr.src[st.all_in]]])
+            best = np.argmin(cost, axis=1)
+            rows = np.arange(len(nodes))
+            keep = cost[rows, lab[nodes]] <= cost[rows, best]
+            best = np.where(keep, lab[nodes], best)
+            changed += int((best != lab[nodes]).sum())
+            lab[nodes] = best
+        if not changed:
+            break
+    return lab

@@ -154,6 +154,51 @@ class _LocalLattice:
         return lut[tuple(safe[..., q] for q in range(o))]
 
 
+class _ListMessages:
+    """The directed messages of ``list_bp`` over ``edges`` (both ways: column e is s -> t,
+    column e + E is t -> s) and, per message, receiver label and o, the ids of the
+    o-subsets of the receiver label's characters that the sender also has (its
+    ``_LocalLattice`` ids; the padding id where the sender lacks one)."""
+
+    def __init__(self, edges: np.ndarray, sets: np.ndarray, chars: np.ndarray, alpha: float):
+        n, m, nk = sets.shape
+        t = chars.shape[1]
+        ne = len(edges)
+        self.src = np.r_[edges[:, 0], edges[:, 1]]
+        self.dst = np.r_[edges[:, 1], edges[:, 0]]
+        self.rev = np.r_[np.arange(ne, 2 * ne), np.arange(ne)]
+        self.lattice = _LocalLattice(t, nk)
+        self.nk, self.m = nk, m
+        self.step = np.float32(2.0 * alpha)
+        n_chars = int(chars.max()) + 1 if chars.size else 1
+        # each receiver label's characters as the sender's local indices (-1: the sender lacks it)
+        rank = np.full((n, n_chars), -1, dtype=np.int64)
+        rank[np.arange(n)[:, None], chars] = np.arange(t)
+        self.sub_ids = {}
+        for o in range(1, nk + 1):
+            picks = np.array(list(combinations(range(nk), o)), dtype=np.int64)  # which of q's positions
+            local = rank[self.src[:, None, None], sets[self.dst][:, :, picks].reshape(2 * ne, m, -1)].reshape(2 * ne, m, len(picks), o)
+            local = np.where((local < 0).any(axis=-1, keepdims=True), -1, np.sort(local, axis=-1))
+            self.sub_ids[o] = self.lattice.sub_id(local, o).astype(np.int32)  # (2E, M, C(n_k, o))
+
+    def send(self, pre: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """(D, M) the messages ``d``, from ``pre`` (D, M): each sender's belief without the
+        receiver's message; normalized to a minimum of 0."""
+        nk, m, step = self.nk, self.m, self.step
+        out = np.repeat((pre.min(axis=1) + step * nk)[:, None], m, axis=1)  # nothing shared
+        for o in range(1, nk + 1):
+            if o < nk:
+                _, table = self.lattice.containing[o]
+                mins = pre[:, table].min(axis=2)  # (D, C(T, o)): min over the labels containing each o-subset
+            else:
+                mins = pre
+            mins = np.concatenate([mins, np.full((len(d), 1), np.float32(np.inf), np.float32)], axis=1)  # the padding id
+            flat = self.sub_ids[o][d] + (np.arange(len(d), dtype=np.int64) * mins.shape[1])[:, None, None]
+            got = mins.ravel()[flat].min(axis=2)  # (D, M)
+            np.minimum(out, got + step * (nk - o), out=out)
+        return out - out.min(axis=1, keepdims=True)
+
+
 def list_bp(
     unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.ndarray, alpha: float, *, max_iterations: int = 60, on_iteration=None
 ) -> BPResult:
@@ -178,55 +223,24 @@ def list_bp(
     start = time.perf_counter()
     unary = np.asarray(unary, dtype=np.float64)
     n, m = unary.shape
-    nk, t = sets.shape[2], chars.shape[1]
+    nk = sets.shape[2]
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    n_chars = int(chars.max()) + 1 if chars.size else 1
     energy = lambda lab: _energy(unary, edges, sets, alpha, lab)  # noqa: E731
     labels = np.argmin(unary, axis=1)
     best, best_e = labels, energy(labels)
     energies, history = [best_e], [best_e]
     if not len(edges) or alpha == 0.0:
         return BPResult(best, best_e, energies, 0, True, "converged", time.perf_counter() - start)
-    ne = len(edges)
-    src = np.r_[edges[:, 0], edges[:, 1]]
-    dst = np.r_[edges[:, 1], edges[:, 0]]
-    rev = np.r_[np.arange(ne, 2 * ne), np.arange(ne)]
-    lattice = _LocalLattice(t, nk)
-    # each receiver label's characters as the sender's local indices (-1: the sender lacks it)
-    rank = np.full((n, n_chars), -1, dtype=np.int64)
-    rank[np.arange(n)[:, None], chars] = np.arange(t)
-    # per directed message, per receiver label, per o: the ids of the o-subsets of its characters the sender has
-    sub_ids = {}
-    for o in range(1, nk + 1):
-        picks = np.array(list(combinations(range(nk), o)), dtype=np.int64)  # which of q's positions
-        local = rank[src[:, None, None], sets[dst][:, :, picks].reshape(2 * ne, m, -1)].reshape(2 * ne, m, len(picks), o)
-        local = np.where((local < 0).any(axis=-1, keepdims=True), -1, np.sort(local, axis=-1))
-        sub_ids[o] = lattice.sub_id(local, o).astype(np.int32)  # (2E, M, C(n_k, o))
-    step = np.float32(2.0 * alpha)
-    messages = np.zeros((2 * ne, m), dtype=np.float32)
+    g = _ListMessages(edges, sets, chars, alpha)
+    src, dst = g.src, g.dst
+    messages = np.zeros((len(src), m), dtype=np.float32)
     belief = unary.astype(np.float32).copy()
     colour = greedy_coloring(n, edges)
     colours = np.unique(colour)
     by_colour = {int(c): np.flatnonzero(colour[src] == c) for c in colours}
     dirty = np.ones(n, dtype=bool)
     tol = MESSAGE_TOLERANCE * 2.0 * alpha * nk
-    inf = np.float32(np.inf)
     updates, it, converged = 0, 0, False
-
-    def send(d):
-        pre = belief[src[d]] - messages[rev[d]]  # (D, M): the sender's belief without the receiver's message
-        out = np.repeat((pre.min(axis=1) + step * nk)[:, None], m, axis=1)  # nothing shared
-        for o in range(1, nk + 1):
-            if o < nk:
-                _, table = lattice.containing[o]
-                mins = pre[:, table].min(axis=2)  # (D, C(T, o)): min over the labels containing each o-subset
-            else:
-                mins = pre
-            mins = np.concatenate([mins, np.full((len(d), 1), inf, np.float32)], axis=1)  # the padding id
-            flat = sub_ids[o][d] + (np.arange(len(d), dtype=np.int64) * mins.shape[1])[:, None, None]
-            got = mins.ravel()[flat].min(axis=2)  # (D, M)
-            np.minimum(out, got + step * (nk - o), out=out)
-        return out - out.min(axis=1, keepdims=True)
 
     for it in range(1, max_iterations + 1):
         for order in (colours, colours[::-1]):
@@ -235,7 +249,7 @@ def list_bp(
                 d = d[dirty[src[d]]]
                 if not d.size:
                     continue
-                new = send(d)
+                new = g.send(belief[src[d]] - messages[g.rev[d]], d)
                 change = new - messages[d]
                 moved = np.abs(change).max(axis=1)
                 cells = (dst[d][:, None] * m + np.arange(m)).ravel()
