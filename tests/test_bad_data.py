@@ -27,6 +27,7 @@ REFUSED = {
 }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fname", sorted(REFUSED))
 def test_synth_refuses_it_and_validate_finds_it(tmp_path, fname):
     bad = os.path.join(BAD, fname)
@@ -40,6 +41,7 @@ def test_synth_refuses_it_and_validate_finds_it(tmp_path, fname):
     assert v.returncode == 1 and REFUSED[fname].split(": ", 1)[-1] in v.stdout, v.stdout
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fname", ["missing_sublayer.usda", "sublayer_cycle.usda"])
 def test_composition_errors_are_warnings_and_strict_refuses_them(tmp_path, fname):
     bad = os.path.join(BAD, fname)
@@ -54,6 +56,7 @@ def test_composition_errors_are_warnings_and_strict_refuses_them(tmp_path, fname
     assert v.returncode == 1 and len(composition) == 1, v.stdout  # said once, by UsdValidation or by blendsynth
 
 
+@pytest.mark.slow
 def test_the_target_given_again_as_training_is_said(tmp_path):
     target = os.path.join(SAMPLES, "Ada.usdc")
     res = run_cli("synth", "--target", target, "--training", target, *GOOD, "--output", str(tmp_path / "o.usdc"))
@@ -62,6 +65,7 @@ def test_the_target_given_again_as_training_is_said(tmp_path):
     assert res.returncode == 1 and not (tmp_path / "p.usdc").exists()
 
 
+@pytest.mark.slow
 def test_a_pipe_as_the_target_is_refused_at_once(tmp_path):
     fifo = tmp_path / "sculpt.usda"
     os.mkfifo(fifo)
@@ -86,6 +90,7 @@ def test_a_pipe_as_the_target_is_refused_at_once(tmp_path):
     assert res.returncode == 1 and "not a regular file" in res.stderr
 
 
+@pytest.mark.slow
 def test_validate_on_a_corrupt_file_at_a_recipe_output_is_one_finding(tmp_path):
     from test_plugin_and_recipes import write_recipe_stage
 
@@ -96,6 +101,7 @@ def test_validate_on_a_corrupt_file_at_a_recipe_output_is_one_finding(tmp_path):
     assert "internal error" not in res.stderr and "Traceback" not in res.stderr
 
 
+@pytest.mark.slow
 def test_a_job_larger_than_max_memory_is_refused_before_any_work(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--max-memory", "100M", "--quiet")
     assert (
@@ -158,6 +164,7 @@ def test_the_expression_memo_is_bounded_by_the_memory_it_may_use():
     assert 0 < expression_memo_budget() <= EXPRESSION_MEMO_BYTES
 
 
+@pytest.mark.slow
 def test_validate_names_a_missing_sublayer_once_and_usd_internals_never():
     v = run_cli("validate", os.path.join(BAD, "missing_sublayer.usda"))
     assert v.returncode == 1

@@ -29,6 +29,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fname,role,message", CASES, ids=[c[0] for c in CASES])
 def test_bad_input_fails_with_one_clear_line_and_writes_nothing(tmp_path, fname, role, message):
     bad = os.path.join(BAD, fname)
@@ -50,6 +51,7 @@ def test_bad_input_fails_with_one_clear_line_and_writes_nothing(tmp_path, fname,
     assert digest(inputs) == before
 
 
+@pytest.mark.slow
 def test_output_equal_to_an_input_is_refused(tmp_path):
     target = tmp_path / "mine.usdc"
     target.write_bytes(open(SCULPT, "rb").read())
@@ -62,6 +64,7 @@ def test_output_equal_to_an_input_is_refused(tmp_path):
     assert res.returncode == 1 and "would overwrite an input stage" in res.stderr
 
 
+@pytest.mark.slow
 def test_a_missing_output_folder_is_created_and_one_that_cannot_be_is_named(tmp_path):
     res = run_cli(
         "synth",
@@ -84,6 +87,7 @@ def test_a_missing_output_folder_is_created_and_one_that_cannot_be_is_named(tmp_
     assert res.returncode == 2 and "argument --output: " in res.stderr and "is a folder; name a file in it" in res.stderr
 
 
+@pytest.mark.slow
 def test_units_can_be_converted_when_asked(tmp_path):
     out = tmp_path / "out.usdc"
     res = run_cli(
@@ -102,6 +106,7 @@ def test_units_can_be_converted_when_asked(tmp_path):
     assert out.exists()
 
 
+@pytest.mark.slow
 def test_strict_turns_warnings_into_failure(tmp_path):
     # Dov has no jawOpen inbetween: a warning, so --strict fails and writes nothing
     training = GOOD + [os.path.join(SAMPLES, "Dov.usdc")]
@@ -111,6 +116,7 @@ def test_strict_turns_warnings_into_failure(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args",
     [
@@ -134,6 +140,7 @@ def test_bad_usage_exits_2(args):
     assert len(lines) == 2 and ": error: " in lines[0] and lines[1].startswith("see `blendsynth") and "--help" in lines[1], res.stderr
 
 
+@pytest.mark.slow
 def test_output_on_a_stage_of_several_recipes_is_bad_usage_of_convert(tmp_path):
     from test_plugin_and_recipes import write_recipe_stage
 
@@ -155,6 +162,7 @@ def test_an_unknown_option_is_named_by_its_subcommand(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_a_set_size_above_the_number_of_characters_uses_them_all_with_a_note(tmp_path):
     report = tmp_path / "r.json"
     res = run_cli(
@@ -167,6 +175,7 @@ def test_a_set_size_above_the_number_of_characters_uses_them_all_with_a_note(tmp
     assert "note: set size 4" in res.stderr
 
 
+@pytest.mark.slow
 def test_an_unknown_expression_is_a_one_line_error(tmp_path):
     res = run_cli(
         "synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--expressions", "sneeze", "--quiet"
@@ -174,6 +183,7 @@ def test_an_unknown_expression_is_a_one_line_error(tmp_path):
     assert res.returncode == 1 and "no training character has expression 'sneeze'" in res.stderr
 
 
+@pytest.mark.slow
 def test_every_file_written_must_be_distinct_and_not_an_input(tmp_path):
     out = str(tmp_path / "o.usda")
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", out, "--overlay", out, "--quiet")

@@ -45,6 +45,7 @@ def recipes(tmp_path_factory):
     return folder, stages
 
 
+@pytest.mark.slow
 def test_batch_gives_what_convert_gives_and_reuses_the_training_set(recipes, tmp_path):
     folder, stages = recipes
     report = tmp_path / "batch.json"
@@ -70,6 +71,7 @@ def test_batch_gives_what_convert_gives_and_reuses_the_training_set(recipes, tmp
             assert_same(folder / f"out{s}{i}.usdc", copy / f"out{s}{i}.usdc")
 
 
+@pytest.mark.slow
 def test_a_failing_recipe_is_retried_then_reported_while_the_others_finish(tmp_path):
     stage = tmp_path / "r.usda"
     write_recipe_stage(
@@ -94,6 +96,7 @@ def test_a_failing_recipe_is_retried_then_reported_while_the_others_finish(tmp_p
     assert sorted(os.listdir(tmp_path)) == ["good.usdc", "r.usda", "rep.json"]  # nothing partial, no temporary file
 
 
+@pytest.mark.slow
 def test_submit_puts_recipes_on_a_pipelines_own_client(recipes):
     from distributed import Client, LocalCluster
 
@@ -132,6 +135,7 @@ def test_the_training_key_follows_the_assets_and_the_recipe_stages_own_opinions(
     assert keys(stage_path)[0] != a
 
 
+@pytest.mark.slow
 def test_batch_sends_the_tasks_to_a_running_scheduler(recipes, tmp_path):
     from distributed import LocalCluster
 
@@ -182,6 +186,7 @@ def test_a_changed_asset_is_another_training_set(tmp_path):
     assert key() != before
 
 
+@pytest.mark.slow
 def test_a_worker_picks_up_an_asset_changed_on_disk(tmp_path):
     """The cached training set keeps its layers open in the worker; a changed file must still be read anew."""
     stage_path = tmp_path / "r.usda"
@@ -201,6 +206,7 @@ def test_a_worker_picks_up_an_asset_changed_on_disk(tmp_path):
     batch._CACHE.clear()
 
 
+@pytest.mark.slow
 def test_a_batch_report_over_a_recipe_stage_is_refused_before_any_task(tmp_path):
     stage = tmp_path / "r.usda"
     write_recipe_stage(stage, [("A", CHARS[:2], "./a.usdc")])

@@ -17,6 +17,8 @@ import pytest
 from test_plugin_and_recipes import write_recipe_stage
 from usd_helpers import ROOT
 
+pytestmark = pytest.mark.slow  # every test here takes seconds: left out of the fast suite (`-m "not slow"`)
+
 CHARS = ["/Chars/Ada", "/Chars/Bram"]
 
 

@@ -88,6 +88,7 @@ def test_pruned_search_with_every_character_a_candidate_is_the_exhaustive_model(
     assert np.allclose(pruned.weights, full.weights, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_pruned_search_on_a_library_is_as_good_and_keeps_only_the_sets_chosen(library):
     chars, sculpt = library
     full = compose(chars, sculpt, SynthOptions(label_search="exhaustive"))
@@ -100,6 +101,7 @@ def test_pruned_search_on_a_library_is_as_good_and_keeps_only_the_sets_chosen(li
     assert np.allclose(target_is_character.weights[:, 4], 1, atol=1e-6)  # a character is reproduced
 
 
+@pytest.mark.slow
 def test_auto_prunes_past_the_exhaustive_limit_and_says_so(monkeypatch, library):
     import blendsynth.geometry.candidates as cands
 

@@ -9,6 +9,8 @@ import pytest
 
 from usd_helpers import SAMPLES, run_cli
 
+pytestmark = pytest.mark.slow  # every test here takes seconds: left out of the fast suite (`-m "not slow"`)
+
 SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
 CHARS = {n: os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo", "Dov")}
 

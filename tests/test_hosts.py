@@ -7,6 +7,7 @@ write the same bytes as a process that imported blendsynth first.
 
 from __future__ import annotations
 
+import pytest
 import json
 import os
 import subprocess
@@ -15,6 +16,8 @@ import textwrap
 
 from test_plugin_and_recipes import write_recipe_stage
 from usd_helpers import SAMPLES
+
+pytestmark = pytest.mark.slow  # every test here takes seconds: left out of the fast suite (`-m "not slow"`)
 
 GOOD = ("Good", ["/Chars/Ada", "/Chars/Bram"], "./good.usdc")
 

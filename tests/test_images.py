@@ -181,6 +181,7 @@ TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo")]
 SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
 
 
+@pytest.mark.slow
 def test_synth_with_bake_and_preview_writes_maps_and_sheets(tmp_path):
     maps, prev = tmp_path / "maps", tmp_path / "prev"
     maps.mkdir()
@@ -211,6 +212,7 @@ def test_synth_with_bake_and_preview_writes_maps_and_sheets(tmp_path):
     assert sorted(os.listdir(prev)) == ["composition.png", "contact_sheet.png", "expressions.png", "residual.png"]
 
 
+@pytest.mark.slow
 def test_bake_of_a_mesh_without_uvs_fails_and_writes_nothing(tmp_path):
     # the procedural helper characters have UVs on the face only, not on the eyes
     from usd_helpers import write_character
@@ -239,6 +241,7 @@ def test_bake_of_a_mesh_without_uvs_fails_and_writes_nothing(tmp_path):
     assert not (tmp_path / "o.usdc").exists() and os.listdir(out) == []
 
 
+@pytest.mark.slow
 def test_missing_picture_folders_are_created_and_a_file_in_their_place_is_refused(tmp_path):
     out = tmp_path / "o.usdc"
     res = run_cli(
@@ -281,6 +284,7 @@ def test_missing_picture_folders_are_created_and_a_file_in_their_place_is_refuse
     assert res.returncode == 1 and "cannot create the --bake folder" in res.stderr and not (tmp_path / "x.usdc").exists()
 
 
+@pytest.mark.slow
 def test_a_failed_job_creates_no_picture_folder(tmp_path):
     res = run_cli(
         "synth",
@@ -299,6 +303,7 @@ def test_a_failed_job_creates_no_picture_folder(tmp_path):
     assert res.returncode == 1 and not (tmp_path / "maps").exists()
 
 
+@pytest.mark.slow
 def test_bake_of_a_stage_that_is_not_a_result_is_refused(tmp_path):
     res = run_cli("bake", TRAINING[0], "--out", str(tmp_path), "--quiet")
     assert res.returncode == 1 and "not a blendsynth result (no BlendsynthResultAPI)" in res.stderr
@@ -316,6 +321,7 @@ def test_a_mask_with_nan_pixels_is_refused_for_regions_and_locks(tmp_path):
             read(str(tmp_path / "nan.exr"))
 
 
+@pytest.mark.slow
 def test_a_fifo_as_a_mask_is_refused_at_once(tmp_path):
     fifo = tmp_path / "mask.png"
     os.mkfifo(fifo)
@@ -338,6 +344,7 @@ def test_a_fifo_as_a_mask_is_refused_at_once(tmp_path):
     ]
 
 
+@pytest.mark.slow
 def test_a_huge_mask_is_refused_from_its_header_and_counted_by_max_memory(tmp_path):
     from blendsynth.images.maps import MAX_MASK_SIZE
 

@@ -19,6 +19,8 @@ import pytest
 
 from usd_helpers import ROOT, SAMPLES
 
+pytestmark = pytest.mark.slow  # every test here takes seconds: left out of the fast suite (`-m "not slow"`)
+
 IMPORT_ALL = r"""
 import importlib, pkgutil, sys
 import blendsynth

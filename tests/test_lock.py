@@ -13,6 +13,8 @@ from blendsynth.images.oiio import write_image
 from test_session import SCULPT, TRAINING, nose_edit, set_points
 from usd_helpers import run_cli
 
+pytestmark = pytest.mark.slow  # every test here takes seconds: left out of the fast suite (`-m "not slow"`)
+
 
 def result_arrays(path):
     stage = Usd.Stage.Open(path)

@@ -83,6 +83,7 @@ def test_a_host_gets_the_messages_through_logging_and_nothing_on_its_terminal(tm
     assert out == "" and "missing from Dov" not in err  # the terminal lines are the command line's, not the library's
 
 
+@pytest.mark.slow
 def test_log_file_has_every_step_the_messages_and_the_result(tmp_path):
     logf = tmp_path / "farm" / "job.log"  # its folder is made
     res = run_cli("synth", "--target", SCULPT, "--training", *FIVE, "--output", str(tmp_path / "new.usdc"), "--log-file", str(logf))
@@ -104,6 +105,7 @@ def test_log_file_has_every_step_the_messages_and_the_result(tmp_path):
     assert again.returncode == 0 and logf.read_text().startswith(text)  # appended to, as a farm's log is
 
 
+@pytest.mark.slow
 def test_quiet_prints_nothing_on_success_and_one_line_on_failure(tmp_path):
     ok = run_cli("synth", "--target", SCULPT, "--training", *FIVE, "--output", str(tmp_path / "new.usdc"), "--quiet")
     assert ok.returncode == 0 and ok.stderr == "" and ok.stdout == ""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import json
 import os
 
@@ -9,6 +10,8 @@ import numpy as np
 from pxr import Usd, UsdGeom
 
 from usd_helpers import SAMPLES, referencing_stage, run_cli
+
+pytestmark = pytest.mark.slow  # every test here takes seconds: left out of the fast suite (`-m "not slow"`)
 
 SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
 NAMES = ("Ada", "Bram", "Cleo")

@@ -71,6 +71,7 @@ def test_the_registered_schema_fallbacks_are_the_defaults_exactly():
             assert prop.typeName == Sdf.ValueTypeNames.Double  # carries 0.002 exactly, not 0.0020000000949949026
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args,message",
     [
@@ -123,6 +124,7 @@ def test_picture_sizes_are_checked_as_usage(tmp_path, command):
     assert res.returncode == 2 and "must be a whole number from" in res.stderr
 
 
+@pytest.mark.slow
 def test_a_recipe_with_nothing_authored_runs_with_the_same_options_as_synth_without_flags(tmp_path):
     import json
 
@@ -210,6 +212,7 @@ def test_the_run_flags_are_declared_once_and_checked_in_the_python_api_too():
             RunFlags(**bad)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "flag, value",
     [

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import json
 import os
 
@@ -11,6 +12,7 @@ SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
 TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Dov")]
 
 
+@pytest.mark.slow
 def test_a_plan_names_characters_expressions_outputs_and_memory_and_writes_nothing(tmp_path):
     args = [
         "synth",
@@ -35,6 +37,7 @@ def test_a_plan_names_characters_expressions_outputs_and_memory_and_writes_nothi
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_a_plan_checks_the_outputs_as_the_job_would(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING, "--output", TRAINING[0], "--plan")
     assert res.returncode == 1 and res.stderr.count("\n") == 1 and "would overwrite an input stage" in res.stderr
@@ -56,6 +59,7 @@ def _recipes(tmp_path):
     return stage
 
 
+@pytest.mark.slow
 def test_convert_and_batch_plan_every_recipe_name_the_ones_that_would_fail_and_write_nothing(tmp_path):
     stage = _recipes(tmp_path)
     before = sorted(os.listdir(tmp_path))

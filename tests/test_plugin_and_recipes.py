@@ -12,6 +12,8 @@ from pxr import Sdf, Usd, UsdGeom, UsdSkel, Vt
 
 from usd_helpers import ROOT, SAMPLES, deformed, run_cli
 
+pytestmark = pytest.mark.slow  # every test here takes seconds: left out of the fast suite (`-m "not slow"`)
+
 TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo")]
 SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
 

@@ -178,6 +178,7 @@ def test_two_concurrent_placements_of_one_output_give_one_whole_file(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["a", "b", "result.usdc"]
 
 
+@pytest.mark.slow
 def test_recipe_outputs_stay_inside_their_layers_folder_unless_allowed(tmp_path, registered):
     inside = tmp_path / "shot"
     inside.mkdir()
@@ -206,6 +207,7 @@ def test_recipe_outputs_stay_inside_their_layers_folder_unless_allowed(tmp_path,
     assert (tmp_path / "escaped.usdc").exists() and (tmp_path / "abs.usdc").exists()
 
 
+@pytest.mark.slow
 def test_a_link_leading_out_of_the_recipes_folder_is_refused(tmp_path):
     from usd_helpers import run_cli
 
@@ -221,6 +223,7 @@ def test_a_link_leading_out_of_the_recipes_folder_is_refused(tmp_path):
     assert (tmp_path / "outside" / "x.usdc").exists()
 
 
+@pytest.mark.slow
 def test_two_recipes_with_one_output_both_fail_and_a_folder_output_fails_alone(tmp_path):
     from usd_helpers import run_cli
 
@@ -254,6 +257,7 @@ def crowd_stage(tmp_path):
     return recipe
 
 
+@pytest.mark.slow
 def test_a_crowd_file_without_a_default_prim_validates_inspects_and_publishes(tmp_path, registered):
     from usd_helpers import run_cli
 
@@ -269,6 +273,7 @@ def test_a_crowd_file_without_a_default_prim_validates_inspects_and_publishes(tm
     assert (tmp_path / "good.usdc").exists() and (tmp_path / "other.usdc").exists()
 
 
+@pytest.mark.slow
 def test_inspect_check_prints_its_findings_as_text(tmp_path):
     from usd_helpers import run_cli
 

@@ -129,6 +129,7 @@ def test_a_training_character_as_the_sculpt_is_reproduced_at_any_keep_size(famil
         assert np.allclose(out, target, atol=1e-8)
 
 
+@pytest.mark.slow
 def test_the_papers_integration_round_trips_through_a_recipe(tmp_path):
     import os
 

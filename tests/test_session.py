@@ -44,6 +44,7 @@ def session():
     return Session(SCULPT, TRAINING)
 
 
+@pytest.mark.slow
 def test_a_cold_solve_is_what_synth_gives(session, tmp_path):
     res = session.solve(warm=False)
     chars = session.characters
@@ -119,6 +120,7 @@ def test_session_needs_a_solve_before_expressions():
         next(s.expressions())
 
 
+@pytest.mark.slow
 def test_a_warm_solve_of_a_new_sculpt_never_ends_above_its_cold_solve():
     """A warm start far from its sculpt reaches other local minima, some higher: a new sculpt
     (most costs changed, the frame found afresh) starts its labelling afresh."""
@@ -136,6 +138,7 @@ def test_a_warm_solve_of_a_new_sculpt_never_ends_above_its_cold_solve():
         assert warm.bp_energy <= cold.bp_energy * (1 + 1e-12), (warm.bp_energy, cold.bp_energy)
 
 
+@pytest.mark.slow
 def test_solve_exact_writes_the_bytes_synth_writes(tmp_path):
     sculpt = tmp_path / "sculpt.usdc"
     shutil.copy(SCULPT, sculpt)

@@ -36,6 +36,7 @@ def random_problem(rng, m, rank=None):
     return a.T @ a, a.T @ y, y @ y
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("m", [1, 2, 3, 4, 5])
 def test_matches_brute_force_over_active_sets(m):
     rng = np.random.default_rng(m)

@@ -124,6 +124,7 @@ def training_joints(path):
     return np.array([np.array(m) for m in skel.GetBindTransformsAttr().Get()])
 
 
+@pytest.mark.slow
 def test_the_result_has_the_training_skeleton_placed_on_the_new_identity(skinned_result):
     out, report = skinned_result
     stage = Usd.Stage.Open(str(out))
@@ -169,12 +170,14 @@ def test_usdskel_skinning_reproduces_the_neutral_at_rest_and_the_jaw_moves_only_
     assert moved[jaw_weight == 0].max() < 1e-4 and moved[jaw_weight > 0.5].min() > 0.01
 
 
+@pytest.mark.slow
 def test_validate_accepts_the_skinned_result(skinned_result):
     out, _ = skinned_result
     res = run_cli("validate", str(out))
     assert res.returncode == 0 and "no problems found" in res.stdout, res.stdout
 
 
+@pytest.mark.slow
 def test_a_training_character_as_the_sculpt_keeps_its_joints(tmp_path):
     out = tmp_path / "Ada.usdc"
     res = run_cli("synth", "--target", os.path.join(SAMPLES, "Ada.usdc"), "--training", *SKINNED[:3], "--output", str(out), "--quiet")
@@ -184,6 +187,7 @@ def test_a_training_character_as_the_sculpt_keeps_its_joints(tmp_path):
     assert np.allclose(bind, training_joints(SKINNED[0]), atol=1e-4)
 
 
+@pytest.mark.slow
 def test_skeletons_that_disagree_are_one_line_errors(tmp_path):
     bad = os.path.join(SAMPLES, "bad", "skeleton_mismatch.usdc")
     res = run_cli("synth", "--target", SCULPT, "--training", SKINNED[0], bad, "--output", str(tmp_path / "o.usdc"), "--quiet")
@@ -200,6 +204,7 @@ def test_skeletons_that_disagree_are_one_line_errors(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow
 def test_inspect_reports_the_joints_of_a_result(skinned_result):
     out, _ = skinned_result
     res = run_cli("inspect", str(out), "--json")
@@ -211,6 +216,7 @@ def test_inspect_reports_the_joints_of_a_result(skinned_result):
     assert "joint Neck/Head/Jaw" in text
 
 
+@pytest.mark.slow
 def test_a_geom_bind_transform_that_poses_the_mesh_elsewhere_is_used_with_a_note(tmp_path):
     """UsdSkel poses a skinned Mesh through geomBindTransform, not through the Mesh's own transform."""
     from usd_helpers import referencing_stage

@@ -30,6 +30,7 @@ def sample_result(tmp_path_factory):
     return res, out
 
 
+@pytest.mark.slow
 def test_synth_on_the_sample_stages_writes_a_clean_usdskel_asset(sample_result):
     res, out = sample_result
     assert res.returncode == 0, res.stderr
@@ -87,6 +88,7 @@ def test_report_json_says_what_happened(sample_result):
     assert "missing from Dov" in res.stderr
 
 
+@pytest.mark.slow
 def test_target_equal_to_a_training_character_round_trips(tmp_path):
     out = tmp_path / "AdaAgain.usda"
     res = run_cli("synth", "--target", TRAINING[0], "--training", *TRAINING, "--output", str(out), "--quiet")
@@ -106,6 +108,7 @@ def test_target_equal_to_a_training_character_round_trips(tmp_path):
             assert np.abs(want - have).max() < 1e-5 * scale, (name, w)
 
 
+@pytest.mark.slow
 def test_multi_mesh_characters_with_transforms_and_plain_mesh_expressions(tmp_path):
     layout = procedural.face_layout(14, 14, eyeballs=True, sphere_res=5)
     params = procedural.random_params(3, seed=5)
@@ -162,6 +165,7 @@ def time_sampled_case(tmp_path):
     return target, training
 
 
+@pytest.mark.slow
 def test_time_sampled_points_need_a_time(tmp_path):
     target, training = time_sampled_case(tmp_path)
     res = run_cli("synth", "--target", target, "--training", *training, "--output", str(tmp_path / "o.usdc"))
@@ -169,6 +173,7 @@ def test_time_sampled_points_need_a_time(tmp_path):
     assert "points are only time-sampled (frames 1 to 2); pass --time FRAME" in res.stderr
 
 
+@pytest.mark.slow
 def test_time_sampled_points_are_read_at_the_time_asked(tmp_path):
     target, training = time_sampled_case(tmp_path)
     out = tmp_path / "o.usda"
@@ -179,6 +184,7 @@ def test_time_sampled_points_are_read_at_the_time_asked(tmp_path):
     assert np.allclose(w[:, 0], 1)  # frame 2 is character B's shape
 
 
+@pytest.mark.slow
 def test_a_target_mesh_without_counterpart_is_named(tmp_path):
     layout = procedural.face_layout(10, 10, eyeballs=True, sphere_res=4)
     chars, exprs = procedural.character_family(layout, procedural.random_params(2, seed=3))
@@ -232,6 +238,7 @@ def test_usdskel_itself_plays_every_expression_in_turn(sample_result):
     assert not np.allclose(ramp, 0.6 * base + 0.4 * deformed(src, "/New/Face", {"jawOpen": 1.0}), atol=1e-3)
 
 
+@pytest.mark.slow
 def test_a_target_given_as_its_mesh_prim_matches_one_mesh_characters(tmp_path):
     out = tmp_path / "o.usdc"
     overlay = tmp_path / "over.usda"
@@ -254,6 +261,7 @@ def test_a_target_given_as_its_mesh_prim_matches_one_mesh_characters(tmp_path):
     assert over.GetDefaultPrim().GetPath() == "/Sculpt" and over.GetPrimAtPath("/Sculpt/Face").HasAPI("BlendsynthResultAPI")
 
 
+@pytest.mark.slow
 def test_inbetweens_outside_zero_one_are_kept_and_played(tmp_path):
     from blendsynth import Expression, Inbetween
 
@@ -277,6 +285,7 @@ def test_inbetweens_outside_zero_one_are_kept_and_played(tmp_path):
     assert np.allclose(deformed(stage, "/o/Geo/Face", {"jawOpen": 1.5}), base + 1.5 * jaw.offsets["char1"][: len(layout.uv)], atol=1e-4)
 
 
+@pytest.mark.slow
 def test_a_result_is_a_training_character_for_the_next_one(sample_result, tmp_path):
     """A result's Skeleton has no joints (blend shapes only): valid UsdSkel, so it trains like any character."""
     res, out = sample_result
@@ -292,6 +301,7 @@ def test_a_result_is_a_training_character_for_the_next_one(sample_result, tmp_pa
     assert list(names) == list(first)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not os.path.isdir(SHARED), reason="needs ../shared/data/openusd_skel beside the checkout")
 def test_openusds_own_blend_shape_asset_trains_a_character(tmp_path):
     """A jointless Skeleton, sparse shapes, inbetweens at 0.5, 1.5 and -0.499, upAxis Z: as a training
@@ -333,6 +343,7 @@ def test_openusds_own_blend_shape_asset_trains_a_character(tmp_path):
     )
 
 
+@pytest.mark.slow
 def test_provenance_paths_are_anchored_to_the_file_that_holds_them(tmp_path):
     """Inputs typed relative to one working folder are found from any other: previews and overlay checks."""
     import shutil
@@ -368,6 +379,7 @@ def test_provenance_paths_are_anchored_to_the_file_that_holds_them(tmp_path):
         assert v.returncode == 0 and v.stdout.endswith("no problems found\n"), (cwd, v.stdout)
 
 
+@pytest.mark.slow
 def test_blendsynth_reads_crate_files_without_mapping_them(tmp_path):
     """Mapped, a crate file's pages count in the job's memory while it is open and a file changed in
     place under the mapping is a Bus error; blendsynth's own opens read them (a host's keep its choice)."""

@@ -92,6 +92,7 @@ def test_expressions_keep_their_sides(case):
     assert np.abs(shape.offsets[x > 0.3]).max() > 0.05
 
 
+@pytest.mark.slow
 def test_symmetry_on_the_command_line_and_refused_on_an_asymmetric_sculpt(tmp_path, face, family):
     _, chars, exprs = family
     paths = [write_character(str(tmp_path / f"{n}.usdc"), n, face, chars.neutrals[k], exprs) for k, n in enumerate(chars.names)]
@@ -214,6 +215,7 @@ def test_more_vertices_without_a_mirror_than_allowed_is_refused(family):
         mirror_map(chars.neutrals[0], chars.topology, "y")
 
 
+@pytest.mark.slow
 def test_the_bundled_symmetric_sculpt_shows_symmetry_on_the_sample_stages(tmp_path):
     import os
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import contextlib
 import os
 import queue
@@ -16,6 +17,8 @@ import numpy as np
 from pxr import Usd, UsdGeom, Vt
 
 from test_session import TRAINING, SCULPT, mesh_points, nose_edit, set_points
+
+pytestmark = pytest.mark.slow  # every test here takes seconds: left out of the fast suite (`-m "not slow"`)
 
 #: How long a line of `watch` may take to come. Generous: one timed out at 60 s on a loaded
 #: machine (a save, a quick and an exact solve each waiting for a CPU); nothing here waits for
