@@ -95,3 +95,100 @@ def draw_text(pixels: np.ndarray, items: list[tuple[int, int, str, int, tuple]])
             return False
     pixels[:] = np.asarray(buf.get_pixels(oiio.FLOAT)).reshape(h, w, c)
     return True
+
+
+#: Pixel formats kept when a composed map is written in its characters' format.
+_FORMATS = {"uint8": "uint8", "uint16": "uint16", "half": "half", "float": "float"}
+_NATIVE = {"uint8": (np.uint8, 1.0 / 255.0), "uint16": (np.uint16, 1.0 / 65535.0), "half": (np.float16, 1.0), "float": (np.float32, 1.0)}
+
+
+class ImageRows:
+    """Rows of an image file read in order, as float32 (h, w, c): ``rows(y0, y1)`` for bands that
+    move down the image and may overlap the last one. The last ``keep`` rows read are kept in the
+    file's own pixel type, so an overlap is not read again (a PNG is decoded once, top to bottom).
+    Any file OpenImageIO reads, tiled or scanline."""
+
+    def __init__(self, path: str, keep: int = 0):
+        _check_readable(path)
+        self.path = path
+        self._in = oiio.ImageInput.open(path)
+        if self._in is None:
+            raise InputError(f"{path}: OpenImageIO cannot read it: {oiio.geterror()}")
+        spec = self._in.spec()
+        self.width, self.height, self.channels = int(spec.width), int(spec.height), int(spec.nchannels)
+        self.channel_names = list(spec.channelnames)
+        self.format = _FORMATS.get(str(spec.format), "float")
+        self._type, self._unit = _NATIVE[self.format]
+        self._desc = {"uint8": oiio.UINT8, "uint16": oiio.UINT16, "half": oiio.HALF, "float": oiio.FLOAT}[self.format]
+        self.tiled = spec.tile_width > 0
+        self.keep = keep
+        self._start, self._kept = 0, np.zeros((0, self.width, self.channels), self._type)
+
+    def _read(self, y0: int, y1: int) -> np.ndarray:
+        if y1 <= y0:
+            return np.zeros((0, self.width, self.channels), self._type)
+        if self.tiled:
+            px = self._in.read_tiles(0, 0, 0, self.width, y0, y1, 0, 1, 0, self.channels, self._desc)
+        else:
+            px = self._in.read_scanlines(0, 0, y0, y1, 0, 0, self.channels, self._desc)
+        if px is None:
+            raise InputError(f"{self.path}: OpenImageIO could not read rows {y0}-{y1}: {self._in.geterror()}")
+        return np.asarray(px, dtype=self._type).reshape(y1 - y0, self.width, self.channels)
+
+    def rows(self, y0: int, y1: int) -> np.ndarray:
+        start, kept = self._start, self._kept
+        end = start + len(kept)
+        if start <= y0 <= end and y1 >= end:  # continues what is kept: read only the new rows
+            block = np.concatenate([kept[y0 - start :], self._read(end, y1)])
+        elif start <= y0 and y1 <= end:
+            block = kept[y0 - start : y1 - start]
+        else:
+            block = self._read(y0, y1)
+        tail = block[max(0, len(block) - self.keep) :] if self.keep else block[:0]
+        self._start, self._kept = y0 + len(block) - len(tail), tail.copy()
+        out = block.astype(np.float32)
+        if self._unit != 1.0:
+            out *= np.float32(self._unit)
+        return out
+
+    def close(self) -> None:
+        if self._in is not None:
+            self._in.close()
+            self._in = None
+
+
+class RowWriter:
+    """An image file written band by band, top to bottom (``write(y0, y1, pixels)``), in the
+    given pixel format (``uint8``, ``uint16``, ``half``, ``float``), to ``path`` itself: the
+    caller writes into a temporary place (``outputs.OutputSet``)."""
+
+    def __init__(self, path: str, width: int, height: int, channels: int, fmt: str = "float", names: list[str] | None = None):
+        self.path = path
+        spec = oiio.ImageSpec(width, height, channels, _FORMATS.get(fmt, "float"))
+        if names is not None and len(names) == channels:
+            spec.channelnames = tuple(names)
+            if "A" in names:
+                spec.alpha_channel = names.index("A")
+        lower = path.lower()
+        if lower.endswith(".exr"):
+            spec.attribute("compression", "zip")
+        elif lower.endswith(".png"):
+            spec.attribute("png:compressionLevel", 3)  # a quarter of the default's time, files ~5% larger
+        self._out = oiio.ImageOutput.create(path)
+        if self._out is None or not self._out.open(path, spec):
+            raise OutputError(f"{path}: OpenImageIO cannot write it: {oiio.geterror() if self._out is None else self._out.geterror()}")
+        self._next = 0
+
+    def write(self, y0: int, y1: int, pixels: np.ndarray) -> None:
+        if y0 != self._next:
+            raise ValueError(f"bands must come in order: rows {y0}-{y1} after {self._next}")
+        if not self._out.write_scanlines(y0, y1, 0, np.ascontiguousarray(pixels, dtype=np.float32)):
+            raise OutputError(f"{self.path}: OpenImageIO could not write rows {y0}-{y1}: {self._out.geterror()}")
+        self._next = y1
+
+    def close(self) -> None:
+        if self._out is not None:
+            ok = self._out.close()
+            self._out = None
+            if not ok:
+                raise OutputError(f"{self.path}: OpenImageIO could not finish writing it")

@@ -1,0 +1,276 @@
+"""Skin textures against ground truth: the multi-band blend against a per-texel mix.
+
+    python bench/skin.py [--sizes 2048 4096] [--characters 8]
+
+Procedural skins: each of K characters has a base tone, pores (fine noise) and
+freckles (coarser blotches) at its own scales and contrasts, and a normal map
+and a roughness map made from the same detail. A composition's weights come
+from a grid mesh whose vertices carry a patchwork of characters (smooth
+random fields, sharpened: transitions a few texels wide, as interpolated
+weights are), rasterized through its UV layout as the pipeline does.
+
+The truth is a skin made from the blended *parameters*, each feature changing
+over its own size: its tone is the characters' tones mixed by the weights as
+seen over the coarsest band's width (``tone_width``; a skin's tone does not change within a
+pore's width, so a change of character shows no edge), its pores and its
+freckles each character's (at its contrast on its tone) mixed by the weights
+as seen at their own sizes.
+This is the model of a seamless skin that the multi-band blend realizes; the
+benchmark measures how close each method comes to it. Reported, per map size:
+
+- error: RMS against the truth over the texels near a change of mix where the
+  characters' tones differ, for the multi-band blend and the per-texel mix;
+- seam: the gradient energy there, over the truth's (1.0: no seam added);
+- time and peak memory of composing 3 maps (diffuse 8-bit PNG, normal 16-bit
+  PNG, roughness half EXR) from K characters' files, read and written in
+  bands, as ``blendsynth`` does (in a fresh process each, for its peak RSS).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+from scipy import ndimage
+
+from blendsynth.images import skin
+
+TONES = np.array(
+    [
+        [0.87, 0.68, 0.58],
+        [0.55, 0.38, 0.29],
+        [0.95, 0.80, 0.72],
+        [0.70, 0.52, 0.40],
+        [0.40, 0.27, 0.20],
+        [0.82, 0.62, 0.50],
+        [0.62, 0.45, 0.36],
+        [0.90, 0.74, 0.64],
+    ]
+)
+
+
+def grid_mesh(n: int = 64):
+    """A (n+1)^2-vertex grid over the unit UV square, two triangles per cell."""
+    ij = np.stack(np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij"), axis=-1).reshape(-1, 2)
+    uv = ij / n
+    v = lambda i, j: i * (n + 1) + j  # noqa: E731
+    cells = np.array([(i, j) for i in range(n) for j in range(n)])
+    a, b, c, d = (
+        v(cells[:, 0], cells[:, 1]),
+        v(cells[:, 0] + 1, cells[:, 1]),
+        v(cells[:, 0] + 1, cells[:, 1] + 1),
+        v(cells[:, 0], cells[:, 1] + 1),
+    )
+    tris = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    return uv, tris
+
+
+def patchwork_weights(uv: np.ndarray, k: int, seed: int = 0, sharpness: float = 40.0) -> np.ndarray:
+    """(m, K) convex weights: a softmax of smooth random fields (patches of each character)."""
+    rng = np.random.default_rng(seed)
+    fields = np.zeros((len(uv), k))
+    for _ in range(5):
+        f = rng.normal(size=(2, k)) * 6.0
+        fields += np.sin(uv @ f + rng.uniform(0, 6.3, k))
+    z = sharpness * (fields - fields.max(axis=1, keepdims=True))
+    w = np.exp(z)
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def detail(size: int, scale: float, seed: int) -> np.ndarray:
+    """(size, size) band-limited noise in about [-1, 1] at ``scale`` texels."""
+    rng = np.random.default_rng(seed)
+    x = ndimage.gaussian_filter(rng.normal(size=(size, size)).astype(np.float32), scale, mode="wrap")
+    return x / (3.0 * x.std() + 1e-12)
+
+
+def character_maps(k: int, size: int):
+    """One character's (diffuse, normal, roughness) maps in [0, 1] and its skin's parameters:
+    tone, and (scale in texels, pattern) of its pores and of its freckles."""
+    rng = np.random.default_rng(100 + k)
+    ps, fs = size / 1024 * rng.uniform(0.8, 2.0), size / 1024 * rng.uniform(6, 14)
+    pores = 0.06 * detail(size, ps, 1000 + k)
+    freckles = -rng.uniform(0.05, 0.3) * np.clip(detail(size, fs, 2000 + k) * 2.0 - 0.6, 0, 1)
+    tone = TONES[k % len(TONES)]
+    diffuse = np.clip(tone[None, None, :] * (1.0 + pores + freckles)[..., None], 0, 1).astype(np.float32)
+    gy, gx = np.gradient(pores * 10.0)
+    n = np.stack([-gx * 8, -gy * 8, np.ones_like(gx)], axis=2)
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    normal = (n * 0.5 + 0.5).astype(np.float32)
+    rough = np.clip(0.45 + 0.1 * rng.uniform(-1, 1) + 2.5 * pores, 0, 1)[..., None].astype(np.float32)
+    return diffuse, normal, rough, tone, ((ps, pores), (fs, freckles))
+
+
+def _mixed(w, sigma):
+    """The weights as a feature of size ``sigma`` texels sees them: smoothed over it, convex."""
+    if sigma <= 0.5:
+        return w
+    out = np.stack([ndimage.gaussian_filter(w[..., i], sigma, mode="nearest") for i in range(w.shape[2])], axis=2)
+    return out / out.sum(axis=2, keepdims=True)
+
+
+def tone_width(levels: int) -> float:
+    """The width (a Gaussian's sigma, in texels) over which the blend lets two tones meet: the
+    weights reduced ``levels`` times by the 1-4-6-4-1 filter (variance 1 at each level's
+    spacing) and expanded back, sigma^2 = 2 (4^levels - 1) / 3. The truth's tones meet over it."""
+    return float(np.sqrt(2.0 * (4.0**levels - 1.0) / 3.0))
+
+
+def truth_and_blends(size: int, k: int, seed: int = 0):
+    """The truth: a skin made from the blended parameters, each feature changing over its own
+    size: the tone over the coarsest band's width (2**levels texels), pores and freckles over
+    theirs, each mixed by the weights as seen at that size. Then the two blends of the maps."""
+    uv, tris = grid_mesh()
+    pw = patchwork_weights(uv, k, seed)
+    tw = skin.TexelWeights(uv, tris, pw)
+    w, covered = tw.rows(size, size, 0, size)
+    chars = [character_maps(i, size) for i in range(k)]
+    diffuse = [c[0] for c in chars]
+    lv = skin.levels_for(size, size)
+    tones = np.array([c[3] for c in chars])
+    tone = _mixed(w, tone_width(lv)) @ tones
+    truth = tone.astype(np.float32)
+    for f in range(2):  # pores, freckles: each character's own, at its own contrast on its own tone
+        for i in range(k):
+            scale, pattern = chars[i][4][f]
+            truth += (_mixed(w, scale)[..., i] * pattern)[..., None] * tones[i]
+    truth = np.clip(truth, 0, 1)
+    t = time.perf_counter()
+    band = np.zeros_like(diffuse[0])
+
+    def keep(y0, y1, px):
+        band[y0:y1] = px
+
+    skin.blend_in_bands([skin.MapJob("colour", lambda k, y0, y1: diffuse[k][y0:y1], keep)], tw, size, size)  # as the job does
+    t_band = time.perf_counter() - t
+    mix = skin.per_texel_mix(diffuse, w, covered)
+    # texels near a change of mix where the characters' tones differ
+    sharp = w @ tones
+    contrast = np.sqrt(sum(np.square(np.gradient(sharp[..., c])).sum(axis=0) for c in range(3)))
+    zone = ndimage.binary_dilation(contrast > 2e-3, iterations=max(2, 1 << (lv - 1)))
+
+    def rms(a):
+        return float(np.sqrt(np.mean(np.square(a - truth)[zone])))
+
+    def energy(a):
+        gy, gx = np.gradient(a.mean(axis=2))
+        return float(np.mean((gx**2 + gy**2)[zone]))
+
+    return (
+        {
+            "size": size,
+            "characters": k,
+            "zone_share": float(zone.mean()),
+            "error_multiband": rms(band),
+            "error_per_texel": rms(mix),
+            "error_ratio": rms(band) / rms(mix),
+            "seam_multiband": energy(band) / energy(truth),
+            "seam_per_texel": energy(mix) / energy(truth),
+            "blend_seconds_in_memory": t_band,
+        },
+        chars,
+        (uv, tris, pw),
+    )
+
+
+def write_character_files(folder: str, chars) -> list[dict]:
+    from blendsynth.images import oiio
+
+    files = []
+    for i, (diffuse, normal, rough, _, _) in enumerate(chars):
+        d, n, r = (os.path.join(folder, f"char{i}_{m}") for m in ("diffuse.png", "normal.png", "roughness.exr"))
+        oiio.write_image(d, diffuse, ["R", "G", "B"], bits="uint8")
+        oiio.write_image(n, normal, ["R", "G", "B"], bits="uint16")
+        oiio.write_image(r, rough, ["Y"], bits="half")
+        files.append({"diffuse": d, "normal": n, "roughness": r})
+    return files
+
+
+def _peak_rss_mb() -> float:
+    """This process's peak RSS: VmHWM (the kernel's ru_maxrss keeps the parent's across fork and exec)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def compose_files(spec_path: str) -> None:
+    """In a fresh process: compose the three maps from the files, in bands; print time and peak RSS."""
+    from blendsynth.images import oiio
+
+    with open(spec_path) as f:
+        spec = json.load(f)
+    mesh = np.load(spec["mesh"])
+    tw = skin.TexelWeights(mesh["uv"], mesh["tris"], mesh["weights"])
+    size = spec["size"]
+    t = time.perf_counter()
+    jobs, outs = [], []
+    for kind, name in (("colour", "diffuse"), ("normal", "normal"), ("scalar", "roughness")):
+        readers = [oiio.ImageRows(c[name], keep=2 * skin.margin(skin.levels_for(size, size)) + 64) for c in spec["files"]]
+        out = oiio.RowWriter(
+            os.path.join(spec["out"], os.path.basename(spec["files"][0][name]).replace("char0", "result")),
+            size,
+            size,
+            readers[0].channels,
+            readers[0].format,
+            readers[0].channel_names,
+        )
+        jobs.append(skin.MapJob(kind, lambda k, y0, y1, rd=readers: rd[k].rows(y0, y1), out.write))
+        outs.append((out, readers))
+    skin.blend_in_bands(jobs, tw, size, size)
+    for out, readers in outs:
+        out.close()
+        for r in readers:
+            r.close()
+    seconds = time.perf_counter() - t
+    peak = _peak_rss_mb()
+    print(json.dumps({"seconds": seconds, "peak_mb": peak}))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[2048, 4096])
+    ap.add_argument("--characters", type=int, default=8)
+    ap.add_argument("--compose-files", metavar="SPEC.json", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.compose_files:
+        compose_files(args.compose_files)
+        return 0
+    rows = []
+    for size in args.sizes:
+        row, chars, (uv, tris, pw) = truth_and_blends(size, args.characters)
+        with tempfile.TemporaryDirectory() as tmp:
+            files = write_character_files(tmp, chars)
+            del chars
+            np.savez(os.path.join(tmp, "mesh.npz"), uv=uv, tris=tris, weights=pw)
+            spec = os.path.join(tmp, "spec.json")
+            with open(spec, "w") as f:
+                json.dump({"mesh": os.path.join(tmp, "mesh.npz"), "size": size, "files": files, "out": tmp}, f)
+            r = subprocess.run([sys.executable, __file__, "--compose-files", spec], capture_output=True, text=True, check=True)
+            row.update(json.loads(r.stdout.strip().splitlines()[-1]))
+        rows.append(row)
+        print(
+            f"{size}^2 x {args.characters} characters: error {row['error_multiband']:.4f} multi-band vs "
+            f"{row['error_per_texel']:.4f} per-texel mix ({row['error_ratio']:.2f}x) near changes of mix "
+            f"({100 * row['zone_share']:.0f}% of texels); seam energy {row['seam_multiband']:.2f}x the truth's "
+            f"(per-texel mix {row['seam_per_texel']:.2f}x); 3 maps from files in {row['seconds']:.1f} s, "
+            f"peak {row['peak_mb']:.0f} MB",
+            flush=True,
+        )
+    print(json.dumps(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

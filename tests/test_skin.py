@@ -1,0 +1,138 @@
+"""The skin textures' blend (images/skin.py): exact references and invariants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from blendsynth.images import skin
+
+
+def _maps(k, h, w, c=3, seed=0):
+    rng = np.random.default_rng(seed)
+    return [rng.random((h, w, c)).astype(np.float32) for _ in range(k)]
+
+
+def _weights(h, w):
+    yy, xx = np.mgrid[0:h, 0:w] / max(h, w)
+    wts = np.stack([np.sin(6 * xx) + 1.2, np.cos(5 * yy) + 1.2, (xx > 0.5) * 2.0 + 0.1], axis=2).astype(np.float32)
+    return wts / wts.sum(axis=2, keepdims=True)
+
+
+def test_the_pyramid_collapses_back_to_the_image_exactly_at_any_size():
+    for h, w in ((64, 64), (61, 37), (5, 300)):
+        img = _maps(1, h, w)[0]
+        pyr = skin.laplacian_pyramid(img, skin._levels_for((h, w), 5))
+        assert np.abs(skin.collapse(pyr) - img).max() < 1e-6
+
+
+def test_one_character_everywhere_gives_its_map_and_equal_maps_give_that_map():
+    maps = _maps(3, 96, 80)
+    covered = np.ones((96, 80), bool)
+    covered[:, :10] = False  # a gutter: its weights pushed in from the covered texels
+    one = np.zeros((96, 80, 3), np.float32)
+    one[..., 1] = 1.0
+    assert np.abs(skin.multiband_blend(maps, one, covered) - maps[1]).max() < 1e-6
+    same = [maps[0]] * 3
+    assert np.abs(skin.multiband_blend(same, _weights(96, 80), covered) - maps[0]).max() < 1e-5
+
+
+def test_the_weights_are_convex_at_every_level_even_in_gutters_no_texel_reaches():
+    w = _weights(128, 128)
+    covered = np.zeros((128, 128), bool)
+    covered[40:60, 40:60] = True
+    for level in skin.weight_pyramid(w, covered, 5):
+        assert level.min() >= 0.0 and np.abs(level.sum(axis=2) - 1.0).max() < 1e-5
+
+
+def test_constant_weights_make_the_multiband_blend_the_per_texel_mix():
+    maps = _maps(3, 64, 64)
+    w = np.broadcast_to(np.array([0.2, 0.5, 0.3], np.float32), (64, 64, 3)).copy()
+    covered = np.ones((64, 64), bool)
+    assert np.abs(skin.multiband_blend(maps, w, covered) - skin.per_texel_mix(maps, w, covered)).max() < 1e-5
+
+
+class _Rows:
+    """Weights of a whole map, served band by band as TexelWeights serves them (with its fallback)."""
+
+    def __init__(self, w, covered):
+        self.w, self.covered = w, covered
+        self.fallback = w[covered].mean(axis=0)
+
+    def rows(self, width, height, y0, y1, factor=1):
+        assert factor == 1 and y0 % 1 == 0
+        return self.w[y0:y1], self.covered[y0:y1]
+
+
+@pytest.mark.parametrize("levels, band_rows", [(3, 64), (4, 128), (None, 256)])
+def test_a_map_blended_in_bands_is_the_whole_maps_blend_bit_for_bit(levels, band_rows):
+    h, w = 700, 96
+    maps, wts = _maps(3, h, w), _weights(h, w)
+    covered = np.ones((h, w), bool)
+    covered[:, :12] = False
+    whole = skin.blend_with(
+        maps, skin.weight_pyramid(wts, covered, skin.levels_for(h, w) if levels is None else levels, wts[covered].mean(axis=0))
+    )
+    out = np.full_like(whole, np.nan)
+    seen = []
+
+    def write(y0, y1, px):
+        seen.append((y0, y1))
+        out[y0:y1] = px
+
+    skin.blend_in_bands(
+        [skin.MapJob("colour", lambda k, y0, y1: maps[k][y0:y1], write)], _Rows(wts, covered), w, h, levels=levels, band_rows=band_rows
+    )
+    assert seen[0][0] == 0 and seen[-1][1] == h and all(a[1] == b[0] for a, b in zip(seen, seen[1:]))
+    assert np.array_equal(out, whole)
+
+
+def test_normal_maps_are_blended_as_normals_and_come_out_unit_length():
+    rng = np.random.default_rng(1)
+    maps = []
+    for _ in range(3):
+        v = np.dstack([rng.normal(0, 0.4, (64, 64)), rng.normal(0, 0.4, (64, 64)), np.ones((64, 64))])
+        maps.append((v / np.linalg.norm(v, axis=2, keepdims=True) * 0.5 + 0.5).astype(np.float32))
+    out = skin.multiband_blend(maps, _weights(64, 64), np.ones((64, 64), bool), "normal")
+    assert np.abs(np.linalg.norm(out * 2 - 1, axis=2) - 1).max() < 1e-5
+    # two opposite tilts mixed half and half: straight up, not a shortened vector
+    a = np.zeros((8, 8, 3), np.float32) + [0.5 + 0.3, 0.5, 0.5 + 0.4]
+    b = np.zeros((8, 8, 3), np.float32) + [0.5 - 0.3, 0.5, 0.5 + 0.4]
+    half = np.full((8, 8, 2), 0.5, np.float32)
+    n = skin.multiband_blend([a, b], half, np.ones((8, 8), bool), "normal") * 2 - 1
+    assert np.allclose(n, [0, 0, 1], atol=1e-5)
+
+
+def test_texel_weights_interpolate_the_vertices_weights_inside_each_triangle_and_cover_only_the_layout():
+    uv = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    tris = np.array([[0, 1, 2]])
+    pw = np.eye(3)
+    w, covered = skin.TexelWeights(uv, tris, pw).rows(64, 64, 0, 64)
+    assert covered[63, 0] and not covered[0, 63]  # row 0 is v = 1: the lower-left triangle is covered
+    y, x = 40, 10  # texel centre (10.5, 40.5): u = 10.5 / 64, v = 1 - 40.5 / 64
+    assert np.allclose(w[y, x], [1 - 10.5 / 64 - (1 - 40.5 / 64), 10.5 / 64, 1 - 40.5 / 64], atol=1e-6)
+    coarse, cc = skin.TexelWeights(uv, tris, pw).rows(64, 64, 0, 64, factor=4)
+    assert coarse.shape == (16, 16, 3) and cc.shape == (16, 16)
+    # coarse texel (10, 2) stands for rows 40-43 and columns 8-11: the weights at their centre (10, 42)
+    assert np.allclose(coarse[10, 2], [1 - 10 / 64 - (1 - 42 / 64), 10 / 64, 1 - 42 / 64], atol=1e-6)
+
+
+@pytest.mark.parametrize("name, fmt, tol", [("a.png", "uint8", 0.5 / 255), ("b.png", "uint16", 0.5 / 65535), ("c.exr", "half", 1e-3),
+                                             ("d.tif", "uint16", 0.5 / 65535)])
+def test_maps_are_written_and_read_band_by_band_in_their_format(tmp_path, name, fmt, tol):
+    from blendsynth.images import oiio
+
+    img = _maps(1, 300, 40, 3, seed=3)[0]
+    path = str(tmp_path / name)
+    out = oiio.RowWriter(path, 40, 300, 3, fmt, ["R", "G", "B"])
+    for y0 in range(0, 300, 128):
+        out.write(y0, min(300, y0 + 128), img[y0 : y0 + 128])
+    out.close()
+    rows = oiio.ImageRows(path, keep=96)
+    assert (rows.width, rows.height, rows.channels, rows.format) == (40, 300, 3, fmt)
+    for y0, y1 in ((0, 150), (60, 220), (200, 300), (100, 140)):  # overlapping bands going down, then one behind
+        assert np.abs(rows.rows(y0, y1) - img[y0:y1]).max() <= tol
+    rows.close()
+    with pytest.raises(ValueError, match="in order"):
+        w = oiio.RowWriter(str(tmp_path / ("x" + name)), 40, 300, 3, fmt)
+        w.write(128, 256, img[128:256])
