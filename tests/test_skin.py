@@ -117,8 +117,10 @@ def test_texel_weights_interpolate_the_vertices_weights_inside_each_triangle_and
     assert np.allclose(coarse[10, 2], [1 - 10 / 64 - (1 - 42 / 64), 10 / 64, 1 - 42 / 64], atol=1e-6)
 
 
-@pytest.mark.parametrize("name, fmt, tol", [("a.png", "uint8", 0.5 / 255), ("b.png", "uint16", 0.5 / 65535), ("c.exr", "half", 1e-3),
-                                             ("d.tif", "uint16", 0.5 / 65535)])
+@pytest.mark.parametrize(
+    "name, fmt, tol",
+    [("a.png", "uint8", 0.5 / 255), ("b.png", "uint16", 0.5 / 65535), ("c.exr", "half", 1e-3), ("d.tif", "uint16", 0.5 / 65535)],
+)
 def test_maps_are_written_and_read_band_by_band_in_their_format(tmp_path, name, fmt, tol):
     from blendsynth.images import oiio
 

@@ -141,3 +141,73 @@ def deformed(stage, mesh_path, weights: dict[str, float]) -> np.ndarray:
     )
     assert ok
     return np.asarray(pts, dtype=np.float64)
+
+
+def skin_maps(tone, size=64, seed=0):
+    """(diffuse, normal, roughness) maps in [0, 1] of a procedural skin of this tone: a little noise."""
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(0, 1, (size, size)).astype(np.float32)
+    diffuse = np.clip(np.asarray(tone, np.float32)[None, None, :] * (1 + 0.05 * noise[..., None]), 0, 1)
+    gy, gx = np.gradient(noise * 0.2)
+    n = np.stack([-gx, -gy, np.ones_like(gx)], axis=2)
+    normal = (n / np.linalg.norm(n, axis=2, keepdims=True) * 0.5 + 0.5).astype(np.float32)
+    rough = np.clip(0.5 + 0.05 * noise, 0, 1)[..., None].astype(np.float32)
+    return diffuse, normal, rough
+
+
+def textured_character(src, out, tone, *, size=64, maps=("diffuseColor", "normal", "roughness"), udim=False, seed=0, missing_file=False):
+    """A stage at ``out`` (.usda) that sublayers the character ``src`` and binds each of its Meshes a
+    UsdPreviewSurface reading texture files written beside it (``tex/<stem>_<map>.png``, roughness a
+    half EXR; ``udim``: tiles 1001 and 1002 of each). Returns the stage's path."""
+    from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
+
+    from blendsynth.images import oiio
+
+    folder = os.path.join(os.path.dirname(out), "tex")
+    os.makedirs(folder, exist_ok=True)
+    stem = os.path.splitext(os.path.basename(out))[0]
+    diffuse, normal, rough = skin_maps(tone, size, seed)
+    stage = Usd.Stage.CreateNew(out)
+    stage.GetRootLayer().subLayerPaths = [os.path.relpath(src, os.path.dirname(out))]
+    root = Usd.Stage.Open(src).GetDefaultPrim().GetPath()
+    stage.SetDefaultPrim(stage.GetPrimAtPath(root))
+    looks = UsdGeom.Scope.Define(stage, root.AppendChild("Looks"))
+    mat = UsdShade.Material.Define(stage, looks.GetPath().AppendChild("Skin"))
+    surf = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("Surface"))
+    surf.CreateIdAttr("UsdPreviewSurface")
+    mat.CreateSurfaceOutput().ConnectToSource(surf.ConnectableAPI(), "surface")
+    reader = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild("st"))
+    reader.CreateIdAttr("UsdPrimvarReader_float2")
+    reader.CreateInput("varname", Sdf.ValueTypeNames.String).Set("st")
+    table = {
+        "diffuseColor": (diffuse, ".png", "uint8", "rgb", Sdf.ValueTypeNames.Color3f),
+        "normal": (normal, ".png", "uint8", "rgb", Sdf.ValueTypeNames.Normal3f),
+        "roughness": (rough, ".exr", "half", "r", Sdf.ValueTypeNames.Float),
+    }
+    for name in maps:
+        px, ext, bits, output, kind = table[name]
+        base = f"{stem}_{name}"
+        for tile in (1001, 1002) if udim else (None,):
+            file = os.path.join(folder, f"{base}{'' if tile is None else f'.{tile}'}{ext}")
+            channels = ["R", "G", "B"] if px.shape[2] == 3 else ["Y"]
+            oiio.write_image(file, px if tile != 1002 else px[::-1].copy(), channels, bits=bits)
+            if missing_file:
+                os.unlink(file)
+        tex = UsdShade.Shader.Define(stage, mat.GetPath().AppendChild(f"{name}Tex"))
+        tex.CreateIdAttr("UsdUVTexture")
+        tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(f"./tex/{base}{'.<UDIM>' if udim else ''}{ext}")
+        tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(reader.ConnectableAPI(), "result")
+        if name != "diffuseColor":
+            tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set("raw")
+        if name == "normal":
+            tex.CreateInput("scale", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(2, 2, 2, 1))
+            tex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(-1, -1, -1, 0))
+        tex.CreateOutput(output, Sdf.ValueTypeNames.Float if output == "r" else Sdf.ValueTypeNames.Float3)
+        surf.CreateInput(name, kind).ConnectToSource(tex.ConnectableAPI(), output)
+    source = Usd.Stage.Open(src)
+    for prim in source.Traverse():
+        if prim.IsA(UsdGeom.Mesh):
+            over = stage.OverridePrim(prim.GetPath())
+            UsdShade.MaterialBindingAPI.Apply(over).Bind(mat)
+    stage.GetRootLayer().Save()
+    return out

@@ -30,6 +30,9 @@ SYMMETRY_AXES = ("none", "x", "y", "z")
 BP_SCHEDULES = ("sequential", "synchronous")
 TRANSFER_MODES = ("screened", "direct", "edges")
 LABEL_SEARCHES = ("auto", "exhaustive", "pruned")
+TEXTURE_MODES = ("auto", "off")
+#: Composed textures: below 16 pixels a side there is no skin to see; above 16384 a map is gigabytes.
+TEXTURE_SIZE_RANGE = (16, 16384)
 RECIPE_PREFIX = "blendsynth:recipe:"
 
 
@@ -63,6 +66,13 @@ def _at_least(lo, integer=False):
         return None
 
     return check
+
+
+def _texture_size(v):
+    lo, hi = TEXTURE_SIZE_RANGE
+    if isinstance(v, bool) or not isinstance(v, int) or not (v == 0 or lo <= v <= hi):
+        return f"must be 0 (the characters' size) or a whole number from {lo} to {hi}, got {v!r}"
+    return None
 
 
 def _confidence(v):
@@ -327,6 +337,25 @@ class JobOptions:
         metavar="IMAGE",
         shown_default="none",
         help="with --lock: the region to keep, painted white in UV space (greyscale, as the region masks)",
+    )
+
+    textures: str = option(
+        "auto",
+        flag="--textures",
+        recipe="textures",
+        metavar="MODE",
+        choices=TEXTURE_MODES,
+        help="compose the new character's skin textures (diffuse, normal, roughness) from the characters' UsdPreviewSurface "
+        "materials: auto (where they have them) or off",
+    )
+    texture_resolution: int = option(
+        0,
+        flag="--texture-resolution",
+        recipe="textureResolution",
+        metavar="PIXELS",
+        check=_texture_size,
+        shown_default="the characters'",
+        help="the larger side of every composed texture in pixels, 16 to 16384 (default 0: each map at its characters' largest)",
     )
 
     def __post_init__(self):

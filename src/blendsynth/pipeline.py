@@ -295,14 +295,25 @@ def size_text(nbytes: float) -> str:
     return f"{nbytes:.0f} bytes"
 
 
-def job_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions()) -> dict:
-    """What the job needs (its estimate, shapes and masks) and may use (``limit``, else
+def job_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions(), textures: TexturePlan | None = None) -> dict:
+    """What the job needs (its estimate, shapes, masks and textures) and may use (``limit``, else
     MEMORY_FRACTION of this machine's memory), counted before any work."""
     masks = masks_memory(job)
+    tex = 0.0
+    if textures is not None and textures.meshes:
+        from .images.oiio import image_header
+        from .textures import texture_memory
+
+        tex = texture_memory(textures.meshes, image_header, inputs.characters.n_characters, job.texture_resolution)
     shapes, support = inputs.shape_sizes()
-    need = memory_estimate(inputs.characters.topology.n_points, inputs.characters.n_characters, shapes, support) + masks
+    need = memory_estimate(inputs.characters.topology.n_points, inputs.characters.n_characters, shapes, support) + masks + tex
     return dict(
-        need=need, shapes=shapes, support=support, masks=masks, limit=MEMORY_FRACTION * machine_memory() if limit is None else limit
+        need=need,
+        shapes=shapes,
+        support=support,
+        masks=masks,
+        textures=tex,
+        limit=MEMORY_FRACTION * machine_memory() if limit is None else limit,
     )
 
 
@@ -312,8 +323,9 @@ class JobPlan:
     one plan that ``--plan`` prints and ``run_job`` runs."""
 
     outputs: OutputSet  # every destination, checked (nothing written yet)
-    memory: dict  # ``job_memory``'s: need, shapes, support, masks, limit
+    memory: dict  # ``job_memory``'s: need, shapes, support, masks, limit (and textures)
     time_estimate: float  # seconds on the benchmark machine (``time_estimate``)
+    textures: TexturePlan = field(default_factory=lambda: TexturePlan())
 
     @property
     def fits(self) -> bool:
@@ -333,11 +345,47 @@ class JobPlan:
         return need
 
 
-def plan_job(inputs: Inputs, req: SynthRequest) -> JobPlan:
-    """The job's plan: its memory (the masks' headers checked) and time, and its outputs (checked as
-    they will be written)."""
-    memory = job_memory(inputs, req.run.max_memory, req.job)
-    return JobPlan(declare_outputs(req, inputs), memory, job_time(inputs, req.options, memory))
+@dataclass
+class TexturePlan:
+    """The skin textures a job composes (``textures.compose_textures``): the meshes' maps, the
+    folder they go to (beside the output: ``<output>_textures``), what reading them said."""
+
+    meshes: list = field(default_factory=list)  # [textures.MeshMaps]
+    folder: str | None = None
+    notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    skipped: str | None = None  # why a job that could compose textures does not (a quick solve)
+
+
+def texture_folder(output: str) -> str:
+    """Where a result's composed textures go: ``NEW_textures/`` beside ``NEW.usdc``."""
+    return os.path.splitext(output)[0] + "_textures"
+
+
+def plan_textures(inputs: Inputs, req: SynthRequest, quick: bool = False) -> TexturePlan:
+    """Which maps the job composes (none with ``--textures off``); a quick solve (a preview written
+    while the sculpt changes) composes none, and says so."""
+    if req.job.textures == "off":
+        return TexturePlan()
+    from .stage.materials import character_textures
+
+    meshes, notes, warnings = character_textures(inputs)
+    if not meshes:
+        return TexturePlan(notes=notes, warnings=warnings)
+    if quick:
+        return TexturePlan(notes=notes, skipped="a quick solve composes no textures; the exact result has them")
+    return TexturePlan(meshes, texture_folder(req.output), notes, warnings)
+
+
+def plan_job(inputs: Inputs, req: SynthRequest, quick: bool = False) -> JobPlan:
+    """The job's plan: its memory (the masks' and textures' headers checked) and time, and its
+    outputs (checked as they will be written)."""
+    textures = plan_textures(inputs, req, quick)
+    memory = job_memory(inputs, req.run.max_memory, req.job, textures)
+    out = declare_outputs(req, inputs)
+    if textures.folder:
+        out.add_folder(textures.folder, "textures")
+    return JobPlan(out, memory, job_time(inputs, req.options, memory), textures)
 
 
 def declare_outputs(req: SynthRequest, inputs: Inputs) -> OutputSet:
@@ -370,7 +418,7 @@ def run_job(
         factorizations it keeps), used instead of composing afresh.
     """
     t0 = time.perf_counter()
-    plan = plan_job(inputs, req)
+    plan = plan_job(inputs, req, quick=solved is not None and not solved.exact)
     estimate = plan.check_memory(inputs)
     outputs = plan.outputs
     with outputs:
@@ -383,12 +431,14 @@ def run_job(
         report["timings"]["read"] = read_seconds
         report["memory_estimate"] = estimate
         report["time_estimate"] = plan.time_estimate
+        report["warnings"] += plan.textures.warnings
+        report["notes"] += plan.textures.notes + ([plan.textures.skipped] if plan.textures.skipped else [])
         if req.run.strict and report["warnings"]:
             w = report["warnings"]
             raise StrictWarningsError(f"--strict: {len(w)} warning(s), nothing written; first: {w[0]}")
         progress("write", 0.0)
         t = time.perf_counter()
-        _write(inputs, req, report, writer, comp, outputs, progress)
+        _write(inputs, req, report, writer, comp, outputs, progress, plan.textures)
         report["timings"]["write"] = time.perf_counter() - t
         report["timings"]["total"] = time.perf_counter() - t0 + read_seconds
         if req.report:
@@ -520,11 +570,34 @@ def _compose_and_synthesize(inputs: Inputs, req: SynthRequest, progress: Progres
     return report, writer, comp
 
 
-def _write(inputs: Inputs, req: SynthRequest, report: dict, writer, comp, outputs: OutputSet, progress: Progress) -> None:
+def _write(
+    inputs: Inputs,
+    req: SynthRequest,
+    report: dict,
+    writer,
+    comp,
+    outputs: OutputSet,
+    progress: Progress,
+    textures: TexturePlan | None = None,
+) -> None:
     """Every output into its temporary place (committed by the caller)."""
+    files = []
+    if textures is not None and textures.meshes:  # first: the result's materials name the files
+        from .textures import compose_textures
+
+        progress("textures", 0.0)
+        t = time.perf_counter()
+        written, notes = compose_textures(
+            textures.meshes, comp.weights, inputs.starts, outputs.staging_for(textures.folder), req.job.texture_resolution, progress
+        )
+        report["notes"] += notes
+        writer.add_materials(written, os.path.basename(textures.folder))
+        made = sorted(os.listdir(outputs.staging_for(textures.folder)))
+        files += [os.path.join(textures.folder, f) for f in made]
+        report["timings"]["textures"] = time.perf_counter() - t
     result = outputs.temp_for(req.output)
     summary = writer.save(result, report.provenance(req.output))
-    files = [req.output]
+    files = [req.output] + files
     if req.overlay:
         write_overlay(outputs.temp_for(req.overlay), inputs, comp, report.provenance(req.overlay))
         files.append(req.overlay)

@@ -17,11 +17,11 @@ from .read import CharacterSource, StageRef, find_recorded_input
 from ..outputs import check_folder, ensure_folder
 
 
-def uv_layout(prim: Usd.Prim, topology: Topology, where: str) -> UVLayout:
-    """The mesh's ``primvars:st`` as UV points and triangles (vertex or faceVarying, indexed or not)."""
-    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(tokens.UV_PRIMVAR)
+def uv_layout(prim: Usd.Prim, topology: Topology, where: str, name: str = tokens.UV_PRIMVAR) -> UVLayout:
+    """The mesh's ``primvars:st`` (or ``name``) as UV points and triangles (vertex or faceVarying, indexed or not)."""
+    pv = UsdGeom.PrimvarsAPI(prim).GetPrimvar(name)
     if not pv or not pv.HasValue():
-        raise StageError(f"{where}: the Mesh has no primvars:st; baking maps needs UVs (add them, or leave out --bake)")
+        raise StageError(f"{where}: the Mesh has no primvars:{name}; baking maps needs UVs (add them, or leave out --bake)")
     values = np.asarray(pv.Get(), dtype=np.float64).reshape(-1, 2)
     indices = np.asarray(pv.GetIndices(), dtype=np.int64) if pv.IsIndexed() else None
     corner_tris, _ = fan_triangles(topology.face_counts)

@@ -27,6 +27,8 @@ PROVENANCE_KEY = "blendsynth"  # key in customLayerData
 # --- prim names of the output asset ------------------------------------------------
 SKELETON_NAME = "Skel"
 ANIMATION_NAME = "Anim"
+#: The scope of the result's materials (its composed skin textures), under the root.
+LOOKS_SCOPE = "Looks"
 
 #: Frames the preview animation spends on each expression (ramp up, then down).
 FRAMES_PER_EXPRESSION = 10

@@ -23,7 +23,7 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-from pxr import Gf, Kind, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Gf, Kind, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 
 from ..errors import OutputError
 from ..geometry.topology import vertex_normals
@@ -368,6 +368,49 @@ class AssetWriter:
         self.stage.SetTimeCodesPerSecond(tokens.TIME_CODES_PER_SECOND)
         self.stage.SetFramesPerSecond(tokens.TIME_CODES_PER_SECOND)
         self.summary.frames = end
+
+    def add_materials(self, maps: dict[int, list], folder: str) -> None:
+        """A UsdPreviewSurface material per textured mesh, bound to it: a UsdUVTexture per composed
+        map (``textures.WrittenMap``: its file in ``folder``, a path relative to the result's layer),
+        reading the UVs and feeding the input as the first character's texture did, with its
+        output, scale, bias and colour space."""
+        if not maps:
+            return
+        looks = UsdGeom.Scope.Define(self.stage, self.root_path.AppendChild(tokens.LOOKS_SCOPE))
+        used: set[str] = set()
+        for i, written in sorted(maps.items()):
+            mesh = self.meshes[i]
+            name = _identifier(f"{mesh.GetPrim().GetName()}Skin", used)
+            material = UsdShade.Material.Define(self.stage, looks.GetPath().AppendChild(name))
+            surface = UsdShade.Shader.Define(self.stage, material.GetPath().AppendChild("PreviewSurface"))
+            surface.CreateIdAttr("UsdPreviewSurface")
+            material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
+            readers: dict[str, UsdShade.Shader] = {}
+            for wm in written:
+                like = wm.like
+                if like.varname not in readers:
+                    rd = UsdShade.Shader.Define(self.stage, material.GetPath().AppendChild(_identifier(f"{like.varname}Reader", used)))
+                    rd.CreateIdAttr("UsdPrimvarReader_float2")
+                    rd.CreateInput("varname", Sdf.ValueTypeNames.String).Set(like.varname)
+                    readers[like.varname] = rd
+                tex = UsdShade.Shader.Define(self.stage, material.GetPath().AppendChild(_identifier(f"{wm.input}Texture", used)))
+                tex.CreateIdAttr("UsdUVTexture")
+                tex.CreateInput("file", Sdf.ValueTypeNames.Asset).Set(Sdf.AssetPath(f"./{folder}/{wm.file}"))
+                tex.CreateInput("st", Sdf.ValueTypeNames.Float2).ConnectToSource(readers[like.varname].ConnectableAPI(), "result")
+                # normals and roughness are data, never colour-managed (UsdValidation asks for raw)
+                space = like.colour_space if wm.input == "diffuseColor" else "raw"
+                tex.CreateInput("sourceColorSpace", Sdf.ValueTypeNames.Token).Set(space)
+                for key, value in (("scale", like.scale), ("bias", like.bias)):
+                    if value is not None:
+                        tex.CreateInput(key, Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(*value))
+                single = like.output in ("r", "g", "b", "a")
+                out_type = Sdf.ValueTypeNames.Float if single else Sdf.ValueTypeNames.Float3
+                tex.CreateOutput(like.output, out_type)
+                in_type = {"diffuseColor": Sdf.ValueTypeNames.Color3f, "normal": Sdf.ValueTypeNames.Normal3f}.get(
+                    wm.input, Sdf.ValueTypeNames.Float
+                )
+                surface.CreateInput(wm.input, in_type).ConnectToSource(tex.ConnectableAPI(), like.output)
+            UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
 
     def save(self, path: str, provenance: dict) -> WriteSummary:
         self._author_bindings_and_animation()

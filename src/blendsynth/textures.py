@@ -1,0 +1,222 @@
+"""The result's skin textures: every map of every mesh composed from the training characters'.
+
+The maps (diffuse colour, normal, roughness: ``stage.materials.MAPS``) of each
+mesh are blended by the composition's per-vertex weights, rasterized through the
+mesh's UV layout, band by band (``images.skin``). A map some characters lack is
+composed from those that have it (their weights renormalized), as expressions
+are; a mesh whose characters have no textures gets none. Files are read and
+written in bands in the characters' own format and bit depth, each UDIM tile on
+its own.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InputError
+
+#: The UsdPreviewSurface inputs composed, and how their values blend (``images.skin.MAP_KINDS``).
+MAP_KINDS = {"diffuseColor": "colour", "normal": "normal", "roughness": "scalar"}
+#: Texture files written per map: <mesh>_<map>[.<UDIM>].<extension of the first character's file>.
+MAP_NAMES = {"diffuseColor": "diffuse", "normal": "normal", "roughness": "roughness"}
+#: Bytes per texel of a band's working arrays, per character map channel and per weight
+#: column (float32 rows, pyramids and the sum's): what ``memory`` counts.
+BAND_BYTES_PER_TEXEL = 40.0
+
+
+@dataclass
+class MeshMaps:
+    """The maps of one mesh: for each UsdPreviewSurface input, (character index, its map) of the
+    characters that have it; the UV layout of the UVs those maps read."""
+
+    mesh: int  # index into the job's meshes
+    rel_path: str
+    layout: object  # images.maps.UVLayout
+    maps: dict[str, list[tuple[int, object]]] = field(default_factory=dict)  # input -> [(character, TextureMap)]
+
+
+@dataclass
+class WrittenMap:
+    """A composed map: its file name (with <UDIM> for tiles) in the textures folder, and the first
+    character's map it follows (output, scale, bias, colour space, primvar)."""
+
+    input: str
+    file: str
+    like: object  # stage.materials.TextureMap
+
+
+def _kept_rows(path: str) -> int:
+    """Rows a reader keeps between bands: the overlap of two bands of its map (and a margin for resampling)."""
+    from .images import oiio, skin
+
+    w, h, _ = oiio.image_header(path)
+    lv = skin.levels_for(h, w)
+    return 2 * skin.margin(lv) + (1 << lv) + 2
+
+
+def _resampled(reader, width: int, height: int):
+    """rows(y0, y1) of ``reader`` (an ImageRows) at width x height, bilinear (texel centres)."""
+    if (reader.width, reader.height) == (width, height):
+        return reader.rows
+    sy, sx = reader.height / height, reader.width / width
+    xs = np.clip((np.arange(width) + 0.5) * sx - 0.5, 0, reader.width - 1)
+    x0 = np.floor(xs).astype(np.int64)
+    x1 = np.minimum(x0 + 1, reader.width - 1)
+    fx = (xs - x0).astype(np.float32)[None, :, None]
+
+    def rows(y0: int, y1: int) -> np.ndarray:
+        ys = np.clip((np.arange(y0, y1) + 0.5) * sy - 0.5, 0, reader.height - 1)
+        r0 = np.floor(ys).astype(np.int64)
+        r1 = np.minimum(r0 + 1, reader.height - 1)
+        lo, hi = int(r0.min()), int(r1.max()) + 1
+        block = reader.rows(lo, hi)
+        fy = (ys - r0).astype(np.float32)[:, None, None]
+        a = block[r0 - lo] * (1 - fy) + block[r1 - lo] * fy
+        return a[:, x0] * (1 - fx) + a[:, x1] * fx
+
+    return rows
+
+
+def _as_unit(rows, tex, channels: int):
+    """rows in [0, 1]: a normal map decoded by its texture's scale and bias (default 2, -1 for
+    integer files) and encoded back as (n + 1) / 2; the channel count made ``channels``."""
+    scale, bias = _normal_coding(tex)
+
+    def read(y0: int, y1: int) -> np.ndarray:
+        px = rows(y0, y1)
+        if px.shape[2] != channels:
+            px = (
+                px[..., :channels]
+                if px.shape[2] > channels
+                else np.concatenate([px, np.repeat(px[..., -1:], channels - px.shape[2], axis=2)], axis=2)
+            )
+        if scale is not None:
+            px = px.copy()
+            px[..., :3] = (px[..., :3] * scale + bias + 1.0) * 0.5
+        return px
+
+    return read
+
+
+def _normal_coding(tex):
+    """(scale, bias) of the first three channels of a normal map, or (None, None) for other maps."""
+    if tex.input != "normal":
+        return None, None
+    scale = np.array(tex.scale[:3] if tex.scale else (2.0, 2.0, 2.0), np.float32)
+    bias = np.array(tex.bias[:3] if tex.bias else (-1.0, -1.0, -1.0), np.float32)
+    return scale, bias
+
+
+def _encoded(write, tex):
+    """write(y0, y1, px) of unit-coded normals back in the first character's coding."""
+    scale, bias = _normal_coding(tex)
+    if scale is None:
+        return write
+    safe = np.where(np.abs(scale) > 1e-12, scale, 1.0)
+
+    def out(y0: int, y1: int, px: np.ndarray) -> None:
+        px = px.copy()
+        px[..., :3] = ((px[..., :3] * 2.0 - 1.0) - bias) / safe
+        write(y0, y1, px)
+
+    return out
+
+
+def compose_textures(
+    meshes: list[MeshMaps],
+    weights: np.ndarray,
+    starts: np.ndarray,
+    folder: str,
+    resolution: int = 0,
+    progress: Callable[[str, float], None] = lambda stage, fraction: None,
+) -> tuple[dict[int, list[WrittenMap]], list[str]]:
+    """Compose every map of ``meshes`` into ``folder`` (which exists); returns ({mesh: its written
+    maps}, notes). ``weights`` (n, K) the composition's per vertex, ``starts`` each mesh's first
+    point; ``resolution`` the larger side of every map (0: each map at its characters' largest)."""
+    from .images import oiio, skin
+
+    written: dict[int, list[WrittenMap]] = {}
+    notes: list[str] = []
+    total = sum(len(m.maps) for m in meshes) or 1
+    done = 0
+    for mm in meshes:
+        layout = mm.layout
+        point_w = weights[starts[mm.mesh] + layout.vertex]
+        stem = mm.rel_path.replace("/", "_")
+        tiles = sorted({t for srcs in mm.maps.values() for _, tex in srcs for t in (tex.tiles or (1001,))})
+        udim = any(tex.tiles for srcs in mm.maps.values() for _, tex in srcs)
+        out_maps = []
+        for inp, srcs in mm.maps.items():
+            ext = os.path.splitext(srcs[0][1].file)[1].lower() or ".png"
+            name = f"{stem}_{MAP_NAMES[inp]}{'.<UDIM>' if udim else ''}{ext}"
+            out_maps.append(WrittenMap(inp, name, srcs[0][1]))
+        for tile in tiles:
+            offset = ((tile - 1001) % 10, (tile - 1001) // 10)
+            groups: dict[tuple[int, int], list] = {}
+            opened = []
+            try:
+                for wm, (inp, srcs) in zip(out_maps, mm.maps.items()):
+                    have = [(k, tex, tex.tile_files().get(tile)) for k, tex in srcs]
+                    have = [(k, tex, f) for k, tex, f in have if f is not None]
+                    if not have:
+                        continue
+                    readers = [oiio.ImageRows(f, keep=_kept_rows(f)) for _, _, f in have]
+                    opened += readers
+                    if resolution:
+                        big = max(readers, key=lambda r: r.width * r.height)
+                        s = resolution / max(big.width, big.height)
+                        size = (max(1, round(big.width * s)), max(1, round(big.height * s)))
+                    else:
+                        size = max(((r.width, r.height) for r in readers), key=lambda wh: wh[0] * wh[1])
+                    first = readers[0]
+                    channels = first.channels
+                    if any((r.width, r.height) != size for r in readers) and not resolution:
+                        notes.append(f"{mm.rel_path} {inp}: the characters' maps differ in size; composed at {size[0]}x{size[1]}")
+                    path = os.path.join(folder, wm.file.replace("<UDIM>", str(tile)))
+                    writer = oiio.RowWriter(path, size[0], size[1], channels, first.format, first.channel_names)
+                    opened.append(writer)
+                    reads = [_as_unit(_resampled(r, *size), tex, channels) for r, (_, tex, _) in zip(readers, have)]
+                    job = skin.MapJob(
+                        MAP_KINDS[inp],
+                        lambda k, y0, y1, reads=reads: reads[k](y0, y1),
+                        _encoded(writer.write, wm.like),
+                        [k for k, _, _ in have],
+                    )
+                    groups.setdefault(size, []).append(job)
+                for (w, h), jobs in groups.items():
+                    tw = skin.TexelWeights(layout.uv, layout.tris, point_w, offset)
+                    skin.blend_in_bands(jobs, tw, w, h, progress=lambda f, at=f"textures: {stem}", d=done: progress(at, (d + f) / total))
+            finally:
+                for o in opened:
+                    o.close()
+        done += len(mm.maps)
+        written[mm.mesh] = out_maps
+    return written, notes
+
+
+def texture_memory(meshes: list[MeshMaps], headers: Callable[[str], tuple[int, int, int]], n_characters: int, resolution: int = 0) -> float:
+    """Bytes the texture composition needs at its peak: one band of the largest map, with its
+    characters' rows, pyramids and weights (the bands bound it, not the maps' size)."""
+    from .images import skin
+
+    peak = 0.0
+    for mm in meshes:
+        for srcs in mm.maps.values():
+            for _, tex in srcs:
+                for f in tex.tile_files().values():
+                    try:
+                        w, h, c = headers(f)
+                    except InputError:
+                        continue
+                    if resolution:
+                        s = resolution / max(w, h)
+                        w, h = round(w * s), round(h * s)
+                    lv = skin.levels_for(h, w)
+                    rows = min(h, skin.BAND_ROWS + 2 * skin.margin(lv))
+                    texels = rows * w
+                    peak = max(peak, texels * BAND_BYTES_PER_TEXEL * (c * len(srcs) + 2 * n_characters))
+    return peak
