@@ -41,6 +41,7 @@ import numpy as np
 from scipy import ndimage
 
 from blendsynth.images import skin
+from blendsynth.threads import thread_count
 
 TONES = np.array(
     [
@@ -228,7 +229,7 @@ def compose_files(spec_path: str) -> None:
         )
         jobs.append(skin.MapJob(kind, lambda k, y0, y1, rd=readers: rd[k].rows(y0, y1), out.write))
         outs.append((out, readers))
-    skin.blend_in_bands(jobs, tw, size, size)
+    skin.blend_in_bands(jobs, tw, size, size, threads=thread_count(None))  # as blendsynth synth does
     for out, readers in outs:
         out.close()
         for r in readers:

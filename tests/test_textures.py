@@ -138,3 +138,22 @@ def test_an_unreadable_texture_is_a_warning_and_a_bad_resolution_is_bad_usage(tm
     assert r.returncode == 0 and "Cleo is left out of that map" in r.stderr
     r = run_cli("synth", "--target", SCULPT, "--training", *training, "--output", str(tmp_path / "x.usdc"), "--texture-resolution", "8")
     assert r.returncode == 2 and "--texture-resolution" in r.stderr and len(r.stderr.strip().splitlines()) <= 2
+
+
+def test_previews_show_the_skins_and_find_the_characters_from_any_folder(tmp_path):
+    training = characters(tmp_path)
+    out = tmp_path / "out" / "New.usdc"
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    r = run_cli("synth", "--target", SCULPT, "--training", *training, "--output", str(out), "--preview", str(tmp_path / "prev"),
+                "--report", str(tmp_path / "r.json"), "--quiet", cwd=str(elsewhere))
+    assert r.returncode == 0, r.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert not [w for w in report["warnings"] if "left out of the previews" in w or "is not shown" in w]
+    sheet = oiio.read_image(str(tmp_path / "prev" / "contact_sheet.png"))[0]
+    cell = sheet.shape[1] // 7  # sculpt, result and five characters
+    top = 24
+    result = sheet[top : top + cell, cell : 2 * cell, :3]
+    sculpt = sheet[top : top + cell, :cell, :3]
+    drawn = lambda img: img[np.abs(img - img[2, 2]).sum(axis=2) > 0.05]  # noqa: E731  (not the background)
+    assert np.abs(drawn(result).mean(axis=0) - drawn(sculpt).mean(axis=0)).max() > 0.1  # skin, not clay

@@ -588,7 +588,13 @@ def _write(
         progress("textures", 0.0)
         t = time.perf_counter()
         written, notes = compose_textures(
-            textures.meshes, comp.weights, inputs.starts, outputs.staging_for(textures.folder), req.job.texture_resolution, progress
+            textures.meshes,
+            comp.weights,
+            inputs.starts,
+            outputs.staging_for(textures.folder),
+            req.job.texture_resolution,
+            progress,
+            thread_count(req.run.threads),  # (maps have millions of texels: the machine's CPUs unless told)
         )
         report["notes"] += notes
         writer.add_materials(written, os.path.basename(textures.folder))
@@ -613,7 +619,13 @@ def _write(
         ]
     if req.preview:
         progress("preview", 0.0)
-        made, notes = preview_stage(result, outputs.staging_for(req.preview), req.preview_size)
+        made, notes = preview_stage(
+            result,
+            outputs.staging_for(req.preview),
+            req.preview_size,
+            textures_at=outputs.staging_for(textures.folder) if textures is not None and textures.folder else None,
+            anchor=req.output,
+        )
         files += [os.path.join(req.preview, os.path.basename(f)) for f in made]
         report["warnings"] += notes
     report["written"].update(

@@ -133,10 +133,12 @@ def compose_textures(
     folder: str,
     resolution: int = 0,
     progress: Callable[[str, float], None] = lambda stage, fraction: None,
+    threads: int = 1,
 ) -> tuple[dict[int, list[WrittenMap]], list[str]]:
     """Compose every map of ``meshes`` into ``folder`` (which exists); returns ({mesh: its written
     maps}, notes). ``weights`` (n, K) the composition's per vertex, ``starts`` each mesh's first
-    point; ``resolution`` the larger side of every map (0: each map at its characters' largest)."""
+    point; ``threads`` how many of a band's maps are blended at once (the same files for any);
+    ``resolution`` the larger side of every map (0: each map at its characters' largest)."""
     from .images import oiio, skin
 
     written: dict[int, list[WrittenMap]] = {}
@@ -189,7 +191,9 @@ def compose_textures(
                     groups.setdefault(size, []).append(job)
                 for (w, h), jobs in groups.items():
                     tw = skin.TexelWeights(layout.uv, layout.tris, point_w, offset)
-                    skin.blend_in_bands(jobs, tw, w, h, progress=lambda f, at=f"textures: {stem}", d=done: progress(at, (d + f) / total))
+                    skin.blend_in_bands(
+                        jobs, tw, w, h, threads=threads, progress=lambda f, at=f"textures: {stem}", d=done: progress(at, (d + f) / total)
+                    )
             finally:
                 for o in opened:
                     o.close()

@@ -40,6 +40,7 @@ class PreviewData:
     expressions: dict[str, np.ndarray] = field(default_factory=dict)  # name -> offsets
     compare: dict[str, np.ndarray] = field(default_factory=dict)  # name -> a training character's shape (points)
     compare_name: str = ""
+    skins: dict[str, object] = field(default_factory=dict)  # "synthesized" or a training name -> render.Skin
 
 
 class Sheet:
@@ -65,15 +66,17 @@ class Sheet:
         return out, labelled
 
 
-def _cells(data, shapes, colours, view, size, shade=True, recentre=True):
+def _cells(data, shapes, colours, view, size, shade=True, recentre=True, skins=None):
     """Render shapes with one shared framing; ``recentre`` puts each at the first's centre
-    (characters may stand anywhere in space; expressions should not be moved)."""
+    (characters may stand anywhere in space; expressions should not be moved); ``skins``:
+    a texture (or None) per shape."""
     centre = to_y_up(shapes[0], data.up_axis).mean(axis=0)
     if recentre:
         shapes = [p - p.mean(axis=0) + shapes[0].mean(axis=0) for p in shapes]
     vps = [view_points(p, data.up_axis, view, centre) for p in shapes]
     framing = Framing.fit(vps, size)
-    return [render(vp, data.topology, data.tris, col, framing, shade) for vp, col in zip(vps, colours)]
+    skins = skins or [None] * len(shapes)
+    return [render(vp, data.topology, data.tris, col, framing, shade, sk) for vp, col, sk in zip(vps, colours, skins)]
 
 
 def _legend_row(size: int, count: int) -> int:
@@ -122,8 +125,9 @@ def write_previews(data: PreviewData, out_dir: str, size: int = 256) -> tuple[li
     for name, pts in data.training.items():
         shapes.append(pts), labels.append(name)
     cells = []
+    skins = [data.skins.get(lab) for lab in labels]  # with their diffuse textures where they have them
     for view in ("front", "three_quarter"):
-        imgs = _cells(data, shapes, [CLAY] * len(shapes), view, size)
+        imgs = _cells(data, shapes, [CLAY] * len(shapes), view, size, skins=skins)
         cells += list(zip(imgs, [f"{lab} ({'front' if view == 'front' else '3/4'})" for lab in labels]))
     save("contact_sheet.png", *Sheet(cells, len(shapes), "sculpt, result and training characters").image())
 

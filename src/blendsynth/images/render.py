@@ -59,6 +59,16 @@ def view_points(points: np.ndarray, up_axis: str, view: str, centre: np.ndarray)
     return p @ view_rotation(view).T
 
 
+@dataclass(frozen=True)
+class Skin:
+    """A diffuse texture on the rendered triangles: corner_uv (T, 3, 2) the UVs of each triangle's
+    corners; image (T,) which of ``images`` (h, w, 3) each triangle shows, -1 for none (its colour)."""
+
+    corner_uv: np.ndarray
+    image: np.ndarray
+    images: tuple
+
+
 def render(
     vpoints: np.ndarray,
     topology: Topology,
@@ -66,21 +76,40 @@ def render(
     colours: np.ndarray,
     framing: Framing,
     shade: bool = True,
+    skin: Skin | None = None,
 ) -> np.ndarray:
     """(size, size, 4) RGBA image of the mesh; alpha 0 where nothing is drawn.
 
     vpoints : (n, 3) view-space points; tris : (T, 3) vertex indices;
-    colours : (n, 3) per-vertex albedo (or (3,) for one colour).
+    colours : (n, 3) per-vertex albedo (or (3,) for one colour); skin : a texture
+    that gives the albedo of the triangles it covers instead
     """
     n = len(vpoints)
     col = np.broadcast_to(np.asarray(colours, dtype=np.float64), (n, 3))
+    light = np.ones(n)
     if shade:
         normals = vertex_normals(vpoints, topology)
         lambert = np.abs(normals @ KEY_LIGHT)  # two-sided: orientation of assets varies
-        col = col * (AMBIENT + (1 - AMBIENT) * lambert)[:, None]
+        light = AMBIENT + (1 - AMBIENT) * lambert
+        col = col * light[:, None]
     xy = framing.pixels(vpoints)
     frags = rasterize(xy, tris, framing.size, framing.size, depth=-vpoints[:, 2])
     rgb = frags.interpolate(tris, col)
+    if skin is not None:
+        from .maps import sample_bilinear
+
+        m = frags.covered
+        t = frags.triangle[m]
+        b = frags.bary[m]
+        uv = np.einsum("pj,pjk->pk", b, skin.corner_uv[t])
+        lit = frags.interpolate(tris, light[:, None])[m][:, 0]
+        which = skin.image[t]
+        shown = rgb[m]
+        for j, img in enumerate(skin.images):
+            sel = which == j
+            if sel.any():
+                shown[sel] = sample_bilinear(img, uv[sel] % 1.0)[:, :3] * lit[sel, None]
+        rgb[m] = shown
     out = np.zeros((framing.size, framing.size, 4))
     out[..., :3] = np.where(frags.covered[..., None], rgb, BACKGROUND)
     out[..., 3] = frags.covered

@@ -27,6 +27,7 @@ Numpy and scipy only; the files are read and written in ``images/oiio.py``.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +43,7 @@ COARSEST_BAND = 1.0 / 64.0
 BAND_ROWS = 512
 #: Below this covered weight, a level's texel takes its weights from the coarser level.
 _EMPTY = 1e-6
+
 
 MAP_KINDS = ("colour", "normal", "scalar")
 
@@ -225,14 +227,18 @@ def _subset(wp: list[np.ndarray], have: Sequence[int] | None) -> list[np.ndarray
 
 
 def blend_with(maps, wp: list[np.ndarray], kind: str = "colour") -> np.ndarray:
-    """The multi-band blend of ``maps`` (an iterable of (h, w, c) arrays in [0, 1], one per
-    column of the weights; read one at a time) by the weight pyramid ``wp``."""
+    """The multi-band blend of ``maps`` by the weight pyramid ``wp``: a sequence of (h, w, c)
+    arrays in [0, 1], one per column of the weights, or ``read(k)`` giving the k-th (called only
+    for characters with some weight here: one whose weights are 0 at every level adds exactly
+    nothing, so it is not read)."""
     if kind not in MAP_KINDS:
         raise ValueError(f"kind must be one of {', '.join(MAP_KINDS)}, got {kind!r}")
     lv = len(wp) - 1
+    get = maps if callable(maps) else maps.__getitem__
+    used = [k for k in range(wp[0].shape[2]) if any(w[..., k].any() for w in wp)] or [0]
     acc, channels, rest = None, 0, None
-    for k, m in enumerate(maps):
-        m = np.asarray(m, dtype=np.float32)
+    for k in used:
+        m = np.asarray(get(k), dtype=np.float32)
         channels = m.shape[2]
         if kind == "normal" and channels > 3:  # an alpha or spare channel: mixed as a value
             extra = m[..., 3:] * wp[0][..., k : k + 1]
@@ -341,8 +347,10 @@ def blend_in_bands(
     levels: int | None = None,
     band_rows: int = BAND_ROWS,
     progress: Callable[[float], None] = lambda fraction: None,
+    threads: int = 1,
 ) -> None:
-    """The multi-band blend of every map of ``jobs`` (all ``height`` x ``width``), band by band.
+    """The multi-band blend of every map of ``jobs`` (all ``height`` x ``width``), band by band
+    (``threads``: up to that many of a band's maps at once; the same result).
 
     Each band is blended with ``margin`` rows on either side (aligned to the coarsest
     level), so the result is the whole map's blend bit for bit; the band's weights and
@@ -361,9 +369,15 @@ def blend_in_bands(
         a1 = min(height, y1 + pad)
         w, covered = weights.rows(width, height, a0, a1, factor)
         wp = band_weight_pyramid(w, covered, (a1 - a0, width), lv, factor, getattr(weights, "fallback", None))
-        for job in jobs:
-            sub = _subset(wp, job.have)
-            n = sub[0].shape[2]
-            out = blend_with((job.read(k, a0, a1) for k in range(n)), sub, job.kind)
+
+        def one(job, a0=a0, a1=a1, wp=wp):
+            return blend_with(lambda k: job.read(k, a0, a1), _subset(wp, job.have), job.kind)
+
+        if threads > 1 and len(jobs) > 1:  # the maps of a band side by side (numpy and OpenImageIO release the GIL)
+            with ThreadPoolExecutor(min(threads, len(jobs)), thread_name_prefix="blendsynth-texture") as pool:
+                outs = list(pool.map(one, jobs))
+        else:
+            outs = [one(job) for job in jobs]
+        for job, out in zip(jobs, outs):
             job.write(y0, y1, out[y0 - a0 : y1 - a0])
         progress(y1 / height)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from pxr import Usd, UsdGeom
 
@@ -95,9 +97,13 @@ def bake_stage(path: str, out_dir: str, resolution: int = 1024) -> list[str]:
     return files
 
 
-def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True) -> tuple[list[str], list[str]]:
+def preview_stage(
+    path: str, out_dir: str, size: int = 256, compare: bool = True, textures_at: str | None = None, anchor: str | None = None
+) -> tuple[list[str], list[str]]:
     """Preview sheets of a result stage (its sculpt and training characters found
-    through the provenance it records) or of any character stage."""
+    through the provenance it records) or of any character stage. While a result is being
+    written: ``anchor``, where it will be (its provenance's paths are relative to that), and
+    ``textures_at``, where its own texture files are until they are in place."""
     check_folder(out_dir, "--out")
     src = CharacterSource(StageRef.parse(path), Usd.TimeCode.Default(), "character")
     src.find_meshes()
@@ -107,6 +113,9 @@ def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True
     tris = topo.face_indices[corner_tris]
     neutral = np.concatenate([m.points for m in src.meshes])
     data = PreviewData(topo, tris, neutral, up_axis=src.up_axis)
+    skin = diffuse_skin(src, notes, textures_at)
+    if skin is not None:
+        data.skins["synthesized"] = skin
     for name, per_mesh in src.find_expressions().items():
         data.expressions[name] = _offsets(src, starts, name, per_mesh)
     prims = [src.stage.GetPrimAtPath(m.prim_path) for m in src.meshes]
@@ -117,10 +126,11 @@ def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True
         data.residual = np.concatenate([m[4] for m in view.meshes])
         prov = src.stage.GetRootLayer().customLayerData.get(tokens.PROVENANCE_KEY, {})
         inputs = prov.get("inputs", {})
-        data.sculpt = _load_shape(inputs.get("target"), path, "sculpt", len(neutral), notes)
+        at = anchor or path  # the provenance's paths are relative to where the result is meant to be
+        data.sculpt = _load_shape(inputs.get("target"), at, "sculpt", len(neutral), notes)
         nearest = data.characters[int(np.argmax(data.weights.mean(axis=0)))] if data.characters else None
         for text in list(inputs.get("training", [])):
-            char = _open_character(text, path, notes)
+            char = _open_character(text, at, notes)
             if char is None:
                 continue
             pts = np.concatenate([m.points for m in char.meshes])
@@ -128,6 +138,9 @@ def preview_stage(path: str, out_dir: str, size: int = 256, compare: bool = True
                 notes.append(f"{text}: not the result's topology; left out of the previews")
                 continue
             data.training[char.name] = pts
+            skin = diffuse_skin(char, notes)
+            if skin is not None:
+                data.skins[char.name] = skin
             if compare and char.name == nearest:
                 data.compare_name = char.name
                 for name, per_mesh in char.find_expressions().items():
@@ -166,3 +179,51 @@ def _load_shape(text, result_path, what, n, notes):
         notes.append(f"{text}: the {what} does not have the result's {n} points; left out")
         return None
     return pts
+
+
+#: Diffuse textures are shown at most this many texels on a side (a preview cell is smaller).
+PREVIEW_TEXTURE = 1024
+
+
+def diffuse_skin(src: CharacterSource, notes: list[str], folder: str | None = None):
+    """The character's diffuse textures as a ``render.Skin`` for the previews, or None: each mesh's
+    bound UsdPreviewSurface diffuse texture (a UDIM set shows its tile 1001), read at most
+    PREVIEW_TEXTURE texels on a side."""
+    from ..images import oiio
+    from ..images.render import Skin
+    from .materials import mesh_maps
+
+    corner, which, images = [], [], []
+    any_skin = False
+    for ms in src.meshes:
+        prim = src.stage.GetPrimAtPath(ms.prim_path)
+        corner_tris, _ = fan_triangles(ms.topology.face_counts)
+        n_tris = len(corner_tris)
+        tex = mesh_maps(prim, []).get("diffuseColor")
+        layout = None
+        if tex is not None:
+            try:
+                layout = uv_layout(prim, ms.topology, src.where(ms.prim_path), tex.varname)
+                file = tex.tile_files()[min(tex.tile_files())]
+                if folder and not os.path.exists(file):
+                    file = os.path.join(folder, os.path.basename(file))
+                px, _ = oiio.read_image(file)
+            except (StageError, InputError, KeyError) as e:
+                notes.append(f"{src.where(ms.prim_path)}: its diffuse texture is not shown ({e})")
+                layout = None
+        if layout is None:
+            corner.append(np.zeros((n_tris, 3, 2)))
+            which.append(np.full(n_tris, -1))
+            continue
+        step = max(1, -(-max(px.shape[:2]) // PREVIEW_TEXTURE))
+        px = px[::step, ::step]
+        if px.shape[2] < 3:
+            px = np.repeat(px[..., :1], 3, axis=2)
+        tile = (min(tex.tile_files()) - 1001) if tex.tiles else 0
+        corner.append(layout.uv[layout.tris] - np.array([tile % 10, tile // 10]))
+        which.append(np.full(n_tris, len(images)))
+        images.append(px[..., :3])
+        any_skin = True
+    if not any_skin:
+        return None
+    return Skin(np.concatenate(corner), np.concatenate(which), tuple(images))
