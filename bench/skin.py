@@ -40,21 +40,11 @@ import time
 import numpy as np
 from scipy import ndimage
 
+import _fixtures  # noqa: F401  (tests/procedural.py as procedural)
+from procedural import skin_character as character_maps
+
 from blendsynth.images import skin
 from blendsynth.threads import thread_count
-
-TONES = np.array(
-    [
-        [0.87, 0.68, 0.58],
-        [0.55, 0.38, 0.29],
-        [0.95, 0.80, 0.72],
-        [0.70, 0.52, 0.40],
-        [0.40, 0.27, 0.20],
-        [0.82, 0.62, 0.50],
-        [0.62, 0.45, 0.36],
-        [0.90, 0.74, 0.64],
-    ]
-)
 
 
 def grid_mesh(n: int = 64):
@@ -85,35 +75,18 @@ def patchwork_weights(uv: np.ndarray, k: int, seed: int = 0, sharpness: float = 
     return w / w.sum(axis=1, keepdims=True)
 
 
-def detail(size: int, scale: float, seed: int) -> np.ndarray:
-    """(size, size) band-limited noise in about [-1, 1] at ``scale`` texels."""
-    rng = np.random.default_rng(seed)
-    x = ndimage.gaussian_filter(rng.normal(size=(size, size)).astype(np.float32), scale, mode="wrap")
-    return x / (3.0 * x.std() + 1e-12)
-
-
-def character_maps(k: int, size: int):
-    """One character's (diffuse, normal, roughness) maps in [0, 1] and its skin's parameters:
-    tone, and (scale in texels, pattern) of its pores and of its freckles."""
-    rng = np.random.default_rng(100 + k)
-    ps, fs = size / 1024 * rng.uniform(0.8, 2.0), size / 1024 * rng.uniform(6, 14)
-    pores = 0.06 * detail(size, ps, 1000 + k)
-    freckles = -rng.uniform(0.05, 0.3) * np.clip(detail(size, fs, 2000 + k) * 2.0 - 0.6, 0, 1)
-    tone = TONES[k % len(TONES)]
-    diffuse = np.clip(tone[None, None, :] * (1.0 + pores + freckles)[..., None], 0, 1).astype(np.float32)
-    gy, gx = np.gradient(pores * 10.0)
-    n = np.stack([-gx * 8, -gy * 8, np.ones_like(gx)], axis=2)
-    n /= np.linalg.norm(n, axis=2, keepdims=True)
-    normal = (n * 0.5 + 0.5).astype(np.float32)
-    rough = np.clip(0.45 + 0.1 * rng.uniform(-1, 1) + 2.5 * pores, 0, 1)[..., None].astype(np.float32)
-    return diffuse, normal, rough, tone, ((ps, pores), (fs, freckles))
-
-
 def _mixed(w, sigma):
-    """The weights as a feature of size ``sigma`` texels sees them: smoothed over it, convex."""
+    """The weights as a feature of size ``sigma`` texels sees them: smoothed over it (a Gaussian,
+    by FFT: wide ones on 4096^2 maps are slow as convolutions), convex."""
     if sigma <= 0.5:
         return w
-    out = np.stack([ndimage.gaussian_filter(w[..., i], sigma, mode="nearest") for i in range(w.shape[2])], axis=2)
+    out = np.empty_like(w)
+    for i in range(w.shape[2]):
+        # edges padded by reflection (as the blend's filters replicate them), then cropped
+        pad = int(min(3 * sigma, w.shape[0] // 2))
+        a = np.pad(w[..., i], pad, mode="reflect")
+        out[..., i] = np.real(np.fft.ifft2(ndimage.fourier_gaussian(np.fft.fft2(a), sigma)))[pad : pad + w.shape[0], pad : pad + w.shape[1]]
+    np.maximum(out, 0.0, out=out)
     return out / out.sum(axis=2, keepdims=True)
 
 

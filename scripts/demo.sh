@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The README's first command: set up, then synthesize a new character from the
-# bundled sample stages. The result lands in out/NewCharacter.usdc.
+# bundled sample stages (the five characters wearing their skins). The result
+# lands in out/NewCharacter.usdc, its composed textures in out/NewCharacter_textures/.
 source "$(dirname "$0")/env.sh"
 mkdir -p out
 blendsynth synth \
     --target sample_stages/sculpt.usdc \
-    --training sample_stages/Ada.usdc sample_stages/Bram.usdc sample_stages/Cleo.usdc \
-               sample_stages/Dov.usdc sample_stages/Esme.usdc \
+    --training sample_stages/textured/Ada.usda sample_stages/textured/Bram.usda sample_stages/textured/Cleo.usda \
+               sample_stages/textured/Dov.usda sample_stages/textured/Esme.usda \
     --output out/NewCharacter.usdc \
     --report out/NewCharacter.report.json "$@"
-echo "result: $(pwd)/out/NewCharacter.usdc (report: out/NewCharacter.report.json)"
+echo "result: $(pwd)/out/NewCharacter.usdc (textures: out/NewCharacter_textures/, report: out/NewCharacter.report.json)"

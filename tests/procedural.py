@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from blendsynth.geometry.topology import Topology
 from blendsynth.model import CharacterSet, Expression, Inbetween
@@ -251,3 +252,44 @@ def rough_bumps(points: np.ndarray, amplitude: float, wavelength: float, seed: i
         d /= np.linalg.norm(d)
         out += np.sin(2 * np.pi * (points @ d) / (wavelength * diag) + rng.uniform(0, 2 * np.pi))[:, None] * rng.normal(size=3)
     return out * (amplitude * diag / np.sqrt((out**2).sum(axis=1).mean()))
+
+
+# ----------------------------------------------------------------------------- skins
+#: Base skin tones of the procedural skins, one per character, in turn.
+SKIN_TONES = np.array(
+    [
+        [0.87, 0.68, 0.58],
+        [0.55, 0.38, 0.29],
+        [0.95, 0.80, 0.72],
+        [0.70, 0.52, 0.40],
+        [0.40, 0.27, 0.20],
+        [0.82, 0.62, 0.50],
+        [0.62, 0.45, 0.36],
+        [0.90, 0.74, 0.64],
+    ]
+)
+
+
+def skin_detail(size: int, scale: float, seed: int) -> np.ndarray:
+    """(size, size) band-limited noise in about [-1, 1] at ``scale`` texels."""
+    rng = np.random.default_rng(seed)
+    white = rng.normal(size=(size, size)).astype(np.float32)
+    x = np.real(np.fft.ifft2(ndimage.fourier_gaussian(np.fft.fft2(white), scale))).astype(np.float32)  # periodic (wrap), fast at any scale
+    return x / (3.0 * x.std() + 1e-12)
+
+
+def skin_character(k: int, size: int):
+    """One character's (diffuse, normal, roughness) maps in [0, 1] and its skin's parameters:
+    tone, and (scale in texels, pattern) of its pores and of its freckles."""
+    rng = np.random.default_rng(100 + k)
+    ps, fs = size / 1024 * rng.uniform(0.8, 2.0), size / 1024 * rng.uniform(6, 14)
+    pores = 0.06 * skin_detail(size, ps, 1000 + k)
+    freckles = -rng.uniform(0.05, 0.3) * np.clip(skin_detail(size, fs, 2000 + k) * 2.0 - 0.6, 0, 1)
+    tone = SKIN_TONES[k % len(SKIN_TONES)]
+    diffuse = np.clip(tone[None, None, :] * (1.0 + pores + freckles)[..., None], 0, 1).astype(np.float32)
+    gy, gx = np.gradient(pores * 10.0)
+    n = np.stack([-gx * 8, -gy * 8, np.ones_like(gx)], axis=2)
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    normal = (n * 0.5 + 0.5).astype(np.float32)
+    rough = np.clip(0.45 + 0.1 * rng.uniform(-1, 1) + 2.5 * pores, 0, 1)[..., None].astype(np.float32)
+    return diffuse, normal, rough, tone, ((ps, pores), (fs, freckles))

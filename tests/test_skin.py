@@ -138,3 +138,25 @@ def test_maps_are_written_and_read_band_by_band_in_their_format(tmp_path, name, 
     with pytest.raises(ValueError, match="in order"):
         w = oiio.RowWriter(str(tmp_path / ("x" + name)), 40, 300, 3, fmt)
         w.write(128, 256, img[128:256])
+
+
+def test_the_compiled_pyramid_filters_give_the_numpy_paths_bits():
+    from blendsynth.geometry import kernels
+
+    if kernels.get("_pyramid_kernel") is None:
+        if kernels.compiler_available() and kernels.ENABLED:
+            raise AssertionError("blendsynth.geometry._pyramid_kernel was not built: run the README's set-up")
+        pytest.skip("no compiled kernel here (no C compiler, or BLENDSYNTH_KERNELS=0)")
+    rng = np.random.default_rng(5)
+    for shape in ((37, 29, 3), (8, 5, 1), (64, 64, 8), (3, 90)):
+        x = rng.random(shape).astype(np.float32) * 3 - 1
+        for axis in (0, 1):
+            compiled = skin._reduce_axis(x, axis)
+            n = 2 * x.shape[axis] - 1
+            up = skin._expand_axis(x, axis, n)
+            kernels.ENABLED = False
+            try:
+                assert np.array_equal(compiled, skin._reduce_axis(x, axis)), (shape, axis)
+                assert np.array_equal(up, skin._expand_axis(x, axis, n)), (shape, axis)
+            finally:
+                kernels.ENABLED = True

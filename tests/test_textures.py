@@ -145,8 +145,21 @@ def test_previews_show_the_skins_and_find_the_characters_from_any_folder(tmp_pat
     out = tmp_path / "out" / "New.usdc"
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
-    r = run_cli("synth", "--target", SCULPT, "--training", *training, "--output", str(out), "--preview", str(tmp_path / "prev"),
-                "--report", str(tmp_path / "r.json"), "--quiet", cwd=str(elsewhere))
+    r = run_cli(
+        "synth",
+        "--target",
+        SCULPT,
+        "--training",
+        *training,
+        "--output",
+        str(out),
+        "--preview",
+        str(tmp_path / "prev"),
+        "--report",
+        str(tmp_path / "r.json"),
+        "--quiet",
+        cwd=str(elsewhere),
+    )
     assert r.returncode == 0, r.stderr
     report = json.loads((tmp_path / "r.json").read_text())
     assert not [w for w in report["warnings"] if "left out of the previews" in w or "is not shown" in w]

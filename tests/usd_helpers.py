@@ -155,10 +155,23 @@ def skin_maps(tone, size=64, seed=0):
     return diffuse, normal, rough
 
 
-def textured_character(src, out, tone, *, size=64, maps=("diffuseColor", "normal", "roughness"), udim=False, seed=0, missing_file=False):
+def textured_character(
+    src,
+    out,
+    tone,
+    *,
+    size=64,
+    maps=("diffuseColor", "normal", "roughness"),
+    udim=False,
+    seed=0,
+    missing_file=False,
+    pixels=None,
+    roughness_ext=".exr",
+):
     """A stage at ``out`` (.usda) that sublayers the character ``src`` and binds each of its Meshes a
     UsdPreviewSurface reading texture files written beside it (``tex/<stem>_<map>.png``, roughness a
-    half EXR; ``udim``: tiles 1001 and 1002 of each). Returns the stage's path."""
+    half EXR unless ``roughness_ext`` says otherwise; ``udim``: tiles 1001 and 1002 of each; ``pixels``:
+    the (diffuse, normal, roughness) maps, else ``skin_maps``). Returns the stage's path."""
     from pxr import Gf, Sdf, Usd, UsdGeom, UsdShade
 
     from blendsynth.images import oiio
@@ -166,10 +179,13 @@ def textured_character(src, out, tone, *, size=64, maps=("diffuseColor", "normal
     folder = os.path.join(os.path.dirname(out), "tex")
     os.makedirs(folder, exist_ok=True)
     stem = os.path.splitext(os.path.basename(out))[0]
-    diffuse, normal, rough = skin_maps(tone, size, seed)
+    diffuse, normal, rough = skin_maps(tone, size, seed) if pixels is None else pixels
     stage = Usd.Stage.CreateNew(out)
     stage.GetRootLayer().subLayerPaths = [os.path.relpath(src, os.path.dirname(out))]
-    root = Usd.Stage.Open(src).GetDefaultPrim().GetPath()
+    source = Usd.Stage.Open(src)
+    root = source.GetDefaultPrim().GetPath()
+    UsdGeom.SetStageUpAxis(stage, UsdGeom.GetStageUpAxis(source))  # the root layer says its units, as a valid asset does
+    UsdGeom.SetStageMetersPerUnit(stage, UsdGeom.GetStageMetersPerUnit(source))
     stage.SetDefaultPrim(stage.GetPrimAtPath(root))
     looks = UsdGeom.Scope.Define(stage, root.AppendChild("Looks"))
     mat = UsdShade.Material.Define(stage, looks.GetPath().AppendChild("Skin"))
@@ -182,7 +198,7 @@ def textured_character(src, out, tone, *, size=64, maps=("diffuseColor", "normal
     table = {
         "diffuseColor": (diffuse, ".png", "uint8", "rgb", Sdf.ValueTypeNames.Color3f),
         "normal": (normal, ".png", "uint8", "rgb", Sdf.ValueTypeNames.Normal3f),
-        "roughness": (rough, ".exr", "half", "r", Sdf.ValueTypeNames.Float),
+        "roughness": (rough, roughness_ext, "half" if roughness_ext == ".exr" else "uint8", "r", Sdf.ValueTypeNames.Float),
     }
     for name in maps:
         px, ext, bits, output, kind = table[name]
@@ -204,9 +220,8 @@ def textured_character(src, out, tone, *, size=64, maps=("diffuseColor", "normal
             tex.CreateInput("bias", Sdf.ValueTypeNames.Float4).Set(Gf.Vec4f(-1, -1, -1, 0))
         tex.CreateOutput(output, Sdf.ValueTypeNames.Float if output == "r" else Sdf.ValueTypeNames.Float3)
         surf.CreateInput(name, kind).ConnectToSource(tex.ConnectableAPI(), output)
-    source = Usd.Stage.Open(src)
     for prim in source.Traverse():
-        if prim.IsA(UsdGeom.Mesh):
+        if prim.IsA(UsdGeom.Mesh) and "/Expressions/" not in str(prim.GetPath()):  # the character's meshes, not its shapes
             over = stage.OverridePrim(prim.GetPath())
             UsdShade.MaterialBindingAPI.Apply(over).Bind(mat)
     stage.GetRootLayer().Save()

@@ -150,8 +150,13 @@ def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
         "memory_allowed": memory["limit"],
         "time_estimate": plan.time_estimate,
         "fits": plan.fits,
-        "warnings": list(inputs.warnings),
-        "notes": list(inputs.notes),
+        "textures": [
+            {"mesh": mm.rel_path, "map": name, "characters": [names[k] for k, _ in srcs], "folder": plan.textures.folder}
+            for mm in plan.textures.meshes
+            for name, srcs in mm.maps.items()
+        ],
+        "warnings": list(inputs.warnings) + plan.textures.warnings,
+        "notes": list(inputs.notes) + plan.textures.notes,
     }
 
 
@@ -165,6 +170,9 @@ def format_plan(plan: dict) -> str:
         ib = f"; inbetweens {', '.join(e['inbetweens'])}" if e["inbetweens"] else ""
         lines.append(f"  expression {e['name']} (from {who}){ib}")
     lines.append(f"  candidate sets: {plan['candidate_sets']}")
+    for t in plan.get("textures", []):
+        who = "all" if len(t["characters"]) == len(plan["characters"]) else ", ".join(t["characters"])
+        lines.append(f"  texture {t['mesh']} {t['map']} (from {who}) into {t['folder']}")
     for o in plan["outputs"]:
         lines.append(f"  writes {o}")
     fits = "fits" if plan["fits"] else "does NOT fit: it would be refused"
@@ -222,6 +230,9 @@ TIME_PRUNED_PER_SAMPLE = 2.7e-4
 TIME_PER_SHAPE_POINT = 2.5e-7
 TIME_PER_SHAPE_POINT_CHARACTER = 5.5e-8
 TIME_PER_MASK_BYTE = 1.5e-9
+#: ... + TIME_PER_TEXEL_CHARACTER per texel of every composed map, for every character that has it
+#: (reading, the pyramids, writing; bench/skin.py, decision 018).
+TIME_PER_TEXEL_CHARACTER = 1.0e-7
 
 
 def time_estimate(
@@ -266,7 +277,7 @@ def job_time(inputs: Inputs, options: SynthOptions, memory: dict) -> float:
         labels = comb(min(CANDIDATE_CHARACTERS, k), size)
     return time_estimate(
         inputs.characters.topology.n_points, k, memory["shapes"], memory["support"], options.samples, labels, pruned, memory["masks"]
-    )
+    ) + TIME_PER_TEXEL_CHARACTER * memory.get("texels", 0.0)
 
 
 def time_text(seconds: float) -> str:
@@ -295,16 +306,20 @@ def size_text(nbytes: float) -> str:
     return f"{nbytes:.0f} bytes"
 
 
-def job_memory(inputs: Inputs, limit: float | None, job: JobOptions = JobOptions(), textures: TexturePlan | None = None) -> dict:
+def job_memory(
+    inputs: Inputs, limit: float | None, job: JobOptions = JobOptions(), textures: TexturePlan | None = None, threads: int | None = None
+) -> dict:
     """What the job needs (its estimate, shapes, masks and textures) and may use (``limit``, else
     MEMORY_FRACTION of this machine's memory), counted before any work."""
     masks = masks_memory(job)
-    tex = 0.0
+    tex, texels = 0.0, 0.0
     if textures is not None and textures.meshes:
         from .images.oiio import image_header
-        from .textures import texture_memory
+        from .textures import texture_cost
 
-        tex = texture_memory(textures.meshes, image_header, inputs.characters.n_characters, job.texture_resolution)
+        tex, texels = texture_cost(
+            textures.meshes, image_header, inputs.characters.n_characters, job.texture_resolution, thread_count(threads)
+        )
     shapes, support = inputs.shape_sizes()
     need = memory_estimate(inputs.characters.topology.n_points, inputs.characters.n_characters, shapes, support) + masks + tex
     return dict(
@@ -381,7 +396,7 @@ def plan_job(inputs: Inputs, req: SynthRequest, quick: bool = False) -> JobPlan:
     """The job's plan: its memory (the masks' and textures' headers checked) and time, and its
     outputs (checked as they will be written)."""
     textures = plan_textures(inputs, req, quick)
-    memory = job_memory(inputs, req.run.max_memory, req.job, textures)
+    memory = job_memory(inputs, req.run.max_memory, req.job, textures, req.run.threads)
     out = declare_outputs(req, inputs)
     if textures.folder:
         out.add_folder(textures.folder, "textures")

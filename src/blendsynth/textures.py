@@ -23,9 +23,11 @@ from .errors import InputError
 MAP_KINDS = {"diffuseColor": "colour", "normal": "normal", "roughness": "scalar"}
 #: Texture files written per map: <mesh>_<map>[.<UDIM>].<extension of the first character's file>.
 MAP_NAMES = {"diffuseColor": "diffuse", "normal": "normal", "roughness": "roughness"}
-#: Bytes per texel of a band's working arrays, per character map channel and per weight
-#: column (float32 rows, pyramids and the sum's): what ``memory`` counts.
-BAND_BYTES_PER_TEXEL = 40.0
+#: Bytes per texel of a band: per character of the weights' pyramid (float32, levels 4/3 of the
+#: finest, and the level being made), and per channel of each map in flight (its character's
+#: rows, their pyramid and the sum's, float32): what ``texture_cost`` counts.
+WEIGHT_BYTES = 8.0
+MAP_BYTES = 24.0
 
 
 @dataclass
@@ -202,25 +204,36 @@ def compose_textures(
     return written, notes
 
 
-def texture_memory(meshes: list[MeshMaps], headers: Callable[[str], tuple[int, int, int]], n_characters: int, resolution: int = 0) -> float:
-    """Bytes the texture composition needs at its peak: one band of the largest map, with its
-    characters' rows, pyramids and weights (the bands bound it, not the maps' size)."""
+def texture_cost(
+    meshes: list[MeshMaps], headers: Callable[[str], tuple[int, int, int]], n_characters: int, resolution: int = 0, threads: int = 1
+) -> tuple[float, float]:
+    """(peak bytes, texel-character-maps) of composing the textures, from the files' headers: the
+    peak is one band of the largest map (its weights' pyramid, and for each map in flight its
+    character's rows, their pyramid and the sum's) plus the rows every reader keeps between
+    bands; the work is every texel of every map times the characters that have it (what
+    ``TIME_PER_TEXEL_CHARACTER`` prices). The bands bound the memory, not the maps' size."""
     from .images import skin
 
-    peak = 0.0
+    band_peak, kept, work = 0.0, 0.0, 0.0
     for mm in meshes:
         for srcs in mm.maps.values():
+            sizes = []
             for _, tex in srcs:
                 for f in tex.tile_files().values():
                     try:
-                        w, h, c = headers(f)
+                        sizes.append(headers(f))
                     except InputError:
                         continue
-                    if resolution:
-                        s = resolution / max(w, h)
-                        w, h = round(w * s), round(h * s)
-                    lv = skin.levels_for(h, w)
-                    rows = min(h, skin.BAND_ROWS + 2 * skin.margin(lv))
-                    texels = rows * w
-                    peak = max(peak, texels * BAND_BYTES_PER_TEXEL * (c * len(srcs) + 2 * n_characters))
-    return peak
+            for w, h, c in sizes:
+                kept += (2 * skin.margin(skin.levels_for(h, w)) + 66) * w * c * 2.0  # (8- or 16-bit rows, mostly)
+            if not sizes:
+                continue
+            w, h, c = max(sizes, key=lambda s: s[0] * s[1])
+            if resolution:
+                scale = resolution / max(w, h)
+                w, h = max(1, round(w * scale)), max(1, round(h * scale))
+            lv = skin.levels_for(h, w)
+            texels = min(h, skin.BAND_ROWS + 2 * skin.margin(lv)) * w
+            band_peak = max(band_peak, texels * (WEIGHT_BYTES * n_characters + MAP_BYTES * c * max(1, min(threads, 3))))
+            work += float(w * h) * len(srcs) * max(1, len(sizes) // max(1, len(srcs)))
+    return band_peak + kept, work

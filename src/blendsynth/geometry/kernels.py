@@ -1,8 +1,8 @@
 """The optional compiled kernels: one loader and one switch.
 
-Three C extensions (``_bp_kernel.c``: belief propagation's message updates;
+Four C extensions (``_bp_kernel.c``: belief propagation's message updates;
 ``_simplex_kernel.c``: the candidate sets' fits; ``_shape_kernel.c``: the
-shapes' blends) compute what their numpy paths compute, bit for bit, faster.
+shapes' blends; ``_pyramid_kernel.c``: the skin textures' pyramid filters) compute what their numpy paths compute, bit for bit, faster.
 They are optional in ``pyproject.toml``: a machine without a C compiler
 installs the numpy path. ``get(name)`` is the module when it is built and the
 switch is on, else None (the caller runs numpy).
@@ -19,7 +19,7 @@ import os
 import shutil
 import sysconfig
 
-NAMES = ("_bp_kernel", "_shape_kernel", "_simplex_kernel")
+NAMES = ("_bp_kernel", "_pyramid_kernel", "_shape_kernel", "_simplex_kernel")
 #: False: the numpy path everywhere (the environment's BLENDSYNTH_KERNELS=0 at import).
 ENABLED = os.environ.get("BLENDSYNTH_KERNELS", "1").strip().lower() not in ("0", "off", "false", "no", "numpy")
 

@@ -173,7 +173,7 @@ class RowWriter:
         if lower.endswith(".exr"):
             spec.attribute("compression", "zip")
         elif lower.endswith(".png"):
-            spec.attribute("png:compressionLevel", 3)  # a quarter of the default's time, files ~5% larger
+            spec.attribute("png:compressionLevel", 3)  # zlib level 3: faster to write than the default 6, a little larger
         self._out = oiio.ImageOutput.create(path)
         if self._out is None or not self._out.open(path, spec):
             raise OutputError(f"{path}: OpenImageIO cannot write it: {oiio.geterror() if self._out is None else self._out.geterror()}")

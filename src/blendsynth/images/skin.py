@@ -31,6 +31,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
+from ..geometry import kernels
 from .raster import rasterize
 
 #: The binomial 5-tap filter of the pyramids (Burt & Adelson).
@@ -77,8 +78,23 @@ def _take(x: np.ndarray, axis: int, start: int, stop: int | None, step: int = 1)
     return x[tuple(index)]
 
 
+def _as_3d(x: np.ndarray) -> np.ndarray | None:
+    """``x`` as a C-ordered float32 (rows, columns, channels) array for the compiled filters, or None."""
+    if x.dtype != np.float32 or x.ndim not in (2, 3):
+        return None
+    return np.ascontiguousarray(x if x.ndim == 3 else x[..., None])
+
+
 def _reduce_axis(x: np.ndarray, axis: int) -> np.ndarray:
     """The 1-4-6-4-1 filter along ``axis``, keeping every other sample (ceil(n / 2))."""
+    k = kernels.get("_pyramid_kernel")
+    a = _as_3d(x) if k is not None and axis in (0, 1) else None
+    if a is not None:  # the same bits, compiled
+        rows, cols, ch = a.shape
+        shape = ((rows + 1) // 2, cols, ch) if axis == 0 else (rows, (cols + 1) // 2, ch)
+        out = np.empty(shape, np.float32)
+        k.reduce(a, out, rows, cols, ch, axis)
+        return out if x.ndim == 3 else out[..., 0]
     n = x.shape[axis]
     p = _pad(x, axis, 2)
     m = (n + 1) // 2
@@ -93,6 +109,14 @@ def _reduce_axis(x: np.ndarray, axis: int) -> np.ndarray:
 def _expand_axis(x: np.ndarray, axis: int, n: int) -> np.ndarray:
     """Up by two along ``axis`` to ``n`` samples: the 1-4-6-4-1 filter on the samples with zeros
     between them, times 2 (even outputs 1-6-1 / 8, odd ones 1-1 / 2)."""
+    k = kernels.get("_pyramid_kernel")
+    a = _as_3d(x) if k is not None and axis in (0, 1) else None
+    if a is not None:  # the same bits, compiled
+        rows, cols, ch = a.shape
+        shape = (n, cols, ch) if axis == 0 else (rows, n, ch)
+        out = np.empty(shape, np.float32)
+        k.expand(a, out, rows, cols, ch, axis, n)
+        return out if x.ndim == 3 else out[..., 0]
     m = x.shape[axis]
     p = _pad(x, axis, 1)
     even = (_take(p, axis, 0, m) + _take(p, axis, 2, m + 2)) * np.float32(0.125) + _take(p, axis, 1, m + 1) * np.float32(0.75)
@@ -370,14 +394,14 @@ def blend_in_bands(
         w, covered = weights.rows(width, height, a0, a1, factor)
         wp = band_weight_pyramid(w, covered, (a1 - a0, width), lv, factor, getattr(weights, "fallback", None))
 
-        def one(job, a0=a0, a1=a1, wp=wp):
-            return blend_with(lambda k: job.read(k, a0, a1), _subset(wp, job.have), job.kind)
+        def one(job, a0=a0, a1=a1, y0=y0, y1=y1, wp=wp):
+            out = blend_with(lambda k: job.read(k, a0, a1), _subset(wp, job.have), job.kind)
+            job.write(y0, y1, out[y0 - a0 : y1 - a0])  # each map's bands still in order: a band's maps end before the next's start
 
         if threads > 1 and len(jobs) > 1:  # the maps of a band side by side (numpy and OpenImageIO release the GIL)
             with ThreadPoolExecutor(min(threads, len(jobs)), thread_name_prefix="blendsynth-texture") as pool:
-                outs = list(pool.map(one, jobs))
+                list(pool.map(one, jobs))
         else:
-            outs = [one(job) for job in jobs]
-        for job, out in zip(jobs, outs):
-            job.write(y0, y1, out[y0 - a0 : y1 - a0])
+            for job in jobs:
+                one(job)
         progress(y1 / height)
