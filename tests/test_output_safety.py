@@ -244,3 +244,34 @@ def test_the_private_folders_of_killed_runs_are_removed_by_the_next_run(tmp_path
     assert res.returncode == 0, res.stderr
     assert not abandoned.exists() and alive.exists()  # a live process's folder is never touched
     assert sorted(p.name for p in tmp.iterdir()) == [alive.name]  # and the run removed its own
+
+
+def test_a_signal_python_took_just_before_the_renames_waits_for_the_whole_set(tmp_path, monkeypatch):
+    """A SIGINT the interpreter received before the commit blocked signals is raised only after every
+    file of the set is in place (it once interrupted the renames half way: the stage, not its previews)."""
+    import _thread
+
+    from blendsynth.outputs import OutputSet
+
+    out = OutputSet()
+    names = [out.add_file(str(tmp_path / n), n) for n in ("a.usdc", "b.usda", "r.json")]
+    out.add_folder(str(tmp_path / "pictures"), "--preview")
+    for i, name in enumerate(names):
+        with open(out.temp_for(name), "w") as f:
+            f.write(f"new {i}")
+    with open(os.path.join(out.staging_for(str(tmp_path / "pictures")), "sheet.png"), "w") as f:
+        f.write("new sheet")
+    real, calls = os.replace, []
+
+    def replace(src, dst):
+        calls.append(dst)
+        if len(calls) == 1:
+            _thread.interrupt_main()  # as a signal the interpreter has taken but not yet raised
+        real(src, dst)
+
+    monkeypatch.setattr(os, "replace", replace)
+    with pytest.raises(KeyboardInterrupt):
+        with out:
+            out.commit()
+    assert [open(n).read() for n in names] == ["new 0", "new 1", "new 2"]
+    assert open(tmp_path / "pictures" / "sheet.png").read() == "new sheet"

@@ -34,6 +34,7 @@ import os
 import shutil
 import signal
 import tempfile
+import threading
 
 from .errors import OutputError
 
@@ -289,12 +290,7 @@ class OutputSet:
             mask = {signal.SIGINT, signal.SIGTERM}
             old = signal.pthread_sigmask(signal.SIG_BLOCK, mask)
             try:
-                for (fd, named), dest in prepared:
-                    if named is None:  # unnamed: give it a unique name, then the destination's
-                        named = _unique_name(dest)
-                        _link_unnamed(fd, named)
-                    os.replace(named, dest)
-                    self.committed.append(dest)
+                self._rename_all(prepared)
                 LAST_COMMITTED[:] = self.committed
             finally:
                 signal.pthread_sigmask(signal.SIG_SETMASK, old)
@@ -309,6 +305,38 @@ class OutputSet:
                     os.unlink(named)
         self.abort()
         return list(self.committed)
+
+    def _rename_all(self, prepared) -> None:
+        """Name and rename every prepared file into place, as one set. The renames run on a thread
+        of their own: Python runs signal handlers on the main thread only, and a signal it took
+        just before the mask (pending, not yet raised) would otherwise interrupt the set half way;
+        here the main thread waits for the whole set, then raises what interrupted it."""
+        errors: list[BaseException] = []
+
+        def rename() -> None:
+            try:
+                for (fd, named), dest in prepared:
+                    if named is None:  # unnamed: give it a unique name, then the destination's
+                        named = _unique_name(dest)
+                        _link_unnamed(fd, named)
+                    os.replace(named, dest)
+                    self.committed.append(dest)
+            except BaseException as e:  # handed to the main thread
+                errors.append(e)
+
+        worker = threading.Thread(target=rename, name="blendsynth-commit")
+        worker.start()
+        pending = None
+        while worker.is_alive():
+            try:
+                worker.join()
+            except (KeyboardInterrupt, Terminated) as e:  # the set first; the interruption after it
+                pending = pending or e
+        if errors:
+            raise errors[0]
+        if pending is not None:
+            LAST_COMMITTED[:] = self.committed
+            raise pending
 
     def abort(self) -> None:
         """Remove the run's private folder; destinations are never touched."""
