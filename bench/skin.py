@@ -180,36 +180,28 @@ def _peak_rss_mb() -> float:
 
 
 def compose_files(spec_path: str) -> None:
-    """In a fresh process: compose the three maps from the files, in bands; print time and peak RSS."""
+    """In a fresh process: compose the three maps from the files as ``blendsynth synth`` does
+    (``textures.compose_textures``, its threads); print time, peak RSS and the plan's estimate."""
     from blendsynth.images import oiio
+    from blendsynth.images.maps import UVLayout
+    from blendsynth.stage.materials import TextureMap
+    from blendsynth.textures import MeshMaps, compose_textures, texture_cost
 
     with open(spec_path) as f:
         spec = json.load(f)
     mesh = np.load(spec["mesh"])
-    tw = skin.TexelWeights(mesh["uv"], mesh["tris"], mesh["weights"])
-    size = spec["size"]
+    layout = UVLayout(mesh["uv"], mesh["tris"], np.arange(len(mesh["uv"])))
+    mm = MeshMaps(0, "Face", layout)
+    for name, key, output in (("diffuseColor", "diffuse", "rgb"), ("normal", "normal", "rgb"), ("roughness", "roughness", "r")):
+        mm.maps[name] = [
+            (k, TextureMap(name, c[key], (), output, "st", None, None, "raw", f"char{k}")) for k, c in enumerate(spec["files"])
+        ]
+    threads = thread_count(None)
+    estimate, _ = texture_cost([mm], oiio.image_header, len(spec["files"]), 0, threads)
     t = time.perf_counter()
-    jobs, outs = [], []
-    for kind, name in (("colour", "diffuse"), ("normal", "normal"), ("scalar", "roughness")):
-        readers = [oiio.ImageRows(c[name], keep=2 * skin.margin(skin.levels_for(size, size)) + 64) for c in spec["files"]]
-        out = oiio.RowWriter(
-            os.path.join(spec["out"], os.path.basename(spec["files"][0][name]).replace("char0", "result")),
-            size,
-            size,
-            readers[0].channels,
-            readers[0].format,
-            readers[0].channel_names,
-        )
-        jobs.append(skin.MapJob(kind, lambda k, y0, y1, rd=readers: rd[k].rows(y0, y1), out.write))
-        outs.append((out, readers))
-    skin.blend_in_bands(jobs, tw, size, size, threads=thread_count(None))  # as blendsynth synth does
-    for out, readers in outs:
-        out.close()
-        for r in readers:
-            r.close()
+    compose_textures([mm], mesh["weights"], np.array([0]), spec["out"], threads=threads)
     seconds = time.perf_counter() - t
-    peak = _peak_rss_mb()
-    print(json.dumps({"seconds": seconds, "peak_mb": peak}))
+    print(json.dumps({"seconds": seconds, "peak_mb": _peak_rss_mb(), "estimate_mb": estimate / 1e6}))
 
 
 def main(argv=None) -> int:
@@ -239,7 +231,7 @@ def main(argv=None) -> int:
             f"{row['error_per_texel']:.4f} per-texel mix ({row['error_ratio']:.2f}x) near changes of mix "
             f"({100 * row['zone_share']:.0f}% of texels); seam energy {row['seam_multiband']:.2f}x the truth's "
             f"(per-texel mix {row['seam_per_texel']:.2f}x); 3 maps from files in {row['seconds']:.1f} s, "
-            f"peak {row['peak_mb']:.0f} MB",
+            f"peak {row['peak_mb']:.0f} MB (the plan counts {row['estimate_mb']:.0f} MB for the textures)",
             flush=True,
         )
     print(json.dumps(rows))

@@ -342,7 +342,7 @@ def _confinement(parser) -> None:
     g.add_argument("--allow-any-output", action="store_true", help="let recipes write wherever their outputs point (trusted stages only)")
 
 
-def _run_flag(name: str, default, spec) -> tuple[tuple[str, ...], dict]:
+def _run_flag(default, spec) -> tuple[tuple[str, ...], dict]:
     """The argparse declaration of one ``RunFlags`` field."""
     if isinstance(default, bool):
         return (spec.flag,), dict(action="store_true", help=spec.help)
@@ -352,7 +352,7 @@ def _run_flag(name: str, default, spec) -> tuple[tuple[str, ...], dict]:
 #: The flags that mean the same wherever they appear, declared once: {name: (option strings, add_argument
 #: keywords)}; each subcommand names the ones it takes (``_flags``). The job's own (--time, --strict,
 #: --max-memory, --threads) come from ``RunFlags``, where the Python API gets them too.
-JOB_FLAGS = {name: _run_flag(name, default, spec) for _, name, default, spec in specs(RunFlags)} | {
+JOB_FLAGS = {name: _run_flag(default, spec) for _, name, default, spec in specs(RunFlags)} | {
     "plan": (
         ("--plan",),
         dict(

@@ -51,15 +51,6 @@ class WrittenMap:
     like: object  # stage.materials.TextureMap
 
 
-def _kept_rows(path: str) -> int:
-    """Rows a reader keeps between bands: the overlap of two bands of its map (and a margin for resampling)."""
-    from .images import oiio, skin
-
-    w, h, _ = oiio.image_header(path)
-    lv = skin.levels_for(h, w)
-    return 2 * skin.margin(lv) + (1 << lv) + 2
-
-
 def _resampled(reader, width: int, height: int):
     """rows(y0, y1) of ``reader`` (an ImageRows) at width x height, bilinear (texel centres)."""
     if (reader.width, reader.height) == (width, height):
@@ -168,7 +159,9 @@ def compose_textures(
                     have = [(k, tex, f) for k, tex, f in have if f is not None]
                     if not have:
                         continue
-                    readers = [oiio.ImageRows(f, keep=_kept_rows(f)) for _, _, f in have]
+                    readers = [oiio.ImageRows(f) for _, _, f in have]
+                    for r in readers:  # (known once the file is open)
+                        r.keep = skin.kept_rows(r.height, r.width)
                     opened += readers
                     if resolution:
                         big = max(readers, key=lambda r: r.width * r.height)
@@ -224,16 +217,13 @@ def texture_cost(
                         sizes.append(headers(f))
                     except InputError:
                         continue
-            for w, h, c in sizes:
-                kept += (2 * skin.margin(skin.levels_for(h, w)) + 66) * w * c * 2.0  # (8- or 16-bit rows, mostly)
             if not sizes:
                 continue
+            kept += sum(skin.kept_rows(h, w) * w * c * 2.0 for w, h, c in sizes)  # (8- or 16-bit rows, mostly)
             w, h, c = max(sizes, key=lambda s: s[0] * s[1])
-            if resolution:
-                scale = resolution / max(w, h)
-                w, h = max(1, round(w * scale)), max(1, round(h * scale))
-            lv = skin.levels_for(h, w)
-            texels = min(h, skin.BAND_ROWS + 2 * skin.margin(lv)) * w
+            scale = resolution / max(w, h) if resolution else 1.0
+            w, h = max(1, round(w * scale)), max(1, round(h * scale))
+            texels = min(h, skin.BAND_ROWS + 2 * skin.margin(skin.levels_for(h, w))) * w
             band_peak = max(band_peak, texels * (WEIGHT_BYTES * n_characters + MAP_BYTES * c * max(1, min(threads, 3))))
-            work += float(w * h) * len(srcs) * max(1, len(sizes) // max(1, len(srcs)))
+            work += float(w * h) * len(sizes)  # every character's file (each UDIM tile) at the size composed
     return band_peak + kept, work

@@ -55,6 +55,14 @@ def levels_for(height: int, width: int) -> int:
     return _levels_for((height, width), max(1, int(round(np.log2(max(2.0, side * COARSEST_BAND))))))
 
 
+def kept_rows(height: int, width: int) -> int:
+    """Rows a reader of a map this size keeps between bands (``images.oiio.ImageRows``): two bands'
+    overlap, both margins, with the alignment to the coarsest level and a row either side for
+    resampling."""
+    lv = levels_for(height, width)
+    return 2 * margin(lv) + (1 << lv) + 2
+
+
 def margin(levels: int) -> int:
     """Rows a band needs on either side so that its blend equals the whole map's: the
     reduce reaches 2 samples and the expand 1 at each level, each sample of level l
