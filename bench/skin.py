@@ -23,7 +23,10 @@ benchmark measures how close each method comes to it. Reported, per map size:
 - seam: the gradient energy there, over the truth's (1.0: no seam added);
 - time and peak memory of composing 3 maps (diffuse 8-bit PNG, normal 16-bit
   PNG, roughness half EXR) from K characters' files, read and written in
-  bands, as ``blendsynth`` does (in a fresh process each, for its peak RSS).
+  bands, as ``blendsynth`` does (in a fresh process each, for its peak RSS):
+  the median of ``--repeat`` runs, each beside a run of the I/O alone (the
+  files decoded and the three maps encoded, on the same threads), whose
+  ratio says how much the blend adds whatever the machine's load.
 """
 
 from __future__ import annotations
@@ -204,14 +207,60 @@ def compose_files(spec_path: str) -> None:
     print(json.dumps({"seconds": seconds, "peak_mb": _peak_rss_mb(), "estimate_mb": estimate / 1e6}))
 
 
+def io_floor(spec_path: str) -> None:
+    """In a fresh process: only the files' I/O of ``compose_files``, on the same threads: every
+    character's three files decoded as the job's readers decode them, and three maps the size of
+    the first character's encoded as its writers encode them; print the time."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from blendsynth.images import oiio
+
+    with open(spec_path) as f:
+        spec = json.load(f)
+    files = [c[key] for c in spec["files"] for key in ("diffuse", "normal", "roughness")]
+
+    def read(path):
+        r = oiio.ImageRows(path)
+        px = r.rows(0, r.height)
+        r.close()
+        return px
+
+    t = time.perf_counter()
+    with ThreadPoolExecutor(thread_count(None)) as pool:
+        first = list(pool.map(read, files[:3]))
+        list(pool.map(lambda p: read(p).shape, files[3:]))
+
+        def write(i):
+            path = os.path.join(spec["out"], "floor_" + os.path.basename(files[i]))
+            r = oiio.ImageRows(files[i])
+            fmt, names = r.format, r.channel_names
+            r.close()
+            out = oiio.RowWriter(path, first[i].shape[1], first[i].shape[0], first[i].shape[2], fmt, names)
+            out.write(0, first[i].shape[0], first[i])
+            out.close()
+
+        list(pool.map(write, range(3)))
+    print(json.dumps({"seconds": time.perf_counter() - t}))
+
+
+def _fresh(flag: str, spec: str) -> dict:
+    r = subprocess.run([sys.executable, __file__, flag, spec], capture_output=True, text=True, check=True)
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[2048, 4096])
     ap.add_argument("--characters", type=int, default=8)
+    ap.add_argument("--repeat", type=int, default=3, help="fresh-process runs of the job (and of its I/O floor, interleaved)")
     ap.add_argument("--compose-files", metavar="SPEC.json", help=argparse.SUPPRESS)
+    ap.add_argument("--io-floor", metavar="SPEC.json", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.compose_files:
         compose_files(args.compose_files)
+        return 0
+    if args.io_floor:
+        io_floor(args.io_floor)
         return 0
     rows = []
     for size in args.sizes:
@@ -223,14 +272,27 @@ def main(argv=None) -> int:
             spec = os.path.join(tmp, "spec.json")
             with open(spec, "w") as f:
                 json.dump({"mesh": os.path.join(tmp, "mesh.npz"), "size": size, "files": files, "out": tmp}, f)
-            r = subprocess.run([sys.executable, __file__, "--compose-files", spec], capture_output=True, text=True, check=True)
-            row.update(json.loads(r.stdout.strip().splitlines()[-1]))
+            runs, floors = [], []
+            for _ in range(max(1, args.repeat)):  # interleaved, so that both see the same load
+                runs.append(_fresh("--compose-files", spec))
+                floors.append(_fresh("--io-floor", spec)["seconds"])
+        seconds = sorted(r["seconds"] for r in runs)
+        row.update(
+            seconds=float(np.median(seconds)),
+            seconds_runs=seconds,
+            io_floor_seconds=float(np.median(floors)),
+            over_io_floor=float(np.median([r["seconds"] / f for r, f in zip(runs, floors)])),
+            peak_mb=max(r["peak_mb"] for r in runs),
+            estimate_mb=runs[0]["estimate_mb"],
+        )
         rows.append(row)
         print(
             f"{size}^2 x {args.characters} characters: error {row['error_multiband']:.4f} multi-band vs "
             f"{row['error_per_texel']:.4f} per-texel mix ({row['error_ratio']:.2f}x) near changes of mix "
             f"({100 * row['zone_share']:.0f}% of texels); seam energy {row['seam_multiband']:.2f}x the truth's "
-            f"(per-texel mix {row['seam_per_texel']:.2f}x); 3 maps from files in {row['seconds']:.1f} s, "
+            f"(per-texel mix {row['seam_per_texel']:.2f}x); 3 maps from files in {row['seconds']:.1f} s "
+            f"(median of {len(seconds)}: {', '.join(f'{x:.1f}' for x in seconds)} s; {row['over_io_floor']:.2f}x the "
+            f"{row['io_floor_seconds']:.1f} s of only decoding and encoding the files, measured beside each run), "
             f"peak {row['peak_mb']:.0f} MB (the plan counts {row['estimate_mb']:.0f} MB for the textures)",
             flush=True,
         )

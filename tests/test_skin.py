@@ -87,6 +87,69 @@ def test_a_map_blended_in_bands_is_the_whole_maps_blend_bit_for_bit(levels, band
     assert np.array_equal(out, whole)
 
 
+class _CoarseRows:
+    """Weights rasterized ``factor`` times coarser than the map, served band by band from one raster."""
+
+    def __init__(self, w, covered, factor):
+        self.w, self.covered, self.factor = w, covered, factor
+        self.fallback = w[covered].mean(axis=0)
+
+    def rows(self, width, height, y0, y1, factor=1):
+        assert factor == self.factor and y0 % factor == 0
+        return self.w[y0 // factor : -(-y1 // factor)], self.covered[y0 // factor : -(-y1 // factor)]
+
+
+def test_a_large_map_whose_finest_weights_are_expanded_is_blended_in_bands_as_whole_on_any_threads():
+    h, w = 2304, 40  # taller than WEIGHT_RASTER: its weights are rasterized 4 times coarser
+    lv = skin.levels_for(h, w)
+    factor = skin.weight_factor(h, w, lv)
+    assert factor == 4
+    coarse = _weights(-(-h // factor), -(-w // factor))
+    covered = np.ones(coarse.shape[:2], bool)
+    covered[:, :2] = False
+    maps = _maps(3, h, w, seed=4)
+    rows = _CoarseRows(coarse, covered, factor)
+    wp = skin.band_weight_pyramid(coarse, covered, (h, w), lv, factor, rows.fallback)
+    assert wp.first == 2 and len(wp.kept) == lv - 1  # the two finest levels are never made for all characters
+    for level in range(wp.n_levels):
+        col = [wp.column(level, k) for k in range(3)]
+        assert col[0].shape[:2] == wp.shapes[level] and min(c.min() for c in col) >= 0.0
+        assert np.abs(sum(col) - 1.0).max() < 1e-5  # convex at every level
+    whole = skin.blend_with(maps, wp)
+    for threads in (1, 2):
+        out = np.full_like(whole, np.nan)
+
+        def write(y0, y1, px, out=out):
+            out[y0:y1] = px
+
+        skin.blend_in_bands([skin.MapJob("colour", lambda k, y0, y1: maps[k][y0:y1], write)], rows, w, h, band_rows=512, threads=threads)
+        assert np.array_equal(out, whole), threads
+
+
+def test_a_normal_map_job_changes_the_rows_it_reads_only_when_they_are_its_own():
+    rng = np.random.default_rng(2)
+    maps = []
+    for _ in range(3):
+        v = np.dstack([rng.normal(0, 0.4, (96, 64)), rng.normal(0, 0.4, (96, 64)), np.ones((96, 64))])
+        maps.append((v / np.linalg.norm(v, axis=2, keepdims=True) * 0.5 + 0.5).astype(np.float32))
+    before = [m.copy() for m in maps]
+    covered = np.ones((96, 64), bool)
+    outs = {}
+    for fresh in (False, True):
+        out = np.zeros_like(maps[0])
+
+        def write(y0, y1, px, out=out):
+            out[y0:y1] = px
+
+        def read(k, y0, y1, fresh=fresh):
+            return maps[k][y0:y1].copy() if fresh else maps[k][y0:y1]  # a view of the caller's maps unless fresh
+
+        skin.blend_in_bands([skin.MapJob("normal", read, write, fresh=fresh)], _Rows(_weights(96, 64), covered), 64, 96, threads=2)
+        outs[fresh] = out
+        assert all(np.array_equal(a, b) for a, b in zip(maps, before))
+    assert np.array_equal(outs[False], outs[True])
+
+
 def test_normal_maps_are_blended_as_normals_and_come_out_unit_length():
     rng = np.random.default_rng(1)
     maps = []
@@ -148,15 +211,17 @@ def test_the_compiled_pyramid_filters_give_the_numpy_paths_bits():
             raise AssertionError("blendsynth.geometry._pyramid_kernel was not built: run the README's set-up")
         pytest.skip("no compiled kernel here (no C compiler, or BLENDSYNTH_KERNELS=0)")
     rng = np.random.default_rng(5)
-    for shape in ((37, 29, 3), (8, 5, 1), (64, 64, 8), (3, 90)):
+    # rows of 1 to 6 texels too: the compiled rows' edges and their interior meet there
+    shapes = ((37, 29, 3), (8, 5, 1), (64, 64, 8), (3, 90), (4, 1, 3), (5, 2, 2), (6, 3, 3), (7, 4, 1), (3, 5, 3), (2, 6, 4))
+    for shape in shapes:
         x = rng.random(shape).astype(np.float32) * 3 - 1
         for axis in (0, 1):
             compiled = skin._reduce_axis(x, axis)
-            n = 2 * x.shape[axis] - 1
-            up = skin._expand_axis(x, axis, n)
+            ups = {n: skin._expand_axis(x, axis, n) for n in (2 * x.shape[axis] - 1, 2 * x.shape[axis], max(1, x.shape[axis] - 1))}
             kernels.ENABLED = False
             try:
                 assert np.array_equal(compiled, skin._reduce_axis(x, axis)), (shape, axis)
-                assert np.array_equal(up, skin._expand_axis(x, axis, n)), (shape, axis)
+                for n, up in ups.items():
+                    assert np.array_equal(up, skin._expand_axis(x, axis, n)), (shape, axis, n)
             finally:
                 kernels.ENABLED = True

@@ -232,7 +232,7 @@ TIME_PER_SHAPE_POINT_CHARACTER = 5.5e-8
 TIME_PER_MASK_BYTE = 1.5e-9
 #: ... + TIME_PER_TEXEL_CHARACTER per texel of every composed map, for every character that has it
 #: (reading, the pyramids, writing; bench/skin.py, decision 018).
-TIME_PER_TEXEL_CHARACTER = 1.0e-7
+TIME_PER_TEXEL_CHARACTER = 5.0e-8
 
 
 def time_estimate(

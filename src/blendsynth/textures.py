@@ -23,11 +23,13 @@ from .errors import InputError
 MAP_KINDS = {"diffuseColor": "colour", "normal": "normal", "roughness": "scalar"}
 #: Texture files written per map: <mesh>_<map>[.<UDIM>].<extension of the first character's file>.
 MAP_NAMES = {"diffuseColor": "diffuse", "normal": "normal", "roughness": "roughness"}
-#: Bytes per texel of a band: per character of the weights' pyramid (float32, levels 4/3 of the
-#: finest, and the level being made), and per channel of each map in flight (its character's
-#: rows, their pyramid and the sum's, float32): what ``texture_cost`` counts.
-WEIGHT_BYTES = 8.0
-MAP_BYTES = 24.0
+#: Bytes per texel of a band: per character of the weights' kept levels (float32, 4/3 of the
+#: raster's texels, the next band's made beside this one's; a map larger than the raster keeps
+#: them ``weight_factor``^2 times fewer), and per channel of the widest map for each of its
+#: characters in flight (threads + 1: its rows, their pyramid and the sums'): what
+#: ``texture_cost`` counts (decision 018 has the calibration).
+WEIGHT_BYTES = 11.0
+MAP_BYTES = 16.0
 
 
 @dataclass
@@ -92,6 +94,9 @@ def _as_unit(rows, tex, channels: int):
             px[..., :3] = (px[..., :3] * scale + bias + 1.0) * 0.5
         return px
 
+    if scale is not None and _unit_coding(scale, bias):  # the default coding: already (n + 1) / 2
+        scale = None
+
     return read
 
 
@@ -104,10 +109,16 @@ def _normal_coding(tex):
     return scale, bias
 
 
+def _unit_coding(scale, bias) -> bool:
+    """Whether a normal map's coding is n = 2 value - 1 (the default of integer files): its values
+    are then what the blend takes, unchanged."""
+    return bool(np.all(scale == 2.0) and np.all(bias == -1.0))
+
+
 def _encoded(write, tex):
     """write(y0, y1, px) of unit-coded normals back in the first character's coding."""
     scale, bias = _normal_coding(tex)
-    if scale is None:
+    if scale is None or _unit_coding(scale, bias):
         return write
     safe = np.where(np.abs(scale) > 1e-12, scale, 1.0)
 
@@ -182,6 +193,7 @@ def compose_textures(
                         lambda k, y0, y1, reads=reads: reads[k](y0, y1),
                         _encoded(writer.write, wm.like),
                         [k for k, _, _ in have],
+                        fresh=True,  # (every read converts the file's rows into a new array)
                     )
                     groups.setdefault(size, []).append(job)
                 for (w, h), jobs in groups.items():
@@ -201,8 +213,8 @@ def texture_cost(
     meshes: list[MeshMaps], headers: Callable[[str], tuple[int, int, int]], n_characters: int, resolution: int = 0, threads: int = 1
 ) -> tuple[float, float]:
     """(peak bytes, texel-character-maps) of composing the textures, from the files' headers: the
-    peak is one band of the largest map (its weights' pyramid, and for each map in flight its
-    character's rows, their pyramid and the sum's) plus the rows every reader keeps between
+    peak is one band of the largest map (its weights' kept levels, and for each character in
+    flight its rows, their pyramid and the sums') plus the rows every reader keeps between
     bands; the work is every texel of every map times the characters that have it (what
     ``TIME_PER_TEXEL_CHARACTER`` prices). The bands bound the memory, not the maps' size."""
     from .images import skin
@@ -223,7 +235,9 @@ def texture_cost(
             w, h, c = max(sizes, key=lambda s: s[0] * s[1])
             scale = resolution / max(w, h) if resolution else 1.0
             w, h = max(1, round(w * scale)), max(1, round(h * scale))
-            texels = min(h, skin.BAND_ROWS + 2 * skin.margin(skin.levels_for(h, w))) * w
-            band_peak = max(band_peak, texels * (WEIGHT_BYTES * n_characters + MAP_BYTES * c * max(1, min(threads, 3))))
+            lv = skin.levels_for(h, w)
+            texels = min(h, skin.rows_per_band(w, lv) + 2 * skin.margin(lv)) * w
+            per_texel = WEIGHT_BYTES * n_characters / skin.weight_factor(h, w, lv) ** 2 + MAP_BYTES * c * (max(1, threads) + 1)
+            band_peak = max(band_peak, texels * per_texel)
             work += float(w * h) * len(sizes)  # every character's file (each UDIM tile) at the size composed
     return band_peak + kept, work

@@ -26,35 +26,91 @@ static inline Py_ssize_t clampi(Py_ssize_t i, Py_ssize_t n)
     return i < 0 ? 0 : (i >= n ? n - 1 : i);
 }
 
-/* Along a line of n samples, stride s (floats), from a: the reduce's m outputs into b (stride t). */
-static void reduce_line(const float *a, Py_ssize_t n, Py_ssize_t s, float *b, Py_ssize_t t)
+/* Output i of the reduce along a line of n samples, stride s, from a, into b[i * t]. */
+static inline void reduce_one(const float *a, Py_ssize_t n, Py_ssize_t s, float *b, Py_ssize_t t, Py_ssize_t i)
 {
-    Py_ssize_t m = (n + 1) / 2;
-    for (Py_ssize_t i = 0; i < m; i++) {
-        Py_ssize_t c = 2 * i;
-        float x0 = a[clampi(c - 2, n) * s], x1 = a[clampi(c - 1, n) * s], x2 = a[clampi(c, n) * s];
-        float x3 = a[clampi(c + 1, n) * s], x4 = a[clampi(c + 2, n) * s];
-        float v = x2 * 6.0f;
-        v = v + (x1 + x3) * 4.0f;
-        v = v + x0;
-        v = v + x4;
-        b[i * t] = v * (float)(1.0 / 16.0);
+    Py_ssize_t c = 2 * i;
+    float x0 = a[clampi(c - 2, n) * s], x1 = a[clampi(c - 1, n) * s], x2 = a[clampi(c, n) * s];
+    float x3 = a[clampi(c + 1, n) * s], x4 = a[clampi(c + 2, n) * s];
+    float v = x2 * 6.0f;
+    v = v + (x1 + x3) * 4.0f;
+    v = v + x0;
+    v = v + x4;
+    b[i * t] = v * (float)(1.0 / 16.0);
+}
+
+/* Output o of the expand along a line of m samples, stride s, from a, into *d. */
+static inline void expand_one(const float *a, Py_ssize_t m, Py_ssize_t s, float *d, Py_ssize_t o)
+{
+    Py_ssize_t i = o / 2;
+    if (o % 2 == 0) {
+        float l = a[clampi(i - 1, m) * s], c = a[clampi(i, m) * s], r = a[clampi(i + 1, m) * s];
+        *d = (l + r) * 0.125f + c * 0.75f;
+    } else {
+        float c = a[clampi(i, m) * s], r = a[clampi(i + 1, m) * s];
+        *d = (c + r) * 0.5f;
     }
 }
 
-static void expand_line(const float *a, Py_ssize_t m, Py_ssize_t s, float *b, Py_ssize_t t, Py_ssize_t n)
+/* One row of n pixels of ch channels (contiguous), reduced along it: the samples whose five
+ * taps lie inside the row without clamping, channel by channel in the inner loop; the same
+ * sums in the same order as reduce_one, which does the edges. Inlined with a constant ch
+ * (1, 3, 4) so that the compiler unrolls the channels. */
+static inline __attribute__((always_inline)) void reduce_row_ch(const float *a, Py_ssize_t n, const Py_ssize_t ch, float *b)
 {
-    for (Py_ssize_t o = 0; o < n; o++) {
-        Py_ssize_t i = o / 2;
-        float v;
-        if (o % 2 == 0) {
-            float l = a[clampi(i - 1, m) * s], c = a[clampi(i, m) * s], r = a[clampi(i + 1, m) * s];
-            v = (l + r) * 0.125f + c * 0.75f;
-        } else {
-            float c = a[clampi(i, m) * s], r = a[clampi(i + 1, m) * s];
-            v = (c + r) * 0.5f;
+    Py_ssize_t m = (n + 1) / 2;
+    Py_ssize_t lo = 1, hi = (n - 3) / 2;  /* outputs i with 2i - 2 >= 0 and 2i + 2 <= n - 1 */
+    for (Py_ssize_t k = 0; k < ch; k++) {  /* the edges */
+        for (Py_ssize_t i = 0; i < lo && i < m; i++) reduce_one(a + k, n, ch, b + k, ch, i);
+        for (Py_ssize_t i = hi + 1 > lo ? hi + 1 : lo; i < m; i++) reduce_one(a + k, n, ch, b + k, ch, i);
+    }
+    for (Py_ssize_t i = lo; i <= hi; i++) {
+        const float *p = a + (2 * i - 2) * ch;
+        float *o = b + i * ch;
+        for (Py_ssize_t k = 0; k < ch; k++) {
+            float v = p[2 * ch + k] * 6.0f;
+            v = v + (p[ch + k] + p[3 * ch + k]) * 4.0f;
+            v = v + p[k];
+            v = v + p[4 * ch + k];
+            o[k] = v * (float)(1.0 / 16.0);
         }
-        b[o * t] = v;
+    }
+}
+
+static void reduce_row(const float *a, Py_ssize_t n, Py_ssize_t ch, float *b)
+{
+    switch (ch) {
+    case 1: reduce_row_ch(a, n, 1, b); break;
+    case 3: reduce_row_ch(a, n, 3, b); break;
+    case 4: reduce_row_ch(a, n, 4, b); break;
+    default: reduce_row_ch(a, n, ch, b);
+    }
+}
+
+/* One row of m pixels of ch channels expanded along it to n: the interior without clamping,
+ * the same sums as expand_one, which does the edges (inlined with a constant ch as above). */
+static inline __attribute__((always_inline)) void expand_row_ch(const float *a, Py_ssize_t m, const Py_ssize_t ch, float *b, Py_ssize_t n)
+{
+    Py_ssize_t i = 1;
+    for (Py_ssize_t o = 0; o < 2 && o < n; o++)
+        for (Py_ssize_t k = 0; k < ch; k++) expand_one(a + k, m, ch, b + o * ch + k, o);
+    for (; i + 1 < m && 2 * i + 1 < n; i++) {  /* outputs 2i and 2i + 1, their taps inside the row */
+        const float *l = a + (i - 1) * ch, *c = a + i * ch, *r = a + (i + 1) * ch;
+        float *d0 = b + 2 * i * ch, *d1 = d0 + ch;
+        for (Py_ssize_t k = 0; k < ch; k++) d0[k] = (l[k] + r[k]) * 0.125f + c[k] * 0.75f;
+        for (Py_ssize_t k = 0; k < ch; k++) d1[k] = (c[k] + r[k]) * 0.5f;
+    }
+    for (Py_ssize_t o = 2 * i; o < n; o++)
+        for (Py_ssize_t k = 0; k < ch; k++) expand_one(a + k, m, ch, b + o * ch + k, o);
+}
+
+static void expand_row(const float *a, Py_ssize_t m, Py_ssize_t ch, float *b, Py_ssize_t n)
+{
+    switch (ch) {
+    case 1: expand_row_ch(a, m, 1, b, n); break;
+    case 3: expand_row_ch(a, m, 3, b, n); break;
+    case 4: expand_row_ch(a, m, 4, b, n); break;
+    default: expand_row_ch(a, m, ch, b, n);
     }
 }
 
@@ -80,7 +136,7 @@ static PyObject *reduce(PyObject *self, PyObject *args)
     const float *a = (const float *)src.buf;
     float *b = (float *)dst.buf;
     Py_BEGIN_ALLOW_THREADS
-    if (axis == 0) {  /* row by row, each a contiguous run: the same sums as reduce_line's */
+    if (axis == 0) {  /* row by row, each a contiguous run: the same sums as reduce_one's */
         Py_ssize_t line = cols * ch, m = (rows + 1) / 2;
         for (Py_ssize_t i = 0; i < m; i++) {
             Py_ssize_t c = 2 * i;
@@ -97,8 +153,7 @@ static PyObject *reduce(PyObject *self, PyObject *args)
         }
     } else {
         Py_ssize_t m = (cols + 1) / 2;
-        for (Py_ssize_t r = 0; r < rows; r++)
-            for (Py_ssize_t c = 0; c < ch; c++) reduce_line(a + r * cols * ch + c, cols, ch, b + r * m * ch + c, ch);
+        for (Py_ssize_t r = 0; r < rows; r++) reduce_row(a + r * cols * ch, cols, ch, b + r * m * ch);
     }
     Py_END_ALLOW_THREADS
     return FINISH(bufs, 1);
@@ -119,7 +174,7 @@ static PyObject *expand(PyObject *self, PyObject *args)
     const float *a = (const float *)src.buf;
     float *b = (float *)dst.buf;
     Py_BEGIN_ALLOW_THREADS
-    if (axis == 0) {  /* row by row, as expand_line computes each sample */
+    if (axis == 0) {  /* row by row, as expand_one computes each sample */
         Py_ssize_t line = cols * ch;
         for (Py_ssize_t o = 0; o < n; o++) {
             Py_ssize_t i = o / 2;
@@ -133,8 +188,7 @@ static PyObject *expand(PyObject *self, PyObject *args)
             }
         }
     } else {
-        for (Py_ssize_t r = 0; r < rows; r++)
-            for (Py_ssize_t c = 0; c < ch; c++) expand_line(a + r * cols * ch + c, cols, ch, b + r * n * ch + c, ch, n);
+        for (Py_ssize_t r = 0; r < rows; r++) expand_row(a + r * cols * ch, cols, ch, b + r * n * ch, n);
     }
     Py_END_ALLOW_THREADS
     return FINISH(bufs, 1);

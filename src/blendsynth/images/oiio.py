@@ -97,6 +97,10 @@ def draw_text(pixels: np.ndarray, items: list[tuple[int, int, str, int, tuple]])
     return True
 
 
+#: zlib level of the PNG files written (1: fastest compression).
+PNG_LEVEL = 1
+#: The PNG row filter of the files written: Sub (libpng's PNG_FILTER_SUB).
+PNG_FILTER = 16
 #: Pixel formats kept when a composed map is written in its characters' format.
 _FORMATS = {"uint8": "uint8", "uint16": "uint16", "half": "half", "float": "float"}
 _NATIVE = {"uint8": (np.uint8, 1.0 / 255.0), "uint16": (np.uint16, 1.0 / 65535.0), "half": (np.float16, 1.0), "float": (np.float32, 1.0)}
@@ -139,16 +143,25 @@ class ImageRows:
         start, kept = self._start, self._kept
         end = start + len(kept)
         if start <= y0 <= end and y1 >= end:  # continues what is kept: read only the new rows
-            block = np.concatenate([kept[y0 - start :], self._read(end, y1)])
+            parts = [kept[y0 - start :], self._read(end, y1)]
         elif start <= y0 and y1 <= end:
-            block = kept[y0 - start : y1 - start]
+            parts = [kept[y0 - start : y1 - start]]
         else:
-            block = self._read(y0, y1)
-        tail = block[max(0, len(block) - self.keep) :] if self.keep else block[:0]
-        self._start, self._kept = y0 + len(block) - len(tail), tail.copy()
-        out = block.astype(np.float32)
-        if self._unit != 1.0:
-            out *= np.float32(self._unit)
+            parts = [self._read(y0, y1)]
+        out = np.empty((y1 - y0, self.width, self.channels), np.float32)
+        at = 0
+        for part in parts:  # converted into one array (no joined copy in the file's type)
+            if self._unit != 1.0:
+                np.multiply(part, np.float32(self._unit), out=out[at : at + len(part)], casting="unsafe")
+            else:
+                out[at : at + len(part)] = part
+            at += len(part)
+        keep = min(self.keep, y1 - y0)
+        if keep:  # the last rows, in the file's type
+            tail = parts[-1][len(parts[-1]) - keep :] if len(parts[-1]) >= keep else np.concatenate(parts)[-keep:]
+            self._start, self._kept = y1 - keep, tail.copy()
+        else:
+            self._start, self._kept = y1, parts[-1][:0].copy()
         return out
 
     def close(self) -> None:
@@ -173,7 +186,10 @@ class RowWriter:
         if lower.endswith(".exr"):
             spec.attribute("compression", "zip")
         elif lower.endswith(".png"):
-            spec.attribute("png:compressionLevel", 3)  # zlib level 3: faster to write than the default 6, a little larger
+            # zlib level 1 and the Sub filter on every row instead of libpng's adaptive choice per row:
+            # a 4096^2 map written 2.1-3.2x faster, 7-12% larger (decision 019)
+            spec.attribute("png:compressionLevel", PNG_LEVEL)
+            spec.attribute("png:filter", PNG_FILTER)
         self._out = oiio.ImageOutput.create(path)
         if self._out is None or not self._out.open(path, spec):
             raise OutputError(f"{path}: OpenImageIO cannot write it: {oiio.geterror() if self._out is None else self._out.geterror()}")

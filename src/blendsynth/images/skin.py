@@ -26,6 +26,7 @@ Numpy and scipy only; the files are read and written in ``images/oiio.py``.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -40,8 +41,20 @@ _KERNEL = np.array([1.0, 4.0, 6.0, 4.0, 1.0], dtype=np.float32) / 16.0
 #: skin tones meet over about that much of the UV layout whatever the map's resolution
 #: (64 texels of a 4096 map, 16 of a 1024 one), pores switch over a texel or two.
 COARSEST_BAND = 1.0 / 64.0
-#: Rows per band when a map is processed in bands (plus the margin on either side).
-BAND_ROWS = 512
+#: Texels per band when a map is processed in bands (plus the margin's rows on either side): 2048
+#: rows of a 4096 map, whose margin is 256 rows a side (so its texels are blended 1.25 times,
+#: against 2 times with bands of 512 rows), and the memory of a band whatever the map's height.
+BAND_TEXELS = 4 << 20
+
+
+def rows_per_band(width: int, levels: int) -> int:
+    """Rows per band of a map ``width`` texels wide blended with ``levels`` bands: ``BAND_TEXELS``
+    worth, a multiple of the coarsest level's spacing (at least one)."""
+    step = 1 << levels
+    rows = max(step, BAND_TEXELS // max(1, width))
+    return rows - rows % step
+
+
 #: Below this covered weight, a level's texel takes its weights from the coarser level.
 _EMPTY = 1e-6
 
@@ -164,7 +177,9 @@ def laplacian_pyramid(image: np.ndarray, levels: int) -> list[np.ndarray]:
     out, cur = [], image
     for _ in range(levels):
         down = _reduce(cur)
-        out.append(cur - _expand(down, cur.shape[:2]))
+        band = _expand(down, cur.shape[:2])
+        np.subtract(cur, band, out=band)  # (in place of a new array: the same bits)
+        out.append(band)
         cur = down
     out.append(cur)
     return out
@@ -173,31 +188,85 @@ def laplacian_pyramid(image: np.ndarray, levels: int) -> list[np.ndarray]:
 def collapse(pyramid: list[np.ndarray]) -> np.ndarray:
     cur = pyramid[-1]
     for band in pyramid[-2::-1]:
-        cur = band + _expand(cur, band.shape[:2])
+        up = _expand(cur, band.shape[:2])
+        up += band  # (in place of band + up: the same bits)
+        cur = up
     return cur
+
+
+class WeightPyramid:
+    """The weights (h, w, K) at every level of a map's pyramid, finest first. The levels from
+    ``first`` down are kept for all characters; the finer ones (a map larger than its weights'
+    raster) are one character's at a time, expanded from level ``first`` when a blend asks
+    for them (``column``): convex, as an expansion of convex weights is (its filter's taps are
+    positive and sum to 1), and never the (h, w, K) arrays of a large map."""
+
+    def __init__(self, kept: list[np.ndarray], shapes: list[tuple[int, int]]):
+        self.kept, self.shapes = kept, shapes
+        self.first = len(shapes) - len(kept)
+
+    @classmethod
+    def of(cls, levels: list[np.ndarray]) -> WeightPyramid:
+        return levels if isinstance(levels, WeightPyramid) else cls(list(levels), [w.shape[:2] for w in levels])
+
+    @property
+    def n_levels(self) -> int:
+        return len(self.shapes)
+
+    @property
+    def n_characters(self) -> int:
+        return self.kept[0].shape[2]
+
+    def column(self, level: int, k: int) -> np.ndarray:
+        """(h, w, 1) the k-th character's weights at ``level``."""
+        if level >= self.first:
+            return self.kept[level - self.first][..., k : k + 1]
+        cur = np.ascontiguousarray(self.kept[0][..., k : k + 1])
+        for i in range(self.first - 1, level - 1, -1):
+            cur = _expand(cur, self.shapes[i])
+        return cur
+
+    def columns(self, k: int) -> list[np.ndarray]:
+        """The k-th character's weights at every level, finest first (each finer level expanded once)."""
+        out = [w[..., k : k + 1] for w in self.kept]
+        cur = out[0]
+        for i in range(self.first - 1, -1, -1):
+            cur = _expand(np.ascontiguousarray(cur), self.shapes[i])
+            out.insert(0, cur)
+        return out
+
+    def used(self) -> list[int]:
+        """The characters with some weight at some level (an expansion of zeros is zeros: the kept
+        levels tell); at least the first, so that a blend has a value."""
+        return [k for k in range(self.n_characters) if any(w[..., k].any() for w in self.kept)] or [0]
+
+    def subset(self, have: Sequence[int] | None) -> WeightPyramid:
+        """The pyramid restricted to the characters ``have`` (those with a map), renormalized at
+        every kept level; where none of them has weight, shared equally among them."""
+        if have is None or list(have) == list(range(self.n_characters)):  # every character has the map
+            return self
+        idx = np.asarray(have, dtype=np.int64)
+        kept = []
+        for w in self.kept:
+            sub = w[..., idx]
+            total = sub.sum(axis=2, keepdims=True)
+            kept.append(np.where(total > _EMPTY, sub / np.maximum(total, np.float32(_EMPTY)), np.float32(1.0 / len(idx))))
+        return WeightPyramid(kept, self.shapes)
 
 
 def band_weight_pyramid(
     weights: np.ndarray, covered: np.ndarray, shape: tuple[int, int], levels: int, factor: int, fallback: np.ndarray | None = None
-) -> list[np.ndarray]:
+) -> WeightPyramid:
     """The weight pyramid of a map of ``shape`` whose weights were rasterized ``factor`` (2**j)
     times coarser: its levels from j down as ``weight_pyramid`` makes them, the finer ones
-    expanded from level j (and kept convex)."""
+    expanded from level j on demand (``WeightPyramid``)."""
     j = factor.bit_length() - 1
     shapes = [tuple(shape)]
     for _ in range(levels):
         shapes.append(((shapes[-1][0] + 1) // 2, (shapes[-1][1] + 1) // 2))
     if weights.shape[:2] != shapes[j]:
         raise ValueError(f"weights of {weights.shape[:2]} for level {j} of a {shape} map ({shapes[j]})")
-    coarse = weight_pyramid(weights, covered, levels - j, fallback)
-    fine = []
-    cur = coarse[0]
-    for i in range(j - 1, -1, -1):
-        cur = _expand(cur, shapes[i])
-        np.maximum(cur, 0.0, out=cur)
-        cur /= np.maximum(cur.sum(axis=2, keepdims=True), np.float32(1e-12))
-        fine.append(cur)
-    return fine[::-1] + coarse
+    return WeightPyramid(weight_pyramid(weights, covered, levels - j, fallback), shapes)
 
 
 def weight_pyramid(weights: np.ndarray, covered: np.ndarray, levels: int, fallback: np.ndarray | None = None) -> list[np.ndarray]:
@@ -244,47 +313,67 @@ def _decode(kind: str, blended: np.ndarray, channels: int) -> np.ndarray:
     return blended
 
 
-def _subset(wp: list[np.ndarray], have: Sequence[int] | None) -> list[np.ndarray]:
-    """The weight pyramid restricted to the characters ``have`` (those with the map), renormalized
-    at every level; where none of them has weight, shared equally among them."""
-    if have is None:
-        return wp
-    idx = np.asarray(have, dtype=np.int64)
-    out = []
-    for w in wp:
-        sub = w[..., idx]
-        total = sub.sum(axis=2, keepdims=True)
-        out.append(np.where(total > _EMPTY, sub / np.maximum(total, np.float32(_EMPTY)), np.float32(1.0 / len(idx))))
-    return out
+def _contribution(
+    m: np.ndarray, wp: WeightPyramid, k: int, kind: str, owned: bool = False
+) -> tuple[list[np.ndarray], np.ndarray | None, int]:
+    """(the k-th character's map ``m`` as its weighted Laplacian bands, its spare channels of a
+    normal map times its finest weights or None, its channels); ``owned``: ``m`` may be changed."""
+    m = np.asarray(m, dtype=np.float32)
+    channels = m.shape[2]
+    weights = wp.columns(k)
+    rest = m[..., 3:] * weights[0] if kind == "normal" and channels > 3 else None
+    if owned and kind == "normal" and channels == 3:  # _encode's vectors, in place
+        m *= 2.0
+        m -= 1.0
+        encoded = m
+    else:
+        encoded = _encode(kind, m)
+    pyr = laplacian_pyramid(encoded, wp.n_levels - 1)
+    for i, (band, wl) in enumerate(zip(pyr, weights)):
+        if np.may_share_memory(band, m):  # no band-pass levels: the map itself, which is the caller's
+            pyr[i] = band * wl
+        else:
+            band *= wl
+    return pyr, rest, channels
 
 
-def blend_with(maps, wp: list[np.ndarray], kind: str = "colour") -> np.ndarray:
-    """The multi-band blend of ``maps`` by the weight pyramid ``wp``: a sequence of (h, w, c)
+class _Sum:
+    """The characters' contributions added in character order (the same bits however they were made)."""
+
+    def __init__(self, kind: str):
+        self.kind, self.acc, self.rest, self.channels = kind, None, None, 0
+
+    def add(self, part) -> None:
+        pyr, rest, self.channels = part
+        if self.acc is None:
+            self.acc = pyr
+        else:
+            for a, band in zip(self.acc, pyr):
+                a += band
+        if rest is not None:
+            self.rest = rest if self.rest is None else self.rest + rest
+
+    def result(self) -> np.ndarray:
+        kind, channels = self.kind, self.channels
+        out = _decode(kind, collapse(self.acc), min(channels, 3) if kind == "normal" else channels)
+        if self.rest is not None:
+            out = np.concatenate([out, self.rest], axis=2)
+        return np.clip(out, 0.0, 1.0)
+
+
+def blend_with(maps, wp: WeightPyramid | list[np.ndarray], kind: str = "colour") -> np.ndarray:
+    """The multi-band blend of ``maps`` by the weight pyramid ``wp`` (or its levels, finest first): a sequence of (h, w, c)
     arrays in [0, 1], one per column of the weights, or ``read(k)`` giving the k-th (called only
     for characters with some weight here: one whose weights are 0 at every level adds exactly
     nothing, so it is not read)."""
     if kind not in MAP_KINDS:
         raise ValueError(f"kind must be one of {', '.join(MAP_KINDS)}, got {kind!r}")
-    lv = len(wp) - 1
     get = maps if callable(maps) else maps.__getitem__
-    used = [k for k in range(wp[0].shape[2]) if any(w[..., k].any() for w in wp)] or [0]
-    acc, channels, rest = None, 0, None
-    for k in used:
-        m = np.asarray(get(k), dtype=np.float32)
-        channels = m.shape[2]
-        if kind == "normal" and channels > 3:  # an alpha or spare channel: mixed as a value
-            extra = m[..., 3:] * wp[0][..., k : k + 1]
-            rest = extra if rest is None else rest + extra
-        pyr = laplacian_pyramid(_encode(kind, m), lv)
-        if acc is None:
-            acc = [band * wl[..., k : k + 1] for band, wl in zip(pyr, wp)]
-        else:
-            for a, band, wl in zip(acc, pyr, wp):
-                a += band * wl[..., k : k + 1]
-    out = _decode(kind, collapse(acc), min(channels, 3) if kind == "normal" else channels)
-    if rest is not None:
-        out = np.concatenate([out, rest], axis=2)
-    return np.clip(out, 0.0, 1.0)
+    wp = WeightPyramid.of(wp)
+    total = _Sum(kind)
+    for k in wp.used():
+        total.add(_contribution(get(k), wp, k, kind))
+    return total.result()
 
 
 def multiband_blend(
@@ -362,13 +451,15 @@ class MapJob:
 
     read(k, y0, y1) -> (y1 - y0, width, c) rows of the k-th character of ``have``;
     write(y0, y1, pixels) takes consecutive bands, top to bottom; have : which columns
-    of the weights (characters) have this map (None: all)
+    of the weights (characters) have this map (None: all); fresh : ``read`` gives a new array
+    each call, which the blend may then change (saving a copy)
     """
 
     kind: str
     read: Callable[[int, int, int], np.ndarray]
     write: Callable[[int, int, np.ndarray], None]
     have: Sequence[int] | None = None
+    fresh: bool = False
 
 
 def blend_in_bands(
@@ -377,39 +468,84 @@ def blend_in_bands(
     width: int,
     height: int,
     levels: int | None = None,
-    band_rows: int = BAND_ROWS,
+    band_rows: int | None = None,
     progress: Callable[[float], None] = lambda fraction: None,
     threads: int = 1,
 ) -> None:
     """The multi-band blend of every map of ``jobs`` (all ``height`` x ``width``), band by band
-    (``threads``: up to that many of a band's maps at once; the same result).
+    (``threads``: up to that many characters of a map read and split into bands at once, and a
+    map's band written while the next map's are made; the same result for any).
 
     Each band is blended with ``margin`` rows on either side (aligned to the coarsest
     level), so the result is the whole map's blend bit for bit; the band's weights and
-    their pyramid are made once for all the maps, whose characters are read one at a
-    time: memory is that of a band, not of the map.
+    their pyramid are made once for all the maps, whose characters' contributions are
+    added in character order: memory is that of a band, not of the map.
     """
     lv = levels_for(height, width) if levels is None else _levels_for((height, width), levels)
     pad = margin(lv)
     step = 1 << lv
     factor = weight_factor(height, width, lv)
-    band = max(band_rows - band_rows % step, step)
+    band = rows_per_band(width, lv) if band_rows is None else max(band_rows - band_rows % step, step)
+    spans = []
     for y0 in range(0, height, band):
         y1 = min(height, y0 + band)
         a0 = max(0, y0 - pad)
         a0 -= a0 % step  # every band's pyramid samples the texels the whole map's does
-        a1 = min(height, y1 + pad)
+        spans.append((y0, y1, a0, min(height, y1 + pad)))
+
+    def pyramid(i):
+        _, _, a0, a1 = spans[i]
         w, covered = weights.rows(width, height, a0, a1, factor)
-        wp = band_weight_pyramid(w, covered, (a1 - a0, width), lv, factor, getattr(weights, "fallback", None))
+        return band_weight_pyramid(w, covered, (a1 - a0, width), lv, factor, getattr(weights, "fallback", None))
 
-        def one(job, a0=a0, a1=a1, y0=y0, y1=y1, wp=wp):
-            out = blend_with(lambda k: job.read(k, a0, a1), _subset(wp, job.have), job.kind)
-            job.write(y0, y1, out[y0 - a0 : y1 - a0])  # each map's bands still in order: a band's maps end before the next's start
+    pool = ThreadPoolExecutor(threads, thread_name_prefix="blendsynth-texture") if threads > 1 else None
+    writing: dict[int, object] = {}  # each map's last band being written (its bands go in order)
+    try:
+        coming = None if pool is None else pool.submit(pyramid, 0)
+        for i, (y0, y1, a0, a1) in enumerate(spans):
+            if pool is None:
+                wp = pyramid(i)
+            else:  # the next band's weights made while this band's maps are
+                wp = coming.result()
+                coming = pool.submit(pyramid, i + 1) if i + 1 < len(spans) else None
+            for j, job in enumerate(jobs):
+                sub = wp.subset(job.have)
+                total = _Sum(job.kind)
 
-        if threads > 1 and len(jobs) > 1:  # the maps of a band side by side (numpy and OpenImageIO release the GIL)
-            with ThreadPoolExecutor(min(threads, len(jobs)), thread_name_prefix="blendsynth-texture") as pool:
-                list(pool.map(one, jobs))
-        else:
-            for job in jobs:
-                one(job)
-        progress(y1 / height)
+                def part(k, job=job, sub=sub, a0=a0, a1=a1):
+                    return _contribution(job.read(k, a0, a1), sub, k, job.kind, owned=job.fresh)
+
+                def finish(total=total, job=job, y0=y0, y1=y1, a0=a0):
+                    job.write(y0, y1, total.result()[y0 - a0 : y1 - a0])
+
+                if pool is None:
+                    for k in sub.used():
+                        total.add(part(k))
+                    finish()
+                    continue
+                _in_order(pool, part, sub.used(), total.add, ahead=threads)
+                if j in writing:  # numpy and OpenImageIO release the GIL: the write beside the next map's work
+                    writing.pop(j).result()
+                writing[j] = pool.submit(finish)
+            del wp
+            progress(y1 / height)
+        for f in writing.values():
+            f.result()
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _in_order(pool: ThreadPoolExecutor, make: Callable, items: Sequence, take: Callable, ahead: int) -> None:
+    """``take(make(item))`` for every item, in order, with up to ``ahead`` of the ``make`` running in ``pool``."""
+    queue: deque = deque()
+    items = iter(items)
+    for item in items:
+        queue.append(pool.submit(make, item))
+        if len(queue) >= ahead:
+            break
+    while queue:
+        take(queue.popleft().result())
+        for item in items:
+            queue.append(pool.submit(make, item))
+            break
