@@ -60,7 +60,7 @@ class _Rows:
         self.fallback = w[covered].mean(axis=0)
 
     def rows(self, width, height, y0, y1, factor=1):
-        assert factor == 1 and y0 % 1 == 0
+        assert factor == 1  # whole-map weights: rasterized at the map's own resolution
         return self.w[y0:y1], self.covered[y0:y1]
 
 
