@@ -13,6 +13,16 @@ def _maps(k, h, w, c=3, seed=0):
     return [rng.random((h, w, c)).astype(np.float32) for _ in range(k)]
 
 
+def _normal_maps(k, h, w, seed=0):
+    """k random tangent-space normal maps, encoded as (n + 1) / 2."""
+    rng = np.random.default_rng(seed)
+    maps = []
+    for _ in range(k):
+        v = np.dstack([rng.normal(0, 0.4, (h, w)), rng.normal(0, 0.4, (h, w)), np.ones((h, w))])
+        maps.append((v / np.linalg.norm(v, axis=2, keepdims=True) * 0.5 + 0.5).astype(np.float32))
+    return maps
+
+
 def _weights(h, w):
     yy, xx = np.mgrid[0:h, 0:w] / max(h, w)
     wts = np.stack([np.sin(6 * xx) + 1.2, np.cos(5 * yy) + 1.2, (xx > 0.5) * 2.0 + 0.1], axis=2).astype(np.float32)
@@ -127,11 +137,7 @@ def test_a_large_map_whose_finest_weights_are_expanded_is_blended_in_bands_as_wh
 
 
 def test_a_normal_map_job_changes_the_rows_it_reads_only_when_they_are_its_own():
-    rng = np.random.default_rng(2)
-    maps = []
-    for _ in range(3):
-        v = np.dstack([rng.normal(0, 0.4, (96, 64)), rng.normal(0, 0.4, (96, 64)), np.ones((96, 64))])
-        maps.append((v / np.linalg.norm(v, axis=2, keepdims=True) * 0.5 + 0.5).astype(np.float32))
+    maps = _normal_maps(3, 96, 64, seed=2)
     before = [m.copy() for m in maps]
     covered = np.ones((96, 64), bool)
     outs = {}
@@ -151,11 +157,7 @@ def test_a_normal_map_job_changes_the_rows_it_reads_only_when_they_are_its_own()
 
 
 def test_normal_maps_are_blended_as_normals_and_come_out_unit_length():
-    rng = np.random.default_rng(1)
-    maps = []
-    for _ in range(3):
-        v = np.dstack([rng.normal(0, 0.4, (64, 64)), rng.normal(0, 0.4, (64, 64)), np.ones((64, 64))])
-        maps.append((v / np.linalg.norm(v, axis=2, keepdims=True) * 0.5 + 0.5).astype(np.float32))
+    maps = _normal_maps(3, 64, 64, seed=1)
     out = skin.multiband_blend(maps, _weights(64, 64), np.ones((64, 64), bool), "normal")
     assert np.abs(np.linalg.norm(out * 2 - 1, axis=2) - 1).max() < 1e-5
     # two opposite tilts mixed half and half: straight up, not a shortened vector
