@@ -40,6 +40,10 @@ def test_on_a_terminal_progress_is_one_line_redrawn_in_place_and_ended_before_a_
         logger.warning("something to say")
         out = term.getvalue()
         assert out.endswith("\nblendsynth: warning: something to say\n")  # the drawn line was ended first
+        logger.error("x.png: OpenImageIO could not read rows 0-256: Read error\nPNG read error: IDAT\nPNG library error\n")
+        assert term.getvalue().endswith(
+            "\nblendsynth: error: x.png: OpenImageIO could not read rows 0-256: Read error; PNG read error: IDAT; PNG library error\n"
+        )
         line("synthesize: shape 1 of 2 (jawOpen)", 0.5)
         line.end_line()
         assert term.getvalue().endswith("synthesize: shape 1 of 2 (jawOpen) ·  50%\n")

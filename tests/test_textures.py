@@ -140,6 +140,17 @@ def test_an_unreadable_texture_is_a_warning_and_a_bad_resolution_is_bad_usage(tm
     assert r.returncode == 2 and "--texture-resolution" in r.stderr and len(r.stderr.strip().splitlines()) <= 2
 
 
+def test_a_texture_that_breaks_off_half_way_fails_the_job_in_one_line_and_writes_nothing(tmp_path):
+    training = characters(tmp_path)
+    png = tmp_path / "tex" / "Bram_diffuseColor.png"
+    png.write_bytes(png.read_bytes()[: png.stat().st_size // 2])  # its header reads; its rows end early
+    out = tmp_path / "out" / "New.usdc"
+    r = run_cli("synth", "--target", SCULPT, "--training", *training, "--output", str(out), "--quiet")
+    assert r.returncode == 1 and not (tmp_path / "out").exists()
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"blendsynth: error: {png}: OpenImageIO could not read rows"), r.stderr
+
+
 def test_previews_show_the_skins_and_find_the_characters_from_any_folder(tmp_path):
     training = characters(tmp_path)
     out = tmp_path / "out" / "New.usdc"

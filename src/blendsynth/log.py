@@ -152,7 +152,10 @@ class _TerminalFormatter(logging.Formatter):
     def format(self, record):
         label = getattr(record, "label", None)
         label = self.LABELS.get(record.levelno, "") if label is None else (f"{label}: " if label else "")
-        text = f"{PROG}: {label}{record.getMessage()}"
+        message = record.getMessage()
+        if record.levelno >= logging.WARNING and "\n" in message:  # one line (a library's text may have several)
+            message = "; ".join(part.strip() for part in message.splitlines() if part.strip())
+        text = f"{PROG}: {label}{message}"
         if record.exc_info:  # --verbose: the traceback of an internal error
             text += "\n" + self.formatException(record.exc_info)
         return text
