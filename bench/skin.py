@@ -223,20 +223,18 @@ def io_floor(spec_path: str) -> None:
         r = oiio.ImageRows(path)
         px = r.rows(0, r.height)
         r.close()
-        return px
+        return px, r.format, r.channel_names
 
     t = time.perf_counter()
     with ThreadPoolExecutor(thread_count(None)) as pool:
         first = list(pool.map(read, files[:3]))
-        list(pool.map(lambda p: read(p).shape, files[3:]))
+        list(pool.map(lambda p: read(p)[0].shape, files[3:]))  # (each dropped once read)
 
         def write(i):
             path = os.path.join(spec["out"], "floor_" + os.path.basename(files[i]))
-            r = oiio.ImageRows(files[i])
-            fmt, names = r.format, r.channel_names
-            r.close()
-            out = oiio.RowWriter(path, first[i].shape[1], first[i].shape[0], first[i].shape[2], fmt, names)
-            out.write(0, first[i].shape[0], first[i])
+            px, fmt, names = first[i]
+            out = oiio.RowWriter(path, px.shape[1], px.shape[0], px.shape[2], fmt, names)
+            out.write(0, px.shape[0], px)
             out.close()
 
         list(pool.map(write, range(3)))

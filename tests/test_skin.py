@@ -121,8 +121,9 @@ def test_a_large_map_whose_finest_weights_are_expanded_is_blended_in_bands_as_wh
     rows = _CoarseRows(coarse, covered, factor)
     wp = skin.band_weight_pyramid(coarse, covered, (h, w), lv, factor, rows.fallback)
     assert wp.first == 2 and len(wp.kept) == lv - 1  # the two finest levels are never made for all characters
+    columns = [wp.columns(k) for k in range(3)]
     for level in range(wp.n_levels):
-        col = [wp.column(level, k) for k in range(3)]
+        col = [c[level] for c in columns]
         assert col[0].shape[:2] == wp.shapes[level] and min(c.min() for c in col) >= 0.0
         assert np.abs(sum(col) - 1.0).max() < 1e-5  # convex at every level
     whole = skin.blend_with(maps, wp)

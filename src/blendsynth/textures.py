@@ -94,31 +94,26 @@ def _as_unit(rows, tex, channels: int):
             px[..., :3] = (px[..., :3] * scale + bias + 1.0) * 0.5
         return px
 
-    if scale is not None and _unit_coding(scale, bias):  # the default coding: already (n + 1) / 2
-        scale = None
-
     return read
 
 
 def _normal_coding(tex):
-    """(scale, bias) of the first three channels of a normal map, or (None, None) for other maps."""
+    """(scale, bias) of the first three channels of a normal map, or (None, None) for other maps
+    and for the coding n = 2 value - 1 (the default of integer files), whose values are already
+    what the blend takes: nothing to convert."""
     if tex.input != "normal":
         return None, None
     scale = np.array(tex.scale[:3] if tex.scale else (2.0, 2.0, 2.0), np.float32)
     bias = np.array(tex.bias[:3] if tex.bias else (-1.0, -1.0, -1.0), np.float32)
+    if np.all(scale == 2.0) and np.all(bias == -1.0):
+        return None, None
     return scale, bias
-
-
-def _unit_coding(scale, bias) -> bool:
-    """Whether a normal map's coding is n = 2 value - 1 (the default of integer files): its values
-    are then what the blend takes, unchanged."""
-    return bool(np.all(scale == 2.0) and np.all(bias == -1.0))
 
 
 def _encoded(write, tex):
     """write(y0, y1, px) of unit-coded normals back in the first character's coding."""
     scale, bias = _normal_coding(tex)
-    if scale is None or _unit_coding(scale, bias):
+    if scale is None:
         return write
     safe = np.where(np.abs(scale) > 1e-12, scale, 1.0)
 

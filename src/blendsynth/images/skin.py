@@ -198,7 +198,7 @@ class WeightPyramid:
     """The weights (h, w, K) at every level of a map's pyramid, finest first. The levels from
     ``first`` down are kept for all characters; the finer ones (a map larger than its weights'
     raster) are one character's at a time, expanded from level ``first`` when a blend asks
-    for them (``column``): convex, as an expansion of convex weights is (its filter's taps are
+    for them (``columns``): convex, as an expansion of convex weights is (its filter's taps are
     positive and sum to 1), and never the (h, w, K) arrays of a large map."""
 
     def __init__(self, kept: list[np.ndarray], shapes: list[tuple[int, int]]):
@@ -216,15 +216,6 @@ class WeightPyramid:
     @property
     def n_characters(self) -> int:
         return self.kept[0].shape[2]
-
-    def column(self, level: int, k: int) -> np.ndarray:
-        """(h, w, 1) the k-th character's weights at ``level``."""
-        if level >= self.first:
-            return self.kept[level - self.first][..., k : k + 1]
-        cur = np.ascontiguousarray(self.kept[0][..., k : k + 1])
-        for i in range(self.first - 1, level - 1, -1):
-            cur = _expand(cur, self.shapes[i])
-        return cur
 
     def columns(self, k: int) -> list[np.ndarray]:
         """The k-th character's weights at every level, finest first (each finer level expanded once)."""
