@@ -2,13 +2,25 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 import procedural
 from blendsynth import SynthOptions, compose
 from blendsynth.errors import InputError
-from blendsynth.geometry.candidates import SubGram, candidate_characters, candidate_sets, list_bp
+from blendsynth.geometry.candidates import (
+    PoolSpace,
+    SubGram,
+    _PoolMessages,
+    candidate_characters,
+    candidate_sets,
+    list_bp,
+    pool_bp,
+    pool_energy,
+    pool_of,
+)
 from test_bp import tree_dp
 
 
@@ -41,6 +53,73 @@ def test_list_bp_is_exact_on_trees_with_each_node_its_own_characters(shape, k, t
         assert res.converged
 
 
+def _random_pool(rng, k, nk, size):
+    from itertools import combinations
+
+    every = np.array(list(combinations(range(k), nk)))
+    return every[np.sort(rng.choice(len(every), size=min(size, len(every)), replace=False))]
+
+
+@pytest.mark.parametrize("k, nk, size", [(9, 3, 25), (12, 2, 30), (6, 1, 6), (10, 4, 40)])
+def test_a_pool_message_is_the_brute_force_minimum_over_the_pool_compiled_or_not(k, nk, size, monkeypatch):
+    from blendsynth.geometry import kernels
+
+    rng = np.random.default_rng(k * nk)
+    pool = _random_pool(rng, k, nk, size)
+    pre = rng.random((40, len(pool))).astype(np.float32) * 3
+    overlap = (pool[:, None, :, None] == pool[None, :, None, :]).sum(axis=(2, 3))
+    h = (2 * (nk - overlap)).astype(np.float32)
+    want = (pre[:, :, None] + np.float32(0.3) * h[None]).min(axis=1)
+    want -= want.min(axis=1, keepdims=True)
+    got = {}
+    for use in (True, False):
+        monkeypatch.setattr(kernels, "ENABLED", use)
+        g = _PoolMessages(np.array([[0, 1]]), pool, alpha=0.3)
+        assert (g.kernel is not None) == (use and nk <= 3 and kernels.built("_bp_kernel") is not None)
+        got[use] = g.send(pre, np.zeros(40, dtype=np.int64))
+        assert np.allclose(got[use], want, atol=1e-6)
+    assert np.array_equal(got[True], got[False])  # the same bits
+
+
+@pytest.mark.parametrize("shape, k, nk", [("chain", 9, 3), ("tree", 11, 2), ("tree", 8, 3)])
+def test_pool_bp_is_exact_on_trees_and_never_ends_above_its_start(shape, k, nk):
+    rng = np.random.default_rng(k + nk)
+    n = 30
+    if shape == "chain":
+        edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    else:
+        edges = np.stack([np.arange(1, n), rng.integers(0, np.arange(1, n))], axis=1)
+    pool = _random_pool(rng, k, nk, 20)
+    sets = np.broadcast_to(pool[None], (n,) + pool.shape)
+    for trial in range(3):
+        unary = rng.random((n, len(pool)))
+        alpha = 0.05 + 0.15 * trial
+        start = rng.integers(0, len(pool), n)
+        res = pool_bp(unary, edges, pool, alpha, start, max_iterations=200)
+        _, want = list_tree_dp(unary, edges, sets, alpha)
+        assert res.energy == pytest.approx(want, rel=1e-6)
+        assert res.energy == pytest.approx(pool_energy(unary, edges, pool, alpha, res.labels), rel=1e-12)
+    # on a graph with cycles BP is not exact, but the start is kept unless it finds lower
+    cyc = np.concatenate([edges, np.stack([np.arange(0, n - 2, 3), np.arange(2, n, 3)], axis=1)])
+    unary = rng.random((n, len(pool)))
+    start = np.argmin(unary, axis=1)
+    for _ in range(20):  # ICM on the start: a good labelling to beat
+        start = pool_bp(unary, cyc, pool, 0.4, start, max_iterations=0).labels
+    res = pool_bp(unary, cyc, pool, 0.4, start, max_iterations=3)
+    assert res.energy <= pool_energy(unary, cyc, pool, 0.4, start) + 1e-12
+
+
+def test_the_pool_holds_the_chosen_sets_the_extra_ones_and_every_set_between_neighbours():
+    chosen = np.array([[0, 1, 2], [0, 1, 2], [1, 2, 5], [7, 8, 9]])
+    edges = np.array([[0, 1], [1, 2], [2, 3]])
+    pool = pool_of(chosen, edges, np.array([[3, 4, 6]] * 4))
+    between = {(0, 1, 2), (0, 1, 5), (0, 2, 5), (1, 2, 5)}  # from {0,1,2} | {1,2,5}
+    between |= {tuple(c) for c in __import__("itertools").combinations((1, 2, 5, 7, 8, 9), 3)}
+    assert {tuple(r) for r in pool.tolist()} == between | {(3, 4, 6), (0, 1, 2), (7, 8, 9)}
+    assert (np.diff(pool, axis=1) > 0).all()
+    assert PoolSpace(pool).n_labels == len(pool) and PoolSpace(pool).set_size == 3
+
+
 def test_the_candidates_are_each_samples_best_characters_ranked_with_its_neighbours():
     single = np.array([[0.0, 5.0, 1.0, 9.0], [9.0, 0.0, 8.0, 1.0], [3.0, 3.0, 0.0, 3.0]])
     alone = candidate_characters(single, np.zeros((0, 2), dtype=np.int64), 2)
@@ -67,6 +146,8 @@ def test_gram_blocks_equal_the_full_gram_matrices_gathered(face, family):
     cand = np.stack([rng.permutation(chars.n_characters)[:3] for _ in range(full.shape[0])])
     r = np.arange(len(cand))[:, None, None]
     assert np.allclose(sub.block(cand), full[r, cand[:, :, None], cand[:, None, :]], rtol=1e-10, atol=1e-12)
+    some = np.array([0, 2, 3])  # the same characters for every sample (the shared pool's)
+    assert np.allclose(sub.shared(some), full[:, some[:, None], some[None, :]], rtol=1e-10, atol=1e-12)
 
 
 @pytest.fixture(scope="module")
@@ -102,6 +183,46 @@ def test_pruned_search_on_a_library_is_as_good_and_keeps_only_the_sets_chosen(li
 
 
 @pytest.mark.slow
+def test_the_shared_pool_lowers_the_energy_and_reports_the_models_energy_of_its_labelling(monkeypatch, library):
+    import blendsynth.geometry.bp as bp_module
+    from importlib import import_module
+
+    composing = import_module("blendsynth.compose")
+    chars, sculpt = library
+    options = SynthOptions(label_search="pruned", compare_positions_above=float("inf"))  # one frame: the same unaries
+    pooled = compose(chars, sculpt, options)
+    monkeypatch.setattr(composing, "POOL_ROUNDS", 0)
+    lists = compose(chars, sculpt, options)
+    monkeypatch.undo()
+    assert pooled.report.bp_energy < lists.report.bp_energy * (1 - 1e-3)  # 84.35 -> 83.92 here
+    # the energy it reports is the paper's MRF energy of the labelling it returns, with the
+    # exhaustive search's unary costs of every set (sample labels read back from the result)
+    seen = {}
+    real_bp = composing.sequential_bp
+
+    def keep(unary, edges, space, alpha, **kw):
+        seen.update(unary=unary, edges=edges, space=space, alpha=alpha)
+        return real_bp(unary, edges, space, alpha, **kw)
+
+    monkeypatch.setattr(composing, "sequential_bp", keep)
+    full = compose(chars, sculpt, replace(options, label_search="exhaustive"))
+    sample_sets = pooled.subsets[pooled.labels[pooled.sampling.seeds]]
+    ids = seen["space"].label_of(sample_sets)
+    energy = bp_module.labelling_energy(seen["unary"], seen["edges"], seen["space"], seen["alpha"], ids)
+    assert energy == pytest.approx(pooled.report.bp_energy, rel=1e-9)
+    assert full.report.bp_energy == pytest.approx(
+        bp_module.labelling_energy(
+            seen["unary"],
+            seen["edges"],
+            seen["space"],
+            seen["alpha"],
+            seen["space"].label_of(full.subsets[full.labels[full.sampling.seeds]]),
+        ),
+        rel=1e-9,
+    )
+
+
+@pytest.mark.slow
 def test_auto_prunes_past_the_exhaustive_limit_and_says_so(monkeypatch, library):
     import blendsynth.geometry.candidates as cands
 
@@ -123,3 +244,21 @@ def test_a_lock_with_the_pruned_search_says_how_to_run_it(library):
         compose(chars, sculpt, SynthOptions(label_search="pruned"), locked=lock)
     again = compose(chars, sculpt, SynthOptions(label_search="exhaustive"), locked=lock)
     assert np.array_equal(again.weights, full.weights)
+
+
+def test_a_warm_pruned_solve_of_an_edit_is_the_cold_one(library):
+    from blendsynth.compose import Composer
+
+    chars, sculpt = library
+    options = SynthOptions(label_search="pruned", compare_positions_above=float("inf"))
+    composer = Composer(chars, options)
+    composer.compose(sculpt)
+    edited = sculpt.copy()
+    near = np.linalg.norm(sculpt - sculpt[0], axis=1) < 0.2 * np.ptp(sculpt[:, 0])
+    edited[near] += 0.01 * np.ptp(sculpt)
+    warm = composer.compose(edited, warm=True)
+    cold = compose(chars, edited, options)
+    assert 0 < warm.report.n_unary_solved < cold.report.n_unary_solved  # only the edit's samples re-fitted
+    assert warm.report.bp_energy == cold.report.bp_energy
+    assert np.array_equal(warm.subsets, cold.subsets) and np.array_equal(warm.labels, cold.labels)
+    assert np.allclose(warm.weights, cold.weights, atol=1e-9)  # (the interpolation's factorization was updated, not made anew)

@@ -48,7 +48,21 @@ from .geometry.interpolate import RESEED_MAX_CHANGE, HarmonicInterpolator
 from .geometry.sampling import sample_surface
 from .geometry.simplex import compiled_set_costs, simplex_lstsq, squared_norm
 from .geometry.transitions import levers, moments, reduce_forms, regions_touched, transition_maps
-from .geometry.candidates import CANDIDATE_CHARACTERS, SubGram, candidate_characters, candidate_sets, list_bp, use_pruned
+from .geometry.candidates import (
+    CANDIDATE_CHARACTERS,
+    SubGram,
+    candidate_characters,
+    candidate_sets,
+    list_bp,
+    POOL_ROUNDS,
+    POOL_RTOL,
+    PoolSpace,
+    pool_bp,
+    pool_energy,
+    pool_index,
+    pool_of,
+    use_pruned,
+)
 from .geometry.symmetry import MIRROR_TOLERANCE, Mirror, mirror_map, symmetric_composition
 from .model import CharacterSet, Composition, SolverReport, check_points
 from .log import Progress
@@ -569,9 +583,13 @@ class Composer:
         lap("unary")
         progress("compose: labelling", 0.4)
         bp = self._labelling(fixed, problem, unary, rows, prev, locked, vertex_labels, report, progress)
+        chosen = problem, unary, bp
+        if self.pruned:
+            chosen = self._pooled(fixed, forms, target, problem, unary, bp, progress)
+            bp = chosen[2]
         lap("belief_propagation")
         progress("compose: interpolation", 0.85)
-        fit = self._sample_weights(fixed, problem, unary, bp)
+        fit = self._sample_weights(fixed, *chosen)
         weights, interpolator = self._interpolation(fixed, fit, prev, locked)
         labels = fit.sample_label[sampling.region]
         report.n_confident_samples = int(fit.keep.sum())
@@ -836,6 +854,75 @@ class Composer:
             )
         return bp
 
+    def _pooled(self, fixed: Layout, forms: Forms, target, problem: Problem, unary, bp: BPResult, progress: Progress):
+        """The pruned search's second step: rounds of belief propagation in which every sample may
+        take any set of a shared pool (``pool_of``: the sets chosen, each sample's best own set, the
+        sets between neighbours' different sets), each round started from the last labelling and
+        kept only where it lowers the energy; the rounds stop when one gains less than
+        ``POOL_RTOL`` (at most ``POOL_ROUNDS``). Per-sample lists alone ended 0.6-6% above the
+        exhaustive search's energy; with the rounds, at or below it (decision 016).
+        Returns (the problems over each sample's chosen set, their unary (S, 1), the labelling)."""
+        t0 = time.perf_counter()
+        n, nk = len(unary), problem.space.set_size
+        rows, edges, alpha = np.arange(n), fixed.sampling.edges, self.options.alpha
+        own = candidate_sets(problem.cand, nk)  # (S, M, n_k) as character indices
+        chosen, cost, energy = own[rows, bp.labels], unary[rows, bp.labels], bp.energy
+        energies, iterations, updates, last = list(bp.energies), bp.iterations, bp.message_updates, bp
+        over, fitted = None, {}  # the problems over the characters the pools use; each set's unary
+        if problem.cand.shape[1] < self.characters.n_characters:  # else every list holds every set already
+            best_own = own[rows, np.argmin(unary, axis=1)]
+            for r in range(POOL_ROUNDS):
+                progress(f"compose: labelling, shared sets, round {r + 1} of at most {POOL_ROUNDS}", 0.7 + 0.15 * r / POOL_ROUNDS)
+                pool = pool_of(chosen, edges, best_own)
+                if over is None or not np.isin(pool, over.cand[0]).all():
+                    chars = np.unique(pool) if over is None else np.union1d(over.cand[0], pool)
+                    every = np.tile(chars, (n, 1))
+                    over = Problem(*self._over(fixed, forms, target, problem.shift, every), problem.space, every)
+                keys = [tuple(c) for c in pool.tolist()]
+                new = [i for i, key in enumerate(keys) if key not in fitted]
+                if new:  # a set's fit does not depend on the pool it is in: only new sets are fitted
+                    space = PoolSpace(np.searchsorted(over.cand[0], pool[new]))
+                    costs = unary_costs(over.gram, over.linear, over.constant, space, threads=self.threads, transitions=over.moving)
+                    fitted.update(zip((keys[i] for i in new), costs.T))
+                u = np.stack([fitted[key] for key in keys], axis=1)
+                start = pool_index(pool, chosen)
+                before = pool_energy(u, edges, pool, alpha, start)
+                res = pool_bp(u, edges, pool, alpha, start, max_iterations=self.options.bp_iterations)
+                energies += res.energies[1:]
+                iterations, updates, last = iterations + res.iterations, updates + res.message_updates, res
+                chosen, cost, energy = pool[res.labels], u[rows, res.labels], res.energy
+                if before - res.energy <= POOL_RTOL * abs(before):
+                    break
+        if over is None:
+            gram, linear, constant, moving = self._over(fixed, forms, target, problem.shift, chosen)
+        else:  # the chosen sets' problems, taken from those over the pools' characters
+            idx = np.searchsorted(over.cand[0], chosen)
+            gram, linear = over.gram[rows[:, None, None], idx[:, :, None], idx[:, None, :]], over.linear[rows[:, None], idx]
+            constant, moving = over.constant, over.moving
+            if moving is not None:
+                moving = Transitions(moving.moments[rows[:, None], idx], moving.t, moving.levers[rows[:, None], idx], moving.cost)
+        result = BPResult(
+            np.zeros(n, dtype=np.int64),
+            energy,
+            energies,
+            iterations,
+            last.converged,
+            last.stop_reason,
+            bp.seconds + time.perf_counter() - t0,
+            message_updates=updates,
+        )
+        return Problem(gram, linear, constant, moving, LabelSpace(nk, nk), chosen, problem.shift), cost[:, None], result
+
+    def _over(self, fixed: Layout, forms: Forms, target, shift, cand: np.ndarray):
+        """(gram, linear, constant, transitions) of each sample over its characters ``cand`` (S, T),
+        with the position term at the frame ``shift`` (as ``_restrict`` and ``_frame`` make them)."""
+        gram, linear, moving = self._restricted(fixed, cand, forms.linear, forms.moving)
+        constant, pos = forms.constant, fixed.positions
+        if pos is not None:
+            pos = pos.over(cand)
+            linear, constant = pos.with_frame(linear, constant, pos.sculpt_means(target, shift))
+        return gram, linear, constant, moving
+
     def _sample_weights(self, fixed: Layout, problem: Problem, unary, bp: BPResult) -> SampleFit:
         """Each sample's chosen set, its convex weights (and transition map), and whether it is trusted."""
         sampling, space, cand, gram, linear, constant, moving = (
@@ -907,9 +994,11 @@ class Composer:
     @staticmethod
     def _restricted(fixed: Layout, cand: np.ndarray, linear, moving):
         """Gram matrices, linear parts and transition terms of each sample over its candidate
-        characters only (local indices 0..T-1; the position term's means: ``PositionTerm.over``)."""
+        characters only (local indices 0..T-1; the position term's means: ``PositionTerm.over``).
+        Rows of ``cand`` all alike (the shared pool's characters) take ``SubGram.shared``."""
         rows = np.arange(len(cand))[:, None]
-        gram = fixed.sub_gram.block(cand)
+        alike = len(cand) > 1 and (cand == cand[0]).all()
+        gram = fixed.sub_gram.shared(cand[0]) if alike else fixed.sub_gram.block(cand)
         linear = linear[rows, cand]
         if moving is not None:
             moving = Transitions(moving.moments[rows, cand], moving.t, moving.levers[rows, cand], moving.cost)

@@ -23,10 +23,12 @@ only through the (S, K) single-character costs.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
 
+from . import kernels
 from .bp import BPResult, greedy_coloring
 
 #: Characters kept per sample: C(8, 3) = 56 candidate sets, whatever K: on procedural faces
@@ -37,6 +39,11 @@ CANDIDATE_CHARACTERS = 8
 #: exhaustive search was the faster up to K = 14 and the slower from K = 16 (decision 018),
 #: and it keeps K <= 15 results as they were.
 EXHAUSTIVE_LABELS = 455
+#: Rounds of the shared-pool search after the list search, and the relative energy gain below
+#: which they stop (decision 016: the quality cases gain 0.2-0.5% in the first, up to 0.04% in
+#: the third).
+POOL_ROUNDS = 4
+POOL_RTOL = 1e-4
 #: Message changes below this (times 2 alpha n_k) leave a node clean, as in ``sequential_bp``.
 MESSAGE_TOLERANCE = 1e-3
 #: Stop when the best energy improved by less than this (relative) over ``PATIENCE`` iterations.
@@ -82,6 +89,7 @@ class SubGram:
 
     def __init__(self, bases, ops, scales):
         self.terms = []
+        self.ops = [op.tocsc() for op in ops]  # column slices, for ``shared``
         for b, op, sc in zip(bases, ops, scales):
             coo = op.tocsr().tocoo()
             order = np.lexsort((coo.col, coo.row))
@@ -111,6 +119,25 @@ class SubGram:
                 prod = np.einsum("btc,buc->btu", f, f) * (weight * v)[:, None, None]
                 first = np.r_[0, np.flatnonzero(np.diff(r)) + 1]  # rows are sorted: sum each run
                 out[r[first]] += np.add.reduceat(prod, first, axis=0)
+        return self._finish(out, cand)
+
+    def shared(self, chars: np.ndarray) -> np.ndarray:
+        """(S, u, u) every sample's Gram matrix over the same characters ``chars`` (u,): each
+        site's products formed once, summed over the regions by the operators (as
+        ``aggregate_gram``), instead of once per region entry as ``block``."""
+        u = len(chars)
+        out = np.zeros((self.n_samples, u * u))
+        for op, (_, _, _, feats, weight) in zip(self.ops, self.terms):
+            f = feats[chars]  # (u, m, 3)
+            step = max(1, _BLOCK_ENTRIES * 8 // (u * u))
+            for a in range(0, f.shape[1], step):
+                g = np.ascontiguousarray(f[:, a : a + step].transpose(1, 0, 2))  # (sites, u, 3)
+                out += op[:, a : a + step] @ (weight * np.matmul(g, g.transpose(0, 2, 1)).reshape(-1, u * u))
+        return self._finish(out.reshape(-1, u, u), np.broadcast_to(chars, (self.n_samples, u)))
+
+    def _finish(self, out: np.ndarray, cand: np.ndarray) -> np.ndarray:
+        """The blocks with the position term and the penalty added (when set)."""
+        s, t = cand.shape
         if self.positions is not None:
             mass, means = self.positions
             m = means[np.arange(s)[:, None], cand]
@@ -154,6 +181,12 @@ class _LocalLattice:
         return lut[tuple(safe[..., q] for q in range(o))]
 
 
+def _directed(edges: np.ndarray):
+    """(src, dst, rev) of the messages over ``edges`` both ways: column e is s -> t, e + E is t -> s."""
+    ne = len(edges)
+    return np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]], np.r_[np.arange(ne, 2 * ne), np.arange(ne)]
+
+
 class _ListMessages:
     """The directed messages of ``list_bp`` over ``edges`` (both ways: column e is s -> t,
     column e + E is t -> s) and, per message, receiver label and o, the ids of the
@@ -164,9 +197,7 @@ class _ListMessages:
         n, m, nk = sets.shape
         t = chars.shape[1]
         ne = len(edges)
-        self.src = np.r_[edges[:, 0], edges[:, 1]]
-        self.dst = np.r_[edges[:, 1], edges[:, 0]]
-        self.rev = np.r_[np.arange(ne, 2 * ne), np.arange(ne)]
+        self.src, self.dst, self.rev = _directed(edges)
         self.lattice = _LocalLattice(t, nk)
         self.nk, self.m = nk, m
         self.step = np.float32(2.0 * alpha)
@@ -199,6 +230,105 @@ class _ListMessages:
         return out - out.min(axis=1, keepdims=True)
 
 
+class _PoolMessages:
+    """The directed messages of ``pool_bp``: every node's labels are the same pool of sets, so the
+    lattice is the pool's own. For each o < n_k, the o-subsets of the pool's sets that occur,
+    with the pool labels containing each (flattened, one run per subset) and each label's
+    o-subsets' ids; for o = n_k, the label itself."""
+
+    def __init__(self, edges: np.ndarray, pool: np.ndarray, alpha: float):
+        self.src, self.dst, self.rev = _directed(edges)
+        m, nk = pool.shape
+        self.nk, self.m = nk, m
+        self.step = np.float32(2.0 * alpha)
+        self.levels = []  # (o, flat label ids grouped by subset, each run's start, (P, C(n_k, o)) subset ids)
+        for o in range(1, nk):
+            picks = np.array(list(combinations(range(nk), o)), dtype=np.int64)
+            subs = pool[:, picks].reshape(-1, o)  # (P C, o): sorted, as the pool's rows are
+            _, sub_id = np.unique(subs, axis=0, return_inverse=True)
+            sub_id = sub_id.ravel()
+            order = np.argsort(sub_id, kind="stable")
+            starts = np.r_[0, np.flatnonzero(np.diff(sub_id[order])) + 1]
+            self.levels.append((o, order // len(picks), starts, sub_id.reshape(m, len(picks))))
+        overlap = (pool[:, None, :, None] == pool[None, :, None, :]).sum(axis=(2, 3))
+        self.table = alpha * 2.0 * (nk - overlap)  # (P, P) alpha h(p, q), for the polish
+        self.kernel = kernels.get("_bp_kernel") if 1 <= nk <= 3 else None  # the compiled loop: the same bits
+        if self.kernel is not None:
+            empty = np.zeros(1, dtype=np.int64)
+            tables = [(f, np.r_[s, len(f)], u) for _, f, s, u in self.levels] + [(empty, empty, empty)] * (3 - nk)
+            self.tables = [np.ascontiguousarray(t, dtype=np.int64) for level in tables[:2] for t in level]
+            self.constants = [float(self.step * (nk - o)) for o in (0, 1, 2)]
+
+    def send(self, pre: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """(D, P) the messages ``d`` from ``pre`` (D, P), normalized to a minimum of 0."""
+        nk, step = self.nk, self.step
+        if self.kernel is not None:
+            pre = np.ascontiguousarray(pre, dtype=np.float32)
+            out = np.empty_like(pre)
+            self.kernel.pool_messages(pre, out, *self.tables, self.m, nk, *self.constants)
+            return out
+        out = np.minimum(pre, (pre.min(axis=1) + step * nk)[:, None])  # o = n_k (the label itself) or nothing shared
+        for o, flat, starts, sub_of in self.levels:
+            mins = np.minimum.reduceat(pre[:, flat], starts, axis=1)  # (D, subsets): min over the labels containing each
+            np.minimum(out, mins[:, sub_of].min(axis=2) + step * (nk - o), out=out)
+        return out - out.min(axis=1, keepdims=True)
+
+
+def pool_bp(
+    unary: np.ndarray, edges: np.ndarray, pool: np.ndarray, alpha: float, start: np.ndarray, *, max_iterations: int = 60
+) -> BPResult:
+    """``list_bp`` with one shared label list: every node may take any set of ``pool`` (P, n_k)
+    (sorted character indices); unary (S, P). ``start`` (S,) is kept unless BP finds lower."""
+    sets = np.broadcast_to(pool[None], (len(unary),) + pool.shape)
+    return _run(unary, edges, sets, lambda e: _PoolMessages(e, pool, alpha), alpha, max_iterations, start=start)
+
+
+@dataclass(frozen=True, eq=False)
+class PoolSpace:
+    """A label space of the given sets (the unary step's view: ``subsets``, ``set_size``, ``n_labels``).
+
+    subsets : (P, n_k) sorted character indices (local to the characters the fits are over)
+    """
+
+    subsets: np.ndarray
+
+    @property
+    def set_size(self) -> int:
+        return self.subsets.shape[1]
+
+    @property
+    def n_labels(self) -> int:
+        return len(self.subsets)
+
+
+def pool_index(pool: np.ndarray, sets: np.ndarray) -> np.ndarray:
+    """(S,) the rows of ``pool`` (P, n_k) that the sets (S, n_k) are (each must be in it)."""
+    at = {tuple(c): i for i, c in enumerate(pool.tolist())}
+    return np.array([at[tuple(c)] for c in sets.tolist()], dtype=np.int64)
+
+
+def pool_energy(unary: np.ndarray, edges: np.ndarray, pool: np.ndarray, alpha: float, labels: np.ndarray) -> float:
+    """E(labels) with every node's labels the sets of ``pool``."""
+    return _energy(unary, np.asarray(edges).reshape(-1, 2), np.broadcast_to(pool[None], (len(unary),) + pool.shape), alpha, labels)
+
+
+def pool_of(chosen: np.ndarray, edges: np.ndarray, extra: np.ndarray) -> np.ndarray:
+    """(P, n_k) the shared pool a labelling ``chosen`` (S, n_k) (sorted character sets) seeds: its
+    sets, the rows of ``extra`` (each sample's best set of its own list), and every n_k-subset
+    of the characters of two neighbours' different sets: what a boundary between two regions
+    could become (the sets the exhaustive search puts there are mostly one character away
+    from both sides)."""
+    nk = chosen.shape[1]
+    a, b = chosen[edges[:, 0]], chosen[edges[:, 1]]
+    differ = (a != b).any(axis=1)
+    unions = np.unique(np.sort(np.concatenate([a[differ], b[differ]], axis=1), axis=1), axis=0)
+    out = [chosen, extra]
+    for row in unions.tolist():
+        chars = sorted(set(row))
+        out.append(np.array(list(combinations(chars, nk)), dtype=chosen.dtype).reshape(-1, nk))
+    return np.unique(np.concatenate(out), axis=0)
+
+
 def list_bp(
     unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.ndarray, alpha: float, *, max_iterations: int = 60, on_iteration=None
 ) -> BPResult:
@@ -220,7 +350,13 @@ def list_bp(
     every iteration the argmin-belief labelling is scored; at the end it is polished by
     iterated conditional modes; the lowest-energy labelling seen is returned.
     """
-    start = time.perf_counter()
+    return _run(unary, edges, sets, lambda e: _ListMessages(e, sets, chars, alpha), alpha, max_iterations, on_iteration)
+
+
+def _run(unary, edges, sets, make_messages, alpha: float, max_iterations: int, on_iteration=None, start=None) -> BPResult:
+    """The sequential loop of ``list_bp`` and ``pool_bp``: ``make_messages(edges)`` makes the message
+    object (src, dst, rev, send); ``start`` (S,) a labelling to keep if nothing beats it."""
+    t0 = time.perf_counter()
     unary = np.asarray(unary, dtype=np.float64)
     n, m = unary.shape
     nk = sets.shape[2]
@@ -229,9 +365,13 @@ def list_bp(
     labels = np.argmin(unary, axis=1)
     best, best_e = labels, energy(labels)
     energies, history = [best_e], [best_e]
+    if start is not None:  # kept if BP ends above it (after the loop: BP's own progress decides its stall)
+        start_e = energy(start)
+        if start_e < best_e and (not len(edges) or alpha == 0.0):
+            best, best_e = start, start_e
     if not len(edges) or alpha == 0.0:
-        return BPResult(best, best_e, energies, 0, True, "converged", time.perf_counter() - start)
-    g = _ListMessages(edges, sets, chars, alpha)
+        return BPResult(best, best_e, energies, 0, True, "converged", time.perf_counter() - t0)
+    g = make_messages(edges)
     src, dst = g.src, g.dst
     messages = np.zeros((len(src), m), dtype=np.float32)
     belief = unary.astype(np.float32).copy()
@@ -252,8 +392,7 @@ def list_bp(
                 new = g.send(belief[src[d]] - messages[g.rev[d]], d)
                 change = new - messages[d]
                 moved = np.abs(change).max(axis=1)
-                cells = (dst[d][:, None] * m + np.arange(m)).ravel()
-                belief += np.bincount(cells, weights=change.ravel(), minlength=n * m).reshape(n, m).astype(np.float32)
+                _add_rows(belief, dst[d], change)
                 messages[d] = new
                 dirty[src[d]] = False
                 dirty[dst[d[moved > tol]]] = True
@@ -271,10 +410,13 @@ def list_bp(
             break
         if len(history) > PATIENCE and history[-PATIENCE - 1] - best_e <= STALL_RTOL * abs(best_e):
             break
-    polished = _icm(best, unary, edges, sets, alpha, colours, colour)
+    table = getattr(g, "table", None)
+    polished = _icm(best, unary, edges, sets, alpha, colours, colour, table=table)
     pe = energy(polished)
     if pe < best_e:
         best, best_e = polished, pe
+    if start is not None and start_e < best_e:
+        best, best_e = start, start_e
     stalled = not converged and it < max_iterations
     return BPResult(
         best,
@@ -283,9 +425,29 @@ def list_bp(
         it,
         converged or stalled,
         "converged" if converged else ("stalled" if stalled else "max_iterations"),
-        time.perf_counter() - start,
+        time.perf_counter() - t0,
         message_updates=updates,
     )
+
+
+def _add_rows(belief: np.ndarray, rows: np.ndarray, change: np.ndarray) -> None:
+    """belief[rows[i]] += change[i], each receiver's changes first summed from zero in message
+    order (float32 compiled: ``_bp_kernel.accumulate``, the same bits)."""
+    order = np.argsort(rows, kind="stable")
+    to = rows[order]
+    first = np.r_[0, np.flatnonzero(np.diff(to)) + 1]
+    bounds = np.r_[first, len(to)]
+    kernel = kernels.get("_bp_kernel") if belief.dtype == np.float32 else None
+    if kernel is not None:
+        kernel.accumulate(belief, np.ascontiguousarray(change, dtype=np.float32), to[first], order, bounds, belief.shape[1])
+        return
+    total = change[order[first]]  # rank 0: 0 + the first change is the change
+    rank = np.arange(len(to)) - np.repeat(first, np.diff(bounds))
+    group = np.repeat(np.arange(len(first)), np.diff(bounds))
+    for r in range(1, int(rank.max()) + 1 if len(rank) else 0):
+        at = rank == r
+        total[group[at]] += change[order[at]]
+    belief[to[first]] += total
 
 
 def _energy(unary, edges, sets, alpha, labels) -> float:
@@ -300,9 +462,10 @@ def _energy(unary, edges, sets, alpha, labels) -> float:
 
 
 def _icm(
-    labels: np.ndarray, unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, alpha: float, colours, colour, sweeps: int = 4
+    labels: np.ndarray, unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, alpha: float, colours, colour, sweeps: int = 4, table=None
 ) -> np.ndarray:
-    """Iterated conditional modes, one colour at a time (a colour's nodes share no edge)."""
+    """Iterated conditional modes, one colour at a time (a colour's nodes share no edge).
+    table : (M, M) alpha h(p, q) when every node has the same labels (the pool), else None."""
     labels = labels.copy()
     n, m, nk = sets.shape
     for _ in range(sweeps):
@@ -314,6 +477,9 @@ def _icm(
             index[nodes] = np.arange(len(nodes))
             for a, b in ((0, 1), (1, 0)):
                 e = np.flatnonzero(index[edges[:, a]] >= 0)
+                if table is not None:
+                    _add_rows(local, index[edges[e, a]], table[labels[edges[e, b]]])
+                    continue
                 theirs = sets[edges[e, b], labels[edges[e, b]]]  # (E', n_k) the neighbour's set
                 mine = sets[edges[e, a]]  # (E', M, n_k) every label of the node
                 overlap = (mine[:, :, :, None] == theirs[:, None, None, :]).sum(axis=(2, 3))
