@@ -386,3 +386,14 @@ def test_a_huge_mask_is_refused_from_its_header_and_counted_by_max_memory(tmp_pa
     )
     assert res.returncode == 1 and "MB of masks), more than the 300 MB allowed" in res.stderr, res.stderr
     assert not (tmp_path / "o.usdc").exists()
+
+
+def test_the_heat_ramp_runs_through_its_three_stops_and_clips():
+    from blendsynth.palette import heat
+
+    stops = np.array([[0.05, 0.03, 0.30], [0.13, 0.57, 0.55], [0.99, 0.91, 0.14]])
+    got = heat(np.array([0.0, 0.25, 0.5, 0.75, 1.0, -3.0, 7.0]), 1.0)
+    want = [stops[0], (stops[0] + stops[1]) / 2, stops[1], (stops[1] + stops[2]) / 2, stops[2], stops[0], stops[2]]
+    assert np.allclose(got, want, atol=1e-15)
+    assert np.allclose(heat(np.array([2.0, 4.0])), [stops[1], stops[2]])  # vmax: the largest value
+    assert heat(np.zeros(0)).shape == (0, 3)

@@ -166,3 +166,30 @@ def test_a_deferred_residual_belongs_to_its_own_composition():
     first = composer.compose(base, residual=False)
     composer.compose(nose_edit(base, 0.05)[0], residual=False)  # another sculpt composed since
     assert np.array_equal(composer.residual_of(first), compose(chars, base, SynthOptions()).residual)
+
+
+def test_a_quick_solve_that_refits_most_samples_is_the_exact_labelling():
+    """A broad edit (or a new sculpt) re-fits most samples anyway: its quick solve takes the frame
+    a cold solve finds, not the last one, and starts BP afresh, so its labelling and energy are the
+    exact ones. (Here the last frame is a fixed point of the refinement 0.15 away from the one a
+    cold solve converges to: kept, the quick labels differed from the exact ones everywhere.)"""
+    import procedural
+    from blendsynth.compose import Composer
+
+    layout = procedural.face_layout(40, 40, eyeballs=True, sphere_res=8)
+    params = procedural.random_params(10, seed=3)
+    chars, _ = procedural.character_family(layout, params)
+    rng = np.random.default_rng(5)
+    base = np.einsum("k,knc->nc", rng.dirichlet(np.ones(10)), chars.neutrals) + 0.01 * rng.normal(size=chars.neutrals.shape[1:])
+    diag = np.linalg.norm(np.ptp(base, axis=0))
+    broad = base.copy()
+    broad[:, 0] += 0.01 * diag * np.sin(np.pi * (base[:, 0] - base[:, 0].mean()) / np.ptp(base[:, 0]))
+    composer = Composer(chars, SynthOptions())
+    composer.compose(base)
+    quick = composer.compose(broad, warm=True)
+    exact = compose(chars, broad, SynthOptions())
+    rep = quick.report
+    assert rep.frame_shift is not None and rep.n_unary_solved > 0.5 * rep.n_samples and rep.bp_start == "cold"
+    assert rep.frame_shift == exact.report.frame_shift
+    assert rep.bp_energy == exact.report.bp_energy
+    assert np.array_equal(quick.labels, exact.labels)

@@ -329,6 +329,7 @@ class _Warm:
 
     forms: _FormsCache | None  # when the transition term is on
     frame: np.ndarray | None  # the frame translation of the position term
+    sculpt_forms: tuple  # (linear (S, K), constant (S,)): the sculpt's half of the forms, before the frame
     unary: _UnaryCache
     labelling: BPResult | None  # the sequential schedule's last state
     interpolation: HarmonicInterpolator | None
@@ -574,6 +575,10 @@ class Composer:
         sampling = fixed.sampling
         prev = self._warm if warm and self._fixed is not None else None
         forms = self._forms(fixed, target, prev, lap, report)
+        if prev is not None and prev.frame is not None and self._remade(prev, forms):
+            # most samples are fitted again anyway: take the frame a cold solve finds (not the last
+            # one), so the problems, and from them the labelling (BP starts afresh), are the cold solve's
+            prev = replace(prev, frame=None)
         problem = self._restrict(fixed, forms, target, neutrals, prev)
         lap("sampling")
         progress("compose: fits of the candidate sets", 0.2)
@@ -603,6 +608,7 @@ class Composer:
             self._warm = _Warm(
                 forms=None if forms.moving is None else _FormsCache(forms.moving, forms.edge_term.target),
                 frame=problem.shift,
+                sculpt_forms=(forms.linear, forms.constant),
                 unary=_UnaryCache(problem.linear, problem.constant, problem.cand, unary),
                 labelling=bp if bp.state is not None else None,
                 interpolation=interpolator,
@@ -695,6 +701,16 @@ class Composer:
                 "(--transition-cost inf, sets of one character, a descriptor without edges, or characters apart)"
             )
         return Forms(terms, linear, constant, moving, touched, edge_term)
+
+    @staticmethod
+    def _remade(prev: _Warm, forms: Forms) -> bool:
+        """Whether the sculpt changed the forms of more than WARM_START_SHARE of the samples (a new
+        sculpt or a broad edit, not a local one)."""
+        linear, constant = prev.sculpt_forms
+        changed = (linear != forms.linear).any(axis=1) | (constant != forms.constant)
+        if forms.touched is not None:
+            changed[forms.touched] = True
+        return int(changed.sum()) > WARM_START_SHARE * len(changed)
 
     def _restrict(self, fixed: Layout, forms: Forms, target: np.ndarray, neutrals: np.ndarray, prev: _Warm | None) -> Problem:
         """The samples' problems as the labelling weighs them: over every character, or the

@@ -40,9 +40,13 @@ def heat(values: np.ndarray, vmax: float | None = None) -> np.ndarray:
     """(n, 3) a perceptually ordered dark-blue -> yellow ramp for values in [0, vmax]."""
     v = np.asarray(values, dtype=np.float64)
     top = float(vmax if vmax is not None else (v.max() if v.size else 1.0)) or 1.0
-    t = np.clip(v / top, 0.0, 1.0)[:, None]
-    stops = np.array([[0.05, 0.03, 0.30], [0.13, 0.57, 0.55], [0.99, 0.91, 0.14]])
-    lo = np.where(t < 0.5, stops[0], stops[1])
-    hi = np.where(t < 0.5, stops[1], stops[2])
-    f = np.where(t < 0.5, t * 2, t * 2 - 1)
-    return lo + (hi - lo) * f
+    t = np.clip(v / top, 0.0, 1.0)
+    upper = t >= 0.5  # which half of the ramp: its start and its rise (the same bits as picking both ends)
+    f = t * 2
+    f[upper] -= 1
+    seg = upper.view(np.uint8)
+    return _HEAT_STOPS.take(seg, axis=0) + _HEAT_RISE.take(seg, axis=0) * f[:, None]
+
+
+_HEAT_STOPS = np.array([[0.05, 0.03, 0.30], [0.13, 0.57, 0.55], [0.99, 0.91, 0.14]])
+_HEAT_RISE = _HEAT_STOPS[1:] - _HEAT_STOPS[:-1]
