@@ -38,6 +38,10 @@ from .options import JobOptions, RunFlags, SynthOptions
 MAX_GROUPING_MS = 5000
 #: How often (ms) the loop looks at the files even when the watcher says nothing.
 POLL_MS = 500
+#: watchfiles yields once a step of this many ms passed with no new change (so 1-2 steps after
+#: the last one); the rest of the debounce is waited here, from that moment: a save is taken
+#: debounce + at most one step after the files went quiet, not up to twice the debounce.
+STEP_MS = 20
 
 
 def _signatures(files) -> dict:
@@ -203,7 +207,7 @@ def _changes(files: Callable[[], list], seen: Callable[[], dict], stop: threadin
         *present,
         watch_filter=lambda change, path: path in wanted or os.path.realpath(path) in wanted,
         debounce=MAX_GROUPING_MS,
-        step=debounce_ms,
+        step=min(STEP_MS, debounce_ms),
         stop_event=stop,
         raise_interrupt=True,
         rust_timeout=POLL_MS,
@@ -226,6 +230,9 @@ def _changes(files: Callable[[], list], seen: Callable[[], dict], stop: threadin
             candidate = now
             continue
         candidate = None
+        if events and debounce_ms > STEP_MS:  # quiet for a step already: the rest of the debounce
+            if stop.wait((debounce_ms - STEP_MS) / 1000) or _signatures(files()) != now:
+                continue  # stopped, or written again meanwhile: its own events come next
         yield differ
         if set(files()) != names:
             return
