@@ -251,6 +251,16 @@ def test_a_signal_python_took_just_before_the_renames_waits_for_the_whole_set(tm
     file of the set is in place (it once interrupted the renames half way: the stage, not its previews)."""
     import _thread
 
+    # Python's own SIGINT handler, whatever the suite inherited (started with `&`, SIGINT is ignored
+    # and interrupt_main would do nothing)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        _interrupted_commit(tmp_path, monkeypatch, _thread)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _interrupted_commit(tmp_path, monkeypatch, _thread):
     from blendsynth.outputs import OutputSet
 
     out = OutputSet()
