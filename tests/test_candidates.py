@@ -262,3 +262,20 @@ def test_a_warm_pruned_solve_of_an_edit_is_the_cold_one(library):
     assert warm.report.bp_energy == cold.report.bp_energy
     assert np.array_equal(warm.subsets, cold.subsets) and np.array_equal(warm.labels, cold.labels)
     assert np.allclose(warm.weights, cold.weights, atol=1e-9)  # (the interpolation's factorization was updated, not made anew)
+
+
+@pytest.mark.parametrize("set_size", [1, 2, 4])
+def test_the_shared_pool_runs_with_any_set_size_and_keeps_the_weights_convex(set_size, monkeypatch):
+    from importlib import import_module
+
+    layout = procedural.face_layout(30, 30, eyeballs=True, sphere_res=6)
+    chars, _ = procedural.character_family(layout, procedural.random_params(16, seed=4))
+    sculpt = np.einsum("k,knc->nc", np.random.default_rng(2).dirichlet(np.ones(16)), chars.neutrals)
+    options = SynthOptions(set_size=set_size, label_search="pruned")
+    comp = compose(chars, sculpt, options)
+    monkeypatch.setattr(import_module("blendsynth.compose"), "POOL_ROUNDS", 0)
+    lists = compose(chars, sculpt, options)
+    assert comp.report.bp_energy <= lists.report.bp_energy  # a round is kept only if it is lower
+    assert comp.subsets.shape[1] == set_size and (np.diff(comp.subsets, axis=1) > 0).all()
+    assert len(np.unique(comp.labels)) == len(comp.subsets)  # the table holds the sets used
+    assert np.allclose(comp.weights.sum(axis=1), 1) and (comp.weights >= 0).all()

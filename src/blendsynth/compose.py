@@ -906,8 +906,10 @@ class Composer:
                 res = pool_bp(u, edges, pool, alpha, start, max_iterations=self.options.bp_iterations)
                 energies += res.energies[1:]
                 iterations, updates, last = iterations + res.iterations, updates + res.message_updates, res
-                chosen, cost, energy = pool[res.labels], u[rows, res.labels], res.energy
-                if before - res.energy <= POOL_RTOL * abs(before):
+                gain = before - res.energy
+                if gain > 1e-12 * abs(before):  # lower, beyond the rounding of fits made from other Gram blocks
+                    chosen, cost, energy = pool[res.labels], u[rows, res.labels], res.energy
+                if gain <= POOL_RTOL * abs(before):
                     break
         if over is None:
             gram, linear, constant, moving = self._over(fixed, forms, target, problem.shift, chosen)
