@@ -254,6 +254,15 @@ def _imposed_labels(vertex_labels, region, unary, edges, space, alpha) -> BPResu
 LOCK_COST = 1e6
 
 
+def _changed(old_linear, old_constant, linear, constant, touched) -> np.ndarray:
+    """(S,) bool: the samples whose forms differ from the old ones (or whose transition moments
+    a warm solve recomputed, ``touched``)."""
+    changed = (old_linear != linear).any(axis=1) | (old_constant != constant)
+    if touched is not None:
+        changed[touched] = True
+    return changed
+
+
 def _record_labelling(report: SolverReport, bp: BPResult, problem, n_samples: int) -> None:
     """What the report says of the labelling: its size, how BP ran and ended, the frame."""
     report.n_samples = n_samples
@@ -706,10 +715,7 @@ class Composer:
     def _remade(prev: _Warm, forms: Forms) -> bool:
         """Whether the sculpt changed the forms of more than WARM_START_SHARE of the samples (a new
         sculpt or a broad edit, not a local one)."""
-        linear, constant = prev.sculpt_forms
-        changed = (linear != forms.linear).any(axis=1) | (constant != forms.constant)
-        if forms.touched is not None:
-            changed[forms.touched] = True
+        changed = _changed(*prev.sculpt_forms, forms.linear, forms.constant, forms.touched)
         return int(changed.sum()) > WARM_START_SHARE * len(changed)
 
     def _restrict(self, fixed: Layout, forms: Forms, target: np.ndarray, neutrals: np.ndarray, prev: _Warm | None) -> Problem:
@@ -775,9 +781,7 @@ class Composer:
         if prev is None:
             return (unary_costs(gram, linear, constant, space, threads=self.threads, transitions=moving), np.arange(len(constant)))
         cache = prev.unary
-        changed = (cache.linear != linear).any(axis=1) | (cache.constant != constant)
-        if forms.touched is not None:
-            changed[forms.touched] = True
+        changed = _changed(cache.linear, cache.constant, linear, constant, forms.touched)
         if problem.cand is not None:  # a sample whose candidates changed is fitted again
             changed |= (cache.sets != problem.cand).any(axis=1)
         rows = np.flatnonzero(changed)
@@ -893,7 +897,7 @@ class Composer:
                 if over is None or not np.isin(pool, over.cand[0]).all():
                     chars = np.unique(pool) if over is None else np.union1d(over.cand[0], pool)
                     every = np.tile(chars, (n, 1))
-                    over = Problem(*self._over(fixed, forms, target, problem.shift, every), problem.space, every)
+                    over = Problem(*self._over(fixed, forms, target, problem.shift, every, shared=True), problem.space, every)
                 keys = [tuple(c) for c in pool.tolist()]
                 new = [i for i, key in enumerate(keys) if key not in fitted]
                 if new:  # a set's fit does not depend on the pool it is in: only new sets are fitted
@@ -931,10 +935,11 @@ class Composer:
         )
         return Problem(gram, linear, constant, moving, LabelSpace(nk, nk), chosen, problem.shift), cost[:, None], result
 
-    def _over(self, fixed: Layout, forms: Forms, target, shift, cand: np.ndarray):
+    def _over(self, fixed: Layout, forms: Forms, target, shift, cand: np.ndarray, shared: bool = False):
         """(gram, linear, constant, transitions) of each sample over its characters ``cand`` (S, T),
-        with the position term at the frame ``shift`` (as ``_restrict`` and ``_frame`` make them)."""
-        gram, linear, moving = self._restricted(fixed, cand, forms.linear, forms.moving)
+        with the position term at the frame ``shift`` (as ``_restrict`` and ``_frame`` make them);
+        ``shared``: every row of ``cand`` is the same (see ``_restricted``)."""
+        gram, linear, moving = self._restricted(fixed, cand, forms.linear, forms.moving, shared)
         constant, pos = forms.constant, fixed.positions
         if pos is not None:
             pos = pos.over(cand)
@@ -1010,13 +1015,13 @@ class Composer:
         return candidate_characters(diagonal - 2.0 * linear + constant[:, None], edges, CANDIDATE_CHARACTERS)
 
     @staticmethod
-    def _restricted(fixed: Layout, cand: np.ndarray, linear, moving):
+    def _restricted(fixed: Layout, cand: np.ndarray, linear, moving, shared: bool = False):
         """Gram matrices, linear parts and transition terms of each sample over its candidate
         characters only (local indices 0..T-1; the position term's means: ``PositionTerm.over``).
-        Rows of ``cand`` all alike (the shared pool's characters) take ``SubGram.shared``."""
+        ``shared``: every row of ``cand`` is the same (the shared pool's characters), formed by
+        ``SubGram.shared``."""
         rows = np.arange(len(cand))[:, None]
-        alike = len(cand) > 1 and (cand == cand[0]).all()
-        gram = fixed.sub_gram.shared(cand[0]) if alike else fixed.sub_gram.block(cand)
+        gram = fixed.sub_gram.shared(cand[0]) if shared else fixed.sub_gram.block(cand)
         linear = linear[rows, cand]
         if moving is not None:
             moving = Transitions(moving.moments[rows, cand], moving.t, moving.levers[rows, cand], moving.cost)

@@ -365,12 +365,14 @@ def _run(unary, edges, sets, make_messages, alpha: float, max_iterations: int, o
     labels = np.argmin(unary, axis=1)
     best, best_e = labels, energy(labels)
     energies, history = [best_e], [best_e]
-    if start is not None:  # kept if BP ends above it (after the loop: BP's own progress decides its stall)
-        start_e = energy(start)
-        if start_e < best_e and (not len(edges) or alpha == 0.0):
-            best, best_e = start, start_e
+    # the start is compared only at the end: BP's own progress decides its stall test
+    start_e = None if start is None else energy(start)
+
+    def or_start(labels, e):
+        return (start, start_e) if start_e is not None and start_e < e else (labels, e)
+
     if not len(edges) or alpha == 0.0:
-        return BPResult(best, best_e, energies, 0, True, "converged", time.perf_counter() - t0)
+        return BPResult(*or_start(best, best_e), energies, 0, True, "converged", time.perf_counter() - t0)
     g = make_messages(edges)
     src, dst = g.src, g.dst
     messages = np.zeros((len(src), m), dtype=np.float32)
@@ -415,8 +417,7 @@ def _run(unary, edges, sets, make_messages, alpha: float, max_iterations: int, o
     pe = energy(polished)
     if pe < best_e:
         best, best_e = polished, pe
-    if start is not None and start_e < best_e:
-        best, best_e = start, start_e
+    best, best_e = or_start(best, best_e)
     stalled = not converged and it < max_iterations
     return BPResult(
         best,
