@@ -7,7 +7,7 @@ The case's stages are built as bench/e2e.py builds them (W1: 25k points, 10 char
 expressions); the sculpt is imported with Blender's USD importer, the library is the training
 folder, and live is turned on. Each edit (a local one, the nose, and a broad one, the face a
 little wider, as bench/watch_latency.py makes them; each then undone) is written into the sculpt's
-mesh with ``foreach_set``, and ``blendsynth.blender.live``'s timer step runs as Blender's timer
+mesh with ``foreach_set``, and ``blendsynth.hosts.blender.live``'s timer step runs as Blender's timer
 would (every 20 ms); timed from the edit to the quick answer in the scene and to the exact one,
 and every step's own time (the longest is how long blendsynth held Blender's UI thread).
 Targets (W1, this 2-core machine): quick <= 0.5 s, exact <= 1.5 s, every tick <= 50 ms.
@@ -33,7 +33,7 @@ CASES = {"W1": dict(grid=158, characters=10, expressions=50), "small": dict(grid
 
 def _until(live, context, generation: int, exact: bool, t0: float, timeout: float = 300.0) -> float:
     """Run timer steps every TICK_SECONDS until answer ``generation`` (exact or quick) is applied; seconds from t0."""
-    from blendsynth.blender.live import TICK_SECONDS
+    from blendsynth.hosts.blender.live import TICK_SECONDS
 
     end = time.perf_counter() + timeout
     while time.perf_counter() < end:
@@ -49,8 +49,8 @@ def _until(live, context, generation: int, exact: bool, t0: float, timeout: floa
 def run(case: str, repeats: int) -> None:
     import bpy
 
-    from blendsynth.blender import addon
-    from blendsynth.blender import live as live_mode
+    from blendsynth.hosts.blender import addon
+    from blendsynth.hosts.blender import live as live_mode
 
     with tempfile.TemporaryDirectory() as folder:
         library = os.path.join(folder, "library")

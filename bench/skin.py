@@ -188,7 +188,7 @@ def compose_files(spec_path: str) -> None:
     from blendsynth.images import oiio
     from blendsynth.images.maps import UVLayout
     from blendsynth.stage.materials import TextureMap
-    from blendsynth.textures import MeshMaps, compose_textures, texture_cost
+    from blendsynth.images.textures import MeshMaps, compose_textures, texture_cost
 
     with open(spec_path) as f:
         spec = json.load(f)

@@ -51,7 +51,7 @@ def _edits(base):
 
 def run_case(name: str, cfg: dict, repeats: int) -> dict:
     from blendsynth.options import JobOptions, SynthOptions
-    from blendsynth.watch import watch_and_resolve
+    from blendsynth.hosts.watch import watch_and_resolve
 
     with tempfile.TemporaryDirectory() as folder:
         target, training = build(folder, cfg)

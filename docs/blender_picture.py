@@ -26,7 +26,7 @@ OUT = os.path.join(ROOT, "docs", "images", "blender.png")
 
 
 def main() -> int:
-    from blendsynth.blender import addon
+    from blendsynth.hosts.blender import addon
 
     bpy.ops.wm.read_factory_settings(use_empty=True)
     addon.register()

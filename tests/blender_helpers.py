@@ -71,7 +71,7 @@ BLENDER_MODULES = (
 
 def blender_python_env(folder) -> dict:
     """An environment whose Python sees only bpy and what Blender's own Python ships (numpy,
-    requests, zstandard, ...: blendsynth.blender.extension.BLENDER_SHIPS), as inside Blender: run
+    requests, zstandard, ...: blendsynth.hosts.blender.extension.BLENDER_SHIPS), as inside Blender: run
     with ``isolated=True``. Blender's user folders (extensions, preferences) go under ``folder``."""
     site = os.path.dirname(importlib.util.find_spec("bpy").submodule_search_locations[0])
     path = os.path.join(folder, "site")

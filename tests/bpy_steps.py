@@ -84,7 +84,7 @@ def _with_sculpt(spec: dict):
     """A fresh Blender with the add-on, the sculpt ``spec["sculpt"]`` imported by Blender's USD
     importer and ``spec["training_dir"]`` as the library: (the add-on module, the settings, the sculpt)."""
     fresh()
-    from blendsynth.blender import addon as ours
+    from blendsynth.hosts.blender import addon as ours
 
     ours.register()
     before = set(bpy.data.objects)
@@ -106,8 +106,8 @@ def _state() -> dict:
 
 
 def addon(out_path: str) -> None:
-    from blendsynth.blender import addon as ours
-    from blendsynth.blender.settings import options_from_settings
+    from blendsynth.hosts.blender import addon as ours
+    from blendsynth.hosts.blender.settings import options_from_settings
 
     states = {"before": _state()}
     ours.register()
@@ -177,7 +177,7 @@ def _background(spec: dict) -> dict:
     import os
     import time
 
-    from blendsynth.blender.operators import BackgroundJob, bring_in, job_request
+    from blendsynth.hosts.blender.operators import BackgroundJob, bring_in, job_request
 
     settings = bpy.context.scene.blendsynth
     before = _world_keys(settings.result)
@@ -204,7 +204,7 @@ def _background(spec: dict) -> dict:
 def synthesize(spec_path: str) -> None:
     spec = json.load(open(spec_path))
     ours, settings, sculpt = _with_sculpt(spec)
-    from blendsynth.blender.operators import job_request
+    from blendsynth.hosts.blender.operators import job_request
 
     req = job_request(bpy.context, spec["job_folder"])  # the job Synthesize runs: its sculpt as exported, kept here
     out = {"runs": [], "job": {"target": req.target, "training": list(req.training), "convert_units": req.job.convert_units}}
@@ -240,8 +240,8 @@ def collection(spec_path: str) -> None:
     Empty; Synthesize twice from the collection; each result mesh's keys to an .npz."""
     spec = json.load(open(spec_path))
     fresh()
-    from blendsynth.blender import addon as ours
-    from blendsynth.blender.operators import job_request
+    from blendsynth.hosts.blender import addon as ours
+    from blendsynth.hosts.blender.operators import job_request
 
     ours.register()
     library = bpy.data.collections.new("Library")
@@ -269,7 +269,7 @@ def collection(spec_path: str) -> None:
             arrays[f"{o.name.split('.')[0]}:{key}"] = pts
     np.savez(spec["npz"], **arrays)
     # live on the same scene: the multi-mesh result is updated mesh by mesh, with the exact answer
-    from blendsynth.blender import live as live_mode
+    from blendsynth.hosts.blender import live as live_mode
 
     objects = len(bpy.data.objects)
     bpy.ops.blendsynth.live(enable=True)
@@ -305,7 +305,7 @@ def live(spec_path: str) -> None:
     """Live on an imported sculpt: the first answer, then an edit of the sculpt's points (wait
     applies each); then live off and Synthesize of the edited sculpt, for comparison."""
     spec = json.load(open(spec_path))
-    from blendsynth.blender import live as live_mode
+    from blendsynth.hosts.blender import live as live_mode
 
     ours, settings, sculpt = _with_sculpt(spec)
     bpy.ops.blendsynth.live(enable=True)

@@ -10,10 +10,12 @@ from pathlib import Path
 
 def importers(package: str, allowed: str, imports: Callable[[str], bool]) -> list[str]:
     """``module.py:line`` of every absolute import that ``imports(name)`` matches, outside the
-    package's top-level folder ``allowed`` (an import inside a function counts too)."""
+    package's folder ``allowed`` (a path under the package, e.g. ``hosts/blender``; an import inside a
+    function counts too)."""
     offenders = []
     for folder, _, files in os.walk(package):
-        if os.path.relpath(folder, package).split(os.sep)[0] == allowed:
+        rel = os.path.relpath(folder, package)
+        if rel == allowed or rel.startswith(allowed + os.sep):
             continue
         for f in (f for f in files if f.endswith(".py")):
             path = os.path.join(folder, f)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from pxr import Usd, UsdGeom
 
-from blendsynth import batch
+from blendsynth.hosts import batch
 from blendsynth.stage.recipe import training_key
 
 from test_plugin_and_recipes import write_recipe_stage

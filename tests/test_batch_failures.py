@@ -53,14 +53,14 @@ def test_batch_without_the_batch_extra_says_how_to_install_it(solo, module):
 def test_pyblish_register_without_pyblish_raises_one_clear_error():
     code = (
         "import sys; sys.modules['pyblish'] = None\n"
-        "import blendsynth.pyblish\n"
+        "import blendsynth.hosts.pyblish\n"
         "from blendsynth.errors import BlendsynthError\n"
-        "try:\n    blendsynth.pyblish.register()\n"
+        "try:\n    blendsynth.hosts.pyblish.register()\n"
         "except BlendsynthError as e:\n    print(e); sys.exit(7)\n"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 7, res.stderr
-    assert "blendsynth.pyblish needs 'pyblish'" in res.stdout and "pip install 'blendsynth[pyblish]'" in res.stdout
+    assert "blendsynth.hosts.pyblish needs 'pyblish'" in res.stdout and "pip install 'blendsynth[pyblish]'" in res.stdout
 
 
 def free_port():
@@ -204,7 +204,7 @@ class CrashOn(WorkerPlugin):
     def setup(self, worker):
         import time
 
-        from blendsynth import batch
+        from blendsynth.hosts import batch
 
         real = batch.convert_one
 

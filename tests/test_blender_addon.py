@@ -25,7 +25,7 @@ CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
 
 
 def test_only_the_blender_package_imports_bpy():
-    offenders = importers(PACKAGE, "blender", lambda n: n.split(".")[0] in ("bpy", "bmesh", "addon_utils", "mathutils"))
+    offenders = importers(PACKAGE, os.path.join("hosts", "blender"), lambda n: n.split(".")[0] in ("bpy", "bmesh", "addon_utils", "mathutils"))
     assert not offenders, offenders
 
 
@@ -38,7 +38,7 @@ class NoBlender:
             raise ImportError(f"{name} is blocked in this test")
 
 sys.meta_path.insert(0, NoBlender())
-from blendsynth.blender import extension
+from blendsynth.hosts.blender import extension
 
 print(len(extension.runtime_distributions()), extension.blender_platform())
 from blendsynth.cli import main
@@ -271,7 +271,7 @@ def test_live_follows_an_edit_of_the_sculpt_and_its_exact_answer_is_synthesizes(
 
 def test_the_extension_is_refused_from_a_python_blender_does_not_run_in_one_line_with_nothing_written(tmp_path, monkeypatch, capsys):
     from blendsynth import cli
-    from blendsynth.blender import extension
+    from blendsynth.hosts.blender import extension
 
     monkeypatch.setattr(extension, "BLENDER_PYTHON", (3, 99))
     assert cli.main(["blender-extension", "--output", str(tmp_path / "dist")]) == 1
@@ -285,7 +285,7 @@ def test_the_extension_is_refused_from_a_python_blender_does_not_run_in_one_line
 
 
 def test_the_manifest_lists_the_wheels_blender_installs_and_none_of_blenders_own_modules():
-    from blendsynth.blender.extension import BLENDER_SHIPS, manifest, runtime_distributions
+    from blendsynth.hosts.blender.extension import BLENDER_SHIPS, manifest, runtime_distributions
 
     names = {d.metadata["Name"].lower() for d in runtime_distributions()}
     assert {"blendsynth", "usd-core", "scipy", "openimageio"} <= names and not names & BLENDER_SHIPS

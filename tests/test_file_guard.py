@@ -153,7 +153,7 @@ def test_two_recipe_outputs_that_would_share_a_textures_folder_are_refused(tmp_p
     lines = res.stderr.strip().splitlines()
     assert res.returncode == 1 and len(lines) == 2 and all("the textures folder of 2 recipes' outputs" in ln for ln in lines), res.stderr
     assert not (tmp_path / "A.usdc").exists() and not (tmp_path / "A.usda").exists()
-    from blendsynth.batch import collect_tasks
+    from blendsynth.hosts.batch import collect_tasks
 
     tasks, failures = collect_tasks([str(recipe)])
     assert tasks == [] and len(failures) == 1 and f"{tmp_path / 'A_textures'}: the textures folder of 2 recipes" in failures[0]

@@ -31,8 +31,9 @@ HOST = textwrap.dedent(
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         import blendsynth
-        from blendsynth import Session, hooks
-        import blendsynth.pyblish
+        from blendsynth import Session
+        from blendsynth.hosts import hooks
+        import blendsynth.hosts.pyblish
         import pyblish.api, pyblish.util
     training = [os.path.join(samples, n + ".usdc") for n in ("Ada", "Bram", "Cleo")]
     session = Session(os.path.join(samples, "sculpt.usdc"), training)
@@ -41,7 +42,7 @@ HOST = textwrap.dedent(
     results = hooks.publish(recipe)
     pyblish.api.deregister_all_plugins()
     pyblish.api.deregister_all_paths()
-    blendsynth.pyblish.register()
+    blendsynth.hosts.pyblish.register()
     context = pyblish.api.Context()
     context.data["currentFile"] = recipe
     pyblish.util.publish(context)

@@ -476,7 +476,7 @@ def test_a_fifo_a_device_or_a_folder_is_named_as_what_it_is():
 
 
 def test_maps_are_composed_at_most_the_largest_resolution_and_at_most_the_asked_one():
-    from blendsynth.textures import MAX_RESOLUTION, composed_size
+    from blendsynth.images.textures import MAX_RESOLUTION, composed_size
 
     assert composed_size([(16384, 16384)]) == (MAX_RESOLUTION, MAX_RESOLUTION)
     assert composed_size([(16384, 8192), (1024, 1024)]) == (MAX_RESOLUTION, MAX_RESOLUTION // 2)  # the largest, aspect kept
@@ -487,7 +487,7 @@ def test_maps_are_composed_at_most_the_largest_resolution_and_at_most_the_asked_
 
 def test_the_plan_knows_each_maps_size_from_the_headers_and_notes_a_capped_map():
     from blendsynth.stage.materials import TextureMap
-    from blendsynth.textures import MAX_RESOLUTION, MeshMaps, plan_maps
+    from blendsynth.images.textures import MAX_RESOLUTION, MeshMaps, plan_maps
 
     def tex(name, tiles=()):
         return TextureMap("diffuseColor", f"/maps/{name}", tiles, "rgb", "st", None, None, "auto", "/Looks/Tex")

@@ -30,7 +30,7 @@ for name in names:
     try:
         importlib.import_module(name)
     except ModuleNotFoundError as e:  # the Blender add-on's modules need bpy: Blender's, or blendsynth[blender]
-        if e.name != "bpy" or not name.startswith("blendsynth.blender."):
+        if e.name != "bpy" or not name.startswith("blendsynth.hosts.blender."):
             raise
 from pxr import Usd
 assert blendsynth.SCHEMAS_REGISTERED and Usd.SchemaRegistry().IsAppliedAPISchema("BlendsynthRecipeAPI")

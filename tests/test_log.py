@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from blendsynth import cli, log
-from blendsynth.pipeline import SynthRequest, convert_recipes, synth_stages
+from blendsynth.job.pipeline import SynthRequest, convert_recipes, synth_stages
 from usd_helpers import SAMPLES, run_cli
 
 from test_plugin_and_recipes import write_recipe_stage

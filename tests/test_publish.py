@@ -9,8 +9,9 @@ import pyblish.api
 import pyblish.util
 import pytest
 
-import blendsynth.pyblish
-from blendsynth import hooks, publish
+import blendsynth.hosts.pyblish
+from blendsynth.hosts import hooks
+from blendsynth.job import publish
 
 from test_plugin_and_recipes import write_recipe_stage
 
@@ -22,7 +23,7 @@ BROKEN = ("Broken", ["/Chars/Ada", "/Chars/Ghost"], "./broken.usdc")
 def registered():
     pyblish.api.deregister_all_plugins()
     pyblish.api.deregister_all_paths()
-    blendsynth.pyblish.register()
+    blendsynth.hosts.pyblish.register()
     yield
     pyblish.api.deregister_all_plugins()
 
@@ -85,10 +86,10 @@ def test_pyblish_stops_after_a_failed_validation_and_extracts_nothing(tmp_path, 
 def test_pyblish_discovers_the_plugins_from_their_folder(tmp_path):
     pyblish.api.deregister_all_plugins()
     pyblish.api.deregister_all_paths()
-    pyblish.api.register_plugin_path(blendsynth.pyblish.PLUGIN_PATH)
+    pyblish.api.register_plugin_path(blendsynth.hosts.pyblish.PLUGIN_PATH)
     try:
         names = sorted(p.__name__ for p in pyblish.api.discover())
-        assert names == sorted(p.__name__ for p in blendsynth.pyblish.plugin_classes())
+        assert names == sorted(p.__name__ for p in blendsynth.hosts.pyblish.plugin_classes())
         recipe = tmp_path / "recipes.usda"
         write_recipe_stage(recipe, [GOOD])
         context = run_pyblish(recipe)

@@ -219,7 +219,7 @@ def test_the_compiled_pyramid_filters_give_the_numpy_paths_bits():
 
     if kernels.get("_pyramid_kernel") is None:
         if kernels.compiler_available() and kernels.ENABLED:
-            raise AssertionError("blendsynth.geometry._pyramid_kernel was not built: run the README's set-up")
+            raise AssertionError("blendsynth.images._pyramid_kernel was not built: run the README's set-up")
         pytest.skip("no compiled kernel here (no C compiler, or BLENDSYNTH_KERNELS=0)")
     rng = np.random.default_rng(5)
     # rows of 1 to 6 texels too: the compiled rows' edges and their interior meet there

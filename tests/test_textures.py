@@ -369,7 +369,7 @@ def test_a_preview_of_a_character_whose_float_diffuse_map_has_nan_texels_notes_i
 
 def test_the_plans_texture_count_is_of_the_maps_as_composed_capped_and_never_enlarged():
     from blendsynth.stage.materials import TextureMap
-    from blendsynth.textures import MAX_RESOLUTION, MeshMaps, texture_cost
+    from blendsynth.images.textures import MAX_RESOLUTION, MeshMaps, texture_cost
 
     def maps(side):
         tex = TextureMap("diffuseColor", f"/x/{side}.png", (), "rgb", "st", None, None, "auto", "/Looks/Skin/tex")

@@ -45,7 +45,7 @@ _LAZY = {
     **dict.fromkeys(("JobOptions", "RunFlags", "SynthOptions", "TRANSFER_MODES"), ".options"),
     **dict.fromkeys(("Synthesizer", "synthesize"), ".synthesize"),
     # the session pulls in the USD pipeline
-    **dict.fromkeys(("Session", "SolveResult"), ".session"),
+    **dict.fromkeys(("Session", "SolveResult"), ".job.session"),
     "SCHEMAS_REGISTERED": ".stage",  # (the stage layer's, registered when it is first imported)
 }
 

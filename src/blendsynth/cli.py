@@ -508,7 +508,7 @@ def _log_file_read(path: str, real: str, stages: list[str], args) -> str | None:
 
 
 def _cmd_synth(args) -> int:
-    from .pipeline import SynthRequest, synth_stages
+    from .job.pipeline import SynthRequest, synth_stages
 
     options, job = options_from_args(args)
     req = SynthRequest(
@@ -527,7 +527,7 @@ def _cmd_synth(args) -> int:
         report=args.report,
     )
     if args.plan:
-        from .pipeline import format_plan, plan_stages
+        from .job.pipeline import format_plan, plan_stages
 
         plan = plan_stages(req)
         sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_plan(plan) + "  nothing written (--plan)\n")
@@ -546,7 +546,7 @@ def _cmd_synth(args) -> int:
 
 
 def _cmd_watch(args) -> int:
-    from .watch import watch_and_resolve
+    from .hosts.watch import watch_and_resolve
 
     options, job = options_from_args(args)
 
@@ -579,7 +579,7 @@ def _cmd_watch(args) -> int:
 
 
 def _cmd_convert(args) -> int:
-    from .pipeline import convert_recipes, format_plan, time_text
+    from .job.pipeline import convert_recipes, format_plan, time_text
 
     result = convert_recipes(
         args.stage,
@@ -616,10 +616,10 @@ def _cmd_convert(args) -> int:
 
 
 def _cmd_batch(args) -> int:
-    from .batch import collect_tasks, run_batch
+    from .hosts.batch import collect_tasks, run_batch
 
     if args.plan:
-        from .pipeline import format_batch_plan, plan_batch
+        from .job.pipeline import format_batch_plan, plan_batch
 
         plan = plan_batch(args.stages, run_flags(args), args.output_root, args.allow_any_output, workers=args.workers)
         sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_batch_plan(plan))
@@ -628,7 +628,7 @@ def _cmd_batch(args) -> int:
         return 1 if plan["failures"] else 0
     report_out = None
     if args.report:  # checked before any task runs: never a file a recipe stage uses, nor an output or inside its textures
-        from .pipeline import command_report
+        from .job.pipeline import command_report
 
         outputs = [t.output for t in collect_tasks(args.stages, allow_any_output=True)[0]]
         report_out = command_report(args.report, args.stages, outputs)
@@ -669,7 +669,7 @@ def _cmd_batch(args) -> int:
             LOGGER.error(f"interrupted ({name}); no recipe result written, previous outputs kept", extra={"label": ""})
         return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     if report_out is not None:
-        from .pipeline import write_json
+        from .job.pipeline import write_json
 
         with report_out:
             write_json(
@@ -775,7 +775,7 @@ def _cmd_plugin_path(args) -> int:
 
 
 def _cmd_blender_extension(args) -> int:
-    from .blender.extension import build_extension
+    from .hosts.blender.extension import build_extension
 
     path = build_extension(args.output)
     LOGGER.info(f"wrote {path}: in Blender 4.2+, Edit > Preferences > Get Extensions > Install from Disk")

@@ -25,7 +25,7 @@ from typing import Any
 
 from .errors import InputError
 from .geometry.descriptors import DESCRIPTORS
-from .textures import MAX_RESOLUTION, NON_FINITE_MODES
+from .images.textures import MAX_RESOLUTION, NON_FINITE_MODES
 
 SYMMETRY_AXES = ("none", "x", "y", "z")
 BP_SCHEDULES = ("sequential", "synchronous")

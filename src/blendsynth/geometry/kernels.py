@@ -19,7 +19,15 @@ import os
 import shutil
 import sysconfig
 
-NAMES = ("_bp_kernel", "_pyramid_kernel", "_shape_kernel", "_simplex_kernel")
+#: each kernel and the package it is built into: the geometry's three, and the images' pyramid filters
+#: (``blendsynth.images._pyramid_kernel``; images sit above geometry, and this one switch serves both)
+PACKAGES = {
+    "_bp_kernel": "blendsynth.geometry",
+    "_pyramid_kernel": "blendsynth.images",
+    "_shape_kernel": "blendsynth.geometry",
+    "_simplex_kernel": "blendsynth.geometry",
+}
+NAMES = tuple(PACKAGES)
 #: False: the numpy path everywhere (the environment's BLENDSYNTH_KERNELS=0 at import).
 ENABLED = os.environ.get("BLENDSYNTH_KERNELS", "1").strip().lower() not in ("0", "off", "false", "no", "numpy")
 
@@ -27,12 +35,12 @@ _loaded: dict[str, object] = {}
 
 
 def built(name: str):
-    """The compiled module ``blendsynth.geometry.<name>`` if the install built it, else None."""
+    """The compiled module ``<package>.<name>`` (``PACKAGES``) if the install built it, else None."""
     if name not in NAMES:
         raise ValueError(f"no kernel {name!r}; the kernels are {', '.join(NAMES)}")
     if name not in _loaded:
         try:
-            _loaded[name] = importlib.import_module(f"{__package__}.{name}")
+            _loaded[name] = importlib.import_module(f"{PACKAGES[name]}.{name}")
         except ImportError:  # built without a C compiler: the numpy path
             _loaded[name] = None
     return _loaded[name]

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 from pxr import Sdf, Usd, UsdShade
 
-from ..textures import MAP_KINDS as MAPS  # the UsdPreviewSurface inputs composed
+from ..images.textures import MAP_KINDS as MAPS  # the UsdPreviewSurface inputs composed
 
 UDIM_TOKEN = "<UDIM>"
 _UDIM_TILE = re.compile(r"^1\d{3}$")
@@ -167,7 +167,7 @@ def character_textures(inputs) -> tuple[list, list[str], list[str]]:
     read (its ``st`` primvar's name), from the sculpt where it has them.
     """
     from ..errors import StageError
-    from ..textures import MeshMaps
+    from ..images.textures import MeshMaps
     from .pictures import uv_layout
 
     meshes, notes, warnings = [], [], []

@@ -28,15 +28,15 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .compose import Composer
-from .errors import InputError
-from .model import Composition, SynthesizedExpression, check_points
-from .options import JobOptions, RunFlags, SynthOptions
+from ..compose import Composer
+from ..errors import InputError
+from ..model import Composition, SynthesizedExpression, check_points
+from ..options import JobOptions, RunFlags, SynthOptions
 from .pipeline import Solved, SynthRequest, read_lock, region_allowances, run_job
-from .stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
-from .stage.read import CharacterSource, StageRef, reload_from_disk, stage_files, time_code
-from .synthesize import Synthesizer
-from .threads import Factorizations, thread_count
+from ..stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
+from ..stage.read import CharacterSource, StageRef, reload_from_disk, stage_files, time_code
+from ..synthesize import Synthesizer
+from ..threads import Factorizations, thread_count
 
 #: How a quick (preview) result's expressions are made: blending the characters' offsets
 #: directly needs no solve (about a third of the time of the screened transfer: decision 018).

@@ -1,11 +1,11 @@
 """Pipeline hooks without a pipeline framework: collect -> validate -> extract -> integrate.
 
-    from blendsynth import hooks
+    from blendsynth.hosts import hooks
     results = hooks.publish("shots/sq010/recipes.usda")      # every step's record
     failed = [r for r in results if not r.success]
 
-A thin layer over the steps of ``blendsynth.publish`` (the pyblish plugins of
-``blendsynth.pyblish`` run the same steps). No step raises for a bad asset:
+A thin layer over the steps of ``blendsynth.job.publish`` (the pyblish plugins of
+``blendsynth.hosts.pyblish`` run the same steps). No step raises for a bad asset:
 each returns a ``HookResult`` record (``success=False`` with its one-line
 messages), and nothing is extracted after a failed validation, nor
 integrated after a failed extraction.
@@ -16,9 +16,9 @@ from __future__ import annotations
 import tempfile
 from dataclasses import dataclass, field
 
-from . import publish as steps
-from .errors import BlendsynthError
-from .publish import Instance
+from ..job import publish as steps
+from ..errors import BlendsynthError
+from ..job.publish import Instance
 
 __all__ = ["HookResult", "Instance", "collect", "extract", "integrate", "publish", "validate"]
 

@@ -16,8 +16,8 @@ import re
 import bpy
 import numpy as np
 
-from ..errors import InputError
-from ..stage.arrays import MeshArrays, write_character
+from ...errors import InputError
+from ...stage.arrays import MeshArrays, write_character
 
 
 def base_name(name: str) -> str:
@@ -380,7 +380,7 @@ def result_meshes(result) -> list:
 
 def set_character_colours(mesh, weights: np.ndarray) -> None:
     """displayColor (per point) of the composition's weights (n, K), mixed over the palette."""
-    from ..palette import blended_colours
+    from ...palette import blended_colours
 
     rgba = np.ones((len(mesh.vertices), 4), dtype=np.float32)
     rgba[:, :3] = blended_colours(np.asarray(weights, dtype=np.float64))
@@ -396,7 +396,7 @@ def show_colours(mesh, mode: str) -> None:
     """Make the composition's colours (``CHARACTERS``) or the residual's (``RESIDUAL``) the mesh's
     active colour attribute, which the viewport's Solid shading shows in Attribute colour."""
     if mode == "RESIDUAL":
-        from ..palette import heat
+        from ...palette import heat
 
         res = mesh.attributes.get("blendsynth:residual")
         if res is None:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import InputError, OutputError
+from ..errors import InputError, OutputError
 
 #: The UsdPreviewSurface inputs composed, and how their values blend (``images.skin.MAP_KINDS``).
 MAP_KINDS = {"diffuseColor": "colour", "normal": "normal", "roughness": "scalar"}
@@ -142,7 +142,7 @@ def reader_keep(file_size: tuple[int, int], size: tuple[int, int]) -> int:
     """Rows an ``ImageRows`` of a (width, height) file composed at ``size`` keeps between bands: the
     composed map's bands' overlap (``skin.kept_rows`` of its size) in the file's rows, with the
     resampler's row either side."""
-    from .images import skin
+    from . import skin
 
     (fw, fh), (w, h) = file_size, size
     if (fw, fh) == (w, h):
@@ -253,7 +253,7 @@ def compose_textures(
     largest, up to ``MAX_RESOLUTION``); ``non_finite``: a float map with a NaN or inf texel is
     refused (InputError naming the file and its character) or, "skip", its character is left out
     of that map (a warning; float maps are then read once more before the blend)."""
-    from .images import oiio, skin  # (OpenImageIO loads only when textures are composed)
+    from . import oiio, skin  # (OpenImageIO loads only when textures are composed)
 
     if non_finite not in NON_FINITE_MODES:
         raise ValueError(f"non_finite must be one of {', '.join(NON_FINITE_MODES)}, got {non_finite!r}")
@@ -262,7 +262,7 @@ def compose_textures(
     # progress: in maps of a tile; a group's maps are blended together, so its fraction counts them all
     total = sum(len(m.maps) * len(m.tiles()) for m in meshes) or 1
     done = 0
-    from .outputs import file_stems
+    from ..outputs import file_stems
 
     for mm, stem in zip(meshes, file_stems([mm.rel_path for mm in meshes])):
         point_w = weights[starts[mm.mesh] + mm.layout.vertex]
@@ -315,7 +315,7 @@ def _who(mm: MeshMaps, path: str) -> tuple[str, str]:
 
 
 def _refused(mm: MeshMaps, e) -> InputError:
-    from .images import oiio
+    from . import oiio
 
     name, inp = _who(mm, e.path)
     return InputError(
@@ -327,7 +327,7 @@ def _refused(mm: MeshMaps, e) -> InputError:
 def _finite_write(writer, mm: MeshMaps, inp: str, file: str, have: list[int]):
     """``writer.write``, its ``NonFiniteBand`` (a band the blend made NaN or inf) said as the map
     and the characters it was blended from: the job fails and nothing is committed."""
-    from .images import oiio
+    from . import oiio
 
     def write(y0: int, y1: int, px: np.ndarray) -> None:
         try:
@@ -346,7 +346,7 @@ def _tile_jobs(
 ):
     """{(width, height): [skin.MapJob]} of one UDIM tile's maps, their readers and writers added to
     ``opened``; with ``non_finite`` "skip", a character whose float map is not finite left out (a warning)."""
-    from .images import oiio, skin
+    from . import oiio, skin
 
     groups: dict[tuple[int, int], list] = {}
     for wm, (inp, srcs) in zip(out_maps, mm.maps.items()):
@@ -416,7 +416,7 @@ def texture_cost(
     where a file is resampled, the chunk of its rows in flight (``RESAMPLE_ROWS``); the work is
     every file's texels as stored (read) and as composed (blended). The bands and chunks bound
     the memory, not the maps' size."""
-    from .images import skin
+    from . import skin
 
     band_peak, kept, chunks, read, blend, files, resampled_texels = 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0.0
     for mm in meshes:

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry.skeleton import blend_skin, dense_skin, place_joints
+from ..geometry.skeleton import blend_skin, dense_skin, place_joints
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Recipes as tasks on Dask distributed: ``blendsynth batch`` and ``submit`` for pipelines.
 
     from dask.distributed import Client
-    from blendsynth import batch
+    from blendsynth.hosts import batch
     futures = batch.submit(client, ["crowd/recipes.usda"])        # one future per recipe prim
     for f in futures: f.result()                                 # a dict per recipe, or RecipeFailed
 
@@ -26,9 +26,9 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass, replace
 
-from .errors import BlendsynthError, UsageError
-from .outputs import NO_RECIPE_OUTPUT, Terminated, in_texture_folder_text, outputs_in_texture_folders, shared_texture_folder
-from .options import RunFlags
+from ..errors import BlendsynthError, UsageError
+from ..outputs import NO_RECIPE_OUTPUT, Terminated, in_texture_folder_text, outputs_in_texture_folders, shared_texture_folder
+from ..options import RunFlags
 
 #: Training sets kept per worker process (least recently used dropped first):
 #: a farm task list usually shares one or two training sets.
@@ -73,10 +73,10 @@ def collect_tasks(
     ``refused`` (if given) gets each refused recipe (``stage:/Prim``, or the stage where none could be read):
     one failure line may refuse several recipes."""
     refused = set() if refused is None else refused
-    from .stage.read import open_stage
-    from .stage.recipe import confined_output, find_recipes, shared_outputs
+    from ..stage.read import open_stage
+    from ..stage.recipe import confined_output, find_recipes, shared_outputs
 
-    from .stage.write import used_layer_paths
+    from ..stage.write import used_layer_paths
 
     tasks, failures = [], []
     inputs: dict[str, str] = {}  # real path of every layer any recipe stage of the batch uses -> that stage
@@ -145,8 +145,8 @@ def collect_tasks(
 
 def _training_set(stage, recipe, target, chars, frame: float | None):
     """The worker's prepared training set for this recipe, and whether it was already there."""
-    from .stage.load import expression_memo_budget, prepare_training
-    from .stage.recipe import training_key
+    from ..stage.load import expression_memo_budget, prepare_training
+    from ..stage.recipe import training_key
 
     key = training_key(stage, recipe, target, frame)
     hit = _CACHE.get(key)
@@ -164,10 +164,10 @@ def _training_set(stage, recipe, target, chars, frame: float | None):
 
 def convert_one(task: RecipeTask) -> dict:
     """Convert one recipe in this process (a task body); raises BlendsynthError with one line."""
-    from .pipeline import recipe_request, run_job
-    from .stage.load import attach_target
-    from .stage.read import crate_files_read_not_mapped, open_stage, quiet_native_stderr, time_code
-    from .stage.recipe import read_recipe, recipe_characters
+    from ..job.pipeline import recipe_request, run_job
+    from ..stage.load import attach_target
+    from ..stage.read import crate_files_read_not_mapped, open_stage, quiet_native_stderr, time_code
+    from ..stage.recipe import read_recipe, recipe_characters
 
     stage = open_stage(task.stage_path)
     if _CACHE:
@@ -453,7 +453,7 @@ def run_batch(
 
     A recipe whose worker dies is a failed record like any other; the others go on.
     """
-    from .extras import require_extra
+    from ..extras import require_extra
 
     require_extra("batch", "blendsynth batch")
     from distributed import Client, as_completed

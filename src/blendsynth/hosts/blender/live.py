@@ -23,11 +23,11 @@ import time
 import bpy
 import numpy as np
 
-from ..errors import BlendsynthError
-from ..options import SynthOptions
-from ..session import PREVIEW_TRANSFER, Session
-from ..stage.arrays import InbetweenArrays
-from ..synthesize import Synthesizer
+from ...errors import BlendsynthError
+from ...options import SynthOptions
+from ...job.session import PREVIEW_TRANSFER, Session
+from ...stage.arrays import InbetweenArrays
+from ...synthesize import Synthesizer
 from . import scene_io
 from .settings import set_legend
 

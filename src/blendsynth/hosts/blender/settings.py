@@ -11,7 +11,7 @@ import math
 
 import bpy
 
-from ..options import JobOptions, SynthOptions, specs
+from ...options import JobOptions, SynthOptions, specs
 
 #: options of the table the panel does not offer, and why
 NOT_IN_THE_PANEL = {
@@ -62,7 +62,7 @@ class LegendEntry(bpy.types.PropertyGroup):
 
 def set_legend(settings, characters) -> None:
     """The legend of a result made from ``characters`` (in the composition's column order)."""
-    from ..palette import character_colour
+    from ...palette import character_colour
 
     settings.legend.clear()
     for k, name in enumerate(characters):

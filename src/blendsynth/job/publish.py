@@ -1,7 +1,7 @@
 """Publishing recipes, one step at a time: collect -> validate -> extract -> integrate.
 
 The one implementation of each step, shared by the pyblish plugins
-(``blendsynth.pyblish``) and the plain hooks (``blendsynth.hooks``):
+(``blendsynth.hosts.pyblish``) and the plain hooks (``blendsynth.hosts.hooks``):
 
 - ``collect(stage_path)``: one :class:`Instance` per recipe prim on the stage;
 - ``validate(instance)``: the recipe reads (characters, topology, units, names),
@@ -22,8 +22,8 @@ import os
 import shutil
 from dataclasses import dataclass, field
 
-from .errors import BlendsynthError, OutputError
-from .outputs import NO_RECIPE_OUTPUT, OutputSet, not_a_stage_name, texture_folder
+from ..errors import BlendsynthError, OutputError
+from ..outputs import NO_RECIPE_OUTPUT, OutputSet, not_a_stage_name, texture_folder
 
 #: pyblish family of a recipe instance
 FAMILY = "blendsynth.recipe"
@@ -46,8 +46,8 @@ class Instance:
 
 def collect(stage_path: str, output_root: str | None = None, allow_any_output: bool = False) -> list[Instance]:
     """Every recipe prim of the stage, in traversal order."""
-    from .stage.read import open_stage
-    from .stage.recipe import find_recipes
+    from ..stage.read import open_stage
+    from ..stage.recipe import find_recipes
 
     stage = open_stage(stage_path)
     found = [
@@ -60,8 +60,8 @@ def collect(stage_path: str, output_root: str | None = None, allow_any_output: b
 
 
 def _read(instance: Instance):
-    from .stage.read import open_stage
-    from .stage.recipe import recipe_inputs
+    from ..stage.read import open_stage
+    from ..stage.recipe import recipe_inputs
 
     stage = open_stage(instance.stage_path)
     prim = stage.GetPrimAtPath(instance.prim_path)
@@ -74,7 +74,7 @@ def _read(instance: Instance):
 def _protected(inputs) -> dict[str, str]:
     """Every file the recipe reads: the layers of its inputs (the recipe stage's among them: it is
     the target's stage) and every file they name (textures with their UDIM tiles, masks)."""
-    from .stage.write import input_layer_paths, stage_files
+    from ..stage.write import input_layer_paths, stage_files
 
     return stage_files(inputs.target.ref.file) | {p: "an input stage" for p in input_layer_paths(inputs)}
 
@@ -91,14 +91,14 @@ def check_destination(output: str, protected, where: str) -> None:
 
 
 def _confined(stage, instance: Instance) -> str | None:
-    from .stage.recipe import confined_output
+    from ..stage.recipe import confined_output
 
     return confined_output(stage.GetPrimAtPath(instance.prim_path), instance.name, instance.output_root, instance.allow_any_output)
 
 
 def validate(instance: Instance) -> list[str]:
     """What is wrong with the recipe (one line each); empty when it may be extracted."""
-    from .stage.validate import validate_stage
+    from ..stage.validate import validate_stage
 
     stage, recipe, inputs = _read(instance)
     instance.output = _confined(stage, instance)

@@ -14,13 +14,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from .version import __version__
-from .compose import compose
-from .errors import BlendsynthError, OutputError, UsageError
-from .options import JobOptions, RunFlags, SynthOptions
-from .stage.load import Inputs, load_inputs
-from .stage.recipe import recipe_inputs, write_recipe
-from .outputs import (
+from ..version import __version__
+from ..compose import compose
+from ..errors import BlendsynthError, OutputError, UsageError
+from ..options import JobOptions, RunFlags, SynthOptions
+from ..stage.load import Inputs, load_inputs
+from ..stage.recipe import recipe_inputs, write_recipe
+from ..outputs import (
     NO_RECIPE_OUTPUT,
     PREVIEW_FILES,
     bake_files,
@@ -32,12 +32,12 @@ from .outputs import (
     shared_texture_folder,
     texture_folder,
 )
-from .stage.write import AssetWriter, input_layer_paths, is_our_overlay, write_overlay
+from ..stage.write import AssetWriter, input_layer_paths, is_our_overlay, write_overlay
 from .rig import synthesize_rig
-from .synthesize import Synthesizer, sculpt_free_systems
-from .textures import TextureCost, texture_cost
-from .threads import Factorizations, machine_memory, thread_count
-from .log import Progress, ProgressLine, say_report
+from ..synthesize import Synthesizer, sculpt_free_systems
+from ..images.textures import TextureCost, texture_cost
+from ..threads import Factorizations, machine_memory, thread_count
+from ..log import Progress, ProgressLine, say_report
 
 
 #: What a result written from a quick warm solve records (``provenance["preview"]``).
@@ -90,8 +90,8 @@ def _vertex_uv(inputs: Inputs):
     first training character's; NaN where a mesh has none)."""
     import numpy as np
 
-    from .errors import StageError
-    from .stage.pictures import uv_layout
+    from ..errors import StageError
+    from ..stage.pictures import uv_layout
 
     rows = []
     for i, ms in enumerate(inputs.target.meshes):
@@ -132,7 +132,7 @@ def plan_inputs(inputs: Inputs, req: SynthRequest) -> dict:
     inbetween with the characters that have it, the outputs (checked), the memory estimate."""
     from math import comb
 
-    from .geometry.candidates import CANDIDATE_CHARACTERS
+    from ..geometry.candidates import CANDIDATE_CHARACTERS
 
     names = list(inputs.characters.names)
     plan = plan_job(inputs, req)  # checked now, as the job checks them; nothing is written
@@ -191,7 +191,7 @@ def _plan_refusals(inputs: Inputs, req: SynthRequest, plan: JobPlan, warnings: l
 def _plan_expression(name: str, per_char: dict, names: list[str], weights: dict[str, float]) -> dict:
     """One expression of the plan: the characters that have it and each of its inbetweens (in
     weight order), and the warnings the run will give for those some characters lack."""
-    from .synthesize import missing_warning
+    from ..synthesize import missing_warning
 
     have = [c for c in names if c in per_char]
     inbetweens = sorted(weights, key=weights.get)
@@ -284,7 +284,7 @@ def search_size(n_points: int, options: SynthOptions, n_characters: int) -> Sear
     """The label search ``options`` ask for on ``n_characters`` characters (see ``candidates.use_pruned``)."""
     from math import comb
 
-    from .geometry.candidates import CANDIDATE_CHARACTERS, use_pruned
+    from ..geometry.candidates import CANDIDATE_CHARACTERS, use_pruned
 
     size = min(options.set_size, n_characters)
     labels = comb(n_characters, size)
@@ -302,7 +302,7 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
     """
     import math
 
-    from .geometry.bp import _HAMMING_TABLE_LABELS
+    from ..geometry.bp import _HAMMING_TABLE_LABELS
 
     search = search or search_size(n_points, SynthOptions(), n_characters)
     searching = 0.0
@@ -376,7 +376,7 @@ def time_estimate(
     mask_bytes : of the masks' pixels as stored (``masks_cost``); textures : what composing the
     skin textures reads and blends (``textures.texture_cost``)
     """
-    from .geometry import kernels
+    from ..geometry import kernels
 
     search = search or search_size(n_points, SynthOptions(), n_characters)
     compiled = search.set_size <= 3 and kernels.get("_simplex_kernel") is not None
@@ -418,7 +418,7 @@ def masks_cost(job: JobOptions) -> tuple[float, float]:
     masks = [(p, what) for p, what in ((job.region_mask, "region mask"), (job.lock_mask, "lock mask")) if p]
     if not masks:
         return 0.0, 0.0
-    from .images.maps import mask_bytes, mask_header  # (OpenImageIO loads only for a mask)
+    from ..images.maps import mask_bytes, mask_header  # (OpenImageIO loads only for a mask)
 
     headers = [mask_header(p, what) for p, what in masks]
     return float(sum(mask_bytes(*h) for h in headers)), float(sum(side * side * c * b for side, c, b in headers))
@@ -445,7 +445,7 @@ def job_memory(
     masks, mask_pixels = masks_cost(job)
     cost = TextureCost()
     if textures is not None and textures.meshes:
-        from .images.oiio import image_header
+        from ..images.oiio import image_header
 
         cost = texture_cost(textures.meshes, image_header, inputs.characters.n_characters, job.texture_resolution, thread_count(threads))
     shapes, support = inputs.shape_sizes()
@@ -509,15 +509,15 @@ class TexturePlan:
 def plan_textures(inputs: Inputs, req: SynthRequest, quick: bool = False) -> TexturePlan:
     """Which maps the job composes (none with ``--textures off``); a quick solve (a preview written
     while the sculpt changes) composes none, and says so."""
-    from .stage.materials import character_textures
+    from ..stage.materials import character_textures
 
     if req.job.textures == "off":  # none composed; the characters' maps are still theirs: never written over (a bake's name)
         try:
             return TexturePlan(read=_texture_files(inputs, character_textures(inputs)[0]))
         except BlendsynthError:  # (a texture problem matters only to a job that reads them)
             return TexturePlan()
-    from .images.oiio import image_header
-    from .textures import plan_maps
+    from ..images.oiio import image_header
+    from ..images.textures import plan_maps
 
     meshes, notes, warnings = character_textures(inputs)
     read = _texture_files(inputs, meshes)
@@ -604,7 +604,7 @@ def run_job(
     outputs = plan.outputs
     with outputs:
         if req.bake:  # fail before any work when a mesh has no UVs
-            from .stage.pictures import uv_layout  # (pictures and OpenImageIO load only when asked for)
+            from ..stage.pictures import uv_layout  # (pictures and OpenImageIO load only when asked for)
 
             for ms in inputs.training[0].meshes:
                 uv_layout(inputs.training[0].stage.GetPrimAtPath(ms.prim_path), ms.topology, inputs.training[0].where(ms.prim_path))
@@ -645,7 +645,7 @@ def region_allowances(inputs: Inputs, job: JobOptions):
     """(n, K) the region mask's allowance of every character at every vertex, or None."""
     if not job.region_mask:
         return None
-    from .images.maps import allowances_from_mask  # (OpenImageIO loads only for a mask)
+    from ..images.maps import allowances_from_mask  # (OpenImageIO loads only for a mask)
 
     return allowances_from_mask(job.region_mask, list(inputs.characters.names), _vertex_uv(inputs), job.region_character)
 
@@ -660,10 +660,10 @@ def read_lock(inputs: Inputs, job: JobOptions):
         return None
     import numpy as np
 
-    from .compose import Lock
-    from .errors import StageError, unreadable_file
-    from .images.maps import locked_from_mask
-    from .stage.pictures import ResultView
+    from ..compose import Lock
+    from ..errors import StageError, unreadable_file
+    from ..images.maps import locked_from_mask
+    from ..stage.pictures import ResultView
 
     problem = unreadable_file(job.lock, "a USD file", "--lock")
     if problem:
@@ -767,7 +767,7 @@ def _write(
     """Every output into its temporary place (committed by the caller)."""
     files = []
     if textures is not None and textures.meshes:  # first: the result's materials name the files
-        from .textures import compose_textures
+        from ..images.textures import compose_textures
 
         progress("textures", 0.0)
         t = time.perf_counter()
@@ -799,7 +799,7 @@ def _write(
         write_recipe(outputs.temp_for(req.save_recipe), inputs, req.output, req.options, req.job, at=req.save_recipe)
         files.append(req.save_recipe)
     if req.bake or req.preview:
-        from .stage.pictures import bake_stage, preview_stage
+        from ..stage.pictures import bake_stage, preview_stage
     if req.bake:
         progress("bake", 0.0)
         files += [
@@ -840,7 +840,7 @@ class JobReport(dict):
         """The provenance of the file at ``at``: its inputs relative to that file's folder, so
         previews and checks find them from any working folder, and they move with the file;
         a result of a quick warm solve says it is a preview."""
-        from .stage.read import anchored_ref
+        from ..stage.read import anchored_ref
 
         out = {k: self[k] for k in self.PROVENANCE_KEYS if k in self}
         out["solver"] = {k: v for k, v in out["solver"].items() if k not in ("timings", "pool")}  # pool: its seconds and counts
@@ -894,8 +894,8 @@ def convert_recipes(
     (named after its output). With ``plan``, each recipe's report is its plan
     (``plan_inputs``): read and checked as the conversion would, nothing written.
     """
-    from .stage.read import open_stage
-    from .stage.recipe import confined_output, declared_output, find_recipes
+    from ..stage.read import open_stage
+    from ..stage.recipe import confined_output, declared_output, find_recipes
 
     stage = open_stage(path)
     prims = find_recipes(stage)
@@ -944,7 +944,7 @@ def command_report(report: str | None, stage_paths, outputs) -> OutputSet:
     """The OutputSet of a command's own --report (convert's, batch's), checked before any recipe runs:
     never a file the recipe stages name (their layers, textures, masks), never a recipe's output,
     nor inside a recipe's textures folder."""
-    from .stage.write import stage_files
+    from ..stage.write import stage_files
 
     protected = {o: "a recipe's output" for o in outputs}
     for path in stage_paths:
@@ -960,7 +960,7 @@ def command_report(report: str | None, stage_paths, outputs) -> OutputSet:
 
 def _shared_outputs(prims) -> dict[str, str]:
     """{recipe prim: reason} for recipes whose output another recipe of the stage also writes."""
-    from .stage.recipe import declared_output, shared_outputs
+    from ..stage.recipe import declared_output, shared_outputs
 
     out = {}
     items = [(str(p.GetPath()), declared_output(p)) for p in prims]
@@ -1004,8 +1004,8 @@ def plan_batch(
 ) -> dict:
     """What ``batch`` would run, checked as it would be: every recipe's plan (``plan_inputs``), the recipes it
     would refuse, and the time the whole batch would take on ``workers`` of this machine's kind."""
-    from .batch import collect_tasks
-    from .stage.read import open_stage
+    from ..hosts.batch import collect_tasks
+    from ..stage.read import open_stage
 
     refused: set[str] = set()
     tasks, failures = collect_tasks(stage_paths, run, output_root=output_root, allow_any_output=allow_any_output, refused=refused)

@@ -32,9 +32,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from .errors import BlendsynthError, InputsChanged, file_kind
-from .outputs import Terminated
-from .options import JobOptions, RunFlags, SynthOptions
+from ..errors import BlendsynthError, InputsChanged, file_kind
+from ..outputs import Terminated
+from ..options import JobOptions, RunFlags, SynthOptions
 
 #: Longest time (ms) watchfiles groups changes for before yielding them, however busy the folder.
 MAX_GROUPING_MS = 5000
@@ -47,7 +47,7 @@ STEP_MS = 20
 
 
 def _signatures(files) -> dict:
-    from .stage.read import file_signature
+    from ..stage.read import file_signature
 
     return {f: file_signature(f) for f in files}
 
@@ -111,7 +111,7 @@ def _require_watcher() -> None:
 
 
 def _session(target, training, options, job, run, name):
-    from .session import Session
+    from ..job.session import Session
 
     return Session(target, training, options, job, run, name=name)
 

@@ -19,7 +19,7 @@
 #include <Python.h>
 #include <stdint.h>
 
-#include "_kernel.h"
+#include "../geometry/_kernel.h"
 
 static inline Py_ssize_t clampi(Py_ssize_t i, Py_ssize_t n)
 {

@@ -16,11 +16,11 @@ import traceback
 
 import bpy
 
-from ..errors import BlendsynthError, InputError
-from ..log import LOGGER
-from ..pipeline import SynthRequest, synth_stages
-from ..stage.arrays import read_inbetweens
-from ..stage.read import character_units
+from ...errors import BlendsynthError, InputError
+from ...log import LOGGER
+from ...job.pipeline import SynthRequest, synth_stages
+from ...stage.arrays import read_inbetweens
+from ...stage.read import character_units
 from . import scene_io
 from .settings import options_from_settings, set_legend
 

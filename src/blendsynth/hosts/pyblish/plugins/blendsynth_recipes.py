@@ -1,7 +1,7 @@
 """blendsynth's pyblish plugins: collect recipe prims, validate, extract, integrate.
 
-Loaded either as ``blendsynth.pyblish.plugins.blendsynth_recipes`` (by
-``blendsynth.pyblish.register()``) or by pyblish's discovery from its folder
+Loaded either as ``blendsynth.hosts.pyblish.plugins.blendsynth_recipes`` (by
+``blendsynth.hosts.pyblish.register()``) or by pyblish's discovery from its folder
 (which runs this file on its own, so it imports blendsynth absolutely).
 """
 
@@ -9,7 +9,7 @@ import tempfile
 
 import pyblish.api
 
-from blendsynth import publish as steps
+from blendsynth.job import publish as steps
 
 FAMILY = steps.FAMILY
 
