@@ -25,7 +25,9 @@ CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
 
 
 def test_only_the_blender_package_imports_bpy():
-    offenders = importers(PACKAGE, os.path.join("hosts", "blender"), lambda n: n.split(".")[0] in ("bpy", "bmesh", "addon_utils", "mathutils"))
+    offenders = importers(
+        PACKAGE, os.path.join("hosts", "blender"), lambda n: n.split(".")[0] in ("bpy", "bmesh", "addon_utils", "mathutils")
+    )
     assert not offenders, offenders
 
 
