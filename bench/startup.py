@@ -16,7 +16,7 @@ import sys
 import time
 
 FLOOR = "import pxr.Usd, pxr.UsdGeom, pxr.UsdSkel, pxr.Sdf, numpy, scipy.sparse, scipy.sparse.linalg"
-EXTRAS = ("pyblish", "OpenImageIO", "blendsynth.images", "blendsynth.pyblish")
+EXTRAS = ("pyblish", "OpenImageIO", "blendsynth.images", "blendsynth.hosts.pyblish")
 PROBE = f"import sys; import blendsynth.cli; print(' '.join(m for m in {EXTRAS!r} if m in sys.modules))"
 
 

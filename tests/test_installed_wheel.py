@@ -11,6 +11,7 @@ checkout.
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import venv
@@ -42,11 +43,27 @@ print(len(names))
 """
 
 
+def clean_checkout(dest):
+    """The checkout's files as a clean clone has them (tracked, plus new files git does not ignore), copied
+    to ``dest``: a studio's build starts from a clone, and setuptools builds in the source folder, so a
+    developer's stale ``build/`` (a module since moved, say) would otherwise reach the wheel."""
+    listed = subprocess.run(["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"], cwd=ROOT, capture_output=True)
+    if listed.returncode != 0:  # not a git checkout: everything but what a build or a run leaves
+        shutil.copytree(ROOT, dest, ignore=shutil.ignore_patterns("build", ".venv", "out", ".git", "*.so", "__pycache__", "*.egg-info"))
+        return dest
+    for name in filter(None, listed.stdout.decode().split("\0")):
+        if os.path.isfile(os.path.join(ROOT, name)):
+            os.makedirs(os.path.dirname(os.path.join(dest, name)), exist_ok=True)
+            shutil.copy2(os.path.join(ROOT, name), os.path.join(dest, name))
+    return dest
+
+
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     work = tmp_path_factory.mktemp("wheel")
+    source = clean_checkout(work / "source")
     build = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(work / "dist"), ROOT], capture_output=True, text=True
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(work / "dist"), str(source)], capture_output=True, text=True
     )
     assert build.returncode == 0, build.stderr
     (wheel,) = [f for f in os.listdir(work / "dist") if f.endswith(".whl")]
