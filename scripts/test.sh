@@ -15,9 +15,9 @@ BLENDSYNTH_EXTRAS="${BLENDSYNTH_EXTRAS:-test,pyblish,batch,blender}" source "$(d
 ruff check .
 ruff format --check .
 # On every core (pytest-xdist; at most 8 workers, each holds USD and numpy), a file to a worker
-# (--dist loadfile): a module's fixtures (the built wheel, a solved library) are made once. One
-# process runs the suite in about 11 minutes of CPU on the 2-core machine; two, about half the
-# wall when it is quiet. `-n 0` among the arguments runs it in one process (for --pdb, -s).
+# (--dist loadfile): a module's fixtures (the built wheel, a solved library) are made once. On the
+# 2-core machine two workers take about half the wall of one when it is quiet (the times:
+# docs/benchmarks.md#the-test-suite). `-n 0` among the arguments runs it in one process (for --pdb, -s).
 parallel=(-n auto --maxprocesses 8 --dist loadfile)
 python -m pytest "${parallel[@]}" "$@"
 

@@ -240,7 +240,7 @@ def test_auto_prunes_past_the_exhaustive_limit_and_says_so(monkeypatch, library)
     assert notes and "12 characters make 220 candidate sets of 3" in notes[0] and "--label-search exhaustive" in notes[0]
 
 
-@pytest.mark.slow  # a pruned solve of a library: about 0.7 s
+@pytest.mark.slow  # a pruned solve of a library
 def test_a_lock_with_the_pruned_search_says_how_to_run_it(library):
     from blendsynth.compose import Lock
 
@@ -254,7 +254,7 @@ def test_a_lock_with_the_pruned_search_says_how_to_run_it(library):
     assert np.array_equal(again.weights, full.weights)
 
 
-@pytest.mark.slow  # a warm and a cold pruned solve of a library: about 3 s of CPU
+@pytest.mark.slow  # a warm and a cold pruned solve of a library
 @pytest.mark.kernels
 def test_a_warm_pruned_solve_of_an_edit_is_the_cold_one(library):
     from blendsynth.compose import Composer
@@ -275,7 +275,7 @@ def test_a_warm_pruned_solve_of_an_edit_is_the_cold_one(library):
 
 
 @pytest.mark.kernels
-@pytest.mark.parametrize("set_size", [1, 2, pytest.param(4, marks=pytest.mark.slow)])  # 4: about 4.5 s of CPU
+@pytest.mark.parametrize("set_size", [1, 2, pytest.param(4, marks=pytest.mark.slow)])  # 4: the numpy fit of every face of every set
 def test_the_shared_pool_runs_with_any_set_size_and_keeps_the_weights_convex(set_size, monkeypatch):
     from importlib import import_module
 

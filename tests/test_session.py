@@ -174,7 +174,7 @@ def test_a_deferred_residual_belongs_to_its_own_composition():
     assert np.array_equal(composer.residual_of(first), compose(chars, base, SynthOptions()).residual)
 
 
-@pytest.mark.slow  # a quick and an exact solve of the sample stages: about 0.8 s
+@pytest.mark.slow  # a quick and an exact solve of the sample stages
 @pytest.mark.kernels
 def test_a_quick_solve_that_refits_most_samples_is_the_exact_labelling():
     """A broad edit (or a new sculpt) re-fits most samples anyway: its quick solve takes the frame

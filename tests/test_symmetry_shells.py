@@ -89,7 +89,7 @@ def maps_edges_to_edges(mirror, topology):
     return bool(np.isin(np.minimum(a, b) * n + np.maximum(a, b), e[:, 0] * n + e[:, 1]).all())
 
 
-@pytest.mark.slow  # the head's mirror map: about 0.5 s
+@pytest.mark.slow  # the head's mirror map
 @needs_head
 def test_every_vertex_of_the_full_head_with_an_exact_mutual_mirror_is_paired_with_it(head, head_mirror):
     points, topo = head
@@ -117,7 +117,7 @@ def test_every_vertex_of_the_full_head_with_an_exact_mutual_mirror_is_paired_wit
     assert m.unpaired == 0
 
 
-@pytest.mark.slow  # the head's mirror map: about 0.5 s
+@pytest.mark.slow  # the head's mirror map
 @needs_head
 def test_a_vertex_of_the_head_whose_reflection_lands_on_another_shell_is_paired_on_its_own(head, head_mirror):
     """The issue's 90 'unmirrored' vertices: their nearest mirror is another shell's vertex
@@ -136,7 +136,7 @@ def test_a_vertex_of_the_head_whose_reflection_lands_on_another_shell_is_paired_
     assert np.abs(m.reflect(points) - points)[elsewhere].max() <= 1e-3 * diag
 
 
-@pytest.mark.slow  # the head's mirror map: about 0.5 s
+@pytest.mark.slow  # the head's mirror map
 @needs_head
 def test_a_bulge_on_one_side_of_the_head_does_not_swap_the_shells_along_its_eyelids(head, head_mirror):
     """The head has three shells along each eyelid, within half an edge of each other: a bulge of

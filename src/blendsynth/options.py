@@ -37,9 +37,8 @@ TEXTURE_MODES = ("auto", "off")
 TEXTURE_SIZE_RANGE = (16, MAX_RESOLUTION)
 RECIPE_PREFIX = "blendsynth:recipe:"
 #: The largest set size: the simplex fit tries every face of a set's simplex (2^n_k - 1 of them, each
-#: an n_k x n_k solve), so time doubles and more with each character added to the sets. At 6 (63
-#: faces) a 2000-sample job took 14 s over 10 characters and 20 s over 20; at 8 (255 faces) 144 s
-#: over 20, at 20 over 200 s (decision 020).
+#: an n_k x n_k solve), so time doubles and more with each character added to the sets: at 6 (63
+#: faces) a job over 20 characters still takes seconds, at 8 (255 faces) minutes (decision 020).
 MAX_SET_SIZE = 6
 
 

@@ -2,8 +2,8 @@
 
 With K training characters every n_k-subset is a label: C(K, 3) is 120 at
 K = 10 but 19,600 at K = 50 and 1.3 million at K = 200, and both the per-sample
-fits and belief propagation's label tables grow with it (K = 50 at 12k points:
-88 s and 22 GB). The model stays the paper's; only the search is pruned, as
+fits and belief propagation's label tables grow with it (at K = 50 past what a
+workstation holds: decision 016). The model stays the paper's; only the search is pruned, as
 large-label MRFs are (per-node label lists):
 
 - ``candidate_characters``: each sample keeps the ``T`` characters that fit it
@@ -38,10 +38,9 @@ CANDIDATE_CHARACTERS = 8
 #: Above this many labels (C(K, n_k)) the search is pruned by default: C(20, 3) = 1,140. Up to
 #: K = 20 the exhaustive search is the exact model's minimum at the same or less time than the
 #: pruned search with its shared pool on the libraries whose labelling has many boundaries
-#: (issue 39, decision 016: featured faces and ICT identities at K = 20, 3.3 / 11 s against
-#: 7.1 / 20 s, energies 0.01% / 1.4% lower; the quality cases at K = 16 / 20, 0.80 / 1.49 s
-#: against 1.88 / 2.57 s); from K = 30 it is the slower (42 s against 9.4 s, featured). K <= 15
-#: results are as they were.
+#: (issue 39, decision 016: featured faces and ICT identities at K = 20, energies 0.01% / 1.4%
+#: lower, and the quality cases at K = 16 / 20); from K = 30 it is the slower. K <= 15 results
+#: are as they were. The timings are in decision 018.
 EXHAUSTIVE_LABELS = 1140
 #: Rounds of the shared-pool search after the list search, and the relative energy gain below
 #: which they stop (decision 016: the quality cases gain 0.2-0.5% in the first, up to 0.04% in

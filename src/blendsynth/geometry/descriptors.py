@@ -143,8 +143,8 @@ class DescriptorBasis:
 
 def _per_character(feature, characters: np.ndarray, sites: int) -> np.ndarray:
     """(K, sites, 3) ``feature(c)`` of every character, written into one array (a stack of
-    K temporaries costs twice the memory and, at 100k points and 20 characters, 0.25 s
-    more in page faults)."""
+    K temporaries costs twice the memory, and the page faults of the second copy cost time
+    at 100k points and 20 characters: decision 018)."""
     out = np.empty((len(characters), sites, 3))
     for k, c in enumerate(characters):
         out[k] = feature(c)

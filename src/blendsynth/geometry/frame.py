@@ -119,7 +119,7 @@ def extent(points: np.ndarray) -> np.ndarray:
     """The bounding box's size along each axis: (3,) for (n, 3) points, (K, 3) for (K, n, 3).
 
     Reduces one coordinate column at a time: numpy's reduction over the rows of an
-    (n, 3) array walks it with a stride of 3 and is 5x slower (W1: 10 ms for ten characters).
+    (n, 3) array walks it with a stride of 3 and is several times slower (decision 018).
     """
     return np.stack([points[..., c].max(axis=-1) - points[..., c].min(axis=-1) for c in range(3)], axis=-1)
 

@@ -27,7 +27,8 @@ from .transitions import DEGENERATE_PLANE
 from . import kernels
 
 #: The compiled set costs split over threads only with at least this many (sample, set)
-#: problems a thread (~0.1 us each: below it a thread costs more than it saves).
+#: problems a thread (each a handful of tiny solves: below that a thread costs more to start and
+#: join than it saves; decision 018).
 _PROBLEMS_PER_THREAD = 100_000
 
 #: A candidate may undershoot zero by this fraction (of 1) and still count as feasible.

@@ -431,7 +431,7 @@ class RowWriter:
             spec.attribute("compression", "zip")
         elif lower.endswith(".png"):
             # zlib level 1 and the Sub filter on every row instead of libpng's adaptive choice per row:
-            # a 4096^2 map written 2.1-3.2x faster, 7-12% larger (decision 019)
+            # a 4096^2 map written faster and 7-12% larger (decision 019; the figures in decision 018)
             spec.attribute("png:compressionLevel", PNG_LEVEL)
             spec.attribute("png:filter", PNG_FILTER)
         self.size = (width, height, channels)

@@ -40,8 +40,8 @@ RESAMPLE_BYTES = 6.0
 #: The largest side of a composed map (a larger one is composed at this size, its aspect kept). The
 #: blend's coarsest band is 1/64 of the map's side and each band of ``skin.BAND_TEXELS`` needs 4 of
 #: them as margin either side: at 16384 a side the bands are 256 rows with 1024 rows of margin each
-#: way (every texel blended 9 times, the readers keeping 2,300 rows), and one 16384^2 map had done
-#: 5% after 406 s at 3.9 GB. 8192 (8K) is the largest map a face wears in film pipelines: there the
+#: way (every texel blended 9 times, the readers keeping 2,300 rows), and one 16384^2 map had not
+#: composed a tenth of itself in minutes (decision 020). 8192 (8K) is the largest map a face wears in film pipelines: there the
 #: margin is 2x a band's rows, as at 4096.
 MAX_RESOLUTION = 8192
 #: What a float map with NaN or inf texels does (``compose_textures``'s ``non_finite``).

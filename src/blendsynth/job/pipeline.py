@@ -349,12 +349,11 @@ TIME_PER_SAMPLE_LABEL_FACE = 6.5e-7
 TIME_GRAM_POINT_PAIR = 8.5e-8
 #: ... + TIME_PER_TEXEL_READ per texel of every character's texture file as stored (decoding it,
 #: and resampling it where it is composed at another size) + TIME_PER_TEXEL_CHARACTER per texel of
-#: every composed map, for every character that has it (the pyramids, writing): together 5e-8 s
-#: where the sizes agree (bench/skin.py, decision 018), split by bench/scaling.py's row of 4096^2
+#: every composed map, for every character that has it (the pyramids, writing), the two fitted
+#: together where the sizes agree (bench/skin.py), split by bench/scaling.py's row of 4096^2
 #: maps composed at 1024 + TIME_PER_MAP for each map file written (its weights rasterized, its
-#: writer and readers opened: 1024^2 maps cost 0.2-0.35 s each beyond their texels)
-#: + TIME_PER_TEXEL_RESAMPLED per texel composed from a file of another size (one 16384^2 and four
-#: 256^2 maps composed at 8192^2: 28 s of bilinear resampling in numpy, cProfile).
+#: writer and readers opened, beyond its texels) + TIME_PER_TEXEL_RESAMPLED per texel composed
+#: from a file of another size (bilinear resampling in numpy). The figures are in decision 018.
 TIME_PER_TEXEL_READ = 2e-8
 TIME_PER_TEXEL_CHARACTER = 3e-8
 TIME_PER_MAP = 0.25

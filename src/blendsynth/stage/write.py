@@ -345,7 +345,7 @@ class AssetWriter:
             sl = self.inputs.mesh_slice(i)
             fields = [shape.offsets[sl]] + [ib.offsets[sl] for ib in shape.inbetweens]
             moving = np.zeros(sl.stop - sl.start, dtype=bool)
-            for f in fields:  # a point moves if any of its coordinates does (column by column: 8x faster than any(axis=1))
+            for f in fields:  # a point moves if any of its coordinates does (column by column: faster than any(axis=1), decision 018)
                 for c in range(f.shape[1]):
                     moving |= f[:, c] != 0
             if not moving.any() and (wrote or i < len(self.meshes) - 1):

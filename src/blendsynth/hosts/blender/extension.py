@@ -44,7 +44,7 @@ PLATFORMS = {
 }
 #: what the add-on does with files, as Blender shows it before enabling (the manifest's permission)
 FILES_PERMISSION = "Read training characters and sculpts, write the new character"
-#: zlib level of the wheels: 1 packs usd-core and scipy (270 MB) in ~25 s to within 10% of level 6's size, at 4x the speed
+#: zlib level of the wheels: 1 packs usd-core and scipy (270 MB) to within 10% of level 6's size, several times faster (decision 018)
 COMPRESS_LEVEL = 1
 _NOT_PACKED = ("INSTALLER", "REQUESTED", "RECORD", "direct_url.json")
 

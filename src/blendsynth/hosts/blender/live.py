@@ -34,9 +34,9 @@ from .settings import set_legend
 #: how often the timer looks for results and sculpt changes (s): a stroke's end reaches the
 #: worker within one interval, and a tick that finds nothing costs microseconds
 TICK_SECONDS = 0.02
-#: main-thread time a tick spends applying an answer before it yields to Blender (s): one shape
-#: key of 25k points is ~1 ms, so a W1 result (50 keys) is in within a few ticks, and Blender's
-#: UI never waits on blendsynth much longer than this
+#: main-thread time a tick spends applying an answer before it yields to Blender (s): several
+#: shape keys of 25k points fit in it (decision 018), so a W1 result (50 keys) is in within a few
+#: ticks, and Blender's UI never waits on blendsynth much longer than this
 STEP_BUDGET = 0.008
 #: how long unregistering waits for a worker in the middle of a solve to end (s)
 JOIN_SECONDS = 30.0
