@@ -51,9 +51,9 @@ MADE = (
 )
 
 #: The kinds of file that are source or documentation, tracked as text.
-TEXT_SUFFIXES = {".py", ".md", ".toml", ".sh", ".c", ".h", ".yaml", ".yml"}
-#: Text files without one of those suffixes, by name.
-TEXT_NAMES = {".gitignore"}
+TEXT_SUFFIXES = {".py", ".pyi", ".md", ".toml", ".sh", ".c", ".h", ".yaml", ".yml"}
+#: Text files without one of those suffixes, by name (py.typed: PEP 561's marker, empty).
+TEXT_NAMES = {".gitignore", "py.typed"}
 #: Licence texts (LICENSE, LICENSE.ict, ...).
 TEXT_PREFIXES = ("LICENSE",)
 

@@ -47,8 +47,9 @@ def status_problems(number: str, status: str, known: set[str]) -> list[str]:
         if not match:
             problems.append(f"{number}: {part!r} is not a status (accepted, proposed, amended by NNN, ...)")
             continue
-        named = [match.group(2)] if match.group(2) else (match.group(3) or "").split(", ")
-        problems += [f"{number}'s status names {other}, which is not a record" for other in named if other and other not in known]
+        named = [other for other in ([match.group(2)] if match.group(2) else (match.group(3) or "").split(", ")) if other]
+        problems += [f"{number}'s status names {other}, which is not a record" for other in named if other not in known]
+        problems += [f"{number}'s status names {other}, which is not a later record" for other in named if other <= number]
     return problems
 
 
@@ -97,6 +98,12 @@ def test_a_row_naming_a_record_that_does_not_exist_is_found():
         "001's status names 009, which is not a record",
         "the index lists 007, which is not a record in the folder",
     ]
+
+
+def test_a_record_changed_by_itself_or_an_earlier_one_is_found():
+    records = {"001": "001-a.md", "002": "002-b.md"}
+    text = "| [001](001-a.md) | accepted | a |\n| [002](002-b.md) | superseded by 001 | b |\n"
+    assert index_problems(text, records) == ["002's status names 001, which is not a later record"]
 
 
 def test_statuses_that_name_records_and_several_parts_are_read():
