@@ -177,7 +177,8 @@ def _background(spec: dict) -> dict:
     import os
     import time
 
-    from blendsynth.hosts.blender.operators import BackgroundJob, bring_in, job_request
+    from blendsynth.hosts.blender.operators import BackgroundJob, bring_in
+    from blendsynth.hosts.blender.request import job_request
 
     settings = bpy.context.scene.blendsynth
     before = _world_keys(settings.result)
@@ -204,7 +205,7 @@ def _background(spec: dict) -> dict:
 def synthesize(spec_path: str) -> None:
     spec = json.load(open(spec_path))
     ours, settings, sculpt = _with_sculpt(spec)
-    from blendsynth.hosts.blender.operators import job_request
+    from blendsynth.hosts.blender.request import job_request
 
     req = job_request(bpy.context, spec["job_folder"])  # the job Synthesize runs: its sculpt as exported, kept here
     out = {"runs": [], "job": {"target": req.target, "training": list(req.training), "convert_units": req.job.convert_units}}
@@ -241,7 +242,7 @@ def collection(spec_path: str) -> None:
     spec = json.load(open(spec_path))
     fresh()
     from blendsynth.hosts.blender import addon as ours
-    from blendsynth.hosts.blender.operators import job_request
+    from blendsynth.hosts.blender.request import job_request
 
     ours.register()
     library = bpy.data.collections.new("Library")

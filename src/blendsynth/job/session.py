@@ -200,10 +200,13 @@ class Session:
             raise InputError("nothing solved yet: call session.solve() first")
         return self.result
 
-    def expressions(self, names: Sequence[str] | None = None) -> Iterator[SynthesizedExpression]:
-        """Stream the last solve's expressions (and inbetweens), as ``Synthesizer.expressions``."""
+    def expressions(self, names: Sequence[str] | None = None, *, transfer: str | None = None) -> Iterator[SynthesizedExpression]:
+        """Stream the last solve's expressions (and inbetweens), as ``Synthesizer.expressions``.
+        ``transfer``: another transfer than the options' (``PREVIEW_TRANSFER``: a quick solve's
+        expressions as ``write`` makes them, blended directly)."""
         r = self._solved()
-        synth = Synthesizer(self.characters, r.composition, r.sculpt, self.options, cache=self._cache, threads=self.threads)
+        options = self.options if transfer is None else replace(self.options, transfer=transfer)
+        synth = Synthesizer(self.characters, r.composition, r.sculpt, options, cache=self._cache, threads=self.threads)
         return synth.expressions(self.inputs.expressions(names))
 
     def write(

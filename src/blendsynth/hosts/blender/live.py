@@ -3,12 +3,15 @@
 A warm ``Session`` (the training library read once) lives on a worker thread. The main thread
 notices the sculpt's points changing (a depsgraph handler marks it, a timer reads it) and hands
 the worker the newest points; the worker solves quickly (a warm labelling, expressions blended
-directly), then exactly (``Session.solve_exact``: what ``blendsynth synth`` composes), and drops
-any answer an edit made since has made stale. Results are applied on the main thread by
-``bpy.app.timers`` ticks: points and shape keys set with ``foreach_set``, nothing else; the
-worker never touches ``bpy``. In a Blender with no event loop (the ``bpy`` module, tests, farm
-scripts), ``wait(timeout)`` does what the timer does until the exact result for the newest
-sculpt is in the scene.
+directly), then exactly (``Session.solve_exact``: what ``blendsynth synth`` composes), and stops
+work an edit made since has made stale (between expressions: a solve itself cannot be
+interrupted). The worker also turns each answer into what Blender takes: every mesh's basis,
+shape keys, inbetween keys and colours as flat float32 arrays in its object's space. Results are
+applied on the main thread by ``bpy.app.timers`` ticks, one array per ``foreach_set`` through
+Blender's raw-array paths (``ShapeKey.points``, the ``position`` attribute), at most
+``STEP_BUDGET`` a tick; the worker never touches ``bpy``. In a Blender with no event loop (the
+``bpy`` module, tests, farm scripts), ``wait(timeout)`` does what the timer does until the exact
+result for the newest sculpt is in the scene.
 """
 
 from __future__ import annotations
@@ -19,49 +22,93 @@ import shutil
 import tempfile
 import threading
 import time
+from collections.abc import Iterator, Mapping, Sequence
 
 import bpy
 import numpy as np
 
-from ...errors import BlendsynthError
-from ...options import SynthOptions
+from ...errors import BlendsynthError, InputError
 from ...job.session import PREVIEW_TRANSFER, Session
+from ...options import JobOptions, SynthOptions
 from ...stage.arrays import InbetweenArrays
-from ...synthesize import Synthesizer
 from . import scene_io
+from .request import job_request
 from .settings import set_legend
 
 #: how often the timer looks for results and sculpt changes (s): a stroke's end reaches the
 #: worker within one interval, and a tick that finds nothing costs microseconds
 TICK_SECONDS = 0.02
 #: main-thread time a tick spends applying an answer before it yields to Blender (s): one shape
-#: key of 25k points is ~1 ms, so a W1 result (50 keys) is in within a few ticks, and Blender's
-#: UI never waits on blendsynth much longer than this
+#: key of 25k points is ~0.05 ms through ``ShapeKey.points``, so a W1 answer (50 keys) is in
+#: within a tick or two, and Blender's UI never waits on blendsynth much longer than this
 STEP_BUDGET = 0.008
 #: how long unregistering waits for a worker in the middle of a solve to end (s)
 JOIN_SECONDS = 30.0
 
 
-@dataclasses.dataclass
+@dataclasses.dataclass(frozen=True)
+class InbetweenKey:
+    """One inbetween's shape key, ready to set (``scene_io.add_inbetweens``' key and driver)."""
+
+    expression: str
+    key: str  # the key's name: EXPR/INBETWEEN
+    weight: float
+    knots: tuple[float, ...]  # the weights the driver's ramp turns at
+    points: np.ndarray  # (3n,) float32, object space
+
+
+@dataclasses.dataclass(frozen=True)
+class MeshAnswer:
+    """One mesh of an answer in its object's space: flat float32 arrays for ``foreach_set``."""
+
+    basis: np.ndarray  # (3n,)
+    keys: Mapping[str, np.ndarray]  # each expression that moves this mesh: its key's (3n,) points
+    inbetweens: Sequence[InbetweenKey]
+    colours: np.ndarray  # (4n,) RGBA: the composition's weights mixed over the palette
+    to_object: np.ndarray  # (4, 4) the world-to-object matrix the arrays were made with
+
+
+@dataclasses.dataclass(frozen=True)
 class Answer:
-    """One solve, as arrays: the neutral (N, 3) and each expression's offsets, world space."""
+    """One solve, every mesh ready to apply."""
 
     generation: int
     exact: bool
-    neutral: np.ndarray
-    offsets: dict[str, np.ndarray]
-    weights: np.ndarray  # (N, K) the composition's weights, for the composition view's colours
-    seconds: float
-    inbetweens: list = dataclasses.field(default_factory=list)  # (expression, name, weight, (N, 3) offsets)
+    meshes: Sequence[MeshAnswer]
+    seconds: float  # the worker's time for the solve, its expressions and these arrays (wall clock)
+    cpu_seconds: float  # the process's CPU time meanwhile (the worker and its pool; the rest of the wall: other processes)
+
+
+def mesh_answer(
+    neutral: np.ndarray, offsets: Mapping[str, np.ndarray], inbetweens: Sequence[InbetweenArrays], weights, to_object
+) -> MeshAnswer:
+    """One mesh's arrays (world space, (n, 3); ``weights`` (n, K)) in the space of ``to_object`` (4, 4).
+    A mesh carries the expressions that move it, as the asset has them (the teeth no smile)."""
+    to_object = np.asarray(to_object, dtype=np.float64)
+    rot, shift = to_object[:3, :3].T, to_object[:3, 3]
+
+    def local(world: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(world @ rot + shift, dtype=np.float32).ravel()
+
+    moving = {n: o for n, o in offsets.items() if np.any(o)}
+    ibs = []
+    for expression, group in scene_io.inbetweens_by_expression([ib for ib in inbetweens if ib.expression in moving]).items():
+        knots = tuple(scene_io.inbetween_knots(group))
+        full = moving[expression]
+        for ib in group:
+            key = scene_io.INBETWEEN_KEY.format(expression=expression, inbetween=ib.name)
+            ibs.append(InbetweenKey(expression, key, ib.weight, knots, local(neutral + ib.offsets - ib.weight * full)))
+    colours = scene_io.character_colours(weights).ravel()
+    return MeshAnswer(local(neutral), {n: local(neutral + o) for n, o in moving.items()}, tuple(ibs), colours, to_object)
 
 
 class Worker:
     """The session and its thread: ``submit`` the newest points, ``take`` the newest answer."""
 
-    def __init__(self, target: str, training: list[str], options: SynthOptions, job):
+    def __init__(self, target: str, training: list[str], options: SynthOptions, job: JobOptions):
         self._args = (target, training, options, job)
         self._cond = threading.Condition()
-        self._pending: tuple[int, np.ndarray] | None = None
+        self._pending: tuple[int, np.ndarray, Sequence[np.ndarray] | None] | None = None
         self._answers: list[Answer] = []
         self.generation = 0
         self.busy = False
@@ -73,10 +120,12 @@ class Worker:
         self._thread = threading.Thread(target=self._run, name="blendsynth-live", daemon=True)
         self._thread.start()
 
-    def submit(self, points: np.ndarray) -> None:
+    def submit(self, points: np.ndarray, to_object: Sequence[np.ndarray] | None) -> None:
+        """The sculpt's newest points (N, 3), world space, and each result mesh's world-to-object
+        matrix (None: the result is yet to be made, at the identity)."""
         with self._cond:
             self.generation += 1
-            self._pending = (self.generation, points)
+            self._pending = (self.generation, points, to_object)
             self._cond.notify()
 
     def take(self) -> Answer | None:
@@ -104,23 +153,26 @@ class Worker:
         with self._cond:
             return self.stopped or generation != self.generation
 
+    def _next(self) -> tuple[int, np.ndarray, Sequence[np.ndarray] | None] | None:
+        """Wait for the next points to solve (None: stopped)."""
+        with self._cond:
+            while self._pending is None and not self.stopped:
+                self._cond.wait()
+            if self.stopped:
+                return None
+            pending, self._pending = self._pending, None
+            self.busy = True
+            return pending
+
     def _run(self) -> None:
         target, training, options, job = self._args
         try:
             session = Session(target, training, options, job)
             self.mesh_paths, self.starts = list(session.inputs.mesh_paths), session.inputs.starts
             self.characters = list(session.characters.names)
-            while True:
-                with self._cond:
-                    while self._pending is None and not self.stopped:
-                        self._cond.wait()
-                    if self.stopped:
-                        return
-                    generation, points = self._pending
-                    self._pending = None
-                    self.busy = True
+            while (pending := self._next()) is not None:
                 try:
-                    self._solve(session, generation, points, options)
+                    self._solve(session, *pending)
                 finally:
                     with self._cond:
                         self.busy = False
@@ -129,37 +181,52 @@ class Worker:
         except Exception as e:  # noqa: BLE001 - the main thread reports it in one line
             self.error = f"blendsynth live failed: {type(e).__name__}: {e}".splitlines()[0]
 
-    def _solve(self, session: Session, generation: int, points: np.ndarray, options: SynthOptions) -> None:
+    def _solve(self, session: Session, generation: int, points: np.ndarray, to_object: Sequence[np.ndarray] | None) -> None:
         first = session.result is None
         for exact in (True,) if first else (False, True):
             if self._stale(generation):
                 return
-            t = time.perf_counter()
+            t, cpu = time.perf_counter(), time.process_time()
             r = session.solve_exact(points) if exact else session.solve(points)
-            quick = options if exact else dataclasses.replace(options, transfer=PREVIEW_TRANSFER)
-            synth = Synthesizer(session.characters, r.composition, r.sculpt, quick, cache=session._cache, threads=session.threads)
             offsets, inbetweens = {}, []
-            for e in synth.expressions(session.inputs.expressions()):
+            for e in session.expressions(transfer=None if exact else PREVIEW_TRANSFER):
+                if self._stale(generation):
+                    return  # a newer edit: its solve starts now instead
                 offsets[e.name] = np.asarray(e.offsets)
-                inbetweens += [(e.name, ib.name, float(ib.weight), np.asarray(ib.offsets)) for ib in e.inbetweens]
-            answer = Answer(generation, exact, r.neutral, offsets, np.asarray(r.composition.weights), time.perf_counter() - t, inbetweens)
+                inbetweens += [InbetweenArrays(e.name, ib.name, float(ib.weight), np.asarray(ib.offsets)) for ib in e.inbetweens]
+            weights = np.asarray(r.composition.weights)
+            meshes = []
+            for i in range(len(self.mesh_paths)):
+                sl = slice(int(self.starts[i]), int(self.starts[i + 1]))
+                ibs = [InbetweenArrays(ib.expression, ib.name, ib.weight, ib.offsets[sl]) for ib in inbetweens]
+                placed = np.eye(4) if to_object is None else to_object[i]
+                meshes.append(mesh_answer(r.neutral[sl], {n: o[sl] for n, o in offsets.items()}, ibs, weights[sl], placed))
+            answer = Answer(generation, exact, tuple(meshes), time.perf_counter() - t, time.process_time() - cpu)
             with self._cond:
                 if generation == self.generation:
                     self._answers.append(answer)
 
 
+def _relocated(flat: np.ndarray, change: np.ndarray) -> np.ndarray:
+    """Flat (3n,) points moved by the (4, 4) ``change`` (the result was moved during a solve)."""
+    co = flat.reshape(-1, 3).astype(np.float64)
+    return np.ascontiguousarray(co @ change[:3, :3].T + change[:3, 3], dtype=np.float32).ravel()
+
+
 class Live:
-    """Live mode on one scene: the worker, the sculpt it follows, the result it updates."""
+    """Live mode on one scene: the worker, the sculpt it follows, the result it updates.
+    Blender objects are looked up through ``scene.blendsynth`` each tick, never kept: an undo or
+    a rename leaves no stale reference behind."""
 
     def __init__(self, context):
-        from .operators import job_request
-
         s = context.scene.blendsynth
-        self.scene = context.scene
         self.folder = tempfile.mkdtemp(prefix="blendsynth-live-")
-        req = job_request(context, self.folder)
-        self.sculpt = s.sculpt
-        self.objects = scene_io.sculpt_objects(s.sculpt)
+        try:
+            req = job_request(context, self.folder)
+        except BaseException:
+            shutil.rmtree(self.folder, ignore_errors=True)
+            raise
+        self.sculpt_name = s.sculpt.name
         self.worker = Worker(req.target, list(req.training), req.options, req.job)
         self.last: np.ndarray | None = None
         self.dirty = True
@@ -167,84 +234,115 @@ class Live:
         self.ticks: list[float] = []  # seconds each main-thread step took (wall clock)
         self.tick_cpu: list[float] = []  # ... of which the main thread ran (its CPU time: what blendsynth's work cost)
         self._submitted: dict[int, float] = {}
-        self._applying = None  # (answer, its remaining steps) while an answer is being applied
+        self._applying: tuple[Answer, Iterator[bool]] | None = None  # an answer being applied, and its remaining steps
 
     # -- main thread -----------------------------------------------------------------------
+    def sculpt_objects(self, context) -> list:
+        sculpt = context.scene.blendsynth.sculpt
+        if sculpt is None:
+            raise InputError(f"live: the sculpt {self.sculpt_name!r} is no longer chosen; choose it again and turn live on")
+        return scene_io.sculpt_objects(sculpt)
+
     def sculpt_points(self, context) -> np.ndarray:
         depsgraph = context.evaluated_depsgraph_get()
-        return np.concatenate([scene_io.mesh_arrays(o, depsgraph, shape_keys=False).points for o in self.objects])
+        return np.concatenate([scene_io.shown_points(o, depsgraph) for o in self.sculpt_objects(context)])
 
     def step(self, context) -> None:
-        """What one timer tick does: hand a changed sculpt to the worker, then apply the newest
-        answer a few keys at a time (at most ``STEP_BUDGET`` seconds of them a tick)."""
+        """What one timer tick does: hand a changed sculpt to the worker, or apply the newest
+        answer a few arrays at a time (at most ``STEP_BUDGET`` seconds of them a tick)."""
         t, cpu = time.perf_counter(), time.thread_time()
-        if self.dirty:
-            self.dirty = False
-            points = self.sculpt_points(context)
-            if self.last is None or not np.array_equal(points, self.last):
-                self.last = points
-                self.worker.submit(points)
-                self._submitted[self.worker.generation] = time.perf_counter()
-            self._timed(t, cpu)
-            return  # reading the sculpt was this tick's work: applying waits for the next
+        try:
+            if not (self.dirty and self._read_sculpt(context)):  # reading a changed sculpt is a tick's work
+                self._apply(context, t + STEP_BUDGET)
+        finally:
+            self.ticks.append(time.perf_counter() - t)
+            self.tick_cpu.append(time.thread_time() - cpu)
+
+    def _read_sculpt(self, context) -> bool:
+        """Submit the sculpt's points if they changed (True)."""
+        self.dirty = False
+        points = self.sculpt_points(context)
+        if self.last is not None and np.array_equal(points, self.last):
+            return False
+        self.last = points
+        meshes = self._existing_result(context)
+        placements = None if meshes is None else [np.linalg.inv(np.array(o.matrix_world)) for o in meshes]
+        self.worker.submit(points, placements)
+        self._submitted[self.worker.generation] = time.perf_counter()
+        return True
+
+    def _apply(self, context, until: float) -> None:
         answer = self.worker.take()
         if answer is not None:  # newer than what is being applied: start on it
             self._applying = (answer, self._tasks(context, answer))
-        while self._applying is not None and time.perf_counter() - t < STEP_BUDGET:
+        while self._applying is not None and time.perf_counter() < until:
             answer, tasks = self._applying
             if next(tasks, None) is None:
                 self._applying = None
                 started = self._submitted.get(answer.generation)
                 self.applied.append((answer.generation, answer.exact, time.perf_counter() - started if started else 0.0))
-        self._timed(t, cpu)
 
-    def _timed(self, t: float, cpu: float) -> None:
-        self.ticks.append(time.perf_counter() - t)
-        self.tick_cpu.append(time.thread_time() - cpu)
+    def flush(self, context) -> bool:
+        """Apply the answer in progress and any newer one the worker has, to the end (live turned
+        off: nothing computed is lost); True when the result is the exact answer for the sculpt."""
+        self._apply(context, float("inf"))
+        last = self.applied[-1] if self.applied else None
+        return bool(last and last[1] and last[0] == self.worker.generation)
 
-    def _tasks(self, context, answer: Answer):
-        """Apply ``answer`` to the result, one mesh's basis or one shape key per step (yields True)."""
+    def _tasks(self, context, answer: Answer) -> Iterator[bool]:
+        """Apply ``answer`` to the result, one array per step (yields True)."""
         s = context.scene.blendsynth
-        meshes = self._result_meshes(context)
+        meshes = self._existing_result(context) or self._make_result(context)
         s.result = meshes[0] if len(meshes) == 1 or meshes[0].parent is None else meshes[0].parent
         if [e.name for e in s.legend] != self.worker.characters:
             set_legend(s, self.worker.characters)
         yield True
-        for i, obj in enumerate(meshes):
-            sl = slice(int(self.worker.starts[i]), int(self.worker.starts[i + 1]))
-            inv = np.linalg.inv(np.array(obj.matrix_world))
-            neutral = answer.neutral[sl]
-            # as the asset has them: a mesh carries the expressions that move it (the teeth no smile)
-            moving = {n: o[sl] for n, o in answer.offsets.items() if np.any(o[sl])}
-            for name, world in [("Basis", neutral), *((n, neutral + o) for n, o in moving.items())]:
-                scene_io.set_key(obj, name, world @ inv[:3, :3].T + inv[:3, 3])
+        for obj, mesh in zip(meshes, answer.meshes):
+            now = np.linalg.inv(np.array(obj.matrix_world))
+            moved = not np.allclose(now, mesh.to_object)
+            change = now @ np.linalg.inv(mesh.to_object)
+
+            def placed(flat, moved=moved, change=change):
+                return _relocated(flat, change) if moved else flat
+
+            scene_io.set_key(obj, "Basis", placed(mesh.basis), update=False)
+            yield True
+            for name, points in mesh.keys.items():
+                scene_io.set_key(obj, name, placed(points), update=False)
                 yield True
-            ibs = [InbetweenArrays(e, n, w, o[sl]) for e, n, w, o in answer.inbetweens if e in moving]
-            names = {scene_io.INBETWEEN_KEY.format(expression=ib.expression, inbetween=ib.name) for ib in ibs}
-            scene_io.keep_keys(obj, {"Basis", *moving, *names})
-            yield True
-            scene_io.add_inbetweens(obj, ibs)
-            yield True
-            scene_io.set_character_colours(obj.data, answer.weights[sl])
+            scene_io.keep_keys(obj, {"Basis", *mesh.keys, *(ib.key for ib in mesh.inbetweens)})
+            for ib in mesh.inbetweens:
+                scene_io.set_key(obj, ib.key, placed(ib.points), update=False)
+                scene_io.drive_inbetween(obj, ib.expression, ib.key, ib.weight, list(ib.knots))
+                yield True
+            scene_io.set_character_colours(obj.data, mesh.colours.reshape(-1, 4))
+            obj.data.update()
             yield True
 
-    def _result_meshes(self, context) -> list:
-        """The result's mesh objects in the session's mesh order, made from the sculpt's meshes the first time."""
+    def _existing_result(self, context) -> list | None:
+        """The result's mesh objects in the session's mesh order, when the result has one of the
+        sculpt's topology for each of the session's meshes; else None."""
         s = context.scene.blendsynth
         names = [os.path.basename(p) for p in self.worker.mesh_paths]
-        if s.result is not None:
-            mine = {scene_io.base_name(o.name): o for o in [s.result, *s.result.children_recursive] if o.type == "MESH"}
-            found = [mine.get(n) for n in names] if len(mine) > 1 or len(names) > 1 else list(mine.values())
-            if len(found) == len(names) and all(
-                o is not None and len(o.data.vertices) == len(src.data.vertices) for o, src in zip(found, self.objects)
-            ):
-                return found
+        if s.result is None or not names:
+            return None
+        mine = {scene_io.base_name(o.name): o for o in [s.result, *s.result.children_recursive] if o.type == "MESH"}
+        found = [mine.get(n) for n in names] if len(mine) > 1 or len(names) > 1 else list(mine.values())
+        sizes = [len(o.data.vertices) for o in self.sculpt_objects(context)]
+        if len(found) == len(names) == len(sizes) and all(o is not None and len(o.data.vertices) == n for o, n in zip(found, sizes)):
+            return found
+        return None
+
+    def _make_result(self, context) -> list:
+        """A result made from the sculpt's meshes (at the identity: the answers are in world space)."""
+        objects = self.sculpt_objects(context)
+        names = [os.path.basename(p) for p in self.worker.mesh_paths]
         made = []
         holder = None
-        if len(self.objects) > 1:  # several meshes: under an Empty named as a result, each named as its mesh
-            holder = bpy.data.objects.new(f"{scene_io.stem(self.sculpt.name)}_blendsynth", None)
+        if len(objects) > 1:  # several meshes: under an Empty named as a result, each named as its mesh
+            holder = bpy.data.objects.new(f"{scene_io.stem(self.sculpt_name)}_blendsynth", None)
             context.scene.collection.objects.link(holder)
-        for src, name in zip(self.objects, names):
+        for src, name in zip(objects, names):
             label = name if holder is not None else f"{scene_io.stem(src.name)}_blendsynth"
             obj = bpy.data.objects.new(label, src.data.copy())
             if obj.data.shape_keys:
@@ -271,26 +369,59 @@ def get(scene) -> Live | None:
 
 def _on_depsgraph(scene, depsgraph) -> None:
     live = get(scene)
-    if live is None:
+    sculpt = scene.blendsynth.sculpt if live is not None else None
+    if sculpt is None:
         return
-    ids = {o.original for o in live.objects} | {o.data.original for o in live.objects}
+    objects = [sculpt, *sculpt.children_recursive]
+    ids = {o.original for o in objects} | {o.data.original for o in objects if o.data is not None}
     if any(u.id.original in ids and (u.is_updated_geometry or u.is_updated_transform) for u in depsgraph.updates):
         live.dirty = True
 
 
 def _tick():
-    for live in list(_LIVE.values()):
+    for key, live in list(_LIVE.items()):
         try:
             live.step(bpy.context)
-        except Exception:  # noqa: BLE001 - a timer that raises is unregistered by Blender: report, keep going
-            live.worker.error = live.worker.error or "blendsynth live: applying a result failed"
+        except Exception as e:  # noqa: BLE001 - a timer that raises is unregistered by Blender: stop this scene's live, keep its line
+            live.worker.error = live.worker.error or (
+                str(e) if isinstance(e, BlendsynthError) else f"blendsynth live: {type(e).__name__}: {e}"
+            )
+            _stop(key)
     return TICK_SECONDS if _LIVE else None
+
+
+def _stop(key: int) -> None:
+    live = _LIVE.pop(key, None)
+    if live is not None:
+        live.close()  # the worker ends when its solve returns; unregister waits for it (disable_all)
+        _STOPPING.append(live.worker)
+        _ERRORS[key] = live.worker.error
+    if not _LIVE:
+        _unhook()
+
+
+#: the last error of each scene's live mode that ended (the panel shows it)
+_ERRORS: dict[int, str | None] = {}
+
+
+def error(scene) -> str | None:
+    """The line of the scene's live failure, while on or since it stopped (None: none)."""
+    live = get(scene)
+    return live.worker.error if live is not None else _ERRORS.get(scene.as_pointer())
+
+
+def _unhook() -> None:
+    if _on_depsgraph in bpy.app.handlers.depsgraph_update_post:
+        bpy.app.handlers.depsgraph_update_post.remove(_on_depsgraph)
+    if bpy.app.timers.is_registered(_tick):
+        bpy.app.timers.unregister(_tick)
 
 
 def enable(context) -> Live:
     disable(context)
     live = Live(context)
     _LIVE[context.scene.as_pointer()] = live
+    _ERRORS.pop(context.scene.as_pointer(), None)
     if _on_depsgraph not in bpy.app.handlers.depsgraph_update_post:
         bpy.app.handlers.depsgraph_update_post.append(_on_depsgraph)
     if not bpy.app.timers.is_registered(_tick):
@@ -298,32 +429,33 @@ def enable(context) -> Live:
     return live
 
 
-def disable(context) -> None:
-    """Stop following the sculpt: the result keeps the last answer applied."""
-    live = _LIVE.pop(context.scene.as_pointer(), None)
-    if live is not None:
-        live.close()  # the worker ends when its solve returns; unregister waits for it (disable_all)
-        _STOPPING.append(live.worker)
-    if not _LIVE:
-        if _on_depsgraph in bpy.app.handlers.depsgraph_update_post:
-            bpy.app.handlers.depsgraph_update_post.remove(_on_depsgraph)
-        if bpy.app.timers.is_registered(_tick):
-            bpy.app.timers.unregister(_tick)
+def disable(context) -> bool | None:
+    """Stop following the sculpt, the answers already computed applied first (nothing is lost);
+    True when the result is then the exact answer for the sculpt, None when live was off."""
+    live = get(context.scene)
+    if live is None:
+        return None
+    try:
+        return live.flush(context)
+    finally:
+        _stop(context.scene.as_pointer())
+
+
+@bpy.app.handlers.persistent
+def on_load_pre(*_args) -> None:
+    """Another file is opened: every live mode ends (its scenes are about to go), nothing waited for."""
+    for key in list(_LIVE):
+        _stop(key)
 
 
 def disable_all() -> None:
     """Stop every scene's live mode and let the workers end (unregister: Blender is unloading
     the add-on, so a worker still in a solve is waited for, up to ``JOIN_SECONDS``)."""
-    for live in list(_LIVE.values()):
-        live.close()
-        _STOPPING.append(live.worker)
-    _LIVE.clear()
+    for key in list(_LIVE):
+        _stop(key)
     while _STOPPING:
         _STOPPING.pop().join(JOIN_SECONDS)
-    if _on_depsgraph in bpy.app.handlers.depsgraph_update_post:
-        bpy.app.handlers.depsgraph_update_post.remove(_on_depsgraph)
-    if bpy.app.timers.is_registered(_tick):
-        bpy.app.timers.unregister(_tick)
+    _unhook()
 
 
 def wait(timeout: float, context=None) -> bool:

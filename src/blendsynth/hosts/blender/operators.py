@@ -13,6 +13,7 @@ import shutil
 import tempfile
 import threading
 import traceback
+from dataclasses import dataclass
 
 import bpy
 
@@ -20,39 +21,9 @@ from ...errors import BlendsynthError, InputError
 from ...log import LOGGER
 from ...job.pipeline import SynthRequest, synth_stages
 from ...stage.arrays import read_inbetweens
-from ...stage.read import character_units
-from . import scene_io
-from .settings import options_from_settings, set_legend
-
-
-def result_name(sculpt) -> str:
-    """The result's name (its stage's root prim and its object): the sculpt's, marked."""
-    return f"{scene_io.stem(sculpt.name)}_blendsynth"
-
-
-def job_request(context, folder: str, output: str | None = None, save_recipe: str | None = None, prefix: str = "") -> SynthRequest:
-    """The job of ``scene.blendsynth``: the sculpt's stage (and a collection's characters) written
-    into ``folder`` (as ``<prefix>sculpt.usdc``, ``<prefix>training/``), the result to ``output``
-    (default: into ``folder``)."""
-    s = context.scene.blendsynth
-    if s.sculpt is None:
-        raise InputError("no sculpt: choose the mesh object to synthesize for in the blendsynth panel")
-    if s.training_collection is not None:
-        units = context.scene.unit_settings.scale_length  # the scene's characters and sculpt share its unit
-        os.makedirs(os.path.join(folder, f"{prefix}training"), exist_ok=True)
-        training = scene_io.write_collection(context, s.training_collection, os.path.join(folder, f"{prefix}training"), units)
-    elif s.training_dir:
-        training = scene_io.training_files(s.training_dir)
-        units = character_units(training[0])[0]  # Blender keeps an imported file's numbers: its unit (decision 022)
-    else:
-        raise InputError("no training library: choose a folder of USD characters or a collection in the blendsynth panel")
-    objects = scene_io.sculpt_objects(s.sculpt)
-    target = scene_io.write_scene_character(
-        context, objects, os.path.join(folder, f"{prefix}sculpt.usdc"), "Sculpt", units, shape_keys=False
-    )
-    options, job = options_from_settings(s)
-    output = output or os.path.join(folder, f"{result_name(s.sculpt)}.usdc")
-    return SynthRequest(target=target, training=training, output=output, options=options, job=job, save_recipe=save_recipe)
+from . import live, scene_io
+from .request import job_request, result_name
+from .settings import set_legend
 
 
 class Progress:
@@ -76,9 +47,23 @@ class Progress:
             self.wm.progress_end()
 
 
-def bring_in(context, req: SynthRequest, report: dict | None = None):
+@dataclass(frozen=True)
+class JobSummary:
+    """What Blender's report area and legend say of a finished job: its characters (in the
+    composition's order) and its expressions."""
+
+    characters: tuple[str, ...]
+    expressions: tuple[str, ...]
+
+    @classmethod
+    def of(cls, report) -> JobSummary:
+        """From ``pipeline.synth_stages``' report (README, "--report")."""
+        return cls(tuple(report.get("characters", ())), tuple(report.get("expressions", ())))
+
+
+def bring_in(context, req: SynthRequest, summary: JobSummary | None = None):
     """The job's result into ``scene.blendsynth.result`` (in place when it can be), its
-    characters into the legend; the object."""
+    characters into the legend (``summary``); the object."""
     s = context.scene.blendsynth
     result = scene_io.bring_in_result(context, req.output, s.result)
     if result is not s.result:
@@ -89,19 +74,19 @@ def bring_in(context, req: SynthRequest, report: dict | None = None):
     for obj in meshes:
         found = inbetweens.get(scene_io.base_name(obj.name)) or (next(iter(inbetweens.values())) if len(meshes) == 1 and inbetweens else [])
         scene_io.add_inbetweens(obj, found)
-    if report is not None:
-        set_legend(s, report.get("characters", []))
+    if summary is not None:
+        set_legend(s, summary.characters)
     return result
 
 
-def synthesize(context) -> tuple[object, dict]:
-    """Run the job here and bring the result in; (the result object, the job's report)."""
+def synthesize(context) -> tuple[bpy.types.Object, JobSummary]:
+    """Run the job here and bring the result in; (the result object, what the job made)."""
     folder = tempfile.mkdtemp(prefix="blendsynth-")
     progress = Progress(context.window_manager)
     try:
         req = job_request(context, folder)
-        report = synth_stages(req, progress)
-        return bring_in(context, req, report), report
+        summary = JobSummary.of(synth_stages(req, progress))
+        return bring_in(context, req, summary), summary
     finally:
         progress.end()
         shutil.rmtree(folder, ignore_errors=True)
@@ -118,7 +103,7 @@ class BackgroundJob:
     def __init__(self, req: SynthRequest):
         self.req = req
         self.stage, self.fraction = "read", 0.0
-        self.report: dict | None = None
+        self.summary: JobSummary | None = None
         self.error: BaseException | None = None
         self._cancelled = False
         self._thread = threading.Thread(target=self._run, name="blendsynth-synthesize", daemon=True)
@@ -131,7 +116,7 @@ class BackgroundJob:
 
     def _run(self) -> None:
         try:
-            self.report = synth_stages(self.req, self._progress)
+            self.summary = JobSummary.of(synth_stages(self.req, self._progress))
         except BaseException as e:  # noqa: BLE001 - handed to the main thread, which reports it in one line
             self.error = e
 
@@ -158,7 +143,7 @@ PUBLISHED_SCULPT = "{stem}.sculpt.usdc"
 PUBLISHED_RECIPE = "{stem}.recipe.usda"
 
 
-def publish(context, filepath: str) -> tuple[str, dict]:
+def publish(context, filepath: str) -> tuple[str, JobSummary]:
     """Write the asset to ``filepath`` through the command line's job, with its sculpt stage and its
     recipe stage beside it (a collection's characters in ``<stem>.training/``); (path, report).
     On failure the files this wrote are gone and any they replaced are back."""
@@ -171,7 +156,7 @@ def publish(context, filepath: str) -> tuple[str, dict]:
     progress = Progress(context.window_manager)
     try:
         req = job_request(context, folder, output, os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem)), prefix=f"{stem}.")
-        report = synth_stages(req, progress)
+        summary = JobSummary.of(synth_stages(req, progress))
     except BaseException:
         for new, old in kept:
             _remove(new)
@@ -182,7 +167,7 @@ def publish(context, filepath: str) -> tuple[str, dict]:
         progress.end()
     for _, old in kept:
         _remove(old)
-    return output, report
+    return output, summary
 
 
 def _remove(path: str | None) -> None:
@@ -219,8 +204,8 @@ def reported(operator, work) -> set[str]:
     return {"FINISHED"}
 
 
-def _published_line(path: str, report: dict) -> str:
-    return f"published {path} ({len(report.get('expressions', []))} expressions) with its recipe"
+def _published_line(path: str, summary: JobSummary) -> str:
+    return f"published {path} ({len(summary.expressions)} expressions) with its recipe"
 
 
 class BLENDSYNTH_OT_publish(bpy.types.Operator):
@@ -241,8 +226,8 @@ class BLENDSYNTH_OT_publish(bpy.types.Operator):
         return reported(self, lambda: _published_line(*publish(context, self.filepath)))
 
 
-def _synthesized_line(result, report: dict) -> str:
-    return f"{result.name}: {len(report.get('expressions', []))} expressions from {', '.join(report.get('characters', []))}"
+def _synthesized_line(result, summary: JobSummary) -> str:
+    return f"{result.name}: {len(summary.expressions)} expressions from {', '.join(summary.characters)}"
 
 
 class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
@@ -292,13 +277,13 @@ class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
             if job.error is not None:
                 self.report({"WARNING" if isinstance(job.error, Cancelled) else "ERROR"}, one_line(job.error))
                 return {"CANCELLED"}
-            result = bring_in(context, job.req, job.report)
+            result = bring_in(context, job.req, job.summary)
         except Exception as e:  # noqa: BLE001
             self.report({"ERROR"}, one_line(e))
             return {"CANCELLED"}
         finally:
             shutil.rmtree(self._folder, ignore_errors=True)
-        self.report({"INFO"}, _synthesized_line(result, job.report))
+        self.report({"INFO"}, _synthesized_line(result, job.summary))
         return {"FINISHED"}
 
 
@@ -307,19 +292,21 @@ class BLENDSYNTH_OT_live(bpy.types.Operator):
 
     bl_idname = "blendsynth.live"
     bl_label = "Live"
-    bl_options = {"REGISTER"}
+    bl_options = {"REGISTER", "UNDO"}  # live off: the result as live left it is an undo step
 
     enable: bpy.props.BoolProperty(name="Enable", description="turn live on (off: the result keeps the last answer)", default=True)
 
     def execute(self, context):
-        from . import live
-
         def work():
             if self.enable:
                 live.enable(context)
-            else:
-                live.disable(context)
-            return f"blendsynth live {'on' if self.enable else 'off'}"
+                return "blendsynth live on"
+            exact = live.disable(context)
+            if exact is None:
+                return "blendsynth live was off"
+            return "blendsynth live off: " + (
+                "the result is the exact one for the sculpt" if exact else "the result is a quick answer; Synthesize for the exact one"
+            )
 
         return reported(self, work)
 

@@ -58,8 +58,8 @@ class BLENDSYNTH_PT_options(_Sidebar, bpy.types.Panel):
         s = context.scene.blendsynth
         col = self.layout.column()
         col.use_property_split = True
-        for _, name, _, _ in panel_options():
-            col.prop(s, name)
+        for option in panel_options():
+            col.prop(s, option.name)
 
 
 CLASSES = (BLENDSYNTH_PT_main, BLENDSYNTH_PT_options)

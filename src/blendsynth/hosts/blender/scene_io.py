@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Mapping
 
 import bpy
 import numpy as np
@@ -43,8 +44,17 @@ def _faces(mesh) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _co(data, n: int) -> np.ndarray:
+    """(n, 3) float64 points of a shape key, or of a mesh's vertices (``mesh.vertices``): read
+    through ``ShapeKey.points`` and the ``position`` attribute, Blender's raw-array paths
+    (``ShapeKey.data`` and ``vertices`` convert point by point: 6 ms and 1.3 ms for 25k points
+    against 0.05 ms and 0.1 ms, Blender 4.2)."""
     co = np.empty(3 * n, dtype=np.float32)
-    data.foreach_get("co", co)
+    if isinstance(data, bpy.types.ShapeKey):
+        data.points.foreach_get("co", co)
+    elif isinstance(data, bpy.types.Mesh):
+        data.attributes["position"].data.foreach_get("vector", co)
+    else:
+        data.foreach_get("co", co)
     return co.reshape(n, 3).astype(np.float64)
 
 
@@ -57,9 +67,16 @@ def mesh_arrays(obj, depsgraph, *, shape_keys: bool) -> MeshArrays:
     counts, indices = _faces(mesh)
     if shape_keys:
         keys = mesh.shape_keys
-        basis = _co(keys.reference_key.data if keys else mesh.vertices, n)
-        shapes = {k.name: _world(_co(k.data, n), world) for k in (keys.key_blocks if keys else []) if k != keys.reference_key}
+        basis = _co(keys.reference_key if keys else mesh, n)
+        shapes = {k.name: _world(_co(k, n), world) for k in (keys.key_blocks if keys else []) if k != keys.reference_key}
         return MeshArrays(base_name(obj.name), _world(basis, world), counts, indices, shapes)
+    return MeshArrays(base_name(obj.name), shown_points(obj, depsgraph), counts, indices)
+
+
+def shown_points(obj, depsgraph) -> np.ndarray:
+    """(n, 3) world-space points of mesh object ``obj`` as the viewport shows it (modifiers and
+    shape-key mix applied); an InputError when its modifiers change the number of points."""
+    n = len(obj.data.vertices)
     evaluated = obj.evaluated_get(depsgraph)
     shown = evaluated.to_mesh()
     try:
@@ -68,10 +85,10 @@ def mesh_arrays(obj, depsgraph, *, shape_keys: bool) -> MeshArrays:
                 f"the sculpt {obj.name!r} shows {len(shown.vertices)} points with its modifiers but its mesh has {n}; "
                 "apply or disable the modifiers that change its topology"
             )
-        points = _co(shown.vertices, n)
+        points = _co(shown, n)
     finally:
         evaluated.to_mesh_clear()
-    return MeshArrays(base_name(obj.name), _world(points, world), counts, indices)
+    return _world(points, np.array(obj.matrix_world))
 
 
 def sculpt_objects(obj) -> list:
@@ -130,8 +147,8 @@ def _key_arrays(obj) -> dict[str, np.ndarray]:
     n = len(mesh.vertices)
     keys = mesh.shape_keys
     if not keys:
-        return {"Basis": _co(mesh.vertices, n)}
-    return {"Basis" if k == keys.reference_key else k.name: _co(k.data, n) for k in keys.key_blocks}
+        return {"Basis": _co(mesh, n)}
+    return {"Basis" if k == keys.reference_key else k.name: _co(k, n) for k in keys.key_blocks}
 
 
 def _same_topology(a, b) -> bool:
@@ -143,21 +160,23 @@ def _same_topology(a, b) -> bool:
     return bool(np.array_equal(ia, ib))
 
 
-def set_key(target, name: str, co: np.ndarray) -> None:
+def set_key(target, name: str, co: np.ndarray, *, update: bool = True) -> None:
     """Set one shape key of mesh object ``target`` ('Basis': its points and reference key) to
-    ``co`` (n, 3), object space, in place; a key it lacks is added."""
+    ``co`` (n, 3) or flat (3n,), object space, in place; a key it lacks is added. ``update``:
+    tag the mesh for redraw (live tags it once after its last key)."""
     mesh = target.data
     flat = np.ascontiguousarray(co, dtype=np.float32).ravel()
     if name == "Basis":
-        mesh.vertices.foreach_set("co", flat)
+        mesh.attributes["position"].data.foreach_set("vector", flat)
         if mesh.shape_keys is not None:
-            mesh.shape_keys.reference_key.data.foreach_set("co", flat)
+            mesh.shape_keys.reference_key.points.foreach_set("co", flat)
     else:
         if mesh.shape_keys is None:
             target.shape_key_add(name="Basis", from_mix=False)
         block = mesh.shape_keys.key_blocks.get(name) or target.shape_key_add(name=name, from_mix=False)
-        block.data.foreach_set("co", flat)
-    mesh.update()
+        block.points.foreach_set("co", flat)
+    if update:
+        mesh.update()
 
 
 def keep_keys(target, names: set[str]) -> None:
@@ -169,12 +188,13 @@ def keep_keys(target, names: set[str]) -> None:
         target.shape_key_remove(keys.key_blocks[name])
 
 
-def set_keys(target, keys: dict[str, np.ndarray]) -> None:
+def set_keys(target, keys: Mapping[str, np.ndarray]) -> None:
     """Give mesh object ``target`` these points ('Basis') and shape keys ({name: (n, 3) points},
     object space), in place: keys it has and ``keys`` lacks are removed, new ones added."""
     for name, co in keys.items():
-        set_key(target, name, co)
+        set_key(target, name, co, update=False)
     keep_keys(target, set(keys))
+    target.data.update()
 
 
 def update_in_place(target, source) -> None:
@@ -325,41 +345,58 @@ def add_inbetweens(obj, inbetweens) -> None:
     keys = mesh.shape_keys
     if keys is None or not inbetweens:
         return
-    basis = _co(keys.reference_key.data, len(mesh.vertices))
-    by_expression: dict[str, list] = {}
-    for ib in inbetweens:
-        by_expression.setdefault(ib.expression, []).append(ib)
+    basis = _co(keys.reference_key, len(mesh.vertices))
     inv = np.linalg.inv(np.array(obj.matrix_world))[:3, :3]
-    for expression, ibs in by_expression.items():
+    for expression, ibs in inbetweens_by_expression(inbetweens).items():
         full_key = keys.key_blocks.get(expression)
         if full_key is None:
             continue
-        full = _co(full_key.data, len(mesh.vertices)) - basis
-        knots = sorted({0.0, 1.0, *(ib.weight for ib in ibs)})
+        full = _co(full_key, len(mesh.vertices)) - basis
+        knots = inbetween_knots(ibs)
         for ib in ibs:
             name = INBETWEEN_KEY.format(expression=expression, inbetween=ib.name)
-            set_key(obj, name, basis + ib.offsets @ inv.T - ib.weight * full)
-            block = keys.key_blocks[name]
-            block.slider_min, block.slider_max = 0.0, 1.0
-            k = knots.index(ib.weight)
-            lo, hi = knots[max(k - 1, 0)], knots[min(k + 1, len(knots) - 1)]
-            up = f"(v - {lo!r}) / {ib.weight - lo!r}" if ib.weight > lo else "1.0"
-            down = f"({hi!r} - v) / {hi - ib.weight!r}" if hi > ib.weight else "1.0"
-            expression_text = f"max(0.0, min({up}, {down}))"
-            path = f'key_blocks["{name}"].value'
-            have = keys.animation_data.drivers.find(path) if keys.animation_data else None
-            if have is not None and have.driver.expression == expression_text and have.driver.is_valid:
-                continue  # the same ramp as before (live: every answer): keep it
-            block.driver_remove("value")
-            fcurve = block.driver_add("value")
-            driver = fcurve.driver
-            driver.type = "SCRIPTED"
-            var = driver.variables.new()
-            var.name, var.type = "v", "SINGLE_PROP"
-            var.targets[0].id_type = "KEY"
-            var.targets[0].id = keys
-            var.targets[0].data_path = f'key_blocks["{expression}"].value'
-            driver.expression = expression_text
+            set_key(obj, name, basis + ib.offsets @ inv.T - ib.weight * full, update=False)
+            drive_inbetween(obj, expression, name, ib.weight, knots)
+    mesh.update()
+
+
+def inbetweens_by_expression(inbetweens) -> Mapping[str, list]:
+    """The inbetweens (``stage.arrays.InbetweenArrays``) grouped by their expression, in order."""
+    by_expression: dict[str, list] = {}
+    for ib in inbetweens:
+        by_expression.setdefault(ib.expression, []).append(ib)
+    return by_expression
+
+
+def inbetween_knots(inbetweens) -> list[float]:
+    """The weights an expression's inbetween ramps turn at: 0, each inbetween's, 1."""
+    return sorted({0.0, 1.0, *(ib.weight for ib in inbetweens)})
+
+
+def drive_inbetween(obj, expression: str, name: str, weight: float, knots: list[float]) -> None:
+    """The driver of inbetween key ``name`` of ``expression`` (``add_inbetweens``): a hat of the
+    expression key's value over ``knots``; kept when it is already that hat."""
+    keys = obj.data.shape_keys
+    block = keys.key_blocks[name]
+    block.slider_min, block.slider_max = 0.0, 1.0
+    k = knots.index(weight)
+    lo, hi = knots[max(k - 1, 0)], knots[min(k + 1, len(knots) - 1)]
+    up = f"(v - {lo!r}) / {weight - lo!r}" if weight > lo else "1.0"
+    down = f"({hi!r} - v) / {hi - weight!r}" if hi > weight else "1.0"
+    expression_text = f"max(0.0, min({up}, {down}))"
+    path = f'key_blocks["{name}"].value'
+    have = keys.animation_data.drivers.find(path) if keys.animation_data else None
+    if have is not None and have.driver.expression == expression_text and have.driver.is_valid:
+        return  # the same ramp as before (live: every answer): keep it
+    block.driver_remove("value")
+    driver = block.driver_add("value").driver
+    driver.type = "SCRIPTED"
+    var = driver.variables.new()
+    var.name, var.type = "v", "SINGLE_PROP"
+    var.targets[0].id_type = "KEY"
+    var.targets[0].id = keys
+    var.targets[0].data_path = f'key_blocks["{expression}"].value'
+    driver.expression = expression_text
 
 
 #: the colour attributes the composition view shows (the result's own displayColor: the weights
@@ -378,18 +415,24 @@ def result_meshes(result) -> list:
     return meshes
 
 
-def set_character_colours(mesh, weights: np.ndarray) -> None:
-    """displayColor (per point) of the composition's weights (n, K), mixed over the palette."""
+def character_colours(weights: np.ndarray) -> np.ndarray:
+    """(n, 4) float32 RGBA of the composition's weights (n, K) mixed over the palette (no ``bpy``:
+    live makes them on its worker)."""
     from ...palette import blended_colours
 
-    rgba = np.ones((len(mesh.vertices), 4), dtype=np.float32)
+    rgba = np.ones((len(weights), 4), dtype=np.float32)
     rgba[:, :3] = blended_colours(np.asarray(weights, dtype=np.float64))
+    return rgba
+
+
+def set_character_colours(mesh, rgba: np.ndarray) -> None:
+    """displayColor (per point) set to ``rgba`` (n, 4) (``character_colours``)."""
     attr = mesh.color_attributes.get(CHARACTER_COLOURS)
     if attr is not None and (attr.domain != "POINT" or attr.data_type != "FLOAT_COLOR"):
         mesh.color_attributes.remove(attr)
         attr = None
     attr = attr or mesh.color_attributes.new(CHARACTER_COLOURS, "FLOAT_COLOR", "POINT")
-    attr.data.foreach_set("color", rgba.ravel())
+    attr.data.foreach_set("color", np.ascontiguousarray(rgba, dtype=np.float32).ravel())
 
 
 def show_colours(mesh, mode: str) -> None:

@@ -8,10 +8,11 @@ the sculpt, the result, and the job's options: one Blender property per option o
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import bpy
 
-from ...options import JobOptions, SynthOptions, specs
+from ...options import JobOptions, OptionSpec, SynthOptions, specs
 
 #: options of the table the panel does not offer, and why
 NOT_IN_THE_PANEL = {
@@ -48,9 +49,23 @@ def option_property(name: str, default, spec):
     raise TypeError(f"option {name}: no Blender property for a {type(default).__name__} default")
 
 
-def panel_options() -> list[tuple[type, str, object, object]]:
-    """(class, name, default, spec) of the options the panel offers, in the table's order."""
-    return [(c, n, d, s) for c, n, d, s in specs() if s.flag and n not in NOT_IN_THE_PANEL]
+#: what an option's default can be (the table's types)
+Default = bool | int | float | str | tuple[str, ...] | None
+
+
+@dataclass(frozen=True)
+class PanelOption:
+    """One option of the table that the panel offers: its options class, field, default and spec."""
+
+    owner: type
+    name: str
+    default: Default
+    spec: OptionSpec
+
+
+def panel_options() -> list[PanelOption]:
+    """The options the panel offers, in the table's order."""
+    return [PanelOption(c, n, d, s) for c, n, d, s in specs() if s.flag and n not in NOT_IN_THE_PANEL]
 
 
 class LegendEntry(bpy.types.PropertyGroup):
@@ -92,8 +107,8 @@ def _settings_class() -> type:
         ),
         "legend": bpy.props.CollectionProperty(name="Legend", description="the result's characters and their colours", type=LegendEntry),
     }
-    for _, name, default, spec in panel_options():
-        annotations[name] = option_property(name, default, spec)
+    for o in panel_options():
+        annotations[o.name] = option_property(o.name, o.default, o.spec)
     return type("BLENDSYNTH_PG_settings", (bpy.types.PropertyGroup,), {"__annotations__": annotations, "__doc__": __doc__})
 
 
@@ -115,7 +130,7 @@ def _value(settings, name: str, default, spec):
 
 def options_from_settings(settings) -> tuple[SynthOptions, JobOptions]:
     """The job's options from ``scene.blendsynth`` (an InputError names a bad value, as on the command line)."""
-    values: dict[type, dict] = {SynthOptions: {}, JobOptions: dict(NOT_IN_THE_PANEL)}
-    for cls, name, default, spec in panel_options():
-        values[cls][name] = _value(settings, name, default, spec)
+    values: dict[type, dict[str, Default]] = {SynthOptions: {}, JobOptions: dict(NOT_IN_THE_PANEL)}
+    for o in panel_options():
+        values[o.owner][o.name] = _value(settings, o.name, o.default, o.spec)
     return SynthOptions(**values[SynthOptions]), JobOptions(**values[JobOptions])

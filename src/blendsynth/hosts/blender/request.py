@@ -1,0 +1,45 @@
+"""The job of ``scene.blendsynth``: its sculpt and training characters written as stages, its options.
+
+``job_request`` is what Synthesize, Publish and live run (``pipeline.SynthRequest``); no operator
+lives here, so the operators and live mode both build on it.
+"""
+
+from __future__ import annotations
+
+import os
+
+from ...errors import InputError
+from ...job.pipeline import SynthRequest
+from ...stage.read import character_units
+from . import scene_io
+from .settings import options_from_settings
+
+
+def result_name(sculpt) -> str:
+    """The result's name (its stage's root prim and its object): the sculpt's, marked."""
+    return f"{scene_io.stem(sculpt.name)}_blendsynth"
+
+
+def job_request(context, folder: str, output: str | None = None, save_recipe: str | None = None, prefix: str = "") -> SynthRequest:
+    """The job of ``scene.blendsynth``: the sculpt's stage (and a collection's characters) written
+    into ``folder`` (as ``<prefix>sculpt.usdc``, ``<prefix>training/``), the result to ``output``
+    (default: into ``folder``)."""
+    s = context.scene.blendsynth
+    if s.sculpt is None:
+        raise InputError("no sculpt: choose the mesh object to synthesize for in the blendsynth panel")
+    if s.training_collection is not None:
+        units = context.scene.unit_settings.scale_length  # the scene's characters and sculpt share its unit
+        os.makedirs(os.path.join(folder, f"{prefix}training"), exist_ok=True)
+        training = scene_io.write_collection(context, s.training_collection, os.path.join(folder, f"{prefix}training"), units)
+    elif s.training_dir:
+        training = scene_io.training_files(s.training_dir)
+        units = character_units(training[0])[0]  # Blender keeps an imported file's numbers: its unit (decision 022)
+    else:
+        raise InputError("no training library: choose a folder of USD characters or a collection in the blendsynth panel")
+    objects = scene_io.sculpt_objects(s.sculpt)
+    target = scene_io.write_scene_character(
+        context, objects, os.path.join(folder, f"{prefix}sculpt.usdc"), "Sculpt", units, shape_keys=False
+    )
+    options, job = options_from_settings(s)
+    output = output or os.path.join(folder, f"{result_name(s.sculpt)}.usdc")
+    return SynthRequest(target=target, training=training, output=output, options=options, job=job, save_recipe=save_recipe)
