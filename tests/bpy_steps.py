@@ -102,6 +102,7 @@ def _state() -> dict:
         "scene_props": sorted(p.identifier for p in scene.bl_rna.properties),
         "scene_has_settings": hasattr(bpy.types.Scene, "blendsynth"),
         "operator": "BLENDSYNTH_OT_synthesize" in dir(bpy.types),
+        "load_handlers": [h.__name__ for h in bpy.app.handlers.load_pre],
     }
 
 
@@ -302,9 +303,23 @@ def publish(spec_path: str) -> None:
     print("BLENDSYNTH_PUBLISH " + json.dumps(out))
 
 
+def _edit(sculpt, where, scale: float) -> None:
+    """A broad stroke: the points ``where`` selects (of their x) scaled by ``scale``."""
+    n = len(sculpt.data.vertices)
+    co = np.empty(3 * n, dtype=np.float32)
+    sculpt.data.vertices.foreach_get("co", co)
+    co = co.reshape(n, 3)
+    co[where(co[:, 0])] *= scale
+    sculpt.data.vertices.foreach_set("co", co.ravel())
+    sculpt.data.update()
+
+
 def live(spec_path: str) -> None:
     """Live on an imported sculpt: the first answer, then an edit of the sculpt's points (wait
-    applies each); then live off and Synthesize of the edited sculpt, for comparison."""
+    applies each); a second edit solved but not applied when live is turned off (live off applies
+    it); the file saved and opened again; then Synthesize of the edited sculpt, for comparison."""
+    import time
+
     spec = json.load(open(spec_path))
     from blendsynth.hosts.blender import live as live_mode
 
@@ -313,27 +328,36 @@ def live(spec_path: str) -> None:
     out = {"first": live_mode.wait(120)}
     result = settings.result
     arrays = {f"first:{k}": v for k, v in _world_keys(result).items()}
-    n = len(sculpt.data.vertices)
-    co = np.empty(3 * n, dtype=np.float32)
-    sculpt.data.vertices.foreach_get("co", co)
-    co = co.reshape(n, 3)
-    co[co[:, 0] > np.median(co[:, 0])] *= 1.02  # a broad stroke: one side of the face 2% wider
-    sculpt.data.vertices.foreach_set("co", co.ravel())
-    sculpt.data.update()
+    _edit(sculpt, lambda x: x > np.median(x), 1.02)  # one side of the face 2% wider
     state = live_mode.get(bpy.context.scene)
     out["edited"] = live_mode.wait(120)
     out["same_object"] = settings.result == result
-    out["applied"] = state.applied
+    arrays.update({f"edited:{k}": v for k, v in _world_keys(settings.result).items()})
+    _edit(sculpt, lambda x: x < np.median(x), 1.01)  # the other side 1% wider: solved, then live off
+    state.dirty = True  # what the depsgraph handler does (no event loop here)
+    state.step(bpy.context)  # hands the points to the worker
+    while state.worker.solving():
+        time.sleep(0.01)
     out["largest_tick"] = max(state.ticks)
     out["largest_tick_cpu"] = max(state.tick_cpu)
+    bpy.ops.blendsynth.live(enable=False)
+    out["applied"] = state.applied
     out["legend"] = [e.name for e in settings.legend]
     out["live_colours"] = "displayColor" in settings.result.data.color_attributes
-    arrays.update({f"edited:{k}": v for k, v in _world_keys(settings.result).items()})
-    bpy.ops.blendsynth.live(enable=False)
     out["live_after_off"] = live_mode.get(bpy.context.scene) is not None
-    out["result_kept"] = settings.result == result and len(result.data.vertices) == n
+    out["result_kept"] = settings.result == result and len(result.data.vertices) == len(sculpt.data.vertices)
+    arrays.update({f"off:{k}": v for k, v in _world_keys(settings.result).items()})
+    blend = spec["npz"][: -len(".npz")] + ".blend"
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=blend)
+    settings = bpy.context.scene.blendsynth
+    out["reopened"] = {"sculpt": settings.sculpt.name, "result": settings.result.name, "legend": [e.name for e in settings.legend]}
+    out["result_name"] = result_name = settings.result.name
+    arrays.update({f"reopened:{k}": v for k, v in _world_keys(settings.result).items()})
     settings.result = None  # a fresh object for Synthesize: the two results side by side
     bpy.ops.blendsynth.synthesize()
+    out["synthesized"] = settings.result.name != result_name
     arrays.update({f"synth:{k}": v for k, v in _world_keys(settings.result).items()})
     np.savez(spec["npz"], **arrays)
     ours.unregister()

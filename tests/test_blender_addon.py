@@ -243,10 +243,12 @@ def test_blender_installs_and_enables_the_extension_zip_and_runs_blendsynth_from
 
 @pytest.mark.slow
 @needs_bpy
-def test_live_follows_an_edit_of_the_sculpt_and_its_exact_answer_is_synthesizes(tmp_path):
+def test_live_follows_edits_of_the_sculpt_keeps_what_it_solved_when_turned_off_and_saves_with_the_file(tmp_path):
     """Live on: wait() applies the first (exact) answer; an edit of the sculpt's points gives a
-    quick answer then the exact one, into the same object, each main-thread step under 50 ms of work;
-    the exact answer is Synthesize's of the edited sculpt to 1e-6 of the diagonal; live off keeps it."""
+    quick answer then the exact one, into the same object, each main-thread step under 50 ms of work.
+    A second edit solved when live is turned off is applied by live off (nothing computed is lost),
+    and is Synthesize's of that sculpt to 1e-6 of the diagonal; the .blend file saved then opened
+    again has the settings, the result, its shape keys and the legend as live left them."""
     library = tmp_path / "library"
     library.mkdir()
     for name in CHARACTERS:
@@ -257,18 +259,24 @@ def test_live_follows_an_edit_of_the_sculpt_and_its_exact_answer_is_synthesizes(
     assert seen["first"] and seen["edited"] and seen["same_object"] and seen["result_kept"] and not seen["live_after_off"]
     (g1, exact1, _), *rest = seen["applied"]
     assert g1 == 1 and exact1  # the first answer is the exact one
-    assert [(g, e) for g, e, _ in rest] == [(2, False), (2, True)]  # the edit: quick, then exact
+    # the edit: quick, then exact; the second edit's exact answer, taken by live off (its quick one dropped)
+    assert [(g, e) for g, e, _ in rest] == [(2, False), (2, True), (3, True)]
     # the main thread's own time in each tick (its CPU time: on this shared 2-core machine the wall
     # clock also counts other processes' turns; bench/blender_live.py prints both)
     assert seen["largest_tick_cpu"] < 0.05, seen["largest_tick"]
     assert seen["legend"] == list(CHARACTERS) and seen["live_colours"]  # live shows which character is where too
+    assert seen["reopened"] == {"sculpt": "Face", "result": "Face_blendsynth", "legend": list(CHARACTERS)}
+    assert seen["synthesized"]
     keys = dict(np.load(spec["npz"]))
     diagonal = float(np.linalg.norm(np.ptp(keys["synth:Basis"], axis=0)))
     names = sorted(k.split(":", 1)[1] for k in keys if k.startswith("synth:"))
-    assert names == sorted(k.split(":", 1)[1] for k in keys if k.startswith("edited:"))
+    for stage in ("edited", "off", "reopened"):
+        assert names == sorted(k.split(":", 1)[1] for k in keys if k.startswith(f"{stage}:")), stage
     assert np.abs(keys["edited:Basis"] - keys["first:Basis"]).max() > 1e-3 * diagonal  # the edit moved the result
+    assert np.abs(keys["off:Basis"] - keys["edited:Basis"]).max() > 1e-4 * diagonal  # ... and so did the second
     for name in names:
-        assert np.abs(keys[f"edited:{name}"] - keys[f"synth:{name}"]).max() < 1e-6 * diagonal, name
+        assert np.abs(keys[f"off:{name}"] - keys[f"synth:{name}"]).max() < 1e-6 * diagonal, name
+        assert np.array_equal(keys[f"reopened:{name}"], keys[f"off:{name}"]), name
 
 
 def test_the_extension_is_refused_from_a_python_blender_does_not_run_in_one_line_with_nothing_written(tmp_path, monkeypatch, capsys):

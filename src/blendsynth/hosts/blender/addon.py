@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import operators, panel
+from . import live, operators, panel
 from .settings import LegendEntry, Settings
 
 #: registered in this order, unregistered in the reverse one (the panels use the operators and settings)
@@ -20,12 +20,13 @@ def register() -> None:
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.Scene.blendsynth = bpy.props.PointerProperty(type=Settings)
+    bpy.app.handlers.load_pre.append(live.on_load_pre)  # opening a file ends live mode on the old one's scenes
 
 
 def unregister() -> None:
-    from . import live
-
     live.disable_all()  # no worker, handler or timer outlives the add-on
+    if live.on_load_pre in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.remove(live.on_load_pre)
     del bpy.types.Scene.blendsynth
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

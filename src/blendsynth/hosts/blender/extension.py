@@ -56,9 +56,12 @@ def _canonical(name: str) -> str:
 def _requirement(text: str):
     try:
         from packaging.requirements import Requirement
+
+        return Requirement(text)
     except ImportError:  # pip vendors packaging; every environment that installed blendsynth has pip
-        from pip._vendor.packaging.requirements import Requirement
-    return Requirement(text)
+        from pip._vendor.packaging.requirements import Requirement as Vendored
+
+        return Vendored(text)
 
 
 def runtime_distributions(root: str = "blendsynth") -> list[metadata.Distribution]:
@@ -134,7 +137,10 @@ def _editable_package_files(dist: metadata.Distribution) -> list[tuple[str, str]
     top = (dist.read_text("top_level.txt") or dist.metadata["Name"]).split()[0]
     import importlib
 
-    folder = os.path.dirname(importlib.import_module(top).__file__)
+    module_file = importlib.import_module(top).__file__
+    if module_file is None:  # a namespace package: no folder to pack
+        return None
+    folder = os.path.dirname(module_file)
     out = []
     for here, dirs, names in os.walk(folder):
         dirs[:] = sorted(d for d in dirs if d != "__pycache__")
@@ -153,6 +159,8 @@ def _editable_package_files(dist: metadata.Distribution) -> list[tuple[str, str]
 
 class _virtual(str):
     """A file whose content is given (an editable install's metadata), not read from disk."""
+
+    text: str
 
     def __new__(cls, name: str, text: str):
         obj = super().__new__(cls, name)
@@ -264,7 +272,7 @@ def build_extension(output_dir: str) -> str:
     dists = runtime_distributions()
     own = dists[0]
     wheels = [pack_wheel(d) for d in dists]
-    licence = own.metadata.get("License-Expression") or own.metadata.get("License") or "LicenseRef-Proprietary"
+    licence = next((own.metadata[k] for k in ("License-Expression", "License") if own.metadata[k]), "LicenseRef-Proprietary")
     os.makedirs(output_dir, exist_ok=True)
     path = os.path.join(output_dir, f"{EXTENSION_ID}-{own.version}-{platform}.zip")
     tmp = f"{path}.tmp{os.getpid()}"

@@ -116,7 +116,6 @@ class Worker:
         self.stopped = False
         self.mesh_paths: list[str] = []
         self.characters: list[str] = []
-        self.starts: np.ndarray | None = None
         self._thread = threading.Thread(target=self._run, name="blendsynth-live", daemon=True)
         self._thread.start()
 
@@ -136,6 +135,11 @@ class Worker:
             answer = self._answers[-1]
             self._answers.clear()
             return answer
+
+    def solving(self) -> bool:
+        """Points wait to be solved or are being solved (answers may be waiting to be taken)."""
+        with self._cond:
+            return self._pending is not None or self.busy
 
     def idle(self) -> bool:
         with self._cond:
@@ -168,7 +172,7 @@ class Worker:
         target, training, options, job = self._args
         try:
             session = Session(target, training, options, job)
-            self.mesh_paths, self.starts = list(session.inputs.mesh_paths), session.inputs.starts
+            self.mesh_paths = list(session.inputs.mesh_paths)
             self.characters = list(session.characters.names)
             while (pending := self._next()) is not None:
                 try:
@@ -197,7 +201,7 @@ class Worker:
             weights = np.asarray(r.composition.weights)
             meshes = []
             for i in range(len(self.mesh_paths)):
-                sl = slice(int(self.starts[i]), int(self.starts[i + 1]))
+                sl = session.inputs.mesh_slice(i)
                 ibs = [InbetweenArrays(ib.expression, ib.name, ib.weight, ib.offsets[sl]) for ib in inbetweens]
                 placed = np.eye(4) if to_object is None else to_object[i]
                 meshes.append(mesh_answer(r.neutral[sl], {n: o[sl] for n, o in offsets.items()}, ibs, weights[sl], placed))
@@ -369,9 +373,9 @@ def get(scene) -> Live | None:
 
 def _on_depsgraph(scene, depsgraph) -> None:
     live = get(scene)
-    sculpt = scene.blendsynth.sculpt if live is not None else None
-    if sculpt is None:
+    if live is None or scene.blendsynth.sculpt is None:
         return
+    sculpt = scene.blendsynth.sculpt
     objects = [sculpt, *sculpt.children_recursive]
     ids = {o.original for o in objects} | {o.data.original for o in objects if o.data is not None}
     if any(u.id.original in ids and (u.is_updated_geometry or u.is_updated_transform) for u in depsgraph.updates):

@@ -181,7 +181,7 @@ def _remove(path: str | None) -> None:
 
 def _set_aside(paths: list[str]) -> list[tuple[str, str | None]]:
     """Rename each existing path to a hidden name beside it; (path, where it went or None)."""
-    out = []
+    out: list[tuple[str, str | None]] = []
     for path in paths:
         if os.path.lexists(path):
             aside = os.path.join(os.path.dirname(path), f".{os.path.basename(path)}.previous{os.getpid()}")
@@ -215,8 +215,8 @@ class BLENDSYNTH_OT_publish(bpy.types.Operator):
     bl_label = "Publish"
     bl_options = {"REGISTER"}
 
-    filepath: bpy.props.StringProperty(name="File", description="the USD asset to write", subtype="FILE_PATH")
-    filter_glob: bpy.props.StringProperty(default="*.usd;*.usda;*.usdc", options={"HIDDEN"})
+    filepath: bpy.props.StringProperty(name="File", description="the USD asset to write", subtype="FILE_PATH")  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
+    filter_glob: bpy.props.StringProperty(default="*.usd;*.usda;*.usdc", options={"HIDDEN"})  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
 
     def invoke(self, context, event):
         context.window_manager.fileselect_add(self)
@@ -294,7 +294,7 @@ class BLENDSYNTH_OT_live(bpy.types.Operator):
     bl_label = "Live"
     bl_options = {"REGISTER", "UNDO"}  # live off: the result as live left it is an undo step
 
-    enable: bpy.props.BoolProperty(name="Enable", description="turn live on (off: the result keeps the last answer)", default=True)
+    enable: bpy.props.BoolProperty(name="Enable", description="turn live on (off: the result keeps the last answer)", default=True)  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
 
     def execute(self, context):
         def work():
@@ -318,7 +318,7 @@ class BLENDSYNTH_OT_show_composition(bpy.types.Operator):
     bl_label = "Show composition"
     bl_options = {"REGISTER", "UNDO"}
 
-    mode: bpy.props.EnumProperty(
+    mode: bpy.props.EnumProperty(  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
         name="Show",
         items=[
             ("CHARACTERS", "Characters", "each vertex in its characters' colours, mixed by their weights"),

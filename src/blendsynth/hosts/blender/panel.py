@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import bpy
 
+from . import live
 from .settings import panel_options
 
 
@@ -34,6 +35,9 @@ class BLENDSYNTH_PT_main(_Sidebar, bpy.types.Panel):
         row = col.row(align=True)
         row.operator("blendsynth.live", text="Live on", icon="PLAY").enable = True
         row.operator("blendsynth.live", text="Live off", icon="PAUSE").enable = False
+        failed = live.error(context.scene)
+        if failed:
+            col.label(text=failed, icon="ERROR")
         col.operator("blendsynth.publish", icon="EXPORT")
         if s.legend:
             box = col.box()

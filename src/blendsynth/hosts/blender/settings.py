@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import bpy
 
@@ -71,8 +72,9 @@ def panel_options() -> list[PanelOption]:
 class LegendEntry(bpy.types.PropertyGroup):
     """One training character of the result and its colour in the composition view (blendsynth.palette)."""
 
-    name: bpy.props.StringProperty(name="Character")
-    colour: bpy.props.FloatVectorProperty(name="Colour", subtype="COLOR", size=3, min=0.0, max=1.0)
+    # Blender reads a class's properties from annotations that are calls, which mypy cannot type
+    name: bpy.props.StringProperty(name="Character")  # type: ignore[valid-type]  # a Blender property
+    colour: bpy.props.FloatVectorProperty(name="Colour", subtype="COLOR", size=3, min=0.0, max=1.0)  # type: ignore[valid-type]  # a Blender property
 
 
 def set_legend(settings, characters) -> None:
@@ -130,7 +132,7 @@ def _value(settings, name: str, default, spec):
 
 def options_from_settings(settings) -> tuple[SynthOptions, JobOptions]:
     """The job's options from ``scene.blendsynth`` (an InputError names a bad value, as on the command line)."""
-    values: dict[type, dict[str, Default]] = {SynthOptions: {}, JobOptions: dict(NOT_IN_THE_PANEL)}
+    values: dict[type, dict[str, Any]] = {SynthOptions: {}, JobOptions: dict(NOT_IN_THE_PANEL)}  # each class checks its own
     for o in panel_options():
         values[o.owner][o.name] = _value(settings, o.name, o.default, o.spec)
     return SynthOptions(**values[SynthOptions]), JobOptions(**values[JobOptions])
