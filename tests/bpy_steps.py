@@ -399,10 +399,16 @@ def install(zip_path: str) -> None:
     out["scene_settings"] = hasattr(bpy.types.Scene, "blendsynth")
     out["panel"] = "BLENDSYNTH_PT_main" in dir(bpy.types)
     import blendsynth
+    import numpy
+    import OpenImageIO as oiio
     import pxr
     import scipy
 
-    out["files"] = {m.__name__: m.__file__ for m in (blendsynth, pxr, scipy)}
+    out["files"] = {m.__name__: m.__file__ for m in (blendsynth, pxr, scipy, oiio)}
+    out["numpy"] = numpy.__version__
+    buf = oiio.ImageBuf(oiio.ImageSpec(2, 2, 3, "float"))
+    oiio.ImageBufAlgo.fill(buf, (0.25, 0.5, 1.0))
+    out["pixels"] = buf.get_pixels(oiio.FLOAT)[1, 1].tolist()  # OpenImageIO's numpy interop, with Blender's numpy
     out["extensions_dir"] = bpy.utils.user_resource("EXTENSIONS")
     addon_utils.disable(module)
     out["disabled_scene_settings"] = hasattr(bpy.types.Scene, "blendsynth")

@@ -239,6 +239,17 @@ def test_blender_installs_and_enables_the_extension_zip_and_runs_blendsynth_from
     for module, path in seen["files"].items():
         assert path.startswith(str(tmp_path / "blender")), f"{module} from {path}, not the extension's wheels"
     assert not seen["disabled_scene_settings"]
+    assert seen["pixels"] == [0.25, 0.5, 1.0]
+
+
+def test_a_blender_whose_numpy_is_older_than_the_wheels_need_is_refused_in_one_line():
+    from blendsynth.hosts.blender.extension import numpy_refusal
+
+    assert numpy_refusal("1.26.4") is None and numpy_refusal("2.4.6") is None  # Blender 4.2's series, and ours
+    assert numpy_refusal("1.24.3") == (
+        "blendsynth needs numpy 1.26.4 or later (its scipy and OpenImageIO wheels); this Blender's Python has numpy 1.24.3: "
+        "use Blender 4.2 or later"
+    )
 
 
 @pytest.mark.slow

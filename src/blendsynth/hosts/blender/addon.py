@@ -10,6 +10,7 @@ from __future__ import annotations
 import bpy
 
 from . import live, operators, panel
+from .extension import numpy_refusal
 from .settings import LegendEntry, Settings
 
 #: registered in this order, unregistered in the reverse one (the panels use the operators and settings)
@@ -17,6 +18,11 @@ CLASSES = (LegendEntry, Settings, *operators.CLASSES, *panel.CLASSES)
 
 
 def register() -> None:
+    import numpy
+
+    refused = numpy_refusal(numpy.__version__)
+    if refused:  # Blender's report area shows the line ("Failed to enable add-on")
+        raise ImportError(refused)
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.Scene.blendsynth = bpy.props.PointerProperty(type=Settings)

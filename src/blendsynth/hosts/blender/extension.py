@@ -44,6 +44,26 @@ PLATFORMS = {
 }
 #: what the add-on does with files, as Blender shows it before enabling (the manifest's permission)
 FILES_PERMISSION = "Read training characters and sculpts, write the new character"
+#: the oldest numpy the extension's wheels run with, inside Blender (whose own numpy they use; the
+#: extension never bundles one). scipy 1.17 declares numpy>=1.26.4. OpenImageIO 3.2 declares
+#: numpy>=2, but Blender unpacks wheels without resolving requirements, and its pybind11 bindings
+#: import numpy at run time: checked with numpy 1.26.4 (Blender 4.2's series) reading and writing
+#: pixels, and scipy's sparse LU, from this installation's wheels (decision 022)
+NUMPY_MIN = (1, 26, 4)
+
+
+def numpy_refusal(version: str) -> str | None:
+    """The one line refusing a Blender whose numpy ``version`` is older than ``NUMPY_MIN``, else None."""
+    have = tuple(int(p) for p in re.findall(r"\d+", version)[:3])
+    if have >= NUMPY_MIN:
+        return None
+    want = ".".join(map(str, NUMPY_MIN))
+    return (
+        f"blendsynth needs numpy {want} or later (its scipy and OpenImageIO wheels); this Blender's Python has numpy {version}: "
+        "use Blender 4.2 or later"
+    )
+
+
 #: zlib level of the wheels: 1 packs usd-core and scipy (270 MB) in ~25 s to within 10% of level 6's size, at 4x the speed
 COMPRESS_LEVEL = 1
 _NOT_PACKED = ("INSTALLER", "REQUESTED", "RECORD", "direct_url.json")
