@@ -16,6 +16,7 @@ A scene's .npz holds, per object NAME: ``NAME.points`` (n, 3) in the object's sp
 """
 
 import json
+import os
 import sys
 
 import bpy
@@ -389,6 +390,48 @@ def rig(spec_path: str) -> None:
     print("BLENDSYNTH_RIG " + json.dumps(runs))
 
 
+def skin(spec_path: str) -> None:
+    """Synthesize twice from a textured library: the result's material, how its image textures are
+    wired into the Principled BSDF, whether they are packed, and their pixels (to an .npz)."""
+    spec = json.load(open(spec_path))
+    ours, settings, _ = _with_sculpt(spec)
+    from blendsynth.hosts.blender.request import job_request
+
+    req = job_request(bpy.context, spec["job_folder"])  # the sculpt as Synthesize exports it, kept for the command line
+    runs, pixels = [], {}
+    for _ in range(2):
+        bpy.ops.blendsynth.synthesize()
+        result = settings.result
+        (material,) = result.data.materials
+        tree = material.node_tree
+        wired = {}
+        for link in tree.links:  # the Principled BSDF's input each image reaches (through a Normal Map or Separate Color)
+            if link.to_node.type != "BSDF_PRINCIPLED":
+                continue
+            node = link.from_node
+            while node.type != "TEX_IMAGE" and any(i.links for i in node.inputs):
+                node = next(i for i in node.inputs if i.links).links[0].from_node
+            if node.type == "TEX_IMAGE":
+                wired[link.to_socket.name] = os.path.basename(node.image.filepath)
+                image = node.image
+                pixels[os.path.basename(image.filepath)] = np.array(image.pixels[:], dtype=np.float32).reshape(
+                    image.size[1], image.size[0], -1
+                )
+        runs.append(
+            {
+                "material": material.name,
+                "wired": wired,
+                "packed": sorted(i.name for i in bpy.data.images if i.packed_file is not None),
+                "images": sorted(i.name for i in bpy.data.images),
+                "materials": sorted(m.name for m in bpy.data.materials),
+                "same_object": result == settings.result,
+            }
+        )
+    np.savez(spec["npz"], **pixels)
+    ours.unregister()
+    print("BLENDSYNTH_SKIN " + json.dumps({"runs": runs, "target": req.target, "training": list(req.training)}))
+
+
 def install(zip_path: str) -> None:
     import addon_utils
 
@@ -424,6 +467,7 @@ if __name__ == "__main__":
         "collection": collection,
         "publish": publish,
         "live": live,
+        "skin": skin,
         "rig": rig,
         "install": install,
     }[sys.argv[1]](sys.argv[2])

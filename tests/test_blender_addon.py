@@ -210,6 +210,39 @@ def test_a_skinned_library_gives_the_result_an_armature_that_a_second_synthesize
 
 @pytest.mark.slow
 @needs_bpy
+def test_a_textured_library_gives_the_result_its_composed_skin_as_a_packed_material_that_a_second_synthesize_replaces(tmp_path):
+    """The textured samples: the result has one material whose image textures (packed into the
+    .blend) feed the Principled BSDF's base colour, roughness and normal, with the pixels
+    `blendsynth synth` composes for the same sculpt; Synthesize again replaces the material and
+    its images instead of adding them."""
+    (tmp_path / "job").mkdir()
+    spec = {
+        "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
+        "training_dir": os.path.join(SAMPLES, "textured"),
+        "job_folder": str(tmp_path / "job"),
+        "npz": str(tmp_path / "skin.npz"),
+    }
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    seen = step_json(run_bpy("skin", str(tmp_path / "spec.json")), "BLENDSYNTH_SKIN")
+    first, second = seen["runs"]
+    maps = ["Face_diffuse.png", "Face_normal.png", "Face_roughness.png"]
+    assert first["wired"] == {"Base Color": "Face_diffuse.png", "Roughness": "Face_roughness.png", "Normal": "Face_normal.png"}
+    assert first["packed"] == first["images"] == maps and first["materials"] == ["FaceSkin"]
+    assert second == first  # replaced, under the same names: nothing added
+    cli = tmp_path / "cli" / "New.usdc"
+    res = run_cli("synth", "--target", seen["target"], "--training", *seen["training"], "--output", str(cli), "--convert-units", "--quiet")
+    assert res.returncode == 0, res.stderr
+    import OpenImageIO as oiio
+
+    shown = dict(np.load(spec["npz"]))
+    for name in maps:
+        want = oiio.ImageBuf(str(cli.parent / "New_textures" / name)).get_pixels(oiio.FLOAT)[::-1]  # Blender's rows go up
+        got = shown[name][..., : want.shape[2]]
+        assert got.shape == want.shape and np.abs(got - want).max() <= 0.5 / 255, name
+
+
+@pytest.mark.slow
+@needs_bpy
 def test_blender_installs_and_enables_the_extension_zip_and_runs_blendsynth_from_its_wheels(tmp_path):
     """`blendsynth blender-extension` writes one zip that Blender's own validator accepts and
     Blender 4.2 installs from disk and enables, in a Python with nothing but Blender's own modules:

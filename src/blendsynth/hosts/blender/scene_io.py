@@ -255,12 +255,14 @@ def bring_in_result(context, path: str, previous):
     meshes = [o for o in new if o.type == "MESH"]
     if not meshes:
         raise InputError(f"{path}: Blender imported no mesh from the result")
+    keep_skin(meshes)
     pairs = _pairs(previous, meshes)
     if pairs is not None:
         rigs = [o for o in new if o.type == "ARMATURE"]  # the re-placed joints: they replace the previous rig
         for mine, theirs in pairs:
             update_in_place(mine, theirs)
             _take_rig(mine, theirs)
+            _take_skin(mine, theirs)
         for o in new:
             if o not in rigs:
                 _delete(o)
@@ -276,6 +278,47 @@ def bring_in_result(context, path: str, previous):
         return result
     roots = [o for o in new if o.parent is None]
     return roots[0] if len(roots) == 1 else meshes[0]
+
+
+#: the custom property that marks a material blendsynth made (the composed skin): the next
+#: Synthesize replaces it, never a material the artist assigned
+SKIN_MARK = "blendsynth_skin"
+
+
+def keep_skin(meshes) -> None:
+    """The composed skin of imported ``meshes`` kept: Blender's importer wires the result's
+    UsdPreviewSurface (the diffuse, roughness and normal maps blendsynth composed) into a
+    Principled BSDF with image textures; each material is marked as blendsynth's and its images
+    packed into the .blend file (the job's folder is temporary; a packed image saves with the file)."""
+    for material in {m for o in meshes for m in o.data.materials if m is not None}:
+        material[SKIN_MARK] = True
+        for node in material.node_tree.nodes if material.node_tree else ():
+            if node.type == "TEX_IMAGE" and node.image is not None and node.image.packed_file is None:
+                node.image.pack()
+
+
+def _take_skin(mine, theirs) -> None:
+    """``theirs``'s composed skin onto ``mine``, slot by slot, where ``mine`` has no material or
+    blendsynth's: the previous skin (and its images) removed, the new one under its name."""
+    slots = mine.data.materials
+    for i, skin in enumerate(theirs.data.materials):
+        if i >= len(slots):
+            slots.append(skin)
+            continue
+        old = slots[i]
+        if old is not None and not old.get(SKIN_MARK):
+            continue  # the artist's material stays
+        slots[i] = skin
+        if old is not None and skin is not None and old.users == 0:
+            name, images = old.name, [n.image for n in old.node_tree.nodes if n.type == "TEX_IMAGE" and n.image] if old.node_tree else []
+            bpy.data.materials.remove(old)
+            skin.name = name
+            for image in images:
+                if image.users == 0:
+                    bpy.data.images.remove(image)
+            for node in skin.node_tree.nodes if skin.node_tree else ():
+                if node.type == "TEX_IMAGE" and node.image is not None:
+                    node.image.name = base_name(node.image.name)
 
 
 def _take_rig(mine, theirs) -> None:
