@@ -369,10 +369,20 @@ def rig(spec_path: str) -> None:
     """Synthesize twice from a skinned library: the result's armature, modifier and weighted groups."""
     spec = json.load(open(spec_path))
     ours, settings, _ = _with_sculpt(spec)
+    from blendsynth.hosts.blender.request import job_request
+
+    req = job_request(bpy.context, spec["job_folder"])  # the sculpt as Synthesize exports it, kept for the command line
     runs = []
     for _ in range(2):
         bpy.ops.blendsynth.synthesize()
         result = settings.result
+        rig = next(m.object for m in result.modifiers if m.type == "ARMATURE" and m.object)
+        heads = {b.name: list(rig.matrix_world @ b.head_local) for b in rig.data.bones}  # world space, where the bones start
+        weights = np.zeros((len(result.data.vertices), len(result.vertex_groups)))
+        for v in result.data.vertices:
+            for g in v.groups:
+                weights[v.index, g.group] = g.weight
+        np.savez(spec["npz"], weights=weights, groups=np.array([g.name for g in result.vertex_groups]))
         weighted = {g.name: 0 for g in result.vertex_groups}
         for v in result.data.vertices:
             for g in v.groups:
@@ -384,10 +394,11 @@ def rig(spec_path: str) -> None:
                 "modifiers": [m.object.name for m in result.modifiers if m.type == "ARMATURE" and m.object],
                 "weighted": weighted,
                 "objects": len(bpy.data.objects),
+                "heads": heads,
             }
         )
     ours.unregister()
-    print("BLENDSYNTH_RIG " + json.dumps(runs))
+    print("BLENDSYNTH_RIG " + json.dumps({"runs": runs, "target": req.target, "training": list(req.training)}))
 
 
 def skin(spec_path: str) -> None:

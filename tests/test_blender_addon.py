@@ -194,18 +194,52 @@ def test_publish_writes_what_the_command_line_writes_of_the_sculpt_as_published_
 
 @pytest.mark.slow
 @needs_bpy
-def test_a_skinned_library_gives_the_result_an_armature_that_a_second_synthesize_replaces(tmp_path):
-    """The skinned samples (Neck > Head > Jaw, two eyes): the result is skinned to an armature of
-    the five bones, Head, Neck and Jaw weighted; Synthesize again replaces the rig (the re-placed
-    joints) instead of adding one, and the result stays the same object."""
-    spec = {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": os.path.join(SAMPLES, "skinned")}
+def test_a_skinned_library_gives_the_result_the_re_placed_joints_and_weights_of_the_command_line_that_a_second_synthesize_replaces(
+    tmp_path,
+):
+    """The skinned samples (Neck > Head > Jaw, two eyes): the result is skinned (Armature modifier,
+    vertex groups) to an armature of the five bones, which start where `blendsynth synth` of the
+    same sculpt places its joints, weighted as its skin; Synthesize again replaces the rig (the
+    re-placed joints) instead of adding one, and the result stays the same object."""
+    (tmp_path / "job").mkdir()
+    spec = {
+        "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
+        "training_dir": os.path.join(SAMPLES, "skinned"),
+        "job_folder": str(tmp_path / "job"),
+        "npz": str(tmp_path / "rig.npz"),
+    }
     (tmp_path / "spec.json").write_text(json.dumps(spec))
-    first, second = step_json(run_bpy("rig", str(tmp_path / "spec.json")), "BLENDSYNTH_RIG")
+    seen = step_json(run_bpy("rig", str(tmp_path / "spec.json")), "BLENDSYNTH_RIG")
+    first, second = seen["runs"]
     bones = ["Head", "Jaw", "LeftEye", "Neck", "RightEye"]
     for run in (first, second):
         assert list(run["armatures"].values()) == [bones] and run["modifiers"] == list(run["armatures"])
         assert all(run["weighted"].get(g, 0) > 0 for g in ("Head", "Neck", "Jaw")), run["weighted"]
     assert second == first  # one armature, of the same name, the same objects
+    cli = tmp_path / "cli" / "New.usdc"
+    res = run_cli("synth", "--target", seen["target"], "--training", *seen["training"], "--output", str(cli), "--convert-units", "--quiet")
+    assert res.returncode == 0, res.stderr
+    from pxr import UsdSkel
+
+    stage = Usd.Stage.Open(str(cli))
+    skel = UsdSkel.Skeleton(next(p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)))
+    names = [str(j).rsplit("/", 1)[-1] for j in skel.GetJointsAttr().Get()]
+    joints = {n: np.array(m.ExtractTranslation()) for n, m in zip(names, skel.GetBindTransformsAttr().Get())}  # world space
+    neutral, _ = _cli_result(str(cli))
+    diagonal = float(np.linalg.norm(np.ptp(neutral, axis=0)))
+    assert sorted(joints) == bones
+    for name, head in first["heads"].items():
+        assert np.abs(np.array(head) - joints[name]).max() < 1e-5 * diagonal, name
+    mesh = UsdSkel.BindingAPI(next(p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)))
+    size = mesh.GetJointIndicesPrimvar().GetElementSize()
+    idx = np.asarray(mesh.GetJointIndicesPrimvar().Get()).reshape(-1, size)
+    w = np.asarray(mesh.GetJointWeightsPrimvar().Get()).reshape(-1, size)
+    want = np.zeros((len(idx), len(names)))
+    np.add.at(want, (np.repeat(np.arange(len(idx)), size), idx.ravel()), w.ravel())
+    got = dict(np.load(spec["npz"]))
+    groups = list(got["groups"])  # a vertex group per joint that weighs on some point
+    shown = np.stack([got["weights"][:, groups.index(n)] if n in groups else np.zeros(len(idx)) for n in names], axis=1)
+    assert np.abs(shown - want).max() < 1e-5  # Blender holds weights in single precision (it normalizes them as it reads them)
 
 
 @pytest.mark.slow
