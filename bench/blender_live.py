@@ -10,7 +10,9 @@ little wider, as bench/watch_latency.py makes them; each then undone) is written
 mesh with ``foreach_set``, and ``blendsynth.hosts.blender.live``'s timer step runs as Blender's timer
 would (every 20 ms); timed from the edit to the quick answer in the scene and to the exact one,
 and every step's own time (the longest is how long blendsynth held Blender's UI thread).
-Targets (W1, this 2-core machine): quick <= 0.5 s, exact <= 1.5 s, every tick <= 50 ms.
+Targets (W1, this 2-core machine): quick <= 0.5 s, exact <= 1.5 s, every tick <= 50 ms. Also printed:
+the worker's wall clock and CPU time per solve (on a shared machine the latencies are the CPU
+time stretched by the load; the CPU time is what blendsynth costs).
 """
 
 from __future__ import annotations
@@ -93,6 +95,12 @@ def run(case: str, repeats: int) -> None:
                 print(
                     f"  {kind:5s} edit: quick in the scene {q.min():.2f} / {np.median(q):.2f} s, "
                     f"exact {e.min():.2f} / {np.median(e):.2f} s (best / median of {len(q)})"
+                )
+            for exact in (False, True):
+                solves = np.array([(w, c) for e, w, c in live.solves[1:] if e == exact])
+                print(
+                    f"  the worker's {'exact' if exact else 'quick'} solves (with their arrays): median {np.median(solves[:, 0]):.2f} s "
+                    f"wall, {np.median(solves[:, 1]):.2f} s of the process's CPU (load average {os.getloadavg()[0]:.1f})"
                 )
             for what, values in (("wall clock", live.ticks), ("main thread's CPU", live.tick_cpu)):
                 ticks = np.array(values)

@@ -235,6 +235,7 @@ class Live:
         self.last: np.ndarray | None = None
         self.dirty = True
         self.applied: list[tuple[int, bool, float]] = []  # (generation, exact, seconds after the edit reached the worker)
+        self.solves: list[tuple[bool, float, float]] = []  # (exact, the worker's seconds, its process's CPU seconds) of each applied answer
         self.ticks: list[float] = []  # seconds each main-thread step took (wall clock)
         self.tick_cpu: list[float] = []  # ... of which the main thread ran (its CPU time: what blendsynth's work cost)
         self._submitted: dict[int, float] = {}
@@ -285,6 +286,7 @@ class Live:
                 self._applying = None
                 started = self._submitted.get(answer.generation)
                 self.applied.append((answer.generation, answer.exact, time.perf_counter() - started if started else 0.0))
+                self.solves.append((answer.exact, answer.seconds, answer.cpu_seconds))
 
     def flush(self, context) -> bool:
         """Apply the answer in progress and any newer one the worker has, to the end (live turned
