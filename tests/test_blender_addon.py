@@ -192,6 +192,29 @@ def test_publish_writes_what_the_command_line_writes_of_the_sculpt_as_published_
     assert (pub / "Hero.usdc").read_bytes() == published["Hero.usdc"]
 
 
+def _sample_library_step(tmp_path, step: str, library: str) -> dict:
+    """Blender step ``step`` (bpy_steps.py) on the sample sculpt with ``sample_stages/<library>`` as the
+    training folder; its JSON, the .npz it wrote at ``spec["npz"]`` and the job's sculpt as exported."""
+    (tmp_path / "job").mkdir()
+    spec = {
+        "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
+        "training_dir": os.path.join(SAMPLES, library),
+        "job_folder": str(tmp_path / "job"),
+        "npz": str(tmp_path / f"{step}.npz"),
+    }
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    seen = step_json(run_bpy(step, str(tmp_path / "spec.json")), f"BLENDSYNTH_{step.upper()}")
+    return {**seen, "npz": spec["npz"]}
+
+
+def _cli_of(tmp_path, seen: dict):
+    """`blendsynth synth` of the sculpt the Blender step exported, with its training files: the output's path."""
+    cli = tmp_path / "cli" / "New.usdc"
+    res = run_cli("synth", "--target", seen["target"], "--training", *seen["training"], "--output", str(cli), "--convert-units", "--quiet")
+    assert res.returncode == 0, res.stderr
+    return cli
+
+
 @pytest.mark.slow
 @needs_bpy
 def test_a_skinned_library_gives_the_result_the_re_placed_joints_and_weights_of_the_command_line_that_a_second_synthesize_replaces(
@@ -201,24 +224,14 @@ def test_a_skinned_library_gives_the_result_the_re_placed_joints_and_weights_of_
     vertex groups) to an armature of the five bones, which start where `blendsynth synth` of the
     same sculpt places its joints, weighted as its skin; Synthesize again replaces the rig (the
     re-placed joints) instead of adding one, and the result stays the same object."""
-    (tmp_path / "job").mkdir()
-    spec = {
-        "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
-        "training_dir": os.path.join(SAMPLES, "skinned"),
-        "job_folder": str(tmp_path / "job"),
-        "npz": str(tmp_path / "rig.npz"),
-    }
-    (tmp_path / "spec.json").write_text(json.dumps(spec))
-    seen = step_json(run_bpy("rig", str(tmp_path / "spec.json")), "BLENDSYNTH_RIG")
+    seen = _sample_library_step(tmp_path, "rig", "skinned")
     first, second = seen["runs"]
     bones = ["Head", "Jaw", "LeftEye", "Neck", "RightEye"]
     for run in (first, second):
         assert list(run["armatures"].values()) == [bones] and run["modifiers"] == list(run["armatures"])
         assert all(run["weighted"].get(g, 0) > 0 for g in ("Head", "Neck", "Jaw")), run["weighted"]
     assert second == first  # one armature, of the same name, the same objects
-    cli = tmp_path / "cli" / "New.usdc"
-    res = run_cli("synth", "--target", seen["target"], "--training", *seen["training"], "--output", str(cli), "--convert-units", "--quiet")
-    assert res.returncode == 0, res.stderr
+    cli = _cli_of(tmp_path, seen)
     from pxr import UsdSkel
 
     stage = Usd.Stage.Open(str(cli))
@@ -236,7 +249,7 @@ def test_a_skinned_library_gives_the_result_the_re_placed_joints_and_weights_of_
     w = np.asarray(mesh.GetJointWeightsPrimvar().Get()).reshape(-1, size)
     want = np.zeros((len(idx), len(names)))
     np.add.at(want, (np.repeat(np.arange(len(idx)), size), idx.ravel()), w.ravel())
-    got = dict(np.load(spec["npz"]))
+    got = dict(np.load(seen["npz"]))
     groups = list(got["groups"])  # a vertex group per joint that weighs on some point
     shown = np.stack([got["weights"][:, groups.index(n)] if n in groups else np.zeros(len(idx)) for n in names], axis=1)
     assert np.abs(shown - want).max() < 1e-5  # Blender holds weights in single precision (it normalizes them as it reads them)
@@ -249,26 +262,16 @@ def test_a_textured_library_gives_the_result_its_composed_skin_as_a_packed_mater
     .blend) feed the Principled BSDF's base colour, roughness and normal, with the pixels
     `blendsynth synth` composes for the same sculpt; Synthesize again replaces the material and
     its images instead of adding them."""
-    (tmp_path / "job").mkdir()
-    spec = {
-        "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
-        "training_dir": os.path.join(SAMPLES, "textured"),
-        "job_folder": str(tmp_path / "job"),
-        "npz": str(tmp_path / "skin.npz"),
-    }
-    (tmp_path / "spec.json").write_text(json.dumps(spec))
-    seen = step_json(run_bpy("skin", str(tmp_path / "spec.json")), "BLENDSYNTH_SKIN")
+    seen = _sample_library_step(tmp_path, "skin", "textured")
     first, second = seen["runs"]
     maps = ["Face_diffuse.png", "Face_normal.png", "Face_roughness.png"]
     assert first["wired"] == {"Base Color": "Face_diffuse.png", "Roughness": "Face_roughness.png", "Normal": "Face_normal.png"}
     assert first["packed"] == first["images"] == maps and first["materials"] == ["FaceSkin"]
     assert second == first  # replaced, under the same names: nothing added
-    cli = tmp_path / "cli" / "New.usdc"
-    res = run_cli("synth", "--target", seen["target"], "--training", *seen["training"], "--output", str(cli), "--convert-units", "--quiet")
-    assert res.returncode == 0, res.stderr
+    cli = _cli_of(tmp_path, seen)
     import OpenImageIO as oiio
 
-    shown = dict(np.load(spec["npz"]))
+    shown = dict(np.load(seen["npz"]))
     for name in maps:
         want = oiio.ImageBuf(str(cli.parent / "New_textures" / name)).get_pixels(oiio.FLOAT)[::-1]  # Blender's rows go up
         got = shown[name][..., : want.shape[2]]
