@@ -86,9 +86,10 @@ def mesh_answer(
     A mesh carries the expressions that move it, as the asset has them (the teeth no smile)."""
     to_object = np.asarray(to_object, dtype=np.float64)
     rot, shift = to_object[:3, :3].T, to_object[:3, 3]
+    placed = not np.array_equal(to_object, np.eye(4))  # a result made by live sits at the identity
 
     def local(world: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(world @ rot + shift, dtype=np.float32).ravel()
+        return np.ascontiguousarray(world @ rot + shift if placed else world, dtype=np.float32).ravel()
 
     moving = {n: o for n, o in offsets.items() if np.any(o)}
     ibs = []
