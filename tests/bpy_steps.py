@@ -16,6 +16,7 @@ A scene's .npz holds, per object NAME: ``NAME.points`` (n, 3) in the object's sp
 """
 
 import json
+import os
 import sys
 
 import bpy
@@ -102,6 +103,7 @@ def _state() -> dict:
         "scene_props": sorted(p.identifier for p in scene.bl_rna.properties),
         "scene_has_settings": hasattr(bpy.types.Scene, "blendsynth"),
         "operator": "BLENDSYNTH_OT_synthesize" in dir(bpy.types),
+        "load_handlers": [h.__name__ for h in bpy.app.handlers.load_pre],
     }
 
 
@@ -177,7 +179,8 @@ def _background(spec: dict) -> dict:
     import os
     import time
 
-    from blendsynth.hosts.blender.operators import BackgroundJob, bring_in, job_request
+    from blendsynth.hosts.blender.operators import BackgroundJob, bring_in
+    from blendsynth.hosts.blender.request import job_request
 
     settings = bpy.context.scene.blendsynth
     before = _world_keys(settings.result)
@@ -204,7 +207,7 @@ def _background(spec: dict) -> dict:
 def synthesize(spec_path: str) -> None:
     spec = json.load(open(spec_path))
     ours, settings, sculpt = _with_sculpt(spec)
-    from blendsynth.hosts.blender.operators import job_request
+    from blendsynth.hosts.blender.request import job_request
 
     req = job_request(bpy.context, spec["job_folder"])  # the job Synthesize runs: its sculpt as exported, kept here
     out = {"runs": [], "job": {"target": req.target, "training": list(req.training), "convert_units": req.job.convert_units}}
@@ -241,7 +244,7 @@ def collection(spec_path: str) -> None:
     spec = json.load(open(spec_path))
     fresh()
     from blendsynth.hosts.blender import addon as ours
-    from blendsynth.hosts.blender.operators import job_request
+    from blendsynth.hosts.blender.request import job_request
 
     ours.register()
     library = bpy.data.collections.new("Library")
@@ -301,9 +304,23 @@ def publish(spec_path: str) -> None:
     print("BLENDSYNTH_PUBLISH " + json.dumps(out))
 
 
+def _edit(sculpt, where, scale: float) -> None:
+    """A broad stroke: the points ``where`` selects (of their x) scaled by ``scale``."""
+    n = len(sculpt.data.vertices)
+    co = np.empty(3 * n, dtype=np.float32)
+    sculpt.data.vertices.foreach_get("co", co)
+    co = co.reshape(n, 3)
+    co[where(co[:, 0])] *= scale
+    sculpt.data.vertices.foreach_set("co", co.ravel())
+    sculpt.data.update()
+
+
 def live(spec_path: str) -> None:
     """Live on an imported sculpt: the first answer, then an edit of the sculpt's points (wait
-    applies each); then live off and Synthesize of the edited sculpt, for comparison."""
+    applies each); a second edit solved but not applied when live is turned off (live off applies
+    it); the file saved and opened again; then Synthesize of the edited sculpt, for comparison."""
+    import time
+
     spec = json.load(open(spec_path))
     from blendsynth.hosts.blender import live as live_mode
 
@@ -312,27 +329,36 @@ def live(spec_path: str) -> None:
     out = {"first": live_mode.wait(120)}
     result = settings.result
     arrays = {f"first:{k}": v for k, v in _world_keys(result).items()}
-    n = len(sculpt.data.vertices)
-    co = np.empty(3 * n, dtype=np.float32)
-    sculpt.data.vertices.foreach_get("co", co)
-    co = co.reshape(n, 3)
-    co[co[:, 0] > np.median(co[:, 0])] *= 1.02  # a broad stroke: one side of the face 2% wider
-    sculpt.data.vertices.foreach_set("co", co.ravel())
-    sculpt.data.update()
+    _edit(sculpt, lambda x: x > np.median(x), 1.02)  # one side of the face 2% wider
     state = live_mode.get(bpy.context.scene)
     out["edited"] = live_mode.wait(120)
     out["same_object"] = settings.result == result
-    out["applied"] = state.applied
+    arrays.update({f"edited:{k}": v for k, v in _world_keys(settings.result).items()})
+    _edit(sculpt, lambda x: x < np.median(x), 1.01)  # the other side 1% wider: solved, then live off
+    state.dirty = True  # what the depsgraph handler does (no event loop here)
+    state.step(bpy.context)  # hands the points to the worker
+    while state.worker.solving():
+        time.sleep(0.01)
     out["largest_tick"] = max(state.ticks)
     out["largest_tick_cpu"] = max(state.tick_cpu)
+    bpy.ops.blendsynth.live(enable=False)
+    out["applied"] = state.applied
     out["legend"] = [e.name for e in settings.legend]
     out["live_colours"] = "displayColor" in settings.result.data.color_attributes
-    arrays.update({f"edited:{k}": v for k, v in _world_keys(settings.result).items()})
-    bpy.ops.blendsynth.live(enable=False)
     out["live_after_off"] = live_mode.get(bpy.context.scene) is not None
-    out["result_kept"] = settings.result == result and len(result.data.vertices) == n
+    out["result_kept"] = settings.result == result and len(result.data.vertices) == len(sculpt.data.vertices)
+    arrays.update({f"off:{k}": v for k, v in _world_keys(settings.result).items()})
+    blend = spec["npz"][: -len(".npz")] + ".blend"
+    bpy.ops.wm.save_as_mainfile(filepath=blend)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.wm.open_mainfile(filepath=blend)
+    settings = bpy.context.scene.blendsynth
+    out["reopened"] = {"sculpt": settings.sculpt.name, "result": settings.result.name, "legend": [e.name for e in settings.legend]}
+    out["result_name"] = result_name = settings.result.name
+    arrays.update({f"reopened:{k}": v for k, v in _world_keys(settings.result).items()})
     settings.result = None  # a fresh object for Synthesize: the two results side by side
     bpy.ops.blendsynth.synthesize()
+    out["synthesized"] = settings.result.name != result_name
     arrays.update({f"synth:{k}": v for k, v in _world_keys(settings.result).items()})
     np.savez(spec["npz"], **arrays)
     ours.unregister()
@@ -343,10 +369,20 @@ def rig(spec_path: str) -> None:
     """Synthesize twice from a skinned library: the result's armature, modifier and weighted groups."""
     spec = json.load(open(spec_path))
     ours, settings, _ = _with_sculpt(spec)
+    from blendsynth.hosts.blender.request import job_request
+
+    req = job_request(bpy.context, spec["job_folder"])  # the sculpt as Synthesize exports it, kept for the command line
     runs = []
     for _ in range(2):
         bpy.ops.blendsynth.synthesize()
         result = settings.result
+        rig = next(m.object for m in result.modifiers if m.type == "ARMATURE" and m.object)
+        heads = {b.name: list(rig.matrix_world @ b.head_local) for b in rig.data.bones}  # world space, where the bones start
+        weights = np.zeros((len(result.data.vertices), len(result.vertex_groups)))
+        for v in result.data.vertices:
+            for g in v.groups:
+                weights[v.index, g.group] = g.weight
+        np.savez(spec["npz"], weights=weights, groups=np.array([g.name for g in result.vertex_groups]))
         weighted = {g.name: 0 for g in result.vertex_groups}
         for v in result.data.vertices:
             for g in v.groups:
@@ -358,10 +394,53 @@ def rig(spec_path: str) -> None:
                 "modifiers": [m.object.name for m in result.modifiers if m.type == "ARMATURE" and m.object],
                 "weighted": weighted,
                 "objects": len(bpy.data.objects),
+                "heads": heads,
             }
         )
     ours.unregister()
-    print("BLENDSYNTH_RIG " + json.dumps(runs))
+    print("BLENDSYNTH_RIG " + json.dumps({"runs": runs, "target": req.target, "training": list(req.training)}))
+
+
+def skin(spec_path: str) -> None:
+    """Synthesize twice from a textured library: the result's material, how its image textures are
+    wired into the Principled BSDF, whether they are packed, and their pixels (to an .npz)."""
+    spec = json.load(open(spec_path))
+    ours, settings, _ = _with_sculpt(spec)
+    from blendsynth.hosts.blender.request import job_request
+
+    req = job_request(bpy.context, spec["job_folder"])  # the sculpt as Synthesize exports it, kept for the command line
+    runs, pixels = [], {}
+    for _ in range(2):
+        bpy.ops.blendsynth.synthesize()
+        result = settings.result
+        (material,) = result.data.materials
+        tree = material.node_tree
+        wired = {}
+        for link in tree.links:  # the Principled BSDF's input each image reaches (through a Normal Map or Separate Color)
+            if link.to_node.type != "BSDF_PRINCIPLED":
+                continue
+            node = link.from_node
+            while node.type != "TEX_IMAGE" and any(i.links for i in node.inputs):
+                node = next(i for i in node.inputs if i.links).links[0].from_node
+            if node.type == "TEX_IMAGE":
+                wired[link.to_socket.name] = os.path.basename(node.image.filepath)
+                image = node.image
+                pixels[os.path.basename(image.filepath)] = np.array(image.pixels[:], dtype=np.float32).reshape(
+                    image.size[1], image.size[0], -1
+                )
+        runs.append(
+            {
+                "material": material.name,
+                "wired": wired,
+                "packed": sorted(i.name for i in bpy.data.images if i.packed_file is not None),
+                "images": sorted(i.name for i in bpy.data.images),
+                "materials": sorted(m.name for m in bpy.data.materials),
+                "same_object": result == settings.result,
+            }
+        )
+    np.savez(spec["npz"], **pixels)
+    ours.unregister()
+    print("BLENDSYNTH_SKIN " + json.dumps({"runs": runs, "target": req.target, "training": list(req.training)}))
 
 
 def install(zip_path: str) -> None:
@@ -374,10 +453,16 @@ def install(zip_path: str) -> None:
     out["scene_settings"] = hasattr(bpy.types.Scene, "blendsynth")
     out["panel"] = "BLENDSYNTH_PT_main" in dir(bpy.types)
     import blendsynth
+    import numpy
+    import OpenImageIO as oiio
     import pxr
     import scipy
 
-    out["files"] = {m.__name__: m.__file__ for m in (blendsynth, pxr, scipy)}
+    out["files"] = {m.__name__: m.__file__ for m in (blendsynth, pxr, scipy, oiio)}
+    out["numpy"] = numpy.__version__
+    buf = oiio.ImageBuf(oiio.ImageSpec(2, 2, 3, "float"))
+    oiio.ImageBufAlgo.fill(buf, (0.25, 0.5, 1.0))
+    out["pixels"] = buf.get_pixels(oiio.FLOAT)[1, 1].tolist()  # OpenImageIO's numpy interop, with Blender's numpy
     out["extensions_dir"] = bpy.utils.user_resource("EXTENSIONS")
     addon_utils.disable(module)
     out["disabled_scene_settings"] = hasattr(bpy.types.Scene, "blendsynth")
@@ -393,6 +478,7 @@ if __name__ == "__main__":
         "collection": collection,
         "publish": publish,
         "live": live,
+        "skin": skin,
         "rig": rig,
         "install": install,
     }[sys.argv[1]](sys.argv[2])

@@ -192,20 +192,90 @@ def test_publish_writes_what_the_command_line_writes_of_the_sculpt_as_published_
     assert (pub / "Hero.usdc").read_bytes() == published["Hero.usdc"]
 
 
+def _sample_library_step(tmp_path, step: str, library: str) -> dict:
+    """Blender step ``step`` (bpy_steps.py) on the sample sculpt with ``sample_stages/<library>`` as the
+    training folder; its JSON, the .npz it wrote at ``spec["npz"]`` and the job's sculpt as exported."""
+    (tmp_path / "job").mkdir()
+    spec = {
+        "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
+        "training_dir": os.path.join(SAMPLES, library),
+        "job_folder": str(tmp_path / "job"),
+        "npz": str(tmp_path / f"{step}.npz"),
+    }
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    seen = step_json(run_bpy(step, str(tmp_path / "spec.json")), f"BLENDSYNTH_{step.upper()}")
+    return {**seen, "npz": spec["npz"]}
+
+
+def _cli_of(tmp_path, seen: dict):
+    """`blendsynth synth` of the sculpt the Blender step exported, with its training files: the output's path."""
+    cli = tmp_path / "cli" / "New.usdc"
+    res = run_cli("synth", "--target", seen["target"], "--training", *seen["training"], "--output", str(cli), "--convert-units", "--quiet")
+    assert res.returncode == 0, res.stderr
+    return cli
+
+
 @pytest.mark.slow
 @needs_bpy
-def test_a_skinned_library_gives_the_result_an_armature_that_a_second_synthesize_replaces(tmp_path):
-    """The skinned samples (Neck > Head > Jaw, two eyes): the result is skinned to an armature of
-    the five bones, Head, Neck and Jaw weighted; Synthesize again replaces the rig (the re-placed
-    joints) instead of adding one, and the result stays the same object."""
-    spec = {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": os.path.join(SAMPLES, "skinned")}
-    (tmp_path / "spec.json").write_text(json.dumps(spec))
-    first, second = step_json(run_bpy("rig", str(tmp_path / "spec.json")), "BLENDSYNTH_RIG")
+def test_a_skinned_library_gives_the_result_the_re_placed_joints_and_weights_of_the_command_line_that_a_second_synthesize_replaces(
+    tmp_path,
+):
+    """The skinned samples (Neck > Head > Jaw, two eyes): the result is skinned (Armature modifier,
+    vertex groups) to an armature of the five bones, which start where `blendsynth synth` of the
+    same sculpt places its joints, weighted as its skin; Synthesize again replaces the rig (the
+    re-placed joints) instead of adding one, and the result stays the same object."""
+    seen = _sample_library_step(tmp_path, "rig", "skinned")
+    first, second = seen["runs"]
     bones = ["Head", "Jaw", "LeftEye", "Neck", "RightEye"]
     for run in (first, second):
         assert list(run["armatures"].values()) == [bones] and run["modifiers"] == list(run["armatures"])
         assert all(run["weighted"].get(g, 0) > 0 for g in ("Head", "Neck", "Jaw")), run["weighted"]
     assert second == first  # one armature, of the same name, the same objects
+    cli = _cli_of(tmp_path, seen)
+    from pxr import UsdSkel
+
+    stage = Usd.Stage.Open(str(cli))
+    skel = UsdSkel.Skeleton(next(p for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)))
+    names = [str(j).rsplit("/", 1)[-1] for j in skel.GetJointsAttr().Get()]
+    joints = {n: np.array(m.ExtractTranslation()) for n, m in zip(names, skel.GetBindTransformsAttr().Get())}  # world space
+    neutral, _ = _cli_result(str(cli))
+    diagonal = float(np.linalg.norm(np.ptp(neutral, axis=0)))
+    assert sorted(joints) == bones
+    for name, head in first["heads"].items():
+        assert np.abs(np.array(head) - joints[name]).max() < 1e-5 * diagonal, name
+    mesh = UsdSkel.BindingAPI(next(p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)))
+    size = mesh.GetJointIndicesPrimvar().GetElementSize()
+    idx = np.asarray(mesh.GetJointIndicesPrimvar().Get()).reshape(-1, size)
+    w = np.asarray(mesh.GetJointWeightsPrimvar().Get()).reshape(-1, size)
+    want = np.zeros((len(idx), len(names)))
+    np.add.at(want, (np.repeat(np.arange(len(idx)), size), idx.ravel()), w.ravel())
+    got = dict(np.load(seen["npz"]))
+    groups = list(got["groups"])  # a vertex group per joint that weighs on some point
+    shown = np.stack([got["weights"][:, groups.index(n)] if n in groups else np.zeros(len(idx)) for n in names], axis=1)
+    assert np.abs(shown - want).max() < 1e-5  # Blender holds weights in single precision (it normalizes them as it reads them)
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_a_textured_library_gives_the_result_its_composed_skin_as_a_packed_material_that_a_second_synthesize_replaces(tmp_path):
+    """The textured samples: the result has one material whose image textures (packed into the
+    .blend) feed the Principled BSDF's base colour, roughness and normal, with the pixels
+    `blendsynth synth` composes for the same sculpt; Synthesize again replaces the material and
+    its images instead of adding them."""
+    seen = _sample_library_step(tmp_path, "skin", "textured")
+    first, second = seen["runs"]
+    maps = ["Face_diffuse.png", "Face_normal.png", "Face_roughness.png"]
+    assert first["wired"] == {"Base Color": "Face_diffuse.png", "Roughness": "Face_roughness.png", "Normal": "Face_normal.png"}
+    assert first["packed"] == first["images"] == maps and first["materials"] == ["FaceSkin"]
+    assert second == first  # replaced, under the same names: nothing added
+    cli = _cli_of(tmp_path, seen)
+    import OpenImageIO as oiio
+
+    shown = dict(np.load(seen["npz"]))
+    for name in maps:
+        want = oiio.ImageBuf(str(cli.parent / "New_textures" / name)).get_pixels(oiio.FLOAT)[::-1]  # Blender's rows go up
+        got = shown[name][..., : want.shape[2]]
+        assert got.shape == want.shape and np.abs(got - want).max() <= 0.5 / 255, name
 
 
 @pytest.mark.slow
@@ -239,14 +309,27 @@ def test_blender_installs_and_enables_the_extension_zip_and_runs_blendsynth_from
     for module, path in seen["files"].items():
         assert path.startswith(str(tmp_path / "blender")), f"{module} from {path}, not the extension's wheels"
     assert not seen["disabled_scene_settings"]
+    assert seen["pixels"] == [0.25, 0.5, 1.0]
+
+
+def test_a_blender_whose_numpy_is_older_than_the_wheels_need_is_refused_in_one_line():
+    from blendsynth.hosts.blender.extension import numpy_refusal
+
+    assert numpy_refusal("1.26.4") is None and numpy_refusal("2.4.6") is None  # Blender 4.2's series, and ours
+    assert numpy_refusal("1.24.3") == (
+        "blendsynth needs numpy 1.26.4 or later (its scipy and OpenImageIO wheels); this Blender's Python has numpy 1.24.3: "
+        "use Blender 4.2 or later"
+    )
 
 
 @pytest.mark.slow
 @needs_bpy
-def test_live_follows_an_edit_of_the_sculpt_and_its_exact_answer_is_synthesizes(tmp_path):
+def test_live_follows_edits_of_the_sculpt_keeps_what_it_solved_when_turned_off_and_saves_with_the_file(tmp_path):
     """Live on: wait() applies the first (exact) answer; an edit of the sculpt's points gives a
-    quick answer then the exact one, into the same object, each main-thread step under 50 ms of work;
-    the exact answer is Synthesize's of the edited sculpt to 1e-6 of the diagonal; live off keeps it."""
+    quick answer then the exact one, into the same object, each main-thread step under 50 ms of work.
+    A second edit solved when live is turned off is applied by live off (nothing computed is lost),
+    and is Synthesize's of that sculpt to 1e-6 of the diagonal; the .blend file saved then opened
+    again has the settings, the result, its shape keys and the legend as live left them."""
     library = tmp_path / "library"
     library.mkdir()
     for name in CHARACTERS:
@@ -257,18 +340,24 @@ def test_live_follows_an_edit_of_the_sculpt_and_its_exact_answer_is_synthesizes(
     assert seen["first"] and seen["edited"] and seen["same_object"] and seen["result_kept"] and not seen["live_after_off"]
     (g1, exact1, _), *rest = seen["applied"]
     assert g1 == 1 and exact1  # the first answer is the exact one
-    assert [(g, e) for g, e, _ in rest] == [(2, False), (2, True)]  # the edit: quick, then exact
+    # the edit: quick, then exact; the second edit's exact answer, taken by live off (its quick one dropped)
+    assert [(g, e) for g, e, _ in rest] == [(2, False), (2, True), (3, True)]
     # the main thread's own time in each tick (its CPU time: on this shared 2-core machine the wall
     # clock also counts other processes' turns; bench/blender_live.py prints both)
     assert seen["largest_tick_cpu"] < 0.05, seen["largest_tick"]
     assert seen["legend"] == list(CHARACTERS) and seen["live_colours"]  # live shows which character is where too
+    assert seen["reopened"] == {"sculpt": "Face", "result": "Face_blendsynth", "legend": list(CHARACTERS)}
+    assert seen["synthesized"]
     keys = dict(np.load(spec["npz"]))
     diagonal = float(np.linalg.norm(np.ptp(keys["synth:Basis"], axis=0)))
     names = sorted(k.split(":", 1)[1] for k in keys if k.startswith("synth:"))
-    assert names == sorted(k.split(":", 1)[1] for k in keys if k.startswith("edited:"))
+    for stage in ("edited", "off", "reopened"):
+        assert names == sorted(k.split(":", 1)[1] for k in keys if k.startswith(f"{stage}:")), stage
     assert np.abs(keys["edited:Basis"] - keys["first:Basis"]).max() > 1e-3 * diagonal  # the edit moved the result
+    assert np.abs(keys["off:Basis"] - keys["edited:Basis"]).max() > 1e-4 * diagonal  # ... and so did the second
     for name in names:
-        assert np.abs(keys[f"edited:{name}"] - keys[f"synth:{name}"]).max() < 1e-6 * diagonal, name
+        assert np.abs(keys[f"off:{name}"] - keys[f"synth:{name}"]).max() < 1e-6 * diagonal, name
+        assert np.array_equal(keys[f"reopened:{name}"], keys[f"off:{name}"]), name
 
 
 def test_the_extension_is_refused_from_a_python_blender_does_not_run_in_one_line_with_nothing_written(tmp_path, monkeypatch, capsys):

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import bpy
 
-from . import operators, panel
+from . import live, operators, panel
+from .extension import numpy_refusal
 from .settings import LegendEntry, Settings
 
 #: registered in this order, unregistered in the reverse one (the panels use the operators and settings)
@@ -17,15 +18,21 @@ CLASSES = (LegendEntry, Settings, *operators.CLASSES, *panel.CLASSES)
 
 
 def register() -> None:
+    import numpy
+
+    refused = numpy_refusal(numpy.__version__)
+    if refused:  # Blender's report area shows the line ("Failed to enable add-on")
+        raise ImportError(refused)
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     bpy.types.Scene.blendsynth = bpy.props.PointerProperty(type=Settings)
+    bpy.app.handlers.load_pre.append(live.on_load_pre)  # opening a file ends live mode on the old one's scenes
 
 
 def unregister() -> None:
-    from . import live
-
     live.disable_all()  # no worker, handler or timer outlives the add-on
+    if live.on_load_pre in bpy.app.handlers.load_pre:
+        bpy.app.handlers.load_pre.remove(live.on_load_pre)
     del bpy.types.Scene.blendsynth
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

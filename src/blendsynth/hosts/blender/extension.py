@@ -44,6 +44,26 @@ PLATFORMS = {
 }
 #: what the add-on does with files, as Blender shows it before enabling (the manifest's permission)
 FILES_PERMISSION = "Read training characters and sculpts, write the new character"
+#: the oldest numpy the extension's wheels run with, inside Blender (whose own numpy they use; the
+#: extension never bundles one). scipy 1.17 declares numpy>=1.26.4. OpenImageIO 3.2 declares
+#: numpy>=2, but Blender unpacks wheels without resolving requirements, and its pybind11 bindings
+#: import numpy at run time: checked with numpy 1.26.4 (Blender 4.2's series) reading and writing
+#: pixels, and scipy's sparse LU, from this installation's wheels (decision 022)
+NUMPY_MIN = (1, 26, 4)
+
+
+def numpy_refusal(version: str) -> str | None:
+    """The one line refusing a Blender whose numpy ``version`` is older than ``NUMPY_MIN``, else None."""
+    have = tuple(int(p) for p in re.findall(r"\d+", version)[:3])
+    if have >= NUMPY_MIN:
+        return None
+    want = ".".join(map(str, NUMPY_MIN))
+    return (
+        f"blendsynth needs numpy {want} or later (its scipy and OpenImageIO wheels); this Blender's Python has numpy {version}: "
+        "use Blender 4.2 or later"
+    )
+
+
 #: zlib level of the wheels: 1 packs usd-core and scipy (270 MB) to within 10% of level 6's size, several times faster (decision 018)
 COMPRESS_LEVEL = 1
 _NOT_PACKED = ("INSTALLER", "REQUESTED", "RECORD", "direct_url.json")
@@ -56,9 +76,12 @@ def _canonical(name: str) -> str:
 def _requirement(text: str):
     try:
         from packaging.requirements import Requirement
+
+        return Requirement(text)
     except ImportError:  # pip vendors packaging; every environment that installed blendsynth has pip
-        from pip._vendor.packaging.requirements import Requirement
-    return Requirement(text)
+        from pip._vendor.packaging.requirements import Requirement as Vendored
+
+        return Vendored(text)
 
 
 def runtime_distributions(root: str = "blendsynth") -> list[metadata.Distribution]:
@@ -134,7 +157,10 @@ def _editable_package_files(dist: metadata.Distribution) -> list[tuple[str, str]
     top = (dist.read_text("top_level.txt") or dist.metadata["Name"]).split()[0]
     import importlib
 
-    folder = os.path.dirname(importlib.import_module(top).__file__)
+    module_file = importlib.import_module(top).__file__
+    if module_file is None:  # a namespace package: no folder to pack
+        return None
+    folder = os.path.dirname(module_file)
     out = []
     for here, dirs, names in os.walk(folder):
         dirs[:] = sorted(d for d in dirs if d != "__pycache__")
@@ -153,6 +179,8 @@ def _editable_package_files(dist: metadata.Distribution) -> list[tuple[str, str]
 
 class _virtual(str):
     """A file whose content is given (an editable install's metadata), not read from disk."""
+
+    text: str
 
     def __new__(cls, name: str, text: str):
         obj = super().__new__(cls, name)
@@ -264,7 +292,7 @@ def build_extension(output_dir: str) -> str:
     dists = runtime_distributions()
     own = dists[0]
     wheels = [pack_wheel(d) for d in dists]
-    licence = own.metadata.get("License-Expression") or own.metadata.get("License") or "LicenseRef-Proprietary"
+    licence = next((own.metadata[k] for k in ("License-Expression", "License") if own.metadata[k]), "LicenseRef-Proprietary")
     os.makedirs(output_dir, exist_ok=True)
     path = os.path.join(output_dir, f"{EXTENSION_ID}-{own.version}-{platform}.zip")
     tmp = f"{path}.tmp{os.getpid()}"

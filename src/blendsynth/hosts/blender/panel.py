@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import bpy
 
+from . import live
 from .settings import panel_options
 
 
@@ -34,6 +35,9 @@ class BLENDSYNTH_PT_main(_Sidebar, bpy.types.Panel):
         row = col.row(align=True)
         row.operator("blendsynth.live", text="Live on", icon="PLAY").enable = True
         row.operator("blendsynth.live", text="Live off", icon="PAUSE").enable = False
+        failed = live.error(context.scene)
+        if failed:
+            col.label(text=failed, icon="ERROR")
         col.operator("blendsynth.publish", icon="EXPORT")
         if s.legend:
             box = col.box()
@@ -58,8 +62,8 @@ class BLENDSYNTH_PT_options(_Sidebar, bpy.types.Panel):
         s = context.scene.blendsynth
         col = self.layout.column()
         col.use_property_split = True
-        for _, name, _, _ in panel_options():
-            col.prop(s, name)
+        for option in panel_options():
+            col.prop(s, option.name)
 
 
 CLASSES = (BLENDSYNTH_PT_main, BLENDSYNTH_PT_options)
