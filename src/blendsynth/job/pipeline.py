@@ -324,7 +324,8 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
 #: Wall seconds of a job ~ TIME_BASE (the process starting, USD and numpy loading) + TIME_PER_POINT * n
 #: + TIME_PER_POINT_CHARACTER * n * K (reading, the forms, the fits) + TIME_PER_SAMPLE_LABEL per
 #: sample and candidate set weighed + TIME_PRUNED_PER_SAMPLE per sample for the pruned search's
-#: own lists + TIME_PER_SHAPE_POINT per point of every shape (its integration over the mesh)
+#: own lists, and its shared pool's ``compose.labelling.cost.pool_cost`` + TIME_PER_SHAPE_POINT
+#: per point of every shape (its integration over the mesh)
 #: + TIME_PER_SHAPE_POINT_CHARACTER per moving point of every shape, for every character (reading
 #: and blending it) + TIME_PER_MASK_BYTE of mask pixels decoded (as stored: side^2 x channels x
 #: bytes a channel; an EXR's float channels cost their bytes, not only their count). Fitted to bench/scaling.py (its
@@ -334,7 +335,7 @@ TIME_BASE = 0.75
 TIME_PER_POINT = 1.9e-5
 TIME_PER_POINT_CHARACTER = 8e-7
 TIME_PER_SAMPLE_LABEL = 6.5e-7
-TIME_PRUNED_PER_SAMPLE = 6.5e-4
+TIME_PRUNED_PER_SAMPLE = 2.7e-4
 TIME_PER_SHAPE_POINT = 2.5e-7
 TIME_PER_SHAPE_POINT_CHARACTER = 5.5e-8
 TIME_PER_MASK_BYTE = 8e-9
@@ -376,6 +377,7 @@ def time_estimate(
     mask_bytes : of the masks' pixels as stored (``masks_cost``); textures : what composing the
     skin textures reads and blends (``textures.texture_cost``)
     """
+    from ..compose.labelling.cost import pool_cost
     from ..geometry import kernels
 
     search = search or search_size(n_points, SynthOptions(), n_characters)
@@ -386,7 +388,11 @@ def time_estimate(
         + TIME_PER_POINT * n_points
         + TIME_PER_POINT_CHARACTER * n_points * n_characters
         + per_label * search.samples * search.labels
-        + (TIME_PRUNED_PER_SAMPLE * search.samples if search.pruned else TIME_GRAM_POINT_PAIR * n_points * n_characters**2)
+        + (
+            TIME_PRUNED_PER_SAMPLE * search.samples + pool_cost(n_characters, search.samples, search.set_size, n_points).seconds
+            if search.pruned
+            else TIME_GRAM_POINT_PAIR * n_points * n_characters**2
+        )
         + TIME_PER_SHAPE_POINT * n_points * shapes
         + TIME_PER_SHAPE_POINT_CHARACTER * n_points * n_characters * shapes * support
         + TIME_PER_MASK_BYTE * mask_bytes
