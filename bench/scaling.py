@@ -40,7 +40,15 @@ characters, and 4096^2 maps composed at --texture-resolution 1024); and the stud
 expressions each with an inbetween (on the faces and on the featured library). Last, the estimates' ratios over every job
 run, and the jobs outside the plan's bounds (memory within 1.5x of the peak,
 time within 2x of the wall).
-``--quick`` runs the smaller rows only (for a check, not for the table).
+``--quick`` runs K = 10 and 30 (the pruned search, its pool) of each library only (a check that the script works, under a
+minute; with ``--only``, that grid's smaller rows). Every job's stages are generated with fixed
+seeds and kept in bench/.cache (never committed; ``--no-cache`` builds them afresh): a second run
+times the same inputs without building them again.
+
+Re-fitting the plan's pool model (``compose/labelling/cost.py``): the K grids print, per job, the
+pool the plan expected (sets, seconds) beside the measured one, and the model's seconds for the
+counts measured (``counts/pool``: 1.0 when the per-count constants hold); the last lines fit the
+expected pool's law and the constants' factor to every K row run.
 """
 
 from __future__ import annotations
@@ -94,16 +102,27 @@ def ict_library(characters, expressions, seed=3):
     return CharacterSet.build([f"char{k}" for k in range(characters)], list(neutrals), topo), offsets
 
 
-def build(folder, grid, characters, expressions, dense=False, inbetween=False, textures=0, library="faces"):
-    from procedural import _bump, character_family, face_layout, local_features, random_params, wide_params
+def library_characters(grid, characters, library="faces"):
+    """(CharacterSet, layout, params) of ``characters`` characters of ``library`` (see the module's
+    docstring), deterministic (fixed seeds); layout and params are None for ``ict``."""
+    from procedural import character_family, face_layout, local_features, random_params, wide_params
 
     if library == "ict":
-        return build_ict(folder, characters, expressions, inbetween)
+        return ict_library(characters, 6)[0], None, None
     layout = face_layout(grid, grid, eyeballs=True, sphere_res=16)
     params = (wide_params if library == "featured" else random_params)(characters, seed=3)
     chars, _ = character_family(layout, params)
     if library == "featured":  # wider proportions and each character's own local features
         chars = type(chars).build(chars.names, list(chars.neutrals + local_features(layout, characters, seed=4)), chars.topology)
+    return chars, layout, params
+
+
+def build(folder, grid, characters, expressions, dense=False, inbetween=False, textures=0, library="faces"):
+    from procedural import _bump
+
+    if library == "ict":
+        return build_ict(folder, characters, expressions, inbetween)
+    chars, layout, params = library_characters(grid, characters, library)
     n, n_face = chars.topology.n_points, layout.uv.shape[0]
     u, v = layout.uv[:, 0], layout.uv[:, 1]
     rng = np.random.default_rng(7)
@@ -134,11 +153,51 @@ def build(folder, grid, characters, expressions, dense=False, inbetween=False, t
     return write_sculpt(folder, chars), paths, n
 
 
-def write_sculpt(folder, chars):
+#: Bump when ``build``'s stages change (the cache's key also holds the generators' sources).
+FIXTURE_VERSION = 1
+CACHE = os.path.join(HERE, ".cache")
+
+
+def cached_build(*job, cache=CACHE):
+    """``build(folder, *job)`` in a folder of ``cache`` kept across runs (the generators are
+    deterministic: fixed seeds), keyed by the job's arguments, FIXTURE_VERSION and the sources of
+    the generators; made in a temporary folder and renamed, so a run stopped halfway leaves none."""
+    import hashlib
+    import shutil
+
+    digest = hashlib.sha256(repr((job, FIXTURE_VERSION)).encode())
+    for name in ("procedural.py", "usd_helpers.py"):
+        digest.update(open(os.path.join(_fixtures.TESTS, name), "rb").read())
+    digest.update(open(os.path.join(HERE, "e2e.py"), "rb").read())
+    folder = os.path.join(cache, digest.hexdigest()[:16])
+    index = os.path.join(folder, "built.json")
+    if not os.path.exists(index):
+        os.makedirs(cache, exist_ok=True)
+        tmp = tempfile.mkdtemp(dir=cache, prefix=".building-")
+        try:
+            target, paths, n = build(tmp, *job)
+            rel = dict(target=os.path.relpath(target, tmp), paths=[os.path.relpath(p, tmp) for p in paths], points=n, job=repr(job))
+            with open(os.path.join(tmp, "built.json"), "w") as f:
+                json.dump(rel, f)
+            os.rename(tmp, folder)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            if not os.path.exists(index):
+                raise
+    rel = json.load(open(index))
+    return os.path.join(folder, rel["target"]), [os.path.join(folder, p) for p in rel["paths"]], rel["points"]
+
+
+def sculpt_points(chars):
     """The sculpt: a random blend of every character (Dirichlet weights), a little noise on it."""
     n = chars.topology.n_points
     mix = np.random.default_rng(5).dirichlet(np.ones(chars.n_characters))
-    sculpt = np.einsum("k,knc->nc", mix, chars.neutrals) + 0.01 * np.random.default_rng(6).normal(size=(n, 3))
+    return np.einsum("k,knc->nc", mix, chars.neutrals) + 0.01 * np.random.default_rng(6).normal(size=(n, 3))
+
+
+def write_sculpt(folder, chars):
+    """The sculpt (``sculpt_points``) as a stage."""
+    sculpt = sculpt_points(chars)
     target = os.path.join(folder, "sculpt.usdc")
     write_stage(target, "Sculpt", sculpt, chars.topology, skel_root=True)
     return target
@@ -224,11 +283,23 @@ def write_mask(folder, side, kind="grey"):
 
 
 def run_job(
-    label, grid, characters, expressions, dense=False, inbetween=False, mask=0, mask_kind="grey", textures=0, flags=(), library="faces"
+    label,
+    grid,
+    characters,
+    expressions,
+    dense=False,
+    inbetween=False,
+    mask=0,
+    mask_kind="grey",
+    textures=0,
+    flags=(),
+    library="faces",
+    cache=True,
 ) -> dict:
     with tempfile.TemporaryDirectory() as folder:
         t = time.perf_counter()
-        target, training, n = build(folder, grid, characters, expressions, dense, inbetween, textures, library)
+        job = (grid, characters, expressions, dense, inbetween, textures, library)
+        target, training, n = cached_build(*job) if cache else build(folder, *job)
         extra = list(flags)
         if mask:  # a region mask of mask x mask pixels: the left half from the first character
             extra += ["--region-mask", write_mask(folder, mask, mask_kind), "--region-character", "char0"]
@@ -274,6 +345,8 @@ def run_job(
             time_estimate=rep["time_estimate"],
             timings=rep["timings"],
             pool=rep["solver"].get("pool", {}),
+            samples=rep["solver"].get("n_samples", 0),
+            flags=list(flags),
             solver=rep["solver"]["timings"],
             io_seconds=io_seconds,
             io_peak=io_peak,
@@ -314,7 +387,12 @@ def print_rows(title, rows, key):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="the smaller rows only")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="a check that the script works, under a minute on a quiet machine: K = 10 and 30 of each library",
+    )
+    ap.add_argument("--no-cache", action="store_true", help=f"build every job's stages afresh (default: kept in {CACHE})")
     ap.add_argument(
         "--only", choices=["K", "K featured", "K ict", "points", "expressions", "search", "masks", "textures", "studio"], help="one grid"
     )
@@ -330,7 +408,7 @@ def main(argv=None) -> int:
                 "characters",
                 [
                     (f"K={k} {library}", GRIDS["12k"], k, 6, False, False, 0, "grey", 0, (), library)
-                    for k in ((10, 20, 50) if args.quick else (10, 20, 50, 100, 200))
+                    for k in ((10, 30) if args.quick else (10, 20, 50, 100, 200))
                 ],
             )
             for name, library in zip(("K", "K featured", "K ict"), LIBRARIES)
@@ -400,9 +478,9 @@ def main(argv=None) -> int:
     }
     every = []
     for name, (title, key, jobs) in grids.items():
-        if args.only and args.only != name or not jobs:
+        if args.only and args.only != name or not jobs or args.quick and not args.only and not name.startswith("K"):
             continue
-        rows = [run_job(*job) for job in jobs]
+        rows = [run_job(*job, cache=not args.no_cache) for job in jobs]
         every += rows
         if name == "expressions":
             for dense in (False, True):
@@ -411,16 +489,34 @@ def main(argv=None) -> int:
             print_rows(title, rows, key)
         if name.startswith("K") or name == "studio":
             print_pool(rows)
+    print_pool_fit([r for r in every if r["label"].startswith("K=") and " --" not in r["label"] and "exhaustive" not in r["label"]])
     print_honesty(every)
     return 0
 
 
+def plan_pool(r):
+    """The pool the plan expects for row ``r`` (``compose.labelling.cost.pool_cost``), for the search
+    its flags ask for (``auto``: pruned above EXHAUSTIVE_LABELS sets)."""
+    from blendsynth.compose.labelling.cost import pool_cost
+    from blendsynth.geometry.candidates import use_pruned
+
+    flags = r.get("flags", [])
+    search = flags[flags.index("--label-search") + 1] if "--label-search" in flags else "auto"
+    size = int(flags[flags.index("--set-size") + 1]) if "--set-size" in flags else 3
+    pruned = use_pruned(search, math.comb(r["characters"], min(size, r["characters"])))
+    return pool_cost(r["characters"], r["samples"], size, r["points"], pruned=pruned)
+
+
 def print_pool(rows) -> None:
     """The labelling's share of compose, the pruned search's shared pool's share and what it weighed,
-    and the growth slope of compose and of the pool's seconds over K."""
+    against what the plan expected (``compose.labelling.cost.pool_cost``: its sets, its seconds, and
+    the model's seconds for the counts measured), and the growth of compose and of the pool over K."""
+    from blendsynth.compose.labelling.cost import pool_seconds
+
     done = [r for r in rows if "error" not in r]
     print(
-        f"  {'job':28s} {'compose':>7s} {'labelling':>9s} {'pool':>6s} {'share':>5s} {'rounds':>6s} {'sets':>5s} {'samples':>7s} {'weighed':>9s} {'fitted':>9s}  slope (compose, pool)"
+        f"  {'job':28s} {'compose':>7s} {'labelling':>9s} {'pool':>6s} {'share':>5s} {'rounds':>6s} {'sets':>5s} {'samples':>7s} "
+        f"{'weighed':>9s} {'fitted':>9s}  {'plan: sets':>10s} {'pool s':>6s} {'est/pool':>8s} {'counts/pool':>11s}  slope (compose, pool)"
     )
     last = None
     for r in done:
@@ -432,17 +528,62 @@ def print_pool(rows) -> None:
             slope = f"{math.log(compose / last['timings']['compose']) / lx:.2f}, " + (
                 f"{math.log(pool / lp) / lx:.2f}" if pool and lp else "-"
             )
-        p = r["pool"]
+        p, plan = r["pool"], plan_pool(r)
+        counts = pool_seconds(p.get("weighed", 0), p.get("fitted", 0), plan.characters, r["points"]) if p else 0.0
+        ratios = f"{plan.seconds / pool:8.2f} {counts / pool:11.2f}" if pool else f"{'-':>8s} {'-':>11s}"
         print(
             f"  {r['label']:28s} {compose:6.2f}s {r['solver'].get('belief_propagation', 0.0):8.2f}s {pool:5.2f}s {pool / compose:5.2f} "
-            f"{p.get('rounds', 0):6.0f} {p.get('sets', 0):5.0f} {p.get('samples', 0):7.0f} {p.get('weighed', 0):9.0f} {p.get('fitted', 0):9.0f}  {slope}"
+            f"{p.get('rounds', 0):6.0f} {p.get('sets', 0):5.0f} {p.get('samples', 0):7.0f} {p.get('weighed', 0):9.0f} {p.get('fitted', 0):9.0f}  "
+            f"{plan.sets:10.0f} {plan.seconds:5.2f}s {ratios}  {slope}"
         )
         last = r
-    if len(done) > 1 and done[0]["characters"] != done[-1]["characters"]:
-        a, b = done[0], done[-1]
-        print(
-            f"  {b['label']} / {a['label']}: wall {b['wall'] / a['wall']:.2f}x, compose {b['timings']['compose'] / a['timings']['compose']:.2f}x"
-        )
+    print_growth(done)
+
+
+def print_growth(done) -> None:
+    """The growth over K: the log-log fit of wall and compose against K (the slope: 1 is linear),
+    the K = 50 and K = 200 jobs against the K = 10 one, and the peak memory of the largest."""
+    ks = [r["characters"] for r in done]
+    if len(set(ks)) < 2:
+        return
+    lk = np.log(ks)
+    fit = {
+        key: np.polyfit(lk, np.log([get(r) for r in done]), 1)[0]
+        for key, get in (("wall", lambda r: r["wall"]), ("compose", lambda r: r["timings"]["compose"]))
+    }
+    by_k = {r["characters"]: r for r in done}
+    text = f"  growth over K = {min(ks)}-{max(ks)} (log-log fit): wall K^{fit['wall']:.2f}, compose K^{fit['compose']:.2f}"
+    first = by_k[min(ks)]
+    for k in (50, 200):
+        if k in by_k and k != first["characters"]:
+            r = by_k[k]
+            text += f"; K={k} / K={first['characters']}: wall {r['wall'] / first['wall']:.2f}x, compose {r['timings']['compose'] / first['timings']['compose']:.2f}x"
+    big = by_k[max(ks)]
+    print(text + f"; peak at K={big['characters']}: {big['peak'] / 1e9:.2f} GB")
+
+
+def print_pool_fit(rows) -> None:
+    """The pool model's constants fitted to the K grids' rows run (``compose.labelling.cost``): the
+    expected sets' law (log-log over every library's rows: a library's pools above the middle, another's
+    below), the mean rounds, and the factor the seconds constants (TIME_POOL_*) want on these rows."""
+    from blendsynth.compose.labelling import cost
+
+    pooled = [r for r in rows if "error" not in r and r.get("pool") and r["pool"].get("seconds", 0) > 0]
+    if len(pooled) < 2 or len({r["characters"] for r in pooled}) < 2:
+        return
+    slope, intercept = np.polyfit(np.log([r["characters"] / 20.0 for r in pooled]), np.log([r["pool"]["sets"] for r in pooled]), 1)
+    rounds = float(np.mean([r["pool"]["rounds"] for r in pooled]))
+    scale = []
+    for r in pooled:
+        p = r["pool"]
+        scale.append(p["seconds"] / cost.pool_seconds(p["weighed"], p["fitted"], plan_pool(r).characters, r["points"]))
+    est = [plan_pool(r).seconds / r["pool"]["seconds"] for r in pooled]
+    print(
+        f"\nthe pool's model on {len(pooled)} jobs: plan/measured pool seconds {min(est):.2f}-{max(est):.2f}x; fitted: "
+        f"POOL_SETS_AT_20 = {math.exp(intercept):.0f} (now {cost.POOL_SETS_AT_20:.0f}), POOL_SETS_EXPONENT = {slope:.2f} "
+        f"(now {cost.POOL_SETS_EXPONENT:.2f}), rounds {rounds:.1f} (now {cost.POOL_EXPECTED_ROUNDS:.1f}), TIME_POOL_* x "
+        f"{math.exp(np.mean(np.log(scale))):.2f} (spread {min(scale):.2f}-{max(scale):.2f}x)"
+    )
 
 
 #: What the plan promises (issue 37): its memory estimate within 1.5x of the peak, its time within 2x of the wall.
