@@ -6,9 +6,9 @@ this project's benchmark machine. The job's time estimate adds ``pool_cost(...).
 The pool's size is set by the labelling's boundaries (every set between two neighbours'
 different sets), which depend on the library as much as on K: at 12k points and K = 20 / 50 /
 100, bench/scaling.py's faces hold 113 / 222 / 376 sets, its featured faces 165 / 271 / 442, the
-ICT identities 552 / 1,907 / 3,086 (decision 018). The expected pool is the middle of those
+ICT identities 552 / 1,907 / 3,086 (4,964 at K = 200; decision 018). The expected pool is the middle of those
 libraries (their geometric mean), so a library like the faces runs faster than planned and one
-like the ICT identities slower (the pool's seconds 0.3-0.5x and 2-3x the plan's). Re-fitting: ``python bench/scaling.py --only K`` (or ``'K featured'``, ``'K ict'``)
+like the ICT identities slower (the pool's seconds 0.15-0.5x and 2-14x the plan's). Re-fitting: ``python bench/scaling.py --only K`` (or ``'K featured'``, ``'K ict'``)
 prints each job's pool against ``pool_cost`` and the constants fitted to the rows run.
 """
 
@@ -24,12 +24,12 @@ from ...geometry.candidates import CANDIDATE_CHARACTERS, POOL_ROUNDS
 #: growing as K^POOL_CHARACTERS_EXPONENT (at most K), in POOL_EXPECTED_ROUNDS rounds (at most
 #: POOL_ROUNDS), each weighing every sample against every set; POOL_FITS_PER_SET fits per sample
 #: and set of the largest pool (a set's fit is kept for the later rounds, so only the sets new
-#: to a round are fitted). The geometric mean of bench/scaling.py's three libraries at K = 20-100
-#: (sets of 3, both frame terms on; decision 018).
-POOL_SETS_AT_20 = 220.0
-POOL_SETS_EXPONENT = 0.82
-POOL_CHARACTERS_AT_20 = 15.4
-POOL_CHARACTERS_EXPONENT = 0.62
+#: to a round are fitted). Fitted (log-log) to bench/scaling.py's faces, featured faces and ICT
+#: identities at K = 20-200, the middle of their pools (sets of 3, both frame terms on; decision 018).
+POOL_SETS_AT_20 = 230.0
+POOL_SETS_EXPONENT = 0.73
+POOL_CHARACTERS_AT_20 = 16.6
+POOL_CHARACTERS_EXPONENT = 0.55
 POOL_EXPECTED_ROUNDS = 2.5
 POOL_FITS_PER_SET = 1.2
 #: Without the frame's terms the labelling has more boundaries, so the pool weighs more: x
@@ -41,7 +41,8 @@ POOL_WITHOUT_POSITIONS = 1.13
 #: polish), per (sample, set) fitted (the compiled simplex fit with the transition term;
 #: without it, TIME_POOL_FIT_PLAIN) and per point and cube of the pool's characters (its Gram
 #: matrices: their products per site, summed over the regions): each held within 0.8-1.25x
-#: over the 13 pools measured (CPU seconds, decision 018).
+#: over 13 pools measured (CPU seconds, decision 018); the Gram's 1.8x at 163 characters (ICT,
+#: K = 200), where it grows faster than C^3.
 TIME_POOL_WEIGHED = 1.0e-6
 TIME_POOL_FIT = 3.9e-7
 TIME_POOL_FIT_PLAIN = 2.5e-7
