@@ -16,6 +16,12 @@ extra characters of the family's proportions (``random_params``), and ``featured
 drawn wider (``wide_params``) with each extra character's own local features (``local_features``),
 whose labelling has many more boundaries for the pruned search's shared pool.
 Targets: at K = 50, expressions <= 0.8x the best baseline, neutral <= 0.6x the global blend.
+
+Then bench/scaling.py's own libraries (``faces``, ``featured``, ``ict``: the same characters and
+Dirichlet sculpt as its K grids, composed in-process, no truth): the pruned search's labelling
+energy against the exhaustive one's where the exhaustive search runs (K <= 20), the compose time
+of each and what the shared pool did (``--grid-sizes``, ``--grid-libraries``; ``--grid-sizes``
+with no size skips them).
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ import time
 import numpy as np
 
 import quality as q  # noqa: E402
+import scaling  # noqa: E402
 
 from blendsynth import Expression, Inbetween, SynthOptions  # noqa: E402
 from blendsynth.model import CharacterSet  # noqa: E402
@@ -81,11 +88,13 @@ def row(case: dict, search: str) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--sizes", type=int, nargs="+", default=[8, 16, 20, 50])
+    ap.add_argument("--sizes", type=int, nargs="*", default=[8, 16, 20, 50], help="K of the quality cases' libraries (none: skip them)")
     ap.add_argument("--libraries", nargs="+", choices=("faces", "featured"), default=["faces", "featured"])
+    ap.add_argument("--grid-sizes", type=int, nargs="*", default=[16, 20, 50], help="K of bench/scaling.py's libraries")
+    ap.add_argument("--grid-libraries", nargs="+", choices=scaling.LIBRARIES, default=list(scaling.LIBRARIES))
     args = ap.parse_args(argv)
     print(f"the quality cases in a library ({time.strftime('%Y-%m-%d %H:%M')}, {os.cpu_count()} cores)")
-    for library, kind in ((lib, kind) for lib in args.libraries for kind in ("patchwork", "mixed")):
+    for library, kind in ((lib, kind) for lib in args.libraries if args.sizes for kind in ("patchwork", "mixed")):
         base = q.procedural_case(kind)
         print(
             f"\n== {kind} in {library}: neutral / global blend's, expressions / best baseline's, dominant accuracy, energy (/ exhaustive), compose time"
@@ -103,7 +112,28 @@ def main(argv=None) -> int:
                     f"inbetweens {m['inbetweens']:.4f}, dominant {m.get('dominant_accuracy', float('nan')) * 100:.1f}%, "
                     f"energy {m['energy']:.4f}{ratio}, compose {m['compose_seconds']:.2f} s, pool {_pool(m)}"
                 )
+    for library in args.grid_libraries if args.grid_sizes else ():
+        grid_rows(library, args.grid_sizes)
     return 0
+
+
+def grid_rows(library: str, sizes: list[int]) -> None:
+    """bench/scaling.py's ``library`` at each K of ``sizes`` (its characters and sculpt at ~12k
+    points): each search's labelling energy (the pruned against the exhaustive where it runs), compose time, pool."""
+    from blendsynth import compose
+
+    print(f"\n== bench/scaling.py's {library} (its sculpt): energy (pruned / exhaustive), compose time, pool")
+    for size in sizes:
+        chars, _, _ = scaling.library_characters(scaling.GRIDS["12k"], size, library)
+        sculpt = scaling.sculpt_points(chars)
+        ours = {}
+        for search in ("exhaustive", "pruned") if size <= 20 else ("pruned",):
+            t = time.perf_counter()
+            report = compose(chars, sculpt, SynthOptions(label_search=search)).report
+            ours[search] = dict(energy=report.bp_energy, seconds=time.perf_counter() - t, pool=report.pool)
+        for search, m in ours.items():
+            ratio = f" ({m['energy'] / ours['exhaustive']['energy']:.4f}x)" if "exhaustive" in ours else ""
+            print(f"  K={size:3d} {search:10s}: energy {m['energy']:.4f}{ratio}, compose {m['seconds']:.2f} s, pool {_pool(m)}")
 
 
 def _pool(m: dict) -> str:
