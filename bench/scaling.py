@@ -1,7 +1,7 @@
 """Studio libraries: how a `blendsynth synth` job grows with characters, points and expressions (issue 25),
 and whether its plan's estimates hold (issue 37).
 
-    python bench/scaling.py [--quick] [--only K|'K featured'|'K ict'|points|expressions|search|masks|textures|studio]
+    python bench/scaling.py [--quick] [--only K|'K featured'|'K ict'|'K anny'|points|expressions|search|masks|textures|studio]
 
 Every job is the real command in a subprocess on procedural faces written as
 .usdc stages (as bench/e2e.py writes them): wall time, the child's peak
@@ -12,7 +12,7 @@ between consecutive rows. The I/O floor of each job is measured in the same
 run: a process that only opens every stage and reads every neutral and shape
 (what any tool must do), and its own peak memory.
 
-Grids: K 10/20/50/100/200 characters at ~12k points, 6 expressions, on three libraries
+Grids: K 10/20/50/100/200 characters at ~12k points, 6 expressions, on four libraries
 (issue 39), each printed with the labelling's share of compose, the pruned search's shared
 pool's share, its rounds, sets and fits, and the growth slopes over K:
 
@@ -27,9 +27,13 @@ pool's share, its rounds, sets and fits, and the growth slopes over K:
 - ``ict``: identities of the ICT face model (its 100 PCA identity modes with N(0, 1)
   coefficients; ../shared/data/ict_face_light, 9,409 points, its first 6 expression deltas,
   scaled per character): real identity variation, high-dimensional and local, the hardest
-  (1,900 pool sets over 48 characters at K = 50 before issue 39).
+  (1,900 pool sets over 48 characters at K = 50 before issue 39);
+- ``anny``: MakeHuman heads (bench/_anny.py: anny's CC0 base mesh and targets, its wheel
+  downloaded once into bench/.cache): each head its own weights of 200-odd sculpting modifiers
+  of the head, nose, mouth, eyes, ears, chin, cheeks, forehead, eyebrows and neck, as a studio's
+  heads made from one template differ; MakeHuman's expression units; 15k points.
 
-All three share one frame (centred on one origin): the position and transition terms are on.
+All four share one frame (centred on one origin): the position and transition terms are on.
 Then points
 10k-200k at 10 characters; expressions 50-500 sparse (bumps) and dense (the
 whole face moves) at 12k points and 10 characters; the label search beyond
@@ -73,6 +77,7 @@ LIBRARY_TITLES = {
     "faces": "~12k points (procedural faces)",
     "featured": "~12k points (featured: wider proportions, local features)",
     "ict": "9.4k points (ICT identities)",
+    "anny": "15k points (MakeHuman heads, anny)",
 }
 
 #: grid side -> points (face grid plus two eyeballs)
@@ -80,7 +85,7 @@ GRIDS = {"10k": 98, "12k": 110, "25k": 158, "50k": 224, "100k": 316, "200k": 447
 
 
 #: The libraries the K grid runs (see the module's docstring for why these).
-LIBRARIES = ("faces", "featured", "ict")
+LIBRARIES = ("faces", "featured", "ict", "anny")
 ICT = os.path.join(HERE, "..", "..", "shared", "data", "ict_face_light", "ict_face_region.npz")
 
 
@@ -107,8 +112,8 @@ def library_characters(grid, characters, library="faces"):
     docstring), deterministic (fixed seeds); layout and params are None for ``ict``."""
     from procedural import character_family, face_layout, local_features, random_params, wide_params
 
-    if library == "ict":
-        return ict_library(characters, 6)[0], None, None
+    if library in ("ict", "anny"):
+        return offsets_library(characters, 6, library)[0], None, None
     layout = face_layout(grid, grid, eyeballs=True, sphere_res=16)
     params = (wide_params if library == "featured" else random_params)(characters, seed=3)
     chars, _ = character_family(layout, params)
@@ -120,8 +125,8 @@ def library_characters(grid, characters, library="faces"):
 def build(folder, grid, characters, expressions, dense=False, inbetween=False, textures=0, library="faces"):
     from procedural import _bump
 
-    if library == "ict":
-        return build_ict(folder, characters, expressions, inbetween)
+    if library in ("ict", "anny"):
+        return build_offsets(folder, characters, expressions, inbetween, library)
     chars, layout, params = library_characters(grid, characters, library)
     n, n_face = chars.topology.n_points, layout.uv.shape[0]
     u, v = layout.uv[:, 0], layout.uv[:, 1]
@@ -203,9 +208,18 @@ def write_sculpt(folder, chars):
     return target
 
 
-def build_ict(folder, characters, expressions, inbetween):
-    """The ICT library's stages (``ict_library``), written as ``build`` writes the procedural ones."""
-    chars, offsets = ict_library(characters, expressions)
+def offsets_library(characters, expressions, library):
+    """(CharacterSet, (K, E, n, 3) offsets) of the ``ict`` or ``anny`` library."""
+    if library == "anny":
+        import _anny
+
+        return _anny.anny_library(characters, expressions, CACHE)
+    return ict_library(characters, expressions)
+
+
+def build_offsets(folder, characters, expressions, inbetween, library):
+    """The ICT or anny library's stages (``offsets_library``), written as ``build`` writes the procedural ones."""
+    chars, offsets = offsets_library(characters, expressions, library)
     paths = []
     for k, name in enumerate(chars.names):
         shapes = [(f"shape{e:03d}", offsets[k, e]) for e in range(expressions)]
@@ -394,7 +408,9 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--no-cache", action="store_true", help=f"build every job's stages afresh (default: kept in {CACHE})")
     ap.add_argument(
-        "--only", choices=["K", "K featured", "K ict", "points", "expressions", "search", "masks", "textures", "studio"], help="one grid"
+        "--only",
+        choices=["K", "K featured", "K ict", "K anny", "points", "expressions", "search", "masks", "textures", "studio"],
+        help="one grid",
     )
     args = ap.parse_args(argv)
     print(
@@ -411,7 +427,7 @@ def main(argv=None) -> int:
                     for k in ((10, 30) if args.quick else (10, 20, 50, 100, 200))
                 ],
             )
-            for name, library in zip(("K", "K featured", "K ict"), LIBRARIES)
+            for name, library in zip(("K", "K featured", "K ict", "K anny"), LIBRARIES)
         },
         "points": (
             "points at 10 characters, 6 expressions",
