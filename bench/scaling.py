@@ -44,7 +44,7 @@ characters, and 4096^2 maps composed at --texture-resolution 1024); and the stud
 expressions each with an inbetween (on the faces and on the featured library). Last, the estimates' ratios over every job
 run, and the jobs outside the plan's bounds (memory within 1.5x of the peak,
 time within 2x of the wall).
-``--quick`` runs K = 10 and 30 (the pruned search, its pool) of each library only (a check that the script works, under a
+``--quick`` runs K = 10 and 24 (the pruned search, its pool) of each library only (a check that the script works, under a
 minute; with ``--only``, that grid's smaller rows). Every job's stages are generated with fixed
 seeds and kept in bench/.cache (never committed; ``--no-cache`` builds them afresh): a second run
 times the same inputs without building them again.
@@ -404,7 +404,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--quick",
         action="store_true",
-        help="a check that the script works, under a minute on a quiet machine: K = 10 and 30 of each library",
+        help="a check that the script works, under a minute on a quiet machine: K = 10 and 24 of each library",
     )
     ap.add_argument("--no-cache", action="store_true", help=f"build every job's stages afresh (default: kept in {CACHE})")
     ap.add_argument(
@@ -424,7 +424,7 @@ def main(argv=None) -> int:
                 "characters",
                 [
                     (f"K={k} {library}", GRIDS["12k"], k, 6, False, False, 0, "grey", 0, (), library)
-                    for k in ((10, 30) if args.quick else (10, 20, 50, 100, 200))
+                    for k in ((10, 24) if args.quick else (10, 20, 50, 100, 200))
                 ],
             )
             for name, library in zip(("K", "K featured", "K ict", "K anny"), LIBRARIES)
