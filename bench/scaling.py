@@ -512,14 +512,16 @@ def main(argv=None) -> int:
 
 def plan_pool(r):
     """The pool the plan expects for row ``r`` (``compose.labelling.cost.pool_cost``), for the search
-    its flags ask for (``auto``: pruned above EXHAUSTIVE_LABELS sets)."""
+    its flags ask for (``auto``: pruned above EXHAUSTIVE_LABELS sets; pruned wherever a pool ran).
+    Its ``characters`` stand in for the measured pool's in ``counts/pool`` (the report does not
+    record them), so that column's Gram term is the expected one."""
     from blendsynth.compose.labelling.cost import pool_cost
     from blendsynth.geometry.candidates import use_pruned
 
     flags = r.get("flags", [])
     search = flags[flags.index("--label-search") + 1] if "--label-search" in flags else "auto"
     size = int(flags[flags.index("--set-size") + 1]) if "--set-size" in flags else 3
-    pruned = use_pruned(search, math.comb(r["characters"], min(size, r["characters"])))
+    pruned = bool(r.get("pool")) or use_pruned(search, math.comb(r["characters"], min(size, r["characters"])))
     return pool_cost(r["characters"], r["samples"], size, r["points"], pruned=pruned)
 
 
@@ -585,9 +587,14 @@ def print_pool_fit(rows) -> None:
     from blendsynth.compose.labelling import cost
 
     pooled = [r for r in rows if "error" not in r and r.get("pool") and r["pool"].get("seconds", 0) > 0]
-    if len(pooled) < 2 or len({r["characters"] for r in pooled}) < 2:
+    if not pooled:
         return
-    slope, intercept = np.polyfit(np.log([r["characters"] / 20.0 for r in pooled]), np.log([r["pool"]["sets"] for r in pooled]), 1)
+    x, y = np.log([r["characters"] / 20.0 for r in pooled]), np.log([r["pool"]["sets"] for r in pooled])
+    if len(set(x)) > 1:
+        slope, intercept = np.polyfit(x, y, 1)
+    else:  # one K: the exponent as it is, the sets at K = 20 through these rows
+        slope = cost.POOL_SETS_EXPONENT
+        intercept = float(np.mean(y - slope * x))
     rounds = float(np.mean([r["pool"]["rounds"] for r in pooled]))
     scale = []
     for r in pooled:
