@@ -40,7 +40,12 @@ def wheel(cache: str) -> zipfile.ZipFile:
     if not os.path.exists(path):
         os.makedirs(os.path.dirname(path), exist_ok=True)
         cmd = [sys.executable, "-m", "pip", "download", "--no-deps", "anny==0.6.2", "-d", os.path.dirname(path)]
-        subprocess.run(cmd, check=True, capture_output=True)
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode != 0:
+            last = res.stderr.strip().splitlines()[-1:] or ["no output"]
+            raise SystemExit(
+                f"bench/_anny.py: could not download anny 0.6.2 into {os.path.dirname(path)} ({last[0]}); the anny library needs it"
+            )
     return zipfile.ZipFile(path)
 
 
