@@ -1,6 +1,6 @@
 """The quality benchmark's cases inside a studio library: the pruned label search against the exhaustive one (issue 25).
 
-    python bench/libraries.py [--sizes 8 16 20 50] [--libraries faces featured]
+    python bench/libraries.py [--sizes 8 16 20 50] [--libraries faces featured] [--grid-sizes 16 20 50] [--grid-libraries faces featured ict anny]
 
 The procedural cases of bench/quality.py (patchwork, mixed: a new face made
 of 8 characters, with the truth of its neutral and expressions) with the 8
