@@ -6,9 +6,12 @@ this project's benchmark machine. The job's time estimate adds ``pool_cost(...).
 The pool's size is set by the labelling's boundaries (every set between two neighbours'
 different sets), which depend on the library as much as on K: at 12k points and K = 20 / 50 /
 100, bench/scaling.py's faces hold 113 / 222 / 376 sets, its featured faces 165 / 271 / 442, the
-ICT identities 552 / 1,907 / 3,086 (4,964 at K = 200; decision 018). The expected pool is the middle of those
-libraries (their geometric mean), so a library like the faces runs faster than planned and one
-like the ICT identities slower (the pool's seconds 0.15-0.5x and 2-14x the plan's). Re-fitting: ``python bench/scaling.py --only K`` (or ``'K featured'``, ``'K ict'``)
+ICT identities 552 / 1,907 / 3,086 (4,964 at K = 200), MakeHuman heads 560 / 6,560 at K = 20 /
+50 (decision 018). The expected pool is the middle of the first three (a log-log fit of their
+pools), so a library like the faces runs faster than planned and one like the ICT identities or
+the MakeHuman heads slower (the pool's seconds 0.15-0.5x and 2-17x the plan's).
+
+Re-fitting: ``python bench/scaling.py --only K`` (or ``'K featured'``, ``'K ict'``, ``'K anny'``)
 prints each job's pool against ``pool_cost`` and the constants fitted to the rows run.
 """
 
