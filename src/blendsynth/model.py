@@ -8,12 +8,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .errors import InputError
 from .geometry.sampling import Sampling
 from .geometry.topology import Topology, first_topology_difference
+
+if TYPE_CHECKING:
+    from .geometry.descriptors import DescriptorTerm
+    from .geometry.symmetry import Mirror
 
 
 def check_points(points, n_points: int, what: str) -> np.ndarray:
@@ -252,7 +257,8 @@ class Composition:
     labels : (n,) label of every vertex (that of its sample)
     weights : (n, K) convex rows
     residual : (n,) descriptor misfit at each vertex with its weights (units of
-        the descriptor: a length for ``edges``)
+        the descriptor: a length for ``edges``); None while deferred
+        (``Composer.compose(residual=False)``: ``Composer.residual_of`` computes it)
     rotations, translations : (K, 3, 3), (K, 3) the rigid alignment applied to
         each character (identity when alignment is off)
     mirror : the sculpt's ``geometry.symmetry.Mirror`` when the composition was
@@ -269,16 +275,16 @@ class Composition:
     subsets: np.ndarray
     labels: np.ndarray
     weights: np.ndarray
-    residual: np.ndarray
+    residual: np.ndarray | None
     sampling: Sampling
     rotations: np.ndarray
     translations: np.ndarray
     report: SolverReport
-    mirror: object | None = None
+    mirror: Mirror | None = None
     transition_maps: np.ndarray | None = None
     #: what ``residual`` is computed from when it is deferred (``Composer.compose(residual=False)``):
     #: this composition's own descriptor terms, never another sculpt's
-    residual_terms: object | None = field(default=None, repr=False, compare=False)
+    residual_terms: list[DescriptorTerm] | None = field(default=None, repr=False, compare=False)
 
     @property
     def frame_shift(self) -> np.ndarray | None:

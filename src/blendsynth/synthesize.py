@@ -29,7 +29,7 @@ bit, for any number of threads.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Callable, Hashable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Hashable, Iterable, Iterator, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
@@ -40,6 +40,7 @@ from .geometry.align import apply_rigid
 from .geometry.frame import extent
 from .geometry.integrate import Integrator, sculpt_screen
 from .geometry.shape_blend import blend, moving_rows, put
+from .geometry.symmetry import Mirror
 from .geometry.transitions import transition_divergence
 from .model import (
     CharacterSet,
@@ -62,7 +63,7 @@ _NO_ROWS = np.zeros(0, dtype=np.int64)
 _NO_EDGES = np.zeros((0, 2), dtype=np.int64)
 
 
-def neutral_system(characters: CharacterSet, keep: float, mirror=None) -> tuple[tuple, Callable[[], Integrator]]:
+def neutral_system(characters: CharacterSet, keep: float, mirror: Mirror | None = None) -> tuple[Hashable, Callable[[], Integrator]]:
     """(key, maker) of the neutral's system: the proximity term keeping the sculpt above
     ``keep`` x its diagonal (``mirror``: a symmetric composition's ``Mirror``).
 
@@ -92,7 +93,7 @@ def sculpt_free_systems(characters: CharacterSet, options: SynthOptions) -> list
     that depends on no sculpt, so a caller can ``Factorizations.start`` them before the
     composition: the expressions' and the neutral's (but for a symmetric job, whose
     mirror only the composition finds)."""
-    systems = []
+    systems: list[tuple[Hashable, Callable[[], Integrator]]] = []
     transfer = transfer_system(characters.topology, options)
     if transfer is not None:
         systems.append(transfer)
@@ -212,28 +213,13 @@ class Synthesizer:
         integ = self._integrator(0.0)
         return integ.solve_divergence(rhs, means=integ.component_means(guide))
 
-    def _offsets(self, name: str, offsets: dict) -> tuple[np.ndarray, list[str]]:
+    def _offsets(self, name: str, offsets: Mapping[str, np.ndarray | SparseOffsets]) -> tuple[np.ndarray, list[str]]:
         """Synthesized (n, 3) offsets of one shape given {character: offsets}."""
-        chars = self.characters
         n = self.topology.n_points
         if not offsets:
             raise InputError(f"expression {name!r}: no training character has it")
-        idx = np.array([chars.index(c) for c in offsets])
-        arrays = []
-        moving = np.zeros(n, dtype=bool)
-        for c, v in offsets.items():
-            what = f"expression {name!r} of character {c!r}"
-            sparse = isinstance(v, SparseOffsets)
-            if not sparse:
-                v = np.ascontiguousarray(v, dtype=np.float64)  # C-contiguous once, for the kernels
-            if v.shape != (n, 3):
-                raise InputError(f"{what}: offsets should have shape ({n}, 3), shape is {v.shape}")
-            if sparse:  # as (points, values), C-contiguous once
-                v = (np.ascontiguousarray(v.indices, dtype=np.int64), np.ascontiguousarray(v.values, dtype=np.float64))
-                moving[self._moving_rows(v[1], what, v[0])] = True
-            else:
-                moving[self._moving_rows(v, what)] = True
-            arrays.append(v)
+        idx = np.array([self.characters.index(c) for c in offsets])
+        arrays, moving = self._checked(name, offsets)
         # only vertices that some character moves, and edges touching them, carry
         # anything: work on those ("touched") vertices alone, vertex-major
         e0, e1 = self._edge_ends
@@ -253,22 +239,7 @@ class Synthesizer:
                 put(d, col, local, tv, v[tv])
         if self._rotated:
             d = np.ascontiguousarray(np.einsum("nkc,kdc->nkd", d, self._rotations[idx]))
-        warnings = []
-        if len(idx) == chars.n_characters and np.array_equal(idx, np.arange(len(idx))):
-            w = self.composition.weights  # every character has it: rows already convex
-        else:
-            missing = [c for c in chars.names if c not in offsets]
-            if missing:
-                warnings.append(missing_warning(name, chars.names, missing))
-            w = self.composition.weights[:, idx]
-            total = w.sum(axis=1, keepdims=True)
-            empty = total[:, 0] <= 0
-            if empty.any():
-                warnings.append(
-                    f"expression {name!r}: at {int(empty.sum())} vertices no character that has it has any weight; "
-                    "they use the plain mean of those characters"
-                )
-            w = np.where(empty[:, None], 1.0 / len(idx), w / np.where(total > 0, total, 1.0))
+        w, warnings = self._shape_weights(name, idx, offsets)
         mode = self.options.transfer
         lm = local[np.flatnonzero(moving)]
         blended, divergence = blend(d, np.ascontiguousarray(w[tv]), local[active] if mode != "direct" else _NO_EDGES, lm)
@@ -286,6 +257,52 @@ class Synthesizer:
         out *= moving[:, None]  # a multiply, not a masked assignment (faster: decision 018);
         out += 0.0  # and -0.0 (a negative value times 0) becomes 0.0, as the assignment wrote it
         return out, warnings
+
+    def _checked(
+        self, name: str, offsets: Mapping[str, np.ndarray | SparseOffsets]
+    ) -> tuple[list[np.ndarray | tuple[np.ndarray, np.ndarray]], np.ndarray]:
+        """(each character's offsets, C-contiguous: an (n, 3) array, or a ``SparseOffsets`` as
+        (points, values); (n,) the vertices some character moves), an InputError for offsets of
+        the wrong shape or not finite."""
+        n = self.topology.n_points
+        arrays: list[np.ndarray | tuple[np.ndarray, np.ndarray]] = []
+        moving = np.zeros(n, dtype=bool)
+        for c, v in offsets.items():
+            what = f"expression {name!r} of character {c!r}"
+            if not isinstance(v, SparseOffsets):
+                v = np.ascontiguousarray(v, dtype=np.float64)  # C-contiguous once, for the kernels
+            if v.shape != (n, 3):
+                raise InputError(f"{what}: offsets should have shape ({n}, 3), shape is {v.shape}")
+            if isinstance(v, SparseOffsets):  # as (points, values), C-contiguous once
+                pv = (np.ascontiguousarray(v.indices, dtype=np.int64), np.ascontiguousarray(v.values, dtype=np.float64))
+                moving[self._moving_rows(pv[1], what, pv[0])] = True
+                arrays.append(pv)
+            else:
+                moving[self._moving_rows(v, what)] = True
+                arrays.append(v)
+        return arrays, moving
+
+    def _shape_weights(self, name: str, idx: np.ndarray, offsets: Mapping[str, np.ndarray | SparseOffsets]) -> tuple[np.ndarray, list[str]]:
+        """((n, len(idx)) the composition's weights of the characters ``idx`` that have the shape,
+        renormalized (their plain mean where none has weight), and the warnings saying so)."""
+        chars = self.characters
+        warnings = []
+        if len(idx) == chars.n_characters and np.array_equal(idx, np.arange(len(idx))):
+            w = self.composition.weights  # every character has it: rows already convex
+        else:
+            missing = [c for c in chars.names if c not in offsets]
+            if missing:
+                warnings.append(missing_warning(name, chars.names, missing))
+            w = self.composition.weights[:, idx]
+            total = w.sum(axis=1, keepdims=True)
+            empty = total[:, 0] <= 0
+            if empty.any():
+                warnings.append(
+                    f"expression {name!r}: at {int(empty.sum())} vertices no character that has it has any weight; "
+                    "they use the plain mean of those characters"
+                )
+            w = np.where(empty[:, None], 1.0 / len(idx), w / np.where(total > 0, total, 1.0))
+        return w, warnings
 
     def expression(self, expression: Expression) -> SynthesizedExpression:
         """Synthesize one expression and its inbetweens."""

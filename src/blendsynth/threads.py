@@ -9,6 +9,10 @@ import os
 import threading
 from collections.abc import Callable, Hashable
 from concurrent.futures import Future
+from typing import TypeVar
+
+#: What a factorization's maker makes (``Factorizations.get`` gives it back as it was made).
+T = TypeVar("T")
 
 #: More threads than this gain nothing measurable (the shapes in flight share
 #: the memory bandwidth of the triangular solves).
@@ -72,19 +76,19 @@ class Factorizations:
             return fut, True
 
     @staticmethod
-    def _fill(fut: Future, make: Callable[[], object]) -> None:
+    def _fill(fut: Future[T], make: Callable[[], T]) -> None:
         try:
             fut.set_result(make())
         except BaseException as e:  # handed to whoever asks for it
             fut.set_exception(e)
 
-    def get(self, key, make: Callable[[], object]) -> object:
+    def get(self, key: Hashable, make: Callable[[], T]) -> T:
         fut, mine = self._claim(key)
         if mine:
             self._fill(fut, make)
         return fut.result()
 
-    def start(self, key, make: Callable[[], object]) -> None:
+    def start(self, key: Hashable, make: Callable[[], T]) -> None:
         fut, mine = self._claim(key)
         if mine:
             # not a daemon: a process that fails or is interrupted meanwhile waits for it to

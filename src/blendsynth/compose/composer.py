@@ -295,10 +295,13 @@ class Composer:
     def residual_of(composition: Composition) -> np.ndarray:
         """Fill in (and return) the residual of a composition made with ``residual=False``
         (from its own terms, whatever was composed since)."""
-        if composition.residual is None:
-            composition.residual = vertex_residual(composition.residual_terms, composition.weights)
+        residual = composition.residual
+        if residual is None:
+            if composition.residual_terms is None:
+                raise ValueError("a composition with neither its residual nor the terms to compute it")
+            residual = composition.residual = vertex_residual(composition.residual_terms, composition.weights)
             composition.residual_terms = None
-        return composition.residual
+        return residual
 
 
 def compose(

@@ -5,7 +5,6 @@ interpolation (``interpolate``), isolated vertices, and each vertex's residual."
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import cast
 
 import numpy as np
 
@@ -103,7 +102,7 @@ def interpolate(
         interpolator = last.reseeded(seeds)
     if interpolator is None and len(np.setxor1d(sampling.seeds, seeds)) <= RESEED_MAX_CHANGE:
         # the extension from every sample (made in the background when threads allow), updated
-        full = cast(HarmonicInterpolator, layout.interpolation.get("all", lambda: HarmonicInterpolator(topo, sampling.seeds)))
+        full = layout.interpolation.get("all", lambda: HarmonicInterpolator(topo, sampling.seeds))
         interpolator = full.reseeded(seeds, memo=warm)  # a cold solve depends on its seeds alone
     if interpolator is None:
         interpolator = HarmonicInterpolator(topo, seeds)

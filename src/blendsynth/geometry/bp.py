@@ -585,13 +585,13 @@ def _send(gr: BPGraph, gi: int, g: slice, pick, dirty, belief, m_all, space, alp
         moved = np.abs(delta).max(axis=1)
     dirty[:, dst[cols[moved > threshold]]] = True
     receivers_of = dst[cols]
-    _bp_kernel = kernels.get("_bp_kernel") if kernel is not None else None
+    _bp_kernel = kernels.get("_bp_kernel") if kernel is not None else None  # (kernel given: it is loaded)
     if len(cols) <= _FEW_MESSAGES:  # a warm start's trickle: building an incidence costs more
-        if kernel is not None:
+        if _bp_kernel is not None:
             _bp_kernel.add_each(belief, delta, receivers_of, n_labels)
         else:
             np.add.at(belief, receivers_of, delta)
-    elif kernel is not None:  # the incidence product's sums, in its order, without building it
+    elif _bp_kernel is not None:  # the incidence product's sums, in its order, without building it
         size = g.stop - g.start
         by_receiver = gr.by_receiver[gi]
         if len(pick) < size:  # the picked messages, still by receiver

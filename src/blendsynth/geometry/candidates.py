@@ -104,12 +104,13 @@ class SubGram:
 
     def diagonal(self) -> np.ndarray:
         """(S, K) the diagonals (the position term and the penalty are added by their owners)."""
-        out = 0.0
+        out: float | np.ndarray = 0.0  # 0.0 + the first term: its dtype (as a Python float is weak)
         for rows, cols, vals, feats, weight in self.terms:
             sq = np.einsum("kmc,kmc->mk", feats, feats)  # (m, K)
             out = out + weight * np.stack(
                 [np.bincount(rows, weights=vals * sq[cols, j], minlength=self.n_samples) for j in range(feats.shape[0])], axis=1
             )
+        assert isinstance(out, np.ndarray), "a SubGram has a term at least (its n_samples is ops[0]'s)"
         return out
 
     def block(self, cand: np.ndarray) -> np.ndarray:
@@ -376,7 +377,10 @@ def _run(unary, edges, sets, make_messages, alpha: float, max_iterations: int, o
         return (start, start_e) if start_e is not None and start_e < e else (labels, e)
 
     if not len(edges) or alpha == 0.0:
-        return BPResult(*or_start(best, best_e), energies, 0, True, "converged", time.perf_counter() - t0)
+        labels, e = or_start(best, best_e)
+        return BPResult(
+            labels=labels, energy=e, energies=energies, converged=True, stop_reason="converged", seconds=time.perf_counter() - t0
+        )
     g = make_messages(edges)
     src, dst = g.src, g.dst
     messages = np.zeros((len(src), m), dtype=np.float32)

@@ -62,7 +62,9 @@ def cotangent_laplacian(points: np.ndarray, topology: Topology) -> sp.csr_matrix
     if len(tris) == 0:
         return sp.csr_matrix((n, n))
     p = np.asarray(points, dtype=np.float64)[tris]  # (T, 3 corners, 3)
-    rows, cols, vals = [], [], []
+    rows: list[np.ndarray] = []
+    cols: list[np.ndarray] = []
+    vals: list[np.ndarray] = []
     for c in range(3):
         i, j = (c + 1) % 3, (c + 2) % 3  # the edge opposite corner c
         u = p[:, i] - p[:, c]
@@ -76,8 +78,7 @@ def cotangent_laplacian(points: np.ndarray, topology: Topology) -> sp.csr_matrix
         rows += [tris[:, i], tris[:, j]]
         cols += [tris[:, j], tris[:, i]]
         vals += [-w, -w]
-    rows, cols, vals = np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
-    off = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    off = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
     diag = -np.asarray(off.sum(axis=1)).ravel()
     return (off + sp.diags(diag)).tocsr()
 

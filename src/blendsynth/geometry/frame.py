@@ -28,8 +28,12 @@ which also hold sculpts blended from more of them.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 #: A refinement stops when its segments repeat (a fixed point), when a round moves t by at
 #: most ``SEGMENT_TOLERANCE`` x the characters' size, or after ``SEGMENT_ROUNDS`` rounds.
@@ -217,7 +221,7 @@ class PositionTerm:
     means: np.ndarray
     mass: np.ndarray
     centre: np.ndarray
-    op: object
+    op: sp.csr_matrix
     hold: float
     tolerance: float
 

@@ -72,7 +72,9 @@ class Integrator:
     def solve_divergence(self, rhs: np.ndarray, guide: np.ndarray | None = None, means: np.ndarray | None = None) -> np.ndarray:
         """As ``solve``, given ``D^T e`` (n, k) directly (callers with sparse e build it cheaply)."""
         if self._free is None:
-            mu = self.screen if np.ndim(self.screen) == 0 else self.screen[:, None]
+            if guide is None:
+                raise ValueError("a screened integrator (mu > 0) needs a guide")
+            mu = self.screen if isinstance(self.screen, float) else self.screen[:, None]
             return self._factor.solve(rhs + mu * guide)
         u = np.zeros(rhs.shape)
         u[self._free] = self._factor.solve(rhs[self._free])

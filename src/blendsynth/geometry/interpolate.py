@@ -31,6 +31,10 @@ class _Extension:
 
     seeds: np.ndarray
 
+    def extend(self, values: np.ndarray) -> np.ndarray:
+        """(n, k) the harmonic extension of ``values`` (one row per seed)."""
+        raise NotImplementedError
+
     def same_seeds(self, seeds: np.ndarray) -> bool:
         return np.array_equal(self.seeds, seeds)
 

@@ -65,13 +65,13 @@ def sample_surface(points: np.ndarray, topology: Topology, target_count: int) ->
     mean_edge = float(lengths.mean()) if lengths.size else extent / np.sqrt(n)
     # a surface of n vertices at spacing h, sampled every `size`, gives n (h/size)^2 samples
     size = mean_edge * np.sqrt(n / target_count)
-    seeds = None
-    for _ in range(_RESIZE_STEPS):
-        seeds = _voxel_seeds(points, topology, size)
+    seeds = _voxel_seeds(points, topology, size)
+    for _ in range(_RESIZE_STEPS - 1):  # resized until within 10% of the count
         ratio = seeds.size / target_count
         if 0.9 <= ratio <= 1.1:
             break
         size *= np.sqrt(ratio)
+        seeds = _voxel_seeds(points, topology, size)
     e = topology.edges
     # tiny floor: csgraph reads an explicit zero as "no edge"
     w = np.concatenate([lengths, lengths]) + 1e-12 * extent
@@ -112,7 +112,7 @@ def _voxel_seeds(points: np.ndarray, topology: Topology, size: float) -> np.ndar
         mine = np.flatnonzero(comp_of_piece == c)
         keep[mine[np.argmax(counts[mine])]] = True
     # seed = the vertex of the piece nearest the piece's centroid
-    centroid = np.stack([np.bincount(piece, weights=points[:, d], minlength=n_pieces) for d in range(3)], 1)
+    centroid: np.ndarray = np.stack([np.bincount(piece, weights=points[:, d], minlength=n_pieces) for d in range(3)], 1)
     centroid /= counts[:, None]
     dist = np.linalg.norm(points - centroid[piece], axis=1)
     order = np.lexsort((dist, piece))

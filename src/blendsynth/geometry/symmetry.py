@@ -162,9 +162,9 @@ def _complete_by_topology(pairs: np.ndarray, adj) -> None:
                 cands = r if cands is None else cands & r
                 if not cands:
                     break
-            cands = [c for c in (cands or ()) if pairs[c] < 0]
-            if len(cands) == 1:
-                w = cands[0]
+            free = [c for c in (cands or ()) if pairs[c] < 0]
+            if len(free) == 1:
+                w = free[0]
                 pairs[v], pairs[w] = w, v
                 changed = True
         if not changed:
@@ -228,7 +228,7 @@ def _component_mirror(points: np.ndarray, reflected: np.ndarray, topology: Topol
     nc = topology.n_components
     k = min(VOTE_NEIGHBOURS, n)
     dist, near = cKDTree(points).query(reflected, k=k)
-    dist, near = dist.reshape(n, k), near.reshape(n, k)
+    dist, near = np.asarray(dist).reshape(n, k), np.asarray(near).reshape(n, k)
     near_enough = (dist <= 2 * SEED_RADIUS * h[:, None]) & (dist <= dist[:, :1] + COINCIDENT * h[:, None])
     rows, cols = np.nonzero(near_enough)  # the nearest vertex and those at its place
     voted = np.unique(rows * nc + comp[near[rows, cols]])  # (vertex, component), once each
@@ -268,7 +268,7 @@ def _candidates(points: np.ndarray, reflected: np.ndarray, topology: Topology, m
     query = np.c_[reflected, step * target]
     k = min(6, n)  # a vertex and its coincident copies on one shell (lips) and their next neighbours
     dist, near = cKDTree(own).query(query, k=k, distance_upper_bound=0.5 * step)
-    dist, near = dist.reshape(n, k), near.reshape(n, k)
+    dist, near = np.asarray(dist).reshape(n, k), np.asarray(near).reshape(n, k)
     missing = near >= n
     near[missing] = np.broadcast_to(np.arange(n)[:, None], near.shape)[missing]
     dist[missing] = np.inf
@@ -292,7 +292,7 @@ def _pair(points: np.ndarray, topology: Topology, a: int, centre: float) -> np.n
     for radius in (SEED_RADIUS, 2 * SEED_RADIUS):
         clear = mutual & (dist[:, 0] <= radius * h) & (second >= dist[:, 0] + SEED_RADIUS * h)
         for cluster in _seed_clusters(np.flatnonzero(clear & (pairs < 0)), nearest, topology):
-            queue = deque()
+            queue: deque[int] = deque()
             for i in cluster.tolist():
                 j = int(nearest[i])
                 if pairs[i] < 0 and pairs[j] < 0:

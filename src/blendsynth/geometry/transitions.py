@@ -115,9 +115,9 @@ def _projector(x: np.ndarray):
         return rank_one(d1, n11)
     if s > 3:  # (no compiled path for these sets) the projector onto the differences' span, by SVD
         diffs = (x[:, :-1] - x[:, -1:]).transpose(0, 2, 1)  # (B, 3, s-1)
-        u, sv, _ = np.linalg.svd(diffs, full_matrices=False)
+        basis, sv, _ = np.linalg.svd(diffs, full_matrices=False)
         keep = sv > np.sqrt(DEGENERATE_PLANE) * sv[:, :1]
-        pi = np.einsum("bcr,bdr->bcd", u * keep[:, None, :], u)
+        pi = np.einsum("bcr,bdr->bcd", basis * keep[:, None, :], basis)
         return [[pi[:, c, d] for d in range(3)] for c in range(3)]
     d2 = [x[:, 1, c] - x[:, 2, c] for c in range(3)]
     n12, n22 = dot(d1, d2), dot(d2, d2)

@@ -18,6 +18,7 @@ import re
 import sys
 import tempfile
 import threading
+from typing import IO
 
 import numpy as np
 import OpenImageIO as oiio
@@ -153,7 +154,8 @@ class _Fd2Capture:
     def __init__(self):
         self._lock = threading.Lock()
         self._depth = 0
-        self._saved = self._file = None
+        self._saved: int | None = None
+        self._file: IO[bytes] | None = None
 
     @contextlib.contextmanager
     def __call__(self):
@@ -174,9 +176,11 @@ class _Fd2Capture:
 
     def _restore(self) -> None:
         sys.stderr.flush()
-        os.dup2(self._saved, 2)
-        os.close(self._saved)
-        f, self._file = self._file, None
+        f, saved = self._file, self._saved
+        assert f is not None and saved is not None, "restored by the last one out after the first one in"
+        os.dup2(saved, 2)
+        os.close(saved)
+        self._file = self._saved = None
         f.seek(0)
         rest = b"".join(line for line in f.read().splitlines(keepends=True) if not _LIBPNG_LINE.match(line))
         f.close()
@@ -303,10 +307,11 @@ class ImageRows:
         _check_readable(path)
         self.path = path
         with _libpng_quiet():
-            self._in = oiio.ImageInput.open(path)
-        if self._in is None:
+            image = oiio.ImageInput.open(path)
+        if image is None:
             raise InputError(f"{path}: OpenImageIO cannot read it: {_one_line(oiio.geterror())}")
-        spec = self._in.spec()
+        self._in: oiio.ImageInput | None = image  # (None once closed)
+        spec = image.spec()
         self.width, self.height, self.channels = int(spec.width), int(spec.height), int(spec.nchannels)
         self.channel_names = list(spec.channelnames)
         self.format = _FORMATS.get(str(spec.format), "float")
@@ -320,13 +325,16 @@ class ImageRows:
     def _read(self, y0: int, y1: int) -> np.ndarray:
         if y1 <= y0:
             return np.zeros((0, self.width, self.channels), self._type)
+        image = self._in
+        if image is None:
+            raise ValueError(f"{self.path}: rows {y0}-{y1} asked for after close()")
         with _libpng_quiet():
             if self.tiled:
-                px = self._in.read_tiles(0, 0, 0, self.width, y0, y1, 0, 1, 0, self.channels, self._desc)
+                px = image.read_tiles(0, 0, 0, self.width, y0, y1, 0, 1, 0, self.channels, self._desc)
             else:
-                px = self._in.read_scanlines(0, 0, y0, y1, 0, 0, self.channels, self._desc)
+                px = image.read_scanlines(0, 0, y0, y1, 0, 0, self.channels, self._desc)
         if px is None:
-            raise RowsUnreadable(self.path, y0, y1, _one_line(self._in.geterror()))
+            raise RowsUnreadable(self.path, y0, y1, _one_line(image.geterror()))
         px = np.asarray(px, dtype=self._type).reshape(y1 - y0, self.width, self.channels)
         if self.finite:
             finite = (np.abs(px) <= MAX_TEXEL).all(axis=2)  # (False for NaN and inf too)
@@ -435,9 +443,10 @@ class RowWriter:
             spec.attribute("png:compressionLevel", PNG_LEVEL)
             spec.attribute("png:filter", PNG_FILTER)
         self.size = (width, height, channels)
-        self._out = oiio.ImageOutput.create(path)
-        if self._out is None or not self._out.open(path, spec):
-            raise OutputError(f"{path}: OpenImageIO cannot write it: {oiio.geterror() if self._out is None else self._out.geterror()}")
+        out = oiio.ImageOutput.create(path)
+        if out is None or not out.open(path, spec):
+            raise OutputError(f"{path}: OpenImageIO cannot write it: {oiio.geterror() if out is None else out.geterror()}")
+        self._out: oiio.ImageOutput | None = out  # (None once closed)
         self._next = 0
 
     def write(self, y0: int, y1: int, pixels: np.ndarray) -> None:
@@ -446,8 +455,11 @@ class RowWriter:
         pixels = np.ascontiguousarray(pixels, dtype=np.float32)
         if not np.isfinite(pixels).all():  # (an 8-bit file would take NaN as 0 and say nothing)
             raise NonFiniteBand(self.path, y0, y1)
-        if not self._out.write_scanlines(y0, y1, 0, pixels):
-            raise OutputError(f"{self.path}: OpenImageIO could not write rows {y0}-{y1}: {self._out.geterror()}")
+        out = self._out
+        if out is None:
+            raise ValueError(f"{self.path}: rows {y0}-{y1} written after close()")
+        if not out.write_scanlines(y0, y1, 0, pixels):
+            raise OutputError(f"{self.path}: OpenImageIO could not write rows {y0}-{y1}: {out.geterror()}")
         self._next = y1
 
     def close(self) -> None:

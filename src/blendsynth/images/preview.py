@@ -8,6 +8,7 @@ without fonts.
 from __future__ import annotations
 
 import os
+from collections.abc import MutableMapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -15,7 +16,7 @@ import numpy as np
 from ..geometry.topology import Topology
 from ..palette import blended_colours, character_colour, heat
 from . import oiio
-from .render import Framing, render, to_y_up, view_points
+from .render import Framing, Skin, render, to_y_up, view_points
 
 LABEL_HEIGHT = 24
 FONT_SIZE = 15
@@ -36,11 +37,11 @@ class PreviewData:
     weights: np.ndarray | None = None
     residual: np.ndarray | None = None
     sculpt: np.ndarray | None = None
-    training: dict[str, np.ndarray] = field(default_factory=dict)
-    expressions: dict[str, np.ndarray] = field(default_factory=dict)  # name -> offsets
-    compare: dict[str, np.ndarray] = field(default_factory=dict)  # name -> a training character's shape (points)
+    training: MutableMapping[str, np.ndarray] = field(default_factory=dict)
+    expressions: MutableMapping[str, np.ndarray] = field(default_factory=dict)  # name -> offsets
+    compare: MutableMapping[str, np.ndarray] = field(default_factory=dict)  # name -> a training character's shape (points)
     compare_name: str = ""
-    skins: dict[str, object] = field(default_factory=dict)  # "synthesized" or a training name -> render.Skin
+    skins: MutableMapping[str, Skin] = field(default_factory=dict)  # "synthesized" or a training name -> its diffuse texture
 
 
 class Sheet:
@@ -105,79 +106,101 @@ def colour_bar(size: int, width: int = 28) -> np.ndarray:
     return img
 
 
+#: A sheet made: (file name, image, whether its labels were drawn).
+_Made = tuple[str, np.ndarray, bool]
+
+
 def write_previews(data: PreviewData, out_dir: str, size: int = 256) -> tuple[list[str], list[str]]:
     """Write the sheets into ``out_dir``; returns (files, notes)."""
     files, notes = [], []
     labelled_all = True
-
-    def save(name, sheet_img, labelled):
-        nonlocal labelled_all
+    for make in (_contact_sheet, _composition_sheet, _expressions_sheet, _residual_sheet):
+        made = make(data, size)
+        if made is None:  # (nothing of the kind to show)
+            continue
+        name, sheet_img, labelled = made
         labelled_all &= labelled
         path = os.path.join(out_dir, name)
         oiio.write_image(path, sheet_img, ["R", "G", "B"], bits="uint8")
         files.append(path)
+    if not labelled_all:
+        notes.append("no font available to OpenImageIO: the preview images carry no text labels")
+    return files, notes
 
-    # 1. contact sheet: sculpt, synthesized neutral, training characters; front and three-quarter
+
+def _contact_sheet(data: PreviewData, size: int) -> _Made:
+    """1. contact sheet: sculpt, synthesized neutral, training characters; front and three-quarter."""
     shapes, labels = [], []
     if data.sculpt is not None:
-        shapes.append(data.sculpt), labels.append("sculpt")
-    shapes.append(data.neutral), labels.append("synthesized")
+        shapes.append(data.sculpt)
+        labels.append("sculpt")
+    shapes.append(data.neutral)
+    labels.append("synthesized")
     for name, pts in data.training.items():
-        shapes.append(pts), labels.append(name)
-    cells = []
+        shapes.append(pts)
+        labels.append(name)
+    cells: list[tuple[np.ndarray, str]] = []
     skins = [data.skins.get(lab) for lab in labels]  # with their diffuse textures where they have them
     for view in ("front", "three_quarter"):
         imgs = _cells(data, shapes, [CLAY] * len(shapes), view, size, skins=skins)
         cells += list(zip(imgs, [f"{lab} ({'front' if view == 'front' else '3/4'})" for lab in labels]))
-    save("contact_sheet.png", *Sheet(cells, len(shapes), "sculpt, result and training characters").image())
+    return ("contact_sheet.png", *Sheet(cells, len(shapes), "sculpt, result and training characters").image())
 
-    # 2. composition: the neutral coloured by character, with a legend
-    if data.weights is not None:
-        col = blended_colours(data.weights)
-        imgs = [_cells(data, [data.neutral], [col], v, size)[0] for v in ("front", "three_quarter")]
-        leg = legend(data.characters, size)
-        sheet = Sheet([(imgs[0], "front"), (imgs[1], "3/4"), (leg, "characters")], 3, "which character is where")
-        img, ok = sheet.image()
-        row = _legend_row(size, len(data.characters))
-        ok &= oiio.draw_text(
-            img, [(2 * size + 14 + row, LABEL_HEIGHT + 8 + j * row + row - 10, n, FONT_SIZE, TEXT) for j, n in enumerate(data.characters)]
-        )
-        save("composition.png", img, ok)
 
-    # 3. expressions, each (optionally) beside the same expression of a training character
-    if data.expressions:
-        names = list(data.expressions)
-        shapes = [data.neutral + data.expressions[n] for n in names]
-        labels = list(names)
-        if data.compare:
-            both, both_labels = [], []
-            for n, s in zip(names, shapes):
-                both.append(s), both_labels.append(n)
-                if n in data.compare:
-                    both.append(data.compare[n]), both_labels.append(f"{n} ({data.compare_name})")
-            shapes, labels = both, both_labels
-        imgs = _cells(data, shapes, [CLAY] * len(shapes), "front", size, recentre=False)
-        columns = int(np.ceil(np.sqrt(len(imgs) * 1.5)))
-        if data.compare:
-            columns += columns % 2
-        title = "expressions" + (f" (beside {data.compare_name}'s)" if data.compare else "")
-        save("expressions.png", *Sheet(list(zip(imgs, labels)), columns, title).image())
+def _composition_sheet(data: PreviewData, size: int) -> _Made | None:
+    """2. composition: the neutral coloured by character, with a legend."""
+    if data.weights is None:
+        return None
+    col = blended_colours(data.weights)
+    imgs = [_cells(data, [data.neutral], [col], v, size)[0] for v in ("front", "three_quarter")]
+    leg = legend(data.characters, size)
+    sheet = Sheet([(imgs[0], "front"), (imgs[1], "3/4"), (leg, "characters")], 3, "which character is where")
+    img, ok = sheet.image()
+    row = _legend_row(size, len(data.characters))
+    ok &= oiio.draw_text(
+        img, [(2 * size + 14 + row, LABEL_HEIGHT + 8 + j * row + row - 10, n, FONT_SIZE, TEXT) for j, n in enumerate(data.characters)]
+    )
+    return "composition.png", img, ok
 
-    # 4. residual of the fit on the neutral, with a colour bar
-    if data.residual is not None:
-        top = float(np.percentile(data.residual, 99)) or 1.0
-        col = heat(data.residual, top)
-        imgs = [_cells(data, [data.neutral], [col], v, size, shade=False)[0] for v in ("front", "three_quarter")]
-        bar = colour_bar(size)
-        img, ok = Sheet([(imgs[0], "front"), (imgs[1], "3/4"), (bar, "residual")], 3, "residual of the fit (scene units)").image()
-        ok &= oiio.draw_text(
-            img,
-            [
-                (2 * size + 56, LABEL_HEIGHT + 30, f"{top:.3g} (99th pct)", FONT_SIZE, TEXT),
-                (2 * size + 56, LABEL_HEIGHT + size - 20, "0", FONT_SIZE, TEXT),
-            ],
-        )
-        save("residual.png", img, ok)
-    if not labelled_all:
-        notes.append("no font available to OpenImageIO: the preview images carry no text labels")
-    return files, notes
+
+def _expressions_sheet(data: PreviewData, size: int) -> _Made | None:
+    """3. expressions, each (optionally) beside the same expression of a training character."""
+    if not data.expressions:
+        return None
+    names = list(data.expressions)
+    shapes = [data.neutral + data.expressions[n] for n in names]
+    labels = list(names)
+    if data.compare:
+        both, both_labels = [], []
+        for n, s in zip(names, shapes):
+            both.append(s)
+            both_labels.append(n)
+            if n in data.compare:
+                both.append(data.compare[n])
+                both_labels.append(f"{n} ({data.compare_name})")
+        shapes, labels = both, both_labels
+    imgs = _cells(data, shapes, [CLAY] * len(shapes), "front", size, recentre=False)
+    columns = int(np.ceil(np.sqrt(len(imgs) * 1.5)))
+    if data.compare:
+        columns += columns % 2
+    title = "expressions" + (f" (beside {data.compare_name}'s)" if data.compare else "")
+    return ("expressions.png", *Sheet(list(zip(imgs, labels)), columns, title).image())
+
+
+def _residual_sheet(data: PreviewData, size: int) -> _Made | None:
+    """4. residual of the fit on the neutral, with a colour bar."""
+    if data.residual is None:
+        return None
+    top = float(np.percentile(data.residual, 99)) or 1.0
+    col = heat(data.residual, top)
+    imgs = [_cells(data, [data.neutral], [col], v, size, shade=False)[0] for v in ("front", "three_quarter")]
+    bar = colour_bar(size)
+    img, ok = Sheet([(imgs[0], "front"), (imgs[1], "3/4"), (bar, "residual")], 3, "residual of the fit (scene units)").image()
+    ok &= oiio.draw_text(
+        img,
+        [
+            (2 * size + 56, LABEL_HEIGHT + 30, f"{top:.3g} (99th pct)", FONT_SIZE, TEXT),
+            (2 * size + 56, LABEL_HEIGHT + size - 20, "0", FONT_SIZE, TEXT),
+        ],
+    )
+    return "residual.png", img, ok

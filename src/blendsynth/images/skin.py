@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -142,9 +142,9 @@ def _expand_axis(x: np.ndarray, axis: int, n: int) -> np.ndarray:
     p = _pad(x, axis, 1)
     even = (_take(p, axis, 0, m) + _take(p, axis, 2, m + 2)) * np.float32(0.125) + _take(p, axis, 1, m + 1) * np.float32(0.75)
     odd = (_take(p, axis, 1, m + 1) + _take(p, axis, 2, m + 2)) * np.float32(0.5)
-    shape = list(x.shape)
-    shape[axis] = 2 * m
-    out = np.empty(shape, dtype=x.dtype)
+    doubled = list(x.shape)
+    doubled[axis] = 2 * m
+    out = np.empty(doubled, dtype=x.dtype)
     index = [slice(None)] * x.ndim
     index[axis] = slice(0, None, 2)
     out[tuple(index)] = even
@@ -206,7 +206,7 @@ class WeightPyramid:
         self.first = len(shapes) - len(kept)
 
     @classmethod
-    def of(cls, levels: list[np.ndarray]) -> WeightPyramid:
+    def of(cls, levels: WeightPyramid | list[np.ndarray]) -> WeightPyramid:
         return levels if isinstance(levels, WeightPyramid) else cls(list(levels), [w.shape[:2] for w in levels])
 
     @property
@@ -252,7 +252,7 @@ def band_weight_pyramid(
     times coarser: its levels from j down as ``weight_pyramid`` makes them, the finer ones
     expanded from level j on demand (``WeightPyramid``)."""
     j = factor.bit_length() - 1
-    shapes = [tuple(shape)]
+    shapes = [(shape[0], shape[1])]
     for _ in range(levels):
         shapes.append(((shapes[-1][0] + 1) // 2, (shapes[-1][1] + 1) // 2))
     if weights.shape[:2] != shapes[j]:
@@ -332,9 +332,12 @@ class _Sum:
     """The characters' contributions added in character order (the same bits however they were made)."""
 
     def __init__(self, kind: str):
-        self.kind, self.acc, self.rest, self.channels = kind, None, None, 0
+        self.kind = kind
+        self.acc: list[np.ndarray] | None = None
+        self.rest: np.ndarray | None = None
+        self.channels = 0
 
-    def add(self, part) -> None:
+    def add(self, part: tuple[list[np.ndarray], np.ndarray | None, int]) -> None:
         pyr, rest, self.channels = part
         if self.acc is None:
             self.acc = pyr
@@ -346,6 +349,8 @@ class _Sum:
 
     def result(self) -> np.ndarray:
         kind, channels = self.kind, self.channels
+        if self.acc is None:
+            raise ValueError("no character has weight here: nothing to blend")
         out = _decode(kind, collapse(self.acc), min(channels, 3) if kind == "normal" else channels)
         if self.rest is not None:
             out = np.concatenate([out, self.rest], axis=2)
@@ -360,10 +365,10 @@ def blend_with(maps, wp: WeightPyramid | list[np.ndarray], kind: str = "colour")
     if kind not in MAP_KINDS:
         raise ValueError(f"kind must be one of {', '.join(MAP_KINDS)}, got {kind!r}")
     get = maps if callable(maps) else maps.__getitem__
-    wp = WeightPyramid.of(wp)
+    pyramid = WeightPyramid.of(wp)
     total = _Sum(kind)
-    for k in wp.used():
-        total.add(_contribution(get(k), wp, k, kind))
+    for k in pyramid.used():
+        total.add(_contribution(get(k), pyramid, k, kind))
     return total.result()
 
 
@@ -400,7 +405,7 @@ class TexelWeights:
     tile: tuple[int, int] = (0, 0)
 
     @property
-    def fallback(self) -> np.ndarray:
+    def fallback(self) -> np.ndarray | None:
         """(K,) the weights of texels no UV island reaches: the mean of the points' (the same for every band)."""
         return self.point_weights.mean(axis=0) if len(self.point_weights) else None
 
@@ -477,49 +482,33 @@ def blend_in_bands(
     step = 1 << lv
     factor = weight_factor(height, width, lv)
     band = rows_per_band(width, lv) if band_rows is None else max(band_rows - band_rows % step, step)
-    spans = []
-    for y0 in range(0, height, band):
-        y1 = min(height, y0 + band)
-        a0 = max(0, y0 - pad)
-        a0 -= a0 % step  # every band's pyramid samples the texels the whole map's does
-        spans.append((y0, y1, a0, min(height, y1 + pad)))
+    spans = _band_spans(height, band, pad, step)
 
-    def pyramid(i):
+    def pyramid(i: int) -> WeightPyramid:
         _, _, a0, a1 = spans[i]
         w, covered = weights.rows(width, height, a0, a1, factor)
         return band_weight_pyramid(w, covered, (a1 - a0, width), lv, factor, getattr(weights, "fallback", None))
 
     pool = ThreadPoolExecutor(threads, thread_name_prefix="blendsynth-texture") if threads > 1 else None
-    writing: dict[int, object] = {}  # each map's last band being written (its bands go in order)
+    writing: dict[int, Future[None]] = {}  # each map's last band being written (its bands go in order)
     try:
         coming = None if pool is None else pool.submit(pyramid, 0)
-        for i, (y0, y1, a0, a1) in enumerate(spans):
-            if pool is None:
+        for i, span in enumerate(spans):
+            if coming is None:  # (no pool)
                 wp = pyramid(i)
             else:  # the next band's weights made while this band's maps are
                 wp = coming.result()
-                coming = pool.submit(pyramid, i + 1) if i + 1 < len(spans) else None
+                coming = pool.submit(pyramid, i + 1) if pool is not None and i + 1 < len(spans) else None
             for j, job in enumerate(jobs):
-                sub = wp.subset(job.have)
-                total = _Sum(job.kind)
-
-                def part(k, job=job, sub=sub, a0=a0, a1=a1):
-                    return _contribution(job.read(k, a0, a1), sub, k, job.kind, owned=job.fresh)
-
-                def finish(total=total, job=job, y0=y0, y1=y1, a0=a0):
-                    job.write(y0, y1, total.result()[y0 - a0 : y1 - a0])
-
+                finish = _map_band(job, wp, span, pool, threads)
                 if pool is None:
-                    for k in sub.used():
-                        total.add(part(k))
                     finish()
                     continue
-                _in_order(pool, part, sub.used(), total.add, ahead=threads)
                 if j in writing:  # numpy and OpenImageIO release the GIL: the write beside the next map's work
                     writing.pop(j).result()
                 writing[j] = pool.submit(finish)
             del wp
-            progress(y1 / height)
+            progress(span[1] / height)
         for f in writing.values():
             f.result()
     finally:
@@ -527,16 +516,53 @@ def blend_in_bands(
             pool.shutdown(wait=True, cancel_futures=True)
 
 
+def _band_spans(height: int, band: int, pad: int, step: int) -> list[tuple[int, int, int, int]]:
+    """(y0, y1, a0, a1) of each band: its rows y0..y1 and the rows a0..a1 blended for them
+    (``pad`` more on either side, a0 a multiple of ``step``)."""
+    spans = []
+    for y0 in range(0, height, band):
+        y1 = min(height, y0 + band)
+        a0 = max(0, y0 - pad)
+        a0 -= a0 % step  # every band's pyramid samples the texels the whole map's does
+        spans.append((y0, y1, a0, min(height, y1 + pad)))
+    return spans
+
+
+def _map_band(
+    job: MapJob, wp: WeightPyramid, span: tuple[int, int, int, int], pool: ThreadPoolExecutor | None, ahead: int
+) -> Callable[[], None]:
+    """One map's band (``span``: ``_band_spans``): its characters' contributions added in order (up to
+    ``ahead`` made at once in ``pool``, if any); returns the band's write, to call once the map's
+    previous band is written."""
+    y0, y1, a0, a1 = span
+    sub = wp.subset(job.have)
+    total = _Sum(job.kind)
+
+    def part(k: int) -> tuple[list[np.ndarray], np.ndarray | None, int]:
+        return _contribution(job.read(k, a0, a1), sub, k, job.kind, owned=job.fresh)
+
+    if pool is None:
+        for k in sub.used():
+            total.add(part(k))
+    else:
+        _in_order(pool, part, sub.used(), total.add, ahead=ahead)
+
+    def finish() -> None:
+        job.write(y0, y1, total.result()[y0 - a0 : y1 - a0])
+
+    return finish
+
+
 def _in_order(pool: ThreadPoolExecutor, make: Callable, items: Sequence, take: Callable, ahead: int) -> None:
     """``take(make(item))`` for every item, in order, with up to ``ahead`` of the ``make`` running in ``pool``."""
-    queue: deque = deque()
-    items = iter(items)
-    for item in items:
+    queue: deque[Future] = deque()
+    rest = iter(items)
+    for item in rest:
         queue.append(pool.submit(make, item))
         if len(queue) >= ahead:
             break
     while queue:
         take(queue.popleft().result())
-        for item in items:
+        for item in rest:
             queue.append(pool.submit(make, item))
             break

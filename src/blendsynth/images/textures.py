@@ -15,12 +15,16 @@ its character is left out of that map.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, MutableMapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from ..errors import InputError, OutputError
+
+if TYPE_CHECKING:  # (OpenImageIO, which images.maps imports, loads only when textures are composed)
+    from .maps import UVLayout
 
 #: The UsdPreviewSurface inputs composed, and how their values blend (``images.skin.MAP_KINDS``).
 MAP_KINDS = {"diffuseColor": "colour", "normal": "normal", "roughness": "scalar"}
@@ -48,6 +52,35 @@ MAX_RESOLUTION = 8192
 NON_FINITE_MODES = ("refuse", "skip")
 
 
+class MapFile(Protocol):
+    """A character's map as its UsdUVTexture reads it (``stage.materials.TextureMap`` is one): its
+    UsdPreviewSurface input, its file (with <UDIM> for tiles), the UDIM tiles found (() for a
+    single file), the output connected, the primvar its st reads, the scale and bias it is
+    decoded with, its colour space and its shader's prim (for messages)."""
+
+    @property
+    def input(self) -> str: ...
+    @property
+    def file(self) -> str: ...
+    @property
+    def tiles(self) -> tuple[int, ...]: ...
+    @property
+    def output(self) -> str: ...
+    @property
+    def varname(self) -> str: ...
+    @property
+    def scale(self) -> tuple[float, float, float, float] | None: ...
+    @property
+    def bias(self) -> tuple[float, float, float, float] | None: ...
+    @property
+    def colour_space(self) -> str: ...
+    @property
+    def where(self) -> str: ...
+    def tile_files(self) -> Mapping[int, str]:
+        """{tile: file} (1001 for a single file)."""
+        ...
+
+
 @dataclass
 class MeshMaps:
     """The maps of one mesh: for each UsdPreviewSurface input, (character index, its map) of the
@@ -55,10 +88,12 @@ class MeshMaps:
 
     mesh: int  # index into the job's meshes
     rel_path: str
-    layout: object  # images.maps.UVLayout
-    maps: dict[str, list[tuple[int, object]]] = field(default_factory=dict)  # input -> [(character, TextureMap)]
+    layout: UVLayout | None  # (None until the stage layer has found one)
+    maps: MutableMapping[str, list[tuple[int, MapFile]]] = field(default_factory=dict)  # input -> [(character, its map)]
     names: list[str] = field(default_factory=list)  # the characters' names, for messages
-    sizes: dict[str, dict[int, tuple[int, int]]] = field(default_factory=dict)  # input -> {tile: (w, h) composed}: plan_maps
+    sizes: MutableMapping[str, MutableMapping[int, tuple[int, int]]] = field(
+        default_factory=dict
+    )  # input -> {tile: (w, h) composed}: plan_maps
 
     def tiles(self) -> list[int]:
         """Every UDIM tile any character's maps have (1001 for single files)."""
@@ -108,10 +143,10 @@ def plan_maps(meshes: list[MeshMaps], headers: Callable[[str], tuple[int, int, i
                     differ = size
             at = f"{mm.rel_path} {inp}"
             if smaller is not None and not (resolution and resolution < MAX_RESOLUTION):  # (one asked for is no news)
-                (bw, bh), (w, h), whose, tile = smaller
-                owners = [f"{mm.name(k)}'s" for k in whose]
-                owners = owners[0] if len(owners) == 1 else f"{', '.join(owners[:-1])} and {owners[-1]}"
-                maps = f"{owners} map{'s' if len(whose) > 1 else ''}{f' (tile {tile})' if tile else ''} {'are' if len(whose) > 1 else 'is'}"
+                (bw, bh), (w, h), whose, in_tile = smaller
+                each = [f"{mm.name(k)}'s" for k in whose]
+                owners = each[0] if len(each) == 1 else f"{', '.join(each[:-1])} and {each[-1]}"
+                maps = f"{owners} map{'s' if len(whose) > 1 else ''}{f' (tile {in_tile})' if in_tile else ''} {'are' if len(whose) > 1 else 'is'}"
                 notes.append(f"{at}: {maps} {bw}x{bh}; composed at {w}x{h}, the largest blendsynth composes")
             if differ is not None:
                 notes.append(f"{at}: the characters' maps differ in size; composed at {differ[0]}x{differ[1]}")
@@ -128,7 +163,7 @@ class WrittenMap:
 
     input: str
     file: str
-    like: object  # stage.materials.TextureMap
+    like: MapFile
 
 
 #: Rows of a file read at a time when it is resampled to the size composed: a band of the composed
@@ -265,7 +300,10 @@ def compose_textures(
     from ..outputs import file_stems
 
     for mm, stem in zip(meshes, file_stems([mm.rel_path for mm in meshes])):
-        point_w = weights[starts[mm.mesh] + mm.layout.vertex]
+        layout = mm.layout
+        if layout is None:
+            raise ValueError(f"{mm.rel_path}: its maps have no UV layout to be composed through")
+        point_w = weights[starts[mm.mesh] + layout.vertex]
         udim = any(tex.tiles for srcs in mm.maps.values() for _, tex in srcs)
         out_maps = []
         for inp, srcs in mm.maps.items():
@@ -277,7 +315,7 @@ def compose_textures(
             try:
                 groups = _tile_jobs(mm, out_maps, tile, folder, resolution, non_finite, opened, warnings)
                 for (w, h), jobs in groups.items():
-                    tw = skin.TexelWeights(mm.layout.uv, mm.layout.tris, point_w, offset)
+                    tw = skin.TexelWeights(layout.uv, layout.tris, point_w, offset)
                     at = f"textures: {stem}"
                     try:
                         skin.blend_in_bands(
@@ -286,7 +324,7 @@ def compose_textures(
                             w,
                             h,
                             threads=threads,
-                            progress=lambda f, at=at, d=done, n=len(jobs): progress(at, (d + n * f) / total),
+                            progress=_group_progress(progress, at, done, len(jobs), total),
                         )
                     except oiio.NonFiniteTexels as e:
                         raise _refused(mm, e) from None
@@ -303,6 +341,16 @@ def compose_textures(
             done += len(mm.maps) - sum(len(jobs) for jobs in groups.values())  # (maps no character has in this tile)
         written[mm.mesh] = out_maps
     return written, [], warnings
+
+
+def _group_progress(progress: Callable[[str, float], None], at: str, done: int, n: int, total: int) -> Callable[[float], None]:
+    """A group of ``n`` maps' fraction done as the job's (``done`` of ``total`` maps before it)."""
+    return lambda f: progress(at, (done + n * f) / total)
+
+
+def _character_rows(reads: list[Callable[[int, int], np.ndarray]]) -> Callable[[int, int, int], np.ndarray]:
+    """read(k, y0, y1): rows y0..y1 of the k-th character's map (``skin.MapJob.read``)."""
+    return lambda k, y0, y1: reads[k](y0, y1)
 
 
 def _who(mm: MeshMaps, path: str) -> tuple[str, str]:
@@ -350,8 +398,7 @@ def _tile_jobs(
 
     groups: dict[tuple[int, int], list] = {}
     for wm, (inp, srcs) in zip(out_maps, mm.maps.items()):
-        have = [(k, tex, tex.tile_files().get(tile)) for k, tex in srcs]
-        have = [(k, tex, f) for k, tex, f in have if f is not None]
+        have = [(k, tex, f) for k, tex in srcs if (f := tex.tile_files().get(tile)) is not None]
         if non_finite == "skip":
             kept = []
             for k, tex, f in have:
@@ -383,10 +430,10 @@ def _tile_jobs(
         opened.append(writer)
         reads = [_as_unit(_resampled(r, *size), tex, channels) for r, (_, tex, _) in zip(readers, have)]
         job = skin.MapJob(
-            MAP_KINDS[inp],
-            lambda k, y0, y1, reads=reads: reads[k](y0, y1),
-            _encoded(_finite_write(writer, mm, inp, wm.file, [k for k, _, _ in have]), wm.like),
-            [k for k, _, _ in have],
+            kind=MAP_KINDS[inp],
+            read=_character_rows(reads),
+            write=_encoded(_finite_write(writer, mm, inp, wm.file, [k for k, _, _ in have]), wm.like),
+            have=[k for k, _, _ in have],
             fresh=True,  # (every read converts the file's rows into a new array)
         )
         groups.setdefault(size, []).append(job)
