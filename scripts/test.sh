@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The test command of the README (and of .ci/run): set up, check the code's lint and format (ruff,
-# configured in pyproject.toml), run the suite with the compiled kernels, then run the tests marked
+# configured in pyproject.toml) and its types (mypy, likewise), run the suite with the compiled kernels, then run the tests marked
 # `kernels` (those whose code goes through a compiled kernel, and the end-to-end comparisons of
 # whole jobs) again on the numpy path (BLENDSYNTH_KERNELS=0), as a machine without a C compiler
 # runs them, so both paths stay tested end to end. The rest of the suite does not depend on which
@@ -14,6 +14,8 @@ given=$#
 BLENDSYNTH_EXTRAS="${BLENDSYNTH_EXTRAS:-test,pyblish,batch,blender}" source "$(dirname "$0")/env.sh"
 ruff check .
 ruff format --check .
+# the type checker ([tool.mypy] in pyproject.toml: src/blendsynth, every function's body; docs/development.md)
+mypy
 # On every core (pytest-xdist; at most 8 workers, each holds USD and numpy), a file to a worker
 # (--dist loadfile): a module's fixtures (the built wheel, a solved library) are made once. One
 # process runs the suite in about 11 minutes of CPU on the 2-core machine; two, about half the
