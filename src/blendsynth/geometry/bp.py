@@ -28,6 +28,7 @@ costs O(L * 2^n_k) — O(L n_k^2) for the usual n_k <= 3.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import NamedTuple
@@ -511,7 +512,6 @@ def sequential_bp(
     if ne == 0 or alpha == 0.0 or n_nodes == 0:
         return trace.result(0, True, False, start, 0)
     gr = BPGraph(n_nodes, edges, space, alpha, dtype) if graph is None else graph
-    src, groups, group_pass, sends = gr.src, gr.groups, gr.group_pass, gr.sends
     chunk = max(64, _EDGE_CHUNK_BYTES // (np.dtype(dtype).itemsize * n_labels))
     # node-major storage (rows of L labels): gathers and scatters of whole rows are
     # contiguous; each chunk is transposed to label-major only for the message's
@@ -524,21 +524,11 @@ def sequential_bp(
     # since it last sent is "dirty"; only dirty senders recompute their messages
     m_all, belief, dirty = _start(warm, unary, u, ne, threshold)
     kernel = compiled_messages(space, alpha, dtype)
-    iterations, stalled, converged = 0, False, False
-    updates = 0
-    while iterations < max_iterations:
-        iterations += 1
-        for gi, (g, p) in enumerate(zip(groups, group_pass)):
-            pick = np.flatnonzero(dirty[p, src[g]])
-            if len(pick):
-                updates += _send(gr, gi, g, pick, dirty, belief, m_all, space, alpha, threshold, chunk, kernel)
-        trace.add(np.argmin(belief, axis=1), iterations, max_iterations)
-        if not (dirty & sends).any():
-            converged = True
-            break
-        if trace.stalled(patience, stall_rtol):
-            stalled = True
-            break
+
+    def send(gi: int, g: slice, pick: np.ndarray) -> int:
+        return _send(gr, gi, g, pick, dirty, belief, m_all, space, alpha, threshold, chunk, kernel)
+
+    iterations, converged, stalled, updates = _iterate(gr, trace, dirty, belief, send, max_iterations, patience, stall_rtol)
     # the last messages decoded in the forward order (each node given its earlier
     # neighbours' choices), then both candidates polished; the lowest energy wins
     for candidate in (_decode(gr, u, m_all), trace.best_labels):
@@ -546,6 +536,34 @@ def sequential_bp(
     result = trace.result(iterations, converged, stalled, start, updates)
     result.state = {"messages": m_all, "belief": belief, "u": u, "unary": unary}
     return result
+
+
+def _iterate(
+    gr: BPGraph,
+    trace: _Trace,
+    dirty: np.ndarray,
+    belief: np.ndarray,
+    send: Callable[[int, slice, np.ndarray], int],
+    max_iterations: int,
+    patience: int,
+    stall_rtol: float,
+) -> tuple[int, bool, bool, int]:
+    """(iterations, converged, stalled, messages sent) of ``sequential_bp``'s passes: each
+    group's dirty senders ``send`` in the schedule's order, the beliefs' argmin traced after
+    each iteration, until no sender is dirty, the best energy stalls, or ``max_iterations``."""
+    iterations, updates = 0, 0
+    while iterations < max_iterations:
+        iterations += 1
+        for gi, (g, p) in enumerate(zip(gr.groups, gr.group_pass)):
+            pick = np.flatnonzero(dirty[p, gr.src[g]])
+            if len(pick):
+                updates += send(gi, g, pick)
+        trace.add(np.argmin(belief, axis=1), iterations, max_iterations)
+        if not (dirty & gr.sends).any():
+            return iterations, True, False, updates
+        if trace.stalled(patience, stall_rtol):
+            return iterations, False, True, updates
+    return iterations, False, False, updates
 
 
 def _start(warm: BPResult | None, unary: np.ndarray, u: np.ndarray, ne: int, threshold: float):

@@ -382,31 +382,17 @@ def _run(unary, edges, sets, make_messages, alpha: float, max_iterations: int, o
             labels=labels, energy=e, energies=energies, converged=True, stop_reason="converged", seconds=time.perf_counter() - t0
         )
     g = make_messages(edges)
-    src, dst = g.src, g.dst
-    messages = np.zeros((len(src), m), dtype=np.float32)
+    messages = np.zeros((len(g.src), m), dtype=np.float32)
     belief = unary.astype(np.float32).copy()
     colour = greedy_coloring(n, edges)
     colours = np.unique(colour)
-    by_colour = {int(c): np.flatnonzero(colour[src] == c) for c in colours}
+    by_colour = {int(c): np.flatnonzero(colour[g.src] == c) for c in colours}
     dirty = np.ones(n, dtype=bool)
     tol = MESSAGE_TOLERANCE * 2.0 * alpha * nk
     updates, it, converged = 0, 0, False
 
     for it in range(1, max_iterations + 1):
-        for order in (colours, colours[::-1]):
-            for c in order:
-                d = by_colour[int(c)]
-                d = d[dirty[src[d]]]
-                if not d.size:
-                    continue
-                new = g.send(belief[src[d]] - messages[g.rev[d]], d)
-                change = new - messages[d]
-                moved = np.abs(change).max(axis=1)
-                _add_rows(belief, dst[d], change)
-                messages[d] = new
-                dirty[src[d]] = False
-                dirty[dst[d[moved > tol]]] = True
-                updates += d.size
+        updates += _sweep(g, colours, by_colour, dirty, belief, messages, tol)
         labels = np.argmin(belief, axis=1)
         e = energy(labels)
         energies.append(e)
@@ -426,17 +412,47 @@ def _run(unary, edges, sets, make_messages, alpha: float, max_iterations: int, o
     if pe < best_e:
         best, best_e = polished, pe
     best, best_e = or_start(best, best_e)
+    return _result(best, best_e, energies, it, max_iterations, converged, updates, t0)
+
+
+def _result(
+    labels: np.ndarray, e: float, energies: list[float], it: int, max_iterations: int, converged: bool, updates: int, t0: float
+) -> BPResult:
+    """``_run``'s result after ``it`` iterations: stalled when it stopped early without converging."""
     stalled = not converged and it < max_iterations
     return BPResult(
-        best,
-        best_e,
-        energies,
-        it,
-        converged or stalled,
-        "converged" if converged else ("stalled" if stalled else "max_iterations"),
-        time.perf_counter() - t0,
+        labels=labels,
+        energy=e,
+        energies=energies,
+        iterations=it,
+        converged=converged or stalled,
+        stop_reason="converged" if converged else ("stalled" if stalled else "max_iterations"),
+        seconds=time.perf_counter() - t0,
         message_updates=updates,
     )
+
+
+def _sweep(g, colours: np.ndarray, by_colour: dict[int, np.ndarray], dirty, belief, messages, tol: float) -> int:
+    """One iteration of ``_run``: the colours forward then backward, each colour's dirty senders
+    sending to all their neighbours (``g.send``), the beliefs, messages and dirty flags updated
+    in place; returns how many messages were sent."""
+    src, dst = g.src, g.dst
+    updates = 0
+    for order in (colours, colours[::-1]):
+        for c in order:
+            d = by_colour[int(c)]
+            d = d[dirty[src[d]]]
+            if not d.size:
+                continue
+            new = g.send(belief[src[d]] - messages[g.rev[d]], d)
+            change = new - messages[d]
+            moved = np.abs(change).max(axis=1)
+            _add_rows(belief, dst[d], change)
+            messages[d] = new
+            dirty[src[d]] = False
+            dirty[dst[d[moved > tol]]] = True
+            updates += d.size
+    return updates
 
 
 def _add_rows(belief: np.ndarray, rows: np.ndarray, change: np.ndarray) -> None:

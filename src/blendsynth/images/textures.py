@@ -304,11 +304,7 @@ def compose_textures(
         if layout is None:
             raise ValueError(f"{mm.rel_path}: its maps have no UV layout to be composed through")
         point_w = weights[starts[mm.mesh] + layout.vertex]
-        udim = any(tex.tiles for srcs in mm.maps.values() for _, tex in srcs)
-        out_maps = []
-        for inp, srcs in mm.maps.items():
-            ext = os.path.splitext(srcs[0][1].file)[1].lower() or ".png"
-            out_maps.append(WrittenMap(inp, f"{stem}_{MAP_NAMES[inp]}{'.<UDIM>' if udim else ''}{ext}", srcs[0][1]))
+        out_maps = _written_maps(mm, stem)
         for tile in mm.tiles():
             offset = ((tile - 1001) % 10, (tile - 1001) // 10)
             opened: list = []
@@ -329,11 +325,7 @@ def compose_textures(
                     except oiio.NonFiniteTexels as e:
                         raise _refused(mm, e) from None
                     except oiio.RowsUnreadable as e:  # (a PNG's damage is known before work: materials._unusable)
-                        name, inp = _who(mm, e.path)
-                        raise InputError(
-                            f"{e.path}: {name}'s {inp} map cannot be read (rows {e.y0}-{e.y1}: {e.reason}); "
-                            f"fix the file, or remove it to leave {name} out of that map"
-                        ) from None
+                        raise _unreadable(mm, e) from None
                     done += len(jobs)
             finally:
                 for o in opened:
@@ -360,6 +352,25 @@ def _who(mm: MeshMaps, path: str) -> tuple[str, str]:
             if path in tex.tile_files().values():
                 return mm.name(k), inp
     return "a character", "a"
+
+
+def _written_maps(mm: MeshMaps, stem: str) -> list[WrittenMap]:
+    """The maps of ``mm`` to write: <stem>_<map>[.<UDIM>].<the first character's extension>."""
+    udim = any(tex.tiles for srcs in mm.maps.values() for _, tex in srcs)
+    out_maps = []
+    for inp, srcs in mm.maps.items():
+        ext = os.path.splitext(srcs[0][1].file)[1].lower() or ".png"
+        out_maps.append(WrittenMap(input=inp, file=f"{stem}_{MAP_NAMES[inp]}{'.<UDIM>' if udim else ''}{ext}", like=srcs[0][1]))
+    return out_maps
+
+
+def _unreadable(mm: MeshMaps, e) -> InputError:
+    """The error for a character's file whose rows ``e`` (``oiio.RowsUnreadable``) cannot be read."""
+    name, inp = _who(mm, e.path)
+    return InputError(
+        f"{e.path}: {name}'s {inp} map cannot be read (rows {e.y0}-{e.y1}: {e.reason}); "
+        f"fix the file, or remove it to leave {name} out of that map"
+    )
 
 
 def _refused(mm: MeshMaps, e) -> InputError:
