@@ -1,5 +1,5 @@
 """The code's shape, kept: no function longer than MAX_FUNCTION_LINES and no class longer than
-MAX_CLASS_LINES (docstrings excluded) under the folders listed (issue 38: a long function is where
+MAX_CLASS_LINES (docstrings excluded) in any module of the package (issue 38: a long function is where
 bugs hide; a class over 250 lines is a package waiting to be named)."""
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 
 SRC = Path(__file__).resolve().parent.parent / "src" / "blendsynth"
-#: The folders whose code is held to the limits (relative to src/blendsynth).
-FOLDERS = ["compose"]
+#: Every module of the package is held to the limits (relative to src/blendsynth).
+FILES = sorted(str(f.relative_to(SRC)) for f in SRC.rglob("*.py"))
 MAX_FUNCTION_LINES = 60
 MAX_CLASS_LINES = 250
 
@@ -45,11 +45,13 @@ def too_long(source: str, where: str) -> list[str]:
     return found
 
 
-@pytest.mark.parametrize("folder", FOLDERS)
-def test_no_function_or_class_in_the_folder_is_over_its_limit(folder):
-    files = sorted((SRC / folder).rglob("*.py"))
-    assert files, f"no Python files under {SRC / folder}"
-    found = [line for f in files for line in too_long(f.read_text(), str(f.relative_to(SRC)))]
+def test_the_package_has_modules_to_check():
+    assert len(FILES) > 50 and "compose/composer.py" in FILES, FILES
+
+
+@pytest.mark.parametrize("module", FILES)
+def test_no_function_or_class_in_the_module_is_over_its_limit(module):
+    found = too_long((SRC / module).read_text(), module)
     assert not found, "\n".join(found)
 
 
