@@ -107,8 +107,10 @@ class ProgressLine:
         self.live = bool(stream is not None and (stream.isatty() if live is None else live))
         self.verbose, self.prefix = verbose, prefix
         self.start = time.perf_counter()
-        self.step, self.step_start, self.last_plain, self.last_draw = None, self.start, -1e9, -1e9
+        self.step: str | None = None
+        self.step_start, self.last_plain, self.last_draw = self.start, -1e9, -1e9
         self.open = False  # a drawn line not yet ended
+        self._shared: ProgressLine | None = None  # the line this one's prefix shares (``with_prefix``)
 
     def with_prefix(self, prefix: str) -> ProgressLine:
         """The same line for one job among several (``convert``'s recipes): its name leads."""
@@ -118,7 +120,7 @@ class ProgressLine:
         return other
 
     def _root(self) -> ProgressLine:
-        return getattr(self, "_shared", self)
+        return self if self._shared is None else self._shared
 
     def __call__(self, stage: str, fraction: float) -> None:
         now = time.perf_counter()

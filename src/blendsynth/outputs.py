@@ -355,7 +355,7 @@ RUN_PREFIX = "blendsynth-run-"
 def remove_abandoned_runs(tmp: str | None = None) -> list[str]:
     """Remove the private folders of runs whose process no longer exists; returns them."""
     tmp = tmp or tempfile.gettempdir()
-    removed = []
+    removed: list[str] = []
     try:
         names = os.listdir(tmp)
     except OSError:
@@ -533,7 +533,7 @@ class OutputSet:
                 owner = hashes.get(os.path.realpath(folder))
                 digest = hashlib.sha256() if owner is not None else None
                 prepared.append((_copy_beside(src, folder, os.path.basename(dest), 0o666 & ~umask, digest), dest))
-                if owner is not None:
+                if owner is not None and digest is not None:
                     owner[os.path.basename(dest)] = digest.hexdigest()
             stale = []
             for real, folder in self._owned.items():
