@@ -74,7 +74,7 @@ def row(case: dict, search: str) -> dict:
     m, comp = q.run_blendsynth(case, SynthOptions(label_search=search))
     m["compose_seconds"] = sum(comp.report.timings.values())
     m["energy"] = comp.report.bp_energy
-    m["pool"] = comp.report.pool
+    m["pool"] = comp.report.to_dict()["pool"]  # (SolverReport.pool is a PoolStats, None without a pool)
     m["wall"] = time.perf_counter() - t
     return m
 

@@ -298,7 +298,9 @@ def test_the_report_says_what_the_shared_pool_did_and_the_exhaustive_search_repo
     chars, _ = procedural.character_family(layout, procedural.random_params(16, seed=4))
     sculpt = np.einsum("k,knc->nc", np.random.default_rng(2).dirichlet(np.ones(16)), chars.neutrals)
     pooled = compose(chars, sculpt, SynthOptions(label_search="pruned")).report
-    assert 1 <= pooled.pool["rounds"] <= 4 and pooled.pool["sets"] > 0 and pooled.pool["seconds"] >= 0
-    assert pooled.pool["samples"] == pooled.pool["rounds"] * pooled.n_samples and pooled.pool["fitted"] > 0
-    assert pooled.to_dict()["pool"] == pooled.pool
-    assert compose(chars, sculpt, SynthOptions(label_search="exhaustive")).report.pool == {}
+    assert pooled.pool is not None and 1 <= pooled.pool.rounds <= 4 and pooled.pool.sets > 0 and pooled.pool.seconds >= 0
+    assert pooled.pool.samples == pooled.pool.rounds * pooled.n_samples and pooled.pool.fitted > 0
+    assert pooled.to_dict()["pool"] == {k: float(v) for k, v in vars(pooled.pool).items()}
+    assert list(pooled.to_dict()["pool"]) == ["rounds", "samples", "weighed", "sets", "fitted", "seconds"]
+    exhaustive = compose(chars, sculpt, SynthOptions(label_search="exhaustive")).report
+    assert exhaustive.pool is None and exhaustive.to_dict()["pool"] == {}

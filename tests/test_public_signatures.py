@@ -1,5 +1,5 @@
 """Records cross the layers as dataclasses (issue 38 item 2): no public signature of the job, the hosts,
-the stage or the command line takes or returns a ``dict``, an ``object`` or ``Any``."""
+the stage, the command line, the images or the composition takes or returns a ``dict``, an ``object`` or ``Any``."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from signature_scan import loose_signatures
 
 SRC = Path(__file__).resolve().parent.parent / "src" / "blendsynth"
-LAYERS = ["job", "hosts", "stage", "cli"]
+LAYERS = ["job", "hosts", "stage", "cli", "images", "compose"]
 
 
 def _files(layer: str) -> list[Path]:

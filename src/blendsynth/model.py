@@ -6,9 +6,9 @@ synthesize → neutral + ``SynthesizedExpression``s → author.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from collections.abc import Mapping, MutableMapping, Sequence
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -197,6 +197,23 @@ class Expression:
         return cls(name, offsets(points), tuple(Inbetween(n, float(w), offsets(s)) for n, w, s in inbetweens))
 
 
+@dataclass(frozen=True)
+class PoolStats:
+    """What the pruned search's shared pool did: its rounds, the samples it searched and the sets
+    they weighed (summed over the rounds), the largest pool (sets), the sets fitted and its seconds."""
+
+    rounds: int = 0
+    samples: int = 0
+    weighed: int = 0
+    sets: int = 0
+    fitted: int = 0
+    seconds: float = 0.0
+
+    def to_json(self) -> dict[str, float]:
+        """Every figure as a float, in the fields' order (the report's "pool")."""
+        return {f.name: float(getattr(self, f.name)) for f in fields(self)}
+
+
 @dataclass
 class SolverReport:
     """What the composition solver did, for logs and for the result's provenance."""
@@ -215,18 +232,18 @@ class SolverReport:
     bp_message_updates: int = 0
     energies: list[float] = field(default_factory=list)
     frame_shift: list[float] | None = None  # the position term's frame translation (Composition.frame_shift)
-    timings: dict[str, float] = field(default_factory=dict)
+    timings: MutableMapping[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure
-    #: the pruned search's shared pool (empty otherwise): its rounds, the samples it searched and
-    #: the sets they weighed (summed over the rounds), the sets fitted and its seconds
-    pool: dict[str, float] = field(default_factory=dict)
+    #: what the pruned search's shared pool did (None without one: ``{}`` in to_dict)
+    pool: PoolStats | None = None
     #: where belief propagation started: "warm" (the last solve's messages: an edit) or "cold"
     #: (afresh: a cold solve, or a warm one of a new sculpt). Not in to_dict: an exact
     #: result's provenance is ``synth``'s.
     bp_start: str = "cold"
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
+        """The report as JSON (a job report's and the provenance's "solver")."""
         return {
             "n_vertices": self.n_vertices,
             "n_components": self.n_components,
@@ -245,7 +262,7 @@ class SolverReport:
             "timings": {k: float(v) for k, v in self.timings.items()},
             "warnings": list(self.warnings),
             "notes": list(self.notes),
-            "pool": {k: float(v) for k, v in self.pool.items()},
+            "pool": {} if self.pool is None else self.pool.to_json(),
         }
 
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterator
 from dataclasses import MISSING, asdict, dataclass, field, fields
-from typing import Any
+from typing import Any, TypeVar
 
 from .errors import InputError
 from .geometry.descriptors import DESCRIPTORS
@@ -43,6 +43,11 @@ RECIPE_PREFIX = "blendsynth:recipe:"
 MAX_SET_SIZE = 6
 
 
+#: What an option holds (its field's type is one of these).
+OptionValue = bool | int | float | str | tuple[str, ...] | None
+V = TypeVar("V", bound=OptionValue)
+
+
 @dataclass(frozen=True)
 class OptionSpec:
     """How one option is offered: flag, help, recipe attribute, USD type and its check."""
@@ -54,13 +59,14 @@ class OptionSpec:
     metavar: str | None = None
     choices: tuple[str, ...] | None = None
     aliases: tuple[str, ...] = ()
-    check: Callable[[Any], str | None] | None = None  # returns what is wrong, or None
+    check: Callable[[OptionValue], str | None] | None = None  # returns what is wrong, or None
     list_of: type | None = None  # a list-valued option (nargs="+")
     shown_default: str | None = None  # the README's default column when not the value itself
-    parse: Callable[[str], Any] | None = None  # command-line text -> value (ValueError says what is wrong)
+    parse: Callable[[str], OptionValue] | None = None  # command-line text -> value (ValueError says what is wrong)
 
 
-def option(default, **spec) -> Any:
+def option(default: V, **spec) -> V:
+    """A dataclass field of ``default`` whose metadata is its ``OptionSpec`` (``spec``: its fields)."""
     return field(default=default, metadata={"spec": OptionSpec(**spec)})
 
 
@@ -288,7 +294,8 @@ class SynthOptions:
     def __post_init__(self):
         check_values(self)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
+        """The options as JSON (a report's and the provenance's "parameters")."""
         return asdict(self)
 
 
@@ -493,7 +500,7 @@ class RunFlags:
 OPTION_CLASSES = (SynthOptions, JobOptions)
 
 
-def specs(cls=None) -> Iterator[tuple[Any, str, Any, OptionSpec]]:
+def specs(cls: type | None = None) -> Iterator[tuple[type, str, OptionValue, OptionSpec]]:
     """(class, field name, default, spec) of every option, in declaration order."""
     for c in (cls,) if cls else OPTION_CLASSES:
         for f in fields(c):

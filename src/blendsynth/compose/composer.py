@@ -237,7 +237,7 @@ class Composer:
         """The MAP labelling of the samples' MRF, by the search the options chose."""
         labelling = self.search.solve(task, prev)
         report.bp_start = labelling.start
-        report.pool = dict(labelling.pool or {})
+        report.pool = labelling.pool
         report.warnings.extend(labelling.warnings)
         return labelling
 

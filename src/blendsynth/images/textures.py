@@ -280,7 +280,7 @@ def compose_textures(
     progress: Callable[[str, float], None] = lambda stage, fraction: None,
     threads: int = 1,
     non_finite: str = "refuse",
-) -> tuple[dict[int, list[WrittenMap]], list[str], list[str]]:
+) -> tuple[Mapping[int, list[WrittenMap]], list[str], list[str]]:
     """Compose every map of ``meshes`` into ``folder`` (which exists); returns ({mesh: its written
     maps}, notes, warnings). ``weights`` (n, K) the composition's per vertex, ``starts`` each mesh's
     first point; ``threads`` how many of a band's maps are blended at once (the same files for any);

@@ -11,7 +11,7 @@ import numpy as np
 
 from ...geometry.bp import BPResult
 from ...log import Progress
-from ...model import CharacterSet
+from ...model import CharacterSet, PoolStats
 from ..layout import Layout
 from ..lock import Lock
 from ..problem import Forms, Problem
@@ -49,7 +49,7 @@ class Labelling:
     bp: BPResult  # how the search ran; ``bp.labels`` are labels of ``problem``
     start: str = "cold"  # "warm": belief propagation started from the last solve's messages
     warnings: tuple[str, ...] = ()
-    pool: dict[str, float] | None = None  # what the shared pool did (``SolverReport.pool``)
+    pool: PoolStats | None = None  # what the shared pool did (``SolverReport.pool``)
 
 
 class LabelSearch(ABC):

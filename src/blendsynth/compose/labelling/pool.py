@@ -13,6 +13,7 @@ import numpy as np
 
 from ...geometry.bp import LabelSpace
 from ...geometry.candidates import POOL_ROUNDS, POOL_RTOL, PoolSpace, pool_bp, pool_energy, pool_index, pool_of
+from ...model import PoolStats
 from ..problem import Problem, over_characters
 from ..unary import unary_costs
 from .base import LabellingTask
@@ -27,7 +28,8 @@ class SharedPool(PrunedLists):
         rows = np.arange(n)
         best_own = own[rows, np.argmin(task.unary, axis=1)]
         costs = _PoolCosts(self, task)
-        t0, stats = time.perf_counter(), dict(rounds=0, samples=0, weighed=0, sets=0, fitted=0)
+        t0 = time.perf_counter()
+        rounds = samples = weighed = sets = 0
         for r in range(POOL_ROUNDS):
             task.progress(f"compose: labelling, shared sets, round {r + 1} of at most {POOL_ROUNDS}", 0.7 + 0.15 * r / POOL_ROUNDS)
             pool = pool_of(pick.chosen, edges, best_own)
@@ -35,7 +37,7 @@ class SharedPool(PrunedLists):
             start = pool_index(pool, pick.chosen)
             before = pool_energy(u, edges, pool, alpha, start)
             res = pool_bp(u, edges, pool, alpha, start, max_iterations=self.settings.options.bp_iterations)
-            stats.update(rounds=r + 1, samples=stats["samples"] + n, weighed=stats["weighed"] + u.size, sets=max(stats["sets"], len(pool)))
+            rounds, samples, weighed, sets = r + 1, samples + n, weighed + u.size, max(sets, len(pool))
             pick.add(res)
             gain = before - res.energy
             if gain > 1e-12 * abs(before):  # lower, beyond the rounding of fits made from other Gram blocks
@@ -43,7 +45,9 @@ class SharedPool(PrunedLists):
             if gain <= POOL_RTOL * abs(before):
                 break
         pick.over = costs.over
-        pick.pool = dict(stats, fitted=len(costs.fitted) * n, seconds=time.perf_counter() - t0)
+        pick.pool = PoolStats(
+            rounds=rounds, samples=samples, weighed=weighed, sets=sets, fitted=len(costs.fitted) * n, seconds=time.perf_counter() - t0
+        )
         return pick
 
     def _chosen_problem(self, task: LabellingTask, pick: Pick) -> Problem:

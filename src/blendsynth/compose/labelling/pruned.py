@@ -12,6 +12,7 @@ import numpy as np
 from ...errors import InputError
 from ...geometry.bp import BPResult, LabelSpace
 from ...geometry.candidates import candidate_sets, list_bp
+from ...model import PoolStats
 from ..problem import Problem, over_characters
 from ..warm import Warm
 from .base import Labelling, LabellingTask, LabelSearch, not_converged, on_iteration
@@ -29,7 +30,7 @@ class Pick:
     updates: int  # message updates
     last: BPResult  # the last step's
     over: Problem | None = None  # the problems over the characters a shared pool used
-    pool: dict[str, float] | None = None  # what the shared pool did (``SolverReport.pool``)
+    pool: PoolStats | None = None  # what the shared pool did (``SolverReport.pool``)
 
     def add(self, step: BPResult) -> None:
         """Count a later step's iterations (its energies after its start)."""
