@@ -380,6 +380,29 @@ def remove_abandoned_runs(tmp: str | None = None) -> list[str]:
     return removed
 
 
+def _stale_files(folder: str, written: dict[str, str]) -> list[str]:
+    """The files of an earlier run in the owned ``folder`` that this run does not write: listed in its
+    MANIFEST, plain files (never links), their content still what blendsynth wrote (a file a person
+    changed or put there stays)."""
+    listing = os.path.join(folder, MANIFEST)
+    try:
+        if os.path.islink(listing) or not os.path.isfile(listing):
+            return []
+        with open(listing) as f:
+            before = json.load(f).get("files", {})
+    except (OSError, ValueError, AttributeError):
+        return []
+    stale = []
+    for name, digest in sorted(before.items() if isinstance(before, dict) else ()):
+        if name in written or not isinstance(name, str) or os.path.basename(name) != name or name in ("", ".", "..", MANIFEST):
+            continue
+        path = os.path.join(folder, name)
+        if os.path.islink(path) or not os.path.isfile(path) or _sha256(path) != digest:
+            continue
+        stale.append(path)
+    return stale
+
+
 class OutputSet:
     """The files and folders one run writes (see the module docstring)."""
 
@@ -537,7 +560,7 @@ class OutputSet:
                     owner[os.path.basename(dest)] = digest.hexdigest()
             stale = []
             for real, folder in self._owned.items():
-                stale += self._stale(folder, hashes[real])
+                stale += _stale_files(folder, hashes[real])
                 dest = os.path.join(folder, MANIFEST)
                 listing = os.path.join(self._private(), f"manifest-{len(prepared)}.json")
                 with open(listing, "w") as f:
@@ -579,29 +602,6 @@ class OutputSet:
                 raise OutputError(f"{_named(dest, real)}: this output would overwrite {self.protected[real]}; nothing written")
             if real in COMMAND_FILES:
                 raise OutputError(f"{dest}: this output would overwrite the {COMMAND_FILES[real][1]} file; nothing written")
-
-    @staticmethod
-    def _stale(folder: str, written: dict[str, str]) -> list[str]:
-        """The files of an earlier run in the owned ``folder`` that this run does not write: listed in its
-        MANIFEST, plain files (never links), their content still what blendsynth wrote (a file a person
-        changed or put there stays)."""
-        listing = os.path.join(folder, MANIFEST)
-        try:
-            if os.path.islink(listing) or not os.path.isfile(listing):
-                return []
-            with open(listing) as f:
-                before = json.load(f).get("files", {})
-        except (OSError, ValueError, AttributeError):
-            return []
-        stale = []
-        for name, digest in sorted(before.items() if isinstance(before, dict) else ()):
-            if name in written or not isinstance(name, str) or os.path.basename(name) != name or name in ("", ".", "..", MANIFEST):
-                continue
-            path = os.path.join(folder, name)
-            if os.path.islink(path) or not os.path.isfile(path) or _sha256(path) != digest:
-                continue
-            stale.append(path)
-        return stale
 
     def shown(self, text: str) -> str:
         """``text`` with the run's private files named as their destinations (an error while writing
