@@ -277,13 +277,16 @@ class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
             if job.error is not None:
                 self.report({"WARNING" if isinstance(job.error, Cancelled) else "ERROR"}, one_line(job.error))
                 return {"CANCELLED"}
-            result = bring_in(context, job.req, job.summary)
+            summary = job.summary
+            if summary is None:  # a job that ended without an error ended with its summary
+                raise RuntimeError("the synthesis ended with neither a result nor an error")
+            result = bring_in(context, job.req, summary)
         except Exception as e:  # noqa: BLE001
             self.report({"ERROR"}, one_line(e))
             return {"CANCELLED"}
         finally:
             shutil.rmtree(self._folder, ignore_errors=True)
-        self.report({"INFO"}, _synthesized_line(result, job.summary))
+        self.report({"INFO"}, _synthesized_line(result, summary))
         return {"FINISHED"}
 
 
