@@ -44,8 +44,13 @@ import shutil
 import signal
 import tempfile
 import threading
+from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
+from types import FrameType, TracebackType
+from typing import TypeVar
 
 from .errors import OutputError
+
+T = TypeVar("T")
 
 #: What a stage blendsynth writes may be called (--output, --overlay, --save-recipe, a recipe's output).
 STAGE_EXTENSIONS = (".usd", ".usda", ".usdc")
@@ -64,15 +69,15 @@ def shared_texture_folder(output: str) -> str:
     return os.path.realpath(texture_folder(output))
 
 
-def outputs_in_texture_folders(items) -> list[tuple]:
+def outputs_in_texture_folders(items: Iterable[tuple[T, str | None]]) -> list[tuple[T, str, T, str]]:
     """(item, its output, owner, the owner's textures folder) for each of ``items`` ((item, output path)
     pairs: recipes, tasks) whose output lies inside another's textures folder, an owned folder (its
     file would be lost to, or mistaken for, that writer's maps): refused as synth refuses an --overlay there."""
-    items = [(item, out) for item, out in items if out]
+    outputs = [(item, out) for item, out in items if out]
     found = []
-    for item, out in items:
+    for item, out in outputs:
         real = os.path.realpath(out)
-        for owner, owner_out in items:
+        for owner, owner_out in outputs:
             if owner is not item and _inside(real, shared_texture_folder(owner_out)):
                 found.append((item, out, owner, texture_folder(owner_out)))
                 break
@@ -119,7 +124,7 @@ def _refuse_failed_command_files() -> None:
 
 
 @contextlib.contextmanager
-def command_files(files: dict[str, str]):
+def command_files(files: Mapping[str, str]) -> Iterator[None]:
     """Within the block, every OutputSet refuses a job that reads or writes one of ``files``
     ({path: what, e.g. "--log-file"}): they are appended to or written by the command itself."""
     added = {os.path.realpath(p): (p, what) for p, what in files.items() if p}
@@ -132,9 +137,9 @@ def command_files(files: dict[str, str]):
         COMMAND_FILES.update(saved)
 
 
-def _as_table(protected) -> dict[str, str]:
+def _as_table(protected: Collection[str]) -> dict[str, str]:
     """{real path: what it is} of ``protected`` (a mapping of that, or paths: each AN_INPUT)."""
-    items = protected.items() if isinstance(protected, dict) else ((p, AN_INPUT) for p in protected)
+    items = protected.items() if isinstance(protected, Mapping) else ((p, AN_INPUT) for p in protected)
     return {os.path.realpath(p): what for p, what in items}
 
 
@@ -148,7 +153,7 @@ def file_id(path: str) -> tuple[int, int] | None:
     return (st.st_dev, st.st_ino)
 
 
-def same_file_in(path: str, table) -> str | None:
+def same_file_in(path: str, table: Collection[str]) -> str | None:
     """The key of ``table`` (real paths) that is the file at ``path``: by real path, else by
     (st_dev, st_ino), so that a hard link to one of them is found too; None when none is."""
     real = os.path.realpath(path)
@@ -169,7 +174,7 @@ def _named(path: str, real: str) -> str:
     return path if os.path.abspath(path) == real else f"{path} (really {real})"
 
 
-def file_stems(rel_paths: list[str]) -> list[str]:
+def file_stems(rel_paths: Sequence[str]) -> list[str]:
     """The file-name stem of each mesh's files (texture maps, bakes), one to one: its path with "/" as "_" ("Head/Skin" ->
     "Head_Skin"), and where two paths would share that ("Head/Skin" and "Head_Skin"), each of them
     followed by a hash of its own path ("Head_Skin-3f2a9c"), stable from run to run."""
@@ -188,7 +193,7 @@ PREVIEW_FILES = ("contact_sheet.png", "composition.png", "expressions.png", "res
 BAKE_SUFFIXES = ("maps.exr", "dominant.png", "residual.png")
 
 
-def bake_files(rel_paths: list[str]) -> list[str]:
+def bake_files(rel_paths: Sequence[str]) -> list[str]:
     """The names of the files a bake of meshes ``rel_paths`` writes (known before any work)."""
     return [f"{stem}_{suffix}" for stem in file_stems(rel_paths) for suffix in BAKE_SUFFIXES]
 
@@ -207,10 +212,10 @@ SIGNALLED: list[int] = []
 
 
 @contextlib.contextmanager
-def signals_as_exceptions():
+def signals_as_exceptions() -> Iterator[None]:
     """Within the block, SIGTERM raises Terminated (SIGINT already raises KeyboardInterrupt)."""
 
-    def handler(signum, frame):
+    def handler(signum: int, frame: FrameType | None) -> None:
         SIGNALLED.append(signum)
         raise Terminated(signum)
 
@@ -271,7 +276,7 @@ def _unique_name(dest: str) -> str:
             return name
 
 
-def _copy_beside(src: str, folder: str, base: str, mode: int, digest=None) -> tuple[int, str | None]:
+def _copy_beside(src: str, folder: str, base: str, mode: int, digest: hashlib._Hash | None = None) -> tuple[int, str | None]:
     """Copy ``src`` into a new file in ``folder``: unnamed (O_TMPFILE) where the filesystem
     allows, else exclusively created under a unique name. Returns (fd, name or None); ``digest``
     (a hashlib object) is fed the bytes copied."""
@@ -355,7 +360,7 @@ RUN_PREFIX = "blendsynth-run-"
 def remove_abandoned_runs(tmp: str | None = None) -> list[str]:
     """Remove the private folders of runs whose process no longer exists; returns them."""
     tmp = tmp or tempfile.gettempdir()
-    removed = []
+    removed: list[str] = []
     try:
         names = os.listdir(tmp)
     except OSError:
@@ -380,10 +385,33 @@ def remove_abandoned_runs(tmp: str | None = None) -> list[str]:
     return removed
 
 
+def _stale_files(folder: str, written: Mapping[str, str]) -> list[str]:
+    """The files of an earlier run in the owned ``folder`` that this run does not write: listed in its
+    MANIFEST, plain files (never links), their content still what blendsynth wrote (a file a person
+    changed or put there stays)."""
+    listing = os.path.join(folder, MANIFEST)
+    try:
+        if os.path.islink(listing) or not os.path.isfile(listing):
+            return []
+        with open(listing) as f:
+            before = json.load(f).get("files", {})
+    except (OSError, ValueError, AttributeError):
+        return []
+    stale = []
+    for name, digest in sorted(before.items() if isinstance(before, dict) else ()):
+        if name in written or not isinstance(name, str) or os.path.basename(name) != name or name in ("", ".", "..", MANIFEST):
+            continue
+        path = os.path.join(folder, name)
+        if os.path.islink(path) or not os.path.isfile(path) or _sha256(path) != digest:
+            continue
+        stale.append(path)
+    return stale
+
+
 class OutputSet:
     """The files and folders one run writes (see the module docstring)."""
 
-    def __init__(self, protected=frozenset()):
+    def __init__(self, protected: Collection[str] = frozenset()) -> None:
         self.protected = _as_table(protected)
         self._files: dict[str, str] = {}  # real destination -> what (flag)
         self._folders: dict[str, str] = {}
@@ -446,7 +474,7 @@ class OutputSet:
             self.keep_out(folder, f"the {what} folder this job owns")
         return folder
 
-    def expect_files(self, folder: str, names, what: str) -> None:
+    def expect_files(self, folder: str, names: Iterable[str], what: str) -> None:
         """The files a declared folder will get, when their names are known before any work (a bake's,
         a preview's): each refused now, as ``commit`` would refuse it after the work, when it is an input,
         a command file or another destination of this set."""
@@ -533,11 +561,11 @@ class OutputSet:
                 owner = hashes.get(os.path.realpath(folder))
                 digest = hashlib.sha256() if owner is not None else None
                 prepared.append((_copy_beside(src, folder, os.path.basename(dest), 0o666 & ~umask, digest), dest))
-                if owner is not None:
+                if owner is not None and digest is not None:
                     owner[os.path.basename(dest)] = digest.hexdigest()
             stale = []
             for real, folder in self._owned.items():
-                stale += self._stale(folder, hashes[real])
+                stale += _stale_files(folder, hashes[real])
                 dest = os.path.join(folder, MANIFEST)
                 listing = os.path.join(self._private(), f"manifest-{len(prepared)}.json")
                 with open(listing, "w") as f:
@@ -569,7 +597,7 @@ class OutputSet:
         self.abort()
         return list(self.committed)
 
-    def _check_landing(self, pairs) -> None:
+    def _check_landing(self, pairs: Sequence[tuple[str, str]]) -> None:
         """Every file about to land, checked again as its destination was: a file named only as it
         was written (a preview, a bake) may not be an input or land inside an owned folder it does
         not belong to."""
@@ -580,29 +608,6 @@ class OutputSet:
             if real in COMMAND_FILES:
                 raise OutputError(f"{dest}: this output would overwrite the {COMMAND_FILES[real][1]} file; nothing written")
 
-    @staticmethod
-    def _stale(folder: str, written: dict[str, str]) -> list[str]:
-        """The files of an earlier run in the owned ``folder`` that this run does not write: listed in its
-        MANIFEST, plain files (never links), their content still what blendsynth wrote (a file a person
-        changed or put there stays)."""
-        listing = os.path.join(folder, MANIFEST)
-        try:
-            if os.path.islink(listing) or not os.path.isfile(listing):
-                return []
-            with open(listing) as f:
-                before = json.load(f).get("files", {})
-        except (OSError, ValueError, AttributeError):
-            return []
-        stale = []
-        for name, digest in sorted(before.items() if isinstance(before, dict) else ()):
-            if name in written or not isinstance(name, str) or os.path.basename(name) != name or name in ("", ".", "..", MANIFEST):
-                continue
-            path = os.path.join(folder, name)
-            if os.path.islink(path) or not os.path.isfile(path) or _sha256(path) != digest:
-                continue
-            stale.append(path)
-        return stale
-
     def shown(self, text: str) -> str:
         """``text`` with the run's private files named as their destinations (an error while writing
         names the file the user asked for, never a temporary one)."""
@@ -612,7 +617,7 @@ class OutputSet:
             text = text.replace(staging, folder)
         return text
 
-    def _rename_all(self, prepared) -> None:
+    def _rename_all(self, prepared: Sequence[tuple[tuple[int, str | None], str]]) -> None:
         """Name and rename every prepared file into place, as one set. The renames run on a thread
         of their own: Python runs signal handlers on the main thread only, and a signal it took
         just before the mask (pending, not yet raised) would otherwise interrupt the set half way;
@@ -655,7 +660,7 @@ class OutputSet:
     def __enter__(self) -> OutputSet:
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
         shown = None
         if isinstance(exc, OSError) and self._private_dir and self._private_dir in str(getattr(exc, "filename", "") or ""):
             shown = f"{self.shown(exc.filename)}: cannot be written ({exc.strerror or exc}); previous outputs kept"
