@@ -115,7 +115,7 @@ def test_a_job_larger_than_max_memory_is_refused_before_any_work(tmp_path):
 
 
 def test_the_memory_estimate_refuses_ten_million_points_on_this_machine():
-    from blendsynth.job.pipeline import MEMORY_FRACTION, machine_memory, memory_estimate
+    from blendsynth.job.estimates import MEMORY_FRACTION, machine_memory, memory_estimate
 
     assert memory_estimate(10**7, 3) > MEMORY_FRACTION * 24 * 2**30  # refused on a 24 GiB machine (it died inside SuperLU)
     # W1 and W2 as measured (both with the exhaustive search, which auto runs up to 1,140 sets): the
@@ -146,13 +146,13 @@ def test_a_two_thousand_corner_polygon_costs_linear_time():
 
 def test_running_out_of_memory_anyway_is_one_line_and_exit_1(monkeypatch, capsys, tmp_path):
     """The estimate admitted the job but the machine could not give it (other processes, a ulimit)."""
-    import blendsynth.job.pipeline as pipeline
+    import blendsynth.job.run as run
     from blendsynth.cli import main
 
     def no_memory(*args, **kwargs):
         raise MemoryError("Unable to allocate 17.9 GiB for an array with shape (19600, 19600, 50)")
 
-    monkeypatch.setattr(pipeline, "compose", no_memory)
+    monkeypatch.setattr(run, "compose", no_memory)
     code = main(["synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--quiet"])
     err = capsys.readouterr().err
     assert code == 1 and err.count("\n") == 1 and err.startswith("blendsynth: error: out of memory:")

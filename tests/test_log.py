@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from blendsynth import cli, log
-from blendsynth.job.pipeline import SynthRequest, convert_recipes, synth_stages
+from blendsynth.job import SynthRequest, convert_recipes, synth_stages
 from usd_helpers import SAMPLES, run_cli
 
 from test_plugin_and_recipes import write_recipe_stage
@@ -91,8 +91,8 @@ def test_a_host_gets_the_messages_through_logging_and_nothing_on_its_terminal(tm
     with caplog.at_level(logging.INFO, logger="blendsynth"):
         report = synth_stages(req)
     said = [(r.name, r.levelname, r.getMessage()) for r in caplog.records]
-    assert report["warnings"] and all(("blendsynth", "WARNING", w) in said for w in report["warnings"])
-    assert all(("blendsynth", "INFO", f"note: {n}") in said for n in report["notes"])
+    assert report.warnings and all(("blendsynth", "WARNING", w) in said for w in report.warnings)
+    assert all(("blendsynth", "INFO", f"note: {n}") in said for n in report.notes)
     out, err = capfd.readouterr()
     assert out == "" and "missing from Dov" not in err  # the terminal lines are the command line's, not the library's
 

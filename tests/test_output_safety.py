@@ -126,7 +126,7 @@ def test_convert_refuses_a_report_over_the_recipe_an_input_or_an_output(tmp_path
 
 def test_a_full_disk_while_outputs_land_keeps_everything_as_it_was(previous, monkeypatch):
     from blendsynth import outputs
-    from blendsynth.job.pipeline import SynthRequest, synth_stages
+    from blendsynth.job import SynthRequest, synth_stages
 
     folder, before = previous
 

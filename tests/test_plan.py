@@ -78,7 +78,7 @@ def test_convert_and_batch_plan_every_recipe_name_the_ones_that_would_fail_and_w
 
 
 def test_the_time_estimate_grows_with_the_job():
-    from blendsynth.job.pipeline import time_estimate
+    from blendsynth.job import time_estimate
     from blendsynth.images.textures import TextureCost
 
     base = time_estimate(12_000, 10, 6, 0.3)
@@ -92,7 +92,7 @@ def test_the_time_estimate_grows_with_the_job():
 
 def test_the_estimates_count_what_the_label_search_holds_and_tries():
     from blendsynth.options import SynthOptions
-    from blendsynth.job.pipeline import memory_estimate, search_size, time_estimate
+    from blendsynth.job import memory_estimate, search_size, time_estimate
 
     def search(k, **kw):
         return search_size(12_000, SynthOptions(**kw), k)

@@ -94,7 +94,7 @@ def test_warm_expressions_and_asset_are_complete(session, tmp_path):
     assert all(np.isfinite(s.offsets).all() for s in shapes)
     out = tmp_path / "Warm.usdc"
     report = session.write(str(out))
-    assert report["written"]["blend_shapes"] == len(shapes)
+    assert report.written.blend_shapes == len(shapes)
     diag = np.linalg.norm(np.ptp(res.sculpt, axis=0))
     assert np.abs(mesh_points(str(out)) - res.neutral).max() < 1e-5 * diag
 
@@ -154,7 +154,7 @@ def test_solve_exact_writes_the_bytes_synth_writes(tmp_path):
     exact = session.solve_exact()
     assert exact.exact
     rep = session.write(str(tmp_path / "a" / "New.usdc"))
-    assert rep["solve"] == "exact"
+    assert rep.solve == "exact"
     r = run_cli("synth", "--target", str(sculpt), "--training", *TRAINING, "--output", str(tmp_path / "b" / "New.usdc"), "--quiet")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "a" / "New.usdc").read_bytes() == (tmp_path / "b" / "New.usdc").read_bytes()

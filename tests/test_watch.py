@@ -405,7 +405,7 @@ def test_a_quick_result_is_marked_as_a_preview_and_validate_strict_refuses_it(tm
     quick = session.solve(edited)
     assert not quick.exact
     rep = session.write(str(tmp_path / "Quick.usdc"))
-    assert rep["solve"] == "quick"
+    assert rep.solve == "quick"
     stage = Usd.Stage.Open(str(tmp_path / "Quick.usdc"))
     prov = dict(stage.GetRootLayer().customLayerData["blendsynth"])
     assert "quick warm solve" in prov["preview"]

@@ -508,7 +508,7 @@ def _log_file_read(path: str, real: str, stages: list[str], args) -> str | None:
 
 
 def _cmd_synth(args) -> int:
-    from .job.pipeline import SynthRequest, synth_stages
+    from .job import SynthRequest, synth_stages
 
     options, job = options_from_args(args)
     req = SynthRequest(
@@ -527,20 +527,20 @@ def _cmd_synth(args) -> int:
         report=args.report,
     )
     if args.plan:
-        from .job.pipeline import format_plan, plan_stages
+        from .job import format_plan, plan_stages
 
         plan = plan_stages(req)
-        sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_plan(plan) + "  nothing written (--plan)\n")
-        for r in plan["refusals"]:  # what the run would refuse with, as its error (exit 1, as the run would)
+        sys.stdout.write(json.dumps(plan.to_json(), indent=2) + "\n" if args.json else format_plan(plan) + "  nothing written (--plan)\n")
+        for r in plan.refusals:  # what the run would refuse with, as its error (exit 1, as the run would)
             LOGGER.error(r)
-        return 1 if plan["refusals"] else 0
+        return 1 if plan.refusals else 0
     report = synth_stages(req, args.progress)  # writes --report with the rest, all or nothing
     args.progress.end_line()
-    s = report["solver"]
+    s = report.solver
     LOGGER.info(
-        f"wrote {args.output}: {len(report['characters'])} characters, {report['points']} points, "
-        f"{report['written']['blend_shapes']} blend shapes ({report['written']['inbetweens']} inbetweens); "
-        f"BP {s['bp_iterations']} iteration{'s' * (s['bp_iterations'] != 1)} ({s['bp_stop_reason']}); {report['timings']['total']:.2f} s"
+        f"wrote {args.output}: {len(report.characters)} characters, {report.points} points, "
+        f"{report.written.blend_shapes} blend shapes ({report.written.inbetweens} inbetweens); "
+        f"BP {s['bp_iterations']} iteration{'s' * (s['bp_iterations'] != 1)} ({s['bp_stop_reason']}); {report.timings['total']:.2f} s"
     )
     return 0
 
@@ -579,7 +579,7 @@ def _cmd_watch(args) -> int:
 
 
 def _cmd_convert(args) -> int:
-    from .job.pipeline import convert_recipes, format_plan, time_text
+    from .job import convert_recipes, format_plan, time_text
 
     result = convert_recipes(
         args.stage,
@@ -597,19 +597,19 @@ def _cmd_convert(args) -> int:
     args.progress.end_line()
     if args.plan:  # each recipe's plan; the recipes that would fail, as errors (exit 1, as the run would)
         if args.json:
-            sys.stdout.write(json.dumps({"recipes": result.reports, "failures": result.failures}, indent=2) + "\n")
+            sys.stdout.write(json.dumps({"recipes": [p.to_json() for p in result.plans], "failures": result.failures}, indent=2) + "\n")
         else:
-            total = sum(p["time_estimate"] for p in result.reports)
+            total = sum(p.time_estimate for p in result.plans)
             sys.stdout.write(
-                "".join(format_plan(p) for p in result.reports)
-                + f"convert: {len(result.reports)} recipe(s), {len(result.failures)} refused; about {time_text(total)} in all (rough); "
+                "".join(format_plan(p) for p in result.plans)
+                + f"convert: {len(result.plans)} recipe(s), {len(result.failures)} refused; about {time_text(total)} in all (rough); "
                 "nothing written (--plan)\n"
             )
         for f in result.failures:
             LOGGER.error(f)
         return 1 if result.failures else 0
     for rep in result.reports:
-        LOGGER.info(f"{rep['target']}: wrote {rep['output']}")
+        LOGGER.info(f"{rep.target}: wrote {rep.output}")
     for f in result.failures:
         LOGGER.error(f)
     return 1 if result.failures else 0
@@ -619,16 +619,16 @@ def _cmd_batch(args) -> int:
     from .hosts.batch import collect_tasks, run_batch
 
     if args.plan:
-        from .job.pipeline import format_batch_plan, plan_batch
+        from .hosts.batch import format_batch_plan, plan_batch
 
         plan = plan_batch(args.stages, run_flags(args), args.output_root, args.allow_any_output, workers=args.workers)
-        sys.stdout.write(json.dumps(plan, indent=2) + "\n" if args.json else format_batch_plan(plan))
-        for f in plan["failures"]:
+        sys.stdout.write(json.dumps(plan.to_json(), indent=2) + "\n" if args.json else format_batch_plan(plan))
+        for f in plan.failures:
             LOGGER.error(f)
-        return 1 if plan["failures"] else 0
+        return 1 if plan.failures else 0
     report_out = None
     if args.report:  # checked before any task runs: never a file a recipe stage uses, nor an output or inside its textures
-        from .job.pipeline import command_report
+        from .job import command_report
 
         outputs = [t.output for t in collect_tasks(args.stages, allow_any_output=True)[0]]
         report_out = command_report(args.report, args.stages, outputs)
@@ -669,7 +669,7 @@ def _cmd_batch(args) -> int:
             LOGGER.error(f"interrupted ({name}); no recipe result written, previous outputs kept", extra={"label": ""})
         return 128 + (signal.SIGTERM if isinstance(e, Terminated) else signal.SIGINT)
     if report_out is not None:
-        from .job.pipeline import write_json
+        from .job import write_json
 
         with report_out:
             write_json(

@@ -25,7 +25,8 @@ import logging
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
+from typing import Protocol, TextIO
 
 LOGGER = logging.getLogger("blendsynth")
 LOGGER.addHandler(logging.NullHandler())
@@ -43,12 +44,22 @@ PLAIN_EVERY_SECONDS = 2.0
 REDRAW_SECONDS = 0.1
 
 
-def say_report(report: dict, where: str = "") -> None:
+class Said(Protocol):
+    """What ``say_report`` says of a report (a job's ``JobReport``, a batch record): its notes and warnings."""
+
+    @property
+    def notes(self) -> Sequence[str]: ...
+
+    @property
+    def warnings(self) -> Sequence[str]: ...
+
+
+def say_report(report: Said, where: str = "") -> None:
     """Log a job report's notes (INFO) and warnings (WARNING), prefixed with ``where`` when given."""
     lead = f"{where}: " if where else ""
-    for n in report.get("notes", []):
+    for n in report.notes:
         LOGGER.info("note: %s%s", lead, n)
-    for w in report.get("warnings", []):
+    for w in report.warnings:
         LOGGER.warning("%s%s", lead, w)
 
 
@@ -63,11 +74,11 @@ def interrupted_text(signal_name: str, committed: int = 0) -> str:
 class OnlyOnce(logging.Filter):
     """Lets each distinct note or warning through once (``watch`` solves the same job after every save)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         super().__init__()
         self.seen: set[str] = set()
 
-    def filter(self, record) -> bool:
+    def filter(self, record: logging.LogRecord) -> bool:
         text = record.getMessage()
         if record.levelno != logging.WARNING and not text.startswith("note: "):
             return True
@@ -102,12 +113,15 @@ class ProgressLine:
     prefix : what the job is, before each line (a recipe among several)
     """
 
-    def __init__(self, stream=None, *, verbose: bool = False, live: bool | None = None, prefix: str = ""):
+    def __init__(self, stream: TextIO | None = None, *, verbose: bool = False, live: bool | None = None, prefix: str = "") -> None:
         self.stream = stream
         self.live = bool(stream is not None and (stream.isatty() if live is None else live))
         self.verbose, self.prefix = verbose, prefix
         self.start = time.perf_counter()
-        self.step, self.step_start, self.last_plain, self.last_draw = None, self.start, -1e9, -1e9
+        self.step: str | None = None
+        self.step_start, self.last_plain, self.last_draw = self.start, -1e9, -1e9
+        self._logged_step: str | None = None
+        self._shared: ProgressLine | None = None  # the line this one draws on (``with_prefix``)
         self.open = False  # a drawn line not yet ended
 
     def with_prefix(self, prefix: str) -> ProgressLine:
@@ -118,7 +132,7 @@ class ProgressLine:
         return other
 
     def _root(self) -> ProgressLine:
-        return getattr(self, "_shared", self)
+        return self._shared or self
 
     def __call__(self, stage: str, fraction: float) -> None:
         now = time.perf_counter()
@@ -130,7 +144,7 @@ class ProgressLine:
         if left is not None:
             parts.append(eta_text(left))
         text = f"[{now - self.start:7.2f} s] " + " · ".join(parts)
-        new_step = main != getattr(self, "_logged_step", None)
+        new_step = main != self._logged_step
         if new_step or now - self.last_plain >= PLAIN_EVERY_SECONDS:
             PROGRESS.info(text)
             self._logged_step, self.last_plain = main, now
@@ -148,7 +162,7 @@ class ProgressLine:
     def end_line(self) -> None:
         """End the drawn line (before another message, and when the job is over)."""
         root = self._root()
-        if root.open:
+        if root.open and root.stream is not None:
             root.stream.write("\n")
             root.stream.flush()
             root.open = False
@@ -157,7 +171,7 @@ class ProgressLine:
         """Erase the drawn line (before an error: the step that failed is named by the error,
         and its last progress, ``read ·   0%``, would read as if it were still going)."""
         root = self._root()
-        if root.open:
+        if root.open and root.stream is not None:
             root.stream.write("\r\x1b[K")
             root.stream.flush()
             root.open = False
@@ -166,7 +180,7 @@ class ProgressLine:
 class _TerminalFormatter(logging.Formatter):
     LABELS = {logging.WARNING: "warning: ", logging.ERROR: "error: ", logging.CRITICAL: "error: "}
 
-    def format(self, record):
+    def format(self, record: logging.LogRecord) -> str:
         label = getattr(record, "label", None)
         label = self.LABELS.get(record.levelno, "") if label is None else (f"{label}: " if label else "")
         message = record.getMessage()
@@ -182,12 +196,12 @@ class _TerminalHandler(logging.StreamHandler):
     """stderr: ends the progress line before a message (erases it before an error); progress
     records only where no line is drawn."""
 
-    def __init__(self, stream, line: ProgressLine):
+    def __init__(self, stream: TextIO, line: ProgressLine) -> None:
         super().__init__(stream)
         self.line = line
         self.setFormatter(_TerminalFormatter())
 
-    def emit(self, record):
+    def emit(self, record: logging.LogRecord) -> None:
         if record.name == PROGRESS.name and self.line.live:
             return  # drawn in place by the line itself
         if record.levelno >= logging.ERROR:
@@ -198,10 +212,10 @@ class _TerminalHandler(logging.StreamHandler):
 
 
 class _FileFormatter(logging.Formatter):
-    def __init__(self):
+    def __init__(self) -> None:
         super().__init__("%(asctime)s %(levelname)-7s %(name)s: %(message)s")
 
-    def format(self, record):
+    def format(self, record: logging.LogRecord) -> str:
         label = getattr(record, "label", None)
         if label:
             record = logging.makeLogRecord({**record.__dict__, "msg": f"{label}: {record.getMessage()}", "args": ()})
@@ -215,11 +229,11 @@ class _LogFileHandler(logging.FileHandler):
 
     error: OSError | None = None
 
-    def emit(self, record):
+    def emit(self, record: logging.LogRecord) -> None:
         if self.error is None:
             super().emit(record)
 
-    def handleError(self, record):  # called inside emit's except: the error is the one being handled
+    def handleError(self, record: logging.LogRecord) -> None:  # called inside emit's except: the error is the one being handled
         error = sys.exc_info()[1]
         if self.error is None and isinstance(error, OSError):
             self._failed(error)
@@ -232,7 +246,7 @@ class _LogFileHandler(logging.FileHandler):
         self.error = error
         command_file_failed(self.baseFilename, error)
 
-    def close(self):
+    def close(self) -> None:
         try:
             super().close()
         except OSError as e:  # the last flush on a full disk: kept as the first error, never a traceback
@@ -256,7 +270,7 @@ def open_log_file(path: str) -> logging.Handler:
 
 
 @contextlib.contextmanager
-def command_line(*, quiet: bool = False, verbose: bool = False, log_file: logging.Handler | None = None):
+def command_line(*, quiet: bool = False, verbose: bool = False, log_file: logging.Handler | None = None) -> Iterator[ProgressLine]:
     """The command line's messages for one command; yields its ProgressLine.
 
     quiet: the terminal shows errors only, and file descriptor 2 (what USD, numpy and Dask
@@ -301,7 +315,7 @@ def command_line(*, quiet: bool = False, verbose: bool = False, log_file: loggin
                 own_stream.close()
 
 
-def _fileno(stream) -> int | None:
+def _fileno(stream: TextIO) -> int | None:
     """The file descriptor behind ``stream`` (None: a Python object, as a host's or pytest's capture)."""
     try:
         return stream.fileno()

@@ -24,11 +24,14 @@ from __future__ import annotations
 import os
 import time
 from collections import OrderedDict
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 from ..errors import BlendsynthError, UsageError
 from ..outputs import NO_RECIPE_OUTPUT, Terminated, in_texture_folder_text, outputs_in_texture_folders, shared_texture_folder
 from ..options import RunFlags
+from ..job import JobReport, PlanSummary, format_plan, plan_inputs, recipe_failure, recipe_job, time_text
 
 #: Training sets kept per worker process (least recently used dropped first):
 #: a farm task list usually shares one or two training sets.
@@ -162,9 +165,9 @@ def _training_set(stage, recipe, target, chars, frame: float | None):
     return ts, False
 
 
-def convert_one(task: RecipeTask) -> dict:
+def convert_one(task: RecipeTask) -> JobReport:
     """Convert one recipe in this process (a task body); raises BlendsynthError with one line."""
-    from ..job.pipeline import recipe_request, run_job
+    from ..job import recipe_request, run_job
     from ..stage.load import attach_target
     from ..stage.read import crate_files_read_not_mapped, open_stage, quiet_native_stderr, time_code
     from ..stage.recipe import read_recipe, recipe_characters
@@ -186,7 +189,7 @@ def convert_one(task: RecipeTask) -> dict:
     # Dask runs tasks side by side, one per worker thread: a task takes its one CPU
     req = recipe_request(recipe, inputs, task.output, replace(task.run, threads=1))
     report = run_job(inputs, req)
-    report["cached_training"] = cached
+    report.cached_training = cached
     return report
 
 
@@ -211,9 +214,9 @@ def run_task(task: RecipeTask) -> dict:
         "outcome": "ok",
         "seconds": time.perf_counter() - t,
         "worker": worker,
-        "cached_training": report["cached_training"],
-        "warnings": report["warnings"],
-        "notes": report.get("notes", []),
+        "cached_training": report.cached_training,
+        "warnings": report.warnings,
+        "notes": report.notes,
     }
 
 
@@ -498,3 +501,67 @@ def run_batch(
         if cluster is not None:
             cluster.close()
     return BatchResult(records, {k: {"peak_rss_mb": v} for k, v in workers_info.items()}, dashboard)
+
+
+@dataclass
+class BatchPlan:
+    """What ``batch --plan`` prints (``format_batch_plan``) or writes as JSON (``to_json``)."""
+
+    recipes: list[PlanSummary]  # each recipe's plan (its ``recipe`` says which)
+    failures: list[str]
+    refused: int  # recipes (or unreadable stages), not failure lines: one line may refuse two recipes
+    workers: int
+    time_estimate: float  # seconds for the whole batch on ``workers`` of this machine's kind
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "recipes": [p.to_json() for p in self.recipes],
+            "failures": self.failures,
+            "refused": self.refused,
+            "workers": self.workers,
+            "time_estimate": self.time_estimate,
+        }
+
+
+def plan_batch(
+    stage_paths: Sequence[str],
+    run: RunFlags = RunFlags(),
+    output_root: str | None = None,
+    allow_any_output: bool = False,
+    workers: int | None = None,
+) -> BatchPlan:
+    """What ``batch`` would run, checked as it would be: every recipe's plan (``plan_inputs``), the recipes it
+    would refuse, and the time the whole batch would take on ``workers`` of this machine's kind."""
+    from ..stage.read import open_stage
+
+    refused: set[str] = set()
+    tasks, failures = collect_tasks(stage_paths, run, output_root=output_root, allow_any_output=allow_any_output, refused=refused)
+    plans: list[PlanSummary] = []
+    stages = {}
+    for t in tasks:
+        try:
+            if t.stage_path not in stages:
+                stages[t.stage_path] = open_stage(t.stage_path)
+            stage = stages[t.stage_path]
+            req, inputs = recipe_job(stage, stage.GetPrimAtPath(t.prim_path), t.stage_path, t.output, t.run)
+            plans.append(replace(plan_inputs(inputs, req), recipe=t.where))
+            failures += [recipe_failure(t.stage_path, t.where, r) for r in plans[-1].refusals]
+            if plans[-1].refusals:
+                refused.add(t.where)
+        except BlendsynthError as e:
+            failures.append(recipe_failure(t.stage_path, t.where, e))
+            refused.add(t.where)
+    workers = workers or os.cpu_count() or 1
+    total = sum(p.time_estimate for p in plans)
+    return BatchPlan(plans, failures, len(refused), workers, total / max(1, min(workers, len(plans) or 1)))
+
+
+def format_batch_plan(plan: BatchPlan) -> str:
+    """The words of ``plan_batch``."""
+    text = "".join(format_plan(p) for p in plan.recipes)
+    text += "".join(f"  refused: {f}\n" for f in plan.failures)
+    n = len([p for p in plan.recipes if not p.refusals])
+    return text + (
+        f"batch: {n} recipe(s) to convert, {plan.refused} refused; about {time_text(plan.time_estimate)} "
+        f"on {plan.workers} worker(s) of this machine's kind (rough); nothing written (--plan)\n"
+    )

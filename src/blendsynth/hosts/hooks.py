@@ -53,7 +53,7 @@ def extract(instance: Instance, staging_dir: str) -> HookResult:
         staged = steps.extract(instance, staging_dir)
     except BlendsynthError as e:
         return HookResult("extract", instance.name, False, [str(e)])
-    return HookResult("extract", instance.name, True, list(instance.report["warnings"]), {"staged": staged})
+    return HookResult("extract", instance.name, True, list(instance.report.warnings if instance.report else []), {"staged": staged})
 
 
 def integrate(instance: Instance) -> HookResult:

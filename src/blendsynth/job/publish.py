@@ -20,10 +20,12 @@ from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Collection
 from dataclasses import dataclass, field
 
 from ..errors import BlendsynthError, OutputError
 from ..outputs import NO_RECIPE_OUTPUT, OutputSet, not_a_stage_name, texture_folder
+from .report import JobReport
 
 #: pyblish family of a recipe instance
 FAMILY = "blendsynth.recipe"
@@ -39,7 +41,7 @@ class Instance:
     output: str | None = None
     staged: str | None = None
     characters: list[str] = field(default_factory=list)
-    report: dict = field(default_factory=dict)
+    report: JobReport | None = None  # the job's, once extracted
     output_root: str | None = None  # recipes write only inside it (default: the folder of the layer authoring the output)
     allow_any_output: bool = False
 
@@ -79,7 +81,7 @@ def _protected(inputs) -> dict[str, str]:
     return stage_files(inputs.target.ref.file) | {p: "an input stage" for p in input_layer_paths(inputs)}
 
 
-def check_destination(output: str, protected, where: str) -> None:
+def check_destination(output: str, protected: Collection[str], where: str) -> None:
     """Refuse an output that is an input, a layer of the recipe stage, or a folder."""
     real = os.path.realpath(output)
     if real in protected:
@@ -118,7 +120,8 @@ def validate(instance: Instance) -> list[str]:
 
 def extract(instance: Instance, staging_dir: str) -> str:
     """Synthesize the recipe into ``staging_dir``; returns the staged file."""
-    from .pipeline import recipe_request, run_job
+    from .convert import recipe_request
+    from .run import run_job
 
     stage, recipe, inputs = _read(instance)
     output = _confined(stage, instance)
@@ -131,7 +134,7 @@ def extract(instance: Instance, staging_dir: str) -> str:
     return staged
 
 
-def place_file(source: str, destination: str, protected=frozenset()) -> None:
+def place_file(source: str, destination: str, protected: Collection[str] = frozenset()) -> None:
     """Copy ``source`` to ``destination`` through the one output mechanism (``outputs.OutputSet``):
     an unnamed or uniquely named file beside it, renamed into place; nothing left on failure. The
     textures ``source`` wears (its ``_textures`` folder) go with it, into the destination's own

@@ -6,11 +6,14 @@ which holds no USD objects). See ``geometry.skeleton`` for the placement rule.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..geometry.skeleton import blend_skin, dense_skin, place_joints
+from ..stage.read import SkinSource
 
 
 @dataclass
@@ -29,23 +32,49 @@ class Rig:
     omega: np.ndarray  # (J, K) each character's share of each joint
     moved: np.ndarray  # (J, K) distance of each new joint from each character's
 
-    def report(self, characters) -> dict:
+    def report(self, characters: Sequence[str]) -> RigReport:
         """Per joint: where it is and how far it moved from each training character's."""
-        return {
-            "skin": self.skin_rule,
-            "influences": int(self.indices.shape[1]),
-            "joints": {  # in the Skeleton's order
-                j: {
-                    "position": [float(x) for x in self.bind[i, 3, :3]],
-                    "from": {c: round(float(self.omega[i, k]), 4) for k, c in enumerate(characters) if self.omega[i, k] > 0},
-                    "moved": {c: float(self.moved[i, k]) for k, c in enumerate(characters)},
-                }
+        return RigReport(
+            skin=self.skin_rule,
+            influences=int(self.indices.shape[1]),
+            joints={  # in the Skeleton's order
+                j: JointReport(
+                    position=[float(x) for x in self.bind[i, 3, :3]],
+                    shares={c: round(float(self.omega[i, k]), 4) for k, c in enumerate(characters) if self.omega[i, k] > 0},
+                    moved={c: float(self.moved[i, k]) for k, c in enumerate(characters)},
+                )
                 for i, j in enumerate(self.joints)
             },
+        )
+
+
+@dataclass(frozen=True)
+class JointReport:
+    """One joint of the new rig: its bind position, each character's share of it (over 0; "from" in
+    the JSON) and how far it moved from each character's joint."""
+
+    position: list[float]
+    shares: Mapping[str, float]
+    moved: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class RigReport:
+    """The rig in a job's report: how it skins, how many influences a point has, every joint (in order)."""
+
+    skin: str  # "shared" or "blended"
+    influences: int
+    joints: Mapping[str, JointReport]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "skin": self.skin,
+            "influences": self.influences,
+            "joints": {j: {"position": r.position, "from": dict(r.shares), "moved": dict(r.moved)} for j, r in self.joints.items()},
         }
 
 
-def synthesize_rig(skins: list, neutrals: np.ndarray, weights: np.ndarray, neutral: np.ndarray) -> Rig:
+def synthesize_rig(skins: Sequence[SkinSource], neutrals: np.ndarray, weights: np.ndarray, neutral: np.ndarray) -> Rig:
     """The rig of the new character from the training characters' skins (``SkinSource`` each)."""
     first = skins[0]
     n_joints = len(first.joints)

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -32,7 +32,10 @@ from ..compose import Composer
 from ..errors import InputError
 from ..model import Composition, SynthesizedExpression, check_points
 from ..options import JobOptions, RunFlags, SynthOptions
-from .pipeline import Solved, SynthRequest, read_lock, region_allowances, run_job
+from .masks import read_lock, region_allowances
+from .plan import SynthRequest
+from .report import JobReport
+from .run import Solved, run_job
 from ..stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
 from ..stage.read import CharacterSource, StageRef, reload_from_disk, stage_files, time_code
 from ..synthesize import Synthesizer
@@ -53,7 +56,7 @@ class SolveResult:
     neutral: np.ndarray
     sculpt: np.ndarray
     seconds: float
-    timings: dict[str, float] = field(default_factory=dict)
+    timings: Mapping[str, float] = field(default_factory=dict)
     changes: list[str] = field(default_factory=list)  # which characters gained or lost weight where
     #: True for a cold solve (``solve_exact``, the first solve): exactly what ``blendsynth synth``
     #: composes for this sculpt. False for a quick warm one (``solve()``), written as a preview.
@@ -131,7 +134,8 @@ class Session:
         same files are opened again after they changed on disk."""
         import gc
 
-        self._target = self.inputs = self.training = self._composer = self.result = None
+        del self._target, self.inputs, self.training, self._composer  # (a closed session is not used again)
+        self.result = None
         gc.collect()
 
     def training_files(self) -> list[str]:
@@ -214,9 +218,9 @@ class Session:
         report: str | None = None,
         save_recipe: str | None = None,
         strict: bool | None = None,
-    ) -> dict:
+    ) -> JobReport:
         """Author the last solve as ``blendsynth synth`` does (every file or none); returns the
-        report, whose ``"solve"`` says what was written: ``"exact"`` (after ``solve_exact``: the
+        report, whose ``solve`` says what was written: ``"exact"`` (after ``solve_exact``: the
         bytes ``synth`` writes) or ``"quick"`` (a warm solve: the file is marked as a preview,
         and its expressions are blended directly, ``--transfer direct``, in a third of the time;
         the exact result's use the job's transfer)."""

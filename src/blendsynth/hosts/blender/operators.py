@@ -18,7 +18,7 @@ import bpy
 
 from ...errors import BlendsynthError, InputError
 from ...log import LOGGER
-from ...job.pipeline import SynthRequest, synth_stages
+from ...job import JobReport, SynthRequest, synth_stages
 from ...stage.arrays import read_inbetweens
 from ...stage.read import character_units
 from . import scene_io
@@ -76,7 +76,7 @@ class Progress:
             self.wm.progress_end()
 
 
-def bring_in(context, req: SynthRequest, report: dict | None = None):
+def bring_in(context, req: SynthRequest, report: JobReport | None = None):
     """The job's result into ``scene.blendsynth.result`` (in place when it can be), its
     characters into the legend; the object."""
     s = context.scene.blendsynth
@@ -90,11 +90,11 @@ def bring_in(context, req: SynthRequest, report: dict | None = None):
         found = inbetweens.get(scene_io.base_name(obj.name)) or (next(iter(inbetweens.values())) if len(meshes) == 1 and inbetweens else [])
         scene_io.add_inbetweens(obj, found)
     if report is not None:
-        set_legend(s, report.get("characters", []))
+        set_legend(s, report.characters)
     return result
 
 
-def synthesize(context) -> tuple[object, dict]:
+def synthesize(context) -> tuple[object, JobReport]:
     """Run the job here and bring the result in; (the result object, the job's report)."""
     folder = tempfile.mkdtemp(prefix="blendsynth-")
     progress = Progress(context.window_manager)
@@ -118,7 +118,7 @@ class BackgroundJob:
     def __init__(self, req: SynthRequest):
         self.req = req
         self.stage, self.fraction = "read", 0.0
-        self.report: dict | None = None
+        self.report: JobReport | None = None
         self.error: BaseException | None = None
         self._cancelled = False
         self._thread = threading.Thread(target=self._run, name="blendsynth-synthesize", daemon=True)
@@ -158,7 +158,7 @@ PUBLISHED_SCULPT = "{stem}.sculpt.usdc"
 PUBLISHED_RECIPE = "{stem}.recipe.usda"
 
 
-def publish(context, filepath: str) -> tuple[str, dict]:
+def publish(context, filepath: str) -> tuple[str, JobReport]:
     """Write the asset to ``filepath`` through the command line's job, with its sculpt stage and its
     recipe stage beside it (a collection's characters in ``<stem>.training/``); (path, report).
     On failure the files this wrote are gone and any they replaced are back."""
@@ -219,8 +219,8 @@ def reported(operator, work) -> set[str]:
     return {"FINISHED"}
 
 
-def _published_line(path: str, report: dict) -> str:
-    return f"published {path} ({len(report.get('expressions', []))} expressions) with its recipe"
+def _published_line(path: str, report: JobReport) -> str:
+    return f"published {path} ({len(report.expressions)} expressions) with its recipe"
 
 
 class BLENDSYNTH_OT_publish(bpy.types.Operator):
@@ -241,8 +241,8 @@ class BLENDSYNTH_OT_publish(bpy.types.Operator):
         return reported(self, lambda: _published_line(*publish(context, self.filepath)))
 
 
-def _synthesized_line(result, report: dict) -> str:
-    return f"{result.name}: {len(report.get('expressions', []))} expressions from {', '.join(report.get('characters', []))}"
+def _synthesized_line(result, report: JobReport) -> str:
+    return f"{result.name}: {len(report.expressions)} expressions from {', '.join(report.characters)}"
 
 
 class BLENDSYNTH_OT_synthesize(bpy.types.Operator):

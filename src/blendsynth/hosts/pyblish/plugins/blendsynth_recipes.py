@@ -63,7 +63,8 @@ class ExtractBlendsynthCharacter(pyblish.api.InstancePlugin):
         staging = instance.data.get("stagingDir") or tempfile.mkdtemp(prefix="blendsynth-staging-")
         instance.data["stagingDir"] = staging
         staged = steps.extract(instance.data["blendsynth"], staging)
-        for w in instance.data["blendsynth"].report.get("warnings", []):
+        report = instance.data["blendsynth"].report
+        for w in report.warnings if report else []:
             self.log.warning(w)
         self.log.info("staged %s", staged)
 
