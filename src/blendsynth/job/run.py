@@ -92,7 +92,7 @@ def run_job(
         _refuse_if_strict(req, report.warnings)
         progress("write", 0.0)
         t = time.perf_counter()
-        _write(inputs, req, report, writer, comp, outputs, progress, plan.textures)
+        _write(_Writing(inputs, req, report, writer, comp, outputs, progress), plan.textures)
         report.timings["write"] = time.perf_counter() - t
         report.timings["total"] = time.perf_counter() - t0 + read_seconds
         if req.report:
@@ -202,85 +202,81 @@ def _compose_and_synthesize(
     return report, writer, comp
 
 
-def _write(
-    inputs: Inputs,
-    req: SynthRequest,
-    report: JobReport,
-    writer: AssetWriter,
-    comp: Composition,
-    outputs: OutputSet,
-    progress: Progress,
-    textures: TexturePlan | None = None,
-) -> None:
+@dataclass(frozen=True)
+class _Writing:
+    """A job being written: its inputs and request, its report, the asset writer holding every
+    shape, the composition, the outputs (their temporary places) and the progress callable."""
+
+    inputs: Inputs
+    req: SynthRequest
+    report: JobReport
+    writer: AssetWriter
+    comp: Composition
+    outputs: OutputSet
+    progress: Progress
+
+
+def _write(job: _Writing, textures: TexturePlan | None = None) -> None:
     """Every output into its temporary place (committed by the caller)."""
+    req, report, outputs = job.req, job.report, job.outputs
     files = []
     if textures is not None and textures.meshes and textures.folder:  # first: the result's materials name the files
-        files += _write_textures(inputs, req, report, writer, comp, outputs, progress, textures.meshes, textures.folder)
+        files += _write_textures(job, textures.meshes, textures.folder)
     result = outputs.temp_for(req.output)
-    summary = writer.save(result, dict(report.provenance(req.output)))
+    summary = job.writer.save(result, dict(report.provenance(req.output)))
     files = [req.output] + files
     if req.overlay:
-        write_overlay(outputs.temp_for(req.overlay), inputs, comp, dict(report.provenance(req.overlay)))
+        write_overlay(outputs.temp_for(req.overlay), job.inputs, job.comp, dict(report.provenance(req.overlay)))
         files.append(req.overlay)
     if req.save_recipe:
-        write_recipe(outputs.temp_for(req.save_recipe), inputs, req.output, req.options, req.job, at=req.save_recipe)
+        write_recipe(outputs.temp_for(req.save_recipe), job.inputs, req.output, req.options, req.job, at=req.save_recipe)
         files.append(req.save_recipe)
-    files += _write_pictures(req, report, result, outputs, progress, textures)
+    files += _write_pictures(job, result, textures)
     w = report.written
     w.meshes, w.blend_shapes, w.inbetweens = summary.meshes, summary.blend_shapes, summary.inbetweens
     w.sparse_shapes, w.frames, w.files = summary.sparse_shapes, summary.frames, files
 
 
-def _write_textures(
-    inputs: Inputs,
-    req: SynthRequest,
-    report: JobReport,
-    writer: AssetWriter,
-    comp: Composition,
-    outputs: OutputSet,
-    progress: Progress,
-    maps: list[MeshMaps],
-    folder: str,
-) -> list[str]:
+def _write_textures(job: _Writing, maps: list[MeshMaps], folder: str) -> list[str]:
     """The composed skin textures into their staging folder, named by the result's materials; returns their files."""
     from ..images.textures import compose_textures
 
-    progress("textures", 0.0)
+    req = job.req
+    job.progress("textures", 0.0)
     t = time.perf_counter()
-    staging = outputs.staging_for(folder)
+    staging = job.outputs.staging_for(folder)
     written, notes, warnings = compose_textures(
         maps,
-        comp.weights,
-        inputs.starts,
+        job.comp.weights,
+        job.inputs.starts,
         staging,
         req.job.texture_resolution,
-        progress,
+        job.progress,
         thread_count(req.run.threads),  # (maps have millions of texels: the machine's CPUs unless told)
         req.job.non_finite_texels,
     )
-    report.notes += notes
-    report.warnings += warnings  # (maps left out for NaN or inf texels: found as they are read)
+    job.report.notes += notes
+    job.report.warnings += warnings  # (maps left out for NaN or inf texels: found as they are read)
     _refuse_if_strict(req, warnings)
-    writer.add_materials(written, os.path.basename(folder))
-    report.timings["textures"] = time.perf_counter() - t
+    job.writer.add_materials(written, os.path.basename(folder))
+    job.report.timings["textures"] = time.perf_counter() - t
     return [os.path.join(folder, f) for f in sorted(os.listdir(staging))]
 
 
-def _write_pictures(
-    req: SynthRequest, report: JobReport, result: str, outputs: OutputSet, progress: Progress, textures: TexturePlan | None
-) -> list[str]:
+def _write_pictures(job: _Writing, result: str, textures: TexturePlan | None) -> list[str]:
     """The --bake maps and --preview sheets of the result written at ``result``; returns their files."""
+    req, outputs = job.req, job.outputs
     if not (req.bake or req.preview):
         return []
     from ..stage.pictures import bake_stage, preview_stage
 
     files = []
     if req.bake:
-        progress("bake", 0.0)
+        job.progress("bake", 0.0)
         made = bake_stage(result, outputs.staging_for(req.bake), req.bake_resolution)
         files += [os.path.join(req.bake, os.path.basename(f)) for f in made]
     if req.preview:
-        progress("preview", 0.0)
+        job.progress("preview", 0.0)
         made, notes = preview_stage(
             result,
             outputs.staging_for(req.preview),
@@ -289,5 +285,5 @@ def _write_pictures(
             anchor=req.output,
         )
         files += [os.path.join(req.preview, os.path.basename(f)) for f in made]
-        report.warnings += notes
+        job.report.warnings += notes
     return files
