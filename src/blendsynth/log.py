@@ -33,6 +33,12 @@ LOGGER.addHandler(logging.NullHandler())
 PROGRESS = logging.getLogger("blendsynth.progress")
 
 Progress = Callable[[str, float], None]
+
+
+def no_progress(stage: str, fraction: float) -> None:
+    """The progress callable that says nothing (the default of every job)."""
+
+
 PROG = "blendsynth"
 
 #: A step's time left is shown once it has run this long and done this share (earlier guesses jump).

@@ -57,8 +57,8 @@ __all__ = [
     "search_size",
     "size_text",
     "synth_stages",
+    "synthesize_rig",
     "time_estimate",
     "time_text",
-    "synthesize_rig",
     "write_json",
 ]

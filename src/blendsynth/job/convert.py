@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from ..errors import BlendsynthError, UsageError
-from ..log import Progress, ProgressLine
+from ..log import Progress, ProgressLine, no_progress
 from ..options import RunFlags
 from ..outputs import (
     NO_RECIPE_OUTPUT,
@@ -24,7 +24,7 @@ from ..stage.recipe import Recipe, recipe_inputs
 from .plan import SynthRequest
 from .plan_summary import PlanSummary, plan_inputs
 from .report import JobReport, write_json
-from .run import _silent, run_job
+from .run import run_job
 
 
 @dataclass
@@ -48,7 +48,7 @@ def convert_recipes(
     report: str | None = None,
     output_root: str | None = None,
     allow_any_output: bool = False,
-    progress: Progress = _silent,
+    progress: Progress = no_progress,
     plan: bool = False,
 ) -> ConvertResult:
     """Convert every BlendsynthRecipeAPI prim on the stage at ``path``.
@@ -57,8 +57,8 @@ def convert_recipes(
     variant selections and relative asset paths resolve as the stage composes
     them. A broken recipe is reported and the others still convert. With
     several recipes, ``bake``/``preview`` folders get one subfolder per recipe
-    (named after its output). With ``plan``, each recipe's report is its plan
-    (``plan_inputs``): read and checked as the conversion would, nothing written.
+    (named after its output). With ``plan``, each recipe gets its plan instead of a report
+    (``plan_inputs``, in ``plans``): read and checked as the conversion would, nothing written.
     """
     from ..stage.read import open_stage
     from ..stage.recipe import confined_output, declared_output, find_recipes

@@ -19,7 +19,7 @@ import numpy as np
 from ..compose import compose
 from ..errors import BlendsynthError
 from ..images.textures import MeshMaps
-from ..log import Progress, say_report
+from ..log import Progress, no_progress, say_report
 from ..model import Composition
 from ..outputs import OutputSet
 from ..stage.load import Inputs, load_inputs
@@ -52,11 +52,7 @@ class Solved:
     exact: bool = True  # a cold solve (what synth composes); False: a warm one, written as a preview
 
 
-def _silent(stage: str, fraction: float) -> None:
-    pass
-
-
-def synth_stages(req: SynthRequest, progress: Progress = _silent) -> JobReport:
+def synth_stages(req: SynthRequest, progress: Progress = no_progress) -> JobReport:
     """Run one job from stage arguments; returns the report (see README, "--report")."""
     t = time.perf_counter()
     progress("read", 0.0)
@@ -67,7 +63,7 @@ def synth_stages(req: SynthRequest, progress: Progress = _silent) -> JobReport:
 
 
 def run_job(
-    inputs: Inputs, req: SynthRequest, progress: Progress = _silent, read_seconds: float = 0.0, solved: Solved | None = None
+    inputs: Inputs, req: SynthRequest, progress: Progress = no_progress, read_seconds: float = 0.0, solved: Solved | None = None
 ) -> JobReport:
     """Plan, compose, synthesize and write one job, from inputs already read; every output appears
     together or not at all. What ``synth``, ``convert``, ``batch``, publishing and ``Session.write``
