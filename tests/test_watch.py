@@ -416,6 +416,6 @@ def test_a_quick_result_is_marked_as_a_preview_and_validate_strict_refuses_it(tm
     )
     assert v.returncode == 1
     exact = session.solve_exact(edited)
-    assert exact.exact and session.write(str(tmp_path / "Exact.usdc"))["solve"] == "exact"
+    assert exact.exact and session.write(str(tmp_path / "Exact.usdc")).solve == "exact"
     stage = Usd.Stage.Open(str(tmp_path / "Exact.usdc"))
     assert "preview" not in dict(stage.GetRootLayer().customLayerData["blendsynth"])
