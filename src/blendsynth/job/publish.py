@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 
 from ..errors import BlendsynthError, OutputError
 from ..outputs import NO_RECIPE_OUTPUT, OutputSet, not_a_stage_name, texture_folder
+from ..stage.load import Inputs
 from .report import JobReport
 
 #: pyblish family of a recipe instance
@@ -73,7 +74,7 @@ def _read(instance: Instance):
     return stage, recipe, inputs
 
 
-def _protected(inputs) -> dict[str, str]:
+def _protected(inputs: Inputs) -> dict[str, str]:
     """Every file the recipe reads: the layers of its inputs (the recipe stage's among them: it is
     the target's stage) and every file they name (textures with their UDIM tiles, masks)."""
     from ..stage.write import input_layer_paths, stage_files

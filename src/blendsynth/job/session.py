@@ -23,10 +23,11 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from ..compose import Composer
 from ..errors import InputError
@@ -122,7 +123,7 @@ class Session:
         self.result: SolveResult | None = None
 
     # -- the sculpt ------------------------------------------------------------------------
-    def watched_files(self, exclude=()) -> list[str]:
+    def watched_files(self, exclude: Iterable[str] = ()) -> list[str]:
         """The files whose saving changes the sculpt: its stage's layers on disk (their real
         paths), and the target's file as named (a link that may be pointed elsewhere);
         ``exclude``: files the session writes itself (an overlay the sculpt sublayers)."""
@@ -156,13 +157,13 @@ class Session:
         self.inputs = inputs
         return inputs.target_points
 
-    def solve_exact(self, sculpt=None) -> SolveResult:
+    def solve_exact(self, sculpt: npt.ArrayLike | None = None) -> SolveResult:
         """The exact solve: what ``blendsynth synth`` composes for this sculpt, bit for bit
         (a cold labelling; everything that depends on the training set only is reused).
         ``write`` then writes the same bytes as ``synth`` with the same options."""
         return self.solve(sculpt, warm=False)
 
-    def solve(self, sculpt=None, *, warm: bool = True) -> SolveResult:
+    def solve(self, sculpt: npt.ArrayLike | None = None, *, warm: bool = True) -> SolveResult:
         """Compose and synthesize the neutral for ``sculpt``: None re-reads the target
         stage (every layer it uses) from disk, an (n, 3) array is used as it is.
 
