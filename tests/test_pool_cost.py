@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from blendsynth.compose.labelling.cost import PoolCost, pool_cost, pool_seconds
 from blendsynth.geometry.candidates import CANDIDATE_CHARACTERS
-from blendsynth.job.pipeline import search_size, time_estimate
+from blendsynth.job.estimates import search_size, time_estimate
 from blendsynth.options import SynthOptions
 
 

@@ -23,16 +23,20 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from ..compose import Composer
 from ..errors import InputError
 from ..model import Composition, SynthesizedExpression, check_points
 from ..options import JobOptions, RunFlags, SynthOptions
-from .pipeline import Solved, SynthRequest, read_lock, region_allowances, run_job
+from .masks import read_lock, region_allowances
+from .plan import SynthRequest
+from .report import JobReport
+from .run import Solved, run_job
 from ..stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
 from ..stage.read import CharacterSource, StageRef, reload_from_disk, stage_files, time_code
 from ..synthesize import Synthesizer
@@ -53,7 +57,7 @@ class SolveResult:
     neutral: np.ndarray
     sculpt: np.ndarray
     seconds: float
-    timings: dict[str, float] = field(default_factory=dict)
+    timings: Mapping[str, float] = field(default_factory=dict)
     changes: list[str] = field(default_factory=list)  # which characters gained or lost weight where
     #: True for a cold solve (``solve_exact``, the first solve): exactly what ``blendsynth synth``
     #: composes for this sculpt. False for a quick warm one (``solve()``), written as a preview.
@@ -119,7 +123,7 @@ class Session:
         self.result: SolveResult | None = None
 
     # -- the sculpt ------------------------------------------------------------------------
-    def watched_files(self, exclude=()) -> list[str]:
+    def watched_files(self, exclude: Iterable[str] = ()) -> list[str]:
         """The files whose saving changes the sculpt: its stage's layers on disk (their real
         paths), and the target's file as named (a link that may be pointed elsewhere);
         ``exclude``: files the session writes itself (an overlay the sculpt sublayers)."""
@@ -131,7 +135,8 @@ class Session:
         same files are opened again after they changed on disk."""
         import gc
 
-        self._target = self.inputs = self.training = self._composer = self.result = None
+        del self._target, self.inputs, self.training, self._composer  # (a closed session is not used again)
+        self.result = None
         gc.collect()
 
     def training_files(self) -> list[str]:
@@ -152,13 +157,13 @@ class Session:
         self.inputs = inputs
         return inputs.target_points
 
-    def solve_exact(self, sculpt=None) -> SolveResult:
+    def solve_exact(self, sculpt: npt.ArrayLike | None = None) -> SolveResult:
         """The exact solve: what ``blendsynth synth`` composes for this sculpt, bit for bit
         (a cold labelling; everything that depends on the training set only is reused).
         ``write`` then writes the same bytes as ``synth`` with the same options."""
         return self.solve(sculpt, warm=False)
 
-    def solve(self, sculpt=None, *, warm: bool = True) -> SolveResult:
+    def solve(self, sculpt: npt.ArrayLike | None = None, *, warm: bool = True) -> SolveResult:
         """Compose and synthesize the neutral for ``sculpt``: None re-reads the target
         stage (every layer it uses) from disk, an (n, 3) array is used as it is.
 
@@ -217,9 +222,9 @@ class Session:
         report: str | None = None,
         save_recipe: str | None = None,
         strict: bool | None = None,
-    ) -> dict:
+    ) -> JobReport:
         """Author the last solve as ``blendsynth synth`` does (every file or none); returns the
-        report, whose ``"solve"`` says what was written: ``"exact"`` (after ``solve_exact``: the
+        report, whose ``solve`` says what was written: ``"exact"`` (after ``solve_exact``: the
         bytes ``synth`` writes) or ``"quick"`` (a warm solve: the file is marked as a preview,
         and its expressions are blended directly, ``--transfer direct``, in a third of the time;
         the exact result's use the job's transfer)."""

@@ -13,13 +13,12 @@ import shutil
 import tempfile
 import threading
 import traceback
-from dataclasses import dataclass
 
 import bpy
 
 from ...errors import BlendsynthError, InputError
 from ...log import LOGGER
-from ...job.pipeline import SynthRequest, synth_stages
+from ...job import JobReport, SynthRequest, synth_stages
 from ...stage.arrays import read_inbetweens
 from . import live, scene_io
 from .request import job_request, result_name
@@ -47,23 +46,9 @@ class Progress:
             self.wm.progress_end()
 
 
-@dataclass(frozen=True)
-class JobSummary:
-    """What Blender's report area and legend say of a finished job: its characters (in the
-    composition's order) and its expressions."""
-
-    characters: tuple[str, ...]
-    expressions: tuple[str, ...]
-
-    @classmethod
-    def of(cls, report) -> JobSummary:
-        """From ``pipeline.synth_stages``' report (README, "--report")."""
-        return cls(tuple(report.get("characters", ())), tuple(report.get("expressions", ())))
-
-
-def bring_in(context, req: SynthRequest, summary: JobSummary | None = None):
+def bring_in(context, req: SynthRequest, report: JobReport | None = None) -> bpy.types.Object:
     """The job's result into ``scene.blendsynth.result`` (in place when it can be), its
-    characters into the legend (``summary``); the object."""
+    characters into the legend (the job's ``report``); the object."""
     s = context.scene.blendsynth
     result = scene_io.bring_in_result(context, req.output, s.result)
     if result is not s.result:
@@ -74,19 +59,19 @@ def bring_in(context, req: SynthRequest, summary: JobSummary | None = None):
     for obj in meshes:
         found = inbetweens.get(scene_io.base_name(obj.name)) or (next(iter(inbetweens.values())) if len(meshes) == 1 and inbetweens else [])
         scene_io.add_inbetweens(obj, found)
-    if summary is not None:
-        set_legend(s, summary.characters)
+    if report is not None:
+        set_legend(s, report.characters)
     return result
 
 
-def synthesize(context) -> tuple[bpy.types.Object, JobSummary]:
-    """Run the job here and bring the result in; (the result object, what the job made)."""
+def synthesize(context) -> tuple[bpy.types.Object, JobReport]:
+    """Run the job here and bring the result in; (the result object, the job's report)."""
     folder = tempfile.mkdtemp(prefix="blendsynth-")
     progress = Progress(context.window_manager)
     try:
         req = job_request(context, folder)
-        summary = JobSummary.of(synth_stages(req, progress))
-        return bring_in(context, req, summary), summary
+        report = synth_stages(req, progress)
+        return bring_in(context, req, report), report
     finally:
         progress.end()
         shutil.rmtree(folder, ignore_errors=True)
@@ -103,7 +88,7 @@ class BackgroundJob:
     def __init__(self, req: SynthRequest):
         self.req = req
         self.stage, self.fraction = "read", 0.0
-        self.summary: JobSummary | None = None
+        self.report: JobReport | None = None
         self.error: BaseException | None = None
         self._cancelled = False
         self._thread = threading.Thread(target=self._run, name="blendsynth-synthesize", daemon=True)
@@ -116,7 +101,7 @@ class BackgroundJob:
 
     def _run(self) -> None:
         try:
-            self.summary = JobSummary.of(synth_stages(self.req, self._progress))
+            self.report = synth_stages(self.req, self._progress)
         except BaseException as e:  # noqa: BLE001 - handed to the main thread, which reports it in one line
             self.error = e
 
@@ -143,7 +128,7 @@ PUBLISHED_SCULPT = "{stem}.sculpt.usdc"
 PUBLISHED_RECIPE = "{stem}.recipe.usda"
 
 
-def publish(context, filepath: str) -> tuple[str, JobSummary]:
+def publish(context, filepath: str) -> tuple[str, JobReport]:
     """Write the asset to ``filepath`` through the command line's job, with its sculpt stage and its
     recipe stage beside it (a collection's characters in ``<stem>.training/``); (path, report).
     On failure the files this wrote are gone and any they replaced are back."""
@@ -156,7 +141,7 @@ def publish(context, filepath: str) -> tuple[str, JobSummary]:
     progress = Progress(context.window_manager)
     try:
         req = job_request(context, folder, output, os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem)), prefix=f"{stem}.")
-        summary = JobSummary.of(synth_stages(req, progress))
+        report = synth_stages(req, progress)
     except BaseException:
         for new, old in kept:
             _remove(new)
@@ -167,7 +152,7 @@ def publish(context, filepath: str) -> tuple[str, JobSummary]:
         progress.end()
     for _, old in kept:
         _remove(old)
-    return output, summary
+    return output, report
 
 
 def _remove(path: str | None) -> None:
@@ -204,8 +189,8 @@ def reported(operator, work) -> set[str]:
     return {"FINISHED"}
 
 
-def _published_line(path: str, summary: JobSummary) -> str:
-    return f"published {path} ({len(summary.expressions)} expressions) with its recipe"
+def _published_line(path: str, report: JobReport) -> str:
+    return f"published {path} ({len(report.expressions)} expressions) with its recipe"
 
 
 class BLENDSYNTH_OT_publish(bpy.types.Operator):
@@ -226,8 +211,8 @@ class BLENDSYNTH_OT_publish(bpy.types.Operator):
         return reported(self, lambda: _published_line(*publish(context, self.filepath)))
 
 
-def _synthesized_line(result, summary: JobSummary) -> str:
-    return f"{result.name}: {len(summary.expressions)} expressions from {', '.join(summary.characters)}"
+def _synthesized_line(result, report: JobReport) -> str:
+    return f"{result.name}: {len(report.expressions)} expressions from {', '.join(report.characters)}"
 
 
 class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
@@ -277,16 +262,16 @@ class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
             if job.error is not None:
                 self.report({"WARNING" if isinstance(job.error, Cancelled) else "ERROR"}, one_line(job.error))
                 return {"CANCELLED"}
-            summary = job.summary
-            if summary is None:  # a job that ended without an error ended with its summary
+            report = job.report
+            if report is None:  # a job that ended without an error ended with its report
                 raise RuntimeError("the synthesis ended with neither a result nor an error")
-            result = bring_in(context, job.req, summary)
+            result = bring_in(context, job.req, report)
         except Exception as e:  # noqa: BLE001
             self.report({"ERROR"}, one_line(e))
             return {"CANCELLED"}
         finally:
             shutil.rmtree(self._folder, ignore_errors=True)
-        self.report({"INFO"}, _synthesized_line(result, summary))
+        self.report({"INFO"}, _synthesized_line(result, report))
         return {"FINISHED"}
 
 

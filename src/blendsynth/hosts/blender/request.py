@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 
 from ...errors import InputError
-from ...job.pipeline import SynthRequest
+from ...job import SynthRequest
 from ...stage.read import character_units
 from . import scene_io
 from .settings import options_from_settings
