@@ -106,8 +106,8 @@ def test_submit_puts_recipes_on_a_pipelines_own_client(recipes):
         assert client.scheduler.address.startswith("inproc://")
         futures = batch.submit(client, [str(stages[0])])
         records = client.gather(futures)
-    assert [r["outcome"] for r in records] == ["ok"] * 3
-    assert [r["cached_training"] for r in records].count(True) >= 1
+    assert [r.outcome for r in records] == ["ok"] * 3
+    assert [r.cached_training for r in records].count(True) >= 1
 
 
 def test_the_training_key_follows_the_assets_and_the_recipe_stages_own_opinions(tmp_path):
@@ -195,14 +195,14 @@ def test_a_worker_picks_up_an_asset_changed_on_disk(tmp_path):
     assert not failures
     batch._CACHE.clear()
     first = batch.convert_one(tasks[0])
-    assert not first["cached_training"] and batch.convert_one(tasks[0])["cached_training"]
+    assert not first.cached_training and batch.convert_one(tasks[0]).cached_training
     # the recipe stage now selects another character for /Chars/Third and uses it
     text = stage_path.read_text().replace("/Chars/Bram>", "/Chars/Third>")
     stage_path.write_text(text)
     later = time.time() + 5
     os.utime(stage_path, (later, later))
     again = batch.convert_one(batch.collect_tasks([str(stage_path)])[0][0])
-    assert not again["cached_training"] and again["characters"][1] == "Third"
+    assert not again.cached_training and again.report["characters"][1] == "Third"
     batch._CACHE.clear()
 
 

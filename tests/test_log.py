@@ -215,10 +215,13 @@ def test_every_subcommand_takes_log_file_quiet_and_verbose():
 
 
 def test_a_batch_says_how_long_it_has_left_after_each_recipe():
-    ok = {"outcome": "ok", "recipe": "s.usda:/A", "output": "/o/a.usdc", "seconds": 4.0, "worker": "tcp://w1"}
+    from blendsynth.hosts.batch import BatchRecord
+
+    ok = BatchRecord(recipe="s.usda:/A", output="/o/a.usdc", outcome="ok", seconds=4.0, worker="tcp://w1")
     level, line = cli.batch_record_line(ok, 2, 8, elapsed=10.0)  # 5 s a recipe so far: 6 more take 30 s
     assert level == logging.INFO and line == "[2/8] s.usda:/A: wrote /o/a.usdc (4.0 s on tcp://w1); about 30 s left"
-    level, line = cli.batch_record_line({"outcome": "failed", "reason": "s.usda:/B: no such character"}, 3, 8, elapsed=600.0)
+    failed = BatchRecord(recipe="s.usda:/B", output=None, outcome="failed", seconds=1.0, worker="w", reason="s.usda:/B: no such character")
+    level, line = cli.batch_record_line(failed, 3, 8, elapsed=600.0)
     assert level == logging.ERROR and line.endswith("no such character; about 17 min left")
     assert not cli.batch_record_line(ok, 8, 8, elapsed=40.0)[1].endswith("left")  # the last: nothing left
     assert not cli.batch_record_line(ok, 1, 8, elapsed=0.5)[1].endswith("left")  # too early to tell

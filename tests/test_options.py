@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -26,19 +28,40 @@ def test_the_readme_option_table_is_the_generated_one():
     assert block.group(1) == readme_table()
 
 
-def test_the_readme_command_line_tables_are_the_parsers_and_say_what_help_says():
-    from blendsynth.cli import readme_tables
+def test_the_readme_command_line_summary_is_the_parsers():
+    from blendsynth.cli.reference import readme_tables
 
     text = Path(os.path.join(ROOT, "README.md")).read_text()
     block = re.search(r"<!-- cli:begin[^\n]*-->\n(.*?)<!-- cli:end -->", text, re.S)
     assert block, "README.md lost its cli:begin/cli:end markers"
-    assert block.group(1) == readme_tables()
+    assert block.group(1) == readme_tables(), "README.md's command line summary is out of date: python -m blendsynth.cli.reference --readme"
+    assert "(docs/cli.md)" in text  # and it links the full reference
+
+
+def test_docs_cli_md_is_the_generated_reference_of_every_subcommand_and_flag_as_help_says_it():
+    from blendsynth.cli.reference import cli_reference
+
+    text = Path(os.path.join(ROOT, "docs", "cli.md")).read_text()
+    assert text == cli_reference(), "docs/cli.md is out of date: python -m blendsynth.cli.reference > docs/cli.md"
+    sections = dict(zip(*[iter(re.split(r"^## blendsynth (\S+)\n", text, flags=re.M)[1:])] * 2))
     parser = build_parser()
-    for name, sub in parser.subcommands.items():  # every row's words are in that subcommand's --help
+    assert list(sections) == list(parser.subcommands)
+    for name, sub in parser.subcommands.items():
         shown = "".join(sub.format_help().split())  # (argparse wraps lines, also after hyphens)
         for action in sub._actions:
-            if action.help and action.help != "show this help message and exit":
-                assert "".join(action.help.replace("%%", "%").split()) in shown, (name, action.dest)
+            if action.help == "show this help message and exit":
+                continue
+            assert all(f"`{f}" in sections[name] for f in action.option_strings), (name, action.dest)
+            assert "".join(action.help.replace("%%", "%").split()) in shown, (name, action.dest)  # what --help says
+            words = action.help.replace("%%", "%").split(" (default")[0]
+            assert words.replace("|", "\\|") in sections[name], (name, action.dest)  # is what docs/cli.md says
+
+
+@pytest.mark.slow
+def test_the_reference_script_prints_docs_cli_md():
+    res = subprocess.run([sys.executable, "-m", "blendsynth.cli.reference"], capture_output=True, text=True)
+    assert res.returncode == 0 and res.stderr == ""
+    assert res.stdout == Path(os.path.join(ROOT, "docs", "cli.md")).read_text()
 
 
 def test_every_option_with_a_flag_is_on_synth_with_its_default_and_help():

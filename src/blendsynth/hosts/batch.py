@@ -3,7 +3,7 @@
     from dask.distributed import Client
     from blendsynth.hosts import batch
     futures = batch.submit(client, ["crowd/recipes.usda"])        # one future per recipe prim
-    for f in futures: f.result()                                 # a dict per recipe, or RecipeFailed
+    for f in futures: f.result()                                 # a BatchRecord per recipe, or RecipeFailed
 
 Every recipe prim of every stage given (as ``convert`` reads them) is one task.
 Shared work is done once per worker: a training set that several recipes use
@@ -24,28 +24,84 @@ from __future__ import annotations
 import os
 import time
 from collections import OrderedDict
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any, Literal, NoReturn
 
 from ..errors import BlendsynthError, UsageError
 from ..outputs import NO_RECIPE_OUTPUT, Terminated, in_texture_folder_text, outputs_in_texture_folders, shared_texture_folder
 from ..options import RunFlags
 
+if TYPE_CHECKING:  # (dask and distributed are the batch extra: imported where a batch runs)
+    from distributed import Client, Future, LocalCluster
+
+    from ..job.pipeline import JobReport
+    from ..stage.load import TrainingSet
+
 #: Training sets kept per worker process (least recently used dropped first):
 #: a farm task list usually shares one or two training sets.
 CACHE_SIZE = 2
 
-_CACHE: OrderedDict = OrderedDict()
+_CACHE: OrderedDict[tuple, TrainingSet] = OrderedDict()
+
+
+@dataclass(frozen=True)
+class BatchRecord:
+    """What became of one recipe of a batch: written (``outcome`` "ok") or failed, with its one-line ``reason``.
+
+    ``to_json()`` is the recipe's entry in ``batch --report`` (a failed one has a reason and no
+    warnings; a written one the reverse). ``seconds`` and ``worker`` are None for a recipe whose
+    worker died (nothing measured them).
+    """
+
+    recipe: str  # stage:/Prim (or the stage, for one that could not be read)
+    output: str | None
+    outcome: Literal["ok", "failed"]
+    seconds: float | None
+    worker: str | None  # the Dask worker's address, "local" outside one, "scheduler" for a recipe never scheduled
+    reason: str | None = None  # failed: the one line saying why
+    cached_training: bool = False  # ok: the worker had this training set prepared already
+    warnings: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+
+    @property
+    def ok(self) -> bool:
+        return self.outcome == "ok"
+
+    def to_json(self) -> dict[str, Any]:
+        head: dict[str, Any] = {"recipe": self.recipe, "output": self.output, "outcome": self.outcome}
+        if not self.ok:
+            return head | {"reason": self.reason, "seconds": self.seconds, "worker": self.worker}
+        return head | {
+            "seconds": self.seconds,
+            "worker": self.worker,
+            "cached_training": self.cached_training,
+            "warnings": list(self.warnings),
+            "notes": list(self.notes),
+        }
 
 
 class RecipeFailed(Exception):
-    """A recipe that could not be converted: args = (one-line reason, worker address, seconds, recipe, output)."""
+    """A recipe that could not be converted; ``record`` says which, where and why (args = (record,), so it
+    pickles across Dask as it is)."""
+
+    def __init__(self, record: BatchRecord):
+        super().__init__(record)
+
+    @property
+    def record(self) -> BatchRecord:
+        return self.args[0]
 
     @property
     def reason(self) -> str:
-        return self.args[0]
+        return self.record.reason or ""
 
     def __str__(self) -> str:
         return self.reason
+
+
+def _failure(reason: str, recipe: str, output: str | None, seconds: float | None, worker: str | None) -> BatchRecord:
+    return BatchRecord(recipe=recipe, output=output, outcome="failed", reason=reason, seconds=seconds, worker=worker)
 
 
 @dataclass(frozen=True)
@@ -63,7 +119,7 @@ class RecipeTask:
 
 
 def collect_tasks(
-    stage_paths,
+    stage_paths: Iterable[str],
     run: RunFlags = RunFlags(),
     output_root: str | None = None,
     allow_any_output: bool = False,
@@ -73,15 +129,37 @@ def collect_tasks(
     ``refused`` (if given) gets each refused recipe (``stage:/Prim``, or the stage where none could be read):
     one failure line may refuse several recipes."""
     refused = set() if refused is None else refused
-    from ..stage.read import open_stage
-    from ..stage.recipe import confined_output, find_recipes, shared_outputs
+    tasks, failures, inputs = _recipe_tasks(stage_paths, run, output_root, allow_any_output, refused)
+    clashes, sharing, more = _shared_outputs(tasks)
+    failures += more
+    kept = []
+    for t in tasks:  # no recipe may write what any recipe of the batch reads (its characters, sculpts, recipe stages)
+        real = os.path.realpath(t.output)
+        if real in clashes or id(t) in sharing:
+            refused.add(t.where)
+            continue
+        if real in inputs:
+            what = "a recipe stage" if real == os.path.realpath(inputs[real]) else f"a layer {inputs[real]} uses"
+            failures.append(f"{t.where}: blendsynth:recipe:output {t.output} is an input of this batch ({what}); choose another output")
+            refused.add(t.where)
+            continue
+        kept.append(t)
+    return kept, failures
 
+
+def _recipe_tasks(
+    stage_paths: Iterable[str], run: RunFlags, output_root: str | None, allow_any_output: bool, refused: set[str]
+) -> tuple[list[RecipeTask], list[str], dict[str, str]]:
+    """(a task per recipe with an output it may write, the failures of the others, {real path of every
+    layer any recipe stage uses: that stage})."""
+    from ..stage.read import open_stage
+    from ..stage.recipe import confined_output, find_recipes
     from ..stage.write import used_layer_paths
 
-    tasks, failures = [], []
-    inputs: dict[str, str] = {}  # real path of every layer any recipe stage of the batch uses -> that stage
-    for path in stage_paths:
-        path = os.path.abspath(path)
+    tasks: list[RecipeTask] = []
+    failures: list[str] = []
+    inputs: dict[str, str] = {}
+    for path in map(os.path.abspath, stage_paths):
         try:
             stage = open_stage(path)
         except BlendsynthError as e:
@@ -95,17 +173,27 @@ def collect_tasks(
             failures.append(f"{path}: no prim has the BlendsynthRecipeAPI applied; nothing to convert")
             refused.add(path)
         for prim in prims:
+            where = f"{path}:{prim.GetPath()}"
             try:
-                out = confined_output(prim, f"{path}:{prim.GetPath()}", output_root, allow_any_output)
+                out = confined_output(prim, where, output_root, allow_any_output)
+                why = None if out else f"{where}: {NO_RECIPE_OUTPUT}"
             except BlendsynthError as e:
-                failures.append(str(e))
-                refused.add(f"{path}:{prim.GetPath()}")
-                continue
-            if not out:
-                failures.append(f"{path}:{prim.GetPath()}: {NO_RECIPE_OUTPUT}")
-                refused.add(f"{path}:{prim.GetPath()}")
+                out, why = None, str(e)
+            if why or not out:
+                failures.append(why or f"{where}: {NO_RECIPE_OUTPUT}")
+                refused.add(where)
                 continue
             tasks.append(RecipeTask(path, str(prim.GetPath()), os.path.abspath(out), run))
+    return tasks, failures, inputs
+
+
+def _shared_outputs(tasks: list[RecipeTask]) -> tuple[dict[str, list[RecipeTask]], set[int], list[str]]:
+    """(the outputs several tasks write, the ids of the tasks refused for a textures folder, the failures):
+    two recipes with one output, with one textures folder (out/A.usdc, out/A.usda), or one writing
+    inside another's textures folder."""
+    from ..stage.recipe import shared_outputs
+
+    failures = []
     clashes = shared_outputs((t, t.output) for t in tasks)
     for real in sorted(clashes):
         group = clashes[real]
@@ -128,19 +216,7 @@ def collect_tasks(
         if id(t) not in sharing and os.path.realpath(t.output) not in clashes:
             failures.append(in_texture_folder_text(t.where, out, owner.where, folder))
             sharing.add(id(t))
-    kept = []
-    for t in tasks:  # no recipe may write what any recipe of the batch reads (its characters, sculpts, recipe stages)
-        real = os.path.realpath(t.output)
-        if real in clashes or id(t) in sharing:
-            refused.add(t.where)
-            continue
-        if real in inputs:
-            what = "a recipe stage" if real == os.path.realpath(inputs[real]) else f"a layer {inputs[real]} uses"
-            failures.append(f"{t.where}: blendsynth:recipe:output {t.output} is an input of this batch ({what}); choose another output")
-            refused.add(t.where)
-            continue
-        kept.append(t)
-    return kept, failures
+    return clashes, sharing, failures
 
 
 def _training_set(stage, recipe, target, chars, frame: float | None):
@@ -162,7 +238,15 @@ def _training_set(stage, recipe, target, chars, frame: float | None):
     return ts, False
 
 
-def convert_one(task: RecipeTask) -> dict:
+@dataclass(frozen=True)
+class Conversion:
+    """What ``convert_one`` did: the job's report, and whether this worker had the training set prepared."""
+
+    report: JobReport
+    cached_training: bool
+
+
+def convert_one(task: RecipeTask) -> Conversion:
     """Convert one recipe in this process (a task body); raises BlendsynthError with one line."""
     from ..job.pipeline import recipe_request, run_job
     from ..stage.load import attach_target
@@ -185,36 +269,33 @@ def convert_one(task: RecipeTask) -> dict:
     inputs.training_refs = [c.ref.text for c in chars]
     # Dask runs tasks side by side, one per worker thread: a task takes its one CPU
     req = recipe_request(recipe, inputs, task.output, replace(task.run, threads=1))
-    report = run_job(inputs, req)
-    report["cached_training"] = cached
-    return report
+    return Conversion(report=run_job(inputs, req), cached_training=cached)
 
 
-def run_task(task: RecipeTask) -> dict:
-    """The Dask task: convert one recipe; RecipeFailed (one line) when it cannot."""
+def run_task(task: RecipeTask) -> BatchRecord:
+    """The Dask task: convert one recipe; RecipeFailed (its record, one line) when it cannot."""
     t = time.perf_counter()
     worker = _worker_address()
     try:
-        report = convert_one(task)
+        done = convert_one(task)
     except BlendsynthError as e:
         text = str(e)
-        raise RecipeFailed(
-            text if text.startswith(task.stage_path) else f"{task.where}: {text}", worker, time.perf_counter() - t, task.where, task.output
-        ) from None
+        reason = text if text.startswith(task.stage_path) else f"{task.where}: {text}"
+        raise RecipeFailed(_failure(reason, task.where, task.output, time.perf_counter() - t, worker)) from None
     except Exception as e:  # never a traceback in the batch's report
-        raise RecipeFailed(
-            f"{task.where}: internal error: {type(e).__name__}: {e}", worker, time.perf_counter() - t, task.where, task.output
-        ) from None
-    return {
-        "recipe": task.where,
-        "output": task.output,
-        "outcome": "ok",
-        "seconds": time.perf_counter() - t,
-        "worker": worker,
-        "cached_training": report["cached_training"],
-        "warnings": report["warnings"],
-        "notes": report.get("notes", []),
-    }
+        reason = f"{task.where}: internal error: {type(e).__name__}: {e}"
+        raise RecipeFailed(_failure(reason, task.where, task.output, time.perf_counter() - t, worker)) from None
+    report = done.report  # (the job's report, read as the job layer gives it)
+    return BatchRecord(
+        recipe=task.where,
+        output=task.output,
+        outcome="ok",
+        seconds=time.perf_counter() - t,
+        worker=worker,
+        cached_training=done.cached_training,
+        warnings=tuple(report["warnings"]),
+        notes=tuple(report.get("notes", [])),
+    )
 
 
 def _worker_memory_limit() -> float | None:
@@ -244,30 +325,38 @@ def peak_memory_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _fail(message: str):
-    raise RecipeFailed(message, "scheduler", 0.0, message.split(": ", 1)[0])
+def _fail(message: str) -> NoReturn:
+    raise RecipeFailed(_failure(message, message.split(": ", 1)[0], None, 0.0, "scheduler"))
 
 
 def submit(
-    client, recipe_paths, *, retries: int = 1, run: RunFlags = RunFlags(), output_root: str | None = None, allow_any_output: bool = False
-) -> list:
+    client: Client,
+    recipe_paths: Iterable[str],
+    *,
+    retries: int = 1,
+    run: RunFlags = RunFlags(),
+    output_root: str | None = None,
+    allow_any_output: bool = False,
+) -> list[Future]:
     """Schedule every recipe prim of the stages on ``client``; one future per recipe.
 
-    Each future resolves to the recipe's record (a dict: recipe, output,
-    outcome, seconds, worker, cached_training, warnings) or raises
-    RecipeFailed (its one-line reason) after ``retries`` further attempts. A
+    Each future resolves to the recipe's ``BatchRecord`` or raises RecipeFailed
+    (its record, with the one-line reason) after ``retries`` further attempts. A
     recipe that cannot even be scheduled (unreadable stage, no output, two
     recipes with one output) is a future that fails at once with its reason.
     """
     return _submit(client, recipe_paths, retries, run, output_root, allow_any_output)[0]
 
 
-def _submit(client, recipe_paths, retries, run, output_root, allow_any_output):
+def _submit(
+    client: Client, recipe_paths: Iterable[str], retries: int, run: RunFlags, output_root: str | None, allow_any_output: bool
+) -> tuple[list[Future], dict[str, RecipeTask]]:
     """``submit``, and {future key: task} for the recipes scheduled."""
     import uuid
 
     tasks, failures = collect_tasks(recipe_paths, run, output_root, allow_any_output)
-    futures, by_key = [], {}
+    futures: list[Future] = []
+    by_key: dict[str, RecipeTask] = {}
     for t in tasks:
         key = f"blendsynth-{t.prim_path.strip('/')}-{uuid.uuid4().hex[:12]}"
         futures.append(client.submit(run_task, t, key=key, retries=retries, pure=False))
@@ -276,15 +365,35 @@ def _submit(client, recipe_paths, retries, run, output_root, allow_any_output):
     return futures, by_key
 
 
+@dataclass(frozen=True)
+class WorkerStats:
+    """What one worker process of the local cluster used."""
+
+    peak_rss_mb: float  # its peak resident memory
+
+    def to_json(self) -> dict[str, Any]:
+        return {"peak_rss_mb": self.peak_rss_mb}
+
+
 @dataclass
 class BatchResult:
-    records: list[dict]
-    workers: dict
+    """What ``run_batch`` did: a record per recipe, in the order they finished; ``to_json()`` is
+    ``batch --report``."""
+
+    records: list[BatchRecord]
+    workers: Mapping[str, WorkerStats]  # {worker address: its stats}; empty on a farm's scheduler
     dashboard: str | None
 
     @property
-    def failed(self) -> list[dict]:
-        return [r for r in self.records if r["outcome"] != "ok"]
+    def failed(self) -> list[BatchRecord]:
+        return [r for r in self.records if not r.ok]
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "recipes": [r.to_json() for r in self.records],
+            "workers": {k: w.to_json() for k, w in self.workers.items()},
+            "dashboard": self.dashboard,
+        }
 
 
 #: Environment of the local cluster's worker processes. Dask's default also sets
@@ -294,7 +403,7 @@ class BatchResult:
 WORKER_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
 
 
-def _local_cluster(workers: int):
+def _local_cluster(workers: int) -> tuple[LocalCluster, str | None]:
     import logging
 
     import dask
@@ -407,24 +516,19 @@ def _check_scheme_support(address: str, scheme: str) -> None:
             )
 
 
-def _failed_record(fut, err: BaseException, by_key: dict) -> dict:
+def _failed_record(fut: Future, err: BaseException, by_key: Mapping[str, RecipeTask]) -> BatchRecord:
     if isinstance(err, RecipeFailed):
-        reason, worker, seconds, where, output = (list(err.args) + [None] * 5)[:5]
-        return {"recipe": where, "output": output, "outcome": "failed", "reason": reason, "seconds": seconds, "worker": worker}
-    task = by_key.get(fut.key)
+        return err.record
+    task = by_key.get(str(fut.key))  # (our keys are strings)
     where = task.where if task else str(fut.key)
-    return {
-        "recipe": where,
-        "output": task.output if task else None,
-        "outcome": "failed",
-        "reason": f"{where}: the worker converting it died ({type(err).__name__}); nothing written for it "
-        "(out of memory? check the worker's log, or rerun with fewer workers)",
-        "seconds": None,
-        "worker": None,
-    }
+    reason = (
+        f"{where}: the worker converting it died ({type(err).__name__}); nothing written for it "
+        "(out of memory? check the worker's log, or rerun with fewer workers)"
+    )
+    return _failure(reason, where, task.output if task else None, None, None)
 
 
-def written_since(tasks, started_ns: int) -> list[str]:
+def written_since(tasks: Iterable[RecipeTask], started_ns: int) -> list[str]:
     """The outputs of ``tasks`` written since ``started_ns`` (what an interrupted batch left, complete:
     every result is renamed into place whole)."""
     out = []
@@ -438,7 +542,7 @@ def written_since(tasks, started_ns: int) -> list[str]:
 
 
 def run_batch(
-    stage_paths,
+    stage_paths: Iterable[str],
     *,
     workers: int | None = None,
     scheduler: str | None = None,
@@ -446,55 +550,71 @@ def run_batch(
     run: RunFlags = RunFlags(),
     output_root: str | None = None,
     allow_any_output: bool = False,
-    on_record=lambda record, done, total: None,
-    on_start=lambda dashboard: None,
+    on_record: Callable[[BatchRecord, int, int], None] = lambda record, done, total: None,
+    on_start: Callable[[str | None], None] = lambda dashboard: None,
+    on_interrupted: Callable[[list[str]], None] = lambda written: None,
 ) -> BatchResult:
     """Run every recipe of the stages on a LocalCluster of ``workers`` processes, or on ``scheduler``.
 
-    A recipe whose worker dies is a failed record like any other; the others go on.
+    A recipe whose worker dies is a failed record like any other; the others go on. ``on_record(record,
+    done, total)`` hears each as it finishes; on Ctrl-C or SIGTERM the rest are cancelled,
+    ``on_interrupted`` hears the outputs written (each complete) and the interruption goes on up.
     """
     from ..extras import require_extra
 
     require_extra("batch", "blendsynth batch")
-    from distributed import Client, as_completed
-
     if scheduler:
         scheduler = check_scheduler(scheduler)
     started_ns = time.time_ns()
-    futures, by_key = [], {}
+    futures: list[Future] = []
+    by_key: dict[str, RecipeTask] = {}
     cluster, dashboard = (None, None) if scheduler else _local_cluster(workers or os.cpu_count() or 1)
     try:
-        try:
-            client = Client(scheduler or cluster, timeout=f"{SCHEDULER_CONNECT_SECONDS:g}s")
-        except Exception as e:  # OSError, TimeoutError, or what another scheme's comm raises (an SSL handshake refused)
-            if not scheduler:
-                raise  # our own local cluster: not an address to check
-            why = " ".join(str(e).split()) or type(e).__name__
-            raise BlendsynthError(
-                f"--scheduler {scheduler}: the Dask client could not connect ({why}); is the scheduler running?"
-            ) from None
-        with client:  # the default client: as_completed needs one
+        with _connect(scheduler, cluster) as client:  # the default client: as_completed needs one
             on_start(dashboard)
             futures, by_key = _submit(client, stage_paths, retries, run, output_root, allow_any_output)
-            records = []
-            for fut in as_completed(futures):
-                try:
-                    rec = fut.result()
-                except Exception as e:  # RecipeFailed, or the worker died (KilledWorker)
-                    rec = _failed_record(fut, e, by_key)
-                records.append(rec)
-                on_record(rec, len(records), len(futures))
-            workers_info = client.run(peak_memory_mb) if cluster is not None else {}
-    except (KeyboardInterrupt, Terminated) as e:  # stop the rest, then say which results are on disk
+            records = _gather(futures, by_key, on_record)
+            peaks = client.run(peak_memory_mb) if cluster is not None else {}
+    except (KeyboardInterrupt, Terminated):  # stop the rest, then say which results are on disk
         for fut in futures:
             if not fut.done():
                 fut.cancel()
         if cluster is not None:
             cluster.close()
             cluster = None
-        e.written = written_since(by_key.values(), started_ns)
+        on_interrupted(written_since(by_key.values(), started_ns))
         raise
     finally:
         if cluster is not None:
             cluster.close()
-    return BatchResult(records, {k: {"peak_rss_mb": v} for k, v in workers_info.items()}, dashboard)
+    return BatchResult(records, {k: WorkerStats(peak_rss_mb=v) for k, v in peaks.items()}, dashboard)
+
+
+def _connect(scheduler: str | None, cluster: LocalCluster | None) -> Client:
+    """A client of the farm's scheduler (one line when it cannot connect) or of our own cluster."""
+    from distributed import Client
+
+    try:
+        return Client(scheduler or cluster, timeout=f"{SCHEDULER_CONNECT_SECONDS:g}s")
+    except Exception as e:  # OSError, TimeoutError, or what another scheme's comm raises (an SSL handshake refused)
+        if not scheduler:
+            raise  # our own local cluster: not an address to check
+        why = " ".join(str(e).split()) or type(e).__name__
+        raise BlendsynthError(f"--scheduler {scheduler}: the Dask client could not connect ({why}); is the scheduler running?") from None
+
+
+def _gather(
+    futures: list[Future], by_key: Mapping[str, RecipeTask], on_record: Callable[[BatchRecord, int, int], None]
+) -> list[BatchRecord]:
+    """The records of ``futures`` as they finish, each told to ``on_record``."""
+    from distributed import as_completed
+
+    records = []
+    for fut in as_completed(futures):
+        try:
+            rec = fut.result()
+        except Exception as e:  # RecipeFailed, or the worker died (KilledWorker)
+            rec = _failed_record(fut, e, by_key)
+        records.append(rec)
+        on_record(rec, len(records), len(futures))
+    return records
