@@ -15,21 +15,37 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass, field
+from typing import Literal
 
 from ..job import publish as steps
 from ..errors import BlendsynthError
 from ..job.publish import Instance
 
-__all__ = ["HookResult", "Instance", "collect", "extract", "integrate", "publish", "validate"]
+__all__ = ["HookResult", "Instance", "StepData", "collect", "extract", "integrate", "publish", "validate"]
+
+
+Step = Literal["collect", "validate", "extract", "integrate"]
+
+
+@dataclass(frozen=True)
+class StepData:
+    """What a step found or made: each step fills its own field."""
+
+    instances: tuple[str, ...] = ()  # collect: the recipes found (file:/prim)
+    characters: tuple[str, ...] = ()  # validate: the recipe's training characters
+    staged: str | None = None  # extract: the result in the staging folder
+    output: str | None = None  # integrate: the published result
 
 
 @dataclass
 class HookResult:
-    step: str  # "collect", "validate", "extract" or "integrate"
+    """One step's record for one recipe (or, for collect, the stage): ``success=False`` with its one-line messages."""
+
+    step: Step
     instance: str
     success: bool
     messages: list[str] = field(default_factory=list)
-    data: dict = field(default_factory=dict)
+    data: StepData = field(default_factory=StepData)
 
 
 def collect(stage_path: str, output_root: str | None = None, allow_any_output: bool = False) -> tuple[list[Instance], HookResult]:
@@ -37,7 +53,7 @@ def collect(stage_path: str, output_root: str | None = None, allow_any_output: b
         found = steps.collect(stage_path, output_root, allow_any_output)
     except BlendsynthError as e:
         return [], HookResult("collect", stage_path, False, [str(e)])
-    return found, HookResult("collect", stage_path, True, [], {"instances": [i.name for i in found]})
+    return found, HookResult("collect", stage_path, True, [], StepData(instances=tuple(i.name for i in found)))
 
 
 def validate(instance: Instance) -> HookResult:
@@ -45,7 +61,7 @@ def validate(instance: Instance) -> HookResult:
         errors = steps.validate(instance)
     except BlendsynthError as e:
         errors = [str(e)]
-    return HookResult("validate", instance.name, not errors, errors, {"characters": instance.characters})
+    return HookResult("validate", instance.name, not errors, errors, StepData(characters=tuple(instance.characters)))
 
 
 def extract(instance: Instance, staging_dir: str) -> HookResult:
@@ -53,7 +69,8 @@ def extract(instance: Instance, staging_dir: str) -> HookResult:
         staged = steps.extract(instance, staging_dir)
     except BlendsynthError as e:
         return HookResult("extract", instance.name, False, [str(e)])
-    return HookResult("extract", instance.name, True, list(instance.report["warnings"]), {"staged": staged})
+    # (the job's report, read as the job layer gives it)
+    return HookResult("extract", instance.name, True, list(instance.report["warnings"]), StepData(staged=staged))
 
 
 def integrate(instance: Instance) -> HookResult:
@@ -61,7 +78,7 @@ def integrate(instance: Instance) -> HookResult:
         output = steps.integrate(instance)
     except BlendsynthError as e:
         return HookResult("integrate", instance.name, False, [str(e)])
-    return HookResult("integrate", instance.name, True, [], {"output": output})
+    return HookResult("integrate", instance.name, True, [], StepData(output=output))
 
 
 def publish(

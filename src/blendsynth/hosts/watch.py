@@ -28,13 +28,17 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import BlendsynthError, InputsChanged, file_kind
 from ..outputs import Terminated
 from ..options import JobOptions, RunFlags, SynthOptions
+
+if TYPE_CHECKING:
+    from ..job.session import Session, SolveResult
 
 #: Longest time (ms) watchfiles groups changes for before yielding them, however busy the folder.
 MAX_GROUPING_MS = 5000
@@ -46,13 +50,17 @@ POLL_MS = 500
 STEP_MS = 20
 
 
-def _signatures(files) -> dict:
+#: {file: (device, inode, size, mtime), or None where it is gone}: what a save changes.
+Signatures = dict[str, "tuple[int, ...] | None"]
+
+
+def _signatures(files: Iterable[str]) -> Signatures:
     from ..stage.read import file_signature
 
     return {f: file_signature(f) for f in files}
 
 
-def _folder_ids(folders) -> dict:
+def _folder_ids(folders: Iterable[str]) -> dict[str, tuple[int, ...] | None]:
     """{folder: (device, inode)}: which folder each path is (its contents may change)."""
     return {f: (sig[:2] if sig else None) for f, sig in _signatures(folders).items()}
 
@@ -80,8 +88,8 @@ def watch_and_resolve(
     loop = _Loop(lambda: _session(target, training, options, job, run, name), output, overlay, say)
     loop.start()
     say(
-        f"wrote {output} in {clock():.2f} s ({loop.session.characters.n_characters} characters, "
-        f"{loop.session.characters.topology.n_points:,} points, {len(loop.session.inputs.expression_names)} expressions); "
+        f"wrote {output} in {clock():.2f} s ({loop.current.characters.n_characters} characters, "
+        f"{loop.current.characters.topology.n_points:,} points, {len(loop.current.inputs.expression_names)} expressions); "
         f"watching {', '.join(sorted({os.path.basename(f) for f in loop.sculpt_files}))} and the training characters' "
         "files (Ctrl-C to stop)"
     )
@@ -110,7 +118,7 @@ def _require_watcher() -> None:
         ) from None
 
 
-def _session(target, training, options, job, run, name):
+def _session(target: str, training: Sequence[str], options: SynthOptions, job: JobOptions, run: RunFlags, name: str | None) -> Session:
     from ..job.session import Session
 
     return Session(target, training, options, job, run, name=name)
@@ -119,13 +127,20 @@ def _session(target, training, options, job, run, name):
 class _Loop:
     """What happens on a save: a quick result at once, the exact one when the files are still."""
 
-    def __init__(self, make, output: str, overlay: str | None, say):
+    def __init__(self, make: Callable[[], Session], output: str, overlay: str | None, say: Callable[[str], None]):
         self.make, self.output, self.overlay, self.say = make, output, overlay, say
         self.own = [p for p in (output, overlay) if p]  # written here: never a reason to re-solve
-        self.session = None
+        self.session: Session | None = None
         self.files: list[str] = []
         self.sculpt_files: list[str] = []
-        self.seen: dict = {}
+        self.seen: Signatures = {}
+
+    @property
+    def current(self) -> Session:
+        """The session of the last good (re)start."""
+        if self.session is None:
+            raise RuntimeError("the watch loop has no session: start() failed or was not called")
+        return self.session
 
     def start(self) -> bool:
         """(Re)read the training set and write the exact result (the first solve is cold);
@@ -141,8 +156,8 @@ class _Loop:
 
     def _watch_files(self) -> bool:
         """The files to follow now; True when they changed."""
-        sculpt = self.session.watched_files(exclude=self.own)
-        files = sculpt + self.session.training_files()
+        sculpt = self.current.watched_files(exclude=self.own)
+        files = sculpt + self.current.training_files()
         moved = files != self.files
         self.sculpt_files, self.files = sculpt, files
         if moved:
@@ -167,8 +182,8 @@ class _Loop:
                 moved = self.start()
                 self.say(f"wrote {out} in {t():.2f} s: the exact result (as blendsynth synth writes it)")
                 return moved
-            res = self.session.solve()
-            self.session.write(out, overlay=self.overlay)
+            res = self.current.solve()
+            self.current.write(out, overlay=self.overlay)
         except InputsChanged as e:  # a training file changed while it was read: read them all again
             self.say(f"{e}; reading the training characters again")
             try:
@@ -190,15 +205,15 @@ class _Loop:
         self._exact(now, t, res)
         return self._watch_files()
 
-    def _exact(self, now: dict, t, quick) -> None:
+    def _exact(self, now: Signatures, t: Callable[[], float], quick: SolveResult) -> None:
         """The exact result over the quick one, unless the sculpt changed meanwhile (then the next save's turn)."""
         if _signatures(self.files) != now:
             return
         try:
-            res = self.session.solve_exact(quick.sculpt)
+            res = self.current.solve_exact(quick.sculpt)
             if _signatures(self.files) != now:
                 return
-            self.session.write(self.output, overlay=self.overlay)
+            self.current.write(self.output, overlay=self.overlay)
         except BlendsynthError as e:
             self.say(f"error: {e}; {self.output} holds the quick result")
             return
@@ -209,7 +224,9 @@ class _Loop:
         )
 
 
-def _changes(files: Callable[[], list], seen: Callable[[], dict], stop: threading.Event, debounce_ms: int):
+def _changes(
+    files: Callable[[], list[str]], seen: Callable[[], Signatures], stop: threading.Event, debounce_ms: int
+) -> Iterator[list[str]]:
     """Yield the names of the sculpt's files that differ from ``seen()`` once they are quiet;
     returns (to be called again) when the folders must be watched afresh."""
     import watchfiles
@@ -257,6 +274,6 @@ def _changes(files: Callable[[], list], seen: Callable[[], dict], stop: threadin
             return
 
 
-def _clock():
+def _clock() -> Callable[[], float]:
     start = time.perf_counter()
     return lambda: time.perf_counter() - start
