@@ -29,7 +29,7 @@ def plugin_classes() -> list[type]:
     """The plugin classes, in publishing order (MissingExtraError without pyblish-base)."""
     from ...extras import require_extra
 
-    require_extra("pyblish", "blendsynth.pyblish")
+    require_extra("pyblish", "blendsynth.hosts.pyblish")
     from .plugins.blendsynth_recipes import PLUGINS
 
     return list(PLUGINS)
