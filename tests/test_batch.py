@@ -229,3 +229,30 @@ def test_batch_confines_recipe_outputs_like_convert(tmp_path):
     )
     tasks, failures = batch.collect_tasks([str(stage)], output_root=str(tmp_path))
     assert not failures and len(tasks) == 2
+
+
+def test_a_batch_record_keeps_the_report_keys_of_a_written_and_of_a_failed_recipe_and_crosses_dask_whole():
+    import pickle
+
+    ok = batch.BatchRecord(recipe="r.usda:/A", output="/o/a.usdc", outcome="ok", seconds=2.5, worker="tcp://w", warnings=("w1",))
+    assert ok.to_json() == {
+        "recipe": "r.usda:/A",
+        "output": "/o/a.usdc",
+        "outcome": "ok",
+        "seconds": 2.5,
+        "worker": "tcp://w",
+        "cached_training": False,
+        "warnings": ["w1"],
+        "notes": [],
+    }
+    failed = batch.records.failure("r.usda:/B: no such character", "r.usda:/B", "/o/b.usdc", None, None)
+    assert list(failed.to_json()) == ["recipe", "output", "outcome", "reason", "seconds", "worker"] and not failed.ok
+    err = pickle.loads(pickle.dumps(batch.RecipeFailed(failed)))  # as a worker's exception reaches the client
+    assert err.record == failed and str(err) == "r.usda:/B: no such character"
+    result = batch.BatchResult([ok, failed], {"tcp://w": batch.WorkerStats(peak_rss_mb=12.0)}, None)
+    assert result.failed == [failed]
+    assert json.loads(json.dumps(result.to_json())) == {
+        "recipes": [ok.to_json(), failed.to_json()],
+        "workers": {"tcp://w": {"peak_rss_mb": 12.0}},
+        "dashboard": None,
+    }

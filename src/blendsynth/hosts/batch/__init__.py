@@ -15,8 +15,9 @@ that worker. The result of a task is the same as ``convert`` on that recipe
 alone: the same code reads, composes, synthesizes and writes (atomically) it.
 
 dask and distributed are the ``blendsynth[batch]`` extra (the README's set-up
-installs it); they are imported only here, so the rest of the command line
-starts without them.
+installs it); they are imported only in this package, and only once a batch
+runs, so the rest of the command line starts without them. ``records`` holds what a
+batch reports, ``cluster`` where it runs (a local cluster, a farm's scheduler).
 """
 
 from __future__ import annotations
@@ -26,82 +27,42 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, Literal, NoReturn
+from typing import TYPE_CHECKING, NoReturn
 
-from ..errors import BlendsynthError, UsageError
-from ..outputs import NO_RECIPE_OUTPUT, Terminated, in_texture_folder_text, outputs_in_texture_folders, shared_texture_folder
-from ..options import RunFlags
+from ...errors import BlendsynthError
+from ...outputs import NO_RECIPE_OUTPUT, Terminated, in_texture_folder_text, outputs_in_texture_folders, shared_texture_folder
+from ...options import RunFlags
+from .cluster import SCHEDULER_SCHEMES, WORKER_ENV, check_scheduler, connect, local_cluster
+from .records import BatchRecord, BatchResult, RecipeFailed, WorkerStats, failure
+
+__all__ = [
+    "SCHEDULER_SCHEMES",
+    "WORKER_ENV",
+    "BatchRecord",
+    "BatchResult",
+    "Conversion",
+    "RecipeFailed",
+    "RecipeTask",
+    "WorkerStats",
+    "check_scheduler",
+    "collect_tasks",
+    "convert_one",
+    "run_batch",
+    "run_task",
+    "submit",
+]
 
 if TYPE_CHECKING:  # (dask and distributed are the batch extra: imported where a batch runs)
-    from distributed import Client, Future, LocalCluster
+    from distributed import Client, Future
 
-    from ..job.pipeline import JobReport
-    from ..stage.load import TrainingSet
+    from ...job.pipeline import JobReport
+    from ...stage.load import TrainingSet
 
 #: Training sets kept per worker process (least recently used dropped first):
 #: a farm task list usually shares one or two training sets.
 CACHE_SIZE = 2
 
 _CACHE: OrderedDict[tuple, TrainingSet] = OrderedDict()
-
-
-@dataclass(frozen=True)
-class BatchRecord:
-    """What became of one recipe of a batch: written (``outcome`` "ok") or failed, with its one-line ``reason``.
-
-    ``to_json()`` is the recipe's entry in ``batch --report`` (a failed one has a reason and no
-    warnings; a written one the reverse). ``seconds`` and ``worker`` are None for a recipe whose
-    worker died (nothing measured them).
-    """
-
-    recipe: str  # stage:/Prim (or the stage, for one that could not be read)
-    output: str | None
-    outcome: Literal["ok", "failed"]
-    seconds: float | None
-    worker: str | None  # the Dask worker's address, "local" outside one, "scheduler" for a recipe never scheduled
-    reason: str | None = None  # failed: the one line saying why
-    cached_training: bool = False  # ok: the worker had this training set prepared already
-    warnings: tuple[str, ...] = ()
-    notes: tuple[str, ...] = ()
-
-    @property
-    def ok(self) -> bool:
-        return self.outcome == "ok"
-
-    def to_json(self) -> dict[str, Any]:
-        head: dict[str, Any] = {"recipe": self.recipe, "output": self.output, "outcome": self.outcome}
-        if not self.ok:
-            return head | {"reason": self.reason, "seconds": self.seconds, "worker": self.worker}
-        return head | {
-            "seconds": self.seconds,
-            "worker": self.worker,
-            "cached_training": self.cached_training,
-            "warnings": list(self.warnings),
-            "notes": list(self.notes),
-        }
-
-
-class RecipeFailed(Exception):
-    """A recipe that could not be converted; ``record`` says which, where and why (args = (record,), so it
-    pickles across Dask as it is)."""
-
-    def __init__(self, record: BatchRecord):
-        super().__init__(record)
-
-    @property
-    def record(self) -> BatchRecord:
-        return self.args[0]
-
-    @property
-    def reason(self) -> str:
-        return self.record.reason or ""
-
-    def __str__(self) -> str:
-        return self.reason
-
-
-def _failure(reason: str, recipe: str, output: str | None, seconds: float | None, worker: str | None) -> BatchRecord:
-    return BatchRecord(recipe=recipe, output=output, outcome="failed", reason=reason, seconds=seconds, worker=worker)
 
 
 @dataclass(frozen=True)
@@ -152,9 +113,9 @@ def _recipe_tasks(
 ) -> tuple[list[RecipeTask], list[str], dict[str, str]]:
     """(a task per recipe with an output it may write, the failures of the others, {real path of every
     layer any recipe stage uses: that stage})."""
-    from ..stage.read import open_stage
-    from ..stage.recipe import confined_output, find_recipes
-    from ..stage.write import used_layer_paths
+    from ...stage.read import open_stage
+    from ...stage.recipe import confined_output, find_recipes
+    from ...stage.write import used_layer_paths
 
     tasks: list[RecipeTask] = []
     failures: list[str] = []
@@ -191,7 +152,7 @@ def _shared_outputs(tasks: list[RecipeTask]) -> tuple[dict[str, list[RecipeTask]
     """(the outputs several tasks write, the ids of the tasks refused for a textures folder, the failures):
     two recipes with one output, with one textures folder (out/A.usdc, out/A.usda), or one writing
     inside another's textures folder."""
-    from ..stage.recipe import shared_outputs
+    from ...stage.recipe import shared_outputs
 
     failures = []
     clashes = shared_outputs((t, t.output) for t in tasks)
@@ -221,8 +182,8 @@ def _shared_outputs(tasks: list[RecipeTask]) -> tuple[dict[str, list[RecipeTask]
 
 def _training_set(stage, recipe, target, chars, frame: float | None):
     """The worker's prepared training set for this recipe, and whether it was already there."""
-    from ..stage.load import expression_memo_budget, prepare_training
-    from ..stage.recipe import training_key
+    from ...stage.load import expression_memo_budget, prepare_training
+    from ...stage.recipe import training_key
 
     key = training_key(stage, recipe, target, frame)
     hit = _CACHE.get(key)
@@ -248,10 +209,10 @@ class Conversion:
 
 def convert_one(task: RecipeTask) -> Conversion:
     """Convert one recipe in this process (a task body); raises BlendsynthError with one line."""
-    from ..job.pipeline import recipe_request, run_job
-    from ..stage.load import attach_target
-    from ..stage.read import crate_files_read_not_mapped, open_stage, quiet_native_stderr, time_code
-    from ..stage.recipe import read_recipe, recipe_characters
+    from ...job.pipeline import recipe_request, run_job
+    from ...stage.load import attach_target
+    from ...stage.read import crate_files_read_not_mapped, open_stage, quiet_native_stderr, time_code
+    from ...stage.recipe import read_recipe, recipe_characters
 
     stage = open_stage(task.stage_path)
     if _CACHE:
@@ -281,10 +242,10 @@ def run_task(task: RecipeTask) -> BatchRecord:
     except BlendsynthError as e:
         text = str(e)
         reason = text if text.startswith(task.stage_path) else f"{task.where}: {text}"
-        raise RecipeFailed(_failure(reason, task.where, task.output, time.perf_counter() - t, worker)) from None
+        raise RecipeFailed(failure(reason, task.where, task.output, time.perf_counter() - t, worker)) from None
     except Exception as e:  # never a traceback in the batch's report
         reason = f"{task.where}: internal error: {type(e).__name__}: {e}"
-        raise RecipeFailed(_failure(reason, task.where, task.output, time.perf_counter() - t, worker)) from None
+        raise RecipeFailed(failure(reason, task.where, task.output, time.perf_counter() - t, worker)) from None
     report = done.report  # (the job's report, read as the job layer gives it)
     return BatchRecord(
         recipe=task.where,
@@ -326,7 +287,7 @@ def peak_memory_mb() -> float:
 
 
 def _fail(message: str) -> NoReturn:
-    raise RecipeFailed(_failure(message, message.split(": ", 1)[0], None, 0.0, "scheduler"))
+    raise RecipeFailed(failure(message, message.split(": ", 1)[0], None, 0.0, "scheduler"))
 
 
 def submit(
@@ -365,157 +326,6 @@ def _submit(
     return futures, by_key
 
 
-@dataclass(frozen=True)
-class WorkerStats:
-    """What one worker process of the local cluster used."""
-
-    peak_rss_mb: float  # its peak resident memory
-
-    def to_json(self) -> dict[str, Any]:
-        return {"peak_rss_mb": self.peak_rss_mb}
-
-
-@dataclass
-class BatchResult:
-    """What ``run_batch`` did: a record per recipe, in the order they finished; ``to_json()`` is
-    ``batch --report``."""
-
-    records: list[BatchRecord]
-    workers: Mapping[str, WorkerStats]  # {worker address: its stats}; empty on a farm's scheduler
-    dashboard: str | None
-
-    @property
-    def failed(self) -> list[BatchRecord]:
-        return [r for r in self.records if not r.ok]
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "recipes": [r.to_json() for r in self.records],
-            "workers": {k: w.to_json() for k, w in self.workers.items()},
-            "dashboard": self.dashboard,
-        }
-
-
-#: Environment of the local cluster's worker processes. Dask's default also sets
-#: MALLOC_TRIM_THRESHOLD_=65536, which fixes glibc's mmap threshold so every large
-#: numpy temporary is mmapped and unmapped again, which doubles a recipe's time
-#: (decision 018). One BLAS thread per worker: the workers are the parallelism.
-WORKER_ENV = {"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": 1, "OPENBLAS_NUM_THREADS": 1}
-
-
-def _local_cluster(workers: int) -> tuple[LocalCluster, str | None]:
-    import logging
-
-    import dask
-    from distributed import LocalCluster
-
-    import importlib.util
-
-    dashboard = "127.0.0.1:0" if importlib.util.find_spec("bokeh") else None  # the dashboard needs bokeh
-    with dask.config.set({"distributed.nanny.pre-spawn-environ": dict(WORKER_ENV)}):
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=dashboard,
-            silence_logs=logging.CRITICAL,
-        )  # failures are reported by us, in one line
-    return cluster, (cluster.dashboard_link if dashboard else None)
-
-
-#: A scheduler that does not take a TCP connection within this many seconds is not there.
-SCHEDULER_CONNECT_SECONDS = 5.0
-#: A Dask scheduler speaks first: its handshake frame arrives as soon as a connection
-#: opens (measured: 8 bytes of length, 58, then the frame). A server silent this long
-#: (an HTTP server waits for a request) is not a Dask scheduler.
-SCHEDULER_GREETING_SECONDS = 3.0
-#: The handshake frame is tens of bytes; a first "length" above this is another protocol
-#: (an HTTP reply read as a length is exabytes: the allocation that used to fail).
-GREETING_MAX_BYTES = 1 << 20
-#: Schemes distributed speaks; only tcp:// is probed (tls:// waits for our hello); ucx:// and tls:// need
-#: more than distributed itself (``_check_scheme_support``).
-SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
-
-
-def check_scheduler(address: str) -> str:
-    """The scheduler address, refused in one line unless a Dask scheduler answers there (a malformed
-    address is bad usage, ``UsageError``; a well-formed one where none answers, ``BlendsynthError``).
-
-    ``tcp://HOST:PORT`` (or ``HOST:PORT``): connect, then read the scheduler's
-    greeting and check it is Dask's protocol, before any Dask client code
-    touches the socket (which would hang, or allocate what a foreign reply says).
-    """
-    import socket
-    import struct
-
-    text = address.strip()
-    scheme, _, rest = text.rpartition("://")
-    scheme = scheme or "tcp"
-    host, _, port = rest.rpartition(":")
-    if scheme not in SCHEDULER_SCHEMES or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise UsageError(f"--scheduler {address}: not a scheduler address; give tcp://HOST:PORT (what `dask scheduler` prints)")
-    _check_scheme_support(address, scheme)
-    host = host.strip("[]")
-    try:
-        sock = socket.create_connection((host, int(port)), timeout=SCHEDULER_CONNECT_SECONDS)
-    except socket.gaierror:
-        raise BlendsynthError(f"--scheduler {address}: no such host {host!r}; check the address") from None
-    except OSError as e:
-        why = "does not answer" if isinstance(e, TimeoutError) else (e.strerror or str(e)).lower()
-        raise BlendsynthError(f"--scheduler {address}: {why}; is the Dask scheduler running there?") from None
-    try:
-        if scheme == "tcp":
-            sock.settimeout(SCHEDULER_GREETING_SECONDS)
-            head = b""
-            try:
-                while len(head) < 8:
-                    chunk = sock.recv(8 - len(head))
-                    if not chunk:
-                        break
-                    head += chunk
-            except OSError:
-                pass
-            if len(head) < 8 or not 0 < struct.unpack("<Q", head)[0] <= GREETING_MAX_BYTES:
-                raise BlendsynthError(
-                    f"--scheduler {address}: something answers there, but not a Dask scheduler; "
-                    "check the port (`dask scheduler` prints its tcp:// address)"
-                )
-    finally:
-        sock.close()
-    return text if "://" in text else f"tcp://{text}"
-
-
-def _check_scheme_support(address: str, scheme: str) -> None:
-    """Refuse in one line a scheme this installation cannot speak (before any connection):
-    ucx:// without distributed-ucxx (distributed's own UCX was removed), tls:// without the
-    client's certificates in the Dask configuration (distributed would fail on a None context)."""
-    import importlib.util
-
-    if scheme == "ucx" and importlib.util.find_spec("distributed_ucxx") is None:
-        raise BlendsynthError(
-            f"--scheduler {address}: ucx:// needs the distributed-ucxx package, which is not installed "
-            "(pip install distributed-ucxx-cu12, or -cu13 for CUDA 13); or give the scheduler's tcp:// address"
-        )
-    if scheme == "tls":
-        import ssl
-
-        from distributed.security import Security
-
-        try:
-            context = Security().get_connection_args("client")["ssl_context"]
-        except (OSError, ssl.SSLError, ValueError) as e:
-            raise BlendsynthError(
-                f"--scheduler {address}: the Dask TLS configuration (distributed.comm.tls) cannot be loaded: {e}; check its files"
-            ) from None
-        if context is None:
-            raise BlendsynthError(
-                f"--scheduler {address}: tls:// needs the client's certificates in the Dask configuration "
-                "(distributed.comm.tls.ca-file, .client.cert and .client.key, or DASK_DISTRIBUTED__COMM__TLS__CA_FILE ...); "
-                "set them, or give the scheduler's tcp:// address"
-            )
-
-
 def _failed_record(fut: Future, err: BaseException, by_key: Mapping[str, RecipeTask]) -> BatchRecord:
     if isinstance(err, RecipeFailed):
         return err.record
@@ -525,7 +335,7 @@ def _failed_record(fut: Future, err: BaseException, by_key: Mapping[str, RecipeT
         f"{where}: the worker converting it died ({type(err).__name__}); nothing written for it "
         "(out of memory? check the worker's log, or rerun with fewer workers)"
     )
-    return _failure(reason, where, task.output if task else None, None, None)
+    return failure(reason, where, task.output if task else None, None, None)
 
 
 def written_since(tasks: Iterable[RecipeTask], started_ns: int) -> list[str]:
@@ -560,7 +370,7 @@ def run_batch(
     done, total)`` hears each as it finishes; on Ctrl-C or SIGTERM the rest are cancelled,
     ``on_interrupted`` hears the outputs written (each complete) and the interruption goes on up.
     """
-    from ..extras import require_extra
+    from ...extras import require_extra
 
     require_extra("batch", "blendsynth batch")
     if scheduler:
@@ -568,9 +378,9 @@ def run_batch(
     started_ns = time.time_ns()
     futures: list[Future] = []
     by_key: dict[str, RecipeTask] = {}
-    cluster, dashboard = (None, None) if scheduler else _local_cluster(workers or os.cpu_count() or 1)
+    cluster, dashboard = (None, None) if scheduler else local_cluster(workers or os.cpu_count() or 1)
     try:
-        with _connect(scheduler, cluster) as client:  # the default client: as_completed needs one
+        with connect(scheduler, cluster) as client:  # the default client: as_completed needs one
             on_start(dashboard)
             futures, by_key = _submit(client, stage_paths, retries, run, output_root, allow_any_output)
             records = _gather(futures, by_key, on_record)
@@ -588,19 +398,6 @@ def run_batch(
         if cluster is not None:
             cluster.close()
     return BatchResult(records, {k: WorkerStats(peak_rss_mb=v) for k, v in peaks.items()}, dashboard)
-
-
-def _connect(scheduler: str | None, cluster: LocalCluster | None) -> Client:
-    """A client of the farm's scheduler (one line when it cannot connect) or of our own cluster."""
-    from distributed import Client
-
-    try:
-        return Client(scheduler or cluster, timeout=f"{SCHEDULER_CONNECT_SECONDS:g}s")
-    except Exception as e:  # OSError, TimeoutError, or what another scheme's comm raises (an SSL handshake refused)
-        if not scheduler:
-            raise  # our own local cluster: not an address to check
-        why = " ".join(str(e).split()) or type(e).__name__
-        raise BlendsynthError(f"--scheduler {scheduler}: the Dask client could not connect ({why}); is the scheduler running?") from None
 
 
 def _gather(
