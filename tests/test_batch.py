@@ -106,8 +106,8 @@ def test_submit_puts_recipes_on_a_pipelines_own_client(recipes):
         assert client.scheduler.address.startswith("inproc://")
         futures = batch.submit(client, [str(stages[0])])
         records = client.gather(futures)
-    assert [r["outcome"] for r in records] == ["ok"] * 3
-    assert [r["cached_training"] for r in records].count(True) >= 1
+    assert [r.outcome for r in records] == ["ok"] * 3
+    assert [r.cached_training for r in records].count(True) >= 1
 
 
 def test_the_training_key_follows_the_assets_and_the_recipe_stages_own_opinions(tmp_path):
@@ -202,7 +202,7 @@ def test_a_worker_picks_up_an_asset_changed_on_disk(tmp_path):
     later = time.time() + 5
     os.utime(stage_path, (later, later))
     again = batch.convert_one(batch.collect_tasks([str(stage_path)])[0][0])
-    assert not again.cached_training and again.characters[1] == "Third"
+    assert not again.cached_training and again.report.characters[1] == "Third"
     batch._CACHE.clear()
 
 
@@ -229,3 +229,30 @@ def test_batch_confines_recipe_outputs_like_convert(tmp_path):
     )
     tasks, failures = batch.collect_tasks([str(stage)], output_root=str(tmp_path))
     assert not failures and len(tasks) == 2
+
+
+def test_a_batch_record_keeps_the_report_keys_of_a_written_and_of_a_failed_recipe_and_crosses_dask_whole():
+    import pickle
+
+    ok = batch.BatchRecord(recipe="r.usda:/A", output="/o/a.usdc", outcome="ok", seconds=2.5, worker="tcp://w", warnings=("w1",))
+    assert ok.to_json() == {
+        "recipe": "r.usda:/A",
+        "output": "/o/a.usdc",
+        "outcome": "ok",
+        "seconds": 2.5,
+        "worker": "tcp://w",
+        "cached_training": False,
+        "warnings": ["w1"],
+        "notes": [],
+    }
+    failed = batch.records.failure("r.usda:/B: no such character", "r.usda:/B", "/o/b.usdc", None, None)
+    assert list(failed.to_json()) == ["recipe", "output", "outcome", "reason", "seconds", "worker"] and not failed.ok
+    err = pickle.loads(pickle.dumps(batch.RecipeFailed(failed)))  # as a worker's exception reaches the client
+    assert err.record == failed and str(err) == "r.usda:/B: no such character"
+    result = batch.BatchResult([ok, failed], {"tcp://w": batch.WorkerStats(peak_rss_mb=12.0)}, None)
+    assert result.failed == [failed]
+    assert json.loads(json.dumps(result.to_json())) == {
+        "recipes": [ok.to_json(), failed.to_json()],
+        "workers": {"tcp://w": {"peak_rss_mb": 12.0}},
+        "dashboard": None,
+    }

@@ -74,7 +74,6 @@ class JobReport:
     rig: RigReport | None = None
     memory_estimate: float = 0.0
     time_estimate: float = 0.0
-    cached_training: bool | None = None  # a batch worker's: whether it reused the training set it had read
 
     def to_json(self) -> dict[str, Any]:
         """The ``--report`` file: the keys in the order they have always had."""
@@ -99,8 +98,6 @@ class JobReport:
             out["rig"] = self.rig.to_json()
         out["memory_estimate"] = self.memory_estimate
         out["time_estimate"] = self.time_estimate
-        if self.cached_training is not None:
-            out["cached_training"] = self.cached_training
         return out
 
     def provenance(self, at: str) -> Mapping[str, Json]:
