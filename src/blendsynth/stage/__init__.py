@@ -37,5 +37,7 @@ with _sigint_held():
     from pxr import Gf, Kind, Pcp, Plug, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, UsdValidation, Vt  # noqa: F401
 
     from .schema import register_schemas
+    from .validate import register_validators
 
     SCHEMAS_REGISTERED = register_schemas()  # before any stage is opened
+    register_validators()  # (here, not in schema: validate reads recipes, which use the schema)

@@ -168,7 +168,7 @@ def character_textures(inputs) -> tuple[list, list[str], list[str]]:
     """
     from ..errors import StageError
     from ..images.textures import MeshMaps
-    from .pictures import uv_layout
+    from .uv import uv_layout
 
     meshes, notes, warnings = [], [], []
     for i, ms in enumerate(inputs.training[0].meshes):

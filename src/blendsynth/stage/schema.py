@@ -67,7 +67,7 @@ def schema_attribute(prim: Usd.Prim, name: str) -> Usd.Attribute:
 
 
 def register_schemas() -> bool:
-    """Register the plugin and blendsynth's UsdValidation checks; True when USD lists the schemas.
+    """Register the plugin; True when USD lists the schemas.
 
     USD reads plugins when its schema registry first initializes (the first stage that
     composes a typed prim); a plugin registered later is ignored. That is what a host
@@ -78,8 +78,6 @@ def register_schemas() -> bool:
     from pxr import Plug
 
     from .tokens import RECIPE_API
-    from .validate import register_validators
 
     Plug.Registry().RegisterPlugins(os.path.join(schema_dir(), "plugInfo.json"))
-    register_validators()
     return Usd.SchemaRegistry().IsAppliedAPISchema(RECIPE_API)
