@@ -696,23 +696,21 @@ def batch_record_line(rec: dict, done: int, total: int, elapsed: float) -> tuple
 
 def _cmd_inspect(args) -> int:
     from .stage.inspect import format_text, inspect_stage
-    from .stage.validate import format_findings, validate_stage
+    from .stage.validate import format_findings
 
-    info = inspect_stage(args.stage)
-    findings = validate_stage(args.stage) if args.check else None
-    if findings is not None:
-        info["findings"] = findings
+    info = inspect_stage(args.stage, check=args.check)
+    findings = info.findings
     text = format_text(info) + (format_findings(args.stage, findings) if findings is not None else "")
-    sys.stdout.write(json.dumps(info, indent=2) + "\n" if args.json else text)
-    return 1 if findings and any(f["severity"] == "error" for f in findings) else 0
+    sys.stdout.write(json.dumps(info.to_json(), indent=2) + "\n" if args.json else text)
+    return 1 if findings and any(f.is_error for f in findings) else 0
 
 
 def _cmd_validate(args) -> int:
     from .stage.validate import format_findings, validate_stage
 
     findings = validate_stage(args.stage)
-    sys.stdout.write(json.dumps(findings, indent=2) + "\n" if args.json else format_findings(args.stage, findings))
-    return 1 if any(f["severity"] == "error" or args.strict for f in findings) else 0
+    sys.stdout.write(json.dumps([f.to_json() for f in findings], indent=2) + "\n" if args.json else format_findings(args.stage, findings))
+    return 1 if any(f.is_error or args.strict for f in findings) else 0
 
 
 def _into_folder(folder: str, source: str, make, names) -> list[str]:
@@ -763,8 +761,8 @@ def _cmd_diff(args) -> int:
     from .stage.diff import diff_stages, format_diff
 
     d = diff_stages(args.a, args.b, args.tolerance, args.weight_tolerance)
-    sys.stdout.write(json.dumps(d, indent=2) + "\n" if args.json else format_diff(d))
-    return 1 if d["differ"] else 0
+    sys.stdout.write(json.dumps(d.to_json(), indent=2) + "\n" if args.json else format_diff(d))
+    return 1 if d.differ else 0
 
 
 def _cmd_plugin_path(args) -> int:

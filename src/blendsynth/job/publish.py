@@ -76,7 +76,7 @@ def _protected(inputs) -> dict[str, str]:
     the target's stage) and every file they name (textures with their UDIM tiles, masks)."""
     from ..stage.write import input_layer_paths, stage_files
 
-    return stage_files(inputs.target.ref.file) | {p: "an input stage" for p in input_layer_paths(inputs)}
+    return {**stage_files(inputs.target.ref.file), **{p: "an input stage" for p in input_layer_paths(inputs)}}
 
 
 def check_destination(output: str, protected, where: str) -> None:
@@ -112,7 +112,7 @@ def validate(instance: Instance) -> list[str]:
         except OutputError as e:
             return [str(e)]  # the stage's own checks would read the bad output as one of its assets
     findings = validate_stage(f"{instance.stage_path}:{instance.prim_path}")
-    errors += [f"{f['where']}: {f['message']}" for f in findings if f["severity"] == "error"]
+    errors += [f"{f.where}: {f.message}" for f in findings if f.is_error]
     return errors
 
 

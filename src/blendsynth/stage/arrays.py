@@ -11,6 +11,7 @@ expressions (read.py), and a sculpt has none. Written atomically (temp file, ren
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -27,7 +28,7 @@ class MeshArrays:
     points: np.ndarray
     face_counts: np.ndarray
     face_indices: np.ndarray
-    shapes: dict[str, np.ndarray] = field(default_factory=dict)
+    shapes: Mapping[str, np.ndarray] = field(default_factory=dict)
 
 
 def _vec3f(a: np.ndarray) -> Vt.Vec3fArray:
@@ -83,10 +84,10 @@ class InbetweenArrays:
     offsets: np.ndarray
 
 
-def read_inbetweens(path: str) -> dict[str, list[InbetweenArrays]]:
+def read_inbetweens(path: str) -> Mapping[str, list[InbetweenArrays]]:
     """{mesh name: its blend shapes' inbetweens} of a result stage (the hosts whose importers drop
     them: Blender's), offsets dense over the mesh's points."""
-    from .read import open_stage
+    from .files import open_stage
 
     stage = open_stage(path)
     out: dict[str, list[InbetweenArrays]] = {}

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 import os
 from collections import Counter
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TypeAlias, cast
 
 import numpy as np
 from pxr import Tf, UsdSkel
@@ -21,7 +22,16 @@ from pxr import Tf, UsdSkel
 from ..errors import InputError, StageError
 from ..geometry.topology import Topology, first_topology_difference
 from ..model import CharacterSet, Expression, Inbetween, SparseOffsets
-from .read import CharacterSource, ShapeSource, StageRef, time_code
+from .read import CharacterSource
+from .refs import StageRef, time_code
+from .meshes import MeshSource
+from .shapes import Offsets, ShapesByMesh
+from .skin import SkinSource
+
+#: expression -> character -> {mesh rel path: where the shape lives}
+Plan: TypeAlias = Mapping[str, Mapping[str, ShapesByMesh]]
+#: expression -> {inbetween: weight}
+InbetweenWeights: TypeAlias = Mapping[str, Mapping[str, float]]
 
 
 @dataclass
@@ -34,16 +44,21 @@ class Inputs:
     starts: np.ndarray  # (M + 1,) point offset of each mesh in the concatenation
     characters: CharacterSet
     target_points: np.ndarray
-    plan: dict[str, dict[str, dict[str, ShapeSource]]]  # expression -> character -> mesh -> source
-    inbetween_weights: dict[str, dict[str, float]]  # expression -> inbetween -> weight
+    plan: Plan  # expression -> character -> mesh -> source
+    inbetween_weights: InbetweenWeights  # expression -> inbetween -> weight
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure (not --strict's business)
     training_set: TrainingSet | None = None  # what attach_target built the inputs from (always set there)
     training_refs: list[str] | None = None  # as the job names its characters (default: their sources' refs)
 
     @property
-    def skins(self):
-        return self.training_set.skins
+    def skins(self) -> list[SkinSource] | None:
+        return self._training().skins
+
+    def _training(self) -> TrainingSet:
+        if self.training_set is None:  # (attach_target always sets it)
+            raise RuntimeError("Inputs built without their TrainingSet (build them with attach_target)")
+        return self.training_set
 
     @property
     def training_texts(self) -> list[str]:
@@ -74,13 +89,13 @@ class Inputs:
     def expressions(self, names: Sequence[str] | None = None) -> Iterator[Expression]:
         """Yield each expression across the characters that have it, one at a time."""
         for name in names if names is not None else self.plan:
-            yield self.training_set.read_expression(name, self._read_expression)
+            yield self._training().read_expression(name, self._read_expression)
 
     def _read_expression(self, name: str) -> Expression:
         n = self.characters.topology.n_points
         per_char = self.plan[name]
-        offsets: dict[str, np.ndarray] = {}
-        ib_offsets: dict[str, dict[str, np.ndarray]] = {ib: {} for ib in self.inbetween_weights.get(name, {})}
+        offsets: dict[str, Offsets] = {}
+        ib_offsets: dict[str, dict[str, Offsets]] = {ib: {} for ib in self.inbetween_weights.get(name, {})}
         for char in self.training:
             meshes = per_char.get(char.name)
             if meshes is None:
@@ -91,8 +106,8 @@ class Inputs:
                 for ib, o in ibs.items():
                     ib_offsets[ib][char.name] = o
                 continue
-            pieces: list = []
-            ib_pieces: dict[str, list] = {}
+            pieces: list[tuple[int, Offsets]] = []
+            ib_pieces: dict[str, list[tuple[int, Offsets]]] = {}
             for i, ms in enumerate(char.meshes):
                 src = meshes.get(ms.rel_path)
                 if src is None:
@@ -105,18 +120,21 @@ class Inputs:
             offsets[char.name] = _joined(pieces, n)
             for ib, parts in ib_pieces.items():
                 ib_offsets[ib][char.name] = _joined(parts, n)
+        # (model's Expression and Inbetween hold SparseOffsets too, as their docstrings say; their annotations say arrays)
         inbetweens = tuple(
-            Inbetween(ib, w, ib_offsets[ib]) for ib, w in sorted(self.inbetween_weights.get(name, {}).items(), key=lambda kv: kv[1])
+            Inbetween(ib, w, cast(Mapping[str, np.ndarray], ib_offsets[ib]))
+            for ib, w in sorted(self.inbetween_weights.get(name, {}).items(), key=lambda kv: kv[1])
         )
-        return Expression(name, offsets, inbetweens)
+        return Expression(name, cast(Mapping[str, np.ndarray], offsets), inbetweens)
 
 
-def _joined(pieces: list, n: int):
+def _joined(pieces: list[tuple[int, Offsets]], n: int) -> Offsets:
     """One character's offsets over all its meshes from (first point, mesh offsets) pieces:
     sparse if every piece is (the points of the other meshes are not listed), else dense."""
-    if pieces and all(isinstance(off, SparseOffsets) for _, off in pieces):
+    sparse = [(start, off) for start, off in pieces if isinstance(off, SparseOffsets)]
+    if pieces and len(sparse) == len(pieces):
         return SparseOffsets.checked_by_caller(  # each piece checked by its reader; the meshes do not overlap
-            n, np.concatenate([start + off.indices for start, off in pieces]), np.concatenate([off.values for _, off in pieces])
+            n, np.concatenate([start + off.indices for start, off in sparse]), np.concatenate([off.values for _, off in sparse])
         )
     dense = np.zeros((n, 3))
     for start, off in pieces:
@@ -176,7 +194,7 @@ def assign_names(chars: list[CharacterSource]) -> list[str]:
     return notes
 
 
-def concatenate_meshes(meshes) -> tuple[Topology, np.ndarray]:
+def concatenate_meshes(meshes: Sequence[MeshSource]) -> tuple[Topology, np.ndarray]:
     """One topology for several meshes (in order), and (M + 1,) the point offset of each."""
     starts = np.concatenate([[0], np.cumsum([m.topology.n_points for m in meshes])]).astype(np.int64)
     counts = np.concatenate([m.topology.face_counts for m in meshes])
@@ -196,7 +214,7 @@ def load_inputs(
     time: float | None = None,
     convert_units: bool = False,
     expressions: Sequence[str] | None = None,
-    progress=None,
+    progress: Callable[[str, float], None] | None = None,
 ) -> Inputs:
     """Open, check and assemble the stages (see the module docstring); ``progress(stage, fraction)``
     hears of each character read."""
@@ -241,17 +259,18 @@ class TrainingSet:
     paths: list[str]  # the first character's mesh paths, relative to its root
     starts: np.ndarray
     characters: CharacterSet
-    plan: dict[str, dict[str, dict[str, ShapeSource]]]
-    inbetween_weights: dict[str, dict[str, float]]
+    plan: Plan
+    inbetween_weights: InbetweenWeights
     warnings: list[str]
     notes: list[str]
     units: tuple[float, str]  # the target units the characters were converted to
-    skins: list | None = None  # one read.SkinSource per character when they are skinned
+    skins: list[SkinSource] | None = None  # one per character when they are skinned
     memo_budget: int = 0  # bytes of expression offsets kept in memory (0 = stream from USD every time)
-    _memo: dict = field(default_factory=dict)
+    _memo: dict[str, Expression] = field(default_factory=dict)
     _memo_bytes: int = 0
 
-    def read_expression(self, name: str, reader) -> Expression:
+    def read_expression(self, name: str, reader: Callable[[str], Expression]) -> Expression:
+        """The expression ``name``: memoized, else ``reader(name)`` (kept while the memo budget allows)."""
         hit = self._memo.get(name)
         if hit is not None:
             return hit
@@ -285,18 +304,18 @@ def prepare_training(
         )
     topo, starts = concatenate_meshes(first.meshes)
     characters = CharacterSet.build([c.name for c in chars], [np.concatenate([m.points for m in c.meshes]) for c in chars], topo)
-    plan: dict[str, dict[str, dict[str, ShapeSource]]] = {}
+    plan: dict[str, dict[str, ShapesByMesh]] = {}
     weights: dict[str, dict[str, float]] = {}
     warnings: list[str] = [w for c in chars for w in c.warnings]
     for c in chars:
         for name, meshes in c.find_expressions().items():
             plan.setdefault(name, {})[c.name] = meshes
-            for src in meshes.values():
-                for ib, w in src.inbetweens.items():
+            for shape in meshes.values():
+                for ib, w in shape.inbetweens.items():
                     known = weights.setdefault(name, {}).setdefault(ib, w)
                     if abs(known - w) > 1e-6:
                         warnings.append(
-                            f"{c.where(src.prim_path)}: inbetween {ib!r} of {name!r} has weight {w:g} where another "
+                            f"{c.where(shape.prim_path)}: inbetween {ib!r} of {name!r} has weight {w:g} where another "
                             f"character uses {known:g}; using {known:g}"
                         )
     return TrainingSet(
@@ -314,7 +333,7 @@ def prepare_training(
     )
 
 
-def check_skeletons(chars: list[CharacterSource], skins: list) -> list | None:
+def check_skeletons(chars: list[CharacterSource], skins: Sequence[SkinSource | None]) -> list[SkinSource] | None:
     """The characters' skins when all are skinned alike; None when none is; else one clear error.
 
     Joints must have the same names in the same order and one skinning method;
@@ -322,8 +341,8 @@ def check_skeletons(chars: list[CharacterSource], skins: list) -> list | None:
     """
     if all(s is None for s in skins):
         return None
-    first = next(i for i, s in enumerate(skins) if s is not None)
-    a, sa = chars[first], skins[first]
+    first, sa = next((i, s) for i, s in enumerate(skins) if s is not None)
+    a = chars[first]
     for c, s in zip(chars, skins):
         if s is None:
             raise StageError(
@@ -341,7 +360,7 @@ def check_skeletons(chars: list[CharacterSource], skins: list) -> list | None:
             )
         if s.method != sa.method:
             raise StageError(f"{c.where(s.skeleton_path)}: {a.name!r} skins with {sa.method} but {c.name!r} with {s.method}")
-    return skins
+    return [s for s in skins if s is not None]  # (every one, checked above)
 
 
 def _check_meshes(first: CharacterSource, paths: list[str], src: CharacterSource, who: str) -> None:

@@ -15,11 +15,15 @@ from __future__ import annotations
 import glob
 import os
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import cast
 
 from pxr import Sdf, Usd, UsdShade
 
 from ..images.textures import MAP_KINDS as MAPS  # the UsdPreviewSurface inputs composed
+from ..images.textures import MeshMaps
+from .load import Inputs
 
 UDIM_TOKEN = "<UDIM>"
 _UDIM_TILE = re.compile(r"^1\d{3}$")
@@ -34,12 +38,12 @@ class TextureMap:
     tiles: tuple[int, ...]  # UDIM tiles found (1001, ...); () for a single file
     output: str  # the UsdUVTexture output connected: rgb, r, g, b, a
     varname: str  # the primvar its st reads
-    scale: tuple[float, float, float, float] | None
-    bias: tuple[float, float, float, float] | None
+    scale: tuple[float, ...] | None  # (4 floats: the input is a float4)
+    bias: tuple[float, ...] | None
     colour_space: str  # sourceColorSpace: auto, sRGB, raw
     where: str  # the texture shader's prim, for messages
 
-    def tile_files(self) -> dict[int, str]:
+    def tile_files(self) -> Mapping[int, str]:
         """{tile: file} (1001 for a single file)."""
         if not self.tiles:
             return {1001: self.file}
@@ -88,7 +92,7 @@ def _value(shader: UsdShade.Shader, name: str, default=None):
     return default if v is None else v
 
 
-def mesh_maps(prim: Usd.Prim, notes: list[str]) -> dict[str, TextureMap]:
+def mesh_maps(prim: Usd.Prim, notes: list[str]) -> Mapping[str, TextureMap]:
     """{UsdPreviewSurface input: its map} of the material bound to ``prim`` (a Mesh); {} without one."""
     material, _ = UsdShade.MaterialBindingAPI(prim).ComputeBoundMaterial()
     if not material:
@@ -156,7 +160,7 @@ def _unusable(tex: TextureMap) -> str | None:
     return None
 
 
-def character_textures(inputs) -> tuple[list, list[str], list[str]]:
+def character_textures(inputs: Inputs) -> tuple[list[MeshMaps], list[str], list[str]]:
     """The maps to compose for the job's meshes: ([textures.MeshMaps], notes, warnings).
 
     A mesh takes the maps any training character has for it; a character without one of
@@ -167,10 +171,11 @@ def character_textures(inputs) -> tuple[list, list[str], list[str]]:
     read (its ``st`` primvar's name), from the sculpt where it has them.
     """
     from ..errors import StageError
-    from ..images.textures import MeshMaps
     from .uv import uv_layout
 
-    meshes, notes, warnings = [], [], []
+    meshes: list[MeshMaps] = []
+    notes: list[str] = []
+    warnings: list[str] = []
     for i, ms in enumerate(inputs.training[0].meshes):
         per_char = []
         for c in inputs.training:
@@ -195,7 +200,7 @@ def character_textures(inputs) -> tuple[list, list[str], list[str]]:
                     f"{ms.rel_path}: {', '.join(lacking)} {'has' if len(lacking) == 1 else 'have'} no {n} texture; "
                     "it is composed from the others"
                 )
-        varname = mm.maps[names[0]][0][1].varname
+        varname = cast(TextureMap, mm.maps[names[0]][0][1]).varname  # (images.textures keeps it untyped)
         layout = None
         for src in (inputs.target, inputs.training[mm.maps[names[0]][0][0]]):
             try:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 
 import numpy as np
 from pxr import Usd, UsdGeom
@@ -14,7 +15,9 @@ from ..images.raster import fan_triangles
 from . import tokens
 from .schema import has_api
 from .load import concatenate_meshes
-from .read import CharacterSource, StageRef, find_recorded_input
+from .read import CharacterSource
+from .refs import StageRef, find_recorded_input
+from .shapes import ShapesByMesh
 from .uv import uv_layout
 from ..outputs import check_folder, ensure_folder, file_stems
 
@@ -33,12 +36,12 @@ class ResultView:
                 raise StageError(
                     f"{self.src.where(ms.prim_path)}: not a blendsynth result (no BlendsynthResultAPI); run blendsynth synth first"
                 )
-            from .validate import check_result  # one set of rules with `blendsynth validate`
+            from .checks import check_result  # one set of rules with `blendsynth validate`
 
-            problems = [f for f in check_result(prim, ms.topology.n_points, self.src.ref.file) if f["severity"] == "error"]
+            problems = [f for f in check_result(prim, ms.topology.n_points, self.src.ref.file) if f.is_error]
             if problems:
                 raise StageError(
-                    f"{problems[0]['where']}: {problems[0]['message']}: not a usable blendsynth result "
+                    f"{problems[0].where}: {problems[0].message}: not a usable blendsynth result "
                     "(`blendsynth validate` lists every problem); re-run synth for it"
                 )
             pvs = UsdGeom.PrimvarsAPI(prim)
@@ -127,7 +130,7 @@ def preview_stage(
     return files, notes + more
 
 
-def pictures_read_files(path: str) -> dict[str, str]:
+def pictures_read_files(path: str) -> Mapping[str, str]:
     """{real path: what it is} of every file ``preview`` or ``bake`` of the stage at ``path`` reads:
     its layers and textures, and, for a result, the sculpt's and training characters' stages,
     layers and textures found through its provenance (the contact sheet's). None may be written
@@ -156,7 +159,7 @@ def pictures_read_files(path: str) -> dict[str, str]:
     return files
 
 
-def _offsets(src: CharacterSource, starts: np.ndarray, name: str, per_mesh: dict) -> np.ndarray:
+def _offsets(src: CharacterSource, starts: np.ndarray, name: str, per_mesh: ShapesByMesh) -> np.ndarray:
     """(N, 3) one expression's offsets over all of a character's meshes (zero where absent)."""
     return src.joined_shape(starts, name, per_mesh)[0]
 
@@ -198,7 +201,9 @@ def diffuse_skin(src: CharacterSource, notes: list[str], folder: str | None = No
     from ..images.render import Skin
     from .materials import mesh_maps
 
-    corner, which, images = [], [], []
+    corner: list[np.ndarray] = []
+    which: list[np.ndarray] = []
+    images: list[np.ndarray] = []
     any_skin = False
     for ms in src.meshes:
         prim = src.stage.GetPrimAtPath(ms.prim_path)
@@ -218,7 +223,7 @@ def diffuse_skin(src: CharacterSource, notes: list[str], folder: str | None = No
             except (StageError, InputError, KeyError) as e:
                 notes.append(f"{src.where(ms.prim_path)}: its diffuse texture is not shown ({e})")
                 layout = None
-        if layout is None:
+        if layout is None or tex is None:  # (a layout only with a texture)
             corner.append(np.zeros((n_tris, 3, 2)))
             which.append(np.full(n_tris, -1))
             continue

@@ -20,7 +20,9 @@ which are what the result's weight primvars show.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
+from typing import TypeVar
 
 from pxr import Sdf, Usd, UsdGeom, Vt
 
@@ -28,8 +30,12 @@ from ..errors import StageError
 from ..options import JobOptions, SynthOptions, check_value, recipe_attribute, specs, usd_type
 from . import tokens
 from .schema import has_api
-from .read import CharacterSource, StageRef, time_code
+from .read import CharacterSource
+from .refs import StageRef, time_code
 from .write import export_layer
+
+T = TypeVar("T")
+O = TypeVar("O", SynthOptions, JobOptions)
 
 
 @dataclass
@@ -91,14 +97,14 @@ def confined_output(prim: Usd.Prim, where: str, output_root: str | None = None, 
     return path
 
 
-def shared_outputs(items, key=os.path.realpath) -> dict[str, list]:
+def shared_outputs(items: Iterable[tuple[T, str | None]], key: Callable[[str], str] = os.path.realpath) -> Mapping[str, list[T]]:
     """{real output path: [items]} for the outputs that more than one of ``items`` writes.
 
     items : (item, output path) pairs (recipe prims, tasks, ...); paths compare after links.
     key : what two items must not share, from an output path (default: the file; the folder of
         its textures, ``outputs.texture_folder``, for out/A.usdc and out/A.usda).
     """
-    by_output: dict[str, list] = {}
+    by_output: dict[str, list[T]] = {}
     for item, output in items:
         if output:
             by_output.setdefault(key(output), []).append(item)
@@ -191,21 +197,23 @@ def _option_value(prim: Usd.Prim, default, spec, where: str):
 
 def read_options(prim: Usd.Prim, where: str) -> tuple[SynthOptions, JobOptions]:
     """Both option sets of a recipe prim (unauthored = the default); bad values name the attribute."""
-    built = []
-    for cls in (SynthOptions, JobOptions):
-        values = {}
-        for _, name, default, spec in specs(cls):
-            if not spec.recipe:
-                continue
-            value = _option_value(prim, default, spec, where)
-            if value is None:
-                continue
-            bad = check_value(name, spec, value)
-            if bad:
-                raise StageError(f"{where}: {recipe_attribute(spec)} {bad}")
-            values[name] = value
-        built.append(cls(**values))
-    return built[0], built[1]
+    return _option_set(SynthOptions, prim, where), _option_set(JobOptions, prim, where)
+
+
+def _option_set(cls: type[O], prim: Usd.Prim, where: str) -> O:
+    """One option set of a recipe prim: its authored values, checked, over the defaults."""
+    values = {}
+    for _, name, default, spec in specs(cls):
+        if not spec.recipe:
+            continue
+        value = _option_value(prim, default, spec, where)
+        if value is None:
+            continue
+        bad = check_value(name, spec, value)
+        if bad:
+            raise StageError(f"{where}: {recipe_attribute(spec)} {bad}")
+        values[name] = value
+    return cls(**values)
 
 
 def read_recipe(stage: Usd.Stage, prim: Usd.Prim, file: str) -> Recipe:
@@ -298,9 +306,10 @@ def write_recipe(path: str, inputs, output: str, options: SynthOptions, job: Job
     for obj in (options, job):
         for _, name, default, spec in specs(type(obj)):
             value = getattr(obj, name)
-            if spec.recipe and value is not None:
+            attribute = recipe_attribute(spec)
+            if attribute and value is not None:
                 kind = usd_type(default, spec)
-                _set(root, recipe_attribute(spec), kind, _usd_value(kind, value, folder))
+                _set(root, attribute, kind, _usd_value(kind, value, folder))
     _set(root, tokens.RECIPE_OUTPUT, "asset", Sdf.AssetPath(_relative(output, folder)))
     export_layer(layer, path)
 

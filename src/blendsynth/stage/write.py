@@ -20,20 +20,26 @@ weights mixed over a fixed palette (pure regions show their character's colour).
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 from pxr import Gf, Kind, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
 
 from ..errors import OutputError
 from ..geometry.topology import vertex_normals
+from ..images.textures import WrittenMap
 from ..model import Composition, SynthesizedExpression
 from ..palette import blended_colours, heat
 from ..version import __version__
 from . import tokens
+from .layer_data import JSONObject, to_vt_dictionary
+from .materials import TextureMap
+from .meshes import MeshTemplate
 from .schema import apply_api, schema_attribute
 from .load import Inputs
-from .read import usd_error_text
+from .files import usd_error_text
 
 #: A shape is written sparse (pointIndices) when fewer than this share of points move.
 SPARSE_FRACTION = 0.5
@@ -56,7 +62,7 @@ def used_layer_paths(stage: Usd.Stage) -> set[str]:
     return {os.path.realpath(layer.realPath) for layer in stage.GetUsedLayers() if layer.realPath}
 
 
-def stage_files(path: str) -> dict[str, str]:
+def stage_files(path: str) -> Mapping[str, str]:
     """{real path: what it is} of every file the stage at ``path`` reads: its layers (sublayers,
     references, payloads: "an input stage") and every asset path their attributes author (texture
     files with each UDIM tile, masks), by ``UsdUtils.ComputeAllDependencies``, a recipe's output
@@ -64,7 +70,8 @@ def stage_files(path: str) -> dict[str, str]:
     checks its own files (--log-file, convert's and batch's --report) against before any work."""
     from pxr import UsdUtils
 
-    from .read import quiet_native_stderr, unreadable_file
+    from ..errors import unreadable_file
+    from .files import quiet_native_stderr
 
     if unreadable_file(path, "a USD file"):
         return {}
@@ -127,25 +134,6 @@ def _matrices(m: np.ndarray) -> Vt.Matrix4dArray:
 
 def _vt(value: np.ndarray, kind):
     return kind.FromNumpy(np.ascontiguousarray(value))
-
-
-def _to_vt_dict(value):
-    """Python data -> what a VtDictionary holds (homogeneous lists become typed arrays)."""
-    if isinstance(value, dict):
-        return {str(k): _to_vt_dict(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        if all(isinstance(v, str) for v in value):
-            return Vt.StringArray(list(value))
-        if all(isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool) for v in value):
-            return Vt.DoubleArray([float(v) for v in value])
-        return Vt.StringArray([str(v) for v in value])
-    if isinstance(value, (np.floating,)):
-        return float(value)
-    if isinstance(value, (np.integer,)):
-        return int(value)
-    if value is None:
-        return ""
-    return value
 
 
 def _identifier(name: str, used: set[str]) -> str:
@@ -227,9 +215,10 @@ def is_our_overlay(path: str) -> bool:
     return bool(prims) and all(p.specifier == Sdf.SpecifierOver for p in prims) and tokens.PROVENANCE_KEY in layer.customLayerData
 
 
-def write_overlay(path: str, inputs: Inputs, comp: Composition, provenance: dict) -> None:
+def write_overlay(path: str, inputs: Inputs, comp: Composition, provenance: JSONObject) -> None:
     """Only the results, as ``over``s on the target's own mesh paths: a layer to
-    sublayer over the sculptor's stage, which is never rewritten."""
+    sublayer over the sculptor's stage, which is never rewritten. ``provenance``: the job's, as the
+    JSON it writes (the stage never imports the job's records)."""
     stage = Usd.Stage.CreateInMemory()
     tgt = inputs.target
     UsdGeom.SetStageUpAxis(stage, tgt.up_axis)
@@ -240,7 +229,7 @@ def write_overlay(path: str, inputs: Inputs, comp: Composition, provenance: dict
         author_composition(prim, comp, inputs.mesh_slice(i), ids)
     stage.SetDefaultPrim(stage.GetPrimAtPath(tgt.root.GetPath().GetPrefixes()[0]))  # a root prim, even for a Mesh target
     layer = stage.GetRootLayer()
-    layer.customLayerData = {tokens.PROVENANCE_KEY: _to_vt_dict(provenance)}
+    layer.customLayerData = {tokens.PROVENANCE_KEY: to_vt_dictionary(provenance)}
     export_layer(stage, path)
 
 
@@ -287,13 +276,14 @@ class AssetWriter:
             mesh = UsdGeom.Mesh.Define(self.stage, path)
             if ms.template is None:  # read once, when the inputs were gathered (load.prepare_training)
                 template.read_templates()
-            for attr_name, value in ms.template.attributes.items():
+            tpl = cast(MeshTemplate, ms.template)  # (read_templates reads every mesh's)
+            for attr_name, value in tpl.attributes.items():
                 mesh.GetPrim().GetAttribute(attr_name).Set(value)
             for attr_name in ("subdivisionScheme", "orientation"):  # fallbacks differ by renderer: author them
                 attr = mesh.GetPrim().GetAttribute(attr_name)
                 if not attr.HasAuthoredValue():
                     attr.Set(attr.Get())
-            self._copy_primvars(ms.template, mesh)
+            self._copy_primvars(tpl, mesh)
             sl = self.inputs.mesh_slice(i)
             pts = self.neutral[sl].astype(np.float32)
             mesh.GetPointsAttr().Set(_vt(pts, Vt.Vec3fArray))
@@ -319,7 +309,7 @@ class AssetWriter:
         binding.CreateGeomBindTransformAttr().Set(Gf.Matrix4d(1.0))
         binding.CreateSkinningMethodAttr().Set(rig.method)
 
-    def _copy_primvars(self, template, mesh: UsdGeom.Mesh) -> None:
+    def _copy_primvars(self, template: MeshTemplate, mesh: UsdGeom.Mesh) -> None:
         out = UsdGeom.PrimvarsAPI(mesh.GetPrim())
         for pv in template.primvars:
             name = f"primvars:{pv.name}"
@@ -413,7 +403,7 @@ class AssetWriter:
         self.stage.SetFramesPerSecond(tokens.TIME_CODES_PER_SECOND)
         self.summary.frames = end
 
-    def add_materials(self, maps: dict[int, list], folder: str) -> None:
+    def add_materials(self, maps: Mapping[int, Sequence[WrittenMap]], folder: str) -> None:
         """A UsdPreviewSurface material per textured mesh, bound to it: a UsdUVTexture per composed
         map (``textures.WrittenMap``: its file in ``folder``, a path relative to the result's layer),
         reading the UVs and feeding the input as the first character's texture did, with its
@@ -431,7 +421,7 @@ class AssetWriter:
             material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
             readers: dict[str, UsdShade.Shader] = {}
             for wm in written:
-                like = wm.like
+                like = cast(TextureMap, wm.like)  # (images.textures keeps it untyped: images never import the stage)
                 if like.varname not in readers:
                     rd = UsdShade.Shader.Define(self.stage, material.GetPath().AppendChild(_identifier(f"{like.varname}Reader", used)))
                     rd.CreateIdAttr("UsdPrimvarReader_float2")
@@ -456,11 +446,12 @@ class AssetWriter:
                 surface.CreateInput(wm.input, in_type).ConnectToSource(tex.ConnectableAPI(), like.output)
             UsdShade.MaterialBindingAPI.Apply(mesh.GetPrim()).Bind(material)
 
-    def save(self, path: str, provenance: dict) -> WriteSummary:
+    def save(self, path: str, provenance: JSONObject) -> WriteSummary:
+        """Bind the shapes, author the animation and ``provenance`` (the job's, as the JSON it writes), and export to ``path``."""
         self._author_bindings_and_animation()
         layer = self.stage.GetRootLayer()
         data = dict(layer.customLayerData)
-        data[tokens.PROVENANCE_KEY] = _to_vt_dict(provenance)
+        data[tokens.PROVENANCE_KEY] = to_vt_dictionary(provenance)
         layer.customLayerData = data
         export_layer(self.stage, path)
         self.summary.path = path
