@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -40,6 +41,32 @@ def test_synth_refuses_it_and_validate_finds_it(tmp_path, fname):
     assert list(tmp_path.iterdir()) == [] and Path(bad).read_bytes() == before
     v = run_cli("validate", bad)
     assert v.returncode == 1 and REFUSED[fname].split(": ", 1)[-1] in v.stdout, v.stdout
+
+
+@pytest.mark.slow
+def test_validate_json_gives_each_finding_its_severity_check_where_and_message():
+    bad, empty = os.path.join(BAD, "nan_offsets.usda"), os.path.join(BAD, "no_mesh.usda")
+    error = {
+        "severity": "error",
+        "check": "blendshapes",
+        "where": f"{bad}:/Ada/Face/eyeBlink_L",
+        "message": "blend shape 'eyeBlink_L' has offsets that are not finite",
+    }
+    res = run_cli("validate", bad, "--json")
+    assert res.returncode == 1 and json.loads(res.stdout) == [error], res.stderr
+    res = run_cli("inspect", bad, "--check", "--json")
+    assert res.returncode == 1 and json.loads(res.stdout)["findings"] == [error], res.stderr
+    warning = {
+        "severity": "warning",
+        "check": "mesh",
+        "where": f"{empty}:/",
+        "message": "no Mesh here: nothing blendsynth can use as a character",
+    }
+    res = run_cli("validate", empty, "--json")
+    assert res.returncode == 0 and json.loads(res.stdout) == [warning], res.stderr
+    res = run_cli("validate", empty, "--strict")
+    text = f"warning: {empty}:/: {warning['message']} [mesh]\n{empty}: 0 error(s), 1 warning(s)\n"
+    assert res.returncode == 1 and res.stdout == text, res.stderr
 
 
 @pytest.mark.slow
