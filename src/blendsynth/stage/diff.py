@@ -132,7 +132,7 @@ def _read(arg: str, like: _Side | None = None) -> _Side:
 def _distance(a: np.ndarray, b: np.ndarray) -> Distance:
     d = np.linalg.norm(a - b, axis=1)
     worst = int(np.argmax(d)) if d.size else 0
-    return Distance(float(np.sqrt((d**2).mean())) if d.size else 0.0, float(d.max()) if d.size else 0.0, worst)
+    return Distance(rms=float(np.sqrt((d**2).mean())) if d.size else 0.0, largest=float(d.max()) if d.size else 0.0, at_point=worst)
 
 
 @dataclass
@@ -167,7 +167,7 @@ def _compare_weights(A: _Side, B: _Side, weight_tolerance: float) -> dict[str, W
         delta = wb - wa
         moved = np.abs(delta) > weight_tolerance
         peak = int(np.argmax(np.abs(delta)))
-        out[c] = WeightChange(int(moved.sum()), float(delta[peak]), peak)
+        out[c] = WeightChange(vertices=int(moved.sum()), largest=float(delta[peak]), at_point=peak)
     return out
 
 

@@ -203,7 +203,7 @@ class CharacterSource:
     # -- units -------------------------------------------------------------------------
     @property
     def units(self) -> Units:
-        return Units(self.meters_per_unit, self.up_axis)
+        return Units(meters_per_unit=self.meters_per_unit, up_axis=self.up_axis)
 
     def set_conversion(self, target: CharacterSource, convert: bool) -> None:
         """Match the target's units and up axis, or refuse."""
