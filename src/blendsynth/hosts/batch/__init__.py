@@ -148,7 +148,7 @@ def _recipe_tasks(
     return tasks, failures, inputs
 
 
-def _shared_outputs(tasks: list[RecipeTask]) -> tuple[dict[str, list[RecipeTask]], set[int], list[str]]:
+def _shared_outputs(tasks: list[RecipeTask]) -> tuple[Mapping[str, list[RecipeTask]], set[int], list[str]]:
     """(the outputs several tasks write, the ids of the tasks refused for a textures folder, the failures):
     two recipes with one output, with one textures folder (out/A.usdc, out/A.usda), or one writing
     inside another's textures folder."""
