@@ -355,3 +355,22 @@ def test_an_error_erases_the_progress_line_and_other_messages_end_it():
         "blendsynth: note: something",
         "blendsynth: error: it failed",
     ]
+
+
+def test_a_ctrl_c_that_python_wraps_in_another_error_is_still_an_interruption(monkeypatch, capsys, tmp_path):
+    import blendsynth.cli as cli
+
+    class Interrupted:  # what a Ctrl-C during a dataclass's creation (a lazy import) comes out as
+        def __set_name__(self, owner, name):
+            raise KeyboardInterrupt
+
+    def command(args):
+        class Record:
+            field = Interrupted()
+
+    monkeypatch.setitem(cli.COMMANDS, "validate", command)
+    stage = tmp_path / "a.usda"
+    stage.write_text("#usda 1.0\n")
+    assert cli.main(["validate", str(stage)]) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and "internal error" not in err and "Traceback" not in err

@@ -97,9 +97,25 @@ def _run(args: argparse.Namespace, verbose: bool) -> int:
         if SIGNALLED:  # SIGTERM landed inside a USD call and came back out as another error: interrupted
             LOGGER.debug(f"after {signal.Signals(SIGNALLED[-1]).name}", exc_info=True)
             return _interrupted(SIGNALLED[-1])
+        if _interrupt_within(e):  # Ctrl-C inside a lazy import's class creation: Python wraps it in a RuntimeError
+            LOGGER.debug("after SIGINT", exc_info=True)
+            return _interrupted(signal.SIGINT)
         LOGGER.debug("internal error", exc_info=True)  # the traceback: in --log-file always, on the terminal with --verbose
         LOGGER.error(f"{type(e).__name__}: {e} (rerun with --verbose for details; please report it)", extra={"label": "internal error"})
         return 1
+
+
+def _interrupt_within(error: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is among the causes of ``error`` (Python 3.11 turns one raised in a
+    descriptor's ``__set_name__``, as a dataclass is made during an import, into a RuntimeError)."""
+    seen: set[int] = set()
+    e: BaseException | None = error
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
 
 
 def _interrupted(signum: int) -> int:
