@@ -166,7 +166,7 @@ class Inbetween:
 
     name: str
     weight: float
-    offsets: Mapping[str, np.ndarray]
+    offsets: Mapping[str, np.ndarray | SparseOffsets]
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,7 +178,7 @@ class Expression:
     """
 
     name: str
-    offsets: Mapping[str, np.ndarray]
+    offsets: Mapping[str, np.ndarray | SparseOffsets]
     inbetweens: tuple[Inbetween, ...] = ()
 
     @classmethod

@@ -11,14 +11,12 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import cast
 
 from ..errors import BlendsynthError
 from ..images.textures import MeshMaps
 from ..options import JobOptions, RunFlags, SynthOptions
 from ..outputs import PREVIEW_FILES, OutputSet, bake_files, not_a_stage_name, texture_folder
 from ..stage.load import Inputs
-from ..stage.materials import TextureMap
 from ..stage.write import input_layer_paths, is_our_overlay
 from .estimates import MemoryEstimate, job_memory, job_time
 
@@ -106,7 +104,7 @@ def _texture_files(inputs: Inputs, meshes: Sequence[MeshMaps]) -> dict[str, str]
         for mm in meshes
         for inp, srcs in mm.maps.items()
         for k, tex in srcs
-        for f in cast(TextureMap, tex).tile_files().values()  # (images.textures types it ``object``: it never sees the stage)
+        for f in tex.tile_files().values()
     }
 
 

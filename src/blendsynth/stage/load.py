@@ -14,7 +14,7 @@ import os
 from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TypeAlias, cast
+from typing import TypeAlias
 
 import numpy as np
 from pxr import Tf, UsdSkel
@@ -122,10 +122,9 @@ class Inputs:
                 ib_offsets[ib][char.name] = _joined(parts, n)
         # (model's Expression and Inbetween hold SparseOffsets too, as their docstrings say; their annotations say arrays)
         inbetweens = tuple(
-            Inbetween(ib, w, cast(Mapping[str, np.ndarray], ib_offsets[ib]))
-            for ib, w in sorted(self.inbetween_weights.get(name, {}).items(), key=lambda kv: kv[1])
+            Inbetween(ib, w, ib_offsets[ib]) for ib, w in sorted(self.inbetween_weights.get(name, {}).items(), key=lambda kv: kv[1])
         )
-        return Expression(name, cast(Mapping[str, np.ndarray], offsets), inbetweens)
+        return Expression(name, offsets, inbetweens)
 
 
 def _joined(pieces: list[tuple[int, Offsets]], n: int) -> Offsets:

@@ -17,7 +17,6 @@ import os
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import cast
 
 from pxr import Sdf, Usd, UsdShade
 
@@ -201,7 +200,7 @@ def character_textures(inputs: Inputs) -> tuple[list[MeshMaps], list[str], list[
                     f"{ms.rel_path}: {', '.join(lacking)} {'has' if len(lacking) == 1 else 'have'} no {n} texture; "
                     "it is composed from the others"
                 )
-        varname = cast(TextureMap, mm.maps[names[0]][0][1]).varname  # (images.textures keeps it untyped)
+        varname = mm.maps[names[0]][0][1].varname
         layout = None
         for src in (inputs.target, inputs.training[mm.maps[names[0]][0][0]]):
             try:

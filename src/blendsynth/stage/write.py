@@ -35,7 +35,6 @@ from ..palette import blended_colours, heat
 from ..version import __version__
 from . import tokens
 from .layer_data import JSONObject, to_vt_dictionary
-from .materials import TextureMap
 from .meshes import MeshTemplate
 from .schema import apply_api, schema_attribute
 from .load import Inputs
@@ -424,7 +423,7 @@ class AssetWriter:
             material.CreateSurfaceOutput().ConnectToSource(surface.ConnectableAPI(), "surface")
             readers: dict[str, UsdShade.Shader] = {}
             for wm in written:
-                like = cast(TextureMap, wm.like)  # (images.textures keeps it untyped: images never import the stage)
+                like = wm.like
                 if like.varname not in readers:
                     rd = UsdShade.Shader.Define(self.stage, material.GetPath().AppendChild(_identifier(f"{like.varname}Reader", used)))
                     rd.CreateIdAttr("UsdPrimvarReader_float2")
