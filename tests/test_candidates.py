@@ -302,3 +302,57 @@ def test_the_report_says_what_the_shared_pool_did_and_the_exhaustive_search_repo
     assert pooled.pool["samples"] == pooled.pool["rounds"] * pooled.n_samples and pooled.pool["fitted"] > 0
     assert pooled.to_dict()["pool"] == pooled.pool
     assert compose(chars, sculpt, SynthOptions(label_search="exhaustive")).report.pool == {}
+
+
+def _region_case(rng, nk, n=60, k=12):
+    """A chain whose labelling has five runs of sets, and random best own sets."""
+    edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    runs = [np.sort(rng.choice(k, nk, replace=False)) for _ in range(5)]
+    chosen = np.array([runs[(i // 7) % 5] for i in range(n)])
+    best = np.array([np.sort(rng.choice(k, nk, replace=False)) for _ in range(n)])
+    return edges, chosen, best
+
+
+@pytest.mark.kernels
+@pytest.mark.parametrize("nk", [1, 2, 3])
+def test_a_region_message_is_the_brute_force_minimum_over_the_senders_list_compiled_or_not(nk, monkeypatch):
+    from blendsynth.geometry import kernels
+    from blendsynth.geometry.regions import PADDING_COST, _RegionMessages, region_lists
+
+    rng = np.random.default_rng(nk)
+    edges, chosen, best = _region_case(rng, nk)
+    lists = region_lists(chosen, edges, best)
+    assert len(np.unique(lists.count)) > 1  # lists of several lengths: the padding is exercised
+    g = _RegionMessages(edges, lists, alpha=0.3)
+    pre = (rng.random((len(g.src), lists.sets.shape[1])) * 3).astype(np.float32)
+    pre[np.arange(pre.shape[1])[None] >= lists.count[g.src][:, None]] = PADDING_COST
+    d = np.arange(len(g.src))
+    compiled = g.send(pre, d)
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    numpy_path = _RegionMessages(edges, lists, alpha=0.3).send(pre, d)
+    assert np.array_equal(compiled, numpy_path)  # the same bits
+    for i in d:
+        mine, theirs = lists.sets[g.dst[i]], lists.sets[g.src[i]]
+        overlap = (mine[:, None, :, None] == theirs[None, :, None, :]).sum(axis=(2, 3))
+        want = (pre[i][None, :] + np.float32(0.6) * (nk - overlap)).min(axis=1)
+        assert np.allclose(compiled[i], want - want.min(), atol=1e-6)
+
+
+def test_a_regions_list_holds_its_set_first_the_sets_between_it_and_its_neighbours_and_what_was_chosen_elsewhere():
+    from itertools import combinations
+
+    from blendsynth.geometry.regions import LIST_SETS, region_lists
+
+    rng = np.random.default_rng(3)
+    edges, chosen, best = _region_case(rng, 3)
+    lists = region_lists(chosen, edges, best)
+    assert lists.region.max() + 1 == 9  # the chain's runs of one set
+    assert (lists.sets[:, 0] == chosen).all() and (lists.index(chosen) == 0).all()
+    for s in (10, 30):  # a sample inside a run: its neighbours' sets and every set between
+        held = {tuple(r) for r in lists.sets[s, : lists.count[s]].tolist()}
+        for other in (chosen[s - 7], chosen[s + 7]):
+            union = sorted(set(chosen[s]) | set(other))
+            assert set(combinations(union, 3)) <= held
+        assert {tuple(r) for r in np.unique(chosen, axis=0).tolist()} <= held  # chosen anywhere
+        assert tuple(best[s]) in held
+    assert lists.count.max() <= LIST_SETS and (np.diff(lists.sets, axis=2) > 0).all()

@@ -147,13 +147,27 @@ def restrict(layout: Layout, forms: Forms, target: np.ndarray, space: LabelSpace
 
 
 def over_characters(
-    layout: Layout, forms: Forms, target: np.ndarray, shift: np.ndarray | None, cand: np.ndarray, shared: bool = False
+    layout: Layout,
+    forms: Forms,
+    target: np.ndarray,
+    shift: np.ndarray | None,
+    cand: np.ndarray,
+    shared: bool = False,
+    rows: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Transitions | None]:
     """(gram, linear, constant, transitions) of each sample over its characters ``cand`` (S, T),
     with the position term at the frame ``shift`` (as ``restrict`` and ``frame.at_frame`` make
-    them); ``shared``: every row of ``cand`` is the same (see ``restricted``)."""
-    gram, linear, moving = restricted(layout, cand, forms.linear, forms.moving, shared)
-    constant, pos = forms.constant, layout.positions
+    them); ``shared``: every row of ``cand`` is the same (see ``restricted``); ``rows`` (sorted,
+    unique): only those samples' (``cand`` one row each)."""
+    if rows is None:
+        gram, linear, moving = restricted(layout, cand, forms.linear, forms.moving, shared)
+        constant, pos = forms.constant, layout.positions
+    else:
+        if layout.sub_gram is None:
+            raise ValueError("restricted problems need the pruned search's layout (its Gram blocks)")
+        gram, linear = layout.sub_gram.block(cand, rows), forms.linear[rows[:, None], cand]
+        moving = None if forms.moving is None else forms.moving.rows(rows).over(cand)
+        constant, pos = forms.constant[rows], None if layout.positions is None else layout.positions.rows(rows)
     if pos is not None and shift is not None:
         pos = pos.over(cand)
         linear, constant = pos.with_frame(linear, constant, pos.sculpt_means(target, shift))

@@ -26,6 +26,15 @@
  *   minima of pre over the labels containing each of the label's o-subsets + c_o; then
  *   minus its minimum. Level o: subset j's labels are flat_o[start_o[j]:start_o[j + 1]],
  *   sub_o (P, C(n_k, o)) the ids of each label's o-subsets; c_o = float32(2 alpha (n_k - o)).
+ * region_messages(pre, out, region, pair, n_src, n_dst, consts, set_size, M, sender_1, receiver_1, width_1, ...3)
+ *   the region search's messages (regions._RegionMessages.send) for every row i of pre (D, M):
+ *   out = the least of min pre + consts[0] and, for o = 1..n_k, the minima of pre over the
+ *   sender's labels holding each o-subset of the receiver's label + consts[o]; minus its
+ *   minimum. Level o: sender_o (R, M, C(n_k, o)) the local ids (below width_o) of the o-subsets
+ *   of each region's labels, receiver_o (Q, M, C(n_k, o)) those of a region pair's receiver
+ *   labels in its sender's region (width_o: none); row i is from region region[i] over the pair
+ *   pair[i]; only its sender's first n_src[i] and its receiver's first n_dst[i] labels are real
+ *   (the rest copies of the first: their messages are the first's).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -261,11 +270,83 @@ static PyObject *pool_messages(PyObject *self, PyObject *args)
     return FINISH(all, done);
 }
 
+static PyObject *region_messages(PyObject *self, PyObject *args)
+{
+    (void)self;
+    Py_buffer pre, out, reg, msg, nsr, nds, cst, s1, r1, s2, r2, s3, r3;
+    Py_ssize_t nk, M, w1, w2, w3;
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*y*nny*y*ny*y*ny*y*n", &pre, &out, &reg, &msg, &nsr, &nds, &cst, &nk, &M, &s1, &r1, &w1, &s2, &r2,
+                          &w2, &s3, &r3, &w3))
+        return NULL;
+    Py_buffer *all[] = {&pre, &out, &reg, &msg, &nsr, &nds, &cst, &s1, &r1, &s2, &r2, &s3, &r3};
+    int done = 0;
+    Py_ssize_t rows = 0;
+    int ok = whole(&pre, 4 * M, &rows, "pre") && whole(&out, 4 * M, NULL, "out");
+    if (ok && (nk < 1 || nk > 3 || out.len != pre.len || reg.len != 8 * rows || msg.len != 8 * rows || nsr.len != 8 * rows || nds.len != 8 * rows || cst.len != 4 * (nk + 1))) {
+        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3, out the shape of pre, one region and message per row");
+        ok = 0;
+    }
+    const int64_t *snd[3] = {s1.buf, s2.buf, s3.buf}, *rcv[3] = {r1.buf, r2.buf, r3.buf};
+    const Py_ssize_t width[3] = {w1, w2, w3}, slen[3] = {s1.len, s2.len, s3.len}, rlen[3] = {r1.len, r2.len, r3.len};
+    Py_ssize_t subs[3] = {0, 0, 0}, most = 1;
+    for (Py_ssize_t o = 1; ok && o <= nk; o++) {
+        subs[o - 1] = nk == 3 && o < 3 ? 3 : (nk == 2 && o == 1 ? 2 : 1); /* C(n_k, o) */
+        if (width[o - 1] < 1 || slen[o - 1] % (8 * M * subs[o - 1]) || rlen[o - 1] % (8 * M * subs[o - 1])) {
+            PyErr_SetString(PyExc_ValueError, "each level's tables one row of C(n_k, o) ids per label");
+            ok = 0;
+        }
+        if (width[o - 1] + 1 > most) most = width[o - 1] + 1;
+    }
+    if (ok) {
+        const float *pr = pre.buf, *c = cst.buf;
+        const int64_t *rg = reg.buf, *mg = msg.buf, *ns = nsr.buf, *nd = nds.buf;
+        float *ou = out.buf;
+        float *mins = malloc(sizeof(float) * (size_t)most);
+        if (!mins) {
+            PyErr_NoMemory();
+        } else {
+            Py_BEGIN_ALLOW_THREADS
+            for (Py_ssize_t i = 0; i < rows; i++) {
+                const float *a = pr + i * M;
+                float *o_ = ou + i * M;
+                const Py_ssize_t ms = ns[i] < M ? ns[i] : M, md = nd[i] < M ? nd[i] : M;
+                float amin = INFINITY;
+                for (Py_ssize_t l = 0; l < ms; l++)
+                    if (a[l] < amin) amin = a[l];
+                const float top = amin + c[0];
+                for (Py_ssize_t l = 0; l < md; l++) o_[l] = top;
+                for (Py_ssize_t o = 1; o <= nk; o++) {
+                    const Py_ssize_t C = subs[o - 1], w = width[o - 1];
+                    const int64_t *sd = snd[o - 1] + rg[i] * M * C, *rv = rcv[o - 1] + mg[i] * M * C;
+                    for (Py_ssize_t j = 0; j <= w; j++) mins[j] = INFINITY;
+                    for (Py_ssize_t l = 0; l < ms; l++)
+                        for (Py_ssize_t j = 0; j < C; j++)
+                            if (a[l] < mins[sd[l * C + j]]) mins[sd[l * C + j]] = a[l];
+                    for (Py_ssize_t q = 0; q < md; q++) {
+                        float g = gather_min(mins, rv + q * C, C) + c[o];
+                        if (g < o_[q]) o_[q] = g;
+                    }
+                }
+                float omin = INFINITY;
+                for (Py_ssize_t l = 0; l < md; l++)
+                    if (o_[l] < omin) omin = o_[l];
+                for (Py_ssize_t l = 0; l < md; l++) o_[l] -= omin;
+                for (Py_ssize_t l = md; l < M; l++) o_[l] = o_[0];
+            }
+            Py_END_ALLOW_THREADS
+            free(mins);
+            done = 1;
+        }
+    }
+    return FINISH(all, done);
+}
+
 static PyMethodDef methods[] = {
     {"messages", messages, METH_VARARGS, "One group's message updates (see the file's comment)."},
     {"accumulate", accumulate, METH_VARARGS, "Beliefs += the summed deltas of each receiver."},
     {"add_each", add_each, METH_VARARGS, "Beliefs += each delta in turn."},
     {"pool_messages", pool_messages, METH_VARARGS, "The shared-pool search's messages (see the file's comment)."},
+    {"region_messages", region_messages, METH_VARARGS, "The region search's messages (see the file's comment)."},
     {NULL, NULL, 0, NULL},
 };
 

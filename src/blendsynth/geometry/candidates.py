@@ -48,6 +48,8 @@ EXHAUSTIVE_LABELS = 1140
 #: the third).
 POOL_ROUNDS = 4
 POOL_RTOL = 1e-4
+#: ... and the gain per second of the round (relative to the energy) below which they stop.
+POOL_RATE = 1e-4
 #: Message changes below this (times 2 alpha n_k) leave a node clean, as in ``sequential_bp``.
 MESSAGE_TOLERANCE = 1e-3
 #: Stop when the best energy improved by less than this (relative) over ``PATIENCE`` iterations.
@@ -112,18 +114,26 @@ class SubGram:
             )
         return out
 
-    def block(self, cand: np.ndarray) -> np.ndarray:
-        """(S, T, T) each sample's Gram matrix over its characters ``cand`` (S, T)."""
+    def block(self, cand: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """(S, T, T) each sample's Gram matrix over its characters ``cand`` (S, T); with ``rows``
+        (sorted, unique), only those samples' (cand (len(rows), T))."""
         s, t = cand.shape
         out = np.zeros((s, t, t))
-        for rows, cols, vals, feats, weight in self.terms:
-            for a in range(0, len(rows), _BLOCK_ENTRIES):
-                r, c, v = rows[a : a + _BLOCK_ENTRIES], cols[a : a + _BLOCK_ENTRIES], vals[a : a + _BLOCK_ENTRIES]
+        at = None
+        if rows is not None:
+            at = np.full(self.n_samples, -1, dtype=np.int64)
+            at[rows] = np.arange(len(rows))
+        for every, cols, vals, feats, weight in self.terms:
+            r_all = every if at is None else at[every]
+            keep = slice(None) if at is None else r_all >= 0
+            r_all, cols, vals = r_all[keep], cols[keep], vals[keep]
+            for a in range(0, len(r_all), _BLOCK_ENTRIES):
+                r, c, v = r_all[a : a + _BLOCK_ENTRIES], cols[a : a + _BLOCK_ENTRIES], vals[a : a + _BLOCK_ENTRIES]
                 f = feats[cand[r], c[:, None]]  # (B, T, 3): the candidates' features at each entry's site
                 prod = np.einsum("btc,buc->btu", f, f) * (weight * v)[:, None, None]
                 first = np.r_[0, np.flatnonzero(np.diff(r)) + 1]  # rows are sorted: sum each run
                 out[r[first]] += np.add.reduceat(prod, first, axis=0)
-        return self._finish(out, cand)
+        return self._finish(out, cand, rows)
 
     def shared(self, chars: np.ndarray) -> np.ndarray:
         """(S, u, u) every sample's Gram matrix over the same characters ``chars`` (u,): each
@@ -139,16 +149,18 @@ class SubGram:
                 out += op[:, a : a + step] @ (weight * np.matmul(g, g.transpose(0, 2, 1)).reshape(-1, u * u))
         return self._finish(out.reshape(-1, u, u), np.broadcast_to(chars, (self.n_samples, u)))
 
-    def _finish(self, out: np.ndarray, cand: np.ndarray) -> np.ndarray:
-        """The blocks with the position term and the penalty added (when set)."""
+    def _finish(self, out: np.ndarray, cand: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """The blocks with the position term and the penalty added (when set); ``rows``: the
+        samples they are of (None: all)."""
         s, t = cand.shape
+        idx = np.arange(s) if rows is None else rows
         if self.positions is not None:
             mass, means = self.positions
-            m = means[np.arange(s)[:, None], cand]
-            out += mass[:, None, None] * np.matmul(m, m.transpose(0, 2, 1))
+            m = means[idx[:, None], cand]
+            out += mass[idx][:, None, None] * np.matmul(m, m.transpose(0, 2, 1))
         if self.penalty is not None:
             d = np.arange(t)
-            out[:, d, d] += self.penalty[np.arange(s)[:, None], cand]
+            out[:, d, d] += self.penalty[idx[:, None], cand]
         return out
 
 

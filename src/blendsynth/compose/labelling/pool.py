@@ -1,9 +1,10 @@
-"""The pruned search's second step, a pool of sets shared between neighbours (decision 016):
-rounds of belief propagation in which every sample may take any set of the pool (``pool_of``:
-the sets chosen, each sample's best own set, the sets between neighbours' different sets), each
-round started from the last labelling and kept only where it lowers the energy; the rounds stop
-when one gains less than ``POOL_RTOL`` (at most ``POOL_ROUNDS``). Per-sample lists alone ended
-0.6-6% above the exhaustive search's energy; with the rounds, at or below it."""
+"""The pruned search's second step, the sets shared between neighbouring regions (decision 016):
+rounds of belief propagation in which every sample of a region (a connected run of one set) may
+take any set of its region's list (``geometry.regions``: its set, the sets between it and each
+neighbouring region, its samples' best own sets), each round started from the last labelling
+and kept only where it lowers the energy. The rounds stop when one gains less than
+``POOL_RTOL`` of the energy, or less than ``POOL_RATE`` of it per second of the round (at most
+``POOL_ROUNDS``). A (sample, set) fit is made once over all rounds."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ import time
 
 import numpy as np
 
-from ...geometry.bp import LabelSpace
-from ...geometry.candidates import POOL_ROUNDS, POOL_RTOL, PoolSpace, pool_bp, pool_energy, pool_index, pool_of
+from ...geometry.candidates import POOL_RATE, POOL_ROUNDS, POOL_RTOL, PoolSpace, _energy
+from ...geometry.regions import PADDING_COST, RegionLists, padded_unary, region_bp, region_lists, set_codes
 from ..problem import Problem, over_characters
 from ..unary import unary_costs
 from .base import LabellingTask
@@ -20,80 +21,91 @@ from .pruned import Pick, PrunedLists
 
 
 class SharedPool(PrunedLists):
-    """The lists, then the shared pool's rounds."""
+    """The lists, then the rounds over the regions' lists."""
 
     def _improve(self, task: LabellingTask, pick: Pick, own: np.ndarray) -> Pick:
         n, edges, alpha = len(task.unary), task.layout.sampling.edges, self.settings.options.alpha
         rows = np.arange(n)
         best_own = own[rows, np.argmin(task.unary, axis=1)]
-        costs = _PoolCosts(self, task)
+        costs = _RegionCosts(self, task)
         t0, stats = time.perf_counter(), dict(rounds=0, samples=0, weighed=0, sets=0, fitted=0)
         for r in range(POOL_ROUNDS):
+            t_round = time.perf_counter()
             task.progress(f"compose: labelling, shared sets, round {r + 1} of at most {POOL_ROUNDS}", 0.7 + 0.15 * r / POOL_ROUNDS)
-            pool = pool_of(pick.chosen, edges, best_own)
-            u = costs.of(pool)
-            start = pool_index(pool, pick.chosen)
-            before = pool_energy(u, edges, pool, alpha, start)
-            res = pool_bp(u, edges, pool, alpha, start, max_iterations=self.settings.options.bp_iterations)
-            stats.update(rounds=r + 1, samples=stats["samples"] + n, weighed=stats["weighed"] + u.size, sets=max(stats["sets"], len(pool)))
+            lists = region_lists(pick.chosen, edges, best_own)
+            u = costs.of(lists)
+            start = lists.index(pick.chosen)
+            before = _energy(u, np.asarray(edges).reshape(-1, 2), lists.sets, alpha, start)
+            res = region_bp(u, edges, lists, alpha, start, max_iterations=self.settings.options.bp_iterations)
+            stats.update(
+                rounds=r + 1,
+                samples=stats["samples"] + n,
+                weighed=stats["weighed"] + int(lists.count.sum()),
+                sets=max(stats["sets"], int(lists.count.max())),
+            )
             pick.add(res)
             gain = before - res.energy
             if gain > 1e-12 * abs(before):  # lower, beyond the rounding of fits made from other Gram blocks
-                pick.chosen, pick.cost, pick.energy = pool[res.labels], u[rows, res.labels], res.energy
-            if gain <= POOL_RTOL * abs(before):
+                pick.chosen, pick.cost, pick.energy = lists.sets[rows, res.labels], u[rows, res.labels], res.energy
+            if gain <= POOL_RTOL * abs(before) or gain <= POOL_RATE * abs(before) * (time.perf_counter() - t_round):
                 break
-        pick.over = costs.over
-        pick.pool = dict(stats, fitted=len(costs.fitted) * n, seconds=time.perf_counter() - t0)
+        pick.pool = dict(stats, fitted=costs.fitted, seconds=time.perf_counter() - t0)
         return pick
 
-    def _chosen_problem(self, task: LabellingTask, pick: Pick) -> Problem:
-        """The chosen sets' problems, taken from those over the pools' characters."""
-        over = pick.over
-        if over is None or over.cand is None:
-            return super()._chosen_problem(task, pick)
-        nk, rows = task.problem.space.set_size, np.arange(len(pick.chosen))
-        idx = np.searchsorted(over.cand[0], pick.chosen)
-        gram, linear = over.gram[rows[:, None, None], idx[:, :, None], idx[:, None, :]], over.linear[rows[:, None], idx]
-        moving = None if over.moving is None else over.moving.over(idx)
-        return Problem(
-            gram=gram,
-            linear=linear,
-            constant=over.constant,
-            moving=moving,
-            space=LabelSpace(n_characters=nk, set_size=nk),
-            cand=pick.chosen,
-            shift=task.problem.shift,
-        )
 
-
-class _PoolCosts:
-    """The unary costs of the pools' sets: the problems over the characters the pools use (grown
-    as they need more), and each set's costs, fitted once (a set's fit does not depend on the
-    pool it is in)."""
+class _RegionCosts:
+    """The unary costs of the regions' lists: each (sample, set) fitted once over all rounds,
+    over the Gram blocks of its region's characters."""
 
     def __init__(self, search: SharedPool, task: LabellingTask):
         self.search, self.task = search, task
-        self.over: Problem | None = None
-        self.chars: np.ndarray | None = None  # (C,) the characters ``over`` is over
-        self.fitted: dict[tuple[int, ...], np.ndarray] = {}
+        self.known: dict[tuple[int, ...], np.ndarray] = {}  # a set -> (S,) its fits (NaN: not yet)
+        self.fitted = 0  # (sample, set) fits made
+        self.over: Problem | None = None  # the problems over the characters ``chars``
+        self.chars: np.ndarray | None = None
 
-    def of(self, pool: np.ndarray) -> np.ndarray:
-        """(S, P) every sample's cost of every set of ``pool`` (P, n_k)."""
-        over, chars = self._over(pool)
-        keys = [tuple(c) for c in pool.tolist()]
-        new = [i for i, key in enumerate(keys) if key not in self.fitted]
-        if new:  # a set's fit does not depend on the pool it is in: only new sets are fitted
-            space = PoolSpace(subsets=np.searchsorted(chars, pool[new]))
-            costs = unary_costs(over.gram, over.linear, over.constant, space, threads=self.search.threads, transitions=over.moving)
-            self.fitted.update(zip((keys[i] for i in new), costs.T))
-        return np.stack([self.fitted[key] for key in keys], axis=1)
+    def of(self, lists: RegionLists) -> np.ndarray:
+        """(S, M) every sample's cost of every label of its list (padded labels: ``PADDING_COST``)."""
+        sets = lists.sets
+        n, m, nk = sets.shape
+        codes = set_codes(sets)
+        _, at, inv = np.unique(codes.ravel(), return_index=True, return_inverse=True)
+        keys, inv = sets.reshape(-1, nk)[at], inv.reshape(n, m)
+        blank = np.full(n, np.nan)
+        table = np.stack([self.known.get(tuple(k), blank) for k in keys.tolist()])  # (U, S)
+        cost = table[inv, np.arange(n)[:, None]]
+        real = np.arange(m)[None, :] < lists.count[:, None]
+        missing = np.isnan(cost) & real
+        if missing.any():
+            self._fit(lists, keys, inv, missing, table)
+            cost = table[inv, np.arange(n)[:, None]]
+            for i, key in enumerate(keys.tolist()):
+                self.known[tuple(key)] = table[i]
+        return padded_unary(np.where(real, cost, PADDING_COST), lists.count)
 
-    def _over(self, pool: np.ndarray) -> tuple[Problem, np.ndarray]:
-        """(the problems over every character of ``pool`` and of the earlier pools, those characters)."""
+    def _fit(self, lists: RegionLists, keys: np.ndarray, inv: np.ndarray, missing: np.ndarray, table: np.ndarray) -> None:
+        """Fit the ``missing`` (S, M) labels into ``table`` (U, S): per region, its samples that
+        miss any over the sets they miss."""
+        region = lists.region
+        need = np.flatnonzero(missing.any(axis=1))
+        over, chars = self._over(keys[np.unique(inv[missing])])
+        for r in np.unique(region[need]).tolist():
+            at = need[region[need] == r]
+            ids = np.unique(inv[at][missing[at]])
+            space = PoolSpace(subsets=np.searchsorted(chars, keys[ids]))
+            moving = None if over.moving is None else over.moving.rows(at)
+            got = unary_costs(over.gram[at], over.linear[at], over.constant[at], space, threads=self.search.threads, transitions=moving)
+            table[ids[:, None], at[None, :]] = got.T
+            self.fitted += got.size
+
+    def _over(self, sets: np.ndarray) -> tuple[Problem, np.ndarray]:
+        """(the problems over every character of ``sets`` and of the earlier rounds', those
+        characters): the Gram matrices formed once per site (``SubGram.shared``) and kept while
+        the rounds need no other character."""
         over, known, task = self.over, self.chars, self.task
-        if over is not None and known is not None and np.isin(pool, known).all():
+        if over is not None and known is not None and np.isin(sets, known).all():
             return over, known
-        chars = np.unique(pool) if known is None else np.union1d(known, pool)
+        chars = np.unique(sets) if known is None else np.union1d(known, sets)
         every = np.tile(chars, (len(task.unary), 1))
         gram, linear, constant, moving = over_characters(task.layout, task.forms, task.target, task.problem.shift, every, shared=True)
         self.over = Problem(gram=gram, linear=linear, constant=constant, moving=moving, space=task.problem.space, cand=every)

@@ -1,0 +1,204 @@
+"""The pruned search's shared sets with the region as the unit (decision 016, issue 39).
+
+A labelling's regions are the connected runs of samples with one set. Every sample of a region
+weighs the same list: its region's set, every n_k-subset of the characters of its set and a
+neighbouring region's (what the boundary between them could become) and its samples' best sets
+of their own lists. So a region can flip whole to a set only its boundary sees (what a list per
+boundary sample could not do: commit d603f02), while the lists stay as long as a region's
+boundaries, not as the whole labelling's (the shared pool weighed every set at every sample: its
+cost grew with the library's boundaries, 1,900 sets at K = 50 on ICT identities).
+
+``region_bp`` is ``list_bp``'s loop over those lists: the message from s to t at t's set q is the
+least of min b_s + 2 alpha n_k and, for each o-subset of q, the minimum of b_s over s's labels
+holding it + 2 alpha (n_k - o) (the lattice of ``LabelSpace.min_convolve``, one per region: the
+o-subsets of its list's sets), O(M n_k^2) per message; compiled in ``_bp_kernel.region_messages``,
+the same bits as numpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from . import kernels
+from .bp import BPResult
+from .candidates import _directed, _run
+
+#: The most sets a region's list holds (its parts in order: its set, the sets between it and its
+#: neighbours, its and its neighbours' samples' best own sets, the sets chosen elsewhere), so a
+#: sample's labels do not grow with the library.
+LIST_SETS = 128
+#: A padded label's unary cost (never chosen: above any real label's cost plus its smoothness).
+PADDING_COST = 1e20
+
+
+@dataclass(frozen=True)
+class RegionLists:
+    """Every sample's labels as its region's list (``region_lists``).
+
+    region : (S,) each sample's region (a connected run of one set)
+    sets : (S, M, n_k) its labels as sorted character sets, padded with copies of its first
+    count : (S,) how many of them are real (the rest is padding)
+    """
+
+    region: np.ndarray
+    sets: np.ndarray
+    count: np.ndarray
+
+    def index(self, chosen: np.ndarray) -> np.ndarray:
+        """(S,) each sample's label that is its set ``chosen`` (S, n_k) (each must be in its list)."""
+        hit = (self.sets == chosen[:, None, :]).all(axis=2)
+        if not hit.any(axis=1).all():
+            raise ValueError("a sample's set is not in its region's list")
+        return hit.argmax(axis=1)
+
+
+def regions_of(chosen: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """(S,) the region of every sample: the connected runs of samples with one set ``chosen`` (S, n_k)."""
+    n = len(chosen)
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    same = (chosen[edges[:, 0]] == chosen[edges[:, 1]]).all(axis=1)
+    a, b = edges[same, 0], edges[same, 1]
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
+def region_lists(chosen: np.ndarray, edges: np.ndarray, best_own: np.ndarray) -> RegionLists:
+    """Each region's list: its set (first), every n_k-subset of the characters of its set and a
+    neighbouring region's, the best own sets ``best_own`` (S, n_k) of its samples and of its
+    neighbouring regions' samples, and the sets chosen anywhere (without these two, ICT
+    identities at K = 20 ended at 19.10 and 18.55 against the shared pool's 18.33)."""
+    n, nk = chosen.shape
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    region = regions_of(chosen, edges)
+    n_regions = int(region.max()) + 1 if n else 0
+    first = np.full(n_regions, n, dtype=np.int64)
+    np.minimum.at(first, region, np.arange(n))
+    own = chosen[first]  # (R, n_k) each region's set
+    ra, rb = region[edges[:, 0]], region[edges[:, 1]]
+    cross = ra != rb
+    pairs = np.unique(np.concatenate([np.stack([ra[cross], rb[cross]], 1), np.stack([rb[cross], ra[cross]], 1)]), axis=0)
+    unions = np.sort(np.concatenate([own[pairs[:, 0]], own[pairs[:, 1]]], axis=1), axis=1) if len(pairs) else np.zeros((0, 2 * nk), int)
+    between = {}  # a union's characters -> its n_k-subsets
+    lists: list[list[np.ndarray]] = [[own[r : r + 1]] for r in range(n_regions)]
+    for (r, _), row in zip(pairs.tolist(), unions.tolist()):
+        chars = tuple(sorted(set(row)))
+        if chars not in between:
+            between[chars] = np.array(list(combinations(chars, nk)), dtype=np.int64).reshape(-1, nk)
+        lists[r].append(between[chars])
+    order = np.argsort(region, kind="stable")
+    starts = np.r_[0, np.flatnonzero(np.diff(region[order])) + 1, n]
+    mine = [np.unique(best_own[order[starts[r] : starts[r + 1]]], axis=0) for r in range(n_regions)]
+    for r in range(n_regions):
+        lists[r].append(mine[r])
+    for r, r2 in pairs.tolist():
+        lists[r].append(mine[r2])
+    sizes = np.bincount(region, minlength=n_regions)
+    every = own[np.argsort(-sizes, kind="stable")]  # the sets chosen anywhere, the widest-held first
+    for r in range(n_regions):
+        lists[r].append(every)
+    return _padded(region, own, lists)
+
+
+def _padded(region: np.ndarray, own: np.ndarray, lists: list[list[np.ndarray]]) -> RegionLists:
+    """The lists as (S, M, n_k), each region's set first, padded with copies of it."""
+    nk = own.shape[1]
+    uniq = []
+    for parts in lists:
+        every = np.concatenate(parts).reshape(-1, nk)
+        _, first = np.unique(set_codes(every), return_index=True)
+        uniq.append(every[np.sort(first)][:LIST_SETS])  # in the order of the parts, its own set first
+    counts = np.array([len(u) for u in uniq], dtype=np.int64)
+    m = int(counts.max()) if len(counts) else 1
+    table = np.repeat(own[:, None, :], m, axis=1)
+    for r, u in enumerate(uniq):
+        table[r, : len(u)] = u
+    return RegionLists(region=region, sets=table[region], count=counts[region])
+
+
+def padded_unary(unary: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """``unary`` (S, M) with the padded labels at ``PADDING_COST``."""
+    out = unary.copy()
+    out[np.arange(out.shape[1])[None, :] >= count[:, None]] = PADDING_COST
+    return out
+
+
+def set_codes(sets: np.ndarray) -> np.ndarray:
+    """Integer codes of sorted character sets (..., n_k), one per set (the sets' own order)."""
+    return _codes(sets, int(sets.max()) + 2 if sets.size else 1)
+
+
+def _codes(sets: np.ndarray, base: int) -> np.ndarray:
+    """Integer codes of sorted character sets (..., o): sum c_i base^i."""
+    powers = base ** np.arange(sets.shape[-1], dtype=np.int64)
+    return (sets.astype(np.int64) * powers).sum(axis=-1)
+
+
+class _RegionMessages:
+    """The directed messages of ``region_bp``. Per level o (1..n_k): every region's local ids of
+    the o-subsets of its list's sets (``sender`` (R, M, C(n_k, o))) and, per pair of a sender's
+    and a receiver's region that a message joins, the ids in the sender's region of the
+    o-subsets of each receiver label (``receiver`` (Q, M, C(n_k, o)); ``width`` (the padding id)
+    where the sender's list has none). A message inside a region reads its region's own ids."""
+
+    def __init__(self, edges: np.ndarray, lists: RegionLists, alpha: float):
+        self.src, self.dst, self.rev = _directed(edges)
+        sets, region = lists.sets, lists.region
+        n, m, nk = sets.shape
+        self.nk, self.m, self.step = nk, m, np.float32(2.0 * alpha)
+        n_regions = int(region.max()) + 1
+        first = np.full(n_regions, n, dtype=np.int64)
+        np.minimum.at(first, region, np.arange(n))
+        rs, rd = region[self.src], region[self.dst]
+        pairs, self.pair = np.unique(np.stack([rs, rd], axis=1), axis=0, return_inverse=True)
+        self.pair = self.pair.ravel().astype(np.int64)
+        self.region_of_src, self.counts = rs, lists.count
+        base = int(sets.max()) + 2
+        self.levels = []  # (o, sender ids (R, M, C), receiver ids (Q, M, C), width)
+        for o in range(1, nk + 1):
+            picks = np.array(list(combinations(range(nk), o)), dtype=np.int64)
+            codes = _codes(sets[first][:, :, picks], base)  # (R, M, C)
+            span = int(codes.max()) + 1
+            uniq, inv = np.unique((np.arange(n_regions)[:, None, None] * span + codes).ravel(), return_inverse=True)
+            lo = np.searchsorted(uniq, np.arange(n_regions) * span)  # each region's first id
+            sender = inv.reshape(codes.shape) - lo[:, None, None]
+            width = int(sender.max()) + 1
+            want = pairs[:, 0, None, None] * span + codes[pairs[:, 1]]  # (Q, M, C) receiver subsets, in the sender's keys
+            at = np.minimum(np.searchsorted(uniq, want), len(uniq) - 1)
+            receiver = np.where(uniq[at] == want, at - lo[pairs[:, 0]][:, None, None], width)
+            self.levels.append((o, sender.astype(np.int64), receiver.astype(np.int64), width))
+        self.kernel = kernels.get("_bp_kernel") if nk <= 3 else None  # the compiled loop: the same bits
+        self.constants = np.array([self.step * (nk - o) for o in range(nk + 1)], dtype=np.float32)
+        empty = (np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 1)
+        self.tables = [t for _, s, r, w in self.levels for t in (s, r, w)] + [t for _ in range(3 - nk) for t in empty]
+
+    def send(self, pre: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """(D, M) the messages ``d`` from ``pre`` (D, M), normalized to a minimum of 0."""
+        pre = np.ascontiguousarray(pre, dtype=np.float32)
+        rs, pair = np.ascontiguousarray(self.region_of_src[d]), np.ascontiguousarray(self.pair[d])
+        if self.kernel is not None:
+            out = np.empty_like(pre)
+            counts = [np.ascontiguousarray(self.counts[v[d]]) for v in (self.src, self.dst)]
+            self.kernel.region_messages(pre, out, rs, pair, *counts, self.constants, self.nk, self.m, *self.tables)
+            return out
+        rows = np.arange(len(d))
+        out = np.repeat((pre.min(axis=1) + self.constants[0])[:, None], self.m, axis=1)  # nothing shared
+        for o, sender, receiver, width in self.levels:
+            mins = np.full((len(d), width + 1), np.float32(np.inf), np.float32)
+            ids = sender[rs]  # (D, M, C)
+            np.minimum.at(mins, (rows[:, None, None], ids), np.broadcast_to(pre[:, :, None], ids.shape))
+            got = mins[rows[:, None, None], receiver[pair]].min(axis=2)
+            np.minimum(out, got + self.constants[o], out=out)
+        return out - out.min(axis=1, keepdims=True)
+
+
+def region_bp(
+    unary: np.ndarray, edges: np.ndarray, lists: RegionLists, alpha: float, start: np.ndarray, *, max_iterations: int = 60
+) -> BPResult:
+    """``list_bp`` over the regions' lists ``lists`` (unary (S, M), padded labels at
+    ``PADDING_COST``); ``start`` (S,) is kept unless BP finds lower."""
+    return _run(unary, edges, lists.sets, lambda e: _RegionMessages(e, lists, alpha), alpha, max_iterations, start=start)
