@@ -11,15 +11,10 @@ import procedural
 from blendsynth import SynthOptions, compose
 from blendsynth.errors import InputError
 from blendsynth.geometry.candidates import (
-    PoolSpace,
     SubGram,
-    _PoolMessages,
     candidate_characters,
     candidate_sets,
     list_bp,
-    pool_bp,
-    pool_energy,
-    pool_of,
 )
 from test_bp import tree_dp
 
@@ -54,72 +49,35 @@ def test_list_bp_is_exact_on_trees_with_each_node_its_own_characters(shape, k, t
         assert res.converged
 
 
-def _random_pool(rng, k, nk, size):
-    from itertools import combinations
-
-    every = np.array(list(combinations(range(k), nk)))
-    return every[np.sort(rng.choice(len(every), size=min(size, len(every)), replace=False))]
-
-
-@pytest.mark.parametrize("k, nk, size", [(9, 3, 25), (12, 2, 30), (6, 1, 6), (10, 4, 40)])
-def test_a_pool_message_is_the_brute_force_minimum_over_the_pool_compiled_or_not(k, nk, size, monkeypatch):
-    from blendsynth.geometry import kernels
-
-    rng = np.random.default_rng(k * nk)
-    pool = _random_pool(rng, k, nk, size)
-    pre = rng.random((40, len(pool))).astype(np.float32) * 3
-    overlap = (pool[:, None, :, None] == pool[None, :, None, :]).sum(axis=(2, 3))
-    h = (2 * (nk - overlap)).astype(np.float32)
-    want = (pre[:, :, None] + np.float32(0.3) * h[None]).min(axis=1)
-    want -= want.min(axis=1, keepdims=True)
-    got = {}
-    for use in (True, False):
-        monkeypatch.setattr(kernels, "ENABLED", use)
-        g = _PoolMessages(np.array([[0, 1]]), pool, alpha=0.3)
-        assert (g.kernel is not None) == (use and nk <= 3 and kernels.built("_bp_kernel") is not None)
-        got[use] = g.send(pre, np.zeros(40, dtype=np.int64))
-        assert np.allclose(got[use], want, atol=1e-6)
-    assert np.array_equal(got[True], got[False])  # the same bits
-
-
 @pytest.mark.kernels
-@pytest.mark.parametrize("shape, k, nk", [("chain", 9, 3), ("tree", 11, 2), ("tree", 8, 3)])
-def test_pool_bp_is_exact_on_trees_and_never_ends_above_its_start(shape, k, nk):
-    rng = np.random.default_rng(k + nk)
+@pytest.mark.parametrize("shape, nk", [("chain", 3), ("tree", 2), ("tree", 3)])
+def test_region_bp_is_exact_on_trees_and_never_ends_above_its_start(shape, nk):
+    from blendsynth.geometry.candidates import _energy
+    from blendsynth.geometry.regions import padded_unary, region_bp, region_lists
+
+    rng = np.random.default_rng(nk + len(shape))
     n = 30
     if shape == "chain":
         edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
     else:
         edges = np.stack([np.arange(1, n), rng.integers(0, np.arange(1, n))], axis=1)
-    pool = _random_pool(rng, k, nk, 20)
-    sets = np.broadcast_to(pool[None], (n,) + pool.shape)
+    runs = [np.sort(rng.choice(9, nk, replace=False)) for _ in range(4)]
+    chosen = np.array([runs[i * 4 // n] for i in range(n)])  # four runs along the node order
+    lists = region_lists(chosen, edges, np.array([np.sort(rng.choice(9, nk, replace=False)) for _ in range(n)]))
+    start = lists.index(chosen)
     for trial in range(3):
-        unary = rng.random((n, len(pool)))
+        unary = padded_unary(rng.random(lists.sets.shape[:2]), lists.count)
         alpha = 0.05 + 0.15 * trial
-        start = rng.integers(0, len(pool), n)
-        res = pool_bp(unary, edges, pool, alpha, start, max_iterations=200)
-        _, want = list_tree_dp(unary, edges, sets, alpha)
+        res = region_bp(unary, edges, lists, alpha, start, max_iterations=200)
+        _, want = list_tree_dp(unary, edges, lists.sets, alpha)
         assert res.energy == pytest.approx(want, rel=1e-6)
-        assert res.energy == pytest.approx(pool_energy(unary, edges, pool, alpha, res.labels), rel=1e-12)
+        assert res.energy == pytest.approx(_energy(unary, edges, lists.sets, alpha, res.labels), rel=1e-12)
+        assert (res.labels < lists.count).all()  # never a padded label
     # on a graph with cycles BP is not exact, but the start is kept unless it finds lower
     cyc = np.concatenate([edges, np.stack([np.arange(0, n - 2, 3), np.arange(2, n, 3)], axis=1)])
-    unary = rng.random((n, len(pool)))
-    start = np.argmin(unary, axis=1)
-    for _ in range(20):  # ICM on the start: a good labelling to beat
-        start = pool_bp(unary, cyc, pool, 0.4, start, max_iterations=0).labels
-    res = pool_bp(unary, cyc, pool, 0.4, start, max_iterations=3)
-    assert res.energy <= pool_energy(unary, cyc, pool, 0.4, start) + 1e-12
-
-
-def test_the_pool_holds_the_chosen_sets_the_extra_ones_and_every_set_between_neighbours():
-    chosen = np.array([[0, 1, 2], [0, 1, 2], [1, 2, 5], [7, 8, 9]])
-    edges = np.array([[0, 1], [1, 2], [2, 3]])
-    pool = pool_of(chosen, edges, np.array([[3, 4, 6]] * 4))
-    between = {(0, 1, 2), (0, 1, 5), (0, 2, 5), (1, 2, 5)}  # from {0,1,2} | {1,2,5}
-    between |= {tuple(c) for c in __import__("itertools").combinations((1, 2, 5, 7, 8, 9), 3)}
-    assert {tuple(r) for r in pool.tolist()} == between | {(3, 4, 6), (0, 1, 2), (7, 8, 9)}
-    assert (np.diff(pool, axis=1) > 0).all()
-    assert PoolSpace(pool).n_labels == len(pool) and PoolSpace(pool).set_size == 3
+    unary = padded_unary(rng.random(lists.sets.shape[:2]), lists.count)
+    res = region_bp(unary, cyc, lists, 0.4, start, max_iterations=3)
+    assert res.energy <= _energy(unary, cyc, lists.sets, 0.4, start) + 1e-12
 
 
 def test_the_candidates_are_each_samples_best_characters_ranked_with_its_neighbours():

@@ -20,12 +20,6 @@
  * add_each(belief, delta, rows, n_labels)
  *   belief[rows[i]] += delta[i] in order (as np.add.at does).
  *
- * pool_messages(pre, out, flat1, start1, sub1, flat2, start2, sub2, n_labels, set_size, c_top, c_o1, c_o2)
- *   the shared-pool search's messages (candidates._PoolMessages.send) for every row of
- *   pre (D, P): out = the least of pre, min pre + c_top and, for o = 1, 2 (below n_k), the
- *   minima of pre over the labels containing each of the label's o-subsets + c_o; then
- *   minus its minimum. Level o: subset j's labels are flat_o[start_o[j]:start_o[j + 1]],
- *   sub_o (P, C(n_k, o)) the ids of each label's o-subsets; c_o = float32(2 alpha (n_k - o)).
  * region_messages(pre, out, region, pair, n_src, n_dst, consts, set_size, M, sender_1, receiver_1, width_1, ...3)
  *   the region search's messages (regions._RegionMessages.send) for every row i of pre (D, M):
  *   out = the least of min pre + consts[0] and, for o = 1..n_k, the minima of pre over the
@@ -195,81 +189,6 @@ static PyObject *add_each(PyObject *self, PyObject *args)
     return FINISH(all, done);
 }
 
-/* min over the subsets' minima of one label's subset ids, each subset's minimum taken over
- * the labels of its run (start[j]..start[j+1]) of flat. */
-static void level_minima(const float *a, const int64_t *flat, const int64_t *start, Py_ssize_t n_sub, float *mins)
-{
-    for (Py_ssize_t j = 0; j < n_sub; j++) {
-        float v = a[flat[start[j]]];
-        for (int64_t q = start[j] + 1; q < start[j + 1]; q++) {
-            float w = a[flat[q]];
-            if (w < v) v = w;
-        }
-        mins[j] = v;
-    }
-}
-
-static PyObject *pool_messages(PyObject *self, PyObject *args)
-{
-    (void)self;
-    Py_buffer pre, out, f1, s1, u1, f2, s2, u2;
-    Py_ssize_t P, nk;
-    float c_top, c_o1, c_o2;
-    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*y*y*nnfff", &pre, &out, &f1, &s1, &u1, &f2, &s2, &u2, &P, &nk, &c_top, &c_o1, &c_o2))
-        return NULL;
-    Py_buffer *all[] = {&pre, &out, &f1, &s1, &u1, &f2, &s2, &u2};
-    int done = 0;
-    Py_ssize_t rows = 0;
-    int ok = whole(&pre, 4 * P, &rows, "pre") && whole(&out, 4 * P, NULL, "out");
-    const Py_ssize_t w1 = nk >= 2 ? (nk == 2 ? 2 : 3) : 0, w2 = nk == 3 ? 3 : 0; /* C(n_k, o) per level */
-    const Py_ssize_t n1 = s1.len / 8 - 1, n2 = s2.len / 8 - 1;
-    if (ok && (nk < 1 || nk > 3 || out.len != pre.len || (w1 && (n1 < 1 || u1.len != 8 * P * w1)) || (w2 && (n2 < 1 || u2.len != 8 * P * w2)))) {
-        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3, out the shape of pre, and each level's tables one row per label");
-        ok = 0;
-    }
-    if (ok) {
-        const int64_t *fl1 = f1.buf, *st1 = s1.buf, *sb1 = u1.buf, *fl2 = f2.buf, *st2 = s2.buf, *sb2 = u2.buf;
-        const float *pr = pre.buf;
-        float *ou = out.buf;
-        float *m1 = malloc(sizeof(float) * (size_t)((w1 ? n1 : 0) + (w2 ? n2 : 0) + 1));
-        if (!m1) {
-            PyErr_NoMemory();
-        } else {
-            float *m2 = m1 + (w1 ? n1 : 0);
-            Py_BEGIN_ALLOW_THREADS
-            for (Py_ssize_t i = 0; i < rows; i++) {
-                const float *a = pr + i * P;
-                float *o = ou + i * P;
-                float amin = INFINITY;
-                for (Py_ssize_t l = 0; l < P; l++)
-                    if (a[l] < amin) amin = a[l];
-                const float top = amin + c_top;
-                if (w1) level_minima(a, fl1, st1, n1, m1);
-                if (w2) level_minima(a, fl2, st2, n2, m2);
-                float omin = INFINITY;
-                for (Py_ssize_t l = 0; l < P; l++) {
-                    float v = a[l] < top ? a[l] : top;
-                    if (w1) {
-                        float w = gather_min(m1, sb1 + l * w1, w1) + c_o1;
-                        if (w < v) v = w;
-                    }
-                    if (w2) {
-                        float w = gather_min(m2, sb2 + l * w2, w2) + c_o2;
-                        if (w < v) v = w;
-                    }
-                    o[l] = v;
-                    if (v < omin) omin = v;
-                }
-                for (Py_ssize_t l = 0; l < P; l++) o[l] -= omin;
-            }
-            Py_END_ALLOW_THREADS
-            free(m1);
-            done = 1;
-        }
-    }
-    return FINISH(all, done);
-}
-
 static PyObject *region_messages(PyObject *self, PyObject *args)
 {
     (void)self;
@@ -345,7 +264,6 @@ static PyMethodDef methods[] = {
     {"messages", messages, METH_VARARGS, "One group's message updates (see the file's comment)."},
     {"accumulate", accumulate, METH_VARARGS, "Beliefs += the summed deltas of each receiver."},
     {"add_each", add_each, METH_VARARGS, "Beliefs += each delta in turn."},
-    {"pool_messages", pool_messages, METH_VARARGS, "The shared-pool search's messages (see the file's comment)."},
     {"region_messages", region_messages, METH_VARARGS, "The region search's messages (see the file's comment)."},
     {NULL, NULL, 0, NULL},
 };

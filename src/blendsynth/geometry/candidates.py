@@ -43,7 +43,7 @@ CANDIDATE_CHARACTERS = 8
 #: against 1.88 / 2.57 s); from K = 30 it is the slower (42 s against 9.4 s, featured). K <= 15
 #: results are as they were.
 EXHAUSTIVE_LABELS = 1140
-#: Rounds of the shared-pool search after the list search, and the relative energy gain below
+#: Rounds of the region search (``regions``) after the list search, and the relative energy gain below
 #: which they stop (decision 016: the quality cases gain 0.2-0.5% in the first, up to 0.04% in
 #: the third).
 POOL_ROUNDS = 4
@@ -246,59 +246,6 @@ class _ListMessages:
         return out - out.min(axis=1, keepdims=True)
 
 
-class _PoolMessages:
-    """The directed messages of ``pool_bp``: every node's labels are the same pool of sets, so the
-    lattice is the pool's own. For each o < n_k, the o-subsets of the pool's sets that occur,
-    with the pool labels containing each (flattened, one run per subset) and each label's
-    o-subsets' ids; for o = n_k, the label itself."""
-
-    def __init__(self, edges: np.ndarray, pool: np.ndarray, alpha: float):
-        self.src, self.dst, self.rev = _directed(edges)
-        m, nk = pool.shape
-        self.nk, self.m = nk, m
-        self.step = np.float32(2.0 * alpha)
-        self.levels = []  # (o, flat label ids grouped by subset, each run's start, (P, C(n_k, o)) subset ids)
-        for o in range(1, nk):
-            picks = np.array(list(combinations(range(nk), o)), dtype=np.int64)
-            subs = pool[:, picks].reshape(-1, o)  # (P C, o): sorted, as the pool's rows are
-            _, sub_id = np.unique(subs, axis=0, return_inverse=True)
-            sub_id = sub_id.ravel()
-            order = np.argsort(sub_id, kind="stable")
-            starts = np.r_[0, np.flatnonzero(np.diff(sub_id[order])) + 1]
-            self.levels.append((o, order // len(picks), starts, sub_id.reshape(m, len(picks))))
-        overlap = (pool[:, None, :, None] == pool[None, :, None, :]).sum(axis=(2, 3))
-        self.table = alpha * 2.0 * (nk - overlap)  # (P, P) alpha h(p, q), for the polish
-        self.kernel = kernels.get("_bp_kernel") if 1 <= nk <= 3 else None  # the compiled loop: the same bits
-        if self.kernel is not None:
-            empty = np.zeros(1, dtype=np.int64)
-            tables = [(f, np.r_[s, len(f)], u) for _, f, s, u in self.levels] + [(empty, empty, empty)] * (3 - nk)
-            self.tables = [np.ascontiguousarray(t, dtype=np.int64) for level in tables[:2] for t in level]
-            self.constants = [float(self.step * (nk - o)) for o in (0, 1, 2)]
-
-    def send(self, pre: np.ndarray, d: np.ndarray) -> np.ndarray:
-        """(D, P) the messages ``d`` from ``pre`` (D, P), normalized to a minimum of 0."""
-        nk, step = self.nk, self.step
-        if self.kernel is not None:
-            pre = np.ascontiguousarray(pre, dtype=np.float32)
-            out = np.empty_like(pre)
-            self.kernel.pool_messages(pre, out, *self.tables, self.m, nk, *self.constants)
-            return out
-        out = np.minimum(pre, (pre.min(axis=1) + step * nk)[:, None])  # o = n_k (the label itself) or nothing shared
-        for o, flat, starts, sub_of in self.levels:
-            mins = np.minimum.reduceat(pre[:, flat], starts, axis=1)  # (D, subsets): min over the labels containing each
-            np.minimum(out, mins[:, sub_of].min(axis=2) + step * (nk - o), out=out)
-        return out - out.min(axis=1, keepdims=True)
-
-
-def pool_bp(
-    unary: np.ndarray, edges: np.ndarray, pool: np.ndarray, alpha: float, start: np.ndarray, *, max_iterations: int = 60
-) -> BPResult:
-    """``list_bp`` with one shared label list: every node may take any set of ``pool`` (P, n_k)
-    (sorted character indices); unary (S, P). ``start`` (S,) is kept unless BP finds lower."""
-    sets = np.broadcast_to(pool[None], (len(unary),) + pool.shape)
-    return _run(unary, edges, sets, lambda e: _PoolMessages(e, pool, alpha), alpha, max_iterations, start=start)
-
-
 @dataclass(frozen=True, eq=False)
 class PoolSpace:
     """A label space of the given sets (the unary step's view: ``subsets``, ``set_size``, ``n_labels``).
@@ -315,34 +262,6 @@ class PoolSpace:
     @property
     def n_labels(self) -> int:
         return len(self.subsets)
-
-
-def pool_index(pool: np.ndarray, sets: np.ndarray) -> np.ndarray:
-    """(S,) the rows of ``pool`` (P, n_k) that the sets (S, n_k) are (each must be in it)."""
-    at = {tuple(c): i for i, c in enumerate(pool.tolist())}
-    return np.array([at[tuple(c)] for c in sets.tolist()], dtype=np.int64)
-
-
-def pool_energy(unary: np.ndarray, edges: np.ndarray, pool: np.ndarray, alpha: float, labels: np.ndarray) -> float:
-    """E(labels) with every node's labels the sets of ``pool``."""
-    return _energy(unary, np.asarray(edges).reshape(-1, 2), np.broadcast_to(pool[None], (len(unary),) + pool.shape), alpha, labels)
-
-
-def pool_of(chosen: np.ndarray, edges: np.ndarray, extra: np.ndarray) -> np.ndarray:
-    """(P, n_k) the shared pool a labelling ``chosen`` (S, n_k) (sorted character sets) seeds: its
-    sets, the rows of ``extra`` (each sample's best set of its own list), and every n_k-subset
-    of the characters of two neighbours' different sets: what a boundary between two regions
-    could become (the sets the exhaustive search puts there are mostly one character away
-    from both sides)."""
-    nk = chosen.shape[1]
-    a, b = chosen[edges[:, 0]], chosen[edges[:, 1]]
-    differ = (a != b).any(axis=1)
-    unions = np.unique(np.sort(np.concatenate([a[differ], b[differ]], axis=1), axis=1), axis=0)
-    out = [chosen, extra]
-    for row in unions.tolist():
-        chars = sorted(set(row))
-        out.append(np.array(list(combinations(chars, nk)), dtype=chosen.dtype).reshape(-1, nk))
-    return np.unique(np.concatenate(out), axis=0)
 
 
 def list_bp(
@@ -370,7 +289,7 @@ def list_bp(
 
 
 def _run(unary, edges, sets, make_messages, alpha: float, max_iterations: int, on_iteration=None, start=None) -> BPResult:
-    """The sequential loop of ``list_bp`` and ``pool_bp``: ``make_messages(edges)`` makes the message
+    """The sequential loop of ``list_bp`` and ``regions.region_bp``: ``make_messages(edges)`` makes the message
     object (src, dst, rev, send); ``start`` (S,) a labelling to keep if nothing beats it."""
     t0 = time.perf_counter()
     unary = np.asarray(unary, dtype=np.float64)
@@ -428,8 +347,7 @@ def _run(unary, edges, sets, make_messages, alpha: float, max_iterations: int, o
             break
         if len(history) > PATIENCE and history[-PATIENCE - 1] - best_e <= STALL_RTOL * abs(best_e):
             break
-    table = getattr(g, "table", None)
-    polished = _icm(best, unary, edges, sets, alpha, colours, colour, table=table)
+    polished = _icm(best, unary, edges, sets, alpha, colours, colour)
     pe = energy(polished)
     if pe < best_e:
         best, best_e = polished, pe
@@ -479,10 +397,9 @@ def _energy(unary, edges, sets, alpha, labels) -> float:
 
 
 def _icm(
-    labels: np.ndarray, unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, alpha: float, colours, colour, sweeps: int = 4, table=None
+    labels: np.ndarray, unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, alpha: float, colours, colour, sweeps: int = 4
 ) -> np.ndarray:
-    """Iterated conditional modes, one colour at a time (a colour's nodes share no edge).
-    table : (M, M) alpha h(p, q) when every node has the same labels (the pool), else None."""
+    """Iterated conditional modes, one colour at a time (a colour's nodes share no edge)."""
     labels = labels.copy()
     n, m, nk = sets.shape
     for _ in range(sweeps):
@@ -494,9 +411,6 @@ def _icm(
             index[nodes] = np.arange(len(nodes))
             for a, b in ((0, 1), (1, 0)):
                 e = np.flatnonzero(index[edges[:, a]] >= 0)
-                if table is not None:
-                    _add_rows(local, index[edges[e, a]], table[labels[edges[e, b]]])
-                    continue
                 theirs = sets[edges[e, b], labels[edges[e, b]]]  # (E', n_k) the neighbour's set
                 mine = sets[edges[e, a]]  # (E', M, n_k) every label of the node
                 overlap = (mine[:, :, :, None] == theirs[:, None, None, :]).sum(axis=(2, 3))

@@ -31,7 +31,7 @@ from .candidates import _directed, _run
 #: The most sets a region's list holds (its parts in order: its set, the sets between it and its
 #: neighbours, its and its neighbours' samples' best own sets, the sets chosen elsewhere), so a
 #: sample's labels do not grow with the library.
-LIST_SETS = 128
+LIST_SETS = 64
 #: A padded label's unary cost (never chosen: above any real label's cost plus its smoothness).
 PADDING_COST = 1e20
 
@@ -68,10 +68,12 @@ def regions_of(chosen: np.ndarray, edges: np.ndarray) -> np.ndarray:
 
 
 def region_lists(chosen: np.ndarray, edges: np.ndarray, best_own: np.ndarray) -> RegionLists:
-    """Each region's list: its set (first), every n_k-subset of the characters of its set and a
-    neighbouring region's, the best own sets ``best_own`` (S, n_k) of its samples and of its
-    neighbouring regions' samples, and the sets chosen anywhere (without these two, ICT
-    identities at K = 20 ended at 19.10 and 18.55 against the shared pool's 18.33)."""
+    """Each region's list, in this order up to ``LIST_SETS``: its set, every n_k-subset of the
+    characters of its set and a neighbouring region's, the best own sets ``best_own`` (S, n_k) of
+    its samples and of its neighbouring regions' samples, the sets chosen anywhere, and the sets
+    between its neighbours and theirs (decision 016: without the best sets and the sets chosen
+    elsewhere ICT identities at K = 20 ended at 19.10 and 18.55 against the shared pool's 18.33;
+    without the last, featured K = 50 at 133.46 against its 133.29)."""
     n, nk = chosen.shape
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     region = regions_of(chosen, edges)
@@ -84,12 +86,13 @@ def region_lists(chosen: np.ndarray, edges: np.ndarray, best_own: np.ndarray) ->
     pairs = np.unique(np.concatenate([np.stack([ra[cross], rb[cross]], 1), np.stack([rb[cross], ra[cross]], 1)]), axis=0)
     unions = np.sort(np.concatenate([own[pairs[:, 0]], own[pairs[:, 1]]], axis=1), axis=1) if len(pairs) else np.zeros((0, 2 * nk), int)
     between = {}  # a union's characters -> its n_k-subsets
-    lists: list[list[np.ndarray]] = [[own[r : r + 1]] for r in range(n_regions)]
+    beyond: list[list[np.ndarray]] = [[] for _ in range(n_regions)]  # each region's sets between it and its neighbours
     for (r, _), row in zip(pairs.tolist(), unions.tolist()):
         chars = tuple(sorted(set(row)))
         if chars not in between:
             between[chars] = np.array(list(combinations(chars, nk)), dtype=np.int64).reshape(-1, nk)
-        lists[r].append(between[chars])
+        beyond[r].append(between[chars])
+    lists = [[own[r : r + 1], *beyond[r]] for r in range(n_regions)]
     order = np.argsort(region, kind="stable")
     starts = np.r_[0, np.flatnonzero(np.diff(region[order])) + 1, n]
     mine = [np.unique(best_own[order[starts[r] : starts[r + 1]]], axis=0) for r in range(n_regions)]
@@ -101,6 +104,8 @@ def region_lists(chosen: np.ndarray, edges: np.ndarray, best_own: np.ndarray) ->
     every = own[np.argsort(-sizes, kind="stable")]  # the sets chosen anywhere, the widest-held first
     for r in range(n_regions):
         lists[r].append(every)
+    for r, r2 in pairs.tolist():  # last: the sets between a neighbour and its own neighbours
+        lists[r] += beyond[r2]
     return _padded(region, own, lists)
 
 
