@@ -213,8 +213,9 @@ class SolverReport:
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure
-    #: the pruned search's shared pool (empty otherwise): its rounds, the samples it searched and
-    #: the sets they weighed (summed over the rounds), the sets fitted and its seconds
+    #: the pruned search's rounds over the regions' lists (empty otherwise): its rounds, the samples
+    #: it searched and the (sample, set) pairs they weighed (summed over the rounds), the longest
+    #: list (sets), the (sample, set) fits made and its seconds
     pool: dict[str, float] = field(default_factory=dict)
     #: where belief propagation started: "warm" (the last solve's messages: an edit) or "cold"
     #: (afresh: a cold solve, or a warm one of a new sculpt). Not in to_dict: an exact

@@ -18,7 +18,7 @@ The modules, in the order a solve runs them (``composer.Composer.compose``):
 - ``symmetry``: --symmetry's two steps (the sculpt's symmetric part, the symmetric result);
 - ``problem``: the sculpt's forms and the problems the labelling weighs;
 - ``frame``: the position term's frame; ``unary``: the candidate sets' costs (eq. 3);
-- ``labelling``: the strategies behind one interface (exhaustive, pruned lists, shared pool);
+- ``labelling``: the strategies behind one interface (exhaustive, pruned lists, the regions' shared sets);
 - ``weights``: each sample's weights and their interpolation to every vertex;
 - ``lock``: --lock's mask kept; ``warm``: what a solve leaves for the next; ``report``.
 """

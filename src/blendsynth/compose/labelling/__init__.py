@@ -1,6 +1,6 @@
 """The labelling strategies behind one interface (``LabelSearch.solve``), chosen from the options
 in one place (``label_search``): the exhaustive search on the sequential or the synchronous
-schedule (``exhaustive``), the pruned search's lists (``pruned``) and its shared pool (``pool``)."""
+schedule (``exhaustive``), the pruned search's lists (``pruned``) and its rounds over the regions' lists (``pool``)."""
 
 from __future__ import annotations
 

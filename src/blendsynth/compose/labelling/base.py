@@ -49,7 +49,7 @@ class Labelling:
     bp: BPResult  # how the search ran; ``bp.labels`` are labels of ``problem``
     start: str = "cold"  # "warm": belief propagation started from the last solve's messages
     warnings: tuple[str, ...] = ()
-    pool: dict[str, float] | None = None  # what the shared pool did (``SolverReport.pool``)
+    pool: dict[str, float] | None = None  # what the rounds over the regions' lists did (``SolverReport.pool``)
 
 
 class LabelSearch(ABC):

@@ -28,8 +28,7 @@ class Pick:
     iterations: int
     updates: int  # message updates
     last: BPResult  # the last step's
-    over: Problem | None = None  # the problems over the characters a shared pool used
-    pool: dict[str, float] | None = None  # what the shared pool did (``SolverReport.pool``)
+    pool: dict[str, float] | None = None  # what the rounds over the regions' lists did (``SolverReport.pool``)
 
     def add(self, step: BPResult) -> None:
         """Count a later step's iterations (its energies after its start)."""
