@@ -146,7 +146,7 @@ def test_pruned_search_on_a_library_is_as_good_and_keeps_only_the_sets_chosen(li
 
 @pytest.mark.kernels
 @pytest.mark.slow
-def test_the_shared_pool_lowers_the_energy_and_reports_the_models_energy_of_its_labelling(monkeypatch, library):
+def test_the_region_rounds_lower_the_energy_and_report_the_models_energy_of_their_labelling(monkeypatch, library):
     import blendsynth.geometry.bp as bp_module
     from importlib import import_module
 
@@ -158,7 +158,7 @@ def test_the_shared_pool_lowers_the_energy_and_reports_the_models_energy_of_its_
     monkeypatch.setattr(pool, "POOL_ROUNDS", 0)
     lists = compose(chars, sculpt, options)
     monkeypatch.undo()
-    assert pooled.report.bp_energy < lists.report.bp_energy * (1 - 1e-3)  # 84.35 -> 83.92 here
+    assert pooled.report.bp_energy < lists.report.bp_energy * (1 - 1e-3)  # the lists alone -> with the rounds
     # the energy it reports is the paper's MRF energy of the labelling it returns, with the
     # exhaustive search's unary costs of every set (sample labels read back from the result)
     seen = {}
@@ -234,7 +234,7 @@ def test_a_warm_pruned_solve_of_an_edit_is_the_cold_one(library):
 
 @pytest.mark.kernels
 @pytest.mark.parametrize("set_size", [1, 2, pytest.param(4, marks=pytest.mark.slow)])  # 4: about 4.5 s of CPU
-def test_the_shared_pool_runs_with_any_set_size_and_keeps_the_weights_convex(set_size, monkeypatch):
+def test_the_region_rounds_run_with_any_set_size_and_keep_the_weights_convex(set_size, monkeypatch):
     from importlib import import_module
 
     layout = procedural.face_layout(30, 30, eyeballs=True, sphere_res=6)
@@ -251,7 +251,7 @@ def test_the_shared_pool_runs_with_any_set_size_and_keeps_the_weights_convex(set
 
 
 @pytest.mark.slow
-def test_the_report_says_what_the_shared_pool_did_and_the_exhaustive_search_reports_no_pool():
+def test_the_report_says_what_the_region_rounds_did_and_the_exhaustive_search_reports_no_pool():
     layout = procedural.face_layout(30, 30, eyeballs=True, sphere_res=6)
     chars, _ = procedural.character_family(layout, procedural.random_params(16, seed=4))
     sculpt = np.einsum("k,knc->nc", np.random.default_rng(2).dirichlet(np.ones(16)), chars.neutrals)
