@@ -6,13 +6,16 @@ VENV="$ROOT/.venv"
 STAMP="$VENV/.blendsynth-installed"
 # the extras installed: scripts/test.sh adds blender (the bpy wheel, ~350 MB, for the extension's tests)
 EXTRAS="${BLENDSYNTH_EXTRAS:-test,pyblish,batch}"
-WANT="$(sha256sum "$ROOT/pyproject.toml" | cut -d' ' -f1) $EXTRAS"
+# the install builds the C kernels into the source folder (an editable install): their sources are in the
+# stamp, so a changed kernel is rebuilt, never left stale beside code that calls what it lacks
+KERNELS="$(cd "$ROOT" && { find src -name '*.c' -o -name '*.h' 2>/dev/null || true; } | LC_ALL=C sort | xargs -r cat | sha256sum | cut -d' ' -f1)"
+WANT="$(sha256sum "$ROOT/pyproject.toml" | cut -d' ' -f1) $KERNELS $EXTRAS"
 if [ ! -x "$VENV/bin/python" ]; then
     # pip is silent for minutes: say why the terminal waits (stderr, so scripts' output stays clean)
     echo "blendsynth: setting up .venv (first run only, a few minutes) ..." >&2
     python3 -m venv "$VENV"
 elif [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
-    echo "blendsynth: updating .venv (pyproject.toml or the extras changed, a few minutes) ..." >&2
+    echo "blendsynth: updating .venv (pyproject.toml, a C kernel or the extras changed, a few minutes) ..." >&2
 fi
 if [ ! -f "$STAMP" ] || [ "$(cat "$STAMP")" != "$WANT" ]; then
     LOG="$VENV/install.log"

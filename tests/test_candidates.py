@@ -11,15 +11,10 @@ import procedural
 from blendsynth import SynthOptions, compose
 from blendsynth.errors import InputError
 from blendsynth.geometry.candidates import (
-    PoolSpace,
     SubGram,
-    _PoolMessages,
     candidate_characters,
     candidate_sets,
     list_bp,
-    pool_bp,
-    pool_energy,
-    pool_of,
 )
 from test_bp import tree_dp
 
@@ -54,72 +49,35 @@ def test_list_bp_is_exact_on_trees_with_each_node_its_own_characters(shape, k, t
         assert res.converged
 
 
-def _random_pool(rng, k, nk, size):
-    from itertools import combinations
-
-    every = np.array(list(combinations(range(k), nk)))
-    return every[np.sort(rng.choice(len(every), size=min(size, len(every)), replace=False))]
-
-
-@pytest.mark.parametrize("k, nk, size", [(9, 3, 25), (12, 2, 30), (6, 1, 6), (10, 4, 40)])
-def test_a_pool_message_is_the_brute_force_minimum_over_the_pool_compiled_or_not(k, nk, size, monkeypatch):
-    from blendsynth.geometry import kernels
-
-    rng = np.random.default_rng(k * nk)
-    pool = _random_pool(rng, k, nk, size)
-    pre = rng.random((40, len(pool))).astype(np.float32) * 3
-    overlap = (pool[:, None, :, None] == pool[None, :, None, :]).sum(axis=(2, 3))
-    h = (2 * (nk - overlap)).astype(np.float32)
-    want = (pre[:, :, None] + np.float32(0.3) * h[None]).min(axis=1)
-    want -= want.min(axis=1, keepdims=True)
-    got = {}
-    for use in (True, False):
-        monkeypatch.setattr(kernels, "ENABLED", use)
-        g = _PoolMessages(np.array([[0, 1]]), pool, alpha=0.3)
-        assert (g.kernel is not None) == (use and nk <= 3 and kernels.built("_bp_kernel") is not None)
-        got[use] = g.send(pre, np.zeros(40, dtype=np.int64))
-        assert np.allclose(got[use], want, atol=1e-6)
-    assert np.array_equal(got[True], got[False])  # the same bits
-
-
 @pytest.mark.kernels
-@pytest.mark.parametrize("shape, k, nk", [("chain", 9, 3), ("tree", 11, 2), ("tree", 8, 3)])
-def test_pool_bp_is_exact_on_trees_and_never_ends_above_its_start(shape, k, nk):
-    rng = np.random.default_rng(k + nk)
+@pytest.mark.parametrize("shape, nk", [("chain", 3), ("tree", 2), ("tree", 3)])
+def test_region_bp_is_exact_on_trees_and_never_ends_above_its_start(shape, nk):
+    from blendsynth.geometry.candidates import _energy
+    from blendsynth.geometry.regions import padded_unary, region_bp, region_lists
+
+    rng = np.random.default_rng(nk + len(shape))
     n = 30
     if shape == "chain":
         edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
     else:
         edges = np.stack([np.arange(1, n), rng.integers(0, np.arange(1, n))], axis=1)
-    pool = _random_pool(rng, k, nk, 20)
-    sets = np.broadcast_to(pool[None], (n,) + pool.shape)
+    runs = [np.sort(rng.choice(9, nk, replace=False)) for _ in range(4)]
+    chosen = np.array([runs[i * 4 // n] for i in range(n)])  # four runs along the node order
+    lists = region_lists(chosen, edges, np.array([np.sort(rng.choice(9, nk, replace=False)) for _ in range(n)]))
+    start = lists.index(chosen)
     for trial in range(3):
-        unary = rng.random((n, len(pool)))
+        unary = padded_unary(rng.random(lists.sets.shape[:2]), lists.count)
         alpha = 0.05 + 0.15 * trial
-        start = rng.integers(0, len(pool), n)
-        res = pool_bp(unary, edges, pool, alpha, start, max_iterations=200)
-        _, want = list_tree_dp(unary, edges, sets, alpha)
+        res = region_bp(unary, edges, lists, alpha, start, max_iterations=200)
+        _, want = list_tree_dp(unary, edges, lists.sets, alpha)
         assert res.energy == pytest.approx(want, rel=1e-6)
-        assert res.energy == pytest.approx(pool_energy(unary, edges, pool, alpha, res.labels), rel=1e-12)
+        assert res.energy == pytest.approx(_energy(unary, edges, lists.sets, alpha, res.labels), rel=1e-12)
+        assert (res.labels < lists.count).all()  # never a padded label
     # on a graph with cycles BP is not exact, but the start is kept unless it finds lower
     cyc = np.concatenate([edges, np.stack([np.arange(0, n - 2, 3), np.arange(2, n, 3)], axis=1)])
-    unary = rng.random((n, len(pool)))
-    start = np.argmin(unary, axis=1)
-    for _ in range(20):  # ICM on the start: a good labelling to beat
-        start = pool_bp(unary, cyc, pool, 0.4, start, max_iterations=0).labels
-    res = pool_bp(unary, cyc, pool, 0.4, start, max_iterations=3)
-    assert res.energy <= pool_energy(unary, cyc, pool, 0.4, start) + 1e-12
-
-
-def test_the_pool_holds_the_chosen_sets_the_extra_ones_and_every_set_between_neighbours():
-    chosen = np.array([[0, 1, 2], [0, 1, 2], [1, 2, 5], [7, 8, 9]])
-    edges = np.array([[0, 1], [1, 2], [2, 3]])
-    pool = pool_of(chosen, edges, np.array([[3, 4, 6]] * 4))
-    between = {(0, 1, 2), (0, 1, 5), (0, 2, 5), (1, 2, 5)}  # from {0,1,2} | {1,2,5}
-    between |= {tuple(c) for c in __import__("itertools").combinations((1, 2, 5, 7, 8, 9), 3)}
-    assert {tuple(r) for r in pool.tolist()} == between | {(3, 4, 6), (0, 1, 2), (7, 8, 9)}
-    assert (np.diff(pool, axis=1) > 0).all()
-    assert PoolSpace(pool).n_labels == len(pool) and PoolSpace(pool).set_size == 3
+    unary = padded_unary(rng.random(lists.sets.shape[:2]), lists.count)
+    res = region_bp(unary, cyc, lists, 0.4, start, max_iterations=3)
+    assert res.energy <= _energy(unary, cyc, lists.sets, 0.4, start) + 1e-12
 
 
 def test_the_candidates_are_each_samples_best_characters_ranked_with_its_neighbours():
@@ -188,7 +146,7 @@ def test_pruned_search_on_a_library_is_as_good_and_keeps_only_the_sets_chosen(li
 
 @pytest.mark.kernels
 @pytest.mark.slow
-def test_the_shared_pool_lowers_the_energy_and_reports_the_models_energy_of_its_labelling(monkeypatch, library):
+def test_the_region_rounds_lower_the_energy_and_report_the_models_energy_of_their_labelling(monkeypatch, library):
     import blendsynth.geometry.bp as bp_module
     from importlib import import_module
 
@@ -200,7 +158,7 @@ def test_the_shared_pool_lowers_the_energy_and_reports_the_models_energy_of_its_
     monkeypatch.setattr(pool, "POOL_ROUNDS", 0)
     lists = compose(chars, sculpt, options)
     monkeypatch.undo()
-    assert pooled.report.bp_energy < lists.report.bp_energy * (1 - 1e-3)  # 84.35 -> 83.92 here
+    assert pooled.report.bp_energy < lists.report.bp_energy * (1 - 1e-3)  # the lists alone -> with the rounds
     # the energy it reports is the paper's MRF energy of the labelling it returns, with the
     # exhaustive search's unary costs of every set (sample labels read back from the result)
     seen = {}
@@ -276,7 +234,7 @@ def test_a_warm_pruned_solve_of_an_edit_is_the_cold_one(library):
 
 @pytest.mark.kernels
 @pytest.mark.parametrize("set_size", [1, 2, pytest.param(4, marks=pytest.mark.slow)])  # 4: the numpy fit of every face of every set
-def test_the_shared_pool_runs_with_any_set_size_and_keeps_the_weights_convex(set_size, monkeypatch):
+def test_the_region_rounds_run_with_any_set_size_and_keep_the_weights_convex(set_size, monkeypatch):
     from importlib import import_module
 
     layout = procedural.face_layout(30, 30, eyeballs=True, sphere_res=6)
@@ -293,7 +251,7 @@ def test_the_shared_pool_runs_with_any_set_size_and_keeps_the_weights_convex(set
 
 
 @pytest.mark.slow
-def test_the_report_says_what_the_shared_pool_did_and_the_exhaustive_search_reports_no_pool():
+def test_the_report_says_what_the_region_rounds_did_and_the_exhaustive_search_reports_no_pool():
     layout = procedural.face_layout(30, 30, eyeballs=True, sphere_res=6)
     chars, _ = procedural.character_family(layout, procedural.random_params(16, seed=4))
     sculpt = np.einsum("k,knc->nc", np.random.default_rng(2).dirichlet(np.ones(16)), chars.neutrals)
@@ -304,3 +262,57 @@ def test_the_report_says_what_the_shared_pool_did_and_the_exhaustive_search_repo
     assert list(pooled.to_dict()["pool"]) == ["rounds", "samples", "weighed", "sets", "fitted", "seconds"]
     exhaustive = compose(chars, sculpt, SynthOptions(label_search="exhaustive")).report
     assert exhaustive.pool is None and exhaustive.to_dict()["pool"] == {}
+
+
+def _region_case(rng, nk, n=60, k=12):
+    """A chain whose labelling has five runs of sets, and random best own sets."""
+    edges = np.stack([np.arange(n - 1), np.arange(1, n)], axis=1)
+    runs = [np.sort(rng.choice(k, nk, replace=False)) for _ in range(5)]
+    chosen = np.array([runs[(i // 7) % 5] for i in range(n)])
+    best = np.array([np.sort(rng.choice(k, nk, replace=False)) for _ in range(n)])
+    return edges, chosen, best
+
+
+@pytest.mark.kernels
+@pytest.mark.parametrize("nk", [1, 2, 3])
+def test_a_region_message_is_the_brute_force_minimum_over_the_senders_list_compiled_or_not(nk, monkeypatch):
+    from blendsynth.geometry import kernels
+    from blendsynth.geometry.regions import PADDING_COST, _RegionMessages, region_lists
+
+    rng = np.random.default_rng(nk)
+    edges, chosen, best = _region_case(rng, nk)
+    lists = region_lists(chosen, edges, best)
+    assert len(np.unique(lists.count)) > 1  # lists of several lengths: the padding is exercised
+    g = _RegionMessages(edges, lists, alpha=0.3)
+    pre = (rng.random((len(g.src), lists.sets.shape[1])) * 3).astype(np.float32)
+    pre[np.arange(pre.shape[1])[None] >= lists.count[g.src][:, None]] = PADDING_COST
+    d = np.arange(len(g.src))
+    compiled = g.send(pre, d)
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    numpy_path = _RegionMessages(edges, lists, alpha=0.3).send(pre, d)
+    assert np.array_equal(compiled, numpy_path)  # the same bits
+    for i in d:
+        mine, theirs = lists.sets[g.dst[i]], lists.sets[g.src[i]]
+        overlap = (mine[:, None, :, None] == theirs[None, :, None, :]).sum(axis=(2, 3))
+        want = (pre[i][None, :] + np.float32(0.6) * (nk - overlap)).min(axis=1)
+        assert np.allclose(compiled[i], want - want.min(), atol=1e-6)
+
+
+def test_a_regions_list_holds_its_set_first_the_sets_between_it_and_its_neighbours_and_what_was_chosen_elsewhere():
+    from itertools import combinations
+
+    from blendsynth.geometry.regions import LIST_SETS, region_lists
+
+    rng = np.random.default_rng(3)
+    edges, chosen, best = _region_case(rng, 3)
+    lists = region_lists(chosen, edges, best)
+    assert lists.region.max() + 1 == 9  # the chain's runs of one set
+    assert (lists.sets[:, 0] == chosen).all() and (lists.index(chosen) == 0).all()
+    for s in (10, 30):  # a sample inside a run: its neighbours' sets and every set between
+        held = {tuple(r) for r in lists.sets[s, : lists.count[s]].tolist()}
+        for other in (chosen[s - 7], chosen[s + 7]):
+            union = sorted(set(chosen[s]) | set(other))
+            assert set(combinations(union, 3)) <= held
+        assert {tuple(r) for r in np.unique(chosen, axis=0).tolist()} <= held  # chosen anywhere
+        assert tuple(best[s]) in held
+    assert lists.count.max() <= LIST_SETS and (np.diff(lists.sets, axis=2) > 0).all()

@@ -39,5 +39,12 @@ def test_the_first_run_says_it_sets_up_the_venv_and_later_runs_say_nothing(tmp_p
     (checkout / "pyproject.toml").write_text("[project]\nname = 'y'\n")
     changed = source_env(checkout, bin_dir)
     assert changed.returncode == 0 and changed.stderr.splitlines() == [
-        "blendsynth: updating .venv (pyproject.toml or the extras changed, a few minutes) ..."
+        "blendsynth: updating .venv (pyproject.toml, a C kernel or the extras changed, a few minutes) ..."
     ]
+    kernel = checkout / "src" / "blendsynth" / "geometry" / "_k.c"  # a kernel's source changed: rebuilt, not left stale
+    kernel.parent.mkdir(parents=True)
+    kernel.write_text("/* v1 */\n")
+    assert "updating .venv" in source_env(checkout, bin_dir).stderr
+    assert source_env(checkout, bin_dir).stderr == ""
+    kernel.write_text("/* v2 */\n")
+    assert "updating .venv" in source_env(checkout, bin_dir).stderr

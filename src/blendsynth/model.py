@@ -199,8 +199,9 @@ class Expression:
 
 @dataclass(frozen=True)
 class PoolStats:
-    """What the pruned search's shared pool did: its rounds, the samples it searched and the sets
-    they weighed (summed over the rounds), the largest pool (sets), the sets fitted and its seconds."""
+    """What the pruned search's rounds over the regions' lists did: its rounds, the samples it
+    searched and the (sample, set) pairs they weighed (summed over the rounds), the longest list
+    (sets), the (sample, set) fits made and its seconds."""
 
     rounds: int = 0
     samples: int = 0
@@ -235,7 +236,9 @@ class SolverReport:
     timings: MutableMapping[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)  # worth knowing, never a failure
-    #: what the pruned search's shared pool did (None without one: ``{}`` in to_dict)
+    #: the pruned search's rounds over the regions' lists (None without them: ``{}`` in to_dict): its
+    #: rounds, the samples it searched and the (sample, set) pairs they weighed (summed over the
+    #: rounds), the longest list (sets), the (sample, set) fits made and its seconds
     pool: PoolStats | None = None
     #: where belief propagation started: "warm" (the last solve's messages: an edit) or "cold"
     #: (afresh: a cold solve, or a warm one of a new sculpt). Not in to_dict: an exact
