@@ -15,7 +15,7 @@ import numpy as np
 from ...geometry.candidates import POOL_RATE, POOL_ROUNDS, POOL_RTOL, PoolSpace, _energy
 from ...geometry.regions import PADDING_COST, RegionLists, padded_unary, region_bp, region_lists, set_codes
 from ...model import PoolStats
-from ..problem import Problem, over_characters
+from ..problem import over_characters
 from ..unary import unary_costs
 from .base import LabellingTask
 from .pruned import Pick, PrunedLists
@@ -62,8 +62,6 @@ class _RegionCosts:
         self.search, self.task = search, task
         self.known: dict[tuple[int, ...], np.ndarray] = {}  # a set -> (S,) its fits (NaN: not yet)
         self.fitted = 0  # (sample, set) fits made
-        self.over: Problem | None = None  # the problems over the characters ``chars``
-        self.chars: np.ndarray | None = None
 
     def of(self, lists: RegionLists) -> np.ndarray:
         """(S, M) every sample's cost of every label of its list (padded labels: ``PADDING_COST``)."""
@@ -86,29 +84,18 @@ class _RegionCosts:
 
     def _fit(self, lists: RegionLists, keys: np.ndarray, inv: np.ndarray, missing: np.ndarray, table: np.ndarray) -> None:
         """Fit the ``missing`` (S, M) labels into ``table`` (U, S): per region, its samples that
-        miss any over the sets they miss."""
-        region = lists.region
+        miss any, over the sets they miss, with Gram matrices over those sets' characters only
+        (a region's list names a few of the library's characters: forming every sample's Gram
+        over every character any list names grew as K squared)."""
+        region, task = lists.region, self.task
         need = np.flatnonzero(missing.any(axis=1))
-        over, chars = self._over(keys[np.unique(inv[missing])])
         for r in np.unique(region[need]).tolist():
             at = need[region[need] == r]
             ids = np.unique(inv[at][missing[at]])
+            chars = np.unique(keys[ids])
+            cand = np.broadcast_to(chars, (len(at), len(chars)))
+            gram, linear, constant, moving = over_characters(task.layout, task.forms, task.target, task.problem.shift, cand, rows=at)
             space = PoolSpace(subsets=np.searchsorted(chars, keys[ids]))
-            moving = None if over.moving is None else over.moving.rows(at)
-            got = unary_costs(over.gram[at], over.linear[at], over.constant[at], space, threads=self.search.threads, transitions=moving)
+            got = unary_costs(gram, linear, constant, space, threads=self.search.threads, transitions=moving)
             table[ids[:, None], at[None, :]] = got.T
             self.fitted += got.size
-
-    def _over(self, sets: np.ndarray) -> tuple[Problem, np.ndarray]:
-        """(the problems over every character of ``sets`` and of the earlier rounds', those
-        characters): the Gram matrices formed once per site (``SubGram.shared``) and kept while
-        the rounds need no other character."""
-        over, known, task = self.over, self.chars, self.task
-        if over is not None and known is not None and np.isin(sets, known).all():
-            return over, known
-        chars = np.unique(sets) if known is None else np.union1d(known, sets)
-        every = np.tile(chars, (len(task.unary), 1))
-        gram, linear, constant, moving = over_characters(task.layout, task.forms, task.target, task.problem.shift, every, shared=True)
-        self.over = Problem(gram=gram, linear=linear, constant=constant, moving=moving, space=task.problem.space, cand=every)
-        self.chars = chars
-        return self.over, chars
