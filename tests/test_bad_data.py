@@ -202,3 +202,11 @@ def test_validate_names_a_missing_sublayer_once_and_usd_internals_never():
     u = run_cli("synth", "--target", os.path.join(BAD, "unreadable.usda"), "--training", *GOOD, "--output", "never.usdc")
     assert u.returncode == 1 and "USD cannot open it" in u.stderr and "parse error at 'this is not a stage {'" in u.stderr
     assert "pxrInternal" not in u.stderr and "pegtl" not in u.stderr
+
+
+@pytest.mark.parametrize("fname", ["missing_sublayer.usda", "sublayer_cycle.usda"])
+def test_validate_gives_the_same_findings_in_the_same_order_every_run(fname):
+    from blendsynth.stage.validate import validate_stage
+
+    runs = [[f.to_json() for f in validate_stage(os.path.join(BAD, fname))] for _ in range(6)]
+    assert runs[0] and all(r == runs[0] for r in runs)  # (UsdValidation's own order changes run to run)

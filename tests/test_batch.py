@@ -111,7 +111,7 @@ def test_submit_puts_recipes_on_a_pipelines_own_client(recipes):
 
 
 def test_the_training_key_follows_the_assets_and_the_recipe_stages_own_opinions(tmp_path):
-    from blendsynth.stage.read import open_stage
+    from blendsynth.stage.files import open_stage
     from blendsynth.stage.recipe import find_recipes, read_recipe, recipe_characters
 
     stage_path = tmp_path / "r.usda"
@@ -155,7 +155,7 @@ def test_a_changed_asset_is_another_training_set(tmp_path):
 
     from pxr import Sdf
 
-    from blendsynth.stage.read import open_stage
+    from blendsynth.stage.files import open_stage
     from blendsynth.stage.recipe import find_recipes, read_recipe, recipe_characters
     from usd_helpers import SAMPLES
 

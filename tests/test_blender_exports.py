@@ -15,7 +15,9 @@ from pxr import Gf, Usd, UsdGeom, UsdSkel, Vt
 import procedural
 from blender_helpers import avatar_files, export_avatars, inspect_in_blender, mesh_shapes, needs_bpy, run_bpy, step_json
 from blendsynth.errors import StageError
-from blendsynth.stage.read import CharacterSource, StageRef, deforms_nothing
+from blendsynth.stage.read import CharacterSource
+from blendsynth.stage.refs import StageRef
+from blendsynth.stage.skin import deforms_nothing
 from conftest import grid_points, grid_topology
 from usd_helpers import run_cli
 

@@ -36,6 +36,9 @@ for name in names:
 from pxr import Usd
 assert blendsynth.SCHEMAS_REGISTERED and Usd.SchemaRegistry().IsAppliedAPISchema("BlendsynthRecipeAPI")
 from blendsynth.geometry import kernels
+import importlib.resources
+assert (importlib.resources.files("blendsynth") / "py.typed").is_file()  # PEP 561: users' type checkers read our types
+assert "_pyramid_kernel" in kernels.NAMES  # (the images layer registers its kernel with the one switch)
 if kernels.compiler_available():  # the compiled kernels are in the wheel (without a compiler: the numpy path only)
     for name in kernels.NAMES:
         assert kernels.built(name) is not None and kernels.built(name).__file__.startswith(sys.prefix), name

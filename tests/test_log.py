@@ -250,7 +250,7 @@ INTERRUPTED = "blendsynth: interrupted (SIGINT); nothing written, previous outpu
 @pytest.mark.parametrize("command", ["module", "console script"])
 def test_a_ctrl_c_in_the_first_second_is_the_one_line_of_an_interruption(tmp_path, command):
     """SIGINT to freshly started processes, landing while numpy, scipy and USD are being imported
-    (0.15-0.9 s: the imports took over a second when they ran before the handler) and later."""
+    (early in the first second: the imports once ran before the handler was in place) and later."""
     import subprocess
     import sys
     import time

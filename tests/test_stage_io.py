@@ -8,7 +8,8 @@ import pytest
 from pxr import Sdf, Usd, UsdGeom, UsdSkel, UsdValidation, Vt
 
 import procedural
-from blendsynth.stage.read import CharacterSource, StageRef
+from blendsynth.stage.read import CharacterSource
+from blendsynth.stage.refs import StageRef
 
 from usd_helpers import SAMPLES, SHARED, deformed, one_mesh_stage, run_cli, write_character
 
@@ -394,7 +395,7 @@ def test_blendsynth_reads_crate_files_without_mapping_them(tmp_path):
     code = (
         "import sys\n"
         "from pxr import Usd, UsdGeom\n"
-        "from blendsynth.stage.read import open_stage\n"
+        "from blendsynth.stage.files import open_stage\n"
         "host = Usd.Stage.Open(sys.argv[1])\n"
         "ours = open_stage(sys.argv[2])\n"
         "for s in (host, ours):\n"

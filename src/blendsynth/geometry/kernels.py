@@ -19,15 +19,26 @@ import os
 import shutil
 import sysconfig
 
-#: each kernel and the package it is built into: the geometry's three, and the images' pyramid filters
-#: (``blendsynth.images._pyramid_kernel``; images sit above geometry, and this one switch serves both)
+#: each kernel and the package it is built into: the geometry's three here; a higher layer's
+#: kernel is added by that layer (``register``: the images' pyramid filters, from ``images``), so
+#: the geometry never names a layer above it
 PACKAGES = {
     "_bp_kernel": "blendsynth.geometry",
-    "_pyramid_kernel": "blendsynth.images",
     "_shape_kernel": "blendsynth.geometry",
     "_simplex_kernel": "blendsynth.geometry",
 }
-NAMES = tuple(PACKAGES)
+#: every kernel known (the geometry's, then each registered one)
+NAMES: tuple[str, ...] = tuple(PACKAGES)
+
+
+def register(name: str, package: str) -> None:
+    """Make the kernel ``<package>.<name>`` known to the one loader and switch (a layer above the
+    geometry calls it as it is imported)."""
+    global NAMES
+    PACKAGES[name] = package
+    NAMES = tuple(PACKAGES)
+
+
 #: False: the numpy path everywhere (the environment's BLENDSYNTH_KERNELS=0 at import).
 ENABLED = os.environ.get("BLENDSYNTH_KERNELS", "1").strip().lower() not in ("0", "off", "false", "no", "numpy")
 

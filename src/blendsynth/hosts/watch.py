@@ -55,7 +55,7 @@ Signatures = dict[str, "tuple[int, ...] | None"]
 
 
 def _signatures(files: Iterable[str]) -> Signatures:
-    from ..stage.read import file_signature
+    from ..stage.files import file_signature
 
     return {f: file_signature(f) for f in files}
 

@@ -60,7 +60,7 @@ def convert_recipes(
     (named after its output). With ``plan``, each recipe gets its plan instead of a report
     (``plan_inputs``, in ``plans``): read and checked as the conversion would, nothing written.
     """
-    from ..stage.read import open_stage
+    from ..stage.files import open_stage
     from ..stage.recipe import confined_output, declared_output, find_recipes
 
     stage = open_stage(path)

@@ -49,7 +49,7 @@ class Instance:
 
 def collect(stage_path: str, output_root: str | None = None, allow_any_output: bool = False) -> list[Instance]:
     """Every recipe prim of the stage, in traversal order."""
-    from ..stage.read import open_stage
+    from ..stage.files import open_stage
     from ..stage.recipe import find_recipes
 
     stage = open_stage(stage_path)
@@ -63,7 +63,7 @@ def collect(stage_path: str, output_root: str | None = None, allow_any_output: b
 
 
 def _read(instance: Instance):
-    from ..stage.read import open_stage
+    from ..stage.files import open_stage
     from ..stage.recipe import recipe_inputs
 
     stage = open_stage(instance.stage_path)

@@ -104,7 +104,7 @@ class JobReport:
         """The provenance of the file at ``at``: its inputs relative to that file's folder, so
         previews and checks find them from any working folder, and they move with the file;
         a result of a quick warm solve says it is a preview."""
-        from ..stage.read import anchored_ref
+        from ..stage.refs import anchored_ref
 
         data = self.to_json()
         out = {k: data[k] for k in self.PROVENANCE_KEYS if k in data}

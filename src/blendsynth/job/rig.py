@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from ..geometry.skeleton import blend_skin, dense_skin, place_joints
-from ..stage.read import SkinSource
+from ..stage.skin import SkinSource
 
 
 @dataclass

@@ -38,7 +38,9 @@ from .plan import SynthRequest
 from .report import JobReport
 from .run import Solved, run_job
 from ..stage.load import attach_target, check_training_count, expression_memo_budget, prepare_training
-from ..stage.read import CharacterSource, StageRef, reload_from_disk, stage_files, time_code
+from ..stage.files import reload_from_disk, stage_files
+from ..stage.read import CharacterSource
+from ..stage.refs import StageRef, time_code
 from ..synthesize import Synthesizer
 from ..threads import Factorizations, thread_count
 

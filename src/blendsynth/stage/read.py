@@ -31,56 +31,21 @@ from pxr import Pcp, Sdf, Usd, UsdGeom
 from ..errors import InputsChanged, StageError
 from . import tokens
 from .files import (
-    PREAD_SETTING,
     composition_errors,
-    crate_files_read_not_mapped,
     file_signature,
     layer_signatures,
     open_stage,
     quiet_native_stderr,
-    reload_from_disk,
-    stage_files,
-    usd_error_text,
 )
-from .meshes import MeshSource, MeshTemplate, PrimvarValue, read_mesh, read_template
-from .refs import StageRef, anchored_ref, find_recorded_input, time_code
-from .shapes import Expressions, Offsets, ShapeSource, ShapesByMesh, find_expressions, inbetween_weight_problem, read_shape
-from .skin import SkinSource, deforms_nothing, read_skin
-from .units import UNIT_RTOL, Units, prim_units, unit_conversion, units_problem
+from .meshes import MeshSource, read_mesh, read_template
+from .refs import StageRef
+from .shapes import Expressions, Offsets, ShapeSource, ShapesByMesh, find_expressions, read_shape
+from .skin import SkinSource, read_skin
+from .units import Units, prim_units, unit_conversion
 
-#: The names callers imported from this module before it was split (the character reader stays here;
-#: opening stages is ``files``, arguments ``refs``, units ``units``, meshes, skins and shapes their own).
-__all__ = [
-    "PREAD_SETTING",
-    "UNIT_RTOL",
-    "Units",
-    "CharacterSource",
-    "Expressions",
-    "MeshSource",
-    "MeshTemplate",
-    "Offsets",
-    "PrimvarValue",
-    "ShapeSource",
-    "ShapesByMesh",
-    "SkinSource",
-    "StageRef",
-    "anchored_ref",
-    "character_units",
-    "composition_errors",
-    "crate_files_read_not_mapped",
-    "deforms_nothing",
-    "file_signature",
-    "find_recorded_input",
-    "inbetween_weight_problem",
-    "layer_signatures",
-    "open_stage",
-    "quiet_native_stderr",
-    "reload_from_disk",
-    "stage_files",
-    "time_code",
-    "units_problem",
-    "usd_error_text",
-]
+#: what this module is: the character reader (opening stages is ``files``, arguments ``refs``, units
+#: ``units``, meshes, skins and shapes their own modules, which the package imports from their homes)
+__all__ = ["CharacterSource", "character_units"]
 
 
 def character_units(text: str) -> tuple[float, str]:

@@ -44,7 +44,9 @@ def usd_validators(stage: Usd.Stage, file: str, expected_missing: Set[str] = fro
             continue
         found = warning if err.GetType() == UsdValidation.ValidationErrorType.Warn else error
         out.append(found(f"UsdValidation:{err.GetName()}", file, sites[0] if sites else "/", err.GetMessage()))
-    return out
+    # UsdValidation runs its validators in parallel, so its errors come in any order: sorted, the
+    # same stage gives the same findings in the same order (pipelines diff this output)
+    return sorted(out, key=lambda f: (f.severity != "error", f.check, f.prim, f.message))
 
 
 def _overlay_target(stage: Usd.Stage, file: str) -> str | None:

@@ -113,7 +113,7 @@ def _recipe_tasks(
 ) -> tuple[list[RecipeTask], list[str], dict[str, str]]:
     """(a task per recipe with an output it may write, the failures of the others, {real path of every
     layer any recipe stage uses: that stage})."""
-    from ...stage.read import open_stage
+    from ...stage.files import open_stage
     from ...stage.recipe import confined_output, find_recipes
     from ...stage.write import used_layer_paths
 
@@ -211,7 +211,8 @@ def convert_one(task: RecipeTask) -> Conversion:
     """Convert one recipe in this process (a task body); raises BlendsynthError with one line."""
     from ...job import recipe_request, run_job
     from ...stage.load import attach_target
-    from ...stage.read import crate_files_read_not_mapped, open_stage, quiet_native_stderr, time_code
+    from ...stage.files import crate_files_read_not_mapped, open_stage, quiet_native_stderr
+    from ...stage.refs import time_code
     from ...stage.recipe import read_recipe, recipe_characters
 
     stage = open_stage(task.stage_path)

@@ -43,7 +43,7 @@ def plan_batch(
 ) -> BatchPlan:
     """What ``batch`` would run, checked as it would be: every recipe's plan (``plan_inputs``), the recipes it
     would refuse, and the time the whole batch would take on ``workers`` of this machine's kind."""
-    from ...stage.read import open_stage
+    from ...stage.files import open_stage
 
     refused: set[str] = set()
     tasks, failures = collect_tasks(stage_paths, run, output_root=output_root, allow_any_output=allow_any_output, refused=refused)
