@@ -133,9 +133,10 @@ TEETH_COUNTS = np.full(6, 4)
 TEETH_INDICES = np.array([0, 1, 3, 2, 4, 6, 7, 5, 0, 4, 5, 1, 2, 3, 7, 6, 0, 2, 6, 4, 1, 5, 7, 3])
 
 
-def avatar_scene(layout, p: np.ndarray, *, shape_keys: bool = True) -> dict[str, np.ndarray]:
+def avatar_scene(layout, p: np.ndarray, *, shape_keys: bool = True, rigged: bool = False) -> dict[str, np.ndarray]:
     """The arrays bpy_steps.build makes an avatar of (see the module docstring): its neutral from
-    proportions ``p`` (6,), and its shape keys when ``shape_keys`` (a sculpt has none)."""
+    proportions ``p`` (6,), its shape keys when ``shape_keys`` (a sculpt has none), and when
+    ``rigged`` an armature ``Rig`` that skins every object (``avatar_rig``)."""
     topo = layout.topology
     n_face = len(layout.uv)
     neutral = procedural.character_points(layout, p)
@@ -157,14 +158,52 @@ def avatar_scene(layout, p: np.ndarray, *, shape_keys: bool = True) -> dict[str,
         if shape_keys:
             for e, moved in keys.items():
                 out[f"{name}.key.{e}"] = moved @ TO_BLENDER.T - location
+    if rigged:
+        out.update(avatar_rig({name: parts[name][0] @ TO_BLENDER.T for name in parts}))
     return out
 
 
-def avatar_files(folder, params: np.ndarray, sculpt: np.ndarray | None = None) -> tuple[dict[str, str], str | None]:
-    """The .npz scenes of one avatar per row of ``params`` ({name: file}) and of the sculpt (``sculpt``
-    (6,), without shape keys; None if not given), for bpy_steps.build."""
+#: the avatar's armature: (bone, parent or "") in the order Blender makes them
+AVATAR_BONES = (("Neck", ""), ("Head", "Neck"), ("Jaw", "Head"), ("EyeL", "Head"), ("EyeR", "Head"))
+
+
+def avatar_rig(world: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """An armature placed by the avatar's proportions (``world``: each object's (n, 3) world points)
+    and its skin: the face weighted smoothly from the neck up (the jaw below the mouth), the
+    teeth to the jaw, each eye to its bone. The .npz keys ``bones``, ``bone.B.head`` / ``.tail`` /
+    ``.parent`` and ``NAME.group.B`` ((n,) weights)."""
+    face = world["Head"]
+    lo, hi = face[:, 2].min(), face[:, 2].max()
+    height, y = hi - lo, face[:, 1].min()  # the face looks down -Y: its front
+    mouth = world["Teeth"][:, 2].mean()
+    places = {
+        "Neck": ((0.0, 0.0, lo), (0.0, 0.0, lo + 0.3 * height)),
+        "Head": ((0.0, 0.0, lo + 0.3 * height), (0.0, 0.0, hi)),
+        "Jaw": ((0.0, 0.0, mouth + 0.1 * height), (0.0, y, lo + 0.1 * height)),
+        "EyeL": (world["EyeL"].mean(axis=0), world["EyeL"].mean(axis=0) + (0.0, -0.02, 0.0)),
+        "EyeR": (world["EyeR"].mean(axis=0), world["EyeR"].mean(axis=0) + (0.0, -0.02, 0.0)),
+    }
+    out: dict[str, np.ndarray] = {"bones": np.array([b for b, _ in AVATAR_BONES])}
+    for bone, parent in AVATAR_BONES:
+        out[f"bone.{bone}.head"], out[f"bone.{bone}.tail"] = (np.asarray(x, dtype=np.float64) for x in places[bone])
+        out[f"bone.{bone}.parent"] = np.array(parent)
+    t = (face[:, 2] - lo) / height
+    neck = np.clip(1.0 - t / 0.3, 0.0, 1.0)
+    jaw = np.where(face[:, 2] < mouth, 0.8, 0.0) * (1.0 - neck)
+    out.update({"Head.group.Neck": neck, "Head.group.Jaw": jaw, "Head.group.Head": 1.0 - neck - jaw})
+    out["Teeth.group.Jaw"] = np.ones(len(world["Teeth"]))
+    out["EyeL.group.EyeL"], out["EyeR.group.EyeR"] = np.ones(len(world["EyeL"])), np.ones(len(world["EyeR"]))
+    return out
+
+
+def avatar_files(
+    folder, params: np.ndarray, sculpt: np.ndarray | None = None, *, rigged: bool = False
+) -> tuple[dict[str, str], str | None]:
+    """The .npz scenes of one avatar per row of ``params`` ({name: file}; ``rigged``: each skinned to
+    its armature) and of the sculpt (``sculpt`` (6,), without shape keys or rig; None if not given),
+    for bpy_steps.build."""
     layout = procedural.face_layout(16, 16, eyeballs=True, sphere_res=5)
-    scenes = {f"avatar{k}": avatar_scene(layout, p) for k, p in enumerate(params)}
+    scenes = {f"avatar{k}": avatar_scene(layout, p, rigged=rigged) for k, p in enumerate(params)}
     if sculpt is not None:
         scenes["sculpt"] = avatar_scene(layout, sculpt, shape_keys=False)
     files = {}
@@ -174,10 +213,11 @@ def avatar_files(folder, params: np.ndarray, sculpt: np.ndarray | None = None) -
     return {k: v for k, v in files.items() if k != "sculpt"}, files.get("sculpt")
 
 
-def export_avatars(folder, params: np.ndarray, sculpt: np.ndarray | None = None) -> tuple[list[str], str | None]:
-    """Blender's own USD exports of one avatar per row of ``params`` (and of the sculpt ``sculpt``
-    (6,), without shape keys): (the characters' files, the sculpt's file or None)."""
-    characters, sculpt_npz = avatar_files(folder, params, sculpt)
+def export_avatars(folder, params: np.ndarray, sculpt: np.ndarray | None = None, *, rigged: bool = False) -> tuple[list[str], str | None]:
+    """Blender's own USD exports of one avatar per row of ``params`` (``rigged``: skinned to an
+    armature) and of the sculpt ``sculpt`` (6,), without shape keys: (the characters' files, the
+    sculpt's file or None)."""
+    characters, sculpt_npz = avatar_files(folder, params, sculpt, rigged=rigged)
     npzs = [*characters.values(), *([sculpt_npz] if sculpt_npz else [])]
     spec = [{"npz": npz, "out": npz[: -len(".npz")] + ".usdc"} for npz in npzs]
     spec_path = os.path.join(folder, "scenes.json")

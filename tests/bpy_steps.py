@@ -8,6 +8,7 @@ python bpy_steps.py collection SPEC.json # synthesize from a collection of multi
 python bpy_steps.py publish SPEC.json    # publish(filepath=...) from an imported sculpt and a training folder
 python bpy_steps.py live SPEC.json       # live on, an edit of the sculpt, live off; the results to an .npz
 python bpy_steps.py rig SPEC.json        # Synthesize twice from a skinned library: armature, modifier, groups
+python bpy_steps.py rigged SPEC.json     # the same for avatars skinned to an armature, from a folder and a collection
 python bpy_steps.py install ZIP          # install and enable the extension zip, then disable it (one JSON line)
 
 A scene's .npz holds, per object NAME: ``NAME.points`` (n, 3) in the object's space,
@@ -49,8 +50,37 @@ def build(npz: str, collection=None) -> list:
             for k in keys:
                 block = obj.shape_key_add(name=k.split(".key.", 1)[1], from_mix=False)
                 block.data.foreach_set("co", data[k].astype(np.float32).ravel())
+    if "bones" in data.files:
+        made.append(_armature(data, made, collection))
     bpy.context.view_layer.update()
     return made
+
+
+def _armature(data, meshes: list, collection=None):
+    """The scene's armature ``Rig`` (``bone.B.head`` / ``.tail`` / ``.parent``) skinning ``meshes``
+    as an artist does: each parented to it, with an Armature modifier and a vertex group per bone
+    that weighs on it (``NAME.group.B``)."""
+    arm = bpy.data.armatures.new("Rig")
+    rig = bpy.data.objects.new("Rig", arm)
+    (collection or bpy.context.scene.collection).objects.link(rig)
+    bpy.context.view_layer.objects.active = rig
+    bpy.ops.object.mode_set(mode="EDIT")
+    for bone in [str(b) for b in data["bones"]]:
+        eb = arm.edit_bones.new(bone)
+        eb.head, eb.tail = data[f"bone.{bone}.head"].tolist(), data[f"bone.{bone}.tail"].tolist()
+        parent = str(data[f"bone.{bone}.parent"])
+        if parent:
+            eb.parent = arm.edit_bones[parent]
+    bpy.ops.object.mode_set(mode="OBJECT")
+    for name, obj in zip([str(n) for n in data["objects"]], meshes):  # (in one file Head, Head.001, ...)
+        obj.parent = rig
+        obj.modifiers.new("Armature", "ARMATURE").object = rig
+        for key in [k for k in data.files if k.startswith(f"{name}.group.")]:
+            weights = data[key]
+            group = obj.vertex_groups.new(name=key.split(".group.", 1)[1])
+            for w in np.unique(weights[weights > 0]):
+                group.add(np.flatnonzero(weights == w).tolist(), float(w), "REPLACE")
+    return rig
 
 
 def export(spec_path: str) -> None:
@@ -401,6 +431,68 @@ def rig(spec_path: str) -> None:
     print("BLENDSYNTH_RIG " + json.dumps({"runs": runs, "target": req.target, "training": list(req.training)}))
 
 
+def _rig_seen(result, arrays: dict, tag: str) -> dict:
+    """What a rigged result holds: every armature (its bones), each mesh's Armature modifier's
+    armature, the bones' world-space heads; each mesh's vertex-group weights into ``arrays``."""
+    meshes = sorted((o for o in [result, *result.children_recursive] if o.type == "MESH"), key=lambda o: o.name)
+    rigs = {m.object.name for o in meshes for m in o.modifiers if m.type == "ARMATURE" and m.object}
+    for o in meshes:
+        weights = np.zeros((len(o.data.vertices), len(o.vertex_groups)))
+        for v in o.data.vertices:
+            for g in v.groups:
+                weights[v.index, g.group] = g.weight
+        arrays[f"{tag}:{o.name.split('.')[0]}:weights"] = weights
+        arrays[f"{tag}:{o.name.split('.')[0]}:groups"] = np.array([g.name for g in o.vertex_groups])
+    rig = bpy.data.objects[next(iter(rigs))] if len(rigs) == 1 else None
+    return {
+        "armatures": {o.name: sorted(b.name for b in o.data.bones) for o in bpy.data.objects if o.type == "ARMATURE"},
+        "deformed_by": {o.name.split(".")[0]: sorted(rigs) for o in meshes},
+        "heads": {b.name: list(rig.matrix_world @ b.head_local) for b in rig.data.bones} if rig else {},
+        "objects": len(bpy.data.objects),
+    }
+
+
+def rigged(spec_path: str) -> None:
+    """A library of avatars skinned to one armature each: Synthesize twice for a sculpt of four
+    meshes under an Empty, from the training folder of Blender's exports, then from a collection
+    of the avatars as Blender objects (each child collection an avatar and its armature)."""
+    spec = json.load(open(spec_path))
+    from blendsynth.hosts.blender import addon as ours
+    from blendsynth.hosts.blender.request import job_request
+
+    out, arrays = {}, {}
+    for mode in ("folder", "collection"):
+        fresh()
+        ours.register()
+        settings = bpy.context.scene.blendsynth
+        if mode == "folder":
+            settings.training_dir = spec["training_dir"]
+        else:
+            library = bpy.data.collections.new("Library")
+            bpy.context.scene.collection.children.link(library)
+            for name, npz in spec["characters"].items():
+                child = bpy.data.collections.new(name)
+                library.children.link(child)
+                build(npz, child)
+            settings.training_collection = library
+        sculpt = bpy.data.objects.new("Sculpt", None)
+        bpy.context.scene.collection.objects.link(sculpt)
+        for o in build(spec["sculpt"]):
+            o.parent = sculpt
+        settings.sculpt = sculpt
+        folder = os.path.join(spec["job_folder"], mode)
+        os.makedirs(folder)
+        req = job_request(bpy.context, folder)
+        runs = []
+        for k in range(2):
+            bpy.ops.blendsynth.synthesize()
+            runs.append(_rig_seen(settings.result, arrays, f"{mode}{k}"))
+        out[mode] = {"runs": runs, "target": req.target, "training": list(req.training)}
+        ours.unregister()
+    np.savez(spec["npz"], **arrays)
+    print("BLENDSYNTH_RIGGED " + json.dumps(out))
+
+
 def skin(spec_path: str) -> None:
     """Synthesize twice from a textured library: the result's material, how its image textures are
     wired into the Principled BSDF, whether they are packed, and their pixels (to an .npz)."""
@@ -480,5 +572,6 @@ if __name__ == "__main__":
         "live": live,
         "skin": skin,
         "rig": rig,
+        "rigged": rigged,
         "install": install,
     }[sys.argv[1]](sys.argv[2])

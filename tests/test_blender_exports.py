@@ -114,6 +114,119 @@ def test_a_collection_of_multi_mesh_avatars_synthesizes_in_blender_as_the_comman
     assert seen["live_largest_difference"] < 1e-6 * diagonal
 
 
+@pytest.fixture(scope="module")
+def rigged_avatars(tmp_path_factory):
+    """Three avatars of different proportions, each skinned to one armature (Neck > Head > Jaw,
+    EyeL, EyeR: every object parented to it, with an Armature modifier and vertex groups), and an
+    unrigged sculpt, built and exported by Blender 4.2; the characters' files alone in ``lib/``."""
+    folder = tmp_path_factory.mktemp("rigged_avatars")
+    params = procedural.random_params(4, seed=5)
+    training, sculpt = export_avatars(str(folder), params[:3], params[3], rigged=True)
+    (folder / "lib").mkdir()
+    for path in training:
+        os.link(path, folder / "lib" / os.path.basename(path))
+    return folder, training, sculpt
+
+
+def _skeleton_of(stage) -> tuple[list[str], dict[str, np.ndarray]]:
+    """(joint names as Blender names bones, {name: (3,) bind position}) of a result's one Skeleton."""
+    (skel,) = [UsdSkel.Skeleton(p) for p in stage.Traverse() if p.IsA(UsdSkel.Skeleton)]
+    names = [str(j).rsplit("/", 1)[-1] for j in skel.GetJointsAttr().Get()]
+    return names, {n: np.array(m.ExtractTranslation()) for n, m in zip(names, skel.GetBindTransformsAttr().Get())}
+
+
+def _dense_weights(mesh, joints: int) -> np.ndarray:
+    """(n, joints) a skinned Mesh's weights, by joint."""
+    binding = UsdSkel.BindingAPI(mesh)
+    size = binding.GetJointIndicesPrimvar().GetElementSize()
+    idx = np.asarray(binding.GetJointIndicesPrimvar().Get()).reshape(-1, size)
+    w = np.asarray(binding.GetJointWeightsPrimvar().Get()).reshape(-1, size)
+    dense = np.zeros((len(idx), joints))
+    np.add.at(dense, (np.repeat(np.arange(len(idx)), size), idx.ravel()), w.ravel())
+    return dense
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_avatars_blender_exported_skinned_to_one_armature_synthesize_one_rig_re_placed_for_every_mesh(rigged_avatars, tmp_path):
+    """Blender writes the armature's SkelRoot holding every object (``Rig/Head/Head``) and its one
+    Skeleton; the unrigged sculpt's meshes (``Head/Head``) match them by name. The result has one
+    Skeleton of the five bones, placed for the sculpt (not any character's), bound to all four
+    meshes with skin weights; it validates, and Blender imports it as one armature of five bones."""
+    folder, training, sculpt = rigged_avatars
+    stage = Usd.Stage.Open(training[0])
+    assert sorted(str(p.GetPath()) for p in stage.Traverse() if p.IsA(UsdSkel.Root)) == ["/root/Rig"]
+    out = tmp_path / "New.usdc"
+    res = run_cli("synth", "--target", sculpt, "--training", *training, "--output", str(out), "--quiet")
+    assert res.returncode == 0, res.stderr
+    result = Usd.Stage.Open(str(out))
+    names, joints = _skeleton_of(result)
+    assert names == ["Neck", "Head", "Jaw", "EyeL", "EyeR"]
+    meshes = {p.GetName(): p for p in result.Traverse() if p.IsA(UsdGeom.Mesh)}
+    assert sorted(meshes) == ["EyeL", "EyeR", "Head", "Teeth"]
+    skel_path = next(p.GetPath() for p in result.Traverse() if p.IsA(UsdSkel.Skeleton))
+    for name, prim in meshes.items():
+        assert UsdSkel.BindingAPI(prim).GetSkeletonRel().GetTargets() == [skel_path], name
+        dense = _dense_weights(prim, len(names))
+        assert np.allclose(dense.sum(axis=1), 1.0, atol=1e-6), name
+    assert _dense_weights(meshes["Teeth"], 5)[:, names.index("Jaw")].min() > 0.999  # the teeth go with the jaw
+    _, first = _skeleton_of(stage)
+    assert min(np.abs(joints[j] - first[j]).max() for j in names) > 0  # re-placed, not avatar0's
+    valid = run_cli("validate", str(out))
+    assert valid.returncode == 0, valid.stdout + valid.stderr
+    assert inspect_in_blender(str(out))["armatures"] == {"Skel": names}
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_synthesize_from_rigged_avatars_gives_one_armature_deforming_every_mesh_with_the_command_lines_joints_and_weights(
+    rigged_avatars, tmp_path
+):
+    """The panel's flow, from the training folder of Blender's exports and from a collection of the
+    avatars as Blender objects (each child collection an avatar and its armature), for a sculpt of
+    four meshes under an Empty: the result holds one armature that deforms all four meshes, its
+    bones start where `blendsynth synth` of the job's stages places the joints (1e-5 of the
+    diagonal) and each mesh's vertex groups are its skin weights; a second Synthesize replaces the
+    armature instead of adding one."""
+    folder, _, sculpt = rigged_avatars
+    (tmp_path / "job").mkdir()
+    avatars = sorted(os.path.splitext(f)[0] for f in os.listdir(folder / "lib"))  # the same avatars, as Blender objects
+    spec = {
+        "training_dir": str(folder / "lib"),
+        "characters": {k: str(folder / f"{k}.npz") for k in avatars},
+        "sculpt": sculpt[: -len(".usdc")] + ".npz",
+        "job_folder": str(tmp_path / "job"),
+        "npz": str(tmp_path / "rigged.npz"),
+    }
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    seen = step_json(run_bpy("rigged", str(tmp_path / "spec.json")), "BLENDSYNTH_RIGGED")
+    got = dict(np.load(spec["npz"]))
+    for mode in ("folder", "collection"):
+        first, second = seen[mode]["runs"]
+        rigs = set(first["armatures"]) - {"Rig", "Rig.001", "Rig.002"}  # the collection's own armatures stay
+        assert len(rigs) == 1 and first["deformed_by"] == {m: sorted(rigs) for m in ("EyeL", "EyeR", "Head", "Teeth")}, mode
+        assert second == first, mode
+        out = tmp_path / mode / "New.usdc"
+        job = seen[mode]
+        res = run_cli(
+            "synth", "--target", job["target"], "--training", *job["training"], "--output", str(out), "--convert-units", "--quiet"
+        )
+        assert res.returncode == 0, res.stderr
+        stage = Usd.Stage.Open(str(out))
+        names, joints = _skeleton_of(stage)
+        meshes = {p.GetName(): p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)}
+        everything = np.concatenate([np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get()) for p in meshes.values()])
+        diagonal = float(np.linalg.norm(np.ptp(everything, axis=0)))
+        assert sorted(first["heads"]) == sorted(names), mode
+        for bone, head in first["heads"].items():
+            assert np.abs(np.array(head) - joints[bone]).max() < 1e-5 * diagonal, (mode, bone)
+        for name, prim in meshes.items():
+            want = _dense_weights(prim, len(names))
+            groups = list(got[f"{mode}0:{name}:groups"])
+            shown = np.stack([got[f"{mode}0:{name}:weights"][:, groups.index(j)] if j in groups else np.zeros(len(want)) for j in names], 1)
+            assert np.abs(shown - want).max() < 1e-5, (mode, name)  # Blender holds weights in single precision
+
+
 # --- the rule on hand-made stages (no Blender needed) ----------------------------------------
 def _skinned_mesh(stage, root: str, name: str, points, topo, skel_path: str, joints: int):
     mesh = UsdGeom.Mesh.Define(stage, f"{root}/{name}")
@@ -215,3 +328,71 @@ def test_a_character_written_from_arrays_reads_back_as_its_meshes_and_shapes(tmp
     off = np.asarray(smile.offsets["C1"])
     assert np.allclose(off[4 + 5], [0, 0.2, 0], atol=1e-7) and np.count_nonzero(np.abs(off).sum(axis=1)) == 1
     assert np.allclose(inputs.target_points[4:], grid_points(4, 4, seed=0), atol=1e-6)
+
+
+def _rigged_arrays(k: int):
+    """Character ``k`` as the add-on writes a rigged one: a head skinned to two joints, an eye not skinned."""
+    from blendsynth.stage.arrays import MeshArrays, SkeletonArrays
+
+    topo = grid_topology(4, 4)
+    pts = grid_points(4, 4, seed=k)
+    smile = pts.copy()
+    smile[5] += [0.0, 0.1, 0.0]
+    n = len(pts)
+    indices = np.stack([np.zeros(n, dtype=np.int32), np.ones(n, dtype=np.int32)], axis=1)
+    weights = np.stack([np.linspace(0, 1, n), 1 - np.linspace(0, 1, n)], axis=1)
+    bind = np.stack([np.eye(4), np.eye(4)])
+    bind[1, 3, :3] = [0.0, 1.0 + 0.1 * k, 0.0]
+    rest = bind.copy()
+    rig = SkeletonArrays(["Neck", "Neck/Jaw"], bind, rest)
+    meshes = [
+        MeshArrays("Head", pts, topo.face_counts, topo.face_indices, {"smile": smile}, skin=(indices, weights)),
+        MeshArrays("Eye", pts[:4] + 2.0, [4], [0, 1, 2, 3], {}),
+    ]
+    return meshes, rig
+
+
+def test_a_rigged_character_written_from_arrays_reads_back_with_its_skeleton_and_skin(tmp_path):
+    """stage.arrays with a rig (the add-on's collection of characters skinned to an armature): a
+    SkelRoot, one Skeleton, the skinned mesh bound to it with its weights, the other mesh not skinned."""
+    from blendsynth.stage.arrays import write_character
+
+    meshes, rig = _rigged_arrays(1)
+    path = write_character(str(tmp_path / "c.usdc"), "C", meshes, meters_per_unit=0.01, rig=rig)
+    src = CharacterSource(StageRef.parse(path), Usd.TimeCode.Default(), "character")
+    src.find_meshes()
+    skin = src.read_skin()
+    assert skin.skeleton_path == "/C/Skel" and skin.joints == ["Neck", "Neck/Jaw"] and skin.skinned == [False, True]
+    assert np.allclose(skin.bind[1, 3, :3], [0.0, 1.1, 0.0])
+    head = slice(4, 20)  # the meshes sorted: Eye (4 points), Head
+    dense = np.zeros((16, 2))
+    np.add.at(dense, (np.repeat(np.arange(16), 2), skin.indices[head].ravel()), skin.weights[head].ravel())
+    assert np.allclose(dense, meshes[0].skin[1], atol=1e-7) and not skin.weights[:4].any()
+
+
+def test_a_sculpt_whose_meshes_sit_elsewhere_under_its_root_matches_the_characters_meshes_by_name(tmp_path):
+    """Blender writes a mesh skinned to an armature under the armature's SkelRoot (Rig/Head/Head)
+    and the add-on writes a sculpt's meshes by name (Head): meshes whose paths differ but whose
+    names match one to one are the same meshes, in the characters' order."""
+    from blendsynth.stage.arrays import write_character
+    from blendsynth.stage.load import load_inputs
+
+    files = []
+    for k in range(3):
+        meshes, rig = _rigged_arrays(k)
+        files.append(write_character(str(tmp_path / f"c{k}.usdc"), f"C{k}", meshes, rig=rig))
+    stage = Usd.Stage.CreateNew(str(tmp_path / "sculpt.usda"))
+    UsdGeom.SetStageUpAxis(stage, "Z")
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    stage.SetDefaultPrim(UsdGeom.Xform.Define(stage, "/S").GetPrim())
+    meshes, _ = _rigged_arrays(2)
+    for group, m in zip(("A", "B"), meshes):  # Head under A, Eye under B: sorted by path the other way round
+        mesh = UsdGeom.Mesh.Define(stage, f"/S/{group}/{m.name}")
+        mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(np.asarray(m.points, dtype=np.float32)))
+        mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.asarray(m.face_counts, dtype=np.int32)))
+        mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(m.face_indices, dtype=np.int32)))
+    stage.GetRootLayer().Save()
+    inputs = load_inputs(str(tmp_path / "sculpt.usda"), files)
+    assert inputs.mesh_paths == ["Eye", "Head"]
+    assert np.allclose(inputs.target_points[:4], meshes[1].points) and np.allclose(inputs.target_points[4:], meshes[0].points)
+    assert inputs.skins is not None and [s.joints for s in inputs.skins] == [["Neck", "Neck/Jaw"]] * 3

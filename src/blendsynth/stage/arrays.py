@@ -1,11 +1,13 @@
 """A character stage from plain arrays: what a host (Blender's scene) hands a job.
 
-    /<name>                  Xform, the defaultPrim
+    /<name>                  Xform, the defaultPrim (a SkelRoot when the character is rigged)
+        /Skel                Skeleton (``SkeletonArrays``: an armature's bones), when rigged
         /<mesh>              Mesh (points in the root's space), one per ``MeshArrays``
             /<shape>         BlendShape per shape, sparse (pointIndices: the points it moves)
 
-Shapes are bound through ``skel:blendShapes`` without a Skeleton: the reader takes them as
-expressions (read.py), and a sculpt has none. Written atomically (temp file, rename).
+Shapes are bound through ``skel:blendShapes`` (without a Skeleton when unrigged): the reader
+takes them as expressions (read.py), and a sculpt has none. A rigged mesh's skin weights
+(``MeshArrays.skin``) bind it to the Skeleton. Written atomically (temp file, rename).
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
-from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
+from pxr import Gf, Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 
+from . import tokens
 from .write import export_layer
 
 
@@ -29,19 +32,60 @@ class MeshArrays:
     face_counts: np.ndarray
     face_indices: np.ndarray
     shapes: Mapping[str, np.ndarray] = field(default_factory=dict)
+    #: (joint indices (n, I), weights (n, I)) into ``SkeletonArrays.joints``; None: not skinned
+    skin: tuple[np.ndarray, np.ndarray] | None = None
+
+
+@dataclass
+class SkeletonArrays:
+    """A character's rig: joint paths (``Neck/Head``, parents first), bind (J, 4, 4) in the root's
+    space and rest (J, 4, 4) relative to the parent joint, both USD row-vector matrices."""
+
+    joints: list[str]
+    bind: np.ndarray
+    rest: np.ndarray
+
+
+def _define_skeleton(stage: Usd.Stage, root: Sdf.Path, rig: SkeletonArrays) -> UsdSkel.Skeleton:
+    skel = UsdSkel.Skeleton.Define(stage, root.AppendChild(tokens.SKELETON_NAME))
+    skel.CreateJointsAttr(Vt.TokenArray(rig.joints))
+    skel.CreateBindTransformsAttr(Vt.Matrix4dArray.FromNumpy(np.asarray(rig.bind, dtype=np.float64)))
+    skel.CreateRestTransformsAttr(Vt.Matrix4dArray.FromNumpy(np.asarray(rig.rest, dtype=np.float64)))
+    return skel
+
+
+def _bind_skin(mesh: UsdGeom.Mesh, skel: UsdSkel.Skeleton, skin: tuple[np.ndarray, np.ndarray]) -> None:
+    indices, weights = (np.asarray(a) for a in skin)
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skel.GetPath()])
+    size = int(indices.shape[1])
+    binding.CreateJointIndicesPrimvar(False, size).Set(Vt.IntArray.FromNumpy(indices.astype(np.int32).ravel()))
+    binding.CreateJointWeightsPrimvar(False, size).Set(Vt.FloatArray.FromNumpy(weights.astype(np.float32).ravel()))
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
 
 
 def _vec3f(a: np.ndarray) -> Vt.Vec3fArray:
     return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(a, dtype=np.float32))
 
 
-def write_character(path: str, name: str, meshes: list[MeshArrays], *, up_axis: str = "Z", meters_per_unit: float = 1.0) -> str:
-    """Write the character stage to ``path`` (see the module docstring); returns ``path``."""
+def write_character(
+    path: str,
+    name: str,
+    meshes: list[MeshArrays],
+    *,
+    up_axis: str = "Z",
+    meters_per_unit: float = 1.0,
+    rig: SkeletonArrays | None = None,
+) -> str:
+    """Write the character stage to ``path`` (see the module docstring; ``rig``: its Skeleton, which
+    the meshes with a ``skin`` are bound to); returns ``path``."""
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, up_axis)
     UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
-    root = UsdGeom.Xform.Define(stage, Sdf.Path.absoluteRootPath.AppendChild(Tf.MakeValidIdentifier(name)))
+    root_path = Sdf.Path.absoluteRootPath.AppendChild(Tf.MakeValidIdentifier(name))
+    root = (UsdSkel.Root if rig is not None else UsdGeom.Xform).Define(stage, root_path)
     stage.SetDefaultPrim(root.GetPrim())
+    skel = _define_skeleton(stage, root_path, rig) if rig is not None else None
     for m in meshes:
         mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild(Tf.MakeValidIdentifier(m.name)))
         mesh.CreatePointsAttr(_vec3f(m.points))
@@ -49,6 +93,8 @@ def write_character(path: str, name: str, meshes: list[MeshArrays], *, up_axis: 
         mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(m.face_indices, dtype=np.int32)))
         mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
         mesh.CreateExtentAttr(UsdGeom.Mesh.ComputeExtent(mesh.GetPointsAttr().Get()))
+        if skel is not None and m.skin is not None:
+            _bind_skin(mesh, skel, m.skin)
         names, targets = [], []
         for shape, moved in m.shapes.items():
             off = np.asarray(moved, dtype=np.float64) - m.points

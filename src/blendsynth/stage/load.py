@@ -363,11 +363,24 @@ def check_skeletons(chars: list[CharacterSource], skins: Sequence[SkinSource | N
     return [s for s in skins if s is not None]  # (every one, checked above)
 
 
+def _by_mesh_name(paths: list[str], src: CharacterSource) -> bool:
+    """Put ``src``'s meshes in the order of ``paths`` by their Mesh prims' names, when their paths
+    differ but the names match one to one (unique in each): Blender's USD exporter puts an object
+    skinned to an armature under the armature's SkelRoot (``Rig/Head/Head``) and an unrigged one
+    under its own (``Head/Head``), and the add-on writes a sculpt's meshes by name (``Head``)."""
+    mine = {m.rel_path.rsplit("/", 1)[-1]: m for m in src.meshes}
+    names = [p.rsplit("/", 1)[-1] for p in paths]
+    if len(mine) == len(src.meshes) == len(set(names)) == len(names) and set(mine) == set(names):
+        src.meshes[:] = [mine[n] for n in names]
+        return True
+    return False
+
+
 def _check_meshes(first: CharacterSource, paths: list[str], src: CharacterSource, who: str) -> None:
     mine = [m.rel_path for m in src.meshes]
     # one-mesh characters match whatever the mesh is called (e.g. a target
     # given as its Mesh prim, or a recipe applied to the Mesh itself)
-    single = len(mine) == 1 and len(paths) == 1
+    single = (len(mine) == 1 and len(paths) == 1) or (set(mine) != set(paths) and _by_mesh_name(paths, src))
     missing = [] if single else sorted(set(paths) - set(mine))
     extra = [] if single else sorted(set(mine) - set(paths))
     if missing:

@@ -10,6 +10,7 @@ the object, its modifiers, its materials and the keys' drivers stay, and undo re
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from collections.abc import Mapping
@@ -18,7 +19,7 @@ import bpy
 import numpy as np
 
 from ...errors import InputError
-from ...stage.arrays import MeshArrays, write_character
+from ...stage.arrays import MeshArrays, SkeletonArrays, write_character
 
 
 def base_name(name: str) -> str:
@@ -102,13 +103,65 @@ def sculpt_objects(obj) -> list:
 
 
 def write_scene_character(context, objects, path: str, name: str, meters_per_unit: float, *, shape_keys: bool) -> str:
-    """The meshes ``objects`` as one character stage (``stage.arrays``), Z up, in ``meters_per_unit``."""
+    """The meshes ``objects`` as one character stage (``stage.arrays``), Z up, in ``meters_per_unit``;
+    a character's (``shape_keys``) with the armature that deforms them as its Skeleton."""
     depsgraph = context.evaluated_depsgraph_get()
     meshes = [mesh_arrays(o, depsgraph, shape_keys=shape_keys) for o in objects]
     twice = sorted({m.name for m in meshes if [x.name for x in meshes].count(m.name) > 1})
     if twice:
         raise InputError(f"{name}: two meshes are both named {twice[0]!r} (Blender's .001 left out); name them apart")
-    return write_character(path, name, meshes, up_axis="Z", meters_per_unit=meters_per_unit)
+    rig = armature_of(objects, name) if shape_keys else None
+    skeleton = skeleton_arrays(rig) if rig is not None else None
+    if skeleton is not None:
+        meshes = [dataclasses.replace(m, skin=skin_arrays(o, skeleton.joints)) for m, o in zip(meshes, objects)]
+    return write_character(path, name, meshes, up_axis="Z", meters_per_unit=meters_per_unit, rig=skeleton)
+
+
+def armature_of(objects, name: str):
+    """The armature object the meshes ``objects`` are deformed by (their Armature modifiers'), or None."""
+    rigs = {m.object for o in objects for m in o.modifiers if m.type == "ARMATURE" and m.object is not None}
+    if len(rigs) > 1:
+        raise InputError(
+            f"{name}: its meshes are deformed by {len(rigs)} armatures ({', '.join(sorted(r.name for r in rigs))}); "
+            "blendsynth places one rig per character: skin every mesh to one armature"
+        )
+    return next(iter(rigs), None)
+
+
+def skeleton_arrays(rig) -> SkeletonArrays:
+    """An armature's bones as a Skeleton, as Blender's USD exporter names them (``Neck/Head/Jaw``,
+    parents first): bind transforms in world space, rest transforms relative to the parent bone."""
+    world = np.array(rig.matrix_world)
+    order: list = []
+    todo = [b for b in rig.data.bones if b.parent is None]
+    while todo:  # depth first, children in Blender's order
+        bone = todo.pop(0)
+        order.append(bone)
+        todo[:0] = list(bone.children)
+    paths = {b.name: "/".join([p.name for p in reversed(b.parent_recursive)] + [b.name]) for b in order}
+    local = {b.name: np.array(b.matrix_local) for b in order}  # armature space, column vectors
+    bind = np.stack([(world @ local[b.name]).T for b in order])
+    rest = np.stack([(np.linalg.inv(local[b.parent.name]) @ local[b.name] if b.parent else world @ local[b.name]).T for b in order])
+    return SkeletonArrays([paths[b.name] for b in order], bind, rest)
+
+
+def skin_arrays(obj, joints: list[str]) -> tuple[np.ndarray, np.ndarray] | None:
+    """(joint indices (n, I), weights (n, I), each point's weights summing to 1) of mesh object ``obj``
+    from its vertex groups named as bones (``joints``' last names); None when no group weighs on it."""
+    column = {j.rsplit("/", 1)[-1]: k for k, j in enumerate(joints)}
+    groups = {g.index: column[g.name] for g in obj.vertex_groups if g.name in column}
+    dense = np.zeros((len(obj.data.vertices), len(joints)))
+    for v in obj.data.vertices:  # Blender reads vertex-group weights per vertex only
+        for g in v.groups:
+            if g.group in groups:
+                dense[v.index, groups[g.group]] += g.weight
+    if not dense.any():
+        return None
+    total = dense.sum(axis=1, keepdims=True)
+    dense = np.divide(dense, total, out=np.zeros_like(dense), where=total > 0)
+    influences = max(int((dense > 0).sum(axis=1).max()), 1)
+    indices = np.argsort(-dense, axis=1, kind="stable")[:, :influences]
+    return indices.astype(np.int32), np.take_along_axis(dense, indices, axis=1)
 
 
 def write_collection(context, collection, folder: str, meters_per_unit: float) -> list[str]:
@@ -263,6 +316,8 @@ def bring_in_result(context, path: str, previous):
             update_in_place(mine, theirs)
             _take_rig(mine, theirs)
             _take_skin(mine, theirs)
+        for rig in rigs:  # out of the import's holder, which goes: under the previous result's, when it has one
+            _adopt(rig, previous if previous.type == "EMPTY" and rig.parent in new else None)
         for o in new:
             if o not in rigs:
                 _delete(o)
@@ -277,7 +332,20 @@ def bring_in_result(context, path: str, previous):
             _delete(o)
         return result
     roots = [o for o in new if o.parent is None]
+    holders = [o for o in roots if o.type == "EMPTY"]
+    if len(roots) > 1 and len(holders) == 1:  # a rigged result's meshes come in beside its SkelRoot's Empty
+        for o in roots:
+            if o is not holders[0]:
+                _adopt(o, holders[0])
+        return holders[0]
     return roots[0] if len(roots) == 1 else meshes[0]
+
+
+def _adopt(obj, parent) -> None:
+    """Parent ``obj`` to ``parent`` (None: no parent), where it is in the world staying put."""
+    world = obj.matrix_world.copy()
+    obj.parent = parent
+    obj.matrix_world = world
 
 
 #: the custom property that marks a material blendsynth made (the composed skin): the next
