@@ -9,6 +9,7 @@ python bpy_steps.py publish SPEC.json    # publish(filepath=...) from an importe
 python bpy_steps.py live SPEC.json       # live on, an edit of the sculpt, live off; the results to an .npz
 python bpy_steps.py rig SPEC.json        # Synthesize twice from a skinned library: armature, modifier, groups
 python bpy_steps.py rigged SPEC.json     # the same for avatars skinned to an armature, from a folder and a collection
+python bpy_steps.py live_rig SPEC.json   # live on a result of rigged avatars, an edit: the bones before and after
 python bpy_steps.py install ZIP          # install and enable the extension zip, then disable it (one JSON line)
 
 A scene's .npz holds, per object NAME: ``NAME.points`` (n, 3) in the object's space,
@@ -272,24 +273,10 @@ def collection(spec_path: str) -> None:
     """The avatars as child collections of a Library collection, the sculpt's meshes under an
     Empty; Synthesize twice from the collection; each result mesh's keys to an .npz."""
     spec = json.load(open(spec_path))
-    fresh()
     from blendsynth.hosts.blender import addon as ours
     from blendsynth.hosts.blender.request import job_request
 
-    ours.register()
-    library = bpy.data.collections.new("Library")
-    bpy.context.scene.collection.children.link(library)
-    for name, npz in spec["characters"].items():
-        child = bpy.data.collections.new(name)
-        library.children.link(child)
-        build(npz, child)
-    sculpt = bpy.data.objects.new("Sculpt", None)
-    bpy.context.scene.collection.objects.link(sculpt)
-    for o in build(spec["sculpt"]):
-        o.parent = sculpt
-    settings = bpy.context.scene.blendsynth
-    settings.training_collection = library
-    settings.sculpt = sculpt
+    settings = _avatar_scene(ours, spec, "collection")
     req = job_request(bpy.context, spec["job_folder"])
     out = {"job": {"target": req.target, "training": list(req.training)}, "runs": []}
     for _ in range(2):
@@ -452,6 +439,65 @@ def _rig_seen(result, arrays: dict, tag: str) -> dict:
     }
 
 
+def _avatar_scene(ours, spec: dict, mode: str):
+    """A fresh Blender with the add-on, the library of avatars as ``spec["training_dir"]``
+    (``mode`` "folder") or as child collections of ``spec["characters"]`` ("collection"), and the
+    sculpt ``spec["sculpt"]`` (four meshes under an Empty ``Sculpt``); the settings."""
+    fresh()
+    ours.register()
+    settings = bpy.context.scene.blendsynth
+    if mode == "folder":
+        settings.training_dir = spec["training_dir"]
+    else:
+        library = bpy.data.collections.new("Library")
+        bpy.context.scene.collection.children.link(library)
+        for name, npz in spec["characters"].items():
+            child = bpy.data.collections.new(name)
+            library.children.link(child)
+            build(npz, child)
+        settings.training_collection = library
+    sculpt = bpy.data.objects.new("Sculpt", None)
+    bpy.context.scene.collection.objects.link(sculpt)
+    for o in build(spec["sculpt"]):
+        o.parent = sculpt
+    settings.sculpt = sculpt
+    return settings
+
+
+def _heads() -> dict:
+    """{bone: world head} of the one armature deforming the result's meshes."""
+    meshes = [o for o in [bpy.context.scene.blendsynth.result, *bpy.context.scene.blendsynth.result.children_recursive] if o.type == "MESH"]
+    (rig,) = {m.object for o in meshes for m in o.modifiers if m.type == "ARMATURE" and m.object}
+    return {b.name: list(rig.matrix_world @ b.head_local) for b in rig.data.bones}
+
+
+def live_rig(spec_path: str) -> None:
+    """Synthesize from the rigged avatars' folder, live on, the sculpt's head made 3% wider on one
+    side: the bones before and after, and the job of the edited sculpt (for the command line)."""
+    spec = json.load(open(spec_path))
+    from blendsynth.hosts.blender import addon as ours
+    from blendsynth.hosts.blender import live as live_mode
+    from blendsynth.hosts.blender.request import job_request
+
+    settings = _avatar_scene(ours, spec, "folder")
+    bpy.ops.blendsynth.synthesize()
+    out = {"synthesized": _heads()}
+    bpy.ops.blendsynth.live(enable=True)
+    out["first"] = live_mode.wait(120)
+    head = next(o for o in settings.sculpt.children if o.name == "Head")
+    _edit(head, lambda x: x > np.median(x), 1.03)
+    state = live_mode.get(bpy.context.scene)
+    out["edited"] = live_mode.wait(120)
+    out["live"] = _heads()
+    out["largest_tick_cpu"] = max(state.tick_cpu)
+    out["objects_same"] = len(bpy.data.objects)
+    req = job_request(bpy.context, spec["job_folder"])
+    out.update(target=req.target, training=list(req.training))
+    bpy.ops.blendsynth.live(enable=False)
+    ours.unregister()
+    print("BLENDSYNTH_LIVE_RIG " + json.dumps(out))
+
+
 def rigged(spec_path: str) -> None:
     """A library of avatars skinned to one armature each: Synthesize twice for a sculpt of four
     meshes under an Empty, from the training folder of Blender's exports, then from a collection
@@ -462,24 +508,7 @@ def rigged(spec_path: str) -> None:
 
     out, arrays = {}, {}
     for mode in ("folder", "collection"):
-        fresh()
-        ours.register()
-        settings = bpy.context.scene.blendsynth
-        if mode == "folder":
-            settings.training_dir = spec["training_dir"]
-        else:
-            library = bpy.data.collections.new("Library")
-            bpy.context.scene.collection.children.link(library)
-            for name, npz in spec["characters"].items():
-                child = bpy.data.collections.new(name)
-                library.children.link(child)
-                build(npz, child)
-            settings.training_collection = library
-        sculpt = bpy.data.objects.new("Sculpt", None)
-        bpy.context.scene.collection.objects.link(sculpt)
-        for o in build(spec["sculpt"]):
-            o.parent = sculpt
-        settings.sculpt = sculpt
+        settings = _avatar_scene(ours, spec, mode)
         folder = os.path.join(spec["job_folder"], mode)
         os.makedirs(folder)
         req = job_request(bpy.context, folder)
@@ -573,5 +602,6 @@ if __name__ == "__main__":
         "skin": skin,
         "rig": rig,
         "rigged": rigged,
+        "live_rig": live_rig,
         "install": install,
     }[sys.argv[1]](sys.argv[2])

@@ -227,6 +227,34 @@ def test_synthesize_from_rigged_avatars_gives_one_armature_deforming_every_mesh_
             assert np.abs(shown - want).max() < 1e-5, (mode, name)  # Blender holds weights in single precision
 
 
+@pytest.mark.slow
+@needs_bpy
+def test_live_re_places_the_armatures_bones_where_the_command_line_places_the_joints_of_the_edited_sculpt(rigged_avatars, tmp_path):
+    """Synthesize from the rigged avatars, live on, one side of the sculpt's head 3% wider: the
+    exact answer moves the result's bones (their rest positions) to where `blendsynth synth` of
+    the edited sculpt places its joints, to 1e-5 of the diagonal, in ticks of the main thread's
+    own time under 50 ms, as live's other ticks."""
+    folder, _, sculpt = rigged_avatars
+    (tmp_path / "job").mkdir()
+    spec = {"training_dir": str(folder / "lib"), "sculpt": sculpt[: -len(".usdc")] + ".npz", "job_folder": str(tmp_path / "job")}
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    seen = step_json(run_bpy("live_rig", str(tmp_path / "spec.json")), "BLENDSYNTH_LIVE_RIG")
+    assert seen["first"] and seen["edited"]
+    out = tmp_path / "New.usdc"
+    res = run_cli("synth", "--target", seen["target"], "--training", *seen["training"], "--output", str(out), "--quiet")
+    assert res.returncode == 0, res.stderr
+    stage = Usd.Stage.Open(str(out))
+    names, joints = _skeleton_of(stage)
+    everything = np.concatenate([np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get()) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)])
+    diagonal = float(np.linalg.norm(np.ptp(everything, axis=0)))
+    assert sorted(seen["live"]) == sorted(names)
+    moved = max(float(np.abs(np.array(seen["live"][b]) - seen["synthesized"][b]).max()) for b in names)
+    assert moved > 1e-3 * diagonal  # the edit moved the joints (so the next line tests live, not Synthesize)
+    for bone, head in seen["live"].items():
+        assert np.abs(np.array(head) - joints[bone]).max() < 1e-5 * diagonal, bone
+    assert seen["largest_tick_cpu"] < 0.05
+
+
 # --- the rule on hand-made stages (no Blender needed) ----------------------------------------
 def _skinned_mesh(stage, root: str, name: str, points, topo, skel_path: str, joints: int):
     mesh = UsdGeom.Mesh.Define(stage, f"{root}/{name}")

@@ -28,7 +28,8 @@ import bpy
 import numpy as np
 
 from ...errors import BlendsynthError, InputError
-from ...job.session import PREVIEW_TRANSFER, Session
+from ...job.rig import synthesize_rig
+from ...job.session import PREVIEW_TRANSFER, Session, SolveResult
 from ...options import JobOptions, SynthOptions
 from ...stage.arrays import InbetweenArrays
 from . import scene_io
@@ -77,6 +78,20 @@ class Answer:
     meshes: Sequence[MeshAnswer]
     seconds: float  # the worker's time for the solve, its expressions and these arrays (wall clock)
     cpu_seconds: float  # the process's CPU time meanwhile (the worker and its pool; the rest of the wall: other processes)
+    #: a rigged library's exact answer: each joint's re-placed position (3,), world space, by its
+    #: bone's name (the joint path's last name, as Blender's importer names bones); else empty
+    joints: Mapping[str, np.ndarray] = dataclasses.field(default_factory=dict)
+
+
+def placed_joints(session: Session, solved: SolveResult) -> Mapping[str, np.ndarray]:
+    """{bone name: (3,) position} of the joints the job's rig step (``job.rig.synthesize_rig``)
+    places for ``solved`` (the world is the result's root space: the result sits at the identity,
+    as Synthesize brings it in); empty for an unrigged library."""
+    skins = session.inputs.skins
+    if not skins:
+        return {}
+    rig = synthesize_rig(skins, session.characters.neutrals, np.asarray(solved.composition.weights), solved.neutral)
+    return {j.rsplit("/", 1)[-1]: rig.bind[i, 3, :3].copy() for i, j in enumerate(rig.joints)}
 
 
 def mesh_answer(
@@ -206,7 +221,8 @@ class Worker:
                 ibs = [InbetweenArrays(ib.expression, ib.name, ib.weight, ib.offsets[sl]) for ib in inbetweens]
                 placed = np.eye(4) if to_object is None else to_object[i]
                 meshes.append(mesh_answer(r.neutral[sl], {n: o[sl] for n, o in offsets.items()}, ibs, weights[sl], placed))
-            answer = Answer(generation, exact, tuple(meshes), time.perf_counter() - t, time.process_time() - cpu)
+            joints = placed_joints(session, r) if exact else {}  # the quick answer keeps the bones where they are
+            answer = Answer(generation, exact, tuple(meshes), time.perf_counter() - t, time.process_time() - cpu, joints)
             with self._cond:
                 if generation == self.generation:
                     self._answers.append(answer)
@@ -324,6 +340,10 @@ class Live:
                 yield True
             scene_io.set_character_colours(obj.data, mesh.colours.reshape(-1, 4))
             obj.data.update()
+            yield True
+        rig = scene_io.armature_of(meshes, s.result.name) if answer.joints else None
+        if rig is not None:  # a result live made itself has no armature: Synthesize makes it
+            scene_io.place_bones(context, rig, answer.joints)
             yield True
 
     def _existing_result(self, context) -> list | None:

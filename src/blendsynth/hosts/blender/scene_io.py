@@ -128,6 +128,32 @@ def armature_of(objects, name: str):
     return next(iter(rigs), None)
 
 
+def place_bones(context, rig, heads: Mapping[str, np.ndarray]) -> None:
+    """Move the bones of armature object ``rig`` named in ``heads`` to start at ``heads[name]``
+    ((3,) world space), each keeping its orientation and length (live's exact answer: the joints
+    the rig step re-places; Synthesize brings in the whole rig). Bones' rest positions change only
+    in edit mode: the armature is made the active object for the time it takes and goes into edit
+    mode and back (``mode_set`` works on the view layer's active object, not on a context
+    override); the object the artist works on stays in its mode (sculpt mode included), active
+    again after, and the selection is left as it was."""
+    to_rig = np.linalg.inv(np.array(rig.matrix_world))
+    objects = context.view_layer.objects
+    before = objects.active
+    objects.active = rig
+    try:
+        bpy.ops.object.mode_set(mode="EDIT")
+        try:
+            for bone in rig.data.edit_bones:
+                if bone.name in heads:
+                    matrix = bone.matrix.copy()
+                    matrix.translation = to_rig[:3, :3] @ heads[bone.name] + to_rig[:3, 3]
+                    bone.matrix = matrix
+        finally:
+            bpy.ops.object.mode_set(mode="OBJECT")
+    finally:
+        objects.active = before
+
+
 def skeleton_arrays(rig) -> SkeletonArrays:
     """An armature's bones as a Skeleton, as Blender's USD exporter names them (``Neck/Head/Jaw``,
     parents first): bind transforms in world space, rest transforms relative to the parent bone."""
