@@ -493,6 +493,15 @@ def live_rig(spec_path: str) -> None:
     out["objects_same"] = len(bpy.data.objects)
     req = job_request(bpy.context, spec["job_folder"])
     out.update(target=req.target, training=list(req.training))
+    meshes = [o for o in settings.result.children_recursive if o.type == "MESH"]
+    (rig,) = {m.object for o in meshes for m in o.modifiers if m.type == "ARMATURE" and m.object}
+    rig.hide_set(True)  # an armature the artist hid: the next exact answer cannot move its bones
+    _edit(head, lambda x: x < np.median(x), 1.02)
+    try:
+        live_mode.wait(120)
+        out["hidden_error"] = None
+    except Exception as e:  # noqa: BLE001 - the line live stops with
+        out["hidden_error"] = str(e)
     bpy.ops.blendsynth.live(enable=False)
     ours.unregister()
     print("BLENDSYNTH_LIVE_RIG " + json.dumps(out))

@@ -233,7 +233,7 @@ def test_live_re_places_the_armatures_bones_where_the_command_line_places_the_jo
     """Synthesize from the rigged avatars, live on, one side of the sculpt's head 3% wider: the
     exact answer moves the result's bones (their rest positions) to where `blendsynth synth` of
     the edited sculpt places its joints, to 1e-5 of the diagonal, in ticks of the main thread's
-    own time under 50 ms, as live's other ticks."""
+    own time under 50 ms, as live's other ticks; with the armature hidden, live stops in one line."""
     folder, _, sculpt = rigged_avatars
     (tmp_path / "job").mkdir()
     spec = {"training_dir": str(folder / "lib"), "sculpt": sculpt[: -len(".usdc")] + ".npz", "job_folder": str(tmp_path / "job")}
@@ -253,6 +253,10 @@ def test_live_re_places_the_armatures_bones_where_the_command_line_places_the_jo
     for bone, head in seen["live"].items():
         assert np.abs(np.array(head) - joints[bone]).max() < 1e-5 * diagonal, bone
     assert seen["largest_tick_cpu"] < 0.05
+    assert seen["hidden_error"] == (
+        "live: the result's armature 'Skel' is hidden or not in the view layer, so its bones cannot be moved; "
+        "show it and turn live on again"
+    )
 
 
 # --- the rule on hand-made stages (no Blender needed) ----------------------------------------

@@ -136,6 +136,11 @@ def place_bones(context, rig, heads: Mapping[str, np.ndarray]) -> None:
     mode and back (``mode_set`` works on the view layer's active object, not on a context
     override); the object the artist works on stays in its mode (sculpt mode included), active
     again after, and the selection is left as it was."""
+    if not rig.visible_get(view_layer=context.view_layer):
+        raise InputError(
+            f"live: the result's armature {rig.name!r} is hidden or not in the view layer, so its bones cannot be moved; "
+            "show it and turn live on again"
+        )
     to_rig = np.linalg.inv(np.array(rig.matrix_world))
     objects = context.view_layer.objects
     before = objects.active
