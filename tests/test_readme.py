@@ -55,3 +55,26 @@ def test_anchors_are_made_as_github_makes_them():
         "the-test-suite",
         "studio-libraries-and-watch-2026-12-22",
     }
+
+
+def python_api_example(markdown: str) -> str:
+    """The first ```python block under the README's "## Python API" heading."""
+    section = markdown.split("\n## Python API\n", 1)[1].split("\n## ", 1)[0]
+    match = re.search(r"^```python\n(.*?)^```$", section, re.MULTILINE | re.DOTALL)
+    assert match, "the README's Python API section should hold a ```python example"
+    return match.group(1)
+
+
+def test_the_readmes_python_api_example_runs_as_written():
+    code = python_api_example(README.read_text(encoding="utf-8"))
+    namespace: dict[str, object] = {}
+    exec(compile(code, "README.md (Python API)", "exec"), namespace)
+    # the example's own asserts check the one-call result; the streamed steps must agree with it
+    result, neutral, shape = namespace["result"], namespace["neutral"], namespace["shape"]
+    assert abs(result.neutral - neutral).max() < 1e-9, "synthesize() and the steps with the same options should agree"
+    assert abs(result.expressions[0].offsets - shape.offsets).max() < 1e-9, "both should transfer the expression alike"
+
+
+def test_the_python_api_example_is_found_under_its_heading():
+    markdown = "# x\n## Python API\n\ntext\n\n```python\nx = 1\n```\n\n## Hosts\n\n```python\ny = 2\n```\n"
+    assert python_api_example(markdown) == "x = 1\n"
