@@ -1,5 +1,5 @@
-"""The shared pool's cost model (``compose.labelling.cost``), which the plan's time estimate adds
-for the pruned search: it grows with what the pool weighs and is nothing where there is no pool."""
+"""The region rounds' cost model (``compose.labelling.cost``), which the plan's time estimate adds
+for the pruned search: it grows with what the rounds weigh and is nothing where there are none."""
 
 from __future__ import annotations
 
@@ -9,11 +9,15 @@ from blendsynth.job.estimates import search_size, time_estimate
 from blendsynth.options import SynthOptions
 
 
-def test_the_pool_costs_more_with_every_character_and_every_sample():
+def test_the_rounds_cost_no_less_with_every_character_and_more_with_every_sample():
+    from blendsynth.geometry.regions import LIST_SETS
+
     ks = [CANDIDATE_CHARACTERS + 1, 10, 20, 50, 100, 200, 400]
     by_k = [pool_cost(k, 2000, points=12_000) for k in ks]
     for fewer, more in zip(by_k, by_k[1:]):
-        assert more.seconds > fewer.seconds and more.sets > fewer.sets and more.characters >= fewer.characters
+        assert more.seconds >= fewer.seconds and more.sets >= fewer.sets and more.characters >= fewer.characters
+    assert all(c.sets == LIST_SETS for c in by_k)  # a region's list: at most 64 sets
+    assert pool_cost(CANDIDATE_CHARACTERS + 1, 2000, set_size=2).sets < LIST_SETS  # (or as many as there are)
     by_samples = [pool_cost(50, s, points=12_000).seconds for s in (100, 500, 2000, 8000)]
     assert by_samples == sorted(by_samples) and len(set(by_samples)) == 4
     assert pool_cost(50, 2000, points=48_000).seconds > pool_cost(50, 2000, points=12_000).seconds  # its Gram matrices

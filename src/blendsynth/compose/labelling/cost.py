@@ -1,18 +1,18 @@
-"""What the pruned search's shared pool (``pool.py``, decision 016) is expected to cost, known
-before any work: how many sets it holds over how many characters, how many rounds it runs, the
-(sample, set) costs its belief propagation weighs and the fits it makes, and their seconds on
+"""What the pruned search's rounds over the regions' lists (``pool.py``, decision 016) are expected
+to cost, known before any work: how many sets a sample weighs, over how many rounds, the
+(sample, set) costs their belief propagation weighs and the fits they make, and their seconds on
 this project's benchmark machine. The job's time estimate adds ``pool_cost(...).seconds``.
 
-The pool's size is set by the labelling's boundaries (every set between two neighbours'
-different sets), which depend on the library as much as on K: at 12k points and K = 20 / 50 /
-100, bench/scaling.py's faces hold 113 / 222 / 376 sets, its featured faces 165 / 271 / 442, the
-ICT identities 552 / 1,907 / 3,086 (4,964 at K = 200), MakeHuman heads 560 / 6,560 at K = 20 /
-50 (decision 018). The expected pool is the middle of the first three (a log-log fit of their
-pools), so a library like the faces runs faster than planned and one like the ICT identities or
-the MakeHuman heads slower (the pool's seconds 0.15-0.5x and 2-17x the plan's).
+Every sample of a region weighs the region's list, at most ``regions.LIST_SETS`` sets (fewer only
+where the library has fewer sets): so the rounds weigh about samples x 64 x rounds costs whatever
+the library, and their time per cost is what differs between libraries (belief propagation needs
+more iterations where characters differ region by region): at K = 50-200 on bench/scaling.py's
+libraries 4.7-5.3e-6 s a cost for the faces and featured faces, 7.9-10.9e-6 for the ICT identities
+and 16-22e-6 for the MakeHuman heads (decision 018). The plan expects the middle, so a library like
+the faces runs faster than planned and one like the MakeHuman heads slower (about 0.5x and 2.5x).
 
 Re-fitting: ``python bench/scaling.py --only K`` (or ``'K featured'``, ``'K ict'``, ``'K anny'``)
-prints each job's pool against ``pool_cost`` and the constants fitted to the rows run.
+prints each job's rounds against ``pool_cost`` and the constants fitted to the rows run.
 """
 
 from __future__ import annotations
@@ -21,32 +21,30 @@ from dataclasses import dataclass
 from math import comb
 
 from ...geometry.candidates import CANDIDATE_CHARACTERS, POOL_ROUNDS
+from ...geometry.regions import LIST_SETS
 
-#: The expected pool: POOL_SETS_AT_20 sets at K = 20 characters, growing as K^POOL_SETS_EXPONENT
-#: (and never more than the C(K, n_k) sets there are), over POOL_CHARACTERS_AT_20 characters
-#: growing as K^POOL_CHARACTERS_EXPONENT (at most K), in POOL_EXPECTED_ROUNDS rounds (at most
-#: POOL_ROUNDS), each weighing every sample against every set; POOL_FITS_PER_SET fits per sample
-#: and set of the largest pool (a set's fit is kept for the later rounds, so only the sets new
-#: to a round are fitted). Fitted (log-log) to bench/scaling.py's faces, featured faces and ICT
-#: identities at K = 20-200, the middle of their pools (sets of 3, both frame terms on; decision 018).
-POOL_SETS_AT_20 = 230.0
-POOL_SETS_EXPONENT = 0.73
+#: The expected rounds: each sample weighs POOL_SETS_AT_20 sets (a region's list: LIST_SETS at any
+#: K, never more than the C(K, n_k) sets there are), over POOL_CHARACTERS_AT_20 characters (a
+#: region's list names a few), in POOL_EXPECTED_ROUNDS rounds (at most POOL_ROUNDS: every round of
+#: the grid's jobs from K = 50 ran all four), with POOL_FITS_PER_SET fits per sample and set (a
+#: set's fit is kept for the later rounds; 1.7-3.5 measured). Sets of 3, both frame terms on.
+POOL_SETS_AT_20 = float(LIST_SETS)
+POOL_SETS_EXPONENT = 0.0
 POOL_CHARACTERS_AT_20 = 16.6
-POOL_CHARACTERS_EXPONENT = 0.55
-POOL_EXPECTED_ROUNDS = 2.5
-POOL_FITS_PER_SET = 1.2
-#: Without the frame's terms the labelling has more boundaries, so the pool weighs more: x
+POOL_CHARACTERS_EXPONENT = 0.0
+POOL_EXPECTED_ROUNDS = float(POOL_ROUNDS)
+POOL_FITS_PER_SET = 2.6
+#: Without the frame's terms the labelling has more boundaries, so the rounds weigh more: x
 #: POOL_WITHOUT_TRANSITIONS with the transition term off, x POOL_WITHOUT_POSITIONS more with the
-#: position term off too (featured faces at K = 20: 1.7x and 1.9x the (sample, set) costs).
+#: position term off too (featured faces at K = 20, measured with the shared pool: 1.7x and 1.9x).
 POOL_WITHOUT_TRANSITIONS = 1.7
 POOL_WITHOUT_POSITIONS = 1.13
-#: Seconds per (sample, set) cost weighed in one round (its belief propagation's messages and
-#: polish), per (sample, set) fitted (the compiled simplex fit with the transition term;
-#: without it, TIME_POOL_FIT_PLAIN) and per point and cube of the pool's characters (its Gram
-#: matrices: their products per site, summed over the regions): each held within 0.8-1.25x
-#: over 13 pools measured (CPU seconds, decision 018); the Gram's 1.8x at 163 characters (ICT,
-#: K = 200), where it grows faster than C^3.
-TIME_POOL_WEIGHED = 1.0e-6
+#: Seconds per (sample, set) cost weighed in one round (its belief propagation's messages, the
+#: sweeps and polish, and the regions' Gram blocks its fits need: the middle of the four libraries
+#: of bench/scaling.py at K = 50-200, decision 018), per (sample, set) fitted (the compiled simplex
+#: fit with the transition term; without it, TIME_POOL_FIT_PLAIN) and per point and cube of the
+#: characters (the Gram matrices beyond the regions' blocks).
+TIME_POOL_WEIGHED = 7.5e-6
 TIME_POOL_FIT = 3.9e-7
 TIME_POOL_FIT_PLAIN = 2.5e-7
 TIME_POOL_GRAM = 1.4e-9
@@ -54,10 +52,10 @@ TIME_POOL_GRAM = 1.4e-9
 
 @dataclass(frozen=True)
 class PoolCost:
-    """The shared pool's expected size and cost (``pool_cost``); all zero where there is no pool."""
+    """The rounds' expected size and cost (``pool_cost``); all zero where there are none."""
 
-    sets: float = 0.0  # the largest pool of a round
-    characters: float = 0.0  # the characters the pools use
+    sets: float = 0.0  # the sets a sample weighs (a region's list)
+    characters: float = 0.0  # the characters a region's list names
     rounds: float = 0.0
     weighed: float = 0.0  # (sample, set) costs belief propagation weighs, over every round
     fitted: float = 0.0  # (sample, set) fits made
@@ -73,7 +71,7 @@ def pool_cost(
     transitions: bool = True,
     positions: bool = True,
 ) -> PoolCost:
-    """The shared pool a pruned search over ``characters`` characters is expected to build on
+    """The rounds a pruned search over ``characters`` characters is expected to run on
     ``samples`` samples of a mesh of ``points`` points (its Gram matrices; 0: as many as samples),
     with sets of ``set_size`` and the frame's transition and position terms on or off. No pool
     (all zero) where the search is exhaustive, or where each sample's list already holds every
