@@ -21,11 +21,52 @@ SCULPT = os.path.join(SAMPLES, "sculpt.usdc")
 TRAINING = [os.path.join(SAMPLES, f"{n}.usdc") for n in ("Ada", "Bram", "Cleo")]
 
 
+#: What each failure says to run: the command that rewrites the generated text (tested below).
+REGENERATE_README = "README.md is out of date: run python -m blendsynth.cli.reference --write-readme"
+REGENERATE_SCHEMA = "the schema is out of date: run python schemas/generate.py (then pip install -e . if the package is not editable)"
+
+
 def test_the_readme_option_table_is_the_generated_one():
     text = Path(os.path.join(ROOT, "README.md")).read_text()
     block = re.search(r"<!-- options:begin[^\n]*-->\n(.*?)<!-- options:end -->", text, re.S)
     assert block, "README.md lost its options:begin/options:end markers"
-    assert block.group(1) == readme_table()
+    assert block.group(1) == readme_table(), f"the option table in {REGENERATE_README}"
+
+
+def stale_readme(tmp_path):
+    """A copy of README.md whose two generated blocks are out of date (a row gone, a row that is no more)."""
+    text = Path(os.path.join(ROOT, "README.md")).read_text()
+    stale = text.replace(readme_table(), readme_table().rsplit("\n", 2)[0] + "\n", 1)
+    from blendsynth.cli.reference import readme_tables
+
+    stale = stale.replace(readme_tables(), readme_tables() + "| `blendsynth gone` | a command that was |\n", 1)
+    assert stale != text and stale.count("options:begin") == 1
+    path = tmp_path / "README.md"
+    path.write_text(stale)
+    return text, path
+
+
+def test_write_readme_rewrites_the_generated_blocks_in_place_and_leaves_the_rest(tmp_path):
+    from blendsynth.cli.reference import write_readme
+
+    text, path = stale_readme(tmp_path)
+    assert write_readme(str(path)) is True
+    assert path.read_text() == text  # the README as committed: both blocks regenerated, nothing else touched
+    assert write_readme(str(path)) is False  # and an up-to-date README is left alone
+    path.write_text(text.replace("<!-- cli:end -->", ""))
+    with pytest.raises(SystemExit, match="no <!-- cli:begin --> ... <!-- cli:end --> markers"):
+        write_readme(str(path))
+    assert path.read_text() == text.replace("<!-- cli:end -->", "")  # not half-written
+
+
+@pytest.mark.slow
+def test_the_write_readme_command_is_the_one_the_failures_name(tmp_path):
+    text, path = stale_readme(tmp_path)
+    command = REGENERATE_README.split("run ")[1].split()
+    assert command[:2] == ["python", "-m"]
+    res = subprocess.run([sys.executable, *command[1:]], cwd=tmp_path, capture_output=True, text=True)
+    assert res.returncode == 0 and res.stderr == "" and res.stdout == ""
+    assert path.read_text() == text
 
 
 def test_the_readme_command_line_summary_is_the_parsers():
@@ -34,7 +75,7 @@ def test_the_readme_command_line_summary_is_the_parsers():
     text = Path(os.path.join(ROOT, "README.md")).read_text()
     block = re.search(r"<!-- cli:begin[^\n]*-->\n(.*?)<!-- cli:end -->", text, re.S)
     assert block, "README.md lost its cli:begin/cli:end markers"
-    assert block.group(1) == readme_tables(), "README.md's command line summary is out of date: python -m blendsynth.cli.reference --readme"
+    assert block.group(1) == readme_tables(), f"the command line summary in {REGENERATE_README}"
     assert "(docs/cli.md)" in text  # and it links the full reference
 
 
@@ -42,7 +83,7 @@ def test_docs_cli_md_is_the_generated_reference_of_every_subcommand_and_flag_as_
     from blendsynth.cli.reference import cli_reference
 
     text = Path(os.path.join(ROOT, "docs", "cli.md")).read_text()
-    assert text == cli_reference(), "docs/cli.md is out of date: python -m blendsynth.cli.reference > docs/cli.md"
+    assert text == cli_reference(), "docs/cli.md is out of date: run python -m blendsynth.cli.reference > docs/cli.md"
     sections = dict(zip(*[iter(re.split(r"^## blendsynth (\S+)\n", text, flags=re.M)[1:])] * 2))
     parser = build_parser()
     assert list(sections) == list(parser.subcommands)
@@ -80,17 +121,18 @@ def test_every_option_with_a_flag_is_on_synth_with_its_default_and_help():
 def test_the_registered_schema_fallbacks_are_the_defaults_exactly():
     defs = Usd.SchemaRegistry().FindAppliedAPIPrimDefinition("BlendsynthRecipeAPI")
     assert defs is not None
-    for _, name, default, spec in specs():
+    for _, _name, default, spec in specs():
         if not spec.recipe:
             continue
         prop = defs.GetSchemaAttributeSpec(recipe_attribute(spec))
-        assert prop is not None, recipe_attribute(spec)
-        assert str(prop.typeName) == usd_type(default, spec)
+        assert prop is not None, f"{recipe_attribute(spec)} is not in the registered schema; {REGENERATE_SCHEMA}"
+        assert str(prop.typeName) == usd_type(default, spec), f"{recipe_attribute(spec)}'s type: {REGENERATE_SCHEMA}"
         fallback = prop.default
+        stale = f"{recipe_attribute(spec)}'s fallback {fallback!r} is not the default {default!r}; {REGENERATE_SCHEMA}"
         if default is None:
-            assert fallback is None or fallback == "" or len(fallback) == 0
+            assert fallback is None or fallback == "" or len(fallback) == 0, stale
         else:
-            assert fallback == default and type(default)(fallback) == default, (name, fallback, default)
+            assert fallback == default and type(default)(fallback) == default, stale
         if isinstance(default, float):
             assert prop.typeName == Sdf.ValueTypeNames.Double  # carries 0.002 exactly, not 0.0020000000949949026
 

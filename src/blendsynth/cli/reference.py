@@ -2,6 +2,7 @@
 
     python -m blendsynth.cli.reference > docs/cli.md       # every subcommand, every flag, its default
     python -m blendsynth.cli.reference --readme            # the README's summary (between its cli markers)
+    python -m blendsynth.cli.reference --write-readme      # rewrite README.md's generated blocks in place
 
 tests/test_options.py fails when either copy is out of date.
 """
@@ -9,10 +10,11 @@ tests/test_options.py fails when either copy is out of date.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Iterator
 
-from ..options import shown_default, specs
+from ..options import readme_table, shown_default, specs
 from .parser import PROG, Parser, build_parser
 
 #: What docs/cli.md says above the subcommands (the rest is the parser's).
@@ -115,5 +117,31 @@ def _help_cell(action: argparse.Action) -> str:
 _SPECS = {name: spec for _, name, _, spec in specs() if spec.flag}
 
 
+def _literal(text: str) -> str:
+    """``text`` as a re.sub replacement that inserts it as it is (its backslashes are not escapes)."""
+    return text.replace("\\", "\\\\")
+
+
+def write_readme(path: str = "README.md") -> bool:
+    """Rewrite the README's generated blocks in place: the option table (between ``options:begin`` and
+    ``options:end``) and the command line summary (``cli:begin``/``cli:end``). True if anything changed."""
+    with open(path, encoding="utf-8") as f:
+        text = f.read()
+    new = text
+    for name, block in (("options", readme_table()), ("cli", readme_tables())):
+        marked = re.compile(rf"(<!-- {name}:begin[^\n]*-->\n)(.*?)(<!-- {name}:end -->)", re.S)
+        if marked.search(new) is None:
+            raise SystemExit(f"{path}: no <!-- {name}:begin --> ... <!-- {name}:end --> markers; put them back around the table")
+        new = marked.sub(rf"\g<1>{_literal(block)}\g<3>", new, count=1)
+    if new != text:
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(new)
+    return new != text
+
+
 if __name__ == "__main__":
-    sys.stdout.write(readme_tables() if sys.argv[1:] == ["--readme"] else cli_reference())
+    args = sys.argv[1:]
+    if args[:1] == ["--write-readme"] and len(args) <= 2:
+        write_readme(*args[1:])
+    else:
+        sys.stdout.write(readme_tables() if args == ["--readme"] else cli_reference())
