@@ -16,8 +16,8 @@ run queue (/proc/self/task/*/schedstat's second field: the part of the wall that
 is what a sleep adds and load does not, so a test that spawns nothing fails once it is idle for
 more than 2.5 s (and more than twice its CPU: a thread that ended took its
 run-queue time with it). A subprocess's run-queue wait is in no record the parent can read, and
-on this loaded 2-core machine a test that runs a few short commands shows 10x their CPU as idle
-(measured: 0.32 s of CPU, 3.2 s idle); such a test fails only when its idle time is also over
+on a loaded 2-core machine a test that runs a few short commands (tests/test_env_script.py) shows
+about 10x their CPU as idle; such a test fails only when its idle time is also over
 CHILD_IDLE_RATIO times its CPU, which a command that sleeps (almost no CPU) is and a busy one is not.
 A test that has to wait (watch, a server) is marked slow.
 
