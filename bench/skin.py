@@ -197,7 +197,21 @@ def compose_files(spec_path: str) -> None:
     mm = MeshMaps(0, "Face", layout)
     for name, key, output in (("diffuseColor", "diffuse", "rgb"), ("normal", "normal", "rgb"), ("roughness", "roughness", "r")):
         mm.maps[name] = [
-            (k, TextureMap(name, c[key], (), output, "st", None, None, "raw", f"char{k}")) for k, c in enumerate(spec["files"])
+            (
+                k,
+                TextureMap(
+                    input=name,
+                    file=c[key],
+                    tiles=(),
+                    output=output,
+                    varname="st",
+                    scale=None,
+                    bias=None,
+                    colour_space="raw",
+                    where=f"char{k}",
+                ),
+            )
+            for k, c in enumerate(spec["files"])
         ]
     threads = thread_count(None)
     estimate = texture_cost([mm], oiio.image_header, len(spec["files"]), 0, threads).peak

@@ -205,8 +205,8 @@ def test_a_character_written_from_arrays_reads_back_as_its_meshes_and_shapes(tmp
         smile[5] += [0.0, 0.1 * (k + 1), 0.0]
         eye = pts[:4] + 2.0
         meshes = [
-            MeshArrays("Head", pts, topo.face_counts, topo.face_indices, {"smile": smile}),
-            MeshArrays("Eye", eye, [4], [0, 1, 2, 3], {}),
+            MeshArrays(name="Head", points=pts, face_counts=topo.face_counts, face_indices=topo.face_indices, shapes={"smile": smile}),
+            MeshArrays(name="Eye", points=eye, face_counts=[4], face_indices=[0, 1, 2, 3], shapes={}),
         ]
         files.append(write_character(str(tmp_path / f"c{k}.usdc"), f"C{k}", meshes, meters_per_unit=0.01))
     inputs = load_inputs(files[0], files)

@@ -205,7 +205,14 @@ def test_a_lock_with_the_pruned_search_says_how_to_run_it(library):
     chars, sculpt = library
     n = chars.topology.n_points
     full = compose(chars, sculpt, SynthOptions(label_search="exhaustive"))
-    lock = Lock(np.ones(n, dtype=bool), full.weights, full.labels, "prev.usdc", chars.names, full.subsets)
+    lock = Lock(
+        mask=np.ones(n, dtype=bool),
+        weights=full.weights,
+        labels=full.labels,
+        where="prev.usdc",
+        characters=chars.names,
+        subsets=full.subsets,
+    )
     with pytest.raises(InputError, match="--lock needs the exhaustive label search .* pass --label-search exhaustive"):
         compose(chars, sculpt, SynthOptions(label_search="pruned"), locked=lock)
     again = compose(chars, sculpt, SynthOptions(label_search="exhaustive"), locked=lock)

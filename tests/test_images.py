@@ -490,7 +490,17 @@ def test_the_plan_knows_each_maps_size_from_the_headers_and_notes_a_capped_map()
     from blendsynth.images.textures import MAX_RESOLUTION, MeshMaps, plan_maps
 
     def tex(name, tiles=()):
-        return TextureMap("diffuseColor", f"/maps/{name}", tiles, "rgb", "st", None, None, "auto", "/Looks/Tex")
+        return TextureMap(
+            input="diffuseColor",
+            file=f"/maps/{name}",
+            tiles=tiles,
+            output="rgb",
+            varname="st",
+            scale=None,
+            bias=None,
+            colour_space="auto",
+            where="/Looks/Tex",
+        )
 
     mm = MeshMaps(0, "Head", None, names=["Ada", "Bram"])
     mm.maps["diffuseColor"] = [(0, tex("ada.<UDIM>.png", (1001, 1002))), (1, tex("bram.<UDIM>.png", (1001,)))]

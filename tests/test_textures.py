@@ -372,7 +372,17 @@ def test_the_plans_texture_count_is_of_the_maps_as_composed_capped_and_never_enl
     from blendsynth.images.textures import MAX_RESOLUTION, MeshMaps, texture_cost
 
     def maps(side):
-        tex = TextureMap("diffuseColor", f"/x/{side}.png", (), "rgb", "st", None, None, "auto", "/Looks/Skin/tex")
+        tex = TextureMap(
+            input="diffuseColor",
+            file=f"/x/{side}.png",
+            tiles=(),
+            output="rgb",
+            varname="st",
+            scale=None,
+            bias=None,
+            colour_space="auto",
+            where="/Looks/Skin/tex",
+        )
         return [MeshMaps(0, "Face", None, {"diffuseColor": [(0, tex), (1, tex)]})]
 
     def header(path):

@@ -18,7 +18,7 @@ from ..model import SolverReport
 LOCK_COST = 1e6
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Lock:
     """A previous result to keep inside a mask.
 

@@ -27,7 +27,7 @@ __all__ = ["HookResult", "Instance", "StepData", "collect", "extract", "integrat
 Step = Literal["collect", "validate", "extract", "integrate"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StepData:
     """What a step found or made: each step fills its own field."""
 
@@ -37,7 +37,7 @@ class StepData:
     output: str | None = None  # integrate: the published result
 
 
-@dataclass
+@dataclass(kw_only=True)
 class HookResult:
     """One step's record for one recipe (or, for collect, the stage): ``success=False`` with its one-line messages."""
 
@@ -52,8 +52,10 @@ def collect(stage_path: str, output_root: str | None = None, allow_any_output: b
     try:
         found = steps.collect(stage_path, output_root, allow_any_output)
     except BlendsynthError as e:
-        return [], HookResult("collect", stage_path, False, [str(e)])
-    return found, HookResult("collect", stage_path, True, [], StepData(instances=tuple(i.name for i in found)))
+        return [], HookResult(step="collect", instance=stage_path, success=False, messages=[str(e)])
+    return found, HookResult(
+        step="collect", instance=stage_path, success=True, messages=[], data=StepData(instances=tuple(i.name for i in found))
+    )
 
 
 def validate(instance: Instance) -> HookResult:
@@ -61,23 +63,31 @@ def validate(instance: Instance) -> HookResult:
         errors = steps.validate(instance)
     except BlendsynthError as e:
         errors = [str(e)]
-    return HookResult("validate", instance.name, not errors, errors, StepData(characters=tuple(instance.characters)))
+    return HookResult(
+        step="validate", instance=instance.name, success=not errors, messages=errors, data=StepData(characters=tuple(instance.characters))
+    )
 
 
 def extract(instance: Instance, staging_dir: str) -> HookResult:
     try:
         staged = steps.extract(instance, staging_dir)
     except BlendsynthError as e:
-        return HookResult("extract", instance.name, False, [str(e)])
-    return HookResult("extract", instance.name, True, list(instance.report.warnings if instance.report else []), StepData(staged=staged))
+        return HookResult(step="extract", instance=instance.name, success=False, messages=[str(e)])
+    return HookResult(
+        step="extract",
+        instance=instance.name,
+        success=True,
+        messages=list(instance.report.warnings if instance.report else []),
+        data=StepData(staged=staged),
+    )
 
 
 def integrate(instance: Instance) -> HookResult:
     try:
         output = steps.integrate(instance)
     except BlendsynthError as e:
-        return HookResult("integrate", instance.name, False, [str(e)])
-    return HookResult("integrate", instance.name, True, [], StepData(output=output))
+        return HookResult(step="integrate", instance=instance.name, success=False, messages=[str(e)])
+    return HookResult(step="integrate", instance=instance.name, success=True, messages=[], data=StepData(output=output))
 
 
 def publish(

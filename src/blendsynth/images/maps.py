@@ -53,7 +53,9 @@ def channel_names(characters: list[str]) -> list[str]:
     return out
 
 
-def bake(layout: UVLayout, weights: np.ndarray, residual: np.ndarray, characters: list[str], resolution: int):
+def bake(
+    layout: UVLayout, weights: np.ndarray, residual: np.ndarray, characters: list[str], resolution: int
+) -> tuple[np.ndarray, list[str], np.ndarray, np.ndarray]:
     """Rasterize per-vertex weights and residual into UV space.
 
     Returns (exr pixels (r, r, K + 3), exr channel names, dominant RGBA, residual RGBA).
@@ -78,7 +80,9 @@ def bake(layout: UVLayout, weights: np.ndarray, residual: np.ndarray, characters
     return exr, names, dom, res
 
 
-def write_maps(out_dir: str, stem: str, layout: UVLayout, weights, residual, characters, resolution: int) -> list[str]:
+def write_maps(
+    out_dir: str, stem: str, layout: UVLayout, weights: np.ndarray, residual: np.ndarray, characters: list[str], resolution: int
+) -> list[str]:
     """Write ``<stem>_maps.exr``, ``<stem>_dominant.png`` and ``<stem>_residual.png``."""
     exr, names, dom, res = bake(layout, weights, residual, characters, resolution)
     paths = [os.path.join(out_dir, f"{stem}_{k}") for k in BAKE_SUFFIXES]  # (declared before any work: outputs.bake_files)

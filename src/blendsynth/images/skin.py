@@ -357,7 +357,9 @@ class _Sum:
         return np.clip(out, 0.0, 1.0)
 
 
-def blend_with(maps, wp: WeightPyramid | list[np.ndarray], kind: str = "colour") -> np.ndarray:
+def blend_with(
+    maps: Sequence[np.ndarray] | Callable[[int], np.ndarray], wp: WeightPyramid | list[np.ndarray], kind: str = "colour"
+) -> np.ndarray:
     """The multi-band blend of ``maps`` by the weight pyramid ``wp`` (or its levels, finest first): a sequence of (h, w, c)
     arrays in [0, 1], one per column of the weights, or ``read(k)`` giving the k-th (called only
     for characters with some weight here: one whose weights are 0 at every level adds exactly

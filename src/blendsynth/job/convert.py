@@ -20,7 +20,7 @@ from ..outputs import (
     texture_folder,
 )
 from ..stage.load import Inputs
-from ..stage.recipe import Recipe, recipe_inputs
+from ..stage.recipe import Recipe, UsdPrim, UsdStage, recipe_inputs
 from .plan import SynthRequest
 from .plan_summary import PlanSummary, plan_inputs
 from .report import JobReport, write_json
@@ -151,7 +151,7 @@ def _per_recipe_folder(folder: str | None, output: str, n_recipes: int) -> str |
 
 
 def recipe_job(
-    stage, prim, path: str, output: str | None, run: RunFlags = RunFlags(), overlay: str | None = None
+    stage: UsdStage, prim: UsdPrim, path: str, output: str | None, run: RunFlags = RunFlags(), overlay: str | None = None
 ) -> tuple[SynthRequest, Inputs]:
     """The job of one recipe prim of ``stage`` (opened from ``path``) writing ``output``: its request and inputs."""
     recipe, inputs = recipe_inputs(stage, prim, path, run.time)

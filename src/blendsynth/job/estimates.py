@@ -48,7 +48,7 @@ HAMMING_TABLE_BYTES = 13.0
 GRAM_BYTES = 24.0
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class SearchSize:
     """What the label search weighs, known before any work (``search_size``): ``labels`` candidate
     sets per sample (C(K, n_k) exhaustive, C(T, n_k) of each sample's T best characters pruned),
@@ -76,7 +76,7 @@ def search_size(n_points: int, options: SynthOptions, n_characters: int) -> Sear
     pruned = use_pruned(options.label_search, labels)
     if pruned:
         labels = comb(min(CANDIDATE_CHARACTERS, n_characters), size)
-    return SearchSize(min(options.samples, n_points), n_characters, size, labels, pruned)
+    return SearchSize(samples=min(options.samples, n_points), characters=n_characters, set_size=size, labels=labels, pruned=pruned)
 
 
 def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: float = 1.0, search: SearchSize | None = None) -> float:
@@ -220,7 +220,7 @@ def size_text(nbytes: float) -> str:
     return f"{nbytes:.0f} bytes"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class MemoryEstimate:
     """What a job needs at its peak and may use (``job_memory``), and what the count saw on the way:
     its label search, shapes and their support, its masks and textures (read once for both estimates)."""

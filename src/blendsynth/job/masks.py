@@ -78,4 +78,6 @@ def read_lock(inputs: Inputs, job: JobOptions) -> Lock | None:
         labels.append(lab)
     mask = locked_from_mask(job.lock_mask, vertex_uv(inputs))
     chars, subsets = tables[-1]
-    return Lock(mask, np.concatenate(weights), np.concatenate(labels), job.lock, chars, subsets)
+    return Lock(
+        mask=mask, weights=np.concatenate(weights), labels=np.concatenate(labels), where=job.lock, characters=chars, subsets=subsets
+    )

@@ -21,7 +21,7 @@ from ..stage.write import input_layer_paths, is_our_overlay
 from .estimates import MemoryEstimate, job_memory, job_time
 
 
-@dataclass
+@dataclass(kw_only=True)
 class SynthRequest:
     """One synthesis job: where from, where to, how."""
 
@@ -41,7 +41,7 @@ class SynthRequest:
     report: str | None = None  # written with the other outputs, all or nothing
 
 
-@dataclass
+@dataclass(kw_only=True)
 class TexturePlan:
     """The skin textures a job composes (``textures.compose_textures``): the meshes' maps, the
     folder they go to (beside the output: ``<output>_textures``), what reading them said."""
@@ -54,7 +54,7 @@ class TexturePlan:
     read: Mapping[str, str] = field(default_factory=dict)  # {texture file (each UDIM tile): what it is}: inputs, composed or not
 
 
-@dataclass
+@dataclass(kw_only=True)
 class JobPlan:
     """What a job will write and need, counted and checked before any work (``plan_job``): the
     one plan that ``--plan`` prints and ``run_job`` runs."""
@@ -93,7 +93,7 @@ def plan_textures(inputs: Inputs, req: SynthRequest, quick: bool = False) -> Tex
     notes += plan_maps(meshes, image_header, req.job.texture_resolution)  # each map's size, capped, from the headers
     if quick:
         return TexturePlan(notes=notes, skipped="a quick solve composes no textures; the exact result has them", read=read)
-    return TexturePlan(meshes, texture_folder(req.output), notes, warnings, read=read)
+    return TexturePlan(meshes=meshes, folder=texture_folder(req.output), notes=notes, warnings=warnings, read=read)
 
 
 def _texture_files(inputs: Inputs, meshes: Sequence[MeshMaps]) -> dict[str, str]:
@@ -114,7 +114,7 @@ def plan_job(inputs: Inputs, req: SynthRequest, quick: bool = False) -> JobPlan:
     textures = plan_textures(inputs, req, quick)
     memory = job_memory(inputs, req.run.max_memory, req.job, textures.meshes, req.run.threads, req.options)
     out = declare_outputs(req, inputs, textures)
-    return JobPlan(out, memory, job_time(inputs, memory), textures)
+    return JobPlan(outputs=out, memory=memory, time_estimate=job_time(inputs, memory), textures=textures)
 
 
 def job_input_files(inputs: Inputs, req: SynthRequest, textures: TexturePlan | None = None) -> Mapping[str, str]:

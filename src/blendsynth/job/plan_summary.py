@@ -23,7 +23,7 @@ class PlannedCharacter:
     source: str  # its file and prim (``asset_ref``): "from" in the JSON
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PlannedExpression:
     """One expression of the plan: the characters that have it and each of its inbetweens (in weight
     order) with theirs, and the warnings the run will give for those some characters lack."""
@@ -35,7 +35,7 @@ class PlannedExpression:
     warnings: list[str]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PlannedTexture:
     """One map of one mesh the job composes: who has it, where it goes, its size per UDIM tile (capped)."""
 
@@ -46,7 +46,7 @@ class PlannedTexture:
     sizes: Mapping[str, list[int]]  # {tile: [width, height]}
 
 
-@dataclass
+@dataclass(kw_only=True)
 class PlanSummary:
     """What ``--plan`` prints (``format_plan``) or writes as JSON (``to_json``: the same keys as always)."""
 
@@ -186,7 +186,7 @@ def _plan_expression(name: str, per_char: Mapping[str, Any], names: list[str], w
         for shape, who in [(name, have)] + [(f"{name}/{ib}", ib_have[ib]) for ib in inbetweens]
         if len(who) < len(names)
     ]
-    return PlannedExpression(name, have, inbetweens, ib_have, warnings)
+    return PlannedExpression(name=name, characters=have, inbetweens=inbetweens, inbetween_characters=ib_have, warnings=warnings)
 
 
 def format_plan(plan: PlanSummary) -> str:

@@ -32,7 +32,7 @@ from .report import JobReport
 FAMILY = "blendsynth.recipe"
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Instance:
     """One recipe to publish."""
 
@@ -54,7 +54,13 @@ def collect(stage_path: str, output_root: str | None = None, allow_any_output: b
 
     stage = open_stage(stage_path)
     found = [
-        Instance(f"{stage_path}:{p.GetPath()}", stage_path, str(p.GetPath()), output_root=output_root, allow_any_output=allow_any_output)
+        Instance(
+            name=f"{stage_path}:{p.GetPath()}",
+            stage_path=stage_path,
+            prim_path=str(p.GetPath()),
+            output_root=output_root,
+            allow_any_output=allow_any_output,
+        )
         for p in find_recipes(stage)
     ]
     if not found:

@@ -35,7 +35,7 @@ class JobInputs:
     training: list[str]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Written:
     """What a job wrote: the result's meshes, shapes and frames (``stage.write.WriteSummary``), and every file."""
 
@@ -48,7 +48,7 @@ class Written:
     files: list[str] = field(default_factory=list)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class JobReport:
     """A job's report (see the module's docstring); ``run_job`` returns it, ``to_json`` is its file."""
 

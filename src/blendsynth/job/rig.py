@@ -16,7 +16,7 @@ from ..geometry.skeleton import blend_skin, dense_skin, place_joints
 from ..stage.read import SkinSource
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Rig:
     """joints, parents, bind/rest (J, 4, 4), skin indices/weights (n, I), how it was made."""
 
@@ -91,15 +91,15 @@ def synthesize_rig(skins: Sequence[SkinSource], neutrals: np.ndarray, weights: n
         idx, w = blend_skin(dense, weights, influences)
         rule = "blended"
     return Rig(
-        list(first.joints),
-        first.parents,
-        placed.bind,
-        placed.rest,
-        idx,
-        w,
-        first.method,
-        list(first.skinned),
-        rule,
-        placed.omega,
-        placed.moved,
+        joints=list(first.joints),
+        parents=first.parents,
+        bind=placed.bind,
+        rest=placed.rest,
+        indices=idx,
+        weights=w,
+        method=first.method,
+        skinned=list(first.skinned),
+        skin_rule=rule,
+        omega=placed.omega,
+        moved=placed.moved,
     )

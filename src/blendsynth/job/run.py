@@ -40,7 +40,7 @@ class StrictWarningsError(BlendsynthError):
     """--strict: warnings were raised, so nothing was written."""
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Solved:
     """A composition and neutral made already (by a ``Session``), and the cache of its factorizations."""
 
@@ -88,7 +88,7 @@ def run_job(
         _refuse_if_strict(req, report.warnings)
         progress("write", 0.0)
         t = time.perf_counter()
-        _write(_Writing(inputs, req, report, writer, comp, outputs, progress), plan.textures)
+        _write(_Writing(inputs=inputs, req=req, report=report, writer=writer, comp=comp, outputs=outputs, progress=progress), plan.textures)
         report.timings["write"] = time.perf_counter() - t
         report.timings["total"] = time.perf_counter() - t0 + read_seconds
         if req.report:
@@ -198,7 +198,7 @@ def _compose_and_synthesize(
     return report, writer, comp
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class _Writing:
     """A job being written: its inputs and request, its report, the asset writer holding every
     shape, the composition, the outputs (their temporary places) and the progress callable."""

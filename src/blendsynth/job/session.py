@@ -49,7 +49,7 @@ PREVIEW_TRANSFER = "direct"
 CHANGE_REPORT_THRESHOLD = 0.05
 
 
-@dataclass
+@dataclass(kw_only=True)
 class SolveResult:
     """One solve of a session."""
 
@@ -189,12 +189,17 @@ class Session:
             [] if self.result is None else weight_changes(self.characters.names, self.result.composition.weights, comp.weights, points)
         )
         self.result = SolveResult(
-            comp,
-            neutral,
-            points,
-            time.perf_counter() - t0,
-            {"read": t_read, "compose": t_compose, "neutral": t_neutral, **{f"compose/{k}": v for k, v in comp.report.timings.items()}},
-            changes,
+            composition=comp,
+            neutral=neutral,
+            sculpt=points,
+            seconds=time.perf_counter() - t0,
+            timings={
+                "read": t_read,
+                "compose": t_compose,
+                "neutral": t_neutral,
+                **{f"compose/{k}": v for k, v in comp.report.timings.items()},
+            },
+            changes=changes,
             exact=not warm,
         )
         return self.result
@@ -244,5 +249,12 @@ class Session:
             run=replace(self.run, threads=self.threads, strict=self.run.strict if strict is None else strict),
         )
         inputs = replace(self.inputs, target_points=r.sculpt)
-        solved = Solved(r.composition, r.neutral, r.timings.get("compose", 0.0), r.timings.get("neutral", 0.0), self._cache, exact=r.exact)
+        solved = Solved(
+            composition=r.composition,
+            neutral=r.neutral,
+            compose_seconds=r.timings.get("compose", 0.0),
+            synthesize_seconds=r.timings.get("neutral", 0.0),
+            cache=self._cache,
+            exact=r.exact,
+        )
         return run_job(inputs, req, solved=solved)

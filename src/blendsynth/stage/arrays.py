@@ -20,7 +20,7 @@ from pxr import Sdf, Tf, Usd, UsdGeom, UsdSkel, Vt
 from .write import export_layer
 
 
-@dataclass
+@dataclass(kw_only=True)
 class MeshArrays:
     """One mesh: its name under the character root, points (n, 3), faces, and {shape: (n, 3) points}."""
 
@@ -74,7 +74,7 @@ def write_character(path: str, name: str, meshes: list[MeshArrays], *, up_axis: 
     return path
 
 
-@dataclass
+@dataclass(kw_only=True)
 class InbetweenArrays:
     """One inbetween of a result's blend shape: its name, weight and (n, 3) offsets from the neutral."""
 
@@ -108,6 +108,6 @@ def read_inbetweens(path: str) -> Mapping[str, list[InbetweenArrays]]:
                 else:
                     dense[:] = values
                 out.setdefault(prim.GetName(), []).append(
-                    InbetweenArrays(str(name), ib.GetAttr().GetBaseName(), float(ib.GetWeight()), dense)
+                    InbetweenArrays(expression=str(name), name=ib.GetAttr().GetBaseName(), weight=float(ib.GetWeight()), offsets=dense)
                 )
     return out

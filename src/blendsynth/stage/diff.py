@@ -57,7 +57,7 @@ class WeightChange:
         return {"vertices": self.vertices, "largest": self.largest, "at_point": self.at_point}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StageDiff:
     """What differs between the characters of stages ``a`` and ``b`` (``differ``: beyond the tolerances)."""
 
@@ -93,7 +93,7 @@ class StageDiff:
         return out
 
 
-@dataclass
+@dataclass(kw_only=True)
 class _Side:
     src: CharacterSource
     points: np.ndarray
@@ -115,7 +115,7 @@ def _read(arg: str, like: _Side | None = None) -> _Side:
         src.set_conversion(like.src, convert=True)
     src.find_meshes()
     topo, starts = concatenate_meshes(src.meshes)
-    side = _Side(src, np.concatenate([m.points for m in src.meshes]), starts, topo, src.find_expressions())
+    side = _Side(src=src, points=np.concatenate([m.points for m in src.meshes]), starts=starts, topology=topo, plan=src.find_expressions())
     prims = [src.stage.GetPrimAtPath(m.prim_path) for m in src.meshes]
     if all(has_api(p, tokens.RESULT_API) for p in prims):
         side.weights = {}

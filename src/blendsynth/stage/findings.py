@@ -11,7 +11,7 @@ from .layer_data import JSONObject
 Severity = Literal["error", "warning"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Finding:
     """One problem on a stage.
 

@@ -12,7 +12,7 @@ from .recipe import Recipe
 from .units import Units
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class MeshInfo:
     """One Mesh of a character: its path under the root and its size."""
 
@@ -25,7 +25,7 @@ class MeshInfo:
         return {"path": self.path, "points": self.points, "faces": self.faces, "components": self.components}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ExpressionInfo:
     """One expression of a character: the meshes it moves, how it is stored, its inbetweens (by weight)."""
 
@@ -38,7 +38,7 @@ class ExpressionInfo:
         return {"name": self.name, "meshes": self.meshes, "stored_as": self.stored_as, "inbetweens": [list(t) for t in self.inbetweens]}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class CharacterInfo:
     """A character as blendsynth reads it: its prim, units, meshes and expressions."""
 
@@ -71,7 +71,7 @@ class CharacterInfo:
         return out
 
 
-@dataclass
+@dataclass(kw_only=True)
 class RecipeInfo:
     """One recipe prim: the recipe read (None where it does not read), the training characters it
     resolves to (None where they do not), and the error that stopped either."""
@@ -150,7 +150,7 @@ class SolverInfo:
         return {"iterations": self.iterations, "stop_reason": self.stop_reason, "energy": self.energy}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ResultInfo:
     """One result mesh: its characters and their weights, its residual, the solver, its blend shapes."""
 
@@ -183,7 +183,7 @@ class ResultInfo:
         return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StageUnits:
     """The stage's metersPerUnit and upAxis, and whether each is authored (else USD's fallback)."""
 
@@ -201,7 +201,7 @@ class StageUnits:
         }
 
 
-@dataclass
+@dataclass(kw_only=True)
 class InspectReport:
     """What ``inspect`` sees on a stage: a character, recipes or results, and (``--check``) the findings."""
 

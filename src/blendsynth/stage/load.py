@@ -34,7 +34,7 @@ Plan: TypeAlias = Mapping[str, Mapping[str, ShapesByMesh]]
 InbetweenWeights: TypeAlias = Mapping[str, Mapping[str, float]]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Inputs:
     """Everything read from the input stages."""
 
@@ -245,7 +245,7 @@ def expression_memo_budget(memory_limit: float | None = None) -> int:
     return int(min(EXPRESSION_MEMO_BYTES, EXPRESSION_MEMO_SHARE * memory_limit))
 
 
-@dataclass
+@dataclass(kw_only=True)
 class TrainingSet:
     """The training characters read and checked once, reusable by every target in the same units.
 
@@ -318,15 +318,15 @@ def prepare_training(
                             f"character uses {known:g}; using {known:g}"
                         )
     return TrainingSet(
-        chars,
-        paths,
-        starts,
-        characters,
-        plan,
-        weights,
-        warnings,
-        notes,
-        (reference.meters_per_unit, reference.up_axis),
+        characters_src=chars,
+        paths=paths,
+        starts=starts,
+        characters=characters,
+        plan=plan,
+        inbetween_weights=weights,
+        warnings=warnings,
+        notes=notes,
+        units=(reference.meters_per_unit, reference.up_axis),
         skins=skins,
         memo_budget=memo_budget,
     )
@@ -410,17 +410,17 @@ def attach_target(training: TrainingSet, tgt: CharacterSource, *, expressions: S
             "leave it out of --training to synthesize from the others"
         )
     return Inputs(
-        tgt,
-        training.characters_src,
-        training.paths,
-        training.starts,
-        training.characters,
-        target_points,
-        plan,
-        training.inbetween_weights,
-        warnings,
-        list(training.notes),
-        training,
+        target=tgt,
+        training=training.characters_src,
+        mesh_paths=training.paths,
+        starts=training.starts,
+        characters=training.characters,
+        target_points=target_points,
+        plan=plan,
+        inbetween_weights=training.inbetween_weights,
+        warnings=warnings,
+        notes=list(training.notes),
+        training_set=training,
     )
 
 

@@ -28,7 +28,7 @@ UDIM_TOKEN = "<UDIM>"
 _UDIM_TILE = re.compile(r"^1\d{3}$")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class TextureMap:
     """One map of one mesh of one character, as its UsdUVTexture reads it."""
 

@@ -37,7 +37,7 @@ TEMPLATE_ATTRIBUTES = (
 UsdValue: TypeAlias = bool | int | float | str | Sequence["UsdValue"]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class PrimvarValue:
     """One primvar as read: name (without ``primvars:``), type, interpolation, element size, value, indices."""
 
@@ -57,7 +57,7 @@ class MeshTemplate:
     primvars: list[PrimvarValue]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class MeshSource:
     """One Mesh of a character, its points in the character root's space."""
 
@@ -104,12 +104,12 @@ def read_template(prim: Usd.Prim, time: Usd.TimeCode) -> MeshTemplate:
     for pv in UsdGeom.PrimvarsAPI(prim).GetPrimvarsWithAuthoredValues():
         primvars.append(
             PrimvarValue(
-                pv.GetPrimvarName(),
-                pv.GetTypeName(),
-                pv.GetInterpolation(),
-                pv.GetElementSize(),
-                owned(pv.Get(time)),
-                owned(pv.GetIndices(time)) if pv.IsIndexed() else None,
+                name=pv.GetPrimvarName(),
+                type_name=pv.GetTypeName(),
+                interpolation=pv.GetInterpolation(),
+                element_size=pv.GetElementSize(),
+                value=owned(pv.Get(time)),
+                indices=owned(pv.GetIndices(time)) if pv.IsIndexed() else None,
             )
         )
     return MeshTemplate(attrs, primvars)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pxr import Usd, UsdGeom
@@ -20,6 +21,9 @@ from .refs import StageRef, find_recorded_input
 from .shapes import ShapesByMesh
 from .uv import uv_layout
 from ..outputs import check_folder, ensure_folder, file_stems
+
+if TYPE_CHECKING:  # the renderer is loaded only when a preview is drawn
+    from ..images.render import Skin
 
 
 class ResultView:
@@ -193,7 +197,7 @@ def _load_shape(text, result_path, what, n, notes):
 PREVIEW_TEXTURE = 1024
 
 
-def diffuse_skin(src: CharacterSource, notes: list[str], folder: str | None = None):
+def diffuse_skin(src: CharacterSource, notes: list[str], folder: str | None = None) -> Skin | None:
     """The character's diffuse textures as a ``render.Skin`` for the previews, or None: each mesh's
     bound UsdPreviewSurface diffuse texture (a UDIM set shows its tile 1001), read at most
     PREVIEW_TEXTURE texels on a side."""

@@ -228,7 +228,7 @@ class CharacterSource:
         for prim in found:
             rel = prim.GetPath().MakeRelativePath(root_path).pathString
             root_pts, topo, linear = read_mesh(self, prim, cache)
-            self.meshes.append(MeshSource(rel, prim.GetPath().pathString, topo, root_pts, linear))
+            self.meshes.append(MeshSource(rel_path=rel, prim_path=prim.GetPath().pathString, topology=topo, points=root_pts, linear=linear))
         self.meshes.sort(key=lambda s: s.rel_path)
 
     # -- skeleton and expressions (skin.py, shapes.py) -----------------------------------

@@ -20,9 +20,9 @@ which are what the result's weight primvars show.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Hashable, Iterable, Mapping
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeAlias, TypeVar
 
 from pxr import Sdf, Usd, UsdGeom, Vt
 
@@ -34,11 +34,19 @@ from .read import CharacterSource
 from .refs import StageRef, time_code
 from .write import export_layer
 
+if TYPE_CHECKING:  # load reads recipes' characters through this module
+    from .load import Inputs
+
 T = TypeVar("T")
 O = TypeVar("O", SynthOptions, JobOptions)
 
+#: The USD objects the job and the hosts hold without importing pxr (only this layer does): a stage,
+#: and a recipe prim on it.
+UsdStage: TypeAlias = Usd.Stage
+UsdPrim: TypeAlias = Usd.Prim
 
-@dataclass
+
+@dataclass(kw_only=True)
 class Recipe:
     """One BlendsynthRecipeAPI prim, read into plain data."""
 
@@ -227,18 +235,20 @@ def read_recipe(stage: Usd.Stage, prim: Usd.Prim, file: str) -> Recipe:
         p = stage.GetPrimAtPath(t)
         if not p or not p.IsValid():
             raise StageError(f"{where}: training character {t} does not exist on the stage (check the relationship and the references)")
-    return Recipe(where, str(prim.GetPath()), targets, options, job, recipe_output(prim))
+    return Recipe(where=where, prim_path=str(prim.GetPath()), training=targets, options=options, job=job, output=recipe_output(prim))
 
 
-def recipe_characters(stage: Usd.Stage, file: str, recipe: Recipe, time_code=None):
+def recipe_characters(
+    stage: Usd.Stage, file: str, recipe: Recipe, time_code: Usd.TimeCode | None = None
+) -> tuple[CharacterSource, list[CharacterSource]]:
     """The recipe's target (its own prim) and training characters, as sources on ``stage``."""
     tc = Usd.TimeCode.Default() if time_code is None else time_code
-    tgt = CharacterSource(StageRef(recipe.where, file, recipe.prim_path), tc, "target", stage=stage)
-    chars = [CharacterSource(StageRef(f"{file}:{t}", file, t), tc, "character", stage=stage) for t in recipe.training]
+    tgt = CharacterSource(StageRef(text=recipe.where, file=file, prim=recipe.prim_path), tc, "target", stage=stage)
+    chars = [CharacterSource(StageRef(text=f"{file}:{t}", file=file, prim=t), tc, "character", stage=stage) for t in recipe.training]
     return tgt, chars
 
 
-def recipe_inputs(stage: Usd.Stage, prim: Usd.Prim, file: str, frame: float | None = None):
+def recipe_inputs(stage: Usd.Stage, prim: Usd.Prim, file: str, frame: float | None = None) -> tuple[Recipe, Inputs]:
     """Read one recipe prim and gather its target and training characters: (Recipe, Inputs)."""
     from .load import assemble_inputs
 
@@ -275,7 +285,7 @@ def _usd_value(kind: str, value, folder: str):
     return value
 
 
-def write_recipe(path: str, inputs, output: str, options: SynthOptions, job: JobOptions, at: str | None = None) -> None:
+def write_recipe(path: str, inputs: Inputs, output: str, options: SynthOptions, job: JobOptions, at: str | None = None) -> None:
     """Write the recipe stage equivalent to a ``synth`` command line.
 
     inputs : the ``load.Inputs`` of that command line (their files, prims and character names)
@@ -330,7 +340,7 @@ def _spec_text(spec) -> str:
     return anon.ExportToString()
 
 
-def training_key(stage, recipe, target, frame) -> tuple:
+def training_key(stage: Usd.Stage, recipe: Recipe, target: CharacterSource, frame: float | None) -> Hashable:
     """What composes a recipe's training characters, as a hashable key (a batch worker keeps one
     prepared training set per key: the assets' files as they are on disk, the recipe stage's own
     opinions on the characters, the frame, the units)."""

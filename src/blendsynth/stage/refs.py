@@ -10,7 +10,7 @@ from pxr import Tf, Usd
 from ..errors import StageError
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class StageRef:
     """A stage argument as the user wrote it: ``[NAME=]file`` plus an optional prim path."""
 
@@ -31,8 +31,8 @@ class StageRef:
             rest = text
         cut = rest.find(":/")
         if cut > 0 and not os.path.exists(rest):
-            return cls(text, rest[:cut], rest[cut + 1 :], name)
-        return cls(text, rest, None, name)
+            return cls(text=text, file=rest[:cut], prim=rest[cut + 1 :], name=name)
+        return cls(text=text, file=rest, prim=None, name=name)
 
 
 def anchored_ref(text: str, at: str) -> str:

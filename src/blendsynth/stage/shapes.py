@@ -28,7 +28,7 @@ def inbetween_weight_problem(name: str, weight: float | None) -> str | None:
     return None
 
 
-@dataclass
+@dataclass(kw_only=True)
 class ShapeSource:
     """Where one expression of one mesh lives: a BlendShape prim or a plain Mesh."""
 
@@ -66,7 +66,7 @@ def find_expressions(char: OnStage) -> Expressions:
                         f"{char.where(prim.GetPath().pathString)}: expression {name!r} is both a blend shape and a Mesh "
                         f"under {tokens.EXPRESSIONS_SCOPE}; keep one"
                     )
-                out.setdefault(name, {})[ms.rel_path] = ShapeSource(prim.GetPath().pathString, "mesh")
+                out.setdefault(name, {})[ms.rel_path] = ShapeSource(prim_path=prim.GetPath().pathString, kind="mesh")
     return out
 
 
@@ -95,7 +95,9 @@ def _bound_blend_shapes(char: OnStage, ms: MeshSource, out: dict[str, dict[str, 
             if bad:
                 raise StageError(f"{char.where(str(target))}: {bad} (fix the asset)")
             ibs[ib_name] = float(w)
-        src = ShapeSource(str(target), "blendshape", ibs, bs.GetNormalOffsetsAttr().HasAuthoredValue())
+        src = ShapeSource(
+            prim_path=str(target), kind="blendshape", inbetweens=ibs, has_normal_offsets=bs.GetNormalOffsetsAttr().HasAuthoredValue()
+        )
         if ms.rel_path in out.setdefault(str(name), {}):
             raise StageError(f"{char.where(ms.prim_path)}: blend shape {name!r} is bound twice")
         out[str(name)][ms.rel_path] = src

@@ -13,7 +13,7 @@ from ..errors import StageError
 from .meshes import MeshSource, OnStage, read_points
 
 
-@dataclass
+@dataclass(kw_only=True)
 class SkinSource:
     """A character's skeleton and skin, in its root's space and the target's units.
 
@@ -96,16 +96,16 @@ def read_skin(char: OnStage, notes: list[str]) -> SkinSource | None:
         raise StageError(f"{where}: the meshes use different skinning methods ({', '.join(sorted(methods))})")
     indices, weights = _concatenated(char.meshes, per_mesh, influences)
     return SkinSource(
-        str(skel.GetPath()),
-        joints,
-        parents,
-        _convert_matrices(char.conversion, bind),
-        _convert_matrices(char.conversion, rest),
-        methods.pop() if methods else "classicLinear",
-        influences,
-        indices,
-        weights,
-        [inf is not None for inf in per_mesh],
+        skeleton_path=str(skel.GetPath()),
+        joints=joints,
+        parents=parents,
+        bind=_convert_matrices(char.conversion, bind),
+        rest=_convert_matrices(char.conversion, rest),
+        method=methods.pop() if methods else "classicLinear",
+        influences=influences,
+        indices=indices,
+        weights=weights,
+        skinned=[inf is not None for inf in per_mesh],
     )
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import cast
+from typing import Protocol, cast
 
 import numpy as np
 from pxr import Gf, Kind, Sdf, Tf, Usd, UsdGeom, UsdShade, UsdSkel, Vt
@@ -46,7 +46,7 @@ SPARSE_FRACTION = 0.5
 #: Mesh attributes copied from the first training character as they are.
 
 
-@dataclass
+@dataclass(kw_only=True)
 class WriteSummary:
     path: str
     meshes: int = 0
@@ -112,7 +112,7 @@ def input_layer_paths(inputs: Inputs) -> set[str]:
     return paths
 
 
-def export_layer(stage, path: str) -> None:
+def export_layer(stage: Usd.Stage | Sdf.Layer, path: str) -> None:
     """Export a stage's root layer (or an ``Sdf.Layer``) to ``path``, or raise OutputError.
 
     Writes ``path`` directly: callers hand it a file of ``outputs.OutputSet``,
@@ -196,7 +196,7 @@ def author_composition(prim: Usd.Prim, comp: Composition, sl: slice, char_ids: l
     vset.SetVariantSelection(tokens.VIEW_DOMINANT)
 
 
-def character_identifiers(names) -> list[str]:
+def character_identifiers(names: Sequence[str]) -> list[str]:
     used: set[str] = set()
     return [_identifier(n, used) for n in names]
 
@@ -235,10 +235,23 @@ def write_overlay(path: str, inputs: Inputs, comp: Composition, provenance: JSON
     export_layer(stage, path)
 
 
+class SkinRig(Protocol):
+    """The rig a result carries (``job.rig.Rig``): its joints, their bind and rest transforms (J, 4, 4),
+    each point's joint indices and weights (n, I), the skinning method, and which meshes are skinned."""
+
+    joints: list[str]
+    bind: np.ndarray
+    rest: np.ndarray
+    indices: np.ndarray
+    weights: np.ndarray
+    method: str
+    skinned: list[bool]
+
+
 class AssetWriter:
     """Builds the result stage in memory; ``save`` exports it (into an OutputSet file)."""
 
-    def __init__(self, inputs: Inputs, composition: Composition, neutral: np.ndarray, name: str, rig=None):
+    def __init__(self, inputs: Inputs, composition: Composition, neutral: np.ndarray, name: str, rig: SkinRig | None = None):
         self.inputs = inputs
         self.rig = rig
         self.composition = composition
@@ -305,6 +318,7 @@ class AssetWriter:
         """Skin weights (vertex, elementSize = influences) in the Skeleton's joint order; the
         points are the bind pose in the Skeleton's space (geomBindTransform identity)."""
         rig = self.rig
+        assert rig is not None  # only a skinned mesh (of a rig) is bound
         size = rig.indices.shape[1]
         binding.CreateJointIndicesPrimvar(False, size).Set(_vt(rig.indices[sl].astype(np.int32).ravel(), Vt.IntArray))
         binding.CreateJointWeightsPrimvar(False, size).Set(_vt(rig.weights[sl].astype(np.float32).ravel(), Vt.FloatArray))

@@ -25,7 +25,7 @@ from __future__ import annotations
 import os
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Hashable, Iterable, Mapping
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, NoReturn
 
@@ -62,10 +62,10 @@ if TYPE_CHECKING:  # (dask and distributed are the batch extra: imported where a
 #: a farm task list usually shares one or two training sets.
 CACHE_SIZE = 2
 
-_CACHE: OrderedDict[tuple, TrainingSet] = OrderedDict()
+_CACHE: OrderedDict[Hashable, TrainingSet] = OrderedDict()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RecipeTask:
     """One recipe prim to convert."""
 
@@ -144,7 +144,7 @@ def _recipe_tasks(
                 failures.append(why or f"{where}: {NO_RECIPE_OUTPUT}")
                 refused.add(where)
                 continue
-            tasks.append(RecipeTask(path, str(prim.GetPath()), os.path.abspath(out), run))
+            tasks.append(RecipeTask(stage_path=path, prim_path=str(prim.GetPath()), output=os.path.abspath(out), run=run))
     return tasks, failures, inputs
 
 

@@ -14,7 +14,7 @@ from ...options import RunFlags
 from . import collect_tasks
 
 
-@dataclass
+@dataclass(kw_only=True)
 class BatchPlan:
     """What ``batch --plan`` prints (``format_batch_plan``) or writes as JSON (``to_json``)."""
 
@@ -64,7 +64,9 @@ def plan_batch(
             refused.add(t.where)
     workers = workers or os.cpu_count() or 1
     total = sum(p.time_estimate for p in plans)
-    return BatchPlan(plans, failures, len(refused), workers, total / max(1, min(workers, len(plans) or 1)))
+    return BatchPlan(
+        recipes=plans, failures=failures, refused=len(refused), workers=workers, time_estimate=total / max(1, min(workers, len(plans) or 1))
+    )
 
 
 def format_batch_plan(plan: BatchPlan) -> str:

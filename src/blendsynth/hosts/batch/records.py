@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class BatchRecord:
     """What became of one recipe of a batch: written (``outcome`` "ok") or failed, with its one-line ``reason``.
 

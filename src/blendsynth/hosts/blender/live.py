@@ -46,7 +46,7 @@ STEP_BUDGET = 0.008
 JOIN_SECONDS = 30.0
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class InbetweenKey:
     """One inbetween's shape key, ready to set (``scene_io.add_inbetweens``' key and driver)."""
 
@@ -57,7 +57,7 @@ class InbetweenKey:
     points: np.ndarray  # (3n,) float32, object space
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class MeshAnswer:
     """One mesh of an answer in its object's space: flat float32 arrays for ``foreach_set``."""
 
@@ -68,7 +68,7 @@ class MeshAnswer:
     to_object: np.ndarray  # (4, 4) the world-to-object matrix the arrays were made with
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class Answer:
     """One solve, every mesh ready to apply."""
 
@@ -98,9 +98,19 @@ def mesh_answer(
         full = moving[expression]
         for ib in group:
             key = scene_io.INBETWEEN_KEY.format(expression=expression, inbetween=ib.name)
-            ibs.append(InbetweenKey(expression, key, ib.weight, knots, local(neutral + ib.offsets - ib.weight * full)))
+            ibs.append(
+                InbetweenKey(
+                    expression=expression, key=key, weight=ib.weight, knots=knots, points=local(neutral + ib.offsets - ib.weight * full)
+                )
+            )
     colours = scene_io.character_colours(weights).ravel()
-    return MeshAnswer(local(neutral), {n: local(neutral + o) for n, o in moving.items()}, tuple(ibs), colours, to_object)
+    return MeshAnswer(
+        basis=local(neutral),
+        keys={n: local(neutral + o) for n, o in moving.items()},
+        inbetweens=tuple(ibs),
+        colours=colours,
+        to_object=to_object,
+    )
 
 
 class Worker:
@@ -198,15 +208,26 @@ class Worker:
                 if self._stale(generation):
                     return  # a newer edit: its solve starts now instead
                 offsets[e.name] = np.asarray(e.offsets)
-                inbetweens += [InbetweenArrays(e.name, ib.name, float(ib.weight), np.asarray(ib.offsets)) for ib in e.inbetweens]
+                inbetweens += [
+                    InbetweenArrays(expression=e.name, name=ib.name, weight=float(ib.weight), offsets=np.asarray(ib.offsets))
+                    for ib in e.inbetweens
+                ]
             weights = np.asarray(r.composition.weights)
             meshes = []
             for i in range(len(self.mesh_paths)):
                 sl = session.inputs.mesh_slice(i)
-                ibs = [InbetweenArrays(ib.expression, ib.name, ib.weight, ib.offsets[sl]) for ib in inbetweens]
+                ibs = [
+                    InbetweenArrays(expression=ib.expression, name=ib.name, weight=ib.weight, offsets=ib.offsets[sl]) for ib in inbetweens
+                ]
                 placed = np.eye(4) if to_object is None else to_object[i]
                 meshes.append(mesh_answer(r.neutral[sl], {n: o[sl] for n, o in offsets.items()}, ibs, weights[sl], placed))
-            answer = Answer(generation, exact, tuple(meshes), time.perf_counter() - t, time.process_time() - cpu)
+            answer = Answer(
+                generation=generation,
+                exact=exact,
+                meshes=tuple(meshes),
+                seconds=time.perf_counter() - t,
+                cpu_seconds=time.process_time() - cpu,
+            )
             with self._cond:
                 if generation == self.generation:
                     self._answers.append(answer)

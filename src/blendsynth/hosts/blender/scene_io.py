@@ -69,8 +69,8 @@ def mesh_arrays(obj, depsgraph, *, shape_keys: bool) -> MeshArrays:
         keys = mesh.shape_keys
         basis = _co(keys.reference_key if keys else mesh, n)
         shapes = {k.name: _world(_co(k, n), world) for k in (keys.key_blocks if keys else []) if k != keys.reference_key}
-        return MeshArrays(base_name(obj.name), _world(basis, world), counts, indices, shapes)
-    return MeshArrays(base_name(obj.name), shown_points(obj, depsgraph), counts, indices)
+        return MeshArrays(name=base_name(obj.name), points=_world(basis, world), face_counts=counts, face_indices=indices, shapes=shapes)
+    return MeshArrays(name=base_name(obj.name), points=shown_points(obj, depsgraph), face_counts=counts, face_indices=indices)
 
 
 def shown_points(obj, depsgraph) -> np.ndarray:

@@ -54,7 +54,7 @@ def option_property(name: str, default, spec):
 Default = bool | int | float | str | tuple[str, ...] | None
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PanelOption:
     """One option of the table that the panel offers: its options class, field, default and spec."""
 
@@ -66,7 +66,7 @@ class PanelOption:
 
 def panel_options() -> list[PanelOption]:
     """The options the panel offers, in the table's order."""
-    return [PanelOption(c, n, d, s) for c, n, d, s in specs() if s.flag and n not in NOT_IN_THE_PANEL]
+    return [PanelOption(owner=c, name=n, default=d, spec=s) for c, n, d, s in specs() if s.flag and n not in NOT_IN_THE_PANEL]
 
 
 class LegendEntry(bpy.types.PropertyGroup):
