@@ -80,7 +80,11 @@ class Answer:
 
 
 def mesh_answer(
-    neutral: np.ndarray, offsets: Mapping[str, np.ndarray], inbetweens: Sequence[InbetweenArrays], weights, to_object
+    neutral: np.ndarray,
+    offsets: Mapping[str, np.ndarray],
+    inbetweens: Sequence[InbetweenArrays],
+    weights: np.ndarray,
+    to_object: np.ndarray,
 ) -> MeshAnswer:
     """One mesh's arrays (world space, (n, 3); ``weights`` (n, K)) in the space of ``to_object`` (4, 4).
     A mesh carries the expressions that move it, as the asset has them (the teeth no smile)."""
@@ -244,7 +248,7 @@ class Live:
     Blender objects are looked up through ``scene.blendsynth`` each tick, never kept: an undo or
     a rename leaves no stale reference behind."""
 
-    def __init__(self, context):
+    def __init__(self, context: bpy.types.Context):
         s = context.scene.blendsynth
         self.folder = tempfile.mkdtemp(prefix="blendsynth-live-")
         try:
@@ -264,17 +268,17 @@ class Live:
         self._applying: tuple[Answer, Iterator[bool]] | None = None  # an answer being applied, and its remaining steps
 
     # -- main thread -----------------------------------------------------------------------
-    def sculpt_objects(self, context) -> list:
+    def sculpt_objects(self, context: bpy.types.Context) -> list[bpy.types.Object]:
         sculpt = context.scene.blendsynth.sculpt
         if sculpt is None:
             raise InputError(f"live: the sculpt {self.sculpt_name!r} is no longer chosen; choose it again and turn live on")
         return scene_io.sculpt_objects(sculpt)
 
-    def sculpt_points(self, context) -> np.ndarray:
+    def sculpt_points(self, context: bpy.types.Context) -> np.ndarray:
         depsgraph = context.evaluated_depsgraph_get()
         return np.concatenate([scene_io.shown_points(o, depsgraph) for o in self.sculpt_objects(context)])
 
-    def step(self, context) -> None:
+    def step(self, context: bpy.types.Context) -> None:
         """What one timer tick does: hand a changed sculpt to the worker, or apply the newest
         answer a few arrays at a time (at most ``STEP_BUDGET`` seconds of them a tick)."""
         t, cpu = time.perf_counter(), time.thread_time()
@@ -310,7 +314,7 @@ class Live:
                 self.applied.append((answer.generation, answer.exact, time.perf_counter() - started if started else 0.0))
                 self.solves.append((answer.exact, answer.seconds, answer.cpu_seconds))
 
-    def flush(self, context) -> bool:
+    def flush(self, context: bpy.types.Context) -> bool:
         """Apply the answer in progress and any newer one the worker has, to the end (live turned
         off: nothing computed is lost); True when the result is the exact answer for the sculpt."""
         self._apply(context, float("inf"))
@@ -391,7 +395,7 @@ _LIVE: dict[int, Live] = {}
 _STOPPING: list[Worker] = []
 
 
-def get(scene) -> Live | None:
+def get(scene: bpy.types.Scene) -> Live | None:
     return _LIVE.get(scene.as_pointer())
 
 
@@ -432,7 +436,7 @@ def _stop(key: int) -> None:
 _ERRORS: dict[int, str | None] = {}
 
 
-def error(scene) -> str | None:
+def error(scene: bpy.types.Scene) -> str | None:
     """The line of the scene's live failure, while on or since it stopped (None: none)."""
     live = get(scene)
     return live.worker.error if live is not None else _ERRORS.get(scene.as_pointer())
@@ -445,7 +449,7 @@ def _unhook() -> None:
         bpy.app.timers.unregister(_tick)
 
 
-def enable(context) -> Live:
+def enable(context: bpy.types.Context) -> Live:
     disable(context)
     live = Live(context)
     _LIVE[context.scene.as_pointer()] = live
@@ -457,7 +461,7 @@ def enable(context) -> Live:
     return live
 
 
-def disable(context) -> bool | None:
+def disable(context: bpy.types.Context) -> bool | None:
     """Stop following the sculpt, the answers already computed applied first (nothing is lost);
     True when the result is then the exact answer for the sculpt, None when live was off."""
     live = get(context.scene)
@@ -470,7 +474,7 @@ def disable(context) -> bool | None:
 
 
 @bpy.app.handlers.persistent
-def on_load_pre(*_args) -> None:
+def on_load_pre(*_args: str | None) -> None:  # Blender passes the file about to open
     """Another file is opened: every live mode ends (its scenes are about to go), nothing waited for."""
     for key in list(_LIVE):
         _stop(key)
@@ -486,7 +490,7 @@ def disable_all() -> None:
     _unhook()
 
 
-def wait(timeout: float, context=None) -> bool:
+def wait(timeout: float, context: bpy.types.Context | None = None) -> bool:
     """Do the timer's work until the exact answer for the newest sculpt is applied (True) or
     ``timeout`` seconds pass (False): for Blender without an event loop. Raises the worker's
     error, one line, if it failed."""

@@ -13,6 +13,7 @@ import shutil
 import tempfile
 import threading
 import traceback
+from collections.abc import Callable
 
 import bpy
 
@@ -30,7 +31,7 @@ class Progress:
 
     STEPS = ("read", "compose", "synthesize", "write")
 
-    def __init__(self, wm):
+    def __init__(self, wm: bpy.types.WindowManager | None):
         self.wm = wm
         if wm is not None:
             wm.progress_begin(0, 100)
@@ -46,7 +47,7 @@ class Progress:
             self.wm.progress_end()
 
 
-def bring_in(context, req: SynthRequest, report: JobReport | None = None) -> bpy.types.Object:
+def bring_in(context: bpy.types.Context, req: SynthRequest, report: JobReport | None = None) -> bpy.types.Object:
     """The job's result into ``scene.blendsynth.result`` (in place when it can be), its
     characters into the legend (the job's ``report``); the object."""
     s = context.scene.blendsynth
@@ -64,7 +65,7 @@ def bring_in(context, req: SynthRequest, report: JobReport | None = None) -> bpy
     return result
 
 
-def synthesize(context) -> tuple[bpy.types.Object, JobReport]:
+def synthesize(context: bpy.types.Context) -> tuple[bpy.types.Object, JobReport]:
     """Run the job here and bring the result in; (the result object, the job's report)."""
     folder = tempfile.mkdtemp(prefix="blendsynth-")
     progress = Progress(context.window_manager)
@@ -128,7 +129,7 @@ PUBLISHED_SCULPT = "{stem}.sculpt.usdc"
 PUBLISHED_RECIPE = "{stem}.recipe.usda"
 
 
-def publish(context, filepath: str) -> tuple[str, JobReport]:
+def publish(context: bpy.types.Context, filepath: str) -> tuple[str, JobReport]:
     """Write the asset to ``filepath`` through the command line's job, with its sculpt stage and its
     recipe stage beside it (a collection's characters in ``<stem>.training/``); (path, report).
     On failure the files this wrote are gone and any they replaced are back."""
@@ -177,7 +178,7 @@ def _set_aside(paths: list[str]) -> list[tuple[str, str | None]]:
     return out
 
 
-def reported(operator, work) -> set[str]:
+def reported(operator: bpy.types.Operator, work: Callable[[], str]) -> set[str]:
     """Run ``work()`` (which returns the line to report) for an operator: its line in Blender's
     report area and FINISHED, or the failure's one line and CANCELLED."""
     try:
@@ -203,11 +204,11 @@ class BLENDSYNTH_OT_publish(bpy.types.Operator):
     filepath: bpy.props.StringProperty(name="File", description="the USD asset to write", subtype="FILE_PATH")  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
     filter_glob: bpy.props.StringProperty(default="*.usd;*.usda;*.usdc", options={"HIDDEN"})  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
 
-    def invoke(self, context, event):
+    def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
         context.window_manager.fileselect_add(self)
         return {"RUNNING_MODAL"}
 
-    def execute(self, context):
+    def execute(self, context: bpy.types.Context) -> set[str]:
         return reported(self, lambda: _published_line(*publish(context, self.filepath)))
 
 
@@ -225,11 +226,11 @@ class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
     #: how often the running job's progress is shown and its end looked for (s)
     POLL_SECONDS = 0.1
 
-    def execute(self, context):
+    def execute(self, context: bpy.types.Context) -> set[str]:
         """From a script (and without an event loop): the job runs here, to its end."""
         return reported(self, lambda: _synthesized_line(*synthesize(context)))
 
-    def invoke(self, context, event):
+    def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
         """From the panel: the job runs on a worker thread, Blender stays responsive, the status
         bar shows its step, and Esc cancels it."""
         self._folder = tempfile.mkdtemp(prefix="blendsynth-")
@@ -245,7 +246,7 @@ class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
-    def modal(self, context, event):
+    def modal(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
         job = self._job
         if event.type == "ESC" and event.value == "PRESS":
             job.cancel()
@@ -284,7 +285,7 @@ class BLENDSYNTH_OT_live(bpy.types.Operator):
 
     enable: bpy.props.BoolProperty(name="Enable", description="turn live on (off: the result keeps the last answer)", default=True)  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
 
-    def execute(self, context):
+    def execute(self, context: bpy.types.Context) -> set[str]:
         def work():
             if self.enable:
                 live.enable(context)
@@ -315,7 +316,7 @@ class BLENDSYNTH_OT_show_composition(bpy.types.Operator):
         default="CHARACTERS",
     )
 
-    def execute(self, context):
+    def execute(self, context: bpy.types.Context) -> set[str]:
         def work():
             for obj in scene_io.result_meshes(context.scene.blendsynth.result):
                 scene_io.show_colours(obj.data, self.mode)

@@ -22,7 +22,7 @@ class BLENDSYNTH_PT_main(_Sidebar, bpy.types.Panel):
     bl_idname = "BLENDSYNTH_PT_main"
     bl_label = "blendsynth"
 
-    def draw(self, context):
+    def draw(self, context: bpy.types.Context) -> None:
         s = context.scene.blendsynth
         col = self.layout.column()
         col.prop(s, "training_dir")
@@ -58,7 +58,7 @@ class BLENDSYNTH_PT_options(_Sidebar, bpy.types.Panel):
     bl_parent_id = "BLENDSYNTH_PT_main"
     bl_options = {"DEFAULT_CLOSED"}
 
-    def draw(self, context):
+    def draw(self, context: bpy.types.Context) -> None:
         s = context.scene.blendsynth
         col = self.layout.column()
         col.use_property_split = True

@@ -7,6 +7,7 @@ lives here, so the operators and live mode both build on it.
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 from ...errors import InputError
 from ...job import SynthRequest
@@ -14,13 +15,18 @@ from ...stage.read import character_units
 from . import scene_io
 from .settings import options_from_settings
 
+if TYPE_CHECKING:  # Blender's module: the host imports it, its tests do not
+    import bpy
 
-def result_name(sculpt) -> str:
+
+def result_name(sculpt: bpy.types.Object) -> str:
     """The result's name (its stage's root prim and its object): the sculpt's, marked."""
     return f"{scene_io.stem(sculpt.name)}_blendsynth"
 
 
-def job_request(context, folder: str, output: str | None = None, save_recipe: str | None = None, prefix: str = "") -> SynthRequest:
+def job_request(
+    context: bpy.types.Context, folder: str, output: str | None = None, save_recipe: str | None = None, prefix: str = ""
+) -> SynthRequest:
     """The job of ``scene.blendsynth``: the sculpt's stage (and a collection's characters) written
     into ``folder`` (as ``<prefix>sculpt.usdc``, ``<prefix>training/``), the result to ``output``
     (default: into ``folder``)."""

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import bpy
 import numpy as np
 
 from ...errors import InputError
-from ...stage.arrays import MeshArrays, write_character
+from ...stage.arrays import InbetweenArrays, MeshArrays, write_character
 
 
 def base_name(name: str) -> str:
@@ -58,7 +58,7 @@ def _co(data, n: int) -> np.ndarray:
     return co.reshape(n, 3).astype(np.float64)
 
 
-def mesh_arrays(obj, depsgraph, *, shape_keys: bool) -> MeshArrays:
+def mesh_arrays(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, *, shape_keys: bool) -> MeshArrays:
     """One mesh object in world space: a character's (its basis and every shape key), or a
     sculpt's (``shape_keys=False``: the mesh as the viewport shows it, modifiers and key mix applied)."""
     mesh = obj.data
@@ -73,7 +73,7 @@ def mesh_arrays(obj, depsgraph, *, shape_keys: bool) -> MeshArrays:
     return MeshArrays(name=base_name(obj.name), points=shown_points(obj, depsgraph), face_counts=counts, face_indices=indices)
 
 
-def shown_points(obj, depsgraph) -> np.ndarray:
+def shown_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
     """(n, 3) world-space points of mesh object ``obj`` as the viewport shows it (modifiers and
     shape-key mix applied); an InputError when its modifiers change the number of points."""
     n = len(obj.data.vertices)
@@ -91,7 +91,7 @@ def shown_points(obj, depsgraph) -> np.ndarray:
     return _world(points, np.array(obj.matrix_world))
 
 
-def sculpt_objects(obj) -> list:
+def sculpt_objects(obj: bpy.types.Object) -> list[bpy.types.Object]:
     """The sculpt's meshes: the object itself when a mesh, and the meshes parented under it
     (a head with its eyes and teeth, or an Empty holding them), by name."""
     found = [obj] if obj.type == "MESH" else []
@@ -101,7 +101,9 @@ def sculpt_objects(obj) -> list:
     return sorted(found, key=lambda o: o.name)
 
 
-def write_scene_character(context, objects, path: str, name: str, meters_per_unit: float, *, shape_keys: bool) -> str:
+def write_scene_character(
+    context: bpy.types.Context, objects: Sequence[bpy.types.Object], path: str, name: str, meters_per_unit: float, *, shape_keys: bool
+) -> str:
     """The meshes ``objects`` as one character stage (``stage.arrays``), Z up, in ``meters_per_unit``."""
     depsgraph = context.evaluated_depsgraph_get()
     meshes = [mesh_arrays(o, depsgraph, shape_keys=shape_keys) for o in objects]
@@ -111,7 +113,7 @@ def write_scene_character(context, objects, path: str, name: str, meters_per_uni
     return write_character(path, name, meshes, up_axis="Z", meters_per_unit=meters_per_unit)
 
 
-def write_collection(context, collection, folder: str, meters_per_unit: float) -> list[str]:
+def write_collection(context: bpy.types.Context, collection: bpy.types.Collection, folder: str, meters_per_unit: float) -> list[str]:
     """A training collection as stage files: one per child collection (a character of several
     meshes), or, with none, one per mesh object that has shape keys."""
     if collection.children:
@@ -160,7 +162,7 @@ def _same_topology(a, b) -> bool:
     return bool(np.array_equal(ia, ib))
 
 
-def set_key(target, name: str, co: np.ndarray, *, update: bool = True) -> None:
+def set_key(target: bpy.types.Object, name: str, co: np.ndarray, *, update: bool = True) -> None:
     """Set one shape key of mesh object ``target`` ('Basis': its points and reference key) to
     ``co`` (n, 3) or flat (3n,), object space, in place; a key it lacks is added. ``update``:
     tag the mesh for redraw (live tags it once after its last key)."""
@@ -179,7 +181,7 @@ def set_key(target, name: str, co: np.ndarray, *, update: bool = True) -> None:
         mesh.update()
 
 
-def keep_keys(target, names: set[str]) -> None:
+def keep_keys(target: bpy.types.Object, names: set[str]) -> None:
     """Remove the shape keys of ``target`` not in ``names`` (the reference key stays)."""
     keys = target.data.shape_keys
     if keys is None:
@@ -188,7 +190,7 @@ def keep_keys(target, names: set[str]) -> None:
         target.shape_key_remove(keys.key_blocks[name])
 
 
-def set_keys(target, keys: Mapping[str, np.ndarray]) -> None:
+def set_keys(target: bpy.types.Object, keys: Mapping[str, np.ndarray]) -> None:
     """Give mesh object ``target`` these points ('Basis') and shape keys ({name: (n, 3) points},
     object space), in place: keys it has and ``keys`` lacks are removed, new ones added."""
     for name, co in keys.items():
@@ -197,7 +199,7 @@ def set_keys(target, keys: Mapping[str, np.ndarray]) -> None:
     target.data.update()
 
 
-def update_in_place(target, source) -> None:
+def update_in_place(target: bpy.types.Object, source: bpy.types.Object) -> None:
     """Give mesh object ``target`` the points, shape keys and attributes of ``source`` (same topology)."""
     set_keys(target, _key_arrays(source))
     copy_attributes(target.data, source.data)
@@ -217,7 +219,7 @@ _FIELD = {
 _WIDTH = {"color": 4, "vector": 3, "value": 1}
 
 
-def copy_attributes(target, source) -> None:
+def copy_attributes(target: bpy.types.Object, source: bpy.types.Object) -> None:
     """The result's own attributes (the composition's weights, labels, residual, colours, UVs) from
     mesh ``source`` into mesh ``target`` of the same topology; Blender's internal ones are its own."""
     for attr in source.attributes:
@@ -237,7 +239,7 @@ def copy_attributes(target, source) -> None:
         mine.data.foreach_set(field, values)
 
 
-def bring_in_result(context, path: str, previous):
+def bring_in_result(context: bpy.types.Context, path: str, previous: bpy.types.Object | None) -> bpy.types.Object:
     """Import the result stage at ``path`` and return the result object: ``previous`` updated in
     place when it is a mesh of the same topology, else the imported mesh (an Empty holding the
     meshes when the character has several). Armatures without bones (Blender's import of a
@@ -285,7 +287,7 @@ def bring_in_result(context, path: str, previous):
 SKIN_MARK = "blendsynth_skin"
 
 
-def keep_skin(meshes) -> None:
+def keep_skin(meshes: Sequence[bpy.types.Object]) -> None:
     """The composed skin of imported ``meshes`` kept: Blender's importer wires the result's
     UsdPreviewSurface (the diffuse, roughness and normal maps blendsynth composed) into a
     Principled BSDF with image textures; each material is marked as blendsynth's and its images
@@ -375,7 +377,7 @@ def _pairs(previous, meshes) -> list | None:
 INBETWEEN_KEY = "{expression}/{inbetween}"
 
 
-def add_inbetweens(obj, inbetweens) -> None:
+def add_inbetweens(obj: bpy.types.Object, inbetweens: Sequence[InbetweenArrays]) -> None:
     """The inbetweens of a mesh's expressions as shape keys driven by their expression's key.
 
     Blender adds keys; UsdSkel interpolates an expression piecewise-linearly through its
@@ -403,7 +405,7 @@ def add_inbetweens(obj, inbetweens) -> None:
     mesh.update()
 
 
-def inbetweens_by_expression(inbetweens) -> Mapping[str, list]:
+def inbetweens_by_expression(inbetweens: Sequence[InbetweenArrays]) -> Mapping[str, list[InbetweenArrays]]:
     """The inbetweens (``stage.arrays.InbetweenArrays``) grouped by their expression, in order."""
     by_expression: dict[str, list] = {}
     for ib in inbetweens:
@@ -411,12 +413,12 @@ def inbetweens_by_expression(inbetweens) -> Mapping[str, list]:
     return by_expression
 
 
-def inbetween_knots(inbetweens) -> list[float]:
+def inbetween_knots(inbetweens: Sequence[InbetweenArrays]) -> list[float]:
     """The weights an expression's inbetween ramps turn at: 0, each inbetween's, 1."""
     return sorted({0.0, 1.0, *(ib.weight for ib in inbetweens)})
 
 
-def drive_inbetween(obj, expression: str, name: str, weight: float, knots: list[float]) -> None:
+def drive_inbetween(obj: bpy.types.Object, expression: str, name: str, weight: float, knots: list[float]) -> None:
     """The driver of inbetween key ``name`` of ``expression`` (``add_inbetweens``): a hat of the
     expression key's value over ``knots``; kept when it is already that hat."""
     keys = obj.data.shape_keys
@@ -448,7 +450,7 @@ CHARACTER_COLOURS = "displayColor"
 RESIDUAL_COLOURS = "blendsynth:residualColor"
 
 
-def result_meshes(result) -> list:
+def result_meshes(result: bpy.types.Object | None) -> list[bpy.types.Object]:
     """The mesh objects of a result (the object, or the meshes under it)."""
     if result is None:
         raise InputError("no result yet: Synthesize (or turn live on) first")
@@ -468,7 +470,7 @@ def character_colours(weights: np.ndarray) -> np.ndarray:
     return rgba
 
 
-def set_character_colours(mesh, rgba: np.ndarray) -> None:
+def set_character_colours(mesh: bpy.types.Object, rgba: np.ndarray) -> None:
     """displayColor (per point) set to ``rgba`` (n, 4) (``character_colours``)."""
     attr = mesh.color_attributes.get(CHARACTER_COLOURS)
     if attr is not None and (attr.domain != "POINT" or attr.data_type != "FLOAT_COLOR"):
@@ -478,7 +480,7 @@ def set_character_colours(mesh, rgba: np.ndarray) -> None:
     attr.data.foreach_set("color", np.ascontiguousarray(rgba, dtype=np.float32).ravel())
 
 
-def show_colours(mesh, mode: str) -> None:
+def show_colours(mesh: bpy.types.Object, mode: str) -> None:
     """Make the composition's colours (``CHARACTERS``) or the residual's (``RESIDUAL``) the mesh's
     active colour attribute, which the viewport's Solid shading shows in Attribute colour."""
     if mode == "RESIDUAL":

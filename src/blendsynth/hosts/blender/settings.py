@@ -8,6 +8,7 @@ the sculpt, the result, and the job's options: one Blender property per option o
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -30,7 +31,7 @@ def _label(name: str) -> str:
     return name.replace("_", " ").capitalize()
 
 
-def option_property(name: str, default, spec):
+def option_property(name: str, default: Default, spec: OptionSpec) -> bpy.props._PropertyDeferred:
     """The Blender property of one option (a ``bpy.props`` deferred property)."""
     kw = {"name": _label(name), "description": spec.help}
     if isinstance(default, bool):
@@ -77,7 +78,7 @@ class LegendEntry(bpy.types.PropertyGroup):
     colour: bpy.props.FloatVectorProperty(name="Colour", subtype="COLOR", size=3, min=0.0, max=1.0)  # type: ignore[valid-type]  # a Blender property
 
 
-def set_legend(settings, characters) -> None:
+def set_legend(settings: bpy.types.PropertyGroup, characters: Sequence[str]) -> None:
     """The legend of a result made from ``characters`` (in the composition's column order)."""
     from ...palette import character_colour
 
@@ -130,7 +131,7 @@ def _value(settings, name: str, default, spec):
     return v or default
 
 
-def options_from_settings(settings) -> tuple[SynthOptions, JobOptions]:
+def options_from_settings(settings: bpy.types.PropertyGroup) -> tuple[SynthOptions, JobOptions]:
     """The job's options from ``scene.blendsynth`` (an InputError names a bad value, as on the command line)."""
     values: dict[type, dict[str, Any]] = {SynthOptions: {}, JobOptions: dict(NOT_IN_THE_PANEL)}  # each class checks its own
     for o in panel_options():

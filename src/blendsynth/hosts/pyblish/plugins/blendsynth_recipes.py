@@ -25,7 +25,7 @@ class CollectBlendsynthRecipes(pyblish.api.ContextPlugin):
     label = "blendsynth recipes"
     order = pyblish.api.CollectorOrder
 
-    def process(self, context):
+    def process(self, context: pyblish.api.Context) -> None:
         path = context.data.get("currentFile")
         if not path:
             raise ValueError('context.data["currentFile"] names no stage to collect blendsynth recipes from')
@@ -44,7 +44,7 @@ class ValidateBlendsynthRecipe(pyblish.api.InstancePlugin):
     order = pyblish.api.ValidatorOrder
     families = [FAMILY]
 
-    def process(self, instance):
+    def process(self, instance: pyblish.api.Instance) -> None:
         errors = steps.validate(instance.data["blendsynth"])
         for e in errors:
             self.log.error(e)
@@ -59,7 +59,7 @@ class ExtractBlendsynthCharacter(pyblish.api.InstancePlugin):
     order = pyblish.api.ExtractorOrder
     families = [FAMILY]
 
-    def process(self, instance):
+    def process(self, instance: pyblish.api.Instance) -> None:
         staging = instance.data.get("stagingDir") or tempfile.mkdtemp(prefix="blendsynth-staging-")
         instance.data["stagingDir"] = staging
         staged = steps.extract(instance.data["blendsynth"], staging)
@@ -76,7 +76,7 @@ class IntegrateBlendsynthCharacter(pyblish.api.InstancePlugin):
     order = pyblish.api.IntegratorOrder
     families = [FAMILY]
 
-    def process(self, instance):
+    def process(self, instance: pyblish.api.Instance) -> None:
         output = steps.integrate(instance.data["blendsynth"])
         instance.data["published"] = output
         self.log.info("published %s", output)
