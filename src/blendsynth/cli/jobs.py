@@ -44,7 +44,7 @@ def synth(args: argparse.Namespace) -> int:
     LOGGER.info(
         f"wrote {args.output}: {len(report.characters)} characters, {report.points} points, "
         f"{report.written.blend_shapes} blend shapes ({report.written.inbetweens} inbetweens); "
-        f"BP {s['bp_iterations']} iteration{'s' * (s['bp_iterations'] != 1)} ({s['bp_stop_reason']}); {report.timings['total']:.2f} s"
+        f"BP {s.bp_iterations} iteration{'s' * (s.bp_iterations != 1)} ({s.bp_stop_reason}); {report.timings['total']:.2f} s"
     )
     return 0
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, TypeAlias
 
 from ..errors import OutputError
+from ..model import SolverReport
 from .rig import RigReport
 
 #: A value as JSON holds it.
@@ -64,7 +65,7 @@ class JobReport:
     points: int
     expressions: list[str]
     parameters: Mapping[str, Json]  # ``SynthOptions.to_dict``
-    solver: Mapping[str, Json]  # ``SolverReport.to_dict``
+    solver: SolverReport  # its ``to_dict`` in the JSON
     warnings: list[str]
     notes: list[str]
     output: str
@@ -86,7 +87,7 @@ class JobReport:
             "points": self.points,
             "expressions": self.expressions,
             "parameters": self.parameters,
-            "solver": self.solver,
+            "solver": self.solver.to_dict(),
             "warnings": self.warnings,
             "notes": self.notes,
             "output": self.output,

@@ -186,7 +186,7 @@ def _compose_and_synthesize(
         points=int(inputs.characters.topology.n_points),
         expressions=names,
         parameters=req.options.to_dict(),
-        solver=comp.report.to_dict(),
+        solver=comp.report,
         warnings=warnings,
         notes=list(inputs.notes) + list(comp.report.notes),
         output=req.output,
