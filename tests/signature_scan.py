@@ -93,12 +93,19 @@ def _module_file(target: Path) -> Path:
 @cache
 def loose_aliases(path: Path) -> frozenset[str]:
     """The names a module can use that stand for a loose type: its own aliases of one (an alias of such
-    an alias too) and those it imports from a module of the package."""
+    an alias too), those it imports from a module of the package, and ``typing``'s imported as another name."""
     if not path.is_file():
         return frozenset()
     tree = ast.parse(path.read_text())
     imported = _imported(tree, path)
     loose = {name for name, (file, original) in imported.items() if file != path and original in loose_aliases(file)}
+    loose |= {  # ``from typing import Any as Whatever``
+        a.asname
+        for node in tree.body
+        if isinstance(node, ast.ImportFrom) and node.module in ("typing", "typing_extensions")
+        for a in node.names
+        if a.asname and a.name in LOOSE
+    }
     values = _alias_values(tree)
     while True:
         more = {name for name, value in values.items() if name not in loose and _names(value) & (LOOSE | loose)}

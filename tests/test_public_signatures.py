@@ -53,6 +53,7 @@ def test_the_scan_finds_loose_attributes_aliases_and_what_says_nothing(tmp_path)
         "from typing import TypeAlias\n"
         "from blendsynth.types import Row\n"
         "from .types import Row as Imported\n"
+        "from typing import Any as Anything\n"
         "Loose = dict\n"
         "Looser = Loose | None\n"
         "Blob: TypeAlias = 'list[object]'\n"
@@ -63,6 +64,7 @@ def test_the_scan_finds_loose_attributes_aliases_and_what_says_nothing(tmp_path)
         "def d(x: Blob, y: Row, z: Imported) -> Fine: ...\n"
         "def e(x, *args, **kwargs) -> int: ...\n"
         "def f(x: int): ...\n"
+        "def h(x: Anything) -> int: ...\n"
         "class R:\n"
         "    rows: list[Row]\n"
         "    def __init__(self, x: int): ...\n"
@@ -72,15 +74,16 @@ def test_the_scan_finds_loose_attributes_aliases_and_what_says_nothing(tmp_path)
         "    def g(self) -> int: ...\n"
     )
     assert loose_signatures(src, "m.py") == [
-        "m.py:9: a(x)",
-        "m.py:10: b(return)",
-        "m.py:11: c(x, return)",
-        "m.py:12: d(x, y, z)",
-        "m.py:13: e(x unannotated, args unannotated, kwargs unannotated)",
-        "m.py:14: f(return unannotated)",
-        "m.py:16: R.rows",
-        "m.py R:19: make(y unannotated)",
-        "m.py R:21: g(self unannotated)",
+        "m.py:10: a(x)",
+        "m.py:11: b(return)",
+        "m.py:12: c(x, return)",
+        "m.py:13: d(x, y, z)",
+        "m.py:14: e(x unannotated, args unannotated, kwargs unannotated)",
+        "m.py:15: f(return unannotated)",
+        "m.py:16: h(x)",
+        "m.py:18: R.rows",
+        "m.py R:21: make(y unannotated)",
+        "m.py R:23: g(self unannotated)",
     ]
 
 
