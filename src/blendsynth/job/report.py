@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any, TypeAlias
 
 from ..errors import OutputError
+from ..model import SolverReport
 from .rig import RigReport
 
 #: A value as JSON holds it.
@@ -35,7 +36,7 @@ class JobInputs:
     training: list[str]
 
 
-@dataclass
+@dataclass(kw_only=True)
 class Written:
     """What a job wrote: the result's meshes, shapes and frames (``stage.write.WriteSummary``), and every file."""
 
@@ -48,7 +49,7 @@ class Written:
     files: list[str] = field(default_factory=list)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class JobReport:
     """A job's report (see the module's docstring); ``run_job`` returns it, ``to_json`` is its file."""
 
@@ -64,7 +65,7 @@ class JobReport:
     points: int
     expressions: list[str]
     parameters: Mapping[str, Json]  # ``SynthOptions.to_dict``
-    solver: Mapping[str, Json]  # ``SolverReport.to_dict``
+    solver: SolverReport  # its ``to_dict`` in the JSON
     warnings: list[str]
     notes: list[str]
     output: str
@@ -86,7 +87,7 @@ class JobReport:
             "points": self.points,
             "expressions": self.expressions,
             "parameters": self.parameters,
-            "solver": self.solver,
+            "solver": self.solver.to_dict(),
             "warnings": self.warnings,
             "notes": self.notes,
             "output": self.output,

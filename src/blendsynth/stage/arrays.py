@@ -23,7 +23,7 @@ from . import tokens
 from .write import export_layer
 
 
-@dataclass
+@dataclass(kw_only=True)
 class MeshArrays:
     """One mesh: its name under the character root, points (n, 3), faces, and {shape: (n, 3) points}."""
 
@@ -120,7 +120,7 @@ def write_character(
     return path
 
 
-@dataclass
+@dataclass(kw_only=True)
 class InbetweenArrays:
     """One inbetween of a result's blend shape: its name, weight and (n, 3) offsets from the neutral."""
 
@@ -154,6 +154,6 @@ def read_inbetweens(path: str) -> Mapping[str, list[InbetweenArrays]]:
                 else:
                     dense[:] = values
                 out.setdefault(prim.GetName(), []).append(
-                    InbetweenArrays(str(name), ib.GetAttr().GetBaseName(), float(ib.GetWeight()), dense)
+                    InbetweenArrays(expression=str(name), name=ib.GetAttr().GetBaseName(), weight=float(ib.GetWeight()), offsets=dense)
                 )
     return out

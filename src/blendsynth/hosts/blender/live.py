@@ -47,7 +47,7 @@ STEP_BUDGET = 0.008
 JOIN_SECONDS = 30.0
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class InbetweenKey:
     """One inbetween's shape key, ready to set (``scene_io.add_inbetweens``' key and driver)."""
 
@@ -58,7 +58,7 @@ class InbetweenKey:
     points: np.ndarray  # (3n,) float32, object space
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class MeshAnswer:
     """One mesh of an answer in its object's space: flat float32 arrays for ``foreach_set``."""
 
@@ -69,7 +69,7 @@ class MeshAnswer:
     to_object: np.ndarray  # (4, 4) the world-to-object matrix the arrays were made with
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True, kw_only=True)
 class Answer:
     """One solve, every mesh ready to apply."""
 
@@ -95,7 +95,11 @@ def placed_joints(session: Session, solved: SolveResult) -> Mapping[str, np.ndar
 
 
 def mesh_answer(
-    neutral: np.ndarray, offsets: Mapping[str, np.ndarray], inbetweens: Sequence[InbetweenArrays], weights, to_object
+    neutral: np.ndarray,
+    offsets: Mapping[str, np.ndarray],
+    inbetweens: Sequence[InbetweenArrays],
+    weights: np.ndarray,
+    to_object: np.ndarray,
 ) -> MeshAnswer:
     """One mesh's arrays (world space, (n, 3); ``weights`` (n, K)) in the space of ``to_object`` (4, 4).
     A mesh carries the expressions that move it, as the asset has them (the teeth no smile)."""
@@ -113,9 +117,19 @@ def mesh_answer(
         full = moving[expression]
         for ib in group:
             key = scene_io.INBETWEEN_KEY.format(expression=expression, inbetween=ib.name)
-            ibs.append(InbetweenKey(expression, key, ib.weight, knots, local(neutral + ib.offsets - ib.weight * full)))
+            ibs.append(
+                InbetweenKey(
+                    expression=expression, key=key, weight=ib.weight, knots=knots, points=local(neutral + ib.offsets - ib.weight * full)
+                )
+            )
     colours = scene_io.character_colours(weights).ravel()
-    return MeshAnswer(local(neutral), {n: local(neutral + o) for n, o in moving.items()}, tuple(ibs), colours, to_object)
+    return MeshAnswer(
+        basis=local(neutral),
+        keys={n: local(neutral + o) for n, o in moving.items()},
+        inbetweens=tuple(ibs),
+        colours=colours,
+        to_object=to_object,
+    )
 
 
 class Worker:
@@ -213,16 +227,28 @@ class Worker:
                 if self._stale(generation):
                     return  # a newer edit: its solve starts now instead
                 offsets[e.name] = np.asarray(e.offsets)
-                inbetweens += [InbetweenArrays(e.name, ib.name, float(ib.weight), np.asarray(ib.offsets)) for ib in e.inbetweens]
+                inbetweens += [
+                    InbetweenArrays(expression=e.name, name=ib.name, weight=float(ib.weight), offsets=np.asarray(ib.offsets))
+                    for ib in e.inbetweens
+                ]
             weights = np.asarray(r.composition.weights)
             meshes = []
             for i in range(len(self.mesh_paths)):
                 sl = session.inputs.mesh_slice(i)
-                ibs = [InbetweenArrays(ib.expression, ib.name, ib.weight, ib.offsets[sl]) for ib in inbetweens]
+                ibs = [
+                    InbetweenArrays(expression=ib.expression, name=ib.name, weight=ib.weight, offsets=ib.offsets[sl]) for ib in inbetweens
+                ]
                 placed = np.eye(4) if to_object is None else to_object[i]
                 meshes.append(mesh_answer(r.neutral[sl], {n: o[sl] for n, o in offsets.items()}, ibs, weights[sl], placed))
             joints = placed_joints(session, r) if exact else {}  # the quick answer keeps the bones where they are
-            answer = Answer(generation, exact, tuple(meshes), time.perf_counter() - t, time.process_time() - cpu, joints)
+            answer = Answer(
+                generation=generation,
+                exact=exact,
+                meshes=tuple(meshes),
+                seconds=time.perf_counter() - t,
+                cpu_seconds=time.process_time() - cpu,
+                joints=joints,
+            )
             with self._cond:
                 if generation == self.generation:
                     self._answers.append(answer)
@@ -239,7 +265,7 @@ class Live:
     Blender objects are looked up through ``scene.blendsynth`` each tick, never kept: an undo or
     a rename leaves no stale reference behind."""
 
-    def __init__(self, context):
+    def __init__(self, context: bpy.types.Context):
         s = context.scene.blendsynth
         self.folder = tempfile.mkdtemp(prefix="blendsynth-live-")
         try:
@@ -259,17 +285,17 @@ class Live:
         self._applying: tuple[Answer, Iterator[bool]] | None = None  # an answer being applied, and its remaining steps
 
     # -- main thread -----------------------------------------------------------------------
-    def sculpt_objects(self, context) -> list:
+    def sculpt_objects(self, context: bpy.types.Context) -> list[bpy.types.Object]:
         sculpt = context.scene.blendsynth.sculpt
         if sculpt is None:
             raise InputError(f"live: the sculpt {self.sculpt_name!r} is no longer chosen; choose it again and turn live on")
         return scene_io.sculpt_objects(sculpt)
 
-    def sculpt_points(self, context) -> np.ndarray:
+    def sculpt_points(self, context: bpy.types.Context) -> np.ndarray:
         depsgraph = context.evaluated_depsgraph_get()
         return np.concatenate([scene_io.shown_points(o, depsgraph) for o in self.sculpt_objects(context)])
 
-    def step(self, context) -> None:
+    def step(self, context: bpy.types.Context) -> None:
         """What one timer tick does: hand a changed sculpt to the worker, or apply the newest
         answer a few arrays at a time (at most ``STEP_BUDGET`` seconds of them a tick)."""
         t, cpu = time.perf_counter(), time.thread_time()
@@ -305,7 +331,7 @@ class Live:
                 self.applied.append((answer.generation, answer.exact, time.perf_counter() - started if started else 0.0))
                 self.solves.append((answer.exact, answer.seconds, answer.cpu_seconds))
 
-    def flush(self, context) -> bool:
+    def flush(self, context: bpy.types.Context) -> bool:
         """Apply the answer in progress and any newer one the worker has, to the end (live turned
         off: nothing computed is lost); True when the result is the exact answer for the sculpt."""
         self._apply(context, float("inf"))
@@ -390,7 +416,7 @@ _LIVE: dict[int, Live] = {}
 _STOPPING: list[Worker] = []
 
 
-def get(scene) -> Live | None:
+def get(scene: bpy.types.Scene) -> Live | None:
     return _LIVE.get(scene.as_pointer())
 
 
@@ -431,7 +457,7 @@ def _stop(key: int) -> None:
 _ERRORS: dict[int, str | None] = {}
 
 
-def error(scene) -> str | None:
+def error(scene: bpy.types.Scene) -> str | None:
     """The line of the scene's live failure, while on or since it stopped (None: none)."""
     live = get(scene)
     return live.worker.error if live is not None else _ERRORS.get(scene.as_pointer())
@@ -444,7 +470,7 @@ def _unhook() -> None:
         bpy.app.timers.unregister(_tick)
 
 
-def enable(context) -> Live:
+def enable(context: bpy.types.Context) -> Live:
     disable(context)
     live = Live(context)
     _LIVE[context.scene.as_pointer()] = live
@@ -456,7 +482,7 @@ def enable(context) -> Live:
     return live
 
 
-def disable(context) -> bool | None:
+def disable(context: bpy.types.Context) -> bool | None:
     """Stop following the sculpt, the answers already computed applied first (nothing is lost);
     True when the result is then the exact answer for the sculpt, None when live was off."""
     live = get(context.scene)
@@ -469,7 +495,7 @@ def disable(context) -> bool | None:
 
 
 @bpy.app.handlers.persistent
-def on_load_pre(*_args) -> None:
+def on_load_pre(*_args: str | None) -> None:  # Blender passes the file about to open
     """Another file is opened: every live mode ends (its scenes are about to go), nothing waited for."""
     for key in list(_LIVE):
         _stop(key)
@@ -485,7 +511,7 @@ def disable_all() -> None:
     _unhook()
 
 
-def wait(timeout: float, context=None) -> bool:
+def wait(timeout: float, context: bpy.types.Context | None = None) -> bool:
     """Do the timer's work until the exact answer for the newest sculpt is applied (True) or
     ``timeout`` seconds pass (False): for Blender without an event loop. Raises the worker's
     error, one line, if it failed."""
