@@ -380,8 +380,15 @@ def _rigged_arrays(k: int):
     rest = bind.copy()
     rig = SkeletonArrays(["Neck", "Neck/Jaw"], bind, rest)
     meshes = [
-        MeshArrays("Head", pts, topo.face_counts, topo.face_indices, {"smile": smile}, skin=(indices, weights)),
-        MeshArrays("Eye", pts[:4] + 2.0, [4], [0, 1, 2, 3], {}),
+        MeshArrays(
+            name="Head",
+            points=pts,
+            face_counts=topo.face_counts,
+            face_indices=topo.face_indices,
+            shapes={"smile": smile},
+            skin=(indices, weights),
+        ),
+        MeshArrays(name="Eye", points=pts[:4] + 2.0, face_counts=[4], face_indices=[0, 1, 2, 3], shapes={}),
     ]
     return meshes, rig
 
