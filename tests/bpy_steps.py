@@ -599,6 +599,69 @@ def install(zip_path: str) -> None:
     print("BLENDSYNTH_INSTALL " + json.dumps(out))
 
 
+def _try(op) -> str | None:
+    """The one line an operator reports as its error (bpy.ops raises it as a RuntimeError), or None."""
+    try:
+        op()
+        return None
+    except RuntimeError as e:
+        return str(e)
+
+
+def _artists_rig(result):
+    """What an artist adds to a result: an armature of their own (a bone, a custom property), an
+    Armature modifier on it, a vertex group of their own and a custom property on the result."""
+    data = bpy.data.armatures.new("ArtistRig")
+    rig = bpy.data.objects.new("ArtistRig", data)
+    bpy.context.scene.collection.objects.link(rig)
+    rig["artist"] = "mine"
+    bpy.context.view_layer.objects.active = rig
+    bpy.ops.object.mode_set(mode="EDIT")
+    bone = data.edit_bones.new("Prop")
+    bone.head, bone.tail = (0, 0, 0), (0, 0, 1)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    result.modifiers.new("Artist", "ARMATURE").object = rig
+    result.vertex_groups.new(name="Corrective").add(list(range(10)), 0.5, "REPLACE")
+    result["note"] = "keep"
+
+
+def artist_work(spec_path: str) -> None:
+    """Synthesize from the skinned library, the artist rigs the result too, Synthesize again: what
+    of the artist's stays; the result set to the sculpt or a training character; a new result
+    made while the training collection is the active one."""
+    spec = json.load(open(spec_path))
+    ours, settings, sculpt = _with_sculpt(spec)
+    bpy.ops.blendsynth.synthesize()
+    result = settings.result
+    _artists_rig(result)
+    bpy.ops.blendsynth.synthesize()
+    out = {
+        "armatures": {o.name: sorted(b.name for b in o.data.bones) for o in bpy.data.objects if o.type == "ARMATURE"},
+        "modifiers": sorted([m.name, m.object.name] for m in result.modifiers if m.type == "ARMATURE" and m.object),
+        "groups": sorted(g.name for g in result.vertex_groups),
+        "corrective": sum(1 for v in result.data.vertices for g in v.groups if result.vertex_groups[g.group].name == "Corrective"),
+        "props": [bpy.data.objects["ArtistRig"].get("artist"), result.get("note")],
+    }
+    objects, sculpt_points = len(bpy.data.objects), [tuple(v.co) for v in sculpt.data.vertices]
+    settings.result = sculpt
+    out["sculpt_errors"] = [_try(bpy.ops.blendsynth.synthesize), _try(lambda: bpy.ops.blendsynth.live(enable=True))]
+    library = bpy.data.collections.new("Library")
+    bpy.context.scene.collection.children.link(library)
+    ada = bpy.data.objects.new("Ada", result.data.copy())
+    library.objects.link(ada)
+    settings.training_collection, settings.result = library, ada
+    out["training_error"] = _try(bpy.ops.blendsynth.synthesize)
+    out["untouched"] = len(bpy.data.objects) == objects + 1 and [tuple(v.co) for v in sculpt.data.vertices] == sculpt_points
+    settings.training_collection, settings.result = None, None
+    layers = bpy.context.view_layer
+    layers.active_layer_collection = layers.layer_collection.children["Library"]
+    bpy.ops.blendsynth.synthesize()
+    out["new_result_in"] = sorted(c.name for c in settings.result.users_collection)
+    out["library"] = sorted(o.name for o in library.all_objects)
+    ours.unregister()
+    print("BLENDSYNTH_ARTIST_WORK " + json.dumps(out))
+
+
 if __name__ == "__main__":
     {
         "export": export,
@@ -613,4 +676,5 @@ if __name__ == "__main__":
         "rigged": rigged,
         "live_rig": live_rig,
         "install": install,
+        "artist_work": artist_work,
     }[sys.argv[1]](sys.argv[2])

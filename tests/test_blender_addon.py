@@ -382,3 +382,26 @@ def test_the_manifest_lists_the_wheels_blender_installs_and_none_of_blenders_own
     assert {"blendsynth", "usd-core", "scipy", "openimageio"} <= names and not names & BLENDER_SHIPS
     text = manifest("0.1.0", "LicenseRef-Proprietary", ["a-1.0-py3-none-any.whl"], "linux-x64")
     assert 'blender_version_min = "4.2.0"' in text and '"./wheels/a-1.0-py3-none-any.whl"' in text and 'platforms = ["linux-x64"]' in text
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_synthesize_keeps_the_artists_rig_groups_and_properties_and_refuses_a_result_that_is_the_sculpt_or_a_training_character(
+    tmp_path,
+):
+    """Issue 40's artist review: a second Synthesize from a skinned library replaces only the
+    armature blendsynth made and the joints' vertex groups, never an armature, modifier, vertex
+    group or custom property of the artist's; a Result field on the sculpt or on a training
+    character is one line before any work; a new result goes into the scene's collection, never
+    into the active training collection."""
+    seen = _sample_library_step(tmp_path, "artist_work", "skinned")
+    bones = ["Head", "Jaw", "LeftEye", "Neck", "RightEye"]
+    theirs = {k: v for k, v in seen["armatures"].items() if k != "ArtistRig"}
+    assert seen["armatures"]["ArtistRig"] == ["Prop"] and list(theirs.values()) == [bones], seen["armatures"]
+    assert sorted(rig for _, rig in seen["modifiers"]) == sorted(["ArtistRig", *theirs]) and ["Artist", "ArtistRig"] in seen["modifiers"]
+    assert "Corrective" in seen["groups"] and seen["corrective"] == 10 and {"Head", "Neck", "Jaw"} <= set(seen["groups"])
+    assert seen["props"] == ["mine", "keep"]
+    assert all(e and e.strip().endswith("clear the Result field or choose another object") for e in seen["sculpt_errors"])
+    assert all("must not be the sculpt" in e and "\n" not in e.strip() for e in seen["sculpt_errors"]), seen["sculpt_errors"]
+    assert "must not be one of the training characters (Ada)" in seen["training_error"] and seen["untouched"]
+    assert seen["new_result_in"] == ["Scene Collection"] and seen["library"] == ["Ada"]

@@ -341,8 +341,8 @@ class Live:
             scene_io.set_character_colours(obj.data, mesh.colours.reshape(-1, 4))
             obj.data.update()
             yield True
-        rig = scene_io.armature_of(meshes, s.result.name) if answer.joints else None
-        if rig is not None:  # a result live made itself has no armature: Synthesize makes it
+        rig = scene_io.our_armature(meshes) if answer.joints else None
+        if rig is not None:  # a result live made itself has no armature: Synthesize makes it (never the artist's)
             scene_io.place_bones(context, rig, answer.joints)
             yield True
 

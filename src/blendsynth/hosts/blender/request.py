@@ -20,17 +20,35 @@ def result_name(sculpt) -> str:
     return f"{scene_io.stem(sculpt.name)}_blendsynth"
 
 
+def refuse_result(s) -> None:
+    """An InputError when the result setting points at the sculpt or at a training character
+    (Synthesize and live overwrite the result: the artist's sculpt or library would be lost)."""
+    if s.result is None:
+        return
+    mine = {s.result, *s.result.children_recursive}
+    if s.sculpt is not None and mine & {s.sculpt, *s.sculpt.children_recursive}:
+        raise InputError(f"the result {s.result.name!r} must not be the sculpt; clear the Result field or choose another object")
+    training = set(s.training_collection.all_objects) if s.training_collection is not None else set()
+    if mine & training:
+        name = sorted(o.name for o in mine & training)[0]
+        raise InputError(f"the result must not be one of the training characters ({name}); clear the Result field or choose another object")
+
+
 def job_request(context, folder: str, output: str | None = None, save_recipe: str | None = None, prefix: str = "") -> SynthRequest:
     """The job of ``scene.blendsynth``: the sculpt's stage (and a collection's characters) written
     into ``folder`` (as ``<prefix>sculpt.usdc``, ``<prefix>training/``), the result to ``output``
-    (default: into ``folder``)."""
+    (default: into ``folder``, and the result setting refused when it is the sculpt or a training
+    character: Synthesize and live overwrite it; publish, which gives ``output``, leaves it alone)."""
     s = context.scene.blendsynth
     if s.sculpt is None:
         raise InputError("no sculpt: choose the mesh object to synthesize for in the blendsynth panel")
+    if output is None:
+        refuse_result(s)
     if s.training_collection is not None:
         units = context.scene.unit_settings.scale_length  # the scene's characters and sculpt share its unit
         os.makedirs(os.path.join(folder, f"{prefix}training"), exist_ok=True)
-        training = scene_io.write_collection(context, s.training_collection, os.path.join(folder, f"{prefix}training"), units)
+        result = frozenset([s.result, *s.result.children_recursive]) if s.result is not None else frozenset()
+        training = scene_io.write_collection(context, s.training_collection, os.path.join(folder, f"{prefix}training"), units, result)
     elif s.training_dir:
         training = scene_io.training_files(s.training_dir)
         units = character_units(training[0])[0]  # Blender keeps an imported file's numbers: its unit (decision 022)

@@ -195,13 +195,17 @@ def skin_arrays(obj, joints: list[str]) -> tuple[np.ndarray, np.ndarray] | None:
     return indices.astype(np.int32), np.take_along_axis(dense, indices, axis=1)
 
 
-def write_collection(context, collection, folder: str, meters_per_unit: float) -> list[str]:
+def write_collection(context, collection, folder: str, meters_per_unit: float, leave_out: frozenset = frozenset()) -> list[str]:
     """A training collection as stage files: one per child collection (a character of several
-    meshes), or, with none, one per mesh object that has shape keys."""
+    meshes), or, with none, one per mesh object that has shape keys; the objects in ``leave_out``
+    (the result and what is under it) are no character's."""
     if collection.children:
-        groups = [(c.name, sorted((o for o in c.all_objects if o.type == "MESH"), key=lambda o: o.name)) for c in collection.children]
+        groups = [
+            (c.name, sorted((o for o in c.all_objects if o.type == "MESH" and o not in leave_out), key=lambda o: o.name))
+            for c in collection.children
+        ]
     else:
-        groups = [(o.name, [o]) for o in collection.objects if o.type == "MESH" and o.data.shape_keys]
+        groups = [(o.name, [o]) for o in collection.objects if o.type == "MESH" and o.data.shape_keys and o not in leave_out]
     groups = [(name, objs) for name, objs in groups if objs]
     if len(groups) < 2:
         raise InputError(
@@ -327,7 +331,13 @@ def bring_in_result(context, path: str, previous):
     meshes when the character has several). Armatures without bones (Blender's import of a
     Skeleton that only carries blend shapes) are removed."""
     before = set(bpy.data.objects)
-    bpy.ops.wm.usd_import(filepath=path, import_skeletons=True, import_blendshapes=True, read_mesh_attributes=True)
+    layers = context.view_layer
+    active = layers.active_layer_collection
+    layers.active_layer_collection = layers.layer_collection  # into the scene's own collection, never the training one
+    try:
+        bpy.ops.wm.usd_import(filepath=path, import_skeletons=True, import_blendshapes=True, read_mesh_attributes=True)
+    finally:
+        layers.active_layer_collection = active
     new = [o for o in bpy.data.objects if o not in before]
     for o in [o for o in new if o.type == "ARMATURE" and not o.data.bones]:
         for child in o.children:
@@ -340,6 +350,9 @@ def bring_in_result(context, path: str, previous):
     if not meshes:
         raise InputError(f"{path}: Blender imported no mesh from the result")
     keep_skin(meshes)
+    for o in new:
+        if o.type == "ARMATURE":
+            o[RIG_MARK] = True
     pairs = _pairs(previous, meshes)
     if pairs is not None:
         rigs = [o for o in new if o.type == "ARMATURE"]  # the re-placed joints: they replace the previous rig
@@ -420,23 +433,48 @@ def _take_skin(mine, theirs) -> None:
                     node.image.name = base_name(node.image.name)
 
 
+#: the custom property that marks an armature object blendsynth made (the re-placed joints): the
+#: next Synthesize replaces it, never an armature the artist made or rigged the result with
+RIG_MARK = "blendsynth_rig"
+
+
+def _ours(armature) -> bool:
+    return armature is not None and bool(armature.get(RIG_MARK))
+
+
+def our_armature(objects):
+    """The armature blendsynth made that deforms the meshes ``objects``, or None (the artist's never)."""
+    return next((m.object for o in objects for m in o.modifiers if m.type == "ARMATURE" and _ours(m.object)), None)
+
+
 def _take_rig(mine, theirs) -> None:
-    """``mine`` skinned as ``theirs`` (same topology) is: its Armature modifier and parent moved to
-    ``theirs``'s armature (the previous one removed when nothing else uses it), its vertex groups
-    replaced by ``theirs``'s weights."""
+    """``mine`` skinned as ``theirs`` (same topology) is: its Armature modifiers on blendsynth's
+    previous armature (or on none) moved to ``theirs``'s armature (one added when it has none), its
+    parent too when that was blendsynth's, the vertex groups of the joints (and of blendsynth's
+    previous bones) replaced by ``theirs``'s weights; the previous armature removed when it is
+    blendsynth's and nothing else uses it. The artist's armatures, modifiers and groups stay."""
     rig = next((m.object for m in theirs.modifiers if m.type == "ARMATURE" and m.object), None)
-    old = {m.object for m in mine.modifiers if m.type == "ARMATURE" and m.object}
     if rig is None:
         return
-    if not any(m.type == "ARMATURE" for m in mine.modifiers):
-        mine.modifiers.new("Armature", "ARMATURE")
-    for m in mine.modifiers:
-        if m.type == "ARMATURE":
-            m.object = rig
-    world = mine.matrix_world.copy()
-    mine.parent = rig if theirs.parent is rig else mine.parent
-    mine.matrix_world = world
-    mine.vertex_groups.clear()
+    old = {m.object for m in mine.modifiers if m.type == "ARMATURE" and _ours(m.object)}
+    ours = [m for m in mine.modifiers if m.type == "ARMATURE" and (m.object is None or _ours(m.object))]
+    for m in ours or [mine.modifiers.new("blendsynth", "ARMATURE")]:
+        m.object = rig
+    if theirs.parent is rig and (mine.parent is None or _ours(mine.parent)):
+        _adopt(mine, rig)
+    _take_groups(mine, theirs, {b.name for a in old for b in a.data.bones})
+    for armature in old - {rig}:
+        if not [o for o in bpy.data.objects if o is not mine and any(m.type == "ARMATURE" and m.object == armature for m in o.modifiers)]:
+            name = armature.name
+            _delete(armature)
+            rig.name = name  # the rig keeps its name across re-synthesizes
+
+
+def _take_groups(mine, theirs, previous: set[str]) -> None:
+    """``theirs``'s vertex groups (its joints' weights) onto ``mine``: the groups named as them or
+    as blendsynth's ``previous`` bones replaced, the artist's other groups kept."""
+    for group in [g for g in mine.vertex_groups if g.name in previous or g.name in theirs.vertex_groups]:
+        mine.vertex_groups.remove(group)
     n = len(theirs.data.vertices)
     for group in theirs.vertex_groups:
         weights = np.zeros(n)
@@ -447,11 +485,6 @@ def _take_rig(mine, theirs) -> None:
         target = mine.vertex_groups.new(name=group.name)
         for w in np.unique(weights[weights > 0]):
             target.add(np.flatnonzero(weights == w).tolist(), float(w), "REPLACE")
-    for armature in old - {rig}:
-        if not [o for o in bpy.data.objects if o is not mine and any(m.type == "ARMATURE" and m.object == armature for m in o.modifiers)]:
-            name = armature.name
-            _delete(armature)
-            rig.name = name  # the rig keeps its name across re-synthesizes
 
 
 def _pairs(previous, meshes) -> list | None:
