@@ -312,11 +312,8 @@ def publish(spec_path: str) -> None:
     ours, settings, _ = _with_sculpt(spec)
     bpy.ops.blendsynth.publish(filepath=spec["out"])
     out = {"objects": len(bpy.data.objects)}
-    try:
-        bpy.ops.blendsynth.publish(filepath=spec["bad_out"])
-        out["error"] = None
-    except RuntimeError as e:
-        out["error"] = str(e)
+    out["error"] = _try(lambda: bpy.ops.blendsynth.publish(filepath=spec["bad_out"]))
+    out["library_error"] = _try(lambda: bpy.ops.blendsynth.publish(filepath=spec["library_out"]))
     ours.unregister()
     print("BLENDSYNTH_PUBLISH " + json.dumps(out))
 

@@ -171,11 +171,17 @@ def test_publish_writes_what_the_command_line_writes_of_the_sculpt_as_published_
         "training_dir": str(library),
         "out": str(pub / "Hero.usdc"),
         "bad_out": str(pub / "Hero.txt"),
+        "library_out": str(library / "Ada.usdc"),
     }
     (tmp_path / "spec.json").write_text(json.dumps(spec))
+    before = {p.name: p.read_bytes() for p in library.iterdir()}
     seen = step_json(run_bpy("publish", str(tmp_path / "spec.json")), "BLENDSYNTH_PUBLISH")
     assert sorted(os.listdir(pub)) == ["Hero.recipe.usda", "Hero.sculpt.usdc", "Hero.usdc"]
     assert seen["error"].strip() == f"Error: {spec['bad_out']}: publish writes a USD file; name it .usd, .usda or .usdc"
+    assert seen["library_error"].strip() == (
+        f"Error: {spec['library_out']} is inside the training folder {library}: the library would train on it next time; publish elsewhere"
+    )
+    assert {p.name: p.read_bytes() for p in library.iterdir()} == before  # no training character replaced, nothing added
     published = {f: (pub / f).read_bytes() for f in ("Hero.usdc", "Hero.recipe.usda")}
     training = sorted(str(p) for p in library.iterdir())
     for f in published:

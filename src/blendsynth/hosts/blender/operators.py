@@ -136,6 +136,7 @@ def publish(context, filepath: str) -> tuple[str, JobReport]:
     if not output.lower().endswith((".usd", ".usda", ".usdc")):
         raise InputError(f"{filepath}: publish writes a USD file; name it .usd, .usda or .usdc")
     folder, stem = os.path.dirname(output), os.path.splitext(os.path.basename(output))[0]
+    refuse_publish_path(context.scene.blendsynth, output, [PUBLISHED_SCULPT.format(stem=stem), PUBLISHED_RECIPE.format(stem=stem)])
     os.makedirs(folder, exist_ok=True)
     kept = _set_aside([os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")])
     progress = Progress(context.window_manager)
@@ -153,6 +154,22 @@ def publish(context, filepath: str) -> tuple[str, JobReport]:
     for _, old in kept:
         _remove(old)
     return output, report
+
+
+def refuse_publish_path(s, output: str, side: list[str]) -> None:
+    """An InputError when publishing to ``output`` (with its ``side`` files beside it) would write
+    into the training folder (the library would train on the asset next time) or replace one of
+    its training characters."""
+    if s.training_collection is not None or not s.training_dir:
+        return
+    library = os.path.realpath(bpy.path.abspath(s.training_dir))
+    written = [os.path.realpath(p) for p in [output, *(os.path.join(os.path.dirname(output), f) for f in side)]]
+    if os.path.commonpath([library, written[0]]) == library:
+        raise InputError(f"{output} is inside the training folder {library}: the library would train on it next time; publish elsewhere")
+    training = {os.path.realpath(p) for p in scene_io.training_files(s.training_dir)}
+    clash = next((p for p in written if p in training), None)
+    if clash is not None:
+        raise InputError(f"{output}: publishing would replace the training character {clash}; publish elsewhere")
 
 
 def _remove(path: str | None) -> None:
