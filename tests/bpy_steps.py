@@ -620,6 +620,8 @@ def _artists_rig(result):
     result.modifiers.new("Artist", "ARMATURE").object = rig
     result.vertex_groups.new(name="Corrective").add(list(range(10)), 0.5, "REPLACE")
     result["note"] = "keep"
+    key = result.shape_key_add(name="Corrective", from_mix=False)
+    key.data[0].co = (9.0, 9.0, 9.0)
 
 
 def artist_work(spec_path: str) -> None:
@@ -631,8 +633,13 @@ def artist_work(spec_path: str) -> None:
     bpy.ops.blendsynth.synthesize()
     result = settings.result
     _artists_rig(result)
+    first_keys = sorted(result.data.shape_keys.key_blocks.keys())
+    settings.expressions = "jawOpen"
     bpy.ops.blendsynth.synthesize()
+    keys = result.data.shape_keys.key_blocks
     out = {
+        "keys": [first_keys, sorted(keys.keys())],
+        "corrective_key": list(keys["Corrective"].data[0].co) if "Corrective" in keys else None,
         "armatures": {o.name: sorted(b.name for b in o.data.bones) for o in bpy.data.objects if o.type == "ARMATURE"},
         "modifiers": sorted([m.name, m.object.name] for m in result.modifiers if m.type == "ARMATURE" and m.object),
         "groups": sorted(g.name for g in result.vertex_groups),

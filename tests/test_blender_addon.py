@@ -396,8 +396,8 @@ def test_synthesize_keeps_the_artists_rig_groups_and_properties_and_refuses_a_re
     tmp_path,
 ):
     """Issue 40's artist review: a second Synthesize from a skinned library replaces only the
-    armature blendsynth made and the joints' vertex groups, never an armature, modifier, vertex
-    group or custom property of the artist's; a Result field on the sculpt or on a training
+    armature blendsynth made, the joints' vertex groups and the shape keys it wrote, never an
+    armature, modifier, vertex group, shape key or custom property of the artist's; a Result field on the sculpt or on a training
     character is one line before any work; a new result goes into the scene's collection, never
     into the active training collection."""
     seen = _sample_library_step(tmp_path, "artist_work", "skinned")
@@ -407,6 +407,9 @@ def test_synthesize_keeps_the_artists_rig_groups_and_properties_and_refuses_a_re
     assert sorted(rig for _, rig in seen["modifiers"]) == sorted(["ArtistRig", *theirs]) and ["Artist", "ArtistRig"] in seen["modifiers"]
     assert "Corrective" in seen["groups"] and seen["corrective"] == 10 and {"Head", "Neck", "Jaw"} <= set(seen["groups"])
     assert seen["props"] == ["mine", "keep"]
+    first, second = seen["keys"]  # the artist's corrective key stays through a Synthesize of fewer expressions
+    assert "eyeBlink_L" in first and "eyeBlink_L" not in second and "jawOpen" in second, seen["keys"]
+    assert "Corrective" in second and seen["corrective_key"] == [9.0, 9.0, 9.0]
     assert all(e and e.strip().endswith("clear the Result field or choose another object") for e in seen["sculpt_errors"])
     assert all("must not be the sculpt" in e and "\n" not in e.strip() for e in seen["sculpt_errors"]), seen["sculpt_errors"]
     assert "must not be one of the training characters (Ada)" in seen["training_error"] and seen["untouched"]

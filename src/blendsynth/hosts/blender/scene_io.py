@@ -263,17 +263,38 @@ def set_key(target, name: str, co: np.ndarray, *, update: bool = True) -> None:
             target.shape_key_add(name="Basis", from_mix=False)
         block = mesh.shape_keys.key_blocks.get(name) or target.shape_key_add(name=name, from_mix=False)
         block.points.foreach_set("co", flat)
+        ours = our_keys(target)
+        if name not in ours:
+            mark_keys(target, {*ours, name})
     if update:
         mesh.update()
 
 
+#: the custom property of a result object naming the shape keys blendsynth wrote (one a line):
+#: only those are replaced or removed, never a key the artist added (a corrective, say)
+KEYS_MARK = "blendsynth_keys"
+
+
+def our_keys(target) -> set[str]:
+    """The names of the shape keys of ``target`` blendsynth wrote (``KEYS_MARK``)."""
+    return set(str(target.get(KEYS_MARK, "")).splitlines())
+
+
+def mark_keys(target, names) -> None:
+    """Record ``names`` as the shape keys of ``target`` blendsynth wrote."""
+    target[KEYS_MARK] = "\n".join(sorted(n for n in names if n != "Basis"))
+
+
 def keep_keys(target, names: set[str]) -> None:
-    """Remove the shape keys of ``target`` not in ``names`` (the reference key stays)."""
+    """Remove the shape keys blendsynth wrote on ``target`` that are not in ``names``; the
+    reference key and the artist's own keys stay."""
     keys = target.data.shape_keys
     if keys is None:
         return
-    for name in [k.name for k in keys.key_blocks if k.name not in names and k != keys.reference_key]:
+    ours = our_keys(target)
+    for name in [k.name for k in keys.key_blocks if k.name in ours and k.name not in names and k != keys.reference_key]:
         target.shape_key_remove(keys.key_blocks[name])
+    mark_keys(target, {k.name for k in keys.key_blocks if k.name in ours or k.name in names} - {keys.reference_key.name})
 
 
 def set_keys(target, keys: Mapping[str, np.ndarray]) -> None:
@@ -350,6 +371,9 @@ def bring_in_result(context, path: str, previous):
     if not meshes:
         raise InputError(f"{path}: Blender imported no mesh from the result")
     keep_skin(meshes)
+    for o in meshes:
+        keys = o.data.shape_keys
+        mark_keys(o, [k.name for k in keys.key_blocks if k != keys.reference_key] if keys else [])
     for o in new:
         if o.type == "ARMATURE":
             o[RIG_MARK] = True
