@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import bpy
 import numpy as np
@@ -197,13 +197,23 @@ def skin_arrays(obj: bpy.types.Object, joints: list[str]) -> tuple[np.ndarray, n
     return indices.astype(np.int32), np.take_along_axis(dense, indices, axis=1)
 
 
-def write_collection(context: bpy.types.Context, collection: bpy.types.Collection, folder: str, meters_per_unit: float) -> list[str]:
+def write_collection(
+    context: bpy.types.Context,
+    collection: bpy.types.Collection,
+    folder: str,
+    meters_per_unit: float,
+    leave_out: frozenset[bpy.types.Object] = frozenset(),
+) -> list[str]:
     """A training collection as stage files: one per child collection (a character of several
-    meshes), or, with none, one per mesh object that has shape keys."""
+    meshes), or, with none, one per mesh object that has shape keys; the objects in ``leave_out``
+    (the result and what is under it) are no character's."""
     if collection.children:
-        groups = [(c.name, sorted((o for o in c.all_objects if o.type == "MESH"), key=lambda o: o.name)) for c in collection.children]
+        groups = [
+            (c.name, sorted((o for o in c.all_objects if o.type == "MESH" and o not in leave_out), key=lambda o: o.name))
+            for c in collection.children
+        ]
     else:
-        groups = [(o.name, [o]) for o in collection.objects if o.type == "MESH" and o.data.shape_keys]
+        groups = [(o.name, [o]) for o in collection.objects if o.type == "MESH" and o.data.shape_keys and o not in leave_out]
     groups = [(name, objs) for name, objs in groups if objs]
     if len(groups) < 2:
         raise InputError(
@@ -261,17 +271,38 @@ def set_key(target: bpy.types.Object, name: str, co: np.ndarray, *, update: bool
             target.shape_key_add(name="Basis", from_mix=False)
         block = mesh.shape_keys.key_blocks.get(name) or target.shape_key_add(name=name, from_mix=False)
         block.points.foreach_set("co", flat)
+        ours = our_keys(target)
+        if name not in ours:
+            mark_keys(target, {*ours, name})
     if update:
         mesh.update()
 
 
+#: the custom property of a result object naming the shape keys blendsynth wrote (one a line):
+#: only those are replaced or removed, never a key the artist added (a corrective, say)
+KEYS_MARK = "blendsynth_keys"
+
+
+def our_keys(target: bpy.types.Object) -> set[str]:
+    """The names of the shape keys of ``target`` blendsynth wrote (``KEYS_MARK``)."""
+    return set(str(target.get(KEYS_MARK, "")).splitlines())
+
+
+def mark_keys(target: bpy.types.Object, names: Iterable[str]) -> None:
+    """Record ``names`` as the shape keys of ``target`` blendsynth wrote."""
+    target[KEYS_MARK] = "\n".join(sorted(n for n in names if n != "Basis"))
+
+
 def keep_keys(target: bpy.types.Object, names: set[str]) -> None:
-    """Remove the shape keys of ``target`` not in ``names`` (the reference key stays)."""
+    """Remove the shape keys blendsynth wrote on ``target`` that are not in ``names``; the
+    reference key and the artist's own keys stay."""
     keys = target.data.shape_keys
     if keys is None:
         return
-    for name in [k.name for k in keys.key_blocks if k.name not in names and k != keys.reference_key]:
+    ours = our_keys(target)
+    for name in [k.name for k in keys.key_blocks if k.name in ours and k.name not in names and k != keys.reference_key]:
         target.shape_key_remove(keys.key_blocks[name])
+    mark_keys(target, {k.name for k in keys.key_blocks if k.name in ours or k.name in names} - {keys.reference_key.name})
 
 
 def set_keys(target: bpy.types.Object, keys: Mapping[str, np.ndarray]) -> None:
@@ -329,7 +360,13 @@ def bring_in_result(context: bpy.types.Context, path: str, previous: bpy.types.O
     meshes when the character has several). Armatures without bones (Blender's import of a
     Skeleton that only carries blend shapes) are removed."""
     before = set(bpy.data.objects)
-    bpy.ops.wm.usd_import(filepath=path, import_skeletons=True, import_blendshapes=True, read_mesh_attributes=True)
+    layers = context.view_layer
+    active = layers.active_layer_collection
+    layers.active_layer_collection = layers.layer_collection  # into the scene's own collection, never the training one
+    try:
+        bpy.ops.wm.usd_import(filepath=path, import_skeletons=True, import_blendshapes=True, read_mesh_attributes=True)
+    finally:
+        layers.active_layer_collection = active
     new = [o for o in bpy.data.objects if o not in before]
     for o in [o for o in new if o.type == "ARMATURE" and not o.data.bones]:
         for child in o.children:
@@ -342,6 +379,12 @@ def bring_in_result(context: bpy.types.Context, path: str, previous: bpy.types.O
     if not meshes:
         raise InputError(f"{path}: Blender imported no mesh from the result")
     keep_skin(meshes)
+    for o in meshes:
+        keys = o.data.shape_keys
+        mark_keys(o, [k.name for k in keys.key_blocks if k != keys.reference_key] if keys else [])
+    for o in new:
+        if o.type == "ARMATURE":
+            o[RIG_MARK] = True
     pairs = _pairs(previous, meshes)
     if pairs is not None:
         rigs = [o for o in new if o.type == "ARMATURE"]  # the re-placed joints: they replace the previous rig
@@ -422,23 +465,48 @@ def _take_skin(mine, theirs) -> None:
                     node.image.name = base_name(node.image.name)
 
 
+#: the custom property that marks an armature object blendsynth made (the re-placed joints): the
+#: next Synthesize replaces it, never an armature the artist made or rigged the result with
+RIG_MARK = "blendsynth_rig"
+
+
+def _ours(armature) -> bool:
+    return armature is not None and bool(armature.get(RIG_MARK))
+
+
+def our_armature(objects: Iterable[bpy.types.Object]) -> bpy.types.Object | None:
+    """The armature blendsynth made that deforms the meshes ``objects``, or None (the artist's never)."""
+    return next((m.object for o in objects for m in o.modifiers if m.type == "ARMATURE" and _ours(m.object)), None)
+
+
 def _take_rig(mine, theirs) -> None:
-    """``mine`` skinned as ``theirs`` (same topology) is: its Armature modifier and parent moved to
-    ``theirs``'s armature (the previous one removed when nothing else uses it), its vertex groups
-    replaced by ``theirs``'s weights."""
+    """``mine`` skinned as ``theirs`` (same topology) is: its Armature modifiers on blendsynth's
+    previous armature (or on none) moved to ``theirs``'s armature (one added when it has none), its
+    parent too when that was blendsynth's, the vertex groups of the joints (and of blendsynth's
+    previous bones) replaced by ``theirs``'s weights; the previous armature removed when it is
+    blendsynth's and nothing else uses it. The artist's armatures, modifiers and groups stay."""
     rig = next((m.object for m in theirs.modifiers if m.type == "ARMATURE" and m.object), None)
-    old = {m.object for m in mine.modifiers if m.type == "ARMATURE" and m.object}
     if rig is None:
         return
-    if not any(m.type == "ARMATURE" for m in mine.modifiers):
-        mine.modifiers.new("Armature", "ARMATURE")
-    for m in mine.modifiers:
-        if m.type == "ARMATURE":
-            m.object = rig
-    world = mine.matrix_world.copy()
-    mine.parent = rig if theirs.parent is rig else mine.parent
-    mine.matrix_world = world
-    mine.vertex_groups.clear()
+    old = {m.object for m in mine.modifiers if m.type == "ARMATURE" and _ours(m.object)}
+    ours = [m for m in mine.modifiers if m.type == "ARMATURE" and (m.object is None or _ours(m.object))]
+    for m in ours or [mine.modifiers.new("blendsynth", "ARMATURE")]:
+        m.object = rig
+    if theirs.parent is rig and (mine.parent is None or _ours(mine.parent)):
+        _adopt(mine, rig)
+    _take_groups(mine, theirs, {b.name for a in old for b in a.data.bones})
+    for armature in old - {rig}:
+        if not [o for o in bpy.data.objects if o is not mine and any(m.type == "ARMATURE" and m.object == armature for m in o.modifiers)]:
+            name = armature.name
+            _delete(armature)
+            rig.name = name  # the rig keeps its name across re-synthesizes
+
+
+def _take_groups(mine, theirs, previous: set[str]) -> None:
+    """``theirs``'s vertex groups (its joints' weights) onto ``mine``: the groups named as them or
+    as blendsynth's ``previous`` bones replaced, the artist's other groups kept."""
+    for group in [g for g in mine.vertex_groups if g.name in previous or g.name in theirs.vertex_groups]:
+        mine.vertex_groups.remove(group)
     n = len(theirs.data.vertices)
     for group in theirs.vertex_groups:
         weights = np.zeros(n)
@@ -449,11 +517,6 @@ def _take_rig(mine, theirs) -> None:
         target = mine.vertex_groups.new(name=group.name)
         for w in np.unique(weights[weights > 0]):
             target.add(np.flatnonzero(weights == w).tolist(), float(w), "REPLACE")
-    for armature in old - {rig}:
-        if not [o for o in bpy.data.objects if o is not mine and any(m.type == "ARMATURE" and m.object == armature for m in o.modifiers)]:
-            name = armature.name
-            _delete(armature)
-            rig.name = name  # the rig keeps its name across re-synthesizes
 
 
 def _pairs(previous, meshes) -> list | None:
