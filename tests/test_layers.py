@@ -18,6 +18,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 SRC = Path(__file__).resolve().parent.parent / "src"
 PACKAGE = SRC / "blendsynth"
 #: the first component of a module's name under blendsynth -> its layer (higher imports lower)
@@ -138,13 +140,19 @@ def _package_parents(graph: dict[str, set[str]]) -> dict[str, set[str]]:
     return {m: {t for t in ts if not t.startswith(m + ".")} for m, ts in graph.items()}
 
 
-def test_every_import_points_down_the_layers_and_no_host_imports_another():
-    found = upward_imports(import_graph())
+@pytest.fixture(scope="module")
+def package_graph() -> dict[str, set[str]]:
+    """The package's import graph, read once for the module's tests (every file parsed)."""
+    return import_graph()
+
+
+def test_every_import_points_down_the_layers_and_no_host_imports_another(package_graph):
+    found = upward_imports(package_graph)
     assert not found, "\n".join(found)
 
 
-def test_no_module_imports_itself_back_through_others():
-    found = cycles(_package_parents(import_graph()))
+def test_no_module_imports_itself_back_through_others(package_graph):
+    found = cycles(_package_parents(package_graph))
     assert not found, "\n".join(" <-> ".join(c) for c in found)
 
 
