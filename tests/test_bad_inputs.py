@@ -160,6 +160,7 @@ def test_output_on_a_stage_of_several_recipes_is_bad_usage_of_convert(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["two.usda"]
 
 
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 def test_an_unknown_option_is_named_by_its_subcommand(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *GOOD, "--output", str(tmp_path / "o.usdc"), "--bogus")
     assert res.returncode == 2

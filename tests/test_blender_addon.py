@@ -24,6 +24,7 @@ PACKAGE = os.path.join(ROOT, "src", "blendsynth")
 CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
 
 
+@pytest.mark.slow  # reads every module of the package
 def test_only_the_blender_package_imports_bpy():
     offenders = importers(
         PACKAGE, os.path.join("hosts", "blender"), lambda n: n.split(".")[0] in ("bpy", "bmesh", "addon_utils", "mathutils")

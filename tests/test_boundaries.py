@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import os
 import subprocess
 import sys
@@ -46,11 +48,13 @@ except ImportError:
 """
 
 
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 def test_the_numerics_import_and_run_with_pxr_blocked():
     res = subprocess.run([sys.executable, "-c", WITHOUT_PXR], capture_output=True, text=True, cwd="/")
     assert res.returncode == 0 and res.stdout.strip() == "ok", res.stderr
 
 
+@pytest.mark.slow  # reads every module of the package
 def test_no_module_outside_the_stage_package_imports_pxr():
     offenders = importers(PACKAGE, "stage", lambda n: n == "pxr" or n.startswith("pxr."))
     assert not offenders, offenders

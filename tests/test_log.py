@@ -151,6 +151,7 @@ def test_quiet_keeps_what_libraries_print_off_the_terminal_and_an_internal_error
     assert "Traceback (most recent call last)" in capfd.readouterr().err
 
 
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 @pytest.mark.parametrize("path,why", [("x.usda", "looks like a stage"), ("{folder}", "is a folder")])
 def test_a_log_file_that_is_an_asset_or_a_folder_is_bad_usage(tmp_path, path, why):
     out = str(tmp_path / "new.usdc")
@@ -160,6 +161,7 @@ def test_a_log_file_that_is_an_asset_or_a_folder_is_bad_usage(tmp_path, path, wh
     assert not os.path.exists(out)
 
 
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 def test_a_log_file_is_never_one_of_the_commands_own_files(tmp_path):
     stage = tmp_path / "character.log"  # a stage under an odd name: still never appended to
     stage.write_bytes(Path(FIVE[0]).read_bytes())
@@ -168,6 +170,7 @@ def test_a_log_file_is_never_one_of_the_commands_own_files(tmp_path):
     assert stage.read_bytes() == Path(FIVE[0]).read_bytes()
 
 
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 def test_a_log_file_that_links_to_a_training_character_names_the_character_it_really_is(tmp_path):
     link = tmp_path / "cleo.log"
     link.symlink_to(FIVE[2])
@@ -180,11 +183,13 @@ def test_a_log_file_that_links_to_a_training_character_names_the_character_it_re
     assert "own files" not in res.stderr and not out.exists() and Path(FIVE[2]).read_bytes() == link.read_bytes()
 
 
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 def test_a_training_character_is_never_a_log_file(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *FIVE[:2], "--output", str(tmp_path / "o.usdc"), "--log-file", FIVE[1])
     assert res.returncode == 2 and "--log-file" in res.stderr.splitlines()[0]
 
 
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 def test_convert_names_the_recipe_each_progress_line_is_about(tmp_path, caplog):
     stage = tmp_path / "recipes.usda"
     chars = ["/Chars/Ada", "/Chars/Bram", "/Chars/Third"]

@@ -186,6 +186,7 @@ def test_every_bad_option_value_is_bad_usage_with_one_line(tmp_path, args, messa
 @pytest.mark.parametrize(
     "command", [["bake", "x.usdc", "--out", "d", "--resolution", "99999"], ["preview", "x.usdc", "--out", "d", "--size", "8"]]
 )
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 def test_picture_sizes_are_checked_as_usage(tmp_path, command):
     res = run_cli(*command, cwd=tmp_path)
     assert res.returncode == 2 and "must be a whole number from" in res.stderr
@@ -303,6 +304,7 @@ def test_every_option_runs_cleanly_at_the_ends_of_its_range(tmp_path, flag, valu
     assert v.returncode == 0, v.stdout
 
 
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 def test_a_root_name_that_is_no_prim_name_is_bad_usage(tmp_path):
     res = run_cli("synth", "--target", SCULPT, "--training", *TRAINING[:2], "--output", str(tmp_path / "o.usdc"), "--name", "1 bad/name")
     assert res.returncode == 2 and "argument --name: '1 bad/name' is not a prim name" in res.stderr

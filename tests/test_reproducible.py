@@ -52,6 +52,7 @@ def test_two_runs_of_one_job_write_the_same_bytes(tmp_path, ext):
     assert b"timings" not in (outs[0] / "over.usda").read_bytes()
 
 
+@pytest.mark.slow  # a command in a subprocess (its start-up is most of it)
 def test_a_thread_count_below_one_is_bad_usage(tmp_path):
     res = run_cli(
         "synth", "--target", SCULPT, "--training", *TRAINING, "--output", str(tmp_path / "N.usdc"), "--threads", "0", cwd=str(tmp_path)
