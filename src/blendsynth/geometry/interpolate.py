@@ -10,6 +10,8 @@ and, by the maximum principle, stay non-negative).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import numpy as np
 
 from .simplex import project_rows_to_simplex
@@ -26,14 +28,14 @@ RESEED_MAX_CHANGE = 32
 RESPONSE_MEMO_COLUMNS = 4 * RESEED_MAX_CHANGE
 
 
-class _Extension:
-    """What every harmonic extension offers over its ``extend``."""
+class _Extension(ABC):
+    """What every harmonic extension offers over its ``extend`` (``HarmonicInterpolator``, ``Reseeded``)."""
 
     seeds: np.ndarray
 
+    @abstractmethod
     def extend(self, values: np.ndarray) -> np.ndarray:
         """(n, k) the harmonic extension of ``values`` (one row per seed)."""
-        raise NotImplementedError
 
     def same_seeds(self, seeds: np.ndarray) -> bool:
         return np.array_equal(self.seeds, seeds)
