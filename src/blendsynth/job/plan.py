@@ -13,10 +13,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from ..errors import BlendsynthError
-from ..images.textures import MeshMaps
+from ..images.textures import MeshMaps, plan_maps
 from ..options import JobOptions, RunFlags, SynthOptions
 from ..outputs import PREVIEW_FILES, OutputSet, bake_files, not_a_stage_name, texture_folder
 from ..stage.load import Inputs
+from ..stage.materials import character_textures
 from ..stage.write import input_layer_paths, is_our_overlay
 from .estimates import MemoryEstimate, job_memory, job_time
 
@@ -76,15 +77,12 @@ class JobPlan:
 def plan_textures(inputs: Inputs, req: SynthRequest, quick: bool = False) -> TexturePlan:
     """Which maps the job composes (none with ``--textures off``); a quick solve (a preview written
     while the sculpt changes) composes none, and says so."""
-    from ..stage.materials import character_textures
-
     if req.job.textures == "off":  # none composed; the characters' maps are still theirs: never written over (a bake's name)
         try:
             return TexturePlan(read=_texture_files(inputs, character_textures(inputs)[0]))
         except BlendsynthError:  # (a texture problem matters only to a job that reads them)
             return TexturePlan()
-    from ..images.oiio import image_header
-    from ..images.textures import plan_maps
+    from ..images.oiio import image_header  # (OpenImageIO loads only for a job that composes textures)
 
     meshes, notes, warnings = character_textures(inputs)
     read = _texture_files(inputs, meshes)
