@@ -36,7 +36,7 @@ def test_the_hamming_table_and_the_set_intersection_agree(k, nk, monkeypatch):
     want = np.array([len(sets[a] ^ sets[b]) for a, b in zip(p, q)])
     assert space.hamming_table is not None
     assert np.array_equal(space.hamming(p, q), want)
-    monkeypatch.setattr(bp, "_HAMMING_TABLE_LABELS", 0)  # past the table's size: the intersections
+    monkeypatch.setattr(bp, "HAMMING_TABLE_LABELS", 0)  # past the table's size: the intersections
     big = LabelSpace(k, nk)
     assert big.hamming_table is None and np.array_equal(big.hamming(p, q), want)
 
@@ -228,7 +228,7 @@ def test_compiled_and_numpy_message_updates_give_the_same_bits(k, nk, monkeypatc
 
 @pytest.mark.kernels
 def test_past_the_hamming_tables_size_bp_gives_the_same_labels_without_an_l_by_l_table(monkeypatch):
-    # above _HAMMING_TABLE_LABELS the decode and polish make the few distinct labels' rows when
+    # above HAMMING_TABLE_LABELS the decode and polish make the few distinct labels' rows when
     # asked: no (L, L) array (at K = 60, n_k = 3 it was 34,220^2 pairs of K memberships, 70 GB)
     import blendsynth.geometry.bp as bp
 
@@ -237,7 +237,7 @@ def test_past_the_hamming_tables_size_bp_gives_the_same_labels_without_an_l_by_l
     edges = grid_edges(12)
     unary = rng.random((144, space.n_labels))
     with_table = sequential_bp(unary, edges, space, 0.2)
-    monkeypatch.setattr(bp, "_HAMMING_TABLE_LABELS", 0)
+    monkeypatch.setattr(bp, "HAMMING_TABLE_LABELS", 0)
     big = LabelSpace(9, 3)
     graph = bp.BPGraph(144, edges, big, 0.2)
     assert big.hamming_table is None and graph._hamming_rows is None

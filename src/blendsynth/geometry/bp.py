@@ -62,7 +62,7 @@ _EDGE_CHUNK_BYTES = 1_500_000
 #: Up to this many labels the Hamming distances of every pair are one (L, L)
 #: int8 table (25 MB at most; 1.3 MB for W2's 1,140 labels), looked up instead
 #: of intersecting two (m, K) membership rows per pair (decision 018).
-_HAMMING_TABLE_LABELS = 5000
+HAMMING_TABLE_LABELS = 5000
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,8 +121,8 @@ class LabelSpace:
     @cached_property
     def hamming_table(self) -> np.ndarray | None:
         """(L, L) int8 h(p, q) of every pair (2 (n_k - |p & q|), the overlaps one matrix product),
-        or None above ``_HAMMING_TABLE_LABELS`` labels."""
-        if self.n_labels > _HAMMING_TABLE_LABELS:
+        or None above ``HAMMING_TABLE_LABELS`` labels."""
+        if self.n_labels > HAMMING_TABLE_LABELS:
             return None
         m = self.membership.astype(np.float32)
         return (2 * (self.set_size - np.rint(m @ m.T))).astype(np.int8)
@@ -395,7 +395,7 @@ class BPGraph:
         self.sends[0, src[forward]] = True
         self.sends[1, src[~forward]] = True
         self.space, self.alpha = space, alpha
-        table = space.hamming_table  # None above _HAMMING_TABLE_LABELS: rows made when asked for
+        table = space.hamming_table  # None above HAMMING_TABLE_LABELS: rows made when asked for
         self._hamming_rows = None if table is None else (alpha * table).astype(dtype)
         self.dtype = dtype
         self.steps = []
@@ -411,7 +411,7 @@ class BPGraph:
     def neighbour_cost(self, incidence: sp.csr_matrix, labels: np.ndarray) -> np.ndarray:
         """(receivers, L) ``incidence @ [alpha h(labels[i], q)]_i,q``: each receiver's pairwise cost of
         every label given its senders' ``labels``. Rows of the (L, L) table where there is one;
-        above ``_HAMMING_TABLE_LABELS`` the rows of the few distinct labels are made from the
+        above ``HAMMING_TABLE_LABELS`` the rows of the few distinct labels are made from the
         memberships (h is an exact small integer) and summed by count, so a large label space
         never holds L x L, nor messages x L, numbers."""
         if self._hamming_rows is not None:

@@ -8,10 +8,15 @@ search's size, the masks' and textures' costs read from their headers, and ``job
 from __future__ import annotations
 
 import math
+from math import comb
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from ..compose.labelling.cost import pool_cost
 from ..errors import BlendsynthError
+from ..geometry import kernels
+from ..geometry.bp import HAMMING_TABLE_LABELS
+from ..geometry.candidates import CANDIDATE_CHARACTERS, use_pruned
 from ..images.textures import MeshMaps, TextureCost, texture_cost
 from ..options import JobOptions, SynthOptions
 from ..stage.load import Inputs
@@ -38,7 +43,7 @@ MEMORY_FRACTION = 0.75
 #: sample and set (its unary costs, the sequential schedule's messages, about 6 per sample, its
 #: beliefs and their temporaries; bench/scaling.py's search rows, 2026-12-23: K = 40 and 60 at
 #: n_k = 3, 9,880 and 34,220 sets, added 0.89 and 3.07 GB over 2,000 samples, 45 bytes each),
-#: + HAMMING_TABLE_BYTES per pair of sets up to bp._HAMMING_TABLE_LABELS (the (L, L) int8 table,
+#: + HAMMING_TABLE_BYTES per pair of sets up to bp.HAMMING_TABLE_LABELS (the (L, L) int8 table,
 #: its float32 product and the float64 then float32 rows of the decode and polish), and the
 #: samples' (S, K, K) Gram matrices, GRAM_BYTES per entry (float64, the sum of the terms' and
 #: its parts: --set-size 1 at K = 120 added 0.63 GB for 2,000 x 120^2 entries, 22 bytes each).
@@ -67,9 +72,6 @@ class SearchSize:
 
 def search_size(n_points: int, options: SynthOptions, n_characters: int) -> SearchSize:
     """The label search ``options`` ask for on ``n_characters`` characters (see ``candidates.use_pruned``)."""
-    from math import comb
-
-    from ..geometry.candidates import CANDIDATE_CHARACTERS, use_pruned
 
     size = min(options.set_size, n_characters)
     labels = comb(n_characters, size)
@@ -85,14 +87,13 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
     shapes : expressions and inbetweens written; support : the share of the points they move;
     search : the label search (default: the exhaustive search of the default options)
     """
-    from ..geometry.bp import _HAMMING_TABLE_LABELS
 
     search = search or search_size(n_points, SynthOptions(), n_characters)
     searching = 0.0
     if not search.pruned:
         searching = (
             EXHAUSTIVE_SAMPLE_LABEL_BYTES * search.samples * search.labels
-            + (HAMMING_TABLE_BYTES * search.labels**2 if search.labels <= _HAMMING_TABLE_LABELS else 0.0)
+            + (HAMMING_TABLE_BYTES * search.labels**2 if search.labels <= HAMMING_TABLE_LABELS else 0.0)
             + GRAM_BYTES * search.samples * search.characters**2
         )
     return (
@@ -159,8 +160,6 @@ def time_estimate(
     mask_bytes : of the masks' pixels as stored (``masks_cost``); textures : what composing the
     skin textures reads and blends (``textures.texture_cost``)
     """
-    from ..compose.labelling.cost import pool_cost
-    from ..geometry import kernels
 
     search = search or search_size(n_points, SynthOptions(), n_characters)
     compiled = search.set_size <= 3 and kernels.get("_simplex_kernel") is not None
