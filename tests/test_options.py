@@ -105,6 +105,17 @@ def test_the_reference_script_prints_docs_cli_md():
     assert res.stdout == Path(os.path.join(ROOT, "docs", "cli.md")).read_text()
 
 
+def test_the_reference_script_refuses_extra_arguments_as_a_usage_error_and_touches_no_file(tmp_path, capsys):
+    from blendsynth.cli.reference import main
+
+    readme = tmp_path / "README.md"
+    readme.write_text("untouched")
+    with pytest.raises(SystemExit) as stop:
+        main(["--write-readme", str(readme), "b"])
+    assert stop.value.code == 2 and "unrecognized arguments: b" in capsys.readouterr().err
+    assert readme.read_text() == "untouched"
+
+
 def test_every_option_with_a_flag_is_on_synth_with_its_default_and_help():
     synth = next(a for a in build_parser()._subparsers._group_actions[0].choices.items() if a[0] == "synth")[1]
     by_dest = {a.dest: a for a in synth._actions}

@@ -139,9 +139,20 @@ def write_readme(path: str = "README.md") -> bool:
     return new != text
 
 
-if __name__ == "__main__":
-    args = sys.argv[1:]
-    if args[:1] == ["--write-readme"] and len(args) <= 2:
-        write_readme(*args[1:])
+def main(argv: list[str] | None = None) -> int:
+    """The module's command line: no argument prints docs/cli.md, ``--readme`` the README's blocks,
+    ``--write-readme [README]`` rewrites them in place; anything else is a usage error (exit 2)."""
+    parser = argparse.ArgumentParser(prog="python -m blendsynth.cli.reference", description=__doc__.splitlines()[0])
+    what = parser.add_mutually_exclusive_group()
+    what.add_argument("--readme", action="store_true", help="print the README's generated blocks")
+    what.add_argument("--write-readme", nargs="?", const="", metavar="README", help="rewrite README.md's generated blocks in place")
+    args = parser.parse_args(argv)
+    if args.write_readme is not None:
+        write_readme(*([args.write_readme] if args.write_readme else []))
     else:
-        sys.stdout.write(readme_tables() if args == ["--readme"] else cli_reference())
+        sys.stdout.write(readme_tables() if args.readme else cli_reference())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
