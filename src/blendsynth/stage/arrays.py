@@ -25,7 +25,8 @@ from .write import export_layer
 
 @dataclass(kw_only=True)
 class MeshArrays:
-    """One mesh: its name under the character root, points (n, 3), faces, and {shape: (n, 3) points}."""
+    """One mesh: its name (or path: ``Head/Head``) under the character root, points (n, 3), faces,
+    and {shape: (n, 3) points}."""
 
     name: str
     points: np.ndarray
@@ -64,6 +65,18 @@ def _bind_skin(mesh: UsdGeom.Mesh, skel: UsdSkel.Skeleton, skin: tuple[np.ndarra
     binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
 
 
+def _mesh_path(stage: Usd.Stage, root: Sdf.Path, name: str) -> Sdf.Path:
+    """Where mesh ``name`` goes under ``root``: a name, or a path (``Head/Head``, as a training
+    character has it) whose prims above the Mesh are Xforms."""
+    path = root
+    parts = [Tf.MakeValidIdentifier(p) for p in name.split("/") if p]
+    for part in parts[:-1]:
+        path = path.AppendChild(part)
+        if not stage.GetPrimAtPath(path):
+            UsdGeom.Xform.Define(stage, path)
+    return path.AppendChild(parts[-1])
+
+
 def _vec3f(a: np.ndarray) -> Vt.Vec3fArray:
     return Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(a, dtype=np.float32))
 
@@ -76,18 +89,22 @@ def write_character(
     up_axis: str = "Z",
     meters_per_unit: float = 1.0,
     rig: SkeletonArrays | None = None,
+    sculpt: bool = False,
 ) -> str:
     """Write the character stage to ``path`` (see the module docstring; ``rig``: its Skeleton, which
-    the meshes with a ``skin`` are bound to); returns ``path``."""
+    the meshes with a ``skin`` are bound to; ``sculpt``: a job's sculpt, marked as blendsynth's own
+    file, ``tokens.SCULPT_MARK``); returns ``path``."""
     stage = Usd.Stage.CreateInMemory()
     UsdGeom.SetStageUpAxis(stage, up_axis)
     UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
+    if sculpt:
+        stage.GetRootLayer().customLayerData = {tokens.SCULPT_MARK: True}
     root_path = Sdf.Path.absoluteRootPath.AppendChild(Tf.MakeValidIdentifier(name))
     root = (UsdSkel.Root if rig is not None else UsdGeom.Xform).Define(stage, root_path)
     stage.SetDefaultPrim(root.GetPrim())
     skel = _define_skeleton(stage, root_path, rig) if rig is not None else None
     for m in meshes:
-        mesh = UsdGeom.Mesh.Define(stage, root.GetPath().AppendChild(Tf.MakeValidIdentifier(m.name)))
+        mesh = UsdGeom.Mesh.Define(stage, _mesh_path(stage, root_path, m.name))
         mesh.CreatePointsAttr(_vec3f(m.points))
         mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(np.asarray(m.face_counts, dtype=np.int32)))
         mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(np.asarray(m.face_indices, dtype=np.int32)))

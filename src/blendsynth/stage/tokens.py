@@ -23,6 +23,9 @@ NOT_COPIED_PRIMVARS = frozenset({"primvars:displayColor", "primvars:displayOpaci
 
 # --- layer metadata -------------------------------------------------------------------
 PROVENANCE_KEY = "blendsynth"  # key in customLayerData
+#: key in customLayerData (true) of a sculpt stage a host wrote for a job (Publish's NAME.sculpt.usdc):
+#: blendsynth's own file, never a training character (stage.library skips it)
+SCULPT_MARK = "blendsynthSculpt"
 
 # --- prim names of the output asset ------------------------------------------------
 SKELETON_NAME = "Skel"
