@@ -33,7 +33,7 @@ from ...job.session import PREVIEW_TRANSFER, Session, SolveResult
 from ...options import JobOptions, SynthOptions
 from ...stage.arrays import InbetweenArrays
 from . import scene_io
-from .request import job_request
+from .request import job_request, sculpt_meshes
 from .settings import set_legend
 
 #: how often the timer looks for results and sculpt changes (s): a stroke's end reaches the
@@ -289,7 +289,7 @@ class Live:
         sculpt = context.scene.blendsynth.sculpt
         if sculpt is None:
             raise InputError(f"live: the sculpt {self.sculpt_name!r} is no longer chosen; choose it again and turn live on")
-        return scene_io.sculpt_objects(sculpt)
+        return [o for o, _ in sculpt_meshes(context.scene.blendsynth)]  # the meshes the job's sculpt has, in its order
 
     def sculpt_points(self, context: bpy.types.Context) -> np.ndarray:
         depsgraph = context.evaluated_depsgraph_get()

@@ -7,11 +7,13 @@ lives here, so the operators and live mode both build on it.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from ...errors import InputError
 from ...job import SynthRequest
-from ...stage.read import character_units
+from ...stage.library import LibraryCharacter
+from ...stage.units import UNIT_RTOL
 from . import scene_io
 from .settings import options_from_settings
 
@@ -38,6 +40,34 @@ def refuse_result(s: bpy.types.PropertyGroup) -> None:
         raise InputError(f"the result must not be one of the training characters ({name}); clear the Result field or choose another object")
 
 
+def sculpt_meshes(s: bpy.types.PropertyGroup) -> list[tuple[bpy.types.Object, str]]:
+    """The sculpt's mesh objects and the names (paths) they are written under, in the job's order
+    (``scene_io.sculpt_meshes``): a training folder's characters' mesh paths, which Blender's
+    exports name by the objects' Xforms (``Head/Head``); a collection's by name."""
+    paths: tuple[str, ...] = ()
+    if s.training_collection is None and s.training_dir:
+        paths = scene_io.training_library(s.training_dir)[0].mesh_paths
+    result = frozenset([s.result, *s.result.children_recursive]) if s.result is not None else frozenset()
+    return scene_io.sculpt_meshes(s.sculpt, paths, result)
+
+
+def library_unit(library: Sequence[LibraryCharacter]) -> float:
+    """The metersPerUnit the sculpt is in: its training folder's. Blender's importer keeps a file's
+    numbers and ignores its unit (decision 022), so a sculpt made beside imported characters is in
+    theirs; a folder that mixes units is refused (the sculpt's would be a guess). Up axes may
+    differ: the importer turns a Y-up file Z up, and the job converts each character's (as
+    ``blendsynth synth --convert-units`` does)."""
+    first = library[0]
+    for other in library[1:]:
+        if abs(other.units.meters_per_unit - first.units.meters_per_unit) > UNIT_RTOL * first.units.meters_per_unit:
+            raise InputError(
+                f"the training folder mixes units: {first.path} is in metersPerUnit "
+                f"{first.units.meters_per_unit:g} but {other.path} in {other.units.meters_per_unit:g}; "
+                "Blender ignores a file's unit when it imports it, so the sculpt's is unknown: keep characters of one unit in the folder"
+            )
+    return first.units.meters_per_unit
+
+
 def job_request(
     context: bpy.types.Context, folder: str, output: str | None = None, save_recipe: str | None = None, prefix: str = ""
 ) -> SynthRequest:
@@ -56,13 +86,14 @@ def job_request(
         result = frozenset([s.result, *s.result.children_recursive]) if s.result is not None else frozenset()
         training = scene_io.write_collection(context, s.training_collection, os.path.join(folder, f"{prefix}training"), units, result)
     elif s.training_dir:
-        training = scene_io.training_files(s.training_dir)
-        units = character_units(training[0])[0]  # Blender keeps an imported file's numbers: its unit (decision 022)
+        library = scene_io.training_library(s.training_dir)
+        training = [c.path for c in library]
+        units = library_unit(library)
     else:
         raise InputError("no training library: choose a folder of USD characters or a collection in the blendsynth panel")
-    objects = scene_io.sculpt_objects(s.sculpt)
+    objects, names = zip(*sculpt_meshes(s))
     target = scene_io.write_scene_character(
-        context, objects, os.path.join(folder, f"{prefix}sculpt.usdc"), "Sculpt", units, shape_keys=False
+        context, objects, os.path.join(folder, f"{prefix}sculpt.usdc"), "Sculpt", units, shape_keys=False, mesh_names=names
     )
     options, job = options_from_settings(s)
     output = output or os.path.join(folder, f"{result_name(s.sculpt)}.usdc")

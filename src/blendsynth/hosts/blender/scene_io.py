@@ -20,6 +20,7 @@ import numpy as np
 
 from ...errors import InputError
 from ...stage.arrays import InbetweenArrays, MeshArrays, SkeletonArrays, write_character
+from ...stage.library import LibraryCharacter, folder_characters
 
 
 def base_name(name: str) -> str:
@@ -102,13 +103,79 @@ def sculpt_objects(obj: bpy.types.Object) -> list[bpy.types.Object]:
     return sorted(found, key=lambda o: o.name)
 
 
+def _names(obj: bpy.types.Object) -> set[str]:
+    """What a mesh object may be called in a stage: its name or its mesh's, without Blender's ``.001``
+    (Blender's importer names an object after the Xform above a Mesh, its mesh after the Mesh)."""
+    return {stem(base_name(obj.name)), stem(base_name(obj.data.name))}
+
+
+def _is_for(obj: bpy.types.Object, path: str) -> bool:
+    """Whether mesh object ``obj`` is the mesh a training character has at ``path`` (``Head/Head``):
+    named as its Mesh prim, or as the Xform right above it."""
+    parts = path.split("/")
+    return bool(_names(obj) & set(parts[-2:]))
+
+
+def sculpt_meshes(
+    sculpt: bpy.types.Object, mesh_paths: Sequence[str] = (), leave_out: frozenset[bpy.types.Object] = frozenset()
+) -> list[tuple[bpy.types.Object, str]]:
+    """The sculpt's mesh objects, each with the name it is written under, in the order the job
+    reads them. Without ``mesh_paths`` (a collection's characters, written by name): the sculpt's
+    meshes (``sculpt_objects``) by name. With the training characters' mesh paths (a folder of
+    Blender's exports: ``Head/Head``, ``EyeL/EyeL``): each written at the path it is named for, so
+    the job pairs the sculpt's meshes with the characters' by their paths (stage.load); the
+    meshes the sculpt lacks are taken from beside it (Blender imports a sculpt of several meshes as
+    objects side by side, not under one), never from ``leave_out`` (the result)."""
+    objects = sculpt_objects(sculpt)
+    if mesh_paths and len(objects) < len(mesh_paths):
+        objects += _beside(sculpt, mesh_paths, objects, leave_out)
+    pairs = {p: [o for o in objects if _is_for(o, p)] for p in mesh_paths}
+    if not mesh_paths or any(len(m) != 1 for m in pairs.values()) or len({m[0] for m in pairs.values()}) != len(objects):
+        return [(o, base_name(o.name)) for o in objects]  # named as they are: the job says what does not match
+    return sorted(((m[0], p) for p, m in pairs.items()), key=lambda pair: pair[1])
+
+
+def _beside(
+    sculpt: bpy.types.Object, mesh_paths: Sequence[str], have: Sequence[bpy.types.Object], leave_out: frozenset[bpy.types.Object]
+) -> list[bpy.types.Object]:
+    """The mesh objects beside ``sculpt`` (in its collections, with its parent) named for the
+    training meshes ``have`` lacks; an InputError when two could be the same mesh."""
+    nearby = {
+        o
+        for c in sculpt.users_collection
+        for o in c.objects
+        if o.type == "MESH" and o.parent == sculpt.parent and o not in have and o not in leave_out
+    }
+    found = []
+    for path in [p for p in mesh_paths if not any(_is_for(o, p) for o in have)]:
+        could = sorted((o for o in nearby if _is_for(o, path)), key=lambda o: o.name)
+        if len(could) > 1:
+            raise InputError(
+                f"the sculpt {sculpt.name!r} has no {path.rsplit('/', 1)[-1]} mesh under it and {len(could)} beside it "
+                f"({', '.join(o.name for o in could)}); parent the sculpt's meshes to one object and choose that"
+            )
+        found += could
+    return found
+
+
 def write_scene_character(
-    context: bpy.types.Context, objects: Sequence[bpy.types.Object], path: str, name: str, meters_per_unit: float, *, shape_keys: bool
+    context: bpy.types.Context,
+    objects: Sequence[bpy.types.Object],
+    path: str,
+    name: str,
+    meters_per_unit: float,
+    *,
+    shape_keys: bool,
+    mesh_names: Sequence[str] | None = None,
 ) -> str:
     """The meshes ``objects`` as one character stage (``stage.arrays``), Z up, in ``meters_per_unit``;
-    a character's (``shape_keys``) with the armature that deforms them as its Skeleton."""
+    a character's (``shape_keys``) with the armature that deforms them as its Skeleton, a sculpt's
+    (not ``shape_keys``) marked as blendsynth's own file. ``mesh_names``: each object's name (or
+    path) in the stage (default: the object's name)."""
     depsgraph = context.evaluated_depsgraph_get()
     meshes = [mesh_arrays(o, depsgraph, shape_keys=shape_keys) for o in objects]
+    if mesh_names is not None:
+        meshes = [dataclasses.replace(m, name=n) for m, n in zip(meshes, mesh_names)]
     twice = sorted({m.name for m in meshes if [x.name for x in meshes].count(m.name) > 1})
     if twice:
         raise InputError(f"{name}: two meshes are both named {twice[0]!r} (Blender's .001 left out); name them apart")
@@ -116,7 +183,7 @@ def write_scene_character(
     skeleton = skeleton_arrays(rig) if rig is not None else None
     if skeleton is not None:
         meshes = [dataclasses.replace(m, skin=skin_arrays(o, skeleton.joints)) for m, o in zip(meshes, objects)]
-    return write_character(path, name, meshes, up_axis="Z", meters_per_unit=meters_per_unit, rig=skeleton)
+    return write_character(path, name, meshes, up_axis="Z", meters_per_unit=meters_per_unit, rig=skeleton, sculpt=not shape_keys)
 
 
 def armature_of(objects: Sequence[bpy.types.Object], name: str) -> bpy.types.Object | None:
@@ -227,14 +294,29 @@ def write_collection(
 
 
 def training_files(folder: str) -> list[str]:
-    """The USD files directly in ``folder``, sorted (each is one training character)."""
+    """The training characters' files in ``folder``, sorted (``training_library``)."""
+    return [c.path for c in training_library(folder)]
+
+
+#: the last training folder read: (its path, its entries' names and signatures) and its characters
+_LIBRARY: dict[str, tuple[tuple, list[LibraryCharacter]]] = {}
+
+
+def training_library(folder: str) -> list[LibraryCharacter]:
+    """The training characters of ``folder`` (``stage.library``: every USD file in it but
+    blendsynth's own, each a character with expressions, or one line naming the file); read again
+    only when a file in the folder has changed since (live, Synthesize after Synthesize)."""
     path = bpy.path.abspath(folder)
     if not os.path.isdir(path):
         raise InputError(f"training folder {folder!r} is not a folder; choose the folder of the library's USD characters")
-    files = sorted(os.path.join(path, f) for f in os.listdir(path) if f.lower().endswith((".usd", ".usda", ".usdc", ".usdz")))
-    if not files:
-        raise InputError(f"{path}: no .usd, .usda, .usdc or .usdz file in the training folder")
-    return files
+    seen = tuple(sorted((e.name, e.stat().st_mtime_ns, e.stat().st_size) for e in os.scandir(path) if e.is_file()))
+    known = _LIBRARY.get(path)
+    if known is not None and known[0] == seen:
+        return known[1]
+    found = folder_characters(path)
+    _LIBRARY.clear()
+    _LIBRARY[path] = (seen, found)
+    return found
 
 
 def _key_arrays(obj) -> dict[str, np.ndarray]:
