@@ -59,7 +59,25 @@ def folder(spec_path: str) -> None:
         bpy.ops.blendsynth.synthesize()
         runs.append({"result": settings.result.name, "objects": len(bpy.data.objects)})
     out["runs"] = runs
-    np.savez(spec["npz"], **_result_keys(settings.result))
+    keys = _result_keys(settings.result)
+    np.savez(spec["npz"], **keys)
+    from blendsynth.hosts.blender import live as live_mode
+
+    bpy.ops.blendsynth.live(enable=True)  # live follows the meshes beside the chosen head too
+    out["live_first"] = live_mode.wait(120)
+    first = _result_keys(settings.result)
+    out["live_largest_difference"] = max(float(np.abs(first[k] - keys[k]).max()) for k in keys) if sorted(first) == sorted(keys) else None
+    eye = bpy.data.objects["EyeL"]
+    co = np.empty(3 * len(eye.data.vertices), dtype=np.float32)
+    eye.data.vertices.foreach_get("co", co)
+    eye.data.vertices.foreach_set("co", co * 1.2)  # the left eye 20% larger
+    eye.data.update()
+    out["live_edited"] = live_mode.wait(120)
+    bpy.ops.blendsynth.live(enable=False)
+    edited = _result_keys(settings.result)
+    out["live_moved"] = sorted({k.split(":")[0] for k in keys if np.abs(edited[k] - keys[k]).max() > 1e-4})
+    eye.data.vertices.foreach_set("co", co)
+    eye.data.update()
     out["publish_error"] = _try(lambda: bpy.ops.blendsynth.publish(filepath=spec["publish"]))
     pub = os.path.dirname(spec["publish"])
     for name in os.listdir(pub):  # Publish's side files in the training folder: the library skips them
@@ -76,6 +94,9 @@ def folder(spec_path: str) -> None:
     out["mixed_up"] = _job(os.path.join(spec["job_folder"], "mixed_up"))
     out["mixed_up_error"] = _try(bpy.ops.blendsynth.synthesize)
     np.savez(spec["mixed_up_npz"], **_result_keys(settings.result))
+    settings.training_dir, settings.result = spec["training_dir"], None
+    bpy.ops.wm.usd_import(filepath=spec["sculpt"])  # the sculpt imported twice: EyeL and EyeL.002 beside the head
+    out["twice_error"] = _try(bpy.ops.blendsynth.synthesize)
     ours.unregister()  # the bpy module (4.2.23) crashes on exit with any Python operator still registered
     print("BLENDSYNTH_FOLDER " + json.dumps(out))
 

@@ -140,6 +140,30 @@ def test_a_sculpt_blender_imported_synthesizes_from_a_folder_of_blender_exports_
 
 @pytest.mark.slow
 @needs_bpy
+def test_live_on_a_sculpt_blender_imported_follows_the_meshes_beside_the_chosen_head(folder_run):
+    """Live reads the same meshes as Synthesize (the chosen head and the eyes and teeth beside it):
+    its exact answer is Synthesize's (1e-6 of the diagonal), and the left eye made larger reaches
+    the result."""
+    _, spec, seen = folder_run
+    assert seen["live_first"] and seen["live_edited"]
+    assert seen["live_largest_difference"] < 1e-6 * _diagonal(dict(np.load(spec["npz"])))
+    assert "EyeL" in seen["live_moved"]
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_a_head_with_two_candidates_beside_it_for_one_mesh_is_refused_in_one_line(folder_run):
+    """The sculpt imported twice: beside the head are EyeL and EyeL.002 (the result holds EyeL.001); which is the sculpt's is a
+    guess, so Synthesize refuses, naming both and what to do."""
+    _, _, seen = folder_run
+    assert seen["twice_error"].strip() == (
+        "Error: the sculpt 'Head' has no EyeL mesh under it and 2 beside it (EyeL, EyeL.002); "
+        "parent the sculpt's meshes to one object and choose that"
+    )
+
+
+@pytest.mark.slow
+@needs_bpy
 def test_the_training_folder_skips_publishs_side_files_and_refuses_blenders_export_of_the_sculpt_in_one_line(folder_run):
     """Publish's Hero.sculpt.usdc and Hero.recipe.usda copied into the training folder are skipped
     (the job's characters are the four avatars); Blender's export of the sculpt there (no shape
