@@ -4,6 +4,7 @@ warm session and publishing. Above the composition and the stage, below the host
 - ``plan``: ``SynthRequest``, ``plan_job`` (``JobPlan``: the files read and written, checked), ``TexturePlan``
 - ``estimates``: the memory and time a job needs, and their measured constants
 - ``run``: ``run_job`` and ``synth_stages``, the steps in order
+- ``cancel``: ``Cancel``, a job's cancel token (``Cancelled``: what a cancelled job raises)
 - ``masks``: the region mask's allowances and the lock of a previous result
 - ``report``: ``JobReport`` (``to_json``: the --report file) and the provenance a written file keeps
 - ``plan_summary``: ``--plan`` (``plan_inputs``, ``format_plan``)
@@ -11,6 +12,7 @@ warm session and publishing. Above the composition and the stage, below the host
 - ``rig``, ``session``, ``publish``: the new character's rig, the warm session, publishing's steps
 """
 
+from .cancel import Cancel, Cancelled
 from .convert import ConvertResult, command_report, convert_recipes, recipe_failure, recipe_job, recipe_request
 from .estimates import MemoryEstimate, SearchSize, job_memory, job_time, memory_estimate, search_size, size_text, time_estimate, time_text
 from .masks import read_lock, region_allowances
@@ -22,6 +24,8 @@ from .run import Solved, StrictWarningsError, run_job, synth_stages
 from .session import Session, SolveResult
 
 __all__ = [
+    "Cancel",
+    "Cancelled",
     "ConvertResult",
     "JobPlan",
     "JobReport",

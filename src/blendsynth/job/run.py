@@ -3,7 +3,8 @@
 This is what the command line and pipeline hooks call. ``run_job`` plans the job (``plan``),
 composes and synthesizes it, and writes every output; it returns the ``JobReport`` and never
 leaves a partial output: the result is built in memory and written atomically at the very end,
-after ``strict`` had its say.
+after ``strict`` had its say. A ``Cancel`` token (``job.cancel``) stops it between steps and at its
+next progress step, with nothing written.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from ..stage.write import AssetWriter, write_overlay
 from ..synthesize import Synthesizer, sculpt_free_systems
 from ..threads import Factorizations, thread_count
 from ..version import __version__
+from .cancel import Cancel
 from .masks import read_lock, region_allowances
 from .plan import SynthRequest, TexturePlan, plan_job
 from .report import JobInputs, JobReport, Written, write_json
@@ -52,18 +54,25 @@ class Solved:
     exact: bool = True  # a cold solve (what synth composes); False: a warm one, written as a preview
 
 
-def synth_stages(req: SynthRequest, progress: Progress = no_progress) -> JobReport:
-    """Run one job from stage arguments; returns the report (see README, "--report")."""
+def synth_stages(req: SynthRequest, progress: Progress = no_progress, cancel: Cancel | None = None) -> JobReport:
+    """Run one job from stage arguments; returns the report (see README, "--report"). ``cancel``:
+    see ``run_job``."""
     t = time.perf_counter()
-    progress("read", 0.0)
+    reading = cancel.watching(progress) if cancel is not None else progress
+    reading("read", 0.0)
     inputs = load_inputs(
-        req.target, req.training, time=req.run.time, convert_units=req.job.convert_units, expressions=req.job.expressions, progress=progress
+        req.target, req.training, time=req.run.time, convert_units=req.job.convert_units, expressions=req.job.expressions, progress=reading
     )
-    return run_job(inputs, req, progress, read_seconds=time.perf_counter() - t)
+    return run_job(inputs, req, progress, read_seconds=time.perf_counter() - t, cancel=cancel)
 
 
 def run_job(
-    inputs: Inputs, req: SynthRequest, progress: Progress = no_progress, read_seconds: float = 0.0, solved: Solved | None = None
+    inputs: Inputs,
+    req: SynthRequest,
+    progress: Progress = no_progress,
+    read_seconds: float = 0.0,
+    solved: Solved | None = None,
+    cancel: Cancel | None = None,
 ) -> JobReport:
     """Plan, compose, synthesize and write one job, from inputs already read; every output appears
     together or not at all. What ``synth``, ``convert``, ``batch``, publishing and ``Session.write``
@@ -71,8 +80,13 @@ def run_job(
 
     solved : optional ``Solved`` (a session's composition and neutral, with the
         factorizations it keeps), used instead of composing afresh.
+    cancel : optional ``Cancel`` token: once cancelled, the job raises ``Cancelled`` at its next
+        step or progress call, up to the moment its outputs are committed, and writes nothing.
     """
     t0 = time.perf_counter()
+    check = cancel.check if cancel is not None else _not_cancelled
+    progress = cancel.watching(progress) if cancel is not None else progress
+    check()
     plan = plan_job(inputs, req, quick=solved is not None and not solved.exact)
     estimate = plan.check_memory(inputs)
     outputs = plan.outputs
@@ -86,6 +100,7 @@ def run_job(
         report.warnings += plan.textures.warnings
         report.notes += plan.textures.notes + ([plan.textures.skipped] if plan.textures.skipped else [])
         _refuse_if_strict(req, report.warnings)
+        check()
         progress("write", 0.0)
         t = time.perf_counter()
         _write(_Writing(inputs=inputs, req=req, report=report, writer=writer, comp=comp, outputs=outputs, progress=progress), plan.textures)
@@ -93,9 +108,14 @@ def run_job(
         report.timings["total"] = time.perf_counter() - t0 + read_seconds
         if req.report:
             write_json(outputs.temp_for(req.report), report.to_json())
+        check()  # the last moment a cancel leaves every destination as it was
         outputs.commit()
     say_report(report)  # to the ``blendsynth`` logger: a host's logging, the command line's terminal and --log-file
     return report
+
+
+def _not_cancelled() -> None:
+    """The check of a job run without a ``Cancel`` token."""
 
 
 def _check_uvs(inputs: Inputs) -> None:
