@@ -669,3 +669,61 @@ class OutputSet:
         self.abort()  # after a commit there is nothing left to remove
         if shown is not None:  # the destination the user named, not the private file it was written to
             raise OutputError(shown) from None
+
+
+class WrittenInPlace:
+    """Files and folders a host writes at their destinations *before* a job reads them there, so outside
+    the job's ``OutputSet`` (Blender's Publish: the sculpt stage and the training characters beside the
+    asset, which its recipe names and the job reads), made all or nothing with the job's set:
+
+        placed = WrittenInPlace([sculpt, training_folder])  # what was there set aside, folders made
+        try:
+            ...write them, run the job (its OutputSet commits the asset)...
+        except BaseException:
+            placed.restore()  # the new ones gone, the old ones back, the folders made removed
+            raise
+        placed.commit()  # the old ones removed
+
+    What is at each path is renamed beside it to a unique hidden name (never copied: instant, and on the
+    same filesystem); ``restore`` puts it back exactly, ``commit`` removes it. (A process killed in
+    between leaves the hidden ``.NAME.<random>.blendsynth`` beside it: the previous version, whole.)
+    """
+
+    def __init__(self, paths: Sequence[str]) -> None:
+        self._made: list[str] = []
+        self._kept: list[tuple[str, str | None]] = []
+        try:
+            for path in paths:
+                _make_folders(os.path.dirname(os.path.abspath(path)), self._made)
+                aside = _unique_name(path) if os.path.lexists(path) else None
+                if aside is not None:
+                    os.replace(path, aside)
+                self._kept.append((path, aside))
+        except BaseException:
+            self.restore()
+            raise
+
+    def restore(self) -> None:
+        """Every path as it was: what was written there removed, what was there back, the folders made gone."""
+        for path, aside in reversed(self._kept):
+            _remove_path(path)
+            if aside is not None:
+                os.replace(aside, path)
+        self._kept = []
+        _remove_made(self._made)
+
+    def commit(self) -> None:
+        """Keep what was written: what was there before removed."""
+        for _, aside in self._kept:
+            _remove_path(aside)
+        self._kept = []
+
+
+def _remove_path(path: str | None) -> None:
+    """Remove a file, a link or a folder (with what it holds), if there is one."""
+    if path is None or not os.path.lexists(path):
+        return
+    if os.path.isdir(path) and not os.path.islink(path):
+        shutil.rmtree(path)
+    else:
+        os.unlink(path)
