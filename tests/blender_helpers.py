@@ -84,6 +84,27 @@ def blender_python_env(folder) -> dict:
     return env
 
 
+def published_as_the_command_line(folder, target: str, training: list[str], convert_units: bool = True) -> None:
+    """Publish's ``Hero.usdc`` and ``Hero.recipe.usda`` in ``folder`` (a pathlib.Path) are the bytes
+    `blendsynth synth` of ``target`` (the sculpt it wrote beside them) and ``training`` writes to the
+    same paths; `blendsynth convert` of the recipe (the farm) writes the asset's bytes again."""
+    from usd_helpers import run_cli
+
+    published = {f: (folder / f).read_bytes() for f in ("Hero.usdc", "Hero.recipe.usda")}
+    for f in published:
+        (folder / f).unlink()
+    res = run_cli(
+        "synth", "--target", target, "--training", *training, "--output", str(folder / "Hero.usdc"),
+        "--save-recipe", str(folder / "Hero.recipe.usda"), *(["--convert-units"] if convert_units else []), "--quiet",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert {f: (folder / f).read_bytes() for f in published} == published
+    (folder / "Hero.usdc").unlink()
+    res = run_cli("convert", str(folder / "Hero.recipe.usda"), "--quiet")
+    assert res.returncode == 0, res.stderr
+    assert (folder / "Hero.usdc").read_bytes() == published["Hero.usdc"]
+
+
 def inspect_in_blender(path: str) -> dict:
     """What Blender's USD importer makes of a stage: {"meshes": {...}, "armatures": {...}}."""
     line = next(l for l in run_bpy("inspect", path).splitlines() if l.startswith("BLENDSYNTH_INSPECT "))

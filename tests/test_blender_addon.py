@@ -14,7 +14,7 @@ import pytest
 from pxr import Usd, UsdGeom
 
 from import_scan import importers
-from blender_helpers import blender_python_env, mesh_shapes, needs_bpy, run_bpy, step_json
+from blender_helpers import blender_python_env, mesh_shapes, needs_bpy, published_as_the_command_line, run_bpy, step_json
 from blendsynth.options import JobOptions, SynthOptions
 from blendsynth.palette import character_colour
 from blendsynth.stage.arrays import read_inbetweens
@@ -183,20 +183,7 @@ def test_publish_writes_what_the_command_line_writes_of_the_sculpt_as_published_
         f"Error: {spec['library_out']} is inside the training folder {library}: the library would train on it next time; publish elsewhere"
     )
     assert {p.name: p.read_bytes() for p in library.iterdir()} == before  # no training character replaced, nothing added
-    published = {f: (pub / f).read_bytes() for f in ("Hero.usdc", "Hero.recipe.usda")}
-    training = sorted(str(p) for p in library.iterdir())
-    for f in published:
-        (pub / f).unlink()
-    res = run_cli(
-        "synth", "--target", str(pub / "Hero.sculpt.usdc"), "--training", *training, "--output", str(pub / "Hero.usdc"),
-        "--save-recipe", str(pub / "Hero.recipe.usda"), "--convert-units", "--quiet",
-    )  # fmt: skip
-    assert res.returncode == 0, res.stderr
-    assert {f: (pub / f).read_bytes() for f in published} == published
-    (pub / "Hero.usdc").unlink()
-    res = run_cli("convert", str(pub / "Hero.recipe.usda"), "--quiet")
-    assert res.returncode == 0, res.stderr
-    assert (pub / "Hero.usdc").read_bytes() == published["Hero.usdc"]
+    published_as_the_command_line(pub, str(pub / "Hero.sculpt.usdc"), sorted(str(p) for p in library.iterdir()))
 
 
 def _sample_library_step(tmp_path, step: str, library: str) -> dict:

@@ -14,12 +14,14 @@ import tempfile
 import threading
 import traceback
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import bpy
 
 from ...errors import BlendsynthError, InputError
 from ...log import LOGGER
-from ...job import JobReport, SynthRequest, synth_stages
+from ...job import Cancel, Cancelled, JobReport, SynthRequest, synth_stages
+from ...outputs import WrittenInPlace
 from ...stage.arrays import read_inbetweens
 from . import live, scene_io
 from .request import job_request, result_name
@@ -78,40 +80,42 @@ def synthesize(context: bpy.types.Context) -> tuple[bpy.types.Object, JobReport]
         shutil.rmtree(folder, ignore_errors=True)
 
 
-class Cancelled(BlendsynthError):
-    """The artist cancelled the job (Esc): nothing was written."""
-
-
 class BackgroundJob:
     """A job on a worker thread (it never touches ``bpy``): its progress, and its report or error.
-    ``cancel()`` stops it at its next progress step; the job's outputs then never appear."""
+    ``cancel()`` sets the job's ``Cancel`` token: it stops at its next step, and its outputs never appear."""
 
     def __init__(self, req: SynthRequest):
         self.req = req
         self.stage, self.fraction = "read", 0.0
         self.report: JobReport | None = None
         self.error: BaseException | None = None
-        self._cancelled = False
-        self._thread = threading.Thread(target=self._run, name="blendsynth-synthesize", daemon=True)
+        self.token = Cancel()
+        self._thread = threading.Thread(target=self._run, name="blendsynth-job", daemon=True)
         self._thread.start()
 
     def _progress(self, stage: str, fraction: float) -> None:
-        if self._cancelled:
-            raise Cancelled("cancelled: nothing written")
         self.stage, self.fraction = stage, fraction
 
     def _run(self) -> None:
         try:
-            self.report = synth_stages(self.req, self._progress)
+            self.report = synth_stages(self.req, self._progress, self.token)
         except BaseException as e:  # noqa: BLE001 - handed to the main thread, which reports it in one line
             self.error = e
 
     def cancel(self) -> None:
-        self._cancelled = True
+        self.token.cancel()
 
     @property
     def done(self) -> bool:
         return not self._thread.is_alive()
+
+    def outcome(self) -> JobReport:
+        """The ended job's report, or its error raised."""
+        if self.error is not None:
+            raise self.error
+        if self.report is None:  # a job that ended without an error ended with its report
+            raise RuntimeError("the job ended with neither a result nor an error")
+        return self.report
 
 
 def one_line(error: BaseException) -> str:
@@ -129,32 +133,68 @@ PUBLISHED_SCULPT = "{stem}.sculpt.usdc"
 PUBLISHED_RECIPE = "{stem}.recipe.usda"
 
 
-def publish(context: bpy.types.Context, filepath: str) -> tuple[str, JobReport]:
-    """Write the asset to ``filepath`` through the command line's job, with its sculpt stage and its
-    recipe stage beside it (a collection's characters in ``<stem>.training/``); (path, report).
-    On failure the files this wrote are gone and any they replaced are back."""
-    output = os.path.abspath(bpy.path.abspath(filepath))
-    if not output.lower().endswith((".usd", ".usda", ".usdc")):
+def publish_output(filepath: str) -> str:
+    """The absolute path of the asset ``filepath`` names, or one InputError line: not a USD name, or a
+    path relative to a .blend file that is not saved (``//``) or to nothing Blender shows (the process's
+    working directory, which the artist never chose)."""
+    if not filepath.lower().endswith((".usd", ".usda", ".usdc")):
         raise InputError(f"{filepath}: publish writes a USD file; name it .usd, .usda or .usdc")
+    if filepath.startswith("//") and not bpy.data.filepath:
+        raise InputError(f"{filepath}: relative to the .blend file, which is not saved yet; save the file or give an absolute path")
+    output = bpy.path.abspath(filepath)
+    if not os.path.isabs(output):
+        raise InputError(f"{filepath}: a relative path; give an absolute path, or one relative to the saved .blend file (//)")
+    return os.path.normpath(output)
+
+
+@dataclass(kw_only=True)
+class Publishing:
+    """A publish begun on the main thread (``start_publish``): the asset's path, the job (its sculpt
+    stage and a collection's characters written beside it) and those host-written files with what
+    they replaced set aside (``outputs.WrittenInPlace``: ``end_publish`` keeps or restores them)."""
+
+    output: str
+    req: SynthRequest
+    placed: WrittenInPlace
+
+
+def start_publish(context: bpy.types.Context, filepath: str) -> Publishing:
+    """The publish of the scene's job to ``filepath``, begun: checked, what the sculpt stage and the
+    training folder beside it would replace set aside, those written (``bpy``: the main thread)."""
+    output = publish_output(filepath)
     folder, stem = os.path.dirname(output), os.path.splitext(os.path.basename(output))[0]
     refuse_publish_path(context.scene.blendsynth, output, [PUBLISHED_SCULPT.format(stem=stem), PUBLISHED_RECIPE.format(stem=stem)])
-    os.makedirs(folder, exist_ok=True)
-    kept = _set_aside([os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")])
-    progress = Progress(context.window_manager)
+    placed = WrittenInPlace([os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")])
     try:
         req = job_request(context, folder, output, os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem)), prefix=f"{stem}.")
-        report = synth_stages(req, progress)
     except BaseException:
-        for new, old in kept:
-            _remove(new)
-            if old is not None:
-                os.replace(old, new)
+        placed.restore()
         raise
+    return Publishing(output=output, req=req, placed=placed)
+
+
+def end_publish(publishing: Publishing, job: Callable[[], JobReport]) -> JobReport:
+    """The publish's job (``job()``: its report, or its error raised), then the files it placed kept;
+    on any failure (a cancel among them) the folder exactly as it was, and the error raised."""
+    try:
+        report = job()
+    except BaseException:
+        publishing.placed.restore()
+        raise
+    publishing.placed.commit()
+    return report
+
+
+def publish(context: bpy.types.Context, filepath: str) -> tuple[str, JobReport]:
+    """Write the asset to ``filepath`` through the command line's job, here, with its sculpt stage and
+    its recipe stage beside it (a collection's characters in ``<stem>.training/``); (path, report).
+    On failure the files this wrote are gone and any they replaced are back."""
+    publishing = start_publish(context, filepath)
+    progress = Progress(context.window_manager)
+    try:
+        return publishing.output, end_publish(publishing, lambda: synth_stages(publishing.req, progress))
     finally:
         progress.end()
-    for _, old in kept:
-        _remove(old)
-    return output, report
 
 
 def refuse_publish_path(s: bpy.types.PropertyGroup, output: str, side: list[str]) -> None:
@@ -173,28 +213,6 @@ def refuse_publish_path(s: bpy.types.PropertyGroup, output: str, side: list[str]
         raise InputError(f"{output}: publishing would replace the training character {clash}; publish elsewhere")
 
 
-def _remove(path: str | None) -> None:
-    if path is None or not os.path.lexists(path):
-        return
-    if os.path.isdir(path) and not os.path.islink(path):
-        shutil.rmtree(path)
-    else:
-        os.unlink(path)
-
-
-def _set_aside(paths: list[str]) -> list[tuple[str, str | None]]:
-    """Rename each existing path to a hidden name beside it; (path, where it went or None)."""
-    out: list[tuple[str, str | None]] = []
-    for path in paths:
-        if os.path.lexists(path):
-            aside = os.path.join(os.path.dirname(path), f".{os.path.basename(path)}.previous{os.getpid()}")
-            os.replace(path, aside)
-            out.append((path, aside))
-        else:
-            out.append((path, None))
-    return out
-
-
 def reported(operator: bpy.types.Operator, work: Callable[[], str]) -> set[str]:
     """Run ``work()`` (which returns the line to report) for an operator: its line in Blender's
     report area and FINISHED, or the failure's one line and CANCELLED."""
@@ -207,55 +225,31 @@ def reported(operator: bpy.types.Operator, work: Callable[[], str]) -> set[str]:
     return {"FINISHED"}
 
 
-def _published_line(path: str, report: JobReport) -> str:
-    return f"published {path} ({len(report.expressions)} expressions) with its recipe"
-
-
-class BLENDSYNTH_OT_publish(bpy.types.Operator):
-    """Publish the character: the asset through the command line's job, with its sculpt and recipe beside it"""
-
-    bl_idname = "blendsynth.publish"
-    bl_label = "Publish"
-    bl_options = {"REGISTER"}
-
-    filepath: bpy.props.StringProperty(name="File", description="the USD asset to write", subtype="FILE_PATH")  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
-    filter_glob: bpy.props.StringProperty(default="*.usd;*.usda;*.usdc", options={"HIDDEN"})  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
-
-    def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
-        context.window_manager.fileselect_add(self)
-        return {"RUNNING_MODAL"}
-
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        return reported(self, lambda: _published_line(*publish(context, self.filepath)))
-
-
-def _synthesized_line(result, report: JobReport) -> str:
-    return f"{result.name}: {len(report.expressions)} expressions from {', '.join(report.characters)}"
-
-
-class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
-    """Synthesize a character for the sculpt from the training library (the command line's job)"""
-
-    bl_idname = "blendsynth.synthesize"
-    bl_label = "Synthesize"
-    bl_options = {"REGISTER", "UNDO"}
+class OnWorkerThread:
+    """What Synthesize and Publish share from the panel: the job on a worker thread (``BackgroundJob``),
+    Blender responsive, the step in the status bar, Esc cancelling it (the job's ``Cancel`` token:
+    nothing written)."""
 
     #: how often the running job's progress is shown and its end looked for (s)
     POLL_SECONDS = 0.1
 
-    def execute(self, context: bpy.types.Context) -> set[str]:
-        """From a script (and without an event loop): the job runs here, to its end."""
-        return reported(self, lambda: _synthesized_line(*synthesize(context)))
-
-    def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
-        """From the panel: the job runs on a worker thread, Blender stays responsive, the status
-        bar shows its step, and Esc cancels it."""
-        self._folder = tempfile.mkdtemp(prefix="blendsynth-")
+    def run_on_worker(
+        self,
+        context: bpy.types.Context,
+        begin: Callable[[], BackgroundJob],
+        end: Callable[[bpy.types.Context, BackgroundJob], str],
+        clean: Callable[[], None],
+    ) -> set[str]:
+        """``begin()`` starts the job (its ``bpy`` work first, here on the main thread) and the modal
+        handler polls it; ``end(context, job)`` (the main thread, with the modal's context: Blender's
+        are never kept) takes the ended job and returns the line to report, or raises its one-line
+        error; ``clean()`` runs last, whatever happened. CANCELLED with the one line if it cannot start."""
+        self._end, self._clean = end, clean
         try:
-            self._job = BackgroundJob(job_request(context, self._folder))
-        except Exception as e:  # noqa: BLE001
-            shutil.rmtree(self._folder, ignore_errors=True)
-            self.report({"ERROR"}, one_line(e))
+            self._job = begin()
+        except Exception as e:  # noqa: BLE001 - every failure is one line in the report area
+            clean()
+            self.report({"ERROR"}, one_line(e))  # type: ignore[attr-defined]  # (bpy.types.Operator's)
             return {"CANCELLED"}
         wm = context.window_manager
         self._timer = wm.event_timer_add(self.POLL_SECONDS, window=context.window)
@@ -277,20 +271,84 @@ class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
         self._progress.end()
         context.workspace.status_text_set(None)
         try:
-            if job.error is not None:
-                self.report({"WARNING" if isinstance(job.error, Cancelled) else "ERROR"}, one_line(job.error))
-                return {"CANCELLED"}
-            report = job.report
-            if report is None:  # a job that ended without an error ended with its report
-                raise RuntimeError("the synthesis ended with neither a result nor an error")
-            result = bring_in(context, job.req, report)
+            line = self._end(context, job)
         except Exception as e:  # noqa: BLE001
-            self.report({"ERROR"}, one_line(e))
+            self.report({"WARNING" if isinstance(e, Cancelled) else "ERROR"}, one_line(e))  # type: ignore[attr-defined]
             return {"CANCELLED"}
         finally:
-            shutil.rmtree(self._folder, ignore_errors=True)
-        self.report({"INFO"}, _synthesized_line(result, report))
+            self._clean()
+        self.report({"INFO"}, line)  # type: ignore[attr-defined]
         return {"FINISHED"}
+
+
+def _published_line(path: str, report: JobReport) -> str:
+    return f"published {path} ({len(report.expressions)} expressions) with its recipe"
+
+
+class BLENDSYNTH_OT_publish(OnWorkerThread, bpy.types.Operator):
+    """Publish the character: the asset through the command line's job, with its sculpt and recipe beside it"""
+
+    bl_idname = "blendsynth.publish"
+    bl_label = "Publish"
+    # not an undo step: Publish writes files and changes nothing in the scene (decision 022)
+    bl_options = {"REGISTER"}
+
+    filepath: bpy.props.StringProperty(name="File", description="the USD asset to write", subtype="FILE_PATH")  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
+    filter_glob: bpy.props.StringProperty(default="*.usd;*.usda;*.usdc", options={"HIDDEN"})  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
+    #: set by invoke (the panel's file browser): the job runs on a worker thread; a script's call runs it to its end
+    on_worker: bpy.props.BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"})  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
+
+    def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
+        self.on_worker = True
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        """From a script: the job runs here, to its end; after the panel's file browser: on a worker thread."""
+        if not self.on_worker:
+            return reported(self, lambda: _published_line(*publish(context, self.filepath)))
+
+        def begin() -> BackgroundJob:
+            self._publishing = start_publish(context, self.filepath)
+            try:
+                return BackgroundJob(self._publishing.req)
+            except BaseException:
+                self._publishing.placed.restore()
+                raise
+
+        def end(_: bpy.types.Context, job: BackgroundJob) -> str:
+            return _published_line(self._publishing.output, end_publish(self._publishing, job.outcome))
+
+        return self.run_on_worker(context, begin, end, lambda: None)
+
+
+def _synthesized_line(result, report: JobReport) -> str:
+    return f"{result.name}: {len(report.expressions)} expressions from {', '.join(report.characters)}"
+
+
+class BLENDSYNTH_OT_synthesize(OnWorkerThread, bpy.types.Operator):
+    """Synthesize a character for the sculpt from the training library (the command line's job)"""
+
+    bl_idname = "blendsynth.synthesize"
+    bl_label = "Synthesize"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context: bpy.types.Context) -> set[str]:
+        """From a script (and without an event loop): the job runs here, to its end."""
+        return reported(self, lambda: _synthesized_line(*synthesize(context)))
+
+    def invoke(self, context: bpy.types.Context, event: bpy.types.Event) -> set[str]:
+        """From the panel: the job runs on a worker thread, Blender stays responsive, the status
+        bar shows its step, and Esc cancels it."""
+        folder = tempfile.mkdtemp(prefix="blendsynth-")
+
+        def end(now: bpy.types.Context, job: BackgroundJob) -> str:
+            report = job.outcome()
+            return _synthesized_line(bring_in(now, job.req, report), report)
+
+        return self.run_on_worker(
+            context, lambda: BackgroundJob(job_request(context, folder)), end, lambda: shutil.rmtree(folder, ignore_errors=True)
+        )
 
 
 class BLENDSYNTH_OT_live(bpy.types.Operator):
