@@ -61,6 +61,67 @@ def on_worker(filepath: str, cancel_at: str | None = None) -> dict:
     return {"target": req.target, "training": list(req.training), "convert_units": req.job.convert_units, "error": error}
 
 
+class _Event:
+    def __init__(self, type: str, value: str = "NOTHING"):
+        self.type, self.value = type, value
+
+
+class _WindowManager:
+    """What the modal operator asks of Blender's window manager, recorded."""
+
+    def __init__(self):
+        self.calls = []
+
+    def __getattr__(self, name):
+        return lambda *args, **kwargs: self.calls.append(name)
+
+
+class _Context:
+    """bpy.context, with the window manager, window and workspace of the event loop the bpy module has not."""
+
+    def __init__(self):
+        self.window_manager, self.window, self.status = _WindowManager(), None, []
+        self.workspace = self
+
+    def status_text_set(self, text):
+        self.status.append(text)
+
+    def __getattr__(self, name):
+        return getattr(bpy.context, name)
+
+
+def modal(operator_class, method: str, esc_at: str | None = None, **props) -> dict:
+    """The panel's path of ``operator_class`` as Blender's event loop runs it: ``method`` (invoke, or
+    the execute the file browser calls), then timer events into its ``modal`` until it ends, Esc
+    pressed once the job's step starts with ``esc_at`` ("": at once, while the job reads). What it returned and reported."""
+    from blendsynth.hosts.blender.operators import OnWorkerThread
+
+    class Driven(OnWorkerThread):
+        def __init__(self):
+            self.reports = []
+            self.__dict__.update(props)  # the operator's properties (filepath, on_worker)
+
+        def report(self, kind, line):
+            self.reports.append([sorted(kind)[0], line])
+
+    op, context = Driven(), _Context()
+    args = (context, _Event("NONE")) if method == "invoke" else (context,)
+    returned = [sorted(getattr(operator_class, method)(op, *args))[0]]
+    while returned[-1] in ("RUNNING_MODAL", "PASS_THROUGH"):
+        if esc_at is not None and op._job.stage.startswith(esc_at):
+            op.modal(context, _Event("ESC", "PRESS"))
+            esc_at = None
+        time.sleep(0.02)
+        returned.append(sorted(op.modal(context, _Event("TIMER")))[0])
+    calls = context.window_manager.calls
+    return {
+        "returned": [returned[0], returned[-1]],
+        "reports": op.reports,
+        "progress": [calls.count("progress_begin"), calls.count("progress_end"), "progress_update" in calls],
+        "status": [any(t and "Esc cancels" in t for t in context.status), context.status[-1] if context.status else "none"],
+    }
+
+
 def failing_publish(filepath: str, stage: str) -> str | None:
     """The script's Publish (bpy.ops, the job here) with a failure injected into the job at its first
     progress step starting with ``stage`` (the sculpt stage and training files are written by then)."""
@@ -111,6 +172,22 @@ def _sculpt_written_by_start(operators, filepath: str) -> bool:
     return written and not os.path.lexists(os.path.dirname(filepath))
 
 
+def _panel(spec: dict) -> dict:
+    """Publish and Synthesize as the panel runs them (the modal operator, driven as Blender's event
+    loop would): a publish to ``spec["panel_out"]``; one over ``spec["out"]`` and a Synthesize, each
+    with Esc pressed while the job runs (after Publish wrote its sculpt stage)."""
+    from blendsynth.hosts.blender import operators
+
+    publish = operators.BLENDSYNTH_OT_publish
+    before = snapshot(os.path.dirname(spec["out"]))
+    out = {"panel": modal(publish, "execute", filepath=spec["panel_out"], on_worker=True)}
+    out["panel_esc"] = modal(publish, "execute", esc_at="", filepath=spec["out"], on_worker=True)
+    out["panel_esc_same"] = snapshot(os.path.dirname(spec["out"])) == before
+    out["panel_synthesize_esc"] = modal(operators.BLENDSYNTH_OT_synthesize, "invoke", esc_at="")
+    out["panel_result"] = bpy.context.scene.blendsynth.result is not None
+    return out
+
+
 def _scene() -> dict:
     """How many of each kind of data-block the file has, and the sculpt's points: what Publish must leave as it was."""
     kinds = ("objects", "meshes", "collections", "materials", "images", "armatures", "shape_keys", "node_groups")
@@ -145,6 +222,7 @@ def folder(spec_path: str) -> None:
     out["worker"] = on_worker(spec["worker_out"])
     out["scene_unchanged"] = _scene() == scene and not scene["result"]
     out.update(_failures(spec))
+    out.update(_panel(spec))
     out["unsaved_relative"] = tried(lambda: bpy.ops.blendsynth.publish(filepath="//Hero.usdc"))
     out["plain_relative"] = tried(lambda: bpy.ops.blendsynth.publish(filepath="Hero.usdc"))
     ours.unregister()

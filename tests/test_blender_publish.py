@@ -162,12 +162,14 @@ def test_publish_from_a_folder_on_the_worker_thread_writes_what_the_command_line
 ):
     """Folder mode on the panel's worker thread: the command line's bytes, the scene unchanged; a failure or a cancel leaves
     the folder as it was; `//Hero.usdc` in an unsaved file (and a bare relative path) is one line and
-    nothing lands in the process's working directory."""
+    nothing lands in the process's working directory. The panel's path (the modal operator, driven as
+    Blender's event loop drives it) shows the step and Esc cancels, Publish and Synthesize alike."""
     spec = {
         "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
         "out": str(tmp_path / "pub" / "Hero.usdc"),
         "worker_out": str(tmp_path / "worker" / "Hero.usdc"),
         "fresh_out": str(tmp_path / "fresh" / "Hero.usdc"),
+        "panel_out": str(tmp_path / "panel" / "Hero.usdc"),
     }
     library = tmp_path / "library"
     library.mkdir()
@@ -184,6 +186,17 @@ def test_publish_from_a_folder_on_the_worker_thread_writes_what_the_command_line
         seen["plain_relative"] == "Error: Hero.usdc: a relative path; give an absolute path, or one relative to the saved .blend file (//)"
     )
     assert os.listdir(tmp_path / "cwd") == []
+    # the panel's path (the modal operator Synthesize and Publish share, driven as Blender's event loop
+    # drives it): progress in the status bar, Esc cancels with nothing written and nothing brought in
+    panel = seen["panel"]
+    assert panel["returned"] == ["RUNNING_MODAL", "FINISHED"] and panel["progress"] == [1, 1, True]
+    assert panel["reports"] == [["INFO", f"published {spec['panel_out']} (5 expressions) with its recipe"]]
+    assert panel["status"] == [True, None]
+    cancelled = [["WARNING", "cancelled: nothing written"]]
+    for esc in (seen["panel_esc"], seen["panel_synthesize_esc"]):
+        assert esc["returned"] == ["RUNNING_MODAL", "CANCELLED"] and esc["reports"] == cancelled and esc["status"] == [True, None]
+    assert seen["panel_esc_same"] and not seen["panel_result"]
+    assert sorted(os.listdir(tmp_path / "panel")) == ["Hero.recipe.usda", "Hero.sculpt.usdc", "Hero.usdc"]
     assert sorted(os.listdir(tmp_path / "worker")) == ["Hero.recipe.usda", "Hero.sculpt.usdc", "Hero.usdc"]
     w = seen["worker"]
     published_as_the_command_line(tmp_path / "worker", w["target"], w["training"], w["convert_units"])
