@@ -159,17 +159,19 @@ def _failures(spec: dict) -> dict:
     out["cancelled_at_once_same"] = snapshot(pub) == before
     out["fresh_failed"] = failing_publish(spec["fresh_out"], "compose")
     out["fresh_left"] = snapshot(fresh)
-    out["sculpt_written_by_start"] = _sculpt_written_by_start(operators, spec["fresh_out"])
+    out["while_publishing"] = _while_publishing(operators, spec["fresh_out"])
     return out
 
 
-def _sculpt_written_by_start(operators, filepath: str) -> bool:
+def _while_publishing(operators, filepath: str) -> dict:
     """``start_publish`` wrote the sculpt stage beside the asset (so the failures above came after it);
-    restored at once: nothing left."""
+    a second publish of the asset (another name, the same stem) is refused while it runs; abandoned:
+    nothing left."""
     publishing = operators.start_publish(bpy.context, filepath)
     written = os.path.isfile(publishing.req.target)
-    publishing.placed.restore()
-    return written and not os.path.lexists(os.path.dirname(filepath))
+    second = tried(lambda: bpy.ops.blendsynth.publish(filepath=os.path.splitext(filepath)[0] + ".usda"))
+    publishing.abandon()
+    return {"sculpt_written": written, "second": second, "left": os.path.lexists(os.path.dirname(filepath))}
 
 
 def _panel(spec: dict) -> dict:

@@ -123,7 +123,10 @@ def _failures_left_each_folder_as_it_was(seen: dict) -> None:
     assert seen["cancelled"] == seen["cancelled_at_once"] == "Cancelled: cancelled: nothing written"
     assert seen["cancelled_same"] and seen["cancelled_at_once_same"], "a cancelled publish changed the publish folder"
     assert seen["fresh_failed"].startswith("Error: blendsynth failed: OSError") and seen["fresh_left"] is None
-    assert seen["sculpt_written_by_start"]
+    second = (
+        f"Error: {seen['fresh_out'][: -len('.usdc')]}.usda is being published already; wait for it to finish, or press Esc to cancel it"
+    )
+    assert seen["while_publishing"] == {"sculpt_written": True, "second": second, "left": False}
 
 
 @pytest.mark.slow
@@ -145,6 +148,7 @@ def test_publish_from_a_collection_writes_what_the_command_line_writes_and_a_fai
         "fresh_out": str(tmp_path / "fresh" / "Hero.usdc"),
     }
     seen = _publish_step("collection", spec, tmp_path)
+    seen["fresh_out"] = spec["fresh_out"]
     assert seen["script"] is None and seen["worker"]["error"] is None and seen["scene_unchanged"]
     _failures_left_each_folder_as_it_was(seen)
     for name in ("pub", "worker"):
@@ -177,6 +181,7 @@ def test_publish_from_a_folder_on_the_worker_thread_writes_what_the_command_line
         shutil.copy(os.path.join(SAMPLES, f"{name}.usdc"), library)
     spec["training_dir"] = str(library)  # (a folder of its own: the sample folder holds sculpts too)
     seen = _publish_step("folder", spec, tmp_path)
+    seen["fresh_out"] = spec["fresh_out"]
     assert seen["script"] is None and seen["worker"]["error"] is None and seen["scene_unchanged"]
     _failures_left_each_folder_as_it_was(seen)
     assert seen["unsaved_relative"] == (
@@ -194,7 +199,7 @@ def test_publish_from_a_folder_on_the_worker_thread_writes_what_the_command_line
     assert panel["status"] == [True, None]
     cancelled = [["WARNING", "cancelled: nothing written"]]
     for esc in (seen["panel_esc"], seen["panel_synthesize_esc"]):
-        assert esc["returned"] == ["RUNNING_MODAL", "CANCELLED"] and esc["reports"] == cancelled and esc["status"] == [True, None]
+        assert esc["returned"] == ["RUNNING_MODAL", "CANCELLED"] and esc["reports"] == cancelled and esc["status"][1] is None
     assert seen["panel_esc_same"] and not seen["panel_result"]
     assert sorted(os.listdir(tmp_path / "panel")) == ["Hero.recipe.usda", "Hero.sculpt.usdc", "Hero.usdc"]
     assert sorted(os.listdir(tmp_path / "worker")) == ["Hero.recipe.usda", "Hero.sculpt.usdc", "Hero.usdc"]

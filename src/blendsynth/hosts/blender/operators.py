@@ -157,11 +157,31 @@ class Publishing:
     req: SynthRequest
     placed: WrittenInPlace
 
+    def abandon(self) -> None:
+        """The folder as it was (the files placed removed, what they replaced back), the publish ended."""
+        try:
+            self.placed.restore()
+        finally:
+            PUBLISHING.discard(_publish_key(self.output))
+
+
+#: the publishes running now (``_publish_key``): a second one of the same asset (the panel's Publish
+#: pressed again while the first runs) would set aside the files the first one's job is reading
+PUBLISHING: set[str] = set()
+
+
+def _publish_key(output: str) -> str:
+    """What two publishes of one asset share: its folder and stem (``Hero.usda`` and ``Hero.usdc``
+    write the same ``Hero.sculpt.usdc``)."""
+    return os.path.splitext(os.path.realpath(output))[0]
+
 
 def start_publish(context: bpy.types.Context, filepath: str) -> Publishing:
     """The publish of the scene's job to ``filepath``, begun: checked, what the sculpt stage and the
     training folder beside it would replace set aside, those written (``bpy``: the main thread)."""
     output = publish_output(filepath)
+    if _publish_key(output) in PUBLISHING:
+        raise InputError(f"{output} is being published already; wait for it to finish, or press Esc to cancel it")
     folder, stem = os.path.dirname(output), os.path.splitext(os.path.basename(output))[0]
     refuse_publish_path(context.scene.blendsynth, output, [PUBLISHED_SCULPT.format(stem=stem), PUBLISHED_RECIPE.format(stem=stem)])
     placed = WrittenInPlace([os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")])
@@ -170,6 +190,7 @@ def start_publish(context: bpy.types.Context, filepath: str) -> Publishing:
     except BaseException:
         placed.restore()
         raise
+    PUBLISHING.add(_publish_key(output))
     return Publishing(output=output, req=req, placed=placed)
 
 
@@ -179,9 +200,12 @@ def end_publish(publishing: Publishing, job: Callable[[], JobReport]) -> JobRepo
     try:
         report = job()
     except BaseException:
-        publishing.placed.restore()
+        publishing.abandon()
         raise
-    publishing.placed.commit()
+    try:
+        publishing.placed.commit()
+    finally:
+        PUBLISHING.discard(_publish_key(publishing.output))
     return report
 
 
@@ -313,7 +337,7 @@ class BLENDSYNTH_OT_publish(OnWorkerThread, bpy.types.Operator):
             try:
                 return BackgroundJob(self._publishing.req)
             except BaseException:
-                self._publishing.placed.restore()
+                self._publishing.abandon()
                 raise
 
         def end(_: bpy.types.Context, job: BackgroundJob) -> str:
