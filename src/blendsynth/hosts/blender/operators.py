@@ -3,7 +3,9 @@
 The sculpt (and a training collection) are written as character stages into a temporary
 folder (``scene_io``), the job is ``pipeline.synth_stages`` (what ``blendsynth synth`` runs) with the panel's
 options, and the result comes back through Blender's USD importer into ``scene.blendsynth.result``
-(``scene_io``). A failure is one line in Blender's report area, never a traceback.
+(``scene_io``). A failure is one line in Blender's report area, never a traceback. From the panel
+both run the job on a worker thread (``OnWorkerThread``, ``BackgroundJob``: the step in the status
+bar, Esc sets the job's ``Cancel`` token); from a script, here to its end.
 """
 
 from __future__ import annotations
