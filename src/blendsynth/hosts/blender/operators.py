@@ -49,17 +49,21 @@ class Progress:
 
 def bring_in(context: bpy.types.Context, req: SynthRequest, report: JobReport | None = None) -> bpy.types.Object:
     """The job's result into ``scene.blendsynth.result`` (in place when it can be), its
-    characters into the legend (the job's ``report``); the object."""
+    characters into the legend (the job's ``report``); the object. The artist's mode, active
+    object and selection are as they were after (a result in Edit Mode is updated out of it)."""
     s = context.scene.blendsynth
-    result = scene_io.bring_in_result(context, req.output, s.result)
-    if result is not s.result:
-        result.name = result_name(s.sculpt)
-    s.result = result
-    inbetweens = read_inbetweens(req.output)  # Blender's importer drops them
-    meshes = scene_io.result_meshes(result)
-    for obj in meshes:
-        found = inbetweens.get(scene_io.base_name(obj.name)) or (next(iter(inbetweens.values())) if len(meshes) == 1 and inbetweens else [])
-        scene_io.add_inbetweens(obj, found)
+    with scene_io.artists_view(context):
+        result = scene_io.bring_in_result(context, req.output, s.result)
+        if result is not s.result:
+            result.name = result_name(s.sculpt)
+        s.result = result
+        inbetweens = read_inbetweens(req.output)  # Blender's importer drops them
+        meshes = scene_io.result_meshes(result)
+        for obj in meshes:
+            found = inbetweens.get(scene_io.base_name(obj.name)) or (
+                next(iter(inbetweens.values())) if len(meshes) == 1 and inbetweens else []
+            )
+            scene_io.add_inbetweens(obj, found)
     if report is not None:
         set_legend(s, report.characters)
     return result
@@ -70,6 +74,7 @@ def synthesize(context: bpy.types.Context) -> tuple[bpy.types.Object, JobReport]
     folder = tempfile.mkdtemp(prefix="blendsynth-")
     progress = Progress(context.window_manager)
     try:
+        scene_io.flush_edit_mode(context.view_layer.objects)  # the sculpt's Edit Mode edits are read, Edit Mode kept
         req = job_request(context, folder)
         report = synth_stages(req, progress)
         return bring_in(context, req, report), report
@@ -252,6 +257,7 @@ class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
         bar shows its step, and Esc cancels it."""
         self._folder = tempfile.mkdtemp(prefix="blendsynth-")
         try:
+            scene_io.flush_edit_mode(context.view_layer.objects)  # the sculpt's Edit Mode edits are read, Edit Mode kept
             self._job = BackgroundJob(job_request(context, self._folder))
         except Exception as e:  # noqa: BLE001
             shutil.rmtree(self._folder, ignore_errors=True)

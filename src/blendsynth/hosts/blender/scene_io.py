@@ -10,15 +10,17 @@ the object, its modifiers, its materials and the keys' drivers stay, and undo re
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 
 import bpy
 import numpy as np
 
 from ...errors import InputError
+from ...stage import tokens
 from ...stage.arrays import InbetweenArrays, MeshArrays, SkeletonArrays, write_character
 
 
@@ -358,7 +360,9 @@ def bring_in_result(context: bpy.types.Context, path: str, previous: bpy.types.O
     """Import the result stage at ``path`` and return the result object: ``previous`` updated in
     place when it is a mesh of the same topology, else the imported mesh (an Empty holding the
     meshes when the character has several). Armatures without bones (Blender's import of a
-    Skeleton that only carries blend shapes) are removed."""
+    Skeleton that only carries blend shapes) are removed. Call it inside ``artists_view`` (the
+    importer selects and activates what it brings in; Edit Mode holds its own copy of a mesh).
+    When this fails, what it imported is removed again."""
     before = set(bpy.data.objects)
     layers = context.view_layer
     active = layers.active_layer_collection
@@ -368,6 +372,55 @@ def bring_in_result(context: bpy.types.Context, path: str, previous: bpy.types.O
     finally:
         layers.active_layer_collection = active
     new = [o for o in bpy.data.objects if o not in before]
+    imported = {o.as_pointer() for o in new}
+    try:
+        return _taken(path, previous, new)
+    except BaseException:
+        for o in [o for o in bpy.data.objects if o.as_pointer() in imported]:  # those not removed or kept yet
+            _delete(o)
+        raise
+
+
+@contextlib.contextmanager
+def artists_view(context: bpy.types.Context) -> Iterator[None]:
+    """Within: no object of the view layer in Edit Mode (Edit Mode holds its own copy of a mesh,
+    written back when it ends: points or shape keys set meanwhile would be lost, and the mesh's
+    attributes are not there to set), their edits written back to their meshes. After, whatever
+    happened within (Blender's importer selects and activates what it brings in): the active
+    object, the selection and the objects in Edit Mode as the artist had them. Sculpt Mode and
+    the other modes stay as they are (they work on the mesh itself)."""
+    layer = context.view_layer
+    active = layer.objects.active
+    active_name = active.name if active is not None else None
+    selected = {o.name for o in layer.objects if o.select_get(view_layer=layer)}
+    editing = [o.name for o in layer.objects if o.mode == "EDIT"]
+    if editing:
+        layer.objects.active = layer.objects[editing[0]]
+        bpy.ops.object.mode_set(mode="OBJECT")  # every object in Edit Mode leaves it together, its edits kept
+    try:
+        yield
+    finally:
+        back = [layer.objects[n] for n in editing if n in layer.objects]
+        if back:
+            for o in layer.objects:
+                o.select_set(o in back, view_layer=layer)
+            layer.objects.active = back[0]
+            bpy.ops.object.mode_set(mode="EDIT")  # the selected objects of the active one's type, as the artist had them
+        for o in layer.objects:
+            o.select_set(o.name in selected, view_layer=layer)
+        layer.objects.active = layer.objects.get(active_name) if active_name is not None else None
+
+
+def flush_edit_mode(objects: Iterable[bpy.types.Object]) -> None:
+    """The Edit Mode edits of mesh ``objects`` written to their meshes, Edit Mode kept (what they
+    show is what is read: the sculpt edited in Edit Mode)."""
+    for o in objects:
+        if o.type == "MESH" and o.mode == "EDIT":
+            o.update_from_editmode()
+
+
+def _taken(path: str, previous: bpy.types.Object | None, new: list) -> bpy.types.Object:
+    """The result from the objects ``new`` the importer made (``bring_in_result``)."""
     for o in [o for o in new if o.type == "ARMATURE" and not o.data.bones]:
         for child in o.children:
             child.parent = None
@@ -640,6 +693,38 @@ def set_character_colours(mesh: bpy.types.Object, rgba: np.ndarray) -> None:
         attr = None
     attr = attr or mesh.color_attributes.new(CHARACTER_COLOURS, "FLOAT_COLOR", "POINT")
     attr.data.foreach_set("color", np.ascontiguousarray(rgba, dtype=np.float32).ravel())
+
+
+def set_composition(
+    mesh: bpy.types.Mesh, weights: np.ndarray, labels: np.ndarray, residual: np.ndarray, identifiers: Sequence[str]
+) -> None:
+    """The composition's attributes of mesh ``mesh`` (per point) as Synthesize's import has them
+    (live: with each answer): ``blendsynth:weight:<character>`` from ``weights`` (n, K) for each
+    character's identifier (those of characters no longer in it removed), ``blendsynth:label``
+    (n,) and ``blendsynth:residual`` (n,); the Residual view's colours again when it is the one
+    shown. ``blendsynth:weights`` is left alone: Blender's importer cannot read a primvar of K
+    values a point (it holds the first character's, or zeros), so no value of it is Synthesize's."""
+    current = {tokens.WEIGHT_PRIMVAR_PREFIX + i for i in identifiers}
+    for name in [a.name for a in mesh.attributes if a.name.startswith(tokens.WEIGHT_PRIMVAR_PREFIX) and a.name not in current]:
+        mesh.attributes.remove(mesh.attributes[name])
+    columns = np.asarray(weights, dtype=np.float32)
+    for j, ident in enumerate(identifiers):
+        _point_values(mesh, tokens.WEIGHT_PRIMVAR_PREFIX + ident, "FLOAT", columns[:, j])
+    _point_values(mesh, tokens.LABEL_PRIMVAR, "INT", np.asarray(labels, dtype=np.int32))
+    _point_values(mesh, tokens.RESIDUAL_PRIMVAR, "FLOAT", np.asarray(residual, dtype=np.float32))
+    shown = mesh.color_attributes.active_color
+    if shown is not None and shown.name == RESIDUAL_COLOURS:
+        show_colours(mesh, "RESIDUAL")
+
+
+def _point_values(mesh: bpy.types.Mesh, name: str, data_type: str, values: np.ndarray) -> None:
+    """Attribute ``name`` of ``mesh``, per point, of ``data_type`` ('FLOAT', 'INT'), set to ``values`` (n,)."""
+    attr = mesh.attributes.get(name)
+    if attr is not None and (attr.data_type != data_type or attr.domain != "POINT"):
+        mesh.attributes.remove(attr)
+        attr = None
+    attr = attr or mesh.attributes.new(name, data_type, "POINT")
+    attr.data.foreach_set("value", np.ascontiguousarray(values).ravel())
 
 
 def show_colours(mesh: bpy.types.Object, mode: str) -> None:
