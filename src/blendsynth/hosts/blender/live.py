@@ -27,19 +27,22 @@ from collections.abc import Iterator, Mapping, Sequence
 import bpy
 import numpy as np
 
+from ...compose.composer import Composer
 from ...errors import BlendsynthError, InputError
+from ...job import SynthRequest
 from ...job.rig import synthesize_rig
 from ...job.session import PREVIEW_TRANSFER, Session, SolveResult
-from ...options import JobOptions, SynthOptions
 from ...stage.arrays import InbetweenArrays
+from ...stage.write import character_identifiers
 from . import scene_io
 from .request import job_request
-from .settings import set_legend
+from .settings import panel_options, set_legend
 
 #: how often the timer looks for results and sculpt changes (s): a stroke's end reaches the
 #: worker within one interval, and a tick that finds nothing costs microseconds
 TICK_SECONDS = 0.02
-#: main-thread time a tick spends applying an answer before it yields to Blender (s): a shape key
+#: main-thread time a tick spends applying an answer before it yields to Blender (s; one array a
+#: tick at least, so an answer always goes in): a shape key
 #: of 25k points goes in whole through ``ShapeKey.points`` (decision 022), so a W1 answer (50 keys)
 #: is in within a tick or two, and Blender's UI never waits on blendsynth much longer than this
 STEP_BUDGET = 0.008
@@ -67,6 +70,9 @@ class MeshAnswer:
     inbetweens: Sequence[InbetweenKey]
     colours: np.ndarray  # (4n,) RGBA: the composition's weights mixed over the palette
     to_object: np.ndarray  # (4, 4) the world-to-object matrix the arrays were made with
+    weights: np.ndarray  # (n, K) float32: the composition's weight of each character at each point
+    labels: np.ndarray  # (n,) int32: each point's row of the composition's label sets
+    residual: np.ndarray  # (n,) float32: how far the composition is from the sculpt at each point
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -98,11 +104,13 @@ def mesh_answer(
     neutral: np.ndarray,
     offsets: Mapping[str, np.ndarray],
     inbetweens: Sequence[InbetweenArrays],
-    weights: np.ndarray,
+    composition: tuple[np.ndarray, np.ndarray, np.ndarray],
     to_object: np.ndarray,
 ) -> MeshAnswer:
-    """One mesh's arrays (world space, (n, 3); ``weights`` (n, K)) in the space of ``to_object`` (4, 4).
-    A mesh carries the expressions that move it, as the asset has them (the teeth no smile)."""
+    """One mesh's arrays (world space, (n, 3); ``composition``: its points' weights (n, K), labels
+    (n,) and residual (n,)) in the space of ``to_object`` (4, 4). A mesh carries the expressions
+    that move it, as the asset has them (the teeth no smile)."""
+    weights, labels, residual = composition
     to_object = np.asarray(to_object, dtype=np.float64)
     rot, shift = to_object[:3, :3].T, to_object[:3, 3]
     placed = not np.array_equal(to_object, np.eye(4))  # a result made by live sits at the identity
@@ -129,23 +137,28 @@ def mesh_answer(
         inbetweens=tuple(ibs),
         colours=colours,
         to_object=to_object,
+        weights=np.asarray(weights, dtype=np.float32),
+        labels=np.asarray(labels, dtype=np.int32),
+        residual=np.asarray(residual, dtype=np.float32),
     )
 
 
 class Worker:
-    """The session and its thread: ``submit`` the newest points, ``take`` the newest answer."""
+    """The session of one job request and its thread: ``submit`` the newest points, ``take`` the
+    newest answer. The request's ``folder`` (its stages) is removed when the thread ends."""
 
-    def __init__(self, target: str, training: list[str], options: SynthOptions, job: JobOptions):
-        self._args = (target, training, options, job)
+    def __init__(self, req: SynthRequest, folder: str, generation: int = 0):
+        self._args = (req, folder)
         self._cond = threading.Condition()
         self._pending: tuple[int, np.ndarray, Sequence[np.ndarray] | None] | None = None
         self._answers: list[Answer] = []
-        self.generation = 0
+        self.generation = generation  # a restarted live's worker counts on from its predecessor's
         self.busy = False
         self.error: str | None = None
         self.stopped = False
         self.mesh_paths: list[str] = []
         self.characters: list[str] = []
+        self.identifiers: list[str] = []  # the characters' identifiers, as the result's attributes name them
         self._thread = threading.Thread(target=self._run, name="blendsynth-live", daemon=True)
         self._thread.start()
 
@@ -199,11 +212,12 @@ class Worker:
             return pending
 
     def _run(self) -> None:
-        target, training, options, job = self._args
+        req, folder = self._args
         try:
-            session = Session(target, training, options, job)
+            session = Session(req.target, list(req.training), req.options, req.job)
             self.mesh_paths = list(session.inputs.mesh_paths)
             self.characters = list(session.characters.names)
+            self.identifiers = character_identifiers(self.characters)
             while (pending := self._next()) is not None:
                 try:
                     self._solve(session, *pending)
@@ -214,6 +228,8 @@ class Worker:
             self.error = str(e)
         except Exception as e:  # noqa: BLE001 - the main thread reports it in one line
             self.error = f"blendsynth live failed: {type(e).__name__}: {e}".splitlines()[0]
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
 
     def _solve(self, session: Session, generation: int, points: np.ndarray, to_object: Sequence[np.ndarray] | None) -> None:
         first = session.result is None
@@ -231,7 +247,8 @@ class Worker:
                     InbetweenArrays(expression=e.name, name=ib.name, weight=float(ib.weight), offsets=np.asarray(ib.offsets))
                     for ib in e.inbetweens
                 ]
-            weights = np.asarray(r.composition.weights)
+            weights, labels = np.asarray(r.composition.weights), np.asarray(r.composition.labels)
+            residual = Composer.residual_of(r.composition)
             meshes = []
             for i in range(len(self.mesh_paths)):
                 sl = session.inputs.mesh_slice(i)
@@ -239,7 +256,8 @@ class Worker:
                     InbetweenArrays(expression=ib.expression, name=ib.name, weight=ib.weight, offsets=ib.offsets[sl]) for ib in inbetweens
                 ]
                 placed = np.eye(4) if to_object is None else to_object[i]
-                meshes.append(mesh_answer(r.neutral[sl], {n: o[sl] for n, o in offsets.items()}, ibs, weights[sl], placed))
+                composition = (weights[sl], labels[sl], residual[sl])
+                meshes.append(mesh_answer(r.neutral[sl], {n: o[sl] for n, o in offsets.items()}, ibs, composition, placed))
             joints = placed_joints(session, r) if exact else {}  # the quick answer keeps the bones where they are
             answer = Answer(
                 generation=generation,
@@ -260,29 +278,82 @@ def _relocated(flat: np.ndarray, change: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(co @ change[:3, :3].T + change[:3, 3], dtype=np.float32).ravel()
 
 
+def inputs_of(settings: bpy.types.PropertyGroup) -> tuple:
+    """What a live session is made from besides the sculpt's points, as the panel has it now: the
+    options' values, the library (the folder, or the collection and its objects) and the sculpt.
+    Live compares it each tick (a few dozen property reads): a change restarts its session."""
+    collection = settings.training_collection
+    library = (
+        settings.training_dir,
+        None if collection is None else (collection.name, tuple(sorted(o.name for o in collection.all_objects))),
+    )
+    sculpt = settings.sculpt
+    return (tuple(getattr(settings, o.name) for o in _OPTIONS), library, None if sculpt is None else sculpt.name)
+
+
+#: the panel's options (``settings.panel_options``), read once
+_OPTIONS = panel_options()
+
+
+def refuse_edit_mode(obj: bpy.types.Object) -> None:
+    """An InputError when the result's mesh ``obj`` is in Edit Mode: Edit Mode keeps its own copy
+    of the mesh (its points cannot be set, and leaving it would put the old ones back)."""
+    if obj.mode == "EDIT":
+        raise InputError(
+            f"live: the result {obj.name!r} is in Edit Mode, where live cannot set its points; leave Edit Mode (Tab) and turn live on again"
+        )
+
+
+class _Gone(Exception):
+    """An object an answer was going into is no longer in the scene (deleted or renamed meanwhile)."""
+
+
 class Live:
     """Live mode on one scene: the worker, the sculpt it follows, the result it updates.
-    Blender objects are looked up through ``scene.blendsynth`` each tick, never kept: an undo or
-    a rename leaves no stale reference behind."""
+    No Blender object is kept from one tick to the next: the sculpt and result are looked up
+    through ``scene.blendsynth`` and the result's meshes by name at every step, so an undo, a
+    rename or a deletion leaves no stale reference behind (a deleted result is made again)."""
 
     def __init__(self, context: bpy.types.Context):
-        s = context.scene.blendsynth
-        self.folder = tempfile.mkdtemp(prefix="blendsynth-live-")
-        try:
-            req = job_request(context, self.folder)
-        except BaseException:
-            shutil.rmtree(self.folder, ignore_errors=True)
-            raise
-        self.sculpt_name = s.sculpt.name
-        self.worker = Worker(req.target, list(req.training), req.options, req.job)
+        result = context.scene.blendsynth.result
+        for obj in [result, *result.children_recursive] if result is not None else []:
+            refuse_edit_mode(obj)
+        self.scene_name = context.scene.name
+        self.view_layer = context.view_layer.name
+        self.worker = self._new_worker(context, 0)
         self.last: np.ndarray | None = None
         self.dirty = True
+        self.restarts = 0  # how often a change of the panel's options, library or sculpt restarted the session
         self.applied: list[tuple[int, bool, float]] = []  # (generation, exact, seconds after the edit reached the worker)
         self.solves: list[tuple[bool, float, float]] = []  # (exact, the worker's seconds, its process's CPU seconds) of each applied answer
         self.ticks: list[float] = []  # seconds each main-thread step took (wall clock)
         self.tick_cpu: list[float] = []  # ... of which the main thread ran (its CPU time: what blendsynth's work cost)
         self._submitted: dict[int, float] = {}
         self._applying: tuple[Answer, Iterator[bool]] | None = None  # an answer being applied, and its remaining steps
+        self._context: bpy.types.Context = context  # the context of the step in progress (the answer's steps read it)
+
+    def _new_worker(self, context: bpy.types.Context, generation: int) -> Worker:
+        """A worker for the panel's job as it is now (the sculpt's stage written into a folder of its own)."""
+        folder = tempfile.mkdtemp(prefix="blendsynth-live-")
+        try:
+            req = job_request(context, folder)
+        except BaseException:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise
+        s = context.scene.blendsynth
+        self.sculpt_name = s.sculpt.name
+        self.inputs = inputs_of(s)
+        return Worker(req, folder, generation)
+
+    def _restart(self, context: bpy.types.Context) -> None:
+        """The panel's options, library or sculpt changed: a new session of them; the old one's
+        work is dropped (its thread ends when its solve returns). A bad value stops live in one line."""
+        old = self.worker
+        self.worker = self._new_worker(context, old.generation)
+        old.stop()
+        _STOPPING.append(old)
+        self.restarts += 1
+        self.last, self.dirty, self._applying = None, True, None
 
     # -- main thread -----------------------------------------------------------------------
     def sculpt_objects(self, context: bpy.types.Context) -> list[bpy.types.Object]:
@@ -292,15 +363,21 @@ class Live:
         return scene_io.sculpt_objects(sculpt)
 
     def sculpt_points(self, context: bpy.types.Context) -> np.ndarray:
+        """The sculpt's points as the viewport shows them (in Edit Mode too: the evaluated mesh
+        has the edit mesh's points, so nothing is written back to the mesh meanwhile)."""
         depsgraph = context.evaluated_depsgraph_get()
         return np.concatenate([scene_io.shown_points(o, depsgraph) for o in self.sculpt_objects(context)])
 
     def step(self, context: bpy.types.Context) -> None:
-        """What one timer tick does: hand a changed sculpt to the worker, or apply the newest
-        answer a few arrays at a time (at most ``STEP_BUDGET`` seconds of them a tick)."""
+        """What one timer tick does: restart the session when the panel changed, hand a changed
+        sculpt to the worker, or apply the newest answer a few arrays at a time (at most
+        ``STEP_BUDGET`` seconds of them a tick)."""
         t, cpu = time.perf_counter(), time.thread_time()
+        self._context = context
         try:
-            if not (self.dirty and self._read_sculpt(context)):  # reading a changed sculpt is a tick's work
+            if self.inputs != inputs_of(context.scene.blendsynth):
+                self._restart(context)
+            elif not (self.dirty and self._read_sculpt(context)):  # reading a changed sculpt is a tick's work
                 self._apply(context, t + STEP_BUDGET)
         finally:
             self.ticks.append(time.perf_counter() - t)
@@ -320,16 +397,24 @@ class Live:
         return True
 
     def _apply(self, context, until: float) -> None:
+        self._context = context
         answer = self.worker.take()
         if answer is not None:  # newer than what is being applied: start on it
-            self._applying = (answer, self._tasks(context, answer))
-        while self._applying is not None and time.perf_counter() < until:
+            self._applying = (answer, self._tasks(answer))
+        while self._applying is not None:  # one array at least, more while the tick's budget lasts
             answer, tasks = self._applying
-            if next(tasks, None) is None:
+            try:
+                more = next(tasks, None) is not None
+            except _Gone:  # the result went while the answer went in: all of it again, into a result made anew if need be
+                self._applying = (answer, self._tasks(answer))
+                continue
+            if not more:
                 self._applying = None
                 started = self._submitted.get(answer.generation)
                 self.applied.append((answer.generation, answer.exact, time.perf_counter() - started if started else 0.0))
                 self.solves.append((answer.exact, answer.seconds, answer.cpu_seconds))
+            if time.perf_counter() >= until:
+                break
 
     def flush(self, context: bpy.types.Context) -> bool:
         """Apply the answer in progress and any newer one the worker has, to the end (live turned
@@ -338,47 +423,65 @@ class Live:
         last = self.applied[-1] if self.applied else None
         return bool(last and last[1] and last[0] == self.worker.generation)
 
-    def _tasks(self, context, answer: Answer) -> Iterator[bool]:
-        """Apply ``answer`` to the result, one array per step (yields True)."""
-        s = context.scene.blendsynth
+    def _mesh(self, name: str) -> bpy.types.Object:
+        """The result's mesh object ``name`` of the step's scene, now; ``_Gone`` when it is not
+        there, an InputError when it is in Edit Mode (which keeps its own copy of the mesh)."""
+        obj = self._context.scene.objects.get(name)
+        if obj is None or obj.type != "MESH":
+            raise _Gone(name)
+        refuse_edit_mode(obj)
+        return obj
+
+    def _tasks(self, answer: Answer) -> Iterator[bool]:
+        """Apply ``answer`` to the result, one array per step (yields True). Every step looks the
+        result's objects up again (``_mesh``): between steps Blender runs, and the artist with it."""
+        context = self._context
         meshes = self._existing_result(context) or self._make_result(context)
+        names = [o.name for o in meshes]
+        for name in names:
+            self._mesh(name)  # the Edit Mode refusal before anything is set
+        s = context.scene.blendsynth
         s.result = meshes[0] if len(meshes) == 1 or meshes[0].parent is None else meshes[0].parent
         if [e.name for e in s.legend] != self.worker.characters:
             set_legend(s, self.worker.characters)
+        del meshes
         yield True
-        for obj, mesh in zip(meshes, answer.meshes):
-            now = np.linalg.inv(np.array(obj.matrix_world))
+        for name, mesh in zip(names, answer.meshes):
+            now = np.linalg.inv(np.array(self._mesh(name).matrix_world))
             moved = not np.allclose(now, mesh.to_object)
             change = now @ np.linalg.inv(mesh.to_object)
 
             def placed(flat, moved=moved, change=change):
                 return _relocated(flat, change) if moved else flat
 
-            scene_io.set_key(obj, "Basis", placed(mesh.basis), update=False)
+            scene_io.set_key(self._mesh(name), "Basis", placed(mesh.basis), update=False)
             yield True
-            for name, points in mesh.keys.items():
-                scene_io.set_key(obj, name, placed(points), update=False)
+            for key, points in mesh.keys.items():
+                scene_io.set_key(self._mesh(name), key, placed(points), update=False)
                 yield True
-            scene_io.keep_keys(obj, {"Basis", *mesh.keys, *(ib.key for ib in mesh.inbetweens)})
+            scene_io.keep_keys(self._mesh(name), {"Basis", *mesh.keys, *(ib.key for ib in mesh.inbetweens)})
             for ib in mesh.inbetweens:
+                obj = self._mesh(name)
                 scene_io.set_key(obj, ib.key, placed(ib.points), update=False)
                 scene_io.drive_inbetween(obj, ib.expression, ib.key, ib.weight, list(ib.knots))
                 yield True
-            scene_io.set_character_colours(obj.data, mesh.colours.reshape(-1, 4))
-            obj.data.update()
+            data = self._mesh(name).data
+            scene_io.set_character_colours(data, mesh.colours.reshape(-1, 4))
+            scene_io.set_composition(data, mesh.weights, mesh.labels, mesh.residual, self.worker.identifiers)
+            data.update()
             yield True
-        rig = scene_io.our_armature(meshes) if answer.joints else None
+        rig = scene_io.our_armature([self._mesh(n) for n in names]) if answer.joints else None
         if rig is not None:  # a result live made itself has no armature: Synthesize makes it (never the artist's)
-            scene_io.place_bones(context, rig, answer.joints)
+            scene_io.place_bones(self._context, rig, answer.joints)
             yield True
 
     def _existing_result(self, context) -> list | None:
-        """The result's mesh objects in the session's mesh order, when the result has one of the
-        sculpt's topology for each of the session's meshes; else None."""
+        """The result's mesh objects in the session's mesh order, when the result is in the scene
+        and has one of the sculpt's topology for each of the session's meshes; else None."""
         s = context.scene.blendsynth
         names = [os.path.basename(p) for p in self.worker.mesh_paths]
-        if s.result is None or not names:
-            return None
+        if s.result is None or not names or context.scene.objects.get(s.result.name) is None:
+            return None  # (a result deleted from the scene, which the Result field still holds, is made again)
         mine = {scene_io.base_name(o.name): o for o in [s.result, *s.result.children_recursive] if o.type == "MESH"}
         found = [mine.get(n) for n in names] if len(mine) > 1 or len(names) > 1 else list(mine.values())
         sizes = [len(o.data.vertices) for o in self.sculpt_objects(context)]
@@ -406,8 +509,7 @@ class Live:
         return made
 
     def close(self) -> None:
-        self.worker.stop()
-        shutil.rmtree(self.folder, ignore_errors=True)
+        self.worker.stop()  # its folder goes when its thread ends
 
 
 #: the live state of each scene (by its pointer): one worker per scene at most
@@ -431,15 +533,40 @@ def _on_depsgraph(scene, depsgraph) -> None:
         live.dirty = True
 
 
+def _scene_of(key: int, live: Live) -> bpy.types.Scene | None:
+    """The scene of ``live`` (by its pointer; by its name when an undo gave it another), or None."""
+    scene = next((s for s in bpy.data.scenes if s.as_pointer() == key), None)
+    return scene if scene is not None else bpy.data.scenes.get(live.scene_name)
+
+
+def _step(key: int, live: Live, context: bpy.types.Context) -> bool:
+    """One step of ``live`` (``Live.step``); a failure stops the scene's live mode and keeps its
+    one line (a timer that raises is unregistered by Blender). False when it stopped."""
+    try:
+        live.step(context)
+        return True
+    except Exception as e:  # noqa: BLE001 - one line, in the panel and from wait()
+        live.worker.error = live.worker.error or (str(e) if isinstance(e, BlendsynthError) else f"blendsynth live: {type(e).__name__}: {e}")
+        _stop(key)
+        return False
+
+
 def _tick():
+    """The timer: every scene's live steps in its own scene and view layer (the window shows one
+    scene; ``bpy.context`` is that one's), with that scene's settings."""
     for key, live in list(_LIVE.items()):
-        try:
-            live.step(bpy.context)
-        except Exception as e:  # noqa: BLE001 - a timer that raises is unregistered by Blender: stop this scene's live, keep its line
-            live.worker.error = live.worker.error or (
-                str(e) if isinstance(e, BlendsynthError) else f"blendsynth live: {type(e).__name__}: {e}"
-            )
+        scene = _scene_of(key, live)
+        if scene is None:
+            live.worker.error = live.worker.error or f"live: the scene {live.scene_name!r} is gone; turn live on in a scene"
             _stop(key)
+            continue
+        if scene.as_pointer() != key:
+            _LIVE[scene.as_pointer()] = _LIVE.pop(key)
+            key = scene.as_pointer()
+        live.scene_name = scene.name
+        layer = scene.view_layers.get(live.view_layer) or scene.view_layers[0]
+        with bpy.context.temp_override(scene=scene, view_layer=layer):
+            _step(key, live, bpy.context)
     return TICK_SECONDS if _LIVE else None
 
 
@@ -522,9 +649,8 @@ def wait(timeout: float, context: bpy.types.Context | None = None) -> bool:
     live.dirty = True  # without an event loop no handler runs: look at the sculpt each time
     end = time.perf_counter() + timeout
     while time.perf_counter() < end:
-        live.step(context)
-        if live.worker.error:
-            raise BlendsynthError(live.worker.error)
+        if not _step(context.scene.as_pointer(), live, context) or live.worker.error:
+            raise BlendsynthError(live.worker.error or "live stopped")
         done = live.applied and live.applied[-1][0] == live.worker.generation and live.applied[-1][1]
         if done and live.worker.idle():
             return True
