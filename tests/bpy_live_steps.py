@@ -117,6 +117,18 @@ def _ticks_until_exact(state, live_mode, timeout: float = TIMEOUT) -> bool:
     return False
 
 
+def _end_with_synthesize(addon, settings, spec: dict, tag: str, out: dict, arrays: dict) -> None:
+    """Synthesize of the sculpt as it is now into a new result, for comparison (its shape keys
+    ``synth:*``, its attributes ``synth_attr:*``); the arrays saved, the JSON line printed."""
+    settings.result = None
+    bpy.ops.blendsynth.synthesize()
+    arrays.update({f"synth:{k}": v for k, v in _keys(settings.result).items()})
+    arrays.update({f"synth_attr:{k}": v for k, v in _attributes(settings.result).items()})
+    np.savez(spec["npz"], **arrays)
+    addon.unregister()
+    print(f"BLENDSYNTH_{tag} " + json.dumps(out))
+
+
 def handler(spec_path: str) -> None:
     spec = json.load(open(spec_path))
     from blendsynth.hosts.blender import live as live_mode
@@ -158,12 +170,7 @@ def handler(spec_path: str) -> None:
     arrays.update({f"live:{k}": v for k, v in _keys(settings.result).items()})
     arrays["sculpt"] = _points(sculpt)
     bpy.ops.blendsynth.live(enable=False)
-    settings.result = None
-    bpy.ops.blendsynth.synthesize()
-    arrays.update({f"synth:{k}": v for k, v in _keys(settings.result).items()})
-    np.savez(spec["npz"], **arrays)
-    addon.unregister()
-    print("BLENDSYNTH_HANDLER " + json.dumps(out))
+    _end_with_synthesize(addon, settings, spec, "HANDLER", out, arrays)
 
 
 def modes(spec_path: str) -> None:
@@ -239,12 +246,18 @@ def modes(spec_path: str) -> None:
     bpy.ops.blendsynth.live(enable=False)
     out["sculpt_still_in_edit_mode"] = sculpt.mode
     bpy.ops.object.mode_set(mode="OBJECT")
-    settings.result = None
-    bpy.ops.blendsynth.synthesize()  # Synthesize of the sculpt as it is now, in Object Mode, for comparison
-    arrays.update({f"synth:{k}": v for k, v in _keys(settings.result).items()})
-    np.savez(spec["npz"], **arrays)
-    addon.unregister()
-    print("BLENDSYNTH_MODES " + json.dumps(out))
+    # bringing the result in fails after the import: what the import made goes again
+    from blendsynth.hosts.blender import scene_io
+
+    def fail(*_args):
+        raise RuntimeError("made to fail")
+
+    kept, scene_io.update_in_place = scene_io.update_in_place, fail
+    objects = len(bpy.data.objects)
+    out["failed_bring_in"] = _try(bpy.ops.blendsynth.synthesize)
+    out["objects_same_after_failure"] = len(bpy.data.objects) == objects
+    scene_io.update_in_place = kept
+    _end_with_synthesize(addon, settings, spec, "MODES", out, arrays)
 
 
 def changes(spec_path: str) -> None:
@@ -315,14 +328,7 @@ def changes(spec_path: str) -> None:
     with bpy.context.temp_override(scene=b, view_layer=b.view_layers[0]):
         live_mode.disable(bpy.context)
     bpy.ops.blendsynth.live(enable=False)
-    # Synthesize of the edited sculpt with the same settings, for comparison
-    settings.result = None
-    bpy.ops.blendsynth.synthesize()
-    arrays.update({f"synth:{k}": v for k, v in _keys(settings.result).items()})
-    arrays.update({f"synth_attr:{k}": v for k, v in _attributes(settings.result).items()})
-    np.savez(spec["npz"], **arrays)
-    addon.unregister()
-    print("BLENDSYNTH_CHANGES " + json.dumps(out))
+    _end_with_synthesize(addon, settings, spec, "CHANGES", out, arrays)
 
 
 if __name__ == "__main__":

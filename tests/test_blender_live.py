@@ -95,7 +95,8 @@ def test_synthesize_and_live_take_edit_mode_edits_update_a_result_in_edit_mode_a
     once it leaves Edit Mode), it is back in Edit Mode after, nothing is left behind; live refuses
     it in one line saying what to do. From Sculpt Mode: the mode, the active object and the
     selection are as they were. Live with the sculpt in Edit Mode follows an Edit Mode edit to
-    Synthesize's answer for it."""
+    Synthesize's answer for it. Bringing a result in that fails after the import leaves none of
+    what the import made behind."""
     seen, arrays = _live_step(tmp_path, "modes")
     for case in ("sculpt_edit", "result_edit", "sculpt_mode"):
         assert seen[f"{case}_error"] is None, seen[f"{case}_error"]
@@ -108,6 +109,7 @@ def test_synthesize_and_live_take_edit_mode_edits_update_a_result_in_edit_mode_a
         "live: the result 'Face_blendsynth' is in Edit Mode, where live cannot set its points; leave Edit Mode (Tab) and turn live on again"
     )
     assert seen["live_result_edit"] == f"Error: {line}" and not seen["live_after_refusal"]
+    assert seen["failed_bring_in"] == "Error: blendsynth failed: RuntimeError: made to fail" and seen["objects_same_after_failure"]
     edit, result_edit, live, synth = (_keys(arrays, p) for p in ("edit", "result_edit", "live_edit", "synth"))
     first = _keys(arrays, "first")
     diagonal = _diagonal(synth["Basis"])
