@@ -111,7 +111,8 @@ def _ticks_until_exact(state, live_mode, timeout: float = TIMEOUT) -> bool:
         if state.worker.error:
             raise RuntimeError(state.worker.error)
         last = state.applied[-1] if state.applied else None
-        if last and last[1] and last[0] == state.worker.generation and state.worker.idle() and not state.dirty:
+        settled = state._changed is None  # no change of the panel waiting to restart the session
+        if last and last[1] and last[0] == state.worker.generation and state.worker.idle() and not state.dirty and settled:
             return True
         time.sleep(0.005)
     return False
@@ -260,6 +261,33 @@ def modes(spec_path: str) -> None:
     _end_with_synthesize(addon, settings, spec, "MODES", out, arrays)
 
 
+def _ui_delete(obj) -> None:
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o == obj)
+    bpy.ops.object.delete()
+
+
+def _delete_while_applying(state, live_mode, sculpt, side: int, scale: float, delete) -> dict:
+    """An edit of the sculpt (``_edit``), then ``delete(result)`` while its answer goes in (one
+    array a tick), then the ticks until the exact answer is in: what live did."""
+    _edit(sculpt, side, scale)
+    bpy.context.view_layer.update()
+    settings = bpy.context.scene.blendsynth
+    budget, live_mode.STEP_BUDGET = live_mode.STEP_BUDGET, 0.0
+    end = time.perf_counter() + TIMEOUT
+    while state._applying is None and time.perf_counter() < end:
+        live_mode._tick()
+        time.sleep(0.002)
+    seen = {"was_applying": state._applying is not None}
+    live_mode._tick()  # a step more of it in the scene
+    delete(settings.result)
+    live_mode.STEP_BUDGET = budget
+    seen["done"] = _ticks_until_exact(state, live_mode)
+    seen["error"] = live_mode.error(bpy.context.scene)
+    seen["remade"] = settings.result is not None and settings.result.name in bpy.context.scene.objects
+    return seen
+
+
 def changes(spec_path: str) -> None:
     spec = json.load(open(spec_path))
     from blendsynth.hosts.blender import live as live_mode
@@ -270,6 +298,11 @@ def changes(spec_path: str) -> None:
     state = live_mode.get(bpy.context.scene)
     out["first"] = _ticks_until_exact(state, live_mode)
     first_attributes = _attributes(settings.result)
+    # an option flicks through values and back within the settling time: nothing restarts
+    for value in ("jawOpen", "mouthSmile_L", "jawOpen", ""):
+        settings.expressions = value
+        live_mode._tick()
+    out["restarts_after_flicker"] = state.restarts
     # an option changed while live is on: the next solve takes it (the session restarts)
     settings.expressions = "jawOpen mouthSmile_L"
     out["options_taken"] = _ticks_until_exact(state, live_mode)
@@ -280,24 +313,10 @@ def changes(spec_path: str) -> None:
     out["legend_after_library"] = [e.name for e in settings.legend]
     out["weights_after_library"] = sorted(n for n in _attributes(settings.result) if n.startswith("blendsynth:weight:"))
     out["restarts"] = state.restarts
-    # an edit: the composition's attributes follow
-    _edit(sculpt, +1, 1.03)
-    bpy.context.view_layer.update()
-    # the result deleted while an answer goes in (one array a tick): made again, no stale reference
-    budget, live_mode.STEP_BUDGET = live_mode.STEP_BUDGET, 0.0
-    end = time.perf_counter() + TIMEOUT
-    while state._applying is None and time.perf_counter() < end:
-        live_mode._tick()
-        time.sleep(0.002)
-    out["was_applying"] = state._applying is not None
-    live_mode._tick()  # a step or two of it in the scene
-    old_name = settings.result.name
-    bpy.data.objects.remove(settings.result, do_unlink=True)
-    live_mode.STEP_BUDGET = budget
-    out["after_delete"] = _ticks_until_exact(state, live_mode)
-    out["error_after_delete"] = live_mode.error(bpy.context.scene)
-    out["remade"] = settings.result is not None and settings.result.name in bpy.context.scene.objects
-    out["remade_name"] = [old_name, settings.result.name if settings.result else None]
+    # edits, and the result deleted while their answers go in, as the viewport's Delete does (the
+    # Result field keeps the object, out of the scene) and for good (removed from the file)
+    out["ui_delete"] = _delete_while_applying(state, live_mode, sculpt, +1, 1.03, lambda o: _ui_delete(o))
+    out["data_delete"] = _delete_while_applying(state, live_mode, sculpt, -1, 1.01, lambda o: bpy.data.objects.remove(o, do_unlink=True))
     live_attributes = _attributes(settings.result)
     arrays.update({f"live:{k}": v for k, v in _keys(settings.result).items()})
     arrays.update({f"live_attr:{k}": v for k, v in live_attributes.items()})

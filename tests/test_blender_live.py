@@ -126,8 +126,9 @@ def test_synthesize_and_live_take_edit_mode_edits_update_a_result_in_edit_mode_a
 @needs_bpy
 def test_live_takes_the_panels_changes_remakes_a_deleted_result_updates_the_composition_and_keeps_each_scenes_settings(tmp_path):
     """While live is on: a change of the expressions option and of the training folder is taken
-    at the next solve (the session restarts: the keys and the legend follow); the result deleted
-    while an answer goes in is made again, with no error; each answer updates the composition's
+    at the next solve (the session restarts: the keys and the legend follow), a change undone
+    within the settling time restarts nothing; the result deleted while an answer goes in (by
+    the viewport's Delete, or removed from the file) is made again, with no error; each answer updates the composition's
     attributes (weights per character, labels, residual) to Synthesize's; a second scene's live
     reads that scene's sculpt and settings and puts its result in that scene, while
     ``bpy.context`` is the first scene's."""
@@ -136,8 +137,10 @@ def test_live_takes_the_panels_changes_remakes_a_deleted_result_updates_the_comp
     assert seen["keys_after_option"] == ["Basis", "jawOpen", "jawOpen/half", "mouthSmile_L"]
     assert seen["legend_after_library"] == ["Ada", "Bram", "Cleo", "Dov"]
     assert seen["weights_after_library"] == [f"blendsynth:weight:{n}" for n in ("Ada", "Bram", "Cleo", "Dov")]
-    assert seen["was_applying"] and seen["after_delete"] and seen["error_after_delete"] is None
-    assert seen["remade"] and seen["attributes_moved"] > 0
+    assert seen["restarts_after_flicker"] == 0  # a change undone within SETTLE_SECONDS restarts nothing
+    for how in ("ui_delete", "data_delete"):
+        assert seen[how] == {"was_applying": True, "done": True, "error": None, "remade": True}, how
+    assert seen["attributes_moved"] > 0
     live, synth = _keys(arrays, "live"), _keys(arrays, "synth")
     diagonal = _diagonal(synth["Basis"])
     assert sorted(live) == sorted(synth)

@@ -48,6 +48,9 @@ TICK_SECONDS = 0.02
 STEP_BUDGET = 0.008
 #: how long unregistering waits for a worker in the middle of a solve to end (s)
 JOIN_SECONDS = 30.0
+#: how long the panel's options, library and sculpt stay as they are before live restarts its
+#: session on them (s): a slider dragged restarts it once, where it is let go, not every tick
+SETTLE_SECONDS = 0.3
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -331,6 +334,7 @@ class Live:
         self._submitted: dict[int, float] = {}
         self._applying: tuple[Answer, Iterator[bool]] | None = None  # an answer being applied, and its remaining steps
         self._context: bpy.types.Context = context  # the context of the step in progress (the answer's steps read it)
+        self._changed: tuple[tuple, float] | None = None  # the panel's inputs since they changed, and when they did
 
     def _new_worker(self, context: bpy.types.Context, generation: int) -> Worker:
         """A worker for the panel's job as it is now (the sculpt's stage written into a folder of its own)."""
@@ -353,7 +357,7 @@ class Live:
         old.stop()
         _STOPPING.append(old)
         self.restarts += 1
-        self.last, self.dirty, self._applying = None, True, None
+        self.last, self.dirty, self._applying, self._changed = None, True, None, None
 
     # -- main thread -----------------------------------------------------------------------
     def sculpt_objects(self, context: bpy.types.Context) -> list[bpy.types.Object]:
@@ -375,13 +379,24 @@ class Live:
         t, cpu = time.perf_counter(), time.thread_time()
         self._context = context
         try:
-            if self.inputs != inputs_of(context.scene.blendsynth):
+            if self._settled(context, t):
                 self._restart(context)
             elif not (self.dirty and self._read_sculpt(context)):  # reading a changed sculpt is a tick's work
                 self._apply(context, t + STEP_BUDGET)
         finally:
             self.ticks.append(time.perf_counter() - t)
             self.tick_cpu.append(time.thread_time() - cpu)
+
+    def _settled(self, context: bpy.types.Context, now: float) -> bool:
+        """The panel's inputs differ from the session's and have stayed as they are for
+        ``SETTLE_SECONDS`` (meanwhile the session goes on answering)."""
+        inputs = inputs_of(context.scene.blendsynth)
+        if inputs == self.inputs:
+            self._changed = None
+            return False
+        if self._changed is None or self._changed[0] != inputs:
+            self._changed = (inputs, now)
+        return now - self._changed[1] >= SETTLE_SECONDS
 
     def _read_sculpt(self, context) -> bool:
         """Submit the sculpt's points if they changed (True)."""
