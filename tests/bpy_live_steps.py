@@ -305,7 +305,9 @@ def changes(spec_path: str) -> None:
     out["restarts_after_flicker"] = state.restarts
     # an option changed while live is on: the next solve takes it (the session restarts)
     settings.expressions = "jawOpen mouthSmile_L"
+    ticks = len(state.ticks)
     out["options_taken"] = _ticks_until_exact(state, live_mode)
+    out["restart_tick"] = [max(state.ticks[ticks:]), max(state.tick_cpu[ticks:])]  # the tick that wrote the sculpt's stage again
     out["keys_after_option"] = sorted(_keys(settings.result))
     # the library changed: the next solve is of the new library
     settings.training_dir = spec["fewer_dir"]

@@ -137,6 +137,7 @@ def test_live_takes_the_panels_changes_remakes_a_deleted_result_updates_the_comp
     assert seen["keys_after_option"] == ["Basis", "jawOpen", "jawOpen/half", "mouthSmile_L"]
     assert seen["legend_after_library"] == ["Ada", "Bram", "Cleo", "Dov"]
     assert seen["weights_after_library"] == [f"blendsynth:weight:{n}" for n in ("Ada", "Bram", "Cleo", "Dov")]
+    print("the tick that restarted live's session: {:.1f} ms wall, {:.1f} ms CPU".format(*(1e3 * t for t in seen["restart_tick"])))
     assert seen["restarts_after_flicker"] == 0  # a change undone within SETTLE_SECONDS restarts nothing
     for how in ("ui_delete", "data_delete"):
         assert seen[how] == {"was_applying": True, "done": True, "error": None, "remade": True}, how

@@ -52,7 +52,7 @@ def bring_in(context: bpy.types.Context, req: SynthRequest, report: JobReport | 
     characters into the legend (the job's ``report``); the object. The artist's mode, active
     object and selection are as they were after (a result in Edit Mode is updated out of it)."""
     s = context.scene.blendsynth
-    with scene_io.artists_view(context):
+    with scene_io.artists_view(context, [s.result, *s.result.children_recursive] if s.result is not None else []):
         result = scene_io.bring_in_result(context, req.output, s.result)
         if result is not s.result:
             result.name = result_name(s.sculpt)

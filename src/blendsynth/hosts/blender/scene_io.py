@@ -382,18 +382,19 @@ def bring_in_result(context: bpy.types.Context, path: str, previous: bpy.types.O
 
 
 @contextlib.contextmanager
-def artists_view(context: bpy.types.Context) -> Iterator[None]:
-    """Within: no object of the view layer in Edit Mode (Edit Mode holds its own copy of a mesh,
-    written back when it ends: points or shape keys set meanwhile would be lost, and the mesh's
-    attributes are not there to set), their edits written back to their meshes. After, whatever
-    happened within (Blender's importer selects and activates what it brings in): the active
-    object, the selection and the objects in Edit Mode as the artist had them. Sculpt Mode and
-    the other modes stay as they are (they work on the mesh itself)."""
+def artists_view(context: bpy.types.Context, changed: Iterable[bpy.types.Object] = ()) -> Iterator[None]:
+    """Within: none of the objects ``changed`` (the result's) in Edit Mode (Edit Mode holds its
+    own copy of a mesh, written back when it ends: points or shape keys set meanwhile would be
+    lost, and the mesh's attributes are not there to set): when one is, every object in Edit Mode
+    leaves it together, its edits written to its mesh. After, whatever happened within (Blender's
+    importer selects and activates what it brings in): the active object, the selection and the
+    objects in Edit Mode as the artist had them. Sculpt Mode and the other modes stay as they
+    are (they work on the mesh itself)."""
     layer = context.view_layer
     active = layer.objects.active
     active_name = active.name if active is not None else None
     selected = {o.name for o in layer.objects if o.select_get(view_layer=layer)}
-    editing = [o.name for o in layer.objects if o.mode == "EDIT"]
+    editing = [o.name for o in layer.objects if o.mode == "EDIT"] if any(o.mode == "EDIT" for o in changed) else []
     if editing:
         layer.objects.active = layer.objects[editing[0]]
         bpy.ops.object.mode_set(mode="OBJECT")  # every object in Edit Mode leaves it together, its edits kept
