@@ -416,12 +416,18 @@ class Live:
         answer = self.worker.take()
         if answer is not None:  # newer than what is being applied: start on it
             self._applying = (answer, self._tasks(answer))
+        again = False
         while self._applying is not None:  # one array at least, more while the tick's budget lasts
             answer, tasks = self._applying
             try:
                 more = next(tasks, None) is not None
-            except _Gone:  # the result went while the answer went in: all of it again, into a result made anew if need be
-                self._applying = (answer, self._tasks(answer))
+            except _Gone as gone:  # the result went while the answer went in: all of it again, into a result made anew if need be
+                if again:  # ... and it went again at once: the result's meshes are not all in this scene
+                    raise InputError(
+                        f"live: the result's mesh {gone} is not in the scene {context.scene.name!r}; "
+                        "clear the Result field (live makes a new one) or link the mesh to the scene"
+                    ) from None
+                again, self._applying = True, (answer, self._tasks(answer))
                 continue
             if not more:
                 self._applying = None
@@ -443,7 +449,7 @@ class Live:
         there, an InputError when it is in Edit Mode (which keeps its own copy of the mesh)."""
         obj = self._context.scene.objects.get(name)
         if obj is None or obj.type != "MESH":
-            raise _Gone(name)
+            raise _Gone(repr(name))
         refuse_edit_mode(obj)
         return obj
 
