@@ -53,17 +53,21 @@ class Progress:
 
 def bring_in(context: bpy.types.Context, req: SynthRequest, report: JobReport | None = None) -> bpy.types.Object:
     """The job's result into ``scene.blendsynth.result`` (in place when it can be), its
-    characters into the legend (the job's ``report``); the object."""
+    characters into the legend (the job's ``report``); the object. The artist's mode, active
+    object and selection are as they were after (a result in Edit Mode is updated out of it)."""
     s = context.scene.blendsynth
-    result = scene_io.bring_in_result(context, req.output, s.result)
-    if result is not s.result:
-        result.name = result_name(s.sculpt)
-    s.result = result
-    inbetweens = read_inbetweens(req.output)  # Blender's importer drops them
-    meshes = scene_io.result_meshes(result)
-    for obj in meshes:
-        found = inbetweens.get(scene_io.base_name(obj.name)) or (next(iter(inbetweens.values())) if len(meshes) == 1 and inbetweens else [])
-        scene_io.add_inbetweens(obj, found)
+    with scene_io.artists_view(context, [s.result, *s.result.children_recursive] if s.result is not None else []):
+        result = scene_io.bring_in_result(context, req.output, s.result)
+        if result is not s.result:
+            result.name = result_name(s.sculpt)
+        s.result = result
+        inbetweens = read_inbetweens(req.output)  # Blender's importer drops them
+        meshes = scene_io.result_meshes(result)
+        for obj in meshes:
+            found = inbetweens.get(scene_io.base_name(obj.name)) or (
+                next(iter(inbetweens.values())) if len(meshes) == 1 and inbetweens else []
+            )
+            scene_io.add_inbetweens(obj, found)
     if report is not None:
         set_legend(s, report.characters)
     return result
@@ -74,6 +78,7 @@ def synthesize(context: bpy.types.Context) -> tuple[bpy.types.Object, JobReport]
     folder = tempfile.mkdtemp(prefix="blendsynth-")
     progress = Progress(context.window_manager)
     try:
+        scene_io.flush_edit_mode(context.view_layer.objects)  # the sculpt's Edit Mode edits are read, Edit Mode kept
         req = job_request(context, folder)
         report = synth_stages(req, progress)
         return bring_in(context, req, report), report
@@ -188,6 +193,7 @@ def start_publish(context: bpy.types.Context, filepath: str) -> Publishing:
     refuse_publish_path(context.scene.blendsynth, output, [PUBLISHED_SCULPT.format(stem=stem), PUBLISHED_RECIPE.format(stem=stem)])
     placed = WrittenInPlace([os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")])
     try:
+        scene_io.flush_edit_mode(context.view_layer.objects)  # the sculpt's Edit Mode edits are published, Edit Mode kept
         req = job_request(context, folder, output, os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem)), prefix=f"{stem}.")
     except BaseException:
         placed.restore()
@@ -372,9 +378,11 @@ class BLENDSYNTH_OT_synthesize(OnWorkerThread, bpy.types.Operator):
             report = job.outcome()
             return _synthesized_line(bring_in(now, job.req, report), report)
 
-        return self.run_on_worker(
-            context, lambda: BackgroundJob(job_request(context, folder)), end, lambda: shutil.rmtree(folder, ignore_errors=True)
-        )
+        def begin() -> BackgroundJob:
+            scene_io.flush_edit_mode(context.view_layer.objects)  # the sculpt's Edit Mode edits are read, Edit Mode kept
+            return BackgroundJob(job_request(context, folder))
+
+        return self.run_on_worker(context, begin, end, lambda: shutil.rmtree(folder, ignore_errors=True))
 
 
 class BLENDSYNTH_OT_live(bpy.types.Operator):
