@@ -47,9 +47,60 @@ OptionValue = bool | int | float | str | tuple[str, ...] | None
 V = TypeVar("V", bound=OptionValue)
 
 
+@dataclass(frozen=True, kw_only=True)
+class Limits:
+    """The range of a number option, as data: the command line's and the recipes' check
+    (``check``) and the panel's limits in Blender (``panel_min``, ``panel_max``, ``slider_max``).
+
+    ``min`` to ``max`` (``max`` inf: no upper bound, and no infinite value); ``whole``: whole
+    numbers only; ``off``: the one value outside the range that is allowed too (0 or inf), what
+    it means in ``off_means``; ``what``: how a refusal names the value (default "a number");
+    ``below_max``: ``max`` itself is outside; ``slider_max``: where the panel's slider ends
+    (typing goes on to ``max``)."""
+
+    min: float
+    max: float = math.inf
+    whole: bool = False
+    off: float | None = None
+    off_means: str = ""
+    what: str | None = None
+    below_max: bool = False
+    slider_max: float | None = None
+
+    def _wanted(self, plain: bool) -> str:
+        if self.below_max:
+            return f"in [{self.min:g}, {self.max:g})"
+        kind = "a whole number" if self.whole else (None if plain else self.what) or "a number"
+        span = f"{kind} from {self.min:g} to {self.max:g}" if math.isfinite(self.max) else f"{kind} >= {self.min:g}"
+        if self.off == 0:
+            return f"0 ({self.off_means}) or {span}"
+        return f"{span}, or inf" if self.off == math.inf else span
+
+    def check(self, v: OptionValue, plain: bool = False) -> str | None:
+        """What is wrong with ``v`` (``must be ..., got v``), or None; ``plain``: the value called
+        a number, not ``what`` (Blender's panel, whose label and tooltip say what it is)."""
+        if isinstance(v, bool) or not isinstance(v, int if self.whole else (int, float)):
+            return f"must be {self._wanted(plain)}, got {v!r}"
+        if self.off is not None and v == self.off:
+            return None
+        inside = self.min <= v and (v < self.max if self.below_max else v <= self.max)
+        return None if inside and math.isfinite(v) else f"must be {self._wanted(plain)}, got {v!r}"
+
+    @property
+    def panel_min(self) -> float:
+        """The least value the panel takes (the range's, or its ``off`` value below it)."""
+        return min(self.min, self.off) if self.off is not None else self.min
+
+    @property
+    def panel_max(self) -> float:
+        """The largest value the panel takes (the range's, or inf when inf is allowed)."""
+        return max(self.max, self.off) if self.off is not None else self.max
+
+
 @dataclass(frozen=True)
 class OptionSpec:
-    """How one option is offered: flag, help, recipe attribute, USD type and its check."""
+    """How one option is offered: flag, help, recipe attribute, USD type and its check; and in
+    Blender's panel, its ``label`` and ``tooltip`` (an artist's words: no flag, no formula)."""
 
     flag: str | None  # command-line flag; None = Python API only
     help: str  # one sentence; the README and the schema's doc use it too
@@ -62,58 +113,17 @@ class OptionSpec:
     list_of: type | None = None  # a list-valued option (nargs="+")
     shown_default: str | None = None  # the README's default column when not the value itself
     parse: Callable[[str], OptionValue] | None = None  # command-line text -> value (ValueError says what is wrong)
+    limits: Limits | None = None  # a number option's range (its check, unless ``check`` is given)
+    label: str | None = None  # the panel's name for it
+    tooltip: str | None = None  # the panel's tooltip
 
 
 def option(default: V, **spec) -> V:
-    """A dataclass field of ``default`` whose metadata is its ``OptionSpec`` (``spec``: its fields)."""
+    """A dataclass field of ``default`` whose metadata is its ``OptionSpec`` (``spec``: its fields;
+    ``limits`` without a ``check``: the limits check it)."""
+    if spec.get("limits") is not None and "check" not in spec:
+        spec["check"] = spec["limits"].check
     return field(default=default, metadata={"spec": OptionSpec(**spec)})
-
-
-def _at_least(lo, integer=False):
-    def check(v):
-        if integer and (isinstance(v, bool) or not isinstance(v, int)):
-            return f"must be a whole number >= {lo}, got {v!r}"
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or v < lo:
-            return f"must be a {'whole number' if integer else 'number'} >= {lo:g}, got {v!r}"
-        return None
-
-    return check
-
-
-def _whole_between(lo: int, hi: int):
-    """A check for a whole number from ``lo`` to ``hi``."""
-
-    def check(v):
-        if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-            return f"must be a whole number from {lo} to {hi}, got {v!r}"
-        return None
-
-    return check
-
-
-def _texture_size(v):
-    lo, hi = TEXTURE_SIZE_RANGE
-    if isinstance(v, bool) or not isinstance(v, int) or not (v == 0 or lo <= v <= hi):
-        return f"must be 0 (the characters' size) or a whole number from {lo} to {hi}, got {v!r}"
-    return None
-
-
-def _confidence(v):
-    bad = _between(0, COST_RANGE[1])(v)
-    if bad or (v != 0 and v < 1):
-        return f"must be 0 (off) or a number from 1 to {COST_RANGE[1]:g}, got {v!r}"
-    return None
-
-
-def _in_range_or_inf(lo, hi, what):
-    """A check for a number in [lo, hi], or inf (the option's paper setting); ``what`` names it."""
-
-    def check(v):
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or math.isnan(v) or not (lo <= v <= hi or v == math.inf):
-            return f"must be {what} from {lo:g} to {hi:g}, or inf, got {v!r}"
-        return None
-
-    return check
 
 
 #: Sizes are fractions of the bounding-box diagonal: below 1e-4 a size is under any mesh's
@@ -122,25 +132,11 @@ SIZE_RANGE = (1e-4, 1e4)
 #: Costs are relative to the sculpt's own detail; outside 1e-6..1e6 they only overflow
 #: (the transition term's 2x2 systems go singular or infinite) without changing the labelling.
 COST_RANGE = (1e-6, 1e6)
-_length_fraction = _in_range_or_inf(*SIZE_RANGE, "a size (a fraction of the bounding-box diagonal; inf = the paper's method)")
-_cost_or_off = _in_range_or_inf(*COST_RANGE, "a cost (inf = off, the paper's model)")
-
-
-def _between(lo, hi):
-    """A check for a finite number in [lo, hi]."""
-
-    def check(v):
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v) or not lo <= v <= hi:
-            return f"must be a number from {lo:g} to {hi:g}, got {v!r}"
-        return None
-
-    return check
-
-
-def _in_unit_interval_open_right(v):
-    if not isinstance(v, (int, float)) or not (0 <= v < 1):
-        return f"must be in [0, 1), got {v!r}"
-    return None
+#: a size option's range (inf: the paper's method)
+_SIZE = Limits(
+    min=SIZE_RANGE[0], max=SIZE_RANGE[1], off=math.inf, what="a size (a fraction of the bounding-box diagonal; inf = the paper's method)",
+    slider_max=2.0,
+)  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -152,7 +148,10 @@ class SynthOptions:
         flag="--set-size",
         recipe="setSize",
         metavar="N_K",
-        check=_whole_between(1, MAX_SET_SIZE),
+        limits=Limits(min=1, max=MAX_SET_SIZE, whole=True),
+        label="Characters per blend",
+        tooltip=f"How many training characters are blended at each point of the new character, 1 to {MAX_SET_SIZE}: more can follow "
+        "the sculpt more closely, and take much longer (with fewer characters in the library: all of them)",
         help=f"characters per candidate set, n_k, 1 to {MAX_SET_SIZE} (more than there are characters: all of them, with a note)",
     )
     alpha: float = option(
@@ -160,7 +159,10 @@ class SynthOptions:
         flag="--alpha",
         recipe="alpha",
         metavar="A",
-        check=_between(0, COST_RANGE[1]),
+        limits=Limits(min=0, max=COST_RANGE[1], slider_max=0.1),
+        label="Smoothness",
+        tooltip="How strongly neighbouring areas keep to the same characters: higher gives larger areas from each "
+        "character, lower follows the sculpt's details more closely",
         help="smoothness: cost of neighbouring samples using different characters (dimensionless: "
         "costs are relative to the training characters' own detail, so scaling every input changes nothing)",
     )
@@ -169,7 +171,10 @@ class SynthOptions:
         flag="--samples",
         recipe="samples",
         metavar="S",
-        check=_at_least(1, integer=True),
+        limits=Limits(min=1, whole=True, slider_max=20000),
+        label="Detail samples",
+        tooltip="How many points of the sculpt the blend of characters is worked out on (all of them if the mesh has "
+        "fewer): more follows smaller features, and takes longer",
         help="size of the resampled graph the labelling is solved on (all vertices if the mesh is smaller)",
     )
     descriptor: str = option(
@@ -179,6 +184,9 @@ class SynthOptions:
         recipe="descriptor",
         metavar="K",
         choices=DESCRIPTORS,
+        label="Shape matching",
+        tooltip="What is compared at each point to find the characters closest to the sculpt: edges (the edges "
+        "around it), uniform or cotangent (how the surface curves there), or edges with one of those",
         help="local shape matched per vertex: uniform or cotangent (the paper's Laplacian coordinates), "
         "edges (1-ring edge vectors), edges+uniform, edges+cotangent",
     )
@@ -187,7 +195,11 @@ class SynthOptions:
         flag="--transition-cost",
         recipe="transitionCost",
         metavar="C",
-        check=_cost_or_off,
+        limits=Limits(min=COST_RANGE[0], max=COST_RANGE[1], off=math.inf, what="a cost (inf = off, the paper's model)", slider_max=10.0),
+        label="Gradual blends",
+        tooltip="How readily the blend of characters may change gradually across an area, as painting masks between "
+        "characters does: lower lets it change more; inf keeps each area's blend constant. Turned off, with a note, "
+        "for characters that are not placed alike",
         help="how readily the composition explains the sculpt by a mix that changes across a region, as painting "
         "masks between characters does: the cost of that change relative to the sculpt's own detail; inf = the "
         "paper's model (a mix constant over each region); off, with a note, for characters that do not share one frame",
@@ -197,7 +209,11 @@ class SynthOptions:
         flag="--compare-positions-above",
         recipe="comparePositionsAbove",
         metavar="SIZE",
-        check=_length_fraction,
+        limits=_SIZE,
+        label="Compare positions above",
+        tooltip="Characters are told apart by where the sculpt's surface lies for forms larger than this (a fraction "
+        "of the sculpt's size), and by its local shape for smaller ones, so a rough sculpt's broad bumps do not read "
+        "as another character; inf: local shape only. Turned off, with a note, for characters that are not placed alike",
         help="the composition tells the characters apart by where the sculpt's surface lies at sizes above SIZE (a "
         "fraction of the bounding-box diagonal) and by its local shape below it, so a rough sculpt's broad bumps do not "
         "read as another character; inf = local shape only (the paper); off, with a note, for characters that do "
@@ -207,6 +223,9 @@ class SynthOptions:
         False,
         flag="--neutral-transitions",
         recipe="neutralTransitions",
+        label="Neutral follows gradual blends",
+        tooltip="The new neutral also takes the shape that gradual blends add where they were found: closer to a "
+        "sculpt painted between characters, further from a plain blend of them",
         help="the neutral also takes the shape that changing mixes add where the composition found them "
         "(--transition-cost): closer to a sculpt painted between characters, further from a plain blend of "
         "their edges",
@@ -215,6 +234,9 @@ class SynthOptions:
         False,
         flag="--align",
         recipe="align",
+        label="Align characters",
+        tooltip="Turn and move each training character onto the sculpt first (only for characters modelled facing "
+        "another way: their expressions turn with them)",
         help="rigidly pre-align each character to the sculpt (only for characters authored in other "
         "orientations: it rotates their expression deltas too)",
     )
@@ -223,7 +245,10 @@ class SynthOptions:
         flag="--keep-sculpt-above",
         recipe="keepSculptAbove",
         metavar="SIZE",
-        check=_length_fraction,
+        limits=_SIZE,
+        label="Keep sculpt above",
+        tooltip="The new neutral keeps the sculpt's forms larger than this (a fraction of the sculpt's size) and takes "
+        "the training characters' finer detail; inf: only each part's position comes from the sculpt",
         help="the neutral keeps the sculpt's proportions at sizes above SIZE (a fraction of the sculpt's "
         "bounding-box diagonal) and takes the training characters' local shape below it; inf = the paper's "
         "pure integration (only each part's position comes from the sculpt)",
@@ -234,6 +259,9 @@ class SynthOptions:
         recipe="transfer",
         metavar="M",
         choices=TRANSFER_MODES,
+        label="Expression transfer",
+        tooltip="How the expressions are made for the new face: screened (they follow its shape, held close to the "
+        "characters' blended movement), direct (the characters' movements blended), edges (they follow its shape only)",
         help="expressions: screened (edge integration pulled toward the direct blend), direct (blend of "
         "offsets), edges (the paper's pure edge integration)",
     )
@@ -242,7 +270,9 @@ class SynthOptions:
         flag="--screen",
         recipe="screen",
         metavar="MU",
-        check=_between(COST_RANGE[0], COST_RANGE[1]),
+        limits=Limits(min=COST_RANGE[0], max=COST_RANGE[1], slider_max=10.0),
+        label="Screened closeness",
+        tooltip="With screened expression transfer: how closely the expressions keep to the characters' blended movement (higher: closer)",
         help="weight of the direct blend in the screened transfer",
     )
     confidence: float = option(
@@ -250,7 +280,10 @@ class SynthOptions:
         flag="--confidence",
         recipe="confidence",
         metavar="TAU",
-        check=_confidence,
+        limits=Limits(min=1, max=COST_RANGE[1], off=0, off_means="off", slider_max=10.0),
+        label="Seam repair",
+        tooltip="Points that fit the sculpt more than this many times worse than the typical point take their blend "
+        "from better-fitting neighbours, which mends seams between characters; 0: off",
         help="samples fitting worse than TAU x the median take their weights from better-fitting "
         "neighbours (seams between characters); 0 = off, as the paper",
     )
@@ -260,6 +293,10 @@ class SynthOptions:
         recipe="symmetry",
         metavar="AXIS",
         choices=SYMMETRY_AXES,
+        label="Symmetry",
+        tooltip="Make the new character mirror-symmetric across the plane through the sculpt's centre that faces this "
+        "axis (x: left and right): blends and neutral alike on both sides, expressions keep their sides; "
+        "the sculpt's mesh must be symmetric",
         help="make the result mirror-symmetric across the plane normal to AXIS through the sculpt's centre: "
         "weights and labels equal on mirrored vertices, a symmetric neutral (the training characters' own "
         "asymmetries averaged out); expressions keep their sides; the sculpt's mesh must be symmetric",
@@ -270,16 +307,20 @@ class SynthOptions:
         recipe="labelSearch",
         metavar="MODE",
         choices=LABEL_SEARCHES,
+        label="Character search",
+        tooltip="Which blends of characters are tried at each point: exhaustive (every one), pruned (only blends of "
+        "the characters that fit there best: fast with a large library), auto (exhaustive up to 20 characters "
+        "blended in threes, pruned beyond)",
         help="which candidate sets each sample weighs: exhaustive (every set of n_k characters, as the paper), "
         "pruned (the sets of its 8 best-fitting characters, then a pool of sets shared between neighbours: "
         "time and memory about linear in the number of characters), auto (exhaustive up to 1,140 sets, 20 "
         "characters in sets of 3; pruned above)",
     )
-    bp_iterations: int = option(60, flag=None, check=_at_least(0, integer=True), help="belief propagation: most iterations")
+    bp_iterations: int = option(60, flag=None, limits=Limits(min=0, whole=True), help="belief propagation: most iterations")
     bp_damping: float = option(
         0.3,
         flag=None,
-        check=_in_unit_interval_open_right,
+        limits=Limits(min=0, max=1, below_max=True),
         help="belief propagation: message damping (synchronous schedule only)",
     )
     bp_schedule: str = option(
@@ -319,18 +360,24 @@ class JobOptions:
         list_of=str,
         check=_expressions_check,
         shown_default="all",
+        label="Expressions",
+        tooltip="Make only these expressions, names separated by spaces (empty: every expression any character has)",
         help="synthesize only these expressions (default: all that any character has)",
     )
     convert_units: bool = option(
         False,
         flag="--convert-units",
         recipe="convertUnits",
+        label="Convert units",
+        tooltip="Convert characters made in other units or with another up axis into the sculpt's instead of refusing them",
         help="convert characters in another metersPerUnit / upAxis to the sculpt's instead of refusing them",
     )
     region_mask: str | None = option(
         None,
         flag="--region-mask",
         recipe="regionMask",
+        label="Region mask",
+        tooltip="An image painted in the characters' UV space that says which characters may be used where",
         usd_type="asset",
         metavar="IMAGE",
         shown_default="none",
@@ -340,6 +387,8 @@ class JobOptions:
         None,
         flag="--region-character",
         recipe="regionCharacter",
+        label="Region character",
+        tooltip="With a greyscale region mask: the character its white areas must come from",
         usd_type="string",
         metavar="NAME",
         shown_default="none",
@@ -349,6 +398,8 @@ class JobOptions:
         None,
         flag="--lock",
         recipe="lock",
+        label="Keep from result",
+        tooltip="A previous result (a USD file) whose blend of characters is kept inside the keep mask: only the rest is worked out again",
         usd_type="asset",
         metavar="PREVIOUS.usd",
         shown_default="none",
@@ -358,6 +409,8 @@ class JobOptions:
         None,
         flag="--lock-mask",
         recipe="lockMask",
+        label="Keep mask",
+        tooltip="The area of the previous result to keep, painted white in UV space (greyscale, as a region mask)",
         usd_type="asset",
         metavar="IMAGE",
         shown_default="none",
@@ -370,6 +423,9 @@ class JobOptions:
         recipe="textures",
         metavar="MODE",
         choices=TEXTURE_MODES,
+        label="Skin textures",
+        tooltip="Compose the new character's skin textures (colour, normal, roughness) from the training characters' "
+        "materials: auto (where they have them) or off",
         help="compose the new character's skin textures (diffuse, normal, roughness) from the characters' UsdPreviewSurface "
         "materials: auto (where they have them) or off",
     )
@@ -378,7 +434,10 @@ class JobOptions:
         flag="--texture-resolution",
         recipe="textureResolution",
         metavar="PIXELS",
-        check=_texture_size,
+        limits=Limits(min=TEXTURE_SIZE_RANGE[0], max=TEXTURE_SIZE_RANGE[1], whole=True, off=0, off_means="the characters' size"),
+        label="Texture size",
+        tooltip=f"The largest side of a composed texture in pixels, 16 to {MAX_RESOLUTION}: a larger map is made at this "
+        "size, a smaller one at its own; 0: each map at its characters' largest",
         shown_default="the characters'",
         help=f"the largest side of a composed texture in pixels, 16 to {MAX_RESOLUTION}: a larger map is composed at this size, "
         f"a smaller one at its own (default 0: each map at its characters' largest, up to {MAX_RESOLUTION})",
@@ -389,6 +448,9 @@ class JobOptions:
         recipe="nonFiniteTexels",
         metavar="MODE",
         choices=NON_FINITE_MODES,
+        label="Broken texture pixels",
+        tooltip="When a character's float texture (EXR, TIFF) has pixels that are not numbers, infinite or out of "
+        "range: refuse (stop, naming the file) or skip (leave that character out of that map, with a warning)",
         help="a character's float texture map (EXR, TIFF) with NaN, inf or texels beyond +-65504 (no colour, normal or roughness holds them): refuse (the job fails, naming the file) "
         "or skip (that character is left out of that map, with a warning; float maps are then read once more before the blend)",
     )
@@ -471,7 +533,7 @@ class RunFlags:
         flag="--max-memory",
         metavar="SIZE",
         parse=memory_size,
-        check=_optional(_at_least(1)),
+        check=_optional(Limits(min=1).check),
         help="refuse, before any work, a job estimated to need more memory than SIZE (8G, 512M; default 75% of this machine's)",
     )
     threads: int | None = option(
@@ -479,13 +541,7 @@ class RunFlags:
         flag="--threads",
         metavar="N",
         parse=whole_number(*THREADS_RANGE),
-        check=_optional(
-            lambda v: (
-                None
-                if isinstance(v, int) and not isinstance(v, bool) and THREADS_RANGE[0] <= v <= THREADS_RANGE[1]
-                else f"must be a whole number from {THREADS_RANGE[0]} to {THREADS_RANGE[1]}, got {v!r}"
-            )
-        ),
+        check=_optional(Limits(min=THREADS_RANGE[0], max=THREADS_RANGE[1], whole=True).check),
         help=(
             "synthesize up to N shapes at once and make the factorizations in the background (default: the CPUs this process "
             "may use, up to 8, for meshes of 20,000 points or more, else 1); the files written are byte-identical for any N"

@@ -2,7 +2,7 @@
 
 What to synthesize from (``training_dir``, a folder of USD characters, or ``training_collection``),
 the sculpt, the result, and the job's options: one Blender property per option of the table in
-``blendsynth.options`` (its help is the tooltip), generated here, never written out by hand.
+``blendsynth.options`` (its label, tooltip and limits), generated here, never written out by hand.
 """
 
 from __future__ import annotations
@@ -14,6 +14,7 @@ from typing import Any
 
 import bpy
 
+from ...errors import InputError
 from ...options import JobOptions, OptionSpec, SynthOptions, specs
 
 #: options of the table the panel does not offer, and why
@@ -27,24 +28,39 @@ NOT_IN_THE_PANEL = {
 FLOAT_DIGITS = 7
 
 
-def _label(name: str) -> str:
-    return name.replace("_", " ").capitalize()
+#: an IntProperty's largest value (Blender's ints are 32-bit)
+INT_MAX = 2**31 - 1
+
+
+def _number_limits(name: str, spec: OptionSpec, whole: bool) -> dict[str, float]:
+    """The panel's hard and soft limits of a number option: its ``Limits`` (the command line's check)."""
+    lim = spec.limits
+    if lim is None:
+        raise TypeError(f"option {name}: a number with no limits in blendsynth.options; give it limits=Limits(...)")
+    lo, hi = lim.panel_min, lim.panel_max
+    slider = min(hi, lim.slider_max) if lim.slider_max is not None else hi
+    if whole:
+        hi, slider = min(hi, INT_MAX), min(slider, INT_MAX)
+        return {"min": int(lo), "max": int(hi), "soft_min": int(lo), "soft_max": int(slider)}
+    return {"min": lo, "max": hi, "soft_min": lo, "soft_max": slider if math.isfinite(slider) else lim.max}
 
 
 def option_property(name: str, default: Default, spec: OptionSpec) -> bpy.props._PropertyDeferred:
-    """The Blender property of one option (a ``bpy.props`` deferred property)."""
-    kw = {"name": _label(name), "description": spec.help}
+    """The Blender property of one option (a ``bpy.props`` deferred property): the option's
+    ``label`` and ``tooltip`` (an artist's words), its ``limits`` as the panel's."""
+    if not spec.label or not spec.tooltip:
+        raise TypeError(f"option {name}: no label or tooltip for Blender's panel in blendsynth.options; give it both")
+    kw = {"name": spec.label, "description": spec.tooltip}
     if isinstance(default, bool):
         return bpy.props.BoolProperty(default=default, **kw)
     if spec.choices:
-        return bpy.props.EnumProperty(items=[(c, c, "") for c in spec.choices], default=default, **kw)
+        return bpy.props.EnumProperty(items=[(c, c.capitalize(), "") for c in spec.choices], default=default, **kw)
     if spec.list_of is str:
-        kw["description"] = f"{spec.help}; names separated by spaces"
         return bpy.props.StringProperty(default="", **kw)
     if isinstance(default, int):
-        return bpy.props.IntProperty(default=default, **kw)
+        return bpy.props.IntProperty(default=default, **_number_limits(name, spec, True), **kw)
     if isinstance(default, float):
-        return bpy.props.FloatProperty(default=default, max=math.inf, soft_min=0.0, soft_max=1e3, precision=4, step=1, **kw)
+        return bpy.props.FloatProperty(default=default, precision=4, step=1, **_number_limits(name, spec, False), **kw)
     if default is None or isinstance(default, str):
         sub = "FILE_PATH" if spec.usd_type == "asset" else "NONE"
         return bpy.props.StringProperty(default=default or "", subtype=sub, **kw)
@@ -135,5 +151,8 @@ def options_from_settings(settings: bpy.types.PropertyGroup) -> tuple[SynthOptio
     """The job's options from ``scene.blendsynth`` (an InputError names a bad value, as on the command line)."""
     values: dict[type, dict[str, Any]] = {SynthOptions: {}, JobOptions: dict(NOT_IN_THE_PANEL)}  # each class checks its own
     for o in panel_options():
-        values[o.owner][o.name] = _value(settings, o.name, o.default, o.spec)
+        values[o.owner][o.name] = v = _value(settings, o.name, o.default, o.spec)
+        bad = o.spec.limits.check(v, plain=True) if o.spec.limits is not None else None
+        if bad:  # the panel's name for it (the options' own line names the field)
+            raise InputError(f"{o.spec.label!r} {bad}")
     return SynthOptions(**values[SynthOptions]), JobOptions(**values[JobOptions])
