@@ -5,12 +5,19 @@ extension command's bad --output is one line; the manifest's Blender bound; regi
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import sys
+import tempfile
+from types import SimpleNamespace
 
 import pytest
 
+from blender_helpers import needs_bpy
 from blendsynth.options import JobOptions, RunFlags, SynthOptions, specs
+from blendsynth.palette import character_colour
+from usd_helpers import SAMPLES
 
 STEPS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "bpy_words_steps.py")
 CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
@@ -61,3 +68,114 @@ def test_every_number_option_has_its_range_as_data_and_that_range_is_its_check()
         JobOptions(texture_resolution=8)
     with pytest.raises(ValueError, match="threads must be a whole number from 1 to 256, got 257"):
         RunFlags(threads=257)
+
+
+def _work(*parts: str) -> str:
+    return os.path.join(tempfile.gettempdir(), "blendsynth-k2x9", *parts)
+
+
+def test_the_jobs_lines_name_the_chosen_sculpt_character_and_labels_never_the_temporary_files_or_flags():
+    from blendsynth.hosts.blender.words import artist_line
+
+    chosen = SimpleNamespace(sculpt=SimpleNamespace(name="Hero"), training_collection=SimpleNamespace(name="Library"))
+    said = {
+        f"{_work('sculpt.usdc')}:/Sculpt/Hero: the target does not share the topology of 'Ada': 8 points instead of 9409": (
+            "the sculpt 'Hero' does not share the topology of 'Ada': 8 points instead of 9409"
+        ),
+        f"{_work('sculpt.usdc')}:/Sculpt/EyeL: the Mesh has no faces": "the sculpt 'Hero' (its mesh 'EyeL'): the Mesh has no faces",
+        f"{_work('training', 'Ball.usdc')}:/Ball/Ball: character 'Ball' does not share the topology of 'Brick'": (
+            "the training character 'Ball' of the collection 'Library' does not share the topology of 'Brick'"
+        ),
+        f"{_work('Hero_blendsynth.usdc')}: Blender imported no mesh from the result": "the result: Blender imported no mesh from the result",
+        "--lock and --lock-mask go together: the previous result, and the region of it to keep": (
+            "'Keep from result' and 'Keep mask' go together: the previous result, and the region of it to keep"
+        ),
+        "set_size must be a whole number from 1 to 6, got 9": "'Characters per blend' must be a whole number from 1 to 6, got 9",
+        "use fewer characters, points or expressions (--expressions), smaller masks, or raise --max-memory": (
+            "use fewer characters, points or expressions ('Expressions'), smaller masks, or raise the memory allowed (75% of this "
+            "machine's)"
+        ),
+    }
+    for line, want in said.items():
+        assert artist_line(line, chosen) == want
+    # a real file the artist chose stays as it is (a training folder's file, a published asset)
+    assert artist_line("/studio/lib/Ada.usdc: no Mesh", chosen) == "/studio/lib/Ada.usdc: no Mesh"
+
+
+def _bpy_step(tmp_path, step: str, spec: dict) -> dict:
+    import subprocess
+
+    path = tmp_path / f"{step}.json"
+    path.write_text(json.dumps(spec))
+    res = subprocess.run([sys.executable, STEPS, step, str(path)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    line = next(l for l in res.stdout.splitlines() if l.startswith(f"BLENDSYNTH_{step.upper()} "))
+    return json.loads(line.split(" ", 1)[1])
+
+
+def _library(tmp_path) -> str:
+    import shutil
+
+    library = tmp_path / "library"
+    library.mkdir()
+    for name in CHARACTERS:
+        shutil.copy(os.path.join(SAMPLES, f"{name}.usdc"), library)
+    return str(library)
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_the_panel_says_everything_in_the_artists_words_with_the_options_ranges_as_its_limits_live_state_and_legend_swatches(tmp_path):
+    """The panels drawn (into a layout that records each call) before and after Synthesize and
+    with live on, waiting and failed: no flag, field name or formula in any label or tooltip; each
+    option's label, tooltip and limits are the option table's; the legend is its characters'
+    names with icons of the palette's colours, no colour field."""
+    seen = _bpy_step(tmp_path, "panel", {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": _library(tmp_path)})
+    for state in ("off", "synthesized", "live_failed_drawn"):
+        for call in seen[state]:
+            text = call["text"] + call.get("tooltip", "")
+            assert not [w for w in NOT_ARTISTS_WORDS[:3] if w in text], (state, call)  # (Blender's own names hold _: training_dir)
+    by_name = {name: spec for _, name, _, spec in specs()}
+    options = [c for c in seen["synthesized"] if c["kind"] == "prop" and c["name"] in by_name]
+    assert len(options) == len([s for s in by_name.values() if s.flag]) - 1  # all but convert_units (Blender's job always converts)
+    for call in options:
+        spec = by_name[call["name"]]
+        assert (call["text"], call["tooltip"]) == (spec.label, spec.tooltip)
+    for name, (lo, hi, soft_lo, soft_hi) in seen["limits"].items():
+        lim = by_name[name].limits
+        assert lo == pytest.approx(lim.panel_min, rel=1e-6) and soft_lo == lo, name
+        assert hi == pytest.approx(min(lim.panel_max, 2**31 - 1) if lim.whole else lim.panel_max, rel=1e-6), name
+        assert soft_hi == pytest.approx(min(lim.slider_max or lim.panel_max, hi), rel=1e-6), name
+    assert set(seen["limits"]) == {c["name"] for c in options if by_name[c["name"]].limits}
+    # live's state: solving at first, then up to date and waiting, off, and failed in the artist's words
+    assert seen["live_starting"] == ["Live: solving...", "TIME"]
+    assert seen["live_waiting"] == ["Live: up to date, waiting for an edit of the sculpt", "REC"]
+    assert seen["live_off"] == ["Live is off", "PAUSE"]
+    assert seen["live_failed"] == ["Live failed: the sculpt 'Cube' does not share the topology of 'Ada': 8 points instead of 9409", "ERROR"]
+    assert {"kind": "label", "text": seen["live_failed"][0], "icon": "ERROR", "icon_value": 0} in seen["live_failed_drawn"]
+    # the legend: a label per character (no colour field to click), with an icon of its palette colour
+    assert [n for n, _ in seen["legend"]] == list(CHARACTERS)
+    drawn = seen["synthesized"]
+    assert not any(c["kind"] == "prop" and c["name"] == "colour" for c in drawn)
+    assert [c["text"] for c in drawn if c["kind"] == "label" and c["text"] in CHARACTERS] == list(CHARACTERS)
+    assert len(seen["icons"]) == len(CHARACTERS)
+    for k, (size, pixel, n) in enumerate(seen["icons"].values()):
+        assert size == [16, 16] and n == 16 * 16 * 4
+        assert pixel[:3] == pytest.approx([float(c) for c in character_colour(k)], abs=1 / 255) and pixel[3] == 1.0
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_real_failures_in_blender_name_the_sculpt_the_collections_character_and_the_panels_labels(tmp_path):
+    """Synthesize of a cube for the sample library, a Keep-from-result without its mask, a seam
+    repair of 0.5, and a collection of a cube and a sphere: one line each, naming the objects,
+    collection and labels, never blendsynth's temporary files, flags or option fields."""
+    seen = _bpy_step(tmp_path, "errors", {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": _library(tmp_path)})
+    assert seen["topology"] == "Error: the sculpt 'Block' does not share the topology of 'Ada': 8 points instead of 9409"
+    assert seen["lock"] == "Error: 'Keep from result' and 'Keep mask' go together: the previous result, and the region of it to keep"
+    assert seen["confidence"] == "Error: 'Seam repair' must be 0 (off) or a number from 1 to 1e+06, got 0.5"
+    assert seen["collection"] == (
+        "Error: the training character 'Ball' of the collection 'Library' does not share the topology of 'Brick': 482 points instead of 8"
+    )
+    for line in (v for k, v in seen.items() if k != "tempdir"):
+        assert seen["tempdir"] not in line and "--" not in line and "\n" not in line, line

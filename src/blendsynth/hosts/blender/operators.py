@@ -24,6 +24,7 @@ from ...stage.arrays import read_inbetweens
 from . import live, scene_io
 from .request import job_request, result_name
 from .settings import set_legend
+from .words import artist_line
 
 
 class Progress:
@@ -116,11 +117,13 @@ class BackgroundJob:
 
 def one_line(error: BaseException) -> str:
     """What Blender's report area shows for a failure: blendsynth's own message, or the
-    exception's type and text for anything else (the traceback goes to the log at debug level)."""
+    exception's type and text for anything else (the traceback goes to the log at debug level),
+    in the artist's words (``words.artist_line``: the objects chosen, the panel's labels)."""
+    settings = getattr(getattr(bpy.context, "scene", None), "blendsynth", None)
     if isinstance(error, BlendsynthError):
-        return str(error)
+        return artist_line(str(error), settings)
     LOGGER.debug("blendsynth in Blender failed:\n%s", "".join(traceback.format_exception(error)))
-    return f"blendsynth failed: {type(error).__name__}: {error}".splitlines()[0]
+    return artist_line(f"blendsynth failed: {type(error).__name__}: {error}".splitlines()[0], settings)
 
 
 #: what a published asset ``NAME.usdc`` has beside it: the sculpt it was made for and the recipe
@@ -212,7 +215,7 @@ def _published_line(path: str, report: JobReport) -> str:
 
 
 class BLENDSYNTH_OT_publish(bpy.types.Operator):
-    """Publish the character: the asset through the command line's job, with its sculpt and recipe beside it"""
+    """Publish the character for the pipeline: its USD asset, with the sculpt and the recipe that makes it again beside it"""
 
     bl_idname = "blendsynth.publish"
     bl_label = "Publish"
@@ -234,7 +237,7 @@ def _synthesized_line(result, report: JobReport) -> str:
 
 
 class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
-    """Synthesize a character for the sculpt from the training library (the command line's job)"""
+    """Synthesize a character for the sculpt from the training library"""
 
     bl_idname = "blendsynth.synthesize"
     bl_label = "Synthesize"

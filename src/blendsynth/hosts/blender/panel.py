@@ -1,11 +1,15 @@
-"""The 3D viewport sidebar's "blendsynth" tab: layout only (``draw`` reads settings, does no work)."""
+"""The 3D viewport sidebar's "blendsynth" tab: layout only (``draw`` reads settings and live's state; its one
+work is a legend swatch's icon, made once per colour)."""
 
 from __future__ import annotations
+
+from collections.abc import Sequence
 
 import bpy
 
 from . import live
 from .settings import panel_options
+from .words import artist_line
 
 
 class _Sidebar:
@@ -14,6 +18,66 @@ class _Sidebar:
     bl_space_type = "VIEW_3D"
     bl_region_type = "UI"
     bl_category = "blendsynth"
+
+
+def live_state(scene: bpy.types.Scene) -> tuple[str, str]:
+    """(the line, its icon) saying whether live follows the scene's sculpt and what it does:
+    off, solving, waiting for an edit, or failed (the error's line, in the artist's words)."""
+    failed = live.error(scene)
+    if failed:
+        return f"Live failed: {artist_line(failed, scene.blendsynth)}", "ERROR"
+    on = live.get(scene)
+    if on is None:
+        return "Live is off", "PAUSE"
+    if on.dirty or not on.worker.idle():  # an edit not yet read, points being solved, or answers to apply
+        return "Live: solving...", "TIME"
+    return "Live: up to date, waiting for an edit of the sculpt", "REC"
+
+
+#: the legend's swatches: one generated icon per colour (a label's icon, which no click edits)
+_ICONS: dict[str, bpy.utils.previews.ImagePreviewCollection] = {}
+#: the swatches' size in pixels
+ICON_SIZE = 16
+
+
+def legend_icon(colour: Sequence[float]) -> int:
+    """The icon (its ``icon_value``) of a legend swatch of ``colour`` (r, g, b in 0..1), made
+    the first time it is asked for; 0 where Blender has no icons (without a window)."""
+    import bpy.utils.previews
+
+    icons = _ICONS.get("legend")
+    if icons is None:
+        icons = _ICONS["legend"] = bpy.utils.previews.new()
+    rgb = tuple(round(float(c), 6) for c in colour[:3])
+    key = "#" + "".join(f"{round(255 * c):02x}" for c in rgb)
+    if key not in icons:
+        icon = icons.new(key)
+        icon.icon_size = (ICON_SIZE, ICON_SIZE)
+        icon.icon_pixels_float = [*rgb, 1.0] * (ICON_SIZE * ICON_SIZE)
+    return icons[key].icon_id
+
+
+def remove_icons() -> None:
+    """Free the legend's icons (unregister; again: nothing to do)."""
+    import bpy.utils.previews
+
+    for icons in _ICONS.values():
+        bpy.utils.previews.remove(icons)
+    _ICONS.clear()
+
+
+def draw_legend(box: bpy.types.UILayout, s: bpy.types.PropertyGroup) -> None:
+    """The composition's buttons and each character of the result with its colour: a label's
+    icon, not a colour field (the palette's colours are not the artist's to edit)."""
+    row = box.row(align=True)
+    row.operator("blendsynth.show_composition", text="Characters", icon="GROUP_VCOL").mode = "CHARACTERS"
+    row.operator("blendsynth.show_composition", text="Residual", icon="MOD_VERTEX_WEIGHT").mode = "RESIDUAL"
+    for entry in s.legend:
+        icon = legend_icon(entry.colour)
+        if icon:
+            box.label(text=entry.name, icon_value=icon)
+        else:  # no icons without a window (the bpy module): the name alone
+            box.label(text=entry.name, icon="BLANK1")
 
 
 class BLENDSYNTH_PT_main(_Sidebar, bpy.types.Panel):
@@ -35,19 +99,11 @@ class BLENDSYNTH_PT_main(_Sidebar, bpy.types.Panel):
         row = col.row(align=True)
         row.operator("blendsynth.live", text="Live on", icon="PLAY").enable = True
         row.operator("blendsynth.live", text="Live off", icon="PAUSE").enable = False
-        failed = live.error(context.scene)
-        if failed:
-            col.label(text=failed, icon="ERROR")
+        text, icon = live_state(context.scene)
+        col.label(text=text, icon=icon)
         col.operator("blendsynth.publish", icon="EXPORT")
         if s.legend:
-            box = col.box()
-            row = box.row(align=True)
-            row.operator("blendsynth.show_composition", text="Characters", icon="GROUP_VCOL").mode = "CHARACTERS"
-            row.operator("blendsynth.show_composition", text="Residual", icon="MOD_VERTEX_WEIGHT").mode = "RESIDUAL"
-            for entry in s.legend:
-                line = box.row()
-                line.prop(entry, "colour", text="")
-                line.label(text=entry.name)
+            draw_legend(col.box(), s)
 
 
 class BLENDSYNTH_PT_options(_Sidebar, bpy.types.Panel):
