@@ -2,6 +2,7 @@
 
 python bpy_words_steps.py panel SPEC.json    # the panels drawn into a recording layout: off, after Synthesize, live
 python bpy_words_steps.py errors SPEC.json   # the lines Blender shows for real failures of the job
+python bpy_words_steps.py twice OUT.json     # register twice, unregister twice: what Blender has at each step
 
 Each prints one line ``BLENDSYNTH_<STEP> <json>``.
 """
@@ -160,6 +161,28 @@ def errors_step(spec_path: str) -> None:
     out["tempdir"] = os.path.realpath(__import__("tempfile").gettempdir())
     addon.unregister()
     print("BLENDSYNTH_ERRORS " + json.dumps(out))
+
+
+def _state() -> dict:
+    return {
+        "types": sorted(n for n in dir(bpy.types) if n.startswith("BLENDSYNTH")),
+        "scene_has_settings": hasattr(bpy.types.Scene, "blendsynth"),
+        "load_handlers": [h.__name__ for h in bpy.app.handlers.load_pre],
+    }
+
+
+def twice_step(out_path: str) -> None:  # (its argument: where the spec would be; the states go there too)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    states = {"before": _state()}
+    for step in ("register", "register_again", "unregister", "unregister_again", "register_after"):
+        try:
+            getattr(addon, step.split("_")[0])()
+            states[step] = _state()
+        except Exception as e:  # noqa: BLE001 - the test says which step raised
+            states[step] = f"{type(e).__name__}: {e}"
+    addon.unregister()
+    json.dump(states, open(out_path, "w"))
+    print("BLENDSYNTH_TWICE " + json.dumps(states))
 
 
 if __name__ == "__main__":

@@ -179,3 +179,12 @@ def test_real_failures_in_blender_name_the_sculpt_the_collections_character_and_
     )
     for line in (v for k, v in seen.items() if k != "tempdir"):
         assert seen["tempdir"] not in line and "--" not in line and "\n" not in line, line
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_register_and_unregister_twice_do_what_once_does(tmp_path):
+    states = _bpy_step(tmp_path, "twice", {})
+    assert states["register_again"] == states["register"] == states["register_after"]
+    assert states["unregister_again"] == states["unregister"] == states["before"]
+    assert "BLENDSYNTH_PT_main" in states["register"]["types"] and states["register"]["scene_has_settings"]

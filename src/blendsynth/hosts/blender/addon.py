@@ -2,7 +2,8 @@
 
 ``register`` adds the settings (``bpy.types.Scene.blendsynth``), the operators and the sidebar
 panels; ``unregister`` removes them in the reverse order, so enabling, disabling and enabling
-again leaves Blender as it was each time.
+again leaves Blender as it was each time. Both are idempotent: a second ``register`` (a script
+that enables the add-on Blender enabled already) or a second ``unregister`` does nothing.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from .extension import numpy_refusal
 from .settings import LegendEntry, Settings
 
 #: registered in this order, unregistered in the reverse one (the panels use the operators and settings)
-CLASSES = (LegendEntry, Settings, *operators.CLASSES, *panel.CLASSES)
+CLASSES: tuple[type[bpy.types.bpy_struct], ...] = (LegendEntry, Settings, *operators.CLASSES, *panel.CLASSES)
 
 
 def register() -> None:
@@ -24,15 +25,21 @@ def register() -> None:
     if refused:  # Blender's report area shows the line ("Failed to enable add-on")
         raise ImportError(refused)
     for cls in CLASSES:
-        bpy.utils.register_class(cls)
-    bpy.types.Scene.blendsynth = bpy.props.PointerProperty(type=Settings)
-    bpy.app.handlers.load_pre.append(live.on_load_pre)  # opening a file ends live mode on the old one's scenes
+        if not cls.is_registered:
+            bpy.utils.register_class(cls)
+    if not hasattr(bpy.types.Scene, "blendsynth"):
+        bpy.types.Scene.blendsynth = bpy.props.PointerProperty(type=Settings)
+    if live.on_load_pre not in bpy.app.handlers.load_pre:  # opening a file ends live mode on the old one's scenes
+        bpy.app.handlers.load_pre.append(live.on_load_pre)
 
 
 def unregister() -> None:
     live.disable_all()  # no worker, handler or timer outlives the add-on
     if live.on_load_pre in bpy.app.handlers.load_pre:
         bpy.app.handlers.load_pre.remove(live.on_load_pre)
-    del bpy.types.Scene.blendsynth
+    if hasattr(bpy.types.Scene, "blendsynth"):
+        del bpy.types.Scene.blendsynth
     for cls in reversed(CLASSES):
-        bpy.utils.unregister_class(cls)
+        if cls.is_registered:
+            bpy.utils.unregister_class(cls)
+    panel.remove_icons()
