@@ -5,11 +5,13 @@ extension command's bad --output is one line; the manifest's Blender bound; regi
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import math
 import os
 import sys
 import tempfile
+import tomllib
 from types import SimpleNamespace
 
 import pytest
@@ -17,7 +19,7 @@ import pytest
 from blender_helpers import needs_bpy
 from blendsynth.options import JobOptions, RunFlags, SynthOptions, specs
 from blendsynth.palette import character_colour
-from usd_helpers import SAMPLES
+from usd_helpers import SAMPLES, run_cli
 
 STEPS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "bpy_words_steps.py")
 CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
@@ -188,3 +190,79 @@ def test_register_and_unregister_twice_do_what_once_does(tmp_path):
     assert states["register_again"] == states["register"] == states["register_after"]
     assert states["unregister_again"] == states["unregister"] == states["before"]
     assert "BLENDSYNTH_PT_main" in states["register"]["types"] and states["register"]["scene_has_settings"]
+
+
+def _blender_ext():
+    """Blender 4.2's own extension tool (``blender_ext.py``, in the bpy wheel; standard library only)."""
+    here = os.path.dirname(importlib.util.find_spec("bpy").origin)
+    path = os.path.join(here, "4.2", "scripts", "addons_core", "bl_pkg", "cli", "blender_ext.py")
+    spec = importlib.util.spec_from_file_location("blender_ext", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@needs_bpy
+def test_blender_offers_the_extension_to_4_2_through_4_5_and_not_to_5_0_whose_python_differs():
+    from blendsynth.hosts.blender.extension import manifest
+
+    item = tomllib.loads(manifest("0.1.0", "LicenseRef-Proprietary", ["a-1.0-py3-none-any.whl"], "linux-x64"))
+    assert item["blender_version_max"] == "5.0.0"  # exclusive: the first version it does not support
+    ext = _blender_ext()
+
+    def skipped(version):
+        errors = []
+        skip = ext.repository_filter_skip(
+            item,
+            filter_blender_version=version,
+            filter_platform="linux-x64",
+            filter_python_version=(3, 11, 9),
+            skip_message_fn=None,
+            error_fn=errors.append,
+        )
+        assert not errors, errors
+        return skip
+
+    assert [skipped(v) for v in ((4, 1, 1), (4, 2, 0), (4, 5, 3), (5, 0, 0), (5, 1, 0))] == [True, False, False, True, True]
+
+
+@pytest.mark.slow  # the command in a subprocess
+def test_an_extension_output_that_is_a_file_is_bad_usage_in_one_line_and_the_file_is_untouched(tmp_path):
+    file = tmp_path / "dist"
+    file.write_text("mine")
+    for output in (file, file / "sub"):
+        res = run_cli("blender-extension", "--output", str(output))
+        errors = [l for l in res.stderr.splitlines() if "error:" in l]
+        assert res.returncode == 2 and len(errors) == 1, res.stderr
+        assert "internal error" not in res.stderr and "name the folder the zip is written into" in errors[0]
+    assert file.read_text() == "mine" and sorted(os.listdir(tmp_path)) == ["dist"]
+
+
+def _read_only_folder(tmp_path) -> str:
+    """A folder this process cannot write into: a read-only one (root writes anywhere: /sys, if it refuses)."""
+    folder = tmp_path / "read-only"
+    folder.mkdir()
+    folder.chmod(0o555)
+    for candidate in (str(folder), "/sys"):
+        try:
+            open(os.path.join(candidate, "probe"), "xb").close()
+            os.unlink(os.path.join(candidate, "probe"))
+        except OSError:
+            return candidate
+    pytest.skip("no folder refuses this process's writes")
+
+
+@pytest.mark.slow  # the command in a subprocess
+def test_an_extension_output_folder_that_cannot_be_written_is_one_line_exit_1_and_no_zip(tmp_path):
+    folder = _read_only_folder(tmp_path)
+    before = sorted(os.listdir(folder))
+    try:
+        res = run_cli("blender-extension", "--output", folder)
+    finally:
+        (tmp_path / "read-only").chmod(0o755)
+    assert res.returncode == 1 and "internal error" not in res.stderr, res.stderr
+    (line,) = res.stderr.strip().splitlines()
+    assert line.startswith(f"blendsynth: error: {folder}: cannot write the extension zip there (") and line.endswith(
+        "); choose a folder you can write to"
+    ), line
+    assert sorted(os.listdir(folder)) == before

@@ -24,10 +24,14 @@ import sysconfig
 import zipfile
 from dataclasses import dataclass
 
-from ...errors import InputError
+from ...errors import InputError, OutputError
 
 EXTENSION_ID = "blendsynth"
 BLENDER_VERSION_MIN = "4.2.0"
+#: the first Blender the extension does not support (the manifest's bound is exclusive: "Blender
+#: version that the extension does not support, earlier versions are supported", schema 1.0.0):
+#: 4.2 LTS to 4.5 LTS run the Python 3.11 its compiled wheels are built for
+BLENDER_VERSION_MAX = "5.0.0"
 #: the Python of the Blender releases the extension supports (4.2 LTS .. 4.5 LTS)
 BLENDER_PYTHON = (3, 11)
 #: distributions Blender 4.2 ships in its own Python (its bundled site-packages; the bpy wheel
@@ -250,6 +254,7 @@ tagline = "New blendshape characters from a library of earlier ones"
 maintainer = "blendsynth"
 type = "add-on"
 blender_version_min = "{BLENDER_VERSION_MIN}"
+blender_version_max = "{BLENDER_VERSION_MAX}"
 license = ["SPDX:{license_expression}"]
 platforms = ["{platform}"]
 wheels = [
@@ -279,6 +284,20 @@ def unregister():
 '''
 
 
+def _writable_zip(output_dir: str, name: str) -> tuple[str, str]:
+    """(the zip's path in ``output_dir``, its temporary name there, created empty): the folder made
+    if need be and shown writable before any wheel is packed. An OutputError when it cannot be."""
+    path = os.path.join(output_dir, name)
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        os.makedirs(output_dir, exist_ok=True)
+        open(tmp, "xb").close()
+    except OSError as e:
+        why = e.strerror or type(e).__name__
+        raise OutputError(f"{output_dir}: cannot write the extension zip there ({why}); choose a folder you can write to") from None
+    return path, tmp
+
+
 def build_extension(output_dir: str) -> str:
     """Write ``blendsynth-<version>-<platform>.zip`` into ``output_dir`` (created if need be),
     whole or not at all; returns its path."""
@@ -291,18 +310,18 @@ def build_extension(output_dir: str) -> str:
     platform = blender_platform()
     dists = runtime_distributions()
     own = dists[0]
-    wheels = [pack_wheel(d) for d in dists]
-    licence = next((own.metadata[k] for k in ("License-Expression", "License") if own.metadata[k]), "LicenseRef-Proprietary")
-    os.makedirs(output_dir, exist_ok=True)
-    path = os.path.join(output_dir, f"{EXTENSION_ID}-{own.version}-{platform}.zip")
-    tmp = f"{path}.tmp{os.getpid()}"
+    path, tmp = _writable_zip(output_dir, f"{EXTENSION_ID}-{own.version}-{platform}.zip")
     try:
+        wheels = [pack_wheel(d) for d in dists]
+        licence = next((own.metadata[k] for k in ("License-Expression", "License") if own.metadata[k]), "LicenseRef-Proprietary")
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_STORED) as z:  # wheels are zips already
             z.writestr("blender_manifest.toml", manifest(own.version, licence, [w.filename for w in wheels], platform))
             z.writestr("__init__.py", INIT)
             for w in wheels:
                 z.writestr(f"wheels/{w.filename}", w.data)
         os.replace(tmp, path)
+    except OSError as e:  # the disk filled, the folder went away or became read-only while writing
+        raise OutputError(f"{output_dir}: could not write the extension zip ({e.strerror or e}); nothing was written") from None
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
