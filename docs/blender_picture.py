@@ -5,7 +5,8 @@
 Blender 4.2 headless: the sample sculpt imported with Blender's USD importer, the five sample
 characters as the training folder, Synthesize, Show composition; a Workbench render of the sculpt
 (left, grey), the result in its characters' colours (middle) and the result's jawOpen key at 1
-(right), each vertex coloured by the palette of the panel's legend.
+(right, the evaluated mesh baked: Workbench in the ``bpy`` module ignores shape-key values), each
+vertex coloured by the palette of the panel's legend.
 """
 
 from __future__ import annotations
@@ -25,6 +26,25 @@ SAMPLES = os.path.join(ROOT, "sample_stages")
 OUT = os.path.join(ROOT, "docs", "images", "blender.png")
 
 
+def baked(obj: bpy.types.Object, key: str, value: float) -> bpy.types.Object:
+    """A new object of ``obj`` as Blender evaluates it with shape key ``key`` at ``value`` (the
+    inbetweens its drivers move too), baked into plain vertices: Workbench in the ``bpy`` module
+    draws a mesh's basis whatever its keys' values, so the pose is in the mesh itself."""
+    block = obj.data.shape_keys.key_blocks[key]
+    block.value = value
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    depsgraph.update()
+    mesh = bpy.data.meshes.new_from_object(obj.evaluated_get(depsgraph))
+    block.value = 0.0
+    active = obj.data.color_attributes.active_color
+    if active is not None:  # the composition's colours, shown as the result shows them
+        mesh.color_attributes.active_color = mesh.color_attributes[active.name]
+    posed = bpy.data.objects.new(f"{obj.name}_{key}", mesh)
+    posed.matrix_world = obj.matrix_world
+    bpy.context.scene.collection.objects.link(posed)
+    return posed
+
+
 def main() -> int:
     from blendsynth.hosts.blender import addon
 
@@ -42,10 +62,7 @@ def main() -> int:
         bpy.ops.blendsynth.synthesize()
         bpy.ops.blendsynth.show_composition(mode="CHARACTERS")
         result = settings.result
-        posed = result.copy()
-        posed.data = result.data.copy()
-        bpy.context.scene.collection.objects.link(posed)
-        posed.data.shape_keys.key_blocks["jawOpen"].value = 1.0
+        posed = baked(result, "jawOpen", 1.0)
         size = max(result.dimensions)
         for obj, dx in ((sculpt, -1.1), (result, 0.0), (posed, 1.1)):
             obj.location.x += dx * size

@@ -3,6 +3,7 @@
 python bpy_words_steps.py panel SPEC.json    # the panels drawn into a recording layout: off, after Synthesize, live
 python bpy_words_steps.py errors SPEC.json   # the lines Blender shows for real failures of the job
 python bpy_words_steps.py twice OUT.json     # register twice, unregister twice: what Blender has at each step
+python bpy_words_steps.py bake SPEC.json     # docs/blender_picture.py's baked pose of a keyed cube
 
 Each prints one line ``BLENDSYNTH_<STEP> <json>``.
 """
@@ -183,6 +184,35 @@ def twice_step(out_path: str) -> None:  # (its argument: where the spec would be
     addon.unregister()
     json.dump(states, open(out_path, "w"))
     print("BLENDSYNTH_TWICE " + json.dumps(states))
+
+
+def bake_step(spec_path: str) -> None:
+    import importlib.util
+
+    spec = json.load(open(spec_path))
+    loader = importlib.util.spec_from_file_location("blender_picture", spec["script"])
+    picture = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(picture)
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    bpy.ops.mesh.primitive_cube_add()
+    cube = _keyed(bpy.context.active_object, "Face")
+    cube.data.shape_keys.key_blocks["smile"].name = "jawOpen"
+    cube.data.color_attributes.new("other", "FLOAT_COLOR", "POINT")
+    cube.data.color_attributes.active_color = cube.data.color_attributes.new("shown", "FLOAT_COLOR", "POINT")
+    posed = picture.baked(cube, "jawOpen", 1.0)
+    points = lambda data: [[round(c, 6) for c in p.co] for p in data]  # noqa: E731
+    print(
+        "BLENDSYNTH_BAKE "
+        + json.dumps(
+            {
+                "keys": None if posed.data.shape_keys is None else [k.name for k in posed.data.shape_keys.key_blocks],
+                "vertices": points(posed.data.vertices),
+                "key_points": points(cube.data.shape_keys.key_blocks["jawOpen"].data),
+                "basis_points": points(cube.data.vertices),
+                "active_colour": posed.data.color_attributes.active_color.name,
+            }
+        )
+    )
 
 
 if __name__ == "__main__":

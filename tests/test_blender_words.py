@@ -19,7 +19,7 @@ import pytest
 from blender_helpers import needs_bpy
 from blendsynth.options import JobOptions, RunFlags, SynthOptions, specs
 from blendsynth.palette import character_colour
-from usd_helpers import SAMPLES, run_cli
+from usd_helpers import ROOT, SAMPLES, run_cli
 
 STEPS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "bpy_words_steps.py")
 CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
@@ -266,3 +266,13 @@ def test_an_extension_output_folder_that_cannot_be_written_is_one_line_exit_1_an
         "); choose a folder you can write to"
     ), line
     assert sorted(os.listdir(folder)) == before
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_the_pictures_jaw_is_open_its_pose_is_baked_from_blenders_evaluated_mesh(tmp_path):
+    """docs/blender_picture.py's ``baked``: the posed copy's vertices are the shape key's at 1 (what
+    Blender's depsgraph shows), with no shape keys left for Workbench to ignore."""
+    seen = _bpy_step(tmp_path, "bake", {"script": os.path.join(ROOT, "docs", "blender_picture.py")})
+    assert seen["keys"] is None and seen["vertices"] == seen["key_points"] != seen["basis_points"]
+    assert seen["active_colour"] == "shown"
