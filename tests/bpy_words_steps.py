@@ -94,12 +94,16 @@ def panel_step(spec_path: str) -> None:
         for p in s.bl_rna.properties
         if p.type in ("INT", "FLOAT") and not p.is_array
     }
+    out["redraws_before_live"] = bpy.app.timers.is_registered(panel.redraw_while_live)
     live.enable(bpy.context)
     out["live_starting"] = panel.live_state(bpy.context.scene)
+    drawn(bpy.context)  # the panel drawn with live on: its line is to follow live's state
+    out["redraws_while_live"] = [bpy.app.timers.is_registered(panel.redraw_while_live), panel.redraw_while_live()]
     live.wait(120)
     out["live_waiting"] = panel.live_state(bpy.context.scene)
     live.disable(bpy.context)
     out["live_off"] = panel.live_state(bpy.context.scene)
+    out["redraws_after_live"] = panel.redraw_while_live()
     # a sculpt the library cannot make (a cube): live fails on its worker, and the panel says so
     bpy.ops.mesh.primitive_cube_add()
     s.sculpt, s.result = bpy.context.active_object, None
@@ -111,6 +115,7 @@ def panel_step(spec_path: str) -> None:
     out["live_failed"] = panel.live_state(bpy.context.scene)
     out["live_failed_drawn"] = drawn(bpy.context)
     addon.unregister()
+    out["redraws_after_unregister"] = bpy.app.timers.is_registered(panel.redraw_while_live)
     print("BLENDSYNTH_PANEL " + json.dumps(out))
 
 
@@ -140,6 +145,7 @@ def errors_step(spec_path: str) -> None:
     s.sculpt, s.training_dir = bpy.context.active_object, spec["training_dir"]
     s.sculpt.name = "Block"
     out["topology"] = _try(bpy.ops.blendsynth.synthesize)
+    out["published_topology"] = _try(lambda: bpy.ops.blendsynth.publish(filepath=spec["publish"]))
     s.sculpt = _sculpt(spec["sculpt"])
     s.lock = spec["sculpt"]
     out["lock"] = _try(bpy.ops.blendsynth.synthesize)

@@ -100,8 +100,20 @@ def test_the_jobs_lines_name_the_chosen_sculpt_character_and_labels_never_the_te
     }
     for line, want in said.items():
         assert artist_line(line, chosen) == want
-    # a real file the artist chose stays as it is (a training folder's file, a published asset)
-    assert artist_line("/studio/lib/Ada.usdc: no Mesh", chosen) == "/studio/lib/Ada.usdc: no Mesh"
+    # what Publish writes beside the asset: its sculpt and characters, where the line is about their prims
+    published = {
+        "/pub/Hero.sculpt.usdc:/Sculpt/Hero: the target does not share the topology of 'Ada'": (
+            "the sculpt 'Hero' does not share the topology of 'Ada'"
+        ),
+        "/pub/Hero.training/Ball.usdc:/Ball/Ball: character 'Ball' does not share the topology of 'Brick'": (
+            "the training character 'Ball' of the collection 'Library' does not share the topology of 'Brick'"
+        ),
+    }
+    for line, want in published.items():
+        assert artist_line(line, chosen) == want
+    # a real file the artist chose stays as it is (a training folder's file, a published asset, a file not written)
+    for line in ("/studio/lib/Ada.usdc: no Mesh", "/studio/lib/x.sculpt.usdc:/Head: no faces", "/pub/Hero.sculpt.usdc: cannot write it"):
+        assert artist_line(line, chosen) == line
 
 
 def _bpy_step(tmp_path, step: str, spec: dict) -> dict:
@@ -153,6 +165,9 @@ def test_the_panel_says_everything_in_the_artists_words_with_the_options_ranges_
     assert seen["live_starting"] == ["Live: solving...", "TIME"]
     assert seen["live_waiting"] == ["Live: up to date, waiting for an edit of the sculpt", "REC"]
     assert seen["live_off"] == ["Live is off", "PAUSE"]
+    # while live is on the sidebar is redrawn (a timer, started by the panel, ending once no scene is live)
+    assert not seen["redraws_before_live"] and seen["redraws_while_live"] == [True, 0.25]
+    assert seen["redraws_after_live"] is None and not seen["redraws_after_unregister"]
     assert seen["live_failed"] == ["Live failed: the sculpt 'Cube' does not share the topology of 'Ada': 8 points instead of 9409", "ERROR"]
     assert {"kind": "label", "text": seen["live_failed"][0], "icon": "ERROR", "icon_value": 0} in seen["live_failed_drawn"]
     # the legend: a label per character (no colour field to click), with an icon of its palette colour
@@ -169,11 +184,20 @@ def test_the_panel_says_everything_in_the_artists_words_with_the_options_ranges_
 @pytest.mark.slow
 @needs_bpy
 def test_real_failures_in_blender_name_the_sculpt_the_collections_character_and_the_panels_labels(tmp_path):
-    """Synthesize of a cube for the sample library, a Keep-from-result without its mask, a seam
+    """Synthesize (and Publish) of a cube for the sample library, a Keep-from-result without its mask, a seam
     repair of 0.5, and a collection of a cube and a sphere: one line each, naming the objects,
     collection and labels, never blendsynth's temporary files, flags or option fields."""
-    seen = _bpy_step(tmp_path, "errors", {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": _library(tmp_path)})
-    assert seen["topology"] == "Error: the sculpt 'Block' does not share the topology of 'Ada': 8 points instead of 9409"
+    spec = {
+        "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
+        "training_dir": _library(tmp_path),
+        "publish": str(tmp_path / "pub" / "Hero.usdc"),
+    }
+    seen = _bpy_step(tmp_path, "errors", spec)
+    assert (
+        seen["topology"]
+        == seen["published_topology"]
+        == ("Error: the sculpt 'Block' does not share the topology of 'Ada': 8 points instead of 9409")
+    )
     assert seen["lock"] == "Error: 'Keep from result' and 'Keep mask' go together: the previous result, and the region of it to keep"
     assert seen["confidence"] == "Error: 'Seam repair' must be 0 (off) or a number from 1 to 1e+06, got 0.5"
     assert seen["collection"] == (

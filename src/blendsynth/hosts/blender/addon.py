@@ -42,4 +42,4 @@ def unregister() -> None:
     for cls in reversed(CLASSES):
         if cls.is_registered:
             bpy.utils.unregister_class(cls)
-    panel.remove_icons()
+    panel.clear()  # the legend's icons, the sidebar's redraw timer

@@ -1,5 +1,6 @@
-"""The 3D viewport sidebar's "blendsynth" tab: layout only (``draw`` reads settings and live's state; its one
-work is a legend swatch's icon, made once per colour)."""
+"""The 3D viewport sidebar's "blendsynth" tab: layout only (``draw`` reads settings and live's state; its
+only work: a legend swatch's icon, made once per colour, and while live is on a timer that redraws
+the sidebar, so live's line follows its state)."""
 
 from __future__ import annotations
 
@@ -57,13 +58,36 @@ def legend_icon(colour: Sequence[float]) -> int:
     return icons[key].icon_id
 
 
-def remove_icons() -> None:
-    """Free the legend's icons (unregister; again: nothing to do)."""
+#: how often the sidebar is redrawn while live is on, so its line follows live's state (Blender
+#: redraws the sidebar on its own only when the pointer moves over it)
+REDRAW_SECONDS = 0.25
+
+
+def redraw_while_live() -> float | None:
+    """The timer that redraws every 3D viewport's sidebar; runs again while a scene is live."""
+    for window in bpy.context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                for region in area.regions:
+                    if region.type == "UI":
+                        region.tag_redraw()
+    return REDRAW_SECONDS if any(live.get(scene) is not None for scene in bpy.data.scenes) else None
+
+
+def _follow_live(scene: bpy.types.Scene) -> None:
+    if live.get(scene) is not None and not bpy.app.timers.is_registered(redraw_while_live):
+        bpy.app.timers.register(redraw_while_live, first_interval=REDRAW_SECONDS)
+
+
+def clear() -> None:
+    """Free the legend's icons and stop the redraw timer (unregister; again: nothing to do)."""
     import bpy.utils.previews
 
     for icons in _ICONS.values():
         bpy.utils.previews.remove(icons)
     _ICONS.clear()
+    if bpy.app.timers.is_registered(redraw_while_live):
+        bpy.app.timers.unregister(redraw_while_live)
 
 
 def draw_legend(box: bpy.types.UILayout, s: bpy.types.PropertyGroup) -> None:
@@ -101,6 +125,7 @@ class BLENDSYNTH_PT_main(_Sidebar, bpy.types.Panel):
         row.operator("blendsynth.live", text="Live off", icon="PAUSE").enable = False
         text, icon = live_state(context.scene)
         col.label(text=text, icon=icon)
+        _follow_live(context.scene)
         col.operator("blendsynth.publish", icon="EXPORT")
         if s.legend:
             draw_legend(col.box(), s)

@@ -43,6 +43,13 @@ def _work_path() -> re.Pattern[str]:
     return re.compile(rf"(?P<q>['\"]?)(?:{folders})[^/\s'\"]*(?P<rest>/[^\s'\":]*)?(?P=q)(?P<prim>:/[\w/]+)?")
 
 
+#: the sculpt and a collection's characters as Publish writes them beside the asset (``Hero.sculpt.usdc``,
+#: ``Hero.training/Ada.usdc``), when a line is about a prim in them (their content, the artist's objects)
+_PUBLISHED = re.compile(
+    r"(?P<q>['\"]?)(?P<rest>[^\s'\":]*(?:\.sculpt\.usdc(?=['\"]?:/Sculpt\b)|\.training/[^\s'\":/]+\.usdc(?=['\"]?:/)))(?P=q)(?P<prim>:/[\w/]+)"
+)
+
+
 def _labels() -> dict[str, OptionSpec]:
     return {name: spec for _, name, _, spec in specs() if spec.label}
 
@@ -82,10 +89,12 @@ def _chosen(match: re.Match[str], settings: bpy.types.PropertyGroup | None) -> s
 
 
 def artist_line(line: str, settings: bpy.types.PropertyGroup | None = None) -> str:
-    """``line`` (the job's) with the add-on's temporary files named by what the artist chose
-    (``settings``: ``scene.blendsynth``), "the target" called the sculpt and flags and option
-    fields by their labels in the panel."""
+    """``line`` (the job's) with the add-on's temporary files (and the sculpt and characters Publish
+    writes, where the line is about their prims) named by what the artist chose (``settings``:
+    ``scene.blendsynth``), "the target" called the sculpt, and flags and option fields by their
+    labels in the panel."""
     line = _work_path().sub(lambda m: _chosen(m, settings), line)
+    line = _PUBLISHED.sub(lambda m: _chosen(m, settings), line)
     line = re.sub(r"^(the sculpt(?: '[^']*')?(?: \(its mesh '[^']*'\))?): the target\b", r"\1", line)  # (said once)
     line = re.sub(r"\bthe target\b", "the sculpt", line)
     line = re.sub(r"^(the training character '([^']*)'[^:]*): character '\2'", r"\1", line)
