@@ -93,6 +93,7 @@ def test_the_jobs_lines_name_the_chosen_sculpt_character_and_labels_never_the_te
             "'Keep from result' and 'Keep mask' go together: the previous result, and the region of it to keep"
         ),
         "set_size must be a whole number from 1 to 6, got 9": "'Characters per blend' must be a whole number from 1 to 6, got 9",
+        "in another metersPerUnit; pass --convert-units": "in another metersPerUnit; pass unit conversion (always on in Blender)",
         "use fewer characters, points or expressions (--expressions), smaller masks, or raise --max-memory": (
             "use fewer characters, points or expressions ('Expressions'), smaller masks, or raise the memory allowed (75% of this "
             "machine's)"

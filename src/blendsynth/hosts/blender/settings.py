@@ -148,7 +148,8 @@ def _value(settings, name: str, default, spec):
 
 
 def options_from_settings(settings: bpy.types.PropertyGroup) -> tuple[SynthOptions, JobOptions]:
-    """The job's options from ``scene.blendsynth`` (an InputError names a bad value, as on the command line)."""
+    """The job's options from ``scene.blendsynth`` (an InputError names a value out of its range by its label
+    in the panel, and any other bad value as on the command line)."""
     values: dict[type, dict[str, Any]] = {SynthOptions: {}, JobOptions: dict(NOT_IN_THE_PANEL)}  # each class checks its own
     for o in panel_options():
         values[o.owner][o.name] = v = _value(settings, o.name, o.default, o.spec)

@@ -55,10 +55,12 @@ def _labels() -> dict[str, OptionSpec]:
 
 
 def _flag_words(flag: str) -> str:
+    if flag in NOT_IN_THE_PANEL:
+        return NOT_IN_THE_PANEL[flag]
     for _, _, _, spec in specs():
         if flag in (spec.flag, *spec.aliases) and spec.label:
             return f"{spec.label!r}"
-    return NOT_IN_THE_PANEL.get(flag, flag.lstrip("-").replace("-", " "))
+    return flag.lstrip("-").replace("-", " ")
 
 
 def _named(what: str, prim: str | None, chosen: str | None) -> str:
