@@ -13,6 +13,7 @@ import numpy as np
 from ..geometry.bp import LabelSpace
 from ..geometry.candidates import CANDIDATE_CHARACTERS, candidate_characters
 from ..geometry.descriptors import DescriptorTerm, aggregate_target, target_terms
+from ..geometry.frame import framed
 from ..geometry.topology import Topology
 from ..geometry.transitions import moments, reduce_forms, regions_touched, transition_maps
 from ..model import SolverReport
@@ -35,8 +36,13 @@ class Transitions:
 
     def over(self, cand: np.ndarray) -> Transitions:
         """Each sample's term over its characters ``cand`` (S, T) only."""
-        rows = np.arange(len(cand))[:, None]
-        return Transitions(moments=self.moments[rows, cand], t=self.t, levers=self.levers[rows, cand], cost=self.cost)
+        return self.at(np.arange(len(cand)), cand)
+
+    def at(self, rows: np.ndarray, cand: np.ndarray) -> Transitions:
+        """The term of sample ``rows[i]`` (a sample may repeat) over its characters ``cand[i]`` (len(rows), T)."""
+        return Transitions(
+            moments=self.moments[rows[:, None], cand], t=self.t[rows], levers=self.levers[rows[:, None], cand], cost=self.cost
+        )
 
     def reduce(
         self, gram: np.ndarray, linear: np.ndarray, constant: np.ndarray, idx: np.ndarray
@@ -157,20 +163,21 @@ def over_characters(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, Transitions | None]:
     """(gram, linear, constant, transitions) of each sample over its characters ``cand`` (S, T),
     with the position term at the frame ``shift`` (as ``restrict`` and ``frame.at_frame`` make
-    them); ``shared``: every row of ``cand`` is the same (see ``restricted``); ``rows`` (sorted,
-    unique): only those samples' (``cand`` one row each)."""
+    them); ``shared``: every row of ``cand`` is the same (see ``restricted``); ``rows`` (a sample
+    may repeat): the problem of sample ``rows[i]`` over ``cand[i]``."""
     if rows is None:
         gram, linear, moving = restricted(layout, cand, forms.linear, forms.moving, shared)
-        constant, pos = forms.constant, layout.positions
+        constant, at = forms.constant, np.arange(len(cand))
     else:
         if layout.sub_gram is None:
             raise ValueError("restricted problems need the pruned search's layout (its Gram blocks)")
         gram, linear = layout.sub_gram.block(cand, rows), forms.linear[rows[:, None], cand]
-        moving = None if forms.moving is None else forms.moving.rows(rows).over(cand)
-        constant, pos = forms.constant[rows], None if layout.positions is None else layout.positions.rows(rows)
-    if pos is not None and shift is not None:
-        pos = pos.over(cand)
-        linear, constant = pos.with_frame(linear, constant, pos.sculpt_means(target, shift))
+        moving = None if forms.moving is None else forms.moving.at(rows, cand)
+        constant, at = forms.constant[rows], rows
+    pos = layout.positions
+    if pos is not None and shift is not None:  # every sample's means (one product), then the rows'
+        y = pos.sculpt_means(target, shift)[at]
+        linear, constant = framed(linear, constant, pos.mass[at], pos.means[at[:, None], cand], y)
     return gram, linear, constant, moving
 
 

@@ -79,8 +79,9 @@ def candidate_characters(single: np.ndarray, edges: np.ndarray, count: int) -> n
     return np.take_along_axis(part, order, axis=1)
 
 
-#: Region-site entries whose (T, T) products are formed at once in ``SubGram.block``.
-_BLOCK_ENTRIES = 32768
+#: Region-site entries times T^2 whose (T, T) products are formed at once in ``SubGram.block``
+#: (32,768 entries of T = 8 candidates: 16 MB of products).
+_BLOCK_PRODUCTS = 32768 * 64
 
 
 class SubGram:
@@ -95,18 +96,20 @@ class SubGram:
     def __init__(self, bases, ops, scales):
         self.terms = []
         self.ops = [op.tocsc() for op in ops]  # column slices, for ``shared``
+        self.n_samples = ops[0].shape[0]
         for b, op, sc in zip(bases, ops, scales):
             coo = op.tocsr().tocoo()
             order = np.lexsort((coo.col, coo.row))
-            self.terms.append((coo.row[order], coo.col[order], coo.data[order], b.features, 1.0 / sc))
-        self.n_samples = ops[0].shape[0]
+            row = coo.row[order].astype(np.int64)
+            starts = np.searchsorted(row, np.arange(self.n_samples + 1))  # each sample's run of entries
+            self.terms.append((row, starts, coo.col[order], coo.data[order], b.features, 1.0 / sc))
         self.positions = None
         self.penalty = None
 
     def diagonal(self) -> np.ndarray:
         """(S, K) the diagonals (the position term and the penalty are added by their owners)."""
         out: float | np.ndarray = 0.0  # 0.0 + the first term: its dtype (as a Python float is weak)
-        for rows, cols, vals, feats, weight in self.terms:
+        for rows, _, cols, vals, feats, weight in self.terms:
             sq = np.einsum("kmc,kmc->mk", feats, feats)  # (m, K)
             out = out + weight * np.stack(
                 [np.bincount(rows, weights=vals * sq[cols, j], minlength=self.n_samples) for j in range(feats.shape[0])], axis=1
@@ -116,23 +119,25 @@ class SubGram:
 
     def block(self, cand: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """(S, T, T) each sample's Gram matrix over its characters ``cand`` (S, T); with ``rows``
-        (sorted, unique), only those samples' (cand (len(rows), T))."""
+        (a sample may repeat, each time with other characters), the Gram matrix of sample
+        ``rows[i]`` over ``cand[i]`` (cand (len(rows), T))."""
         s, t = cand.shape
         out = np.zeros((s, t, t))
-        at = None
-        if rows is not None:
-            at = np.full(self.n_samples, -1, dtype=np.int64)
-            at[rows] = np.arange(len(rows))
-        for every, cols, vals, feats, weight in self.terms:
-            r_all = every if at is None else at[every]
-            keep = slice(None) if at is None else r_all >= 0
-            r_all, cols, vals = r_all[keep], cols[keep], vals[keep]
-            for a in range(0, len(r_all), _BLOCK_ENTRIES):
-                r, c, v = r_all[a : a + _BLOCK_ENTRIES], cols[a : a + _BLOCK_ENTRIES], vals[a : a + _BLOCK_ENTRIES]
-                f = feats[cand[r], c[:, None]]  # (B, T, 3): the candidates' features at each entry's site
-                prod = np.einsum("btc,buc->btu", f, f) * (weight * v)[:, None, None]
-                first = np.r_[0, np.flatnonzero(np.diff(r)) + 1]  # rows are sorted: sum each run
-                out[r[first]] += np.add.reduceat(prod, first, axis=0)
+        step = max(1, _BLOCK_PRODUCTS // (t * t))
+        for every, starts, cols, vals, feats, weight in self.terms:
+            if rows is None:
+                owner, entry = every, None
+            else:  # each row's run of the operator's entries, one after the other
+                first, count = starts[rows], starts[np.asarray(rows) + 1] - starts[rows]
+                owner = np.repeat(np.arange(s), count)
+                entry = np.arange(len(owner)) + np.repeat(first - (np.cumsum(count) - count), count)
+            for a in range(0, len(owner), step):
+                r = owner[a : a + step]
+                e = slice(a, a + step) if entry is None else entry[a : a + step]
+                f = feats[cand[r], cols[e][:, None]]  # (B, T, 3): the characters' features at each entry's site
+                prod = np.matmul(f, f.transpose(0, 2, 1)) * (weight * vals[e])[:, None, None]
+                head = np.r_[0, np.flatnonzero(np.diff(r)) + 1]  # each owner's entries are one run: sum it
+                out[r[head]] += np.add.reduceat(prod, head, axis=0)
         return self._finish(out, cand, rows)
 
     def shared(self, chars: np.ndarray) -> np.ndarray:
@@ -141,9 +146,9 @@ class SubGram:
         ``aggregate_gram``), instead of once per region entry as ``block``."""
         u = len(chars)
         out = np.zeros((self.n_samples, u * u))
-        for op, (_, _, _, feats, weight) in zip(self.ops, self.terms):
+        for op, (_, _, _, _, feats, weight) in zip(self.ops, self.terms):
             f = feats[chars]  # (u, m, 3)
-            step = max(1, _BLOCK_ENTRIES * 8 // (u * u))
+            step = max(1, _BLOCK_PRODUCTS // (8 * u * u))
             for a in range(0, f.shape[1], step):
                 g = np.ascontiguousarray(f[:, a : a + step].transpose(1, 0, 2))  # (sites, u, 3)
                 out += op[:, a : a + step] @ (weight * np.matmul(g, g.transpose(0, 2, 1)).reshape(-1, u * u))

@@ -238,8 +238,14 @@ class PositionTerm:
 
     def with_frame(self, linear: np.ndarray, constant: np.ndarray, y: np.ndarray):
         """The samples' forms with the position term of the sculpt's region means y."""
-        mass = self.mass
-        return (linear + mass[:, None] * np.einsum("skc,sc->sk", self.means, y), constant + mass * np.einsum("sc,sc->s", y, y))
+        return framed(linear, constant, self.mass, self.means, y)
+
+
+def framed(linear: np.ndarray, constant: np.ndarray, mass: np.ndarray, means: np.ndarray, y: np.ndarray):
+    """Forms (linear (S, T), constant (S,)) with the position term of the region means ``y``
+    (S, 3), the characters' ``means`` (S, T, 3) and the regions' weights ``mass`` (S,)
+    (``PositionTerm.with_frame``, for any rows of it)."""
+    return (linear + mass[:, None] * np.einsum("skc,sc->sk", means, y), constant + mass * np.einsum("sc,sc->s", y, y))
 
 
 def refined_frame(

@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from ...geometry.candidates import POOL_RATE, POOL_ROUNDS, POOL_RTOL, PoolSpace, _energy
-from ...geometry.regions import PADDING_COST, RegionLists, padded_unary, region_bp, region_lists, set_codes
+from ...geometry.regions import PADDING_COST, RegionLists, padded_unary, region_bp, region_lists
 from ...model import PoolStats
 from ..problem import over_characters
 from ..unary import unary_costs
@@ -54,48 +54,90 @@ class SharedPool(PrunedLists):
         return pick
 
 
+#: Gram entries (samples x T^2) formed per call of the rounds' fits: 16 MB, and their forms.
+_FIT_ENTRIES = 2_000_000
+
+
 class _RegionCosts:
-    """The unary costs of the regions' lists: each (sample, set) fitted once over all rounds,
-    over the Gram blocks of its region's characters."""
+    """The unary costs of the regions' lists: each (sample, set) fitted once over all rounds, from
+    the Gram block of the set's own characters at the sample; the fits made are kept as sorted
+    keys (set id * S + sample) and their costs, nothing per set the lists name but do not fit."""
 
     def __init__(self, search: SharedPool, task: LabellingTask):
         self.search, self.task = search, task
-        self.known: dict[tuple[int, ...], np.ndarray] = {}  # a set -> (S,) its fits (NaN: not yet)
+        self.n_samples, k = task.forms.linear.shape
+        self.base = k + 1
+        self.codes = np.empty(0, dtype=np.int64)  # sorted codes of the sets seen
+        self.ids = np.empty(0, dtype=np.int64)  # and their ids (in the order first seen)
+        self.keys = np.empty(0, dtype=np.int64)  # sorted (sample, set) fits made
+        self.costs = np.empty(0)
         self.fitted = 0  # (sample, set) fits made
 
     def of(self, lists: RegionLists) -> np.ndarray:
         """(S, M) every sample's cost of every label of its list (padded labels: ``PADDING_COST``)."""
         sets = lists.sets
         n, m, nk = sets.shape
-        codes = set_codes(sets)
-        _, at, inv = np.unique(codes.ravel(), return_index=True, return_inverse=True)
-        keys, inv = sets.reshape(-1, nk)[at], inv.reshape(n, m)
-        blank = np.full(n, np.nan)
-        table = np.stack([self.known.get(tuple(k), blank) for k in keys.tolist()])  # (U, S)
-        cost = table[inv, np.arange(n)[:, None]]
+        if float(self.base) ** nk >= 2.0**62:
+            raise ValueError(f"{self.base - 1} characters in sets of {nk} have more sets than 64-bit codes")
         real = np.arange(m)[None, :] < lists.count[:, None]
-        missing = np.isnan(cost) & real
-        if missing.any():
-            self._fit(lists, keys, inv, missing, table)
-            cost = table[inv, np.arange(n)[:, None]]
-            for i, key in enumerate(keys.tolist()):
-                self.known[tuple(key)] = table[i]
-        return padded_unary(np.where(real, cost, PADDING_COST), lists.count)
+        codes = sets[real].astype(np.int64) @ self.base ** np.arange(nk, dtype=np.int64)  # sum c_i base^i
+        keys = self._set_ids(codes) * n + np.nonzero(real)[0]
+        at = np.minimum(np.searchsorted(self.keys, keys), max(len(self.keys) - 1, 0))
+        known = self.keys[at] == keys if len(self.keys) else np.zeros(len(keys), dtype=bool)
+        if not known.all():
+            new, first = np.unique(keys[~known], return_index=True)
+            self._fit(new, sets[real][~known][first])
+            at = np.searchsorted(self.keys, keys)
+        cost = np.full((n, m), PADDING_COST)
+        cost[real] = self.costs[at]
+        return padded_unary(cost, lists.count)
 
-    def _fit(self, lists: RegionLists, keys: np.ndarray, inv: np.ndarray, missing: np.ndarray, table: np.ndarray) -> None:
-        """Fit the ``missing`` (S, M) labels into ``table`` (U, S): per region, its samples that
-        miss any, over the sets they miss, with Gram matrices over those sets' characters only
-        (a region's list names a few of the library's characters: forming every sample's Gram
-        over every character any list names grew as K squared)."""
-        region, task = lists.region, self.task
-        need = np.flatnonzero(missing.any(axis=1))
-        for r in np.unique(region[need]).tolist():
-            at = need[region[need] == r]
-            ids = np.unique(inv[at][missing[at]])
-            chars = np.unique(keys[ids])
-            cand = np.broadcast_to(chars, (len(at), len(chars)))
-            gram, linear, constant, moving = over_characters(task.layout, task.forms, task.target, task.problem.shift, cand, rows=at)
-            space = PoolSpace(subsets=np.searchsorted(chars, keys[ids]))
-            got = unary_costs(gram, linear, constant, space, threads=self.search.threads, transitions=moving)
-            table[ids[:, None], at[None, :]] = got.T
-            self.fitted += got.size
+    def _set_ids(self, codes: np.ndarray) -> np.ndarray:
+        """Each set's id (its code ``codes`` first seen in this or an earlier round: the next id)."""
+        u, inv = np.unique(codes, return_inverse=True)
+        at = np.minimum(np.searchsorted(self.codes, u), max(len(self.codes) - 1, 0))
+        fresh = u[self.codes[at] != u] if len(self.codes) else u
+        if fresh.size:
+            codes, ids = np.r_[self.codes, fresh], np.r_[self.ids, len(self.ids) + np.arange(len(fresh))]
+            order = np.argsort(codes, kind="stable")
+            self.codes, self.ids = codes[order], ids[order]
+        return self.ids[np.searchsorted(self.codes, u)][inv]
+
+    def _fit(self, keys: np.ndarray, sets: np.ndarray) -> None:
+        """Fit the (sample, set) pairs ``keys`` (sorted, unique; ``sets`` (P, n_k) their sets) into
+        the kept fits: each sample's Gram block over the characters of the sets it misses (a
+        region's list names a few of the library's characters), the samples with as many of them
+        together (one call per count, in chunks of ``_FIT_ENTRIES``: a Python loop over the
+        regions cost more than the fits), then each pair's fit from its sample's block."""
+        n, k = self.n_samples, self.base - 1
+        samples = keys % n
+        pair_chars = samples[:, None] * k + sets  # (sample, character) codes
+        held = np.unique(pair_chars)  # each sample's characters, sorted, one run per sample
+        who, first, width = np.unique(held // k, return_index=True, return_counts=True)
+        at = np.searchsorted(who, samples)  # each pair's sample among ``who``
+        local = np.searchsorted(held, pair_chars) - first[at][:, None]  # its set in its sample's characters
+        costs = np.empty(len(keys))
+        slot = np.empty(len(who), dtype=np.int64)
+        for t in np.unique(width).tolist():
+            group = np.flatnonzero(width == t)
+            step = max(1, _FIT_ENTRIES // (t * t))
+            for a in range(0, len(group), step):
+                part = group[a : a + step]
+                slot[part] = np.arange(len(part))
+                mine = np.flatnonzero(np.isin(at, part))
+                costs[mine] = self._fit_block(who[part], held[first[part][:, None] + np.arange(t)] % k, slot[at[mine]], local[mine])
+        merged = np.r_[self.keys, keys]
+        order = np.argsort(merged, kind="stable")
+        self.keys, self.costs = merged[order], np.r_[self.costs, costs][order]
+        self.fitted += len(keys)
+
+    def _fit_block(self, rows: np.ndarray, chars: np.ndarray, owner: np.ndarray, local: np.ndarray) -> np.ndarray:
+        """(P,) the fits of the pairs of sample ``rows[owner[i]]`` and the set ``chars[owner[i]][local[i]]``,
+        from the samples' problems over their characters ``chars`` (len(rows), T)."""
+        task = self.task
+        gram, linear, constant, moving = over_characters(task.layout, task.forms, task.target, task.problem.shift, chars, rows=rows)
+        g = gram[owner[:, None, None], local[:, :, None], local[:, None, :]]
+        moving = None if moving is None else moving.at(owner, local)
+        one = PoolSpace(subsets=np.arange(local.shape[1])[None, :])  # each pair's one set, in its own characters
+        got = unary_costs(g, linear[owner[:, None], local], constant[owner], one, threads=self.search.threads, transitions=moving)
+        return got[:, 0]

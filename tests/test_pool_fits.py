@@ -1,0 +1,132 @@
+"""The region rounds' fits (``compose.labelling.pool._RegionCosts``): every missing (sample, set)
+fit of a round made at once from the Gram blocks of each set's own characters, equal to the
+per-region fits over each region's characters and to the exhaustive search's fits of the same
+sets, each made once over all rounds and nothing kept but the fits made."""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+import numpy as np
+import pytest
+
+import procedural
+from blendsynth import SynthOptions, compose
+from blendsynth.compose.problem import over_characters
+from blendsynth.compose.unary import unary_costs
+from blendsynth.geometry.candidates import PoolSpace
+from blendsynth.geometry.regions import PADDING_COST, region_lists
+
+pool = import_module("blendsynth.compose.labelling.pool")
+
+
+def _captured(set_size: int):
+    """(search, task, chosen, best own sets) of a pruned composition's rounds (position and
+    transition terms on), the rounds themselves not run."""
+    layout = procedural.face_layout(24, 24, eyeballs=True, sphere_res=5)
+    chars, _ = procedural.character_family(layout, procedural.random_params(12, seed=4))
+    rng = np.random.default_rng(2)
+    sculpt = np.einsum("k,knc->nc", rng.dirichlet(np.ones(12)), chars.neutrals)
+    sculpt = sculpt + 0.002 * np.ptp(sculpt) * rng.normal(size=sculpt.shape)
+    seen = {}
+
+    def keep(self, task, pick, own):
+        best = own[np.arange(len(task.unary)), np.argmin(task.unary, axis=1)]
+        seen.update(search=self, task=task, chosen=pick.chosen.copy(), best=best)
+        return pick
+
+    real = pool.SharedPool._improve
+    pool.SharedPool._improve = keep
+    try:
+        compose(chars, sculpt, SynthOptions(label_search="pruned", set_size=set_size, samples=150))
+    finally:
+        pool.SharedPool._improve = real
+    return seen
+
+
+@pytest.fixture(scope="module", params=[2, 3])
+def rounds(request):
+    return _captured(request.param)
+
+
+def _rounds_lists(seen, count=3, seed=0):
+    """The lists of ``count`` rounds, each of the captured labelling with a tenth of the samples
+    moved to other samples' best own sets (regions of one sample; new sets in each round's lists)."""
+    rng = np.random.default_rng(seed)
+    edges, chosen, best = seen["task"].layout.sampling.edges, seen["chosen"].copy(), seen["best"]
+    out = []
+    for _ in range(count):
+        moved = rng.choice(len(chosen), max(1, len(chosen) // 10), replace=False)
+        chosen[moved] = best[rng.choice(len(chosen), len(moved))]
+        out.append(region_lists(chosen, edges, best))
+    return out
+
+
+def _per_region(search, task, lists):
+    """(S, M) the costs the rounds made before: per region, its samples over its characters."""
+    sets, region = lists.sets, lists.region
+    n, m, nk = sets.shape
+    real = np.arange(m)[None, :] < lists.count[:, None]
+    out = np.full((n, m), PADDING_COST)
+    for r in np.unique(region).tolist():
+        at = np.flatnonzero(region == r)
+        chars = np.unique(sets[at][real[at]])
+        cand = np.broadcast_to(chars, (len(at), len(chars)))
+        gram, linear, constant, moving = over_characters(task.layout, task.forms, task.target, task.problem.shift, cand, rows=at)
+        keys, inv = np.unique(sets[at].reshape(-1, nk), axis=0, return_inverse=True)
+        got = unary_costs(gram, linear, constant, PoolSpace(subsets=np.searchsorted(chars, keys)), threads=1, transitions=moving)
+        out[at] = np.where(real[at], got[np.arange(len(at))[:, None], inv.reshape(len(at), m)], PADDING_COST)
+    return out
+
+
+def _exhaustive(task, lists):
+    """(S, M) every sample's fits of its list's sets from its Gram matrix over every character."""
+    n, k = task.forms.linear.shape
+    sets = lists.sets
+    real = np.arange(sets.shape[1])[None, :] < lists.count[:, None]
+    every = np.broadcast_to(np.arange(k), (n, k))
+    gram, linear, constant, moving = over_characters(task.layout, task.forms, task.target, task.problem.shift, every)
+    keys, inv = np.unique(sets.reshape(-1, sets.shape[2]), axis=0, return_inverse=True)
+    got = unary_costs(gram, linear, constant, PoolSpace(subsets=keys), threads=1, transitions=moving)
+    return np.where(real, got[np.arange(n)[:, None], inv.reshape(real.shape)], PADDING_COST)
+
+
+def test_the_rounds_fits_equal_the_per_region_and_the_exhaustive_fits_of_the_same_sets(rounds):
+    task = rounds["task"]
+    assert task.forms.moving is not None and task.layout.positions is not None and task.problem.shift is not None
+    costs = pool._RegionCosts(rounds["search"], task)
+    for lists in _rounds_lists(rounds, count=2):
+        sizes = np.bincount(lists.region)
+        assert sizes.min() == 1 and sizes.max() > 10  # regions of one sample and of many
+        assert (lists.count < lists.sets.shape[1]).any()  # padded lists
+        got = costs.of(lists)
+        assert np.allclose(got, _per_region(rounds["search"], task, lists), rtol=1e-9, atol=0)
+        assert np.allclose(got, _exhaustive(task, lists), rtol=1e-9, atol=0)
+
+
+def _pairs(lists):
+    """Every (sample, set) of the lists' real labels."""
+    return {(s, tuple(x)) for s in range(len(lists.count)) for x in lists.sets[s, : lists.count[s]].tolist()}
+
+
+def test_a_sample_set_pair_is_fitted_once_over_all_rounds_and_only_the_fits_made_are_kept(rounds):
+    costs = pool._RegionCosts(rounds["search"], rounds["task"])
+    first, second, _ = _rounds_lists(rounds)
+    a = costs.of(first)
+    assert costs.fitted == len(_pairs(first)) == len(costs.keys) == len(costs.costs)
+    assert np.array_equal(costs.of(first), a) and costs.fitted == len(_pairs(first))  # nothing fitted again
+    costs.of(second)
+    assert costs.fitted == len(_pairs(first) | _pairs(second)) == len(costs.keys)  # only the new pairs
+
+
+def test_a_samples_gram_blocks_over_other_characters_each_time_equal_its_gram_gathered(rounds):
+    sub, n = rounds["task"].layout.sub_gram, len(rounds["chosen"])
+    k = rounds["task"].forms.linear.shape[1]
+    full = sub.block(np.broadcast_to(np.arange(k), (n, k)))
+    rng = np.random.default_rng(5)
+    rows = np.sort(rng.choice(n, 3 * n))  # samples repeated, and some absent
+    cand = np.stack([rng.choice(k, 3, replace=False) for _ in rows])
+    want = full[rows[:, None, None], cand[:, :, None], cand[:, None, :]]
+    assert np.allclose(sub.block(cand, rows), want, rtol=1e-10, atol=0)
+    shuffled = rng.permutation(len(rows))  # in any order
+    assert np.allclose(sub.block(cand[shuffled], rows[shuffled]), want[shuffled], rtol=1e-10, atol=0)
