@@ -23,6 +23,7 @@ only through the (S, K) single-character costs.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from itertools import combinations
 
@@ -79,9 +80,22 @@ def candidate_characters(single: np.ndarray, edges: np.ndarray, count: int) -> n
     return np.take_along_axis(part, order, axis=1)
 
 
-#: Region-site entries times T^2 whose (T, T) products are formed at once in ``SubGram.block``
-#: (32,768 entries of T = 8 candidates: 16 MB of products).
+#: Features (entries x T x 3) gathered at once in ``SubGram.block``, and (u^2 / 8 at a site) in
+#: ``SubGram.shared``: 16 MB.
 _BLOCK_PRODUCTS = 32768 * 64
+
+
+def _by_width(count: np.ndarray, t: int) -> Iterator[np.ndarray]:
+    """The rows of ``SubGram.block`` in parts of about as many sites ``count`` (within a factor
+    of sqrt 2: the padding to a part's most stays small), each part's features at most
+    ``_BLOCK_PRODUCTS``."""
+    order = np.argsort(count, kind="stable")
+    bins = np.ceil(2.0 * np.log2(np.maximum(count[order], 1)))
+    edges = np.r_[0, np.flatnonzero(np.diff(bins)) + 1, len(order)]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        step = max(1, _BLOCK_PRODUCTS // max(1, 3 * t * int(count[order[hi - 1]])))
+        for a in range(lo, hi, step):
+            yield order[a : min(a + step, hi)]
 
 
 class SubGram:
@@ -102,7 +116,7 @@ class SubGram:
             order = np.lexsort((coo.col, coo.row))
             row = coo.row[order].astype(np.int64)
             starts = np.searchsorted(row, np.arange(self.n_samples + 1))  # each sample's run of entries
-            self.terms.append((row, starts, coo.col[order], coo.data[order], b.features, 1.0 / sc))
+            self.terms.append((row, starts, coo.col[order], coo.data[order], np.ascontiguousarray(b.features), 1.0 / sc))
         self.positions = None
         self.penalty = None
 
@@ -120,24 +134,25 @@ class SubGram:
     def block(self, cand: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """(S, T, T) each sample's Gram matrix over its characters ``cand`` (S, T); with ``rows``
         (a sample may repeat, each time with other characters), the Gram matrix of sample
-        ``rows[i]`` over ``cand[i]`` (cand (len(rows), T))."""
+        ``rows[i]`` over ``cand[i]`` (cand (len(rows), T)).
+
+        Per sample, G = A^T (v A) with A (3 W, T) its characters' features at the W sites its
+        operator reads (v their weights; rows padded to the most sites with weight 0): one
+        batched product over all its sites, not a (T, T) product per site summed after."""
         s, t = cand.shape
+        at = np.arange(s) if rows is None else np.asarray(rows)
         out = np.zeros((s, t, t))
-        step = max(1, _BLOCK_PRODUCTS // (t * t))
-        for every, starts, cols, vals, feats, weight in self.terms:
-            if rows is None:
-                owner, entry = every, None
-            else:  # each row's run of the operator's entries, one after the other
-                first, count = starts[rows], starts[np.asarray(rows) + 1] - starts[rows]
-                owner = np.repeat(np.arange(s), count)
-                entry = np.arange(len(owner)) + np.repeat(first - (np.cumsum(count) - count), count)
-            for a in range(0, len(owner), step):
-                r = owner[a : a + step]
-                e = slice(a, a + step) if entry is None else entry[a : a + step]
-                f = feats[cand[r], cols[e][:, None]]  # (B, T, 3): the characters' features at each entry's site
-                prod = np.matmul(f, f.transpose(0, 2, 1)) * (weight * vals[e])[:, None, None]
-                head = np.r_[0, np.flatnonzero(np.diff(r)) + 1]  # each owner's entries are one run: sum it
-                out[r[head]] += np.add.reduceat(prod, head, axis=0)
+        for _, starts, cols, vals, feats, weight in self.terms:
+            count = starts[at + 1] - starts[at]
+            sites = feats.reshape(-1, 3)  # (K m, 3): character k's site c at k m + c
+            for part in _by_width(count, t):
+                w = np.arange(count[part[-1]])[None, :]
+                real = w < count[part, None]
+                e = np.where(real, starts[at[part], None] + w, 0)  # (b, W) each row's entries
+                f = sites.take(cand[part, :, None] * feats.shape[1] + cols[e][:, None, :], axis=0)  # (b, T, W, 3)
+                v = np.where(real, weight * vals[e], 0.0)[:, None, :, None]
+                fa = f.reshape(len(e), t, -1)
+                out[part] += np.matmul(fa, (f * v).reshape(len(e), t, -1).transpose(0, 2, 1))
         return self._finish(out, cand, rows)
 
     def shared(self, chars: np.ndarray) -> np.ndarray:

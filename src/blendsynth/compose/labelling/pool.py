@@ -113,9 +113,13 @@ class _RegionCosts:
         samples = keys % n
         pair_chars = samples[:, None] * k + sets  # (sample, character) codes
         held = np.unique(pair_chars)  # each sample's characters, sorted, one run per sample
-        who, first, width = np.unique(held // k, return_index=True, return_counts=True)
+        first = np.r_[0, np.flatnonzero(np.diff(held // k)) + 1]
+        who, width = held[first] // k, np.diff(np.r_[first, len(held)])
         at = np.searchsorted(who, samples)  # each pair's sample among ``who``
         local = np.searchsorted(held, pair_chars) - first[at][:, None]  # its set in its sample's characters
+        by = width[at] * len(who) + at  # the pairs by their sample's width, then sample
+        order = np.argsort(by, kind="stable")
+        by = by[order]
         costs = np.empty(len(keys))
         slot = np.empty(len(who), dtype=np.int64)
         for t in np.unique(width).tolist():
@@ -124,7 +128,8 @@ class _RegionCosts:
             for a in range(0, len(group), step):
                 part = group[a : a + step]
                 slot[part] = np.arange(len(part))
-                mine = np.flatnonzero(np.isin(at, part))
+                lo, hi = np.searchsorted(by, [t * len(who) + part[0], t * len(who) + part[-1] + 1])
+                mine = order[lo:hi]
                 costs[mine] = self._fit_block(who[part], held[first[part][:, None] + np.arange(t)] % k, slot[at[mine]], local[mine])
         merged = np.r_[self.keys, keys]
         order = np.argsort(merged, kind="stable")
