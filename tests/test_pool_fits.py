@@ -130,3 +130,11 @@ def test_a_samples_gram_blocks_over_other_characters_each_time_equal_its_gram_ga
     assert np.allclose(sub.block(cand, rows), want, rtol=1e-10, atol=0)
     shuffled = rng.permutation(len(rows))  # in any order
     assert np.allclose(sub.block(cand[shuffled], rows[shuffled]), want[shuffled], rtol=1e-10, atol=0)
+
+
+def test_sets_too_many_for_64_bit_codes_are_refused_by_name(rounds):
+    costs = pool._RegionCosts(rounds["search"], rounds["task"])
+    lists = _rounds_lists(rounds, count=1)[0]
+    costs.base = 2**32  # as if the library held 2^32 - 1 characters
+    with pytest.raises(ValueError, match=f"{2**32 - 1} characters in sets of {lists.sets.shape[2]}"):
+        costs.of(lists)

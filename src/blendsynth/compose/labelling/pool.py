@@ -69,8 +69,8 @@ class _RegionCosts:
         self.base = k + 1
         self.codes = np.empty(0, dtype=np.int64)  # sorted codes of the sets seen
         self.ids = np.empty(0, dtype=np.int64)  # and their ids (in the order first seen)
-        self.keys = np.empty(0, dtype=np.int64)  # sorted (sample, set) fits made
-        self.costs = np.empty(0)
+        self.keys = np.empty(0, dtype=np.int64)  # the fits made, sorted: set id * S + sample
+        self.costs = np.empty(0)  # and their costs
         self.fitted = 0  # (sample, set) fits made
 
     def of(self, lists: RegionLists) -> np.ndarray:
@@ -78,7 +78,7 @@ class _RegionCosts:
         sets = lists.sets
         n, m, nk = sets.shape
         if float(self.base) ** nk >= 2.0**62:
-            raise ValueError(f"{self.base - 1} characters in sets of {nk} have more sets than 64-bit codes")
+            raise ValueError(f"{self.base - 1} characters in sets of {nk} make more sets than 64-bit codes hold")
         real = np.arange(m)[None, :] < lists.count[:, None]
         codes = sets[real].astype(np.int64) @ self.base ** np.arange(nk, dtype=np.int64)  # sum c_i base^i
         keys = self._set_ids(codes) * n + np.nonzero(real)[0]
