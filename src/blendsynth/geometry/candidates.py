@@ -23,6 +23,7 @@ only through the (S, K) single-character costs.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from itertools import combinations
 
@@ -79,8 +80,22 @@ def candidate_characters(single: np.ndarray, edges: np.ndarray, count: int) -> n
     return np.take_along_axis(part, order, axis=1)
 
 
-#: Region-site entries whose (T, T) products are formed at once in ``SubGram.block``.
-_BLOCK_ENTRIES = 32768
+#: Features (entries x T x 3) gathered at once in ``SubGram.block``, and (u^2 / 8 at a site) in
+#: ``SubGram.shared``: 16 MB.
+_BLOCK_PRODUCTS = 32768 * 64
+
+
+def _by_width(count: np.ndarray, t: int) -> Iterator[np.ndarray]:
+    """The rows of ``SubGram.block`` in parts of about as many sites ``count`` (within a factor
+    of sqrt 2: the padding to a part's most stays small), each part's features at most
+    ``_BLOCK_PRODUCTS``."""
+    order = np.argsort(count, kind="stable")
+    bins = np.ceil(2.0 * np.log2(np.maximum(count[order], 1)))
+    edges = np.r_[0, np.flatnonzero(np.diff(bins)) + 1, len(order)]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        step = max(1, _BLOCK_PRODUCTS // max(1, 3 * t * int(count[order[hi - 1]])))
+        for a in range(lo, hi, step):
+            yield order[a : min(a + step, hi)]
 
 
 class SubGram:
@@ -95,18 +110,20 @@ class SubGram:
     def __init__(self, bases, ops, scales):
         self.terms = []
         self.ops = [op.tocsc() for op in ops]  # column slices, for ``shared``
+        self.n_samples = ops[0].shape[0]
         for b, op, sc in zip(bases, ops, scales):
             coo = op.tocsr().tocoo()
             order = np.lexsort((coo.col, coo.row))
-            self.terms.append((coo.row[order], coo.col[order], coo.data[order], b.features, 1.0 / sc))
-        self.n_samples = ops[0].shape[0]
+            row = coo.row[order].astype(np.int64)
+            starts = np.searchsorted(row, np.arange(self.n_samples + 1))  # each sample's run of entries
+            self.terms.append((row, starts, coo.col[order], coo.data[order], np.ascontiguousarray(b.features), 1.0 / sc))
         self.positions = None
         self.penalty = None
 
     def diagonal(self) -> np.ndarray:
         """(S, K) the diagonals (the position term and the penalty are added by their owners)."""
         out: float | np.ndarray = 0.0  # 0.0 + the first term: its dtype (as a Python float is weak)
-        for rows, cols, vals, feats, weight in self.terms:
+        for rows, _, cols, vals, feats, weight in self.terms:
             sq = np.einsum("kmc,kmc->mk", feats, feats)  # (m, K)
             out = out + weight * np.stack(
                 [np.bincount(rows, weights=vals * sq[cols, j], minlength=self.n_samples) for j in range(feats.shape[0])], axis=1
@@ -116,23 +133,26 @@ class SubGram:
 
     def block(self, cand: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
         """(S, T, T) each sample's Gram matrix over its characters ``cand`` (S, T); with ``rows``
-        (sorted, unique), only those samples' (cand (len(rows), T))."""
+        (a sample may repeat, each time with other characters), the Gram matrix of sample
+        ``rows[i]`` over ``cand[i]`` (cand (len(rows), T)).
+
+        Per sample, G = A^T (v A) with A (3 W, T) its characters' features at the W sites its
+        operator reads (v their weights; rows padded to the most sites with weight 0): one
+        batched product over all its sites, not a (T, T) product per site summed after."""
         s, t = cand.shape
+        at = np.arange(s) if rows is None else np.asarray(rows)
         out = np.zeros((s, t, t))
-        at = None
-        if rows is not None:
-            at = np.full(self.n_samples, -1, dtype=np.int64)
-            at[rows] = np.arange(len(rows))
-        for every, cols, vals, feats, weight in self.terms:
-            r_all = every if at is None else at[every]
-            keep = slice(None) if at is None else r_all >= 0
-            r_all, cols, vals = r_all[keep], cols[keep], vals[keep]
-            for a in range(0, len(r_all), _BLOCK_ENTRIES):
-                r, c, v = r_all[a : a + _BLOCK_ENTRIES], cols[a : a + _BLOCK_ENTRIES], vals[a : a + _BLOCK_ENTRIES]
-                f = feats[cand[r], c[:, None]]  # (B, T, 3): the candidates' features at each entry's site
-                prod = np.einsum("btc,buc->btu", f, f) * (weight * v)[:, None, None]
-                first = np.r_[0, np.flatnonzero(np.diff(r)) + 1]  # rows are sorted: sum each run
-                out[r[first]] += np.add.reduceat(prod, first, axis=0)
+        for _, starts, cols, vals, feats, weight in self.terms:
+            count = starts[at + 1] - starts[at]
+            sites = feats.reshape(-1, 3)  # (K m, 3): character k's site c at k m + c
+            for part in _by_width(count, t):
+                w = np.arange(count[part[-1]])[None, :]
+                real = w < count[part, None]
+                e = np.where(real, starts[at[part], None] + w, 0)  # (b, W) each row's entries
+                f = sites.take(cand[part, :, None] * feats.shape[1] + cols[e][:, None, :], axis=0)  # (b, T, W, 3)
+                v = np.where(real, weight * vals[e], 0.0)[:, None, :, None]
+                fa = f.reshape(len(e), t, -1)
+                out[part] += np.matmul(fa, (f * v).reshape(len(e), t, -1).transpose(0, 2, 1))
         return self._finish(out, cand, rows)
 
     def shared(self, chars: np.ndarray) -> np.ndarray:
@@ -141,9 +161,9 @@ class SubGram:
         ``aggregate_gram``), instead of once per region entry as ``block``."""
         u = len(chars)
         out = np.zeros((self.n_samples, u * u))
-        for op, (_, _, _, feats, weight) in zip(self.ops, self.terms):
+        for op, (_, _, _, _, feats, weight) in zip(self.ops, self.terms):
             f = feats[chars]  # (u, m, 3)
-            step = max(1, _BLOCK_ENTRIES * 8 // (u * u))
+            step = max(1, _BLOCK_PRODUCTS // (8 * u * u))
             for a in range(0, f.shape[1], step):
                 g = np.ascontiguousarray(f[:, a : a + step].transpose(1, 0, 2))  # (sites, u, 3)
                 out += op[:, a : a + step] @ (weight * np.matmul(g, g.transpose(0, 2, 1)).reshape(-1, u * u))
