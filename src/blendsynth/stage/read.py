@@ -45,13 +45,20 @@ from .units import Units, prim_units, unit_conversion
 
 #: what this module is: the character reader (opening stages is ``files``, arguments ``refs``, units
 #: ``units``, meshes, skins and shapes their own modules, which the package imports from their homes)
-__all__ = ["CharacterSource", "character_units"]
+__all__ = ["CharacterSource", "character_mesh_names", "character_units"]
 
 
 def character_units(text: str) -> tuple[float, str]:
     """(metersPerUnit, upAxis) of the character a stage argument names, as the job reads them."""
     src = CharacterSource(StageRef.parse(text), Usd.TimeCode.Default(), "character")
     return src.meters_per_unit, src.up_axis
+
+
+def character_mesh_names(text: str) -> list[str]:
+    """The names of the Mesh prims of the character a stage argument names (its meshes' last path
+    components, as the job matches a target's meshes to it by name), sorted; nothing else is read."""
+    src = CharacterSource(StageRef.parse(text), Usd.TimeCode.Default(), "character")
+    return sorted(prim.GetName() for prim in src.mesh_prims())
 
 
 #: Opinions a recipe's own prim may add over the character it references without being
@@ -175,15 +182,14 @@ class CharacterSource:
         self.conversion = unit_conversion(self.units, target.units, convert, self.ref.file, target.ref.file)
 
     # -- meshes ------------------------------------------------------------------------
+    def mesh_prims(self) -> list[Usd.Prim]:
+        """The Mesh prims under the character's root, its expressions' scope left out."""
+        scope = self.root.GetPath().AppendChild(tokens.EXPRESSIONS_SCOPE)
+        return [prim for prim in Usd.PrimRange(self.root) if not prim.GetPath().HasPrefix(scope) and prim.IsA(UsdGeom.Mesh)]
+
     def find_meshes(self) -> None:
         root_path = self.root.GetPath()
-        scope = root_path.AppendChild(tokens.EXPRESSIONS_SCOPE)
-        found = []
-        for prim in Usd.PrimRange(self.root):
-            if prim.GetPath().HasPrefix(scope):
-                continue
-            if prim.IsA(UsdGeom.Mesh):
-                found.append(prim)
+        found = self.mesh_prims()
         if not found:
             broken = composition_errors(self.stage, root_path)
             if broken:

@@ -32,6 +32,7 @@ from ...job.rig import synthesize_rig
 from ...job.session import PREVIEW_TRANSFER, Session, SolveResult
 from ...options import JobOptions, SynthOptions
 from ...stage.arrays import InbetweenArrays
+from ...stage.read import character_mesh_names
 from . import scene_io
 from .request import job_request
 from .settings import set_legend
@@ -274,6 +275,7 @@ class Live:
             shutil.rmtree(self.folder, ignore_errors=True)
             raise
         self.sculpt_name = s.sculpt.name
+        self.parts = set(character_mesh_names(req.target))  # the sculpt's meshes the job reads (request.sculpt_parts)
         self.worker = Worker(req.target, list(req.training), req.options, req.job)
         self.last: np.ndarray | None = None
         self.dirty = True
@@ -289,7 +291,7 @@ class Live:
         sculpt = context.scene.blendsynth.sculpt
         if sculpt is None:
             raise InputError(f"live: the sculpt {self.sculpt_name!r} is no longer chosen; choose it again and turn live on")
-        return scene_io.sculpt_objects(sculpt)
+        return scene_io.sculpt_objects(sculpt, self.parts)
 
     def sculpt_points(self, context: bpy.types.Context) -> np.ndarray:
         depsgraph = context.evaluated_depsgraph_get()

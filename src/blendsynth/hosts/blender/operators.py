@@ -8,6 +8,7 @@ options, and the result comes back through Blender's USD importer into ``scene.b
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import tempfile
@@ -195,11 +196,31 @@ def _set_aside(paths: list[str]) -> list[tuple[str, str | None]]:
     return out
 
 
+class Warned(logging.Handler):
+    """The warnings blendsynth logs (``LOGGER``) while it is installed (``with Warned(operator):``),
+    each one line in the operator's report area (a training mesh left out, say)."""
+
+    def __init__(self, operator: bpy.types.Operator):
+        super().__init__(logging.WARNING)
+        self.operator = operator
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.operator.report({"WARNING"}, record.getMessage())
+
+    def __enter__(self) -> Warned:
+        LOGGER.addHandler(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        LOGGER.removeHandler(self)
+
+
 def reported(operator: bpy.types.Operator, work: Callable[[], str]) -> set[str]:
     """Run ``work()`` (which returns the line to report) for an operator: its line in Blender's
-    report area and FINISHED, or the failure's one line and CANCELLED."""
+    report area and FINISHED, or the failure's one line and CANCELLED; its warnings (``Warned``) before."""
     try:
-        line = work()
+        with Warned(operator):
+            line = work()
     except Exception as e:  # noqa: BLE001 - every failure is one line in the report area
         operator.report({"ERROR"}, one_line(e))
         return {"CANCELLED"}
@@ -252,7 +273,8 @@ class BLENDSYNTH_OT_synthesize(bpy.types.Operator):
         bar shows its step, and Esc cancels it."""
         self._folder = tempfile.mkdtemp(prefix="blendsynth-")
         try:
-            self._job = BackgroundJob(job_request(context, self._folder))
+            with Warned(self):
+                self._job = BackgroundJob(job_request(context, self._folder))
         except Exception as e:  # noqa: BLE001
             shutil.rmtree(self._folder, ignore_errors=True)
             self.report({"ERROR"}, one_line(e))

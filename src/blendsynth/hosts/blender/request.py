@@ -11,7 +11,8 @@ from typing import TYPE_CHECKING
 
 from ...errors import InputError
 from ...job import SynthRequest
-from ...stage.read import character_units
+from ...log import LOGGER
+from ...stage.read import character_mesh_names, character_units
 from . import scene_io
 from .settings import options_from_settings
 
@@ -60,10 +61,23 @@ def job_request(
         units = character_units(training[0])[0]  # Blender keeps an imported file's numbers: its unit (decision 022)
     else:
         raise InputError("no training library: choose a folder of USD characters or a collection in the blendsynth panel")
-    objects = scene_io.sculpt_objects(s.sculpt)
+    objects = sculpt_parts(s.sculpt, training)
     target = scene_io.write_scene_character(
         context, objects, os.path.join(folder, f"{prefix}sculpt.usdc"), "Sculpt", units, shape_keys=False
     )
     options, job = options_from_settings(s)
     output = output or os.path.join(folder, f"{result_name(s.sculpt)}.usdc")
     return SynthRequest(target=target, training=training, output=output, options=options, job=job, save_recipe=save_recipe)
+
+
+def sculpt_parts(sculpt: bpy.types.Object, training: list[str]) -> list[bpy.types.Object]:
+    """The sculpt's meshes the job reads (``scene_io.sculpt_parts``: of a sculpt of several meshes,
+    those named as the first training character's); the others named in one warning (``LOGGER``)."""
+    several = len(scene_io.sculpt_meshes(sculpt)) > 1
+    parts, left_out = scene_io.sculpt_parts(sculpt, character_mesh_names(training[0]) if several else None)
+    if left_out:
+        LOGGER.warning(
+            f"the sculpt {sculpt.name!r} leaves out {', '.join(o.name for o in left_out)}: no training character has a mesh "
+            "of that name (name it as theirs to synthesize it too)"
+        )
+    return parts

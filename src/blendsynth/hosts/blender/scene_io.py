@@ -13,12 +13,13 @@ from __future__ import annotations
 import dataclasses
 import os
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 
 import bpy
 import numpy as np
 
 from ...errors import InputError
+from ...log import LOGGER
 from ...stage.arrays import InbetweenArrays, MeshArrays, SkeletonArrays, write_character
 
 
@@ -76,30 +77,123 @@ def mesh_arrays(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, *, shape_
 
 def shown_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
     """(n, 3) world-space points of mesh object ``obj`` as the viewport shows it (modifiers and
-    shape-key mix applied); an InputError when its modifiers change the number of points."""
+    shape-key mix applied), at its own topology: under a Subdivision or Multires modifier, its
+    cage (``cage_points``); an InputError when another modifier changes the number of points."""
     n = len(obj.data.vertices)
-    evaluated = obj.evaluated_get(depsgraph)
-    shown = evaluated.to_mesh()
-    try:
-        if len(shown.vertices) != n:
-            raise InputError(
-                f"the sculpt {obj.name!r} shows {len(shown.vertices)} points with its modifiers but its mesh has {n}; "
-                "apply or disable the modifiers that change its topology"
-            )
-        points = _co(shown, n)
-    finally:
-        evaluated.to_mesh_clear()
+    points = _evaluated(obj, depsgraph)
+    if len(points) != n and any(m.type in SUBDIVIDING and m.show_viewport for m in obj.modifiers):
+        points = cage_points(obj, depsgraph, points)
+    if len(points) != n:
+        others = [m.name for m in obj.modifiers if m.show_viewport and m.type not in SUBDIVIDING]
+        raise InputError(
+            f"the sculpt {obj.name!r} shows {len(points)} points with its modifiers but its mesh has {n}; "
+            f"apply or disable the modifiers that change its topology ({', '.join(others) or 'none but Subdivision and Multires'})"
+        )
     return _world(points, np.array(obj.matrix_world))
 
 
-def sculpt_objects(obj: bpy.types.Object) -> list[bpy.types.Object]:
-    """The sculpt's meshes: the object itself when a mesh, and the meshes parented under it
-    (a head with its eyes and teeth, or an Empty holding them), by name."""
+#: the modifiers a sculpt is read through at its own topology (``cage_points``): a Subdivision's
+#: cage is the mesh without it, a Multires' sculpt is its displacement at the base mesh's points
+SUBDIVIDING = ("SUBSURF", "MULTIRES")
+
+
+def _evaluated(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
+    """(m, 3) object-space points of ``obj`` as ``depsgraph`` evaluates it."""
+    evaluated = obj.evaluated_get(depsgraph)
+    shown = evaluated.to_mesh()
+    try:
+        return _co(shown, len(shown.vertices))
+    finally:
+        evaluated.to_mesh_clear()
+
+
+def cage_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, shown: np.ndarray) -> np.ndarray:
+    """(n, 3) object-space points of a sculpt under Subdivision / Multires modifiers, at its own
+    (the training) topology; ``shown`` (m, 3): ``obj`` as the viewport shows it.
+
+    The cage is ``obj`` evaluated without those modifiers (its shape keys and other modifiers
+    applied). A Multires sculpt also keeps its displacement at the base points: Blender's
+    subdivided mesh starts with the base mesh's n points (where its limit surface passes them),
+    and a Multires without displacement is a Subdivision of its levels on the limit surface, so
+    ``cage + shown[:n] - smooth[:n]`` (``smooth``: ``obj`` with each Multires replaced by that
+    Subdivision) is the cage moved as the sculpt moved the surface there, exactly the cage when
+    nothing is sculpted. The stand-ins are temporary objects sharing ``obj``'s mesh, removed
+    after; the artist's object, its modifiers and its mesh are never changed."""
+    n = len(obj.data.vertices)
+    multires = [m for m in obj.modifiers if m.type == "MULTIRES" and m.show_viewport]
+    cage = _stand_in(obj, subdivide=False)
+    smooth = _stand_in(obj, subdivide=True) if multires else None
+    try:
+        depsgraph.update()
+        points = _evaluated(cage, depsgraph)
+        if smooth is not None and len(points) == n:
+            undisplaced = _evaluated(smooth, depsgraph)
+            if len(undisplaced) != len(shown):
+                raise InputError(
+                    f"the sculpt {obj.name!r}: its Multires shows {len(shown)} points where its Subdivision would show "
+                    f"{len(undisplaced)}; set its Multires levels as sculpted (or apply its base) and try again"
+                )
+            points = points + shown[:n] - undisplaced[:n]
+        return points
+    finally:
+        for stand_in in (cage, smooth):
+            if stand_in is not None:
+                bpy.data.objects.remove(stand_in, do_unlink=True)
+
+
+def _stand_in(obj: bpy.types.Object, *, subdivide: bool) -> bpy.types.Object:
+    """A temporary copy of ``obj`` (sharing its mesh) in the scene, with its Subdivision and
+    Multires modifiers removed (``subdivide``: each shown Multires replaced, in place, by the
+    Subdivision of the levels it shows, on the limit surface, with its quality and boundary)."""
+    copy = obj.copy()
+    bpy.context.scene.collection.objects.link(copy)
+    for k, m in reversed(list(enumerate(copy.modifiers))):
+        if m.type not in SUBDIVIDING:
+            continue
+        if subdivide and m.type == "MULTIRES" and m.show_viewport:
+            levels = m.sculpt_levels if obj.mode == "SCULPT" else m.levels
+            quality, boundary, creases = m.quality, m.boundary_smooth, m.use_creases
+            copy.modifiers.remove(m)
+            sub = copy.modifiers.new("blendsynth_smooth", "SUBSURF")
+            sub.levels, sub.quality, sub.boundary_smooth, sub.use_creases, sub.use_limit_surface = levels, quality, boundary, creases, True
+            copy.modifiers.move(len(copy.modifiers) - 1, k)
+        elif not (subdivide and m.type == "SUBSURF"):
+            copy.modifiers.remove(m)
+    return copy
+
+
+def sculpt_meshes(obj: bpy.types.Object) -> list[bpy.types.Object]:
+    """Every mesh of the sculpt: the object itself when a mesh, and the meshes under it, by name."""
     found = [obj] if obj.type == "MESH" else []
     found += [o for o in obj.children_recursive if o.type == "MESH"]
     if not found:
         raise InputError(f"the sculpt {obj.name!r} is a {obj.type.lower()} object with no mesh under it; choose a mesh object")
     return sorted(found, key=lambda o: o.name)
+
+
+def sculpt_objects(obj: bpy.types.Object, parts: Collection[str] | None = None) -> list[bpy.types.Object]:
+    """The sculpt's meshes the job reads (``sculpt_parts``: ``parts`` the training characters'
+    mesh names; None: all of them)."""
+    return sculpt_parts(obj, parts)[0]
+
+
+def sculpt_parts(obj: bpy.types.Object, parts: Collection[str] | None) -> tuple[list[bpy.types.Object], list[bpy.types.Object]]:
+    """(the sculpt's parts, its meshes left out). A sculpt of one mesh is that mesh. Of several
+    (a head with its eyes and teeth under it, or an Empty holding them), its parts are the meshes
+    named as a training character's (``parts``: their names; Blender's ``.001`` left out), the
+    others (hair, a prop) are left out; with no mesh so named (a library of one mesh per
+    character, named otherwise), a sculpt that is a mesh is that mesh alone. None: every mesh is a part."""
+    meshes = sculpt_meshes(obj)
+    if parts is None or len(meshes) == 1:
+        return meshes, []
+    chosen = [o for o in meshes if stem(base_name(o.name)) in parts]
+    if not chosen and obj.type == "MESH":
+        chosen = [obj]
+    if not chosen:
+        raise InputError(
+            f"the sculpt {obj.name!r} has no mesh named as the training characters' ({', '.join(sorted(parts))}); name its meshes as theirs"
+        )
+    return chosen, [o for o in meshes if o not in chosen]
 
 
 def write_scene_character(
@@ -206,24 +300,42 @@ def write_collection(
 ) -> list[str]:
     """A training collection as stage files: one per child collection (a character of several
     meshes), or, with none, one per mesh object that has shape keys; the objects in ``leave_out``
-    (the result and what is under it) are no character's."""
-    if collection.children:
-        groups = [
-            (c.name, sorted((o for o in c.all_objects if o.type == "MESH" and o not in leave_out), key=lambda o: o.name))
-            for c in collection.children
-        ]
-    else:
-        groups = [(o.name, [o]) for o in collection.objects if o.type == "MESH" and o.data.shape_keys and o not in leave_out]
-    groups = [(name, objs) for name, objs in groups if objs]
+    (the result and what is under it) are no character's. The meshes left out otherwise (without
+    shape keys; beside child collections) are named in one warning (``LOGGER``)."""
+    groups, skipped = collection_characters(collection, leave_out)
+    if skipped:
+        LOGGER.warning(skipped)
     if len(groups) < 2:
         raise InputError(
             f"collection {collection.name!r} holds {len(groups)} character(s); blendsynth needs at least 2 "
-            "(child collections of meshes, or mesh objects with shape keys)"
+            "(child collections of meshes, or mesh objects with shape keys)" + (f"; {skipped}" if skipped else "")
         )
     return [
         write_scene_character(context, objs, os.path.join(folder, f"{stem(name)}.usdc"), stem(name), meters_per_unit, shape_keys=True)
         for name, objs in groups
     ]
+
+
+def collection_characters(
+    collection: bpy.types.Collection, leave_out: frozenset[bpy.types.Object] = frozenset()
+) -> tuple[list[tuple[str, list[bpy.types.Object]]], str | None]:
+    """([(character, its mesh objects)], the line naming the meshes that are no character's, or None)
+    of a training collection (``write_collection``)."""
+    meshes = [o for o in collection.objects if o.type == "MESH" and o not in leave_out]
+    if collection.children:
+        groups = [
+            (c.name, sorted((o for o in c.all_objects if o.type == "MESH" and o not in leave_out), key=lambda o: o.name))
+            for c in collection.children
+        ]
+        why = "meshes beside its child collections, and each child collection is one character"
+        out = meshes
+    else:
+        groups = [(o.name, [o]) for o in meshes if o.data.shape_keys]
+        why = "no shape keys, so no expressions to learn from"
+        out = [o for o in meshes if not o.data.shape_keys]
+    names = sorted(o.name for o in out)
+    skipped = f"collection {collection.name!r} leaves out {', '.join(names)}: {why}" if names else None
+    return [(name, objs) for name, objs in groups if objs], skipped
 
 
 def training_files(folder: str) -> list[str]:

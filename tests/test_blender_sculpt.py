@@ -1,0 +1,123 @@
+"""Sculpts as artists make them (issue 40, review finding 8), headless through the bpy wheel:
+under a Subdivision or a sculpted Multires, with a mesh of their own under them, and training
+collections holding meshes that are no character's."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from pxr import Usd, UsdGeom
+
+import procedural
+from blender_helpers import HERE, avatar_files, needs_bpy, step_json
+from usd_helpers import SAMPLES
+
+CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
+
+
+def run_sculpt_step(step: str, spec: dict, tmp_path) -> dict:
+    """Run one step of bpy_sculpt_steps.py in a fresh Blender; the JSON it printed."""
+    (tmp_path / "job").mkdir(exist_ok=True)
+    spec = {
+        "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
+        "training_dir": str(_library(tmp_path)),
+        "job_folder": str(tmp_path / "job"),
+        **spec,
+    }
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    res = subprocess.run(
+        [sys.executable, os.path.join(HERE, "bpy_sculpt_steps.py"), step, str(tmp_path / "spec.json")], capture_output=True, text=True
+    )
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    return {**step_json(res.stdout, f"BLENDSYNTH_{step.upper()}"), "stdout": res.stdout}
+
+
+def _library(tmp_path):
+    library = tmp_path / "library"
+    if not library.exists():
+        library.mkdir()
+        for name in CHARACTERS:
+            shutil.copy(os.path.join(SAMPLES, f"{name}.usdc"), library)
+    return library
+
+
+def _meshes(path: str) -> dict[str, np.ndarray]:
+    """{Mesh prim name: (n, 3) points} of a stage."""
+    stage = Usd.Stage.Open(path)
+    return {
+        p.GetName(): np.asarray(UsdGeom.Mesh(p).GetPointsAttr().Get(), dtype=np.float64) for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)
+    }
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_a_sculpt_under_a_subdivision_or_a_multires_is_read_at_its_cage_with_the_multires_sculpting_and_the_artists_object_untouched(
+    tmp_path,
+):
+    """Under a Subdivision of 2 levels the job's sculpt is the bare mesh's, to the float; under a
+    Multires of 2 levels not yet sculpted, too; sculpted (Blender's own Reshape moves its top level
+    by a bump), the sculpt is the mesh moved by that bump where its surface passes each point
+    (1e-5 of the diagonal), the mesh's points, modifiers and levels as the artist left them, and
+    Synthesize makes the result; a Decimate is still one line naming it."""
+    seen = run_sculpt_step("subdivided", {}, tmp_path)
+    targets = {k: _meshes(v) for k, v in seen["targets"].items()}
+    (bare,) = targets["bare"].values()
+    (subdivision,) = targets["subdivision"].values()
+    (multires,) = targets["multires"].values()
+    (sculpted,) = targets["sculpted"].values()
+    diagonal = float(np.linalg.norm(np.ptp(bare, axis=0)))
+    assert seen["subdivision_shown"] > 4 * len(bare) and seen["subdivision_kept"]
+    assert np.array_equal(subdivision, bare)
+    assert np.abs(multires - bare).max() < 1e-6 * diagonal  # a Multires with nothing sculpted is its base mesh
+    stroke = seen["stroke"]
+    assert stroke["reshaped"] < 1e-5  # Blender's Reshape sculpted the top level as asked
+    world = np.array(seen["world"])
+    top = np.array(stroke["top"])[: len(bare)]  # the top level starts with the base mesh's points, on its surface
+    d2 = ((top - np.array(stroke["centre"])) ** 2).sum(axis=1) / stroke["radius"] ** 2
+    bump = np.zeros_like(top)
+    bump[:, 2] = stroke["height"] * np.exp(-d2)  # in the sculpt's object space
+    moved = bump @ world[:3, :3].T  # the job's stage has Blender's numbers, world space (decision 022)
+    assert np.abs(sculpted - bare - moved).max() < 1e-5 * diagonal
+    assert np.count_nonzero(np.linalg.norm(sculpted - bare, axis=1) > 1e-3 * diagonal) > 10
+    assert seen["sculpted_kept"] and seen["sculpted_kept_by_synthesize"]
+    assert seen["error"] is None and seen["result"] == "Face_blendsynth"
+    assert "Decimate" in seen["decimate_error"] and "apply or disable the modifiers that change its topology" in seen["decimate_error"]
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_a_sculpt_leaves_out_a_mesh_of_its_own_no_training_character_has_and_a_collection_names_the_meshes_it_leaves_out(tmp_path):
+    """The sample sculpt with a Hair mesh under it synthesizes, the Hair left out in one warning;
+    the avatars' sculpt (four meshes under an Empty) with a Hat reads its four parts; a training
+    collection names in one line the meshes it leaves out (beside its child collections, or
+    without shape keys), and with one character left refuses, naming them."""
+    params = procedural.random_params(5, seed=3)
+    characters, sculpt = avatar_files(str(tmp_path), params[:4], params[4])
+    spec = {"characters": characters, "avatar_sculpt": sculpt, "flat": characters["avatar0"]}
+    seen = run_sculpt_step("parts", spec, tmp_path)
+    face = seen["face"]
+    assert list(_meshes(face["target"])) == ["Face"]
+    assert face["warnings"] == [
+        "the sculpt 'Face' leaves out Hair: no training character has a mesh of that name (name it as theirs to synthesize it too)"
+    ]
+    assert face["error"] is None and face["result"] == "Face_blendsynth"
+    assert "Warning: the sculpt 'Face' leaves out Hair" in seen["stdout"]  # the operator's report
+    avatar = seen["avatar"]
+    assert sorted(_meshes(avatar["target"])) == ["EyeL", "EyeR", "Head", "Teeth"]
+    assert avatar["warnings"] == [
+        "collection 'Library' leaves out Stray: meshes beside its child collections, and each child collection is one character",
+        "the sculpt 'Sculpt' leaves out Hat: no training character has a mesh of that name (name it as theirs to synthesize it too)",
+    ]
+    flat = seen["flat"]
+    assert flat["training"] == ["Head.usdc", "Teeth.usdc"]
+    assert flat["warnings"] == ["collection 'Flat' leaves out EyeL, EyeR: no shape keys, so no expressions to learn from"]
+    assert flat["one_left"].strip() == (
+        "Error: collection 'Flat' holds 1 character(s); blendsynth needs at least 2 (child collections of meshes, or mesh objects "
+        "with shape keys); collection 'Flat' leaves out EyeL, EyeR, Teeth: no shape keys, so no expressions to learn from"
+    )
