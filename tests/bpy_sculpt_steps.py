@@ -3,6 +3,7 @@ artists make them, under Subdivision and Multires modifiers and with meshes unde
 
 python bpy_sculpt_steps.py subdivided SPEC.json  # the sample sculpt bare, under a Subdivision, under a sculpted Multires
 python bpy_sculpt_steps.py parts SPEC.json       # a sculpt with a mesh of its own under it; a collection with meshes left out
+python bpy_sculpt_steps.py numpy SPEC.json       # Synthesize from a textured library; which numpy, scipy and OpenImageIO ran it
 """
 
 import json
@@ -13,7 +14,7 @@ import sys
 import bpy
 import numpy as np
 
-from bpy_steps import _avatar_scene, _try, _with_sculpt, build, fresh
+from bpy_steps import _avatar_scene, _try, _with_sculpt, _world_keys, build, fresh
 
 
 def _state(obj) -> dict:
@@ -190,5 +191,29 @@ def parts(spec_path: str) -> None:
     print("BLENDSYNTH_PARTS " + json.dumps(out))
 
 
+def numpy_step(spec_path: str) -> None:
+    """Synthesize (the operator: the job and the result brought in) from the textured samples: the
+    result's keys and its skin's pixels to an .npz, the job's sculpt kept for the command line, and
+    the numpy (version, file) that ran it, with the modules that loaded numpy's C API."""
+    spec = json.load(open(spec_path))
+    ours, settings, _ = _with_sculpt(spec)
+    from blendsynth.hosts.blender.request import job_request
+
+    req = job_request(bpy.context, spec["job_folder"])
+    error = _try(bpy.ops.blendsynth.synthesize)
+    arrays = {f"key:{k}": v for k, v in _world_keys(settings.result).items()} if error is None else {}
+    for image in bpy.data.images:
+        arrays[f"image:{image.name}"] = np.array(image.pixels[:], dtype=np.float32).reshape(image.size[1], image.size[0], -1)
+    np.savez(spec["npz"], **arrays)
+    ours.unregister()
+    loaded = sorted(
+        m
+        for m in ("scipy.sparse.linalg", "OpenImageIO", "blendsynth.geometry._bp_kernel", "blendsynth.geometry._shape_kernel")
+        if m in sys.modules
+    )
+    seen = {"numpy": [np.__version__, np.__file__], "error": error, "target": req.target, "training": list(req.training), "loaded": loaded}
+    print("BLENDSYNTH_NUMPY " + json.dumps(seen))
+
+
 if __name__ == "__main__":
-    {"subdivided": subdivided, "parts": parts}[sys.argv[1]](sys.argv[2])
+    {"subdivided": subdivided, "parts": parts, "numpy": numpy_step}[sys.argv[1]](sys.argv[2])

@@ -15,7 +15,7 @@ import pytest
 from pxr import Usd, UsdGeom
 
 import procedural
-from blender_helpers import HERE, avatar_files, needs_bpy, step_json
+from blender_helpers import HERE, avatar_files, mesh_shapes, needs_bpy, step_json
 from usd_helpers import SAMPLES
 
 CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
@@ -121,3 +121,82 @@ def test_a_sculpt_leaves_out_a_mesh_of_its_own_no_training_character_has_and_a_c
         "Error: collection 'Flat' holds 1 character(s); blendsynth needs at least 2 (child collections of meshes, or mesh objects "
         "with shape keys); collection 'Flat' leaves out EyeL, EyeR, Teeth: no shape keys, so no expressions to learn from"
     )
+
+
+#: the numpy Blender 4.2 ships in its own Python (its bundled site-packages)
+BLENDER_NUMPY = "1.26.4"
+
+
+@pytest.fixture(scope="session")
+def blender_numpy(request) -> str:
+    """A folder holding only numpy 1.26.4 for this Python (pip install --target, kept in pytest's
+    cache between runs); the test skips, saying why, when pip cannot get the wheel."""
+    folder = request.config.cache.mkdir(f"blender-numpy-{BLENDER_NUMPY}")
+    if not (folder / "numpy" / "__init__.py").exists():
+        cmd = [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--only-binary=:all:",
+            "--target",
+            str(folder),
+            f"numpy=={BLENDER_NUMPY}",
+        ]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        if res.returncode:
+            pytest.skip(
+                f"pip could not install numpy {BLENDER_NUMPY} (Blender 4.2's) for this Python: {res.stderr.strip().splitlines()[-1:]}"
+            )
+    return str(folder)
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_synthesize_runs_on_blender_4_2s_own_numpy_1_26_with_the_command_lines_result_and_skin(tmp_path, blender_numpy):
+    """Blender 4.2 ships numpy 1.26 and the extension never bundles one: Synthesize from the textured
+    samples in a Blender whose numpy is 1.26.4 (ahead of this environment's on the path; scipy,
+    OpenImageIO and blendsynth's C kernels loaded against it) gives `blendsynth synth`'s result
+    (run here on this environment's numpy) to 1e-6 of the diagonal and its skin maps to half a level."""
+    import OpenImageIO as oiio
+
+    from usd_helpers import run_cli
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([blender_numpy, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
+    (tmp_path / "job").mkdir()
+    spec = {
+        "sculpt": os.path.join(SAMPLES, "sculpt.usdc"),
+        "training_dir": os.path.join(SAMPLES, "textured"),
+        "job_folder": str(tmp_path / "job"),
+        "npz": str(tmp_path / "numpy.npz"),
+    }
+    (tmp_path / "spec.json").write_text(json.dumps(spec))
+    res = subprocess.run(
+        [sys.executable, os.path.join(HERE, "bpy_sculpt_steps.py"), "numpy", str(tmp_path / "spec.json")],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    seen = step_json(res.stdout, "BLENDSYNTH_NUMPY")
+    assert seen["numpy"][0] == BLENDER_NUMPY and seen["numpy"][1].startswith(blender_numpy), seen["numpy"]
+    assert seen["error"] is None
+    assert seen["loaded"] == ["OpenImageIO", "blendsynth.geometry._bp_kernel", "blendsynth.geometry._shape_kernel", "scipy.sparse.linalg"]
+    cli = tmp_path / "cli" / "New.usdc"
+    done = run_cli("synth", "--target", seen["target"], "--training", *seen["training"], "--output", str(cli), "--convert-units", "--quiet")
+    assert done.returncode == 0, done.stderr
+    stage = Usd.Stage.Open(str(cli))
+    neutral, offsets = mesh_shapes(stage, next(p for p in stage.Traverse() if p.IsA(UsdGeom.Mesh)))
+    got = dict(np.load(spec["npz"]))
+    diagonal = float(np.linalg.norm(np.ptp(neutral, axis=0)))
+    assert np.abs(got["key:Basis"] - neutral).max() < 1e-6 * diagonal
+    assert sorted(k[4:] for k in got if k.startswith("key:")) == sorted(["Basis", *offsets, "jawOpen/half"])  # its inbetween too
+    for name, off in offsets.items():
+        assert np.abs(got[f"key:{name}"] - got["key:Basis"] - off).max() < 1e-6 * diagonal, name
+    maps = sorted(f for f in os.listdir(cli.parent / "New_textures") if f.endswith(".png"))
+    assert maps and sorted(k[6:] for k in got if k.startswith("image:")) == maps
+    for name in maps:
+        want = oiio.ImageBuf(str(cli.parent / "New_textures" / name)).get_pixels(oiio.FLOAT)[::-1]  # Blender's rows go up
+        assert np.abs(got[f"image:{name}"][..., : want.shape[2]] - want).max() <= 0.5 / 255, name
