@@ -119,6 +119,14 @@ def subdivided(spec_path: str) -> None:
     out["error"] = _try(bpy.ops.blendsynth.synthesize)
     out["result"] = settings.result.name if settings.result else None
     out["sculpted_kept_by_synthesize"] = _state(sculpt)["modifiers"] == before["modifiers"] and np.array_equal(_shown(sculpt), shown)
+    from blendsynth.hosts.blender import live
+
+    bpy.ops.blendsynth.live(enable=True)  # live follows the sculpted Multires; reading it is no edit of it
+    out["live_done"] = live.wait(120)
+    following = live.get(bpy.context.scene)
+    following.step(bpy.context)
+    out["live_dirty_after_a_read"] = following.dirty
+    bpy.ops.blendsynth.live(enable=False)
     decimate = sculpt.modifiers.new("Decimate", "DECIMATE")
     decimate.ratio = 0.5
     out["decimate_error"] = _try(bpy.ops.blendsynth.synthesize)

@@ -64,7 +64,8 @@ def test_a_sculpt_under_a_subdivision_or_a_multires_is_read_at_its_cage_with_the
     Multires of 2 levels not yet sculpted, too; sculpted (Blender's own Reshape moves its top level
     by a bump), the sculpt is the mesh moved by that bump where its surface passes each point
     (1e-5 of the diagonal), the mesh's points, modifiers and levels as the artist left them, and
-    Synthesize makes the result; a Decimate is still one line naming it."""
+    Synthesize makes the result, live follows it (reading it is no edit: live does not read it
+    again and again); a Decimate is still one line naming it."""
     seen = run_sculpt_step("subdivided", {}, tmp_path)
     targets = {k: _meshes(v) for k, v in seen["targets"].items()}
     (bare,) = targets["bare"].values()
@@ -87,6 +88,7 @@ def test_a_sculpt_under_a_subdivision_or_a_multires_is_read_at_its_cage_with_the
     assert np.count_nonzero(np.linalg.norm(sculpted - bare, axis=1) > 1e-3 * diagonal) > 10
     assert seen["sculpted_kept"] and seen["sculpted_kept_by_synthesize"]
     assert seen["error"] is None and seen["result"] == "Face_blendsynth"
+    assert seen["live_done"] and not seen["live_dirty_after_a_read"]
     assert "Decimate" in seen["decimate_error"] and "apply or disable the modifiers that change its topology" in seen["decimate_error"]
 
 

@@ -310,8 +310,8 @@ class Live:
 
     def _read_sculpt(self, context) -> bool:
         """Submit the sculpt's points if they changed (True)."""
-        self.dirty = False
         points = self.sculpt_points(context)
+        self.dirty = False  # after the read: a sculpt under a Subdivision or Multires is read through stand-ins the handler sees
         if self.last is not None and np.array_equal(points, self.last):
             return False
         self.last = points
