@@ -121,8 +121,8 @@ def cage_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, shown: np
     after; the artist's object, its modifiers and its mesh are never changed."""
     n = len(obj.data.vertices)
     multires = [m for m in obj.modifiers if m.type == "MULTIRES" and m.show_viewport]
-    cage = _stand_in(obj, subdivide=False)
-    smooth = _stand_in(obj, subdivide=True) if multires else None
+    cage = _stand_in(obj, depsgraph.scene, subdivide=False)
+    smooth = _stand_in(obj, depsgraph.scene, subdivide=True) if multires else None
     try:
         depsgraph.update()
         points = _evaluated(cage, depsgraph)
@@ -141,12 +141,12 @@ def cage_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, shown: np
                 bpy.data.objects.remove(stand_in, do_unlink=True)
 
 
-def _stand_in(obj: bpy.types.Object, *, subdivide: bool) -> bpy.types.Object:
-    """A temporary copy of ``obj`` (sharing its mesh) in the scene, with its Subdivision and
+def _stand_in(obj: bpy.types.Object, scene: bpy.types.Scene, *, subdivide: bool) -> bpy.types.Object:
+    """A temporary copy of ``obj`` (sharing its mesh) in ``scene``, with its Subdivision and
     Multires modifiers removed (``subdivide``: each shown Multires replaced, in place, by the
     Subdivision of the levels it shows, on the limit surface, with its quality and boundary)."""
     copy = obj.copy()
-    bpy.context.scene.collection.objects.link(copy)
+    scene.collection.objects.link(copy)
     for k, m in reversed(list(enumerate(copy.modifiers))):
         if m.type not in SUBDIVIDING:
             continue
