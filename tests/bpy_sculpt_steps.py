@@ -116,6 +116,11 @@ def subdivided(spec_path: str) -> None:
     before, shown = _state(sculpt), _shown(sculpt)
     out["targets"]["sculpted"] = _target(folder, "sculpted")
     out["sculpted_kept"] = _state(sculpt) == before and np.array_equal(_shown(sculpt), shown)
+    bpy.context.view_layer.objects.active = sculpt
+    bpy.ops.object.mode_set(mode="SCULPT")  # the Multires shows its sculpt levels there
+    out["targets"]["sculpt_mode"] = _target(folder, "sculpt_mode")
+    out["sculpt_mode_kept"] = sculpt.mode == "SCULPT" and _state(sculpt)["modifiers"] == before["modifiers"]
+    bpy.ops.object.mode_set(mode="OBJECT")
     out["error"] = _try(bpy.ops.blendsynth.synthesize)
     out["result"] = settings.result.name if settings.result else None
     out["sculpted_kept_by_synthesize"] = _state(sculpt)["modifiers"] == before["modifiers"] and np.array_equal(_shown(sculpt), shown)

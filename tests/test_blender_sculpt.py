@@ -87,6 +87,8 @@ def test_a_sculpt_under_a_subdivision_or_a_multires_is_read_at_its_cage_with_the
     assert np.abs(sculpted - bare - moved).max() < 1e-5 * diagonal
     assert np.count_nonzero(np.linalg.norm(sculpted - bare, axis=1) > 1e-3 * diagonal) > 10
     assert seen["sculpted_kept"] and seen["sculpted_kept_by_synthesize"]
+    (in_sculpt_mode,) = targets["sculpt_mode"].values()
+    assert np.abs(in_sculpt_mode - sculpted).max() < 1e-6 * diagonal and seen["sculpt_mode_kept"]  # read in Sculpt Mode too
     assert seen["error"] is None and seen["result"] == "Face_blendsynth"
     assert seen["live_done"] and not seen["live_dirty_after_a_read"]
     assert "Decimate" in seen["decimate_error"] and "apply or disable the modifiers that change its topology" in seen["decimate_error"]

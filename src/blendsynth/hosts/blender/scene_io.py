@@ -80,9 +80,10 @@ def shown_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.nd
     shape-key mix applied), at its own topology: under a Subdivision or Multires modifier, its
     cage (``cage_points``); an InputError when another modifier changes the number of points."""
     n = len(obj.data.vertices)
-    points = _evaluated(obj, depsgraph)
-    if len(points) != n and any(m.type in SUBDIVIDING and m.show_viewport for m in obj.modifiers):
-        points = cage_points(obj, depsgraph, points)
+    if any(m.type in SUBDIVIDING and m.show_viewport for m in obj.modifiers):
+        points = cage_points(obj, depsgraph)
+    else:
+        points = _evaluated(obj, depsgraph)
     if len(points) != n:
         others = [m.name for m in obj.modifiers if m.show_viewport and m.type not in SUBDIVIDING]
         raise InputError(
@@ -107,58 +108,57 @@ def _evaluated(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndar
         evaluated.to_mesh_clear()
 
 
-def cage_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, shown: np.ndarray) -> np.ndarray:
+def cage_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
     """(n, 3) object-space points of a sculpt under Subdivision / Multires modifiers, at its own
-    (the training) topology; ``shown`` (m, 3): ``obj`` as the viewport shows it.
+    (the training) topology.
 
     The cage is ``obj`` evaluated without those modifiers (its shape keys and other modifiers
     applied). A Multires sculpt also keeps its displacement at the base points: Blender's
     subdivided mesh starts with the base mesh's n points (where its limit surface passes them),
     and a Multires without displacement is a Subdivision of its levels on the limit surface, so
-    ``cage + shown[:n] - smooth[:n]`` (``smooth``: ``obj`` with each Multires replaced by that
-    Subdivision) is the cage moved as the sculpt moved the surface there, exactly the cage when
-    nothing is sculpted. The stand-ins are temporary objects sharing ``obj``'s mesh, removed
-    after; the artist's object, its modifiers and its mesh are never changed."""
+    ``cage + top[:n] - smooth[:n]`` (``top``: the Multires at its top level, where the sculpting
+    is; ``smooth``: that Subdivision instead) is the cage moved as the sculpt moved the surface
+    there, exactly the cage when nothing is sculpted, whatever level the viewport or Sculpt Mode
+    shows. All three are temporary objects sharing ``obj``'s mesh, in object mode, removed after;
+    the artist's object, its modifiers and its mesh are never changed."""
     n = len(obj.data.vertices)
-    multires = [m for m in obj.modifiers if m.type == "MULTIRES" and m.show_viewport]
-    cage = _stand_in(obj, depsgraph.scene, subdivide=False)
-    smooth = _stand_in(obj, depsgraph.scene, subdivide=True) if multires else None
+    multires = any(m.type == "MULTIRES" and m.show_viewport and m.total_levels for m in obj.modifiers)
+    stand_ins = [_stand_in(obj, depsgraph.scene, way) for way in (("cage", "top", "smooth") if multires else ("cage",))]
     try:
         depsgraph.update()
-        points = _evaluated(cage, depsgraph)
-        if smooth is not None and len(points) == n:
-            undisplaced = _evaluated(smooth, depsgraph)
-            if len(undisplaced) != len(shown):
+        points, *sculpted = [_evaluated(o, depsgraph) for o in stand_ins]
+        if sculpted and len(points) == n:
+            top, smooth = sculpted
+            if len(top) != len(smooth) or len(top) < n:
                 raise InputError(
-                    f"the sculpt {obj.name!r}: its Multires shows {len(shown)} points where its Subdivision would show "
-                    f"{len(undisplaced)}; set its Multires levels as sculpted (or apply its base) and try again"
+                    f"the sculpt {obj.name!r}: its Multires has {len(top)} points at its top level where a Subdivision of "
+                    f"its levels has {len(smooth)}; apply its base (or its modifiers after it) and try again"
                 )
-            points = points + shown[:n] - undisplaced[:n]
+            points = points + top[:n] - smooth[:n]
         return points
     finally:
-        for stand_in in (cage, smooth):
-            if stand_in is not None:
-                bpy.data.objects.remove(stand_in, do_unlink=True)
+        for stand_in in stand_ins:
+            bpy.data.objects.remove(stand_in, do_unlink=True)
 
 
-def _stand_in(obj: bpy.types.Object, scene: bpy.types.Scene, *, subdivide: bool) -> bpy.types.Object:
-    """A temporary copy of ``obj`` (sharing its mesh) in ``scene``, with its Subdivision and
-    Multires modifiers removed (``subdivide``: each shown Multires replaced, in place, by the
-    Subdivision of the levels it shows, on the limit surface, with its quality and boundary)."""
+def _stand_in(obj: bpy.types.Object, scene: bpy.types.Scene, way: str) -> bpy.types.Object:
+    """A temporary copy of ``obj`` (sharing its mesh) in ``scene``, without its Subdivision
+    modifiers, and its shown Multires modifiers: removed (``way`` "cage"), at their top level
+    ("top"), or each replaced, in place, by a Subdivision of those levels on the limit surface, with
+    its quality and boundary ("smooth")."""
     copy = obj.copy()
     scene.collection.objects.link(copy)
     for k, m in reversed(list(enumerate(copy.modifiers))):
-        if m.type not in SUBDIVIDING:
-            continue
-        if subdivide and m.type == "MULTIRES" and m.show_viewport:
-            levels = m.sculpt_levels if obj.mode == "SCULPT" else m.levels
-            quality, boundary, creases = m.quality, m.boundary_smooth, m.use_creases
+        if m.type == "SUBSURF" or (m.type == "MULTIRES" and (way == "cage" or not m.show_viewport)):
+            copy.modifiers.remove(m)
+        elif m.type == "MULTIRES" and way == "top":
+            m.levels = m.total_levels
+        elif m.type == "MULTIRES":
+            levels, quality, boundary, creases = m.total_levels, m.quality, m.boundary_smooth, m.use_creases
             copy.modifiers.remove(m)
             sub = copy.modifiers.new("blendsynth_smooth", "SUBSURF")
             sub.levels, sub.quality, sub.boundary_smooth, sub.use_creases, sub.use_limit_surface = levels, quality, boundary, creases, True
             copy.modifiers.move(len(copy.modifiers) - 1, k)
-        elif not (subdivide and m.type == "SUBSURF"):
-            copy.modifiers.remove(m)
     return copy
 
 
