@@ -121,6 +121,9 @@ def subdivided(spec_path: str) -> None:
     out["targets"]["sculpt_mode"] = _target(folder, "sculpt_mode")
     out["sculpt_mode_kept"] = sculpt.mode == "SCULPT" and _state(sculpt)["modifiers"] == before["modifiers"]
     bpy.ops.object.mode_set(mode="OBJECT")
+    sculpt.modifiers["Multires"].levels = 0  # the viewport shows the base mesh: the sculpting is still the sculpt's
+    out["targets"]["level_0"] = _target(folder, "level_0")
+    sculpt.modifiers["Multires"].levels = 2
     out["error"] = _try(bpy.ops.blendsynth.synthesize)
     out["result"] = settings.result.name if settings.result else None
     out["sculpted_kept_by_synthesize"] = _state(sculpt)["modifiers"] == before["modifiers"] and np.array_equal(_shown(sculpt), shown)

@@ -63,7 +63,8 @@ def test_a_sculpt_under_a_subdivision_or_a_multires_is_read_at_its_cage_with_the
     """Under a Subdivision of 2 levels the job's sculpt is the bare mesh's, to the float; under a
     Multires of 2 levels not yet sculpted, too; sculpted (Blender's own Reshape moves its top level
     by a bump), the sculpt is the mesh moved by that bump where its surface passes each point
-    (1e-5 of the diagonal), the mesh's points, modifiers and levels as the artist left them, and
+    (1e-5 of the diagonal), the same in Sculpt Mode and with the viewport at level 0, the mesh's
+    points, modifiers and levels as the artist left them, and
     Synthesize makes the result, live follows it (reading it is no edit: live does not read it
     again and again); a Decimate is still one line naming it."""
     seen = run_sculpt_step("subdivided", {}, tmp_path)
@@ -89,6 +90,8 @@ def test_a_sculpt_under_a_subdivision_or_a_multires_is_read_at_its_cage_with_the
     assert seen["sculpted_kept"] and seen["sculpted_kept_by_synthesize"]
     (in_sculpt_mode,) = targets["sculpt_mode"].values()
     assert np.abs(in_sculpt_mode - sculpted).max() < 1e-6 * diagonal and seen["sculpt_mode_kept"]  # read in Sculpt Mode too
+    (at_level_0,) = targets["level_0"].values()
+    assert np.abs(at_level_0 - sculpted).max() < 1e-6 * diagonal  # and with the viewport at the base level
     assert seen["error"] is None and seen["result"] == "Face_blendsynth"
     assert seen["live_done"] and not seen["live_dirty_after_a_read"]
     assert "Decimate" in seen["decimate_error"] and "apply or disable the modifiers that change its topology" in seen["decimate_error"]
