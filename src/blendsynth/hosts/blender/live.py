@@ -346,6 +346,7 @@ class Live:
             raise
         s = context.scene.blendsynth
         self.sculpt_name = s.sculpt.name
+        self.sculpt_parts = [o.name for o, _ in sculpt_meshes(s, req.training, warn=False)]  # job_request warned
         self.inputs = inputs_of(s)
         return Worker(req, folder, generation)
 
@@ -364,7 +365,11 @@ class Live:
         sculpt = context.scene.blendsynth.sculpt
         if sculpt is None:
             raise InputError(f"live: the sculpt {self.sculpt_name!r} is no longer chosen; choose it again and turn live on")
-        return [o for o, _ in sculpt_meshes(context.scene.blendsynth)]  # the meshes the job's sculpt has, in its order
+        objects = [bpy.data.objects.get(name) for name in self.sculpt_parts]
+        gone = [name for name, o in zip(self.sculpt_parts, objects) if o is None or context.scene not in o.users_scene]
+        if gone:
+            raise InputError(f"live: the sculpt's mesh {gone[0]!r} is no longer in the scene; turn live off and on again")
+        return objects  # the meshes the job's sculpt has, in its order (looked up by name: none kept across ticks)
 
     def sculpt_points(self, context: bpy.types.Context) -> np.ndarray:
         """The sculpt's points as the viewport shows them (in Edit Mode too: the evaluated mesh
@@ -400,8 +405,8 @@ class Live:
 
     def _read_sculpt(self, context) -> bool:
         """Submit the sculpt's points if they changed (True)."""
-        self.dirty = False
         points = self.sculpt_points(context)
+        self.dirty = False  # after the read: a sculpt under a Subdivision or Multires is read through stand-ins the handler sees
         if self.last is not None and np.array_equal(points, self.last):
             return False
         self.last = points

@@ -10,6 +10,7 @@ bar, Esc sets the job's ``Cancel`` token); from a script, here to its end.
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import tempfile
@@ -248,11 +249,31 @@ def refuse_publish_path(s: bpy.types.PropertyGroup, output: str, side: list[str]
         raise InputError(f"{output}: publishing would replace the training character {clash}; publish elsewhere")
 
 
+class Warned(logging.Handler):
+    """The warnings blendsynth logs (``LOGGER``) while it is installed (``with Warned(operator):``),
+    each one line in the operator's report area (a training mesh left out, say)."""
+
+    def __init__(self, operator: bpy.types.Operator):
+        super().__init__(logging.WARNING)
+        self.operator = operator
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.operator.report({"WARNING"}, record.getMessage())
+
+    def __enter__(self) -> Warned:
+        LOGGER.addHandler(self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        LOGGER.removeHandler(self)
+
+
 def reported(operator: bpy.types.Operator, work: Callable[[], str]) -> set[str]:
     """Run ``work()`` (which returns the line to report) for an operator: its line in Blender's
-    report area and FINISHED, or the failure's one line and CANCELLED."""
+    report area and FINISHED, or the failure's one line and CANCELLED; its warnings (``Warned``) before."""
     try:
-        line = work()
+        with Warned(operator):
+            line = work()
     except Exception as e:  # noqa: BLE001 - every failure is one line in the report area
         operator.report({"ERROR"}, one_line(e))
         return {"CANCELLED"}
@@ -281,7 +302,8 @@ class OnWorkerThread:
         error; ``clean()`` runs last, whatever happened. CANCELLED with the one line if it cannot start."""
         self._end, self._clean = end, clean
         try:
-            self._job = begin()
+            with Warned(self):  # what blendsynth warns of while the job starts (a mesh left out): one line each
+                self._job = begin()
         except Exception as e:  # noqa: BLE001 - every failure is one line in the report area
             clean()
             self.report({"ERROR"}, one_line(e))  # type: ignore[attr-defined]  # (bpy.types.Operator's)

@@ -12,7 +12,9 @@ from typing import TYPE_CHECKING
 
 from ...errors import InputError
 from ...job import SynthRequest
+from ...log import LOGGER
 from ...stage.library import LibraryCharacter
+from ...stage.read import character_mesh_names
 from ...stage.units import UNIT_RTOL
 from . import scene_io
 from .settings import options_from_settings
@@ -40,15 +42,17 @@ def refuse_result(s: bpy.types.PropertyGroup) -> None:
         raise InputError(f"the result must not be one of the training characters ({name}); clear the Result field or choose another object")
 
 
-def sculpt_meshes(s: bpy.types.PropertyGroup) -> list[tuple[bpy.types.Object, str]]:
-    """The sculpt's mesh objects and the names (paths) they are written under, in the job's order
-    (``scene_io.sculpt_meshes``): a training folder's characters' mesh paths, which Blender's
-    exports name by the objects' Xforms (``Head/Head``); a collection's by name."""
+def sculpt_meshes(s: bpy.types.PropertyGroup, training: Sequence[str], *, warn: bool = True) -> list[tuple[bpy.types.Object, str]]:
+    """The sculpt's mesh objects and the names (paths) they are written under, in the job's order:
+    its parts (``sculpt_parts``: of a sculpt of several meshes, those named as the first training
+    character's ``training[0]``), with the meshes it lacks from beside it, at a training folder's
+    characters' mesh paths, which Blender's exports name by the objects' Xforms (``Head/Head``); a
+    collection's by name (``scene_io.placed_meshes``); ``warn``: name the meshes left out (``LOGGER``)."""
     paths: tuple[str, ...] = ()
     if s.training_collection is None and s.training_dir:
         paths = scene_io.training_library(s.training_dir)[0].mesh_paths
     result = frozenset([s.result, *s.result.children_recursive]) if s.result is not None else frozenset()
-    return scene_io.sculpt_meshes(s.sculpt, paths, result)
+    return scene_io.placed_meshes(s.sculpt, sculpt_parts(s.sculpt, training, warn=warn), paths, result)
 
 
 def library_unit(library: Sequence[LibraryCharacter]) -> float:
@@ -91,10 +95,23 @@ def job_request(
         units = library_unit(library)
     else:
         raise InputError("no training library: choose a folder of USD characters or a collection in the blendsynth panel")
-    objects, names = zip(*sculpt_meshes(s))
+    objects, names = zip(*sculpt_meshes(s, training))
     target = scene_io.write_scene_character(
         context, objects, os.path.join(folder, f"{prefix}sculpt.usdc"), "Sculpt", units, shape_keys=False, mesh_names=names
     )
     options, job = options_from_settings(s)
     output = output or os.path.join(folder, f"{result_name(s.sculpt)}.usdc")
     return SynthRequest(target=target, training=training, output=output, options=options, job=job, save_recipe=save_recipe)
+
+
+def sculpt_parts(sculpt: bpy.types.Object, training: Sequence[str], *, warn: bool = True) -> list[bpy.types.Object]:
+    """The sculpt's meshes the job reads (``scene_io.sculpt_parts``: of a sculpt of several meshes,
+    those named as the first training character's); the others named in one warning (``LOGGER``)."""
+    several = len(scene_io.all_meshes(sculpt)) > 1
+    parts, left_out = scene_io.sculpt_parts(sculpt, character_mesh_names(training[0]) if several else None)
+    if left_out and warn:
+        LOGGER.warning(
+            f"the sculpt {sculpt.name!r} leaves out {', '.join(o.name for o in left_out)}: no training character has a mesh "
+            "of that name (name it as theirs to synthesize it too)"
+        )
+    return parts

@@ -14,12 +14,13 @@ import contextlib
 import dataclasses
 import os
 import re
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
 
 import bpy
 import numpy as np
 
 from ...errors import InputError
+from ...log import LOGGER
 from ...stage import tokens
 from ...stage.arrays import InbetweenArrays, MeshArrays, SkeletonArrays, write_character
 from ...stage.library import LibraryCharacter, folder_characters
@@ -79,30 +80,123 @@ def mesh_arrays(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, *, shape_
 
 def shown_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
     """(n, 3) world-space points of mesh object ``obj`` as the viewport shows it (modifiers and
-    shape-key mix applied); an InputError when its modifiers change the number of points."""
+    shape-key mix applied), at its own topology: under a Subdivision or Multires modifier, its
+    cage (``cage_points``); an InputError when another modifier changes the number of points."""
     n = len(obj.data.vertices)
-    evaluated = obj.evaluated_get(depsgraph)
-    shown = evaluated.to_mesh()
-    try:
-        if len(shown.vertices) != n:
-            raise InputError(
-                f"the sculpt {obj.name!r} shows {len(shown.vertices)} points with its modifiers but its mesh has {n}; "
-                "apply or disable the modifiers that change its topology"
-            )
-        points = _co(shown, n)
-    finally:
-        evaluated.to_mesh_clear()
+    if any(m.type in SUBDIVIDING and m.show_viewport for m in obj.modifiers):
+        points = cage_points(obj, depsgraph)
+    else:
+        points = _evaluated(obj, depsgraph)
+    if len(points) != n:
+        others = [m.name for m in obj.modifiers if m.show_viewport and m.type not in SUBDIVIDING]
+        raise InputError(
+            f"the sculpt {obj.name!r} shows {len(points)} points with its modifiers but its mesh has {n}; "
+            f"apply or disable the modifiers that change its topology ({', '.join(others) or 'none but Subdivision and Multires'})"
+        )
     return _world(points, np.array(obj.matrix_world))
 
 
-def sculpt_objects(obj: bpy.types.Object) -> list[bpy.types.Object]:
-    """The sculpt's meshes: the object itself when a mesh, and the meshes parented under it
-    (a head with its eyes and teeth, or an Empty holding them), by name."""
+#: the modifiers a sculpt is read through at its own topology (``cage_points``): a Subdivision's
+#: cage is the mesh without it, a Multires' sculpt is its displacement at the base mesh's points
+SUBDIVIDING = ("SUBSURF", "MULTIRES")
+
+
+def _evaluated(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
+    """(m, 3) object-space points of ``obj`` as ``depsgraph`` evaluates it."""
+    evaluated = obj.evaluated_get(depsgraph)
+    shown = evaluated.to_mesh()
+    try:
+        return _co(shown, len(shown.vertices))
+    finally:
+        evaluated.to_mesh_clear()
+
+
+def cage_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
+    """(n, 3) object-space points of a sculpt under Subdivision / Multires modifiers, at its own
+    (the training) topology.
+
+    The cage is ``obj`` evaluated without those modifiers (its shape keys and other modifiers
+    applied). A Multires sculpt also keeps its displacement at the base points: Blender's
+    subdivided mesh starts with the base mesh's n points (where its limit surface passes them),
+    and a Multires without displacement is a Subdivision of its levels on the limit surface, so
+    ``cage + top[:n] - smooth[:n]`` (``top``: the Multires at its top level, where the sculpting
+    is; ``smooth``: that Subdivision instead) is the cage moved as the sculpt moved the surface
+    there, exactly the cage when nothing is sculpted, whatever level the viewport or Sculpt Mode
+    shows. All three are temporary objects sharing ``obj``'s mesh, in object mode, removed after;
+    the artist's object, its modifiers and its mesh are never changed."""
+    n = len(obj.data.vertices)
+    multires = any(m.type == "MULTIRES" and m.show_viewport and m.total_levels for m in obj.modifiers)
+    stand_ins = [_stand_in(obj, depsgraph.scene, way) for way in (("cage", "top", "smooth") if multires else ("cage",))]
+    try:
+        depsgraph.update()
+        points, *sculpted = [_evaluated(o, depsgraph) for o in stand_ins]
+        if sculpted and len(points) == n:
+            top, smooth = sculpted
+            if len(top) != len(smooth) or len(top) < n:
+                raise InputError(
+                    f"the sculpt {obj.name!r}: its Multires has {len(top)} points at its top level where a Subdivision of "
+                    f"its levels has {len(smooth)}; apply its base (or its modifiers after it) and try again"
+                )
+            points = points + top[:n] - smooth[:n]
+        return points
+    finally:
+        for stand_in in stand_ins:
+            bpy.data.objects.remove(stand_in, do_unlink=True)
+
+
+def _stand_in(obj: bpy.types.Object, scene: bpy.types.Scene, way: str) -> bpy.types.Object:
+    """A temporary copy of ``obj`` (sharing its mesh) in ``scene``, without its Subdivision
+    modifiers, and its shown Multires modifiers: removed (``way`` "cage"), at their top level
+    ("top"), or each replaced, in place, by a Subdivision of those levels on the limit surface, with
+    its quality and boundary ("smooth")."""
+    copy = obj.copy()
+    scene.collection.objects.link(copy)
+    for k, m in reversed(list(enumerate(copy.modifiers))):
+        if m.type == "SUBSURF" or (m.type == "MULTIRES" and (way == "cage" or not m.show_viewport)):
+            copy.modifiers.remove(m)
+        elif m.type == "MULTIRES" and way == "top":
+            m.levels = m.total_levels
+        elif m.type == "MULTIRES":
+            levels, quality, boundary, creases = m.total_levels, m.quality, m.boundary_smooth, m.use_creases
+            copy.modifiers.remove(m)
+            sub = copy.modifiers.new("blendsynth_smooth", "SUBSURF")
+            sub.levels, sub.quality, sub.boundary_smooth, sub.use_creases, sub.use_limit_surface = levels, quality, boundary, creases, True
+            copy.modifiers.move(len(copy.modifiers) - 1, k)
+    return copy
+
+
+def all_meshes(obj: bpy.types.Object) -> list[bpy.types.Object]:
+    """Every mesh of the sculpt: the object itself when a mesh, and the meshes under it, by name."""
     found = [obj] if obj.type == "MESH" else []
     found += [o for o in obj.children_recursive if o.type == "MESH"]
     if not found:
         raise InputError(f"the sculpt {obj.name!r} is a {obj.type.lower()} object with no mesh under it; choose a mesh object")
     return sorted(found, key=lambda o: o.name)
+
+
+def sculpt_objects(obj: bpy.types.Object, parts: Collection[str] | None = None) -> list[bpy.types.Object]:
+    """The sculpt's meshes the job reads (``sculpt_parts``: ``parts`` the training characters'
+    mesh names; None: all of them)."""
+    return sculpt_parts(obj, parts)[0]
+
+
+def sculpt_parts(obj: bpy.types.Object, parts: Collection[str] | None) -> tuple[list[bpy.types.Object], list[bpy.types.Object]]:
+    """(the sculpt's parts, its meshes left out). A sculpt of one mesh is that mesh. Of several
+    (a head with its eyes and teeth under it, or an Empty holding them), its parts are the meshes
+    named as a training character's (``parts``: their names; Blender's ``.001`` left out), the
+    others (hair, a prop) are left out; with no mesh so named (a library of one mesh per
+    character, named otherwise), a sculpt that is a mesh is that mesh alone. None: every mesh is a part."""
+    meshes = all_meshes(obj)
+    if parts is None or len(meshes) == 1:
+        return meshes, []
+    chosen = [o for o in meshes if stem(base_name(o.name)) in parts]
+    if not chosen and obj.type == "MESH":
+        chosen = [obj]
+    if not chosen:
+        raise InputError(
+            f"the sculpt {obj.name!r} has no mesh named as the training characters' ({', '.join(sorted(parts))}); name its meshes as theirs"
+        )
+    return chosen, [o for o in meshes if o not in chosen]
 
 
 def _names(obj: bpy.types.Object) -> set[str]:
@@ -118,17 +212,20 @@ def _is_for(obj: bpy.types.Object, path: str) -> bool:
     return bool(_names(obj) & set(parts[-2:]))
 
 
-def sculpt_meshes(
-    sculpt: bpy.types.Object, mesh_paths: Sequence[str] = (), leave_out: frozenset[bpy.types.Object] = frozenset()
+def placed_meshes(
+    sculpt: bpy.types.Object,
+    objects: list[bpy.types.Object],
+    mesh_paths: Sequence[str] = (),
+    leave_out: frozenset[bpy.types.Object] = frozenset(),
 ) -> list[tuple[bpy.types.Object, str]]:
     """The sculpt's mesh objects, each with the name it is written under, in the order the job
-    reads them. Without ``mesh_paths`` (a collection's characters, written by name): the sculpt's
-    meshes (``sculpt_objects``) by name. With the training characters' mesh paths (a folder of
+    reads them, of its parts ``objects`` (``sculpt_parts``). Without ``mesh_paths`` (a collection's
+    characters, written by name): the parts by name. With the training characters' mesh paths (a folder of
     Blender's exports: ``Head/Head``, ``EyeL/EyeL``): each written at the path it is named for, so
     the job pairs the sculpt's meshes with the characters' by their paths (stage.load); the
     meshes the sculpt lacks are taken from beside it (Blender imports a sculpt of several meshes as
     objects side by side, not under one), never from ``leave_out`` (the result)."""
-    objects = sculpt_objects(sculpt)
+    objects = list(objects)
     if mesh_paths and len(objects) < len(mesh_paths):
         objects += _beside(sculpt, mesh_paths, objects, leave_out)
     pairs = {p: [o for o in objects if _is_for(o, p)] for p in mesh_paths}
@@ -275,24 +372,42 @@ def write_collection(
 ) -> list[str]:
     """A training collection as stage files: one per child collection (a character of several
     meshes), or, with none, one per mesh object that has shape keys; the objects in ``leave_out``
-    (the result and what is under it) are no character's."""
-    if collection.children:
-        groups = [
-            (c.name, sorted((o for o in c.all_objects if o.type == "MESH" and o not in leave_out), key=lambda o: o.name))
-            for c in collection.children
-        ]
-    else:
-        groups = [(o.name, [o]) for o in collection.objects if o.type == "MESH" and o.data.shape_keys and o not in leave_out]
-    groups = [(name, objs) for name, objs in groups if objs]
+    (the result and what is under it) are no character's. The meshes left out otherwise (without
+    shape keys; beside child collections) are named in one warning (``LOGGER``)."""
+    groups, skipped = collection_characters(collection, leave_out)
+    if skipped:
+        LOGGER.warning(skipped)
     if len(groups) < 2:
         raise InputError(
             f"collection {collection.name!r} holds {len(groups)} character(s); blendsynth needs at least 2 "
-            "(child collections of meshes, or mesh objects with shape keys)"
+            "(child collections of meshes, or mesh objects with shape keys)" + (f"; {skipped}" if skipped else "")
         )
     return [
         write_scene_character(context, objs, os.path.join(folder, f"{stem(name)}.usdc"), stem(name), meters_per_unit, shape_keys=True)
         for name, objs in groups
     ]
+
+
+def collection_characters(
+    collection: bpy.types.Collection, leave_out: frozenset[bpy.types.Object] = frozenset()
+) -> tuple[list[tuple[str, list[bpy.types.Object]]], str | None]:
+    """([(character, its mesh objects)], the line naming the meshes that are no character's, or None)
+    of a training collection (``write_collection``)."""
+    meshes = [o for o in collection.objects if o.type == "MESH" and o not in leave_out]
+    if collection.children:
+        groups = [
+            (c.name, sorted((o for o in c.all_objects if o.type == "MESH" and o not in leave_out), key=lambda o: o.name))
+            for c in collection.children
+        ]
+        why = "meshes beside its child collections, and each child collection is one character"
+        out = meshes
+    else:
+        groups = [(o.name, [o]) for o in meshes if o.data.shape_keys]
+        why = "no shape keys, so no expressions to learn from"
+        out = [o for o in meshes if not o.data.shape_keys]
+    names = sorted(o.name for o in out)
+    skipped = f"collection {collection.name!r} leaves out {', '.join(names)}: {why}" if names else None
+    return [(name, objs) for name, objs in groups if objs], skipped
 
 
 def training_files(folder: str) -> list[str]:
