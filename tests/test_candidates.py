@@ -323,3 +323,43 @@ def test_a_regions_list_holds_its_set_first_the_sets_between_it_and_its_neighbou
         assert {tuple(r) for r in np.unique(chosen, axis=0).tolist()} <= held  # chosen anywhere
         assert tuple(best[s]) in held
     assert lists.count.max() <= LIST_SETS and (np.diff(lists.sets, axis=2) > 0).all()
+
+
+def test_another_region_round_runs_only_while_its_forecast_gain_pays_for_its_work():
+    from blendsynth.compose.labelling.pool import _Worth
+    from blendsynth.geometry.candidates import POOL_GAIN
+
+    n = 1000
+    work = 100 * n  # 100 (sample, set) pairs weighed or fitted per sample: the bar is 100 POOL_GAIN
+    bar = 100 * POOL_GAIN
+    assert not _Worth(n).another(0.0, work)  # a round that gained nothing
+    assert not _Worth(n).another(0.5 * bar, work)  # a first round below the bar
+    assert _Worth(n).another(2 * bar, work) and not _Worth(n).another(2 * bar, 4 * work)  # the same gain for more work
+    shrinking = _Worth(n)
+    assert shrinking.another(4 * bar, work)
+    assert not shrinking.another(1.5 * bar, work)  # above the bar, but forecast 1.5 * 1.5 / 4 of it
+    steady = _Worth(n)
+    assert all(steady.another(g * bar, work) for g in (10.0, 6.0, 5.0, 4.5))  # gains that keep paying
+
+
+@pytest.mark.kernels
+@pytest.mark.slow
+def test_the_region_rounds_do_not_depend_on_the_machines_load(monkeypatch, library):
+    from importlib import import_module
+
+    pool = import_module("blendsynth.compose.labelling.pool")
+    chars, sculpt = library
+    options = SynthOptions(label_search="pruned")
+    quiet = compose(chars, sculpt, options).report
+    clock = iter(range(0, 10**12, 10**6))  # every reading a million seconds after the last: a loaded machine
+
+    class Loaded:
+        @staticmethod
+        def perf_counter() -> float:
+            return float(next(clock))
+
+    monkeypatch.setattr(pool, "time", Loaded)
+    loaded = compose(chars, sculpt, options).report
+    assert loaded.bp_energy == quiet.bp_energy and quiet.pool is not None and loaded.pool is not None
+    assert quiet.pool.rounds >= 2  # a rule on seconds stops the loaded one after its first
+    assert (loaded.pool.rounds, loaded.pool.weighed, loaded.pool.fitted) == (quiet.pool.rounds, quiet.pool.weighed, quiet.pool.fitted)

@@ -42,13 +42,14 @@ CANDIDATE_CHARACTERS = 8
 #: lower, and the quality cases at K = 16 / 20); from K = 30 it is the slower. K <= 15 results
 #: are as they were. The timings are in decision 018.
 EXHAUSTIVE_LABELS = 1140
-#: Rounds of the region search (``regions``) after the list search, and the relative energy gain below
-#: which they stop (decision 016: the quality cases gain 0.2-0.5% in the first, up to 0.04% in
-#: the third).
+#: Rounds of the region search (``regions``) after the list search, at most (decision 016).
 POOL_ROUNDS = 4
-POOL_RTOL = 1e-4
-#: ... and the gain per second of the round (relative to the energy) below which they stop.
-POOL_RATE = 1e-4
+#: Another round runs while its forecast gain (relative to the energy: the last round's, times its
+#: ratio to the one before when the gains shrink) is at least this per (sample, set) pair the last
+#: round weighed or fitted, per sample: a round of 64 sets and 20 new fits per sample must forecast
+#: 1.7e-3 of the energy (decision 016: anny's rounds 3-4 gain 1e-3, ICT's 2-4e-2). Counts, not
+#: seconds: the result does not depend on the machine's load (a rule on seconds did).
+POOL_GAIN = 2e-5
 #: Message changes below this (times 2 alpha n_k) leave a node clean, as in ``sequential_bp``.
 MESSAGE_TOLERANCE = 1e-3
 #: Stop when the best energy improved by less than this (relative) over ``PATIENCE`` iterations.

@@ -2,9 +2,10 @@
 rounds of belief propagation in which every sample of a region (a connected run of one set) may
 take any set of its region's list (``geometry.regions``: its set, the sets between it and each
 neighbouring region, its samples' best own sets), each round started from the last labelling
-and kept only where it lowers the energy. The rounds stop when one gains less than
-``POOL_RTOL`` of the energy, or less than ``POOL_RATE`` of it per second of the round (at most
-``POOL_ROUNDS``). A (sample, set) fit is made once over all rounds."""
+and kept only where it lowers the energy. Another round runs while the gain forecast from the
+last rounds pays for its work in (sample, set) pairs (``POOL_GAIN``; at most ``POOL_ROUNDS``):
+counts, not seconds, so the result does not depend on the machine's load. A (sample, set) fit is
+made once over all rounds."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import time
 
 import numpy as np
 
-from ...geometry.candidates import POOL_RATE, POOL_ROUNDS, POOL_RTOL, PoolSpace, _energy
+from ...geometry.candidates import POOL_GAIN, POOL_ROUNDS, PoolSpace, _energy
 from ...geometry.regions import PADDING_COST, RegionLists, padded_unary, region_bp, region_lists, set_codes
 from ...model import PoolStats
 from ..problem import over_characters
@@ -30,28 +31,48 @@ class SharedPool(PrunedLists):
         best_own = own[rows, np.argmin(task.unary, axis=1)]
         costs = _RegionCosts(self, task)
         t0, stats = time.perf_counter(), dict(rounds=0, samples=0, weighed=0, sets=0)
+        worth = _Worth(n)
         for r in range(POOL_ROUNDS):
-            t_round = time.perf_counter()
             task.progress(f"compose: labelling, shared sets, round {r + 1} of at most {POOL_ROUNDS}", 0.7 + 0.15 * r / POOL_ROUNDS)
             lists = region_lists(pick.chosen, edges, best_own)
+            fitted = costs.fitted
             u = costs.of(lists)
             start = lists.index(pick.chosen)
             before = _energy(u, np.asarray(edges).reshape(-1, 2), lists.sets, alpha, start)
             res = region_bp(u, edges, lists, alpha, start, max_iterations=self.settings.options.bp_iterations)
+            weighed = int(lists.count.sum())
             stats.update(
                 rounds=r + 1,
                 samples=stats["samples"] + n,
-                weighed=stats["weighed"] + int(lists.count.sum()),
+                weighed=stats["weighed"] + weighed,
                 sets=max(stats["sets"], int(lists.count.max())),
             )
             pick.add(res)
             gain = before - res.energy
             if gain > 1e-12 * abs(before):  # lower, beyond the rounding of fits made from other Gram blocks
                 pick.chosen, pick.cost, pick.energy = lists.sets[rows, res.labels], u[rows, res.labels], res.energy
-            if gain <= POOL_RTOL * abs(before) or gain <= POOL_RATE * abs(before) * (time.perf_counter() - t_round):
+            if not worth.another(gain / abs(before) if before else 0.0, weighed + costs.fitted - fitted):
                 break
         pick.pool = PoolStats(**stats, fitted=costs.fitted, seconds=time.perf_counter() - t0)
         return pick
+
+
+class _Worth:
+    """Whether another round pays (deterministic: counts, never seconds, so the result does not
+    depend on the machine's load). A round's work is the (sample, set) pairs it weighs and the fits
+    it makes, per sample; the next round's gain is forecast from the last two (the rounds' gains
+    shrink about geometrically where they stop paying: anny K = 50 1.4e-2, 4.7e-3, 1.9e-3, 1.1e-3)
+    and another round runs only while that forecast is at least ``POOL_GAIN`` per unit of work."""
+
+    def __init__(self, n_samples: int):
+        self.n = max(n_samples, 1)
+        self.last: float | None = None  # the last round's gain
+
+    def another(self, gain: float, work: int) -> bool:
+        """After a round that gained ``gain`` (relative to the energy) for ``work`` pairs and fits."""
+        forecast = gain if self.last is None or self.last <= 0.0 else gain * min(1.0, gain / self.last)
+        self.last = gain
+        return forecast > POOL_GAIN * work / self.n
 
 
 class _RegionCosts:
