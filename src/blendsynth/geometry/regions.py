@@ -73,7 +73,9 @@ def region_lists(chosen: np.ndarray, edges: np.ndarray, best_own: np.ndarray) ->
     its samples and of its neighbouring regions' samples, the sets chosen anywhere, and the sets
     between its neighbours and theirs (decision 016: without the best sets and the sets chosen
     elsewhere ICT identities at K = 20 ended at 19.10 and 18.55 against the shared pool's 18.33;
-    without the last, featured K = 50 at 133.46 against its 133.29)."""
+    without the last, featured K = 50 at 133.46 against its 133.29). Every part is built for all
+    regions at once, as one stream of (region, set) in list order (``_padded`` keeps each set's
+    first place)."""
     n, nk = chosen.shape
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     region = regions_of(chosen, edges)
@@ -81,47 +83,100 @@ def region_lists(chosen: np.ndarray, edges: np.ndarray, best_own: np.ndarray) ->
     first = np.full(n_regions, n, dtype=np.int64)
     np.minimum.at(first, region, np.arange(n))
     own = chosen[first]  # (R, n_k) each region's set
+    pairs = _neighbours(region, edges, n_regions)  # (P, 2) sorted: each region's neighbours in order
+    between, of_pair = _between(own, pairs)  # the sets between each pair's two regions, pair by pair
+    b_start, b_count = _runs(pairs[of_pair, 0], n_regions)
+    mine, m_region = _best_sets(region, best_own)
+    m_start, m_count = _runs(m_region, n_regions)
+    near = _ragged(m_start[pairs[:, 1]], m_count[pairs[:, 1]])  # each neighbour's samples' best sets
+    # the sets as places in one catalogue: the regions', the sets between them, the best own sets
+    catalogue = np.concatenate([own, between, mine]).reshape(-1, nk)
+    b0, m0 = n_regions, n_regions + len(between)
+    sizes = np.bincount(region, minlength=n_regions)
+    every = _first_places(np.argsort(-sizes, kind="stable"), catalogue)  # the sets chosen anywhere, widest-held first
+    # the first LIST_SETS distinct sets chosen anywhere fill any list (at most as many as it
+    # already holds are in it): the sets past them, and the last part, never reach a list then
+    every = every[:LIST_SETS]
+    parts = [
+        (np.arange(n_regions), np.arange(n_regions)),
+        (pairs[of_pair, 0], b0 + np.arange(len(between))),
+        (m_region, m0 + np.arange(len(mine))),
+        (np.repeat(pairs[:, 0], m_count[pairs[:, 1]]), m0 + near),
+        (np.repeat(np.arange(n_regions), len(every)), np.tile(every, n_regions)),
+    ]
+    if len(every) < LIST_SETS:  # last: the sets between a neighbour and its own neighbours
+        beyond = _ragged(b_start[pairs[:, 1]], b_count[pairs[:, 1]])
+        parts.append((np.repeat(pairs[:, 0], b_count[pairs[:, 1]]), b0 + beyond))
+    at = np.concatenate([p[0] for p in parts]).astype(np.int64)
+    order = np.argsort(at, kind="stable")  # region by region, each in the parts' order
+    return _padded(region, own, at[order], np.concatenate([p[1] for p in parts]).astype(np.int64)[order], catalogue)
+
+
+def _neighbours(region: np.ndarray, edges: np.ndarray, n_regions: int) -> np.ndarray:
+    """(P, 2) the pairs of neighbouring regions both ways, sorted (by region, then neighbour)."""
     ra, rb = region[edges[:, 0]], region[edges[:, 1]]
     cross = ra != rb
-    pairs = np.unique(np.concatenate([np.stack([ra[cross], rb[cross]], 1), np.stack([rb[cross], ra[cross]], 1)]), axis=0)
-    unions = np.sort(np.concatenate([own[pairs[:, 0]], own[pairs[:, 1]]], axis=1), axis=1) if len(pairs) else np.zeros((0, 2 * nk), int)
-    between = {}  # a union's characters -> its n_k-subsets
-    beyond: list[list[np.ndarray]] = [[] for _ in range(n_regions)]  # each region's sets between it and its neighbours
-    for (r, _), row in zip(pairs.tolist(), unions.tolist()):
-        chars = tuple(sorted(set(row)))
-        if chars not in between:
-            between[chars] = np.array(list(combinations(chars, nk)), dtype=np.int64).reshape(-1, nk)
-        beyond[r].append(between[chars])
-    lists = [[own[r : r + 1], *beyond[r]] for r in range(n_regions)]
-    order = np.argsort(region, kind="stable")
-    starts = np.r_[0, np.flatnonzero(np.diff(region[order])) + 1, n]
-    mine = [np.unique(best_own[order[starts[r] : starts[r + 1]]], axis=0) for r in range(n_regions)]
-    for r in range(n_regions):
-        lists[r].append(mine[r])
-    for r, r2 in pairs.tolist():
-        lists[r].append(mine[r2])
-    sizes = np.bincount(region, minlength=n_regions)
-    every = own[np.argsort(-sizes, kind="stable")]  # the sets chosen anywhere, the widest-held first
-    for r in range(n_regions):
-        lists[r].append(every)
-    for r, r2 in pairs.tolist():  # last: the sets between a neighbour and its own neighbours
-        lists[r] += beyond[r2]
-    return _padded(region, own, lists)
+    keys = np.unique(np.concatenate([ra[cross] * n_regions + rb[cross], rb[cross] * n_regions + ra[cross]]))
+    return np.stack([keys // max(n_regions, 1), keys % max(n_regions, 1)], axis=1).astype(np.int64)
 
 
-def _padded(region: np.ndarray, own: np.ndarray, lists: list[list[np.ndarray]]) -> RegionLists:
-    """The lists as (S, M, n_k), each region's set first, padded with copies of it."""
+def _between(own: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(B, n_k) every n_k-subset of the characters of each pair's two sets ``own[pairs]``, in
+    ``combinations`` order pair by pair, and (B,) the pair each is of."""
     nk = own.shape[1]
-    uniq = []
-    for parts in lists:
-        every = np.concatenate(parts).reshape(-1, nk)
-        _, first = np.unique(set_codes(every), return_index=True)
-        uniq.append(every[np.sort(first)][:LIST_SETS])  # in the order of the parts, its own set first
-    counts = np.array([len(u) for u in uniq], dtype=np.int64)
+    both = np.sort(np.concatenate([own[pairs[:, 0]], own[pairs[:, 1]]], axis=1), axis=1)  # (P, 2 n_k)
+    again = np.zeros(both.shape, dtype=bool)
+    again[:, 1:] = both[:, 1:] == both[:, :-1]
+    chars = np.sort(np.where(again, np.iinfo(np.int64).max, both), axis=1)  # the distinct characters first
+    picks = np.array(list(combinations(range(2 * nk), nk)), dtype=np.int64).reshape(-1, nk)
+    # the subsets of the first u positions, in the order combinations gives them
+    pair, pick = np.nonzero(picks[None, :, -1] < (~again).sum(axis=1)[:, None])
+    return chars[pair[:, None], picks[pick]], pair
+
+
+def _best_sets(region: np.ndarray, best_own: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each region's distinct best own sets, sorted (as ``np.unique(axis=0)``), region by region,
+    and the region each is of."""
+    order = np.lexsort((*best_own.T[::-1], region))
+    rows, at = best_own[order], region[order]
+    new = np.r_[True, (at[1:] != at[:-1]) | (rows[1:] != rows[:-1]).any(axis=1)] if len(at) else np.zeros(0, dtype=bool)
+    return rows[new], at[new]
+
+
+def _first_places(places: np.ndarray, catalogue: np.ndarray) -> np.ndarray:
+    """The ``places`` (N,) in ``catalogue`` (C, n_k) without repeated sets, each at its first place."""
+    _, first = np.unique(set_codes(catalogue[places]), return_index=True)
+    return places[np.sort(first)]
+
+
+def _runs(at: np.ndarray, n_regions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where each region's run starts in ``at`` (sorted region ids) and how long it is."""
+    return np.searchsorted(at, np.arange(n_regions)), np.bincount(at, minlength=n_regions)
+
+
+def _ragged(starts: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """The indices of the runs ``starts[i] : starts[i] + counts[i]``, one after another."""
+    ends = np.cumsum(counts)
+    return np.repeat(starts - ends + counts, counts) + np.arange(ends[-1] if len(ends) else 0)
+
+
+def _padded(region: np.ndarray, own: np.ndarray, at: np.ndarray, places: np.ndarray, catalogue: np.ndarray) -> RegionLists:
+    """The lists as (S, M, n_k) from the stream of sets ``catalogue[places]`` of regions ``at`` (L,)
+    (sorted, each region's in its list's order, its own set first): each set at its first place
+    in its region's, the first ``LIST_SETS``, padded with copies of the region's set."""
+    n_regions = len(own)
+    _, kind = np.unique(set_codes(catalogue), return_inverse=True)  # (C,) one id per distinct set
+    key = at * (int(kind.max()) + 1 if len(kind) else 1) + kind.ravel()[places]  # (region, set): one integer
+    order = np.argsort(key, kind="stable")
+    dup = np.zeros(len(at), dtype=bool)
+    dup[order[1:]] = key[order[1:]] == key[order[:-1]]  # a (region, set) already placed earlier
+    at, places = at[~dup], places[~dup]
+    rank = np.arange(len(at)) - np.searchsorted(at, at)  # place in its region's list
+    keep = rank < LIST_SETS
+    counts = np.bincount(at[keep], minlength=n_regions)
     m = int(counts.max()) if len(counts) else 1
     table = np.repeat(own[:, None, :], m, axis=1)
-    for r, u in enumerate(uniq):
-        table[r, : len(u)] = u
+    table[at[keep], rank[keep]] = catalogue[places[keep]]
     return RegionLists(region=region, sets=table[region], count=counts[region])
 
 
