@@ -1,5 +1,5 @@
 """The regions' lists and messages (geometry/regions.py) against the per-region implementation they
-replaced (kept here as the reference): the same lists in the same order."""
+replaced (kept here as the reference): the same lists in the same order, the same message bits."""
 
 from __future__ import annotations
 
@@ -8,9 +8,15 @@ from itertools import combinations
 import numpy as np
 import pytest
 
+from blendsynth.geometry import kernels
 from blendsynth.geometry.regions import (
+    DIRECT_IDS,
     LIST_SETS,
+    PADDING_COST,
     RegionLists,
+    _RegionMessages,
+    padded_unary,
+    region_bp,
     region_lists,
     regions_of,
     set_codes,
@@ -56,6 +62,35 @@ def reference_lists(chosen, edges, best_own):
     return RegionLists(region=region, sets=table[region], count=counts[region])
 
 
+def reference_messages(g, lists, pre, d):
+    """The messages as _RegionMessages' numpy path sent them with a table per pair of regions (main 2c1db94)."""
+    sets, region = lists.sets, lists.region
+    n, m, nk = sets.shape
+    n_regions = int(region.max()) + 1
+    first = np.full(n_regions, n, dtype=np.int64)
+    np.minimum.at(first, region, np.arange(n))
+    pairs, pair = np.unique(np.stack([region[g.src], region[g.dst]], axis=1), axis=0, return_inverse=True)
+    rs, pair = region[g.src][d], pair.ravel()[d]
+    base, rows = int(sets.max()) + 2, np.arange(len(d))
+    out = np.repeat((pre.min(axis=1) + g.constants[0])[:, None], m, axis=1)
+    for o in range(1, nk + 1):
+        picks = np.array(list(combinations(range(nk), o)), dtype=np.int64)
+        codes = (sets[first][:, :, picks].astype(np.int64) * base ** np.arange(o)).sum(axis=-1)
+        span = int(codes.max()) + 1
+        uniq, inv = np.unique((np.arange(n_regions)[:, None, None] * span + codes).ravel(), return_inverse=True)
+        lo = np.searchsorted(uniq, np.arange(n_regions) * span)
+        sender = inv.reshape(codes.shape) - lo[:, None, None]
+        width = int(sender.max()) + 1
+        want = pairs[:, 0, None, None] * span + codes[pairs[:, 1]]
+        at = np.minimum(np.searchsorted(uniq, want), len(uniq) - 1)
+        receiver = np.where(uniq[at] == want, at - lo[pairs[:, 0]][:, None, None], width)
+        mins = np.full((len(d), width + 1), np.float32(np.inf), np.float32)
+        ids = sender[rs]
+        np.minimum.at(mins, (rows[:, None, None], ids), np.broadcast_to(pre[:, :, None], ids.shape))
+        np.minimum(out, mins[rows[:, None, None], receiver[pair]].min(axis=2) + g.constants[o], out=out)
+    return out - out.min(axis=1, keepdims=True)
+
+
 def grid(rows, cols):
     """The edges of a rows x cols grid of samples, with one diagonal per cell (cycles of three)."""
     at = np.arange(rows * cols).reshape(rows, cols)
@@ -81,7 +116,7 @@ CASES = [  # (n_k, characters, sets in the pool, run length, rows, cols)
     (3, 9, 8, 3, 6, 6),
     (3, 14, 120, 1, 8, 9),  # many regions, 120 distinct sets: every list full at LIST_SETS
     (3, 10, 3, 7, 5, 8),  # three sets: the sets beyond the neighbours reach the lists
-    (3, 7000, 40, 2, 6, 7),  # characters far apart
+    (3, 7000, 40, 2, 6, 7),  # characters past DIRECT_IDS ** (1 / 2): ids by rank
 ]
 
 
@@ -111,4 +146,41 @@ def test_the_cases_reach_one_sample_regions_full_lists_and_the_last_part():
             seen.add("full")
         if len(np.unique(chosen, axis=0)) < LIST_SETS:
             seen.add("last part")
-    assert seen == {"one sample", "full", "last part"}
+        if (int(lists.sets.max()) + 2) ** 2 > DIRECT_IDS:
+            seen.add("ids by rank")
+    assert seen == {"one sample", "full", "last part", "ids by rank"}
+
+
+@pytest.mark.kernels
+@pytest.mark.parametrize("nk, k, n_sets, block, rows, cols", CASES)
+def test_the_region_messages_are_the_bits_of_a_table_per_pair_of_regions_compiled_or_not(nk, k, n_sets, block, rows, cols, monkeypatch):
+    rng = np.random.default_rng(nk + n_sets)
+    edges, n = grid(rows, cols), rows * cols
+    lists = region_lists(labelling(rng, n, nk, k, n_sets, block), edges, labelling(rng, n, nk, k, 6, 1))
+    g = _RegionMessages(edges, lists, alpha=0.3)
+    pre = (rng.random((len(g.src), lists.sets.shape[1])) * 3).astype(np.float32)
+    pre[np.arange(pre.shape[1])[None] >= lists.count[g.src][:, None]] = PADDING_COST
+    d = rng.permutation(len(g.src))[: len(g.src) * 2 // 3]
+    want = reference_messages(g, lists, pre[d], d)
+    assert np.array_equal(g.send(pre[d], d), want)
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    assert np.array_equal(_RegionMessages(edges, lists, alpha=0.3).send(pre[d], d), want)
+
+
+@pytest.mark.kernels
+def test_region_bp_ends_where_the_per_pair_tables_end_compiled_or_not(monkeypatch):
+    rng = np.random.default_rng(5)
+    edges, n = grid(5, 6), 30
+    chosen = labelling(rng, n, 3, 10, 12, 2)
+    lists = region_lists(chosen, edges, labelling(rng, n, 3, 10, 12, 1))
+    unary = padded_unary(rng.random(lists.sets.shape[:2]) * 2, lists.count)
+    start = lists.index(chosen)
+    compiled = region_bp(unary, edges, lists, 0.3, start, max_iterations=30)
+    monkeypatch.setattr(_RegionMessages, "send", lambda g, pre, d: reference_messages(g, lists, pre, d))
+    want = region_bp(unary, edges, lists, 0.3, start, max_iterations=30)
+    monkeypatch.undo()
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    numpy_path = region_bp(unary, edges, lists, 0.3, start, max_iterations=30)
+    for got in (compiled, numpy_path):
+        assert np.array_equal(got.labels, want.labels) and got.energy == want.energy
+        assert got.energies == want.energies and got.message_updates == want.message_updates

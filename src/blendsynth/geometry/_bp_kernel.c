@@ -20,15 +20,15 @@
  * add_each(belief, delta, rows, n_labels)
  *   belief[rows[i]] += delta[i] in order (as np.add.at does).
  *
- * region_messages(pre, out, region, pair, n_src, n_dst, consts, set_size, M, sender_1, receiver_1, width_1, ...3)
+ * region_messages(pre, out, src_region, dst_region, count, consts, set_size, M, ids_1, n_1, ids_2, n_2, ids_3, n_3)
  *   the region search's messages (regions._RegionMessages.send) for every row i of pre (D, M):
  *   out = the least of min pre + consts[0] and, for o = 1..n_k, the minima of pre over the
  *   sender's labels holding each o-subset of the receiver's label + consts[o]; minus its
- *   minimum. Level o: sender_o (R, M, C(n_k, o)) the local ids (below width_o) of the o-subsets
- *   of each region's labels, receiver_o (Q, M, C(n_k, o)) those of a region pair's receiver
- *   labels in its sender's region (width_o: none); row i is from region region[i] over the pair
- *   pair[i]; only its sender's first n_src[i] and its receiver's first n_dst[i] labels are real
- *   (the rest copies of the first: their messages are the first's).
+ *   minimum. Level o: ids_o (R, M, C(n_k, o)) int32, each region's labels' o-subsets as ids
+ *   below n_o shared by all regions (one id per o-subset), so a receiver's subsets are looked
+ *   up among its sender's by id (a buffer of n_o minima, set back to infinity after each row).
+ *   Row i is from region src_region[i] to dst_region[i]; only a region's first count[r] labels
+ *   are real (the rest copies of the first: their messages are the first's).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -192,59 +192,68 @@ static PyObject *add_each(PyObject *self, PyObject *args)
 static PyObject *region_messages(PyObject *self, PyObject *args)
 {
     (void)self;
-    Py_buffer pre, out, reg, msg, nsr, nds, cst, s1, r1, s2, r2, s3, r3;
-    Py_ssize_t nk, M, w1, w2, w3;
-    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*y*nny*y*ny*y*ny*y*n", &pre, &out, &reg, &msg, &nsr, &nds, &cst, &nk, &M, &s1, &r1, &w1, &s2, &r2,
-                          &w2, &s3, &r3, &w3))
+    Py_buffer pre, out, rsb, rdb, cnt, cst, s1, s2, s3;
+    Py_ssize_t nk, M, n1, n2, n3;
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*nny*ny*ny*n", &pre, &out, &rsb, &rdb, &cnt, &cst, &nk, &M, &s1, &n1, &s2, &n2, &s3, &n3))
         return NULL;
-    Py_buffer *all[] = {&pre, &out, &reg, &msg, &nsr, &nds, &cst, &s1, &r1, &s2, &r2, &s3, &r3};
+    Py_buffer *all[] = {&pre, &out, &rsb, &rdb, &cnt, &cst, &s1, &s2, &s3};
     int done = 0;
     Py_ssize_t rows = 0;
-    int ok = whole(&pre, 4 * M, &rows, "pre") && whole(&out, 4 * M, NULL, "out");
-    if (ok && (nk < 1 || nk > 3 || out.len != pre.len || reg.len != 8 * rows || msg.len != 8 * rows || nsr.len != 8 * rows || nds.len != 8 * rows || cst.len != 4 * (nk + 1))) {
-        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3, out the shape of pre, one region and message per row");
+    const Py_ssize_t R = cnt.len / 8;
+    int ok = whole(&pre, 4 * M, &rows, "pre") && whole(&out, 4 * M, NULL, "out") && whole(&cnt, 8, NULL, "count");
+    if (ok && (nk < 1 || nk > 3 || out.len != pre.len || rsb.len != 8 * rows || rdb.len != 8 * rows || cst.len != 4 * (nk + 1))) {
+        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3, out the shape of pre, one sender and receiver region per row");
         ok = 0;
     }
-    const int64_t *snd[3] = {s1.buf, s2.buf, s3.buf}, *rcv[3] = {r1.buf, r2.buf, r3.buf};
-    const Py_ssize_t width[3] = {w1, w2, w3}, slen[3] = {s1.len, s2.len, s3.len}, rlen[3] = {r1.len, r2.len, r3.len};
+    const int32_t *ids[3] = {s1.buf, s2.buf, s3.buf};
+    const Py_ssize_t size[3] = {n1, n2, n3}, len[3] = {s1.len, s2.len, s3.len};
     Py_ssize_t subs[3] = {0, 0, 0}, most = 1;
     for (Py_ssize_t o = 1; ok && o <= nk; o++) {
         subs[o - 1] = nk == 3 && o < 3 ? 3 : (nk == 2 && o == 1 ? 2 : 1); /* C(n_k, o) */
-        if (width[o - 1] < 1 || slen[o - 1] % (8 * M * subs[o - 1]) || rlen[o - 1] % (8 * M * subs[o - 1])) {
-            PyErr_SetString(PyExc_ValueError, "each level's tables one row of C(n_k, o) ids per label");
+        if (size[o - 1] < 1 || len[o - 1] != 4 * R * M * subs[o - 1]) {
+            PyErr_SetString(PyExc_ValueError, "each level's ids one row of C(n_k, o) int32 ids per region and label");
             ok = 0;
         }
-        if (width[o - 1] + 1 > most) most = width[o - 1] + 1;
+        if (size[o - 1] > most) most = size[o - 1];
     }
     if (ok) {
         const float *pr = pre.buf, *c = cst.buf;
-        const int64_t *rg = reg.buf, *mg = msg.buf, *ns = nsr.buf, *nd = nds.buf;
+        const int64_t *rs = rsb.buf, *rd = rdb.buf, *ct = cnt.buf;
         float *ou = out.buf;
         float *mins = malloc(sizeof(float) * (size_t)most);
+        int bad = 0;
         if (!mins) {
             PyErr_NoMemory();
         } else {
             Py_BEGIN_ALLOW_THREADS
+            for (Py_ssize_t j = 0; j < most; j++) mins[j] = INFINITY; /* every row leaves it so */
             for (Py_ssize_t i = 0; i < rows; i++) {
+                if (rs[i] < 0 || rs[i] >= R || rd[i] < 0 || rd[i] >= R) {
+                    bad = 1;
+                    break;
+                }
                 const float *a = pr + i * M;
                 float *o_ = ou + i * M;
-                const Py_ssize_t ms = ns[i] < M ? ns[i] : M, md = nd[i] < M ? nd[i] : M;
+                const Py_ssize_t ms = ct[rs[i]] < M ? ct[rs[i]] : M, md = ct[rd[i]] < M ? ct[rd[i]] : M;
                 float amin = INFINITY;
                 for (Py_ssize_t l = 0; l < ms; l++)
                     if (a[l] < amin) amin = a[l];
                 const float top = amin + c[0];
                 for (Py_ssize_t l = 0; l < md; l++) o_[l] = top;
                 for (Py_ssize_t o = 1; o <= nk; o++) {
-                    const Py_ssize_t C = subs[o - 1], w = width[o - 1];
-                    const int64_t *sd = snd[o - 1] + rg[i] * M * C, *rv = rcv[o - 1] + mg[i] * M * C;
-                    for (Py_ssize_t j = 0; j <= w; j++) mins[j] = INFINITY;
+                    const Py_ssize_t C = subs[o - 1];
+                    const int32_t *sd = ids[o - 1] + rs[i] * M * C, *rv = ids[o - 1] + rd[i] * M * C;
                     for (Py_ssize_t l = 0; l < ms; l++)
                         for (Py_ssize_t j = 0; j < C; j++)
                             if (a[l] < mins[sd[l * C + j]]) mins[sd[l * C + j]] = a[l];
                     for (Py_ssize_t q = 0; q < md; q++) {
-                        float g = gather_min(mins, rv + q * C, C) + c[o];
+                        float g = mins[rv[q * C]];
+                        for (Py_ssize_t j = 1; j < C; j++)
+                            if (mins[rv[q * C + j]] < g) g = mins[rv[q * C + j]];
+                        g += c[o];
                         if (g < o_[q]) o_[q] = g;
                     }
+                    for (Py_ssize_t l = 0; l < ms * C; l++) mins[sd[l]] = INFINITY;
                 }
                 float omin = INFINITY;
                 for (Py_ssize_t l = 0; l < md; l++)
@@ -254,7 +263,10 @@ static PyObject *region_messages(PyObject *self, PyObject *args)
             }
             Py_END_ALLOW_THREADS
             free(mins);
-            done = 1;
+            if (bad)
+                PyErr_SetString(PyExc_ValueError, "a row's sender or receiver region is not one of the count's");
+            else
+                done = 1;
         }
     }
     return FINISH(all, done);

@@ -198,12 +198,16 @@ def _codes(sets: np.ndarray, base: int) -> np.ndarray:
     return (sets.astype(np.int64) * powers).sum(axis=-1)
 
 
+#: Up to this many o-subset codes (base^o) a level's ids are the codes themselves, above it their
+#: ranks among the lists' (a sort): the compiled messages keep one float per id (256 KB).
+DIRECT_IDS = 1 << 16
+
+
 class _RegionMessages:
-    """The directed messages of ``region_bp``. Per level o (1..n_k): every region's local ids of
-    the o-subsets of its list's sets (``sender`` (R, M, C(n_k, o))) and, per pair of a sender's
-    and a receiver's region that a message joins, the ids in the sender's region of the
-    o-subsets of each receiver label (``receiver`` (Q, M, C(n_k, o)); ``width`` (the padding id)
-    where the sender's list has none). A message inside a region reads its region's own ids."""
+    """The directed messages of ``region_bp``. Per level o (1..n_k): every region's labels'
+    o-subsets as ids shared by all regions (``ids`` (R, M, C(n_k, o)) int32, one id per o-subset,
+    below ``size``), so the message from a sample of region a to one of region b finds b's
+    labels' subsets among a's by id: no table per pair of regions."""
 
     def __init__(self, edges: np.ndarray, lists: RegionLists, alpha: float):
         self.src, self.dst, self.rev = _directed(edges)
@@ -213,45 +217,47 @@ class _RegionMessages:
         n_regions = int(region.max()) + 1
         first = np.full(n_regions, n, dtype=np.int64)
         np.minimum.at(first, region, np.arange(n))
-        rs, rd = region[self.src], region[self.dst]
-        pairs, self.pair = np.unique(np.stack([rs, rd], axis=1), axis=0, return_inverse=True)
-        self.pair = self.pair.ravel().astype(np.int64)
-        self.region_of_src, self.counts = rs, lists.count
+        table = sets[first]  # (R, M, n_k) each region's list
+        self.region_src, self.region_dst, self.counts = region[self.src], region[self.dst], lists.count[first].astype(np.int64)
         base = int(sets.max()) + 2
-        self.levels = []  # (o, sender ids (R, M, C), receiver ids (Q, M, C), width)
+        self.levels = []  # (o, ids (R, M, C), size)
         for o in range(1, nk + 1):
             picks = np.array(list(combinations(range(nk), o)), dtype=np.int64)
-            codes = _codes(sets[first][:, :, picks], base)  # (R, M, C)
-            span = int(codes.max()) + 1
-            uniq, inv = np.unique((np.arange(n_regions)[:, None, None] * span + codes).ravel(), return_inverse=True)
-            lo = np.searchsorted(uniq, np.arange(n_regions) * span)  # each region's first id
-            sender = inv.reshape(codes.shape) - lo[:, None, None]
-            width = int(sender.max()) + 1
-            want = pairs[:, 0, None, None] * span + codes[pairs[:, 1]]  # (Q, M, C) receiver subsets, in the sender's keys
-            at = np.minimum(np.searchsorted(uniq, want), len(uniq) - 1)
-            receiver = np.where(uniq[at] == want, at - lo[pairs[:, 0]][:, None, None], width)
-            self.levels.append((o, sender.astype(np.int64), receiver.astype(np.int64), width))
+            codes = _codes(table[:, :, picks], base)  # (R, M, C)
+            if base**o <= DIRECT_IDS:
+                ids, size = codes, base**o
+            else:
+                uniq, ids = np.unique(codes, return_inverse=True)
+                size = len(uniq)
+            self.levels.append((o, np.ascontiguousarray(ids.reshape(codes.shape), dtype=np.int32), int(size)))
         self.kernel = kernels.get("_bp_kernel") if nk <= 3 else None  # the compiled loop: the same bits
         self.constants = np.array([self.step * (nk - o) for o in range(nk + 1)], dtype=np.float32)
-        empty = (np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), 1)
-        self.tables = [t for _, s, r, w in self.levels for t in (s, r, w)] + [t for _ in range(3 - nk) for t in empty]
+        empty = (np.zeros(0, dtype=np.int32), 1)
+        self.tables = [t for _, ids, size in self.levels for t in (ids, size)] + [t for _ in range(3 - nk) for t in empty]
 
     def send(self, pre: np.ndarray, d: np.ndarray) -> np.ndarray:
         """(D, M) the messages ``d`` from ``pre`` (D, M), normalized to a minimum of 0."""
         pre = np.ascontiguousarray(pre, dtype=np.float32)
-        rs, pair = np.ascontiguousarray(self.region_of_src[d]), np.ascontiguousarray(self.pair[d])
+        rs, rd = self.region_src[d], self.region_dst[d]
         if self.kernel is not None:
             out = np.empty_like(pre)
-            counts = [np.ascontiguousarray(self.counts[v[d]]) for v in (self.src, self.dst)]
-            self.kernel.region_messages(pre, out, rs, pair, *counts, self.constants, self.nk, self.m, *self.tables)
+            self.kernel.region_messages(pre, out, rs, rd, self.counts, self.constants, self.nk, self.m, *self.tables)
             return out
-        rows = np.arange(len(d))
+        if not len(d):
+            return pre.copy()
+        real = np.arange(self.m)[None, :] < self.counts[rs][:, None]
+        pre = np.where(real, pre, np.float32(np.inf))  # the padded labels are copies: not senders
+        rows = np.arange(len(d), dtype=np.int64)[:, None, None]
         out = np.repeat((pre.min(axis=1) + self.constants[0])[:, None], self.m, axis=1)  # nothing shared
-        for o, sender, receiver, width in self.levels:
-            mins = np.full((len(d), width + 1), np.float32(np.inf), np.float32)
-            ids = sender[rs]  # (D, M, C)
-            np.minimum.at(mins, (rows[:, None, None], ids), np.broadcast_to(pre[:, :, None], ids.shape))
-            got = mins[rows[:, None, None], receiver[pair]].min(axis=2)
+        for o, ids, size in self.levels:
+            # the minimum of pre over each (row, sender's subset id), then at each receiver subset's
+            key = (rows * size + ids[rs]).ravel()
+            order = np.argsort(key, kind="stable")
+            at = np.r_[0, np.flatnonzero(np.diff(key[order])) + 1]
+            keys, mins = key[order][at], np.minimum.reduceat(np.broadcast_to(pre[:, :, None], ids[rs].shape).ravel()[order], at)
+            want = rows * size + ids[rd]
+            hit = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
+            got = np.where(keys[hit] == want, mins[hit], np.float32(np.inf)).min(axis=2)
             np.minimum(out, got + self.constants[o], out=out)
         return out - out.min(axis=1, keepdims=True)
 
