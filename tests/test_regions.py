@@ -184,3 +184,77 @@ def test_region_bp_ends_where_the_per_pair_tables_end_compiled_or_not(monkeypatc
     for got in (compiled, numpy_path):
         assert np.array_equal(got.labels, want.labels) and got.energy == want.energy
         assert got.energies == want.energies and got.message_updates == want.message_updates
+
+
+def reference_icm(labels, unary, edges, sets, alpha, colours, colour, sweeps=4):
+    """Iterated conditional modes as region_bp and list_bp polished with them (main 2c1db94)."""
+    labels = labels.copy()
+    n, m, nk = sets.shape
+    for _ in range(sweeps):
+        changed = False
+        for c in colours:
+            nodes = np.flatnonzero(colour == c)
+            local = unary[nodes].copy()
+            index = np.full(n, -1)
+            index[nodes] = np.arange(len(nodes))
+            for a, b in ((0, 1), (1, 0)):
+                e = np.flatnonzero(index[edges[:, a]] >= 0)
+                theirs = sets[edges[e, b], labels[edges[e, b]]]
+                overlap = (sets[edges[e, a]][:, :, :, None] == theirs[:, None, None, :]).sum(axis=(2, 3))
+                np.add.at(local, index[edges[e, a]], alpha * 2.0 * (nk - overlap))
+            new = np.argmin(local, axis=1)
+            if (new != labels[nodes]).any():
+                changed = True
+                labels[nodes] = new
+        if not changed:
+            break
+    return labels
+
+
+@pytest.mark.parametrize("nk", [1, 2, 3])
+def test_the_polish_by_conditional_modes_ends_where_it_did(nk):
+    from blendsynth.geometry.bp import greedy_coloring
+    from blendsynth.geometry.candidates import _icm
+
+    rng = np.random.default_rng(nk)
+    edges, n = grid(6, 7), 42
+    lists = region_lists(labelling(rng, n, nk, 9, 10, 2), edges, labelling(rng, n, nk, 9, 10, 1))
+    colour = greedy_coloring(n, edges)
+    for trial in range(3):
+        unary = padded_unary(rng.random(lists.sets.shape[:2]), lists.count)
+        start = rng.integers(0, lists.count)
+        args = (start, unary, edges, lists.sets, 0.2 + 0.3 * trial, np.unique(colour), colour)
+        want = reference_icm(*args)
+        assert (want != start).any()  # it moved
+        assert np.array_equal(_icm(*args), want)
+
+
+@pytest.mark.kernels
+def test_the_compiled_region_messages_refuse_a_region_or_column_out_of_range():
+    k = kernels.get("_bp_kernel")
+    if k is None:
+        pytest.skip("the kernels are not built or are switched off")
+    f32, i64 = np.float32, np.int64
+    levels = (np.zeros(2, np.int32), 1, np.zeros(0, np.int32), 1, np.zeros(0, np.int32), 1)  # 2 regions of 1 label, n_k = 1
+    count, consts = np.ones(2, i64), np.zeros(2, f32)
+    with pytest.raises(ValueError, match="not one of the count's"):
+        k.region_messages(np.zeros((1, 1), f32), np.zeros((1, 1), f32), np.array([2]), np.array([0]), count, consts, 1, 1, *levels)
+    with pytest.raises(ValueError, match="int32 ids per region and label"):
+        k.region_messages(
+            np.zeros((1, 1), f32),
+            np.zeros((1, 1), f32),
+            np.array([0]),
+            np.array([0]),
+            count,
+            consts,
+            1,
+            1,
+            np.zeros(3, np.int32),
+            1,
+            *levels[2:],
+        )
+    pair = np.array([0, 1]), np.array([1, 0]), np.array([1, 0])  # src, dst, rev of one edge
+    for cols, region in ((np.array([2]), np.array([0, 1])), (np.array([0]), np.array([0, 5]))):
+        with pytest.raises(ValueError, match="out of range"):
+            args = (np.zeros((1, 1), f32), np.zeros(1, f32), region, count, consts, 1, 1)
+            k.region_update(np.zeros((2, 1), f32), np.zeros((2, 1), f32), cols, *pair, *args, *levels)

@@ -29,6 +29,11 @@
  *   up among its sender's by id (a buffer of n_o minima, set back to infinity after each row).
  *   Row i is from region src_region[i] to dst_region[i]; only a region's first count[r] labels
  *   are real (the rest copies of the first: their messages are the first's).
+ *
+ * region_update(belief, m_all, cols, src, dst, rev, delta, moved, region, count, consts, set_size, M, ids_1, n_1, ...3)
+ *   as messages() for the region search: for every column c in cols, a = belief[src[c]] -
+ *   m_all[rev[c]], m = region_messages' row of a from region[src[c]] to region[dst[c]],
+ *   delta[i] = m - m_all[c], m_all[c] = m, moved[i] = max |delta[i]|.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -189,86 +194,166 @@ static PyObject *add_each(PyObject *self, PyObject *args)
     return FINISH(all, done);
 }
 
+/* The levels' ids (region_messages' ids_o and n_o) and the buffer of minima they share. */
+typedef struct {
+    const int32_t *ids[3];
+    Py_ssize_t subs[3], nk, M, R;
+    const float *c;
+    float *mins;
+} RegionLevels;
+
+/* One region message: o_ (M) from a (M) of a sender in region rs with ms real labels to a receiver
+ * in rd with md; the minima buffer is all infinity before and after. */
+static void region_row(const RegionLevels *t, const float *a, float *o_, int64_t rs, int64_t rd, Py_ssize_t ms, Py_ssize_t md)
+{
+    const float *c = t->c;
+    float *mins = t->mins;
+    float amin = INFINITY;
+    for (Py_ssize_t l = 0; l < ms; l++)
+        if (a[l] < amin) amin = a[l];
+    const float top = amin + c[0];
+    for (Py_ssize_t l = 0; l < md; l++) o_[l] = top;
+    for (Py_ssize_t o = 1; o <= t->nk; o++) {
+        const Py_ssize_t C = t->subs[o - 1];
+        const int32_t *sd = t->ids[o - 1] + rs * t->M * C, *rv = t->ids[o - 1] + rd * t->M * C;
+        for (Py_ssize_t l = 0; l < ms; l++)
+            for (Py_ssize_t j = 0; j < C; j++)
+                if (a[l] < mins[sd[l * C + j]]) mins[sd[l * C + j]] = a[l];
+        for (Py_ssize_t q = 0; q < md; q++) {
+            float g = mins[rv[q * C]];
+            for (Py_ssize_t j = 1; j < C; j++)
+                if (mins[rv[q * C + j]] < g) g = mins[rv[q * C + j]];
+            g += c[o];
+            if (g < o_[q]) o_[q] = g;
+        }
+        for (Py_ssize_t l = 0; l < ms * C; l++) mins[sd[l]] = INFINITY;
+    }
+    float omin = INFINITY;
+    for (Py_ssize_t l = 0; l < md; l++)
+        if (o_[l] < omin) omin = o_[l];
+    for (Py_ssize_t l = 0; l < md; l++) o_[l] -= omin;
+    for (Py_ssize_t l = md; l < t->M; l++) o_[l] = o_[0];
+}
+
+/* Check the levels' buffers (R regions of M labels) and allocate the minima; 0 with an error set. */
+static int region_levels(RegionLevels *t, Py_buffer *lv[3], const Py_ssize_t size[3], const float *c, Py_ssize_t nk, Py_ssize_t M, Py_ssize_t R)
+{
+    Py_ssize_t most = 1;
+    t->nk = nk, t->M = M, t->R = R, t->c = c, t->mins = NULL;
+    if (nk < 1 || nk > 3) {
+        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3");
+        return 0;
+    }
+    for (Py_ssize_t o = 1; o <= 3; o++) {
+        t->ids[o - 1] = lv[o - 1]->buf;
+        t->subs[o - 1] = o > nk ? 0 : (nk == 3 && o < 3 ? 3 : (nk == 2 && o == 1 ? 2 : 1)); /* C(n_k, o) */
+        if (o <= nk && (size[o - 1] < 1 || lv[o - 1]->len != 4 * R * M * t->subs[o - 1])) {
+            PyErr_SetString(PyExc_ValueError, "each level's ids one row of C(n_k, o) int32 ids per region and label");
+            return 0;
+        }
+        if (o <= nk && size[o - 1] > most) most = size[o - 1];
+    }
+    t->mins = malloc(sizeof(float) * (size_t)most);
+    if (!t->mins) {
+        PyErr_NoMemory();
+        return 0;
+    }
+    for (Py_ssize_t j = 0; j < most; j++) t->mins[j] = INFINITY;
+    return 1;
+}
+
+/* Free the minima; 1, or 0 with a ValueError (what) when a row was out of range (bad). */
+static int region_done(RegionLevels *t, int bad, const char *what)
+{
+    free(t->mins);
+    if (bad) PyErr_SetString(PyExc_ValueError, what);
+    return !bad;
+}
+
 static PyObject *region_messages(PyObject *self, PyObject *args)
 {
     (void)self;
     Py_buffer pre, out, rsb, rdb, cnt, cst, s1, s2, s3;
-    Py_ssize_t nk, M, n1, n2, n3;
-    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*nny*ny*ny*n", &pre, &out, &rsb, &rdb, &cnt, &cst, &nk, &M, &s1, &n1, &s2, &n2, &s3, &n3))
+    Py_ssize_t nk, M, size[3];
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*nny*ny*ny*n", &pre, &out, &rsb, &rdb, &cnt, &cst, &nk, &M, &s1, &size[0], &s2, &size[1], &s3, &size[2]))
         return NULL;
-    Py_buffer *all[] = {&pre, &out, &rsb, &rdb, &cnt, &cst, &s1, &s2, &s3};
-    int done = 0;
+    Py_buffer *all[] = {&pre, &out, &rsb, &rdb, &cnt, &cst, &s1, &s2, &s3}, *lv[3] = {&s1, &s2, &s3};
+    int done = 0, bad = 0;
     Py_ssize_t rows = 0;
     const Py_ssize_t R = cnt.len / 8;
+    RegionLevels t;
     int ok = whole(&pre, 4 * M, &rows, "pre") && whole(&out, 4 * M, NULL, "out") && whole(&cnt, 8, NULL, "count");
-    if (ok && (nk < 1 || nk > 3 || out.len != pre.len || rsb.len != 8 * rows || rdb.len != 8 * rows || cst.len != 4 * (nk + 1))) {
-        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3, out the shape of pre, one sender and receiver region per row");
+    if (ok && (out.len != pre.len || rsb.len != 8 * rows || rdb.len != 8 * rows || cst.len != 4 * (nk + 1))) {
+        PyErr_SetString(PyExc_ValueError, "out the shape of pre, one sender and receiver region per row, n_k + 1 constants");
         ok = 0;
     }
-    const int32_t *ids[3] = {s1.buf, s2.buf, s3.buf};
-    const Py_ssize_t size[3] = {n1, n2, n3}, len[3] = {s1.len, s2.len, s3.len};
-    Py_ssize_t subs[3] = {0, 0, 0}, most = 1;
-    for (Py_ssize_t o = 1; ok && o <= nk; o++) {
-        subs[o - 1] = nk == 3 && o < 3 ? 3 : (nk == 2 && o == 1 ? 2 : 1); /* C(n_k, o) */
-        if (size[o - 1] < 1 || len[o - 1] != 4 * R * M * subs[o - 1]) {
-            PyErr_SetString(PyExc_ValueError, "each level's ids one row of C(n_k, o) int32 ids per region and label");
-            ok = 0;
-        }
-        if (size[o - 1] > most) most = size[o - 1];
-    }
-    if (ok) {
-        const float *pr = pre.buf, *c = cst.buf;
+    if (ok && region_levels(&t, lv, size, cst.buf, nk, M, R)) {
+        const float *pr = pre.buf;
         const int64_t *rs = rsb.buf, *rd = rdb.buf, *ct = cnt.buf;
-        float *ou = out.buf;
-        float *mins = malloc(sizeof(float) * (size_t)most);
-        int bad = 0;
-        if (!mins) {
-            PyErr_NoMemory();
-        } else {
-            Py_BEGIN_ALLOW_THREADS
-            for (Py_ssize_t j = 0; j < most; j++) mins[j] = INFINITY; /* every row leaves it so */
-            for (Py_ssize_t i = 0; i < rows; i++) {
-                if (rs[i] < 0 || rs[i] >= R || rd[i] < 0 || rd[i] >= R) {
-                    bad = 1;
-                    break;
-                }
-                const float *a = pr + i * M;
-                float *o_ = ou + i * M;
-                const Py_ssize_t ms = ct[rs[i]] < M ? ct[rs[i]] : M, md = ct[rd[i]] < M ? ct[rd[i]] : M;
-                float amin = INFINITY;
-                for (Py_ssize_t l = 0; l < ms; l++)
-                    if (a[l] < amin) amin = a[l];
-                const float top = amin + c[0];
-                for (Py_ssize_t l = 0; l < md; l++) o_[l] = top;
-                for (Py_ssize_t o = 1; o <= nk; o++) {
-                    const Py_ssize_t C = subs[o - 1];
-                    const int32_t *sd = ids[o - 1] + rs[i] * M * C, *rv = ids[o - 1] + rd[i] * M * C;
-                    for (Py_ssize_t l = 0; l < ms; l++)
-                        for (Py_ssize_t j = 0; j < C; j++)
-                            if (a[l] < mins[sd[l * C + j]]) mins[sd[l * C + j]] = a[l];
-                    for (Py_ssize_t q = 0; q < md; q++) {
-                        float g = mins[rv[q * C]];
-                        for (Py_ssize_t j = 1; j < C; j++)
-                            if (mins[rv[q * C + j]] < g) g = mins[rv[q * C + j]];
-                        g += c[o];
-                        if (g < o_[q]) o_[q] = g;
-                    }
-                    for (Py_ssize_t l = 0; l < ms * C; l++) mins[sd[l]] = INFINITY;
-                }
-                float omin = INFINITY;
-                for (Py_ssize_t l = 0; l < md; l++)
-                    if (o_[l] < omin) omin = o_[l];
-                for (Py_ssize_t l = 0; l < md; l++) o_[l] -= omin;
-                for (Py_ssize_t l = md; l < M; l++) o_[l] = o_[0];
-            }
-            Py_END_ALLOW_THREADS
-            free(mins);
-            if (bad)
-                PyErr_SetString(PyExc_ValueError, "a row's sender or receiver region is not one of the count's");
-            else
-                done = 1;
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t i = 0; i < rows && !bad; i++) {
+            bad = rs[i] < 0 || rs[i] >= R || rd[i] < 0 || rd[i] >= R;
+            if (!bad) region_row(&t, pr + i * M, (float *)out.buf + i * M, rs[i], rd[i], ct[rs[i]] < M ? ct[rs[i]] : M, ct[rd[i]] < M ? ct[rd[i]] : M);
         }
+        Py_END_ALLOW_THREADS
+        done = region_done(&t, bad, "a row's sender or receiver region is not one of the count's");
     }
+    return FINISH(all, done);
+}
+
+static PyObject *region_update(PyObject *self, PyObject *args)
+{
+    (void)self;
+    Py_buffer belief, m_all, cols, src, dst, rev, delta, moved, reg, cnt, cst, s1, s2, s3;
+    Py_ssize_t nk, M, size[3];
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*w*w*y*y*y*nny*ny*ny*n", &belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt, &cst,
+                          &nk, &M, &s1, &size[0], &s2, &size[1], &s3, &size[2]))
+        return NULL;
+    Py_buffer *all[] = {&belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt, &cst, &s1, &s2, &s3}, *lv[3] = {&s1, &s2, &s3};
+    int done = 0, bad = 0;
+    Py_ssize_t n = 0, n_msg = 0;
+    const Py_ssize_t R = cnt.len / 8, rows = cols.len / 8;
+    RegionLevels t;
+    int ok = whole(&belief, 4 * M, &n, "belief") && whole(&m_all, 4 * M, &n_msg, "m_all") && whole(&delta, 4 * M, NULL, "delta");
+    if (ok && (delta.len != 4 * M * rows || moved.len != 4 * rows || src.len != 8 * n_msg || dst.len != 8 * n_msg || rev.len != 8 * n_msg ||
+               reg.len != 8 * n || cst.len != 4 * (nk + 1))) {
+        PyErr_SetString(PyExc_ValueError, "delta and moved one row per column, src/dst/rev one per message, a region per sample, n_k + 1 constants");
+        ok = 0;
+    }
+    float *a = ok ? malloc(sizeof(float) * (size_t)(2 * M)) : NULL;
+    if (ok && !a) {
+        PyErr_NoMemory();
+        ok = 0;
+    }
+    if (ok && region_levels(&t, lv, size, cst.buf, nk, M, R)) {
+        const float *bl = belief.buf;
+        const int64_t *cl = cols.buf, *sr = src.buf, *ds = dst.buf, *rv = rev.buf, *rg = reg.buf, *ct = cnt.buf;
+        float *ma = m_all.buf, *de = delta.buf, *mo = moved.buf, *o_ = a + M;
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t i = 0; i < rows && !bad; i++) {
+            const int64_t c = cl[i];
+            bad = c < 0 || c >= n_msg || sr[c] < 0 || sr[c] >= n || ds[c] < 0 || ds[c] >= n || rv[c] < 0 || rv[c] >= n_msg;
+            if (bad) break;
+            const int64_t rs = rg[sr[c]], rd = rg[ds[c]];
+            bad = rs < 0 || rs >= R || rd < 0 || rd >= R;
+            if (bad) break;
+            const float *bs = bl + sr[c] * M, *mr = ma + rv[c] * M;
+            for (Py_ssize_t l = 0; l < M; l++) a[l] = bs[l] - mr[l];
+            region_row(&t, a, o_, rs, rd, ct[rs] < M ? ct[rs] : M, ct[rd] < M ? ct[rd] : M);
+            float *mc = ma + c * M, *dr = de + i * M, most = 0.0f;
+            for (Py_ssize_t l = 0; l < M; l++) {
+                float d = o_[l] - mc[l];
+                mc[l] = o_[l];
+                dr[l] = d;
+                d = fabsf(d);
+                if (d > most) most = d;
+            }
+            mo[i] = most;
+        }
+        Py_END_ALLOW_THREADS
+        done = region_done(&t, bad, "a column, sample or region out of range");
+    }
+    free(a);
     return FINISH(all, done);
 }
 
@@ -277,6 +362,7 @@ static PyMethodDef methods[] = {
     {"accumulate", accumulate, METH_VARARGS, "Beliefs += the summed deltas of each receiver."},
     {"add_each", add_each, METH_VARARGS, "Beliefs += each delta in turn."},
     {"region_messages", region_messages, METH_VARARGS, "The region search's messages (see the file's comment)."},
+    {"region_update", region_update, METH_VARARGS, "The region search's message updates in place (see the file's comment)."},
     {NULL, NULL, 0, NULL},
 };
 

@@ -228,6 +228,10 @@ class _ListMessages:
             local = np.where((local < 0).any(axis=-1, keepdims=True), -1, np.sort(local, axis=-1))
             self.sub_ids[o] = self.lattice.sub_id(local, o).astype(np.int32)  # (2E, M, C(n_k, o))
 
+    def update(self, belief: np.ndarray, messages: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``_update``: the messages ``d`` sent into ``messages``, their changes and largest changes."""
+        return _update(self, belief, messages, d)
+
     def send(self, pre: np.ndarray, d: np.ndarray) -> np.ndarray:
         """(D, M) the messages ``d``, from ``pre`` (D, M): each sender's belief without the
         receiver's message; normalized to a minimum of 0."""
@@ -363,7 +367,7 @@ def _result(
 
 def _sweep(g, colours: np.ndarray, by_colour: dict[int, np.ndarray], dirty, belief, messages, tol: float) -> int:
     """One iteration of ``_run``: the colours forward then backward, each colour's dirty senders
-    sending to all their neighbours (``g.send``), the beliefs, messages and dirty flags updated
+    sending to all their neighbours (``g.update``), the beliefs, messages and dirty flags updated
     in place; returns how many messages were sent."""
     src, dst = g.src, g.dst
     updates = 0
@@ -373,15 +377,22 @@ def _sweep(g, colours: np.ndarray, by_colour: dict[int, np.ndarray], dirty, beli
             d = d[dirty[src[d]]]
             if not d.size:
                 continue
-            new = g.send(belief[src[d]] - messages[g.rev[d]], d)
-            change = new - messages[d]
-            moved = np.abs(change).max(axis=1)
+            change, moved = g.update(belief, messages, d)
             _add_rows(belief, dst[d], change)
-            messages[d] = new
             dirty[src[d]] = False
             dirty[dst[d[moved > tol]]] = True
             updates += d.size
     return updates
+
+
+def _update(g, belief: np.ndarray, messages: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The messages ``d`` sent from the senders' beliefs without the receivers' messages
+    (``g.send``) into ``messages`` in place; returns their changes (D, M) and each one's largest
+    (D,)."""
+    new = g.send(belief[g.src[d]] - messages[g.rev[d]], d)
+    change = new - messages[d]
+    messages[d] = new
+    return change, np.abs(change).max(axis=1)
 
 
 def _add_rows(belief: np.ndarray, rows: np.ndarray, change: np.ndarray) -> None:
@@ -418,22 +429,22 @@ def _energy(unary, edges, sets, alpha, labels) -> float:
 def _icm(
     labels: np.ndarray, unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, alpha: float, colours, colour, sweeps: int = 4
 ) -> np.ndarray:
-    """Iterated conditional modes, one colour at a time (a colour's nodes share no edge)."""
+    """Iterated conditional modes, one colour at a time (a colour's nodes share no edge); each
+    colour's nodes, their edges and their labels' sets gathered once for all sweeps."""
     labels = labels.copy()
     n, m, nk = sets.shape
+    plan = [_icm_colour(c, colour, edges, sets) for c in colours]
     for _ in range(sweeps):
         changed = False
-        for c in colours:
-            nodes = np.flatnonzero(colour == c)
+        for nodes, sides in plan:
             local = unary[nodes].copy()
-            index = np.full(n, -1)
-            index[nodes] = np.arange(len(nodes))
-            for a, b in ((0, 1), (1, 0)):
-                e = np.flatnonzero(index[edges[:, a]] >= 0)
-                theirs = sets[edges[e, b], labels[edges[e, b]]]  # (E', n_k) the neighbour's set
-                mine = sets[edges[e, a]]  # (E', M, n_k) every label of the node
-                overlap = (mine[:, :, :, None] == theirs[:, None, None, :]).sum(axis=(2, 3))
-                np.add.at(local, index[edges[e, a]], alpha * 2.0 * (nk - overlap))
+            for rows, theirs_at, mine in sides:
+                theirs = sets[theirs_at, labels[theirs_at]]  # (E', n_k) the neighbour's set
+                overlap = np.zeros(mine.shape[:2], dtype=np.int64)
+                for i in range(nk):  # |mine & theirs| of sorted distinct sets, one pair of places at a time
+                    for j in range(nk):
+                        overlap += mine[:, :, i] == theirs[:, None, j]
+                np.add.at(local, rows, alpha * 2.0 * (nk - overlap))
             new = np.argmin(local, axis=1)
             if (new != labels[nodes]).any():
                 changed = True
@@ -441,3 +452,16 @@ def _icm(
         if not changed:
             break
     return labels
+
+
+def _icm_colour(c, colour: np.ndarray, edges: np.ndarray, sets: np.ndarray):
+    """A colour's nodes and, per side of the edges, the rows of its nodes, the neighbours and the
+    nodes' every label (E', M, n_k)."""
+    nodes = np.flatnonzero(colour == c)
+    index = np.full(len(colour), -1)
+    index[nodes] = np.arange(len(nodes))
+    sides = []
+    for a, b in ((0, 1), (1, 0)):
+        e = np.flatnonzero(index[edges[:, a]] >= 0)
+        sides.append((index[edges[e, a]], edges[e, b], sets[edges[e, a]]))
+    return nodes, sides

@@ -26,7 +26,7 @@ from scipy.sparse.csgraph import connected_components
 
 from . import kernels
 from .bp import BPResult
-from .candidates import _directed, _run
+from .candidates import _directed, _run, _update
 
 #: The most sets a region's list holds (its parts in order: its set, the sets between it and its
 #: neighbours, its and its neighbours' samples' best own sets, the sets chosen elsewhere), so a
@@ -195,7 +195,10 @@ def set_codes(sets: np.ndarray) -> np.ndarray:
 def _codes(sets: np.ndarray, base: int) -> np.ndarray:
     """Integer codes of sorted character sets (..., o): sum c_i base^i."""
     powers = base ** np.arange(sets.shape[-1], dtype=np.int64)
-    return (sets.astype(np.int64) * powers).sum(axis=-1)
+    out = np.zeros(sets.shape[:-1], dtype=np.int64)
+    for i, power in enumerate(powers):  # a place at a time: a sum over a short last axis is slow
+        out += sets[..., i].astype(np.int64) * power
+    return out
 
 
 #: Up to this many o-subset codes (base^o) a level's ids are the codes themselves, above it their
@@ -218,7 +221,8 @@ class _RegionMessages:
         first = np.full(n_regions, n, dtype=np.int64)
         np.minimum.at(first, region, np.arange(n))
         table = sets[first]  # (R, M, n_k) each region's list
-        self.region_src, self.region_dst, self.counts = region[self.src], region[self.dst], lists.count[first].astype(np.int64)
+        self.region, self.counts = region.astype(np.int64), lists.count[first].astype(np.int64)
+        self.region_src, self.region_dst = self.region[self.src], self.region[self.dst]
         base = int(sets.max()) + 2
         self.levels = []  # (o, ids (R, M, C), size)
         for o in range(1, nk + 1):
@@ -234,6 +238,15 @@ class _RegionMessages:
         self.constants = np.array([self.step * (nk - o) for o in range(nk + 1)], dtype=np.float32)
         empty = (np.zeros(0, dtype=np.int32), 1)
         self.tables = [t for _, ids, size in self.levels for t in (ids, size)] + [t for _ in range(3 - nk) for t in empty]
+
+    def update(self, belief: np.ndarray, messages: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``_update``, compiled in one pass when the kernel is built (the same bits)."""
+        if self.kernel is None or belief.dtype != np.float32 or messages.dtype != np.float32:
+            return _update(self, belief, messages, d)
+        change, moved = np.empty((len(d), self.m), dtype=np.float32), np.empty(len(d), dtype=np.float32)
+        args = (self.src, self.dst, self.rev, change, moved, self.region, self.counts, self.constants, self.nk, self.m)
+        self.kernel.region_update(belief, messages, np.ascontiguousarray(d, dtype=np.int64), *args, *self.tables)
+        return change, moved
 
     def send(self, pre: np.ndarray, d: np.ndarray) -> np.ndarray:
         """(D, M) the messages ``d`` from ``pre`` (D, M), normalized to a minimum of 0."""
