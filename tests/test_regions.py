@@ -258,3 +258,23 @@ def test_the_compiled_region_messages_refuse_a_region_or_column_out_of_range():
         with pytest.raises(ValueError, match="out of range"):
             args = (np.zeros((1, 1), f32), np.zeros(1, f32), region, count, consts, 1, 1)
             k.region_update(np.zeros((2, 1), f32), np.zeros((2, 1), f32), cols, *pair, *args, *levels)
+
+
+@pytest.mark.kernels
+def test_the_compiled_grouped_sums_are_the_numpy_paths_bits_and_refuse_a_receiver_out_of_range(monkeypatch):
+    from blendsynth.geometry.candidates import _add_rows
+
+    k = kernels.get("_bp_kernel")
+    if k is None:
+        pytest.skip("the kernels are not built or are switched off")
+    rng = np.random.default_rng(2)
+    belief = (rng.random((9, 5)) * 10).astype(np.float32)
+    rows, change = rng.integers(0, 9, 40), (rng.standard_normal((40, 5)) * 3).astype(np.float32)
+    compiled = belief.copy()
+    _add_rows(compiled, rows, change)
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    numpy_path = belief.copy()
+    _add_rows(numpy_path, rows, change)
+    assert np.array_equal(compiled, numpy_path) and not np.array_equal(compiled, belief)
+    with pytest.raises(ValueError, match="receiver out of range"):
+        k.add_grouped(belief, change, np.r_[rows[:-1], 9], 5)

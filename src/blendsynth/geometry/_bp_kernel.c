@@ -17,6 +17,10 @@
  *   belief[receivers[r]] += sum of delta[order[start[r]:start[r+1]]], the sum
  *   taken from zero in that order (as the incidence matrix product does).
  *
+ * add_grouped(belief, delta, rows, n_labels)
+ *   accumulate's sums with the grouping done here: belief[r] += the sum of delta[i] over the
+ *   rows[i] == r, from zero in the order of i (a counting sort of rows, stable).
+ *
  * add_each(belief, delta, rows, n_labels)
  *   belief[rows[i]] += delta[i] in order (as np.add.at does).
  *
@@ -171,6 +175,61 @@ static PyObject *accumulate(PyObject *self, PyObject *args)
     return FINISH(all, done);
 }
 
+static PyObject *add_grouped(PyObject *self, PyObject *args)
+{
+    (void)self;
+    Py_buffer belief, delta, rows;
+    Py_ssize_t L, n = 0;
+    if (!PyArg_ParseTuple(args, "w*y*y*n", &belief, &delta, &rows, &L)) return NULL;
+    Py_buffer *all[] = {&belief, &delta, &rows};
+    int done = 0, bad = 0;
+    if (whole(&belief, 4 * L, &n, "belief") && whole(&delta, 4 * L, NULL, "delta")) {
+        const Py_ssize_t D = rows.len / 8;
+        const int64_t *rw = rows.buf;
+        float *bl = belief.buf;
+        const float *de = delta.buf;
+        int64_t *start = calloc((size_t)n + 1, sizeof(int64_t)), *at = malloc(sizeof(int64_t) * (size_t)(n + 1));
+        int64_t *order = malloc(sizeof(int64_t) * (size_t)(D > 0 ? D : 1));
+        float *sum = malloc(sizeof(float) * (size_t)(L + 1));
+        if (delta.len != 4 * L * D) {
+            PyErr_SetString(PyExc_ValueError, "delta: one row per receiver");
+        } else if (!start || !at || !order || !sum) {
+            PyErr_NoMemory();
+        } else {
+            Py_BEGIN_ALLOW_THREADS
+            for (Py_ssize_t i = 0; i < D && !bad; i++) {
+                bad = rw[i] < 0 || rw[i] >= n;
+                if (!bad) start[rw[i] + 1]++;
+            }
+            if (!bad) {
+                for (Py_ssize_t r = 0; r < n; r++) start[r + 1] += start[r];
+                memcpy(at, start, sizeof(int64_t) * (size_t)(n + 1));
+                for (Py_ssize_t i = 0; i < D; i++) order[at[rw[i]]++] = i; /* stable: message order within a receiver */
+                for (Py_ssize_t r = 0; r < n; r++) {
+                    if (start[r] == start[r + 1]) continue;
+                    memset(sum, 0, sizeof(float) * (size_t)L);
+                    for (int64_t j = start[r]; j < start[r + 1]; j++) {
+                        const float *d = de + order[j] * L;
+                        for (Py_ssize_t l = 0; l < L; l++) sum[l] += d[l];
+                    }
+                    float *b = bl + r * L;
+                    for (Py_ssize_t l = 0; l < L; l++) b[l] += sum[l];
+                }
+            }
+            Py_END_ALLOW_THREADS
+            if (bad)
+                PyErr_SetString(PyExc_ValueError, "a receiver out of range");
+            else
+                done = 1;
+        }
+        free(start);
+        free(at);
+        free(order);
+        free(sum);
+    }
+    return FINISH(all, done);
+}
+
 static PyObject *add_each(PyObject *self, PyObject *args)
 {
     (void)self;
@@ -200,6 +259,7 @@ typedef struct {
     Py_ssize_t subs[3], nk, M, R;
     const float *c;
     float *mins;
+    Py_ssize_t *kept; /* (M) the labels a level scatters */
 } RegionLevels;
 
 /* One region message: o_ (M) from a (M) of a sender in region rs with ms real labels to a receiver
@@ -216,9 +276,16 @@ static void region_row(const RegionLevels *t, const float *a, float *o_, int64_t
     for (Py_ssize_t o = 1; o <= t->nk; o++) {
         const Py_ssize_t C = t->subs[o - 1];
         const int32_t *sd = t->ids[o - 1] + rs * t->M * C, *rv = t->ids[o - 1] + rd * t->M * C;
-        for (Py_ssize_t l = 0; l < ms; l++)
+        /* a label with a + c[o] >= top gives no receiver less than top at this level, nor does
+         * any label above it holding the same subset (rounding is monotone): it is left out */
+        Py_ssize_t kept = 0;
+        for (Py_ssize_t l = 0; l < ms; l++) {
+            if (!(a[l] + c[o] < top)) continue;
             for (Py_ssize_t j = 0; j < C; j++)
                 if (a[l] < mins[sd[l * C + j]]) mins[sd[l * C + j]] = a[l];
+            t->kept[kept++] = l;
+        }
+        if (!kept) continue;
         for (Py_ssize_t q = 0; q < md; q++) {
             float g = mins[rv[q * C]];
             for (Py_ssize_t j = 1; j < C; j++)
@@ -226,7 +293,8 @@ static void region_row(const RegionLevels *t, const float *a, float *o_, int64_t
             g += c[o];
             if (g < o_[q]) o_[q] = g;
         }
-        for (Py_ssize_t l = 0; l < ms * C; l++) mins[sd[l]] = INFINITY;
+        for (Py_ssize_t k = 0; k < kept; k++)
+            for (Py_ssize_t j = 0; j < C; j++) mins[sd[t->kept[k] * C + j]] = INFINITY;
     }
     float omin = INFINITY;
     for (Py_ssize_t l = 0; l < md; l++)
@@ -239,7 +307,7 @@ static void region_row(const RegionLevels *t, const float *a, float *o_, int64_t
 static int region_levels(RegionLevels *t, Py_buffer *lv[3], const Py_ssize_t size[3], const float *c, Py_ssize_t nk, Py_ssize_t M, Py_ssize_t R)
 {
     Py_ssize_t most = 1;
-    t->nk = nk, t->M = M, t->R = R, t->c = c, t->mins = NULL;
+    t->nk = nk, t->M = M, t->R = R, t->c = c, t->mins = NULL, t->kept = NULL;
     if (nk < 1 || nk > 3) {
         PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3");
         return 0;
@@ -254,7 +322,10 @@ static int region_levels(RegionLevels *t, Py_buffer *lv[3], const Py_ssize_t siz
         if (o <= nk && size[o - 1] > most) most = size[o - 1];
     }
     t->mins = malloc(sizeof(float) * (size_t)most);
-    if (!t->mins) {
+    t->kept = malloc(sizeof(Py_ssize_t) * (size_t)(M > 0 ? M : 1));
+    if (!t->mins || !t->kept) {
+        free(t->mins);
+        free(t->kept);
         PyErr_NoMemory();
         return 0;
     }
@@ -266,6 +337,7 @@ static int region_levels(RegionLevels *t, Py_buffer *lv[3], const Py_ssize_t siz
 static int region_done(RegionLevels *t, int bad, const char *what)
 {
     free(t->mins);
+    free(t->kept);
     if (bad) PyErr_SetString(PyExc_ValueError, what);
     return !bad;
 }
@@ -361,6 +433,7 @@ static PyMethodDef methods[] = {
     {"messages", messages, METH_VARARGS, "One group's message updates (see the file's comment)."},
     {"accumulate", accumulate, METH_VARARGS, "Beliefs += the summed deltas of each receiver."},
     {"add_each", add_each, METH_VARARGS, "Beliefs += each delta in turn."},
+    {"add_grouped", add_grouped, METH_VARARGS, "Beliefs += each receiver's summed deltas, grouped here (see the file's comment)."},
     {"region_messages", region_messages, METH_VARARGS, "The region search's messages (see the file's comment)."},
     {"region_update", region_update, METH_VARARGS, "The region search's message updates in place (see the file's comment)."},
     {NULL, NULL, 0, NULL},

@@ -397,15 +397,17 @@ def _update(g, belief: np.ndarray, messages: np.ndarray, d: np.ndarray) -> tuple
 
 def _add_rows(belief: np.ndarray, rows: np.ndarray, change: np.ndarray) -> None:
     """belief[rows[i]] += change[i], each receiver's changes first summed from zero in message
-    order (float32 compiled: ``_bp_kernel.accumulate``, the same bits)."""
+    order (float32 compiled: ``_bp_kernel.add_grouped``, the same bits)."""
+    kernel = kernels.get("_bp_kernel") if belief.dtype == np.float32 else None
+    if kernel is not None:
+        kernel.add_grouped(
+            belief, np.ascontiguousarray(change, dtype=np.float32), np.ascontiguousarray(rows, dtype=np.int64), belief.shape[1]
+        )
+        return
     order = np.argsort(rows, kind="stable")
     to = rows[order]
     first = np.r_[0, np.flatnonzero(np.diff(to)) + 1]
     bounds = np.r_[first, len(to)]
-    kernel = kernels.get("_bp_kernel") if belief.dtype == np.float32 else None
-    if kernel is not None:
-        kernel.accumulate(belief, np.ascontiguousarray(change, dtype=np.float32), to[first], order, bounds, belief.shape[1])
-        return
     total = change[order[first]]  # rank 0: 0 + the first change is the change
     rank = np.arange(len(to)) - np.repeat(first, np.diff(bounds))
     group = np.repeat(np.arange(len(first)), np.diff(bounds))
@@ -419,10 +421,10 @@ def _energy(unary, edges, sets, alpha, labels) -> float:
     """E(labels) over the lists: the chosen labels' unary plus alpha times the set Hamming cost of every edge."""
     e = float(unary[np.arange(len(labels)), labels].sum())
     if len(edges):
-        a = sets[edges[:, 0], labels[edges[:, 0]]]
-        b = sets[edges[:, 1], labels[edges[:, 1]]]
-        overlap = (a[:, :, None] == b[:, None, :]).sum(axis=(1, 2))
-        e += alpha * float((2 * (sets.shape[2] - overlap)).sum())
+        chosen = sets[np.arange(len(labels)), labels]  # (S, n_k)
+        a, b = chosen[edges[:, 0]], chosen[edges[:, 1]]
+        overlap = sum(int(np.count_nonzero(a[:, i] == b[:, j])) for i in range(a.shape[1]) for j in range(b.shape[1]))
+        e += alpha * float(2 * (sets.shape[2] * len(edges) - overlap))
     return e
 
 
