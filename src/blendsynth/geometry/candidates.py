@@ -435,6 +435,7 @@ def _icm(
     colour's nodes, their edges and their labels' sets gathered once for all sweeps."""
     labels = labels.copy()
     n, m, nk = sets.shape
+    sets = sets.astype(np.min_scalar_type(int(sets.max()) if sets.size else 0))  # characters compared in the fewest bytes
     plan = [_icm_colour(c, colour, edges, sets) for c in colours]
     for _ in range(sweeps):
         changed = False
