@@ -273,25 +273,37 @@ static void region_row(const RegionLevels *t, const float *a, float *o_, int64_t
         if (a[l] < amin) amin = a[l];
     const float top = amin + c[0];
     for (Py_ssize_t l = 0; l < md; l++) o_[l] = top;
-    for (Py_ssize_t o = 1; o <= t->nk; o++) {
+    /* a label with a + c[o] >= top gives no receiver less than top at level o, nor does any
+     * label above it holding the same subset (rounding is monotone): it is left out. The
+     * levels run from n_k down, as c[o] falls with o: a label left out of a level is left out
+     * of every level below it, so each level's labels are the last's that still pass */
+    Py_ssize_t kept = 0;
+    for (Py_ssize_t o = t->nk; o >= 1; o--) {
         const Py_ssize_t C = t->subs[o - 1];
         const int32_t *sd = t->ids[o - 1] + rs * t->M * C, *rv = t->ids[o - 1] + rd * t->M * C;
-        /* a label with a + c[o] >= top gives no receiver less than top at this level, nor does
-         * any label above it holding the same subset (rounding is monotone): it is left out */
-        Py_ssize_t kept = 0;
-        for (Py_ssize_t l = 0; l < ms; l++) {
-            if (!(a[l] + c[o] < top)) continue;
+        Py_ssize_t n = 0;
+        if (o == t->nk) {
+            for (Py_ssize_t l = 0; l < ms; l++)
+                if (a[l] + c[o] < top) t->kept[n++] = l;
+        } else {
+            for (Py_ssize_t k = 0; k < kept; k++)
+                if (a[t->kept[k]] + c[o] < top) t->kept[n++] = t->kept[k];
+        }
+        kept = n;
+        if (!kept) break;
+        for (Py_ssize_t k = 0; k < kept; k++) {
+            const Py_ssize_t l = t->kept[k];
             for (Py_ssize_t j = 0; j < C; j++)
                 if (a[l] < mins[sd[l * C + j]]) mins[sd[l * C + j]] = a[l];
-            t->kept[kept++] = l;
         }
-        if (!kept) continue;
         for (Py_ssize_t q = 0; q < md; q++) {
             float g = mins[rv[q * C]];
-            for (Py_ssize_t j = 1; j < C; j++)
-                if (mins[rv[q * C + j]] < g) g = mins[rv[q * C + j]];
+            for (Py_ssize_t j = 1; j < C; j++) {
+                const float v = mins[rv[q * C + j]];
+                g = v < g ? v : g;
+            }
             g += c[o];
-            if (g < o_[q]) o_[q] = g;
+            o_[q] = g < o_[q] ? g : o_[q];
         }
         for (Py_ssize_t k = 0; k < kept; k++)
             for (Py_ssize_t j = 0; j < C; j++) mins[sd[t->kept[k] * C + j]] = INFINITY;
