@@ -17,18 +17,27 @@
  *   belief[receivers[r]] += sum of delta[order[start[r]:start[r+1]]], the sum
  *   taken from zero in that order (as the incidence matrix product does).
  *
+ * add_grouped(belief, delta, rows, n_labels)
+ *   accumulate's sums with the grouping done here: belief[r] += the sum of delta[i] over the
+ *   rows[i] == r, from zero in the order of i (a counting sort of rows, stable).
+ *
  * add_each(belief, delta, rows, n_labels)
  *   belief[rows[i]] += delta[i] in order (as np.add.at does).
  *
- * region_messages(pre, out, region, pair, n_src, n_dst, consts, set_size, M, sender_1, receiver_1, width_1, ...3)
+ * region_messages(pre, out, src_region, dst_region, count, consts, set_size, M, ids_1, n_1, ids_2, n_2, ids_3, n_3)
  *   the region search's messages (regions._RegionMessages.send) for every row i of pre (D, M):
  *   out = the least of min pre + consts[0] and, for o = 1..n_k, the minima of pre over the
  *   sender's labels holding each o-subset of the receiver's label + consts[o]; minus its
- *   minimum. Level o: sender_o (R, M, C(n_k, o)) the local ids (below width_o) of the o-subsets
- *   of each region's labels, receiver_o (Q, M, C(n_k, o)) those of a region pair's receiver
- *   labels in its sender's region (width_o: none); row i is from region region[i] over the pair
- *   pair[i]; only its sender's first n_src[i] and its receiver's first n_dst[i] labels are real
- *   (the rest copies of the first: their messages are the first's).
+ *   minimum. Level o: ids_o (R, M, C(n_k, o)) int32, each region's labels' o-subsets as ids
+ *   below n_o shared by all regions (one id per o-subset), so a receiver's subsets are looked
+ *   up among its sender's by id (a buffer of n_o minima, set back to infinity after each row).
+ *   Row i is from region src_region[i] to dst_region[i]; only a region's first count[r] labels
+ *   are real (the rest copies of the first: their messages are the first's).
+ *
+ * region_update(belief, m_all, cols, src, dst, rev, delta, moved, region, count, consts, set_size, M, ids_1, n_1, ...3)
+ *   as messages() for the region search: for every column c in cols, a = belief[src[c]] -
+ *   m_all[rev[c]], m = region_messages' row of a from region[src[c]] to region[dst[c]],
+ *   delta[i] = m - m_all[c], m_all[c] = m, moved[i] = max |delta[i]|.
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -166,6 +175,61 @@ static PyObject *accumulate(PyObject *self, PyObject *args)
     return FINISH(all, done);
 }
 
+static PyObject *add_grouped(PyObject *self, PyObject *args)
+{
+    (void)self;
+    Py_buffer belief, delta, rows;
+    Py_ssize_t L, n = 0;
+    if (!PyArg_ParseTuple(args, "w*y*y*n", &belief, &delta, &rows, &L)) return NULL;
+    Py_buffer *all[] = {&belief, &delta, &rows};
+    int done = 0, bad = 0;
+    if (whole(&belief, 4 * L, &n, "belief") && whole(&delta, 4 * L, NULL, "delta")) {
+        const Py_ssize_t D = rows.len / 8;
+        const int64_t *rw = rows.buf;
+        float *bl = belief.buf;
+        const float *de = delta.buf;
+        int64_t *start = calloc((size_t)n + 1, sizeof(int64_t)), *at = malloc(sizeof(int64_t) * (size_t)(n + 1));
+        int64_t *order = malloc(sizeof(int64_t) * (size_t)(D > 0 ? D : 1));
+        float *sum = malloc(sizeof(float) * (size_t)(L + 1));
+        if (delta.len != 4 * L * D) {
+            PyErr_SetString(PyExc_ValueError, "delta: one row per receiver");
+        } else if (!start || !at || !order || !sum) {
+            PyErr_NoMemory();
+        } else {
+            Py_BEGIN_ALLOW_THREADS
+            for (Py_ssize_t i = 0; i < D && !bad; i++) {
+                bad = rw[i] < 0 || rw[i] >= n;
+                if (!bad) start[rw[i] + 1]++;
+            }
+            if (!bad) {
+                for (Py_ssize_t r = 0; r < n; r++) start[r + 1] += start[r];
+                memcpy(at, start, sizeof(int64_t) * (size_t)(n + 1));
+                for (Py_ssize_t i = 0; i < D; i++) order[at[rw[i]]++] = i; /* stable: message order within a receiver */
+                for (Py_ssize_t r = 0; r < n; r++) {
+                    if (start[r] == start[r + 1]) continue;
+                    memset(sum, 0, sizeof(float) * (size_t)L);
+                    for (int64_t j = start[r]; j < start[r + 1]; j++) {
+                        const float *d = de + order[j] * L;
+                        for (Py_ssize_t l = 0; l < L; l++) sum[l] += d[l];
+                    }
+                    float *b = bl + r * L;
+                    for (Py_ssize_t l = 0; l < L; l++) b[l] += sum[l];
+                }
+            }
+            Py_END_ALLOW_THREADS
+            if (bad)
+                PyErr_SetString(PyExc_ValueError, "a receiver out of range");
+            else
+                done = 1;
+        }
+        free(start);
+        free(at);
+        free(order);
+        free(sum);
+    }
+    return FINISH(all, done);
+}
+
 static PyObject *add_each(PyObject *self, PyObject *args)
 {
     (void)self;
@@ -189,74 +253,191 @@ static PyObject *add_each(PyObject *self, PyObject *args)
     return FINISH(all, done);
 }
 
+/* The levels' ids (region_messages' ids_o and n_o) and the buffer of minima they share. */
+typedef struct {
+    const int32_t *ids[3];
+    Py_ssize_t subs[3], nk, M, R;
+    const float *c;
+    float *mins;
+    Py_ssize_t *kept; /* (M) the labels a level scatters */
+} RegionLevels;
+
+/* One region message: o_ (M) from a (M) of a sender in region rs with ms real labels to a receiver
+ * in rd with md; the minima buffer is all infinity before and after. */
+static void region_row(const RegionLevels *t, const float *a, float *o_, int64_t rs, int64_t rd, Py_ssize_t ms, Py_ssize_t md)
+{
+    const float *c = t->c;
+    float *mins = t->mins;
+    float amin = INFINITY;
+    for (Py_ssize_t l = 0; l < ms; l++)
+        if (a[l] < amin) amin = a[l];
+    const float top = amin + c[0];
+    for (Py_ssize_t l = 0; l < md; l++) o_[l] = top;
+    /* a label with a + c[o] >= top gives no receiver less than top at level o, nor does any
+     * label above it holding the same subset (rounding is monotone): it is left out. The
+     * levels run from n_k down, as c[o] falls with o: a label left out of a level is left out
+     * of every level below it, so each level's labels are the last's that still pass */
+    Py_ssize_t kept = 0;
+    for (Py_ssize_t o = t->nk; o >= 1; o--) {
+        const Py_ssize_t C = t->subs[o - 1];
+        const int32_t *sd = t->ids[o - 1] + rs * t->M * C, *rv = t->ids[o - 1] + rd * t->M * C;
+        Py_ssize_t n = 0;
+        if (o == t->nk) {
+            for (Py_ssize_t l = 0; l < ms; l++)
+                if (a[l] + c[o] < top) t->kept[n++] = l;
+        } else {
+            for (Py_ssize_t k = 0; k < kept; k++)
+                if (a[t->kept[k]] + c[o] < top) t->kept[n++] = t->kept[k];
+        }
+        kept = n;
+        if (!kept) break;
+        for (Py_ssize_t k = 0; k < kept; k++) {
+            const Py_ssize_t l = t->kept[k];
+            for (Py_ssize_t j = 0; j < C; j++)
+                if (a[l] < mins[sd[l * C + j]]) mins[sd[l * C + j]] = a[l];
+        }
+        for (Py_ssize_t q = 0; q < md; q++) {
+            float g = mins[rv[q * C]];
+            for (Py_ssize_t j = 1; j < C; j++) {
+                const float v = mins[rv[q * C + j]];
+                g = v < g ? v : g;
+            }
+            g += c[o];
+            o_[q] = g < o_[q] ? g : o_[q];
+        }
+        for (Py_ssize_t k = 0; k < kept; k++)
+            for (Py_ssize_t j = 0; j < C; j++) mins[sd[t->kept[k] * C + j]] = INFINITY;
+    }
+    float omin = INFINITY;
+    for (Py_ssize_t l = 0; l < md; l++)
+        if (o_[l] < omin) omin = o_[l];
+    for (Py_ssize_t l = 0; l < md; l++) o_[l] -= omin;
+    for (Py_ssize_t l = md; l < t->M; l++) o_[l] = o_[0];
+}
+
+/* Check the levels' buffers (R regions of M labels) and allocate the minima; 0 with an error set. */
+static int region_levels(RegionLevels *t, Py_buffer *lv[3], const Py_ssize_t size[3], const float *c, Py_ssize_t nk, Py_ssize_t M, Py_ssize_t R)
+{
+    Py_ssize_t most = 1;
+    t->nk = nk, t->M = M, t->R = R, t->c = c, t->mins = NULL, t->kept = NULL;
+    if (nk < 1 || nk > 3) {
+        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3");
+        return 0;
+    }
+    for (Py_ssize_t o = 1; o <= 3; o++) {
+        t->ids[o - 1] = lv[o - 1]->buf;
+        t->subs[o - 1] = o > nk ? 0 : (nk == 3 && o < 3 ? 3 : (nk == 2 && o == 1 ? 2 : 1)); /* C(n_k, o) */
+        if (o <= nk && (size[o - 1] < 1 || lv[o - 1]->len != 4 * R * M * t->subs[o - 1])) {
+            PyErr_SetString(PyExc_ValueError, "each level's ids one row of C(n_k, o) int32 ids per region and label");
+            return 0;
+        }
+        if (o <= nk && size[o - 1] > most) most = size[o - 1];
+    }
+    t->mins = malloc(sizeof(float) * (size_t)most);
+    t->kept = malloc(sizeof(Py_ssize_t) * (size_t)(M > 0 ? M : 1));
+    if (!t->mins || !t->kept) {
+        free(t->mins);
+        free(t->kept);
+        PyErr_NoMemory();
+        return 0;
+    }
+    for (Py_ssize_t j = 0; j < most; j++) t->mins[j] = INFINITY;
+    return 1;
+}
+
+/* Free the minima; 1, or 0 with a ValueError (what) when a row was out of range (bad). */
+static int region_done(RegionLevels *t, int bad, const char *what)
+{
+    free(t->mins);
+    free(t->kept);
+    if (bad) PyErr_SetString(PyExc_ValueError, what);
+    return !bad;
+}
+
 static PyObject *region_messages(PyObject *self, PyObject *args)
 {
     (void)self;
-    Py_buffer pre, out, reg, msg, nsr, nds, cst, s1, r1, s2, r2, s3, r3;
-    Py_ssize_t nk, M, w1, w2, w3;
-    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*y*nny*y*ny*y*ny*y*n", &pre, &out, &reg, &msg, &nsr, &nds, &cst, &nk, &M, &s1, &r1, &w1, &s2, &r2,
-                          &w2, &s3, &r3, &w3))
+    Py_buffer pre, out, rsb, rdb, cnt, cst, s1, s2, s3;
+    Py_ssize_t nk, M, size[3];
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*nny*ny*ny*n", &pre, &out, &rsb, &rdb, &cnt, &cst, &nk, &M, &s1, &size[0], &s2, &size[1], &s3, &size[2]))
         return NULL;
-    Py_buffer *all[] = {&pre, &out, &reg, &msg, &nsr, &nds, &cst, &s1, &r1, &s2, &r2, &s3, &r3};
-    int done = 0;
+    Py_buffer *all[] = {&pre, &out, &rsb, &rdb, &cnt, &cst, &s1, &s2, &s3}, *lv[3] = {&s1, &s2, &s3};
+    int done = 0, bad = 0;
     Py_ssize_t rows = 0;
-    int ok = whole(&pre, 4 * M, &rows, "pre") && whole(&out, 4 * M, NULL, "out");
-    if (ok && (nk < 1 || nk > 3 || out.len != pre.len || reg.len != 8 * rows || msg.len != 8 * rows || nsr.len != 8 * rows || nds.len != 8 * rows || cst.len != 4 * (nk + 1))) {
-        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3, out the shape of pre, one region and message per row");
+    const Py_ssize_t R = cnt.len / 8;
+    RegionLevels t;
+    int ok = whole(&pre, 4 * M, &rows, "pre") && whole(&out, 4 * M, NULL, "out") && whole(&cnt, 8, NULL, "count");
+    if (ok && (out.len != pre.len || rsb.len != 8 * rows || rdb.len != 8 * rows || cst.len != 4 * (nk + 1))) {
+        PyErr_SetString(PyExc_ValueError, "out the shape of pre, one sender and receiver region per row, n_k + 1 constants");
         ok = 0;
     }
-    const int64_t *snd[3] = {s1.buf, s2.buf, s3.buf}, *rcv[3] = {r1.buf, r2.buf, r3.buf};
-    const Py_ssize_t width[3] = {w1, w2, w3}, slen[3] = {s1.len, s2.len, s3.len}, rlen[3] = {r1.len, r2.len, r3.len};
-    Py_ssize_t subs[3] = {0, 0, 0}, most = 1;
-    for (Py_ssize_t o = 1; ok && o <= nk; o++) {
-        subs[o - 1] = nk == 3 && o < 3 ? 3 : (nk == 2 && o == 1 ? 2 : 1); /* C(n_k, o) */
-        if (width[o - 1] < 1 || slen[o - 1] % (8 * M * subs[o - 1]) || rlen[o - 1] % (8 * M * subs[o - 1])) {
-            PyErr_SetString(PyExc_ValueError, "each level's tables one row of C(n_k, o) ids per label");
-            ok = 0;
+    if (ok && region_levels(&t, lv, size, cst.buf, nk, M, R)) {
+        const float *pr = pre.buf;
+        const int64_t *rs = rsb.buf, *rd = rdb.buf, *ct = cnt.buf;
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t i = 0; i < rows && !bad; i++) {
+            bad = rs[i] < 0 || rs[i] >= R || rd[i] < 0 || rd[i] >= R;
+            if (!bad) region_row(&t, pr + i * M, (float *)out.buf + i * M, rs[i], rd[i], ct[rs[i]] < M ? ct[rs[i]] : M, ct[rd[i]] < M ? ct[rd[i]] : M);
         }
-        if (width[o - 1] + 1 > most) most = width[o - 1] + 1;
+        Py_END_ALLOW_THREADS
+        done = region_done(&t, bad, "a row's sender or receiver region is not one of the count's");
     }
-    if (ok) {
-        const float *pr = pre.buf, *c = cst.buf;
-        const int64_t *rg = reg.buf, *mg = msg.buf, *ns = nsr.buf, *nd = nds.buf;
-        float *ou = out.buf;
-        float *mins = malloc(sizeof(float) * (size_t)most);
-        if (!mins) {
-            PyErr_NoMemory();
-        } else {
-            Py_BEGIN_ALLOW_THREADS
-            for (Py_ssize_t i = 0; i < rows; i++) {
-                const float *a = pr + i * M;
-                float *o_ = ou + i * M;
-                const Py_ssize_t ms = ns[i] < M ? ns[i] : M, md = nd[i] < M ? nd[i] : M;
-                float amin = INFINITY;
-                for (Py_ssize_t l = 0; l < ms; l++)
-                    if (a[l] < amin) amin = a[l];
-                const float top = amin + c[0];
-                for (Py_ssize_t l = 0; l < md; l++) o_[l] = top;
-                for (Py_ssize_t o = 1; o <= nk; o++) {
-                    const Py_ssize_t C = subs[o - 1], w = width[o - 1];
-                    const int64_t *sd = snd[o - 1] + rg[i] * M * C, *rv = rcv[o - 1] + mg[i] * M * C;
-                    for (Py_ssize_t j = 0; j <= w; j++) mins[j] = INFINITY;
-                    for (Py_ssize_t l = 0; l < ms; l++)
-                        for (Py_ssize_t j = 0; j < C; j++)
-                            if (a[l] < mins[sd[l * C + j]]) mins[sd[l * C + j]] = a[l];
-                    for (Py_ssize_t q = 0; q < md; q++) {
-                        float g = gather_min(mins, rv + q * C, C) + c[o];
-                        if (g < o_[q]) o_[q] = g;
-                    }
-                }
-                float omin = INFINITY;
-                for (Py_ssize_t l = 0; l < md; l++)
-                    if (o_[l] < omin) omin = o_[l];
-                for (Py_ssize_t l = 0; l < md; l++) o_[l] -= omin;
-                for (Py_ssize_t l = md; l < M; l++) o_[l] = o_[0];
+    return FINISH(all, done);
+}
+
+static PyObject *region_update(PyObject *self, PyObject *args)
+{
+    (void)self;
+    Py_buffer belief, m_all, cols, src, dst, rev, delta, moved, reg, cnt, cst, s1, s2, s3;
+    Py_ssize_t nk, M, size[3];
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*w*w*y*y*y*nny*ny*ny*n", &belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt, &cst,
+                          &nk, &M, &s1, &size[0], &s2, &size[1], &s3, &size[2]))
+        return NULL;
+    Py_buffer *all[] = {&belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt, &cst, &s1, &s2, &s3}, *lv[3] = {&s1, &s2, &s3};
+    int done = 0, bad = 0;
+    Py_ssize_t n = 0, n_msg = 0;
+    const Py_ssize_t R = cnt.len / 8, rows = cols.len / 8;
+    RegionLevels t;
+    int ok = whole(&belief, 4 * M, &n, "belief") && whole(&m_all, 4 * M, &n_msg, "m_all") && whole(&delta, 4 * M, NULL, "delta");
+    if (ok && (delta.len != 4 * M * rows || moved.len != 4 * rows || src.len != 8 * n_msg || dst.len != 8 * n_msg || rev.len != 8 * n_msg ||
+               reg.len != 8 * n || cst.len != 4 * (nk + 1))) {
+        PyErr_SetString(PyExc_ValueError, "delta and moved one row per column, src/dst/rev one per message, a region per sample, n_k + 1 constants");
+        ok = 0;
+    }
+    float *a = ok ? malloc(sizeof(float) * (size_t)(2 * M)) : NULL;
+    if (ok && !a) {
+        PyErr_NoMemory();
+        ok = 0;
+    }
+    if (ok && region_levels(&t, lv, size, cst.buf, nk, M, R)) {
+        const float *bl = belief.buf;
+        const int64_t *cl = cols.buf, *sr = src.buf, *ds = dst.buf, *rv = rev.buf, *rg = reg.buf, *ct = cnt.buf;
+        float *ma = m_all.buf, *de = delta.buf, *mo = moved.buf, *o_ = a + M;
+        Py_BEGIN_ALLOW_THREADS
+        for (Py_ssize_t i = 0; i < rows && !bad; i++) {
+            const int64_t c = cl[i];
+            bad = c < 0 || c >= n_msg || sr[c] < 0 || sr[c] >= n || ds[c] < 0 || ds[c] >= n || rv[c] < 0 || rv[c] >= n_msg;
+            if (bad) break;
+            const int64_t rs = rg[sr[c]], rd = rg[ds[c]];
+            bad = rs < 0 || rs >= R || rd < 0 || rd >= R;
+            if (bad) break;
+            const float *bs = bl + sr[c] * M, *mr = ma + rv[c] * M;
+            for (Py_ssize_t l = 0; l < M; l++) a[l] = bs[l] - mr[l];
+            region_row(&t, a, o_, rs, rd, ct[rs] < M ? ct[rs] : M, ct[rd] < M ? ct[rd] : M);
+            float *mc = ma + c * M, *dr = de + i * M, most = 0.0f;
+            for (Py_ssize_t l = 0; l < M; l++) {
+                float d = o_[l] - mc[l];
+                mc[l] = o_[l];
+                dr[l] = d;
+                d = fabsf(d);
+                if (d > most) most = d;
             }
-            Py_END_ALLOW_THREADS
-            free(mins);
-            done = 1;
+            mo[i] = most;
         }
+        Py_END_ALLOW_THREADS
+        done = region_done(&t, bad, "a column, sample or region out of range");
     }
+    free(a);
     return FINISH(all, done);
 }
 
@@ -264,7 +445,9 @@ static PyMethodDef methods[] = {
     {"messages", messages, METH_VARARGS, "One group's message updates (see the file's comment)."},
     {"accumulate", accumulate, METH_VARARGS, "Beliefs += the summed deltas of each receiver."},
     {"add_each", add_each, METH_VARARGS, "Beliefs += each delta in turn."},
+    {"add_grouped", add_grouped, METH_VARARGS, "Beliefs += each receiver's summed deltas, grouped here (see the file's comment)."},
     {"region_messages", region_messages, METH_VARARGS, "The region search's messages (see the file's comment)."},
+    {"region_update", region_update, METH_VARARGS, "The region search's message updates in place (see the file's comment)."},
     {NULL, NULL, 0, NULL},
 };
 
