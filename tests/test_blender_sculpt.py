@@ -135,10 +135,13 @@ BLENDER_NUMPY = "1.26.4"
 
 
 @pytest.fixture(scope="session")
-def blender_numpy(request) -> str:
+def blender_numpy(request, tmp_path_factory) -> str:
     """A folder holding only numpy 1.26.4 for this Python (pip install --target, kept in pytest's
-    cache between runs); the test skips, saying why, when pip cannot get the wheel."""
-    folder = request.config.cache.mkdir(f"blender-numpy-{BLENDER_NUMPY}")
+    cache between runs, or in a temporary folder with the cache off: ``-p no:cacheprovider``);
+    the test skips, saying why, when pip cannot get the wheel."""
+    cache = getattr(request.config, "cache", None)
+    name = f"blender-numpy-{BLENDER_NUMPY}"
+    folder = cache.mkdir(name) if cache is not None else tmp_path_factory.mktemp(name)
     if not (folder / "numpy" / "__init__.py").exists():
         cmd = [
             sys.executable,
