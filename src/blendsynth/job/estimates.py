@@ -108,7 +108,8 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
 #: Wall seconds of a job ~ TIME_BASE (the process starting, USD and numpy loading) + TIME_PER_POINT * n
 #: + TIME_PER_POINT_CHARACTER * n * K (reading, the forms, the fits) + TIME_PER_SAMPLE_LABEL per
 #: sample and candidate set weighed + TIME_PRUNED_PER_SAMPLE per sample for the pruned search's
-#: own lists, and its shared pool's ``compose.labelling.cost.pool_cost`` + TIME_PER_SHAPE_POINT
+#: own lists (and what else a pruned job spends beyond the other terms: fitted to the whole jobs'
+#: walls, about twice the lists' own step), and its region rounds' ``compose.labelling.cost.pool_cost`` + TIME_PER_SHAPE_POINT
 #: per point of every shape (its integration over the mesh)
 #: + TIME_PER_SHAPE_POINT_CHARACTER per moving point of every shape, for every character (reading
 #: and blending it) + TIME_PER_MASK_BYTE of mask pixels decoded (as stored: side^2 x channels x
@@ -119,7 +120,7 @@ TIME_BASE = 0.75
 TIME_PER_POINT = 1.9e-5
 TIME_PER_POINT_CHARACTER = 8e-7
 TIME_PER_SAMPLE_LABEL = 6.5e-7
-TIME_PRUNED_PER_SAMPLE = 2.7e-4
+TIME_PRUNED_PER_SAMPLE = 7.5e-4
 TIME_PER_SHAPE_POINT = 2.5e-7
 TIME_PER_SHAPE_POINT_CHARACTER = 5.5e-8
 TIME_PER_MASK_BYTE = 8e-9

@@ -6,10 +6,10 @@ this project's benchmark machine. The job's time estimate adds ``pool_cost(...).
 Every sample of a region weighs the region's list, at most ``regions.LIST_SETS`` sets (fewer only
 where the library has fewer sets): so the rounds weigh about samples x 64 x rounds costs whatever
 the library, and their time per cost is what differs between libraries (belief propagation needs
-more iterations where characters differ region by region): at K = 50-200 on bench/scaling.py's
-libraries 4.7-5.3e-6 s a cost for the faces and featured faces, 7.9-10.9e-6 for the ICT identities
-and 16-22e-6 for the MakeHuman heads (decision 018). The plan expects the middle, so a library like
-the faces runs faster than planned and one like the MakeHuman heads slower (about 0.5x and 2.5x).
+more iterations where characters differ region by region; the fits' share): at K = 50-200 on
+bench/scaling.py's libraries, one run at 21:28 UTC, 2.7-3.5e-6 s a cost for the featured faces and
+faces, 3.0e-6 for the MakeHuman heads and 4.0e-6 for the ICT identities, and the rounds 2, 2, 3 and
+4 (decision 018). The plan expects the middle (3 rounds, 3.3e-6 s).
 
 Re-fitting: ``python bench/scaling.py --only K`` (or ``'K featured'``, ``'K ict'``, ``'K anny'``)
 prints each job's rounds against ``pool_cost`` and the constants fitted to the rows run.
@@ -25,15 +25,17 @@ from ...geometry.regions import LIST_SETS
 
 #: The expected rounds: each sample weighs POOL_SETS_AT_20 sets (a region's list: LIST_SETS at any
 #: K, never more than the C(K, n_k) sets there are), over POOL_CHARACTERS_AT_20 characters (a
-#: region's list names a few), in POOL_EXPECTED_ROUNDS rounds (at most POOL_ROUNDS: every round of
-#: the grid's jobs from K = 50 ran all four), with POOL_FITS_PER_SET fits per sample and set (a
-#: set's fit is kept for the later rounds; 1.7-3.5 measured). Sets of 3, both frame terms on.
+#: region's list names a few), in POOL_EXPECTED_ROUNDS rounds (at most POOL_ROUNDS; the rounds stop
+#: on their forecast gain per pair of work, so the library decides: 2 on the faces and featured
+#: faces, 3 on the MakeHuman heads, 4 on the ICT identities at K = 50-200), with POOL_FITS_PER_SET
+#: fits per sample and set (a set's fit is kept for the later rounds; 1.4-2.4 measured). Sets of 3,
+#: both frame terms on.
 POOL_SETS_AT_20 = float(LIST_SETS)
 POOL_SETS_EXPONENT = 0.0
 POOL_CHARACTERS_AT_20 = 16.6
 POOL_CHARACTERS_EXPONENT = 0.0
-POOL_EXPECTED_ROUNDS = float(POOL_ROUNDS)
-POOL_FITS_PER_SET = 2.6
+POOL_EXPECTED_ROUNDS = 3.0
+POOL_FITS_PER_SET = 1.7
 #: Without the frame's terms the labelling has more boundaries, so the rounds weigh more: x
 #: POOL_WITHOUT_TRANSITIONS with the transition term off, x POOL_WITHOUT_POSITIONS more with the
 #: position term off too (featured faces at K = 20, measured with the shared pool: 1.7x and 1.9x).
@@ -44,10 +46,10 @@ POOL_WITHOUT_POSITIONS = 1.13
 #: of bench/scaling.py at K = 50-200, decision 018), per (sample, set) fitted (the compiled simplex
 #: fit with the transition term; without it, TIME_POOL_FIT_PLAIN) and per point and cube of the
 #: characters (the Gram matrices beyond the regions' blocks).
-TIME_POOL_WEIGHED = 7.5e-6
-TIME_POOL_FIT = 3.9e-7
-TIME_POOL_FIT_PLAIN = 2.5e-7
-TIME_POOL_GRAM = 1.4e-9
+TIME_POOL_WEIGHED = 3.3e-6
+TIME_POOL_FIT = 2.9e-7
+TIME_POOL_FIT_PLAIN = 1.8e-7
+TIME_POOL_GRAM = 1.0e-9
 
 
 @dataclass(frozen=True)
