@@ -72,7 +72,7 @@ class MeshAnswer:
     keys: Mapping[str, np.ndarray]  # each expression that moves this mesh: its key's (3n,) points
     inbetweens: Sequence[InbetweenKey]
     colours: np.ndarray  # (4n,) RGBA: the composition's weights mixed over the palette
-    to_object: np.ndarray  # (4, 4) the world-to-object matrix the arrays were made with
+    to_object: np.ndarray  # (4, 4) the result-to-object matrix the arrays were made with (``placement``)
     weights: np.ndarray  # (n, K) float32: the composition's weight of each character at each point
     labels: np.ndarray  # (n,) int32: each point's row of the composition's label sets
     residual: np.ndarray  # (n,) float32: how far the composition is from the sculpt at each point
@@ -166,7 +166,7 @@ class Worker:
         self._thread.start()
 
     def submit(self, points: np.ndarray, to_object: Sequence[np.ndarray] | None) -> None:
-        """The sculpt's newest points (N, 3), world space, and each result mesh's world-to-object
+        """The sculpt's newest points (N, 3), world space, and each result mesh's result-to-object
         matrix (None: the result is yet to be made, at the identity)."""
         with self._cond:
             self.generation += 1
@@ -281,13 +281,22 @@ def _relocated(flat: np.ndarray, change: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(co @ change[:3, :3].T + change[:3, 3], dtype=np.float32).ravel()
 
 
+def placement(obj: bpy.types.Object, root: bpy.types.Object) -> np.ndarray:
+    """(4, 4) from the result's space to mesh object ``obj``'s: an answer is in the space of the
+    result's object ``root`` (``scene.blendsynth.result``), as Synthesize brings it in, so the
+    result stays where the artist moved it (its object, or the Empty holding its meshes)."""
+    return np.linalg.inv(np.array(obj.matrix_world)) @ np.array(root.matrix_world)
+
+
 def inputs_of(settings: bpy.types.PropertyGroup) -> tuple:
     """What a live session is made from besides the sculpt's points, as the panel has it now: the
-    options' values, the library (the folder, or the collection and its objects) and the sculpt.
-    Live compares it each tick (a few dozen property reads): a change restarts its session."""
+    options' values, the library (the folder and its files' names, times and sizes, or the
+    collection and its objects) and the sculpt. Live compares it each tick (a few dozen property
+    reads and one listing of the folder): a change restarts its session."""
     collection = settings.training_collection
     library = (
         settings.training_dir,
+        scene_io.folder_signature(settings.training_dir) if collection is None and settings.training_dir else None,
         None if collection is None else (collection.name, tuple(sorted(o.name for o in collection.all_objects))),
     )
     sculpt = settings.sculpt
@@ -309,6 +318,11 @@ def refuse_edit_mode(obj: bpy.types.Object) -> None:
 
 class _Gone(Exception):
     """An object an answer was going into is no longer in the scene (deleted or renamed meanwhile)."""
+
+
+class _Held(Exception):
+    """The result's mesh an answer was going into is in Edit Mode (the artist tabbed into it):
+    the answer waits, whole, until it leaves Edit Mode (its line: what the panel shows)."""
 
 
 class Live:
@@ -335,6 +349,7 @@ class Live:
         self._applying: tuple[Answer, Iterator[bool]] | None = None  # an answer being applied, and its remaining steps
         self._context: bpy.types.Context = context  # the context of the step in progress (the answer's steps read it)
         self._changed: tuple[tuple, float] | None = None  # the panel's inputs since they changed, and when they did
+        self.held: str | None = None  # why the newest answer waits to go in (the result in Edit Mode), or None
 
     def _new_worker(self, context: bpy.types.Context, generation: int) -> Worker:
         """A worker for the panel's job as it is now (the sculpt's stage written into a folder of its own)."""
@@ -411,10 +426,14 @@ class Live:
             return False
         self.last = points
         meshes = self._existing_result(context)
-        placements = None if meshes is None else [np.linalg.inv(np.array(o.matrix_world)) for o in meshes]
+        placements = None if meshes is None else [placement(o, context.scene.blendsynth.result) for o in meshes]
         self.worker.submit(points, placements)
         self._submitted[self.worker.generation] = time.perf_counter()
         return True
+
+    def current(self, context: bpy.types.Context) -> bool:
+        """The session is of the panel's options, library and sculpt as they are now."""
+        return inputs_of(context.scene.blendsynth) == self.inputs
 
     def _apply(self, context, until: float) -> None:
         self._context = context
@@ -422,10 +441,14 @@ class Live:
         if answer is not None:  # newer than what is being applied: start on it
             self._applying = (answer, self._tasks(answer))
         again = False
+        self.held = None
         while self._applying is not None:  # one array at least, more while the tick's budget lasts
             answer, tasks = self._applying
             try:
                 more = next(tasks, None) is not None
+            except _Held as held:  # the whole answer again at a later tick, once the result has left Edit Mode
+                self.held, self._applying = str(held), (answer, self._tasks(answer))
+                break
             except _Gone as gone:  # the result went while the answer went in: all of it again, into a result made anew if need be
                 if again:  # ... and it went again at once: the result's meshes are not all in this scene
                     raise InputError(
@@ -444,18 +467,26 @@ class Live:
 
     def flush(self, context: bpy.types.Context) -> bool:
         """Apply the answer in progress and any newer one the worker has, to the end (live turned
-        off: nothing computed is lost); True when the result is the exact answer for the sculpt."""
+        off: nothing computed is lost); True when the result is the exact answer for the sculpt
+        and the panel as they are (no change of an option, the library or the sculpt waits to be
+        taken). An InputError when the result is in Edit Mode, where the answer cannot go in."""
         self._apply(context, float("inf"))
+        if self.held is not None:
+            raise InputError(self.held.split(";")[0] + "; leave Edit Mode (Tab) and turn live off again")
         last = self.applied[-1] if self.applied else None
-        return bool(last and last[1] and last[0] == self.worker.generation)
+        return bool(last and last[1] and last[0] == self.worker.generation and self.current(context))
 
     def _mesh(self, name: str) -> bpy.types.Object:
         """The result's mesh object ``name`` of the step's scene, now; ``_Gone`` when it is not
-        there, an InputError when it is in Edit Mode (which keeps its own copy of the mesh)."""
+        there, ``_Held`` when it is in Edit Mode (which keeps its own copy of the mesh: points set
+        meanwhile would be lost when it leaves)."""
         obj = self._context.scene.objects.get(name)
         if obj is None or obj.type != "MESH":
             raise _Gone(repr(name))
-        refuse_edit_mode(obj)
+        if obj.mode == "EDIT":
+            raise _Held(
+                f"live: the result {obj.name!r} is in Edit Mode, where live cannot set its points; its newest answer goes in when it leaves Edit Mode (Tab)"
+            )
         return obj
 
     def _tasks(self, answer: Answer) -> Iterator[bool]:
@@ -473,7 +504,7 @@ class Live:
         del meshes
         yield True
         for name, mesh in zip(names, answer.meshes):
-            now = np.linalg.inv(np.array(self._mesh(name).matrix_world))
+            now = placement(self._mesh(name), context.scene.blendsynth.result)
             moved = not np.allclose(now, mesh.to_object)
             change = now @ np.linalg.inv(mesh.to_object)
 
@@ -498,7 +529,8 @@ class Live:
             yield True
         rig = scene_io.our_armature([self._mesh(n) for n in names]) if answer.joints else None
         if rig is not None:  # a result live made itself has no armature: Synthesize makes it (never the artist's)
-            scene_io.place_bones(self._context, rig, answer.joints)
+            root = np.array(self._context.scene.blendsynth.result.matrix_world)  # the joints are in the result's space
+            scene_io.place_bones(self._context, rig, {b: root[:3, :3] @ p + root[:3, 3] for b, p in answer.joints.items()})
             yield True
 
     def _existing_result(self, context) -> list | None:
@@ -553,7 +585,8 @@ def _on_depsgraph(scene, depsgraph) -> None:
     if live is None or scene.blendsynth.sculpt is None:
         return
     sculpt = scene.blendsynth.sculpt
-    objects = [sculpt, *sculpt.children_recursive]
+    parts = [o for o in (bpy.data.objects.get(name) for name in live.sculpt_parts) if o is not None]
+    objects = [sculpt, *sculpt.children_recursive, *parts]  # the meshes beside the sculpt the job reads too (Blender's import)
     ids = {o.original for o in objects} | {o.data.original for o in objects if o.data is not None}
     if any(u.id.original in ids and (u.is_updated_geometry or u.is_updated_transform) for u in depsgraph.updates):
         live.dirty = True
@@ -637,14 +670,19 @@ def enable(context: bpy.types.Context) -> Live:
 
 def disable(context: bpy.types.Context) -> bool | None:
     """Stop following the sculpt, the answers already computed applied first (nothing is lost);
-    True when the result is then the exact answer for the sculpt, None when live was off."""
+    True when the result is then the exact answer for the sculpt, None when live was off; an
+    InputError, live left on, when the result is in Edit Mode (the answer cannot go in yet)."""
     live = get(context.scene)
     if live is None:
         return None
     try:
-        return live.flush(context)
-    finally:
-        _stop(context.scene.as_pointer())
+        exact = live.flush(context)
+    except BaseException:
+        if live.held is None:  # the result in Edit Mode: live stays on, its answer waiting until the artist leaves it
+            _stop(context.scene.as_pointer())
+        raise
+    _stop(context.scene.as_pointer())
+    return exact
 
 
 @bpy.app.handlers.persistent
@@ -666,8 +704,11 @@ def disable_all() -> None:
 
 def wait(timeout: float, context: bpy.types.Context | None = None) -> bool:
     """Do the timer's work until the exact answer for the newest sculpt is applied (True) or
-    ``timeout`` seconds pass (False): for Blender without an event loop. Raises the worker's
-    error, one line, if it failed."""
+    ``timeout`` seconds pass (False): for Blender without an event loop. A change of the panel's
+    options, library or sculpt is waited for too: it settles (``SETTLE_SECONDS``), the session
+    restarts on it and its exact answer goes in. Raises the worker's error, one line, if it
+    failed, and the line saying why when the answer cannot go in (the result in Edit Mode: live
+    stays on, the answer waiting)."""
     context = context or bpy.context
     live = get(context.scene)
     if live is None:
@@ -677,8 +718,10 @@ def wait(timeout: float, context: bpy.types.Context | None = None) -> bool:
     while time.perf_counter() < end:
         if not _step(context.scene.as_pointer(), live, context) or live.worker.error:
             raise BlendsynthError(live.worker.error or "live stopped")
+        if live.held is not None:
+            raise BlendsynthError(live.held)
         done = live.applied and live.applied[-1][0] == live.worker.generation and live.applied[-1][1]
-        if done and live.worker.idle():
+        if done and live.worker.idle() and live.current(context):
             return True
         time.sleep(0.005)
     return False

@@ -30,6 +30,8 @@ def live_state(scene: bpy.types.Scene) -> tuple[str, str]:
     on = live.get(scene)
     if on is None:
         return "Live is off", "PAUSE"
+    if on.held is not None:  # the result in Edit Mode: its answer waits
+        return f"Live: {artist_line(on.held.removeprefix('live: '), scene.blendsynth)}", "INFO"
     if on.dirty or not on.worker.idle():  # an edit not yet read, points being solved, or answers to apply
         return "Live: solving...", "TIME"
     return "Live: up to date, waiting for an edit of the sculpt", "REC"

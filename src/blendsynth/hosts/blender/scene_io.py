@@ -419,6 +419,17 @@ def training_files(folder: str) -> list[str]:
 _LIBRARY: dict[str, tuple[tuple, list[LibraryCharacter]]] = {}
 
 
+def folder_signature(folder: str) -> tuple | None:
+    """The names, modification times and sizes of the files in ``folder`` (``//`` relative to the
+    .blend file), sorted; None when it is no folder: what changes when a character is added,
+    removed or saved again."""
+    path = bpy.path.abspath(folder)
+    try:
+        return tuple(sorted((e.name, e.stat().st_mtime_ns, e.stat().st_size) for e in os.scandir(path) if e.is_file()))
+    except OSError:
+        return None
+
+
 def training_library(folder: str) -> list[LibraryCharacter]:
     """The training characters of ``folder`` (``stage.library``: every USD file in it but
     blendsynth's own, each a character with expressions, or one line naming the file); read again
@@ -426,7 +437,7 @@ def training_library(folder: str) -> list[LibraryCharacter]:
     path = bpy.path.abspath(folder)
     if not os.path.isdir(path):
         raise InputError(f"training folder {folder!r} is not a folder; choose the folder of the library's USD characters")
-    seen = tuple(sorted((e.name, e.stat().st_mtime_ns, e.stat().st_size) for e in os.scandir(path) if e.is_file()))
+    seen = folder_signature(folder)
     known = _LIBRARY.get(path)
     if known is not None and known[0] == seen:
         return known[1]
@@ -493,14 +504,18 @@ def mark_keys(target: bpy.types.Object, names: Iterable[str]) -> None:
 
 
 def keep_keys(target: bpy.types.Object, names: set[str]) -> None:
-    """Remove the shape keys blendsynth wrote on ``target`` that are not in ``names``; the
-    reference key and the artist's own keys stay."""
+    """Remove the shape keys blendsynth wrote on ``target`` that are not in ``names``, with their
+    drivers (an inbetween's); the reference key and the artist's own keys stay."""
     keys = target.data.shape_keys
     if keys is None:
         return
     ours = our_keys(target)
-    for name in [k.name for k in keys.key_blocks if k.name in ours and k.name not in names and k != keys.reference_key]:
+    gone = [k.name for k in keys.key_blocks if k.name in ours and k.name not in names and k != keys.reference_key]
+    for name in gone:
         target.shape_key_remove(keys.key_blocks[name])
+    drivers = keys.animation_data.drivers if keys.animation_data else []
+    for fcurve in [f for f in drivers if any(f.data_path == f'key_blocks["{name}"].value' for name in gone)]:
+        drivers.remove(fcurve)  # an inbetween's driver goes with its key (left, it is invalid: Blender warns at each evaluation)
     mark_keys(target, {k.name for k in keys.key_blocks if k.name in ours or k.name in names} - {keys.reference_key.name})
 
 
