@@ -3,6 +3,7 @@
 python bpy_live_review_steps.py panel SPEC.json   # live takes an option and the folder's new file; Edit Mode; a moved result
 python bpy_live_review_steps.py beside SPEC.json  # live hears an edit of a mesh beside the sculpt (Blender's import)
 python bpy_live_review_steps.py keys SPEC.json    # an inbetween's key removed takes its driver with it
+python bpy_live_review_steps.py scene SPEC.json   # a textured result's attributes and packed images, the file saved and unpacked
 
 Each prints one line ``BLENDSYNTH_<STEP> <json>`` and writes the arrays it compares to ``spec["npz"]``.
 The spec: ``sculpt`` (a USD file Blender imports), ``training_dir`` (the library's folder),
@@ -148,5 +149,27 @@ def keys(spec_path: str) -> None:
     print("BLENDSYNTH_KEYS " + json.dumps(out))
 
 
+def scene(spec_path: str) -> None:
+    """Synthesize twice from a textured library (the second in place): the result's attributes,
+    its images' paths; the file saved into ``spec["blend"]`` and its images unpacked beside it."""
+    spec = json.load(open(spec_path))
+    addon, s, sculpt = _with_sculpt(spec)
+    out = {"runs": []}
+    for _ in range(2):
+        bpy.ops.blendsynth.synthesize()
+        images = [i for i in bpy.data.images if i.source == "FILE"]
+        out["runs"].append(
+            {
+                "attributes": sorted(a.name for a in s.result.data.attributes if a.name.startswith("blendsynth:")),
+                "images": sorted((i.name, i.filepath_raw, i.packed_file is not None) for i in images),
+            }
+        )
+    bpy.ops.wm.save_as_mainfile(filepath=spec["blend"])
+    bpy.ops.file.unpack_all(method="WRITE_LOCAL")
+    out["unpacked"] = sorted((i.name, i.filepath_raw, i.packed_file is not None) for i in bpy.data.images if i.source == "FILE")
+    addon.unregister()
+    print("BLENDSYNTH_SCENE " + json.dumps(out))
+
+
 if __name__ == "__main__":
-    {"panel": panel, "beside": beside, "keys": keys}[sys.argv[1]](sys.argv[2])
+    {"panel": panel, "beside": beside, "keys": keys, "scene": scene}[sys.argv[1]](sys.argv[2])

@@ -138,7 +138,8 @@ def test_synthesize_in_blender_equals_the_command_line_and_updates_the_result_in
 
     first, second = seen["runs"]
     assert first["result"] == "Face_blendsynth" and second["same_object"] and second["objects"] == first["objects"] == 2
-    assert {"blendsynth:weights", "blendsynth:label", "blendsynth:residual", "displayColor", "st"} <= set(seen["attributes"])
+    assert {"blendsynth:label", "blendsynth:residual", "displayColor", "st"} <= set(seen["attributes"])
+    assert "blendsynth:weights" not in seen["attributes"]  # Blender cannot hold K values a point: one attribute per character
     assert (
         seen["error"].strip()
         == f"Error: training folder {spec['bad_training_dir']!r} is not a folder; choose the folder of the library's USD characters"

@@ -148,7 +148,7 @@ def test_live_takes_the_panels_changes_remakes_a_deleted_result_updates_the_comp
     for name in synth:
         assert np.abs(live[name] - synth[name]).max() < 1e-6 * diagonal, name
     live_attr, synth_attr = _keys(arrays, "live_attr"), _keys(arrays, "synth_attr")
-    synth_attr.pop("blendsynth:weights")  # Blender's importer cannot read it (K values a point): zeros here
+    assert "blendsynth:weights" not in synth_attr  # Blender cannot hold K values a point: one attribute per character
     assert sorted(live_attr) == sorted(synth_attr) and "blendsynth:residual" in synth_attr
     assert np.array_equal(live_attr["blendsynth:label"], synth_attr["blendsynth:label"])
     for name in synth_attr:

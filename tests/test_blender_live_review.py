@@ -110,3 +110,24 @@ def test_an_inbetween_key_synthesize_removes_takes_its_driver_with_it(tmp_path):
     assert seen["drivers_before"] == [[path, True]]
     assert seen["keys_after"] == ["Basis", "mouthSmile_L"] and seen["drivers_after"] == []
     assert seen["drivers_again"] == [[path, True]]
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_the_result_has_no_unreadable_weights_attribute_and_its_packed_skin_unpacks_beside_the_saved_file(tmp_path):
+    """Blender cannot hold ``blendsynth:weights`` (K values a point): the result has one weight
+    attribute per character instead, after a Synthesize in place too. Its packed images name
+    ``//textures/``, not the job's deleted folder, so Unpack writes them beside the .blend file."""
+    blend = tmp_path / "scene" / "hero.blend"
+    blend.parent.mkdir()
+    seen, _ = _run(
+        tmp_path, "scene", sculpt=os.path.join(SAMPLES, "sculpt.usdc"), training_dir=os.path.join(SAMPLES, "textured"), blend=str(blend)
+    )
+    characters = ("Ada", "Bram", "Cleo", "Dov", "Esme")
+    want = sorted(["blendsynth:label", "blendsynth:residual", *(f"blendsynth:weight:{n}" for n in characters)])
+    maps = ["Face_diffuse.png", "Face_normal.png", "Face_roughness.png"]
+    for run in seen["runs"]:
+        assert run["attributes"] == want
+        assert run["images"] == [[m, f"//textures/{m}", True] for m in maps]
+    assert seen["unpacked"] == [[m, f"//textures/{m}", False] for m in maps]
+    assert sorted(os.listdir(blend.parent / "textures")) == maps

@@ -531,6 +531,7 @@ def set_keys(target: bpy.types.Object, keys: Mapping[str, np.ndarray]) -> None:
 def update_in_place(target: bpy.types.Object, source: bpy.types.Object) -> None:
     """Give mesh object ``target`` the points, shape keys and attributes of ``source`` (same topology)."""
     set_keys(target, _key_arrays(source))
+    drop_unreadable(target.data)
     copy_attributes(target.data, source.data)
     target.data.update()
 
@@ -646,6 +647,7 @@ def _taken(path: str, previous: bpy.types.Object | None, new: list) -> bpy.types
         raise InputError(f"{path}: Blender imported no mesh from the result")
     keep_skin(meshes)
     for o in meshes:
+        drop_unreadable(o.data)
         keys = o.data.shape_keys
         mark_keys(o, [k.name for k in keys.key_blocks if k != keys.reference_key] if keys else [])
     for o in new:
@@ -699,12 +701,20 @@ def keep_skin(meshes: Sequence[bpy.types.Object]) -> None:
     """The composed skin of imported ``meshes`` kept: Blender's importer wires the result's
     UsdPreviewSurface (the diffuse, roughness and normal maps blendsynth composed) into a
     Principled BSDF with image textures; each material is marked as blendsynth's and its images
-    packed into the .blend file (the job's folder is temporary; a packed image saves with the file)."""
+    packed into the .blend file (the job's folder is temporary; a packed image saves with the file),
+    its path ``packed_path``'s (Unpack writes it beside the .blend file)."""
     for material in {m for o in meshes for m in o.data.materials if m is not None}:
         material[SKIN_MARK] = True
         for node in material.node_tree.nodes if material.node_tree else ():
             if node.type == "TEX_IMAGE" and node.image is not None and node.image.packed_file is None:
                 node.image.pack()
+                node.image.filepath_raw = packed_path(node.image.filepath_raw)
+
+
+def packed_path(path: str) -> str:
+    """Where a packed skin image says it is: ``//textures/<its file's name>``, beside the .blend
+    file, where Image > Unpack writes it (the job's folder it was read from is gone)."""
+    return "//textures/" + os.path.basename(bpy.path.abspath(path))
 
 
 def _take_skin(mine, theirs) -> None:
@@ -908,6 +918,15 @@ def set_character_colours(mesh: bpy.types.Object, rgba: np.ndarray) -> None:
     attr.data.foreach_set("color", np.ascontiguousarray(rgba, dtype=np.float32).ravel())
 
 
+def drop_unreadable(mesh: bpy.types.Mesh) -> None:
+    """Remove ``blendsynth:weights`` from a result's mesh: Blender's importer cannot read a primvar
+    of K values a point (it keeps one float a point: the first character's, or zeros), so what it
+    holds is no weight; each character's weight is ``blendsynth:weight:<character>``."""
+    attr = mesh.attributes.get(tokens.WEIGHTS_PRIMVAR)
+    if attr is not None:
+        mesh.attributes.remove(attr)
+
+
 def set_composition(
     mesh: bpy.types.Mesh, weights: np.ndarray, labels: np.ndarray, residual: np.ndarray, identifiers: Sequence[str]
 ) -> None:
@@ -915,8 +934,7 @@ def set_composition(
     (live: with each answer): ``blendsynth:weight:<character>`` from ``weights`` (n, K) for each
     character's identifier (those of characters no longer in it removed), ``blendsynth:label``
     (n,) and ``blendsynth:residual`` (n,); the Residual view's colours again when it is the one
-    shown. ``blendsynth:weights`` is left alone: Blender's importer cannot read a primvar of K
-    values a point (it holds the first character's, or zeros), so no value of it is Synthesize's."""
+    shown (``blendsynth:weights``, which Blender cannot hold, is no attribute: ``drop_unreadable``)."""
     current = {tokens.WEIGHT_PRIMVAR_PREFIX + i for i in identifiers}
     for name in [a.name for a in mesh.attributes if a.name.startswith(tokens.WEIGHT_PRIMVAR_PREFIX) and a.name not in current]:
         mesh.attributes.remove(mesh.attributes[name])
