@@ -416,7 +416,7 @@ def training_files(folder: str) -> list[str]:
 
 
 #: the last training folder read: (its path, its entries' names and signatures) and its characters
-_LIBRARY: dict[str, tuple[tuple, list[LibraryCharacter]]] = {}
+_LIBRARY: dict[str, tuple[tuple | None, list[LibraryCharacter]]] = {}
 
 
 def folder_signature(folder: str) -> tuple | None:
