@@ -35,7 +35,7 @@ def _result_keys(result) -> dict:
     out = {}
     for o in [o for o in [result, *result.children_recursive] if o.type == "MESH"]:
         for key, pts in _world_keys(o).items():
-            out[f"{o.name.split('.')[0]}:{key}"] = pts
+            out[f"{o.get('blendsynth_part', o.name.split('.')[0])}:{key}"] = pts
     return out
 
 
@@ -95,7 +95,7 @@ def folder(spec_path: str) -> None:
     out["mixed_up_error"] = _try(bpy.ops.blendsynth.synthesize)
     np.savez(spec["mixed_up_npz"], **_result_keys(settings.result))
     settings.training_dir, settings.result = spec["training_dir"], None
-    bpy.ops.wm.usd_import(filepath=spec["sculpt"])  # the sculpt imported twice: EyeL and EyeL.002 beside the head
+    bpy.ops.wm.usd_import(filepath=spec["sculpt"])  # the sculpt imported twice: EyeL and EyeL.001 beside the head
     out["twice_error"] = _try(bpy.ops.blendsynth.synthesize)
     ours.unregister()  # the bpy module (4.2.23) crashes on exit with any Python operator still registered
     print("BLENDSYNTH_FOLDER " + json.dumps(out))

@@ -124,6 +124,18 @@ def beside(spec_path: str) -> None:
     out["edited"] = _ticks_until_exact(state, live_mode)
     out["moved"] = {name: float(np.abs(_local(o)["Basis"] - before[name]).max()) for name, o in result.items()}
     bpy.ops.blendsynth.live(enable=False)
+
+    def names() -> list:
+        return sorted([s.result.name, *(o.name for o in s.result.children_recursive)])
+
+    out["live_names"] = names()
+    s.result = None
+    bpy.ops.blendsynth.synthesize()
+    out["synth_names"] = names()
+    made = s.result
+    bpy.ops.blendsynth.synthesize()  # in place
+    out["again_names"], out["again_same"] = names(), s.result == made
+    out["all_names"] = sorted(o.name for o in bpy.data.objects)
     addon.unregister()
     print("BLENDSYNTH_BESIDE " + json.dumps(out))
 

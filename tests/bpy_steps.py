@@ -286,7 +286,7 @@ def collection(spec_path: str) -> None:
     arrays = {}
     for o in meshes:
         for key, pts in _world_keys(o).items():
-            arrays[f"{o.name.split('.')[0]}:{key}"] = pts
+            arrays[f"{o.get('blendsynth_part', o.name.split('.')[0])}:{key}"] = pts
     np.savez(spec["npz"], **arrays)
     # live on the same scene: the multi-mesh result is updated mesh by mesh, with the exact answer
     from blendsynth.hosts.blender import live as live_mode
@@ -298,7 +298,7 @@ def collection(spec_path: str) -> None:
     live_arrays = {}
     for o in [o for o in [settings.result, *settings.result.children_recursive] if o.type == "MESH"]:
         for key, pts in _world_keys(o).items():
-            live_arrays[f"{o.name.split('.')[0]}:{key}"] = pts
+            live_arrays[f"{o.get('blendsynth_part', o.name.split('.')[0])}:{key}"] = pts
     out["live_objects_same"] = len(bpy.data.objects) == objects
     out["live_keys_same"] = sorted(live_arrays) == sorted(arrays)
     out["live_largest_difference"] = max(float(np.abs(live_arrays[k] - arrays[k]).max()) for k in arrays) if out["live_keys_same"] else None
@@ -425,12 +425,12 @@ def _rig_seen(result, arrays: dict, tag: str) -> dict:
         for v in o.data.vertices:
             for g in v.groups:
                 weights[v.index, g.group] = g.weight
-        arrays[f"{tag}:{o.name.split('.')[0]}:weights"] = weights
-        arrays[f"{tag}:{o.name.split('.')[0]}:groups"] = np.array([g.name for g in o.vertex_groups])
+        arrays[f"{tag}:{o.get('blendsynth_part', o.name.split('.')[0])}:weights"] = weights
+        arrays[f"{tag}:{o.get('blendsynth_part', o.name.split('.')[0])}:groups"] = np.array([g.name for g in o.vertex_groups])
     rig = bpy.data.objects[next(iter(rigs))] if len(rigs) == 1 else None
     return {
         "armatures": {o.name: sorted(b.name for b in o.data.bones) for o in bpy.data.objects if o.type == "ARMATURE"},
-        "deformed_by": {o.name.split(".")[0]: sorted(rigs) for o in meshes},
+        "deformed_by": {o.get("blendsynth_part", o.name.split(".")[0]): sorted(rigs) for o in meshes},
         "heads": {b.name: list(rig.matrix_world @ b.head_local) for b in rig.data.bones} if rig else {},
         "objects": len(bpy.data.objects),
     }

@@ -153,11 +153,11 @@ def test_live_on_a_sculpt_blender_imported_follows_the_meshes_beside_the_chosen_
 @pytest.mark.slow
 @needs_bpy
 def test_a_head_with_two_candidates_beside_it_for_one_mesh_is_refused_in_one_line(folder_run):
-    """The sculpt imported twice: beside the head are EyeL and EyeL.002 (the result holds EyeL.001); which is the sculpt's is a
+    """The sculpt imported twice: beside the head are EyeL and EyeL.001 (the result's are named after it); which is the sculpt's is a
     guess, so Synthesize refuses, naming both and what to do."""
     _, _, seen = folder_run
     assert seen["twice_error"].strip() == (
-        "Error: the sculpt 'Head' has no EyeL mesh under it and 2 beside it (EyeL, EyeL.002); "
+        "Error: the sculpt 'Head' has no EyeL mesh under it and 2 beside it (EyeL, EyeL.001); "
         "parent the sculpt's meshes to one object and choose that"
     )
 

@@ -85,7 +85,8 @@ def test_live_takes_a_settled_option_and_a_new_training_file_holds_its_answer_fo
 def test_live_hears_an_edit_of_a_mesh_beside_the_sculpt_as_blender_imports_a_character_of_several_meshes(tmp_path):
     """Blender imports a multi-mesh sculpt as objects side by side; the sculpt chosen is its head.
     Editing an eye (beside it, not under it) reaches live through its depsgraph handler, and the
-    result's eye follows."""
+    result's eye follows. The result's meshes, live's and Synthesize's (made anew and in place),
+    are named after the result, apart from the sculpt's."""
     params = procedural.random_params(5, seed=3)
     training, sculpt = export_avatars(str(tmp_path), params[:4], params[4])
     folder = tmp_path / "library"
@@ -95,8 +96,11 @@ def test_live_hears_an_edit_of_a_mesh_beside_the_sculpt_as_blender_imports_a_cha
     seen, _ = _run(tmp_path, "beside", sculpt=sculpt, training_dir=str(folder), sculpt_object="Head", part="EyeL")
     assert seen["first"] and seen["part_is_beside"]
     assert seen["dirty_after_part_edit"] and seen["edited"]
-    eye = next(name for name in seen["moved"] if name.startswith("EyeL"))
-    assert seen["moved"][eye] > 1e-4
+    assert seen["moved"]["Head_blendsynth_EyeL"] > 1e-4
+    parts = ["Head_blendsynth", *(f"Head_blendsynth_{p}" for p in ("EyeL", "EyeR", "Head", "Teeth"))]
+    assert seen["live_names"] == parts  # named after the result, never as the sculpt's meshes (Head.001)
+    assert seen["synth_names"] == seen["again_names"] == [n.replace("Head_blendsynth", "Head_blendsynth.001") for n in parts]
+    assert seen["again_same"] and not any(n.endswith(".002") for n in seen["all_names"])
 
 
 @pytest.mark.slow

@@ -369,7 +369,7 @@ class Live:
         """The panel's options, library or sculpt changed: a new session of them; the old one's
         work is dropped (its thread ends when its solve returns). A bad value stops live in one line."""
         old = self.worker
-        self.worker = self._new_worker(context, old.generation)
+        self.worker = self._new_worker(context, old.generation + 1)  # past the old answers: none is this session's
         old.stop()
         _STOPPING.append(old)
         self.restarts += 1
@@ -540,7 +540,7 @@ class Live:
         names = [os.path.basename(p) for p in self.worker.mesh_paths]
         if s.result is None or not names or context.scene.objects.get(s.result.name) is None:
             return None  # (a result deleted from the scene, which the Result field still holds, is made again)
-        mine = {scene_io.base_name(o.name): o for o in [s.result, *s.result.children_recursive] if o.type == "MESH"}
+        mine = {scene_io.part_of(o): o for o in [s.result, *s.result.children_recursive] if o.type == "MESH"}
         found = [mine.get(n) for n in names] if len(mine) > 1 or len(names) > 1 else list(mine.values())
         sizes = [len(o.data.vertices) for o in self.sculpt_objects(context)]
         if len(found) == len(names) == len(sizes) and all(o is not None and len(o.data.vertices) == n for o, n in zip(found, sizes)):
@@ -557,8 +557,10 @@ class Live:
             holder = bpy.data.objects.new(f"{scene_io.stem(self.sculpt_name)}_blendsynth", None)
             context.scene.collection.objects.link(holder)
         for src, name in zip(objects, names):
-            label = name if holder is not None else f"{scene_io.stem(src.name)}_blendsynth"
+            label = f"{holder.name}_{name}" if holder is not None else f"{scene_io.stem(src.name)}_blendsynth"
             obj = bpy.data.objects.new(label, src.data.copy())
+            obj.data.name = label
+            obj[scene_io.PART_MARK] = name
             if obj.data.shape_keys:
                 obj.shape_key_clear()
             context.scene.collection.objects.link(obj)

@@ -62,13 +62,12 @@ def bring_in(context: bpy.types.Context, req: SynthRequest, report: JobReport | 
         result = scene_io.bring_in_result(context, req.output, s.result)
         if result is not s.result:
             result.name = result_name(s.sculpt)
+            scene_io.name_parts(result)
         s.result = result
         inbetweens = read_inbetweens(req.output)  # Blender's importer drops them
         meshes = scene_io.result_meshes(result)
         for obj in meshes:
-            found = inbetweens.get(scene_io.base_name(obj.name)) or (
-                next(iter(inbetweens.values())) if len(meshes) == 1 and inbetweens else []
-            )
+            found = inbetweens.get(scene_io.part_of(obj)) or (next(iter(inbetweens.values())) if len(meshes) == 1 and inbetweens else [])
             scene_io.add_inbetweens(obj, found)
     if report is not None:
         set_legend(s, report.characters)

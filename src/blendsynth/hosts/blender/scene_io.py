@@ -32,6 +32,26 @@ def base_name(name: str) -> str:
     return re.sub(r"\.\d{3}$", "", name)
 
 
+#: the custom property of a result's mesh naming the character's mesh it is (``Head``, ``EyeL``):
+#: its object is named after the result (``Head_blendsynth_EyeL``), never as the sculpt's meshes
+PART_MARK = "blendsynth_part"
+
+
+def part_of(obj: bpy.types.Object) -> str:
+    """The character's mesh a result's mesh object is (``PART_MARK``; else its name without ``.001``)."""
+    return str(obj.get(PART_MARK) or base_name(obj.name))
+
+
+def name_parts(result: bpy.types.Object) -> None:
+    """The meshes under a result of several meshes named ``<result>_<part>`` (objects and meshes),
+    each marked with its part (``PART_MARK``): Blender's importer names them as the sculpt's
+    (``Head.001``), which the outliner cannot tell apart."""
+    for obj in [o for o in result.children_recursive if o.type == "MESH"]:
+        part = part_of(obj)
+        obj[PART_MARK] = part
+        obj.name = obj.data.name = f"{result.name}_{part}"
+
+
 def stem(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_]", "_", name) or "character"
 
@@ -74,8 +94,8 @@ def mesh_arrays(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, *, shape_
         keys = mesh.shape_keys
         basis = _co(keys.reference_key if keys else mesh, n)
         shapes = {k.name: _world(_co(k, n), world) for k in (keys.key_blocks if keys else []) if k != keys.reference_key}
-        return MeshArrays(name=base_name(obj.name), points=_world(basis, world), face_counts=counts, face_indices=indices, shapes=shapes)
-    return MeshArrays(name=base_name(obj.name), points=shown_points(obj, depsgraph), face_counts=counts, face_indices=indices)
+        return MeshArrays(name=part_of(obj), points=_world(basis, world), face_counts=counts, face_indices=indices, shapes=shapes)
+    return MeshArrays(name=part_of(obj), points=shown_points(obj, depsgraph), face_counts=counts, face_indices=indices)
 
 
 def shown_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
@@ -648,6 +668,7 @@ def _taken(path: str, previous: bpy.types.Object | None, new: list) -> bpy.types
     keep_skin(meshes)
     for o in meshes:
         drop_unreadable(o.data)
+        o[PART_MARK] = base_name(o.name)  # the importer names it as its Mesh prim's Xform: the character's mesh
         keys = o.data.shape_keys
         mark_keys(o, [k.name for k in keys.key_blocks if k != keys.reference_key] if keys else [])
     for o in new:
@@ -804,8 +825,8 @@ def _pairs(previous, meshes) -> list | None:
     if len(mine) == len(meshes) == 1:
         pairs = [(mine[0], meshes[0])]
     else:
-        by_name = {base_name(o.name): o for o in mine}
-        pairs = [(by_name.get(base_name(m.name)), m) for m in meshes]
+        by_name = {part_of(o): o for o in mine}
+        pairs = [(by_name.get(part_of(m)), m) for m in meshes]
     if len(mine) != len(meshes) or any(a is None or not _same_topology(a.data, b.data) for a, b in pairs):
         return None
     return pairs
