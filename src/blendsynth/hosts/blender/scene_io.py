@@ -32,6 +32,26 @@ def base_name(name: str) -> str:
     return re.sub(r"\.\d{3}$", "", name)
 
 
+#: the custom property of a result's mesh naming the character's mesh it is (``Head``, ``EyeL``):
+#: its object is named after the result (``Head_blendsynth_EyeL``), never as the sculpt's meshes
+PART_MARK = "blendsynth_part"
+
+
+def part_of(obj: bpy.types.Object) -> str:
+    """The character's mesh a result's mesh object is (``PART_MARK``; else its name without ``.001``)."""
+    return str(obj.get(PART_MARK) or base_name(obj.name))
+
+
+def name_parts(result: bpy.types.Object) -> None:
+    """The meshes under a result of several meshes named ``<result>_<part>`` (objects and meshes),
+    each marked with its part (``PART_MARK``): Blender's importer names them as the sculpt's
+    (``Head.001``), which the outliner cannot tell apart."""
+    for obj in [o for o in result.children_recursive if o.type == "MESH"]:
+        part = part_of(obj)
+        obj[PART_MARK] = part
+        obj.name = obj.data.name = f"{result.name}_{part}"
+
+
 def stem(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_]", "_", name) or "character"
 
@@ -74,8 +94,8 @@ def mesh_arrays(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, *, shape_
         keys = mesh.shape_keys
         basis = _co(keys.reference_key if keys else mesh, n)
         shapes = {k.name: _world(_co(k, n), world) for k in (keys.key_blocks if keys else []) if k != keys.reference_key}
-        return MeshArrays(name=base_name(obj.name), points=_world(basis, world), face_counts=counts, face_indices=indices, shapes=shapes)
-    return MeshArrays(name=base_name(obj.name), points=shown_points(obj, depsgraph), face_counts=counts, face_indices=indices)
+        return MeshArrays(name=part_of(obj), points=_world(basis, world), face_counts=counts, face_indices=indices, shapes=shapes)
+    return MeshArrays(name=part_of(obj), points=shown_points(obj, depsgraph), face_counts=counts, face_indices=indices)
 
 
 def shown_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
@@ -416,7 +436,18 @@ def training_files(folder: str) -> list[str]:
 
 
 #: the last training folder read: (its path, its entries' names and signatures) and its characters
-_LIBRARY: dict[str, tuple[tuple, list[LibraryCharacter]]] = {}
+_LIBRARY: dict[str, tuple[tuple | None, list[LibraryCharacter]]] = {}
+
+
+def folder_signature(folder: str) -> tuple | None:
+    """The names, modification times and sizes of the files in ``folder`` (``//`` relative to the
+    .blend file), sorted; None when it is no folder: what changes when a character is added,
+    removed or saved again."""
+    path = bpy.path.abspath(folder)
+    try:
+        return tuple(sorted((e.name, e.stat().st_mtime_ns, e.stat().st_size) for e in os.scandir(path) if e.is_file()))
+    except OSError:
+        return None
 
 
 def training_library(folder: str) -> list[LibraryCharacter]:
@@ -426,7 +457,7 @@ def training_library(folder: str) -> list[LibraryCharacter]:
     path = bpy.path.abspath(folder)
     if not os.path.isdir(path):
         raise InputError(f"training folder {folder!r} is not a folder; choose the folder of the library's USD characters")
-    seen = tuple(sorted((e.name, e.stat().st_mtime_ns, e.stat().st_size) for e in os.scandir(path) if e.is_file()))
+    seen = folder_signature(folder)
     known = _LIBRARY.get(path)
     if known is not None and known[0] == seen:
         return known[1]
@@ -493,14 +524,18 @@ def mark_keys(target: bpy.types.Object, names: Iterable[str]) -> None:
 
 
 def keep_keys(target: bpy.types.Object, names: set[str]) -> None:
-    """Remove the shape keys blendsynth wrote on ``target`` that are not in ``names``; the
-    reference key and the artist's own keys stay."""
+    """Remove the shape keys blendsynth wrote on ``target`` that are not in ``names``, with their
+    drivers (an inbetween's); the reference key and the artist's own keys stay."""
     keys = target.data.shape_keys
     if keys is None:
         return
     ours = our_keys(target)
-    for name in [k.name for k in keys.key_blocks if k.name in ours and k.name not in names and k != keys.reference_key]:
+    gone = [k.name for k in keys.key_blocks if k.name in ours and k.name not in names and k != keys.reference_key]
+    for name in gone:
         target.shape_key_remove(keys.key_blocks[name])
+    drivers = keys.animation_data.drivers if keys.animation_data else []
+    for fcurve in [f for f in drivers if any(f.data_path == f'key_blocks["{name}"].value' for name in gone)]:
+        drivers.remove(fcurve)  # an inbetween's driver goes with its key (left, it is invalid: Blender warns at each evaluation)
     mark_keys(target, {k.name for k in keys.key_blocks if k.name in ours or k.name in names} - {keys.reference_key.name})
 
 
@@ -516,6 +551,7 @@ def set_keys(target: bpy.types.Object, keys: Mapping[str, np.ndarray]) -> None:
 def update_in_place(target: bpy.types.Object, source: bpy.types.Object) -> None:
     """Give mesh object ``target`` the points, shape keys and attributes of ``source`` (same topology)."""
     set_keys(target, _key_arrays(source))
+    drop_unreadable(target.data)
     copy_attributes(target.data, source.data)
     target.data.update()
 
@@ -631,6 +667,8 @@ def _taken(path: str, previous: bpy.types.Object | None, new: list) -> bpy.types
         raise InputError(f"{path}: Blender imported no mesh from the result")
     keep_skin(meshes)
     for o in meshes:
+        drop_unreadable(o.data)
+        o[PART_MARK] = base_name(o.name)  # the importer names it as its Mesh prim's Xform: the character's mesh
         keys = o.data.shape_keys
         mark_keys(o, [k.name for k in keys.key_blocks if k != keys.reference_key] if keys else [])
     for o in new:
@@ -684,12 +722,20 @@ def keep_skin(meshes: Sequence[bpy.types.Object]) -> None:
     """The composed skin of imported ``meshes`` kept: Blender's importer wires the result's
     UsdPreviewSurface (the diffuse, roughness and normal maps blendsynth composed) into a
     Principled BSDF with image textures; each material is marked as blendsynth's and its images
-    packed into the .blend file (the job's folder is temporary; a packed image saves with the file)."""
+    packed into the .blend file (the job's folder is temporary; a packed image saves with the file),
+    its path ``packed_path``'s (Unpack writes it beside the .blend file)."""
     for material in {m for o in meshes for m in o.data.materials if m is not None}:
         material[SKIN_MARK] = True
         for node in material.node_tree.nodes if material.node_tree else ():
             if node.type == "TEX_IMAGE" and node.image is not None and node.image.packed_file is None:
                 node.image.pack()
+                node.image.filepath_raw = packed_path(node.image.filepath_raw)
+
+
+def packed_path(path: str) -> str:
+    """Where a packed skin image says it is: ``//textures/<its file's name>``, beside the .blend
+    file, where Image > Unpack writes it (the job's folder it was read from is gone)."""
+    return "//textures/" + os.path.basename(bpy.path.abspath(path))
 
 
 def _take_skin(mine, theirs) -> None:
@@ -779,8 +825,8 @@ def _pairs(previous, meshes) -> list | None:
     if len(mine) == len(meshes) == 1:
         pairs = [(mine[0], meshes[0])]
     else:
-        by_name = {base_name(o.name): o for o in mine}
-        pairs = [(by_name.get(base_name(m.name)), m) for m in meshes]
+        by_name = {part_of(o): o for o in mine}
+        pairs = [(by_name.get(part_of(m)), m) for m in meshes]
     if len(mine) != len(meshes) or any(a is None or not _same_topology(a.data, b.data) for a, b in pairs):
         return None
     return pairs
@@ -893,6 +939,15 @@ def set_character_colours(mesh: bpy.types.Object, rgba: np.ndarray) -> None:
     attr.data.foreach_set("color", np.ascontiguousarray(rgba, dtype=np.float32).ravel())
 
 
+def drop_unreadable(mesh: bpy.types.Mesh) -> None:
+    """Remove ``blendsynth:weights`` from a result's mesh: Blender's importer cannot read a primvar
+    of K values a point (it keeps one float a point: the first character's, or zeros), so what it
+    holds is no weight; each character's weight is ``blendsynth:weight:<character>``."""
+    attr = mesh.attributes.get(tokens.WEIGHTS_PRIMVAR)
+    if attr is not None:
+        mesh.attributes.remove(attr)
+
+
 def set_composition(
     mesh: bpy.types.Mesh, weights: np.ndarray, labels: np.ndarray, residual: np.ndarray, identifiers: Sequence[str]
 ) -> None:
@@ -900,8 +955,7 @@ def set_composition(
     (live: with each answer): ``blendsynth:weight:<character>`` from ``weights`` (n, K) for each
     character's identifier (those of characters no longer in it removed), ``blendsynth:label``
     (n,) and ``blendsynth:residual`` (n,); the Residual view's colours again when it is the one
-    shown. ``blendsynth:weights`` is left alone: Blender's importer cannot read a primvar of K
-    values a point (it holds the first character's, or zeros), so no value of it is Synthesize's."""
+    shown (``blendsynth:weights``, which Blender cannot hold, is no attribute: ``drop_unreadable``)."""
     current = {tokens.WEIGHT_PRIMVAR_PREFIX + i for i in identifiers}
     for name in [a.name for a in mesh.attributes if a.name.startswith(tokens.WEIGHT_PRIMVAR_PREFIX) and a.name not in current]:
         mesh.attributes.remove(mesh.attributes[name])
