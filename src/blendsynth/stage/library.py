@@ -7,7 +7,9 @@ itself writes beside a job, which are skipped by the marks they carry (not by th
   BlendsynthRecipeAPI;
 - overlays (``--overlay``): only ``over``s, with blendsynth's provenance (``write.is_our_overlay``);
 - sculpt stages a host wrote for a job (Publish's ``NAME.sculpt.usdc``): ``tokens.SCULPT_MARK``
-  in their layer's customLayerData (``arrays.write_character(sculpt=True)``).
+  in their layer's customLayerData (``arrays.write_character(sculpt=True)``);
+- the assets it wrote (``synth``'s output, Publish's ``NAME.usdc``): blendsynth's provenance in
+  their layer's customLayerData (a character made by the library must not train it).
 
 Any other file must be a character (a Mesh with expressions); one that is not is refused in
 one line naming it, so a stray prop, a hand-exported sculpt or an older side file never
@@ -23,7 +25,7 @@ from pxr import Usd, UsdGeom
 
 from ..errors import InputError
 from . import tokens
-from .files import open_stage
+from .files import composition_errors, open_stage
 from .read import CharacterSource
 from .recipe import find_recipes
 from .refs import StageRef
@@ -45,13 +47,16 @@ class LibraryCharacter:
 
 def written_by_blendsynth(path: str, stage: Usd.Stage) -> str | None:
     """What blendsynth file ``path`` (opened as ``stage``) is by its marks ("a recipe", "an
-    overlay", "a sculpt"), or None when it carries none."""
+    overlay", "a sculpt", "an asset"), or None when it carries none."""
     if is_our_overlay(path):
         return "an overlay"
-    if stage.GetRootLayer().customLayerData.get(tokens.SCULPT_MARK):
+    data = stage.GetRootLayer().customLayerData
+    if data.get(tokens.SCULPT_MARK):
         return "a sculpt"
     if find_recipes(stage):
         return "a recipe"
+    if tokens.PROVENANCE_KEY in data:
+        return "an asset"
     return None
 
 
@@ -69,7 +74,7 @@ def folder_characters(folder: str) -> list[LibraryCharacter]:
             continue
         found.append(_character(path, stage, folder))
     if not found:
-        raise InputError(f"{folder}: no USD character in the training folder (blendsynth's own recipes and sculpts are skipped)")
+        raise InputError(f"{folder}: no USD character in the training folder (blendsynth's own recipes, sculpts and assets are skipped)")
     return found
 
 
@@ -79,6 +84,13 @@ def _character(path: str, stage: Usd.Stage, folder: str) -> LibraryCharacter:
     has_mesh = any(p.IsA(UsdGeom.Mesh) for p in Usd.PrimRange(src.root))
     if has_mesh:
         src.find_meshes()
+    if not has_mesh:
+        broken = composition_errors(stage, src.root.GetPath())
+        if broken:
+            raise InputError(
+                f"{path}: not a training character, its composition is broken ({broken[0].rstrip('.')}); "
+                f"fix the file or move it out of the training folder {folder}"
+            )
     if not has_mesh or not src.find_expressions():
         what = "no Mesh" if not has_mesh else "no expressions: no blend shapes, no Expressions scope"
         raise InputError(f"{path}: not a training character ({what}); move it out of the training folder {folder}")

@@ -16,7 +16,7 @@ import shutil
 import tempfile
 import threading
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import bpy
@@ -26,6 +26,8 @@ from ...log import LOGGER
 from ...job import Cancel, Cancelled, JobReport, SynthRequest, synth_stages
 from ...outputs import WrittenInPlace
 from ...stage.arrays import read_inbetweens
+from ...stage.files import open_stage
+from ...stage.library import written_by_blendsynth
 from . import live, scene_io
 from .request import job_request, result_name
 from .settings import set_legend
@@ -148,6 +150,8 @@ def publish_output(filepath: str) -> str:
     """The absolute path of the asset ``filepath`` names, or one InputError line: not a USD name, or a
     path relative to a .blend file that is not saved (``//``) or to nothing Blender shows (the process's
     working directory, which the artist never chose)."""
+    if not filepath.strip():
+        raise InputError("no file to publish to: give the path of the USD asset to write (Hero.usdc, say)")
     if not filepath.lower().endswith((".usd", ".usda", ".usdc")):
         raise InputError(f"{filepath}: publish writes a USD file; name it .usd, .usda or .usdc")
     if filepath.startswith("//") and not bpy.data.filepath:
@@ -194,8 +198,13 @@ def start_publish(context: bpy.types.Context, filepath: str) -> Publishing:
     if _publish_key(output) in PUBLISHING:
         raise InputError(f"{output} is being published already; wait for it to finish, or press Esc to cancel it")
     folder, stem = os.path.dirname(output), os.path.splitext(os.path.basename(output))[0]
-    refuse_publish_path(context.scene.blendsynth, output, [PUBLISHED_SCULPT.format(stem=stem), PUBLISHED_RECIPE.format(stem=stem)])
-    placed = WrittenInPlace([os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")])
+    s = context.scene.blendsynth
+    refuse_publish_path(s, output, [PUBLISHED_SCULPT.format(stem=stem), PUBLISHED_RECIPE.format(stem=stem)])
+    sculpt, training = os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")
+    refuse_replacing({output: "an asset", sculpt: "a sculpt", os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem)): "a recipe"})
+    if s.training_collection is not None:
+        refuse_replacing_training(training)
+    placed = WrittenInPlace([sculpt, *([training] if s.training_collection is not None else [])])
     try:
         scene_io.flush_edit_mode(context.view_layer.objects)  # the sculpt's Edit Mode edits are published, Edit Mode kept
         req = job_request(context, folder, output, os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem)), prefix=f"{stem}.")
@@ -247,6 +256,41 @@ def refuse_publish_path(s: bpy.types.PropertyGroup, output: str, side: list[str]
     clash = next((p for p in written if p in training), None)
     if clash is not None:
         raise InputError(f"{output}: publishing would replace the training character {clash}; publish elsewhere")
+
+
+def refuse_replacing(paths: Mapping[str, str]) -> None:
+    """An InputError when a file publishing writes (``paths``: each with the kind of blendsynth file
+    it is, ``stage.library.written_by_blendsynth``) is there and is not blendsynth's file of that
+    kind: the sculpt's own file, say, or the artist's, which Publish must never replace."""
+    for path, kind in paths.items():
+        if not os.path.lexists(path):
+            continue
+        try:
+            what = written_by_blendsynth(path, open_stage(path)) if os.path.isfile(path) else None
+        except BlendsynthError:
+            what = None  # not a USD file USD opens: not blendsynth's
+        if what != kind:
+            raise InputError(
+                f"{path} is there and is not {kind} blendsynth published (the sculpt's own file, or yours?), and publishing "
+                "would replace it; publish under another name, or move the file away"
+            )
+
+
+def refuse_replacing_training(folder: str) -> None:
+    """An InputError when the training characters' folder a collection's Publish replaces (``folder``,
+    ``NAME.training``) is there and holds anything but the characters' ``.usdc`` files a Publish writes."""
+    if not os.path.lexists(folder):
+        return
+    if not os.path.isdir(folder) or os.path.islink(folder):
+        raise InputError(
+            f"{folder} is there and is not a folder Publish wrote, and publishing would replace it; publish under another name"
+        )
+    foreign = sorted(e.name for e in os.scandir(folder) if not (e.is_file(follow_symlinks=False) and e.name.endswith(".usdc")))
+    if foreign:
+        raise InputError(
+            f"{folder} holds {foreign[0]!r}, which Publish did not write, and publishing replaces that folder; "
+            "move your files out of it, or publish under another name"
+        )
 
 
 class Warned(logging.Handler):

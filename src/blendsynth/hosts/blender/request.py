@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+
+import bpy
 
 from ...errors import InputError
 from ...job import SynthRequest
@@ -19,9 +20,6 @@ from ...stage.units import UNIT_RTOL
 from . import scene_io
 from .settings import options_from_settings
 
-if TYPE_CHECKING:  # Blender's module: the host imports it, its tests do not
-    import bpy
-
 
 def result_name(sculpt: bpy.types.Object) -> str:
     """The result's name (its stage's root prim and its object): the sculpt's, marked."""
@@ -29,8 +27,10 @@ def result_name(sculpt: bpy.types.Object) -> str:
 
 
 def refuse_result(s: bpy.types.PropertyGroup) -> None:
-    """An InputError when the result setting points at the sculpt or at a training character
-    (Synthesize and live overwrite the result: the artist's sculpt or library would be lost)."""
+    """An InputError when the result setting points at the sculpt, at a training character, at an
+    object sharing its mesh with another one (a linked duplicate, Alt+D: the sculpt's, say), or at
+    a mesh with shape keys blendsynth did not write (an imported training character): Synthesize
+    and live overwrite the result in place, so the artist's sculpt or library would be lost."""
     if s.result is None:
         return
     mine = {s.result, *s.result.children_recursive}
@@ -40,6 +40,27 @@ def refuse_result(s: bpy.types.PropertyGroup) -> None:
     if mine & training:
         name = sorted(o.name for o in mine & training)[0]
         raise InputError(f"the result must not be one of the training characters ({name}); clear the Result field or choose another object")
+    for obj in sorted((o for o in mine if o.type == "MESH"), key=lambda o: o.name):
+        _refuse_shared(s, obj, mine)
+        if scene_io.has_keys(obj) and scene_io.KEYS_MARK not in obj:
+            raise InputError(
+                f"the result {s.result.name!r}: its mesh {obj.name!r} has shape keys blendsynth did not write (a training "
+                "character?), which Synthesize would overwrite; clear the Result field or choose blendsynth's result"
+            )
+
+
+def _refuse_shared(s: bpy.types.PropertyGroup, obj: bpy.types.Object, mine: set[bpy.types.Object]) -> None:
+    """An InputError when the result's mesh object ``obj`` shares its mesh with an object not the
+    result's (``mine``): setting its points would move that object's too."""
+    sculpt = {s.sculpt, *s.sculpt.children_recursive} if s.sculpt is not None else set()
+    others = sorted((o for o in bpy.data.objects if o.data == obj.data and o not in mine), key=lambda o: (o not in sculpt, o.name))
+    if not others:
+        return
+    whose = f"the sculpt {others[0].name!r}" if others[0] in sculpt else repr(others[0].name)
+    raise InputError(
+        f"the result {s.result.name!r} shares its mesh {obj.data.name!r} with {whose} (a linked duplicate), whose points "
+        "Synthesize would move too; make the result single-user (Object > Relations > Make Single User) or clear the Result field"
+    )
 
 
 def sculpt_meshes(s: bpy.types.PropertyGroup, training: Sequence[str], *, warn: bool = True) -> list[tuple[bpy.types.Object, str]]:

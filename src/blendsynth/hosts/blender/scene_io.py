@@ -68,14 +68,62 @@ def mesh_arrays(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph, *, shape_
     sculpt's (``shape_keys=False``: the mesh as the viewport shows it, modifiers and key mix applied)."""
     mesh = obj.data
     n = len(mesh.vertices)
+    if not n:
+        what = f"the training character's mesh {obj.name!r}" if shape_keys else f"the sculpt {obj.name!r}"
+        raise InputError(f"{what} has no points; choose a mesh object of the training characters' topology")
     world = np.array(obj.matrix_world)
     counts, indices = _faces(mesh)
     if shape_keys:
         keys = mesh.shape_keys
         basis = _co(keys.reference_key if keys else mesh, n)
-        shapes = {k.name: _world(_co(k, n), world) for k in (keys.key_blocks if keys else []) if k != keys.reference_key}
+        shapes = {name: _world(co, world) for name, co in key_shapes(obj, basis).items()}
         return MeshArrays(name=base_name(obj.name), points=_world(basis, world), face_counts=counts, face_indices=indices, shapes=shapes)
     return MeshArrays(name=base_name(obj.name), points=shown_points(obj, depsgraph), face_counts=counts, face_indices=indices)
+
+
+def key_shapes(obj: bpy.types.Object, basis: np.ndarray) -> Mapping[str, np.ndarray]:
+    """{shape key: (n, 3) object-space points} of a training character's mesh object: each key as
+    Blender shows it at value 1 alone, ``basis + (key - its relative key) * its vertex group's
+    weights``. Muted keys, and the inbetween keys blendsynth makes (``EXPR/NAME``, driven by their
+    expression's key: no expression of their own), are left out, named in one warning (``LOGGER``)."""
+    keys = obj.data.shape_keys
+    if keys is None:
+        return {}
+    n = len(basis)
+    names = {k.name for k in keys.key_blocks}
+    shapes, left_out = {}, []
+    for k in keys.key_blocks:
+        if k == keys.reference_key:
+            continue
+        if k.mute or ("/" in k.name and k.name.split("/", 1)[0] in names):
+            left_out.append(k.name)
+            continue
+        co = _co(k, n)
+        if k.relative_key != keys.reference_key and k.relative_key != k:
+            co = basis + co - _co(k.relative_key, n)
+        if k.vertex_group:
+            co = basis + (co - basis) * group_weights(obj, k.vertex_group)[:, None]
+        shapes[k.name] = co
+    if left_out:
+        LOGGER.warning(
+            f"the training character's mesh {obj.name!r} leaves out its shape keys {', '.join(left_out)}: "
+            "muted, or inbetweens of another key (EXPR/NAME), which are no expression of their own"
+        )
+    return shapes
+
+
+def group_weights(obj: bpy.types.Object, name: str) -> np.ndarray:
+    """(n,) the weights of vertex group ``name`` of mesh object ``obj`` (0 where it has none, all 0
+    when it has no such group, as Blender reads a key's missing group)."""
+    weights = np.zeros(len(obj.data.vertices))
+    group = obj.vertex_groups.get(name)
+    if group is None:
+        return weights
+    for v in obj.data.vertices:  # Blender reads vertex-group weights per vertex only
+        for g in v.groups:
+            if g.group == group.index:
+                weights[v.index] = g.weight
+    return weights
 
 
 def shown_points(obj: bpy.types.Object, depsgraph: bpy.types.Depsgraph) -> np.ndarray:
@@ -375,6 +423,12 @@ def write_collection(
     (the result and what is under it) are no character's. The meshes left out otherwise (without
     shape keys; beside child collections) are named in one warning (``LOGGER``)."""
     groups, skipped = collection_characters(collection, leave_out)
+    bare = next((name for name, objs in groups if not any(has_keys(o) for o in objs)), None)
+    if bare is not None:
+        raise InputError(
+            f"collection {collection.name!r}: its character {bare!r} has no shape keys, so no expressions to learn from; "
+            "give its meshes shape keys, or move it out of the collection"
+        )
     if skipped:
         LOGGER.warning(skipped)
     if len(groups) < 2:
@@ -402,12 +456,18 @@ def collection_characters(
         why = "meshes beside its child collections, and each child collection is one character"
         out = meshes
     else:
-        groups = [(o.name, [o]) for o in meshes if o.data.shape_keys]
+        groups = [(o.name, [o]) for o in meshes if has_keys(o)]
         why = "no shape keys, so no expressions to learn from"
-        out = [o for o in meshes if not o.data.shape_keys]
+        out = [o for o in meshes if not has_keys(o)]
     names = sorted(o.name for o in out)
     skipped = f"collection {collection.name!r} leaves out {', '.join(names)}: {why}" if names else None
     return [(name, objs) for name, objs in groups if objs], skipped
+
+
+def has_keys(obj: bpy.types.Object) -> bool:
+    """Whether mesh object ``obj`` has a shape key besides its reference key (an expression)."""
+    keys = obj.data.shape_keys
+    return keys is not None and len(keys.key_blocks) > 1
 
 
 def training_files(folder: str) -> list[str]:
@@ -423,7 +483,15 @@ def training_library(folder: str) -> list[LibraryCharacter]:
     """The training characters of ``folder`` (``stage.library``: every USD file in it but
     blendsynth's own, each a character with expressions, or one line naming the file); read again
     only when a file in the folder has changed since (live, Synthesize after Synthesize)."""
+    if folder.startswith("//") and not bpy.data.filepath:
+        raise InputError(
+            f"training folder {folder!r} is relative to the .blend file, which is not saved yet; save the file or give an absolute path"
+        )
     path = bpy.path.abspath(folder)
+    if not os.path.isabs(path):
+        raise InputError(
+            f"training folder {folder!r} is a relative path; give an absolute path, or one relative to the saved .blend file (//)"
+        )
     if not os.path.isdir(path):
         raise InputError(f"training folder {folder!r} is not a folder; choose the folder of the library's USD characters")
     seen = tuple(sorted((e.name, e.stat().st_mtime_ns, e.stat().st_size) for e in os.scandir(path) if e.is_file()))
@@ -758,13 +826,8 @@ def _take_groups(mine, theirs, previous: set[str]) -> None:
     as blendsynth's ``previous`` bones replaced, the artist's other groups kept."""
     for group in [g for g in mine.vertex_groups if g.name in previous or g.name in theirs.vertex_groups]:
         mine.vertex_groups.remove(group)
-    n = len(theirs.data.vertices)
     for group in theirs.vertex_groups:
-        weights = np.zeros(n)
-        for v in theirs.data.vertices:  # Blender reads vertex-group weights per vertex only
-            for g in v.groups:
-                if g.group == group.index:
-                    weights[v.index] = g.weight
+        weights = group_weights(theirs, group.name)
         target = mine.vertex_groups.new(name=group.name)
         for w in np.unique(weights[weights > 0]):
             target.add(np.flatnonzero(weights == w).tolist(), float(w), "REPLACE")
