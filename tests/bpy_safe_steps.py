@@ -136,6 +136,11 @@ def result(spec_path: str) -> None:
     bpy.context.scene.collection.objects.link(empty)
     s.sculpt = empty
     seen["empty_sculpt"] = tried(bpy.ops.blendsynth.synthesize)
+    far = bpy.data.objects.new("Far", face.data.copy())
+    bpy.context.scene.collection.objects.link(far)
+    far.data.vertices[5].co.x = 1e30
+    s.sculpt = far
+    seen["far_sculpt"] = tried(bpy.ops.blendsynth.synthesize)
     s.sculpt = face
     collection = bpy.data.collections.new("Lib")
     bpy.context.scene.collection.children.link(collection)

@@ -3,7 +3,7 @@
 never replaces a file it did not write (the sculpt's own file, the artist's notes), Synthesize never
 moves a sculpt that shares its mesh with the result nor overwrites a library head, a training folder
 skips the assets blendsynth published and names a broken reference, and the inputs it cannot read
-are one line each."""
+are one line each (an empty sculpt, a point at 1e30, an empty --output)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import sys
 import pytest
 
 from blender_helpers import HERE, needs_bpy, step_json
-from usd_helpers import SAMPLES
+from usd_helpers import SAMPLES, run_cli
 
 CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
 STEPS = os.path.join(HERE, "bpy_safe_steps.py")
@@ -40,7 +40,9 @@ def _safe_step(step: str, spec: dict, tmp_path) -> dict:
     )
     if res.returncode:
         raise AssertionError(f"Blender step {step} failed:\n{res.stdout[-2000:]}\n{res.stderr[-3000:]}")
-    return step_json(res.stdout, f"BLENDSYNTH_SAFE_{step.upper()}")
+    seen = step_json(res.stdout, f"BLENDSYNTH_SAFE_{step.upper()}")
+    seen["stdout"] = res.stdout
+    return seen
 
 
 def test_a_character_whose_reference_is_broken_is_refused_naming_the_reference_not_as_a_file_without_a_mesh(tmp_path):
@@ -53,6 +55,27 @@ def test_a_character_whose_reference_is_broken_is_refused_naming_the_reference_n
     line = str(err.value)
     assert line.startswith(f"{tmp_path / 'Ada.usdc'}: not a training character, its composition is broken (Could not open asset @")
     assert line.endswith(f"); fix the file or move it out of the training folder {tmp_path}") and "\n" not in line
+
+
+def test_blender_extension_with_an_empty_output_is_bad_usage_naming_it_and_writes_nothing(tmp_path):
+    res = run_cli("blender-extension", "--output", "", cwd=tmp_path)
+    assert res.returncode == 2 and os.listdir(tmp_path) == []
+    assert res.stderr.splitlines()[0] == (
+        "blendsynth blender-extension: error: argument --output: an empty path; name the folder the zip is written into"
+    )  # (then the house's pointer to --help, as for every usage error)
+
+
+def test_the_temporary_zip_a_killed_build_left_is_removed_and_a_running_builds_is_kept(tmp_path):
+    from blendsynth.hosts.blender.extension import _writable_zip
+
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
+    (tmp_path / f"blendsynth-1-x.zip.tmp{gone}").write_bytes(b"half a zip")
+    (tmp_path / f"blendsynth-1-x.zip.tmp{os.getppid()}").write_bytes(b"a running build's")
+    (tmp_path / "blendsynth-1-x.zip.tmp.notes").write_bytes(b"mine")
+    path, tmp = _writable_zip(str(tmp_path), "blendsynth-1-x.zip")
+    assert sorted(os.listdir(tmp_path)) == sorted(
+        [f"blendsynth-1-x.zip.tmp{os.getppid()}", "blendsynth-1-x.zip.tmp.notes", os.path.basename(tmp)]
+    )
 
 
 @pytest.mark.slow
@@ -99,6 +122,8 @@ def test_synthesize_refuses_a_result_sharing_its_mesh_or_a_library_head_and_an_e
     in place. An empty mesh as the sculpt and a collection character without shape keys: one line each."""
     seen = _safe_step("result", {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": str(_library(tmp_path))}, tmp_path)
     assert seen["first"] is None and seen["again_into_its_result"] is None
+    assert "USD import of '" in seen["stdout"]  # the step's own imports of the library say so, as File > Import does
+    assert "blendsynth-" not in seen["stdout"]  # Synthesize's import of its temporary result file says nothing
     make_single = "whose points Synthesize would move too; make the result single-user (Object > Relations > Make Single User) or clear the Result field"
     assert seen["sculpt_shares_result"] == (
         f"Error: the result 'Face_blendsynth' shares its mesh 'Face.001' with the sculpt 'MySculpt2' (a linked duplicate), {make_single}"
@@ -113,6 +138,7 @@ def test_synthesize_refuses_a_result_sharing_its_mesh_or_a_library_head_and_an_e
     )
     assert seen["head_kept"]
     assert seen["empty_sculpt"] == "Error: the sculpt 'EmptyMesh' has no points; choose a mesh object of the training characters' topology"
+    assert seen["far_sculpt"] == "Error: the sculpt: point 5 is beyond +-1e+12 from the origin (1 such points); a stray point? move it back"
     assert seen["character_without_keys"] == (
         "Error: collection 'Lib': its character 'Cleo' has no shape keys, so no expressions to learn from; "
         "give its meshes shape keys, or move it out of the collection"

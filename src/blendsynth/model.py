@@ -31,7 +31,18 @@ def check_points(points, n_points: int, what: str) -> np.ndarray:
     if not np.isfinite(arr).all():
         bad = ~np.isfinite(arr).all(axis=1)
         raise InputError(f"{what}: point {int(np.argmax(bad))} is not finite ({int(bad.sum())} such points)")
+    far = (np.abs(arr) > MAX_COORDINATE).any(axis=1)
+    if far.any():
+        raise InputError(
+            f"{what}: point {int(np.argmax(far))} is beyond +-{MAX_COORDINATE:g} from the origin ({int(far.sum())} such points); "
+            "a stray point? move it back"
+        )
     return arr
+
+
+#: how far from the origin a point may be (in any unit): beyond, its squares and products overflow
+#: the solver's float32 and float64 sums (a vertex dragged off to 1e30 in a modeller, say)
+MAX_COORDINATE = 1e12
 
 
 @dataclass(frozen=True, eq=False)

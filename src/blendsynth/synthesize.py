@@ -154,7 +154,7 @@ class Synthesizer:
         self.options = options
         topo = characters.topology
         self.topology = topo
-        self.target = check_points(target, topo.n_points, "target")
+        self.target = check_points(target, topo.n_points, "the target")
         self._rotations = composition.rotations
         self._aligned = np.stack(
             [apply_rigid(p, r, t) for p, r, t in zip(characters.neutrals, composition.rotations, composition.translations)]

@@ -20,6 +20,8 @@ def plugin_path(args: argparse.Namespace) -> int:
 def blender_extension(args: argparse.Namespace) -> int:
     from ..hosts.blender.extension import build_extension
 
+    if not args.output.strip():
+        raise UsageError("argument --output: an empty path; name the folder the zip is written into")
     not_a_folder = next((p for p in _parents(args.output) if os.path.exists(p) and not os.path.isdir(p)), None)
     if not_a_folder is not None:  # bad usage (exit 2): --output names the folder the zip goes into
         where = "is a file" if not_a_folder == args.output else f"is inside {not_a_folder}, a file"

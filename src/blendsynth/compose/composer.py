@@ -147,7 +147,7 @@ class Composer:
         vertex (``_vertex_weights``: ``weights``), then symmetry and the lock.
         """
         laps = Laps()
-        target = check_points(target, self.topology.n_points, "target")
+        target = check_points(target, self.topology.n_points, "the target")
         report = new_report(self.topology, self.settings.notes)
         mirror, target = self._symmetry.sculpt(target, report)
         aligned = self._aligned(target)
@@ -286,7 +286,7 @@ class Composer:
         """(every sample's quadratic form for ``target``, the target's descriptor terms), assembled
         as ``compose`` assembles them: the layout's Gram matrices with the sculpt's linear and
         constant parts (before the position term's frame and the transition term's reduction)."""
-        target = check_points(target, self.topology.n_points, "target")
+        target = check_points(target, self.topology.n_points, "the target")
         layout = self._fixed if self._fixed is not None else self._layout(self.characters.neutrals)
         forms = sculpt_forms(layout, target, self.topology, self.options, None, lambda name: None, new_report(self.topology, ()))
         return QuadraticForms(gram=layout.gram, linear=forms.linear, constant=forms.constant), forms.terms

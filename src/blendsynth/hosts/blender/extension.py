@@ -291,11 +291,35 @@ def _writable_zip(output_dir: str, name: str) -> tuple[str, str]:
     tmp = f"{path}.tmp{os.getpid()}"
     try:
         os.makedirs(output_dir, exist_ok=True)
+        _remove_stale(output_dir, name)
         open(tmp, "xb").close()
     except OSError as e:
         why = e.strerror or type(e).__name__
         raise OutputError(f"{output_dir}: cannot write the extension zip there ({why}); choose a folder you can write to") from None
     return path, tmp
+
+
+def _remove_stale(output_dir: str, name: str) -> None:
+    """The temporary zips ``NAME.tmp<pid>`` in ``output_dir`` that a build killed midway left there
+    (its process is gone) removed; a running build's is left alone."""
+    for entry in os.scandir(output_dir):
+        found = re.fullmatch(re.escape(name) + r"\.tmp(\d+)", entry.name)
+        if found is None or not entry.is_file(follow_symlinks=False) or _running(int(found[1])):
+            continue
+        os.unlink(entry.path)
+
+
+def _running(pid: int) -> bool:
+    """Whether a process ``pid`` runs on this machine (on Windows, where ``os.kill`` would end it, always taken as running)."""
+    if os.name == "nt":
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError):
+        return True  # someone else's (or not a pid this system has): never taken for gone
+    return True
 
 
 def build_extension(output_dir: str) -> str:

@@ -11,9 +11,11 @@ the object, its modifiers, its materials and the keys' drivers stay, and undo re
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import dataclasses
 import os
 import re
+import sys
 from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
 
 import bpy
@@ -633,7 +635,8 @@ def bring_in_result(context: bpy.types.Context, path: str, previous: bpy.types.O
     active = layers.active_layer_collection
     layers.active_layer_collection = layers.layer_collection  # into the scene's own collection, never the training one
     try:
-        bpy.ops.wm.usd_import(filepath=path, import_skeletons=True, import_blendshapes=True, read_mesh_attributes=True)
+        with importer_quiet():  # its "USD import of '<the job's temporary file>' took" line: not the artist's file
+            bpy.ops.wm.usd_import(filepath=path, import_skeletons=True, import_blendshapes=True, read_mesh_attributes=True)
     finally:
         layers.active_layer_collection = active
     new = [o for o in bpy.data.objects if o not in before]
@@ -644,6 +647,27 @@ def bring_in_result(context: bpy.types.Context, path: str, previous: bpy.types.O
         for o in [o for o in bpy.data.objects if o.as_pointer() in imported]:  # those not removed or kept yet
             _delete(o)
         raise
+
+
+@contextlib.contextmanager
+def importer_quiet() -> Iterator[None]:
+    """Within: what Blender's C++ prints to standard output (file descriptor 1) dropped, its C buffer
+    flushed before the descriptor is back (where the C library cannot be reached, nothing is dropped)."""
+    try:
+        libc = ctypes.CDLL(None)
+    except (OSError, TypeError):  # Windows: no process-wide C library handle
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        try:
+            yield
+        finally:
+            libc.fflush(None)
+            os.dup2(saved, 1)
+            os.close(saved)
 
 
 @contextlib.contextmanager
