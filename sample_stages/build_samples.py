@@ -137,6 +137,7 @@ def build(ict_path: str) -> None:
     sculpt = sculpt + noise + np.array([0.0, 0.0, 5.0])
     stage = new_stage(os.path.join(HERE, "sculpt.usdc"), "Sculpt")
     define_mesh(stage, "/Sculpt/Face", sculpt, faces, st)
+    mark_sculpt(stage)
     stage.GetRootLayer().Save()
     build_symmetric(data, faces, st, sculpt)
     build_bad(data, faces, st)
@@ -154,7 +155,14 @@ def build_symmetric(data, faces, st, sculpt) -> None:
     mirror = mirror_map(data["neutral"].astype(np.float64), topo, "x", what="the ICT neutral")
     stage = new_stage(os.path.join(HERE, "sculpt_symmetric.usdc"), "Sculpt")
     define_mesh(stage, "/Sculpt/Face", mirror.symmetrize(sculpt), faces, st)
+    mark_sculpt(stage)
     stage.GetRootLayer().Save()
+
+
+def mark_sculpt(stage) -> None:
+    """The sculpt marked as one (``tokens.SCULPT_MARK``, as the sculpt stages hosts write are): a
+    training folder of these samples (Blender's panel) skips it, never refuses it as a character."""
+    stage.GetRootLayer().customLayerData = {"blendsynthSculpt": True}
 
 
 def build_bad(data, faces, st) -> None:

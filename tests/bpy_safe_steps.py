@@ -92,6 +92,10 @@ def publish(spec_path: str) -> None:
     seen["collection_refused_same"] = digest(out) == before
     seen["collection_again"] = [tried(lambda: bpy.ops.blendsynth.publish(filepath=os.path.join(out, "Fresh.usdc"))) for _ in range(2)]
     seen["fresh_training"] = sorted(os.listdir(os.path.join(out, "Fresh.training")))
+    with open(os.path.join(out, "Fresh.training", "my_notes.txt"), "w") as f:
+        f.write("precious")
+    seen["notes_refused"] = tried(lambda: bpy.ops.blendsynth.publish(filepath=os.path.join(out, "Fresh.usdc")))
+    seen["notes_kept"] = "my_notes.txt" in os.listdir(os.path.join(out, "Fresh.training"))
     s.training_collection = None
     s.training_dir = "//lib"
     seen["relative_library"] = tried(bpy.ops.blendsynth.synthesize)

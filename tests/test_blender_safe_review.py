@@ -57,6 +57,13 @@ def test_a_character_whose_reference_is_broken_is_refused_naming_the_reference_n
     assert line.endswith(f"); fix the file or move it out of the training folder {tmp_path}") and "\n" not in line
 
 
+def test_the_sample_folder_is_a_training_folder_of_its_five_characters_its_sculpts_skipped_by_their_mark():
+    from blendsynth.stage.library import folder_characters
+
+    assert [os.path.basename(c.path) for c in folder_characters(SAMPLES)] == [f"{n}.usdc" for n in CHARACTERS]
+
+
+@pytest.mark.slow  # the real command in a subprocess
 def test_blender_extension_with_an_empty_output_is_bad_usage_naming_it_and_writes_nothing(tmp_path):
     res = run_cli("blender-extension", "--output", "", cwd=tmp_path)
     assert res.returncode == 2 and os.listdir(tmp_path) == []
@@ -91,21 +98,25 @@ def test_publish_refuses_to_replace_a_file_it_did_not_write_and_keeps_every_byte
     out.mkdir()
     spec = {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": str(_library(tmp_path)), "out": str(out)}
     seen = _safe_step("publish", spec, tmp_path)
-    why = "(the sculpt's own file, or yours?), and publishing would replace it; publish under another name, or move the file away"
+    replace_it = "and publishing would replace it; publish under another name, or move the file away"
+    why = f"(the sculpt's own file, or yours?), {replace_it}"
     assert seen["refused"] == {
         "mysculpt.usdc": f"Error: {out / 'mysculpt.usdc'} is there and is not an asset blendsynth published {why}",
-        "Hero.usdc": f"Error: {out / 'Hero.sculpt.usdc'} is there and is not a sculpt blendsynth published {why}",
-        "A.usdc": f"Error: {out / 'A.sculpt.usdc'} is there and is not a sculpt blendsynth published {why}",
+        "Hero.usdc": f"Error: {out / 'Hero.sculpt.usdc'} is there and is not a sculpt blendsynth published with Hero.usdc, {replace_it}",
+        "A.usdc": f"Error: {out / 'A.sculpt.usdc'} is there and is not a sculpt blendsynth published with A.usdc, {replace_it}",
     }
     assert seen["empty"] == "Error: no file to publish to: give the path of the USD asset to write (Hero.usdc, say)"
     assert seen["refused_same"]
     assert seen["own"] == [None, None] and seen["own_training_kept"]
     assert seen["characters_beside_an_asset"] == [f"{n}.usdc" for n in CHARACTERS]
     assert seen["collection_refused"] == (
-        f"Error: {out / 'Col.training'} holds 'my_notes.txt', which Publish did not write, and publishing replaces that folder; "
+        f"Error: {out / 'Col.training'} is there and is not the characters' folder blendsynth published with Col.usdc, {replace_it}"
+    )
+    assert seen["notes_refused"] == (
+        f"Error: {out / 'Fresh.training'} holds 'my_notes.txt', which Publish did not write, and publishing replaces that folder; "
         "move your files out of it, or publish under another name"
     )
-    assert seen["collection_refused_same"]
+    assert seen["collection_refused_same"] and seen["notes_kept"]
     assert seen["collection_again"] == [None, None] and [f[-5:] for f in seen["fresh_training"]] == [".usdc"] * 3
     assert seen["relative_library"] == (
         "Error: training folder '//lib' is relative to the .blend file, which is not saved yet; save the file or give an absolute path"

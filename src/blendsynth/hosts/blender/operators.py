@@ -201,9 +201,8 @@ def start_publish(context: bpy.types.Context, filepath: str) -> Publishing:
     s = context.scene.blendsynth
     refuse_publish_path(s, output, [PUBLISHED_SCULPT.format(stem=stem), PUBLISHED_RECIPE.format(stem=stem)])
     sculpt, training = os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")
-    refuse_replacing({output: "an asset", sculpt: "a sculpt", os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem)): "a recipe"})
-    if s.training_collection is not None:
-        refuse_replacing_training(training)
+    recipe = os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem))
+    refuse_replacing(output, {sculpt: "a sculpt", recipe: "a recipe"}, training if s.training_collection is not None else None)
     placed = WrittenInPlace([sculpt, *([training] if s.training_collection is not None else [])])
     try:
         scene_io.flush_edit_mode(context.view_layer.objects)  # the sculpt's Edit Mode edits are published, Edit Mode kept
@@ -258,39 +257,41 @@ def refuse_publish_path(s: bpy.types.PropertyGroup, output: str, side: list[str]
         raise InputError(f"{output}: publishing would replace the training character {clash}; publish elsewhere")
 
 
-def refuse_replacing(paths: Mapping[str, str]) -> None:
-    """An InputError when a file publishing writes (``paths``: each with the kind of blendsynth file
-    it is, ``stage.library.written_by_blendsynth``) is there and is not blendsynth's file of that
-    kind: the sculpt's own file, say, or the artist's, which Publish must never replace."""
-    for path, kind in paths.items():
-        if not os.path.lexists(path):
-            continue
-        try:
-            what = written_by_blendsynth(path, open_stage(path)) if os.path.isfile(path) else None
-        except BlendsynthError:
-            what = None  # not a USD file USD opens: not blendsynth's
-        if what != kind:
-            raise InputError(
-                f"{path} is there and is not {kind} blendsynth published (the sculpt's own file, or yours?), and publishing "
-                "would replace it; publish under another name, or move the file away"
-            )
-
-
-def refuse_replacing_training(folder: str) -> None:
-    """An InputError when the training characters' folder a collection's Publish replaces (``folder``,
-    ``NAME.training``) is there and holds anything but the characters' ``.usdc`` files a Publish writes."""
-    if not os.path.lexists(folder):
+def refuse_replacing(output: str, beside: Mapping[str, str], training: str | None = None) -> None:
+    """An InputError when publishing would replace a file blendsynth did not publish: ``output`` when
+    it is there and is no asset of blendsynth's (the sculpt's own file, say), a file ``beside`` it
+    (each with its kind: "a sculpt", "a recipe", ``stage.library.written_by_blendsynth``) unless it is
+    of that kind and ``output`` is the asset it was published with, and a collection's ``training``
+    folder (``NAME.training``) unless it holds only the characters' ``.usdc`` files and is as well."""
+    why = "and publishing would replace it; publish under another name, or move the file away"
+    republish = _written_as(output) == "an asset"
+    if os.path.lexists(output) and not republish:
+        raise InputError(f"{output} is there and is not an asset blendsynth published (the sculpt's own file, or yours?), {why}")
+    with_it = f"with {os.path.basename(output)}"
+    for path, kind in beside.items():
+        if os.path.lexists(path) and not (republish and _written_as(path) == kind):
+            raise InputError(f"{path} is there and is not {kind} blendsynth published {with_it}, {why}")
+    if training is None or not os.path.lexists(training):
         return
-    if not os.path.isdir(folder) or os.path.islink(folder):
-        raise InputError(
-            f"{folder} is there and is not a folder Publish wrote, and publishing would replace it; publish under another name"
-        )
-    foreign = sorted(e.name for e in os.scandir(folder) if not (e.is_file(follow_symlinks=False) and e.name.endswith(".usdc")))
+    if not republish or not os.path.isdir(training) or os.path.islink(training):
+        raise InputError(f"{training} is there and is not the characters' folder blendsynth published {with_it}, {why}")
+    foreign = sorted(e.name for e in os.scandir(training) if not (e.is_file(follow_symlinks=False) and e.name.endswith(".usdc")))
     if foreign:
         raise InputError(
-            f"{folder} holds {foreign[0]!r}, which Publish did not write, and publishing replaces that folder; "
+            f"{training} holds {foreign[0]!r}, which Publish did not write, and publishing replaces that folder; "
             "move your files out of it, or publish under another name"
         )
+
+
+def _written_as(path: str) -> str | None:
+    """What blendsynth file ``path`` is by its marks (``stage.library.written_by_blendsynth``), or None
+    (none there, no USD file USD opens, or unmarked)."""
+    if not os.path.isfile(path):
+        return None
+    try:
+        return written_by_blendsynth(path, open_stage(path))
+    except BlendsynthError:
+        return None
 
 
 class Warned(logging.Handler):
