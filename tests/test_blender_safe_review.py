@@ -149,7 +149,9 @@ def test_synthesize_refuses_a_result_sharing_its_mesh_or_a_library_head_and_an_e
     )
     assert seen["head_kept"]
     assert seen["empty_sculpt"] == "Error: the sculpt 'EmptyMesh' has no points; choose a mesh object of the training characters' topology"
-    assert seen["far_sculpt"] == "Error: the sculpt: point 5 is beyond +-1e+12 from the origin (1 such points); a stray point? move it back"
+    assert seen["far_sculpt"] == (
+        "Error: the sculpt 'Far' (its mesh 'Face'): point 5 is beyond +-1e+12 from the origin (1 such points); a stray point? fix the asset"
+    )
     assert seen["character_without_keys"] == (
         "Error: collection 'Lib': its character 'Cleo' has no shape keys, so no expressions to learn from; "
         "give its meshes shape keys, or move it out of the collection"
