@@ -8,7 +8,7 @@ import contextlib
 import os
 import re
 import sys
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import TypeAlias
 
 from pxr import Sdf, Tf, Usd
@@ -61,14 +61,24 @@ def quiet_native_stderr() -> Iterator[None]:
     """USD's C++ diagnostics go straight to file descriptor 2. What matters in them
     (composition errors, validation findings) blendsynth reports itself, in one
     line, so keep them off the user's terminal while USD works."""
-    sys.stderr.flush()
-    saved = os.dup(2)
+    with native_output_dropped(2):
+        yield
+
+
+@contextlib.contextmanager
+def native_output_dropped(fd: int, flush: Callable[[], None] | None = None) -> Iterator[None]:
+    """Within: what native code writes to file descriptor ``fd`` (1, 2) goes nowhere; ``flush()``
+    (the C library's ``fflush``, for a buffered stdout) runs before the descriptor is back."""
+    (sys.stdout if fd == 1 else sys.stderr).flush()
+    saved = os.dup(fd)
     with open(os.devnull, "w") as null:
-        os.dup2(null.fileno(), 2)
+        os.dup2(null.fileno(), fd)
         try:
             yield
         finally:
-            os.dup2(saved, 2)
+            if flush is not None:
+                flush()
+            os.dup2(saved, fd)
             os.close(saved)
 
 

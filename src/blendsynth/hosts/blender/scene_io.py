@@ -15,7 +15,6 @@ import ctypes
 import dataclasses
 import os
 import re
-import sys
 from collections.abc import Collection, Iterable, Iterator, Mapping, Sequence
 
 import bpy
@@ -25,6 +24,7 @@ from ...errors import InputError
 from ...log import LOGGER
 from ...stage import tokens
 from ...stage.arrays import InbetweenArrays, MeshArrays, SkeletonArrays, write_character
+from ...stage.files import native_output_dropped
 from ...stage.library import LibraryCharacter, folder_characters
 
 
@@ -658,16 +658,12 @@ def importer_quiet() -> Iterator[None]:
     except (OSError, TypeError):  # Windows: no process-wide C library handle
         yield
         return
-    sys.stdout.flush()
-    saved = os.dup(1)
-    with open(os.devnull, "w") as null:
-        os.dup2(null.fileno(), 1)
-        try:
-            yield
-        finally:
-            libc.fflush(None)
-            os.dup2(saved, 1)
-            os.close(saved)
+
+    def flush() -> None:
+        libc.fflush(None)
+
+    with native_output_dropped(1, flush):
+        yield
 
 
 @contextlib.contextmanager
