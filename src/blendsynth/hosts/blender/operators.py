@@ -16,7 +16,7 @@ import shutil
 import tempfile
 import threading
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import bpy
@@ -26,6 +26,8 @@ from ...log import LOGGER
 from ...job import Cancel, Cancelled, JobReport, SynthRequest, synth_stages
 from ...outputs import WrittenInPlace
 from ...stage.arrays import read_inbetweens
+from ...stage.files import open_stage
+from ...stage.library import written_by_blendsynth
 from . import live, scene_io
 from .request import job_request, result_name
 from .settings import set_legend
@@ -147,6 +149,8 @@ def publish_output(filepath: str) -> str:
     """The absolute path of the asset ``filepath`` names, or one InputError line: not a USD name, or a
     path relative to a .blend file that is not saved (``//``) or to nothing Blender shows (the process's
     working directory, which the artist never chose)."""
+    if not filepath.strip():
+        raise InputError("no file to publish to: give the path of the USD asset to write (Hero.usdc, say)")
     if not filepath.lower().endswith((".usd", ".usda", ".usdc")):
         raise InputError(f"{filepath}: publish writes a USD file; name it .usd, .usda or .usdc")
     if filepath.startswith("//") and not bpy.data.filepath:
@@ -193,8 +197,12 @@ def start_publish(context: bpy.types.Context, filepath: str) -> Publishing:
     if _publish_key(output) in PUBLISHING:
         raise InputError(f"{output} is being published already; wait for it to finish, or press Esc to cancel it")
     folder, stem = os.path.dirname(output), os.path.splitext(os.path.basename(output))[0]
-    refuse_publish_path(context.scene.blendsynth, output, [PUBLISHED_SCULPT.format(stem=stem), PUBLISHED_RECIPE.format(stem=stem)])
-    placed = WrittenInPlace([os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")])
+    s = context.scene.blendsynth
+    refuse_publish_path(s, output, [PUBLISHED_SCULPT.format(stem=stem), PUBLISHED_RECIPE.format(stem=stem)])
+    sculpt, training = os.path.join(folder, PUBLISHED_SCULPT.format(stem=stem)), os.path.join(folder, f"{stem}.training")
+    recipe = os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem))
+    refuse_replacing(output, {sculpt: "a sculpt", recipe: "a recipe"}, training if s.training_collection is not None else None)
+    placed = WrittenInPlace([sculpt, *([training] if s.training_collection is not None else [])])
     try:
         scene_io.flush_edit_mode(context.view_layer.objects)  # the sculpt's Edit Mode edits are published, Edit Mode kept
         req = job_request(context, folder, output, os.path.join(folder, PUBLISHED_RECIPE.format(stem=stem)), prefix=f"{stem}.")
@@ -246,6 +254,43 @@ def refuse_publish_path(s: bpy.types.PropertyGroup, output: str, side: list[str]
     clash = next((p for p in written if p in training), None)
     if clash is not None:
         raise InputError(f"{output}: publishing would replace the training character {clash}; publish elsewhere")
+
+
+def refuse_replacing(output: str, beside: Mapping[str, str], training: str | None = None) -> None:
+    """An InputError when publishing would replace a file blendsynth did not publish: ``output`` when
+    it is there and is no asset of blendsynth's (the sculpt's own file, say), a file ``beside`` it
+    (each with its kind: "a sculpt", "a recipe", ``stage.library.written_by_blendsynth``) unless it is
+    of that kind and ``output`` is the asset it was published with, and a collection's ``training``
+    folder (``NAME.training``) unless it holds only the characters' ``.usdc`` files and is as well."""
+    why = "and publishing would replace it; publish under another name, or move the file away"
+    republish = _written_as(output) == "an asset"
+    if os.path.lexists(output) and not republish:
+        raise InputError(f"{output} is there and is not an asset blendsynth published (the sculpt's own file, or yours?), {why}")
+    with_it = f"with {os.path.basename(output)}"
+    for path, kind in beside.items():
+        if os.path.lexists(path) and not (republish and _written_as(path) == kind):
+            raise InputError(f"{path} is there and is not {kind} blendsynth published {with_it}, {why}")
+    if training is None or not os.path.lexists(training):
+        return
+    if not republish or not os.path.isdir(training) or os.path.islink(training):
+        raise InputError(f"{training} is there and is not the characters' folder blendsynth published {with_it}, {why}")
+    foreign = sorted(e.name for e in os.scandir(training) if not (e.is_file(follow_symlinks=False) and e.name.endswith(".usdc")))
+    if foreign:
+        raise InputError(
+            f"{training} holds {foreign[0]!r}, which Publish did not write, and publishing replaces that folder; "
+            "move your files out of it, or publish under another name"
+        )
+
+
+def _written_as(path: str) -> str | None:
+    """What blendsynth file ``path`` is by its marks (``stage.library.written_by_blendsynth``), or None
+    (none there, no USD file USD opens, or unmarked)."""
+    if not os.path.isfile(path):
+        return None
+    try:
+        return written_by_blendsynth(path, open_stage(path))
+    except BlendsynthError:
+        return None
 
 
 class Warned(logging.Handler):
