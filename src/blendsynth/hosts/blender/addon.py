@@ -4,15 +4,22 @@
 panels; ``unregister`` removes them in the reverse order, so enabling, disabling and enabling
 again leaves Blender as it was each time. Both are idempotent: a second ``register`` (a script
 that enables the add-on Blender enabled already) or a second ``unregister`` does nothing.
+
+Importing this module first makes usd-core's ``pxr`` the one every module of the add-on imports,
+not Blender's own older USD (``usd_core``): the modules below import ``pxr``.
 """
 
 from __future__ import annotations
 
 import bpy
 
-from . import live, operators, panel
-from .extension import numpy_refusal
-from .settings import LegendEntry, Settings
+from .usd_core import use_usd_core
+
+use_usd_core()  # before any module below imports pxr: an ImportError of one line when another USD came first
+
+from . import live, operators, panel  # noqa: E402
+from .extension import numpy_refusal  # noqa: E402
+from .settings import LegendEntry, Settings  # noqa: E402
 
 #: registered in this order, unregistered in the reverse one (the panels use the operators and settings)
 CLASSES: tuple[type[bpy.types.bpy_struct], ...] = (LegendEntry, Settings, *operators.CLASSES, *panel.CLASSES)

@@ -35,7 +35,8 @@ BLENDER_VERSION_MAX = "5.0.0"
 #: the Python of the Blender releases the extension supports (4.2 LTS .. 4.5 LTS)
 BLENDER_PYTHON = (3, 11)
 #: distributions Blender 4.2 ships in its own Python (its bundled site-packages; the bpy wheel
-#: requires the same): never bundled, or an extension's copy would shadow Blender's
+#: requires the same): never bundled, since Blender's own copy comes first on sys.path (an
+#: extension's site-packages is appended at its end) and an extension's would never load
 BLENDER_SHIPS = frozenset({"numpy", "requests", "certifi", "charset-normalizer", "idna", "urllib3", "zstandard", "cython"})
 #: Blender's platform names (blender_ext.py's ``platform_from_this_system``) by sysconfig platform
 PLATFORMS = {

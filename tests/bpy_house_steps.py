@@ -1,0 +1,66 @@
+"""The Blender side of tests/test_blender_house_review.py: run with a Python that has the ``bpy`` wheel.
+
+python bpy_house_steps.py usd_first SPEC.json    # Blender's older pxr first on sys.path: the add-on runs on usd-core's
+python bpy_house_steps.py usd_loaded SPEC.json   # Blender's older pxr imported already (another add-on): refused
+
+Each prints one line ``BLENDSYNTH_<STEP> <json>``.
+"""
+
+import json
+import sys
+
+
+def _blenders_pxr_first(folder: str) -> None:
+    """``folder`` (a fake USD 24.05 ``pxr``, as Blender 4.2 bundles) first on sys.path, as a real
+    Blender has its own site-packages ahead of the extensions' one."""
+    sys.path.insert(0, folder)
+    import importlib.util
+
+    assert importlib.util.find_spec("pxr").origin.startswith(folder)  # a plain import pxr would get Blender's
+
+
+def usd_first(spec_path: str) -> None:
+    spec = json.load(open(spec_path))
+    _blenders_pxr_first(spec["blenders_pxr"])
+    import bpy
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    from blendsynth.hosts.blender import addon
+
+    addon.register()
+    import pxr
+    from pxr import Usd, UsdValidation
+
+    settings = bpy.context.scene.blendsynth
+    before = set(bpy.data.objects)
+    bpy.ops.wm.usd_import(filepath=spec["sculpt"])
+    settings.sculpt = next(o for o in bpy.data.objects if o not in before and o.type == "MESH")
+    settings.training_dir = spec["training_dir"]
+    bpy.ops.blendsynth.synthesize()
+    out = {
+        "pxr": pxr.__file__,
+        "version": list(Usd.GetVersion()),
+        "validation": UsdValidation.__name__,
+        "keys": len(settings.result.data.shape_keys.key_blocks),
+    }
+    addon.unregister()
+    print("BLENDSYNTH_USD_FIRST " + json.dumps(out))
+
+
+def usd_loaded(spec_path: str) -> None:
+    spec = json.load(open(spec_path))
+    _blenders_pxr_first(spec["blenders_pxr"])
+    import pxr.Usd  # noqa: F401  (another add-on's USD hook imported Blender's USD)
+    import bpy  # noqa: F401
+
+    try:
+        from blendsynth.hosts.blender import addon  # noqa: F401
+
+        out = {"error": None}
+    except ImportError as e:
+        out = {"error": str(e)}
+    print("BLENDSYNTH_USD_LOADED " + json.dumps(out))
+
+
+if __name__ == "__main__":
+    {"usd_first": usd_first, "usd_loaded": usd_loaded}[sys.argv[1]](sys.argv[2])

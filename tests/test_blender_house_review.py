@@ -1,0 +1,70 @@
+"""The newcomer's review of the add-on (issue 40), the house's set: the add-on runs on usd-core's
+USD in a real Blender whose own older ``pxr`` comes first on sys.path; the panel's words and
+ranges; the extension's manifest; what the docs say."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from blender_helpers import needs_bpy
+from usd_helpers import SAMPLES
+
+STEPS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "bpy_house_steps.py")
+CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
+
+
+def _bpy_step(tmp_path, step: str, spec: dict) -> dict:
+    path = tmp_path / f"{step}.json"
+    path.write_text(json.dumps(spec))
+    res = subprocess.run([sys.executable, STEPS, step, str(path)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    line = next(l for l in res.stdout.splitlines() if l.startswith(f"BLENDSYNTH_{step.upper()} "))
+    return json.loads(line.split(" ", 1)[1])
+
+
+def _blenders_pxr(tmp_path) -> str:
+    """A folder holding a ``pxr`` that looks like Blender 4.2's own (USD 24.05, no UsdValidation)."""
+    folder = tmp_path / "blender_site"
+    (folder / "pxr" / "Usd").mkdir(parents=True)
+    (folder / "pxr" / "__init__.py").write_text("__all__ = ['Usd']\n")
+    (folder / "pxr" / "Usd" / "__init__.py").write_text("def GetVersion():\n    return (0, 24, 5)\n")
+    return str(folder)
+
+
+def _library(tmp_path) -> str:
+    import shutil
+
+    library = tmp_path / "library"
+    library.mkdir()
+    for name in CHARACTERS:
+        shutil.copy(os.path.join(SAMPLES, f"{name}.usdc"), library)
+    return str(library)
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_in_a_blender_whose_own_older_pxr_comes_first_the_add_on_runs_on_usd_core(tmp_path):
+    import importlib.metadata as metadata
+
+    spec = {"blenders_pxr": _blenders_pxr(tmp_path), "sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": _library(tmp_path)}
+    seen = _bpy_step(tmp_path, "usd_first", spec)
+    usd_core = os.path.dirname(str(metadata.distribution("usd-core").locate_file("pxr/__init__.py")))
+    assert os.path.dirname(seen["pxr"]) == usd_core
+    assert seen["version"] >= [0, 25, 5] and seen["validation"] == "pxr.UsdValidation"
+    assert seen["keys"] > 1  # Synthesize ran on it: the result has its shape keys
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_when_another_add_on_loaded_blenders_older_pxr_first_the_add_on_refuses_in_one_line_naming_both(tmp_path):
+    folder = _blenders_pxr(tmp_path)
+    seen = _bpy_step(tmp_path, "usd_loaded", {"blenders_pxr": folder})
+    error = seen["error"]
+    assert error is not None and "\n" not in error, error
+    assert error.startswith("blendsynth needs usd-core >=25.5, but another add-on loaded the USD 0.24.5 at "), error
+    assert os.path.join(folder, "pxr") in error and "enable blendsynth first" in error, error
