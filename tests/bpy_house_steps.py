@@ -2,6 +2,7 @@
 
 python bpy_house_steps.py usd_first SPEC.json    # Blender's older pxr first on sys.path: the add-on runs on usd-core's
 python bpy_house_steps.py usd_loaded SPEC.json   # Blender's older pxr imported already (another add-on): refused
+python bpy_house_steps.py notes SPEC.json        # Synthesize's notes and warnings in the report area, from a script and the panel
 
 Each prints one line ``BLENDSYNTH_<STEP> <json>``.
 """
@@ -62,5 +63,39 @@ def usd_loaded(spec_path: str) -> None:
     print("BLENDSYNTH_USD_LOADED " + json.dumps(out))
 
 
+def _fresh(spec: dict):
+    """A fresh Blender with the add-on, the sculpt imported and chosen, the training folder set."""
+    import bpy
+
+    from blendsynth.hosts.blender import addon
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    addon.register()
+    settings = bpy.context.scene.blendsynth
+    before = set(bpy.data.objects)
+    bpy.ops.wm.usd_import(filepath=spec["sculpt"])
+    settings.sculpt = next(o for o in bpy.data.objects if o not in before and o.type == "MESH")
+    settings.training_dir = spec["training_dir"]
+    return addon, settings
+
+
+def notes(spec_path: str) -> None:
+    """Characters per blend 6 with five characters: Synthesize from a script (the job here; its
+    reports on stdout as Blender prints them) and from the panel (the worker thread's job)."""
+    import bpy
+
+    from bpy_publish_steps import modal
+    from blendsynth.hosts.blender.operators import BLENDSYNTH_OT_synthesize
+
+    addon, settings = _fresh(json.load(open(spec_path)))
+    settings.set_size = 6
+    print("BLENDSYNTH_SCRIPT_BEGINS", flush=True)
+    bpy.ops.blendsynth.synthesize()
+    print("BLENDSYNTH_SCRIPT_ENDS", flush=True)
+    out = {"panel": modal(BLENDSYNTH_OT_synthesize, "invoke")["reports"]}
+    addon.unregister()
+    print("BLENDSYNTH_NOTES " + json.dumps(out))
+
+
 if __name__ == "__main__":
-    {"usd_first": usd_first, "usd_loaded": usd_loaded}[sys.argv[1]](sys.argv[2])
+    {"usd_first": usd_first, "usd_loaded": usd_loaded, "notes": notes}[sys.argv[1]](sys.argv[2])

@@ -68,3 +68,21 @@ def test_when_another_add_on_loaded_blenders_older_pxr_first_the_add_on_refuses_
     assert error is not None and "\n" not in error, error
     assert error.startswith("blendsynth needs usd-core >=25.5, but another add-on loaded the USD 0.24.5 at "), error
     assert os.path.join(folder, "pxr") in error and "enable blendsynth first" in error, error
+
+
+NOTE = "note: set size 6 is more than the 5 training characters: every set holds all 5"
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_synthesize_shows_the_jobs_notes_as_the_command_line_prints_them_from_a_script_and_from_the_panel(tmp_path):
+    spec = {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": _library(tmp_path)}
+    path = tmp_path / "notes.json"
+    path.write_text(json.dumps(spec))
+    res = subprocess.run([sys.executable, STEPS, "notes", str(path)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    script = res.stdout.split("BLENDSYNTH_SCRIPT_BEGINS")[1].split("BLENDSYNTH_SCRIPT_ENDS")[0]
+    assert f"Info: {NOTE}" in script, script
+    panel = json.loads(res.stdout.split("BLENDSYNTH_NOTES ")[1])["panel"]
+    assert ["INFO", NOTE] in panel, panel
+    assert panel[-1][0] == "INFO" and panel[-1][1].startswith("Face_blendsynth: 5 expressions from "), panel

@@ -249,23 +249,49 @@ def refuse_publish_path(s: bpy.types.PropertyGroup, output: str, side: list[str]
         raise InputError(f"{output}: publishing would replace the training character {clash}; publish elsewhere")
 
 
+#: how the job's notes start (``log.say_report``): INFO records that say something of the job, not progress
+NOTE = "note: "
+
+
 class Warned(logging.Handler):
-    """The warnings blendsynth logs (``LOGGER``) while it is installed (``with Warned(operator):``),
-    each one line in the operator's report area (a training mesh left out, say)."""
+    """The warnings and notes blendsynth logs (``LOGGER``) while it is installed (``with Warned(operator):``),
+    each one line in the operator's report area (a training mesh left out, a set size above the
+    characters there are): what the command line prints of the job, without its progress."""
 
     def __init__(self, operator: bpy.types.Operator):
-        super().__init__(logging.WARNING)
+        super().__init__(logging.INFO)
         self.operator = operator
 
     def emit(self, record: logging.LogRecord) -> None:
-        self.operator.report({"WARNING"}, record.getMessage())
+        line = record.getMessage()
+        if record.levelno >= logging.WARNING:
+            self.operator.report({"WARNING"}, _in_artists_words(line))
+        elif line.startswith(NOTE):
+            self.operator.report({"INFO"}, _in_artists_words(line))
 
     def __enter__(self) -> Warned:
+        self._level = LOGGER.level
+        if LOGGER.getEffectiveLevel() > logging.INFO:  # Blender's root logger passes warnings only
+            LOGGER.setLevel(logging.INFO)
         LOGGER.addHandler(self)
         return self
 
     def __exit__(self, *exc: object) -> None:
         LOGGER.removeHandler(self)
+        LOGGER.setLevel(self._level)
+
+
+def said(operator: bpy.types.Operator, report: JobReport | None) -> None:
+    """The notes and warnings of a job that ran on a worker thread (no ``Warned`` there), each one
+    line in the operator's report area, as ``Warned`` reports them from a job run here."""
+    for n in report.notes if report is not None else ():
+        operator.report({"INFO"}, _in_artists_words(NOTE + n))
+    for w in report.warnings if report is not None else ():
+        operator.report({"WARNING"}, _in_artists_words(w))
+
+
+def _in_artists_words(line: str) -> str:
+    return artist_line(line, getattr(getattr(bpy.context, "scene", None), "blendsynth", None))
 
 
 def reported(operator: bpy.types.Operator, work: Callable[[], str]) -> set[str]:
@@ -334,6 +360,7 @@ class OnWorkerThread:
             return {"CANCELLED"}
         finally:
             self._clean()
+        said(self, job.report)
         self.report({"INFO"}, line)  # type: ignore[attr-defined]
         return {"FINISHED"}
 
