@@ -3,6 +3,7 @@
 python bpy_house_steps.py usd_first SPEC.json    # Blender's older pxr first on sys.path: the add-on runs on usd-core's
 python bpy_house_steps.py usd_loaded SPEC.json   # Blender's older pxr imported already (another add-on): refused
 python bpy_house_steps.py notes SPEC.json        # Synthesize's notes and warnings in the report area, from a script and the panel
+python bpy_house_steps.py gaps SPEC.json         # numbers typed into the gap of a range with an off value: what the panel keeps
 
 Each prints one line ``BLENDSYNTH_<STEP> <json>``.
 """
@@ -97,5 +98,29 @@ def notes(spec_path: str) -> None:
     print("BLENDSYNTH_NOTES " + json.dumps(out))
 
 
+def gaps(spec_path: str) -> None:
+    """Each (option, typed) of the spec set on ``scene.blendsynth`` as the panel sets it: the lines
+    the Options panel then draws with an error icon, and Synthesize's error."""
+    import bpy
+
+    from bpy_words_steps import drawn
+
+    spec = json.load(open(spec_path))
+    addon, s = _fresh(spec)
+    out = {"drawn": [], "synthesize": []}
+    for name, typed in spec["typed"]:
+        default = s.bl_rna.properties[name].default
+        setattr(s, name, typed)
+        out["drawn"].append([d["text"] for d in drawn(bpy.context) if d["kind"] == "label" and d["icon"] == "ERROR"])
+        try:
+            bpy.ops.blendsynth.synthesize()
+            out["synthesize"].append(None)
+        except RuntimeError as e:
+            out["synthesize"].append(str(e).strip())
+        setattr(s, name, type(typed)(default))
+    addon.unregister()
+    print("BLENDSYNTH_GAPS " + json.dumps(out))
+
+
 if __name__ == "__main__":
-    {"usd_first": usd_first, "usd_loaded": usd_loaded, "notes": notes}[sys.argv[1]](sys.argv[2])
+    {"usd_first": usd_first, "usd_loaded": usd_loaded, "notes": notes, "gaps": gaps}[sys.argv[1]](sys.argv[2])

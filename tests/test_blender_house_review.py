@@ -86,3 +86,18 @@ def test_synthesize_shows_the_jobs_notes_as_the_command_line_prints_them_from_a_
     panel = json.loads(res.stdout.split("BLENDSYNTH_NOTES ")[1])["panel"]
     assert ["INFO", NOTE] in panel, panel
     assert panel[-1][0] == "INFO" and panel[-1][1].startswith("Face_blendsynth: 5 expressions from "), panel
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_a_number_typed_between_an_options_off_value_and_its_range_is_shown_in_the_panel_at_once_with_the_line_synthesize_refuses_it_with(
+    tmp_path,
+):
+    typed = [["confidence", 0.5], ["texture_resolution", 5], ["confidence", 1.5]]
+    spec = {"typed": typed, "sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": _library(tmp_path)}
+    seen = _bpy_step(tmp_path, "gaps", spec)
+    seam = "'Seam repair' must be 0 (off) or a number from 1 to 1e+06, got 0.5"
+    size = "'Texture size' must be 0 (the characters' size) or a whole number from 16 to 8192, got 5"
+    assert seen["drawn"] == [[seam], [size], []], seen["drawn"]
+    assert seen["synthesize"][:2] == [f"Error: {seam}", f"Error: {size}"], seen["synthesize"]
+    assert seen["synthesize"][2] is None

@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import bpy
 
 from . import live
-from .settings import panel_options
+from .settings import panel_options, refused_value
 from .words import artist_line
 
 
@@ -144,7 +144,12 @@ class BLENDSYNTH_PT_options(_Sidebar, bpy.types.Panel):
         col = self.layout.column()
         col.use_property_split = True
         for option in panel_options():
-            col.prop(s, option.name)
+            refused = refused_value(s, option)
+            row = col.row()
+            row.alert = refused is not None  # (Blender draws the field red)
+            row.prop(s, option.name)
+            if refused:
+                col.label(text=refused, icon="ERROR")
 
 
 CLASSES = (BLENDSYNTH_PT_main, BLENDSYNTH_PT_options)

@@ -152,8 +152,18 @@ def options_from_settings(settings: bpy.types.PropertyGroup) -> tuple[SynthOptio
     in the panel, and any other bad value as on the command line)."""
     values: dict[type, dict[str, Any]] = {SynthOptions: {}, JobOptions: dict(NOT_IN_THE_PANEL)}  # each class checks its own
     for o in panel_options():
-        values[o.owner][o.name] = v = _value(settings, o.name, o.default, o.spec)
-        bad = o.spec.limits.check(v, plain=True) if o.spec.limits is not None else None
-        if bad:  # the panel's name for it (the options' own line names the field)
-            raise InputError(f"{o.spec.label!r} {bad}")
+        values[o.owner][o.name] = _value(settings, o.name, o.default, o.spec)
+        bad = refused_value(settings, o)
+        if bad:
+            raise InputError(bad)
     return SynthOptions(**values[SynthOptions]), JobOptions(**values[JobOptions])
+
+
+def refused_value(settings: bpy.types.PropertyGroup, option: PanelOption) -> str | None:
+    """The line refusing the number ``option`` holds in ``settings`` (one typed between its off value
+    and its range: 0.5 for Seam repair, whose range is 0 or 1 and above), named by its label; else None.
+    Synthesize refuses it, and the panel shows it in red under the field as soon as it is typed."""
+    if option.spec.limits is None:
+        return None
+    bad = option.spec.limits.check(_value(settings, option.name, option.default, option.spec), plain=True)
+    return f"{option.spec.label!r} {bad}" if bad else None  # the panel's name for it (the options' own line names the field)
