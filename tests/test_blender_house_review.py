@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from blender_helpers import needs_bpy
-from usd_helpers import SAMPLES
+from usd_helpers import ROOT, SAMPLES
 
 STEPS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "bpy_house_steps.py")
 CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
@@ -101,3 +101,19 @@ def test_a_number_typed_between_an_options_off_value_and_its_range_is_shown_in_t
     assert seen["drawn"] == [[seam], [size], []], seen["drawn"]
     assert seen["synthesize"][:2] == [f"Error: {seam}", f"Error: {size}"], seen["synthesize"]
     assert seen["synthesize"][2] is None
+
+
+def _readme_in_blender() -> str:
+    with open(os.path.join(ROOT, "README.md")) as f:
+        text = f.read()
+    return text.split("### In Blender", 1)[1].split("\n## ", 1)[0]
+
+
+@needs_bpy
+def test_the_readme_names_each_option_the_panel_leaves_out_by_its_label():
+    from blendsynth.hosts.blender.settings import FIXED_IN_BLENDER
+    from blendsynth.options import specs
+
+    labels = {name: spec.label for _, name, _, spec in specs()}
+    section = _readme_in_blender()
+    assert FIXED_IN_BLENDER and all(f"*{labels[name]}*" in section for name in FIXED_IN_BLENDER)

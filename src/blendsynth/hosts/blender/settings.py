@@ -17,8 +17,8 @@ import bpy
 from ...errors import InputError
 from ...options import JobOptions, OptionSpec, SynthOptions, specs
 
-#: options of the table the panel does not offer, and why
-NOT_IN_THE_PANEL = {
+#: options of the table the panel does not offer (field -> the value Blender's job always uses), and why
+FIXED_IN_BLENDER = {
     # Blender's scene has one unit and up axis, and its USD importer converts every file into them:
     # the library is converted into the sculpt's units the same way (the job always converts)
     "convert_units": True,
@@ -83,7 +83,7 @@ class PanelOption:
 
 def panel_options() -> list[PanelOption]:
     """The options the panel offers, in the table's order."""
-    return [PanelOption(owner=c, name=n, default=d, spec=s) for c, n, d, s in specs() if s.flag and n not in NOT_IN_THE_PANEL]
+    return [PanelOption(owner=c, name=n, default=d, spec=s) for c, n, d, s in specs() if s.flag and n not in FIXED_IN_BLENDER]
 
 
 class LegendEntry(bpy.types.PropertyGroup):
@@ -150,7 +150,7 @@ def _value(settings, name: str, default, spec):
 def options_from_settings(settings: bpy.types.PropertyGroup) -> tuple[SynthOptions, JobOptions]:
     """The job's options from ``scene.blendsynth`` (an InputError names a value out of its range by its label
     in the panel, and any other bad value as on the command line)."""
-    values: dict[type, dict[str, Any]] = {SynthOptions: {}, JobOptions: dict(NOT_IN_THE_PANEL)}  # each class checks its own
+    values: dict[type, dict[str, Any]] = {SynthOptions: {}, JobOptions: dict(FIXED_IN_BLENDER)}  # each class checks its own
     for o in panel_options():
         values[o.owner][o.name] = _value(settings, o.name, o.default, o.spec)
         bad = refused_value(settings, o)

@@ -21,8 +21,9 @@ if TYPE_CHECKING:  # Blender's module: the host imports it, the words' tests do 
 #: what the add-on's temporary folders start with (``tempfile.mkdtemp(prefix=...)``: operators, live)
 WORK_PREFIX = "blendsynth-"
 #: the flags that no panel option stands for (Blender's job always converts units, runs
-#: without a memory limit of its own, at the default time): their words in the panel's voice
-NOT_IN_THE_PANEL = {
+#: without a memory limit of its own, at the default time): flag -> its words in the panel's
+#: voice, for the job's lines that name it (the value Blender fixes is settings.FIXED_IN_BLENDER's)
+UNOFFERED_FLAG_WORDS = {
     "--convert-units": "unit conversion (always on in Blender)",
     "--max-memory": "the memory allowed (75% of this machine's)",
     "--strict": "strict mode",
@@ -55,8 +56,8 @@ def _labels() -> dict[str, OptionSpec]:
 
 
 def _flag_words(flag: str) -> str:
-    if flag in NOT_IN_THE_PANEL:
-        return NOT_IN_THE_PANEL[flag]
+    if flag in UNOFFERED_FLAG_WORDS:
+        return UNOFFERED_FLAG_WORDS[flag]
     for _, _, _, spec in specs():
         if flag in (spec.flag, *spec.aliases) and spec.label:
             return f"{spec.label!r}"
