@@ -117,3 +117,30 @@ def test_the_readme_names_each_option_the_panel_leaves_out_by_its_label():
     labels = {name: spec.label for _, name, _, spec in specs()}
     section = _readme_in_blender()
     assert FIXED_IN_BLENDER and all(f"*{labels[name]}*" in section for name in FIXED_IN_BLENDER)
+
+
+def test_every_choice_in_the_panel_has_a_name_and_tooltip_in_an_artists_words():
+    from blendsynth.options import specs
+
+    offered = [(name, spec) for _, name, _, spec in specs() if spec.flag and spec.choices and spec.label]
+    assert len(offered) >= 6
+    for name, spec in offered:
+        assert spec.choice_words is not None and len(spec.choice_words) == len(spec.choices), name
+        for word, tip in spec.choice_words:
+            assert word[0].isupper() and tip[0].isupper() and not tip.endswith("."), (name, word, tip)
+            assert not [w for w in ("--", "_", "+") if w in word + tip], (name, word, tip)
+        assert len({w for w, _ in spec.choice_words}) == len(spec.choices), name
+
+
+def test_the_lines_blender_shows_set_a_dropdown_back_call_an_inbetween_so_and_say_live_once():
+    from blendsynth.hosts.blender.words import artist_line, live_failed_line
+
+    symmetric = "the target: not symmetric across x; use a symmetric mesh, another axis, or leave out --symmetry"
+    assert artist_line(symmetric) == "the sculpt: not symmetric across x; use a symmetric mesh, another axis, or set 'Symmetry' to Off"
+    assert artist_line("use another, or leave out --align") == "use another, or turn off 'Align characters'"
+    missing = "expression 'jawOpen/half': synthesized from 4 of 5 characters; missing from Dov"
+    assert artist_line(missing) == "inbetween 'jawOpen/half': synthesized from 4 of 5 characters; missing from Dov"
+    assert artist_line("expression 'jawOpen': missing from Dov") == "expression 'jawOpen': missing from Dov"
+    gone = "live: the sculpt 'Face' is no longer chosen; choose it again and turn live on"
+    assert live_failed_line(gone) == "Live failed: the sculpt 'Face' is no longer chosen; choose it again and turn live on"
+    assert live_failed_line("blendsynth live failed: MemoryError: x") == "Live failed: MemoryError: x"

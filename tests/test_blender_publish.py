@@ -195,7 +195,10 @@ def test_publish_from_a_folder_on_the_worker_thread_writes_what_the_command_line
     # drives it): progress in the status bar, Esc cancels with nothing written and nothing brought in
     panel = seen["panel"]
     assert panel["returned"] == ["RUNNING_MODAL", "FINISHED"] and panel["progress"] == [1, 1, True]
-    assert panel["reports"] == [["INFO", f"published {spec['panel_out']} (5 expressions) with its recipe"]]
+    assert panel["reports"] == [
+        ["WARNING", "inbetween 'jawOpen/half': synthesized from 4 of 5 characters; missing from Dov"],  # the job's, as from a script
+        ["INFO", f"published {spec['panel_out']} (5 expressions) with Hero.sculpt.usdc and Hero.recipe.usda beside it"],
+    ]
     assert panel["status"] == [True, None]
     cancelled = [["WARNING", "cancelled: nothing written"]]
     for esc in (seen["panel_esc"], seen["panel_synthesize_esc"]):

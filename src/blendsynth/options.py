@@ -116,6 +116,7 @@ class OptionSpec:
     limits: Limits | None = None  # a number option's range (its check, unless ``check`` is given)
     label: str | None = None  # the panel's name for it
     tooltip: str | None = None  # the panel's tooltip
+    choice_words: tuple[tuple[str, str], ...] | None = None  # the panel's (name, tooltip) of each of ``choices``, in order
 
 
 def option(default: V, **spec) -> V:
@@ -185,8 +186,15 @@ class SynthOptions:
         metavar="K",
         choices=DESCRIPTORS,
         label="Shape matching",
-        tooltip="What is compared at each point to find the characters closest to the sculpt: edges (the edges "
-        "around it), uniform or cotangent (how the surface curves there), or edges with one of those",
+        choice_words=(
+            ("Edges", "The edges around each point"),
+            ("Curvature", "How the surface curves at each point, its neighbours weighed alike"),
+            ("Curvature (mesh angles)", "How the surface curves at each point, its neighbours weighed by the mesh's angles"),
+            ("Edges and curvature", "The edges around each point and how the surface curves there"),
+            ("Edges and curvature (mesh angles)", "The edges around each point and how the surface curves there, by the mesh's angles"),
+        ),
+        tooltip="What is compared at each point to find the characters closest to the sculpt: the edges around it, "
+        "how the surface curves there, or both",
         help="local shape matched per vertex: uniform or cotangent (the paper's Laplacian coordinates), "
         "edges (1-ring edge vectors), edges+uniform, edges+cotangent",
     )
@@ -260,6 +268,11 @@ class SynthOptions:
         metavar="M",
         choices=TRANSFER_MODES,
         label="Expression transfer",
+        choice_words=(
+            ("Screened", "The expressions follow the new face's shape, held close to the characters' blended movement"),
+            ("Direct", "The characters' movements blended"),
+            ("Edges", "The expressions follow the new face's shape only"),
+        ),
         tooltip="How the expressions are made for the new face: screened (they follow its shape, held close to the "
         "characters' blended movement), direct (the characters' movements blended), edges (they follow its shape only)",
         help="expressions: screened (edge integration pulled toward the direct blend), direct (blend of "
@@ -294,6 +307,12 @@ class SynthOptions:
         metavar="AXIS",
         choices=SYMMETRY_AXES,
         label="Symmetry",
+        choice_words=(
+            ("Off", "The new character as the characters make it"),
+            ("X (left and right)", "Mirror-symmetric across the plane through the sculpt's centre that faces X"),
+            ("Y", "Mirror-symmetric across the plane through the sculpt's centre that faces Y"),
+            ("Z", "Mirror-symmetric across the plane through the sculpt's centre that faces Z"),
+        ),
         tooltip="Make the new character mirror-symmetric across the plane through the sculpt's centre that faces this "
         "axis (x: left and right): blends and neutral alike on both sides, expressions keep their sides; "
         "the sculpt's mesh must be symmetric",
@@ -308,9 +327,13 @@ class SynthOptions:
         metavar="MODE",
         choices=LABEL_SEARCHES,
         label="Character search",
-        tooltip="Which blends of characters are tried at each point: exhaustive (every one), pruned (only blends of "
-        "the characters that fit there best: fast with a large library), auto (exhaustive up to 20 characters "
-        "blended in threes, pruned beyond)",
+        choice_words=(
+            ("Auto", "Every blend up to 20 characters blended in threes, only the best-fitting ones beyond"),
+            ("Every blend", "Every blend of characters at each point"),
+            ("Best-fitting", "Only blends of the characters that fit each point best: fast with a large library"),
+        ),
+        tooltip="Which blends of characters are tried at each point: every one, or only blends of the characters "
+        "that fit there best (fast with a large library); auto: every one up to 20 characters blended in threes",
         help="which candidate sets each sample weighs: exhaustive (every set of n_k characters, as the paper), "
         "pruned (the sets of its 8 best-fitting characters, then a pool of sets shared between neighbours: "
         "time and memory about linear in the number of characters), auto (exhaustive up to 1,140 sets, 20 "
@@ -424,6 +447,10 @@ class JobOptions:
         metavar="MODE",
         choices=TEXTURE_MODES,
         label="Skin textures",
+        choice_words=(
+            ("Auto", "Compose them where the characters have skin textures"),
+            ("Off", "No skin textures"),
+        ),
         tooltip="Compose the new character's skin textures (colour, normal, roughness) from the training characters' "
         "materials: auto (where they have them) or off",
         help="compose the new character's skin textures (diffuse, normal, roughness) from the characters' UsdPreviewSurface "
@@ -449,6 +476,10 @@ class JobOptions:
         metavar="MODE",
         choices=NON_FINITE_MODES,
         label="Broken texture pixels",
+        choice_words=(
+            ("Refuse", "Stop, naming the file"),
+            ("Skip", "Leave that character out of that map, with a warning"),
+        ),
         tooltip="When a character's float texture (EXR, TIFF) has pixels that are not numbers, infinite or out of "
         "range: refuse (stop, naming the file) or skip (leave that character out of that map, with a warning)",
         help="a character's float texture map (EXR, TIFF) with NaN, inf or texels beyond +-65504 (no colour, normal or roughness holds them): refuse (the job fails, naming the file) "

@@ -366,7 +366,18 @@ class OnWorkerThread:
 
 
 def _published_line(path: str, report: JobReport) -> str:
-    return f"published {path} ({len(report.expressions)} expressions) with its recipe"
+    """What Publish says it wrote: the asset, and beside it (by name) the sculpt, the recipe, a
+    collection's training characters and the skin textures' folder, as the folder now holds them."""
+    folder, stem = os.path.dirname(path), os.path.splitext(os.path.basename(path))[0]
+    beside = [PUBLISHED_SCULPT.format(stem=stem)]
+    beside += [f"{stem}.training/"] if os.path.isdir(os.path.join(folder, f"{stem}.training")) else []
+    for f in report.written.files:
+        rel = os.path.relpath(f, folder).replace(os.sep, "/")
+        name = rel.split("/")[0] + ("/" if "/" in rel else "")
+        if name != os.path.basename(path) and name not in beside and not rel.startswith(".."):
+            beside.append(name)
+    listed = f"{', '.join(beside[:-1])} and {beside[-1]}" if len(beside) > 1 else beside[0]
+    return f"published {path} ({len(report.expressions)} expressions) with {listed} beside it"
 
 
 class BLENDSYNTH_OT_publish(OnWorkerThread, bpy.types.Operator):
@@ -377,7 +388,7 @@ class BLENDSYNTH_OT_publish(OnWorkerThread, bpy.types.Operator):
     # not an undo step: Publish writes files and changes nothing in the scene (decision 022)
     bl_options = {"REGISTER"}
 
-    filepath: bpy.props.StringProperty(name="File", description="the USD asset to write", subtype="FILE_PATH")  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
+    filepath: bpy.props.StringProperty(name="File", description="The USD asset to write", subtype="FILE_PATH")  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
     filter_glob: bpy.props.StringProperty(default="*.usd;*.usda;*.usdc", options={"HIDDEN"})  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
     #: set by invoke (the panel's file browser): the job runs on a worker thread; a script's call runs it to its end
     on_worker: bpy.props.BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"})  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
@@ -444,7 +455,7 @@ class BLENDSYNTH_OT_live(bpy.types.Operator):
     bl_label = "Live"
     bl_options = {"REGISTER", "UNDO"}  # live off: the result as live left it is an undo step
 
-    enable: bpy.props.BoolProperty(name="Enable", description="turn live on (off: the result keeps the last answer)", default=True)  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
+    enable: bpy.props.BoolProperty(name="Enable", description="Turn live on (off: the result keeps the last answer)", default=True)  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def work():
@@ -471,8 +482,8 @@ class BLENDSYNTH_OT_show_composition(bpy.types.Operator):
     mode: bpy.props.EnumProperty(  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
         name="Show",
         items=[
-            ("CHARACTERS", "Characters", "each vertex in its characters' colours, mixed by their weights"),
-            ("RESIDUAL", "Residual", "how far the composition is from the sculpt there (dark blue: close, yellow: far)"),
+            ("CHARACTERS", "Characters", "Each vertex in its characters' colours, mixed by their weights"),
+            ("RESIDUAL", "Residual", "How far the composition is from the sculpt there (dark blue: close, yellow: far)"),
         ],
         default="CHARACTERS",
     )

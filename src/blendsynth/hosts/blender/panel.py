@@ -10,7 +10,7 @@ import bpy
 
 from . import live
 from .settings import panel_options, refused_value
-from .words import artist_line
+from .words import live_failed_line
 
 
 class _Sidebar:
@@ -26,7 +26,7 @@ def live_state(scene: bpy.types.Scene) -> tuple[str, str]:
     off, solving, waiting for an edit, or failed (the error's line, in the artist's words)."""
     failed = live.error(scene)
     if failed:
-        return f"Live failed: {artist_line(failed, scene.blendsynth)}", "ERROR"
+        return live_failed_line(failed, scene.blendsynth), "ERROR"
     on = live.get(scene)
     if on is None:
         return "Live is off", "PAUSE"

@@ -54,7 +54,12 @@ def option_property(name: str, default: Default, spec: OptionSpec) -> bpy.props.
     if isinstance(default, bool):
         return bpy.props.BoolProperty(default=default, **kw)
     if spec.choices:
-        return bpy.props.EnumProperty(items=[(c, c.capitalize(), "") for c in spec.choices], default=default, **kw)
+        if spec.choice_words is None or len(spec.choice_words) != len(spec.choices):
+            raise TypeError(
+                f"option {name}: no choice_words (a name and tooltip for each choice) for Blender's panel in blendsynth.options"
+            )
+        items = [(c, word, tip) for c, (word, tip) in zip(spec.choices, spec.choice_words)]
+        return bpy.props.EnumProperty(items=items, default=default, **kw)
     if spec.list_of is str:
         return bpy.props.StringProperty(default="", **kw)
     if isinstance(default, int):
@@ -108,23 +113,23 @@ def set_legend(settings: bpy.types.PropertyGroup, characters: Sequence[str]) -> 
 def _settings_class() -> type:
     annotations = {
         "training_dir": bpy.props.StringProperty(
-            name="Training folder", description="a folder of USD characters (every .usd, .usda, .usdc in it)", subtype="DIR_PATH"
+            name="Training folder", description="A folder of USD characters (every .usd, .usda, .usdc in it)", subtype="DIR_PATH"
         ),
         "training_collection": bpy.props.PointerProperty(
             name="Training collection",
-            description="characters in the scene: each child collection is one character (its meshes), or each mesh object "
+            description="Characters in the scene: each child collection is one character (its meshes), or each mesh object "
             "with shape keys when it has none; used instead of the folder when set",
             type=bpy.types.Collection,
         ),
         # no poll= filter to mesh objects: with one, Blender 4.2 (the bpy module) crashes on exit
         # after the class is unregistered; the operator refuses an object that is not a mesh
         "sculpt": bpy.props.PointerProperty(
-            name="Sculpt", description="the mesh object the new character is made for", type=bpy.types.Object
+            name="Sculpt", description="The mesh object the new character is made for", type=bpy.types.Object
         ),
         "result": bpy.props.PointerProperty(
-            name="Result", description="the synthesized character (updated in place by the next synthesize)", type=bpy.types.Object
+            name="Result", description="The synthesized character (updated in place by the next Synthesize)", type=bpy.types.Object
         ),
-        "legend": bpy.props.CollectionProperty(name="Legend", description="the result's characters and their colours", type=LegendEntry),
+        "legend": bpy.props.CollectionProperty(name="Legend", description="The result's characters and their colours", type=LegendEntry),
     }
     for o in panel_options():
         annotations[o.name] = option_property(o.name, o.default, o.spec)

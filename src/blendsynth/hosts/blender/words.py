@@ -64,6 +64,18 @@ def _flag_words(flag: str) -> str:
     return flag.lstrip("-").replace("-", " ")
 
 
+def _left_out(flag: str) -> str | None:
+    """What "leave out ``flag``" is in the panel: a choice set back to its default's name, a switch
+    turned off; None for a flag the panel has not."""
+    for _, _, default, spec in specs():
+        if flag in (spec.flag, *spec.aliases) and spec.label:
+            if spec.choices and spec.choice_words and default in spec.choices:
+                return f"set {spec.label!r} to {spec.choice_words[spec.choices.index(default)][0]}"
+            if isinstance(default, bool):
+                return f"turn off {spec.label!r}"
+    return None
+
+
 def _named(what: str, prim: str | None, chosen: str | None) -> str:
     """``what`` and, when the error is about a mesh of it other than ``chosen``, that mesh."""
     if not prim or prim.count("/") < 2:  # none, or the stage's root prim: the whole of it
@@ -101,9 +113,17 @@ def artist_line(line: str, settings: bpy.types.PropertyGroup | None = None) -> s
     line = re.sub(r"^(the sculpt(?: '[^']*')?(?: \(its mesh '[^']*'\))?): the target\b", r"\1", line)  # (said once)
     line = re.sub(r"\bthe target\b", "the sculpt", line)
     line = re.sub(r"^(the training character '([^']*)'[^:]*): character '\2'", r"\1", line)
+    line = re.sub(r"\bleave out (--[a-z][a-z0-9-]*)", lambda m: _left_out(m.group(1)) or m.group(0), line)
+    line = re.sub(r"\bexpression ('[^'/]+/[^']+')", r"inbetween \1", line)  # a key named EXPR/INBETWEEN in Blender
     line = re.sub(r"(?<![\w-])--[a-z][a-z0-9-]*", lambda m: _flag_words(m.group(0)), line)
     labels = _labels()
     if labels:
         fields = "|".join(sorted(map(re.escape, labels), key=len, reverse=True))
         line = re.sub(rf"(?<![\w:./-])({fields}) must be", lambda m: f"{labels[m.group(1)].label!r} must be", line)
     return line
+
+
+def live_failed_line(error: str, settings: bpy.types.PropertyGroup | None = None) -> str:
+    """The panel's line for live's ``error``: "Live failed: " and the error in the artist's words,
+    without the "live: " (or "blendsynth live failed: ") it starts with (said once)."""
+    return "Live failed: " + re.sub(r"^(?:blendsynth )?live(?: failed)?: ", "", artist_line(error, settings))
