@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from blender_helpers import needs_bpy
-from usd_helpers import ROOT, SAMPLES
+from usd_helpers import ROOT, SAMPLES, run_cli
 
 STEPS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "bpy_house_steps.py")
 CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
@@ -144,3 +144,36 @@ def test_the_lines_blender_shows_set_a_dropdown_back_call_an_inbetween_so_and_sa
     gone = "live: the sculpt 'Face' is no longer chosen; choose it again and turn live on"
     assert live_failed_line(gone) == "Live failed: the sculpt 'Face' is no longer chosen; choose it again and turn live on"
     assert live_failed_line("blendsynth live failed: MemoryError: x") == "Live failed: MemoryError: x"
+
+
+@pytest.mark.slow  # the real command in a subprocess
+def test_a_region_character_without_a_region_mask_is_refused_in_one_line_and_nothing_is_written(tmp_path):
+    out = tmp_path / "new.usdc"
+    training = [os.path.join(SAMPLES, f"{n}.usdc") for n in CHARACTERS]
+    res = run_cli(
+        "synth",
+        "--target",
+        os.path.join(SAMPLES, "sculpt.usdc"),
+        "--training",
+        *training,
+        "--output",
+        str(out),
+        "--region-character",
+        "Ada",
+    )
+    assert res.returncode == 2, res.stderr  # bad usage, as --lock without --lock-mask
+    lines = res.stderr.strip().splitlines()
+    assert lines[0] == (
+        "blendsynth synth: error: --region-character needs --region-mask: the greyscale image whose white regions must "
+        "come from that character"
+    ), lines
+    assert not out.exists()
+
+
+def test_blender_says_a_region_character_without_a_region_mask_by_the_panels_labels():
+    from blendsynth.hosts.blender.words import artist_line
+    from blendsynth.options import JobOptions
+
+    with pytest.raises(Exception) as refused:
+        JobOptions(region_character="Ada")
+    assert artist_line(str(refused.value)).startswith("'Region character' needs 'Region mask': the greyscale image")

@@ -400,7 +400,9 @@ class JobOptions:
         flag="--region-mask",
         recipe="regionMask",
         label="Region mask",
-        tooltip="An image painted in the characters' UV space that says which characters may be used where",
+        tooltip="An image painted in the characters' UV space that says which characters may be used where: an EXR "
+        "with a channel named after each character (1: allowed there, 0: not), or a greyscale image with a region "
+        "character (white: from that character)",
         usd_type="asset",
         metavar="IMAGE",
         shown_default="none",
@@ -490,6 +492,10 @@ class JobOptions:
         check_values(self)
         if (self.lock is None) != (self.lock_mask is None):
             raise InputError("--lock and --lock-mask go together: the previous result, and the region of it to keep")
+        if self.region_character is not None and self.region_mask is None:
+            raise InputError(
+                "--region-character needs --region-mask: the greyscale image whose white regions must come from that character"
+            )
 
 
 def whole_number(lo: int, hi: int) -> Callable[[str], int]:
