@@ -3,6 +3,7 @@
 python bpy_house_steps.py usd_first SPEC.json    # Blender's older pxr first on sys.path: the add-on runs on usd-core's
 python bpy_house_steps.py usd_loaded SPEC.json   # Blender's older pxr imported already (another add-on): refused
 python bpy_house_steps.py notes SPEC.json        # Synthesize's notes and warnings in the report area, from a script and the panel
+python bpy_house_steps.py script SPEC.json       # a script's Synthesize that never unregisters the add-on: exits cleanly
 python bpy_house_steps.py gaps SPEC.json         # numbers typed into the gap of a range with an off value: what the panel keeps
 
 Each prints one line ``BLENDSYNTH_<STEP> <json>``.
@@ -122,5 +123,15 @@ def gaps(spec_path: str) -> None:
     print("BLENDSYNTH_GAPS " + json.dumps(out))
 
 
+def script(spec_path: str) -> None:
+    """What the README's scripting example does: register, Synthesize, and exit (no unregister)."""
+    import bpy
+
+    _, settings = _fresh(json.load(open(spec_path)))
+    bpy.ops.blendsynth.synthesize()
+    print("BLENDSYNTH_SCRIPT " + json.dumps({"result": settings.result.name}))
+
+
 if __name__ == "__main__":
-    {"usd_first": usd_first, "usd_loaded": usd_loaded, "notes": notes, "gaps": gaps}[sys.argv[1]](sys.argv[2])
+    steps = {"usd_first": usd_first, "usd_loaded": usd_loaded, "notes": notes, "gaps": gaps, "script": script}
+    steps[sys.argv[1]](sys.argv[2])

@@ -177,3 +177,24 @@ def test_blender_says_a_region_character_without_a_region_mask_by_the_panels_lab
     with pytest.raises(Exception) as refused:
         JobOptions(region_character="Ada")
     assert artist_line(str(refused.value)).startswith("'Region character' needs 'Region mask': the greyscale image")
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_a_script_that_synthesizes_and_exits_without_unregistering_the_add_on_exits_cleanly(tmp_path):
+    spec = {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": _library(tmp_path)}
+    assert _bpy_step(tmp_path, "script", spec) == {"result": "Face_blendsynth"}  # (the step's exit code 0: no crash)
+
+
+def test_the_manifests_maintainer_is_the_projects_contact_when_its_metadata_has_one(monkeypatch):
+    import tomllib
+
+    from blendsynth.hosts.blender import extension
+
+    def with_meta(meta: dict):
+        monkeypatch.setattr(extension.metadata, "distribution", lambda name: type("Dist", (), {"metadata": meta})())
+        return tomllib.loads(extension.manifest("0.1.0", "MIT", ["a-1.0-py3-none-any.whl"], "linux-x64"))["maintainer"]
+
+    assert with_meta({"Author-email": "Ada Lovelace <ada@example.org>, Bram <b@example.org>"}) == "Ada Lovelace <ada@example.org>"
+    assert with_meta({"Maintainer-email": "Cleo <c@example.org>", "Author-email": "Ada <ada@example.org>"}) == "Cleo <c@example.org>"
+    assert with_meta({}) == "blendsynth"

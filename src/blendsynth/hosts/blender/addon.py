@@ -5,11 +5,17 @@ panels; ``unregister`` removes them in the reverse order, so enabling, disabling
 again leaves Blender as it was each time. Both are idempotent: a second ``register`` (a script
 that enables the add-on Blender enabled already) or a second ``unregister`` does nothing.
 
+In the ``bpy`` module (Blender as a Python module: scripts, farm jobs) ``register`` also has
+``unregister`` run at exit: that Blender crashes on exit (rc 139) with the add-on's classes still
+registered, after the script's work is done.
+
 Importing this module first makes usd-core's ``pxr`` the one every module of the add-on imports,
 not Blender's own older USD (``usd_core``): the modules below import ``pxr``.
 """
 
 from __future__ import annotations
+
+import atexit
 
 import bpy
 
@@ -38,9 +44,13 @@ def register() -> None:
         bpy.types.Scene.blendsynth = bpy.props.PointerProperty(type=Settings)
     if live.on_load_pre not in bpy.app.handlers.load_pre:  # opening a file ends live mode on the old one's scenes
         bpy.app.handlers.load_pre.append(live.on_load_pre)
+    if not bpy.app.binary_path:  # the bpy module (a script, a farm job): it crashes at exit with Python classes registered
+        atexit.unregister(unregister)
+        atexit.register(unregister)
 
 
 def unregister() -> None:
+    atexit.unregister(unregister)
     live.disable_all()  # no worker, handler or timer outlives the add-on
     if live.on_load_pre in bpy.app.handlers.load_pre:
         bpy.app.handlers.load_pre.remove(live.on_load_pre)

@@ -243,6 +243,17 @@ def blender_platform() -> str:
     raise InputError(f"Blender has no extension platform for {plat}; build on Linux, macOS or Windows (x64 or arm64)")
 
 
+def maintainer() -> str:
+    """The manifest's maintainer ("Name <email>", as Blender asks): blendsynth's own metadata
+    (pyproject's maintainers, else authors), else just "blendsynth" (no contact: enough to install
+    from disk; extensions.blender.org wants one, decision 022)."""
+    meta = metadata.distribution("blendsynth").metadata
+    for key in ("Maintainer-email", "Author-email", "Maintainer", "Author"):
+        if key in meta and meta[key]:
+            return str(meta[key]).split(",")[0].strip()
+    return "blendsynth"
+
+
 def manifest(version: str, license_expression: str, wheels: list[str], platform: str) -> str:
     """blender_manifest.toml (schema 1.0.0, Blender's extension format since 4.2)."""
     quoted = ",\n".join(f'    "./wheels/{w}"' for w in wheels)
@@ -252,7 +263,7 @@ id = "{EXTENSION_ID}"
 version = "{version}"
 name = "blendsynth"
 tagline = "New blendshape characters from a library of earlier ones"
-maintainer = "blendsynth"
+maintainer = "{maintainer()}"
 type = "add-on"
 blender_version_min = "{BLENDER_VERSION_MIN}"
 blender_version_max = "{BLENDER_VERSION_MAX}"
