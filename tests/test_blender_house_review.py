@@ -198,3 +198,13 @@ def test_the_manifests_maintainer_is_the_projects_contact_when_its_metadata_has_
     assert with_meta({"Author-email": "Ada Lovelace <ada@example.org>, Bram <b@example.org>"}) == "Ada Lovelace <ada@example.org>"
     assert with_meta({"Maintainer-email": "Cleo <c@example.org>", "Author-email": "Ada <ada@example.org>"}) == "Cleo <c@example.org>"
     assert with_meta({}) == "blendsynth"
+
+
+def test_the_development_guide_says_what_an_option_needs_for_blenders_panel_and_names_every_module_of_the_add_on():
+    with open(os.path.join(ROOT, "docs", "development.md")) as f:
+        guide = f.read()
+    adding = guide.split("## Adding an option", 1)[1].split("\n## ", 1)[0]
+    for needed in ("label=", "tooltip=", "limits=", "choice_words=", "FIXED_IN_BLENDER", "tests/test_blender_words.py"):
+        assert needed in adding, needed
+    modules = sorted(f for f in os.listdir(os.path.join(ROOT, "src", "blendsynth", "hosts", "blender")) if f.endswith(".py"))
+    assert [m for m in modules if m != "__init__.py" and m not in guide] == []
