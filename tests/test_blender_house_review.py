@@ -208,3 +208,29 @@ def test_the_development_guide_says_what_an_option_needs_for_blenders_panel_and_
         assert needed in adding, needed
     modules = sorted(f for f in os.listdir(os.path.join(ROOT, "src", "blendsynth", "hosts", "blender")) if f.endswith(".py"))
     assert [m for m in modules if m != "__init__.py" and m not in guide] == []
+
+
+def test_every_module_level_function_of_the_add_on_is_called_somewhere_in_the_package():
+    import ast
+    import re
+
+    folder = os.path.join(ROOT, "src", "blendsynth")
+    sources = {}
+    for here, _, names in os.walk(folder):
+        for n in names:
+            if n.endswith(".py"):
+                with open(os.path.join(here, n)) as f:
+                    sources[os.path.join(here, n)] = f.read()
+    from collections import Counter
+
+    # every name but a def's and a method's on self (live's own sculpt_objects is no use of scene_io's)
+    words = Counter(w for t in sources.values() for w in re.findall(r"(?<!self\.)(?<!def )\b\w+", t))
+    addon = os.path.join(folder, "hosts", "blender")
+    unused = []
+    for path, text in sources.items():
+        if os.path.dirname(path) != addon:
+            continue
+        for node in ast.parse(text).body:
+            if isinstance(node, ast.FunctionDef) and not words[node.name]:
+                unused.append(f"{os.path.basename(path)}:{node.name}")
+    assert unused == []

@@ -105,10 +105,10 @@ def job_request(
 
 
 def sculpt_parts(sculpt: bpy.types.Object, training: Sequence[str], *, warn: bool = True) -> list[bpy.types.Object]:
-    """The sculpt's meshes the job reads (``scene_io.sculpt_parts``: of a sculpt of several meshes,
+    """The sculpt's meshes the job reads (``scene_io.split_sculpt``: of a sculpt of several meshes,
     those named as the first training character's); the others named in one warning (``LOGGER``)."""
     several = len(scene_io.all_meshes(sculpt)) > 1
-    parts, left_out = scene_io.sculpt_parts(sculpt, character_mesh_names(training[0]) if several else None)
+    parts, left_out = scene_io.split_sculpt(sculpt, character_mesh_names(training[0]) if several else None)
     if left_out and warn:
         LOGGER.warning(
             f"the sculpt {sculpt.name!r} leaves out {', '.join(o.name for o in left_out)}: no training character has a mesh "

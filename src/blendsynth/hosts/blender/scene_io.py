@@ -174,13 +174,7 @@ def all_meshes(obj: bpy.types.Object) -> list[bpy.types.Object]:
     return sorted(found, key=lambda o: o.name)
 
 
-def sculpt_objects(obj: bpy.types.Object, parts: Collection[str] | None = None) -> list[bpy.types.Object]:
-    """The sculpt's meshes the job reads (``sculpt_parts``: ``parts`` the training characters'
-    mesh names; None: all of them)."""
-    return sculpt_parts(obj, parts)[0]
-
-
-def sculpt_parts(obj: bpy.types.Object, parts: Collection[str] | None) -> tuple[list[bpy.types.Object], list[bpy.types.Object]]:
+def split_sculpt(obj: bpy.types.Object, parts: Collection[str] | None) -> tuple[list[bpy.types.Object], list[bpy.types.Object]]:
     """(the sculpt's parts, its meshes left out). A sculpt of one mesh is that mesh. Of several
     (a head with its eyes and teeth under it, or an Empty holding them), its parts are the meshes
     named as a training character's (``parts``: their names; Blender's ``.001`` left out), the
@@ -219,7 +213,7 @@ def placed_meshes(
     leave_out: frozenset[bpy.types.Object] = frozenset(),
 ) -> list[tuple[bpy.types.Object, str]]:
     """The sculpt's mesh objects, each with the name it is written under, in the order the job
-    reads them, of its parts ``objects`` (``sculpt_parts``). Without ``mesh_paths`` (a collection's
+    reads them, of its parts ``objects`` (``split_sculpt``). Without ``mesh_paths`` (a collection's
     characters, written by name): the parts by name. With the training characters' mesh paths (a folder of
     Blender's exports: ``Head/Head``, ``EyeL/EyeL``): each written at the path it is named for, so
     the job pairs the sculpt's meshes with the characters' by their paths (stage.load); the
