@@ -119,6 +119,7 @@ def gaps(spec_path: str) -> None:
         except RuntimeError as e:
             out["synthesize"].append(str(e).strip())
         setattr(s, name, type(typed)(default))
+    out["clicks"] = {p.identifier: [p.step / 100, p.default] for p in s.bl_rna.properties if p.type == "FLOAT" and not p.is_array}
     addon.unregister()
     print("BLENDSYNTH_GAPS " + json.dumps(out))
 

@@ -5,6 +5,7 @@ ranges; the extension's manifest; what the docs say."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -101,6 +102,10 @@ def test_a_number_typed_between_an_options_off_value_and_its_range_is_shown_in_t
     assert seen["drawn"] == [[seam], [size], []], seen["drawn"]
     assert seen["synthesize"][:2] == [f"Error: {seam}", f"Error: {size}"], seen["synthesize"]
     assert seen["synthesize"][2] is None
+    for name, (step, default) in seen["clicks"].items():  # a click of the arrows is no bigger than the default
+        assert step <= default or not math.isfinite(default) or default == 0, (name, step, default)
+        assert step > default / 10 or default == 0 or not math.isfinite(default), (name, step, default)
+    assert abs(seen["clicks"]["alpha"][0] - 0.001) < 1e-9  # Smoothness: 0.002 by default
 
 
 def _readme_in_blender() -> str:

@@ -45,6 +45,13 @@ def _number_limits(name: str, spec: OptionSpec, whole: bool) -> dict[str, float]
     return {"min": lo, "max": hi, "soft_min": lo, "soft_max": slider if math.isfinite(slider) else lim.max}
 
 
+def click(default: float) -> float:
+    """What one click of a number field's arrows adds: the power of ten of the option's default
+    (0.001 for Smoothness's 0.002, 1 for a cost of 1), 0.01 for a default of 0 or inf (Blender's
+    FloatProperty ``step`` is in hundredths of it)."""
+    return 10.0 ** math.floor(math.log10(abs(default))) if default and math.isfinite(default) else 0.01
+
+
 def option_property(name: str, default: Default, spec: OptionSpec) -> bpy.props._PropertyDeferred:
     """The Blender property of one option (a ``bpy.props`` deferred property): the option's
     ``label`` and ``tooltip`` (an artist's words), its ``limits`` as the panel's."""
@@ -65,7 +72,7 @@ def option_property(name: str, default: Default, spec: OptionSpec) -> bpy.props.
     if isinstance(default, int):
         return bpy.props.IntProperty(default=default, **_number_limits(name, spec, True), **kw)
     if isinstance(default, float):
-        return bpy.props.FloatProperty(default=default, precision=4, step=1, **_number_limits(name, spec, False), **kw)
+        return bpy.props.FloatProperty(default=default, precision=4, step=100 * click(default), **_number_limits(name, spec, False), **kw)
     if default is None or isinstance(default, str):
         sub = "FILE_PATH" if spec.usd_type == "asset" else "NONE"
         return bpy.props.StringProperty(default=default or "", subtype=sub, **kw)
