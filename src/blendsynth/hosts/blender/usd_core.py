@@ -16,22 +16,32 @@ from __future__ import annotations
 import importlib.metadata as metadata
 import importlib.util
 import os
+import re
 import sys
 from types import ModuleType
-
-from .extension import _requirement
 
 #: the distribution whose ``pxr`` the add-on runs on
 DISTRIBUTION = "usd-core"
 
 
 def required_usd_core() -> str:
-    """The usd-core versions blendsynth's own metadata (pyproject) requires: ``>=25.5``."""
+    """The usd-core versions blendsynth's own metadata (pyproject) requires: ``>=25.5``. (Read
+    without ``packaging``, which Blender's Python need not have.)"""
     for text in metadata.requires("blendsynth") or []:
-        req = _requirement(text)
-        if req.name.lower() == DISTRIBUTION:
-            return str(req.specifier)
+        found = re.match(r"\s*([A-Za-z0-9_.-]+)\s*([^;]*)", text)
+        if found and re.sub(r"[-_.]+", "-", found[1]).lower() == DISTRIBUTION:
+            return found[2].strip().replace(" ", "")
     return ""
+
+
+def _numbers(version: str) -> tuple[int, ...]:
+    return tuple(int(p) for p in re.findall(r"\d+", version)[:3])
+
+
+def _old(version: str) -> bool:
+    """Whether usd-core ``version`` is older than a ``>=`` bound blendsynth requires."""
+    least = re.search(r">=\s*([\d.]+)", required_usd_core())
+    return least is not None and _numbers(version) < _numbers(least[1])
 
 
 def _pxr_folder() -> str | None:
@@ -40,7 +50,7 @@ def _pxr_folder() -> str | None:
         dist = metadata.distribution(DISTRIBUTION)
     except metadata.PackageNotFoundError:
         return None
-    if not _requirement(f"{DISTRIBUTION}{required_usd_core()}").specifier.contains(dist.version, prereleases=True):
+    if _old(dist.version):
         return None  # too old: as if there were none
     init = next((f for f in dist.files or [] if str(f).replace(os.sep, "/") == "pxr/__init__.py"), None)
     return None if init is None else os.path.dirname(str(dist.locate_file(init)))
