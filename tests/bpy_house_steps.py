@@ -4,6 +4,7 @@ python bpy_house_steps.py usd_first SPEC.json    # Blender's older pxr first on 
 python bpy_house_steps.py usd_loaded SPEC.json   # Blender's older pxr imported already (another add-on): refused
 python bpy_house_steps.py notes SPEC.json        # Synthesize's notes and warnings in the report area, from a script and the panel
 python bpy_house_steps.py script SPEC.json       # a script's Synthesize that never unregisters the add-on: exits cleanly
+python bpy_house_steps.py inf SPEC.json          # the inf toggles beside Gradual blends and the sizes
 python bpy_house_steps.py gaps SPEC.json         # numbers typed into the gap of a range with an off value: what the panel keeps
 
 Each prints one line ``BLENDSYNTH_<STEP> <json>``.
@@ -133,6 +134,28 @@ def script(spec_path: str) -> None:
     print("BLENDSYNTH_SCRIPT " + json.dumps({"result": settings.result.name}))
 
 
+def inf(spec_path: str) -> None:
+    """The Options panel's inf toggles: which it draws, and the options the job gets with them off and on."""
+    import bpy
+
+    from bpy_words_steps import drawn
+    from blendsynth.hosts.blender import addon
+    from blendsynth.hosts.blender.settings import options_from_settings
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    addon.register()
+    s = bpy.context.scene.blendsynth
+    toggles = [[d["name"], d["text"], d["tooltip"]] for d in drawn(bpy.context) if d["kind"] == "prop" and d["name"].endswith("_inf")]
+    names = ("transition_cost", "compare_positions_above", "keep_sculpt_above")
+    off = options_from_settings(s)[0]
+    for name in names:
+        setattr(s, f"{name}_inf", True)
+    on = options_from_settings(s)[0]
+    out = {"toggles": toggles, "off": [getattr(off, n) for n in names], "on": [str(getattr(on, n)) for n in names]}
+    addon.unregister()
+    print("BLENDSYNTH_INF " + json.dumps(out))
+
+
 if __name__ == "__main__":
-    steps = {"usd_first": usd_first, "usd_loaded": usd_loaded, "notes": notes, "gaps": gaps, "script": script}
+    steps = {"usd_first": usd_first, "usd_loaded": usd_loaded, "notes": notes, "gaps": gaps, "script": script, "inf": inf}
     steps[sys.argv[1]](sys.argv[2])

@@ -239,3 +239,13 @@ def test_every_module_level_function_of_the_add_on_is_called_somewhere_in_the_pa
             if isinstance(node, ast.FunctionDef) and not words[node.name]:
                 unused.append(f"{os.path.basename(path)}:{node.name}")
     assert unused == []
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_gradual_blends_and_the_sizes_have_an_inf_toggle_beside_their_field_that_sets_them_to_inf(tmp_path):
+    seen = _bpy_step(tmp_path, "inf", {})
+    names = ["transition_cost", "compare_positions_above", "keep_sculpt_above"]
+    assert [t[0] for t in seen["toggles"]] == [f"{n}_inf" for n in names]
+    assert all(t[1] == "inf" and "_" not in t[2] for t in seen["toggles"]), seen["toggles"]
+    assert seen["off"] == [1.0, 1.0, 0.5] and seen["on"] == ["inf", "inf", "inf"]

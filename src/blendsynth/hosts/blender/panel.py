@@ -9,7 +9,7 @@ from collections.abc import Sequence
 import bpy
 
 from . import live
-from .settings import panel_options, refused_value
+from .settings import inf_toggle, panel_options, refused_value
 from .words import live_failed_line
 
 
@@ -145,9 +145,14 @@ class BLENDSYNTH_PT_options(_Sidebar, bpy.types.Panel):
         col.use_property_split = True
         for option in panel_options():
             refused = refused_value(s, option)
-            row = col.row()
+            row = col.row(align=True)
             row.alert = refused is not None  # (Blender draws the field red)
-            row.prop(s, option.name)
+            toggle = inf_toggle(option)
+            field = row.row(align=True)
+            field.active = not (toggle and getattr(s, toggle))  # (greyed while its inf toggle is on)
+            field.prop(s, option.name)
+            if toggle:
+                row.prop(s, toggle, toggle=True)
             if refused:
                 col.label(text=refused, icon="ERROR")
 

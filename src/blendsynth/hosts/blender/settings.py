@@ -98,6 +98,13 @@ def panel_options() -> list[PanelOption]:
     return [PanelOption(owner=c, name=n, default=d, spec=s) for c, n, d, s in specs() if s.flag and n not in FIXED_IN_BLENDER]
 
 
+def inf_toggle(option: PanelOption) -> str | None:
+    """The name of the toggle the panel draws beside a number option whose range allows inf
+    (Gradual blends, the sizes), so inf is a click, not typed; None for any other option."""
+    lim = option.spec.limits
+    return f"{option.name}_inf" if lim is not None and lim.off == math.inf and not lim.whole else None
+
+
 class LegendEntry(bpy.types.PropertyGroup):
     """One training character of the result and its colour in the composition view (blendsynth.palette)."""
 
@@ -140,6 +147,11 @@ def _settings_class() -> type:
     }
     for o in panel_options():
         annotations[o.name] = option_property(o.name, o.default, o.spec)
+        toggle = inf_toggle(o)
+        if toggle:
+            annotations[toggle] = bpy.props.BoolProperty(
+                name="inf", description=f"{o.spec.label} at inf, as its tooltip says (instead of typing inf)", default=o.default == math.inf
+            )
     return type("BLENDSYNTH_PG_settings", (bpy.types.PropertyGroup,), {"__annotations__": annotations, "__doc__": __doc__})
 
 
@@ -147,6 +159,9 @@ Settings = _settings_class()
 
 
 def _value(settings, name: str, default, spec):
+    toggle = f"{name}_inf"
+    if toggle in settings.bl_rna.properties and getattr(settings, toggle):
+        return math.inf
     v = getattr(settings, name)
     if spec.list_of is str:
         return tuple(v.split()) or None
