@@ -28,18 +28,10 @@ def usd_first(spec_path: str) -> None:
     _blenders_pxr_first(spec["blenders_pxr"])
     import bpy
 
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    from blendsynth.hosts.blender import addon
-
-    addon.register()
+    addon, settings = _fresh(spec)  # the add-on's first import: before anything imports pxr
     import pxr
     from pxr import Usd, UsdValidation
 
-    settings = bpy.context.scene.blendsynth
-    before = set(bpy.data.objects)
-    bpy.ops.wm.usd_import(filepath=spec["sculpt"])
-    settings.sculpt = next(o for o in bpy.data.objects if o not in before and o.type == "MESH")
-    settings.training_dir = spec["training_dir"]
     bpy.ops.blendsynth.synthesize()
     out = {
         "pxr": pxr.__file__,

@@ -13,6 +13,7 @@ import sys
 import pytest
 
 from blender_helpers import needs_bpy
+from test_blender_words import _library  # the five sample characters in a folder of their own
 from usd_helpers import ROOT, SAMPLES, run_cli
 
 STEPS = os.path.join(os.path.dirname(os.path.abspath(__file__)), "bpy_house_steps.py")
@@ -35,16 +36,6 @@ def _blenders_pxr(tmp_path) -> str:
     (folder / "pxr" / "__init__.py").write_text("__all__ = ['Usd']\n")
     (folder / "pxr" / "Usd" / "__init__.py").write_text("def GetVersion():\n    return (0, 24, 5)\n")
     return str(folder)
-
-
-def _library(tmp_path) -> str:
-    import shutil
-
-    library = tmp_path / "library"
-    library.mkdir()
-    for name in CHARACTERS:
-        shutil.copy(os.path.join(SAMPLES, f"{name}.usdc"), library)
-    return str(library)
 
 
 @pytest.mark.slow
