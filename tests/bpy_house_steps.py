@@ -4,6 +4,7 @@ python bpy_house_steps.py usd_first SPEC.json    # Blender's older pxr first on 
 python bpy_house_steps.py usd_loaded SPEC.json   # Blender's older pxr imported already (another add-on): refused
 python bpy_house_steps.py notes SPEC.json        # Synthesize's notes and warnings in the report area, from a script and the panel
 python bpy_house_steps.py script SPEC.json       # a script's Synthesize that never unregisters the add-on: exits cleanly
+python bpy_house_steps.py gone SPEC.json         # live on, the sculpt deleted: the panel's line
 python bpy_house_steps.py inf SPEC.json          # the inf toggles beside Gradual blends and the sizes
 python bpy_house_steps.py gaps SPEC.json         # numbers typed into the gap of a range with an off value: what the panel keeps
 
@@ -148,6 +149,25 @@ def inf(spec_path: str) -> None:
     print("BLENDSYNTH_INF " + json.dumps(out))
 
 
+def gone(spec_path: str) -> None:
+    import bpy
+
+    from blendsynth.hosts.blender import live, panel
+
+    addon, settings = _fresh(json.load(open(spec_path)))
+    live.enable(bpy.context)
+    live.wait(120)
+    bpy.data.objects.remove(settings.sculpt)
+    try:
+        live.wait(10)
+        error = None
+    except Exception as e:  # noqa: BLE001 - the test shows it
+        error = str(e)
+    out = {"error": error, "panel": list(panel.live_state(bpy.context.scene))}
+    addon.unregister()
+    print("BLENDSYNTH_GONE " + json.dumps(out))
+
+
 if __name__ == "__main__":
-    steps = {"usd_first": usd_first, "usd_loaded": usd_loaded, "notes": notes, "gaps": gaps, "script": script, "inf": inf}
+    steps = {"gone": gone, "usd_first": usd_first, "usd_loaded": usd_loaded, "notes": notes, "gaps": gaps, "script": script, "inf": inf}
     steps[sys.argv[1]](sys.argv[2])

@@ -240,3 +240,11 @@ def test_gradual_blends_and_the_sizes_have_an_inf_toggle_beside_their_field_that
     assert [t[0] for t in seen["toggles"]] == [f"{n}_inf" for n in names]
     assert all(t[1] == "inf" and "_" not in t[2] for t in seen["toggles"]), seen["toggles"]
     assert seen["off"] == [1.0, 1.0, 0.5] and seen["on"] == ["inf", "inf", "inf"]
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_live_says_once_in_the_panel_that_the_deleted_sculpt_is_gone(tmp_path):
+    seen = _bpy_step(tmp_path, "gone", {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": _library(tmp_path)})
+    line = "the sculpt 'Face' was deleted or is no longer the Sculpt; choose the sculpt and turn live on again"
+    assert seen["panel"] == [f"Live failed: {line}", "ERROR"], seen

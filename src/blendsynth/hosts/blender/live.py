@@ -364,7 +364,9 @@ class Live:
     def sculpt_objects(self, context: bpy.types.Context) -> list[bpy.types.Object]:
         sculpt = context.scene.blendsynth.sculpt
         if sculpt is None:
-            raise InputError(f"live: the sculpt {self.sculpt_name!r} is no longer chosen; choose it again and turn live on")
+            raise InputError(
+                f"live: the sculpt {self.sculpt_name!r} was deleted or is no longer the Sculpt; choose the sculpt and turn live on again"
+            )
         objects = [bpy.data.objects.get(name) for name in self.sculpt_parts]
         gone = [name for name, o in zip(self.sculpt_parts, objects) if o is None or context.scene not in o.users_scene]
         if gone:
