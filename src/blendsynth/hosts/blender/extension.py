@@ -35,7 +35,8 @@ BLENDER_VERSION_MAX = "5.0.0"
 #: the Python of the Blender releases the extension supports (4.2 LTS .. 4.5 LTS)
 BLENDER_PYTHON = (3, 11)
 #: distributions Blender 4.2 ships in its own Python (its bundled site-packages; the bpy wheel
-#: requires the same): never bundled, or an extension's copy would shadow Blender's
+#: requires the same): never bundled, since Blender's own copy comes first on sys.path (an
+#: extension's site-packages is appended at its end) and an extension's would never load
 BLENDER_SHIPS = frozenset({"numpy", "requests", "certifi", "charset-normalizer", "idna", "urllib3", "zstandard", "cython"})
 #: Blender's platform names (blender_ext.py's ``platform_from_this_system``) by sysconfig platform
 PLATFORMS = {
@@ -242,6 +243,17 @@ def blender_platform() -> str:
     raise InputError(f"Blender has no extension platform for {plat}; build on Linux, macOS or Windows (x64 or arm64)")
 
 
+def maintainer() -> str:
+    """The manifest's maintainer ("Name <email>", as Blender asks): blendsynth's own metadata
+    (pyproject's maintainers, else authors), else just "blendsynth" (no contact: enough to install
+    from disk; extensions.blender.org wants one, decision 022)."""
+    meta = metadata.distribution("blendsynth").metadata
+    for key in ("Maintainer-email", "Author-email", "Maintainer", "Author"):
+        if key in meta and meta[key]:
+            return str(meta[key]).split(",")[0].strip()
+    return "blendsynth"
+
+
 def manifest(version: str, license_expression: str, wheels: list[str], platform: str) -> str:
     """blender_manifest.toml (schema 1.0.0, Blender's extension format since 4.2)."""
     quoted = ",\n".join(f'    "./wheels/{w}"' for w in wheels)
@@ -251,7 +263,7 @@ id = "{EXTENSION_ID}"
 version = "{version}"
 name = "blendsynth"
 tagline = "New blendshape characters from a library of earlier ones"
-maintainer = "blendsynth"
+maintainer = "{maintainer()}"
 type = "add-on"
 blender_version_min = "{BLENDER_VERSION_MIN}"
 blender_version_max = "{BLENDER_VERSION_MAX}"

@@ -293,23 +293,49 @@ def _written_as(path: str) -> str | None:
         return None
 
 
+#: how the job's notes start (``log.say_report``): INFO records that say something of the job, not progress
+NOTE = "note: "
+
+
 class Warned(logging.Handler):
-    """The warnings blendsynth logs (``LOGGER``) while it is installed (``with Warned(operator):``),
-    each one line in the operator's report area (a training mesh left out, say)."""
+    """The warnings and notes blendsynth logs (``LOGGER``) while it is installed (``with Warned(operator):``),
+    each one line in the operator's report area (a training mesh left out, a set size above the
+    characters there are): what the command line prints of the job, without its progress."""
 
     def __init__(self, operator: bpy.types.Operator):
-        super().__init__(logging.WARNING)
+        super().__init__(logging.INFO)
         self.operator = operator
 
     def emit(self, record: logging.LogRecord) -> None:
-        self.operator.report({"WARNING"}, record.getMessage())
+        line = record.getMessage()
+        if record.levelno >= logging.WARNING:
+            self.operator.report({"WARNING"}, _in_artists_words(line))
+        elif line.startswith(NOTE):
+            self.operator.report({"INFO"}, _in_artists_words(line))
 
     def __enter__(self) -> Warned:
+        self._level = LOGGER.level
+        if LOGGER.getEffectiveLevel() > logging.INFO:  # Blender's root logger passes warnings only
+            LOGGER.setLevel(logging.INFO)
         LOGGER.addHandler(self)
         return self
 
     def __exit__(self, *exc: object) -> None:
         LOGGER.removeHandler(self)
+        LOGGER.setLevel(self._level)
+
+
+def said(operator: bpy.types.Operator, report: JobReport | None) -> None:
+    """The notes and warnings of a job that ran on a worker thread (no ``Warned`` there), each one
+    line in the operator's report area, as ``Warned`` reports them from a job run here."""
+    for n in report.notes if report is not None else ():
+        operator.report({"INFO"}, _in_artists_words(NOTE + n))
+    for w in report.warnings if report is not None else ():
+        operator.report({"WARNING"}, _in_artists_words(w))
+
+
+def _in_artists_words(line: str) -> str:
+    return artist_line(line, getattr(getattr(bpy.context, "scene", None), "blendsynth", None))
 
 
 def reported(operator: bpy.types.Operator, work: Callable[[], str]) -> set[str]:
@@ -378,12 +404,24 @@ class OnWorkerThread:
             return {"CANCELLED"}
         finally:
             self._clean()
+        said(self, job.report)
         self.report({"INFO"}, line)  # type: ignore[attr-defined]
         return {"FINISHED"}
 
 
 def _published_line(path: str, report: JobReport) -> str:
-    return f"published {path} ({len(report.expressions)} expressions) with its recipe"
+    """What Publish says it wrote: the asset, and beside it (by name) the sculpt, the recipe, a
+    collection's training characters and the skin textures' folder, as the folder now holds them."""
+    folder, stem = os.path.dirname(path), os.path.splitext(os.path.basename(path))[0]
+    beside = [PUBLISHED_SCULPT.format(stem=stem)]
+    beside += [f"{stem}.training/"] if os.path.isdir(os.path.join(folder, f"{stem}.training")) else []
+    for f in report.written.files:
+        rel = os.path.relpath(f, folder).replace(os.sep, "/")
+        name = rel.split("/")[0] + ("/" if "/" in rel else "")
+        if name != os.path.basename(path) and name not in beside and not rel.startswith(".."):
+            beside.append(name)
+    listed = f"{', '.join(beside[:-1])} and {beside[-1]}" if len(beside) > 1 else beside[0]
+    return f"published {path} ({len(report.expressions)} expressions) with {listed} beside it"
 
 
 class BLENDSYNTH_OT_publish(OnWorkerThread, bpy.types.Operator):
@@ -394,7 +432,7 @@ class BLENDSYNTH_OT_publish(OnWorkerThread, bpy.types.Operator):
     # not an undo step: Publish writes files and changes nothing in the scene (decision 022)
     bl_options = {"REGISTER"}
 
-    filepath: bpy.props.StringProperty(name="File", description="the USD asset to write", subtype="FILE_PATH")  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
+    filepath: bpy.props.StringProperty(name="File", description="The USD asset to write", subtype="FILE_PATH")  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
     filter_glob: bpy.props.StringProperty(default="*.usd;*.usda;*.usdc", options={"HIDDEN"})  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
     #: set by invoke (the panel's file browser): the job runs on a worker thread; a script's call runs it to its end
     on_worker: bpy.props.BoolProperty(default=False, options={"HIDDEN", "SKIP_SAVE"})  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
@@ -461,7 +499,7 @@ class BLENDSYNTH_OT_live(bpy.types.Operator):
     bl_label = "Live"
     bl_options = {"REGISTER", "UNDO"}  # live off: the result as live left it is an undo step
 
-    enable: bpy.props.BoolProperty(name="Enable", description="turn live on (off: the result keeps the last answer)", default=True)  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
+    enable: bpy.props.BoolProperty(name="Enable", description="Turn live on (off: the result keeps the last answer)", default=True)  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
 
     def execute(self, context: bpy.types.Context) -> set[str]:
         def work():
@@ -488,8 +526,8 @@ class BLENDSYNTH_OT_show_composition(bpy.types.Operator):
     mode: bpy.props.EnumProperty(  # type: ignore[valid-type]  # a Blender property (an annotation that is a call)
         name="Show",
         items=[
-            ("CHARACTERS", "Characters", "each vertex in its characters' colours, mixed by their weights"),
-            ("RESIDUAL", "Residual", "how far the composition is from the sculpt there (dark blue: close, yellow: far)"),
+            ("CHARACTERS", "Characters", "Each vertex in its characters' colours, mixed by their weights"),
+            ("RESIDUAL", "Residual", "How far the composition is from the sculpt there (dark blue: close, yellow: far)"),
         ],
         default="CHARACTERS",
     )

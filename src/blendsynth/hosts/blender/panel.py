@@ -9,8 +9,8 @@ from collections.abc import Sequence
 import bpy
 
 from . import live
-from .settings import panel_options
-from .words import artist_line
+from .settings import inf_toggle, panel_options, refused_value
+from .words import artist_line, live_failed_line
 
 
 class _Sidebar:
@@ -26,7 +26,7 @@ def live_state(scene: bpy.types.Scene) -> tuple[str, str]:
     off, solving, waiting for an edit, or failed (the error's line, in the artist's words)."""
     failed = live.error(scene)
     if failed:
-        return f"Live failed: {artist_line(failed, scene.blendsynth)}", "ERROR"
+        return live_failed_line(failed, scene.blendsynth), "ERROR"
     on = live.get(scene)
     if on is None:
         return "Live is off", "PAUSE"
@@ -146,7 +146,17 @@ class BLENDSYNTH_PT_options(_Sidebar, bpy.types.Panel):
         col = self.layout.column()
         col.use_property_split = True
         for option in panel_options():
-            col.prop(s, option.name)
+            refused = refused_value(s, option)
+            row = col.row(align=True)
+            row.alert = refused is not None  # (Blender draws the field red)
+            toggle = inf_toggle(option)
+            field = row.row(align=True)
+            field.active = not (toggle and getattr(s, toggle))  # (greyed while its inf toggle is on)
+            field.prop(s, option.name)
+            if toggle:
+                row.prop(s, toggle, toggle=True)
+            if refused:
+                col.label(text=refused, icon="ERROR")
 
 
 CLASSES = (BLENDSYNTH_PT_main, BLENDSYNTH_PT_options)
