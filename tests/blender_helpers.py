@@ -53,6 +53,16 @@ def step_json(stdout: str, tag: str) -> dict:
     return json.loads(line.split(" ", 1)[1])
 
 
+def bpy_spec_step(steps: str, tmp_path, step: str, spec: dict) -> dict:
+    """Run step ``step`` of the bpy steps script ``steps`` with ``spec`` (written as JSON into
+    ``tmp_path``) in a fresh Blender; the JSON it printed on its ``BLENDSYNTH_<STEP>`` line."""
+    path = tmp_path / f"{step}.json"
+    path.write_text(json.dumps(spec))
+    res = subprocess.run([sys.executable, steps, step, str(path)], capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    return step_json(res.stdout, f"BLENDSYNTH_{step.upper()}")
+
+
 #: the top-level modules (and their shared-library folders) of what Blender's Python ships
 BLENDER_MODULES = (
     "bpy",

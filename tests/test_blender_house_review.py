@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from blender_helpers import needs_bpy
+from blender_helpers import bpy_spec_step, needs_bpy
 from test_blender_words import _library  # the five sample characters in a folder of their own
 from usd_helpers import ROOT, SAMPLES, run_cli
 
@@ -21,12 +21,7 @@ CHARACTERS = ("Ada", "Bram", "Cleo", "Dov", "Esme")
 
 
 def _bpy_step(tmp_path, step: str, spec: dict) -> dict:
-    path = tmp_path / f"{step}.json"
-    path.write_text(json.dumps(spec))
-    res = subprocess.run([sys.executable, STEPS, step, str(path)], capture_output=True, text=True)
-    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
-    line = next(l for l in res.stdout.splitlines() if l.startswith(f"BLENDSYNTH_{step.upper()} "))
-    return json.loads(line.split(" ", 1)[1])
+    return bpy_spec_step(STEPS, tmp_path, step, spec)
 
 
 def _blenders_pxr(tmp_path) -> str:

@@ -6,17 +6,15 @@ extension command's bad --output is one line; the manifest's Blender bound; regi
 from __future__ import annotations
 
 import importlib.util
-import json
 import math
 import os
-import sys
 import tempfile
 import tomllib
 from types import SimpleNamespace
 
 import pytest
 
-from blender_helpers import needs_bpy
+from blender_helpers import bpy_spec_step, needs_bpy
 from blendsynth.options import JobOptions, RunFlags, SynthOptions, specs
 from blendsynth.palette import character_colour
 from usd_helpers import ROOT, SAMPLES, run_cli
@@ -118,14 +116,7 @@ def test_the_jobs_lines_name_the_chosen_sculpt_character_and_labels_never_the_te
 
 
 def _bpy_step(tmp_path, step: str, spec: dict) -> dict:
-    import subprocess
-
-    path = tmp_path / f"{step}.json"
-    path.write_text(json.dumps(spec))
-    res = subprocess.run([sys.executable, STEPS, step, str(path)], capture_output=True, text=True)
-    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
-    line = next(l for l in res.stdout.splitlines() if l.startswith(f"BLENDSYNTH_{step.upper()} "))
-    return json.loads(line.split(" ", 1)[1])
+    return bpy_spec_step(STEPS, tmp_path, step, spec)
 
 
 def _library(tmp_path) -> str:
