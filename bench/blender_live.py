@@ -48,6 +48,33 @@ def _until(live, context, generation: int, exact: bool, t0: float, timeout: floa
     raise SystemExit(f"no {'exact' if exact else 'quick'} answer for edit {generation} in {timeout:.0f} s")
 
 
+def _restart(live, context, settings) -> None:
+    """A change of the panel's options while live is on (the smoothness, as a dragged slider lets
+    go): the ticks until its session restarted and its exact answer is in the scene, timed alone
+    (a restart writes the sculpt's stage on the main thread)."""
+    from blendsynth.hosts.blender.live import TICK_SECONDS
+
+    live.ticks.clear()
+    live.tick_cpu.clear()
+    restarts, t0 = live.restarts, time.perf_counter()
+    settings.alpha = settings.alpha * 1.5
+    while live.restarts == restarts:
+        live.step(context)
+        time.sleep(TICK_SECONDS)
+    applied = len(live.applied)
+    while not any(e for _, e, _ in live.applied[applied:]):
+        live.step(context)
+        if live.worker.error:
+            raise SystemExit(live.worker.error)
+        time.sleep(TICK_SECONDS)
+    ticks = np.array(live.ticks)
+    print(
+        f"  an option changed: its exact answer in the scene {time.perf_counter() - t0:.2f} s after the change "
+        f"(0.3 s of it the settle), {len(ticks)} ticks, longest {1000 * ticks.max():.1f} ms wall "
+        f"({1000 * max(live.tick_cpu):.1f} ms of the main thread's CPU)"
+    )
+
+
 def run(case: str, repeats: int) -> None:
     import bpy
 
@@ -108,6 +135,7 @@ def run(case: str, repeats: int) -> None:
                     f"  main-thread ticks ({what}): {len(ticks)}, longest {1000 * ticks.max():.1f} ms, "
                     f"99th percentile {1000 * np.quantile(ticks, 0.99):.1f} ms, median {1000 * np.median(ticks):.2f} ms"
                 )
+            _restart(live, bpy.context, settings)
             print("  targets (W1): quick <= 0.5 s, exact <= 1.5 s, every tick <= 50 ms")
             live_mode.disable_all()
         finally:
