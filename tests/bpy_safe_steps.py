@@ -5,6 +5,7 @@ that has the ``bpy`` wheel (blendsynth[blender]).
 python bpy_safe_steps.py publish SPEC.json  # Publish onto files it did not write: refused, each byte kept
 python bpy_safe_steps.py result SPEC.json   # a result sharing its mesh, a library head as the result, bad sculpts
 python bpy_safe_steps.py keys SPEC.json     # a training collection's shape keys as Blender shows them
+python bpy_safe_steps.py live_result SPEC.json  # the Result field changed while live is on: never into the sculpt or a head
 """
 
 import hashlib
@@ -96,6 +97,10 @@ def publish(spec_path: str) -> None:
         f.write("precious")
     seen["notes_refused"] = tried(lambda: bpy.ops.blendsynth.publish(filepath=os.path.join(out, "Fresh.usdc")))
     seen["notes_kept"] = "my_notes.txt" in os.listdir(os.path.join(out, "Fresh.training"))
+    os.remove(os.path.join(out, "Fresh.training", "my_notes.txt"))
+    shutil.copy(os.path.join(spec["training_dir"], "Dov.usdc"), os.path.join(out, "Fresh.training", "my_best.usdc"))
+    seen["own_usdc_refused"] = tried(lambda: bpy.ops.blendsynth.publish(filepath=os.path.join(out, "Fresh.usdc")))
+    seen["own_usdc_kept"] = "my_best.usdc" in os.listdir(os.path.join(out, "Fresh.training"))
     s.training_collection = None
     s.training_dir = "//lib"
     seen["relative_library"] = tried(bpy.ops.blendsynth.synthesize)
@@ -163,6 +168,50 @@ def result(spec_path: str) -> None:
     print("BLENDSYNTH_SAFE_RESULT " + json.dumps(seen))
 
 
+def live_result(spec_path: str) -> None:
+    """Live on, then the Result field set to the sculpt itself, to a linked duplicate of the sculpt
+    and to an imported training head, each followed by an edit of the sculpt: live stops in one line
+    and none of them is moved or given keys."""
+    from blendsynth.hosts.blender import live
+
+    spec = json.load(open(spec_path))
+    seen = {}
+    for case in ("sculpt", "linked", "head"):
+        ours, s, sculpt = _with_sculpt(spec)
+        bpy.ops.blendsynth.live(enable=True)
+        live.wait(120)
+        if case == "sculpt":
+            victim = sculpt
+        elif case == "linked":
+            victim = sculpt.copy()  # Alt+D: a new object on the sculpt's mesh
+            bpy.context.scene.collection.objects.link(victim)
+        else:
+            victim = next(o for o in imported(os.path.join(spec["training_dir"], "Ada.usdc")) if o.type == "MESH")
+        before = points(victim)
+        keys_before = victim.data.shape_keys is not None and len(victim.data.shape_keys.key_blocks)
+        s.result = victim
+        pts = points(sculpt).reshape(-1, 3)
+        pts[:, 0] *= 1.02  # the artist's edit of the sculpt
+        sculpt.data.vertices.foreach_set("co", pts.astype(np.float32).ravel())
+        sculpt.data.update()
+        edited = points(sculpt) if case != "head" else before
+        try:
+            live.wait(120)
+            line = None
+        except Exception as e:  # noqa: BLE001 - the one line live stops with
+            line = str(e)
+        after = points(victim)
+        seen[case] = {
+            "line": line,
+            "moved": float(np.abs(after - (edited if case != "head" else before)).max()),
+            "keys": (victim.data.shape_keys is not None and len(victim.data.shape_keys.key_blocks)) == keys_before,
+            "live_on": live.get(bpy.context.scene) is not None,
+        }
+        live.disable_all()
+        ours.unregister()
+    print("BLENDSYNTH_SAFE_LIVE_RESULT " + json.dumps(seen))
+
+
 def points_of(key) -> np.ndarray:
     co = np.empty(3 * len(key.data), dtype=np.float32)
     key.data.foreach_get("co", co)
@@ -211,4 +260,4 @@ def keys(spec_path: str) -> None:
 
 
 if __name__ == "__main__":
-    {"publish": publish, "result": result, "keys": keys}[sys.argv[1]](sys.argv[2])
+    {"publish": publish, "result": result, "keys": keys, "live_result": live_result}[sys.argv[1]](sys.argv[2])

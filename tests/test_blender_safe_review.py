@@ -117,6 +117,11 @@ def test_publish_refuses_to_replace_a_file_it_did_not_write_and_keeps_every_byte
         "move your files out of it, or publish under another name"
     )
     assert seen["collection_refused_same"] and seen["notes_kept"]
+    assert seen["own_usdc_refused"] == (
+        f"Error: {out / 'Fresh.training'} holds 'my_best.usdc', which Publish did not write, and publishing replaces that folder; "
+        "move your files out of it, or publish under another name"
+    )
+    assert seen["own_usdc_kept"]  # a .usdc of the artist's beside the characters Publish wrote (the re-check's N2)
     assert seen["collection_again"] == [None, None] and [f[-5:] for f in seen["fresh_training"]] == [".usdc"] * 3
     assert seen["relative_library"] == (
         "Error: training folder '//lib' is relative to the .blend file, which is not saved yet; save the file or give an absolute path"
@@ -169,3 +174,16 @@ def test_a_collection_characters_keys_are_read_as_blender_shows_them_without_mut
         "the training character's mesh 'Quad' leaves out its shape keys sneer, jawOpen/half: muted, or inbetweens of another key "
         "(EXPR/NAME), which are no expression of their own"
     ]
+
+
+@pytest.mark.slow
+@needs_bpy
+def test_live_never_writes_into_a_result_field_changed_to_the_sculpt_a_linked_duplicate_of_it_or_a_training_head(tmp_path):
+    """The re-check's N1: with live on, the Result field set to the sculpt, to an Alt+D duplicate of it
+    or to an imported training head, then an edit of the sculpt: live stops in one line (Synthesize's
+    refusal) and the object keeps its points and keys."""
+    seen = _safe_step("live_result", {"sculpt": os.path.join(SAMPLES, "sculpt.usdc"), "training_dir": str(_library(tmp_path))}, tmp_path)
+    for case in ("sculpt", "linked", "head"):
+        got = seen[case]
+        assert got["line"] and "\n" not in got["line"] and "the result" in got["line"], (case, got)
+        assert got["moved"] == 0.0 and got["keys"] and not got["live_on"], (case, got)

@@ -35,7 +35,7 @@ from ...job.session import PREVIEW_TRANSFER, Session, SolveResult
 from ...stage.arrays import InbetweenArrays
 from ...stage.write import character_identifiers
 from . import scene_io
-from .request import job_request, sculpt_meshes
+from .request import job_request, refuse_result, sculpt_meshes
 from .settings import panel_options, set_legend
 
 #: how often the timer looks for results and sculpt changes (s): a stroke's end reaches the
@@ -495,7 +495,11 @@ class Live:
         """Apply ``answer`` to the result, one array per step (yields True). Every step looks the
         result's objects up again (``_mesh``): between steps Blender runs, and the artist with it."""
         context = self._context
-        meshes = self._existing_result(context) or self._make_result(context)
+        meshes = self._existing_result(context)
+        if meshes is not None:  # the Result field may have changed since live began: never into the sculpt, a
+            refuse_result(context.scene.blendsynth)  # training character or a mesh another object shares
+        else:
+            meshes = self._make_result(context)
         names = [o.name for o in meshes]
         for name in names:
             self._mesh(name)  # the Edit Mode refusal before anything is set

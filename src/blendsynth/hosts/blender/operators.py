@@ -28,6 +28,7 @@ from ...outputs import WrittenInPlace
 from ...stage.arrays import read_inbetweens
 from ...stage.files import open_stage
 from ...stage.library import written_by_blendsynth
+from ...stage.tokens import PROVENANCE_KEY
 from . import live, scene_io
 from .request import job_request, result_name
 from .settings import set_legend
@@ -274,12 +275,25 @@ def refuse_replacing(output: str, beside: Mapping[str, str], training: str | Non
         return
     if not republish or not os.path.isdir(training) or os.path.islink(training):
         raise InputError(f"{training} is there and is not the characters' folder blendsynth published {with_it}, {why}")
-    foreign = sorted(e.name for e in os.scandir(training) if not (e.is_file(follow_symlinks=False) and e.name.endswith(".usdc")))
+    wrote = _published_training(output)
+    foreign = sorted(e.name for e in os.scandir(training) if not (e.is_file(follow_symlinks=False) and os.path.normpath(e.path) in wrote))
     if foreign:
         raise InputError(
             f"{training} holds {foreign[0]!r}, which Publish did not write, and publishing replaces that folder; "
             "move your files out of it, or publish under another name"
         )
+
+
+def _published_training(output: str) -> set[str]:
+    """The training files the asset ``output`` was published from, as its provenance names them
+    (relative to its folder): a collection's characters in ``NAME.training/``; empty when unread."""
+    try:
+        stage = open_stage(output)  # held: a layer outlives no stage of it
+        provenance = stage.GetRootLayer().customLayerData.get(PROVENANCE_KEY, {})
+    except BlendsynthError:
+        return set()
+    training = provenance.get("inputs", {}).get("training", [])
+    return {os.path.normpath(os.path.join(os.path.dirname(output), str(t))) for t in training}
 
 
 def _written_as(path: str) -> str | None:
