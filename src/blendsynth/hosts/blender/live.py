@@ -35,7 +35,7 @@ from ...job.session import PREVIEW_TRANSFER, Session, SolveResult
 from ...stage.arrays import InbetweenArrays
 from ...stage.write import character_identifiers
 from . import scene_io
-from .request import job_request, refuse_result, sculpt_meshes
+from .request import refuse_result, scene_job
 from .settings import panel_options, set_legend
 
 #: how often the timer looks for results and sculpt changes (s): a stroke's end reaches the
@@ -355,13 +355,12 @@ class Live:
         """A worker for the panel's job as it is now (the sculpt's stage written into a folder of its own)."""
         folder = tempfile.mkdtemp(prefix="blendsynth-live-")
         try:
-            req = job_request(context, folder)
+            req, self.sculpt_parts = scene_job(context, folder)
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
             raise
         s = context.scene.blendsynth
         self.sculpt_name = s.sculpt.name
-        self.sculpt_parts = [o.name for o, _ in sculpt_meshes(s, req.training, warn=False)]  # job_request warned
         self.inputs = inputs_of(s)
         return Worker(req, folder, generation)
 

@@ -63,17 +63,17 @@ def _refuse_shared(s: bpy.types.PropertyGroup, obj: bpy.types.Object, mine: set[
     )
 
 
-def sculpt_meshes(s: bpy.types.PropertyGroup, training: Sequence[str], *, warn: bool = True) -> list[tuple[bpy.types.Object, str]]:
+def sculpt_meshes(s: bpy.types.PropertyGroup, training: Sequence[str]) -> list[tuple[bpy.types.Object, str]]:
     """The sculpt's mesh objects and the names (paths) they are written under, in the job's order:
     its parts (``sculpt_parts``: of a sculpt of several meshes, those named as the first training
     character's ``training[0]``), with the meshes it lacks from beside it, at a training folder's
     characters' mesh paths, which Blender's exports name by the objects' Xforms (``Head/Head``); a
-    collection's by name (``scene_io.placed_meshes``); ``warn``: name the meshes left out (``LOGGER``)."""
+    collection's by name (``scene_io.placed_meshes``); the meshes left out named in a warning."""
     paths: tuple[str, ...] = ()
     if s.training_collection is None and s.training_dir:
         paths = scene_io.training_library(s.training_dir)[0].mesh_paths
     result = frozenset([s.result, *s.result.children_recursive]) if s.result is not None else frozenset()
-    return scene_io.placed_meshes(s.sculpt, sculpt_parts(s.sculpt, training, warn=warn), paths, result)
+    return scene_io.placed_meshes(s.sculpt, sculpt_parts(s.sculpt, training), paths, result)
 
 
 def library_unit(library: Sequence[LibraryCharacter]) -> float:
@@ -100,6 +100,14 @@ def job_request(
     into ``folder`` (as ``<prefix>sculpt.usdc``, ``<prefix>training/``), the result to ``output``
     (default: into ``folder``, and the result setting refused when it is the sculpt or a training
     character: Synthesize and live overwrite it; publish, which gives ``output``, leaves it alone)."""
+    return scene_job(context, folder, output, save_recipe, prefix)[0]
+
+
+def scene_job(
+    context: bpy.types.Context, folder: str, output: str | None = None, save_recipe: str | None = None, prefix: str = ""
+) -> tuple[SynthRequest, list[str]]:
+    """``job_request``'s job and the names of the sculpt's mesh objects its stage was written from,
+    in its order (live reads the same objects, by name, at every tick)."""
     s = context.scene.blendsynth
     if s.sculpt is None:
         raise InputError("no sculpt: choose the mesh object to synthesize for in the blendsynth panel")
@@ -122,15 +130,16 @@ def job_request(
     )
     options, job = options_from_settings(s)
     output = output or os.path.join(folder, f"{result_name(s.sculpt)}.usdc")
-    return SynthRequest(target=target, training=training, output=output, options=options, job=job, save_recipe=save_recipe)
+    request = SynthRequest(target=target, training=training, output=output, options=options, job=job, save_recipe=save_recipe)
+    return request, [o.name for o in objects]
 
 
-def sculpt_parts(sculpt: bpy.types.Object, training: Sequence[str], *, warn: bool = True) -> list[bpy.types.Object]:
+def sculpt_parts(sculpt: bpy.types.Object, training: Sequence[str]) -> list[bpy.types.Object]:
     """The sculpt's meshes the job reads (``scene_io.split_sculpt``: of a sculpt of several meshes,
     those named as the first training character's); the others named in one warning (``LOGGER``)."""
     several = len(scene_io.all_meshes(sculpt)) > 1
     parts, left_out = scene_io.split_sculpt(sculpt, character_mesh_names(training[0]) if several else None)
-    if left_out and warn:
+    if left_out:
         LOGGER.warning(
             f"the sculpt {sculpt.name!r} leaves out {', '.join(o.name for o in left_out)}: no training character has a mesh "
             "of that name (name it as theirs to synthesize it too)"
