@@ -45,13 +45,7 @@ from .units import Units, prim_units, unit_conversion
 
 #: what this module is: the character reader (opening stages is ``files``, arguments ``refs``, units
 #: ``units``, meshes, skins and shapes their own modules, which the package imports from their homes)
-__all__ = ["CharacterSource", "character_mesh_names", "character_units"]
-
-
-def character_units(text: str) -> tuple[float, str]:
-    """(metersPerUnit, upAxis) of the character a stage argument names, as the job reads them."""
-    src = CharacterSource(StageRef.parse(text), Usd.TimeCode.Default(), "character")
-    return src.meters_per_unit, src.up_axis
+__all__ = ["CharacterSource", "character_mesh_names"]
 
 
 def character_mesh_names(text: str) -> list[str]:
