@@ -138,10 +138,10 @@ def grid_rows(library: str, sizes: list[int]) -> None:
 
 def _pool(m: dict) -> str:
     """What the shared pool did: its rounds, largest list, samples searched (all rounds), seconds."""
-    p = m.get("pool") or {}
-    if not p:
+    p = m.get("pool")  # a PoolStats, or None (the exhaustive search)
+    if p is None:
         return "-"
-    return f"{p['rounds']:.0f} rounds, {p['sets']:.0f} sets, {p['samples']:.0f} samples, {p['seconds']:.2f} s"
+    return f"{p.rounds} rounds, {p.sets} sets, {p.samples} samples, {p.fitted} fits, {p.seconds:.2f} s"
 
 
 def _weights(case, ours):
