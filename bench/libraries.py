@@ -130,7 +130,7 @@ def grid_rows(library: str, sizes: list[int]) -> None:
         for search in ("exhaustive", "pruned") if size <= 20 else ("pruned",):
             t = time.perf_counter()
             report = compose(chars, sculpt, SynthOptions(label_search=search)).report
-            ours[search] = dict(energy=report.bp_energy, seconds=time.perf_counter() - t, pool=report.pool)
+            ours[search] = dict(energy=report.bp_energy, seconds=time.perf_counter() - t, pool=None if report.pool is None else report.pool.to_json())
         for search, m in ours.items():
             ratio = f" ({m['energy'] / ours['exhaustive']['energy']:.4f}x)" if "exhaustive" in ours else ""
             print(f"  K={size:3d} {search:10s}: energy {m['energy']:.4f}{ratio}, compose {m['seconds']:.2f} s, pool {_pool(m)}")
@@ -138,10 +138,10 @@ def grid_rows(library: str, sizes: list[int]) -> None:
 
 def _pool(m: dict) -> str:
     """What the shared pool did: its rounds, largest list, samples searched (all rounds), seconds."""
-    p = m.get("pool")  # a PoolStats, or None (the exhaustive search)
-    if p is None:
+    p = m.get("pool") or {}  # the report's "pool" (none: the exhaustive search)
+    if not p:
         return "-"
-    return f"{p.rounds} rounds, {p.sets} sets, {p.samples} samples, {p.fitted} fits, {p.seconds:.2f} s"
+    return f"{p['rounds']:.0f} rounds, {p['sets']:.0f} sets, {p['samples']:.0f} samples, {p['fitted']:.0f} fits, {p['seconds']:.2f} s"
 
 
 def _weights(case, ours):
