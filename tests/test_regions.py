@@ -20,7 +20,6 @@ from blendsynth.geometry.regions import (
     region_lists,
     regions_of,
     set_codes,
-    whole_regions,
 )
 
 
@@ -279,26 +278,3 @@ def test_the_compiled_grouped_sums_are_the_numpy_paths_bits_and_refuse_a_receive
     assert np.array_equal(compiled, numpy_path) and not np.array_equal(compiled, belief)
     with pytest.raises(ValueError, match="receiver out of range"):
         k.add_grouped(belief, change, np.r_[rows[:-1], 9], 5)
-
-
-@pytest.mark.parametrize("nk, k, n_sets, block, rows, cols", CASES[:6])
-def test_whole_regions_ends_where_no_single_regions_move_lowers_the_energy(nk, k, n_sets, block, rows, cols):
-    from blendsynth.geometry.candidates import _energy
-
-    rng = np.random.default_rng(nk * 7 + n_sets)
-    edges, n = grid(rows, cols), rows * cols
-    lists = region_lists(labelling(rng, n, nk, k, n_sets, block), edges, labelling(rng, n, nk, k, max(n_sets, 5), 1))
-    unary = padded_unary(rng.random(lists.sets.shape[:2]) * 0.5, lists.count)
-    alpha = 0.15
-    got = whole_regions(unary, edges, lists, alpha)
-    energy = _energy(unary, edges, lists.sets, alpha, got)
-    assert energy <= _energy(unary, edges, lists.sets, alpha, np.zeros(n, dtype=np.int64))
-    for r in np.unique(lists.region):  # one label per region, and no region's move lowers the energy
-        mine = lists.region == r
-        assert len(np.unique(got[mine])) == 1
-        for m in range(int(lists.count[mine][0])):
-            moved = got.copy()
-            moved[mine] = m
-            assert _energy(unary, edges, lists.sets, alpha, moved) >= energy - 1e-9
-    if len(np.unique(lists.region)) > 1:
-        assert (got != 0).any()  # it moved

@@ -12,9 +12,7 @@ cost grew with the library's boundaries, 1,900 sets at K = 50 on ICT identities)
 least of min b_s + 2 alpha n_k and, for each o-subset of q, the minimum of b_s over s's labels
 holding it + 2 alpha (n_k - o) (the lattice of ``LabelSpace.min_convolve``, one per region: the
 o-subsets of its list's sets), O(M n_k^2) per message; compiled in ``_bp_kernel.region_messages``,
-the same bits as numpy. ``whole_regions`` moves whole regions instead (iterated conditional modes
-over the regions as nodes): each round's start, which its belief propagation keeps unless it finds
-lower (on the ICT identities at K = 50 it ends 7% lower than belief propagation from the labelling).
+the same bits as numpy.
 """
 
 from __future__ import annotations
@@ -27,7 +25,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from . import kernels
-from .bp import BPResult, greedy_coloring
+from .bp import BPResult
 from .candidates import _directed, _run, _update
 
 #: The most sets a region's list holds (its parts in order: its set, the sets between it and its
@@ -283,60 +281,3 @@ def region_bp(
     """``list_bp`` over the regions' lists ``lists`` (unary (S, M), padded labels at
     ``PADDING_COST``); ``start`` (S,) is kept unless BP finds lower."""
     return _run(unary, edges, lists.sets, lambda e: _RegionMessages(e, lists, alpha), alpha, max_iterations, start=start)
-
-
-#: Sweeps of ``whole_regions`` at most (every region of a colour at once; it stops when none moves).
-WHOLE_REGION_SWEEPS = 50
-
-
-def whole_regions(unary: np.ndarray, edges: np.ndarray, lists: RegionLists, alpha: float) -> np.ndarray:
-    """(S,) labels of ``lists`` where each region has one label of its list for all its samples:
-    iterated conditional modes over the regions as nodes, from every region's own set (label 0). A
-    region's cost of a label is its samples' ``unary`` (S, M) summed plus alpha times the set
-    Hamming cost of each sample edge to a neighbouring region's current set; the regions of one
-    colour of the regions' graph move together (no two of them neighbours), each to its least
-    cost, so every move lowers the energy and the end is a labelling no single region's move
-    lowers."""
-    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    region, n, nk = lists.region, len(unary), lists.sets.shape[2]
-    n_regions = int(region.max()) + 1 if n else 0
-    first = np.full(n_regions, n, dtype=np.int64)
-    np.minimum.at(first, region, np.arange(n))
-    table = lists.sets[first]  # (R, M, n_k): a region's samples share its list
-    cost = np.zeros((n_regions, unary.shape[1]))
-    np.add.at(cost, region, unary)
-    a, b, weight = _region_pairs(region, edges, n_regions)
-    labels = np.zeros(n_regions, dtype=np.int64)
-    colour = greedy_coloring(n_regions, np.stack([a, b], axis=1)[a < b])
-    where = np.zeros(n_regions, dtype=np.int64)  # a region's row among its colour's
-    plan = []
-    for c in np.unique(colour):
-        nodes = np.flatnonzero(colour == c)
-        where[nodes] = np.arange(len(nodes))
-        plan.append((nodes, np.flatnonzero(colour[a] == c)))
-    step = 2.0 * alpha * weight  # alpha h per sample edge, h = 2 (n_k - overlap)
-    rows = [np.arange(len(nodes)) for nodes, _ in plan]
-    for _ in range(WHOLE_REGION_SWEEPS):
-        moved = False
-        for (nodes, sides), at in zip(plan, rows):
-            theirs = table[b[sides], labels[b[sides]]]  # (P, n_k) each neighbour's current set
-            overlap = (table[a[sides]][:, :, :, None] == theirs[:, None, None, :]).sum(axis=(2, 3))  # (P, M)
-            local = cost[nodes]  # a copy (fancy indexing)
-            np.add.at(local, where[a[sides]], step[sides, None] * (nk - overlap))
-            best = np.argmin(local, axis=1)
-            better = local[at, best] < local[at, labels[nodes]]
-            if better.any():
-                labels[nodes[better]], moved = best[better], True
-        if not moved:
-            break
-    return labels[region]
-
-
-def _region_pairs(region: np.ndarray, edges: np.ndarray, n_regions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(a, b, weight): every ordered pair of neighbouring regions (both directions) and how many
-    sample edges join them."""
-    ra, rb = region[edges[:, 0]], region[edges[:, 1]]
-    cross = ra != rb
-    size = max(n_regions, 1)
-    keys, weight = np.unique(np.r_[ra[cross] * size + rb[cross], rb[cross] * size + ra[cross]], return_counts=True)
-    return keys // size, keys % size, weight
