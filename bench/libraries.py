@@ -130,7 +130,9 @@ def grid_rows(library: str, sizes: list[int]) -> None:
         for search in ("exhaustive", "pruned") if size <= 20 else ("pruned",):
             t = time.perf_counter()
             report = compose(chars, sculpt, SynthOptions(label_search=search)).report
-            ours[search] = dict(energy=report.bp_energy, seconds=time.perf_counter() - t, pool=None if report.pool is None else report.pool.to_json())
+            ours[search] = dict(
+                energy=report.bp_energy, seconds=time.perf_counter() - t, pool=None if report.pool is None else report.pool.to_json()
+            )
         for search, m in ours.items():
             ratio = f" ({m['energy'] / ours['exhaustive']['energy']:.4f}x)" if "exhaustive" in ours else ""
             print(f"  K={size:3d} {search:10s}: energy {m['energy']:.4f}{ratio}, compose {m['seconds']:.2f} s, pool {_pool(m)}")
