@@ -18,6 +18,7 @@ from blendsynth.geometry.regions import (
     padded_unary,
     region_bp,
     region_lists,
+    region_swaps,
     regions_of,
     set_codes,
 )
@@ -278,3 +279,34 @@ def test_the_compiled_grouped_sums_are_the_numpy_paths_bits_and_refuse_a_receive
     assert np.array_equal(compiled, numpy_path) and not np.array_equal(compiled, belief)
     with pytest.raises(ValueError, match="receiver out of range"):
         k.add_grouped(belief, change, np.r_[rows[:-1], 9], 5)
+
+
+@pytest.mark.parametrize("nk, k, n_sets, block, rows, cols", CASES[:6])
+def test_region_swaps_end_where_no_regions_swap_of_one_character_lowers_the_energy(nk, k, n_sets, block, rows, cols):
+    from blendsynth.geometry.candidates import _energy
+
+    rng = np.random.default_rng(nk * 7 + n_sets)
+    edges, n = grid(rows, cols), rows * cols
+    lists = region_lists(labelling(rng, n, nk, k, n_sets, block), edges, labelling(rng, n, nk, k, max(n_sets, 5), 1))
+    unary = padded_unary(rng.random(lists.sets.shape[:2]) * 0.5, lists.count)
+    alpha = 0.15
+    got = region_swaps(unary, edges, lists, alpha)
+    energy = _energy(unary, edges, lists.sets, alpha, got)
+    assert energy <= _energy(unary, edges, lists.sets, alpha, np.zeros(n, dtype=np.int64))
+    if nk == 1:  # a set of one character: a swap would be a whole flip, so every region keeps its own
+        assert not got.any()
+        return
+    rows_ = np.arange(n)
+    kept = (lists.sets[rows_, got][:, :, None] == lists.sets[rows_, 0][:, None, :]).sum(axis=(1, 2))
+    assert (kept >= nk - 1).all()  # its set, or one character swapped
+    for r in np.unique(lists.region):  # one label per region, and no region's swap lowers the energy
+        mine = lists.region == r
+        assert len(np.unique(got[mine])) == 1
+        own = lists.sets[mine][0, 0]
+        for m in range(int(lists.count[mine][0])):
+            if np.isin(lists.sets[mine][0, m], own).sum() < nk - 1:
+                continue
+            moved = got.copy()
+            moved[mine] = m
+            assert _energy(unary, edges, lists.sets, alpha, moved) >= energy - 1e-9
+    assert (got != 0).any()  # it moved

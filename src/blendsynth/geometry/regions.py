@@ -12,7 +12,10 @@ cost grew with the library's boundaries, 1,900 sets at K = 50 on ICT identities)
 least of min b_s + 2 alpha n_k and, for each o-subset of q, the minimum of b_s over s's labels
 holding it + 2 alpha (n_k - o) (the lattice of ``LabelSpace.min_convolve``, one per region: the
 o-subsets of its list's sets), O(M n_k^2) per message; compiled in ``_bp_kernel.region_messages``,
-the same bits as numpy.
+the same bits as numpy. ``region_swaps`` moves whole regions instead, each swapping one of its characters
+(iterated conditional modes over the regions as nodes): each round's start, which its belief
+propagation keeps unless it finds lower; belief propagation from the labelling settles above a
+region's whole swap (a sample alone pays its boundary for it).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from . import kernels
-from .bp import BPResult
+from .bp import BPResult, greedy_coloring
 from .candidates import _directed, _run, _update
 
 #: The most sets a region's list holds (its parts in order: its set, the sets between it and its
@@ -281,3 +284,73 @@ def region_bp(
     """``list_bp`` over the regions' lists ``lists`` (unary (S, M), padded labels at
     ``PADDING_COST``); ``start`` (S,) is kept unless BP finds lower."""
     return _run(unary, edges, lists.sets, lambda e: _RegionMessages(e, lists, alpha), alpha, max_iterations, start=start)
+
+
+#: Sweeps of ``region_swaps`` at most (every region of a colour at once; it stops when none moves).
+SWAP_SWEEPS = 50
+
+
+def region_swaps(unary: np.ndarray, edges: np.ndarray, lists: RegionLists, alpha: float) -> np.ndarray:
+    """(S,) labels of ``lists`` where each region, all its samples at once, has kept its set or
+    swapped one of its characters for another (a set of its list that shares n_k - 1 of its
+    characters): iterated conditional modes over the regions as nodes, from every region's own
+    set (label 0). A region's cost of a label is its samples' ``unary`` (S, M) summed plus alpha
+    times the set Hamming cost of each sample edge to a neighbouring region's current set; the
+    regions of one colour of the regions' graph (no two of them neighbours) move together, each to
+    its least cost, so every move lowers the energy and the end is a labelling no single region's
+    swap lowers. Any set, not only a swap, lowers the energy further but merges a region whole
+    into its neighbour's characters where both fit about as well (decision 016: a patch of the
+    quality cases went to its neighbour); sets of one character (a swap is such a move) keep theirs."""
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    region, n, nk = lists.region, len(unary), lists.sets.shape[2]
+    n_regions = int(region.max()) + 1 if n else 0
+    if nk < 2 or not n_regions:
+        return np.zeros(n, dtype=np.int64)
+    first = np.full(n_regions, n, dtype=np.int64)
+    np.minimum.at(first, region, np.arange(n))
+    table = lists.sets[first]  # (R, M, n_k): a region's samples share its list
+    cost = np.zeros((n_regions, unary.shape[1]))
+    np.add.at(cost, region, unary)
+    shared = (table[:, :, :, None] == table[:, :1, None, :]).sum(axis=(2, 3))  # characters shared with its own set
+    cost[shared < nk - 1] = np.inf
+    a, b, weight = _region_pairs(region, edges, n_regions)
+    labels, plan = np.zeros(n_regions, dtype=np.int64), _by_colour(n_regions, a, b)
+    for _ in range(SWAP_SWEEPS):
+        if not _sweep_regions(labels, cost, table, a, b, 2.0 * alpha * weight, plan):
+            break
+    return labels[region]
+
+
+def _by_colour(n_regions: int, a: np.ndarray, b: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The regions' graph's colours: each one's regions and the pairs (a, b) they send from."""
+    colour = greedy_coloring(n_regions, np.stack([a, b], axis=1)[a < b])
+    return [(np.flatnonzero(colour == c), np.flatnonzero(colour[a] == c)) for c in np.unique(colour)]
+
+
+def _sweep_regions(labels, cost, table, a, b, step, plan) -> bool:
+    """One sweep of ``region_swaps`` over the colours ``plan``, ``labels`` (R,) moved in place;
+    ``step`` (P,) alpha h per unit of Hamming distance of each pair's sample edges. Whether any moved."""
+    nk, moved = table.shape[2], False
+    where = np.zeros(len(labels), dtype=np.int64)  # a region's row among its colour's
+    for nodes, sides in plan:
+        where[nodes] = np.arange(len(nodes))
+        theirs = table[b[sides], labels[b[sides]]]  # (P, n_k) each neighbour's current set
+        overlap = (table[a[sides]][:, :, :, None] == theirs[:, None, None, :]).sum(axis=(2, 3))  # (P, M)
+        local = cost[nodes]  # a copy (fancy indexing)
+        np.add.at(local, where[a[sides]], step[sides, None] * (nk - overlap))
+        best = np.argmin(local, axis=1)
+        rows = np.arange(len(nodes))
+        better = local[rows, best] < local[rows, labels[nodes]]
+        if better.any():
+            labels[nodes[better]], moved = best[better], True
+    return moved
+
+
+def _region_pairs(region: np.ndarray, edges: np.ndarray, n_regions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a, b, weight): every ordered pair of neighbouring regions (both directions) and how many
+    sample edges join them."""
+    ra, rb = region[edges[:, 0]], region[edges[:, 1]]
+    cross = ra != rb
+    size = max(n_regions, 1)
+    keys, weight = np.unique(np.r_[ra[cross] * size + rb[cross], rb[cross] * size + ra[cross]], return_counts=True)
+    return keys // size, keys % size, weight

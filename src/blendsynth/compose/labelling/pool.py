@@ -1,8 +1,9 @@
 """The pruned search's second step, the sets shared between neighbouring regions (decision 016):
 rounds of belief propagation in which every sample of a region (a connected run of one set) may
 take any set of its region's list (``geometry.regions``: its set, the sets between it and each
-neighbouring region, its samples' best own sets), each round started from the last labelling
-and kept only where it lowers the energy. Another round runs while the gain forecast from the
+neighbouring region, its samples' best own sets), each round started from the last labelling with
+whole regions that swap one character where that lowers the energy (``region_swaps``), and its
+belief propagation's labelling kept only where it is lower still. Another round runs while the gain forecast from the
 last rounds pays for its work in (sample, set) pairs (``POOL_GAIN``; at most ``POOL_ROUNDS``):
 counts, not seconds, so the result does not depend on the machine's load. A (sample, set) fit is
 made once over all rounds."""
@@ -14,7 +15,7 @@ import time
 import numpy as np
 
 from ...geometry.candidates import POOL_GAIN, POOL_ROUNDS, PoolSpace, _energy
-from ...geometry.regions import PADDING_COST, RegionLists, padded_unary, region_bp, region_lists
+from ...geometry.regions import PADDING_COST, RegionLists, padded_unary, region_bp, region_lists, region_swaps
 from ...model import PoolStats
 from ..problem import over_characters
 from ..unary import unary_costs
@@ -39,7 +40,8 @@ class SharedPool(PrunedLists):
             u = costs.of(lists)
             start = lists.index(pick.chosen)
             before = _energy(u, np.asarray(edges).reshape(-1, 2), lists.sets, alpha, start)
-            res = region_bp(u, edges, lists, alpha, start, max_iterations=self.settings.options.bp_iterations)
+            swapped = region_swaps(u, edges, lists, alpha)  # no higher than ``start``: BP keeps it unless it finds lower
+            res = region_bp(u, edges, lists, alpha, swapped, max_iterations=self.settings.options.bp_iterations)
             weighed = int(lists.count.sum())
             stats.update(
                 rounds=r + 1,
