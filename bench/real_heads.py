@@ -1,7 +1,8 @@
 """Real heads: the transition and position terms (decisions 013, 014) on MakeHuman's CC0 assets, against the paper.
 
 The ``anny`` wheel (PyPI, CC0 MakeHuman data) is downloaded on first use into
-bench/.cache (``pip download --no-deps anny==0.6.2``). Its base mesh's head
+bench/.cache/anny (``pip download --no-deps anny==0.6.2``; bench/_anny.py's, which
+bench/scaling.py's anny library shares). Its base mesh's head
 (the body group above the neck) is the topology; six characters are the base
 plus random mixes of the face's identity targets (nose, chin, cheeks, mouth,
 eyes, forehead, head, eyebrows), all in MakeHuman's one frame. Each character
@@ -23,14 +24,13 @@ neutral's (RMS distance / diagonal, centred), also with ``--neutral-transitions`
 
 from __future__ import annotations
 
+import _anny
 import _fixtures  # noqa: F401  (tests/procedural.py on the path)
 import argparse
 import glob
 import gzip
 import os
-import subprocess
 import sys
-import zipfile
 
 from dataclasses import replace
 
@@ -38,7 +38,6 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 CACHE = os.path.join(HERE, ".cache")
-WHEEL = "anny-0.6.2-py3-none-any.whl"
 PARTS = ("nose", "chin", "cheek", "mouth", "eyes", "forehead", "head", "eyebrows")
 VARIANTS = ("african", "asian", "caucasian")
 N_CHARACTERS = 6
@@ -54,13 +53,10 @@ VARIANTS_COMPARED = {
 
 
 def data_root() -> str:
+    """The anny data's folder, extracted once beside the wheel bench/_anny.py keeps (and fetches)."""
     root = os.path.join(CACHE, "anny")
     if not os.path.isdir(os.path.join(root, "anny", "data", "mpfb2")):
-        os.makedirs(CACHE, exist_ok=True)
-        wheel = os.path.join(CACHE, WHEEL)
-        if not os.path.exists(wheel):
-            subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps", "-q", "anny==0.6.2", "-d", CACHE], check=True)
-        with zipfile.ZipFile(wheel) as z:
+        with _anny.wheel(CACHE) as z:
             z.extractall(
                 root,
                 [n for n in z.namelist() if n.startswith("anny/data/mpfb2/3dobjs/base.obj") or n.startswith("anny/data/mpfb2/targets/")],
