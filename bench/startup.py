@@ -2,8 +2,8 @@
 
 Both are whole processes, interleaved and repeated (median of N pairs), so
 the machine's noise hits both alike. Target (issue 11): blendsynth's own
-imports add at most 0.2 s; optional extras (pyblish, images) are imported
-only when used.
+imports add at most 0.2 s; optional extras (pyblish, the picture modules, dask,
+watchfiles) are imported only when used.
 
     python bench/startup.py [N]
 """
@@ -16,7 +16,9 @@ import sys
 import time
 
 FLOOR = "import pxr.Usd, pxr.UsdGeom, pxr.UsdSkel, pxr.Sdf, numpy, scipy.sparse, scipy.sparse.linalg"
-EXTRAS = ("pyblish", "OpenImageIO", "blendsynth.images", "blendsynth.hosts.pyblish")
+# the picture modules (blendsynth.images' maps and previews: OpenImageIO), not the package: its
+# images.textures (numpy only) is imported by the options; dask and watchfiles: batch and watch
+EXTRAS = ("pyblish", "OpenImageIO", "blendsynth.images.maps", "blendsynth.images.preview", "blendsynth.hosts.pyblish", "dask", "watchfiles")
 PROBE = f"import sys; import blendsynth.cli; print(' '.join(m for m in {EXTRAS!r} if m in sys.modules))"
 
 
