@@ -338,8 +338,9 @@ def run_job(
                 *extra,
             ]
         )
-        if not os.path.exists(report):
-            return dict(label=label, error=res.stderr.strip().splitlines()[-1] if res.stderr else "failed")
+        if not os.path.exists(report):  # the command's last line, not the PEAK line child_peak's child writes at exit
+            said = [line for line in res.stderr.splitlines() if line.strip() and not line.startswith("PEAK ")]
+            return dict(label=label, error=said[-1] if said else "failed")
         rep = json.load(open(report))
         _, _, fl, _ = child_peak([sys.executable, "-c", FLOOR, target, *training])
         io_seconds, io_peak = (float(x) for x in fl.stdout.split())
@@ -614,17 +615,16 @@ MEMORY_BOUND, TIME_BOUND = 1.5, 2.0
 
 
 def print_honesty(rows) -> None:
-    """The estimates' ratios over every row run, and the rows outside the plan's bounds."""
+    """The estimates' ratios over every row run, the rows outside the plan's bounds, and the jobs that failed."""
     done = [r for r in rows if "error" not in r]
-    if not done:
-        return
-    mem = [r["estimate"] / r["peak"] for r in done]
-    tim = [r["time_estimate"] / r["wall"] for r in done]
-    print(f"\nestimates over {len(done)} jobs: memory/peak {min(mem):.2f}-{max(mem):.2f}x, time/wall {min(tim):.2f}-{max(tim):.2f}x")
-    for r, m, t in zip(done, mem, tim):
-        if not 1 / MEMORY_BOUND <= m <= MEMORY_BOUND or not 1 / TIME_BOUND <= t <= TIME_BOUND:
-            print(f"  outside the bounds ({MEMORY_BOUND}x memory, {TIME_BOUND}x time): {r['label']}: memory {m:.2f}x, time {t:.2f}x")
-    for r in rows:
+    if done:
+        mem = [r["estimate"] / r["peak"] for r in done]
+        tim = [r["time_estimate"] / r["wall"] for r in done]
+        print(f"\nestimates over {len(done)} jobs: memory/peak {min(mem):.2f}-{max(mem):.2f}x, time/wall {min(tim):.2f}-{max(tim):.2f}x")
+        for r, m, t in zip(done, mem, tim):
+            if not 1 / MEMORY_BOUND <= m <= MEMORY_BOUND or not 1 / TIME_BOUND <= t <= TIME_BOUND:
+                print(f"  outside the bounds ({MEMORY_BOUND}x memory, {TIME_BOUND}x time): {r['label']}: memory {m:.2f}x, time {t:.2f}x")
+    for r in rows:  # every failed job, also when none ran
         if "error" in r:
             print(f"  failed: {r['label']}: {r['error']}")
 
