@@ -312,38 +312,60 @@ def region_swaps(unary: np.ndarray, edges: np.ndarray, lists: RegionLists, alpha
     cost = np.zeros((n_regions, unary.shape[1]))
     np.add.at(cost, region, unary)
     shared = (table[:, :, :, None] == table[:, :1, None, :]).sum(axis=(2, 3))  # characters shared with its own set
-    cost[shared < nk - 1] = np.inf
+    real = np.arange(table.shape[1])[None, :] < lists.count[first][:, None]
+    cr, cm = np.nonzero((shared >= nk - 1) & real)  # each region's own set and its swaps, region by region
     a, b, weight = _region_pairs(region, edges, n_regions)
-    labels, plan = np.zeros(n_regions, dtype=np.int64), _by_colour(n_regions, a, b)
+    swaps = _Swaps(cr, cm, cost[cr, cm], table, (a, b, 2.0 * alpha * weight), n_regions)
+    labels = np.zeros(n_regions, dtype=np.int64)
     for _ in range(SWAP_SWEEPS):
-        if not _sweep_regions(labels, cost, table, a, b, 2.0 * alpha * weight, plan):
+        if not swaps.sweep(labels):
             break
     return labels[region]
 
 
-def _by_colour(n_regions: int, a: np.ndarray, b: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The regions' graph's colours: each one's regions and the pairs (a, b) they send from."""
-    colour = greedy_coloring(n_regions, np.stack([a, b], axis=1)[a < b])
-    return [(np.flatnonzero(colour == c), np.flatnonzero(colour[a] == c)) for c in np.unique(colour)]
+class _Swaps:
+    """``region_swaps``' moves: its candidates (region ``cr``, label ``cm``; sorted by region, each
+    region's own set among them) with their summed unary ``base``, and for every candidate the
+    pairs (a, b, step) from its region, step alpha h per unit of Hamming distance of the pair's
+    sample edges; colour by colour of the regions' graph (no two regions of one colour neighbours).
+    A region is weighed again only after a neighbour moved (``dirty``): the same moves as weighing
+    every region in every sweep."""
 
+    def __init__(self, cr, cm, base, table, pairs, n_regions):
+        self.a, self.b, self.step = pairs
+        self.cr, self.cm, self.base, self.table = cr, cm, base, table
+        counts = np.bincount(self.a, minlength=n_regions)  # ``a`` sorted: each region's pairs one run
+        self.q_pair = _ragged(np.searchsorted(self.a, np.arange(n_regions))[cr], counts[cr])
+        self.q_cand = np.repeat(np.arange(len(cr)), counts[cr])
+        self.mine = table[cr[self.q_cand], cm[self.q_cand]]  # (Q, n_k) each (candidate, pair)'s candidate set
+        colour = greedy_coloring(n_regions, np.stack([self.a, self.b], axis=1)[self.a < self.b])
+        self.plan = [(np.flatnonzero(colour[cr] == c), np.flatnonzero(colour[cr[self.q_cand]] == c)) for c in np.unique(colour[cr])]
+        self.dirty = np.ones(n_regions, dtype=bool)
 
-def _sweep_regions(labels, cost, table, a, b, step, plan) -> bool:
-    """One sweep of ``region_swaps`` over the colours ``plan``, ``labels`` (R,) moved in place;
-    ``step`` (P,) alpha h per unit of Hamming distance of each pair's sample edges. Whether any moved."""
-    nk, moved = table.shape[2], False
-    where = np.zeros(len(labels), dtype=np.int64)  # a region's row among its colour's
-    for nodes, sides in plan:
-        where[nodes] = np.arange(len(nodes))
-        theirs = table[b[sides], labels[b[sides]]]  # (P, n_k) each neighbour's current set
-        overlap = (table[a[sides]][:, :, :, None] == theirs[:, None, None, :]).sum(axis=(2, 3))  # (P, M)
-        local = cost[nodes]  # a copy (fancy indexing)
-        np.add.at(local, where[a[sides]], step[sides, None] * (nk - overlap))
-        best = np.argmin(local, axis=1)
-        rows = np.arange(len(nodes))
-        better = local[rows, best] < local[rows, labels[nodes]]
-        if better.any():
-            labels[nodes[better]], moved = best[better], True
-    return moved
+    def sweep(self, labels: np.ndarray) -> bool:
+        """One sweep over the colours, ``labels`` (R,) moved in place: each dirty region of a
+        colour to its least cost (its candidates' summed unary plus the smoothness to its
+        neighbours' current sets) where that is below its current label's. Whether any moved."""
+        nk, moved = self.table.shape[2], False
+        for ci, qi in self.plan:
+            ci, qi = ci[self.dirty[self.cr[ci]]], qi[self.dirty[self.cr[self.q_cand[qi]]]]
+            if not len(ci):
+                continue
+            pair, regions = self.q_pair[qi], self.cr[ci]
+            theirs = self.table[self.b[pair], labels[self.b[pair]]]  # (Q, n_k) each neighbour's current set
+            overlap = (self.mine[qi][:, :, None] == theirs[:, None, :]).sum(axis=(1, 2))
+            local = self.base[ci] + np.bincount(
+                np.searchsorted(ci, self.q_cand[qi]), weights=self.step[pair] * (nk - overlap), minlength=len(ci)
+            )
+            best = np.lexsort((local, regions))[np.r_[0, np.flatnonzero(np.diff(regions)) + 1]]  # each region's least
+            better = local[best] < local[self.cm[ci] == labels[regions]]  # its current label is one candidate
+            self.dirty[regions] = False
+            if better.any():
+                labels[regions[best[better]]], moved = self.cm[ci][best[better]], True
+                went = np.zeros(len(labels), dtype=bool)
+                went[regions[best[better]]] = True
+                self.dirty[self.b[went[self.a]]] = True  # their neighbours weigh again
+        return moved
 
 
 def _region_pairs(region: np.ndarray, edges: np.ndarray, n_regions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
