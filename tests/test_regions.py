@@ -118,6 +118,8 @@ CASES = [  # (n_k, characters, sets in the pool, run length, rows, cols)
     (3, 14, 120, 1, 8, 9),  # many regions, 120 distinct sets: every list full at LIST_SETS
     (3, 10, 3, 7, 5, 8),  # three sets: the sets beyond the neighbours reach the lists
     (3, 7000, 40, 2, 6, 7),  # characters past DIRECT_IDS ** (1 / 2): ids by rank
+    (4, 11, 30, 2, 6, 7),  # sets of 4 and 5: the compiled path's levels past 3
+    (5, 12, 25, 3, 5, 7),
 ]
 
 
@@ -159,6 +161,7 @@ def test_the_region_messages_are_the_bits_of_a_table_per_pair_of_regions_compile
     edges, n = grid(rows, cols), rows * cols
     lists = region_lists(labelling(rng, n, nk, k, n_sets, block), edges, labelling(rng, n, nk, k, 6, 1))
     g = _RegionMessages(edges, lists, alpha=0.3)
+    assert (g.kernel is not None) == (kernels.get("_bp_kernel") is not None)  # every set size compiled where built
     pre = (rng.random((len(g.src), lists.sets.shape[1])) * 3).astype(np.float32)
     pre[np.arange(pre.shape[1])[None] >= lists.count[g.src][:, None]] = PADDING_COST
     d = rng.permutation(len(g.src))[: len(g.src) * 2 // 3]
@@ -236,7 +239,7 @@ def test_the_compiled_region_messages_refuse_a_region_or_column_out_of_range():
     if k is None:
         pytest.skip("the kernels are not built or are switched off")
     f32, i64 = np.float32, np.int64
-    levels = (np.zeros(2, np.int32), 1, np.zeros(0, np.int32), 1, np.zeros(0, np.int32), 1)  # 2 regions of 1 label, n_k = 1
+    levels = (np.zeros(2, np.int32), 1) + (np.zeros(0, np.int32), 1) * 4  # 2 regions of 1 label, n_k = 1; five levels
     count, consts = np.ones(2, i64), np.zeros(2, f32)
     with pytest.raises(ValueError, match="not one of the count's"):
         k.region_messages(np.zeros((1, 1), f32), np.zeros((1, 1), f32), np.array([2]), np.array([0]), count, consts, 1, 1, *levels)

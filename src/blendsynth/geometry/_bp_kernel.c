@@ -4,7 +4,8 @@
  * ``sequential_bp`` (``LabelSpace.min_convolve`` and the belief update), so the
  * messages and beliefs are bit for bit the same (tests/test_bp.py compares
  * them); built with -ffp-contract=off so no multiply-add is fused. Set sizes
- * 1 to 3; larger ones use the numpy path. The GIL is released while it runs.
+ * 1 to 3 (the region search's: 1 to REGION_LEVELS); larger ones use the numpy path.
+ * The GIL is released while it runs.
  *
  * messages(cols, src, rev, belief, m_all, delta, moved, parents2, parents1,
  *          children2, faces, n_labels, n_characters, set_size, c_top, c_mid, c_low)
@@ -24,7 +25,7 @@
  * add_each(belief, delta, rows, n_labels)
  *   belief[rows[i]] += delta[i] in order (as np.add.at does).
  *
- * region_messages(pre, out, src_region, dst_region, count, consts, set_size, M, ids_1, n_1, ids_2, n_2, ids_3, n_3)
+ * region_messages(pre, out, src_region, dst_region, count, consts, set_size, M, ids_1, n_1, ..., ids_5, n_5)
  *   the region search's messages (regions._RegionMessages.send) for every row i of pre (D, M):
  *   out = the least of min pre + consts[0] and, for o = 1..n_k, the minima of pre over the
  *   sender's labels holding each o-subset of the receiver's label + consts[o]; minus its
@@ -32,9 +33,10 @@
  *   below n_o shared by all regions (one id per o-subset), so a receiver's subsets are looked
  *   up among its sender's by id (a buffer of n_o minima, set back to infinity after each row).
  *   Row i is from region src_region[i] to dst_region[i]; only a region's first count[r] labels
- *   are real (the rest copies of the first: their messages are the first's).
+ *   are real (the rest copies of the first: their messages are the first's). The levels past
+ *   n_k are passed empty (any ids, n_o = 1).
  *
- * region_update(belief, m_all, cols, src, dst, rev, delta, moved, region, count, consts, set_size, M, ids_1, n_1, ...3)
+ * region_update(belief, m_all, cols, src, dst, rev, delta, moved, region, count, consts, set_size, M, ids_1, n_1, ..., ids_5, n_5)
  *   as messages() for the region search: for every column c in cols, a = belief[src[c]] -
  *   m_all[rev[c]], m = region_messages' row of a from region[src[c]] to region[dst[c]],
  *   delta[i] = m - m_all[c], m_all[c] = m, moved[i] = max |delta[i]|.
@@ -253,10 +255,13 @@ static PyObject *add_each(PyObject *self, PyObject *args)
     return FINISH(all, done);
 }
 
+/* The region search's largest set size (its levels o = 1..n_k). */
+#define REGION_LEVELS 5
+
 /* The levels' ids (region_messages' ids_o and n_o) and the buffer of minima they share. */
 typedef struct {
-    const int32_t *ids[3];
-    Py_ssize_t subs[3], nk, M, R;
+    const int32_t *ids[REGION_LEVELS];
+    Py_ssize_t subs[REGION_LEVELS], nk, M, R;
     const float *c;
     float *mins;
     Py_ssize_t *kept; /* (M) the labels a level scatters */
@@ -315,18 +320,27 @@ static void region_row(const RegionLevels *t, const float *a, float *o_, int64_t
     for (Py_ssize_t l = md; l < t->M; l++) o_[l] = o_[0];
 }
 
+/* C(n, k), small n. */
+static Py_ssize_t binomial(Py_ssize_t n, Py_ssize_t k)
+{
+    Py_ssize_t r = 1;
+    for (Py_ssize_t i = 1; i <= k; i++) r = r * (n - k + i) / i;
+    return r;
+}
+
 /* Check the levels' buffers (R regions of M labels) and allocate the minima; 0 with an error set. */
-static int region_levels(RegionLevels *t, Py_buffer *lv[3], const Py_ssize_t size[3], const float *c, Py_ssize_t nk, Py_ssize_t M, Py_ssize_t R)
+static int region_levels(RegionLevels *t, Py_buffer *lv[REGION_LEVELS], const Py_ssize_t size[REGION_LEVELS], const float *c, Py_ssize_t nk,
+                         Py_ssize_t M, Py_ssize_t R)
 {
     Py_ssize_t most = 1;
     t->nk = nk, t->M = M, t->R = R, t->c = c, t->mins = NULL, t->kept = NULL;
-    if (nk < 1 || nk > 3) {
-        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 3");
+    if (nk < 1 || nk > REGION_LEVELS) {
+        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 5");
         return 0;
     }
-    for (Py_ssize_t o = 1; o <= 3; o++) {
+    for (Py_ssize_t o = 1; o <= REGION_LEVELS; o++) {
         t->ids[o - 1] = lv[o - 1]->buf;
-        t->subs[o - 1] = o > nk ? 0 : (nk == 3 && o < 3 ? 3 : (nk == 2 && o == 1 ? 2 : 1)); /* C(n_k, o) */
+        t->subs[o - 1] = o > nk ? 0 : binomial(nk, o);
         if (o <= nk && (size[o - 1] < 1 || lv[o - 1]->len != 4 * R * M * t->subs[o - 1])) {
             PyErr_SetString(PyExc_ValueError, "each level's ids one row of C(n_k, o) int32 ids per region and label");
             return 0;
@@ -357,11 +371,12 @@ static int region_done(RegionLevels *t, int bad, const char *what)
 static PyObject *region_messages(PyObject *self, PyObject *args)
 {
     (void)self;
-    Py_buffer pre, out, rsb, rdb, cnt, cst, s1, s2, s3;
-    Py_ssize_t nk, M, size[3];
-    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*nny*ny*ny*n", &pre, &out, &rsb, &rdb, &cnt, &cst, &nk, &M, &s1, &size[0], &s2, &size[1], &s3, &size[2]))
+    Py_buffer pre, out, rsb, rdb, cnt, cst, s1, s2, s3, s4, s5;
+    Py_ssize_t nk, M, size[REGION_LEVELS];
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*nny*ny*ny*ny*ny*n", &pre, &out, &rsb, &rdb, &cnt, &cst, &nk, &M, &s1, &size[0], &s2, &size[1], &s3,
+                          &size[2], &s4, &size[3], &s5, &size[4]))
         return NULL;
-    Py_buffer *all[] = {&pre, &out, &rsb, &rdb, &cnt, &cst, &s1, &s2, &s3}, *lv[3] = {&s1, &s2, &s3};
+    Py_buffer *all[] = {&pre, &out, &rsb, &rdb, &cnt, &cst, &s1, &s2, &s3, &s4, &s5}, *lv[REGION_LEVELS] = {&s1, &s2, &s3, &s4, &s5};
     int done = 0, bad = 0;
     Py_ssize_t rows = 0;
     const Py_ssize_t R = cnt.len / 8;
@@ -388,12 +403,13 @@ static PyObject *region_messages(PyObject *self, PyObject *args)
 static PyObject *region_update(PyObject *self, PyObject *args)
 {
     (void)self;
-    Py_buffer belief, m_all, cols, src, dst, rev, delta, moved, reg, cnt, cst, s1, s2, s3;
-    Py_ssize_t nk, M, size[3];
-    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*w*w*y*y*y*nny*ny*ny*n", &belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt, &cst,
-                          &nk, &M, &s1, &size[0], &s2, &size[1], &s3, &size[2]))
+    Py_buffer belief, m_all, cols, src, dst, rev, delta, moved, reg, cnt, cst, s1, s2, s3, s4, s5;
+    Py_ssize_t nk, M, size[REGION_LEVELS];
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*w*w*y*y*y*nny*ny*ny*ny*ny*n", &belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt,
+                          &cst, &nk, &M, &s1, &size[0], &s2, &size[1], &s3, &size[2], &s4, &size[3], &s5, &size[4]))
         return NULL;
-    Py_buffer *all[] = {&belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt, &cst, &s1, &s2, &s3}, *lv[3] = {&s1, &s2, &s3};
+    Py_buffer *all[] = {&belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt, &cst, &s1, &s2, &s3, &s4, &s5};
+    Py_buffer *lv[REGION_LEVELS] = {&s1, &s2, &s3, &s4, &s5};
     int done = 0, bad = 0;
     Py_ssize_t n = 0, n_msg = 0;
     const Py_ssize_t R = cnt.len / 8, rows = cols.len / 8;

@@ -204,6 +204,9 @@ def _codes(sets: np.ndarray, base: int) -> np.ndarray:
     return out
 
 
+#: The largest set size the compiled region messages take (``_bp_kernel.c``'s REGION_LEVELS; the
+#: sets of 4 and 5 ``--set-size`` allows ran the numpy path: 14 of a K = 30 job's 17 s at 4).
+REGION_LEVELS = 5
 #: Up to this many o-subset codes (base^o) a level's ids are the codes themselves, above it their
 #: ranks among the lists' (a sort): the compiled messages keep one float per id (256 KB).
 DIRECT_IDS = 1 << 16
@@ -237,10 +240,10 @@ class _RegionMessages:
                 uniq, ids = np.unique(codes, return_inverse=True)
                 size = len(uniq)
             self.levels.append((o, np.ascontiguousarray(ids.reshape(codes.shape), dtype=np.int32), int(size)))
-        self.kernel = kernels.get("_bp_kernel") if nk <= 3 else None  # the compiled loop: the same bits
+        self.kernel = kernels.get("_bp_kernel") if nk <= REGION_LEVELS else None  # the compiled loop: the same bits
         self.constants = np.array([self.step * (nk - o) for o in range(nk + 1)], dtype=np.float32)
         empty = (np.zeros(0, dtype=np.int32), 1)
-        self.tables = [t for _, ids, size in self.levels for t in (ids, size)] + [t for _ in range(3 - nk) for t in empty]
+        self.tables = [t for _, ids, size in self.levels for t in (ids, size)] + [t for _ in range(REGION_LEVELS - nk) for t in empty]
 
     def update(self, belief: np.ndarray, messages: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``_update``, compiled in one pass when the kernel is built (the same bits)."""
