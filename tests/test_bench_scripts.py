@@ -64,8 +64,8 @@ def test_the_libraries_benchmark_prints_both_searches_and_the_pools_figures_in_b
 def test_the_startup_benchmark_times_both_processes_and_finds_no_optional_module_loaded_at_start_up():
     matching(
         printed("startup.py", "1"),
-        rf"median of 1 pairs: import pxr\+numpy\+scipy {S}; blendsynth --version {S}",
-        rf"blendsynth's own start-up: [+-][\d.]+ s \(target <= 0\.2 s\), ratio {X}",
+        rf"median of 1 runs each: import pxr\+numpy\+scipy {S}; a job's imports {S}; blendsynth --version {S}",
+        rf"blendsynth's own start-up: [+-][\d.]+ s \(target <= 0\.2 s\), ratio {X}; --version \(no pxr\) {X} of the floor",
         "optional modules loaded by the command line at start-up: none",
     )
 
