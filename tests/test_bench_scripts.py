@@ -203,7 +203,9 @@ def test_the_scaling_benchmark_quick_k_grid_prints_its_jobs_their_pools_and_the_
         for line in lines
     )
     assert any(line.startswith("the pool's model on 1 jobs: plan/measured pool seconds ") for line in lines)
-    assert lines[-1].startswith("estimates over 2 jobs: memory/peak ")
+    # the estimates' line, then (a loaded machine: the suite beside it) the jobs outside the plan's bounds
+    at = next(i for i, line in enumerate(lines) if line.startswith("estimates over 2 jobs: memory/peak "))
+    assert all(line.startswith("  outside the bounds (") for line in lines[at + 1 :]), lines[at:]
 
 
 @pytest.mark.slow
