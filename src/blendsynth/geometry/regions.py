@@ -205,7 +205,7 @@ def _codes(sets: np.ndarray, base: int) -> np.ndarray:
 
 
 #: The largest set size the compiled region messages take (``_bp_kernel.c``'s REGION_LEVELS; the
-#: sets of 4 and 5 ``--set-size`` allows ran the numpy path: 14 of a K = 30 job's 17 s at 4).
+#: sets of 4 and 5 ``--set-size`` allows ran the numpy path: a K = 30 job at 4 took 28.5 s, now 8.7 s).
 REGION_LEVELS = 5
 #: Up to this many o-subset codes (base^o) a level's ids are the codes themselves, above it their
 #: ranks among the lists' (a sort): the compiled messages keep one float per id (256 KB).
@@ -303,7 +303,8 @@ def region_swaps(unary: np.ndarray, edges: np.ndarray, lists: RegionLists, alpha
     its least cost, so every move lowers the energy and the end is a labelling no single region's
     swap lowers. Any set, not only a swap, lowers the energy further but merges a region whole
     into its neighbour's characters where both fit about as well (decision 016: a patch of the
-    quality cases went to its neighbour); sets of one character (a swap is such a move) keep theirs."""
+    quality cases went to its neighbour); so sets of one character keep theirs (swapping their one
+    character is such a move)."""
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     region, n, nk = lists.region, len(unary), lists.sets.shape[2]
     n_regions = int(region.max()) + 1 if n else 0
