@@ -120,6 +120,7 @@ CASES = [  # (n_k, characters, sets in the pool, run length, rows, cols)
     (3, 7000, 40, 2, 6, 7),  # characters past DIRECT_IDS ** (1 / 2): ids by rank
     (4, 11, 30, 2, 6, 7),  # sets of 4 and 5: the compiled path's levels past 3
     (5, 12, 25, 3, 5, 7),
+    (6, 13, 20, 3, 5, 6),
 ]
 
 
@@ -239,7 +240,7 @@ def test_the_compiled_region_messages_refuse_a_region_or_column_out_of_range():
     if k is None:
         pytest.skip("the kernels are not built or are switched off")
     f32, i64 = np.float32, np.int64
-    levels = (np.zeros(2, np.int32), 1) + (np.zeros(0, np.int32), 1) * 4  # 2 regions of 1 label, n_k = 1; five levels
+    levels = (np.zeros(2, np.int32), 1) + (np.zeros(0, np.int32), 1) * 5  # 2 regions of 1 label, n_k = 1; six levels
     count, consts = np.ones(2, i64), np.zeros(2, f32)
     with pytest.raises(ValueError, match="not one of the count's"):
         k.region_messages(np.zeros((1, 1), f32), np.zeros((1, 1), f32), np.array([2]), np.array([0]), count, consts, 1, 1, *levels)
@@ -313,3 +314,21 @@ def test_region_swaps_end_where_no_regions_swap_of_one_character_lowers_the_ener
             moved[mine] = m
             assert _energy(unary, edges, lists.sets, alpha, moved) >= energy - 1e-9
     assert (got != 0).any()  # it moved
+
+
+def test_every_set_size_the_options_allow_runs_the_compiled_region_messages():
+    from blendsynth.geometry.regions import REGION_LEVELS
+    from blendsynth.options import MAX_SET_SIZE
+
+    assert REGION_LEVELS >= MAX_SET_SIZE
+    k = kernels.get("_bp_kernel")
+    if k is None:
+        pytest.skip("the kernels are not built or are switched off")
+    f32 = np.float32
+    levels = (np.zeros(2, np.int32), 1) * REGION_LEVELS
+    count = np.ones(2, np.int64)
+    with pytest.raises(ValueError, match=f"set size must be 1 to {REGION_LEVELS}"):  # the C's REGION_LEVELS is the module's
+        nk = REGION_LEVELS + 1
+        k.region_messages(
+            np.zeros((1, 1), f32), np.zeros((1, 1), f32), np.array([0]), np.array([0]), count, np.zeros(nk + 1, f32), nk, 1, *levels
+        )

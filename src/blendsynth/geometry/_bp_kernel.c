@@ -25,7 +25,7 @@
  * add_each(belief, delta, rows, n_labels)
  *   belief[rows[i]] += delta[i] in order (as np.add.at does).
  *
- * region_messages(pre, out, src_region, dst_region, count, consts, set_size, M, ids_1, n_1, ..., ids_5, n_5)
+ * region_messages(pre, out, src_region, dst_region, count, consts, set_size, M, ids_1, n_1, ..., ids_6, n_6)
  *   the region search's messages (regions._RegionMessages.send) for every row i of pre (D, M):
  *   out = the least of min pre + consts[0] and, for o = 1..n_k, the minima of pre over the
  *   sender's labels holding each o-subset of the receiver's label + consts[o]; minus its
@@ -36,7 +36,7 @@
  *   are real (the rest copies of the first: their messages are the first's). The levels past
  *   n_k are passed empty (any ids, n_o = 1).
  *
- * region_update(belief, m_all, cols, src, dst, rev, delta, moved, region, count, consts, set_size, M, ids_1, n_1, ..., ids_5, n_5)
+ * region_update(belief, m_all, cols, src, dst, rev, delta, moved, region, count, consts, set_size, M, ids_1, n_1, ..., ids_6, n_6)
  *   as messages() for the region search: for every column c in cols, a = belief[src[c]] -
  *   m_all[rev[c]], m = region_messages' row of a from region[src[c]] to region[dst[c]],
  *   delta[i] = m - m_all[c], m_all[c] = m, moved[i] = max |delta[i]|.
@@ -256,7 +256,7 @@ static PyObject *add_each(PyObject *self, PyObject *args)
 }
 
 /* The region search's largest set size (its levels o = 1..n_k). */
-#define REGION_LEVELS 5
+#define REGION_LEVELS 6
 
 /* The levels' ids (region_messages' ids_o and n_o) and the buffer of minima they share. */
 typedef struct {
@@ -335,7 +335,7 @@ static int region_levels(RegionLevels *t, Py_buffer *lv[REGION_LEVELS], const Py
     Py_ssize_t most = 1;
     t->nk = nk, t->M = M, t->R = R, t->c = c, t->mins = NULL, t->kept = NULL;
     if (nk < 1 || nk > REGION_LEVELS) {
-        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 5");
+        PyErr_SetString(PyExc_ValueError, "set size must be 1 to 6");
         return 0;
     }
     for (Py_ssize_t o = 1; o <= REGION_LEVELS; o++) {
@@ -371,12 +371,12 @@ static int region_done(RegionLevels *t, int bad, const char *what)
 static PyObject *region_messages(PyObject *self, PyObject *args)
 {
     (void)self;
-    Py_buffer pre, out, rsb, rdb, cnt, cst, s1, s2, s3, s4, s5;
+    Py_buffer pre, out, rsb, rdb, cnt, cst, s1, s2, s3, s4, s5, s6;
     Py_ssize_t nk, M, size[REGION_LEVELS];
-    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*nny*ny*ny*ny*ny*n", &pre, &out, &rsb, &rdb, &cnt, &cst, &nk, &M, &s1, &size[0], &s2, &size[1], &s3,
-                          &size[2], &s4, &size[3], &s5, &size[4]))
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*nny*ny*ny*ny*ny*ny*n", &pre, &out, &rsb, &rdb, &cnt, &cst, &nk, &M, &s1, &size[0], &s2, &size[1], &s3,
+                          &size[2], &s4, &size[3], &s5, &size[4], &s6, &size[5]))
         return NULL;
-    Py_buffer *all[] = {&pre, &out, &rsb, &rdb, &cnt, &cst, &s1, &s2, &s3, &s4, &s5}, *lv[REGION_LEVELS] = {&s1, &s2, &s3, &s4, &s5};
+    Py_buffer *all[] = {&pre, &out, &rsb, &rdb, &cnt, &cst, &s1, &s2, &s3, &s4, &s5, &s6}, *lv[REGION_LEVELS] = {&s1, &s2, &s3, &s4, &s5, &s6};
     int done = 0, bad = 0;
     Py_ssize_t rows = 0;
     const Py_ssize_t R = cnt.len / 8;
@@ -403,13 +403,13 @@ static PyObject *region_messages(PyObject *self, PyObject *args)
 static PyObject *region_update(PyObject *self, PyObject *args)
 {
     (void)self;
-    Py_buffer belief, m_all, cols, src, dst, rev, delta, moved, reg, cnt, cst, s1, s2, s3, s4, s5;
+    Py_buffer belief, m_all, cols, src, dst, rev, delta, moved, reg, cnt, cst, s1, s2, s3, s4, s5, s6;
     Py_ssize_t nk, M, size[REGION_LEVELS];
-    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*w*w*y*y*y*nny*ny*ny*ny*ny*n", &belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt,
-                          &cst, &nk, &M, &s1, &size[0], &s2, &size[1], &s3, &size[2], &s4, &size[3], &s5, &size[4]))
+    if (!PyArg_ParseTuple(args, "y*w*y*y*y*y*w*w*y*y*y*nny*ny*ny*ny*ny*ny*n", &belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt,
+                          &cst, &nk, &M, &s1, &size[0], &s2, &size[1], &s3, &size[2], &s4, &size[3], &s5, &size[4], &s6, &size[5]))
         return NULL;
-    Py_buffer *all[] = {&belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt, &cst, &s1, &s2, &s3, &s4, &s5};
-    Py_buffer *lv[REGION_LEVELS] = {&s1, &s2, &s3, &s4, &s5};
+    Py_buffer *all[] = {&belief, &m_all, &cols, &src, &dst, &rev, &delta, &moved, &reg, &cnt, &cst, &s1, &s2, &s3, &s4, &s5, &s6};
+    Py_buffer *lv[REGION_LEVELS] = {&s1, &s2, &s3, &s4, &s5, &s6};
     int done = 0, bad = 0;
     Py_ssize_t n = 0, n_msg = 0;
     const Py_ssize_t R = cnt.len / 8, rows = cols.len / 8;

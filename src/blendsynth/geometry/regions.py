@@ -204,9 +204,9 @@ def _codes(sets: np.ndarray, base: int) -> np.ndarray:
     return out
 
 
-#: The largest set size the compiled region messages take (``_bp_kernel.c``'s REGION_LEVELS; the
-#: sets of 4 and 5 ``--set-size`` allows ran the numpy path, most of such a job's time: decision 018).
-REGION_LEVELS = 5
+#: The largest set size the compiled region messages take (``_bp_kernel.c``'s REGION_LEVELS: every
+#: ``--set-size``; the sets of 4 to 6 ran the numpy path, most of such a job's time: decision 018).
+REGION_LEVELS = 6
 #: Up to this many o-subset codes (base^o) a level's ids are the codes themselves, above it their
 #: ranks among the lists' (a sort): the compiled messages keep one float per id (256 KB).
 DIRECT_IDS = 1 << 16
