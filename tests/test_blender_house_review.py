@@ -100,6 +100,7 @@ def _readme_in_blender() -> str:
     return text.split("### In Blender", 1)[1].split("\n## ", 1)[0]
 
 
+@pytest.mark.slow  # imports bpy in this process (the add-on's settings): over the fast tier's 1 s of CPU with a cold cache
 @needs_bpy
 def test_the_readme_names_each_option_the_panel_leaves_out_by_its_label():
     from blendsynth.hosts.blender.settings import FIXED_IN_BLENDER
