@@ -60,6 +60,15 @@ class RegionLists:
         return hit.argmax(axis=1)
 
 
+def _first_samples(region: np.ndarray) -> np.ndarray:
+    """(R,) each region's first sample (``region`` (S,) every sample's region, 0..R-1): a region's
+    samples share its list, so its list is its first sample's."""
+    n = len(region)
+    first = np.full(int(region.max()) + 1 if n else 0, n, dtype=np.int64)
+    np.minimum.at(first, region, np.arange(n))
+    return first
+
+
 def regions_of(chosen: np.ndarray, edges: np.ndarray) -> np.ndarray:
     """(S,) the region of every sample: the connected runs of samples with one set ``chosen`` (S, n_k)."""
     n = len(chosen)
@@ -82,11 +91,10 @@ def region_lists(chosen: np.ndarray, edges: np.ndarray, best_own: np.ndarray) ->
     n, nk = chosen.shape
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     region = regions_of(chosen, edges)
-    n_regions = int(region.max()) + 1 if n else 0
-    first = np.full(n_regions, n, dtype=np.int64)
-    np.minimum.at(first, region, np.arange(n))
+    first = _first_samples(region)
+    n_regions = len(first)
     own = chosen[first]  # (R, n_k) each region's set
-    pairs = _neighbours(region, edges, n_regions)  # (P, 2) sorted: each region's neighbours in order
+    pairs = _neighbours(region, edges, n_regions)[0]  # (P, 2) sorted: each region's neighbours in order
     between, of_pair = _between(own, pairs)  # the sets between each pair's two regions, pair by pair
     b_start, b_count = _runs(pairs[of_pair, 0], n_regions)
     mine, m_region = _best_sets(region, best_own)
@@ -115,12 +123,13 @@ def region_lists(chosen: np.ndarray, edges: np.ndarray, best_own: np.ndarray) ->
     return _padded(region, own, at[order], np.concatenate([p[1] for p in parts]).astype(np.int64)[order], catalogue)
 
 
-def _neighbours(region: np.ndarray, edges: np.ndarray, n_regions: int) -> np.ndarray:
-    """(P, 2) the pairs of neighbouring regions both ways, sorted (by region, then neighbour)."""
+def _neighbours(region: np.ndarray, edges: np.ndarray, n_regions: int) -> tuple[np.ndarray, np.ndarray]:
+    """((P, 2) the pairs of neighbouring regions both ways, sorted (by region, then neighbour),
+    (P,) how many sample edges join each pair)."""
     ra, rb = region[edges[:, 0]], region[edges[:, 1]]
     cross = ra != rb
-    keys = np.unique(np.concatenate([ra[cross] * n_regions + rb[cross], rb[cross] * n_regions + ra[cross]]))
-    return np.stack([keys // max(n_regions, 1), keys % max(n_regions, 1)], axis=1).astype(np.int64)
+    keys, weight = np.unique(np.concatenate([ra[cross] * n_regions + rb[cross], rb[cross] * n_regions + ra[cross]]), return_counts=True)
+    return np.stack([keys // max(n_regions, 1), keys % max(n_regions, 1)], axis=1).astype(np.int64), weight
 
 
 def _between(own: np.ndarray, pairs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -223,9 +232,7 @@ class _RegionMessages:
         sets, region = lists.sets, lists.region
         n, m, nk = sets.shape
         self.nk, self.m, self.step = nk, m, np.float32(2.0 * alpha)
-        n_regions = int(region.max()) + 1
-        first = np.full(n_regions, n, dtype=np.int64)
-        np.minimum.at(first, region, np.arange(n))
+        first = _first_samples(region)
         table = sets[first]  # (R, M, n_k) each region's list
         self.region, self.counts = region.astype(np.int64), lists.count[first].astype(np.int64)
         self.region_src, self.region_dst = self.region[self.src], self.region[self.dst]
@@ -307,18 +314,18 @@ def region_swaps(unary: np.ndarray, edges: np.ndarray, lists: RegionLists, alpha
     character is such a move)."""
     edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
     region, n, nk = lists.region, len(unary), lists.sets.shape[2]
-    n_regions = int(region.max()) + 1 if n else 0
+    first = _first_samples(region)
+    n_regions = len(first)
     if nk < 2 or not n_regions:
         return np.zeros(n, dtype=np.int64)
-    first = np.full(n_regions, n, dtype=np.int64)
-    np.minimum.at(first, region, np.arange(n))
     table = lists.sets[first]  # (R, M, n_k): a region's samples share its list
     cost = np.zeros((n_regions, unary.shape[1]))
     np.add.at(cost, region, unary)
     shared = (table[:, :, :, None] == table[:, :1, None, :]).sum(axis=(2, 3))  # characters shared with its own set
     real = np.arange(table.shape[1])[None, :] < lists.count[first][:, None]
     cr, cm = np.nonzero((shared >= nk - 1) & real)  # each region's own set and its swaps, region by region
-    a, b, weight = _region_pairs(region, edges, n_regions)
+    pairs, weight = _neighbours(region, edges, n_regions)
+    a, b = pairs[:, 0], pairs[:, 1]
     swaps = _Swaps(cr, cm, cost[cr, cm], table, (a, b, 2.0 * alpha * weight), n_regions)
     labels = np.zeros(n_regions, dtype=np.int64)
     for _ in range(SWAP_SWEEPS):
@@ -370,13 +377,3 @@ class _Swaps:
                 went[regions[best[better]]] = True
                 self.dirty[self.b[went[self.a]]] = True  # their neighbours weigh again
         return moved
-
-
-def _region_pairs(region: np.ndarray, edges: np.ndarray, n_regions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(a, b, weight): every ordered pair of neighbouring regions (both directions) and how many
-    sample edges join them."""
-    ra, rb = region[edges[:, 0]], region[edges[:, 1]]
-    cross = ra != rb
-    size = max(n_regions, 1)
-    keys, weight = np.unique(np.r_[ra[cross] * size + rb[cross], rb[cross] * size + ra[cross]], return_counts=True)
-    return keys // size, keys % size, weight
