@@ -230,7 +230,7 @@ class _RegionMessages:
     def __init__(self, edges: np.ndarray, lists: RegionLists, alpha: float):
         self.src, self.dst, self.rev = _directed(edges)
         sets, region = lists.sets, lists.region
-        n, m, nk = sets.shape
+        _, m, nk = sets.shape
         self.nk, self.m, self.step = nk, m, np.float32(2.0 * alpha)
         first = _first_samples(region)
         table = sets[first]  # (R, M, n_k) each region's list
