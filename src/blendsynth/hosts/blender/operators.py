@@ -264,7 +264,7 @@ def refuse_replacing(output: str, beside: Mapping[str, str], training: str | Non
     of that kind and ``output`` is the asset it was published with, and a collection's ``training``
     folder (``NAME.training``) unless it holds only the characters' ``.usdc`` files and is as well."""
     why = "and publishing would replace it; publish under another name, or move the file away"
-    republish = _written_as(output) == "an asset"
+    republish, wrote = _published(output)
     if os.path.lexists(output) and not republish:
         raise InputError(f"{output} is there and is not an asset blendsynth published (the sculpt's own file, or yours?), {why}")
     with_it = f"with {os.path.basename(output)}"
@@ -275,7 +275,6 @@ def refuse_replacing(output: str, beside: Mapping[str, str], training: str | Non
         return
     if not republish or not os.path.isdir(training) or os.path.islink(training):
         raise InputError(f"{training} is there and is not the characters' folder blendsynth published {with_it}, {why}")
-    wrote = _published_training(output)
     foreign = sorted(e.name for e in os.scandir(training) if not (e.is_file(follow_symlinks=False) and os.path.normpath(e.path) in wrote))
     if foreign:
         raise InputError(
@@ -284,16 +283,21 @@ def refuse_replacing(output: str, beside: Mapping[str, str], training: str | Non
         )
 
 
-def _published_training(output: str) -> set[str]:
-    """The training files the asset ``output`` was published from, as its provenance names them
-    (relative to its folder): a collection's characters in ``NAME.training/``; empty when unread."""
+def _published(output: str) -> tuple[bool, set[str]]:
+    """Whether ``output`` is an asset blendsynth published (its marks, ``stage.library.written_by_blendsynth``),
+    and the training files its provenance names (relative to its folder: a collection's characters in
+    ``NAME.training/``), from one opening of it; (False, empty) when it is none or unread."""
+    if not os.path.isfile(output):
+        return False, set()
     try:
         stage = open_stage(output)  # held: a layer outlives no stage of it
+        if written_by_blendsynth(output, stage) != "an asset":
+            return False, set()
         provenance = stage.GetRootLayer().customLayerData.get(PROVENANCE_KEY, {})
     except BlendsynthError:
-        return set()
+        return False, set()
     training = provenance.get("inputs", {}).get("training", [])
-    return {os.path.normpath(os.path.join(os.path.dirname(output), str(t))) for t in training}
+    return True, {os.path.normpath(os.path.join(os.path.dirname(output), str(t))) for t in training}
 
 
 def _written_as(path: str) -> str | None:
