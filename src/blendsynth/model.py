@@ -28,16 +28,26 @@ def check_points(points, n_points: int, what: str) -> np.ndarray:
         raise InputError(f"{what}: points should have shape ({n_points}, 3), shape is {arr.shape}")
     if arr.shape[0] != n_points:
         raise InputError(f"{what}: has {arr.shape[0]} points, the topology has {n_points}")
-    if not np.isfinite(arr).all():
-        bad = ~np.isfinite(arr).all(axis=1)
-        raise InputError(f"{what}: point {int(np.argmax(bad))} is not finite ({int(bad.sum())} such points)")
-    far = (np.abs(arr) > MAX_COORDINATE).any(axis=1)
-    if far.any():
-        raise InputError(
-            f"{what}: point {int(np.argmax(far))} is beyond +-{MAX_COORDINATE:g} from the origin ({int(far.sum())} such points); "
-            "a stray point? move it back"
-        )
+    problem = unusable_points(arr)
+    if problem is not None:
+        text, guess = problem
+        raise InputError(f"{what}: {text}" + (f"; {guess}move it back" if guess else ""))
     return arr
+
+
+def unusable_points(points: np.ndarray) -> tuple[str, str] | None:
+    """What makes (n, 3) ``points`` unusable, in words, with a guess at why ("a stray point? "), or
+    None: the first point not finite, else the first beyond ``MAX_COORDINATE``, and how many such."""
+    bad = ~np.isfinite(points).all(axis=1)
+    if bad.any():
+        return f"point {int(np.argmax(bad))} is not finite ({int(bad.sum())} such points)", ""
+    far = (np.abs(points) > MAX_COORDINATE).any(axis=1)
+    if far.any():
+        return (
+            f"point {int(np.argmax(far))} is beyond +-{MAX_COORDINATE:g} from the origin ({int(far.sum())} such points)",
+            "a stray point? ",
+        )
+    return None
 
 
 #: how far from the origin a point may be (in any unit): beyond, its squares and products overflow

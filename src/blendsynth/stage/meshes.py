@@ -12,7 +12,7 @@ from pxr import Sdf, Usd, UsdGeom
 
 from ..errors import StageError
 from ..geometry.topology import Topology
-from ..model import MAX_COORDINATE
+from ..model import unusable_points
 
 #: Mesh attributes a result copies from its template character (topology and how it subdivides).
 TEMPLATE_ATTRIBUTES = (
@@ -146,15 +146,8 @@ def read_points(char: OnStage, attr: Usd.Attribute, prim_path: str) -> np.ndarra
             )
         raise StageError(f"{char.where(prim_path)}: the Mesh has no points")
     pts = np.asarray(value, dtype=np.float64).reshape(-1, 3)
-    bad = ~np.isfinite(pts).all(axis=1)
-    if bad.any():
-        raise StageError(
-            f"{char.where(prim_path)}: point {int(np.argmax(bad))} is not finite ({int(bad.sum())} such points); fix the asset"
-        )
-    far = (np.abs(pts) > MAX_COORDINATE).any(axis=1)
-    if far.any():
-        raise StageError(
-            f"{char.where(prim_path)}: point {int(np.argmax(far))} is beyond +-{MAX_COORDINATE:g} from the origin "
-            f"({int(far.sum())} such points); a stray point? fix the asset"
-        )
+    problem = unusable_points(pts)
+    if problem is not None:
+        text, guess = problem
+        raise StageError(f"{char.where(prim_path)}: {text}; {guess}fix the asset")
     return pts

@@ -501,7 +501,7 @@ def folder_signature(folder: str) -> tuple | None:
     removed or saved again."""
     path = bpy.path.abspath(folder)
     try:
-        return tuple(sorted((e.name, e.stat().st_mtime_ns, e.stat().st_size) for e in os.scandir(path) if e.is_file()))
+        return tuple(sorted((e.name, st.st_mtime_ns, st.st_size) for e in os.scandir(path) if e.is_file() for st in [e.stat()]))
     except OSError:
         return None
 
