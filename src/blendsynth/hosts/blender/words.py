@@ -55,25 +55,28 @@ def _labels() -> dict[str, OptionSpec]:
     return {name: spec for _, name, _, spec in specs() if spec.label}
 
 
+def _offered(flag: str) -> tuple[object, OptionSpec] | None:
+    """(the default, the spec) of the option the panel offers for ``flag``, or None."""
+    return next(((default, spec) for _, _, default, spec in specs() if flag in (spec.flag, *spec.aliases) and spec.label), None)
+
+
 def _flag_words(flag: str) -> str:
     if flag in UNOFFERED_FLAG_WORDS:
         return UNOFFERED_FLAG_WORDS[flag]
-    for _, _, _, spec in specs():
-        if flag in (spec.flag, *spec.aliases) and spec.label:
-            return f"{spec.label!r}"
-    return flag.lstrip("-").replace("-", " ")
+    found = _offered(flag)
+    return f"{found[1].label!r}" if found else flag.lstrip("-").replace("-", " ")
 
 
 def _left_out(flag: str) -> str | None:
     """What "leave out ``flag``" is in the panel: a choice set back to its default's name, a switch
     turned off; None for a flag the panel has not."""
-    for _, _, default, spec in specs():
-        if flag in (spec.flag, *spec.aliases) and spec.label:
-            if spec.choices and spec.choice_words and default in spec.choices:
-                return f"set {spec.label!r} to {spec.choice_words[spec.choices.index(default)][0]}"
-            if isinstance(default, bool):
-                return f"turn off {spec.label!r}"
-    return None
+    found = _offered(flag)
+    if found is None:
+        return None
+    default, spec = found
+    if spec.choices and spec.choice_words and default in spec.choices:
+        return f"set {spec.label!r} to {spec.choice_words[spec.choices.index(default)][0]}"
+    return f"turn off {spec.label!r}" if isinstance(default, bool) else None
 
 
 def _named(what: str, prim: str | None, chosen: str | None) -> str:
