@@ -266,7 +266,8 @@ def test_the_report_says_what_the_region_rounds_did_and_the_exhaustive_search_re
     assert pooled.pool is not None and 1 <= pooled.pool.rounds <= 4 and pooled.pool.sets > 0 and pooled.pool.seconds >= 0
     assert pooled.pool.samples == pooled.pool.rounds * pooled.n_samples and pooled.pool.fitted > 0
     assert pooled.to_dict()["pool"] == {k: float(v) for k, v in vars(pooled.pool).items()}
-    assert list(pooled.to_dict()["pool"]) == ["rounds", "samples", "weighed", "sets", "fitted", "seconds"]
+    assert list(pooled.to_dict()["pool"]) == ["rounds", "propagated", "samples", "weighed", "sets", "fitted", "seconds"]
+    assert 1 <= pooled.pool.propagated <= pooled.pool.rounds  # the first round propagates
     exhaustive = compose(chars, sculpt, SynthOptions(label_search="exhaustive")).report
     assert exhaustive.pool is None and exhaustive.to_dict()["pool"] == {}
 

@@ -5,6 +5,7 @@ sets, each made once over all rounds and nothing kept but the fits made."""
 
 from __future__ import annotations
 
+import copy
 from importlib import import_module
 
 import numpy as np
@@ -15,7 +16,8 @@ from blendsynth import SynthOptions, compose
 from blendsynth.compose.problem import over_characters
 from blendsynth.compose.unary import unary_costs
 from blendsynth.geometry.candidates import PoolSpace
-from blendsynth.geometry.regions import PADDING_COST, region_lists
+from blendsynth.geometry.bp import BPResult
+from blendsynth.geometry.regions import PADDING_COST, region_lists, swap_labels
 
 pool = import_module("blendsynth.compose.labelling.pool")
 
@@ -32,7 +34,7 @@ def _captured(set_size: int):
 
     def keep(self, task, pick, own):
         best = own[np.arange(len(task.unary)), np.argmin(task.unary, axis=1)]
-        seen.update(search=self, task=task, chosen=pick.chosen.copy(), best=best)
+        seen.update(search=self, task=task, chosen=pick.chosen.copy(), best=best, pick=copy.deepcopy(pick), own=own)
         return pick
 
     real = pool.SharedPool._improve
@@ -130,6 +132,78 @@ def test_a_samples_gram_blocks_over_other_characters_each_time_equal_its_gram_ga
     assert np.allclose(sub.block(cand, rows), want, rtol=1e-10, atol=0)
     shuffled = rng.permutation(len(rows))  # in any order
     assert np.allclose(sub.block(cand[shuffled], rows[shuffled]), want[shuffled], rtol=1e-10, atol=0)
+
+
+def test_the_lists_fits_are_kept_for_the_rounds_and_only_the_sets_they_did_not_weigh_are_fitted(rounds):
+    task = rounds["task"]
+    seeded, fresh = pool._RegionCosts(rounds["search"], task), pool._RegionCosts(rounds["search"], task)
+    seeded.seed(rounds["own"], task.unary)
+    assert seeded.fitted == 0
+    lists = _rounds_lists(rounds, count=1)[0]
+    got, want = seeded.of(lists), fresh.of(lists)
+    assert np.allclose(got, want, rtol=1e-9, atol=0)  # the same fits, from other Gram blocks
+    own = {(s, tuple(x)) for s in range(len(task.unary)) for x in rounds["own"][s].tolist()}
+    assert 0 < seeded.fitted == len(_pairs(lists) - own) < fresh.fitted
+    rows = np.arange(len(task.unary))
+    for s, m in zip(*np.nonzero(np.arange(lists.sets.shape[1])[None, :] < lists.count[:, None])):
+        hit = (rounds["own"][s] == lists.sets[s, m]).all(axis=1)
+        if hit.any():  # an own set's cost is the lists' own, to the bit
+            assert got[s, m] == task.unary[rows[s], np.argmax(hit)]
+
+
+def test_a_round_that_only_swaps_fits_only_the_swaps_sets_and_the_rest_later(rounds):
+    costs = pool._RegionCosts(rounds["search"], rounds["task"])
+    lists = _rounds_lists(rounds, count=1)[0]
+    only = swap_labels(lists)
+    real = np.arange(lists.sets.shape[1])[None, :] < lists.count[:, None]
+    got = costs.of(lists, only)
+    assert (got[~only] == PADDING_COST).all() and (got[only] < PADDING_COST).all()
+    swaps = {(s, tuple(lists.sets[s, m])) for s, m in zip(*np.nonzero(only & real))}
+    assert costs.fitted == len(swaps) < len(_pairs(lists))
+    every = costs.of(lists)
+    assert costs.fitted == len(_pairs(lists)) and np.array_equal(every[only], got[only])
+
+
+def _run_rounds(rounds, monkeypatch, bp_gains: bool):
+    """The captured rounds run with a belief propagation that ends at its start, a little below
+    it (``bp_gains``) or at it; (the pool's figures, the rounds that called it, the pairs each round weighed: weighed,
+    real, swaps). Checks that only the pairs the lists did not weigh were fitted."""
+    calls, weighed, pairs = [], [], set()
+    real_of = pool._RegionCosts.of
+
+    def bp(unary, edges, lists, alpha, start, **kw):
+        calls.append(len(weighed) - 1)  # the round whose lists were just weighed
+        e = pool._energy(unary, edges, lists.sets, alpha, start) * (1.0 - 1e-6 * bp_gains)
+        return BPResult(labels=start, energy=e, energies=[e], converged=True, stop_reason="converged")
+
+    def of(self, lists, only=None):
+        out = real_of(self, lists, only)
+        real = np.arange(lists.sets.shape[1])[None, :] < lists.count[:, None]
+        weighed.append((int((out < PADDING_COST).sum()), int(real.sum()), int((real & swap_labels(lists)).sum())))
+        pairs.update((s, tuple(lists.sets[s, m])) for s, m in zip(*np.nonzero(out < PADDING_COST)))
+        return out
+
+    monkeypatch.setattr(pool, "region_bp", bp)
+    monkeypatch.setattr(pool._RegionCosts, "of", of)
+    monkeypatch.setattr(pool, "POOL_GAIN", 0.0)  # every round the limit allows
+    pick = rounds["search"]._improve(rounds["task"], copy.deepcopy(rounds["pick"]), rounds["own"])
+    own = {(s, tuple(x)) for s in range(len(rounds["own"])) for x in rounds["own"][s].tolist()}
+    assert pick.pool.fitted == len(pairs - own) < len(pairs)
+    return pick.pool, calls, weighed
+
+
+def test_after_a_round_whose_belief_propagation_ends_no_lower_than_the_swaps_the_next_only_swaps(rounds, monkeypatch):
+    stats, calls, weighed = _run_rounds(rounds, monkeypatch, bp_gains=False)
+    assert stats.rounds >= 3 and calls == list(range(0, stats.rounds, 2)) == list(range(0, 2 * stats.propagated - 1, 2))
+    for r, (w, real, swaps) in enumerate(weighed):  # the rounds that swap only weigh the swaps' sets alone
+        assert w == (real if r in calls else swaps) and swaps < real
+    assert sum(w for w, _, _ in weighed) == stats.weighed
+
+
+def test_rounds_whose_belief_propagation_lowers_the_energy_go_on_propagating(rounds, monkeypatch):
+    stats, calls, weighed = _run_rounds(rounds, monkeypatch, bp_gains=True)
+    assert stats.rounds >= 3 and stats.propagated == stats.rounds and calls == list(range(stats.rounds))
+    assert all(w == real for w, real, _ in weighed)
 
 
 def test_sets_too_many_for_64_bit_codes_are_refused_by_name(rounds):

@@ -21,6 +21,7 @@ from blendsynth.geometry.regions import (
     region_swaps,
     regions_of,
     set_codes,
+    swap_labels,
 )
 
 
@@ -314,6 +315,25 @@ def test_region_swaps_end_where_no_regions_swap_of_one_character_lowers_the_ener
             moved[mine] = m
             assert _energy(unary, edges, lists.sets, alpha, moved) >= energy - 1e-9
     assert (got != 0).any()  # it moved
+
+
+@pytest.mark.parametrize("nk, k, n_sets, block, rows, cols", CASES[:6])
+def test_the_swap_labels_are_each_regions_own_set_and_its_real_sets_sharing_all_but_one_character(nk, k, n_sets, block, rows, cols):
+    rng = np.random.default_rng(nk * 5 + n_sets)
+    edges, n = grid(rows, cols), rows * cols
+    lists = region_lists(labelling(rng, n, nk, k, n_sets, block), edges, labelling(rng, n, nk, k, max(n_sets, 5), 1))
+    got = swap_labels(lists)
+    for s in range(n):  # by the definition, label by label
+        for m in range(lists.sets.shape[1]):
+            shared = np.isin(lists.sets[s, m], lists.sets[s, 0]).sum()
+            want = m == 0 or (nk > 1 and m < lists.count[s] and shared == nk - 1)
+            assert got[s, m] == want, (s, m)
+    assert got[:, 0].all() and (got[:, 1:].any() if nk > 1 else not got[:, 1:].any())
+    # the swaps move only to those labels: the rest may cost anything
+    unary = padded_unary(rng.random(lists.sets.shape[:2]) * 0.5, lists.count)
+    moved = region_swaps(unary, edges, lists, 0.15)
+    assert got[np.arange(n), moved].all()
+    assert np.array_equal(region_swaps(np.where(got, unary, PADDING_COST), edges, lists, 0.15), moved)
 
 
 def test_every_set_size_the_options_allow_runs_the_compiled_region_messages():

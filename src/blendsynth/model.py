@@ -220,11 +220,13 @@ class Expression:
 
 @dataclass(frozen=True)
 class PoolStats:
-    """What the pruned search's rounds over the regions' lists did: its rounds, the samples it
-    searched and the (sample, set) pairs they weighed (summed over the rounds), the longest list
-    (sets), the (sample, set) fits made and its seconds."""
+    """What the pruned search's rounds over the regions' lists did: its rounds, those of them with
+    belief propagation (the others only swap regions' characters), the samples it searched and
+    the (sample, set) pairs they weighed (summed over the rounds), the longest list (sets), the
+    (sample, set) fits made and its seconds."""
 
     rounds: int = 0
+    propagated: int = 0
     samples: int = 0
     weighed: int = 0
     sets: int = 0

@@ -321,9 +321,7 @@ def region_swaps(unary: np.ndarray, edges: np.ndarray, lists: RegionLists, alpha
     table = lists.sets[first]  # (R, M, n_k): a region's samples share its list
     cost = np.zeros((n_regions, unary.shape[1]))
     np.add.at(cost, region, unary)
-    shared = (table[:, :, :, None] == table[:, :1, None, :]).sum(axis=(2, 3))  # characters shared with its own set
-    real = np.arange(table.shape[1])[None, :] < lists.count[first][:, None]
-    cr, cm = np.nonzero((shared >= nk - 1) & real)  # each region's own set and its swaps, region by region
+    cr, cm = np.nonzero(_swaps_of(table, lists.count[first]))  # each region's own set and its swaps, region by region
     pairs, weight = _neighbours(region, edges, n_regions)
     a, b = pairs[:, 0], pairs[:, 1]
     swaps = _Swaps(cr, cm, cost[cr, cm], table, (a, b, 2.0 * alpha * weight), n_regions)
@@ -332,6 +330,23 @@ def region_swaps(unary: np.ndarray, edges: np.ndarray, lists: RegionLists, alpha
         if not swaps.sweep(labels):
             break
     return labels[region]
+
+
+def swap_labels(lists: RegionLists) -> np.ndarray:
+    """(S, M) the labels ``region_swaps`` may move a sample to: its region's own set (label 0)
+    and the sets of its list that share n_k - 1 of its characters (with n_k = 1: label 0 only)."""
+    first = _first_samples(lists.region)
+    if lists.sets.shape[2] < 2:
+        return np.arange(lists.sets.shape[1])[None, :] == np.zeros((len(lists.region), 1), dtype=np.int64)
+    return _swaps_of(lists.sets[first], lists.count[first])[lists.region]
+
+
+def _swaps_of(table: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """(R, M) each region's own set and the real sets of its list ``table`` (R, M, n_k) sharing
+    n_k - 1 of its characters."""
+    nk = table.shape[2]
+    shared = (table[:, :, :, None] == table[:, :1, None, :]).sum(axis=(2, 3))  # characters shared with its own set
+    return (shared >= nk - 1) & (np.arange(table.shape[1])[None, :] < count[:, None])
 
 
 class _Swaps:

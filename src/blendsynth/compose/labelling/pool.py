@@ -3,10 +3,11 @@ rounds of belief propagation in which every sample of a region (a connected run 
 take any set of its region's list (``geometry.regions``: its set, the sets between it and each
 neighbouring region, its samples' best own sets), each round started from the last labelling with
 whole regions that swap one character where that lowers the energy (``region_swaps``), and its
-belief propagation's labelling kept only where it is lower still. Another round runs while the gain forecast from the
-last rounds pays for its work in (sample, set) pairs (``POOL_GAIN``; at most ``POOL_ROUNDS``):
-counts, not seconds, so the result does not depend on the machine's load. A (sample, set) fit is
-made once over all rounds."""
+belief propagation's labelling kept only where it is lower still; after a round whose belief
+propagation found nothing lower than the swaps, the next round only swaps. Another round runs while
+the gain forecast from the last rounds pays for its work in (sample, set) pairs (``POOL_GAIN``; at
+most ``POOL_ROUNDS``): counts, not seconds, so the result does not depend on the machine's load.
+A (sample, set) fit is made once over the lists and all rounds."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ import time
 import numpy as np
 
 from ...geometry.candidates import POOL_GAIN, POOL_ROUNDS, PoolSpace, _energy
-from ...geometry.regions import PADDING_COST, RegionLists, padded_unary, region_bp, region_lists, region_swaps
+from ...geometry.bp import BPResult
+from ...geometry.regions import PADDING_COST, RegionLists, region_bp, region_lists, region_swaps, swap_labels
 from ...model import PoolStats
 from ..problem import over_characters
 from ..unary import unary_costs
@@ -27,24 +29,25 @@ class SharedPool(PrunedLists):
     """The lists, then the rounds over the regions' lists."""
 
     def _improve(self, task: LabellingTask, pick: Pick, own: np.ndarray) -> Pick:
-        n, edges, alpha = len(task.unary), task.layout.sampling.edges, self.settings.options.alpha
+        n, edges = len(task.unary), np.asarray(task.layout.sampling.edges, dtype=np.int64).reshape(-1, 2)
         rows = np.arange(n)
         best_own = own[rows, np.argmin(task.unary, axis=1)]
         costs = _RegionCosts(self, task)
-        t0, stats = time.perf_counter(), dict(rounds=0, samples=0, weighed=0, sets=0)
-        worth = _Worth(n)
+        costs.seed(own, task.unary)  # the lists' fits: a fifth to a third of the first round's pairs
+        t0, stats = time.perf_counter(), dict(rounds=0, propagated=0, samples=0, weighed=0, sets=0)
+        worth, propagate = _Worth(n), True
         for r in range(POOL_ROUNDS):
             task.progress(f"compose: labelling, shared sets, round {r + 1} of at most {POOL_ROUNDS}", 0.7 + 0.15 * r / POOL_ROUNDS)
             lists = region_lists(pick.chosen, edges, best_own)
             fitted = costs.fitted
-            u = costs.of(lists)
-            start = lists.index(pick.chosen)
-            before = _energy(u, np.asarray(edges).reshape(-1, 2), lists.sets, alpha, start)
-            swapped = region_swaps(u, edges, lists, alpha)  # no higher than ``start``: BP keeps it unless it finds lower
-            res = region_bp(u, edges, lists, alpha, swapped, max_iterations=self.settings.options.bp_iterations)
-            weighed = int(lists.count.sum())
+            only = None if propagate else swap_labels(lists)  # the swaps' sets alone: nothing else is weighed
+            u = costs.of(lists, only)
+            before = _energy(u, edges, lists.sets, self.settings.options.alpha, lists.index(pick.chosen))
+            res, propagate = self._round(u, edges, lists, propagate)
+            weighed = int(lists.count.sum()) if only is None else int(only.sum())
             stats.update(
                 rounds=r + 1,
+                propagated=stats["propagated"] + (only is None),
                 samples=stats["samples"] + n,
                 weighed=stats["weighed"] + weighed,
                 sets=max(stats["sets"], int(lists.count.max())),
@@ -57,6 +60,21 @@ class SharedPool(PrunedLists):
                 break
         pick.pool = PoolStats(**stats, fitted=costs.fitted, seconds=time.perf_counter() - t0)
         return pick
+
+    def _round(self, u: np.ndarray, edges: np.ndarray, lists: RegionLists, propagate: bool) -> tuple[BPResult, bool]:
+        """One round from the labelling (every sample's label 0, its region's set): the regions'
+        swaps, then, when ``propagate``, belief propagation from them; and whether the next round
+        propagates: after a round whose belief propagation ended no lower than its swaps, the next
+        round only swaps, weighing and fitting only the swaps' sets, and the one after propagates
+        again (decision 016: on the benchmark's faces it never ends lower; on ICT identities at
+        K = 20 it did in the third round, not in the second, which swapping only from then on missed)."""
+        alpha = self.settings.options.alpha
+        swapped = region_swaps(u, edges, lists, alpha)  # no higher than the start: BP keeps it unless it finds lower
+        e = _energy(u, edges, lists.sets, alpha, swapped)
+        if not propagate:
+            return BPResult(labels=swapped, energy=e, energies=[e], converged=True, stop_reason="converged"), True
+        res = region_bp(u, edges, lists, alpha, swapped, max_iterations=self.settings.options.bp_iterations)
+        return res, res.energy < e
 
 
 class _Worth:
@@ -96,13 +114,29 @@ class _RegionCosts:
         self.costs = np.empty(0)  # and their costs
         self.fitted = 0  # (sample, set) fits made
 
-    def of(self, lists: RegionLists) -> np.ndarray:
-        """(S, M) every sample's cost of every label of its list (padded labels: ``PADDING_COST``)."""
-        sets = lists.sets
+    def seed(self, sets: np.ndarray, unary: np.ndarray) -> None:
+        """Keep the fits the lists made: every sample's sets ``sets`` (S, M, n_k) at their costs
+        ``unary`` (S, M), so a round fits only the sets its lists did not weigh (one cost per
+        (sample, set) over the whole search, whichever Gram block it came from)."""
         n, m, nk = sets.shape
+        self._check(nk)
+        codes = sets.reshape(-1, nk).astype(np.int64) @ self.base ** np.arange(nk, dtype=np.int64)
+        keys, first = np.unique(self._set_ids(codes) * n + np.repeat(np.arange(n), m), return_index=True)
+        self.keys, self.costs = keys, np.asarray(unary, dtype=float).reshape(-1)[first]
+
+    def _check(self, nk: int) -> None:
         if float(self.base) ** nk >= 2.0**62:
             raise ValueError(f"{self.base - 1} characters in sets of {nk} make more sets than 64-bit codes hold")
+
+    def of(self, lists: RegionLists, only: np.ndarray | None = None) -> np.ndarray:
+        """(S, M) every sample's cost of every label of its list (padded labels: ``PADDING_COST``);
+        ``only`` (S, M): of those labels alone (the others at ``PADDING_COST``, never fitted)."""
+        sets = lists.sets
+        n, m, nk = sets.shape
+        self._check(nk)
         real = np.arange(m)[None, :] < lists.count[:, None]
+        if only is not None:
+            real = real & only
         codes = sets[real].astype(np.int64) @ self.base ** np.arange(nk, dtype=np.int64)  # sum c_i base^i
         keys = self._set_ids(codes) * n + np.nonzero(real)[0]
         at = np.minimum(np.searchsorted(self.keys, keys), max(len(self.keys) - 1, 0))
@@ -113,7 +147,7 @@ class _RegionCosts:
             at = np.searchsorted(self.keys, keys)
         cost = np.full((n, m), PADDING_COST)
         cost[real] = self.costs[at]
-        return padded_unary(cost, lists.count)
+        return cost
 
     def _set_ids(self, codes: np.ndarray) -> np.ndarray:
         """Each set's id (its code ``codes`` first seen in this or an earlier round: the next id)."""
