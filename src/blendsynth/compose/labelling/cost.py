@@ -35,7 +35,7 @@ POOL_SETS_EXPONENT = 0.0
 POOL_CHARACTERS_AT_20 = 16.6
 POOL_CHARACTERS_EXPONENT = 0.0
 POOL_EXPECTED_ROUNDS = 3.0
-POOL_FITS_PER_SET = 1.7
+POOL_FITS_PER_SET = 1.3
 #: Without the frame's terms the labelling has more boundaries, so the rounds weigh more: x
 #: POOL_WITHOUT_TRANSITIONS with the transition term off, x POOL_WITHOUT_POSITIONS more with the
 #: position term off too (featured faces at K = 20, measured with the shared pool: 1.7x and 1.9x).
@@ -46,10 +46,10 @@ POOL_WITHOUT_POSITIONS = 1.13
 #: of bench/scaling.py at K = 50-200, decision 018), per (sample, set) fitted (the compiled simplex
 #: fit with the transition term; without it, TIME_POOL_FIT_PLAIN) and per point and cube of the
 #: characters (the Gram matrices beyond the regions' blocks).
-TIME_POOL_WEIGHED = 3.3e-6
-TIME_POOL_FIT = 2.9e-7
-TIME_POOL_FIT_PLAIN = 1.8e-7
-TIME_POOL_GRAM = 1.0e-9
+TIME_POOL_WEIGHED = 2.6e-6
+TIME_POOL_FIT = 2.3e-7
+TIME_POOL_FIT_PLAIN = 1.4e-7
+TIME_POOL_GRAM = 0.8e-9
 
 
 @dataclass(frozen=True)
