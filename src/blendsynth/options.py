@@ -335,8 +335,8 @@ class SynthOptions:
         tooltip="Which blends of characters are tried at each point: every one, or only blends of the characters "
         "that fit there best (fast with a large library); auto: every one up to 20 characters blended in threes",
         help="which candidate sets each sample weighs: exhaustive (every set of n_k characters, as the paper), "
-        "pruned (the sets of its 8 best-fitting characters, then a pool of sets shared between neighbours: "
-        "time and memory about linear in the number of characters), auto (exhaustive up to 1,140 sets, 20 "
+        "pruned (the sets of its 8 best-fitting characters, then rounds in which neighbouring regions share "
+        "their sets: time and memory about linear in the number of characters), auto (exhaustive up to 1,140 sets, 20 "
         "characters in sets of 3; pruned above)",
     )
     bp_iterations: int = option(60, flag=None, limits=Limits(min=0, whole=True), help="belief propagation: most iterations")
