@@ -139,14 +139,19 @@ class _RegionCosts:
             real = real & only
         codes = sets[real].astype(np.int64) @ self.base ** np.arange(nk, dtype=np.int64)  # sum c_i base^i
         keys = self._set_ids(codes) * n + np.nonzero(real)[0]
+        order = np.argsort(keys)  # searched in order: the kept keys are then read in order too
+        keys = keys[order]
         at = np.minimum(np.searchsorted(self.keys, keys), max(len(self.keys) - 1, 0))
         known = self.keys[at] == keys if len(self.keys) else np.zeros(len(keys), dtype=bool)
         if not known.all():
-            new, first = np.unique(keys[~known], return_index=True)
-            self._fit(new, sets[real][~known][first])
+            missing = np.flatnonzero(~known)
+            first = missing[np.r_[True, keys[missing[1:]] != keys[missing[:-1]]]]  # each new key once, sorted
+            self._fit(keys[first], sets[real][order[first]])
             at = np.searchsorted(self.keys, keys)
+        found = np.empty(len(keys))
+        found[order] = self.costs[at]
         cost = np.full((n, m), PADDING_COST)
-        cost[real] = self.costs[at]
+        cost[real] = found
         return cost
 
     def _set_ids(self, codes: np.ndarray) -> np.ndarray:
