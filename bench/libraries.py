@@ -139,11 +139,12 @@ def grid_rows(library: str, sizes: list[int]) -> None:
 
 
 def _pool(m: dict) -> str:
-    """What the shared pool did: its rounds, largest list, samples searched (all rounds), seconds."""
+    """What the region rounds did: their rounds (those with belief propagation), largest list,
+    samples searched (all rounds), fits, seconds."""
     p = m.get("pool") or {}  # the report's "pool" (none: the exhaustive search)
     if not p:
         return "-"
-    return f"{p['rounds']:.0f} rounds, {p['sets']:.0f} sets, {p['samples']:.0f} samples, {p['fitted']:.0f} fits, {p['seconds']:.2f} s"
+    return f"{p['rounds']:.0f} rounds ({p['propagated']:.0f} propagated), {p['sets']:.0f} sets, {p['samples']:.0f} samples, {p['fitted']:.0f} fits, {p['seconds']:.2f} s"
 
 
 def _weights(case, ours):

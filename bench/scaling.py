@@ -534,7 +534,7 @@ def print_pool(rows) -> None:
 
     done = [r for r in rows if "error" not in r]
     print(
-        f"  {'job':28s} {'compose':>7s} {'labelling':>9s} {'pool':>6s} {'share':>5s} {'rounds':>6s} {'sets':>5s} {'samples':>7s} "
+        f"  {'job':28s} {'compose':>7s} {'labelling':>9s} {'pool':>6s} {'share':>5s} {'rounds':>6s} {'bp':>3s} {'sets':>5s} {'samples':>7s} "
         f"{'weighed':>9s} {'fitted':>9s}  {'plan: sets':>10s} {'pool s':>6s} {'est/pool':>8s} {'counts/pool':>11s}  slope (compose, pool)"
     )
     last = None
@@ -552,7 +552,7 @@ def print_pool(rows) -> None:
         ratios = f"{plan.seconds / pool:8.2f} {counts / pool:11.2f}" if pool else f"{'-':>8s} {'-':>11s}"
         print(
             f"  {r['label']:28s} {compose:6.2f}s {r['solver'].get('belief_propagation', 0.0):8.2f}s {pool:5.2f}s {pool / compose:5.2f} "
-            f"{p.get('rounds', 0):6.0f} {p.get('sets', 0):5.0f} {p.get('samples', 0):7.0f} {p.get('weighed', 0):9.0f} {p.get('fitted', 0):9.0f}  "
+            f"{p.get('rounds', 0):6.0f} {p.get('propagated', 0):3.0f} {p.get('sets', 0):5.0f} {p.get('samples', 0):7.0f} {p.get('weighed', 0):9.0f} {p.get('fitted', 0):9.0f}  "
             f"{plan.sets:10.0f} {plan.seconds:5.2f}s {ratios}  {slope}"
         )
         last = r

@@ -57,7 +57,9 @@ def test_the_libraries_benchmark_prints_both_searches_and_the_pools_figures_in_b
     assert len(rows) == 6  # patchwork, mixed, the grid's library: exhaustive and pruned each
     for exhaustive, pruned in zip(rows[::2], rows[1::2]):
         assert "exhaustive" in exhaustive and "(1.0000x)" in exhaustive and exhaustive.endswith("pool -")
-        assert "pruned" in pruned and re.search(r"pool \d+ rounds, 64 sets, \d+ samples, \d+ fits, [\d.]+ s$", pruned), pruned
+        assert "pruned" in pruned and re.search(r"pool \d+ rounds \(\d+ propagated\), 64 sets, \d+ samples, \d+ fits, [\d.]+ s$", pruned), (
+            pruned
+        )
 
 
 @pytest.mark.slow
@@ -193,11 +195,12 @@ def test_the_scaling_benchmark_quick_k_grid_prints_its_jobs_their_pools_and_the_
         assert re.fullmatch(
             job + r"[\d.]+s +[\d.]+ +[\d.]+G +[\d.]+G +[\d.]+ +([\d.]+ +){4}[\d.]+s +[\d.]+s +[\d.]+ +(-?[\d.]+, -?[\d.]+)?", row
         ), row
-    # the pools' rows: compose, labelling, pool, share, rounds, sets, samples, weighed, fitted, plan: sets, pool s, est/pool, counts/pool
+    # the pools' rows: compose, labelling, pool, share, rounds, bp (those that propagated), sets, samples, weighed, fitted,
+    # plan: sets, pool s, est/pool, counts/pool
     for row in jobs[2:]:
-        assert re.fullmatch(job + r"([\d.]+s +){3}[\d.]+ +(\d+ +){6}[\d.]+s +([\d.]+|-) +([\d.]+|-) +(-?[\d.]+, (-?[\d.]+|-))?", row), row
-    rounds, sets = jobs[3].split()[6:8]  # K = 24: the pruned search, so its pool ran
-    assert int(rounds) > 0 and int(sets) > 0, jobs[3]
+        assert re.fullmatch(job + r"([\d.]+s +){3}[\d.]+ +(\d+ +){7}[\d.]+s +([\d.]+|-) +([\d.]+|-) +(-?[\d.]+, (-?[\d.]+|-))?", row), row
+    rounds, propagated, sets = jobs[3].split()[6:9]  # K = 24: the pruned search, so its pool ran
+    assert int(rounds) >= int(propagated) > 0 and int(sets) > 0, jobs[3]
     assert any(
         re.fullmatch(r"  growth over K = 10-24 \(log-log fit\): wall K\^[\d.]+, compose K\^[\d.]+; peak at K=24: [\d.]+ GB", line)
         for line in lines
@@ -213,7 +216,7 @@ def test_the_job_profile_prints_the_profile_the_pools_counts_and_the_steps():
     lines = printed("profile_job.py", "faces", "24", "--rows", "3")
     assert any("Ordered by: cumulative time" in line for line in lines)
     pool = json.loads(next(line for line in lines if line.startswith("pool: "))[len("pool: ") :])
-    assert set(pool) == {"rounds", "samples", "weighed", "sets", "fitted", "seconds"} and pool["rounds"] > 0, pool
+    assert set(pool) == {"rounds", "propagated", "samples", "weighed", "sets", "fitted", "seconds"} and pool["rounds"] > 0, pool
     steps = json.loads(lines[-1][len("steps: ") :])
     assert {"read", "compose", "synthesize", "write", "total"} <= set(steps), steps
 
