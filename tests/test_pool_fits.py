@@ -165,9 +165,10 @@ def test_a_round_that_only_swaps_fits_only_the_swaps_sets_and_the_rest_later(rou
 
 
 def _run_rounds(rounds, monkeypatch, bp_gains: bool):
-    """The captured rounds run with a belief propagation that ends at its start, a little below
-    it (``bp_gains``) or at it; (the pool's figures, the rounds that called it, the pairs each round weighed: weighed,
-    real, swaps). Checks that only the pairs the lists did not weigh were fitted."""
+    """The captured rounds run with a stand-in belief propagation that keeps its start (the swaps)
+    at an energy a little below theirs (``bp_gains``) or at theirs; returns the pool's figures, the
+    rounds that called it and, per round, the pairs weighed, its list's real pairs and their swaps.
+    Checks that only the pairs the lists did not weigh were fitted."""
     calls, weighed, pairs = [], [], set()
     real_of = pool._RegionCosts.of
 

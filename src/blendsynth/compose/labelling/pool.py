@@ -4,9 +4,10 @@ take any set of its region's list (``geometry.regions``: its set, the sets betwe
 neighbouring region, its samples' best own sets), each round started from the last labelling with
 whole regions that swap one character where that lowers the energy (``region_swaps``), and its
 belief propagation's labelling kept only where it is lower still; after a round whose belief
-propagation found nothing lower than the swaps, the next round only swaps. Another round runs while
-the gain forecast from the last rounds pays for its work in (sample, set) pairs (``POOL_GAIN``; at
-most ``POOL_ROUNDS``): counts, not seconds, so the result does not depend on the machine's load.
+propagation found nothing lower than the swaps, the next round only swaps (and the one after it
+propagates again). Another round runs while the gain forecast from the last rounds pays for its
+work in (sample, set) pairs (``POOL_GAIN``; at most ``POOL_ROUNDS``): counts, not seconds, so the
+result does not depend on the machine's load.
 A (sample, set) fit is made once over the lists and all rounds."""
 
 from __future__ import annotations
@@ -100,9 +101,10 @@ _FIT_ENTRIES = 2_000_000
 
 
 class _RegionCosts:
-    """The unary costs of the regions' lists: each (sample, set) fitted once over all rounds, from
-    the Gram block of the set's own characters at the sample; the fits made are kept as sorted
-    keys (set id * S + sample) and their costs, nothing per set the lists name but do not fit."""
+    """The unary costs of the regions' lists: each (sample, set) costed once over the whole search,
+    the first step's lists' own costs (``seed``) or a round's fit from the Gram block of the set's
+    own characters at the sample; both are kept as sorted keys (set id * S + sample) and their
+    costs, nothing per set the lists name but do not fit."""
 
     def __init__(self, search: SharedPool, task: LabellingTask):
         self.search, self.task = search, task
@@ -115,9 +117,10 @@ class _RegionCosts:
         self.fitted = 0  # (sample, set) fits made
 
     def seed(self, sets: np.ndarray, unary: np.ndarray) -> None:
-        """Keep the fits the lists made: every sample's sets ``sets`` (S, M, n_k) at their costs
-        ``unary`` (S, M), so a round fits only the sets its lists did not weigh (one cost per
-        (sample, set) over the whole search, whichever Gram block it came from)."""
+        """Keep the fits the first step's lists made, before the first round (it replaces what is
+        kept): every sample's sets ``sets`` (S, M, n_k) at their costs ``unary`` (S, M), so the
+        rounds fit only the sets those lists did not weigh (one cost per (sample, set) over the
+        whole search, whichever Gram block it came from; not counted in ``fitted``)."""
         n, m, nk = sets.shape
         self._check(nk)
         codes = sets.reshape(-1, nk).astype(np.int64) @ self.base ** np.arange(nk, dtype=np.int64)
