@@ -9,7 +9,9 @@ the library, and their time per cost is what differs between libraries (belief p
 more iterations where characters differ region by region; the fits' share): at K = 50-200 on
 bench/scaling.py's libraries, one run at 21:28 UTC, 2.7-3.5e-6 s a cost for the featured faces and
 faces, 3.0e-6 for the MakeHuman heads and 4.0e-6 for the ICT identities, and the rounds 2, 2, 3 and
-4 (decision 018). The plan expects the middle (3 rounds, 3.3e-6 s).
+4 (decision 018). The plan expects the middle: 3 rounds at ``TIME_POOL_WEIGHED`` a cost (re-fitted,
+lower, since the rounds keep the lists' fits and only swap after a belief propagation that found
+nothing lower: decision 018's 2026-12-24 rows).
 
 Re-fitting: ``python bench/scaling.py --only K`` (or ``'K featured'``, ``'K ict'``, ``'K anny'``)
 prints each job's rounds against ``pool_cost`` and the constants fitted to the rows run.
@@ -28,8 +30,8 @@ from ...geometry.regions import LIST_SETS
 #: region's list names a few), in POOL_EXPECTED_ROUNDS rounds (at most POOL_ROUNDS; the rounds stop
 #: on their forecast gain per pair of work, so the library decides: 2 on the faces and featured
 #: faces, 3 on the MakeHuman heads, 4 on the ICT identities at K = 50-200), with POOL_FITS_PER_SET
-#: fits per sample and set (a set's fit is kept for the later rounds; 1.4-2.4 measured). Sets of 3,
-#: both frame terms on.
+#: fits per sample and set (the lists' fits and each round's are kept for the later rounds; 1.0-2.0
+#: measured at K = 50). Sets of 3, both frame terms on.
 POOL_SETS_AT_20 = float(LIST_SETS)
 POOL_SETS_EXPONENT = 0.0
 POOL_CHARACTERS_AT_20 = 16.6
