@@ -90,6 +90,27 @@ def test_the_time_estimate_grows_with_the_job():
     assert time_estimate(12_000, 10, textures=skins) > base + 1.0  # the skin textures are counted
 
 
+def test_the_plan_says_the_pruned_search_runs_its_rounds_where_they_run():
+    from types import SimpleNamespace
+
+    from blendsynth.compose.labelling.cost import pool_cost
+    from blendsynth.geometry.candidates import POOL_ROUNDS
+    from blendsynth.job import search_size
+    from blendsynth.job.plan_summary import _candidate_sets
+    from blendsynth.options import SynthOptions
+
+    def words(k, **kw):
+        search = search_size(12_000, SynthOptions(**kw), k)
+        return _candidate_sets(SimpleNamespace(memory=SimpleNamespace(search=search)), k), pool_cost(k, 2000, pruned=search.pruned)
+
+    said, pool = words(40)
+    assert said.startswith("9,880 sets of 3, pruned to the sets of each sample's 8 best characters")
+    assert said.endswith(f", then up to {POOL_ROUNDS} rounds in which neighbouring regions share their sets") and pool.rounds > 0
+    said, pool = words(8, label_search="pruned")  # every list holds every set: no rounds, as the time model says
+    assert said == "56 sets of 3, pruned to the sets of each sample's 8 best characters" and pool.rounds == 0
+    assert words(40, label_search="exhaustive")[0] == "9,880 sets of 3, all weighed"
+
+
 def test_the_estimates_count_what_the_label_search_holds_and_tries():
     from blendsynth.options import SynthOptions
     from blendsynth.job import memory_estimate, search_size, time_estimate

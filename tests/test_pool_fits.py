@@ -175,7 +175,7 @@ def _run_rounds(rounds, monkeypatch, bp_gains: bool):
     def bp(unary, edges, lists, alpha, start, **kw):
         calls.append(len(weighed) - 1)  # the round whose lists were just weighed
         e = pool._energy(unary, edges, lists.sets, alpha, start) * (1.0 - 1e-6 * bp_gains)
-        return BPResult(labels=start, energy=e, energies=[e], converged=True, stop_reason="converged")
+        return BPResult(labels=start, energy=e, energies=[e, e], iterations=7, converged=False, stop_reason="max_iterations")
 
     def of(self, lists, only=None):
         out = real_of(self, lists, only)
@@ -190,6 +190,9 @@ def _run_rounds(rounds, monkeypatch, bp_gains: bool):
     pick = rounds["search"]._improve(rounds["task"], copy.deepcopy(rounds["pick"]), rounds["own"])
     own = {(s, tuple(x)) for s in range(len(rounds["own"])) for x in rounds["own"][s].tolist()}
     assert pick.pool.fitted == len(pairs - own) < len(pairs)
+    # the report's belief propagation is the last that ran: its iterations and its stop, whatever swapped after
+    assert pick.iterations == rounds["pick"].iterations + 7 * len(calls) and pick.last.stop_reason == "max_iterations"
+    assert len(pick.energies) == len(rounds["pick"].energies) + pick.pool.rounds and pick.energies[-1] == pick.energy
     return pick.pool, calls, weighed
 
 

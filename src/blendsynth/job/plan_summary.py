@@ -150,14 +150,17 @@ def _candidate_sets(plan: JobPlan, n_characters: int) -> str:
     """The label search in words: how many candidate sets, and whether each sample weighs all of them."""
     from math import comb
 
-    from ..geometry.candidates import CANDIDATE_CHARACTERS
+    from ..geometry.candidates import CANDIDATE_CHARACTERS, POOL_ROUNDS
 
     search = plan.memory.search
     n_labels = comb(n_characters, search.set_size)
     sets = f"{n_labels:,} set{'s' * (n_labels != 1)} of {search.set_size}"
-    if search.pruned:
-        return f"{sets}, pruned to the sets of each sample's {min(CANDIDATE_CHARACTERS, n_characters)} best characters"
-    return f"{sets}, all weighed"
+    if not search.pruned:
+        return f"{sets}, all weighed"
+    pruned = f"{sets}, pruned to the sets of each sample's {min(CANDIDATE_CHARACTERS, n_characters)} best characters"
+    if n_characters <= CANDIDATE_CHARACTERS:  # every sample's list holds every set: no rounds (``pool_cost``)
+        return pruned
+    return f"{pruned}, then up to {POOL_ROUNDS} rounds in which neighbouring regions share their sets"
 
 
 def _plan_refusals(inputs: Inputs, req: SynthRequest, plan: JobPlan, warnings: list[str]) -> list[str]:

@@ -28,8 +28,9 @@ from ...geometry.regions import LIST_SETS
 #: The expected rounds: each sample weighs POOL_SETS_AT_20 sets (a region's list: LIST_SETS at any
 #: K, never more than the C(K, n_k) sets there are), over POOL_CHARACTERS_AT_20 characters (a
 #: region's list names a few), in POOL_EXPECTED_ROUNDS rounds (at most POOL_ROUNDS; the rounds stop
-#: on their forecast gain per pair of work, so the library decides: 2 on the faces and featured
-#: faces, 3 on the MakeHuman heads, 4 on the ICT identities at K = 50-200), with POOL_FITS_PER_SET
+#: on their forecast gain per pair of work, so the library decides: 2-3 on the faces (a round that
+#: only swaps weighs a third of a list), 2 on the featured faces, 3 on the MakeHuman heads, 4 on the
+#: ICT identities at K = 50-200), with POOL_FITS_PER_SET
 #: fits per sample and set (the lists' fits and each round's are kept for the later rounds; 1.0-2.0
 #: measured at K = 50). Sets of 3, both frame terms on.
 POOL_SETS_AT_20 = float(LIST_SETS)
@@ -61,7 +62,7 @@ class PoolCost:
     sets: float = 0.0  # the sets a sample weighs (a region's list)
     characters: float = 0.0  # the characters a region's list names
     rounds: float = 0.0
-    weighed: float = 0.0  # (sample, set) costs belief propagation weighs, over every round
+    weighed: float = 0.0  # (sample, set) costs the rounds weigh (their swaps and belief propagation), over every round
     fitted: float = 0.0  # (sample, set) fits made
     seconds: float = 0.0
 

@@ -53,7 +53,10 @@ class SharedPool(PrunedLists):
                 weighed=stats["weighed"] + weighed,
                 sets=max(stats["sets"], int(lists.count.max())),
             )
-            pick.add(res)
+            if only is None:
+                pick.add(res)
+            else:
+                pick.add_swaps(res.energy)
             gain = before - res.energy
             if gain > 1e-12 * abs(before):  # lower, beyond the rounding of fits made from other Gram blocks
                 pick.chosen, pick.cost, pick.energy = lists.sets[rows, res.labels], u[rows, res.labels], res.energy
@@ -123,9 +126,13 @@ class _RegionCosts:
         whole search, whichever Gram block it came from; not counted in ``fitted``)."""
         n, m, nk = sets.shape
         self._check(nk)
-        codes = sets.reshape(-1, nk).astype(np.int64) @ self.base ** np.arange(nk, dtype=np.int64)
+        codes = self._codes(sets.reshape(-1, nk))
         keys, first = np.unique(self._set_ids(codes) * n + np.repeat(np.arange(n), m), return_index=True)
         self.keys, self.costs = keys, np.asarray(unary, dtype=float).reshape(-1)[first]
+
+    def _codes(self, sets: np.ndarray) -> np.ndarray:
+        """(P,) one integer per sorted set of ``sets`` (P, n_k): sum c_i base^i."""
+        return sets.astype(np.int64) @ self.base ** np.arange(sets.shape[1], dtype=np.int64)
 
     def _check(self, nk: int) -> None:
         if float(self.base) ** nk >= 2.0**62:
@@ -140,7 +147,7 @@ class _RegionCosts:
         real = np.arange(m)[None, :] < lists.count[:, None]
         if only is not None:
             real = real & only
-        codes = sets[real].astype(np.int64) @ self.base ** np.arange(nk, dtype=np.int64)  # sum c_i base^i
+        codes = self._codes(sets[real])
         keys = self._set_ids(codes) * n + np.nonzero(real)[0]
         order = np.argsort(keys)  # searched in order: the kept keys are then read in order too
         keys = keys[order]
