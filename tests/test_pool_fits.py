@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 from importlib import import_module
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -216,3 +217,43 @@ def test_sets_too_many_for_64_bit_codes_are_refused_by_name(rounds):
     costs.base = 2**32  # as if the library held 2^32 - 1 characters
     with pytest.raises(ValueError, match=f"{2**32 - 1} characters in sets of {lists.sets.shape[2]}"):
         costs.of(lists)
+
+
+def _huge_library(k: int):
+    """``k`` characters on a small face (36 points) and a blend of them (the rounds' set codes are
+    (k + 1)^n_k: past 2^62 from k = 1,290 in sets of 6)."""
+    layout = procedural.face_layout(6, 6, eyeballs=False)
+    params = procedural.random_params(k, seed=1)
+    points = np.stack([procedural.character_points(layout, p) for p in params])
+    sculpt = np.einsum("k,knc->nc", np.random.default_rng(0).dirichlet(np.ones(k)), points)
+    return layout, points, sculpt
+
+
+@pytest.mark.slow  # 1,300 characters
+def test_a_library_too_large_for_the_rounds_set_codes_is_refused_with_what_to_do():
+    from blendsynth.errors import InputError
+    from blendsynth.model import CharacterSet
+
+    layout, points, sculpt = _huge_library(1300)
+    chars = CharacterSet.build([f"c{k}" for k in range(len(points))], list(points), layout.topology)
+    with pytest.raises(InputError, match=r"^1300 characters in sets of 6 .* use --set-size 5 or less, or fewer characters$"):
+        compose(chars, sculpt, SynthOptions(set_size=6, samples=40))
+
+
+@pytest.mark.slow  # 1,300 stages written and read
+def test_the_command_line_refuses_a_library_too_large_for_the_rounds_in_one_line_and_writes_nothing(tmp_path):
+    from usd_helpers import one_mesh_stage, run_cli
+
+    layout, points, sculpt = _huge_library(1300)
+    training = [one_mesh_stage(tmp_path / f"c{k}.usda", f"c{k}", layout.topology, {None: p}) for k, p in enumerate(points)]
+    target = one_mesh_stage(tmp_path / "sculpt.usda", "sculpt", layout.topology, {None: sculpt})
+    before = {p: Path(p).read_bytes() for p in (target, training[0])}
+    out = tmp_path / "out" / "New.usdc"
+    res = run_cli(
+        "synth", "--target", target, "--training", *training, "--output", str(out), "--set-size", "6", "--samples", "40", "--quiet"
+    )
+    assert res.returncode == 1, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "1300 characters in sets of 6" in lines[0] and "use --set-size 5 or less" in lines[0], lines
+    assert "internal error" not in res.stderr and "Traceback" not in res.stderr
+    assert not out.exists() and all(Path(p).read_bytes() == b for p, b in before.items())

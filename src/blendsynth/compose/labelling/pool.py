@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from ...errors import InputError
 from ...geometry.candidates import POOL_GAIN, POOL_ROUNDS, PoolSpace, _energy
 from ...geometry.bp import BPResult
 from ...geometry.regions import PADDING_COST, RegionLists, region_bp, region_lists, region_swaps, swap_labels
@@ -135,8 +136,14 @@ class _RegionCosts:
         return sets.astype(np.int64) @ self.base ** np.arange(sets.shape[1], dtype=np.int64)
 
     def _check(self, nk: int) -> None:
+        """Refuse sets whose codes (base^n_k of them) 64-bit integers do not hold, saying what does
+        (a library's size, not a fault: 1,290 characters in sets of 6, 5,400 in sets of 5)."""
         if float(self.base) ** nk >= 2.0**62:
-            raise ValueError(f"{self.base - 1} characters in sets of {nk} make more sets than 64-bit codes hold")
+            most = max(n for n in range(1, nk) if float(self.base) ** n < 2.0**62) if float(self.base) < 2.0**62 else 0
+            raise InputError(
+                f"{self.base - 1} characters in sets of {nk} make more sets than the pruned search's 64-bit set codes "
+                f"hold; use --set-size {most} or less, or fewer characters"
+            )
 
     def of(self, lists: RegionLists, only: np.ndarray | None = None) -> np.ndarray:
         """(S, M) every sample's cost of every label of its list (padded labels: ``PADDING_COST``);
