@@ -523,7 +523,13 @@ def plan_pool(r):
     search = flags[flags.index("--label-search") + 1] if "--label-search" in flags else "auto"
     size = int(flags[flags.index("--set-size") + 1]) if "--set-size" in flags else 3
     pruned = bool(r.get("pool")) or use_pruned(search, math.comb(r["characters"], min(size, r["characters"])))
-    return pool_cost(r["characters"], r["samples"], size, r["points"], pruned=pruned)
+
+    def on(flag):  # a frame term the flags leave on (a finite value, or the default)
+        return flag not in flags or math.isfinite(float(flags[flags.index(flag) + 1]))
+
+    return pool_cost(
+        r["characters"], r["samples"], size, r["points"], pruned, on("--transition-cost") and size > 1, on("--compare-positions-above")
+    )
 
 
 def print_pool(rows) -> None:

@@ -111,6 +111,22 @@ def test_the_plan_says_the_pruned_search_runs_its_rounds_where_they_run():
     assert words(40, label_search="exhaustive")[0] == "9,880 sets of 3, all weighed"
 
 
+def test_the_time_estimate_prices_the_rounds_with_the_frame_terms_the_options_leave_on():
+    import math
+
+    from blendsynth.job import search_size, time_estimate
+    from blendsynth.options import SynthOptions
+
+    def seconds(k, **kw):
+        return time_estimate(12_000, k, 6, 0.3, search=search_size(12_000, SynthOptions(**kw), k))
+
+    both, no_transitions = seconds(50), seconds(50, transition_cost=math.inf)
+    neither = seconds(50, transition_cost=math.inf, compare_positions_above=math.inf)
+    assert both < no_transitions < neither  # without the frame's terms the labelling has more boundaries to weigh
+    assert seconds(50, descriptor="uniform") > both  # the position term needs the edges descriptor
+    assert seconds(20) == seconds(20, transition_cost=math.inf)  # the exhaustive search has no rounds
+
+
 def test_the_estimates_count_what_the_label_search_holds_and_tries():
     from blendsynth.options import SynthOptions
     from blendsynth.job import memory_estimate, search_size, time_estimate

@@ -64,6 +64,8 @@ class SearchSize:
     set_size: int
     labels: int
     pruned: bool
+    transitions: bool = True  # the frame's transition term on (the options': the run may still turn it off)
+    positions: bool = True  # and its position term
 
     @property
     def faces(self) -> int:
@@ -78,7 +80,16 @@ def search_size(n_points: int, options: SynthOptions, n_characters: int) -> Sear
     pruned = use_pruned(options.label_search, labels)
     if pruned:
         labels = comb(min(CANDIDATE_CHARACTERS, n_characters), size)
-    return SearchSize(samples=min(options.samples, n_points), characters=n_characters, set_size=size, labels=labels, pruned=pruned)
+    return SearchSize(
+        samples=min(options.samples, n_points),
+        characters=n_characters,
+        set_size=size,
+        labels=labels,
+        pruned=pruned,
+        # as ``compose.settings`` turns them on, before it knows whether the characters share a frame
+        transitions=bool(math.isfinite(options.transition_cost) and size > 1),
+        positions=bool(math.isfinite(options.compare_positions_above) and "edges" in options.descriptor.split("+")),
+    )
 
 
 def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: float = 1.0, search: SearchSize | None = None) -> float:
@@ -171,7 +182,8 @@ def time_estimate(
         + TIME_PER_POINT_CHARACTER * n_points * n_characters
         + per_label * search.samples * search.labels
         + (
-            TIME_PRUNED_PER_SAMPLE * search.samples + pool_cost(n_characters, search.samples, search.set_size, n_points).seconds
+            TIME_PRUNED_PER_SAMPLE * search.samples
+            + pool_cost(n_characters, search.samples, search.set_size, n_points, True, search.transitions, search.positions).seconds
             if search.pruned
             else TIME_GRAM_POINT_PAIR * n_points * n_characters**2
         )
