@@ -193,7 +193,7 @@ def _run_rounds(rounds, monkeypatch, bp_gains: bool):
     assert pick.pool.fitted == len(pairs - own) < len(pairs)
     # the report's belief propagation is the last that ran: its iterations and its stop, whatever swapped after
     assert pick.iterations == rounds["pick"].iterations + 7 * len(calls) and pick.last.stop_reason == "max_iterations"
-    assert len(pick.energies) == len(rounds["pick"].energies) + pick.pool.rounds and pick.energies[-1] == pick.energy
+    assert len(pick.energies) == len(rounds["pick"].energies) + len(calls)  # its iterations' energies alone
     return pick.pool, calls, weighed
 
 

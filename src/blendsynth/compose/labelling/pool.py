@@ -54,10 +54,8 @@ class SharedPool(PrunedLists):
                 weighed=stats["weighed"] + weighed,
                 sets=max(stats["sets"], int(lists.count.max())),
             )
-            if only is None:
+            if only is None:  # a round that only swapped leaves the last propagation's iterations, energies and stop
                 pick.add(res)
-            else:
-                pick.add_swaps(res.energy)
             gain = before - res.energy
             if gain > 1e-12 * abs(before):  # lower, beyond the rounding of fits made from other Gram blocks
                 pick.chosen, pick.cost, pick.energy = lists.sets[rows, res.labels], u[rows, res.labels], res.energy

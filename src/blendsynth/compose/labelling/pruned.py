@@ -36,11 +36,6 @@ class Pick:
         self.energies += step.energies[1:]
         self.iterations, self.updates, self.last = self.iterations + step.iterations, self.updates + step.message_updates, step
 
-    def add_swaps(self, energy: float) -> None:
-        """A later step without belief propagation (a round that only swapped, ending at ``energy``):
-        its energy closes the history; the last belief propagation's iterations and stop stand."""
-        self.energies.append(energy)
-
 
 class PrunedLists(LabelSearch):
     """Per-sample lists of candidate sets; no lock and no imposed labels."""
