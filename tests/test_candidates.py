@@ -239,6 +239,21 @@ def test_a_warm_pruned_solve_of_an_edit_is_the_cold_one(library):
     assert np.allclose(warm.weights, cold.weights, atol=1e-9)  # (the interpolation's factorization was updated, not made anew)
 
 
+@pytest.mark.slow  # four pruned solves of the library
+def test_warm_re_solves_of_an_unchanged_sculpt_are_the_cold_solve_with_the_position_term_on(library):
+    from blendsynth.compose import Composer
+
+    chars, sculpt = library
+    options = SynthOptions(label_search="pruned")  # the position term on: candidates picked at a frame
+    composer = Composer(chars, options)
+    cold = composer.compose(sculpt)
+    assert cold.report.frame_shift is not None
+    for _ in range(3):  # each re-solve picks the cold solve's candidates, not the last solve's refined frame's
+        warm = composer.compose(sculpt, warm=True)
+        assert warm.report.bp_energy == cold.report.bp_energy and warm.report.n_unary_solved == 0
+        assert np.array_equal(warm.subsets, cold.subsets) and np.array_equal(warm.labels, cold.labels)
+
+
 @pytest.mark.kernels
 @pytest.mark.parametrize("set_size", [1, 2, pytest.param(4, marks=pytest.mark.slow)])  # 4: the numpy fit of every face of every set
 def test_the_region_rounds_run_with_any_set_size_and_keep_the_weights_convex(set_size, monkeypatch):

@@ -217,10 +217,11 @@ class Composer:
         if prev is not None and prev.frame is not None and remade(prev, forms.linear, forms.constant, forms.touched):
             # most samples are fitted again anyway: take the frame a cold solve finds (not the last
             # one), so the problems, and from them the labelling (BP starts afresh), are the cold solve's
-            prev = replace(prev, frame=None)
+            prev = replace(prev, frame=None, picked_at=None)
         held = None if prev is None else prev.frame
         if self.settings.pruned:  # each sample's problem restricted to its candidate characters
-            problem = restrict(layout, forms, target, self.settings.local_space, start_frame(layout, held, target, neutrals))
+            picked = None if prev is None else prev.picked_at
+            problem = restrict(layout, forms, target, self.settings.local_space, start_frame(layout, picked, target, neutrals))
         else:
             problem = Problem(
                 gram=layout.gram, linear=forms.linear, constant=forms.constant, moving=forms.moving, space=self.settings.space

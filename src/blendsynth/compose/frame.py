@@ -15,11 +15,18 @@ from .unary import fits
 
 
 def start_frame(layout: Layout, held: np.ndarray | None, target: np.ndarray, neutrals: np.ndarray) -> np.ndarray | None:
-    """The frame the pruned search picks its candidates at: the last solve's (``held``), else
-    ``frame_shift``'s; None without the position term."""
+    """The frame the pruned search picks its candidates at: ``frame_shift``'s, as a cold solve
+    picks them, or the last solve's pick (``held``) where this sculpt's start is within the
+    term's hold of it (an edit that leaves the frame: the same candidates, so the samples it did
+    not touch keep their fits); None without the position term. So a warm solve of an unchanged
+    sculpt picks the cold solve's candidates (picking them at the last solve's refined frame
+    instead moved each re-solve's labelling: 3.947, 3.837, 3.907 on a K = 30 case)."""
     if layout.positions is None:
         return None
-    return held if held is not None else frame_shift(target, neutrals)
+    start = frame_shift(target, neutrals)
+    if held is not None and np.abs(start - held).max() <= layout.positions.hold:
+        return held
+    return start
 
 
 def at_frame(

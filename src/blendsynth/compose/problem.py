@@ -97,6 +97,7 @@ class Problem:
     space: LabelSpace
     cand: np.ndarray | None = None  # (S, T)
     shift: np.ndarray | None = None
+    picked_at: np.ndarray | None = None  # the frame ``cand`` were picked at (``frame.start_frame``)
 
 
 @dataclass(frozen=True)
@@ -149,7 +150,7 @@ def restrict(layout: Layout, forms: Forms, target: np.ndarray, space: LabelSpace
     (``space``: the sets over them)."""
     cand = _candidates(layout, forms.linear, forms.constant, target, start)
     gram, linear, moving = restricted(layout, cand, forms.linear, forms.moving)
-    return Problem(gram=gram, linear=linear, constant=forms.constant, moving=moving, space=space, cand=cand)
+    return Problem(gram=gram, linear=linear, constant=forms.constant, moving=moving, space=space, cand=cand, picked_at=start)
 
 
 def over_characters(

@@ -42,6 +42,7 @@ class Warm:
 
     forms: Moments | None  # when the transition term is on
     frame: np.ndarray | None  # the frame translation of the position term
+    picked_at: np.ndarray | None  # the frame the pruned search picked its candidates at
     sculpt_forms: SculptForms
     unary: UnaryCache
     labelling: BPResult | None  # the sequential schedule's last state
@@ -91,6 +92,7 @@ def left_by(forms: Forms, problem: Problem, unary: np.ndarray, bp: BPResult, int
     return Warm(
         forms=moments,
         frame=problem.shift,
+        picked_at=problem.picked_at,
         sculpt_forms=SculptForms(linear=forms.linear, constant=forms.constant),
         unary=UnaryCache(linear=problem.linear, constant=problem.constant, sets=problem.cand, unary=unary),
         labelling=bp if bp.state is not None else None,

@@ -16,7 +16,11 @@ neutral's proximity term and the expressions' systems depend on the topology
 and the characters only). A warm solve gives the composition a cold ``synth``
 of the same sculpt gives, except where BP can reach labellings of equal
 energy from its previous state (exact ties: e.g. spheres of several radii,
-any blend of which is a sphere); the energy is then the same to rounding.
+any blend of which is a sphere); the energy is then the same to rounding. With
+the position term on, an edit that leaves the frame within the term's hold keeps
+the last solve's frame (and the pruned search its candidates), so only the
+samples it touched are fitted again; a re-solve of an unchanged sculpt is the
+cold solve's.
 """
 
 from __future__ import annotations
