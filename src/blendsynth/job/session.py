@@ -19,8 +19,8 @@ energy from its previous state (exact ties: e.g. spheres of several radii,
 any blend of which is a sphere); the energy is then the same to rounding. With
 the position term on, an edit that leaves the frame within the term's hold keeps
 the last solve's frame (and the pruned search its candidates), so only the
-samples it touched are fitted again; a re-solve of an unchanged sculpt is the
-cold solve's.
+samples it touched are fitted again; re-solving the sculpt just solved gives
+that solve again (the cold solve's where it was solved cold or as a new sculpt).
 """
 
 from __future__ import annotations
