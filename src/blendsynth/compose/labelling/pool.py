@@ -45,29 +45,31 @@ class SharedPool(PrunedLists):
             only = None if propagate else swap_labels(lists)  # the swaps' sets alone: nothing else is weighed
             u = costs.of(lists, only)
             before = _energy(u, edges, lists.sets, self.settings.options.alpha, lists.index(pick.chosen))
-            res, propagate = self._round(u, edges, lists, propagate)
+            labels, energy, bp, propagate = self._round(u, edges, lists, propagate)
             weighed = int(lists.count.sum()) if only is None else int(only.sum())
             stats.update(
                 rounds=r + 1,
-                propagated=stats["propagated"] + (only is None),
+                propagated=stats["propagated"] + (bp is not None),
                 samples=stats["samples"] + n,
                 weighed=stats["weighed"] + weighed,
                 sets=max(stats["sets"], int(lists.count.max())),
             )
-            if only is None:  # a round that only swapped leaves the last propagation's iterations, energies and stop
-                pick.add(res)
-            gain = before - res.energy
+            if bp is not None:  # a round that only swapped leaves the last propagation's iterations, energies and stop
+                pick.add(bp)
+            gain = before - energy
             if gain > 1e-12 * abs(before):  # lower, beyond the rounding of fits made from other Gram blocks
-                pick.chosen, pick.cost, pick.energy = lists.sets[rows, res.labels], u[rows, res.labels], res.energy
+                pick.chosen, pick.cost, pick.energy = lists.sets[rows, labels], u[rows, labels], energy
             if not worth.another(gain / abs(before) if before else 0.0, weighed + costs.fitted - fitted):
                 break
         pick.pool = PoolStats(**stats, fitted=costs.fitted, seconds=time.perf_counter() - t0)
         return pick
 
-    def _round(self, u: np.ndarray, edges: np.ndarray, lists: RegionLists, propagate: bool) -> tuple[BPResult, bool]:
+    def _round(
+        self, u: np.ndarray, edges: np.ndarray, lists: RegionLists, propagate: bool
+    ) -> tuple[np.ndarray, float, BPResult | None, bool]:
         """One round from the labelling (every sample's label 0, its region's set): the regions'
-        swaps, then, when ``propagate``, belief propagation from them; and whether the next round
-        propagates: after a round whose belief propagation ended no lower than its swaps, the next
+        swaps, then, when ``propagate``, belief propagation from them; (the round's labels, their
+        energy, its belief propagation or None, whether the next round propagates): after a round whose belief propagation ended no lower than its swaps, the next
         round only swaps, weighing and fitting only the swaps' sets, and the one after propagates
         again (decision 016: on the benchmark's faces it never ends lower; on ICT identities at
         K = 20 it did in the third round, not in the second, which swapping only from then on missed)."""
@@ -75,9 +77,9 @@ class SharedPool(PrunedLists):
         swapped = region_swaps(u, edges, lists, alpha)  # no higher than the start: BP keeps it unless it finds lower
         e = _energy(u, edges, lists.sets, alpha, swapped)
         if not propagate:
-            return BPResult(labels=swapped, energy=e, energies=[e], converged=True, stop_reason="converged"), True
+            return swapped, e, None, True
         res = region_bp(u, edges, lists, alpha, swapped, max_iterations=self.settings.options.bp_iterations)
-        return res, res.energy < e
+        return res.labels, res.energy, res, res.energy < e
 
 
 class _Worth:
@@ -152,8 +154,8 @@ class _RegionCosts:
         real = np.arange(m)[None, :] < lists.count[:, None]
         if only is not None:
             real = real & only
-        codes = self._codes(sets[real])
-        keys = self._set_ids(codes) * n + np.nonzero(real)[0]
+        wanted = sets[real]  # (P, n_k) the real labels' sets, sample by sample
+        keys = self._set_ids(self._codes(wanted)) * n + np.nonzero(real)[0]
         order = np.argsort(keys)  # searched in order: the kept keys are then read in order too
         keys = keys[order]
         at = np.minimum(np.searchsorted(self.keys, keys), max(len(self.keys) - 1, 0))
@@ -161,7 +163,7 @@ class _RegionCosts:
         if not known.all():
             missing = np.flatnonzero(~known)
             first = missing[np.r_[True, keys[missing[1:]] != keys[missing[:-1]]]]  # each new key once, sorted
-            self._fit(keys[first], sets[real][order[first]])
+            self._fit(keys[first], wanted[order[first]])
             at = np.searchsorted(self.keys, keys)
         found = np.empty(len(keys))
         found[order] = self.costs[at]
