@@ -14,8 +14,8 @@ from blendsynth.geometry.candidates import (
     SubGram,
     candidate_characters,
     candidate_sets,
-    list_bp,
 )
+from blendsynth.geometry.regions import list_bp
 from test_bp import tree_dp
 
 
@@ -47,6 +47,25 @@ def test_list_bp_is_exact_on_trees_with_each_node_its_own_characters(shape, k, t
         _, want = list_tree_dp(unary, edges, sets, alpha)
         assert res.energy == pytest.approx(want, rel=1e-6)
         assert res.converged
+
+
+@pytest.mark.kernels
+def test_list_bp_on_a_loopy_grid_ends_at_the_same_bits_compiled_or_not(monkeypatch):
+    from blendsynth.geometry import kernels
+
+    rng = np.random.default_rng(3)
+    rows, cols = 6, 7
+    at = np.arange(rows * cols).reshape(rows, cols)
+    edges = np.concatenate([np.stack([at[:, :-1].ravel(), at[:, 1:].ravel()], 1), np.stack([at[:-1].ravel(), at[1:].ravel()], 1)])
+    chars = np.stack([rng.permutation(12)[:6] for _ in range(rows * cols)])
+    sets = candidate_sets(chars, 3)
+    unary = rng.random((rows * cols, sets.shape[1])) * 2
+    runs = [list_bp(unary, edges, sets, chars, 0.3, max_iterations=30)]
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    runs.append(list_bp(unary, edges, sets, chars, 0.3, max_iterations=30))
+    a, b = runs
+    assert np.array_equal(a.labels, b.labels) and a.energies == b.energies and a.message_updates == b.message_updates
+    assert a.iterations > 1 and len(set(a.energies)) > 1  # a loopy graph that BP works on, not one pass
 
 
 @pytest.mark.kernels

@@ -11,10 +11,10 @@ large-label MRFs are (per-node label lists):
   keep mostly the same characters and can agree on a set);
 - ``candidate_sets``: its labels are the n_k-subsets of those, C(T, n_k) of them
   (56 for T = 8, n_k = 3), fitted exactly as the exhaustive search fits every set;
-- ``list_bp``: min-sum belief propagation with each node's own label list; the
+- ``regions.list_bp``: min-sum belief propagation with each node's own label list; the
   cost between two neighbours' labels is the same set Hamming distance
-  (2 (n_k - |p & q|)), computed once per edge between the two lists (character
-  sets as bit masks), never as a labels x labels table.
+  (2 (n_k - |p & q|)), never as a labels x labels table (its loop, ``_run``, and its
+  numpy messages, ``_ListMessages``, are here).
 
 Memory and time are then linear in the number of samples and edges and in K
 only through the (S, K) single-character costs.
@@ -225,7 +225,7 @@ def _directed(edges: np.ndarray):
 
 
 class _ListMessages:
-    """The directed messages of ``list_bp`` over ``edges`` (both ways: column e is s -> t,
+    """The directed messages of ``regions.list_bp`` where the kernel is not built over ``edges`` (both ways: column e is s -> t,
     column e + E is t -> s) and, per message, receiver label and o, the ids of the
     o-subsets of the receiver label's characters that the sender also has (its
     ``_LocalLattice`` ids; the padding id where the sender lacks one)."""
@@ -289,32 +289,8 @@ class PoolSpace:
         return len(self.subsets)
 
 
-def list_bp(
-    unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.ndarray, alpha: float, *, max_iterations: int = 60, on_iteration=None
-) -> BPResult:
-    """Min-sum belief propagation with a label list per node (sequential, in colour order).
-
-    unary : (S, M) each node's cost of each of its own labels
-    edges : (E, 2) the graph
-    sets : (S, M, n_k) each node's labels as character sets; chars : (S, T) its candidate
-        characters (its labels are the n_k-subsets of them, in ``candidate_sets`` order)
-
-    The message from s to t at t's label q is min over s's labels p of b_s(p) + alpha h(p, q),
-    h = 2 (n_k - |p & q|): with the minima of b_s over the labels containing each of s's
-    o-subsets of characters (the lattice trick of ``LabelSpace.min_convolve``, on s's own T
-    characters), it is the least of min b_s + 2 alpha n_k and, for each o-subset of q's
-    characters that s also has, that minimum + 2 alpha (n_k - o): O(M n_k^2) per message
-    instead of M^2. One iteration visits the colours forward then backward; a node of the
-    colour sends to all its neighbours, so each message sees its sender's newest belief;
-    nodes whose incoming messages all moved by less than the tolerance stay clean. After
-    every iteration the argmin-belief labelling is scored; at the end it is polished by
-    iterated conditional modes; the lowest-energy labelling seen is returned.
-    """
-    return _run(unary, edges, sets, lambda e: _ListMessages(e, sets, chars, alpha), alpha, max_iterations, on_iteration)
-
-
 def _run(unary, edges, sets, make_messages, alpha: float, max_iterations: int, on_iteration=None, start=None) -> BPResult:
-    """The sequential loop of ``list_bp`` and ``regions.region_bp``: ``make_messages(edges)`` makes the message
+    """The sequential loop of ``regions.list_bp`` and ``regions.region_bp``: ``make_messages(edges)`` makes the message
     object (src, dst, rev, send); ``start`` (S,) a labelling to keep if nothing beats it."""
     t0 = time.perf_counter()
     unary = np.asarray(unary, dtype=np.float64)

@@ -8,7 +8,8 @@ boundary sample could not do: commit d603f02), while the lists stay as long as a
 boundaries, not as the whole labelling's (the shared pool weighed every set at every sample: its
 cost grew with the library's boundaries, 1,900 sets at K = 50 on ICT identities).
 
-``region_bp`` is ``list_bp``'s loop over those lists: the message from s to t at t's set q is the
+``list_bp`` (the first step's) is belief propagation over each sample's own list, each sample a
+region of its own; ``region_bp`` is the same loop over the regions' lists: the message from s to t at t's set q is the
 least of min b_s + 2 alpha n_k and, for each o-subset of q, the minimum of b_s over s's labels
 holding it + 2 alpha (n_k - o) (the lattice of ``LabelSpace.min_convolve``, one per region: the
 o-subsets of its list's sets), O(M n_k^2) per message; compiled in ``_bp_kernel.region_messages``,
@@ -29,7 +30,7 @@ from scipy.sparse.csgraph import connected_components
 
 from . import kernels
 from .bp import BPResult, greedy_coloring
-from .candidates import _directed, _run, _update
+from .candidates import _directed, _ListMessages, _run, _update
 
 #: The most sets a region's list holds (its parts in order: its set, the sets between it and its
 #: neighbours, its and its neighbours' samples' best own sets, the sets chosen elsewhere), so a
@@ -286,6 +287,36 @@ class _RegionMessages:
             got = np.where(keys[hit] == want, mins[hit], np.float32(np.inf)).min(axis=2)
             np.minimum(out, got + self.constants[o], out=out)
         return out - out.min(axis=1, keepdims=True)
+
+
+def list_bp(
+    unary: np.ndarray, edges: np.ndarray, sets: np.ndarray, chars: np.ndarray, alpha: float, *, max_iterations: int = 60, on_iteration=None
+) -> BPResult:
+    """Min-sum belief propagation with a label list per node (sequential, in colour order): the
+    pruned search's first step.
+
+    unary : (S, M) each node's cost of each of its own labels
+    edges : (E, 2) the graph
+    sets : (S, M, n_k) each node's labels as character sets; chars : (S, T) its candidate
+        characters (its labels are the n_k-subsets of them, in ``candidate_sets`` order)
+
+    The message from s to t at t's label q is min over s's labels p of b_s(p) + alpha h(p, q),
+    h = 2 (n_k - |p & q|): the least of min b_s + 2 alpha n_k and, for each o-subset of q's
+    characters that s's labels also hold, their minimum of b_s + 2 alpha (n_k - o) (the lattice
+    of ``LabelSpace.min_convolve``), O(M n_k^2) per message instead of M^2. Compiled, each node
+    is a region of its own of ``region_bp``'s messages; without the kernel, the numpy lattice on
+    each node's T characters (``candidates._ListMessages``: the region messages' numpy path
+    sorts, slower than it); the same bits either way. One iteration visits the colours forward
+    then backward; a node of the colour sends to all its neighbours, so each message sees its
+    sender's newest belief; nodes whose incoming messages all moved by less than the tolerance
+    stay clean. After every iteration the argmin-belief labelling is scored; at the end it is
+    polished by iterated conditional modes; the lowest-energy labelling seen is returned.
+    """
+    n, m, nk = sets.shape
+    if kernels.get("_bp_kernel") is None or nk > REGION_LEVELS:
+        return _run(unary, edges, sets, lambda e: _ListMessages(e, sets, chars, alpha), alpha, max_iterations, on_iteration)
+    lists = RegionLists(region=np.arange(n, dtype=np.int64), sets=sets, count=np.full(n, m, dtype=np.int64))
+    return _run(unary, edges, sets, lambda e: _RegionMessages(e, lists, alpha), alpha, max_iterations, on_iteration)
 
 
 def region_bp(

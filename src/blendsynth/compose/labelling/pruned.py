@@ -11,7 +11,8 @@ import numpy as np
 
 from ...errors import InputError
 from ...geometry.bp import BPResult, LabelSpace
-from ...geometry.candidates import candidate_sets, list_bp
+from ...geometry.candidates import candidate_sets
+from ...geometry.regions import list_bp
 from ...model import PoolStats
 from ..problem import Problem, over_characters
 from ..warm import Warm
