@@ -120,7 +120,7 @@ def memory_estimate(n_points: int, n_characters: int, shapes: int = 0, support: 
 #: + TIME_PER_POINT_CHARACTER * n * K (reading, the forms, the fits) + TIME_PER_SAMPLE_LABEL per
 #: sample and candidate set weighed + TIME_PRUNED_PER_SAMPLE per sample for the pruned search's
 #: own lists (and what else a pruned job spends beyond the other terms: fitted to the whole jobs'
-#: walls, about twice the lists' own step), and its region rounds' ``compose.labelling.cost.pool_cost`` + TIME_PER_SHAPE_POINT
+#: walls), and its region rounds' ``compose.labelling.cost.pool_cost`` + TIME_PER_SHAPE_POINT
 #: per point of every shape (its integration over the mesh)
 #: + TIME_PER_SHAPE_POINT_CHARACTER per moving point of every shape, for every character (reading
 #: and blending it) + TIME_PER_MASK_BYTE of mask pixels decoded (as stored: side^2 x channels x
@@ -131,7 +131,7 @@ TIME_BASE = 0.75
 TIME_PER_POINT = 1.9e-5
 TIME_PER_POINT_CHARACTER = 8e-7
 TIME_PER_SAMPLE_LABEL = 6.5e-7
-TIME_PRUNED_PER_SAMPLE = 6.0e-4
+TIME_PRUNED_PER_SAMPLE = 3.8e-4
 TIME_PER_SHAPE_POINT = 2.5e-7
 TIME_PER_SHAPE_POINT_CHARACTER = 5.5e-8
 TIME_PER_MASK_BYTE = 8e-9
