@@ -68,6 +68,34 @@ def test_list_bp_on_a_loopy_grid_ends_at_the_same_bits_compiled_or_not(monkeypat
     assert a.iterations > 1 and len(set(a.energies)) > 1  # a loopy graph that BP works on, not one pass
 
 
+#: Two sets of six characters (of 1,830: the largest character 1,829) whose set codes sum c_i 1831^i
+#: differ by exactly 2^64, so in 64-bit integers they wrap to one code (a hostile review).
+WRAPPING_SIXES = ([0, 206, 353, 767, 899, 1154], [253, 254, 255, 256, 257, 258])
+
+
+@pytest.mark.kernels
+def test_list_bp_over_sets_of_six_of_1830_characters_ends_at_the_same_bits_compiled_or_not(monkeypatch):
+    from blendsynth.geometry import kernels
+    from blendsynth.geometry.regions import set_codes
+
+    a, b = WRAPPING_SIXES
+    assert sum((x - y) * 1831**i for i, (x, y) in enumerate(zip(a, b))) == 2**64  # the same code modulo 2^64
+    chars = np.array([a + [1000], b + [1001], [1829, 1, 2, 3, 4, 5, 6]])  # 1829: the codes' base is 1831
+    sets = candidate_sets(chars, 6)
+    assert len(np.unique(set_codes(sets.reshape(-1, 6)))) == len(np.unique(sets.reshape(-1, 6), axis=0))  # every set its own code
+    edges = np.array([[0, 1], [1, 2]])
+    unary = np.full((3, 7), 0.5)
+    unary[0] = 1.0
+    unary[0, (sets[0] == a).all(axis=1)] = 0.0  # the first sample wants a
+    unary[1, (sets[1] == b).all(axis=1)] = 0.6  # b, dearer at the second, shares no character with a
+    runs = [list_bp(unary, edges, sets, chars, 0.01, max_iterations=1)]
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    runs.append(list_bp(unary, edges, sets, chars, 0.01, max_iterations=1))
+    compiled, numpy_path = runs
+    assert compiled.energies == numpy_path.energies == [1.24, 1.24]  # b is never taken as shared with a
+    assert compiled.message_updates == numpy_path.message_updates and np.array_equal(compiled.labels, numpy_path.labels)
+
+
 @pytest.mark.kernels
 @pytest.mark.parametrize("shape, nk", [("chain", 3), ("tree", 2), ("tree", 3)])
 def test_region_bp_is_exact_on_trees_and_never_ends_above_its_start(shape, nk):
