@@ -206,8 +206,15 @@ def set_codes(sets: np.ndarray) -> np.ndarray:
 
 
 def _codes(sets: np.ndarray, base: int) -> np.ndarray:
-    """Integer codes of sorted character sets (..., o): sum c_i base^i."""
-    powers = base ** np.arange(sets.shape[-1], dtype=np.int64)
+    """Integer codes of sorted character sets (..., o): sum c_i base^i; where base^o passes 64-bit
+    integers (sets of six of 1,448 characters or more), the sets' ranks in that order instead (the
+    sums wrapped: two sets of six of 1,830 characters had one code, so the compiled messages took
+    them as one set)."""
+    o = sets.shape[-1]
+    if base**o > np.iinfo(np.int64).max:  # last place first: the order of the sums
+        _, rank = np.unique(sets.reshape(-1, o)[:, ::-1], axis=0, return_inverse=True)
+        return rank.reshape(sets.shape[:-1]).astype(np.int64)
+    powers = base ** np.arange(o, dtype=np.int64)
     out = np.zeros(sets.shape[:-1], dtype=np.int64)
     for i, power in enumerate(powers):  # a place at a time: a sum over a short last axis is slow
         out += sets[..., i].astype(np.int64) * power
