@@ -97,6 +97,34 @@ def test_list_bp_over_sets_of_six_of_1830_characters_ends_at_the_same_bits_compi
 
 
 @pytest.mark.kernels
+@pytest.mark.parametrize("case", ["a NaN cost", "a smoothness past float32"])
+def test_list_bp_with_a_nan_in_its_beliefs_is_the_same_compiled_or_not(case, monkeypatch):
+    """The compiled minima skipped a NaN (a < min is false) where numpy's min() is NaN, and its
+    largest change skipped one where numpy's max() is NaN (a hostile review)."""
+    from blendsynth.geometry import kernels
+
+    rng = np.random.default_rng(11)
+    rows, cols = 4, 5
+    at = np.arange(rows * cols).reshape(rows, cols)
+    edges = np.concatenate([np.stack([at[:, :-1].ravel(), at[:, 1:].ravel()], 1), np.stack([at[:-1].ravel(), at[1:].ravel()], 1)])
+    chars = np.stack([rng.permutation(rng.permutation(20)[:9])[:6] for _ in range(rows * cols)])
+    sets = candidate_sets(chars, 3)
+    unary = rng.random((rows * cols, sets.shape[1]))
+    alpha = 0.3
+    if case == "a NaN cost":
+        unary[3, 5] = np.nan
+    else:
+        alpha = 1e38  # 2 alpha n_k is inf in float32, the beliefs' sums inf - inf
+    with np.errstate(invalid="ignore", over="ignore"):
+        runs = [list_bp(unary, edges, sets, chars, alpha)]
+        monkeypatch.setattr(kernels, "ENABLED", False)
+        runs.append(list_bp(unary, edges, sets, chars, alpha))
+    a, b = runs
+    assert np.array_equal(a.energies, b.energies, equal_nan=True) and np.array_equal(a.labels, b.labels)
+    assert (a.message_updates, a.iterations) == (b.message_updates, b.iterations)
+
+
+@pytest.mark.kernels
 @pytest.mark.parametrize("shape, nk", [("chain", 3), ("tree", 2), ("tree", 3)])
 def test_region_bp_is_exact_on_trees_and_never_ends_above_its_start(shape, nk):
     from blendsynth.geometry.candidates import _energy
