@@ -274,8 +274,8 @@ static void region_row(const RegionLevels *t, const float *a, float *o_, int64_t
     const float *c = t->c;
     float *mins = t->mins;
     float amin = INFINITY;
-    for (Py_ssize_t l = 0; l < ms; l++)
-        if (a[l] < amin) amin = a[l];
+    for (Py_ssize_t l = 0; l < ms; l++) /* a NaN is the minimum, as numpy's min(): its message is NaN throughout */
+        if (a[l] < amin || a[l] != a[l]) amin = a[l];
     const float top = amin + c[0];
     for (Py_ssize_t l = 0; l < md; l++) o_[l] = top;
     /* a label with a + c[o] >= top gives no receiver less than top at level o, nor does any
@@ -446,7 +446,7 @@ static PyObject *region_update(PyObject *self, PyObject *args)
                 mc[l] = o_[l];
                 dr[l] = d;
                 d = fabsf(d);
-                if (d > most) most = d;
+                if (d > most || d != d) most = d; /* NaN as numpy's max() */
             }
             mo[i] = most;
         }
