@@ -103,6 +103,8 @@ def test_list_bp_with_a_nan_in_its_beliefs_is_the_same_compiled_or_not(case, mon
     largest change skipped one where numpy's max() is NaN (a hostile review)."""
     from blendsynth.geometry import kernels
 
+    if kernels.get("_bp_kernel") is None:
+        pytest.skip("the kernels are not built or are switched off")
     rng = np.random.default_rng(11)
     rows, cols = 4, 5
     at = np.arange(rows * cols).reshape(rows, cols)
