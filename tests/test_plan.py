@@ -127,6 +127,22 @@ def test_the_time_estimate_prices_the_rounds_with_the_frame_terms_the_options_le
     assert seconds(20) == seconds(20, transition_cost=math.inf)  # the exhaustive search has no rounds
 
 
+def test_the_time_estimate_prices_the_pruned_search_on_the_numpy_path_where_no_kernel_is_built(monkeypatch):
+    from blendsynth.geometry import kernels
+    from blendsynth.job import search_size, time_estimate
+    from blendsynth.options import SynthOptions
+
+    def seconds(k):
+        return time_estimate(12_000, k, 6, 0.3, search=search_size(12_000, SynthOptions(), k))
+
+    compiled = {k: seconds(k) for k in (10, 50, 200)}
+    monkeypatch.setattr(kernels, "ENABLED", False)
+    numpy_path = {k: seconds(k) for k in (10, 50, 200)}
+    # without the kernels the pruned rounds took 8-13x as long (K = 50-200): several seconds more
+    assert numpy_path[50] > compiled[50] + 5.0 and numpy_path[200] > compiled[200] + 5.0
+    assert numpy_path[10] - compiled[10] < 1.0  # the exhaustive search at K = 10 has no rounds
+
+
 def test_the_estimates_count_what_the_label_search_holds_and_tries():
     from blendsynth.options import SynthOptions
     from blendsynth.job import memory_estimate, search_size, time_estimate

@@ -140,6 +140,13 @@ TIME_PER_MASK_BYTE = 8e-9
 #: compiled kernel) take the numpy path, TIME_PER_SAMPLE_LABEL_FACE for each of the 2^n_k - 1 faces
 #: of the simplex it tries (bench/scaling.py's set-size rows, n_k = 4 and 5 at K = 10).
 TIME_PER_SAMPLE_LABEL_FACE = 6.5e-7
+#: ... without the compiled belief propagation (no C compiler, or BLENDSYNTH_KERNELS=0) the pruned
+#: search's first step runs the numpy lattice (TIME_PRUNED_PER_SAMPLE_NUMPY per sample, as fitted
+#: while it did) and its rounds the numpy region messages and fits: POOL_NUMPY_FACTOR x their
+#: compiled ``pool_cost`` (the jobs without the kernels against the plan's rounds at K = 50-200:
+#: decision 018).
+TIME_PRUNED_PER_SAMPLE_NUMPY = 6.0e-4
+POOL_NUMPY_FACTOR = 12.0
 #: ... the exhaustive search forms every sample's (K, K) Gram matrix from every site's:
 #: TIME_GRAM_POINT_PAIR per point and pair of characters (--set-size 1 at K = 120: most of the job).
 #: The figures behind these and the masks' rows are in decision 018 (issue 37).
@@ -176,14 +183,17 @@ def time_estimate(
     search = search or search_size(n_points, SynthOptions(), n_characters)
     compiled = search.set_size <= 3 and kernels.get("_simplex_kernel") is not None
     per_label = TIME_PER_SAMPLE_LABEL if compiled else TIME_PER_SAMPLE_LABEL_FACE * search.faces
+    messages = kernels.get("_bp_kernel") is not None
+    per_sample, pool_factor = (TIME_PRUNED_PER_SAMPLE, 1.0) if messages else (TIME_PRUNED_PER_SAMPLE_NUMPY, POOL_NUMPY_FACTOR)
     return (
         TIME_BASE
         + TIME_PER_POINT * n_points
         + TIME_PER_POINT_CHARACTER * n_points * n_characters
         + per_label * search.samples * search.labels
         + (
-            TIME_PRUNED_PER_SAMPLE * search.samples
-            + pool_cost(n_characters, search.samples, search.set_size, n_points, True, search.transitions, search.positions).seconds
+            per_sample * search.samples
+            + pool_factor
+            * pool_cost(n_characters, search.samples, search.set_size, n_points, True, search.transitions, search.positions).seconds
             if search.pruned
             else TIME_GRAM_POINT_PAIR * n_points * n_characters**2
         )
