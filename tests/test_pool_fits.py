@@ -230,10 +230,15 @@ def _huge_library(k: int):
 
 
 @pytest.mark.slow  # 1,300 characters
-def test_a_library_too_large_for_the_rounds_set_codes_is_refused_with_what_to_do():
+def test_a_library_too_large_for_the_rounds_set_codes_is_refused_with_what_to_do_before_the_first_step(monkeypatch):
+    from blendsynth.compose.labelling import pruned
     from blendsynth.errors import InputError
     from blendsynth.model import CharacterSet
 
+    def first_step(*args, **kwargs):
+        raise AssertionError("the first step ran before the refusal")
+
+    monkeypatch.setattr(pruned, "list_bp", first_step)  # refused as the search is settled, not after its lists
     layout, points, sculpt = _huge_library(1300)
     chars = CharacterSet.build([f"c{k}" for k in range(len(points))], list(points), layout.topology)
     with pytest.raises(InputError, match=r"^1300 characters in sets of 6 .* use --set-size 5 or less, or fewer characters$"):

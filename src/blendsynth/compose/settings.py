@@ -40,6 +40,8 @@ def settle(characters: CharacterSet, options: SynthOptions) -> Settings:
     space = LabelSpace(n_characters=k, set_size=options.set_size)
     pruned = use_pruned(options.label_search, space.n_labels)
     local_space = LabelSpace(n_characters=min(CANDIDATE_CHARACTERS, k), set_size=min(options.set_size, CANDIDATE_CHARACTERS, k))
+    if pruned:
+        refuse_set_codes(k, local_space.set_size)  # before the fits and the lists, not in the rounds after them
     if pruned and options.bp_schedule != "sequential":
         raise InputError("the pruned label search runs the sequential schedule only; use --label-search exhaustive")
     if pruned and options.label_search == "auto":
@@ -58,6 +60,19 @@ def settle(characters: CharacterSet, options: SynthOptions) -> Settings:
         positions=positions,
         notes=tuple(notes),
     )
+
+
+def refuse_set_codes(n_characters: int, set_size: int) -> None:
+    """Refuse a pruned search whose region rounds' set codes ((K + 1)^n_k of them, one integer a set)
+    64-bit integers do not hold, saying what does (a library's size, not a fault: 1,290 characters
+    in sets of 6, 5,400 in sets of 5)."""
+    base = float(n_characters + 1)
+    if base**set_size >= 2.0**62:
+        most = max(n for n in range(1, set_size) if base**n < 2.0**62) if base < 2.0**62 else 0
+        raise InputError(
+            f"{n_characters} characters in sets of {set_size} make more sets than the pruned search's 64-bit set codes "
+            f"hold; use --set-size {most} or less, or fewer characters"
+        )
 
 
 def _frame_terms(characters: CharacterSet, options: SynthOptions, notes: list[str]) -> tuple[bool, bool]:

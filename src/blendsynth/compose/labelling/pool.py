@@ -16,12 +16,12 @@ import time
 
 import numpy as np
 
-from ...errors import InputError
 from ...geometry.candidates import POOL_GAIN, POOL_ROUNDS, PoolSpace, _energy
 from ...geometry.bp import BPResult
 from ...geometry.regions import PADDING_COST, RegionLists, region_bp, region_lists, region_swaps, swap_labels
 from ...model import PoolStats
 from ..problem import over_characters
+from ..settings import refuse_set_codes
 from ..unary import unary_costs
 from .base import LabellingTask
 from .pruned import Pick, PrunedLists
@@ -136,14 +136,8 @@ class _RegionCosts:
         return sets.astype(np.int64) @ self.base ** np.arange(sets.shape[1], dtype=np.int64)
 
     def _check(self, nk: int) -> None:
-        """Refuse sets whose codes (base^n_k of them) 64-bit integers do not hold, saying what does
-        (a library's size, not a fault: 1,290 characters in sets of 6, 5,400 in sets of 5)."""
-        if float(self.base) ** nk >= 2.0**62:
-            most = max(n for n in range(1, nk) if float(self.base) ** n < 2.0**62) if float(self.base) < 2.0**62 else 0
-            raise InputError(
-                f"{self.base - 1} characters in sets of {nk} make more sets than the pruned search's 64-bit set codes "
-                f"hold; use --set-size {most} or less, or fewer characters"
-            )
+        """Refuse sets whose codes 64-bit integers do not hold (``settings.refuse_set_codes``)."""
+        refuse_set_codes(self.base - 1, nk)
 
     def of(self, lists: RegionLists, only: np.ndarray | None = None) -> np.ndarray:
         """(S, M) every sample's cost of every label of its list (padded labels: ``PADDING_COST``);
