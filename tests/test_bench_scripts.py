@@ -268,3 +268,13 @@ def test_the_blender_round_trip_passes_every_check_on_the_skinned_samples():
     assert lines[2].startswith("result in Blender: armature bones ['Head', 'Jaw', 'LeftEye', 'Neck', 'RightEye']; mesh "), lines[2]
     joints = [line for line in lines if line.startswith("  joint ")]
     assert len(joints) == 5 and all(re.fullmatch(r"  joint [\w/]+: moved from (\w+ [\d.]+, ){3}\w+ [\d.]+", j) for j in joints), joints
+
+
+@pytest.mark.slow
+def test_the_jobs_comparison_prints_both_searches_side_by_side_for_each_job():
+    rows = printed("compare_jobs.py", "--searches", "-n", "1", "faces:10")
+    matching(
+        rows,
+        rf"faces K=10 \(pruned / exhaustive, median of 1\): wall [\d.]+ / [\d.]+ s \({X}\), compose [\d.]+ / [\d.]+ s \({X}\), "
+        rf"rounds [\d.]+ / 0\.00 s \(share [\d.]+ / 0\.00\), plan / wall {X} / {X}, energy [\d.]+ / [\d.]+ \({X}\), load [\d.]+",
+    )
