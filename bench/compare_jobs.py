@@ -32,19 +32,7 @@ def run(target: str, training: list[str], folder: str, env: dict, flags: list[st
     report = os.path.join(folder, "report.json")
     t = time.perf_counter()
     subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "blendsynth",
-            "synth",
-            "--target",
-            target,
-            "--training",
-            *training,
-            "--output",
-            os.path.join(folder, "New.usdc"),
-        ]
-        + ["--report", report, "--quiet", *flags],
+        scaling.synth_command(target, training, os.path.join(folder, "New.usdc"), "--report", report, "--quiet", *flags),
         check=True,
         env=env,
     )

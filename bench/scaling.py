@@ -259,6 +259,11 @@ PEAK = (
 )
 
 
+def synth_command(target: str, training: list[str], output: str, *flags: str) -> list[str]:
+    """The ``blendsynth synth`` command line of this interpreter (``python -m blendsynth``)."""
+    return [sys.executable, "-m", "blendsynth", "synth", "--target", target, "--training", *training, "--output", output, *flags]
+
+
 def child_peak(cmd) -> tuple[float, float, subprocess.CompletedProcess, float]:
     """Wall time, peak RSS (bytes, the child's VmHWM at exit) and CPU seconds (user + system) of
     ``python ARGS``: cmd[1:] is ``-m MODULE ...`` or ``-c CODE ...``. The CPU time says how much
@@ -320,24 +325,7 @@ def run_job(
         built = time.perf_counter() - t
         out, report = os.path.join(folder, "New.usdc"), os.path.join(folder, "report.json")
         load = os.getloadavg()[0]
-        wall, peak, res, cpu = child_peak(
-            [
-                sys.executable,
-                "-m",
-                "blendsynth",
-                "synth",
-                "--target",
-                target,
-                "--training",
-                *training,
-                "--output",
-                out,
-                "--report",
-                report,
-                "--quiet",
-                *extra,
-            ]
-        )
+        wall, peak, res, cpu = child_peak(synth_command(target, training, out, "--report", report, "--quiet", *extra))
         if not os.path.exists(report):  # the command's last line, not the PEAK line child_peak's child writes at exit
             said = [line for line in res.stderr.splitlines() if line.strip() and not line.startswith("PEAK ")]
             return dict(label=label, error=said[-1] if said else "failed")
