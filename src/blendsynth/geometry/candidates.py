@@ -225,8 +225,8 @@ def _directed(edges: np.ndarray):
 
 
 class _ListMessages:
-    """The directed messages of ``regions.list_bp`` where the kernel is not built over ``edges`` (both ways: column e is s -> t,
-    column e + E is t -> s) and, per message, receiver label and o, the ids of the
+    """The directed messages of ``regions.list_bp`` on the numpy path (no kernel built), over
+    ``edges`` (both ways: column e is s -> t, column e + E is t -> s) and, per message, receiver label and o, the ids of the
     o-subsets of the receiver label's characters that the sender also has (its
     ``_LocalLattice`` ids; the padding id where the sender lacks one)."""
 
