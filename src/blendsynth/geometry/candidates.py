@@ -226,9 +226,9 @@ def _directed(edges: np.ndarray):
 
 class _ListMessages:
     """The directed messages of ``regions.list_bp`` on the numpy path (no kernel built), over
-    ``edges`` (both ways: column e is s -> t, column e + E is t -> s) and, per message, receiver label and o, the ids of the
-    o-subsets of the receiver label's characters that the sender also has (its
-    ``_LocalLattice`` ids; the padding id where the sender lacks one)."""
+    ``edges`` (both ways: column e is s -> t, column e + E is t -> s) and, per message,
+    receiver label and o, the ids of the o-subsets of the receiver label's characters that the
+    sender also has (its ``_LocalLattice`` ids; the padding id where the sender lacks one)."""
 
     def __init__(self, edges: np.ndarray, sets: np.ndarray, chars: np.ndarray, alpha: float):
         n, m, nk = sets.shape
