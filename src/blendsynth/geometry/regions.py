@@ -200,9 +200,10 @@ def padded_unary(unary: np.ndarray, count: np.ndarray) -> np.ndarray:
     return out
 
 
-def set_codes(sets: np.ndarray) -> np.ndarray:
-    """Integer codes of sorted character sets (..., n_k), one per set (the sets' own order)."""
-    return _codes(sets, int(sets.max()) + 2 if sets.size else 1)
+def set_codes(sets: np.ndarray, base: int | None = None) -> np.ndarray:
+    """Integer codes of sorted character sets (..., n_k), one per set (the sets' own order):
+    sum c_i base^i, ``base`` above every character (default: the largest + 2)."""
+    return _codes(sets, (int(sets.max()) + 2 if sets.size else 1) if base is None else base)
 
 
 def _codes(sets: np.ndarray, base: int) -> np.ndarray:

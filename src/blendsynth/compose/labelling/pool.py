@@ -18,7 +18,7 @@ import numpy as np
 
 from ...geometry.candidates import POOL_GAIN, POOL_ROUNDS, PoolSpace, _energy
 from ...geometry.bp import BPResult
-from ...geometry.regions import PADDING_COST, RegionLists, region_bp, region_lists, region_swaps, swap_labels
+from ...geometry.regions import PADDING_COST, RegionLists, region_bp, region_lists, region_swaps, set_codes, swap_labels
 from ...model import PoolStats
 from ..problem import over_characters
 from ..settings import refuse_set_codes
@@ -69,10 +69,11 @@ class SharedPool(PrunedLists):
     ) -> tuple[np.ndarray, float, BPResult | None, bool]:
         """One round from the labelling (every sample's label 0, its region's set): the regions'
         swaps, then, when ``propagate``, belief propagation from them; (the round's labels, their
-        energy, its belief propagation or None, whether the next round propagates): after a round whose belief propagation ended no lower than its swaps, the next
-        round only swaps, weighing and fitting only the swaps' sets, and the one after propagates
-        again (decision 016: on the benchmark's faces it never ends lower; on ICT identities at
-        K = 20 it did in the third round, not in the second, which swapping only from then on missed)."""
+        energy, its belief propagation or None, whether the next round propagates). After a round
+        whose belief propagation ended no lower than its swaps, the next round only swaps,
+        weighing and fitting only the swaps' sets, and the one after propagates again (decision
+        016: on the benchmark's faces it never ends lower; on ICT identities at K = 20 it did in
+        the third round, not in the second, which swapping only from then on missed)."""
         alpha = self.settings.options.alpha
         swapped = region_swaps(u, edges, lists, alpha)  # no higher than the start: BP keeps it unless it finds lower
         e = _energy(u, edges, lists.sets, alpha, swapped)
@@ -127,13 +128,9 @@ class _RegionCosts:
         whole search, whichever Gram block it came from; not counted in ``fitted``)."""
         n, m, nk = sets.shape
         self._check(nk)
-        codes = self._codes(sets.reshape(-1, nk))
+        codes = set_codes(sets.reshape(-1, nk), self.base)
         keys, first = np.unique(self._set_ids(codes) * n + np.repeat(np.arange(n), m), return_index=True)
         self.keys, self.costs = keys, np.asarray(unary, dtype=float).reshape(-1)[first]
-
-    def _codes(self, sets: np.ndarray) -> np.ndarray:
-        """(P,) one integer per sorted set of ``sets`` (P, n_k): sum c_i base^i."""
-        return sets.astype(np.int64) @ self.base ** np.arange(sets.shape[1], dtype=np.int64)
 
     def _check(self, nk: int) -> None:
         """Refuse sets whose codes 64-bit integers do not hold (``settings.refuse_set_codes``)."""
@@ -149,7 +146,7 @@ class _RegionCosts:
         if only is not None:
             real = real & only
         wanted = sets[real]  # (P, n_k) the real labels' sets, sample by sample
-        keys = self._set_ids(self._codes(wanted)) * n + np.nonzero(real)[0]
+        keys = self._set_ids(set_codes(wanted, self.base)) * n + np.nonzero(real)[0]
         order = np.argsort(keys)  # searched in order: the kept keys are then read in order too
         keys = keys[order]
         at = np.minimum(np.searchsorted(self.keys, keys), max(len(self.keys) - 1, 0))
