@@ -75,11 +75,22 @@ def refuse_set_codes(n_characters: int, set_size: int) -> None:
         )
 
 
+def asked_frame_terms(options: SynthOptions, set_size: int) -> tuple[bool, bool, bool]:
+    """What ``options`` ask of the frame's terms before the characters are seen (the plan's view;
+    ``_frame_terms`` then weighs the characters): (the transition term: a finite cost and sets of
+    ``set_size`` >= 2, the position term: a finite size, the edges descriptor it is measured
+    against)."""
+    return (
+        bool(np.isfinite(options.transition_cost) and set_size > 1),
+        bool(np.isfinite(options.compare_positions_above)),
+        "edges" in options.descriptor.split("+"),
+    )
+
+
 def _frame_terms(characters: CharacterSet, options: SynthOptions, notes: list[str]) -> tuple[bool, bool]:
     """(transition term on, position term on): off, with a note in ``notes``, for characters
     that do not share one frame, and the position term off without the edges descriptor."""
-    transitions = bool(np.isfinite(options.transition_cost) and options.set_size > 1)
-    positions = bool(np.isfinite(options.compare_positions_above))
+    transitions, positions, edges = asked_frame_terms(options, options.set_size)
     if (transitions or positions) and not options.align:  # aligned characters share the sculpt's frame
         apart = frame_spread(characters.neutrals)
         if apart > FRAME_APART:
@@ -92,7 +103,7 @@ def _frame_terms(characters: CharacterSet, options: SynthOptions, notes: list[st
                 f"{'they read' if both else 'it reads'} the sculpt in the characters' common frame; "
                 "move them together to use it"
             )
-    if positions and "edges" not in options.descriptor.split("+"):
+    if positions and not edges:
         positions = False
         notes.append(
             f"--compare-positions-above is off with the {options.descriptor} descriptor: its sizes are measured against the edges term"

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from ..compose.labelling.cost import pool_cost
+from ..compose.settings import asked_frame_terms
 from ..errors import BlendsynthError
 from ..geometry import kernels
 from ..geometry.bp import HAMMING_TABLE_LABELS
@@ -80,15 +81,15 @@ def search_size(n_points: int, options: SynthOptions, n_characters: int) -> Sear
     pruned = use_pruned(options.label_search, labels)
     if pruned:
         labels = comb(min(CANDIDATE_CHARACTERS, n_characters), size)
+    transitions, positions, edges = asked_frame_terms(options, size)  # before the run knows whether the characters share a frame
     return SearchSize(
         samples=min(options.samples, n_points),
         characters=n_characters,
         set_size=size,
         labels=labels,
         pruned=pruned,
-        # as ``compose.settings`` turns them on, before it knows whether the characters share a frame
-        transitions=bool(math.isfinite(options.transition_cost) and size > 1),
-        positions=bool(math.isfinite(options.compare_positions_above) and "edges" in options.descriptor.split("+")),
+        transitions=transitions,
+        positions=positions and edges,
     )
 
 
