@@ -49,14 +49,19 @@ def test_list_bp_is_exact_on_trees_with_each_node_its_own_characters(shape, k, t
         assert res.converged
 
 
+def four_neighbour_grid(rows, cols):
+    """The edges of a rows x cols grid of samples, each joined to its right and lower neighbour."""
+    at = np.arange(rows * cols).reshape(rows, cols)
+    return np.concatenate([np.stack([at[:, :-1].ravel(), at[:, 1:].ravel()], 1), np.stack([at[:-1].ravel(), at[1:].ravel()], 1)])
+
+
 @pytest.mark.kernels
 def test_list_bp_on_a_loopy_grid_ends_at_the_same_bits_compiled_or_not(monkeypatch):
     from blendsynth.geometry import kernels
 
     rng = np.random.default_rng(3)
     rows, cols = 6, 7
-    at = np.arange(rows * cols).reshape(rows, cols)
-    edges = np.concatenate([np.stack([at[:, :-1].ravel(), at[:, 1:].ravel()], 1), np.stack([at[:-1].ravel(), at[1:].ravel()], 1)])
+    edges = four_neighbour_grid(rows, cols)
     chars = np.stack([rng.permutation(12)[:6] for _ in range(rows * cols)])
     sets = candidate_sets(chars, 3)
     unary = rng.random((rows * cols, sets.shape[1])) * 2
@@ -107,8 +112,7 @@ def test_list_bp_with_a_nan_in_its_beliefs_is_the_same_compiled_or_not(case, mon
         pytest.skip("the kernels are not built or are switched off")
     rng = np.random.default_rng(11)
     rows, cols = 4, 5
-    at = np.arange(rows * cols).reshape(rows, cols)
-    edges = np.concatenate([np.stack([at[:, :-1].ravel(), at[:, 1:].ravel()], 1), np.stack([at[:-1].ravel(), at[1:].ravel()], 1)])
+    edges = four_neighbour_grid(rows, cols)
     chars = np.stack([rng.permutation(rng.permutation(20)[:9])[:6] for _ in range(rows * cols)])
     sets = candidate_sets(chars, 3)
     unary = rng.random((rows * cols, sets.shape[1]))
